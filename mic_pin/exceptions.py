@@ -1,0 +1,233 @@
+"""The exception hierarchy of mic-pin: every error the library raises derives from :class:`MicPinError`.
+
+Exceptions carry data (the offending value, the valid choices, the simulation time, ...) as attributes so that
+callers can react programmatically; their message names what was wrong and what would be valid.
+
+Tree::
+
+    MicPinError
+    ├── InvalidInputError (also ValueError)
+    │   ├── ShapeError                 wrong array size or shape
+    │   ├── NonFiniteError             NaN / inf in an input
+    │   ├── NotPositiveError           a scalar that must be > 0 is not
+    │   └── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
+    ├── UnknownNameError (also KeyError)
+    │   ├── UnknownRobotError          robot name not in the registry
+    │   └── UnknownFrameError          frame / joint name not in a model
+    ├── RobotLoadError                 a URDF / mesh / package could not be loaded (wraps the backend error)
+    ├── SingularityError               a representation singularity (Euler-angle S(delta), rank-deficient grasp)
+    │   └── RankDeficientGraspError
+    ├── SolverError                    a QP backend is missing or failed
+    ├── ControllerError                a controller would output non-finite torques
+    └── SimulationError                a run stopped; carries the time, the last good state and the partial record
+        ├── DivergenceError            the state became non-finite or blew up
+        └── ConstraintViolationError   a grasp constraint could not be held
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+__all__ = [
+    "ConstraintViolationError",
+    "ControllerError",
+    "DivergenceError",
+    "InvalidInputError",
+    "MicPinError",
+    "NonFiniteError",
+    "NotPositiveDefiniteError",
+    "NotPositiveError",
+    "RankDeficientGraspError",
+    "RobotLoadError",
+    "ShapeError",
+    "SimulationError",
+    "SingularityError",
+    "SolverError",
+    "UnknownFrameError",
+    "UnknownNameError",
+    "UnknownRobotError",
+]
+
+
+class MicPinError(Exception):
+    """Root of every exception raised by mic-pin."""
+
+
+class InvalidInputError(MicPinError, ValueError):
+    """An argument has an invalid value.
+
+    Attributes:
+        name: Name of the offending argument.
+        value: The offending value (as given).
+    """
+
+    def __init__(self, message: str, *, name: str = "", value: Any = None) -> None:
+        super().__init__(message)
+        self.name = name
+        self.value = value
+
+
+class ShapeError(InvalidInputError):
+    """An array has the wrong shape.
+
+    Attributes:
+        expected: The expected shape.
+        actual: The shape received.
+    """
+
+    def __init__(self, name: str, expected: tuple[int, ...], actual: tuple[int, ...]) -> None:
+        super().__init__(f"{name} must have shape {expected}, got {actual}", name=name, value=actual)
+        self.expected = expected
+        self.actual = actual
+
+
+class NonFiniteError(InvalidInputError):
+    """An array contains NaN or infinite entries."""
+
+    def __init__(self, name: str, value: Any = None) -> None:
+        super().__init__(f"{name} contains non-finite entries (NaN or inf): {value!r}", name=name, value=value)
+
+
+class NotPositiveError(InvalidInputError):
+    """A scalar that must be strictly positive is not."""
+
+    def __init__(self, name: str, value: Any) -> None:
+        super().__init__(f"{name} must be > 0, got {value!r}", name=name, value=value)
+
+
+class NotPositiveDefiniteError(InvalidInputError):
+    """A matrix that must be symmetric positive definite is not.
+
+    Attributes:
+        eigenvalues: The eigenvalues of its symmetric part (when computed).
+    """
+
+    def __init__(self, name: str, value: Any, eigenvalues: Any = None, reason: str = "") -> None:
+        detail = f" ({reason})" if reason else ""
+        eig = f"; eigenvalues {eigenvalues!r}" if eigenvalues is not None else ""
+        super().__init__(
+            f"{name} must be symmetric positive definite{detail}{eig}", name=name, value=value
+        )
+        self.eigenvalues = eigenvalues
+
+
+class UnknownNameError(MicPinError, KeyError):
+    """A name is not among the valid ones.
+
+    Attributes:
+        name: The unknown name.
+        valid: The valid names (sorted).
+        kind: What kind of thing was looked up ("robot", "frame", ...).
+    """
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = sorted(valid)
+        shown = ", ".join(self.valid[:40]) + (" ..." if len(self.valid) > 40 else "")
+        self.message = f"unknown {kind} {name!r}; valid: {shown}"
+        super().__init__(self.message)
+
+    def __str__(self) -> str:  # KeyError would quote the message otherwise
+        return self.message
+
+
+class UnknownRobotError(UnknownNameError):
+    """Robot name not in the registry."""
+
+    def __init__(self, name: str, valid: Iterable[str]) -> None:
+        super().__init__("robot", name, valid)
+
+
+class UnknownFrameError(UnknownNameError):
+    """Frame or joint name not in a model."""
+
+    def __init__(self, name: str, valid: Iterable[str], kind: str = "frame") -> None:
+        super().__init__(kind, name, valid)
+
+
+class RobotLoadError(MicPinError):
+    """A robot description could not be loaded (wraps the backend's error as ``__cause__``)."""
+
+
+class SingularityError(MicPinError):
+    """A representation singularity was hit.
+
+    Attributes:
+        value: The offending quantity (e.g. the Euler angles, or the singular values).
+    """
+
+    def __init__(self, message: str, value: Any = None) -> None:
+        super().__init__(message)
+        self.value = value
+
+
+class RankDeficientGraspError(SingularityError):
+    """The grasp matrix G does not have full row rank: some object directions cannot be controlled.
+
+    Attributes:
+        rank: The numerical rank of G.
+        rows: The number of task rows of G.
+        uncontrollable: Basis (columns) of the object-wrench directions that no grasp wrench can produce.
+    """
+
+    def __init__(self, rank: int, rows: int, uncontrollable: Any, singular_values: Any = None) -> None:
+        super().__init__(
+            f"grasp matrix has rank {rank} < {rows} task rows: the object cannot be pushed along "
+            f"{rows - rank} direction(s) {uncontrollable!r} (singular values {singular_values!r})",
+            value=singular_values,
+        )
+        self.rank = rank
+        self.rows = rows
+        self.uncontrollable = uncontrollable
+
+
+class SolverError(MicPinError):
+    """A QP backend is not installed or failed.
+
+    Attributes:
+        solver: The solver asked for.
+        available: The installed qpsolvers backends.
+    """
+
+    def __init__(self, message: str, solver: str = "", available: Iterable[str] = ()) -> None:
+        super().__init__(message)
+        self.solver = solver
+        self.available = sorted(available)
+
+
+class ControllerError(MicPinError):
+    """A controller would produce non-finite or otherwise invalid output.
+
+    Attributes:
+        value: The offending output.
+    """
+
+    def __init__(self, message: str, value: Any = None) -> None:
+        super().__init__(message)
+        self.value = value
+
+
+class SimulationError(MicPinError):
+    """A simulation run stopped early.
+
+    Attributes:
+        time: Simulation time [s] at which the run stopped.
+        last_state: The last finite state (a copy), or None.
+        result: The partial record up to that moment (saveable), or None.
+    """
+
+    def __init__(self, message: str, time: float, last_state: Any = None, result: Any = None) -> None:
+        super().__init__(f"{message} (at t = {time:.6g} s)")
+        self.time = time
+        self.last_state = last_state
+        self.result = result
+
+
+class DivergenceError(SimulationError):
+    """The simulated state became non-finite or exceeded its bounds."""
+
+
+class ConstraintViolationError(SimulationError):
+    """A grasp constraint could not be held within tolerance."""

@@ -1,0 +1,333 @@
+"""Robot descriptions: find example-robot-data's files, load an arm by name or URDF path into Pinocchio.
+
+example-robot-data (6.x) ships data only, no Python loader. Its files live under a ``share`` folder installed by
+cmeel; :func:`example_robot_data_share` finds it from the distribution's own file list, which is robust to layered
+virtual environments.
+
+Example:
+    >>> from mic_pin.robots import load_robot
+    >>> import pinocchio as pin
+    >>> panda = load_robot("panda", base=pin.SE3(np.eye(3), np.array([0.0, -0.4, 0.0])), prefix="left_")
+    >>> panda.model.nv  # fingers locked
+    7
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.exceptions import RobotLoadError, UnknownFrameError, UnknownRobotError
+
+__all__ = [
+    "ROBOTS",
+    "Robot",
+    "RobotSpec",
+    "example_robot_data_share",
+    "load_robot",
+    "project_urdf_dir",
+]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """How to load one named robot.
+
+    Attributes:
+        urdf: URDF path, relative to example-robot-data's ``robots`` folder (or absolute / project-relative
+            when ``source == "project"``).
+        srdf: Optional SRDF path (same base folder) holding a "default" reference configuration.
+        ee_frame: Default end-effector frame name.
+        locked_joints: Joints locked at the reference configuration (e.g. the Panda's fingers).
+        source: ``"example-robot-data"`` or ``"project"`` (this repository's ``urdf/`` folder).
+        q0: Optional default configuration [rad] overriding the SRDF's.
+    """
+
+    urdf: str
+    srdf: str | None = None
+    ee_frame: str = "tool0"
+    locked_joints: tuple[str, ...] = ()
+    source: str = "example-robot-data"
+    q0: tuple[float, ...] | None = None
+
+
+#: The robots known by name. Extend it (or pass a URDF path to :func:`load_robot`).
+ROBOTS: dict[str, RobotSpec] = {
+    "panda": RobotSpec(
+        urdf="panda_description/urdf/panda.urdf",
+        srdf="panda_description/srdf/panda.srdf",
+        ee_frame="panda_hand_tcp",
+        locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+    ),
+    "ur3": RobotSpec(urdf="ur_description/urdf/ur3_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
+    "ur5": RobotSpec(urdf="ur_description/urdf/ur5_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
+    "ur10": RobotSpec(urdf="ur_description/urdf/ur10_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
+    # The paper's Table 1 planar 2R arms (written by urdf/generate_planar_arms.py).
+    "planar_arm_1": RobotSpec(urdf="planar_arm_1.urdf", ee_frame="ee", source="project"),
+    "planar_arm_2": RobotSpec(urdf="planar_arm_2.urdf", ee_frame="ee", source="project"),
+}
+
+
+@dataclass
+class Robot:
+    """One loaded arm: Pinocchio models, its base placement in the world and its end-effector frame.
+
+    The base placement is folded into the model (every joint and frame attached to the universe is moved), so
+    world-frame quantities of the model are world-frame quantities of the scene.
+
+    Attributes:
+        name: Registry name or URDF stem.
+        model: Kinematic/dynamic model (fixed base at ``base``).
+        visual_model: Visual geometry (meshes) or None when loaded without geometry.
+        collision_model: Collision geometry or None.
+        ee_frame: Name of the end-effector frame.
+        ee_frame_id: Its index in ``model.frames``.
+        base: Placement of the robot base in the world frame.
+        q0: Default (reference) configuration [rad].
+        prefix: Prefix added to every joint, frame and geometry name ("" for none).
+        urdf_path: The URDF file loaded.
+        package_dirs: Folders used to resolve ``package://`` mesh URIs.
+    """
+
+    name: str
+    model: pin.Model
+    visual_model: pin.GeometryModel | None
+    collision_model: pin.GeometryModel | None
+    ee_frame: str
+    ee_frame_id: int
+    base: pin.SE3
+    q0: np.ndarray
+    prefix: str = ""
+    urdf_path: Path | None = None
+    package_dirs: list[str] = field(default_factory=list)
+
+    @property
+    def nq(self) -> int:
+        """Configuration size."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Velocity (and torque) size."""
+        return int(self.model.nv)
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """Per-joint torque limits [N m] from the URDF's ``effort`` (inf where unset or zero)."""
+        lim = np.asarray(self.model.effortLimit, dtype=float).copy()
+        lim[~(lim > 0)] = np.inf
+        return lim
+
+    def frame_names(self) -> list[str]:
+        """All frame names of the model."""
+        return [f.name for f in self.model.frames]
+
+
+@functools.lru_cache(maxsize=1)
+def example_robot_data_share() -> Path:
+    """The ``share`` folder that holds ``example-robot-data/robots/...``.
+
+    Found from the distribution's recorded file list (``package.xml``), so it works in any venv layout.
+    ``$EXAMPLE_ROBOT_DATA_SHARE`` overrides it.
+
+    Raises:
+        RobotLoadError: example-robot-data is not installed or its files are missing.
+    """
+    env = os.environ.get("EXAMPLE_ROBOT_DATA_SHARE")
+    if env:
+        return Path(env)
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as e:
+        raise RobotLoadError("example-robot-data is not installed: pip install example-robot-data") from e
+    for f in dist.files or ():
+        if str(f).replace("\\", "/").endswith("example-robot-data/package.xml"):
+            share = Path(str(dist.locate_file(f))).resolve().parent.parent
+            if (share / "example-robot-data" / "robots").is_dir():
+                return share
+    raise RobotLoadError(
+        f"example-robot-data {dist.version} is installed but its package.xml / robots folder was not found"
+    )
+
+
+def project_urdf_dir() -> Path:
+    """This repository's ``urdf/`` folder (the paper's planar arms); ``$MIC_PIN_URDF_DIR`` overrides it."""
+    env = os.environ.get("MIC_PIN_URDF_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent / "urdf"
+
+
+def _apply_base(model: pin.Model, geoms: Sequence[pin.GeometryModel | None], base: pin.SE3) -> None:
+    """Move everything attached to the universe by ``base`` (in place)."""
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = base * model.jointPlacements[j]
+    for i in range(1, len(model.frames)):
+        f = model.frames[i]
+        if f.parentJoint == 0:
+            f.placement = base * f.placement
+            model.frames[i] = f
+    for g in geoms:
+        if g is None:
+            continue
+        for o in g.geometryObjects:
+            if o.parentJoint == 0:
+                o.placement = base * o.placement
+
+
+def _apply_prefix(model: pin.Model, geoms: Sequence[pin.GeometryModel | None], prefix: str) -> None:
+    """Prefix every joint, frame (except "universe") and geometry name (in place)."""
+    for j in range(1, model.njoints):
+        model.names[j] = prefix + model.names[j]
+    for i in range(1, len(model.frames)):
+        f = model.frames[i]
+        f.name = prefix + f.name
+        model.frames[i] = f
+    for g in geoms:
+        if g is None:
+            continue
+        for o in g.geometryObjects:
+            o.name = prefix + o.name
+
+
+def _resolve(name_or_path: str | os.PathLike[str]) -> tuple[str, Path, Path | None, RobotSpec | None, list[str]]:
+    s = str(name_or_path)
+    if s in ROBOTS:
+        spec = ROBOTS[s]
+        if spec.source == "project":
+            root = project_urdf_dir()
+            pkg = [str(root)]
+        else:
+            share = example_robot_data_share()
+            root = share / "example-robot-data" / "robots"
+            pkg = [str(share)]
+        srdf = root / spec.srdf if spec.srdf else None
+        return s, root / spec.urdf, srdf, spec, pkg
+    p = Path(s)
+    if p.suffix.lower() == ".urdf" or p.exists():
+        if not p.is_file():
+            raise RobotLoadError(f"URDF file not found: {p}")
+        pkg = [str(p.resolve().parent), str(p.resolve().parent.parent)]
+        try:
+            pkg.append(str(example_robot_data_share()))
+        except RobotLoadError:
+            pass
+        return p.stem, p, None, None, pkg
+    raise UnknownRobotError(s, list(ROBOTS))
+
+
+def load_robot(
+    name_or_path: str | os.PathLike[str],
+    *,
+    base: pin.SE3 | None = None,
+    ee_frame: str | None = None,
+    prefix: str = "",
+    with_geometry: bool = True,
+    locked_joints: Sequence[str] | None = None,
+    package_dirs: Sequence[str] = (),
+) -> Robot:
+    """Load an arm by registry name (see :data:`ROBOTS`) or by URDF path.
+
+    Args:
+        name_or_path: A name in :data:`ROBOTS` (``"panda"``, ``"ur5"``, ``"planar_arm_1"``, ...) or a ``.urdf``
+            path.
+        base: Placement of the robot base in the world frame (identity by default).
+        ee_frame: End-effector frame name; the registry default when omitted (for a bare URDF: the last frame).
+        prefix: Prefix for every joint, frame and geometry name, so that several copies of one robot coexist in
+            one scene or one combined model.
+        with_geometry: Load visual and collision models (meshes) too.
+        locked_joints: Joints to lock at the reference configuration; the registry default when omitted.
+        package_dirs: Extra folders to resolve ``package://`` URIs.
+
+    Returns:
+        The loaded :class:`Robot`.
+
+    Raises:
+        UnknownRobotError: ``name_or_path`` is neither a known name nor an existing URDF file.
+        UnknownFrameError: ``ee_frame`` or a locked joint is not in the model (lists the valid names).
+        RobotLoadError: Pinocchio could not parse the URDF or resolve its meshes.
+    """
+    name, urdf, srdf, spec, pkg = _resolve(name_or_path)
+    pkg = [*pkg, *package_dirs]
+    try:
+        if with_geometry:
+            model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=pkg)
+        else:
+            model = pin.buildModelFromUrdf(str(urdf))
+            collision = visual = None
+    except (ValueError, RuntimeError, OSError) as e:
+        raise RobotLoadError(f"could not load URDF {urdf}: {e}") from e
+
+    q_ref = pin.neutral(model)
+    if srdf is not None and srdf.is_file():
+        try:
+            pin.loadReferenceConfigurations(model, str(srdf), False)
+            if "default" in model.referenceConfigurations:
+                q_ref = np.array(model.referenceConfigurations["default"], dtype=float)
+        except (ValueError, RuntimeError) as e:  # pragma: no cover - backend quirk
+            raise RobotLoadError(f"could not read SRDF {srdf}: {e}") from e
+
+    lock = list(spec.locked_joints if (spec and locked_joints is None) else (locked_joints or ()))
+    if lock:
+        joint_names = list(model.names)[1:]
+        ids = []
+        for jn in lock:
+            if not model.existJointName(jn):
+                raise UnknownFrameError(jn, joint_names, kind="joint")
+            ids.append(model.getJointId(jn))
+        q_kept = np.concatenate(
+            [q_ref[model.idx_qs[j] : model.idx_qs[j] + model.nqs[j]] for j in range(1, model.njoints) if j not in ids]
+            or [np.zeros(0)]
+        )
+        geoms = [g for g in (visual, collision) if g is not None]
+        if geoms:
+            model, reduced = pin.buildReducedModel(model, geoms, ids, q_ref)
+            if visual is not None and collision is not None:
+                visual, collision = reduced[0], reduced[1]
+            elif visual is not None:
+                visual = reduced[0]
+            else:
+                collision = reduced[0]
+        else:
+            model = pin.buildReducedModel(model, ids, q_ref)
+        q_ref = q_kept
+
+    if spec is not None and spec.q0 is not None:
+        q_ref = np.array(spec.q0, dtype=float)
+
+    if ee_frame is None:
+        ee_frame = spec.ee_frame if spec is not None else model.frames[len(model.frames) - 1].name
+    if not model.existFrame(ee_frame):
+        raise UnknownFrameError(ee_frame, [f.name for f in model.frames])
+
+    if base is None:
+        base = pin.SE3.Identity()
+    elif not isinstance(base, pin.SE3):
+        raise RobotLoadError(f"base must be a pinocchio.SE3, got {type(base).__name__}")
+    _apply_base(model, (visual, collision), base)
+    if prefix:
+        _apply_prefix(model, (visual, collision), prefix)
+        ee_frame = prefix + ee_frame
+    model.name = prefix + name
+    return Robot(
+        name=name,
+        model=model,
+        visual_model=visual,
+        collision_model=collision,
+        ee_frame=ee_frame,
+        ee_frame_id=int(model.getFrameId(ee_frame)),
+        base=base.copy(),
+        q0=np.asarray(q_ref, dtype=float).copy(),
+        prefix=prefix,
+        urdf_path=Path(urdf),
+        package_dirs=pkg,
+    )
+
