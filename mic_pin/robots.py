@@ -33,6 +33,7 @@ __all__ = [
     "example_robot_data_share",
     "load_robot",
     "project_urdf_dir",
+    "scaled_copy",
 ]
 
 
@@ -331,3 +332,49 @@ def load_robot(
         package_dirs=pkg,
     )
 
+
+
+def scaled_copy(robot: Robot, mass_scale: float | Sequence[float] | np.ndarray) -> Robot:
+    """A copy of ``robot`` whose body masses and rotational inertias are scaled (a controller's wrong model).
+
+    Each body keeps its centre of mass; mass and rotational inertia about the CoM are multiplied by the same
+    factor (a uniform change of density), so the inertia stays physical. Geometry models are shared, not copied.
+
+    Args:
+        robot: The arm to copy.
+        mass_scale: One factor for every body, or one per joint body (``model.njoints - 1`` values), each > 0.
+
+    Returns:
+        A new :class:`Robot` with its own ``pin.Model``; everything else as in ``robot``.
+
+    Raises:
+        ShapeError: ``mass_scale`` has the wrong number of entries.
+        NotPositiveError: a factor is not > 0 (or not finite).
+    """
+    from mic_pin.exceptions import NotPositiveError, ShapeError
+
+    nb = robot.model.njoints - 1
+    s = np.atleast_1d(np.asarray(mass_scale, dtype=float))
+    if s.ndim != 1 or s.size not in (1, nb):
+        raise ShapeError("mass_scale", (nb,), tuple(s.shape))
+    if not np.all(np.isfinite(s)) or np.any(s <= 0.0):
+        raise NotPositiveError("mass_scale", mass_scale)
+    s = np.broadcast_to(s, (nb,))
+    model = pin.Model(robot.model)
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        k = float(s[j - 1])
+        model.inertias[j] = pin.Inertia(k * inertia.mass, inertia.lever.copy(), k * inertia.inertia)
+    return Robot(
+        name=robot.name,
+        model=model,
+        visual_model=robot.visual_model,
+        collision_model=robot.collision_model,
+        ee_frame=robot.ee_frame,
+        ee_frame_id=robot.ee_frame_id,
+        base=robot.base.copy(),
+        q0=robot.q0.copy(),
+        prefix=robot.prefix,
+        urdf_path=robot.urdf_path,
+        package_dirs=list(robot.package_dirs),
+    )

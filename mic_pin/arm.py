@@ -1,0 +1,259 @@
+"""One arm's task-space dynamics state: pose, twist, Jacobian, inertia, bias, task-space inertia and bias.
+
+:class:`Arm` wraps a :class:`~mic_pin.robots.Robot` (its Pinocchio model, a private ``pin.Data`` and its
+end-effector frame) and a *task selection* (which rows of the EE twist are controlled). :meth:`Arm.update`
+computes, once per control tick, every quantity of the paper's task-space dynamics (eq. 9b), generalised to
+redundant arms in the operational-space form:
+
+.. math::
+
+    \\Lambda = (J H^{-1} J^T + \\lambda^2 I)^{-1}, \\qquad
+    \\bar J = H^{-1} J^T \\Lambda, \\qquad
+    \\tilde C = \\bar J^T C - \\Lambda \\dot J \\dot q,
+
+    \\tau = J^T \\tilde Q + (I - J^T \\bar J^T)\\, \\tau_0 .
+
+With these, the EE (task) acceleration under joint torque :math:`\\tau` is
+:math:`\\ddot x = J \\ddot q + \\dot J \\dot q = \\Lambda^{-1} (\\bar J^T \\tau - \\tilde C)`, and for a square,
+non-singular :math:`J` (and :math:`\\lambda = 0`) :math:`\\Lambda = J^{-T} H J^{-1}`, the paper's 9b.
+
+Conventions: every task-space quantity is expressed at the EE frame origin in ``LOCAL_WORLD_ALIGNED`` axes
+(world axes); twists are ``(v, ω)`` [m/s, rad/s], wrenches ``(f, n)`` [N, N m], linear first. The task
+selection keeps rows of these 6-vectors:
+
+=================== ======================== =====
+task                rows of ``(v, ω)``       m
+=================== ======================== =====
+``full``            vx vy vz wx wy wz        6
+``position``        vx vy vz                 3
+``planar``          vx vy wz                 3
+``planar_position`` vx vy                    2
+=================== ======================== =====
+
+Gravity is the model's (``model.gravity``, -9.81 z by default): it enters C. The paper's planar arms turn about
+z, so it does nothing to them.
+
+Example:
+    >>> from mic_pin.robots import load_robot
+    >>> arm = Arm(load_robot("ur5", with_geometry=False))
+    >>> arm.update(arm.robot.q0, np.zeros(arm.nv))
+    >>> arm.Lambda.shape
+    (6, 6)
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, get_args
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
+from mic_pin.robots import Robot
+
+__all__ = ["TASK_ROWS", "Arm", "TaskSelection"]
+
+TaskSelection = Literal["full", "position", "planar", "planar_position"]
+
+#: Rows of the 6-D LWA twist ``(vx, vy, vz, wx, wy, wz)`` kept by each task selection.
+TASK_ROWS: dict[str, tuple[int, ...]] = {
+    "full": (0, 1, 2, 3, 4, 5),
+    "position": (0, 1, 2),
+    "planar": (0, 1, 5),
+    "planar_position": (0, 1),
+}
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Arm:
+    """The task-space dynamics of one arm at its latest state.
+
+    Build once per arm (it owns a ``pin.Data``), call :meth:`update` every control tick, then read the
+    attributes. Several Arms may share one Robot (each has its own data).
+
+    Args:
+        robot: The loaded arm (its model's base placement and gravity apply).
+        task: Which EE twist rows are the task (see the module table).
+        damping: :math:`\\lambda \\ge 0` in :math:`\\Lambda = (J H^{-1} J^T + \\lambda^2 I)^{-1}`; keeps
+            :math:`\\Lambda` finite at singularities (units of the task's inverse-inertia square root).
+
+    Attributes (after :meth:`update`):
+        q: Joint configuration [rad] (copy), shape (nq,).
+        v: Joint velocity [rad/s] (copy), shape (nv,).
+        pose: EE frame placement in the world.
+        twist: Selected rows of the EE twist, LWA, shape (m,).
+        J: Selected rows of the EE frame Jacobian, LWA, shape (m, nv).
+        dJdq: :math:`\\dot J \\dot q`, the classical EE acceleration at zero joint acceleration, shape (m,):
+            the EE acceleration is :math:`J \\ddot q + \\dot J \\dot q`.
+        H: Joint-space inertia [kg m^2], symmetric, shape (nv, nv).
+        C: Nonlinear effects (Coriolis, centrifugal, gravity) ``rnea(q, v, 0)`` [N m], shape (nv,).
+        Lambda: Task-space inertia, shape (m, m).
+        Jbar: Dynamically consistent inverse :math:`H^{-1} J^T \\Lambda`, shape (nv, m).
+        C_tilde: Task-space bias :math:`\\bar J^T C - \\Lambda \\dot J \\dot q`, shape (m,).
+        cond: Condition number of :math:`J H^{-1} J^T` (2-norm); large near singularities.
+        N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
+
+    Raises:
+        InvalidInputError: Unknown ``task`` or a negative / non-finite ``damping``.
+    """
+
+    def __init__(self, robot: Robot, task: TaskSelection = "full", damping: float = 1e-6) -> None:
+        if task not in TASK_ROWS:
+            raise InvalidInputError(
+                f"unknown task selection {task!r}; valid: {', '.join(get_args(TaskSelection))}", name="task", value=task
+            )
+        try:
+            lam = float(damping)
+        except (TypeError, ValueError) as e:
+            raise InvalidInputError(f"damping must be a float >= 0, got {damping!r}", name="damping",
+                                    value=damping) from e
+        if not np.isfinite(lam) or lam < 0.0:
+            raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}", name="damping",
+                                    value=damping)
+        self.robot = robot
+        self.model: pin.Model = robot.model
+        self.data: pin.Data = robot.model.createData()
+        self.ee_frame_id: int = int(robot.ee_frame_id)
+        self.task: str = task
+        self.damping: float = lam
+        self.rows: np.ndarray = np.array(TASK_ROWS[task], dtype=np.intp)
+        self.m: int = int(self.rows.size)
+        self.nv: int = int(self.model.nv)
+        self.nq: int = int(self.model.nq)
+        self._full_rows = self.m == 6
+        self._damp2 = lam * lam
+        self._eye_nv = np.eye(self.nv)
+        nv, m = self.nv, self.m
+        self.q = np.zeros(self.nq)
+        self.v = np.zeros(self.nv)
+        self.pose: pin.SE3 = pin.SE3.Identity()
+        self.twist = np.zeros(m)
+        self.J = np.zeros((m, nv))
+        self.dJdq = np.zeros(m)
+        self.H = np.zeros((nv, nv))
+        self.Hinv = np.zeros((nv, nv))
+        self.C = np.zeros(nv)
+        self.Lambda = np.zeros((m, m))
+        self.Jbar = np.zeros((nv, m))
+        self.C_tilde = np.zeros(m)
+        self.cond: float = float("nan")
+        self.N = np.eye(nv)
+        self._updated = False
+
+    # ------------------------------------------------------------------ state
+    def _check(self, value: Any, size: int, name: str) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim != 1 or arr.shape[0] != size:
+            arr = np.atleast_1d(arr)
+            if arr.ndim != 1 or arr.shape[0] != size:
+                raise ShapeError(name, (size,), tuple(arr.shape))
+        if not np.isfinite(arr).all():
+            raise NonFiniteError(name, arr)
+        return arr
+
+    def update(self, q: Any, v: Any) -> None:
+        """Recompute every task-space quantity at joint state ``(q, v)``.
+
+        Args:
+            q: Joint configuration [rad], shape (nq,).
+            v: Joint velocity [rad/s], shape (nv,).
+
+        Raises:
+            ShapeError: ``q`` or ``v`` has the wrong size.
+            NonFiniteError: ``q`` or ``v`` holds NaN or inf.
+        """
+        q = self._check(q, self.nq, "q")
+        v = self._check(v, self.nv, "v")
+        model, data, fid = self.model, self.data, self.ee_frame_id
+        np.copyto(self.q, q)
+        np.copyto(self.v, v)
+        # One pass: forward kinematics with v (and zero ddq, so data.a is the velocity-product drift), CRBA (upper
+        # triangle of M), nonlinear effects and the joint Jacobians.
+        pin.computeAllTerms(model, data, self.q, self.v)
+        pin.updateFramePlacement(model, data, fid)
+        self.pose = data.oMf[fid]
+        rows = self.rows
+        J6 = pin.getFrameJacobian(model, data, fid, _LWA)
+        tw = pin.getFrameVelocity(model, data, fid, _LWA).vector
+        ac = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
+        if self._full_rows:
+            self.J = J6
+            self.twist = tw
+            self.dJdq = ac
+        else:
+            self.J = J6[rows]
+            self.twist = tw[rows]
+            self.dJdq = ac[rows]
+        H = data.M
+        H = np.triu(H) + np.triu(H, 1).T
+        self.H = H
+        self.C = np.array(data.nle)
+        # H^-1 from the sparse Cholesky of Pinocchio (uses data.M from computeAllTerms).
+        pin.cholesky.decompose(model, data)
+        Hinv = pin.cholesky.computeMinv(model, data)
+        self.Hinv = Hinv
+        J = self.J
+        HiJt = Hinv @ J.T  # (nv, m)
+        A = J @ HiJt  # J H^-1 J^T
+        w, V = np.linalg.eigh(A)
+        wmax = float(w[-1])
+        wmin = float(w[0])
+        self.cond = wmax / wmin if wmin > 0.0 else float("inf")
+        Lam = (V / (w + self._damp2)) @ V.T
+        self.Lambda = Lam
+        self.Jbar = HiJt @ Lam
+        self.C_tilde = self.Jbar.T @ self.C - Lam @ self.dJdq
+        self.N = self._eye_nv - J.T @ self.Jbar.T
+        self._updated = True
+
+    # ------------------------------------------------------------------ maps
+    @property
+    def position(self) -> np.ndarray:
+        """EE frame origin in the world [m], shape (3,)."""
+        return np.asarray(self.pose.translation)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """EE frame orientation in the world, shape (3, 3)."""
+        return np.asarray(self.pose.rotation)
+
+    def torque(self, wrench: Any, posture: Any = None) -> np.ndarray:
+        """Joint torques realising a task wrench plus a null-space posture torque.
+
+        .. math:: \\tau = J^T F + N \\tau_0, \\qquad N = I - J^T \\bar J^T
+
+        Args:
+            wrench: Task wrench F (selected rows of ``(f, n)`` [N, N m], LWA at the EE origin), shape (m,).
+            posture: Optional posture torque :math:`\\tau_0` [N m], shape (nv,); only its component that produces
+                no task acceleration passes.
+
+        Returns:
+            Joint torques [N m], shape (nv,).
+
+        Raises:
+            ShapeError, NonFiniteError: bad ``wrench`` or ``posture``.
+        """
+        f = self._check(wrench, self.m, "wrench")
+        tau = self.J.T @ f
+        if posture is not None:
+            t0 = self._check(posture, self.nv, "posture")
+            tau += self.N @ t0
+        return tau
+
+    def task_acceleration(self, tau: Any) -> np.ndarray:
+        """The task (EE) acceleration produced by joint torques ``tau``.
+
+        .. math:: \\ddot x = \\Lambda^{-1} (\\bar J^T \\tau - \\tilde C)
+
+        Since :math:`\\Lambda^{-1} \\bar J^T = J H^{-1}` (for any damping), this equals Pinocchio's forward dynamics
+        :math:`J \\ddot q + \\dot J \\dot q`; a posture torque through :attr:`N` leaves it unchanged.
+
+        Args:
+            tau: Joint torques [N m], shape (nv,).
+
+        Returns:
+            Selected rows of the EE classical acceleration (LWA) [m/s^2, rad/s^2], shape (m,).
+        """
+        t = self._check(tau, self.nv, "tau")
+        return np.linalg.solve(self.Lambda, self.Jbar.T @ t - self.C_tilde)
