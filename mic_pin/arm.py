@@ -43,10 +43,12 @@ Example:
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal, get_args
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 from mic_pin.robots import Robot
@@ -121,7 +123,15 @@ class Arm:
         self.m: int = int(self.rows.size)
         self.nv: int = int(self.model.nv)
         self.nq: int = int(self.model.nq)
-        self._full_rows = self.m == 6
+        rows = TASK_ROWS[task]
+        # Row selector: None (all six rows), a slice (contiguous rows: a view, no copy) or an index array.
+        self._sel: slice | np.ndarray | None
+        if rows == tuple(range(6)):
+            self._sel = None
+        elif rows == tuple(range(len(rows))):
+            self._sel = slice(0, len(rows))
+        else:
+            self._sel = self.rows
         self._damp2 = lam * lam
         self._eye_nv = np.eye(self.nv)
         nv, m = self.nv, self.m
@@ -142,18 +152,25 @@ class Arm:
         self._updated = False
 
     # ------------------------------------------------------------------ state
-    def _check(self, value: Any, size: int, name: str) -> np.ndarray:
+    @staticmethod
+    def _check(value: Any, size: int, name: str, finite: bool = True) -> np.ndarray:
+        """``value`` as a float vector of length ``size``, finite unless ``finite=False``."""
         arr = np.asarray(value, dtype=float)
-        if arr.ndim != 1 or arr.shape[0] != size:
+        if arr.shape != (size,):
             arr = np.atleast_1d(arr)
-            if arr.ndim != 1 or arr.shape[0] != size:
+            if arr.shape != (size,):
                 raise ShapeError(name, (size,), tuple(arr.shape))
-        if not np.isfinite(arr).all():
+        if finite and not np.isfinite(arr).all():
             raise NonFiniteError(name, arr)
         return arr
 
     def update(self, q: Any, v: Any) -> None:
         """Recompute every task-space quantity at joint state ``(q, v)``.
+
+        One ``pin.computeAllTerms`` (forward kinematics with ``v`` and zero joint acceleration, CRBA, nonlinear
+        effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration, and
+        Pinocchio's sparse Cholesky of H for :math:`H^{-1}`; then a 6x6-at-most symmetric eigendecomposition of
+        :math:`J H^{-1} J^T`, which gives both the damped inverse :math:`\\Lambda` and the condition number.
 
         Args:
             q: Joint configuration [rad], shape (nq,).
@@ -163,48 +180,47 @@ class Arm:
             ShapeError: ``q`` or ``v`` has the wrong size.
             NonFiniteError: ``q`` or ``v`` holds NaN or inf.
         """
-        q = self._check(q, self.nq, "q")
-        v = self._check(v, self.nv, "v")
+        nq = self.nq
+        qv = np.concatenate((self._check(q, nq, "q", False), self._check(v, self.nv, "v", False)))
+        if not np.isfinite(qv).all():  # one check for both, then say which
+            self._check(qv[:nq], nq, "q")
+            self._check(qv[nq:], self.nv, "v")
+        self.q = q = qv[:nq]  # views of one fresh copy
+        self.v = v = qv[nq:]
         model, data, fid = self.model, self.data, self.ee_frame_id
-        np.copyto(self.q, q)
-        np.copyto(self.v, v)
-        # One pass: forward kinematics with v (and zero ddq, so data.a is the velocity-product drift), CRBA (upper
-        # triangle of M), nonlinear effects and the joint Jacobians.
-        pin.computeAllTerms(model, data, self.q, self.v)
+        pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
-        self.pose = data.oMf[fid]
-        rows = self.rows
+        self.pose = data.oMf[fid].copy()
         J6 = pin.getFrameJacobian(model, data, fid, _LWA)
         tw = pin.getFrameVelocity(model, data, fid, _LWA).vector
         ac = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-        if self._full_rows:
-            self.J = J6
-            self.twist = tw
-            self.dJdq = ac
+        sel = self._sel
+        if sel is None:
+            J, self.twist, self.dJdq = J6, tw, ac
         else:
-            self.J = J6[rows]
-            self.twist = tw[rows]
-            self.dJdq = ac[rows]
-        H = data.M
-        H = np.triu(H) + np.triu(H, 1).T
-        self.H = H
-        self.C = np.array(data.nle)
-        # H^-1 from the sparse Cholesky of Pinocchio (uses data.M from computeAllTerms).
+            J, self.twist, self.dJdq = J6[sel], tw[sel], ac[sel]
+        self.J = J
+        # Pinocchio 4 fills the whole (symmetric) M in computeAllTerms; data.M / data.nle are views: copy them.
+        self.H = data.M.copy()
+        self.C = data.nle.copy()
         pin.cholesky.decompose(model, data)
-        Hinv = pin.cholesky.computeMinv(model, data)
+        Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
         self.Hinv = Hinv
-        J = self.J
         HiJt = Hinv @ J.T  # (nv, m)
-        A = J @ HiJt  # J H^-1 J^T
-        w, V = np.linalg.eigh(A)
-        wmax = float(w[-1])
-        wmin = float(w[0])
-        self.cond = wmax / wmin if wmin > 0.0 else float("inf")
-        Lam = (V / (w + self._damp2)) @ V.T
+        w, V, info = _dsyevd(J @ HiJt)  # J H^-1 J^T = V diag(w) V^T, w ascending
+        if info != 0:  # pragma: no cover - LAPACK failure on a finite symmetric matrix
+            raise NonFiniteError("J H^-1 J^T", J @ HiJt)
+        wmin = w[0]
+        self.cond = float(w[-1] / wmin) if wmin > 0.0 else math.inf
+        if wmin < 0.0:  # round-off at a singularity: J H^-1 J^T is positive semi-definite
+            np.maximum(w, 0.0, out=w)
+        Vs = V / (w + self._damp2)
+        Lam = Vs @ V.T
         self.Lambda = Lam
-        self.Jbar = HiJt @ Lam
-        self.C_tilde = self.Jbar.T @ self.C - Lam @ self.dJdq
-        self.N = self._eye_nv - J.T @ self.Jbar.T
+        Jbar = HiJt @ Lam
+        self.Jbar = Jbar
+        self.C_tilde = self.C @ Jbar - Lam @ self.dJdq
+        self.N = self._eye_nv - J.T @ Jbar.T
         self._updated = True
 
     # ------------------------------------------------------------------ maps
