@@ -1,0 +1,121 @@
+"""Object dynamics (13a), (13b): against Pinocchio's free-flyer ABA and finite differences of pin.rpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin.exceptions import InvalidInputError, SingularityError
+from mic_pin.payload import ObjectModel, Payload, object_dynamics
+
+
+def _payload() -> Payload:
+    inertia = np.array([[0.30, 0.02, -0.01], [0.02, 0.50, 0.03], [-0.01, 0.03, 0.40]])
+    return Payload(mass=2.5, inertia=inertia)
+
+
+def _random_state(rng: np.random.Generator) -> tuple[pin.SE3, np.ndarray]:
+    pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+    return pose, rng.normal(size=6)
+
+
+def test_angular_coordinates_match_free_flyer_aba(rng: np.random.Generator) -> None:
+    pl = _payload()
+    model = pin.Model()
+    jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "object")
+    model.appendBodyToJoint(jid, pin.Inertia(pl.mass, np.zeros(3), pl.inertia), pin.SE3.Identity())
+    model.gravity = pin.Motion.Zero()
+    data = model.createData()
+    for _ in range(5):
+        pose, twist = _random_state(rng)
+        wrench = rng.normal(size=6) * 3.0
+        R = pose.rotation
+        q = pin.SE3ToXYZQUAT(pose)
+        v_loc = np.concatenate([R.T @ twist[:3], R.T @ twist[3:]])
+        tau = np.concatenate([R.T @ wrench[:3], R.T @ wrench[3:]])  # local wrench = generalised force
+        acc_loc = pin.aba(model, data, q, v_loc, tau)
+        alpha = R @ acc_loc[3:]
+        a = R @ (acc_loc[:3] + np.cross(v_loc[3:], v_loc[:3]))  # classical acceleration of the CoM
+        dyn = object_dynamics(pl, pose, twist)
+        lhs = dyn.M @ np.concatenate([a, alpha]) + dyn.F_omega
+        np.testing.assert_allclose(lhs, wrench, atol=1e-10)
+        np.testing.assert_allclose(dyn.S, np.eye(3))
+
+
+def test_euler_coordinates_match_rpy_finite_differences(rng: np.random.Generator) -> None:
+    pl = _payload()
+    for _ in range(5):
+        rpy = rng.uniform(-1.2, 1.2, size=3)
+        rpy_d = rng.normal(size=3)
+        rpy_dd = rng.normal(size=3)
+        p = rng.normal(size=3)
+
+        def omega(t: float, rpy: np.ndarray = rpy, rpy_d: np.ndarray = rpy_d, rpy_dd: np.ndarray = rpy_dd
+                  ) -> np.ndarray:
+            d = rpy + rpy_d * t + 0.5 * rpy_dd * t * t
+            return pin.rpy.computeRpyJacobian(d, pin.WORLD) @ (rpy_d + rpy_dd * t)
+
+        h = 1e-5
+        alpha = (omega(h) - omega(-h)) / (2 * h)
+        R = pin.rpy.rpyToMatrix(rpy)
+        w = omega(0.0)
+        Iw = R @ pl.inertia @ R.T
+        torque = Iw @ alpha + np.cross(w, Iw @ w)  # Newton-Euler about the CoM, world frame
+        model = ObjectModel(pl, coordinates="euler", gravity=np.zeros(3))
+        model.update(pin.SE3(R, p), np.concatenate([np.zeros(3), w]))
+        np.testing.assert_allclose(model.rpy, rpy, atol=1e-12)
+        np.testing.assert_allclose(model.xdot[3:], rpy_d, atol=1e-12)
+        S = model.S
+        lhs = model.M[3:, 3:] @ rpy_dd + model.F_omega[3:]
+        np.testing.assert_allclose(lhs, S.T @ torque, rtol=1e-6, atol=1e-7)
+        # acceleration_to_twist_dot inverts alpha = S rpy_dd + S_dot rpy_d
+        np.testing.assert_allclose(model.acceleration_to_twist_dot(np.concatenate([np.zeros(3), rpy_dd]))[3:],
+                                   alpha, rtol=1e-6, atol=1e-7)
+
+
+def test_generalized_roundtrip_and_planar_rows(rng: np.random.Generator) -> None:
+    pl = _payload()
+    pose, twist = _random_state(rng)
+    m = ObjectModel(pl, coordinates="euler")
+    m.update(pose, twist)
+    w = rng.normal(size=6)
+    np.testing.assert_allclose(m.from_generalized(m.to_generalized(w)), w, atol=1e-12)
+    planar = ObjectModel(pl, task="planar")
+    pose2 = pin.SE3(pin.rpy.rpyToMatrix(0, 0, 0.7), np.array([0.3, 0.1, 0.0]))
+    planar.update(pose2, np.array([0.1, -0.2, 0.0, 0.0, 0.0, 1.3]))
+    Iw = pose2.rotation @ pl.inertia @ pose2.rotation.T
+    np.testing.assert_allclose(planar.M, np.diag([pl.mass, pl.mass, Iw[2, 2]]))
+    np.testing.assert_allclose(planar.F_omega, np.zeros(3), atol=1e-12)
+    np.testing.assert_allclose(planar.F_o, np.zeros(3))  # horizontal plane: the weight is out of plane
+
+
+def test_euler_singularity_raises() -> None:
+    m = ObjectModel(_payload(), coordinates="euler")
+    pose = pin.SE3(pin.rpy.rpyToMatrix(0.1, np.pi / 2, 0.2), np.zeros(3))
+    with pytest.raises(SingularityError, match="singular at pitch"):
+        m.update(pose, np.zeros(6))
+
+
+def test_unknown_coordinates_raise() -> None:
+    with pytest.raises(InvalidInputError, match="unknown coordinates"):
+        ObjectModel(_payload(), coordinates="quaternion")  # type: ignore[arg-type]
+
+
+def test_unknown_task_raises() -> None:
+    with pytest.raises(InvalidInputError, match="unknown object task"):
+        ObjectModel(_payload(), task="spatial")  # type: ignore[arg-type]
+
+
+def test_error_euler_matches_angular_for_small_errors() -> None:
+    pl = _payload()
+    pose = pin.SE3(pin.rpy.rpyToMatrix(0.2, -0.1, 0.4), np.zeros(3))
+    R_des = pin.exp3(np.array([1e-4, -2e-4, 3e-4])) @ pose.rotation
+    ang = ObjectModel(pl)
+    ang.update(pose, np.zeros(6))
+    eu = ObjectModel(pl, coordinates="euler")
+    eu.update(pose, np.zeros(6))
+    e_a = ang.error(np.zeros(3), R_des, np.zeros(6), np.zeros(6)).e[3:]
+    e_e = eu.error(np.zeros(3), R_des, np.zeros(6), np.zeros(6)).e[3:]
+    np.testing.assert_allclose(e_a, [1e-4, -2e-4, 3e-4], rtol=1e-6)
+    np.testing.assert_allclose(eu.S @ e_e, e_a, rtol=1e-3)  # omega = S delta_dot to first order
