@@ -48,6 +48,8 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
@@ -147,9 +149,11 @@ class Arm:
         self.Lambda = np.zeros((m, m))
         self.Jbar = np.zeros((nv, m))
         self.C_tilde = np.zeros(m)
-        self.cond: float = float("nan")
         self.N = np.eye(nv)
-        self._updated = False
+        self._A = np.full((m, m), np.nan)
+        self._cond: float | None = math.nan
+        self._eye_m = np.eye(m)
+        self._damp_eye = self._damp2 * np.eye(m)
 
     # ------------------------------------------------------------------ state
     @staticmethod
@@ -168,9 +172,11 @@ class Arm:
         """Recompute every task-space quantity at joint state ``(q, v)``.
 
         One ``pin.computeAllTerms`` (forward kinematics with ``v`` and zero joint acceleration, CRBA, nonlinear
-        effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration, and
-        Pinocchio's sparse Cholesky of H for :math:`H^{-1}`; then a 6x6-at-most symmetric eigendecomposition of
-        :math:`J H^{-1} J^T`, which gives both the damped inverse :math:`\\Lambda` and the condition number.
+        effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration,
+        Pinocchio's sparse Cholesky of H for :math:`H^{-1}`, then a Cholesky factorisation of the (at most 6x6)
+        damped :math:`J H^{-1} J^T + \\lambda^2 I` for :math:`\\Lambda`. Should that fail (a singular task with
+        ``damping`` 0 or round-off below it), a clipped eigendecomposition gives the pseudo-inverse instead.
+        :attr:`cond` is evaluated on first access.
 
         Args:
             q: Joint configuration [rad], shape (nq,).
@@ -180,48 +186,68 @@ class Arm:
             ShapeError: ``q`` or ``v`` has the wrong size.
             NonFiniteError: ``q`` or ``v`` holds NaN or inf.
         """
-        nq = self.nq
-        qv = np.concatenate((self._check(q, nq, "q", False), self._check(v, self.nv, "v", False)))
-        if not np.isfinite(qv).all():  # one check for both, then say which
-            self._check(qv[:nq], nq, "q")
-            self._check(qv[nq:], self.nv, "v")
-        self.q = q = qv[:nq]  # views of one fresh copy
-        self.v = v = qv[nq:]
+        nq, nv = self.nq, self.nv
+        q = np.array(q, dtype=float)  # fresh copies, kept as self.q / self.v
+        v = np.array(v, dtype=float)
+        if q.shape != (nq,):
+            q = self._check(q, nq, "q", finite=False)
+        if v.shape != (nv,):
+            v = self._check(v, nv, "v", finite=False)
+        # q.q + v.v is NaN or inf when an entry is (sums of squares: no inf - inf); huge finite entries may
+        # overflow too, so look closer before raising.
+        if not math.isfinite(q @ q + v @ v):
+            self._check(q, nq, "q")
+            self._check(v, nv, "v")
+        self.q = q
+        self.v = v
         model, data, fid = self.model, self.data, self.ee_frame_id
         pin.computeAllTerms(model, data, q, v)
-        pin.updateFramePlacement(model, data, fid)
-        self.pose = data.oMf[fid].copy()
-        J6 = pin.getFrameJacobian(model, data, fid, _LWA)
+        self.pose = pin.updateFramePlacement(model, data, fid)  # returns a copy
+        J = pin.getFrameJacobian(model, data, fid, _LWA)  # fresh arrays
         tw = pin.getFrameVelocity(model, data, fid, _LWA).vector
         ac = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
         sel = self._sel
-        if sel is None:
-            J, self.twist, self.dJdq = J6, tw, ac
-        else:
-            J, self.twist, self.dJdq = J6[sel], tw[sel], ac[sel]
+        if sel is not None:
+            J, tw, ac = J[sel], tw[sel], ac[sel]
         self.J = J
-        # Pinocchio 4 fills the whole (symmetric) M in computeAllTerms; data.M / data.nle are views: copy them.
+        self.twist = tw
+        self.dJdq = ac
+        # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.M and data.nle are views: copy them.
         self.H = data.M.copy()
-        self.C = data.nle.copy()
+        self.C = C = data.nle.copy()
         pin.cholesky.decompose(model, data)
-        Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        self.Hinv = Hinv
+        self.Hinv = Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
         HiJt = Hinv @ J.T  # (nv, m)
-        w, V, info = _dsyevd(J @ HiJt)  # J H^-1 J^T = V diag(w) V^T, w ascending
-        if info != 0:  # pragma: no cover - LAPACK failure on a finite symmetric matrix
-            raise NonFiniteError("J H^-1 J^T", J @ HiJt)
-        wmin = w[0]
-        self.cond = float(w[-1] / wmin) if wmin > 0.0 else math.inf
-        if wmin < 0.0:  # round-off at a singularity: J H^-1 J^T is positive semi-definite
-            np.maximum(w, 0.0, out=w)
-        Vs = V / (w + self._damp2)
-        Lam = Vs @ V.T
+        self._A = A = J @ HiJt  # J H^-1 J^T
+        self._cond = None
+        c, info = _dpotrf(A + self._damp_eye)
+        if info == 0:
+            Lam, info = _dpotrs(c, self._eye_m)
+        if info != 0:
+            Lam = self._damped_inverse(A)
         self.Lambda = Lam
-        Jbar = HiJt @ Lam
-        self.Jbar = Jbar
-        self.C_tilde = self.C @ Jbar - Lam @ self.dJdq
+        self.Jbar = Jbar = HiJt @ Lam
+        self.C_tilde = C @ Jbar - Lam @ ac
         self.N = self._eye_nv - J.T @ Jbar.T
-        self._updated = True
+
+    def _damped_inverse(self, A: np.ndarray) -> np.ndarray:
+        """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition; modes
+        below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse)."""
+        w, V = np.linalg.eigh(A)
+        np.maximum(w, 0.0, out=w)
+        d = w + self._damp2
+        tiny = max(float(w[-1]), 1e-300) * 1e-14
+        inv = np.where(d > tiny, 1.0 / np.maximum(d, tiny), 0.0)
+        return np.asarray((V * inv) @ V.T)
+
+    @property
+    def cond(self) -> float:
+        """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update: ``inf`` when the
+        task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem)."""
+        if self._cond is None:
+            w = _dsyevd(self._A, compute_v=0)[0]  # ascending eigenvalues; LAPACK direct: ~4x faster than numpy here
+            self._cond = float(w[-1] / w[0]) if w[0] > 0.0 else math.inf
+        return self._cond
 
     # ------------------------------------------------------------------ maps
     @property

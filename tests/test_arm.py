@@ -238,9 +238,25 @@ def test_planar_task_on_2r_is_rank_deficient_but_finite(robots: dict[str, Robot]
     arm.update(np.array([0.3, 1.1]), np.array([0.2, 0.1]))
     assert arm.cond > 1e10
     assert np.all(np.isfinite(arm.Lambda)) and np.all(np.isfinite(arm.C_tilde))
+    # undamped: the Cholesky fails and the pseudo-inverse takes over; Λ⁻¹ J̄ᵀ = J H⁻¹ still holds on the range
+    exact = Arm(robots["planar_arm_1"], task="planar", damping=0.0)
+    exact.update(np.array([0.3, 1.1]), np.array([0.2, 0.1]))
+    A = exact.J @ exact.Hinv @ exact.J.T
+    assert np.all(np.isfinite(exact.Lambda)) and np.all(np.isfinite(exact.N))
+    np.testing.assert_allclose(A @ exact.Lambda @ A, A, atol=1e-9)  # Λ is a generalised inverse of A
+    np.testing.assert_allclose(exact.Lambda, np.linalg.pinv(A, rcond=1e-12), atol=1e-8)
 
 
 # --------------------------------------------------------------------------- state handling and errors
+def test_cond_is_recomputed_after_each_update(robots: dict[str, Robot]) -> None:
+    arm = Arm(robots["planar_arm_1"], task="planar_position")
+    arm.update(np.array([0.4, 1.5]), np.zeros(2))
+    c1 = arm.cond
+    arm.update(np.array([0.4, 0.01]), np.zeros(2))
+    assert arm.cond > 100 * c1
+    assert arm.cond == arm.cond  # cached, same value
+
+
 def test_update_copies_inputs_and_outputs(robots: dict[str, Robot], rng: np.random.Generator) -> None:
     arm = Arm(robots["ur5"])
     q, v = random_state(robots["ur5"], rng)
@@ -295,6 +311,7 @@ def test_inf_v_raises(robots: dict[str, Robot]) -> None:
         Arm(robots["ur5"]).update(np.zeros(6), np.array([0, 0, np.inf, 0, 0, 0]))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_huge_finite_state_is_not_called_non_finite(robots: dict[str, Robot]) -> None:
     arm = Arm(robots["planar_arm_1"], task="planar_position")
     arm.update(np.array([1e200, 0.5]), np.zeros(2))  # the dot-product fast path overflows; the check must not
