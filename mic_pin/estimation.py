@@ -1,0 +1,303 @@
+"""Contact-force estimation (the paper's Appendix A).
+
+The object's equations of motion (12) give the environment wrench on the object
+
+.. math::
+    \\hat F_c = M \\ddot{\\hat x} + F_\\omega - F_o - G F_e  \\qquad (A.5)
+
+from the measured wrist wrenches (G F_e) and an estimate of the object acceleration, which is not measured:
+
+- :class:`DesiredAccelerationEstimator`: the desired acceleration x_dd_des (used by OIC);
+- :class:`CommandedAccelerationEstimator`: the last commanded acceleration (A.2)
+  x_dd_cmd = M_des^-1 (M_des x_dd_des + k_d e_dot + k_p e + F_c_hat) (used by OIC);
+- :class:`VelocityDifferenceEstimator`: the backward difference of the measured velocity (A.3);
+- :class:`PoseDifferenceEstimator`: the second difference of the measured pose (A.4) (orientation increments by
+  ``log3`` in angular coordinates, wrapped Euler-angle differences in Euler coordinates);
+- :class:`ContactForceOracle`: the true contact force from a callable (evaluation only, e.g. to check the error
+  analysis (26) with the exact F_c; it is not part of the measurements).
+
+Every estimator works in the coordinates and task rows of the :class:`~mic_pin.payload.ObjectModel` it is given
+and returns F_c_hat there (angular coordinates: the wrench (f, n) at the CoM, world-aligned [N, N m]). Each is
+stateful (histories, last command): call :meth:`ContactForceEstimator.reset` between runs. An optional first-order
+low-pass filter (time constant ``filter_time_constant`` [s]) smooths the estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.control import Measurement
+from mic_pin.exceptions import InvalidInputError, NonFiniteError
+from mic_pin.payload import ObjectModel
+
+__all__ = [
+    "CommandedAccelerationEstimator",
+    "ContactForceEstimator",
+    "ContactForceOracle",
+    "DesiredAccelerationEstimator",
+    "PoseDifferenceEstimator",
+    "VelocityDifferenceEstimator",
+    "ee_wrench_on_object",
+    "make_estimator",
+]
+
+
+def ee_wrench_on_object(wrenches: Sequence[np.ndarray], points: Sequence[np.ndarray], com: np.ndarray) -> np.ndarray:
+    """Total wrench the end-effectors apply on the object, world-aligned at its CoM (G F_e in angular coordinates).
+
+    Args:
+        wrenches: Per EE, the wrench (f, n) [N, N m] it applies on the object at its EE origin, world-aligned.
+        points: Per EE, its EE origin in the world [m].
+        com: Object CoM in the world [m].
+
+    .. math:: f = \\sum f_i, \\quad n_G = \\sum n_i + (p_i - p_G) \\times f_i
+    """
+    total = np.zeros(6)
+    for w, p in zip(wrenches, points):
+        f = w[:3]
+        r = p - com
+        total[:3] += f
+        total[3] += w[3] + r[1] * f[2] - r[2] * f[1]
+        total[4] += w[4] + r[2] * f[0] - r[0] * f[2]
+        total[5] += w[5] + r[0] * f[1] - r[1] * f[0]
+    return total
+
+
+class ContactForceEstimator:
+    """Base: F_c_hat by (A.5) from an acceleration estimate supplied by :meth:`acceleration`.
+
+    Args:
+        filter_time_constant: First-order low-pass time constant on the estimate [s]; 0 (default) disables it.
+    """
+
+    name = "base"
+
+    def __init__(self, filter_time_constant: float = 0.0) -> None:
+        tc = float(filter_time_constant)
+        if not np.isfinite(tc) or tc < 0.0:
+            raise InvalidInputError(f"filter_time_constant must be >= 0, got {filter_time_constant!r}",
+                                    name="filter_time_constant", value=filter_time_constant)
+        self.filter_time_constant = tc
+        self._filtered: np.ndarray | None = None
+        self._t_filter: float | None = None
+        self.last_acceleration: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget every history (call between runs)."""
+        self._filtered = None
+        self._t_filter = None
+        self.last_acceleration = None
+
+    def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """The object acceleration estimate in ``obj``'s coordinates (task rows)."""
+        raise NotImplementedError
+
+    def observe_command(self, xdd_cmd: np.ndarray) -> None:
+        """Told by the controller, after each tick, the commanded object acceleration (A.2) it used."""
+
+    def estimate(self, t: float, obj: ObjectModel, ee_wrench: np.ndarray, xdd_des: np.ndarray,
+                 measurement: Measurement | None = None) -> np.ndarray:
+        """F_c_hat (A.5) at time t.
+
+        Args:
+            t: Time [s].
+            obj: The controller's object model, already updated at the measured state.
+            ee_wrench: Total wrench the EEs apply on the object (f, n) at the CoM, world-aligned
+                (:func:`ee_wrench_on_object` of the measured wrist wrenches).
+            xdd_des: Desired object acceleration in ``obj``'s coordinates (task rows).
+            measurement: The raw measurement (used only by the oracle).
+
+        Returns:
+            The contact wrench estimate in ``obj``'s coordinates, task rows.
+        """
+        xdd = self.acceleration(t, obj, xdd_des)
+        self.last_acceleration = xdd
+        raw = obj.contact_force(xdd, ee_wrench)
+        return self._filter(t, raw)
+
+    def _filter(self, t: float, raw: np.ndarray) -> np.ndarray:
+        if self.filter_time_constant <= 0.0:
+            return raw
+        if self._filtered is None or self._t_filter is None:
+            self._filtered, self._t_filter = raw.copy(), t
+            return raw
+        dt = max(t - self._t_filter, 0.0)
+        a = dt / (self.filter_time_constant + dt)
+        self._filtered = self._filtered + a * (raw - self._filtered)
+        self._t_filter = t
+        return self._filtered.copy()
+
+
+class DesiredAccelerationEstimator(ContactForceEstimator):
+    """x_dd_hat = x_dd_des (Schneider and Cannon's first choice; unreliable after contact)."""
+
+    name = "desired"
+
+    def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """The desired acceleration itself."""
+        return np.asarray(xdd_des, dtype=float)
+
+
+class CommandedAccelerationEstimator(ContactForceEstimator):
+    """x_dd_hat = the last commanded acceleration (A.2) (the desired one before the first command)."""
+
+    name = "commanded"
+
+    def __init__(self, filter_time_constant: float = 0.0) -> None:
+        super().__init__(filter_time_constant)
+        self._last_cmd: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the last command."""
+        super().reset()
+        self._last_cmd = None
+
+    def observe_command(self, xdd_cmd: np.ndarray) -> None:
+        """Store the command for the next tick."""
+        self._last_cmd = np.array(xdd_cmd, dtype=float)
+
+    def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """The last command (or x_dd_des on the first tick)."""
+        return self._last_cmd if self._last_cmd is not None else np.asarray(xdd_des, dtype=float)
+
+
+class VelocityDifferenceEstimator(ContactForceEstimator):
+    """(A.3): x_dd_hat = (x_dot(t) - x_dot(t - dt)) / dt from successive measured velocities.
+
+    dt is the time between successive calls (the control period). Before two samples exist the acceleration is
+    taken as zero; a repeated time stamp keeps the previous estimate.
+    """
+
+    name = "velocity_difference"
+
+    def __init__(self, filter_time_constant: float = 0.0) -> None:
+        super().__init__(filter_time_constant)
+        self._prev: tuple[float, np.ndarray] | None = None
+        self._acc: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the velocity history."""
+        super().reset()
+        self._prev = None
+        self._acc = None
+
+    def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """Backward difference of ``obj.xdot``."""
+        xd = obj.xdot.copy()
+        if self._prev is None:
+            self._prev = (t, xd)
+            self._acc = np.zeros_like(xd)
+            return self._acc
+        t0, xd0 = self._prev
+        dt = t - t0
+        if dt > 0.0:
+            self._acc = (xd - xd0) / dt
+            self._prev = (t, xd)
+        assert self._acc is not None
+        return self._acc
+
+
+class PoseDifferenceEstimator(ContactForceEstimator):
+    """(A.4): the second difference of the measured pose, x_dd_hat = (x_t - 2 x_{t-dt} + x_{t-2dt}) / dt^2.
+
+    Non-uniform steps use the three-point formula 2 (d1/h1 - d0/h0) / (h0 + h1). Orientation increments are
+    ``log3(R_k R_{k-1}^T)`` (angular coordinates) or wrapped roll-pitch-yaw differences (Euler coordinates).
+    Zero until three samples exist.
+    """
+
+    name = "pose_difference"
+
+    def __init__(self, filter_time_constant: float = 0.0) -> None:
+        super().__init__(filter_time_constant)
+        self._hist: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._acc: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the pose history."""
+        super().reset()
+        self._hist = []
+        self._acc = None
+
+    @staticmethod
+    def _increment(obj: ObjectModel, a: tuple[float, np.ndarray, np.ndarray],
+                   b: tuple[float, np.ndarray, np.ndarray]) -> np.ndarray:
+        d = np.empty(6)
+        d[:3] = b[1] - a[1]
+        if obj.coordinates == "euler":
+            d[3:] = np.mod(pin.rpy.matrixToRpy(b[2]) - pin.rpy.matrixToRpy(a[2]) + np.pi, 2 * np.pi) - np.pi
+        else:
+            d[3:] = pin.log3(b[2] @ a[2].T)
+        return d[obj.rows]
+
+    def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """Second difference of the last three poses."""
+        if self._hist and t <= self._hist[-1][0]:
+            return self._acc if self._acc is not None else np.zeros(obj.dim)
+        self._hist.append((t, obj.position.copy(), obj.rotation.copy()))
+        if len(self._hist) > 3:
+            self._hist.pop(0)
+        if len(self._hist) < 3:
+            self._acc = np.zeros(obj.dim)
+            return self._acc
+        s0, s1, s2 = self._hist
+        h0, h1 = s1[0] - s0[0], s2[0] - s1[0]
+        d0 = self._increment(obj, s0, s1)
+        d1 = self._increment(obj, s1, s2)
+        self._acc = 2.0 * (d1 / h1 - d0 / h0) / (h0 + h1)
+        return self._acc
+
+
+class ContactForceOracle(ContactForceEstimator):
+    """The true contact force from a callable: for evaluation (e.g. the error analysis (26)), not measurement.
+
+    Args:
+        contact_force: ``f(measurement) -> (6,)`` the true environment wrench (f, n) [N, N m] on the object,
+            world-aligned at its CoM. It is converted to the object model's coordinates and task rows.
+    """
+
+    name = "oracle"
+
+    def __init__(self, contact_force: Callable[[Measurement], Any]) -> None:
+        super().__init__(0.0)
+        if not callable(contact_force):
+            raise InvalidInputError("contact_force must be callable: f(measurement) -> (6,) wrench",
+                                    name="contact_force", value=contact_force)
+        self.contact_force = contact_force
+
+    def estimate(self, t: float, obj: ObjectModel, ee_wrench: np.ndarray, xdd_des: np.ndarray,
+                 measurement: Measurement | None = None) -> np.ndarray:
+        """The oracle's wrench in the model's coordinates."""
+        if measurement is None:
+            raise InvalidInputError("ContactForceOracle needs the measurement", name="measurement")
+        w = np.asarray(self.contact_force(measurement), dtype=float).reshape(-1)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise NonFiniteError("contact_force oracle output (must be a finite (6,) wrench)", w)
+        return obj.to_generalized(w)
+
+
+_ESTIMATORS: dict[str, type[ContactForceEstimator]] = {
+    "desired": DesiredAccelerationEstimator,
+    "commanded": CommandedAccelerationEstimator,
+    "velocity_difference": VelocityDifferenceEstimator,
+    "pose_difference": PoseDifferenceEstimator,
+}
+
+
+def make_estimator(spec: str | ContactForceEstimator | None, default: str = "velocity_difference",
+                   filter_time_constant: float = 0.0) -> ContactForceEstimator:
+    """An estimator from a name (``desired``, ``commanded``, ``velocity_difference``, ``pose_difference``) or as is.
+
+    Raises:
+        InvalidInputError: unknown name.
+    """
+    if isinstance(spec, ContactForceEstimator):
+        return spec
+    name = default if spec is None else spec
+    if name not in _ESTIMATORS:
+        raise InvalidInputError(f"unknown estimator {name!r}; valid: {', '.join(sorted(_ESTIMATORS))} or an "
+                                "estimator instance", name="estimator", value=name)
+    return _ESTIMATORS[name](filter_time_constant)

@@ -1,0 +1,247 @@
+"""Object references (pose, twist, acceleration) and the grasp constraints (25) giving each EE's reference.
+
+A reference sample is a pose (p, R) with the world-aligned twist (v, omega) and its derivative (a, alpha) of the
+frame origin. Orientation is interpolated about a fixed world axis u with angle theta (u theta = log3(R_f R_0^T)):
+R(t) = exp3(s(t) theta u) R_0, omega = s_dot theta u, alpha = s_dd theta u, for a scalar profile s(t) in [0, 1]:
+
+- :class:`ExponentialApproach`: the paper's x_des = x_f - (x_f - x_0) e^{-t/tau} (s = 1 - e^{-t/tau});
+- :class:`PointToPoint`: a quintic (minimum-jerk) segment with zero boundary velocity and acceleration;
+- :class:`Hold`: a constant pose;
+- :class:`TrajectorySequence`: segments one after the other.
+
+The grasp constraints (25) put EE i at the grasp frame (rigid, pivot) or at the grasp frame shifted by the
+spring's free length (compliant): with r = R (p_grasp + R_grasp l_free) from the CoM in the world,
+
+.. math::
+    p_i = p + r, \\quad v_i = v + \\omega \\times r, \\quad
+    a_i = a + \\alpha \\times r + \\omega \\times (\\omega \\times r), \\quad R_i = R R_{grasp}, \\ \\omega_i = \\omega.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.exceptions import InvalidInputError
+from mic_pin.grasp import Grasp
+from mic_pin.validation import as_positive
+
+__all__ = [
+    "ExponentialApproach",
+    "Hold",
+    "PointToPoint",
+    "Reference",
+    "Trajectory",
+    "TrajectorySequence",
+    "ee_offset",
+    "ee_reference",
+    "ee_references",
+    "planar_pose",
+    "rigid_transport",
+]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """One sample of a frame's reference.
+
+    Attributes:
+        position: Frame origin in the world [m], (3,).
+        rotation: Frame orientation in the world, (3, 3).
+        twist: (v, omega) [m/s, rad/s], world-aligned at the frame origin, (6,).
+        acceleration: (a, alpha) [m/s^2, rad/s^2]: time derivatives of v and omega (world), (6,).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    twist: np.ndarray
+    acceleration: np.ndarray
+
+    @property
+    def pose(self) -> pin.SE3:
+        """The pose as an SE3."""
+        return pin.SE3(self.rotation, self.position)
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """Anything with ``sample(t) -> Reference``."""
+
+    def sample(self, t: float) -> Reference:
+        """The reference at time t [s]."""
+        ...
+
+
+def planar_pose(x: float, y: float, theta: float, z: float = 0.0) -> pin.SE3:
+    """The SE3 of a planar pose (x, y) [m] and rotation theta [rad] about the world z axis."""
+    return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(theta)), np.array([float(x), float(y), float(z)]))
+
+
+def _as_se3(pose: object, name: str) -> pin.SE3:
+    if not isinstance(pose, pin.SE3):
+        raise InvalidInputError(f"{name} must be a pinocchio.SE3", name=name, value=pose)
+    return pose
+
+
+class _Interpolated:
+    """Shared geometry: from pose 0 to pose f along a scalar profile s(t)."""
+
+    def __init__(self, start: pin.SE3, goal: pin.SE3) -> None:
+        self.start = _as_se3(start, "start")
+        self.goal = _as_se3(goal, "goal")
+        self._p0 = self.start.translation.copy()
+        self._dp = self.goal.translation - self._p0
+        self._R0 = self.start.rotation.copy()
+        self._rotvec = pin.log3(self.goal.rotation @ self._R0.T)
+
+    def _profile(self, t: float) -> tuple[float, float, float]:
+        raise NotImplementedError
+
+    def sample(self, t: float) -> Reference:
+        """The reference at time t [s]."""
+        s, sd, sdd = self._profile(float(t))
+        rv = self._rotvec
+        return Reference(
+            position=self._p0 + s * self._dp,
+            rotation=pin.exp3(s * rv) @ self._R0,
+            twist=np.concatenate([sd * self._dp, sd * rv]),
+            acceleration=np.concatenate([sdd * self._dp, sdd * rv]),
+        )
+
+
+class ExponentialApproach(_Interpolated):
+    """The paper's exponential approach x(t) = x_f - (x_f - x_0) e^{-(t - t0)/tau} (constant x_0 before t0).
+
+    Args:
+        start: Pose at t0.
+        goal: Pose approached as t -> infinity.
+        tau: Time constant [s] (the paper's Example 2 uses 1 s).
+        t0: Start time [s].
+    """
+
+    def __init__(self, start: pin.SE3, goal: pin.SE3, tau: float = 1.0, t0: float = 0.0) -> None:
+        super().__init__(start, goal)
+        self.tau = as_positive(tau, "tau")
+        self.t0 = float(t0)
+
+    def _profile(self, t: float) -> tuple[float, float, float]:
+        if t < self.t0:
+            return 0.0, 0.0, 0.0
+        ex = np.exp(-(t - self.t0) / self.tau)
+        return 1.0 - ex, ex / self.tau, -ex / self.tau**2
+
+
+class PointToPoint(_Interpolated):
+    """A minimum-jerk (quintic) segment from ``start`` at t0 to ``goal`` at t0 + duration, at rest at both ends.
+
+    s(u) = 10 u^3 - 15 u^4 + 6 u^5, u = (t - t0)/duration, clamped outside [t0, t0 + duration].
+    """
+
+    def __init__(self, start: pin.SE3, goal: pin.SE3, duration: float, t0: float = 0.0) -> None:
+        super().__init__(start, goal)
+        self.duration = as_positive(duration, "duration")
+        self.t0 = float(t0)
+
+    def _profile(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        u = (t - self.t0) / T
+        if u <= 0.0:
+            return 0.0, 0.0, 0.0
+        if u >= 1.0:
+            return 1.0, 0.0, 0.0
+        u2 = u * u
+        s = u2 * u * (10.0 - 15.0 * u + 6.0 * u2)
+        sd = 30.0 * u2 * (1.0 - 2.0 * u + u2) / T
+        sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / T**2
+        return s, sd, sdd
+
+
+class Hold:
+    """A constant pose (zero twist and acceleration)."""
+
+    def __init__(self, pose: pin.SE3) -> None:
+        self.pose = _as_se3(pose, "pose")
+
+    def sample(self, t: float) -> Reference:
+        """The held reference (any t)."""
+        return Reference(self.pose.translation.copy(), self.pose.rotation.copy(), np.zeros(6), np.zeros(6))
+
+
+class TrajectorySequence:
+    """Segments played one after the other: segment k is sampled at its own time t - start_k.
+
+    Args:
+        segments: The trajectories (each sampled in local time from 0).
+        durations: How long each one lasts [s]; the last may be ``inf`` (default: last plays forever).
+
+    Raises:
+        InvalidInputError: empty, or lengths differ, or a non-positive duration.
+    """
+
+    def __init__(self, segments: Sequence[Trajectory], durations: Sequence[float]) -> None:
+        segs = list(segments)
+        durs = [float(d) for d in durations]
+        if not segs or len(durs) not in (len(segs), len(segs) - 1):
+            raise InvalidInputError("TrajectorySequence needs segments and one duration per segment (the last "
+                                    "may be omitted)", name="durations", value=durations)
+        if any(not (d > 0) for d in durs):
+            raise InvalidInputError(f"durations must be > 0, got {durs}", name="durations", value=durs)
+        if len(durs) == len(segs) - 1:
+            durs.append(np.inf)
+        self.segments = segs
+        self.starts = np.concatenate([[0.0], np.cumsum(durs[:-1])])
+        self.durations = durs
+
+    def sample(self, t: float) -> Reference:
+        """The active segment's reference at t [s] (the first before 0, the last after the end)."""
+        k = int(np.searchsorted(self.starts, t, side="right")) - 1
+        k = min(max(k, 0), len(self.segments) - 1)
+        return self.segments[k].sample(t - float(self.starts[k]))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Grasp constraints (25)
+# ---------------------------------------------------------------------------------------------------------------
+
+def ee_offset(grasp: Grasp) -> pin.SE3:
+    """The EE frame's nominal placement in the object CoM frame implied by the grasp (25).
+
+    Rigid and pivot: the grasp frame. Compliant: the grasp frame translated by the spring's free length
+    (expressed in the grasp frame).
+    """
+    if grasp.kind == "compliant":
+        return grasp.placement * pin.SE3(np.eye(3), np.asarray(grasp.free_length, dtype=float))
+    return grasp.placement
+
+
+def rigid_transport(ref: Reference, offset: pin.SE3) -> Reference:
+    """The reference of a frame fixed at ``offset`` (in the moving frame) on a frame following ``ref``.
+
+    Rigid-body kinematics: v_i = v + omega x r, a_i = a + alpha x r + omega x (omega x r), omega_i = omega,
+    alpha_i = alpha, with r = R offset.translation in the world.
+    """
+    R = ref.rotation
+    r = R @ offset.translation
+    w = ref.twist[3:]
+    al = ref.acceleration[3:]
+    wxr = np.cross(w, r)
+    return Reference(
+        position=ref.position + r,
+        rotation=R @ offset.rotation,
+        twist=np.concatenate([ref.twist[:3] + wxr, w]),
+        acceleration=np.concatenate([ref.acceleration[:3] + np.cross(al, r) + np.cross(w, wxr), al]),
+    )
+
+
+def ee_reference(object_ref: Reference, grasp: Grasp) -> Reference:
+    """EE reference of ``grasp`` from the object's reference (grasp constraint (25), with derivatives)."""
+    return rigid_transport(object_ref, ee_offset(grasp))
+
+
+def ee_references(object_ref: Reference, grasps: Sequence[Grasp]) -> list[Reference]:
+    """:func:`ee_reference` for every grasp."""
+    return [ee_reference(object_ref, g) for g in grasps]

@@ -1,0 +1,103 @@
+"""Object references and grasp constraints (25): values, finite-difference derivatives, grasp constraint."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin.exceptions import InvalidInputError, NotPositiveError
+from mic_pin.grasp import Grasp
+from mic_pin.trajectory import (
+    ExponentialApproach,
+    Hold,
+    PointToPoint,
+    Reference,
+    Trajectory,
+    TrajectorySequence,
+    ee_offset,
+    ee_reference,
+    planar_pose,
+)
+
+START = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, -0.1, 0.3]))
+GOAL = pin.SE3(pin.rpy.rpyToMatrix(-0.4, 0.5, 1.2), np.array([0.6, 0.2, 0.5]))
+
+
+def _check_derivatives(traj: Trajectory, times: np.ndarray, h: float = 1e-5, tol: float = 1e-6) -> None:
+    for t in times:
+        a, b, c = traj.sample(t - h), traj.sample(t), traj.sample(t + h)
+        np.testing.assert_allclose((c.position - a.position) / (2 * h), b.twist[:3], atol=tol)
+        np.testing.assert_allclose(pin.log3(c.rotation @ a.rotation.T) / (2 * h), b.twist[3:], atol=tol)
+        np.testing.assert_allclose((c.twist - a.twist) / (2 * h), b.acceleration, atol=tol * 10)
+
+
+def test_exponential_approach_is_the_papers_formula() -> None:
+    tr = ExponentialApproach(planar_pose(0.0, 0.5, 0.0), planar_pose(1.0, 0.5, 0.0), tau=1.0)
+    for t in (0.0, 0.5, 2.0, 7.0):
+        np.testing.assert_allclose(tr.sample(t).position, [1 - np.exp(-t), 0.5, 0.0], atol=1e-15)
+    _check_derivatives(ExponentialApproach(START, GOAL, tau=0.7, t0=0.2), np.array([0.3, 1.0, 3.0]))
+
+
+def test_point_to_point_boundaries_and_derivatives() -> None:
+    tr = PointToPoint(START, GOAL, duration=2.0, t0=0.5)
+    s0, s1 = tr.sample(0.5), tr.sample(2.5)
+    np.testing.assert_allclose(s0.position, START.translation)
+    np.testing.assert_allclose(s1.position, GOAL.translation, atol=1e-14)
+    np.testing.assert_allclose(s1.rotation, GOAL.rotation, atol=1e-12)
+    for s in (s0, s1, tr.sample(-1.0), tr.sample(9.0)):
+        np.testing.assert_allclose(s.twist, 0.0, atol=1e-14)
+        np.testing.assert_allclose(s.acceleration, 0.0, atol=1e-14)
+    _check_derivatives(tr, np.array([0.7, 1.5, 2.2]))
+
+
+def test_sequence_switches_segments() -> None:
+    mid = pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.0]))
+    seq = TrajectorySequence([PointToPoint(START, mid, 1.0), Hold(mid), PointToPoint(mid, GOAL, 1.0)], [1.0, 0.5])
+    np.testing.assert_allclose(seq.sample(1.2).position, mid.translation)
+    np.testing.assert_allclose(seq.sample(5.0).position, GOAL.translation, atol=1e-14)
+    _check_derivatives(seq, np.array([0.3, 1.7, 2.1]))
+
+
+def test_ee_references_satisfy_the_grasp_constraint_with_derivatives(rng: np.random.Generator) -> None:
+    traj = ExponentialApproach(START, GOAL, tau=0.5)
+    grasps = [
+        Grasp(0, pin.SE3(pin.exp3(rng.normal(size=3)), np.array([0.0, -0.2, 0.05])), kind="rigid"),
+        Grasp(1, pin.SE3(np.eye(3), np.array([0.0, 0.2, 0.0])), kind="pivot"),
+        Grasp(2, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), kind="compliant", stiffness=np.full(3, 1e4),
+              free_length=np.array([0.0, 0.0, 0.05])),
+    ]
+    for g in grasps:
+
+        def ee(t: float, g: Grasp = g) -> Reference:
+            return ee_reference(traj.sample(t), g)
+
+        class _T:
+            def sample(self, t: float) -> Reference:
+                return ee(t)
+
+        for t in (0.1, 0.6, 1.5):
+            ref_o, ref_e = traj.sample(t), ee(t)
+            expected = ref_o.pose * ee_offset(g)  # (25): the EE sits at its grasp (+ free length) on the object
+            np.testing.assert_allclose(ref_e.position, expected.translation, atol=1e-14)
+            np.testing.assert_allclose(ref_e.rotation, expected.rotation, atol=1e-14)
+        _check_derivatives(_T(), np.array([0.1, 0.6, 1.5]))
+    # compliant: the free length shifts the EE reference along the grasp frame
+    d = ee_reference(traj.sample(0.0), grasps[2]).position - ee_reference(traj.sample(0.0), Grasp(
+        2, grasps[2].placement, kind="pivot")).position
+    np.testing.assert_allclose(d, START.rotation @ np.array([0.0, 0.0, 0.05]), atol=1e-14)
+
+
+def test_non_positive_tau_raises() -> None:
+    with pytest.raises(NotPositiveError, match="tau"):
+        ExponentialApproach(START, GOAL, tau=0.0)
+
+
+def test_bad_sequence_raises() -> None:
+    with pytest.raises(InvalidInputError, match="durations must be > 0"):
+        TrajectorySequence([Hold(START), Hold(GOAL)], [-1.0])
+
+
+def test_non_se3_pose_raises() -> None:
+    with pytest.raises(InvalidInputError, match=r"pinocchio\.SE3"):
+        Hold(np.eye(4))
