@@ -1,0 +1,76 @@
+"""The paper's Example 1: a three-mass chain (Fig. 2, eq. 27-34, Appendix B) under MIC and OIC.
+
+Independent of Pinocchio. :mod:`~mic_pin.linear.model` holds the plant and its controllability (29)-(30),
+:mod:`~mic_pin.linear.laws` the two control laws with the controller's own mass estimates,
+:mod:`~mic_pin.linear.simulate` the nonlinear simulation (contact, Butterworth actuator, saturation) and
+:mod:`~mic_pin.linear.analysis` the closed-loop poles, transfer functions, rigid limit and root loci.
+"""
+
+from mic_pin.linear.analysis import (
+    ClosedLoop,
+    CoefficientComparison,
+    RootLocus,
+    TransferFunction,
+    closed_loop,
+    compare_polynomials,
+    derived_tf,
+    printed_tf,
+    rigid_limit_tf,
+    rigid_limit_tf_printed,
+    root_locus,
+    routh_first_column,
+    routh_hurwitz_stable,
+    steady_contact_force,
+    sum_of_roots_formula,
+    transfer_function,
+    unstable_k2_intervals,
+)
+from mic_pin.linear.laws import ChainLaw, ExpReference, ImpedanceGains, MICLaw, OICLaw, make_law
+from mic_pin.linear.model import (
+    PAPER_CHAIN,
+    PAPER_X0,
+    ChainParams,
+    StateSpace,
+    chain_state_space,
+    controllability_det,
+    controllability_det_exact,
+    controllability_det_formula,
+    controllability_matrix,
+    free_lengths_from_initial_state,
+)
+
+__all__ = [
+    "PAPER_CHAIN",
+    "PAPER_X0",
+    "ChainLaw",
+    "ChainParams",
+    "ClosedLoop",
+    "CoefficientComparison",
+    "ExpReference",
+    "ImpedanceGains",
+    "MICLaw",
+    "OICLaw",
+    "RootLocus",
+    "StateSpace",
+    "TransferFunction",
+    "chain_state_space",
+    "closed_loop",
+    "compare_polynomials",
+    "controllability_det",
+    "controllability_det_exact",
+    "controllability_det_formula",
+    "controllability_matrix",
+    "derived_tf",
+    "free_lengths_from_initial_state",
+    "make_law",
+    "printed_tf",
+    "rigid_limit_tf",
+    "rigid_limit_tf_printed",
+    "root_locus",
+    "routh_first_column",
+    "routh_hurwitz_stable",
+    "steady_contact_force",
+    "sum_of_roots_formula",
+    "transfer_function",
+    "unstable_k2_intervals",
+]
