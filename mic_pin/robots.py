@@ -59,6 +59,8 @@ class RobotSpec:
     q0: tuple[float, ...] | None = None
 
 
+_UR_HOME = (0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)
+
 #: The robots known by name. Extend it (or pass a URDF path to :func:`load_robot`).
 ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec(
@@ -67,12 +69,15 @@ ROBOTS: dict[str, RobotSpec] = {
         ee_frame="panda_hand_tcp",
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
     ),
-    "ur3": RobotSpec(urdf="ur_description/urdf/ur3_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
-    "ur5": RobotSpec(urdf="ur_description/urdf/ur5_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
-    "ur10": RobotSpec(urdf="ur_description/urdf/ur10_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
-    # The paper's Table 1 planar 2R arms (written by urdf/generate_planar_arms.py).
-    "planar_arm_1": RobotSpec(urdf="planar_arm_1.urdf", ee_frame="ee", source="project"),
-    "planar_arm_2": RobotSpec(urdf="planar_arm_2.urdf", ee_frame="ee", source="project"),
+    # The UR SRDFs hold no reference pose and the neutral (all-zero) pose is singular (stretched elbow, wrist
+    # q5 = 0): default to the usual "home" pose instead.
+    "ur3": RobotSpec(urdf="ur_description/urdf/ur3_robot.urdf", q0=_UR_HOME),
+    "ur5": RobotSpec(urdf="ur_description/urdf/ur5_robot.urdf", srdf="ur_description/srdf/ur5.srdf", q0=_UR_HOME),
+    "ur10": RobotSpec(urdf="ur_description/urdf/ur10_robot.urdf", q0=_UR_HOME),
+    # The paper's Table 1 planar 2R arms (written by urdf/generate_planar_arms.py); q0 is the paper's initial
+    # configuration of Example 2 (the neutral pose, fully stretched, is singular).
+    "planar_arm_1": RobotSpec(urdf="planar_arm_1.urdf", ee_frame="ee", source="project", q0=(2.7, -2.7)),
+    "planar_arm_2": RobotSpec(urdf="planar_arm_2.urdf", ee_frame="ee", source="project", q0=(1.0, 2.5)),
 }
 
 

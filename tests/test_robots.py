@@ -1,0 +1,189 @@
+"""Robots: example-robot-data found, arms loaded by name or path, base placement, prefix, errors."""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin import robots as robots_mod
+from mic_pin.exceptions import NotPositiveError, RobotLoadError, ShapeError, UnknownFrameError, UnknownRobotError
+from mic_pin.robots import ROBOTS, Robot, example_robot_data_share, load_robot, project_urdf_dir, scaled_copy
+
+
+@pytest.fixture(scope="module")
+def ur5() -> Robot:
+    return load_robot("ur5", with_geometry=False)
+
+
+def random_q(model: pin.Model, rng: np.random.Generator) -> np.ndarray:
+    return pin.randomConfiguration(model, np.maximum(model.lowerPositionLimit, -np.pi),
+                                   np.minimum(model.upperPositionLimit, np.pi))
+
+
+def ee_pose(robot: Robot, q: np.ndarray) -> pin.SE3:
+    d = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, d, q)
+    return d.oMf[robot.ee_frame_id].copy()
+
+
+def test_example_robot_data_share_is_found() -> None:
+    share = example_robot_data_share()
+    assert (share / "example-robot-data" / "robots" / "panda_description" / "urdf" / "panda.urdf").is_file()
+    assert (share / "example-robot-data" / "package.xml").is_file()
+
+
+def test_share_env_override(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("EXAMPLE_ROBOT_DATA_SHARE", str(tmp_path))
+    example_robot_data_share.cache_clear()
+    try:
+        assert example_robot_data_share() == tmp_path
+    finally:
+        monkeypatch.delenv("EXAMPLE_ROBOT_DATA_SHARE")
+        example_robot_data_share.cache_clear()
+
+
+def test_missing_example_robot_data_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    def missing(name: str) -> importlib.metadata.Distribution:
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.delenv("EXAMPLE_ROBOT_DATA_SHARE", raising=False)
+    monkeypatch.setattr(robots_mod.importlib.metadata, "distribution", missing)
+    example_robot_data_share.cache_clear()
+    try:
+        with pytest.raises(RobotLoadError, match="example-robot-data is not installed"):
+            example_robot_data_share()
+    finally:
+        example_robot_data_share.cache_clear()
+
+
+def test_panda_loads_with_meshes_and_locked_fingers() -> None:
+    panda = load_robot("panda")
+    assert (panda.nq, panda.nv) == (7, 7)
+    assert panda.ee_frame == "panda_hand_tcp"
+    assert panda.visual_model is not None and panda.visual_model.ngeoms > 0
+    assert panda.collision_model is not None and panda.collision_model.ngeoms > 0
+    assert all(Path(o.meshPath).is_file() for o in panda.visual_model.geometryObjects if o.meshPath)
+    assert not panda.model.existJointName("panda_finger_joint1")
+    # SRDF "default" pose, not the neutral one; inside the joint limits
+    assert np.abs(panda.q0).max() > 0.5
+    assert np.all(panda.q0 >= panda.model.lowerPositionLimit) and np.all(panda.q0 <= panda.model.upperPositionLimit)
+    np.testing.assert_allclose(panda.torque_limits, [87, 87, 87, 87, 12, 12, 12])
+
+
+@pytest.mark.parametrize(
+    ("name", "nv"), [("ur3", 6), ("ur5", 6), ("ur10", 6), ("planar_arm_1", 2), ("planar_arm_2", 2)]
+)
+def test_registry_robots_load(name: str, nv: int) -> None:
+    robot = load_robot(name, with_geometry=False)
+    assert robot.nv == nv and robot.q0.shape == (robot.nq,)
+    assert robot.ee_frame == ROBOTS[name].ee_frame and robot.ee_frame in robot.frame_names()
+    assert robot.visual_model is None and robot.collision_model is None
+
+
+def test_load_by_urdf_path_and_custom_ee_frame() -> None:
+    path = project_urdf_dir() / "planar_arm_2.urdf"
+    robot = load_robot(path, ee_frame="link2")
+    assert robot.name == "planar_arm_2" and robot.ee_frame == "link2"
+    assert robot.urdf_path == path and robot.visual_model is not None and robot.visual_model.ngeoms == 2
+    np.testing.assert_allclose(ee_pose(robot, np.zeros(2)).translation, [1.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_base_placement_moves_ee_by_base_transform(ur5: Robot, rng: np.random.Generator) -> None:
+    base = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), np.array([0.5, -0.4, 0.2]))
+    moved = load_robot("ur5", base=base, with_geometry=True)
+    assert moved.base == base
+    for _ in range(3):
+        q = random_q(ur5.model, rng)
+        assert (base * ee_pose(ur5, q)).isApprox(ee_pose(moved, q), 1e-12)
+    # the geometry follows: the base mesh sits at base * (its identity-base placement)
+    ref = load_robot("ur5", with_geometry=True)
+    assert moved.visual_model is not None and ref.visual_model is not None
+    o_ref = ref.visual_model.geometryObjects[0]
+    o_mov = moved.visual_model.geometryObjects[0]
+    assert o_ref.parentJoint == 0
+    assert (base * o_ref.placement).isApprox(o_mov.placement, 1e-12)
+
+
+def test_prefix_renames_all_frames_joints_and_geometries() -> None:
+    plain = load_robot("planar_arm_1")
+    left = load_robot("planar_arm_1", prefix="left_")
+    assert left.ee_frame == "left_ee" and left.prefix == "left_" and left.model.name == "left_planar_arm_1"
+    assert left.frame_names()[0] == "universe"
+    assert left.frame_names()[1:] == ["left_" + n for n in plain.frame_names()[1:]]
+    assert list(left.model.names)[1:] == ["left_" + n for n in list(plain.model.names)[1:]]
+    assert left.visual_model is not None and plain.visual_model is not None
+    assert [o.name for o in left.visual_model.geometryObjects] == [
+        "left_" + o.name for o in plain.visual_model.geometryObjects
+    ]
+    assert left.ee_frame_id == plain.ee_frame_id
+
+
+def test_two_prefixed_copies_compose_in_one_model() -> None:
+    a = load_robot("planar_arm_1", prefix="a_", with_geometry=False)
+    b = load_robot("planar_arm_2", prefix="b_", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])),
+                   with_geometry=False)
+    both = pin.appendModel(a.model, b.model, 0, pin.SE3.Identity())
+    assert both.nq == 4 and both.existFrame("a_ee") and both.existFrame("b_ee")
+    d = both.createData()
+    pin.framesForwardKinematics(both, d, np.zeros(4))
+    np.testing.assert_allclose(d.oMf[both.getFrameId("b_ee")].translation, [3.2, 0.0, 0.0], atol=1e-12)
+
+
+def test_scaled_copy_scales_inertia_only(ur5: Robot, rng: np.random.Generator) -> None:
+    scale = np.linspace(0.5, 1.5, ur5.model.njoints - 1)
+    wrong = scaled_copy(ur5, scale)
+    assert wrong.model is not ur5.model
+    for j in range(1, ur5.model.njoints):
+        assert wrong.model.inertias[j].mass == pytest.approx(scale[j - 1] * ur5.model.inertias[j].mass)
+        np.testing.assert_array_equal(wrong.model.inertias[j].lever, ur5.model.inertias[j].lever)
+    q = random_q(ur5.model, rng)
+    assert ee_pose(wrong, q).isApprox(ee_pose(ur5, q), 1e-14)
+    assert ur5.model.inertias[1].mass == pytest.approx(3.7)  # the original is untouched
+
+
+def test_scaled_copy_bad_size_raises(ur5: Robot) -> None:
+    with pytest.raises(ShapeError, match=r"mass_scale must have shape \(6,\)"):
+        scaled_copy(ur5, [1.0, 2.0])
+
+
+def test_scaled_copy_non_positive_raises(ur5: Robot) -> None:
+    with pytest.raises(NotPositiveError, match="mass_scale must be > 0"):
+        scaled_copy(ur5, 0.0)
+
+
+def test_unknown_robot_raises_and_lists_valid() -> None:
+    with pytest.raises(UnknownRobotError, match="unknown robot 'pandaa'; valid: panda, planar_arm_1") as e:
+        load_robot("pandaa")
+    assert "ur5" in e.value.valid
+
+
+def test_unknown_ee_frame_raises_and_lists_valid() -> None:
+    with pytest.raises(UnknownFrameError, match=r"unknown frame 'hand'; valid: .*panda_hand_tcp") as e:
+        load_robot("panda", ee_frame="hand", with_geometry=False)
+    assert "panda_link8" in e.value.valid
+
+
+def test_unknown_locked_joint_raises() -> None:
+    with pytest.raises(UnknownFrameError, match=r"unknown joint 'finger'; valid: .*panda_finger_joint1"):
+        load_robot("panda", locked_joints=["finger"], with_geometry=False)
+
+
+def test_missing_urdf_file_raises(tmp_path: Path) -> None:
+    with pytest.raises(RobotLoadError, match="URDF file not found"):
+        load_robot(tmp_path / "nope.urdf")
+
+
+def test_unparsable_urdf_raises(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'/><joint name='j' type='revolute'><parent link='a'/></joint>")
+    with pytest.raises(RobotLoadError, match="could not load URDF"):
+        load_robot(bad, with_geometry=False)
+
+
+def test_bad_base_type_raises() -> None:
+    with pytest.raises(RobotLoadError, match=r"base must be a pinocchio\.SE3"):
+        load_robot("planar_arm_1", base=np.eye(4))
