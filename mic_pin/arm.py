@@ -44,6 +44,7 @@ Example:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Literal, get_args
 
 import numpy as np
@@ -53,7 +54,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
-from mic_pin.robots import Robot
+from mic_pin.robots import Robot, scaled_copy
 
 __all__ = ["TASK_ROWS", "Arm", "TaskSelection"]
 
@@ -92,10 +93,12 @@ class Arm:
             the EE acceleration is :math:`J \\ddot q + \\dot J \\dot q`.
         H: Joint-space inertia [kg m^2], symmetric, shape (nv, nv).
         C: Nonlinear effects (Coriolis, centrifugal, gravity) ``rnea(q, v, 0)`` [N m], shape (nv,).
+        Hinv: :math:`H^{-1}` from Pinocchio's sparse Cholesky, symmetric, shape (nv, nv).
         Lambda: Task-space inertia, shape (m, m).
         Jbar: Dynamically consistent inverse :math:`H^{-1} J^T \\Lambda`, shape (nv, m).
         C_tilde: Task-space bias :math:`\\bar J^T C - \\Lambda \\dot J \\dot q`, shape (m,).
-        cond: Condition number of :math:`J H^{-1} J^T` (2-norm); large near singularities.
+        cond: Condition number of the undamped :math:`J H^{-1} J^T` (2-norm); large near singularities (a lazily
+            evaluated property).
         N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
 
     Raises:
@@ -119,7 +122,7 @@ class Arm:
         self.model: pin.Model = robot.model
         self.data: pin.Data = robot.model.createData()
         self.ee_frame_id: int = int(robot.ee_frame_id)
-        self.task: str = task
+        self.task: TaskSelection = task
         self.damping: float = lam
         self.rows: np.ndarray = np.array(TASK_ROWS[task], dtype=np.intp)
         self.m: int = int(self.rows.size)
@@ -229,6 +232,15 @@ class Arm:
         self.Jbar = Jbar = HiJt @ Lam
         self.C_tilde = C @ Jbar - Lam @ ac
         self.N = self._eye_nv - J.T @ Jbar.T
+
+    def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
+        """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled:
+        a controller's deliberately wrong model (see :func:`mic_pin.robots.scaled_copy`).
+
+        Args:
+            mass_scale: One factor > 0 for every body, or one per body (``model.njoints - 1`` values).
+        """
+        return Arm(scaled_copy(self.robot, mass_scale), task=self.task, damping=self.damping)
 
     def _damped_inverse(self, A: np.ndarray) -> np.ndarray:
         """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition; modes

@@ -246,7 +246,8 @@ def load_robot(
         name_or_path: A name in :data:`ROBOTS` (``"panda"``, ``"ur5"``, ``"planar_arm_1"``, ...) or a ``.urdf``
             path.
         base: Placement of the robot base in the world frame (identity by default).
-        ee_frame: End-effector frame name; the registry default when omitted (for a bare URDF: the last frame).
+        ee_frame: End-effector frame name as in the URDF (without ``prefix``); the registry default when omitted
+            (for a bare URDF: the last frame).
         prefix: Prefix for every joint, frame and geometry name, so that several copies of one robot coexist in
             one scene or one combined model.
         with_geometry: Load visual and collision models (meshes) too.

@@ -200,7 +200,10 @@ def test_gravity_enters_C(robots: dict[str, Robot]) -> None:
 
 
 def test_scaled_model_changes_dynamics_not_kinematics(robots: dict[str, Robot], rng: np.random.Generator) -> None:
-    true, wrong = Arm(robots["ur5"]), Arm(scaled_copy(robots["ur5"], 1.3))
+    true, wrong = Arm(robots["ur5"], damping=0.0), Arm(scaled_copy(robots["ur5"], 1.3), damping=0.0)
+    also_wrong = true.with_mass_scale(1.3)
+    assert (also_wrong.task, also_wrong.damping) == (true.task, true.damping)
+    assert also_wrong.robot.model is not true.robot.model
     q, v = random_state(robots["ur5"], rng)
     true.update(q, v)
     wrong.update(q, v)
@@ -208,6 +211,8 @@ def test_scaled_model_changes_dynamics_not_kinematics(robots: dict[str, Robot], 
     np.testing.assert_allclose(wrong.H, 1.3 * true.H, atol=1e-10)
     np.testing.assert_allclose(wrong.C, 1.3 * true.C, atol=1e-10)
     np.testing.assert_allclose(wrong.Lambda, 1.3 * true.Lambda, rtol=1e-6, atol=1e-8)
+    also_wrong.update(q, v)
+    np.testing.assert_allclose(also_wrong.Lambda, wrong.Lambda, rtol=1e-12, atol=1e-12)
 
 
 # --------------------------------------------------------------------------- singularities

@@ -60,6 +60,21 @@ def test_missing_example_robot_data_raises(monkeypatch: pytest.MonkeyPatch) -> N
         example_robot_data_share.cache_clear()
 
 
+def test_example_robot_data_without_files_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    class Empty:
+        version = "6.0.0"
+        files: tuple[str, ...] = ()
+
+    monkeypatch.delenv("EXAMPLE_ROBOT_DATA_SHARE", raising=False)
+    monkeypatch.setattr(robots_mod.importlib.metadata, "distribution", lambda name: Empty())
+    example_robot_data_share.cache_clear()
+    try:
+        with pytest.raises(RobotLoadError, match=r"example-robot-data 6\.0\.0 is installed but its package\.xml"):
+            example_robot_data_share()
+    finally:
+        example_robot_data_share.cache_clear()
+
+
 def test_panda_loads_with_meshes_and_locked_fingers() -> None:
     panda = load_robot("panda")
     assert (panda.nq, panda.nv) == (7, 7)
