@@ -154,6 +154,7 @@ class Arm:
         self.C_tilde = np.zeros(m)
         self.N = np.eye(nv)
         self._A = np.full((m, m), np.nan)
+        self._Ad = np.full((m, m), np.nan)
         self._cond: float | None = math.nan
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
@@ -223,7 +224,8 @@ class Arm:
         HiJt = Hinv @ J.T  # (nv, m)
         self._A = A = J @ HiJt  # J H^-1 J^T
         self._cond = None
-        c, info = _dpotrf(A + self._damp_eye)
+        self._Ad = Ad = A + self._damp_eye  # Λ⁻¹
+        c, info = _dpotrf(Ad)
         if info == 0:
             Lam, info = _dpotrs(c, self._eye_m)
         if info != 0:
@@ -310,4 +312,5 @@ class Arm:
             Selected rows of the EE classical acceleration (LWA) [m/s^2, rad/s^2], shape (m,).
         """
         t = self._check(tau, self.nv, "tau")
-        return np.linalg.solve(self.Lambda, self.Jbar.T @ t - self.C_tilde)
+        # Λ⁻¹ = J H⁻¹ Jᵀ + λ² I exactly (no solve; also defined where the undamped Λ is a pseudo-inverse)
+        return np.asarray(self._Ad @ (self.Jbar.T @ t - self.C_tilde))

@@ -187,6 +187,22 @@ def test_redundant_panda_posture_produces_no_task_acceleration(
         np.testing.assert_allclose(arm.J @ arm.Hinv @ arm.N, 0.0, atol=1e-10)
 
 
+def test_base_placement_rotates_task_quantities(rng: np.random.Generator) -> None:
+    """An arm placed at base X_b: J, J̇q̇ rotate by blockdiag(R_b, R_b); H, Λ in world axes rotate likewise."""
+    R = pin.rpy.rpyToMatrix(0.4, -0.3, 2.0)
+    base = pin.SE3(R, np.array([0.3, 0.2, -0.1]))
+    plain, moved = Arm(load_robot("ur5", with_geometry=False)), Arm(load_robot("ur5", base=base, with_geometry=False))
+    R6 = np.kron(np.eye(2), R)
+    q, v = random_state(plain.robot, rng)
+    plain.update(q, v)
+    moved.update(q, v)
+    assert (base * plain.pose).isApprox(moved.pose, 1e-12)
+    np.testing.assert_allclose(moved.J, R6 @ plain.J, atol=1e-12)
+    np.testing.assert_allclose(moved.dJdq, R6 @ plain.dJdq, atol=1e-10)
+    np.testing.assert_allclose(moved.H, plain.H, atol=1e-12)
+    np.testing.assert_allclose(moved.Lambda, R6 @ plain.Lambda @ R6.T, rtol=1e-8, atol=1e-8)
+
+
 def test_gravity_enters_C(robots: dict[str, Robot]) -> None:
     """At rest, C is the gravity torque: zero for the planar arms (joints about z), nonzero for the UR5."""
     ur5 = Arm(robots["ur5"])
