@@ -349,7 +349,7 @@ def sum_of_roots_formula(law: str, plant: ChainParams, model: ChainParams, gains
 
 
 def root_locus(
-    law: str, plant: ChainParams, gains: ImpedanceGains, contact: bool, k2_values: Sequence[float]
+    law: str, plant: ChainParams, gains: ImpedanceGains, contact: bool, k2_values: Sequence[float] | np.ndarray
 ) -> RootLocus:
     """Closed-loop poles over k2 with exact masses (the controller's model is the plant, k2 included)."""
     k2 = np.asarray(k2_values, dtype=float)

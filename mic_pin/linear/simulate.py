@@ -30,8 +30,10 @@ __all__ = [
     "ORDERS",
     "Actuator",
     "ChainRun",
+    "Oscillation",
     "StepConvergence",
     "first_contact_time",
+    "oscillation",
     "simulate",
     "step_convergence",
 ]
@@ -210,9 +212,16 @@ class StepConvergence:
 
 
 def first_contact_time(run: ChainRun, xw: float) -> float | None:
-    """First recorded time [s] with x3 > xw, or None."""
-    idx = np.nonzero(run.x[:, 2] > xw)[0]
-    return float(run.t[idx[0]]) if idx.size else None
+    """First time [s] with x3 > xw (linear interpolation between the two samples around it), or None."""
+    x3 = run.x[:, 2]
+    idx = np.nonzero(x3 > xw)[0]
+    if not idx.size:
+        return None
+    i = int(idx[0])
+    if i == 0:
+        return float(run.t[0])
+    frac = (xw - x3[i - 1]) / (x3[i] - x3[i - 1])
+    return float(run.t[i - 1] + frac * (run.t[i] - run.t[i - 1]))
 
 
 def step_convergence(coarse: ChainRun, fine: ChainRun, xw: float) -> StepConvergence:
@@ -229,3 +238,52 @@ def step_convergence(coarse: ChainRun, fine: ChainRun, xw: float) -> StepConverg
         max_diff_contact_force=float(np.max(np.abs(coarse.contact_force - fine.contact_force[sub]))),
         max_diff_t_contact=dtc,
     )
+
+
+@dataclass(frozen=True)
+class Oscillation:
+    """Sustained-oscillation test over the end of a run (the limit-cycle criterion of the reproduction note).
+
+    x3 is detrended (least-squares line) in two windows: the last ``window`` seconds and the ``window`` seconds
+    before. The run is in a limit cycle when the last window's half peak-to-peak ``amplitude_last`` exceeds
+    ``min_amplitude`` [m], has not decayed by more than 20 % with respect to ``amplitude_prev``
+    (``ratio >= 0.8``), and crosses its trend line at least 6 times (three periods).
+
+    Attributes:
+        amplitude_last: Half peak-to-peak of detrended x3 in the last window [m].
+        amplitude_prev: The same in the window before [m].
+        ratio: amplitude_last / amplitude_prev.
+        crossings: Trend-line crossings in the last window.
+        limit_cycle: The verdict.
+    """
+
+    amplitude_last: float
+    amplitude_prev: float
+    ratio: float
+    crossings: int
+    limit_cycle: bool
+
+
+def _detrended(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    p = np.polyfit(t, y, 1)
+    return np.asarray(y - np.polyval(p, t))
+
+
+def oscillation(run: ChainRun, window: float = 2.0, min_amplitude: float = 1e-5) -> Oscillation:
+    """Apply the limit-cycle criterion to the last ``2 window`` seconds of ``run`` (see :class:`Oscillation`)."""
+    window = as_positive(window, "window")
+    t_end = float(run.t[-1])
+    if t_end < 2.0 * window:
+        raise InvalidInputError(f"run of {t_end} s is shorter than two windows of {window} s", name="window",
+                                value=window)
+    last = run.t >= t_end - window
+    prev = (run.t >= t_end - 2.0 * window) & (run.t <= t_end - window)
+    r_last = _detrended(run.t[last], run.x[last, 2])
+    r_prev = _detrended(run.t[prev], run.x[prev, 2])
+    a_last = 0.5 * float(np.ptp(r_last))
+    a_prev = 0.5 * float(np.ptp(r_prev))
+    ratio = a_last / a_prev if a_prev > 0.0 else (math.inf if a_last > 0.0 else 0.0)
+    crossings = int(np.count_nonzero(np.diff(np.signbit(r_last))))
+    verdict = a_last > min_amplitude and ratio >= 0.8 and crossings >= 6
+    return Oscillation(amplitude_last=a_last, amplitude_prev=a_prev, ratio=ratio, crossings=crossings,
+                       limit_cycle=bool(verdict))

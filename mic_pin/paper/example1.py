@@ -1,0 +1,114 @@
+"""The paper's Example 1 in simulation (Figs. 5 and 6): MIC beside OIC on the three-mass chain.
+
+``mic-pin paper example1 --kp 100 --out DIR`` simulates 10 s under both laws (exact masses, exact contact force,
+Butterworth 30 rad/s actuator, ±80 N limit applied to the filter output) and writes
+
+- ``fig_example1.png``: object tracking error e3, applied force F1 and contact force f_c; MIC left, OIC right;
+- ``metrics.json``: for ``mic`` and ``oic``: ``t_contact`` [s], ``limit_cycle`` (bool), ``e3_amplitude_last_2s`` [m],
+  ``contact_force_mean_last_2s`` [N] (f_c <= 0: the obstacle pushes back), ``peak_applied_force`` [N];
+- ``convergence.json`` (not with ``--fast``): the step-halving check (dt = 1e-4 s against 5e-5 s) and the
+  limit-cycle criterion's numbers.
+
+See ``docs/reproduction_example1.md`` for the reading of the paper behind every choice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mic_pin.linear import PAPER_CHAIN, ImpedanceGains, make_law
+from mic_pin.linear.simulate import ChainRun, first_contact_time, oscillation, simulate, step_convergence
+
+__all__ = ["LAWS", "run_cli", "run_example1", "run_metrics"]
+
+LAWS = ("mic", "oic")
+DT = 1e-4
+DT_FAST = 5e-4
+T_END = 10.0
+
+
+def run_metrics(run: ChainRun, xw: float = PAPER_CHAIN.xw, window: float = 2.0) -> dict[str, Any]:
+    """The five metrics of one run (keys as in the issue)."""
+    last = run.t >= run.t[-1] - window
+    return {
+        "t_contact": first_contact_time(run, xw),
+        "limit_cycle": oscillation(run, window).limit_cycle,
+        "e3_amplitude_last_2s": 0.5 * float(np.ptp(run.e3[last])),
+        "contact_force_mean_last_2s": float(np.mean(run.contact_force[last])),
+        "peak_applied_force": float(np.max(np.abs(run.force_applied))),
+    }
+
+
+def run_example1(kp: float, dt: float = DT, t_end: float = T_END, progress: bool = True) -> dict[str, ChainRun]:
+    """Simulate both laws with gains (m_des, k_d, k_p) = (100, 700, kp); returns ``{"mic": run, "oic": run}``."""
+    from tqdm import tqdm
+
+    gains = ImpedanceGains(kp=kp)
+    steps = round(t_end / dt)
+    runs: dict[str, ChainRun] = {}
+    with tqdm(total=steps * len(LAWS), desc=f"example1 kp={kp:g} dt={dt:g}", unit="step", file=sys.stderr,
+              disable=not progress, leave=False) as bar:
+        for name in LAWS:
+            runs[name] = simulate(make_law(name, PAPER_CHAIN, gains), PAPER_CHAIN, t_end=t_end, dt=dt,
+                                  progress=bar.update)
+    return runs
+
+
+def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
+    """Figs. 5/6 layout: rows e3, F1, f_c; columns MIC, OIC."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True, sharey="row")
+    for j, name in enumerate(LAWS):
+        r = runs[name]
+        axes[0, j].plot(r.t, r.e3, lw=1)
+        axes[1, j].plot(r.t, r.force_applied, lw=1, label="applied")
+        axes[1, j].plot(r.t, np.clip(r.force_cmd, -200, 200), lw=0.6, alpha=0.5, label="commanded (clipped at ±200)")
+        axes[2, j].plot(r.t, r.contact_force, lw=1)
+        axes[0, j].set_title(f"{name.upper()}  (k_p = {kp:g} N/m)")
+        axes[2, j].set_xlabel("t [s]")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("e3 = x3,des - x3 [m]")
+    axes[1, 0].set_ylabel("F1 [N]")
+    axes[2, 0].set_ylabel("f_c [N]")
+    axes[1, 0].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Example 1: MIC (left) vs OIC (right); Butterworth 30 rad/s then ±80 N")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_cli(args: argparse.Namespace) -> dict[str, Any]:
+    """Entry point of ``mic-pin paper example1``: figures, ``metrics.json``; returns the metrics."""
+    out = Path(args.out)
+    kp = float(getattr(args, "kp", 100.0))
+    fast = bool(getattr(args, "fast", False))
+    progress = not bool(getattr(args, "no_progress", False))
+    dt = DT_FAST if fast else DT
+    runs = run_example1(kp, dt=dt, progress=progress)
+    metrics = {name: run_metrics(runs[name]) for name in LAWS}
+    plot_example1(runs, kp, out / "fig_example1.png")
+    if not fast:
+        fine = run_example1(kp, dt=dt / 2.0, progress=progress)
+        conv = {
+            name: {
+                "step_halving": asdict(step_convergence(runs[name], fine[name], PAPER_CHAIN.xw)),
+                "metrics_half_step": run_metrics(fine[name]),
+                "oscillation": asdict(oscillation(runs[name])),
+            }
+            for name in LAWS
+        }
+        (out / "convergence.json").write_text(json.dumps(conv, indent=2, default=float))
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
