@@ -20,6 +20,7 @@ __all__ = [
     "fd_along_motion",
     "fd_configuration_jacobian",
     "fd_frame_jacobian",
+    "fd_jacobian",
     "fd_time_derivative",
     "frame_pose",
 ]
@@ -31,6 +32,18 @@ def _unit(nv: int, k: int) -> np.ndarray:
     e = np.zeros(nv)
     e[k] = 1.0
     return e
+
+
+def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: float = DEFAULT_EPS) -> np.ndarray:
+    """Central-difference Jacobian of ``f`` at a point ``x`` of a vector space (not a configuration: see
+    :func:`fd_configuration_jacobian` for those). Returns shape ``f(x).shape + (x.size,)``."""
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for k in range(x.size):
+        dx = np.zeros_like(x)
+        dx.flat[k] = eps
+        cols.append((np.asarray(f(x + dx), dtype=float) - np.asarray(f(x - dx), dtype=float)) / (2.0 * eps))
+    return np.stack(cols, axis=-1)
 
 
 def fd_configuration_jacobian(
