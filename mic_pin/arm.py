@@ -159,6 +159,10 @@ class Arm:
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
 
+    def __repr__(self) -> str:
+        return (f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
+                f"damping={self.damping:g})")
+
     # ------------------------------------------------------------------ state
     @staticmethod
     def _check(value: Any, size: int, name: str, finite: bool = True) -> np.ndarray:

@@ -295,6 +295,7 @@ def test_update_copies_inputs_and_outputs(robots: dict[str, Robot], rng: np.rand
 
 def test_update_accepts_lists(robots: dict[str, Robot]) -> None:
     arm = Arm(robots["planar_arm_2"], task="planar_position")
+    assert repr(arm) == "Arm('planar_arm_2', ee='ee', task='planar_position', m=2, nv=2, damping=1e-06)"
     arm.update([0.1, 0.2], [0.0, 1.0])
     assert arm.J.shape == (2, 2)
 
