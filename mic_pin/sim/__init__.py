@@ -1,0 +1,43 @@
+"""The plant: a closed-chain simulator of n arms holding one object, on Pinocchio's constrained dynamics.
+
+Controllers never import this package; they receive :class:`mic_pin.control.Measurement` objects from it.
+
+Example:
+    >>> from mic_pin.sim import Simulator
+    >>> from mic_pin.sim.scenes import example2_scene
+    >>> setup = example2_scene()
+    >>> sim = Simulator(setup.scene, dt=1e-3)
+    >>> result = sim.run(None, 0.1, setup.state)   # zero torque
+    >>> result["object_position"].shape
+    (101, 3)
+"""
+
+from mic_pin.sim.actuators import ActuatorBank, butterworth2_step
+from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities, solve_grasp_configuration
+from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
+from mic_pin.sim.result import SimResult, library_versions
+from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
+from mic_pin.sim.sensors import SensorNoise, Sensors
+from mic_pin.sim.simulator import Simulator, State, ZeroTorque
+
+__all__ = [
+    "Actuator",
+    "ActuatorBank",
+    "ArmSlice",
+    "ArmSpec",
+    "InitialConfigurationError",
+    "PlantModel",
+    "Scene",
+    "SensorNoise",
+    "Sensors",
+    "SimResult",
+    "Simulator",
+    "State",
+    "Wall",
+    "ZeroTorque",
+    "build_plant_model",
+    "butterworth2_step",
+    "consistent_velocities",
+    "library_versions",
+    "solve_grasp_configuration",
+]

@@ -1,0 +1,767 @@
+"""The plant: fixed-step simulation of a scene on Pinocchio's constrained dynamics, driven by a controller.
+
+Per physics step (size ``dt``)::
+
+    tau_ext = Σ Jᵀ W          compliant-grasp springs and wall penalty contacts as generalised forces
+    a       = constraintDynamics(q, v, tau_applied + tau_ext)   rigid / pivot grasps, Baumgarte drift correction
+    v      += dt a;  q = q ⊕ dt v                             (semi-implicit Euler; or classic RK4)
+
+The controller runs every ``control_period`` (an integer multiple of ``dt``); its torque command is held
+(zero-order hold) in between and passes through the actuators (filter, saturation) at every physics step.
+
+At each control tick the sensors read the state *before* the new command acts: the wrist wrenches of rigid /
+pivot grasps come from the constraint forces ``data.lambda_c`` at the current state under the torque applied just
+before the tick; those of compliant grasps from the spring-damper. The controller receives a
+:class:`mic_pin.control.Measurement` and never the simulator.
+
+Compliant grasp (RCC) model, grasp frame g on the object (R_g, p_g), EE frame e (R_e, p_e), object CoM twist
+(v_G, ω):
+
+.. math::
+    s = R_g^T (p_e - p_g) - l_{free}, \\qquad \\dot s = R_g^T (v_e - v_G - \\omega \\times (p_e - p_G)), \\qquad
+    f = R_g (K s + D \\dot s)
+
+f acts on the object at the EE origin p_e and −f on the EE (the conservative, momentum-consistent choice:
+the spring energy ½ sᵀ K s is conserved by the undamped system). A rotational part n = R_g (K_r log3(R_gᵀ R_e) +
+D_r R_gᵀ(ω_e − ω)) acts on the object and −n on the EE when K_r or D_r is non-zero.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.control import Controller, ControlOutput, Measurement
+from mic_pin.exceptions import (
+    ConstraintViolationError,
+    DivergenceError,
+    InvalidInputError,
+    NotPositiveError,
+    ShapeError,
+)
+from mic_pin.grasp import Grasp
+from mic_pin.sim.actuators import ActuatorBank
+from mic_pin.sim.model import PlantModel, build_plant_model
+from mic_pin.sim.result import SimResult, library_versions
+from mic_pin.sim.scene import Scene
+from mic_pin.sim.sensors import SensorNoise, Sensors
+from mic_pin.validation import as_positive, as_vector
+
+__all__ = ["Integrator", "Simulator", "State", "ZeroTorque"]
+
+Integrator = Literal["euler", "rk4"]
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass
+class State:
+    """A full plant state.
+
+    Attributes:
+        q: Per arm, joint positions [rad].
+        v: Per arm, joint velocities [rad/s].
+        object_pose: Object CoM frame in the world.
+        object_twist: (v_G, ω) [m/s, rad/s], world-aligned at the CoM.
+        t: Time [s].
+        actuator: Actuator filter state (2, n_joints) (y, ẏ) or None (at rest, zero torque).
+    """
+
+    q: list[np.ndarray]
+    v: list[np.ndarray]
+    object_pose: pin.SE3
+    object_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    t: float = 0.0
+    actuator: np.ndarray | None = None
+
+    def copy(self) -> State:
+        """A deep copy."""
+        return State(q=[x.copy() for x in self.q], v=[x.copy() for x in self.v], object_pose=self.object_pose.copy(),
+                     object_twist=np.array(self.object_twist, dtype=float), t=float(self.t),
+                     actuator=None if self.actuator is None else np.array(self.actuator))
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form."""
+        return {"t": self.t, "q": [x.tolist() for x in self.q], "v": [x.tolist() for x in self.v],
+                "object_pose": pin.SE3ToXYZQUAT(self.object_pose).tolist(),
+                "object_twist": np.asarray(self.object_twist).tolist()}
+
+
+class ZeroTorque:
+    """A controller that commands zero torque (for passive runs and benchmarks of the plant alone).
+
+    Args:
+        nv: Per arm, the number of joints.
+    """
+
+    def __init__(self, nv: list[int]) -> None:
+        self._tau = [np.zeros(n) for n in nv]
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Zero torques."""
+        return ControlOutput(tau=[t.copy() for t in self._tau])
+
+
+@dataclass(frozen=True)
+class _Spring:
+    """A compliant grasp, precomputed for the force loop."""
+
+    arm: int
+    fid: int
+    t: np.ndarray  # grasp origin in the object frame
+    R: np.ndarray  # grasp orientation in the object frame
+    K: np.ndarray
+    D: np.ndarray
+    l0: np.ndarray
+    Kr: np.ndarray
+    Dr: np.ndarray
+    iso: bool  # K = k I, D = d I, l0 = 0: the force needs no grasp-frame rotation
+    k: float
+    d: float
+    rot: bool
+
+    @classmethod
+    def of(cls, g: Grasp, fid: int) -> _Spring:
+        K, D = g.stiffness[:3].copy(), g.damping[:3].copy()
+        iso = bool(np.all(K == K[0]) and np.all(D == D[0]) and not np.any(g.free_length))
+        rot = bool(np.any(g.stiffness[3:] > 0) or np.any(g.damping[3:] > 0))
+        return cls(arm=int(g.arm), fid=int(fid), t=g.placement.translation.copy(), R=g.placement.rotation.copy(),
+                   K=K, D=D, l0=g.free_length.copy(), Kr=g.stiffness[3:].copy(), Dr=g.damping[3:].copy(), iso=iso,
+                   k=float(K[0]), d=float(D[0]), rot=rot)
+
+
+@dataclass
+class _Forces:
+    """External generalised forces at one state and what produced them."""
+
+    tau: np.ndarray
+    compliant: dict[int, np.ndarray]  # arm -> wrench on the object at the EE origin, world-aligned (6,)
+    points: np.ndarray  # (K, 3) contact forces on the object [N]
+    contact: np.ndarray  # (6,) total contact wrench on the object at the CoM, world-aligned
+    oMo: pin.SE3
+    twist: np.ndarray  # object (v_G, ω) LWA at the CoM
+
+
+class Simulator:
+    """Fixed-step simulator of a :class:`~mic_pin.sim.scene.Scene`.
+
+    Args:
+        scene: The scene.
+        dt: Physics step [s] (> 0).
+        control_period: Controller period [s], an integer multiple of ``dt`` (default: ``dt``).
+        integrator: ``"euler"`` (semi-implicit / symplectic Euler, 1 dynamics call per step, order 1) or
+            ``"rk4"`` (classic Runge–Kutta on the constrained dynamics, 4 calls, order 4 on vector spaces).
+        baumgarte: Drift-correction natural frequency ω_b [rad/s] (Kp = ω_b², Kd = 2 ω_b); default
+            min(0.2 / dt, 500).
+        noise: Sensor noise (None: perfect sensors).
+        constraint_tolerance: Largest grasp residual (position [m], rotation [rad]) before the run stops with
+            :class:`~mic_pin.exceptions.ConstraintViolationError`.
+        max_speed: Largest |v| entry [m/s, rad/s] before the run stops with
+            :class:`~mic_pin.exceptions.DivergenceError`.
+        prox_accuracy: Absolute accuracy of Pinocchio's proximal constraint solver.
+        prox_mu: Its proximal regularisation (> 0 lets it cope with redundant rows, e.g. z in planar scenes).
+        prox_max_iter: Its iteration cap.
+        record_energy: Also record the series ``energy`` (total mechanical energy [J], see :meth:`energy`).
+
+    Raises:
+        NotPositiveError: non-positive ``dt``, ``control_period``, tolerances.
+        InvalidInputError: ``control_period`` not a multiple of ``dt``, unknown integrator.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        dt: float = 1e-3,
+        control_period: float | None = None,
+        *,
+        integrator: Integrator = "euler",
+        baumgarte: float | None = None,
+        noise: SensorNoise | None = None,
+        constraint_tolerance: float = 1e-3,
+        max_speed: float = 1e3,
+        prox_accuracy: float = 1e-10,
+        prox_mu: float = 1e-9,
+        prox_max_iter: int = 20,
+        record_energy: bool = False,
+    ) -> None:
+        if not isinstance(scene, Scene):
+            raise InvalidInputError("Simulator needs a mic_pin.sim.Scene", name="scene", value=scene)
+        self.scene = scene
+        self.dt = as_positive(dt, "dt")
+        self.control_period = self.dt if control_period is None else as_positive(control_period, "control_period")
+        ratio = self.control_period / self.dt
+        self.substeps = round(ratio)
+        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6 * max(1.0, ratio):
+            raise InvalidInputError(
+                f"control_period ({self.control_period:g} s) must be an integer multiple of dt ({self.dt:g} s)",
+                name="control_period", value=self.control_period)
+        if integrator not in ("euler", "rk4"):
+            raise InvalidInputError(f"unknown integrator {integrator!r}; valid: 'euler', 'rk4'", name="integrator",
+                                    value=integrator)
+        self.integrator: Integrator = integrator
+        self.baumgarte = min(0.2 / self.dt, 500.0) if baumgarte is None else as_positive(baumgarte, "baumgarte")
+        self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
+        self.max_speed = as_positive(max_speed, "max_speed")
+        if int(prox_max_iter) < 1:
+            raise NotPositiveError("prox_max_iter", prox_max_iter)
+        self.prox = pin.ProximalSettings(as_positive(prox_accuracy, "prox_accuracy"), as_positive(prox_mu, "prox_mu"),
+                                         int(prox_max_iter))
+        self._prox_params = {"accuracy": float(prox_accuracy), "mu": float(prox_mu), "max_iter": int(prox_max_iter)}
+        self.noise = noise or SensorNoise()
+        self.sensors = Sensors(self.noise)
+        self._noisy = self.noise.active
+        self.record_energy = bool(record_energy)
+
+        self.plant: PlantModel = build_plant_model(scene)
+        self.plant.set_baumgarte(self.baumgarte**2, 2.0 * self.baumgarte)
+        self.model = self.plant.model
+        self.data = self.plant.data
+        self.actuators = ActuatorBank([scene.actuator(i) for i in range(scene.n_arms)],
+                                      [scene.torque_limits(i) for i in range(scene.n_arms)], self.dt)
+        self._nv_arms = [a.nv for a in self.plant.arms]
+        self._n_tau = sum(self._nv_arms)
+        self._has_constraints = len(self.plant.constraint_models) > 0
+        self._c6 = [c.type == pin.ContactType.CONTACT_6D for c in self.plant.constraint_models]
+        self._cinfo = [(arm, row, scene.grasps[arm].placement.rotation.copy(), is6) for arm, row, is6 in
+                       zip(self.plant.constraint_grasps, self.plant.constraint_rows, self._c6)]
+        iv = 0
+        for a in self.plant.arms:  # the arms' joints come first in v, contiguous, in arm order
+            if a.iv != iv:  # pragma: no cover - guaranteed by build_plant_model
+                raise InvalidInputError("internal: arm velocity slices are not contiguous", name="plant")
+            iv += a.nv
+        self._tau_full = np.zeros(self.model.nv)
+        self._jo = self.plant.object_joint_id
+        self._compliant = [_Spring.of(g, self.plant.arms[g.arm].ee_frame_id) for g in scene.grasps
+                           if g.kind == "compliant"]
+        self._cp = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
+        self._walls = list(scene.walls)
+        self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
+        self._q = pin.neutral(self.model)
+        self._v = np.zeros(self.model.nv)
+        self._t = 0.0
+        self._cmd = np.zeros(self._n_tau)
+        self._state_set = False
+
+    # ------------------------------------------------------------------ state
+    def reset(self, state: State) -> None:
+        """Set the plant state (and the actuator filters: at rest unless ``state.actuator`` is given)."""
+        q, v = self.full_state(state)
+        self._q, self._v, self._t = q, v, float(state.t)
+        self._cmd = np.zeros(self._n_tau)
+        if state.actuator is not None:
+            a = np.asarray(state.actuator, dtype=float)
+            if a.shape != (2, self._n_tau):
+                raise ShapeError("State.actuator", (2, self._n_tau), a.shape)
+            self.actuators.reset(a[0])
+            self.actuators.yd = a[1].copy()
+        else:
+            self.actuators.reset()
+        self.sensors.reset()
+        self._state_set = True
+
+    def full_state(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+        """The combined model's (q, v) for a :class:`State`.
+
+        Raises:
+            ShapeError: wrong number of arms or joint-vector sizes.
+            InvalidInputError: a non-planar object pose in a planar scene.
+        """
+        if not isinstance(state, State):
+            raise InvalidInputError("expected a mic_pin.sim.State", name="state", value=state)
+        n = self.scene.n_arms
+        if len(state.q) != n or len(state.v) != n:
+            raise ShapeError("State.q / State.v (arms)", (n,), (len(state.q), len(state.v)))
+        q = np.zeros(self.model.nq)
+        v = np.zeros(self.model.nv)
+        for i, a in enumerate(self.plant.arms):
+            q[a.iq:a.iq + a.nq] = as_vector(state.q[i], a.nq, f"State.q[{i}]")
+            v[a.iv:a.iv + a.nv] = as_vector(state.v[i], a.nv, f"State.v[{i}]")
+        M = state.object_pose
+        if not isinstance(M, pin.SE3):
+            raise InvalidInputError("State.object_pose must be a pinocchio.SE3", name="object_pose", value=M)
+        tw = as_vector(state.object_twist, 6, "State.object_twist")
+        R = M.rotation
+        p = self.plant
+        if p.planar:
+            h = self.scene.plane_height
+            if abs(M.translation[2] - h) > 1e-9 or abs(R[2, 2] - 1.0) > 1e-9:
+                raise InvalidInputError(
+                    f"planar scene: the object pose must lie in the plane z = {h} with its z axis up, got {M}",
+                    name="object_pose", value=M)
+            th = math.atan2(R[1, 0], R[0, 0])
+            q[p.object_iq:p.object_iq + 4] = [M.translation[0], M.translation[1], math.cos(th), math.sin(th)]
+            vl = R.T @ tw[:3]
+            v[p.object_iv:p.object_iv + 3] = [vl[0], vl[1], tw[5]]
+        else:
+            q[p.object_iq:p.object_iq + 7] = pin.SE3ToXYZQUAT(M)
+            v[p.object_iv:p.object_iv + 3] = R.T @ tw[:3]
+            v[p.object_iv + 3:p.object_iv + 6] = R.T @ tw[3:]
+        return q, v
+
+    def state(self) -> State:
+        """The current plant state (a copy)."""
+        return self._make_state(self._q, self._v, self._t)
+
+    def _make_state(self, q: np.ndarray, v: np.ndarray, t: float) -> State:
+        pin.forwardKinematics(self.model, self.data, q)
+        oMo = self.data.oMi[self.plant.object_joint_id].copy()
+        return State(q=[q[a.iq:a.iq + a.nq].copy() for a in self.plant.arms],
+                     v=[v[a.iv:a.iv + a.nv].copy() for a in self.plant.arms], object_pose=oMo,
+                     object_twist=self._object_twist(oMo.rotation, v), t=float(t), actuator=self.actuators.state())
+
+    def _object_twist(self, R: np.ndarray, v: np.ndarray) -> np.ndarray:
+        p = self.plant
+        vo = v[p.object_iv:p.object_iv + p.object_nv]
+        if p.planar:
+            lin = R[:, :2] @ vo[:2]
+            return np.array([lin[0], lin[1], 0.0, 0.0, 0.0, vo[2]])
+        return np.concatenate([R @ vo[:3], R @ vo[3:]])
+
+    # ------------------------------------------------------------------ forces
+    def _forces(self, q: np.ndarray, v: np.ndarray) -> _Forces:
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        jo = self._jo
+        oMo = data.oMi[jo]
+        R_o = oMo.rotation
+        p_o = oMo.translation
+        J_o = pin.getJointJacobian(model, data, jo, _LWA)
+        tw = J_o @ v
+        W_o = np.zeros(6)
+        tau: np.ndarray | None = None
+        compliant: dict[int, np.ndarray] = {}
+        if self._compliant:
+            v_G = tw[:3]
+            w = tw[3:]
+            for c in self._compliant:
+                oMe = pin.updateFramePlacement(model, data, c.fid)
+                J_e = pin.getFrameJacobian(model, data, c.fid, _LWA)
+                tw_e = J_e @ v
+                r = oMe.translation - p_o
+                v_rel = tw_e[:3] - v_G - _cross(w, r)
+                W = np.zeros(6)
+                if c.iso:
+                    f = c.k * (r - R_o @ c.t) + c.d * v_rel
+                else:
+                    R_g = R_o @ c.R
+                    f = R_g @ (c.K * (R_g.T @ (r - R_o @ c.t) - c.l0) + c.D * (R_g.T @ v_rel))
+                W[:3] = f
+                if c.rot:
+                    R_g = R_o @ c.R
+                    e = pin.log3(R_g.T @ oMe.rotation)
+                    W[3:] = R_g @ (c.Kr * e + c.Dr * (R_g.T @ (tw_e[3:] - w)))
+                    W_o[3:] += W[3:]
+                compliant[c.arm] = W
+                t_e = J_e.T @ W
+                tau = -t_e if tau is None else tau - t_e
+                W_o[:3] += f
+                W_o[3:] += _cross(r, f)
+        points = _EMPTY_POINTS
+        contact = _ZERO6
+        if self._use_contacts:
+            rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
+            P = rp + p_o
+            F: np.ndarray | None = None
+            Vp: np.ndarray | None = None
+            for wall in self._walls:
+                n = wall.normal
+                depth = (wall.point - P) @ n
+                act = depth > 0.0
+                if not act.any():
+                    continue
+                if Vp is None:
+                    Vp = tw[:3] + rp @ pin.skew(tw[3:]).T
+                    F = np.zeros_like(P)
+                assert F is not None
+                vn = Vp[act] @ n
+                fn = np.maximum(wall.stiffness * depth[act] - wall.damping * vn, 0.0)
+                Fa = fn[:, None] * n
+                if wall.friction > 0.0:
+                    vt = Vp[act] - vn[:, None] * n
+                    speed = np.sqrt(np.einsum("ij,ij->i", vt, vt) + wall.friction_velocity**2)
+                    Fa -= (wall.friction * fn / speed)[:, None] * vt
+                F[act] += Fa
+            if F is not None:
+                points = F
+                contact = np.concatenate([F.sum(axis=0), _sum_cross(rp, F)])
+                W_o += contact
+        t_o = J_o.T @ W_o
+        tau = t_o if tau is None else tau + t_o
+        return _Forces(tau=tau, compliant=compliant, points=points, contact=contact, oMo=oMo, twist=tw)
+
+    def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        if self._has_constraints:
+            return pin.constraintDynamics(self.model, self.data, q, v, tau, self.plant.constraint_models,
+                                          self.plant.constraint_datas, self.prox)
+        return pin.aba(self.model, self.data, q, v, tau)
+
+    def _full(self, tau_arms: np.ndarray) -> np.ndarray:
+        out = self._tau_full.copy()
+        out[:self._n_tau] = tau_arms
+        return out
+
+    def _deriv(self, q: np.ndarray, v: np.ndarray, applied: np.ndarray) -> np.ndarray:
+        return self._accel(q, v, applied + self._forces(q, v).tau)
+
+    def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> None:
+        """Constraint wrenches on the object (world-aligned, at the grasp = EE origin) into ``out``."""
+        lam = self.data.lambda_c
+        for arm, row, R_gl, is6 in self._cinfo:
+            R = R_o @ R_gl
+            W = np.zeros(6)
+            W[:3] = R @ lam[row:row + 3]
+            if is6:
+                W[3:] = R @ lam[row + 3:row + 6]
+            out[arm] = W
+
+    def constraint_residual(self) -> tuple[float, float]:
+        """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
+        pos, rot = 0.0, 0.0
+        for k, c in enumerate(self.plant.constraint_models):
+            cd = self.plant.constraint_datas[k]
+            pos = max(pos, float(np.linalg.norm(cd.oMc1.translation - cd.oMc2.translation)))
+            if c.type == pin.ContactType.CONTACT_6D:
+                rot = max(rot, float(np.linalg.norm(pin.log3(cd.oMc1.rotation.T @ cd.oMc2.rotation))))
+        return pos, rot
+
+    def energy(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> float:
+        """Total mechanical energy [J]: kinetic + gravity + compliant-grasp springs + wall penalties."""
+        q = self._q if q is None else q
+        v = self._v if v is None else v
+        model, data = self.model, self.data
+        e = float(pin.computeKineticEnergy(model, data, q, v)) + float(pin.computePotentialEnergy(model, data, q))
+        pin.framesForwardKinematics(model, data, q)
+        oMo = data.oMi[self.plant.object_joint_id]
+        for c in self._compliant:
+            oMg = oMo * pin.SE3(c.R, c.t)
+            oMe = data.oMf[c.fid]
+            s = oMg.rotation.T @ (oMe.translation - oMg.translation) - c.l0
+            e += 0.5 * float(s @ (c.K * s))
+            if c.rot:
+                th = pin.log3(oMg.rotation.T @ oMe.rotation)
+                e += 0.5 * float(th @ (c.Kr * th))
+        if self._use_contacts:
+            P = self._cp @ oMo.rotation.T + oMo.translation
+            for wall in self._walls:
+                depth = np.maximum((wall.point - P) @ wall.normal, 0.0)
+                e += 0.5 * wall.stiffness * float(depth @ depth)
+        return e
+
+    # ------------------------------------------------------------------ stepping
+    def _step(self, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, tau_ext: np.ndarray | None,
+              a0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
+        dt = self.dt
+        applied = self._full(self.actuators.output(cmd))
+        if self.integrator == "euler":
+            if a0 is None:
+                if tau_ext is None:
+                    tau_ext = self._forces(q, v).tau
+                a0 = self._accel(q, v, applied + tau_ext)
+            v = v + dt * a0
+            q = pin.integrate(self.model, q, dt * v)
+        else:
+            model = self.model
+            h = 0.5 * dt
+            a1 = a0 if a0 is not None else self._accel(q, v, applied + (tau_ext if tau_ext is not None
+                                                                         else self._forces(q, v).tau))
+            v1 = v
+            q2 = pin.integrate(model, q, h * v1)
+            v2 = v + h * a1
+            a2 = self._deriv(q2, v2, applied)
+            q3 = pin.integrate(model, q, h * v2)
+            v3 = v + h * a2
+            a3 = self._deriv(q3, v3, applied)
+            q4 = pin.integrate(model, q, dt * v3)
+            v4 = v + dt * a3
+            a4 = self._deriv(q4, v4, applied)
+            q = pin.integrate(model, q, dt / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4))
+            v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self.actuators.advance(cmd)
+        return q, v
+
+    def step(self, tau_cmd: np.ndarray | None = None, n: int = 1) -> None:
+        """Advance ``n`` physics steps under a held command (stacked over the arms) [N m]; no recording."""
+        cmd = self._cmd if tau_cmd is None else as_vector(tau_cmd, self._n_tau, "tau_cmd")
+        self._cmd = np.array(cmd, dtype=float)
+        q, v = self._q, self._v
+        for _ in range(int(n)):
+            q, v = self._step(q, v, self._cmd, None, None)
+        self._q, self._v = q, v
+        self._t += int(n) * self.dt
+
+    # ------------------------------------------------------------------ run
+    def run(self, controller: Controller | None, duration: float, state: State | None = None, *,
+            progress: bool = False) -> SimResult:
+        """Simulate ``duration`` seconds under ``controller`` (None: zero torque) and record every control tick.
+
+        Args:
+            controller: Anything with ``reset()`` and ``compute(Measurement) -> ControlOutput``.
+            duration: [s] > 0; the run records ``floor(duration / control_period) + 1`` ticks from the start time.
+            state: Initial state (default: the one set by :meth:`reset` or left by the previous run).
+            progress: Show a tqdm bar on stderr.
+
+        Returns:
+            The :class:`~mic_pin.sim.result.SimResult` (series named as in docs/ARCHITECTURE.md).
+
+        Raises:
+            DivergenceError: non-finite state, a speed above ``max_speed`` or non-finite controller torques;
+                carries ``time``, ``last_state`` (the last good tick) and the partial ``result``.
+            ConstraintViolationError: a grasp residual above ``constraint_tolerance`` (same attributes).
+            ShapeError: the controller returned torques of the wrong shape.
+        """
+        duration = as_positive(duration, "duration")
+        if state is not None:
+            self.reset(state)
+        elif not self._state_set:
+            raise InvalidInputError("no initial state: pass state=... or call Simulator.reset(state) first",
+                                    name="state")
+        if controller is None:
+            controller = ZeroTorque(self._nv_arms)
+        n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
+        rec = _Recorder(n_ticks, self)
+        meta = self._metadata(controller, duration)
+        controller.reset()
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_ticks, desc="simulating", unit="tick", leave=False)
+        chunk = max(1, n_ticks // 100)
+        t0 = self._t
+        q, v, cmd = self._q, self._v, self._cmd
+        good: tuple[np.ndarray, np.ndarray, float, np.ndarray | None] = (q.copy(), v.copy(), t0,
+                                                                          self.actuators.state())
+        wall_start = _time.perf_counter()
+        k = 0
+        tol = self.constraint_tolerance
+        try:
+            for k in range(n_ticks):
+                t = t0 + k * self.control_period
+                vmax = float(np.abs(v).max()) if v.size else 0.0
+                if not (vmax <= self.max_speed and math.isfinite(float(q @ q))):
+                    what = "the state became non-finite" if not math.isfinite(vmax + float(q @ q)) else \
+                        f"a velocity reached {vmax:.3g} > max_speed = {self.max_speed:g}"
+                    raise DivergenceError(what, time=t)
+                frc = self._forces(q, v)
+                applied_prev = self.actuators.output(cmd)
+                a_prev: np.ndarray | None = None
+                wrist_true = frc.compliant
+                res_pos = 0.0
+                if self._has_constraints:
+                    a_prev = self._accel(q, v, self._full(applied_prev) + frc.tau)
+                    if not math.isfinite(float(a_prev @ a_prev)):
+                        raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
+                    self._wrist_from_lambda(frc.oMo.rotation, wrist_true)
+                    res_pos, res_rot = self._residual_fast()
+                    if res_pos > tol or res_rot > tol:
+                        raise ConstraintViolationError(
+                            f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = "
+                            f"{tol:g}", time=t)
+                good = (q, v, t, self.actuators.state() if self.actuators.any_filter else None)
+                meas = self._measure(t, q, v, frc, wrist_true)
+                out = controller.compute(meas)
+                cmd = self._command(out, t)
+                applied = self.actuators.output(cmd)
+                rec.record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, out,
+                           self.energy(q, v) if self.record_energy else 0.0, res_pos)
+                if bar is not None and (k % chunk == 0 or k == n_ticks - 1):
+                    bar.n = k + 1
+                    bar.refresh()
+                if k == n_ticks - 1:
+                    break
+                same = a_prev is not None and np.array_equal(applied, applied_prev)
+                q, v = self._step(q, v, cmd, frc.tau, a_prev if same else None)
+                for _ in range(self.substeps - 1):
+                    q, v = self._step(q, v, cmd, None, None)
+        except (DivergenceError, ConstraintViolationError) as e:
+            meta.update(completed=False, error=f"{type(e).__name__}: {e}", stopped_at=e.time,
+                        wall_time=_time.perf_counter() - wall_start)
+            e.result = SimResult(series=rec.series(k), metadata=meta)
+            gq, gv, gt, gact = good
+            self._q, self._v, self._t, self._cmd = gq.copy(), gv.copy(), gt, cmd
+            last = self._make_state(self._q, self._v, gt)
+            last.actuator = gact
+            e.last_state = last
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        self._q, self._v, self._cmd = q, v, cmd
+        self._t = t0 + (n_ticks - 1) * self.control_period
+        meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
+        return SimResult(series=rec.series(n_ticks), metadata=meta)
+
+    def _residual_fast(self) -> tuple[float, float]:
+        """Max grasp residual (position [m], rotation [rad]) from Pinocchio's contact placement errors."""
+        pos = rot = 0.0
+        for k, is6 in enumerate(self._c6):
+            err = self.plant.constraint_datas[k].contact_placement_error
+            lin = err.linear
+            pos = max(pos, math.sqrt(float(lin @ lin)))
+            if is6:
+                ang = err.angular
+                rot = max(rot, math.sqrt(float(ang @ ang)))
+        return pos, rot
+
+    def _measure(self, t: float, q: np.ndarray, v: np.ndarray, frc: _Forces,
+                 wrist_true: dict[int, np.ndarray]) -> Measurement:
+        arms = self.plant.arms
+        if not self._noisy:
+            return Measurement(t=t, q=[q[a.iq:a.iq + a.nq].copy() for a in arms],
+                               v=[v[a.iv:a.iv + a.nv].copy() for a in arms], object_pose=frc.oMo.copy(),
+                               object_twist=frc.twist.copy(),
+                               wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))])
+        qs, vs = [], []
+        for a in arms:
+            qm, vm = self.sensors.joints(q[a.iq:a.iq + a.nq], v[a.iv:a.iv + a.nv])
+            qs.append(qm)
+            vs.append(vm)
+        pose, twist = self.sensors.object(frc.oMo, frc.twist, self.plant.planar)
+        wr = [self.sensors.wrench(wrist_true[i]) for i in range(len(arms))]
+        return Measurement(t=t, q=qs, v=vs, object_pose=pose, object_twist=twist, wrist_wrenches=wr)
+
+    def _command(self, out: ControlOutput, t: float) -> np.ndarray:
+        try:
+            cmd = np.concatenate(out.tau).astype(float, copy=False)
+        except (AttributeError, TypeError, ValueError):
+            cmd = None
+        if cmd is None or cmd.shape != (self._n_tau,) or len(out.tau) != len(self._nv_arms):
+            self._check_command(out)
+        assert cmd is not None
+        if not np.isfinite(cmd).all():
+            raise DivergenceError(f"the controller returned non-finite torques {cmd}", time=t)
+        return cmd
+
+    def _check_command(self, out: ControlOutput) -> None:
+        if not isinstance(out, ControlOutput):
+            raise InvalidInputError(f"controller.compute must return a ControlOutput, got {type(out).__name__}",
+                                    name="controller", value=out)
+        if len(out.tau) != self.scene.n_arms:
+            raise ShapeError("ControlOutput.tau (arms)", (self.scene.n_arms,), (len(out.tau),))
+        for i, (tau, nv) in enumerate(zip(out.tau, self._nv_arms)):
+            arr = np.asarray(tau, dtype=float).reshape(-1)
+            if arr.shape != (nv,):
+                raise ShapeError(f"ControlOutput.tau[{i}]", (nv,), arr.shape)
+        raise ShapeError("ControlOutput.tau", (self._n_tau,), (-1,))  # pragma: no cover - caught above
+
+    def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
+        return {
+            "scene": self.scene.describe(),
+            "simulation": {"dt": self.dt, "control_period": self.control_period, "substeps": self.substeps,
+                           "integrator": self.integrator, "baumgarte_omega": self.baumgarte,
+                           "baumgarte_kp": self.baumgarte**2, "baumgarte_kd": 2 * self.baumgarte,
+                           "constraint_tolerance": self.constraint_tolerance, "max_speed": self.max_speed,
+                           "proximal": self._prox_params, "noise": self.noise.as_dict(), "duration": duration},
+            "initial_state": self._make_state(self._q, self._v, self._t).as_dict(),
+            "controller": type(controller).__name__,
+            "versions": library_versions(),
+            "wrench_convention": "wrench (f, n) the EE applies on the object, world-aligned at the EE origin",
+        }
+
+
+_EMPTY_POINTS = np.zeros((0, 3))
+_ZERO6 = np.zeros(6)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _sum_cross(r: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Σ_k r_k × f_k for (K, 3) arrays."""
+    return np.array([
+        float(r[:, 1] @ f[:, 2] - r[:, 2] @ f[:, 1]),
+        float(r[:, 2] @ f[:, 0] - r[:, 0] @ f[:, 2]),
+        float(r[:, 0] @ f[:, 1] - r[:, 1] @ f[:, 0]),
+    ])
+
+
+class _Recorder:
+    """Preallocated per-tick storage (stacked over the arms; split into per-arm series at the end)."""
+
+    def __init__(self, n: int, sim: Simulator) -> None:
+        self.n = n
+        self.arms = sim.plant.arms
+        nq, nv, na = sim.model.nq, sim.model.nv, len(sim.plant.arms)
+        self.ntau = sim._n_tau
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, nq))
+        self.v = np.zeros((n, nv))
+        self.cmd = np.zeros((n, self.ntau))
+        self.tau = np.zeros((n, self.ntau))
+        self.wrist = np.zeros((n, na, 6))
+        self.wrist_true = np.zeros((n, na, 6))
+        self.pos = np.zeros((n, 3))
+        self.quat = np.zeros((n, 4))
+        self.twist = np.zeros((n, 6))
+        self.contact = np.zeros((n, 6))
+        self.n_points = int(sim._cp.shape[0])
+        self.points = np.zeros((n, self.n_points, 3))
+        self.energy = np.zeros(n)
+        self.residual = np.zeros(n)
+        self.record_energy = sim.record_energy
+        self.ctrl: dict[str, np.ndarray] = {}
+
+    def record(self, k: int, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, applied: np.ndarray,
+               frc: _Forces, wrist_true: dict[int, np.ndarray], wrist_meas: list[np.ndarray], out: ControlOutput,
+               energy: float, residual: float) -> None:
+        self.t[k] = t
+        self.q[k] = q
+        self.v[k] = v
+        self.cmd[k] = cmd
+        self.tau[k] = applied
+        for i, w in wrist_true.items():
+            self.wrist_true[k, i] = w
+            self.wrist[k, i] = wrist_meas[i]
+        M = frc.oMo
+        self.pos[k] = M.translation
+        self.quat[k] = pin.Quaternion(M.rotation).coeffs()
+        self.twist[k] = frc.twist
+        if frc.points.shape[0]:
+            self.contact[k] = frc.contact
+            self.points[k] = frc.points
+        self.energy[k] = energy
+        self.residual[k] = residual
+        for name, val in out.diagnostics.items():
+            arr = np.asarray(val, dtype=float)
+            buf = self.ctrl.get(name)
+            if buf is None:
+                buf = self.ctrl[name] = np.full((self.n, *arr.shape), np.nan)
+            if buf.shape[1:] != arr.shape:
+                raise ShapeError(f"diagnostics[{name!r}]", tuple(buf.shape[1:]), tuple(arr.shape))
+            buf[k] = arr
+
+    def series(self, n: int) -> dict[str, np.ndarray]:
+        """The first ``n`` ticks of every series (copies), named as in docs/ARCHITECTURE.md."""
+        out: dict[str, np.ndarray] = {"t": self.t[:n].copy()}
+        j = 0
+        for i, a in enumerate(self.arms):
+            out[f"q{i}"] = self.q[:n, a.iq:a.iq + a.nq].copy()
+            out[f"v{i}"] = self.v[:n, a.iv:a.iv + a.nv].copy()
+            out[f"tau_cmd{i}"] = self.cmd[:n, j:j + a.nv].copy()
+            out[f"tau{i}"] = self.tau[:n, j:j + a.nv].copy()
+            out[f"wrist_wrench{i}"] = self.wrist[:n, i].copy()
+            out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
+            j += a.nv
+        out["object_position"] = self.pos[:n].copy()
+        out["object_quaternion"] = self.quat[:n].copy()
+        out["object_twist"] = self.twist[:n].copy()
+        out["contact_force"] = self.contact[:n].copy()
+        for p in range(self.n_points):
+            out[f"contact_force_point{p}"] = self.points[:n, p].copy()
+        if self.record_energy:
+            out["energy"] = self.energy[:n].copy()
+        out["constraint_residual"] = self.residual[:n].copy()
+        for name, buf in self.ctrl.items():
+            out[f"ctrl/{name}"] = buf[:n].copy()
+        return out
