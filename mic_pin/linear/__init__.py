@@ -25,7 +25,7 @@ from mic_pin.linear.analysis import (
     transfer_function,
     unstable_k2_intervals,
 )
-from mic_pin.linear.laws import ChainLaw, ExpReference, ImpedanceGains, MICLaw, OICLaw, make_law
+from mic_pin.linear.laws import AffineGains, ChainLaw, ExpReference, ImpedanceGains, MICLaw, OICLaw, make_law
 from mic_pin.linear.model import (
     PAPER_CHAIN,
     PAPER_X0,
@@ -42,6 +42,7 @@ from mic_pin.linear.model import (
 __all__ = [
     "PAPER_CHAIN",
     "PAPER_X0",
+    "AffineGains",
     "ChainLaw",
     "ChainParams",
     "ClosedLoop",

@@ -304,7 +304,7 @@ def rigid_limit_tf_printed(
     return TransferFunction(num=H * np.array([md, kd, kp]), den=np.array([md * Mt, H * kd, H * kp + kw * Mt]))
 
 
-def routh_first_column(coeffs: Sequence[float]) -> np.ndarray:
+def routh_first_column(coeffs: Sequence[float] | np.ndarray) -> np.ndarray:
     """First column of the Routh array of a polynomial (highest power first).
 
     A zero pivot is kept as 0 (the row is not completed): such a polynomial has roots on or right of the imaginary
@@ -330,7 +330,7 @@ def routh_first_column(coeffs: Sequence[float]) -> np.ndarray:
     return np.asarray(first[:n])
 
 
-def routh_hurwitz_stable(coeffs: Sequence[float]) -> bool:
+def routh_hurwitz_stable(coeffs: Sequence[float] | np.ndarray) -> bool:
     """True when every root of the polynomial has a negative real part (Routh-Hurwitz: first column one sign)."""
     col = routh_first_column(coeffs)
     return bool(np.all(col > 0.0) or np.all(col < 0.0))

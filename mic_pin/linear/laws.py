@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,6 +42,7 @@ from mic_pin.linear.model import PAPER_CHAIN, ChainParams
 from mic_pin.validation import as_positive
 
 __all__ = [
+    "AffineGains",
     "ChainLaw",
     "ExpReference",
     "ImpedanceGains",
@@ -92,6 +94,22 @@ class ImpedanceGains:
             object.__setattr__(self, name, v)
 
 
+class AffineGains(NamedTuple):
+    """A law as the affine map ``F1 = gx . x + gr . (r, r', r'') + gc f_c + g0``.
+
+    Attributes:
+        gx: (6,) state gains [N/m, N s/m].
+        gr: (3,) reference gains [N/m, N s/m, kg].
+        gc: Contact-force gain [-].
+        g0: Constant [N] (free lengths).
+    """
+
+    gx: np.ndarray
+    gr: np.ndarray
+    gc: float
+    g0: float
+
+
 class ChainLaw:
     """Base of the two laws: holds the controller's model, the gains and the reference.
 
@@ -133,14 +151,12 @@ class ChainLaw:
         r, rd, rdd = self.reference(t)
         return self.force_from(x, r, rd, rdd, f_c, f_o)
 
-    def affine_gains(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+    def affine_gains(self) -> AffineGains:
         """The law as an affine map ``F1 = g_x . x + g_r . (r, r', r'') + g_c f_c + g_0``.
 
         Obtained by probing :meth:`force_from` with unit vectors (exact for an affine law), so that the linear
         analysis uses the very code the simulation runs.
 
-        Returns:
-            (g_x (6,) [N/m, N s/m], g_r (3,), g_c [-], g_0 [N]).
         """
         zero = [0.0] * 6
         g0 = self.force_from(zero, 0.0, 0.0, 0.0, 0.0)
@@ -155,7 +171,7 @@ class ChainLaw:
             self.force_from(zero, 0.0, 0.0, 1.0, 0.0) - g0,
         ])
         gc = self.force_from(zero, 0.0, 0.0, 0.0, 1.0) - g0
-        return gx, gr, float(gc), float(g0)
+        return AffineGains(gx=gx, gr=gr, gc=float(gc), g0=float(g0))
 
 
 class MICLaw(ChainLaw):
