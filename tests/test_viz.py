@@ -138,11 +138,13 @@ def test_animation_reproduces_forward_kinematics_at_the_recorded_times(tmp_path:
     k = np.rint(secs * 1000.0).astype(int)
     assert np.allclose(t[k], secs, atol=1e-9)
     data = arm.model.createData()
-    gid = arm.visual_model.getGeometryId("link2_0")
-    gdata = arm.visual_model.createData()
+    vm = arm.visual_model
+    assert vm is not None
+    gid = vm.getGeometryId("link2_0")
+    gdata = vm.createData()
     for j in (0, len(k) // 2, len(k) - 1):
         pin.forwardKinematics(arm.model, data, q[k[j]])
-        pin.updateGeometryPlacements(arm.model, data, arm.visual_model, gdata)
+        pin.updateGeometryPlacements(arm.model, data, vm, gdata)
         m = gdata.oMg[gid]
         assert np.allclose(pos[j], m.translation, atol=1e-12)
         r = pin.Quaternion(quat[j, 3], *quat[j, :3]).toRotationMatrix()
