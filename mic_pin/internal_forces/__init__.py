@@ -1,0 +1,52 @@
+"""Internal forces of a multi-arm grasp: frictional contact models and the internal-force QP.
+
+The QP chooses the end-effector wrenches ``F_e = G# w + (1 - G# G) F_int`` that deliver the object wrench ``w``
+exactly while every contact stays inside its friction cone (inscribed pyramid), within its normal-force bounds
+and, optionally, within its arm's joint-torque limits. See :mod:`mic_pin.internal_forces.qp` for the maths and
+:mod:`mic_pin.internal_forces.contacts` for the contact models.
+
+Typical use at a control tick::
+
+    qp = InternalForceQP([SoftFingerContact(n1, mu=0.5, gamma=0.02, f_min=5.0),
+                          SoftFingerContact(n2, mu=0.5, gamma=0.02, f_min=5.0)])
+    res = qp.solve(w, G, rotation=R_object)      # persistent, warm-started OSQP
+    F_e = res.wrenches                            # per arm; res.found / res.fallback / res.reason
+"""
+
+from mic_pin.internal_forces.contacts import (
+    Contact,
+    FrictionMargins,
+    PointContact,
+    SoftFingerContact,
+    contact_columns,
+    friction_margins,
+    squeeze_reference,
+)
+from mic_pin.internal_forces.qp import (
+    DEFAULT_SETTINGS,
+    PERSISTENT_SETTINGS,
+    InternalForceProblem,
+    InternalForceQP,
+    InternalForceResult,
+    TorqueLimit,
+    build_internal_force_problem,
+    solve_internal_forces,
+)
+
+__all__ = [
+    "DEFAULT_SETTINGS",
+    "PERSISTENT_SETTINGS",
+    "Contact",
+    "FrictionMargins",
+    "InternalForceProblem",
+    "InternalForceQP",
+    "InternalForceResult",
+    "PointContact",
+    "SoftFingerContact",
+    "TorqueLimit",
+    "build_internal_force_problem",
+    "contact_columns",
+    "friction_margins",
+    "solve_internal_forces",
+    "squeeze_reference",
+]

@@ -1,0 +1,810 @@
+"""The internal-force QP: EE wrenches that deliver the object wrench exactly and keep every contact from slipping.
+
+Unknowns: the stacked EE wrenches :math:`F_e` (the wrench each EE applies ON the object, world-aligned at its
+contact point, in the grasp matrix's column layout, one block per contact). Given the object wrench :math:`w`
+(6,) or planar (3,) that MIC requires, the grasp matrix :math:`G` and a reference internal force
+:math:`F_{int}` (default 0):
+
+.. math::
+
+    \\min_{F_e} \\tfrac12 \\|F_e - F_{int}\\|_Q^2 \\quad \\text{s.t.} \\quad G F_e = w,\\;
+    \\text{each contact in its inscribed friction pyramid},\\; f_{min} \\le n^T f \\le f_{max},\\;
+    |J_i^T F_{e,i} + \\tau_{0,i}| \\le \\tau_{max,i}.
+
+On the affine set :math:`G F_e = w` this cost equals the internal-force cost
+:math:`\\|(1 - G^\\# G)(F_e - F_{int})\\|_Q^2` up to a constant, with the Q-weighted pseudo-inverse
+:math:`G^\\# = Q^{-1} G^T (G Q^{-1} G^T)^{-1}`. So, when no inequality is active, the QP returns exactly the MIC
+formula :math:`F_e = G^\\# w + (1 - G^\\# G) F_{int}` (the min-norm :math:`G^\\# w` for :math:`F_{int} = 0`);
+otherwise the closest feasible wrenches to it in the Q metric.
+
+Result, never NaN: when the problem is infeasible (friction too low for w, bounds or torque limits in conflict),
+or the backend fails, :class:`InternalForceResult` carries the **fallback** :math:`G^\\# w + (1 - G^\\# G)
+F_{int}` (least squares when G is rank deficient), flagged ``found=False, fallback=True``, with the reason.
+
+Two paths:
+
+- :func:`build_internal_force_problem` -> :class:`InternalForceProblem` (a ``qpsolvers.Problem``), solved by
+  :func:`solve_internal_forces` with any installed qpsolvers backend (OSQP by default);
+- :class:`InternalForceQP`: a persistent ``osqp.OSQP`` workspace with a fixed sparsity pattern, updated
+  (``update(q=, l=, u=, Ax=)``) and warm-started at every control tick.
+
+Both post-process identically: the solution is projected (Q metric) onto the equality constraints when its
+residual exceeds 1e-11 (relative), then checked against every constraint before being accepted.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from mic_pin.exceptions import InvalidInputError, ShapeError, SolverError
+from mic_pin.internal_forces.contacts import (
+    Contact,
+    FrictionMargins,
+    check_contacts,
+    contact_columns,
+    rotation_matrix,
+)
+from mic_pin.validation import as_matrix, as_spd, as_vector
+
+__all__ = [
+    "DEFAULT_SETTINGS",
+    "PERSISTENT_SETTINGS",
+    "InternalForceProblem",
+    "InternalForceQP",
+    "InternalForceResult",
+    "TorqueLimit",
+    "build_internal_force_problem",
+    "solve_internal_forces",
+]
+
+#: Backend settings used unless overridden (tight enough for the 1e-8 equality and the constraint checks).
+DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True, "max_iter": 4000, "raise_error": False},
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+}
+
+#: OSQP settings of :class:`InternalForceQP` (looser ADMM tolerance: polishing gives the accurate solution).
+PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 4000,
+                                       "check_termination": 5}
+
+_EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
+_EQ_TOL = 1e-9  # relative equality residual accepted
+_FEAS_TOL = 1e-6  # relative inequality violation accepted
+_BIG = 1e30  # OSQP_INFTY: bounds beyond are infinite
+
+
+@dataclass(frozen=True)
+class TorqueLimit:
+    """Joint-torque limits of the arm holding one contact: ``|J^T F_e,i + offset| <= tau_max``.
+
+    Attributes:
+        jacobian_T: (nv, dim) map from the contact's wrench coordinates (its grasp-matrix columns) to joint
+            torques [N m per N, N m per N m]: the transpose of the arm's EE Jacobian (LOCAL_WORLD_ALIGNED, at the
+            contact point) restricted to the contact's wrench basis. A (nv, 6) full ``J^T`` is accepted for a
+            3-D point contact (its force columns, the first three, are used).
+        offset: (nv,) torques the arm needs anyway [N m] (e.g. ``J^T Q_m`` plus bias terms of the MIC law).
+        tau_max: (nv,) or scalar joint-torque limits [N m], > 0.
+
+    Raises:
+        ShapeError, NonFiniteError, InvalidInputError: bad shapes, non-finite entries, tau_max <= 0.
+    """
+
+    jacobian_T: np.ndarray
+    offset: np.ndarray
+    tau_max: np.ndarray | float
+
+    def __post_init__(self) -> None:
+        jt = np.asarray(self.jacobian_T, dtype=float)
+        if jt.ndim != 2:
+            raise ShapeError("TorqueLimit.jacobian_T", (-1, -1), tuple(jt.shape))
+        nv = jt.shape[0]
+        jt = as_matrix(jt, jt.shape, "TorqueLimit.jacobian_T")
+        off = as_vector(self.offset, nv, "TorqueLimit.offset")
+        tmax = as_vector(np.broadcast_to(np.asarray(self.tau_max, dtype=float), (nv,)) if np.ndim(self.tau_max) == 0
+                         else self.tau_max, nv, "TorqueLimit.tau_max")
+        if np.any(tmax <= 0):
+            raise InvalidInputError(f"TorqueLimit.tau_max must be > 0 [N m], got {tmax}", name="tau_max", value=tmax)
+        object.__setattr__(self, "jacobian_T", jt)
+        object.__setattr__(self, "offset", off)
+        object.__setattr__(self, "tau_max", tmax)
+
+    @property
+    def nv(self) -> int:
+        """Number of joints."""
+        return int(self.jacobian_T.shape[0])
+
+    def for_contact(self, contact: Contact, index: int) -> np.ndarray:
+        """``jacobian_T`` restricted to the contact's columns (validated)."""
+        jt = self.jacobian_T
+        if jt.shape[1] == contact.dim:
+            return jt
+        if jt.shape[1] == 6 and contact.dim == 3:
+            return jt[:, :3]
+        raise ShapeError(f"torque_limits[{index}].jacobian_T", (self.nv, contact.dim), tuple(jt.shape))
+
+
+@dataclass(frozen=True)
+class InternalForceResult:
+    """EE wrenches chosen by the internal-force QP (or the documented fallback). Never NaN.
+
+    Attributes:
+        wrenches: Per contact, the wrench the EE applies on the object, world-aligned at the contact point
+            [N, N m] (shape (dim_i,)); for a 3-D point contact the force only.
+        F_e: The same, stacked ((sum dim_i,)).
+        found: The QP was solved and its solution satisfies every constraint (within tolerance).
+        fallback: ``F_e`` is the fallback ``G# w + (1 - G# G) F_int_ref`` (the min-norm ``G# w`` for
+            ``F_int_ref = 0``), used because the QP was infeasible or the backend failed.
+        reason: ``"optimal"`` when found; otherwise why (backend status, violated constraint families).
+        equality_residual: ``max |G F_e - w|`` [N, N m].
+        constraint_violation: Largest violation by ``F_e`` of the other rows (friction pyramid, normal bounds,
+            torsion, zero tangential torques, torque limits; >= 0) [N, N m].
+        friction_margins: Margins inside the TRUE cones (see :class:`FrictionMargins`).
+        solver: Backend name (``"osqp (persistent)"`` for :class:`InternalForceQP`).
+        status: The backend's own status string.
+        solve_time: Wall time of the whole call (checks, assembly, solve, post-processing) [s].
+        iterations: Backend iterations (OSQP), or -1 when not reported.
+    """
+
+    wrenches: tuple[np.ndarray, ...]
+    F_e: np.ndarray
+    found: bool
+    fallback: bool
+    reason: str
+    equality_residual: float
+    constraint_violation: float
+    friction_margins: FrictionMargins
+    solver: str
+    status: str
+    solve_time: float
+    iterations: int = -1
+    _grasp: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def F_int(self) -> np.ndarray:
+        """Internal part of ``F_e``: ``F_e - G# w`` (Q-weighted pseudo-inverse), in the null space of G (computed on
+        first access)."""
+        if self._grasp is None:
+            return np.zeros_like(self.F_e)
+        G, Qinv, w, scale = self._grasp
+        return self.F_e - _min_norm(G, Qinv, w, scale)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Shared structure: the rows of every constraint, the checks, the fallback
+
+
+class _Layout:
+    """Fixed structure of the problem: contacts, columns, constraint rows (local frame) and torque rows."""
+
+    def __init__(self, contacts: Sequence[Contact], rows: int, weight: Any, torque_dofs: Sequence[int]) -> None:
+        self.contacts = check_contacts(contacts)
+        self.planar = self.contacts[0].planar
+        self.block = 2 if self.planar else 3
+        self.cols = contact_columns(self.contacts)
+        self.n = sum(c.dim for c in self.contacts)
+        self.rows = int(rows)
+        Q = as_spd(np.eye(self.n) if weight is None else weight, self.n, "weight")
+        self.Q = Q
+        self.Qinv = np.linalg.inv(Q)
+        # contact rows, local frame
+        blocks, lo, hi, self.contact_row_slices = [], [], [], []
+        start = 0
+        for c, s in zip(self.contacts, self.cols):
+            C, l_, h_ = c.local_rows()
+            full = np.zeros((C.shape[0], self.n))
+            full[:, s] = C
+            blocks.append(full)
+            lo.append(l_)
+            hi.append(h_)
+            self.contact_row_slices.append(slice(start, start + C.shape[0]))
+            start += C.shape[0]
+        self.C_local = np.vstack(blocks)
+        self.c_lo = np.maximum(np.concatenate(lo), -_BIG)
+        self.c_hi = np.minimum(np.concatenate(hi), _BIG)
+        self.m_c = self.C_local.shape[0]
+        self.torque_dofs = tuple(int(d) for d in torque_dofs)
+        if len(self.torque_dofs) != len(self.contacts):
+            raise ShapeError("torque_dofs (one per contact)", (len(self.contacts),), (len(self.torque_dofs),))
+        self.torque_row_slices = []
+        start = self.rows + self.m_c
+        for d in self.torque_dofs:
+            self.torque_row_slices.append(slice(start, start + d))
+            start += d
+        self.m = start
+        self.has_torque = start > self.rows + self.m_c
+        # equality rows: G and the contact equalities (soft fingers' zero tangential torques)
+        c_eq = np.flatnonzero(self.c_lo == self.c_hi) + self.rows
+        self.eq_rows = np.concatenate([np.arange(self.rows), c_eq])
+        # the fixed structural pattern of the stacked matrix [G; C; T]
+        mask = np.zeros((self.m, self.n), dtype=bool)
+        mask[: self.rows] = True
+        for rs, cols in zip(self.contact_row_slices, self.cols):
+            mask[self.rows + rs.start : self.rows + rs.stop, cols] = True
+        for rs, cols in zip(self.torque_row_slices, self.cols):
+            mask[rs, cols] = True
+        self.mask = mask
+        # margins: index arrays
+        self.normals_local = np.array([c.normal for c in self.contacts])
+        self.force_index = np.array([np.arange(s.start, s.start + self.block) for s in self.cols])
+        self.mu = np.array([c.mu for c in self.contacts])
+        self.soft = tuple(i for i, c in enumerate(self.contacts) if c.torsional)
+        self.soft_arr = np.array(self.soft, dtype=int)
+        self.torque_index = np.array([np.arange(self.cols[i].start + 3, self.cols[i].start + 6) for i in self.soft],
+                                     dtype=int).reshape(len(self.soft), 3)
+        self.gamma = np.array([getattr(self.contacts[i], "gamma", 0.0) for i in self.soft])
+        # rows of A giving n^T f (each contact's row after its pyramid faces) and -gamma n^T f + n^T tau (soft)
+        faces = [2 if c.planar else c.facets for c in self.contacts]
+        self.normal_rows = np.array([self.rows + rs.start + k for rs, k in zip(self.contact_row_slices, faces)])
+        self.torsion_rows = self.normal_rows[self.soft_arr] + 1
+        sel = np.zeros((len(self.contacts) + len(self.soft), self.n))
+        for i, s in enumerate(self.cols):
+            sel[i, s.start : s.start + self.block] = 1.0
+        for k, i in enumerate(self.soft):
+            sel[len(self.contacts) + k, self.cols[i].start + 3 : self.cols[i].stop] = 1.0
+        self.square_sum = sel
+        self._empty = np.zeros(0)
+
+    def contact_rows(self, R: np.ndarray | None) -> np.ndarray:
+        """Contact rows in the world: each 2- or 3-column block of the local rows times R^T."""
+        if R is None:
+            return self.C_local
+        b = self.block
+        return (self.C_local.reshape(self.m_c, self.n // b, b) @ R.T).reshape(self.m_c, self.n)
+
+    def normals(self, R: np.ndarray | None) -> np.ndarray:
+        return self.normals_local if R is None else self.normals_local @ R.T
+
+    def margins(self, x: np.ndarray, ax: np.ndarray) -> FrictionMargins:
+        """:func:`friction_margins` of the stacked wrenches ``x`` from ``ax = A x`` (its normal and torsion rows give
+        n^T f and n^T tau; ||f_t||^2 = ||f||^2 - f_n^2)."""
+        sq = self.square_sum @ (x * x)
+        fn = ax[self.normal_rows]
+        nc = fn.shape[0]
+        tang = self.mu * fn - np.sqrt(np.maximum(sq[:nc] - fn * fn, 0.0))
+        if self.soft:
+            fs = fn[self.soft_arr]
+            tn = ax[self.torsion_rows] + self.gamma * fs
+            tors = self.gamma * fs - np.abs(tn)
+            tilt = np.sqrt(np.maximum(sq[nc:] - tn * tn, 0.0))
+        else:
+            tors = tilt = self._empty
+        return FrictionMargins(fn, tang, tors, tilt, self.soft)
+
+    def check_torque_limits(self, torque_limits: Sequence[TorqueLimit | None] | None,
+                            fixed: bool) -> list[TorqueLimit | None]:
+        if torque_limits is None:
+            return [None] * len(self.contacts)
+        tls = list(torque_limits)
+        if len(tls) != len(self.contacts):
+            raise ShapeError("torque_limits (one entry or None per contact)", (len(self.contacts),), (len(tls),))
+        for i, (tl, c) in enumerate(zip(tls, self.contacts)):
+            if tl is None:
+                continue
+            if not isinstance(tl, TorqueLimit):
+                raise InvalidInputError(f"torque_limits[{i}] must be a TorqueLimit or None, got {type(tl).__name__}",
+                                        name="torque_limits", value=tl)
+            tl.for_contact(c, i)
+            if fixed and tl.nv != self.torque_dofs[i]:
+                raise ShapeError(f"torque_limits[{i}] joints (torque_dofs[{i}] given at construction)",
+                                 (self.torque_dofs[i],), (tl.nv,))
+        return tls
+
+
+def _check_w_G(w: Any, G: Any, rows: int | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """w and G as float arrays of matching shapes, finite (fast when they already are)."""
+    wv = np.asarray(w, dtype=float)
+    Gm = np.asarray(G, dtype=float)
+    if (wv.ndim == 1 and (rows is None or wv.shape[0] == rows) and Gm.shape == (wv.shape[0], n)
+            and np.isfinite(wv.sum() + Gm.sum())):
+        return wv, Gm
+    wv = as_vector(w, rows, "w")
+    return wv, as_matrix(G, (wv.shape[0], n), "G")
+
+
+def _min_norm(G: np.ndarray, Qinv: np.ndarray, rhs: np.ndarray, scale: float) -> np.ndarray:
+    """Q-weighted least-norm x with G x = rhs (least squares in the range of G when G is rank deficient)."""
+    QG = Qinv @ G.T
+    M = G @ QG
+    try:
+        x = QG @ np.linalg.solve(M, rhs)
+        if np.all(np.isfinite(x)) and float(np.max(np.abs(G @ x - rhs), initial=0.0)) <= 1e-10 * scale:
+            return np.asarray(x)
+    except np.linalg.LinAlgError:
+        pass
+    lam = np.linalg.lstsq(M, rhs, rcond=1e-12)[0]
+    return np.asarray(QG @ lam)
+
+
+class _Assembled:
+    """One instance of the problem: the world-frame stacked constraints ``lo <= A x <= hi`` and the data.
+
+    With preallocated ``A, lo, hi`` (the persistent path) the constant parts (contact bounds) are not rewritten.
+    """
+
+    __slots__ = ("A", "G", "R", "hi", "layout", "lo", "ref", "scale", "w")
+
+    def __init__(self, layout: _Layout, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, ref: np.ndarray,
+                 tls: Sequence[TorqueLimit | None], buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 ) -> None:
+        self.layout, self.w, self.G, self.R, self.ref = layout, w, G, R, ref
+        self.scale = max(1.0, float(abs(w).max()))
+        L = layout
+        c0, c1 = L.rows, L.rows + L.m_c
+        if buffers is None:
+            A, lo, hi = np.zeros((L.m, L.n)), np.zeros(L.m), np.zeros(L.m)
+            lo[c0:c1] = L.c_lo
+            hi[c0:c1] = L.c_hi
+        else:
+            A, lo, hi = buffers
+        A[:c0] = G
+        A[c0:c1] = L.contact_rows(R)
+        lo[:c0] = w
+        hi[:c0] = w
+        if L.has_torque:
+            for i, (rs, cs) in enumerate(zip(L.torque_row_slices, L.cols)):
+                if rs.stop == rs.start:
+                    continue
+                tl = tls[i]
+                if tl is None:
+                    A[rs, cs] = 0.0
+                    lo[rs], hi[rs] = -_BIG, _BIG
+                else:
+                    A[rs, cs] = tl.for_contact(L.contacts[i], i)
+                    lo[rs] = -tl.tau_max - tl.offset
+                    hi[rs] = tl.tau_max - tl.offset
+        self.A, self.lo, self.hi = A, lo, hi
+
+    def check(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Project x (Q metric) onto the equality rows when needed; return it, ``A x``, the equality residual on G
+        and the largest violation of the other rows."""
+        L = self.layout
+        A = self.A
+        ax = A @ x
+        d = np.maximum(self.lo - ax, ax - self.hi)  # |A x - b| on equality rows, violation (> 0) elsewhere
+        eq = L.eq_rows
+        if d[eq].max() > _EQ_SKIP * self.scale:  # (False for NaN)
+            x = x + _min_norm(A[eq], L.Qinv, self.lo[eq] - ax[eq], self.scale)
+            ax = A @ x
+            d = np.maximum(self.lo - ax, ax - self.hi)
+        k = L.rows
+        return x, ax, float(d[:k].max()), max(0.0, float(d[k:].max()))
+
+    def accept(self, x: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
+        """The checked solution (None when rejected), ``A x``, its residuals, and the rejection reason."""
+        if x is None or x.shape != (self.layout.n,):
+            return None, self.lo, 0.0, 0.0, "no solution"
+        x, ax, eq_res, viol = self.check(x)  # NaN in x -> NaN residuals -> rejected below
+        if eq_res <= _EQ_TOL * self.scale and viol <= _FEAS_TOL * self.scale:
+            return x, ax, eq_res, viol, ""
+        return None, ax, eq_res, viol, (f"solution outside the constraints (equality residual {eq_res:.3g}, "
+                                        f"violation {viol:.3g})")
+
+    def result(self, x: np.ndarray | None, ax: np.ndarray, eq_res: float, viol: float, reason: str, solver: str,
+               status: str, t0: float, iterations: int = -1) -> InternalForceResult:
+        """The result for an accepted ``x`` (with ``ax = A x``), or the fallback (``x`` None) with the reason."""
+        L = self.layout
+        found = x is not None
+        if x is None:
+            x = _min_norm(self.G, L.Qinv, self.w - self.G @ self.ref, self.scale) + self.ref
+            ax = self.A @ x
+            eq_res, viol = self._residuals(ax)
+            reason = f"{reason}; fallback G# w + (1 - G# G) F_int" + self._violations(ax)
+        return InternalForceResult(
+            wrenches=tuple(x[s] for s in L.cols), F_e=x, found=found, fallback=not found,
+            reason="optimal" if found else reason, equality_residual=eq_res, constraint_violation=viol,
+            friction_margins=L.margins(x, ax), solver=solver, status=status,
+            solve_time=time.perf_counter() - t0, iterations=iterations,
+            _grasp=(self.G, L.Qinv, self.w, self.scale),
+        )
+
+    def _residuals(self, ax: np.ndarray) -> tuple[float, float]:
+        """Equality residual on G and largest violation of the other rows, from ``ax = A x``."""
+        k = self.layout.rows
+        d = np.maximum(self.lo - ax, ax - self.hi)
+        return float(d[:k].max()), max(0.0, float(d[k:].max()))
+
+    def _violations(self, ax: np.ndarray) -> str:
+        """Which constraint families a point violates (from ``ax = A x``), for the fallback's reason."""
+        L = self.layout
+        tol = _FEAS_TOL * self.scale
+        bad = (ax < self.lo - tol) | (ax > self.hi + tol)
+        parts = []
+        if np.any(bad[: L.rows]):
+            parts.append("the object wrench w (not in the range of G)")
+        cone = [i for i, rs in enumerate(L.contact_row_slices) if np.any(bad[L.rows + rs.start : L.rows + rs.stop])]
+        if cone:
+            parts.append(f"friction / normal-force constraints of contacts {cone}")
+        arms = [i for i, rs in enumerate(L.torque_row_slices) if np.any(bad[rs])]
+        if arms:
+            parts.append(f"torque limits of arms {arms}")
+        return " (which violates " + "; ".join(parts) + ")" if parts else " (which satisfies every constraint)"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Plain path: a qpsolvers.Problem
+
+
+class InternalForceProblem(qpsolvers.Problem):
+    """A ``qpsolvers.Problem`` (minimise 1/2 x^T P x + q^T x s.t. G x <= h, A x = b) for the internal-force QP,
+    carrying what :func:`solve_internal_forces` needs to check the solution and build the result.
+
+    Note that the qpsolvers attribute ``G`` is the inequality matrix; the grasp matrix is :attr:`grasp_matrix`.
+
+    Attributes:
+        w: The object wrench [N, N m].
+        grasp_matrix: The grasp matrix.
+        contacts: The contacts.
+        F_int_ref: The reference internal force of the cost.
+    """
+
+    def __init__(self, assembled: _Assembled, sparse: bool) -> None:
+        a = assembled
+        L = a.layout
+        A, lo, hi = a.A, a.lo, a.hi
+        eq = lo == hi
+        eq[: L.rows] = False
+        # equality rows: G (reduced to its range when rank deficient) and the contact equalities
+        Gr, wr = a.G, a.w
+        sv = np.linalg.svd(a.G, compute_uv=False)
+        rank = int(np.sum(sv > 1e-10 * max(1.0, float(sv[0]))))
+        if rank < L.rows:
+            U = np.linalg.svd(a.G)[0][:, :rank]
+            Gr, wr = U.T @ a.G, U.T @ a.w
+        A_eq = np.vstack([Gr, A[eq]])
+        b_eq = np.concatenate([wr, lo[eq]])
+        ineq = ~(lo == hi)
+        ineq[: L.rows] = False
+        up = ineq & (hi < _BIG)
+        down = ineq & (lo > -_BIG)
+        G_in = np.vstack([A[up], -A[down]])
+        h_in = np.concatenate([hi[up], -lo[down]])
+        P = L.Q
+        q = -(L.Q @ a.ref)
+        if sparse:
+            super().__init__(sp.csc_matrix(P), q, sp.csc_matrix(G_in), h_in, sp.csc_matrix(A_eq), b_eq)
+        else:
+            super().__init__(P, q, G_in, h_in, A_eq, b_eq)
+        self.assembled = a
+        self.grasp_matrix_rank = rank
+        self.sparse = sparse
+
+    @property
+    def w(self) -> np.ndarray:
+        """The object wrench [N, N m]."""
+        return self.assembled.w
+
+    @property
+    def grasp_matrix(self) -> np.ndarray:
+        """The grasp matrix."""
+        return self.assembled.G
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """The contacts."""
+        return self.assembled.layout.contacts
+
+    @property
+    def F_int_ref(self) -> np.ndarray:
+        """The reference internal force of the cost."""
+        return self.assembled.ref
+
+
+def build_internal_force_problem(
+    w: Any,
+    G: Any,
+    contacts: Sequence[Contact],
+    *,
+    rotation: Any = None,
+    weight: Any = None,
+    F_int: Any = None,
+    torque_limits: Sequence[TorqueLimit | None] | None = None,
+    sparse: bool = False,
+) -> InternalForceProblem:
+    """Build the internal-force QP as a ``qpsolvers.Problem`` (see the module docstring for the maths).
+
+    Args:
+        w: Object wrench MIC requires, (rows,) = G's rows: (6,) spatial (f, n) or (3,) planar (f_x, f_y, n_z),
+            world-aligned [N, N m] (at the point G's moments refer to, usually the CoM).
+        G: Grasp matrix (rows, sum of contact dims): block i is ``[[I, 0], [[r_i]x, I]] B_i`` with B_i the
+            contact's wrench basis (point contact: [I3; 0], soft finger: I6; planar analogues), r_i the contact
+            point relative to the reference point, world-aligned [m].
+        contacts: One contact model per grasp, in G's column order.
+        rotation: Rotation mapping the contacts' normals to the world (object rotation), (3, 3); planar (2, 2) or
+            an angle [rad]; None when the normals are world-aligned.
+        weight: Q, the cost weight: SPD (n, n), a (n,) diagonal or a scalar (default identity); also the weight of
+            the pseudo-inverse G#.
+        F_int: Reference internal force (n,) (default 0): the wrenches the cost pulls towards; only its
+            null-space part matters (e.g. :func:`squeeze_reference` for a preferred squeeze).
+        torque_limits: One :class:`TorqueLimit` (or None) per contact: the limits of the arm holding it.
+        sparse: Build CSC matrices (for sparse backends: osqp, clarabel) instead of dense arrays.
+
+    Returns:
+        The problem (``x`` = stacked EE wrenches).
+
+    Raises:
+        ShapeError: w, G, weight, F_int or torque limits of the wrong shape. NonFiniteError: NaN / inf inputs.
+        InvalidInputError: bad contacts. NotPositiveDefiniteError: a weight that is not SPD.
+    """
+    cs = check_contacts(contacts)
+    layout = _Layout(cs, np.atleast_1d(np.asarray(w)).shape[0],
+                     weight, [0 if tl is None else tl.nv for tl in (torque_limits or [None] * len(cs))])
+    wv, Gm = _check_w_G(w, G, None, layout.n)
+    tls = layout.check_torque_limits(torque_limits, fixed=False)
+    R = rotation_matrix(rotation, layout.planar)
+    ref = np.zeros(layout.n) if F_int is None else as_vector(F_int, layout.n, "F_int")
+    return InternalForceProblem(_Assembled(layout, wv, Gm, R, ref, tls), sparse)
+
+
+def _check_solver(solver: str) -> None:
+    if solver not in qpsolvers.available_solvers:
+        raise SolverError(
+            f"QP solver {solver!r} is not installed; installed qpsolvers backends: "
+            f"{', '.join(sorted(qpsolvers.available_solvers))}",
+            solver=solver, available=qpsolvers.available_solvers,
+        )
+
+
+def solve_internal_forces(
+    problem: InternalForceProblem | None = None,
+    solver: str = "osqp",
+    *,
+    w: Any = None,
+    G: Any = None,
+    contacts: Sequence[Contact] | None = None,
+    rotation: Any = None,
+    weight: Any = None,
+    F_int: Any = None,
+    torque_limits: Sequence[TorqueLimit | None] | None = None,
+    settings: Mapping[str, Any] | None = None,
+) -> InternalForceResult:
+    """Solve the internal-force QP with a qpsolvers backend; never returns NaN.
+
+    Pass either a ``problem`` from :func:`build_internal_force_problem`, or its inputs (``w``, ``G``, ``contacts``
+    and the optional ``rotation``, ``weight``, ``F_int``, ``torque_limits``: see there).
+
+    Args:
+        problem: A built problem, or None to build one from the keyword inputs.
+        solver: Any of ``qpsolvers.available_solvers`` (default ``"osqp"``).
+        settings: Backend settings, overriding :data:`DEFAULT_SETTINGS` for that backend.
+
+    Returns:
+        The result: the QP solution when ``found``; otherwise the fallback with the reason (backend errors such as
+        quadprog's "constraints are inconsistent" become a fallback, not an exception).
+
+    Raises:
+        SolverError: ``solver`` is not an installed backend (lists the installed ones).
+        InvalidInputError: both or neither of ``problem`` and the inputs given; plus the errors of
+            :func:`build_internal_force_problem`.
+    """
+    t0 = time.perf_counter()
+    _check_solver(solver)
+    inputs_given = any(v is not None for v in (w, G, contacts))
+    if problem is None:
+        if w is None or G is None or contacts is None:
+            raise InvalidInputError("solve_internal_forces needs a problem, or w, G and contacts", name="problem")
+        problem = build_internal_force_problem(w, G, contacts, rotation=rotation, weight=weight, F_int=F_int,
+                                               torque_limits=torque_limits,
+                                               sparse=solver not in qpsolvers.dense_solvers)
+    elif inputs_given:
+        raise InvalidInputError("give either a problem or its inputs (w, G, contacts), not both", name="problem")
+    elif not isinstance(problem, InternalForceProblem):
+        raise InvalidInputError("problem must come from build_internal_force_problem (an InternalForceProblem), got "
+                                f"{type(problem).__name__}", name="problem", value=problem)
+    elif not problem.sparse and solver not in qpsolvers.dense_solvers:
+        problem = _as_sparse(problem)
+    opts = dict(DEFAULT_SETTINGS.get(solver, {}))
+    opts.update(settings or {})
+    x: np.ndarray | None = None
+    status, ok, iterations = "", False, -1
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver=solver, **opts)
+        x = None if sol.x is None else np.asarray(sol.x, dtype=float)
+        ok = bool(sol.found)
+        info = sol.extras.get("info") if isinstance(sol.extras, dict) else None
+        status = str(getattr(info, "status", "found" if ok else "not found"))
+        iterations = int(getattr(info, "iter", -1))
+    except (ValueError, ArithmeticError, RuntimeError, qpsolvers.QPError) as e:
+        status = f"error: {e}"
+    a = problem.assembled
+    xa, ax, eq_res, viol, why = a.accept(x) if ok else (None, a.lo, 0.0, 0.0, f"status {status!r}")
+    return a.result(xa, ax, eq_res, viol, f"{solver}: {why}", solver, status, t0, iterations)
+
+
+def _as_sparse(problem: InternalForceProblem) -> InternalForceProblem:
+    new = InternalForceProblem.__new__(InternalForceProblem)
+    new.__dict__.update(problem.__dict__)
+    new.P = sp.csc_matrix(problem.P)
+    new.G = None if problem.G is None else sp.csc_matrix(problem.G)
+    new.A = None if problem.A is None else sp.csc_matrix(problem.A)
+    new.sparse = True
+    return new
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Fast path: a persistent OSQP workspace
+
+
+class InternalForceQP:
+    """The internal-force QP with a persistent, warm-started OSQP workspace, for use at every control tick.
+
+    The sparsity pattern is fixed at construction (contacts, task rows, joints per arm); each :meth:`solve`
+    writes the new data into the workspace with ``osqp.OSQP.update(q=, l=, u=, Ax=)`` and starts OSQP from the
+    previous solution. Same problem, checks and fallback as :func:`solve_internal_forces`.
+
+    Args:
+        contacts: The contact models, in the grasp matrix's column order.
+        rows: Task rows of G and w (default 6 spatial, 3 planar).
+        weight: Cost weight Q (see :func:`build_internal_force_problem`); fixed.
+        torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
+            (0 or None: never limited); fixes the torque rows.
+        settings: OSQP settings overriding ``DEFAULT_SETTINGS["osqp"]`` (e.g. ``eps_abs``, ``max_iter``,
+            ``time_limit``).
+
+    Raises:
+        InvalidInputError: bad contacts or weight; unknown OSQP settings (``SolverError``).
+    """
+
+    def __init__(
+        self,
+        contacts: Sequence[Contact],
+        rows: int | None = None,
+        *,
+        weight: Any = None,
+        torque_dofs: Sequence[int | None] | None = None,
+        settings: Mapping[str, Any] | None = None,
+    ) -> None:
+        cs = check_contacts(contacts)
+        if rows is None:
+            rows = 3 if cs[0].planar else 6
+        if isinstance(rows, bool) or not isinstance(rows, int | np.integer) or rows < 1:
+            raise InvalidInputError(f"rows must be a positive integer, got {rows!r}", name="rows", value=rows)
+        dofs = [0] * len(cs) if torque_dofs is None else [0 if d is None else int(d) for d in torque_dofs]
+        if any(d < 0 for d in dofs):
+            raise InvalidInputError(f"torque_dofs must be >= 0, got {dofs}", name="torque_dofs", value=dofs)
+        self._layout = _Layout(cs, int(rows), weight, dofs)
+        L = self._layout
+        self._settings = dict(PERSISTENT_SETTINGS)
+        self._settings.update(settings or {})
+        self._raise_error = bool(self._settings.pop("raise_error", False))
+        # CSC order of the structural nonzeros: column-major flat indices into the (m, n) dense A
+        cols, rows_ = np.nonzero(L.mask.T)  # column by column, rows ascending: CSC order
+        self._flat = rows_ * L.n + cols  # indices into the C-order ravel of the dense (m, n) A
+        self._A_pattern = sp.csc_matrix((np.ones(cols.shape[0]), (rows_, cols)), shape=(L.m, L.n))
+        self._A_pattern.sort_indices()
+        self._A = np.zeros((L.m, L.n))
+        self._lo = np.zeros(L.m)
+        self._hi = np.zeros(L.m)
+        self._lo[L.rows : L.rows + L.m_c] = L.c_lo
+        self._hi[L.rows : L.rows + L.m_c] = L.c_hi
+        self._P = sp.csc_matrix(sp.triu(sp.csc_matrix(L.Q)))
+        self._zeros = np.zeros(L.n)
+        self._no_limits: list[TorqueLimit | None] = [None] * len(cs)
+        self._solver: Any = None
+        self._ext: Any = None
+        self._solved = 1
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """The contacts."""
+        return self._layout.contacts
+
+    @property
+    def n_variables(self) -> int:
+        """Number of unknowns (stacked wrench coordinates)."""
+        return self._layout.n
+
+    @property
+    def n_constraints(self) -> int:
+        """Rows of OSQP's constraint matrix (equalities, contact rows, torque rows)."""
+        return self._layout.m
+
+    def reset(self) -> None:
+        """Drop the workspace (the next :meth:`solve` sets OSQP up afresh, without warm start)."""
+        self._solver = None
+
+    def solve(
+        self,
+        w: Any,
+        G: Any,
+        *,
+        rotation: Any = None,
+        F_int: Any = None,
+        torque_limits: Sequence[TorqueLimit | None] | None = None,
+    ) -> InternalForceResult:
+        """Solve for this tick (arguments as :func:`build_internal_force_problem`); never returns NaN.
+
+        The first call sets OSQP up; later calls update its data and warm-start from the previous solution. When
+        OSQP's solution polishing fails and the ADMM solution does not pass the checks, the tick is re-solved once
+        with tolerances tightened to 1e-9 (warm-started).
+
+        Raises:
+            ShapeError, NonFiniteError, InvalidInputError: bad inputs (torque limits must match ``torque_dofs``).
+            SolverError: OSQP rejected the settings at the first setup.
+        """
+        t0 = time.perf_counter()
+        L = self._layout
+        wv, Gm = _check_w_G(w, G, L.rows, L.n)
+        R = rotation_matrix(rotation, L.planar)
+        tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
+        if F_int is None:
+            ref, q = self._zeros, self._zeros
+        else:
+            ref = as_vector(F_int, L.n, "F_int")
+            q = -(L.Q @ ref)
+        a = _Assembled(L, wv, Gm, R, ref, tls, (self._A, self._lo, self._hi))
+        Ax = self._A.ravel()[self._flat]
+        if self._solver is None:
+            self._setup(q, Ax)
+        else:
+            self._update(q, Ax)
+        x, status, polished, iterations = self._run()
+        xa, ax, eq_res, viol, why = a.accept(x) if x is not None else (None, a.lo, 0.0, 0.0, f"status {status!r}")
+        if xa is None and x is not None and not polished:
+            self._tighten(True)
+            try:
+                x, status, polished, more = self._run()
+            finally:
+                self._tighten(False)
+            iterations += more
+            xa, ax, eq_res, viol, why = a.accept(x) if x is not None else (None, a.lo, 0.0, 0.0,
+                                                                           f"status {status!r}")
+        result = a.result(xa, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
+        if xa is None:  # do not warm-start the next tick from an infeasibility certificate
+            self._warm_start(result.F_e)
+        return result
+
+    # -- OSQP plumbing: the extension object when available (avoids the Python wrapper's per-call overhead) --
+
+    def _setup(self, q: np.ndarray, Ax: np.ndarray) -> None:
+        import osqp
+
+        solver = osqp.OSQP()
+        A = self._A_pattern.copy()
+        A.data = Ax.copy()
+        try:
+            solver.setup(self._P, q, A, self._lo.copy(), self._hi.copy(), verbose=False, **self._settings)
+        except (TypeError, ValueError, AttributeError) as e:
+            raise SolverError(f"OSQP setup failed: {e}", solver="osqp", available=qpsolvers.available_solvers) from e
+        self._solver = solver
+        ext = getattr(solver, "_solver", None)
+        fast = all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "solution", "info"))
+        self._ext = ext if fast else None
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+
+    def _update(self, q: np.ndarray, Ax: np.ndarray) -> None:
+        if self._ext is not None:
+            self._ext.update_data_vec(q=q, l=self._lo, u=self._hi)
+            self._ext.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+        else:
+            self._solver.update(q=q, l=self._lo, u=self._hi, Ax=Ax)
+
+    def _run(self) -> tuple[np.ndarray | None, str, bool, int]:
+        if self._ext is not None:
+            self._ext.solve()
+            info, sol = self._ext.info, self._ext.solution
+        else:
+            res = self._solver.solve(raise_error=False)
+            info, sol = res.info, res
+        ok = int(info.status_val) == self._solved
+        return (np.array(sol.x, dtype=float) if ok else None), str(info.status), int(info.status_polish) == 1, \
+            int(info.iter)
+
+    def _warm_start(self, x: np.ndarray) -> None:
+        self._solver.warm_start(x=x, y=np.zeros(self._layout.m))
+
+    def _tighten(self, tight: bool) -> None:
+        eps = 1e-9 if tight else None
+        self._solver.update_settings(eps_abs=eps or self._settings.get("eps_abs", 1e-5),
+                                     eps_rel=eps or self._settings.get("eps_rel", 1e-5))
