@@ -47,5 +47,12 @@ def test_rootlocus_cli_writes_figures_and_metrics(tmp_path: Path) -> None:
                 assert isinstance(entry["sum_of_roots"], float) and entry["sum_of_roots"] < 0.0
                 for lo, hi in entry["unstable_k2_intervals"]:
                     assert 1e2 <= lo < hi <= 1e6
+    verdicts = json.loads((out / "verdicts.json").read_text())
+    for law in ("mic", "oic"):
+        for phase in ("free", "contact"):
+            for v in verdicts[law][phase].values():
+                assert v["stable_nominal_routh_hurwitz"] == v["stable_nominal_eigenvalues"]
+    assert not verdicts["oic"]["free"]["b2_0"]["stable_nominal_eigenvalues"]
+    assert verdicts["mic"]["free"]["b2_0"]["stable_nominal_eigenvalues"]
     assert metrics["mic"]["free"]["b2_100"]["unstable_k2_intervals"] == []
     assert metrics["oic"]["free"]["b2_0"]["unstable_k2_intervals"] != []

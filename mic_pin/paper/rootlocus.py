@@ -8,7 +8,10 @@ engaged), and writes
   coloured by log10 k2, the nominal k2 = 2e4 marked with black crosses, the imaginary axis in red;
 - ``metrics.json``: ``{law: {phase: {b2_key: {"sum_of_roots", "unstable_k2_intervals"}}}}`` for law in
   (mic, oic), phase in (free, contact), b2_key in (b2_100, b2_0), plus ``controllability_det`` (numerical, free
-  motion, nominal parameters) and ``controllability_det_formula`` (the paper's (30)).
+  motion, nominal parameters) and ``controllability_det_formula`` (the paper's (30));
+- ``verdicts.json``: per law, phase and b2 at the nominal k2: the largest pole real part [1/s], the stability verdict
+  from the eigenvalues and from the Routh-Hurwitz array of the closed-loop characteristic polynomial, and whether
+  the whole k2 range is stable.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from mic_pin.linear import (
     controllability_det_formula,
     make_law,
     root_locus,
+    routh_hurwitz_stable,
     unstable_k2_intervals,
 )
 
@@ -41,29 +45,36 @@ LAWS = ("mic", "oic")
 PHASES = {"free": False, "contact": True}
 
 
-def run_rootlocus(fast: bool = False, progress: bool = True) -> tuple[dict[str, Any], dict[tuple[str, str, str],
-                                                                                          RootLocus]]:
-    """Compute the metrics and the loci; returns (metrics, {(law, phase, b2_key): RootLocus})."""
+def run_rootlocus(
+    fast: bool = False, progress: bool = True
+) -> tuple[dict[str, Any], dict[tuple[str, str, str], RootLocus], dict[str, Any]]:
+    """Compute the metrics, the loci and the verdicts: (metrics, {(law, phase, b2_key): RootLocus}, verdicts)."""
     from tqdm import tqdm
 
     gains = ImpedanceGains()
     n_locus, n_search = (60, 80) if fast else (400, 400)
     k2 = np.geomspace(*K2_RANGE, n_locus)
     metrics: dict[str, Any] = {law: {ph: {} for ph in PHASES} for law in LAWS}
+    verdicts: dict[str, Any] = {law: {ph: {} for ph in PHASES} for law in LAWS}
     loci: dict[tuple[str, str, str], RootLocus] = {}
     combos = [(law, ph, bk) for law in LAWS for ph in PHASES for bk in B2_VALUES]
     for law, ph, bk in tqdm(combos, desc="root loci", file=sys.stderr, disable=not progress, leave=False):
         plant = PAPER_CHAIN.with_(b2=B2_VALUES[bk])
         contact = PHASES[ph]
-        poles = closed_loop(make_law(law, plant, gains), plant, contact).poles
-        metrics[law][ph][bk] = {
-            "sum_of_roots": float(np.sum(poles).real),
-            "unstable_k2_intervals": unstable_k2_intervals(law, plant, gains, contact, K2_RANGE, n=n_search),
+        cl = closed_loop(make_law(law, plant, gains), plant, contact)
+        poles = cl.poles
+        intervals = unstable_k2_intervals(law, plant, gains, contact, K2_RANGE, n=n_search)
+        metrics[law][ph][bk] = {"sum_of_roots": float(np.sum(poles).real), "unstable_k2_intervals": intervals}
+        verdicts[law][ph][bk] = {
+            "max_real_part_nominal": float(poles.real.max()),
+            "stable_nominal_eigenvalues": bool(poles.real.max() < 0.0),
+            "stable_nominal_routh_hurwitz": routh_hurwitz_stable(np.poly(cl.A).real),
+            "stable_over_k2_range": not intervals,
         }
         loci[(law, ph, bk)] = root_locus(law, plant, gains, contact, k2)
     metrics["controllability_det"] = controllability_det(PAPER_CHAIN)
     metrics["controllability_det_formula"] = controllability_det_formula(PAPER_CHAIN)
-    return metrics, loci
+    return metrics, loci, verdicts
 
 
 def _plot(loci: dict[tuple[str, str, str], RootLocus], b2_key: str, path: Path) -> None:
@@ -101,9 +112,10 @@ def _plot(loci: dict[tuple[str, str, str], RootLocus], b2_key: str, path: Path) 
 def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     """Entry point of ``mic-pin paper rootlocus``: figures and ``metrics.json``; returns the metrics."""
     out = Path(args.out)
-    metrics, loci = run_rootlocus(fast=bool(getattr(args, "fast", False)),
+    metrics, loci, verdicts = run_rootlocus(fast=bool(getattr(args, "fast", False)),
                                   progress=not bool(getattr(args, "no_progress", False)))
     for bk in B2_VALUES:
         _plot(loci, bk, out / f"fig_rootlocus_{bk}.png")
+    (out / "verdicts.json").write_text(json.dumps(verdicts, indent=2))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
