@@ -1,0 +1,105 @@
+"""Per-arm impedance control: each arm its own Cartesian impedance on its EE reference, no object model.
+
+Each EE reference comes from the object reference through the grasp constraints (25). With the measured wrist
+wrench w_i (what EE i applies on the object, so the object pushes the EE with -w_i), the target is
+
+.. math::
+    M_d \\ddot{\\tilde e} + k_d \\dot{\\tilde e} + k_p \\tilde e = w_i
+
+(the EE yields to the load it carries), realised by
+
+.. math::
+    \\tau_i = J_i^T\\left(\\Lambda_i [\\ddot{\\tilde x}_{des} + M_d^{-1}(k_d \\dot{\\tilde e} + k_p \\tilde e - w_i)]
+    + \\tilde C_i + w_i\\right) + N_i \\tau_0 .
+
+The object's inertia and weight are not compensated (the paper's Sect. 2 point): they appear as w_i and the EEs
+sag by k_p^-1 w_i.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controllers.base import (
+    ImpedanceGains,
+    PostureTask,
+    check_measurement,
+    ee_errors,
+    finite_torques,
+    make_slots,
+    null_space_torque,
+    trajectory_check,
+)
+from mic_pin.arm import Arm
+from mic_pin.control import ControlOutput, Measurement
+from mic_pin.exceptions import InvalidInputError
+from mic_pin.grasp import Grasp
+from mic_pin.payload import ObjectTask
+from mic_pin.trajectory import Trajectory, rigid_transport
+
+__all__ = ["PerArmImpedance"]
+
+
+class PerArmImpedance:
+    """Each arm's own impedance on its EE reference, with its wrist force; no object model.
+
+    Args:
+        arms: The controller's arm models.
+        grasps: One grasp per arm (only the placements are used, to build the EE references (25)).
+        trajectory: Object reference.
+        gains: The impedance on the object task rows (6 full, 3 planar); each arm uses it restricted to its rows.
+        task: ``"full"`` or ``"planar"`` (which rows the gains describe).
+        use_wrist_force: Use the measured wrist wrench (default True); False gives plain Cartesian PD +
+            computed torque.
+        posture: Null-space posture task(s).
+
+    Raises:
+        NotPositiveDefiniteError: gains violate (32).
+        InvalidInputError: inconsistent arms and grasps.
+
+    Diagnostics: ``ee_error{i}``, ``ee_error_dot{i}``.
+    """
+
+    name = "impedance"
+
+    def __init__(self, arms: Sequence[Arm], grasps: Sequence[Grasp], trajectory: Trajectory, gains: ImpedanceGains,
+                 *, task: ObjectTask = "full", use_wrist_force: bool = True,
+                 posture: PostureTask | Sequence[PostureTask | None] | None = None) -> None:
+        if not isinstance(gains, ImpedanceGains):
+            raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
+        self.arms = list(arms)
+        self.slots, self.grasps = make_slots(self.arms, grasps, gains, task, posture)
+        self.trajectory = trajectory_check(trajectory)
+        self.use_wrist_force = bool(use_wrist_force)
+        self.n = len(self.arms)
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Joint torques for this tick.
+
+        Raises:
+            ControllerError: a non-finite torque.
+        """
+        check_measurement(measurement, self.n)
+        ref = self.trajectory.sample(measurement.t)
+        taus = []
+        diag: dict[str, np.ndarray] = {}
+        for i, (s, q, v) in enumerate(zip(self.slots, measurement.q, measurement.v)):
+            arm = s.arm
+            arm.update(q, v)
+            ee = rigid_transport(ref, s.offset)
+            e, ed = ee_errors(s, ee.position, ee.rotation, ee.twist)
+            acc = ee.acceleration if s.full else ee.acceleration[s.rows6]
+            w6 = np.asarray(measurement.wrist_wrenches[i], dtype=float)
+            w = (w6 if s.full else w6[s.rows6]) if self.use_wrist_force else np.zeros(arm.m)
+            xdd = acc + s.Kd @ ed + s.Kp @ e - s.Minv @ w
+            tau = arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + w)
+            tau = null_space_torque(s, tau)
+            taus.append(tau)
+            diag[f"ee_error{i}"] = e
+            diag[f"ee_error_dot{i}"] = ed
+        return ControlOutput(tau=finite_torques(taus, "PerArmImpedance"), diagnostics=diag)

@@ -1,0 +1,80 @@
+"""Object Impedance Control (OIC, Schneider and Cannon), as the paper describes it (Sect. 2, Appendix B (B.6)-(B.7)).
+
+The impedance is imposed at the object level only, by feedforward: the commanded object acceleration (A.2)
+
+.. math:: \\ddot x_{cmd} = \\ddot x_{des} + M_{des}^{-1}(k_d \\dot e + k_p e + \\hat F_c)
+
+gives the required EE wrenches F_e = G#(M x_dd_cmd + F_omega - F_o - F_c_hat) (+ internal forces), and each arm
+realises, by its own computed torque, the EE acceleration that keeps the grasp under that object acceleration
+(the rigid-body image of x_dd_cmd at its grasp, from the *measured* object state) plus its share of the wrench:
+
+.. math::
+    a_i = a_{cmd} + \\alpha_{cmd} \\times r_i + \\omega \\times (\\omega \\times r_i), \\qquad
+    \\tau_i = J_i^T(\\Lambda_i a_i + \\tilde C_i + F_{e}^{(i)}) + N_i \\tau_0 .
+
+There is no EE position or velocity feedback (the (B.7a) structure: every member is accelerated at x_dd_cmd).
+The paper pairs OIC with the desired- or commanded-acceleration estimators (A.2); the default here is the
+commanded one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from controllers.base import ImpedanceGains, PostureTask, finite_torques
+from controllers.mic import ObjectLevelController, _cross
+from mic_pin.arm import Arm
+from mic_pin.control import ControlOutput, Measurement
+from mic_pin.estimation import ContactForceEstimator, make_estimator
+from mic_pin.grasp import Grasp
+from mic_pin.payload import Payload
+from mic_pin.trajectory import Trajectory
+
+__all__ = ["OIC"]
+
+
+class OIC(ObjectLevelController):
+    """Object Impedance Control: object-level impedance by feedforward, no EE feedback.
+
+    Arguments as :class:`controllers.mic.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
+
+    Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``F_e_req``, ``ee_acc_cmd{i}``, ``internal_force``.
+    """
+
+    name = "oic"
+
+    def __init__(self, arms: Sequence[Arm], payload: Payload, grasps: Sequence[Grasp], trajectory: Trajectory,
+                 gains: ImpedanceGains, *, estimator: str | ContactForceEstimator | None = None,
+                 posture: PostureTask | Sequence[PostureTask | None] | None = None, **kwargs: Any) -> None:
+        super().__init__(arms, payload, grasps, trajectory, gains,
+                         estimator=make_estimator(estimator, default="commanded"), posture=posture, **kwargs)
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Joint torques for this tick.
+
+        Raises:
+            ControllerError: a non-finite torque.
+        """
+        _, err, gm, Fc, xdd_cmd, f_e, _ = self._object_level(measurement)
+        obj = self.object_model
+        acc_obj = obj.acceleration_to_twist_dot(xdd_cmd)  # (a_G, alpha), world
+        w = obj.twist[3:]
+        a, al = acc_obj[:3], acc_obj[3:]
+        Qf = self._required_ee_wrenches(gm, f_e)
+        taus = []
+        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": xdd_cmd, "F_c_hat": Fc,
+                                       "F_e_req": f_e}
+        for i, s in enumerate(self.slots):
+            arm = s.arm
+            r = arm.pose.translation - obj.position  # keep the grasp where the EE is
+            acc6 = np.concatenate([a + _cross(al, r) + _cross(w, _cross(w, r)), al])
+            acc = acc6 if s.full else acc6[s.rows6]
+            tau = arm.J.T @ (arm.Lambda @ acc + arm.C_tilde + Qf[i])
+            tau = self._null_space(i, tau)
+            taus.append(tau)
+            diag[f"ee_acc_cmd{i}"] = acc
+        diag["internal_force"] = np.array([self._internal_force(gm, measurement)])
+        return ControlOutput(tau=finite_torques(taus, "OIC"), diagnostics=diag)
