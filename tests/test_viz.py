@@ -218,8 +218,34 @@ def test_wall_placement_puts_the_front_face_on_the_point() -> None:
     w = as_wall((np.array([0.8, 0.1, 0.4]), np.array([-2.0, 0.0, 0.0]), (1.0, 0.5)))
     m = w.placement()
     assert np.allclose(m.rotation[:, 2], [-1.0, 0.0, 0.0])
+    assert np.allclose(m.rotation[:, 1], [0.0, 0.0, 1.0])  # height along the world vertical
+    assert np.allclose(m.rotation.T @ m.rotation, np.eye(3)) and np.linalg.det(m.rotation) > 0
     assert np.allclose(m.translation + 0.5 * w.thickness * w.normal, w.point)
     assert w.size == (1.0, 0.5)
+    c = w.centered_at(np.array([0.2, 0.3, 0.6])).placement().translation + 0.5 * w.thickness * w.normal
+    assert np.allclose(c, [0.8, 0.3, 0.6])  # projected on the plane x = 0.8
+
+
+def test_walls_from_sim_objects_and_metadata_dicts() -> None:
+    floor = as_wall(SimpleNamespace(point=np.zeros(3), normal=np.array([0.0, 0.0, 3.0])), size=(2.0, 3.0))
+    assert np.allclose(floor.normal, [0.0, 0.0, 1.0]) and floor.size == (2.0, 3.0)
+    assert np.allclose(floor.placement().rotation, np.eye(3))
+    meta = as_wall({"name": "wall", "point": [0.65, 0.0, 0.0], "normal": [-1.0, 0.0, 0.0], "stiffness": 1e5})
+    assert np.allclose(meta.point, [0.65, 0.0, 0.0]) and meta.size == (1.0, 1.0)
+    with pytest.raises(InvalidInputError, match="a wall is"):
+        as_wall(42)
+
+
+def test_auto_camera_looks_from_the_free_side_of_a_wall(arm: Robot) -> None:
+    scene = MeshcatScene([arm], walls=[(np.array([1.5, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]))])
+    pts = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.8]])
+    scene.auto_camera(pts)
+    assert scene.camera_position is not None and scene.camera_target is not None
+    assert scene.camera_position[0] < scene.camera_target[0]  # in front of the wall (x < 1.5 side), not behind
+    assert np.allclose(scene.camera_target, [0.5, 0.25, 0.4])
+    scene.auto_camera(np.array([[0.0, 0.0, 0.0], [2.0, 1.0, 0.01]]))  # flat: nearly top-down
+    d = scene.camera_position - scene.camera_target
+    assert d[2] > 0.8 * np.linalg.norm(d)
 
 
 def test_cylinder_payload_and_walls_are_drawn(tmp_path: Path, arm: Robot) -> None:
@@ -246,13 +272,16 @@ def test_replay_from_result_uses_series_names(tmp_path: Path, arm: Robot, arm2: 
         "wrist_wrench0": np.tile([1.0, 2.0, 3.0, 0.0, 0.0, 0.0], (n, 1)),
         "contact_force_point0": np.tile([0.0, -10.0, 0.0], (n, 1)),
     }
+    metadata = {"scene": {"contact_points": [[0.2, 0.0, 0.0]], "walls": [{"point": [1.5, 0, 0], "normal": [-1, 0, 0]}]}}
     path = replay_from_result(
-        SimpleNamespace(series=series),
+        SimpleNamespace(series=series, metadata=metadata),
         [arm, arm2],
         Payload.box(1.0, [0.4, 0.2, 0.1]),
         tmp_path / "res.html",
-        contact_points=[np.array([0.2, 0.0, 0.0])],
+        obstacles=[(pin.SE3(np.eye(3), np.array([0.0, 1.0, 0.0])), Cylinder(radius=0.1, length=0.5))],
     )
+    objs = {c["path"] for c in page_commands(path) if c["type"] == "set_object"}
+    assert "/meshcat/walls/wall0" in objs and "/meshcat/obstacles/obstacle0/shape" in objs
     info = page_info(path)
     assert info["robots"] == ["planar_arm_1", "planar_arm_2"]
     assert sorted(info["arrows"]) == ["contact0", "wrist0"]
@@ -353,10 +382,32 @@ def test_non_positive_arrow_scale_raises(tmp_path: Path, arm: Robot, run: Any) -
         replay_html([arm], None, t, [q], None, tmp_path / "x.html", arrow_scale=-1.0)
 
 
-def test_robot_without_geometry_raises() -> None:
-    bare = load_robot("planar_arm_1", with_geometry=False)
+def test_robot_without_geometry_is_reloaded_with_it() -> None:
+    base = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.5), np.array([0.3, -0.2, 0.0]))
+    bare = load_robot("planar_arm_2", with_geometry=False, base=base, prefix="arm1_")
+    scene = MeshcatScene([bare])
+    assert scene.window is not None
+    placed = {c["path"]: c["matrix"] for c in map(_unpack, scene.window.commands()) if c["type"] == "set_transform"}
+    drawn = np.array(placed["/meshcat/robots/arm1_planar_arm_2/visuals/arm1_link1_0"]).reshape(4, 4).T
+    full = load_robot("planar_arm_2", base=base, prefix="arm1_")
+    assert full.visual_model is not None
+    data, gdata = full.model.createData(), full.visual_model.createData()
+    pin.forwardKinematics(full.model, data, full.q0)
+    pin.updateGeometryPlacements(full.model, data, full.visual_model, gdata)
+    assert np.allclose(drawn, gdata.oMg[full.visual_model.getGeometryId("arm1_link1_0")].homogeneous)
+
+
+def test_robot_without_geometry_that_cannot_be_reloaded_raises() -> None:
+    import dataclasses
+
+    bare = dataclasses.replace(load_robot("planar_arm_1", with_geometry=False), name="handmade", urdf_path=None)
     with pytest.raises(InvalidInputError, match="with_geometry=True"):
         MeshcatScene([bare])
+
+
+def test_bad_obstacle_shape_raises(arm: Robot) -> None:
+    with pytest.raises(InvalidInputError, match="Box or Cylinder"):
+        MeshcatScene([arm], obstacles=[(pin.SE3.Identity(), "sphere")])
 
 
 def test_colors_length_raises(arm: Robot) -> None:
@@ -412,3 +463,21 @@ def test_importing_viz_stays_light() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_replay_of_a_simulated_run(tmp_path: Path) -> None:
+    """End to end with the plant: Example 2's scene (arms loaded without meshes), 50 ms under zero torque."""
+    from mic_pin.sim.scenes import example2_scene
+    from mic_pin.sim.simulator import Simulator
+
+    setup = example2_scene()
+    result = Simulator(setup.scene, dt=1e-3).run(None, 0.05, setup.state)
+    path = replay_from_result(result, setup.scene.robots, setup.scene.payload, tmp_path / "ex2.html")
+    info = page_info(path)
+    assert info["duration"] == pytest.approx(float(result.t[-1] - result.t[0]))
+    assert info["robots"] == [r.model.name for r in setup.scene.robots]
+    assert "contact0" in info["arrows"]
+    clips = clip_tracks(page_commands(path))
+    obj = clips["/meshcat/object"]["tracks"][".position"][1]
+    assert np.allclose(obj[-1], result.series["object_position"][-1])
+    assert any(p.startswith("/meshcat/walls/") for p in (c["path"] for c in page_commands(path)))

@@ -31,7 +31,10 @@ if TYPE_CHECKING:
 
 __all__ = ["Replay", "ReplayData", "prepare_replay", "replay_from_result", "replay_html", "series_arrows"]
 
-WallSpec = Wall | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]]
+#: A wall: :class:`Wall`, ``(point, normal[, (width, height)])``, or anything :func:`as_wall` reads.
+WallSpec = Wall | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]] | Any
+#: A fixed obstacle: (placement ``pin.SE3`` or 4x4 [m], ``Box`` / ``Cylinder``).
+ObstacleSpec = tuple[Any, Any]
 ArrowSeries = Mapping[str, tuple[np.ndarray, np.ndarray]]
 
 
@@ -126,6 +129,8 @@ def _build_scene(
     data: ReplayData,
     *,
     walls: Sequence[WallSpec],
+    obstacles: Sequence[ObstacleSpec] = (),
+    wall_size: tuple[float, float] = (1.0, 1.0),
     arrow_scale: float,
     fps: float,
     visual: bool,
@@ -135,10 +140,15 @@ def _build_scene(
     play: bool = True,
     title: str = "mic-pin replay",
 ) -> MeshcatScene:
+    wall_list = [as_wall(w, wall_size) for w in walls]
+    if data.object_poses is not None:  # draw walls around where the object goes
+        middle = 0.5 * (data.object_poses[:, :3].min(axis=0) + data.object_poses[:, :3].max(axis=0))
+        wall_list = [w if w.center is not None else w.centered_at(middle) for w in wall_list]
     scene = MeshcatScene(
         robots,
         payload,
-        walls=[as_wall(w) for w in walls],
+        walls=wall_list,
+        obstacles=obstacles,
         arrows=list(data.arrows),
         visual=visual,
         colors=colors,
@@ -155,6 +165,7 @@ def _build_scene(
         if data.object_poses is not None:
             pts.append(data.object_poses[:, :3])
         pts.extend(w.point[None, :] for w in scene.walls)
+        pts.extend(np.asarray(m.translation)[None, :] for m, _ in scene.obstacles)
         scene.auto_camera(np.vstack(pts))
     scene.animate(data.times, data.qs, data.object_poses, data.arrows, arrow_scale=arrow_scale, fps=fps, play=play)
     if scene.window is not None:
@@ -192,6 +203,8 @@ def replay_html(
     arrow_scale: float = 0.01,
     fps: float = 30.0,
     visual: bool = True,
+    obstacles: Sequence[ObstacleSpec] = (),
+    wall_size: tuple[float, float] = (1.0, 1.0),
     camera: tuple[np.ndarray, np.ndarray] | None = None,
     colors: Sequence[Sequence[float] | None] | None = None,
     title: str = "mic-pin replay",
@@ -215,12 +228,15 @@ def replay_html(
         qs: Joint positions [rad] per arm, ``qs[i]`` of shape (T, ``robots[i].nq``).
         object_poses: Object CoM position [m] + quaternion (x, y, z, w), shape (T, 7), or None.
         path: Output file (folders created).
-        walls: Obstacles, :class:`Wall` or ``(point, normal[, (width, height)])`` in the world frame [m].
+        walls: Planes, :class:`Wall` or ``(point, normal[, (width, height)])`` in the world frame [m] (also
+            ``mic_pin.sim.Wall`` objects or their metadata dicts, see :func:`~mic_pin.viz.scene.as_wall`).
         arrows: Force arrows, name -> (points [m], forces [N]) of shapes (T, 3), world frame; names starting with
             "contact" are red, "wrist" blue, others orange.
         arrow_scale: Arrow length per newton [m/N].
         fps: Keyframes per second of the animation [1/s].
         visual: Visual meshes (True) or collision meshes (False) for the arms.
+        obstacles: Fixed solids, ``(placement, Box | Cylinder)`` in the world frame.
+        wall_size: (width, height) [m] of walls given without a size.
         camera: (position, target) in the world frame [m]; by default the run's bounding box is framed.
         colors: Per-arm RGBA overriding model colours (see :class:`MeshcatScene`).
         title: Page title and caption.
@@ -243,6 +259,8 @@ def replay_html(
         payload,
         data,
         walls=walls,
+        obstacles=obstacles,
+        wall_size=wall_size,
         arrow_scale=scale,
         fps=fps,
         visual=visual,
@@ -316,9 +334,28 @@ def series_arrows(
     return out
 
 
+@dataclass(frozen=True)
+class _ResultInputs:
+    times: np.ndarray
+    qs: list[np.ndarray]
+    object_poses: np.ndarray | None
+    arrows: dict[str, tuple[np.ndarray, np.ndarray]]
+    walls: list[Any]
+
+
+def _scene_metadata(result: Any) -> Mapping[str, Any]:
+    meta = getattr(result, "metadata", None)
+    scene = meta.get("scene") if isinstance(meta, Mapping) else None
+    return scene if isinstance(scene, Mapping) else {}
+
+
 def _result_inputs(
-    result: Any, robots: Sequence[Robot], contact_points: Sequence[np.ndarray] | None, forces: bool
-) -> tuple[np.ndarray, list[np.ndarray], np.ndarray | None, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    result: Any,
+    robots: Sequence[Robot],
+    contact_points: Sequence[np.ndarray] | None,
+    forces: bool,
+    walls: Sequence[WallSpec] | None,
+) -> _ResultInputs:
     series = getattr(result, "series", None)
     if not isinstance(series, Mapping):
         raise InvalidInputError(
@@ -331,11 +368,17 @@ def _result_inputs(
             f"result.series lacks {missing} (has {sorted(series)[:20]}); one q<i> per robot is needed",
             name="result",
         )
+    scene_meta = _scene_metadata(result)
+    if contact_points is None and scene_meta.get("contact_points") is not None:
+        contact_points = [np.asarray(c, dtype=float) for c in scene_meta["contact_points"]]
+    if walls is None:
+        walls = list(scene_meta.get("walls") or [])
     poses = None
     if "object_position" in series and "object_quaternion" in series:
         poses = np.column_stack([np.asarray(series["object_position"]), np.asarray(series["object_quaternion"])])
     arrows = series_arrows(series, robots, contact_points=contact_points) if forces else {}
-    return np.asarray(series["t"]), [np.asarray(series[f"q{i}"]) for i in range(len(robots))], poses, arrows
+    qs = [np.asarray(series[f"q{i}"]) for i in range(len(robots))]
+    return _ResultInputs(np.asarray(series["t"]), qs, poses, arrows, list(walls))
 
 
 def replay_from_result(
@@ -343,7 +386,7 @@ def replay_from_result(
     robots: Sequence[Robot],
     payload: Payload | None,
     path: str | os.PathLike[str],
-    walls: Sequence[WallSpec] = (),
+    walls: Sequence[WallSpec] | None = None,
     *,
     forces: bool = True,
     contact_points: Sequence[np.ndarray] | None = None,
@@ -352,24 +395,30 @@ def replay_from_result(
     """:func:`replay_html` of a recorded run (anything with a ``series`` dict named like ``SimResult``'s).
 
     Uses ``t``, ``q0``, ``q1``, ..., ``object_position`` + ``object_quaternion`` and, when ``forces``, arrows
-    from ``wrist_wrench{i}`` and ``contact_force_point{k}`` (see :func:`series_arrows`).
+    from ``wrist_wrench{i}`` and ``contact_force_point{k}`` (see :func:`series_arrows`). Walls and contact
+    points default to ``result.metadata["scene"]["walls"]`` / ``["contact_points"]`` when recorded (as
+    ``mic_pin.sim`` does).
 
     Args:
-        result: The run (``result.series[name]`` arrays with time along axis 0).
+        result: The run (``result.series[name]`` arrays with time along axis 0; optional ``metadata``).
         robots: The arms, in the order of ``q0``, ``q1``, ...
         payload: The object (for its shape), or None.
         path: Output HTML file.
-        walls: Obstacles (see :func:`replay_html`).
+        walls: Planes (see :func:`replay_html`); None: the result's scene walls, if any; ``()`` for none.
         forces: Draw wrist and contact force arrows when their series exist.
-        contact_points: Contact points in the object frame [m], used when ``contact_point{k}`` is not recorded.
-        **kwargs: Passed to :func:`replay_html` (``arrow_scale``, ``fps``, ``visual``, ``camera``, ``title``...).
+        contact_points: Contact points in the object frame [m] (one per ``contact_force_point{k}``), used when
+            ``contact_point{k}`` is not recorded; None: the result's scene contact points, if any.
+        **kwargs: Passed to :func:`replay_html` (``arrow_scale``, ``fps``, ``visual``, ``camera``, ``title``,
+            ``wall_size``, ``obstacles``...).
 
     Raises:
         InvalidInputError: ``result`` has no ``series`` or lacks ``t`` / a ``q{i}``; and what
             :func:`replay_html` raises.
     """
-    t, qs, poses, arrows = _result_inputs(result, robots, contact_points, forces)
-    return replay_html(robots, payload, t, qs, poses, path, walls=walls, arrows=arrows or None, **kwargs)
+    r = _result_inputs(result, robots, contact_points, forces, walls)
+    return replay_html(
+        robots, payload, r.times, r.qs, r.object_poses, path, walls=r.walls, arrows=r.arrows or None, **kwargs
+    )
 
 
 class Replay:
@@ -381,8 +430,8 @@ class Replay:
     once the kernel stops); :meth:`render_static` then asks the server for the page.
 
     Args:
-        robots, payload, times, qs, object_poses, walls, arrows, arrow_scale, fps, visual, camera, colors, title:
-            As :func:`replay_html`. ``visual`` defaults to False here (light pages in notebooks).
+        robots, payload, times, qs, object_poses, walls, arrows, arrow_scale, fps, visual, camera, colors, title,
+        obstacles, wall_size: As :func:`replay_html`. ``visual`` defaults to False here (light pages in notebooks).
         live: Use a live Meshcat server instead of the offline recorder.
         viewer: An existing ``meshcat.Visualizer`` to draw into (implies live).
 
@@ -408,6 +457,8 @@ class Replay:
         camera: tuple[np.ndarray, np.ndarray] | None = None,
         colors: Sequence[Sequence[float] | None] | None = None,
         title: str = "mic-pin replay",
+        obstacles: Sequence[ObstacleSpec] = (),
+        wall_size: tuple[float, float] = (1.0, 1.0),
         live: bool = False,
         viewer: Any = None,
     ) -> None:
@@ -422,6 +473,8 @@ class Replay:
             payload,
             self.data,
             walls=walls,
+            obstacles=obstacles,
+            wall_size=wall_size,
             arrow_scale=scale,
             fps=fps,
             visual=visual,
@@ -438,15 +491,15 @@ class Replay:
         result: Any,
         robots: Sequence[Robot],
         payload: Payload | None,
-        walls: Sequence[WallSpec] = (),
+        walls: Sequence[WallSpec] | None = None,
         *,
         forces: bool = True,
         contact_points: Sequence[np.ndarray] | None = None,
         **kwargs: Any,
     ) -> Replay:
-        """A :class:`Replay` of a recorded run (see :func:`replay_from_result`)."""
-        t, qs, poses, arrows = _result_inputs(result, robots, contact_points, forces)
-        return cls(robots, payload, t, qs, poses, walls=walls, arrows=arrows or None, **kwargs)
+        """A :class:`Replay` of a recorded run (arguments as :func:`replay_from_result`)."""
+        r = _result_inputs(result, robots, contact_points, forces, walls)
+        return cls(robots, payload, r.times, r.qs, r.object_poses, walls=r.walls, arrows=r.arrows or None, **kwargs)
 
     @property
     def live(self) -> bool:

@@ -5,6 +5,7 @@ Layout of the Meshcat tree (all under the visualizer's root ``/meshcat``)::
     robots/<name>/visuals/<geometry>   each arm from its Pinocchio geometry model, one <name> per arm
     object/shape                       the payload's box or cylinder; ``object`` carries its pose
     walls/wall<k>                      thin boxes: the surface passes through the given point
+    obstacles/obstacle<k>              fixed boxes / cylinders
     arrows/<name>/{shaft,head}         force arrows (cylinder + cone), scaled per frame
 
 Arm names come from the model names (``prefix + name``, see :func:`mic_pin.robots.load_robot`); repeats get
@@ -18,6 +19,7 @@ the grid stays on the floor ``z = 0`` of the scene.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -62,9 +64,10 @@ class Wall:
     Attributes:
         point: A point of the wall surface in the world frame [m], shape (3,).
         normal: Outward normal (towards free space), normalised on construction, shape (3,).
-        size: Extent of the drawn face (along its two in-plane axes) [m].
+        size: Extent of the drawn face (width, height) [m]; see :meth:`placement` for the axes.
         thickness: Depth of the drawn box behind the surface [m].
         color: RGBA in [0, 1].
+        center: Where the drawn face is centred: this point projected on the plane (None: ``point``) [m].
     """
 
     point: np.ndarray
@@ -72,6 +75,7 @@ class Wall:
     size: tuple[float, float] = (1.0, 1.0)
     thickness: float = 0.01
     color: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 0.6)
+    center: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", as_vector(self.point, 3, "Wall.point"))
@@ -83,24 +87,58 @@ class Wall:
         size = as_vector(self.size, 2, "Wall.size")
         object.__setattr__(self, "size", (as_positive(size[0], "Wall.size[0]"), as_positive(size[1], "Wall.size[1]")))
         object.__setattr__(self, "thickness", as_positive(self.thickness, "Wall.thickness"))
+        if self.center is not None:
+            c = as_vector(self.center, 3, "Wall.center")
+            object.__setattr__(self, "center", c - float((c - self.point) @ self.normal) * self.normal)
 
     def placement(self) -> pin.SE3:
-        """Placement of the drawn box's centre: z along the normal, centre ``thickness / 2`` behind the surface."""
-        rot = pin.Quaternion.FromTwoVectors(_EZ, self.normal).toRotationMatrix()
-        return pin.SE3(rot, self.point - 0.5 * self.thickness * self.normal)
+        """Placement of the drawn box's centre, ``thickness / 2`` behind the surface.
+
+        Axes: z along the normal; y ("height") along the world z axis projected on the plane (the world y axis
+        for horizontal planes); x ("width") = y × z, horizontal for a vertical wall.
+        """
+        n = self.normal
+        up = _EZ - float(_EZ @ n) * n
+        if np.linalg.norm(up) < 1e-9:  # a floor or a ceiling
+            up = np.array([0.0, 1.0, 0.0]) - float(n[1]) * n
+        e2 = up / np.linalg.norm(up)
+        rot = np.column_stack([np.cross(e2, n), e2, n])
+        on_plane = self.point if self.center is None else self.center
+        return pin.SE3(rot, on_plane - 0.5 * self.thickness * n)
+
+    def centered_at(self, point: np.ndarray) -> Wall:
+        """The same wall drawn centred on the projection of ``point`` [m] onto its plane."""
+        return dataclasses.replace(self, center=np.asarray(point, dtype=float))
 
 
-def as_wall(spec: Wall | Sequence[Any]) -> Wall:
-    """A :class:`Wall` from a Wall or a tuple ``(point, normal)`` / ``(point, normal, (width, height))``.
+def as_wall(spec: Any, size: tuple[float, float] = (1.0, 1.0)) -> Wall:
+    """A :class:`Wall` from a Wall, a tuple ``(point, normal)`` / ``(point, normal, (width, height))``, a mapping
+    with ``"point"`` and ``"normal"`` (as in ``SimResult.metadata["scene"]["walls"]``), or any object with
+    ``point`` and ``normal`` attributes (e.g. ``mic_pin.sim.Wall``, same convention: the normal points to the
+    free side).
+
+    Args:
+        spec: The wall description.
+        size: (width, height) [m] used when ``spec`` gives none.
 
     Raises:
-        InvalidInputError: the tuple has another length.
+        InvalidInputError: the tuple has another length, or ``spec`` is none of the above.
     """
     if isinstance(spec, Wall):
         return spec
+    if isinstance(spec, Mapping) and "point" in spec and "normal" in spec:
+        return Wall(np.asarray(spec["point"]), np.asarray(spec["normal"]), tuple(spec.get("size", size)))
+    if hasattr(spec, "point") and hasattr(spec, "normal"):
+        return Wall(np.asarray(spec.point), np.asarray(spec.normal), tuple(getattr(spec, "size", size)))
+    if isinstance(spec, str) or not isinstance(spec, Sequence):
+        raise InvalidInputError(
+            f"a wall is a Wall, (point, normal[, (width, height)]) or has .point/.normal; got {type(spec).__name__}",
+            name="walls",
+            value=spec,
+        )
     items = tuple(spec)
     if len(items) == 2:
-        return Wall(np.asarray(items[0]), np.asarray(items[1]))
+        return Wall(np.asarray(items[0]), np.asarray(items[1]), size)
     if len(items) == 3:
         return Wall(np.asarray(items[0]), np.asarray(items[1]), tuple(items[2]))
     raise InvalidInputError(
@@ -136,6 +174,44 @@ def default_arrow(name: str) -> Arrow:
     return Arrow(color=(0.95, 0.6, 0.1, 1.0))
 
 
+def with_geometry(robot: Robot) -> Robot:
+    """``robot`` itself if it has geometry, else the same arm reloaded with its meshes (same base and prefix).
+
+    The reload is checked: same joint names and the same end-effector placement at ``robot.q0``.
+
+    Raises:
+        InvalidInputError: the robot cannot be reloaded identically (e.g. a model built or edited in code).
+    """
+    if robot.visual_model is not None and robot.collision_model is not None:
+        return robot
+    from mic_pin.robots import ROBOTS, load_robot
+
+    source = robot.name if robot.name in ROBOTS else robot.urdf_path
+    problem = "no registry name or URDF path"
+    if source is not None:
+        try:
+            loaded = load_robot(source, base=robot.base, prefix=robot.prefix)
+        except Exception as e:  # any loading problem means: cannot draw this robot
+            problem = f"reloading failed: {e}"
+        else:
+            same = list(loaded.model.names) == list(robot.model.names) and loaded.nq == robot.nq
+            if same:
+                d0, d1 = robot.model.createData(), loaded.model.createData()
+                pin.framesForwardKinematics(robot.model, d0, robot.q0)
+                pin.framesForwardKinematics(loaded.model, d1, robot.q0)
+                fid = loaded.model.getFrameId(robot.ee_frame)
+                same = fid < len(loaded.model.frames) and d0.oMf[robot.ee_frame_id].isApprox(d1.oMf[fid], 1e-9)
+            if same:
+                return loaded
+            problem = "the reloaded model differs from the given one"
+    raise InvalidInputError(
+        f"robot {robot.model.name!r} has no geometry and cannot be reloaded with it ({problem}): "
+        "load it with load_robot(..., with_geometry=True)",
+        name="robots",
+        value=robot.model.name,
+    )
+
+
 def _node_name(raw: str, taken: set[str]) -> str:
     base = (raw or "robot").replace("/", "_").strip() or "robot"
     name, k = base, 2
@@ -149,9 +225,14 @@ class MeshcatScene:
     """Arms, object, walls and force arrows in one Meshcat visualizer; static poses or an animation.
 
     Args:
-        robots: The arms (:class:`mic_pin.robots.Robot`, loaded with geometry).
+        robots: The arms (:class:`mic_pin.robots.Robot`); arms loaded without geometry are reloaded with it (see
+            :func:`with_geometry`).
         payload: The held object (drawn from ``payload.shape``; nothing drawn when None or without shape).
-        walls: Obstacles: :class:`Wall` or ``(point, normal[, (width, height)])`` tuples, world frame [m].
+        walls: Planes: :class:`Wall`, ``(point, normal[, (width, height)])`` tuples, or objects / mappings with
+            ``point`` and ``normal`` (see :func:`as_wall`), world frame [m].
+        obstacles: Fixed solids: ``(placement, shape)`` with a ``pin.SE3`` (or 4x4 matrix) in the world frame and
+            a :class:`~mic_pin.payload.Box` or :class:`~mic_pin.payload.Cylinder` (axis along local z).
+        wall_size: (width, height) [m] of walls given without a size.
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
         visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page for two
             Pandas) or, when False, from their collision models (Panda: STL meshes, about 1.2 MB).
@@ -170,7 +251,9 @@ class MeshcatScene:
         robots: Sequence[Robot],
         payload: Payload | None = None,
         *,
-        walls: Sequence[Wall | Sequence[Any]] = (),
+        walls: Sequence[Any] = (),
+        obstacles: Sequence[tuple[Any, Box | Cylinder]] = (),
+        wall_size: tuple[float, float] = (1.0, 1.0),
         arrows: Sequence[str] | Mapping[str, Arrow] = (),
         visual: bool = True,
         colors: Sequence[Sequence[float] | None] | None = None,
@@ -184,7 +267,7 @@ class MeshcatScene:
 
         self.robots = list(robots)
         self.payload = payload
-        self.walls = [as_wall(w) for w in walls]
+        self.walls = [as_wall(w, wall_size) for w in walls]
         self.visual = bool(visual)
         if colors is not None and len(colors) != len(self.robots):
             raise InvalidInputError(
@@ -205,6 +288,9 @@ class MeshcatScene:
         self._node_paths: list[list[Any]] = []
         for i, robot in enumerate(self.robots):
             geom = robot.visual_model if self.visual else robot.collision_model
+            if geom is None:
+                loaded = with_geometry(robot)
+                geom = loaded.visual_model if self.visual else loaded.collision_model
             if geom is None:
                 kind = "visual" if self.visual else "collision"
                 raise InvalidInputError(
@@ -236,6 +322,12 @@ class MeshcatScene:
             mat = self._mg.MeshLambertMaterial(color=_rgb_int(wall.color), opacity=float(wall.color[3]))
             node.set_object(self._mg.Box([wall.size[0], wall.size[1], wall.thickness]), mat)
             node.set_transform(wall.placement().homogeneous)
+        self.obstacles: list[tuple[pin.SE3, Box | Cylinder]] = []
+        for k, (placement, shape) in enumerate(obstacles):
+            m = placement if isinstance(placement, pin.SE3) else pin.SE3(np.asarray(placement, dtype=float))
+            self._draw_solid(f"obstacles/obstacle{k}", shape, (0.55, 0.55, 0.6), 1.0)
+            self.vis[f"obstacles/obstacle{k}"].set_transform(m.homogeneous)
+            self.obstacles.append((m, shape))
 
         self.arrows: dict[str, Arrow] = (
             dict(arrows) if isinstance(arrows, Mapping) else {n: default_arrow(n) for n in arrows}
@@ -248,17 +340,24 @@ class MeshcatScene:
     # ----------------------------------------------------------------------------------------------- drawing
     def _draw_object(self) -> None:
         shape = None if self.payload is None else self.payload.shape
-        if shape is None:
-            return
-        mat = self._mg.MeshLambertMaterial(color=_rgb_int((0.95, 0.55, 0.15)), opacity=0.9)
-        node = self.vis["object/shape"]
+        if shape is not None:
+            self._draw_solid("object", shape, (0.95, 0.55, 0.15), 0.9)
+
+    def _draw_solid(self, path: str, shape: Any, rgb: tuple[float, float, float], opacity: float) -> None:
+        """A box or a cylinder (axis z) centred on node ``path`` (geometry in ``path/shape``)."""
+        mat = self._mg.MeshLambertMaterial(color=_rgb_int(rgb), opacity=opacity)
+        node = self.vis[f"{path}/shape"]
         if isinstance(shape, Box):
             node.set_object(self._mg.Box([float(s) for s in shape.size]), mat)
         elif isinstance(shape, Cylinder):
             node.set_object(self._mg.Cylinder(float(shape.length), float(shape.radius)), mat)
             node.set_transform(_Y_TO_Z)
-        else:  # pragma: no cover - Shape is Box | Cylinder
-            raise InvalidInputError(f"cannot draw payload shape {type(shape).__name__}", name="shape", value=shape)
+        else:
+            raise InvalidInputError(
+                f"cannot draw {type(shape).__name__} at {path}: use a mic_pin.payload.Box or Cylinder",
+                name="shape",
+                value=shape,
+            )
 
     def _draw_arrow(self, name: str, style: Arrow) -> None:
         mat = self._mg.MeshLambertMaterial(color=_rgb_int(style.color), opacity=float(style.color[3]))
@@ -361,30 +460,41 @@ class MeshcatScene:
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [float(x), float(z), float(-y)])
         self.camera_position, self.camera_target = pos, tgt
 
-    def auto_camera(self, points: np.ndarray, direction: Sequence[float] = (1.0, 0.45, 0.5)) -> None:
+    def auto_camera(self, points: np.ndarray, direction: Sequence[float] | None = None) -> None:
         """Frame the given world points [m] (shape (N, 3)): aim at their bounding-box centre from ``direction``.
 
-        The distance fits the bounding sphere in Meshcat's 75 deg vertical field of view with a 15 % margin.
+        The default direction is (1, 0.45, 0.5) (front, right, above), or (0.15, -0.45, 1) (nearly top-down) when
+        the points are flat (z extent below 5 % of the horizontal one: planar arms). The distance fits the
+        bounding sphere in Meshcat's 75 deg vertical field of view with a 15 % margin. When the direction would
+        put the camera behind a wall, its horizontal part is mirrored through the wall so the camera looks from
+        the free side.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = 0.5 * (lo + hi)
         radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.3)
+        if direction is None:
+            flat = (hi[2] - lo[2]) < 0.05 * max(float(np.linalg.norm((hi - lo)[:2])), 1e-9)
+            direction = (0.15, -0.45, 1.0) if flat else (1.0, 0.45, 0.5)
         d = np.asarray(direction, dtype=float)
         d = d / np.linalg.norm(d)
+        for wall in self.walls:
+            n_h = wall.normal * np.array([1.0, 1.0, 0.0])
+            if float(d @ wall.normal) < 0.0 and np.linalg.norm(n_h) > 1e-9:
+                n_h = n_h / np.linalg.norm(n_h)
+                d = d - 2.0 * float(d @ n_h) * n_h
         dist = 1.15 * radius / np.sin(np.deg2rad(37.5))
         self.set_camera(centre + dist * d, centre)
 
     def geometry_positions(self, qs: Sequence[np.ndarray]) -> np.ndarray:
-        """World positions [m] of every arm geometry origin and end-effector frame at configurations ``qs``."""
+        """World positions [m] of every arm geometry origin and every frame origin at configurations ``qs``."""
         out: list[np.ndarray] = []
         for i, (viz, robot) in enumerate(zip(self._viz, self.robots)):
             q = as_vector(qs[i], robot.nq, f"qs[{i}]")
-            pin.forwardKinematics(viz.model, viz.data, q)
+            pin.framesForwardKinematics(viz.model, viz.data, q)
             pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
-            pin.updateFramePlacement(viz.model, viz.data, robot.ee_frame_id)
             out.extend(np.array(m.translation) for m in viz.visual_data.oMg)
-            out.append(np.array(viz.data.oMf[robot.ee_frame_id].translation))
+            out.extend(np.array(m.translation) for m in viz.data.oMf)
         return np.array(out).reshape(-1, 3)
 
     # ----------------------------------------------------------------------------------------------- animation
