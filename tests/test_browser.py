@@ -253,3 +253,19 @@ def test_two_times_show_two_poses(replay_page: Any, panda: Robot, run: Any) -> N
         pin.forwardKinematics(panda.model, data, q[_sample(t, time)])
         pin.updateGeometryPlacements(panda.model, data, vm, gdata)
         assert np.allclose(page.evaluate(js, time), gdata.oMg[gid].translation, atol=1e-5)
+
+
+def test_screenshot_helper_shows_the_requested_time(
+    browser: Any, pages: dict[str, Path], tmp_path: Path
+) -> None:
+    from PIL import Image
+
+    from mic_pin.viz import screenshot
+
+    page = _open(browser, pages["collision"])
+    expected = _shot(page, seek=1.0)
+    page.close()
+    png = screenshot(pages["collision"], tmp_path / "shot.png", time=1.0, size=(W, H), browser=browser)
+    got = np.asarray(Image.open(png).convert("RGB"))
+    assert got.shape == (H, W, 3)
+    assert _changed(got, expected).mean() < 1e-3

@@ -9,7 +9,8 @@ Example:
 
 Public names: :func:`replay_html`, :func:`replay_from_result`, :class:`Replay` (notebooks), :class:`MeshcatScene`,
 :class:`Wall`, :class:`Arrow`, :class:`RecordingWindow`, :func:`scene_html`, :func:`prepare_replay`,
-:func:`series_arrows`, :func:`sample_indices`, :func:`time_series_figure`, :func:`save_figure`.
+:func:`series_arrows`, :func:`sample_indices`, :func:`time_series_figure`, :func:`save_figure`,
+:func:`screenshot` (headless Chromium, optional).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 __all__ = [
     "Arrow",
+    "BrowserNotFoundError",
     "MeshcatScene",
     "RecordingWindow",
     "Replay",
@@ -30,6 +32,7 @@ __all__ = [
     "sample_indices",
     "save_figure",
     "scene_html",
+    "screenshot",
     "series_arrows",
     "time_series_figure",
 ]
@@ -49,6 +52,8 @@ _WHERE = {
     "sample_indices": "animation",
     "save_figure": "figures",
     "time_series_figure": "figures",
+    "screenshot": "browser",
+    "BrowserNotFoundError": "browser",
 }
 
 
