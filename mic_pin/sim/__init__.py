@@ -18,13 +18,14 @@ from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
 from mic_pin.sim.sensors import SensorNoise, Sensors
-from mic_pin.sim.simulator import Simulator, State, ZeroTorque
+from mic_pin.sim.simulator import Evaluation, Simulator, State, ZeroTorque
 
 __all__ = [
     "Actuator",
     "ActuatorBank",
     "ArmSlice",
     "ArmSpec",
+    "Evaluation",
     "InitialConfigurationError",
     "PlantModel",
     "Scene",

@@ -52,7 +52,7 @@ class ActuatorBank:
     """
 
     def __init__(self, actuators: Sequence[Actuator], limits: Sequence[np.ndarray], dt: float) -> None:
-        self.limit = np.concatenate([np.asarray(lim, dtype=float) for lim in limits])
+        self.limit = np.concatenate([np.asarray(lim, dtype=float) for lim in limits]) if len(limits) else np.zeros(0)
         n = self.limit.size
         self.filtered = np.zeros(n, dtype=bool)
         self.pre_sat = np.zeros(n, dtype=bool)  # saturate the command before the filter

@@ -115,7 +115,7 @@ def build_plant_model(scene: Scene) -> PlantModel:
     """
     robots = scene.robots
     try:
-        model = robots[0].model.copy()
+        model = robots[0].model.copy() if robots else pin.Model()
         for r in robots[1:]:
             model = pin.appendModel(model, r.model, 0, pin.SE3.Identity())
     except (RuntimeError, ValueError) as e:

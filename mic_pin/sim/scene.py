@@ -142,6 +142,8 @@ class ArmSpec:
 class Scene:
     """n arms, one object, one grasp per arm, walls, gravity, actuators.
 
+    A scene without arms (``arms=[]``, ``grasps=[]``) is a free object (for tests of the contact model).
+
     Args:
         arms: Per arm an :class:`ArmSpec`, a registry name, or an already loaded :class:`~mic_pin.robots.Robot`
             (loaded robots must have distinct prefixes so the combined model has unique names).
@@ -157,7 +159,8 @@ class Scene:
         name: Label stored in result metadata.
 
     Raises:
-        InvalidInputError: no arms, grasp count or arm index mismatch, duplicate grasp, bad contact points,
+        InvalidInputError: grasp count or arm index mismatch, duplicate grasp, a grasp frame not on the object's
+            shape, bad contact points,
             non-planar grasp frames in a planar scene, torque-limit size mismatch, duplicate robot names.
     """
 
@@ -174,8 +177,6 @@ class Scene:
     robots: list[Robot] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if len(self.arms) == 0:
-            raise InvalidInputError("a scene needs at least one arm", name="arms", value=self.arms)
         if not isinstance(self.payload, Payload):
             raise InvalidInputError("Scene.payload must be a mic_pin.payload.Payload", name="payload",
                                     value=self.payload)
@@ -207,6 +208,8 @@ class Scene:
                                         value=g.arm)
             seen.add(int(g.arm))
         self.grasps = sorted(self.grasps, key=lambda g: int(g.arm))
+        for g in self.grasps:
+            _check_on_object(g, self.payload)
         self.walls = list(self.walls)
         for w in self.walls:
             if not isinstance(w, Wall):
@@ -306,6 +309,24 @@ class Scene:
             "actuators": [{"torque_limit": None if a.torque_limit is None else np.asarray(a.torque_limit).tolist(),
                            "cutoff": a.cutoff, "order": a.order} for a in acts],
         }
+
+
+def _check_on_object(g: Grasp, p: Payload, tol: float = 1e-6) -> None:
+    """The grasp origin must lie on (or in) the object's shape, when it has one."""
+    x = g.placement.translation
+    if isinstance(p.shape, Box):
+        outside = np.abs(x) - 0.5 * p.shape.size
+        bad = bool(np.any(outside > tol))
+        where = f"the box |x| <= {(0.5 * p.shape.size).tolist()}"
+    elif isinstance(p.shape, Cylinder):
+        bad = bool(np.hypot(x[0], x[1]) > p.shape.radius + tol or abs(x[2]) > 0.5 * p.shape.length + tol)
+        where = f"the cylinder r <= {p.shape.radius}, |z| <= {0.5 * p.shape.length}"
+    else:
+        return
+    if bad:
+        raise InvalidInputError(
+            f"grasp {g.arm}'s frame origin {x.tolist()} is not on the object: it must lie within {where} "
+            f"(object frame, [m])", name="grasp.placement", value=x)
 
 
 def _shape_desc(p: Payload) -> dict[str, object] | None:

@@ -52,9 +52,9 @@ from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.validation import as_positive, as_vector
 
-__all__ = ["Integrator", "Simulator", "State", "ZeroTorque"]
+__all__ = ["Evaluation", "Integrator", "Simulator", "State", "ZeroTorque"]
 
-Integrator = Literal["euler", "rk4"]
+Integrator = Literal["euler", "rk2", "rk4"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -109,6 +109,27 @@ class ZeroTorque:
         return ControlOutput(tau=[t.copy() for t in self._tau])
 
 
+@dataclass
+class Evaluation:
+    """The dynamics at one state under the torque being applied (see :meth:`Simulator.evaluate`).
+
+    Attributes:
+        acceleration: Combined model's dv/dt (Pinocchio's convention per joint).
+        object_acceleration: Object (a_G, ω̇) [m/s^2, rad/s^2], classical, world-aligned at the CoM.
+        wrist_wrenches: Per arm the true wrench (f, n) the EE applies on the object, world-aligned at the EE origin.
+        contact_force: Total contact wrench on the object, world-aligned at the CoM.
+        contact_points: (K, 3) contact force at each contact point [N].
+        applied_torque: Joint torques delivered by the actuators [N m] (stacked over the arms).
+    """
+
+    acceleration: np.ndarray
+    object_acceleration: np.ndarray
+    wrist_wrenches: list[np.ndarray]
+    contact_force: np.ndarray
+    contact_points: np.ndarray
+    applied_torque: np.ndarray
+
+
 @dataclass(frozen=True)
 class _Spring:
     """A compliant grasp, precomputed for the force loop."""
@@ -156,8 +177,10 @@ class Simulator:
         scene: The scene.
         dt: Physics step [s] (> 0).
         control_period: Controller period [s], an integer multiple of ``dt`` (default: ``dt``).
-        integrator: ``"euler"`` (semi-implicit / symplectic Euler, 1 dynamics call per step, order 1) or
-            ``"rk4"`` (classic Runge–Kutta on the constrained dynamics, 4 calls, order 4 on vector spaces).
+        integrator: ``"euler"`` (semi-implicit Euler, 1 dynamics call per step, order 1), ``"rk2"`` (explicit
+            midpoint, 2 calls, order 2) or ``"rk4"`` (classic Runge–Kutta, 4 calls, order 4) on the constrained
+            dynamics; the Runge–Kutta schemes are in Munthe-Kaas form (q = q0 ⊕ Θ, Θ' = dexp⁻¹_Θ v) so that the
+            object's Lie-group joint keeps their order.
         baumgarte: Drift-correction natural frequency ω_b [rad/s] (Kp = ω_b², Kd = 2 ω_b); default
             min(0.2 / dt, 500).
         noise: Sensor noise (None: perfect sensors).
@@ -202,9 +225,9 @@ class Simulator:
             raise InvalidInputError(
                 f"control_period ({self.control_period:g} s) must be an integer multiple of dt ({self.dt:g} s)",
                 name="control_period", value=self.control_period)
-        if integrator not in ("euler", "rk4"):
-            raise InvalidInputError(f"unknown integrator {integrator!r}; valid: 'euler', 'rk4'", name="integrator",
-                                    value=integrator)
+        if integrator not in ("euler", "rk2", "rk4"):
+            raise InvalidInputError(f"unknown integrator {integrator!r}; valid: 'euler', 'rk2', 'rk4'",
+                                    name="integrator", value=integrator)
         self.integrator: Integrator = integrator
         self.baumgarte = min(0.2 / self.dt, 500.0) if baumgarte is None else as_positive(baumgarte, "baumgarte")
         self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
@@ -238,6 +261,7 @@ class Simulator:
             iv += a.nv
         self._tau_full = np.zeros(self.model.nv)
         self._jo = self.plant.object_joint_id
+        self._obj_v = slice(self.plant.object_iv, self.plant.object_iv + self.plant.object_nv)
         self._compliant = [_Spring.of(g, self.plant.arms[g.arm].ee_frame_id) for g in scene.grasps
                            if g.kind == "compliant"]
         self._cp = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
@@ -402,6 +426,14 @@ class Simulator:
                                           self.plant.constraint_datas, self.prox)
         return pin.aba(self.model, self.data, q, v, tau)
 
+    def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Θ' = J(Θ)⁻¹ v with J = ∂(q ⊕ Θ)/∂Θ; only the object joint (a Lie group) differs from identity."""
+        J = pin.dIntegrate(self.model, q, theta, pin.ArgumentPosition.ARG1)
+        sl = self._obj_v
+        out = v.copy()
+        out[sl] = np.linalg.solve(J[sl, sl], v[sl])
+        return out
+
     def _full(self, tau_arms: np.ndarray) -> np.ndarray:
         out = self._tau_full.copy()
         out[:self._n_tau] = tau_arms
@@ -411,15 +443,41 @@ class Simulator:
         return self._accel(q, v, applied + self._forces(q, v).tau)
 
     def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> None:
-        """Constraint wrenches on the object (world-aligned, at the grasp = EE origin) into ``out``."""
+        """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``.
+
+        ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; the moment is carried to
+        the EE origin (they differ by the constraint residual only).
+        """
         lam = self.data.lambda_c
-        for arm, row, R_gl, is6 in self._cinfo:
+        datas = self.plant.constraint_datas
+        for k, (arm, row, R_gl, is6) in enumerate(self._cinfo):
             R = R_o @ R_gl
             W = np.zeros(6)
-            W[:3] = R @ lam[row:row + 3]
-            if is6:
-                W[3:] = R @ lam[row + 3:row + 6]
+            f = R @ lam[row:row + 3]
+            W[:3] = f
+            cd = datas[k]
+            n = _cross(cd.oMc1.translation - cd.oMc2.translation, f)
+            W[3:] = n + R @ lam[row + 3:row + 6] if is6 else n
             out[arm] = W
+
+    def evaluate(self) -> Evaluation:
+        """Accelerations and interaction forces at the current state under the currently applied torque."""
+        q, v = self._q, self._v
+        frc = self._forces(q, v)
+        applied = self.actuators.output(self._cmd)
+        a = self._accel(q, v, self._full(applied) + frc.tau)
+        wrist = dict(frc.compliant)
+        if self._has_constraints:
+            self._wrist_from_lambda(frc.oMo.rotation, wrist)
+        pin.forwardKinematics(self.model, self.data, q, v, a)
+        pin.updateFramePlacements(self.model, self.data)
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.plant.object_frame_id, _LWA)
+        K = self._cp.shape[0]
+        pts = frc.points if frc.points.shape[0] else np.zeros((K, 3))
+        return Evaluation(acceleration=a, object_acceleration=acc.vector.copy(),
+                          wrist_wrenches=[wrist[i] for i in range(self.scene.n_arms)],
+                          contact_force=np.array(frc.contact), contact_points=np.array(pts),
+                          applied_torque=np.array(applied))
 
     def constraint_residual(self) -> tuple[float, float]:
         """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
@@ -459,31 +517,40 @@ class Simulator:
               a0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
         dt = self.dt
-        applied = self._full(self.actuators.output(cmd))
+        model = self.model
+        applied: np.ndarray | None = None
+        if a0 is None:
+            applied = self._full(self.actuators.output(cmd))
+            a0 = self._accel(q, v, applied + (self._forces(q, v).tau if tau_ext is None else tau_ext))
         if self.integrator == "euler":
-            if a0 is None:
-                if tau_ext is None:
-                    tau_ext = self._forces(q, v).tau
-                a0 = self._accel(q, v, applied + tau_ext)
             v = v + dt * a0
-            q = pin.integrate(self.model, q, dt * v)
+            q = pin.integrate(model, q, dt * v)
         else:
-            model = self.model
+            if applied is None:
+                applied = self._full(self.actuators.output(cmd))
             h = 0.5 * dt
-            a1 = a0 if a0 is not None else self._accel(q, v, applied + (tau_ext if tau_ext is not None
-                                                                         else self._forces(q, v).tau))
-            v1 = v
-            q2 = pin.integrate(model, q, h * v1)
-            v2 = v + h * a1
-            a2 = self._deriv(q2, v2, applied)
-            q3 = pin.integrate(model, q, h * v2)
-            v3 = v + h * a2
-            a3 = self._deriv(q3, v3, applied)
-            q4 = pin.integrate(model, q, dt * v3)
-            v4 = v + dt * a3
-            a4 = self._deriv(q4, v4, applied)
-            q = pin.integrate(model, q, dt / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4))
-            v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            # Runge–Kutta–Munthe-Kaas: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v, in a vector space
+            if self.integrator == "rk2":
+                th2 = h * v
+                v2 = v + h * a0
+                a2 = self._deriv(pin.integrate(model, q, th2), v2, applied)
+                q = pin.integrate(model, q, dt * self._dexp_inv(q, th2, v2))
+                v = v + dt * a2
+            else:
+                th2 = h * v
+                v2 = v + h * a0
+                a2 = self._deriv(pin.integrate(model, q, th2), v2, applied)
+                d2 = self._dexp_inv(q, th2, v2)
+                th3 = h * d2
+                v3 = v + h * a2
+                a3 = self._deriv(pin.integrate(model, q, th3), v3, applied)
+                d3 = self._dexp_inv(q, th3, v3)
+                th4 = dt * d3
+                v4 = v + dt * a3
+                a4 = self._deriv(pin.integrate(model, q, th4), v4, applied)
+                d4 = self._dexp_inv(q, th4, v4)
+                q = pin.integrate(model, q, dt / 6.0 * (v + 2.0 * d2 + 2.0 * d3 + d4))
+                v = v + dt / 6.0 * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
         self.actuators.advance(cmd)
         return q, v
 
@@ -630,7 +697,7 @@ class Simulator:
 
     def _command(self, out: ControlOutput, t: float) -> np.ndarray:
         try:
-            cmd = np.concatenate(out.tau).astype(float, copy=False)
+            cmd = np.concatenate(out.tau).astype(float, copy=False) if len(out.tau) else np.zeros(0)
         except (AttributeError, TypeError, ValueError):
             cmd = None
         if cmd is None or cmd.shape != (self._n_tau,) or len(out.tau) != len(self._nv_arms):

@@ -1,0 +1,214 @@
+"""The simulator as a harness: recording, ZOH timing, determinism, noise, save/load, failures, convergence."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin.control import ControlOutput, Measurement
+from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, ShapeError
+from mic_pin.grasp import Grasp
+from mic_pin.payload import Payload
+from mic_pin.sim import ArmSpec, Scene, SensorNoise, SimResult, Simulator, State, solve_grasp_configuration
+from mic_pin.sim.scenes import example2_scene
+from tests.sim_helpers import JointPD, planar_closed_chain
+
+
+@pytest.fixture(scope="module")
+def ex2():  # type: ignore[no-untyped-def]
+    setup = example2_scene()
+    target = solve_grasp_configuration(setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])),
+                                       q_guess=setup.state.q)
+    return setup, target
+
+
+def test_series_names_shapes_and_ctrl_diagnostics(ex2, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    setup, target = ex2
+    sim = Simulator(setup.scene, dt=5e-4, control_period=1e-3)
+    res = sim.run(JointPD(target.q, 100.0, 20.0), 0.05, setup.state)
+    T = 51
+    expected = {"t": (T,), "q0": (T, 2), "v0": (T, 2), "q1": (T, 2), "v1": (T, 2), "tau_cmd0": (T, 2),
+                "tau0": (T, 2), "tau_cmd1": (T, 2), "tau1": (T, 2), "object_position": (T, 3),
+                "object_quaternion": (T, 4), "object_twist": (T, 6), "wrist_wrench0": (T, 6),
+                "wrist_wrench1": (T, 6), "contact_force": (T, 6), "contact_force_point0": (T, 3),
+                "ctrl/error": (T, 4), "ctrl/t": (T,)}
+    for k, shape in expected.items():
+        assert res[k].shape == shape, k
+    np.testing.assert_allclose(res.t, np.arange(T) * 1e-3, atol=1e-12)
+    np.testing.assert_allclose(res["ctrl/t"], res.t)
+    # the controller saw exactly the recorded joint states
+    np.testing.assert_allclose(res["ctrl/error"][:, :2], target.q[0] - res["q0"], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(res["object_quaternion"], axis=1), 1.0, atol=1e-12)
+    meta = res.metadata
+    assert meta["completed"] is True
+    assert meta["simulation"]["dt"] == 5e-4 and meta["simulation"]["substeps"] == 2
+    assert meta["versions"]["pinocchio"] == pin.__version__
+    assert meta["scene"]["grasps"][1]["kind"] == "compliant"
+    path = res.save(tmp_path / "run")
+    assert path.suffix == ".npz"
+    back = SimResult.load(path)
+    assert back.keys() == res.keys()
+    for k in res.keys():
+        np.testing.assert_array_equal(back[k], res[k])
+    assert back.metadata == meta
+    with pytest.raises(KeyError, match=r"no series 'nope'"):
+        back["nope"]
+
+
+def test_zero_order_hold_and_tick_count(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, target = ex2
+    ctrl = JointPD(target.q, 100.0, 20.0)
+    sim = Simulator(setup.scene, dt=2e-4, control_period=1e-3)
+    res = sim.run(ctrl, 0.02, setup.state)
+    assert ctrl.calls == 21 == len(res.t)
+    # no filter, limits not reached: applied = commanded, constant over each control period
+    np.testing.assert_allclose(res["tau0"], res["tau_cmd0"])
+    # the command really is held: stepping 5 physics steps by hand under it reproduces the next tick
+    sim2 = Simulator(setup.scene, dt=2e-4, control_period=1e-3)
+    sim2.reset(setup.state)
+    sim2.step(np.concatenate([res["tau_cmd0"][0], res["tau_cmd1"][0]]), n=5)
+    np.testing.assert_allclose(sim2.state().q[0], res["q0"][1], atol=1e-14)
+
+
+def test_torque_saturation_recorded(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, target = ex2
+    res = Simulator(setup.scene, dt=1e-3).run(JointPD(target.q, 5000.0, 0.0), 0.01, setup.state)
+    assert np.abs(res["tau_cmd0"]).max() > 100.0
+    assert np.abs(res["tau0"]).max() == pytest.approx(100.0)  # planar arms' URDF effort limit
+    np.testing.assert_allclose(res["tau0"], np.clip(res["tau_cmd0"], -100, 100))
+
+
+def test_runs_are_deterministic_and_noise_is_seeded(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, target = ex2
+    noise = SensorNoise(q=1e-3, v=1e-2, position=1e-3, orientation=1e-3, linear_velocity=1e-2,
+                        angular_velocity=1e-2, force=0.5, torque=0.1, seed=7)
+
+    def run(n: SensorNoise | None) -> SimResult:
+        return Simulator(setup.scene, dt=1e-3, noise=n).run(JointPD(target.q, 100.0, 20.0), 0.05, setup.state)
+
+    a, b = run(noise), run(noise)
+    for k in a.keys():
+        np.testing.assert_array_equal(a[k], b[k])
+    c = run(SensorNoise(force=0.5, seed=8))
+    clean = run(None)
+    assert not np.allclose(a["wrist_wrench0"], c["wrist_wrench0"])
+    # noise is on the sensors only: the recorded truth of a noise-free-feedback run is unaffected by force noise
+    np.testing.assert_array_equal(c["q0"], clean["q0"])
+    np.testing.assert_array_equal(c["wrist_wrench_true0"], clean["wrist_wrench_true0"])
+    dev = c["wrist_wrench0"][:, :2] - c["wrist_wrench_true0"][:, :2]
+    assert 0.3 < dev.std() < 0.7  # σ = 0.5 N
+
+
+def test_step_size_convergence_orders() -> None:
+    """Closed chain with an RCC driven by a joint PD (1 kHz ZOH): errors vs an rk4 reference at dt/8 shrink with
+    the integrator's order (euler 1, rk2 2, rk4 4)."""
+    scene, state = planar_closed_chain("compliant")
+    ctrl = JointPD(state.q, 50.0, 5.0)
+
+    def final(integrator: str, dt: float) -> np.ndarray:
+        sim = Simulator(scene, dt=dt, control_period=1e-3, integrator=integrator,  # type: ignore[arg-type]
+                        baumgarte=100.0)  # the same drift correction at every step size
+        res = sim.run(ctrl, 0.2, state)
+        return np.concatenate([res["object_position"][-1], res["q0"][-1], res["q1"][-1]])
+
+    ref = final("rk4", 1e-3 / 8)
+    for integrator, order in (("euler", 1), ("rk2", 2), ("rk4", 4)):
+        e = [np.abs(final(integrator, dt) - ref).max() for dt in (1e-3, 5e-4)]
+        observed = np.log2(e[0] / e[1])
+        assert observed == pytest.approx(order, abs=0.35), (integrator, e)
+
+
+def test_divergence_stops_with_typed_error_and_partial_record(tmp_path: Path) -> None:
+    """A far too stiff RCC for the step (explicit integration unstable): DivergenceError, partial record kept."""
+    grasp = Grasp(0, pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), "compliant", stiffness=np.array([1e9, 1e9, 1e9]))
+    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(1.0, 0.1 * np.eye(3)), grasps=[grasp],
+                  gravity=np.zeros(3), planar=True)
+    state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), np.array([1.0, 1.0, 0.0])),
+                                      q_guess=[np.array([0.3, 1.0])])
+    state.object_twist = np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])  # stretches the RCC
+    sim = Simulator(scene, dt=1e-3)
+    with pytest.raises(DivergenceError, match=r"max_speed|non-finite") as info:
+        sim.run(None, 2.0, state)
+    err = info.value
+    assert 0.0 < err.time < 2.0
+    assert isinstance(err.last_state, State)
+    assert all(np.all(np.isfinite(q)) for q in err.last_state.q)
+    assert err.last_state.t < err.time
+    part = err.result
+    assert isinstance(part, SimResult) and not part.completed
+    assert "DivergenceError" in part.metadata["error"]
+    n = len(part.t)
+    assert 0 < n < 2001 and part.t[-1] == pytest.approx(err.last_state.t)
+    back = SimResult.load(part.save(tmp_path / "partial.npz"))
+    np.testing.assert_array_equal(back["q0"], part["q0"])
+    assert back.metadata["completed"] is False
+
+
+def test_constraint_violation_stops_with_typed_error() -> None:
+    scene, state = planar_closed_chain()
+    bad = state.copy()
+    bad.q[0] = bad.q[0] + np.array([0.01, 0.0])  # arm 0's EE off its pivot by about 1 cm
+    with pytest.raises(ConstraintViolationError, match=r"grasp residual") as info:
+        Simulator(scene, dt=1e-3, constraint_tolerance=1e-3).run(None, 0.1, bad)
+    assert info.value.time == 0.0
+    assert info.value.result is not None and len(info.value.result.t) == 0
+
+
+class _BadController:
+    def __init__(self, tau: list[np.ndarray]) -> None:
+        self.tau = tau
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, m: Measurement) -> ControlOutput:
+        return ControlOutput(tau=self.tau)
+
+
+def test_controller_output_checked(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, _ = ex2
+    sim = Simulator(setup.scene, dt=1e-3)
+    with pytest.raises(ShapeError, match=r"ControlOutput.tau\[1\]"):
+        sim.run(_BadController([np.zeros(2), np.zeros(3)]), 0.01, setup.state)
+    with pytest.raises(ShapeError, match=r"arms"):
+        sim.run(_BadController([np.zeros(2)]), 0.01, setup.state)
+    with pytest.raises(DivergenceError, match=r"non-finite torques"):
+        sim.run(_BadController([np.zeros(2), np.array([np.nan, 0.0])]), 0.01, setup.state)
+
+
+def test_progress_bar_on_stderr(ex2, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+    setup, _ = ex2
+    Simulator(setup.scene, dt=1e-3).run(None, 0.05, setup.state, progress=True)
+    captured = capsys.readouterr()
+    assert "simulating" in captured.err and captured.out == ""
+
+
+def test_simulator_argument_errors(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, _ = ex2
+    with pytest.raises(InvalidInputError, match=r"dt must be > 0"):
+        Simulator(setup.scene, dt=0.0)
+    with pytest.raises(InvalidInputError, match=r"control_period must be > 0"):
+        Simulator(setup.scene, dt=1e-3, control_period=-1e-3)
+    with pytest.raises(InvalidInputError, match=r"integer multiple of dt"):
+        Simulator(setup.scene, dt=1e-3, control_period=2.5e-3)
+    with pytest.raises(InvalidInputError, match=r"unknown integrator"):
+        Simulator(setup.scene, integrator="leapfrog")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match=r"needs a mic_pin.sim.Scene"):
+        Simulator("scene")  # type: ignore[arg-type]
+    sim = Simulator(setup.scene)
+    with pytest.raises(InvalidInputError, match=r"no initial state"):
+        sim.run(None, 0.1)
+    with pytest.raises(InvalidInputError, match=r"duration must be > 0"):
+        sim.run(None, 0.0, setup.state)
+    with pytest.raises(ShapeError, match=r"State.q"):
+        sim.reset(State(q=[np.zeros(2)], v=[np.zeros(2)], object_pose=pin.SE3.Identity()))
+    with pytest.raises(ShapeError, match=r"State.q\[1\]"):
+        sim.reset(State(q=[np.zeros(2), np.zeros(3)], v=[np.zeros(2)] * 2, object_pose=pin.SE3.Identity()))
+    with pytest.raises(InvalidInputError, match=r"planar scene: the object pose"):
+        sim.reset(State(q=[np.zeros(2)] * 2, v=[np.zeros(2)] * 2,
+                        object_pose=pin.SE3(pin.utils.rotate("x", 0.2), np.zeros(3))))
+    with pytest.raises(InvalidInputError, match=r"SensorNoise.force"):
+        SensorNoise(force=-1.0)
