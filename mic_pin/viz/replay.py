@@ -4,8 +4,10 @@
 ``mic_pin.sim.SimResult`` records it (``docs/ARCHITECTURE.md``); :class:`Replay` is the notebook object (offline
 ``render_static()`` / ``show()``, or a live Meshcat server with ``live=True`` and ``jupyter_cell()``).
 
-Page sizes (two Pandas and a box, measured): about 1.2 MB with ``visual=False`` (collision STL meshes), about 15 MB
-with ``visual=True`` (the detailed DAE meshes) - plus the keyframes, about 3 kB per arm-second at 30 fps.
+Page sizes (measured, 30 fps): the viewer alone is 0.85 MB; one Panda + a box for 2 s is 1.2 MB with
+``visual=False`` (collision STL meshes) and 15 MB with ``visual=True`` (detailed DAE meshes); two Pandas + box +
+wall for 2 s are 1.6 MB / 29 MB, for 10 s 2.9 MB / 30 MB (keyframes: about 0.65 MB per collision-mesh Panda
+and 10 s, one position + quaternion track per geometry).
 """
 
 from __future__ import annotations
@@ -217,8 +219,9 @@ def replay_html(
     ``window.micPinReplay`` (``duration``, ``fps``, ``robots``, ...). The clip lasts exactly the recorded
     duration ``times[-1] - times[0]``; keyframes are the recorded samples nearest to a ``fps`` grid.
 
-    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (about 15 MB for two Pandas,
-    slow to open); ``visual=False`` draws the collision STL meshes (about 1.2 MB, loads in about a second) and is
+    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (about 15 MB per Panda, 6 s to
+    open two in headless Chromium); ``visual=False`` draws the collision STL meshes (about 0.35 MB per Panda,
+    1.6 MB for the two-Panda demo, opens in about a second) and is
     the recommended choice for the demo, CI artefacts and notebooks. The planar arms are primitives either way.
 
     Args:

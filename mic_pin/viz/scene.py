@@ -234,8 +234,8 @@ class MeshcatScene:
             a :class:`~mic_pin.payload.Box` or :class:`~mic_pin.payload.Cylinder` (axis along local z).
         wall_size: (width, height) [m] of walls given without a size.
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
-        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page for two
-            Pandas) or, when False, from their collision models (Panda: STL meshes, about 1.2 MB).
+        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page per Panda)
+            or, when False, from their collision models (Panda: STL meshes, about 0.35 MB per Panda).
         colors: One RGBA per arm overriding the model colours (None: the URDF's colours; arms without materials
             and collision meshes get :data:`PALETTE` colours).
         viewer: A ``meshcat.Visualizer`` to draw into (e.g. a live one, ``meshcat.Visualizer()``); by default an
