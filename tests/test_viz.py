@@ -271,8 +271,10 @@ def test_replay_from_result_uses_series_names(tmp_path: Path, arm: Robot, arm2: 
         "object_quaternion": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
         "wrist_wrench0": np.tile([1.0, 2.0, 3.0, 0.0, 0.0, 0.0], (n, 1)),
         "contact_force_point0": np.tile([0.0, -10.0, 0.0], (n, 1)),
+        "contact_force_point1": np.zeros((n, 3)),  # never touches: no arrow
     }
-    metadata = {"scene": {"contact_points": [[0.2, 0.0, 0.0]], "walls": [{"point": [1.5, 0, 0], "normal": [-1, 0, 0]}]}}
+    walls = [{"point": [1.5, 0, 0], "normal": [-1, 0, 0]}]
+    metadata = {"scene": {"contact_points": [[0.2, 0.0, 0.0], [-0.2, 0.0, 0.0]], "walls": walls}}
     path = replay_from_result(
         SimpleNamespace(series=series, metadata=metadata),
         [arm, arm2],
@@ -476,7 +478,8 @@ def test_replay_of_a_simulated_run(tmp_path: Path) -> None:
     info = page_info(path)
     assert info["duration"] == pytest.approx(float(result.t[-1] - result.t[0]))
     assert info["robots"] == [r.model.name for r in setup.scene.robots]
-    assert "contact0" in info["arrows"]
+    touching = [k for k in range(len(setup.scene.contact_points)) if np.any(result[f"contact_force_point{k}"])]
+    assert info["arrows"] == [*(f"wrist{i}" for i in range(2)), *(f"contact{k}" for k in touching)]
     clips = clip_tracks(page_commands(path))
     obj = clips["/meshcat/object"]["tracks"][".position"][1]
     assert np.allclose(obj[-1], result.series["object_position"][-1])

@@ -299,7 +299,7 @@ def series_arrows(
       frame origin (forward kinematics of ``q{i}``).
     * ``contact{k}``: ``contact_force_point{k}`` [N] at the contact point: the world series ``contact_point{k}``
       [m] when recorded, else ``contact_points[k]`` (object frame [m]) moved with the object pose, else the
-      object CoM.
+      object CoM. Contact points whose force is zero over the whole record get no arrow.
 
     Raises:
         ShapeError: ``contact_points`` entries are not 3-vectors.
@@ -318,6 +318,9 @@ def series_arrows(
         k = 0
         while f"contact_force_point{k}" in series:
             f = np.asarray(series[f"contact_force_point{k}"], dtype=float)
+            if not np.any(f[:, :3]):  # never in contact: no arrow
+                k += 1
+                continue
             if f"contact_point{k}" in series:
                 p = np.asarray(series[f"contact_point{k}"], dtype=float)
             elif contact_points is not None and k < len(contact_points) and pos is not None and quat is not None:

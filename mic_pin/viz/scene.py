@@ -533,19 +533,21 @@ class MeshcatScene:
         anim = Animation(default_framerate=float(fps))
         for i, viz in enumerate(self._viz):
             gm, gd = viz.visual_model, viz.visual_data
-            n_geom = len(gm.geometryObjects)
-            pos = np.zeros((n_geom, len(frames), 3))
-            quat = np.zeros((n_geom, len(frames), 4))
+            # Geometry fixed to the world (the base link) keeps its static placement: no track.
+            moving = [j for j, o in enumerate(gm.geometryObjects) if o.parentJoint != 0]
+            pos = np.zeros((len(moving), len(frames), 3))
+            quat = np.zeros((len(moving), len(frames), 4))
             for k in range(len(frames)):
                 pin.forwardKinematics(viz.model, viz.data, qs[i][k])
                 pin.updateGeometryPlacements(viz.model, viz.data, gm, gd)
-                for j in range(n_geom):
+                for a, j in enumerate(moving):
                     m = gd.oMg[j]
-                    pos[j, k] = m.translation
-                    quat[j, k] = pin.Quaternion(m.rotation).coeffs()
-            for j, path in enumerate(self._node_paths[i]):
-                add_track(anim, path, "position", "vector3", frames, pos[j])
-                add_track(anim, path, "quaternion", "quaternion", frames, continuous_quaternions(quat[j]))
+                    pos[a, k] = m.translation
+                    quat[a, k] = pin.Quaternion(m.rotation).coeffs()
+            for a, j in enumerate(moving):
+                path = self._node_paths[i][j]
+                add_track(anim, path, "position", "vector3", frames, pos[a])
+                add_track(anim, path, "quaternion", "quaternion", frames, continuous_quaternions(quat[a]))
         if object_poses is not None and self.payload is not None and self.payload.shape is not None:
             path = self.vis["object"].path
             add_track(anim, path, "position", "vector3", frames, object_poses[:, :3])
