@@ -478,7 +478,8 @@ def test_replay_of_a_simulated_run(tmp_path: Path) -> None:
     info = page_info(path)
     assert info["duration"] == pytest.approx(float(result.t[-1] - result.t[0]))
     assert info["robots"] == [r.model.name for r in setup.scene.robots]
-    touching = [k for k in range(len(setup.scene.contact_points)) if np.any(result[f"contact_force_point{k}"])]
+    n_points = len(np.asarray(setup.scene.contact_points))
+    touching = [k for k in range(n_points) if np.any(result[f"contact_force_point{k}"])]
     assert info["arrows"] == [*(f"wrist{i}" for i in range(2)), *(f"contact{k}" for k in touching)]
     clips = clip_tracks(page_commands(path))
     obj = clips["/meshcat/object"]["tracks"][".position"][1]
