@@ -37,10 +37,13 @@ Choices made explicit:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from controllers.base import (
     ImpedanceGains,
@@ -50,20 +53,17 @@ from controllers.base import (
     PostureTask,
     as_internal_force,
     check_measurement,
-    ee_errors,
-    finite_torques,
     make_slots,
     null_space_torque,
-    shift_to_ee,
     trajectory_check,
 )
 from mic_pin.arm import Arm
 from mic_pin.control import ControlOutput, Measurement
 from mic_pin.estimation import ContactForceEstimator, ee_wrench_on_object, make_estimator
-from mic_pin.exceptions import InvalidInputError
+from mic_pin.exceptions import ControllerError, InvalidInputError
 from mic_pin.grasp import Grasp
-from mic_pin.grasp_matrix import GraspMap, GraspMatrix
-from mic_pin.payload import Coordinates, ObjectModel, ObjectTask, Payload
+from mic_pin.grasp_matrix import GraspMap, GraspMatrix, cross_rows
+from mic_pin.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
 from mic_pin.trajectory import Reference, Trajectory
 
 __all__ = ["MIC", "ObjectLevelController"]
@@ -87,6 +87,8 @@ class ObjectLevelController:
         internal_force: F_int: None, a constant stacked vector, or ``f(t)``.
         internal_force_solver: Maps the required object wrench to F_e (default: :class:`MinimumNormSolver`).
         posture: Null-space posture task(s) for redundant arms.
+        record_internal_force: Record the diagnostic ``internal_force`` (norm of the internal part of the measured
+            wrist wrenches at the grasp points [N, N m]); about 5 us a tick.
 
     Raises:
         NotPositiveDefiniteError: gains violate (32) (from :class:`ImpedanceGains`).
@@ -112,6 +114,7 @@ class ObjectLevelController:
         internal_force: np.ndarray | Callable[[float], Any] | None = None,
         internal_force_solver: InternalForceSolver | None = None,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
+        record_internal_force: bool = True,
     ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
@@ -128,15 +131,16 @@ class ObjectLevelController:
         self._Minv, self._Kd, self._Kp = gains.matrices()
         self._euler = coordinates == "euler"
         self.n = len(self.arms)
+        self.record_internal_force = bool(record_internal_force)
+        self._compliant = np.array([i for i, g in enumerate(self.grasps) if g.kind == "compliant"], dtype=np.intp)
 
     def reset(self) -> None:
         """Forget the estimator's histories."""
         self.estimator.reset()
 
     # ------------------------------------------------------------------------------------------------------------
-    def _object_level(self, meas: Measurement) -> tuple[Reference, Any, GraspMatrix, np.ndarray, np.ndarray,
-                                                        np.ndarray, np.ndarray]:
-        """Update models, then (ref, error, G, F_c_hat, xdd_cmd, F_e_req, measured EE wrench at CoM)."""
+    def _object_level(self, meas: Measurement) -> _Tick:
+        """Update every model at the measurement and compute the object-level law (20)."""
         check_measurement(meas, self.n)
         obj = self.object_model
         obj.update(meas.object_pose, meas.object_twist)
@@ -145,38 +149,63 @@ class ObjectLevelController:
         ref = self.trajectory.sample(meas.t)
         err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
         gm = self.grasp_map.update(meas.object_pose, obj.S if self._euler else None)
-        w_meas = ee_wrench_on_object(meas.wrist_wrenches, [a.pose.translation for a in self.arms], obj.position)
+        P_ee = np.array([a.pose.translation for a in self.arms])
+        W_meas = np.array(meas.wrist_wrenches, dtype=float).reshape(self.n, 6)
+        w_meas = ee_wrench_on_object(W_meas, P_ee, obj.position)
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
         xdd_cmd = err.xdd_des + self._Kd @ err.e_dot + self._Kp @ err.e + self._Minv @ Fc
-        wrench = obj.M @ xdd_cmd + obj.F_omega - Fc - obj.F_o
-        f_e = self.internal_force_solver.solve(InternalForceRequest(
-            wrench=wrench, grasp=gm, f_int=self._f_int(meas.t), arms=self.arms, object_model=obj, measurement=meas))
+        wrench = obj.M @ xdd_cmd + (obj.F_omega - obj.F_o - Fc)
+        f_int = self._f_int(meas.t)
+        solver = self.internal_force_solver
+        if f_int is None and type(solver) is MinimumNormSolver:
+            W_req = gm.solve_world(wrench)  # fast path: world wrenches at the grasp points
+            f_e = gm.to_components(W_req)
+        else:
+            f_e = np.asarray(solver.solve(InternalForceRequest(
+                wrench=wrench, grasp=gm, f_int=f_int, arms=self.arms, object_model=obj, measurement=meas)),
+                dtype=float)
+            W_req = gm.from_components(f_e)
         self.estimator.observe_command(xdd_cmd)
-        return ref, err, gm, Fc, xdd_cmd, f_e, w_meas
+        # grasp points -> EE origins: n_ee = n + (p_grasp - p_ee) x f. Rigid and pivot grasps hold the EE origin on
+        # the grasp point (up to the plant's constraint drift), so only compliant grasps are shifted.
+        P_grasp = obj.position + gm.levers
+        Q_f = W_req
+        if self._compliant.size:
+            c = self._compliant
+            Q_f = W_req.copy()
+            Q_f[c, 3:] += cross_rows(P_grasp[c] - P_ee[c], W_req[c, :3])
+        return _Tick(ref=ref, err=err, gm=gm, Fc=Fc, xdd_cmd=xdd_cmd, f_e=f_e, Q_f=Q_f, P_ee=P_ee,
+                     P_grasp=P_grasp, W_meas=W_meas, w_meas=w_meas)
 
-    def _required_ee_wrenches(self, gm: GraspMatrix, f_e: np.ndarray) -> list[np.ndarray]:
-        """Per arm, Q_f: the required wrench on its task rows at its EE origin (world-aligned)."""
-        p_obj = self.object_model.position
-        out = []
-        for i, s in enumerate(self.slots):
-            w_g = gm.bases[i] @ f_e[gm.slices[i]]
-            w = shift_to_ee(w_g, p_obj + gm.lever_arms[i], s.arm.pose.translation)
-            out.append(w if s.full else w[s.rows6])
-        return out
-
-    def _internal_force(self, gm: GraspMatrix, meas: Measurement) -> float:
-        """Norm of the internal (null-space) part of the measured EE wrenches, in grasp components."""
-        p_obj = self.object_model.position
-        comps = []
-        for i, s in enumerate(self.slots):
-            w = np.asarray(meas.wrist_wrenches[i], dtype=float)
-            w_g = shift_to_ee(w, s.arm.pose.translation, p_obj + gm.lever_arms[i])
-            comps.append(gm.bases[i].T @ w_g)
-        f = np.concatenate(comps)
-        return float(np.linalg.norm(gm.project(f)))
+    def _internal_force(self, tick: _Tick) -> float:
+        """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points)."""
+        W = tick.W_meas.copy()
+        c = self._compliant
+        if c.size:
+            W[c, 3:] += cross_rows(tick.P_ee[c] - tick.P_grasp[c], W[c, :3])
+        W[:, 3:] *= self.grasp_map.torque_mask  # a pivot passes no torque: none is internal
+        internal = W - tick.gm.solve_world(tick.gm.wrench_sum(W))
+        return float(np.sqrt(np.vdot(internal, internal)))
 
     def _null_space(self, i: int, tau: np.ndarray) -> np.ndarray:
         return null_space_torque(self.slots[i], tau)
+
+
+@dataclass
+class _Tick:
+    """Everything the object level computed at one tick (shared by MIC and OIC)."""
+
+    ref: Reference
+    err: ObjectError
+    gm: GraspMatrix
+    Fc: np.ndarray
+    xdd_cmd: np.ndarray
+    f_e: np.ndarray
+    Q_f: np.ndarray  # (n, 6) required wrenches at the EE origins, world-aligned
+    P_ee: np.ndarray
+    P_grasp: np.ndarray
+    W_meas: np.ndarray
+    w_meas: np.ndarray
 
 
 class MIC(ObjectLevelController):
@@ -201,9 +230,8 @@ class MIC(ObjectLevelController):
                                     name="ee_contact_term", value=ee_contact_term)
         super().__init__(*args, **kwargs)
         self.ee_contact_term = ee_contact_term
-        self._Mdes6 = np.zeros((6, 6))
-        rows = self.object_model.rows
-        self._Mdes6[np.ix_(rows, rows)] = self.gains.M_des
+        self._off_t = np.array([s.offset.translation for s in self.slots])
+        self._off_R = np.array([s.offset.rotation for s in self.slots])
 
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
@@ -212,47 +240,66 @@ class MIC(ObjectLevelController):
             ControllerError: a non-finite torque.
             SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
         """
-        ref, err, gm, Fc, xdd_cmd, f_e, _ = self._object_level(measurement)
-        Fc6 = Fc if (not self._euler and self.object_model.task == "full") else self.object_model.from_generalized(Fc)
-        Qf = self._required_ee_wrenches(gm, f_e)
-        image = self.ee_contact_term == "rigid_image"
-        if image:
-            dv_c = np.zeros(6)
-            dv_c[self.object_model.rows] = self._Minv @ Fc  # M_des^-1 F_c_hat (physical rows when angular)
-            if self._euler:
-                dv_c[3:] = self.object_model.S @ dv_c[3:]
-        taus = []
-        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": xdd_cmd, "F_c_hat": Fc,
-                                       "F_e_req": f_e}
-        R_obj = ref.rotation
-        r_all = [R_obj @ s.offset.translation for s in self.slots]
+        tk = self._object_level(measurement)
+        ref, err, obj = tk.ref, tk.err, self.object_model
+        # EE references from the grasp constraints (25), all arms at once
+        R_ref = ref.rotation
+        r_d = self._off_t @ R_ref.T  # (n, 3) lever arms of the EE references
         w_d, al_d = ref.twist[3:], ref.acceleration[3:]
+        Kw = pin.skew(w_d)
+        n = self.n
+        TW = np.empty((n, 6))
+        TW[:, :3] = ref.twist[:3] - r_d @ Kw  # v + w x r  (rows: r^T [w]x^T = -r^T [w]x)
+        TW[:, 3:] = w_d
+        BASE = np.empty((n, 6))
+        BASE[:, :3] = ref.acceleration[:3] + r_d @ (pin.skew(al_d) + Kw @ Kw).T  # a + al x r + w x (w x r)
+        BASE[:, 3:] = al_d
+        P_des = ref.position + r_d
+        R_des = np.matmul(R_ref, self._off_R)
+        dv = self._Minv @ tk.Fc
+        if self.ee_contact_term == "rigid_image":
+            if self._euler or obj.task != "full":
+                dv6 = np.zeros(6)
+                dv6[obj.rows] = dv
+                if self._euler:
+                    dv6[3:] = obj.S @ dv6[3:]
+            else:
+                dv6 = dv
+            BASE[:, :3] += dv6[:3] - (tk.P_ee - obj.position) @ pin.skew(dv6[3:])  # Gamma_i(M_des^-1 F_c)
+            BASE[:, 3:] += dv6[3:]
+        else:  # the paper's (24b): the object's F_c_hat on the EE rows, through each EE's restricted M_des^-1
+            Fc6 = tk.Fc if (not self._euler and obj.task == "full") else obj.from_generalized(tk.Fc)
+        taus = []
+        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc,
+                                       "F_e_req": tk.f_e}
         for i, s in enumerate(self.slots):
             arm = s.arm
-            r = r_all[i]
-            wxr = _cross(w_d, r)
-            tw6 = np.concatenate([ref.twist[:3] + wxr, w_d])
-            acc6 = np.concatenate([ref.acceleration[:3] + _cross(al_d, r) + _cross(w_d, wxr), al_d])
-            p_des = ref.position + r
-            R_des = R_obj @ s.offset.rotation
-            e, ed = ee_errors(s, p_des, R_des, tw6)
-            acc = acc6 if s.full else acc6[s.rows6]
-            if image:
-                r_e = arm.pose.translation - self.object_model.position
-                img = np.concatenate([dv_c[:3] + _cross(dv_c[3:], r_e), dv_c[3:]])
-                xdd = acc + s.Kd @ ed + s.Kp @ e + (img if s.full else img[s.rows6])
+            pose = arm.pose
+            e = np.empty(6)
+            e[:3] = P_des[i] - pose.translation
+            e[3:] = pin.log3(R_des[i] @ pose.rotation.T)
+            if s.full:
+                ed = TW[i] - arm.twist
+                base = BASE[i]
+                qf = tk.Q_f[i]
             else:
-                fc = Fc6 if s.full else Fc6[s.rows6]
-                xdd = acc + s.Kd @ ed + s.Kp @ e + s.Minv @ fc
-            Qm = arm.Lambda @ xdd + arm.C_tilde
-            tau = arm.J.T @ (Qm + Qf[i])
-            tau = self._null_space(i, tau)
+                e = e[s.rows6]
+                ed = TW[i][s.rows6] - arm.twist
+                base = BASE[i][s.rows6]
+                qf = tk.Q_f[i][s.rows6]
+            xdd = base + s.Kd @ ed + s.Kp @ e
+            if self.ee_contact_term == "object":
+                xdd = xdd + s.Minv @ (Fc6 if s.full else Fc6[s.rows6])
+            tau = null_space_torque(s, arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + qf))
+            if not math.isfinite(float(tau.sum())):
+                raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
             taus.append(tau)
             diag[f"ee_error{i}"] = e
             diag[f"ee_error_dot{i}"] = ed
-            diag[f"Q_f{i}"] = Qf[i]
-        diag["internal_force"] = np.array([self._internal_force(gm, measurement)])
-        return ControlOutput(tau=finite_torques(taus, "MIC"), diagnostics=diag)
+            diag[f"Q_f{i}"] = qf
+        if self.record_internal_force:
+            diag["internal_force"] = np.array([self._internal_force(tk)])
+        return ControlOutput(tau=taus, diagnostics=diag)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -23,9 +23,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from controllers.base import ImpedanceGains, PostureTask, finite_torques
-from controllers.mic import ObjectLevelController, _cross
+from controllers.mic import ObjectLevelController
 from mic_pin.arm import Arm
 from mic_pin.control import ControlOutput, Measurement
 from mic_pin.estimation import ContactForceEstimator, make_estimator
@@ -58,23 +59,26 @@ class OIC(ObjectLevelController):
         Raises:
             ControllerError: a non-finite torque.
         """
-        _, err, gm, Fc, xdd_cmd, f_e, _ = self._object_level(measurement)
+        tk = self._object_level(measurement)
         obj = self.object_model
-        acc_obj = obj.acceleration_to_twist_dot(xdd_cmd)  # (a_G, alpha), world
+        acc_obj = obj.acceleration_to_twist_dot(tk.xdd_cmd)  # (a_G, alpha), world
         w = obj.twist[3:]
-        a, al = acc_obj[:3], acc_obj[3:]
-        Qf = self._required_ee_wrenches(gm, f_e)
+        Kw = pin.skew(w)
+        n = self.n
+        ACC = np.empty((n, 6))
+        r = tk.P_ee - obj.position  # keep the grasp where each EE is
+        ACC[:, :3] = acc_obj[:3] + r @ (pin.skew(acc_obj[3:]) + Kw @ Kw).T  # a + alpha x r + w x (w x r)
+        ACC[:, 3:] = acc_obj[3:]
         taus = []
-        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": xdd_cmd, "F_c_hat": Fc,
-                                       "F_e_req": f_e}
+        diag: dict[str, np.ndarray] = {"e": tk.err.e, "e_dot": tk.err.e_dot, "xdd_cmd": tk.xdd_cmd,
+                                       "F_c_hat": tk.Fc, "F_e_req": tk.f_e}
         for i, s in enumerate(self.slots):
             arm = s.arm
-            r = arm.pose.translation - obj.position  # keep the grasp where the EE is
-            acc6 = np.concatenate([a + _cross(al, r) + _cross(w, _cross(w, r)), al])
-            acc = acc6 if s.full else acc6[s.rows6]
-            tau = arm.J.T @ (arm.Lambda @ acc + arm.C_tilde + Qf[i])
-            tau = self._null_space(i, tau)
+            acc = ACC[i] if s.full else ACC[i][s.rows6]
+            qf = tk.Q_f[i] if s.full else tk.Q_f[i][s.rows6]
+            tau = self._null_space(i, arm.J.T @ (arm.Lambda @ acc + arm.C_tilde + qf))
             taus.append(tau)
             diag[f"ee_acc_cmd{i}"] = acc
-        diag["internal_force"] = np.array([self._internal_force(gm, measurement)])
+        if self.record_internal_force:
+            diag["internal_force"] = np.array([self._internal_force(tk)])
         return ControlOutput(tau=finite_torques(taus, "OIC"), diagnostics=diag)

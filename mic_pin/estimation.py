@@ -46,24 +46,25 @@ __all__ = [
 ]
 
 
-def ee_wrench_on_object(wrenches: Sequence[np.ndarray], points: Sequence[np.ndarray], com: np.ndarray) -> np.ndarray:
+def ee_wrench_on_object(wrenches: Sequence[np.ndarray] | np.ndarray, points: Sequence[np.ndarray] | np.ndarray,
+                        com: np.ndarray) -> np.ndarray:
     """Total wrench the end-effectors apply on the object, world-aligned at its CoM (G F_e in angular coordinates).
 
     Args:
-        wrenches: Per EE, the wrench (f, n) [N, N m] it applies on the object at its EE origin, world-aligned.
-        points: Per EE, its EE origin in the world [m].
+        wrenches: Per EE, the wrench (f, n) [N, N m] it applies on the object at its EE origin, world-aligned
+            ((n, 6) array or a list).
+        points: Per EE, its EE origin in the world [m] ((n, 3) array or a list).
         com: Object CoM in the world [m].
 
     .. math:: f = \\sum f_i, \\quad n_G = \\sum n_i + (p_i - p_G) \\times f_i
     """
-    total = np.zeros(6)
-    for w, p in zip(wrenches, points):
-        f = w[:3]
-        r = p - com
-        total[:3] += f
-        total[3] += w[3] + r[1] * f[2] - r[2] * f[1]
-        total[4] += w[4] + r[2] * f[0] - r[0] * f[2]
-        total[5] += w[5] + r[0] * f[1] - r[1] * f[0]
+    W = np.asarray(wrenches, dtype=float).reshape(-1, 6)
+    r = np.asarray(points, dtype=float).reshape(-1, 3) - com
+    total = W.sum(axis=0)
+    A = r.T @ W[:, :3]  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+    total[3] += A[1, 2] - A[2, 1]
+    total[4] += A[2, 0] - A[0, 2]
+    total[5] += A[0, 1] - A[1, 0]
     return total
 
 

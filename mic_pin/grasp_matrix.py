@@ -25,18 +25,19 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from mic_pin.exceptions import InvalidInputError, RankDeficientGraspError
 from mic_pin.grasp import Grasp
 from mic_pin.payload import OBJECT_TASKS, TASK_ROWS, ObjectTask
 from mic_pin.validation import as_spd
 
-__all__ = ["GraspMap", "GraspMatrix", "RankPolicy", "grasp_matrix"]
+__all__ = ["GraspMap", "GraspMatrix", "RankPolicy", "cross_rows", "grasp_matrix"]
 
 RankPolicy = Literal["raise", "flag"]
 
@@ -50,68 +51,146 @@ def _grasp_components(grasp: Grasp, task: str) -> np.ndarray:
     return np.array([0, 1, 5]) if grasp.transmits_torque else np.array([0, 1])
 
 
-@dataclass
 class GraspMatrix:
-    """G at one object pose, with its weighted pseudo-inverse applied by Cholesky solves.
+    """G at one object pose, with its weighted pseudo-inverse applied by Cholesky solves (never a pinv).
+
+    Build it with :meth:`GraspMap.update`. With unit weights in angular coordinates (the controllers' default)
+    G W^-1 G^T is formed in closed form from the lever arms (it does not depend on the grasp rotations) and G
+    itself is only built when asked for (:attr:`G`).
 
     Attributes:
-        G: The grasp matrix, shape (m, k) with m the object task rows (6 or 3) and k the stacked grasp components.
-        slices: Per grasp, its columns of G (and entries of F_e).
-        bases: Per grasp, the world-aligned wrench basis at the grasp point: (6, k_i) matrix R_i B_i, so that the
-            wrench grasp i applies on the object is ``bases[i] @ F_e[slices[i]]`` (f, n) at the grasp point.
-        lever_arms: Per grasp, r_i from the CoM to the grasp point, world frame [m], (3,).
+        slices: Per grasp, its entries of the stacked F_e (its columns of G).
+        levers: (n, 3) lever arms r_i from the CoM to each grasp point, world frame [m].
+        rotations: (n, 3, 3) world orientation of each grasp frame.
+        S: The Euler-rate Jacobian premultiplying the angular rows (None in angular coordinates).
         W_inv: Inverse task weighting W^-1, (k, k).
-        rank: Numerical rank of G W^-1/2.
+        rank: Numerical rank of G W^-1/2 (= rows unless rank deficient).
+        rank_deficient: True when rank < rows (only with ``on_rank_deficient="flag"``).
+        uncontrollable: (rows, rows - rank) basis of the object-wrench directions G cannot produce (empty when full
+            rank); row names are :attr:`row_names`.
         singular_values: Singular values of G W^-1/2 (computed only when rank deficient, else None).
-        rank_deficient: True when rank < m (only possible with ``on_rank_deficient="flag"``).
-        uncontrollable: Columns spanning the object-wrench directions G cannot produce (m, m - rank); empty when
-            full rank. Row names are :attr:`row_names`.
         row_names: Names of the task rows ("x", "y", "z", "rx", "ry", "rz" or the planar subset).
     """
 
-    G: np.ndarray
-    slices: list[slice]
-    bases: list[np.ndarray]
-    lever_arms: list[np.ndarray]
-    W_inv: np.ndarray
-    rank: int
-    rank_deficient: bool
-    uncontrollable: np.ndarray
-    row_names: tuple[str, ...]
-    singular_values: np.ndarray | None = None
-    _chol: np.ndarray | None = field(default=None, repr=False)
-    _pinv: np.ndarray | None = field(default=None, repr=False)
+    def __init__(self, gmap: GraspMap, levers: np.ndarray, rotations: np.ndarray, S: np.ndarray | None,
+                 chol: np.ndarray | None, G: np.ndarray | None, rank: int, uncontrollable: np.ndarray,
+                 singular_values: np.ndarray | None) -> None:
+        self._map = gmap
+        self.slices = gmap.slices
+        self.levers = levers
+        self.rotations = rotations
+        self.S = S
+        self.W_inv = gmap.W_inv
+        self.rank = rank
+        self.rank_deficient = rank < gmap.m
+        self.uncontrollable = uncontrollable
+        self.singular_values = singular_values
+        self.row_names = gmap.row_names
+        self._chol = chol
+        self._G = G
+        self._pinv: np.ndarray | None = None
+        self._fast = G is None
+
+    # ---------------------------------------------------------------- the matrix
+    @property
+    def G(self) -> np.ndarray:
+        """The grasp matrix (rows, k): G F_e is the total object wrench (task rows, G's coordinates)."""
+        if self._G is None:
+            self._G = self._map.build(self.levers, self.rotations, self.S)
+        return self._G
 
     @property
     def rows(self) -> int:
         """Number of object task rows m."""
-        return int(self.G.shape[0])
+        return self._map.m
 
     @property
     def cols(self) -> int:
         """Number of stacked grasp components k."""
-        return int(self.G.shape[1])
+        return self._map.k
+
+    @property
+    def lever_arms(self) -> list[np.ndarray]:
+        """Per grasp, r_i (3,) [m], world frame."""
+        return list(self.levers)
+
+    @property
+    def bases(self) -> list[np.ndarray]:
+        """Per grasp, the world-aligned wrench basis R_i B_i (6, k_i) at the grasp point."""
+        out = []
+        for i, comps in enumerate(self._map.components):
+            B6 = np.zeros((6, 6))
+            B6[:3, :3] = self.rotations[i]
+            B6[3:, 3:] = self.rotations[i]
+            out.append(B6[:, comps])
+        return out
+
+    # ---------------------------------------------------------------- components <-> world wrenches
+    def to_components(self, world: np.ndarray) -> np.ndarray:
+        """World-aligned wrenches at the grasp points (n, 6) -> stacked grasp-frame components F_e (k,)."""
+        n = self.rotations.shape[0]
+        loc = np.matmul(self.rotations.transpose(0, 2, 1), world.reshape(n, 2, 3).transpose(0, 2, 1))  # (n, 3, 2)
+        return loc.transpose(0, 2, 1).reshape(-1)[self._map.flat_index]
+
+    def from_components(self, f_e: np.ndarray) -> np.ndarray:
+        """Stacked components F_e (k,) -> world-aligned wrenches (f, n) at the grasp points, (n, 6)."""
+        n = self.rotations.shape[0]
+        loc = np.zeros(6 * n)
+        loc[self._map.flat_index] = f_e
+        w = np.matmul(self.rotations, loc.reshape(n, 2, 3).transpose(0, 2, 1))  # (n, 3, 2)
+        return w.transpose(0, 2, 1).reshape(n, 6)
+
+    def wrench_sum(self, world: np.ndarray) -> np.ndarray:
+        """G F_e from world wrenches (n, 6) at the grasp points: the total (f, n_G) on G's rows and coordinates."""
+        f = world[:, :3]
+        tot = np.empty(6)
+        tot[:3] = f.sum(axis=0)
+        A = self.levers.T @ f  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+        tot[3:] = world[:, 3:].sum(axis=0)
+        tot[3] += A[1, 2] - A[2, 1]
+        tot[4] += A[2, 0] - A[0, 2]
+        tot[5] += A[0, 1] - A[1, 0]
+        if self.S is not None:
+            tot[3:] = self.S.T @ tot[3:]
+        return tot[self._map.rows]
+
+    # ---------------------------------------------------------------- the pseudo-inverse
+    def solve_world(self, wrench: np.ndarray) -> np.ndarray:
+        """G# w as world-aligned wrenches (f, n) at the grasp points, (n, 6) (the controllers' fast path)."""
+        if not self._fast or self._chol is None:
+            return self.from_components(self.solve(wrench))
+        y, _ = _dpotrs(self._chol, wrench, lower=1)
+        m = self._map
+        if m.m == 6:
+            y6 = y
+        else:
+            y6 = np.zeros(6)
+            y6[m.rows] = y
+        out = np.empty((self.rotations.shape[0], 6))
+        out[:, :3] = y6[:3] - cross_rows(self.levers, y6[3:])
+        out[:, 3:] = m.torque_mask * y6[3:]
+        return out
 
     def solve(self, wrench: np.ndarray) -> np.ndarray:
-        """G# w: the weighted minimum-norm F_e with G F_e = w (least squares when rank deficient).
+        """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).
 
         Args:
             wrench: Object wrench in the task rows and coordinates of G, (m,).
         """
-        if self._chol is not None:
-            L = self._chol
-            y = np.linalg.solve(L.T, np.linalg.solve(L, wrench))
-            return self.W_inv @ (self.G.T @ y)
-        return self.pinv @ wrench
+        w = np.asarray(wrench, dtype=float)
+        if self._chol is None:
+            return self.pinv @ w
+        if self._fast:
+            return self.to_components(self.solve_world(w))
+        y, _ = _dpotrs(self._chol, w, lower=1)
+        return self.W_inv @ (self.G.T @ y)
 
     @property
     def pinv(self) -> np.ndarray:
         """G# (18), (k, m). Computed once on first use."""
         if self._pinv is None:
             if self._chol is not None:
-                L = self._chol
-                A = self.G @ self.W_inv
-                self._pinv = np.linalg.solve(L.T, np.linalg.solve(L, A)).T
+                self._pinv = np.column_stack([self.solve(e) for e in np.eye(self.rows)])
             else:
                 Wh = np.linalg.cholesky(self.W_inv)
                 self._pinv = Wh @ np.linalg.pinv(self.G @ Wh)
@@ -125,29 +204,28 @@ class GraspMatrix:
     def project(self, f_int: np.ndarray) -> np.ndarray:
         """(1 - G# G) F_int: the part of F_int that leaves the object wrench unchanged."""
         f = np.asarray(f_int, dtype=float)
-        return f - self.solve(self.G @ f)
+        return f - self.solve(self.wrench_on_object(f))
 
     def wrench_on_object(self, f_e: np.ndarray) -> np.ndarray:
         """G F_e: the total object wrench (task rows, G's coordinates)."""
-        return self.G @ f_e
+        if self._G is not None:
+            return self._G @ f_e
+        return self.wrench_sum(self.from_components(f_e))
 
     def grasp_wrenches(self, f_e: np.ndarray) -> list[np.ndarray]:
         """Per grasp, the wrench (f, n) [N, N m] it applies on the object at its grasp point, world-aligned."""
-        return [B @ f_e[s] for B, s in zip(self.bases, self.slices)]
+        return list(self.from_components(f_e))
 
 
-def _world_basis(grasp: Grasp, R_obj: np.ndarray, comps: np.ndarray, task: str) -> np.ndarray:
-    R = R_obj @ grasp.placement.rotation
-    B6 = np.zeros((6, 6))
-    B6[:3, :3] = R
-    B6[3:, 3:] = R
-    if task == "planar":
-        # in-plane components of the grasp frame (its z axis is the plane normal): f_x, f_y, n_z
-        B6 = np.zeros((6, 6))
-        c, s = R[0, 0], R[1, 0]
-        B6[:2, :2] = np.array([[c, -s], [s, c]])
-        B6[5, 5] = 1.0
-    return B6[:, comps]
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a_i x b_i of (n, 3) arrays, or a_i x b for one 3-vector b (cheaper than np.cross)."""
+    if b.ndim == 1:
+        return a @ pin.skew(b)  # (r x b)^T = -( [b]x r )^T = r^T [b]x
+    out = np.empty(a.shape)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 class GraspMap:
@@ -203,7 +281,17 @@ class GraspMap:
         self.on_rank_deficient: RankPolicy = on_rank_deficient
         self.rank_tol = float(rank_tol)
         self.row_names = tuple(_AXIS_NAMES[i] for i in self.rows)
-        self._p_body = [np.asarray(g.placement.translation, dtype=float).copy() for g in grasps]
+        self._P_body = np.array([np.asarray(g.placement.translation, dtype=float) for g in grasps])  # (n, 3)
+        self._R_body = np.array([np.asarray(g.placement.rotation, dtype=float) for g in grasps])  # (n, 3, 3)
+        #: entries of the flattened (n, 6) grasp-frame components that the stacked F_e keeps
+        self.flat_index = np.concatenate([6 * i + c for i, c in enumerate(self.components)]).astype(np.intp)
+        #: (n, 1): 1 where the grasp passes torque
+        self.torque_mask = np.array([[1.0] if g.transmits_torque else [0.0] for g in grasps])
+        self._n_torque = float(self.torque_mask.sum())
+        self._nI = float(len(grasps)) * np.eye(3)
+        self._I3 = np.eye(3)
+        self._ix = np.ix_(self.rows, self.rows)
+        self._no_dirs = np.zeros((self.m, 0))
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).
@@ -216,41 +304,28 @@ class GraspMap:
             RankDeficientGraspError: G has rank < m and ``on_rank_deficient == "raise"``.
         """
         R = object_pose.rotation
-        G = np.zeros((self.m, self.k))
-        bases: list[np.ndarray] = []
-        levers: list[np.ndarray] = []
-        planar = self.task == "planar"
-        for g, comps, sl, pb in zip(self.grasps, self.components, self.slices, self._p_body):
-            r = R @ pb
-            B = _world_basis(g, R, comps, self.task)
-            bases.append(B)
-            levers.append(r)
-            f = B[:3]
-            n = B[3:] + np.array([r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]])
-            if S is not None:
-                n = S.T @ n
-            if planar:
-                G[0, sl] = f[0]
-                G[1, sl] = f[1]
-                G[2, sl] = n[2]
-            else:
-                G[:3, sl] = f
-                G[3:, sl] = n
-        return self._finish(G, bases, levers)
-
-    def _finish(self, G: np.ndarray, bases: list[np.ndarray], levers: list[np.ndarray]) -> GraspMatrix:
-        A = G @ G.T if self._unit_weights else G @ self.W_inv @ G.T
-        scale = max(float(np.max(np.diag(A))), 1e-300)
-        chol: np.ndarray | None
-        try:
-            chol = np.linalg.cholesky(A)
-            ok = float(np.min(np.diag(chol))) ** 2 > self.rank_tol * scale
-        except np.linalg.LinAlgError:
-            chol, ok = None, False
-        if ok:
-            return GraspMatrix(G=G, slices=self.slices, bases=bases, lever_arms=levers, W_inv=self.W_inv,
-                               rank=self.m, rank_deficient=False, uncontrollable=np.zeros((self.m, 0)),
-                               row_names=self.row_names, _chol=chol)
+        levers = self._P_body @ R.T
+        rotations = np.matmul(R, self._R_body)
+        if self._unit_weights and S is None:
+            # G G^T = sum_i [[1, -[r_i]x], [[r_i]x, t_i 1 - [r_i]x^2]] (t_i = 1 when torque passes): closed form
+            s = levers.sum(axis=0)
+            A6 = np.empty((6, 6))
+            A6[:3, :3] = self._nI
+            K = pin.skew(s)
+            A6[3:, :3] = K
+            A6[:3, 3:] = -K
+            A6[3:, 3:] = (self._n_torque + float(np.vdot(levers, levers))) * self._I3 - levers.T @ levers
+            A = A6 if self.m == 6 else A6[self._ix]
+            chol = self._factor(A)
+            if chol is not None:
+                return GraspMatrix(self, levers, rotations, None, chol, None, self.m, self._no_dirs, None)
+            G = self.build(levers, rotations, None)
+        else:
+            G = self.build(levers, rotations, S)
+            A = G @ G.T if self._unit_weights else G @ self.W_inv @ G.T
+            chol = self._factor(A)
+            if chol is not None:
+                return GraspMatrix(self, levers, rotations, S, chol, G, self.m, self._no_dirs, None)
         Wh = np.linalg.cholesky(self.W_inv)
         U, sv, _ = np.linalg.svd(G @ Wh)
         sv_full = np.zeros(self.m)
@@ -260,9 +335,38 @@ class GraspMap:
         unc = U[:, rank:]
         if self.on_rank_deficient == "raise":
             raise RankDeficientGraspError(rank, self.m, _describe(unc, self.row_names), singular_values=sv_full)
-        return GraspMatrix(G=G, slices=self.slices, bases=bases, lever_arms=levers, W_inv=self.W_inv, rank=rank,
-                           rank_deficient=True, uncontrollable=unc, row_names=self.row_names,
-                           singular_values=sv_full, _chol=None)
+        return GraspMatrix(self, levers, rotations, S, None, G, rank, unc, sv_full)
+
+    def _factor(self, A: np.ndarray) -> np.ndarray | None:
+        """Lower Cholesky factor of A, or None when A is (numerically) singular."""
+        L, info = _dpotrf(A, lower=1, clean=1)
+        if info != 0:
+            return None
+        if float(L.diagonal().min()) ** 2 <= self.rank_tol * max(float(A.diagonal().max()), 1e-300):
+            return None
+        return L
+
+    def build(self, levers: np.ndarray, rotations: np.ndarray, S: np.ndarray | None) -> np.ndarray:
+        """The explicit G (rows, k) from the lever arms (n, 3) and grasp-frame rotations (n, 3, 3)."""
+        G = np.zeros((self.m, self.k))
+        planar = self.task == "planar"
+        for i, (comps, sl) in enumerate(zip(self.components, self.slices)):
+            B6 = np.zeros((6, 6))
+            B6[:3, :3] = rotations[i]
+            B6[3:, 3:] = rotations[i]
+            B = B6[:, comps]
+            f = B[:3]
+            n = B[3:] + pin.skew(levers[i]) @ f
+            if S is not None:
+                n = S.T @ n
+            if planar:
+                G[0, sl] = f[0]
+                G[1, sl] = f[1]
+                G[2, sl] = n[2]
+            else:
+                G[:3, sl] = f
+                G[3:, sl] = n
+        return G
 
 
 def _describe(unc: np.ndarray, names: tuple[str, ...]) -> list[str]:

@@ -265,6 +265,7 @@ class ObjectModel:
         self.rows = TASK_ROWS[task]
         self.dim = int(self.rows.shape[0])
         self._euler = coordinates == "euler"
+        self._fast = not self._euler and task == "full"
         g = as_vector(gravity, 3, "gravity")
         ext = np.zeros(6) if external_wrench is None else as_vector(external_wrench, 6, "external_wrench")
         self._F_o6 = ext + np.concatenate([payload.mass * g, np.zeros(3)])
@@ -330,7 +331,7 @@ class ObjectModel:
         if self.task == "full":
             self.M = M6.copy()
             self.F_omega = F6.copy()
-            self.xdot = xdot6.copy()
+            self.xdot = xdot6 if self._euler else tw
         else:
             r = self.rows
             self.M = M6[np.ix_(r, r)]
@@ -382,6 +383,11 @@ class ObjectModel:
         Raises:
             SingularityError: Euler coordinates and the reference at a singular attitude.
         """
+        if self._fast:
+            e = np.empty(6)
+            e[:3] = position - self.position
+            e[3:] = pin.log3(rotation @ self.rotation.T)
+            return ObjectError(e=e, e_dot=twist - self.twist, xdd_des=acceleration)
         e6 = np.empty(6)
         ed6 = np.empty(6)
         xdd6 = np.empty(6)
@@ -411,4 +417,6 @@ class ObjectModel:
             wrench_from_ees: The total physical wrench (f, n) (6,) the end-effectors apply on the object,
                 world-aligned at the CoM (G F_e in angular coordinates; converted to Euler coordinates here).
         """
+        if self._fast:
+            return self.M @ xdd + (self.F_omega - self.F_o - wrench_from_ees)
         return self.M @ xdd + self.F_omega - self.F_o - self.to_generalized(wrench_from_ees)

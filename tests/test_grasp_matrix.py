@@ -100,3 +100,18 @@ def test_non_spd_weights_raise() -> None:
 def test_empty_grasps_raise() -> None:
     with pytest.raises(InvalidInputError, match="non-empty"):
         GraspMap([])
+
+
+def test_closed_form_path_matches_the_explicit_matrix(rng: np.random.Generator) -> None:
+    """Unit weights use G G^T in closed form; W = 2 I (same G#) takes the explicit-G path: same answers."""
+    grasps = _grasps(rng)
+    pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+    fast = grasp_matrix(grasps, pose)
+    slow = grasp_matrix(grasps, pose, weights=2.0 * np.eye(15))  # a scaled W leaves G# unchanged
+    w = rng.normal(size=6)
+    np.testing.assert_allclose(fast.solve(w), slow.solve(w), atol=1e-10)
+    np.testing.assert_allclose(fast.solve_world(w), slow.solve_world(w), atol=1e-10)
+    np.testing.assert_allclose(fast.G, slow.G, atol=1e-14)
+    f = rng.normal(size=15)
+    np.testing.assert_allclose(fast.to_components(fast.from_components(f)), f, atol=1e-14)
+    np.testing.assert_allclose(fast.wrench_sum(fast.from_components(f)), slow.G @ f, atol=1e-12)
