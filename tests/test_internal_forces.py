@@ -307,6 +307,22 @@ def test_persistent_matches_plain_over_a_trajectory() -> None:
     assert qp.solve(np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0]), G).found
 
 
+def test_persistent_with_anisotropic_weight() -> None:
+    # a world-frame weight that is not invariant under rotations (x, y, z weighted differently) changes OSQP's P
+    # in the object frame at every tick; the answer must still match the plain path
+    cs, ps = three_fingers()
+    weight = np.tile([1.0, 4.0, 0.5], 3)
+    qp = InternalForceQP(cs, weight=weight)
+    for k in range(5):
+        R = rot_z(0.3 * k)
+        G = grasp_matrix([R @ p for p in ps], cs)
+        w = np.array([1.0, -0.5, 12.0 + k, 0.05, 0.1, 0.0])
+        fast = qp.solve(w, G, rotation=R)
+        plain = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, weight=weight, solver="quadprog")
+        assert fast.found and plain.found
+        np.testing.assert_allclose(fast.F_e, plain.F_e, atol=1e-6)
+
+
 def test_problem_is_a_qpsolvers_problem() -> None:
     cs, ps = two_palms()
     G = grasp_matrix(ps, cs)

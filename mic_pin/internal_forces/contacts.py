@@ -305,6 +305,9 @@ def rotation_matrix(rotation: Any, planar: bool) -> np.ndarray | None:
     if rotation is None:
         return None
     size = 2 if planar else 3
+    if (isinstance(rotation, np.ndarray) and rotation.shape == (size, size) and rotation.dtype == np.float64
+            and np.isfinite(rotation.sum())):
+        return rotation
     arr = np.asarray(rotation, dtype=float)
     if planar and arr.ndim == 0:
         c, s = math.cos(float(arr)), math.sin(float(arr))

@@ -74,8 +74,8 @@ DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 #: OSQP settings of :class:`InternalForceQP` (looser ADMM tolerance: polishing gives the accurate solution).
-PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 4000,
-                                       "check_termination": 5}
+PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": True, "max_iter": 4000,
+                                       "check_termination": 5, "alpha": 1.0}
 
 _EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
 _EQ_TOL = 1e-9  # relative equality residual accepted
@@ -326,83 +326,110 @@ def _min_norm(G: np.ndarray, Qinv: np.ndarray, rhs: np.ndarray, scale: float) ->
 
 
 class _Assembled:
-    """One instance of the problem: the world-frame stacked constraints ``lo <= A x <= hi`` and the data.
+    """One instance of the problem: the stacked constraints ``lo <= A y <= hi`` and the data.
 
-    With preallocated ``A, lo, hi`` (the persistent path) the constant parts (contact bounds) are not rewritten.
+    The unknowns y are the stacked wrenches in the world (plain path), or in the object frame (``frame_R`` = the
+    object rotation R, persistent path: each 2- or 3-block of y is R^T times the world block, which makes the
+    contact rows and, for grasps fixed on the object, the equality rows constant).
     """
 
-    __slots__ = ("A", "G", "R", "hi", "layout", "lo", "ref", "scale", "w")
+    __slots__ = ("A", "G", "Qinv", "ax_hi", "frame_R", "hi", "layout", "lo", "lo_ax", "ref", "scale", "w")
 
     def __init__(self, layout: _Layout, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, ref: np.ndarray,
-                 tls: Sequence[TorqueLimit | None], buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-                 ) -> None:
-        self.layout, self.w, self.G, self.R, self.ref = layout, w, G, R, ref
+                 tls: Sequence[TorqueLimit | None]) -> None:
+        self.layout, self.w, self.G, self.ref = layout, w, G, ref
         self.scale = max(1.0, float(abs(w).max()))
+        self.frame_R: np.ndarray | None = None
+        self.Qinv = layout.Qinv
         L = layout
         c0, c1 = L.rows, L.rows + L.m_c
-        if buffers is None:
-            A, lo, hi = np.zeros((L.m, L.n)), np.zeros(L.m), np.zeros(L.m)
-            lo[c0:c1] = L.c_lo
-            hi[c0:c1] = L.c_hi
-        else:
-            A, lo, hi = buffers
+        A, lo, hi = np.zeros((L.m, L.n)), np.zeros(L.m), np.zeros(L.m)
+        lo[c0:c1] = L.c_lo
+        hi[c0:c1] = L.c_hi
         A[:c0] = G
         A[c0:c1] = L.contact_rows(R)
         lo[:c0] = w
         hi[:c0] = w
-        if L.has_torque:
-            for i, (rs, cs) in enumerate(zip(L.torque_row_slices, L.cols)):
-                if rs.stop == rs.start:
-                    continue
-                tl = tls[i]
-                if tl is None:
-                    A[rs, cs] = 0.0
-                    lo[rs], hi[rs] = -_BIG, _BIG
-                else:
-                    A[rs, cs] = tl.for_contact(L.contacts[i], i)
-                    lo[rs] = -tl.tau_max - tl.offset
-                    hi[rs] = tl.tau_max - tl.offset
+        for i, (rs, cs) in enumerate(zip(L.torque_row_slices, L.cols)):
+            tl = tls[i]
+            if rs.stop > rs.start and tl is not None:
+                A[rs, cs] = tl.for_contact(L.contacts[i], i)
+                lo[rs] = -tl.tau_max - tl.offset
+                hi[rs] = tl.tau_max - tl.offset
+            elif rs.stop > rs.start:
+                lo[rs], hi[rs] = -_BIG, _BIG
         self.A, self.lo, self.hi = A, lo, hi
 
-    def check(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """Project x (Q metric) onto the equality rows when needed; return it, ``A x``, the equality residual on G
-        and the largest violation of the other rows."""
+    @classmethod
+    def in_frame(cls, layout: _Layout, w: np.ndarray, G: np.ndarray, ref: np.ndarray, A: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray, frame_R: np.ndarray | None, Qinv: np.ndarray) -> _Assembled:
+        """An instance from already assembled (object-frame) rows."""
+        self = cls.__new__(cls)
+        self.layout, self.w, self.G, self.ref, self.A, self.lo, self.hi = layout, w, G, ref, A, lo, hi
+        self.frame_R, self.Qinv = frame_R, Qinv
+        self.scale = max(1.0, float(abs(w).max()))
+        return self
+
+    def to_world(self, y: np.ndarray) -> np.ndarray:
+        R = self.frame_R
+        if R is None:
+            return y
+        return (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
+
+    def to_frame(self, x: np.ndarray) -> np.ndarray:
+        R = self.frame_R
+        if R is None:
+            return x
+        return (x.reshape(-1, R.shape[0]) @ R).reshape(-1)
+
+    def check(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Project y (Q metric) onto the equality rows when needed; return it, ``A y``, the residual of the G rows and
+        the largest violation of the other rows."""
         L = self.layout
         A = self.A
-        ax = A @ x
-        d = np.maximum(self.lo - ax, ax - self.hi)  # |A x - b| on equality rows, violation (> 0) elsewhere
+        ax = A @ y
+        lo_ax, ax_hi = self.lo - ax, ax - self.hi
+        d = np.maximum(lo_ax, ax_hi)  # |A y - b| on equality rows, violation (> 0) elsewhere
         eq = L.eq_rows
         if d[eq].max() > _EQ_SKIP * self.scale:  # (False for NaN)
-            x = x + _min_norm(A[eq], L.Qinv, self.lo[eq] - ax[eq], self.scale)
-            ax = A @ x
-            d = np.maximum(self.lo - ax, ax - self.hi)
+            r = self.lo[eq] - ax[eq]
+            y = y + _min_norm(A[eq], self.Qinv, r, self.scale)
+            ax = A @ y
+            lo_ax, ax_hi = self.lo - ax, ax - self.hi
+            d = np.maximum(lo_ax, ax_hi)
+        self.lo_ax, self.ax_hi = lo_ax, ax_hi
         k = L.rows
-        return x, ax, float(d[:k].max()), max(0.0, float(d[k:].max()))
+        return y, ax, float(d[:k].max()), max(0.0, float(d[k:].max()))
 
-    def accept(self, x: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
-        """The checked solution (None when rejected), ``A x``, its residuals, and the rejection reason."""
-        if x is None or x.shape != (self.layout.n,):
+    def accept(self, y: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
+        """The checked solution (None when rejected), ``A y``, its residuals, and the rejection reason."""
+        if y is None or y.shape != (self.layout.n,):
             return None, self.lo, 0.0, 0.0, "no solution"
-        x, ax, eq_res, viol = self.check(x)  # NaN in x -> NaN residuals -> rejected below
+        y, ax, eq_res, viol = self.check(y)  # NaN in y -> NaN residuals -> rejected below
         if eq_res <= _EQ_TOL * self.scale and viol <= _FEAS_TOL * self.scale:
-            return x, ax, eq_res, viol, ""
+            return y, ax, eq_res, viol, ""
         return None, ax, eq_res, viol, (f"solution outside the constraints (equality residual {eq_res:.3g}, "
                                         f"violation {viol:.3g})")
 
-    def result(self, x: np.ndarray | None, ax: np.ndarray, eq_res: float, viol: float, reason: str, solver: str,
+    def result(self, y: np.ndarray | None, ax: np.ndarray, eq_res: float, viol: float, reason: str, solver: str,
                status: str, t0: float, iterations: int = -1) -> InternalForceResult:
-        """The result for an accepted ``x`` (with ``ax = A x``), or the fallback (``x`` None) with the reason."""
+        """The result for an accepted ``y`` (with ``ax = A y``), or the fallback (``y`` None) with the reason."""
         L = self.layout
-        found = x is not None
-        if x is None:
+        found = y is not None
+        if y is None:
             x = _min_norm(self.G, L.Qinv, self.w - self.G @ self.ref, self.scale) + self.ref
-            ax = self.A @ x
+            y = self.to_frame(x)
+            ax = self.A @ y
             eq_res, viol = self._residuals(ax)
             reason = f"{reason}; fallback G# w + (1 - G# G) F_int" + self._violations(ax)
+        else:
+            x = self.to_world(y)
+        if self.frame_R is not None:
+            eq_res = float(abs(self.G @ x - self.w).max())
         return InternalForceResult(
             wrenches=tuple(x[s] for s in L.cols), F_e=x, found=found, fallback=not found,
             reason="optimal" if found else reason, equality_residual=eq_res, constraint_violation=viol,
-            friction_margins=L.margins(x, ax), solver=solver, status=status,
+            friction_margins=L.margins(y, ax), solver=solver, status=status,
             solve_time=time.perf_counter() - t0, iterations=iterations,
             _grasp=(self.G, L.Qinv, self.w, self.scale),
         )
@@ -639,9 +666,15 @@ def _as_sparse(problem: InternalForceProblem) -> InternalForceProblem:
 class InternalForceQP:
     """The internal-force QP with a persistent, warm-started OSQP workspace, for use at every control tick.
 
-    The sparsity pattern is fixed at construction (contacts, task rows, joints per arm); each :meth:`solve`
-    writes the new data into the workspace with ``osqp.OSQP.update(q=, l=, u=, Ax=)`` and starts OSQP from the
-    previous solution. Same problem, checks and fallback as :func:`solve_internal_forces`.
+    The sparsity pattern is fixed at construction (contacts, task rows, joints per arm). OSQP works on the wrenches
+    expressed in the OBJECT frame (each contact's block rotated by R^T, R the ``rotation`` passed to :meth:`solve`):
+    there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
+    tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
+    (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
+    previous tick's solution (warm start) with a loose ADMM tolerance and polishes it; the polished point is then
+    checked like the plain path's (equality projection, every constraint) plus its multipliers' signs (a wrong
+    active set triggers one re-solve with tolerances tightened to 1e-9). Same problem, result and fallback as
+    :func:`solve_internal_forces`.
 
     Args:
         contacts: The contact models, in the grasp matrix's column order.
@@ -649,11 +682,10 @@ class InternalForceQP:
         weight: Cost weight Q (see :func:`build_internal_force_problem`); fixed.
         torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
             (0 or None: never limited); fixes the torque rows.
-        settings: OSQP settings overriding ``DEFAULT_SETTINGS["osqp"]`` (e.g. ``eps_abs``, ``max_iter``,
-            ``time_limit``).
+        settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
 
     Raises:
-        InvalidInputError: bad contacts or weight; unknown OSQP settings (``SolverError``).
+        InvalidInputError: bad contacts, rows, torque_dofs or weight.
     """
 
     def __init__(
@@ -677,23 +709,63 @@ class InternalForceQP:
         L = self._layout
         self._settings = dict(PERSISTENT_SETTINGS)
         self._settings.update(settings or {})
-        self._raise_error = bool(self._settings.pop("raise_error", False))
-        # CSC order of the structural nonzeros: column-major flat indices into the (m, n) dense A
-        cols, rows_ = np.nonzero(L.mask.T)  # column by column, rows ascending: CSC order
-        self._flat = rows_ * L.n + cols  # indices into the C-order ravel of the dense (m, n) A
+        self._settings.pop("raise_error", None)
+        b = L.block
+        self._nb = L.n // b
+        # rows of w that rotate with the object: (f, n) spatial, (f_x, f_y) planar (n_z does not)
+        self._row_rot = (L.rows == 6 and not L.planar) or (L.rows == 3 and L.planar)
+        self._Rrow = np.eye(L.rows)
+        # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
+        Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
+        self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
+        # CSC order of the structural nonzeros: column-major flat indices into the C-order ravel of (m, n) A
+        cols, rows_ = np.nonzero(L.mask.T)
+        self._flat = rows_ * L.n + cols
         self._A_pattern = sp.csc_matrix((np.ones(cols.shape[0]), (rows_, cols)), shape=(L.m, L.n))
         self._A_pattern.sort_indices()
+        if self._Q_invariant:
+            P = sp.csc_matrix(sp.triu(sp.csc_matrix(L.Q)))
+            self._P_flat = None
+        else:  # P = B^T Q B changes with the rotation: dense upper triangle
+            iu, ju = np.triu_indices(L.n)
+            order = np.lexsort((iu, ju))  # CSC: by column, then row
+            iu, ju = iu[order], ju[order]
+            P = sp.csc_matrix((np.ones(iu.shape[0]), (iu, ju)), shape=(L.n, L.n))
+            P.sort_indices()
+            P.data = L.Q[iu, ju].copy()
+            self._P_flat = iu * L.n + ju
+        self._P = P
         self._A = np.zeros((L.m, L.n))
+        self._A[L.rows : L.rows + L.m_c] = L.C_local
         self._lo = np.zeros(L.m)
         self._hi = np.zeros(L.m)
         self._lo[L.rows : L.rows + L.m_c] = L.c_lo
         self._hi[L.rows : L.rows + L.m_c] = L.c_hi
-        self._P = sp.csc_matrix(sp.triu(sp.csc_matrix(L.Q)))
+        for rs in L.torque_row_slices:
+            self._lo[rs], self._hi[rs] = -_BIG, _BIG
+        self._Ax_sent: np.ndarray | None = None
+        self._Ax_tol = 0.0
+        self._q_zero = False
         self._zeros = np.zeros(L.n)
         self._no_limits: list[TorqueLimit | None] = [None] * len(cs)
         self._solver: Any = None
         self._ext: Any = None
         self._solved = 1
+        self._retries = 0
+        #: Wall time [s] of the last tick's OSQP calls (data update and solve), the rest being Python / numpy.
+        self.last_osqp_time = 0.0
+        self._K: np.ndarray | None = None
+        # linear maps from A y to the margins' (f_n, n^T tau) and (mu f_n, gamma f_n): see _fast_finish
+        nc, ns = len(cs), len(L.soft)
+        Mu = np.zeros((nc + ns, L.m))
+        Mv = np.zeros((nc + ns, L.m))
+        Mu[np.arange(nc), L.normal_rows] = 1.0
+        Mv[np.arange(nc), L.normal_rows] = L.mu
+        for j, i in enumerate(L.soft):
+            Mu[nc + j, L.torsion_rows[j]] = 1.0
+            Mu[nc + j, L.normal_rows[i]] = L.gamma[j]
+            Mv[nc + j, L.normal_rows[i]] = L.gamma[j]
+        self._Mu, self._Mv = Mu, Mv
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -710,9 +782,17 @@ class InternalForceQP:
         """Rows of OSQP's constraint matrix (equalities, contact rows, torque rows)."""
         return self._layout.m
 
+    @property
+    def retries(self) -> int:
+        """How many ticks so far needed the tightened re-solve."""
+        return self._retries
+
     def reset(self) -> None:
         """Drop the workspace (the next :meth:`solve` sets OSQP up afresh, without warm start)."""
         self._solver = None
+        self._ext = None
+        self._Ax_sent = None
+        self._K = None
 
     def solve(
         self,
@@ -725,10 +805,6 @@ class InternalForceQP:
     ) -> InternalForceResult:
         """Solve for this tick (arguments as :func:`build_internal_force_problem`); never returns NaN.
 
-        The first call sets OSQP up; later calls update its data and warm-start from the previous solution. When
-        OSQP's solution polishing fails and the ADMM solution does not pass the checks, the tick is re-solved once
-        with tolerances tightened to 1e-9 (warm-started).
-
         Raises:
             ShapeError, NonFiniteError, InvalidInputError: bad inputs (torque limits must match ``torque_dofs``).
             SolverError: OSQP rejected the settings at the first setup.
@@ -738,43 +814,148 @@ class InternalForceQP:
         wv, Gm = _check_w_G(w, G, L.rows, L.n)
         R = rotation_matrix(rotation, L.planar)
         tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
+        A, lo, hi, k, n, b = self._A, self._lo, self._hi, L.rows, L.n, L.block
+        # the rows of G x = w, in the object frame: R_row^T G B_R y = R_row^T w
+        if R is None:
+            A[:k] = Gm
+            wl = wv
+        else:
+            Gc = (Gm.reshape(k, self._nb, b) @ R).reshape(k, n)
+            if self._row_rot:
+                Rr = self._Rrow
+                Rr[:b, :b] = R
+                if not L.planar:
+                    Rr[3:, 3:] = R
+                A[:k] = Rr.T @ Gc
+                wl = Rr.T @ wv
+            else:
+                A[:k] = Gc
+                wl = wv
+        lo[:k] = wl
+        hi[:k] = wl
+        if L.has_torque:
+            self._torque_rows(tls, R)
+        Qinv = L.Qinv
+        Px = None
         if F_int is None:
             ref, q = self._zeros, self._zeros
         else:
-            ref = as_vector(F_int, L.n, "F_int")
-            q = -(L.Q @ ref)
-        a = _Assembled(L, wv, Gm, R, ref, tls, (self._A, self._lo, self._hi))
-        Ax = self._A.ravel()[self._flat]
+            ref = as_vector(F_int, n, "F_int")
+            q = None
+        if not self._Q_invariant and R is not None:
+            BR = np.kron(np.eye(self._nb), R)
+            P_obj = BR.T @ L.Q @ BR
+            Qinv = BR.T @ L.Qinv @ BR
+            Px = P_obj.ravel()[self._P_flat]
+        if q is None:
+            ref_l = ref if R is None else (ref.reshape(-1, b) @ R).reshape(-1)
+            q = -(L.Q @ ref_l) if Px is None else -(P_obj @ ref_l)
+        Ax = A.ravel()[self._flat]
+        t1 = time.perf_counter()
         if self._solver is None:
-            self._setup(q, Ax)
+            self._setup(q, Ax, Px)
+            pushed = True
         else:
-            self._update(q, Ax)
-        x, status, polished, iterations = self._run()
-        xa, ax, eq_res, viol, why = a.accept(x) if x is not None else (None, a.lo, 0.0, 0.0, f"status {status!r}")
-        if xa is None and x is not None and not polished:
+            pushed = self._update(q, Ax, Px)
+        if pushed or self._K is None:
+            self._K = np.vstack([A, self._Mu @ A, self._Mv @ A])
+        y, ydual, status, iterations = self._run()
+        self.last_osqp_time = time.perf_counter() - t1
+        if y is not None and ydual is not None:
+            fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
+            if fast is not None:
+                return fast
+        a = _Assembled.in_frame(L, wv, Gm, ref, A, lo, hi, R, Qinv)
+        ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
+        if y is not None and (ya is None or not self._kkt_signs(ydual, a)):
+            self._retries += 1
             self._tighten(True)
             try:
-                x, status, polished, more = self._run()
+                y, ydual, status, more = self._run()
             finally:
                 self._tighten(False)
             iterations += more
-            xa, ax, eq_res, viol, why = a.accept(x) if x is not None else (None, a.lo, 0.0, 0.0,
-                                                                           f"status {status!r}")
-        result = a.result(xa, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
-        if xa is None:  # do not warm-start the next tick from an infeasibility certificate
-            self._warm_start(result.F_e)
+            ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
+        result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
+        if ya is None:  # do not warm-start the next tick from an infeasibility certificate
+            self._solver.warm_start(x=a.to_frame(result.F_e), y=np.zeros(L.m))
         return result
+
+    def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
+                     status: str, iterations: int, t0: float) -> InternalForceResult | None:
+        """The result of a polished OSQP point that needs no projection and passes every check, with a minimum of
+        numpy calls (one product K y gives A y and the margins' linear parts); None sends the tick to the general
+        path (projection, re-solve, fallback)."""
+        L = self._layout
+        assert self._K is not None
+        m, k, nc = L.m, L.rows, len(L.contacts)
+        scale = max(1.0, float(abs(w).max()))
+        z = self._K @ y
+        ax = z[:m]
+        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        d = np.maximum(lo_ax, ax_hi)
+        if not d[L.eq_rows].max() <= _EQ_SKIP * scale:  # (also catches NaN)
+            return None
+        viol = max(0.0, float(d[k:].max()))
+        if viol > _FEAS_TOL * scale:
+            return None
+        ty, tx = 1e-7 * scale, -1e-6 * scale
+        if (((ydual > ty) & (ax_hi < tx)) | ((ydual < -ty) & (lo_ax < tx))).any():
+            return None
+        x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
+        eq_res = float(abs(G @ x - w).max())
+        nu = nc + len(L.soft)
+        u, v = z[m : m + nu], z[m + nu :]
+        t = np.sqrt(np.maximum(L.square_sum @ (y * y) - u * u, 0.0))
+        margins = FrictionMargins(u[:nc], v[:nc] - t[:nc], v[nc:] - abs(u[nc:]), t[nc:], L.soft)
+        return InternalForceResult(
+            wrenches=tuple(x[s] for s in L.cols), F_e=x, found=True, fallback=False, reason="optimal",
+            equality_residual=eq_res, constraint_violation=viol, friction_margins=margins,
+            solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0, iterations=iterations,
+            _grasp=(G, L.Qinv, w, scale),
+        )
+
+    def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
+        L = self._layout
+        A, lo, hi = self._A, self._lo, self._hi
+        for i, (rs, cs) in enumerate(zip(L.torque_row_slices, L.cols)):
+            if rs.stop == rs.start:
+                continue
+            tl = tls[i]
+            if tl is None:
+                A[rs, cs] = 0.0
+                lo[rs], hi[rs] = -_BIG, _BIG
+                continue
+            jt = tl.for_contact(L.contacts[i], i)
+            if R is not None:
+                jt = (jt.reshape(jt.shape[0], -1, L.block) @ R).reshape(jt.shape)
+            A[rs, cs] = jt
+            lo[rs] = -tl.tau_max - tl.offset
+            hi[rs] = tl.tau_max - tl.offset
+
+    @staticmethod
+    def _kkt_signs(ydual: np.ndarray | None, a: _Assembled) -> bool:
+        """The multipliers' signs match the active bounds (y > 0 only at an upper bound, y < 0 at a lower one), so
+        the polished point is optimal, not only feasible (its stationarity holds by construction of polishing)."""
+        if ydual is None:
+            return True
+        ty, tx = 1e-7 * a.scale, -1e-6 * a.scale
+        bad = ((ydual > ty) & (a.ax_hi < tx)) | ((ydual < -ty) & (a.lo_ax < tx))
+        return not bool(bad.any())
 
     # -- OSQP plumbing: the extension object when available (avoids the Python wrapper's per-call overhead) --
 
-    def _setup(self, q: np.ndarray, Ax: np.ndarray) -> None:
+    def _setup(self, q: np.ndarray, Ax: np.ndarray, Px: np.ndarray | None) -> None:
         import osqp
 
         solver = osqp.OSQP()
         A = self._A_pattern.copy()
         A.data = Ax.copy()
+        P = self._P.copy()
+        if Px is not None:
+            P.data = Px.copy()
         try:
-            solver.setup(self._P, q, A, self._lo.copy(), self._hi.copy(), verbose=False, **self._settings)
+            solver.setup(P, q, A, self._lo.copy(), self._hi.copy(), verbose=False, **self._settings)
         except (TypeError, ValueError, AttributeError) as e:
             raise SolverError(f"OSQP setup failed: {e}", solver="osqp", available=qpsolvers.available_solvers) from e
         self._solver = solver
@@ -782,15 +963,32 @@ class InternalForceQP:
         fast = all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "solution", "info"))
         self._ext = ext if fast else None
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self._q_zero = q is self._zeros
+        self._Ax_sent = Ax.copy()
+        self._Ax_tol = 1e-12 * (1.0 + float(abs(Ax).max()))
 
-    def _update(self, q: np.ndarray, Ax: np.ndarray) -> None:
+    def _update(self, q: np.ndarray, Ax: np.ndarray, Px: np.ndarray | None) -> bool:
+        sent = self._Ax_sent
+        push_A = sent is None or float(abs(Ax - sent).max()) > self._Ax_tol
+        q_new = None if (q is self._zeros and self._q_zero) else q
+        self._q_zero = q is self._zeros
         if self._ext is not None:
-            self._ext.update_data_vec(q=q, l=self._lo, u=self._hi)
-            self._ext.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+            self._ext.update_data_vec(q=q_new, l=self._lo, u=self._hi)
+            if push_A or Px is not None:
+                self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax if push_A else None, A_i=None)
         else:
-            self._solver.update(q=q, l=self._lo, u=self._hi, Ax=Ax)
+            kw: dict[str, Any] = {"q": q, "l": self._lo, "u": self._hi}
+            if push_A:
+                kw["Ax"] = Ax
+            if Px is not None:
+                kw["Px"] = Px
+            self._solver.update(**kw)
+        if push_A:
+            self._Ax_sent = Ax.copy()
+            self._Ax_tol = 1e-12 * (1.0 + float(abs(Ax).max()))
+        return push_A
 
-    def _run(self) -> tuple[np.ndarray | None, str, bool, int]:
+    def _run(self) -> tuple[np.ndarray | None, np.ndarray | None, str, int]:
         if self._ext is not None:
             self._ext.solve()
             info, sol = self._ext.info, self._ext.solution
@@ -798,13 +996,14 @@ class InternalForceQP:
             res = self._solver.solve(raise_error=False)
             info, sol = res.info, res
         ok = int(info.status_val) == self._solved
-        return (np.array(sol.x, dtype=float) if ok else None), str(info.status), int(info.status_polish) == 1, \
-            int(info.iter)
-
-    def _warm_start(self, x: np.ndarray) -> None:
-        self._solver.warm_start(x=x, y=np.zeros(self._layout.m))
+        polished = int(info.status_polish) == 1
+        x = np.array(sol.x, dtype=float) if ok else None
+        y = np.array(sol.y, dtype=float) if ok and polished else None
+        return x, y, str(info.status), int(info.iter)
 
     def _tighten(self, tight: bool) -> None:
-        eps = 1e-9 if tight else None
-        self._solver.update_settings(eps_abs=eps or self._settings.get("eps_abs", 1e-5),
-                                     eps_rel=eps or self._settings.get("eps_rel", 1e-5))
+        if tight:
+            self._solver.update_settings(eps_abs=1e-9, eps_rel=1e-9)
+        else:
+            self._solver.update_settings(eps_abs=self._settings.get("eps_abs", 1e-3),
+                                         eps_rel=self._settings.get("eps_rel", 1e-3))
