@@ -70,6 +70,8 @@ class ActuatorBank:
                 self.pre_sat[sl] = act.order == "saturate_then_filter"
             i += m
         self.any_filter = bool(self.filtered.any())
+        self.limited = bool(np.any(np.isfinite(self.limit)))
+        self._neg = -self.limit
         self.y = np.zeros(n)
         self.yd = np.zeros(n)
 
@@ -81,10 +83,9 @@ class ActuatorBank:
     def output(self, command: np.ndarray) -> np.ndarray:
         """Torque delivered now [N m] for the held ``command`` (does not advance the filter)."""
         if not self.any_filter:
-            return np.clip(command, -self.limit, self.limit)
+            return np.minimum(np.maximum(command, self._neg), self.limit) if self.limited else command.copy()
         out = np.where(self.filtered, self.y, command)
-        sat = ~self.pre_sat
-        return np.where(sat, np.clip(out, -self.limit, self.limit), out)
+        return np.where(self.pre_sat, out, np.minimum(np.maximum(out, self._neg), self.limit))
 
     def advance(self, command: np.ndarray) -> None:
         """Advance the filter states by one physics step under the held ``command``."""

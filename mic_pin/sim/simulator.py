@@ -252,8 +252,10 @@ class Simulator:
         self._n_tau = sum(self._nv_arms)
         self._has_constraints = len(self.plant.constraint_models) > 0
         self._c6 = [c.type == pin.ContactType.CONTACT_6D for c in self.plant.constraint_models]
-        self._cinfo = [(arm, row, scene.grasps[arm].placement.rotation.copy(), is6) for arm, row, is6 in
-                       zip(self.plant.constraint_grasps, self.plant.constraint_rows, self._c6)]
+        self._cinfo: list[tuple[int, int, np.ndarray | None, bool]] = [
+            (arm, row, None if np.array_equal(R, np.eye(3)) else R.copy(), is6)
+            for arm, row, is6 in zip(self.plant.constraint_grasps, self.plant.constraint_rows, self._c6)
+            for R in (scene.grasps[arm].placement.rotation,)]
         iv = 0
         for a in self.plant.arms:  # the arms' joints come first in v, contiguous, in arm order
             if a.iv != iv:  # pragma: no cover - guaranteed by build_plant_model
@@ -350,43 +352,55 @@ class Simulator:
 
     # ------------------------------------------------------------------ forces
     def _forces(self, q: np.ndarray, v: np.ndarray) -> _Forces:
+        """Springs and contacts at (q, v) as generalised forces (the hot path: 3-vector algebra on floats)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        jo = self._jo
-        oMo = data.oMi[jo]
+        oMo = data.oMi[self._jo]
         R_o = oMo.rotation
         p_o = oMo.translation
-        J_o = pin.getJointJacobian(model, data, jo, _LWA)
+        J_o = pin.getJointJacobian(model, data, self._jo, _LWA)
         tw = J_o @ v
-        W_o = np.zeros(6)
+        fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
         tau: np.ndarray | None = None
         compliant: dict[int, np.ndarray] = {}
         if self._compliant:
-            v_G = tw[:3]
-            w = tw[3:]
+            vx, vy, vz, wx, wy, wz = tw.tolist()
+            ox, oy, oz = p_o.tolist()
             for c in self._compliant:
                 oMe = pin.updateFramePlacement(model, data, c.fid)
                 J_e = pin.getFrameJacobian(model, data, c.fid, _LWA)
-                tw_e = J_e @ v
-                r = oMe.translation - p_o
-                v_rel = tw_e[:3] - v_G - _cross(w, r)
-                W = np.zeros(6)
+                ve = (J_e @ v).tolist()
+                ex, ey, ez = oMe.translation.tolist()
+                rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
+                # velocity of the EE origin relative to the object's material point there
+                ux = ve[0] - vx - (wy * rz - wz * ry)
+                uy = ve[1] - vy - (wz * rx - wx * rz)
+                uz = ve[2] - vz - (wx * ry - wy * rx)
+                gx, gy, gz = (R_o @ c.t).tolist()  # grasp origin from the CoM
                 if c.iso:
-                    f = c.k * (r - R_o @ c.t) + c.d * v_rel
+                    k, d = c.k, c.d
+                    W = np.array([k * (rx - gx) + d * ux, k * (ry - gy) + d * uy, k * (rz - gz) + d * uz,
+                                  0.0, 0.0, 0.0])
                 else:
                     R_g = R_o @ c.R
-                    f = R_g @ (c.K * (R_g.T @ (r - R_o @ c.t) - c.l0) + c.D * (R_g.T @ v_rel))
-                W[:3] = f
+                    f = R_g @ (c.K * (R_g.T @ np.array([rx - gx, ry - gy, rz - gz]) - c.l0)
+                               + c.D * (R_g.T @ np.array([ux, uy, uz])))
+                    W = np.zeros(6)
+                    W[:3] = f
                 if c.rot:
                     R_g = R_o @ c.R
                     e = pin.log3(R_g.T @ oMe.rotation)
-                    W[3:] = R_g @ (c.Kr * e + c.Dr * (R_g.T @ (tw_e[3:] - w)))
-                    W_o[3:] += W[3:]
+                    W[3:] = R_g @ (c.Kr * e + c.Dr * (R_g.T @ (np.array(ve[3:]) - tw[3:])))
                 compliant[c.arm] = W
                 t_e = J_e.T @ W
                 tau = -t_e if tau is None else tau - t_e
-                W_o[:3] += f
-                W_o[3:] += _cross(r, f)
+                f0, f1, f2, m0, m1, m2 = W.tolist()
+                fx += f0
+                fy += f1
+                fz += f2
+                nx += m0 + ry * f2 - rz * f1
+                ny += m1 + rz * f0 - rx * f2
+                nz += m2 + rx * f1 - ry * f0
         points = _EMPTY_POINTS
         contact = _ZERO6
         if self._use_contacts:
@@ -397,26 +411,30 @@ class Simulator:
             for wall in self._walls:
                 n = wall.normal
                 depth = (wall.point - P) @ n
-                act = depth > 0.0
-                if not act.any():
+                if depth.max() <= 0.0:
                     continue
                 if Vp is None:
                     Vp = tw[:3] + rp @ pin.skew(tw[3:]).T
-                    F = np.zeros_like(P)
-                assert F is not None
-                vn = Vp[act] @ n
-                fn = np.maximum(wall.stiffness * depth[act] - wall.damping * vn, 0.0)
-                Fa = fn[:, None] * n
+                vn = Vp @ n
+                fn = np.maximum(wall.stiffness * depth - wall.damping * vn, 0.0) * (depth > 0.0)
+                Fa = np.outer(fn, n)
                 if wall.friction > 0.0:
-                    vt = Vp[act] - vn[:, None] * n
+                    vt = Vp - np.outer(vn, n)
                     speed = np.sqrt(np.einsum("ij,ij->i", vt, vt) + wall.friction_velocity**2)
                     Fa -= (wall.friction * fn / speed)[:, None] * vt
-                F[act] += Fa
+                F = Fa if F is None else F + Fa
             if F is not None:
                 points = F
-                contact = np.concatenate([F.sum(axis=0), _sum_cross(rp, F)])
-                W_o += contact
-        t_o = J_o.T @ W_o
+                M = (rp.T @ F).tolist()
+                s0, s1, s2 = F.sum(axis=0).tolist()
+                contact = np.array([s0, s1, s2, M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]])
+                fx += s0
+                fy += s1
+                fz += s2
+                nx += contact[3]
+                ny += contact[4]
+                nz += contact[5]
+        t_o = J_o.T @ np.array([fx, fy, fz, nx, ny, nz])
         tau = t_o if tau is None else tau + t_o
         return _Forces(tau=tau, compliant=compliant, points=points, contact=contact, oMo=oMo, twist=tw)
 
@@ -442,23 +460,33 @@ class Simulator:
     def _deriv(self, q: np.ndarray, v: np.ndarray, applied: np.ndarray) -> np.ndarray:
         return self._accel(q, v, applied + self._forces(q, v).tau)
 
-    def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> None:
-        """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``.
+    def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> tuple[float, float]:
+        """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``; returns the largest
+        grasp residual (position [m], rotation [rad]).
 
-        ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; the moment is carried to
-        the EE origin (they differ by the constraint residual only).
+        ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; its moment is carried to
+        the EE origin, which differs from the grasp origin by the constraint residual only (Pinocchio's
+        ``contact_placement_error``, whose linear part is R_gᵀ (p_grasp - p_EE) to first order).
         """
         lam = self.data.lambda_c
         datas = self.plant.constraint_datas
+        pos = rot = 0.0
         for k, (arm, row, R_gl, is6) in enumerate(self._cinfo):
-            R = R_o @ R_gl
-            W = np.zeros(6)
+            R = R_o if R_gl is None else R_o @ R_gl
             f = R @ lam[row:row + 3]
-            W[:3] = f
-            cd = datas[k]
-            n = _cross(cd.oMc1.translation - cd.oMc2.translation, f)
-            W[3:] = n + R @ lam[row + 3:row + 6] if is6 else n
-            out[arm] = W
+            err = datas[k].contact_placement_error
+            lin = err.linear
+            dx, dy, dz = (R @ lin).tolist()
+            f0, f1, f2 = f.tolist()
+            pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
+            n = [dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0]
+            if is6:
+                m0, m1, m2 = (R @ lam[row + 3:row + 6]).tolist()
+                n = [n[0] + m0, n[1] + m1, n[2] + m2]
+                ang = err.angular
+                rot = max(rot, math.sqrt(float(ang @ ang)))
+            out[arm] = np.array([f0, f1, f2, n[0], n[1], n[2]])
+        return pos, rot
 
     def evaluate(self) -> Evaluation:
         """Accelerations and interaction forces at the current state under the currently applied torque."""
@@ -626,8 +654,7 @@ class Simulator:
                     a_prev = self._accel(q, v, self._full(applied_prev) + frc.tau)
                     if not math.isfinite(float(a_prev @ a_prev)):
                         raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
-                    self._wrist_from_lambda(frc.oMo.rotation, wrist_true)
-                    res_pos, res_rot = self._residual_fast()
+                    res_pos, res_rot = self._wrist_from_lambda(frc.oMo.rotation, wrist_true)
                     if res_pos > tol or res_rot > tol:
                         raise ConstraintViolationError(
                             f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = "
@@ -644,7 +671,7 @@ class Simulator:
                     bar.refresh()
                 if k == n_ticks - 1:
                     break
-                same = a_prev is not None and np.array_equal(applied, applied_prev)
+                same = a_prev is not None and not (applied != applied_prev).any()
                 q, v = self._step(q, v, cmd, frc.tau, a_prev if same else None)
                 for _ in range(self.substeps - 1):
                     q, v = self._step(q, v, cmd, None, None)
@@ -666,25 +693,13 @@ class Simulator:
         meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
         return SimResult(series=rec.series(n_ticks), metadata=meta)
 
-    def _residual_fast(self) -> tuple[float, float]:
-        """Max grasp residual (position [m], rotation [rad]) from Pinocchio's contact placement errors."""
-        pos = rot = 0.0
-        for k, is6 in enumerate(self._c6):
-            err = self.plant.constraint_datas[k].contact_placement_error
-            lin = err.linear
-            pos = max(pos, math.sqrt(float(lin @ lin)))
-            if is6:
-                ang = err.angular
-                rot = max(rot, math.sqrt(float(ang @ ang)))
-        return pos, rot
-
     def _measure(self, t: float, q: np.ndarray, v: np.ndarray, frc: _Forces,
                  wrist_true: dict[int, np.ndarray]) -> Measurement:
         arms = self.plant.arms
         if not self._noisy:
-            return Measurement(t=t, q=[q[a.iq:a.iq + a.nq].copy() for a in arms],
-                               v=[v[a.iv:a.iv + a.nv].copy() for a in arms], object_pose=frc.oMo.copy(),
-                               object_twist=frc.twist.copy(),
+            qc, vc = q.copy(), v.copy()
+            return Measurement(t=t, q=[qc[a.iq:a.iq + a.nq] for a in arms], v=[vc[a.iv:a.iv + a.nv] for a in arms],
+                               object_pose=frc.oMo.copy(), object_twist=frc.twist.copy(),
                                wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))])
         qs, vs = [], []
         for a in arms:
@@ -703,7 +718,7 @@ class Simulator:
         if cmd is None or cmd.shape != (self._n_tau,) or len(out.tau) != len(self._nv_arms):
             self._check_command(out)
         assert cmd is not None
-        if not np.isfinite(cmd).all():
+        if not math.isfinite(float(cmd.sum())):  # NaN or inf anywhere makes the sum non-finite
             raise DivergenceError(f"the controller returned non-finite torques {cmd}", time=t)
         return cmd
 
@@ -738,19 +753,34 @@ _EMPTY_POINTS = np.zeros((0, 3))
 _ZERO6 = np.zeros(6)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
-
-def _sum_cross(r: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Σ_k r_k × f_k for (K, 3) arrays."""
-    return np.array([
-        float(r[:, 1] @ f[:, 2] - r[:, 2] @ f[:, 1]),
-        float(r[:, 2] @ f[:, 0] - r[:, 0] @ f[:, 2]),
-        float(r[:, 0] @ f[:, 1] - r[:, 1] @ f[:, 0]),
-    ])
+def _quaternions(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) with w >= 0 of rotation matrices (n, 3, 3) (Shepperd's method, vectorised)."""
+    n = R.shape[0]
+    out = np.zeros((n, 4))
+    tr = np.trace(R, axis1=1, axis2=2)
+    diag = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    case = np.where(tr >= diag.max(axis=1), 3, diag.argmax(axis=1)) if n else np.zeros(0, dtype=int)
+    for c in range(4):
+        m = case == c
+        if not m.any():
+            continue
+        Rm = R[m]
+        if c == 3:
+            s = 2.0 * np.sqrt(1.0 + tr[m])
+            out[m] = np.stack([(Rm[:, 2, 1] - Rm[:, 1, 2]) / s, (Rm[:, 0, 2] - Rm[:, 2, 0]) / s,
+                               (Rm[:, 1, 0] - Rm[:, 0, 1]) / s, 0.25 * s], axis=1)
+        else:
+            i, j, k = c, (c + 1) % 3, (c + 2) % 3
+            s = 2.0 * np.sqrt(1.0 + Rm[:, i, i] - Rm[:, j, j] - Rm[:, k, k])
+            qv = np.zeros((Rm.shape[0], 4))
+            qv[:, i] = 0.25 * s
+            qv[:, j] = (Rm[:, j, i] + Rm[:, i, j]) / s
+            qv[:, k] = (Rm[:, k, i] + Rm[:, i, k]) / s
+            qv[:, 3] = (Rm[:, k, j] - Rm[:, j, k]) / s
+            out[m] = qv
+    out[out[:, 3] < 0] *= -1.0
+    return out
 
 
 class _Recorder:
@@ -769,7 +799,7 @@ class _Recorder:
         self.wrist = np.zeros((n, na, 6))
         self.wrist_true = np.zeros((n, na, 6))
         self.pos = np.zeros((n, 3))
-        self.quat = np.zeros((n, 4))
+        self.rot = np.zeros((n, 3, 3))
         self.twist = np.zeros((n, 6))
         self.contact = np.zeros((n, 6))
         self.n_points = int(sim._cp.shape[0])
@@ -792,7 +822,7 @@ class _Recorder:
             self.wrist[k, i] = wrist_meas[i]
         M = frc.oMo
         self.pos[k] = M.translation
-        self.quat[k] = pin.Quaternion(M.rotation).coeffs()
+        self.rot[k] = M.rotation
         self.twist[k] = frc.twist
         if frc.points.shape[0]:
             self.contact[k] = frc.contact
@@ -821,7 +851,7 @@ class _Recorder:
             out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
             j += a.nv
         out["object_position"] = self.pos[:n].copy()
-        out["object_quaternion"] = self.quat[:n].copy()
+        out["object_quaternion"] = _quaternions(self.rot[:n])
         out["object_twist"] = self.twist[:n].copy()
         out["contact_force"] = self.contact[:n].copy()
         for p in range(self.n_points):
