@@ -5,7 +5,10 @@ with a smoothly varying object wrench w (weight plus sinusoidal accelerations) a
 the contact normals change every tick) is solved by:
 
 - ``solve_qp osqp``: plain ``qpsolvers.solve_qp(P, q, G, h, A, b, solver="osqp")`` on the prebuilt CSC problem
-  (OSQP set up from scratch at every call), with the same OSQP settings as the persistent path;
+  (OSQP set up from scratch at every call), once with the persistent path's settings (loose ADMM tolerance plus
+  polishing: from a cold start this is NOT accurate, see the last column) and once with the plain path's tight
+  settings (``DEFAULT_SETTINGS["osqp"]``, eps 1e-7, which is what a cold start needs for the same accuracy). The
+  ``plain/this`` column is relative to the first (the conservative ratio);
 - ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start),
   timed for the WHOLE call: input checks, constraint assembly, solve, equality check, constraint check, margins;
 - ``solve_qp <backend>``: the other installed backends on the same prebuilt problem (dense for daqp / quadprog /
@@ -32,6 +35,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from mic_pin.internal_forces import (
+    DEFAULT_SETTINGS,
     PERSISTENT_SETTINGS,
     InternalForceQP,
     PointContact,
@@ -121,9 +125,16 @@ def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, flo
     def plain_osqp(k: int) -> None:
         xs[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **osqp_opts)
 
+    tight = {k: v for k, v in DEFAULT_SETTINGS["osqp"].items() if k != "raise_error"}
+    xt: list[np.ndarray | None] = [None] * ticks
+
+    def plain_osqp_tight(k: int) -> None:
+        xt[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **tight)
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        record("solve_qp osqp", plain_osqp, xs)
+        record("solve_qp osqp (same settings)", plain_osqp, xs)
+        record("solve_qp osqp (eps 1e-7)", plain_osqp_tight, xt)
 
     qp = InternalForceQP(contacts)
     xp: list[np.ndarray | None] = [None] * ticks
@@ -178,7 +189,7 @@ def main() -> None:
         print(f"\n{n_arms} arms, {kind}-finger contacts ({n} variables)")
         rows = run(n_arms, kind, args.ticks)
         base = rows[0][1]
-        persistent = rows[1][1]
+        persistent = rows[2][1]
         print(f"  {'method':32s} {'median us':>10s} {'plain/this':>11s} {'this/persist':>13s} {'max|GF-w|':>10s} "
               f"{'max|x-quadprog|':>16s}")
         for name, us, eq, diff in rows:

@@ -277,6 +277,16 @@ def test_torque_limits_respected(solver: str, rng: np.random.Generator) -> None:
     assert np.max(np.abs(tau0)) == pytest.approx(40.0, abs=1e-6)  # the limit is active and respected
     qp = InternalForceQP(cs, torque_dofs=[7, 7])
     np.testing.assert_allclose(qp.solve(w, G, F_int=F_int, torque_limits=tls).F_e, res.F_e, atol=1e-6)
+    # the same with the object turned: the persistent path rotates the Jacobian rows into the object frame
+    R = rot_z(0.4)
+    G_R = grasp_matrix([R @ p for p in ps], cs)
+    F_R = squeeze_reference(cs, 60.0, R)
+    plain_R = solve_internal_forces(w=w, G=G_R, contacts=cs, rotation=R, F_int=F_R, torque_limits=tls,
+                                    solver=solver)
+    fast_R = qp.solve(w, G_R, rotation=R, F_int=F_R, torque_limits=tls)
+    assert plain_R.found and fast_R.found
+    np.testing.assert_allclose(fast_R.F_e, plain_R.F_e, atol=1e-6)
+    assert np.max(np.abs(JT0 @ fast_R.wrenches[0])) <= 40.0 + 1e-6
     # a 5 N m cap leaves f_n <= about 5 N, too little to hold 20 N with mu 0.5: flagged (feasible without it)
     tight = [TorqueLimit(JT0, np.zeros(7), 5.0), None]
     bad = solve_internal_forces(w=w, G=G, contacts=cs, torque_limits=tight, solver=solver)

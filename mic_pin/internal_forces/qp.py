@@ -25,15 +25,18 @@ Two paths:
 
 - :func:`build_internal_force_problem` -> :class:`InternalForceProblem` (a ``qpsolvers.Problem``), solved by
   :func:`solve_internal_forces` with any installed qpsolvers backend (OSQP by default);
-- :class:`InternalForceQP`: a persistent ``osqp.OSQP`` workspace with a fixed sparsity pattern, updated
-  (``update(q=, l=, u=, Ax=)``) and warm-started at every control tick.
+- :class:`InternalForceQP`: a persistent ``osqp.OSQP`` workspace with a fixed sparsity pattern, posed in the
+  object frame (constant friction rows and, for grasps fixed on the object, constant rotated G), updated with new
+  vectors (and matrix values only when they change) and warm-started at every control tick.
 
-Both post-process identically: the solution is projected (Q metric) onto the equality constraints when its
-residual exceeds 1e-11 (relative), then checked against every constraint before being accepted.
+Both check the same way: the solution is projected (Q metric) onto the equality constraints when its residual
+exceeds 1e-11 (relative to max(1, |w|)), then checked against every constraint (1e-6 relative) before being
+accepted; otherwise the fallback is returned.
 """
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -78,19 +81,20 @@ PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish
                                        "check_termination": 5, "alpha": 1.0}
 
 _EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
-_EQ_TOL = 1e-9  # relative equality residual accepted
+_EQ_TOL = 1e-10  # relative equality residual accepted (after the projection it is at rounding level)
 _FEAS_TOL = 1e-6  # relative inequality violation accepted
 _BIG = 1e30  # OSQP_INFTY: bounds beyond are infinite
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TorqueLimit:
     """Joint-torque limits of the arm holding one contact: ``|J^T F_e,i + offset| <= tau_max``.
 
     Attributes:
         jacobian_T: (nv, dim) map from the contact's wrench coordinates (its grasp-matrix columns) to joint
             torques [N m per N, N m per N m]: the transpose of the arm's EE Jacobian (LOCAL_WORLD_ALIGNED, at the
-            contact point) restricted to the contact's wrench basis. A (nv, 6) full ``J^T`` is accepted for a
+            contact point: shift it there first if the EE frame origin is elsewhere) restricted to the contact's
+            wrench basis. A (nv, 6) full ``J^T`` is accepted for a
             3-D point contact (its force columns, the first three, are used).
         offset: (nv,) torques the arm needs anyway [N m] (e.g. ``J^T Q_m`` plus bias terms of the MIC law).
         tau_max: (nv,) or scalar joint-torque limits [N m], > 0.
@@ -133,7 +137,7 @@ class TorqueLimit:
         raise ShapeError(f"torque_limits[{index}].jacobian_T", (self.nv, contact.dim), tuple(jt.shape))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class InternalForceResult:
     """EE wrenches chosen by the internal-force QP (or the documented fallback). Never NaN.
 
@@ -145,7 +149,8 @@ class InternalForceResult:
         fallback: ``F_e`` is the fallback ``G# w + (1 - G# G) F_int_ref`` (the min-norm ``G# w`` for
             ``F_int_ref = 0``), used because the QP was infeasible or the backend failed.
         reason: ``"optimal"`` when found; otherwise why (backend status, violated constraint families).
-        equality_residual: ``max |G F_e - w|`` [N, N m].
+        equality_residual: ``||G F_e - w||_2`` (Euclidean norm, so frame independent; >= every component)
+            [N, N m].
         constraint_violation: Largest violation by ``F_e`` of the other rows (friction pyramid, normal bounds,
             torsion, zero tangential torques, torque limits; >= 0) [N, N m].
         friction_margins: Margins inside the TRUE cones (see :class:`FrictionMargins`).
@@ -399,7 +404,8 @@ class _Assembled:
             d = np.maximum(lo_ax, ax_hi)
         self.lo_ax, self.ax_hi = lo_ax, ax_hi
         k = L.rows
-        return y, ax, float(d[:k].max()), max(0.0, float(d[k:].max()))
+        dk = d[:k]
+        return y, ax, math.sqrt(float(dk @ dk)), max(0.0, float(d[k:].max()))
 
     def accept(self, y: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
         """The checked solution (None when rejected), ``A y``, its residuals, and the rejection reason."""
@@ -424,8 +430,6 @@ class _Assembled:
             reason = f"{reason}; fallback G# w + (1 - G# G) F_int" + self._violations(ax)
         else:
             x = self.to_world(y)
-        if self.frame_R is not None:
-            eq_res = float(abs(self.G @ x - self.w).max())
         return InternalForceResult(
             wrenches=tuple(x[s] for s in L.cols), F_e=x, found=found, fallback=not found,
             reason="optimal" if found else reason, equality_residual=eq_res, constraint_violation=viol,
@@ -438,7 +442,8 @@ class _Assembled:
         """Equality residual on G and largest violation of the other rows, from ``ax = A x``."""
         k = self.layout.rows
         d = np.maximum(self.lo - ax, ax - self.hi)
-        return float(d[:k].max()), max(0.0, float(d[k:].max()))
+        dk = d[:k]
+        return math.sqrt(float(dk @ dk)), max(0.0, float(d[k:].max()))
 
     def _violations(self, ax: np.ndarray) -> str:
         """Which constraint families a point violates (from ``ax = A x``), for the fallback's reason."""
@@ -903,7 +908,8 @@ class InternalForceQP:
         if (((ydual > ty) & (ax_hi < tx)) | ((ydual < -ty) & (lo_ax < tx))).any():
             return None
         x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
-        eq_res = float(abs(G @ x - w).max())
+        dk = d[:k]  # the object-frame rows of G x = w: same Euclidean norm as in the world
+        eq_res = math.sqrt(float(dk @ dk))
         nu = nc + len(L.soft)
         u, v = z[m : m + nu], z[m + nu :]
         t = np.sqrt(np.maximum(L.square_sum @ (y * y) - u * u, 0.0))
