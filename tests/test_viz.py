@@ -154,18 +154,20 @@ def test_animation_reproduces_forward_kinematics_at_the_recorded_times(tmp_path:
     assert np.allclose(np.abs(np.sum(obj[".quaternion"][1] * poses[k, 3:], axis=1)), 1.0, atol=1e-9)
 
 
-def test_arrows_end_at_point_plus_scaled_force(tmp_path: Path, arm: Robot) -> None:
+@pytest.mark.parametrize(("name", "tail_at_point"), [("force0", True), ("contact0", False)])
+def test_arrows_span_point_to_point_plus_scaled_force(
+    tmp_path: Path, arm: Robot, name: str, tail_at_point: bool
+) -> None:
+    """Tail at the point and tip at point + scale * f; contact arrows are shifted to end at the point."""
     t, q = sine_run(arm, duration=0.5)
     n = t.shape[0]
     pts = np.column_stack([np.full(n, 1.0), np.zeros(n), np.full(n, 0.3)])
     force = np.column_stack([-20.0 * (1.0 + t), 5.0 * np.ones(n), np.zeros(n)])
     force[: n // 4] = 0.0  # no contact at first
-    path = replay_html(
-        [arm], None, t, [q], None, tmp_path / "a.html", arrows={"contact0": (pts, force)}, arrow_scale=0.01
-    )
+    path = replay_html([arm], None, t, [q], None, tmp_path / "a.html", arrows={name: (pts, force)}, arrow_scale=0.01)
     clips = clip_tracks(page_commands(path))
-    shaft = clips["/meshcat/arrows/contact0/shaft"]["tracks"]
-    head = clips["/meshcat/arrows/contact0/head"]["tracks"]
+    shaft = clips[f"/meshcat/arrows/{name}/shaft"]["tracks"]
+    head = clips[f"/meshcat/arrows/{name}/head"]["tracks"]
     secs = shaft[".position"][0] / 30.0
     k = np.rint(secs * 1000.0).astype(int)
     hq = head[".quaternion"][1]
@@ -174,10 +176,12 @@ def test_arrows_end_at_point_plus_scaled_force(tmp_path: Path, arm: Robot) -> No
         u = pin.Quaternion(hq[j, 3], *hq[j, :3]).toRotationMatrix()[:, 2]
         head_len = head[".scale"][1][j, 2] * 0.04  # Arrow.head_length
         tips.append(head[".position"][1][j] + head_len * u)
-    tips_arr = np.array(tips)
+    tips_arr, tails = np.array(tips), shaft[".position"][1]
     on = np.linalg.norm(force[k], axis=1) > 0
     assert on.any() and (~on).any()
-    assert np.allclose(tips_arr[on], pts[k][on] + 0.01 * force[k][on], atol=1e-9)
+    tail = pts[k] if tail_at_point else pts[k] - 0.01 * force[k]
+    assert np.allclose(tails, tail, atol=1e-12)
+    assert np.allclose(tips_arr[on], tail[on] + 0.01 * force[k][on], atol=1e-9)
     assert np.all(shaft[".scale"][1][~on] < 1e-5)  # zero force: the arrow collapses
 
 
@@ -293,8 +297,9 @@ def test_replay_from_result_uses_series_names(tmp_path: Path, arm: Robot, arm2: 
     data = arm.model.createData()
     pin.forwardKinematics(arm.model, data, q0[0])
     assert np.allclose(start, pin.updateFramePlacement(arm.model, data, arm.ee_frame_id).translation)
-    # The contact arrow starts at the object-frame contact point moved with the (fixed) object pose.
-    assert np.allclose(clips["/meshcat/arrows/contact0/shaft"]["tracks"][".position"][1][0], [1.2, 0.5, 0.0])
+    # The contact arrow ends at the object-frame contact point moved with the (fixed) object pose.
+    tail = clips["/meshcat/arrows/contact0/shaft"]["tracks"][".position"][1][0]
+    assert np.allclose(tail + 0.01 * np.array([0.0, -10.0, 0.0]), [1.2, 0.5, 0.0])
 
 
 def test_replay_offline_for_notebooks(arm: Robot) -> None:
@@ -425,6 +430,13 @@ def test_zero_wall_normal_raises() -> None:
 def test_malformed_wall_tuple_raises() -> None:
     with pytest.raises(InvalidInputError, match="point, normal"):
         as_wall((np.zeros(3),))
+
+
+def test_bad_arrow_anchor_raises() -> None:
+    from mic_pin.viz import Arrow
+
+    with pytest.raises(InvalidInputError, match="'tail' or 'tip'"):
+        Arrow(anchor="middle")
 
 
 def test_unknown_arrow_in_display_raises(arm: Robot) -> None:

@@ -157,18 +157,29 @@ class Arrow:
         radius: Shaft radius [m].
         head_radius: Cone base radius [m].
         head_length: Cone length [m] (shorter arrows shrink the cone with them).
+        anchor: ``"tail"``: the arrow starts at the application point; ``"tip"``: it ends there, drawn on the side
+            the force comes from (a push seen from outside the pushed body).
+        on_top: Draw over everything (no depth test), so arrows inside links or the object stay visible.
     """
 
     color: tuple[float, float, float, float] = (0.9, 0.2, 0.1, 1.0)
     radius: float = 0.006
     head_radius: float = 0.016
     head_length: float = 0.04
+    anchor: str = "tail"
+    on_top: bool = True
+
+    def __post_init__(self) -> None:
+        if self.anchor not in ("tail", "tip"):
+            raise InvalidInputError(f"Arrow.anchor must be 'tail' or 'tip', got {self.anchor!r}", name="anchor")
 
 
 def default_arrow(name: str) -> Arrow:
-    """Red for contact forces (names starting with "contact"), blue for wrist wrenches, orange otherwise."""
+    """Contact forces (names starting with "contact"): red, tip at the contact point (the environment pushes
+    the object, so the arrow stays outside it); wrist wrenches ("wrist..."): blue, from the end effector;
+    others: orange, from the point."""
     if name.startswith("contact"):
-        return Arrow(color=(0.9, 0.15, 0.1, 1.0))
+        return Arrow(color=(0.9, 0.15, 0.1, 1.0), anchor="tip")
     if name.startswith("wrist"):
         return Arrow(color=(0.15, 0.35, 0.95, 1.0))
     return Arrow(color=(0.95, 0.6, 0.1, 1.0))
@@ -360,7 +371,8 @@ class MeshcatScene:
             )
 
     def _draw_arrow(self, name: str, style: Arrow) -> None:
-        mat = self._mg.MeshLambertMaterial(color=_rgb_int(style.color), opacity=float(style.color[3]))
+        extra = {"transparent": True, "depthTest": False} if style.on_top else {}  # transparent: drawn last
+        mat = self._mg.MeshLambertMaterial(color=_rgb_int(style.color), opacity=float(style.color[3]), **extra)
         shaft = self.vis[f"arrows/{name}/shaft/geom"]
         shaft.set_object(self._mg.Cylinder(1.0, style.radius), mat)
         t_shaft = _Y_TO_Z.copy()
@@ -379,10 +391,12 @@ class MeshcatScene:
         """Per-sample shaft scale, head position / scale and the common quaternion of arrow ``name``.
 
         ``vectors`` are already scaled to lengths [m]. Returns shaft_scale (K,3), head_pos (K,3), head_scale (K,3),
-        quat (K,4) xyzw, and the shaft position (= points).
+        quat (K,4) xyzw, and the shaft (tail) position: ``points``, or ``points - vectors`` for ``anchor="tip"``.
         """
         style = self.arrows[name]
         lengths = np.linalg.norm(vectors, axis=1)
+        if style.anchor == "tip":
+            points = points - vectors
         quats = np.zeros((points.shape[0], 4))
         u_prev = _EZ
         dirs = np.zeros_like(points)
@@ -464,15 +478,15 @@ class MeshcatScene:
         """Frame the given world points [m] (shape (N, 3)): aim at their bounding-box centre from ``direction``.
 
         The default direction is (1, 0.45, 0.5) (front, right, above), or (0.15, -0.45, 1) (nearly top-down) when
-        the points are flat (z extent below 5 % of the horizontal one: planar arms). The distance fits the
-        bounding sphere in Meshcat's 75 deg vertical field of view with a 15 % margin. When the direction would
-        put the camera behind a wall, its horizontal part is mirrored through the wall so the camera looks from
-        the free side.
+        the points are flat (z extent below 5 % of the horizontal one: planar arms). The distance,
+        1.1 r / tan(37.5 deg) for the radius r of the sphere about the centre holding every point, fits it in Meshcat's
+        75 deg vertical field of view. When the direction would put the camera behind a wall, its horizontal part
+        is mirrored through the wall so the camera looks from the free side.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = 0.5 * (lo + hi)
-        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.3)
+        radius = max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 0.3)
         if direction is None:
             flat = (hi[2] - lo[2]) < 0.05 * max(float(np.linalg.norm((hi - lo)[:2])), 1e-9)
             direction = (0.15, -0.45, 1.0) if flat else (1.0, 0.45, 0.5)
@@ -483,7 +497,7 @@ class MeshcatScene:
             if float(d @ wall.normal) < 0.0 and np.linalg.norm(n_h) > 1e-9:
                 n_h = n_h / np.linalg.norm(n_h)
                 d = d - 2.0 * float(d @ n_h) * n_h
-        dist = 1.15 * radius / np.sin(np.deg2rad(37.5))
+        dist = 1.1 * radius / np.tan(np.deg2rad(37.5))
         self.set_camera(centre + dist * d, centre)
 
     def geometry_positions(self, qs: Sequence[np.ndarray]) -> np.ndarray:
