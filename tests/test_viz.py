@@ -302,6 +302,16 @@ def test_replay_from_result_uses_series_names(tmp_path: Path, arm: Robot, arm2: 
     assert np.allclose(tail + 0.01 * np.array([0.0, -10.0, 0.0]), [1.2, 0.5, 0.0])
 
 
+def test_free_object_and_empty_runs_export(tmp_path: Path) -> None:
+    t = np.linspace(0.0, 1.0, 11)
+    poses = np.zeros((11, 7))
+    poses[:, 2], poses[:, 6] = 1.0 - 0.5 * t**2, 1.0
+    path = replay_html([], Payload.box(1.0, [0.1, 0.1, 0.1]), t, [], poses, tmp_path / "free.html")
+    z = clip_tracks(page_commands(path))["/meshcat/object"]["tracks"][".position"][1][:, 2]
+    assert np.allclose(z, poses[:, 2])  # 11 samples at 10 Hz: every one is a keyframe
+    assert page_info(replay_html([], None, t, [], None, tmp_path / "none.html"))["duration"] == 1.0
+
+
 def test_replay_offline_for_notebooks(arm: Robot) -> None:
     t, q = sine_run(arm, duration=0.3)
     rep = Replay([arm], None, t, [q])

@@ -484,6 +484,8 @@ class MeshcatScene:
         is mirrored through the wall so the camera looks from the free side.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        if pts.shape[0] == 0:  # nothing to frame: the origin
+            pts = np.zeros((1, 3))
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = 0.5 * (lo + hi)
         radius = max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 0.3)
