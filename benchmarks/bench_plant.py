@@ -63,7 +63,7 @@ def bench(repeat: int, integrators: list[str]) -> None:
     cases = [
         ("example2", "zero torque", ex2.scene, ex2.state, None, 15.0),
         ("example2", "joint PD into the wall", ex2.scene, ex2.state, JointPD(behind.q, 300.0, 60.0), 15.0),
-        ("two pandas", "zero torque", pandas.scene, pandas.state, None, 1.0),
+        ("two pandas", "zero torque (collapse)", pandas.scene, pandas.state, None, 1.0),
         ("two pandas", "joint PD hold", pandas.scene, pandas.state, JointPD(pandas.state.q, 400.0, 40.0), 5.0),
     ]
     print(f"{'scene':<11} {'controller':<24} {'integr.':<6} {'dt':>6} {'T [s]':>6} {'cpu [s]':>8} {'wall [s]':>8} "
@@ -71,7 +71,9 @@ def bench(repeat: int, integrators: list[str]) -> None:
     for name, cname, scene, state, ctrl, T in cases:
         for integ in integrators:
             dt = 1e-3
-            sim = Simulator(scene, dt=dt, integrator=integ)  # type: ignore[arg-type]
+            # the Pandas collapse under gravity without torque (joint speeds ~10 rad/s): loosen the grasp tolerance
+            tol = 1e-2 if (name == "two pandas" and ctrl is None) else 1e-3
+            sim = Simulator(scene, dt=dt, integrator=integ, constraint_tolerance=tol)  # type: ignore[arg-type]
             note = ""
             try:
                 cpu, wall, res = _time(sim, ctrl, T, state, repeat)
@@ -100,7 +102,8 @@ def convergence() -> None:
     ref = run("rk4", 1e-4)
     peak = abs(ref["contact_force"][:, 0]).max()
     print(f"reference rk4 dt=1e-4: peak contact force {peak:.1f} N, final x_G {ref['object_position'][-1, 0]:.6f} m")
-    print(f"{'integr.':<6} {'dt':>8} {'max |Δx_G| [m]':>15} {'max |Δf_c| [N]':>15} {'rel. f_c':>9} {'max |ΔRCC| [N]':>15}")
+    print(f"{'integr.':<6} {'dt':>8} {'max |Δx_G| [m]':>15} {'max |Δf_c| [N]':>15} {'rel. f_c':>9} "
+          f"{'max |ΔRCC| [N]':>15}")
     for integ in ("euler", "rk2", "rk4"):
         for dt in (1e-3, 5e-4, 2.5e-4):
             r = run(integ, dt)

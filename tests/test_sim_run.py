@@ -212,3 +212,69 @@ def test_simulator_argument_errors(ex2) -> None:  # type: ignore[no-untyped-def]
                         object_pose=pin.SE3(pin.utils.rotate("x", 0.2), np.zeros(3))))
     with pytest.raises(InvalidInputError, match=r"SensorNoise.force"):
         SensorNoise(force=-1.0)
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"baumgarte": 0.0}, "baumgarte must be > 0"),
+    ({"constraint_tolerance": -1.0}, "constraint_tolerance must be > 0"),
+    ({"max_speed": 0.0}, "max_speed must be > 0"),
+    ({"prox_accuracy": 0.0}, "prox_accuracy must be > 0"),
+    ({"prox_mu": -1.0}, "prox_mu must be > 0"),
+    ({"prox_max_iter": 0}, "prox_max_iter must be > 0"),
+])
+def test_simulator_settings_must_be_positive(ex2, kwargs: dict[str, float], match: str) -> None:  # type: ignore[no-untyped-def]
+    setup, _ = ex2
+    with pytest.raises(InvalidInputError, match=match):
+        Simulator(setup.scene, **kwargs)  # type: ignore[arg-type]
+
+
+def test_state_and_output_type_errors(ex2) -> None:  # type: ignore[no-untyped-def]
+    setup, _ = ex2
+    sim = Simulator(setup.scene)
+    with pytest.raises(InvalidInputError, match=r"expected a mic_pin.sim.State"):
+        sim.reset("state")  # type: ignore[arg-type]
+    bad = setup.state.copy()
+    bad.actuator = np.zeros((2, 3))
+    with pytest.raises(ShapeError, match=r"State.actuator must have shape \(2, 4\)"):
+        sim.reset(bad)
+    bad = setup.state.copy()
+    bad.object_pose = np.eye(4)
+    with pytest.raises(InvalidInputError, match=r"object_pose must be a pinocchio.SE3"):
+        sim.reset(bad)
+    bad = setup.state.copy()
+    bad.object_twist = np.zeros(3)
+    with pytest.raises(ShapeError, match=r"State.object_twist"):
+        sim.reset(bad)
+
+    class _NotAnOutput(_BadController):
+        def compute(self, m: Measurement) -> ControlOutput:
+            return self.tau  # type: ignore[return-value]
+
+    with pytest.raises(InvalidInputError, match=r"must return a ControlOutput"):
+        sim.run(_NotAnOutput([np.zeros(2), np.zeros(2)]), 0.01, setup.state)
+
+    class _Shifty(_BadController):
+        n = 0
+
+        def compute(self, m: Measurement) -> ControlOutput:
+            self.n += 1
+            return ControlOutput(tau=self.tau, diagnostics={"x": np.zeros(1 + self.n % 2)})
+
+    with pytest.raises(ShapeError, match=r"diagnostics\['x'\]"):
+        sim.run(_Shifty([np.zeros(2), np.zeros(2)]), 0.01, setup.state)
+    with pytest.raises(InvalidInputError, match=r"Wall.friction_velocity must be > 0"):
+        from mic_pin.sim import Wall
+
+        Wall(point=np.zeros(3), normal=np.array([1.0, 0, 0]), friction_velocity=0.0)
+
+
+def test_quaternion_series_matches_pinocchio() -> None:
+    from mic_pin.sim.simulator import _quaternions
+
+    rng = np.random.default_rng(3)
+    Rs = [pin.exp3(rng.normal(size=3) * s) for s in (0.1, 1.0, 2.0, 3.0, 3.14) for _ in range(20)]
+    Rs += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]), np.eye(3)]
+    Q = _quaternions(np.array(Rs))
+    for q, R in zip(Q, Rs):
+        np.testing.assert_allclose(pin.Quaternion(q).toRotationMatrix(), R, atol=1e-12)
+        assert q[3] >= 0.0

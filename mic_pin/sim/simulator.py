@@ -9,6 +9,21 @@ Per physics step (size ``dt``)::
 The controller runs every ``control_period`` (an integer multiple of ``dt``); its torque command is held
 (zero-order hold) in between and passes through the actuators (filter, saturation) at every physics step.
 
+Step-size study (``python benchmarks/bench_plant.py --convergence``: Example 2 driven into the wall, 1.5 s with the
+impact, 1 kHz control, against rk4 at dt = 1e-4; max errors over the run):
+
+==========  =======  ================  ==========================
+integrator  dt       object position   contact force (peak 1572 N)
+==========  =======  ================  ==========================
+euler       1 ms     7.6e-4 m          37 N (2.3 %)
+euler       0.25 ms  1.9e-4 m          8.9 N (0.6 %)
+rk2         1 ms     3.9e-5 m          4.3 N (0.3 %)
+rk4         1 ms     3.3e-7 m          0.04 N (2.5e-5)
+==========  =======  ================  ==========================
+
+Euler (the default, one dynamics call per step) at 1 ms is good for plots and closed-loop behaviour; use
+``integrator="rk4"`` (4 calls per step) where numbers are compared against closed forms or conservation laws.
+
 At each control tick the sensors read the state *before* the new command acts: the wrist wrenches of rigid /
 pivot grasps come from the constraint forces ``data.lambda_c`` at the current state under the torque applied just
 before the tick; those of compliant grasps from the spring-damper. The controller receives a
