@@ -111,6 +111,7 @@ def test_pyramid_is_inscribed_in_the_true_cone(rng: np.random.Generator) -> None
     vertex = np.array([0.8 * math.cos(theta), 0.8 * math.sin(theta), 1.0])
     assert np.max(faces @ vertex) == pytest.approx(0.0, abs=1e-12)
     assert friction_margins(vertex, [c]).tangential[0] == pytest.approx(0.0, abs=1e-12)
+    assert friction_margins(np.vstack([vertex, vertex]), [c, c]).tangential == pytest.approx([0.0, 0.0], abs=1e-12)
     assert c.mu_effective == pytest.approx(0.8 * math.cos(math.pi / 5))
 
 
@@ -448,5 +449,13 @@ def test_problem_and_inputs_both_given() -> None:
 
 def test_nan_in_w() -> None:
     cs, ps = two_palms()
-    with pytest.raises(InvalidInputError, match="non-finite"):
-        InternalForceQP(cs).solve(np.full(6, np.nan), grasp_matrix(ps, cs))
+    with pytest.raises(InvalidInputError, match="w contains non-finite"):
+        InternalForceQP(cs).solve(np.full(6, np.nan), grasp_matrix(ps, cs), rotation=np.eye(3))
+
+
+def test_nan_in_rotation() -> None:
+    cs, ps = two_palms()
+    R = np.eye(3)
+    R[0, 1] = np.nan
+    with pytest.raises(InvalidInputError, match="rotation contains non-finite"):
+        InternalForceQP(cs).solve(np.zeros(6), grasp_matrix(ps, cs), rotation=R)

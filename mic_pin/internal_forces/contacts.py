@@ -333,6 +333,8 @@ def _stack(wrenches: Any, contacts: Sequence[Contact]) -> np.ndarray:
     total = sum(c.dim for c in contacts)
     if isinstance(wrenches, np.ndarray) and wrenches.ndim == 1:
         return as_vector(wrenches, total, "wrenches")
+    if isinstance(wrenches, np.ndarray) and wrenches.ndim == 2 and wrenches.shape[0] == len(contacts):
+        wrenches = list(wrenches)  # one row per contact (all of the same dimension)
     if isinstance(wrenches, np.ndarray) or not isinstance(wrenches, Sequence):
         return as_vector(wrenches, total, "wrenches")
     if len(wrenches) != len(contacts):

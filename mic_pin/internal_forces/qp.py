@@ -48,7 +48,7 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from mic_pin.exceptions import InvalidInputError, ShapeError, SolverError
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError, SolverError
 from mic_pin.internal_forces.contacts import (
     Contact,
     FrictionMargins,
@@ -816,10 +816,15 @@ class InternalForceQP:
         """
         t0 = time.perf_counter()
         L = self._layout
-        wv, Gm = _check_w_G(w, G, L.rows, L.n)
-        R = rotation_matrix(rotation, L.planar)
-        tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
         A, lo, hi, k, n, b = self._A, self._lo, self._hi, L.rows, L.n, L.block
+        # shapes here; finiteness of w, G and R at once below, on the rows they produce
+        wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
+        if wv.shape != (k,) or Gm.shape != (k, n):
+            wv, Gm = _check_w_G(w, G, k, n)
+        R = rotation
+        if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
+            R = rotation_matrix(rotation, L.planar)
+        tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
         # the rows of G x = w, in the object frame: R_row^T G B_R y = R_row^T w
         if R is None:
             A[:k] = Gm
@@ -836,6 +841,10 @@ class InternalForceQP:
             else:
                 A[:k] = Gc
                 wl = wv
+        if not math.isfinite(float(A[:k].sum()) + float(wl.sum())):  # NaN / inf in w, G or the rotation
+            _check_w_G(w, G, k, n)
+            rotation_matrix(rotation, L.planar)
+            raise NonFiniteError("w, G and rotation (their product overflows)", None)
         lo[:k] = wl
         hi[:k] = wl
         if L.has_torque:
