@@ -44,6 +44,8 @@ __all__ = [
     "null_space_torque",
 ]
 
+_VECTOR_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY", "JointModelPZ",
+                  "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
 _COMPATIBLE = {"full": ("full", "position"), "planar": ("planar", "planar_position")}
 
 
@@ -186,6 +188,8 @@ class ArmSlot:
     angular6: np.ndarray
     posture: PostureTask | None = None
     full: bool = field(default=False)
+    redundant: bool = field(default=False)
+    vector_space: bool = field(default=False)
 
 
 def make_slots(
@@ -241,7 +245,8 @@ def make_slots(
             arm=arm, grasp=g, offset=ee_offset(g), rows6=rows6, obj_rows=obj_rows,
             Minv=Minv[ix].copy(), Kd=Kd[ix].copy(), Kp=Kp[ix].copy(),
             linear=np.flatnonzero(rows6 < 3), angular=np.flatnonzero(rows6 >= 3), angular6=rows6[rows6 >= 3] - 3,
-            posture=post, full=arm.task == "full"))
+            posture=post, full=arm.task == "full", redundant=arm.nv > arm.m,
+            vector_space=arm.nq == arm.nv and all(j.shortname() in _VECTOR_JOINTS for j in arm.model.joints[1:])))
     return slots, ordered
 
 

@@ -87,8 +87,9 @@ class ObjectLevelController:
         internal_force: F_int: None, a constant stacked vector, or ``f(t)``.
         internal_force_solver: Maps the required object wrench to F_e (default: :class:`MinimumNormSolver`).
         posture: Null-space posture task(s) for redundant arms.
-        record_internal_force: Record the diagnostic ``internal_force`` (norm of the internal part of the measured
-            wrist wrenches at the grasp points [N, N m]); about 5 us a tick.
+        diagnostics: Also record ``F_e_req`` (stacked grasp components), ``Q_f{i}`` and ``internal_force`` (norm of
+            the internal part of the measured wrist wrenches at the grasp points [N, N m]); about 10 us a tick.
+            The errors, the command and F_c_hat are always recorded.
 
     Raises:
         NotPositiveDefiniteError: gains violate (32) (from :class:`ImpedanceGains`).
@@ -114,7 +115,7 @@ class ObjectLevelController:
         internal_force: np.ndarray | Callable[[float], Any] | None = None,
         internal_force_solver: InternalForceSolver | None = None,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
-        record_internal_force: bool = True,
+        diagnostics: bool = True,
     ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
@@ -131,7 +132,7 @@ class ObjectLevelController:
         self._Minv, self._Kd, self._Kp = gains.matrices()
         self._euler = coordinates == "euler"
         self.n = len(self.arms)
-        self.record_internal_force = bool(record_internal_force)
+        self.diagnostics = bool(diagnostics)
         self._compliant = np.array([i for i, g in enumerate(self.grasps) if g.kind == "compliant"], dtype=np.intp)
 
     def reset(self) -> None:
@@ -157,9 +158,9 @@ class ObjectLevelController:
         wrench = obj.M @ xdd_cmd + (obj.F_omega - obj.F_o - Fc)
         f_int = self._f_int(meas.t)
         solver = self.internal_force_solver
+        f_e: np.ndarray | None = None
         if f_int is None and type(solver) is MinimumNormSolver:
             W_req = gm.solve_world(wrench)  # fast path: world wrenches at the grasp points
-            f_e = gm.to_components(W_req)
         else:
             f_e = np.asarray(solver.solve(InternalForceRequest(
                 wrench=wrench, grasp=gm, f_int=f_int, arms=self.arms, object_model=obj, measurement=meas)),
@@ -168,21 +169,22 @@ class ObjectLevelController:
         self.estimator.observe_command(xdd_cmd)
         # grasp points -> EE origins: n_ee = n + (p_grasp - p_ee) x f. Rigid and pivot grasps hold the EE origin on
         # the grasp point (up to the plant's constraint drift), so only compliant grasps are shifted.
-        P_grasp = obj.position + gm.levers
         Q_f = W_req
         if self._compliant.size:
             c = self._compliant
+            P_grasp = obj.position + gm.levers
             Q_f = W_req.copy()
             Q_f[c, 3:] += cross_rows(P_grasp[c] - P_ee[c], W_req[c, :3])
-        return _Tick(ref=ref, err=err, gm=gm, Fc=Fc, xdd_cmd=xdd_cmd, f_e=f_e, Q_f=Q_f, P_ee=P_ee,
-                     P_grasp=P_grasp, W_meas=W_meas, w_meas=w_meas)
+        return _Tick(ref=ref, err=err, gm=gm, Fc=Fc, xdd_cmd=xdd_cmd, f_e=f_e, W_req=W_req, Q_f=Q_f, P_ee=P_ee,
+                     W_meas=W_meas, w_meas=w_meas)
 
     def _internal_force(self, tick: _Tick) -> float:
         """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points)."""
         W = tick.W_meas.copy()
         c = self._compliant
         if c.size:
-            W[c, 3:] += cross_rows(tick.P_ee[c] - tick.P_grasp[c], W[c, :3])
+            P_grasp = self.object_model.position + tick.gm.levers
+            W[c, 3:] += cross_rows(tick.P_ee[c] - P_grasp[c], W[c, :3])
         W[:, 3:] *= self.grasp_map.torque_mask  # a pivot passes no torque: none is internal
         internal = W - tick.gm.solve_world(tick.gm.wrench_sum(W))
         return float(np.sqrt(np.vdot(internal, internal)))
@@ -200,10 +202,10 @@ class _Tick:
     gm: GraspMatrix
     Fc: np.ndarray
     xdd_cmd: np.ndarray
-    f_e: np.ndarray
-    Q_f: np.ndarray  # (n, 6) required wrenches at the EE origins, world-aligned
+    f_e: np.ndarray | None  # stacked grasp components (None on the fast path until asked for)
+    W_req: np.ndarray  # (n, 6) required wrenches at the grasp points, world-aligned
+    Q_f: np.ndarray  # (n, 6) the same at the EE origins
     P_ee: np.ndarray
-    P_grasp: np.ndarray
     W_meas: np.ndarray
     w_meas: np.ndarray
 
@@ -230,6 +232,7 @@ class MIC(ObjectLevelController):
                                     name="ee_contact_term", value=ee_contact_term)
         super().__init__(*args, **kwargs)
         self.ee_contact_term = ee_contact_term
+        self._all_full = all(s.full for s in self.slots)
         self._off_t = np.array([s.offset.translation for s in self.slots])
         self._off_R = np.array([s.offset.rotation for s in self.slots])
 
@@ -269,38 +272,46 @@ class MIC(ObjectLevelController):
             BASE[:, 3:] += dv6[3:]
         else:  # the paper's (24b): the object's F_c_hat on the EE rows, through each EE's restricted M_des^-1
             Fc6 = tk.Fc if (not self._euler and obj.task == "full") else obj.from_generalized(tk.Fc)
+        # EE errors, all arms at once (6-D; each arm keeps its task rows below)
+        E = np.empty((n, 6))
+        E[:, :3] = P_des - tk.P_ee
+        R_err = np.matmul(R_des, np.array([a.pose.rotation for a in self.arms]).transpose(0, 2, 1))
+        for i in range(n):
+            E[i, 3:] = pin.log3(R_err[i])
+        if self._all_full:
+            ED = TW - np.array([a.twist for a in self.arms])
+            XDD = BASE + ED @ self._Kd.T + E @ self._Kp.T  # each EE's commanded acceleration (24b)
         taus = []
-        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc,
-                                       "F_e_req": tk.f_e}
+        diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc}
         for i, s in enumerate(self.slots):
             arm = s.arm
-            pose = arm.pose
-            e = np.empty(6)
-            e[:3] = P_des[i] - pose.translation
-            e[3:] = pin.log3(R_des[i] @ pose.rotation.T)
-            if s.full:
-                ed = TW[i] - arm.twist
-                base = BASE[i]
-                qf = tk.Q_f[i]
+            qf = tk.Q_f[i]
+            if self._all_full:
+                e, ed, xdd = E[i], ED[i], XDD[i]
             else:
-                e = e[s.rows6]
-                ed = TW[i][s.rows6] - arm.twist
-                base = BASE[i][s.rows6]
-                qf = tk.Q_f[i][s.rows6]
-            xdd = base + s.Kd @ ed + s.Kp @ e
+                r6 = s.rows6
+                e = E[i][r6]
+                ed = TW[i][r6] - arm.twist
+                xdd = BASE[i][r6] + s.Kd @ ed + s.Kp @ e
+                qf = qf[r6]
             if self.ee_contact_term == "object":
                 xdd = xdd + s.Minv @ (Fc6 if s.full else Fc6[s.rows6])
-            tau = null_space_torque(s, arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + qf))
+            tau = arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + qf)
+            if s.redundant:
+                post = s.posture
+                if post is None:
+                    tau += arm.N @ arm.C
+                else:
+                    dq = post.q0 - arm.q if s.vector_space else pin.difference(arm.model, arm.q, post.q0)
+                    tau += arm.N @ (arm.C + post.kp * dq - post.kd * arm.v)
             if not math.isfinite(float(tau.sum())):
                 raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
             taus.append(tau)
             diag[f"ee_error{i}"] = e
             diag[f"ee_error_dot{i}"] = ed
-            diag[f"Q_f{i}"] = qf
-        if self.record_internal_force:
+            if self.diagnostics:
+                diag[f"Q_f{i}"] = qf
+        if self.diagnostics:
+            diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
             diag["internal_force"] = np.array([self._internal_force(tk)])
         return ControlOutput(tau=taus, diagnostics=diag)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

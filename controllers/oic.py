@@ -42,7 +42,8 @@ class OIC(ObjectLevelController):
 
     Arguments as :class:`controllers.mic.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
 
-    Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``F_e_req``, ``ee_acc_cmd{i}``, ``internal_force``.
+    Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``ee_acc_cmd{i}``, and (``diagnostics=True``)
+    ``F_e_req``, ``internal_force``.
     """
 
     name = "oic"
@@ -71,7 +72,7 @@ class OIC(ObjectLevelController):
         ACC[:, 3:] = acc_obj[3:]
         taus = []
         diag: dict[str, np.ndarray] = {"e": tk.err.e, "e_dot": tk.err.e_dot, "xdd_cmd": tk.xdd_cmd,
-                                       "F_c_hat": tk.Fc, "F_e_req": tk.f_e}
+                                       "F_c_hat": tk.Fc}
         for i, s in enumerate(self.slots):
             arm = s.arm
             acc = ACC[i] if s.full else ACC[i][s.rows6]
@@ -79,6 +80,7 @@ class OIC(ObjectLevelController):
             tau = self._null_space(i, arm.J.T @ (arm.Lambda @ acc + arm.C_tilde + qf))
             taus.append(tau)
             diag[f"ee_acc_cmd{i}"] = acc
-        if self.record_internal_force:
+        if self.diagnostics:
+            diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
             diag["internal_force"] = np.array([self._internal_force(tk)])
         return ControlOutput(tau=finite_torques(taus, "OIC"), diagnostics=diag)

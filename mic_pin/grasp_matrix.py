@@ -72,13 +72,14 @@ class GraspMatrix:
         row_names: Names of the task rows ("x", "y", "z", "rx", "ry", "rz" or the planar subset).
     """
 
-    def __init__(self, gmap: GraspMap, levers: np.ndarray, rotations: np.ndarray, S: np.ndarray | None,
-                 chol: np.ndarray | None, G: np.ndarray | None, rank: int, uncontrollable: np.ndarray,
+    def __init__(self, gmap: GraspMap, R: np.ndarray, S: np.ndarray | None, chol: np.ndarray | None,
+                 G: np.ndarray | None, rank: int, uncontrollable: np.ndarray,
                  singular_values: np.ndarray | None) -> None:
         self._map = gmap
         self.slices = gmap.slices
-        self.levers = levers
-        self.rotations = rotations
+        self.R = R
+        self._levers: np.ndarray | None = None
+        self._rotations: np.ndarray | None = None
         self.S = S
         self.W_inv = gmap.W_inv
         self.rank = rank
@@ -92,6 +93,20 @@ class GraspMatrix:
         self._fast = G is None
 
     # ---------------------------------------------------------------- the matrix
+    @property
+    def levers(self) -> np.ndarray:
+        """(n, 3) lever arms r_i = R p_i from the CoM to the grasp points, world frame [m]."""
+        if self._levers is None:
+            self._levers = self._map._P_body @ self.R.T
+        return self._levers
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """(n, 3, 3) world orientations of the grasp frames."""
+        if self._rotations is None:
+            self._rotations = np.matmul(self.R, self._map._R_body)
+        return self._rotations
+
     @property
     def G(self) -> np.ndarray:
         """The grasp matrix (rows, k): G F_e is the total object wrench (task rows, G's coordinates)."""
@@ -156,20 +171,29 @@ class GraspMatrix:
 
     # ---------------------------------------------------------------- the pseudo-inverse
     def solve_world(self, wrench: np.ndarray) -> np.ndarray:
-        """G# w as world-aligned wrenches (f, n) at the grasp points, (n, 6) (the controllers' fast path)."""
+        """G# w as world-aligned wrenches (f, n) at the grasp points, (n, 6) (the controllers' fast path).
+
+        With unit weights in angular coordinates G G^T = X A_b X^T with X = diag(R, R) and A_b its (constant)
+        object-frame value, so G# w is solved in the object frame with a Cholesky factor computed once.
+        """
         if not self._fast or self._chol is None:
             return self.from_components(self.solve(wrench))
-        y, _ = _dpotrs(self._chol, wrench, lower=1)
         m = self._map
+        R = self.R
         if m.m == 6:
-            y6 = y
+            wb = (np.reshape(wrench, (2, 3)) @ R).reshape(6)  # X^T w
+            y, _ = _dpotrs(self._chol, wb, lower=1)
         else:
-            y6 = np.zeros(6)
-            y6[m.rows] = y
-        out = np.empty((self.rotations.shape[0], 6))
-        out[:, :3] = y6[:3] - cross_rows(self.levers, y6[3:])
-        out[:, 3:] = m.torque_mask * y6[3:]
-        return out
+            w6 = np.zeros(6)
+            w6[m.rows] = wrench
+            yp, _ = _dpotrs(self._chol, (w6.reshape(2, 3) @ R).reshape(6)[m.rows], lower=1)
+            y = np.zeros(6)
+            y[m.rows] = yp
+        n = m.n
+        out_b = np.empty((n, 6))
+        out_b[:, :3] = y[:3] - m._P_body @ pin.skew(y[3:])  # y_f - r_i x y_n (object frame)
+        out_b[:, 3:] = m.torque_mask * y[3:]
+        return (out_b.reshape(2 * n, 3) @ R.T).reshape(n, 6)
 
     def solve(self, wrench: np.ndarray) -> np.ndarray:
         """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).
@@ -292,6 +316,18 @@ class GraspMap:
         self._I3 = np.eye(3)
         self._ix = np.ix_(self.rows, self.rows)
         self._no_dirs = np.zeros((self.m, 0))
+        self.n = len(grasps)
+        # G G^T in the object frame (unit weights): sum_i [[1, -[p_i]x], [[p_i]x, t_i 1 - [p_i]x^2]]; it transforms
+        # as X A_b X^T with X = diag(R, R), so one Cholesky factor serves every pose.
+        P = self._P_body
+        A6 = np.zeros((6, 6))
+        A6[:3, :3] = self._nI
+        K = pin.skew(P.sum(axis=0))
+        A6[3:, :3] = K
+        A6[:3, 3:] = -K
+        A6[3:, 3:] = (self._n_torque + float(np.vdot(P, P))) * np.eye(3) - P.T @ P
+        self._A_body = A6 if self.m == 6 else A6[self._ix]
+        self._chol_body = self._factor(self._A_body) if self._unit_weights else None
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).
@@ -304,28 +340,16 @@ class GraspMap:
             RankDeficientGraspError: G has rank < m and ``on_rank_deficient == "raise"``.
         """
         R = object_pose.rotation
+        if S is None and self._chol_body is not None:
+            return GraspMatrix(self, R, None, self._chol_body, None, self.m, self._no_dirs, None)
         levers = self._P_body @ R.T
         rotations = np.matmul(R, self._R_body)
-        if self._unit_weights and S is None:
-            # G G^T = sum_i [[1, -[r_i]x], [[r_i]x, t_i 1 - [r_i]x^2]] (t_i = 1 when torque passes): closed form
-            s = levers.sum(axis=0)
-            A6 = np.empty((6, 6))
-            A6[:3, :3] = self._nI
-            K = pin.skew(s)
-            A6[3:, :3] = K
-            A6[:3, 3:] = -K
-            A6[3:, 3:] = (self._n_torque + float(np.vdot(levers, levers))) * self._I3 - levers.T @ levers
-            A = A6 if self.m == 6 else A6[self._ix]
-            chol = self._factor(A)
-            if chol is not None:
-                return GraspMatrix(self, levers, rotations, None, chol, None, self.m, self._no_dirs, None)
-            G = self.build(levers, rotations, None)
-        else:
-            G = self.build(levers, rotations, S)
+        G = self.build(levers, rotations, S)
+        if not (self._unit_weights and S is None):  # (unit weights, angular: the object-frame factor said singular)
             A = G @ G.T if self._unit_weights else G @ self.W_inv @ G.T
             chol = self._factor(A)
             if chol is not None:
-                return GraspMatrix(self, levers, rotations, S, chol, G, self.m, self._no_dirs, None)
+                return GraspMatrix(self, R, S, chol, G, self.m, self._no_dirs, None)
         Wh = np.linalg.cholesky(self.W_inv)
         U, sv, _ = np.linalg.svd(G @ Wh)
         sv_full = np.zeros(self.m)
@@ -335,7 +359,7 @@ class GraspMap:
         unc = U[:, rank:]
         if self.on_rank_deficient == "raise":
             raise RankDeficientGraspError(rank, self.m, _describe(unc, self.row_names), singular_values=sv_full)
-        return GraspMatrix(self, levers, rotations, S, None, G, rank, unc, sv_full)
+        return GraspMatrix(self, R, S, None, G, rank, unc, sv_full)
 
     def _factor(self, A: np.ndarray) -> np.ndarray | None:
         """Lower Cholesky factor of A, or None when A is (numerically) singular."""

@@ -305,8 +305,9 @@ class ObjectModel:
         w = tw[3:]
         Iw = R @ self._inertia_body @ R.T
         self.inertia_world = Iw
-        Iww = Iw @ w
-        gyro = np.array([w[1] * Iww[2] - w[2] * Iww[1], w[2] * Iww[0] - w[0] * Iww[2], w[0] * Iww[1] - w[1] * Iww[0]])
+        w0, w1, w2 = w.tolist()
+        h0, h1, h2 = (Iw @ w).tolist()
+        gyro = np.array([w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0])
         M6 = self._M6
         F6 = self._F6
         if self._euler:

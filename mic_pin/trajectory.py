@@ -20,8 +20,7 @@ spring's free length (compliant): with r = R (p_grasp + R_grasp l_free) from the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
@@ -45,8 +44,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class Reference:
+class Reference(NamedTuple):
     """One sample of a frame's reference.
 
     Attributes:
@@ -97,6 +95,7 @@ class _Interpolated:
         self._dp = self.goal.translation - self._p0
         self._R0 = self.start.rotation.copy()
         self._rotvec = pin.log3(self.goal.rotation @ self._R0.T)
+        self._d6 = np.concatenate([self._dp, self._rotvec])  # (dp, u theta)
 
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
@@ -104,13 +103,8 @@ class _Interpolated:
     def sample(self, t: float) -> Reference:
         """The reference at time t [s]."""
         s, sd, sdd = self._profile(float(t))
-        rv = self._rotvec
-        return Reference(
-            position=self._p0 + s * self._dp,
-            rotation=pin.exp3(s * rv) @ self._R0,
-            twist=np.concatenate([sd * self._dp, sd * rv]),
-            acceleration=np.concatenate([sdd * self._dp, sdd * rv]),
-        )
+        return Reference(self._p0 + s * self._dp, pin.exp3(s * self._rotvec) @ self._R0, sd * self._d6,
+                         sdd * self._d6)
 
 
 class ExponentialApproach(_Interpolated):
