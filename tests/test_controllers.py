@@ -11,7 +11,7 @@ from controllers.base import InternalForceRequest
 from mic_pin.arm import Arm
 from mic_pin.control import Measurement
 from mic_pin.estimation import ContactForceOracle, ee_wrench_on_object
-from mic_pin.exceptions import ControllerError, InvalidInputError, NotPositiveDefiniteError
+from mic_pin.exceptions import ControllerError, InvalidInputError, NotPositiveDefiniteError, SingularityError
 from mic_pin.grasp import Grasp
 from mic_pin.payload import Payload
 from mic_pin.robots import Robot, load_robot
@@ -220,3 +220,37 @@ def test_minimum_norm_solver_is_pluggable(pandas: list[Robot], rng: np.random.Ge
     total = ee_wrench_on_object(seen[0].grasp.grasp_wrenches(out.diagnostics["F_e_req"]),
                                 [a.position for a in arms], obj.translation)
     np.testing.assert_allclose(seen[0].grasp.G @ out.diagnostics["F_e_req"], total, atol=1e-9)
+
+
+def test_euler_and_angular_coordinates_agree_at_rest_on_the_reference(pandas: list[Robot],
+                                                                      rng: np.random.Generator) -> None:
+    arms, grasps, obj, meas = _setup(pandas, rng)
+    meas.v = [np.zeros(r.nv) for r in pandas]
+    meas.object_twist = np.zeros(6)
+    meas.wrist_wrenches = [np.zeros(6), np.zeros(6)]
+    taus = []
+    for coords in ("angular", "euler"):
+        ctl = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, coordinates=coords,
+                  estimator=ContactForceOracle(lambda m: np.zeros(6)))
+        out = ctl.compute(meas)
+        np.testing.assert_allclose(out.diagnostics["e"], 0.0, atol=1e-12)
+        taus.append(out.tau)
+    for a, b in zip(*taus):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_euler_coordinates_at_pitch_90_degrees_raise(pandas: list[Robot], rng: np.random.Generator) -> None:
+    arms, grasps, obj, meas = _setup(pandas, rng)
+    meas.object_pose = pin.SE3(pin.rpy.rpyToMatrix(0.0, np.pi / 2, 0.0), obj.translation)
+    ctl = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, coordinates="euler")
+    with pytest.raises(SingularityError, match="singular at pitch"):
+        ctl.compute(meas)
+
+
+def test_diagnostics_flag_drops_only_the_extras(pandas: list[Robot], rng: np.random.Generator) -> None:
+    arms, grasps, obj, meas = _setup(pandas, rng)
+    full = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, estimator="desired").compute(meas)
+    lean = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, estimator="desired", diagnostics=False).compute(meas)
+    assert {"F_e_req", "internal_force", "Q_f0"} <= set(full.diagnostics) - set(lean.diagnostics)
+    for a, b in zip(full.tau, lean.tau):
+        np.testing.assert_allclose(a, b)
