@@ -460,11 +460,26 @@ class Simulator:
         return pin.aba(self.model, self.data, q, v, tau)
 
     def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Θ' = J(Θ)⁻¹ v with J = ∂(q ⊕ Θ)/∂Θ; only the object joint (a Lie group) differs from identity."""
-        J = pin.dIntegrate(self.model, q, theta, pin.ArgumentPosition.ARG1)
+        """Θ' = J(Θ)⁻¹ v with J = ∂(q ⊕ Θ)/∂Θ (Pinocchio's ``dIntegrate``, ARG1).
+
+        Only the object joint (SE(3) or SE(2)) differs from the identity; there J⁻¹ v = v + ½ [Θ, v] + 1/12
+        [Θ, [Θ, v]] + O(|Θ|⁴ |v|) (the dexp⁻¹ series, B₄ terms dropped; Θ = O(dt), so RK4 keeps order 4).
+        """
         sl = self._obj_v
         out = v.copy()
-        out[sl] = np.linalg.solve(J[sl, sl], v[sl])
+        if self.plant.planar:
+            tx, ty, tw = theta[sl].tolist()
+            ux, uy, uw = v[sl].tolist()
+            # [Θ, v] for planar motions (ρ=(tx,ty,0), φ=(0,0,tw)): linear φ×u + ρ×ω, angular 0
+            a0, a1 = -tw * uy + ty * uw, tw * ux - tx * uw
+            b0, b1 = -tw * a1, tw * a0  # [Θ, [Θ, v]]: the angular part of [Θ, v] is zero
+            out[sl] = [ux + 0.5 * a0 + b0 / 12.0, uy + 0.5 * a1 + b1 / 12.0, uw]
+            return out
+        t = theta[sl].tolist()
+        u = v[sl].tolist()
+        c1 = _motion_cross(t, u)
+        c2 = _motion_cross(t, c1)
+        out[sl] = [u[i] + 0.5 * c1[i] + c2[i] / 12.0 for i in range(6)]
         return out
 
     def _full(self, tau_arms: np.ndarray) -> np.ndarray:
@@ -762,6 +777,14 @@ class Simulator:
             "versions": library_versions(),
             "wrench_convention": "wrench (f, n) the EE applies on the object, world-aligned at the EE origin",
         }
+
+
+def _motion_cross(t: list[float], u: list[float]) -> list[float]:
+    """The spatial motion cross product [t, u] = (φ×v + ρ×ω, φ×ω) for t = (ρ, φ), u = (v, ω)."""
+    r0, r1, r2, p0, p1, p2 = t
+    v0, v1, v2, w0, w1, w2 = u
+    return [p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1, p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
+            p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0, p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0]
 
 
 _EMPTY_POINTS = np.zeros((0, 3))
