@@ -247,8 +247,8 @@ class MeshcatScene:
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
         visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page per Panda)
             or, when False, from their collision models (Panda: STL meshes, about 0.35 MB per Panda).
-        colors: One RGBA per arm overriding the model colours (None: the URDF's colours; arms without materials
-            and collision meshes get :data:`PALETTE` colours).
+        colors: One RGBA per arm overriding the model colours (None: the URDF's visual colours; collision meshes
+            and visual models without any material get :data:`PALETTE` colours, one per arm).
         viewer: A ``meshcat.Visualizer`` to draw into (e.g. a live one, ``meshcat.Visualizer()``); by default an
             offline one on a :class:`~mic_pin.viz.html.RecordingWindow` (no server, no zmq).
         title: Page title for :meth:`html`.
@@ -312,11 +312,11 @@ class MeshcatScene:
                 )
             name = _node_name(str(robot.model.name), taken)
             color = None if colors is None else colors[i]
-            if color is None and all(np.allclose(o.meshColor, _DEFAULT_MESH_COLOR) for o in geom.geometryObjects):
-                needs_colour = (not self.visual) or not any(
-                    str(o.meshPath).lower().endswith(".dae") for o in geom.geometryObjects
-                )
-                color = PALETTE[i % len(PALETTE)] if needs_colour else None
+            plain = all(np.allclose(o.meshColor, _DEFAULT_MESH_COLOR) for o in geom.geometryObjects) and not any(
+                str(o.meshPath).lower().endswith(".dae") for o in geom.geometryObjects
+            )
+            if color is None and (not self.visual or plain):  # collision meshes' URDF colours mean nothing
+                color = PALETTE[i % len(PALETTE)]
             viz = MeshcatVisualizer(robot.model, None, geom)
             viz.initViewer(viewer=self.vis)
             viz.loadViewerModel(rootNodeName=f"robots/{name}", visual_color=None if color is None else list(color))
@@ -479,16 +479,17 @@ class MeshcatScene:
 
         The default direction is (1, 0.45, 0.5) (front, right, above), or (0.15, -0.45, 1) (nearly top-down) when
         the points are flat (z extent below 5 % of the horizontal one: planar arms). The distance,
-        1.1 r / tan(37.5 deg) for the radius r of the sphere about the centre holding every point, fits it in Meshcat's
-        75 deg vertical field of view. When the direction would put the camera behind a wall, its horizontal part
-        is mirrored through the wall so the camera looks from the free side.
+        1.25 r / tan(37.5 deg) for the radius r of the sphere about the centre holding every point (plus 0.1 m for
+        the links' thickness), fits it in Meshcat's 75 deg vertical field of view. When the direction would put
+        the camera behind a wall, its horizontal part is mirrored through the wall so the camera looks from the
+        free side.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         if pts.shape[0] == 0:  # nothing to frame: the origin
             pts = np.zeros((1, 3))
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = 0.5 * (lo + hi)
-        radius = max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 0.3)
+        radius = max(float(np.max(np.linalg.norm(pts - centre, axis=1))) + 0.1, 0.3)  # + 0.1 m: link thickness
         if direction is None:
             flat = (hi[2] - lo[2]) < 0.05 * max(float(np.linalg.norm((hi - lo)[:2])), 1e-9)
             direction = (0.15, -0.45, 1.0) if flat else (1.0, 0.45, 0.5)
@@ -499,7 +500,7 @@ class MeshcatScene:
             if float(d @ wall.normal) < 0.0 and np.linalg.norm(n_h) > 1e-9:
                 n_h = n_h / np.linalg.norm(n_h)
                 d = d - 2.0 * float(d @ n_h) * n_h
-        dist = 1.1 * radius / np.tan(np.deg2rad(37.5))
+        dist = 1.25 * radius / np.tan(np.deg2rad(37.5))
         self.set_camera(centre + dist * d, centre)
 
     def geometry_positions(self, qs: Sequence[np.ndarray]) -> np.ndarray:
