@@ -459,3 +459,9 @@ def test_nan_in_rotation() -> None:
     R[0, 1] = np.nan
     with pytest.raises(InvalidInputError, match="rotation contains non-finite"):
         InternalForceQP(cs).solve(np.zeros(6), grasp_matrix(ps, cs), rotation=R)
+
+
+def test_bad_osqp_setting_in_fast_path() -> None:
+    cs, ps = two_palms()
+    with pytest.raises(SolverError, match="OSQP setup failed"):
+        InternalForceQP(cs, settings={"no_such_setting": 1}).solve(np.zeros(6), grasp_matrix(ps, cs))

@@ -924,7 +924,7 @@ class InternalForceQP:
         t = np.sqrt(np.maximum(L.square_sum @ (y * y) - u * u, 0.0))
         margins = FrictionMargins(u[:nc], v[:nc] - t[:nc], v[nc:] - abs(u[nc:]), t[nc:], L.soft)
         return InternalForceResult(
-            wrenches=tuple(x[s] for s in L.cols), F_e=x, found=True, fallback=False, reason="optimal",
+            wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
             equality_residual=eq_res, constraint_violation=viol, friction_margins=margins,
             solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0, iterations=iterations,
             _grasp=(G, L.Qinv, w, scale),
@@ -1012,8 +1012,9 @@ class InternalForceQP:
             info, sol = res.info, res
         ok = int(info.status_val) == self._solved
         polished = int(info.status_polish) == 1
-        x = np.array(sol.x, dtype=float) if ok else None
-        y = np.array(sol.y, dtype=float) if ok and polished else None
+        # the extension hands out fresh arrays (copies of its buffers); the wrapper's results may be views
+        x = (sol.x if self._ext is not None else np.array(sol.x, dtype=float)) if ok else None
+        y = (sol.y if self._ext is not None else np.array(sol.y, dtype=float)) if ok and polished else None
         return x, y, str(info.status), int(info.iter)
 
     def _tighten(self, tight: bool) -> None:
