@@ -180,10 +180,13 @@ def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, flo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--ticks", type=int, default=1000, help="control ticks per method (default 1000)")
+    parser.add_argument("--arms", type=int, nargs="*", default=[2, 3, 4], help="arm counts (default 2 3 4)")
     args = parser.parse_args()
     print(f"internal-force QP, median over {args.ticks} ticks (us per solve); qpsolvers {qpsolvers.__version__}")
     print(f"persistent OSQP settings: {PERSISTENT_SETTINGS}")
     for n_arms, kind in ((2, "soft"), (3, "point"), (3, "soft"), (4, "point"), (4, "soft")):
+        if n_arms not in args.arms:
+            continue
         contacts, _ = scene(n_arms, kind)
         n = sum(c.dim for c in contacts)
         print(f"\n{n_arms} arms, {kind}-finger contacts ({n} variables)")
