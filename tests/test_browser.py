@@ -107,11 +107,12 @@ def pages(tmp_path_factory: pytest.TempPathFactory, panda: Robot, run: Any) -> d
 
 
 @pytest.fixture(scope="module")
-def replay_page(browser: Any, pages: dict[str, Path]) -> Iterator[Any]:
-    """The visual-mesh replay, opened once for the tests below (each seeks explicitly)."""
-    page = _open(browser, pages["replay"])
-    yield page
-    page.close()
+def tabs(browser: Any, pages: dict[str, Path]) -> Iterator[dict[str, Any]]:
+    """Each page opened once for the whole module (the 15 MB replay takes seconds to load); tests seek explicitly."""
+    opened = {name: _open(browser, path) for name, path in pages.items()}
+    yield opened
+    for page in opened.values():
+        page.close()
 
 
 def _open(browser: Any, path: Path) -> Any:
@@ -177,14 +178,10 @@ def _sample(t: np.ndarray, time: float) -> int:
 
 
 @pytest.mark.parametrize("which", ["replay", "collision"])
-def test_robot_is_drawn_in_its_projected_region(
-    browser: Any, pages: dict[str, Path], panda: Robot, run: Any, which: str
-) -> None:
+def test_robot_is_drawn_in_its_projected_region(tabs: dict[str, Any], panda: Robot, run: Any, which: str) -> None:
     _, q, poses = run
-    empty_page = _open(browser, pages["empty"])
-    empty = _shot(empty_page)
-    empty_page.close()
-    page = _open(browser, pages[which])
+    empty = _shot(tabs["empty"])
+    page = tabs[which]
     scene = _shot(page, seek=0.0)
     changed = _changed(scene, empty)
 
@@ -205,12 +202,11 @@ def test_robot_is_drawn_in_its_projected_region(
     assert inside > 0.15, f"only {inside:.1%} of the arm's region differs from the empty scene"
     assert outside < 0.01, f"{outside:.1%} of the image away from the arm and the box changed"
     assert changed[_box_mask(box_px, 0.0)].mean() > 0.5  # the box is drawn too
-    page.close()
 
 
-def test_animation_lasts_the_recorded_duration(replay_page: Any, run: Any) -> None:
+def test_animation_lasts_the_recorded_duration(tabs: dict[str, Any], run: Any) -> None:
     t, _, _ = run
-    anim = replay_page.evaluate(
+    anim = tabs["replay"].evaluate(
         """() => ({duration: viewer.animator.duration, slider: viewer.animator.time_scrubber.__max,
                    clips: viewer.animator.actions.map(a => a.getClip().duration),
                    end: (viewer.animator.pause(), viewer.animator.seek(1e6), viewer.animator.actions[0].time),
@@ -224,9 +220,9 @@ def test_animation_lasts_the_recorded_duration(replay_page: Any, run: Any) -> No
     assert anim["info"] == pytest.approx(recorded, abs=1e-12)
 
 
-def test_two_times_show_two_poses(replay_page: Any, panda: Robot, run: Any) -> None:
+def test_two_times_show_two_poses(tabs: dict[str, Any], panda: Robot, run: Any) -> None:
     t, q, _ = run
-    page = replay_page
+    page = tabs["replay"]
     t_a, t_b = 0.5, 1.5  # keyframes (frames 15 and 45 at 30 fps) holding recorded samples
     a = _shot(page, seek=t_a)
     b = _shot(page, seek=t_b)
@@ -256,15 +252,13 @@ def test_two_times_show_two_poses(replay_page: Any, panda: Robot, run: Any) -> N
 
 
 def test_screenshot_helper_shows_the_requested_time(
-    browser: Any, pages: dict[str, Path], tmp_path: Path
+    browser: Any, tabs: dict[str, Any], pages: dict[str, Path], tmp_path: Path
 ) -> None:
     from PIL import Image
 
     from mic_pin.viz import screenshot
 
-    page = _open(browser, pages["collision"])
-    expected = _shot(page, seek=1.0)
-    page.close()
+    expected = _shot(tabs["collision"], seek=1.0)
     png = screenshot(pages["collision"], tmp_path / "shot.png", time=1.0, size=(W, H), browser=browser)
     got = np.asarray(Image.open(png).convert("RGB"))
     assert got.shape == (H, W, 3)
