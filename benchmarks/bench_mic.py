@@ -94,6 +94,18 @@ def time_raw(robots: list[Robot], meas: Measurement, repeats: int) -> np.ndarray
     return out * 1e-3
 
 
+def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
+    """Per-tick wall times [us] of the controller's Arm.update calls alone (mic_pin.arm, part of the tick)."""
+    out = np.empty(repeats)
+    pc = time.perf_counter_ns
+    for k in range(repeats):
+        t0 = pc()
+        for a, q, v in zip(ctl.arms, meas.q, meas.v):
+            a.update(q, v)
+        out[k] = pc() - t0
+    return out * 1e-3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3000)
@@ -105,20 +117,28 @@ def main() -> None:
         ctl, meas, robots = build(n)
         time_tick(ctl, meas, 200)  # warm-up
         tick = float(np.median(time_tick(ctl, meas, args.repeats)))
+        ctl.diagnostics = False
+        lean = float(np.median(time_tick(ctl, meas, args.repeats)))
         raw = float(np.median(time_raw(robots, meas, args.repeats)))
-        rows.append((n, tick, raw))
+        arms = float(np.median(time_arms(ctl, meas, args.repeats)))
+        rows.append((n, tick, lean, raw, arms))
     gc.enable()
-    print(f"MIC control tick, n Pandas (median of {args.repeats} calls) [us]")
-    print(f"{'n':>3} {'tick':>9} {'raw pin':>9} {'ratio':>6} {'tick/n':>8}")
-    for n, tick, raw in rows:
-        print(f"{n:>3} {tick:>9.1f} {raw:>9.1f} {tick / raw:>6.2f} {tick / n:>8.1f}")
-    two = next(r for r in rows if r[0] == 2) if len(rows) >= 2 else rows[0]
+    print(f"MIC control tick, n Pandas (median of {args.repeats} calls) [us]; 'lean' = diagnostics=False;")
+    print("'raw pin' = the Pinocchio calls alone; 'Arm.update' = mic_pin.arm's share of the tick")
+    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'raw pin':>8} {'lean/raw':>9} {'Arm.update':>11} {'lean/n':>8}")
+    for n, tick, lean, raw, arms in rows:
+        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {raw:>8.1f} {lean / raw:>9.2f} {arms:>11.1f} {lean / n:>8.1f}")
+    two = rows[1] if len(rows) >= 2 else rows[0]
     ns = np.array([r[0] for r in rows], dtype=float)
     ts = np.array([r[1] for r in rows])
-    slope, icpt = np.polyfit(ns, ts, 1)
-    lin = np.max(np.abs(ts - (slope * ns + icpt)) / ts)
-    print(f"two Pandas: {two[1]:.1f} us per tick ({two[1] / two[2]:.2f}x the raw Pinocchio calls, "
-          f"{two[2]:.1f} us); linear fit {icpt:.1f} + {slope:.1f} n us (worst deviation {100 * lin:.1f} %)")
+    if len(rows) >= 2:
+        slope, icpt = np.polyfit(ns, ts, 1)
+        lin = float(np.max(np.abs(ts - (slope * ns + icpt)) / ts))
+        fit = f"; tick ~ {icpt:.1f} + {slope:.1f} n us (worst deviation from linear {100 * lin:.1f} %)"
+    else:
+        fit = ""
+    print(f"{two[0]} Pandas: {two[1]:.1f} us per tick ({two[2]:.1f} lean), {two[2] / two[3]:.2f}x the raw Pinocchio "
+          f"calls ({two[3]:.1f} us){fit}")
 
 
 if __name__ == "__main__":

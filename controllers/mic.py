@@ -219,9 +219,15 @@ class MIC(ObjectLevelController):
     about the CoM (the paper's examples).
 
     Diagnostics (recorded by the simulator as ``ctrl/<name>``): ``e``, ``e_dot`` (object error, model
-    coordinates), ``xdd_cmd``, ``F_c_hat`` (model coordinates), ``F_e_req`` (stacked grasp components),
-    ``ee_error{i}``, ``ee_error_dot{i}`` (arm task rows), ``Q_f{i}``, ``internal_force`` (norm of the internal
-    part of the measured wrist wrenches [N, N m]).
+    coordinates), ``xdd_cmd`` (A.2), ``F_c_hat`` (model coordinates), ``ee_error{i}``, ``ee_error_dot{i}`` (arm
+    task rows; orientation rows ``log3(R_des R^T)``), and with ``diagnostics=True`` (default) ``F_e_req``
+    (stacked grasp components, grasp frames), ``Q_f{i}`` (arm task rows at the EE origin, world-aligned) and
+    ``internal_force`` (norm of the internal part of the measured wrist wrenches [N, N m]).
+
+    Example:
+        >>> ctl = MIC(arms, payload, grasps, trajectory, ImpedanceGains(M_des, k_d, k_p),
+        ...           estimator="velocity_difference", posture=[PostureTask(r.q0) for r in robots])
+        >>> out = ctl.compute(measurement)   # out.tau: one torque vector per arm
     """
 
     name = "mic"

@@ -222,13 +222,12 @@ def rigid_transport(ref: Reference, offset: pin.SE3) -> Reference:
     r = R @ offset.translation
     w = ref.twist[3:]
     al = ref.acceleration[3:]
-    wxr = np.cross(w, r)
-    return Reference(
-        position=ref.position + r,
-        rotation=R @ offset.rotation,
-        twist=np.concatenate([ref.twist[:3] + wxr, w]),
-        acceleration=np.concatenate([ref.acceleration[:3] + np.cross(al, r) + np.cross(w, wxr), al]),
-    )
+    Kw = pin.skew(w)
+    twist = ref.twist.copy()
+    twist[:3] += Kw @ r
+    acc = ref.acceleration.copy()
+    acc[:3] += (pin.skew(al) + Kw @ Kw) @ r
+    return Reference(ref.position + r, R @ offset.rotation, twist, acc)
 
 
 def ee_reference(object_ref: Reference, grasp: Grasp) -> Reference:
