@@ -323,6 +323,14 @@ def test_replay_offline_for_notebooks(arm: Robot) -> None:
         rep.jupyter_cell()
 
 
+def test_replay_from_result_saves_the_same_page(tmp_path: Path, arm: Robot) -> None:
+    t, q = sine_run(arm, duration=0.3)
+    rep = Replay.from_result(SimpleNamespace(series={"t": t, "q0": q}), [arm], None, visual=True)
+    path = rep.save(tmp_path / "nb.html")
+    assert page_info(path)["duration"] == pytest.approx(0.3)
+    assert path.read_text(encoding="utf-8") == rep.html()
+
+
 # ----------------------------------------------------------------------------------------------- validation
 @pytest.fixture(scope="module")
 def run(arm: Robot) -> tuple[np.ndarray, np.ndarray]:
