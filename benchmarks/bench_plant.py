@@ -11,7 +11,8 @@ Usage::
     python benchmarks/bench_plant.py                 # timings (median of --repeat runs)
     python benchmarks/bench_plant.py --convergence   # step-size study of Example 2 with impact
 
-Timings are process CPU time (one core), so other load on the machine inflates them less than wall time.
+Timings are process CPU time (one core; median and best of the repeats), so other load on the machine inflates them
+less than wall time (it still does: shared caches and cores).
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ class JointPD:
         return ControlOutput(tau=[self.kp * (qd - q) - self.kd * v for qd, q, v in zip(self.q_des, m.q, m.v)])
 
 
-def _time(sim: Simulator, ctrl: JointPD | None, duration: float, state: object, repeat: int) -> tuple[float, float,
-                                                                                                       SimResult]:
+def _time(sim: Simulator, ctrl: JointPD | None, duration: float, state: object,
+          repeat: int) -> tuple[float, float, float, SimResult]:
     cpu, wall = [], []
     res = None
     for _ in range(repeat):
@@ -53,7 +54,7 @@ def _time(sim: Simulator, ctrl: JointPD | None, duration: float, state: object, 
         cpu.append(time.process_time() - c0)
         wall.append(time.perf_counter() - w0)
     assert res is not None
-    return statistics.median(cpu), statistics.median(wall), res
+    return statistics.median(cpu), min(cpu), statistics.median(wall), res
 
 
 def bench(repeat: int, integrators: list[str]) -> None:
@@ -67,7 +68,7 @@ def bench(repeat: int, integrators: list[str]) -> None:
         ("two pandas", "joint PD hold", pandas.scene, pandas.state, JointPD(pandas.state.q, 400.0, 40.0), 5.0),
     ]
     print(f"{'scene':<11} {'controller':<24} {'integr.':<6} {'dt':>6} {'T [s]':>6} {'cpu [s]':>8} {'wall [s]':>8} "
-          f"{'steps/s':>9} {'RTF':>6}  notes")
+          f"{'steps/s':>9} {'RTF':>6} {'RTF best':>8}  notes")
     for name, cname, scene, state, ctrl, T in cases:
         for integ in integrators:
             dt = 1e-3
@@ -76,7 +77,7 @@ def bench(repeat: int, integrators: list[str]) -> None:
             sim = Simulator(scene, dt=dt, integrator=integ, constraint_tolerance=tol)  # type: ignore[arg-type]
             note = ""
             try:
-                cpu, wall, res = _time(sim, ctrl, T, state, repeat)
+                cpu, best, wall, res = _time(sim, ctrl, T, state, repeat)
                 steps = len(res.t) - 1
                 if name == "example2" and ctrl is not None:
                     note = f"peak contact {abs(res['contact_force'][:, 0]).max():.0f} N"
@@ -86,7 +87,7 @@ def bench(repeat: int, integrators: list[str]) -> None:
                 print(f"{name:<11} {cname:<24} {integ:<6} failed: {e}")
                 continue
             print(f"{name:<11} {cname:<24} {integ:<6} {dt:>6.0e} {T:>6.1f} {cpu:>8.3f} {wall:>8.3f} "
-                  f"{steps / cpu:>9.0f} {T / cpu:>6.1f}  {note}")
+                  f"{steps / cpu:>9.0f} {T / cpu:>6.1f} {T / best:>8.1f}  {note}")
 
 
 def convergence() -> None:

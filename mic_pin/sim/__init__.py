@@ -2,6 +2,13 @@
 
 Controllers never import this package; they receive :class:`mic_pin.control.Measurement` objects from it.
 
+- :class:`Scene` (arms, :class:`~mic_pin.payload.Payload`, :class:`~mic_pin.grasp.Grasp` per arm, :class:`Wall`,
+  gravity, :class:`Actuator`), built into one Pinocchio model by :func:`build_plant_model`;
+- :class:`Simulator` (``run(controller, duration, state)`` -> :class:`SimResult`; ``evaluate()`` for the
+  accelerations and interaction forces at the current state);
+- :func:`solve_grasp_configuration` (closed-chain initial states by IK), :mod:`mic_pin.sim.scenes` (Example 2,
+  two Pandas).
+
 Example:
     >>> from mic_pin.sim import Simulator
     >>> from mic_pin.sim.scenes import example2_scene
@@ -17,6 +24,7 @@ from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
+from mic_pin.sim.scenes import SceneSetup, example2_scene, two_panda_box_scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.simulator import Evaluation, Simulator, State, ZeroTorque
 
@@ -29,6 +37,7 @@ __all__ = [
     "InitialConfigurationError",
     "PlantModel",
     "Scene",
+    "SceneSetup",
     "SensorNoise",
     "Sensors",
     "SimResult",
@@ -39,6 +48,8 @@ __all__ = [
     "build_plant_model",
     "butterworth2_step",
     "consistent_velocities",
+    "example2_scene",
     "library_versions",
     "solve_grasp_configuration",
+    "two_panda_box_scene",
 ]
