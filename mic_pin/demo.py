@@ -43,7 +43,7 @@ from mic_pin.tasks import (
     two_panda_wall_task,
 )
 
-__all__ = ["DemoResult", "DemoSettings", "run_cli", "run_demo"]
+__all__ = ["DemoResult", "DemoSettings", "report_markdown", "run_cli", "run_demo", "summary"]
 
 _COLORS = {"mic": "tab:blue", "oic": "tab:orange", "impedance": "tab:green"}
 _NAMES = {"mic": "MIC", "oic": "OIC", "impedance": "per-arm impedance"}
@@ -193,9 +193,78 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
     path = out_dir / "metrics.json"
     path.write_text(json.dumps(_clean(res.metrics), indent=2) + "\n")
     res.files.append(path)
+    report = out_dir / "report.md"
+    report.write_text(report_markdown(_clean(res.metrics)))
+    res.files.append(report)
+    res.metrics["files"] = sorted(p.name for p in res.files)
     res.metrics["wall_time"]["total"] = time.perf_counter() - start
     path.write_text(json.dumps(_clean(res.metrics), indent=2) + "\n")
     return res
+
+
+def _f(x: Any, scale: float = 1.0, fmt: str = ".3g") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    return format(float(x) * scale, fmt)
+
+
+def _controller_table(entries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    lines = [
+        "| controller | stable | object err. RMS free / RMS / final [mm] | EE err. RMS free / final [mm] | "
+        "rotation err. RMS [mrad] | peak contact [N] | steady contact [N] (predicted) | internal force RMS / peak "
+        "[N] | internal moment peak [N m] | contact losses | torque saturated |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for kind, m in entries.items():
+        lines.append(
+            f"| {_NAMES.get(kind, kind)} | {_f(m['stable'])} | {_f(m['object_error_rms_free'], 1e3)} / "
+            f"{_f(m['object_error_rms'], 1e3)} / {_f(m['object_error_final'], 1e3)} | "
+            f"{_f(m['ee_error_rms_free'], 1e3)} / {_f(m['ee_error_final'], 1e3)} | "
+            f"{_f(m['object_rotation_error_rms'], 1e3)} | {_f(m['contact_force_peak'], fmt='.0f')} | "
+            f"{_f(m['contact_force_steady'], fmt='.2f')} ({_f(m['contact_force_predicted'], fmt='.2f')}) | "
+            f"{_f(m['internal_force_rms'])} / {_f(m['internal_force_peak'])} | {_f(m['internal_moment_peak'])} | "
+            f"{m['contact_losses']} | {_f(m['torque_saturated'])} |")
+    return lines
+
+
+def report_markdown(metrics: Mapping[str, Any]) -> str:
+    """The demo's tables (comparison, mismatch, three arms) as Markdown, from the content of ``metrics.json``."""
+    lines = [f"# mic-pin demo ({metrics.get('mode')} mode)", "", f"Produced by `{metrics.get('command')}`.", ""]
+    lines += [f"**Two Pandas**: {metrics.get('task')}.", ""]
+    lines += _controller_table(metrics.get("two_panda", {}))
+    mm = metrics.get("mismatch", {})
+    if "scales" in mm:
+        lines += ["", "**Model mismatch** (controllers' object mass and inertia x scale; "
+                  "per-arm impedance has no object model):", "",
+                  "| controller | mass x | stable | object err. RMS free [mm] | final sag e_z [mm] (predicted "
+                  "(1 - x) m g / k_p) | final err. [mm] | peak contact [N] (change) | steady contact [N] | internal "
+                  "force peak [N] (change) | torque saturated |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for kind in ("mic", "oic"):
+            nominal = metrics.get("two_panda", {}).get(kind)
+            rows = [("1", nominal, None)] if nominal else []
+            rows += [(f, m, m.get("delta_vs_nominal", {})) for f, m in mm.get(kind, {}).items()]
+            for f, m, d in sorted(rows, key=lambda r: float(r[0])):
+                sag = m.get("delta_vs_nominal", {}).get("final_sag_z") if d else None
+                pred = mm.get("predicted_sag_z", {}).get(f)
+                dpk = f" ({_f(d['contact_force_peak'], fmt='+.0f')})" if d else ""
+                dint = f" ({_f(d['internal_force_peak'], fmt='+.1f')})" if d else ""
+                lines.append(
+                    f"| {_NAMES.get(kind, kind)} | {f} | {_f(m['stable'])} | {_f(m['object_error_rms_free'], 1e3)} | "
+                    f"{_f(sag, 1e3) if d else '0'} ({_f(pred, 1e3) if pred is not None else '0'}) | "
+                    f"{_f(m['object_error_final'], 1e3)} | {_f(m['contact_force_peak'], fmt='.0f')}{dpk} | "
+                    f"{_f(m['contact_force_steady'], fmt='.2f')} | {_f(m['internal_force_peak'])}{dint} | "
+                    f"{_f(m['torque_saturated'])} |")
+    three = metrics.get("three_panda", {})
+    if three and "skipped" not in three:
+        lines += ["", f"**Three Pandas**: {metrics.get('three_panda_task')}.", ""]
+        lines += _controller_table(three)
+    wt = metrics.get("wall_time", {})
+    lines += ["", f"Wall time: {_f(wt.get('total'), fmt='.1f')} s in all, {_f(wt.get('simulation'), fmt='.1f')} s "
+              "simulating.", ""]
+    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -252,7 +321,7 @@ def _metrics(res: DemoResult, task: CooperativeTask, task3: CooperativeTask | No
                     "internal_force_peak": r.metrics.internal_force_peak - nominal.internal_force_peak,
                 }
                 mm[kind][f"{f:g}"] = m
-        mm["predicted_sag_z"] = {f"{f:g}": (f - 1.0) * task.scene.payload.mass * 9.81 / float(task.gains.k_p[2, 2])
+        mm["predicted_sag_z"] = {f"{f:g}": (1.0 - f) * task.scene.payload.mass * 9.81 / float(task.gains.k_p[2, 2])
                                  for f in s.mismatch_scales}
         out["mismatch"] = mm
     else:

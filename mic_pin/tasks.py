@@ -48,6 +48,7 @@ from mic_pin.validation import as_positive
 
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
+    from mic_pin.estimation import ContactForceEstimator
     from mic_pin.robots import Robot
     from mic_pin.sim import Scene, SimResult, Simulator, State, Wall
     from mic_pin.sim.simulator import Integrator
@@ -149,7 +150,7 @@ class CooperativeTask:
         *,
         object_mass_scale: float = 1.0,
         arm_mass_scale: float = 1.0,
-        estimator: str | None = None,
+        estimator: str | ContactForceEstimator | None = None,
         **kwargs: Any,
     ) -> Controller:
         """A fresh controller of ``kind`` on this task, with its own (possibly wrong) models.
@@ -160,8 +161,8 @@ class CooperativeTask:
             object_mass_scale: The controller believes the object's mass and inertia are this factor times the
                 truth (> 0); per-arm impedance has no object model and ignores it.
             arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.arm.Arm.with_mass_scale`).
-            estimator: Contact-force estimator name for MIC / OIC (see :func:`mic_pin.estimation.make_estimator`);
-                default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
+            estimator: Contact-force estimator (name or instance, see :func:`mic_pin.estimation.make_estimator`)
+                for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
         Raises:

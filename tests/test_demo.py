@@ -14,6 +14,7 @@ from mic_pin.demo import DemoSettings, run_demo, summary
 from mic_pin.exceptions import InvalidInputError
 
 FIGURES = ("fig_object_error.png", "fig_contact_force.png", "fig_internal_force.png", "fig_ee_error.png")
+OTHER = ("metrics.json", "replay.html", "report.md")
 METRIC_KEYS = ("completed", "stable", "object_error_rms", "object_error_rms_free", "object_error_final",
                "ee_error_rms", "ee_error_final", "contact_force_peak", "contact_force_steady",
                "contact_force_predicted", "internal_force_rms", "internal_force_peak", "torque_saturated",
@@ -61,11 +62,19 @@ def test_fast_demo_metrics_have_every_controller_with_finite_numbers(demo_dir: P
     nums = _numbers(m["two_panda"])
     assert nums and all(math.isfinite(v) for v in nums)
     assert m["mismatch"] == {"skipped": "fast mode"}
-    assert set(m["files"]) >= {*FIGURES, "replay.html", "metrics.json"}
+    assert set(m["files"]) == {*FIGURES, *OTHER}
+    assert all((demo_dir / f).is_file() for f in m["files"])
     # the impact happened with the object model compensated: MIC's free-motion error is sub-millimetre
     assert m["two_panda"]["mic"]["object_error_rms_free"] < 1e-3
     assert m["two_panda"]["impedance"]["object_error_rms_free"] > 5e-3
     assert m["wall_time"]["total"] > m["wall_time"]["simulation"] > 0
+
+
+def test_report_tables_every_controller(demo_dir: Path) -> None:
+    text = (demo_dir / "report.md").read_text()
+    assert "fast mode" in text
+    for name in ("| MIC |", "| OIC |", "| per-arm impedance |"):
+        assert text.count(name) == 1, name
 
 
 def test_summary_lists_headline_numbers(demo_dir: Path) -> None:
