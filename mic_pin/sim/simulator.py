@@ -4,7 +4,7 @@ Per physics step (size ``dt``)::
 
     tau_ext = Σ Jᵀ W          compliant-grasp springs and wall penalty contacts as generalised forces
     a       = constraintDynamics(q, v, tau_applied + tau_ext)   rigid / pivot grasps, Baumgarte drift correction
-    v      += dt a;  q = q ⊕ dt v                             (semi-implicit Euler; or classic RK4)
+    v      += dt a;  q = q ⊕ dt v                             (semi-implicit Euler; or RK2 / RK4)
 
 The controller runs every ``control_period`` (an integer multiple of ``dt``); its torque command is held
 (zero-order hold) in between and passes through the actuators (filter, saturation) at every physics step.
@@ -201,7 +201,7 @@ class Simulator:
         noise: Sensor noise (None: perfect sensors).
         constraint_tolerance: Largest grasp residual (position [m], rotation [rad]) before the run stops with
             :class:`~mic_pin.exceptions.ConstraintViolationError`.
-        max_speed: Largest |v| entry [m/s, rad/s] before the run stops with
+        max_speed: Largest norm of the combined velocity vector v [m/s, rad/s] before the run stops with
             :class:`~mic_pin.exceptions.DivergenceError`.
         prox_accuracy: Absolute accuracy of Pinocchio's proximal constraint solver.
         prox_mu: Its proximal regularisation (> 0 lets it cope with redundant rows, e.g. z in planar scenes).
@@ -284,6 +284,8 @@ class Simulator:
         self._cp = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
         self._walls = list(scene.walls)
         self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
+        reach = float(np.sqrt((self._cp**2).sum(axis=1)).max()) * (1 + 1e-9) if self._cp.shape[0] else 0.0
+        self._reach = [reach] * len(self._walls)
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
         self._t = 0.0
@@ -419,12 +421,16 @@ class Simulator:
         points = _EMPTY_POINTS
         contact = _ZERO6
         if self._use_contacts:
-            rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
-            P = rp + p_o
             F: np.ndarray | None = None
             Vp: np.ndarray | None = None
-            for wall in self._walls:
+            rp = P = _EMPTY_POINTS
+            for wall, reach in zip(self._walls, self._reach):
                 n = wall.normal
+                if float((wall.point - p_o) @ n) + reach <= 0.0:  # no contact point can be behind the wall
+                    continue
+                if P is _EMPTY_POINTS:
+                    rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
+                    P = rp + p_o
                 depth = (wall.point - P) @ n
                 if depth.max() <= 0.0:
                     continue
@@ -667,13 +673,14 @@ class Simulator:
         wall_start = _time.perf_counter()
         k = 0
         tol = self.constraint_tolerance
+        speed2 = self.max_speed**2
         try:
             for k in range(n_ticks):
                 t = t0 + k * self.control_period
-                vmax = float(np.abs(v).max()) if v.size else 0.0
-                if not (vmax <= self.max_speed and math.isfinite(float(q @ q))):
-                    what = "the state became non-finite" if not math.isfinite(vmax + float(q @ q)) else \
-                        f"a velocity reached {vmax:.3g} > max_speed = {self.max_speed:g}"
+                vv = float(v @ v)
+                if not (vv <= speed2 and math.isfinite(float(q @ q))):
+                    what = "the state became non-finite" if not math.isfinite(vv + float(q @ q)) else \
+                        f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
                     raise DivergenceError(what, time=t)
                 frc = self._forces(q, v)
                 applied_prev = self.actuators.output(cmd)
@@ -711,6 +718,8 @@ class Simulator:
             e.result = SimResult(series=rec.series(k), metadata=meta)
             gq, gv, gt, gact = good
             self._q, self._v, self._t, self._cmd = gq.copy(), gv.copy(), gt, cmd
+            if gact is not None:
+                self.actuators.y, self.actuators.yd = gact[0].copy(), gact[1].copy()
             last = self._make_state(self._q, self._v, gt)
             last.actuator = gact
             e.last_state = last
