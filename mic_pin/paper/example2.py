@@ -32,14 +32,19 @@ import argparse
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.validation import as_positive
+
+if TYPE_CHECKING:
+    from mic_pin.sim import SimResult
+    from mic_pin.sim.scenes import SceneSetup
+    from mic_pin.trajectory import ExponentialApproach
 
 __all__ = [
     "ESTIMATOR_LABELS",
@@ -240,16 +245,15 @@ class Example2Run:
     """
 
     settings: Example2Settings
-    result: Any
+    result: SimResult
     signals: Example2Signals
     metrics: Example2Metrics
-    setup: Any
+    setup: SceneSetup
     wall_time: float
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 # ------------------------------------------------------------------------------------------------------ the run
-def _reference() -> Any:
+def _reference() -> ExponentialApproach:
     from mic_pin.trajectory import ExponentialApproach, planar_pose
 
     y = PAPER.y_des
@@ -257,7 +261,7 @@ def _reference() -> Any:
                                tau=1.0)
 
 
-def _controller(setup: Any, settings: Example2Settings) -> Any:
+def _controller(setup: SceneSetup, settings: Example2Settings) -> Any:
     from controllers import MIC, ImpedanceGains
     from mic_pin.arm import Arm
     from mic_pin.payload import Payload
@@ -315,7 +319,7 @@ def run_example2(duration: float = 15.0, *, dt: float = 1e-4, control_period: fl
                        wall_time=wall)
 
 
-def example2_signals(result: Any) -> Example2Signals:
+def example2_signals(result: SimResult) -> Example2Signals:
     """Fig. 8's signals from a recorded run: errors from the plant's truth against the reference."""
     t = np.asarray(result["t"], dtype=float)
     ref = _reference()
@@ -429,7 +433,7 @@ def example2_metrics(sig: Example2Signals, settings: Example2Settings) -> Exampl
     )
 
 
-def initial_state_check(setup: Any | None = None) -> dict[str, Any]:
+def initial_state_check(setup: SceneSetup | None = None) -> dict[str, Any]:
     """The printed initial angles against the grasp geometry, and the state actually used.
 
     Returns a dict with the EE positions [m] at the printed angles, their distance (0.6 m needed), the RCC
@@ -580,7 +584,7 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     from mic_pin.viz import replay_from_result
 
     replay_from_result(main.result, main.setup.scene.robots, main.setup.scene.payload, out / "replay.html",
-                       title="mic-pin: the paper's Example 2 under MIC", arrow_scale=0.005)
+                       title="mic-pin: the paper's Example 2 under MIC", arrow_scale=0.01)
     metrics: dict[str, Any] = main.metrics.to_dict()
     metrics.update({
         "estimator": main.settings.estimator,
