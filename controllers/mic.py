@@ -39,8 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -130,6 +129,7 @@ class ObjectLevelController:
         self.internal_force_solver: InternalForceSolver = internal_force_solver or MinimumNormSolver()
         self._f_int = as_internal_force(internal_force, self.grasp_map.k)
         self._Minv, self._Kd, self._Kp = gains.matrices()
+        self._K3 = np.hstack([self._Kd, self._Kp, self._Minv])  # [M^-1 k_d, M^-1 k_p, M^-1]
         self._euler = coordinates == "euler"
         self.n = len(self.arms)
         self.diagnostics = bool(diagnostics)
@@ -154,7 +154,7 @@ class ObjectLevelController:
         W_meas = np.array(meas.wrist_wrenches, dtype=float).reshape(self.n, 6)
         w_meas = ee_wrench_on_object(W_meas, P_ee, obj.position)
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
-        xdd_cmd = err.xdd_des + self._Kd @ err.e_dot + self._Kp @ err.e + self._Minv @ Fc
+        xdd_cmd = err.xdd_des + self._K3 @ np.concatenate((err.e_dot, err.e, Fc))  # (A.2)
         wrench = obj.M @ xdd_cmd + (obj.F_omega - obj.F_o - Fc)
         f_int = self._f_int(meas.t)
         solver = self.internal_force_solver
@@ -175,8 +175,7 @@ class ObjectLevelController:
             P_grasp = obj.position + gm.levers
             Q_f = W_req.copy()
             Q_f[c, 3:] += cross_rows(P_grasp[c] - P_ee[c], W_req[c, :3])
-        return _Tick(ref=ref, err=err, gm=gm, Fc=Fc, xdd_cmd=xdd_cmd, f_e=f_e, W_req=W_req, Q_f=Q_f, P_ee=P_ee,
-                     W_meas=W_meas, w_meas=w_meas)
+        return _Tick(ref, err, gm, Fc, xdd_cmd, f_e, W_req, Q_f, P_ee, W_meas, w_meas)
 
     def _internal_force(self, tick: _Tick) -> float:
         """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points)."""
@@ -193,8 +192,7 @@ class ObjectLevelController:
         return null_space_torque(self.slots[i], tau)
 
 
-@dataclass
-class _Tick:
+class _Tick(NamedTuple):
     """Everything the object level computed at one tick (shared by MIC and OIC)."""
 
     ref: Reference

@@ -60,12 +60,14 @@ def ee_wrench_on_object(wrenches: Sequence[np.ndarray] | np.ndarray, points: Seq
     """
     W = np.asarray(wrenches, dtype=float).reshape(-1, 6)
     r = np.asarray(points, dtype=float).reshape(-1, 3) - com
-    total = W.sum(axis=0)
-    A = r.T @ W[:, :3]  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
-    total[3] += A[1, 2] - A[2, 1]
-    total[4] += A[2, 0] - A[0, 2]
-    total[5] += A[0, 1] - A[1, 0]
+    total = np.add.reduce(W, axis=0)
+    A = (r.T @ W[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+    total[3:] += A[_ANTI_P] - A[_ANTI_M]
     return total
+
+
+_ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3
+_ANTI_M = np.array([7, 2, 3])  # (2,1), (0,2), (1,0)
 
 
 class ContactForceEstimator:

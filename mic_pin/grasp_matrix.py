@@ -182,18 +182,12 @@ class GraspMatrix:
         R = self.R
         if m.m == 6:
             wb = (np.reshape(wrench, (2, 3)) @ R).reshape(6)  # X^T w
-            y, _ = _dpotrs(self._chol, wb, lower=1)
         else:
             w6 = np.zeros(6)
             w6[m.rows] = wrench
-            yp, _ = _dpotrs(self._chol, (w6.reshape(2, 3) @ R).reshape(6)[m.rows], lower=1)
-            y = np.zeros(6)
-            y[m.rows] = yp
-        n = m.n
-        out_b = np.empty((n, 6))
-        out_b[:, :3] = y[:3] - m._P_body @ pin.skew(y[3:])  # y_f - r_i x y_n (object frame)
-        out_b[:, 3:] = m.torque_mask * y[3:]
-        return (out_b.reshape(2 * n, 3) @ R.T).reshape(n, 6)
+            wb = (w6.reshape(2, 3) @ R).reshape(6)[m.rows]
+        out_b = m._pinv_body @ wb
+        return (out_b.reshape(2 * m.n, 3) @ R.T).reshape(m.n, 6)
 
     def solve(self, wrench: np.ndarray) -> np.ndarray:
         """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).
@@ -328,6 +322,18 @@ class GraspMap:
         A6[3:, 3:] = (self._n_torque + float(np.vdot(P, P))) * np.eye(3) - P.T @ P
         self._A_body = A6 if self.m == 6 else A6[self._ix]
         self._chol_body = self._factor(self._A_body) if self._unit_weights else None
+        # the whole min-norm map in the object frame, w_b -> per-grasp wrenches (f, n) at the grasp points:
+        # out_i = [[1, -[p_i]x], [0, t_i 1]] A_b^-1 w_b, stacked (6n, m); evaluated once by Cholesky solves
+        self._pinv_body: np.ndarray | None = None
+        if self._chol_body is not None:
+            Q = np.zeros((6 * self.n, 6))
+            for i, p in enumerate(P):
+                Q[6 * i:6 * i + 3, :3] = np.eye(3)
+                Q[6 * i:6 * i + 3, 3:] = -pin.skew(p)
+                Q[6 * i + 3:6 * i + 6, 3:] = self.torque_mask[i, 0] * np.eye(3)
+            Q = Q[:, self.rows]
+            Ainv, _ = _dpotrs(self._chol_body, np.eye(self.m), lower=1)
+            self._pinv_body = Q @ Ainv
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).

@@ -6,7 +6,7 @@ The object's body frame sits at its centre of mass G; ``inertia`` is I_G express
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -203,8 +203,7 @@ def object_dynamics(
     return ObjectDynamics(M=model.M.copy(), F_omega=model.F_omega.copy(), S=model.S.copy(), S_dot=model.S_dot.copy())
 
 
-@dataclass(frozen=True)
-class ObjectError:
+class ObjectError(NamedTuple):
     """Object tracking error in the model's coordinates (e = x_des - x).
 
     Attributes:
@@ -330,8 +329,9 @@ class ObjectModel:
             F6[3:] = gyro
             xdot6 = tw
         if self.task == "full":
-            self.M = M6.copy()
-            self.F_omega = F6.copy()
+            # M and F_omega are this model's buffers, refreshed in place by the next update (copy to keep them)
+            self.M = M6
+            self.F_omega = F6
             self.xdot = xdot6 if self._euler else tw
         else:
             r = self.rows
