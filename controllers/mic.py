@@ -237,6 +237,7 @@ class MIC(ObjectLevelController):
         super().__init__(*args, **kwargs)
         self.ee_contact_term = ee_contact_term
         self._all_full = all(s.full for s in self.slots)
+        self._keys = [(f"ee_error{i}", f"ee_error_dot{i}", f"Q_f{i}") for i in range(self.n)]
         self._off_t = np.array([s.offset.translation for s in self.slots])
         self._off_R = np.array([s.offset.rotation for s in self.slots])
 
@@ -258,13 +259,12 @@ class MIC(ObjectLevelController):
         TW = np.empty((n, 6))
         TW[:, :3] = ref.twist[:3] - r_d @ Kw  # v + w x r  (rows: r^T [w]x^T = -r^T [w]x)
         TW[:, 3:] = w_d
-        BASE = np.empty((n, 6))
-        BASE[:, :3] = ref.acceleration[:3] + r_d @ (pin.skew(al_d) + Kw @ Kw).T  # a + al x r + w x (w x r)
-        BASE[:, 3:] = al_d
         P_des = ref.position + r_d
         R_des = np.matmul(R_ref, self._off_R)
-        dv = self._Minv @ tk.Fc
+        Ka = (pin.skew(al_d) + Kw @ Kw).T
+        BASE = np.empty((n, 6))
         if self.ee_contact_term == "rigid_image":
+            dv = self._Minv @ tk.Fc
             if self._euler or obj.task != "full":
                 dv6 = np.zeros(6)
                 dv6[obj.rows] = dv
@@ -272,9 +272,12 @@ class MIC(ObjectLevelController):
                     dv6[3:] = obj.S @ dv6[3:]
             else:
                 dv6 = dv
-            BASE[:, :3] += dv6[:3] - (tk.P_ee - obj.position) @ pin.skew(dv6[3:])  # Gamma_i(M_des^-1 F_c)
-            BASE[:, 3:] += dv6[3:]
+            # a + al x r + w x (w x r), plus Gamma_i(M_des^-1 F_c) = (dv_f + dv_n x r_e, dv_n) at the EE
+            BASE[:, :3] = (ref.acceleration[:3] + dv6[:3]) + r_d @ Ka - (tk.P_ee - obj.position) @ pin.skew(dv6[3:])
+            BASE[:, 3:] = al_d + dv6[3:]
         else:  # the paper's (24b): the object's F_c_hat on the EE rows, through each EE's restricted M_des^-1
+            BASE[:, :3] = ref.acceleration[:3] + r_d @ Ka
+            BASE[:, 3:] = al_d
             Fc6 = tk.Fc if (not self._euler and obj.task == "full") else obj.from_generalized(tk.Fc)
         # EE errors, all arms at once (6-D; each arm keeps its task rows below)
         E = np.empty((n, 6))
@@ -311,10 +314,11 @@ class MIC(ObjectLevelController):
             if not math.isfinite(float(tau.sum())):
                 raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
             taus.append(tau)
-            diag[f"ee_error{i}"] = e
-            diag[f"ee_error_dot{i}"] = ed
+            k_e, k_ed, k_qf = self._keys[i]
+            diag[k_e] = e
+            diag[k_ed] = ed
             if self.diagnostics:
-                diag[f"Q_f{i}"] = qf
+                diag[k_qf] = qf
         if self.diagnostics:
             diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
             diag["internal_force"] = np.array([self._internal_force(tk)])
