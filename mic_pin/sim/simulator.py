@@ -457,7 +457,8 @@ class Simulator:
                 nz += contact[5]
         t_o = J_o.T @ np.array([fx, fy, fz, nx, ny, nz])
         tau = t_o if tau is None else tau + t_o
-        return _Forces(tau=tau, compliant=compliant, points=points, contact=contact, oMo=oMo, twist=tw)
+        # data.oMi[...] is a live reference into the Pinocchio data: keep a copy of this state's pose
+        return _Forces(tau=tau, compliant=compliant, points=points, contact=contact, oMo=oMo.copy(), twist=tw)
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
@@ -674,6 +675,8 @@ class Simulator:
         k = 0
         tol = self.constraint_tolerance
         speed2 = self.max_speed**2
+        filtered = self.actuators.any_filter
+        applied = np.zeros(self._n_tau)
         try:
             for k in range(n_ticks):
                 t = t0 + k * self.control_period
@@ -683,7 +686,7 @@ class Simulator:
                         f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
                     raise DivergenceError(what, time=t)
                 frc = self._forces(q, v)
-                applied_prev = self.actuators.output(cmd)
+                applied_prev = self.actuators.output(cmd) if (k == 0 or filtered) else applied
                 a_prev: np.ndarray | None = None
                 wrist_true = frc.compliant
                 res_pos = 0.0
