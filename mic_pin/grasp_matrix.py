@@ -19,6 +19,12 @@ normal.
     G^\\# = W^{-1} G^T (G W^{-1} G^T)^{-1}, \\qquad P = 1 - G^\\# G
 
 G# is evaluated by a Cholesky solve of G W^-1 G^T (never a pinv); P F_int is an internal wrench: G P = 0.
+
+Fast path (unit weights, angular coordinates: what the controllers use). G G^T does not depend on the grasp
+rotations and transforms with the object's rotation, G G^T = X A_b X^T with X = diag(R, R); so the whole
+minimum-norm map from the object wrench to each grasp's world-aligned wrench, :meth:`GraspMatrix.solve_world`,
+is one constant (6n, m) matrix in the object frame (from one Cholesky factorisation at construction) between two
+rotations. G itself is then built only when asked for.
 """
 
 from __future__ import annotations
