@@ -254,3 +254,35 @@ def test_diagnostics_flag_drops_only_the_extras(pandas: list[Robot], rng: np.ran
     assert {"F_e_req", "internal_force", "Q_f0"} <= set(full.diagnostics) - set(lean.diagnostics)
     for a, b in zip(full.tau, lean.tau):
         np.testing.assert_allclose(a, b)
+
+
+@pytest.mark.parametrize("kind", ["mic", "oic", "impedance"])
+def test_controllers_settle_against_a_wall_with_the_impedance_force(kind: str) -> None:
+    """Closed loop, two Pandas carry a box into a wall 0.1 m short of the goal and settle against it: the steady
+    contact force is what the target impedance predicts (object level: F_c = -k_p e; per-arm: F_c = -sum k_p e_i)."""
+    sim_mod = pytest.importorskip("mic_pin.sim")
+    scenes = pytest.importorskip("mic_pin.sim.scenes")
+    from mic_pin.trajectory import PointToPoint
+
+    setup = scenes.two_panda_box_scene()
+    scene = setup.scene
+    x0 = setup.state.object_pose
+    traj = PointToPoint(x0, pin.SE3(x0.rotation, x0.translation + np.array([0.2, 0.0, 0.0])), 0.6)
+    arms = [Arm(r, task="full") for r in scene.robots]
+    post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
+    ctl: MIC | OIC | PerArmImpedance
+    if kind == "mic":
+        ctl = MIC(arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post)
+    elif kind == "oic":
+        ctl = OIC(arms, scene.payload, scene.grasps, traj, GAINS, posture=post)
+    else:
+        ctl = PerArmImpedance(arms, scene.grasps, traj, GAINS, posture=post)
+    res = sim_mod.Simulator(scene, dt=1e-3).run(ctl, 1.6, setup.state)
+    fc = res["contact_force"][-200:, 0].mean()
+    assert fc < -20.0  # it pushes on the wall
+    if kind == "impedance":
+        predicted = -sum(GAINS.k_p[0, 0] * res[f"ctrl/ee_error{i}"][-200:, 0].mean() for i in range(2))
+    else:
+        predicted = -GAINS.k_p[0, 0] * res["ctrl/e"][-200:, 0].mean()
+    assert abs(fc - predicted) < 0.03 * abs(fc), (fc, predicted)
+    assert np.abs(res["object_twist"][-100:]).max() < 1e-2  # at rest
