@@ -465,3 +465,18 @@ def test_bad_osqp_setting_in_fast_path() -> None:
     cs, ps = two_palms()
     with pytest.raises(SolverError, match="OSQP setup failed"):
         InternalForceQP(cs, settings={"no_such_setting": 1}).solve(np.zeros(6), grasp_matrix(ps, cs))
+
+
+def test_results_are_complete_and_frozen() -> None:
+    import dataclasses
+
+    cs, ps = two_palms()
+    G = grasp_matrix(ps, cs)
+    w = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
+    qp = InternalForceQP(cs)
+    for res in (qp.solve(w, G), qp.solve(w, G), solve_internal_forces(w=w, G=G, contacts=cs)):
+        assert all(hasattr(res, f.name) for f in dataclasses.fields(res))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            res.found = False  # type: ignore[misc]
+        np.testing.assert_allclose(G @ res.F_int, 0.0, atol=1e-9)
+        np.testing.assert_allclose(res.F_e - res.F_int, pinv_solution(G, w), atol=1e-9)

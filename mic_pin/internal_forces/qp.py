@@ -184,6 +184,14 @@ class InternalForceResult:
         return self.F_e - _min_norm(G, Qinv, w, scale)
 
 
+def _new_result(**fields: Any) -> InternalForceResult:
+    """An :class:`InternalForceResult` without the frozen dataclass's per-field ``object.__setattr__`` (about 3 us
+    per control tick): every field must be given."""
+    result = object.__new__(InternalForceResult)
+    result.__dict__.update(fields)
+    return result
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Shared structure: the rows of every constraint, the checks, the fallback
 
@@ -430,7 +438,7 @@ class _Assembled:
             reason = f"{reason}; fallback G# w + (1 - G# G) F_int" + self._violations(ax)
         else:
             x = self.to_world(y)
-        return InternalForceResult(
+        return _new_result(
             wrenches=tuple(x[s] for s in L.cols), F_e=x, found=found, fallback=not found,
             reason="optimal" if found else reason, equality_residual=eq_res, constraint_violation=viol,
             friction_margins=L.margins(y, ax), solver=solver, status=status,
@@ -923,7 +931,7 @@ class InternalForceQP:
         u, v = z[m : m + nu], z[m + nu :]
         t = np.sqrt(np.maximum(L.square_sum @ (y * y) - u * u, 0.0))
         margins = FrictionMargins(u[:nc], v[:nc] - t[:nc], v[nc:] - abs(u[nc:]), t[nc:], L.soft)
-        return InternalForceResult(
+        return _new_result(
             wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
             equality_residual=eq_res, constraint_violation=viol, friction_margins=margins,
             solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0, iterations=iterations,
