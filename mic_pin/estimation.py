@@ -58,12 +58,17 @@ def ee_wrench_on_object(wrenches: Sequence[np.ndarray] | np.ndarray, points: Seq
 
     .. math:: f = \\sum f_i, \\quad n_G = \\sum n_i + (p_i - p_G) \\times f_i
     """
-    W = np.asarray(wrenches, dtype=float).reshape(-1, 6)
-    r = np.asarray(points, dtype=float).reshape(-1, 3) - com
+    W = wrenches if isinstance(wrenches, np.ndarray) and wrenches.ndim == 2 else _rows(wrenches, 6)
+    P = points if isinstance(points, np.ndarray) and points.ndim == 2 else _rows(points, 3)
+    r = P - com
     total = np.add.reduce(W, axis=0)
     A = (r.T @ W[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
     total[3:] += A[_ANTI_P] - A[_ANTI_M]
     return total
+
+
+def _rows(value: Sequence[np.ndarray] | np.ndarray, k: int) -> np.ndarray:
+    return np.asarray(value, dtype=float).reshape(-1, k)
 
 
 _ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3

@@ -19,6 +19,7 @@ spring's free length (compliant): with r = R (p_grasp + R_grasp l_free) from the
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -125,7 +126,7 @@ class ExponentialApproach(_Interpolated):
     def _profile(self, t: float) -> tuple[float, float, float]:
         if t < self.t0:
             return 0.0, 0.0, 0.0
-        ex = np.exp(-(t - self.t0) / self.tau)
+        ex = math.exp(-(t - self.t0) / self.tau)
         return 1.0 - ex, ex / self.tau, -ex / self.tau**2
 
 
