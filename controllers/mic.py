@@ -185,8 +185,7 @@ class ObjectLevelController:
             P_grasp = self.object_model.position + tick.gm.levers
             W[c, 3:] += cross_rows(tick.P_ee[c] - P_grasp[c], W[c, :3])
         W[:, 3:] *= self.grasp_map.torque_mask  # a pivot passes no torque: none is internal
-        internal = W - tick.gm.solve_world(tick.gm.wrench_sum(W))
-        return float(np.sqrt(np.vdot(internal, internal)))
+        return tick.gm.internal_norm(W)
 
     def _null_space(self, i: int, tau: np.ndarray) -> np.ndarray:
         return null_space_torque(self.slots[i], tau)

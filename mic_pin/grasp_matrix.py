@@ -195,6 +195,19 @@ class GraspMatrix:
         out_b = m._pinv_body @ wb
         return (out_b.reshape(2 * m.n, 3) @ R.T).reshape(m.n, 6)
 
+    def internal_norm(self, world: np.ndarray) -> float:
+        """Norm of the internal part W - G#(G W) of world-aligned grasp wrenches (n, 6) at the grasp points.
+
+        Torque entries of grasps that pass no torque must be zero (a pivot cannot carry one).
+        """
+        m = self._map
+        if self._fast and self._chol is not None and m.m == 6:
+            wb = (world.reshape(2 * m.n, 3) @ self.R).reshape(-1)  # object axes: the norm is rotation invariant
+            internal = m._internal_body @ wb
+        else:
+            internal = (world - self.solve_world(self.wrench_sum(world))).reshape(-1)
+        return float(np.sqrt(internal @ internal))
+
     def solve(self, wrench: np.ndarray) -> np.ndarray:
         """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).
 
@@ -340,6 +353,14 @@ class GraspMap:
             Q = Q[:, self.rows]
             Ainv, _ = _dpotrs(self._chol_body, np.eye(self.m), lower=1)
             self._pinv_body = Q @ Ainv
+            # G in the same object-frame layout (per grasp (f_i, n_i) at its grasp point, object axes), and the
+            # projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm)
+            Gb = np.zeros((6, 6 * self.n))
+            for i, p in enumerate(P):
+                Gb[:3, 6 * i:6 * i + 3] = np.eye(3)
+                Gb[3:, 6 * i:6 * i + 3] = pin.skew(p)
+                Gb[3:, 6 * i + 3:6 * i + 6] = np.eye(3)
+            self._internal_body = np.eye(6 * self.n) - self._pinv_body @ Gb[self.rows]
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).

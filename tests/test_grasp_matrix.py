@@ -115,3 +115,13 @@ def test_closed_form_path_matches_the_explicit_matrix(rng: np.random.Generator) 
     f = rng.normal(size=15)
     np.testing.assert_allclose(fast.to_components(fast.from_components(f)), f, atol=1e-14)
     np.testing.assert_allclose(fast.wrench_sum(fast.from_components(f)), slow.G @ f, atol=1e-12)
+
+
+def test_internal_norm_matches_the_projector(rng: np.random.Generator) -> None:
+    grasps = _grasps(rng)
+    pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+    for weights in (None, 2.0 * np.eye(15)):
+        gm = grasp_matrix(grasps, pose, weights=weights)
+        f = rng.normal(size=15)
+        W = gm.from_components(f)
+        assert gm.internal_norm(W) == pytest.approx(float(np.linalg.norm(gm.project(f))), rel=1e-10)
