@@ -486,7 +486,7 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
 
 def _replay(run: TaskRun, out: Path) -> Path:
     """The offline Meshcat page of ``run`` with the wall, the total contact force and the wrist forces."""
-    from mic_pin.viz import replay_html, series_arrows
+    from mic_pin.viz import Wall, replay_html, series_arrows
 
     task = run.task
     r = run.result
@@ -497,7 +497,13 @@ def _replay(run: TaskRun, out: Path) -> Path:
     front = pos - ((pos - wall.point) @ wall.normal)[:, None] * wall.normal[None, :]
     arrows = {"contact": (front, np.asarray(r["contact_force"], dtype=float)[:, :3])}
     arrows.update(series_arrows(r.series, task.scene.robots, wrist=True, contact=False))
+    # look down at the box from above and behind one arm, so that forces along the wall normal are not
+    # foreshortened (the default camera looks along the normal from the free side)
+    target = pos[-1] + np.array([0.05, 0.0, -0.05])
+    camera = (target + 1.3 * np.array([-0.75, -0.3, 1.05]), target)
+    # a lighter wall than the default, so the contact arrow (drawn on the wall's side of the contact) shows through
+    drawn = Wall(point=wall.point, normal=wall.normal, size=(1.0, 0.8), color=(0.6, 0.6, 0.65, 0.3), center=pos[-1])
     return replay_html(task.scene.robots, task.scene.payload, r["t"], [r[f"q{i}"] for i in range(task.n_arms)],
-                       np.column_stack([pos, quat]), out / "replay.html", walls=[wall], arrows=arrows,
-                       arrow_scale=0.004, visual=False,
+                       np.column_stack([pos, quat]), out / "replay.html", walls=[drawn], arrows=arrows,
+                       arrow_scale=0.008, visual=False, camera=camera,
                        title=f"mic-pin demo: MIC, {task.description}")
