@@ -1,7 +1,7 @@
 """The demo (``mic-pin demo --out DIR``, ``make demo``): two Pandas carry a box into a wall under MIC, OIC and
 per-arm impedance, a model-mismatch study, and the same comparison on three Pandas.
 
-What runs (default mode: about 18 s of CPU, 30 s wall time on the 2-core machines here):
+What runs (default mode: about 16 s of CPU and wall time on the 2-core machines here):
 
 1. **Two Pandas** (:func:`mic_pin.tasks.two_panda_wall_task`): a 2.5 kg box, rigid grasps, moved 0.18 m by a 1 s
    minimum-jerk segment whose end lies 8 cm beyond a wall 10 cm ahead; 2 s in all. MIC, OIC and per-arm impedance
