@@ -430,14 +430,16 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
     for k in kinds:
         r = res.runs[k]
         for i in range(n):
-            axes[i, 0].plot(r.series.t, 1e3 * r.series.ee_error[:, i], color=_COLORS[k], label=_NAMES[k])
+            axes[i, 0].semilogy(r.series.t, np.maximum(1e3 * r.series.ee_error[:, i], 1e-4), color=_COLORS[k],
+                                label=_NAMES[k])
     for i in range(n):
         axes[i, 0].set_ylabel(f"arm {i} EE error [mm]")
+        axes[i, 0].set_ylim(1e-4, 300)
         axes[i, 0].grid(True, alpha=0.3)
         _mark_contact(axes[i, 0], runs)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize="small")
-    fig.suptitle("Two Pandas: EE position error against the grasp-constraint references (25)")
+    fig.suptitle("Two Pandas: EE position error against the grasp-constraint references (25), log scale")
     save(fig, "fig_ee_error.png")
 
     if res.mismatch:
