@@ -1,14 +1,18 @@
 """The ``mic-pin`` command line.
 
-Subcommands (each writes PNG figures, ``metrics.json`` and, where there is motion, ``replay.html`` into ``--out``):
+Subcommands (each writes PNG figures, ``metrics.json`` and, where there is robot motion, ``replay.html`` into
+``--out``; ``mic-pin COMMAND --help`` lists the files):
 
 - ``mic-pin paper example1 --kp 100 --out DIR``: the paper's linear MIC-vs-OIC benchmark (Figs. 5-6).
 - ``mic-pin paper rootlocus --out DIR``: root loci over the object stiffness k2 (Fig. 4) and stability verdicts.
 - ``mic-pin paper example2 --out DIR``: two planar arms with an RCC hitting an obstacle (Fig. 8).
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
-- ``mic-pin bench NAME``: run a benchmark script from ``benchmarks/`` (arm, plant, mic, qp).
+- ``mic-pin bench NAME [ARGS...]``: run a benchmark script from ``benchmarks/`` (arm, plant, mic, qp, viz); the
+  remaining arguments go to the script.
 
-Each subcommand's implementation is imported only when it runs, so ``mic-pin --help`` is fast.
+Each subcommand's implementation is imported only when it runs, so ``mic-pin --help`` is fast. A library error
+(:class:`mic_pin.exceptions.MicPinError`) is reported as one line on stderr with exit code 1; bad arguments exit
+with code 2.
 """
 
 from __future__ import annotations
@@ -18,11 +22,13 @@ import importlib
 import json
 import runpy
 import sys
+import textwrap
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main"]
+__all__ = ["BENCHMARKS", "FILES", "benchmark_script", "build_parser", "main"]
 
 # subcommand -> (module, function); the function takes the parsed argparse.Namespace and returns metrics.
 _RUNNERS: dict[str, tuple[str, str]] = {
@@ -31,13 +37,67 @@ _RUNNERS: dict[str, tuple[str, str]] = {
     "example2": ("mic_pin.paper.example2", "run_cli"),
     "demo": ("mic_pin.demo", "run_cli"),
 }
-BENCHMARKS = ("arm", "plant", "mic", "qp")
+
+#: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
+FILES: dict[str, dict[str, str]] = {
+    "example1": {
+        "fig_example1.png": "object error e3, applied force F1 and contact force f_c; MIC left, OIC right",
+        "metrics.json": "per law: t_contact [s], limit_cycle, e3_amplitude_last_2s [m], "
+                        "contact_force_mean_last_2s [N], peak_applied_force [N]",
+        "convergence.json": "step-halving check and limit-cycle numbers (not with --fast)",
+    },
+    "rootlocus": {
+        "fig_rootlocus_b2_100.png": "root loci of MIC and OIC, free and in contact, damped object (b2 = 100)",
+        "fig_rootlocus_b2_0.png": "the same for an undamped object (b2 = 0)",
+        "metrics.json": "sums of roots, unstable k2 intervals, controllability determinant vs (30)",
+        "verdicts.json": "stability at the nominal k2 from eigenvalues and Routh-Hurwitz",
+    },
+    "example2": {
+        "fig8.png": "Fig. 8: object errors, joint torques, contact force and its estimate",
+        "fig8_zoom.png": "the same around the impact",
+        "metrics.json": "contact time, steady force vs -k_p e_x, estimation errors (A.3, A.4), saturation",
+        "replay.html": "offline Meshcat replay (open in a browser; no server needed)",
+    },
+    "demo": {
+        "fig_object_error.png": "object position error of MIC, OIC and per-arm impedance",
+        "fig_contact_force.png": "normal contact force against the impedance's prediction",
+        "fig_internal_force.png": "internal (squeezing) force",
+        "fig_ee_error.png": "end-effector position errors",
+        "fig_mismatch.png": "MIC and OIC with a wrong object mass (not with --fast)",
+        "fig_three_panda.png": "the same comparison on three Pandas (not with --fast)",
+        "metrics.json": "per controller: errors, contact and internal forces, stability, wall time",
+        "report.md": "the metrics as Markdown tables",
+        "replay.html": "offline Meshcat replay of the MIC run with the wall and force arrows",
+    },
+}
+
+BENCHMARKS: dict[str, str] = {
+    "arm": "one Arm.update (all task-space terms) vs the raw Pinocchio calls",
+    "plant": "physics steps per second and real-time factor of the simulator",
+    "mic": "one MIC control tick for n = 1..8 arms vs its raw Pinocchio calls",
+    "qp": "internal-force QP: plain qpsolvers vs the persistent warm-started OSQP path",
+    "viz": "replay.html export time and page size",
+}
+
+
+def _epilog(command: str) -> str:
+    width = max(len(f) for f in FILES[command])
+    lines = [f"  {name:<{width}}  {what}" for name, what in FILES[command].items()]
+    return "writes into --out:\n" + "\n".join(lines) + "\nA progress bar shows on stderr while it simulates."
 
 
 def _add_common(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default: {default_out})")
-    p.add_argument("--fast", action="store_true", help="shorter run for smoke tests (figures still written)")
+    p.add_argument("--fast", action="store_true", help="shorter run for smoke tests (every file still written)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def _sub(sub: Any, name: str, help_text: str, description: str, files_key: str) -> argparse.ArgumentParser:
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name, help=help_text, description=textwrap.fill(description, 100), epilog=_epilog(files_key),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    return parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,73 +105,108 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mic-pin",
         description="Multiple Impedance Control for cooperative manipulation on Pinocchio: reproduce the paper's "
-        "examples, run the two-Panda demo, run benchmarks.",
+        "examples, run the two-Panda demo, run benchmarks. Each run writes figures (PNG), metrics.json and, "
+        "where robots move, replay.html into --out.",
+        epilog="Run 'mic-pin COMMAND --help' for the files each command writes.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     paper = sub.add_parser("paper", help="reproduce the examples of Moosavian & Papadopoulos",
-                           description="Reproduce the paper's examples; each writes figures and metrics.json.")
+                           description="Reproduce the paper's examples; each writes figures and metrics.json "
+                           "(example2 also replay.html).")
     psub = paper.add_subparsers(dest="example", required=True, metavar="EXAMPLE")
-    e1 = psub.add_parser(
-        "example1",
-        help="linear 3-mass benchmark, MIC vs OIC (Figs. 5, 6)",
-        description="Simulate the paper's Example 1 (three-mass chain, Butterworth actuator, +-80 N saturation, "
-        "obstacle at 0.7 m) for 10 s under MIC and OIC; write fig_example1.png and metrics.json.",
-    )
+    e1 = _sub(psub, "example1", "linear 3-mass benchmark, MIC vs OIC (Figs. 5, 6)",
+              "Simulate the paper's Example 1 (three-mass chain, Butterworth actuator, +-80 N limit, obstacle at "
+              "0.7 m) for 10 s under MIC and OIC (RK4, 1e-4 s; --fast: 5e-4 s).", "example1")
     e1.add_argument("--kp", type=float, default=100.0, help="stiffness gain k_p [N/m] (paper: 100 and 1000)")
     _add_common(e1, "out/example1")
-    rl = psub.add_parser(
-        "rootlocus",
-        help="root loci over the object stiffness k2 (Fig. 4)",
-        description="Closed-loop poles of MIC and OIC, free and in contact, for b2 = 100 and b2 = 0, over "
-        "k2 in [1e2, 1e6]; sums of roots against (33)-(34); controllability determinant against (30).",
-    )
+    rl = _sub(psub, "rootlocus", "root loci over the object stiffness k2 (Fig. 4)",
+              "Closed-loop poles of MIC and OIC, free and in contact, for b2 = 100 and b2 = 0, over k2 in "
+              "[1e2, 1e6] N/m; sums of roots against (33)-(34); controllability determinant against (30).",
+              "rootlocus")
     _add_common(rl, "out/rootlocus")
-    e2 = psub.add_parser(
-        "example2",
-        help="two planar 2R arms with an RCC hitting an obstacle (Fig. 8)",
-        description="Simulate the paper's Example 2 for 15 s under MIC with Appendix-A contact-force estimation; "
-        "write Fig. 8-style figures, metrics.json and replay.html.",
-    )
+    e2 = _sub(psub, "example2", "two planar 2R arms with an RCC hitting an obstacle (Fig. 8)",
+              "Simulate the paper's Example 2 for 15 s under MIC with Appendix-A contact-force estimation, (A.3) "
+              "and (A.4) (--fast: 3 s at a 5e-4 s step).", "example2")
     _add_common(e2, "out/example2")
 
-    demo = sub.add_parser(
-        "demo",
-        help="two Pandas carry a box into a wall: MIC vs OIC vs per-arm impedance",
-        description="The main job: two Franka Pandas with rigid grasps carry a box into a wall under MIC, OIC and "
-        "per-arm impedance control; writes figures, metrics.json and replay.html.",
-    )
+    demo = _sub(sub, "demo", "two Pandas carry a box into a wall: MIC vs OIC vs per-arm impedance",
+                "The main job: two Franka Pandas with rigid grasps carry a box into a wall under MIC, OIC and "
+                "per-arm impedance; then a model-mismatch study and three Pandas (--fast: the two-Panda "
+                "comparison only, 0.8 s).", "demo")
     _add_common(demo, "out/demo")
 
-    bench = sub.add_parser("bench", help="run a benchmark script from benchmarks/",
-                           description="Run one of the benchmark scripts; each prints medians and ratios.")
-    bench.add_argument("name", choices=BENCHMARKS, help="which benchmark")
+    width = max(map(len, BENCHMARKS))
+    bench = sub.add_parser(
+        "bench", help="run a benchmark script from benchmarks/",
+        description=textwrap.fill("Run one of the benchmark scripts of the source tree (benchmarks/bench_NAME.py); "
+                                  "each prints medians and ratios to stdout and writes no files. Arguments after "
+                                  "NAME go to the script (e.g. 'mic-pin bench arm --reps 300'; 'mic-pin bench arm "
+                                  "--help' shows them).", 100),
+        epilog="benchmarks:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in BENCHMARKS.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    bench.add_argument("name", choices=list(BENCHMARKS), help="which benchmark")
+    bench.add_argument("script_args", nargs=argparse.REMAINDER, metavar="ARGS", help="passed to the script")
     return parser
 
 
-def _run_benchmark(name: str) -> int:
-    root = Path(__file__).resolve().parent.parent / "benchmarks"
-    script = root / f"bench_{name}.py"
+def benchmark_script(name: str) -> Path:
+    """Path of ``benchmarks/bench_<name>.py`` in the source tree (it may not exist in an installed wheel)."""
+    return Path(__file__).resolve().parent.parent / "benchmarks" / f"bench_{name}.py"
+
+
+def _run_benchmark(name: str, script_args: Sequence[str]) -> int:
+    script = benchmark_script(name)
     if not script.is_file():
-        print(f"benchmark script not found: {script}", file=sys.stderr)
+        print(f"mic-pin: error: benchmark script not found: {script} (benchmarks/ ships with the source tree)",
+              file=sys.stderr)
         return 2
-    runpy.run_path(str(script), run_name="__main__")
+    saved = sys.argv
+    sys.argv = [str(script), *script_args]  # the scripts parse sys.argv
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as e:  # a script's own exit (e.g. its --help)
+        code = e.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    finally:
+        sys.argv = saved
     return 0
 
 
+def _print_metrics(metrics: Any, out: Path, limit: int = 4000) -> None:
+    text = json.dumps(metrics, indent=2, default=float)
+    if len(text) > limit:
+        text = text[:limit].rsplit("\n", 1)[0] + f"\n  ... (all of it in {out / 'metrics.json'})"
+    print(text)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``mic-pin``; returns the process exit code."""
-    args = build_parser().parse_args(argv)
+    """Entry point of ``mic-pin``; returns the process exit code (0 ok, 1 library error, 2 bad arguments)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.command == "bench":
-        return _run_benchmark(args.name)
+        return _run_benchmark(args.name, args.script_args)
+    from mic_pin.exceptions import MicPinError
+
     key = args.example if args.command == "paper" else args.command
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"mic-pin: error: --out {out} exists and is not a folder", file=sys.stderr)
+        return 2
     module_name, func_name = _RUNNERS[key]
     func = getattr(importlib.import_module(module_name), func_name)
-    args.out.mkdir(parents=True, exist_ok=True)
-    metrics: Any = func(args)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    try:
+        metrics: Any = func(args)
+    except MicPinError as e:
+        print(f"mic-pin: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     if metrics is not None:
-        print(json.dumps(metrics, indent=2, default=float)[:4000])
-    print(f"wrote {args.out}/")
+        _print_metrics(metrics, out)
+    written = sorted(p.name for p in out.iterdir() if p.is_file() and p.stat().st_mtime >= start - 1.0)
+    print(f"wrote {out}/: {', '.join(written)}")
     return 0
 
 
