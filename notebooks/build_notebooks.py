@@ -239,10 +239,10 @@ metrics_table(runs1000_free)'''),
 ## Playback
 
 The two chains of the $k_p = 100$ N/m runs side by side in Meshcat (MIC in front, OIC behind; the grey plate is the
-obstacle at $x_w$; the red bar on each row grows with the contact force, 5 mm per newton). The page is self-contained
-(three.js inlined, no server), so it keeps working in a saved notebook; it is also written to
-`out/notebooks/example1_replay.html`. Open *Controls › Animations* in the viewer to scrub. The OIC's bounce is
-only half a millimetre: watch its force bar flicker rather than the blocks.
+obstacle at $x_w$; the red bar above each row grows from the obstacle with the contact force, 5 mm per newton).
+The page is self-contained (three.js inlined, no server), so it keeps working in a saved notebook; it is also
+written to `out/notebooks/example1_replay.html`. Open *Controls › Animations* in the viewer to scrub. The OIC's
+bounce is only half a millimetre: watch its force bar flicker rather than the blocks.
 """),
     code('''
 import meshcat
@@ -278,9 +278,15 @@ for law, r in runs100.items():
     length = np.maximum(0.005 * np.abs(r.contact_force[idx]), 1e-4)     # [m]
     add_track(anim, bar.path, "scale", "vector3", frames, np.column_stack([length, np.ones((idx.size, 2))]))
     add_track(anim, bar.path, "position", "vector3", frames,
-              np.column_stack([plant.xw + 0.04 + 0.5 * length, np.full(idx.size, rows[law]), np.full(idx.size, 0.2)]))
+              np.column_stack([plant.xw + 0.025 - 0.5 * length, np.full(idx.size, rows[law]), np.full(idx.size, 0.16)]))
 vis.set_animation(anim, play=True, repetitions=1)
-vis["/Cameras/default/rotated/<object>"].set_property("position", [0.4, 1.0, 1.6])   # (x, z, -y) of the y-up frame
+# camera: Meshcat's orbit controls aim at the origin, so shift the scene by -target and put the camera at
+# position - target, written in the viewer's y-up frame as (x, z, -y)
+target, position = np.array([0.25, 0.0, 0.05]), np.array([0.15, -1.0, 0.45])
+for node in ("/meshcat", "/Grid", "/Axes"):
+    vis[node].set_transform(np.vstack([np.column_stack([np.eye(3), -target]), [0, 0, 0, 1.0]]))
+x, y, z = position - target
+vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 page = win.get_scene()
 with open(OUT / "example1_replay.html", "w", encoding="utf-8") as f:
     f.write(page)
