@@ -24,7 +24,8 @@ The metrics (units in brackets):
   written in grasp components; its force rows' norm [N] (two arms squeezing with ±s along their grasp axis give
   sqrt(2) s) and moment rows' norm [N m];
 - stability: the run completed, the object came to rest (speed below ``rest_speed``) and the contact force settled
-  (its spread over the steady window is below 5 % of its mean, or 1 N).
+  over the steady window: a contact present at its start is never lost in it, and the mean normal force of its two
+  halves differ by less than 5 % (or 1 N). (A drift or a chatter fails it; zero-mean sensor noise does not.)
 """
 
 from __future__ import annotations
@@ -473,6 +474,7 @@ def run_task(
     label: str | None = None,
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
+    simulator_options: dict[str, Any] | None = None,
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -493,6 +495,7 @@ def run_task(
         label: Name of the run (default: the kind, with the mass factor when not 1).
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
+        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
 
     Raises:
@@ -505,7 +508,7 @@ def run_task(
     else:
         ctl, kind = controller, getattr(controller, "name", None)
         name = label or type(controller).__name__
-    sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator)
+    sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
     run_for = task.duration if duration is None else as_positive(duration, "duration")
     start = time.perf_counter()
     err: str | None = None
@@ -627,7 +630,13 @@ def evaluate_run(task: CooperativeTask, result: SimResult, series: TaskSeries | 
     speed = float(np.linalg.norm(np.asarray(result["object_twist"])[-1, :3])) if len(t) else math.nan
     mean_fn = float(np.mean(fn_steady)) if fn_steady.size else math.nan
     spread = float(np.ptp(fn_steady)) if fn_steady.size else math.nan
-    settled = bool(fn_steady.size and spread <= max(1.0, 0.05 * abs(mean_fn)))
+    settled = False
+    if fn_steady.size >= 2:
+        half = fn_steady.size // 2
+        drift = abs(float(np.mean(fn_steady[half:])) - float(np.mean(fn_steady[:half])))
+        steady_touch = touching[steady]
+        kept = bool(steady_touch.all() or not steady_touch[0])
+        settled = kept and drift <= max(1.0, 0.05 * abs(mean_fn))
     sat = False
     for i in range(task.n_arms):
         lim = task.scene.torque_limits(i)
