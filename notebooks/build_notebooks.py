@@ -364,8 +364,9 @@ display(Image(filename=str(zoom)))'''),
     md(r"""
 Read it like this: the object moves freely until the impact at about 1.1 s, then rests on the wall while $x_{des}$
 keeps creeping towards 1 m, so $e_x$ grows to 0.1 m and the contact force to $-k_p e_x = -10$ N. $f_{c,y}$ stays
-zero (a frictionless wall) and $e_y$ converges smoothly. The estimate is exact once the impact is over; during the
-impact it lags by one control tick of a very fast force.
+zero (a frictionless wall) and $e_y$ converges smoothly. The estimate is exact to a few hundredths of a newton once
+the impact is 0.2 s old; while the impact lasts (a spike of a few hundred newtons within milliseconds) it is off by
+a few newtons.
 
 ## How good is the contact-force estimate?
 
