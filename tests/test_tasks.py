@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -14,6 +16,7 @@ from mic_pin.sim import SimResult
 from mic_pin.tasks import (
     CooperativeTask,
     TaskRun,
+    evaluate_run,
     internal_force_series,
     run_task,
     three_panda_wall_task,
@@ -92,6 +95,31 @@ def test_nothing_is_nan(runs: dict[str, TaskRun]) -> None:
         for name, val in r.metrics.as_dict().items():
             if isinstance(val, float):
                 assert np.isfinite(val), name
+
+
+def test_stability_verdict_tolerates_noise_but_not_chatter_or_drift(runs: dict[str, TaskRun],
+                                                                    task: CooperativeTask) -> None:
+    run = runs["mic"]
+    assert evaluate_run(task, run.result, run.series).stable
+
+    def with_contact(fc: np.ndarray) -> bool:
+        series = dict(run.result.series)
+        series["contact_force"] = fc
+        res = SimResult(series=series, metadata=run.result.metadata)
+        return evaluate_run(task, res, replace(run.series, contact_normal=fc[:, :3] @ task.scene.walls[0].normal)
+                            ).stable
+
+    fc = np.array(run.result["contact_force"])
+    rng = np.random.default_rng(7)
+    noisy = fc.copy()
+    noisy[:, 0] += rng.normal(0.0, 2.0, fc.shape[0])  # zero-mean noise of 2 N on a 32 N contact
+    assert with_contact(noisy)
+    chatter = fc.copy()
+    chatter[-100::20] = 0.0  # the contact opens every 20 ms in the last 0.3 s
+    assert not with_contact(chatter)
+    drift = fc.copy()
+    drift[-300:, 0] *= np.linspace(1.0, 1.3, 300)  # still pressing harder at the end
+    assert not with_contact(drift)
 
 
 def test_wrong_object_mass_makes_mic_sag_by_the_weight_error_over_kp() -> None:
