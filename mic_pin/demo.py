@@ -29,7 +29,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from mic_pin.tasks import (
     three_panda_wall_task,
     two_panda_wall_task,
 )
+
+if TYPE_CHECKING:
+    from mic_pin.sim.simulator import Integrator
 
 __all__ = ["DemoResult", "DemoSettings", "report_markdown", "run_cli", "run_demo", "summary"]
 
@@ -76,7 +79,7 @@ class DemoSettings:
     duration: float = 2.0
     dt: float = 1e-3
     control_period: float = 1e-3
-    integrator: str = "rk4"
+    integrator: Integrator = "rk4"
     mismatch_scales: tuple[float, ...] = (0.7, 1.3)
     mismatch: bool = True
     three_arms: bool = True
@@ -172,8 +175,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
             if bar is not None:
                 bar.set_description(f"demo: {label}")
             run = run_task(tk, kind, object_mass_scale=factor, dt=s.dt, control_period=s.control_period,
-                           integrator=s.integrator,  # type: ignore[arg-type]
-                           progress=progress)
+                           integrator=s.integrator, progress=progress)
             sim_time += run.metrics.wall_time
             if group == "two_panda":
                 res.runs[kind] = run
