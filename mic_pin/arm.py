@@ -94,12 +94,18 @@ class Arm:
         H: Joint-space inertia [kg m^2], symmetric, shape (nv, nv).
         C: Nonlinear effects (Coriolis, centrifugal, gravity) ``rnea(q, v, 0)`` [N m], shape (nv,).
         Hinv: :math:`H^{-1}` from Pinocchio's sparse Cholesky, symmetric, shape (nv, nv).
+        HinvJt: :math:`H^{-1} J^T`, shape (nv, m).
         Lambda: Task-space inertia, shape (m, m).
         Jbar: Dynamically consistent inverse :math:`H^{-1} J^T \\Lambda`, shape (nv, m).
         C_tilde: Task-space bias :math:`\\bar J^T C - \\Lambda \\dot J \\dot q`, shape (m,).
         cond: Condition number of the undamped :math:`J H^{-1} J^T` (2-norm); large near singularities (a lazily
             evaluated property).
         N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
+
+    ``H``, ``Lambda``, ``Jbar``, ``C_tilde`` and ``N`` are evaluated on first access after each update (properties;
+    a controller that only needs products with them uses :meth:`apply_lambda` and :attr:`HinvJt`, see
+    :class:`controllers.mic.MIC`). Each is a fresh array per update: values read after one update are never
+    overwritten by the next.
 
     Raises:
         InvalidInputError: Unknown ``task`` or a negative / non-finite ``damping``.
@@ -146,18 +152,25 @@ class Arm:
         self.twist = np.zeros(m)
         self.J = np.zeros((m, nv))
         self.dJdq = np.zeros(m)
-        self.H = np.zeros((nv, nv))
         self.Hinv = np.zeros((nv, nv))
+        self.HinvJt = np.zeros((nv, m))
         self.C = np.zeros(nv)
-        self.Lambda = np.zeros((m, m))
-        self.Jbar = np.zeros((nv, m))
-        self.C_tilde = np.zeros(m)
-        self.N = np.eye(nv)
+        self._eye_m = np.eye(m)
+        self._damp_eye = self._damp2 * np.eye(m)
+        # Lazily evaluated products of the last update (None: not evaluated yet). _chol is the upper Cholesky
+        # factor of the damped J H^-1 J^T (None when it failed and _Lambda holds the eigendecomposition inverse).
+        self._H: np.ndarray | None = np.zeros((nv, nv))
+        self._Lambda: np.ndarray | None = np.zeros((m, m))
+        self._Jbar: np.ndarray | None = np.zeros((nv, m))
+        self._C_tilde: np.ndarray | None = np.zeros(m)
+        self._N: np.ndarray | None = np.eye(nv)
+        self._chol: np.ndarray | None = None
         self._A = np.full((m, m), np.nan)
         self._Ad = np.full((m, m), np.nan)
         self._cond: float | None = math.nan
-        self._eye_m = np.eye(m)
-        self._damp_eye = self._damp2 * np.eye(m)
+        # views on the data's joint-space inertia and nonlinear effects (Pinocchio updates them in place)
+        self._Md = self.data.M
+        self._nle = self.data.nle
 
     def __repr__(self) -> str:
         return (f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
@@ -182,9 +195,11 @@ class Arm:
         One ``pin.computeAllTerms`` (forward kinematics with ``v`` and zero joint acceleration, CRBA, nonlinear
         effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration,
         Pinocchio's sparse Cholesky of H for :math:`H^{-1}`, then a Cholesky factorisation of the (at most 6x6)
-        damped :math:`J H^{-1} J^T + \\lambda^2 I` for :math:`\\Lambda`. Should that fail (a singular task with
-        ``damping`` 0 or round-off below it), a clipped eigendecomposition gives the pseudo-inverse instead.
-        :attr:`cond` is evaluated on first access.
+        damped :math:`J H^{-1} J^T + \\lambda^2 I`, from which :math:`\\Lambda` is solved (on first access, or
+        applied to a vector by :meth:`apply_lambda`). Should that fail (a singular task with ``damping`` 0 or
+        round-off below it), a clipped eigendecomposition gives the pseudo-inverse instead, at once.
+        :attr:`cond`, :attr:`H`, :attr:`Lambda`, :attr:`Jbar`, :attr:`C_tilde` and :attr:`N` are evaluated on
+        first access.
 
         Args:
             q: Joint configuration [rad], shape (nq,).
@@ -201,9 +216,9 @@ class Arm:
             q = self._check(q, nq, "q", finite=False)
         if v.shape != (nv,):
             v = self._check(v, nv, "v", finite=False)
-        # q.q + v.v is NaN or inf when an entry is (sums of squares: no inf - inf); huge finite entries may
-        # overflow too, so look closer before raising.
-        if not math.isfinite(q @ q + v @ v):
+        # the Python sum of the entries is NaN or inf when an entry is; huge finite entries may overflow it too,
+        # so look closer before raising (a Python float sum of a few entries is cheaper than any numpy reduction)
+        if not math.isfinite(sum(q.tolist()) + sum(v.tolist())):
             self._check(q, nq, "q")
             self._check(v, nv, "v")
         self.q = q
@@ -220,24 +235,72 @@ class Arm:
         self.J = J
         self.twist = tw
         self.dJdq = ac
-        # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.M and data.nle are views: copy them.
-        self.H = data.M.copy()
-        self.C = C = data.nle.copy()
+        # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.nle is a view: copy it. H is copied from
+        # data.M on first access (this Arm's private data is only written by update).
+        self._H = None
+        self.C = self._nle.copy()
         pin.cholesky.decompose(model, data)
         self.Hinv = Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        HiJt = Hinv @ J.T  # (nv, m)
+        self.HinvJt = HiJt = Hinv @ J.T  # (nv, m)
         self._A = A = J @ HiJt  # J H^-1 J^T
         self._cond = None
-        self._Ad = Ad = A + self._damp_eye  # Λ⁻¹
+        self._Ad = Ad = A + self._damp_eye if self._damp2 else A  # Λ⁻¹ (dpotrf copies it)
+        self._Jbar = self._C_tilde = self._N = None
         c, info = _dpotrf(Ad)
         if info == 0:
-            Lam, info = _dpotrs(c, self._eye_m)
-        if info != 0:
-            Lam = self._damped_inverse(A)
-        self.Lambda = Lam
-        self.Jbar = Jbar = HiJt @ Lam
-        self.C_tilde = C @ Jbar - Lam @ ac
-        self.N = self._eye_nv - J.T @ Jbar.T
+            self._chol = c
+            self._Lambda = None
+        else:
+            self._chol = None
+            self._Lambda = self._damped_inverse(A)
+
+    # ------------------------------------------------------------------ lazily evaluated task-space terms
+    @property
+    def H(self) -> np.ndarray:
+        """Joint-space inertia [kg m^2] at the last update, symmetric, shape (nv, nv) (copied on first access)."""
+        if self._H is None:
+            self._H = self._Md.copy()
+        return self._H
+
+    @property
+    def Lambda(self) -> np.ndarray:
+        """Task-space inertia :math:`\\Lambda = (J H^{-1} J^T + \\lambda^2 I)^{-1}`, shape (m, m)."""
+        if self._Lambda is None:
+            assert self._chol is not None
+            self._Lambda = _dpotrs(self._chol, self._eye_m)[0]
+        return self._Lambda
+
+    @property
+    def Jbar(self) -> np.ndarray:
+        """Dynamically consistent inverse :math:`H^{-1} J^T \\Lambda`, shape (nv, m)."""
+        if self._Jbar is None:
+            self._Jbar = self.HinvJt @ self.Lambda
+        return self._Jbar
+
+    @property
+    def C_tilde(self) -> np.ndarray:
+        """Task-space bias :math:`\\bar J^T C - \\Lambda \\dot J \\dot q`, shape (m,)."""
+        if self._C_tilde is None:
+            self._C_tilde = self.C @ self.Jbar - self.Lambda @ self.dJdq
+        return self._C_tilde
+
+    @property
+    def N(self) -> np.ndarray:
+        """Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv)."""
+        if self._N is None:
+            self._N = self._eye_nv - self.J.T @ self.Jbar.T
+        return self._N
+
+    def apply_lambda(self, y: np.ndarray) -> np.ndarray:
+        """:math:`\\Lambda y` for a task vector y (m,) by the stored Cholesky factor (no Λ formed); a new array.
+
+        ``y`` must be a float array of shape (m,) (not checked: the controllers' hot path).
+        """
+        c = self._chol
+        if c is None:
+            assert self._Lambda is not None
+            return np.asarray(self._Lambda @ y)
+        return np.asarray(_dpotrs(c, y)[0])
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
         """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled:
