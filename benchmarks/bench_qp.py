@@ -35,8 +35,8 @@ import qpsolvers
 import scipy.sparse as sp
 
 from mic_pin.internal_forces import (
-    DEFAULT_SETTINGS,
     PERSISTENT_SETTINGS,
+    Contact,
     InternalForceQP,
     PointContact,
     SoftFingerContact,
@@ -64,9 +64,10 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def scene(n_arms: int, kind: str) -> tuple[list, list[np.ndarray]]:
+def scene(n_arms: int, kind: str) -> tuple[list[Contact], list[np.ndarray]]:
     """n contacts on the side faces of a 0.4 m box, evenly spread in azimuth, normals to its vertical axis."""
-    contacts, points = [], []
+    contacts: list[Contact] = []
+    points: list[np.ndarray] = []
     for k in range(n_arms):
         a = 2.0 * math.pi * k / n_arms + math.pi
         p = 0.2 * np.array([math.cos(a), math.sin(a), 0.0])
@@ -92,16 +93,26 @@ def trajectory(ticks: int, seed: int = 7) -> list[tuple[np.ndarray, np.ndarray]]
     return out
 
 
-def median_us(fn: Callable[[int], object], ticks: int) -> float:
-    times = np.empty(ticks)
-    for k in range(ticks):
-        t0 = time.perf_counter()
-        fn(k)
-        times[k] = time.perf_counter() - t0
-    return float(np.median(times) * 1e6)
+Row = tuple[str, float, float, float, float, float]  # name, median us, min, max (over repeats), max|GF-w|, max|x-ref|
 
 
-def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, float]]:
+def median_us(fn: Callable[[int], object], ticks: int, repeat: int,
+              times: np.ndarray | None = None) -> tuple[float, float, float]:
+    """Median over the ticks of one pass, as the median (and min, max) over ``repeat`` passes [us]; ``times`` gets
+    the last pass's per-tick times [s]."""
+    meds = []
+    times = np.empty(ticks) if times is None else times
+    for _ in range(repeat):
+        for k in range(ticks):
+            t0 = time.perf_counter()
+            fn(k)
+            times[k] = time.perf_counter() - t0
+        meds.append(float(np.median(times) * 1e6))
+    return float(np.median(meds)), min(meds), max(meds)
+
+
+def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str, list[str]]:
+    """The table rows, the name of the fair plain baseline, and notes."""
     contacts, points = scene(n_arms, kind)
     dims = [c.dim for c in contacts]
     traj = trajectory(ticks)
@@ -110,50 +121,80 @@ def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, flo
     dense = [p.unpack()[:6] for p in probs]
     csc = [(sp.csc_matrix(P), q, sp.csc_matrix(Gi), h, sp.csc_matrix(A), b) for P, q, Gi, h, A, b in dense]
     ref = [qpsolvers.solve_qp(*d, solver="quadprog") for d in dense]
-    rows: list[tuple[str, float, float, float]] = []
+    rows: list[Row] = []
+    notes: list[str] = []
 
-    def record(name: str, fn: Callable[[int], object], xs: list[np.ndarray | None]) -> None:
+    def record(name: str, fn: Callable[[int], object], xs: list[np.ndarray | None],
+               times: np.ndarray | None = None) -> Row:
         fn(0)  # warm-up (imports, first setup)
-        us = median_us(fn, ticks)
+        us, lo, hi = median_us(fn, ticks, repeat, times)
         eq = max(float(np.max(np.abs(G @ x - w))) if x is not None else np.inf for (w, _), G, x in zip(traj, Gs, xs))
         diff = max(float(np.max(np.abs(x - r))) if x is not None and r is not None else np.inf for x, r in zip(xs, ref))
-        rows.append((name, us, eq, diff))
+        row = (name, us, lo, hi, eq, diff)
+        rows.append(row)
+        return row
 
-    osqp_opts = {k: v for k, v in PERSISTENT_SETTINGS.items()}
-    xs: list[np.ndarray | None] = [None] * ticks
+    # plain OSQP from scratch: OSQP's defaults (what solve_qp(..., solver="osqp") does with no settings), then
+    # polishing with a sweep of ADMM tolerances; the fair baseline is the fastest that is as accurate as the
+    # persistent path (every tick within 1e-6 of quadprog and |G F_e - w| <= 1e-8)
+    baseline = ""
+    best = math.inf
+    sweeps: list[tuple[str, dict]] = [("solve_qp osqp (OSQP defaults)", {})]
+    for eps in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
+        sweeps.append((f"solve_qp osqp (eps {eps:.0e}, polish)", {"eps_abs": eps, "eps_rel": eps, "polishing": True,
+                                                                   "max_iter": 4000}))
+    for name, opts in sweeps:
+        xs: list[np.ndarray | None] = [None] * ticks
 
-    def plain_osqp(k: int) -> None:
-        xs[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **osqp_opts)
+        def plain(k: int, opts: dict = opts, xs: list = xs) -> None:
+            xs[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **opts)
 
-    tight = {k: v for k, v in DEFAULT_SETTINGS["osqp"].items() if k != "raise_error"}
-    xt: list[np.ndarray | None] = [None] * ticks
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            row = record(name, plain, xs)
+        if row[4] <= 1e-8 and row[5] <= 1e-6 and row[1] < best:
+            best, baseline = row[1], name
+    if not baseline:
+        baseline = rows[-1][0]
+        notes.append("no plain OSQP setting reached the accuracy: baseline is the tightest")
 
-    def plain_osqp_tight(k: int) -> None:
-        xt[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **tight)
+    for reuse in (True, False):
+        qp = InternalForceQP(contacts, reuse_active_set=reuse)
+        xp: list[np.ndarray | None] = [None] * ticks
+        found = [0, 0]
+        osqp_time = np.zeros(ticks)
+        used = np.zeros(ticks, dtype=bool)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        record("solve_qp osqp (same settings)", plain_osqp, xs)
-        record("solve_qp osqp (eps 1e-7)", plain_osqp_tight, xt)
+        def persistent(k: int, qp: InternalForceQP = qp, xp: list = xp, found: list = found,
+                       osqp_time: np.ndarray = osqp_time, used: np.ndarray = used) -> None:
+            res = qp.solve(traj[k][0], Gs[k], rotation=traj[k][1])
+            xp[k] = res.F_e
+            found[0] += res.found
+            found[1] += 1
+            osqp_time[k] = qp.last_osqp_time
+            used[k] = res.iterations > 0
 
-    qp = InternalForceQP(contacts)
-    xp: list[np.ndarray | None] = [None] * ticks
-    found = [0]
-    osqp_time = np.zeros(ticks)
-
-    def persistent(k: int) -> None:
-        res = qp.solve(traj[k][0], Gs[k], rotation=traj[k][1])
-        xp[k] = res.F_e
-        found[0] += res.found
-        osqp_time[k] = qp.last_osqp_time
-
-    qp.solve(traj[0][0], Gs[0], rotation=traj[0][1])
-    record("persistent (InternalForceQP)", persistent, xp)
-    rows.append(("  of which OSQP update + solve", float(np.median(osqp_time) * 1e6), rows[-1][2], rows[-1][3]))
-    if found[0] < ticks + 1:
-        print(f"  note: persistent path found {found[0]}/{ticks + 1} ticks")
-    if qp.retries:
-        print(f"  note: {qp.retries} tick(s) needed the tightened re-solve")
+        qp.solve(traj[0][0], Gs[0], rotation=traj[0][1])
+        label = "persistent" if reuse else "persistent, OSQP every tick"
+        last = np.empty(ticks)
+        row = record(label, persistent, xp, last)
+        if reuse:
+            # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
+            # the trajectory: a large change of w and R)
+            n_osqp = int(used.sum())
+            notes.append(f"persistent: {qp.reused_ticks} of {found[1]} calls solved by the previous active set; "
+                         f"{n_osqp} of the {ticks} ticks of the last pass ran OSQP")
+            if used.any():
+                t_osqp = last[used] * 1e6
+                rows.append((f"  the {n_osqp} ticks that ran OSQP", float(np.median(t_osqp)), float(t_osqp.min()),
+                             float(t_osqp.max()), row[4], row[5]))
+        else:
+            us = float(np.median(osqp_time) * 1e6)
+            rows.append(("  of which OSQP update + solve", us, us, us, row[4], row[5]))
+        if found[0] < found[1]:
+            notes.append(f"{label}: found {found[0]}/{found[1]} ticks")
+        if qp.retries:
+            notes.append(f"{label}: {qp.retries} tick(s) needed the tightened re-solve")
 
     for backend in ("daqp", "quadprog", "proxqp", "clarabel"):
         if backend not in qpsolvers.available_solvers:
@@ -162,7 +203,8 @@ def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, flo
         xb: list[np.ndarray | None] = [None] * ticks
 
         def call(k: int, backend: str = backend, data: list = data, xb: list = xb) -> None:
-            xb[k] = qpsolvers.solve_qp(*data[k], solver=backend)
+            P, q, Gi, h, A, b = data[k]
+            xb[k] = qpsolvers.solve_qp(P, q, Gi, h, A, b, solver=backend)
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -174,15 +216,17 @@ def run(n_arms: int, kind: str, ticks: int) -> list[tuple[str, float, float, flo
         xl[k] = solve_internal_forces(w=traj[k][0], G=Gs[k], contacts=contacts, rotation=traj[k][1]).F_e
 
     record("solve_internal_forces osqp", library_plain, xl)
-    return rows
+    return rows, baseline, notes
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--ticks", type=int, default=1000, help="control ticks per method (default 1000)")
+    parser.add_argument("--ticks", type=int, default=1000, help="control ticks per pass (default 1000)")
+    parser.add_argument("--repeat", type=int, default=3, help="passes per method (default 3)")
     parser.add_argument("--arms", type=int, nargs="*", default=[2, 3, 4], help="arm counts (default 2 3 4)")
     args = parser.parse_args()
-    print(f"internal-force QP, median over {args.ticks} ticks (us per solve); qpsolvers {qpsolvers.__version__}")
+    print(f"internal-force QP: us per solve, median over {args.ticks} ticks, median [min-max] of {args.repeat} "
+          f"passes; qpsolvers {qpsolvers.__version__}")
     print(f"persistent OSQP settings: {PERSISTENT_SETTINGS}")
     for n_arms, kind in ((2, "soft"), (3, "point"), (3, "soft"), (4, "point"), (4, "soft")):
         if n_arms not in args.arms:
@@ -190,13 +234,19 @@ def main() -> None:
         contacts, _ = scene(n_arms, kind)
         n = sum(c.dim for c in contacts)
         print(f"\n{n_arms} arms, {kind}-finger contacts ({n} variables)")
-        rows = run(n_arms, kind, args.ticks)
-        base = rows[0][1]
-        persistent = rows[2][1]
-        print(f"  {'method':32s} {'median us':>10s} {'plain/this':>11s} {'this/persist':>13s} {'max|GF-w|':>10s} "
-              f"{'max|x-quadprog|':>16s}")
-        for name, us, eq, diff in rows:
-            print(f"  {name:32s} {us:10.1f} {base / us:10.1f}x {us / persistent:12.2f}x {eq:10.1e} {diff:16.1e}")
+        rows, baseline, notes = run(n_arms, kind, args.ticks, args.repeat)
+        base = next(r[1] for r in rows if r[0] == baseline)
+        persistent = next(r[1] for r in rows if r[0] == "persistent")
+        print(f"  {'method':36s} {'median us':>9s} {'[min-max]':>15s} {'base/this':>10s} {'this/pers':>10s} "
+              f"{'max|GF-w|':>10s} {'max|x-quadprog|':>16s}")
+        for name, us, lo, hi, eq, diff in rows:
+            mark = " *" if name == baseline else ""
+            print(f"  {name + mark:36s} {us:9.1f} {f'[{lo:.1f}-{hi:.1f}]':>15s} {base / us:9.1f}x "
+                  f"{us / persistent:9.2f}x {eq:10.1e} {diff:16.1e}")
+        print("  * fair plain baseline: the fastest plain OSQP call within 1e-6 of quadprog and 1e-8 of w on every "
+              "tick")
+        for note in notes:
+            print(f"  note: {note}")
 
 
 if __name__ == "__main__":

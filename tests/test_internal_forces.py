@@ -334,6 +334,84 @@ def test_persistent_with_anisotropic_weight() -> None:
         np.testing.assert_allclose(fast.F_e, plain.F_e, atol=1e-6)
 
 
+REUSED = "solved (previous active set)"
+
+
+def test_reused_active_set_matches_quadprog_across_active_set_changes() -> None:
+    # the weight sweeps from 2 N (only the f_min bounds bind) to 60 N (friction faces bind), with lateral pushes and
+    # a squeeze reference on half of the ticks: the active set changes several times. Every tick, whichever branch
+    # solved it (previous active set or OSQP), must be the exact QP optimum (quadprog) and physical
+    cs, ps = three_fingers(mu=0.4)
+    qp = InternalForceQP(cs)
+    plain_qp = InternalForceQP(cs, reuse_active_set=False)
+    worst, statuses = 0.0, []
+    for k in range(60):
+        R = rot_z(0.01 * k)
+        G = grasp_matrix([R @ p for p in ps], cs)
+        fz = 2.0 + 58.0 * (0.5 - 0.5 * math.cos(2.0 * math.pi * k / 60.0))
+        w = np.array([3.0 * math.sin(0.3 * k), 1.0, fz, 0.05, -0.1 * math.cos(0.2 * k), 0.02])
+        F_int = squeeze_reference(cs, 15.0, R) if (k // 15) % 2 else None
+        fast = qp.solve(w, G, rotation=R, F_int=F_int)
+        osqp_only = plain_qp.solve(w, G, rotation=R, F_int=F_int)
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=F_int, solver="quadprog")
+        assert fast.found and exact.found and osqp_only.found, (fast.reason, exact.reason)
+        assert osqp_only.status != REUSED and osqp_only.iterations > 0
+        assert_physical(fast, G, w, cs, R)
+        worst = max(worst, float(np.max(np.abs(fast.F_e - exact.F_e))), float(np.max(np.abs(osqp_only.F_e -
+                                                                                               exact.F_e))))
+        statuses.append(fast.status)
+    assert worst < 1e-7
+    assert qp.reused_ticks == statuses.count(REUSED)
+    n_osqp = len(statuses) - statuses.count(REUSED)
+    assert 3 <= n_osqp <= 40, statuses  # the active set changed (OSQP ran), and was mostly reused
+    assert plain_qp.reused_ticks == 0
+
+
+def test_stale_active_set_is_not_reused() -> None:
+    # 60 N of weight makes the friction faces active; at 2 N only the f_min bounds are: the previous active set's KKT
+    # point has multipliers of the wrong sign there (pulling on the friction faces) and must be rejected
+    cs, ps = three_fingers(mu=0.4)
+    G = grasp_matrix(ps, cs)
+    qp = InternalForceQP(cs)
+    heavy = np.array([0.5, 0.3, 60.0, 0.0, 0.0, 0.0])
+    light = np.array([0.5, 0.3, 2.0, 0.0, 0.0, 0.0])
+    first = qp.solve(heavy, G)
+    assert first.status != REUSED and first.found
+    assert qp.solve(heavy * 1.01, G).status == REUSED  # same active set
+    for w in (light, light):
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, solver="quadprog")
+        res = qp.solve(w, G)
+        assert res.found
+        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-8)
+    assert res.status == REUSED  # the second light tick reuses the light active set
+    assert qp.reused_ticks == 2
+    qp.reset()
+    assert qp.solve(light, G).status != REUSED
+    # a purely vertical load puts each vertical tangential force on an edge of its 6-facet pyramid: two faces per
+    # contact, 6 active faces for 3 internal degrees of freedom (dependent rows, multipliers not unique): that
+    # active set is not reused, OSQP solves every such tick
+    vertical = np.array([0.0, 0.0, 60.0, 0.0, 0.0, 0.0])
+    exact = solve_internal_forces(w=vertical, G=G, contacts=cs, solver="quadprog")
+    for _ in range(2):
+        res = qp.solve(vertical, G)
+        assert res.found and res.status != REUSED
+        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7)
+
+
+def test_nan_tick_leaves_the_workspace_usable() -> None:
+    cs, ps = two_palms()
+    G = grasp_matrix(ps, cs)
+    w = np.array([0.0, 1.0, 10.0, 0.0, 0.0, 0.0])
+    qp = InternalForceQP(cs)
+    before = qp.solve(w, G)
+    with pytest.raises(InvalidInputError, match="G contains non-finite"):
+        qp.solve(w, np.where(G == 0.0, np.nan, G))
+    after = qp.solve(w, G)
+    assert after.found
+    np.testing.assert_allclose(after.F_e, before.F_e, atol=1e-10)
+    assert_physical(after, G, w, cs)
+
+
 def test_problem_is_a_qpsolvers_problem() -> None:
     cs, ps = two_palms()
     G = grasp_matrix(ps, cs)

@@ -174,6 +174,16 @@ class InternalForceResult:
     iterations: int = -1
     _grasp: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = field(default=None, repr=False, compare=False)
 
+    def __getattr__(self, name: str) -> FrictionMargins:
+        # only called for attributes not in the instance dict: the persistent path leaves ``friction_margins`` to be
+        # computed on first access (from the object-frame solution it stores), out of the control tick
+        src = self.__dict__.get("_margin_src")
+        if name != "friction_margins" or src is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        margins: FrictionMargins = src[0].margins_local(src[1])
+        self.__dict__["friction_margins"] = margins
+        return margins
+
     @cached_property
     def F_int(self) -> np.ndarray:
         """Internal part of ``F_e``: ``F_e - G# w`` (Q-weighted pseudo-inverse), in the null space of G (computed on
@@ -292,6 +302,13 @@ class _Layout:
         else:
             tors = tilt = self._empty
         return FrictionMargins(fn, tang, tors, tilt, self.soft)
+
+    def margins_local(self, y: np.ndarray) -> FrictionMargins:
+        """:meth:`margins` of wrenches ``y`` expressed in the object frame (each block R^T times the world block): the
+        margins are frame invariant, and there the contact rows are the constant local ones."""
+        ax = np.zeros(self.m)
+        ax[self.rows : self.rows + self.m_c] = self.C_local @ y
+        return self.margins(y, ax)
 
     def check_torque_limits(self, torque_limits: Sequence[TorqueLimit | None] | None,
                             fixed: bool) -> list[TorqueLimit | None]:
@@ -676,6 +693,41 @@ def _as_sparse(problem: InternalForceProblem) -> InternalForceProblem:
 # Fast path: a persistent OSQP workspace
 
 
+class _ActiveSet:
+    """The equality-constrained QP on one active set, factorised: ``[y; lambda] = X b_a + Y r`` (see
+    :class:`InternalForceQP`), with ``b_a = [lo, hi][gather]`` the active bounds."""
+
+    __slots__ = ("X", "Y", "gather", "key", "rows", "sign", "signed")
+    X: np.ndarray
+    Y: np.ndarray
+    gather: np.ndarray
+    key: bytes
+    rows: np.ndarray
+    sign: np.ndarray
+    signed: bool
+
+    @classmethod
+    def build(cls, key: bytes, A: np.ndarray, Qinv: np.ndarray, is_eq: np.ndarray, m: int) -> _ActiveSet | None:
+        """The factorisation for the active set ``key`` (indices into ``[lo, hi]``) of the rows of ``A``; None when
+        its rows are (nearly) dependent, so that the multipliers are not unique."""
+        gather = np.frombuffer(key, dtype=np.intp).copy()
+        rows = gather % m
+        Aa = A[rows]
+        H = Qinv @ Aa.T
+        M = Aa @ H
+        if not np.all(np.isfinite(M)) or np.linalg.cond(M) > 1e8:
+            return None
+        Minv = np.linalg.inv(M)
+        HM = H @ Minv
+        self = cls.__new__(cls)
+        self.key, self.gather, self.rows = key, gather, rows
+        self.X = np.vstack([HM, -Minv])
+        self.Y = np.vstack([np.eye(A.shape[1]) - HM @ Aa, Minv @ Aa])
+        self.sign = np.where(is_eq[rows], 0.0, np.where(gather >= m, 1.0, -1.0))
+        self.signed = bool(np.any(self.sign != 0.0))
+        return self
+
+
 class InternalForceQP:
     """The internal-force QP with a persistent, warm-started OSQP workspace, for use at every control tick.
 
@@ -684,10 +736,33 @@ class InternalForceQP:
     there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
     tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
     (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
-    previous tick's solution (warm start) with a loose ADMM tolerance and polishes it; the polished point is then
-    checked like the plain path's (equality projection, every constraint) plus its multipliers' signs (a wrong
-    active set triggers one re-solve with tolerances tightened to 1e-9). Same problem, result and fallback as
+    previous solution (warm start) with a loose ADMM tolerance and polishes it; the polished point is then checked
+    like the plain path's (equality projection, every constraint) plus its multipliers' signs (a wrong active set
+    triggers one re-solve with tolerances tightened to 1e-9). Same problem, result and fallback as
     :func:`solve_internal_forces`.
+
+    **Active-set reuse** (``reuse_active_set=True``, the default): along a control trajectory the set of active
+    constraints rarely changes between ticks. After an accepted OSQP solution the active set (equality rows, and
+    the inequality rows with a nonzero multiplier, at their lower or upper bound) is kept with the factorised KKT
+    system of the equality-constrained QP on it (when it is well conditioned):
+
+    .. math::
+
+        y = r - Q^{-1} A_a^T \\lambda, \\qquad \\lambda = (A_a Q^{-1} A_a^T)^{-1} (A_a r - b_a)
+
+    (``r`` the object-frame reference internal force, ``b_a`` the active bounds, ``A_a`` their rows). The next
+    tick first evaluates this (two small matrix-vector products). The point is accepted only when it satisfies the
+    KKT conditions of the full QP: the G rows to 1e-11 (relative, as after the projection), every other row within
+    1e-9 (relative), and every active inequality's multiplier of the right sign (>= 0 at an upper bound, <= 0 at a
+    lower one, within 1e-9 relative). The QP is strictly convex, so such a point IS its unique optimum (the one
+    OSQP + polishing converges to); otherwise the tick goes to OSQP as above, warm-started from the last solution.
+    The cache is rebuilt whenever the constraint matrix changes, and is not used when Q is not invariant under the
+    rotation (P then changes every tick). :attr:`reused_ticks` counts the ticks solved this way.
+
+    Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
+    checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
+    The contacts, weight and torque-row structure are validated once, here. Friction margins are computed on first
+    access of :attr:`InternalForceResult.friction_margins` (not in the control tick).
 
     Args:
         contacts: The contact models, in the grasp matrix's column order.
@@ -696,6 +771,7 @@ class InternalForceQP:
         torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
             (0 or None: never limited); fixes the torque rows.
         settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
+        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
 
     Raises:
         InvalidInputError: bad contacts, rows, torque_dofs or weight.
@@ -709,6 +785,7 @@ class InternalForceQP:
         weight: Any = None,
         torque_dofs: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
+        reuse_active_set: bool = True,
     ) -> None:
         cs = check_contacts(contacts)
         if rows is None:
@@ -750,12 +827,16 @@ class InternalForceQP:
         self._P = P
         self._A = np.zeros((L.m, L.n))
         self._A[L.rows : L.rows + L.m_c] = L.C_local
-        self._lo = np.zeros(L.m)
-        self._hi = np.zeros(L.m)
+        # the bounds as views of one buffer [lo, hi], so the active bounds are one gather
+        self._lohi = np.zeros(2 * L.m)
+        self._lo = self._lohi[: L.m]
+        self._hi = self._lohi[L.m :]
         self._lo[L.rows : L.rows + L.m_c] = L.c_lo
         self._hi[L.rows : L.rows + L.m_c] = L.c_hi
         for rs in L.torque_row_slices:
             self._lo[rs], self._hi[rs] = -_BIG, _BIG
+        self._is_eq = np.zeros(L.m, dtype=bool)
+        self._is_eq[L.eq_rows] = True
         self._Ax_sent: np.ndarray | None = None
         self._Ax_tol = 0.0
         self._q_zero = False
@@ -765,20 +846,18 @@ class InternalForceQP:
         self._ext: Any = None
         self._solved = 1
         self._retries = 0
-        #: Wall time [s] of the last tick's OSQP calls (data update and solve), the rest being Python / numpy.
+        #: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active set), the rest
+        #: being Python / numpy.
         self.last_osqp_time = 0.0
-        self._K: np.ndarray | None = None
-        # linear maps from A y to the margins' (f_n, n^T tau) and (mu f_n, gamma f_n): see _fast_finish
-        nc, ns = len(cs), len(L.soft)
-        Mu = np.zeros((nc + ns, L.m))
-        Mv = np.zeros((nc + ns, L.m))
-        Mu[np.arange(nc), L.normal_rows] = 1.0
-        Mv[np.arange(nc), L.normal_rows] = L.mu
-        for j, i in enumerate(L.soft):
-            Mu[nc + j, L.torsion_rows[j]] = 1.0
-            Mu[nc + j, L.normal_rows[i]] = L.gamma[j]
-            Mv[nc + j, L.normal_rows[i]] = L.gamma[j]
-        self._Mu, self._Mv = Mu, Mv
+        # active-set reuse: the matrix the cache was built for, the cache, the current entry, the last solution
+        self._reuse = bool(reuse_active_set)
+        self._A_ref: np.ndarray | None = None
+        self._A_ref_tol = 0.0
+        self._as_cache: dict[bytes, _ActiveSet | None] = {}
+        self._as: _ActiveSet | None = None
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (y, full multipliers) of the last accepted tick
+        self._warm_pending = False
+        self._reused = 0
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -800,12 +879,21 @@ class InternalForceQP:
         """How many ticks so far needed the tightened re-solve."""
         return self._retries
 
+    @property
+    def reused_ticks(self) -> int:
+        """How many ticks so far were solved by the previous active set (no OSQP call)."""
+        return self._reused
+
     def reset(self) -> None:
-        """Drop the workspace (the next :meth:`solve` sets OSQP up afresh, without warm start)."""
+        """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
         self._solver = None
         self._ext = None
         self._Ax_sent = None
-        self._K = None
+        self._A_ref = None
+        self._as_cache.clear()
+        self._as = None
+        self._last = None
+        self._warm_pending = False
 
     def solve(
         self,
@@ -849,43 +937,59 @@ class InternalForceQP:
             else:
                 A[:k] = Gc
                 wl = wv
+        lo[:k] = wl
+        hi[:k] = wl
         if not math.isfinite(float(A[:k].sum()) + float(wl.sum())):  # NaN / inf in w, G or the rotation
+            lo[:k] = hi[:k] = 0.0
+            A[:k] = 0.0
             _check_w_G(w, G, k, n)
             rotation_matrix(rotation, L.planar)
             raise NonFiniteError("w, G and rotation (their product overflows)", None)
-        lo[:k] = wl
-        hi[:k] = wl
         if L.has_torque:
             self._torque_rows(tls, R)
         Qinv = L.Qinv
         Px = None
         if F_int is None:
-            ref, q = self._zeros, self._zeros
+            ref, ref_l, q = self._zeros, None, self._zeros
         else:
             ref = as_vector(F_int, n, "F_int")
-            q = None
+            ref_l = ref if R is None else (ref.reshape(-1, b) @ R).reshape(-1)
         if not self._Q_invariant and R is not None:
             BR = np.kron(np.eye(self._nb), R)
             P_obj = BR.T @ L.Q @ BR
             Qinv = BR.T @ L.Qinv @ BR
             Px = P_obj.ravel()[self._P_flat]
-        if q is None:
-            ref_l = ref if R is None else (ref.reshape(-1, b) @ R).reshape(-1)
+        if ref_l is not None:
             q = -(L.Q @ ref_l) if Px is None else -(P_obj @ ref_l)
+        if self._reuse and Px is None:
+            ref_a = self._A_ref
+            if ref_a is None or not float(abs(A - ref_a).max()) <= self._A_ref_tol:  # the matrix changed
+                self._A_ref = A.copy()
+                self._A_ref_tol = 1e-12 * (1.0 + float(abs(A).max()))
+                key = None if self._as is None else self._as.key
+                self._as_cache.clear()
+                self._as = None if key is None else self._active_set(key)
+            if self._as is not None:
+                fast = self._reuse_tick(self._as, wv, Gm, R, ref_l, t0)
+                if fast is not None:
+                    return fast
+        # OSQP
         Ax = A.ravel()[self._flat]
         t1 = time.perf_counter()
         if self._solver is None:
             self._setup(q, Ax, Px)
-            pushed = True
         else:
-            pushed = self._update(q, Ax, Px)
-        if pushed or self._K is None:
-            self._K = np.vstack([A, self._Mu @ A, self._Mv @ A])
+            self._update(q, Ax, Px)
+            if self._warm_pending and self._last is not None:
+                self._solver.warm_start(x=self._last[0], y=self._last[1])
+        self._warm_pending = False
         y, ydual, status, iterations = self._run()
         self.last_osqp_time = time.perf_counter() - t1
         if y is not None and ydual is not None:
             fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
             if fast is not None:
+                if self._reuse and Px is None:
+                    self._learn(ydual, fast.F_e, y)
                 return fast
         a = _Assembled.in_frame(L, wv, Gm, ref, A, lo, hi, R, Qinv)
         ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
@@ -899,21 +1003,81 @@ class InternalForceQP:
             iterations += more
             ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
         result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
+        self._as = None
+        self._last = None
         if ya is None:  # do not warm-start the next tick from an infeasibility certificate
             self._solver.warm_start(x=a.to_frame(result.F_e), y=np.zeros(L.m))
+        elif self._reuse and Px is None and ydual is not None and self._kkt_signs(ydual, a):
+            self._learn(ydual, result.F_e, ya)
         return result
+
+    # -- active-set reuse --
+
+    def _learn(self, ydual: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        """Keep the active set of an accepted solution (object-frame ``y``, multipliers ``ydual``)."""
+        scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
+        m = self._layout.m
+        active = self._is_eq | (np.abs(ydual) > 1e-9 * scale)
+        rows = np.flatnonzero(active)
+        upper = (ydual[rows] > 0) & ~self._is_eq[rows]
+        key = (rows + m * upper).astype(np.intp).tobytes()
+        self._as = self._active_set(key)
+        self._last = (y, ydual)
+
+    def _active_set(self, key: bytes) -> _ActiveSet | None:
+        if key in self._as_cache:
+            return self._as_cache[key]
+        if len(self._as_cache) >= 32:
+            self._as_cache.clear()
+        entry = _ActiveSet.build(key, self._A, self._layout.Qinv, self._is_eq, self._layout.m)
+        self._as_cache[key] = entry
+        return entry
+
+    def _reuse_tick(self, s: _ActiveSet, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None,
+                    t0: float) -> InternalForceResult | None:
+        """The KKT point of the previous active set, when it satisfies every KKT condition of this tick's QP (see the
+        class docstring); None otherwise."""
+        L = self._layout
+        k, n = L.rows, L.n
+        sol = s.X @ self._lohi[s.gather]
+        if ref_l is not None:
+            sol += s.Y @ ref_l
+        y = sol[:n]
+        ax = self._A @ y
+        d = np.maximum(self._lo - ax, ax - self._hi)
+        scale = max(1.0, float(abs(w).max()))
+        dk = d[:k]
+        eq_res = math.sqrt(float(dk @ dk))
+        dmax = float(d.max())
+        if not (eq_res <= _EQ_SKIP * scale and dmax <= 1e-9 * scale):  # (also catches NaN)
+            return None
+        if s.signed and not float((sol[n:] * s.sign).min()) >= -1e-9 * scale:
+            return None
+        x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
+        self._reused += 1
+        self._warm_pending = True
+        self.last_osqp_time = 0.0
+        ydual = self._zeros_m()
+        ydual[s.rows] = sol[n:]
+        self._last = (y, ydual)
+        return _new_result(
+            wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
+            equality_residual=eq_res, constraint_violation=max(0.0, float(d[k:].max())),
+            solver="osqp (persistent)", status="solved (previous active set)", solve_time=time.perf_counter() - t0,
+            iterations=0, _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
+        )
+
+    def _zeros_m(self) -> np.ndarray:
+        return np.zeros(self._layout.m)
 
     def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
                      status: str, iterations: int, t0: float) -> InternalForceResult | None:
         """The result of a polished OSQP point that needs no projection and passes every check, with a minimum of
-        numpy calls (one product K y gives A y and the margins' linear parts); None sends the tick to the general
-        path (projection, re-solve, fallback)."""
+        numpy calls; None sends the tick to the general path (projection, re-solve, fallback)."""
         L = self._layout
-        assert self._K is not None
-        m, k, nc = L.m, L.rows, len(L.contacts)
+        k = L.rows
         scale = max(1.0, float(abs(w).max()))
-        z = self._K @ y
-        ax = z[:m]
+        ax = self._A @ y
         lo_ax, ax_hi = self._lo - ax, ax - self._hi
         d = np.maximum(lo_ax, ax_hi)
         if not d[L.eq_rows].max() <= _EQ_SKIP * scale:  # (also catches NaN)
@@ -927,15 +1091,11 @@ class InternalForceQP:
         x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
         dk = d[:k]  # the object-frame rows of G x = w: same Euclidean norm as in the world
         eq_res = math.sqrt(float(dk @ dk))
-        nu = nc + len(L.soft)
-        u, v = z[m : m + nu], z[m + nu :]
-        t = np.sqrt(np.maximum(L.square_sum @ (y * y) - u * u, 0.0))
-        margins = FrictionMargins(u[:nc], v[:nc] - t[:nc], v[nc:] - abs(u[nc:]), t[nc:], L.soft)
         return _new_result(
             wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
-            equality_residual=eq_res, constraint_violation=viol, friction_margins=margins,
+            equality_residual=eq_res, constraint_violation=viol,
             solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0, iterations=iterations,
-            _grasp=(G, L.Qinv, w, scale),
+            _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
         )
 
     def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
