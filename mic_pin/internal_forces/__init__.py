@@ -22,6 +22,7 @@ from mic_pin.internal_forces.contacts import (
     friction_margins,
     squeeze_reference,
 )
+from mic_pin.internal_forces.mic_solver import FrictionQPSolver, FrictionQPStats, QPDiagnostics
 from mic_pin.internal_forces.qp import (
     DEFAULT_SETTINGS,
     PERSISTENT_SETTINGS,
@@ -38,10 +39,13 @@ __all__ = [
     "PERSISTENT_SETTINGS",
     "Contact",
     "FrictionMargins",
+    "FrictionQPSolver",
+    "FrictionQPStats",
     "InternalForceProblem",
     "InternalForceQP",
     "InternalForceResult",
     "PointContact",
+    "QPDiagnostics",
     "SoftFingerContact",
     "TorqueLimit",
     "build_internal_force_problem",
