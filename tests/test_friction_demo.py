@@ -141,6 +141,9 @@ def test_inactive_constraints_give_mic_formula_with_the_squeeze(task: Cooperativ
     expected = gm.solve(req.wrench) + gm.project(gm.to_components(world))
     np.testing.assert_allclose(f_e, expected, atol=1e-7)
     assert solver.last is not None and solver.last.found and not solver.last.fallback
+    # the same squeeze given as MIC's own F_int (grasp components) instead of the adapter's squeeze
+    req.f_int = gm.to_components(world)
+    np.testing.assert_allclose(FrictionQPSolver(contacts).solve(req), expected, atol=1e-7)
 
 
 def test_other_backend_gives_the_same_wrenches(task: CooperativeTask) -> None:

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
-from mic_pin.internal_forces.contacts import Contact, check_contacts, contact_columns, squeeze_reference
+from mic_pin.internal_forces.contacts import Contact, check_contacts, contact_columns
 from mic_pin.internal_forces.qp import InternalForceQP, InternalForceResult, TorqueLimit, solve_internal_forces
 from mic_pin.validation import as_vector
 
@@ -161,10 +161,26 @@ class FrictionQPSolver:
         self._qp: InternalForceQP | None = None
         self._qp_dofs: tuple[int, ...] | None = None
         self._G = np.zeros((6, self._n))
-        for s in self._cols:
+        rows, cols, src, sign = [], [], [], []
+        for i, s in enumerate(self._cols):
             self._G[:3, s.start : s.start + 3] = np.eye(3)
             if s.stop - s.start == 6:
                 self._G[3:, s.start + 3 : s.stop] = np.eye(3)
+            # [r]x entries: (row, col, component of r, sign)
+            for r_, c_, k_, g_ in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0), (2, 0, 1, -1.0),
+                                   (2, 1, 0, 1.0)):
+                rows.append(3 + r_)
+                cols.append(s.start + c_)
+                src.append(3 * i + k_)
+                sign.append(g_)
+        self._skew_rows, self._skew_cols = np.array(rows), np.array(cols)
+        self._skew_src, self._skew_sign = np.array(src), np.array(sign)
+        # stacked-wrench index of every contact's force (and, soft fingers, torque) coordinates in the (n, 6) world
+        # array of grasp wrenches
+        self._world_index = np.concatenate([6 * i + np.arange(s.stop - s.start) for i, s in enumerate(self._cols)])
+        self._force_index = np.concatenate([np.arange(s.start, s.start + 3) for s in self._cols])
+        self._normals = np.array([c.normal for c in self.contacts])
+        self._squeezing = bool(np.any(self.squeeze > 0.0))
         self._checked: int | None = None
         self.last: InternalForceResult | None = None
         self.stats = FrictionQPStats()
@@ -214,8 +230,8 @@ class FrictionQPSolver:
             S: Euler-rate Jacobian, or None in angular coordinates.
         """
         G = self._G.copy()
-        for s, r in zip(self._cols, np.asarray(levers, dtype=float).reshape(-1, 3)):
-            G[3:, s.start : s.start + 3] = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        r = np.asarray(levers, dtype=float).reshape(-1)
+        G[self._skew_rows, self._skew_cols] = self._skew_sign * r[self._skew_src]
         if S is not None:
             G[3:] = S.T @ G[3:]
         return G
@@ -265,11 +281,11 @@ class FrictionQPSolver:
         G = self.grasp_matrix(gm.levers, gm.S)
         w = np.asarray(request.wrench, dtype=float)
         ref: np.ndarray | None = None
-        if np.any(self.squeeze > 0.0):
-            ref = squeeze_reference(self.contacts, self.squeeze, rotation=R)
+        if self._squeezing:  # squeeze_reference(contacts, squeeze, R), without its per-call validation
+            ref = np.zeros(self._n)
+            ref[self._force_index] = (self.squeeze[:, None] * (self._normals @ R.T)).reshape(-1)
         if request.f_int is not None:
-            world = gm.from_components(np.asarray(request.f_int, dtype=float))
-            extra = np.concatenate([world[i, : s.stop - s.start] for i, s in enumerate(self._cols)])
+            extra = gm.from_components(np.asarray(request.f_int, dtype=float)).reshape(-1)[self._world_index]
             ref = extra if ref is None else ref + extra
         tls = self._torque_limits(request)
         if self.solver == PERSISTENT:
@@ -282,10 +298,9 @@ class FrictionQPSolver:
             res = solve_internal_forces(None, self.solver, w=w, G=G, contacts=self.contacts, rotation=R, F_int=ref,
                                         torque_limits=tls, weight=self.weight, settings=self.settings)
         x = res.F_e
-        world = np.zeros((len(self.contacts), 6))
-        for i, s in enumerate(self._cols):
-            world[i, : s.stop - s.start] = x[s]
-        f_e = gm.to_components(world)
+        world = np.zeros(6 * len(self.contacts))
+        world[self._world_index] = x
+        f_e = gm.to_components(world.reshape(-1, 6))
         st = self.stats
         if not math.isfinite(float(f_e.sum())):  # never NaN: MIC's own minimum-norm wrenches
             f_e = gm.solve(w) if request.f_int is None else gm.solve(w) + gm.project(request.f_int)
