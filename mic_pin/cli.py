@@ -83,12 +83,14 @@ BENCHMARKS: dict[str, str] = {
 def _epilog(command: str) -> str:
     width = max(len(f) for f in FILES[command])
     lines = [f"  {name:<{width}}  {what}" for name, what in FILES[command].items()]
-    return "writes into --out:\n" + "\n".join(lines) + "\nA progress bar shows on stderr while it simulates."
+    return ("writes into --out:\n" + "\n".join(lines)
+            + "\nA progress bar shows on stderr while it runs (--no-progress hides it).")
 
 
 def _add_common(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default: {default_out})")
-    p.add_argument("--fast", action="store_true", help="shorter run for smoke tests (every file still written)")
+    p.add_argument("--fast", action="store_true",
+                   help="shorter run for smoke tests (figures, metrics.json and replay.html still written)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
