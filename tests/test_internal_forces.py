@@ -398,6 +398,29 @@ def test_stale_active_set_is_not_reused() -> None:
         np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7)
 
 
+def test_reused_active_set_with_changing_torque_jacobians(rng: np.random.Generator) -> None:
+    # the arm's Jacobian changes every tick (the constraint matrix changes): the previous active set is solved
+    # afresh (no factorisation kept) and must still be the exact optimum, with the 40 N m limit active throughout
+    cs, ps = two_palms()
+    G = grasp_matrix(ps, cs)
+    JT0 = 0.01 * rng.standard_normal((7, 6))
+    JT0[0, :3] += cs[0].normal
+    JT1 = 0.3 * rng.standard_normal((7, 6))
+    F_int = squeeze_reference(cs, 60.0)
+    qp = InternalForceQP(cs, torque_dofs=[7, 7])
+    for k in range(12):
+        J = JT0 * (1.0 + 0.02 * math.sin(0.5 * k))
+        tls = [TorqueLimit(J, np.zeros(7), 40.0), TorqueLimit(JT1, np.full(7, 0.5), 1000.0)]
+        w = np.array([0.1 * math.sin(0.3 * k), 0.0, 20.0 + 0.2 * k, 0.0, 0.4, 0.0])
+        res = qp.solve(w, G, F_int=F_int, torque_limits=tls)
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, F_int=F_int, torque_limits=tls, solver="quadprog")
+        assert res.found and exact.found
+        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-8)
+        assert np.max(np.abs(J @ res.wrenches[0])) == pytest.approx(40.0, abs=1e-6)
+        assert_physical(res, G, w, cs)
+    assert qp.reused_ticks >= 9
+
+
 def test_nan_tick_leaves_the_workspace_usable() -> None:
     cs, ps = two_palms()
     G = grasp_matrix(ps, cs)

@@ -694,38 +694,85 @@ def _as_sparse(problem: InternalForceProblem) -> InternalForceProblem:
 
 
 class _ActiveSet:
-    """The equality-constrained QP on one active set, factorised: ``[y; lambda] = X b_a + Y r`` (see
-    :class:`InternalForceQP`), with ``b_a = [lo, hi][gather]`` the active bounds."""
+    """The equality-constrained QP on one active set (see :class:`InternalForceQP`): its rows, and (for the current
+    constraint matrix, computed on first use) the factorised solution ``[y; lambda] = X b_a + Y r``, with
+    ``b_a = [lo, hi][gather]`` the active bounds and ``r`` the reference internal force.
 
-    __slots__ = ("X", "Y", "gather", "key", "rows", "sign", "signed")
-    X: np.ndarray
-    Y: np.ndarray
+    With ``M = A_a Q^-1 A_a^T`` (Cholesky, LAPACK ``dposv``), ``S1 = M^-1 A_a Q^-1`` and ``S2 = M^-1``:
+    ``y = S1^T b_a + (1 - S1^T A_a) r`` and ``lambda = -S2 b_a + S2 A_a r``. An active set whose rows are (nearly)
+    dependent (pivot ratio of M above 1e5, i.e. cond(M) >= 1e10; multipliers not unique or not accurate) is marked
+    ``degenerate`` and never used.
+    """
+
+    __slots__ = ("X", "_Aa", "_Y", "degenerate", "gather", "key", "rows", "sign", "signed")
+    X: np.ndarray | None
+    _Aa: np.ndarray | None
+    _Y: np.ndarray | None
+    degenerate: bool
     gather: np.ndarray
     key: bytes
     rows: np.ndarray
     sign: np.ndarray
     signed: bool
 
-    @classmethod
-    def build(cls, key: bytes, A: np.ndarray, Qinv: np.ndarray, is_eq: np.ndarray, m: int) -> _ActiveSet | None:
-        """The factorisation for the active set ``key`` (indices into ``[lo, hi]``) of the rows of ``A``; None when
-        its rows are (nearly) dependent, so that the multipliers are not unique."""
-        gather = np.frombuffer(key, dtype=np.intp).copy()
-        rows = gather % m
-        Aa = A[rows]
-        H = Qinv @ Aa.T
-        M = Aa @ H
-        if not np.all(np.isfinite(M)) or np.linalg.cond(M) > 1e8:
-            return None
-        Minv = np.linalg.inv(M)
-        HM = H @ Minv
-        self = cls.__new__(cls)
-        self.key, self.gather, self.rows = key, gather, rows
-        self.X = np.vstack([HM, -Minv])
-        self.Y = np.vstack([np.eye(A.shape[1]) - HM @ Aa, Minv @ Aa])
-        self.sign = np.where(is_eq[rows], 0.0, np.where(gather >= m, 1.0, -1.0))
+    def __init__(self, key: bytes, is_eq: np.ndarray, m: int) -> None:
+        self.key = key
+        self.gather = np.frombuffer(key, dtype=np.intp).copy()
+        self.rows = self.gather % m
+        self.sign = np.where(is_eq[self.rows], 0.0, np.where(self.gather >= m, 1.0, -1.0))
         self.signed = bool(np.any(self.sign != 0.0))
-        return self
+        self.invalidate()
+
+    def invalidate(self) -> None:
+        """Forget the factorisation (the constraint matrix changed)."""
+        self.X = self._Aa = self._Y = None
+        self.degenerate = False
+
+    @staticmethod
+    def _pivots_ok(c: np.ndarray) -> bool:
+        piv = np.abs(np.diag(c))
+        return bool(piv.min() > 0.0 and piv.max() <= 1e5 * piv.min())  # (pivot ratio^2: a lower bound of cond(M))
+
+    def factor(self, A: np.ndarray, Qinv: np.ndarray) -> bool:
+        """Factorise for the rows of ``A``; False (and ``degenerate``) when the rows are (nearly) dependent."""
+        from scipy.linalg import lapack
+
+        Aa = A[self.rows]
+        ma, n = Aa.shape
+        AQ = Aa @ Qinv
+        c, S, info = lapack.dposv(AQ @ Aa.T, np.hstack([AQ, np.eye(ma)]))
+        if info != 0 or not math.isfinite(float(S.sum())) or not self._pivots_ok(c):
+            self.degenerate = True
+            return False
+        self._Aa = Aa
+        self.X = np.vstack([S[:, :n].T, -S[:, n:]])
+        return True
+
+    @property
+    def Y(self) -> np.ndarray:
+        """The reference's map (computed on first use: only with a reference internal force)."""
+        if self._Y is None:
+            assert self.X is not None and self._Aa is not None
+            n = self._Aa.shape[1]
+            Y = -(self.X @ self._Aa)
+            Y[:n] += np.eye(n)
+            self._Y = Y
+        return self._Y
+
+    def direct(self, A: np.ndarray, Qinv: np.ndarray, lohi: np.ndarray, ref: np.ndarray | None) -> np.ndarray | None:
+        """``[y; lambda]`` solved afresh for this matrix (no factorisation kept: for a matrix that changes every
+        tick); None (and ``degenerate``) when the rows are (nearly) dependent."""
+        from scipy.linalg import lapack
+
+        Aa = A[self.rows]
+        AQ = Aa @ Qinv
+        rhs = -lohi[self.gather] if ref is None else Aa @ ref - lohi[self.gather]
+        c, lam, info = lapack.dposv(AQ @ Aa.T, rhs)
+        if info != 0 or not self._pivots_ok(c):
+            self.degenerate = True
+            return None
+        y = -(lam @ AQ) if ref is None else ref - lam @ AQ
+        return np.concatenate([y, lam])
 
 
 class InternalForceQP:
@@ -853,9 +900,10 @@ class InternalForceQP:
         self._reuse = bool(reuse_active_set)
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
-        self._as_cache: dict[bytes, _ActiveSet | None] = {}
+        self._as_cache: dict[bytes, _ActiveSet] = {}
         self._as: _ActiveSet | None = None
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (y, full multipliers) of the last accepted tick
+        # (y, multipliers, their rows) of the last tick solved by a reused active set
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._warm_pending = False
         self._reused = 0
 
@@ -939,12 +987,6 @@ class InternalForceQP:
                 wl = wv
         lo[:k] = wl
         hi[:k] = wl
-        if not math.isfinite(float(A[:k].sum()) + float(wl.sum())):  # NaN / inf in w, G or the rotation
-            lo[:k] = hi[:k] = 0.0
-            A[:k] = 0.0
-            _check_w_G(w, G, k, n)
-            rotation_matrix(rotation, L.planar)
-            raise NonFiniteError("w, G and rotation (their product overflows)", None)
         if L.has_torque:
             self._torque_rows(tls, R)
         Qinv = L.Qinv
@@ -961,27 +1003,46 @@ class InternalForceQP:
             Px = P_obj.ravel()[self._P_flat]
         if ref_l is not None:
             q = -(L.Q @ ref_l) if Px is None else -(P_obj @ ref_l)
+        # finiteness of w, G and R: checked on the rows they produce, before anything reaches OSQP or the active-set
+        # cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its acceptance test)
         if self._reuse and Px is None:
             ref_a = self._A_ref
-            if ref_a is None or not float(abs(A - ref_a).max()) <= self._A_ref_tol:  # the matrix changed
+            changed = ref_a is None or not float(abs(A - ref_a).max()) <= self._A_ref_tol
+            if changed:  # the matrix changed: every factorisation is stale
+                self._check_finite(w, G, rotation, wl)
                 self._A_ref = A.copy()
                 self._A_ref_tol = 1e-12 * (1.0 + float(abs(A).max()))
-                key = None if self._as is None else self._as.key
                 self._as_cache.clear()
-                self._as = None if key is None else self._active_set(key)
-            if self._as is not None:
-                fast = self._reuse_tick(self._as, wv, Gm, R, ref_l, t0)
-                if fast is not None:
-                    return fast
+                if self._as is not None:
+                    self._as.invalidate()
+                    self._as_cache[self._as.key] = self._as
+            s = self._as
+            if s is not None and not s.degenerate:
+                sol = None
+                if changed:
+                    sol = s.direct(A, Qinv, self._lohi, ref_l)
+                elif s.X is not None or s.factor(A, Qinv):
+                    assert s.X is not None
+                    sol = s.X @ self._lohi[s.gather]
+                    if ref_l is not None:
+                        sol += s.Y @ ref_l
+                if sol is not None:
+                    fast = self._reuse_tick(s, sol, wv, Gm, R, t0)
+                    if fast is not None:
+                        return fast
         # OSQP
+        self._check_finite(w, G, rotation, wl)
         Ax = A.ravel()[self._flat]
         t1 = time.perf_counter()
         if self._solver is None:
             self._setup(q, Ax, Px)
         else:
             self._update(q, Ax, Px)
-            if self._warm_pending and self._last is not None:
-                self._solver.warm_start(x=self._last[0], y=self._last[1])
+            if self._warm_pending and self._last is not None:  # from the last (reused active set) solution
+                y_last, lam, act = self._last
+                ydual_last = np.zeros(L.m)
+                ydual_last[act] = lam
+                self._solver.warm_start(x=y_last, y=ydual_last)
         self._warm_pending = False
         y, ydual, status, iterations = self._run()
         self.last_osqp_time = time.perf_counter() - t1
@@ -989,7 +1050,7 @@ class InternalForceQP:
             fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
             if fast is not None:
                 if self._reuse and Px is None:
-                    self._learn(ydual, fast.F_e, y)
+                    self._learn(ydual)
                 return fast
         a = _Assembled.in_frame(L, wv, Gm, ref, A, lo, hi, R, Qinv)
         ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
@@ -1008,13 +1069,25 @@ class InternalForceQP:
         if ya is None:  # do not warm-start the next tick from an infeasibility certificate
             self._solver.warm_start(x=a.to_frame(result.F_e), y=np.zeros(L.m))
         elif self._reuse and Px is None and ydual is not None and self._kkt_signs(ydual, a):
-            self._learn(ydual, result.F_e, ya)
+            self._learn(ydual)
         return result
+
+    def _check_finite(self, w: Any, G: Any, rotation: Any, wl: np.ndarray) -> None:
+        """Raise (with the culprit named) when the G rows of A or ``wl`` (so w, G or the rotation) are not finite."""
+        L = self._layout
+        k = L.rows
+        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum())):
+            return
+        self._lo[:k] = self._hi[:k] = 0.0
+        self._A[:k] = 0.0
+        _check_w_G(w, G, k, L.n)
+        rotation_matrix(rotation, L.planar)
+        raise NonFiniteError("w, G and rotation (their product overflows)", None)
 
     # -- active-set reuse --
 
-    def _learn(self, ydual: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-        """Keep the active set of an accepted solution (object-frame ``y``, multipliers ``ydual``)."""
+    def _learn(self, ydual: np.ndarray) -> None:
+        """Keep the active set of an accepted solution from its multipliers ``ydual``."""
         scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
         m = self._layout.m
         active = self._is_eq | (np.abs(ydual) > 1e-9 * scale)
@@ -1022,34 +1095,29 @@ class InternalForceQP:
         upper = (ydual[rows] > 0) & ~self._is_eq[rows]
         key = (rows + m * upper).astype(np.intp).tobytes()
         self._as = self._active_set(key)
-        self._last = (y, ydual)
 
-    def _active_set(self, key: bytes) -> _ActiveSet | None:
-        if key in self._as_cache:
-            return self._as_cache[key]
-        if len(self._as_cache) >= 32:
-            self._as_cache.clear()
-        entry = _ActiveSet.build(key, self._A, self._layout.Qinv, self._is_eq, self._layout.m)
-        self._as_cache[key] = entry
+    def _active_set(self, key: bytes) -> _ActiveSet:
+        entry = self._as_cache.get(key)
+        if entry is None:
+            if len(self._as_cache) >= 32:
+                self._as_cache.clear()
+            entry = self._as_cache[key] = _ActiveSet(key, self._is_eq, self._layout.m)
         return entry
 
-    def _reuse_tick(self, s: _ActiveSet, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None,
+    def _reuse_tick(self, s: _ActiveSet, sol: np.ndarray, w: np.ndarray, G: np.ndarray, R: np.ndarray | None,
                     t0: float) -> InternalForceResult | None:
-        """The KKT point of the previous active set, when it satisfies every KKT condition of this tick's QP (see the
-        class docstring); None otherwise."""
+        """The result for ``sol = [y; lambda]``, the KKT point of the previous active set ``s``, when it satisfies
+        every KKT condition of this tick's QP (see the class docstring); None otherwise."""
         L = self._layout
         k, n = L.rows, L.n
-        sol = s.X @ self._lohi[s.gather]
-        if ref_l is not None:
-            sol += s.Y @ ref_l
         y = sol[:n]
         ax = self._A @ y
         d = np.maximum(self._lo - ax, ax - self._hi)
         scale = max(1.0, float(abs(w).max()))
         dk = d[:k]
-        eq_res = math.sqrt(float(dk @ dk))
-        dmax = float(d.max())
-        if not (eq_res <= _EQ_SKIP * scale and dmax <= 1e-9 * scale):  # (also catches NaN)
+        eq_res = math.sqrt(float(dk @ dk))  # (>= the largest G-row residual)
+        viol = float(d[k:].max())
+        if not (eq_res <= _EQ_SKIP * scale and viol <= 1e-9 * scale):  # (also catches NaN)
             return None
         if s.signed and not float((sol[n:] * s.sign).min()) >= -1e-9 * scale:
             return None
@@ -1057,18 +1125,13 @@ class InternalForceQP:
         self._reused += 1
         self._warm_pending = True
         self.last_osqp_time = 0.0
-        ydual = self._zeros_m()
-        ydual[s.rows] = sol[n:]
-        self._last = (y, ydual)
+        self._last = (y, sol[n:], s.rows)
         return _new_result(
             wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
-            equality_residual=eq_res, constraint_violation=max(0.0, float(d[k:].max())),
+            equality_residual=eq_res, constraint_violation=max(0.0, viol),
             solver="osqp (persistent)", status="solved (previous active set)", solve_time=time.perf_counter() - t0,
             iterations=0, _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
         )
-
-    def _zeros_m(self) -> np.ndarray:
-        return np.zeros(self._layout.m)
 
     def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
                      status: str, iterations: int, t0: float) -> InternalForceResult | None:
