@@ -61,6 +61,7 @@ __all__ = [
     "margin_series",
     "run_friction_demo",
     "run_variant",
+    "summary_lines",
 ]
 
 VARIANTS: tuple[str, ...] = ("qp", "min_norm")
@@ -85,6 +86,8 @@ class FrictionDemoSettings:
         wall_stiffness: Penalty stiffness per box corner [N/m]. wall_damping: Per corner [N s/m].
         dt: Physics step = control period [s]. integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
         solver: ``"persistent"`` (warm-started OSQP) or a qpsolvers backend name.
+        torque_limits: Give the QP each Panda's joint-torque limits (the URDF efforts) as constraints
+            (see :class:`FrictionQPSolver`).
         with_geometry: Load the Pandas' meshes (for replays).
     """
 
@@ -105,6 +108,7 @@ class FrictionDemoSettings:
     dt: float = 1e-3
     integrator: str = "rk4"
     solver: str = "persistent"
+    torque_limits: bool = False
     with_geometry: bool = False
 
     @classmethod
@@ -231,7 +235,9 @@ def run_variant(task: CooperativeTask, contacts: Sequence[SoftFingerContact], va
                                 value=variant)
     stats: FrictionQPStats | None = None
     if variant == "qp":
-        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
+        limits = ([np.asarray(r.model.effortLimit, dtype=float) for r in task.scene.robots] if settings.torque_limits
+                  else None)
+        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver, torque_limits=limits)
         ctl: Any = QPDiagnostics(task.make_controller("mic", internal_force_solver=solver), solver)
         run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
                        label=_LABELS[variant], progress=progress)
@@ -362,3 +368,53 @@ def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> 
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
+    """A few lines of text with the headline numbers of :func:`run_friction_demo`'s metrics."""
+    lines = []
+    for v in VARIANTS:
+        if v not in metrics:
+            continue
+        m = metrics[v]
+        mm = ", ".join(f"{x:.2f}" for x in m["min_margin"])
+        lines.append(f"{_LABELS[v]}: min friction margin per hand [{mm}] N at t = {m['min_margin_time']:.3f} s; "
+                     f"min torsional margin {min(m['min_torsional_margin']):.3f} N m; normal force "
+                     f"{min(m['normal_force_min']):.1f} .. {max(m['normal_force_max']):.1f} N; wall force peak "
+                     f"{m['contact_force_peak']:.0f} N")
+        if "qp_calls" in m:
+            lines.append(f"  QP: {m['qp_calls']} ticks, found {m['qp_found']}, fallback {m['qp_fallback']}; "
+                         f"{m['qp_solve_time_median_us']:.0f} us median per tick (p99 {m['qp_solve_time_p99_us']:.0f}"
+                         f" us); planned min margin {min(m['planned_min_margin']):.2f} N")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m mic_pin.friction_demo [--out DIR] [--fast] [--set key=value ...]``: run, print, write files."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m mic_pin.friction_demo", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="out/friction", help="output folder (figure, metrics JSON)")
+    parser.add_argument("--fast", action="store_true", help="the short run of FrictionDemoSettings.fast()")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a FrictionDemoSettings field, e.g. --set mu=0.3 --set wall_stiffness=1e5")
+    args = parser.parse_args(argv)
+    overrides: dict[str, Any] = {}
+    fields = FrictionDemoSettings.__dataclass_fields__
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or key not in fields:
+            raise InvalidInputError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}",
+                                    name="set", value=item)
+        default = getattr(FrictionDemoSettings(), key)
+        overrides[key] = (value.lower() in ("1", "true", "yes")) if isinstance(default, bool) else \
+            type(default)(value)
+    settings = FrictionDemoSettings.fast(**overrides) if args.fast else FrictionDemoSettings(**overrides)
+    res = run_friction_demo(settings, out=args.out)
+    print("\n".join(summary_lines(res.metrics)))
+    print("written:", ", ".join(str(p) for p in res.files))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -245,3 +245,19 @@ def test_planar_contacts_raise() -> None:
 def test_unknown_variant_raises(task: CooperativeTask) -> None:
     with pytest.raises(InvalidInputError, match="unknown variant 'x'"):
         run_variant(task, friction_contacts(SETTINGS), "x", SETTINGS)
+
+
+def test_module_entry_point_writes_files(tmp_path: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    from mic_pin.friction_demo import main
+
+    assert main(["--fast", "--out", str(tmp_path), "--set", "duration=0.2", "--set", "torque_limits=true"]) == 0
+    out = capsys.readouterr().out
+    assert "MIC + friction QP: min friction margin" in out and "fallback 0" in out
+    assert (tmp_path / "friction_metrics.json").exists() and (tmp_path / "fig_friction_margins.png").exists()
+
+
+def test_module_entry_point_rejects_unknown_setting(tmp_path: Any) -> None:
+    from mic_pin.friction_demo import main
+
+    with pytest.raises(InvalidInputError, match="--set expects KEY=VALUE"):
+        main(["--out", str(tmp_path), "--set", "nope=1"])
