@@ -42,6 +42,7 @@ __all__ = [
     "finite_torques",
     "make_slots",
     "null_space_torque",
+    "task_torque",
 ]
 
 _VECTOR_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY", "JointModelPZ",
@@ -261,6 +262,52 @@ def null_space_torque(slot: ArmSlot, tau: np.ndarray) -> np.ndarray:
         return tau
     t0 = arm.C if slot.posture is None else arm.C + slot.posture.torque(arm)
     return tau + arm.N @ t0
+
+
+def task_torque(slot: ArmSlot, xdd: np.ndarray, qf: np.ndarray) -> np.ndarray:
+    """Joint torques realising the task acceleration ``xdd`` under the task wrench ``qf``, with the null space.
+
+    The operational-space law :math:`\\tau = J^T(\\Lambda \\ddot x + \\tilde C + Q_f) + N (C + \\tau_0)` (the last
+    term for a redundant arm only, :math:`\\tau_0` its posture torque or 0) evaluated without forming
+    :math:`\\Lambda`, :math:`\\tilde C` or N, by the identities :math:`\\tilde C = \\Lambda(J H^{-1} C - \\dot J
+    \\dot q)` and :math:`N = 1 - J^T \\Lambda J H^{-1}`:
+
+    .. math::
+        \\tau = C + \\tau_0 + J^T\\left(\\Lambda(\\ddot x - \\dot J \\dot q - J H^{-1} \\tau_0) + Q_f\\right)
+        \\ \\text{(redundant)}, \\qquad
+        \\tau = J^T\\left(\\Lambda(\\ddot x - \\dot J \\dot q + J H^{-1} C) + Q_f\\right) \\ \\text{(otherwise)}.
+
+    Args:
+        slot: The arm's slot (its Arm updated at this tick).
+        xdd: Task acceleration (arm task rows, LWA at the EE origin), float (m,).
+        qf: Task wrench on the arm task rows [N, N m], float (m,).
+
+    Returns:
+        Joint torques [N m], a new (nv,) array.
+    """
+    arm = slot.arm
+    y = xdd - arm.dJdq
+    if not slot.redundant:
+        y += arm.C.dot(arm.HinvJt)
+        z = arm.apply_lambda(y)
+        z += qf
+        return np.asarray(arm.J.T.dot(z))
+    post = slot.posture
+    if post is None:
+        z = arm.apply_lambda(y)
+        z += qf
+        tau = arm.J.T.dot(z)
+        tau += arm.C
+        return np.asarray(tau)
+    dq = post.q0 - arm.q if slot.vector_space else pin.difference(arm.model, arm.q, post.q0)
+    t0 = post.kp * dq - post.kd * arm.v
+    y -= t0.dot(arm.HinvJt)
+    z = arm.apply_lambda(y)
+    z += qf
+    tau = arm.J.T.dot(z)
+    tau += arm.C
+    tau += t0
+    return np.asarray(tau)
 
 
 def check_measurement(meas: Measurement, n: int) -> None:

@@ -54,11 +54,12 @@ from controllers.base import (
     check_measurement,
     make_slots,
     null_space_torque,
+    task_torque,
     trajectory_check,
 )
 from mic_pin.arm import Arm
 from mic_pin.control import ControlOutput, Measurement
-from mic_pin.estimation import ContactForceEstimator, ee_wrench_on_object, make_estimator
+from mic_pin.estimation import ContactForceEstimator, make_estimator
 from mic_pin.exceptions import ControllerError, InvalidInputError
 from mic_pin.grasp import Grasp
 from mic_pin.grasp_matrix import GraspMap, GraspMatrix, cross_rows
@@ -141,21 +142,39 @@ class ObjectLevelController:
 
     # ------------------------------------------------------------------------------------------------------------
     def _object_level(self, meas: Measurement) -> _Tick:
-        """Update every model at the measurement and compute the object-level law (20)."""
-        check_measurement(meas, self.n)
+        """Update every model at the measurement and compute the object-level law (20).
+
+        Hot path (one call per control tick): small products use ``ndarray.dot`` (a fraction of the call overhead
+        of ``@`` on arrays this small) and every array that leaves the tick is a fresh one.
+        """
+        n = self.n
+        check_measurement(meas, n)
         obj = self.object_model
-        obj.update(meas.object_pose, meas.object_twist)
-        for arm, q, v in zip(self.arms, meas.q, meas.v):
+        pose = meas.object_pose
+        obj.update(pose, meas.object_twist)
+        arms = self.arms
+        for arm, q, v in zip(arms, meas.q, meas.v):
             arm.update(q, v)
         ref = self.trajectory.sample(meas.t)
         err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
-        gm = self.grasp_map.update(meas.object_pose, obj.S if self._euler else None)
-        P_ee = np.array([a.pose.translation for a in self.arms])
-        W_meas = np.array(meas.wrist_wrenches, dtype=float).reshape(self.n, 6)
-        w_meas = ee_wrench_on_object(W_meas, P_ee, obj.position)
+        gm = self.grasp_map.update(pose, obj.S if self._euler else None)
+        Hee = np.array([a.pose.homogeneous for a in arms])  # (n, 4, 4): one stack for EE positions and rotations
+        P_ee = Hee[:, :3, 3]
+        r_ee = P_ee - obj.position
+        W_meas = np.array(meas.wrist_wrenches, dtype=float)
+        if W_meas.shape != (n, 6):
+            W_meas = W_meas.reshape(n, 6)
+        # ee_wrench_on_object(W_meas, P_ee, com): f = sum f_i, n_G = sum n_i + r_i x f_i
+        w_meas = np.add.reduce(W_meas, axis=0)
+        A = r_ee.T.dot(W_meas[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+        w_meas[3:] += A[_ANTI_P] - A[_ANTI_M]
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
-        xdd_cmd = err.xdd_des + self._K3 @ np.concatenate((err.e_dot, err.e, Fc))  # (A.2)
-        wrench = obj.M @ xdd_cmd + (obj.F_omega - obj.F_o - Fc)
+        xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
+        xdd_cmd += err.xdd_des
+        wrench = obj.M.dot(xdd_cmd)
+        wrench += obj.F_omega
+        wrench -= obj.F_o
+        wrench -= Fc
         f_int = self._f_int(meas.t)
         solver = self.internal_force_solver
         f_e: np.ndarray | None = None
@@ -172,10 +191,9 @@ class ObjectLevelController:
         Q_f = W_req
         if self._compliant.size:
             c = self._compliant
-            P_grasp = obj.position + gm.levers
             Q_f = W_req.copy()
-            Q_f[c, 3:] += cross_rows(P_grasp[c] - P_ee[c], W_req[c, :3])
-        return _Tick(ref, err, gm, Fc, xdd_cmd, f_e, W_req, Q_f, P_ee, W_meas, w_meas)
+            Q_f[c, 3:] += cross_rows(gm.levers[c] - r_ee[c], W_req[c, :3])
+        return _Tick(ref, err, gm, Fc, xdd_cmd, f_e, W_req, Q_f, P_ee, W_meas, w_meas, r_ee, Hee)
 
     def _internal_force(self, tick: _Tick) -> float:
         """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points)."""
@@ -202,9 +220,15 @@ class _Tick(NamedTuple):
     f_e: np.ndarray | None  # stacked grasp components (None on the fast path until asked for)
     W_req: np.ndarray  # (n, 6) required wrenches at the grasp points, world-aligned
     Q_f: np.ndarray  # (n, 6) the same at the EE origins
-    P_ee: np.ndarray
-    W_meas: np.ndarray
-    w_meas: np.ndarray
+    P_ee: np.ndarray  # (n, 3) EE origins in the world
+    W_meas: np.ndarray  # (n, 6) measured wrist wrenches (on the object, at the EE origins, world-aligned)
+    w_meas: np.ndarray  # their total at the CoM
+    r_ee: np.ndarray  # (n, 3) EE origins relative to the CoM
+    H_ee: np.ndarray  # (n, 4, 4) EE placements (homogeneous)
+
+
+_ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3
+_ANTI_M = np.array([7, 2, 3])  # (2,1), (0,2), (1,0)
 
 
 class MIC(ObjectLevelController):
@@ -239,6 +263,10 @@ class MIC(ObjectLevelController):
         self._keys = [(f"ee_error{i}", f"ee_error_dot{i}", f"Q_f{i}") for i in range(self.n)]
         self._off_t = np.array([s.offset.translation for s in self.slots])
         self._off_R = np.array([s.offset.rotation for s in self.slots])
+        # all arms on full 6-D tasks (the common case): the EE laws are evaluated for all arms at once, with the
+        # error gains stacked, [e_dot, e] @ [M^-1 k_d; M^-1 k_p]^T
+        self._K2 = np.vstack([self._Kd.T, self._Kp.T])
+        self._fast_full = self._all_full and not self._euler and self.object_model.task == "full"
 
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
@@ -248,69 +276,106 @@ class MIC(ObjectLevelController):
             SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
         """
         tk = self._object_level(measurement)
-        ref, err, obj = tk.ref, tk.err, self.object_model
+        ref, err = tk.ref, tk.err
+        n = self.n
+        arms = self.arms
         # EE references from the grasp constraints (25), all arms at once
         R_ref = ref.rotation
-        r_d = self._off_t @ R_ref.T  # (n, 3) lever arms of the EE references
-        w_d, al_d = ref.twist[3:], ref.acceleration[3:]
+        tw_ref, acc_ref = ref.twist, ref.acceleration
+        w_d, al_d = tw_ref[3:], acc_ref[3:]
+        r_d = self._off_t.dot(R_ref.T)  # (n, 3) lever arms of the EE references
         Kw = pin.skew(w_d)
+        Ka = pin.skew(al_d)
+        Ka += Kw.dot(Kw)  # a + al x r + w x (w x r) = a + Ka r
+        R_des = np.matmul(R_ref, self._off_R)
+        R_err = np.matmul(R_des, tk.H_ee[:, :3, :3].transpose(0, 2, 1))
+        rigid = self.ee_contact_term == "rigid_image"
+        if self._fast_full:
+            # X = [twist error, pose error] per arm (a fresh array: rows of it are this tick's diagnostics)
+            X = np.empty((n, 12))
+            np.subtract(tw_ref[:3], r_d.dot(Kw), out=X[:, :3])  # v + w x r  (rows: r^T [w]x^T = -r^T [w]x)
+            X[:, 3:6] = w_d
+            X[:, :6] -= np.array([a.twist for a in arms])
+            np.subtract(ref.position + r_d, tk.P_ee, out=X[:, 6:9])
+            for i in range(n):
+                X[i, 9:] = pin.log3(R_err[i])
+            XDD = X.dot(self._K2)  # each EE's commanded acceleration (24b): feedback part
+            XDD[:, :3] += r_d.dot(Ka.T)
+            dv = self._Minv.dot(tk.Fc)
+            XDD += acc_ref
+            XDD += dv  # rigid image: Gamma_i(dv) = (dv_f + dv_n x r_e, dv_n); object: M_des^-1 F_c_hat on every row
+            if rigid:
+                XDD[:, :3] -= tk.r_ee.dot(pin.skew(dv[3:]))
+            Q_f = tk.Q_f
+            taus = []
+            diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc}
+            for i, s in enumerate(self.slots):
+                tau = task_torque(s, XDD[i], Q_f[i])
+                if not math.isfinite(sum(tau.tolist())):
+                    raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
+                taus.append(tau)
+                k_e, k_ed, k_qf = self._keys[i]
+                diag[k_e] = X[i, 6:]
+                diag[k_ed] = X[i, :6]
+                if self.diagnostics:
+                    diag[k_qf] = Q_f[i]
+        else:
+            taus, diag = self._compute_general(tk, r_d, Kw, Ka, R_err, rigid)
+        if self.diagnostics:
+            diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
+            diag["internal_force"] = np.array([self._internal_force(tk)])
+        return ControlOutput(tau=taus, diagnostics=diag)
+
+    def _compute_general(self, tk: _Tick, r_d: np.ndarray, Kw: np.ndarray, Ka: np.ndarray, R_err: np.ndarray,
+                         rigid: bool) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
+        """The EE laws for any mix of arm tasks, object tasks and coordinates (see :meth:`compute`)."""
+        ref, err, obj = tk.ref, tk.err, self.object_model
         n = self.n
         TW = np.empty((n, 6))
-        TW[:, :3] = ref.twist[:3] - r_d @ Kw  # v + w x r  (rows: r^T [w]x^T = -r^T [w]x)
-        TW[:, 3:] = w_d
-        P_des = ref.position + r_d
-        R_des = np.matmul(R_ref, self._off_R)
-        Ka = (pin.skew(al_d) + Kw @ Kw).T
+        TW[:, :3] = ref.twist[:3] - r_d.dot(Kw)
+        TW[:, 3:] = ref.twist[3:]
         BASE = np.empty((n, 6))
-        if self.ee_contact_term == "rigid_image":
-            dv = self._Minv @ tk.Fc
+        al_d = ref.acceleration[3:]
+        if rigid:
+            dv = self._Minv.dot(tk.Fc)
             if self._euler or obj.task != "full":
                 dv6 = np.zeros(6)
                 dv6[obj.rows] = dv
                 if self._euler:
-                    dv6[3:] = obj.S @ dv6[3:]
+                    dv6[3:] = obj.S.dot(dv6[3:])
             else:
                 dv6 = dv
             # a + al x r + w x (w x r), plus Gamma_i(M_des^-1 F_c) = (dv_f + dv_n x r_e, dv_n) at the EE
-            BASE[:, :3] = (ref.acceleration[:3] + dv6[:3]) + r_d @ Ka - (tk.P_ee - obj.position) @ pin.skew(dv6[3:])
+            BASE[:, :3] = (ref.acceleration[:3] + dv6[:3]) + r_d.dot(Ka.T) - tk.r_ee.dot(pin.skew(dv6[3:]))
             BASE[:, 3:] = al_d + dv6[3:]
         else:  # the paper's (24b): the object's F_c_hat on the EE rows, through each EE's restricted M_des^-1
-            BASE[:, :3] = ref.acceleration[:3] + r_d @ Ka
+            BASE[:, :3] = ref.acceleration[:3] + r_d.dot(Ka.T)
             BASE[:, 3:] = al_d
             Fc6 = tk.Fc if (not self._euler and obj.task == "full") else obj.from_generalized(tk.Fc)
         # EE errors, all arms at once (6-D; each arm keeps its task rows below)
         E = np.empty((n, 6))
-        E[:, :3] = P_des - tk.P_ee
-        R_err = np.matmul(R_des, np.array([a.pose.rotation for a in self.arms]).transpose(0, 2, 1))
+        E[:, :3] = ref.position + r_d - tk.P_ee
         for i in range(n):
             E[i, 3:] = pin.log3(R_err[i])
-        if self._all_full:
-            ED = TW - np.array([a.twist for a in self.arms])
-            XDD = BASE + ED @ self._Kd.T + E @ self._Kp.T  # each EE's commanded acceleration (24b)
         taus = []
         diag: dict[str, np.ndarray] = {"e": err.e, "e_dot": err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc}
         for i, s in enumerate(self.slots):
             arm = s.arm
             qf = tk.Q_f[i]
-            if self._all_full:
-                e, ed, xdd = E[i], ED[i], XDD[i]
+            if s.full:
+                e = E[i]
+                ed = TW[i] - arm.twist
+                xdd = BASE[i] + s.Kd.dot(ed) + s.Kp.dot(e)
             else:
                 r6 = s.rows6
                 e = E[i][r6]
                 ed = TW[i][r6] - arm.twist
-                xdd = BASE[i][r6] + s.Kd @ ed + s.Kp @ e
+                xdd = BASE[i][r6] + s.Kd.dot(ed) + s.Kp.dot(e)
                 qf = qf[r6]
-            if self.ee_contact_term == "object":
-                xdd = xdd + s.Minv @ (Fc6 if s.full else Fc6[s.rows6])
-            tau = arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + qf)
-            if s.redundant:
-                post = s.posture
-                if post is None:
-                    tau += arm.N @ arm.C
-                else:
-                    dq = post.q0 - arm.q if s.vector_space else pin.difference(arm.model, arm.q, post.q0)
-                    tau += arm.N @ (arm.C + post.kp * dq - post.kd * arm.v)
-            if not math.isfinite(float(tau.sum())):
+            if not rigid:
+                xdd = xdd + s.Minv.dot(Fc6 if s.full else Fc6[s.rows6])
+            tau = task_torque(s, xdd, qf)
+            if not math.isfinite(sum(tau.tolist())):
                 raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
             taus.append(tau)
             k_e, k_ed, k_qf = self._keys[i]
@@ -318,7 +383,4 @@ class MIC(ObjectLevelController):
             diag[k_ed] = ed
             if self.diagnostics:
                 diag[k_qf] = qf
-        if self.diagnostics:
-            diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
-            diag["internal_force"] = np.array([self._internal_force(tk)])
-        return ControlOutput(tau=taus, diagnostics=diag)
+        return taus, diag

@@ -227,13 +227,12 @@ class Arm:
         pin.computeAllTerms(model, data, q, v)
         self.pose = pin.updateFramePlacement(model, data, fid)  # returns a copy
         J = pin.getFrameJacobian(model, data, fid, _LWA)  # fresh arrays
-        tw = pin.getFrameVelocity(model, data, fid, _LWA).vector
         ac = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
         sel = self._sel
         if sel is not None:
-            J, tw, ac = J[sel], tw[sel], ac[sel]
+            J, ac = J[sel], ac[sel]
         self.J = J
-        self.twist = tw
+        self.twist = J.dot(v)  # the frame velocity (LWA) is J v: cheaper than getFrameVelocity(...).vector
         self.dJdq = ac
         # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.nle is a view: copy it. H is copied from
         # data.M on first access (this Arm's private data is only written by update).
@@ -241,8 +240,8 @@ class Arm:
         self.C = self._nle.copy()
         pin.cholesky.decompose(model, data)
         self.Hinv = Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        self.HinvJt = HiJt = Hinv @ J.T  # (nv, m)
-        self._A = A = J @ HiJt  # J H^-1 J^T
+        self.HinvJt = HiJt = Hinv.dot(J.T)  # (nv, m); ndarray.dot: far less call overhead than @ on small arrays
+        self._A = A = J.dot(HiJt)  # J H^-1 J^T
         self._cond = None
         self._Ad = Ad = A + self._damp_eye if self._damp2 else A  # Λ⁻¹ (dpotrf copies it)
         self._Jbar = self._C_tilde = self._N = None
@@ -299,7 +298,7 @@ class Arm:
         c = self._chol
         if c is None:
             assert self._Lambda is not None
-            return np.asarray(self._Lambda @ y)
+            return np.asarray(self._Lambda.dot(y))
         return np.asarray(_dpotrs(c, y)[0])
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:

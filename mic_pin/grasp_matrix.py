@@ -30,6 +30,7 @@ rotations. G itself is then built only when asked for.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from typing import Literal
 
@@ -103,7 +104,7 @@ class GraspMatrix:
     def levers(self) -> np.ndarray:
         """(n, 3) lever arms r_i = R p_i from the CoM to the grasp points, world frame [m]."""
         if self._levers is None:
-            self._levers = self._map._P_body @ self.R.T
+            self._levers = self._map._P_body.dot(self.R.T)
         return self._levers
 
     @property
@@ -187,13 +188,15 @@ class GraspMatrix:
         m = self._map
         R = self.R
         if m.m == 6:
-            wb = (np.reshape(wrench, (2, 3)) @ R).reshape(6)  # X^T w
+            wb = np.reshape(wrench, (2, 3)).dot(R).reshape(6)  # X^T w (ndarray.dot: less overhead than @)
         else:
             w6 = np.zeros(6)
             w6[m.rows] = wrench
             wb = (w6.reshape(2, 3) @ R).reshape(6)[m.rows]
-        out_b = m._pinv_body @ wb
-        return (out_b.reshape(2 * m.n, 3) @ R.T).reshape(m.n, 6)
+        pinv_b = m._pinv_body
+        assert pinv_b is not None  # set whenever the object-frame factor exists
+        out_b = pinv_b.dot(wb)
+        return out_b.reshape(2 * m.n, 3).dot(R.T).reshape(m.n, 6)
 
     def internal_norm(self, world: np.ndarray) -> float:
         """Norm of the internal part W - G#(G W) of world-aligned grasp wrenches (n, 6) at the grasp points.
@@ -202,11 +205,11 @@ class GraspMatrix:
         """
         m = self._map
         if self._fast and self._chol is not None and m.m == 6:
-            wb = (world.reshape(2 * m.n, 3) @ self.R).reshape(-1)  # object axes: the norm is rotation invariant
-            internal = m._internal_body @ wb
+            wb = world.reshape(2 * m.n, 3).dot(self.R).reshape(-1)  # object axes: the norm is rotation invariant
+            internal = m._internal_body.dot(wb)
         else:
             internal = (world - self.solve_world(self.wrench_sum(world))).reshape(-1)
-        return float(np.sqrt(internal @ internal))
+        return math.sqrt(float(internal.dot(internal)))
 
     def solve(self, wrench: np.ndarray) -> np.ndarray:
         """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).

@@ -302,10 +302,10 @@ class ObjectModel:
         tw = np.asarray(twist, dtype=float)
         self.twist = tw
         w = tw[3:]
-        Iw = R @ self._inertia_body @ R.T
+        Iw = R.dot(self._inertia_body).dot(R.T)  # ndarray.dot: a fraction of @'s call overhead at this size
         self.inertia_world = Iw
         w0, w1, w2 = w.tolist()
-        h0, h1, h2 = (Iw @ w).tolist()
+        h0, h1, h2 = Iw.dot(w).tolist()
         gyro = np.array([w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0])
         M6 = self._M6
         F6 = self._F6
@@ -385,9 +385,7 @@ class ObjectModel:
             SingularityError: Euler coordinates and the reference at a singular attitude.
         """
         if self._fast:
-            e = np.empty(6)
-            e[:3] = position - self.position
-            e[3:] = pin.log3(rotation @ self.rotation.T)
+            e = np.concatenate((position - self.position, pin.log3(np.dot(rotation, self.rotation.T))))
             return ObjectError(e=e, e_dot=twist - self.twist, xdd_des=acceleration)
         e6 = np.empty(6)
         ed6 = np.empty(6)
@@ -419,5 +417,5 @@ class ObjectModel:
                 world-aligned at the CoM (G F_e in angular coordinates; converted to Euler coordinates here).
         """
         if self._fast:
-            return self.M @ xdd + (self.F_omega - self.F_o - wrench_from_ees)
+            return self.M.dot(xdd) + (self.F_omega - self.F_o - wrench_from_ees)
         return self.M @ xdd + self.F_omega - self.F_o - self.to_generalized(wrench_from_ees)

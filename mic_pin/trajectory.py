@@ -104,7 +104,7 @@ class _Interpolated:
     def sample(self, t: float) -> Reference:
         """The reference at time t [s]."""
         s, sd, sdd = self._profile(float(t))
-        return Reference(self._p0 + s * self._dp, pin.exp3(s * self._rotvec) @ self._R0, sd * self._d6,
+        return Reference(self._p0 + s * self._dp, pin.exp3(s * self._rotvec).dot(self._R0), sd * self._d6,
                          sdd * self._d6)
 
 
