@@ -66,3 +66,11 @@ def test_notebook_runs(path: Path, tmp_path: Path) -> None:
             if o.output_type in ("display_data", "execute_result")
             and ({"image/png", "text/html"} & set(o.get("data", {})))]
     assert rich, f"{path.name} displayed no figure and no page"
+    # embedded replays must be self-contained (an iframe srcdoc holding the whole page), not a live server's URL,
+    # so that they still show once the kernel is gone
+    for o in rich:
+        page = o["data"].get("text/html", "")
+        page = "".join(page) if isinstance(page, list) else page
+        if "<iframe" in page:
+            assert "srcdoc=" in page and "micPinReplay" in page, f"{path.name}: an embedded viewer needs a server"
+            assert "127.0.0.1" not in page and "localhost:" not in page
