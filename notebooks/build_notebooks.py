@@ -328,9 +328,9 @@ for key, value in check.items():
         print(f"{key}: {value:.4g}")
 print("used:", {k: np.round(v, 4).tolist() for k, v in check["used"].items()})'''),
     md(r"""
-The printed initial joint angles put the two end-effectors 0.708 m apart, not the 0.6 m the grasp points are apart:
-an RCC stretched by 0.1 m would start with a 2 kN force. We keep arm 1's printed angles, place the object on its
-grasp and solve arm 2 by inverse kinematics with the RCC at rest (the numbers above).
+The printed initial joint angles put the two end-effectors about 0.71 m apart, not the 0.6 m the grasp points are
+apart: an RCC stretched by 0.11 m would start with a 2.2 kN force. We keep arm 1's printed angles, place the object
+on its grasp and solve arm 2 by inverse kinematics with the RCC at rest (the numbers above).
 
 ## The run
 """),
@@ -425,7 +425,7 @@ the wall and then push on it. Three controllers get the same gains
 ($M_{des} = 5$ kg, $k_d = 200$ N s/m, $k_p = 400$ N/m on translation; a tenth of that on rotation):
 
 * **MIC**: one impedance imposed on the object **and** on both end-effectors (their references follow from the
-  grasps), with the object's dynamics and the internal forces handled explicitly;
+  grasps), with models of the object and of the arms;
 * **OIC**: the impedance on the object only, wrenches distributed to the arms;
 * **per-arm impedance**: each arm runs its own impedance towards its grasp point, with no object model at all.
 
