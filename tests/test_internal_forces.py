@@ -388,14 +388,37 @@ def test_stale_active_set_is_not_reused() -> None:
     qp.reset()
     assert qp.solve(light, G).status != REUSED
     # a purely vertical load puts each vertical tangential force on an edge of its 6-facet pyramid: two faces per
-    # contact, 6 active faces for 3 internal degrees of freedom (dependent rows, multipliers not unique): that
-    # active set is not reused, OSQP solves every such tick
+    # contact, 6 active faces for 3 internal degrees of freedom (dependent rows, multipliers not unique): the
+    # dependent rows are dropped from the reused set (they stay checked for feasibility) and the tick is exact
     vertical = np.array([0.0, 0.0, 60.0, 0.0, 0.0, 0.0])
     exact = solve_internal_forces(w=vertical, G=G, contacts=cs, solver="quadprog")
-    for _ in range(2):
-        res = qp.solve(vertical, G)
-        assert res.found and res.status != REUSED
-        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7)
+    statuses = []
+    for _ in range(3):
+        res = qp.solve(vertical * (1.0 + 0.01 * len(statuses)), G)
+        exact = solve_internal_forces(w=vertical * (1.0 + 0.01 * len(statuses)), G=G, contacts=cs, solver="quadprog")
+        assert res.found
+        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-8)
+        assert_physical(res, G, vertical * (1.0 + 0.01 * len(statuses)), cs)
+        statuses.append(res.status)
+    assert statuses[0] != REUSED and statuses[1:] == [REUSED, REUSED]
+
+
+def test_reused_active_set_with_rank_deficient_grasp() -> None:
+    # two hard fingers on the x axis: G has rank 5 (no torque about x), so its rows are dependent; in-range
+    # wrenches are reused exactly, an out-of-range one still falls back (its residual is checked, not assumed)
+    cs = [PointContact([1.0, 0.0, 0.0], mu=0.5, f_min=1.0), PointContact([-1.0, 0.0, 0.0], mu=0.5, f_min=1.0)]
+    G = grasp_matrix([np.array([-0.2, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])], cs)
+    qp = InternalForceQP(cs)
+    for k in range(3):
+        w = np.array([0.0, 0.1 * k, 1.0 + k, 0.0, 0.1, 0.0])
+        res = qp.solve(w, G)
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, solver="quadprog")
+        assert res.found and exact.found
+        np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-8)
+    assert res.status == REUSED
+    out = qp.solve(np.array([0.0, 0.2, 3.0, 0.5, 0.1, 0.0]), G)
+    assert out.fallback and not out.found and out.status != REUSED
+    assert out.equality_residual == pytest.approx(0.5, abs=1e-9)
 
 
 def test_reused_active_set_with_changing_torque_jacobians(rng: np.random.Generator) -> None:
@@ -419,6 +442,38 @@ def test_reused_active_set_with_changing_torque_jacobians(rng: np.random.Generat
         assert np.max(np.abs(J @ res.wrenches[0])) == pytest.approx(40.0, abs=1e-6)
         assert_physical(res, G, w, cs)
     assert qp.reused_ticks >= 9
+
+
+@pytest.mark.parametrize("reuse", [True, False])
+def test_persistent_is_the_exact_optimum_on_a_random_walk(reuse: bool) -> None:
+    # three soft fingers, a random walk of w with occasional jumps, a slowly turning object, a squeeze reference on
+    # and off: polishing sometimes fails or lands on a degenerate active set there; every accepted tick must still
+    # be the QP's optimum (quadprog), not merely a feasible point (with this seed, accepting OSQP's unpolished or
+    # non-stationary points gave three ticks off by up to 0.08 N)
+    rng = np.random.default_rng(5)
+    cs, ps = [], []
+    for k in range(3):
+        a = 2.0 * math.pi * k / 3 + math.pi
+        p = 0.2 * np.array([math.cos(a), math.sin(a), 0.0])
+        cs.append(SoftFingerContact(-p / np.linalg.norm(p), mu=0.6, gamma=0.03, f_min=2.0, f_max=400.0, facets=8))
+        ps.append(p)
+    qp = InternalForceQP(cs, reuse_active_set=reuse)
+    w, angle, worst = np.array([0.0, 0.0, 30.0, 0.0, 0.0, 0.0]), 0.0, 0.0
+    for k in range(300):
+        w = w + rng.standard_normal(6) * np.array([0.5, 0.5, 1.0, 0.05, 0.05, 0.05])
+        if rng.random() < 0.02:
+            w = rng.standard_normal(6) * np.array([5.0, 5.0, 20.0, 0.5, 0.5, 0.5]) + [0.0, 0.0, 30.0, 0.0, 0.0, 0.0]
+        angle += 0.01 * rng.standard_normal()
+        R = rot_z(angle)
+        G = grasp_matrix([R @ p for p in ps], cs)
+        F_int = squeeze_reference(cs, 20.0, R) if (k // 50) % 2 else None
+        res = qp.solve(w, G, rotation=R, F_int=F_int)
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=F_int, solver="quadprog")
+        assert res.found == exact.found, (k, res.reason, exact.reason)
+        if exact.found:
+            worst = max(worst, float(np.max(np.abs(res.F_e - exact.F_e))))
+    assert worst < 1e-7
+    assert (qp.reused_ticks > 200) if reuse else (qp.reused_ticks == 0)
 
 
 def test_nan_tick_leaves_the_workspace_usable() -> None:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -80,6 +80,7 @@ DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
 PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": True, "max_iter": 4000,
                                        "check_termination": 5, "alpha": 1.0}
 
+_REUSED = "solved (previous active set)"  # status of a tick solved by the previous active set
 _EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
 _EQ_TOL = 1e-10  # relative equality residual accepted (after the projection it is at rounding level)
 _FEAS_TOL = 1e-6  # relative inequality violation accepted
@@ -699,15 +700,24 @@ class _ActiveSet:
     ``b_a = [lo, hi][gather]`` the active bounds and ``r`` the reference internal force.
 
     With ``M = A_a Q^-1 A_a^T`` (Cholesky, LAPACK ``dposv``), ``S1 = M^-1 A_a Q^-1`` and ``S2 = M^-1``:
-    ``y = S1^T b_a + (1 - S1^T A_a) r`` and ``lambda = -S2 b_a + S2 A_a r``. An active set whose rows are (nearly)
-    dependent (pivot ratio of M above 1e5, i.e. cond(M) >= 1e10; multipliers not unique or not accurate) is marked
+    ``y = S1^T b_a + (1 - S1^T A_a) r`` and ``lambda = -S2 b_a + S2 A_a r``.
+
+    Degenerate active sets (rows that are, or nearly are, linearly dependent, e.g. two pyramid faces meeting on a
+    symmetric load, or a rank-deficient G): the rows are ordered by priority (equalities first, then by decreasing
+    multiplier), and the first row whose Cholesky pivot is (nearly) zero (pivot ratio above 1e5, i.e. cond(M) >=
+    1e10 at least) is dropped until M is well conditioned. A dropped row is then only checked for feasibility (its
+    multiplier being zero), which keeps the KKT test complete; when nothing can be dropped the set is marked
     ``degenerate`` and never used.
     """
 
-    __slots__ = ("X", "_Aa", "_Y", "degenerate", "gather", "key", "rows", "sign", "signed")
+    __slots__ = ("X", "_Aa", "_Y", "_gather0", "_is_eq", "_m", "degenerate", "gather", "key", "rows", "sign",
+                 "signed")
     X: np.ndarray | None
     _Aa: np.ndarray | None
     _Y: np.ndarray | None
+    _gather0: np.ndarray
+    _is_eq: np.ndarray
+    _m: int
     degenerate: bool
     gather: np.ndarray
     key: bytes
@@ -716,34 +726,61 @@ class _ActiveSet:
     signed: bool
 
     def __init__(self, key: bytes, is_eq: np.ndarray, m: int) -> None:
-        self.key = key
-        self.gather = np.frombuffer(key, dtype=np.intp).copy()
-        self.rows = self.gather % m
-        self.sign = np.where(is_eq[self.rows], 0.0, np.where(self.gather >= m, 1.0, -1.0))
-        self.signed = bool(np.any(self.sign != 0.0))
+        self.key, self._is_eq, self._m = key, is_eq, m
+        self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
         self.invalidate()
 
     def invalidate(self) -> None:
-        """Forget the factorisation (the constraint matrix changed)."""
+        """Forget the factorisation and the dropped rows (the constraint matrix changed)."""
         self.X = self._Aa = self._Y = None
         self.degenerate = False
+        self._set_rows(self._gather0)
 
-    @staticmethod
-    def _pivots_ok(c: np.ndarray) -> bool:
-        piv = np.abs(np.diag(c))
-        return bool(piv.min() > 0.0 and piv.max() <= 1e5 * piv.min())  # (pivot ratio^2: a lower bound of cond(M))
+    def _set_rows(self, gather: np.ndarray) -> None:
+        m = self._m
+        self.gather = gather
+        self.rows = gather % m
+        self.sign = np.where(self._is_eq[self.rows], 0.0, np.where(gather >= m, 1.0, -1.0))
+        self.signed = bool(np.any(self.sign != 0.0))
 
-    def factor(self, A: np.ndarray, Qinv: np.ndarray) -> bool:
-        """Factorise for the rows of ``A``; False (and ``degenerate``) when the rows are (nearly) dependent."""
+    def _bad_row(self, c: np.ndarray, info: int, out: np.ndarray) -> int:
+        """-1: the factorisation is good; otherwise the row to drop (-2: none can be)."""
+        if info < 0 or (info == 0 and not math.isfinite(float(out.sum()))):
+            return -2
+        if info > 0:  # the leading minor of that order is not positive definite
+            j = info - 1
+        else:
+            piv = np.abs(np.diag(c))
+            if piv.max() <= 1e5 * piv.min():
+                return -1
+            j = int(np.argmin(piv))
+        return j if self.rows.shape[0] > 1 else -2
+
+    def _solve(self, A: np.ndarray, Qinv: np.ndarray, rhs: Callable[[np.ndarray], np.ndarray]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(A_a, A_a Q^-1, M^-1 rhs(A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none left."""
         from scipy.linalg import lapack
 
-        Aa = A[self.rows]
-        ma, n = Aa.shape
-        AQ = Aa @ Qinv
-        c, S, info = lapack.dposv(AQ @ Aa.T, np.hstack([AQ, np.eye(ma)]))
-        if info != 0 or not math.isfinite(float(S.sum())) or not self._pivots_ok(c):
-            self.degenerate = True
+        for _ in range(self._gather0.shape[0]):
+            Aa = A[self.rows]
+            AQ = Aa @ Qinv
+            c, out, info = lapack.dposv(AQ @ Aa.T, rhs(AQ))
+            j = self._bad_row(c, int(info), out)
+            if j == -1:
+                return Aa, AQ, out
+            if j == -2:
+                break
+            self._set_rows(np.delete(self.gather, j))
+        self.degenerate = True
+        return None
+
+    def factor(self, A: np.ndarray, Qinv: np.ndarray) -> bool:
+        """Factorise for the rows of ``A``; False (and ``degenerate``) when that is not possible."""
+        got = self._solve(A, Qinv, lambda AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
+        if got is None:
             return False
+        Aa, _, S = got
+        n = Aa.shape[1]
         self._Aa = Aa
         self.X = np.vstack([S[:, :n].T, -S[:, n:]])
         return True
@@ -761,16 +798,16 @@ class _ActiveSet:
 
     def direct(self, A: np.ndarray, Qinv: np.ndarray, lohi: np.ndarray, ref: np.ndarray | None) -> np.ndarray | None:
         """``[y; lambda]`` solved afresh for this matrix (no factorisation kept: for a matrix that changes every
-        tick); None (and ``degenerate``) when the rows are (nearly) dependent."""
-        from scipy.linalg import lapack
+        tick); None (and ``degenerate``) when that is not possible."""
 
-        Aa = A[self.rows]
-        AQ = Aa @ Qinv
-        rhs = -lohi[self.gather] if ref is None else Aa @ ref - lohi[self.gather]
-        c, lam, info = lapack.dposv(AQ @ Aa.T, rhs)
-        if info != 0 or not self._pivots_ok(c):
-            self.degenerate = True
+        def rhs(AQ: np.ndarray) -> np.ndarray:
+            b = lohi[self.gather]
+            return -b if ref is None else A[self.rows] @ ref - b
+
+        got = self._solve(A, Qinv, rhs)
+        if got is None:
             return None
+        _, AQ, lam = got
         y = -(lam @ AQ) if ref is None else ref - lam @ AQ
         return np.concatenate([y, lam])
 
@@ -892,6 +929,7 @@ class InternalForceQP:
         self._solver: Any = None
         self._ext: Any = None
         self._solved = 1
+        self._inaccurate = 2
         self._retries = 0
         #: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active set), the rest
         #: being Python / numpy.
@@ -906,6 +944,7 @@ class InternalForceQP:
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._warm_pending = False
         self._reused = 0
+        self._P_norm = max(1.0, float(abs(L.Q).max()))
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -1044,31 +1083,46 @@ class InternalForceQP:
                 ydual_last[act] = lam
                 self._solver.warm_start(x=y_last, y=ydual_last)
         self._warm_pending = False
-        y, ydual, status, iterations = self._run()
+        y, ydual, status, iterations, polished, solved = self._run()
         self.last_osqp_time = time.perf_counter() - t1
+        learn = self._reuse and Px is None
+        P = L.Q if Px is None else P_obj  # the cost Hessian in the object frame
+        scale = max(1.0, float(abs(wv).max()))
         if y is not None and ydual is not None:
-            fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
-            if fast is not None:
-                if self._reuse and Px is None:
-                    self._learn(ydual)
-                return fast
+            if polished and self._stationary(P, q, y, ydual, scale):
+                fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
+                if fast is not None:
+                    if learn:
+                        self._learn(ydual)
+                    return fast
+            exact = self._exact_on(y, ydual, polished, wv, Gm, R, ref_l, Qinv, iterations, t0, learn)
+            if exact is not None:
+                return exact
+        # the general path: projection onto the equalities, the tightened re-solve, the fallback
         a = _Assembled.in_frame(L, wv, Gm, ref, A, lo, hi, R, Qinv)
-        ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
-        if y is not None and (ya is None or not self._kkt_signs(ydual, a)):
+        ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
+                                     else (None, lo, 0.0, 0.0, f"status {status!r}"))
+        if y is not None and (ya is None or not polished or not self._kkt_ok(y, ydual, a, P, q)):
             self._retries += 1
             self._tighten(True)
             try:
-                y, ydual, status, more = self._run()
+                y, ydual, status, more, polished, solved = self._run()
             finally:
                 self._tighten(False)
             iterations += more
-            ya, ax, eq_res, viol, why = a.accept(y) if y is not None else (None, lo, 0.0, 0.0, f"status {status!r}")
+            if y is not None and ydual is not None and not (polished and self._kkt_ok(y, ydual, None, P, q)):
+                exact = self._exact_on(y, ydual, polished, wv, Gm, R, ref_l, Qinv, iterations, t0, learn)
+                if exact is not None:
+                    return exact
+            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (checked here)
+            ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
+                                         else (None, lo, 0.0, 0.0, f"status {status!r}"))
         result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
         self._as = None
         self._last = None
         if ya is None:  # do not warm-start the next tick from an infeasibility certificate
             self._solver.warm_start(x=a.to_frame(result.F_e), y=np.zeros(L.m))
-        elif self._reuse and Px is None and ydual is not None and self._kkt_signs(ydual, a):
+        elif learn and polished and y is not None and ydual is not None and self._kkt_ok(y, ydual, a, P, q):
             self._learn(ydual)
         return result
 
@@ -1086,15 +1140,50 @@ class InternalForceQP:
 
     # -- active-set reuse --
 
-    def _learn(self, ydual: np.ndarray) -> None:
-        """Keep the active set of an accepted solution from its multipliers ``ydual``."""
+    def _key(self, ydual: np.ndarray, y: np.ndarray | None = None) -> bytes:
+        """The active set of multipliers ``ydual``: equality rows, then the active inequality rows by decreasing
+        multiplier magnitude (the priority for dropping dependent rows), each as its index into ``[lo, hi]`` (upper
+        bound when the multiplier is positive). Active: a multiplier above 1e-9 (relative) for polished
+        multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's own polishing guess
+        ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper)."""
         scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
         m = self._layout.m
-        active = self._is_eq | (np.abs(ydual) > 1e-9 * scale)
-        rows = np.flatnonzero(active)
+        mag = np.abs(ydual)
+        if y is None:
+            on = mag > 1e-9 * scale
+        else:
+            ax = self._A @ y
+            on = (ax - self._lo < -ydual) | (self._hi - ax < ydual)
+        ineq = np.flatnonzero(~self._is_eq & on)
+        ineq = ineq[np.argsort(-mag[ineq], kind="stable")]
+        rows = np.concatenate([self._layout.eq_rows, ineq])
         upper = (ydual[rows] > 0) & ~self._is_eq[rows]
-        key = (rows + m * upper).astype(np.intp).tobytes()
-        self._as = self._active_set(key)
+        return (rows + m * upper).astype(np.intp).tobytes()
+
+    def _learn(self, ydual: np.ndarray) -> None:
+        """Keep the active set of an accepted solution from its multipliers ``ydual``."""
+        self._as = self._active_set(self._key(ydual))
+
+    def _exact_on(self, y: np.ndarray, ydual: np.ndarray, polished: bool, w: np.ndarray, G: np.ndarray,
+                  R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, iterations: int, t0: float,
+                  learn: bool) -> InternalForceResult | None:
+        """The exact KKT point on the active set of OSQP's solution (dependent rows dropped), when it passes the full
+        KKT test: a robust replacement for a polished point that fails it (degenerate active sets) or for a failed
+        polish."""
+        s = _ActiveSet(self._key(ydual, None if polished else y), self._is_eq, self._layout.m)
+        sol = s.direct(self._A, Qinv, self._lohi, ref_l)
+        if sol is None:
+            return None
+        res = self._reuse_tick(s, sol, w, G, R, t0, status="solved (exact on OSQP's active set)",
+                               iterations=iterations)
+        if res is not None and learn:
+            self._as = self._as_cache[s.key] = s
+        return res
+
+    def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
+        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual| <= 1e-8 max(1, |P|) max(|w|, |y|)``."""
+        r = P @ y + q + ydual @ self._A
+        return bool(float(abs(r).max()) <= 1e-8 * self._P_norm * max(scale, float(abs(y).max())))
 
     def _active_set(self, key: bytes) -> _ActiveSet:
         entry = self._as_cache.get(key)
@@ -1105,7 +1194,7 @@ class InternalForceQP:
         return entry
 
     def _reuse_tick(self, s: _ActiveSet, sol: np.ndarray, w: np.ndarray, G: np.ndarray, R: np.ndarray | None,
-                    t0: float) -> InternalForceResult | None:
+                    t0: float, status: str = _REUSED, iterations: int = 0) -> InternalForceResult | None:
         """The result for ``sol = [y; lambda]``, the KKT point of the previous active set ``s``, when it satisfies
         every KKT condition of this tick's QP (see the class docstring); None otherwise."""
         L = self._layout
@@ -1122,15 +1211,16 @@ class InternalForceQP:
         if s.signed and not float((sol[n:] * s.sign).min()) >= -1e-9 * scale:
             return None
         x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
-        self._reused += 1
-        self._warm_pending = True
-        self.last_osqp_time = 0.0
+        if status is _REUSED:
+            self._reused += 1
+            self.last_osqp_time = 0.0
+        self._warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self._last = (y, sol[n:], s.rows)
         return _new_result(
             wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
             equality_residual=eq_res, constraint_violation=max(0.0, viol),
-            solver="osqp (persistent)", status="solved (previous active set)", solve_time=time.perf_counter() - t0,
-            iterations=0, _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
+            solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0,
+            iterations=iterations, _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
         )
 
     def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
@@ -1179,11 +1269,18 @@ class InternalForceQP:
             lo[rs] = -tl.tau_max - tl.offset
             hi[rs] = tl.tau_max - tl.offset
 
-    @staticmethod
-    def _kkt_signs(ydual: np.ndarray | None, a: _Assembled) -> bool:
-        """The multipliers' signs match the active bounds (y > 0 only at an upper bound, y < 0 at a lower one), so
-        the polished point is optimal, not only feasible (its stationarity holds by construction of polishing)."""
+    def _kkt_ok(self, y: np.ndarray, ydual: np.ndarray | None, a: _Assembled | None, P: np.ndarray,
+                q: np.ndarray) -> bool:
+        """OSQP's point ``y`` is optimal, not only feasible: stationarity (:meth:`_stationary`, on the point before
+        any equality projection, which keeps it with changed equality multipliers) and the multipliers' signs
+        match the active bounds (y > 0 only at an upper bound, y < 0 at a lower one; from ``a``'s last check, when
+        given)."""
         if ydual is None:
+            return False
+        scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
+        if not self._stationary(P, q, y, ydual, scale):
+            return False
+        if a is None:
             return True
         ty, tx = 1e-7 * a.scale, -1e-6 * a.scale
         bad = ((ydual > ty) & (a.ax_hi < tx)) | ((ydual < -ty) & (a.lo_ax < tx))
@@ -1209,6 +1306,7 @@ class InternalForceQP:
         fast = all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "solution", "info"))
         self._ext = ext if fast else None
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self._inaccurate = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
         self._q_zero = q is self._zeros
         self._Ax_sent = Ax.copy()
         self._Ax_tol = 1e-12 * (1.0 + float(abs(Ax).max()))
@@ -1234,19 +1332,24 @@ class InternalForceQP:
             self._Ax_tol = 1e-12 * (1.0 + float(abs(Ax).max()))
         return push_A
 
-    def _run(self) -> tuple[np.ndarray | None, np.ndarray | None, str, int]:
+    def _run(self) -> tuple[np.ndarray | None, np.ndarray | None, str, int, bool, bool]:
+        """``(x, y, status, iterations, polished, solved)``: x and y (multipliers, polished or ADMM's) None unless
+        OSQP reports solved or solved inaccurate (``solved`` False: only a KKT-certified exact point may come of
+        it)."""
         if self._ext is not None:
             self._ext.solve()
             info, sol = self._ext.info, self._ext.solution
         else:
             res = self._solver.solve(raise_error=False)
             info, sol = res.info, res
-        ok = int(info.status_val) == self._solved
-        polished = int(info.status_polish) == 1
+        val = int(info.status_val)
+        solved = val == self._solved
+        ok = solved or val == self._inaccurate
+        polished = solved and int(info.status_polish) == 1
         # the extension hands out fresh arrays (copies of its buffers); the wrapper's results may be views
         x = (sol.x if self._ext is not None else np.array(sol.x, dtype=float)) if ok else None
-        y = (sol.y if self._ext is not None else np.array(sol.y, dtype=float)) if ok and polished else None
-        return x, y, str(info.status), int(info.iter)
+        y = (sol.y if self._ext is not None else np.array(sol.y, dtype=float)) if ok else None
+        return x, y, str(info.status), int(info.iter), polished, solved
 
     def _tighten(self, tight: bool) -> None:
         if tight:
