@@ -1,13 +1,16 @@
 """Cost of one MIC control tick: two Pandas (median [us]), beside the raw Pinocchio calls it makes, and n = 1..8 arms.
 
-Run: ``.venv/bin/python benchmarks/bench_mic.py`` (``--repeats N``, ``--max-arms N``).
+Run: ``.venv/bin/python benchmarks/bench_mic.py`` (``--repeats N`` calls per median, ``--runs R`` independent
+runs, ``--max-arms N``). Each figure is the median over ``repeats`` calls; with several runs the table shows the
+median of the run medians and the summary line their range (the machine may be shared: quote medians and ranges).
 
 Setup: n Pandas on a circle of radius 0.9 m facing a 1.5 kg box at its centre, rigid grasps placed where the EEs
 are (so the references are consistent), full 6-D tasks, a null-space posture task, the velocity-difference contact
-estimator (A.3), W = I. The "raw Pinocchio" column times only the Pinocchio calls one tick needs, in the same
-order and at the same states (per arm: computeAllTerms, EE frame placement / Jacobian / velocity / classical
-acceleration, sparse Cholesky and H^-1, log3 of the EE error, difference for the posture; per tick: log3 of the
-object error); the ratio is tick / raw.
+estimator (A.3), W = I. The "raw pin" column times only the Pinocchio calls one tick makes, in the same order and
+at the same states: per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, the
+sparse Cholesky and H^-1, log3 of the EE orientation error; per tick exp3 (reference), log3 (object error) and three
+skew matrices. The ratio is tick / raw. Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear
+in n.
 """
 
 from __future__ import annotations
@@ -69,27 +72,29 @@ def time_tick(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
 
 
 def time_raw(robots: list[Robot], meas: Measurement, repeats: int) -> np.ndarray:
-    """Per-tick wall times [us] of the Pinocchio calls alone."""
+    """Per-tick wall times [us] of the Pinocchio calls alone (those :meth:`MIC.compute` makes)."""
     models = [r.model for r in robots]
     datas = [m.createData() for m in models]
     fids = [r.ee_frame_id for r in robots]
-    q0s = [r.q0 for r in robots]
     R = meas.object_pose.rotation
+    x = np.array([0.1, -0.2, 0.3])
     out = np.empty(repeats)
     pc = time.perf_counter_ns
     for k in range(repeats):
         t0 = pc()
+        pin.exp3(x)
         pin.log3(R)
-        for m, d, f, q, v, qr in zip(models, datas, fids, meas.q, meas.v, q0s):
+        for m, d, f, q, v in zip(models, datas, fids, meas.q, meas.v):
             pin.computeAllTerms(m, d, q, v)
             oMf = pin.updateFramePlacement(m, d, f)
             pin.getFrameJacobian(m, d, f, _LWA)
-            pin.getFrameVelocity(m, d, f, _LWA)
-            pin.getFrameClassicalAcceleration(m, d, f, _LWA)
+            _ = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector
             pin.cholesky.decompose(m, d)
             pin.cholesky.computeMinv(m, d)
             pin.log3(oMf.rotation)
-            pin.difference(m, q, qr)
+        pin.skew(x)
+        pin.skew(x)
+        pin.skew(x)
         out[k] = pc() - t0
     return out * 1e-3
 
@@ -109,36 +114,49 @@ def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3000)
+    ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--max-arms", type=int, default=8)
     args = ap.parse_args()
+    ns = list(range(1, args.max_arms + 1))
+    setups = {n: build(n) for n in ns}
+    cols = ("tick", "lean", "raw", "arms")
+    runs = np.empty((args.runs, len(ns), len(cols)))  # run, n, column
     gc.disable()
-    rows = []
-    for n in range(1, args.max_arms + 1):
-        ctl, meas, robots = build(n)
-        time_tick(ctl, meas, 200)  # warm-up
-        tick = float(np.median(time_tick(ctl, meas, args.repeats)))
-        ctl.diagnostics = False
-        lean = float(np.median(time_tick(ctl, meas, args.repeats)))
-        raw = float(np.median(time_raw(robots, meas, args.repeats)))
-        arms = float(np.median(time_arms(ctl, meas, args.repeats)))
-        rows.append((n, tick, lean, raw, arms))
+    for r in range(args.runs):
+        for j, n in enumerate(ns):
+            ctl, meas, robots = setups[n]
+            ctl.diagnostics = True
+            time_tick(ctl, meas, 200)  # warm-up
+            tick = float(np.median(time_tick(ctl, meas, args.repeats)))
+            ctl.diagnostics = False
+            lean = float(np.median(time_tick(ctl, meas, args.repeats)))
+            raw = float(np.median(time_raw(robots, meas, args.repeats)))
+            arms = float(np.median(time_arms(ctl, meas, args.repeats)))
+            runs[r, j] = (tick, lean, raw, arms)
     gc.enable()
-    print(f"MIC control tick, n Pandas (median of {args.repeats} calls) [us]; 'lean' = diagnostics=False;")
+    med = np.median(runs, axis=0)
+    print(f"MIC control tick, n Pandas: median of {args.repeats} calls, median over {args.runs} runs [us]; "
+          "'lean' = diagnostics=False;")
     print("'raw pin' = the Pinocchio calls alone; 'Arm.update' = mic_pin.arm's share of the tick")
-    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'raw pin':>8} {'lean/raw':>9} {'Arm.update':>11} {'lean/n':>8}")
-    for n, tick, lean, raw, arms in rows:
-        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {raw:>8.1f} {lean / raw:>9.2f} {arms:>11.1f} {lean / n:>8.1f}")
-    two = rows[1] if len(rows) >= 2 else rows[0]
-    ns = np.array([r[0] for r in rows], dtype=float)
-    ts = np.array([r[1] for r in rows])
-    if len(rows) >= 2:
-        slope, icpt = np.polyfit(ns, ts, 1)
-        lin = float(np.max(np.abs(ts - (slope * ns + icpt)) / ts))
-        fit = f"; tick ~ {icpt:.1f} + {slope:.1f} n us (worst deviation from linear {100 * lin:.1f} %)"
-    else:
-        fit = ""
-    print(f"{two[0]} Pandas: {two[1]:.1f} us per tick ({two[2]:.1f} lean), {two[2] / two[3]:.2f}x the raw Pinocchio "
-          f"calls ({two[3]:.1f} us){fit}")
+    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} {'Arm.update':>11}")
+    for j, n in enumerate(ns):
+        tick, lean, raw, arms = med[j]
+        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {raw:>8.1f} {tick / raw:>9.2f} {lean / raw:>9.2f} {arms:>11.1f}")
+    j2 = ns.index(2) if 2 in ns else 0
+    lo, hi = runs[:, j2].min(axis=0), runs[:, j2].max(axis=0)
+    ratio = runs[:, j2, 0] / runs[:, j2, 2]
+    tick, lean, raw = med[j2, 0], med[j2, 1], med[j2, 2]
+    print(f"{ns[j2]} Pandas: tick {tick:.1f} us (runs {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
+          f"({lo[1]:.1f}-{hi[1]:.1f}); raw Pinocchio calls {raw:.1f} us ({lo[2]:.1f}-{hi[2]:.1f}); "
+          f"ratio tick/raw {tick / raw:.2f} (runs {ratio.min():.2f}-{ratio.max():.2f}), lean/raw {lean / raw:.2f}")
+    if len(ns) >= 2:
+        x = np.array(ns, dtype=float)
+        for k, name in ((0, "tick"), (1, "lean")):
+            y = med[:, k]
+            slope, icpt = np.polyfit(x, y, 1)
+            dev = float(np.max(np.abs(y - (slope * x + icpt)) / y))
+            r2 = 1.0 - float(np.sum((y - (slope * x + icpt)) ** 2) / np.sum((y - y.mean()) ** 2))
+            print(f"linear fit {name}: {icpt:.1f} + {slope:.1f} n us (R^2 {r2:.4f}, worst deviation {100 * dev:.1f} %)")
 
 
 if __name__ == "__main__":

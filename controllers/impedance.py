@@ -29,7 +29,7 @@ from controllers.base import (
     ee_errors,
     finite_torques,
     make_slots,
-    null_space_torque,
+    task_torque,
     trajectory_check,
 )
 from mic_pin.arm import Arm
@@ -96,9 +96,8 @@ class PerArmImpedance:
             acc = ee.acceleration if s.full else ee.acceleration[s.rows6]
             w6 = np.asarray(measurement.wrist_wrenches[i], dtype=float)
             w = (w6 if s.full else w6[s.rows6]) if self.use_wrist_force else np.zeros(arm.m)
-            xdd = acc + s.Kd @ ed + s.Kp @ e - s.Minv @ w
-            tau = arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + w)
-            tau = null_space_torque(s, tau)
+            xdd = acc + s.Kd.dot(ed) + s.Kp.dot(e) - s.Minv.dot(w)
+            tau = task_torque(s, xdd, w)  # J^T (Lambda xdd + C_tilde + w) + N (C + tau_0)
             taus.append(tau)
             diag[f"ee_error{i}"] = e
             diag[f"ee_error_dot{i}"] = ed

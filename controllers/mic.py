@@ -287,18 +287,17 @@ class MIC(ObjectLevelController):
         Kw = pin.skew(w_d)
         Ka = pin.skew(al_d)
         Ka += Kw.dot(Kw)  # a + al x r + w x (w x r) = a + Ka r
-        R_des = np.matmul(R_ref, self._off_R)
-        R_err = np.matmul(R_des, tk.H_ee[:, :3, :3].transpose(0, 2, 1))
         rigid = self.ee_contact_term == "rigid_image"
+        off_R, H_ee = self._off_R, tk.H_ee
         if self._fast_full:
             # X = [twist error, pose error] per arm (a fresh array: rows of it are this tick's diagnostics)
             X = np.empty((n, 12))
             np.subtract(tw_ref[:3], r_d.dot(Kw), out=X[:, :3])  # v + w x r  (rows: r^T [w]x^T = -r^T [w]x)
             X[:, 3:6] = w_d
-            X[:, :6] -= np.array([a.twist for a in arms])
             np.subtract(ref.position + r_d, tk.P_ee, out=X[:, 6:9])
-            for i in range(n):
-                X[i, 9:] = pin.log3(R_err[i])
+            for i, a in enumerate(arms):  # twist error; orientation error log3(R_des R^T), R_des = R_ref R_off
+                X[i, :6] -= a.twist
+                X[i, 9:] = pin.log3(R_ref.dot(off_R[i]).dot(H_ee[i, :3, :3].T))
             XDD = X.dot(self._K2)  # each EE's commanded acceleration (24b): feedback part
             XDD[:, :3] += r_d.dot(Ka.T)
             dv = self._Minv.dot(tk.Fc)
@@ -320,6 +319,7 @@ class MIC(ObjectLevelController):
                 if self.diagnostics:
                     diag[k_qf] = Q_f[i]
         else:
+            R_err = np.matmul(np.matmul(R_ref, off_R), H_ee[:, :3, :3].transpose(0, 2, 1))
             taus, diag = self._compute_general(tk, r_d, Kw, Ka, R_err, rigid)
         if self.diagnostics:
             diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import ImpedanceGains, PostureTask, finite_torques
+from controllers.base import ImpedanceGains, PostureTask, finite_torques, task_torque
 from controllers.mic import ObjectLevelController
 from mic_pin.arm import Arm
 from mic_pin.control import ControlOutput, Measurement
@@ -67,17 +67,16 @@ class OIC(ObjectLevelController):
         Kw = pin.skew(w)
         n = self.n
         ACC = np.empty((n, 6))
-        r = tk.P_ee - obj.position  # keep the grasp where each EE is
-        ACC[:, :3] = acc_obj[:3] + r @ (pin.skew(acc_obj[3:]) + Kw @ Kw).T  # a + alpha x r + w x (w x r)
+        r = tk.r_ee  # keep the grasp where each EE is
+        ACC[:, :3] = acc_obj[:3] + r.dot((pin.skew(acc_obj[3:]) + Kw.dot(Kw)).T)  # a + alpha x r + w x (w x r)
         ACC[:, 3:] = acc_obj[3:]
         taus = []
         diag: dict[str, np.ndarray] = {"e": tk.err.e, "e_dot": tk.err.e_dot, "xdd_cmd": tk.xdd_cmd,
                                        "F_c_hat": tk.Fc}
         for i, s in enumerate(self.slots):
-            arm = s.arm
             acc = ACC[i] if s.full else ACC[i][s.rows6]
             qf = tk.Q_f[i] if s.full else tk.Q_f[i][s.rows6]
-            tau = self._null_space(i, arm.J.T @ (arm.Lambda @ acc + arm.C_tilde + qf))
+            tau = task_torque(s, acc, qf)  # J^T (Lambda acc + C_tilde + Q_f) + N (C + tau_0)
             taus.append(tau)
             diag[f"ee_acc_cmd{i}"] = acc
         if self.diagnostics:

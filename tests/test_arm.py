@@ -293,6 +293,35 @@ def test_update_copies_inputs_and_outputs(robots: dict[str, Robot], rng: np.rand
     assert held_pose == pose
 
 
+def test_lazy_terms_are_fresh_per_update(robots: dict[str, Robot], rng: np.random.Generator) -> None:
+    """Λ, J̄, C̃, N and H evaluated after one update are not overwritten by the next (and are recomputed)."""
+    arm = Arm(robots["panda"])
+    arm.update(*random_state(robots["panda"], rng))
+    held = {k: getattr(arm, k) for k in ("H", "Lambda", "Jbar", "C_tilde", "N")}
+    copies = {k: v.copy() for k, v in held.items()}
+    arm.update(*random_state(robots["panda"], rng))
+    for k in held:
+        np.testing.assert_array_equal(held[k], copies[k])
+        assert np.abs(getattr(arm, k) - copies[k]).max() > 1e-9, k  # a new state gives new values
+    _check_consistency(arm)
+
+
+@pytest.mark.parametrize("damping", [1e-6, 0.0])
+def test_apply_lambda_and_hinv_jt(robots: dict[str, Robot], rng: np.random.Generator, damping: float) -> None:
+    """apply_lambda(y) = Λ y (by the stored factor, or the pseudo-inverse at a singular task) and HinvJt = H⁻¹Jᵀ."""
+    arm = Arm(robots["panda"], damping=damping)
+    arm.update(*random_state(robots["panda"], rng))
+    y = rng.normal(size=6)
+    ly = arm.Lambda @ y
+    np.testing.assert_allclose(arm.apply_lambda(y), ly, rtol=1e-10, atol=1e-10 * np.abs(ly).max())
+    np.testing.assert_allclose(arm.HinvJt, np.linalg.inv(arm.H) @ arm.J.T, rtol=1e-8, atol=1e-10)
+    planar = Arm(robots["planar_arm_1"], task="planar_position", damping=damping)
+    planar.update(np.array([0.4, 0.0]), np.zeros(2))  # stretched out: J H^-1 J^T is singular
+    y2 = np.array([1.0, -2.0])
+    np.testing.assert_allclose(planar.apply_lambda(y2), planar.Lambda @ y2, rtol=1e-10, atol=1e-12)
+    assert np.all(np.isfinite(planar.apply_lambda(y2)))
+
+
 def test_update_accepts_lists(robots: dict[str, Robot]) -> None:
     arm = Arm(robots["planar_arm_2"], task="planar_position")
     assert repr(arm) == "Arm('planar_arm_2', ee='ee', task='planar_position', m=2, nv=2, damping=1e-06)"

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from controllers import MIC, OIC, ImpedanceGains, PerArmImpedance, PostureTask
-from controllers.base import InternalForceRequest
+from controllers.base import InternalForceRequest, make_slots, task_torque
 from mic_pin.arm import Arm
 from mic_pin.control import Measurement
 from mic_pin.estimation import ContactForceOracle, ee_wrench_on_object
@@ -84,6 +84,27 @@ def test_non_finite_torque_raises_controller_error(pandas: list[Robot], rng: np.
 
     with pytest.raises(ControllerError, match="non-finite joint torques"):
         MIC(arms, PAYLOAD, grasps, Bad(), GAINS).compute(meas)
+
+
+@pytest.mark.parametrize("posture", [True, False])
+def test_task_torque_is_the_operational_space_law(pandas: list[Robot], rng: np.random.Generator,
+                                                  posture: bool) -> None:
+    """task_torque = J^T (Lambda xdd + C_tilde + Q_f) + N (C + tau_0) (redundant Panda), J^T (Lambda xdd + C_tilde +
+    Q_f) (square UR5), from the explicit matrices."""
+    ur5 = load_robot("ur5", with_geometry=False)
+    arms = [Arm(pandas[0]), Arm(ur5)]
+    post = [PostureTask(q0=pandas[0].q0, kp=7.0, kd=1.5), PostureTask(q0=ur5.q0)] if posture else None
+    slots, _ = make_slots(arms, [Grasp(0), Grasp(1)], GAINS, "full", post)
+    for s, r in zip(slots, (pandas[0], ur5)):
+        q = r.q0 + 0.3 * rng.normal(size=r.nq)
+        s.arm.update(q, rng.normal(size=r.nv))
+        xdd, qf = rng.normal(size=6), 10.0 * rng.normal(size=6)
+        arm = s.arm
+        expected = arm.J.T @ (arm.Lambda @ xdd + arm.C_tilde + qf)
+        if arm.nv > 6:
+            tau0 = np.zeros(arm.nv) if s.posture is None else s.posture.torque(arm)
+            expected = expected + arm.N @ (arm.C + tau0)
+        np.testing.assert_allclose(task_torque(s, xdd, qf), expected, rtol=1e-8, atol=1e-8)
 
 
 def test_mic_realises_its_commanded_accelerations_and_wrenches(pandas: list[Robot], rng: np.random.Generator) -> None:
