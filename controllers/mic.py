@@ -197,13 +197,12 @@ class ObjectLevelController:
 
     def _internal_force(self, tick: _Tick) -> float:
         """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points)."""
-        W = tick.W_meas.copy()
         c = self._compliant
-        if c.size:
-            P_grasp = self.object_model.position + tick.gm.levers
-            W[c, 3:] += cross_rows(tick.P_ee[c] - P_grasp[c], W[c, :3])
-        W[:, 3:] *= self.grasp_map.torque_mask  # a pivot passes no torque: none is internal
-        return tick.gm.internal_norm(W)
+        if not c.size:
+            return tick.gm.internal_norm_masked(tick.W_meas)
+        W = tick.W_meas.copy()
+        W[c, 3:] += cross_rows(tick.r_ee[c] - tick.gm.levers[c], W[c, :3])
+        return tick.gm.internal_norm_masked(W)  # a pivot passes no torque: none is internal
 
     def _null_space(self, i: int, tau: np.ndarray) -> np.ndarray:
         return null_space_torque(self.slots[i], tau)

@@ -150,9 +150,9 @@ class GraspMatrix:
     # ---------------------------------------------------------------- components <-> world wrenches
     def to_components(self, world: np.ndarray) -> np.ndarray:
         """World-aligned wrenches at the grasp points (n, 6) -> stacked grasp-frame components F_e (k,)."""
-        n = self.rotations.shape[0]
-        loc = np.matmul(self.rotations.transpose(0, 2, 1), world.reshape(n, 2, 3).transpose(0, 2, 1))  # (n, 3, 2)
-        return loc.transpose(0, 2, 1).reshape(-1)[self._map.flat_index]
+        # R_i^T w_i = R_body_i^T (R^T w_i): the object rotation once, then a constant (k, 6n) block-diagonal map
+        m = self._map
+        return np.asarray(m._components_body.dot(np.reshape(world, (2 * m.n, 3)).dot(self.R).reshape(-1)))
 
     def from_components(self, f_e: np.ndarray) -> np.ndarray:
         """Stacked components F_e (k,) -> world-aligned wrenches (f, n) at the grasp points, (n, 6)."""
@@ -210,6 +210,21 @@ class GraspMatrix:
         else:
             internal = (world - self.solve_world(self.wrench_sum(world))).reshape(-1)
         return math.sqrt(float(internal.dot(internal)))
+
+    def internal_norm_masked(self, world: np.ndarray) -> float:
+        """:meth:`internal_norm` of ``world`` with the torque entries of grasps that pass no torque set to zero.
+
+        On the fast path (unit weights, angular coordinates, full task) the mask is part of a constant object-frame
+        matrix, so ``world`` is neither copied nor modified.
+        """
+        m = self._map
+        if self._fast and self._chol is not None and m.m == 6:
+            wb = np.reshape(world, (2 * m.n, 3)).dot(self.R).reshape(-1)
+            internal = m._internal_body_masked.dot(wb)
+            return math.sqrt(float(internal.dot(internal)))
+        W = np.array(world, dtype=float).reshape(m.n, 6)
+        W[:, 3:] *= m.torque_mask
+        return self.internal_norm(W)
 
     def solve(self, wrench: np.ndarray) -> np.ndarray:
         """G# w: the weighted minimum-norm F_e (k,) with G F_e = w (least squares when rank deficient).
@@ -327,6 +342,12 @@ class GraspMap:
         self.flat_index = np.concatenate([6 * i + c for i, c in enumerate(self.components)]).astype(np.intp)
         #: (n, 1): 1 where the grasp passes torque
         self.torque_mask = np.array([[1.0] if g.transmits_torque else [0.0] for g in grasps])
+        # world wrenches (n, 6) in object axes -> stacked grasp-frame components: blockdiag(R_body_i^T) rows kept
+        BD = np.zeros((6 * len(grasps), 6 * len(grasps)))
+        for i, Rb in enumerate(self._R_body):
+            BD[6 * i:6 * i + 3, 6 * i:6 * i + 3] = Rb.T
+            BD[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = Rb.T
+        self._components_body = BD[self.flat_index]
         self._n_torque = float(self.torque_mask.sum())
         self._nI = float(len(grasps)) * np.eye(3)
         self._I3 = np.eye(3)
@@ -364,6 +385,9 @@ class GraspMap:
                 Gb[3:, 6 * i:6 * i + 3] = pin.skew(p)
                 Gb[3:, 6 * i + 3:6 * i + 6] = np.eye(3)
             self._internal_body = np.eye(6 * self.n) - self._pinv_body @ Gb[self.rows]
+            # the same after zeroing the torque entries of grasps that pass none (columns scaled by the mask)
+            colmask = np.repeat(np.column_stack([np.ones(self.n), self.torque_mask[:, 0]]).reshape(-1), 3)
+            self._internal_body_masked = self._internal_body * colmask
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).

@@ -125,3 +125,23 @@ def test_internal_norm_matches_the_projector(rng: np.random.Generator) -> None:
         f = rng.normal(size=15)
         W = gm.from_components(f)
         assert gm.internal_norm(W) == pytest.approx(float(np.linalg.norm(gm.project(f))), rel=1e-10)
+        # a torque on the pivot (grasp 1) is masked out: the same norm as without it, without changing the input
+        W_t = W.copy()
+        W_t[1, 3:] = rng.normal(size=3) * 5
+        held = W_t.copy()
+        assert gm.internal_norm_masked(W_t) == pytest.approx(gm.internal_norm(W), rel=1e-10)
+        np.testing.assert_array_equal(W_t, held)
+
+
+def test_to_components_are_the_grasp_frame_wrenches(rng: np.random.Generator) -> None:
+    """to_components: each grasp's world wrench (f, n) expressed in its grasp frame R_i = R R_grasp, kept rows."""
+    grasps = _grasps(rng)
+    pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+    gm = grasp_matrix(grasps, pose)
+    W = rng.normal(size=(3, 6))
+    expected = []
+    for g, w in zip(grasps, W):
+        Ri = pose.rotation @ g.placement.rotation
+        loc = np.concatenate([Ri.T @ w[:3], Ri.T @ w[3:]])
+        expected.append(loc if g.transmits_torque else loc[:3])
+    np.testing.assert_allclose(gm.to_components(W), np.concatenate(expected), atol=1e-12)
