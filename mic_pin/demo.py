@@ -340,12 +340,9 @@ def _metrics(res: DemoResult, task: CooperativeTask, task3: CooperativeTask | No
 
 # ----------------------------------------------------------------------------------------------------------------
 def _pyplot() -> Any:
-    import matplotlib
+    from mic_pin.viz.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def _mark_contact(ax: Any, runs: Sequence[TaskRun]) -> None:

@@ -63,10 +63,9 @@ def run_example1(kp: float, dt: float = DT, t_end: float = T_END, progress: bool
 
 def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
     """Figs. 5/6 layout: rows e3, F1, f_c; columns MIC, OIC."""
-    import matplotlib
+    from mic_pin.viz.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True, sharey="row")
     for j, name in enumerate(LAWS):

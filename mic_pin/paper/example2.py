@@ -480,10 +480,9 @@ def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run
         others: Further runs (other estimators) whose estimation error is overlaid.
         window: Time window [s] to show (None: the whole run).
     """
-    import matplotlib
+    from mic_pin.viz.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from mic_pin.viz import save_figure
 

@@ -78,10 +78,9 @@ def run_rootlocus(
 
 
 def _plot(loci: dict[tuple[str, str, str], RootLocus], b2_key: str, path: Path) -> None:
-    import matplotlib
+    from mic_pin.viz.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     gains = ImpedanceGains()
     fig, axes = plt.subplots(2, 2, figsize=(12, 8), layout="constrained")

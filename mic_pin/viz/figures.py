@@ -14,11 +14,12 @@ from mic_pin.exceptions import InvalidInputError, ShapeError
 __all__ = ["save_figure", "time_series_figure"]
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, imported on first use, without touching the user's backend.
 
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        matplotlib.use("Agg")
+    matplotlib picks a headless backend by itself where there is no display, so library code that only saves
+    figures needs no ``matplotlib.use("Agg")`` (which would stop a notebook's inline figures from showing).
+    """
     import matplotlib.pyplot as plt
 
     return plt
@@ -53,7 +54,7 @@ def time_series_figure(
         InvalidInputError: no panels, or ``ylabels`` of the wrong length.
         ShapeError: a series does not have T rows.
     """
-    plt = _pyplot()
+    plt = pyplot()
     tt = np.asarray(t, dtype=float)
     if not panels:
         raise InvalidInputError("time_series_figure needs at least one panel", name="panels")
@@ -88,5 +89,5 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 120, close: b
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi)
     if close:
-        _pyplot().close(fig)
+        pyplot().close(fig)
     return p
