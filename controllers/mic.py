@@ -166,8 +166,9 @@ class ObjectLevelController:
             W_meas = W_meas.reshape(n, 6)
         # ee_wrench_on_object(W_meas, P_ee, com): f = sum f_i, n_G = sum n_i + r_i x f_i
         w_meas = np.add.reduce(W_meas, axis=0)
-        A = r_ee.T.dot(W_meas[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
-        w_meas[3:] += A[_ANTI_P] - A[_ANTI_M]
+        # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i (as Python floats: cheaper than indexing)
+        a = r_ee.T.dot(W_meas[:, :3]).ravel().tolist()
+        w_meas[3:] += (a[5] - a[7], a[6] - a[2], a[1] - a[3])
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
         xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
         xdd_cmd += err.xdd_des
@@ -224,10 +225,6 @@ class _Tick(NamedTuple):
     w_meas: np.ndarray  # their total at the CoM
     r_ee: np.ndarray  # (n, 3) EE origins relative to the CoM
     H_ee: np.ndarray  # (n, 4, 4) EE placements (homogeneous)
-
-
-_ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3
-_ANTI_M = np.array([7, 2, 3])  # (2,1), (0,2), (1,0)
 
 
 class MIC(ObjectLevelController):

@@ -306,7 +306,7 @@ class ObjectModel:
         self.inertia_world = Iw
         w0, w1, w2 = w.tolist()
         h0, h1, h2 = Iw.dot(w).tolist()
-        gyro = np.array([w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0])
+        gyro = (w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0)  # w x I_W w as Python floats
         M6 = self._M6
         F6 = self._F6
         if self._euler:
@@ -322,7 +322,7 @@ class ObjectModel:
             S_dot = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_dot, pin.WORLD)
             self.rpy, self.rpy_dot, self.S, self.S_dot = rpy, rpy_dot, S, S_dot
             M6[3:, 3:] = S.T @ Iw @ S
-            F6[3:] = S.T @ (gyro + Iw @ (S_dot @ rpy_dot))
+            F6[3:] = S.T @ (np.asarray(gyro) + Iw @ (S_dot @ rpy_dot))
             xdot6 = np.concatenate([tw[:3], rpy_dot])
         else:
             M6[3:, 3:] = Iw
