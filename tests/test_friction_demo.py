@@ -261,3 +261,33 @@ def test_module_entry_point_rejects_unknown_setting(tmp_path: Any) -> None:
 
     with pytest.raises(InvalidInputError, match="--set expects KEY=VALUE"):
         main(["--out", str(tmp_path), "--set", "nope=1"])
+
+
+def test_point_contacts_on_pivot_grasps_and_euler_rows() -> None:
+    """Three fingertips (point contacts, pivot grasps) on a box, grasp frames rotated against the object: the
+    adapter's world-aligned G and its frame conversions agree with MIC's own G, also in Euler coordinates (S^T on
+    the angular rows), and every fingertip force is inside its true cone."""
+    from mic_pin.grasp import Grasp
+    from mic_pin.grasp_matrix import GraspMap
+    from mic_pin.internal_forces import friction_margins
+
+    rng = np.random.default_rng(13)
+    points = np.array([[0.0, -0.1, 0.0], [0.0, 0.1, 0.0], [0.05, 0.0, 0.1]])
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    grasps = [Grasp(arm=i, placement=pin.SE3(pin.exp3(rng.standard_normal(3)), p), kind="pivot")
+              for i, p in enumerate(points)]
+    contacts = [PointContact(n, mu=0.8, f_min=2.0) for n in normals]
+    pose = pin.SE3(pin.exp3(0.3 * rng.standard_normal(3)), np.array([0.4, 0.0, 0.5]))
+    w = np.array([3.0, -2.0, 20.0, 0.2, -0.3, 0.1])
+    for S in (None, pin.rpy.computeRpyJacobian(pin.rpy.matrixToRpy(pose.rotation))):
+        gm = GraspMap(grasps).update(pose, S)
+        solver = FrictionQPSolver(contacts, squeeze=10.0)
+        req = InternalForceRequest(wrench=w, grasp=gm, f_int=None, arms=[], object_model=None,  # type: ignore[arg-type]
+                                   measurement=None)  # type: ignore[arg-type]
+        f_e = solver.solve(req)
+        assert solver.last is not None and solver.last.found
+        assert np.linalg.norm(gm.G @ f_e - w) < 1e-8
+        world = gm.from_components(f_e)
+        np.testing.assert_allclose(world[:, 3:], 0.0, atol=1e-12)  # a pivot passes no torque
+        m = friction_margins(list(world[:, :3]), contacts, rotation=pose.rotation)
+        assert np.all(m.tangential > 0.0) and np.all(m.normal_force >= 2.0 - 1e-6)
