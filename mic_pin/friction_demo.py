@@ -325,11 +325,9 @@ def _clean(x: Any) -> Any:
 def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> Any:
     """Margins, normal forces and the wall's force over time for every variant; saved to ``path`` when given
     (returns the path), else the matplotlib figure is returned."""
-    import matplotlib
+    from mic_pin.viz.figures import pyplot
 
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    plt = pyplot()  # the user's backend is left alone (matplotlib goes headless by itself without a display)
 
     fig, axes = plt.subplots(4, 1, figsize=(10, 11), sharex=True)
     styles = ["-", "--"]
