@@ -45,6 +45,7 @@ FILES: dict[str, dict[str, str]] = {
         "metrics.json": "per law: t_contact [s], limit_cycle, e3_amplitude_last_2s [m], "
                         "contact_force_mean_last_2s [N], peak_applied_force [N]",
         "convergence.json": "step-halving check and limit-cycle numbers (not with --fast)",
+        "replay.html": "offline Meshcat replay of both chains (MIC front, OIC back) with contact-force bars",
     },
     "rootlocus": {
         "fig_rootlocus_b2_100.png": "root loci of MIC and OIC, free and in contact, damped object (b2 = 100)",

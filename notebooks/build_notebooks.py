@@ -245,51 +245,10 @@ written to `out/notebooks/example1_replay.html`. Open *Controls › Animations* 
 bounce is only half a millimetre: watch its force bar flicker rather than the blocks.
 """),
     code('''
-import meshcat
-import meshcat.geometry as mg
-from meshcat.animation import Animation
+from mic_pin.paper.example1 import replay_example1
 
-from mic_pin.viz import RecordingWindow
-from mic_pin.viz.animation import add_track, frames_of, sample_indices
-
-FPS = 30.0
-win = RecordingWindow(title="Example 1: MIC (front) vs OIC (back)", caption="Example 1, k_p = 100 N/m: MIC (front) "
-                      "vs OIC (back); red bars: contact force. Controls > Animations to scrub")
-vis = meshcat.Visualizer(window=win)
-sizes = {"m1": 0.10, "m2": 0.06, "m3": 0.05}          # cube edges [m] (drawing only)
-colors = {"mic": 0x1f77b4, "oic": 0xff7f0e}
-rows = {"mic": -0.2, "oic": 0.2}                      # y of each chain [m]
-vis["obstacle"].set_object(mg.Box([0.01, 0.8, 0.3]), mg.MeshLambertMaterial(color=0x888888, opacity=0.6))
-vis["obstacle"].set_transform(np.array([[1, 0, 0, plant.xw + 0.025 + 0.005], [0, 1, 0, 0], [0, 0, 1, 0.15],
-                                        [0, 0, 0, 1.0]]))
-anim = Animation(default_framerate=FPS)
-for law, r in runs100.items():
-    idx = sample_indices(r.t, FPS)
-    frames = frames_of(r.t[idx], FPS)
-    for k, name in enumerate(sizes):
-        node = vis[f"{law}/{name}"]
-        node.set_object(mg.Box([sizes[name]] * 3), mg.MeshLambertMaterial(color=colors[law]))
-        # x_i is the block's centre, except m3 whose front face touches the obstacle at x3 = x_w
-        offset = -0.5 * sizes[name] + 0.025 if name == "m3" else 0.0
-        pos = np.column_stack([r.x[idx, k] + offset, np.full(idx.size, rows[law]), np.full(idx.size, 0.05)])
-        add_track(anim, node.path, "position", "vector3", frames, pos)
-    bar = vis[f"{law}/contact_force"]
-    bar.set_object(mg.Box([1.0, 0.02, 0.02]), mg.MeshLambertMaterial(color=0xd62728))
-    length = np.maximum(0.005 * np.abs(r.contact_force[idx]), 1e-4)     # [m]
-    add_track(anim, bar.path, "scale", "vector3", frames, np.column_stack([length, np.ones((idx.size, 2))]))
-    add_track(anim, bar.path, "position", "vector3", frames,
-              np.column_stack([plant.xw + 0.025 - 0.5 * length, np.full(idx.size, rows[law]), np.full(idx.size, 0.16)]))
-vis.set_animation(anim, play=True, repetitions=1)
-# camera: Meshcat's orbit controls aim at the origin, so shift the scene by -target and put the camera at
-# position - target, written in the viewer's y-up frame as (x, z, -y)
-target, position = np.array([0.25, 0.0, 0.05]), np.array([0.15, -1.0, 0.45])
-for node in ("/meshcat", "/Grid", "/Axes"):
-    vis[node].set_transform(np.vstack([np.column_stack([np.eye(3), -target]), [0, 0, 0, 1.0]]))
-x, y, z = position - target
-vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
-page = win.get_scene()
-with open(OUT / "example1_replay.html", "w", encoding="utf-8") as f:
-    f.write(page)
+page = replay_example1(runs100, OUT / "example1_replay.html",
+                       title="Example 1, k_p = 100 N/m: MIC (front) vs OIC (back)")
 print(f"replay page: {len(page) / 1e6:.2f} MB, {T_END:g} s")
 embed(page)'''),
     md(r"""

@@ -6,18 +6,16 @@ docs/reproduction_example2.md), one 1.2 s run without torque limits, and the CLI
 
 from __future__ import annotations
 
-import base64
 import json
 import math
-import re
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
 from mic_pin.paper.example2 import PAPER, Example2Run, Example2Settings, initial_state_check, run_example2
+from tests.pages import page_commands, page_info
 
 KP, KD, MDES = 100.0, 300.0, 10.0
 
@@ -43,25 +41,11 @@ def test_cli_fast_writes_metrics_figures_and_replay(tmp_path: Path) -> None:
     assert set(m["estimators"]) == {"velocity_difference", "pose_difference"}
     for name in ("fig8.png", "fig8_zoom.png", "replay.html"):
         assert (tmp_path / name).stat().st_size > 10_000
-    info = _page_info(tmp_path / "replay.html")
+    info = page_info(tmp_path / "replay.html")
     assert info["duration"] == pytest.approx(3.0)
     assert "contact0" in info["arrows"]
-    paths = [c["path"] for c in _page_commands(tmp_path / "replay.html")]
+    paths = [c["path"] for c in page_commands(tmp_path / "replay.html")]
     assert any(p.startswith("/meshcat/walls/") for p in paths)
-
-
-def _page_commands(path: Path) -> list[dict[str, Any]]:
-    import umsgpack
-
-    m = re.search(r"var commands = (\[.*?\]);\n", path.read_text(encoding="utf-8"), flags=re.S)
-    assert m is not None, "no command list in the page"
-    return [umsgpack.unpackb(base64.b64decode(c)) for c in json.loads(m.group(1))]
-
-
-def _page_info(path: Path) -> dict[str, Any]:
-    m = re.search(r"window\.micPinReplay = (\{.*?\});\n", path.read_text(encoding="utf-8"))
-    assert m is not None
-    return dict(json.loads(m.group(1)))
 
 
 def test_printed_initial_angles_do_not_fit_the_grasp() -> None:

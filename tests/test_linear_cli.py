@@ -5,7 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from mic_pin.cli import main
+from tests.pages import clip_tracks, page_commands
 
 EXAMPLE1_KEYS = {"t_contact", "limit_cycle", "e3_amplitude_last_2s", "contact_force_mean_last_2s",
                  "peak_applied_force"}
@@ -27,6 +31,15 @@ def test_example1_cli_writes_figure_and_metrics(tmp_path: Path) -> None:
         assert m["peak_applied_force"] <= 80.0 + 1e-9
         assert m["contact_force_mean_last_2s"] < 0.0
     assert metrics["oic"]["limit_cycle"] and not metrics["mic"]["limit_cycle"]
+    page = (out / "replay.html").read_text()
+    assert "<script src=\"http" not in page  # offline: three.js inlined
+    tracks = clip_tracks(page_commands(out / "replay.html"))
+    for law in ("mic", "oic"):  # both chains and their force bars are animated over the whole run
+        clip = tracks[f"/meshcat/{law}/m3"]
+        frames, x3 = clip["tracks"][".position"]
+        assert frames[-1] / clip["fps"] == pytest.approx(10.0, abs=0.05)  # keyframes are in frames
+        assert np.ptp(x3[:, 0]) > 0.5  # the object travels ~0.7 m
+        assert f"/meshcat/{law}/contact_force" in tracks
 
 
 def test_rootlocus_cli_writes_figures_and_metrics(tmp_path: Path) -> None:

@@ -6,8 +6,6 @@ animation is checked for content, not only presence. The browser rendering is in
 
 from __future__ import annotations
 
-import base64
-import json
 import re
 import subprocess
 import sys
@@ -26,37 +24,7 @@ from mic_pin.viz import MeshcatScene, RecordingWindow, Replay, Wall, replay_from
 from mic_pin.viz.animation import continuous_quaternions
 from mic_pin.viz.figures import save_figure, time_series_figure
 from mic_pin.viz.scene import as_wall
-
-
-# ----------------------------------------------------------------------------------------------- helpers
-def page_commands(path: Path) -> list[dict[str, Any]]:
-    """Decode the meshcat commands embedded in an exported page."""
-    import umsgpack
-
-    text = path.read_text(encoding="utf-8")
-    m = re.search(r"var commands = (\[.*?\]);\n", text, flags=re.S)
-    assert m is not None, "no command list in the page"
-    return [umsgpack.unpackb(base64.b64decode(c)) for c in json.loads(m.group(1))]
-
-
-def page_info(path: Path) -> dict[str, Any]:
-    m = re.search(r"window\.micPinReplay = (\{.*?\});\n", path.read_text(encoding="utf-8"))
-    assert m is not None
-    return dict(json.loads(m.group(1)))
-
-
-def clip_tracks(cmds: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """path -> {"fps", "tracks": {name: (times, values)}} from the page's set_animation command."""
-    anims = [c for c in cmds if c["type"] == "set_animation"]
-    assert len(anims) == 1
-    out = {}
-    for a in anims[0]["animations"]:
-        tracks = {
-            t["name"]: (np.array([k["time"] for k in t["keys"]]), np.array([k["value"] for k in t["keys"]]))
-            for t in a["clip"]["tracks"]
-        }
-        out[a["path"]] = {"fps": a["clip"]["fps"], "tracks": tracks}
-    return out
+from tests.pages import clip_tracks, page_commands, page_info
 
 
 @pytest.fixture(scope="module")

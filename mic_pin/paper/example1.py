@@ -7,7 +7,9 @@ Butterworth 30 rad/s actuator, ±80 N limit applied to the filter output) and wr
 - ``metrics.json``: for ``mic`` and ``oic``: ``t_contact`` [s], ``limit_cycle`` (bool), ``e3_amplitude_last_2s`` [m],
   ``contact_force_mean_last_2s`` [N] (f_c <= 0: the obstacle pushes back), ``peak_applied_force`` [N];
 - ``convergence.json`` (not with ``--fast``): the step-halving check (dt = 1e-4 s against 5e-5 s) and the
-  limit-cycle criterion's numbers.
+  limit-cycle criterion's numbers;
+- ``replay.html``: both chains side by side in an offline Meshcat animation (MIC in front, OIC behind), with a bar
+  growing from the obstacle with the contact force.
 
 See ``docs/reproduction_example1.md`` for the reading of the paper behind every choice.
 """
@@ -26,7 +28,7 @@ import numpy as np
 from mic_pin.linear import PAPER_CHAIN, ImpedanceGains, make_law
 from mic_pin.linear.simulate import ChainRun, first_contact_time, oscillation, simulate, step_convergence
 
-__all__ = ["LAWS", "run_cli", "run_example1", "run_metrics"]
+__all__ = ["LAWS", "replay_example1", "run_cli", "run_example1", "run_metrics"]
 
 LAWS = ("mic", "oic")
 DT = 1e-4
@@ -88,6 +90,79 @@ def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
     plt.close(fig)
 
 
+def replay_example1(
+    runs: dict[str, ChainRun],
+    path: Path | None = None,
+    *,
+    xw: float = PAPER_CHAIN.xw,
+    fps: float = 30.0,
+    force_scale: float = 0.005,
+    title: str = "Example 1: MIC (front) vs OIC (back)",
+) -> str:
+    """An offline Meshcat page animating the chains of ``runs`` side by side (one row per law).
+
+    Each mass is a cube at its position x_i (m3's front face touches the obstacle when x3 = x_w); a red bar grows
+    from the obstacle with the contact force, ``force_scale`` [m/N] long. The page needs no server.
+
+    Args:
+        runs: ``{"mic": run, "oic": run}`` (any subset of :data:`LAWS`), as from :func:`run_example1`.
+        path: Where to write the page (not written when None).
+        xw: Obstacle position [m].
+        fps: Animation frame rate [1/s].
+        force_scale: Contact-force bar length per newton [m/N].
+        title: Page title and caption.
+
+    Returns:
+        The HTML page.
+    """
+    import meshcat
+    import meshcat.geometry as mg
+    from meshcat.animation import Animation
+
+    from mic_pin.viz import RecordingWindow
+    from mic_pin.viz.animation import add_track, frames_of, sample_indices
+
+    win = RecordingWindow(title=title, caption=f"{title}; red bars: contact force. Controls > Animations to scrub")
+    vis = meshcat.Visualizer(window=win)
+    sizes = {"m1": 0.10, "m2": 0.06, "m3": 0.05}  # cube edges [m] (drawing only)
+    colors = {"mic": 0x1F77B4, "oic": 0xFF7F0E}
+    rows = {"mic": -0.2, "oic": 0.2}  # y of each chain [m]
+    face = 0.5 * sizes["m3"]
+    vis["obstacle"].set_object(mg.Box([0.01, 0.8, 0.3]), mg.MeshLambertMaterial(color=0x888888, opacity=0.6))
+    vis["obstacle"].set_transform(np.array([[1, 0, 0, xw + face + 0.005], [0, 1, 0, 0], [0, 0, 1, 0.15],
+                                            [0, 0, 0, 1.0]]))
+    anim = Animation(default_framerate=fps)
+    for law, r in runs.items():
+        idx = sample_indices(r.t, fps)
+        frames = frames_of(r.t[idx], fps)
+        for k, name in enumerate(sizes):
+            node = vis[f"{law}/{name}"]
+            node.set_object(mg.Box([sizes[name]] * 3), mg.MeshLambertMaterial(color=colors.get(law, 0x2CA02C)))
+            offset = -0.5 * sizes[name] + face if name == "m3" else 0.0
+            pos = np.column_stack([r.x[idx, k] + offset, np.full(idx.size, rows.get(law, 0.0)),
+                                   np.full(idx.size, 0.05)])
+            add_track(anim, node.path, "position", "vector3", frames, pos)
+        bar = vis[f"{law}/contact_force"]
+        bar.set_object(mg.Box([1.0, 0.02, 0.02]), mg.MeshLambertMaterial(color=0xD62728))
+        length = np.maximum(force_scale * np.abs(r.contact_force[idx]), 1e-4)  # [m]
+        add_track(anim, bar.path, "scale", "vector3", frames, np.column_stack([length, np.ones((idx.size, 2))]))
+        add_track(anim, bar.path, "position", "vector3", frames,
+                  np.column_stack([xw + face - 0.5 * length, np.full(idx.size, rows.get(law, 0.0)),
+                                   np.full(idx.size, 0.16)]))
+    vis.set_animation(anim, play=True, repetitions=1)
+    # Meshcat's orbit controls aim at the origin: shift the scene by -target and put the camera at
+    # position - target, in the viewer's y-up frame (x, z, -y).
+    target, position = np.array([0.25, 0.0, 0.05]), np.array([0.15, -1.0, 0.45])
+    for node in ("/meshcat", "/Grid", "/Axes"):
+        vis[node].set_transform(np.vstack([np.column_stack([np.eye(3), -target]), [0, 0, 0, 1.0]]))
+    x, y, z = position - target
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
+    page = win.get_scene()
+    if path is not None:
+        Path(path).write_text(page, encoding="utf-8")
+    return page
+
+
 def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     """Entry point of ``mic-pin paper example1``: figures, ``metrics.json``; returns the metrics."""
     out = Path(args.out)
@@ -98,6 +173,7 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     runs = run_example1(kp, dt=dt, progress=progress)
     metrics = {name: run_metrics(runs[name]) for name in LAWS}
     plot_example1(runs, kp, out / "fig_example1.png")
+    replay_example1(runs, out / "replay.html", title=f"Example 1, k_p = {kp:g} N/m: MIC (front) vs OIC (back)")
     if not fast:
         fine = run_example1(kp, dt=dt / 2.0, progress=progress)
         conv = {
