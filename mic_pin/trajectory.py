@@ -97,6 +97,14 @@ class _Interpolated:
         self._R0 = self.start.rotation.copy()
         self._rotvec = pin.log3(self.goal.rotation @ self._R0.T)
         self._d6 = np.concatenate([self._dp, self._rotvec])  # (dp, u theta)
+        # one sample as one product: [p0, 0, 0, 0] + s [dp, u theta, 0, 0] + sd [0, 0, d6, 0] + sdd [0, 0, 0, d6]
+        # = (position (3), rotation vector from R0 (3), twist (6), acceleration (6))
+        basis = np.zeros((18, 4))
+        basis[:3, 0] = self._p0
+        basis[:6, 1] = self._d6
+        basis[6:12, 2] = self._d6
+        basis[12:, 3] = self._d6
+        self._basis = basis
 
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
@@ -104,8 +112,8 @@ class _Interpolated:
     def sample(self, t: float) -> Reference:
         """The reference at time t [s]."""
         s, sd, sdd = self._profile(float(t))
-        return Reference(self._p0 + s * self._dp, pin.exp3(s * self._rotvec).dot(self._R0), sd * self._d6,
-                         sdd * self._d6)
+        x = self._basis.dot((1.0, s, sd, sdd))  # a fresh array: its slices are this sample's own
+        return Reference(x[:3], pin.exp3(x[3:6]).dot(self._R0), x[6:12], x[12:])
 
 
 class ExponentialApproach(_Interpolated):
