@@ -1,25 +1,31 @@
 """Benchmark of the internal-force QP: microseconds per solve in a control loop.
 
 For 2, 3 and 4 arms holding a box (soft-finger palms, or hard-finger point contacts), a trajectory of control ticks
-with a smoothly varying object wrench w (weight plus sinusoidal accelerations) and a slowly rotating object (so G and
-the contact normals change every tick) is solved by:
+with a smoothly varying object wrench w (weight plus sinusoidal accelerations, sensor-like noise) and a slowly
+rotating object (so G and the contact normals change every tick) is solved by:
 
-- ``solve_qp osqp``: plain ``qpsolvers.solve_qp(P, q, G, h, A, b, solver="osqp")`` on the prebuilt CSC problem
-  (OSQP set up from scratch at every call), once with the persistent path's settings (loose ADMM tolerance plus
-  polishing: from a cold start this is NOT accurate, see the last column) and once with the plain path's tight
-  settings (``DEFAULT_SETTINGS["osqp"]``, eps 1e-7, which is what a cold start needs for the same accuracy). The
-  ``plain/this`` column is relative to the first (the conservative ratio);
-- ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start),
-  timed for the WHOLE call: input checks, constraint assembly, solve, equality check, constraint check, margins;
+- ``solve_qp osqp``: plain ``qpsolvers.solve_qp(P, q, G, h, A, b, solver="osqp")`` on the prebuilt CSC problem (OSQP
+  set up from scratch at every call): with OSQP's defaults (what the call does with no settings: eps 1e-3, no
+  polishing), and with polishing at ADMM tolerances 1e-3 ... 1e-7. From a cold start the loose ones are NOT
+  accurate (see the last columns). The **fair baseline** (marked ``*``, the ``base/this`` column) is the fastest
+  of these that is as accurate as the persistent path: every tick within 1e-6 of quadprog and |G F_e - w| <= 1e-8;
+- ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start,
+  previous active set tried first), timed for the WHOLE call: input checks, constraint assembly, solve, the
+  optimality and constraint checks, the result (friction margins are computed on first access, so not here). The
+  note says how many ticks were solved by the previous active set; the ``ticks that ran OSQP`` row times those
+  that were not (median and range over them, from the last pass; its first tick jumps back to the start of the
+  trajectory);
+- ``persistent, OSQP every tick``: the same with ``reuse_active_set=False`` (OSQP at every tick), and the part of
+  it spent in OSQP's update and solve calls;
 - ``solve_qp <backend>``: the other installed backends on the same prebuilt problem (dense for daqp / quadprog /
-  proxqp, CSC for clarabel);
+  proxqp, CSC for clarabel), their default settings;
 - ``solve_internal_forces osqp``: the library's plain path (builds the problem, solves, checks), for reference.
 
 Problem building is excluded from the ``solve_qp`` rows (it is done before the timer starts), so their ratios to the
-persistent path are conservative. Also printed: the largest equality residual |G F_e - w| and the largest
-difference to quadprog's solution over the trajectory.
+persistent path are conservative. Each method runs ``--repeat`` passes over the trajectory: the table gives the
+median over the passes of the per-pass median over the ticks, and the range of the per-pass medians.
 
-Run: ``.venv/bin/python benchmarks/bench_qp.py [--ticks 1000]``.
+Run: ``.venv/bin/python benchmarks/bench_qp.py [--ticks 1000] [--repeat 3] [--arms 2 3 4]``.
 """
 
 from __future__ import annotations
@@ -93,6 +99,21 @@ def trajectory(ticks: int, seed: int = 7) -> list[tuple[np.ndarray, np.ndarray]]
     return out
 
 
+def random_walk(ticks: int, seed: int = 5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(w, R) per tick: a random walk of w about the weight with 1 % jumps to a random wrench, random yaw steps: the
+    active set changes often (a stress case for the persistent path)."""
+    rng = np.random.default_rng(seed)
+    base = np.array([0.0, 0.0, 3.0 * 9.81, 0.0, 0.0, 0.0])
+    w, angle, out = base.copy(), 0.0, []
+    for _ in range(ticks):
+        w = w + rng.standard_normal(6) * np.array([0.5, 0.5, 1.0, 0.05, 0.05, 0.05])
+        if rng.random() < 0.01:
+            w = base + rng.standard_normal(6) * np.array([5.0, 5.0, 20.0, 0.5, 0.5, 0.5])
+        angle += 0.01 * rng.standard_normal()
+        out.append((w.copy(), rot_z(angle)))
+    return out
+
+
 Row = tuple[str, float, float, float, float, float]  # name, median us, min, max (over repeats), max|GF-w|, max|x-ref|
 
 
@@ -115,21 +136,30 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
     """The table rows, the name of the fair plain baseline, and notes."""
     contacts, points = scene(n_arms, kind)
     dims = [c.dim for c in contacts]
-    traj = trajectory(ticks)
-    Gs = [grasp_matrix([R @ p for p in points], dims) for _, R in traj]
+    traj = traj_s = trajectory(ticks)
+    Gs = Gs_s = [grasp_matrix([R @ p for p in points], dims) for _, R in traj]
     probs = [build_internal_force_problem(w, G, contacts, rotation=R) for (w, R), G in zip(traj, Gs)]
     dense = [p.unpack()[:6] for p in probs]
     csc = [(sp.csc_matrix(P), q, sp.csc_matrix(Gi), h, sp.csc_matrix(A), b) for P, q, Gi, h, A, b in dense]
-    ref = [qpsolvers.solve_qp(*d, solver="quadprog") for d in dense]
+    ref_s = [qpsolvers.solve_qp(*d, solver="quadprog") for d in dense]
+    traj_rw = random_walk(ticks)
+    Gs_rw = [grasp_matrix([R @ p for p in points], dims) for _, R in traj_rw]
+    ref_rw = [solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, solver="quadprog")
+              for (w, R), G in zip(traj_rw, Gs_rw)]
+    data_rw = (traj_rw, Gs_rw, [r.F_e if r.found else None for r in ref_rw])
     rows: list[Row] = []
     notes: list[str] = []
 
     def record(name: str, fn: Callable[[int], object], xs: list[np.ndarray | None],
-               times: np.ndarray | None = None) -> Row:
+               times: np.ndarray | None = None, data: tuple | None = None) -> Row:
+        traj, Gs, ref = data if data is not None else (traj_s, Gs_s, ref_s)
         fn(0)  # warm-up (imports, first setup)
         us, lo, hi = median_us(fn, ticks, repeat, times)
-        eq = max(float(np.max(np.abs(G @ x - w))) if x is not None else np.inf for (w, _), G, x in zip(traj, Gs, xs))
-        diff = max(float(np.max(np.abs(x - r))) if x is not None and r is not None else np.inf for x, r in zip(xs, ref))
+        # over the ticks quadprog solved (a method's miss there counts as inf; infeasible ticks are skipped)
+        eq = max((float(np.max(np.abs(G @ x - w))) if x is not None else np.inf
+                  for (w, _), G, x, r in zip(traj, Gs, xs, ref) if r is not None), default=0.0)
+        diff = max((float(np.max(np.abs(x - r))) if x is not None else np.inf
+                    for x, r in zip(xs, ref) if r is not None), default=0.0)
         row = (name, us, lo, hi, eq, diff)
         rows.append(row)
         return row
@@ -158,31 +188,37 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
         baseline = rows[-1][0]
         notes.append("no plain OSQP setting reached the accuracy: baseline is the tightest")
 
-    for reuse in (True, False):
+    for reuse, rw in ((True, False), (False, False), (True, True), (False, True)):
         qp = InternalForceQP(contacts, reuse_active_set=reuse)
         xp: list[np.ndarray | None] = [None] * ticks
         found = [0, 0]
         osqp_time = np.zeros(ticks)
         used = np.zeros(ticks, dtype=bool)
+        tr, gs = (traj_rw, Gs_rw) if rw else (traj, Gs)
 
         def persistent(k: int, qp: InternalForceQP = qp, xp: list = xp, found: list = found,
-                       osqp_time: np.ndarray = osqp_time, used: np.ndarray = used) -> None:
-            res = qp.solve(traj[k][0], Gs[k], rotation=traj[k][1])
-            xp[k] = res.F_e
+                       osqp_time: np.ndarray = osqp_time, used: np.ndarray = used, tr: list = tr,
+                       gs: list = gs) -> None:
+            res = qp.solve(tr[k][0], gs[k], rotation=tr[k][1])
+            xp[k] = res.F_e if res.found else None
             found[0] += res.found
             found[1] += 1
             osqp_time[k] = qp.last_osqp_time
             used[k] = res.iterations > 0
 
-        qp.solve(traj[0][0], Gs[0], rotation=traj[0][1])
-        label = "persistent" if reuse else "persistent, OSQP every tick"
+        qp.solve(tr[0][0], gs[0], rotation=tr[0][1])
+        label = ("persistent" if reuse else "persistent, OSQP every tick") + (" [random walk]" if rw else "")
         last = np.empty(ticks)
-        row = record(label, persistent, xp, last)
+        row = record(label, persistent, xp, last, data_rw if rw else None)
+        if rw:
+            n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(ref_rw, xp))
+            notes.append(f"{label}: found differs from quadprog's on {n_bad} of {ticks} ticks; quadprog found "
+                         f"{sum(r.found for r in ref_rw)}")
         if reuse:
             # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
             # the trajectory: a large change of w and R)
             n_osqp = int(used.sum())
-            notes.append(f"persistent: {qp.reused_ticks} of {found[1]} calls solved by the previous active set; "
+            notes.append(f"{label}: {qp.reused_ticks} of {found[1]} calls solved by the previous active set; "
                          f"{n_osqp} of the {ticks} ticks of the last pass ran OSQP")
             if used.any():
                 t_osqp = last[used] * 1e6

@@ -27,11 +27,13 @@ Two paths:
   :func:`solve_internal_forces` with any installed qpsolvers backend (OSQP by default);
 - :class:`InternalForceQP`: a persistent ``osqp.OSQP`` workspace with a fixed sparsity pattern, posed in the
   object frame (constant friction rows and, for grasps fixed on the object, constant rotated G), updated with new
-  vectors (and matrix values only when they change) and warm-started at every control tick.
+  vectors (and matrix values only when they change) and warm-started at every control tick; by default it first
+  tries the previous tick's active set (an exact, KKT-verified solve; OSQP only when the active set changed).
 
-Both check the same way: the solution is projected (Q metric) onto the equality constraints when its residual
+Both accept a solution the same way: it is projected (Q metric) onto the equality constraints when its residual
 exceeds 1e-11 (relative to max(1, |w|)), then checked against every constraint (1e-6 relative) before being
-accepted; otherwise the fallback is returned.
+accepted; otherwise the fallback is returned. The persistent path also certifies optimality (stationarity and the
+multipliers' signs, see :class:`InternalForceQP`), since it runs OSQP at a loose tolerance.
 """
 
 from __future__ import annotations
@@ -820,28 +822,36 @@ class InternalForceQP:
     there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
     tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
     (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
-    previous solution (warm start) with a loose ADMM tolerance and polishes it; the polished point is then checked
-    like the plain path's (equality projection, every constraint) plus its multipliers' signs (a wrong active set
-    triggers one re-solve with tolerances tightened to 1e-9). Same problem, result and fallback as
-    :func:`solve_internal_forces`.
+    previous solution (warm start) with a loose ADMM tolerance and polishes it. A polished point is accepted when it
+    is a KKT point of the QP: stationarity ``|P y + q + A^T y_dual| <= 1e-8 max(1, |Q|) max(|w|, |y|)``, the G rows
+    to 1e-11 and the other rows to 1e-6 (relative), and multipliers of the right signs (> 0 only at an upper bound,
+    < 0 only at a lower one). Otherwise (polishing failed, landed on a degenerate active set, or OSQP reports
+    "solved inaccurate") the exact KKT point on OSQP's active set is tried (as for the active-set reuse below:
+    dependent rows dropped, full KKT test); then one re-solve with tolerances tightened to 1e-9 (its point again
+    certified, or, as a last resort, accepted when OSQP reports it solved and it is feasible after the equality
+    projection); then the fallback. Same problem, result and fallback as :func:`solve_internal_forces`.
 
     **Active-set reuse** (``reuse_active_set=True``, the default): along a control trajectory the set of active
-    constraints rarely changes between ticks. After an accepted OSQP solution the active set (equality rows, and
-    the inequality rows with a nonzero multiplier, at their lower or upper bound) is kept with the factorised KKT
-    system of the equality-constrained QP on it (when it is well conditioned):
+    constraints rarely changes between ticks. After an accepted OSQP solution its active set is kept (equality
+    rows, and the inequality rows with a nonzero multiplier, at their lower or upper bound), and the next tick first
+    evaluates the equality-constrained QP on it:
 
     .. math::
 
         y = r - Q^{-1} A_a^T \\lambda, \\qquad \\lambda = (A_a Q^{-1} A_a^T)^{-1} (A_a r - b_a)
 
-    (``r`` the object-frame reference internal force, ``b_a`` the active bounds, ``A_a`` their rows). The next
-    tick first evaluates this (two small matrix-vector products). The point is accepted only when it satisfies the
-    KKT conditions of the full QP: the G rows to 1e-11 (relative, as after the projection), every other row within
-    1e-9 (relative), and every active inequality's multiplier of the right sign (>= 0 at an upper bound, <= 0 at a
-    lower one, within 1e-9 relative). The QP is strictly convex, so such a point IS its unique optimum (the one
-    OSQP + polishing converges to); otherwise the tick goes to OSQP as above, warm-started from the last solution.
-    The cache is rebuilt whenever the constraint matrix changes, and is not used when Q is not invariant under the
-    rotation (P then changes every tick). :attr:`reused_ticks` counts the ticks solved this way.
+    (``r`` the object-frame reference internal force, ``b_a`` the active bounds, ``A_a`` their rows). While the
+    constraint matrix is unchanged (the usual case in the object frame) the factorisation is kept and a tick costs
+    two small matrix-vector products; when it changes (torque-limit Jacobians, moving grasp points) the system is
+    solved afresh (Cholesky, LAPACK ``dposv``). Rows that are (nearly) dependent are dropped (see
+    :class:`_ActiveSet`). The point is accepted only when it satisfies the KKT conditions of the full QP:
+    stationarity (by construction), the G rows to 1e-11 (relative, as after the projection), every other row within
+    1e-9 (relative; dropped rows included), and every active inequality's multiplier of the right sign (>= 0 at an
+    upper bound, <= 0 at a lower one, within 1e-9 relative). The QP is strictly convex, so such a point IS its
+    unique optimum (the one OSQP + polishing converges to); otherwise the tick goes to OSQP as above, warm-started
+    from the last solution. Not used when Q is not invariant under the rotation (P then changes every tick).
+    :attr:`reused_ticks` counts the ticks solved this way (status ``"solved (previous active set)"``,
+    ``iterations`` 0).
 
     Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
     checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
@@ -1166,19 +1176,45 @@ class InternalForceQP:
 
     def _exact_on(self, y: np.ndarray, ydual: np.ndarray, polished: bool, w: np.ndarray, G: np.ndarray,
                   R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, iterations: int, t0: float,
-                  learn: bool) -> InternalForceResult | None:
+                  learn: bool, steps: int = 4) -> InternalForceResult | None:
         """The exact KKT point on the active set of OSQP's solution (dependent rows dropped), when it passes the full
         KKT test: a robust replacement for a polished point that fails it (degenerate active sets) or for a failed
-        polish."""
-        s = _ActiveSet(self._key(ydual, None if polished else y), self._is_eq, self._layout.m)
-        sol = s.direct(self._A, Qinv, self._lohi, ref_l)
-        if sol is None:
-            return None
-        res = self._reuse_tick(s, sol, w, G, R, t0, status="solved (exact on OSQP's active set)",
-                               iterations=iterations)
-        if res is not None and learn:
-            self._as = self._as_cache[s.key] = s
-        return res
+        polish. When it does not pass, up to ``steps`` primal-dual active-set corrections follow (drop the rows
+        whose multiplier has the wrong sign, add the violated rows at the violated bound, ahead of the kept ones so
+        that a kept row is dropped when the set becomes dependent); only a point that passes the full KKT test is
+        returned."""
+        m = self._layout.m
+        scale = max(1.0, float(abs(w).max()))
+        tol = 1e-9 * scale
+        key = self._key(ydual, None if polished else y)
+        for _ in range(steps + 1):
+            s = _ActiveSet(key, self._is_eq, m)
+            sol = s.direct(self._A, Qinv, self._lohi, ref_l)
+            if sol is None:
+                return None
+            res = self._reuse_tick(s, sol, w, G, R, t0, status="solved (exact on OSQP's active set)",
+                                   iterations=iterations)
+            if res is not None:
+                if learn:
+                    self._as = self._as_cache[s.key] = s
+                return res
+            n = self._layout.n
+            ax = self._A @ sol[:n]
+            keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
+            member = np.zeros(m, dtype=bool)
+            member[keep % m] = True
+            over, under = ax - self._hi, self._lo - ax
+            add_hi = np.flatnonzero(~member & (over > tol))
+            add_lo = np.flatnonzero(~member & (under > tol) & (over <= tol))
+            add = np.concatenate([add_hi + m, add_lo])
+            add = add[np.argsort(-np.concatenate([over[add_hi], under[add_lo]]), kind="stable")]
+            # priority: equalities, the violated rows, then the kept ones (a dependent row is dropped from the end)
+            eq = self._is_eq[keep % m]
+            new = np.concatenate([keep[eq], add, keep[~eq]]).astype(np.intp)
+            if np.array_equal(new, s.gather):
+                return None
+            key = new.tobytes()
+        return None
 
     def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
         """Stationarity of OSQP's point: ``|P y + q + A^T y_dual| <= 1e-8 max(1, |P|) max(|w|, |y|)``."""
