@@ -7,6 +7,7 @@ Subcommands (each writes PNG figures, ``metrics.json`` and, where there is robot
 - ``mic-pin paper rootlocus --out DIR``: root loci over the object stiffness k2 (Fig. 4) and stability verdicts.
 - ``mic-pin paper example2 --out DIR``: two planar arms with an RCC hitting an obstacle (Fig. 8).
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
+- ``mic-pin friction --out DIR``: two Pandas hold a box by friction; MIC with the internal-force QP vs min-norm.
 - ``mic-pin bench NAME [ARGS...]``: run a benchmark script from ``benchmarks/`` (arm, plant, mic, qp, viz); the
   remaining arguments go to the script.
 
@@ -36,6 +37,7 @@ _RUNNERS: dict[str, tuple[str, str]] = {
     "rootlocus": ("mic_pin.paper.rootlocus", "run_cli"),
     "example2": ("mic_pin.paper.example2", "run_cli"),
     "demo": ("mic_pin.demo", "run_cli"),
+    "friction": ("mic_pin.friction_demo", "run_cli"),
 }
 
 #: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
@@ -69,6 +71,11 @@ FILES: dict[str, dict[str, str]] = {
         "metrics.json": "per controller: errors, contact and internal forces, stability, wall time",
         "report.md": "the metrics as Markdown tables",
         "replay.html": "offline Meshcat replay of the MIC run with the wall and force arrows",
+    },
+    "friction": {
+        "fig_friction_margins.png": "friction margins and normal forces of both hands, MIC with the QP vs min-norm",
+        "metrics.json": "per variant: min friction margin per contact [N], QP found/fallback counts, solve times",
+        "replay.html": "offline Meshcat replay of the QP run with the wall and force arrows",
     },
 }
 
@@ -138,6 +145,12 @@ def build_parser() -> argparse.ArgumentParser:
                 "per-arm impedance; then a model-mismatch study and three Pandas (--fast: the two-Panda "
                 "comparison only, 0.8 s).", "demo")
     _add_common(demo, "out/demo")
+
+    fr = _sub(sub, "friction", "internal forces: two Pandas hold a box by friction, MIC with the QP vs min-norm",
+              "Two Pandas hold a box by soft-finger friction contacts and carry it into a wall; MIC with the "
+              "internal-force QP (friction cones, squeeze) against the paper's min-norm split; each contact's "
+              "friction margin over time (--fast: 1.2 s).", "friction")
+    _add_common(fr, "out/friction")
 
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(

@@ -190,7 +190,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
             bar.close()
 
     res.files += _figures(res, out_dir)
-    res.files.append(_replay(res.runs["mic"], out_dir))
+    res.files.append(task_replay(res.runs["mic"], out_dir / "replay.html"))
     res.metrics = _metrics(res, task, task3, wall=time.perf_counter() - start, sim=sim_time)
     path = out_dir / "metrics.json"
     path.write_text(json.dumps(_clean(res.metrics), indent=2) + "\n")
@@ -485,8 +485,9 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
     return files
 
 
-def _replay(run: TaskRun, out: Path) -> Path:
-    """The offline Meshcat page of ``run`` with the wall, the total contact force and the wrist forces."""
+def task_replay(run: TaskRun, path: Path, title: str | None = None) -> Path:
+    """Write the offline Meshcat page of a wall task's ``run`` with the wall, the total contact force and the wrist
+    forces to ``path`` (returned)."""
     from mic_pin.viz import Wall, replay_html, series_arrows
 
     task = run.task
@@ -505,6 +506,6 @@ def _replay(run: TaskRun, out: Path) -> Path:
     # a lighter wall than the default, so the contact arrow (drawn on the wall's side of the contact) shows through
     drawn = Wall(point=wall.point, normal=wall.normal, size=(1.0, 0.8), color=(0.6, 0.6, 0.65, 0.3), center=pos[-1])
     return replay_html(task.scene.robots, task.scene.payload, r["t"], [r[f"q{i}"] for i in range(task.n_arms)],
-                       np.column_stack([pos, quat]), out / "replay.html", walls=[drawn], arrows=arrows,
+                       np.column_stack([pos, quat]), path, walls=[drawn], arrows=arrows,
                        arrow_scale=0.008, visual=False, camera=camera,
-                       title=f"mic-pin demo: MIC, {task.description}")
+                       title=title or f"mic-pin demo: MIC, {task.description}")

@@ -387,6 +387,24 @@ def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def run_cli(args: Any) -> dict[str, Any]:
+    """Entry point of ``mic-pin friction``: both variants, ``fig_friction_margins.png``, ``metrics.json`` and
+    ``replay.html`` (the QP run) in ``args.out``; returns the metrics."""
+    from mic_pin.demo import task_replay
+
+    out = Path(args.out)
+    settings = FrictionDemoSettings.fast() if getattr(args, "fast", False) else FrictionDemoSettings()
+    res = run_friction_demo(settings, progress=not getattr(args, "no_progress", False))
+    friction_figure(res, out / "fig_friction_margins.png")
+    metrics = _clean(res.metrics)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    if "qp" in res.runs:
+        task_replay(res.runs["qp"].run, out / "replay.html",
+                    title="mic-pin friction: two Pandas, MIC with the internal-force QP")
+    print("\n".join(summary_lines(res.metrics)))
+    return dict(metrics)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m mic_pin.friction_demo [--out DIR] [--fast] [--set key=value ...]``: run, print, write files."""
     import argparse

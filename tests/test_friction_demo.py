@@ -8,6 +8,8 @@ constraint is active, the same answer from another backend, torque limits respec
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -291,3 +293,13 @@ def test_point_contacts_on_pivot_grasps_and_euler_rows() -> None:
         np.testing.assert_allclose(world[:, 3:], 0.0, atol=1e-12)  # a pivot passes no torque
         m = friction_margins(list(world[:, :3]), contacts, rotation=pose.rotation)
         assert np.all(m.tangential > 0.0) and np.all(m.normal_force >= 2.0 - 1e-6)
+
+
+def test_cli_friction_fast_writes_figure_metrics_and_replay(tmp_path: Path) -> None:
+    from mic_pin.cli import main
+
+    assert main(["friction", "--fast", "--no-progress", "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert min(metrics["qp"]["min_margin"]) > 0.0 > max(metrics["min_norm"]["min_margin"])
+    assert (tmp_path / "fig_friction_margins.png").stat().st_size > 10_000
+    assert (tmp_path / "replay.html").stat().st_size > 500_000

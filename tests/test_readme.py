@@ -62,7 +62,8 @@ def test_readme_links_and_images_exist() -> None:
 def test_readme_command_table_matches_the_cli() -> None:
     rows = {line.split("|")[1].strip(): line for line in README.splitlines() if line.startswith("| `mic-pin ")}
     commands = {"example1": "`mic-pin paper example1", "rootlocus": "`mic-pin paper rootlocus",
-                "example2": "`mic-pin paper example2", "demo": "`mic-pin demo"}
+                "example2": "`mic-pin paper example2", "demo": "`mic-pin demo",
+                "friction": "`mic-pin friction"}
     for key, prefix in commands.items():
         row = next((line for cell, line in rows.items() if cell.startswith(prefix)), None)
         assert row is not None, f"README's command table has no row for {prefix}`"
