@@ -9,12 +9,12 @@ rotating object (so G and the contact normals change every tick) is solved by:
   polishing), and with polishing at ADMM tolerances 1e-3 ... 1e-7. From a cold start the loose ones are NOT
   accurate (see the last columns). The **fair baseline** (marked ``*``, the ``base/this`` column) is the fastest
   of these that is as accurate as the persistent path: every tick within 1e-6 of quadprog and |G F_e - w| <= 1e-8;
-- ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start,
-  previous active set tried first), timed for the WHOLE call: input checks, constraint assembly, solve, the
-  optimality and constraint checks, the result (friction margins are computed on first access, so not here). The
-  note says how many ticks were solved by the previous active set; the ``ticks that ran OSQP`` row times those
-  that were not (median and range over them, from the last pass; its first tick jumps back to the start of the
-  trajectory);
+- ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start;
+  the previous active set is tried first, then corrected, then OSQP runs), timed for the WHOLE call: input checks,
+  constraint assembly, solve, the optimality and constraint checks, the result (friction margins are computed on
+  first access, so not here). The note says how many ticks were solved without OSQP; the ``ticks that ran OSQP``
+  row times those that were not (median and range over them, from the last pass; its first tick jumps back to the
+  start of the trajectory);
 - ``persistent, OSQP every tick``: the same with ``reuse_active_set=False`` (OSQP at every tick), and the part of
   it spent in OSQP's update and solve calls;
 - ``solve_qp <backend>``: the other installed backends on the same prebuilt problem (dense for daqp / quadprog /
@@ -218,8 +218,9 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
             # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
             # the trajectory: a large change of w and R)
             n_osqp = int(used.sum())
-            notes.append(f"{label}: {qp.reused_ticks} of {found[1]} calls solved by the previous active set; "
-                         f"{n_osqp} of the {ticks} ticks of the last pass ran OSQP")
+            notes.append(f"{label}: of {found[1]} calls, {qp.reused_ticks} solved by the previous active set, "
+                         f"{qp.corrected_ticks} by active-set corrections; {n_osqp} of the {ticks} ticks of the last "
+                         "pass ran OSQP")
             if used.any():
                 t_osqp = last[used] * 1e6
                 rows.append((f"  the {n_osqp} ticks that ran OSQP", float(np.median(t_osqp)), float(t_osqp.min()),

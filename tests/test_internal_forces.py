@@ -335,6 +335,7 @@ def test_persistent_with_anisotropic_weight() -> None:
 
 
 REUSED = "solved (previous active set)"
+CORRECTED = "solved (active set corrected)"
 
 
 def test_reused_active_set_matches_quadprog_across_active_set_changes() -> None:
@@ -362,9 +363,11 @@ def test_reused_active_set_matches_quadprog_across_active_set_changes() -> None:
         statuses.append(fast.status)
     assert worst < 1e-7
     assert qp.reused_ticks == statuses.count(REUSED)
-    n_osqp = len(statuses) - statuses.count(REUSED)
-    assert 3 <= n_osqp <= 40, statuses  # the active set changed (OSQP ran), and was mostly reused
-    assert plain_qp.reused_ticks == 0
+    assert qp.corrected_ticks == statuses.count(CORRECTED)
+    changed = len(statuses) - statuses.count(REUSED)
+    assert 3 <= changed <= 40, statuses  # the active set changed, and was mostly reused
+    assert qp.corrected_ticks >= 2, statuses  # changes handled by active-set corrections, without OSQP
+    assert plain_qp.reused_ticks == 0 and plain_qp.corrected_ticks == 0
 
 
 def test_stale_active_set_is_not_reused() -> None:
@@ -473,7 +476,7 @@ def test_persistent_is_the_exact_optimum_on_a_random_walk(reuse: bool) -> None:
         if exact.found:
             worst = max(worst, float(np.max(np.abs(res.F_e - exact.F_e))))
     assert worst < 1e-7
-    assert (qp.reused_ticks > 200) if reuse else (qp.reused_ticks == 0)
+    assert (qp.reused_ticks > 200 and qp.corrected_ticks > 5) if reuse else (qp.reused_ticks == 0)
 
 
 def test_nan_tick_leaves_the_workspace_usable() -> None:

@@ -83,6 +83,7 @@ PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish
                                        "check_termination": 5, "alpha": 1.0}
 
 _REUSED = "solved (previous active set)"  # status of a tick solved by the previous active set
+_CORRECTED = "solved (active set corrected)"  # ... by active-set corrections of the previous one
 _EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
 _EQ_TOL = 1e-10  # relative equality residual accepted (after the projection it is at rounding level)
 _FEAS_TOL = 1e-6  # relative inequality violation accepted
@@ -848,10 +849,12 @@ class InternalForceQP:
     stationarity (by construction), the G rows to 1e-11 (relative, as after the projection), every other row within
     1e-9 (relative; dropped rows included), and every active inequality's multiplier of the right sign (>= 0 at an
     upper bound, <= 0 at a lower one, within 1e-9 relative). The QP is strictly convex, so such a point IS its
-    unique optimum (the one OSQP + polishing converges to); otherwise the tick goes to OSQP as above, warm-started
-    from the last solution. Not used when Q is not invariant under the rotation (P then changes every tick).
-    :attr:`reused_ticks` counts the ticks solved this way (status ``"solved (previous active set)"``,
-    ``iterations`` 0).
+    unique optimum (the one OSQP + polishing converges to). When the active set has changed (a violated row, or a
+    multiplier of the wrong sign), up to 4 primal-dual active-set corrections follow (drop the wrong-sign rows, add
+    the violated ones, solve exactly, test again); only when these fail does the tick go to OSQP as above,
+    warm-started from the last solution. Not used when Q is not invariant under the rotation (P then changes every
+    tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved these two ways (statuses
+    ``"solved (previous active set)"`` and ``"solved (active set corrected)"``, ``iterations`` 0: no OSQP call).
 
     Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
     checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
@@ -954,6 +957,7 @@ class InternalForceQP:
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._warm_pending = False
         self._reused = 0
+        self._corrections = 0
         self._P_norm = max(1.0, float(abs(L.Q).max()))
 
     @property
@@ -980,6 +984,11 @@ class InternalForceQP:
     def reused_ticks(self) -> int:
         """How many ticks so far were solved by the previous active set (no OSQP call)."""
         return self._reused
+
+    @property
+    def corrected_ticks(self) -> int:
+        """How many ticks so far were solved by active-set corrections of the previous active set (no OSQP call)."""
+        return self._corrections
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
@@ -1077,6 +1086,9 @@ class InternalForceQP:
                         sol += s.Y @ ref_l
                 if sol is not None:
                     fast = self._reuse_tick(s, sol, wv, Gm, R, t0)
+                    if fast is None:  # the active set changed: correct it (exact, KKT-tested) before OSQP
+                        fast = self._corrected(None, s, sol, wv, Gm, R, ref_l, Qinv, t0, True,
+                                               _CORRECTED)
                     if fast is not None:
                         return fast
         # OSQP
@@ -1176,29 +1188,38 @@ class InternalForceQP:
 
     def _exact_on(self, y: np.ndarray, ydual: np.ndarray, polished: bool, w: np.ndarray, G: np.ndarray,
                   R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, iterations: int, t0: float,
-                  learn: bool, steps: int = 4) -> InternalForceResult | None:
+                  learn: bool) -> InternalForceResult | None:
         """The exact KKT point on the active set of OSQP's solution (dependent rows dropped), when it passes the full
-        KKT test: a robust replacement for a polished point that fails it (degenerate active sets) or for a failed
-        polish. When it does not pass, up to ``steps`` primal-dual active-set corrections follow (drop the rows
-        whose multiplier has the wrong sign, add the violated rows at the violated bound, ahead of the kept ones so
-        that a kept row is dropped when the set becomes dependent); only a point that passes the full KKT test is
-        returned."""
-        m = self._layout.m
-        scale = max(1.0, float(abs(w).max()))
-        tol = 1e-9 * scale
+        KKT test, after at most 4 active-set corrections (:meth:`_corrected`): a robust replacement for a polished
+        point that fails it (degenerate active sets) or for a failed polish."""
         key = self._key(ydual, None if polished else y)
-        for _ in range(steps + 1):
-            s = _ActiveSet(key, self._is_eq, m)
-            sol = s.direct(self._A, Qinv, self._lohi, ref_l)
-            if sol is None:
-                return None
-            res = self._reuse_tick(s, sol, w, G, R, t0, status="solved (exact on OSQP's active set)",
-                                   iterations=iterations)
-            if res is not None:
-                if learn:
-                    self._as = self._as_cache[s.key] = s
-                return res
-            n = self._layout.n
+        return self._corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, "solved (exact on OSQP's active set)",
+                               iterations)
+
+    def _corrected(self, key: bytes | None, s: _ActiveSet | None, sol: np.ndarray | None, w: np.ndarray,
+                   G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, t0: float,
+                   learn: bool, status: str, iterations: int = 0, steps: int = 4) -> InternalForceResult | None:
+        """Primal-dual active-set steps: starting from the set ``key`` (or the rejected KKT point ``sol`` of the set
+        ``s``), drop the rows whose multiplier has the wrong sign and add the violated rows at the violated bound
+        (ahead of the kept ones, so that a kept row is dropped when the set becomes dependent), solve exactly
+        (:meth:`_ActiveSet.direct`) and test (:meth:`_reuse_tick`), at most ``steps`` corrections. Only a point that
+        passes the full KKT test is returned; None otherwise (cycling, infeasible, degenerate)."""
+        m, n = self._layout.m, self._layout.n
+        tol = 1e-9 * max(1.0, float(abs(w).max()))
+        for step in range(steps + 1):
+            if s is None or sol is None:
+                assert key is not None
+                s = _ActiveSet(key, self._is_eq, m)
+                sol = s.direct(self._A, Qinv, self._lohi, ref_l)
+                if sol is None:
+                    return None
+                res = self._reuse_tick(s, sol, w, G, R, t0, status=status, iterations=iterations)
+                if res is not None:
+                    if learn:
+                        self._as = self._as_cache[s.key] = s
+                    return res
+            if step == steps:
+                break
             ax = self._A @ sol[:n]
             keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
             member = np.zeros(m, dtype=bool)
@@ -1208,12 +1229,11 @@ class InternalForceQP:
             add_lo = np.flatnonzero(~member & (under > tol) & (over <= tol))
             add = np.concatenate([add_hi + m, add_lo])
             add = add[np.argsort(-np.concatenate([over[add_hi], under[add_lo]]), kind="stable")]
-            # priority: equalities, the violated rows, then the kept ones (a dependent row is dropped from the end)
             eq = self._is_eq[keep % m]
             new = np.concatenate([keep[eq], add, keep[~eq]]).astype(np.intp)
             if np.array_equal(new, s.gather):
                 return None
-            key = new.tobytes()
+            key, s, sol = new.tobytes(), None, None
         return None
 
     def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
@@ -1249,6 +1269,9 @@ class InternalForceQP:
         x = y if R is None else (y.reshape(-1, R.shape[0]) @ R.T).reshape(-1)
         if status is _REUSED:
             self._reused += 1
+            self.last_osqp_time = 0.0
+        elif status is _CORRECTED:
+            self._corrections += 1
             self.last_osqp_time = 0.0
         self._warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self._last = (y, sol[n:], s.rows)
