@@ -4,10 +4,10 @@ Run: ``.venv/bin/python benchmarks/bench_arm.py [--reps N]`` (or ``mic-pin bench
 
 For each robot it times, with ``time.perf_counter`` over many repetitions (after a warm-up), one full
 ``Arm.update(q, v)`` and the Pinocchio calls inside it (``computeAllTerms``, ``updateFramePlacement``,
-``getFrameJacobian``, ``getFrameVelocity``, ``getFrameClassicalAcceleration``, ``cholesky.decompose``,
-``cholesky.computeMinv``), and prints medians [us] and the ratio update / raw. The rest is the numpy glue
-(the Cholesky solve for Λ, five small products, the copies and the input checks). ``+cond`` adds reading
-``Arm.cond``, which is evaluated lazily (an eigenvalue problem of size m).
+``getFrameJacobian``, ``getFrameClassicalAcceleration``, ``cholesky.decompose``, ``cholesky.computeMinv``), and
+prints medians [us] and the ratio update / raw. The rest is the numpy glue (the Cholesky factorisation of the
+damped J H^-1 J^T, three small products, the copies and the input checks). ``+cond`` adds reading ``Arm.cond``,
+``+all`` reading every lazily evaluated term (``H``, ``Lambda``, ``Jbar``, ``C_tilde``, ``N``) after the update.
 Target from issue 2: Panda (full 6-D task) at most 25 us.
 """
 
@@ -59,7 +59,6 @@ def bench_robot(name: str, task: TaskSelection, reps: int, seed: int = 0) -> dic
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
         pin.getFrameJacobian(model, data, fid, LWA)
-        pin.getFrameVelocity(model, data, fid, LWA)
         pin.getFrameClassicalAcceleration(model, data, fid, LWA)
         pin.cholesky.decompose(model, data)
         pin.cholesky.computeMinv(model, data)
@@ -68,9 +67,14 @@ def bench_robot(name: str, task: TaskSelection, reps: int, seed: int = 0) -> dic
         arm.update(q, v)
         return arm.cond
 
+    def update_and_all() -> object:
+        arm.update(q, v)
+        return arm.H, arm.Lambda, arm.Jbar, arm.C_tilde, arm.N
+
     return {
         "update": median_us(lambda: arm.update(q, v), reps),
         "update+cond": median_us(update_and_cond, reps),
+        "update+all": median_us(update_and_all, reps),
         "raw": median_us(raw, reps),
         "computeAllTerms": median_us(lambda: pin.computeAllTerms(model, data, q, v), reps),
         "aba": median_us(lambda: pin.aba(model, data, q, v, v), reps),
@@ -86,13 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     cases: list[tuple[str, TaskSelection]] = [("panda", "full"), ("ur5", "full"), ("planar_arm_1", "planar_position")]
     print(f"pinocchio {pin.__version__}, numpy {np.__version__}; medians over {args.reps} x 10 calls [us]")
     print(f"{'robot':<14}{'task':<17}{'nv':>3}{'m':>3}{'Arm.update':>12}{'raw pin':>10}{'ratio':>8}"
-          f"{'+cond':>8}{'(CAT':>8}{'aba)':>7}")
+          f"{'+cond':>8}{'+all':>8}{'(CAT':>8}{'aba)':>7}")
     results = {}
     for name, task in cases:
         r = bench_robot(name, task, args.reps)
         results[name] = r
         print(f"{name:<14}{task:<17}{int(r['nv']):>3}{int(r['m']):>3}{r['update']:>12.2f}{r['raw']:>10.2f}"
-              f"{r['update'] / r['raw']:>8.2f}{r['update+cond']:>8.2f}{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}")
+              f"{r['update'] / r['raw']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
+              f"{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}")
     panda = results["panda"]["update"]
     verdict = "meets" if panda <= TARGET_PANDA_US else "MISSES"
     print(f"Panda Arm.update median {panda:.2f} us {verdict} the {TARGET_PANDA_US:.0f} us target")

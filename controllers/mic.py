@@ -88,7 +88,7 @@ class ObjectLevelController:
         internal_force_solver: Maps the required object wrench to F_e (default: :class:`MinimumNormSolver`).
         posture: Null-space posture task(s) for redundant arms.
         diagnostics: Also record ``F_e_req`` (stacked grasp components), ``Q_f{i}`` and ``internal_force`` (norm of
-            the internal part of the measured wrist wrenches at the grasp points [N, N m]); about 10 us a tick.
+            the internal part of the measured wrist wrenches at the grasp points [N, N m]); a few us a tick.
             The errors, the command and F_c_hat are always recorded.
 
     Raises:
