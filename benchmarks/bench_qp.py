@@ -17,6 +17,10 @@ rotating object (so G and the contact normals change every tick) is solved by:
   start of the trajectory);
 - ``persistent, OSQP every tick``: the same with ``reuse_active_set=False`` (OSQP at every tick), and the part of
   it spent in OSQP's update and solve calls;
+- both again on two harder trajectories (their last columns against quadprog on the same trajectory):
+  ``[random walk]`` (w random walk with 1 % jumps, random yaw steps: frequent active-set changes) and ``[moving
+  grasp + F_int]`` (contact points jittering by 0.1 mm, so the constraint matrix changes every tick even in the
+  object frame, and a 20 N squeeze reference);
 - ``solve_qp <backend>``: the other installed backends on the same prebuilt problem (dense for daqp / quadprog /
   proxqp, CSC for clarabel), their default settings;
 - ``solve_internal_forces osqp``: the library's plain path (builds the problem, solves, checks), for reference.
@@ -35,6 +39,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -48,6 +53,7 @@ from mic_pin.internal_forces import (
     SoftFingerContact,
     build_internal_force_problem,
     solve_internal_forces,
+    squeeze_reference,
 )
 
 
@@ -147,6 +153,15 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
     ref_rw = [solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, solver="quadprog")
               for (w, R), G in zip(traj_rw, Gs_rw)]
     data_rw = (traj_rw, Gs_rw, [r.F_e if r.found else None for r in ref_rw])
+    # moving grasp: the contact points jitter by 0.1 mm (as measured from a compliant grasp: G changes in the object
+    # frame too, so the constraint matrix changes every tick) and a 20 N squeeze reference F_int
+    jit = np.random.default_rng(3)
+    Gs_mg = [grasp_matrix([R @ (p + 1e-4 * jit.standard_normal(3)) for p in points], dims) for _, R in traj]
+    Fs_mg = [squeeze_reference(contacts, 20.0, R) for _, R in traj]
+    ref_mg = [solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, F_int=F, solver="quadprog")
+              for (w, R), G, F in zip(traj, Gs_mg, Fs_mg)]
+    data_mg = (traj, Gs_mg, [r.F_e if r.found else None for r in ref_mg])
+    no_F: list[np.ndarray | None] = [None] * ticks
     rows: list[Row] = []
     notes: list[str] = []
 
@@ -188,32 +203,37 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
         baseline = rows[-1][0]
         notes.append("no plain OSQP setting reached the accuracy: baseline is the tightest")
 
-    for reuse, rw in ((True, False), (False, False), (True, True), (False, True)):
+    scenarios: dict[str, tuple[Any, ...]] = {
+        "": (traj, Gs, no_F, None, None),
+        " [random walk]": (traj_rw, Gs_rw, no_F, data_rw, ref_rw),
+        " [moving grasp + F_int]": (traj, Gs_mg, Fs_mg, data_mg, ref_mg),
+    }
+    for tag, reuse in ((t, r) for t in scenarios for r in (True, False)):
+        tr, gs, fs, tdata, exact = scenarios[tag]
         qp = InternalForceQP(contacts, reuse_active_set=reuse)
         xp: list[np.ndarray | None] = [None] * ticks
         found = [0, 0]
         osqp_time = np.zeros(ticks)
         used = np.zeros(ticks, dtype=bool)
-        tr, gs = (traj_rw, Gs_rw) if rw else (traj, Gs)
 
         def persistent(k: int, qp: InternalForceQP = qp, xp: list = xp, found: list = found,
                        osqp_time: np.ndarray = osqp_time, used: np.ndarray = used, tr: list = tr,
-                       gs: list = gs) -> None:
-            res = qp.solve(tr[k][0], gs[k], rotation=tr[k][1])
+                       gs: list = gs, fs: list = fs) -> None:
+            res = qp.solve(tr[k][0], gs[k], rotation=tr[k][1], F_int=fs[k])
             xp[k] = res.F_e if res.found else None
             found[0] += res.found
             found[1] += 1
             osqp_time[k] = qp.last_osqp_time
             used[k] = res.iterations > 0
 
-        qp.solve(tr[0][0], gs[0], rotation=tr[0][1])
-        label = ("persistent" if reuse else "persistent, OSQP every tick") + (" [random walk]" if rw else "")
+        qp.solve(tr[0][0], gs[0], rotation=tr[0][1], F_int=fs[0])
+        label = ("persistent" if reuse else "persistent, OSQP every tick") + tag
         last = np.empty(ticks)
-        row = record(label, persistent, xp, last, data_rw if rw else None)
-        if rw:
-            n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(ref_rw, xp))
+        row = record(label, persistent, xp, last, tdata)
+        if exact is not None:
+            n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(exact, xp))
             notes.append(f"{label}: found differs from quadprog's on {n_bad} of {ticks} ticks; quadprog found "
-                         f"{sum(r.found for r in ref_rw)}")
+                         f"{sum(r.found for r in exact)}")
         if reuse:
             # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
             # the trajectory: a large change of w and R)
@@ -274,11 +294,11 @@ def main() -> None:
         rows, baseline, notes = run(n_arms, kind, args.ticks, args.repeat)
         base = next(r[1] for r in rows if r[0] == baseline)
         persistent = next(r[1] for r in rows if r[0] == "persistent")
-        print(f"  {'method':36s} {'median us':>9s} {'[min-max]':>15s} {'base/this':>10s} {'this/pers':>10s} "
+        print(f"  {'method':50s} {'median us':>9s} {'[min-max]':>15s} {'base/this':>10s} {'this/pers':>10s} "
               f"{'max|GF-w|':>10s} {'max|x-quadprog|':>16s}")
         for name, us, lo, hi, eq, diff in rows:
             mark = " *" if name == baseline else ""
-            print(f"  {name + mark:36s} {us:9.1f} {f'[{lo:.1f}-{hi:.1f}]':>15s} {base / us:9.1f}x "
+            print(f"  {name + mark:50s} {us:9.1f} {f'[{lo:.1f}-{hi:.1f}]':>15s} {base / us:9.1f}x "
                   f"{us / persistent:9.2f}x {eq:10.1e} {diff:16.1e}")
         print("  * fair plain baseline: the fastest plain OSQP call within 1e-6 of quadprog and 1e-8 of w on every "
               "tick")

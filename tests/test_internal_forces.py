@@ -491,6 +491,14 @@ def test_nan_tick_leaves_the_workspace_usable() -> None:
     assert after.found
     np.testing.assert_allclose(after.F_e, before.F_e, atol=1e-10)
     assert_physical(after, G, w, cs)
+    # a NaN reference while the active set is being reused (the matrix unchanged: no check before the reuse test)
+    F_int = squeeze_reference(cs, 10.0)
+    assert qp.solve(w, G, F_int=F_int).found and qp.solve(w, G, F_int=F_int).status == REUSED
+    with pytest.raises(InvalidInputError, match="F_int contains non-finite"):
+        qp.solve(w, G, F_int=np.where(F_int == 0.0, np.nan, F_int))
+    res = qp.solve(w, G, F_int=F_int)
+    np.testing.assert_allclose(res.F_e, solve_internal_forces(w=w, G=G, contacts=cs, F_int=F_int,
+                                                              solver="quadprog").F_e, atol=1e-8)
 
 
 def test_problem_is_a_qpsolvers_problem() -> None:

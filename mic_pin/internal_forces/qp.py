@@ -731,13 +731,14 @@ class _ActiveSet:
     def __init__(self, key: bytes, is_eq: np.ndarray, m: int) -> None:
         self.key, self._is_eq, self._m = key, is_eq, m
         self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
+        self._set_rows(self._gather0)
         self.invalidate()
 
     def invalidate(self) -> None:
-        """Forget the factorisation and the dropped rows (the constraint matrix changed)."""
+        """Forget the factorisation (the constraint matrix changed). Rows dropped as dependent stay dropped (they
+        remain checked for feasibility, and the active-set corrections add them back when they are violated)."""
         self.X = self._Aa = self._Y = None
         self.degenerate = False
-        self._set_rows(self._gather0)
 
     def _set_rows(self, gather: np.ndarray) -> None:
         m = self._m
@@ -759,14 +760,14 @@ class _ActiveSet:
             j = int(np.argmin(piv))
         return j if self.rows.shape[0] > 1 else -2
 
-    def _solve(self, A: np.ndarray, Qinv: np.ndarray, rhs: Callable[[np.ndarray], np.ndarray]
+    def _solve(self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray], np.ndarray]
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(A_a, A_a Q^-1, M^-1 rhs(A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none left."""
         from scipy.linalg import lapack
 
         for _ in range(self._gather0.shape[0]):
             Aa = A[self.rows]
-            AQ = Aa @ Qinv
+            AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
             c, out, info = lapack.dposv(AQ @ Aa.T, rhs(AQ))
             j = self._bad_row(c, int(info), out)
             if j == -1:
@@ -777,7 +778,7 @@ class _ActiveSet:
         self.degenerate = True
         return None
 
-    def factor(self, A: np.ndarray, Qinv: np.ndarray) -> bool:
+    def factor(self, A: np.ndarray, Qinv: np.ndarray | None) -> bool:
         """Factorise for the rows of ``A``; False (and ``degenerate``) when that is not possible."""
         got = self._solve(A, Qinv, lambda AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
         if got is None:
@@ -799,7 +800,8 @@ class _ActiveSet:
             self._Y = Y
         return self._Y
 
-    def direct(self, A: np.ndarray, Qinv: np.ndarray, lohi: np.ndarray, ref: np.ndarray | None) -> np.ndarray | None:
+    def direct(self, A: np.ndarray, Qinv: np.ndarray | None, lohi: np.ndarray,
+               ref: np.ndarray | None) -> np.ndarray | None:
         """``[y; lambda]`` solved afresh for this matrix (no factorisation kept: for a matrix that changes every
         tick); None (and ``degenerate``) when that is not possible."""
 
@@ -959,6 +961,7 @@ class InternalForceQP:
         self._reused = 0
         self._corrections = 0
         self._P_norm = max(1.0, float(abs(L.Q).max()))
+        self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -1050,26 +1053,29 @@ class InternalForceQP:
         Qinv = L.Qinv
         Px = None
         if F_int is None:
-            ref, ref_l, q = self._zeros, None, self._zeros
-        else:
-            ref = as_vector(F_int, n, "F_int")
+            ref, ref_l = self._zeros, None
+        else:  # (finiteness: checked with w and G below)
+            ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
+            ref = F_int if ok else as_vector(F_int, n, "F_int")
             ref_l = ref if R is None else (ref.reshape(-1, b) @ R).reshape(-1)
         if not self._Q_invariant and R is not None:
             BR = np.kron(np.eye(self._nb), R)
             P_obj = BR.T @ L.Q @ BR
             Qinv = BR.T @ L.Qinv @ BR
             Px = P_obj.ravel()[self._P_flat]
-        if ref_l is not None:
-            q = -(L.Q @ ref_l) if Px is None else -(P_obj @ ref_l)
-        # finiteness of w, G and R: checked on the rows they produce, before anything reaches OSQP or the active-set
-        # cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its acceptance test)
+        # finiteness of w, G, R and F_int: checked on the rows they produce, before anything reaches OSQP or the
+        # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
         if self._reuse and Px is None:
             ref_a = self._A_ref
             changed = ref_a is None or not float(abs(A - ref_a).max()) <= self._A_ref_tol
+            Qa = None if self._Q_identity else Qinv
             if changed:  # the matrix changed: every factorisation is stale
-                self._check_finite(w, G, rotation, wl)
-                self._A_ref = A.copy()
-                self._A_ref_tol = 1e-12 * (1.0 + float(abs(A).max()))
+                self._check_finite(w, G, rotation, wl, F_int, ref_l)
+                if ref_a is None:
+                    self._A_ref = A.copy()
+                    self._A_ref_tol = 1e-12 * (1.0 + float(abs(A).max()))
+                else:
+                    np.copyto(ref_a, A)
                 self._as_cache.clear()
                 if self._as is not None:
                     self._as.invalidate()
@@ -1078,8 +1084,8 @@ class InternalForceQP:
             if s is not None and not s.degenerate:
                 sol = None
                 if changed:
-                    sol = s.direct(A, Qinv, self._lohi, ref_l)
-                elif s.X is not None or s.factor(A, Qinv):
+                    sol = s.direct(A, Qa, self._lohi, ref_l)
+                elif s.X is not None or s.factor(A, Qa):
                     assert s.X is not None
                     sol = s.X @ self._lohi[s.gather]
                     if ref_l is not None:
@@ -1087,12 +1093,16 @@ class InternalForceQP:
                 if sol is not None:
                     fast = self._reuse_tick(s, sol, wv, Gm, R, t0)
                     if fast is None:  # the active set changed: correct it (exact, KKT-tested) before OSQP
-                        fast = self._corrected(None, s, sol, wv, Gm, R, ref_l, Qinv, t0, True,
+                        fast = self._corrected(None, s, sol, wv, Gm, R, ref_l, Qa, t0, True,
                                                _CORRECTED)
                     if fast is not None:
                         return fast
         # OSQP
-        self._check_finite(w, G, rotation, wl)
+        self._check_finite(w, G, rotation, wl, F_int, ref_l)
+        if ref_l is None:
+            q = self._zeros
+        else:
+            q = -(L.Q @ ref_l) if Px is None else -(P_obj @ ref_l)
         Ax = A.ravel()[self._flat]
         t1 = time.perf_counter()
         if self._solver is None:
@@ -1148,16 +1158,20 @@ class InternalForceQP:
             self._learn(ydual)
         return result
 
-    def _check_finite(self, w: Any, G: Any, rotation: Any, wl: np.ndarray) -> None:
-        """Raise (with the culprit named) when the G rows of A or ``wl`` (so w, G or the rotation) are not finite."""
+    def _check_finite(self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any,
+                      ref_l: np.ndarray | None) -> None:
+        """Raise (with the culprit named) when the G rows of A, ``wl`` or ``ref_l`` (so w, G, the rotation or F_int)
+        are not finite."""
         L = self._layout
         k = L.rows
-        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum())):
+        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
             return
         self._lo[:k] = self._hi[:k] = 0.0
         self._A[:k] = 0.0
         _check_w_G(w, G, k, L.n)
         rotation_matrix(rotation, L.planar)
+        if F_int is not None:
+            as_vector(F_int, L.n, "F_int")
         raise NonFiniteError("w, G and rotation (their product overflows)", None)
 
     # -- active-set reuse --
@@ -1197,7 +1211,7 @@ class InternalForceQP:
                                iterations)
 
     def _corrected(self, key: bytes | None, s: _ActiveSet | None, sol: np.ndarray | None, w: np.ndarray,
-                   G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, t0: float,
+                   G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray | None, t0: float,
                    learn: bool, status: str, iterations: int = 0, steps: int = 4) -> InternalForceResult | None:
         """Primal-dual active-set steps: starting from the set ``key`` (or the rejected KKT point ``sol`` of the set
         ``s``), drop the rows whose multiplier has the wrong sign and add the violated rows at the violated bound
