@@ -152,7 +152,8 @@ class GraspMatrix:
         """World-aligned wrenches at the grasp points (n, 6) -> stacked grasp-frame components F_e (k,)."""
         # R_i^T w_i = R_body_i^T (R^T w_i): the object rotation once, then a constant (k, 6n) block-diagonal map
         m = self._map
-        return np.asarray(m._components_body.dot(np.reshape(world, (2 * m.n, 3)).dot(self.R).reshape(-1)))
+        w = world if isinstance(world, np.ndarray) else np.asarray(world, dtype=float)  # (the method reshape is cheap)
+        return np.asarray(m._components_body.dot(w.reshape(2 * m.n, 3).dot(self.R).reshape(-1)))
 
     def from_components(self, f_e: np.ndarray) -> np.ndarray:
         """Stacked components F_e (k,) -> world-aligned wrenches (f, n) at the grasp points, (n, 6)."""
@@ -188,7 +189,8 @@ class GraspMatrix:
         m = self._map
         R = self.R
         if m.m == 6:
-            wb = np.reshape(wrench, (2, 3)).dot(R).reshape(6)  # X^T w (ndarray.dot: less overhead than @)
+            w = wrench if isinstance(wrench, np.ndarray) else np.asarray(wrench, dtype=float)
+            wb = w.reshape(2, 3).dot(R).reshape(6)  # X^T w (ndarray.dot and .reshape: less overhead than @, np.reshape)
         else:
             w6 = np.zeros(6)
             w6[m.rows] = wrench
@@ -219,7 +221,8 @@ class GraspMatrix:
         """
         m = self._map
         if self._fast and self._chol is not None and m.m == 6:
-            wb = np.reshape(world, (2 * m.n, 3)).dot(self.R).reshape(-1)
+            w = world if isinstance(world, np.ndarray) else np.asarray(world, dtype=float)
+            wb = w.reshape(2 * m.n, 3).dot(self.R).reshape(-1)
             internal = m._internal_body_masked.dot(wb)
             return math.sqrt(float(internal.dot(internal)))
         W = np.array(world, dtype=float).reshape(m.n, 6)
