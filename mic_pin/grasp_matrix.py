@@ -392,6 +392,11 @@ class GraspMap:
             colmask = np.repeat(np.column_stack([np.ones(self.n), self.torque_mask[:, 0]]).reshape(-1), 3)
             self._internal_body_masked = self._internal_body * colmask
 
+        self._fast_template: dict[str, object] = {}
+        if self._chol_body is not None:
+            self._fast_template = dict(
+                GraspMatrix(self, np.eye(3), None, self._chol_body, None, self.m, self._no_dirs, None).__dict__)
+
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).
 
@@ -404,7 +409,13 @@ class GraspMap:
         """
         R = object_pose.rotation
         if S is None and self._chol_body is not None:
-            return GraspMatrix(self, R, None, self._chol_body, None, self.m, self._no_dirs, None)
+            # the fast path's result differs from tick to tick only by R: fill a new instance from a template
+            # (a dict update instead of __init__'s attribute stores; lazily set members are per instance)
+            gm = object.__new__(GraspMatrix)
+            d = gm.__dict__
+            d.update(self._fast_template)
+            d["R"] = R
+            return gm
         levers = self._P_body @ R.T
         rotations = np.matmul(R, self._R_body)
         G = self.build(levers, rotations, S)
