@@ -164,11 +164,17 @@ class ObjectLevelController:
         W_meas = np.array(meas.wrist_wrenches, dtype=float)
         if W_meas.shape != (n, 6):
             W_meas = W_meas.reshape(n, 6)
-        # ee_wrench_on_object(W_meas, P_ee, com): f = sum f_i, n_G = sum n_i + r_i x f_i
-        w_meas = np.add.reduce(W_meas, axis=0)
-        # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i (as Python floats: cheaper than indexing)
-        a = r_ee.T.dot(W_meas[:, :3]).ravel().tolist()
-        w_meas[3:] += (a[5] - a[7], a[6] - a[2], a[1] - a[3])
+        # ee_wrench_on_object(W_meas, P_ee, com): f = sum f_i, n_G = sum n_i + r_i x f_i, in Python floats (a few
+        # dozen float operations cost less than the numpy calls they replace)
+        fx = fy = fz = mx = my = mz = 0.0
+        for (rx, ry, rz), (f0, f1, f2, n0, n1, n2) in zip(r_ee.tolist(), W_meas.tolist()):
+            fx += f0
+            fy += f1
+            fz += f2
+            mx += n0 + ry * f2 - rz * f1
+            my += n1 + rz * f0 - rx * f2
+            mz += n2 + rx * f1 - ry * f0
+        w_meas = np.array((fx, fy, fz, mx, my, mz))
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
         xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
         xdd_cmd += err.xdd_des
