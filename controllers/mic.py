@@ -245,7 +245,14 @@ class MIC(ObjectLevelController):
     coordinates), ``xdd_cmd`` (A.2), ``F_c_hat`` (model coordinates), ``ee_error{i}``, ``ee_error_dot{i}`` (arm
     task rows; orientation rows ``log3(R_des R^T)``), and with ``diagnostics=True`` (default) ``F_e_req``
     (stacked grasp components, grasp frames), ``Q_f{i}`` (arm task rows at the EE origin, world-aligned) and
-    ``internal_force`` (norm of the internal part of the measured wrist wrenches [N, N m]).
+    ``internal_force`` (norm of the internal part of the measured wrist wrenches [N, N m]). Every diagnostic array
+    is this tick's own (never overwritten by a later tick).
+
+    Cost (``benchmarks/bench_mic.py``): when every arm has a ``full`` task in angular coordinates, the EE laws of
+    all arms are evaluated together and each arm's torque by :func:`controllers.base.task_torque` (no
+    :math:`\\Lambda`, :math:`\\tilde C` or N formed); other layouts take a per-arm path with the same law. The
+    never-NaN guarantee is one finiteness check per arm on its final torque; the inputs are checked by
+    :meth:`mic_pin.arm.Arm.update` (non-finite q or v raise there).
 
     Example:
         >>> ctl = MIC(arms, payload, grasps, trajectory, ImpedanceGains(M_des, k_d, k_p),

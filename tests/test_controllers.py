@@ -107,6 +107,22 @@ def test_task_torque_is_the_operational_space_law(pandas: list[Robot], rng: np.r
         np.testing.assert_allclose(task_torque(s, xdd, qf), expected, rtol=1e-8, atol=1e-8)
 
 
+def test_mic_diagnostics_are_not_overwritten_by_the_next_tick(pandas: list[Robot], rng: np.random.Generator) -> None:
+    arms, grasps, obj, meas = _setup(pandas, rng)
+    ctl = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, posture=[PostureTask(q0=r.q0) for r in pandas])
+    first = ctl.compute(meas)
+    held = {k: v.copy() for k, v in first.diagnostics.items()}
+    taus = [t.copy() for t in first.tau]
+    meas2 = Measurement(t=meas.t + 1e-3, q=[q + 0.01 for q in meas.q], v=[v + 0.1 for v in meas.v],
+                        object_pose=obj, object_twist=meas.object_twist + 0.05, wrist_wrenches=meas.wrist_wrenches)
+    second = ctl.compute(meas2)
+    for k, v in first.diagnostics.items():
+        np.testing.assert_array_equal(v, held[k], err_msg=k)
+    for t, t0 in zip(first.tau, taus):
+        np.testing.assert_array_equal(t, t0)
+    assert np.abs(second.diagnostics["ee_error_dot0"] - held["ee_error_dot0"]).max() > 1e-3  # the state did change
+
+
 def test_mic_realises_its_commanded_accelerations_and_wrenches(pandas: list[Robot], rng: np.random.Generator) -> None:
     """Under MIC's torques (and an EE wrench equal to the required one) each EE accelerates as its impedance asks.
 
