@@ -278,3 +278,60 @@ def test_quaternion_series_matches_pinocchio() -> None:
     for q, R in zip(Q, Rs):
         np.testing.assert_allclose(pin.Quaternion(q).toRotationMatrix(), R, atol=1e-12)
         assert q[3] >= 0.0
+
+
+@pytest.fixture(scope="module")
+def panda_hold():  # type: ignore[no-untyped-def]
+    """Two Pandas holding the 2.5 kg box still under MIC (constant reference at the initial pose)."""
+    from dataclasses import replace
+
+    from mic_pin.tasks import two_panda_wall_task
+    from mic_pin.trajectory import Hold
+
+    task = two_panda_wall_task()
+    return replace(task, trajectory=Hold(task.initial_state.object_pose))
+
+
+@pytest.mark.parametrize("cutoff", [None, 300.0])
+def test_warm_start_removes_the_first_tick_phantom_wrench(panda_hold, cutoff: float | None) -> None:  # type: ignore[no-untyped-def]
+    """Without a warm start the t = 0 wrist wrenches are those of limp arms hanging on the box (far from the
+    t = 1 ms ones); with it they are the steady holding wrenches: each hand carries half the weight, m g / 2."""
+    from dataclasses import replace
+
+    from mic_pin.sim import Actuator
+
+    task = replace(panda_hold, scene=replace(panda_hold.scene, actuators=Actuator(cutoff=cutoff)))
+    runs = {ws: task.simulator(integrator="rk4").run(task.make_controller("mic"), 2e-3, task.initial_state,
+                                                     warm_start=ws) for ws in (False, True)}
+    half_weight = 0.5 * task.scene.payload.mass * 9.81
+    for i in range(2):
+        cold, warm = runs[False][f"wrist_wrench{i}"], runs[True][f"wrist_wrench{i}"]
+        steady = np.array([0.0, 0.0, half_weight, 0.0, 0.0, 0.0])
+        assert np.linalg.norm(cold[0] - steady) > 5.0
+        if cutoff is None:  # (a filtered command has hardly risen after 1 ms: cold[1] is still limp)
+            assert np.linalg.norm(cold[0] - cold[1]) > 5.0
+        np.testing.assert_allclose(warm[0], warm[1], atol=1e-6)
+        np.testing.assert_allclose(warm[0], steady, atol=1e-6)
+        # the actuators start at rest at the held command: applied = commanded from the first tick
+        np.testing.assert_allclose(runs[True][f"tau{i}"][0], runs[True][f"tau_cmd{i}"][0], atol=1e-6)
+    info = runs[True].metadata["simulation"]["warm_start"]
+    assert info["iterations"] < 100 and info["last_change"] < 1e-6
+    assert runs[False].metadata["simulation"]["warm_start"] is None
+
+
+def test_warm_start_keeps_the_noise_sequence(ex2) -> None:  # type: ignore[no-untyped-def]
+    """A joint PD's command does not depend on the wrenches, so its warm start is its first command (2 passes) and
+    the motion is that of the cold run; the warm-up's noise draws are rewound: every reading carries the same
+    noise. Only the first wrist wrench of the pivot arm changes: measured under that command, not zero torque."""
+    setup, _ = ex2
+    noise = SensorNoise(q=1e-4, force=0.5, seed=3)
+    cold, warm = (Simulator(setup.scene, dt=1e-3, noise=noise).run(JointPD(setup.state.q, 100.0, 20.0), 0.01,
+                                                                   setup.state, warm_start=ws) for ws in (False, True))
+    assert warm.metadata["simulation"]["warm_start"]["iterations"] == 2
+    for key in ("q0", "v1", "tau_cmd0", "tau1"):
+        np.testing.assert_array_equal(cold[key], warm[key])
+    for i in range(2):
+        np.testing.assert_array_equal(cold[f"wrist_wrench{i}"] - cold[f"wrist_wrench_true{i}"],
+                                      warm[f"wrist_wrench{i}"] - warm[f"wrist_wrench_true{i}"])
+    np.testing.assert_array_equal(cold["wrist_wrench_true0"][1:], warm["wrist_wrench_true0"][1:])
+    assert np.linalg.norm(cold["wrist_wrench_true0"][0] - warm["wrist_wrench_true0"][0]) > 1e-3

@@ -631,14 +631,29 @@ class Simulator:
 
     # ------------------------------------------------------------------ run
     def run(self, controller: Controller | None, duration: float, state: State | None = None, *,
-            progress: bool = False) -> SimResult:
+            progress: bool = False, warm_start: bool = False) -> SimResult:
         """Simulate ``duration`` seconds under ``controller`` (None: zero torque) and record every control tick.
+
+        Warm start: the first measurement is taken under the torque applied *before* the first command. By default
+        that is the held command of the state (zero after :meth:`reset`: the arms hang limp on the object), so for
+        one tick the controller sees the constraint forces of limp arms (a phantom contact / internal force) that
+        no running controller would have produced. ``warm_start=True`` starts as if the controller had been
+        running: it finds the command τ₀ the controller returns on the initial measurement *taken under τ₀*
+        (the measured wrist wrenches depend on the applied torque, so τ₀ is a fixed point: iterated from the held
+        command, resetting the controller before each evaluation, at most 100 times or until τ₀ changes by less
+        than 1e-9 relative; on the two-Panda wall task MIC and OIC converge in 20 iterations, per-arm impedance
+        slowly, to a last change of ~2e-4 N m after the 100 from a first one of 43 N m). It holds τ₀ as the
+        torque applied before t = 0 (actuator filters at rest at that output, y = τ₀, ẏ = 0; saturated as the
+        actuators would), then resets the controller, rewinds the sensor noise sequence and runs as usual. It
+        replaces the state's held command and actuator state. The iteration count and last change are recorded
+        in ``metadata["simulation"]["warm_start"]`` (None without a warm start).
 
         Args:
             controller: Anything with ``reset()`` and ``compute(Measurement) -> ControlOutput``.
             duration: [s] > 0; the run records ``floor(duration / control_period) + 1`` ticks from the start time.
             state: Initial state (default: the one set by :meth:`reset` or left by the previous run).
             progress: Show a tqdm bar on stderr.
+            warm_start: Apply the controller's command on the initial measurement before t = 0 (see above).
 
         Returns:
             The :class:`~mic_pin.sim.result.SimResult` (series named as in docs/ARCHITECTURE.md).
@@ -660,6 +675,7 @@ class Simulator:
         n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
         rec = _Recorder(n_ticks, self)
         meta = self._metadata(controller, duration)
+        meta["simulation"]["warm_start"] = None
         controller.reset()
         bar = None
         if progress:
@@ -678,6 +694,10 @@ class Simulator:
         filtered = self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         try:
+            if warm_start:
+                meta["simulation"]["warm_start"] = self._warm_start(controller)
+                meta["initial_state"] = self._make_state(q, v, t0).as_dict()
+                cmd = self._cmd
             for k in range(n_ticks):
                 t = t0 + k * self.control_period
                 vv = float(v @ v)
@@ -734,6 +754,36 @@ class Simulator:
         self._t = t0 + (n_ticks - 1) * self.control_period
         meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
         return SimResult(series=rec.series(n_ticks), metadata=meta)
+
+    def _warm_start(self, controller: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
+        """Hold τ₀ = controller(measurement under τ₀) as the torque applied before the start (see :meth:`run`).
+
+        Fixed-point iteration from the held command; the controller is reset before each evaluation and the sensor
+        noise sequence rewound, so every evaluation is a first tick. Returns the iterations and the last change.
+        """
+        q, v, t = self._q, self._v, self._t
+        noise_state = self.sensors.rng.bit_generator.state
+        frc = self._forces(q, v)
+        lim = self.actuators.limit
+        change = math.inf
+        it = 0
+        while it < max_iter and change > rtol * max(1.0, float(np.linalg.norm(self._cmd))):
+            it += 1
+            wrist = dict(frc.compliant)
+            if self._has_constraints:
+                a = self._accel(q, v, self._full(self.actuators.output(self._cmd)) + frc.tau)
+                if not math.isfinite(float(a @ a)):
+                    raise DivergenceError("warm start: the constrained dynamics returned non-finite accelerations",
+                                          time=t)
+                self._wrist_from_lambda(frc.oMo.rotation, wrist)
+            self.sensors.rng.bit_generator.state = noise_state
+            cmd = self._command(controller.compute(self._measure(t, q, v, frc, wrist)), t)
+            controller.reset()
+            change = float(np.linalg.norm(cmd - self._cmd))
+            self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
+            self._cmd = np.array(cmd, dtype=float)
+        self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
+        return {"iterations": it, "last_change": change}
 
     def _measure(self, t: float, q: np.ndarray, v: np.ndarray, frc: _Forces,
                  wrist_true: dict[int, np.ndarray]) -> Measurement:
