@@ -12,17 +12,20 @@ Usage::
     python benchmarks/bench_plant.py --convergence   # step-size study of Example 2 with impact
 
 Timings are process CPU time (one core; median and best of the repeats), so other load on the machine inflates them
-less than wall time (it still does: shared caches and cores).
+less than wall time (it still does: shared caches and cores). A progress bar over the cases shows on stderr when
+it is a terminal; the table goes to stdout.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
+from tqdm import tqdm
 
 from mic_pin.control import ControlOutput, Measurement
 from mic_pin.sim import SimResult, Simulator, solve_grasp_configuration
@@ -68,9 +71,11 @@ def bench(repeat: int, integrators: list[str]) -> None:
         ("two pandas", "joint PD hold", pandas.scene, pandas.state, JointPD(pandas.state.q, 400.0, 40.0), 5.0),
     ]
     print(f"{'scene':<11} {'controller':<24} {'integr.':<6} {'dt':>6} {'T [s]':>6} {'cpu [s]':>8} {'wall [s]':>8} "
-          f"{'steps/s':>9} {'RTF':>6} {'RTF best':>8}  notes")
+          f"{'steps/s':>9} {'RTF':>6} {'RTF best':>8}  notes", flush=True)
+    bar = _bar(len(cases) * len(integrators), "bench plant")
     for name, cname, scene, state, ctrl, T in cases:
         for integ in integrators:
+            bar.set_postfix_str(f"{name}, {cname}, {integ}")
             dt = 1e-3
             # the Pandas collapse under gravity without torque (joint speeds ~10 rad/s): loosen the grasp tolerance
             tol = 1e-2 if (name == "two pandas" and ctrl is None) else 1e-3
@@ -84,10 +89,18 @@ def bench(repeat: int, integrators: list[str]) -> None:
                 if name == "two pandas":
                     note = f"max grasp residual {res['constraint_residual'].max():.1e} m"
             except Exception as e:  # report, do not hide
-                print(f"{name:<11} {cname:<24} {integ:<6} failed: {e}")
+                bar.write(f"{name:<11} {cname:<24} {integ:<6} failed: {e}", file=sys.stdout)
+                bar.update(1)
                 continue
-            print(f"{name:<11} {cname:<24} {integ:<6} {dt:>6.0e} {T:>6.1f} {cpu:>8.3f} {wall:>8.3f} "
-                  f"{steps / cpu:>9.0f} {T / cpu:>6.1f} {T / best:>8.1f}  {note}")
+            bar.write(f"{name:<11} {cname:<24} {integ:<6} {dt:>6.0e} {T:>6.1f} {cpu:>8.3f} {wall:>8.3f} "
+                      f"{steps / cpu:>9.0f} {T / cpu:>6.1f} {T / best:>8.1f}  {note}", file=sys.stdout)
+            bar.update(1)
+    bar.close()
+
+
+def _bar(total: int, desc: str) -> tqdm:
+    """A progress bar on stderr (off when stderr is not a terminal); rows go to stdout through ``bar.write``."""
+    return tqdm(total=total, desc=desc, unit="case", file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
 
 
 def convergence() -> None:
@@ -105,13 +118,17 @@ def convergence() -> None:
     print(f"reference rk4 dt=1e-4: peak contact force {peak:.1f} N, final x_G {ref['object_position'][-1, 0]:.6f} m")
     print(f"{'integr.':<6} {'dt':>8} {'max |Δx_G| [m]':>15} {'max |Δf_c| [N]':>15} {'rel. f_c':>9} "
           f"{'max |ΔRCC| [N]':>15}")
+    bar = _bar(9, "bench plant --convergence")
     for integ in ("euler", "rk2", "rk4"):
         for dt in (1e-3, 5e-4, 2.5e-4):
+            bar.set_postfix_str(f"{integ}, dt {dt:g}")
             r = run(integ, dt)
             ex = np.abs(r["object_position"] - ref["object_position"]).max()
             ef = np.abs(r["contact_force"][:, 0] - ref["contact_force"][:, 0]).max()
             ew = np.abs(r["wrist_wrench1"][:, :2] - ref["wrist_wrench1"][:, :2]).max()
-            print(f"{integ:<6} {dt:>8.2e} {ex:>15.2e} {ef:>15.2e} {ef / peak:>9.1e} {ew:>15.2e}")
+            bar.write(f"{integ:<6} {dt:>8.2e} {ex:>15.2e} {ef:>15.2e} {ef / peak:>9.1e} {ew:>15.2e}", file=sys.stdout)
+            bar.update(1)
+    bar.close()
 
 
 def main() -> None:

@@ -5,7 +5,8 @@ Run: ``.venv/bin/python benchmarks/bench_viz.py [--reps N] [--duration S]``.
 Prints, for collision meshes (``visual=False``, the demo's choice) and visual meshes (``visual=True``), the
 median wall time of :func:`mic_pin.viz.replay_html` [s] and the page size [MB], and for the collision case the
 split: validation + downsampling (``prepare_replay``), scene (mesh loading), animation (forward kinematics per
-keyframe) and HTML encoding. Robot loading (with meshes) is excluded and printed separately.
+keyframe) and HTML encoding. Robot loading (with meshes) is excluded and printed separately. A progress bar over the
+repetitions shows on stderr when it is a terminal; the results go to stdout.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -47,17 +49,24 @@ def main() -> None:
     arrows = {"contact0": (poses[:, :3], np.column_stack([-10.0 * np.ones_like(t), 0 * t, 0 * t]))}
     print(f"run: {args.duration:g} s at 1 kHz ({t.shape[0]} samples), 30 fps keyframes")
 
+    sys.stdout.flush()
+    bar = tqdm(total=3 * args.reps, desc="bench viz", unit="page", file=sys.stderr, leave=False,
+               disable=not sys.stderr.isatty())  # a bar on a terminal only; the results go to stdout
     with tempfile.TemporaryDirectory() as d:
         for visual in (False, True):
             times, size = [], 0.0
+            bar.set_postfix_str(f"replay_html visual={visual}")
             for k in range(args.reps):
                 t1 = time.perf_counter()
                 p = replay_html(robots, box, t, qs, poses, Path(d) / f"r{k}.html", arrows=arrows, visual=visual)
                 times.append(time.perf_counter() - t1)
                 size = p.stat().st_size / 1e6
-            print(f"replay_html visual={visual!s:5}: median {statistics.median(times):.2f} s, page {size:.2f} MB")
+                bar.update(1)
+            bar.write(f"replay_html visual={visual!s:5}: median {statistics.median(times):.2f} s, page {size:.2f} MB",
+                      file=sys.stdout)
 
     parts: dict[str, list[float]] = {"prepare": [], "scene": [], "animate": [], "html": []}
+    bar.set_postfix_str("split")
     for _ in range(args.reps):
         a = time.perf_counter()
         data = prepare_replay(robots, t, qs, poses, arrows, 30.0)
@@ -70,6 +79,8 @@ def main() -> None:
         f = time.perf_counter()
         for key, dt in zip(parts, (b - a, c - b, e - c, f - e)):
             parts[key].append(dt)
+        bar.update(1)
+    bar.close()
     print("split (visual=False), medians: " + ", ".join(f"{k} {statistics.median(v):.3f} s" for k, v in parts.items()))
 
 
