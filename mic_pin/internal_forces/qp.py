@@ -754,21 +754,22 @@ class _ActiveSet:
         if info > 0:  # the leading minor of that order is not positive definite
             j = info - 1
         else:
-            piv = np.abs(np.diag(c))
+            piv = c.diagonal()  # (positive: the factorisation succeeded)
             if piv.max() <= 1e5 * piv.min():
                 return -1
             j = int(np.argmin(piv))
         return j if self.rows.shape[0] > 1 else -2
 
-    def _solve(self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray], np.ndarray]
+    def _solve(self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray, np.ndarray], np.ndarray]
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """``(A_a, A_a Q^-1, M^-1 rhs(A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none left."""
+        """``(A_a, A_a Q^-1, M^-1 rhs(A_a, A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none
+        left."""
         from scipy.linalg import lapack
 
         for _ in range(self._gather0.shape[0]):
             Aa = A[self.rows]
             AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
-            c, out, info = lapack.dposv(AQ @ Aa.T, rhs(AQ))
+            c, out, info = lapack.dposv(AQ @ Aa.T, rhs(Aa, AQ))
             j = self._bad_row(c, int(info), out)
             if j == -1:
                 return Aa, AQ, out
@@ -780,7 +781,7 @@ class _ActiveSet:
 
     def factor(self, A: np.ndarray, Qinv: np.ndarray | None) -> bool:
         """Factorise for the rows of ``A``; False (and ``degenerate``) when that is not possible."""
-        got = self._solve(A, Qinv, lambda AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
+        got = self._solve(A, Qinv, lambda _, AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
         if got is None:
             return False
         Aa, _, S = got
@@ -805,9 +806,9 @@ class _ActiveSet:
         """``[y; lambda]`` solved afresh for this matrix (no factorisation kept: for a matrix that changes every
         tick); None (and ``degenerate``) when that is not possible."""
 
-        def rhs(AQ: np.ndarray) -> np.ndarray:
+        def rhs(Aa: np.ndarray, AQ: np.ndarray) -> np.ndarray:
             b = lohi[self.gather]
-            return -b if ref is None else A[self.rows] @ ref - b
+            return -b if ref is None else Aa @ ref - b
 
         got = self._solve(A, Qinv, rhs)
         if got is None:
@@ -1142,13 +1143,14 @@ class InternalForceQP:
             finally:
                 self._tighten(False)
             iterations += more
-            if y is not None and ydual is not None and not (polished and self._kkt_ok(y, ydual, None, P, q)):
+            ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
+                                         else (None, lo, 0.0, 0.0, f"status {status!r}"))
+            if (y is not None and ydual is not None
+                    and (ya is None or not polished or not self._kkt_ok(y, ydual, a, P, q))):
                 exact = self._exact_on(y, ydual, polished, wv, Gm, R, ref_l, Qinv, iterations, t0, learn)
                 if exact is not None:
                     return exact
-            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (checked here)
-            ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
-                                         else (None, lo, 0.0, 0.0, f"status {status!r}"))
+            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (as checked above)
         result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", "osqp (persistent)", status, t0, iterations)
         self._as = None
         self._last = None
