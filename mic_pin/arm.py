@@ -168,9 +168,6 @@ class Arm:
         self._A = np.full((m, m), np.nan)
         self._Ad = np.full((m, m), np.nan)
         self._cond: float | None = math.nan
-        # views on the data's joint-space inertia and nonlinear effects (Pinocchio updates them in place)
-        self._Md = self.data.M
-        self._nle = self.data.nle
 
     def __repr__(self) -> str:
         return (f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
@@ -237,7 +234,7 @@ class Arm:
         # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.nle is a view: copy it. H is copied from
         # data.M on first access (this Arm's private data is only written by update).
         self._H = None
-        self.C = self._nle.copy()
+        self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
         self.HinvJt = HiJt = Hinv.dot(J.T)  # (nv, m); ndarray.dot: far less call overhead than @ on small arrays
@@ -256,9 +253,13 @@ class Arm:
     # ------------------------------------------------------------------ lazily evaluated task-space terms
     @property
     def H(self) -> np.ndarray:
-        """Joint-space inertia [kg m^2] at the last update, symmetric, shape (nv, nv) (copied on first access)."""
+        """Joint-space inertia [kg m^2] at the last update, symmetric, shape (nv, nv).
+
+        Copied from this Arm's own ``pin.Data`` on first access after an update (only :meth:`update` writes it: do
+        not run other Pinocchio algorithms on ``arm.data``).
+        """
         if self._H is None:
-            self._H = self._Md.copy()
+            self._H = self.data.M.copy()
         return self._H
 
     @property
