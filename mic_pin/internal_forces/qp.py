@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError, SolverError
 from mic_pin.internal_forces.contacts import (
@@ -157,11 +158,14 @@ class InternalForceResult:
             [N, N m].
         constraint_violation: Largest violation by ``F_e`` of the other rows (friction pyramid, normal bounds,
             torsion, zero tangential torques, torque limits; >= 0) [N, N m].
-        friction_margins: Margins inside the TRUE cones (see :class:`FrictionMargins`).
+        friction_margins: Margins inside the TRUE cones (see :class:`FrictionMargins`). Results of
+            :class:`InternalForceQP` compute them on first access (from the solution they keep), not in the tick.
         solver: Backend name (``"osqp (persistent)"`` for :class:`InternalForceQP`).
-        status: The backend's own status string.
+        status: The backend's own status string; :class:`InternalForceQP` also reports ``"solved (previous active
+            set)"``, ``"solved (active set corrected)"`` (no OSQP call) and ``"solved (exact on OSQP's active
+            set)"`` (OSQP's point replaced by the exact KKT point of its active set).
         solve_time: Wall time of the whole call (checks, assembly, solve, post-processing) [s].
-        iterations: Backend iterations (OSQP), or -1 when not reported.
+        iterations: Backend iterations (OSQP; 0 when no OSQP call was made), or -1 when not reported.
     """
 
     wrenches: tuple[np.ndarray, ...]
@@ -764,8 +768,6 @@ class _ActiveSet:
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(A_a, A_a Q^-1, M^-1 rhs(A_a, A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none
         left."""
-        from scipy.linalg import lapack
-
         for _ in range(self._gather0.shape[0]):
             Aa = A[self.rows]
             AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
