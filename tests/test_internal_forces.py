@@ -447,22 +447,25 @@ def test_reused_active_set_with_changing_torque_jacobians(rng: np.random.Generat
     assert qp.reused_ticks >= 9
 
 
+@pytest.mark.parametrize(("arms", "kind", "ticks"), [(3, "soft", 300), (2, "soft", 100), (4, "point", 100)])
 @pytest.mark.parametrize("reuse", [True, False])
-def test_persistent_is_the_exact_optimum_on_a_random_walk(reuse: bool) -> None:
-    # three soft fingers, a random walk of w with occasional jumps, a slowly turning object, a squeeze reference on
-    # and off: polishing sometimes fails or lands on a degenerate active set there; every accepted tick must still
-    # be the QP's optimum (quadprog), not merely a feasible point (with this seed, accepting OSQP's unpolished or
-    # non-stationary points gave three ticks off by up to 0.08 N)
+def test_persistent_is_the_exact_optimum_on_a_random_walk(arms: int, kind: str, ticks: int, reuse: bool) -> None:
+    # contacts around a box, a random walk of w with occasional jumps, a slowly turning object, a squeeze reference
+    # on and off: polishing sometimes fails or lands on a degenerate active set there; every accepted tick must still
+    # be the QP's optimum (quadprog), not merely a feasible point (with seed 5 and three soft fingers, accepting
+    # OSQP's unpolished or non-stationary points gave three ticks off by up to 0.08 N)
     rng = np.random.default_rng(5)
     cs, ps = [], []
-    for k in range(3):
-        a = 2.0 * math.pi * k / 3 + math.pi
+    for k in range(arms):
+        a = 2.0 * math.pi * k / arms + math.pi
         p = 0.2 * np.array([math.cos(a), math.sin(a), 0.0])
-        cs.append(SoftFingerContact(-p / np.linalg.norm(p), mu=0.6, gamma=0.03, f_min=2.0, f_max=400.0, facets=8))
+        n = -p / np.linalg.norm(p)
+        cs.append(SoftFingerContact(n, mu=0.6, gamma=0.03, f_min=2.0, f_max=400.0, facets=8) if kind == "soft"
+                  else PointContact(n, mu=0.6, f_min=2.0, f_max=400.0, facets=8))
         ps.append(p)
     qp = InternalForceQP(cs, reuse_active_set=reuse)
     w, angle, worst = np.array([0.0, 0.0, 30.0, 0.0, 0.0, 0.0]), 0.0, 0.0
-    for k in range(300):
+    for k in range(ticks):
         w = w + rng.standard_normal(6) * np.array([0.5, 0.5, 1.0, 0.05, 0.05, 0.05])
         if rng.random() < 0.02:
             w = rng.standard_normal(6) * np.array([5.0, 5.0, 20.0, 0.5, 0.5, 0.5]) + [0.0, 0.0, 30.0, 0.0, 0.0, 0.0]
@@ -476,7 +479,10 @@ def test_persistent_is_the_exact_optimum_on_a_random_walk(reuse: bool) -> None:
         if exact.found:
             worst = max(worst, float(np.max(np.abs(res.F_e - exact.F_e))))
     assert worst < 1e-7
-    assert (qp.reused_ticks > 200 and qp.corrected_ticks > 5) if reuse else (qp.reused_ticks == 0)
+    if reuse:
+        assert qp.reused_ticks > ticks // 2 and qp.corrected_ticks > 0
+    else:
+        assert qp.reused_ticks == qp.corrected_ticks == 0
 
 
 def test_uncertified_point_goes_to_the_tightened_resolve(monkeypatch: pytest.MonkeyPatch) -> None:
