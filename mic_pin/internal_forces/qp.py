@@ -1125,7 +1125,7 @@ class InternalForceQP:
         scale = max(1.0, float(abs(wv).max()))
         if y is not None and ydual is not None:
             if polished and self._stationary(P, q, y, ydual, scale):
-                fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0)
+                fast = self._fast_finish(wv, Gm, R, y, ydual, status, iterations, t0, scale)
                 if fast is not None:
                     if learn:
                         self._learn(ydual)
@@ -1255,9 +1255,12 @@ class InternalForceQP:
         return None
 
     def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
-        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual| <= 1e-8 max(1, |P|) max(|w|, |y|)``."""
-        r = P @ y + q + ydual @ self._A
-        return bool(float(abs(r).max()) <= 1e-8 * self._P_norm * max(scale, float(abs(y).max())))
+        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual|_inf <= 1e-8 max(1, |P|) max(|w|, |y|_2)``."""
+        r = ydual @ self._A
+        r += y if self._Q_identity and P is self._layout.Q else P @ y
+        if q is not self._zeros:
+            r += q
+        return bool(float(abs(r).max()) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
 
     def _active_set(self, key: bytes) -> _ActiveSet:
         entry = self._as_cache.get(key)
@@ -1301,12 +1304,11 @@ class InternalForceQP:
         )
 
     def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
-                     status: str, iterations: int, t0: float) -> InternalForceResult | None:
+                     status: str, iterations: int, t0: float, scale: float) -> InternalForceResult | None:
         """The result of a polished OSQP point that needs no projection and passes every check, with a minimum of
         numpy calls; None sends the tick to the general path (projection, re-solve, fallback)."""
         L = self._layout
         k = L.rows
-        scale = max(1.0, float(abs(w).max()))
         ax = self._A @ y
         lo_ax, ax_hi = self._lo - ax, ax - self._hi
         d = np.maximum(lo_ax, ax_hi)
