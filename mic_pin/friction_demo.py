@@ -19,8 +19,9 @@ A negative margin means a real frictional contact would slip there. The task run
 - ``"min_norm"``: MIC with the paper's minimum-norm wrenches (20), ``F_int = 0``. Held from the sides with zero
   squeeze, the box's weight and the wall's push are carried by tangential force alone: f_n = 0, so m_t < 0.
 
-The sample at t = 0 is left out of the margins: it is the wrench under the initial (zero) torques, before the first
-command acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command).
+The sample at t = 0 is left out of the margins: it is the wrench under the torque held before the first command
+acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command); :func:`mic_pin.tasks.run_task`
+warm-starts the plant, so that torque is the controller's own first command, not zero.
 
 Example (about 5 s of CPU)::
 

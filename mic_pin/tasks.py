@@ -471,6 +471,7 @@ def run_task(
     integrator: Integrator = "rk4",
     object_mass_scale: float = 1.0,
     progress: bool = False,
+    warm_start: bool = True,
     label: str | None = None,
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
@@ -492,6 +493,9 @@ def run_task(
         integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
         object_mass_scale: For a kind: the controller's object-mass factor (mismatch study).
         progress: Show a progress bar while simulating.
+        warm_start: Start as if the controller had been running: its command on the initial measurement is the
+            torque applied before t = 0 (:meth:`mic_pin.sim.Simulator.run`), so the first tick measures no
+            phantom wrench of limp arms hanging on the object. False: the plant's zero torque before t = 0.
         label: Name of the run (default: the kind, with the mass factor when not 1).
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
@@ -513,7 +517,7 @@ def run_task(
     start = time.perf_counter()
     err: str | None = None
     try:
-        result = sim.run(ctl, run_for, task.initial_state, progress=progress)
+        result = sim.run(ctl, run_for, task.initial_state, progress=progress, warm_start=warm_start)
     except SimulationError as e:
         partial = getattr(e, "result", None)
         if partial is None:  # pragma: no cover - the simulator always attaches one

@@ -117,7 +117,8 @@ def test_adapter_delivers_the_object_wrench_inside_mic(task: CooperativeTask) ->
     run = run_task(task, task.make_controller("mic", internal_force_solver=spy), duration=0.05,
                    integrator="euler")
     assert run.metrics.completed
-    assert len(spy.residuals) == 51
+    # one solve per tick, and one per pass of run_task's warm start (the command held before t = 0)
+    assert len(spy.residuals) == 51 + run.result.metadata["simulation"]["warm_start"]["iterations"]
     assert max(spy.residuals) < 1e-8
     # the squeeze reached the hands: normal forces at the reference (no constraint active in free motion)
     ms = margin_series(run.result, friction_contacts(SETTINGS))
