@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from mic_pin.estimation import ContactForceEstimator
     from mic_pin.robots import Robot
     from mic_pin.sim import Scene, SimResult, Simulator, State, Wall
+    from mic_pin.sim.scenes import SceneSetup
     from mic_pin.sim.simulator import Integrator
 
 __all__ = [
@@ -252,6 +253,19 @@ def wall_push_goal(start: pin.SE3, wall: Wall, contact_points: np.ndarray, depth
     return pin.SE3(start.rotation.copy(), start.translation + shift)
 
 
+def _wall_push_task(setup: SceneSetup, name: str, depth: float, move_time: float, duration: float,
+                    gains: ImpedanceGains | None, describe: Callable[[pin.SE3, pin.SE3], str]) -> CooperativeTask:
+    """The task of pushing the object of ``setup`` from its initial pose into the scene's first wall: a
+    point-to-point reference of ``move_time`` [s] ending ``depth`` [m] beyond it (:func:`wall_push_goal`), then a
+    hold; ``describe(start, goal)`` gives the description."""
+    scene = setup.scene
+    x0 = setup.state.object_pose
+    goal = wall_push_goal(x0, scene.walls[0], np.asarray(scene.contact_points), depth)
+    return CooperativeTask(
+        name=name, scene=scene, initial_state=setup.state, trajectory=PointToPoint(x0, goal, move_time),
+        gains=gains or default_gains(), duration=duration, wall_depth=depth, description=describe(x0, goal))
+
+
 def two_panda_wall_task(
     *,
     box_mass: float = 2.5,
@@ -282,19 +296,15 @@ def two_panda_wall_task(
         gains: Impedance (default :func:`default_gains`).
         with_geometry: Load meshes (for replays).
     """
-    from mic_pin.sim.scenes import two_panda_box_scene
+    from mic_pin.sim.scenes import panda_box_scene
 
-    setup = two_panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position, wall_gap=wall_gap,
-                                wall_stiffness=wall_stiffness, wall_damping=wall_damping, with_geometry=with_geometry)
-    scene = setup.scene
-    x0 = setup.state.object_pose
-    goal = wall_push_goal(x0, scene.walls[0], np.asarray(scene.contact_points), depth)
-    return CooperativeTask(
-        name="two_panda_wall", scene=scene, initial_state=setup.state, trajectory=PointToPoint(x0, goal, move_time),
-        gains=gains or default_gains(), duration=duration, wall_depth=depth,
-        description=f"two Pandas, rigid grasps, {box_mass:g} kg box moved "
-                    f"{goal.translation[0] - x0.translation[0]:.3g} m in {move_time:g} s into a wall {wall_gap:g} m "
-                    f"ahead (reference {depth:g} m beyond it)")
+    setup = panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position, wall_gap=wall_gap,
+                            wall_stiffness=wall_stiffness, wall_damping=wall_damping, with_geometry=with_geometry)
+    return _wall_push_task(
+        setup, "two_panda_wall", depth, move_time, duration, gains,
+        lambda x0, goal: f"two Pandas, rigid grasps, {box_mass:g} kg box moved "
+                         f"{goal.translation[0] - x0.translation[0]:.3g} m in {move_time:g} s into a wall "
+                         f"{wall_gap:g} m ahead (reference {depth:g} m beyond it)")
 
 
 def three_panda_wall_task(
@@ -317,41 +327,19 @@ def three_panda_wall_task(
 
     Arms 0 and 1 stand as in :func:`two_panda_wall_task`; arm 2's base is at (``third_base_x``, 0, 0) facing +x,
     behind the box, its hand on the top face pointing down (the Panda's home orientation). (A hand on the rear face
-    pointing +x does not fit: the Panda cannot fold its wrist that close to its base.) Built with the
-    :class:`mic_pin.sim.Scene` API. Other arguments as :func:`two_panda_wall_task`.
+    pointing +x does not fit: the Panda cannot fold its wrist that close to its base.) The scene is
+    :func:`mic_pin.sim.scenes.panda_box_scene` with its third arm (built with the :class:`mic_pin.sim.Scene` API).
+    Other arguments as :func:`two_panda_wall_task`.
     """
-    from mic_pin.robots import load_robot
-    from mic_pin.sim import Scene, Wall, solve_grasp_configuration
+    from mic_pin.sim.scenes import panda_box_scene
 
-    s = np.asarray(box_size, dtype=float)
-    payload = Payload.box(box_mass, s, name="box")
-    hx, hy, hz = 0.5 * s
-    # grasp frames in the box frame: columns are the TCP's x, y, z axes; z (approach) points into the box
-    R0 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-    R1 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-    R2 = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-    grasps = [Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
-              Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid"),
-              Grasp(arm=2, placement=pin.SE3(R2, np.array([0.0, 0.0, hz])), kind="rigid")]
-    d = 0.5 * side_separation
-    bases = [pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -d, 0.0])),
-             pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, d, 0.0])),
-             pin.SE3(np.eye(3), np.array([third_base_x, 0.0, 0.0]))]
-    robots = [load_robot("panda", base=b, prefix=f"arm{i}_", with_geometry=with_geometry) for i, b in enumerate(bases)]
-    p = np.asarray(box_position, dtype=float)
-    wall = Wall(point=np.array([p[0] + hx + wall_gap, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]),
-                stiffness=wall_stiffness, damping=wall_damping, name="wall")
-    scene = Scene(arms=robots, payload=payload, grasps=grasps, walls=[wall], gravity=np.array([0.0, 0.0, -9.81]),
-                  name="three_panda_box")
-    x0 = pin.SE3(np.eye(3), p)
-    state = solve_grasp_configuration(scene, x0)
-    goal = wall_push_goal(x0, wall, np.asarray(scene.contact_points), depth)
-    return CooperativeTask(
-        name="three_panda_wall", scene=scene, initial_state=state, trajectory=PointToPoint(x0, goal, move_time),
-        gains=gains or default_gains(), duration=duration, wall_depth=depth,
-        description=f"three Pandas (two at the sides, one behind on the top face), rigid grasps, {box_mass:g} kg "
-                    "box pushed into a wall "
-                    f"{wall_gap:g} m ahead (reference {depth:g} m beyond it)")
+    setup = panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position,
+                            base_separation=side_separation, third_base_x=third_base_x, wall_gap=wall_gap,
+                            wall_stiffness=wall_stiffness, wall_damping=wall_damping, with_geometry=with_geometry)
+    return _wall_push_task(
+        setup, "three_panda_wall", depth, move_time, duration, gains,
+        lambda x0, goal: f"three Pandas (two at the sides, one behind on the top face), rigid grasps, {box_mass:g} kg "
+                         f"box pushed into a wall {wall_gap:g} m ahead (reference {depth:g} m beyond it)")
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from mic_pin.sim import (
     solve_grasp_configuration,
 )
 from mic_pin.sim.initial import grasp_target
-from mic_pin.sim.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene, two_panda_box_scene
+from mic_pin.sim.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene, panda_box_scene, two_panda_box_scene
 
 BASE2 = pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0]))
 PIV = Grasp(0, pin.SE3(np.eye(3), np.array([-0.3, 0.0, 0.0])), "pivot")
@@ -206,3 +206,24 @@ def test_ik_out_of_reach_raises() -> None:
         solve_grasp_configuration(scene, pin.SE3.Identity(), q_guess=[np.zeros(2)])
     with pytest.raises(InvalidInputError, match=r"object_pose must be a pinocchio.SE3"):
         solve_grasp_configuration(scene, np.eye(4))
+
+
+def test_panda_box_scene_third_arm_holds_the_top_face() -> None:
+    """With ``third_base_x`` a third Panda stands behind the box, its hand on the top face pointing down; every EE
+    sits on its grasp frame at the initial pose, and the first two arms are those of :func:`two_panda_box_scene`."""
+    three = panda_box_scene(third_base_x=-0.05, box_size=(0.2, 0.3, 0.1))
+    two = two_panda_box_scene(box_size=(0.2, 0.3, 0.1))
+    assert three.scene.n_arms == 3 and three.scene.name == "three_panda_box" and two.scene.name == "two_panda_box"
+    np.testing.assert_allclose(three.scene.grasps[2].placement.translation, [0.0, 0.0, 0.05])
+    np.testing.assert_allclose(three.scene.robots[2].base.translation, [-0.05, 0.0, 0.0])
+    for i, r in enumerate(three.scene.robots):
+        data = r.model.createData()
+        pin.framesForwardKinematics(r.model, data, three.state.q[i])
+        oMe = data.oMf[r.ee_frame_id]
+        target = grasp_target(three.scene.grasps[i], three.state.object_pose)
+        np.testing.assert_allclose(oMe.translation, target.translation, atol=1e-8)
+        np.testing.assert_allclose(oMe.rotation, target.rotation, atol=1e-8)
+    np.testing.assert_allclose(data.oMf[r.ee_frame_id].rotation[:, 2], [0.0, 0.0, -1.0], atol=1e-8)  # arm 2 points down
+    for i in range(2):
+        np.testing.assert_allclose(three.state.q[i], two.state.q[i], atol=1e-12)
+    assert three.scene.walls[0].point[0] == pytest.approx(0.45 + 0.1 + 0.1)

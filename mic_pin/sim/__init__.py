@@ -24,7 +24,7 @@ from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
-from mic_pin.sim.scenes import SceneSetup, example2_scene, two_panda_box_scene
+from mic_pin.sim.scenes import SceneSetup, example2_scene, panda_box_scene, two_panda_box_scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.simulator import Evaluation, Simulator, State, ZeroTorque
 
@@ -50,6 +50,7 @@ __all__ = [
     "consistent_velocities",
     "example2_scene",
     "library_versions",
+    "panda_box_scene",
     "solve_grasp_configuration",
     "two_panda_box_scene",
 ]

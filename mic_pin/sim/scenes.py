@@ -2,8 +2,9 @@
 
 - :func:`example2_scene`: the paper's Example 2 (Fig. 7, Appendix C): two planar 2R arms, pivoted grasps, an RCC
   on arm 2, a wall at x = 1.2 m, no gravity.
-- :func:`two_panda_box_scene`: two Pandas facing each other across a box held by rigid grasps on its ±y faces,
-  a wall ahead (+x), gravity on.
+- :func:`panda_box_scene`: two Pandas facing each other across a box held by rigid grasps on its ±y faces,
+  optionally a third one behind it on its top face, a wall ahead (+x), gravity on; :func:`two_panda_box_scene` is
+  the two-arm case.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from mic_pin.sim.initial import solve_grasp_configuration
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
 from mic_pin.sim.simulator import State
 
-__all__ = ["PAPER_EXAMPLE2_INITIAL", "SceneSetup", "example2_scene", "two_panda_box_scene"]
+__all__ = ["PAPER_EXAMPLE2_INITIAL", "SceneSetup", "example2_scene", "panda_box_scene", "two_panda_box_scene"]
 
 #: The paper's printed initial (q11, q12, q21, q22) [rad] (Appendix C). Arm 1's pair is kept; arm 2's does not
 #: put its EE on the grasp (see :func:`example2_scene`).
@@ -103,6 +104,65 @@ def example2_scene(
     return SceneSetup(scene=scene, state=state, notes=notes)
 
 
+def panda_box_scene(
+    *,
+    box_size: tuple[float, float, float] = (0.2, 0.2, 0.2),
+    box_mass: float = 1.0,
+    box_position: tuple[float, float, float] = (0.45, 0.0, 0.4),
+    base_separation: float = 1.0,
+    third_base_x: float | None = None,
+    wall_gap: float = 0.1,
+    wall_stiffness: float = 1e5,
+    wall_damping: float = 200.0,
+    wall_friction: float = 0.0,
+    gravity: float = 9.81,
+    with_geometry: bool = False,
+) -> SceneSetup:
+    """Two Pandas facing each other across a box (rigid grasps on its ±y faces), optionally a third one behind it
+    holding its top face; a wall ahead (+x), gravity on.
+
+    Arm 0's base is at (0, -base_separation/2, 0) facing +y, arm 1's at (0, +base_separation/2, 0) facing -y
+    (rotated ±90° about z). The box (homogeneous, ``box_size`` [m], ``box_mass`` [kg]) sits at ``box_position``;
+    each side hand's TCP frame is welded to the centre of a ±y face, its approach axis (z) pointing into the box and
+    its x axis forward (+x). With ``third_base_x`` [m], arm 2's base is at (``third_base_x``, 0, 0) facing +x, behind
+    the box, its hand on the centre of the top face pointing down (the Panda's home orientation). The wall is the
+    plane x = box front + ``wall_gap`` (outward normal -x, penalty ``wall_stiffness`` [N/m], ``wall_damping``
+    [N s/m] and Coulomb ``wall_friction`` per contact point), touched by the box corners; gravity ``gravity``
+    [m/s^2] along -z. Initial state: IK (from each Panda's default pose), at rest.
+
+    Scene name: ``"two_panda_box"``, or ``"three_panda_box"`` with the third arm.
+    """
+    s = np.asarray(box_size, dtype=float)
+    payload = Payload.box(box_mass, s, name="box")
+    hx, hy, hz = 0.5 * s
+    # grasp frames in the box frame: columns are the TCP's x, y, z axes; z (approach) points into the box
+    R0 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # on the -y face, z = +y
+    R1 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # on the +y face, z = -y
+    grasps = [Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
+              Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid")]
+    d = 0.5 * base_separation
+    bases = [pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -d, 0.0])),
+             pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, d, 0.0]))]
+    if third_base_x is not None:
+        R2 = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # on the top face, z = -z
+        grasps.append(Grasp(arm=2, placement=pin.SE3(R2, np.array([0.0, 0.0, hz])), kind="rigid"))
+        bases.append(pin.SE3(np.eye(3), np.array([float(third_base_x), 0.0, 0.0])))
+    robots = [load_robot("panda", base=b, prefix=f"arm{i}_", with_geometry=with_geometry) for i, b in enumerate(bases)]
+    p = np.asarray(box_position, dtype=float)
+    scene = Scene(
+        arms=robots,
+        payload=payload,
+        grasps=grasps,
+        walls=[Wall(point=np.array([p[0] + hx + wall_gap, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]),
+                    stiffness=wall_stiffness, damping=wall_damping, friction=wall_friction, name="wall")],
+        gravity=np.array([0.0, 0.0, -gravity]),
+        name="two_panda_box" if third_base_x is None else "three_panda_box",
+    )
+    state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), p))
+    notes = f"box at {p.tolist()} m, Pandas by IK from their default pose, at rest"
+    return SceneSetup(scene=scene, state=state, notes=notes)
+
+
 def two_panda_box_scene(
     *,
     box_size: tuple[float, float, float] = (0.2, 0.2, 0.2),
@@ -118,34 +178,14 @@ def two_panda_box_scene(
 ) -> SceneSetup:
     """Two Pandas facing each other across a box, rigid grasps on its ±y faces, a wall ahead, gravity on.
 
-    Arm 0's base is at (0, -base_separation/2, 0) facing +y, arm 1's at (0, +base_separation/2, 0) facing -y
-    (rotated ±90° about z). The box (homogeneous, ``box_size`` [m], ``box_mass`` [kg]) sits at ``box_position``;
-    each hand's TCP frame is welded to the centre of a ±y face, its approach axis (z) pointing into the box and its
-    x axis forward (+x). The wall is the plane x = box front + ``wall_gap`` (outward normal -x), touched by the box
-    corners. Initial state: IK (from each Panda's default pose), at rest.
+    :func:`panda_box_scene` without the third arm: arm 0's base is at (0, -base_separation/2, 0) facing +y, arm 1's
+    at (0, +base_separation/2, 0) facing -y (rotated ±90° about z). The box (homogeneous, ``box_size`` [m],
+    ``box_mass`` [kg]) sits at ``box_position``; each hand's TCP frame is welded to the centre of a ±y face, its
+    approach axis (z) pointing into the box and its x axis forward (+x). The wall is the plane x = box front +
+    ``wall_gap`` (outward normal -x), touched by the box corners. Initial state: IK (from each Panda's default
+    pose), at rest.
     """
-    s = np.asarray(box_size, dtype=float)
-    payload = Payload.box(box_mass, s, name="box")
-    hy = 0.5 * s[1]
-    # grasp frames in the box frame: z (approach) into the box, x forward (+x of the box)
-    R0 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # on the -y face, z = +y
-    R1 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # on the +y face, z = -y
-    grasps = [Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
-              Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid")]
-    d = 0.5 * base_separation
-    bases = [pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -d, 0.0])),
-             pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, d, 0.0]))]
-    robots = [load_robot("panda", base=b, prefix=f"arm{i}_", with_geometry=with_geometry) for i, b in enumerate(bases)]
-    p = np.asarray(box_position, dtype=float)
-    scene = Scene(
-        arms=robots,
-        payload=payload,
-        grasps=grasps,
-        walls=[Wall(point=np.array([p[0] + 0.5 * s[0] + wall_gap, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]),
-                    stiffness=wall_stiffness, damping=wall_damping, friction=wall_friction, name="wall")],
-        gravity=np.array([0.0, 0.0, -gravity]),
-        name="two_panda_box",
-    )
-    state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), p))
-    notes = f"box at {p.tolist()} m, Pandas by IK from their default pose, at rest"
-    return SceneSetup(scene=scene, state=state, notes=notes)
+    return panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position,
+                           base_separation=base_separation, wall_gap=wall_gap, wall_stiffness=wall_stiffness,
+                           wall_damping=wall_damping, wall_friction=wall_friction, gravity=gravity,
+                           with_geometry=with_geometry)
