@@ -16,7 +16,6 @@ from __future__ import annotations
 import base64
 import io
 import os
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -28,19 +27,10 @@ import pytest
 from mic_pin.payload import Payload
 from mic_pin.robots import Robot, load_robot
 from mic_pin.viz import MeshcatScene, replay_html
+from mic_pin.viz.browser import CHROMIUM_ARGS, find_chromium  # the flags of ../shared/NOTES.md
 
 pytestmark = pytest.mark.browser
 
-# Flags measured in ../shared/NOTES.md ("Browser checks"): software WebGL, nothing phoning home.
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--enable-unsafe-swiftshader",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-quic",
-]
 W, H = 640, 480
 FOV_DEG = 75.0  # Meshcat's default perspective camera
 CAMERA = (np.array([1.3, 1.0, 0.9]), np.array([0.2, 0.0, 0.45]))
@@ -62,7 +52,7 @@ def _need(what: str) -> None:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    exe = find_chromium()
     if exe is None:
         _need("chromium is not installed")
     try:
@@ -70,7 +60,7 @@ def browser() -> Iterator[Any]:
     except ImportError:
         _need("playwright is not installed")
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS, headless=True)
+        b = p.chromium.launch(executable_path=exe, args=list(CHROMIUM_ARGS), headless=True)
         try:
             yield b
         finally:
