@@ -6,9 +6,15 @@ from typing import Any
 
 import numpy as np
 
-from mic_pin.exceptions import NonFiniteError, NotPositiveDefiniteError, NotPositiveError, ShapeError
+from mic_pin.exceptions import (
+    InvalidInputError,
+    NonFiniteError,
+    NotPositiveDefiniteError,
+    NotPositiveError,
+    ShapeError,
+)
 
-__all__ = ["as_matrix", "as_positive", "as_spd", "as_vector"]
+__all__ = ["as_matrix", "as_positive", "as_spd", "as_unit_vector", "as_vector"]
 
 
 def as_vector(value: Any, size: int | None, name: str) -> np.ndarray:
@@ -19,6 +25,20 @@ def as_vector(value: Any, size: int | None, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, arr)
     return arr
+
+
+def as_unit_vector(value: Any, size: int, name: str, *, field: str = "") -> np.ndarray:
+    """``value`` as a finite 1-D float array of length ``size``, normalised (a direction, e.g. a plane's normal).
+
+    Raises:
+        ShapeError / NonFiniteError: as :func:`as_vector`.
+        InvalidInputError: a zero vector (norm < 1e-12); its ``name`` attribute is ``field`` (default ``name``).
+    """
+    v = as_vector(value, size, name)
+    norm = float(np.linalg.norm(v))
+    if norm < 1e-12:
+        raise InvalidInputError(f"{name} must be a non-zero vector, got {v}", name=field or name, value=v)
+    return v / norm
 
 
 def as_matrix(value: Any, shape: tuple[int, int], name: str) -> np.ndarray:

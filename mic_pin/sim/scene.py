@@ -21,7 +21,7 @@ from mic_pin.exceptions import InvalidInputError, NotPositiveError
 from mic_pin.grasp import Grasp
 from mic_pin.payload import Box, Cylinder, Payload
 from mic_pin.robots import Robot, load_robot
-from mic_pin.validation import as_positive, as_vector
+from mic_pin.validation import as_positive, as_unit_vector, as_vector
 
 __all__ = ["Actuator", "ArmSpec", "FilterOrder", "Scene", "Wall"]
 
@@ -64,11 +64,7 @@ class Wall:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", as_vector(self.point, 3, "Wall.point"))
-        n = as_vector(self.normal, 3, "Wall.normal")
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-12:
-            raise InvalidInputError(f"Wall.normal must be a non-zero vector, got {n}", name="normal", value=n)
-        object.__setattr__(self, "normal", n / norm)
+        object.__setattr__(self, "normal", as_unit_vector(self.normal, 3, "Wall.normal", field="normal"))
         object.__setattr__(self, "stiffness", as_positive(self.stiffness, "Wall.stiffness"))
         for attr in ("damping", "friction"):
             val = float(getattr(self, attr))

@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
 from mic_pin.payload import Box, Cylinder, Payload
-from mic_pin.validation import as_positive, as_vector
+from mic_pin.validation import as_positive, as_unit_vector, as_vector
 from mic_pin.viz.animation import add_track, continuous_quaternions, frames_of
 
 if TYPE_CHECKING:
@@ -79,11 +79,7 @@ class Wall:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", as_vector(self.point, 3, "Wall.point"))
-        n = as_vector(self.normal, 3, "Wall.normal")
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-12:
-            raise InvalidInputError(f"Wall.normal must be non-zero, got {n}", name="normal", value=n)
-        object.__setattr__(self, "normal", n / norm)
+        object.__setattr__(self, "normal", as_unit_vector(self.normal, 3, "Wall.normal", field="normal"))
         size = as_vector(self.size, 2, "Wall.size")
         object.__setattr__(self, "size", (as_positive(size[0], "Wall.size[0]"), as_positive(size[1], "Wall.size[1]")))
         object.__setattr__(self, "thickness", as_positive(self.thickness, "Wall.thickness"))
