@@ -110,6 +110,18 @@ def test_box_sliding_on_floor_decelerates_at_mu_g() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- springs
+def _one_planar_arm(grasp: Grasp) -> tuple[Scene, np.ndarray, pin.SE3]:
+    """Example 2's arm 1 alone holding a 2 kg object by ``grasp`` (planar, no gravity): the scene, the arm's
+    configuration q = (0.5, 0.8) rad and its EE pose there."""
+    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(2.0, 0.3 * np.eye(3)), grasps=[grasp],
+                  gravity=np.zeros(3), planar=True)
+    robot = scene.robots[0]
+    q = np.array([0.5, 0.8])
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return scene, q, data.oMf[robot.ee_frame_id].copy()
+
+
 def test_compliant_grasp_reports_k_times_stretch() -> None:
     """Anisotropic RCC in a rotated grasp frame with a free length: wrench = R_g (K s + D ṡ), exactly."""
     K = np.array([1e3, 3e3, 5e3])
@@ -117,13 +129,8 @@ def test_compliant_grasp_reports_k_times_stretch() -> None:
     l0 = np.array([0.01, -0.02, 0.0])
     gM = pin.SE3(pin.utils.rotate("z", 0.4), np.array([0.2, 0.0, 0.0]))
     grasp = Grasp(0, gM, "compliant", stiffness=K, damping=D, free_length=l0)
-    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(2.0, 0.3 * np.eye(3)), grasps=[grasp],
-                  gravity=np.zeros(3), planar=True)
-    robot = scene.robots[0]
-    q = np.array([0.5, 0.8])
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    p_e = data.oMf[robot.ee_frame_id].translation
+    scene, q, oMe = _one_planar_arm(grasp)
+    p_e = oMe.translation
     R_o = pin.utils.rotate("z", 0.3)
     R_g = R_o @ gM.rotation
     s = np.array([0.004, -0.003, 0.0])
@@ -146,13 +153,7 @@ def test_rotational_compliance_torque() -> None:
     kr = 40.0
     grasp = Grasp(0, pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), "compliant",
                   stiffness=np.array([1e3, 1e3, 1e3, kr, kr, kr]))
-    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(2.0, 0.3 * np.eye(3)), grasps=[grasp],
-                  gravity=np.zeros(3), planar=True)
-    robot = scene.robots[0]
-    q = np.array([0.5, 0.8])
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    oMe = data.oMf[robot.ee_frame_id]
+    scene, q, oMe = _one_planar_arm(grasp)
     th = 0.05
     oMg = pin.SE3(oMe.rotation @ pin.utils.rotate("z", -th), oMe.translation)
     oMo = oMg * grasp.placement.inverse()
