@@ -1,7 +1,7 @@
 """Write ``notebooks/04_internal_forces.ipynb`` from the cell sources below, without outputs.
 
 Run ``.venv/bin/python notebooks/build_04_internal_forces.py`` after editing a cell here (the shared first cell,
-``PREAMBLE``, comes from ``build_notebooks.py``).
+``PREAMBLE``, the cell helpers and the notebook writer ``build`` come from ``build_notebooks.py``).
 """
 
 from __future__ import annotations
@@ -10,20 +10,10 @@ import sys
 from pathlib import Path
 
 import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from build_notebooks import PREAMBLE  # noqa: E402
-
-
-def md(text: str) -> nbformat.NotebookNode:
-    return new_markdown_cell(text.strip("\n"))
-
-
-def code(text: str) -> nbformat.NotebookNode:
-    return new_code_cell(text.strip("\n"))
-
+from build_notebooks import PREAMBLE, build, code, md  # noqa: E402
 
 CELLS = [
     md(r"""
@@ -220,9 +210,8 @@ through the whole task, the impact included, at a median cost of well under a mi
 """),
 ]
 
-nb = new_notebook(cells=CELLS, metadata={"kernelspec": {"display_name": "Python 3", "language": "python",
-                                                       "name": "python3"},
-                                         "language_info": {"name": "python"}})
+NAME = "04_internal_forces.ipynb"
+
 if __name__ == "__main__":
-    nbformat.write(nb, HERE / "04_internal_forces.ipynb")
-    print("written", HERE / "04_internal_forces.ipynb")
+    nbformat.write(build(NAME, CELLS), HERE / NAME)  # the same metadata and stable cell ids as notebooks 01-03
+    print("wrote", HERE / NAME)
