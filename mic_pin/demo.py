@@ -26,7 +26,7 @@ import argparse
 import json
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,6 +38,7 @@ from mic_pin.tasks import (
     CONTROLLER_KINDS,
     CooperativeTask,
     TaskRun,
+    TaskSeries,
     run_task,
     three_panda_wall_task,
     two_panda_wall_task,
@@ -351,6 +352,23 @@ def _mark_contact(ax: Any, runs: Sequence[TaskRun]) -> None:
         ax.axvline(min(tcs), color="0.5", lw=0.8, ls="--")
 
 
+def _panels(plt: Any, runs: Mapping[str, TaskRun], panels: Sequence[tuple[str, Callable[[TaskSeries], np.ndarray]]],
+            figsize: tuple[float, float]) -> tuple[Any, Any]:
+    """One figure, one row per panel ``(y label, series -> y)`` over t, a line per controller of ``runs``, shared t
+    axis, the first contact dashed, grid; the legend is the caller's."""
+    fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=figsize)
+    for k, r in runs.items():
+        for ax, (_, y) in zip(axes, panels):
+            ax.plot(r.series.t, y(r.series), color=_COLORS[k], label=_NAMES[k])
+    for ax, (ylabel, _) in zip(axes, panels):
+        ax.set_ylabel(ylabel)
+    axes[-1].set_xlabel("t [s]")
+    for ax in axes:
+        _mark_contact(ax, list(runs.values()))
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
 def _figures(res: DemoResult, out: Path) -> list[Path]:
     plt = _pyplot()
     files = []
@@ -365,22 +383,12 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
         files.append(p)
 
     # object error
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.0))
-    for k in kinds:
-        r = res.runs[k]
-        e = r.series.object_error
-        axes[0].plot(r.series.t, 1e3 * np.linalg.norm(e, axis=1), color=_COLORS[k], label=_NAMES[k])
-        axes[1].plot(r.series.t, 1e3 * e[:, 2], color=_COLORS[k], label=_NAMES[k])
-        axes[2].plot(r.series.t, 1e3 * np.linalg.norm(r.series.object_rotation_error, axis=1), color=_COLORS[k],
-                     label=_NAMES[k])
+    fig, axes = _panels(plt, res.runs, [
+        ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
+        ("e_z (sag) [mm]", lambda s: 1e3 * s.object_error[:, 2]),
+        ("|log3(R_ref R^T)| [mrad]", lambda s: 1e3 * np.linalg.norm(s.object_rotation_error, axis=1)),
+    ], figsize=(7.5, 7.0))
     axes[0].axhline(1e3 * res.settings.depth, color="k", lw=0.8, ls=":", label="reference depth beyond the wall")
-    axes[0].set_ylabel("|p_ref - p| [mm]")
-    axes[1].set_ylabel("e_z (sag) [mm]")
-    axes[2].set_ylabel("|log3(R_ref R^T)| [mrad]")
-    axes[-1].set_xlabel("t [s]")
-    for ax in axes:
-        _mark_contact(ax, runs)
-        ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize="small")
     fig.suptitle("Two Pandas, box into a wall: object tracking error (dashed: first contact)")
     save(fig, "fig_object_error.png")
@@ -408,17 +416,8 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
     save(fig, "fig_contact_force.png")
 
     # internal force
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7.5, 5.5))
-    for k in kinds:
-        r = res.runs[k]
-        axes[0].plot(r.series.t, r.series.internal_force, color=_COLORS[k], label=_NAMES[k])
-        axes[1].plot(r.series.t, r.series.internal_moment, color=_COLORS[k], label=_NAMES[k])
-    axes[0].set_ylabel("internal force [N]")
-    axes[1].set_ylabel("internal moment [N m]")
-    axes[1].set_xlabel("t [s]")
-    for ax in axes:
-        _mark_contact(ax, runs)
-        ax.grid(True, alpha=0.3)
+    fig, axes = _panels(plt, res.runs, [("internal force [N]", lambda s: s.internal_force),
+                                        ("internal moment [N m]", lambda s: s.internal_moment)], figsize=(7.5, 5.5))
     axes[0].legend(fontsize="small")
     fig.suptitle("Two Pandas: internal (null-space) part of the measured wrist wrenches, (1 - G#G) F_e")
     save(fig, "fig_internal_force.png")
@@ -465,20 +464,11 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
         save(fig, "fig_mismatch.png")
 
     if res.three_arm_runs:
-        runs3 = list(res.three_arm_runs.values())
-        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.0))
-        for k, r in res.three_arm_runs.items():
-            axes[0].plot(r.series.t, 1e3 * np.linalg.norm(r.series.object_error, axis=1), color=_COLORS[k],
-                         label=_NAMES[k])
-            axes[1].plot(r.series.t, r.series.contact_normal, color=_COLORS[k], label=_NAMES[k])
-            axes[2].plot(r.series.t, r.series.internal_force, color=_COLORS[k], label=_NAMES[k])
-        axes[0].set_ylabel("|p_ref - p| [mm]")
-        axes[1].set_ylabel("normal contact force [N]")
-        axes[2].set_ylabel("internal force [N]")
-        axes[2].set_xlabel("t [s]")
-        for ax in axes:
-            _mark_contact(ax, runs3)
-            ax.grid(True, alpha=0.3)
+        fig, axes = _panels(plt, res.three_arm_runs, [
+            ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
+            ("normal contact force [N]", lambda s: s.contact_normal),
+            ("internal force [N]", lambda s: s.internal_force),
+        ], figsize=(7.5, 7.0))
         axes[0].legend(fontsize="small")
         fig.suptitle("Three Pandas (sides + top), box into a wall")
         save(fig, "fig_three_panda.png")
