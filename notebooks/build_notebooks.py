@@ -84,7 +84,7 @@ from mic_pin.linear import (PAPER_CHAIN, PAPER_X0, ImpedanceGains, closed_loop, 
                             controllability_det_formula, make_law, root_locus, sum_of_roots_formula,
                             unstable_k2_intervals)
 from mic_pin.linear.simulate import Actuator, oscillation, simulate
-from mic_pin.paper.example1 import run_metrics
+from mic_pin.paper.example1 import example1_figure, run_metrics
 
 plant = PAPER_CHAIN            # Appendix B: masses [kg], springs [N/m], dampers [N s/m], free lengths [m], obstacle
 gains = ImpedanceGains()       # m_des = 100 kg, k_d = 700 N s/m, k_p = 100 N/m
@@ -167,26 +167,6 @@ def run_pair(kp, actuator=None):
     return {law: simulate(make_law(law, plant, g), plant, actuator=actuator, t_end=T_END, dt=DT) for law in LAWS}
 
 
-def plot_pair(runs, title):
-    """Fig. 5/6 layout: rows e3, F1, f_c; columns MIC, OIC."""
-    fig, axes = plt.subplots(3, 2, figsize=(12, 7), sharex=True, sharey="row")
-    for j, law in enumerate(LAWS):
-        r = runs[law]
-        axes[0, j].plot(r.t, r.e3, lw=1)
-        axes[1, j].plot(r.t, r.force_applied, lw=1)
-        axes[2, j].plot(r.t, r.contact_force, lw=1)
-        axes[0, j].set_title(law.upper())
-        axes[2, j].set_xlabel("t [s]")
-        for ax in axes[:, j]:
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("e3 = x3,des - x3 [m]")
-    axes[1, 0].set_ylabel("applied F1 [N]")
-    axes[2, 0].set_ylabel("contact force f_c [N]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    return fig
-
-
 def metrics_table(runs):
     keys = ("t_contact", "limit_cycle", "e3_amplitude_last_2s", "contact_force_mean_last_2s", "peak_applied_force")
     print(f"{'':5}" + "".join(f"{k:>28}" for k in keys))
@@ -196,7 +176,7 @@ def metrics_table(runs):
 
 
 runs100 = run_pair(100.0)
-show(plot_pair(runs100, "k_p = 100 N/m: MIC (left) vs OIC (right)"))
+show(example1_figure(runs100, 100.0, "k_p = 100 N/m: MIC (left) vs OIC (right)"))  # Fig. 5 layout
 metrics_table(runs100)'''),
     md(r"""
 Both chains reach the obstacle at about 3.1 s (the paper: "≈ 3.0 s"). Zoom on the last seconds: the OIC's object
@@ -230,10 +210,10 @@ the one at $k_p = 100$ and the MIC converges (§6 of the reproduction note). Bot
 """),
     code('''
 runs1000 = run_pair(1000.0)
-show(plot_pair(runs1000, "k_p = 1000 N/m with the ±80 N limit"))
+show(example1_figure(runs1000, 1000.0, "k_p = 1000 N/m with the ±80 N limit"))
 metrics_table(runs1000)
 runs1000_free = run_pair(1000.0, actuator=Actuator(f_max=None))
-show(plot_pair(runs1000_free, "k_p = 1000 N/m, Butterworth filter only (no force limit)"))
+show(example1_figure(runs1000_free, 1000.0, "k_p = 1000 N/m, Butterworth filter only (no force limit)"))
 metrics_table(runs1000_free)'''),
     md(r"""
 ## Playback

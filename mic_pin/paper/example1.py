@@ -28,7 +28,7 @@ import numpy as np
 from mic_pin.linear import PAPER_CHAIN, ImpedanceGains, make_law
 from mic_pin.linear.simulate import ChainRun, first_contact_time, oscillation, simulate, step_convergence
 
-__all__ = ["LAWS", "replay_example1", "run_cli", "run_example1", "run_metrics"]
+__all__ = ["LAWS", "example1_figure", "replay_example1", "run_cli", "run_example1", "run_metrics"]
 
 LAWS = ("mic", "oic")
 DT = 1e-4
@@ -63,8 +63,15 @@ def run_example1(kp: float, dt: float = DT, t_end: float = T_END, progress: bool
     return runs
 
 
-def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
-    """Figs. 5/6 layout: rows e3, F1, f_c; columns MIC, OIC."""
+def example1_figure(runs: dict[str, ChainRun], kp: float, title: str | None = None) -> Any:
+    """Figs. 5/6 layout: rows e3 [m], F1 [N] (applied; commanded, clipped at ±200 N for the plot) and f_c [N];
+    columns MIC, OIC. Returns the matplotlib ``Figure`` (the caller saves or shows and closes it).
+
+    Args:
+        runs: ``{"mic": run, "oic": run}`` (:func:`run_example1`).
+        kp: The object stiffness of the runs [N/m] (column titles).
+        title: Figure title (default: the paper's actuator, Butterworth 30 rad/s then ±80 N).
+    """
     from mic_pin.viz.figures import pyplot
 
     plt = pyplot()
@@ -84,10 +91,18 @@ def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
     axes[1, 0].set_ylabel("F1 [N]")
     axes[2, 0].set_ylabel("f_c [N]")
     axes[1, 0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Example 1: MIC (left) vs OIC (right); Butterworth 30 rad/s then ±80 N")
+    fig.suptitle(title or "Example 1: MIC (left) vs OIC (right); Butterworth 30 rad/s then ±80 N")
     fig.tight_layout()
+    return fig
+
+
+def plot_example1(runs: dict[str, ChainRun], kp: float, path: Path) -> None:
+    """Write :func:`example1_figure` to ``path`` (PNG, 110 dpi)."""
+    from mic_pin.viz.figures import pyplot
+
+    fig = example1_figure(runs, kp)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    pyplot().close(fig)
 
 
 def replay_example1(
