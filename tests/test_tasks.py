@@ -235,3 +235,19 @@ def test_initial_state_must_match_the_arms(task: CooperativeTask) -> None:
     st.q = st.q[:1]
     with pytest.raises(InvalidInputError, match="initial_state holds 1 arms"):
         CooperativeTask("bad", task.scene, st, task.trajectory)
+
+
+@pytest.mark.parametrize("kind", ["mic", "impedance"])
+def test_run_task_warm_starts_the_plant(task: CooperativeTask, kind: str) -> None:
+    """By default the first tick measures the wrist wrenches of a running controller: nothing squeezes, and under
+    MIC (which models the box) each hand carries m g / 2 up; ``warm_start=False`` shows the limp-arm start (an
+    11 N internal force)."""
+    warm = run_task(task, kind, duration=0.005, integrator="euler")
+    cold = run_task(task, kind, duration=0.005, integrator="euler", warm_start=False)
+    assert warm.result.metadata["simulation"]["warm_start"]["iterations"] >= 2
+    assert cold.result.metadata["simulation"]["warm_start"] is None
+    assert warm.series.internal_force[0] < 0.05 < 5.0 < cold.series.internal_force[0]
+    if kind == "mic":
+        half_weight = 0.5 * task.scene.payload.mass * 9.81
+        for i in range(2):
+            np.testing.assert_allclose(warm.result[f"wrist_wrench{i}"][0, 2], half_weight, rtol=1e-3)
