@@ -152,6 +152,7 @@ class _Spring:
     arm: int
     fid: int
     t: np.ndarray  # grasp origin in the object frame
+    tf: tuple[float, float, float]  # the same as floats
     R: np.ndarray  # grasp orientation in the object frame
     K: np.ndarray
     D: np.ndarray
@@ -168,7 +169,9 @@ class _Spring:
         K, D = g.stiffness[:3].copy(), g.damping[:3].copy()
         iso = bool(np.all(K == K[0]) and np.all(D == D[0]) and not np.any(g.free_length))
         rot = bool(np.any(g.stiffness[3:] > 0) or np.any(g.damping[3:] > 0))
-        return cls(arm=int(g.arm), fid=int(fid), t=g.placement.translation.copy(), R=g.placement.rotation.copy(),
+        t = g.placement.translation.copy()
+        tf = (float(t[0]), float(t[1]), float(t[2]))
+        return cls(arm=int(g.arm), fid=int(fid), t=t, tf=tf, R=g.placement.rotation.copy(),
                    K=K, D=D, l0=g.free_length.copy(), Kr=g.stiffness[3:].copy(), Dr=g.damping[3:].copy(), iso=iso,
                    k=float(K[0]), d=float(D[0]), rot=rot)
 
@@ -266,6 +269,7 @@ class Simulator:
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
         self._has_constraints = len(self.plant.constraint_models) > 0
+        self._cm, self._cd = self.plant.constraint_models, self.plant.constraint_datas
         self._c6 = [c.type == pin.ContactType.CONTACT_6D for c in self.plant.constraint_models]
         self._cinfo: list[tuple[int, int, np.ndarray | None, bool]] = [
             (arm, row, None if np.array_equal(R, np.eye(3)) else R.copy(), is6)
@@ -286,6 +290,10 @@ class Simulator:
         self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
         reach = float(np.sqrt((self._cp**2).sum(axis=1)).max()) * (1 + 1e-9) if self._cp.shape[0] else 0.0
         self._reach = [reach] * len(self._walls)
+        self._wallf = [tuple(float(x) for x in (*w.point, *w.normal)) for w in self._walls]
+        self._planar = bool(self.plant.planar)
+        self._h = float(scene.plane_height) if self._planar else 0.0
+        self._oiq, self._oiv = int(self.plant.object_iq), int(self.plant.object_iv)
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
         self._t = 0.0
@@ -368,49 +376,101 @@ class Simulator:
         return np.concatenate([R @ vo[:3], R @ vo[3:]])
 
     # ------------------------------------------------------------------ forces
+    def _object_pose(self, q: np.ndarray) -> tuple[tuple[float, ...], tuple[float, float, float]]:
+        """Object rotation (row-major 9 floats) and CoM position [m] read off q (as Pinocchio's joint ``calc``).
+
+        Planar joint: q = (x, y, cos θ, sin θ) on the plane z = h (exact); free-flyer: q = (p, x, y, z, w) with
+        Eigen's quaternion-to-matrix formula (the one Pinocchio uses; no normalisation either).
+        """
+        i = self._oiq
+        if self._planar:
+            x, y, c, s = q[i:i + 4].tolist()
+            return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (x, y, self._h)
+        px, py, pz, qx, qy, qz, qw = q[i:i + 7].tolist()
+        tx, ty, tz = 2.0 * qx, 2.0 * qy, 2.0 * qz
+        twx, twy, twz = tx * qw, ty * qw, tz * qw
+        txx, txy, txz = tx * qx, ty * qx, tz * qx
+        tyy, tyz, tzz = ty * qy, tz * qy, tz * qz
+        return ((1.0 - (tyy + tzz), txy - twz, txz + twy, txy + twz, 1.0 - (txx + tzz), tyz - twx,
+                 txz - twy, tyz + twx, 1.0 - (txx + tyy)), (px, py, pz))
+
+    def _object_twist_f(self, R: tuple[float, ...], v: np.ndarray) -> tuple[float, ...]:
+        """Object (v_G, ω) world-aligned at the CoM, from the joint velocity (Pinocchio's LWA joint Jacobian)."""
+        i = self._oiv
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        if self._planar:
+            ux, uy, w = v[i:i + 3].tolist()
+            return (R00 * ux + R01 * uy, R10 * ux + R11 * uy, 0.0, 0.0, 0.0, w)
+        ux, uy, uz, wx, wy, wz = v[i:i + 6].tolist()
+        return (R00 * ux + R01 * uy + R02 * uz, R10 * ux + R11 * uy + R12 * uz, R20 * ux + R21 * uy + R22 * uz,
+                R00 * wx + R01 * wy + R02 * wz, R10 * wx + R11 * wy + R12 * wz, R20 * wx + R21 * wy + R22 * wz)
+
     def _forces(self, q: np.ndarray, v: np.ndarray) -> _Forces:
-        """Springs and contacts at (q, v) as generalised forces (the hot path: 3-vector algebra on floats)."""
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
-        oMo = data.oMi[self._jo]
-        R_o = oMo.rotation
-        p_o = oMo.translation
-        J_o = pin.getJointJacobian(model, data, self._jo, _LWA)
-        tw = J_o @ v
+        """Springs and contacts at (q, v): the generalised force and what produced it (used at control ticks)."""
+        out = self._ext(q, v, self._tau_full, True)
+        assert isinstance(out, _Forces)
+        return out
+
+    def _tau(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """``base`` + the springs' and contacts' generalised force at (q, v) (``base`` itself when there is none)."""
+        out = self._ext(q, v, base, False)
+        assert isinstance(out, np.ndarray)
+        return out
+
+    def _ext(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, full: bool) -> np.ndarray | _Forces:
+        """The hot path of every dynamics evaluation: base + Σ Jᵀ W of springs and contacts at (q, v).
+
+        3-vector algebra on Python floats; the object pose and twist come from q and v directly (no kinematics
+        pass unless a compliant grasp needs the EE); a wall is looked at only when a contact point can reach it.
+        With ``full`` the wrenches, pose and twist are returned too (a :class:`_Forces` with tau = the force
+        alone when ``base`` is zero).
+        """
+        R, (ox, oy, oz) = self._object_pose(q)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        tw = self._object_twist_f(R, v)
         fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
         tau: np.ndarray | None = None
         compliant: dict[int, np.ndarray] = {}
+        R_o: np.ndarray | None = None
         if self._compliant:
-            vx, vy, vz, wx, wy, wz = tw.tolist()
-            ox, oy, oz = p_o.tolist()
+            model, data = self.model, self.data
+            pin.computeJointJacobians(model, data, q)
+            vx, vy, vz, wx, wy, wz = tw
             for c in self._compliant:
                 oMe = pin.updateFramePlacement(model, data, c.fid)
                 J_e = pin.getFrameJacobian(model, data, c.fid, _LWA)
-                ve = (J_e @ v).tolist()
+                ve = J_e.dot(v).tolist()
                 ex, ey, ez = oMe.translation.tolist()
                 rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
                 # velocity of the EE origin relative to the object's material point there
                 ux = ve[0] - vx - (wy * rz - wz * ry)
                 uy = ve[1] - vy - (wz * rx - wx * rz)
                 uz = ve[2] - vz - (wx * ry - wy * rx)
-                gx, gy, gz = (R_o @ c.t).tolist()  # grasp origin from the CoM
+                t0, t1, t2 = c.tf
+                gx, gy, gz = (R00 * t0 + R01 * t1 + R02 * t2, R10 * t0 + R11 * t1 + R12 * t2,
+                              R20 * t0 + R21 * t1 + R22 * t2)  # grasp origin from the CoM
                 if c.iso:
                     k, d = c.k, c.d
                     W = np.array([k * (rx - gx) + d * ux, k * (ry - gy) + d * uy, k * (rz - gz) + d * uz,
                                   0.0, 0.0, 0.0])
                 else:
+                    if R_o is None:
+                        R_o = np.array(R).reshape(3, 3)
                     R_g = R_o @ c.R
                     f = R_g @ (c.K * (R_g.T @ np.array([rx - gx, ry - gy, rz - gz]) - c.l0)
                                + c.D * (R_g.T @ np.array([ux, uy, uz])))
                     W = np.zeros(6)
                     W[:3] = f
                 if c.rot:
+                    if R_o is None:
+                        R_o = np.array(R).reshape(3, 3)
                     R_g = R_o @ c.R
                     e = pin.log3(R_g.T @ oMe.rotation)
-                    W[3:] = R_g @ (c.Kr * e + c.Dr * (R_g.T @ (np.array(ve[3:]) - tw[3:])))
-                compliant[c.arm] = W
-                t_e = J_e.T @ W
-                tau = -t_e if tau is None else tau - t_e
+                    W[3:] = R_g @ (c.Kr * e + c.Dr * (R_g.T @ (np.array(ve[3:]) - np.array(tw[3:]))))
+                if full:
+                    compliant[c.arm] = W
+                t_e = J_e.T.dot(W)
+                tau = base - t_e if tau is None else tau - t_e
                 f0, f1, f2, m0, m1, m2 = W.tolist()
                 fx += f0
                 fy += f1
@@ -424,18 +484,21 @@ class Simulator:
             F: np.ndarray | None = None
             Vp: np.ndarray | None = None
             rp = P = _EMPTY_POINTS
-            for wall, reach in zip(self._walls, self._reach):
+            p_o = np.array([ox, oy, oz])
+            for wall, (wpx, wpy, wpz, wnx, wny, wnz), reach in zip(self._walls, self._wallf, self._reach):
+                if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
+                    continue  # no contact point can be behind the wall
                 n = wall.normal
-                if float((wall.point - p_o) @ n) + reach <= 0.0:  # no contact point can be behind the wall
-                    continue
                 if P is _EMPTY_POINTS:
+                    if R_o is None:
+                        R_o = np.array(R).reshape(3, 3)
                     rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
                     P = rp + p_o
                 depth = (wall.point - P) @ n
                 if depth.max() <= 0.0:
                     continue
                 if Vp is None:
-                    Vp = tw[:3] + rp @ pin.skew(tw[3:]).T
+                    Vp = np.array(tw[:3]) + rp @ pin.skew(np.array(tw[3:])).T
                 vn = Vp @ n
                 fn = np.maximum(wall.stiffness * depth - wall.damping * vn, 0.0) * (depth > 0.0)
                 Fa = np.outer(fn, n)
@@ -448,22 +511,39 @@ class Simulator:
                 points = F
                 M = (rp.T @ F).tolist()
                 s0, s1, s2 = F.sum(axis=0).tolist()
-                contact = np.array([s0, s1, s2, M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]])
+                c0, c1, c2 = M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]
+                if full:
+                    contact = np.array([s0, s1, s2, c0, c1, c2])
                 fx += s0
                 fy += s1
                 fz += s2
-                nx += contact[3]
-                ny += contact[4]
-                nz += contact[5]
-        t_o = J_o.T @ np.array([fx, fy, fz, nx, ny, nz])
-        tau = t_o if tau is None else tau + t_o
-        # data.oMi[...] is a live reference into the Pinocchio data: keep a copy of this state's pose
-        return _Forces(tau=tau, compliant=compliant, points=points, contact=contact, oMo=oMo.copy(), twist=tw)
+                nx += c0
+                ny += c1
+                nz += c2
+        if tau is None:
+            if fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0:
+                tau = base  # nothing acts: Jᵀ 0 adds exact zeros
+            else:
+                tau = base.copy()
+        if tau is not base:  # the object joint's share Jᵀ (f, n), J = its LWA Jacobian at the CoM
+            i = self._oiv
+            if self._planar:
+                tau[i] += R00 * fx + R10 * fy
+                tau[i + 1] += R01 * fx + R11 * fy
+                tau[i + 2] += nz
+            else:
+                tau[i:i + 6] += (R00 * fx + R10 * fy + R20 * fz, R01 * fx + R11 * fy + R21 * fz,
+                                 R02 * fx + R12 * fy + R22 * fz, R00 * nx + R10 * ny + R20 * nz,
+                                 R01 * nx + R11 * ny + R21 * nz, R02 * nx + R12 * ny + R22 * nz)
+        if not full:
+            return tau
+        oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
+        return _Forces(tau=tau.copy() if tau is base else tau, compliant=compliant, points=points, contact=contact,
+                       oMo=oMo, twist=np.array(tw))
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
-            return pin.constraintDynamics(self.model, self.data, q, v, tau, self.plant.constraint_models,
-                                          self.plant.constraint_datas, self.prox)
+            return pin.constraintDynamics(self.model, self.data, q, v, tau, self._cm, self._cd, self.prox)
         return pin.aba(self.model, self.data, q, v, tau)
 
     def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -495,7 +575,7 @@ class Simulator:
         return out
 
     def _deriv(self, q: np.ndarray, v: np.ndarray, applied: np.ndarray) -> np.ndarray:
-        return self._accel(q, v, applied + self._forces(q, v).tau)
+        return self._accel(q, v, self._tau(q, v, applied))
 
     def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``; returns the largest
@@ -583,39 +663,44 @@ class Simulator:
         """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
         dt = self.dt
         model = self.model
+        integrate = pin.integrate
+        accel = self._accel
+        tau_of = self._tau
         applied: np.ndarray | None = None
         if a0 is None:
             applied = self._full(self.actuators.output(cmd))
-            a0 = self._accel(q, v, applied + (self._forces(q, v).tau if tau_ext is None else tau_ext))
+            a0 = accel(q, v, tau_of(q, v, applied) if tau_ext is None else applied + tau_ext)
         if self.integrator == "euler":
             v = v + dt * a0
-            q = pin.integrate(model, q, dt * v)
+            q = integrate(model, q, dt * v)
         else:
             if applied is None:
                 applied = self._full(self.actuators.output(cmd))
             h = 0.5 * dt
+            dexp_inv = self._dexp_inv
             # Runge–Kutta–Munthe-Kaas: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v, in a vector space
+            th2 = h * v
+            v2 = v + h * a0
+            q2 = integrate(model, q, th2)
+            a2 = accel(q2, v2, tau_of(q2, v2, applied))
             if self.integrator == "rk2":
-                th2 = h * v
-                v2 = v + h * a0
-                a2 = self._deriv(pin.integrate(model, q, th2), v2, applied)
-                q = pin.integrate(model, q, dt * self._dexp_inv(q, th2, v2))
+                q = integrate(model, q, dt * dexp_inv(q, th2, v2))
                 v = v + dt * a2
             else:
-                th2 = h * v
-                v2 = v + h * a0
-                a2 = self._deriv(pin.integrate(model, q, th2), v2, applied)
-                d2 = self._dexp_inv(q, th2, v2)
+                d2 = dexp_inv(q, th2, v2)
                 th3 = h * d2
                 v3 = v + h * a2
-                a3 = self._deriv(pin.integrate(model, q, th3), v3, applied)
-                d3 = self._dexp_inv(q, th3, v3)
+                q3 = integrate(model, q, th3)
+                a3 = accel(q3, v3, tau_of(q3, v3, applied))
+                d3 = dexp_inv(q, th3, v3)
                 th4 = dt * d3
                 v4 = v + dt * a3
-                a4 = self._deriv(pin.integrate(model, q, th4), v4, applied)
-                d4 = self._dexp_inv(q, th4, v4)
-                q = pin.integrate(model, q, dt / 6.0 * (v + 2.0 * d2 + 2.0 * d3 + d4))
-                v = v + dt / 6.0 * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
+                q4 = integrate(model, q, th4)
+                a4 = accel(q4, v4, tau_of(q4, v4, applied))
+                d4 = dexp_inv(q, th4, v4)
+                c = dt / 6.0
+                q = integrate(model, q, c * (v + 2.0 * d2 + 2.0 * d3 + d4))
+                v = v + c * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
         self.actuators.advance(cmd)
         return q, v
 
