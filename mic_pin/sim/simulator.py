@@ -184,7 +184,8 @@ class _Forces:
     compliant: dict[int, np.ndarray]  # arm -> wrench on the object at the EE origin, world-aligned (6,)
     points: np.ndarray  # (K, 3) contact forces on the object [N]
     contact: np.ndarray  # (6,) total contact wrench on the object at the CoM, world-aligned
-    oMo: pin.SE3
+    oMo: pin.SE3  # a fresh object (not Pinocchio's data)
+    R: tuple[float, ...]  # its rotation, row-major
     twist: np.ndarray  # object (v_G, ω) LWA at the CoM
 
 
@@ -271,9 +272,11 @@ class Simulator:
         self._has_constraints = len(self.plant.constraint_models) > 0
         self._cm, self._cd = self.plant.constraint_models, self.plant.constraint_datas
         self._c6 = [c.type == pin.ContactType.CONTACT_6D for c in self.plant.constraint_models]
-        self._cinfo: list[tuple[int, int, np.ndarray | None, bool]] = [
-            (arm, row, None if np.array_equal(R, np.eye(3)) else R.copy(), is6)
-            for arm, row, is6 in zip(self.plant.constraint_grasps, self.plant.constraint_rows, self._c6)
+        self._cinfo: list[tuple[int, int, tuple[float, ...] | None, bool, Any]] = [
+            (arm, row, None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1)), is6,
+             self.plant.constraint_datas[k])
+            for k, (arm, row, is6) in enumerate(zip(self.plant.constraint_grasps, self.plant.constraint_rows,
+                                                    self._c6))
             for R in (scene.grasps[arm].placement.rotation,)]
         iv = 0
         for a in self.plant.arms:  # the arms' joints come first in v, contiguous, in arm order
@@ -539,7 +542,7 @@ class Simulator:
             return tau
         oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
         return _Forces(tau=tau.copy() if tau is base else tau, compliant=compliant, points=points, contact=contact,
-                       oMo=oMo, twist=np.array(tw))
+                       oMo=oMo, R=R, twist=np.array(tw))
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
@@ -577,32 +580,43 @@ class Simulator:
     def _deriv(self, q: np.ndarray, v: np.ndarray, applied: np.ndarray) -> np.ndarray:
         return self._accel(q, v, self._tau(q, v, applied))
 
-    def _wrist_from_lambda(self, R_o: np.ndarray, out: dict[int, np.ndarray]) -> tuple[float, float]:
+    def _wrist_from_lambda(self, R_o: tuple[float, ...], out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``; returns the largest
-        grasp residual (position [m], rotation [rad]).
+        grasp residual (position [m], rotation [rad]). ``R_o``: the object rotation, row-major (9 floats).
 
         ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; its moment is carried to
         the EE origin, which differs from the grasp origin by the constraint residual only (Pinocchio's
         ``contact_placement_error``, whose linear part is R_gᵀ (p_grasp - p_EE) to first order).
         """
-        lam = self.data.lambda_c
-        datas = self.plant.constraint_datas
+        lam = self.data.lambda_c.tolist()
         pos = rot = 0.0
-        for k, (arm, row, R_gl, is6) in enumerate(self._cinfo):
-            R = R_o if R_gl is None else R_o @ R_gl
-            f = R @ lam[row:row + 3]
-            err = datas[k].contact_placement_error
-            lin = err.linear
-            dx, dy, dz = (R @ lin).tolist()
-            f0, f1, f2 = f.tolist()
+        for arm, row, G, is6, cd in self._cinfo:
+            if G is None:
+                R00, R01, R02, R10, R11, R12, R20, R21, R22 = R_o
+            else:  # R_o @ R_gl
+                a00, a01, a02, a10, a11, a12, a20, a21, a22 = R_o
+                b00, b01, b02, b10, b11, b12, b20, b21, b22 = G
+                R00, R01, R02 = (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21,
+                                 a00 * b02 + a01 * b12 + a02 * b22)
+                R10, R11, R12 = (a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21,
+                                 a10 * b02 + a11 * b12 + a12 * b22)
+                R20, R21, R22 = (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21,
+                                 a20 * b02 + a21 * b12 + a22 * b22)
+            l0, l1, l2 = lam[row:row + 3]
+            f0, f1, f2 = (R00 * l0 + R01 * l1 + R02 * l2, R10 * l0 + R11 * l1 + R12 * l2,
+                          R20 * l0 + R21 * l1 + R22 * l2)
+            e0, e1, e2, e3, e4, e5 = cd.contact_placement_error.vector.tolist()
+            dx, dy, dz = (R00 * e0 + R01 * e1 + R02 * e2, R10 * e0 + R11 * e1 + R12 * e2,
+                          R20 * e0 + R21 * e1 + R22 * e2)
             pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
-            n = [dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0]
+            n0, n1, n2 = dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0
             if is6:
-                m0, m1, m2 = (R @ lam[row + 3:row + 6]).tolist()
-                n = [n[0] + m0, n[1] + m1, n[2] + m2]
-                ang = err.angular
-                rot = max(rot, math.sqrt(float(ang @ ang)))
-            out[arm] = np.array([f0, f1, f2, n[0], n[1], n[2]])
+                l3, l4, l5 = lam[row + 3:row + 6]
+                n0 += R00 * l3 + R01 * l4 + R02 * l5
+                n1 += R10 * l3 + R11 * l4 + R12 * l5
+                n2 += R20 * l3 + R21 * l4 + R22 * l5
+                rot = max(rot, math.sqrt(e3 * e3 + e4 * e4 + e5 * e5))
+            out[arm] = np.array([f0, f1, f2, n0, n1, n2])
         return pos, rot
 
     def evaluate(self) -> Evaluation:
@@ -613,7 +627,7 @@ class Simulator:
         a = self._accel(q, v, self._full(applied) + frc.tau)
         wrist = dict(frc.compliant)
         if self._has_constraints:
-            self._wrist_from_lambda(frc.oMo.rotation, wrist)
+            self._wrist_from_lambda(frc.R, wrist)
         pin.forwardKinematics(self.model, self.data, q, v, a)
         pin.updateFramePlacements(self.model, self.data)
         acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.plant.object_frame_id, _LWA)
@@ -799,7 +813,7 @@ class Simulator:
                     a_prev = self._accel(q, v, self._full(applied_prev) + frc.tau)
                     if not math.isfinite(float(a_prev @ a_prev)):
                         raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
-                    res_pos, res_rot = self._wrist_from_lambda(frc.oMo.rotation, wrist_true)
+                    res_pos, res_rot = self._wrist_from_lambda(frc.R, wrist_true)
                     if res_pos > tol or res_rot > tol:
                         raise ConstraintViolationError(
                             f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = "
@@ -860,7 +874,7 @@ class Simulator:
                 if not math.isfinite(float(a @ a)):
                     raise DivergenceError("warm start: the constrained dynamics returned non-finite accelerations",
                                           time=t)
-                self._wrist_from_lambda(frc.oMo.rotation, wrist)
+                self._wrist_from_lambda(frc.R, wrist)
             self.sensors.rng.bit_generator.state = noise_state
             cmd = self._command(controller.compute(self._measure(t, q, v, frc, wrist)), t)
             controller.reset()
