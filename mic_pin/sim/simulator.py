@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -186,6 +186,7 @@ class _Forces:
     contact: np.ndarray  # (6,) total contact wrench on the object at the CoM, world-aligned
     oMo: pin.SE3  # a fresh object (not Pinocchio's data)
     R: tuple[float, ...]  # its rotation, row-major
+    p: tuple[float, float, float]  # its position
     twist: np.ndarray  # object (v_G, ω) LWA at the CoM
 
 
@@ -430,7 +431,7 @@ class Simulator:
         """
         R, (ox, oy, oz) = self._object_pose(q)
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-        tw = self._object_twist_f(R, v)
+        tw = self._object_twist_f(R, v) if (full or self._compliant) else None
         fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
         tau: np.ndarray | None = None
         compliant: dict[int, np.ndarray] = {}
@@ -438,6 +439,7 @@ class Simulator:
         if self._compliant:
             model, data = self.model, self.data
             pin.computeJointJacobians(model, data, q)
+            assert tw is not None
             vx, vy, vz, wx, wy, wz = tw
             for c in self._compliant:
                 oMe = pin.updateFramePlacement(model, data, c.fid)
@@ -501,6 +503,8 @@ class Simulator:
                 if depth.max() <= 0.0:
                     continue
                 if Vp is None:
+                    if tw is None:
+                        tw = self._object_twist_f(R, v)
                     Vp = np.array(tw[:3]) + rp @ pin.skew(np.array(tw[3:])).T
                 vn = Vp @ n
                 fn = np.maximum(wall.stiffness * depth - wall.damping * vn, 0.0) * (depth > 0.0)
@@ -540,9 +544,13 @@ class Simulator:
                                  R01 * nx + R11 * ny + R21 * nz, R02 * nx + R12 * ny + R22 * nz)
         if not full:
             return tau
-        oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
+        if self._planar:
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
+        else:  # the same conversion as the free-flyer's
+            oMo = pin.XYZQUATToSE3(q[self._oiq:self._oiq + 7])
+        assert tw is not None
         return _Forces(tau=tau.copy() if tau is base else tau, compliant=compliant, points=points, contact=contact,
-                       oMo=oMo, R=R, twist=np.array(tw))
+                       oMo=oMo, R=R, p=(ox, oy, oz), twist=np.array(tw))
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
@@ -565,11 +573,17 @@ class Simulator:
             b0, b1 = -tw * a1, tw * a0  # [Θ, [Θ, v]]: the angular part of [Θ, v] is zero
             out[sl] = [ux + 0.5 * a0 + b0 / 12.0, uy + 0.5 * a1 + b1 / 12.0, uw]
             return out
-        t = theta[sl].tolist()
-        u = v[sl].tolist()
-        c1 = _motion_cross(t, u)
-        c2 = _motion_cross(t, c1)
-        out[sl] = [u[i] + 0.5 * c1[i] + c2[i] / 12.0 for i in range(6)]
+        r0, r1, r2, p0, p1, p2 = theta[sl].tolist()
+        v0, v1, v2, w0, w1, w2 = v[sl].tolist()
+        # c = [Θ, v] and e = [Θ, c] (the spatial motion cross product, :func:`_motion_cross`), inline
+        c0, c1, c2 = (p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1, p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
+                      p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0)
+        c3, c4, c5 = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
+        e0, e1, e2 = (p1 * c2 - p2 * c1 + r1 * c5 - r2 * c4, p2 * c0 - p0 * c2 + r2 * c3 - r0 * c5,
+                      p0 * c1 - p1 * c0 + r0 * c4 - r1 * c3)
+        e3, e4, e5 = p1 * c5 - p2 * c4, p2 * c3 - p0 * c5, p0 * c4 - p1 * c3
+        out[sl] = (v0 + 0.5 * c0 + e0 / 12.0, v1 + 0.5 * c1 + e1 / 12.0, v2 + 0.5 * c2 + e2 / 12.0,
+                   w0 + 0.5 * c3 + e3 / 12.0, w1 + 0.5 * c4 + e4 / 12.0, w2 + 0.5 * c5 + e5 / 12.0)
         return out
 
     def _full(self, tau_arms: np.ndarray) -> np.ndarray:
@@ -799,9 +813,9 @@ class Simulator:
                 cmd = self._cmd
             for k in range(n_ticks):
                 t = t0 + k * self.control_period
-                vv = float(v @ v)
-                if not (vv <= speed2 and math.isfinite(float(q @ q))):
-                    what = "the state became non-finite" if not math.isfinite(vv + float(q @ q)) else \
+                vv = float(v.dot(v))
+                if not (vv <= speed2 and math.isfinite(float(q.dot(q)))):
+                    what = "the state became non-finite" if not math.isfinite(vv + float(q.dot(q))) else \
                         f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
                     raise DivergenceError(what, time=t)
                 frc = self._forces(q, v)
@@ -811,7 +825,7 @@ class Simulator:
                 res_pos = 0.0
                 if self._has_constraints:
                     a_prev = self._accel(q, v, self._full(applied_prev) + frc.tau)
-                    if not math.isfinite(float(a_prev @ a_prev)):
+                    if not math.isfinite(float(a_prev.dot(a_prev))):
                         raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
                     res_pos, res_rot = self._wrist_from_lambda(frc.R, wrist_true)
                     if res_pos > tol or res_rot > tol:
@@ -876,7 +890,8 @@ class Simulator:
                                           time=t)
                 self._wrist_from_lambda(frc.R, wrist)
             self.sensors.rng.bit_generator.state = noise_state
-            cmd = self._command(controller.compute(self._measure(t, q, v, frc, wrist)), t)
+            meas = self._measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)  # a pose of its own each time
+            cmd = self._command(controller.compute(meas), t)
             controller.reset()
             change = float(np.linalg.norm(cmd - self._cmd))
             self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
@@ -890,7 +905,7 @@ class Simulator:
         if not self._noisy:
             qc, vc = q.copy(), v.copy()
             return Measurement(t=t, q=[qc[a.iq:a.iq + a.nq] for a in arms], v=[vc[a.iv:a.iv + a.nv] for a in arms],
-                               object_pose=frc.oMo.copy(), object_twist=frc.twist.copy(),
+                               object_pose=frc.oMo, object_twist=frc.twist.copy(),
                                wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))])
         qs, vs = [], []
         for a in arms:
@@ -998,7 +1013,7 @@ class _Recorder:
         self.wrist = np.zeros((n, na, 6))
         self.wrist_true = np.zeros((n, na, 6))
         self.pos = np.zeros((n, 3))
-        self.rot = np.zeros((n, 3, 3))
+        self.rot = np.zeros((n, 9))  # row-major
         self.twist = np.zeros((n, 6))
         self.contact = np.zeros((n, 6))
         self.n_points = int(sim._cp.shape[0])
@@ -1019,9 +1034,8 @@ class _Recorder:
         for i, w in wrist_true.items():
             self.wrist_true[k, i] = w
             self.wrist[k, i] = wrist_meas[i]
-        M = frc.oMo
-        self.pos[k] = M.translation
-        self.rot[k] = M.rotation
+        self.pos[k] = frc.p
+        self.rot[k] = frc.R
         self.twist[k] = frc.twist
         if frc.points.shape[0]:
             self.contact[k] = frc.contact
@@ -1050,7 +1064,7 @@ class _Recorder:
             out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
             j += a.nv
         out["object_position"] = self.pos[:n].copy()
-        out["object_quaternion"] = _quaternions(self.rot[:n])
+        out["object_quaternion"] = _quaternions(self.rot[:n].reshape(-1, 3, 3))
         out["object_twist"] = self.twist[:n].copy()
         out["contact_force"] = self.contact[:n].copy()
         for p in range(self.n_points):
