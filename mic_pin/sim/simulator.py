@@ -71,6 +71,12 @@ __all__ = ["Evaluation", "Integrator", "Simulator", "State", "ZeroTorque"]
 
 Integrator = Literal["euler", "rk2", "rk4"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# hot-path Pinocchio functions (module-level names: one lookup less per call)
+_computeJointJacobians = pin.computeJointJacobians
+_updateFramePlacement = pin.updateFramePlacement
+_getFrameJacobian = pin.getFrameJacobian
+_constraintDynamics = pin.constraintDynamics
+_integrate = pin.integrate
 
 
 @dataclass
@@ -294,7 +300,8 @@ class Simulator:
         self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
         reach = float(np.sqrt((self._cp**2).sum(axis=1)).max()) * (1 + 1e-9) if self._cp.shape[0] else 0.0
         self._reach = [reach] * len(self._walls)
-        self._wallf = [tuple(float(x) for x in (*w.point, *w.normal)) for w in self._walls]
+        self._wallf: list[tuple[Any, ...]] = [(w, *(float(x) for x in (*w.point, *w.normal)), r)
+                                              for w, r in zip(self._walls, self._reach)]
         self._planar = bool(self.plant.planar)
         self._h = float(scene.plane_height) if self._planar else 0.0
         self._oiq, self._oiv = int(self.plant.object_iq), int(self.plant.object_iv)
@@ -429,21 +436,36 @@ class Simulator:
         With ``full`` the wrenches, pose and twist are returned too (a :class:`_Forces` with tau = the force
         alone when ``base`` is zero).
         """
-        R, (ox, oy, oz) = self._object_pose(q)
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-        tw = self._object_twist_f(R, v) if (full or self._compliant) else None
+        if self._planar:  # as _object_pose / _object_twist_f, inline
+            i = self._oiq
+            ox, oy, R00, R10 = q[i:i + 4].tolist()
+            R01, oz = -R10, self._h
+            R: tuple[float, ...] = (R00, R01, 0.0, R10, R00, 0.0, 0.0, 0.0, 1.0)
+            R02 = R12 = R20 = R21 = 0.0
+            R11, R22 = R00, 1.0
+            if full or self._compliant:
+                i = self._oiv
+                ux, uy, w = v[i:i + 3].tolist()
+                tw: tuple[float, ...] | None = (R00 * ux + R01 * uy, R10 * ux + R11 * uy, 0.0, 0.0, 0.0, w)
+            else:
+                tw = None
+        else:
+            R, (ox, oy, oz) = self._object_pose(q)
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+            tw = self._object_twist_f(R, v) if (full or self._compliant) else None
         fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
         tau: np.ndarray | None = None
         compliant: dict[int, np.ndarray] = {}
         R_o: np.ndarray | None = None
         if self._compliant:
             model, data = self.model, self.data
-            pin.computeJointJacobians(model, data, q)
+            _computeJointJacobians(model, data, q)
             assert tw is not None
             vx, vy, vz, wx, wy, wz = tw
             for c in self._compliant:
-                oMe = pin.updateFramePlacement(model, data, c.fid)
-                J_e = pin.getFrameJacobian(model, data, c.fid, _LWA)
+                fid = c.fid
+                oMe = _updateFramePlacement(model, data, fid)
+                J_e = _getFrameJacobian(model, data, fid, _LWA)
                 ve = J_e.dot(v).tolist()
                 ex, ey, ez = oMe.translation.tolist()
                 rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
@@ -489,8 +511,7 @@ class Simulator:
             F: np.ndarray | None = None
             Vp: np.ndarray | None = None
             rp = P = _EMPTY_POINTS
-            p_o = np.array([ox, oy, oz])
-            for wall, (wpx, wpy, wpz, wnx, wny, wnz), reach in zip(self._walls, self._wallf, self._reach):
+            for wall, wpx, wpy, wpz, wnx, wny, wnz, reach in self._wallf:
                 if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
                     continue  # no contact point can be behind the wall
                 n = wall.normal
@@ -498,7 +519,7 @@ class Simulator:
                     if R_o is None:
                         R_o = np.array(R).reshape(3, 3)
                     rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
-                    P = rp + p_o
+                    P = rp + np.array([ox, oy, oz])
                 depth = (wall.point - P) @ n
                 if depth.max() <= 0.0:
                     continue
@@ -554,7 +575,7 @@ class Simulator:
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
-            return pin.constraintDynamics(self.model, self.data, q, v, tau, self._cm, self._cd, self.prox)
+            return _constraintDynamics(self.model, self.data, q, v, tau, self._cm, self._cd, self.prox)
         return pin.aba(self.model, self.data, q, v, tau)
 
     def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -691,7 +712,7 @@ class Simulator:
         """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
         dt = self.dt
         model = self.model
-        integrate = pin.integrate
+        integrate = _integrate
         accel = self._accel
         tau_of = self._tau
         applied: np.ndarray | None = None
@@ -811,43 +832,52 @@ class Simulator:
                 meta["simulation"]["warm_start"] = self._warm_start(controller)
                 meta["initial_state"] = self._make_state(q, v, t0).as_dict()
                 cmd = self._cmd
+            # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
+            forces, accel, full_tau, act_out = self._forces, self._accel, self._full, self.actuators.output
+            wrist_of, measure, compute, command = self._wrist_from_lambda, self._measure, controller.compute, \
+                self._command
+            record, step, energy = rec.record, self._step, self.energy
+            has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
+            record_energy, k_last = self.record_energy, n_ticks - 1
             for k in range(n_ticks):
-                t = t0 + k * self.control_period
+                t = t0 + k * period
                 vv = float(v.dot(v))
                 if not (vv <= speed2 and math.isfinite(float(q.dot(q)))):
                     what = "the state became non-finite" if not math.isfinite(vv + float(q.dot(q))) else \
                         f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
                     raise DivergenceError(what, time=t)
-                frc = self._forces(q, v)
-                applied_prev = self.actuators.output(cmd) if (k == 0 or filtered) else applied
+                frc = forces(q, v)
+                applied_prev = act_out(cmd) if (k == 0 or filtered) else applied
                 a_prev: np.ndarray | None = None
                 wrist_true = frc.compliant
                 res_pos = 0.0
-                if self._has_constraints:
-                    a_prev = self._accel(q, v, self._full(applied_prev) + frc.tau)
+                if has_constraints:
+                    a_prev = accel(q, v, full_tau(applied_prev) + frc.tau)
                     if not math.isfinite(float(a_prev.dot(a_prev))):
                         raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
-                    res_pos, res_rot = self._wrist_from_lambda(frc.R, wrist_true)
+                    res_pos, res_rot = wrist_of(frc.R, wrist_true)
                     if res_pos > tol or res_rot > tol:
                         raise ConstraintViolationError(
                             f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = "
                             f"{tol:g}", time=t)
-                good = (q, v, t, self.actuators.state() if self.actuators.any_filter else None)
-                meas = self._measure(t, q, v, frc, wrist_true)
-                out = controller.compute(meas)
-                cmd = self._command(out, t)
-                applied = self.actuators.output(cmd)
-                rec.record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, out,
-                           self.energy(q, v) if self.record_energy else 0.0, res_pos)
-                if bar is not None and (k % chunk == 0 or k == n_ticks - 1):
+                good = (q, v, t, self.actuators.state() if filtered else None)
+                meas = measure(t, q, v, frc, wrist_true)
+                out = compute(meas)
+                cmd = command(out, t)
+                applied = act_out(cmd)
+                record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, out,
+                       energy(q, v) if record_energy else 0.0, res_pos)
+                if bar is not None and (k % chunk == 0 or k == k_last):
                     bar.n = k + 1
                     bar.refresh()
-                if k == n_ticks - 1:
+                if k == k_last:
                     break
-                same = a_prev is not None and not (applied != applied_prev).any()
-                q, v = self._step(q, v, cmd, frc.tau, a_prev if same else None)
-                for _ in range(self.substeps - 1):
-                    q, v = self._step(q, v, cmd, None, None)
+                # the tick's dynamics serve as the first stage when the applied torque did not change (equal bytes
+                # imply equal values; a ±0 mismatch only recomputes the same accelerations)
+                same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
+                q, v = step(q, v, cmd, frc.tau, a_prev if same else None)
+                for _ in range(extra_steps):
+                    q, v = step(q, v, cmd, None, None)
         except (DivergenceError, ConstraintViolationError) as e:
             meta.update(completed=False, error=f"{type(e).__name__}: {e}", stopped_at=e.time,
                         wall_time=_time.perf_counter() - wall_start)
