@@ -565,7 +565,9 @@ class Simulator:
                                  R01 * nx + R11 * ny + R21 * nz, R02 * nx + R12 * ny + R22 * nz)
         if not full:
             return tau
-        if self._planar:
+        if self._compliant:  # the kinematics pass above is at this q: Pinocchio's own pose (the same numbers)
+            oMo = self.data.oMi[self._jo].copy()
+        elif self._planar:
             oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
         else:  # the same conversion as the free-flyer's
             oMo = pin.XYZQUATToSE3(q[self._oiq:self._oiq + 7])
@@ -748,8 +750,22 @@ class Simulator:
                 a4 = accel(q4, v4, tau_of(q4, v4, applied))
                 d4 = dexp_inv(q, th4, v4)
                 c = dt / 6.0
-                q = integrate(model, q, c * (v + 2.0 * d2 + 2.0 * d3 + d4))
-                v = v + c * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
+                # dt/6 (((v + 2 d2) + 2 d3) + d4) and dt/6 (((a0 + 2 a2) + 2 a3) + a4) in place, in this order
+                # (the two-Panda run amplifies a reordered sum's round-off to ~1e-6 in a second)
+                d2 *= 2.0
+                d2 += v
+                d3 *= 2.0
+                d2 += d3
+                d2 += d4
+                d2 *= c
+                q = integrate(model, q, d2)
+                a2 *= 2.0
+                a2 += a0
+                a3 *= 2.0
+                a2 += a3
+                a2 += a4
+                a2 *= c
+                v = v + a2
         self.actuators.advance(cmd)
         return q, v
 
