@@ -300,8 +300,10 @@ class Simulator:
         self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
         reach = float(np.sqrt((self._cp**2).sum(axis=1)).max()) * (1 + 1e-9) if self._cp.shape[0] else 0.0
         self._reach = [reach] * len(self._walls)
-        self._wallf: list[tuple[Any, ...]] = [(w, *(float(x) for x in (*w.point, *w.normal)), r)
-                                              for w, r in zip(self._walls, self._reach)]
+        self._wallf: list[tuple[float, ...]] = [
+            (*(float(x) for x in (*w.point, *w.normal)), r, float(w.stiffness), float(w.damping), float(w.friction),
+             float(w.friction_velocity) ** 2) for w, r in zip(self._walls, self._reach)]
+        self._cpf = [(float(a), float(b), float(c)) for a, b, c in self._cp]
         self._planar = bool(self.plant.planar)
         self._h = float(scene.plane_height) if self._planar else 0.0
         self._oiq, self._oiv = int(self.plant.object_iq), int(self.plant.object_iv)
@@ -507,40 +509,59 @@ class Simulator:
                 nz += m2 + rx * f1 - ry * f0
         points = _EMPTY_POINTS
         contact = _ZERO6
-        if self._use_contacts:
-            F: np.ndarray | None = None
-            Vp: np.ndarray | None = None
-            rp = P = _EMPTY_POINTS
-            for wall, wpx, wpy, wpz, wnx, wny, wnz, reach in self._wallf:
+        if self._use_contacts:  # per contact point on floats (K is a handful); a wall only when reachable
+            rps: list[tuple[float, float, float]] | None = None
+            vps: list[tuple[float, float, float]] | None = None
+            Fp: list[list[float]] | None = None
+            for wpx, wpy, wpz, wnx, wny, wnz, reach, kw, bw, mu, eps2 in self._wallf:
                 if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
                     continue  # no contact point can be behind the wall
-                n = wall.normal
-                if P is _EMPTY_POINTS:
-                    if R_o is None:
-                        R_o = np.array(R).reshape(3, 3)
-                    rp = self._cp @ R_o.T  # (K, 3) lever arms from the CoM, world frame
-                    P = rp + np.array([ox, oy, oz])
-                depth = (wall.point - P) @ n
-                if depth.max() <= 0.0:
+                if rps is None:  # lever arms R_o c_i from the CoM, world frame
+                    rps = [(R00 * a + R01 * b + R02 * c, R10 * a + R11 * b + R12 * c, R20 * a + R21 * b + R22 * c)
+                           for a, b, c in self._cpf]
+                depths = [(wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz
+                          for r0, r1, r2 in rps]
+                if max(depths) <= 0.0:
                     continue
-                if Vp is None:
+                if vps is None:  # point velocities v_G + ω × r_i
                     if tw is None:
                         tw = self._object_twist_f(R, v)
-                    Vp = np.array(tw[:3]) + rp @ pin.skew(np.array(tw[3:])).T
-                vn = Vp @ n
-                fn = np.maximum(wall.stiffness * depth - wall.damping * vn, 0.0) * (depth > 0.0)
-                Fa = np.outer(fn, n)
-                if wall.friction > 0.0:
-                    vt = Vp - np.outer(vn, n)
-                    speed = np.sqrt(np.einsum("ij,ij->i", vt, vt) + wall.friction_velocity**2)
-                    Fa -= (wall.friction * fn / speed)[:, None] * vt
-                F = Fa if F is None else F + Fa
-            if F is not None:
-                points = F
-                M = (rp.T @ F).tolist()
-                s0, s1, s2 = F.sum(axis=0).tolist()
-                c0, c1, c2 = M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]
+                    vx, vy, vz, wx, wy, wz = tw
+                    vps = [(vx + (r1 * -wz + r2 * wy), vy + (r0 * wz + r2 * -wx), vz + (r0 * -wy + r1 * wx))
+                           for r0, r1, r2 in rps]
+                if Fp is None:
+                    Fp = [[0.0, 0.0, 0.0] for _ in rps]
+                for d, (p0, p1, p2), Fi in zip(depths, vps, Fp):
+                    if d <= 0.0:
+                        continue
+                    vn = p0 * wnx + p1 * wny + p2 * wnz
+                    fn = kw * d - bw * vn
+                    if fn <= 0.0:
+                        continue  # unilateral: the penalty does not pull
+                    a0, a1, a2 = fn * wnx, fn * wny, fn * wnz
+                    if mu > 0.0:  # regularised Coulomb friction against the tangential velocity
+                        t0, t1, t2 = p0 - vn * wnx, p1 - vn * wny, p2 - vn * wnz
+                        g = mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps2)
+                        a0, a1, a2 = a0 - g * t0, a1 - g * t1, a2 - g * t2
+                    Fi[0] += a0
+                    Fi[1] += a1
+                    Fi[2] += a2
+            if Fp is not None:
+                assert rps is not None
+                s0 = s1 = s2 = m01 = m02 = m10 = m12 = m20 = m21 = 0.0  # Σ F_i and Σ r_i F_iᵀ
+                for (r0, r1, r2), (F0, F1, F2) in zip(rps, Fp):
+                    s0 += F0
+                    s1 += F1
+                    s2 += F2
+                    m01 += r0 * F1
+                    m02 += r0 * F2
+                    m10 += r1 * F0
+                    m12 += r1 * F2
+                    m20 += r2 * F0
+                    m21 += r2 * F1
+                c0, c1, c2 = m12 - m21, m20 - m02, m01 - m10
                 if full:
+                    points = np.array(Fp)
                     contact = np.array([s0, s1, s2, c0, c1, c2])
                 fx += s0
                 fy += s1
