@@ -109,6 +109,38 @@ def test_box_sliding_on_floor_decelerates_at_mu_g() -> None:
     np.testing.assert_allclose(fx, -mu * m * G, rtol=2e-3)
 
 
+
+def test_contact_forces_follow_the_penalty_law_point_by_point() -> None:
+    """A tilted, spinning box pressed into two walls (a floor with friction and a damped side wall): each corner's
+    force and the total wrench at the CoM match the documented law, evaluated here with NumPy from the pose."""
+    rng = np.random.default_rng(7)
+    box = Payload.box(1.0, [0.2, 0.3, 0.1])
+    floor = Wall(point=np.zeros(3), normal=np.array([0, 0, 1.0]), stiffness=2e4, damping=150.0, friction=0.6,
+                 friction_velocity=1e-3)
+    side = Wall(point=np.array([0.12, 0.0, 0.0]), normal=np.array([-1.0, 0.2, 0.0]), stiffness=5e4, damping=80.0)
+    scene = _free_object_scene(box, [floor, side], np.array([0.0, 0.0, -G]), False)
+    pose = pin.SE3(pin.exp3(np.array([0.15, -0.1, 0.3])), np.array([0.02, 0.0, 0.04]))
+    twist = rng.normal(size=6)
+    sim = Simulator(scene)
+    sim.reset(State(q=[], v=[], object_pose=pose, object_twist=twist))
+    ev = sim.evaluate()
+    r = scene.contact_points @ pose.rotation.T
+    P = r + pose.translation
+    Vp = twist[:3] + np.cross(twist[3:], r)
+    F = np.zeros_like(P)
+    for w in (floor, side):
+        d = (w.point - P) @ w.normal
+        vn = Vp @ w.normal
+        fn = np.where(d > 0, np.maximum(w.stiffness * d - w.damping * vn, 0.0), 0.0)
+        vt = Vp - np.outer(vn, w.normal)
+        speed = np.sqrt((vt**2).sum(axis=1) + w.friction_velocity**2)
+        F += np.outer(fn, w.normal) - (w.friction * fn / speed)[:, None] * vt
+    assert np.count_nonzero(np.abs(F).sum(axis=1)) >= 3  # several corners in contact, on both walls
+    assert np.abs(F[:, 0]).max() > 0 and np.abs(F[:, 2]).max() > 0
+    np.testing.assert_allclose(ev.contact_points, F, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(ev.contact_force, np.concatenate([F.sum(axis=0), np.cross(r, F).sum(axis=0)]),
+                               rtol=1e-12, atol=1e-9)
+
 # ---------------------------------------------------------------------------------------------- springs
 def _one_planar_arm(grasp: Grasp) -> tuple[Scene, np.ndarray, pin.SE3]:
     """Example 2's arm 1 alone holding a 2 kg object by ``grasp`` (planar, no gravity): the scene, the arm's
