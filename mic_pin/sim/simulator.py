@@ -619,7 +619,8 @@ class Simulator:
             return out
         r0, r1, r2, p0, p1, p2 = theta[sl].tolist()
         v0, v1, v2, w0, w1, w2 = v[sl].tolist()
-        # c = [Θ, v] and e = [Θ, c] (the spatial motion cross product, :func:`_motion_cross`), inline
+        # c = [Θ, v] and e = [Θ, c], the spatial motion cross product [t, u] = (φ×v + ρ×ω, φ×ω) for
+        # t = (ρ, φ), u = (v, ω)
         c0, c1, c2 = (p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1, p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
                       p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0)
         c3, c4, c5 = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
@@ -1022,17 +1023,8 @@ class Simulator:
         }
 
 
-def _motion_cross(t: list[float], u: list[float]) -> list[float]:
-    """The spatial motion cross product [t, u] = (φ×v + ρ×ω, φ×ω) for t = (ρ, φ), u = (v, ω)."""
-    r0, r1, r2, p0, p1, p2 = t
-    v0, v1, v2, w0, w1, w2 = u
-    return [p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1, p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
-            p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0, p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0]
-
-
 _EMPTY_POINTS = np.zeros((0, 3))
 _ZERO6 = np.zeros(6)
-
 
 
 def _quaternions(R: np.ndarray) -> np.ndarray:
