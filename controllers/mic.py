@@ -53,7 +53,6 @@ from controllers.base import (
     as_internal_force,
     check_measurement,
     make_slots,
-    null_space_torque,
     task_torque,
     trajectory_check,
 )
@@ -210,9 +209,6 @@ class ObjectLevelController:
         W = tick.W_meas.copy()
         W[c, 3:] += cross_rows(tick.r_ee[c] - tick.gm.levers[c], W[c, :3])
         return tick.gm.internal_norm_masked(W)  # a pivot passes no torque: none is internal
-
-    def _null_space(self, i: int, tau: np.ndarray) -> np.ndarray:
-        return null_space_torque(self.slots[i], tau)
 
 
 class _Tick(NamedTuple):

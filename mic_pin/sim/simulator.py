@@ -636,9 +636,6 @@ class Simulator:
         out[:self._n_tau] = tau_arms
         return out
 
-    def _deriv(self, q: np.ndarray, v: np.ndarray, applied: np.ndarray) -> np.ndarray:
-        return self._accel(q, v, self._tau(q, v, applied))
-
     def _wrist_from_lambda(self, R_o: tuple[float, ...], out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out``; returns the largest
         grasp residual (position [m], rotation [rad]). ``R_o``: the object rotation, row-major (9 floats).
