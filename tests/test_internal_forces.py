@@ -395,7 +395,7 @@ def test_stale_active_set_is_not_reused() -> None:
     # dependent rows are dropped from the reused set (they stay checked for feasibility) and the tick is exact
     vertical = np.array([0.0, 0.0, 60.0, 0.0, 0.0, 0.0])
     exact = solve_internal_forces(w=vertical, G=G, contacts=cs, solver="quadprog")
-    statuses = []
+    statuses: list[str] = []
     for _ in range(3):
         res = qp.solve(vertical * (1.0 + 0.01 * len(statuses)), G)
         exact = solve_internal_forces(w=vertical * (1.0 + 0.01 * len(statuses)), G=G, contacts=cs, solver="quadprog")
@@ -496,7 +496,12 @@ def test_uncertified_point_goes_to_the_tightened_resolve(monkeypatch: pytest.Mon
     monkeypatch.setattr(qp, "_exact_on", lambda *args, **kwargs: None)
     tightened: list[bool] = []
     original = qp._tighten
-    monkeypatch.setattr(qp, "_tighten", lambda tight: (tightened.append(tight), original(tight))[1])
+
+    def recording_tighten(tight: bool) -> None:
+        tightened.append(tight)
+        original(tight)
+
+    monkeypatch.setattr(qp, "_tighten", recording_tighten)
     res = qp.solve(w, G)
     assert res.found and qp.retries == 1 and tightened == [True, False]
     assert_physical(res, G, w, cs)
@@ -539,7 +544,7 @@ def test_problem_is_a_qpsolvers_problem() -> None:
     prob = build_internal_force_problem(w, G, cs)
     assert isinstance(prob, qpsolvers.Problem)
     sol = qpsolvers.solve_problem(prob, solver="quadprog")
-    assert sol.found
+    assert sol.found and sol.x is not None
     np.testing.assert_allclose(G @ sol.x, w, atol=1e-9)
     res = solve_internal_forces(prob, solver="osqp")  # dense problem handed to a sparse backend
     np.testing.assert_allclose(res.F_e, sol.x, atol=1e-6)

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mic_pin.exceptions import InvalidInputError, NotPositiveError, ShapeError
 from mic_pin.validation import as_vector
@@ -94,55 +95,66 @@ def _tangents(normal: np.ndarray, hint: np.ndarray | None, name: str) -> np.ndar
     return np.vstack([t1, np.cross(normal, t1)])
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Contact:
     """Common part of the frictional contacts (use :class:`PointContact` or :class:`SoftFingerContact`).
+
+    The constructor accepts any array-like ``normal`` / ``tangent`` (lists, tuples, arrays) and stores them as
+    float arrays; the other arguments are validated and stored as ``float`` / ``int``.
 
     Attributes:
         normal: Contact normal pointing INTO the object, (3,) or (2,) for planar tasks; normalised on
             construction. Frame: the object frame (mapped with the rotation passed at solve time) or the world.
         mu: Coulomb friction coefficient, > 0.
-        f_min: Minimum normal force [N], >= 0 (a squeeze the contact must always keep).
-        f_max: Maximum normal force [N], >= f_min (``inf`` for none).
-        facets: Number of faces k >= 3 of the inscribed friction pyramid (3-D only).
+        f_min: Minimum normal force [N], >= 0 (a squeeze the contact must always keep). Default 0.
+        f_max: Maximum normal force [N], >= f_min (``inf`` for none, the default).
+        facets: Number of faces k >= 3 of the inscribed friction pyramid (3-D only). Default 8.
         margin: Safety margin delta [N] >= 0 subtracted from every pyramid face (see the module docstring).
-        tangent: Optional hint for the first tangent direction t1 (3-D; projected onto the tangent plane). It fixes
-            the pyramid's orientation about the normal; by default an axis least aligned with the normal.
+            Default 0.
+        tangent: Optional hint for the first tangent direction t1 (3-D; projected onto the tangent plane), as given
+            (a float array) or None. It fixes the pyramid's orientation about the normal; by default an axis least
+            aligned with the normal.
+        tangents: (2, 3) rows t1, t2 (3-D) or (1, 2) row t (2-D) completing the normal to a right-handed
+            orthonormal frame (derived, not a constructor argument).
     """
 
+    # Stored (normalised) values; the constructor below takes array-like input, so it is written by hand rather
+    # than generated (a generated __init__ would type its parameters as the stored np.ndarray).
     normal: np.ndarray
     mu: float
-    f_min: float = 0.0
-    f_max: float = _INF
-    facets: int = 8
-    margin: float = 0.0
-    tangent: np.ndarray | None = None
+    f_min: float
+    f_max: float
+    facets: int
+    margin: float
+    tangent: np.ndarray | None
     tangents: np.ndarray = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
+    def __init__(self, normal: ArrayLike, mu: float, f_min: float = 0.0, f_max: float = _INF, facets: int = 8,
+                 margin: float = 0.0, tangent: ArrayLike | None = None) -> None:
         cls = type(self).__name__
-        n = _unit(self.normal, f"{cls}.normal")
+        n = _unit(normal, f"{cls}.normal")
         object.__setattr__(self, "normal", n)
-        object.__setattr__(self, "mu", _positive(self.mu, f"{cls}.mu"))
-        f_min = _real(self.f_min, f"{cls}.f_min")
-        f_max = _real(self.f_max, f"{cls}.f_max", allow_inf=True)
-        if f_min < 0.0:
-            raise InvalidInputError(f"{cls}.f_min must be >= 0 [N] (contacts only push), got {f_min}",
-                                    name="f_min", value=f_min)
-        if f_max < f_min:
-            raise InvalidInputError(f"{cls}.f_max must be >= f_min = {f_min} [N], got {f_max}", name="f_max",
-                                    value=f_max)
-        object.__setattr__(self, "f_min", f_min)
-        object.__setattr__(self, "f_max", f_max)
-        margin = _real(self.margin, f"{cls}.margin")
-        if margin < 0.0:
-            raise InvalidInputError(f"{cls}.margin must be >= 0 [N], got {margin}", name="margin", value=margin)
-        object.__setattr__(self, "margin", margin)
-        if isinstance(self.facets, bool) or not isinstance(self.facets, int | np.integer) or self.facets < 3:
-            raise InvalidInputError(f"{cls}.facets must be an integer >= 3, got {self.facets!r}", name="facets",
-                                    value=self.facets)
-        object.__setattr__(self, "facets", int(self.facets))
-        hint = None if self.tangent is None else np.asarray(self.tangent, dtype=float)
+        object.__setattr__(self, "mu", _positive(mu, f"{cls}.mu"))
+        f_min_ = _real(f_min, f"{cls}.f_min")
+        f_max_ = _real(f_max, f"{cls}.f_max", allow_inf=True)
+        if f_min_ < 0.0:
+            raise InvalidInputError(f"{cls}.f_min must be >= 0 [N] (contacts only push), got {f_min_}",
+                                    name="f_min", value=f_min_)
+        if f_max_ < f_min_:
+            raise InvalidInputError(f"{cls}.f_max must be >= f_min = {f_min_} [N], got {f_max_}", name="f_max",
+                                    value=f_max_)
+        object.__setattr__(self, "f_min", f_min_)
+        object.__setattr__(self, "f_max", f_max_)
+        margin_ = _real(margin, f"{cls}.margin")
+        if margin_ < 0.0:
+            raise InvalidInputError(f"{cls}.margin must be >= 0 [N], got {margin_}", name="margin", value=margin_)
+        object.__setattr__(self, "margin", margin_)
+        if isinstance(facets, bool) or not isinstance(facets, int | np.integer) or facets < 3:
+            raise InvalidInputError(f"{cls}.facets must be an integer >= 3, got {facets!r}", name="facets",
+                                    value=facets)
+        object.__setattr__(self, "facets", int(facets))
+        hint = None if tangent is None else np.asarray(tangent, dtype=float)
+        object.__setattr__(self, "tangent", hint)
         object.__setattr__(self, "tangents", _tangents(n, hint, f"{cls}.tangent"))
 
     @property
@@ -188,7 +200,7 @@ class Contact:
         return rows, lo, hi
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class PointContact(Contact):
     """Hard-finger frictional point contact: transmits a force only.
 
@@ -206,7 +218,7 @@ class PointContact(Contact):
     """
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class SoftFingerContact(Contact):
     """Soft-finger contact (palm / fingertip pad): force plus a torque about the normal, bounded by gamma f_n.
 
@@ -220,14 +232,15 @@ class SoftFingerContact(Contact):
         InvalidInputError: as :class:`PointContact`, plus gamma <= 0 or a planar normal.
     """
 
-    gamma: float = 0.01
+    gamma: float
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def __init__(self, normal: ArrayLike, mu: float, f_min: float = 0.0, f_max: float = _INF, facets: int = 8,
+                 margin: float = 0.0, tangent: ArrayLike | None = None, gamma: float = 0.01) -> None:
+        super().__init__(normal, mu, f_min=f_min, f_max=f_max, facets=facets, margin=margin, tangent=tangent)
         if self.planar:
             raise InvalidInputError("SoftFingerContact is spatial only: normal must have shape (3,); use "
                                     "PointContact in the plane", name="normal", value=self.normal)
-        object.__setattr__(self, "gamma", _positive(self.gamma, "SoftFingerContact.gamma"))
+        object.__setattr__(self, "gamma", _positive(gamma, "SoftFingerContact.gamma"))
 
     @property
     def dim(self) -> int:
