@@ -1,16 +1,19 @@
 """Cost of one MIC control tick: two Pandas (median [us]), beside the raw Pinocchio calls it makes, and n = 1..8 arms.
 
-Run: ``.venv/bin/python benchmarks/bench_mic.py`` (``--repeats N`` calls per median, ``--runs R`` independent
-runs, ``--max-arms N``). Each figure is the median over ``repeats`` calls; with several runs the table shows the
-median of the run medians and the summary line their range (the machine may be shared: quote medians and ranges).
+Run: ``.venv/bin/python benchmarks/bench_mic.py`` (``--rounds R`` interleaved rounds of ``--block B`` calls per
+variant, ``--max-arms N``). The variants are timed in interleaved blocks (tick, lean, raw, ...; one block each per
+round), so a neighbour's load on this shared machine hits them alike; each figure is the median over rounds of the
+block medians, and each ratio the median over rounds of that round's ratio (its range is printed too).
 
 Setup: n Pandas on a circle of radius 0.9 m facing a 1.5 kg box at its centre, rigid grasps placed where the EEs
 are (so the references are consistent), full 6-D tasks, a null-space posture task, the velocity-difference contact
-estimator (A.3), W = I. The "raw pin" column times only the Pinocchio calls one tick makes, in the same order and
-at the same states: per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, the
-sparse Cholesky and H^-1, log3 of the EE orientation error; per tick exp3 (reference), log3 (object error) and three
-skew matrices. The ratio is tick / raw. Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear
-in n.
+estimator (A.3), W = I. Variants: ``tick`` is :meth:`MIC.compute` on its compiled path with diagnostics (the
+default), ``lean`` the same with ``diagnostics=False``, ``python`` the pure-Python path (``MIC(jit=False)``,
+diagnostics on), ``raw pin`` only the Pinocchio calls one compiled tick makes, in the same order and at the same
+states (per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, ``data.nle``, the
+sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp3 for the reference and the object
+placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.arm.Arm.update`.
+Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear in n.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from mic_pin.trajectory import ExponentialApproach
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def build(n: int, seed: int = 0) -> tuple[MIC, Measurement, list[Robot]]:
+def build(n: int, seed: int = 0, jit: bool = True) -> tuple[MIC, Measurement, list[Robot]]:
     """An n-Panda MIC controller and one measurement at consistent grasps."""
     rng = np.random.default_rng(seed)
     robots = []
@@ -53,7 +56,7 @@ def build(n: int, seed: int = 0) -> tuple[MIC, Measurement, list[Robot]]:
                            k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
     goal = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.2])), centre + np.array([0.1, 0.0, 0.05]))
     ctl = MIC(arms, Payload.box(1.5, [0.2, 0.2, 0.2]), grasps, ExponentialApproach(obj, goal, 0.5), gains,
-              estimator="velocity_difference", posture=[PostureTask(q0=r.q0) for r in robots])
+              estimator="velocity_difference", posture=[PostureTask(q0=r.q0) for r in robots], jit=jit)
     meas = Measurement(t=0.0, q=qs, v=vs, object_pose=obj, object_twist=0.05 * rng.normal(size=6),
                        wrist_wrenches=[rng.normal(size=6) for _ in arms])
     return ctl, meas, robots
@@ -72,29 +75,32 @@ def time_tick(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
 
 
 def time_raw(robots: list[Robot], meas: Measurement, repeats: int) -> np.ndarray:
-    """Per-tick wall times [us] of the Pinocchio calls alone (those :meth:`MIC.compute` makes)."""
+    """Per-tick wall times [us] of the Pinocchio calls alone, those the compiled :meth:`MIC.compute` makes.
+
+    Per arm: computeAllTerms, the EE frame placement, Jacobian and classical acceleration, ``data.nle``, the
+    sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick: ``exp3`` (the reference sample)
+    and the object placement as a homogeneous matrix.
+    """
     models = [r.model for r in robots]
     datas = [m.createData() for m in models]
     fids = [r.ee_frame_id for r in robots]
-    R = meas.object_pose.rotation
+    pose = meas.object_pose
     x = np.array([0.1, -0.2, 0.3])
     out = np.empty(repeats)
     pc = time.perf_counter_ns
     for k in range(repeats):
         t0 = pc()
         pin.exp3(x)
-        pin.log3(R)
+        _ = pose.homogeneous
         for m, d, f, q, v in zip(models, datas, fids, meas.q, meas.v):
             pin.computeAllTerms(m, d, q, v)
             oMf = pin.updateFramePlacement(m, d, f)
             pin.getFrameJacobian(m, d, f, _LWA)
             _ = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector
+            _ = d.nle
             pin.cholesky.decompose(m, d)
             pin.cholesky.computeMinv(m, d)
-            pin.log3(oMf.rotation)
-        pin.skew(x)
-        pin.skew(x)
-        pin.skew(x)
+            _ = oMf.homogeneous
         out[k] = pc() - t0
     return out * 1e-3
 
@@ -113,45 +119,60 @@ def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3000)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--max-arms", type=int, default=8)
     args = ap.parse_args()
     ns = list(range(1, args.max_arms + 1))
     setups = {n: build(n) for n in ns}
-    cols = ("tick", "lean", "raw", "arms")
-    runs = np.empty((args.runs, len(ns), len(cols)))  # run, n, column
+    pys = {n: build(n, jit=False)[0] for n in ns}
+    for n in ns:
+        if setups[n][0].backend != "numba":
+            raise SystemExit(f"MIC is not on its compiled path for n={n}: {setups[n][0].backend_reason}")
+    cols = ("tick", "lean", "python", "raw", "arms")
+    res = np.empty((args.rounds, len(ns), len(cols)))  # round, n, variant (block medians)
+    B = args.block
+    for n in ns:  # warm-up (compiles or loads the kernel for this n)
+        ctl, meas, robots = setups[n]
+        time_tick(ctl, meas, 200)
+        time_tick(pys[n], meas, 50)
     gc.disable()
-    for r in range(args.runs):
+    for r in range(args.rounds):
         for j, n in enumerate(ns):
             ctl, meas, robots = setups[n]
             ctl.diagnostics = True
-            time_tick(ctl, meas, 200)  # warm-up
-            tick = float(np.median(time_tick(ctl, meas, args.repeats)))
+            tick = float(np.median(time_tick(ctl, meas, B)))
             ctl.diagnostics = False
-            lean = float(np.median(time_tick(ctl, meas, args.repeats)))
-            raw = float(np.median(time_raw(robots, meas, args.repeats)))
-            arms = float(np.median(time_arms(ctl, meas, args.repeats)))
-            runs[r, j] = (tick, lean, raw, arms)
+            lean = float(np.median(time_tick(ctl, meas, B)))
+            ctl.diagnostics = True
+            py = float(np.median(time_tick(pys[n], meas, max(B // 4, 20))))
+            raw = float(np.median(time_raw(robots, meas, B)))
+            arms = float(np.median(time_arms(ctl, meas, B)))
+            res[r, j] = (tick, lean, py, raw, arms)
     gc.enable()
-    med = np.median(runs, axis=0)
-    print(f"MIC control tick, n Pandas: median of {args.repeats} calls, median over {args.runs} runs [us]; "
-          "'lean' = diagnostics=False;")
-    print("'raw pin' = the Pinocchio calls alone; 'Arm.update' = mic_pin.arm's share of the tick")
-    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} {'Arm.update':>11}")
+    med = np.median(res, axis=0)
+    ratio = res[:, :, 0] / res[:, :, 3]  # per round
+    ratio_lean = res[:, :, 1] / res[:, :, 3]
+    print(f"MIC control tick, n Pandas [us]: median over {args.rounds} interleaved rounds of {B}-call block medians")
+    print("'tick' compiled path with diagnostics, 'lean' without, 'python' MIC(jit=False), 'raw pin' the Pinocchio "
+          "calls alone")
+    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} "
+          f"{'py/tick':>8} {'Arm.update':>11}")
     for j, n in enumerate(ns):
-        tick, lean, raw, arms = med[j]
-        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {raw:>8.1f} {tick / raw:>9.2f} {lean / raw:>9.2f} {arms:>11.1f}")
+        tick, lean, py, raw, arms = med[j]
+        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {py:>8.1f} {raw:>8.1f} {np.median(ratio[:, j]):>9.2f} "
+              f"{np.median(ratio_lean[:, j]):>9.2f} {py / tick:>8.1f} {arms:>11.1f}")
     j2 = ns.index(2) if 2 in ns else 0
-    lo, hi = runs[:, j2].min(axis=0), runs[:, j2].max(axis=0)
-    ratio = runs[:, j2, 0] / runs[:, j2, 2]
-    tick, lean, raw = med[j2, 0], med[j2, 1], med[j2, 2]
-    print(f"{ns[j2]} Pandas: tick {tick:.1f} us (runs {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
-          f"({lo[1]:.1f}-{hi[1]:.1f}); raw Pinocchio calls {raw:.1f} us ({lo[2]:.1f}-{hi[2]:.1f}); "
-          f"ratio tick/raw {tick / raw:.2f} (runs {ratio.min():.2f}-{ratio.max():.2f}), lean/raw {lean / raw:.2f}")
+    lo, hi = res[:, j2].min(axis=0), res[:, j2].max(axis=0)
+    tick, lean, py, raw = med[j2, 0], med[j2, 1], med[j2, 2], med[j2, 3]
+    print(f"{ns[j2]} Pandas: tick {tick:.1f} us (rounds {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
+          f"({lo[1]:.1f}-{hi[1]:.1f}), python path {py:.1f} us; raw Pinocchio calls {raw:.1f} us "
+          f"({lo[3]:.1f}-{hi[3]:.1f}); ratio tick/raw {np.median(ratio[:, j2]):.2f} (rounds "
+          f"{ratio[:, j2].min():.2f}-{ratio[:, j2].max():.2f}), lean/raw {np.median(ratio_lean[:, j2]):.2f} "
+          f"({ratio_lean[:, j2].min():.2f}-{ratio_lean[:, j2].max():.2f})")
     if len(ns) >= 2:
         x = np.array(ns, dtype=float)
-        for k, name in ((0, "tick"), (1, "lean")):
+        for k, name in ((0, "tick"), (1, "lean"), (3, "raw")):
             y = med[:, k]
             slope, icpt = np.polyfit(x, y, 1)
             dev = float(np.max(np.abs(y - (slope * x + icpt)) / y))

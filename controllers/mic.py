@@ -38,6 +38,7 @@ Choices made explicit:
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -59,13 +60,23 @@ from controllers.base import (
 from mic_pin.arm import Arm
 from mic_pin.control import ControlOutput, Measurement
 from mic_pin.estimation import ContactForceEstimator, make_estimator
-from mic_pin.exceptions import ControllerError, InvalidInputError
+from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
 from mic_pin.grasp import Grasp
 from mic_pin.grasp_matrix import GraspMap, GraspMatrix, cross_rows
 from mic_pin.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
 from mic_pin.trajectory import Reference, Trajectory
 
 __all__ = ["MIC", "ObjectLevelController"]
+
+
+def _wrench6(w: Any) -> np.ndarray:
+    """One measured wrist wrench as a contiguous float (6,) array (ShapeError otherwise)."""
+    arr = np.ascontiguousarray(w, dtype=float)
+    if arr.shape != (6,):
+        arr = arr.reshape(-1)
+        if arr.shape != (6,):
+            raise ShapeError("measurement.wrist_wrenches[i]", (6,), tuple(np.shape(w)))
+    return arr
 
 
 class ObjectLevelController:
@@ -258,7 +269,7 @@ class MIC(ObjectLevelController):
 
     name = "mic"
 
-    def __init__(self, *args: Any, ee_contact_term: str = "rigid_image", **kwargs: Any) -> None:
+    def __init__(self, *args: Any, ee_contact_term: str = "rigid_image", jit: bool = True, **kwargs: Any) -> None:
         if ee_contact_term not in ("object", "rigid_image"):
             raise InvalidInputError(f"unknown ee_contact_term {ee_contact_term!r}; valid: 'object', 'rigid_image'",
                                     name="ee_contact_term", value=ee_contact_term)
@@ -272,6 +283,35 @@ class MIC(ObjectLevelController):
         # error gains stacked, [e_dot, e] @ [M^-1 k_d; M^-1 k_p]^T
         self._K2 = np.vstack([self._Kd.T, self._Kp.T])
         self._fast_full = self._all_full and not self._euler and self.object_model.task == "full"
+        self._rigid = ee_contact_term == "rigid_image"
+        self.jit = bool(jit)
+        self._kernel: Any = None
+        self._kernel_fn: Any = None
+        self._kernel_for: tuple[Any, Any] = (None, None)
+        self.backend = "python"
+        self.backend_reason: str | None = "jit=False" if not self.jit else None
+        if self.jit:
+            self._build_kernel()
+
+    def _build_kernel(self) -> None:
+        """Set up the compiled tick (:mod:`controllers.mic_kernel`) when enabled, importable and supported."""
+        self._kernel = None
+        self.backend = "python"
+        self._kernel_for = (self.estimator, self.internal_force_solver)
+        if os.environ.get("MIC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+            self.backend_reason = "MIC_PIN_JIT=0"
+            return
+        try:
+            from controllers import mic_kernel
+        except ImportError as e:  # numba missing or broken: the Python path is complete on its own
+            self.backend_reason = f"numba unavailable ({e})"
+            return
+        reason = mic_kernel.kernel_support(self)
+        self.backend_reason = reason
+        if reason is None:
+            self._kernel = mic_kernel.MICKernel.build(self)
+            self._kernel_fn = mic_kernel.mic_tick
+            self.backend = "numba"
 
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
@@ -280,6 +320,12 @@ class MIC(ObjectLevelController):
             ControllerError: a non-finite torque.
             SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
         """
+        if self.jit and (self.estimator, self.internal_force_solver) != self._kernel_for:
+            self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
+        if self._kernel is not None:
+            compiled = self._compute_compiled(measurement)
+            if compiled is not None:
+                return compiled
         tk = self._object_level(measurement)
         ref, err = tk.ref, tk.err
         n = self.n
@@ -330,6 +376,62 @@ class MIC(ObjectLevelController):
             diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
             diag["internal_force"] = np.array([self._internal_force(tk)])
         return ControlOutput(tau=taus, diagnostics=diag)
+
+    def _compute_compiled(self, meas: Measurement) -> ControlOutput | None:
+        """This tick by the compiled kernel; None when it must be redone on the Python path (a task Cholesky
+        failed: the Python path falls back to a pseudo-inverse)."""
+        n = self.n
+        check_measurement(meas, n)
+        obj = self.object_model
+        H_obj = meas.object_pose.homogeneous
+        tw = meas.object_twist
+        if type(tw) is not np.ndarray or tw.dtype != np.float64 or tw.shape != (6,):
+            tw = np.asarray(tw, dtype=float)
+            if tw.shape != (6,):
+                raise ShapeError("measurement.object_twist", (6,), tuple(tw.shape))
+        W = tuple(meas.wrist_wrenches)
+        for w in W:
+            if type(w) is not np.ndarray or w.shape != (6,) or w.dtype != np.float64:
+                W = tuple(_wrench6(w) for w in W)
+                break
+        Iw = np.empty((3, 3))
+        obj.set_measured_state(H_obj, tw, Iw)
+        Hs, Js, Cs, His, acs, qs, vs = [], [], [], [], [], [], []
+        for arm, q, v in zip(self.arms, meas.q, meas.v):
+            arm.update(q, v, check_finite=False)  # a NaN reaches the torques: checked below
+            Hs.append(arm.pose.homogeneous)
+            Js.append(arm.J)
+            Cs.append(arm.C)
+            His.append(arm.Hinv)
+            acs.append(arm.dJdq)
+            qs.append(arm.q)
+            vs.append(arm.v)
+        t = meas.t
+        ref = self.trajectory.sample(t)
+        est = self.estimator
+        xdd_hat = est.acceleration(t, obj, ref.acceleration)
+        est.last_acceleration = xdd_hat
+        k = self._kernel
+        out, status = self._kernel_fn(
+            ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, np.asarray(xdd_hat, dtype=float), W,
+            obj._M6, obj._F6, Iw, tuple(Hs), tuple(Js), tuple(Cs), tuple(His), tuple(acs), tuple(qs), tuple(vs),
+            self.diagnostics, k.cf, k.ci)
+        if status > 0:
+            return None
+        if status < 0:
+            i = -status - 1
+            arm = self.arms[i]
+            arm._check(arm.q, arm.nq, "q")  # NonFiniteError on a non-finite joint state, as Arm.update raises
+            arm._check(arm.v, arm.nv, "v")
+            a, b = k.tau_slices[i]
+            raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {out[a:b]!r}", value=out[a:b])
+        a, b = k.xdd_cmd_slice
+        est.observe_command(out[a:b])
+        diag = {name: out[a:b] for name, a, b in k.diag_slices}
+        if self.diagnostics:
+            for name, a, b in k.extra_slices:
+                diag[name] = out[a:b]
+        return ControlOutput(tau=[out[a:b] for a, b in k.tau_slices], diagnostics=diag)
 
     def _compute_general(self, tk: _Tick, r_d: np.ndarray, Kw: np.ndarray, Ka: np.ndarray, R_err: np.ndarray,
                          rigid: bool) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:

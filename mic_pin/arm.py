@@ -149,25 +149,20 @@ class Arm:
         self.q = np.zeros(self.nq)
         self.v = np.zeros(self.nv)
         self.pose: pin.SE3 = pin.SE3.Identity()
-        self.twist = np.zeros(m)
         self.J = np.zeros((m, nv))
         self.dJdq = np.zeros(m)
         self.Hinv = np.zeros((nv, nv))
-        self.HinvJt = np.zeros((nv, m))
         self.C = np.zeros(nv)
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
-        # Lazily evaluated products of the last update (None: not evaluated yet). _chol is the upper Cholesky
-        # factor of the damped J H^-1 J^T (None when it failed and _Lambda holds the eigendecomposition inverse).
-        self._H: np.ndarray | None = np.zeros((nv, nv))
-        self._Lambda: np.ndarray | None = np.zeros((m, m))
-        self._Jbar: np.ndarray | None = np.zeros((nv, m))
-        self._C_tilde: np.ndarray | None = np.zeros(m)
-        self._N: np.ndarray | None = np.eye(nv)
-        self._chol: np.ndarray | None = None
-        self._A = np.full((m, m), np.nan)
-        self._Ad = np.full((m, m), np.nan)
-        self._cond: float | None = math.nan
+        # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
+        # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
+        # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
+        self._lazy: dict[str, Any] = {
+            "twist": np.zeros(m), "HinvJt": np.zeros((nv, m)), "H": np.zeros((nv, nv)), "Lambda": np.zeros((m, m)),
+            "Jbar": np.zeros((nv, m)), "C_tilde": np.zeros(m), "N": np.eye(nv), "cond": math.nan,
+            "factor": (np.full((m, m), np.nan), np.full((m, m), np.nan), None),
+        }
 
     def __repr__(self) -> str:
         return (f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
@@ -186,25 +181,27 @@ class Arm:
             raise NonFiniteError(name, arr)
         return arr
 
-    def update(self, q: Any, v: Any) -> None:
+    def update(self, q: Any, v: Any, *, check_finite: bool = True) -> None:
         """Recompute every task-space quantity at joint state ``(q, v)``.
 
         One ``pin.computeAllTerms`` (forward kinematics with ``v`` and zero joint acceleration, CRBA, nonlinear
-        effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration,
-        Pinocchio's sparse Cholesky of H for :math:`H^{-1}`, then a Cholesky factorisation of the (at most 6x6)
-        damped :math:`J H^{-1} J^T + \\lambda^2 I`, from which :math:`\\Lambda` is solved (on first access, or
-        applied to a vector by :meth:`apply_lambda`). Should that fail (a singular task with ``damping`` 0 or
-        round-off below it), a clipped eigendecomposition gives the pseudo-inverse instead, at once.
-        :attr:`cond`, :attr:`H`, :attr:`Lambda`, :attr:`Jbar`, :attr:`C_tilde` and :attr:`N` are evaluated on
-        first access.
+        effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration, and
+        Pinocchio's sparse Cholesky of H for :math:`H^{-1}`. Everything else is evaluated on first access after the
+        update: :attr:`HinvJt`, the Cholesky factorisation of the (at most 6x6) damped
+        :math:`J H^{-1} J^T + \\lambda^2 I` from which :math:`\\Lambda` is solved (or applied to a vector by
+        :meth:`apply_lambda`), or, should it fail (a singular task with ``damping`` 0 or round-off below it), a
+        clipped eigendecomposition that gives the pseudo-inverse instead; and :attr:`cond`, :attr:`H`,
+        :attr:`Lambda`, :attr:`Jbar`, :attr:`C_tilde`, :attr:`N`.
 
         Args:
             q: Joint configuration [rad], shape (nq,).
             v: Joint velocity [rad/s], shape (nv,).
+            check_finite: Raise on NaN or inf in ``q`` or ``v`` (default). A caller that checks what it computes
+                from them (the compiled MIC tick checks its torques, and then the inputs) may skip it.
 
         Raises:
             ShapeError: ``q`` or ``v`` has the wrong size.
-            NonFiniteError: ``q`` or ``v`` holds NaN or inf.
+            NonFiniteError: ``q`` or ``v`` holds NaN or inf (with ``check_finite``).
         """
         nq, nv = self.nq, self.nv
         q = np.array(q, dtype=float)  # fresh copies, kept as self.q / self.v
@@ -215,7 +212,7 @@ class Arm:
             v = self._check(v, nv, "v", finite=False)
         # the Python sum of the entries is NaN or inf when an entry is; huge finite entries may overflow it too,
         # so look closer before raising (a Python float sum of a few entries is cheaper than any numpy reduction)
-        if not math.isfinite(sum(q.tolist()) + sum(v.tolist())):
+        if check_finite and not math.isfinite(sum(q.tolist()) + sum(v.tolist())):
             self._check(q, nq, "q")
             self._check(v, nv, "v")
         self.q = q
@@ -229,28 +226,49 @@ class Arm:
         if sel is not None:
             J, ac = J[sel], ac[sel]
         self.J = J
-        self.twist = J.dot(v)  # the frame velocity (LWA) is J v: cheaper than getFrameVelocity(...).vector
         self.dJdq = ac
         # Pinocchio 4 fills the whole symmetric M in computeAllTerms; data.nle is a view: copy it. H is copied from
         # data.M on first access (this Arm's private data is only written by update).
-        self._H = None
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
-        self.Hinv = Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        self.HinvJt = HiJt = Hinv.dot(J.T)  # (nv, m); ndarray.dot: far less call overhead than @ on small arrays
-        self._A = A = J.dot(HiJt)  # J H^-1 J^T
-        self._cond = None
-        self._Ad = Ad = A + self._damp_eye if self._damp2 else A  # Λ⁻¹ (dpotrf copies it)
-        self._Jbar = self._C_tilde = self._N = None
-        c, info = _dpotrf(Ad)
-        if info == 0:
-            self._chol = c
-            self._Lambda = None
-        else:
-            self._chol = None
-            self._Lambda = self._damped_inverse(A)
+        self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
+        # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
+        # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
+        self._lazy = {}
+
+    def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update; when the
+        factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda."""
+        f = self._lazy.get("factor")
+        if f is None:
+            A = self.J.dot(self.HinvJt)  # J H^-1 J^T; ndarray.dot: far less call overhead than @ on small arrays
+            Ad = A + self._damp_eye if self._damp2 else A  # Λ⁻¹ (dpotrf copies it)
+            c, info = _dpotrf(Ad)
+            if info == 0:
+                f = (A, Ad, c)
+            else:
+                f = (A, Ad, None)
+                self._lazy["Lambda"] = self._damped_inverse(A)
+            self._lazy["factor"] = f
+        return f
 
     # ------------------------------------------------------------------ lazily evaluated task-space terms
+    @property
+    def twist(self) -> np.ndarray:
+        """Selected rows of the EE twist (LWA), J v [m/s, rad/s], shape (m,); evaluated on first access."""
+        t = self._lazy.get("twist")
+        if t is None:
+            t = self._lazy["twist"] = self.J.dot(self.v)  # the frame velocity (LWA): cheaper than getFrameVelocity
+        return t
+
+    @property
+    def HinvJt(self) -> np.ndarray:
+        """:math:`H^{-1} J^T`, shape (nv, m)."""
+        x = self._lazy.get("HinvJt")
+        if x is None:
+            x = self._lazy["HinvJt"] = self.Hinv.dot(self.J.T)
+        return x
+
     @property
     def H(self) -> np.ndarray:
         """Joint-space inertia [kg m^2] at the last update, symmetric, shape (nv, nv).
@@ -258,48 +276,55 @@ class Arm:
         Copied from this Arm's own ``pin.Data`` on first access after an update (only :meth:`update` writes it: do
         not run other Pinocchio algorithms on ``arm.data``).
         """
-        if self._H is None:
-            self._H = self.data.M.copy()
-        return self._H
+        H = self._lazy.get("H")
+        if H is None:
+            H = self._lazy["H"] = self.data.M.copy()
+        return H
 
     @property
     def Lambda(self) -> np.ndarray:
         """Task-space inertia :math:`\\Lambda = (J H^{-1} J^T + \\lambda^2 I)^{-1}`, shape (m, m)."""
-        if self._Lambda is None:
-            assert self._chol is not None
-            self._Lambda = _dpotrs(self._chol, self._eye_m)[0]
-        return self._Lambda
+        L = self._lazy.get("Lambda")
+        if L is None:
+            c = self._factor()[2]
+            L = self._lazy.get("Lambda")  # (set by the factorisation when it failed)
+            if L is None:
+                assert c is not None
+                L = self._lazy["Lambda"] = _dpotrs(c, self._eye_m)[0]
+        return L
 
     @property
     def Jbar(self) -> np.ndarray:
         """Dynamically consistent inverse :math:`H^{-1} J^T \\Lambda`, shape (nv, m)."""
-        if self._Jbar is None:
-            self._Jbar = self.HinvJt @ self.Lambda
-        return self._Jbar
+        x = self._lazy.get("Jbar")
+        if x is None:
+            x = self._lazy["Jbar"] = self.HinvJt @ self.Lambda
+        return x
 
     @property
     def C_tilde(self) -> np.ndarray:
         """Task-space bias :math:`\\bar J^T C - \\Lambda \\dot J \\dot q`, shape (m,)."""
-        if self._C_tilde is None:
-            self._C_tilde = self.C @ self.Jbar - self.Lambda @ self.dJdq
-        return self._C_tilde
+        x = self._lazy.get("C_tilde")
+        if x is None:
+            x = self._lazy["C_tilde"] = self.C @ self.Jbar - self.Lambda @ self.dJdq
+        return x
 
     @property
     def N(self) -> np.ndarray:
         """Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv)."""
-        if self._N is None:
-            self._N = self._eye_nv - self.J.T @ self.Jbar.T
-        return self._N
+        x = self._lazy.get("N")
+        if x is None:
+            x = self._lazy["N"] = self._eye_nv - self.J.T @ self.Jbar.T
+        return x
 
     def apply_lambda(self, y: np.ndarray) -> np.ndarray:
         """:math:`\\Lambda y` for a task vector y (m,) by the stored Cholesky factor (no Λ formed); a new array.
 
         ``y`` must be a float array of shape (m,) (not checked: the controllers' hot path).
         """
-        c = self._chol
+        c = self._factor()[2]
         if c is None:
-            assert self._Lambda is not None
-            return np.asarray(self._Lambda.dot(y))
+            return np.asarray(self._lazy["Lambda"].dot(y))
         return np.asarray(_dpotrs(c, y)[0])
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
@@ -325,10 +350,11 @@ class Arm:
     def cond(self) -> float:
         """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update: ``inf`` when the
         task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem)."""
-        if self._cond is None:
-            w = _dsyevd(self._A, compute_v=0)[0]  # ascending eigenvalues; LAPACK direct: ~4x faster than numpy here
-            self._cond = float(w[-1] / w[0]) if w[0] > 0.0 else math.inf
-        return self._cond
+        x = self._lazy.get("cond")
+        if x is None:
+            w = _dsyevd(self._factor()[0], compute_v=0)[0]  # ascending eigenvalues; LAPACK direct: ~4x faster
+            x = self._lazy["cond"] = float(w[-1] / w[0]) if w[0] > 0.0 else math.inf
+        return float(x)
 
     # ------------------------------------------------------------------ maps
     @property
@@ -380,4 +406,5 @@ class Arm:
         """
         t = self._check(tau, self.nv, "tau")
         # Λ⁻¹ = J H⁻¹ Jᵀ + λ² I exactly (no solve; also defined where the undamped Λ is a pseudo-inverse)
-        return np.asarray(self._Ad @ (self.Jbar.T @ t - self.C_tilde))
+        jb = self.Jbar.T  # (factors the task terms when not yet done)
+        return np.asarray(self._factor()[1] @ (jb @ t - self.C_tilde))

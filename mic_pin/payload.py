@@ -339,6 +339,27 @@ class ObjectModel:
             self.F_omega = F6[r]
             self.xdot = xdot6[r]
 
+    def set_measured_state(self, H: np.ndarray, twist: np.ndarray, inertia_world: np.ndarray) -> None:
+        """Take the state from a compiled tick that evaluates M and F_omega itself (angular, full task only).
+
+        Sets :attr:`position`, :attr:`rotation` (views of the homogeneous ``H``), :attr:`twist`, :attr:`xdot`
+        and :attr:`inertia_world` (the buffer the kernel fills), and points :attr:`M` and :attr:`F_omega` at this
+        model's buffers, which the kernel refreshes in place (:mod:`controllers.mic_kernel`).
+
+        Raises:
+            InvalidInputError: Euler coordinates or a planar task (the compiled tick does not cover them).
+        """
+        if not self._fast:
+            raise InvalidInputError("set_measured_state needs angular coordinates and a 'full' task",
+                                    name="coordinates", value=self.coordinates)
+        self.position = H[:3, 3]
+        self.rotation = H[:3, :3]
+        self.twist = twist
+        self.xdot = twist
+        self.inertia_world = inertia_world
+        self.M = self._M6
+        self.F_omega = self._F6
+
     def dynamics(self) -> ObjectDynamics:
         """The current (M, F_omega, S, S_dot) as an immutable record."""
         return ObjectDynamics(M=self.M.copy(), F_omega=self.F_omega.copy(), S=self.S.copy(), S_dot=self.S_dot.copy())

@@ -1,0 +1,425 @@
+"""The compiled MIC tick: the whole law of :class:`controllers.mic.MIC` after the Pinocchio calls, in one numba kernel.
+
+:meth:`MIC.compute <controllers.mic.MIC.compute>` takes this path when the layout allows it (see
+:func:`kernel_support`): every arm on a ``full`` task, angular object coordinates, the paper's minimum-norm
+distribution (20) with unit weights and no F_int, rigid or pivot grasps, and an estimator whose estimate is (A.5)
+of its :meth:`~mic_pin.estimation.ContactForceEstimator.acceleration` without a filter. Python still does what is
+not arithmetic: the measurement check, each :meth:`mic_pin.arm.Arm.update` (the Pinocchio calls), the reference
+sample, the estimator's acceleration (its history) and the output dictionary. The kernel then evaluates, with the
+same formulas and in the same order as the Python path (``tests/test_mic_kernel.py`` checks they agree to
+round-off, tick by tick and in closed loop):
+
+1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
+   \\times I_W \\omega)` (written into the :class:`~mic_pin.payload.ObjectModel`'s own M and F_omega buffers);
+2. the object error, the total measured EE wrench at the CoM and :math:`\\hat F_c` (A.5);
+3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
+   the grasp map's constant object-frame matrix;
+4. each EE's reference (25), errors and commanded acceleration (24b);
+5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law (Cholesky of
+   :math:`J H^{-1} J^T + \\lambda^2 I`), and a finiteness check;
+6. with diagnostics, F_e,req in grasp components and the internal part of the measured wrenches.
+
+A Cholesky failure (a singular task with no damping) returns a status and :class:`~controllers.mic.MIC` redoes
+that tick on its Python path (which falls back to a pseudo-inverse); a non-finite torque raises
+:class:`~mic_pin.exceptions.ControllerError` as there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from controllers.base import MinimumNormSolver
+from mic_pin.estimation import ContactForceEstimator
+from mic_pin.jit import cholesky_inplace, cholesky_solve, kernel, log3_flat
+
+if TYPE_CHECKING:  # pragma: no cover
+    from controllers.mic import MIC
+
+__all__ = ["MICKernel", "kernel_support", "mic_tick"]
+
+Arrays = tuple[np.ndarray, ...]
+
+#: per-arm flags
+REDUNDANT = 1
+POSTURE = 2
+
+
+def kernel_support(ctl: MIC) -> str | None:
+    """None when ``ctl`` can take the compiled tick, else the reason it cannot (shown as ``ctl.backend_reason``)."""
+    if not ctl._fast_full:
+        return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
+    if ctl._compliant.size:
+        return "compliant grasps"
+    if ctl.grasp_map._pinv_body is None:
+        return "task weights W other than the identity (or a rank-deficient grasp)"
+    if type(ctl.internal_force_solver) is not MinimumNormSolver or ctl._f_int(0.0) is not None:
+        return "an internal-force input or solver other than the minimum-norm (20)"
+    est = ctl.estimator
+    if type(est).estimate is not ContactForceEstimator.estimate or est.filter_time_constant > 0.0:
+        return f"estimator {type(est).__name__} (only unfiltered (A.5) estimators are compiled)"
+    for i, s in enumerate(ctl.slots):
+        if s.redundant and s.posture is not None and not s.vector_space:
+            return f"arm {i}'s posture task on a configuration space that is not a vector space"
+    return None
+
+
+@dataclass
+class MICKernel:
+    """The constant inputs of :func:`mic_tick` for one controller, packed, and the layout of its flat output.
+
+    Attributes:
+        n: Number of arms.
+        nv: Per arm, its number of joint velocities.
+        cf: Constant floats: mass, I_body, F_o, M_des^-1 k_d | M_des^-1 k_p | M_des^-1, [M_des^-1 k_d;
+            M_des^-1 k_p]^T, M_des^-1, the arms' damping^2, the EE offsets in the object frame (translations,
+            rotations), the grasp map's object-frame G# (6n, 6), component map (k, 6n) and masked internal
+            projector (6n, 6n), then per arm the posture q0, kp, kd (see :func:`mic_tick`).
+        ci: Constant integers: n, k, the output size, whether the EE contact term is the rigid image, then per arm
+            its flags (:data:`REDUNDANT`, :data:`POSTURE`), nq and nv.
+        tau_slices: Per arm, (start, stop) of its torques in the output.
+        diag_slices: (name, start, stop) of the always-recorded diagnostics.
+        extra_slices: (name, start, stop) of the diagnostics recorded with ``diagnostics=True``.
+        xdd_cmd_slice: (start, stop) of the commanded object acceleration.
+        size: Output length.
+    """
+
+    n: int
+    nv: tuple[int, ...]
+    cf: np.ndarray
+    ci: np.ndarray
+    tau_slices: list[tuple[int, int]]
+    diag_slices: list[tuple[str, int, int]]
+    extra_slices: list[tuple[str, int, int]]
+    xdd_cmd_slice: tuple[int, int]
+    size: int
+
+    @classmethod
+    def build(cls, ctl: MIC) -> MICKernel:
+        """Collect ``ctl``'s constant arrays (gains, grasp maps, offsets, posture tasks) and the output layout."""
+        obj = ctl.object_model
+        gm = ctl.grasp_map
+        n = ctl.n
+        nv = tuple(s.arm.nv for s in ctl.slots)
+        flags, per_arm = [], []
+        for s in ctl.slots:
+            post = s.posture if s.redundant else None
+            flags.append((REDUNDANT if s.redundant else 0) | (POSTURE if post is not None else 0))
+            if post is not None:
+                per_arm += [np.asarray(post.q0, dtype=float).reshape(s.arm.nq),
+                            np.broadcast_to(np.asarray(post.kp, dtype=float), (s.arm.nv,)),
+                            np.broadcast_to(np.asarray(post.kd, dtype=float), (s.arm.nv,))]
+            else:
+                per_arm += [np.zeros(s.arm.nq), np.zeros(s.arm.nv), np.zeros(s.arm.nv)]
+        assert gm._pinv_body is not None
+        parts = [np.array([float(obj.payload.mass)]), obj._inertia_body, obj._F_o6, ctl._K3, ctl._K2, ctl._Minv,
+                 np.array([s.arm._damp2 for s in ctl.slots]), ctl._off_t, ctl._off_R, gm._pinv_body,
+                 gm._components_body, gm._internal_body_masked, *per_arm]
+        cf = np.concatenate([np.asarray(a, dtype=float).reshape(-1) for a in parts])
+        tau_slices = []
+        o = 0
+        for k in nv:
+            tau_slices.append((o, o + k))
+            o += k
+        diag = [("e", o, o + 6), ("e_dot", o + 6, o + 12), ("xdd_cmd", o + 12, o + 18), ("F_c_hat", o + 18, o + 24)]
+        xdd_cmd_slice = (o + 12, o + 18)
+        o += 24
+        for i in range(n):  # X rows: [twist error (6), pose error (6)]
+            diag.append((f"ee_error{i}", o + 12 * i + 6, o + 12 * i + 12))
+            diag.append((f"ee_error_dot{i}", o + 12 * i, o + 12 * i + 6))
+        o += 12 * n
+        extra = [(f"Q_f{i}", o + 6 * i, o + 6 * i + 6) for i in range(n)]
+        o += 6 * n
+        extra.append(("F_e_req", o, o + gm.k))
+        o += gm.k
+        extra.append(("internal_force", o, o + 1))
+        o += 1
+        ci = np.array([n, gm.k, o, int(ctl._rigid), *flags, *(s.arm.nq for s in ctl.slots), *nv], dtype=np.int64)
+        return cls(n=n, nv=nv, cf=cf, ci=ci, tau_slices=tau_slices, diag_slices=diag, extra_slices=extra,
+                   xdd_cmd_slice=xdd_cmd_slice, size=o)
+
+
+@kernel
+def mic_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
+    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
+    H_ee: Arrays, J: Arrays, C: Arrays, Hinv: Arrays, dJdq: Arrays, q: Arrays, v: Arrays, diagnostics: bool,
+    cf: np.ndarray, ci: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """One MIC tick (see the module doc).
+
+    Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
+    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
+    tuple of n (6,) arrays) [N, N m] at the EE origins; the object model's M (6x6), F_omega (6) and I_W (3x3)
+    buffers (written); per arm (tuples) the EE placement (4x4), J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot
+    (6), q, v; whether to compute the extra diagnostics; the packed constants of :class:`MICKernel`.
+
+    The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
+    count: about 20 ns, as much as the arithmetic it would save writing).
+
+    Returns:
+        ``(out, status)``: the flat output (layout of :class:`MICKernel`) and 0, or ``1 + i`` when arm i's task
+        Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
+    """
+    n = ci[0]
+    kc = ci[1]
+    size = ci[2]
+    rigid = ci[3] != 0
+    nb = 6 * n
+    # ---- offsets of the packed constants (MICKernel.build)
+    oI, oFo, oK3, oK2, oMi, oD = 1, 10, 16, 124, 196, 232
+    oT = oD + n
+    oR = oT + 3 * n
+    oP = oR + 9 * n
+    oC = oP + 6 * nb
+    oN = oC + kc * nb
+    o_post = oN + nb * nb
+    nvmax = 0
+    ntau = 0
+    for i in range(n):
+        nvmax = max(nvmax, ci[4 + 2 * n + i])
+        ntau += ci[4 + 2 * n + i]
+    # ---- output offsets: torques, e, e_dot, xdd_cmd, F_c_hat, X (n, 12), Q_f (n, 6), F_e,req (k), internal
+    oe = ntau
+    oed = oe + 6
+    ox = oe + 12
+    oF = oe + 18
+    oX = oe + 24
+    oQ = oX + 12 * n
+    oFe = oQ + nb
+    out = np.zeros(size)
+    # ---- scratch (flat; offsets below) and the per-arm task-space solve
+    w = np.empty(96 + 3 * n + 2 * nb + 7 * nvmax)
+    oIt, oRe, oWk, oWm, oWr, oWb, oKw, oKa, oDv, oRd, oRdd, oXa = 0, 9, 18, 30, 36, 42, 48, 57, 66, 72, 75, 84
+    oRee = 96
+    oWq = oRee + 3 * n
+    oWmb = oWq + nb
+    oHJ = oWmb + nb
+    oT0 = oHJ + 6 * nvmax
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
+    # ---- 1. object model at the measured state: I_W = R I_b R^T, F_omega = (0, w x I_W w)
+    for a in range(3):
+        for b in range(3):
+            w[oIt + 3 * a + b] = (H_obj[a, 0] * cf[oI + b] + H_obj[a, 1] * cf[oI + 3 + b]
+                                  + H_obj[a, 2] * cf[oI + 6 + b])
+    for a in range(3):
+        for b in range(3):
+            s = (w[oIt + 3 * a] * H_obj[b, 0] + w[oIt + 3 * a + 1] * H_obj[b, 1]
+                 + w[oIt + 3 * a + 2] * H_obj[b, 2])
+            Iw[a, b] = s
+            M6[3 + a, 3 + b] = s
+    w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
+    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
+    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
+    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
+    F6[3] = w1 * h2 - w2 * h1
+    F6[4] = w2 * h0 - w0 * h2
+    F6[5] = w0 * h1 - w1 * h0
+    # ---- 2. object error, measured EE wrench at the CoM, F_c_hat (A.5)
+    for a in range(3):
+        out[oe + a] = p_ref[a] - H_obj[a, 3]
+    for a in range(3):
+        for b in range(3):
+            w[oRe + 3 * a + b] = R_ref[a, 0] * H_obj[b, 0] + R_ref[a, 1] * H_obj[b, 1] + R_ref[a, 2] * H_obj[b, 2]
+    log3_flat(w, oRe, out, oe + 3, w[oWk:oWk + 12])
+    for a in range(6):
+        out[oed + a] = tw_ref[a] - tw_obj[a]
+        w[oWm + a] = 0.0
+    for i in range(n):
+        He = H_ee[i]
+        Wi = W[i]
+        rx = He[0, 3] - H_obj[0, 3]
+        ry = He[1, 3] - H_obj[1, 3]
+        rz = He[2, 3] - H_obj[2, 3]
+        w[oRee + 3 * i] = rx
+        w[oRee + 3 * i + 1] = ry
+        w[oRee + 3 * i + 2] = rz
+        f0, f1, f2 = Wi[0], Wi[1], Wi[2]
+        w[oWm] += f0
+        w[oWm + 1] += f1
+        w[oWm + 2] += f2
+        w[oWm + 3] += Wi[3] + ry * f2 - rz * f1
+        w[oWm + 4] += Wi[4] + rz * f0 - rx * f2
+        w[oWm + 5] += Wi[5] + rx * f1 - ry * f0
+    for a in range(6):
+        s = 0.0
+        for b in range(6):
+            s += M6[a, b] * xdd_hat[b]
+        out[oF + a] = s + (F6[a] - cf[oFo + a] - w[oWm + a])
+    # ---- 3. (A.2) and the required object wrench, distributed by G# (20) in the object frame
+    for a in range(6):
+        s = acc_ref[a]
+        for b in range(6):
+            s += (cf[oK3 + 18 * a + b] * out[oed + b] + cf[oK3 + 18 * a + 6 + b] * out[oe + b]
+                  + cf[oK3 + 18 * a + 12 + b] * out[oF + b])
+        out[ox + a] = s
+    for a in range(6):
+        s = 0.0
+        for b in range(6):
+            s += M6[a, b] * out[ox + b]
+        w[oWr + a] = s + F6[a] - cf[oFo + a] - out[oF + a]
+    for blk in range(0, 6, 3):  # (R^T f, R^T n)
+        for a in range(3):
+            w[oWb + blk + a] = (H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1]
+                                + H_obj[2, a] * w[oWr + blk + 2])
+    for r in range(2 * n):  # per grasp, (f, n) at the grasp point: R (G#_b w_b)
+        ob0 = 0.0
+        ob1 = 0.0
+        ob2 = 0.0
+        for b in range(6):
+            wbb = w[oWb + b]
+            ob0 += cf[oP + 6 * (3 * r) + b] * wbb
+            ob1 += cf[oP + 6 * (3 * r + 1) + b] * wbb
+            ob2 += cf[oP + 6 * (3 * r + 2) + b] * wbb
+        for a in range(3):
+            out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
+    # ---- 4. EE references (25), errors and commanded accelerations (24b)
+    wd0, wd1, wd2 = tw_ref[3], tw_ref[4], tw_ref[5]
+    w[oKw], w[oKw + 1], w[oKw + 2] = 0.0, -wd2, wd1
+    w[oKw + 3], w[oKw + 4], w[oKw + 5] = wd2, 0.0, -wd0
+    w[oKw + 6], w[oKw + 7], w[oKw + 8] = -wd1, wd0, 0.0
+    al0, al1, al2 = acc_ref[3], acc_ref[4], acc_ref[5]
+    w[oKa], w[oKa + 1], w[oKa + 2] = 0.0, -al2, al1
+    w[oKa + 3], w[oKa + 4], w[oKa + 5] = al2, 0.0, -al0
+    w[oKa + 6], w[oKa + 7], w[oKa + 8] = -al1, al0, 0.0
+    for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
+        for b in range(3):
+            w[oKa + 3 * a + b] += (w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b]
+                                   + w[oKw + 3 * a + 2] * w[oKw + 6 + b])
+    for a in range(6):
+        s = 0.0
+        for b in range(6):
+            s += cf[oMi + 6 * a + b] * out[oF + b]
+        w[oDv + a] = s
+    status = 0
+    ot = 0
+    op = o_post
+    for i in range(n):
+        Ji = J[i]
+        vi = v[i]
+        He = H_ee[i]
+        nqi = ci[4 + n + i]
+        nvi = ci[4 + 2 * n + i]
+        oXi = oX + 12 * i
+        for a in range(3):
+            w[oRd + a] = (R_ref[a, 0] * cf[oT + 3 * i] + R_ref[a, 1] * cf[oT + 3 * i + 1]
+                          + R_ref[a, 2] * cf[oT + 3 * i + 2])
+        rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
+        for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
+            out[oXi + a] = tw_ref[a] + (w[oKw + 3 * a] * rd0 + w[oKw + 3 * a + 1] * rd1 + w[oKw + 3 * a + 2] * rd2)
+            out[oXi + 3 + a] = tw_ref[3 + a]
+            out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - He[a, 3]
+        for k in range(nvi):  # - J v (loops ordered for independent accumulations)
+            vk = vi[k]
+            for a in range(6):
+                out[oXi + a] -= Ji[a, k] * vk
+        # orientation error log3(R_ref R_off R_ee^T)
+        oRi = oR + 9 * i
+        for a in range(3):
+            for b in range(3):
+                w[oRdd + 3 * a + b] = (R_ref[a, 0] * cf[oRi + b] + R_ref[a, 1] * cf[oRi + 3 + b]
+                                       + R_ref[a, 2] * cf[oRi + 6 + b])
+        for a in range(3):
+            for b in range(3):
+                w[oRe + 3 * a + b] = (w[oRdd + 3 * a] * He[b, 0] + w[oRdd + 3 * a + 1] * He[b, 1]
+                                      + w[oRdd + 3 * a + 2] * He[b, 2])
+        log3_flat(w, oRe, out, oXi + 9, w[oWk:oWk + 12])
+        for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
+            w[oXa + a] = acc_ref[a] + w[oDv + a]
+        for k in range(12):
+            xk = out[oXi + k]
+            for a in range(6):
+                w[oXa + a] += xk * cf[oK2 + 6 * k + a]
+        for a in range(3):
+            w[oXa + a] += w[oKa + 3 * a] * rd0 + w[oKa + 3 * a + 1] * rd1 + w[oKa + 3 * a + 2] * rd2
+        if rigid:  # Gamma_i(dv): + dv_n x r_e
+            re0, re1, re2 = w[oRee + 3 * i], w[oRee + 3 * i + 1], w[oRee + 3 * i + 2]
+            w[oXa] += w[oDv + 4] * re2 - w[oDv + 5] * re1
+            w[oXa + 1] += w[oDv + 5] * re0 - w[oDv + 3] * re2
+            w[oXa + 2] += w[oDv + 3] * re1 - w[oDv + 4] * re0
+        # ---- 5. the operational-space torque (controllers.base.task_torque)
+        Hi = Hinv[i]
+        for a in range(nvi):  # H^-1 J^T, (nv, 6) row-major
+            for b in range(6):
+                w[oHJ + 6 * a + b] = 0.0
+            for k in range(nvi):
+                h = Hi[a, k]
+                for b in range(6):
+                    w[oHJ + 6 * a + b] += h * Ji[b, k]
+        d2 = cf[oD + i]
+        for a in range(6):  # J H^-1 J^T + damping^2 I (lower triangle: the factorisation reads only it)
+            for b in range(a + 1):
+                A[a, b] = 0.0
+            for k in range(nvi):
+                jk = Ji[a, k]
+                for b in range(a + 1):
+                    A[a, b] += jk * w[oHJ + 6 * k + b]
+            A[a, a] += d2
+        dJi = dJdq[i]
+        for a in range(6):
+            y[a] = w[oXa + a] - dJi[a]
+        Ci = C[i]
+        fl = ci[4 + i]
+        for k in range(nvi):
+            w[oT0 + k] = 0.0
+        if fl & REDUNDANT:
+            if fl & POSTURE:  # tau_0 = kp (q0 - q) - kd v through the null space
+                qi = q[i]
+                for k in range(nvi):
+                    t0k = cf[op + nqi + k] * (cf[op + k] - qi[k]) - cf[op + nqi + nvi + k] * vi[k]
+                    w[oT0 + k] = t0k
+                    for a in range(6):
+                        y[a] -= t0k * w[oHJ + 6 * k + a]
+        else:
+            for k in range(nvi):
+                ck = Ci[k]
+                for a in range(6):
+                    y[a] += ck * w[oHJ + 6 * k + a]
+        op += nqi + 2 * nvi
+        if not cholesky_inplace(A):
+            return out, 1 + i
+        cholesky_solve(A, y, z)
+        for a in range(6):
+            z[a] += out[oQ + 6 * i + a]
+        for k in range(nvi):
+            out[ot + k] = (Ci[k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
+        for a in range(6):
+            za = z[a]
+            for k in range(nvi):
+                out[ot + k] += Ji[a, k] * za
+        tot = 0.0
+        for k in range(nvi):
+            tot += out[ot + k]
+        if not math.isfinite(tot) and status == 0:
+            status = -(1 + i)
+        ot += nvi
+    # ---- 6. diagnostics: F_e,req in grasp components, internal part of the measured wrenches
+    if diagnostics:
+        for r in range(2 * n):
+            i, blk = r // 2, 3 * (r % 2)
+            Wi = W[i]
+            for a in range(3):
+                w[oWq + 3 * r + a] = (H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1]
+                                      + H_obj[2, a] * out[oQ + 3 * r + 2])
+                w[oWmb + 3 * r + a] = H_obj[0, a] * Wi[blk] + H_obj[1, a] * Wi[blk + 1] + H_obj[2, a] * Wi[blk + 2]
+        for a in range(kc):  # F_e,req components
+            s = 0.0
+            for b in range(nb):
+                s += cf[oC + nb * a + b] * w[oWq + b]
+            out[oFe + a] = s
+        for a in range(nb):
+            w[oWq + a] = 0.0  # reused: the internal part of the measured wrenches, object axes
+        for b in range(nb):
+            wmb = w[oWmb + b]
+            for a in range(nb):
+                w[oWq + a] += cf[oN + nb * a + b] * wmb
+        ss = 0.0
+        for a in range(nb):
+            ss += w[oWq + a] * w[oWq + a]
+        out[oFe + kc] = math.sqrt(ss)
+    return out, status
