@@ -1,14 +1,15 @@
-"""Median cost of one ``Arm.update`` (all task-space terms) beside the raw Pinocchio calls it makes.
+"""Median cost of one ``Arm.update`` and of its task-space terms beside the raw Pinocchio calls it makes.
 
 Run: ``.venv/bin/python benchmarks/bench_arm.py [--reps N]`` (or ``mic-pin bench arm``).
 
-For each robot it times, with ``time.perf_counter`` over many repetitions (after a warm-up), one full
+For each robot it times, with ``time.perf_counter`` over many repetitions (after a warm-up), one
 ``Arm.update(q, v)`` and the Pinocchio calls inside it (``computeAllTerms``, ``updateFramePlacement``,
 ``getFrameJacobian``, ``getFrameClassicalAcceleration``, ``cholesky.decompose``, ``cholesky.computeMinv``), and
-prints medians [us] and the ratio update / raw. The rest is the numpy glue (the Cholesky factorisation of the
-damped J H^-1 J^T, three small products, the copies and the input checks). ``+cond`` adds reading ``Arm.cond``,
-``+all`` reading every lazily evaluated term (``H``, ``Lambda``, ``Jbar``, ``C_tilde``, ``N``) after the update.
-Target from issue 2: Panda (full 6-D task) at most 25 us.
+prints medians [us] and the ratio update / raw. ``Arm.update`` makes only those calls (plus copies and input
+checks); every task-space term is evaluated on first access. ``+task`` adds what the Python controllers read
+(``HinvJt`` and ``apply_lambda``: the Cholesky factorisation of the damped J H^-1 J^T and one solve), ``+cond``
+reading ``Arm.cond``, ``+all`` reading every task-space term (``H``, ``Lambda``, ``Jbar``, ``C_tilde``, ``N``).
+Target from issue 2: Panda (full 6-D task), every task-space term, at most 25 us (checked on ``+all``).
 """
 
 from __future__ import annotations
@@ -71,8 +72,15 @@ def bench_robot(name: str, task: TaskSelection, reps: int, seed: int = 0) -> dic
         arm.update(q, v)
         return arm.H, arm.Lambda, arm.Jbar, arm.C_tilde, arm.N
 
+    y = rng.normal(size=arm.m)
+
+    def update_and_task() -> object:
+        arm.update(q, v)
+        return arm.HinvJt, arm.apply_lambda(y)
+
     return {
         "update": median_us(lambda: arm.update(q, v), reps),
+        "update+task": median_us(update_and_task, reps),
         "update+cond": median_us(update_and_cond, reps),
         "update+all": median_us(update_and_all, reps),
         "raw": median_us(raw, reps),
@@ -90,17 +98,18 @@ def main(argv: list[str] | None = None) -> int:
     cases: list[tuple[str, TaskSelection]] = [("panda", "full"), ("ur5", "full"), ("planar_arm_1", "planar_position")]
     print(f"pinocchio {pin.__version__}, numpy {np.__version__}; medians over {args.reps} x 10 calls [us]")
     print(f"{'robot':<14}{'task':<17}{'nv':>3}{'m':>3}{'Arm.update':>12}{'raw pin':>10}{'ratio':>8}"
-          f"{'+cond':>8}{'+all':>8}{'(CAT':>8}{'aba)':>7}")
+          f"{'+task':>8}{'+cond':>8}{'+all':>8}{'(CAT':>8}{'aba)':>7}")
     results = {}
     for name, task in cases:
         r = bench_robot(name, task, args.reps)
         results[name] = r
         print(f"{name:<14}{task:<17}{int(r['nv']):>3}{int(r['m']):>3}{r['update']:>12.2f}{r['raw']:>10.2f}"
-              f"{r['update'] / r['raw']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
+              f"{r['update'] / r['raw']:>8.2f}{r['update+task']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
               f"{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}")
-    panda = results["panda"]["update"]
+    panda = results["panda"]["update+all"]
     verdict = "meets" if panda <= TARGET_PANDA_US else "MISSES"
-    print(f"Panda Arm.update median {panda:.2f} us {verdict} the {TARGET_PANDA_US:.0f} us target")
+    print(f"Panda Arm.update with every task-space term median {panda:.2f} us {verdict} the "
+          f"{TARGET_PANDA_US:.0f} us target (update alone {results['panda']['update']:.2f} us)")
     return 0
 
 

@@ -158,7 +158,8 @@ class ObjectLevelController:
         of ``@`` on arrays this small) and every array that leaves the tick is a fresh one.
         """
         n = self.n
-        check_measurement(meas, n)
+        if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
+            check_measurement(meas, n)  # raises
         obj = self.object_model
         pose = meas.object_pose
         obj.update(pose, meas.object_twist)
@@ -287,6 +288,7 @@ class MIC(ObjectLevelController):
         self.jit = bool(jit)
         self._kernel: Any = None
         self._kernel_fn: Any = None
+        self._Iw = np.zeros((3, 3))  # the object's world inertia, refreshed in place by the compiled tick
         self._kernel_for: tuple[Any, Any] = (None, None)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
@@ -320,7 +322,8 @@ class MIC(ObjectLevelController):
             ControllerError: a non-finite torque.
             SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
         """
-        if self.jit and (self.estimator, self.internal_force_solver) != self._kernel_for:
+        if self.jit and (self.estimator is not self._kernel_for[0]
+                         or self.internal_force_solver is not self._kernel_for[1]):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
         if self._kernel is not None:
             compiled = self._compute_compiled(measurement)
@@ -381,7 +384,8 @@ class MIC(ObjectLevelController):
         """This tick by the compiled kernel; None when it must be redone on the Python path (a task Cholesky
         failed: the Python path falls back to a pseudo-inverse)."""
         n = self.n
-        check_measurement(meas, n)
+        if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
+            check_measurement(meas, n)  # raises
         obj = self.object_model
         H_obj = meas.object_pose.homogeneous
         tw = meas.object_twist
@@ -394,7 +398,7 @@ class MIC(ObjectLevelController):
             if type(w) is not np.ndarray or w.shape != (6,) or w.dtype != np.float64:
                 W = tuple(_wrench6(w) for w in W)
                 break
-        Iw = np.empty((3, 3))
+        Iw = self._Iw
         obj.set_measured_state(H_obj, tw, Iw)
         Hs, Js, Cs, His, acs, qs, vs = [], [], [], [], [], [], []
         for arm, q, v in zip(self.arms, meas.q, meas.v):
@@ -412,8 +416,10 @@ class MIC(ObjectLevelController):
         xdd_hat = est.acceleration(t, obj, ref.acceleration)
         est.last_acceleration = xdd_hat
         k = self._kernel
+        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
+            xdd_hat = np.asarray(xdd_hat, dtype=float)
         out, status = self._kernel_fn(
-            ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, np.asarray(xdd_hat, dtype=float), W,
+            ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
             obj._M6, obj._F6, Iw, tuple(Hs), tuple(Js), tuple(Cs), tuple(His), tuple(acs), tuple(qs), tuple(vs),
             self.diagnostics, k.cf, k.ci)
         if status > 0:
@@ -423,15 +429,14 @@ class MIC(ObjectLevelController):
             arm = self.arms[i]
             arm._check(arm.q, arm.nq, "q")  # NonFiniteError on a non-finite joint state, as Arm.update raises
             arm._check(arm.v, arm.nv, "v")
-            a, b = k.tau_slices[i]
-            raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {out[a:b]!r}", value=out[a:b])
-        a, b = k.xdd_cmd_slice
-        est.observe_command(out[a:b])
-        diag = {name: out[a:b] for name, a, b in k.diag_slices}
+            tau = out[k.tau_slices[i]]
+            raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
+        est.observe_command(out[k.xdd_cmd_slice])
+        diag = {name: out[sl] for name, sl in k.diag_slices}
         if self.diagnostics:
-            for name, a, b in k.extra_slices:
-                diag[name] = out[a:b]
-        return ControlOutput(tau=[out[a:b] for a, b in k.tau_slices], diagnostics=diag)
+            for name, sl in k.extra_slices:
+                diag[name] = out[sl]
+        return ControlOutput(tau=[out[sl] for sl in k.tau_slices], diagnostics=diag)
 
     def _compute_general(self, tk: _Tick, r_d: np.ndarray, Kw: np.ndarray, Ka: np.ndarray, R_err: np.ndarray,
                          rigid: bool) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:

@@ -80,10 +80,10 @@ class MICKernel:
             projector (6n, 6n), then per arm the posture q0, kp, kd (see :func:`mic_tick`).
         ci: Constant integers: n, k, the output size, whether the EE contact term is the rigid image, then per arm
             its flags (:data:`REDUNDANT`, :data:`POSTURE`), nq and nv.
-        tau_slices: Per arm, (start, stop) of its torques in the output.
-        diag_slices: (name, start, stop) of the always-recorded diagnostics.
-        extra_slices: (name, start, stop) of the diagnostics recorded with ``diagnostics=True``.
-        xdd_cmd_slice: (start, stop) of the commanded object acceleration.
+        tau_slices: Per arm, the slice of its torques in the output.
+        diag_slices: (name, slice) of the always-recorded diagnostics.
+        extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
+        xdd_cmd_slice: The slice of the commanded object acceleration.
         size: Output length.
     """
 
@@ -91,10 +91,10 @@ class MICKernel:
     nv: tuple[int, ...]
     cf: np.ndarray
     ci: np.ndarray
-    tau_slices: list[tuple[int, int]]
-    diag_slices: list[tuple[str, int, int]]
-    extra_slices: list[tuple[str, int, int]]
-    xdd_cmd_slice: tuple[int, int]
+    tau_slices: list[slice]
+    diag_slices: list[tuple[str, slice]]
+    extra_slices: list[tuple[str, slice]]
+    xdd_cmd_slice: slice
     size: int
 
     @classmethod
@@ -122,20 +122,21 @@ class MICKernel:
         tau_slices = []
         o = 0
         for k in nv:
-            tau_slices.append((o, o + k))
+            tau_slices.append(slice(o, o + k))
             o += k
-        diag = [("e", o, o + 6), ("e_dot", o + 6, o + 12), ("xdd_cmd", o + 12, o + 18), ("F_c_hat", o + 18, o + 24)]
-        xdd_cmd_slice = (o + 12, o + 18)
+        diag = [("e", slice(o, o + 6)), ("e_dot", slice(o + 6, o + 12)), ("xdd_cmd", slice(o + 12, o + 18)),
+                ("F_c_hat", slice(o + 18, o + 24))]
+        xdd_cmd_slice = slice(o + 12, o + 18)
         o += 24
         for i in range(n):  # X rows: [twist error (6), pose error (6)]
-            diag.append((f"ee_error{i}", o + 12 * i + 6, o + 12 * i + 12))
-            diag.append((f"ee_error_dot{i}", o + 12 * i, o + 12 * i + 6))
+            diag.append((f"ee_error{i}", slice(o + 12 * i + 6, o + 12 * i + 12)))
+            diag.append((f"ee_error_dot{i}", slice(o + 12 * i, o + 12 * i + 6)))
         o += 12 * n
-        extra = [(f"Q_f{i}", o + 6 * i, o + 6 * i + 6) for i in range(n)]
+        extra = [(f"Q_f{i}", slice(o + 6 * i, o + 6 * i + 6)) for i in range(n)]
         o += 6 * n
-        extra.append(("F_e_req", o, o + gm.k))
+        extra.append(("F_e_req", slice(o, o + gm.k)))
         o += gm.k
-        extra.append(("internal_force", o, o + 1))
+        extra.append(("internal_force", slice(o, o + 1)))
         o += 1
         ci = np.array([n, gm.k, o, int(ctl._rigid), *flags, *(s.arm.nq for s in ctl.slots), *nv], dtype=np.int64)
         return cls(n=n, nv=nv, cf=cf, ci=ci, tau_slices=tau_slices, diag_slices=diag, extra_slices=extra,

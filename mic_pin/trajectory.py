@@ -105,14 +105,16 @@ class _Interpolated:
         basis[6:12, 2] = self._d6
         basis[12:, 3] = self._d6
         self._basis = basis
+        self._coef = np.ones(4)  # (1, s, s_dot, s_ddot) of the current sample (filled in place: cheaper than a tuple)
 
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
 
     def sample(self, t: float) -> Reference:
         """The reference at time t [s]."""
-        s, sd, sdd = self._profile(float(t))
-        x = self._basis.dot((1.0, s, sd, sdd))  # a fresh array: its slices are this sample's own
+        c = self._coef
+        c[1], c[2], c[3] = self._profile(float(t))
+        x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
         return Reference(x[:3], pin.exp3(x[3:6]).dot(self._R0), x[6:12], x[12:])
 
 
