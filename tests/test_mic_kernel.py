@@ -1,0 +1,430 @@
+"""controllers.mic_kernel: MIC's compiled tick against its Python path (the reference), backend selection, fallback
+and errors.
+
+The compiled tick evaluates the same formulas as the Python path, in a different order (scalar loops instead of
+BLAS products), so the two agree to round-off: every comparison below is relative to the magnitude of the array it
+compares (``RTOL`` times its largest entry; an array that is all below ``ABS_FLOOR`` compares absolutely).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controllers import MIC, ImpedanceGains, PostureTask
+from controllers.base import MinimumNormSolver
+from mic_pin.arm import Arm
+from mic_pin.control import ControlOutput, Measurement
+from mic_pin.estimation import ContactForceOracle, VelocityDifferenceEstimator
+from mic_pin.exceptions import ControllerError, NonFiniteError, ShapeError
+from mic_pin.grasp import Grasp, GraspKind
+from mic_pin.payload import Payload
+from mic_pin.robots import Robot, load_robot
+from mic_pin.trajectory import ExponentialApproach
+
+RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
+ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
+DT = 1e-3
+GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
+                       k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
+PAYLOAD = Payload.box(1.5, [0.2, 0.2, 0.2])
+
+
+@functools.cache
+def _robots(kinds: tuple[str, ...]) -> tuple[Robot, ...]:
+    """Robots on a circle around the origin, facing it (Pandas at 0.9 m, a UR5 at 0.55 m)."""
+    out = []
+    for i, kind in enumerate(kinds):
+        ang = 2 * np.pi * i / len(kinds)
+        rad = 0.9 if kind == "panda" else 0.55
+        base = pin.SE3(pin.utils.rotate("z", ang), np.array([-rad * np.cos(ang), -rad * np.sin(ang), 0.0]))
+        out.append(load_robot(kind, base=base, prefix=f"arm{i}_", with_geometry=False))
+    return tuple(out)
+
+
+class Scenario:
+    """n arms holding a box at random states; a measurement sequence (fresh copies on every call of ``meas``)."""
+
+    def __init__(self, kinds: Sequence[str], seed: int, ticks: int = 1, grasp_kinds: Sequence[GraspKind] | None = None,
+                 q_at: Sequence[np.ndarray | None] | None = None) -> None:
+        rng = np.random.default_rng(seed)
+        self.robots = _robots(tuple(kinds))
+        n = len(self.robots)
+        q_init = [r.q0 + 0.2 * rng.normal(size=r.nq) for r in self.robots]
+        if q_at is not None:
+            q_init = [q if q_fix is None else np.asarray(q_fix, dtype=float) for q, q_fix in zip(q_init, q_at)]
+        arms = [Arm(r) for r in self.robots]
+        for a, q in zip(arms, q_init):
+            a.update(q, np.zeros(a.nv))
+        centre = np.mean([a.position for a in arms], axis=0)
+        self.obj0 = pin.SE3(pin.exp3(0.3 * rng.normal(size=3)), centre)
+        kinds_g: list[GraspKind] = list(grasp_kinds) if grasp_kinds is not None else ["rigid"] * n
+        self.grasps = [Grasp(i, self.obj0.actInv(a.pose), kinds_g[i]) for i, a in enumerate(arms)]
+        goal = pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), centre + np.array([0.1, -0.05, 0.05]))
+        self.trajectory = ExponentialApproach(self.obj0, goal, 0.5)
+        # states drift over the ticks (velocities integrated, plus noise) so every estimator's history changes
+        vs = [0.3 * rng.normal(size=r.nv) for r in self.robots]
+        tw = 0.1 * rng.normal(size=6)
+        self.steps: list[tuple[float, list[np.ndarray], list[np.ndarray], pin.SE3, np.ndarray, list[np.ndarray]]] = []
+        for k in range(ticks):
+            qk = [q + k * DT * v + (1e-4 * rng.normal(size=q.size) if k else 0.0) for q, v in zip(q_init, vs)]
+            vk = [v + 0.05 * rng.normal(size=v.size) for v in vs]
+            pose = self.obj0 * pin.exp6(pin.Motion(k * DT * tw + 1e-5 * k * rng.normal(size=6)))
+            twk = tw + 0.02 * rng.normal(size=6)
+            wr = [5.0 * rng.normal(size=6) for _ in range(n)]
+            self.steps.append((0.2 + k * DT, qk, vk, pose, twk, wr))
+
+    def controller(self, jit: bool, damping: float = 1e-6, **kw: Any) -> MIC:
+        arms = [Arm(r, task="full", damping=damping) for r in self.robots]
+        kw.setdefault("posture", [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots])
+        return MIC(arms, PAYLOAD, self.grasps, self.trajectory, GAINS, jit=jit, **kw)
+
+    def meas(self, k: int = 0) -> Measurement:
+        t, q, v, pose, tw, wr = self.steps[k]
+        return Measurement(t=t, q=[x.copy() for x in q], v=[x.copy() for x in v], object_pose=pose.copy(),
+                           object_twist=tw.copy(), wrist_wrenches=[w.copy() for w in wr])
+
+
+def _worst(a: ControlOutput, b: ControlOutput) -> dict[str, float]:
+    """Per key (torques as ``tau{i}``), max |a - b| / max(max |b|, ABS_FLOOR); same keys, shapes, all finite."""
+    assert len(a.tau) == len(b.tau)
+    assert set(a.diagnostics) == set(b.diagnostics)
+    pairs = {f"tau{i}": (x, y) for i, (x, y) in enumerate(zip(a.tau, b.tau))}
+    pairs.update({k: (a.diagnostics[k], b.diagnostics[k]) for k in b.diagnostics})
+    out = {}
+    for k, (x, y) in pairs.items():
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.shape == y.shape, k
+        assert np.all(np.isfinite(x)), k
+        scale = max(float(np.abs(y).max()) if y.size else 0.0, ABS_FLOOR)
+        out[k] = float(np.abs(x - y).max()) / scale if y.size else 0.0
+    return out
+
+
+def _assert_same(a: ControlOutput, b: ControlOutput, rtol: float = RTOL) -> None:
+    worst = _worst(a, b)
+    bad = {k: v for k, v in worst.items() if v > rtol}
+    assert not bad, bad
+
+
+def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[ControlOutput]]:
+    fast = sc.controller(True, **kw)
+    ref = sc.controller(False, **kw)
+    assert fast.backend == "numba", fast.backend_reason
+    assert ref.backend == "python" and ref.backend_reason == "jit=False"
+    outs = []
+    for k in range(ticks):
+        a = fast.compute(sc.meas(k))
+        b = ref.compute(sc.meas(k))
+        assert fast.backend == "numba"
+        _assert_same(a, b)
+        outs.append(a)
+    return fast, ref, outs
+
+
+# ---------------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_compiled_tick_matches_python_n_pandas(n: int) -> None:
+    _run_pair(Scenario(["panda"] * n, seed=10 + n, ticks=3), 3)
+
+
+def test_compiled_tick_matches_python_ur5_and_panda() -> None:
+    """A square 6-DOF arm (no null space, no posture) beside a redundant one."""
+    sc = Scenario(["ur5", "panda"], seed=21, ticks=3)
+    fast, _, _ = _run_pair(sc, 3)
+    assert not fast.slots[0].redundant and fast.slots[1].redundant
+
+
+@pytest.mark.parametrize("term", ["rigid_image", "object"])
+def test_compiled_tick_matches_python_ee_contact_term(term: str) -> None:
+    sc = Scenario(["panda", "panda"], seed=31, ticks=3)
+    _, _, outs = _run_pair(sc, 3, ee_contact_term=term)
+    assert np.abs(outs[-1].diagnostics["F_c_hat"][3:]).max() > 1e-3  # a contact moment: the two terms differ
+
+
+def test_compiled_tick_matches_python_pivot_and_rigid() -> None:
+    sc = Scenario(["panda", "panda"], seed=41, ticks=3, grasp_kinds=["pivot", "rigid"])
+    _, _, outs = _run_pair(sc, 3)
+    # a pivot passes no torque: F_e,req has 3 components for it, Q_f0's torque rows vanish
+    assert outs[0].diagnostics["F_e_req"].shape == (9,)
+    np.testing.assert_allclose(outs[0].diagnostics["Q_f0"][3:], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("diagnostics", [True, False])
+@pytest.mark.parametrize("posture", [True, False])
+def test_compiled_tick_matches_python_diagnostics_and_posture(diagnostics: bool, posture: bool) -> None:
+    sc = Scenario(["panda", "panda"], seed=51, ticks=2)
+    kw: dict[str, Any] = {"diagnostics": diagnostics}
+    if not posture:
+        kw["posture"] = None
+    _, _, outs = _run_pair(sc, 2, **kw)
+    assert ("F_e_req" in outs[0].diagnostics) is diagnostics
+    assert ("Q_f1" in outs[0].diagnostics) is diagnostics
+
+
+@pytest.mark.parametrize("estimator", ["velocity_difference", "commanded", "desired", "pose_difference"])
+def test_compiled_tick_matches_python_estimator_histories(estimator: str) -> None:
+    """Five consecutive ticks: the estimators' histories (velocities, poses, last command) evolve alike."""
+    sc = Scenario(["panda", "panda"], seed=61, ticks=5)
+    fast, ref, outs = _run_pair(sc, 5, estimator=estimator)
+    fc = [o.diagnostics["F_c_hat"] for o in outs]
+    assert np.abs(fc[-1] - fc[-2]).max() > 1e-6  # the estimate moves with the history
+    for attr in ("last_acceleration", "_last_cmd", "_acc"):
+        x, y = getattr(fast.estimator, attr, None), getattr(ref.estimator, attr, None)
+        assert (x is None) == (y is None), attr
+        if x is not None and y is not None:
+            np.testing.assert_allclose(x, y, rtol=RTOL, atol=RTOL * max(1.0, float(np.abs(y).max())))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def test_closed_loop_runs_agree() -> None:
+    """Two Pandas push the box into a wall (impact at about 0.2 s) for 0.4 s, compiled vs Python.
+
+    Tolerance: see the report in the assertion; the series agree to round-off amplified by the closed loop."""
+    sim_mod = pytest.importorskip("mic_pin.sim")
+    scenes = pytest.importorskip("mic_pin.sim.scenes")
+    from mic_pin.trajectory import PointToPoint
+
+    setup = scenes.two_panda_box_scene(wall_gap=0.02)
+    scene = setup.scene
+    x0 = setup.state.object_pose
+    traj = PointToPoint(x0, pin.SE3(x0.rotation, x0.translation + np.array([0.1, 0.0, 0.0])), 0.3)
+    results = []
+    for jit in (True, False):
+        arms = [Arm(r, task="full") for r in scene.robots]
+        post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
+        ctl = MIC(arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post,
+                  jit=jit)
+        assert ctl.backend == ("numba" if jit else "python")
+        results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
+        assert ctl.backend == ("numba" if jit else "python")
+    a, b = results
+    assert a.keys() == b.keys()
+    assert np.abs(b["contact_force"][:, 0]).max() > 1.0  # it does hit the wall
+    worst = {}
+    for k in b.keys():
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        assert x.shape == y.shape, k
+        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
+    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
+    assert not bad, (bad, max(worst.values()))
+
+
+CLOSED_LOOP_RTOL = 1e-9
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def test_backend_numba_for_the_common_layout() -> None:
+    ctl = Scenario(["panda", "panda"], seed=71).controller(True)
+    assert ctl.backend == "numba" and ctl.backend_reason is None
+
+
+class _Subclass(MinimumNormSolver):
+    """The same law under another type: the compiled tick does not know what a subclass may change."""
+
+
+def _python_reason(**kw: Any) -> str:
+    sc = Scenario(["panda", "panda"], seed=72)
+    ctl = sc.controller(True, **kw)
+    assert ctl.backend == "python"
+    assert isinstance(ctl.backend_reason, str) and ctl.backend_reason
+    out = ctl.compute(sc.meas())  # the Python path still computes the tick
+    assert all(np.all(np.isfinite(t)) for t in out.tau)
+    return ctl.backend_reason
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"coordinates": "euler"}, "angular"),
+    ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
+    ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
+    ({"internal_force_solver": _Subclass()}, "solver"),
+    ({"internal_force": np.zeros(12)}, "internal-force"),
+    ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
+], ids=["euler", "filtered", "oracle", "solver_subclass", "constant_internal_force", "weights"])
+def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
+    assert match in _python_reason(**kw)
+
+
+def test_backend_python_for_compliant_grasps() -> None:
+    sc = Scenario(["panda", "panda"], seed=73)
+    sc.grasps[1] = Grasp(1, sc.grasps[1].placement, "compliant", stiffness=np.full(6, 1e4))
+    ctl = sc.controller(True)
+    assert ctl.backend == "python" and ctl.backend_reason == "compliant grasps"
+
+
+def test_backend_python_for_a_planar_task() -> None:
+    """The paper's Example 2: planar arms on 'planar_position' tasks, pivots, planar object task."""
+    robots = [load_robot("planar_arm_1", with_geometry=False),
+              load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False)]
+    arms = [Arm(r, task="planar_position") for r in robots]
+    grasps = [Grasp(0, pin.SE3(np.eye(3), np.array([-0.3, 0.0, 0.0])), kind="pivot"),
+              Grasp(1, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), kind="pivot")]
+    gains = ImpedanceGains(M_des=np.diag([10.0, 10.0, 1.0]), k_d=np.diag([300.0, 300.0, 30.0]),
+                           k_p=np.diag([100.0, 100.0, 10.0]))
+    ctl = MIC(arms, Payload(mass=3.0, inertia=np.diag([0.5, 0.5, 0.5])), grasps,
+              ExponentialApproach(pin.SE3.Identity(), pin.SE3.Identity()), gains, task="planar",
+              gravity=np.zeros(3), estimator="desired")
+    assert ctl.backend == "python" and ctl.backend_reason is not None and "full" in ctl.backend_reason
+
+
+def test_backend_python_when_jit_false() -> None:
+    ctl = Scenario(["panda"], seed=74).controller(False)
+    assert ctl.backend == "python" and ctl.backend_reason == "jit=False"
+
+
+def test_backend_python_with_env_mic_pin_jit_0(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MIC_PIN_JIT", "0")
+    ctl = Scenario(["panda"], seed=75).controller(True)
+    assert ctl.backend == "python" and ctl.backend_reason == "MIC_PIN_JIT=0"
+
+
+def test_replacing_the_estimator_switches_the_path() -> None:
+    sc = Scenario(["panda", "panda"], seed=76, ticks=3)
+    ctl = sc.controller(True, estimator="desired")
+    ref = sc.controller(False, estimator="desired")
+    _assert_same(ctl.compute(sc.meas(0)), ref.compute(sc.meas(0)))
+    assert ctl.backend == "numba"
+    ctl.estimator = ContactForceOracle(lambda m: np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    ref.estimator = ContactForceOracle(lambda m: np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    _assert_same(ctl.compute(sc.meas(1)), ref.compute(sc.meas(1)))
+    assert ctl.backend == "python" and ctl.backend_reason is not None and "ContactForceOracle" in ctl.backend_reason
+    ctl.estimator = VelocityDifferenceEstimator()  # back to a supported one
+    ref.estimator = VelocityDifferenceEstimator()
+    _assert_same(ctl.compute(sc.meas(2)), ref.compute(sc.meas(2)))
+    assert ctl.backend == "numba" and ctl.backend_reason is None
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Undamped singular tasks. Stretched Pandas (q2 = q4 = 0: joints 1, 3 and 5 turn about one line, J (6x7) has rank 5):
+# whether a Cholesky of J H^-1 J^T fails there is decided by round-off (its last pivot is +-1e-17), so this one was
+# measured to fail in both the kernel and LAPACK's dpotrf; a 2-DOF planar arm on a 6-D task has exactly zero rows in
+# J (z, roll, pitch), so every factorisation fails there exactly.
+Q_STRETCHED = np.array([0.5, 0.0, 0.5, 0.0, 0.5, 0.5, 0.5])
+
+
+@pytest.mark.parametrize(("kinds", "q_at"), [(["panda", "panda"], [None, Q_STRETCHED]),
+                                             (["panda", "planar_arm_1"], None)], ids=["stretched_panda", "planar_arm"])
+def test_singular_task_falls_back_to_the_python_path(kinds: list[str], q_at: list[np.ndarray | None] | None) -> None:
+    sc = Scenario(kinds, seed=81, ticks=2, q_at=q_at)
+
+    def meas(k: int) -> Measurement:
+        m = sc.meas(k)
+        m.q[1] = sc.meas(0).q[1]  # arm 1 stays at its singular configuration
+        return m
+
+    probe = sc.controller(True, damping=0.0, estimator="desired")
+    probe.arms[1].update(meas(0).q[1], np.zeros(probe.arms[1].nv))
+    assert np.linalg.matrix_rank(probe.arms[1].J) < 6
+    assert probe.backend == "numba"
+    assert probe._compute_compiled(meas(0)) is None  # the kernel's Cholesky of arm 1's J H^-1 J^T failed
+    fast = sc.controller(True, damping=0.0, estimator="velocity_difference")
+    ref = sc.controller(False, damping=0.0, estimator="velocity_difference")
+    for k in range(2):  # the velocity history stays consistent through the redone ticks
+        a = fast.compute(meas(k))
+        b = ref.compute(meas(k))
+        assert all(np.all(np.isfinite(t)) for t in a.tau)
+        worst = _worst(a, b)
+        assert max(worst.values()) == 0.0, worst  # the same (Python) computation: bit for bit
+    assert fast.backend == "numba"  # a redone tick does not switch the controller off its compiled path
+
+
+@pytest.mark.xfail(strict=True, reason="known discrepancy: at the exactly singular q = 0 the kernel's Cholesky accepts "
+                   "a round-off pivot (~1e-17) and returns |tau| ~ 4.5e15 N m where LAPACK fails and the Python path "
+                   "takes the pseudo-inverse (|tau| ~ 66 N m)")
+def test_exactly_singular_stretched_panda_agrees_with_the_python_path() -> None:
+    sc = Scenario(["panda", "panda"], seed=0, q_at=[None, np.zeros(7)])
+    a = sc.controller(True, damping=0.0, estimator="desired").compute(sc.meas())
+    b = sc.controller(False, damping=0.0, estimator="desired").compute(sc.meas())
+    assert np.abs(b.tau[1]).max() < 1e3
+    np.testing.assert_allclose(a.tau[1], b.tau[1], rtol=1e-6, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def _call(sc: Scenario, edit: Callable[[Measurement], None], jit: bool) -> Callable[[], ControlOutput]:
+    """ctl.compute on an edited measurement (the controller built before, so only compute can raise)."""
+    ctl = sc.controller(jit)
+    m = sc.meas()
+    edit(m)
+    return functools.partial(ctl.compute, m)
+
+
+PY_WRENCH_GAP = ("known gap: the Python path's np.array(meas.wrist_wrenches) raises numpy's ValueError "
+                 "(inhomogeneous shape), not ShapeError")
+PY_TWIST_GAP = "known gap: the Python path's ObjectModel.update unpacks twist[3:] and raises ValueError, not ShapeError"
+
+
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
+def test_nan_joint_position_raises_non_finite_error(jit: bool) -> None:
+    def edit(m: Measurement) -> None:
+        m.q[1][2] = np.nan
+
+    call = _call(Scenario(["panda", "panda"], seed=91), edit, jit)
+    with pytest.raises(NonFiniteError, match="q"):
+        call()
+
+
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
+def test_nan_wrist_wrench_raises_controller_error(jit: bool) -> None:
+    def edit(m: Measurement) -> None:
+        m.wrist_wrenches[0][4] = np.nan
+
+    call = _call(Scenario(["panda", "panda"], seed=92), edit, jit)
+    with pytest.raises(ControllerError, match="non-finite joint torques"):
+        call()
+
+
+@pytest.mark.parametrize("jit", [True, pytest.param(False, marks=pytest.mark.xfail(
+    raises=ValueError, strict=True, reason=PY_WRENCH_GAP))], ids=["numba", "python"])
+def test_wrist_wrench_of_wrong_length_raises_shape_error(jit: bool) -> None:
+    def edit(m: Measurement) -> None:
+        m.wrist_wrenches[1] = np.zeros(5)
+
+    call = _call(Scenario(["panda", "panda"], seed=93), edit, jit)
+    with pytest.raises(ShapeError, match="wrist_wrenches"):
+        call()
+
+
+@pytest.mark.parametrize("jit", [True, pytest.param(False, marks=pytest.mark.xfail(
+    raises=ValueError, strict=True, reason=PY_TWIST_GAP))], ids=["numba", "python"])
+def test_object_twist_of_wrong_length_raises_shape_error(jit: bool) -> None:
+    def edit(m: Measurement) -> None:
+        m.object_twist = np.zeros(5)
+
+    call = _call(Scenario(["panda", "panda"], seed=94), edit, jit)
+    with pytest.raises(ShapeError, match="twist"):
+        call()
+
+
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
+def test_list_valued_wrenches_and_twist_give_the_same_torques(jit: bool) -> None:
+    sc = Scenario(["panda", "panda"], seed=95)
+    arrays = sc.controller(jit).compute(sc.meas())
+    m = sc.meas()
+    m.wrist_wrenches = [w.tolist() for w in m.wrist_wrenches]
+    m.object_twist = m.object_twist.tolist()
+    lists = sc.controller(jit).compute(m)
+    for a, b in zip(arrays.tau, lists.tau):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_compiled_diagnostics_are_each_ticks_own() -> None:
+    sc = Scenario(["panda", "panda"], seed=96, ticks=2)
+    ctl = sc.controller(True)
+    first = ctl.compute(sc.meas(0))
+    held = {k: v.copy() for k, v in first.diagnostics.items()}
+    taus = [t.copy() for t in first.tau]
+    second = ctl.compute(sc.meas(1))
+    assert ctl.backend == "numba"
+    for k, v in first.diagnostics.items():
+        np.testing.assert_array_equal(v, held[k], err_msg=k)
+    for t, t0 in zip(first.tau, taus):
+        np.testing.assert_array_equal(t, t0)
+    changed = [k for k in held if not np.array_equal(second.diagnostics[k], held[k])]
+    assert len(changed) >= len(held) - 1, changed  # the second tick did write new values (elsewhere)
+    assert math.isfinite(float(second.diagnostics["internal_force"][0]))
