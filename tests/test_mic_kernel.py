@@ -33,7 +33,7 @@ ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely
 DT = 1e-3
 GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
                        k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
-PAYLOAD = Payload.box(1.5, [0.2, 0.2, 0.2])
+PAYLOAD = Payload.box(1.5, [0.3, 0.2, 0.1])  # unequal sides: a non-zero gyroscopic F_omega
 
 
 @functools.cache
@@ -124,6 +124,11 @@ def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[Contr
         b = ref.compute(sc.meas(k))
         assert fast.backend == "numba"
         _assert_same(a, b)
+        # the kernel refreshes the object model's M, F_omega and I_W buffers in place: the model's state is the same
+        for attr in ("M", "F_omega", "inertia_world", "xdot", "position", "rotation"):
+            x, y = getattr(fast.object_model, attr), getattr(ref.object_model, attr)
+            np.testing.assert_allclose(x, y, rtol=0.0, atol=RTOL * max(float(np.abs(y).max()), ABS_FLOOR),
+                                       err_msg=attr)
         outs.append(a)
     return fast, ref, outs
 
@@ -131,7 +136,8 @@ def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[Contr
 # ---------------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_compiled_tick_matches_python_n_pandas(n: int) -> None:
-    _run_pair(Scenario(["panda"] * n, seed=10 + n, ticks=3), 3)
+    fast, _, _ = _run_pair(Scenario(["panda"] * n, seed=10 + n, ticks=3), 3)
+    assert np.abs(fast.object_model.F_omega[3:]).max() > 1e-6  # the gyroscopic term is exercised
 
 
 def test_compiled_tick_matches_python_ur5_and_panda() -> None:
@@ -146,6 +152,10 @@ def test_compiled_tick_matches_python_ee_contact_term(term: str) -> None:
     sc = Scenario(["panda", "panda"], seed=31, ticks=3)
     _, _, outs = _run_pair(sc, 3, ee_contact_term=term)
     assert np.abs(outs[-1].diagnostics["F_c_hat"][3:]).max() > 1e-3  # a contact moment: the two terms differ
+    other = "object" if term == "rigid_image" else "rigid_image"
+    a = sc.controller(True, ee_contact_term=term).compute(sc.meas(0))
+    b = sc.controller(True, ee_contact_term=other).compute(sc.meas(0))
+    assert np.abs(a.tau[0] - b.tau[0]).max() > 1e-3  # so this exercises a different branch of the kernel
 
 
 def test_compiled_tick_matches_python_pivot_and_rigid() -> None:
@@ -184,9 +194,11 @@ def test_compiled_tick_matches_python_estimator_histories(estimator: str) -> Non
 
 # ---------------------------------------------------------------------------------------------------------------
 def test_closed_loop_runs_agree() -> None:
-    """Two Pandas push the box into a wall (impact at about 0.2 s) for 0.4 s, compiled vs Python.
+    """Two Pandas push the box into a wall for 0.4 s (first contact at 0.098 s, up to ~600 N), compiled vs Python.
 
-    Tolerance: see the report in the assertion; the series agree to round-off amplified by the closed loop."""
+    Every recorded series agrees to CLOSED_LOOP_RTOL relative to its magnitude: the tick-level round-off (1e-14)
+    grows through the closed loop and the impact to a measured worst of 7.8e-13 (``ctrl/internal_force``; torques
+    differ by 5e-12 N m at the end), so 1e-10 leaves a margin of about 100 for the chaotic amplification."""
     sim_mod = pytest.importorskip("mic_pin.sim")
     scenes = pytest.importorskip("mic_pin.sim.scenes")
     from mic_pin.trajectory import PointToPoint
@@ -206,7 +218,7 @@ def test_closed_loop_runs_agree() -> None:
         assert ctl.backend == ("numba" if jit else "python")
     a, b = results
     assert a.keys() == b.keys()
-    assert np.abs(b["contact_force"][:, 0]).max() > 1.0  # it does hit the wall
+    assert np.abs(b["contact_force"][:, 0]).max() > 100.0  # it does hit the wall
     worst = {}
     for k in b.keys():
         x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
@@ -216,7 +228,7 @@ def test_closed_loop_runs_agree() -> None:
     assert not bad, (bad, max(worst.values()))
 
 
-CLOSED_LOOP_RTOL = 1e-9
+CLOSED_LOOP_RTOL = 1e-10
 
 
 # ---------------------------------------------------------------------------------------------------------------
