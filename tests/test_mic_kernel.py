@@ -36,6 +36,12 @@ GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([2
 PAYLOAD = Payload.box(1.5, [0.3, 0.2, 0.1])  # unequal sides: a non-zero gyroscopic F_omega
 
 
+@pytest.fixture(autouse=True)
+def _jit_enabled(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These tests are about the compiled path: independent of a MIC_PIN_JIT=0 in the caller's environment."""
+    monkeypatch.delenv("MIC_PIN_JIT", raising=False)
+
+
 @functools.cache
 def _robots(kinds: tuple[str, ...]) -> tuple[Robot, ...]:
     """Robots on a circle around the origin, facing it (Pandas at 0.9 m, a UR5 at 0.55 m)."""
