@@ -172,9 +172,12 @@ class ObjectLevelController:
         Hee = np.array([a.pose.homogeneous for a in arms])  # (n, 4, 4): one stack for EE positions and rotations
         P_ee = Hee[:, :3, 3]
         r_ee = P_ee - obj.position
-        W_meas = np.array(meas.wrist_wrenches, dtype=float)
-        if W_meas.shape != (n, 6):
-            W_meas = W_meas.reshape(n, 6)
+        try:
+            W_meas = np.array(meas.wrist_wrenches, dtype=float)
+            if W_meas.shape != (n, 6):
+                W_meas = W_meas.reshape(n, 6)
+        except ValueError as e:  # ragged or wrongly sized wrenches
+            raise ShapeError("measurement.wrist_wrenches", (n, 6), tuple(np.shape(meas.wrist_wrenches[0]))) from e
         # ee_wrench_on_object(W_meas, P_ee, com): f = sum f_i, n_G = sum n_i + r_i x f_i, in Python floats (a few
         # dozen float operations cost less than the numpy calls they replace)
         fx = fy = fz = mx = my = mz = 0.0
@@ -247,7 +250,7 @@ class MIC(ObjectLevelController):
     Arguments as :class:`ObjectLevelController`, plus ``ee_contact_term``: ``"rigid_image"`` (default: the
     rigid-body image of M_des^-1 F_c_hat at each EE, consistent with the object's command) or ``"object"`` (the
     paper's literal (24b): the object's F_c_hat on the EE rows). Both agree when the contact wrench has no moment
-    about the CoM (the paper's examples).
+    about the CoM (the paper's examples). ``jit``: use the compiled tick where it applies (see Backends).
 
     Diagnostics (recorded by the simulator as ``ctrl/<name>``): ``e``, ``e_dot`` (object error, model
     coordinates), ``xdd_cmd`` (A.2), ``F_c_hat`` (model coordinates), ``ee_error{i}``, ``ee_error_dot{i}`` (arm
@@ -256,11 +259,18 @@ class MIC(ObjectLevelController):
     ``internal_force`` (norm of the internal part of the measured wrist wrenches [N, N m]). Every diagnostic array
     is this tick's own (never overwritten by a later tick).
 
-    Cost (``benchmarks/bench_mic.py``): when every arm has a ``full`` task in angular coordinates, the EE laws of
-    all arms are evaluated together and each arm's torque by :func:`controllers.base.task_torque` (no
-    :math:`\\Lambda`, :math:`\\tilde C` or N formed); other layouts take a per-arm path with the same law. The
-    never-NaN guarantee is one finiteness check per arm on its final torque; the inputs are checked by
-    :meth:`mic_pin.arm.Arm.update` (non-finite q or v raise there).
+    Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
+    compiled kernel covers (every arm on a ``full`` task, angular coordinates, the minimum-norm distribution with
+    unit weights and no F_int, rigid or pivot grasps, an unfiltered (A.5) estimator; see
+    :func:`controllers.mic_kernel.kernel_support`) the whole law after the Pinocchio calls runs in one numba
+    kernel (:mod:`controllers.mic_kernel`; two Pandas: about 32 us a tick, against about 110 us in Python).
+    Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path: when every arm has a ``full`` task in
+    angular coordinates the EE laws of all arms are evaluated together and each arm's torque by
+    :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed); other layouts take a
+    per-arm path with the same law. :attr:`backend` (``"numba"`` or ``"python"``) and :attr:`backend_reason` say
+    which and why. The never-NaN guarantee is one finiteness check per arm on its final torque; non-finite q or v
+    raise :class:`~mic_pin.exceptions.NonFiniteError` (from :meth:`mic_pin.arm.Arm.update`, or after the compiled
+    tick found a non-finite torque).
 
     Example:
         >>> ctl = MIC(arms, payload, grasps, trajectory, ImpedanceGains(M_des, k_d, k_p),

@@ -56,7 +56,7 @@ from scipy.linalg.lapack import dsyevd as _dsyevd
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 from mic_pin.robots import Robot, scaled_copy
 
-__all__ = ["TASK_ROWS", "Arm", "TaskSelection"]
+__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "TaskSelection"]
 
 TaskSelection = Literal["full", "position", "planar", "planar_position"]
 
@@ -69,6 +69,11 @@ TASK_ROWS: dict[str, tuple[int, ...]] = {
 }
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: Cholesky pivots (squared diagonal of the factor) at or below this times the largest diagonal entry of the
+#: matrix count as a failed factorisation: the task is singular up to round-off (about m eps relative), and the
+#: pseudo-inverse is used instead. The compiled tick (controllers.mic_kernel.cholesky_inplace) applies it too.
+PIVOT_RTOL = 1e-13
 
 
 class Arm:
@@ -244,7 +249,8 @@ class Arm:
             A = self.J.dot(self.HinvJt)  # J H^-1 J^T; ndarray.dot: far less call overhead than @ on small arrays
             Ad = A + self._damp_eye if self._damp2 else A  # Λ⁻¹ (dpotrf copies it)
             c, info = _dpotrf(Ad)
-            if info == 0:
+            # a pivot at round-off level counts as a failure too (as in the compiled tick, controllers.mic_kernel)
+            if info == 0 and float(c.diagonal().min()) ** 2 > PIVOT_RTOL * float(Ad.diagonal().max()):
                 f = (A, Ad, c)
             else:
                 f = (A, Ad, None)

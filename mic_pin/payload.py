@@ -11,7 +11,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.exceptions import InvalidInputError, SingularityError
+from mic_pin.exceptions import InvalidInputError, ShapeError, SingularityError
 from mic_pin.validation import as_positive, as_spd, as_vector
 
 __all__ = [
@@ -300,6 +300,8 @@ class ObjectModel:
         self.position = pose.translation
         self.rotation = R
         tw = np.asarray(twist, dtype=float)
+        if tw.shape != (6,):
+            raise ShapeError("twist", (6,), tuple(tw.shape))
         self.twist = tw
         w = tw[3:]
         Iw = R.dot(self._inertia_body).dot(R.T)  # ndarray.dot: a fraction of @'s call overhead at this size

@@ -352,10 +352,9 @@ def test_singular_task_falls_back_to_the_python_path(kinds: list[str], q_at: lis
     assert fast.backend == "numba"  # a redone tick does not switch the controller off its compiled path
 
 
-@pytest.mark.xfail(strict=True, reason="known discrepancy: at the exactly singular q = 0 the kernel's Cholesky accepts "
-                   "a round-off pivot (~1e-17) and returns |tau| ~ 4.5e15 N m where LAPACK fails and the Python path "
-                   "takes the pseudo-inverse (|tau| ~ 66 N m)")
 def test_exactly_singular_stretched_panda_agrees_with_the_python_path() -> None:
+    """At q = 0 (a zero row in J, undamped) both paths see a round-off pivot (mic_pin.arm.PIVOT_RTOL) and take the
+    pseudo-inverse; before that test the kernel accepted a ~1e-17 pivot and returned |tau| ~ 4.5e15 N m."""
     sc = Scenario(["panda", "panda"], seed=0, q_at=[None, np.zeros(7)])
     a = sc.controller(True, damping=0.0, estimator="desired").compute(sc.meas())
     b = sc.controller(False, damping=0.0, estimator="desired").compute(sc.meas())
@@ -370,11 +369,6 @@ def _call(sc: Scenario, edit: Callable[[Measurement], None], jit: bool) -> Calla
     m = sc.meas()
     edit(m)
     return functools.partial(ctl.compute, m)
-
-
-PY_WRENCH_GAP = ("known gap: the Python path's np.array(meas.wrist_wrenches) raises numpy's ValueError "
-                 "(inhomogeneous shape), not ShapeError")
-PY_TWIST_GAP = "known gap: the Python path's ObjectModel.update unpacks twist[3:] and raises ValueError, not ShapeError"
 
 
 @pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
@@ -397,8 +391,7 @@ def test_nan_wrist_wrench_raises_controller_error(jit: bool) -> None:
         call()
 
 
-@pytest.mark.parametrize("jit", [True, pytest.param(False, marks=pytest.mark.xfail(
-    raises=ValueError, strict=True, reason=PY_WRENCH_GAP))], ids=["numba", "python"])
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
 def test_wrist_wrench_of_wrong_length_raises_shape_error(jit: bool) -> None:
     def edit(m: Measurement) -> None:
         m.wrist_wrenches[1] = np.zeros(5)
@@ -408,8 +401,7 @@ def test_wrist_wrench_of_wrong_length_raises_shape_error(jit: bool) -> None:
         call()
 
 
-@pytest.mark.parametrize("jit", [True, pytest.param(False, marks=pytest.mark.xfail(
-    raises=ValueError, strict=True, reason=PY_TWIST_GAP))], ids=["numba", "python"])
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
 def test_object_twist_of_wrong_length_raises_shape_error(jit: bool) -> None:
     def edit(m: Measurement) -> None:
         m.object_twist = np.zeros(5)

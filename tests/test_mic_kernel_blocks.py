@@ -1,4 +1,4 @@
-"""mic_pin.jit: the compiled log3 against Pinocchio's, the small Cholesky against numpy.linalg.
+"""controllers.mic_kernel's building blocks: the compiled log3 against Pinocchio's, the small Cholesky against numpy.
 
 Tolerances are measured, not guessed. ``log3`` follows Pinocchio 4 operation by operation, so the two differ by
 round-off only, but near pi the nominal branch is ill-conditioned: theta = acos((tr - 1) / 2) carries a round-off
@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin import jit
+from controllers import mic_kernel as jit
 
 EPS = float(np.finfo(float).eps)
 
