@@ -79,6 +79,24 @@ def _wrench6(w: Any) -> np.ndarray:
     return arr
 
 
+def _checked_reference(ref: Reference) -> Reference:
+    """A trajectory sample with float arrays of the exact shapes ((3,), (3, 3), (6,), (6,)): ``ref`` itself when
+    it has them (a few attribute reads), else converted, or ShapeError."""
+    try:
+        if (ref.position.shape == (3,) and ref.rotation.shape == (3, 3) and ref.twist.shape == (6,)
+                and ref.acceleration.shape == (6,)):
+            return ref
+    except AttributeError:  # not arrays (lists, tuples)
+        pass
+    out = []
+    for name, value, shape in zip(Reference._fields, ref, ((3,), (3, 3), (6,), (6,))):
+        arr = np.ascontiguousarray(value, dtype=float)
+        if arr.shape != shape:
+            raise ShapeError(f"trajectory.sample(t).{name}", shape, tuple(arr.shape))
+        out.append(arr)
+    return Reference(*out)
+
+
 class ObjectLevelController:
     """Shared object-level machinery of MIC and OIC (object model, grasp map, estimator, F_e,req).
 
@@ -166,7 +184,7 @@ class ObjectLevelController:
         arms = self.arms
         for arm, q, v in zip(arms, meas.q, meas.v):
             arm.update(q, v)
-        ref = self.trajectory.sample(meas.t)
+        ref = _checked_reference(self.trajectory.sample(meas.t))
         err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
         gm = self.grasp_map.update(pose, obj.S if self._euler else None)
         Hee = np.array([a.pose.homogeneous for a in arms])  # (n, 4, 4): one stack for EE positions and rotations
@@ -421,7 +439,7 @@ class MIC(ObjectLevelController):
             qs.append(arm.q)
             vs.append(arm.v)
         t = meas.t
-        ref = self.trajectory.sample(t)
+        ref = _checked_reference(self.trajectory.sample(t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         xdd_hat = est.acceleration(t, obj, ref.acceleration)
         est.last_acceleration = xdd_hat

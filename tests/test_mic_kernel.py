@@ -26,7 +26,7 @@ from mic_pin.exceptions import ControllerError, NonFiniteError, ShapeError
 from mic_pin.grasp import Grasp, GraspKind
 from mic_pin.payload import Payload
 from mic_pin.robots import Robot, load_robot
-from mic_pin.trajectory import ExponentialApproach
+from mic_pin.trajectory import ExponentialApproach, Reference
 
 RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
 ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
@@ -438,3 +438,36 @@ def test_compiled_diagnostics_are_each_ticks_own() -> None:
     changed = [k for k in held if not np.array_equal(second.diagnostics[k], held[k])]
     assert len(changed) >= len(held) - 1, changed  # the second tick did write new values (elsewhere)
     assert math.isfinite(float(second.diagnostics["internal_force"][0]))
+
+
+class _ListReference:
+    """A user trajectory whose samples are plain lists (or, with ``drop``, a position one entry short)."""
+
+    def __init__(self, base: Any, drop: bool = False) -> None:
+        self.base = base
+        self.drop = drop
+
+    def sample(self, t: float) -> Reference:
+        r = self.base.sample(t)
+        pos = r.position[:2] if self.drop else r.position
+        return Reference(pos.tolist(), r.rotation.tolist(), r.twist.tolist(), r.acceleration.tolist())
+
+
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
+def test_list_valued_reference_gives_the_same_torques(jit: bool) -> None:
+    sc = Scenario(["panda", "panda"], seed=96)
+    a = sc.controller(jit).compute(sc.meas())
+    ctl = sc.controller(jit)
+    ctl.trajectory = _ListReference(ctl.trajectory)
+    b = ctl.compute(sc.meas())
+    for x, y in zip(a.tau, b.tau):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
+def test_reference_of_wrong_shape_raises_shape_error(jit: bool) -> None:
+    sc = Scenario(["panda", "panda"], seed=97)
+    ctl = sc.controller(jit)
+    ctl.trajectory = _ListReference(ctl.trajectory, drop=True)
+    with pytest.raises(ShapeError, match=r"trajectory.sample\(t\).position"):
+        ctl.compute(sc.meas())
