@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.arm import TASK_ROWS, Arm, TaskSelection
+from mic_pin.arm import PIVOT_RTOL, TASK_ROWS, Arm, TaskSelection
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 from mic_pin.robots import Robot, load_robot, scaled_copy
 from tests.fd import fd_along_motion, fd_frame_jacobian
@@ -266,6 +266,32 @@ def test_planar_task_on_2r_is_rank_deficient_but_finite(robots: dict[str, Robot]
     assert np.all(np.isfinite(exact.Lambda)) and np.all(np.isfinite(exact.N))
     np.testing.assert_allclose(A @ exact.Lambda @ A, A, atol=1e-9)  # Λ is a generalised inverse of A
     np.testing.assert_allclose(exact.Lambda, np.linalg.pinv(A, rcond=1e-12), atol=1e-8)
+
+
+def test_round_off_pivot_counts_as_a_failed_factorisation(robots: dict[str, Robot]) -> None:
+    """Undamped Panda with q2 = q4 = 0 (stretched; J H⁻¹ Jᵀ singular or nearly so). At several such configurations
+    LAPACK reports success (info 0) with a pivot at round-off level, where the solve would be of size 1/eps; below
+    PIVOT_RTOL the pseudo-inverse takes over. Λ y then stays within ‖y‖ / (smallest non-negligible eigenvalue)."""
+    from scipy.linalg.lapack import dpotrf
+
+    arm = Arm(robots["panda"], damping=0.0)
+    rng = np.random.default_rng(0)
+    y = np.arange(1.0, 7.0)
+    traps = 0
+    for k in range(16):
+        q = np.zeros(7)
+        if k:
+            q[[0, 2, 4, 5, 6]] = rng.uniform(-1.0, 1.0, 5)
+        arm.update(q, np.zeros(7))
+        A = arm.J @ arm.Hinv @ arm.J.T
+        c, info = dpotrf(A)
+        traps += int(info == 0 and float(np.diag(c).min()) ** 2 < PIVOT_RTOL * float(np.diag(A).max()))
+        w = np.linalg.eigvalsh(A)
+        lam_min = float(w[w > 1e-12 * w[-1]].min())
+        ly = arm.apply_lambda(y)
+        assert np.linalg.norm(ly) <= np.linalg.norm(y) / lam_min * (1.0 + 1e-6), k
+        np.testing.assert_allclose(A @ ly, A @ np.linalg.pinv(A, rcond=1e-12) @ y, atol=1e-6 * np.linalg.norm(y))
+    assert traps >= 1  # the case the test is about occurs (4 of the 16 on this machine)
 
 
 # --------------------------------------------------------------------------- state handling and errors

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.exceptions import InvalidInputError, SingularityError
+from mic_pin.exceptions import InvalidInputError, ShapeError, SingularityError
 from mic_pin.payload import ObjectModel, Payload, object_dynamics
 
 
@@ -119,3 +119,29 @@ def test_error_euler_matches_angular_for_small_errors() -> None:
     e_e = eu.error(np.zeros(3), R_des, np.zeros(6), np.zeros(6)).e[3:]
     np.testing.assert_allclose(e_a, [1e-4, -2e-4, 3e-4], rtol=1e-6)
     np.testing.assert_allclose(eu.S @ e_e, e_a, rtol=1e-3)  # omega = S delta_dot to first order
+
+
+def test_set_measured_state_needs_angular_full_task() -> None:
+    pose, twist = pin.SE3.Identity(), np.zeros(6)
+    for kwargs in ({"coordinates": "euler"}, {"task": "planar"}):
+        model = ObjectModel(_payload(), **kwargs)  # type: ignore[arg-type]
+        with pytest.raises(InvalidInputError, match="angular coordinates"):
+            model.set_measured_state(pose.homogeneous, twist, np.zeros((3, 3)))
+
+
+def test_set_measured_state_points_at_the_model_buffers(rng: np.random.Generator) -> None:
+    """The compiled tick's state hand-over: views of the placement, the twist as given, M/F_omega the buffers."""
+    model = ObjectModel(_payload())
+    pose, twist = _random_state(rng)
+    H = pose.homogeneous
+    Iw = np.zeros((3, 3))
+    model.set_measured_state(H, twist, Iw)
+    np.testing.assert_array_equal(model.position, pose.translation)
+    np.testing.assert_array_equal(model.rotation, pose.rotation)
+    assert model.twist is twist and model.xdot is twist and model.inertia_world is Iw
+    assert model.M is model._M6 and model.F_omega is model._F6
+
+
+def test_update_with_wrong_twist_size_raises() -> None:
+    with pytest.raises(ShapeError, match="twist"):
+        ObjectModel(_payload()).update(pin.SE3.Identity(), np.zeros(5))
