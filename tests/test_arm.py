@@ -290,7 +290,7 @@ def test_round_off_pivot_counts_as_a_failed_factorisation(robots: dict[str, Robo
         lam_min = float(w[w > 1e-12 * w[-1]].min())
         ly = arm.apply_lambda(y)
         assert np.linalg.norm(ly) <= np.linalg.norm(y) / lam_min * (1.0 + 1e-6), k
-        np.testing.assert_allclose(A @ ly, A @ np.linalg.pinv(A, rcond=1e-12) @ y, atol=1e-6 * np.linalg.norm(y))
+        np.testing.assert_allclose(A @ ly, A @ np.linalg.pinv(A, rcond=1e-12) @ y, atol=1e-6 * float(np.linalg.norm(y)))
     assert traps >= 1  # the case the test is about occurs (4 of the 16 on this machine)
 
 
