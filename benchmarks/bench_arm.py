@@ -52,8 +52,9 @@ def bench_robot(name: str, task: TaskSelection, reps: int, seed: int = 0) -> dic
     model, fid = robot.model, robot.ee_frame_id
     data = model.createData()
     rng = np.random.default_rng(seed)
-    q = pin.randomConfiguration(model, np.maximum(model.lowerPositionLimit, -np.pi),
-                                np.minimum(model.upperPositionLimit, np.pi))
+    lo = np.maximum(model.lowerPositionLimit, -np.pi)
+    hi = np.minimum(model.upperPositionLimit, np.pi)
+    q = lo + (hi - lo) * rng.random(model.nq)  # revolute arms: seeded, unlike pin.randomConfiguration
     v = rng.normal(size=model.nv)
 
     def raw() -> None:

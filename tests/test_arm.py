@@ -26,7 +26,10 @@ def random_state(robot: Robot, rng: np.random.Generator, vscale: float = 1.0) ->
     model = robot.model
     lo = np.maximum(model.lowerPositionLimit, -np.pi)
     hi = np.minimum(model.upperPositionLimit, np.pi)
-    return pin.randomConfiguration(model, lo, hi), vscale * rng.normal(size=model.nv)
+    assert model.nq == model.nv  # revolute arms: a uniform draw in the limits is a configuration
+    # drawn from the seeded rng (pin.randomConfiguration uses Pinocchio's own global generator, whose state
+    # depends on which tests ran before in the same process)
+    return lo + (hi - lo) * rng.random(model.nq), vscale * rng.normal(size=model.nv)
 
 
 def closed_form_2r(name: str, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:

@@ -20,8 +20,10 @@ def ur5() -> Robot:
 
 
 def random_q(model: pin.Model, rng: np.random.Generator) -> np.ndarray:
-    return pin.randomConfiguration(model, np.maximum(model.lowerPositionLimit, -np.pi),
-                                   np.minimum(model.upperPositionLimit, np.pi))
+    lo = np.maximum(model.lowerPositionLimit, -np.pi)
+    hi = np.minimum(model.upperPositionLimit, np.pi)
+    assert model.nq == model.nv  # revolute arms; the seeded rng, not Pinocchio's global generator
+    return lo + (hi - lo) * rng.random(model.nq)
 
 
 def ee_pose(robot: Robot, q: np.ndarray) -> pin.SE3:
