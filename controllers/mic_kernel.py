@@ -189,6 +189,23 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:  # prag
         x[i] = s / L[i, i]
 
 
+@kernel
+def _mul33(A: np.ndarray, Bf: np.ndarray, bo: int, out: np.ndarray, oo: int) -> None:  # pragma: no cover
+    """out[oo:oo + 9] = A B (row-major), A the top-left 3x3 of a 2-D array, B = Bf[bo:bo + 9] row-major."""
+    for a in range(3):
+        for b in range(3):
+            out[oo + 3 * a + b] = A[a, 0] * Bf[bo + b] + A[a, 1] * Bf[bo + 3 + b] + A[a, 2] * Bf[bo + 6 + b]
+
+
+@kernel
+def _mul33t(Af: np.ndarray, ao: int, B: np.ndarray, out: np.ndarray, oo: int) -> None:  # pragma: no cover
+    """out[oo:oo + 9] = A B^T (row-major), A = Af[ao:ao + 9] row-major, B the top-left 3x3 of a 2-D array."""
+    for a in range(3):
+        for b in range(3):
+            out[oo + 3 * a + b] = (Af[ao + 3 * a] * B[b, 0] + Af[ao + 3 * a + 1] * B[b, 1]
+                                   + Af[ao + 3 * a + 2] * B[b, 2])
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # the MIC tick
 
@@ -355,14 +372,11 @@ def mic_tick(  # pragma: no cover - compiled
     y = np.empty(6)
     z = np.empty(6)
     # ---- 1. object model at the measured state: I_W = R I_b R^T, F_omega = (0, w x I_W w)
+    _mul33(H_obj, cf, oI, w, oIt)  # R I_b
+    _mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the Rerr slot, free until step 2)
     for a in range(3):
         for b in range(3):
-            w[oIt + 3 * a + b] = (H_obj[a, 0] * cf[oI + b] + H_obj[a, 1] * cf[oI + 3 + b]
-                                  + H_obj[a, 2] * cf[oI + 6 + b])
-    for a in range(3):
-        for b in range(3):
-            s = (w[oIt + 3 * a] * H_obj[b, 0] + w[oIt + 3 * a + 1] * H_obj[b, 1]
-                 + w[oIt + 3 * a + 2] * H_obj[b, 2])
+            s = w[oRe + 3 * a + b]
             Iw[a, b] = s
             M6[3 + a, 3 + b] = s
     w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
@@ -471,15 +485,8 @@ def mic_tick(  # pragma: no cover - compiled
             for a in range(6):
                 out[oXi + a] -= Ji[a, k] * vk
         # orientation error log3(R_ref R_off R_ee^T)
-        oRi = oR + 9 * i
-        for a in range(3):
-            for b in range(3):
-                w[oRdd + 3 * a + b] = (R_ref[a, 0] * cf[oRi + b] + R_ref[a, 1] * cf[oRi + 3 + b]
-                                       + R_ref[a, 2] * cf[oRi + 6 + b])
-        for a in range(3):
-            for b in range(3):
-                w[oRe + 3 * a + b] = (w[oRdd + 3 * a] * He[b, 0] + w[oRdd + 3 * a + 1] * He[b, 1]
-                                      + w[oRdd + 3 * a + 2] * He[b, 2])
+        _mul33(R_ref, cf, oR + 9 * i, w, oRdd)  # R_des = R_ref R_off
+        _mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
         log3_flat(w, oRe, out, oXi + 9, w[oWk:oWk + 12])
         for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
             w[oXa + a] = acc_ref[a] + w[oDv + a]
