@@ -122,6 +122,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--max-arms", type=int, default=8)
+    ap.add_argument("--plot", type=str, default=None, help="also write a figure of the table to this PNG path")
     args = ap.parse_args()
     ns = list(range(1, args.max_arms + 1))
     setups = {n: build(n) for n in ns}
@@ -178,6 +179,33 @@ def main() -> None:
             dev = float(np.max(np.abs(y - (slope * x + icpt)) / y))
             r2 = 1.0 - float(np.sum((y - (slope * x + icpt)) ** 2) / np.sum((y - y.mean()) ** 2))
             print(f"linear fit {name}: {icpt:.1f} + {slope:.1f} n us (R^2 {r2:.4f}, worst deviation {100 * dev:.1f} %)")
+    if args.plot:
+        plot(ns, med, np.median(ratio, axis=0), args.plot)
+        print(f"wrote {args.plot}")
+
+
+def plot(ns: list[int], med: np.ndarray, ratio: np.ndarray, path: str) -> None:
+    """Tick cost against n (compiled, Python path, raw Pinocchio) and the tick/raw ratio against the 3x target."""
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.0, 3.4), constrained_layout=True)
+    x = np.array(ns)
+    ax.plot(x, med[:, 2], "s-", color="0.55", label="Python path (jit=False)")
+    ax.plot(x, med[:, 0], "o-", color="C0", label="compiled tick (default)")
+    ax.plot(x, med[:, 3], "^--", color="C2", label="its raw Pinocchio calls")
+    ax.axhline(100.0, color="C3", lw=0.8, ls=":", label="target for 2 Pandas (100 us)")
+    ax.set_xlabel("number of Panda arms n")
+    ax.set_ylabel("median cost of one MIC tick [us]")
+    ax.set_ylim(bottom=0.0)
+    ax.legend(fontsize=8)
+    bx.plot(x, ratio, "o-", color="C0")
+    bx.axhline(3.0, color="C3", lw=0.8, ls=":", label="target: 3x")
+    bx.set_xlabel("number of Panda arms n")
+    bx.set_ylabel("compiled tick / raw Pinocchio calls")
+    bx.set_ylim(0.0, max(4.5, float(ratio.max()) * 1.1))
+    bx.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
