@@ -428,16 +428,10 @@ class MIC(ObjectLevelController):
                 break
         Iw = self._Iw
         obj.set_measured_state(H_obj, tw, Iw)
-        Hs, Js, Cs, His, acs, qs, vs = [], [], [], [], [], [], []
-        for arm, q, v in zip(self.arms, meas.q, meas.v):
+        arms = self.arms
+        for arm, q, v in zip(arms, meas.q, meas.v):
             arm.update(q, v, check_finite=False)  # a NaN reaches the torques: checked below
-            Hs.append(arm.pose.homogeneous)
-            Js.append(arm.J)
-            Cs.append(arm.C)
-            His.append(arm.Hinv)
-            acs.append(arm.dJdq)
-            qs.append(arm.q)
-            vs.append(arm.v)
+        kin = tuple([a._kin for a in arms])  # per arm (EE placement, J, C, H^-1, dJdq, q, v)
         t = meas.t
         ref = _checked_reference(self.trajectory.sample(t))  # (the kernel reads it without bounds checks)
         est = self.estimator
@@ -448,13 +442,12 @@ class MIC(ObjectLevelController):
             xdd_hat = np.asarray(xdd_hat, dtype=float)
         out, status = self._kernel_fn(
             ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
-            obj._M6, obj._F6, Iw, tuple(Hs), tuple(Js), tuple(Cs), tuple(His), tuple(acs), tuple(qs), tuple(vs),
-            self.diagnostics, k.cf, k.ci)
+            obj._M6, obj._F6, Iw, kin, self.diagnostics, k.cf, k.ci)
         if status > 0:
             return None
         if status < 0:
             i = -status - 1
-            arm = self.arms[i]
+            arm = arms[i]
             arm._check(arm.q, arm.nq, "q")  # NonFiniteError on a non-finite joint state, as Arm.update raises
             arm._check(arm.v, arm.nv, "v")
             tau = out[k.tau_slices[i]]

@@ -315,16 +315,16 @@ class MICKernel:
 def mic_tick(  # pragma: no cover - compiled
     p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
     tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
-    H_ee: Arrays, J: Arrays, C: Arrays, Hinv: Arrays, dJdq: Arrays, q: Arrays, v: Arrays, diagnostics: bool,
-    cf: np.ndarray, ci: np.ndarray,
+    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray,
 ) -> tuple[np.ndarray, int]:
     """One MIC tick (see the module doc).
 
     Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
     placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
     tuple of n (6,) arrays) [N, N m] at the EE origins; the object model's M (6x6), F_omega (6) and I_W (3x3)
-    buffers (written); per arm (tuples) the EE placement (4x4), J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot
-    (6), q, v; whether to compute the extra diagnostics; the packed constants of :class:`MICKernel`.
+    buffers (written); per arm a tuple (``Arm._kin``) of the EE placement (4x4), J (6, nv), C (nv), H^-1
+    (nv, nv), dJ/dt q_dot (6), q, v; whether to compute the extra diagnostics; the packed constants of
+    :class:`MICKernel`.
 
     The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
     count: about 20 ns, as much as the arithmetic it would save writing).
@@ -397,7 +397,7 @@ def mic_tick(  # pragma: no cover - compiled
         out[oed + a] = tw_ref[a] - tw_obj[a]
         w[oWm + a] = 0.0
     for i in range(n):
-        He = H_ee[i]
+        He = kin[i][0]
         Wi = W[i]
         rx = He[0, 3] - H_obj[0, 3]
         ry = He[1, 3] - H_obj[1, 3]
@@ -466,9 +466,7 @@ def mic_tick(  # pragma: no cover - compiled
     ot = 0
     op = o_post
     for i in range(n):
-        Ji = J[i]
-        vi = v[i]
-        He = H_ee[i]
+        He, Ji, Ci, Hi, dJi, qi, vi = kin[i]
         nqi = ci[4 + n + i]
         nvi = ci[4 + 2 * n + i]
         oXi = oX + 12 * i
@@ -502,7 +500,6 @@ def mic_tick(  # pragma: no cover - compiled
             w[oXa + 1] += w[oDv + 5] * re0 - w[oDv + 3] * re2
             w[oXa + 2] += w[oDv + 3] * re1 - w[oDv + 4] * re0
         # ---- 5. the operational-space torque (controllers.base.task_torque)
-        Hi = Hinv[i]
         for a in range(nvi):  # H^-1 J^T, (nv, 6) row-major
             for b in range(6):
                 w[oHJ + 6 * a + b] = 0.0
@@ -519,16 +516,13 @@ def mic_tick(  # pragma: no cover - compiled
                 for b in range(a + 1):
                     A[a, b] += jk * w[oHJ + 6 * k + b]
             A[a, a] += d2
-        dJi = dJdq[i]
         for a in range(6):
             y[a] = w[oXa + a] - dJi[a]
-        Ci = C[i]
         fl = ci[4 + i]
         for k in range(nvi):
             w[oT0 + k] = 0.0
         if fl & REDUNDANT:
             if fl & POSTURE:  # tau_0 = kp (q0 - q) - kd v through the null space
-                qi = q[i]
                 for k in range(nvi):
                     t0k = cf[op + nqi + k] * (cf[op + k] - qi[k]) - cf[op + nqi + nvi + k] * vi[k]
                     w[oT0 + k] = t0k

@@ -163,6 +163,7 @@ class Arm:
         # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
+        self._kin: tuple[np.ndarray, ...] = ()
         self._lazy: dict[str, Any] = {
             "twist": np.zeros(m), "HinvJt": np.zeros((nv, m)), "H": np.zeros((nv, nv)), "Lambda": np.zeros((m, m)),
             "Jbar": np.zeros((nv, m)), "C_tilde": np.zeros(m), "N": np.eye(nv), "cond": math.nan,
@@ -237,6 +238,9 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
+        # what the compiled MIC tick reads (controllers.mic_kernel), in one tuple: the EE placement (4x4), J, C,
+        # H^-1, dJ/dt q_dot, q, v
+        self._kin = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}
