@@ -343,6 +343,29 @@ class MIC(ObjectLevelController):
             self._kernel_fn = mic_kernel.mic_tick
             self.backend = "numba"
 
+    def warm_up(self) -> float:
+        """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not
+        pay for it: one tick on a synthetic measurement (each arm at its robot's ``q0`` at rest, the object at the
+        reference's start, no wrenches), after which the estimator is reset (:meth:`reset`).
+
+        Returns:
+            The time it took [s] (0.0 on the Python path, which has nothing to compile). Compiling takes a few
+            seconds the first time on a machine, loading the cached kernel about 0.3 s.
+        """
+        if self._kernel is None:
+            return 0.0
+        import time
+
+        t0 = time.perf_counter()
+        ref = self.trajectory.sample(0.0)
+        meas = Measurement(
+            t=0.0, q=[np.array(a.robot.q0, dtype=float) for a in self.arms], v=[np.zeros(a.nv) for a in self.arms],
+            object_pose=pin.SE3(np.asarray(ref.rotation, dtype=float), np.asarray(ref.position, dtype=float)),
+            object_twist=np.zeros(6), wrist_wrenches=[np.zeros(6) for _ in self.arms])
+        self._compute_compiled(meas)
+        self.reset()
+        return time.perf_counter() - t0
+
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
 

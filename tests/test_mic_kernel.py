@@ -471,3 +471,16 @@ def test_reference_of_wrong_shape_raises_shape_error(jit: bool) -> None:
     ctl.trajectory = _ListReference(ctl.trajectory, drop=True)
     with pytest.raises(ShapeError, match=r"trajectory.sample\(t\).position"):
         ctl.compute(sc.meas())
+
+
+def test_warm_up_compiles_and_leaves_no_state_behind() -> None:
+    """warm_up runs one compiled tick and resets the estimator: the next ticks equal an unwarmed twin's, bit for bit
+    (the velocity-difference history starts at the first real tick in both)."""
+    sc = Scenario(["panda", "panda"], seed=98, ticks=3)
+    warm = sc.controller(True, estimator="velocity_difference")
+    cold = sc.controller(True, estimator="velocity_difference")
+    assert warm.warm_up() > 0.0
+    for k in range(3):
+        a, b = warm.compute(sc.meas(k)), cold.compute(sc.meas(k))
+        assert max(_worst(a, b).values()) == 0.0
+    assert sc.controller(False).warm_up() == 0.0  # the Python path has nothing to compile
