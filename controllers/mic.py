@@ -187,7 +187,7 @@ class ObjectLevelController:
         ref = _checked_reference(self.trajectory.sample(meas.t))
         err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
         gm = self.grasp_map.update(pose, obj.S if self._euler else None)
-        Hee = np.array([a.pose.homogeneous for a in arms])  # (n, 4, 4): one stack for EE positions and rotations
+        Hee = np.array([a._kin[0] for a in arms])  # (n, 4, 4) EE placements (Arm.update's homogeneous matrices)
         P_ee = Hee[:, :3, 3]
         r_ee = P_ee - obj.position
         try:

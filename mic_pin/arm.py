@@ -160,10 +160,10 @@ class Arm:
         self.C = np.zeros(nv)
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
+        self._kin: tuple[np.ndarray, ...] = ()  # (EE placement 4x4, J, C, H^-1, dJdq, q, v) of the last update
         # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
-        self._kin: tuple[np.ndarray, ...] = ()
         self._lazy: dict[str, Any] = {
             "twist": np.zeros(m), "HinvJt": np.zeros((nv, m)), "H": np.zeros((nv, nv)), "Lambda": np.zeros((m, m)),
             "Jbar": np.zeros((nv, m)), "C_tilde": np.zeros(m), "N": np.eye(nv), "cond": math.nan,
@@ -188,7 +188,7 @@ class Arm:
         return arr
 
     def update(self, q: Any, v: Any, *, check_finite: bool = True) -> None:
-        """Recompute every task-space quantity at joint state ``(q, v)``.
+        """Move the arm to joint state ``(q, v)``: the Pinocchio calls, every other term on first access.
 
         One ``pin.computeAllTerms`` (forward kinematics with ``v`` and zero joint acceleration, CRBA, nonlinear
         effects, joint Jacobians), the EE frame placement, Jacobian, velocity and classical acceleration, and
@@ -238,8 +238,8 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        # what the compiled MIC tick reads (controllers.mic_kernel), in one tuple: the EE placement (4x4), J, C,
-        # H^-1, dJ/dt q_dot, q, v
+        # the EE placement as a 4x4 matrix and what the compiled MIC tick reads (controllers.mic_kernel), in one
+        # tuple: (placement, J, C, H^-1, dJ/dt q_dot, q, v)
         self._kin = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
