@@ -6,8 +6,8 @@ distribution (20) with unit weights and no F_int, rigid or pivot grasps, and an 
 of its :meth:`~mic_pin.estimation.ContactForceEstimator.acceleration` without a filter. Python still does what is
 not arithmetic: the measurement check, each :meth:`mic_pin.arm.Arm.update` (the Pinocchio calls), the reference
 sample, the estimator's acceleration (its history) and the output dictionary. The kernel then evaluates, with the
-same formulas and in the same order as the Python path (``tests/test_mic_kernel.py`` checks they agree to
-round-off, tick by tick and in closed loop):
+same formulas as the Python path but scalar loops in place of its array products (``tests/test_mic_kernel.py``
+checks the two agree to round-off, tick by tick and in closed loop):
 
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
    \\times I_W \\omega)` (written into the :class:`~mic_pin.payload.ObjectModel`'s own M and F_omega buffers);
