@@ -311,36 +311,27 @@ class MICKernel:
                    xdd_cmd_slice=xdd_cmd_slice, size=o)
 
 
+#: offsets of the fixed packed constants in ``cf`` (MICKernel.build): mass 0, I_body, F_o, [M^-1 k_d | M^-1 k_p |
+#: M^-1] (6x18), [M^-1 k_d; M^-1 k_p]^T (12x6), M^-1 (6x6), then the per-arm damping^2 (n) and the rest
+_C_I, _C_FO, _C_K3, _C_K2, _C_MI, _C_D = 1, 10, 16, 124, 196, 232
+#: fixed scratch slots: R I_b (9), a rotation (9), log3 work (12), the measured wrench (6), the required wrench (6),
+#: the latter in object axes (6), [w]x (9), Ka (9), M_des^-1 F_c (6), r_d (3), R_des (9), an EE acceleration (6)
+_W_SLOTS = (0, 9, 18, 30, 36, 42, 48, 57, 66, 72, 75, 84)
+_W_FIXED = 96
+_W_WRENCH = 36  # (the required object wrench, read by the two-phase tick)
+
+
 @kernel
-def mic_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
-    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
-    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray,
-) -> tuple[np.ndarray, int]:
-    """One MIC tick (see the module doc).
+def _layout(ci: np.ndarray) -> tuple[int, ...]:  # pragma: no cover - compiled
+    """Offsets of the packed constants, the flat output and the scratch, from the integer constants ``ci``.
 
-    Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
-    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
-    tuple of n (6,) arrays) [N, N m] at the EE origins; the object model's M (6x6), F_omega (6) and I_W (3x3)
-    buffers (written); per arm a tuple (``Arm._kin``) of the EE placement (4x4), J (6, nv), C (nv), H^-1
-    (nv, nv), dJ/dt q_dot (6), q, v; whether to compute the extra diagnostics; the packed constants of
-    :class:`MICKernel`.
-
-    The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
-    count: about 20 ns, as much as the arithmetic it would save writing).
-
-    Returns:
-        ``(out, status)``: the flat output (layout of :class:`MICKernel`) and 0, or ``1 + i`` when arm i's task
-        Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
+    Returns ``(n, kc, nb, oT, oR, oP, oC, oN, o_post, nvmax, oe, oed, ox, oF, oX, oQ, oFe, oRee, oWq, oWmb, oHJ,
+    oT0, wsize)``; the fixed offsets are the module's ``_C_*`` (constants) and ``_W_*`` (scratch).
     """
     n = ci[0]
     kc = ci[1]
-    size = ci[2]
-    rigid = ci[3] != 0
     nb = 6 * n
-    # ---- offsets of the packed constants (MICKernel.build)
-    oI, oFo, oK3, oK2, oMi, oD = 1, 10, 16, 124, 196, 232
-    oT = oD + n
+    oT = _C_D + n
     oR = oT + 3 * n
     oP = oR + 9 * n
     oC = oP + 6 * nb
@@ -351,26 +342,31 @@ def mic_tick(  # pragma: no cover - compiled
     for i in range(n):
         nvmax = max(nvmax, ci[4 + 2 * n + i])
         ntau += ci[4 + 2 * n + i]
-    # ---- output offsets: torques, e, e_dot, xdd_cmd, F_c_hat, X (n, 12), Q_f (n, 6), F_e,req (k), internal
+    # output: torques, e, e_dot, xdd_cmd, F_c_hat, X (n, 12), Q_f (n, 6), F_e,req (k), internal force
     oe = ntau
-    oed = oe + 6
-    ox = oe + 12
-    oF = oe + 18
     oX = oe + 24
     oQ = oX + 12 * n
     oFe = oQ + nb
-    out = np.zeros(size)
-    # ---- scratch (flat; offsets below) and the per-arm task-space solve
-    w = np.empty(96 + 3 * n + 2 * nb + 7 * nvmax)
-    oIt, oRe, oWk, oWm, oWr, oWb, oKw, oKa, oDv, oRd, oRdd, oXa = 0, 9, 18, 30, 36, 42, 48, 57, 66, 72, 75, 84
-    oRee = 96
+    # scratch: the fixed slots, then r_ee (n, 3), two (6n,) work vectors, H^-1 J^T (nv, 6), tau_0 (nv)
+    oRee = _W_FIXED
     oWq = oRee + 3 * n
     oWmb = oWq + nb
     oHJ = oWmb + nb
     oT0 = oHJ + 6 * nvmax
-    A = np.empty((6, 6))
-    y = np.empty(6)
-    z = np.empty(6)
+    return (n, kc, nb, oT, oR, oP, oC, oN, o_post, nvmax, oe, oe + 6, oe + 12, oe + 18, oX, oQ, oFe, oRee, oWq,
+            oWmb, oHJ, oT0, oT0 + nvmax)
+
+
+@kernel
+def _object_phase(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
+    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
+    kin: tuple[Arrays, ...], cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+) -> None:
+    """Steps 1-3 of the tick up to the required object wrench (scratch slot ``_W_WRENCH``); see :func:`mic_tick`."""
+    n, _, _, _, _, _, _, _, _, _, oe, oed, ox, oF, _, _, _, oRee, _, _, _, _, _ = _layout(ci)
+    oI, oFo, oK3 = _C_I, _C_FO, _C_K3
+    oIt, oRe, oWk, oWm, oWr, _, _, _, _, _, _, _ = _W_SLOTS
     # ---- 1. object model at the measured state: I_W = R I_b R^T, F_omega = (0, w x I_W w)
     _mul33(H_obj, cf, oI, w, oIt)  # R I_b
     _mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the Rerr slot, free until step 2)
@@ -417,7 +413,7 @@ def mic_tick(  # pragma: no cover - compiled
         for b in range(6):
             s += M6[a, b] * xdd_hat[b]
         out[oF + a] = s + (F6[a] - cf[oFo + a] - w[oWm + a])
-    # ---- 3. (A.2) and the required object wrench, distributed by G# (20) in the object frame
+    # ---- 3. (A.2) and the required object wrench
     for a in range(6):
         s = acc_ref[a]
         for b in range(6):
@@ -429,6 +425,15 @@ def mic_tick(  # pragma: no cover - compiled
         for b in range(6):
             s += M6[a, b] * out[ox + b]
         w[oWr + a] = s + F6[a] - cf[oFo + a] - out[oF + a]
+
+
+@kernel
+def _grasp_phase(H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray,  # pragma: no cover - compiled
+                 w: np.ndarray) -> None:
+    """The required object wrench distributed by G# (20) in the object frame: Q_f, world-aligned wrenches at the
+    grasp points (the output's Q_f slot)."""
+    n, _, _, _, _, oP, _, _, _, _, _, _, _, _, _, oQ, _, _, _, _, _, _, _ = _layout(ci)
+    _, _, _, _, oWr, oWb, _, _, _, _, _, _ = _W_SLOTS
     for blk in range(0, 6, 3):  # (R^T f, R^T n)
         for a in range(3):
             w[oWb + blk + a] = (H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1]
@@ -444,6 +449,22 @@ def mic_tick(  # pragma: no cover - compiled
             ob2 += cf[oP + 6 * (3 * r + 2) + b] * wbb
         for a in range(3):
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
+
+
+@kernel
+def _ee_phase(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray, W: Arrays,
+    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+) -> int:
+    """Steps 4-6 from Q_f (the output's slot) to the torques and diagnostics; returns the status of
+    :func:`mic_tick`."""
+    n, kc, nb, oT, oR, _, oC, oN, o_post, _, _, _, _, oF, oX, oQ, oFe, oRee, oWq, oWmb, oHJ, oT0, _ = _layout(ci)
+    oK2, oMi, oD = _C_K2, _C_MI, _C_D
+    _, oRe, oWk, _, _, _, oKw, oKa, oDv, oRd, oRdd, oXa = _W_SLOTS
+    rigid = ci[3] != 0
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
     # ---- 4. EE references (25), errors and commanded accelerations (24b)
     wd0, wd1, wd2 = tw_ref[3], tw_ref[4], tw_ref[5]
     w[oKw], w[oKw + 1], w[oKw + 2] = 0.0, -wd2, wd1
@@ -535,7 +556,7 @@ def mic_tick(  # pragma: no cover - compiled
                     y[a] += ck * w[oHJ + 6 * k + a]
         op += nqi + 2 * nvi
         if not cholesky_inplace(A):
-            return out, 1 + i
+            return 1 + i
         cholesky_solve(A, y, z)
         for a in range(6):
             z[a] += out[oQ + 6 * i + a]
@@ -575,4 +596,59 @@ def mic_tick(  # pragma: no cover - compiled
         for a in range(nb):
             ss += w[oWq + a] * w[oWq + a]
         out[oFe + kc] = math.sqrt(ss)
-    return out, status
+    return status
+
+
+@kernel
+def mic_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
+    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
+    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """One MIC tick (see the module doc).
+
+    Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
+    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
+    tuple of n (6,) arrays) [N, N m] at the EE origins; the object model's M (6x6), F_omega (6) and I_W (3x3)
+    buffers (written); per arm a tuple (``Arm._kin``) of the EE placement (4x4), J (6, nv), C (nv), H^-1
+    (nv, nv), dJ/dt q_dot (6), q, v; whether to compute the extra diagnostics; the packed constants of
+    :class:`MICKernel`.
+
+    The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
+    count: about 20 ns, as much as the arithmetic it would save writing).
+
+    Returns:
+        ``(out, status)``: the flat output (layout of :class:`MICKernel`) and 0, or ``1 + i`` when arm i's task
+        Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
+    """
+    out = np.zeros(ci[2])
+    w = np.empty(_layout(ci)[-1])
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
+    _grasp_phase(H_obj, cf, ci, out, w)
+    return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
+
+
+@kernel
+def mic_object_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
+    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
+    kin: tuple[Arrays, ...], cf: np.ndarray, ci: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The first half of a two-phase tick (an internal-force solver between the halves): the object level up to
+    the required object wrench. Returns ``(out, w)``: the output being filled and the scratch, whose slot
+    ``_W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller writes Q_f into the
+    output and calls :func:`mic_ee_tick`."""
+    out = np.zeros(ci[2])
+    w = np.empty(_layout(ci)[-1])
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
+    return out, w
+
+
+@kernel
+def mic_ee_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray, W: Arrays,
+    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+) -> int:
+    """The second half of a two-phase tick: from the Q_f the caller wrote into ``out`` to the torques and
+    diagnostics (in ``out``); returns the status of :func:`mic_tick`."""
+    return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
