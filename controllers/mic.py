@@ -157,6 +157,7 @@ class ObjectLevelController:
         self.estimator = make_estimator(estimator)
         self.internal_force_solver: InternalForceSolver = internal_force_solver or MinimumNormSolver()
         self._f_int = as_internal_force(internal_force, self.grasp_map.k)
+        self._f_int_given = internal_force is not None
         self._Minv, self._Kd, self._Kp = gains.matrices()
         self._K3 = np.hstack([self._Kd, self._Kp, self._Minv])  # [M^-1 k_d, M^-1 k_p, M^-1]
         self._euler = coordinates == "euler"
@@ -278,10 +279,11 @@ class MIC(ObjectLevelController):
     is this tick's own (never overwritten by a later tick).
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
-    compiled kernel covers (every arm on a ``full`` task, angular coordinates, the minimum-norm distribution with
-    unit weights and no F_int, rigid or pivot grasps, an unfiltered (A.5) estimator; see
-    :func:`controllers.mic_kernel.kernel_support`) the whole law after the Pinocchio calls runs in one numba
-    kernel (:mod:`controllers.mic_kernel`; two Pandas: about 32 us a tick, against about 110 us in Python).
+    compiled kernel covers (every arm on a ``full`` task, angular coordinates, unit task weights, rigid or pivot
+    grasps, an unfiltered (A.5) estimator; see :func:`controllers.mic_kernel.kernel_support`) the whole law after
+    the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`; two Pandas: about 32 us a tick,
+    against about 110 us in Python), or, with an internal-force solver other than the minimum-norm or an F_int
+    input, in two compiled halves with the solver called between them.
     Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path: when every arm has a ``full`` task in
     angular coordinates the EE laws of all arms are evaluated together and each arm's torque by
     :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed); other layouts take a
@@ -316,6 +318,7 @@ class MIC(ObjectLevelController):
         self.jit = bool(jit)
         self._kernel: Any = None
         self._kernel_fn: Any = None
+        self._kernel_halves: tuple[Any, Any] = (None, None)
         self._Iw = np.zeros((3, 3))  # the object's world inertia, refreshed in place by the compiled tick
         self._kernel_for: tuple[Any, Any] = (None, None)
         self.backend = "python"
@@ -341,6 +344,7 @@ class MIC(ObjectLevelController):
         if reason is None:
             self._kernel = mic_kernel.MICKernel.build(self)
             self._kernel_fn = mic_kernel.mic_tick
+            self._kernel_halves = (mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
             self.backend = "numba"
 
     def warm_up(self) -> float:
@@ -463,9 +467,23 @@ class MIC(ObjectLevelController):
         k = self._kernel
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
-        out, status = self._kernel_fn(
-            ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
-            obj._M6, obj._F6, Iw, kin, self.diagnostics, k.cf, k.ci)
+        f_e: np.ndarray | None = None
+        if not k.two_phase:
+            out, status = self._kernel_fn(
+                ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
+                obj._M6, obj._F6, Iw, kin, self.diagnostics, k.cf, k.ci)
+        else:  # compiled object level, the internal-force solver, compiled EE level
+            first, second = self._kernel_halves
+            out, work = first(ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
+                              obj._M6, obj._F6, Iw, kin, k.cf, k.ci)
+            wrench = work[k.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
+            gm = self.grasp_map.update(meas.object_pose)
+            f_e = np.asarray(self.internal_force_solver.solve(InternalForceRequest(
+                wrench=wrench, grasp=gm, f_int=self._f_int(t), arms=arms, object_model=obj, measurement=meas)),
+                dtype=float)
+            out[k.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
+            status = second(ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, W, kin,
+                            self.diagnostics, k.cf, k.ci, out, work)
         if status > 0:
             return None
         if status < 0:
@@ -478,6 +496,8 @@ class MIC(ObjectLevelController):
         est.observe_command(out[k.xdd_cmd_slice])
         diag = {name: out[sl] for name, sl in k.diag_slices}
         if self.diagnostics:
+            if f_e is not None:
+                out[k.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
             for name, sl in k.extra_slices:
                 diag[name] = out[sl]
         return ControlOutput(tau=[out[sl] for sl in k.tau_slices], diagnostics=diag)

@@ -1,19 +1,22 @@
 """The compiled MIC tick: the whole law of :class:`controllers.mic.MIC` after the Pinocchio calls, in one numba kernel.
 
 :meth:`MIC.compute <controllers.mic.MIC.compute>` takes this path when the layout allows it (see
-:func:`kernel_support`): every arm on a ``full`` task, angular object coordinates, the paper's minimum-norm
-distribution (20) with unit weights and no F_int, rigid or pivot grasps, and an estimator whose estimate is (A.5)
-of its :meth:`~mic_pin.estimation.ContactForceEstimator.acceleration` without a filter. Python still does what is
-not arithmetic: the measurement check, each :meth:`mic_pin.arm.Arm.update` (the Pinocchio calls), the reference
-sample, the estimator's acceleration (its history) and the output dictionary. The kernel then evaluates, with the
-same formulas as the Python path but scalar loops in place of its array products (``tests/test_mic_kernel.py``
-checks the two agree to round-off, tick by tick and in closed loop):
+:func:`kernel_support`): every arm on a ``full`` task, angular object coordinates, unit task weights, rigid or
+pivot grasps, and an estimator whose estimate is (A.5) of its
+:meth:`~mic_pin.estimation.ContactForceEstimator.acceleration` without a filter. With the paper's minimum-norm
+distribution (20) it is one kernel, :func:`mic_tick`; with another internal-force solver (the friction-cone QP,
+say) or an F_int input the tick runs in two compiled halves (:func:`mic_object_tick`, :func:`mic_ee_tick`) with
+the solver called in Python between them. Python still does what is not arithmetic: the measurement check, each
+:meth:`mic_pin.arm.Arm.update` (the Pinocchio calls), the reference sample, the estimator's acceleration (its
+history) and the output dictionary. The kernel then evaluates, with the same formulas as the Python path but
+scalar loops in place of its array products (``tests/test_mic_kernel.py`` checks the two agree to round-off,
+tick by tick and in closed loop):
 
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
    \\times I_W \\omega)` (written into the :class:`~mic_pin.payload.ObjectModel`'s own M and F_omega buffers);
 2. the object error, the total measured EE wrench at the CoM and :math:`\\hat F_c` (A.5);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
-   the grasp map's constant object-frame matrix;
+   the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
 4. each EE's reference (25), errors and commanded acceleration (24b);
 5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law (Cholesky of
    :math:`J H^{-1} J^T + \\lambda^2 I`), and a finiteness check;
@@ -50,7 +53,10 @@ from mic_pin.estimation import ContactForceEstimator
 if TYPE_CHECKING:  # pragma: no cover
     from controllers.mic import MIC
 
-__all__ = ["MICKernel", "cholesky_inplace", "cholesky_solve", "kernel_support", "log3", "log3_flat", "mic_tick"]
+__all__ = [
+    "MICKernel", "cholesky_inplace", "cholesky_solve", "kernel_support", "log3", "log3_flat", "mic_ee_tick",
+    "mic_object_tick", "mic_tick", "two_phase",
+]
 
 # ---------------------------------------------------------------------------------------------------------------
 # compiled building blocks (in this file: numba's disk cache tracks a kernel's own source file only, so a change
@@ -217,15 +223,18 @@ POSTURE = 2
 
 
 def kernel_support(ctl: MIC) -> str | None:
-    """None when ``ctl`` can take the compiled tick, else the reason it cannot (shown as ``ctl.backend_reason``)."""
+    """None when ``ctl`` can take the compiled tick, else the reason it cannot (shown as ``ctl.backend_reason``).
+
+    An internal-force solver other than :class:`~controllers.base.MinimumNormSolver` (e.g. the friction-cone QP,
+    :class:`mic_pin.internal_forces.FrictionQPSolver`) or an F_int input makes it a two-phase tick
+    (:func:`two_phase`): compiled object level, the solver in Python, compiled EE level.
+    """
     if not ctl._fast_full:
         return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
     if ctl._compliant.size:
         return "compliant grasps"
     if ctl.grasp_map._pinv_body is None:
         return "task weights W other than the identity (or a rank-deficient grasp)"
-    if type(ctl.internal_force_solver) is not MinimumNormSolver or ctl._f_int(0.0) is not None:
-        return "an internal-force input or solver other than the minimum-norm (20)"
     est = ctl.estimator
     if type(est).estimate is not ContactForceEstimator.estimate or est.filter_time_constant > 0.0:
         return f"estimator {type(est).__name__} (only unfiltered (A.5) estimators are compiled)"
@@ -233,6 +242,12 @@ def kernel_support(ctl: MIC) -> str | None:
         if s.redundant and s.posture is not None and not s.vector_space:
             return f"arm {i}'s posture task on a configuration space that is not a vector space"
     return None
+
+
+def two_phase(ctl: MIC) -> bool:
+    """Whether ``ctl``'s compiled tick runs in two halves around its internal-force solver (the solver is not the
+    plain :class:`~controllers.base.MinimumNormSolver`, or there is an F_int input)."""
+    return type(ctl.internal_force_solver) is not MinimumNormSolver or ctl._f_int_given
 
 
 @dataclass
@@ -252,7 +267,12 @@ class MICKernel:
         diag_slices: (name, slice) of the always-recorded diagnostics.
         extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
         xdd_cmd_slice: The slice of the commanded object acceleration.
+        q_slice: The slice of Q_f (n, 6), the wrenches at the grasp points (written by the caller in a two-phase
+            tick).
+        fe_slice: The slice of F_e,req (stacked grasp components).
+        wrench_slice: The slice of the required object wrench in the scratch of :func:`mic_object_tick`.
         size: Output length.
+        two_phase: Whether the tick runs in two halves around the controller's internal-force solver.
     """
 
     n: int
@@ -263,7 +283,11 @@ class MICKernel:
     diag_slices: list[tuple[str, slice]]
     extra_slices: list[tuple[str, slice]]
     xdd_cmd_slice: slice
+    q_slice: slice
+    fe_slice: slice
+    wrench_slice: slice
     size: int
+    two_phase: bool
 
     @classmethod
     def build(cls, ctl: MIC) -> MICKernel:
@@ -301,14 +325,18 @@ class MICKernel:
             diag.append((f"ee_error_dot{i}", slice(o + 12 * i, o + 12 * i + 6)))
         o += 12 * n
         extra = [(f"Q_f{i}", slice(o + 6 * i, o + 6 * i + 6)) for i in range(n)]
+        q_slice = slice(o, o + 6 * n)
         o += 6 * n
-        extra.append(("F_e_req", slice(o, o + gm.k)))
+        fe_slice = slice(o, o + gm.k)
+        extra.append(("F_e_req", fe_slice))
         o += gm.k
         extra.append(("internal_force", slice(o, o + 1)))
         o += 1
         ci = np.array([n, gm.k, o, int(ctl._rigid), *flags, *(s.arm.nq for s in ctl.slots), *nv], dtype=np.int64)
         return cls(n=n, nv=nv, cf=cf, ci=ci, tau_slices=tau_slices, diag_slices=diag, extra_slices=extra,
-                   xdd_cmd_slice=xdd_cmd_slice, size=o)
+                   xdd_cmd_slice=xdd_cmd_slice, q_slice=q_slice, fe_slice=fe_slice,
+                   wrench_slice=slice(_W_WRENCH, _W_WRENCH + 6), size=o,
+                   two_phase=two_phase(ctl))
 
 
 #: offsets of the fixed packed constants in ``cf`` (MICKernel.build): mass 0, I_body, F_o, [M^-1 k_d | M^-1 k_p |

@@ -261,10 +261,8 @@ def _python_reason(**kw: Any) -> str:
     ({"coordinates": "euler"}, "angular"),
     ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
     ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
-    ({"internal_force_solver": _Subclass()}, "solver"),
-    ({"internal_force": np.zeros(12)}, "internal-force"),
     ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
-], ids=["euler", "filtered", "oracle", "solver_subclass", "constant_internal_force", "weights"])
+], ids=["euler", "filtered", "oracle", "weights"])
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
 
@@ -484,3 +482,45 @@ def test_warm_up_compiles_and_leaves_no_state_behind() -> None:
         a, b = warm.compute(sc.meas(k)), cold.compute(sc.meas(k))
         assert max(_worst(a, b).values()) == 0.0
     assert sc.controller(False).warm_up() == 0.0  # the Python path has nothing to compile
+
+
+@pytest.mark.parametrize("kw", [
+    {"internal_force_solver": _Subclass()},
+    {"internal_force": np.linspace(-3.0, 3.0, 12)},
+    {"internal_force": lambda t: np.full(12, 10.0 * t)},
+], ids=["solver_subclass", "constant_internal_force", "internal_force_of_t"])
+def test_two_phase_tick_matches_python(kw: dict[str, Any]) -> None:
+    """An internal-force solver or an F_int input: compiled object level, the solver in Python, compiled EE level."""
+    sc = Scenario(["panda", "panda"], seed=99, ticks=3)
+    fast, _, outs = _run_pair(sc, 3, **kw)
+    assert fast._kernel.two_phase
+    if "internal_force" in kw:  # F_int moves the grasp wrenches, not the object wrench
+        plain = sc.controller(True).compute(sc.meas(2))
+        assert np.abs(outs[-1].diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-3
+
+
+def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> None:
+    """MIC with the friction-cone QP (FrictionQPSolver, soft fingers, squeeze) through the friction demo's impact,
+    compiled (two-phase) against the Python path: every recorded series agrees to 1e-8 relative (measured worst
+    1.2e-12 on the wrenches and 3.9e-10 on the grasp-constraint residual, a quantity near zero; the QP's
+    active-set solve is exact, so round-off stays round-off)."""
+    from mic_pin.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.internal_forces import FrictionQPSolver
+    from mic_pin.tasks import run_task
+
+    settings = FrictionDemoSettings.fast()
+    task = friction_task(settings)
+    contacts = friction_contacts(settings)
+    results = []
+    for jit in (True, False):
+        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
+        ctl = task.make_controller("mic", internal_force_solver=solver, jit=jit)
+        assert isinstance(ctl, MIC) and ctl.backend == ("numba" if jit else "python")
+        results.append(run_task(task, ctl, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
+                                progress=False).result)
+    fast, ref = results
+    assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
+    for key in ref.series:
+        x, y = np.asarray(fast[key]), np.asarray(ref[key])
+        scale = max(float(np.abs(y).max()), ABS_FLOOR)
+        assert float(np.abs(x - y).max()) <= 1e-8 * scale, key
