@@ -14,6 +14,9 @@ states (per arm computeAllTerms, the EE frame placement, Jacobian and classical 
 sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp3 for the reference and the object
 placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.arm.Arm.update`.
 Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear in n.
+
+``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
+Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
 """
 
 from __future__ import annotations
@@ -123,6 +126,8 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--max-arms", type=int, default=8)
     ap.add_argument("--plot", type=str, default=None, help="also write a figure of the table to this PNG path")
+    ap.add_argument("--friction", action="store_true",
+                    help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)")
     args = ap.parse_args()
     ns = list(range(1, args.max_arms + 1))
     setups = {n: build(n) for n in ns}
@@ -182,6 +187,51 @@ def main() -> None:
     if args.plot:
         plot(ns, med, np.median(ratio, axis=0), args.plot)
         print(f"wrote {args.plot}")
+    if args.friction:
+        time_friction(max(args.rounds // 5, 2))
+
+
+class _Timed:
+    """A controller wrapper that records the wall time of every compute call [ns]."""
+
+    def __init__(self, ctl: MIC) -> None:
+        self.ctl = ctl
+        self.ns: list[int] = []
+
+    def reset(self) -> None:
+        self.ctl.reset()
+
+    def compute(self, meas: Measurement) -> object:
+        t0 = time.perf_counter_ns()
+        out = self.ctl.compute(meas)
+        self.ns.append(time.perf_counter_ns() - t0)
+        return out
+
+
+def time_friction(runs: int) -> None:
+    """MIC with the friction-cone QP on the friction demo's short run (two Pandas, soft fingers, an impact): the
+    median compute time over the run's ticks, compiled two-phase tick against the Python path, alternating runs."""
+    from mic_pin.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.internal_forces import FrictionQPSolver
+    from mic_pin.tasks import run_task
+
+    settings = FrictionDemoSettings.fast()
+    task = friction_task(settings)
+    contacts = friction_contacts(settings)
+    med: dict[bool, list[float]] = {True: [], False: []}
+    for _ in range(runs):
+        for jit in (True, False):
+            solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
+            ctl = task.make_controller("mic", internal_force_solver=solver, jit=jit)
+            assert isinstance(ctl, MIC)
+            ctl.warm_up()
+            timed = _Timed(ctl)
+            run_task(task, timed, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
+                     progress=False)
+            med[jit].append(float(np.median(timed.ns[5:])) * 1e-3)
+    c, p = float(np.median(med[True])), float(np.median(med[False]))
+    print(f"MIC + friction-cone QP (friction demo, {len(timed.ns)} ticks, median of {runs} runs): compiled "
+          f"two-phase tick {c:.1f} us, Python path {p:.1f} us, ratio {p / c:.2f}")
 
 
 def plot(ns: list[int], med: np.ndarray, ratio: np.ndarray, path: str) -> None:
