@@ -26,8 +26,8 @@ import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mic_pin.arm import Arm, TaskSelection
-from mic_pin.robots import load_robot
+from mic_pin.core.arm import Arm, TaskSelection
+from mic_pin.core.robots import load_robot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TARGET_PANDA_US = 25.0
@@ -98,19 +98,25 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     cases: list[tuple[str, TaskSelection]] = [("panda", "full"), ("ur5", "full"), ("planar_arm_1", "planar_position")]
     print(f"pinocchio {pin.__version__}, numpy {np.__version__}; medians over {args.reps} x 10 calls [us]")
-    print(f"{'robot':<14}{'task':<17}{'nv':>3}{'m':>3}{'Arm.update':>12}{'raw pin':>10}{'ratio':>8}"
-          f"{'+task':>8}{'+cond':>8}{'+all':>8}{'(CAT':>8}{'aba)':>7}")
+    print(
+        f"{'robot':<14}{'task':<17}{'nv':>3}{'m':>3}{'Arm.update':>12}{'raw pin':>10}{'ratio':>8}"
+        f"{'+task':>8}{'+cond':>8}{'+all':>8}{'(CAT':>8}{'aba)':>7}"
+    )
     results = {}
     for name, task in cases:
         r = bench_robot(name, task, args.reps)
         results[name] = r
-        print(f"{name:<14}{task:<17}{int(r['nv']):>3}{int(r['m']):>3}{r['update']:>12.2f}{r['raw']:>10.2f}"
-              f"{r['update'] / r['raw']:>8.2f}{r['update+task']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
-              f"{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}")
+        print(
+            f"{name:<14}{task:<17}{int(r['nv']):>3}{int(r['m']):>3}{r['update']:>12.2f}{r['raw']:>10.2f}"
+            f"{r['update'] / r['raw']:>8.2f}{r['update+task']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
+            f"{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}"
+        )
     panda = results["panda"]["update+all"]
     verdict = "meets" if panda <= TARGET_PANDA_US else "MISSES"
-    print(f"Panda Arm.update with every task-space term median {panda:.2f} us {verdict} the "
-          f"{TARGET_PANDA_US:.0f} us target (update alone {results['panda']['update']:.2f} us)")
+    print(
+        f"Panda Arm.update with every task-space term median {panda:.2f} us {verdict} the "
+        f"{TARGET_PANDA_US:.0f} us target (update alone {results['panda']['update']:.2f} us)"
+    )
     return 0
 
 

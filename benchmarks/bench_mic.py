@@ -12,7 +12,7 @@ default), ``lean`` the same with ``diagnostics=False``, ``python`` the pure-Pyth
 diagnostics on), ``raw pin`` only the Pinocchio calls one compiled tick makes, in the same order and at the same
 states (per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, ``data.nle``, the
 sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp3 for the reference and the object
-placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.arm.Arm.update`.
+placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`.
 Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear in n.
 
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
@@ -29,12 +29,12 @@ import numpy as np
 import pinocchio as pin
 
 from controllers import MIC, ImpedanceGains, PostureTask
-from mic_pin.arm import Arm
-from mic_pin.control import Measurement
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Payload
-from mic_pin.robots import Robot, load_robot
-from mic_pin.trajectory import ExponentialApproach
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Payload
+from mic_pin.core.robots import Robot, load_robot
+from mic_pin.core.trajectory import ExponentialApproach
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -55,13 +55,30 @@ def build(n: int, seed: int = 0, jit: bool = True) -> tuple[MIC, Measurement, li
     centre = np.mean([a.position for a in arms], axis=0)
     obj = pin.SE3(np.eye(3), centre)
     grasps = [Grasp(i, obj.actInv(a.pose)) for i, a in enumerate(arms)]
-    gains = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
-                           k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
+    gains = ImpedanceGains(
+        M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]),
+        k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
+        k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
+    )
     goal = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.2])), centre + np.array([0.1, 0.0, 0.05]))
-    ctl = MIC(arms, Payload.box(1.5, [0.2, 0.2, 0.2]), grasps, ExponentialApproach(obj, goal, 0.5), gains,
-              estimator="velocity_difference", posture=[PostureTask(q0=r.q0) for r in robots], jit=jit)
-    meas = Measurement(t=0.0, q=qs, v=vs, object_pose=obj, object_twist=0.05 * rng.normal(size=6),
-                       wrist_wrenches=[rng.normal(size=6) for _ in arms])
+    ctl = MIC(
+        arms,
+        Payload.box(1.5, [0.2, 0.2, 0.2]),
+        grasps,
+        ExponentialApproach(obj, goal, 0.5),
+        gains,
+        estimator="velocity_difference",
+        posture=[PostureTask(q0=r.q0) for r in robots],
+        jit=jit,
+    )
+    meas = Measurement(
+        t=0.0,
+        q=qs,
+        v=vs,
+        object_pose=obj,
+        object_twist=0.05 * rng.normal(size=6),
+        wrist_wrenches=[rng.normal(size=6) for _ in arms],
+    )
     return ctl, meas, robots
 
 
@@ -109,7 +126,7 @@ def time_raw(robots: list[Robot], meas: Measurement, repeats: int) -> np.ndarray
 
 
 def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
-    """Per-tick wall times [us] of the controller's Arm.update calls alone (mic_pin.arm, part of the tick)."""
+    """Per-tick wall times [us] of the controller's Arm.update calls alone (mic_pin.core.arm, part of the tick)."""
     out = np.empty(repeats)
     pc = time.perf_counter_ns
     for k in range(repeats):
@@ -126,8 +143,11 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--max-arms", type=int, default=8)
     ap.add_argument("--plot", type=str, default=None, help="also write a figure of the table to this PNG path")
-    ap.add_argument("--friction", action="store_true",
-                    help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)")
+    ap.add_argument(
+        "--friction",
+        action="store_true",
+        help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)",
+    )
     args = ap.parse_args()
     ns = list(range(1, args.max_arms + 1))
     setups = {n: build(n) for n in ns}
@@ -160,22 +180,30 @@ def main() -> None:
     ratio = res[:, :, 0] / res[:, :, 3]  # per round
     ratio_lean = res[:, :, 1] / res[:, :, 3]
     print(f"MIC control tick, n Pandas [us]: median over {args.rounds} interleaved rounds of {B}-call block medians")
-    print("'tick' compiled path with diagnostics, 'lean' without, 'python' MIC(jit=False), 'raw pin' the Pinocchio "
-          "calls alone")
-    print(f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} "
-          f"{'py/tick':>8} {'Arm.update':>11}")
+    print(
+        "'tick' compiled path with diagnostics, 'lean' without, 'python' MIC(jit=False), 'raw pin' the Pinocchio "
+        "calls alone"
+    )
+    print(
+        f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} "
+        f"{'py/tick':>8} {'Arm.update':>11}"
+    )
     for j, n in enumerate(ns):
         tick, lean, py, raw, arms = med[j]
-        print(f"{n:>3} {tick:>8.1f} {lean:>8.1f} {py:>8.1f} {raw:>8.1f} {np.median(ratio[:, j]):>9.2f} "
-              f"{np.median(ratio_lean[:, j]):>9.2f} {py / tick:>8.1f} {arms:>11.1f}")
+        print(
+            f"{n:>3} {tick:>8.1f} {lean:>8.1f} {py:>8.1f} {raw:>8.1f} {np.median(ratio[:, j]):>9.2f} "
+            f"{np.median(ratio_lean[:, j]):>9.2f} {py / tick:>8.1f} {arms:>11.1f}"
+        )
     j2 = ns.index(2) if 2 in ns else 0
     lo, hi = res[:, j2].min(axis=0), res[:, j2].max(axis=0)
     tick, lean, py, raw = med[j2, 0], med[j2, 1], med[j2, 2], med[j2, 3]
-    print(f"{ns[j2]} Pandas: tick {tick:.1f} us (rounds {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
-          f"({lo[1]:.1f}-{hi[1]:.1f}), python path {py:.1f} us; raw Pinocchio calls {raw:.1f} us "
-          f"({lo[3]:.1f}-{hi[3]:.1f}); ratio tick/raw {np.median(ratio[:, j2]):.2f} (rounds "
-          f"{ratio[:, j2].min():.2f}-{ratio[:, j2].max():.2f}), lean/raw {np.median(ratio_lean[:, j2]):.2f} "
-          f"({ratio_lean[:, j2].min():.2f}-{ratio_lean[:, j2].max():.2f})")
+    print(
+        f"{ns[j2]} Pandas: tick {tick:.1f} us (rounds {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
+        f"({lo[1]:.1f}-{hi[1]:.1f}), python path {py:.1f} us; raw Pinocchio calls {raw:.1f} us "
+        f"({lo[3]:.1f}-{hi[3]:.1f}); ratio tick/raw {np.median(ratio[:, j2]):.2f} (rounds "
+        f"{ratio[:, j2].min():.2f}-{ratio[:, j2].max():.2f}), lean/raw {np.median(ratio_lean[:, j2]):.2f} "
+        f"({ratio_lean[:, j2].min():.2f}-{ratio_lean[:, j2].max():.2f})"
+    )
     if len(ns) >= 2:
         x = np.array(ns, dtype=float)
         for k, name in ((0, "tick"), (1, "lean"), (3, "raw")):
@@ -211,9 +239,9 @@ class _Timed:
 def time_friction(runs: int) -> None:
     """MIC with the friction-cone QP on the friction demo's short run (two Pandas, soft fingers, an impact): the
     median compute time over the run's ticks, compiled two-phase tick against the Python path, alternating runs."""
-    from mic_pin.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
     from mic_pin.internal_forces import FrictionQPSolver
-    from mic_pin.tasks import run_task
+    from mic_pin.scenarios import run_task
 
     settings = FrictionDemoSettings.fast()
     task = friction_task(settings)
@@ -226,12 +254,19 @@ def time_friction(runs: int) -> None:
             assert isinstance(ctl, MIC)
             ctl.warm_up()
             timed = _Timed(ctl)
-            run_task(task, timed, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
-                     progress=False)
+            run_task(
+                task,
+                timed,
+                dt=settings.dt,
+                integrator=settings.integrator,  # type: ignore[arg-type]
+                progress=False,
+            )
             med[jit].append(float(np.median(timed.ns[5:])) * 1e-3)
     c, p = float(np.median(med[True])), float(np.median(med[False]))
-    print(f"MIC + friction-cone QP (friction demo, {len(timed.ns)} ticks, median of {runs} runs): compiled "
-          f"two-phase tick {c:.1f} us, Python path {p:.1f} us, ratio {p / c:.2f}")
+    print(
+        f"MIC + friction-cone QP (friction demo, {len(timed.ns)} ticks, median of {runs} runs): compiled "
+        f"two-phase tick {c:.1f} us, Python path {p:.1f} us, ratio {p / c:.2f}"
+    )
 
 
 def plot(ns: list[int], med: np.ndarray, ratio: np.ndarray, path: str) -> None:

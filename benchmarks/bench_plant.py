@@ -27,9 +27,9 @@ import numpy as np
 import pinocchio as pin
 from tqdm import tqdm
 
-from mic_pin.control import ControlOutput, Measurement
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.scenarios.scenes import example2_scene, two_panda_box_scene
 from mic_pin.sim import SimResult, Simulator, solve_grasp_configuration
-from mic_pin.sim.scenes import example2_scene, two_panda_box_scene
 
 
 class JointPD:
@@ -47,8 +47,9 @@ class JointPD:
         return ControlOutput(tau=[self.kp * (qd - q) - self.kd * v for qd, q, v in zip(self.q_des, m.q, m.v)])
 
 
-def _time(sim: Simulator, ctrl: JointPD | None, duration: float, state: object,
-          repeat: int) -> tuple[float, float, float, SimResult]:
+def _time(
+    sim: Simulator, ctrl: JointPD | None, duration: float, state: object, repeat: int
+) -> tuple[float, float, float, SimResult]:
     cpu, wall = [], []
     res = None
     for _ in range(repeat):
@@ -70,8 +71,11 @@ def bench(repeat: int, integrators: list[str]) -> None:
         ("two pandas", "zero torque (collapse)", pandas.scene, pandas.state, None, 1.0),
         ("two pandas", "joint PD hold", pandas.scene, pandas.state, JointPD(pandas.state.q, 400.0, 40.0), 5.0),
     ]
-    print(f"{'scene':<11} {'controller':<24} {'integr.':<6} {'dt':>6} {'T [s]':>6} {'cpu [s]':>8} {'wall [s]':>8} "
-          f"{'steps/s':>9} {'RTF':>6} {'RTF best':>8}  notes", flush=True)
+    print(
+        f"{'scene':<11} {'controller':<24} {'integr.':<6} {'dt':>6} {'T [s]':>6} {'cpu [s]':>8} {'wall [s]':>8} "
+        f"{'steps/s':>9} {'RTF':>6} {'RTF best':>8}  notes",
+        flush=True,
+    )
     bar = _bar(len(cases) * len(integrators), "bench plant")
     for name, cname, scene, state, ctrl, T in cases:
         for integ in integrators:
@@ -92,8 +96,11 @@ def bench(repeat: int, integrators: list[str]) -> None:
                 bar.write(f"{name:<11} {cname:<24} {integ:<6} failed: {e}", file=sys.stdout)
                 bar.update(1)
                 continue
-            bar.write(f"{name:<11} {cname:<24} {integ:<6} {dt:>6.0e} {T:>6.1f} {cpu:>8.3f} {wall:>8.3f} "
-                      f"{steps / cpu:>9.0f} {T / cpu:>6.1f} {T / best:>8.1f}  {note}", file=sys.stdout)
+            bar.write(
+                f"{name:<11} {cname:<24} {integ:<6} {dt:>6.0e} {T:>6.1f} {cpu:>8.3f} {wall:>8.3f} "
+                f"{steps / cpu:>9.0f} {T / cpu:>6.1f} {T / best:>8.1f}  {note}",
+                file=sys.stdout,
+            )
             bar.update(1)
     bar.close()
 
@@ -110,14 +117,20 @@ def convergence() -> None:
     ctrl = JointPD(behind.q, 300.0, 60.0)
 
     def run(integ: str, dt: float) -> SimResult:
-        return Simulator(ex2.scene, dt=dt, control_period=1e-3, integrator=integ,  # type: ignore[arg-type]
-                         baumgarte=200.0).run(ctrl, 1.5, ex2.state)
+        return Simulator(
+            ex2.scene,
+            dt=dt,
+            control_period=1e-3,
+            integrator=integ,  # type: ignore[arg-type]
+            baumgarte=200.0,
+        ).run(ctrl, 1.5, ex2.state)
 
     ref = run("rk4", 1e-4)
     peak = abs(ref["contact_force"][:, 0]).max()
     print(f"reference rk4 dt=1e-4: peak contact force {peak:.1f} N, final x_G {ref['object_position'][-1, 0]:.6f} m")
-    print(f"{'integr.':<6} {'dt':>8} {'max |Δx_G| [m]':>15} {'max |Δf_c| [N]':>15} {'rel. f_c':>9} "
-          f"{'max |ΔRCC| [N]':>15}")
+    print(
+        f"{'integr.':<6} {'dt':>8} {'max |Δx_G| [m]':>15} {'max |Δf_c| [N]':>15} {'rel. f_c':>9} {'max |ΔRCC| [N]':>15}"
+    )
     bar = _bar(9, "bench plant --convergence")
     for integ in ("euler", "rk2", "rk4"):
         for dt in (1e-3, 5e-4, 2.5e-4):

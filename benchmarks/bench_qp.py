@@ -98,8 +98,16 @@ def trajectory(ticks: int, seed: int = 7) -> list[tuple[np.ndarray, np.ndarray]]
     out = []
     for k in range(ticks):
         t = 1e-3 * k
-        w = np.array([3.0 * math.sin(2.0 * t), 2.0 * math.cos(1.5 * t), 3.0 * 9.81 + 4.0 * math.sin(3.0 * t),
-                      0.2 * math.sin(2.5 * t), 0.3 * math.cos(2.0 * t), 0.2 * math.sin(1.0 * t)])
+        w = np.array(
+            [
+                3.0 * math.sin(2.0 * t),
+                2.0 * math.cos(1.5 * t),
+                3.0 * 9.81 + 4.0 * math.sin(3.0 * t),
+                0.2 * math.sin(2.5 * t),
+                0.3 * math.cos(2.0 * t),
+                0.2 * math.sin(1.0 * t),
+            ]
+        )
         w += 1e-3 * rng.standard_normal(6)  # sensor-like noise
         out.append((w, rot_z(0.3 * t)))
     return out
@@ -123,8 +131,9 @@ def random_walk(ticks: int, seed: int = 5) -> list[tuple[np.ndarray, np.ndarray]
 Row = tuple[str, float, float, float, float, float]  # name, median us, min, max (over repeats), max|GF-w|, max|x-ref|
 
 
-def median_us(fn: Callable[[int], object], ticks: int, repeat: int,
-              times: np.ndarray | None = None) -> tuple[float, float, float]:
+def median_us(
+    fn: Callable[[int], object], ticks: int, repeat: int, times: np.ndarray | None = None
+) -> tuple[float, float, float]:
     """Median over the ticks of one pass, as the median (and min, max) over ``repeat`` passes [us]; ``times`` gets
     the last pass's per-tick times [s]."""
     meds = []
@@ -150,31 +159,48 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
     ref_s = [qpsolvers.solve_qp(*d, solver="quadprog") for d in dense]
     traj_rw = random_walk(ticks)
     Gs_rw = [grasp_matrix([R @ p for p in points], dims) for _, R in traj_rw]
-    ref_rw = [solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, solver="quadprog")
-              for (w, R), G in zip(traj_rw, Gs_rw)]
+    ref_rw = [
+        solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, solver="quadprog")
+        for (w, R), G in zip(traj_rw, Gs_rw)
+    ]
     data_rw = (traj_rw, Gs_rw, [r.F_e if r.found else None for r in ref_rw])
     # moving grasp: the contact points jitter by 0.1 mm (as measured from a compliant grasp: G changes in the object
     # frame too, so the constraint matrix changes every tick) and a 20 N squeeze reference F_int
     jit = np.random.default_rng(3)
     Gs_mg = [grasp_matrix([R @ (p + 1e-4 * jit.standard_normal(3)) for p in points], dims) for _, R in traj]
     Fs_mg = [squeeze_reference(contacts, 20.0, R) for _, R in traj]
-    ref_mg = [solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, F_int=F, solver="quadprog")
-              for (w, R), G, F in zip(traj, Gs_mg, Fs_mg)]
+    ref_mg = [
+        solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, F_int=F, solver="quadprog")
+        for (w, R), G, F in zip(traj, Gs_mg, Fs_mg)
+    ]
     data_mg = (traj, Gs_mg, [r.F_e if r.found else None for r in ref_mg])
     no_F: list[np.ndarray | None] = [None] * ticks
     rows: list[Row] = []
     notes: list[str] = []
 
-    def record(name: str, fn: Callable[[int], object], xs: list[np.ndarray | None],
-               times: np.ndarray | None = None, data: tuple | None = None) -> Row:
+    def record(
+        name: str,
+        fn: Callable[[int], object],
+        xs: list[np.ndarray | None],
+        times: np.ndarray | None = None,
+        data: tuple | None = None,
+    ) -> Row:
         traj, Gs, ref = data if data is not None else (traj_s, Gs_s, ref_s)
         fn(0)  # warm-up (imports, first setup)
         us, lo, hi = median_us(fn, ticks, repeat, times)
         # over the ticks quadprog solved (a method's miss there counts as inf; infeasible ticks are skipped)
-        eq = max((float(np.max(np.abs(G @ x - w))) if x is not None else np.inf
-                  for (w, _), G, x, r in zip(traj, Gs, xs, ref) if r is not None), default=0.0)
-        diff = max((float(np.max(np.abs(x - r))) if x is not None else np.inf
-                    for x, r in zip(xs, ref) if r is not None), default=0.0)
+        eq = max(
+            (
+                float(np.max(np.abs(G @ x - w))) if x is not None else np.inf
+                for (w, _), G, x, r in zip(traj, Gs, xs, ref)
+                if r is not None
+            ),
+            default=0.0,
+        )
+        diff = max(
+            (float(np.max(np.abs(x - r))) if x is not None else np.inf for x, r in zip(xs, ref) if r is not None),
+            default=0.0,
+        )
         row = (name, us, lo, hi, eq, diff)
         rows.append(row)
         return row
@@ -186,8 +212,12 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
     best = math.inf
     sweeps: list[tuple[str, dict]] = [("solve_qp osqp (OSQP defaults)", {})]
     for eps in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
-        sweeps.append((f"solve_qp osqp (eps {eps:.0e}, polish)", {"eps_abs": eps, "eps_rel": eps, "polishing": True,
-                                                                   "max_iter": 4000}))
+        sweeps.append(
+            (
+                f"solve_qp osqp (eps {eps:.0e}, polish)",
+                {"eps_abs": eps, "eps_rel": eps, "polishing": True, "max_iter": 4000},
+            )
+        )
     for name, opts in sweeps:
         xs: list[np.ndarray | None] = [None] * ticks
 
@@ -216,9 +246,17 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
         osqp_time = np.zeros(ticks)
         used = np.zeros(ticks, dtype=bool)
 
-        def persistent(k: int, qp: InternalForceQP = qp, xp: list = xp, found: list = found,
-                       osqp_time: np.ndarray = osqp_time, used: np.ndarray = used, tr: list = tr,
-                       gs: list = gs, fs: list = fs) -> None:
+        def persistent(
+            k: int,
+            qp: InternalForceQP = qp,
+            xp: list = xp,
+            found: list = found,
+            osqp_time: np.ndarray = osqp_time,
+            used: np.ndarray = used,
+            tr: list = tr,
+            gs: list = gs,
+            fs: list = fs,
+        ) -> None:
             res = qp.solve(tr[k][0], gs[k], rotation=tr[k][1], F_int=fs[k])
             xp[k] = res.F_e if res.found else None
             found[0] += res.found
@@ -232,19 +270,31 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
         row = record(label, persistent, xp, last, tdata)
         if exact is not None:
             n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(exact, xp))
-            notes.append(f"{label}: found differs from quadprog's on {n_bad} of {ticks} ticks; quadprog found "
-                         f"{sum(r.found for r in exact)}")
+            notes.append(
+                f"{label}: found differs from quadprog's on {n_bad} of {ticks} ticks; quadprog found "
+                f"{sum(r.found for r in exact)}"
+            )
         if reuse:
             # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
             # the trajectory: a large change of w and R)
             n_osqp = int(used.sum())
-            notes.append(f"{label}: of {found[1]} calls, {qp.reused_ticks} solved by the previous active set, "
-                         f"{qp.corrected_ticks} by active-set corrections; {n_osqp} of the {ticks} ticks of the last "
-                         "pass ran OSQP")
+            notes.append(
+                f"{label}: of {found[1]} calls, {qp.reused_ticks} solved by the previous active set, "
+                f"{qp.corrected_ticks} by active-set corrections; {n_osqp} of the {ticks} ticks of the last "
+                "pass ran OSQP"
+            )
             if used.any():
                 t_osqp = last[used] * 1e6
-                rows.append((f"  the {n_osqp} ticks that ran OSQP", float(np.median(t_osqp)), float(t_osqp.min()),
-                             float(t_osqp.max()), row[4], row[5]))
+                rows.append(
+                    (
+                        f"  the {n_osqp} ticks that ran OSQP",
+                        float(np.median(t_osqp)),
+                        float(t_osqp.min()),
+                        float(t_osqp.max()),
+                        row[4],
+                        row[5],
+                    )
+                )
         else:
             us = float(np.median(osqp_time) * 1e6)
             rows.append(("  of which OSQP update + solve", us, us, us, row[4], row[5]))
@@ -282,8 +332,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="passes per method (default 3)")
     parser.add_argument("--arms", type=int, nargs="*", default=[2, 3, 4], help="arm counts (default 2 3 4)")
     args = parser.parse_args()
-    print(f"internal-force QP: us per solve, median over {args.ticks} ticks, median [min-max] of {args.repeat} "
-          f"passes; qpsolvers {qpsolvers.__version__}")
+    print(
+        f"internal-force QP: us per solve, median over {args.ticks} ticks, median [min-max] of {args.repeat} "
+        f"passes; qpsolvers {qpsolvers.__version__}"
+    )
     print(f"persistent OSQP settings: {PERSISTENT_SETTINGS}")
     for n_arms, kind in ((2, "soft"), (3, "point"), (3, "soft"), (4, "point"), (4, "soft")):
         if n_arms not in args.arms:
@@ -294,14 +346,19 @@ def main() -> None:
         rows, baseline, notes = run(n_arms, kind, args.ticks, args.repeat)
         base = next(r[1] for r in rows if r[0] == baseline)
         persistent = next(r[1] for r in rows if r[0] == "persistent")
-        print(f"  {'method':50s} {'median us':>9s} {'[min-max]':>15s} {'base/this':>10s} {'this/pers':>10s} "
-              f"{'max|GF-w|':>10s} {'max|x-quadprog|':>16s}")
+        print(
+            f"  {'method':50s} {'median us':>9s} {'[min-max]':>15s} {'base/this':>10s} {'this/pers':>10s} "
+            f"{'max|GF-w|':>10s} {'max|x-quadprog|':>16s}"
+        )
         for name, us, lo, hi, eq, diff in rows:
             mark = " *" if name == baseline else ""
-            print(f"  {name + mark:50s} {us:9.1f} {f'[{lo:.1f}-{hi:.1f}]':>15s} {base / us:9.1f}x "
-                  f"{us / persistent:9.2f}x {eq:10.1e} {diff:16.1e}")
-        print("  * fair plain baseline: the fastest plain OSQP call within 1e-6 of quadprog and 1e-8 of w on every "
-              "tick")
+            print(
+                f"  {name + mark:50s} {us:9.1f} {f'[{lo:.1f}-{hi:.1f}]':>15s} {base / us:9.1f}x "
+                f"{us / persistent:9.2f}x {eq:10.1e} {diff:16.1e}"
+            )
+        print(
+            "  * fair plain baseline: the fastest plain OSQP call within 1e-6 of quadprog and 1e-8 of w on every tick"
+        )
         for note in notes:
             print(f"  note: {note}")
 

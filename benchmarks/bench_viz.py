@@ -24,8 +24,8 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mic_pin.payload import Payload
-from mic_pin.robots import load_robot
+from mic_pin.core.payload import Payload
+from mic_pin.core.robots import load_robot
 from mic_pin.viz import MeshcatScene, prepare_replay, replay_html
 
 
@@ -50,8 +50,14 @@ def main() -> None:
     print(f"run: {args.duration:g} s at 1 kHz ({t.shape[0]} samples), 30 fps keyframes")
 
     sys.stdout.flush()
-    bar = tqdm(total=3 * args.reps, desc="bench viz", unit="page", file=sys.stderr, leave=False,
-               disable=not sys.stderr.isatty())  # a bar on a terminal only; the results go to stdout
+    bar = tqdm(
+        total=3 * args.reps,
+        desc="bench viz",
+        unit="page",
+        file=sys.stderr,
+        leave=False,
+        disable=not sys.stderr.isatty(),
+    )  # a bar on a terminal only; the results go to stdout
     with tempfile.TemporaryDirectory() as d:
         for visual in (False, True):
             times, size = [], 0.0
@@ -62,8 +68,10 @@ def main() -> None:
                 times.append(time.perf_counter() - t1)
                 size = p.stat().st_size / 1e6
                 bar.update(1)
-            bar.write(f"replay_html visual={visual!s:5}: median {statistics.median(times):.2f} s, page {size:.2f} MB",
-                      file=sys.stdout)
+            bar.write(
+                f"replay_html visual={visual!s:5}: median {statistics.median(times):.2f} s, page {size:.2f} MB",
+                file=sys.stdout,
+            )
 
     parts: dict[str, list[float]] = {"prepare": [], "scene": [], "animate": [], "html": []}
     bar.set_postfix_str("split")

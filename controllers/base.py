@@ -1,8 +1,8 @@
 """Shared pieces of the cooperative controllers: impedance gains, posture task, per-arm slots, internal forces.
 
-Every controller holds its own models (one :class:`mic_pin.arm.Arm` per arm, and where used an
-:class:`mic_pin.payload.ObjectModel` and a :class:`mic_pin.grasp_matrix.GraspMap`), reads only a
-:class:`mic_pin.control.Measurement` and returns a :class:`mic_pin.control.ControlOutput`. Nothing here imports
+Every controller holds its own models (one :class:`mic_pin.core.arm.Arm` per arm, and where used an
+:class:`mic_pin.core.payload.ObjectModel` and a :class:`mic_pin.core.grasp_matrix.GraspMap`), reads only a
+:class:`mic_pin.core.control.Measurement` and returns a :class:`mic_pin.core.control.ControlOutput`. Nothing here imports
 the simulator.
 
 Row conventions. The object task is ``"full"`` (rows x, y, z, rx, ry, rz of a 6-vector, linear first) or
@@ -15,20 +15,20 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.arm import TASK_ROWS as ARM_TASK_ROWS
-from mic_pin.arm import Arm
-from mic_pin.control import Measurement
+from mic_pin.core.arm import TASK_ROWS as ARM_TASK_ROWS
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import TASK_ROWS as OBJECT_TASK_ROWS
+from mic_pin.core.payload import ObjectTask
+from mic_pin.core.trajectory import Trajectory, ee_offset
 from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
-from mic_pin.grasp import Grasp
-from mic_pin.grasp_matrix import GraspMatrix
-from mic_pin.payload import TASK_ROWS as OBJECT_TASK_ROWS
-from mic_pin.payload import ObjectModel, ObjectTask
-from mic_pin.trajectory import Trajectory, ee_offset
+from mic_pin.internal_forces.solver import InternalForceRequest, InternalForceSolver, MinimumNormSolver
 from mic_pin.validation import as_spd, as_vector
 
 __all__ = [
@@ -45,8 +45,16 @@ __all__ = [
     "task_torque",
 ]
 
-_VECTOR_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY", "JointModelPZ",
-                  "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
+_VECTOR_JOINTS = {
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPrismaticUnaligned",
+}
 _COMPATIBLE = {"full": ("full", "position"), "planar": ("planar", "planar_position")}
 
 
@@ -119,49 +127,6 @@ class PostureTask:
 
 
 @dataclass
-class InternalForceRequest:
-    """What an internal-force solver is given at one tick.
-
-    Attributes:
-        wrench: Required object wrench w (task rows, object coordinates): the solver must return F_e with
-            G F_e = w.
-        grasp: The grasp matrix at this tick (G, G#, projector, per-grasp bases and lever arms).
-        f_int: The controller's requested internal force F_int (stacked grasp components) or None.
-        arms: The controller's arm models (updated at this tick), e.g. for torque limits.
-        object_model: The controller's object model (updated).
-        measurement: The raw measurement.
-    """
-
-    wrench: np.ndarray
-    grasp: GraspMatrix
-    f_int: np.ndarray | None
-    arms: Sequence[Arm]
-    object_model: ObjectModel
-    measurement: Measurement
-
-
-@runtime_checkable
-class InternalForceSolver(Protocol):
-    """Chooses the EE wrenches F_e (stacked grasp components, grasp frames) that produce the object wrench."""
-
-    def solve(self, request: InternalForceRequest) -> np.ndarray:
-        """F_e with G F_e = request.wrench."""
-        ...
-
-
-class MinimumNormSolver:
-    """The paper's (20): F_e = G# w + (1 - G# G) F_int (F_int = 0 when not given)."""
-
-    def solve(self, request: InternalForceRequest) -> np.ndarray:
-        """Weighted minimum-norm F_e plus the projected internal force."""
-        gm = request.grasp
-        f = gm.solve(request.wrench)
-        if request.f_int is not None:
-            f = f + gm.project(request.f_int)
-        return f
-
-
-@dataclass
 class ArmSlot:
     """One arm as a controller sees it: model, grasp, rows and restricted gains (precomputed).
 
@@ -208,12 +173,15 @@ def make_slots(
     """
     arms = list(arms)
     if not arms or not all(isinstance(a, Arm) for a in arms):
-        raise InvalidInputError("arms must be a non-empty sequence of mic_pin.arm.Arm", name="arms", value=arms)
+        raise InvalidInputError("arms must be a non-empty sequence of mic_pin.core.arm.Arm", name="arms", value=arms)
     by_arm = {int(g.arm): g for g in grasps}
     if len(by_arm) != len(list(grasps)) or sorted(by_arm) != list(range(len(arms))):
         raise InvalidInputError(
             f"need exactly one grasp per arm with Grasp.arm in 0..{len(arms) - 1}, got arms "
-            f"{sorted(int(g.arm) for g in grasps)}", name="grasps", value=grasps)
+            f"{sorted(int(g.arm) for g in grasps)}",
+            name="grasps",
+            value=grasps,
+        )
     if gains.dim != len(OBJECT_TASK_ROWS[task]):
         raise ShapeError("gains", (len(OBJECT_TASK_ROWS[task]),), (int(gains.dim or 0),))
     postures: list[PostureTask | None]
@@ -231,23 +199,41 @@ def make_slots(
         if arm.task not in _COMPATIBLE[task]:
             raise InvalidInputError(
                 f"arm {i} task {arm.task!r} does not fit a {task!r} object task; valid: {_COMPATIBLE[task]}",
-                name="arms", value=arm.task)
+                name="arms",
+                value=arm.task,
+            )
         rows6 = np.array(ARM_TASK_ROWS[arm.task], dtype=np.intp)
         if g.transmits_torque and not np.any(rows6 >= 3):
             raise InvalidInputError(
                 f"arm {i} has a {g.kind} grasp that transmits torque but its task {arm.task!r} controls no "
-                "orientation; use task 'full' or 'planar' (or a pivot grasp)", name="arms", value=arm.task)
+                "orientation; use task 'full' or 'planar' (or a pivot grasp)",
+                name="arms",
+                value=arm.task,
+            )
         obj_rows = np.array([obj6.index(r) for r in rows6], dtype=np.intp)
         ix = np.ix_(obj_rows, obj_rows)
         post = postures[i]
         if post is not None and arm.nv <= arm.m:
             post = None  # no null space
-        slots.append(ArmSlot(
-            arm=arm, grasp=g, offset=ee_offset(g), rows6=rows6, obj_rows=obj_rows,
-            Minv=Minv[ix].copy(), Kd=Kd[ix].copy(), Kp=Kp[ix].copy(),
-            linear=np.flatnonzero(rows6 < 3), angular=np.flatnonzero(rows6 >= 3), angular6=rows6[rows6 >= 3] - 3,
-            posture=post, full=arm.task == "full", redundant=arm.nv > arm.m,
-            vector_space=arm.nq == arm.nv and all(j.shortname() in _VECTOR_JOINTS for j in arm.model.joints[1:])))
+        slots.append(
+            ArmSlot(
+                arm=arm,
+                grasp=g,
+                offset=ee_offset(g),
+                rows6=rows6,
+                obj_rows=obj_rows,
+                Minv=Minv[ix].copy(),
+                Kd=Kd[ix].copy(),
+                Kp=Kp[ix].copy(),
+                linear=np.flatnonzero(rows6 < 3),
+                angular=np.flatnonzero(rows6 >= 3),
+                angular6=rows6[rows6 >= 3] - 3,
+                posture=post,
+                full=arm.task == "full",
+                redundant=arm.nv > arm.m,
+                vector_space=arm.nq == arm.nv and all(j.shortname() in _VECTOR_JOINTS for j in arm.model.joints[1:]),
+            )
+        )
     return slots, ordered
 
 
@@ -315,7 +301,9 @@ def check_measurement(meas: Measurement, n: int) -> None:
     if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
         raise InvalidInputError(
             f"measurement must hold {n} arms' q, v and wrist wrenches, got {len(meas.q)}, {len(meas.v)}, "
-            f"{len(meas.wrist_wrenches)}", name="measurement")
+            f"{len(meas.wrist_wrenches)}",
+            name="measurement",
+        )
 
 
 def finite_torques(tau: list[np.ndarray], name: str) -> list[np.ndarray]:
@@ -326,8 +314,9 @@ def finite_torques(tau: list[np.ndarray], name: str) -> list[np.ndarray]:
     return tau
 
 
-def ee_errors(slot: ArmSlot, p_des: np.ndarray, R_des: np.ndarray, twist_des: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
+def ee_errors(
+    slot: ArmSlot, p_des: np.ndarray, R_des: np.ndarray, twist_des: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """EE pose and velocity errors on the arm's task rows: (p_des - p, log3(R_des R^T)), twist_des - twist."""
     arm = slot.arm
     e6 = np.empty(6)
@@ -342,8 +331,9 @@ def ee_errors(slot: ArmSlot, p_des: np.ndarray, R_des: np.ndarray, twist_des: np
     return e, ed
 
 
-def as_internal_force(value: np.ndarray | Callable[[float], Any] | None, k: int) -> Callable[[float],
-                                                                                          np.ndarray | None]:
+def as_internal_force(
+    value: np.ndarray | Callable[[float], Any] | None, k: int
+) -> Callable[[float], np.ndarray | None]:
     """Normalise an F_int input (None, a constant (k,) vector, or ``f(t)``) to a callable of time."""
     if value is None:
         return lambda t: None

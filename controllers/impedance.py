@@ -32,12 +32,12 @@ from controllers.base import (
     task_torque,
     trajectory_check,
 )
-from mic_pin.arm import Arm
-from mic_pin.control import ControlOutput, Measurement
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import ObjectTask
+from mic_pin.core.trajectory import Trajectory, rigid_transport
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import ObjectTask
-from mic_pin.trajectory import Trajectory, rigid_transport
 
 __all__ = ["PerArmImpedance"]
 
@@ -64,9 +64,17 @@ class PerArmImpedance:
 
     name = "impedance"
 
-    def __init__(self, arms: Sequence[Arm], grasps: Sequence[Grasp], trajectory: Trajectory, gains: ImpedanceGains,
-                 *, task: ObjectTask = "full", use_wrist_force: bool = True,
-                 posture: PostureTask | Sequence[PostureTask | None] | None = None) -> None:
+    def __init__(
+        self,
+        arms: Sequence[Arm],
+        grasps: Sequence[Grasp],
+        trajectory: Trajectory,
+        gains: ImpedanceGains,
+        *,
+        task: ObjectTask = "full",
+        use_wrist_force: bool = True,
+        posture: PostureTask | Sequence[PostureTask | None] | None = None,
+    ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
         self.arms = list(arms)

@@ -27,7 +27,7 @@ Choices made explicit:
   F_c(i) = M_des,i Gamma_i(M_des^-1 F_c_hat) with Gamma_i(a, alpha) = (a + alpha x r_i, alpha), which keeps every EE
   command consistent with the object's whatever n_c (then (26) holds for EE i with F_c(i) in place of F_c).
 - the EE references come from the object reference through the grasp constraints (25)
-  (:func:`mic_pin.trajectory.ee_reference`); orientation errors are ``log3(R_des R^T)`` (EE twist coordinates),
+  (:func:`mic_pin.core.trajectory.ee_reference`); orientation errors are ``log3(R_des R^T)`` (EE twist coordinates),
   whatever the object coordinates.
 - a pivot grasp passes forces only: Q_f has zero torque rows at the grasp point.
 - F_int (stacked grasp components, in the grasp frames) enters through an :class:`InternalForceSolver`
@@ -57,14 +57,14 @@ from controllers.base import (
     task_torque,
     trajectory_check,
 )
-from mic_pin.arm import Arm
-from mic_pin.control import ControlOutput, Measurement
-from mic_pin.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix, cross_rows
+from mic_pin.core.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
+from mic_pin.core.trajectory import Reference, Trajectory
 from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
-from mic_pin.grasp import Grasp
-from mic_pin.grasp_matrix import GraspMap, GraspMatrix, cross_rows
-from mic_pin.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
-from mic_pin.trajectory import Reference, Trajectory
 
 __all__ = ["MIC", "ObjectLevelController"]
 
@@ -81,10 +81,15 @@ def _wrench6(w: Any) -> np.ndarray:
 
 def _checked_reference(ref: Reference) -> Reference:
     """A trajectory sample with float arrays of the exact shapes ((3,), (3, 3), (6,), (6,)): ``ref`` itself when
-    it has them (a few attribute reads), else converted, or ShapeError."""
+    it has them (a few attribute reads), else converted, or ShapeError.
+    """
     try:
-        if (ref.position.shape == (3,) and ref.rotation.shape == (3, 3) and ref.twist.shape == (6,)
-                and ref.acceleration.shape == (6,)):
+        if (
+            ref.position.shape == (3,)
+            and ref.rotation.shape == (3, 3)
+            and ref.twist.shape == (6,)
+            and ref.acceleration.shape == (6,)
+        ):
             return ref
     except AttributeError:  # not arrays (lists, tuples)
         pass
@@ -108,7 +113,7 @@ class ObjectLevelController:
         gains: Object impedance (M_des, k_d, k_p) on the object task rows (6 full, 3 planar).
         task: Object task, ``"full"`` or ``"planar"``.
         coordinates: ``"angular"`` (default) or ``"euler"`` object orientation coordinates.
-        estimator: Contact-force estimator (instance or name, see :func:`mic_pin.estimation.make_estimator`).
+        estimator: Contact-force estimator (instance or name, see :func:`mic_pin.core.estimation.make_estimator`).
         gravity: Gravity [m/s^2] for the object's weight in F_o.
         external_wrench: Further known constant object wrench at the CoM (world) in F_o.
         weights: Task weighting W of G# (18).
@@ -150,8 +155,9 @@ class ObjectLevelController:
         self.arms = list(arms)
         self.slots, self.grasps = make_slots(self.arms, grasps, gains, task, posture)
         self.gains = gains
-        self.object_model = ObjectModel(payload, coordinates=coordinates, task=task, gravity=gravity,
-                                        external_wrench=external_wrench)
+        self.object_model = ObjectModel(
+            payload, coordinates=coordinates, task=task, gravity=gravity, external_wrench=external_wrench
+        )
         self.grasp_map = GraspMap(self.grasps, task=task, weights=weights)
         self.trajectory = trajectory_check(trajectory)
         self.estimator = make_estimator(estimator)
@@ -221,9 +227,14 @@ class ObjectLevelController:
         if f_int is None and type(solver) is MinimumNormSolver:
             W_req = gm.solve_world(wrench)  # fast path: world wrenches at the grasp points
         else:
-            f_e = np.asarray(solver.solve(InternalForceRequest(
-                wrench=wrench, grasp=gm, f_int=f_int, arms=self.arms, object_model=obj, measurement=meas)),
-                dtype=float)
+            f_e = np.asarray(
+                solver.solve(
+                    InternalForceRequest(
+                        wrench=wrench, grasp=gm, f_int=f_int, arms=self.arms, object_model=obj, measurement=meas
+                    )
+                ),
+                dtype=float,
+            )
             W_req = gm.from_components(f_e)
         self.estimator.observe_command(xdd_cmd)
         # grasp points -> EE origins: n_ee = n + (p_grasp - p_ee) x f. Rigid and pivot grasps hold the EE origin on
@@ -289,21 +300,31 @@ class MIC(ObjectLevelController):
     :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed); other layouts take a
     per-arm path with the same law. :attr:`backend` (``"numba"`` or ``"python"``) and :attr:`backend_reason` say
     which and why. The never-NaN guarantee is one finiteness check per arm on its final torque; non-finite q or v
-    raise :class:`~mic_pin.exceptions.NonFiniteError` (from :meth:`mic_pin.arm.Arm.update`, or after the compiled
+    raise :class:`~mic_pin.exceptions.NonFiniteError` (from :meth:`mic_pin.core.arm.Arm.update`, or after the compiled
     tick found a non-finite torque).
 
     Example:
-        >>> ctl = MIC(arms, payload, grasps, trajectory, ImpedanceGains(M_des, k_d, k_p),
-        ...           estimator="velocity_difference", posture=[PostureTask(r.q0) for r in robots])
-        >>> out = ctl.compute(measurement)   # out.tau: one torque vector per arm
+        >>> ctl = MIC(
+        ...     arms,
+        ...     payload,
+        ...     grasps,
+        ...     trajectory,
+        ...     ImpedanceGains(M_des, k_d, k_p),
+        ...     estimator="velocity_difference",
+        ...     posture=[PostureTask(r.q0) for r in robots],
+        ... )
+        >>> out = ctl.compute(measurement)  # out.tau: one torque vector per arm
     """
 
     name = "mic"
 
     def __init__(self, *args: Any, ee_contact_term: str = "rigid_image", jit: bool = True, **kwargs: Any) -> None:
         if ee_contact_term not in ("object", "rigid_image"):
-            raise InvalidInputError(f"unknown ee_contact_term {ee_contact_term!r}; valid: 'object', 'rigid_image'",
-                                    name="ee_contact_term", value=ee_contact_term)
+            raise InvalidInputError(
+                f"unknown ee_contact_term {ee_contact_term!r}; valid: 'object', 'rigid_image'",
+                name="ee_contact_term",
+                value=ee_contact_term,
+            )
         super().__init__(*args, **kwargs)
         self.ee_contact_term = ee_contact_term
         self._all_full = all(s.full for s in self.slots)
@@ -363,9 +384,13 @@ class MIC(ObjectLevelController):
         t0 = time.perf_counter()
         ref = self.trajectory.sample(0.0)
         meas = Measurement(
-            t=0.0, q=[np.array(a.robot.q0, dtype=float) for a in self.arms], v=[np.zeros(a.nv) for a in self.arms],
+            t=0.0,
+            q=[np.array(a.robot.q0, dtype=float) for a in self.arms],
+            v=[np.zeros(a.nv) for a in self.arms],
             object_pose=pin.SE3(np.asarray(ref.rotation, dtype=float), np.asarray(ref.position, dtype=float)),
-            object_twist=np.zeros(6), wrist_wrenches=[np.zeros(6) for _ in self.arms])
+            object_twist=np.zeros(6),
+            wrist_wrenches=[np.zeros(6) for _ in self.arms],
+        )
         self._compute_compiled(meas)
         self.reset()
         return time.perf_counter() - t0
@@ -377,8 +402,9 @@ class MIC(ObjectLevelController):
             ControllerError: a non-finite torque.
             SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
         """
-        if self.jit and (self.estimator is not self._kernel_for[0]
-                         or self.internal_force_solver is not self._kernel_for[1]):
+        if self.jit and (
+            self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
+        ):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
         if self._kernel is not None:
             compiled = self._compute_compiled(measurement)
@@ -437,7 +463,8 @@ class MIC(ObjectLevelController):
 
     def _compute_compiled(self, meas: Measurement) -> ControlOutput | None:
         """This tick by the compiled kernel; None when it must be redone on the Python path (a task Cholesky
-        failed: the Python path falls back to a pseudo-inverse)."""
+        failed: the Python path falls back to a pseudo-inverse).
+        """
         n = self.n
         if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
             check_measurement(meas, n)  # raises
@@ -470,20 +497,65 @@ class MIC(ObjectLevelController):
         f_e: np.ndarray | None = None
         if not k.two_phase:
             out, status = self._kernel_fn(
-                ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
-                obj._M6, obj._F6, Iw, kin, self.diagnostics, k.cf, k.ci)
+                ref.position,
+                ref.rotation,
+                ref.twist,
+                ref.acceleration,
+                H_obj,
+                tw,
+                xdd_hat,
+                W,
+                obj._M6,
+                obj._F6,
+                Iw,
+                kin,
+                self.diagnostics,
+                k.cf,
+                k.ci,
+            )
         else:  # compiled object level, the internal-force solver, compiled EE level
             first, second = self._kernel_halves
-            out, work = first(ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, tw, xdd_hat, W,
-                              obj._M6, obj._F6, Iw, kin, k.cf, k.ci)
+            out, work = first(
+                ref.position,
+                ref.rotation,
+                ref.twist,
+                ref.acceleration,
+                H_obj,
+                tw,
+                xdd_hat,
+                W,
+                obj._M6,
+                obj._F6,
+                Iw,
+                kin,
+                k.cf,
+                k.ci,
+            )
             wrench = work[k.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
             gm = self.grasp_map.update(meas.object_pose)
-            f_e = np.asarray(self.internal_force_solver.solve(InternalForceRequest(
-                wrench=wrench, grasp=gm, f_int=self._f_int(t), arms=arms, object_model=obj, measurement=meas)),
-                dtype=float)
+            f_e = np.asarray(
+                self.internal_force_solver.solve(
+                    InternalForceRequest(
+                        wrench=wrench, grasp=gm, f_int=self._f_int(t), arms=arms, object_model=obj, measurement=meas
+                    )
+                ),
+                dtype=float,
+            )
             out[k.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
-            status = second(ref.position, ref.rotation, ref.twist, ref.acceleration, H_obj, W, kin,
-                            self.diagnostics, k.cf, k.ci, out, work)
+            status = second(
+                ref.position,
+                ref.rotation,
+                ref.twist,
+                ref.acceleration,
+                H_obj,
+                W,
+                kin,
+                self.diagnostics,
+                k.cf,
+                k.ci,
+                out,
+                work,
+            )
         if status > 0:
             return None
         if status < 0:
@@ -502,8 +574,9 @@ class MIC(ObjectLevelController):
                 diag[name] = out[sl]
         return ControlOutput(tau=[out[sl] for sl in k.tau_slices], diagnostics=diag)
 
-    def _compute_general(self, tk: _Tick, r_d: np.ndarray, Kw: np.ndarray, Ka: np.ndarray, R_err: np.ndarray,
-                         rigid: bool) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
+    def _compute_general(
+        self, tk: _Tick, r_d: np.ndarray, Kw: np.ndarray, Ka: np.ndarray, R_err: np.ndarray, rigid: bool
+    ) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
         """The EE laws for any mix of arm tasks, object tasks and coordinates (see :meth:`compute`)."""
         ref, err, obj = tk.ref, tk.err, self.object_model
         n = self.n

@@ -3,17 +3,17 @@
 :meth:`MIC.compute <controllers.mic.MIC.compute>` takes this path when the layout allows it (see
 :func:`kernel_support`): every arm on a ``full`` task, angular object coordinates, unit task weights, rigid or
 pivot grasps, and an estimator whose estimate is (A.5) of its
-:meth:`~mic_pin.estimation.ContactForceEstimator.acceleration` without a filter. With the paper's minimum-norm
+:meth:`~mic_pin.core.estimation.ContactForceEstimator.acceleration` without a filter. With the paper's minimum-norm
 distribution (20) it is one kernel, :func:`mic_tick`; with another internal-force solver (the friction-cone QP,
 say) or an F_int input the tick runs in two compiled halves (:func:`mic_object_tick`, :func:`mic_ee_tick`) with
 the solver called in Python between them. Python still does what is not arithmetic: the measurement check, each
-:meth:`mic_pin.arm.Arm.update` (the Pinocchio calls), the reference sample, the estimator's acceleration (its
+:meth:`mic_pin.core.arm.Arm.update` (the Pinocchio calls), the reference sample, the estimator's acceleration (its
 history) and the output dictionary. The kernel then evaluates, with the same formulas as the Python path but
 scalar loops in place of its array products (``tests/test_mic_kernel.py`` checks the two agree to round-off,
 tick by tick and in closed loop):
 
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
-   \\times I_W \\omega)` (written into the :class:`~mic_pin.payload.ObjectModel`'s own M and F_omega buffers);
+   \\times I_W \\omega)` (written into the :class:`~mic_pin.core.payload.ObjectModel`'s own M and F_omega buffers);
 2. the object error, the total measured EE wrench at the CoM and :math:`\\hat F_c` (A.5);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
    the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
@@ -27,7 +27,7 @@ routines the Python path uses (``tests/test_mic_kernel_blocks.py`` checks them a
 ``numpy.linalg``): :func:`log3` / :func:`log3_flat`, Pinocchio 4's ``log3`` (renormalised rotation, Taylor
 expansion near 0, the explicit formula near pi), ported because a kernel cannot call into Pinocchio;
 :func:`cholesky_inplace` / :func:`cholesky_solve` for the (at most 6x6) task-space matrix, failing like LAPACK's
-``dpotrf`` and also on a pivot at round-off level (:data:`mic_pin.arm.PIVOT_RTOL`, the Python path's test too).
+``dpotrf`` and also on a pivot at round-off level (:data:`mic_pin.core.arm.PIVOT_RTOL`, the Python path's test too).
 Importing this module imports numba (about 0.3 s): :class:`~controllers.mic.MIC` imports it only when it builds
 its compiled path. Every function is compiled on first call and cached on disk next to this file; numba's cache
 tracks only the source file of the function compiled, so everything the tick calls lives in this file.
@@ -47,15 +47,23 @@ import numba
 import numpy as np
 
 from controllers.base import MinimumNormSolver
-from mic_pin.arm import PIVOT_RTOL
-from mic_pin.estimation import ContactForceEstimator
+from mic_pin.core.arm import PIVOT_RTOL
+from mic_pin.core.estimation import ContactForceEstimator
 
 if TYPE_CHECKING:  # pragma: no cover
     from controllers.mic import MIC
 
 __all__ = [
-    "MICKernel", "cholesky_inplace", "cholesky_solve", "kernel_support", "log3", "log3_flat", "mic_ee_tick",
-    "mic_object_tick", "mic_tick", "two_phase",
+    "MICKernel",
+    "cholesky_inplace",
+    "cholesky_solve",
+    "kernel_support",
+    "log3",
+    "log3_flat",
+    "mic_ee_tick",
+    "mic_object_tick",
+    "mic_tick",
+    "two_phase",
 ]
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -68,7 +76,6 @@ kernel = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 _EPS = float(np.finfo(float).eps)
 _PREC2 = _EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion<double>::precision<2>()
-
 
 
 @kernel
@@ -154,9 +161,9 @@ def cholesky_inplace(A: np.ndarray) -> bool:  # pragma: no cover - compiled
     """Overwrite the lower triangle of the SPD matrix A (m, m) with its Cholesky factor L (A = L L^T).
 
     Returns False (A left partly overwritten) when a pivot is not finite or not above
-    :data:`mic_pin.arm.PIVOT_RTOL` times the largest diagonal entry: ``dpotrf``'s ``info != 0``, and also a matrix
+    :data:`mic_pin.core.arm.PIVOT_RTOL` times the largest diagonal entry: ``dpotrf``'s ``info != 0``, and also a matrix
     that is singular up to round-off (whose tiny last pivot would otherwise give a solve of size 1/eps). The
-    Python path (:meth:`mic_pin.arm.Arm.apply_lambda`) applies the same test to LAPACK's factor.
+    Python path (:meth:`mic_pin.core.arm.Arm.apply_lambda`) applies the same test to LAPACK's factor.
     """
     m = A.shape[0]
     dmax = 0.0
@@ -208,8 +215,7 @@ def _mul33t(Af: np.ndarray, ao: int, B: np.ndarray, out: np.ndarray, oo: int) ->
     """out[oo:oo + 9] = A B^T (row-major), A = Af[ao:ao + 9] row-major, B the top-left 3x3 of a 2-D array."""
     for a in range(3):
         for b in range(3):
-            out[oo + 3 * a + b] = (Af[ao + 3 * a] * B[b, 0] + Af[ao + 3 * a + 1] * B[b, 1]
-                                   + Af[ao + 3 * a + 2] * B[b, 2])
+            out[oo + 3 * a + b] = Af[ao + 3 * a] * B[b, 0] + Af[ao + 3 * a + 1] * B[b, 1] + Af[ao + 3 * a + 2] * B[b, 2]
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -246,7 +252,8 @@ def kernel_support(ctl: MIC) -> str | None:
 
 def two_phase(ctl: MIC) -> bool:
     """Whether ``ctl``'s compiled tick runs in two halves around its internal-force solver (the solver is not the
-    plain :class:`~controllers.base.MinimumNormSolver`, or there is an F_int input)."""
+    plain :class:`~controllers.base.MinimumNormSolver`, or there is an F_int input).
+    """
     return type(ctl.internal_force_solver) is not MinimumNormSolver or ctl._f_int_given
 
 
@@ -301,23 +308,41 @@ class MICKernel:
             post = s.posture if s.redundant else None
             flags.append((REDUNDANT if s.redundant else 0) | (POSTURE if post is not None else 0))
             if post is not None:
-                per_arm += [np.asarray(post.q0, dtype=float).reshape(s.arm.nq),
-                            np.broadcast_to(np.asarray(post.kp, dtype=float), (s.arm.nv,)),
-                            np.broadcast_to(np.asarray(post.kd, dtype=float), (s.arm.nv,))]
+                per_arm += [
+                    np.asarray(post.q0, dtype=float).reshape(s.arm.nq),
+                    np.broadcast_to(np.asarray(post.kp, dtype=float), (s.arm.nv,)),
+                    np.broadcast_to(np.asarray(post.kd, dtype=float), (s.arm.nv,)),
+                ]
             else:
                 per_arm += [np.zeros(s.arm.nq), np.zeros(s.arm.nv), np.zeros(s.arm.nv)]
         assert gm._pinv_body is not None
-        parts = [np.array([float(obj.payload.mass)]), obj._inertia_body, obj._F_o6, ctl._K3, ctl._K2, ctl._Minv,
-                 np.array([s.arm._damp2 for s in ctl.slots]), ctl._off_t, ctl._off_R, gm._pinv_body,
-                 gm._components_body, gm._internal_body_masked, *per_arm]
+        parts = [
+            np.array([float(obj.payload.mass)]),
+            obj._inertia_body,
+            obj._F_o6,
+            ctl._K3,
+            ctl._K2,
+            ctl._Minv,
+            np.array([s.arm._damp2 for s in ctl.slots]),
+            ctl._off_t,
+            ctl._off_R,
+            gm._pinv_body,
+            gm._components_body,
+            gm._internal_body_masked,
+            *per_arm,
+        ]
         cf = np.concatenate([np.asarray(a, dtype=float).reshape(-1) for a in parts])
         tau_slices = []
         o = 0
         for k in nv:
             tau_slices.append(slice(o, o + k))
             o += k
-        diag = [("e", slice(o, o + 6)), ("e_dot", slice(o + 6, o + 12)), ("xdd_cmd", slice(o + 12, o + 18)),
-                ("F_c_hat", slice(o + 18, o + 24))]
+        diag = [
+            ("e", slice(o, o + 6)),
+            ("e_dot", slice(o + 6, o + 12)),
+            ("xdd_cmd", slice(o + 12, o + 18)),
+            ("F_c_hat", slice(o + 18, o + 24)),
+        ]
         xdd_cmd_slice = slice(o + 12, o + 18)
         o += 24
         for i in range(n):  # X rows: [twist error (6), pose error (6)]
@@ -333,10 +358,21 @@ class MICKernel:
         extra.append(("internal_force", slice(o, o + 1)))
         o += 1
         ci = np.array([n, gm.k, o, int(ctl._rigid), *flags, *(s.arm.nq for s in ctl.slots), *nv], dtype=np.int64)
-        return cls(n=n, nv=nv, cf=cf, ci=ci, tau_slices=tau_slices, diag_slices=diag, extra_slices=extra,
-                   xdd_cmd_slice=xdd_cmd_slice, q_slice=q_slice, fe_slice=fe_slice,
-                   wrench_slice=slice(_W_WRENCH, _W_WRENCH + 6), size=o,
-                   two_phase=two_phase(ctl))
+        return cls(
+            n=n,
+            nv=nv,
+            cf=cf,
+            ci=ci,
+            tau_slices=tau_slices,
+            diag_slices=diag,
+            extra_slices=extra,
+            xdd_cmd_slice=xdd_cmd_slice,
+            q_slice=q_slice,
+            fe_slice=fe_slice,
+            wrench_slice=slice(_W_WRENCH, _W_WRENCH + 6),
+            size=o,
+            two_phase=two_phase(ctl),
+        )
 
 
 #: offsets of the fixed packed constants in ``cf`` (MICKernel.build): mass 0, I_body, F_o, [M^-1 k_d | M^-1 k_p |
@@ -381,15 +417,51 @@ def _layout(ci: np.ndarray) -> tuple[int, ...]:  # pragma: no cover - compiled
     oWmb = oWq + nb
     oHJ = oWmb + nb
     oT0 = oHJ + 6 * nvmax
-    return (n, kc, nb, oT, oR, oP, oC, oN, o_post, nvmax, oe, oe + 6, oe + 12, oe + 18, oX, oQ, oFe, oRee, oWq,
-            oWmb, oHJ, oT0, oT0 + nvmax)
+    return (
+        n,
+        kc,
+        nb,
+        oT,
+        oR,
+        oP,
+        oC,
+        oN,
+        o_post,
+        nvmax,
+        oe,
+        oe + 6,
+        oe + 12,
+        oe + 18,
+        oX,
+        oQ,
+        oFe,
+        oRee,
+        oWq,
+        oWmb,
+        oHJ,
+        oT0,
+        oT0 + nvmax,
+    )
 
 
 @kernel
 def _object_phase(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
-    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
-    kin: tuple[Arrays, ...], cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    xdd_hat: np.ndarray,
+    W: Arrays,
+    M6: np.ndarray,
+    F6: np.ndarray,
+    Iw: np.ndarray,
+    kin: tuple[Arrays, ...],
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
 ) -> None:
     """Steps 1-3 of the tick up to the required object wrench (scratch slot ``_W_WRENCH``); see :func:`mic_tick`."""
     n, _, _, _, _, _, _, _, _, _, oe, oed, ox, oF, _, _, _, oRee, _, _, _, _, _ = _layout(ci)
@@ -416,7 +488,7 @@ def _object_phase(  # pragma: no cover - compiled
     for a in range(3):
         for b in range(3):
             w[oRe + 3 * a + b] = R_ref[a, 0] * H_obj[b, 0] + R_ref[a, 1] * H_obj[b, 1] + R_ref[a, 2] * H_obj[b, 2]
-    log3_flat(w, oRe, out, oe + 3, w[oWk:oWk + 12])
+    log3_flat(w, oRe, out, oe + 3, w[oWk : oWk + 12])
     for a in range(6):
         out[oed + a] = tw_ref[a] - tw_obj[a]
         w[oWm + a] = 0.0
@@ -445,8 +517,11 @@ def _object_phase(  # pragma: no cover - compiled
     for a in range(6):
         s = acc_ref[a]
         for b in range(6):
-            s += (cf[oK3 + 18 * a + b] * out[oed + b] + cf[oK3 + 18 * a + 6 + b] * out[oe + b]
-                  + cf[oK3 + 18 * a + 12 + b] * out[oF + b])
+            s += (
+                cf[oK3 + 18 * a + b] * out[oed + b]
+                + cf[oK3 + 18 * a + 6 + b] * out[oe + b]
+                + cf[oK3 + 18 * a + 12 + b] * out[oF + b]
+            )
         out[ox + a] = s
     for a in range(6):
         s = 0.0
@@ -456,16 +531,23 @@ def _object_phase(  # pragma: no cover - compiled
 
 
 @kernel
-def _grasp_phase(H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray,  # pragma: no cover - compiled
-                 w: np.ndarray) -> None:
+def _grasp_phase(
+    H_obj: np.ndarray,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,  # pragma: no cover - compiled
+    w: np.ndarray,
+) -> None:
     """The required object wrench distributed by G# (20) in the object frame: Q_f, world-aligned wrenches at the
-    grasp points (the output's Q_f slot)."""
+    grasp points (the output's Q_f slot).
+    """
     n, _, _, _, _, oP, _, _, _, _, _, _, _, _, _, oQ, _, _, _, _, _, _, _ = _layout(ci)
     _, _, _, _, oWr, oWb, _, _, _, _, _, _ = _W_SLOTS
     for blk in range(0, 6, 3):  # (R^T f, R^T n)
         for a in range(3):
-            w[oWb + blk + a] = (H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1]
-                                + H_obj[2, a] * w[oWr + blk + 2])
+            w[oWb + blk + a] = (
+                H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1] + H_obj[2, a] * w[oWr + blk + 2]
+            )
     for r in range(2 * n):  # per grasp, (f, n) at the grasp point: R (G#_b w_b)
         ob0 = 0.0
         ob1 = 0.0
@@ -481,11 +563,22 @@ def _grasp_phase(H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndar
 
 @kernel
 def _ee_phase(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray, W: Arrays,
-    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    W: Arrays,
+    kin: tuple[Arrays, ...],
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
 ) -> int:
     """Steps 4-6 from Q_f (the output's slot) to the torques and diagnostics; returns the status of
-    :func:`mic_tick`."""
+    :func:`mic_tick`.
+    """
     n, kc, nb, oT, oR, _, oC, oN, o_post, _, _, _, _, oF, oX, oQ, oFe, oRee, oWq, oWmb, oHJ, oT0, _ = _layout(ci)
     oK2, oMi, oD = _C_K2, _C_MI, _C_D
     _, oRe, oWk, _, _, _, oKw, oKa, oDv, oRd, oRdd, oXa = _W_SLOTS
@@ -504,8 +597,9 @@ def _ee_phase(  # pragma: no cover - compiled
     w[oKa + 6], w[oKa + 7], w[oKa + 8] = -al1, al0, 0.0
     for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
         for b in range(3):
-            w[oKa + 3 * a + b] += (w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b]
-                                   + w[oKw + 3 * a + 2] * w[oKw + 6 + b])
+            w[oKa + 3 * a + b] += (
+                w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
+            )
     for a in range(6):
         s = 0.0
         for b in range(6):
@@ -520,8 +614,9 @@ def _ee_phase(  # pragma: no cover - compiled
         nvi = ci[4 + 2 * n + i]
         oXi = oX + 12 * i
         for a in range(3):
-            w[oRd + a] = (R_ref[a, 0] * cf[oT + 3 * i] + R_ref[a, 1] * cf[oT + 3 * i + 1]
-                          + R_ref[a, 2] * cf[oT + 3 * i + 2])
+            w[oRd + a] = (
+                R_ref[a, 0] * cf[oT + 3 * i] + R_ref[a, 1] * cf[oT + 3 * i + 1] + R_ref[a, 2] * cf[oT + 3 * i + 2]
+            )
         rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
         for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
             out[oXi + a] = tw_ref[a] + (w[oKw + 3 * a] * rd0 + w[oKw + 3 * a + 1] * rd1 + w[oKw + 3 * a + 2] * rd2)
@@ -534,7 +629,7 @@ def _ee_phase(  # pragma: no cover - compiled
         # orientation error log3(R_ref R_off R_ee^T)
         _mul33(R_ref, cf, oR + 9 * i, w, oRdd)  # R_des = R_ref R_off
         _mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
-        log3_flat(w, oRe, out, oXi + 9, w[oWk:oWk + 12])
+        log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
         for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
             w[oXa + a] = acc_ref[a] + w[oDv + a]
         for k in range(12):
@@ -606,8 +701,11 @@ def _ee_phase(  # pragma: no cover - compiled
             i, blk = r // 2, 3 * (r % 2)
             Wi = W[i]
             for a in range(3):
-                w[oWq + 3 * r + a] = (H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1]
-                                      + H_obj[2, a] * out[oQ + 3 * r + 2])
+                w[oWq + 3 * r + a] = (
+                    H_obj[0, a] * out[oQ + 3 * r]
+                    + H_obj[1, a] * out[oQ + 3 * r + 1]
+                    + H_obj[2, a] * out[oQ + 3 * r + 2]
+                )
                 w[oWmb + 3 * r + a] = H_obj[0, a] * Wi[blk] + H_obj[1, a] * Wi[blk + 1] + H_obj[2, a] * Wi[blk + 2]
         for a in range(kc):  # F_e,req components
             s = 0.0
@@ -629,9 +727,21 @@ def _ee_phase(  # pragma: no cover - compiled
 
 @kernel
 def mic_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
-    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
-    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    xdd_hat: np.ndarray,
+    W: Arrays,
+    M6: np.ndarray,
+    F6: np.ndarray,
+    Iw: np.ndarray,
+    kin: tuple[Arrays, ...],
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
 ) -> tuple[np.ndarray, int]:
     """One MIC tick (see the module doc).
 
@@ -658,14 +768,26 @@ def mic_tick(  # pragma: no cover - compiled
 
 @kernel
 def mic_object_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray,
-    tw_obj: np.ndarray, xdd_hat: np.ndarray, W: Arrays, M6: np.ndarray, F6: np.ndarray, Iw: np.ndarray,
-    kin: tuple[Arrays, ...], cf: np.ndarray, ci: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    xdd_hat: np.ndarray,
+    W: Arrays,
+    M6: np.ndarray,
+    F6: np.ndarray,
+    Iw: np.ndarray,
+    kin: tuple[Arrays, ...],
+    cf: np.ndarray,
+    ci: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The first half of a two-phase tick (an internal-force solver between the halves): the object level up to
     the required object wrench. Returns ``(out, w)``: the output being filled and the scratch, whose slot
     ``_W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller writes Q_f into the
-    output and calls :func:`mic_ee_tick`."""
+    output and calls :func:`mic_ee_tick`.
+    """
     out = np.zeros(ci[2])
     w = np.empty(_layout(ci)[-1])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
@@ -674,9 +796,20 @@ def mic_object_tick(  # pragma: no cover - compiled
 
 @kernel
 def mic_ee_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray, R_ref: np.ndarray, tw_ref: np.ndarray, acc_ref: np.ndarray, H_obj: np.ndarray, W: Arrays,
-    kin: tuple[Arrays, ...], diagnostics: bool, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    W: Arrays,
+    kin: tuple[Arrays, ...],
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
 ) -> int:
     """The second half of a two-phase tick: from the Q_f the caller wrote into ``out`` to the torques and
-    diagnostics (in ``out``); returns the status of :func:`mic_tick`."""
+    diagnostics (in ``out``); returns the status of :func:`mic_tick`.
+    """
     return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)

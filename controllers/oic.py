@@ -27,12 +27,12 @@ import pinocchio as pin
 
 from controllers.base import ImpedanceGains, PostureTask, finite_torques, task_torque
 from controllers.mic import ObjectLevelController
-from mic_pin.arm import Arm
-from mic_pin.control import ControlOutput, Measurement
-from mic_pin.estimation import ContactForceEstimator, make_estimator
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Payload
-from mic_pin.trajectory import Trajectory
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Payload
+from mic_pin.core.trajectory import Trajectory
 
 __all__ = ["OIC"]
 
@@ -48,11 +48,28 @@ class OIC(ObjectLevelController):
 
     name = "oic"
 
-    def __init__(self, arms: Sequence[Arm], payload: Payload, grasps: Sequence[Grasp], trajectory: Trajectory,
-                 gains: ImpedanceGains, *, estimator: str | ContactForceEstimator | None = None,
-                 posture: PostureTask | Sequence[PostureTask | None] | None = None, **kwargs: Any) -> None:
-        super().__init__(arms, payload, grasps, trajectory, gains,
-                         estimator=make_estimator(estimator, default="commanded"), posture=posture, **kwargs)
+    def __init__(
+        self,
+        arms: Sequence[Arm],
+        payload: Payload,
+        grasps: Sequence[Grasp],
+        trajectory: Trajectory,
+        gains: ImpedanceGains,
+        *,
+        estimator: str | ContactForceEstimator | None = None,
+        posture: PostureTask | Sequence[PostureTask | None] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(
+            arms,
+            payload,
+            grasps,
+            trajectory,
+            gains,
+            estimator=make_estimator(estimator, default="commanded"),
+            posture=posture,
+            **kwargs,
+        )
 
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
@@ -71,8 +88,7 @@ class OIC(ObjectLevelController):
         ACC[:, :3] = acc_obj[:3] + r.dot((pin.skew(acc_obj[3:]) + Kw.dot(Kw)).T)  # a + alpha x r + w x (w x r)
         ACC[:, 3:] = acc_obj[3:]
         taus = []
-        diag: dict[str, np.ndarray] = {"e": tk.err.e, "e_dot": tk.err.e_dot, "xdd_cmd": tk.xdd_cmd,
-                                       "F_c_hat": tk.Fc}
+        diag: dict[str, np.ndarray] = {"e": tk.err.e, "e_dot": tk.err.e_dot, "xdd_cmd": tk.xdd_cmd, "F_c_hat": tk.Fc}
         for i, s in enumerate(self.slots):
             acc = ACC[i] if s.full else ACC[i][s.rows6]
             qf = tk.Q_f[i] if s.full else tk.Q_f[i][s.rows6]

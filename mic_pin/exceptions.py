@@ -106,9 +106,7 @@ class NotPositiveDefiniteError(InvalidInputError):
     def __init__(self, name: str, value: Any, eigenvalues: Any = None, reason: str = "") -> None:
         detail = f" ({reason})" if reason else ""
         eig = f"; eigenvalues {eigenvalues!r}" if eigenvalues is not None else ""
-        super().__init__(
-            f"{name} must be symmetric positive definite{detail}{eig}", name=name, value=value
-        )
+        super().__init__(f"{name} must be symmetric positive definite{detail}{eig}", name=name, value=value)
         self.eigenvalues = eigenvalues
 
 

@@ -48,7 +48,7 @@ has a true-cone margin of at least $\delta$. Below, the cross-section of the con
 squeeze the QP is asked to prefer), with the weight each hand must carry.
 """),
     code(r"""
-from mic_pin.friction_demo import FrictionDemoSettings, friction_contacts, friction_task, run_friction_demo
+from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task, run_friction_demo
 
 settings = (FrictionDemoSettings.fast(with_geometry=True) if FAST else FrictionDemoSettings(with_geometry=True))
 contacts = friction_contacts(settings)
@@ -122,7 +122,7 @@ The box starts 10 cm from a wall ($k_w = 2\cdot10^4$ N/m and 50 N s/m per corner
 ends 8 cm beyond it, so the box hits the wall (≈ 0.2 m/s) and then pushes on it. MIC runs once with the QP
 (squeeze 50 N, $f_{min} = 20$ N, $f_{max} = 200$ N, $\delta = 5$ N) and once with the minimum-norm split. At every
 tick the **true** wrist wrenches are written in each contact's frame and their margins recorded
-(`mic_pin.friction_demo.margin_series`). `FAST` mode runs 1.2 s (through the impact) with Euler steps.
+(`mic_pin.apps.friction_demo.margin_series`). `FAST` mode runs 1.2 s (through the impact) with Euler steps.
 """),
     code(r"""
 res = run_friction_demo(settings, out=OUT / "friction")
@@ -141,7 +141,7 @@ print(f"QP: {q['qp_calls']} ticks, found {q['qp_found']}, fallback {q['qp_fallba
 print("written:", [str(p) for p in res.files])
 """),
     code(r"""
-from mic_pin.friction_demo import friction_figure
+from mic_pin.apps.friction_demo import friction_figure
 
 show(friction_figure(res))
 """),

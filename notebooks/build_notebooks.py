@@ -84,7 +84,7 @@ from mic_pin.linear import (PAPER_CHAIN, PAPER_X0, ImpedanceGains, closed_loop, 
                             controllability_det_formula, make_law, root_locus, sum_of_roots_formula,
                             unstable_k2_intervals)
 from mic_pin.linear.simulate import Actuator, oscillation, simulate
-from mic_pin.paper.example1 import example1_figure, run_metrics
+from mic_pin.apps.paper.example1 import example1_figure, run_metrics
 
 plant = PAPER_CHAIN            # Appendix B: masses [kg], springs [N/m], dampers [N s/m], free lengths [m], obstacle
 gains = ImpedanceGains()       # m_des = 100 kg, k_d = 700 N s/m, k_p = 100 N/m
@@ -225,7 +225,7 @@ written to `out/notebooks/example1_replay.html`. Open *Controls › Animations* 
 bounce is only half a millimetre: watch its force bar flicker rather than the blocks.
 """),
     code('''
-from mic_pin.paper.example1 import replay_example1
+from mic_pin.apps.paper.example1 import replay_example1
 
 page = replay_example1(runs100, OUT / "example1_replay.html",
                        title="Example 1, k_p = 100 N/m: MIC (front) vs OIC (back)")
@@ -259,7 +259,7 @@ element), the controller `controllers.MIC`; the reproduction note with all numbe
 """),
     code(PREAMBLE),
     code('''
-from mic_pin.paper.example2 import PAPER, initial_state_check, plot_example2, run_example2
+from mic_pin.apps.paper.example2 import PAPER, initial_state_check, plot_example2, run_example2
 
 check = initial_state_check()
 for key, value in check.items():
@@ -371,12 +371,12 @@ the wall and then push on it. Three controllers get the same gains
 What to look for: how closely each tracks the reference before the impact, how hard it hits, which steady force it
 settles at ($k_p d$ in series with the wall for MIC and OIC; **two** springs in parallel, $2 k_p d$, for per-arm
 impedance), and how much the arms squeeze the box (internal force). The plant is Pinocchio's constrained dynamics
-(`mic_pin.sim`); the task and metrics come from `mic_pin.tasks`, as in `mic-pin demo`. FAST mode simulates 0.8 s
+(`mic_pin.sim`); the task and metrics come from `mic_pin.scenarios`, as in `mic-pin demo`. FAST mode simulates 0.8 s
 (just past the impact) with Euler steps instead of 2 s with RK4.
 """),
     code(PREAMBLE),
     code('''
-from mic_pin.tasks import CONTROLLER_KINDS, run_task, two_panda_wall_task
+from mic_pin.scenarios import CONTROLLER_KINDS, run_task, two_panda_wall_task
 
 DURATION, INTEGRATOR = (0.8, "euler") if FAST else (2.0, "rk4")
 task = two_panda_wall_task(box_mass=2.5, depth=0.08, duration=DURATION, with_geometry=True)
@@ -500,7 +500,7 @@ Nothing above is specific to two arms: `three_panda_wall_task` puts a third Pand
 top face, and the same three controllers run unchanged (FAST mode runs only the MIC).
 """),
     code('''
-from mic_pin.tasks import three_panda_wall_task
+from mic_pin.scenarios import three_panda_wall_task
 
 task3 = three_panda_wall_task(box_mass=3.0, duration=DURATION)
 kinds3 = ("mic",) if FAST else CONTROLLER_KINDS

@@ -6,7 +6,7 @@ quantities of order one, so compare with ``atol`` around 1e-7 .. 1e-8.
 
 Example:
     >>> from tests.fd import fd_frame_jacobian
-    >>> J_fd = fd_frame_jacobian(model, q, frame_id)      # (6, nv), LOCAL_WORLD_ALIGNED
+    >>> J_fd = fd_frame_jacobian(model, q, frame_id)  # (6, nv), LOCAL_WORLD_ALIGNED
 """
 
 from __future__ import annotations

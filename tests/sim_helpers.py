@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.control import ControlOutput, Measurement
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Payload
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Payload
 from mic_pin.sim import ArmSpec, Scene, State, solve_grasp_configuration
 
 BASE2 = pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0]))
@@ -27,8 +27,10 @@ class JointPD:
     def compute(self, m: Measurement) -> ControlOutput:
         self.calls += 1
         tau = [self.kp * (qd - q) - self.kd * v for qd, q, v in zip(self.q_des, m.q, m.v)]
-        return ControlOutput(tau=tau, diagnostics={"error": np.concatenate([qd - q for qd, q in zip(self.q_des, m.q)]),
-                                                   "t": np.array(m.t)})
+        return ControlOutput(
+            tau=tau,
+            diagnostics={"error": np.concatenate([qd - q for qd, q in zip(self.q_des, m.q)]), "t": np.array(m.t)},
+        )
 
 
 def planar_closed_chain(kind2: str = "pivot", twist: np.ndarray | None = None) -> tuple[Scene, State]:
@@ -38,9 +40,18 @@ def planar_closed_chain(kind2: str = "pivot", twist: np.ndarray | None = None) -
         g2 = Grasp(1, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), "compliant", stiffness=np.array([2e4, 2e4, 2e4]))
     else:
         g2 = Grasp(1, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), "pivot")
-    scene = Scene(arms=[ArmSpec("planar_arm_1"), ArmSpec("planar_arm_2", base=BASE2)],
-                  payload=Payload(3.0, np.diag([0.5, 0.5, 0.5])), grasps=[g1, g2], gravity=np.zeros(3), planar=True)
+    scene = Scene(
+        arms=[ArmSpec("planar_arm_1"), ArmSpec("planar_arm_2", base=BASE2)],
+        payload=Payload(3.0, np.diag([0.5, 0.5, 0.5])),
+        grasps=[g1, g2],
+        gravity=np.zeros(3),
+        planar=True,
+    )
     tw = np.array([0.3, -0.2, 0.0, 0.0, 0.0, 0.5]) if twist is None else twist
-    state = solve_grasp_configuration(scene, pin.SE3(pin.utils.rotate("z", 0.1), np.array([0.6, 0.9, 0.0])),
-                                      q_guess=[np.array([2.0, -2.0]), np.array([1.2, 2.0])], object_twist=tw)
+    state = solve_grasp_configuration(
+        scene,
+        pin.SE3(pin.utils.rotate("z", 0.1), np.array([0.6, 0.9, 0.0])),
+        q_guess=[np.array([2.0, -2.0]), np.array([1.2, 2.0])],
+        object_twist=tw,
+    )
     return scene, state

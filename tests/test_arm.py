@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.arm import PIVOT_RTOL, TASK_ROWS, Arm, TaskSelection
+from mic_pin.core.arm import PIVOT_RTOL, TASK_ROWS, Arm, TaskSelection
+from mic_pin.core.robots import Robot, load_robot, scaled_copy
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
-from mic_pin.robots import Robot, load_robot, scaled_copy
 from tests.fd import fd_along_motion, fd_frame_jacobian
 
 # Table 1 of the paper (see urdf/generate_planar_arms.py).

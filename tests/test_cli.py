@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-import mic_pin.cli as cli
-from mic_pin.cli import BENCHMARKS, FILES, build_parser, main
+import mic_pin.apps.cli as cli
+from mic_pin.apps.cli import BENCHMARKS, FILES, build_parser, main
 from mic_pin.exceptions import NotPositiveError
 
 BAR = re.compile(r"\d+%\|")  # a tqdm bar: "  40%|████      | 4/10 [...]"
@@ -74,8 +74,9 @@ def test_every_benchmark_script_exists_and_parses_its_own_arguments(
     assert sys.argv == argv_before
 
 
-def test_bench_passes_arguments_to_the_script(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_bench_passes_arguments_to_the_script(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     script = tmp_path / "bench_fake.py"
     script.write_text("import sys\nprint('ARGV', sys.argv[1:])\n")
     monkeypatch.setattr(cli, "benchmark_script", lambda name: script)
@@ -89,8 +90,9 @@ def test_bench_arm_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert "Arm.update" in out and "panda" in out
 
 
-def test_missing_benchmark_script_is_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_missing_benchmark_script_is_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.setattr(cli, "benchmark_script", lambda name: tmp_path / "absent.py")
     assert main(["bench", "qp"]) == 2
     assert "benchmark script not found" in capsys.readouterr().err
@@ -107,8 +109,9 @@ def _raising_runner(args: object) -> None:
     raise NotPositiveError("duration", -1.0)
 
 
-def test_library_error_is_one_line_and_exit_code_1(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_library_error_is_one_line_and_exit_code_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.setitem(cli._RUNNERS, "demo", (__name__, "_raising_runner"))
     assert main(["demo", "--out", str(tmp_path / "d")]) == 1
     err = capsys.readouterr().err.strip().splitlines()

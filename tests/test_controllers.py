@@ -8,24 +8,29 @@ import pytest
 
 from controllers import MIC, OIC, ImpedanceGains, PerArmImpedance, PostureTask
 from controllers.base import InternalForceRequest, make_slots, task_torque
-from mic_pin.arm import Arm
-from mic_pin.control import Measurement
-from mic_pin.estimation import ContactForceOracle, ee_wrench_on_object
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Measurement
+from mic_pin.core.estimation import ContactForceOracle, ee_wrench_on_object
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Payload
+from mic_pin.core.robots import Robot, load_robot
+from mic_pin.core.trajectory import Hold, Reference
 from mic_pin.exceptions import ControllerError, InvalidInputError, NotPositiveDefiniteError, SingularityError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Payload
-from mic_pin.robots import Robot, load_robot
-from mic_pin.trajectory import Hold, Reference
 
-GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
-                       k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
+GAINS = ImpedanceGains(
+    M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]),
+    k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
+    k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
+)
 PAYLOAD = Payload.box(1.5, [0.2, 0.2, 0.2])
 
 
 @pytest.fixture(scope="module")
 def pandas() -> list[Robot]:
-    bases = [pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -0.45, 0.0])),
-             pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, 0.45, 0.0]))]
+    bases = [
+        pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -0.45, 0.0])),
+        pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, 0.45, 0.0])),
+    ]
     return [load_robot("panda", base=b, prefix=f"arm{i}_", with_geometry=False) for i, b in enumerate(bases)]
 
 
@@ -43,8 +48,9 @@ def _setup(robots: list[Robot], rng: np.random.Generator) -> tuple[list[Arm], li
     w = tw0[3:]
     v_G = tw0[:3] - np.cross(w, obj.translation - arms[0].position)
     wrenches = [rng.normal(size=6) for _ in arms]
-    meas = Measurement(t=0.3, q=qs, v=vs, object_pose=obj, object_twist=np.concatenate([v_G, w]),
-                       wrist_wrenches=wrenches)
+    meas = Measurement(
+        t=0.3, q=qs, v=vs, object_pose=obj, object_twist=np.concatenate([v_G, w]), wrist_wrenches=wrenches
+    )
     return arms, grasps, obj, meas
 
 
@@ -87,8 +93,7 @@ def test_non_finite_torque_raises_controller_error(pandas: list[Robot], rng: np.
 
 
 @pytest.mark.parametrize("posture", [True, False])
-def test_task_torque_is_the_operational_space_law(pandas: list[Robot], rng: np.random.Generator,
-                                                  posture: bool) -> None:
+def test_task_torque_is_the_operational_space_law(pandas: list[Robot], rng: np.random.Generator, posture: bool) -> None:
     """task_torque = J^T (Lambda xdd + C_tilde + Q_f) + N (C + tau_0) (redundant Panda), J^T (Lambda xdd + C_tilde +
     Q_f) (square UR5), from the explicit matrices."""
     ur5 = load_robot("ur5", with_geometry=False)
@@ -113,8 +118,14 @@ def test_mic_diagnostics_are_not_overwritten_by_the_next_tick(pandas: list[Robot
     first = ctl.compute(meas)
     held = {k: v.copy() for k, v in first.diagnostics.items()}
     taus = [t.copy() for t in first.tau]
-    meas2 = Measurement(t=meas.t + 1e-3, q=[q + 0.01 for q in meas.q], v=[v + 0.1 for v in meas.v],
-                        object_pose=obj, object_twist=meas.object_twist + 0.05, wrist_wrenches=meas.wrist_wrenches)
+    meas2 = Measurement(
+        t=meas.t + 1e-3,
+        q=[q + 0.01 for q in meas.q],
+        v=[v + 0.1 for v in meas.v],
+        object_pose=obj,
+        object_twist=meas.object_twist + 0.05,
+        wrist_wrenches=meas.wrist_wrenches,
+    )
     second = ctl.compute(meas2)
     for k, v in first.diagnostics.items():
         np.testing.assert_array_equal(v, held[k], err_msg=k)
@@ -130,14 +141,23 @@ def test_mic_realises_its_commanded_accelerations_and_wrenches(pandas: list[Robo
     F_e,req only inside the null space of G.
     """
     arms, grasps, obj, meas = _setup(pandas, rng)
-    ref_pose = pin.SE3(pin.exp3(np.array([0.02, -0.01, 0.03])) @ obj.rotation,
-                       obj.translation + np.array([0.01, 0.0, -0.02]))
+    ref_pose = pin.SE3(
+        pin.exp3(np.array([0.02, -0.01, 0.03])) @ obj.rotation, obj.translation + np.array([0.01, 0.0, -0.02])
+    )
     fc = np.array([-3.0, 1.0, 0.5, 0.1, -0.2, 0.05])
     post = [PostureTask(q0=r.q0, kp=5.0, kd=1.0) for r in pandas]
     Minv, Kd, Kp = GAINS.matrices()
     for term in ("rigid_image", "object"):
-        ctl = MIC(arms, PAYLOAD, grasps, Hold(ref_pose), GAINS, estimator=ContactForceOracle(lambda m: fc),
-                  posture=post, ee_contact_term=term)
+        ctl = MIC(
+            arms,
+            PAYLOAD,
+            grasps,
+            Hold(ref_pose),
+            GAINS,
+            estimator=ContactForceOracle(lambda m: fc),
+            posture=post,
+            ee_contact_term=term,
+        )
         out = ctl.compute(meas)
         d = out.diagnostics
         om = ctl.object_model
@@ -157,8 +177,9 @@ def test_mic_realises_its_commanded_accelerations_and_wrenches(pandas: list[Robo
             np.testing.assert_allclose(got, expected, atol=1e-7)
     # internal forces: only the null-space part of F_int enters, G F_e,req is unchanged
     f_int = rng.normal(size=12) * 20
-    ctl2 = MIC(arms, PAYLOAD, grasps, Hold(ref_pose), GAINS, estimator=ContactForceOracle(lambda m: fc),
-               internal_force=f_int)
+    ctl2 = MIC(
+        arms, PAYLOAD, grasps, Hold(ref_pose), GAINS, estimator=ContactForceOracle(lambda m: fc), internal_force=f_int
+    )
     d2 = ctl2.compute(meas).diagnostics
     np.testing.assert_allclose(d2["F_e_req"] - d["F_e_req"], gm.project(f_int), atol=1e-9)
 
@@ -192,7 +213,7 @@ def test_oic_feeds_forward_the_rigid_body_image(pandas: list[Robot], rng: np.ran
     for i, s in enumerate(ctl.slots):
         r = s.arm.position - obj.translation
         img = np.concatenate([xc[:3] + np.cross(xc[3:], r) + np.cross(w, np.cross(w, r)), xc[3:]])
-        Qf = out.diagnostics["F_e_req"][6 * i:6 * i + 6]
+        Qf = out.diagnostics["F_e_req"][6 * i : 6 * i + 6]
         Qf_ee = np.concatenate([Qf[:3], Qf[3:]])  # rigid grasp at the EE: same point
         R = grasps[i].placement.rotation
         B = np.kron(np.eye(2), obj.rotation @ R)
@@ -215,8 +236,10 @@ def test_per_arm_impedance_law(pandas: list[Robot], rng: np.random.Generator) ->
 
 def test_planar_pivots_with_position_tasks() -> None:
     """The paper's Example-2 layout: planar arms, pivots, 'planar_position' tasks: 2 force rows per arm."""
-    robots = [load_robot("planar_arm_1", with_geometry=False),
-              load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False)]
+    robots = [
+        load_robot("planar_arm_1", with_geometry=False),
+        load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False),
+    ]
     arms = [Arm(r, task="planar_position", damping=0.0) for r in robots]
     qs = [np.array([2.0, -1.8]), np.array([1.0, 1.8])]
     for a, q in zip(arms, qs):
@@ -226,15 +249,19 @@ def test_planar_pivots_with_position_tasks() -> None:
     th = float(np.arctan2(half[1], half[0]))
     obj = pin.SE3(pin.rpy.rpyToMatrix(0, 0, th), np.array([p[0], p[1], 0.0]))
     L = float(np.linalg.norm(half[:2]))
-    grasps = [Grasp(0, pin.SE3(np.eye(3), np.array([-L, 0.0, 0.0])), kind="pivot"),
-              Grasp(1, pin.SE3(np.eye(3), np.array([L, 0.0, 0.0])), kind="pivot")]
-    gains = ImpedanceGains(M_des=np.diag([10.0, 10.0, 1.0]), k_d=np.diag([300.0, 300.0, 30.0]),
-                           k_p=np.diag([100.0, 100.0, 10.0]))
+    grasps = [
+        Grasp(0, pin.SE3(np.eye(3), np.array([-L, 0.0, 0.0])), kind="pivot"),
+        Grasp(1, pin.SE3(np.eye(3), np.array([L, 0.0, 0.0])), kind="pivot"),
+    ]
+    gains = ImpedanceGains(
+        M_des=np.diag([10.0, 10.0, 1.0]), k_d=np.diag([300.0, 300.0, 30.0]), k_p=np.diag([100.0, 100.0, 10.0])
+    )
     pl = Payload(mass=3.0, inertia=np.diag([0.5, 0.5, 0.5]))
     target = pin.SE3(obj.rotation, obj.translation + np.array([0.05, 0.0, 0.0]))
     ctl = MIC(arms, pl, grasps, Hold(target), gains, task="planar", gravity=np.zeros(3), estimator="desired")
-    meas = Measurement(t=0.0, q=qs, v=[np.zeros(2)] * 2, object_pose=obj, object_twist=np.zeros(6),
-                       wrist_wrenches=[np.zeros(6)] * 2)
+    meas = Measurement(
+        t=0.0, q=qs, v=[np.zeros(2)] * 2, object_pose=obj, object_twist=np.zeros(6), wrist_wrenches=[np.zeros(6)] * 2
+    )
     out = ctl.compute(meas)
     d = out.diagnostics
     assert d["e"].shape == (3,) and d["F_e_req"].shape == (4,) and d["Q_f0"].shape == (2,)
@@ -254,21 +281,30 @@ def test_minimum_norm_solver_is_pluggable(pandas: list[Robot], rng: np.random.Ge
 
     out = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, internal_force_solver=Spy()).compute(meas)
     assert len(seen) == 1 and seen[0].wrench.shape == (6,)
-    total = ee_wrench_on_object(seen[0].grasp.grasp_wrenches(out.diagnostics["F_e_req"]),
-                                [a.position for a in arms], obj.translation)
+    total = ee_wrench_on_object(
+        seen[0].grasp.grasp_wrenches(out.diagnostics["F_e_req"]), [a.position for a in arms], obj.translation
+    )
     np.testing.assert_allclose(seen[0].grasp.G @ out.diagnostics["F_e_req"], total, atol=1e-9)
 
 
-def test_euler_and_angular_coordinates_agree_at_rest_on_the_reference(pandas: list[Robot],
-                                                                      rng: np.random.Generator) -> None:
+def test_euler_and_angular_coordinates_agree_at_rest_on_the_reference(
+    pandas: list[Robot], rng: np.random.Generator
+) -> None:
     arms, grasps, obj, meas = _setup(pandas, rng)
     meas.v = [np.zeros(r.nv) for r in pandas]
     meas.object_twist = np.zeros(6)
     meas.wrist_wrenches = [np.zeros(6), np.zeros(6)]
     taus = []
     for coords in ("angular", "euler"):
-        ctl = MIC(arms, PAYLOAD, grasps, Hold(obj), GAINS, coordinates=coords,
-                  estimator=ContactForceOracle(lambda m: np.zeros(6)))
+        ctl = MIC(
+            arms,
+            PAYLOAD,
+            grasps,
+            Hold(obj),
+            GAINS,
+            coordinates=coords,
+            estimator=ContactForceOracle(lambda m: np.zeros(6)),
+        )
         out = ctl.compute(meas)
         np.testing.assert_allclose(out.diagnostics["e"], 0.0, atol=1e-12)
         taus.append(out.tau)
@@ -297,9 +333,9 @@ def test_diagnostics_flag_drops_only_the_extras(pandas: list[Robot], rng: np.ran
 def test_controllers_settle_against_a_wall_with_the_impedance_force(kind: str) -> None:
     """Closed loop, two Pandas carry a box into a wall 0.1 m short of the goal and settle against it: the steady
     contact force is what the target impedance predicts (object level: F_c = -k_p e; per-arm: F_c = -sum k_p e_i)."""
-    sim_mod = pytest.importorskip("mic_pin.sim")
-    scenes = pytest.importorskip("mic_pin.sim.scenes")
-    from mic_pin.trajectory import PointToPoint
+    import mic_pin.sim as sim_mod
+    from mic_pin.core.trajectory import PointToPoint
+    from mic_pin.scenarios import scenes
 
     setup = scenes.two_panda_box_scene()
     scene = setup.scene

@@ -9,16 +9,28 @@ from typing import Any
 
 import pytest
 
-from mic_pin.cli import main
-from mic_pin.demo import DemoSettings, run_demo, summary
+from mic_pin.apps.cli import main
+from mic_pin.apps.demo import DemoSettings, run_demo, summary
 from mic_pin.exceptions import InvalidInputError
 
 FIGURES = ("fig_object_error.png", "fig_contact_force.png", "fig_internal_force.png", "fig_ee_error.png")
 OTHER = ("metrics.json", "replay.html", "report.md")
-METRIC_KEYS = ("completed", "stable", "object_error_rms", "object_error_rms_free", "object_error_final",
-               "ee_error_rms", "ee_error_final", "contact_force_peak", "contact_force_steady",
-               "contact_force_predicted", "internal_force_rms", "internal_force_peak", "torque_saturated",
-               "t_contact")
+METRIC_KEYS = (
+    "completed",
+    "stable",
+    "object_error_rms",
+    "object_error_rms_free",
+    "object_error_final",
+    "ee_error_rms",
+    "ee_error_final",
+    "contact_force_peak",
+    "contact_force_steady",
+    "contact_force_predicted",
+    "internal_force_rms",
+    "internal_force_peak",
+    "torque_saturated",
+    "t_contact",
+)
 
 
 @pytest.fixture(scope="module")

@@ -16,20 +16,21 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
+import mic_pin.sim as sim_mod
 from controllers import MIC, ImpedanceGains, PostureTask
-from mic_pin.arm import Arm
-from mic_pin.control import Measurement
-from mic_pin.estimation import ContactForceOracle
-from mic_pin.payload import Payload
-from mic_pin.trajectory import PointToPoint, ee_reference
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Measurement
+from mic_pin.core.estimation import ContactForceOracle
+from mic_pin.core.payload import Payload
+from mic_pin.core.trajectory import PointToPoint, ee_reference
+from mic_pin.scenarios import scenes
 
-sim_mod = pytest.importorskip("mic_pin.sim")
-scenes = pytest.importorskip("mic_pin.sim.scenes")
-
-GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
-                       k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
+GAINS = ImpedanceGains(
+    M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]),
+    k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
+    k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
+)
 
 
 @dataclass
@@ -76,8 +77,9 @@ def _run(mass_factor: float = 1.0, duration: float = 1.2):  # type: ignore[no-un
     model_payload = Payload(mass=pl.mass * mass_factor, inertia=pl.inertia * mass_factor)
     arms = [Arm(r, task="full", damping=0.0) for r in scene.robots]
     post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
-    ctl = MIC(arms, model_payload, scene.grasps, traj, GAINS, estimator=ContactForceOracle(_wall_oracle(scene)),
-              posture=post)
+    ctl = MIC(
+        arms, model_payload, scene.grasps, traj, GAINS, estimator=ContactForceOracle(_wall_oracle(scene)), posture=post
+    )
     sim = sim_mod.Simulator(scene, dt=1e-3, integrator="rk4")
     res = sim.run(ctl, duration, setup.state)
     return sim, ctl, traj, res
@@ -102,17 +104,20 @@ def _residuals(sim, ctl: MIC, traj: PointToPoint, res) -> dict[str, Residual]:  
     for k in range(len(t)):
         R = pin.Quaternion(res["object_quaternion"][k]).toRotationMatrix()
         pose = pin.SE3(R, res["object_position"][k])
-        state = sim_mod.State(q=[res[f"q{i}"][k] for i in range(len(arms))],
-                              v=[res[f"v{i}"][k] for i in range(len(arms))], object_pose=pose,
-                              object_twist=res["object_twist"][k])
+        state = sim_mod.State(
+            q=[res[f"q{i}"][k] for i in range(len(arms))],
+            v=[res[f"v{i}"][k] for i in range(len(arms))],
+            object_pose=pose,
+            object_twist=res["object_twist"][k],
+        )
         q, v = sim.full_state(state)
         tau = np.zeros(model.nv)
         for i, a in enumerate(p.arms):
-            tau[a.iv:a.iv + a.nv] = res[f"tau{i}"][k]
+            tau[a.iv : a.iv + a.nv] = res[f"tau{i}"][k]
         Fc = res["contact_force"][k]
-        tau[p.object_iv:p.object_iv + 6] += np.concatenate([R.T @ Fc[:3], R.T @ Fc[3:]])
+        tau[p.object_iv : p.object_iv + 6] += np.concatenate([R.T @ Fc[:3], R.T @ Fc[3:]])
         a = pin.constraintDynamics(model, data, q, v, tau, cms, cds, prox)
-        ao, vo = a[p.object_iv:p.object_iv + 6], v[p.object_iv:p.object_iv + 6]
+        ao, vo = a[p.object_iv : p.object_iv + 6], v[p.object_iv : p.object_iv + 6]
         acc = np.concatenate([R @ (ao[:3] + np.cross(vo[3:], vo[:3])), R @ ao[3:]])
         ref = traj.sample(t[k])
         parts = [Md @ (ref.acceleration - acc), Kd @ res["ctrl/e_dot"][k], Kp @ res["ctrl/e"][k], Fc]
@@ -122,12 +127,16 @@ def _residuals(sim, ctl: MIC, traj: PointToPoint, res) -> dict[str, Residual]:  
         for i, s in enumerate(ctl.slots):
             arm = arms[i]
             arm.update(res[f"q{i}"][k], res[f"v{i}"][k])
-            ai = arm.J @ a[p.arms[i].iv:p.arms[i].iv + p.arms[i].nv] + arm.dJdq
+            ai = arm.J @ a[p.arms[i].iv : p.arms[i].iv + p.arms[i].nv] + arm.dJdq
             r = arm.position - pose.translation
             Fc_i = Md @ np.concatenate([dv[:3] + np.cross(dv[3:], r), dv[3:]])
             er = ee_reference(ref, s.grasp)
-            parts = [Md @ (er.acceleration - ai), Kd @ res[f"ctrl/ee_error_dot{i}"][k],
-                     Kp @ res[f"ctrl/ee_error{i}"][k], Fc_i]
+            parts = [
+                Md @ (er.acceleration - ai),
+                Kd @ res[f"ctrl/ee_error_dot{i}"][k],
+                Kp @ res[f"ctrl/ee_error{i}"][k],
+                Fc_i,
+            ]
             worst[f"ee{i}"] = max(worst[f"ee{i}"], float(np.max(np.abs(sum(parts)))))
             terms[f"ee{i}"] = np.maximum(terms[f"ee{i}"], [np.max(np.abs(x)) for x in parts])
     return {k: Residual(worst[k], terms[k]) for k in worst}
@@ -139,8 +148,9 @@ def test_error_dynamics_26_hold_in_closed_loop_through_an_impact() -> None:
     for i in range(2):
         np.testing.assert_array_equal(res[f"tau{i}"], res[f"tau_cmd{i}"])  # nothing saturated
     out = _residuals(sim, ctl, traj, res)
-    report = ", ".join(f"{k}: {v.worst:.3g} N ({v.relative:.2g} of the largest term {np.max(v.terms):.3g})"
-                       for k, v in out.items())
+    report = ", ".join(
+        f"{k}: {v.worst:.3g} N ({v.relative:.2g} of the largest term {np.max(v.terms):.3g})" for k, v in out.items()
+    )
     print("error analysis (26) residuals:", report)
     for k, v in out.items():
         assert v.relative < 2e-3, (k, report)

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.control import Measurement
-from mic_pin.estimation import (
+from mic_pin.core.control import Measurement
+from mic_pin.core.estimation import (
     CommandedAccelerationEstimator,
     ContactForceEstimator,
     ContactForceOracle,
@@ -16,8 +16,8 @@ from mic_pin.estimation import (
     VelocityDifferenceEstimator,
     make_estimator,
 )
+from mic_pin.core.payload import ObjectModel, Payload
 from mic_pin.exceptions import InvalidInputError, NonFiniteError
-from mic_pin.payload import ObjectModel, Payload
 
 PAYLOAD = Payload(mass=2.0, inertia=np.array([[0.2, 0.01, 0.0], [0.01, 0.35, 0.02], [0.0, 0.02, 0.3]]))
 AXIS = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])

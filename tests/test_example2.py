@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mic_pin.apps.paper.example2 import PAPER, Example2Run, Example2Settings, initial_state_check, run_example2
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.paper.example2 import PAPER, Example2Run, Example2Settings, initial_state_check, run_example2
 from tests.pages import page_commands, page_info
 
 KP, KD, MDES = 100.0, 300.0, 10.0
@@ -27,7 +27,7 @@ def full_run() -> Example2Run:
 
 
 def test_cli_fast_writes_metrics_figures_and_replay(tmp_path: Path) -> None:
-    from mic_pin.cli import main
+    from mic_pin.apps.cli import main
 
     assert main(["paper", "example2", "--fast", "--no-progress", "--out", str(tmp_path)]) == 0
     m = json.loads((tmp_path / "metrics.json").read_text())

@@ -17,8 +17,7 @@ import pinocchio as pin
 import pytest
 
 from controllers.base import InternalForceRequest
-from mic_pin.exceptions import InvalidInputError, ShapeError
-from mic_pin.friction_demo import (
+from mic_pin.apps.friction_demo import (
     FrictionDemoSettings,
     friction_contacts,
     friction_task,
@@ -26,8 +25,9 @@ from mic_pin.friction_demo import (
     run_friction_demo,
     run_variant,
 )
+from mic_pin.exceptions import InvalidInputError, ShapeError
 from mic_pin.internal_forces import FrictionQPSolver, PointContact, QPDiagnostics, SoftFingerContact
-from mic_pin.tasks import CooperativeTask, run_task
+from mic_pin.scenarios import CooperativeTask, run_task
 
 SETTINGS = FrictionDemoSettings.fast()
 
@@ -42,8 +42,7 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> Any:
     return run_friction_demo(SETTINGS, out=tmp_path_factory.mktemp("friction"))
 
 
-def _request(task: CooperativeTask, rng: np.random.Generator, wrench: np.ndarray | None = None
-             ) -> InternalForceRequest:
+def _request(task: CooperativeTask, rng: np.random.Generator, wrench: np.ndarray | None = None) -> InternalForceRequest:
     """A request at a perturbed box pose, arms updated at the task's initial configuration."""
     ctl: Any = task.make_controller("mic")
     x0 = task.initial_state.object_pose
@@ -55,8 +54,7 @@ def _request(task: CooperativeTask, rng: np.random.Generator, wrench: np.ndarray
     gm = ctl.grasp_map.update(pose)
     if wrench is None:
         wrench = np.concatenate([[5.0, -3.0, 24.5], 0.5 * rng.standard_normal(3)])
-    return InternalForceRequest(wrench=wrench, grasp=gm, f_int=None, arms=ctl.arms, object_model=obj,
-                                measurement=None)  # type: ignore[arg-type]
+    return InternalForceRequest(wrench=wrench, grasp=gm, f_int=None, arms=ctl.arms, object_model=obj, measurement=None)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------------------------------- the demo
@@ -114,8 +112,7 @@ class _Spy(FrictionQPSolver):
 
 def test_adapter_delivers_the_object_wrench_inside_mic(task: CooperativeTask) -> None:
     spy = _Spy(friction_contacts(SETTINGS), squeeze=SETTINGS.squeeze)
-    run = run_task(task, task.make_controller("mic", internal_force_solver=spy), duration=0.05,
-                   integrator="euler")
+    run = run_task(task, task.make_controller("mic", internal_force_solver=spy), duration=0.05, integrator="euler")
     assert run.metrics.completed
     # one solve per tick, and one per pass of run_task's warm start (the command held before t = 0)
     assert len(spy.residuals) == 51 + run.result.metadata["simulation"]["warm_start"]["iterations"]
@@ -132,8 +129,10 @@ def test_inactive_constraints_give_mic_formula_with_the_squeeze(task: Cooperativ
     req = _request(task, rng)
     axis = req.grasp.R[:, 1]
     req.wrench = np.concatenate([[5.0, -3.0, 24.5], 0.3 * axis])
-    contacts = [SoftFingerContact(np.array([0.0, 1.0, 0.0]), mu=5.0, gamma=1.0),
-                SoftFingerContact(np.array([0.0, -1.0, 0.0]), mu=5.0, gamma=1.0)]
+    contacts = [
+        SoftFingerContact(np.array([0.0, 1.0, 0.0]), mu=5.0, gamma=1.0),
+        SoftFingerContact(np.array([0.0, -1.0, 0.0]), mu=5.0, gamma=1.0),
+    ]
     solver = FrictionQPSolver(contacts, squeeze=40.0)
     f_e = solver.solve(req)
     gm = req.grasp
@@ -152,8 +151,7 @@ def test_inactive_constraints_give_mic_formula_with_the_squeeze(task: Cooperativ
 def test_other_backend_gives_the_same_wrenches(task: CooperativeTask) -> None:
     import qpsolvers
 
-    backend = next((s for s in ("daqp", "quadprog", "proxqp", "clarabel") if s in qpsolvers.available_solvers),
-                   None)
+    backend = next((s for s in ("daqp", "quadprog", "proxqp", "clarabel") if s in qpsolvers.available_solvers), None)
     if backend is None:
         pytest.skip("no second qpsolvers backend installed")
     rng = np.random.default_rng(5)
@@ -188,8 +186,10 @@ def test_torque_limits_are_respected(task: CooperativeTask) -> None:
 
 def test_fallback_is_flagged_in_diagnostics(task: CooperativeTask) -> None:
     # mu = 0.05 and at most 5 N of squeeze cannot hold a 2.5 kg box from the sides: infeasible at every tick
-    contacts = [SoftFingerContact(np.array([0.0, 1.0, 0.0]), mu=0.05, gamma=0.01, f_max=5.0),
-                SoftFingerContact(np.array([0.0, -1.0, 0.0]), mu=0.05, gamma=0.01, f_max=5.0)]
+    contacts = [
+        SoftFingerContact(np.array([0.0, 1.0, 0.0]), mu=0.05, gamma=0.01, f_max=5.0),
+        SoftFingerContact(np.array([0.0, -1.0, 0.0]), mu=0.05, gamma=0.01, f_max=5.0),
+    ]
     solver = FrictionQPSolver(contacts)
     ctl = QPDiagnostics(task.make_controller("mic", internal_force_solver=solver), solver)
     run = run_task(task, ctl, duration=0.01, integrator="euler")
@@ -251,7 +251,7 @@ def test_unknown_variant_raises(task: CooperativeTask) -> None:
 
 
 def test_module_entry_point_writes_files(tmp_path: Any, capsys: pytest.CaptureFixture[str]) -> None:
-    from mic_pin.friction_demo import main
+    from mic_pin.apps.friction_demo import main
 
     assert main(["--fast", "--out", str(tmp_path), "--set", "duration=0.2", "--set", "torque_limits=true"]) == 0
     out = capsys.readouterr().out
@@ -260,7 +260,7 @@ def test_module_entry_point_writes_files(tmp_path: Any, capsys: pytest.CaptureFi
 
 
 def test_module_entry_point_rejects_unknown_setting(tmp_path: Any) -> None:
-    from mic_pin.friction_demo import main
+    from mic_pin.apps.friction_demo import main
 
     with pytest.raises(InvalidInputError, match="--set expects KEY=VALUE"):
         main(["--out", str(tmp_path), "--set", "nope=1"])
@@ -270,23 +270,30 @@ def test_point_contacts_on_pivot_grasps_and_euler_rows() -> None:
     """Three fingertips (point contacts, pivot grasps) on a box, grasp frames rotated against the object: the
     adapter's world-aligned G and its frame conversions agree with MIC's own G, also in Euler coordinates (S^T on
     the angular rows), and every fingertip force is inside its true cone."""
-    from mic_pin.grasp import Grasp
-    from mic_pin.grasp_matrix import GraspMap
+    from mic_pin.core.grasp import Grasp
+    from mic_pin.core.grasp_matrix import GraspMap
     from mic_pin.internal_forces import friction_margins
 
     rng = np.random.default_rng(13)
     points = np.array([[0.0, -0.1, 0.0], [0.0, 0.1, 0.0], [0.05, 0.0, 0.1]])
     normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-    grasps = [Grasp(arm=i, placement=pin.SE3(pin.exp3(rng.standard_normal(3)), p), kind="pivot")
-              for i, p in enumerate(points)]
+    grasps = [
+        Grasp(arm=i, placement=pin.SE3(pin.exp3(rng.standard_normal(3)), p), kind="pivot") for i, p in enumerate(points)
+    ]
     contacts = [PointContact(n, mu=0.8, f_min=2.0) for n in normals]
     pose = pin.SE3(pin.exp3(0.3 * rng.standard_normal(3)), np.array([0.4, 0.0, 0.5]))
     w = np.array([3.0, -2.0, 20.0, 0.2, -0.3, 0.1])
     for S in (None, pin.rpy.computeRpyJacobian(pin.rpy.matrixToRpy(pose.rotation))):
         gm = GraspMap(grasps).update(pose, S)
         solver = FrictionQPSolver(contacts, squeeze=10.0)
-        req = InternalForceRequest(wrench=w, grasp=gm, f_int=None, arms=[], object_model=None,  # type: ignore[arg-type]
-                                   measurement=None)  # type: ignore[arg-type]
+        req = InternalForceRequest(
+            wrench=w,
+            grasp=gm,
+            f_int=None,
+            arms=[],
+            object_model=None,  # type: ignore[arg-type]
+            measurement=None,  # type: ignore[arg-type]
+        )
         f_e = solver.solve(req)
         assert solver.last is not None and solver.last.found
         assert np.linalg.norm(gm.G @ f_e - w) < 1e-8
@@ -297,7 +304,7 @@ def test_point_contacts_on_pivot_grasps_and_euler_rows() -> None:
 
 
 def test_cli_friction_fast_writes_figure_metrics_and_replay(tmp_path: Path) -> None:
-    from mic_pin.cli import main
+    from mic_pin.apps.cli import main
 
     assert main(["friction", "--fast", "--no-progress", "--out", str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())

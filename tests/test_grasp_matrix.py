@@ -6,16 +6,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.estimation import ee_wrench_on_object
+from mic_pin.core.estimation import ee_wrench_on_object
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap, grasp_matrix
 from mic_pin.exceptions import InvalidInputError, NotPositiveDefiniteError, RankDeficientGraspError
-from mic_pin.grasp import Grasp
-from mic_pin.grasp_matrix import GraspMap, grasp_matrix
 
 
 def _grasps(rng: np.random.Generator) -> list[Grasp]:
     kinds = ["rigid", "pivot", "rigid"]
-    return [Grasp(i, pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.3), kind=k)  # type: ignore[arg-type]
-            for i, k in enumerate(kinds)]
+    return [
+        Grasp(i, pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.3), kind=k)  # type: ignore[arg-type]
+        for i, k in enumerate(kinds)
+    ]
 
 
 def test_pseudo_inverse_projector_and_internal_forces(rng: np.random.Generator) -> None:

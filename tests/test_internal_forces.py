@@ -1,7 +1,7 @@
 """Tests of mic_pin.internal_forces: contact models, the internal-force QP, its fallback and its fast path.
 
 The grasp matrix is built here from its definition, G_i = [[I, 0], [[r_i]x, I]] B_i (B_i = [I3; 0] for a point
-contact, I6 for a soft finger), independently of mic_pin.grasp_matrix.
+contact, I6 for a soft finger), independently of mic_pin.core.grasp_matrix.
 """
 
 from __future__ import annotations
@@ -54,8 +54,10 @@ def rot_z(a: float) -> np.ndarray:
 
 def two_palms(mu: float = 0.5, f_max: float = 200.0) -> tuple[list, list[np.ndarray]]:
     """Two soft fingers pressing a 0.4 m box from -x and +x (normals into the box)."""
-    cs = [SoftFingerContact([1.0, 0.0, 0.0], mu=mu, gamma=0.02, f_min=1.0, f_max=f_max),
-          SoftFingerContact([-1.0, 0.0, 0.0], mu=mu, gamma=0.02, f_min=1.0, f_max=f_max)]
+    cs = [
+        SoftFingerContact([1.0, 0.0, 0.0], mu=mu, gamma=0.02, f_min=1.0, f_max=f_max),
+        SoftFingerContact([-1.0, 0.0, 0.0], mu=mu, gamma=0.02, f_min=1.0, f_max=f_max),
+    ]
     return cs, [np.array([-0.2, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])]
 
 
@@ -77,8 +79,9 @@ def pinv_solution(G: np.ndarray, w: np.ndarray, F_int: np.ndarray | None = None)
     return x if F_int is None else x + (np.eye(G.shape[1]) - Gp @ G) @ F_int
 
 
-def assert_physical(res: InternalForceResult, G: np.ndarray, w: np.ndarray, contacts: list,
-                    rotation: np.ndarray | None = None) -> None:
+def assert_physical(
+    res: InternalForceResult, G: np.ndarray, w: np.ndarray, contacts: list, rotation: np.ndarray | None = None
+) -> None:
     """Delivers w, every contact inside its TRUE cone and normal bounds, no NaN."""
     assert np.all(np.isfinite(res.F_e))
     assert np.max(np.abs(G @ res.F_e - w)) < TOL_W
@@ -149,8 +152,10 @@ def test_rotation_maps_object_frame_normals() -> None:
     cs, ps = three_fingers()
     w = np.array([1.0, -2.0, 9.81, 0.1, 0.0, 0.05])
     G = grasp_matrix([R @ p for p in ps], cs)
-    cs_world = [PointContact(R @ c.normal, mu=c.mu, f_min=c.f_min, f_max=c.f_max, facets=c.facets,
-                             tangent=R @ c.tangents[0]) for c in cs]
+    cs_world = [
+        PointContact(R @ c.normal, mu=c.mu, f_min=c.f_min, f_max=c.f_max, facets=c.facets, tangent=R @ c.tangents[0])
+        for c in cs
+    ]
     a = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, solver="quadprog")
     b = solve_internal_forces(w=w, G=G, contacts=cs_world, solver="quadprog")
     assert a.found and b.found
@@ -282,8 +287,7 @@ def test_torque_limits_respected(solver: str, rng: np.random.Generator) -> None:
     R = rot_z(0.4)
     G_R = grasp_matrix([R @ p for p in ps], cs)
     F_R = squeeze_reference(cs, 60.0, R)
-    plain_R = solve_internal_forces(w=w, G=G_R, contacts=cs, rotation=R, F_int=F_R, torque_limits=tls,
-                                    solver=solver)
+    plain_R = solve_internal_forces(w=w, G=G_R, contacts=cs, rotation=R, F_int=F_R, torque_limits=tls, solver=solver)
     fast_R = qp.solve(w, G_R, rotation=R, F_int=F_R, torque_limits=tls)
     assert plain_R.found and fast_R.found
     np.testing.assert_allclose(fast_R.F_e, plain_R.F_e, atol=1e-6)
@@ -358,8 +362,9 @@ def test_reused_active_set_matches_quadprog_across_active_set_changes() -> None:
         assert fast.found and exact.found and osqp_only.found, (fast.reason, exact.reason)
         assert osqp_only.status != REUSED and osqp_only.iterations > 0
         assert_physical(fast, G, w, cs, R)
-        worst = max(worst, float(np.max(np.abs(fast.F_e - exact.F_e))), float(np.max(np.abs(osqp_only.F_e -
-                                                                                               exact.F_e))))
+        worst = max(
+            worst, float(np.max(np.abs(fast.F_e - exact.F_e))), float(np.max(np.abs(osqp_only.F_e - exact.F_e)))
+        )
         statuses.append(fast.status)
     assert worst < 1e-7
     assert qp.reused_ticks == statuses.count(REUSED)
@@ -460,8 +465,11 @@ def test_persistent_is_the_exact_optimum_on_a_random_walk(arms: int, kind: str, 
         a = 2.0 * math.pi * k / arms + math.pi
         p = 0.2 * np.array([math.cos(a), math.sin(a), 0.0])
         n = -p / np.linalg.norm(p)
-        cs.append(SoftFingerContact(n, mu=0.6, gamma=0.03, f_min=2.0, f_max=400.0, facets=8) if kind == "soft"
-                  else PointContact(n, mu=0.6, f_min=2.0, f_max=400.0, facets=8))
+        cs.append(
+            SoftFingerContact(n, mu=0.6, gamma=0.03, f_min=2.0, f_max=400.0, facets=8)
+            if kind == "soft"
+            else PointContact(n, mu=0.6, f_min=2.0, f_max=400.0, facets=8)
+        )
         ps.append(p)
     qp = InternalForceQP(cs, reuse_active_set=reuse)
     w, angle, worst = np.array([0.0, 0.0, 30.0, 0.0, 0.0, 0.0]), 0.0, 0.0
@@ -511,8 +519,9 @@ def test_uncertified_point_goes_to_the_tightened_resolve(monkeypatch: pytest.Mon
     monkeypatch.undo()
     res = qp.solve(w * 1.01, G)
     assert res.found and qp.retries == 1 and res.status == "solved (exact on OSQP's active set)"
-    np.testing.assert_allclose(res.F_e, solve_internal_forces(w=w * 1.01, G=G, contacts=cs, solver="quadprog").F_e,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        res.F_e, solve_internal_forces(w=w * 1.01, G=G, contacts=cs, solver="quadprog").F_e, atol=1e-9
+    )
 
 
 def test_nan_tick_leaves_the_workspace_usable() -> None:
@@ -533,8 +542,9 @@ def test_nan_tick_leaves_the_workspace_usable() -> None:
     with pytest.raises(InvalidInputError, match="F_int contains non-finite"):
         qp.solve(w, G, F_int=np.where(F_int == 0.0, np.nan, F_int))
     res = qp.solve(w, G, F_int=F_int)
-    np.testing.assert_allclose(res.F_e, solve_internal_forces(w=w, G=G, contacts=cs, F_int=F_int,
-                                                              solver="quadprog").F_e, atol=1e-8)
+    np.testing.assert_allclose(
+        res.F_e, solve_internal_forces(w=w, G=G, contacts=cs, F_int=F_int, solver="quadprog").F_e, atol=1e-8
+    )
 
 
 def test_problem_is_a_qpsolvers_problem() -> None:

@@ -51,8 +51,16 @@ GAINS = ImpedanceGains()
 def random_chain(rng: np.random.Generator) -> ChainParams:
     """Positive parameters spread over two decades each (seeded)."""
     m = rng.uniform(1.0, 100.0, 3)
-    return PAPER_CHAIN.with_(m1=m[0], m2=m[1], m3=m[2], k1=rng.uniform(1e3, 1e5), k2=rng.uniform(1e3, 1e5),
-                             b1=rng.uniform(1.0, 300.0), b2=rng.uniform(1.0, 300.0), kw=rng.uniform(1e3, 1e5))
+    return PAPER_CHAIN.with_(
+        m1=m[0],
+        m2=m[1],
+        m3=m[2],
+        k1=rng.uniform(1e3, 1e5),
+        k2=rng.uniform(1e3, 1e5),
+        b1=rng.uniform(1.0, 300.0),
+        b2=rng.uniform(1.0, 300.0),
+        kw=rng.uniform(1e3, 1e5),
+    )
 
 
 def wrong_masses(p: ChainParams, rng: np.random.Generator) -> ChainParams:
@@ -74,8 +82,7 @@ def test_controllability_det_matches_formula_30_exactly(rng: np.random.Generator
     for _ in range(4):
         m1, m2, m3, k1, k2, b1, b2 = (int(v) for v in rng.integers(1, 30, 7))
         exact = controllability_det_exact((m1, m2, m3), (k1, k2), (b1, b2))
-        f = Fraction(k1**2 * k2**2 * (k1**2 * m2 * m3 + (k2 * b1**2 - k1 * b1 * b2) * (m2 + m3)),
-                     m1**6 * m2**5 * m3**3)
+        f = Fraction(k1**2 * k2**2 * (k1**2 * m2 * m3 + (k2 * b1**2 - k1 * b1 * b2) * (m2 + m3)), m1**6 * m2**5 * m3**3)
         assert exact == f
 
 
@@ -84,8 +91,9 @@ def test_formula_30_holds_only_in_free_motion() -> None:
     free = controllability_det_exact((100, 20, 10), (260000, 20000), (325, 100))
     contact = controllability_det_exact((100, 20, 10), (260000, 20000), (325, 100), kw=100000)
     assert contact != free
-    assert float(contact / free) == pytest.approx(controllability_det(PAPER_CHAIN, True) / controllability_det(
-        PAPER_CHAIN), rel=1e-9)
+    assert float(contact / free) == pytest.approx(
+        controllability_det(PAPER_CHAIN, True) / controllability_det(PAPER_CHAIN), rel=1e-9
+    )
 
 
 # ---------------------------------------------------------------- sums of roots (33)-(34)
@@ -110,8 +118,9 @@ def test_sum_of_roots_matches_33_34(law: str, contact: bool, rng: np.random.Gene
 def test_state_space_tf_matches_our_closed_form(law: str, contact: bool, rng: np.random.Generator) -> None:
     for p in [PAPER_CHAIN, random_chain(rng)]:
         model = wrong_masses(p, rng)
-        tf = transfer_function(closed_loop(make_law(law, model, GAINS), p, contact),
-                               scale=GAINS.m_des * p.m1 * p.m2 * p.m3)
+        tf = transfer_function(
+            closed_loop(make_law(law, model, GAINS), p, contact), scale=GAINS.m_des * p.m1 * p.m2 * p.m3
+        )
         ours = derived_tf(law, p, model, GAINS, contact)
         assert max(c.rel_error for c in compare_polynomials(tf.den, ours.den)) < 1e-10
         assert max(c.rel_error for c in compare_polynomials(tf.num, ours.num)) < 1e-7
@@ -144,8 +153,9 @@ def test_printed_denominators_differ_from_state_space_by_the_diagnosed_misprints
 ) -> None:
     for p in [PAPER_CHAIN, random_chain(rng)]:
         for model in [p, wrong_masses(p, rng)]:
-            tf = transfer_function(closed_loop(make_law(law, model, GAINS), p, contact),
-                                   scale=GAINS.m_des * p.m1 * p.m2 * p.m3)
+            tf = transfer_function(
+                closed_loop(make_law(law, model, GAINS), p, contact), scale=GAINS.m_des * p.m1 * p.m2 * p.m3
+            )
             _, D, N = printed_tf(law, p, model, GAINS, contact)
             printed = np.polyadd(D, p.k2 * N)
             diff = printed - tf.den
@@ -155,8 +165,10 @@ def test_printed_denominators_differ_from_state_space_by_the_diagnosed_misprints
 
 def test_printed_oic_is_right_with_exact_masses_but_mic_is_not() -> None:
     def worst(law: str, contact: bool) -> float:
-        tf = transfer_function(closed_loop(make_law(law, PAPER_CHAIN, GAINS), PAPER_CHAIN, contact),
-                               scale=GAINS.m_des * PAPER_CHAIN.m1 * PAPER_CHAIN.m2 * PAPER_CHAIN.m3)
+        tf = transfer_function(
+            closed_loop(make_law(law, PAPER_CHAIN, GAINS), PAPER_CHAIN, contact),
+            scale=GAINS.m_des * PAPER_CHAIN.m1 * PAPER_CHAIN.m2 * PAPER_CHAIN.m3,
+        )
         _, D, N = printed_tf(law, PAPER_CHAIN, PAPER_CHAIN, GAINS, contact)
         return max(c.rel_error for c in compare_polynomials(tf.den, np.polyadd(D, PAPER_CHAIN.k2 * N)))
 
@@ -201,8 +213,9 @@ def test_rigid_limit_with_wrong_masses_in_contact_is_ours_not_31(law: str, rng: 
     assert np.max(np.abs(g - paper)) > 1e-2
     # both coincide when m̂ = m, and in free motion
     assert np.allclose(rigid_limit_tf(p, p, GAINS, True)(1j * w), rigid_limit_tf_printed(p, p, GAINS, True)(1j * w))
-    assert np.allclose(rigid_limit_tf(p, model, GAINS, False)(1j * w),
-                       rigid_limit_tf_printed(p, model, GAINS, False)(1j * w))
+    assert np.allclose(
+        rigid_limit_tf(p, model, GAINS, False)(1j * w), rigid_limit_tf_printed(p, model, GAINS, False)(1j * w)
+    )
 
 
 def test_routh_hurwitz_agrees_with_roots(rng: np.random.Generator) -> None:
@@ -285,8 +298,14 @@ def test_simulation_matches_linear_closed_loop_in_free_motion() -> None:
     law = make_law("oic", PAPER_CHAIN, GAINS)
     run = simulate(law, PAPER_CHAIN, actuator=IDEAL_ACTUATOR, t_end=0.5, dt=1e-4)
     cl = closed_loop(law, PAPER_CHAIN, contact=False)
-    sol = solve_ivp(lambda t, x: cl.A @ x + cl.B @ np.array(law.reference(t)) + cl.w, (0.0, 0.5),
-                    np.array([-0.2, -0.1, 0.01, 0.0, 0.0, 0.0]), t_eval=run.t[::500], rtol=1e-11, atol=1e-13)
+    sol = solve_ivp(
+        lambda t, x: cl.A @ x + cl.B @ np.array(law.reference(t)) + cl.w,
+        (0.0, 0.5),
+        np.array([-0.2, -0.1, 0.01, 0.0, 0.0, 0.0]),
+        t_eval=run.t[::500],
+        rtol=1e-11,
+        atol=1e-13,
+    )
     assert np.max(np.abs(sol.y.T - run.x[::500])) < 1e-8
 
 

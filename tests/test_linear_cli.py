@@ -8,11 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mic_pin.cli import main
+from mic_pin.apps.cli import main
 from tests.pages import clip_tracks, page_commands
 
-EXAMPLE1_KEYS = {"t_contact", "limit_cycle", "e3_amplitude_last_2s", "contact_force_mean_last_2s",
-                 "peak_applied_force"}
+EXAMPLE1_KEYS = {"t_contact", "limit_cycle", "e3_amplitude_last_2s", "contact_force_mean_last_2s", "peak_applied_force"}
 
 
 def test_example1_cli_writes_figure_and_metrics(tmp_path: Path) -> None:
@@ -32,7 +31,7 @@ def test_example1_cli_writes_figure_and_metrics(tmp_path: Path) -> None:
         assert m["contact_force_mean_last_2s"] < 0.0
     assert metrics["oic"]["limit_cycle"] and not metrics["mic"]["limit_cycle"]
     page = (out / "replay.html").read_text()
-    assert "<script src=\"http" not in page  # offline: three.js inlined
+    assert '<script src="http' not in page  # offline: three.js inlined
     tracks = clip_tracks(page_commands(out / "replay.html"))
     for law in ("mic", "oic"):  # both chains and their force bars are animated over the whole run
         clip = tracks[f"/meshcat/{law}/m3"]

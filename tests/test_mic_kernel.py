@@ -19,20 +19,23 @@ import pytest
 
 from controllers import MIC, ImpedanceGains, PostureTask
 from controllers.base import MinimumNormSolver
-from mic_pin.arm import Arm
-from mic_pin.control import ControlOutput, Measurement
-from mic_pin.estimation import ContactForceOracle, VelocityDifferenceEstimator
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.estimation import ContactForceOracle, VelocityDifferenceEstimator
+from mic_pin.core.grasp import Grasp, GraspKind
+from mic_pin.core.payload import Payload
+from mic_pin.core.robots import Robot, load_robot
+from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import ControllerError, NonFiniteError, ShapeError
-from mic_pin.grasp import Grasp, GraspKind
-from mic_pin.payload import Payload
-from mic_pin.robots import Robot, load_robot
-from mic_pin.trajectory import ExponentialApproach, Reference
 
 RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
 ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
 DT = 1e-3
-GAINS = ImpedanceGains(M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]), k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
-                       k_p=np.diag([400.0, 400, 400, 40, 40, 40]))
+GAINS = ImpedanceGains(
+    M_des=np.diag([5.0, 5, 5, 0.5, 0.5, 0.5]),
+    k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
+    k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
+)
 PAYLOAD = Payload.box(1.5, [0.3, 0.2, 0.1])  # unequal sides: a non-zero gyroscopic F_omega
 
 
@@ -57,8 +60,14 @@ def _robots(kinds: tuple[str, ...]) -> tuple[Robot, ...]:
 class Scenario:
     """n arms holding a box at random states; a measurement sequence (fresh copies on every call of ``meas``)."""
 
-    def __init__(self, kinds: Sequence[str], seed: int, ticks: int = 1, grasp_kinds: Sequence[GraspKind] | None = None,
-                 q_at: Sequence[np.ndarray | None] | None = None) -> None:
+    def __init__(
+        self,
+        kinds: Sequence[str],
+        seed: int,
+        ticks: int = 1,
+        grasp_kinds: Sequence[GraspKind] | None = None,
+        q_at: Sequence[np.ndarray | None] | None = None,
+    ) -> None:
         rng = np.random.default_rng(seed)
         self.robots = _robots(tuple(kinds))
         n = len(self.robots)
@@ -93,8 +102,14 @@ class Scenario:
 
     def meas(self, k: int = 0) -> Measurement:
         t, q, v, pose, tw, wr = self.steps[k]
-        return Measurement(t=t, q=[x.copy() for x in q], v=[x.copy() for x in v], object_pose=pose.copy(),
-                           object_twist=tw.copy(), wrist_wrenches=[w.copy() for w in wr])
+        return Measurement(
+            t=t,
+            q=[x.copy() for x in q],
+            v=[x.copy() for x in v],
+            object_pose=pose.copy(),
+            object_twist=tw.copy(),
+            wrist_wrenches=[w.copy() for w in wr],
+        )
 
 
 def _worst(a: ControlOutput, b: ControlOutput) -> dict[str, float]:
@@ -133,8 +148,7 @@ def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[Contr
         # the kernel refreshes the object model's M, F_omega and I_W buffers in place: the model's state is the same
         for attr in ("M", "F_omega", "inertia_world", "xdot", "position", "rotation"):
             x, y = getattr(fast.object_model, attr), getattr(ref.object_model, attr)
-            np.testing.assert_allclose(x, y, rtol=0.0, atol=RTOL * max(float(np.abs(y).max()), ABS_FLOOR),
-                                       err_msg=attr)
+            np.testing.assert_allclose(x, y, rtol=0.0, atol=RTOL * max(float(np.abs(y).max()), ABS_FLOOR), err_msg=attr)
         outs.append(a)
     return fast, ref, outs
 
@@ -205,9 +219,9 @@ def test_closed_loop_runs_agree() -> None:
     Every recorded series agrees to CLOSED_LOOP_RTOL relative to its magnitude: the tick-level round-off (1e-14)
     grows through the closed loop and the impact to a measured worst of 7.8e-13 (``ctrl/internal_force``; torques
     differ by 5e-12 N m at the end), so 1e-10 leaves a margin of about 100 for the chaotic amplification."""
-    sim_mod = pytest.importorskip("mic_pin.sim")
-    scenes = pytest.importorskip("mic_pin.sim.scenes")
-    from mic_pin.trajectory import PointToPoint
+    import mic_pin.sim as sim_mod
+    from mic_pin.core.trajectory import PointToPoint
+    from mic_pin.scenarios import scenes
 
     setup = scenes.two_panda_box_scene(wall_gap=0.02)
     scene = setup.scene
@@ -217,8 +231,9 @@ def test_closed_loop_runs_agree() -> None:
     for jit in (True, False):
         arms = [Arm(r, task="full") for r in scene.robots]
         post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
-        ctl = MIC(arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post,
-                  jit=jit)
+        ctl = MIC(
+            arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post, jit=jit
+        )
         assert ctl.backend == ("numba" if jit else "python")
         results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
         assert ctl.backend == ("numba" if jit else "python")
@@ -257,12 +272,16 @@ def _python_reason(**kw: Any) -> str:
     return ctl.backend_reason
 
 
-@pytest.mark.parametrize(("kw", "match"), [
-    ({"coordinates": "euler"}, "angular"),
-    ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
-    ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
-    ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
-], ids=["euler", "filtered", "oracle", "weights"])
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"coordinates": "euler"}, "angular"),
+        ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
+        ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
+        ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
+    ],
+    ids=["euler", "filtered", "oracle", "weights"],
+)
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
 
@@ -276,16 +295,28 @@ def test_backend_python_for_compliant_grasps() -> None:
 
 def test_backend_python_for_a_planar_task() -> None:
     """The paper's Example 2: planar arms on 'planar_position' tasks, pivots, planar object task."""
-    robots = [load_robot("planar_arm_1", with_geometry=False),
-              load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False)]
+    robots = [
+        load_robot("planar_arm_1", with_geometry=False),
+        load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False),
+    ]
     arms = [Arm(r, task="planar_position") for r in robots]
-    grasps = [Grasp(0, pin.SE3(np.eye(3), np.array([-0.3, 0.0, 0.0])), kind="pivot"),
-              Grasp(1, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), kind="pivot")]
-    gains = ImpedanceGains(M_des=np.diag([10.0, 10.0, 1.0]), k_d=np.diag([300.0, 300.0, 30.0]),
-                           k_p=np.diag([100.0, 100.0, 10.0]))
-    ctl = MIC(arms, Payload(mass=3.0, inertia=np.diag([0.5, 0.5, 0.5])), grasps,
-              ExponentialApproach(pin.SE3.Identity(), pin.SE3.Identity()), gains, task="planar",
-              gravity=np.zeros(3), estimator="desired")
+    grasps = [
+        Grasp(0, pin.SE3(np.eye(3), np.array([-0.3, 0.0, 0.0])), kind="pivot"),
+        Grasp(1, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), kind="pivot"),
+    ]
+    gains = ImpedanceGains(
+        M_des=np.diag([10.0, 10.0, 1.0]), k_d=np.diag([300.0, 300.0, 30.0]), k_p=np.diag([100.0, 100.0, 10.0])
+    )
+    ctl = MIC(
+        arms,
+        Payload(mass=3.0, inertia=np.diag([0.5, 0.5, 0.5])),
+        grasps,
+        ExponentialApproach(pin.SE3.Identity(), pin.SE3.Identity()),
+        gains,
+        task="planar",
+        gravity=np.zeros(3),
+        estimator="desired",
+    )
     assert ctl.backend == "python" and ctl.backend_reason is not None and "full" in ctl.backend_reason
 
 
@@ -324,8 +355,11 @@ def test_replacing_the_estimator_switches_the_path() -> None:
 Q_STRETCHED = np.array([0.5, 0.0, 0.5, 0.0, 0.5, 0.5, 0.5])
 
 
-@pytest.mark.parametrize(("kinds", "q_at"), [(["panda", "panda"], [None, Q_STRETCHED]),
-                                             (["panda", "planar_arm_1"], None)], ids=["stretched_panda", "planar_arm"])
+@pytest.mark.parametrize(
+    ("kinds", "q_at"),
+    [(["panda", "panda"], [None, Q_STRETCHED]), (["panda", "planar_arm_1"], None)],
+    ids=["stretched_panda", "planar_arm"],
+)
 def test_singular_task_falls_back_to_the_python_path(kinds: list[str], q_at: list[np.ndarray | None] | None) -> None:
     sc = Scenario(kinds, seed=81, ticks=2, q_at=q_at)
 
@@ -351,7 +385,7 @@ def test_singular_task_falls_back_to_the_python_path(kinds: list[str], q_at: lis
 
 
 def test_exactly_singular_stretched_panda_agrees_with_the_python_path() -> None:
-    """At q = 0 (a zero row in J, undamped) both paths see a round-off pivot (mic_pin.arm.PIVOT_RTOL) and take the
+    """At q = 0 (a zero row in J, undamped) both paths see a round-off pivot (mic_pin.core.arm.PIVOT_RTOL) and take the
     pseudo-inverse; before that test the kernel accepted a ~1e-17 pivot and returned |tau| ~ 4.5e15 N m."""
     sc = Scenario(["panda", "panda"], seed=0, q_at=[None, np.zeros(7)])
     a = sc.controller(True, damping=0.0, estimator="desired").compute(sc.meas())
@@ -484,11 +518,15 @@ def test_warm_up_compiles_and_leaves_no_state_behind() -> None:
     assert sc.controller(False).warm_up() == 0.0  # the Python path has nothing to compile
 
 
-@pytest.mark.parametrize("kw", [
-    {"internal_force_solver": _Subclass()},
-    {"internal_force": np.linspace(-3.0, 3.0, 12)},
-    {"internal_force": lambda t: np.full(12, 10.0 * t)},
-], ids=["solver_subclass", "constant_internal_force", "internal_force_of_t"])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"internal_force_solver": _Subclass()},
+        {"internal_force": np.linspace(-3.0, 3.0, 12)},
+        {"internal_force": lambda t: np.full(12, 10.0 * t)},
+    ],
+    ids=["solver_subclass", "constant_internal_force", "internal_force_of_t"],
+)
 def test_two_phase_tick_matches_python(kw: dict[str, Any]) -> None:
     """An internal-force solver or an F_int input: compiled object level, the solver in Python, compiled EE level."""
     sc = Scenario(["panda", "panda"], seed=99, ticks=3)
@@ -504,9 +542,9 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
     compiled (two-phase) against the Python path: every recorded series agrees to 1e-8 relative (measured worst
     1.2e-12 on the wrenches and 3.9e-10 on the grasp-constraint residual, a quantity near zero; the QP's
     active-set solve is exact, so round-off stays round-off)."""
-    from mic_pin.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
     from mic_pin.internal_forces import FrictionQPSolver
-    from mic_pin.tasks import run_task
+    from mic_pin.scenarios import run_task
 
     settings = FrictionDemoSettings.fast()
     task = friction_task(settings)
@@ -516,8 +554,15 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
         solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
         ctl = task.make_controller("mic", internal_force_solver=solver, jit=jit)
         assert isinstance(ctl, MIC) and ctl.backend == ("numba" if jit else "python")
-        results.append(run_task(task, ctl, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
-                                progress=False).result)
+        results.append(
+            run_task(
+                task,
+                ctl,
+                dt=settings.dt,
+                integrator=settings.integrator,  # type: ignore[arg-type]
+                progress=False,
+            ).result
+        )
     fast, ref = results
     assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
     for key in ref.series:

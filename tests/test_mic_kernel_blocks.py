@@ -124,8 +124,7 @@ def test_cholesky_solve_matches_numpy(m: int) -> None:
         b = rng.normal(size=m)
         L = A.copy()
         assert jit.cholesky_inplace(L) is True
-        np.testing.assert_allclose(np.tril(L), np.linalg.cholesky(A), rtol=0.0,
-                                   atol=1e-13 * np.sqrt(np.abs(A).max()))
+        np.testing.assert_allclose(np.tril(L), np.linalg.cholesky(A), rtol=0.0, atol=1e-13 * np.sqrt(np.abs(A).max()))
         x = np.empty(m)
         jit.cholesky_solve(L, b, x)
         expected = np.linalg.solve(A, b)

@@ -49,8 +49,9 @@ def test_notebook_runs(path: Path, tmp_path: Path) -> None:
 
     nb = nbformat.read(path, as_version=4)
     # The kernel is the interpreter running the tests (the venv's, where mic_pin is installed).
-    client = nbclient.NotebookClient(nb, timeout=TIMEOUT, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
     env = dict(os.environ, MIC_PIN_FAST="1", MPLBACKEND="module://matplotlib_inline.backend_inline")
     start = time.perf_counter()
     try:
@@ -62,9 +63,13 @@ def test_notebook_runs(path: Path, tmp_path: Path) -> None:
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
     # every notebook shows something: at least one figure or one embedded page
-    rich = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-            if o.output_type in ("display_data", "execute_result")
-            and ({"image/png", "text/html"} & set(o.get("data", {})))]
+    rich = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+        if o.output_type in ("display_data", "execute_result") and ({"image/png", "text/html"} & set(o.get("data", {})))
+    ]
     assert rich, f"{path.name} displayed no figure and no page"
     # embedded replays must be self-contained (an iframe srcdoc holding the whole page), not a live server's URL,
     # so that they still show once the kernel is gone

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from mic_pin.core.payload import ObjectModel, Payload, object_dynamics
 from mic_pin.exceptions import InvalidInputError, ShapeError, SingularityError
-from mic_pin.payload import ObjectModel, Payload, object_dynamics
 
 
 def _payload() -> Payload:
@@ -51,8 +51,9 @@ def test_euler_coordinates_match_rpy_finite_differences(rng: np.random.Generator
         rpy_dd = rng.normal(size=3)
         p = rng.normal(size=3)
 
-        def omega(t: float, rpy: np.ndarray = rpy, rpy_d: np.ndarray = rpy_d, rpy_dd: np.ndarray = rpy_dd
-                  ) -> np.ndarray:
+        def omega(
+            t: float, rpy: np.ndarray = rpy, rpy_d: np.ndarray = rpy_d, rpy_dd: np.ndarray = rpy_dd
+        ) -> np.ndarray:
             d = rpy + rpy_d * t + 0.5 * rpy_dd * t * t
             return pin.rpy.computeRpyJacobian(d, pin.WORLD) @ (rpy_d + rpy_dd * t)
 
@@ -70,8 +71,9 @@ def test_euler_coordinates_match_rpy_finite_differences(rng: np.random.Generator
         lhs = model.M[3:, 3:] @ rpy_dd + model.F_omega[3:]
         np.testing.assert_allclose(lhs, S.T @ torque, rtol=1e-6, atol=1e-7)
         # acceleration_to_twist_dot inverts alpha = S rpy_dd + S_dot rpy_d
-        np.testing.assert_allclose(model.acceleration_to_twist_dot(np.concatenate([np.zeros(3), rpy_dd]))[3:],
-                                   alpha, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(
+            model.acceleration_to_twist_dot(np.concatenate([np.zeros(3), rpy_dd]))[3:], alpha, rtol=1e-6, atol=1e-7
+        )
 
 
 def test_generalized_roundtrip_and_planar_rows(rng: np.random.Generator) -> None:

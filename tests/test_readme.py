@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mic_pin.cli import BENCHMARKS, FILES
+from mic_pin.apps.cli import BENCHMARKS, FILES
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -27,8 +27,9 @@ def test_readme_has_a_python_example() -> None:
 
 
 @pytest.mark.slow
-def test_readme_python_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_readme_python_example_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.chdir(tmp_path)
     namespace: dict[str, object] = {"__name__": "__readme__"}
     for block in _python_blocks(README):
@@ -61,9 +62,13 @@ def test_readme_links_and_images_exist() -> None:
 
 def test_readme_command_table_matches_the_cli() -> None:
     rows = {line.split("|")[1].strip(): line for line in README.splitlines() if line.startswith("| `mic-pin ")}
-    commands = {"example1": "`mic-pin paper example1", "rootlocus": "`mic-pin paper rootlocus",
-                "example2": "`mic-pin paper example2", "demo": "`mic-pin demo",
-                "friction": "`mic-pin friction"}
+    commands = {
+        "example1": "`mic-pin paper example1",
+        "rootlocus": "`mic-pin paper rootlocus",
+        "example2": "`mic-pin paper example2",
+        "demo": "`mic-pin demo",
+        "friction": "`mic-pin friction",
+    }
     for key, prefix in commands.items():
         row = next((line for cell, line in rows.items() if cell.startswith(prefix)), None)
         assert row is not None, f"README's command table has no row for {prefix}`"

@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin import robots as robots_mod
+from mic_pin.core import robots as robots_mod
+from mic_pin.core.robots import ROBOTS, Robot, example_robot_data_share, load_robot, project_urdf_dir, scaled_copy
 from mic_pin.exceptions import NotPositiveError, RobotLoadError, ShapeError, UnknownFrameError, UnknownRobotError
-from mic_pin.robots import ROBOTS, Robot, example_robot_data_share, load_robot, project_urdf_dir, scaled_copy
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +141,7 @@ def test_prefix_renames_all_frames_joints_and_geometries() -> None:
 
 def test_two_prefixed_copies_compose_in_one_model() -> None:
     a = load_robot("planar_arm_1", prefix="a_", with_geometry=False)
-    b = load_robot("planar_arm_2", prefix="b_", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])),
-                   with_geometry=False)
+    b = load_robot("planar_arm_2", prefix="b_", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False)
     both = pin.appendModel(a.model, b.model, 0, pin.SE3.Identity())
     assert both.nq == 4 and both.existFrame("a_ee") and both.existFrame("b_ee")
     d = both.createData()

@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Box, Payload
-from mic_pin.robots import load_robot
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Box, Payload
+from mic_pin.core.robots import load_robot
+from mic_pin.scenarios.scenes import example2_scene, two_panda_box_scene
 from mic_pin.sim import ArmSpec, Scene, Simulator, State, Wall, solve_grasp_configuration
-from mic_pin.sim.scenes import example2_scene, two_panda_box_scene
 from tests.sim_helpers import JointPD, planar_closed_chain
 
 G = 9.81
@@ -42,8 +42,12 @@ def test_passive_closed_chain_3d_rigid_conserves_energy() -> None:
     setup = two_panda_box_scene(gravity=0.0)
     scene = setup.scene
     scene.walls = []
-    state = solve_grasp_configuration(scene, setup.state.object_pose, q_guess=setup.state.q,
-                                      object_twist=np.array([0.05, 0.02, -0.03, 0.1, -0.2, 0.15]))
+    state = solve_grasp_configuration(
+        scene,
+        setup.state.object_pose,
+        q_guess=setup.state.q,
+        object_twist=np.array([0.05, 0.02, -0.03, 0.1, -0.2, 0.15]),
+    )
     sim = Simulator(scene, dt=1e-3, integrator="rk4", record_energy=True)
     res = sim.run(None, 0.5, state)
     E = res["energy"]
@@ -53,17 +57,24 @@ def test_passive_closed_chain_3d_rigid_conserves_energy() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- contacts
-def _free_object_scene(payload: Payload, walls: list[Wall], gravity: np.ndarray, planar: bool,
-                       contact_points: np.ndarray | None = None) -> Scene:
-    return Scene(arms=[], payload=payload, grasps=[], walls=walls, gravity=gravity, planar=planar,
-                 contact_points=contact_points)
+def _free_object_scene(
+    payload: Payload, walls: list[Wall], gravity: np.ndarray, planar: bool, contact_points: np.ndarray | None = None
+) -> Scene:
+    return Scene(
+        arms=[], payload=payload, grasps=[], walls=walls, gravity=gravity, planar=planar, contact_points=contact_points
+    )
 
 
 def test_object_pushed_against_wall_settles_at_force_balance() -> None:
     """Planar object, a known push m*a along +x into a wall at x = 1.2: penetration = m a / k_w."""
     m, push, kw = 3.0, 2.0, 1e5
-    scene = _free_object_scene(Payload(m, 0.5 * np.eye(3)), [Wall.at_x(1.2, stiffness=kw, damping=500.0)],
-                               np.array([push, 0.0, 0.0]), True, np.array([[0.3, 0.0, 0.0]]))
+    scene = _free_object_scene(
+        Payload(m, 0.5 * np.eye(3)),
+        [Wall.at_x(1.2, stiffness=kw, damping=500.0)],
+        np.array([push, 0.0, 0.0]),
+        True,
+        np.array([[0.3, 0.0, 0.0]]),
+    )
     sim = Simulator(scene, dt=5e-4, integrator="rk4")
     res = sim.run(None, 0.5, State(q=[], v=[], object_pose=pin.SE3(np.eye(3), np.array([0.9, 0.5, 0.0]))))
     pen = res["object_position"][-1, 0] + 0.3 - 1.2
@@ -77,8 +88,7 @@ def test_box_rests_on_floor_each_corner_carries_a_quarter() -> None:
     m, kw = 2.0, 1e5
     box = Payload.box(m, [0.2, 0.1, 0.1])
     floor = Wall(point=np.zeros(3), normal=np.array([0, 0, 1.0]), stiffness=kw, damping=300.0)
-    scene = _free_object_scene(box, [floor],
-                               np.array([0.0, 0.0, -G]), False)
+    scene = _free_object_scene(box, [floor], np.array([0.0, 0.0, -G]), False)
     sim = Simulator(scene, dt=2e-4, control_period=1e-3, integrator="rk4")
     res = sim.run(None, 0.3, State(q=[], v=[], object_pose=pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.05]))))
     assert res["object_position"][-1, 2] == pytest.approx(0.05 - m * G / (4 * kw), abs=1e-9)
@@ -93,13 +103,27 @@ def test_box_rests_on_floor_each_corner_carries_a_quarter() -> None:
 def test_box_sliding_on_floor_decelerates_at_mu_g() -> None:
     m, mu, v0 = 1.0, 0.4, 0.5
     box = Payload.box(m, [0.2, 0.2, 0.1])
-    floor = Wall(point=np.zeros(3), normal=np.array([0, 0, 1.0]), stiffness=1e5, damping=300.0, friction=mu,
-                 friction_velocity=1e-4)
+    floor = Wall(
+        point=np.zeros(3),
+        normal=np.array([0, 0, 1.0]),
+        stiffness=1e5,
+        damping=300.0,
+        friction=mu,
+        friction_velocity=1e-4,
+    )
     scene = _free_object_scene(box, [floor], np.array([0.0, 0.0, -G]), False)
     z0 = 0.05 - m * G / (4 * 1e5)
     sim = Simulator(scene, dt=2e-4, control_period=1e-3, integrator="rk4")
-    res = sim.run(None, 0.2, State(q=[], v=[], object_pose=pin.SE3(np.eye(3), np.array([0.0, 0.0, z0])),
-                                   object_twist=np.array([v0, 0, 0, 0, 0, 0])))
+    res = sim.run(
+        None,
+        0.2,
+        State(
+            q=[],
+            v=[],
+            object_pose=pin.SE3(np.eye(3), np.array([0.0, 0.0, z0])),
+            object_twist=np.array([v0, 0, 0, 0, 0, 0]),
+        ),
+    )
     vx = res["object_twist"][:, 0]
     t = res.t
     sl = (t > 0.02) & (t < 0.1)  # sliding phase (stops at v0 / (mu g) = 0.127 s)
@@ -109,14 +133,19 @@ def test_box_sliding_on_floor_decelerates_at_mu_g() -> None:
     np.testing.assert_allclose(fx, -mu * m * G, rtol=2e-3)
 
 
-
 def test_contact_forces_follow_the_penalty_law_point_by_point() -> None:
     """A tilted, spinning box pressed into two walls (a floor with friction and a damped side wall): each corner's
     force and the total wrench at the CoM match the documented law, evaluated here with NumPy from the pose."""
     rng = np.random.default_rng(7)
     box = Payload.box(1.0, [0.2, 0.3, 0.1])
-    floor = Wall(point=np.zeros(3), normal=np.array([0, 0, 1.0]), stiffness=2e4, damping=150.0, friction=0.6,
-                 friction_velocity=1e-3)
+    floor = Wall(
+        point=np.zeros(3),
+        normal=np.array([0, 0, 1.0]),
+        stiffness=2e4,
+        damping=150.0,
+        friction=0.6,
+        friction_velocity=1e-3,
+    )
     side = Wall(point=np.array([0.12, 0.0, 0.0]), normal=np.array([-1.0, 0.2, 0.0]), stiffness=5e4, damping=80.0)
     scene = _free_object_scene(box, [floor, side], np.array([0.0, 0.0, -G]), False)
     pose = pin.SE3(pin.exp3(np.array([0.15, -0.1, 0.3])), np.array([0.02, 0.0, 0.04]))
@@ -138,15 +167,22 @@ def test_contact_forces_follow_the_penalty_law_point_by_point() -> None:
     assert np.count_nonzero(np.abs(F).sum(axis=1)) >= 3  # several corners in contact, on both walls
     assert np.abs(F[:, 0]).max() > 0 and np.abs(F[:, 2]).max() > 0
     np.testing.assert_allclose(ev.contact_points, F, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(ev.contact_force, np.concatenate([F.sum(axis=0), np.cross(r, F).sum(axis=0)]),
-                               rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(
+        ev.contact_force, np.concatenate([F.sum(axis=0), np.cross(r, F).sum(axis=0)]), rtol=1e-12, atol=1e-9
+    )
+
 
 # ---------------------------------------------------------------------------------------------- springs
 def _one_planar_arm(grasp: Grasp) -> tuple[Scene, np.ndarray, pin.SE3]:
     """Example 2's arm 1 alone holding a 2 kg object by ``grasp`` (planar, no gravity): the scene, the arm's
     configuration q = (0.5, 0.8) rad and its EE pose there."""
-    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(2.0, 0.3 * np.eye(3)), grasps=[grasp],
-                  gravity=np.zeros(3), planar=True)
+    scene = Scene(
+        arms=[ArmSpec("planar_arm_1")],
+        payload=Payload(2.0, 0.3 * np.eye(3)),
+        grasps=[grasp],
+        gravity=np.zeros(3),
+        planar=True,
+    )
     robot = scene.robots[0]
     q = np.array([0.5, 0.8])
     data = robot.model.createData()
@@ -183,8 +219,9 @@ def test_compliant_grasp_reports_k_times_stretch() -> None:
 def test_rotational_compliance_torque() -> None:
     """A rotational RCC stiffness: torque = k_r θ about z for a relative rotation θ (planar)."""
     kr = 40.0
-    grasp = Grasp(0, pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), "compliant",
-                  stiffness=np.array([1e3, 1e3, 1e3, kr, kr, kr]))
+    grasp = Grasp(
+        0, pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), "compliant", stiffness=np.array([1e3, 1e3, 1e3, kr, kr, kr])
+    )
     scene, q, oMe = _one_planar_arm(grasp)
     th = 0.05
     oMg = pin.SE3(oMe.rotation @ pin.utils.rotate("z", -th), oMe.translation)
@@ -201,8 +238,16 @@ def test_free_object_falls_at_g(integrator: str) -> None:
     dt = 1e-3
     sim = Simulator(scene, dt=dt, integrator=integrator)  # type: ignore[arg-type]
     w0 = np.array([0.0, 0.0, 0.0, 0.3, -0.2, 0.5])
-    res = sim.run(None, 0.5, State(q=[], v=[], object_pose=pin.SE3(pin.rpy.rpyToMatrix(0.1, 0.2, 0.3),
-                                                                   np.array([0.0, 0.0, 2.0])), object_twist=w0))
+    res = sim.run(
+        None,
+        0.5,
+        State(
+            q=[],
+            v=[],
+            object_pose=pin.SE3(pin.rpy.rpyToMatrix(0.1, 0.2, 0.3), np.array([0.0, 0.0, 2.0])),
+            object_twist=w0,
+        ),
+    )
     t = res.t
     z_exact = 2.0 - 0.5 * G * t**2
     tol = 1e-9 if integrator == "rk4" else 0.5 * G * dt * t.max() * 1.01
@@ -216,8 +261,11 @@ def test_planar_object_falls_in_plane() -> None:
     g = np.array([0.0, -G, 0.0])
     scene = _free_object_scene(Payload(1.0, np.eye(3)), [], g, True)
     sim = Simulator(scene, dt=1e-3, integrator="rk4")
-    res = sim.run(None, 0.3, State(q=[], v=[], object_pose=pin.SE3(np.eye(3), np.zeros(3)),
-                                   object_twist=np.array([0.5, 0, 0, 0, 0, 2.0])))
+    res = sim.run(
+        None,
+        0.3,
+        State(q=[], v=[], object_pose=pin.SE3(np.eye(3), np.zeros(3)), object_twist=np.array([0.5, 0, 0, 0, 0, 2.0])),
+    )
     t = res.t
     np.testing.assert_allclose(res["object_position"][:, 1], -0.5 * G * t**2, atol=1e-9)
     np.testing.assert_allclose(res["object_position"][:, 0], 0.5 * t, atol=1e-9)
@@ -263,8 +311,11 @@ def test_compound_pendulum_period(tmp_path: Path, planar: bool) -> None:
     ax = 2 if planar else 1
     theta = np.array([pin.log3(r)[ax] for r in R])
     t = res.t
-    crossings = [t[k] - theta[k] * (t[k + 1] - t[k]) / (theta[k + 1] - theta[k])
-                 for k in range(len(t) - 1) if theta[k] * theta[k + 1] < 0]
+    crossings = [
+        t[k] - theta[k] * (t[k + 1] - t[k]) / (theta[k + 1] - theta[k])
+        for k in range(len(t) - 1)
+        if theta[k] * theta[k + 1] < 0
+    ]
     period = 2 * (crossings[1] - crossings[0])
     Ip = I + m * l * l
     expected = 4 * np.sqrt(Ip / (m * G * l)) * ellipk(np.sin(th0 / 2) ** 2)
@@ -304,8 +355,9 @@ def _newton_euler_residual(sim: Simulator) -> tuple[float, float, float]:
 def test_wrist_wrenches_balance_object_newton_euler_planar() -> None:
     """Example 2 (pivot + RCC + wall) driven by a joint PD into the wall: m a_G = Σ f_i + f_c, I θ̈ = Σ moments."""
     setup = example2_scene()
-    target = solve_grasp_configuration(setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])),
-                                       q_guess=setup.state.q)
+    target = solve_grasp_configuration(
+        setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])), q_guess=setup.state.q
+    )
     ctrl = JointPD(target.q, 300.0, 60.0)
     sim = Simulator(setup.scene, dt=1e-3)
     sim.reset(setup.state)
@@ -344,14 +396,15 @@ def test_recorded_wrist_wrenches_agree_with_recorded_motion() -> None:
     tick is the one acting over the next step.
     """
     setup = example2_scene(cutoff=60.0)
-    target = solve_grasp_configuration(setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])),
-                                       q_guess=setup.state.q)
+    target = solve_grasp_configuration(
+        setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])), q_guess=setup.state.q
+    )
     sim = Simulator(setup.scene, dt=5e-4, control_period=5e-4)
     res = sim.run(JointPD(target.q, 300.0, 60.0), 1.0, setup.state)
     m = setup.scene.payload.mass
     dt = 5e-4
     acc = np.diff(res["object_twist"][:, :2], axis=0) / dt
-    F = (res["wrist_wrench0"][:-1, :2] + res["wrist_wrench1"][:-1, :2] + res["contact_force"][:-1, :2])
+    F = res["wrist_wrench0"][:-1, :2] + res["wrist_wrench1"][:-1, :2] + res["contact_force"][:-1, :2]
     scale = np.abs(F).max()
     assert scale > 10.0
     assert np.abs(m * acc - F).max() < 0.02 * scale

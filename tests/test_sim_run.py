@@ -8,20 +8,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.control import ControlOutput, Measurement
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Payload
 from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, ShapeError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Payload
+from mic_pin.scenarios.scenes import example2_scene
 from mic_pin.sim import ArmSpec, Scene, SensorNoise, SimResult, Simulator, State, solve_grasp_configuration
-from mic_pin.sim.scenes import example2_scene
 from tests.sim_helpers import JointPD, planar_closed_chain
 
 
 @pytest.fixture(scope="module")
 def ex2():  # type: ignore[no-untyped-def]
     setup = example2_scene()
-    target = solve_grasp_configuration(setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])),
-                                       q_guess=setup.state.q)
+    target = solve_grasp_configuration(
+        setup.scene, pin.SE3(np.eye(3), np.array([1.0, 0.5, 0.0])), q_guess=setup.state.q
+    )
     return setup, target
 
 
@@ -30,11 +31,26 @@ def test_series_names_shapes_and_ctrl_diagnostics(ex2, tmp_path: Path) -> None: 
     sim = Simulator(setup.scene, dt=5e-4, control_period=1e-3)
     res = sim.run(JointPD(target.q, 100.0, 20.0), 0.05, setup.state)
     T = 51
-    expected = {"t": (T,), "q0": (T, 2), "v0": (T, 2), "q1": (T, 2), "v1": (T, 2), "tau_cmd0": (T, 2),
-                "tau0": (T, 2), "tau_cmd1": (T, 2), "tau1": (T, 2), "object_position": (T, 3),
-                "object_quaternion": (T, 4), "object_twist": (T, 6), "wrist_wrench0": (T, 6),
-                "wrist_wrench1": (T, 6), "contact_force": (T, 6), "contact_force_point0": (T, 3),
-                "ctrl/error": (T, 4), "ctrl/t": (T,)}
+    expected = {
+        "t": (T,),
+        "q0": (T, 2),
+        "v0": (T, 2),
+        "q1": (T, 2),
+        "v1": (T, 2),
+        "tau_cmd0": (T, 2),
+        "tau0": (T, 2),
+        "tau_cmd1": (T, 2),
+        "tau1": (T, 2),
+        "object_position": (T, 3),
+        "object_quaternion": (T, 4),
+        "object_twist": (T, 6),
+        "wrist_wrench0": (T, 6),
+        "wrist_wrench1": (T, 6),
+        "contact_force": (T, 6),
+        "contact_force_point0": (T, 3),
+        "ctrl/error": (T, 4),
+        "ctrl/t": (T,),
+    }
     for k, shape in expected.items():
         assert res[k].shape == shape, k
     np.testing.assert_allclose(res.t, np.arange(T) * 1e-3, atol=1e-12)
@@ -83,8 +99,17 @@ def test_torque_saturation_recorded(ex2) -> None:  # type: ignore[no-untyped-def
 
 def test_runs_are_deterministic_and_noise_is_seeded(ex2) -> None:  # type: ignore[no-untyped-def]
     setup, target = ex2
-    noise = SensorNoise(q=1e-3, v=1e-2, position=1e-3, orientation=1e-3, linear_velocity=1e-2,
-                        angular_velocity=1e-2, force=0.5, torque=0.1, seed=7)
+    noise = SensorNoise(
+        q=1e-3,
+        v=1e-2,
+        position=1e-3,
+        orientation=1e-3,
+        linear_velocity=1e-2,
+        angular_velocity=1e-2,
+        force=0.5,
+        torque=0.1,
+        seed=7,
+    )
 
     def run(n: SensorNoise | None) -> SimResult:
         return Simulator(setup.scene, dt=1e-3, noise=n).run(JointPD(target.q, 100.0, 20.0), 0.05, setup.state)
@@ -109,8 +134,13 @@ def test_step_size_convergence_orders() -> None:
     ctrl = JointPD(state.q, 50.0, 5.0)
 
     def final(integrator: str, dt: float) -> np.ndarray:
-        sim = Simulator(scene, dt=dt, control_period=1e-3, integrator=integrator,  # type: ignore[arg-type]
-                        baumgarte=100.0)  # the same drift correction at every step size
+        sim = Simulator(
+            scene,
+            dt=dt,
+            control_period=1e-3,
+            integrator=integrator,  # type: ignore[arg-type]
+            baumgarte=100.0,
+        )  # the same drift correction at every step size
         res = sim.run(ctrl, 0.2, state)
         return np.concatenate([res["object_position"][-1], res["q0"][-1], res["q1"][-1]])
 
@@ -124,10 +154,16 @@ def test_step_size_convergence_orders() -> None:
 def test_divergence_stops_with_typed_error_and_partial_record(tmp_path: Path) -> None:
     """A far too stiff RCC for the step (explicit integration unstable): DivergenceError, partial record kept."""
     grasp = Grasp(0, pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0])), "compliant", stiffness=np.array([1e9, 1e9, 1e9]))
-    scene = Scene(arms=[ArmSpec("planar_arm_1")], payload=Payload(1.0, 0.1 * np.eye(3)), grasps=[grasp],
-                  gravity=np.zeros(3), planar=True)
-    state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), np.array([1.0, 1.0, 0.0])),
-                                      q_guess=[np.array([0.3, 1.0])])
+    scene = Scene(
+        arms=[ArmSpec("planar_arm_1")],
+        payload=Payload(1.0, 0.1 * np.eye(3)),
+        grasps=[grasp],
+        gravity=np.zeros(3),
+        planar=True,
+    )
+    state = solve_grasp_configuration(
+        scene, pin.SE3(np.eye(3), np.array([1.0, 1.0, 0.0])), q_guess=[np.array([0.3, 1.0])]
+    )
     state.object_twist = np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])  # stretches the RCC
     sim = Simulator(scene, dt=1e-3)
     with pytest.raises(DivergenceError, match=r"max_speed|non-finite") as info:
@@ -208,20 +244,26 @@ def test_simulator_argument_errors(ex2) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ShapeError, match=r"State.q\[1\]"):
         sim.reset(State(q=[np.zeros(2), np.zeros(3)], v=[np.zeros(2)] * 2, object_pose=pin.SE3.Identity()))
     with pytest.raises(InvalidInputError, match=r"planar scene: the object pose"):
-        sim.reset(State(q=[np.zeros(2)] * 2, v=[np.zeros(2)] * 2,
-                        object_pose=pin.SE3(pin.utils.rotate("x", 0.2), np.zeros(3))))
+        sim.reset(
+            State(
+                q=[np.zeros(2)] * 2, v=[np.zeros(2)] * 2, object_pose=pin.SE3(pin.utils.rotate("x", 0.2), np.zeros(3))
+            )
+        )
     with pytest.raises(InvalidInputError, match=r"SensorNoise.force"):
         SensorNoise(force=-1.0)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"baumgarte": 0.0}, "baumgarte must be > 0"),
-    ({"constraint_tolerance": -1.0}, "constraint_tolerance must be > 0"),
-    ({"max_speed": 0.0}, "max_speed must be > 0"),
-    ({"prox_accuracy": 0.0}, "prox_accuracy must be > 0"),
-    ({"prox_mu": -1.0}, "prox_mu must be > 0"),
-    ({"prox_max_iter": 0}, "prox_max_iter must be > 0"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"baumgarte": 0.0}, "baumgarte must be > 0"),
+        ({"constraint_tolerance": -1.0}, "constraint_tolerance must be > 0"),
+        ({"max_speed": 0.0}, "max_speed must be > 0"),
+        ({"prox_accuracy": 0.0}, "prox_accuracy must be > 0"),
+        ({"prox_mu": -1.0}, "prox_mu must be > 0"),
+        ({"prox_max_iter": 0}, "prox_max_iter must be > 0"),
+    ],
+)
 def test_simulator_settings_must_be_positive(ex2, kwargs: dict[str, float], match: str) -> None:  # type: ignore[no-untyped-def]
     setup, _ = ex2
     with pytest.raises(InvalidInputError, match=match):
@@ -285,8 +327,8 @@ def panda_hold():  # type: ignore[no-untyped-def]
     """Two Pandas holding the 2.5 kg box still under MIC (constant reference at the initial pose)."""
     from dataclasses import replace
 
-    from mic_pin.tasks import two_panda_wall_task
-    from mic_pin.trajectory import Hold
+    from mic_pin.core.trajectory import Hold
+    from mic_pin.scenarios import two_panda_wall_task
 
     task = two_panda_wall_task()
     return replace(task, trajectory=Hold(task.initial_state.object_pose))
@@ -301,8 +343,10 @@ def test_warm_start_removes_the_first_tick_phantom_wrench(panda_hold, cutoff: fl
     from mic_pin.sim import Actuator
 
     task = replace(panda_hold, scene=replace(panda_hold.scene, actuators=Actuator(cutoff=cutoff)))
-    runs = {ws: task.simulator(integrator="rk4").run(task.make_controller("mic"), 2e-3, task.initial_state,
-                                                     warm_start=ws) for ws in (False, True)}
+    runs = {
+        ws: task.simulator(integrator="rk4").run(task.make_controller("mic"), 2e-3, task.initial_state, warm_start=ws)
+        for ws in (False, True)
+    }
     half_weight = 0.5 * task.scene.payload.mass * 9.81
     for i in range(2):
         cold, warm = runs[False][f"wrist_wrench{i}"], runs[True][f"wrist_wrench{i}"]
@@ -325,13 +369,19 @@ def test_warm_start_keeps_the_noise_sequence(ex2) -> None:  # type: ignore[no-un
     noise. Only the first wrist wrench of the pivot arm changes: measured under that command, not zero torque."""
     setup, _ = ex2
     noise = SensorNoise(q=1e-4, force=0.5, seed=3)
-    cold, warm = (Simulator(setup.scene, dt=1e-3, noise=noise).run(JointPD(setup.state.q, 100.0, 20.0), 0.01,
-                                                                   setup.state, warm_start=ws) for ws in (False, True))
+    cold, warm = (
+        Simulator(setup.scene, dt=1e-3, noise=noise).run(
+            JointPD(setup.state.q, 100.0, 20.0), 0.01, setup.state, warm_start=ws
+        )
+        for ws in (False, True)
+    )
     assert warm.metadata["simulation"]["warm_start"]["iterations"] == 2
     for key in ("q0", "v1", "tau_cmd0", "tau1"):
         np.testing.assert_array_equal(cold[key], warm[key])
     for i in range(2):
-        np.testing.assert_array_equal(cold[f"wrist_wrench{i}"] - cold[f"wrist_wrench_true{i}"],
-                                      warm[f"wrist_wrench{i}"] - warm[f"wrist_wrench_true{i}"])
+        np.testing.assert_array_equal(
+            cold[f"wrist_wrench{i}"] - cold[f"wrist_wrench_true{i}"],
+            warm[f"wrist_wrench{i}"] - warm[f"wrist_wrench_true{i}"],
+        )
     np.testing.assert_array_equal(cold["wrist_wrench_true0"][1:], warm["wrist_wrench_true0"][1:])
     assert np.linalg.norm(cold["wrist_wrench_true0"][0] - warm["wrist_wrench_true0"][0]) > 1e-3

@@ -8,10 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Cylinder, Payload
+from mic_pin.core.robots import load_robot
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Cylinder, Payload
-from mic_pin.robots import load_robot
+from mic_pin.scenarios.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene, panda_box_scene, two_panda_box_scene
 from mic_pin.sim import (
     Actuator,
     ActuatorBank,
@@ -24,7 +25,6 @@ from mic_pin.sim import (
     solve_grasp_configuration,
 )
 from mic_pin.sim.initial import grasp_target
-from mic_pin.sim.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene, panda_box_scene, two_panda_box_scene
 
 BASE2 = pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0]))
 PIV = Grasp(0, pin.SE3(np.eye(3), np.array([-0.3, 0.0, 0.0])), "pivot")
@@ -33,8 +33,13 @@ OBJ = Payload.box(3.0, [0.6, 0.1, 0.05])
 
 
 def _scene(**kw: object) -> Scene:
-    args: dict[str, object] = dict(arms=[ArmSpec("planar_arm_1"), ArmSpec("planar_arm_2", base=BASE2)],
-                                   payload=OBJ, grasps=[PIV, PIV2], gravity=np.zeros(3), planar=True)
+    args: dict[str, object] = dict(
+        arms=[ArmSpec("planar_arm_1"), ArmSpec("planar_arm_2", base=BASE2)],
+        payload=OBJ,
+        grasps=[PIV, PIV2],
+        gravity=np.zeros(3),
+        planar=True,
+    )
     args.update(kw)
     return Scene(**args)  # type: ignore[arg-type]
 
@@ -49,7 +54,7 @@ def test_scene_rejects_bad_grasps() -> None:
         _scene(grasps=[PIV, Grasp(0, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), "pivot")])
     with pytest.raises(InvalidInputError, match=r"not on the object"):
         _scene(grasps=[PIV, Grasp(1, pin.SE3(np.eye(3), np.array([0.9, 0.0, 0.0])), "pivot")])
-    with pytest.raises(InvalidInputError, match=r"must hold mic_pin.grasp.Grasp"):
+    with pytest.raises(InvalidInputError, match=r"must hold mic_pin.core.grasp.Grasp"):
         _scene(grasps=[PIV, "pivot"])
     with pytest.raises(InvalidInputError, match=r"xy plane"):
         _scene(grasps=[PIV, Grasp(1, pin.SE3(pin.utils.rotate("x", 0.3), np.array([0.3, 0.0, 0.0])), "pivot")])
@@ -66,7 +71,7 @@ def test_scene_rejects_other_bad_input() -> None:
         _scene(actuators=[Actuator()])
     with pytest.raises(InvalidInputError, match=r"torque_limit has 3 entries, arm has 2 joints"):
         _scene(actuators=Actuator(torque_limit=np.array([1.0, 2.0, 3.0])))
-    with pytest.raises(InvalidInputError, match=r"must be a mic_pin.payload.Payload"):
+    with pytest.raises(InvalidInputError, match=r"must be a mic_pin.core.payload.Payload"):
         _scene(payload=3.0)
     with pytest.raises(InvalidInputError, match=r"must hold Wall objects"):
         _scene(walls=["wall"])
@@ -161,8 +166,9 @@ def test_example2_initial_state_closes_the_chain() -> None:
         r = setup.scene.robots[g.arm]
         d = r.model.createData()
         pin.framesForwardKinematics(r.model, d, st.q[g.arm])
-        np.testing.assert_allclose(d.oMf[r.ee_frame_id].translation, grasp_target(g, st.object_pose).translation,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            d.oMf[r.ee_frame_id].translation, grasp_target(g, st.object_pose).translation, atol=1e-9
+        )
     # the paper's printed arm-2 angles are 0.1 m off the grasp: that is what the IK repairs
     r2 = setup.scene.robots[1]
     d = r2.model.createData()
@@ -193,8 +199,7 @@ def test_ik_rigid_panda_and_consistent_velocities() -> None:
         J = pin.computeFrameJacobian(r.model, d, st2.q[g.arm], r.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         v_e = J @ st2.v[g.arm]
         r_e = oMt.translation - st2.object_pose.translation
-        np.testing.assert_allclose(v_e, np.concatenate([twist[:3] + np.cross(twist[3:], r_e), twist[3:]]),
-                                   atol=1e-9)
+        np.testing.assert_allclose(v_e, np.concatenate([twist[:3] + np.cross(twist[3:], r_e), twist[3:]]), atol=1e-9)
 
 
 def test_ik_out_of_reach_raises() -> None:

@@ -1,4 +1,4 @@
-"""Cooperative tasks (mic_pin.tasks): impedance predictions on real two-Panda runs, mismatch, metrics, errors."""
+"""Cooperative tasks (mic_pin.scenarios): impedance predictions on real two-Panda runs, mismatch, metrics, errors."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pinocchio as pin
 import pytest
 
 from controllers import MIC, OIC, ImpedanceGains, PerArmImpedance
-from mic_pin.control import ControlOutput, Measurement
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.trajectory import Hold
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.grasp import Grasp
-from mic_pin.sim import SimResult
-from mic_pin.tasks import (
+from mic_pin.scenarios import (
     CooperativeTask,
     TaskRun,
     evaluate_run,
@@ -23,7 +23,7 @@ from mic_pin.tasks import (
     two_panda_wall_task,
     wall_push_goal,
 )
-from mic_pin.trajectory import Hold
+from mic_pin.sim import SimResult
 
 G_KP = 400.0
 
@@ -54,8 +54,9 @@ def test_factory_builds_each_controller_with_its_own_models(task: CooperativeTas
     assert sum(i.mass for i in list(a.arms[0].model.inertias)[1:]) == pytest.approx(0.5 * m_true)
 
 
-def test_mic_steady_contact_force_is_kp_times_depth_in_series_with_the_wall(runs: dict[str, TaskRun],
-                                                                            task: CooperativeTask) -> None:
+def test_mic_steady_contact_force_is_kp_times_depth_in_series_with_the_wall(
+    runs: dict[str, TaskRun], task: CooperativeTask
+) -> None:
     m = runs["mic"].metrics
     assert m.completed and m.stable
     assert m.t_contact is not None and 0.4 < m.t_contact < 0.7  # the 0.1 m gap closes about halfway
@@ -69,8 +70,9 @@ def test_mic_steady_contact_force_is_kp_times_depth_in_series_with_the_wall(runs
     assert m.contact_force_peak > 5 * expected  # an impact, not a soft landing
 
 
-def test_per_arm_impedance_pushes_with_n_springs_in_parallel_and_sags(runs: dict[str, TaskRun],
-                                                                     task: CooperativeTask) -> None:
+def test_per_arm_impedance_pushes_with_n_springs_in_parallel_and_sags(
+    runs: dict[str, TaskRun], task: CooperativeTask
+) -> None:
     m = runs["impedance"].metrics
     assert m.completed
     k = 2 * G_KP
@@ -97,8 +99,9 @@ def test_nothing_is_nan(runs: dict[str, TaskRun]) -> None:
                 assert np.isfinite(val), name
 
 
-def test_stability_verdict_tolerates_noise_but_not_chatter_or_drift(runs: dict[str, TaskRun],
-                                                                    task: CooperativeTask) -> None:
+def test_stability_verdict_tolerates_noise_but_not_chatter_or_drift(
+    runs: dict[str, TaskRun], task: CooperativeTask
+) -> None:
     run = runs["mic"]
     assert evaluate_run(task, run.result, run.series).stable
 
@@ -106,8 +109,9 @@ def test_stability_verdict_tolerates_noise_but_not_chatter_or_drift(runs: dict[s
         series = dict(run.result.series)
         series["contact_force"] = fc
         res = SimResult(series=series, metadata=run.result.metadata)
-        return evaluate_run(task, res, replace(run.series, contact_normal=fc[:, :3] @ task.scene.walls[0].normal)
-                            ).stable
+        return evaluate_run(
+            task, res, replace(run.series, contact_normal=fc[:, :3] @ task.scene.walls[0].normal)
+        ).stable
 
     fc = np.array(run.result["contact_force"])
     rng = np.random.default_rng(7)
@@ -127,10 +131,14 @@ def test_wrong_object_mass_makes_mic_sag_by_the_weight_error_over_kp() -> None:
     (F_c_hat = F_c + (m_hat - m)(a - g)) and the impedance yields to it: e_z -> -(0.3 m g) / k_p."""
     base = two_panda_wall_task(box_mass=2.5)
     kp = 2000.0
-    gains = ImpedanceGains(M_des=np.diag([5.0] * 3 + [0.5] * 3), k_d=np.diag([400.0] * 3 + [40.0] * 3),
-                           k_p=np.diag([kp] * 3 + [kp / 10] * 3))
-    hold = CooperativeTask("hold", base.scene, base.initial_state, Hold(base.initial_state.object_pose), gains=gains,
-                           duration=1.2)
+    gains = ImpedanceGains(
+        M_des=np.diag([5.0] * 3 + [0.5] * 3),
+        k_d=np.diag([400.0] * 3 + [40.0] * 3),
+        k_p=np.diag([kp] * 3 + [kp / 10] * 3),
+    )
+    hold = CooperativeTask(
+        "hold", base.scene, base.initial_state, Hold(base.initial_state.object_pose), gains=gains, duration=1.2
+    )
     sag = {}
     for s in (1.0, 1.3):
         r = run_task(hold, "mic", object_mass_scale=s, integrator="euler")
@@ -168,16 +176,21 @@ def test_wall_push_goal_puts_the_leading_point_depth_beyond_the_wall(task: Coope
 
 def _fake_result(wrenches: list[np.ndarray], ee: list[np.ndarray]) -> SimResult:
     T = 2
-    s = {"t": np.arange(T, dtype=float), "object_position": np.zeros((T, 3)),
-         "object_quaternion": np.tile([0.0, 0.0, 0.0, 1.0], (T, 1))}
+    s = {
+        "t": np.arange(T, dtype=float),
+        "object_position": np.zeros((T, 3)),
+        "object_quaternion": np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)),
+    }
     for i, w in enumerate(wrenches):
         s[f"wrist_wrench{i}"] = np.tile(w, (T, 1))
     return SimResult(series=s)
 
 
 def test_internal_force_of_a_squeeze_and_of_a_shared_load() -> None:
-    grasps = [Grasp(arm=0, placement=pin.SE3(np.eye(3), np.array([0.0, -0.1, 0.0]))),
-              Grasp(arm=1, placement=pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0])))]
+    grasps = [
+        Grasp(arm=0, placement=pin.SE3(np.eye(3), np.array([0.0, -0.1, 0.0]))),
+        Grasp(arm=1, placement=pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0]))),
+    ]
     ee = [np.tile([0.0, -0.1, 0.0], (2, 1)), np.tile([0.0, 0.1, 0.0], (2, 1))]
     s = 7.0
     squeeze = _fake_result([np.array([0.0, s, 0, 0, 0, 0]), np.array([0.0, -s, 0, 0, 0, 0])], ee)

@@ -6,9 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.grasp import Grasp
-from mic_pin.trajectory import (
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.trajectory import (
     ExponentialApproach,
     Hold,
     PointToPoint,
@@ -19,6 +18,7 @@ from mic_pin.trajectory import (
     ee_reference,
     planar_pose,
 )
+from mic_pin.exceptions import InvalidInputError, NotPositiveError
 
 START = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.4, -0.1, 0.3]))
 GOAL = pin.SE3(pin.rpy.rpyToMatrix(-0.4, 0.5, 1.2), np.array([0.6, 0.2, 0.5]))
@@ -64,8 +64,13 @@ def test_ee_references_satisfy_the_grasp_constraint_with_derivatives(rng: np.ran
     grasps = [
         Grasp(0, pin.SE3(pin.exp3(rng.normal(size=3)), np.array([0.0, -0.2, 0.05])), kind="rigid"),
         Grasp(1, pin.SE3(np.eye(3), np.array([0.0, 0.2, 0.0])), kind="pivot"),
-        Grasp(2, pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])), kind="compliant", stiffness=np.full(3, 1e4),
-              free_length=np.array([0.0, 0.0, 0.05])),
+        Grasp(
+            2,
+            pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.0])),
+            kind="compliant",
+            stiffness=np.full(3, 1e4),
+            free_length=np.array([0.0, 0.0, 0.05]),
+        ),
     ]
     for g in grasps:
 
@@ -83,8 +88,10 @@ def test_ee_references_satisfy_the_grasp_constraint_with_derivatives(rng: np.ran
             np.testing.assert_allclose(ref_e.rotation, expected.rotation, atol=1e-14)
         _check_derivatives(_T(), np.array([0.1, 0.6, 1.5]))
     # compliant: the free length shifts the EE reference along the grasp frame
-    d = ee_reference(traj.sample(0.0), grasps[2]).position - ee_reference(traj.sample(0.0), Grasp(
-        2, grasps[2].placement, kind="pivot")).position
+    d = (
+        ee_reference(traj.sample(0.0), grasps[2]).position
+        - ee_reference(traj.sample(0.0), Grasp(2, grasps[2].placement, kind="pivot")).position
+    )
     np.testing.assert_allclose(d, START.rotation @ np.array([0.0, 0.0, 0.05]), atol=1e-14)
 
 

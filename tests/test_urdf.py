@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mic_pin.robots import project_urdf_dir
+from mic_pin.core.robots import project_urdf_dir
 
 URDF_DIR = project_urdf_dir()
 # Table 1: (masses [kg], link inertias about the CoM [kg m^2])

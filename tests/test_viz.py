@@ -17,9 +17,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from mic_pin.core.payload import Cylinder, Payload
+from mic_pin.core.robots import Robot, load_robot
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, NotPositiveError, ShapeError
-from mic_pin.payload import Cylinder, Payload
-from mic_pin.robots import Robot, load_robot
 from mic_pin.viz import MeshcatScene, RecordingWindow, Replay, Wall, replay_from_result, replay_html, sample_indices
 from mic_pin.viz.animation import continuous_quaternions
 from mic_pin.viz.figures import save_figure, time_series_figure
@@ -467,7 +467,7 @@ def test_importing_viz_stays_light() -> None:
 
 def test_replay_of_a_simulated_run(tmp_path: Path) -> None:
     """End to end with the plant: Example 2's scene (arms loaded without meshes), 50 ms under zero torque."""
-    from mic_pin.sim.scenes import example2_scene
+    from mic_pin.scenarios.scenes import example2_scene
     from mic_pin.sim.simulator import Simulator
 
     setup = example2_scene()

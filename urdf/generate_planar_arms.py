@@ -52,8 +52,9 @@ def build(name: str) -> yd.URDF:
                 name=link,
                 inertial=yd.Inertial(origin=_origin(COM_DISTANCE), mass=masses[k], inertia=inertia),
                 visuals=[visual],
-                collisions=[yd.Collision(name=f"{link}_collision", origin=_origin(COM_DISTANCE),
-                                         geometry=visual.geometry)],
+                collisions=[
+                    yd.Collision(name=f"{link}_collision", origin=_origin(COM_DISTANCE), geometry=visual.geometry)
+                ],
             )
         )
         joints.append(

@@ -7,10 +7,11 @@ and, optionally, within its arm's joint-torque limits. See :mod:`mic_pin.interna
 
 Typical use at a control tick::
 
-    qp = InternalForceQP([SoftFingerContact(n1, mu=0.5, gamma=0.02, f_min=5.0),
-                          SoftFingerContact(n2, mu=0.5, gamma=0.02, f_min=5.0)])
-    res = qp.solve(w, G, rotation=R_object)      # persistent, warm-started OSQP
-    F_e = res.wrenches                            # per arm; res.found / res.fallback / res.reason
+    qp = InternalForceQP(
+        [SoftFingerContact(n1, mu=0.5, gamma=0.02, f_min=5.0), SoftFingerContact(n2, mu=0.5, gamma=0.02, f_min=5.0)]
+    )
+    res = qp.solve(w, G, rotation=R_object)  # persistent, warm-started OSQP
+    F_e = res.wrenches  # per arm; res.found / res.fallback / res.reason
 """
 
 from mic_pin.internal_forces.contacts import (
@@ -33,6 +34,7 @@ from mic_pin.internal_forces.qp import (
     build_internal_force_problem,
     solve_internal_forces,
 )
+from mic_pin.internal_forces.solver import InternalForceRequest, InternalForceSolver, MinimumNormSolver
 
 __all__ = [
     "DEFAULT_SETTINGS",
@@ -43,7 +45,10 @@ __all__ = [
     "FrictionQPStats",
     "InternalForceProblem",
     "InternalForceQP",
+    "InternalForceRequest",
     "InternalForceResult",
+    "InternalForceSolver",
+    "MinimumNormSolver",
     "PointContact",
     "QPDiagnostics",
     "SoftFingerContact",

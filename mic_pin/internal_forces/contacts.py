@@ -89,8 +89,7 @@ def _tangents(normal: np.ndarray, hint: np.ndarray | None, name: str) -> np.ndar
     t1 = hint - float(hint @ normal) * normal
     norm = float(np.linalg.norm(t1))
     if norm < 1e-9:
-        raise InvalidInputError(f"{name} must not be parallel to the contact normal, got {hint}", name=name,
-                                value=hint)
+        raise InvalidInputError(f"{name} must not be parallel to the contact normal, got {hint}", name=name, value=hint)
     t1 = t1 / norm
     return np.vstack([t1, np.cross(normal, t1)])
 
@@ -129,8 +128,16 @@ class Contact:
     tangent: np.ndarray | None
     tangents: np.ndarray = field(init=False, repr=False)
 
-    def __init__(self, normal: ArrayLike, mu: float, f_min: float = 0.0, f_max: float = _INF, facets: int = 8,
-                 margin: float = 0.0, tangent: ArrayLike | None = None) -> None:
+    def __init__(
+        self,
+        normal: ArrayLike,
+        mu: float,
+        f_min: float = 0.0,
+        f_max: float = _INF,
+        facets: int = 8,
+        margin: float = 0.0,
+        tangent: ArrayLike | None = None,
+    ) -> None:
         cls = type(self).__name__
         n = _unit(normal, f"{cls}.normal")
         object.__setattr__(self, "normal", n)
@@ -138,11 +145,13 @@ class Contact:
         f_min_ = _real(f_min, f"{cls}.f_min")
         f_max_ = _real(f_max, f"{cls}.f_max", allow_inf=True)
         if f_min_ < 0.0:
-            raise InvalidInputError(f"{cls}.f_min must be >= 0 [N] (contacts only push), got {f_min_}",
-                                    name="f_min", value=f_min_)
+            raise InvalidInputError(
+                f"{cls}.f_min must be >= 0 [N] (contacts only push), got {f_min_}", name="f_min", value=f_min_
+            )
         if f_max_ < f_min_:
-            raise InvalidInputError(f"{cls}.f_max must be >= f_min = {f_min_} [N], got {f_max_}", name="f_max",
-                                    value=f_max_)
+            raise InvalidInputError(
+                f"{cls}.f_max must be >= f_min = {f_min_} [N], got {f_max_}", name="f_max", value=f_max_
+            )
         object.__setattr__(self, "f_min", f_min_)
         object.__setattr__(self, "f_max", f_max_)
         margin_ = _real(margin, f"{cls}.margin")
@@ -150,8 +159,9 @@ class Contact:
             raise InvalidInputError(f"{cls}.margin must be >= 0 [N], got {margin_}", name="margin", value=margin_)
         object.__setattr__(self, "margin", margin_)
         if isinstance(facets, bool) or not isinstance(facets, int | np.integer) or facets < 3:
-            raise InvalidInputError(f"{cls}.facets must be an integer >= 3, got {facets!r}", name="facets",
-                                    value=facets)
+            raise InvalidInputError(
+                f"{cls}.facets must be an integer >= 3, got {facets!r}", name="facets", value=facets
+            )
         object.__setattr__(self, "facets", int(facets))
         hint = None if tangent is None else np.asarray(tangent, dtype=float)
         object.__setattr__(self, "tangent", hint)
@@ -234,12 +244,24 @@ class SoftFingerContact(Contact):
 
     gamma: float
 
-    def __init__(self, normal: ArrayLike, mu: float, f_min: float = 0.0, f_max: float = _INF, facets: int = 8,
-                 margin: float = 0.0, tangent: ArrayLike | None = None, gamma: float = 0.01) -> None:
+    def __init__(
+        self,
+        normal: ArrayLike,
+        mu: float,
+        f_min: float = 0.0,
+        f_max: float = _INF,
+        facets: int = 8,
+        margin: float = 0.0,
+        tangent: ArrayLike | None = None,
+        gamma: float = 0.01,
+    ) -> None:
         super().__init__(normal, mu, f_min=f_min, f_max=f_max, facets=facets, margin=margin, tangent=tangent)
         if self.planar:
-            raise InvalidInputError("SoftFingerContact is spatial only: normal must have shape (3,); use "
-                                    "PointContact in the plane", name="normal", value=self.normal)
+            raise InvalidInputError(
+                "SoftFingerContact is spatial only: normal must have shape (3,); use PointContact in the plane",
+                name="normal",
+                value=self.normal,
+            )
         object.__setattr__(self, "gamma", _positive(gamma, "SoftFingerContact.gamma"))
 
     @property
@@ -260,8 +282,11 @@ class SoftFingerContact(Contact):
         extra[0, :3], extra[0, 3:] = -self.gamma * n, n
         extra[1, :3], extra[1, 3:] = -self.gamma * n, -n
         extra[2, 3:], extra[3, 3:] = t[0], t[1]
-        return (np.vstack([rows, extra]), np.concatenate([lo, [-_INF, -_INF, 0.0, 0.0]]),
-                np.concatenate([hi, [0.0, 0.0, 0.0, 0.0]]))
+        return (
+            np.vstack([rows, extra]),
+            np.concatenate([lo, [-_INF, -_INF, 0.0, 0.0]]),
+            np.concatenate([hi, [0.0, 0.0, 0.0, 0.0]]),
+        )
 
 
 def _positive(value: Any, name: str) -> float:
@@ -292,11 +317,15 @@ def check_contacts(contacts: Sequence[Contact]) -> tuple[Contact, ...]:
         raise InvalidInputError("contacts must hold at least one contact", name="contacts", value=cs)
     for i, c in enumerate(cs):
         if not isinstance(c, Contact):
-            raise InvalidInputError(f"contacts[{i}] must be a PointContact or SoftFingerContact, got "
-                                    f"{type(c).__name__}", name="contacts", value=c)
+            raise InvalidInputError(
+                f"contacts[{i}] must be a PointContact or SoftFingerContact, got {type(c).__name__}",
+                name="contacts",
+                value=c,
+            )
     if len({c.planar for c in cs}) > 1:
-        raise InvalidInputError("contacts must be all spatial (3-D normals) or all planar (2-D normals)",
-                                name="contacts", value=cs)
+        raise InvalidInputError(
+            "contacts must be all spatial (3-D normals) or all planar (2-D normals)", name="contacts", value=cs
+        )
     return cs
 
 
@@ -318,8 +347,12 @@ def rotation_matrix(rotation: Any, planar: bool) -> np.ndarray | None:
     if rotation is None:
         return None
     size = 2 if planar else 3
-    if (isinstance(rotation, np.ndarray) and rotation.shape == (size, size) and rotation.dtype == np.float64
-            and np.isfinite(rotation.sum())):
+    if (
+        isinstance(rotation, np.ndarray)
+        and rotation.shape == (size, size)
+        and rotation.dtype == np.float64
+        and np.isfinite(rotation.sum())
+    ):
         return rotation
     arr = np.asarray(rotation, dtype=float)
     if planar and arr.ndim == 0:
@@ -352,8 +385,7 @@ def _stack(wrenches: Any, contacts: Sequence[Contact]) -> np.ndarray:
         return as_vector(wrenches, total, "wrenches")
     if len(wrenches) != len(contacts):
         raise ShapeError("wrenches (one per contact)", (len(contacts),), (len(wrenches),))
-    return np.concatenate([as_vector(w, c.dim, f"wrenches[{i}]") for i, (w, c) in
-                           enumerate(zip(wrenches, contacts))])
+    return np.concatenate([as_vector(w, c.dim, f"wrenches[{i}]") for i, (w, c) in enumerate(zip(wrenches, contacts))])
 
 
 class FrictionMargins(NamedTuple):
@@ -376,7 +408,8 @@ class FrictionMargins(NamedTuple):
 
     def inside(self, tol: float = 0.0) -> np.ndarray:
         """Per contact: inside the true cone(s) within ``tol`` (tangential and torsional margins >= -tol and the
-        untransmittable torque <= tol)."""
+        untransmittable torque <= tol).
+        """
         ok = self.tangential >= -tol
         for k, i in enumerate(self.torsional_index):
             ok[i] = ok[i] and self.torsional[k] >= -tol and self.tangential_torque[k] <= tol

@@ -1,8 +1,8 @@
 """The internal-force QP as MIC's ``internal_force_solver``: friction-aware EE wrenches inside the MIC law.
 
 MIC's object level (20) asks for EE wrenches :math:`F_e` with :math:`G F_e = w`; the paper's choice is the
-minimum-norm :math:`G^\\# w + (1 - G^\\# G) F_{int}` (:class:`controllers.base.MinimumNormSolver`).
-:class:`FrictionQPSolver` implements the same :class:`controllers.base.InternalForceSolver` protocol with the QP of
+minimum-norm :math:`G^\\# w + (1 - G^\\# G) F_{int}` (:class:`mic_pin.internal_forces.solver.MinimumNormSolver`).
+:class:`FrictionQPSolver` implements the same :class:`mic_pin.internal_forces.solver.InternalForceSolver` protocol with the QP of
 :mod:`mic_pin.internal_forces.qp` instead:
 
 .. math::
@@ -27,7 +27,7 @@ matrix in these coordinates is built from the lever arms at each tick,
     \\begin{bmatrix} 1 \\\\ [r_i]_\\times \\end{bmatrix} \\quad \\text{(point contact)},
 
 (angular rows premultiplied by :math:`S^T` in Euler coordinates) and the solution is handed back to MIC as
-stacked grasp components (:meth:`mic_pin.grasp_matrix.GraspMatrix.to_components`).
+stacked grasp components (:meth:`mic_pin.core.grasp_matrix.GraspMatrix.to_components`).
 
 Never NaN: when the QP is infeasible or the backend fails, the result is the QP's documented fallback (the
 Q-weighted min-norm plus the projected reference), flagged in :attr:`FrictionQPSolver.last` and counted in
@@ -48,11 +48,11 @@ import numpy as np
 from mic_pin.exceptions import InvalidInputError, ShapeError
 from mic_pin.internal_forces.contacts import Contact, check_contacts, contact_columns
 from mic_pin.internal_forces.qp import InternalForceQP, InternalForceResult, TorqueLimit, solve_internal_forces
+from mic_pin.internal_forces.solver import InternalForceRequest
 from mic_pin.validation import as_vector
 
 if TYPE_CHECKING:
-    from controllers.base import InternalForceRequest
-    from mic_pin.control import Controller, ControlOutput, Measurement
+    from mic_pin.core.control import Controller, ControlOutput, Measurement
 
 __all__ = ["FrictionQPSolver", "FrictionQPStats", "QPDiagnostics"]
 
@@ -116,10 +116,13 @@ class FrictionQPSolver:
         InvalidInputError: no contacts, non-contacts, an unknown solver, bad squeeze or torque limits.
 
     Example:
-        >>> contacts = [SoftFingerContact([0, 1, 0], mu=0.6, gamma=0.02, f_min=5.0),
-        ...             SoftFingerContact([0, -1, 0], mu=0.6, gamma=0.02, f_min=5.0)]
-        >>> ctl = MIC(arms, payload, grasps, trajectory, gains,
-        ...           internal_force_solver=FrictionQPSolver(contacts, squeeze=30.0))
+        >>> contacts = [
+        ...     SoftFingerContact([0, 1, 0], mu=0.6, gamma=0.02, f_min=5.0),
+        ...     SoftFingerContact([0, -1, 0], mu=0.6, gamma=0.02, f_min=5.0),
+        ... ]
+        >>> ctl = MIC(
+        ...     arms, payload, grasps, trajectory, gains, internal_force_solver=FrictionQPSolver(contacts, squeeze=30.0)
+        ... )
     """
 
     def __init__(
@@ -135,21 +138,29 @@ class FrictionQPSolver:
     ) -> None:
         self.contacts = check_contacts(contacts)
         if self.contacts[0].planar:
-            raise InvalidInputError("FrictionQPSolver supports spatial contacts only (3-D normals, full object "
-                                    "task)", name="contacts", value=self.contacts)
+            raise InvalidInputError(
+                "FrictionQPSolver supports spatial contacts only (3-D normals, full object task)",
+                name="contacts",
+                value=self.contacts,
+            )
         nc = len(self.contacts)
         sq = np.asarray(squeeze, dtype=float)
         if sq.ndim == 0:
             sq = np.full(nc, float(sq))
         self.squeeze = as_vector(sq, nc, "squeeze")
         if np.any(self.squeeze < 0.0):
-            raise InvalidInputError(f"squeeze must be >= 0 [N] (contacts only push), got {self.squeeze}",
-                                    name="squeeze", value=self.squeeze)
+            raise InvalidInputError(
+                f"squeeze must be >= 0 [N] (contacts only push), got {self.squeeze}", name="squeeze", value=self.squeeze
+            )
         import qpsolvers
 
         if not isinstance(solver, str) or (solver != PERSISTENT and solver not in qpsolvers.available_solvers):
-            raise InvalidInputError(f"unknown solver {solver!r}; valid: {PERSISTENT!r} or an installed qpsolvers "
-                                    f"backend {sorted(qpsolvers.available_solvers)}", name="solver", value=solver)
+            raise InvalidInputError(
+                f"unknown solver {solver!r}; valid: {PERSISTENT!r} or an installed qpsolvers "
+                f"backend {sorted(qpsolvers.available_solvers)}",
+                name="solver",
+                value=solver,
+            )
         self.solver = solver
         self._tau_max = self._check_torque_limits(torque_limits, nc)
         self.weight = weight
@@ -167,8 +178,14 @@ class FrictionQPSolver:
             if s.stop - s.start == 6:
                 self._G[3:, s.start + 3 : s.stop] = np.eye(3)
             # [r]x entries: (row, col, component of r, sign)
-            for r_, c_, k_, g_ in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0), (2, 0, 1, -1.0),
-                                   (2, 1, 0, 1.0)):
+            for r_, c_, k_, g_ in (
+                (0, 1, 2, -1.0),
+                (0, 2, 1, 1.0),
+                (1, 0, 2, 1.0),
+                (1, 2, 0, -1.0),
+                (2, 0, 1, -1.0),
+                (2, 1, 0, 1.0),
+            ):
                 rows.append(3 + r_)
                 cols.append(s.start + c_)
                 src.append(3 * i + k_)
@@ -203,8 +220,9 @@ class FrictionQPSolver:
                 continue
             arr = np.atleast_1d(np.asarray(e, dtype=float))
             if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-                raise InvalidInputError(f"torque_limits[{i}] must be > 0 and finite [N m], got {e!r}",
-                                        name="torque_limits", value=e)
+                raise InvalidInputError(
+                    f"torque_limits[{i}] must be > 0 and finite [N m], got {e!r}", name="torque_limits", value=e
+                )
             out.append(float(arr[0]) if np.ndim(e) == 0 else arr)
         return out
 
@@ -239,18 +257,25 @@ class FrictionQPSolver:
     def _check_grasps(self, request: InternalForceRequest) -> None:
         gm = request.grasp
         if gm.rows != 6:
-            raise InvalidInputError(f"FrictionQPSolver needs the full object task (6 rows), got {gm.rows} rows",
-                                    name="task", value=gm.rows)
+            raise InvalidInputError(
+                f"FrictionQPSolver needs the full object task (6 rows), got {gm.rows} rows", name="task", value=gm.rows
+            )
         sizes = [s.stop - s.start for s in gm.slices]
         if len(sizes) != len(self.contacts):
-            raise InvalidInputError(f"FrictionQPSolver has {len(self.contacts)} contacts for {len(sizes)} grasps",
-                                    name="contacts", value=len(self.contacts))
+            raise InvalidInputError(
+                f"FrictionQPSolver has {len(self.contacts)} contacts for {len(sizes)} grasps",
+                name="contacts",
+                value=len(self.contacts),
+            )
         for i, (c, k) in enumerate(zip(self.contacts, sizes)):
             if c.dim != k:
                 kind = "rigid" if c.dim == 6 else "pivot"
                 raise InvalidInputError(
                     f"contact {i} ({type(c).__name__}) has {c.dim} wrench coordinates but grasp {i} transmits {k} "
-                    f"components; use a {kind!r} grasp", name="contacts", value=c)
+                    f"components; use a {kind!r} grasp",
+                    name="contacts",
+                    value=c,
+                )
         self._checked = id(gm.slices)
 
     def _torque_limits(self, request: InternalForceRequest) -> list[TorqueLimit | None] | None:
@@ -262,8 +287,11 @@ class FrictionQPSolver:
                 out.append(None)
                 continue
             if arm.J.shape[0] != 6:
-                raise InvalidInputError("torque_limits need arms with the 'full' task (6-row Jacobian)",
-                                        name="torque_limits", value=arm.task)
+                raise InvalidInputError(
+                    "torque_limits need arms with the 'full' task (6-row Jacobian)",
+                    name="torque_limits",
+                    value=arm.task,
+                )
             out.append(TorqueLimit(jacobian_T=arm.J.T, offset=arm.C, tau_max=tmax))
         return out
 
@@ -291,12 +319,23 @@ class FrictionQPSolver:
         if self.solver == PERSISTENT:
             if self._qp is None:
                 dofs = tuple(0 if t is None else t.nv for t in tls) if tls is not None else None
-                self._qp = InternalForceQP(self.contacts, rows=6, weight=self.weight, torque_dofs=dofs,
-                                           settings=self.settings)
+                self._qp = InternalForceQP(
+                    self.contacts, rows=6, weight=self.weight, torque_dofs=dofs, settings=self.settings
+                )
             res = self._qp.solve(w, G, rotation=R, F_int=ref, torque_limits=tls)
         else:
-            res = solve_internal_forces(None, self.solver, w=w, G=G, contacts=self.contacts, rotation=R, F_int=ref,
-                                        torque_limits=tls, weight=self.weight, settings=self.settings)
+            res = solve_internal_forces(
+                None,
+                self.solver,
+                w=w,
+                G=G,
+                contacts=self.contacts,
+                rotation=R,
+                F_int=ref,
+                torque_limits=tls,
+                weight=self.weight,
+                settings=self.settings,
+            )
         x = res.F_e
         world = np.zeros(6 * len(self.contacts))
         world[self._world_index] = x
@@ -320,15 +359,19 @@ class FrictionQPSolver:
     def diagnostics(self) -> dict[str, np.ndarray]:
         """The last tick's QP outcome as arrays (for ``ctrl/qp_*`` series): ``qp_found``, ``qp_fallback`` (0 / 1),
         ``qp_margin`` (planned tangential margins per contact [N]), ``qp_normal_force`` (planned normal forces [N]),
-        ``qp_solve_time`` [s]. Empty before the first tick."""
+        ``qp_solve_time`` [s]. Empty before the first tick.
+        """
         res = self.last
         if res is None:
             return {}
         m = res.friction_margins
-        return {"qp_found": np.array([float(res.found)]), "qp_fallback": np.array([float(res.fallback)]),
-                "qp_margin": np.asarray(m.tangential, dtype=float).copy(),
-                "qp_normal_force": np.asarray(m.normal_force, dtype=float).copy(),
-                "qp_solve_time": np.array([self.stats.solve_times[-1] if self.stats.solve_times else 0.0])}
+        return {
+            "qp_found": np.array([float(res.found)]),
+            "qp_fallback": np.array([float(res.fallback)]),
+            "qp_margin": np.asarray(m.tangential, dtype=float).copy(),
+            "qp_normal_force": np.asarray(m.normal_force, dtype=float).copy(),
+            "qp_solve_time": np.array([self.stats.solve_times[-1] if self.stats.solve_times else 0.0]),
+        }
 
 
 def _flag_fallback(res: InternalForceResult, reason: str) -> InternalForceResult:

@@ -80,8 +80,14 @@ DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 #: OSQP settings of :class:`InternalForceQP` (looser ADMM tolerance: polishing gives the accurate solution).
-PERSISTENT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": True, "max_iter": 4000,
-                                       "check_termination": 5, "alpha": 1.0}
+PERSISTENT_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-3,
+    "eps_rel": 1e-3,
+    "polishing": True,
+    "max_iter": 4000,
+    "check_termination": 5,
+    "alpha": 1.0,
+}
 
 _REUSED = "solved (previous active set)"  # status of a tick solved by the previous active set
 _CORRECTED = "solved (active set corrected)"  # ... by active-set corrections of the previous one
@@ -119,8 +125,13 @@ class TorqueLimit:
         nv = jt.shape[0]
         jt = as_matrix(jt, jt.shape, "TorqueLimit.jacobian_T")
         off = as_vector(self.offset, nv, "TorqueLimit.offset")
-        tmax = as_vector(np.broadcast_to(np.asarray(self.tau_max, dtype=float), (nv,)) if np.ndim(self.tau_max) == 0
-                         else self.tau_max, nv, "TorqueLimit.tau_max")
+        tmax = as_vector(
+            np.broadcast_to(np.asarray(self.tau_max, dtype=float), (nv,))
+            if np.ndim(self.tau_max) == 0
+            else self.tau_max,
+            nv,
+            "TorqueLimit.tau_max",
+        )
         if np.any(tmax <= 0):
             raise InvalidInputError(f"TorqueLimit.tau_max must be > 0 [N m], got {tmax}", name="tau_max", value=tmax)
         object.__setattr__(self, "jacobian_T", jt)
@@ -195,7 +206,8 @@ class InternalForceResult:
     @cached_property
     def F_int(self) -> np.ndarray:
         """Internal part of ``F_e``: ``F_e - G# w`` (Q-weighted pseudo-inverse), in the null space of G (computed on
-        first access)."""
+        first access).
+        """
         if self._grasp is None:
             return np.zeros_like(self.F_e)
         G, Qinv, w, scale = self._grasp
@@ -204,7 +216,8 @@ class InternalForceResult:
 
 def _new_result(**fields: Any) -> InternalForceResult:
     """An :class:`InternalForceResult` without the frozen dataclass's per-field ``object.__setattr__`` (about 3 us
-    per control tick): every field must be given."""
+    per control tick): every field must be given.
+    """
     result = object.__new__(InternalForceResult)
     result.__dict__.update(fields)
     return result
@@ -270,8 +283,9 @@ class _Layout:
         self.mu = np.array([c.mu for c in self.contacts])
         self.soft = tuple(i for i, c in enumerate(self.contacts) if c.torsional)
         self.soft_arr = np.array(self.soft, dtype=int)
-        self.torque_index = np.array([np.arange(self.cols[i].start + 3, self.cols[i].start + 6) for i in self.soft],
-                                     dtype=int).reshape(len(self.soft), 3)
+        self.torque_index = np.array(
+            [np.arange(self.cols[i].start + 3, self.cols[i].start + 6) for i in self.soft], dtype=int
+        ).reshape(len(self.soft), 3)
         self.gamma = np.array([getattr(self.contacts[i], "gamma", 0.0) for i in self.soft])
         # rows of A giving n^T f (each contact's row after its pyramid faces) and -gamma n^T f + n^T tau (soft)
         faces = [2 if c.planar else c.facets for c in self.contacts]
@@ -297,7 +311,8 @@ class _Layout:
 
     def margins(self, x: np.ndarray, ax: np.ndarray) -> FrictionMargins:
         """:func:`friction_margins` of the stacked wrenches ``x`` from ``ax = A x`` (its normal and torsion rows give
-        n^T f and n^T tau; ||f_t||^2 = ||f||^2 - f_n^2)."""
+        n^T f and n^T tau; ||f_t||^2 = ||f||^2 - f_n^2).
+        """
         sq = self.square_sum @ (x * x)
         fn = ax[self.normal_rows]
         nc = fn.shape[0]
@@ -313,13 +328,15 @@ class _Layout:
 
     def margins_local(self, y: np.ndarray) -> FrictionMargins:
         """:meth:`margins` of wrenches ``y`` expressed in the object frame (each block R^T times the world block): the
-        margins are frame invariant, and there the contact rows are the constant local ones."""
+        margins are frame invariant, and there the contact rows are the constant local ones.
+        """
         ax = np.zeros(self.m)
         ax[self.rows : self.rows + self.m_c] = self.C_local @ y
         return self.margins(y, ax)
 
-    def check_torque_limits(self, torque_limits: Sequence[TorqueLimit | None] | None,
-                            fixed: bool) -> list[TorqueLimit | None]:
+    def check_torque_limits(
+        self, torque_limits: Sequence[TorqueLimit | None] | None, fixed: bool
+    ) -> list[TorqueLimit | None]:
         if torque_limits is None:
             return [None] * len(self.contacts)
         tls = list(torque_limits)
@@ -329,21 +346,31 @@ class _Layout:
             if tl is None:
                 continue
             if not isinstance(tl, TorqueLimit):
-                raise InvalidInputError(f"torque_limits[{i}] must be a TorqueLimit or None, got {type(tl).__name__}",
-                                        name="torque_limits", value=tl)
+                raise InvalidInputError(
+                    f"torque_limits[{i}] must be a TorqueLimit or None, got {type(tl).__name__}",
+                    name="torque_limits",
+                    value=tl,
+                )
             tl.for_contact(c, i)
             if fixed and tl.nv != self.torque_dofs[i]:
-                raise ShapeError(f"torque_limits[{i}] joints (torque_dofs[{i}] given at construction)",
-                                 (self.torque_dofs[i],), (tl.nv,))
+                raise ShapeError(
+                    f"torque_limits[{i}] joints (torque_dofs[{i}] given at construction)",
+                    (self.torque_dofs[i],),
+                    (tl.nv,),
+                )
         return tls
 
 
 def _check_w_G(w: Any, G: Any, rows: int | None, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """w and G as float arrays of matching shapes, finite (fast when they already are)."""
+    """W and G as float arrays of matching shapes, finite (fast when they already are)."""
     wv = np.asarray(w, dtype=float)
     Gm = np.asarray(G, dtype=float)
-    if (wv.ndim == 1 and (rows is None or wv.shape[0] == rows) and Gm.shape == (wv.shape[0], n)
-            and np.isfinite(wv.sum() + Gm.sum())):
+    if (
+        wv.ndim == 1
+        and (rows is None or wv.shape[0] == rows)
+        and Gm.shape == (wv.shape[0], n)
+        and np.isfinite(wv.sum() + Gm.sum())
+    ):
         return wv, Gm
     wv = as_vector(w, rows, "w")
     return wv, as_matrix(G, (wv.shape[0], n), "G")
@@ -373,8 +400,15 @@ class _Assembled:
 
     __slots__ = ("A", "G", "Qinv", "ax_hi", "frame_R", "hi", "layout", "lo", "lo_ax", "ref", "scale", "w")
 
-    def __init__(self, layout: _Layout, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, ref: np.ndarray,
-                 tls: Sequence[TorqueLimit | None]) -> None:
+    def __init__(
+        self,
+        layout: _Layout,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        ref: np.ndarray,
+        tls: Sequence[TorqueLimit | None],
+    ) -> None:
         self.layout, self.w, self.G, self.ref = layout, w, G, ref
         self.scale = max(1.0, float(abs(w).max()))
         self.frame_R: np.ndarray | None = None
@@ -399,8 +433,18 @@ class _Assembled:
         self.A, self.lo, self.hi = A, lo, hi
 
     @classmethod
-    def in_frame(cls, layout: _Layout, w: np.ndarray, G: np.ndarray, ref: np.ndarray, A: np.ndarray, lo: np.ndarray,
-                 hi: np.ndarray, frame_R: np.ndarray | None, Qinv: np.ndarray) -> _Assembled:
+    def in_frame(
+        cls,
+        layout: _Layout,
+        w: np.ndarray,
+        G: np.ndarray,
+        ref: np.ndarray,
+        A: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        frame_R: np.ndarray | None,
+        Qinv: np.ndarray,
+    ) -> _Assembled:
         """An instance from already assembled (object-frame) rows."""
         self = cls.__new__(cls)
         self.layout, self.w, self.G, self.ref, self.A, self.lo, self.hi = layout, w, G, ref, A, lo, hi
@@ -422,7 +466,8 @@ class _Assembled:
 
     def check(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Project y (Q metric) onto the equality rows when needed; return it, ``A y``, the residual of the G rows and
-        the largest violation of the other rows."""
+        the largest violation of the other rows.
+        """
         L = self.layout
         A = self.A
         ax = A @ y
@@ -447,11 +492,26 @@ class _Assembled:
         y, ax, eq_res, viol = self.check(y)  # NaN in y -> NaN residuals -> rejected below
         if eq_res <= _EQ_TOL * self.scale and viol <= _FEAS_TOL * self.scale:
             return y, ax, eq_res, viol, ""
-        return None, ax, eq_res, viol, (f"solution outside the constraints (equality residual {eq_res:.3g}, "
-                                        f"violation {viol:.3g})")
+        return (
+            None,
+            ax,
+            eq_res,
+            viol,
+            (f"solution outside the constraints (equality residual {eq_res:.3g}, violation {viol:.3g})"),
+        )
 
-    def result(self, y: np.ndarray | None, ax: np.ndarray, eq_res: float, viol: float, reason: str, solver: str,
-               status: str, t0: float, iterations: int = -1) -> InternalForceResult:
+    def result(
+        self,
+        y: np.ndarray | None,
+        ax: np.ndarray,
+        eq_res: float,
+        viol: float,
+        reason: str,
+        solver: str,
+        status: str,
+        t0: float,
+        iterations: int = -1,
+    ) -> InternalForceResult:
         """The result for an accepted ``y`` (with ``ax = A y``), or the fallback (``y`` None) with the reason."""
         L = self.layout
         found = y is not None
@@ -464,10 +524,18 @@ class _Assembled:
         else:
             x = self.to_world(y)
         return _new_result(
-            wrenches=tuple(x[s] for s in L.cols), F_e=x, found=found, fallback=not found,
-            reason="optimal" if found else reason, equality_residual=eq_res, constraint_violation=viol,
-            friction_margins=L.margins(y, ax), solver=solver, status=status,
-            solve_time=time.perf_counter() - t0, iterations=iterations,
+            wrenches=tuple(x[s] for s in L.cols),
+            F_e=x,
+            found=found,
+            fallback=not found,
+            reason="optimal" if found else reason,
+            equality_residual=eq_res,
+            constraint_violation=viol,
+            friction_margins=L.margins(y, ax),
+            solver=solver,
+            status=status,
+            solve_time=time.perf_counter() - t0,
+            iterations=iterations,
             _grasp=(self.G, L.Qinv, self.w, self.scale),
         )
 
@@ -601,8 +669,12 @@ def build_internal_force_problem(
         InvalidInputError: bad contacts. NotPositiveDefiniteError: a weight that is not SPD.
     """
     cs = check_contacts(contacts)
-    layout = _Layout(cs, np.atleast_1d(np.asarray(w)).shape[0],
-                     weight, [0 if tl is None else tl.nv for tl in (torque_limits or [None] * len(cs))])
+    layout = _Layout(
+        cs,
+        np.atleast_1d(np.asarray(w)).shape[0],
+        weight,
+        [0 if tl is None else tl.nv for tl in (torque_limits or [None] * len(cs))],
+    )
     wv, Gm = _check_w_G(w, G, None, layout.n)
     tls = layout.check_torque_limits(torque_limits, fixed=False)
     R = rotation_matrix(rotation, layout.planar)
@@ -615,7 +687,8 @@ def _check_solver(solver: str) -> None:
         raise SolverError(
             f"QP solver {solver!r} is not installed; installed qpsolvers backends: "
             f"{', '.join(sorted(qpsolvers.available_solvers))}",
-            solver=solver, available=qpsolvers.available_solvers,
+            solver=solver,
+            available=qpsolvers.available_solvers,
         )
 
 
@@ -657,14 +730,25 @@ def solve_internal_forces(
     if problem is None:
         if w is None or G is None or contacts is None:
             raise InvalidInputError("solve_internal_forces needs a problem, or w, G and contacts", name="problem")
-        problem = build_internal_force_problem(w, G, contacts, rotation=rotation, weight=weight, F_int=F_int,
-                                               torque_limits=torque_limits,
-                                               sparse=solver not in qpsolvers.dense_solvers)
+        problem = build_internal_force_problem(
+            w,
+            G,
+            contacts,
+            rotation=rotation,
+            weight=weight,
+            F_int=F_int,
+            torque_limits=torque_limits,
+            sparse=solver not in qpsolvers.dense_solvers,
+        )
     elif inputs_given:
         raise InvalidInputError("give either a problem or its inputs (w, G, contacts), not both", name="problem")
     elif not isinstance(problem, InternalForceProblem):
-        raise InvalidInputError("problem must come from build_internal_force_problem (an InternalForceProblem), got "
-                                f"{type(problem).__name__}", name="problem", value=problem)
+        raise InvalidInputError(
+            "problem must come from build_internal_force_problem (an InternalForceProblem), got "
+            f"{type(problem).__name__}",
+            name="problem",
+            value=problem,
+        )
     elif not problem.sparse and solver not in qpsolvers.dense_solvers:
         problem = _as_sparse(problem)
     opts = dict(DEFAULT_SETTINGS.get(solver, {}))
@@ -717,8 +801,7 @@ class _ActiveSet:
     ``degenerate`` and never used.
     """
 
-    __slots__ = ("X", "_Aa", "_Y", "_gather0", "_is_eq", "_m", "degenerate", "gather", "key", "rows", "sign",
-                 "signed")
+    __slots__ = ("X", "_Aa", "_Y", "_gather0", "_is_eq", "_m", "degenerate", "gather", "key", "rows", "sign", "signed")
     X: np.ndarray | None
     _Aa: np.ndarray | None
     _Y: np.ndarray | None
@@ -740,7 +823,8 @@ class _ActiveSet:
 
     def invalidate(self) -> None:
         """Forget the factorisation (the constraint matrix changed). Rows dropped as dependent stay dropped (they
-        remain checked for feasibility, and the active-set corrections add them back when they are violated)."""
+        remain checked for feasibility, and the active-set corrections add them back when they are violated).
+        """
         self.X = self._Aa = self._Y = None
         self.degenerate = False
 
@@ -764,10 +848,12 @@ class _ActiveSet:
             j = int(np.argmin(piv))
         return j if self.rows.shape[0] > 1 else -2
 
-    def _solve(self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray, np.ndarray], np.ndarray]
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    def _solve(
+        self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(A_a, A_a Q^-1, M^-1 rhs(A_a, A_a Q^-1))``, dropping dependent rows; None (and ``degenerate``) if none
-        left."""
+        left.
+        """
         for _ in range(self._gather0.shape[0]):
             Aa = A[self.rows]
             AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
@@ -803,10 +889,12 @@ class _ActiveSet:
             self._Y = Y
         return self._Y
 
-    def direct(self, A: np.ndarray, Qinv: np.ndarray | None, lohi: np.ndarray,
-               ref: np.ndarray | None) -> np.ndarray | None:
+    def direct(
+        self, A: np.ndarray, Qinv: np.ndarray | None, lohi: np.ndarray, ref: np.ndarray | None
+    ) -> np.ndarray | None:
         """``[y; lambda]`` solved afresh for this matrix (no factorisation kept: for a matrix that changes every
-        tick); None (and ``degenerate``) when that is not possible."""
+        tick); None (and ``degenerate``) when that is not possible.
+        """
 
         def rhs(Aa: np.ndarray, AQ: np.ndarray) -> np.ndarray:
             b = lohi[self.gather]
@@ -1096,8 +1184,7 @@ class InternalForceQP:
                 if sol is not None:
                     fast = self._reuse_tick(s, sol, wv, Gm, R, t0)
                     if fast is None:  # the active set changed: correct it (exact, KKT-tested) before OSQP
-                        fast = self._corrected(None, s, sol, wv, Gm, R, ref_l, Qa, t0, True,
-                                               _CORRECTED)
+                        fast = self._corrected(None, s, sol, wv, Gm, R, ref_l, Qa, t0, True, _CORRECTED)
                     if fast is not None:
                         return fast
         # OSQP
@@ -1135,8 +1222,9 @@ class InternalForceQP:
                 return exact
         # the general path: projection onto the equalities, the tightened re-solve, the fallback
         a = _Assembled.in_frame(L, wv, Gm, ref, A, lo, hi, R, Qinv)
-        ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
-                                     else (None, lo, 0.0, 0.0, f"status {status!r}"))
+        ya, ax, eq_res, viol, why = (
+            a.accept(y) if y is not None and solved else (None, lo, 0.0, 0.0, f"status {status!r}")
+        )
         if y is not None and (ya is None or not polished or not self._kkt_ok(y, ydual, a, P, q)):
             self._retries += 1
             self._tighten(True)
@@ -1145,10 +1233,14 @@ class InternalForceQP:
             finally:
                 self._tighten(False)
             iterations += more
-            ya, ax, eq_res, viol, why = (a.accept(y) if y is not None and solved
-                                         else (None, lo, 0.0, 0.0, f"status {status!r}"))
-            if (y is not None and ydual is not None
-                    and (ya is None or not polished or not self._kkt_ok(y, ydual, a, P, q))):
+            ya, ax, eq_res, viol, why = (
+                a.accept(y) if y is not None and solved else (None, lo, 0.0, 0.0, f"status {status!r}")
+            )
+            if (
+                y is not None
+                and ydual is not None
+                and (ya is None or not polished or not self._kkt_ok(y, ydual, a, P, q))
+            ):
                 exact = self._exact_on(y, ydual, polished, wv, Gm, R, ref_l, Qinv, iterations, t0, learn)
                 if exact is not None:
                     return exact
@@ -1162,10 +1254,12 @@ class InternalForceQP:
             self._learn(ydual)
         return result
 
-    def _check_finite(self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any,
-                      ref_l: np.ndarray | None) -> None:
+    def _check_finite(
+        self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any, ref_l: np.ndarray | None
+    ) -> None:
         """Raise (with the culprit named) when the G rows of A, ``wl`` or ``ref_l`` (so w, G, the rotation or F_int)
-        are not finite."""
+        are not finite.
+        """
         L = self._layout
         k = L.rows
         if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
@@ -1185,7 +1279,8 @@ class InternalForceQP:
         multiplier magnitude (the priority for dropping dependent rows), each as its index into ``[lo, hi]`` (upper
         bound when the multiplier is positive). Active: a multiplier above 1e-9 (relative) for polished
         multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's own polishing guess
-        ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper)."""
+        ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
+        """
         scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
         m = self._layout.m
         mag = np.abs(ydual)
@@ -1204,24 +1299,51 @@ class InternalForceQP:
         """Keep the active set of an accepted solution from its multipliers ``ydual``."""
         self._as = self._active_set(self._key(ydual))
 
-    def _exact_on(self, y: np.ndarray, ydual: np.ndarray, polished: bool, w: np.ndarray, G: np.ndarray,
-                  R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray, iterations: int, t0: float,
-                  learn: bool) -> InternalForceResult | None:
+    def _exact_on(
+        self,
+        y: np.ndarray,
+        ydual: np.ndarray,
+        polished: bool,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        ref_l: np.ndarray | None,
+        Qinv: np.ndarray,
+        iterations: int,
+        t0: float,
+        learn: bool,
+    ) -> InternalForceResult | None:
         """The exact KKT point on the active set of OSQP's solution (dependent rows dropped), when it passes the full
         KKT test, after at most 4 active-set corrections (:meth:`_corrected`): a robust replacement for a polished
-        point that fails it (degenerate active sets) or for a failed polish."""
+        point that fails it (degenerate active sets) or for a failed polish.
+        """
         key = self._key(ydual, None if polished else y)
-        return self._corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, "solved (exact on OSQP's active set)",
-                               iterations)
+        return self._corrected(
+            key, None, None, w, G, R, ref_l, Qinv, t0, learn, "solved (exact on OSQP's active set)", iterations
+        )
 
-    def _corrected(self, key: bytes | None, s: _ActiveSet | None, sol: np.ndarray | None, w: np.ndarray,
-                   G: np.ndarray, R: np.ndarray | None, ref_l: np.ndarray | None, Qinv: np.ndarray | None, t0: float,
-                   learn: bool, status: str, iterations: int = 0, steps: int = 4) -> InternalForceResult | None:
+    def _corrected(
+        self,
+        key: bytes | None,
+        s: _ActiveSet | None,
+        sol: np.ndarray | None,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        ref_l: np.ndarray | None,
+        Qinv: np.ndarray | None,
+        t0: float,
+        learn: bool,
+        status: str,
+        iterations: int = 0,
+        steps: int = 4,
+    ) -> InternalForceResult | None:
         """Primal-dual active-set steps: starting from the set ``key`` (or the rejected KKT point ``sol`` of the set
         ``s``), drop the rows whose multiplier has the wrong sign and add the violated rows at the violated bound
         (ahead of the kept ones, so that a kept row is dropped when the set becomes dependent), solve exactly
         (:meth:`_ActiveSet.direct`) and test (:meth:`_reuse_tick`), at most ``steps`` corrections. Only a point that
-        passes the full KKT test is returned; None otherwise (cycling, infeasible, degenerate)."""
+        passes the full KKT test is returned; None otherwise (cycling, infeasible, degenerate).
+        """
         m, n = self._layout.m, self._layout.n
         tol = 1e-9 * max(1.0, float(abs(w).max()))
         for step in range(steps + 1):
@@ -1270,10 +1392,20 @@ class InternalForceQP:
             entry = self._as_cache[key] = _ActiveSet(key, self._is_eq, self._layout.m)
         return entry
 
-    def _reuse_tick(self, s: _ActiveSet, sol: np.ndarray, w: np.ndarray, G: np.ndarray, R: np.ndarray | None,
-                    t0: float, status: str = _REUSED, iterations: int = 0) -> InternalForceResult | None:
+    def _reuse_tick(
+        self,
+        s: _ActiveSet,
+        sol: np.ndarray,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        t0: float,
+        status: str = _REUSED,
+        iterations: int = 0,
+    ) -> InternalForceResult | None:
         """The result for ``sol = [y; lambda]``, the KKT point of the previous active set ``s``, when it satisfies
-        every KKT condition of this tick's QP (see the class docstring); None otherwise."""
+        every KKT condition of this tick's QP (see the class docstring); None otherwise.
+        """
         L = self._layout
         k, n = L.rows, L.n
         y = sol[:n]
@@ -1297,16 +1429,36 @@ class InternalForceQP:
         self._warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self._last = (y, sol[n:], s.rows)
         return _new_result(
-            wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
-            equality_residual=eq_res, constraint_violation=max(0.0, viol),
-            solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0,
-            iterations=iterations, _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
+            wrenches=tuple(map(x.__getitem__, L.cols)),
+            F_e=x,
+            found=True,
+            fallback=False,
+            reason="optimal",
+            equality_residual=eq_res,
+            constraint_violation=max(0.0, viol),
+            solver="osqp (persistent)",
+            status=status,
+            solve_time=time.perf_counter() - t0,
+            iterations=iterations,
+            _grasp=(G, L.Qinv, w, scale),
+            _margin_src=(L, y),
         )
 
-    def _fast_finish(self, w: np.ndarray, G: np.ndarray, R: np.ndarray | None, y: np.ndarray, ydual: np.ndarray,
-                     status: str, iterations: int, t0: float, scale: float) -> InternalForceResult | None:
+    def _fast_finish(
+        self,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        y: np.ndarray,
+        ydual: np.ndarray,
+        status: str,
+        iterations: int,
+        t0: float,
+        scale: float,
+    ) -> InternalForceResult | None:
         """The result of a polished OSQP point that needs no projection and passes every check, with a minimum of
-        numpy calls; None sends the tick to the general path (projection, re-solve, fallback)."""
+        numpy calls; None sends the tick to the general path (projection, re-solve, fallback).
+        """
         L = self._layout
         k = L.rows
         ax = self._A @ y
@@ -1324,10 +1476,19 @@ class InternalForceQP:
         dk = d[:k]  # the object-frame rows of G x = w: same Euclidean norm as in the world
         eq_res = math.sqrt(float(dk @ dk))
         return _new_result(
-            wrenches=tuple(map(x.__getitem__, L.cols)), F_e=x, found=True, fallback=False, reason="optimal",
-            equality_residual=eq_res, constraint_violation=viol,
-            solver="osqp (persistent)", status=status, solve_time=time.perf_counter() - t0, iterations=iterations,
-            _grasp=(G, L.Qinv, w, scale), _margin_src=(L, y),
+            wrenches=tuple(map(x.__getitem__, L.cols)),
+            F_e=x,
+            found=True,
+            fallback=False,
+            reason="optimal",
+            equality_residual=eq_res,
+            constraint_violation=viol,
+            solver="osqp (persistent)",
+            status=status,
+            solve_time=time.perf_counter() - t0,
+            iterations=iterations,
+            _grasp=(G, L.Qinv, w, scale),
+            _margin_src=(L, y),
         )
 
     def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
@@ -1348,12 +1509,14 @@ class InternalForceQP:
             lo[rs] = -tl.tau_max - tl.offset
             hi[rs] = tl.tau_max - tl.offset
 
-    def _kkt_ok(self, y: np.ndarray, ydual: np.ndarray | None, a: _Assembled | None, P: np.ndarray,
-                q: np.ndarray) -> bool:
+    def _kkt_ok(
+        self, y: np.ndarray, ydual: np.ndarray | None, a: _Assembled | None, P: np.ndarray, q: np.ndarray
+    ) -> bool:
         """OSQP's point ``y`` is optimal, not only feasible: stationarity (:meth:`_stationary`, on the point before
         any equality projection, which keeps it with changed equality multipliers) and the multipliers' signs
         match the active bounds (y > 0 only at an upper bound, y < 0 at a lower one; from ``a``'s last check, when
-        given)."""
+        given).
+        """
         if ydual is None:
             return False
         scale = max(1.0, float(abs(self._lo[: self._layout.rows]).max()))
@@ -1414,7 +1577,8 @@ class InternalForceQP:
     def _run(self) -> tuple[np.ndarray | None, np.ndarray | None, str, int, bool, bool]:
         """``(x, y, status, iterations, polished, solved)``: x and y (multipliers, polished or ADMM's) None unless
         OSQP reports solved or solved inaccurate (``solved`` False: only a KKT-certified exact point may come of
-        it)."""
+        it).
+        """
         if self._ext is not None:
             self._ext.solve()
             info, sol = self._ext.info, self._ext.solution
@@ -1434,5 +1598,6 @@ class InternalForceQP:
         if tight:
             self._solver.update_settings(eps_abs=1e-9, eps_rel=1e-9)
         else:
-            self._solver.update_settings(eps_abs=self._settings.get("eps_abs", 1e-3),
-                                         eps_rel=self._settings.get("eps_rel", 1e-3))
+            self._solver.update_settings(
+                eps_abs=self._settings.get("eps_abs", 1e-3), eps_rel=self._settings.get("eps_rel", 1e-3)
+            )

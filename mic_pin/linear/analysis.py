@@ -135,7 +135,7 @@ def _trim(p: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     scale = float(np.max(np.abs(p))) if p.size else 0.0
     nz = np.nonzero(np.abs(p) > rtol * scale)[0]
-    return p[nz[0]:] if nz.size else np.zeros(1)
+    return p[nz[0] :] if nz.size else np.zeros(1)
 
 
 def transfer_function(cl: ClosedLoop, scale: float = 1.0) -> TransferFunction:
@@ -183,43 +183,66 @@ def printed_tf(
     H = h1 + h2 + h3
     num = np.polymul(np.polymul([md, kd, kp], [H]), np.polymul([b1, k1], [b2, k2]))  # (B.10a) = (B.13a)
     if law == "mic":
-        D = np.array([
-            md * m1 * m2 * m3,
-            h1 * m2 * m3 * kd + md * (m1 + m2) * m3 * b1 + md * (m2 + m3) * m1 * b2,
-            md * (m1 + m2) * m3 * k1 + md * M * b1 * b2 + h2 * m3 * b1 * kd + h1 * (m2 * b2 + m3 * (b1 + b2)) * kd
-            + h1 * m2 * m3 * kp + md * m1 * m2 * kw,
-            h1 * (m2 + m3) * b2 * kp + m3 * (h1 + h2) * (b1 * kp + k1 * kd) + H * b1 * b2 * kd + md * M * k1 * b2
-            + md * m1 * (b1 + b2) * kw + (md * b1 + h1 * kp) * m2 * kw,
-            H * b2 * (b1 * kp + k1 * kd) + m3 * (h1 + h2) * k1 * kp + (h1 + h2) * b1 * kd * kw
-            + md * (m1 + m2) * k1 * kw + M * b1 * b2 * kw + h1 * (b2 * kd + m2 * kp) * kw,
-            H * b2 * k1 * kp + (h1 + h2) * k1 * kd * kw + h1 * (b1 + b2) * kp * kw + M * k1 * b2 * kw
-            + h2 * kp * b1 * kw,
-            (h1 + h2) * k1 * kp * kw,
-        ])  # (B.11a)
-        N = np.array([
-            md * (m2 + m3) * m1,
-            h1 * (m2 + m3) * kd + md * M * b1,
-            H * b1 * kd + md * M * k1 + md * m1 * kw,
-            H * b1 * kp + H * k1 * kd + (m1 + m2) * b1 * kw + h1 * kw * kd,
-            H * k1 * kp + h1 * kw * kp + M * kw * k1,
-        ])  # (B.11b)
+        D = np.array(
+            [
+                md * m1 * m2 * m3,
+                h1 * m2 * m3 * kd + md * (m1 + m2) * m3 * b1 + md * (m2 + m3) * m1 * b2,
+                md * (m1 + m2) * m3 * k1
+                + md * M * b1 * b2
+                + h2 * m3 * b1 * kd
+                + h1 * (m2 * b2 + m3 * (b1 + b2)) * kd
+                + h1 * m2 * m3 * kp
+                + md * m1 * m2 * kw,
+                h1 * (m2 + m3) * b2 * kp
+                + m3 * (h1 + h2) * (b1 * kp + k1 * kd)
+                + H * b1 * b2 * kd
+                + md * M * k1 * b2
+                + md * m1 * (b1 + b2) * kw
+                + (md * b1 + h1 * kp) * m2 * kw,
+                H * b2 * (b1 * kp + k1 * kd)
+                + m3 * (h1 + h2) * k1 * kp
+                + (h1 + h2) * b1 * kd * kw
+                + md * (m1 + m2) * k1 * kw
+                + M * b1 * b2 * kw
+                + h1 * (b2 * kd + m2 * kp) * kw,
+                H * b2 * k1 * kp
+                + (h1 + h2) * k1 * kd * kw
+                + h1 * (b1 + b2) * kp * kw
+                + M * k1 * b2 * kw
+                + h2 * kp * b1 * kw,
+                (h1 + h2) * k1 * kp * kw,
+            ]
+        )  # (B.11a)
+        N = np.array(
+            [
+                md * (m2 + m3) * m1,
+                h1 * (m2 + m3) * kd + md * M * b1,
+                H * b1 * kd + md * M * k1 + md * m1 * kw,
+                H * b1 * kp + H * k1 * kd + (m1 + m2) * b1 * kw + h1 * kw * kd,
+                H * k1 * kp + h1 * kw * kp + M * kw * k1,
+            ]
+        )  # (B.11b)
     elif law == "oic":
-        N = np.array([
-            md * (m2 + m3) * m1,
-            md * M * b1,
-            H * b1 * kd + md * M * k1 + md * m1 * kw,
-            H * b1 * kp + H * k1 * kd + M * b1 * kw,
-            H * k1 * kp + M * kw * k1,
-        ])  # (B.14a)
-        D = np.array([
-            md * m1 * m2 * m3,
-            md * (m1 + m2) * m3 * b1 + md * (m2 + m3) * m1 * b2,
-            md * (m1 + m2) * m3 * k1 + md * M * b1 * b2 + md * m1 * m2 * kw,
-            H * b1 * b2 * kd + md * M * k1 * b2 + md * m1 * (b1 + b2) * kw + md * b1 * m2 * kw,
-            H * b2 * (b1 * kp + k1 * kd) + M * b1 * b2 * kw + md * (m1 + m2) * k1 * kw,
-            H * b2 * k1 * kp + M * k1 * b2 * kw,
-            0.0,
-        ])  # (B.14b)
+        N = np.array(
+            [
+                md * (m2 + m3) * m1,
+                md * M * b1,
+                H * b1 * kd + md * M * k1 + md * m1 * kw,
+                H * b1 * kp + H * k1 * kd + M * b1 * kw,
+                H * k1 * kp + M * kw * k1,
+            ]
+        )  # (B.14a)
+        D = np.array(
+            [
+                md * m1 * m2 * m3,
+                md * (m1 + m2) * m3 * b1 + md * (m2 + m3) * m1 * b2,
+                md * (m1 + m2) * m3 * k1 + md * M * b1 * b2 + md * m1 * m2 * kw,
+                H * b1 * b2 * kd + md * M * k1 * b2 + md * m1 * (b1 + b2) * kw + md * b1 * m2 * kw,
+                H * b2 * (b1 * kp + k1 * kd) + M * b1 * b2 * kw + md * (m1 + m2) * k1 * kw,
+                H * b2 * k1 * kp + M * k1 * b2 * kw,
+                0.0,
+            ]
+        )  # (B.14b)
     else:
         raise InvalidInputError(f"law must be 'mic' or 'oic', got {law!r}", name="law", value=law)
     return num, D, N
@@ -409,8 +432,9 @@ def unstable_k2_intervals(
     return intervals
 
 
-def steady_contact_force(law: str, plant: ChainParams, model: ChainParams, gains: ImpedanceGains,
-                         r: float = 1.0) -> float:
+def steady_contact_force(
+    law: str, plant: ChainParams, model: ChainParams, gains: ImpedanceGains, r: float = 1.0
+) -> float:
     """Closed-form equilibrium contact force [N] (<= 0) in contact for a constant reference r [m].
 
     At rest ``F1 = -f_c`` (sum of (27)), the springs carry ``f_c`` (``x3 - x2 - l2 = f_c / k2``,

@@ -165,11 +165,13 @@ class ChainLaw:
             e = [0.0] * 6
             e[i] = 1.0
             gx[i] = self.force_from(e, 0.0, 0.0, 0.0, 0.0) - g0
-        gr = np.array([
-            self.force_from(zero, 1.0, 0.0, 0.0, 0.0) - g0,
-            self.force_from(zero, 0.0, 1.0, 0.0, 0.0) - g0,
-            self.force_from(zero, 0.0, 0.0, 1.0, 0.0) - g0,
-        ])
+        gr = np.array(
+            [
+                self.force_from(zero, 1.0, 0.0, 0.0, 0.0) - g0,
+                self.force_from(zero, 0.0, 1.0, 0.0, 0.0) - g0,
+                self.force_from(zero, 0.0, 0.0, 1.0, 0.0) - g0,
+            ]
+        )
         gc = self.force_from(zero, 0.0, 0.0, 0.0, 1.0) - g0
         return AffineGains(gx=gx, gr=gr, gc=float(gc), g0=float(g0))
 

@@ -61,8 +61,9 @@ class Actuator:
         if self.f_max is not None:
             object.__setattr__(self, "f_max", as_positive(self.f_max, "f_max"))
         if self.order not in ORDERS:
-            raise InvalidInputError(f"order must be one of {ORDERS}, got {self.order!r}", name="order",
-                                    value=self.order)
+            raise InvalidInputError(
+                f"order must be one of {ORDERS}, got {self.order!r}", name="order", value=self.order
+            )
 
 
 IDEAL_ACTUATOR = Actuator(omega0=None, f_max=None)
@@ -181,15 +182,17 @@ def simulate(
         record(i, i * dt, state)
         if i % chunk == 0:
             if not all(math.isfinite(v) and abs(v) < 1e6 for v in state):
-                raise DivergenceError(f"{law.name} simulation diverged (state {state})", time=i * dt,
-                                      last_state=np.array(state))
+                raise DivergenceError(
+                    f"{law.name} simulation diverged (state {state})", time=i * dt, last_state=np.array(state)
+                )
             if progress is not None:
                 progress(chunk)
     if progress is not None and n % chunk:
         progress(n % chunk)
     r = np.array([law.reference(float(t))[0] for t in t_arr])
-    return ChainRun(law=law.name, dt=dt, t=t_arr, x=xs, e3=r - xs[:, 2], force_cmd=fcmd_a, force_applied=fa_a,
-                    contact_force=fc_a)
+    return ChainRun(
+        law=law.name, dt=dt, t=t_arr, x=xs, e3=r - xs[:, 2], force_cmd=fcmd_a, force_applied=fa_a, contact_force=fc_a
+    )
 
 
 @dataclass(frozen=True)
@@ -274,8 +277,9 @@ def oscillation(run: ChainRun, window: float = 2.0, min_amplitude: float = 1e-5)
     window = as_positive(window, "window")
     t_end = float(run.t[-1])
     if t_end < 2.0 * window:
-        raise InvalidInputError(f"run of {t_end} s is shorter than two windows of {window} s", name="window",
-                                value=window)
+        raise InvalidInputError(
+            f"run of {t_end} s is shorter than two windows of {window} s", name="window", value=window
+        )
     last = run.t >= t_end - window
     prev = (run.t >= t_end - 2.0 * window) & (run.t <= t_end - window)
     r_last = _detrended(run.t[last], run.x[last, 2])
@@ -285,5 +289,6 @@ def oscillation(run: ChainRun, window: float = 2.0, min_amplitude: float = 1e-5)
     ratio = a_last / a_prev if a_prev > 0.0 else (math.inf if a_last > 0.0 else 0.0)
     crossings = int(np.count_nonzero(np.diff(np.signbit(r_last))))
     verdict = a_last > min_amplitude and ratio >= 0.8 and crossings >= 6
-    return Oscillation(amplitude_last=a_last, amplitude_prev=a_prev, ratio=ratio, crossings=crossings,
-                       limit_cycle=bool(verdict))
+    return Oscillation(
+        amplitude_last=a_last, amplitude_prev=a_prev, ratio=ratio, crossings=crossings, limit_cycle=bool(verdict)
+    )

@@ -1,20 +1,20 @@
 """The plant: a closed-chain simulator of n arms holding one object, on Pinocchio's constrained dynamics.
 
-Controllers never import this package; they receive :class:`mic_pin.control.Measurement` objects from it.
+Controllers never import this package; they receive :class:`mic_pin.core.control.Measurement` objects from it.
 
-- :class:`Scene` (arms, :class:`~mic_pin.payload.Payload`, :class:`~mic_pin.grasp.Grasp` per arm, :class:`Wall`,
+- :class:`Scene` (arms, :class:`~mic_pin.core.payload.Payload`, :class:`~mic_pin.core.grasp.Grasp` per arm, :class:`Wall`,
   gravity, :class:`Actuator`), built into one Pinocchio model by :func:`build_plant_model`;
 - :class:`Simulator` (``run(controller, duration, state)`` -> :class:`SimResult`; ``evaluate()`` for the
   accelerations and interaction forces at the current state);
-- :func:`solve_grasp_configuration` (closed-chain initial states by IK), :mod:`mic_pin.sim.scenes` (Example 2,
-  two Pandas).
+- :func:`solve_grasp_configuration` (closed-chain initial states by IK). Ready-made scenes (Example 2, Pandas and
+  a box) live one layer up, in :mod:`mic_pin.scenarios`.
 
 Example:
     >>> from mic_pin.sim import Simulator
-    >>> from mic_pin.sim.scenes import example2_scene
+    >>> from mic_pin.scenarios import example2_scene
     >>> setup = example2_scene()
     >>> sim = Simulator(setup.scene, dt=1e-3)
-    >>> result = sim.run(None, 0.1, setup.state)   # zero torque
+    >>> result = sim.run(None, 0.1, setup.state)  # zero torque
     >>> result["object_position"].shape
     (101, 3)
 """
@@ -24,7 +24,6 @@ from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
-from mic_pin.sim.scenes import SceneSetup, example2_scene, panda_box_scene, two_panda_box_scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.simulator import Evaluation, Simulator, State, ZeroTorque
 
@@ -37,7 +36,6 @@ __all__ = [
     "InitialConfigurationError",
     "PlantModel",
     "Scene",
-    "SceneSetup",
     "SensorNoise",
     "Sensors",
     "SimResult",
@@ -48,9 +46,6 @@ __all__ = [
     "build_plant_model",
     "butterworth2_step",
     "consistent_velocities",
-    "example2_scene",
     "library_versions",
-    "panda_box_scene",
     "solve_grasp_configuration",
-    "two_panda_box_scene",
 ]

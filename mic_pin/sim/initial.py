@@ -20,9 +20,9 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.robots import Robot
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.grasp import Grasp
-from mic_pin.robots import Robot
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.simulator import State
 from mic_pin.validation import as_vector
@@ -59,8 +59,9 @@ def _rows(grasp: Grasp, planar: bool) -> tuple[bool, list[int]]:
     return False, [0, 1] if planar else [0, 1, 2]
 
 
-def _ik_arm(robot: Robot, grasp: Grasp, oMt: pin.SE3, q0: np.ndarray, planar: bool, tol: float, max_iter: int,
-            damping: float) -> tuple[np.ndarray, float]:
+def _ik_arm(
+    robot: Robot, grasp: Grasp, oMt: pin.SE3, q0: np.ndarray, planar: bool, tol: float, max_iter: int, damping: float
+) -> tuple[np.ndarray, float]:
     model = robot.model
     data = model.createData()
     fid = robot.ee_frame_id
@@ -126,18 +127,23 @@ def solve_grasp_configuration(
         raise InvalidInputError("object_pose must be a pinocchio.SE3", name="object_pose", value=object_pose)
     n = scene.n_arms
     if q_guess is not None and len(q_guess) != n:
-        raise InvalidInputError(f"q_guess needs one configuration per arm ({n}), got {len(q_guess)}",
-                                name="q_guess", value=len(q_guess))
+        raise InvalidInputError(
+            f"q_guess needs one configuration per arm ({n}), got {len(q_guess)}", name="q_guess", value=len(q_guess)
+        )
     qs: list[np.ndarray] = []
     for g in scene.grasps:
         r = scene.robots[g.arm]
         q0 = r.q0 if q_guess is None else as_vector(q_guess[g.arm], r.nq, f"q_guess[{g.arm}]")
-        q, res = _ik_arm(r, g, grasp_target(g, object_pose), np.asarray(q0, dtype=float), scene.planar, tol,
-                         max_iter, damping)
+        q, res = _ik_arm(
+            r, g, grasp_target(g, object_pose), np.asarray(q0, dtype=float), scene.planar, tol, max_iter, damping
+        )
         if not res < max(tol * 10.0, 1e-9):
             raise InitialConfigurationError(
                 f"arm {g.arm} ({r.name}) cannot reach its {g.kind} grasp frame: residual {res:.3g} after {max_iter} "
-                f"iterations (out of reach, or try another q_guess)", arm=g.arm, residual=res)
+                f"iterations (out of reach, or try another q_guess)",
+                arm=g.arm,
+                residual=res,
+            )
         qs.append(q)
     twist = np.zeros(6) if object_twist is None else as_vector(object_twist, 6, "object_twist")
     state = State(q=qs, v=[np.zeros(r.nv) for r in scene.robots], object_pose=object_pose.copy(), object_twist=twist)

@@ -138,8 +138,16 @@ def build_plant_model(scene: Scene) -> PlantModel:
     for r in robots:
         first = model.getJointId(r.model.names[1])
         fid = model.getFrameId(r.ee_frame)
-        arms.append(ArmSlice(iq=int(model.idx_qs[first]), nq=r.nq, iv=int(model.idx_vs[first]), nv=r.nv,
-                             ee_frame_id=int(fid), ee_joint_id=int(model.frames[fid].parentJoint)))
+        arms.append(
+            ArmSlice(
+                iq=int(model.idx_qs[first]),
+                nq=r.nq,
+                iv=int(model.idx_vs[first]),
+                nv=r.nv,
+                ee_frame_id=int(fid),
+                ee_joint_id=int(model.frames[fid].parentJoint),
+            )
+        )
     cmodels = pin.StdVec_RigidConstraintModel()
     cgrasps: list[int] = []
     rows: list[int] = []
@@ -151,8 +159,15 @@ def build_plant_model(scene: Scene) -> PlantModel:
             compliant.append(int(g.arm))
             continue
         ctype = pin.ContactType.CONTACT_6D if g.kind == "rigid" else pin.ContactType.CONTACT_3D
-        c = pin.RigidConstraintModel(ctype, model, jo, g.placement, a.ee_joint_id,
-                                     model.frames[a.ee_frame_id].placement, pin.ReferenceFrame.LOCAL)
+        c = pin.RigidConstraintModel(
+            ctype,
+            model,
+            jo,
+            g.placement,
+            a.ee_joint_id,
+            model.frames[a.ee_frame_id].placement,
+            pin.ReferenceFrame.LOCAL,
+        )
         c.name = f"grasp{g.arm}"
         cmodels.append(c)
         cgrasps.append(int(g.arm))
@@ -164,8 +179,20 @@ def build_plant_model(scene: Scene) -> PlantModel:
     data = model.createData()
     if len(cmodels):
         pin.initConstraintDynamics(model, data, cmodels, cdatas)
-    return PlantModel(model=model, data=data, arms=arms, object_joint_id=int(jo), object_frame_id=int(fo),
-                      object_iq=int(model.idx_qs[jo]), object_nq=int(model.nqs[jo]),
-                      object_iv=int(model.idx_vs[jo]), object_nv=int(model.nvs[jo]), planar=bool(scene.planar),
-                      constraint_models=cmodels, constraint_datas=cdatas, constraint_grasps=cgrasps,
-                      constraint_rows=rows, compliant_grasps=compliant)
+    return PlantModel(
+        model=model,
+        data=data,
+        arms=arms,
+        object_joint_id=int(jo),
+        object_frame_id=int(fo),
+        object_iq=int(model.idx_qs[jo]),
+        object_nq=int(model.nqs[jo]),
+        object_iv=int(model.idx_vs[jo]),
+        object_nv=int(model.nvs[jo]),
+        planar=bool(scene.planar),
+        constraint_models=cmodels,
+        constraint_datas=cdatas,
+        constraint_grasps=cgrasps,
+        constraint_rows=rows,
+        compliant_grasps=compliant,
+    )

@@ -31,8 +31,12 @@ def library_versions() -> dict[str, str]:
 
     import mic_pin
 
-    out = {"python": platform.python_version(), "numpy": np.__version__, "pinocchio": str(pin.__version__),
-           "mic_pin": mic_pin.__version__}
+    out = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": str(pin.__version__),
+        "mic_pin": mic_pin.__version__,
+    }
     try:
         import scipy
 

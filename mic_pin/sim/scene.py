@@ -17,10 +17,10 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Box, Cylinder, Payload
+from mic_pin.core.robots import Robot, load_robot
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Box, Cylinder, Payload
-from mic_pin.robots import Robot, load_robot
 from mic_pin.validation import as_positive, as_unit_vector, as_vector
 
 __all__ = ["Actuator", "ArmSpec", "FilterOrder", "Scene", "Wall"]
@@ -74,11 +74,18 @@ class Wall:
         object.__setattr__(self, "friction_velocity", as_positive(self.friction_velocity, "Wall.friction_velocity"))
 
     @classmethod
-    def at_x(cls, x: float, stiffness: float = 1e5, damping: float = 0.0, friction: float = 0.0,
-             name: str = "wall") -> Wall:
+    def at_x(
+        cls, x: float, stiffness: float = 1e5, damping: float = 0.0, friction: float = 0.0, name: str = "wall"
+    ) -> Wall:
         """A wall at ``x`` [m] blocking motion towards +x (outward normal -x), as the paper's obstacle."""
-        return cls(point=np.array([x, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]), stiffness=stiffness,
-                   damping=damping, friction=friction, name=name)
+        return cls(
+            point=np.array([x, 0.0, 0.0]),
+            normal=np.array([-1.0, 0.0, 0.0]),
+            stiffness=stiffness,
+            damping=damping,
+            friction=friction,
+            name=name,
+        )
 
 
 @dataclass(frozen=True)
@@ -109,7 +116,9 @@ class Actuator:
         if self.order not in ("filter_then_saturate", "saturate_then_filter"):
             raise InvalidInputError(
                 f"Actuator.order must be 'filter_then_saturate' or 'saturate_then_filter', got {self.order!r}",
-                name="order", value=self.order)
+                name="order",
+                value=self.order,
+            )
         if self.torque_limit is not None:
             lim = np.atleast_1d(np.asarray(self.torque_limit, dtype=float))
             if lim.ndim != 1 or np.any(np.isnan(lim)) or np.any(lim <= 0):
@@ -122,7 +131,7 @@ class ArmSpec:
     """How to load one arm of a scene (loaded with prefix ``arm{i}_`` by :class:`Scene`).
 
     Attributes:
-        robot: Registry name or URDF path (see :func:`mic_pin.robots.load_robot`).
+        robot: Registry name or URDF path (see :func:`mic_pin.core.robots.load_robot`).
         base: Base placement in the world.
         ee_frame: End-effector frame (registry default when None).
         with_geometry: Load meshes (for viewers); the simulator does not need them.
@@ -141,13 +150,13 @@ class Scene:
     A scene without arms (``arms=[]``, ``grasps=[]``) is a free object (for tests of the contact model).
 
     Args:
-        arms: Per arm an :class:`ArmSpec`, a registry name, or an already loaded :class:`~mic_pin.robots.Robot`
+        arms: Per arm an :class:`ArmSpec`, a registry name, or an already loaded :class:`~mic_pin.core.robots.Robot`
             (loaded robots must have distinct prefixes so the combined model has unique names).
         payload: The object (mass, inertia about the CoM in its body frame, shape).
-        grasps: One :class:`~mic_pin.grasp.Grasp` per arm (``grasp.arm`` indexes ``arms``).
+        grasps: One :class:`~mic_pin.core.grasp.Grasp` per arm (``grasp.arm`` indexes ``arms``).
         walls: Environment planes.
         contact_points: (K, 3) object-frame points [m] that can touch walls; None: the box corners (a
-            :class:`~mic_pin.payload.Box`), 8 rim points per end (a :class:`~mic_pin.payload.Cylinder`), else none.
+            :class:`~mic_pin.core.payload.Box`), 8 rim points per end (a :class:`~mic_pin.core.payload.Cylinder`), else none.
         gravity: World gravity [m/s^2]; the paper's planar examples use zero.
         planar: Object on a planar joint (x, y, θ_z) in the plane z = ``plane_height``; arms must move in it.
         plane_height: z [m] of the plane of motion for planar scenes.
@@ -174,8 +183,9 @@ class Scene:
 
     def __post_init__(self) -> None:
         if not isinstance(self.payload, Payload):
-            raise InvalidInputError("Scene.payload must be a mic_pin.payload.Payload", name="payload",
-                                    value=self.payload)
+            raise InvalidInputError(
+                "Scene.payload must be a mic_pin.core.payload.Payload", name="payload", value=self.payload
+            )
         self.robots = [self._load(i, a) for i, a in enumerate(self.arms)]
         names = [r.model.name for r in self.robots]
         all_names: set[str] = set()
@@ -185,23 +195,31 @@ class Scene:
             if clash:
                 raise InvalidInputError(
                     f"arms share joint names {sorted(clash)[:5]}: load each Robot with a distinct prefix "
-                    f"(or pass ArmSpec / names, which the scene prefixes arm{{i}}_)", name="arms", value=names)
+                    f"(or pass ArmSpec / names, which the scene prefixes arm{{i}}_)",
+                    name="arms",
+                    value=names,
+                )
             all_names |= joint_names
         n = len(self.robots)
         self.grasps = list(self.grasps)
         if len(self.grasps) != n:
-            raise InvalidInputError(f"need exactly one grasp per arm: {n} arms, {len(self.grasps)} grasps",
-                                    name="grasps", value=len(self.grasps))
+            raise InvalidInputError(
+                f"need exactly one grasp per arm: {n} arms, {len(self.grasps)} grasps",
+                name="grasps",
+                value=len(self.grasps),
+            )
         seen: set[int] = set()
         for g in self.grasps:
             if not isinstance(g, Grasp):
-                raise InvalidInputError("Scene.grasps must hold mic_pin.grasp.Grasp objects", name="grasps", value=g)
+                raise InvalidInputError(
+                    "Scene.grasps must hold mic_pin.core.grasp.Grasp objects", name="grasps", value=g
+                )
             if not 0 <= int(g.arm) < n:
-                raise InvalidInputError(f"grasp arm index {g.arm} out of range: valid 0..{n - 1}", name="grasp.arm",
-                                        value=g.arm)
+                raise InvalidInputError(
+                    f"grasp arm index {g.arm} out of range: valid 0..{n - 1}", name="grasp.arm", value=g.arm
+                )
             if g.arm in seen:
-                raise InvalidInputError(f"arm {g.arm} has two grasps; one grasp per arm", name="grasp.arm",
-                                        value=g.arm)
+                raise InvalidInputError(f"arm {g.arm} has two grasps; one grasp per arm", name="grasp.arm", value=g.arm)
             seen.add(int(g.arm))
         self.grasps = sorted(self.grasps, key=lambda g: int(g.arm))
         for g in self.grasps:
@@ -219,21 +237,27 @@ class Scene:
             if cp.ndim == 1 and cp.size == 3:
                 cp = cp.reshape(1, 3)
             if cp.ndim != 2 or cp.shape[1] != 3 or not np.all(np.isfinite(cp)):
-                raise InvalidInputError(f"Scene.contact_points must be a finite (K, 3) array, got shape {cp.shape}",
-                                        name="contact_points", value=cp)
+                raise InvalidInputError(
+                    f"Scene.contact_points must be a finite (K, 3) array, got shape {cp.shape}",
+                    name="contact_points",
+                    value=cp,
+                )
             self.contact_points = cp
         if self.planar:
             self._check_planar()
         acts = [self.actuators] * n if isinstance(self.actuators, Actuator) else list(self.actuators)
         if len(acts) != n or not all(isinstance(a, Actuator) for a in acts):
-            raise InvalidInputError(f"Scene.actuators must be one Actuator or one per arm ({n})", name="actuators",
-                                    value=self.actuators)
+            raise InvalidInputError(
+                f"Scene.actuators must be one Actuator or one per arm ({n})", name="actuators", value=self.actuators
+            )
         self.actuators = acts
         for i, (a, r) in enumerate(zip(acts, self.robots)):
             if a.torque_limit is not None and np.size(a.torque_limit) not in (1, r.nv):
                 raise InvalidInputError(
                     f"arm {i}: torque_limit has {np.size(a.torque_limit)} entries, arm has {r.nv} joints",
-                    name="torque_limit", value=a.torque_limit)
+                    name="torque_limit",
+                    value=a.torque_limit,
+                )
 
     @staticmethod
     def _load(i: int, a: ArmSpec | Robot | str) -> Robot:
@@ -242,10 +266,10 @@ class Scene:
         if isinstance(a, str):
             a = ArmSpec(a)
         if not isinstance(a, ArmSpec):
-            raise InvalidInputError(f"arm {i}: expected ArmSpec, Robot or a robot name, got {type(a).__name__}",
-                                    name="arms", value=a)
-        return load_robot(a.robot, base=a.base, ee_frame=a.ee_frame, prefix=f"arm{i}_",
-                          with_geometry=a.with_geometry)
+            raise InvalidInputError(
+                f"arm {i}: expected ArmSpec, Robot or a robot name, got {type(a).__name__}", name="arms", value=a
+            )
+        return load_robot(a.robot, base=a.base, ee_frame=a.ee_frame, prefix=f"arm{i}_", with_geometry=a.with_geometry)
 
     def _check_planar(self) -> None:
         ez = np.array([0.0, 0.0, 1.0])
@@ -254,14 +278,23 @@ class Scene:
             if abs(g.placement.translation[2]) > 1e-9 or not np.allclose(R @ ez, ez, atol=1e-9):
                 raise InvalidInputError(
                     f"planar scene: grasp {g.arm}'s frame must lie in the object's xy plane with z up "
-                    f"(placement {g.placement})", name="grasp.placement", value=g.placement)
+                    f"(placement {g.placement})",
+                    name="grasp.placement",
+                    value=g.placement,
+                )
         for w in self.walls:
             if abs(w.normal[2]) > 1e-9:
-                raise InvalidInputError(f"planar scene: wall {w.name!r} normal must be horizontal, got {w.normal}",
-                                        name="wall.normal", value=w.normal)
+                raise InvalidInputError(
+                    f"planar scene: wall {w.name!r} normal must be horizontal, got {w.normal}",
+                    name="wall.normal",
+                    value=w.normal,
+                )
         if abs(self.gravity[2]) > 1e-12:
-            raise InvalidInputError(f"planar scene: gravity must lie in the plane (g_z = 0), got {self.gravity}",
-                                    name="gravity", value=self.gravity)
+            raise InvalidInputError(
+                f"planar scene: gravity must lie in the plane (g_z = 0), got {self.gravity}",
+                name="gravity",
+                value=self.gravity,
+            )
 
     @property
     def n_arms(self) -> int:
@@ -290,20 +323,56 @@ class Scene:
             "planar": bool(self.planar),
             "plane_height": self.plane_height,
             "gravity": self.gravity.tolist(),
-            "arms": [{"name": r.name, "prefix": r.prefix, "ee_frame": r.ee_frame, "nq": r.nq, "nv": r.nv,
-                      "base": pin.SE3ToXYZQUAT(r.base).tolist(), "torque_limit": self.torque_limits(i).tolist()}
-                     for i, r in enumerate(self.robots)],
-            "payload": {"name": self.payload.name, "mass": self.payload.mass, "inertia": self.payload.inertia.tolist(),
-                        "shape": _shape_desc(self.payload)},
-            "grasps": [{"arm": int(g.arm), "kind": g.kind, "placement": pin.SE3ToXYZQUAT(g.placement).tolist(),
-                        "stiffness": g.stiffness.tolist(), "damping": g.damping.tolist(),
-                        "free_length": g.free_length.tolist()} for g in self.grasps],
-            "walls": [{"name": w.name, "point": w.point.tolist(), "normal": w.normal.tolist(),
-                       "stiffness": w.stiffness, "damping": w.damping, "friction": w.friction,
-                       "friction_velocity": w.friction_velocity} for w in self.walls],
+            "arms": [
+                {
+                    "name": r.name,
+                    "prefix": r.prefix,
+                    "ee_frame": r.ee_frame,
+                    "nq": r.nq,
+                    "nv": r.nv,
+                    "base": pin.SE3ToXYZQUAT(r.base).tolist(),
+                    "torque_limit": self.torque_limits(i).tolist(),
+                }
+                for i, r in enumerate(self.robots)
+            ],
+            "payload": {
+                "name": self.payload.name,
+                "mass": self.payload.mass,
+                "inertia": self.payload.inertia.tolist(),
+                "shape": _shape_desc(self.payload),
+            },
+            "grasps": [
+                {
+                    "arm": int(g.arm),
+                    "kind": g.kind,
+                    "placement": pin.SE3ToXYZQUAT(g.placement).tolist(),
+                    "stiffness": g.stiffness.tolist(),
+                    "damping": g.damping.tolist(),
+                    "free_length": g.free_length.tolist(),
+                }
+                for g in self.grasps
+            ],
+            "walls": [
+                {
+                    "name": w.name,
+                    "point": w.point.tolist(),
+                    "normal": w.normal.tolist(),
+                    "stiffness": w.stiffness,
+                    "damping": w.damping,
+                    "friction": w.friction,
+                    "friction_velocity": w.friction_velocity,
+                }
+                for w in self.walls
+            ],
             "contact_points": np.asarray(self.contact_points).tolist(),
-            "actuators": [{"torque_limit": None if a.torque_limit is None else np.asarray(a.torque_limit).tolist(),
-                           "cutoff": a.cutoff, "order": a.order} for a in acts],
+            "actuators": [
+                {
+                    "torque_limit": None if a.torque_limit is None else np.asarray(a.torque_limit).tolist(),
+                    "cutoff": a.cutoff,
+                    "order": a.order,
+                }
+                for a in acts
+            ],
         }
 
 
@@ -322,7 +391,10 @@ def _check_on_object(g: Grasp, p: Payload, tol: float = 1e-6) -> None:
     if bad:
         raise InvalidInputError(
             f"grasp {g.arm}'s frame origin {x.tolist()} is not on the object: it must lie within {where} "
-            f"(object frame, [m])", name="grasp.placement", value=x)
+            f"(object frame, [m])",
+            name="grasp.placement",
+            value=x,
+        )
 
 
 def _shape_desc(p: Payload) -> dict[str, object] | None:

@@ -46,20 +46,33 @@ class SensorNoise:
         for name in ("q", "v", "position", "orientation", "linear_velocity", "angular_velocity", "force", "torque"):
             val = float(getattr(self, name))
             if not np.isfinite(val) or val < 0:
-                raise InvalidInputError(f"SensorNoise.{name} must be finite and >= 0, got {val}", name=name,
-                                        value=val)
+                raise InvalidInputError(f"SensorNoise.{name} must be finite and >= 0, got {val}", name=name, value=val)
             object.__setattr__(self, name, val)
 
     @property
     def active(self) -> bool:
         """Whether any noise is on."""
-        return any(getattr(self, n) > 0 for n in ("q", "v", "position", "orientation", "linear_velocity",
-                                                    "angular_velocity", "force", "torque"))
+        return any(
+            getattr(self, n) > 0
+            for n in ("q", "v", "position", "orientation", "linear_velocity", "angular_velocity", "force", "torque")
+        )
 
     def as_dict(self) -> dict[str, float]:
         """JSON-serialisable parameters."""
-        return {n: float(getattr(self, n)) for n in ("q", "v", "position", "orientation", "linear_velocity",
-                                                      "angular_velocity", "force", "torque", "seed")}
+        return {
+            n: float(getattr(self, n))
+            for n in (
+                "q",
+                "v",
+                "position",
+                "orientation",
+                "linear_velocity",
+                "angular_velocity",
+                "force",
+                "torque",
+                "seed",
+            )
+        }
 
 
 class Sensors:

@@ -27,7 +27,7 @@ Euler (the default, one dynamics call per step) at 1 ms is good for plots and cl
 At each control tick the sensors read the state *before* the new command acts: the wrist wrenches of rigid /
 pivot grasps come from the constraint forces ``data.lambda_c`` at the current state under the torque applied just
 before the tick; those of compliant grasps from the spring-damper. The controller receives a
-:class:`mic_pin.control.Measurement` and never the simulator.
+:class:`mic_pin.core.control.Measurement` and never the simulator.
 
 Compliant grasp (RCC) model, grasp frame g on the object (R_g, p_g), EE frame e (R_e, p_e), object CoM twist
 (v_G, ω):
@@ -51,7 +51,8 @@ from typing import Any, Literal
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.control import Controller, ControlOutput, Measurement
+from mic_pin.core.control import Controller, ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
 from mic_pin.exceptions import (
     ConstraintViolationError,
     DivergenceError,
@@ -59,7 +60,6 @@ from mic_pin.exceptions import (
     NotPositiveError,
     ShapeError,
 )
-from mic_pin.grasp import Grasp
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
@@ -101,15 +101,24 @@ class State:
 
     def copy(self) -> State:
         """A deep copy."""
-        return State(q=[x.copy() for x in self.q], v=[x.copy() for x in self.v], object_pose=self.object_pose.copy(),
-                     object_twist=np.array(self.object_twist, dtype=float), t=float(self.t),
-                     actuator=None if self.actuator is None else np.array(self.actuator))
+        return State(
+            q=[x.copy() for x in self.q],
+            v=[x.copy() for x in self.v],
+            object_pose=self.object_pose.copy(),
+            object_twist=np.array(self.object_twist, dtype=float),
+            t=float(self.t),
+            actuator=None if self.actuator is None else np.array(self.actuator),
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-serialisable form."""
-        return {"t": self.t, "q": [x.tolist() for x in self.q], "v": [x.tolist() for x in self.v],
-                "object_pose": pin.SE3ToXYZQUAT(self.object_pose).tolist(),
-                "object_twist": np.asarray(self.object_twist).tolist()}
+        return {
+            "t": self.t,
+            "q": [x.tolist() for x in self.q],
+            "v": [x.tolist() for x in self.v],
+            "object_pose": pin.SE3ToXYZQUAT(self.object_pose).tolist(),
+            "object_twist": np.asarray(self.object_twist).tolist(),
+        }
 
 
 class ZeroTorque:
@@ -177,9 +186,22 @@ class _Spring:
         rot = bool(np.any(g.stiffness[3:] > 0) or np.any(g.damping[3:] > 0))
         t = g.placement.translation.copy()
         tf = (float(t[0]), float(t[1]), float(t[2]))
-        return cls(arm=int(g.arm), fid=int(fid), t=t, tf=tf, R=g.placement.rotation.copy(),
-                   K=K, D=D, l0=g.free_length.copy(), Kr=g.stiffness[3:].copy(), Dr=g.damping[3:].copy(), iso=iso,
-                   k=float(K[0]), d=float(D[0]), rot=rot)
+        return cls(
+            arm=int(g.arm),
+            fid=int(fid),
+            t=t,
+            tf=tf,
+            R=g.placement.rotation.copy(),
+            K=K,
+            D=D,
+            l0=g.free_length.copy(),
+            Kr=g.stiffness[3:].copy(),
+            Dr=g.damping[3:].copy(),
+            iso=iso,
+            k=float(K[0]),
+            d=float(D[0]),
+            rot=rot,
+        )
 
 
 @dataclass
@@ -250,18 +272,22 @@ class Simulator:
         if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6 * max(1.0, ratio):
             raise InvalidInputError(
                 f"control_period ({self.control_period:g} s) must be an integer multiple of dt ({self.dt:g} s)",
-                name="control_period", value=self.control_period)
+                name="control_period",
+                value=self.control_period,
+            )
         if integrator not in ("euler", "rk2", "rk4"):
-            raise InvalidInputError(f"unknown integrator {integrator!r}; valid: 'euler', 'rk2', 'rk4'",
-                                    name="integrator", value=integrator)
+            raise InvalidInputError(
+                f"unknown integrator {integrator!r}; valid: 'euler', 'rk2', 'rk4'", name="integrator", value=integrator
+            )
         self.integrator: Integrator = integrator
         self.baumgarte = min(0.2 / self.dt, 500.0) if baumgarte is None else as_positive(baumgarte, "baumgarte")
         self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
         self.max_speed = as_positive(max_speed, "max_speed")
         if int(prox_max_iter) < 1:
             raise NotPositiveError("prox_max_iter", prox_max_iter)
-        self.prox = pin.ProximalSettings(as_positive(prox_accuracy, "prox_accuracy"), as_positive(prox_mu, "prox_mu"),
-                                         int(prox_max_iter))
+        self.prox = pin.ProximalSettings(
+            as_positive(prox_accuracy, "prox_accuracy"), as_positive(prox_mu, "prox_mu"), int(prox_max_iter)
+        )
         self._prox_params = {"accuracy": float(prox_accuracy), "mu": float(prox_mu), "max_iter": int(prox_max_iter)}
         self.noise = noise or SensorNoise()
         self.sensors = Sensors(self.noise)
@@ -272,19 +298,27 @@ class Simulator:
         self.plant.set_baumgarte(self.baumgarte**2, 2.0 * self.baumgarte)
         self.model = self.plant.model
         self.data = self.plant.data
-        self.actuators = ActuatorBank([scene.actuator(i) for i in range(scene.n_arms)],
-                                      [scene.torque_limits(i) for i in range(scene.n_arms)], self.dt)
+        self.actuators = ActuatorBank(
+            [scene.actuator(i) for i in range(scene.n_arms)],
+            [scene.torque_limits(i) for i in range(scene.n_arms)],
+            self.dt,
+        )
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
         self._has_constraints = len(self.plant.constraint_models) > 0
         self._cm, self._cd = self.plant.constraint_models, self.plant.constraint_datas
         self._c6 = [c.type == pin.ContactType.CONTACT_6D for c in self.plant.constraint_models]
         self._cinfo: list[tuple[int, int, tuple[float, ...] | None, bool, Any]] = [
-            (arm, row, None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1)), is6,
-             self.plant.constraint_datas[k])
-            for k, (arm, row, is6) in enumerate(zip(self.plant.constraint_grasps, self.plant.constraint_rows,
-                                                    self._c6))
-            for R in (scene.grasps[arm].placement.rotation,)]
+            (
+                arm,
+                row,
+                None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1)),
+                is6,
+                self.plant.constraint_datas[k],
+            )
+            for k, (arm, row, is6) in enumerate(zip(self.plant.constraint_grasps, self.plant.constraint_rows, self._c6))
+            for R in (scene.grasps[arm].placement.rotation,)
+        ]
         iv = 0
         for a in self.plant.arms:  # the arms' joints come first in v, contiguous, in arm order
             if a.iv != iv:  # pragma: no cover - guaranteed by build_plant_model
@@ -293,16 +327,25 @@ class Simulator:
         self._tau_full = np.zeros(self.model.nv)
         self._jo = self.plant.object_joint_id
         self._obj_v = slice(self.plant.object_iv, self.plant.object_iv + self.plant.object_nv)
-        self._compliant = [_Spring.of(g, self.plant.arms[g.arm].ee_frame_id) for g in scene.grasps
-                           if g.kind == "compliant"]
+        self._compliant = [
+            _Spring.of(g, self.plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"
+        ]
         self._cp = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
         self._walls = list(scene.walls)
         self._use_contacts = len(self._walls) > 0 and self._cp.shape[0] > 0
         reach = float(np.sqrt((self._cp**2).sum(axis=1)).max()) * (1 + 1e-9) if self._cp.shape[0] else 0.0
         self._reach = [reach] * len(self._walls)
         self._wallf: list[tuple[float, ...]] = [
-            (*(float(x) for x in (*w.point, *w.normal)), r, float(w.stiffness), float(w.damping), float(w.friction),
-             float(w.friction_velocity) ** 2) for w, r in zip(self._walls, self._reach)]
+            (
+                *(float(x) for x in (*w.point, *w.normal)),
+                r,
+                float(w.stiffness),
+                float(w.damping),
+                float(w.friction),
+                float(w.friction_velocity) ** 2,
+            )
+            for w, r in zip(self._walls, self._reach)
+        ]
         self._cpf = [(float(a), float(b), float(c)) for a, b, c in self._cp]
         self._planar = bool(self.plant.planar)
         self._h = float(scene.plane_height) if self._planar else 0.0
@@ -345,8 +388,8 @@ class Simulator:
         q = np.zeros(self.model.nq)
         v = np.zeros(self.model.nv)
         for i, a in enumerate(self.plant.arms):
-            q[a.iq:a.iq + a.nq] = as_vector(state.q[i], a.nq, f"State.q[{i}]")
-            v[a.iv:a.iv + a.nv] = as_vector(state.v[i], a.nv, f"State.v[{i}]")
+            q[a.iq : a.iq + a.nq] = as_vector(state.q[i], a.nq, f"State.q[{i}]")
+            v[a.iv : a.iv + a.nv] = as_vector(state.v[i], a.nv, f"State.v[{i}]")
         M = state.object_pose
         if not isinstance(M, pin.SE3):
             raise InvalidInputError("State.object_pose must be a pinocchio.SE3", name="object_pose", value=M)
@@ -358,15 +401,17 @@ class Simulator:
             if abs(M.translation[2] - h) > 1e-9 or abs(R[2, 2] - 1.0) > 1e-9:
                 raise InvalidInputError(
                     f"planar scene: the object pose must lie in the plane z = {h} with its z axis up, got {M}",
-                    name="object_pose", value=M)
+                    name="object_pose",
+                    value=M,
+                )
             th = math.atan2(R[1, 0], R[0, 0])
-            q[p.object_iq:p.object_iq + 4] = [M.translation[0], M.translation[1], math.cos(th), math.sin(th)]
+            q[p.object_iq : p.object_iq + 4] = [M.translation[0], M.translation[1], math.cos(th), math.sin(th)]
             vl = R.T @ tw[:3]
-            v[p.object_iv:p.object_iv + 3] = [vl[0], vl[1], tw[5]]
+            v[p.object_iv : p.object_iv + 3] = [vl[0], vl[1], tw[5]]
         else:
-            q[p.object_iq:p.object_iq + 7] = pin.SE3ToXYZQUAT(M)
-            v[p.object_iv:p.object_iv + 3] = R.T @ tw[:3]
-            v[p.object_iv + 3:p.object_iv + 6] = R.T @ tw[3:]
+            q[p.object_iq : p.object_iq + 7] = pin.SE3ToXYZQUAT(M)
+            v[p.object_iv : p.object_iv + 3] = R.T @ tw[:3]
+            v[p.object_iv + 3 : p.object_iv + 6] = R.T @ tw[3:]
         return q, v
 
     def state(self) -> State:
@@ -376,13 +421,18 @@ class Simulator:
     def _make_state(self, q: np.ndarray, v: np.ndarray, t: float) -> State:
         pin.forwardKinematics(self.model, self.data, q)
         oMo = self.data.oMi[self.plant.object_joint_id].copy()
-        return State(q=[q[a.iq:a.iq + a.nq].copy() for a in self.plant.arms],
-                     v=[v[a.iv:a.iv + a.nv].copy() for a in self.plant.arms], object_pose=oMo,
-                     object_twist=self._object_twist(oMo.rotation, v), t=float(t), actuator=self.actuators.state())
+        return State(
+            q=[q[a.iq : a.iq + a.nq].copy() for a in self.plant.arms],
+            v=[v[a.iv : a.iv + a.nv].copy() for a in self.plant.arms],
+            object_pose=oMo,
+            object_twist=self._object_twist(oMo.rotation, v),
+            t=float(t),
+            actuator=self.actuators.state(),
+        )
 
     def _object_twist(self, R: np.ndarray, v: np.ndarray) -> np.ndarray:
         p = self.plant
-        vo = v[p.object_iv:p.object_iv + p.object_nv]
+        vo = v[p.object_iv : p.object_iv + p.object_nv]
         if p.planar:
             lin = R[:, :2] @ vo[:2]
             return np.array([lin[0], lin[1], 0.0, 0.0, 0.0, vo[2]])
@@ -397,26 +447,44 @@ class Simulator:
         """
         i = self._oiq
         if self._planar:
-            x, y, c, s = q[i:i + 4].tolist()
+            x, y, c, s = q[i : i + 4].tolist()
             return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (x, y, self._h)
-        px, py, pz, qx, qy, qz, qw = q[i:i + 7].tolist()
+        px, py, pz, qx, qy, qz, qw = q[i : i + 7].tolist()
         tx, ty, tz = 2.0 * qx, 2.0 * qy, 2.0 * qz
         twx, twy, twz = tx * qw, ty * qw, tz * qw
         txx, txy, txz = tx * qx, ty * qx, tz * qx
         tyy, tyz, tzz = ty * qy, tz * qy, tz * qz
-        return ((1.0 - (tyy + tzz), txy - twz, txz + twy, txy + twz, 1.0 - (txx + tzz), tyz - twx,
-                 txz - twy, tyz + twx, 1.0 - (txx + tyy)), (px, py, pz))
+        return (
+            (
+                1.0 - (tyy + tzz),
+                txy - twz,
+                txz + twy,
+                txy + twz,
+                1.0 - (txx + tzz),
+                tyz - twx,
+                txz - twy,
+                tyz + twx,
+                1.0 - (txx + tyy),
+            ),
+            (px, py, pz),
+        )
 
     def _object_twist_f(self, R: tuple[float, ...], v: np.ndarray) -> tuple[float, ...]:
         """Object (v_G, ω) world-aligned at the CoM, from the joint velocity (Pinocchio's LWA joint Jacobian)."""
         i = self._oiv
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
         if self._planar:
-            ux, uy, w = v[i:i + 3].tolist()
+            ux, uy, w = v[i : i + 3].tolist()
             return (R00 * ux + R01 * uy, R10 * ux + R11 * uy, 0.0, 0.0, 0.0, w)
-        ux, uy, uz, wx, wy, wz = v[i:i + 6].tolist()
-        return (R00 * ux + R01 * uy + R02 * uz, R10 * ux + R11 * uy + R12 * uz, R20 * ux + R21 * uy + R22 * uz,
-                R00 * wx + R01 * wy + R02 * wz, R10 * wx + R11 * wy + R12 * wz, R20 * wx + R21 * wy + R22 * wz)
+        ux, uy, uz, wx, wy, wz = v[i : i + 6].tolist()
+        return (
+            R00 * ux + R01 * uy + R02 * uz,
+            R10 * ux + R11 * uy + R12 * uz,
+            R20 * ux + R21 * uy + R22 * uz,
+            R00 * wx + R01 * wy + R02 * wz,
+            R10 * wx + R11 * wy + R12 * wz,
+            R20 * wx + R21 * wy + R22 * wz,
+        )
 
     def _forces(self, q: np.ndarray, v: np.ndarray) -> _Forces:
         """Springs and contacts at (q, v): the generalised force and what produced it (used at control ticks)."""
@@ -440,14 +508,14 @@ class Simulator:
         """
         if self._planar:  # as _object_pose / _object_twist_f, inline
             i = self._oiq
-            ox, oy, R00, R10 = q[i:i + 4].tolist()
+            ox, oy, R00, R10 = q[i : i + 4].tolist()
             R01, oz = -R10, self._h
             R: tuple[float, ...] = (R00, R01, 0.0, R10, R00, 0.0, 0.0, 0.0, 1.0)
             R02 = R12 = R20 = R21 = 0.0
             R11, R22 = R00, 1.0
             if full or self._compliant:
                 i = self._oiv
-                ux, uy, w = v[i:i + 3].tolist()
+                ux, uy, w = v[i : i + 3].tolist()
                 tw: tuple[float, ...] | None = (R00 * ux + R01 * uy, R10 * ux + R11 * uy, 0.0, 0.0, 0.0, w)
             else:
                 tw = None
@@ -476,18 +544,24 @@ class Simulator:
                 uy = ve[1] - vy - (wz * rx - wx * rz)
                 uz = ve[2] - vz - (wx * ry - wy * rx)
                 t0, t1, t2 = c.tf
-                gx, gy, gz = (R00 * t0 + R01 * t1 + R02 * t2, R10 * t0 + R11 * t1 + R12 * t2,
-                              R20 * t0 + R21 * t1 + R22 * t2)  # grasp origin from the CoM
+                gx, gy, gz = (
+                    R00 * t0 + R01 * t1 + R02 * t2,
+                    R10 * t0 + R11 * t1 + R12 * t2,
+                    R20 * t0 + R21 * t1 + R22 * t2,
+                )  # grasp origin from the CoM
                 if c.iso:
                     k, d = c.k, c.d
-                    W = np.array([k * (rx - gx) + d * ux, k * (ry - gy) + d * uy, k * (rz - gz) + d * uz,
-                                  0.0, 0.0, 0.0])
+                    W = np.array(
+                        [k * (rx - gx) + d * ux, k * (ry - gy) + d * uy, k * (rz - gz) + d * uz, 0.0, 0.0, 0.0]
+                    )
                 else:
                     if R_o is None:
                         R_o = np.array(R).reshape(3, 3)
                     R_g = R_o @ c.R
-                    f = R_g @ (c.K * (R_g.T @ np.array([rx - gx, ry - gy, rz - gz]) - c.l0)
-                               + c.D * (R_g.T @ np.array([ux, uy, uz])))
+                    f = R_g @ (
+                        c.K * (R_g.T @ np.array([rx - gx, ry - gy, rz - gz]) - c.l0)
+                        + c.D * (R_g.T @ np.array([ux, uy, uz]))
+                    )
                     W = np.zeros(6)
                     W[:3] = f
                 if c.rot:
@@ -517,18 +591,23 @@ class Simulator:
                 if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
                     continue  # no contact point can be behind the wall
                 if rps is None:  # lever arms R_o c_i from the CoM, world frame
-                    rps = [(R00 * a + R01 * b + R02 * c, R10 * a + R11 * b + R12 * c, R20 * a + R21 * b + R22 * c)
-                           for a, b, c in self._cpf]
-                depths = [(wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz
-                          for r0, r1, r2 in rps]
+                    rps = [
+                        (R00 * a + R01 * b + R02 * c, R10 * a + R11 * b + R12 * c, R20 * a + R21 * b + R22 * c)
+                        for a, b, c in self._cpf
+                    ]
+                depths = [
+                    (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz for r0, r1, r2 in rps
+                ]
                 if max(depths) <= 0.0:
                     continue
                 if vps is None:  # point velocities v_G + ω × r_i
                     if tw is None:
                         tw = self._object_twist_f(R, v)
                     vx, vy, vz, wx, wy, wz = tw
-                    vps = [(vx + (r1 * -wz + r2 * wy), vy + (r0 * wz + r2 * -wx), vz + (r0 * -wy + r1 * wx))
-                           for r0, r1, r2 in rps]
+                    vps = [
+                        (vx + (r1 * -wz + r2 * wy), vy + (r0 * wz + r2 * -wx), vz + (r0 * -wy + r1 * wx))
+                        for r0, r1, r2 in rps
+                    ]
                 if Fp is None:
                     Fp = [[0.0, 0.0, 0.0] for _ in rps]
                 for d, (p0, p1, p2), Fi in zip(depths, vps, Fp):
@@ -581,9 +660,14 @@ class Simulator:
                 tau[i + 1] += R01 * fx + R11 * fy
                 tau[i + 2] += nz
             else:
-                tau[i:i + 6] += (R00 * fx + R10 * fy + R20 * fz, R01 * fx + R11 * fy + R21 * fz,
-                                 R02 * fx + R12 * fy + R22 * fz, R00 * nx + R10 * ny + R20 * nz,
-                                 R01 * nx + R11 * ny + R21 * nz, R02 * nx + R12 * ny + R22 * nz)
+                tau[i : i + 6] += (
+                    R00 * fx + R10 * fy + R20 * fz,
+                    R01 * fx + R11 * fy + R21 * fz,
+                    R02 * fx + R12 * fy + R22 * fz,
+                    R00 * nx + R10 * ny + R20 * nz,
+                    R01 * nx + R11 * ny + R21 * nz,
+                    R02 * nx + R12 * ny + R22 * nz,
+                )
         if not full:
             return tau
         if self._compliant:  # the kinematics pass above is at this q: Pinocchio's own pose (the same numbers)
@@ -591,10 +675,18 @@ class Simulator:
         elif self._planar:
             oMo = pin.SE3(np.array(R).reshape(3, 3), np.array([ox, oy, oz]))
         else:  # the same conversion as the free-flyer's
-            oMo = pin.XYZQUATToSE3(q[self._oiq:self._oiq + 7])
+            oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
         assert tw is not None
-        return _Forces(tau=tau.copy() if tau is base else tau, compliant=compliant, points=points, contact=contact,
-                       oMo=oMo, R=R, p=(ox, oy, oz), twist=np.array(tw))
+        return _Forces(
+            tau=tau.copy() if tau is base else tau,
+            compliant=compliant,
+            points=points,
+            contact=contact,
+            oMo=oMo,
+            R=R,
+            p=(ox, oy, oz),
+            twist=np.array(tw),
+        )
 
     def _accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._has_constraints:
@@ -621,19 +713,31 @@ class Simulator:
         v0, v1, v2, w0, w1, w2 = v[sl].tolist()
         # c = [Θ, v] and e = [Θ, c], the spatial motion cross product [t, u] = (φ×v + ρ×ω, φ×ω) for
         # t = (ρ, φ), u = (v, ω)
-        c0, c1, c2 = (p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1, p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
-                      p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0)
+        c0, c1, c2 = (
+            p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1,
+            p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
+            p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0,
+        )
         c3, c4, c5 = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
-        e0, e1, e2 = (p1 * c2 - p2 * c1 + r1 * c5 - r2 * c4, p2 * c0 - p0 * c2 + r2 * c3 - r0 * c5,
-                      p0 * c1 - p1 * c0 + r0 * c4 - r1 * c3)
+        e0, e1, e2 = (
+            p1 * c2 - p2 * c1 + r1 * c5 - r2 * c4,
+            p2 * c0 - p0 * c2 + r2 * c3 - r0 * c5,
+            p0 * c1 - p1 * c0 + r0 * c4 - r1 * c3,
+        )
         e3, e4, e5 = p1 * c5 - p2 * c4, p2 * c3 - p0 * c5, p0 * c4 - p1 * c3
-        out[sl] = (v0 + 0.5 * c0 + e0 / 12.0, v1 + 0.5 * c1 + e1 / 12.0, v2 + 0.5 * c2 + e2 / 12.0,
-                   w0 + 0.5 * c3 + e3 / 12.0, w1 + 0.5 * c4 + e4 / 12.0, w2 + 0.5 * c5 + e5 / 12.0)
+        out[sl] = (
+            v0 + 0.5 * c0 + e0 / 12.0,
+            v1 + 0.5 * c1 + e1 / 12.0,
+            v2 + 0.5 * c2 + e2 / 12.0,
+            w0 + 0.5 * c3 + e3 / 12.0,
+            w1 + 0.5 * c4 + e4 / 12.0,
+            w2 + 0.5 * c5 + e5 / 12.0,
+        )
         return out
 
     def _full(self, tau_arms: np.ndarray) -> np.ndarray:
         out = self._tau_full.copy()
-        out[:self._n_tau] = tau_arms
+        out[: self._n_tau] = tau_arms
         return out
 
     def _wrist_from_lambda(self, R_o: tuple[float, ...], out: dict[int, np.ndarray]) -> tuple[float, float]:
@@ -652,22 +756,37 @@ class Simulator:
             else:  # R_o @ R_gl
                 a00, a01, a02, a10, a11, a12, a20, a21, a22 = R_o
                 b00, b01, b02, b10, b11, b12, b20, b21, b22 = G
-                R00, R01, R02 = (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21,
-                                 a00 * b02 + a01 * b12 + a02 * b22)
-                R10, R11, R12 = (a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21,
-                                 a10 * b02 + a11 * b12 + a12 * b22)
-                R20, R21, R22 = (a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21,
-                                 a20 * b02 + a21 * b12 + a22 * b22)
-            l0, l1, l2 = lam[row:row + 3]
-            f0, f1, f2 = (R00 * l0 + R01 * l1 + R02 * l2, R10 * l0 + R11 * l1 + R12 * l2,
-                          R20 * l0 + R21 * l1 + R22 * l2)
+                R00, R01, R02 = (
+                    a00 * b00 + a01 * b10 + a02 * b20,
+                    a00 * b01 + a01 * b11 + a02 * b21,
+                    a00 * b02 + a01 * b12 + a02 * b22,
+                )
+                R10, R11, R12 = (
+                    a10 * b00 + a11 * b10 + a12 * b20,
+                    a10 * b01 + a11 * b11 + a12 * b21,
+                    a10 * b02 + a11 * b12 + a12 * b22,
+                )
+                R20, R21, R22 = (
+                    a20 * b00 + a21 * b10 + a22 * b20,
+                    a20 * b01 + a21 * b11 + a22 * b21,
+                    a20 * b02 + a21 * b12 + a22 * b22,
+                )
+            l0, l1, l2 = lam[row : row + 3]
+            f0, f1, f2 = (
+                R00 * l0 + R01 * l1 + R02 * l2,
+                R10 * l0 + R11 * l1 + R12 * l2,
+                R20 * l0 + R21 * l1 + R22 * l2,
+            )
             e0, e1, e2, e3, e4, e5 = cd.contact_placement_error.vector.tolist()
-            dx, dy, dz = (R00 * e0 + R01 * e1 + R02 * e2, R10 * e0 + R11 * e1 + R12 * e2,
-                          R20 * e0 + R21 * e1 + R22 * e2)
+            dx, dy, dz = (
+                R00 * e0 + R01 * e1 + R02 * e2,
+                R10 * e0 + R11 * e1 + R12 * e2,
+                R20 * e0 + R21 * e1 + R22 * e2,
+            )
             pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
             n0, n1, n2 = dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0
             if is6:
-                l3, l4, l5 = lam[row + 3:row + 6]
+                l3, l4, l5 = lam[row + 3 : row + 6]
                 n0 += R00 * l3 + R01 * l4 + R02 * l5
                 n1 += R10 * l3 + R11 * l4 + R12 * l5
                 n2 += R20 * l3 + R21 * l4 + R22 * l5
@@ -689,10 +808,14 @@ class Simulator:
         acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.plant.object_frame_id, _LWA)
         K = self._cp.shape[0]
         pts = frc.points if frc.points.shape[0] else np.zeros((K, 3))
-        return Evaluation(acceleration=a, object_acceleration=acc.vector.copy(),
-                          wrist_wrenches=[wrist[i] for i in range(self.scene.n_arms)],
-                          contact_force=np.array(frc.contact), contact_points=np.array(pts),
-                          applied_torque=np.array(applied))
+        return Evaluation(
+            acceleration=a,
+            object_acceleration=acc.vector.copy(),
+            wrist_wrenches=[wrist[i] for i in range(self.scene.n_arms)],
+            contact_force=np.array(frc.contact),
+            contact_points=np.array(pts),
+            applied_torque=np.array(applied),
+        )
 
     def constraint_residual(self) -> tuple[float, float]:
         """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
@@ -728,8 +851,9 @@ class Simulator:
         return e
 
     # ------------------------------------------------------------------ stepping
-    def _step(self, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, tau_ext: np.ndarray | None,
-              a0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _step(
+        self, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, tau_ext: np.ndarray | None, a0: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
         dt = self.dt
         model = self.model
@@ -799,8 +923,15 @@ class Simulator:
         self._t += int(n) * self.dt
 
     # ------------------------------------------------------------------ run
-    def run(self, controller: Controller | None, duration: float, state: State | None = None, *,
-            progress: bool = False, warm_start: bool = False) -> SimResult:
+    def run(
+        self,
+        controller: Controller | None,
+        duration: float,
+        state: State | None = None,
+        *,
+        progress: bool = False,
+        warm_start: bool = False,
+    ) -> SimResult:
         """Simulate ``duration`` seconds under ``controller`` (None: zero torque) and record every control tick.
 
         Warm start: the first measurement is taken under the torque applied *before* the first command. By default
@@ -837,8 +968,9 @@ class Simulator:
         if state is not None:
             self.reset(state)
         elif not self._state_set:
-            raise InvalidInputError("no initial state: pass state=... or call Simulator.reset(state) first",
-                                    name="state")
+            raise InvalidInputError(
+                "no initial state: pass state=... or call Simulator.reset(state) first", name="state"
+            )
         if controller is None:
             controller = ZeroTorque(self._nv_arms)
         n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
@@ -854,8 +986,7 @@ class Simulator:
         chunk = max(1, n_ticks // 100)
         t0 = self._t
         q, v, cmd = self._q, self._v, self._cmd
-        good: tuple[np.ndarray, np.ndarray, float, np.ndarray | None] = (q.copy(), v.copy(), t0,
-                                                                          self.actuators.state())
+        good: tuple[np.ndarray, np.ndarray, float, np.ndarray | None] = (q.copy(), v.copy(), t0, self.actuators.state())
         wall_start = _time.perf_counter()
         k = 0
         tol = self.constraint_tolerance
@@ -869,8 +1000,12 @@ class Simulator:
                 cmd = self._cmd
             # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
             forces, accel, full_tau, act_out = self._forces, self._accel, self._full, self.actuators.output
-            wrist_of, measure, compute, command = self._wrist_from_lambda, self._measure, controller.compute, \
-                self._command
+            wrist_of, measure, compute, command = (
+                self._wrist_from_lambda,
+                self._measure,
+                controller.compute,
+                self._command,
+            )
             record, step, energy = rec.record, self._step, self.energy
             has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
             record_energy, k_last = self.record_energy, n_ticks - 1
@@ -878,8 +1013,11 @@ class Simulator:
                 t = t0 + k * period
                 vv = float(v.dot(v))
                 if not (vv <= speed2 and math.isfinite(float(q.dot(q)))):
-                    what = "the state became non-finite" if not math.isfinite(vv + float(q.dot(q))) else \
-                        f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
+                    what = (
+                        "the state became non-finite"
+                        if not math.isfinite(vv + float(q.dot(q)))
+                        else f"the velocity norm reached {math.sqrt(vv):.3g} > max_speed = {self.max_speed:g}"
+                    )
                     raise DivergenceError(what, time=t)
                 frc = forces(q, v)
                 applied_prev = act_out(cmd) if (k == 0 or filtered) else applied
@@ -894,14 +1032,28 @@ class Simulator:
                     if res_pos > tol or res_rot > tol:
                         raise ConstraintViolationError(
                             f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = "
-                            f"{tol:g}", time=t)
+                            f"{tol:g}",
+                            time=t,
+                        )
                 good = (q, v, t, self.actuators.state() if filtered else None)
                 meas = measure(t, q, v, frc, wrist_true)
                 out = compute(meas)
                 cmd = command(out, t)
                 applied = act_out(cmd)
-                record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, out,
-                       energy(q, v) if record_energy else 0.0, res_pos)
+                record(
+                    k,
+                    t,
+                    q,
+                    v,
+                    cmd,
+                    applied,
+                    frc,
+                    wrist_true,
+                    meas.wrist_wrenches,
+                    out,
+                    energy(q, v) if record_energy else 0.0,
+                    res_pos,
+                )
                 if bar is not None and (k % chunk == 0 or k == k_last):
                     bar.n = k + 1
                     bar.refresh()
@@ -914,8 +1066,12 @@ class Simulator:
                 for _ in range(extra_steps):
                     q, v = step(q, v, cmd, None, None)
         except (DivergenceError, ConstraintViolationError) as e:
-            meta.update(completed=False, error=f"{type(e).__name__}: {e}", stopped_at=e.time,
-                        wall_time=_time.perf_counter() - wall_start)
+            meta.update(
+                completed=False,
+                error=f"{type(e).__name__}: {e}",
+                stopped_at=e.time,
+                wall_time=_time.perf_counter() - wall_start,
+            )
             e.result = SimResult(series=rec.series(k), metadata=meta)
             gq, gv, gt, gact = good
             self._q, self._v, self._t, self._cmd = gq.copy(), gv.copy(), gt, cmd
@@ -951,8 +1107,9 @@ class Simulator:
             if self._has_constraints:
                 a = self._accel(q, v, self._full(self.actuators.output(self._cmd)) + frc.tau)
                 if not math.isfinite(float(a @ a)):
-                    raise DivergenceError("warm start: the constrained dynamics returned non-finite accelerations",
-                                          time=t)
+                    raise DivergenceError(
+                        "warm start: the constrained dynamics returned non-finite accelerations", time=t
+                    )
                 self._wrist_from_lambda(frc.R, wrist)
             self.sensors.rng.bit_generator.state = noise_state
             meas = self._measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)  # a pose of its own each time
@@ -964,17 +1121,23 @@ class Simulator:
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
         return {"iterations": it, "last_change": change}
 
-    def _measure(self, t: float, q: np.ndarray, v: np.ndarray, frc: _Forces,
-                 wrist_true: dict[int, np.ndarray]) -> Measurement:
+    def _measure(
+        self, t: float, q: np.ndarray, v: np.ndarray, frc: _Forces, wrist_true: dict[int, np.ndarray]
+    ) -> Measurement:
         arms = self.plant.arms
         if not self._noisy:
             qc, vc = q.copy(), v.copy()
-            return Measurement(t=t, q=[qc[a.iq:a.iq + a.nq] for a in arms], v=[vc[a.iv:a.iv + a.nv] for a in arms],
-                               object_pose=frc.oMo, object_twist=frc.twist.copy(),
-                               wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))])
+            return Measurement(
+                t=t,
+                q=[qc[a.iq : a.iq + a.nq] for a in arms],
+                v=[vc[a.iv : a.iv + a.nv] for a in arms],
+                object_pose=frc.oMo,
+                object_twist=frc.twist.copy(),
+                wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))],
+            )
         qs, vs = [], []
         for a in arms:
-            qm, vm = self.sensors.joints(q[a.iq:a.iq + a.nq], v[a.iv:a.iv + a.nv])
+            qm, vm = self.sensors.joints(q[a.iq : a.iq + a.nq], v[a.iv : a.iv + a.nv])
             qs.append(qm)
             vs.append(vm)
         pose, twist = self.sensors.object(frc.oMo, frc.twist, self.plant.planar)
@@ -995,8 +1158,11 @@ class Simulator:
 
     def _check_command(self, out: ControlOutput) -> None:
         if not isinstance(out, ControlOutput):
-            raise InvalidInputError(f"controller.compute must return a ControlOutput, got {type(out).__name__}",
-                                    name="controller", value=out)
+            raise InvalidInputError(
+                f"controller.compute must return a ControlOutput, got {type(out).__name__}",
+                name="controller",
+                value=out,
+            )
         if len(out.tau) != self.scene.n_arms:
             raise ShapeError("ControlOutput.tau (arms)", (self.scene.n_arms,), (len(out.tau),))
         for i, (tau, nv) in enumerate(zip(out.tau, self._nv_arms)):
@@ -1008,11 +1174,20 @@ class Simulator:
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
             "scene": self.scene.describe(),
-            "simulation": {"dt": self.dt, "control_period": self.control_period, "substeps": self.substeps,
-                           "integrator": self.integrator, "baumgarte_omega": self.baumgarte,
-                           "baumgarte_kp": self.baumgarte**2, "baumgarte_kd": 2 * self.baumgarte,
-                           "constraint_tolerance": self.constraint_tolerance, "max_speed": self.max_speed,
-                           "proximal": self._prox_params, "noise": self.noise.as_dict(), "duration": duration},
+            "simulation": {
+                "dt": self.dt,
+                "control_period": self.control_period,
+                "substeps": self.substeps,
+                "integrator": self.integrator,
+                "baumgarte_omega": self.baumgarte,
+                "baumgarte_kp": self.baumgarte**2,
+                "baumgarte_kd": 2 * self.baumgarte,
+                "constraint_tolerance": self.constraint_tolerance,
+                "max_speed": self.max_speed,
+                "proximal": self._prox_params,
+                "noise": self.noise.as_dict(),
+                "duration": duration,
+            },
             "initial_state": self._make_state(self._q, self._v, self._t).as_dict(),
             "controller": type(controller).__name__,
             "versions": library_versions(),
@@ -1038,8 +1213,15 @@ def _quaternions(R: np.ndarray) -> np.ndarray:
         Rm = R[m]
         if c == 3:
             s = 2.0 * np.sqrt(1.0 + tr[m])
-            out[m] = np.stack([(Rm[:, 2, 1] - Rm[:, 1, 2]) / s, (Rm[:, 0, 2] - Rm[:, 2, 0]) / s,
-                               (Rm[:, 1, 0] - Rm[:, 0, 1]) / s, 0.25 * s], axis=1)
+            out[m] = np.stack(
+                [
+                    (Rm[:, 2, 1] - Rm[:, 1, 2]) / s,
+                    (Rm[:, 0, 2] - Rm[:, 2, 0]) / s,
+                    (Rm[:, 1, 0] - Rm[:, 0, 1]) / s,
+                    0.25 * s,
+                ],
+                axis=1,
+            )
         else:
             i, j, k = c, (c + 1) % 3, (c + 2) % 3
             s = 2.0 * np.sqrt(1.0 + Rm[:, i, i] - Rm[:, j, j] - Rm[:, k, k])
@@ -1079,9 +1261,21 @@ class _Recorder:
         self.record_energy = sim.record_energy
         self.ctrl: dict[str, np.ndarray] = {}
 
-    def record(self, k: int, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, applied: np.ndarray,
-               frc: _Forces, wrist_true: dict[int, np.ndarray], wrist_meas: list[np.ndarray], out: ControlOutput,
-               energy: float, residual: float) -> None:
+    def record(
+        self,
+        k: int,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        cmd: np.ndarray,
+        applied: np.ndarray,
+        frc: _Forces,
+        wrist_true: dict[int, np.ndarray],
+        wrist_meas: list[np.ndarray],
+        out: ControlOutput,
+        energy: float,
+        residual: float,
+    ) -> None:
         self.t[k] = t
         self.q[k] = q
         self.v[k] = v
@@ -1112,10 +1306,10 @@ class _Recorder:
         out: dict[str, np.ndarray] = {"t": self.t[:n].copy()}
         j = 0
         for i, a in enumerate(self.arms):
-            out[f"q{i}"] = self.q[:n, a.iq:a.iq + a.nq].copy()
-            out[f"v{i}"] = self.v[:n, a.iv:a.iv + a.nv].copy()
-            out[f"tau_cmd{i}"] = self.cmd[:n, j:j + a.nv].copy()
-            out[f"tau{i}"] = self.tau[:n, j:j + a.nv].copy()
+            out[f"q{i}"] = self.q[:n, a.iq : a.iq + a.nq].copy()
+            out[f"v{i}"] = self.v[:n, a.iv : a.iv + a.nv].copy()
+            out[f"tau_cmd{i}"] = self.cmd[:n, j : j + a.nv].copy()
+            out[f"tau{i}"] = self.tau[:n, j : j + a.nv].copy()
             out[f"wrist_wrench{i}"] = self.wrist[:n, i].copy()
             out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
             j += a.nv

@@ -28,8 +28,8 @@ from mic_pin.viz.html import write_html
 from mic_pin.viz.scene import MeshcatScene, Wall, _unit_quaternions, as_wall
 
 if TYPE_CHECKING:
-    from mic_pin.payload import Payload
-    from mic_pin.robots import Robot
+    from mic_pin.core.payload import Payload
+    from mic_pin.core.robots import Robot
 
 __all__ = ["Replay", "ReplayData", "prepare_replay", "replay_from_result", "replay_html", "series_arrows"]
 
@@ -328,9 +328,9 @@ def series_arrows(
                 if c.shape != (3,):
                     raise ShapeError(f"contact_points[{k}]", (3,), tuple(c.shape))
                 qn = _unit_quaternions(np.asarray(quat, dtype=float), "object_quaternion")
-                p = np.array(
-                    [pin.Quaternion(qq[3], *qq[:3]).toRotationMatrix() @ c for qq in qn]
-                ) + np.asarray(pos, dtype=float)
+                p = np.array([pin.Quaternion(qq[3], *qq[:3]).toRotationMatrix() @ c for qq in qn]) + np.asarray(
+                    pos, dtype=float
+                )
             elif pos is not None:
                 p = np.asarray(pos, dtype=float)
             else:

@@ -8,7 +8,7 @@ Layout of the Meshcat tree (all under the visualizer's root ``/meshcat``)::
     obstacles/obstacle<k>              fixed boxes / cylinders
     arrows/<name>/{shaft,head}         force arrows (cylinder + cone), scaled per frame
 
-Arm names come from the model names (``prefix + name``, see :func:`mic_pin.robots.load_robot`); repeats get
+Arm names come from the model names (``prefix + name``, see :func:`mic_pin.core.robots.load_robot`); repeats get
 ``_2``, ``_3``, ... so several copies of one robot coexist even without prefixes.
 
 Camera: Meshcat 0.3.2's orbit controls always look at the viewer's world origin and Pinocchio's camera helpers
@@ -27,13 +27,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.payload import Box, Cylinder, Payload
 from mic_pin.exceptions import InvalidInputError, ShapeError
-from mic_pin.payload import Box, Cylinder, Payload
 from mic_pin.validation import as_positive, as_unit_vector, as_vector
 from mic_pin.viz.animation import add_track, continuous_quaternions, frames_of
 
 if TYPE_CHECKING:
-    from mic_pin.robots import Robot
+    from mic_pin.core.robots import Robot
     from mic_pin.viz.html import RecordingWindow
 
 __all__ = ["PALETTE", "Arrow", "MeshcatScene", "Wall", "as_wall"]
@@ -173,7 +173,8 @@ class Arrow:
 def default_arrow(name: str) -> Arrow:
     """Contact forces (names starting with "contact"): red, tip at the contact point (the environment pushes
     the object, so the arrow stays outside it); wrist wrenches ("wrist..."): blue, from the end effector;
-    others: orange, from the point."""
+    others: orange, from the point.
+    """
     if name.startswith("contact"):
         return Arrow(color=(0.9, 0.15, 0.1, 1.0), anchor="tip")
     if name.startswith("wrist"):
@@ -191,7 +192,7 @@ def with_geometry(robot: Robot) -> Robot:
     """
     if robot.visual_model is not None and robot.collision_model is not None:
         return robot
-    from mic_pin.robots import ROBOTS, load_robot
+    from mic_pin.core.robots import ROBOTS, load_robot
 
     source = robot.name if robot.name in ROBOTS else robot.urdf_path
     problem = "no registry name or URDF path"
@@ -232,13 +233,13 @@ class MeshcatScene:
     """Arms, object, walls and force arrows in one Meshcat visualizer; static poses or an animation.
 
     Args:
-        robots: The arms (:class:`mic_pin.robots.Robot`); arms loaded without geometry are reloaded with it (see
+        robots: The arms (:class:`mic_pin.core.robots.Robot`); arms loaded without geometry are reloaded with it (see
             :func:`with_geometry`).
         payload: The held object (drawn from ``payload.shape``; nothing drawn when None or without shape).
         walls: Planes: :class:`Wall`, ``(point, normal[, (width, height)])`` tuples, or objects / mappings with
             ``point`` and ``normal`` (see :func:`as_wall`), world frame [m].
         obstacles: Fixed solids: ``(placement, shape)`` with a ``pin.SE3`` (or 4x4 matrix) in the world frame and
-            a :class:`~mic_pin.payload.Box` or :class:`~mic_pin.payload.Cylinder` (axis along local z).
+            a :class:`~mic_pin.core.payload.Box` or :class:`~mic_pin.core.payload.Cylinder` (axis along local z).
         wall_size: (width, height) [m] of walls given without a size.
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
         visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page per Panda)
@@ -361,7 +362,7 @@ class MeshcatScene:
             node.set_transform(_Y_TO_Z)
         else:
             raise InvalidInputError(
-                f"cannot draw {type(shape).__name__} at {path}: use a mic_pin.payload.Box or Cylinder",
+                f"cannot draw {type(shape).__name__} at {path}: use a mic_pin.core.payload.Box or Cylinder",
                 name="shape",
                 value=shape,
             )

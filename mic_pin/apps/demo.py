@@ -3,12 +3,12 @@ per-arm impedance, a model-mismatch study, and the same comparison on three Pand
 
 What runs (default mode: about 16 s of CPU and wall time on the 2-core machines here):
 
-1. **Two Pandas** (:func:`mic_pin.tasks.two_panda_wall_task`): a 2.5 kg box, rigid grasps, moved 0.18 m by a 1 s
+1. **Two Pandas** (:func:`mic_pin.scenarios.two_panda_wall_task`): a 2.5 kg box, rigid grasps, moved 0.18 m by a 1 s
    minimum-jerk segment whose end lies 8 cm beyond a wall 10 cm ahead; 2 s in all. MIC, OIC and per-arm impedance
-   with the same gains (:func:`mic_pin.tasks.default_gains`).
+   with the same gains (:func:`mic_pin.scenarios.default_gains`).
 2. **Model mismatch**: MIC and OIC again with the controllers' object mass (and inertia) at 0.7 and 1.3 times
    the truth. Per-arm impedance has no object model, so it is not rerun.
-3. **Three Pandas** (:func:`mic_pin.tasks.three_panda_wall_task`): a 3 kg box, two arms at its sides and one on
+3. **Three Pandas** (:func:`mic_pin.scenarios.three_panda_wall_task`): a 3 kg box, two arms at its sides and one on
    its top face, the same wall task; the three controllers.
 
 Plant: Pinocchio constrained dynamics, RK4, physics step = control period = 1 ms (the peak contact force changes
@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.tasks import (
+from mic_pin.scenarios import (
     CONTROLLER_KINDS,
     CooperativeTask,
     TaskRun,
@@ -126,8 +126,16 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
 
 def summary(metrics: Mapping[str, Any]) -> dict[str, Any]:
     """The headline numbers of ``metrics.json`` (what the command line prints)."""
-    keys = ("stable", "object_error_rms_free", "object_error_final", "contact_force_peak", "contact_force_steady",
-            "contact_force_predicted", "internal_force_peak", "torque_saturated")
+    keys = (
+        "stable",
+        "object_error_rms_free",
+        "object_error_final",
+        "contact_force_peak",
+        "contact_force_steady",
+        "contact_force_predicted",
+        "internal_force_peak",
+        "torque_saturated",
+    )
     out: dict[str, Any] = {"mode": metrics.get("mode")}
     for kind, m in metrics.get("two_panda", {}).items():
         out[kind] = {k: m.get(k) for k in keys}
@@ -153,10 +161,25 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
         raise InvalidInputError(f"--out {out_dir} exists and is not a folder", name="out", value=str(out_dir))
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    task = two_panda_wall_task(box_mass=s.box_mass, depth=s.depth, wall_gap=s.wall_gap, move_time=s.move_time,
-                               duration=s.duration, with_geometry=True)
-    task3 = (three_panda_wall_task(box_mass=s.three_arm_box_mass, depth=s.depth, wall_gap=s.wall_gap,
-                                   move_time=s.move_time, duration=s.duration) if s.three_arms else None)
+    task = two_panda_wall_task(
+        box_mass=s.box_mass,
+        depth=s.depth,
+        wall_gap=s.wall_gap,
+        move_time=s.move_time,
+        duration=s.duration,
+        with_geometry=True,
+    )
+    task3 = (
+        three_panda_wall_task(
+            box_mass=s.three_arm_box_mass,
+            depth=s.depth,
+            wall_gap=s.wall_gap,
+            move_time=s.move_time,
+            duration=s.duration,
+        )
+        if s.three_arms
+        else None
+    )
     plan: list[tuple[str, CooperativeTask, str, float]] = [("two_panda", task, k, 1.0) for k in CONTROLLER_KINDS]
     if s.mismatch:
         plan += [("mismatch", task, k, f) for k in ("mic", "oic") for f in s.mismatch_scales]
@@ -175,8 +198,15 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
             label = f"{group}/{kind}" + ("" if factor == 1.0 else f" x{factor:g}")
             if bar is not None:
                 bar.set_description(f"demo: {label}")
-            run = run_task(tk, kind, object_mass_scale=factor, dt=s.dt, control_period=s.control_period,
-                           integrator=s.integrator, progress=progress)
+            run = run_task(
+                tk,
+                kind,
+                object_mass_scale=factor,
+                dt=s.dt,
+                control_period=s.control_period,
+                integrator=s.integrator,
+                progress=progress,
+            )
             sim_time += run.metrics.wall_time
             if group == "two_panda":
                 res.runs[kind] = run
@@ -228,7 +258,8 @@ def _controller_table(entries: Mapping[str, Mapping[str, Any]]) -> list[str]:
             f"{_f(m['object_rotation_error_rms'], 1e3)} | {_f(m['contact_force_peak'], fmt='.0f')} | "
             f"{_f(m['contact_force_steady'], fmt='.2f')} ({_f(m['contact_force_predicted'], fmt='.2f')}) | "
             f"{_f(m['internal_force_rms'])} / {_f(m['internal_force_peak'])} | {_f(m['internal_moment_peak'])} | "
-            f"{m['contact_losses']} | {_f(m['torque_saturated'])} |")
+            f"{m['contact_losses']} | {_f(m['torque_saturated'])} |"
+        )
     return lines
 
 
@@ -239,12 +270,15 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
     lines += _controller_table(metrics.get("two_panda", {}))
     mm = metrics.get("mismatch", {})
     if "scales" in mm:
-        lines += ["", "**Model mismatch** (controllers' object mass and inertia x scale; "
-                  "per-arm impedance has no object model):", "",
-                  "| controller | mass x | stable | object err. RMS free [mm] | final sag e_z [mm] (predicted "
-                  "(1 - x) m g / k_p) | final err. [mm] | peak contact [N] (change) | steady contact [N] | internal "
-                  "force peak [N] (change) | torque saturated |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "**Model mismatch** (controllers' object mass and inertia x scale; per-arm impedance has no object model):",
+            "",
+            "| controller | mass x | stable | object err. RMS free [mm] | final sag e_z [mm] (predicted "
+            "(1 - x) m g / k_p) | final err. [mm] | peak contact [N] (change) | steady contact [N] | internal "
+            "force peak [N] (change) | torque saturated |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for kind in ("mic", "oic"):
             nominal = metrics.get("two_panda", {}).get(kind)
             rows = [("1", nominal, None)] if nominal else []
@@ -259,14 +293,18 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
                     f"{_f(sag, 1e3) if d else '0'} ({_f(pred, 1e3) if pred is not None else '0'}) | "
                     f"{_f(m['object_error_final'], 1e3)} | {_f(m['contact_force_peak'], fmt='.0f')}{dpk} | "
                     f"{_f(m['contact_force_steady'], fmt='.2f')} | {_f(m['internal_force_peak'])}{dint} | "
-                    f"{_f(m['torque_saturated'])} |")
+                    f"{_f(m['torque_saturated'])} |"
+                )
     three = metrics.get("three_panda", {})
     if three and "skipped" not in three:
         lines += ["", f"**Three Pandas**: {metrics.get('three_panda_task')}.", ""]
         lines += _controller_table(three)
     wt = metrics.get("wall_time", {})
-    lines += ["", f"Wall time: {_f(wt.get('total'), fmt='.1f')} s in all, {_f(wt.get('simulation'), fmt='.1f')} s "
-              "simulating.", ""]
+    lines += [
+        "",
+        f"Wall time: {_f(wt.get('total'), fmt='.1f')} s in all, {_f(wt.get('simulation'), fmt='.1f')} s simulating.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -287,29 +325,52 @@ def _clean(x: Any) -> Any:
     return x
 
 
-def _metrics(res: DemoResult, task: CooperativeTask, task3: CooperativeTask | None, wall: float, sim: float
-             ) -> dict[str, Any]:
+def _metrics(
+    res: DemoResult, task: CooperativeTask, task3: CooperativeTask | None, wall: float, sim: float
+) -> dict[str, Any]:
     s = res.settings
     out: dict[str, Any] = {
         "mode": "fast" if s == DemoSettings.fast() else "full",
         "command": "mic-pin demo --out DIR" + (" --fast" if s == DemoSettings.fast() else ""),
-        "settings": {"box_mass": s.box_mass, "three_arm_box_mass": s.three_arm_box_mass, "depth": s.depth,
-                     "wall_gap": s.wall_gap, "move_time": s.move_time, "duration": s.duration, "dt": s.dt,
-                     "control_period": s.control_period, "integrator": s.integrator,
-                     "gains": {"M_des": np.diag(task.gains.M_des).tolist(), "k_d": np.diag(task.gains.k_d).tolist(),
-                               "k_p": np.diag(task.gains.k_p).tolist()},
-                     "wall_stiffness": task.scene.walls[0].stiffness, "wall_damping": task.scene.walls[0].damping,
-                     "estimators": {"mic": "velocity_difference (A.3)", "oic": "commanded (A.2)"}},
-        "units": {"object_error*": "m", "object_rotation_error*": "rad", "ee_error*": "m", "contact_force*": "N",
-                  "internal_force*": "N", "internal_moment*": "N m", "final_speed": "m/s", "t_contact": "s",
-                  "wall_time": "s"},
+        "settings": {
+            "box_mass": s.box_mass,
+            "three_arm_box_mass": s.three_arm_box_mass,
+            "depth": s.depth,
+            "wall_gap": s.wall_gap,
+            "move_time": s.move_time,
+            "duration": s.duration,
+            "dt": s.dt,
+            "control_period": s.control_period,
+            "integrator": s.integrator,
+            "gains": {
+                "M_des": np.diag(task.gains.M_des).tolist(),
+                "k_d": np.diag(task.gains.k_d).tolist(),
+                "k_p": np.diag(task.gains.k_p).tolist(),
+            },
+            "wall_stiffness": task.scene.walls[0].stiffness,
+            "wall_damping": task.scene.walls[0].damping,
+            "estimators": {"mic": "velocity_difference (A.3)", "oic": "commanded (A.2)"},
+        },
+        "units": {
+            "object_error*": "m",
+            "object_rotation_error*": "rad",
+            "ee_error*": "m",
+            "contact_force*": "N",
+            "internal_force*": "N",
+            "internal_moment*": "N m",
+            "final_speed": "m/s",
+            "t_contact": "s",
+            "wall_time": "s",
+        },
         "task": task.description,
         "two_panda": {k: r.metrics.as_dict() for k, r in res.runs.items()},
     }
     if s.mismatch:
-        mm: dict[str, Any] = {"scales": list(s.mismatch_scales),
-                              "note": "controllers' object mass and inertia = scale x truth; per-arm impedance has "
-                                      "no object model (unchanged, not rerun)"}
+        mm: dict[str, Any] = {
+            "scales": list(s.mismatch_scales),
+            "note": "controllers' object mass and inertia = scale x truth; per-arm impedance has "
+            "no object model (unchanged, not rerun)",
+        }
         for kind, runs in res.mismatch.items():
             nominal = res.runs[kind].metrics
             mm[kind] = {}
@@ -324,8 +385,10 @@ def _metrics(res: DemoResult, task: CooperativeTask, task3: CooperativeTask | No
                     "internal_force_peak": r.metrics.internal_force_peak - nominal.internal_force_peak,
                 }
                 mm[kind][f"{f:g}"] = m
-        mm["predicted_sag_z"] = {f"{f:g}": (1.0 - f) * task.scene.payload.mass * 9.81 / float(task.gains.k_p[2, 2])
-                                 for f in s.mismatch_scales}
+        mm["predicted_sag_z"] = {
+            f"{f:g}": (1.0 - f) * task.scene.payload.mass * 9.81 / float(task.gains.k_p[2, 2])
+            for f in s.mismatch_scales
+        }
         out["mismatch"] = mm
     else:
         out["mismatch"] = {"skipped": "fast mode"}
@@ -352,10 +415,15 @@ def _mark_contact(ax: Any, runs: Sequence[TaskRun]) -> None:
         ax.axvline(min(tcs), color="0.5", lw=0.8, ls="--")
 
 
-def _panels(plt: Any, runs: Mapping[str, TaskRun], panels: Sequence[tuple[str, Callable[[TaskSeries], np.ndarray]]],
-            figsize: tuple[float, float]) -> tuple[Any, Any]:
+def _panels(
+    plt: Any,
+    runs: Mapping[str, TaskRun],
+    panels: Sequence[tuple[str, Callable[[TaskSeries], np.ndarray]]],
+    figsize: tuple[float, float],
+) -> tuple[Any, Any]:
     """One figure, one row per panel ``(y label, series -> y)`` over t, a line per controller of ``runs``, shared t
-    axis, the first contact dashed, grid; the legend is the caller's."""
+    axis, the first contact dashed, grid; the legend is the caller's.
+    """
     fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=figsize)
     for k, r in runs.items():
         for ax, (_, y) in zip(axes, panels):
@@ -383,11 +451,16 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
         files.append(p)
 
     # object error
-    fig, axes = _panels(plt, res.runs, [
-        ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
-        ("e_z (sag) [mm]", lambda s: 1e3 * s.object_error[:, 2]),
-        ("|log3(R_ref R^T)| [mrad]", lambda s: 1e3 * np.linalg.norm(s.object_rotation_error, axis=1)),
-    ], figsize=(7.5, 7.0))
+    fig, axes = _panels(
+        plt,
+        res.runs,
+        [
+            ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
+            ("e_z (sag) [mm]", lambda s: 1e3 * s.object_error[:, 2]),
+            ("|log3(R_ref R^T)| [mrad]", lambda s: 1e3 * np.linalg.norm(s.object_rotation_error, axis=1)),
+        ],
+        figsize=(7.5, 7.0),
+    )
     axes[0].axhline(1e3 * res.settings.depth, color="k", lw=0.8, ls=":", label="reference depth beyond the wall")
     axes[0].legend(fontsize="small")
     fig.suptitle("Two Pandas, box into a wall: object tracking error (dashed: first contact)")
@@ -416,8 +489,12 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
     save(fig, "fig_contact_force.png")
 
     # internal force
-    fig, axes = _panels(plt, res.runs, [("internal force [N]", lambda s: s.internal_force),
-                                        ("internal moment [N m]", lambda s: s.internal_moment)], figsize=(7.5, 5.5))
+    fig, axes = _panels(
+        plt,
+        res.runs,
+        [("internal force [N]", lambda s: s.internal_force), ("internal moment [N m]", lambda s: s.internal_moment)],
+        figsize=(7.5, 5.5),
+    )
     axes[0].legend(fontsize="small")
     fig.suptitle("Two Pandas: internal (null-space) part of the measured wrist wrenches, (1 - G#G) F_e")
     save(fig, "fig_internal_force.png")
@@ -428,8 +505,9 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
     for k in kinds:
         r = res.runs[k]
         for i in range(n):
-            axes[i, 0].semilogy(r.series.t, np.maximum(1e3 * r.series.ee_error[:, i], 1e-4), color=_COLORS[k],
-                                label=_NAMES[k])
+            axes[i, 0].semilogy(
+                r.series.t, np.maximum(1e3 * r.series.ee_error[:, i], 1e-4), color=_COLORS[k], label=_NAMES[k]
+            )
     for i in range(n):
         axes[i, 0].set_ylabel(f"arm {i} EE error [mm]")
         axes[i, 0].set_ylim(1e-4, 300)
@@ -464,11 +542,16 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
         save(fig, "fig_mismatch.png")
 
     if res.three_arm_runs:
-        fig, axes = _panels(plt, res.three_arm_runs, [
-            ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
-            ("normal contact force [N]", lambda s: s.contact_normal),
-            ("internal force [N]", lambda s: s.internal_force),
-        ], figsize=(7.5, 7.0))
+        fig, axes = _panels(
+            plt,
+            res.three_arm_runs,
+            [
+                ("|p_ref - p| [mm]", lambda s: 1e3 * np.linalg.norm(s.object_error, axis=1)),
+                ("normal contact force [N]", lambda s: s.contact_normal),
+                ("internal force [N]", lambda s: s.internal_force),
+            ],
+            figsize=(7.5, 7.0),
+        )
         axes[0].legend(fontsize="small")
         fig.suptitle("Three Pandas (sides + top), box into a wall")
         save(fig, "fig_three_panda.png")
@@ -477,7 +560,8 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
 
 def task_replay(run: TaskRun, path: Path, title: str | None = None) -> Path:
     """Write the offline Meshcat page of a wall task's ``run`` with the wall, the total contact force and the wrist
-    forces to ``path`` (returned)."""
+    forces to ``path`` (returned).
+    """
     from mic_pin.viz import Wall, replay_html, series_arrows
 
     task = run.task
@@ -495,7 +579,17 @@ def task_replay(run: TaskRun, path: Path, title: str | None = None) -> Path:
     camera = (target + 1.3 * np.array([-0.75, -0.3, 1.05]), target)
     # a lighter wall than the default, so the contact arrow (drawn on the wall's side of the contact) shows through
     drawn = Wall(point=wall.point, normal=wall.normal, size=(1.0, 0.8), color=(0.6, 0.6, 0.65, 0.3), center=pos[-1])
-    return replay_html(task.scene.robots, task.scene.payload, r["t"], [r[f"q{i}"] for i in range(task.n_arms)],
-                       np.column_stack([pos, quat]), path, walls=[drawn], arrows=arrows,
-                       arrow_scale=0.008, visual=False, camera=camera,
-                       title=title or f"mic-pin demo: MIC, {task.description}")
+    return replay_html(
+        task.scene.robots,
+        task.scene.payload,
+        r["t"],
+        [r[f"q{i}"] for i in range(task.n_arms)],
+        np.column_stack([pos, quat]),
+        path,
+        walls=[drawn],
+        arrows=arrows,
+        arrow_scale=0.008,
+        visual=False,
+        camera=camera,
+        title=title or f"mic-pin demo: MIC, {task.description}",
+    )

@@ -33,11 +33,11 @@ __all__ = ["BENCHMARKS", "FILES", "benchmark_script", "build_parser", "main"]
 
 # subcommand -> (module, function); the function takes the parsed argparse.Namespace and returns metrics.
 _RUNNERS: dict[str, tuple[str, str]] = {
-    "example1": ("mic_pin.paper.example1", "run_cli"),
-    "rootlocus": ("mic_pin.paper.rootlocus", "run_cli"),
-    "example2": ("mic_pin.paper.example2", "run_cli"),
-    "demo": ("mic_pin.demo", "run_cli"),
-    "friction": ("mic_pin.friction_demo", "run_cli"),
+    "example1": ("mic_pin.apps.paper.example1", "run_cli"),
+    "rootlocus": ("mic_pin.apps.paper.rootlocus", "run_cli"),
+    "example2": ("mic_pin.apps.paper.example2", "run_cli"),
+    "demo": ("mic_pin.apps.demo", "run_cli"),
+    "friction": ("mic_pin.apps.friction_demo", "run_cli"),
 }
 
 #: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
@@ -45,7 +45,7 @@ FILES: dict[str, dict[str, str]] = {
     "example1": {
         "fig_example1.png": "object error e3, applied force F1 and contact force f_c; MIC left, OIC right",
         "metrics.json": "per law: t_contact [s], limit_cycle, e3_amplitude_last_2s [m], "
-                        "contact_force_mean_last_2s [N], peak_applied_force [N]",
+        "contact_force_mean_last_2s [N], peak_applied_force [N]",
         "convergence.json": "step-halving check and limit-cycle numbers (not with --fast)",
         "replay.html": "offline Meshcat replay of both chains (MIC front, OIC back) with contact-force bars",
     },
@@ -91,20 +91,29 @@ BENCHMARKS: dict[str, str] = {
 def _epilog(command: str) -> str:
     width = max(len(f) for f in FILES[command])
     lines = [f"  {name:<{width}}  {what}" for name, what in FILES[command].items()]
-    return ("writes into --out:\n" + "\n".join(lines)
-            + "\nA progress bar shows on stderr while it runs (--no-progress hides it).")
+    return (
+        "writes into --out:\n"
+        + "\n".join(lines)
+        + "\nA progress bar shows on stderr while it runs (--no-progress hides it)."
+    )
 
 
 def _add_common(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default: {default_out})")
-    p.add_argument("--fast", action="store_true",
-                   help="shorter run for smoke tests (figures, metrics.json and replay.html still written)")
+    p.add_argument(
+        "--fast",
+        action="store_true",
+        help="shorter run for smoke tests (figures, metrics.json and replay.html still written)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
 def _sub(sub: Any, name: str, help_text: str, description: str, files_key: str) -> argparse.ArgumentParser:
     parser: argparse.ArgumentParser = sub.add_parser(
-        name, help=help_text, description=textwrap.fill(description, 100), epilog=_epilog(files_key),
+        name,
+        help=help_text,
+        description=textwrap.fill(description, 100),
+        epilog=_epilog(files_key),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     return parser
@@ -121,44 +130,74 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    paper = sub.add_parser("paper", help="reproduce the examples of Moosavian & Papadopoulos",
-                           description="Reproduce the paper's examples; each writes figures and metrics.json "
-                           "(example2 also replay.html).")
+    paper = sub.add_parser(
+        "paper",
+        help="reproduce the examples of Moosavian & Papadopoulos",
+        description="Reproduce the paper's examples; each writes figures and metrics.json (example2 also replay.html).",
+    )
     psub = paper.add_subparsers(dest="example", required=True, metavar="EXAMPLE")
-    e1 = _sub(psub, "example1", "linear 3-mass benchmark, MIC vs OIC (Figs. 5, 6)",
-              "Simulate the paper's Example 1 (three-mass chain, Butterworth actuator, +-80 N limit, obstacle at "
-              "0.7 m) for 10 s under MIC and OIC (RK4, 1e-4 s; --fast: 5e-4 s).", "example1")
+    e1 = _sub(
+        psub,
+        "example1",
+        "linear 3-mass benchmark, MIC vs OIC (Figs. 5, 6)",
+        "Simulate the paper's Example 1 (three-mass chain, Butterworth actuator, +-80 N limit, obstacle at "
+        "0.7 m) for 10 s under MIC and OIC (RK4, 1e-4 s; --fast: 5e-4 s).",
+        "example1",
+    )
     e1.add_argument("--kp", type=float, default=100.0, help="stiffness gain k_p [N/m] (paper: 100 and 1000)")
     _add_common(e1, "out/example1")
-    rl = _sub(psub, "rootlocus", "root loci over the object stiffness k2 (Fig. 4)",
-              "Closed-loop poles of MIC and OIC, free and in contact, for b2 = 100 and b2 = 0, over k2 in "
-              "[1e2, 1e6] N/m; sums of roots against (33)-(34); controllability determinant against (30).",
-              "rootlocus")
+    rl = _sub(
+        psub,
+        "rootlocus",
+        "root loci over the object stiffness k2 (Fig. 4)",
+        "Closed-loop poles of MIC and OIC, free and in contact, for b2 = 100 and b2 = 0, over k2 in "
+        "[1e2, 1e6] N/m; sums of roots against (33)-(34); controllability determinant against (30).",
+        "rootlocus",
+    )
     _add_common(rl, "out/rootlocus")
-    e2 = _sub(psub, "example2", "two planar 2R arms with an RCC hitting an obstacle (Fig. 8)",
-              "Simulate the paper's Example 2 for 15 s under MIC with Appendix-A contact-force estimation, (A.3) "
-              "and (A.4) (--fast: 3 s at a 5e-4 s step).", "example2")
+    e2 = _sub(
+        psub,
+        "example2",
+        "two planar 2R arms with an RCC hitting an obstacle (Fig. 8)",
+        "Simulate the paper's Example 2 for 15 s under MIC with Appendix-A contact-force estimation, (A.3) "
+        "and (A.4) (--fast: 3 s at a 5e-4 s step).",
+        "example2",
+    )
     _add_common(e2, "out/example2")
 
-    demo = _sub(sub, "demo", "two Pandas carry a box into a wall: MIC vs OIC vs per-arm impedance",
-                "The main job: two Franka Pandas with rigid grasps carry a box into a wall under MIC, OIC and "
-                "per-arm impedance; then a model-mismatch study and three Pandas (--fast: the two-Panda "
-                "comparison only, 0.8 s).", "demo")
+    demo = _sub(
+        sub,
+        "demo",
+        "two Pandas carry a box into a wall: MIC vs OIC vs per-arm impedance",
+        "The main job: two Franka Pandas with rigid grasps carry a box into a wall under MIC, OIC and "
+        "per-arm impedance; then a model-mismatch study and three Pandas (--fast: the two-Panda "
+        "comparison only, 0.8 s).",
+        "demo",
+    )
     _add_common(demo, "out/demo")
 
-    fr = _sub(sub, "friction", "internal forces: two Pandas hold a box by friction, MIC with the QP vs min-norm",
-              "Two Pandas hold a box by soft-finger friction contacts and carry it into a wall; MIC with the "
-              "internal-force QP (friction cones, squeeze) against the paper's min-norm split; each contact's "
-              "friction margin over time (--fast: 1.2 s).", "friction")
+    fr = _sub(
+        sub,
+        "friction",
+        "internal forces: two Pandas hold a box by friction, MIC with the QP vs min-norm",
+        "Two Pandas hold a box by soft-finger friction contacts and carry it into a wall; MIC with the "
+        "internal-force QP (friction cones, squeeze) against the paper's min-norm split; each contact's "
+        "friction margin over time (--fast: 1.2 s).",
+        "friction",
+    )
     _add_common(fr, "out/friction")
 
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(
-        "bench", help="run a benchmark script from benchmarks/",
-        description=textwrap.fill("Run one of the benchmark scripts of the source tree (benchmarks/bench_NAME.py); "
-                                  "each prints medians and ratios to stdout and writes no files. Arguments after "
-                                  "NAME go to the script (e.g. 'mic-pin bench arm --reps 300'; 'mic-pin bench arm "
-                                  "--help' shows them).", 100),
+        "bench",
+        help="run a benchmark script from benchmarks/",
+        description=textwrap.fill(
+            "Run one of the benchmark scripts of the source tree (benchmarks/bench_NAME.py); "
+            "each prints medians and ratios to stdout and writes no files. Arguments after "
+            "NAME go to the script (e.g. 'mic-pin bench arm --reps 300'; 'mic-pin bench arm "
+            "--help' shows them).",
+            100,
+        ),
         epilog="benchmarks:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in BENCHMARKS.items()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -169,14 +208,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def benchmark_script(name: str) -> Path:
     """Path of ``benchmarks/bench_<name>.py`` in the source tree (it may not exist in an installed wheel)."""
-    return Path(__file__).resolve().parent.parent / "benchmarks" / f"bench_{name}.py"
+    package = Path(__file__).resolve().parents[1]
+    shipped = package / "benchmarks"
+    folder = shipped if shipped.is_dir() else package.parent / "benchmarks"
+    return folder / f"bench_{name}.py"
 
 
 def _run_benchmark(name: str, script_args: Sequence[str]) -> int:
     script = benchmark_script(name)
     if not script.is_file():
-        print(f"mic-pin: error: benchmark script not found: {script} (benchmarks/ ships with the source tree)",
-              file=sys.stderr)
+        print(
+            f"mic-pin: error: benchmark script not found: {script} (benchmarks/ ships with the source tree)",
+            file=sys.stderr,
+        )
         return 2
     saved = sys.argv
     sys.argv = [str(script), *script_args]  # the scripts parse sys.argv

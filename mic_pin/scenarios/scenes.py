@@ -14,9 +14,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.grasp import Grasp
-from mic_pin.payload import Box, Payload
-from mic_pin.robots import load_robot
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import Box, Payload
+from mic_pin.core.robots import load_robot
 from mic_pin.sim.initial import solve_grasp_configuration
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
 from mic_pin.sim.simulator import State
@@ -72,12 +72,20 @@ def example2_scene(
     rest. Everything starts at rest.
     """
     base2 = pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0]))
-    payload = Payload(mass=object_mass, inertia=np.diag([object_inertia, object_inertia, object_inertia]),
-                      shape=Box(np.array([2 * grasp_offset, 0.1, 0.05])), name="object")
+    payload = Payload(
+        mass=object_mass,
+        inertia=np.diag([object_inertia, object_inertia, object_inertia]),
+        shape=Box(np.array([2 * grasp_offset, 0.1, 0.05])),
+        name="object",
+    )
     g1 = Grasp(arm=0, placement=pin.SE3(np.eye(3), np.array([-grasp_offset, 0.0, 0.0])), kind="pivot")
-    g2 = Grasp(arm=1, placement=pin.SE3(np.eye(3), np.array([grasp_offset, 0.0, 0.0])), kind="compliant",
-               stiffness=np.array([rcc_stiffness, rcc_stiffness, rcc_stiffness]),
-               damping=np.array([rcc_damping, rcc_damping, rcc_damping]))
+    g2 = Grasp(
+        arm=1,
+        placement=pin.SE3(np.eye(3), np.array([grasp_offset, 0.0, 0.0])),
+        kind="compliant",
+        stiffness=np.array([rcc_stiffness, rcc_stiffness, rcc_stiffness]),
+        damping=np.array([rcc_damping, rcc_damping, rcc_damping]),
+    )
     scene = Scene(
         arms=[ArmSpec("planar_arm_1"), ArmSpec("planar_arm_2", base=base2)],
         payload=payload,
@@ -98,9 +106,11 @@ def example2_scene(
     p_G = p_e1 - R @ g1.placement.translation
     oMo = pin.SE3(R, np.array([p_G[0], p_G[1], 0.0]))
     state = solve_grasp_configuration(scene, oMo, q_guess=[q1, np.array(arm2_guess, dtype=float)])
-    notes = (f"arm 1 at the printed ({arm1_q[0]}, {arm1_q[1]}) rad; object at x_G = x_e(1) - r_e(1) = "
-             f"({p_G[0]:.4f}, {p_G[1]:.4f}) m, theta = {theta0}; arm 2 by IK: q = "
-             f"({state.q[1][0]:.4f}, {state.q[1][1]:.4f}) rad (printed {arm2_guess}); all at rest")
+    notes = (
+        f"arm 1 at the printed ({arm1_q[0]}, {arm1_q[1]}) rad; object at x_G = x_e(1) - r_e(1) = "
+        f"({p_G[0]:.4f}, {p_G[1]:.4f}) m, theta = {theta0}; arm 2 by IK: q = "
+        f"({state.q[1][0]:.4f}, {state.q[1][1]:.4f}) rad (printed {arm2_guess}); all at rest"
+    )
     return SceneSetup(scene=scene, state=state, notes=notes)
 
 
@@ -138,11 +148,15 @@ def panda_box_scene(
     # grasp frames in the box frame: columns are the TCP's x, y, z axes; z (approach) points into the box
     R0 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # on the -y face, z = +y
     R1 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # on the +y face, z = -y
-    grasps = [Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
-              Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid")]
+    grasps = [
+        Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
+        Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid"),
+    ]
     d = 0.5 * base_separation
-    bases = [pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -d, 0.0])),
-             pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, d, 0.0]))]
+    bases = [
+        pin.SE3(pin.utils.rotate("z", np.pi / 2), np.array([0.0, -d, 0.0])),
+        pin.SE3(pin.utils.rotate("z", -np.pi / 2), np.array([0.0, d, 0.0])),
+    ]
     if third_base_x is not None:
         R2 = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # on the top face, z = -z
         grasps.append(Grasp(arm=2, placement=pin.SE3(R2, np.array([0.0, 0.0, hz])), kind="rigid"))
@@ -153,8 +167,16 @@ def panda_box_scene(
         arms=robots,
         payload=payload,
         grasps=grasps,
-        walls=[Wall(point=np.array([p[0] + hx + wall_gap, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]),
-                    stiffness=wall_stiffness, damping=wall_damping, friction=wall_friction, name="wall")],
+        walls=[
+            Wall(
+                point=np.array([p[0] + hx + wall_gap, 0.0, 0.0]),
+                normal=np.array([-1.0, 0.0, 0.0]),
+                stiffness=wall_stiffness,
+                damping=wall_damping,
+                friction=wall_friction,
+                name="wall",
+            )
+        ],
         gravity=np.array([0.0, 0.0, -gravity]),
         name="two_panda_box" if third_base_x is None else "three_panda_box",
     )
@@ -185,7 +207,15 @@ def two_panda_box_scene(
     ``wall_gap`` (outward normal -x), touched by the box corners. Initial state: IK (from each Panda's default
     pose), at rest.
     """
-    return panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position,
-                           base_separation=base_separation, wall_gap=wall_gap, wall_stiffness=wall_stiffness,
-                           wall_damping=wall_damping, wall_friction=wall_friction, gravity=gravity,
-                           with_geometry=with_geometry)
+    return panda_box_scene(
+        box_size=box_size,
+        box_mass=box_mass,
+        box_position=box_position,
+        base_separation=base_separation,
+        wall_gap=wall_gap,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+        wall_friction=wall_friction,
+        gravity=gravity,
+        with_geometry=with_geometry,
+    )

@@ -7,10 +7,10 @@ impedance on the same task, each with *its own* models (optionally wrong: ``obje
 :func:`run_task` simulates one of them and scores the run (:class:`TaskMetrics`).
 
 Example (two Pandas carry a 2.5 kg box 8 cm beyond a wall; about 2 s of CPU):
-    >>> from mic_pin.tasks import run_task, two_panda_wall_task
+    >>> from mic_pin.scenarios import run_task, two_panda_wall_task
     >>> task = two_panda_wall_task(box_mass=2.5, depth=0.08)
     >>> run = run_task(task, "mic")
-    >>> round(run.metrics.contact_force_steady)      # k_p * 0.08 m, in series with the wall
+    >>> round(run.metrics.contact_force_steady)  # k_p * 0.08 m, in series with the wall
     32
 
 The metrics (units in brackets):
@@ -39,20 +39,20 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.control import Controller
+from mic_pin.core.control import Controller
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap
+from mic_pin.core.payload import Payload
+from mic_pin.core.trajectory import PointToPoint, Trajectory, ee_reference
 from mic_pin.exceptions import InvalidInputError, SimulationError
-from mic_pin.grasp import Grasp
-from mic_pin.grasp_matrix import GraspMap
-from mic_pin.payload import Payload
-from mic_pin.trajectory import PointToPoint, Trajectory, ee_reference
 from mic_pin.validation import as_positive
 
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
-    from mic_pin.estimation import ContactForceEstimator
-    from mic_pin.robots import Robot
+    from mic_pin.core.estimation import ContactForceEstimator
+    from mic_pin.core.robots import Robot
+    from mic_pin.scenarios.scenes import SceneSetup
     from mic_pin.sim import Scene, SimResult, Simulator, State, Wall
-    from mic_pin.sim.scenes import SceneSetup
     from mic_pin.sim.simulator import Integrator
 
 __all__ = [
@@ -86,9 +86,11 @@ def default_gains() -> ImpedanceGains:
     """
     from controllers import ImpedanceGains
 
-    return ImpedanceGains(M_des=np.diag([5.0, 5.0, 5.0, 0.5, 0.5, 0.5]),
-                          k_d=np.diag([200.0, 200.0, 200.0, 20.0, 20.0, 20.0]),
-                          k_p=np.diag([400.0, 400.0, 400.0, 40.0, 40.0, 40.0]))
+    return ImpedanceGains(
+        M_des=np.diag([5.0, 5.0, 5.0, 0.5, 0.5, 0.5]),
+        k_d=np.diag([200.0, 200.0, 200.0, 20.0, 20.0, 20.0]),
+        k_p=np.diag([400.0, 400.0, 400.0, 40.0, 40.0, 40.0]),
+    )
 
 
 @dataclass
@@ -124,15 +126,22 @@ class CooperativeTask:
 
     def __post_init__(self) -> None:
         if not callable(getattr(self.trajectory, "sample", None)):
-            raise InvalidInputError("CooperativeTask.trajectory must have sample(t) -> Reference",
-                                    name="trajectory", value=self.trajectory)
+            raise InvalidInputError(
+                "CooperativeTask.trajectory must have sample(t) -> Reference", name="trajectory", value=self.trajectory
+            )
         if self.gains.dim != 6:
-            raise InvalidInputError(f"CooperativeTask.gains must have 6 rows (full object task), got {self.gains.dim}",
-                                    name="gains", value=self.gains.dim)
+            raise InvalidInputError(
+                f"CooperativeTask.gains must have 6 rows (full object task), got {self.gains.dim}",
+                name="gains",
+                value=self.gains.dim,
+            )
         n = self.scene.n_arms
         if len(self.initial_state.q) != n:
-            raise InvalidInputError(f"initial_state holds {len(self.initial_state.q)} arms, the scene {n}",
-                                    name="initial_state", value=len(self.initial_state.q))
+            raise InvalidInputError(
+                f"initial_state holds {len(self.initial_state.q)} arms, the scene {n}",
+                name="initial_state",
+                value=len(self.initial_state.q),
+            )
         self.duration = as_positive(self.duration, "CooperativeTask.duration")
 
     @property
@@ -162,8 +171,8 @@ class CooperativeTask:
                 (:class:`controllers.PerArmImpedance`).
             object_mass_scale: The controller believes the object's mass and inertia are this factor times the
                 truth (> 0); per-arm impedance has no object model and ignores it.
-            arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.arm.Arm.with_mass_scale`).
-            estimator: Contact-force estimator (name or instance, see :func:`mic_pin.estimation.make_estimator`)
+            arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.core.arm.Arm.with_mass_scale`).
+            estimator: Contact-force estimator (name or instance, see :func:`mic_pin.core.estimation.make_estimator`)
                 for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
@@ -172,18 +181,21 @@ class CooperativeTask:
             NotPositiveError: a non-positive mass scale.
         """
         from controllers import MIC, OIC, PerArmImpedance, PostureTask
-        from mic_pin.arm import Arm
+        from mic_pin.core.arm import Arm
 
         if kind not in CONTROLLER_KINDS:
-            raise InvalidInputError(f"unknown controller kind {kind!r}; valid: {', '.join(CONTROLLER_KINDS)}",
-                                    name="kind", value=kind)
+            raise InvalidInputError(
+                f"unknown controller kind {kind!r}; valid: {', '.join(CONTROLLER_KINDS)}", name="kind", value=kind
+            )
         s_obj = as_positive(object_mass_scale, "object_mass_scale")
         s_arm = as_positive(arm_mass_scale, "arm_mass_scale")
         arms = [Arm(r, task="full") for r in self.scene.robots]
         if s_arm != 1.0:
             arms = [a.with_mass_scale(s_arm) for a in arms]
-        posture = [PostureTask(q0=np.array(q, dtype=float), kp=self.posture_kp, kd=self.posture_kd)
-                   for q in self.initial_state.q]
+        posture = [
+            PostureTask(q0=np.array(q, dtype=float), kp=self.posture_kp, kd=self.posture_kd)
+            for q in self.initial_state.q
+        ]
         grasps = list(self.scene.grasps)
         if kind == "impedance":
             return PerArmImpedance(arms, grasps, self.trajectory, self.gains, posture=posture, **kwargs)
@@ -191,12 +203,14 @@ class CooperativeTask:
         model = Payload(mass=true.mass * s_obj, inertia=true.inertia * s_obj, shape=true.shape, name=true.name)
         common: dict[str, Any] = {"posture": posture, "gravity": self.scene.gravity, **kwargs}
         if kind == "mic":
-            return MIC(arms, model, grasps, self.trajectory, self.gains,
-                       estimator=estimator or "velocity_difference", **common)
+            return MIC(
+                arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "velocity_difference", **common
+            )
         return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "commanded", **common)
 
-    def simulator(self, dt: float = 1e-3, control_period: float | None = None,
-                  integrator: Integrator = "rk4", **kwargs: Any) -> Simulator:
+    def simulator(
+        self, dt: float = 1e-3, control_period: float | None = None, integrator: Integrator = "rk4", **kwargs: Any
+    ) -> Simulator:
         """A :class:`mic_pin.sim.Simulator` of this task's scene (physics step ``dt`` [s], control period [s])."""
         from mic_pin.sim import Simulator
 
@@ -239,6 +253,7 @@ class CooperativeTask:
 # Ready-made tasks
 # ----------------------------------------------------------------------------------------------------------------
 
+
 def wall_push_goal(start: pin.SE3, wall: Wall, contact_points: np.ndarray, depth: float) -> pin.SE3:
     """The object pose that puts its leading contact point ``depth`` [m] beyond ``wall`` (same orientation).
 
@@ -253,17 +268,32 @@ def wall_push_goal(start: pin.SE3, wall: Wall, contact_points: np.ndarray, depth
     return pin.SE3(start.rotation.copy(), start.translation + shift)
 
 
-def _wall_push_task(setup: SceneSetup, name: str, depth: float, move_time: float, duration: float,
-                    gains: ImpedanceGains | None, describe: Callable[[pin.SE3, pin.SE3], str]) -> CooperativeTask:
+def _wall_push_task(
+    setup: SceneSetup,
+    name: str,
+    depth: float,
+    move_time: float,
+    duration: float,
+    gains: ImpedanceGains | None,
+    describe: Callable[[pin.SE3, pin.SE3], str],
+) -> CooperativeTask:
     """The task of pushing the object of ``setup`` from its initial pose into the scene's first wall: a
     point-to-point reference of ``move_time`` [s] ending ``depth`` [m] beyond it (:func:`wall_push_goal`), then a
-    hold; ``describe(start, goal)`` gives the description."""
+    hold; ``describe(start, goal)`` gives the description.
+    """
     scene = setup.scene
     x0 = setup.state.object_pose
     goal = wall_push_goal(x0, scene.walls[0], np.asarray(scene.contact_points), depth)
     return CooperativeTask(
-        name=name, scene=scene, initial_state=setup.state, trajectory=PointToPoint(x0, goal, move_time),
-        gains=gains or default_gains(), duration=duration, wall_depth=depth, description=describe(x0, goal))
+        name=name,
+        scene=scene,
+        initial_state=setup.state,
+        trajectory=PointToPoint(x0, goal, move_time),
+        gains=gains or default_gains(),
+        duration=duration,
+        wall_depth=depth,
+        description=describe(x0, goal),
+    )
 
 
 def two_panda_wall_task(
@@ -280,7 +310,7 @@ def two_panda_wall_task(
     gains: ImpedanceGains | None = None,
     with_geometry: bool = False,
 ) -> CooperativeTask:
-    """Two Pandas with rigid grasps carry a box into a wall (:func:`mic_pin.sim.scenes.two_panda_box_scene`).
+    """Two Pandas with rigid grasps carry a box into a wall (:func:`mic_pin.scenarios.scenes.two_panda_box_scene`).
 
     The box starts ``wall_gap`` [m] from the wall; a minimum-jerk segment of ``move_time`` [s] ends with its front
     face ``depth`` [m] beyond the wall plane (the object never gets there: it hits the wall and settles against
@@ -296,15 +326,30 @@ def two_panda_wall_task(
         gains: Impedance (default :func:`default_gains`).
         with_geometry: Load meshes (for replays).
     """
-    from mic_pin.sim.scenes import panda_box_scene
+    from mic_pin.scenarios.scenes import panda_box_scene
 
-    setup = panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position, wall_gap=wall_gap,
-                            wall_stiffness=wall_stiffness, wall_damping=wall_damping, with_geometry=with_geometry)
+    setup = panda_box_scene(
+        box_size=box_size,
+        box_mass=box_mass,
+        box_position=box_position,
+        wall_gap=wall_gap,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+        with_geometry=with_geometry,
+    )
     return _wall_push_task(
-        setup, "two_panda_wall", depth, move_time, duration, gains,
-        lambda x0, goal: f"two Pandas, rigid grasps, {box_mass:g} kg box moved "
-                         f"{goal.translation[0] - x0.translation[0]:.3g} m in {move_time:g} s into a wall "
-                         f"{wall_gap:g} m ahead (reference {depth:g} m beyond it)")
+        setup,
+        "two_panda_wall",
+        depth,
+        move_time,
+        duration,
+        gains,
+        lambda x0, goal: (
+            f"two Pandas, rigid grasps, {box_mass:g} kg box moved "
+            f"{goal.translation[0] - x0.translation[0]:.3g} m in {move_time:g} s into a wall "
+            f"{wall_gap:g} m ahead (reference {depth:g} m beyond it)"
+        ),
+    )
 
 
 def three_panda_wall_task(
@@ -328,23 +373,40 @@ def three_panda_wall_task(
     Arms 0 and 1 stand as in :func:`two_panda_wall_task`; arm 2's base is at (``third_base_x``, 0, 0) facing +x,
     behind the box, its hand on the top face pointing down (the Panda's home orientation). (A hand on the rear face
     pointing +x does not fit: the Panda cannot fold its wrist that close to its base.) The scene is
-    :func:`mic_pin.sim.scenes.panda_box_scene` with its third arm (built with the :class:`mic_pin.sim.Scene` API).
+    :func:`mic_pin.scenarios.scenes.panda_box_scene` with its third arm (built with the :class:`mic_pin.sim.Scene` API).
     Other arguments as :func:`two_panda_wall_task`.
     """
-    from mic_pin.sim.scenes import panda_box_scene
+    from mic_pin.scenarios.scenes import panda_box_scene
 
-    setup = panda_box_scene(box_size=box_size, box_mass=box_mass, box_position=box_position,
-                            base_separation=side_separation, third_base_x=third_base_x, wall_gap=wall_gap,
-                            wall_stiffness=wall_stiffness, wall_damping=wall_damping, with_geometry=with_geometry)
+    setup = panda_box_scene(
+        box_size=box_size,
+        box_mass=box_mass,
+        box_position=box_position,
+        base_separation=side_separation,
+        third_base_x=third_base_x,
+        wall_gap=wall_gap,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+        with_geometry=with_geometry,
+    )
     return _wall_push_task(
-        setup, "three_panda_wall", depth, move_time, duration, gains,
-        lambda x0, goal: f"three Pandas (two at the sides, one behind on the top face), rigid grasps, {box_mass:g} kg "
-                         f"box pushed into a wall {wall_gap:g} m ahead (reference {depth:g} m beyond it)")
+        setup,
+        "three_panda_wall",
+        depth,
+        move_time,
+        duration,
+        gains,
+        lambda x0, goal: (
+            f"three Pandas (two at the sides, one behind on the top face), rigid grasps, {box_mass:g} kg "
+            f"box pushed into a wall {wall_gap:g} m ahead (reference {depth:g} m beyond it)"
+        ),
+    )
 
 
 # ----------------------------------------------------------------------------------------------------------------
 # Running and scoring
 # ----------------------------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class TaskMetrics:
@@ -514,8 +576,16 @@ def run_task(
     wall = time.perf_counter() - start
     series = task_series(task, result)
     predicted = task.predicted_steady_force(kind) if kind in CONTROLLER_KINDS else None
-    metrics = evaluate_run(task, result, series, error=err, predicted=predicted, steady_window=steady_window,
-                           rest_speed=rest_speed, wall_time=wall)
+    metrics = evaluate_run(
+        task,
+        result,
+        series,
+        error=err,
+        predicted=predicted,
+        steady_window=steady_window,
+        rest_speed=rest_speed,
+        wall_time=wall,
+    )
     return TaskRun(task=task, label=name, result=result, series=series, metrics=metrics)
 
 
@@ -539,8 +609,15 @@ def task_series(task: CooperativeTask, result: SimResult) -> TaskSeries:
     cf = np.asarray(result["contact_force"], dtype=float)
     fn = cf[:, :3] @ wall.normal if wall is not None else np.linalg.norm(cf[:, :3], axis=1)
     f_int, n_int = internal_force_series(task.scene.grasps, result, ee_pos)
-    return TaskSeries(t=t, object_error=e_obj, object_rotation_error=e_rot, ee_error=ee, contact_normal=fn,
-                      internal_force=f_int, internal_moment=n_int)
+    return TaskSeries(
+        t=t,
+        object_error=e_obj,
+        object_rotation_error=e_rot,
+        ee_error=ee,
+        contact_normal=fn,
+        internal_force=f_int,
+        internal_moment=n_int,
+    )
 
 
 def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]:
@@ -557,8 +634,9 @@ def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]
     return out
 
 
-def internal_force_series(grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray]
-                          ) -> tuple[np.ndarray, np.ndarray]:
+def internal_force_series(
+    grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
     """Norms of the force and moment rows of (1 - G#G) F_e for the measured wrist wrenches, per tick.
 
     Each measured wrench (on the object, at EE i's origin, world-aligned) is moved to its grasp point at the
@@ -599,9 +677,17 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
 
 
-def evaluate_run(task: CooperativeTask, result: SimResult, series: TaskSeries | None = None, *,
-                 error: str | None = None, predicted: float | None = None, steady_window: float = 0.3,
-                 rest_speed: float = 5e-3, wall_time: float = math.nan) -> TaskMetrics:
+def evaluate_run(
+    task: CooperativeTask,
+    result: SimResult,
+    series: TaskSeries | None = None,
+    *,
+    error: str | None = None,
+    predicted: float | None = None,
+    steady_window: float = 0.3,
+    rest_speed: float = 5e-3,
+    wall_time: float = math.nan,
+) -> TaskMetrics:
     """Score a recorded run (see :class:`TaskMetrics`)."""
     s = series if series is not None else task_series(task, result)
     t = s.t

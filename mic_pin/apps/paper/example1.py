@@ -55,11 +55,18 @@ def run_example1(kp: float, dt: float = DT, t_end: float = T_END, progress: bool
     gains = ImpedanceGains(kp=kp)
     steps = round(t_end / dt)
     runs: dict[str, ChainRun] = {}
-    with tqdm(total=steps * len(LAWS), desc=f"example1 kp={kp:g} dt={dt:g}", unit="step", file=sys.stderr,
-              disable=not progress, leave=False) as bar:
+    with tqdm(
+        total=steps * len(LAWS),
+        desc=f"example1 kp={kp:g} dt={dt:g}",
+        unit="step",
+        file=sys.stderr,
+        disable=not progress,
+        leave=False,
+    ) as bar:
         for name in LAWS:
-            runs[name] = simulate(make_law(name, PAPER_CHAIN, gains), PAPER_CHAIN, t_end=t_end, dt=dt,
-                                  progress=bar.update)
+            runs[name] = simulate(
+                make_law(name, PAPER_CHAIN, gains), PAPER_CHAIN, t_end=t_end, dt=dt, progress=bar.update
+            )
     return runs
 
 
@@ -144,8 +151,9 @@ def replay_example1(
     rows = {"mic": -0.2, "oic": 0.2}  # y of each chain [m]
     face = 0.5 * sizes["m3"]
     vis["obstacle"].set_object(mg.Box([0.01, 0.8, 0.3]), mg.MeshLambertMaterial(color=0x888888, opacity=0.6))
-    vis["obstacle"].set_transform(np.array([[1, 0, 0, xw + face + 0.005], [0, 1, 0, 0], [0, 0, 1, 0.15],
-                                            [0, 0, 0, 1.0]]))
+    vis["obstacle"].set_transform(
+        np.array([[1, 0, 0, xw + face + 0.005], [0, 1, 0, 0], [0, 0, 1, 0.15], [0, 0, 0, 1.0]])
+    )
     anim = Animation(default_framerate=fps)
     for law, r in runs.items():
         idx = sample_indices(r.t, fps)
@@ -154,16 +162,22 @@ def replay_example1(
             node = vis[f"{law}/{name}"]
             node.set_object(mg.Box([sizes[name]] * 3), mg.MeshLambertMaterial(color=colors.get(law, 0x2CA02C)))
             offset = -0.5 * sizes[name] + face if name == "m3" else 0.0
-            pos = np.column_stack([r.x[idx, k] + offset, np.full(idx.size, rows.get(law, 0.0)),
-                                   np.full(idx.size, 0.05)])
+            pos = np.column_stack(
+                [r.x[idx, k] + offset, np.full(idx.size, rows.get(law, 0.0)), np.full(idx.size, 0.05)]
+            )
             add_track(anim, node.path, "position", "vector3", frames, pos)
         bar = vis[f"{law}/contact_force"]
         bar.set_object(mg.Box([1.0, 0.02, 0.02]), mg.MeshLambertMaterial(color=0xD62728))
         length = np.maximum(force_scale * np.abs(r.contact_force[idx]), 1e-4)  # [m]
         add_track(anim, bar.path, "scale", "vector3", frames, np.column_stack([length, np.ones((idx.size, 2))]))
-        add_track(anim, bar.path, "position", "vector3", frames,
-                  np.column_stack([xw + face - 0.5 * length, np.full(idx.size, rows.get(law, 0.0)),
-                                   np.full(idx.size, 0.16)]))
+        add_track(
+            anim,
+            bar.path,
+            "position",
+            "vector3",
+            frames,
+            np.column_stack([xw + face - 0.5 * length, np.full(idx.size, rows.get(law, 0.0)), np.full(idx.size, 0.16)]),
+        )
     vis.set_animation(anim, play=True, repetitions=1)
     # Meshcat's orbit controls aim at the origin: shift the scene by -target and put the camera at
     # position - target, in the viewer's y-up frame (x, z, -y).

@@ -1,7 +1,7 @@
 """Friction demo: two Pandas hold a box by frictional contacts and carry it into a wall, MIC with and without the
 internal-force QP.
 
-The plant (:func:`mic_pin.tasks.two_panda_wall_task`: rigid, bilateral grasps on the box's ±y faces) never lets a
+The plant (:func:`mic_pin.scenarios.two_panda_wall_task`: rigid, bilateral grasps on the box's ±y faces) never lets a
 hand slip, but each hand is *modelled* as a soft-finger contact (:class:`SoftFingerContact`: Coulomb coefficient
 mu, torsional coefficient gamma, normal into the box). At every tick the true wrist wrench (the wrench the EE
 applies on the box, world-aligned at the EE origin, which the rigid grasp holds on the grasp point) is expressed in
@@ -20,12 +20,13 @@ A negative margin means a real frictional contact would slip there. The task run
   squeeze, the box's weight and the wall's push are carried by tangential force alone: f_n = 0, so m_t < 0.
 
 The sample at t = 0 is left out of the margins: it is the wrench under the torque held before the first command
-acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command); :func:`mic_pin.tasks.run_task`
+acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command); :func:`mic_pin.scenarios.run_task`
 warm-starts the plant, so that torque is the controller's own first command, not zero.
 
 Example (about 5 s of CPU)::
 
-    from mic_pin.friction_demo import FrictionDemoSettings, run_friction_demo
+    from mic_pin.apps.friction_demo import FrictionDemoSettings, run_friction_demo
+
     res = run_friction_demo(FrictionDemoSettings(), out="out/friction")
     res.metrics["qp"]["min_margin"], res.metrics["min_norm"]["min_margin"]
 """
@@ -45,7 +46,7 @@ import pinocchio as pin
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.internal_forces.contacts import SoftFingerContact, friction_margins
 from mic_pin.internal_forces.mic_solver import FrictionQPSolver, FrictionQPStats, QPDiagnostics
-from mic_pin.tasks import CooperativeTask, TaskRun, run_task, two_panda_wall_task
+from mic_pin.scenarios import CooperativeTask, TaskRun, run_task, two_panda_wall_task
 
 if TYPE_CHECKING:
     from mic_pin.sim import SimResult
@@ -146,7 +147,7 @@ class FrictionRun:
 
     Attributes:
         variant: ``"qp"`` or ``"min_norm"``.
-        run: The :class:`mic_pin.tasks.TaskRun` (record, series, metrics).
+        run: The :class:`mic_pin.scenarios.TaskRun` (record, series, metrics).
         margins: The :class:`MarginSeries` of the true wrist wrenches.
         stats: The QP's counters (None for min-norm).
     """
@@ -178,23 +179,35 @@ class FrictionDemoResult:
 
 def friction_contacts(settings: FrictionDemoSettings) -> list[SoftFingerContact]:
     """The two hands as soft-finger contacts: arm 0 on the -y face (normal +y into the box), arm 1 on the +y face
-    (normal -y); normals in the box frame, pyramids oriented with t1 = +x (the push direction)."""
-    kw: dict[str, Any] = {"mu": settings.mu, "gamma": settings.gamma, "f_min": settings.f_min,
-                          "f_max": settings.f_max, "facets": settings.facets, "margin": settings.margin,
-                          "tangent": np.array([1.0, 0.0, 0.0])}
+    (normal -y); normals in the box frame, pyramids oriented with t1 = +x (the push direction).
+    """
+    kw: dict[str, Any] = {
+        "mu": settings.mu,
+        "gamma": settings.gamma,
+        "f_min": settings.f_min,
+        "f_max": settings.f_max,
+        "facets": settings.facets,
+        "margin": settings.margin,
+        "tangent": np.array([1.0, 0.0, 0.0]),
+    }
     return [SoftFingerContact(normal=np.array([0.0, s, 0.0]), **kw) for s in (1.0, -1.0)]
 
 
 def friction_task(settings: FrictionDemoSettings) -> CooperativeTask:
     """The two-Panda wall task with the settings' box, wall and approach (rigid grasps on the ±y faces)."""
-    return two_panda_wall_task(box_mass=settings.box_mass, depth=settings.depth, wall_gap=settings.wall_gap,
-                               move_time=settings.move_time, duration=settings.duration,
-                               wall_stiffness=settings.wall_stiffness, wall_damping=settings.wall_damping,
-                               with_geometry=settings.with_geometry)
+    return two_panda_wall_task(
+        box_mass=settings.box_mass,
+        depth=settings.depth,
+        wall_gap=settings.wall_gap,
+        move_time=settings.move_time,
+        duration=settings.duration,
+        wall_stiffness=settings.wall_stiffness,
+        wall_damping=settings.wall_damping,
+        with_geometry=settings.with_geometry,
+    )
 
 
-def margin_series(result: SimResult, contacts: Sequence[SoftFingerContact], *, skip_first: bool = True
-                  ) -> MarginSeries:
+def margin_series(result: SimResult, contacts: Sequence[SoftFingerContact], *, skip_first: bool = True) -> MarginSeries:
     """Friction margins of the recorded TRUE wrist wrenches ``wrist_wrench_true{i}`` in each contact's frame.
 
     Args:
@@ -205,8 +218,9 @@ def margin_series(result: SimResult, contacts: Sequence[SoftFingerContact], *, s
     t = np.asarray(result["t"], dtype=float)
     quat = np.asarray(result["object_quaternion"], dtype=float)
     n = len(contacts)
-    keys = [f"wrist_wrench_true{i}" if f"wrist_wrench_true{i}" in result.series else f"wrist_wrench{i}"
-            for i in range(n)]
+    keys = [
+        f"wrist_wrench_true{i}" if f"wrist_wrench_true{i}" in result.series else f"wrist_wrench{i}" for i in range(n)
+    ]
     W = np.stack([np.asarray(result[k], dtype=float) for k in keys], axis=1)  # (T, n, 6)
     start = 1 if skip_first and t.shape[0] > 1 else 0
     T = t.shape[0] - start
@@ -220,32 +234,60 @@ def margin_series(result: SimResult, contacts: Sequence[SoftFingerContact], *, s
         out["ft"][j] = np.array([c.mu for c in contacts]) * fm.normal_force - fm.tangential
         out["tors"][j, list(fm.torsional_index)] = fm.torsional
         out["tilt"][j, list(fm.torsional_index)] = fm.tangential_torque
-    return MarginSeries(t=t[start:], tangential=out["tan"], torsional=out["tors"], normal_force=out["fn"],
-                        tangential_force=out["ft"], tangential_torque=out["tilt"])
+    return MarginSeries(
+        t=t[start:],
+        tangential=out["tan"],
+        torsional=out["tors"],
+        normal_force=out["fn"],
+        tangential_force=out["ft"],
+        tangential_torque=out["tilt"],
+    )
 
 
-def run_variant(task: CooperativeTask, contacts: Sequence[SoftFingerContact], variant: str,
-                settings: FrictionDemoSettings, *, progress: bool = False) -> FrictionRun:
+def run_variant(
+    task: CooperativeTask,
+    contacts: Sequence[SoftFingerContact],
+    variant: str,
+    settings: FrictionDemoSettings,
+    *,
+    progress: bool = False,
+) -> FrictionRun:
     """Simulate one variant (``"qp"`` or ``"min_norm"``) of the task and compute its margins.
 
     Raises:
         InvalidInputError: unknown variant.
     """
     if variant not in VARIANTS:
-        raise InvalidInputError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}", name="variant",
-                                value=variant)
+        raise InvalidInputError(
+            f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}", name="variant", value=variant
+        )
     stats: FrictionQPStats | None = None
     if variant == "qp":
-        limits = ([np.asarray(r.model.effortLimit, dtype=float) for r in task.scene.robots] if settings.torque_limits
-                  else None)
+        limits = (
+            [np.asarray(r.model.effortLimit, dtype=float) for r in task.scene.robots]
+            if settings.torque_limits
+            else None
+        )
         solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver, torque_limits=limits)
         ctl: Any = QPDiagnostics(task.make_controller("mic", internal_force_solver=solver), solver)
-        run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
-                       label=_LABELS[variant], progress=progress)
+        run = run_task(
+            task,
+            ctl,
+            dt=settings.dt,
+            integrator=settings.integrator,  # type: ignore[arg-type]
+            label=_LABELS[variant],
+            progress=progress,
+        )
         stats = solver.stats
     else:
-        run = run_task(task, "mic", dt=settings.dt, integrator=settings.integrator,  # type: ignore[arg-type]
-                       label=_LABELS[variant], progress=progress)
+        run = run_task(
+            task,
+            "mic",
+            dt=settings.dt,
+            integrator=settings.integrator,  # type: ignore[arg-type]
+            label=_LABELS[variant],
+            progress=progress,
+        )
     return FrictionRun(variant=variant, run=run, margins=margin_series(run.result, contacts), stats=stats)
 
 
@@ -273,17 +315,27 @@ def _variant_metrics(fr: FrictionRun) -> dict[str, Any]:
         s = fr.stats
         times = np.asarray(s.solve_times) * 1e6
         planned = np.asarray(fr.run.result["ctrl/qp_margin"], dtype=float)
-        out.update({
-            "qp_calls": s.calls, "qp_found": s.found, "qp_fallback": s.fallback, "qp_fallback_reasons": s.reasons,
-            "qp_solve_time_median_us": float(np.median(times)) if times.size else math.nan,
-            "qp_solve_time_p99_us": float(np.percentile(times, 99)) if times.size else math.nan,
-            "planned_min_margin": [float(x) for x in planned.min(axis=0)],
-        })
+        out.update(
+            {
+                "qp_calls": s.calls,
+                "qp_found": s.found,
+                "qp_fallback": s.fallback,
+                "qp_fallback_reasons": s.reasons,
+                "qp_solve_time_median_us": float(np.median(times)) if times.size else math.nan,
+                "qp_solve_time_p99_us": float(np.percentile(times, 99)) if times.size else math.nan,
+                "planned_min_margin": [float(x) for x in planned.min(axis=0)],
+            }
+        )
     return out
 
 
-def run_friction_demo(settings: FrictionDemoSettings | None = None, out: str | Path | None = None, *,
-                      variants: Sequence[str] = VARIANTS, progress: bool = False) -> FrictionDemoResult:
+def run_friction_demo(
+    settings: FrictionDemoSettings | None = None,
+    out: str | Path | None = None,
+    *,
+    variants: Sequence[str] = VARIANTS,
+    progress: bool = False,
+) -> FrictionDemoResult:
     """Run the variants, compute the metrics and (with ``out``) write ``fig_friction_margins.png`` and
     ``friction_metrics.json``.
 
@@ -325,7 +377,8 @@ def _clean(x: Any) -> Any:
 
 def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> Any:
     """Margins, normal forces and the wall's force over time for every variant; saved to ``path`` when given
-    (returns the path), else the matplotlib figure is returned."""
+    (returns the path), else the matplotlib figure is returned.
+    """
     from mic_pin.viz.figures import pyplot
 
     plt = pyplot()  # the user's backend is left alone (matplotlib goes headless by itself without a display)
@@ -335,8 +388,12 @@ def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> 
     for v, fr in res.runs.items():
         m = fr.margins
         for i in range(m.tangential.shape[1]):
-            kw: dict[str, Any] = {"color": _COLORS.get(v, "k"), "ls": styles[i % 2], "lw": 1.4,
-                                  "label": f"{_LABELS.get(v, v)}, hand {i}"}
+            kw: dict[str, Any] = {
+                "color": _COLORS.get(v, "k"),
+                "ls": styles[i % 2],
+                "lw": 1.4,
+                "label": f"{_LABELS.get(v, v)}, hand {i}",
+            }
             axes[0].plot(m.t, m.tangential[:, i], **kw)
             axes[1].plot(m.t, m.torsional[:, i], **kw)
             axes[2].plot(m.t, m.normal_force[:, i], **kw)
@@ -350,8 +407,10 @@ def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> 
             ax.axvline(t_c, color="gray", ls=":", lw=1.0)
     st = res.settings
     axes[0].set_ylabel("friction margin\nmu f_n - |f_t| [N]")
-    axes[0].set_title(f"Two Pandas hold a {st.box_mass:g} kg box by friction (mu = {st.mu:g}, gamma = {st.gamma:g} m) "
-                      f"and push it into a wall (dotted: impact)")
+    axes[0].set_title(
+        f"Two Pandas hold a {st.box_mass:g} kg box by friction (mu = {st.mu:g}, gamma = {st.gamma:g} m) "
+        f"and push it into a wall (dotted: impact)"
+    )
     axes[1].set_ylabel("torsional margin\ngamma f_n - |tau_n| [N m]")
     axes[2].set_ylabel("normal force f_n [N]")
     axes[3].set_ylabel("wall force [N]")
@@ -377,21 +436,26 @@ def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
             continue
         m = metrics[v]
         mm = ", ".join(f"{x:.2f}" for x in m["min_margin"])
-        lines.append(f"{_LABELS[v]}: min friction margin per hand [{mm}] N at t = {m['min_margin_time']:.3f} s; "
-                     f"min torsional margin {min(m['min_torsional_margin']):.3f} N m; normal force "
-                     f"{min(m['normal_force_min']):.1f} .. {max(m['normal_force_max']):.1f} N; wall force peak "
-                     f"{m['contact_force_peak']:.0f} N")
+        lines.append(
+            f"{_LABELS[v]}: min friction margin per hand [{mm}] N at t = {m['min_margin_time']:.3f} s; "
+            f"min torsional margin {min(m['min_torsional_margin']):.3f} N m; normal force "
+            f"{min(m['normal_force_min']):.1f} .. {max(m['normal_force_max']):.1f} N; wall force peak "
+            f"{m['contact_force_peak']:.0f} N"
+        )
         if "qp_calls" in m:
-            lines.append(f"  QP: {m['qp_calls']} ticks, found {m['qp_found']}, fallback {m['qp_fallback']}; "
-                         f"{m['qp_solve_time_median_us']:.0f} us median per tick (p99 {m['qp_solve_time_p99_us']:.0f}"
-                         f" us); planned min margin {min(m['planned_min_margin']):.2f} N")
+            lines.append(
+                f"  QP: {m['qp_calls']} ticks, found {m['qp_found']}, fallback {m['qp_fallback']}; "
+                f"{m['qp_solve_time_median_us']:.0f} us median per tick (p99 {m['qp_solve_time_p99_us']:.0f}"
+                f" us); planned min margin {min(m['planned_min_margin']):.2f} N"
+            )
     return lines
 
 
 def run_cli(args: Any) -> dict[str, Any]:
     """Entry point of ``mic-pin friction``: both variants, ``fig_friction_margins.png``, ``metrics.json`` and
-    ``replay.html`` (the QP run) in ``args.out``; returns the metrics."""
-    from mic_pin.demo import task_replay
+    ``replay.html`` (the QP run) in ``args.out``; returns the metrics.
+    """
+    from mic_pin.apps.demo import task_replay
 
     out = Path(args.out)
     settings = FrictionDemoSettings.fast() if getattr(args, "fast", False) else FrictionDemoSettings()
@@ -400,32 +464,40 @@ def run_cli(args: Any) -> dict[str, Any]:
     metrics = _clean(res.metrics)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
     if "qp" in res.runs:
-        task_replay(res.runs["qp"].run, out / "replay.html",
-                    title="mic-pin friction: two Pandas, MIC with the internal-force QP")
+        task_replay(
+            res.runs["qp"].run,
+            out / "replay.html",
+            title="mic-pin friction: two Pandas, MIC with the internal-force QP",
+        )
     print("\n".join(summary_lines(res.metrics)))
     return dict(metrics)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mic_pin.friction_demo [--out DIR] [--fast] [--set key=value ...]``: run, print, write files."""
+    """``python -m mic_pin.apps.friction_demo [--out DIR] [--fast] [--set key=value ...]``: run, print, write files."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m mic_pin.friction_demo", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m mic_pin.apps.friction_demo", description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="out/friction", help="output folder (figure, metrics JSON)")
     parser.add_argument("--fast", action="store_true", help="the short run of FrictionDemoSettings.fast()")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a FrictionDemoSettings field, e.g. --set mu=0.3 --set wall_stiffness=1e5")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a FrictionDemoSettings field, e.g. --set mu=0.3 --set wall_stiffness=1e5",
+    )
     args = parser.parse_args(argv)
     overrides: dict[str, Any] = {}
     fields = FrictionDemoSettings.__dataclass_fields__
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
-            raise InvalidInputError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}",
-                                    name="set", value=item)
+            raise InvalidInputError(
+                f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}", name="set", value=item
+            )
         default = getattr(FrictionDemoSettings(), key)
-        overrides[key] = (value.lower() in ("1", "true", "yes")) if isinstance(default, bool) else \
-            type(default)(value)
+        overrides[key] = (value.lower() in ("1", "true", "yes")) if isinstance(default, bool) else type(default)(value)
     settings = FrictionDemoSettings.fast(**overrides) if args.fast else FrictionDemoSettings(**overrides)
     res = run_friction_demo(settings, out=args.out)
     print("\n".join(summary_lines(res.metrics)))

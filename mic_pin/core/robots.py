@@ -5,7 +5,7 @@ cmeel; :func:`example_robot_data_share` finds it from the distribution's own fil
 virtual environments.
 
 Example:
-    >>> from mic_pin.robots import load_robot
+    >>> from mic_pin.core.robots import load_robot
     >>> import pinocchio as pin
     >>> panda = load_robot("panda", base=pin.SE3(np.eye(3), np.array([0.0, -0.4, 0.0])), prefix="left_")
     >>> panda.model.nv  # fingers locked
@@ -164,11 +164,17 @@ def example_robot_data_share() -> Path:
 
 
 def project_urdf_dir() -> Path:
-    """This repository's ``urdf/`` folder (the paper's planar arms); ``$MIC_PIN_URDF_DIR`` overrides it."""
+    """The folder of the URDFs mic-pin ships (the paper's planar arms); ``$MIC_PIN_URDF_DIR`` overrides it.
+
+    Installed from a wheel, that is the package data ``mic_pin/urdf/``; in a source checkout (editable install or
+    ``PYTHONPATH``) it is the checkout's ``urdf/`` folder, the source of truth the wheel copies.
+    """
     env = os.environ.get("MIC_PIN_URDF_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parent.parent / "urdf"
+    package = Path(__file__).resolve().parents[1]
+    shipped = package / "urdf"
+    return shipped if shipped.is_dir() else package.parent / "urdf"
 
 
 def _apply_base(model: pin.Model, geoms: Sequence[pin.GeometryModel | None], base: pin.SE3) -> None:
@@ -337,7 +343,6 @@ def load_robot(
         urdf_path=Path(urdf),
         package_dirs=pkg,
     )
-
 
 
 def scaled_copy(robot: Robot, mass_scale: float | Sequence[float] | np.ndarray) -> Robot:

@@ -26,8 +26,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.grasp import Grasp
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.grasp import Grasp
 from mic_pin.validation import as_positive
 
 __all__ = [
@@ -191,8 +191,11 @@ class TrajectorySequence:
         segs = list(segments)
         durs = [float(d) for d in durations]
         if not segs or len(durs) not in (len(segs), len(segs) - 1):
-            raise InvalidInputError("TrajectorySequence needs segments and one duration per segment (the last "
-                                    "may be omitted)", name="durations", value=durations)
+            raise InvalidInputError(
+                "TrajectorySequence needs segments and one duration per segment (the last may be omitted)",
+                name="durations",
+                value=durations,
+            )
         if any(not (d > 0) for d in durs):
             raise InvalidInputError(f"durations must be > 0, got {durs}", name="durations", value=durs)
         if len(durs) == len(segs) - 1:
@@ -211,6 +214,7 @@ class TrajectorySequence:
 # ---------------------------------------------------------------------------------------------------------------
 # Grasp constraints (25)
 # ---------------------------------------------------------------------------------------------------------------
+
 
 def ee_offset(grasp: Grasp) -> pin.SE3:
     """The EE frame's nominal placement in the object CoM frame implied by the grasp (25).

@@ -1,6 +1,6 @@
 """One arm's task-space dynamics state: pose, twist, Jacobian, inertia, bias, task-space inertia and bias.
 
-:class:`Arm` wraps a :class:`~mic_pin.robots.Robot` (its Pinocchio model, a private ``pin.Data`` and its
+:class:`Arm` wraps a :class:`~mic_pin.core.robots.Robot` (its Pinocchio model, a private ``pin.Data`` and its
 end-effector frame) and a *task selection* (which rows of the EE twist are controlled). :meth:`Arm.update`
 computes, once per control tick, every quantity of the paper's task-space dynamics (eq. 9b), generalised to
 redundant arms in the operational-space form:
@@ -34,7 +34,7 @@ Gravity is the model's (``model.gravity``, -9.81 z by default): it enters C. The
 z, so it does nothing to them.
 
 Example:
-    >>> from mic_pin.robots import load_robot
+    >>> from mic_pin.core.robots import load_robot
     >>> arm = Arm(load_robot("ur5", with_geometry=False))
     >>> arm.update(arm.robot.q0, np.zeros(arm.nv))
     >>> arm.Lambda.shape
@@ -53,8 +53,8 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
+from mic_pin.core.robots import Robot, scaled_copy
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
-from mic_pin.robots import Robot, scaled_copy
 
 __all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "TaskSelection"]
 
@@ -124,11 +124,11 @@ class Arm:
         try:
             lam = float(damping)
         except (TypeError, ValueError) as e:
-            raise InvalidInputError(f"damping must be a float >= 0, got {damping!r}", name="damping",
-                                    value=damping) from e
+            raise InvalidInputError(
+                f"damping must be a float >= 0, got {damping!r}", name="damping", value=damping
+            ) from e
         if not np.isfinite(lam) or lam < 0.0:
-            raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}", name="damping",
-                                    value=damping)
+            raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}", name="damping", value=damping)
         self.robot = robot
         self.model: pin.Model = robot.model
         self.data: pin.Data = robot.model.createData()
@@ -165,14 +165,22 @@ class Arm:
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
         self._lazy: dict[str, Any] = {
-            "twist": np.zeros(m), "HinvJt": np.zeros((nv, m)), "H": np.zeros((nv, nv)), "Lambda": np.zeros((m, m)),
-            "Jbar": np.zeros((nv, m)), "C_tilde": np.zeros(m), "N": np.eye(nv), "cond": math.nan,
+            "twist": np.zeros(m),
+            "HinvJt": np.zeros((nv, m)),
+            "H": np.zeros((nv, nv)),
+            "Lambda": np.zeros((m, m)),
+            "Jbar": np.zeros((nv, m)),
+            "C_tilde": np.zeros(m),
+            "N": np.eye(nv),
+            "cond": math.nan,
             "factor": (np.full((m, m), np.nan), np.full((m, m), np.nan), None),
         }
 
     def __repr__(self) -> str:
-        return (f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
-                f"damping={self.damping:g})")
+        return (
+            f"Arm({self.model.name!r}, ee={self.robot.ee_frame!r}, task={self.task!r}, m={self.m}, nv={self.nv}, "
+            f"damping={self.damping:g})"
+        )
 
     # ------------------------------------------------------------------ state
     @staticmethod
@@ -247,7 +255,8 @@ class Arm:
 
     def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update; when the
-        factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda."""
+        factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda.
+        """
         f = self._lazy.get("factor")
         if f is None:
             A = self.J.dot(self.HinvJt)  # J H^-1 J^T; ndarray.dot: far less call overhead than @ on small arrays
@@ -339,7 +348,7 @@ class Arm:
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
         """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled:
-        a controller's deliberately wrong model (see :func:`mic_pin.robots.scaled_copy`).
+        a controller's deliberately wrong model (see :func:`mic_pin.core.robots.scaled_copy`).
 
         Args:
             mass_scale: One factor > 0 for every body, or one per body (``model.njoints - 1`` values).
@@ -348,7 +357,8 @@ class Arm:
 
     def _damped_inverse(self, A: np.ndarray) -> np.ndarray:
         """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition; modes
-        below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse)."""
+        below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse).
+        """
         w, V = np.linalg.eigh(A)
         np.maximum(w, 0.0, out=w)
         d = w + self._damp2
@@ -359,7 +369,8 @@ class Arm:
     @property
     def cond(self) -> float:
         """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update: ``inf`` when the
-        task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem)."""
+        task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem).
+        """
         x = self._lazy.get("cond")
         if x is None:
             w = _dsyevd(self._factor()[0], compute_v=0)[0]  # ascending eigenvalues; LAPACK direct: ~4x faster

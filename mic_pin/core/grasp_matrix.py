@@ -2,7 +2,7 @@
 
 The end-effector wrenches F_e stack, grasp after grasp, the *components* each grasp can transmit, in that grasp's
 frame: six (f, n) for a rigid grasp (or a compliant one with rotational stiffness), three forces for a pivot
-(or a force-only compliant grasp). With the wrench basis B_i (:attr:`mic_pin.grasp.Grasp.wrench_basis`), the
+(or a force-only compliant grasp). With the wrench basis B_i (:attr:`mic_pin.core.grasp.Grasp.wrench_basis`), the
 grasp frame's world rotation R_i and the lever arm r_i from the object CoM to the grasp point (world frame),
 
 .. math::
@@ -39,9 +39,9 @@ import pinocchio as pin
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.payload import OBJECT_TASKS, TASK_ROWS, ObjectTask
 from mic_pin.exceptions import InvalidInputError, RankDeficientGraspError
-from mic_pin.grasp import Grasp
-from mic_pin.payload import OBJECT_TASKS, TASK_ROWS, ObjectTask
 from mic_pin.validation import as_spd
 
 __all__ = ["GraspMap", "GraspMatrix", "RankPolicy", "cross_rows", "grasp_matrix"]
@@ -79,9 +79,17 @@ class GraspMatrix:
         row_names: Names of the task rows ("x", "y", "z", "rx", "ry", "rz" or the planar subset).
     """
 
-    def __init__(self, gmap: GraspMap, R: np.ndarray, S: np.ndarray | None, chol: np.ndarray | None,
-                 G: np.ndarray | None, rank: int, uncontrollable: np.ndarray,
-                 singular_values: np.ndarray | None) -> None:
+    def __init__(
+        self,
+        gmap: GraspMap,
+        R: np.ndarray,
+        S: np.ndarray | None,
+        chol: np.ndarray | None,
+        G: np.ndarray | None,
+        rank: int,
+        uncontrollable: np.ndarray,
+        singular_values: np.ndarray | None,
+    ) -> None:
         self._map = gmap
         self.slices = gmap.slices
         self.R = R
@@ -311,15 +319,18 @@ class GraspMap:
         rank_tol: float = 1e-10,
     ) -> None:
         if task not in OBJECT_TASKS:
-            raise InvalidInputError(f"unknown object task {task!r}; valid: {', '.join(OBJECT_TASKS)}",
-                                    name="task", value=task)
+            raise InvalidInputError(
+                f"unknown object task {task!r}; valid: {', '.join(OBJECT_TASKS)}", name="task", value=task
+            )
         if on_rank_deficient not in ("raise", "flag"):
-            raise InvalidInputError("on_rank_deficient must be 'raise' or 'flag'", name="on_rank_deficient",
-                                    value=on_rank_deficient)
+            raise InvalidInputError(
+                "on_rank_deficient must be 'raise' or 'flag'", name="on_rank_deficient", value=on_rank_deficient
+            )
         grasps = list(grasps)
         if not grasps or not all(isinstance(g, Grasp) for g in grasps):
-            raise InvalidInputError("grasps must be a non-empty sequence of mic_pin.grasp.Grasp", name="grasps",
-                                    value=grasps)
+            raise InvalidInputError(
+                "grasps must be a non-empty sequence of mic_pin.core.grasp.Grasp", name="grasps", value=grasps
+            )
         self.grasps = grasps
         self.task: ObjectTask = task
         self.rows = TASK_ROWS[task]
@@ -348,8 +359,8 @@ class GraspMap:
         # world wrenches (n, 6) in object axes -> stacked grasp-frame components: blockdiag(R_body_i^T) rows kept
         BD = np.zeros((6 * len(grasps), 6 * len(grasps)))
         for i, Rb in enumerate(self._R_body):
-            BD[6 * i:6 * i + 3, 6 * i:6 * i + 3] = Rb.T
-            BD[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = Rb.T
+            BD[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = Rb.T
+            BD[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = Rb.T
         self._components_body = BD[self.flat_index]
         self._n_torque = float(self.torque_mask.sum())
         self._nI = float(len(grasps)) * np.eye(3)
@@ -374,9 +385,9 @@ class GraspMap:
         if self._chol_body is not None:
             Q = np.zeros((6 * self.n, 6))
             for i, p in enumerate(P):
-                Q[6 * i:6 * i + 3, :3] = np.eye(3)
-                Q[6 * i:6 * i + 3, 3:] = -pin.skew(p)
-                Q[6 * i + 3:6 * i + 6, 3:] = self.torque_mask[i, 0] * np.eye(3)
+                Q[6 * i : 6 * i + 3, :3] = np.eye(3)
+                Q[6 * i : 6 * i + 3, 3:] = -pin.skew(p)
+                Q[6 * i + 3 : 6 * i + 6, 3:] = self.torque_mask[i, 0] * np.eye(3)
             Q = Q[:, self.rows]
             Ainv, _ = _dpotrs(self._chol_body, np.eye(self.m), lower=1)
             self._pinv_body = Q @ Ainv
@@ -384,9 +395,9 @@ class GraspMap:
             # projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm)
             Gb = np.zeros((6, 6 * self.n))
             for i, p in enumerate(P):
-                Gb[:3, 6 * i:6 * i + 3] = np.eye(3)
-                Gb[3:, 6 * i:6 * i + 3] = pin.skew(p)
-                Gb[3:, 6 * i + 3:6 * i + 6] = np.eye(3)
+                Gb[:3, 6 * i : 6 * i + 3] = np.eye(3)
+                Gb[3:, 6 * i : 6 * i + 3] = pin.skew(p)
+                Gb[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
             self._internal_body = np.eye(6 * self.n) - self._pinv_body @ Gb[self.rows]
             # the same after zeroing the torque entries of grasps that pass none (columns scaled by the mask)
             colmask = np.repeat(np.column_stack([np.ones(self.n), self.torque_mask[:, 0]]).reshape(-1), 3)
@@ -395,7 +406,8 @@ class GraspMap:
         self._fast_template: dict[str, object] = {}
         if self._chol_body is not None:
             self._fast_template = dict(
-                GraspMatrix(self, np.eye(3), None, self._chol_body, None, self.m, self._no_dirs, None).__dict__)
+                GraspMatrix(self, np.eye(3), None, self._chol_body, None, self.m, self._no_dirs, None).__dict__
+            )
 
     def update(self, object_pose: pin.SE3, S: np.ndarray | None = None) -> GraspMatrix:
         """G at ``object_pose`` (CoM frame in the world).
@@ -490,8 +502,13 @@ def grasp_matrix(
     """G (13c) for ``grasps`` at ``object_pose``; one-shot form of :class:`GraspMap` (see there for arguments).
 
     Example:
-        >>> gm = grasp_matrix([Grasp(0, pin.SE3(np.eye(3), np.array([0, -0.2, 0]))),
-        ...                    Grasp(1, pin.SE3(np.eye(3), np.array([0, 0.2, 0])))], pin.SE3.Identity())
+        >>> gm = grasp_matrix(
+        ...     [
+        ...         Grasp(0, pin.SE3(np.eye(3), np.array([0, -0.2, 0]))),
+        ...         Grasp(1, pin.SE3(np.eye(3), np.array([0, 0.2, 0]))),
+        ...     ],
+        ...     pin.SE3.Identity(),
+        ... )
         >>> gm.G.shape
         (6, 12)
     """

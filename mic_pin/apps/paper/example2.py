@@ -19,7 +19,7 @@ Choices not fixed by the paper (all in :class:`Example2Settings`):
   dynamics);
 - the printed initial angles put the EEs 0.708 m apart (not 0.6): arm 1's printed angles are kept, the object
   is placed at x_G = x_e(1) - r_e(1) (eq. 37) with theta_0 = 0, and arm 2 is solved by IK with its RCC at rest
-  (:func:`mic_pin.sim.scenes.example2_scene`).
+  (:func:`mic_pin.scenarios.scenes.example2_scene`).
 
 Sign conventions: errors e = x_des - x (the paper's); F_c is the force the wall applies on the object (so
 f_c,x <= 0); the target impedance is M_des e_dd + k_d e_dot + k_p e + F_c = 0 (14), hence in steady contact
@@ -42,9 +42,9 @@ from mic_pin.exceptions import InvalidInputError
 from mic_pin.validation import as_positive
 
 if TYPE_CHECKING:
+    from mic_pin.core.trajectory import ExponentialApproach
+    from mic_pin.scenarios.scenes import SceneSetup
     from mic_pin.sim import SimResult
-    from mic_pin.sim.scenes import SceneSetup
-    from mic_pin.trajectory import ExponentialApproach
 
 __all__ = [
     "ESTIMATOR_LABELS",
@@ -62,13 +62,14 @@ __all__ = [
     "run_example2",
 ]
 
-#: Appendix A estimators by their :func:`mic_pin.estimation.make_estimator` names.
+#: Appendix A estimators by their :func:`mic_pin.core.estimation.make_estimator` names.
 ESTIMATOR_LABELS = {
     "velocity_difference": "(A.3) velocity difference",
     "pose_difference": "(A.4) pose second difference",
     "commanded": "(A.2) commanded acceleration",
     "desired": "desired acceleration",
 }
+
 
 @dataclass(frozen=True)
 class PaperValues:
@@ -137,12 +138,18 @@ class Example2Settings:
         for name in ("duration", "dt", "control_period", "rcc_stiffness", "rcc_damping", "wall_stiffness"):
             object.__setattr__(self, name, as_positive(getattr(self, name), f"Example2Settings.{name}"))
         if self.estimator not in ESTIMATOR_LABELS:
-            raise InvalidInputError(f"unknown estimator {self.estimator!r}; valid: {', '.join(ESTIMATOR_LABELS)}",
-                                    name="estimator", value=self.estimator)
+            raise InvalidInputError(
+                f"unknown estimator {self.estimator!r}; valid: {', '.join(ESTIMATOR_LABELS)}",
+                name="estimator",
+                value=self.estimator,
+            )
         g = tuple(float(x) for x in self.orientation_gains)
         if len(g) != 3:
-            raise InvalidInputError(f"orientation_gains must be (M_des, k_d, k_p), got {self.orientation_gains!r}",
-                                    name="orientation_gains", value=self.orientation_gains)
+            raise InvalidInputError(
+                f"orientation_gains must be (M_des, k_d, k_p), got {self.orientation_gains!r}",
+                name="orientation_gains",
+                value=self.orientation_gains,
+            )
         object.__setattr__(self, "orientation_gains", g)
         if self.torque_limit is not None:
             object.__setattr__(self, "torque_limit", as_positive(self.torque_limit, "Example2Settings.torque_limit"))
@@ -240,7 +247,7 @@ class Example2Run:
         result: The plant's record (:class:`mic_pin.sim.SimResult`).
         signals: The Fig. 8 signals.
         metrics: The metrics.
-        setup: The scene and its initial state (:class:`mic_pin.sim.scenes.SceneSetup`).
+        setup: The scene and its initial state (:class:`mic_pin.scenarios.scenes.SceneSetup`).
         wall_time: Simulation wall time [s].
     """
 
@@ -254,17 +261,16 @@ class Example2Run:
 
 # ------------------------------------------------------------------------------------------------------ the run
 def _reference() -> ExponentialApproach:
-    from mic_pin.trajectory import ExponentialApproach, planar_pose
+    from mic_pin.core.trajectory import ExponentialApproach, planar_pose
 
     y = PAPER.y_des
-    return ExponentialApproach(planar_pose(0.0, y, 0.0), planar_pose(PAPER.x_des_final, y, 0.0),
-                               tau=1.0)
+    return ExponentialApproach(planar_pose(0.0, y, 0.0), planar_pose(PAPER.x_des_final, y, 0.0), tau=1.0)
 
 
 def _controller(setup: SceneSetup, settings: Example2Settings) -> Any:
     from controllers import MIC, ImpedanceGains
-    from mic_pin.arm import Arm
-    from mic_pin.payload import Payload
+    from mic_pin.core.arm import Arm
+    from mic_pin.core.payload import Payload
 
     scene = setup.scene
     arms = [Arm(r, task="planar_position") for r in scene.robots]
@@ -273,13 +279,28 @@ def _controller(setup: SceneSetup, settings: Example2Settings) -> Any:
     Mr, kdr, kpr = settings.orientation_gains
     Md, kd, kp = PAPER.M_des, PAPER.k_d, PAPER.k_p
     gains = ImpedanceGains(M_des=np.diag([Md, Md, Mr]), k_d=np.diag([kd, kd, kdr]), k_p=np.diag([kp, kp, kpr]))
-    return MIC(arms, payload, scene.grasps, _reference(), gains, task="planar", gravity=np.zeros(3),
-               estimator=settings.estimator)
+    return MIC(
+        arms,
+        payload,
+        scene.grasps,
+        _reference(),
+        gains,
+        task="planar",
+        gravity=np.zeros(3),
+        estimator=settings.estimator,
+    )
 
 
-def run_example2(duration: float = 15.0, *, dt: float = 1e-4, control_period: float = 1e-3,
-                 estimator: str = "velocity_difference", progress: bool = True,
-                 settings: Example2Settings | None = None, **overrides: Any) -> Example2Run:
+def run_example2(
+    duration: float = 15.0,
+    *,
+    dt: float = 1e-4,
+    control_period: float = 1e-3,
+    estimator: str = "velocity_difference",
+    progress: bool = True,
+    settings: Example2Settings | None = None,
+    **overrides: Any,
+) -> Example2Run:
     """Simulate Example 2 under MIC and compute its metrics.
 
     Args:
@@ -298,16 +319,21 @@ def run_example2(duration: float = 15.0, *, dt: float = 1e-4, control_period: fl
     Raises:
         InvalidInputError: bad settings; the simulator's errors if the run fails.
     """
+    from mic_pin.scenarios.scenes import example2_scene
     from mic_pin.sim import Simulator
-    from mic_pin.sim.scenes import example2_scene
 
     if settings is None:
-        settings = Example2Settings(duration=duration, dt=dt, control_period=control_period, estimator=estimator,
-                                    **overrides)
-    setup = example2_scene(rcc_stiffness=settings.rcc_stiffness, rcc_damping=settings.rcc_damping,
-                           wall_x=settings.wall_x, wall_stiffness=settings.wall_stiffness,
-                           torque_limit=math.inf if settings.torque_limit is None else settings.torque_limit,
-                           cutoff=None)  # None in the scene would mean the URDF efforts (100 N m)
+        settings = Example2Settings(
+            duration=duration, dt=dt, control_period=control_period, estimator=estimator, **overrides
+        )
+    setup = example2_scene(
+        rcc_stiffness=settings.rcc_stiffness,
+        rcc_damping=settings.rcc_damping,
+        wall_x=settings.wall_x,
+        wall_stiffness=settings.wall_stiffness,
+        torque_limit=math.inf if settings.torque_limit is None else settings.torque_limit,
+        cutoff=None,
+    )  # None in the scene would mean the URDF efforts (100 N m)
     ctl = _controller(setup, settings)
     sim = Simulator(setup.scene, dt=settings.dt, control_period=settings.control_period)
     t0 = time.perf_counter()
@@ -315,8 +341,7 @@ def run_example2(duration: float = 15.0, *, dt: float = 1e-4, control_period: fl
     wall = time.perf_counter() - t0
     signals = example2_signals(result)
     metrics = example2_metrics(signals, settings)
-    return Example2Run(settings=settings, result=result, signals=signals, metrics=metrics, setup=setup,
-                       wall_time=wall)
+    return Example2Run(settings=settings, result=result, signals=signals, metrics=metrics, setup=setup, wall_time=wall)
 
 
 def example2_signals(result: SimResult) -> Example2Signals:
@@ -339,9 +364,16 @@ def example2_signals(result: SimResult) -> Example2Signals:
     fc = np.asarray(result["contact_force"], dtype=float)[:, [0, 1, 5]]
     fh = np.asarray(result["ctrl/F_c_hat"], dtype=float)
     n = sum(1 for k in result.series if k.startswith("tau_cmd"))
-    return Example2Signals(t=t, e=e, e_dot=e_dot, contact_force=fc, contact_estimate=fh,
-                           tau=[np.asarray(result[f"tau{i}"]) for i in range(n)],
-                           tau_cmd=[np.asarray(result[f"tau_cmd{i}"]) for i in range(n)], reference=des)
+    return Example2Signals(
+        t=t,
+        e=e,
+        e_dot=e_dot,
+        contact_force=fc,
+        contact_estimate=fh,
+        tau=[np.asarray(result[f"tau{i}"]) for i in range(n)],
+        tau_cmd=[np.asarray(result[f"tau_cmd{i}"]) for i in range(n)],
+        reference=des,
+    )
 
 
 def _last_exceed(t: np.ndarray, mask: np.ndarray, after: float) -> float | None:
@@ -396,8 +428,10 @@ def example2_metrics(sig: Example2Signals, settings: Example2Settings) -> Exampl
     terms = np.stack([Mv * e_dd, kdv * sig.e_dot, kpv * sig.e, fc])
     resid = terms.sum(axis=0)
     t_end = float(t[-1]) - 0.01
-    spans = {"free": (0.5, (t_c if t_c is not None else t_end + 0.01) - 0.01),
-             "contact": ((t_c + 0.5) if t_c is not None else math.inf, t_end)}
+    spans = {
+        "free": (0.5, (t_c if t_c is not None else t_end + 0.01) - 0.01),
+        "contact": ((t_c + 0.5) if t_c is not None else math.inf, t_end),
+    }
     residual: dict[str, dict[str, float] | None] = {}
     for key, (lo, hi) in spans.items():
         m = (t > lo) & (t < hi)
@@ -422,7 +456,7 @@ def example2_metrics(sig: Example2Signals, settings: Example2Settings) -> Exampl
         estimate_error_max_impact=float(err[impact].max()) if impact.any() else None,
         estimate_error_max_before_contact=float(err[before].max()) if before.any() else 0.0,
         contact_force_peak=float(np.abs(fc[:, 0]).max()),
-        contact_lost_after_first_touch=bool(t_c is not None and not touching[np.argmax(touching):].all()),
+        contact_lost_after_first_touch=bool(t_c is not None and not touching[np.argmax(touching) :].all()),
         torque_saturated=sat_any,
         saturation_intervals=intervals,
         theta_error_max=float(abs(sig.e[i_th, 2])),
@@ -441,7 +475,7 @@ def initial_state_check(setup: SceneSetup | None = None) -> dict[str, Any]:
     """
     import pinocchio as pin
 
-    from mic_pin.sim.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene
+    from mic_pin.scenarios.scenes import PAPER_EXAMPLE2_INITIAL, example2_scene
 
     if setup is None:
         setup = example2_scene()
@@ -462,15 +496,24 @@ def initial_state_check(setup: SceneSetup | None = None) -> dict[str, Any]:
         "grasp_distance_required": gap,
         "rcc_stretch_if_printed": d - gap,
         "rcc_force_if_printed": PAPER.rcc_stiffness * (d - gap),
-        "used": {"arm1_q": st.q[0].tolist(), "arm2_q": st.q[1].tolist(), "object_xy": p[:2].tolist(),
-                 "theta0": float(math.atan2(st.object_pose.rotation[1, 0], st.object_pose.rotation[0, 0]))},
+        "used": {
+            "arm1_q": st.q[0].tolist(),
+            "arm2_q": st.q[1].tolist(),
+            "object_xy": p[:2].tolist(),
+            "theta0": float(math.atan2(st.object_pose.rotation[1, 0], st.object_pose.rotation[0, 0])),
+        },
         "notes": setup.notes,
     }
 
 
 # ------------------------------------------------------------------------------------------------------ figures
-def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run] | None = None,
-                  window: tuple[float, float] | None = None) -> Path:
+def plot_example2(
+    run: Example2Run,
+    path: Path,
+    *,
+    others: dict[str, Example2Run] | None = None,
+    window: tuple[float, float] | None = None,
+) -> Path:
     """Fig. 8's layout: (top) object position and velocity errors, (middle) both arms' joint torques, (bottom)
     contact force with its estimate and the estimation error (of every run in ``others`` too).
 
@@ -503,8 +546,14 @@ def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run
         for j in range(s.tau[i].shape[1]):
             c = f"C{j}"
             big = 2 * (lim or 1e9)
-            a.plot(tt, np.clip(s.tau_cmd[i][sel, j], -big, big), lw=0.6, alpha=0.35, color=c,
-                   label=f"τ{i + 1}{j + 1} commanded (clipped at ±{big:g})")
+            a.plot(
+                tt,
+                np.clip(s.tau_cmd[i][sel, j], -big, big),
+                lw=0.6,
+                alpha=0.35,
+                color=c,
+                label=f"τ{i + 1}{j + 1} commanded (clipped at ±{big:g})",
+            )
             a.plot(tt, s.tau[i][sel, j], lw=1, color=c, label=f"τ{i + 1}{j + 1} applied")
         if lim is not None:
             for sgn in (-1, 1):
@@ -527,8 +576,10 @@ def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run
     ax[2, 1].set_ylabel("estimation error F̂_c − F_c [N]")
     # the first ticks have no difference history (estimate = -G F_e): keep them from setting the scale
     lo_t = 0.02 if window is None else window[0]
-    ok = [r.signals.estimate_error[(r.signals.t >= lo_t) & ((r.signals.t <= window[1]) if window else True), :2]
-          for r in runs.values()]
+    ok = [
+        r.signals.estimate_error[(r.signals.t >= lo_t) & ((r.signals.t <= window[1]) if window else True), :2]
+        for r in runs.values()
+    ]
     span_e = max(float(np.abs(o).max()) for o in ok if o.size) if any(o.size for o in ok) else 1.0
     ax[2, 1].set_ylim(-1.1 * span_e, 1.1 * span_e)
     tc = run.metrics.t_contact
@@ -543,8 +594,10 @@ def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run
     ax[2, 0].set_xlabel("t [s]")
     ax[2, 1].set_xlabel("t [s]")
     span = "" if window is None else f", t in [{window[0]:.2f}, {window[1]:.2f}] s"
-    fig.suptitle(f"Example 2 under MIC ({ESTIMATOR_LABELS[run.settings.estimator]}; contact at "
-                 f"{'-' if tc is None else f'{tc:.3f}'} s, red line){span}")
+    fig.suptitle(
+        f"Example 2 under MIC ({ESTIMATOR_LABELS[run.settings.estimator]}; contact at "
+        f"{'-' if tc is None else f'{tc:.3f}'} s, red line){span}"
+    )
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
 
@@ -552,12 +605,17 @@ def plot_example2(run: Example2Run, path: Path, *, others: dict[str, Example2Run
 # ------------------------------------------------------------------------------------------------------ CLI
 def _summary(run: Example2Run) -> dict[str, Any]:
     m = run.metrics
-    return {"estimator": run.settings.estimator, "label": ESTIMATOR_LABELS[run.settings.estimator],
-            "estimate_error_max_after_impact": m.estimate_error_max_after_impact,
-            "estimate_error_max_impact": m.estimate_error_max_impact,
-            "estimate_error_max_before_contact": m.estimate_error_max_before_contact,
-            "t_contact": m.t_contact, "final_error": m.final_error,
-            "contact_force_steady": m.contact_force_steady, "wall_time": run.wall_time}
+    return {
+        "estimator": run.settings.estimator,
+        "label": ESTIMATOR_LABELS[run.settings.estimator],
+        "estimate_error_max_after_impact": m.estimate_error_max_after_impact,
+        "estimate_error_max_impact": m.estimate_error_max_impact,
+        "estimate_error_max_before_contact": m.estimate_error_max_before_contact,
+        "t_contact": m.t_contact,
+        "final_error": m.final_error,
+        "contact_force_steady": m.contact_force_steady,
+        "wall_time": run.wall_time,
+    }
 
 
 def run_cli(args: argparse.Namespace) -> dict[str, Any]:
@@ -578,22 +636,37 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     plot_example2(main, out / "fig8.png", others={"pose_difference": other})
     tc = main.metrics.t_contact
     if tc is not None:
-        plot_example2(main, out / "fig8_zoom.png", others={"pose_difference": other},
-                      window=(max(0.0, tc - 0.1), min(float(main.signals.t[-1]), tc + 0.7)))
+        plot_example2(
+            main,
+            out / "fig8_zoom.png",
+            others={"pose_difference": other},
+            window=(max(0.0, tc - 0.1), min(float(main.signals.t[-1]), tc + 0.7)),
+        )
     from mic_pin.viz import replay_from_result
 
-    replay_from_result(main.result, main.setup.scene.robots, main.setup.scene.payload, out / "replay.html",
-                       title="mic-pin: the paper's Example 2 under MIC", arrow_scale=0.01)
+    replay_from_result(
+        main.result,
+        main.setup.scene.robots,
+        main.setup.scene.payload,
+        out / "replay.html",
+        title="mic-pin: the paper's Example 2 under MIC",
+        arrow_scale=0.01,
+    )
     metrics: dict[str, Any] = main.metrics.to_dict()
-    metrics.update({
-        "estimator": main.settings.estimator,
-        "estimators": {r.settings.estimator: _summary(r) for r in (main, other)},
-        "settings": asdict(main.settings),
-        "initial_state": initial_state_check(main.setup),
-        "wall_time": main.wall_time,
-        "fast": fast,
-        "paper": {"t_contact": PAPER.t_contact, "contact_force_steady_x": PAPER.contact_force_steady_x,
-                  "final_error_x": PAPER.final_error_x},
-    })
+    metrics.update(
+        {
+            "estimator": main.settings.estimator,
+            "estimators": {r.settings.estimator: _summary(r) for r in (main, other)},
+            "settings": asdict(main.settings),
+            "initial_state": initial_state_check(main.setup),
+            "wall_time": main.wall_time,
+            "fast": fast,
+            "paper": {
+                "t_contact": PAPER.t_contact,
+                "contact_force_steady_x": PAPER.contact_force_steady_x,
+                "final_error_x": PAPER.final_error_x,
+            },
+        }
+    )
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
     return metrics

@@ -95,8 +95,9 @@ def _plot(loci: dict[tuple[str, str, str], RootLocus], b2_key: str, path: Path) 
             nominal = closed_loop(make_law(law, plant, gains), plant, PHASES[ph]).poles
             ax.plot(nominal.real, nominal.imag, "kx", ms=7, label="nominal k2 = 2e4")
             ax.axvline(0.0, color="r", lw=0.8)
-            ax.set_title(f"{law.upper()}, {'in contact' if ph == 'contact' else 'no contact'}, "
-                         f"b2 = {B2_VALUES[b2_key]:g}")
+            ax.set_title(
+                f"{law.upper()}, {'in contact' if ph == 'contact' else 'no contact'}, b2 = {B2_VALUES[b2_key]:g}"
+            )
             ax.set_xlabel("Re s [1/s]")
             ax.set_ylabel("Im s [rad/s]")
             ax.grid(alpha=0.3)
@@ -111,8 +112,9 @@ def _plot(loci: dict[tuple[str, str, str], RootLocus], b2_key: str, path: Path) 
 def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     """Entry point of ``mic-pin paper rootlocus``: figures and ``metrics.json``; returns the metrics."""
     out = Path(args.out)
-    metrics, loci, verdicts = run_rootlocus(fast=bool(getattr(args, "fast", False)),
-                                  progress=not bool(getattr(args, "no_progress", False)))
+    metrics, loci, verdicts = run_rootlocus(
+        fast=bool(getattr(args, "fast", False)), progress=not bool(getattr(args, "no_progress", False))
+    )
     for bk in B2_VALUES:
         _plot(loci, bk, out / f"fig_rootlocus_{bk}.png")
     (out / "verdicts.json").write_text(json.dumps(verdicts, indent=2))

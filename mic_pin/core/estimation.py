@@ -16,7 +16,7 @@ from the measured wrist wrenches (G F_e) and an estimate of the object accelerat
 - :class:`ContactForceOracle`: the true contact force from a callable (evaluation only, e.g. to check the error
   analysis (26) with the exact F_c; it is not part of the measurements).
 
-Every estimator works in the coordinates and task rows of the :class:`~mic_pin.payload.ObjectModel` it is given
+Every estimator works in the coordinates and task rows of the :class:`~mic_pin.core.payload.ObjectModel` it is given
 and returns F_c_hat there (angular coordinates: the wrench (f, n) at the CoM, world-aligned [N, N m]). Each is
 stateful (histories, last command): call :meth:`ContactForceEstimator.reset` between runs. An optional first-order
 low-pass filter (time constant ``filter_time_constant`` [s]) smooths the estimate.
@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.control import Measurement
+from mic_pin.core.control import Measurement
+from mic_pin.core.payload import ObjectModel
 from mic_pin.exceptions import InvalidInputError, NonFiniteError
-from mic_pin.payload import ObjectModel
 
 __all__ = [
     "CommandedAccelerationEstimator",
@@ -46,8 +46,9 @@ __all__ = [
 ]
 
 
-def ee_wrench_on_object(wrenches: Sequence[np.ndarray] | np.ndarray, points: Sequence[np.ndarray] | np.ndarray,
-                        com: np.ndarray) -> np.ndarray:
+def ee_wrench_on_object(
+    wrenches: Sequence[np.ndarray] | np.ndarray, points: Sequence[np.ndarray] | np.ndarray, com: np.ndarray
+) -> np.ndarray:
     """Total wrench the end-effectors apply on the object, world-aligned at its CoM (G F_e in angular coordinates).
 
     Args:
@@ -87,8 +88,11 @@ class ContactForceEstimator:
     def __init__(self, filter_time_constant: float = 0.0) -> None:
         tc = float(filter_time_constant)
         if not np.isfinite(tc) or tc < 0.0:
-            raise InvalidInputError(f"filter_time_constant must be >= 0, got {filter_time_constant!r}",
-                                    name="filter_time_constant", value=filter_time_constant)
+            raise InvalidInputError(
+                f"filter_time_constant must be >= 0, got {filter_time_constant!r}",
+                name="filter_time_constant",
+                value=filter_time_constant,
+            )
         self.filter_time_constant = tc
         self._filtered: np.ndarray | None = None
         self._t_filter: float | None = None
@@ -107,8 +111,14 @@ class ContactForceEstimator:
     def observe_command(self, xdd_cmd: np.ndarray) -> None:
         """Told by the controller, after each tick, the commanded object acceleration (A.2) it used."""
 
-    def estimate(self, t: float, obj: ObjectModel, ee_wrench: np.ndarray, xdd_des: np.ndarray,
-                 measurement: Measurement | None = None) -> np.ndarray:
+    def estimate(
+        self,
+        t: float,
+        obj: ObjectModel,
+        ee_wrench: np.ndarray,
+        xdd_des: np.ndarray,
+        measurement: Measurement | None = None,
+    ) -> np.ndarray:
         """F_c_hat (A.5) at time t.
 
         Args:
@@ -231,8 +241,9 @@ class PoseDifferenceEstimator(ContactForceEstimator):
         self._acc = None
 
     @staticmethod
-    def _increment(obj: ObjectModel, a: tuple[float, np.ndarray, np.ndarray],
-                   b: tuple[float, np.ndarray, np.ndarray]) -> np.ndarray:
+    def _increment(
+        obj: ObjectModel, a: tuple[float, np.ndarray, np.ndarray], b: tuple[float, np.ndarray, np.ndarray]
+    ) -> np.ndarray:
         d = np.empty(6)
         d[:3] = b[1] - a[1]
         if obj.coordinates == "euler":
@@ -272,12 +283,21 @@ class ContactForceOracle(ContactForceEstimator):
     def __init__(self, contact_force: Callable[[Measurement], Any]) -> None:
         super().__init__(0.0)
         if not callable(contact_force):
-            raise InvalidInputError("contact_force must be callable: f(measurement) -> (6,) wrench",
-                                    name="contact_force", value=contact_force)
+            raise InvalidInputError(
+                "contact_force must be callable: f(measurement) -> (6,) wrench",
+                name="contact_force",
+                value=contact_force,
+            )
         self.contact_force = contact_force
 
-    def estimate(self, t: float, obj: ObjectModel, ee_wrench: np.ndarray, xdd_des: np.ndarray,
-                 measurement: Measurement | None = None) -> np.ndarray:
+    def estimate(
+        self,
+        t: float,
+        obj: ObjectModel,
+        ee_wrench: np.ndarray,
+        xdd_des: np.ndarray,
+        measurement: Measurement | None = None,
+    ) -> np.ndarray:
         """The oracle's wrench in the model's coordinates."""
         if measurement is None:
             raise InvalidInputError("ContactForceOracle needs the measurement", name="measurement")
@@ -295,8 +315,9 @@ _ESTIMATORS: dict[str, type[ContactForceEstimator]] = {
 }
 
 
-def make_estimator(spec: str | ContactForceEstimator | None, default: str = "velocity_difference",
-                   filter_time_constant: float = 0.0) -> ContactForceEstimator:
+def make_estimator(
+    spec: str | ContactForceEstimator | None, default: str = "velocity_difference", filter_time_constant: float = 0.0
+) -> ContactForceEstimator:
     """An estimator from a name (``desired``, ``commanded``, ``velocity_difference``, ``pose_difference``) or as is.
 
     Raises:
@@ -306,6 +327,9 @@ def make_estimator(spec: str | ContactForceEstimator | None, default: str = "vel
         return spec
     name = default if spec is None else spec
     if name not in _ESTIMATORS:
-        raise InvalidInputError(f"unknown estimator {name!r}; valid: {', '.join(sorted(_ESTIMATORS))} or an "
-                                "estimator instance", name="estimator", value=name)
+        raise InvalidInputError(
+            f"unknown estimator {name!r}; valid: {', '.join(sorted(_ESTIMATORS))} or an estimator instance",
+            name="estimator",
+            value=name,
+        )
     return _ESTIMATORS[name](filter_time_constant)

@@ -58,8 +58,7 @@ class Grasp:
                 f"unknown grasp kind {self.kind!r}; valid: {', '.join(GRASP_KINDS)}", name="kind", value=self.kind
             )
         if not isinstance(self.placement, pin.SE3):
-            raise InvalidInputError("Grasp.placement must be a pinocchio.SE3", name="placement",
-                                    value=self.placement)
+            raise InvalidInputError("Grasp.placement must be a pinocchio.SE3", name="placement", value=self.placement)
         if int(self.arm) < 0:
             raise InvalidInputError(f"Grasp.arm must be >= 0, got {self.arm}", name="arm", value=self.arm)
         k = _six(self.stiffness, "Grasp.stiffness")

@@ -250,14 +250,15 @@ class ObjectModel:
         if coordinates not in COORDINATES:
             raise InvalidInputError(
                 f"unknown coordinates {coordinates!r}; valid: {', '.join(COORDINATES)}",
-                name="coordinates", value=coordinates,
+                name="coordinates",
+                value=coordinates,
             )
         if task not in OBJECT_TASKS:
             raise InvalidInputError(
                 f"unknown object task {task!r}; valid: {', '.join(OBJECT_TASKS)}", name="task", value=task
             )
         if not isinstance(payload, Payload):
-            raise InvalidInputError("payload must be a mic_pin.payload.Payload", name="payload", value=payload)
+            raise InvalidInputError("payload must be a mic_pin.core.payload.Payload", name="payload", value=payload)
         self.payload = payload
         self.coordinates: Coordinates = coordinates
         self.task: ObjectTask = task
@@ -352,8 +353,11 @@ class ObjectModel:
             InvalidInputError: Euler coordinates or a planar task (the compiled tick does not cover them).
         """
         if not self._fast:
-            raise InvalidInputError("set_measured_state needs angular coordinates and a 'full' task",
-                                    name="coordinates", value=self.coordinates)
+            raise InvalidInputError(
+                "set_measured_state needs angular coordinates and a 'full' task",
+                name="coordinates",
+                value=self.coordinates,
+            )
         self.position = H[:3, 3]
         self.rotation = H[:3, :3]
         self.twist = twist
@@ -397,8 +401,9 @@ class ObjectModel:
             a[3:] = self.S @ a[3:] + self.S_dot @ self.rpy_dot
         return a
 
-    def error(self, position: np.ndarray, rotation: np.ndarray, twist: np.ndarray,
-              acceleration: np.ndarray) -> ObjectError:
+    def error(
+        self, position: np.ndarray, rotation: np.ndarray, twist: np.ndarray, acceleration: np.ndarray
+    ) -> ObjectError:
         """Tracking error of the current state against a reference (p, R, (v, omega), (a, alpha)) [world].
 
         In Euler coordinates the reference is converted with its own S: delta_dot = S^-1 omega,

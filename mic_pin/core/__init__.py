@@ -1,0 +1,50 @@
+"""The core model: what every controller and the plant share, and nothing that runs a loop.
+
+One concept per module, in the order data flows:
+
+- :mod:`~mic_pin.core.robots`: find and load arms from URDF (example-robot-data or files), base placement, EE frame;
+- :mod:`~mic_pin.core.arm`: :class:`Arm`, one arm's Pinocchio model/data and its task-space terms, refreshed by
+  one ``update(q, v)``;
+- :mod:`~mic_pin.core.payload`: the manipulated object (:class:`Payload`, :class:`Box`, :class:`Cylinder`) and the
+  controller's :class:`ObjectModel` of it;
+- :mod:`~mic_pin.core.grasp` and :mod:`~mic_pin.core.grasp_matrix`: grasps (rigid, pivot, compliant) and the grasp
+  matrix G, its weighted pseudo-inverse G# and null-space projector;
+- :mod:`~mic_pin.core.trajectory`: object references and the EE references the grasps imply;
+- :mod:`~mic_pin.core.estimation`: contact-force estimators (the paper's Appendix A);
+- :mod:`~mic_pin.core.control`: :class:`Measurement` / :class:`ControlOutput`, the plant <-> controller contract.
+
+Nothing here imports :mod:`controllers`, :mod:`mic_pin.sim`, :mod:`mic_pin.viz`, :mod:`mic_pin.scenarios` or
+:mod:`mic_pin.apps` (``make lint`` checks it).
+"""
+
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Controller, ControlOutput, Measurement
+from mic_pin.core.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
+from mic_pin.core.payload import Box, Cylinder, ObjectModel, Payload
+from mic_pin.core.robots import Robot, load_robot
+from mic_pin.core.trajectory import ExponentialApproach, Hold, PointToPoint, Reference, Trajectory
+
+__all__ = [
+    "Arm",
+    "Box",
+    "ContactForceEstimator",
+    "ControlOutput",
+    "Controller",
+    "Cylinder",
+    "ExponentialApproach",
+    "Grasp",
+    "GraspMap",
+    "GraspMatrix",
+    "Hold",
+    "Measurement",
+    "ObjectModel",
+    "Payload",
+    "PointToPoint",
+    "Reference",
+    "Robot",
+    "Trajectory",
+    "load_robot",
+    "make_estimator",
+]

@@ -1,0 +1,53 @@
+"""Scenarios: a cooperative task (scene + reference + controller factories), ready-made scenes and tasks, metrics.
+
+This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.viz` and below the applications
+(:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
+"""
+
+from mic_pin.scenarios.scenes import (
+    PAPER_EXAMPLE2_INITIAL,
+    SceneSetup,
+    example2_scene,
+    panda_box_scene,
+    two_panda_box_scene,
+)
+from mic_pin.scenarios.task import (
+    CONTROLLER_KINDS,
+    ControllerKind,
+    CooperativeTask,
+    TaskMetrics,
+    TaskRun,
+    TaskSeries,
+    default_gains,
+    ee_positions,
+    evaluate_run,
+    internal_force_series,
+    run_task,
+    task_series,
+    three_panda_wall_task,
+    two_panda_wall_task,
+    wall_push_goal,
+)
+
+__all__ = [
+    "CONTROLLER_KINDS",
+    "PAPER_EXAMPLE2_INITIAL",
+    "ControllerKind",
+    "CooperativeTask",
+    "SceneSetup",
+    "TaskMetrics",
+    "TaskRun",
+    "TaskSeries",
+    "default_gains",
+    "ee_positions",
+    "evaluate_run",
+    "example2_scene",
+    "internal_force_series",
+    "panda_box_scene",
+    "run_task",
+    "task_series",
+    "three_panda_wall_task",
+    "two_panda_box_scene",
+    "two_panda_wall_task",
+    "wall_push_goal",
+]
