@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from mic_pin.core.control import Measurement
 from mic_pin.core.payload import ObjectModel
+from mic_pin.core.wrenches import wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, NonFiniteError
 
 __all__ = [
@@ -57,23 +58,10 @@ def ee_wrench_on_object(
         points: Per EE, its EE origin in the world [m] ((n, 3) array or a list).
         com: Object CoM in the world [m].
 
-    .. math:: f = \\sum f_i, \\quad n_G = \\sum n_i + (p_i - p_G) \\times f_i
+    Returns:
+        The (6,) wrench at the CoM [N, N m] (:func:`mic_pin.core.wrenches.wrench_sum_at`).
     """
-    W = wrenches if isinstance(wrenches, np.ndarray) and wrenches.ndim == 2 else _rows(wrenches, 6)
-    P = points if isinstance(points, np.ndarray) and points.ndim == 2 else _rows(points, 3)
-    r = P - com
-    total = np.add.reduce(W, axis=0)
-    A = (r.T @ W[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
-    total[3:] += A[_ANTI_P] - A[_ANTI_M]
-    return total
-
-
-def _rows(value: Sequence[np.ndarray] | np.ndarray, k: int) -> np.ndarray:
-    return np.asarray(value, dtype=float).reshape(-1, k)
-
-
-_ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3
-_ANTI_M = np.array([7, 2, 3])  # (2,1), (0,2), (1,0)
+    return wrench_sum_at(wrenches, points, com)
 
 
 class ContactForceEstimator:
