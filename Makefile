@@ -1,11 +1,13 @@
 # Two commands: `make demo` and `make test`. Each creates .venv and installs mic-pin into it when needed.
+# `make lint` is the static half of `make test`; `make wheel` is the wheel smoke test CI runs (.ci/wheel_smoke.sh).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.mic-pin-installed
 OUT ?= out/demo
+SOURCES := mic_pin controllers tests benchmarks urdf
 
-.PHONY: demo test lint install clean
+.PHONY: demo test lint wheel install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,14 +20,18 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/mic-pin demo --out $(OUT)
 
-test: $(STAMP)
-	$(PY) -m ruff check mic_pin controllers tests benchmarks urdf
+lint: $(STAMP)
+	$(PY) -m ruff check $(SOURCES)
+	$(PY) -m ruff format --check $(SOURCES)
 	$(PY) -m mypy
+	$(VENV)/bin/lint-imports
+
+test: lint
+	if [ -f .ci/kernel_modes.sh ]; then bash .ci/kernel_modes.sh $(PY); fi
 	$(PY) -m pytest -n 2 --dist loadfile
 
-lint: $(STAMP)
-	$(PY) -m ruff check mic_pin controllers tests benchmarks urdf
-	$(PY) -m mypy
+wheel: $(STAMP)
+	bash .ci/wheel_smoke.sh $(PY)
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache

@@ -7,6 +7,6 @@ on demand.
 from mic_pin import exceptions
 from mic_pin.exceptions import MicPinError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0.dev0"
 
 __all__ = ["MicPinError", "__version__", "exceptions"]
