@@ -9,7 +9,7 @@ prints medians [us] and the ratio update / raw. ``Arm.update`` makes only those 
 checks); every task-space term is evaluated on first access. ``+task`` adds what the Python controllers read
 (``HinvJt`` and ``apply_lambda``: the Cholesky factorisation of the damped J H^-1 J^T and one solve), ``+cond``
 reading ``Arm.cond``, ``+all`` reading every task-space term (``H``, ``Lambda``, ``Jbar``, ``C_tilde``, ``N``).
-Target from issue 2: Panda (full 6-D task), every task-space term, at most 25 us (checked on ``+all``).
+The last line repeats the Panda's figures (full 6-D task): ``+all`` and ``Arm.update`` alone.
 """
 
 from __future__ import annotations
@@ -24,13 +24,14 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+_CHECKOUT = Path(__file__).resolve().parent.parent
+if (_CHECKOUT / "mic_pin" / "__init__.py").is_file():  # a source checkout (from the wheel: mic_pin/benchmarks/)
+    sys.path.insert(0, str(_CHECKOUT))
 
 from mic_pin.core.arm import Arm, TaskSelection
 from mic_pin.core.robots import load_robot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-TARGET_PANDA_US = 25.0
 
 
 def median_us(f: Callable[[], object], reps: int, batch: int = 10) -> float:
@@ -111,11 +112,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['update'] / r['raw']:>8.2f}{r['update+task']:>8.2f}{r['update+cond']:>8.2f}{r['update+all']:>8.2f}"
             f"{r['computeAllTerms']:>8.2f}{r['aba']:>7.2f}"
         )
-    panda = results["panda"]["update+all"]
-    verdict = "meets" if panda <= TARGET_PANDA_US else "MISSES"
+    panda = results["panda"]
     print(
-        f"Panda Arm.update with every task-space term median {panda:.2f} us {verdict} the "
-        f"{TARGET_PANDA_US:.0f} us target (update alone {results['panda']['update']:.2f} us)"
+        f"Panda, full 6-D task: Arm.update with every task-space term {panda['update+all']:.2f} us, "
+        f"Arm.update alone {panda['update']:.2f} us, its raw Pinocchio calls {panda['raw']:.2f} us (medians)"
     )
     return 0
 

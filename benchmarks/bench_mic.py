@@ -13,7 +13,7 @@ diagnostics on), ``raw pin`` only the Pinocchio calls one compiled tick makes, i
 states (per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, ``data.nle``, the
 sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp3 for the reference and the object
 placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`.
-Targets (issue 4): two Pandas <= 100 us (stretch 50 us), <= 3x raw, linear in n.
+The last lines give the two-Panda figures with their range over rounds and a linear fit of each variant in n.
 
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
@@ -270,7 +270,7 @@ def time_friction(runs: int) -> None:
 
 
 def plot(ns: list[int], med: np.ndarray, ratio: np.ndarray, path: str) -> None:
-    """Tick cost against n (compiled, Python path, raw Pinocchio) and the tick/raw ratio against the 3x target."""
+    """Tick cost against n (compiled, Python path, raw Pinocchio) and the ratio compiled tick / raw calls."""
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.0, 3.4), constrained_layout=True)
@@ -278,17 +278,14 @@ def plot(ns: list[int], med: np.ndarray, ratio: np.ndarray, path: str) -> None:
     ax.plot(x, med[:, 2], "s-", color="0.55", label="Python path (jit=False)")
     ax.plot(x, med[:, 0], "o-", color="C0", label="compiled tick (default)")
     ax.plot(x, med[:, 3], "^--", color="C2", label="its raw Pinocchio calls")
-    ax.axhline(100.0, color="C3", lw=0.8, ls=":", label="target for 2 Pandas (100 us)")
     ax.set_xlabel("number of Panda arms n")
     ax.set_ylabel("median cost of one MIC tick [us]")
     ax.set_ylim(bottom=0.0)
     ax.legend(fontsize=8)
     bx.plot(x, ratio, "o-", color="C0")
-    bx.axhline(3.0, color="C3", lw=0.8, ls=":", label="target: 3x")
     bx.set_xlabel("number of Panda arms n")
     bx.set_ylabel("compiled tick / raw Pinocchio calls")
     bx.set_ylim(0.0, max(4.5, float(ratio.max()) * 1.1))
-    bx.legend(fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -22,7 +22,9 @@ import numpy as np
 import pinocchio as pin
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+_CHECKOUT = Path(__file__).resolve().parent.parent
+if (_CHECKOUT / "mic_pin" / "__init__.py").is_file():  # a source checkout (from the wheel: mic_pin/benchmarks/)
+    sys.path.insert(0, str(_CHECKOUT))
 
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import load_robot

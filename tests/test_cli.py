@@ -18,6 +18,7 @@ HELP_ARGV = {
     "rootlocus": ["paper", "rootlocus", "--help"],
     "example2": ["paper", "example2", "--help"],
     "demo": ["demo", "--help"],
+    "friction": ["friction", "--help"],
 }
 
 
@@ -88,6 +89,8 @@ def test_bench_arm_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "arm", "--reps", "3"]) == 0
     out = capsys.readouterr().out
     assert "Arm.update" in out and "panda" in out
+    # the user's figures, not the project's internal targets
+    assert "target" not in out.lower() and "MISSES" not in out and "meets" not in out
 
 
 def test_missing_benchmark_script_is_reported(
@@ -98,11 +101,63 @@ def test_missing_benchmark_script_is_reported(
     assert "benchmark script not found" in capsys.readouterr().err
 
 
+def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Run ``mic-pin argv``, expect exit code 2; return stderr."""
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    return capsys.readouterr().err
+
+
 def test_out_that_is_a_file_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     f = tmp_path / "taken"
     f.write_text("x")
-    assert main(["paper", "rootlocus", "--fast", "--no-progress", "--out", str(f)]) == 2
-    assert "exists and is not a folder" in capsys.readouterr().err
+    err = _refused(["paper", "rootlocus", "--fast", "--no-progress", "--out", str(f)], capsys)
+    assert "usage: mic-pin paper rootlocus" in err and "exists and is not a folder" in err
+
+
+@pytest.mark.parametrize("kp", ["-5", "0", "nan", "inf", "abc"])
+def test_bad_kp_is_refused_with_the_subcommand_usage(
+    kp: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "e1"
+    err = _refused(["paper", "example1", "--kp", kp, "--fast", "--no-progress", "--out", str(out)], capsys)
+    assert "usage: mic-pin paper example1" in err and "argument --kp" in err
+    assert not out.exists()  # nothing ran, nothing written
+
+
+@pytest.mark.parametrize(
+    ("argv", "usage"),
+    [
+        (["demo", "--bogus"], "usage: mic-pin demo"),
+        (["friction", "--fast", "extra"], "usage: mic-pin friction"),
+        (["paper", "example2", "--kp", "5"], "usage: mic-pin paper example2"),
+        (["paper", "rootlocus", "--bogus"], "usage: mic-pin paper rootlocus"),
+    ],
+)
+def test_unknown_argument_shows_the_subcommand_usage(
+    argv: list[str], usage: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _refused(argv, capsys)
+    assert usage in err and "unrecognized arguments" in err
+    assert "usage: mic-pin [-h] COMMAND" not in err
+
+
+def test_bench_without_a_name_asks_for_one(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _refused(["bench"], capsys)
+    assert "usage: mic-pin bench" in err and "a benchmark NAME is required" in err
+    assert "ARGS" not in err.splitlines()[-1]
+    for name in BENCHMARKS:
+        assert name in err
+
+
+@pytest.mark.parametrize("command", list(HELP_ARGV))
+def test_help_names_only_files_the_command_writes(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """No help text promises a file the command does not write (e.g. rootlocus writes no replay.html)."""
+    with pytest.raises(SystemExit):
+        main(HELP_ARGV[command])
+    named = set(re.findall(r"[\w.]+\.(?:png|json|html|md)\b", capsys.readouterr().out))
+    assert named <= set(FILES[command]), named - set(FILES[command])
 
 
 def _raising_runner(args: object) -> None:

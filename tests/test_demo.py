@@ -62,6 +62,15 @@ def test_fast_demo_writes_figures_metrics_and_replay(demo_dir: Path) -> None:
     assert "micPinReplay" in text  # the page exposes the replay info (duration, robots) to scripts
 
 
+def _strict(token: str) -> Any:
+    raise AssertionError(f"metrics.json holds {token}: not strict JSON")
+
+
+def test_fast_demo_metrics_are_strict_json(demo_dir: Path) -> None:
+    m = json.loads((demo_dir / "metrics.json").read_text(encoding="utf-8"), parse_constant=_strict)
+    assert m["two_panda"]
+
+
 def test_fast_demo_metrics_have_every_controller_with_finite_numbers(demo_dir: Path) -> None:
     m = json.loads((demo_dir / "metrics.json").read_text())
     assert m["mode"] == "fast"

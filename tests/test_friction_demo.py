@@ -82,6 +82,15 @@ def test_demo_writes_figure_and_metrics(demo: Any) -> None:
     assert all(p.stat().st_size > 1000 for p in demo.files)
 
 
+def _strict(token: str) -> Any:
+    raise AssertionError(f"metrics JSON holds {token}: not strict JSON")
+
+
+def test_demo_metrics_are_strict_json(demo: Any) -> None:
+    (path,) = [p for p in demo.files if p.suffix == ".json"]
+    assert json.loads(path.read_text(encoding="utf-8"), parse_constant=_strict)["qp"]
+
+
 def test_margin_series_matches_a_direct_computation(demo: Any) -> None:
     run = demo.runs["qp"].run.result
     ms = margin_series(run, demo.contacts)
@@ -307,7 +316,33 @@ def test_cli_friction_fast_writes_figure_metrics_and_replay(tmp_path: Path) -> N
     from mic_pin.apps.cli import main
 
     assert main(["friction", "--fast", "--no-progress", "--out", str(tmp_path)]) == 0
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    metrics = json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"), parse_constant=_strict)
     assert min(metrics["qp"]["min_margin"]) > 0.0 > max(metrics["min_norm"]["min_margin"])
     assert (tmp_path / "fig_friction_margins.png").stat().st_size > 10_000
     assert (tmp_path / "replay.html").stat().st_size > 500_000
+
+
+def test_report_json_writes_non_finite_numbers_as_null(tmp_path: Path) -> None:
+    from mic_pin.apps._report import json_clean, write_json
+
+    data = {
+        "nan": float("nan"),
+        "f32": np.float32("nan"),
+        "inf": np.float64("inf"),
+        "i": np.int64(3),
+        "b": np.bool_(True),
+        "arr": np.array([1.0, np.nan]),
+        7: (np.float32(0.5), None, "x"),
+    }
+    clean = json_clean(data)
+    assert clean == {
+        "nan": None,
+        "f32": None,
+        "inf": None,
+        "i": 3,
+        "b": True,
+        "arr": [1.0, None],
+        "7": [0.5, None, "x"],
+    }
+    path = write_json(tmp_path / "m.json", data)
+    assert json.loads(path.read_text(encoding="utf-8"), parse_constant=_strict) == clean

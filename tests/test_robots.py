@@ -193,6 +193,19 @@ def test_missing_urdf_file_raises(tmp_path: Path) -> None:
         load_robot(tmp_path / "nope.urdf")
 
 
+def test_missing_registry_urdf_is_reported_as_missing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A registry robot whose file is gone: RobotLoadError naming the path, and no urdfdom messages on stderr."""
+    monkeypatch.setenv("MIC_PIN_URDF_DIR", str(tmp_path))
+    for geometry in (True, False):
+        with pytest.raises(RobotLoadError, match="URDF file not found") as e:
+            load_robot("planar_arm_1", with_geometry=geometry)
+        assert str(tmp_path / "planar_arm_1.urdf") in str(e.value) and "MIC_PIN_URDF_DIR" in str(e.value)
+    captured = capfd.readouterr()
+    assert captured.err == "" and captured.out == ""
+
+
 def test_unparsable_urdf_raises(tmp_path: Path) -> None:
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'/><joint name='j' type='revolute'><parent link='a'/></joint>")

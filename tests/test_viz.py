@@ -20,7 +20,15 @@ import pytest
 from mic_pin.core.payload import Cylinder, Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, NotPositiveError, ShapeError
-from mic_pin.viz import MeshcatScene, RecordingWindow, Replay, Wall, replay_from_result, replay_html, sample_indices
+from mic_pin.viz import (
+    MeshcatScene,
+    RecordingWindow,
+    Replay,
+    WallGlyph,
+    replay_from_result,
+    replay_html,
+    sample_indices,
+)
 from mic_pin.viz.animation import continuous_quaternions
 from mic_pin.viz.figures import save_figure, time_series_figure
 from mic_pin.viz.scene import as_wall
@@ -224,7 +232,7 @@ def test_cylinder_payload_and_walls_are_drawn(tmp_path: Path, arm: Robot) -> Non
     t, q = sine_run(arm, duration=0.2)
     payload = Payload(mass=1.0, inertia=np.eye(3) * 0.01, shape=Cylinder(radius=0.05, length=0.3))
     path = replay_html(
-        [arm], payload, t, [q], box_poses(t), tmp_path / "c.html", walls=[Wall(np.zeros(3), np.array([0, 0, 1.0]))]
+        [arm], payload, t, [q], box_poses(t), tmp_path / "c.html", walls=[WallGlyph(np.zeros(3), np.array([0, 0, 1.0]))]
     )
     objs = {c["path"]: c for c in page_commands(path) if c["type"] == "set_object"}
     assert objs["/meshcat/object/shape"]["object"]["geometries"][0]["type"] == "CylinderGeometry"
@@ -410,7 +418,7 @@ def test_colors_length_raises(arm: Robot) -> None:
 
 def test_zero_wall_normal_raises() -> None:
     with pytest.raises(InvalidInputError, match="non-zero"):
-        Wall(np.zeros(3), np.zeros(3))
+        WallGlyph(np.zeros(3), np.zeros(3))
 
 
 def test_malformed_wall_tuple_raises() -> None:

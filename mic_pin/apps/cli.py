@@ -1,19 +1,20 @@
 """The ``mic-pin`` command line.
 
-Subcommands (each writes PNG figures, ``metrics.json`` and, where there is robot motion, ``replay.html`` into
-``--out``; ``mic-pin COMMAND --help`` lists the files):
+Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all but ``rootlocus`` also ``replay.html``;
+``mic-pin COMMAND --help`` lists the files):
 
 - ``mic-pin paper example1 --kp 100 --out DIR``: the paper's linear MIC-vs-OIC benchmark (Figs. 5-6).
 - ``mic-pin paper rootlocus --out DIR``: root loci over the object stiffness k2 (Fig. 4) and stability verdicts.
 - ``mic-pin paper example2 --out DIR``: two planar arms with an RCC hitting an obstacle (Fig. 8).
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
 - ``mic-pin friction --out DIR``: two Pandas hold a box by friction; MIC with the internal-force QP vs min-norm.
-- ``mic-pin bench NAME [ARGS...]``: run a benchmark script from ``benchmarks/`` (arm, plant, mic, qp, viz); the
-  remaining arguments go to the script.
+- ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz; the source tree's
+  ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
 Each subcommand's implementation is imported only when it runs, so ``mic-pin --help`` is fast. A library error
-(:class:`mic_pin.exceptions.MicPinError`) is reported as one line on stderr with exit code 1; bad arguments exit
-with code 2.
+(:class:`mic_pin.exceptions.MicPinError`) is reported as one line on stderr with exit code 1; bad arguments (an
+unknown option, a non-positive ``--kp``, an ``--out`` that is a file, a missing benchmark name) exit with code 2
+and the usage of the subcommand they were given to.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import runpy
 import sys
 import textwrap
@@ -98,12 +100,32 @@ def _epilog(command: str) -> str:
     )
 
 
-def _add_common(p: argparse.ArgumentParser, default_out: str) -> None:
-    p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default: {default_out})")
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (argparse reports the error with the subcommand's usage)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _out_folder(text: str) -> Path:
+    """An argparse type: an output folder, existing or not, but not an existing file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} exists and is not a folder")
+    return path
+
+
+def _add_common(p: argparse.ArgumentParser, default_out: str, command: str) -> None:
+    p.add_argument("--out", type=_out_folder, default=Path(default_out), help=f"output folder (default: {default_out})")
+    written = [name for name, what in FILES[command].items() if "not with --fast" not in what]
     p.add_argument(
         "--fast",
         action="store_true",
-        help="shorter run for smoke tests (figures, metrics.json and replay.html still written)",
+        help=f"shorter run for smoke tests (still writes {', '.join(written)})",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -121,11 +143,16 @@ def _sub(sub: Any, name: str, help_text: str, description: str, files_key: str) 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mic-pin``."""
+    return _build_parsers()[()]
+
+
+def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
+    """Every parser of ``mic-pin``, keyed by its command path (``()`` the top level, ``("paper", "example1")``)."""
     parser = argparse.ArgumentParser(
         prog="mic-pin",
         description="Multiple Impedance Control for cooperative manipulation on Pinocchio: reproduce the paper's "
-        "examples, run the two-Panda demo, run benchmarks. Each run writes figures (PNG), metrics.json and, "
-        "where robots move, replay.html into --out.",
+        "examples, run the two-Panda demo, run benchmarks. Each run writes figures (PNG) and metrics.json into "
+        "--out, all but 'paper rootlocus' also replay.html.",
         epilog="Run 'mic-pin COMMAND --help' for the files each command writes.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -133,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     paper = sub.add_parser(
         "paper",
         help="reproduce the examples of Moosavian & Papadopoulos",
-        description="Reproduce the paper's examples; each writes figures and metrics.json (example2 also replay.html).",
+        description="Reproduce the paper's examples; each writes figures and metrics.json (example1 and example2 "
+        "also replay.html).",
     )
     psub = paper.add_subparsers(dest="example", required=True, metavar="EXAMPLE")
     e1 = _sub(
@@ -144,8 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
         "0.7 m) for 10 s under MIC and OIC (RK4, 1e-4 s; --fast: 5e-4 s).",
         "example1",
     )
-    e1.add_argument("--kp", type=float, default=100.0, help="stiffness gain k_p [N/m] (paper: 100 and 1000)")
-    _add_common(e1, "out/example1")
+    e1.add_argument(
+        "--kp", type=_positive_float, default=100.0, help="stiffness gain k_p [N/m], > 0 (paper: 100 and 1000)"
+    )
+    _add_common(e1, "out/example1", "example1")
     rl = _sub(
         psub,
         "rootlocus",
@@ -154,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
         "[1e2, 1e6] N/m; sums of roots against (33)-(34); controllability determinant against (30).",
         "rootlocus",
     )
-    _add_common(rl, "out/rootlocus")
+    _add_common(rl, "out/rootlocus", "rootlocus")
     e2 = _sub(
         psub,
         "example2",
@@ -163,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
         "and (A.4) (--fast: 3 s at a 5e-4 s step).",
         "example2",
     )
-    _add_common(e2, "out/example2")
+    _add_common(e2, "out/example2", "example2")
 
     demo = _sub(
         sub,
@@ -174,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
         "comparison only, 0.8 s).",
         "demo",
     )
-    _add_common(demo, "out/demo")
+    _add_common(demo, "out/demo", "demo")
 
     fr = _sub(
         sub,
@@ -185,15 +215,15 @@ def build_parser() -> argparse.ArgumentParser:
         "friction margin over time (--fast: 1.2 s).",
         "friction",
     )
-    _add_common(fr, "out/friction")
+    _add_common(fr, "out/friction", "friction")
 
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(
         "bench",
         help="run a benchmark script from benchmarks/",
         description=textwrap.fill(
-            "Run one of the benchmark scripts of the source tree (benchmarks/bench_NAME.py); "
-            "each prints medians and ratios to stdout and writes no files. Arguments after "
+            "Run one of the benchmark scripts (benchmarks/bench_NAME.py of the source tree, shipped in the "
+            "wheel); each prints medians and ratios to stdout and writes no files. Arguments after "
             "NAME go to the script (e.g. 'mic-pin bench arm --reps 300'; 'mic-pin bench arm "
             "--help' shows them).",
             100,
@@ -201,9 +231,32 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="benchmarks:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in BENCHMARKS.items()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    bench.add_argument("name", choices=list(BENCHMARKS), help="which benchmark")
+    # NAME is optional to argparse (so that a missing one is reported as such, not as "ARGS is required"); main()
+    # refuses its absence with bench's usage.
+    bench.add_argument("name", nargs="?", choices=list(BENCHMARKS), metavar="NAME", help="which benchmark")
     bench.add_argument("script_args", nargs=argparse.REMAINDER, metavar="ARGS", help="passed to the script")
-    return parser
+    return {
+        (): parser,
+        ("paper",): paper,
+        ("paper", "example1"): e1,
+        ("paper", "rootlocus"): rl,
+        ("paper", "example2"): e2,
+        ("demo",): demo,
+        ("friction",): fr,
+        ("bench",): bench,
+    }
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse ``argv``; bad arguments exit with code 2 and the usage of the subcommand they were given to."""
+    parsers = _build_parsers()
+    args, extra = parsers[()].parse_known_args(argv)
+    path = (args.command, args.example) if args.command == "paper" else (args.command,)
+    if extra:
+        parsers[path].error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "bench" and args.name is None:
+        parsers[path].error(f"a benchmark NAME is required, one of: {', '.join(BENCHMARKS)}")
+    return args
 
 
 def benchmark_script(name: str) -> Path:
@@ -243,17 +296,13 @@ def _print_metrics(metrics: Any, out: Path, limit: int = 4000) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``mic-pin``; returns the process exit code (0 ok, 1 library error, 2 bad arguments)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse(argv)
     if args.command == "bench":
         return _run_benchmark(args.name, args.script_args)
     from mic_pin.exceptions import MicPinError
 
     key = args.example if args.command == "paper" else args.command
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        print(f"mic-pin: error: --out {out} exists and is not a folder", file=sys.stderr)
-        return 2
     module_name, func_name = _RUNNERS[key]
     func = getattr(importlib.import_module(module_name), func_name)
     out.mkdir(parents=True, exist_ok=True)

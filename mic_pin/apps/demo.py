@@ -1,7 +1,8 @@
-"""The demo (``mic-pin demo --out DIR``, ``make demo``): two Pandas carry a box into a wall under MIC, OIC and
-per-arm impedance, a model-mismatch study, and the same comparison on three Pandas.
+"""The demo (``mic-pin demo --out DIR``, ``make demo``): two Pandas carry a box into a wall.
 
-What runs (default mode: about 16 s of CPU and wall time on the 2-core machines here):
+Under MIC, OIC and per-arm impedance; then a model-mismatch study and the same comparison on three Pandas.
+
+What runs (``metrics.json`` records the wall time of a run; docs/demo_results.md the measured figures):
 
 1. **Two Pandas** (:func:`mic_pin.scenarios.two_panda_wall_task`): a 2.5 kg box, rigid grasps, moved 0.18 m by a 1 s
    minimum-jerk segment whose end lies 8 cm beyond a wall 10 cm ahead; 2 s in all. MIC, OIC and per-arm impedance
@@ -23,8 +24,6 @@ MIC two-Panda run, offline Meshcat page drawn with the collision meshes, with th
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mic_pin.apps._report import json_clean, task_replay, write_json
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios import (
     CONTROLLER_KINDS,
@@ -47,7 +47,7 @@ from mic_pin.scenarios import (
 if TYPE_CHECKING:
     from mic_pin.sim.simulator import Integrator
 
-__all__ = ["DemoResult", "DemoSettings", "report_markdown", "run_cli", "run_demo", "summary"]
+__all__ = ["DemoResult", "DemoSettings", "report_markdown", "run_cli", "run_demo", "summary", "task_replay"]
 
 _COLORS = {"mic": "tab:blue", "oic": "tab:orange", "impedance": "tab:green"}
 _NAMES = {"mic": "MIC", "oic": "OIC", "impedance": "per-arm impedance"}
@@ -223,15 +223,14 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
     res.files += _figures(res, out_dir)
     res.files.append(task_replay(res.runs["mic"], out_dir / "replay.html"))
     res.metrics = _metrics(res, task, task3, wall=time.perf_counter() - start, sim=sim_time)
-    path = out_dir / "metrics.json"
-    path.write_text(json.dumps(_clean(res.metrics), indent=2) + "\n")
+    path = write_json(out_dir / "metrics.json", res.metrics)
     res.files.append(path)
     report = out_dir / "report.md"
-    report.write_text(report_markdown(_clean(res.metrics)))
+    report.write_text(report_markdown(json_clean(res.metrics)))
     res.files.append(report)
     res.metrics["files"] = sorted(p.name for p in res.files)
     res.metrics["wall_time"]["total"] = time.perf_counter() - start
-    path.write_text(json.dumps(_clean(res.metrics), indent=2) + "\n")
+    write_json(path, res.metrics)
     return res
 
 
@@ -309,22 +308,6 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------------------------------------------
-def _clean(x: Any) -> Any:
-    """JSON-safe: NaN / inf -> None, numpy scalars -> Python, tuples -> lists."""
-    if isinstance(x, Mapping):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def _metrics(
     res: DemoResult, task: CooperativeTask, task3: CooperativeTask | None, wall: float, sim: float
 ) -> dict[str, Any]:
@@ -421,8 +404,9 @@ def _panels(
     panels: Sequence[tuple[str, Callable[[TaskSeries], np.ndarray]]],
     figsize: tuple[float, float],
 ) -> tuple[Any, Any]:
-    """One figure, one row per panel ``(y label, series -> y)`` over t, a line per controller of ``runs``, shared t
-    axis, the first contact dashed, grid; the legend is the caller's.
+    """One figure, one row per panel ``(y label, series -> y)`` over t, a line per controller of ``runs``.
+
+    Shared t axis, the first contact dashed, grid; the legend is the caller's.
     """
     fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=figsize)
     for k, r in runs.items():
@@ -556,40 +540,3 @@ def _figures(res: DemoResult, out: Path) -> list[Path]:
         fig.suptitle("Three Pandas (sides + top), box into a wall")
         save(fig, "fig_three_panda.png")
     return files
-
-
-def task_replay(run: TaskRun, path: Path, title: str | None = None) -> Path:
-    """Write the offline Meshcat page of a wall task's ``run`` with the wall, the total contact force and the wrist
-    forces to ``path`` (returned).
-    """
-    from mic_pin.viz import Wall, replay_html, series_arrows
-
-    task = run.task
-    r = run.result
-    pos = np.asarray(r["object_position"], dtype=float)
-    quat = np.asarray(r["object_quaternion"], dtype=float)
-    wall = task.scene.walls[0]
-    # the total contact force drawn where the box meets the wall: its front-face centre projected on the wall
-    front = pos - ((pos - wall.point) @ wall.normal)[:, None] * wall.normal[None, :]
-    arrows = {"contact": (front, np.asarray(r["contact_force"], dtype=float)[:, :3])}
-    arrows.update(series_arrows(r.series, task.scene.robots, wrist=True, contact=False))
-    # look down at the box from above and behind one arm, so that forces along the wall normal are not
-    # foreshortened (the default camera looks along the normal from the free side)
-    target = pos[-1] + np.array([0.05, 0.0, -0.05])
-    camera = (target + 1.3 * np.array([-0.75, -0.3, 1.05]), target)
-    # a lighter wall than the default, so the contact arrow (drawn on the wall's side of the contact) shows through
-    drawn = Wall(point=wall.point, normal=wall.normal, size=(1.0, 0.8), color=(0.6, 0.6, 0.65, 0.3), center=pos[-1])
-    return replay_html(
-        task.scene.robots,
-        task.scene.payload,
-        r["t"],
-        [r[f"q{i}"] for i in range(task.n_arms)],
-        np.column_stack([pos, quat]),
-        path,
-        walls=[drawn],
-        arrows=arrows,
-        arrow_scale=0.008,
-        visual=False,
-        camera=camera,
-        title=title or f"mic-pin demo: MIC, {task.description}",
-    )

@@ -1,5 +1,6 @@
-"""Friction demo: two Pandas hold a box by frictional contacts and carry it into a wall, MIC with and without the
-internal-force QP.
+"""Friction demo: two Pandas hold a box by frictional contacts and carry it into a wall.
+
+MIC with and without the internal-force QP.
 
 The plant (:func:`mic_pin.scenarios.two_panda_wall_task`: rigid, bilateral grasps on the box's ±y faces) never lets a
 hand slip, but each hand is *modelled* as a soft-finger contact (:class:`SoftFingerContact`: Coulomb coefficient
@@ -20,10 +21,11 @@ A negative margin means a real frictional contact would slip there. The task run
   squeeze, the box's weight and the wall's push are carried by tangential force alone: f_n = 0, so m_t < 0.
 
 The sample at t = 0 is left out of the margins: it is the wrench under the torque held before the first command
-acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command); :func:`mic_pin.scenarios.run_task`
-warm-starts the plant, so that torque is the controller's own first command, not zero.
+acts (see :mod:`mic_pin.sim.simulator`: sensors read the state before the new command);
+:func:`mic_pin.scenarios.run_task` warm-starts the plant, so that torque is the controller's own first command, not
+zero.
 
-Example (about 5 s of CPU)::
+Example::
 
     from mic_pin.apps.friction_demo import FrictionDemoSettings, run_friction_demo
 
@@ -33,7 +35,6 @@ Example (about 5 s of CPU)::
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -43,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.apps._report import json_clean, task_replay, write_json
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.internal_forces.contacts import SoftFingerContact, friction_margins
 from mic_pin.internal_forces.mic_solver import FrictionQPSolver, FrictionQPStats, QPDiagnostics
@@ -178,8 +180,10 @@ class FrictionDemoResult:
 
 
 def friction_contacts(settings: FrictionDemoSettings) -> list[SoftFingerContact]:
-    """The two hands as soft-finger contacts: arm 0 on the -y face (normal +y into the box), arm 1 on the +y face
-    (normal -y); normals in the box frame, pyramids oriented with t1 = +x (the push direction).
+    """The two hands as soft-finger contacts.
+
+    Arm 0 on the -y face (normal +y into the box), arm 1 on the +y face (normal -y); normals in the box frame,
+    pyramids oriented with t1 = +x (the push direction).
     """
     kw: dict[str, Any] = {
         "mu": settings.mu,
@@ -336,8 +340,9 @@ def run_friction_demo(
     variants: Sequence[str] = VARIANTS,
     progress: bool = False,
 ) -> FrictionDemoResult:
-    """Run the variants, compute the metrics and (with ``out``) write ``fig_friction_margins.png`` and
-    ``friction_metrics.json``.
+    """Run the variants and compute the metrics; with ``out``, write the figure and the metrics there.
+
+    The files are ``fig_friction_margins.png`` and ``friction_metrics.json``.
 
     Metrics per variant: ``min_margin`` (per contact, [N]; true cone, true wrist wrenches), its time, the fraction
     of ticks with a negative margin, ``min_torsional_margin`` [N m], normal-force range [N], peak tangential force
@@ -357,27 +362,14 @@ def run_friction_demo(
         d = Path(out)
         d.mkdir(parents=True, exist_ok=True)
         res.files.append(friction_figure(res, d / "fig_friction_margins.png"))
-        path = d / "friction_metrics.json"
-        path.write_text(json.dumps(_clean(metrics), indent=2) + "\n", encoding="utf-8")
-        res.files.append(path)
+        res.files.append(write_json(d / "friction_metrics.json", metrics))
     return res
 
 
-def _clean(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
-
-
 def friction_figure(res: FrictionDemoResult, path: str | Path | None = None) -> Any:
-    """Margins, normal forces and the wall's force over time for every variant; saved to ``path`` when given
-    (returns the path), else the matplotlib figure is returned.
+    """Margins, normal forces and the wall's force over time for every variant.
+
+    Saved to ``path`` when given (returns the path), else the matplotlib figure is returned.
     """
     from mic_pin.viz.figures import pyplot
 
@@ -452,17 +444,17 @@ def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
 
 
 def run_cli(args: Any) -> dict[str, Any]:
-    """Entry point of ``mic-pin friction``: both variants, ``fig_friction_margins.png``, ``metrics.json`` and
-    ``replay.html`` (the QP run) in ``args.out``; returns the metrics.
-    """
-    from mic_pin.apps.demo import task_replay
+    """Entry point of ``mic-pin friction``; returns the metrics.
 
+    Runs both variants and writes ``fig_friction_margins.png``, ``metrics.json`` and ``replay.html`` (the QP run)
+    into ``args.out``.
+    """
     out = Path(args.out)
     settings = FrictionDemoSettings.fast() if getattr(args, "fast", False) else FrictionDemoSettings()
     res = run_friction_demo(settings, progress=not getattr(args, "no_progress", False))
     friction_figure(res, out / "fig_friction_margins.png")
-    metrics = _clean(res.metrics)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    metrics = json_clean(res.metrics)
+    write_json(out / "metrics.json", metrics)
     if "qp" in res.runs:
         task_replay(
             res.runs["qp"].run,

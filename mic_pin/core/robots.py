@@ -236,6 +236,80 @@ def _resolve(name_or_path: str | os.PathLike[str]) -> tuple[str, Path, Path | No
     raise UnknownRobotError(s, list(ROBOTS))
 
 
+def _read_urdf(
+    urdf: Path, pkg: list[str], with_geometry: bool
+) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel | None]:
+    """Parse ``urdf`` into (model, collision, visual); the file's existence is checked first.
+
+    Checking first keeps urdfdom's own C++ messages about a missing file off stderr.
+    """
+    if not urdf.is_file():
+        hint = (
+            f" (the folder of mic-pin's own URDFs is {project_urdf_dir()}; $MIC_PIN_URDF_DIR overrides it)"
+            if urdf.parent == project_urdf_dir()
+            else ""
+        )
+        raise RobotLoadError(f"URDF file not found: {urdf}{hint}")
+    try:
+        if with_geometry:
+            model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=pkg)
+        else:
+            model = pin.buildModelFromUrdf(str(urdf))
+            collision = visual = None
+    except (ValueError, RuntimeError, OSError) as e:
+        raise RobotLoadError(f"could not load URDF {urdf}: {e}") from e
+    return model, collision, visual
+
+
+def _reference_configuration(model: pin.Model, srdf: Path | None) -> np.ndarray:
+    """The SRDF's "default" configuration [rad] when there is one, else the neutral one."""
+    q_ref = pin.neutral(model)
+    if srdf is not None and srdf.is_file():
+        try:
+            pin.loadReferenceConfigurations(model, str(srdf), False)
+            if "default" in model.referenceConfigurations:
+                q_ref = np.array(model.referenceConfigurations["default"], dtype=float)
+        except (ValueError, RuntimeError) as e:  # pragma: no cover - backend quirk
+            raise RobotLoadError(f"could not read SRDF {srdf}: {e}") from e
+    return q_ref
+
+
+def _lock_joints(
+    model: pin.Model,
+    visual: pin.GeometryModel | None,
+    collision: pin.GeometryModel | None,
+    lock: Sequence[str],
+    q_ref: np.ndarray,
+) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel | None, np.ndarray]:
+    """The model (and geometry) reduced with the joints ``lock`` fixed at ``q_ref``; returns the kept q_ref too.
+
+    Raises:
+        UnknownFrameError: a joint of ``lock`` is not in the model.
+    """
+    joint_names = list(model.names)[1:]
+    ids = []
+    for jn in lock:
+        if not model.existJointName(jn):
+            raise UnknownFrameError(jn, joint_names, kind="joint")
+        ids.append(model.getJointId(jn))
+    q_kept = np.concatenate(
+        [q_ref[model.idx_qs[j] : model.idx_qs[j] + model.nqs[j]] for j in range(1, model.njoints) if j not in ids]
+        or [np.zeros(0)]
+    )
+    geoms = [g for g in (visual, collision) if g is not None]
+    if geoms:
+        model, reduced = pin.buildReducedModel(model, geoms, ids, q_ref)
+        if visual is not None and collision is not None:
+            visual, collision = reduced[0], reduced[1]
+        elif visual is not None:
+            visual = reduced[0]
+        else:
+            collision = reduced[0]
+    else:
+        model = pin.buildReducedModel(model, ids, q_ref)
+    return model, visual, collision, q_kept
+
+
 def load_robot(
     name_or_path: str | os.PathLike[str],
     *,
@@ -266,52 +340,16 @@ def load_robot(
     Raises:
         UnknownRobotError: ``name_or_path`` is neither a known name nor an existing URDF file.
         UnknownFrameError: ``ee_frame`` or a locked joint is not in the model (lists the valid names).
-        RobotLoadError: Pinocchio could not parse the URDF or resolve its meshes.
+        RobotLoadError: The URDF file does not exist (the message names the path), or Pinocchio could not parse it
+            or resolve its meshes.
     """
     name, urdf, srdf, spec, pkg = _resolve(name_or_path)
     pkg = [*pkg, *package_dirs]
-    try:
-        if with_geometry:
-            model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=pkg)
-        else:
-            model = pin.buildModelFromUrdf(str(urdf))
-            collision = visual = None
-    except (ValueError, RuntimeError, OSError) as e:
-        raise RobotLoadError(f"could not load URDF {urdf}: {e}") from e
-
-    q_ref = pin.neutral(model)
-    if srdf is not None and srdf.is_file():
-        try:
-            pin.loadReferenceConfigurations(model, str(srdf), False)
-            if "default" in model.referenceConfigurations:
-                q_ref = np.array(model.referenceConfigurations["default"], dtype=float)
-        except (ValueError, RuntimeError) as e:  # pragma: no cover - backend quirk
-            raise RobotLoadError(f"could not read SRDF {srdf}: {e}") from e
-
+    model, collision, visual = _read_urdf(urdf, pkg, with_geometry)
+    q_ref = _reference_configuration(model, srdf)
     lock = list(spec.locked_joints if (spec and locked_joints is None) else (locked_joints or ()))
     if lock:
-        joint_names = list(model.names)[1:]
-        ids = []
-        for jn in lock:
-            if not model.existJointName(jn):
-                raise UnknownFrameError(jn, joint_names, kind="joint")
-            ids.append(model.getJointId(jn))
-        q_kept = np.concatenate(
-            [q_ref[model.idx_qs[j] : model.idx_qs[j] + model.nqs[j]] for j in range(1, model.njoints) if j not in ids]
-            or [np.zeros(0)]
-        )
-        geoms = [g for g in (visual, collision) if g is not None]
-        if geoms:
-            model, reduced = pin.buildReducedModel(model, geoms, ids, q_ref)
-            if visual is not None and collision is not None:
-                visual, collision = reduced[0], reduced[1]
-            elif visual is not None:
-                visual = reduced[0]
-            else:
-                collision = reduced[0]
-        else:
-            model = pin.buildReducedModel(model, ids, q_ref)
-        q_ref = q_kept
+        model, visual, collision, q_ref = _lock_joints(model, visual, collision, lock, q_ref)
 
     if spec is not None and spec.q0 is not None:
         q_ref = np.array(spec.q0, dtype=float)

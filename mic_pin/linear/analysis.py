@@ -1,5 +1,7 @@
-"""Linear analysis of Example 1: closed loops, transfer functions vs (B.9)-(B.14), rigid limit (31), Routh-Hurwitz
-(32), sums of roots (33)-(34) and root loci over the object stiffness k2 (Fig. 4).
+"""Linear analysis of Example 1: closed loops, transfer functions, stability and root loci.
+
+Transfer functions vs (B.9)-(B.14), rigid limit (31), Routh-Hurwitz (32), sums of roots (33)-(34) and root loci over
+the object stiffness k2 (Fig. 4).
 
 Every closed loop is built from the law's own code (:meth:`~mic_pin.linear.laws.ChainLaw.affine_gains`) and the
 plant's state space (28), so the analysis and the simulation cannot drift apart. In the contact phase the obstacle
@@ -303,7 +305,9 @@ def compare_polynomials(ours: np.ndarray, printed: np.ndarray) -> list[Coefficie
 
 
 def rigid_limit_tf(plant: ChainParams, model: ChainParams, gains: ImpedanceGains, contact: bool) -> TransferFunction:
-    """Our rigid limit (k1, k2 -> inf) of both laws: with M = sum m_i and M̂ = sum m̂_i,
+    """Our rigid limit (k1, k2 -> inf) of both laws.
+
+    With M = sum m_i and M̂ = sum m̂_i,
 
     .. math::
 

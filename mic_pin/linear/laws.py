@@ -182,6 +182,7 @@ class MICLaw(ChainLaw):
     name = "mic"
 
     def force_from(self, x: Sequence[float], r: float, rd: float, rdd: float, f_c: float, f_o: float = 0.0) -> float:
+        """Commanded force F1 [N]: the sum over the masses of m̂_i times each mass's impedance command (B.1)-(B.3)."""
         m, g = self.model, self.gains
         des = (r - m.l1 - m.l2, r - m.l2, r)  # (B.3); velocities and accelerations equal r', r''
         mhat = (m.m1, m.m2, m.m3)
@@ -200,6 +201,7 @@ class OICLaw(ChainLaw):
     name = "oic"
 
     def force_from(self, x: Sequence[float], r: float, rd: float, rdd: float, f_c: float, f_o: float = 0.0) -> float:
+        """Commanded force F1 [N]: the chain's total mass times the object's impedance command (B.6)-(B.7)."""
         m, g = self.model, self.gains
         e3 = r - x[2]
         e3d = rd - x[5]

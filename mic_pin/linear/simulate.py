@@ -1,5 +1,6 @@
-"""Nonlinear simulation of Example 1: the chain (27), one-sided contact (B.19), Butterworth actuator (B.18) and the
-±80 N force limit, under a :class:`~mic_pin.linear.laws.ChainLaw`.
+"""Nonlinear simulation of Example 1 under a :class:`~mic_pin.linear.laws.ChainLaw`.
+
+The chain (27), one-sided contact (B.19), Butterworth actuator (B.18) and the ±80 N force limit.
 
 The law is evaluated continuously (inside every Runge-Kutta stage; the paper states no controller rate) from the
 true state and the exact contact force, as the paper assumes. Integration is classical fixed-step RK4 written

@@ -8,7 +8,7 @@ Example:
     >>> replay_html([left, right], payload, t, [q_left, q_right], object_poses, "out/replay.html", visual=False)
 
 Public names: :func:`replay_html`, :func:`replay_from_result`, :class:`Replay` (notebooks), :class:`MeshcatScene`,
-:class:`Wall`, :class:`Arrow`, :class:`RecordingWindow`, :func:`scene_html`, :func:`prepare_replay`,
+:class:`WallGlyph`, :class:`Arrow`, :class:`RecordingWindow`, :func:`scene_html`, :func:`prepare_replay`,
 :func:`series_arrows`, :func:`sample_indices`, :func:`time_series_figure`, :func:`save_figure`,
 :func:`screenshot` (headless Chromium, optional).
 """
@@ -25,7 +25,7 @@ __all__ = [
     "RecordingWindow",
     "Replay",
     "ReplayData",
-    "Wall",
+    "WallGlyph",
     "prepare_replay",
     "replay_from_result",
     "replay_html",
@@ -40,7 +40,7 @@ __all__ = [
 _WHERE = {
     "Arrow": "scene",
     "MeshcatScene": "scene",
-    "Wall": "scene",
+    "WallGlyph": "scene",
     "RecordingWindow": "html",
     "scene_html": "html",
     "Replay": "replay",

@@ -25,7 +25,7 @@ from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 from mic_pin.validation import as_positive
 from mic_pin.viz.animation import check_times, sample_indices
 from mic_pin.viz.html import write_html
-from mic_pin.viz.scene import MeshcatScene, Wall, _unit_quaternions, as_wall
+from mic_pin.viz.scene import MeshcatScene, WallGlyph, _unit_quaternions, as_wall
 
 if TYPE_CHECKING:
     from mic_pin.core.payload import Payload
@@ -33,8 +33,8 @@ if TYPE_CHECKING:
 
 __all__ = ["Replay", "ReplayData", "prepare_replay", "replay_from_result", "replay_html", "series_arrows"]
 
-#: A wall: :class:`Wall`, ``(point, normal[, (width, height)])``, or anything :func:`as_wall` reads.
-WallSpec = Wall | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]] | Any
+#: A wall: :class:`WallGlyph`, ``(point, normal[, (width, height)])``, or anything :func:`as_wall` reads.
+WallSpec = WallGlyph | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]] | Any
 #: A fixed obstacle: (placement ``pin.SE3`` or 4x4 [m], ``Box`` / ``Cylinder``).
 ObstacleSpec = tuple[Any, Any]
 ArrowSeries = Mapping[str, tuple[np.ndarray, np.ndarray]]
@@ -231,7 +231,7 @@ def replay_html(
         qs: Joint positions [rad] per arm, ``qs[i]`` of shape (T, ``robots[i].nq``).
         object_poses: Object CoM position [m] + quaternion (x, y, z, w), shape (T, 7), or None.
         path: Output file (folders created).
-        walls: Planes, :class:`Wall` or ``(point, normal[, (width, height)])`` in the world frame [m] (also
+        walls: Planes, :class:`WallGlyph` or ``(point, normal[, (width, height)])`` in the world frame [m] (also
             ``mic_pin.sim.Wall`` objects or their metadata dicts, see :func:`~mic_pin.viz.scene.as_wall`).
         arrows: Force arrows, name -> (points [m], forces [N]) of shapes (T, 3), world frame; names starting with
             "contact" are red, "wrist" blue, others orange.

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from mic_pin.core.robots import Robot
     from mic_pin.viz.html import RecordingWindow
 
-__all__ = ["PALETTE", "Arrow", "MeshcatScene", "Wall", "as_wall"]
+__all__ = ["PALETTE", "Arrow", "MeshcatScene", "WallGlyph", "as_wall"]
 
 #: Colours (RGBA in [0, 1]) given to arms drawn from collision meshes or plain primitives, one per arm.
 PALETTE: tuple[tuple[float, float, float, float], ...] = (
@@ -58,8 +58,10 @@ def _rgb_int(rgba: Sequence[float]) -> int:
 
 
 @dataclass(frozen=True)
-class Wall:
-    """A flat obstacle drawn as a thin box whose front face is the plane through ``point`` with normal ``normal``.
+class WallGlyph:
+    """A wall as drawn: a thin box whose front face is the plane through ``point`` with normal ``normal``.
+
+    Only a picture; the plant's contact plane is :class:`mic_pin.sim.Wall` (:func:`as_wall` draws one).
 
     Attributes:
         point: A point of the wall surface in the world frame [m], shape (3,).
@@ -78,13 +80,15 @@ class Wall:
     center: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "point", as_vector(self.point, 3, "Wall.point"))
-        object.__setattr__(self, "normal", as_unit_vector(self.normal, 3, "Wall.normal", field="normal"))
-        size = as_vector(self.size, 2, "Wall.size")
-        object.__setattr__(self, "size", (as_positive(size[0], "Wall.size[0]"), as_positive(size[1], "Wall.size[1]")))
-        object.__setattr__(self, "thickness", as_positive(self.thickness, "Wall.thickness"))
+        object.__setattr__(self, "point", as_vector(self.point, 3, "WallGlyph.point"))
+        object.__setattr__(self, "normal", as_unit_vector(self.normal, 3, "WallGlyph.normal", field="normal"))
+        size = as_vector(self.size, 2, "WallGlyph.size")
+        object.__setattr__(
+            self, "size", (as_positive(size[0], "WallGlyph.size[0]"), as_positive(size[1], "WallGlyph.size[1]"))
+        )
+        object.__setattr__(self, "thickness", as_positive(self.thickness, "WallGlyph.thickness"))
         if self.center is not None:
-            c = as_vector(self.center, 3, "Wall.center")
+            c = as_vector(self.center, 3, "WallGlyph.center")
             object.__setattr__(self, "center", c - float((c - self.point) @ self.normal) * self.normal)
 
     def placement(self) -> pin.SE3:
@@ -102,15 +106,17 @@ class Wall:
         on_plane = self.point if self.center is None else self.center
         return pin.SE3(rot, on_plane - 0.5 * self.thickness * n)
 
-    def centered_at(self, point: np.ndarray) -> Wall:
+    def centered_at(self, point: np.ndarray) -> WallGlyph:
         """The same wall drawn centred on the projection of ``point`` [m] onto its plane."""
         return dataclasses.replace(self, center=np.asarray(point, dtype=float))
 
 
-def as_wall(spec: Any, size: tuple[float, float] = (1.0, 1.0)) -> Wall:
-    """A :class:`Wall` from a Wall, a tuple ``(point, normal)`` / ``(point, normal, (width, height))``, a mapping
-    with ``"point"`` and ``"normal"`` (as in ``SimResult.metadata["scene"]["walls"]``), or any object with
-    ``point`` and ``normal`` attributes (e.g. ``mic_pin.sim.Wall``, same convention: the normal points to the
+def as_wall(spec: Any, size: tuple[float, float] = (1.0, 1.0)) -> WallGlyph:
+    """A :class:`WallGlyph` from any of the ways a wall is given.
+
+    A WallGlyph, a tuple ``(point, normal)`` / ``(point, normal, (width, height))``, a mapping with ``"point"`` and
+    ``"normal"`` (as in ``SimResult.metadata["scene"]["walls"]``), or any object with ``point`` and ``normal``
+    attributes (e.g. ``mic_pin.sim.Wall``, same convention: the normal points to the
     free side).
 
     Args:
@@ -120,23 +126,24 @@ def as_wall(spec: Any, size: tuple[float, float] = (1.0, 1.0)) -> Wall:
     Raises:
         InvalidInputError: the tuple has another length, or ``spec`` is none of the above.
     """
-    if isinstance(spec, Wall):
+    if isinstance(spec, WallGlyph):
         return spec
     if isinstance(spec, Mapping) and "point" in spec and "normal" in spec:
-        return Wall(np.asarray(spec["point"]), np.asarray(spec["normal"]), tuple(spec.get("size", size)))
+        return WallGlyph(np.asarray(spec["point"]), np.asarray(spec["normal"]), tuple(spec.get("size", size)))
     if hasattr(spec, "point") and hasattr(spec, "normal"):
-        return Wall(np.asarray(spec.point), np.asarray(spec.normal), tuple(getattr(spec, "size", size)))
+        return WallGlyph(np.asarray(spec.point), np.asarray(spec.normal), tuple(getattr(spec, "size", size)))
     if isinstance(spec, str) or not isinstance(spec, Sequence):
         raise InvalidInputError(
-            f"a wall is a Wall, (point, normal[, (width, height)]) or has .point/.normal; got {type(spec).__name__}",
+            "a wall is a WallGlyph, (point, normal[, (width, height)]) or has .point/.normal; "
+            f"got {type(spec).__name__}",
             name="walls",
             value=spec,
         )
     items = tuple(spec)
     if len(items) == 2:
-        return Wall(np.asarray(items[0]), np.asarray(items[1]), size)
+        return WallGlyph(np.asarray(items[0]), np.asarray(items[1]), size)
     if len(items) == 3:
-        return Wall(np.asarray(items[0]), np.asarray(items[1]), tuple(items[2]))
+        return WallGlyph(np.asarray(items[0]), np.asarray(items[1]), tuple(items[2]))
     raise InvalidInputError(
         f"a wall is (point, normal) or (point, normal, (width, height)); got {len(items)} items",
         name="walls",
@@ -171,9 +178,11 @@ class Arrow:
 
 
 def default_arrow(name: str) -> Arrow:
-    """Contact forces (names starting with "contact"): red, tip at the contact point (the environment pushes
-    the object, so the arrow stays outside it); wrist wrenches ("wrist..."): blue, from the end effector;
-    others: orange, from the point.
+    """The colour and anchoring of a force arrow, from its name.
+
+    Contact forces (names starting with "contact"): red, tip at the contact point (the environment pushes the
+    object, so the arrow stays outside it); wrist wrenches ("wrist..."): blue, from the end effector; others:
+    orange, from the point.
     """
     if name.startswith("contact"):
         return Arrow(color=(0.9, 0.15, 0.1, 1.0), anchor="tip")
@@ -236,7 +245,7 @@ class MeshcatScene:
         robots: The arms (:class:`mic_pin.core.robots.Robot`); arms loaded without geometry are reloaded with it (see
             :func:`with_geometry`).
         payload: The held object (drawn from ``payload.shape``; nothing drawn when None or without shape).
-        walls: Planes: :class:`Wall`, ``(point, normal[, (width, height)])`` tuples, or objects / mappings with
+        walls: Planes: :class:`WallGlyph`, ``(point, normal[, (width, height)])`` tuples, or objects / mappings with
             ``point`` and ``normal`` (see :func:`as_wall`), world frame [m].
         obstacles: Fixed solids: ``(placement, shape)`` with a ``pin.SE3`` (or 4x4 matrix) in the world frame and
             a :class:`~mic_pin.core.payload.Box` or :class:`~mic_pin.core.payload.Cylinder` (axis along local z).

@@ -17,7 +17,6 @@ See ``docs/reproduction_example1.md`` for the reading of the paper behind every 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from mic_pin.apps._report import write_json
 from mic_pin.linear import PAPER_CHAIN, ImpedanceGains, make_law
 from mic_pin.linear.simulate import ChainRun, first_contact_time, oscillation, simulate, step_convergence
 
@@ -71,8 +71,10 @@ def run_example1(kp: float, dt: float = DT, t_end: float = T_END, progress: bool
 
 
 def example1_figure(runs: dict[str, ChainRun], kp: float, title: str | None = None) -> Any:
-    """Figs. 5/6 layout: rows e3 [m], F1 [N] (applied; commanded, clipped at ±200 N for the plot) and f_c [N];
-    columns MIC, OIC. Returns the matplotlib ``Figure`` (the caller saves or shows and closes it).
+    """Figs. 5/6 layout: rows e3 [m], F1 [N] and f_c [N]; columns MIC, OIC.
+
+    F1 is the applied force (the commanded one clipped at ±200 N for the plot). Returns the matplotlib ``Figure``
+    (the caller saves or shows and closes it).
 
     Args:
         runs: ``{"mic": run, "oic": run}`` (:func:`run_example1`).
@@ -213,6 +215,6 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
             }
             for name in LAWS
         }
-        (out / "convergence.json").write_text(json.dumps(conv, indent=2, default=float))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        write_json(out / "convergence.json", conv)
+    write_json(out / "metrics.json", metrics)
     return metrics

@@ -29,7 +29,6 @@ F_c = -k_p e.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -38,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mic_pin.apps._report import write_json
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.validation import as_positive
 
@@ -514,8 +514,10 @@ def plot_example2(
     others: dict[str, Example2Run] | None = None,
     window: tuple[float, float] | None = None,
 ) -> Path:
-    """Fig. 8's layout: (top) object position and velocity errors, (middle) both arms' joint torques, (bottom)
-    contact force with its estimate and the estimation error (of every run in ``others`` too).
+    """Fig. 8's layout: object errors (top), joint torques (middle), contact force and its estimate (bottom).
+
+    Top: object position and velocity errors; middle: both arms' joint torques; bottom: the contact force with its
+    estimate and the estimation error (of every run in ``others`` too).
 
     Args:
         run: The main run.
@@ -668,5 +670,5 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
             },
         }
     )
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
+    write_json(out / "metrics.json", metrics)
     return metrics

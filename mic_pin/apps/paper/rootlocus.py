@@ -17,13 +17,13 @@ engaged), and writes
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mic_pin.apps._report import write_json
 from mic_pin.linear import (
     PAPER_CHAIN,
     ImpedanceGains,
@@ -117,6 +117,6 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     )
     for bk in B2_VALUES:
         _plot(loci, bk, out / f"fig_rootlocus_{bk}.png")
-    (out / "verdicts.json").write_text(json.dumps(verdicts, indent=2))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_json(out / "verdicts.json", verdicts)
+    write_json(out / "metrics.json", metrics)
     return metrics
