@@ -129,3 +129,13 @@ def test_wheel_ships_urdf_and_benchmarks(tmp_path: Path) -> None:
     assert "controllers/mic_kernel.py" in names and "mic_pin/py.typed" in names
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     assert not any(n.startswith(("tests/", "notebooks/")) for n in names)
+
+
+def test_pre_commit_runs_the_lint_checks() -> None:
+    yaml = pytest.importorskip("yaml")
+    config = yaml.safe_load((ROOT / ".pre-commit-config.yaml").read_text(encoding="utf-8"))
+    hooks = {h["id"]: h for repo in config["repos"] for h in repo["hooks"]}
+    assert {"ruff-check", "ruff-format", "mypy", "lint-imports"} <= set(hooks)
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    for command in ("ruff check", "ruff format --check", "mypy", "lint-imports"):
+        assert command in makefile, f"make lint does not run {command}"

@@ -77,3 +77,14 @@ def test_readme_command_table_matches_the_cli() -> None:
         assert listed == set(FILES[key]), f"{key}: README lists {sorted(listed)}, the CLI writes {sorted(FILES[key])}"
     for name in BENCHMARKS:
         assert f"mic-pin bench {name}" in README
+
+
+def test_readme_prose_quotes_no_measured_timings() -> None:
+    """Timings and sizes live in the benchmark-written docs (benchmarks/README.md, docs/demo_results.md), which say
+    which command produced them; the README points there instead of quoting numbers that go stale."""
+    prose = re.sub(r"```.*?```", "", README, flags=re.S)
+    stale = re.findall(
+        r"(?:about|~|under)\s*\d+(?:\.\d+)?\s*(?:s|ms|us|µs|MB|x)\b|\b\d+(?:\.\d+)?\s*(?:us|µs)\b", prose
+    )
+    assert not stale, f"README quotes measured figures: {stale}"
+    assert "benchmarks/README.md" in README and "docs/demo_results.md" in README

@@ -4,7 +4,7 @@ The chain (27), one-sided contact (B.19), Butterworth actuator (B.18) and the ±
 
 The law is evaluated continuously (inside every Runge-Kutta stage; the paper states no controller rate) from the
 true state and the exact contact force, as the paper assumes. Integration is classical fixed-step RK4 written
-with plain floats (about 10 us per step); contact and saturation make the right-hand side only piecewise smooth,
+with plain floats; contact and saturation make the right-hand side only piecewise smooth,
 so the step is checked by halving it (:func:`step_convergence`).
 
 Actuator order. The default ``"filter_then_saturate"`` passes the command through the Butterworth filter (the

@@ -4,10 +4,9 @@
 ``mic_pin.sim.SimResult`` records it (``docs/ARCHITECTURE.md``); :class:`Replay` is the notebook object (offline
 ``render_static()`` / ``show()``, or a live Meshcat server with ``live=True`` and ``jupyter_cell()``).
 
-Page sizes (measured, 30 fps): the viewer alone is 0.85 MB; one Panda + a box for 2 s is 1.2 MB with
-``visual=False`` (collision STL meshes) and 15 MB with ``visual=True`` (detailed DAE meshes); two Pandas + box +
-wall for 2 s are 1.6 MB / 29 MB, for 10 s 2.9 MB / 30 MB (keyframes: about 0.65 MB per collision-mesh Panda
-and 10 s, one position + quaternion track per geometry).
+Page size: the viewer's own code, the meshes (``visual=False``: the collision STL meshes; ``visual=True``: the
+detailed DAE meshes, an order of magnitude more) and the keyframes (one position + quaternion track per geometry,
+growing with the duration). ``mic-pin bench viz`` measures it; benchmarks/README.md records measured sizes.
 """
 
 from __future__ import annotations
@@ -219,10 +218,10 @@ def replay_html(
     ``window.micPinReplay`` (``duration``, ``fps``, ``robots``, ...). The clip lasts exactly the recorded
     duration ``times[-1] - times[0]``; keyframes are the recorded samples nearest to a ``fps`` grid.
 
-    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (about 15 MB per Panda, 6 s to
-    open two in headless Chromium); ``visual=False`` draws the collision STL meshes (about 0.35 MB per Panda,
-    1.6 MB for the two-Panda demo, opens in about a second) and is
-    the recommended choice for the demo, CI artefacts and notebooks. The planar arms are primitives either way.
+    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (large pages, slow to open);
+    ``visual=False`` draws the collision STL meshes (an order of magnitude smaller; measured sizes in
+    benchmarks/README.md) and is the recommended choice for the demo, CI artefacts and notebooks. The planar arms
+    are primitives either way.
 
     Args:
         robots: The arms (loaded with geometry).
@@ -432,7 +431,7 @@ class Replay:
 
     Offline (default): :meth:`render_static` / :meth:`show` embed the self-contained page in the notebook
     (it keeps working once the kernel is gone); :meth:`save` writes it. Live (``live=True``): a
-    ``meshcat.Visualizer()`` server is started (about 0.3 s) and :meth:`jupyter_cell` shows its viewer (blank
+    ``meshcat.Visualizer()`` server is started and :meth:`jupyter_cell` shows its viewer (blank
     once the kernel stops); :meth:`render_static` then asks the server for the page.
 
     Args:

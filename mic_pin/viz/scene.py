@@ -251,8 +251,8 @@ class MeshcatScene:
             a :class:`~mic_pin.core.payload.Box` or :class:`~mic_pin.core.payload.Cylinder` (axis along local z).
         wall_size: (width, height) [m] of walls given without a size.
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
-        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, about 15 MB of page per Panda)
-            or, when False, from their collision models (Panda: STL meshes, about 0.35 MB per Panda).
+        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, a large page)
+            or, when False, from their collision models (Panda: STL meshes, an order of magnitude smaller).
         colors: One RGBA per arm overriding the model colours (None: the URDF's visual colours; collision meshes
             and visual models without any material get :data:`PALETTE` colours, one per arm).
         viewer: A ``meshcat.Visualizer`` to draw into (e.g. a live one, ``meshcat.Visualizer()``); by default an
