@@ -8,6 +8,7 @@ which CI runs; here the wheel is only built and its file list checked.
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -112,12 +113,18 @@ def test_core_dependencies_are_imported(pyproject: dict[str, Any]) -> None:
 @pytest.mark.slow
 def test_wheel_ships_urdf_and_benchmarks(tmp_path: Path) -> None:
     pytest.importorskip("build")
-    proc = subprocess.run(
-        [sys.executable, "-m", "build", "--wheel", "--outdir", str(tmp_path), str(ROOT)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    staging = ROOT / "build"  # setuptools' staging folder in the checkout: removed again unless it was there
+    had_staging = staging.exists()
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "build", "--wheel", "--outdir", str(tmp_path), str(ROOT)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+    finally:
+        if not had_staging:
+            shutil.rmtree(staging, ignore_errors=True)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("mic_pin-*.whl")
     assert wheel.name.startswith(f"mic_pin-{mic_pin.__version__}-")
