@@ -220,6 +220,7 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(
         "bench",
+        usage="mic-pin bench [-h] NAME [ARGS ...]",
         help="run a benchmark script from benchmarks/",
         description=textwrap.fill(
             "Run one of the benchmark scripts (benchmarks/bench_NAME.py of the source tree, shipped in the "
