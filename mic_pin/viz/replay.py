@@ -4,10 +4,9 @@
 ``mic_pin.sim.SimResult`` records it (``docs/ARCHITECTURE.md``); :class:`Replay` is the notebook object (offline
 ``render_static()`` / ``show()``, or a live Meshcat server with ``live=True`` and ``jupyter_cell()``).
 
-Page sizes (measured, 30 fps): the viewer alone is 0.85 MB; one Panda + a box for 2 s is 1.2 MB with
-``visual=False`` (collision STL meshes) and 15 MB with ``visual=True`` (detailed DAE meshes); two Pandas + box +
-wall for 2 s are 1.6 MB / 29 MB, for 10 s 2.9 MB / 30 MB (keyframes: about 0.65 MB per collision-mesh Panda
-and 10 s, one position + quaternion track per geometry).
+Page size: the viewer's own code, the meshes (``visual=False``: the collision STL meshes; ``visual=True``: the
+detailed DAE meshes, an order of magnitude more) and the keyframes (one position + quaternion track per geometry,
+growing with the duration). ``mic-pin bench viz`` measures it; benchmarks/README.md records measured sizes.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 from mic_pin.validation import as_positive
 from mic_pin.viz.animation import check_times, sample_indices
 from mic_pin.viz.html import write_html
-from mic_pin.viz.scene import MeshcatScene, Wall, _unit_quaternions, as_wall
+from mic_pin.viz.scene import MeshcatScene, WallGlyph, _unit_quaternions, as_wall
 
 if TYPE_CHECKING:
     from mic_pin.core.payload import Payload
@@ -33,8 +32,8 @@ if TYPE_CHECKING:
 
 __all__ = ["Replay", "ReplayData", "prepare_replay", "replay_from_result", "replay_html", "series_arrows"]
 
-#: A wall: :class:`Wall`, ``(point, normal[, (width, height)])``, or anything :func:`as_wall` reads.
-WallSpec = Wall | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]] | Any
+#: A wall: :class:`WallGlyph`, ``(point, normal[, (width, height)])``, or anything :func:`as_wall` reads.
+WallSpec = WallGlyph | tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, tuple[float, float]] | Any
 #: A fixed obstacle: (placement ``pin.SE3`` or 4x4 [m], ``Box`` / ``Cylinder``).
 ObstacleSpec = tuple[Any, Any]
 ArrowSeries = Mapping[str, tuple[np.ndarray, np.ndarray]]
@@ -219,10 +218,10 @@ def replay_html(
     ``window.micPinReplay`` (``duration``, ``fps``, ``robots``, ...). The clip lasts exactly the recorded
     duration ``times[-1] - times[0]``; keyframes are the recorded samples nearest to a ``fps`` grid.
 
-    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (about 15 MB per Panda, 6 s to
-    open two in headless Chromium); ``visual=False`` draws the collision STL meshes (about 0.35 MB per Panda,
-    1.6 MB for the two-Panda demo, opens in about a second) and is
-    the recommended choice for the demo, CI artefacts and notebooks. The planar arms are primitives either way.
+    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (large pages, slow to open);
+    ``visual=False`` draws the collision STL meshes (an order of magnitude smaller; measured sizes in
+    benchmarks/README.md) and is the recommended choice for the demo, CI artefacts and notebooks. The planar arms
+    are primitives either way.
 
     Args:
         robots: The arms (loaded with geometry).
@@ -231,7 +230,7 @@ def replay_html(
         qs: Joint positions [rad] per arm, ``qs[i]`` of shape (T, ``robots[i].nq``).
         object_poses: Object CoM position [m] + quaternion (x, y, z, w), shape (T, 7), or None.
         path: Output file (folders created).
-        walls: Planes, :class:`Wall` or ``(point, normal[, (width, height)])`` in the world frame [m] (also
+        walls: Planes, :class:`WallGlyph` or ``(point, normal[, (width, height)])`` in the world frame [m] (also
             ``mic_pin.sim.Wall`` objects or their metadata dicts, see :func:`~mic_pin.viz.scene.as_wall`).
         arrows: Force arrows, name -> (points [m], forces [N]) of shapes (T, 3), world frame; names starting with
             "contact" are red, "wrist" blue, others orange.
@@ -432,7 +431,7 @@ class Replay:
 
     Offline (default): :meth:`render_static` / :meth:`show` embed the self-contained page in the notebook
     (it keeps working once the kernel is gone); :meth:`save` writes it. Live (``live=True``): a
-    ``meshcat.Visualizer()`` server is started (about 0.3 s) and :meth:`jupyter_cell` shows its viewer (blank
+    ``meshcat.Visualizer()`` server is started and :meth:`jupyter_cell` shows its viewer (blank
     once the kernel stops); :meth:`render_static` then asks the server for the page.
 
     Args:
