@@ -514,7 +514,7 @@ def test_uncertified_point_goes_to_the_tightened_resolve(monkeypatch: pytest.Mon
     assert res.found and qp.retries == 1 and tightened == [True, False]
     assert_physical(res, G, w, cs)
     np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-5)
-    assert qp._solver._solver.get_settings().eps_abs == pytest.approx(1e-3)  # loose again for the next tick
+    assert qp._osqp.solver._solver.get_settings().eps_abs == pytest.approx(1e-3)  # loose again for the next tick
     # with the exact solve back, the same uncertified point is replaced by the exact optimum (no re-solve)
     monkeypatch.undo()
     res = qp.solve(w * 1.01, G)

@@ -407,8 +407,9 @@ class FrictionMargins(NamedTuple):
     torsional_index: tuple[int, ...]
 
     def inside(self, tol: float = 0.0) -> np.ndarray:
-        """Per contact: inside the true cone(s) within ``tol`` (tangential and torsional margins >= -tol and the
-        untransmittable torque <= tol).
+        """Per contact: inside the true cone(s) within ``tol``.
+
+        Inside: tangential and torsional margins >= -tol and the untransmittable torque <= tol.
         """
         ok = self.tangential >= -tol
         for k, i in enumerate(self.torsional_index):

@@ -2,8 +2,8 @@
 
 MIC's object level (20) asks for EE wrenches :math:`F_e` with :math:`G F_e = w`; the paper's choice is the
 minimum-norm :math:`G^\\# w + (1 - G^\\# G) F_{int}` (:class:`mic_pin.internal_forces.solver.MinimumNormSolver`).
-:class:`FrictionQPSolver` implements the same :class:`mic_pin.internal_forces.solver.InternalForceSolver` protocol with the QP of
-:mod:`mic_pin.internal_forces.qp` instead:
+:class:`FrictionQPSolver` implements the same :class:`mic_pin.internal_forces.solver.InternalForceSolver` protocol
+with the QP of :mod:`mic_pin.internal_forces.problem` instead:
 
 .. math::
 
@@ -47,8 +47,11 @@ import numpy as np
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
 from mic_pin.internal_forces.contacts import Contact, check_contacts, contact_columns
-from mic_pin.internal_forces.qp import InternalForceQP, InternalForceResult, TorqueLimit, solve_internal_forces
+from mic_pin.internal_forces.persistent import InternalForceQP
+from mic_pin.internal_forces.result import InternalForceResult
 from mic_pin.internal_forces.solver import InternalForceRequest
+from mic_pin.internal_forces.stateless import solve_internal_forces
+from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
 if TYPE_CHECKING:
@@ -103,8 +106,8 @@ class FrictionQPSolver:
             at the EE origin, which rigid and pivot grasps hold on the grasp point) and its bias torque
             :math:`C_i` (gravity and Coriolis: what the arm needs at zero task acceleration; the impedance's
             :math:`J^T \\Lambda \\ddot x` part is not included).
-        settings: Backend settings (see :data:`mic_pin.internal_forces.qp.DEFAULT_SETTINGS` and
-            :data:`mic_pin.internal_forces.qp.PERSISTENT_SETTINGS`).
+        settings: Backend settings (see :data:`mic_pin.internal_forces.settings.DEFAULT_SETTINGS` and
+            :data:`mic_pin.internal_forces.settings.PERSISTENT_SETTINGS`).
         keep_history: Keep every tick's result in :attr:`history` (memory grows with the run).
 
     Attributes:
@@ -240,8 +243,9 @@ class FrictionQPSolver:
         self.reset_stats()
 
     def grasp_matrix(self, levers: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
-        """G on the stacked world-aligned contact wrenches, (6, k): rows (f, n_G) at the CoM (angular rows times S^T
-        in Euler coordinates).
+        """G on the stacked world-aligned contact wrenches, (6, k): rows (f, n_G) at the CoM.
+
+        The angular rows are premultiplied by S^T in Euler coordinates.
 
         Args:
             levers: (n, 3) lever arms r_i from the CoM to each grasp point, world frame [m].
@@ -357,9 +361,10 @@ class FrictionQPSolver:
         return f_e
 
     def diagnostics(self) -> dict[str, np.ndarray]:
-        """The last tick's QP outcome as arrays (for ``ctrl/qp_*`` series): ``qp_found``, ``qp_fallback`` (0 / 1),
-        ``qp_margin`` (planned tangential margins per contact [N]), ``qp_normal_force`` (planned normal forces [N]),
-        ``qp_solve_time`` [s]. Empty before the first tick.
+        """The last tick's QP outcome as arrays (for ``ctrl/qp_*`` series); empty before the first tick.
+
+        The keys: ``qp_found``, ``qp_fallback`` (0 / 1), ``qp_margin`` (planned tangential margins per contact [N]),
+        ``qp_normal_force`` (planned normal forces [N]), ``qp_solve_time`` [s].
         """
         res = self.last
         if res is None:

@@ -2,8 +2,9 @@
 
 An object-level controller (MIC, OIC) computes the object wrench ``w`` it needs and hands an
 :class:`InternalForceRequest` to its :class:`InternalForceSolver`, which returns the stacked EE wrenches ``F_e`` with
-``G F_e = w``. :class:`MinimumNormSolver` is the paper's (20); :class:`~mic_pin.internal_forces.mic_solver.FrictionQPSolver`
-adds friction cones, normal-force bounds and torque limits.
+``G F_e = w``. :class:`MinimumNormSolver` is the paper's (20);
+:class:`~mic_pin.internal_forces.mic_solver.FrictionQPSolver` adds friction cones, normal-force bounds and torque
+limits.
 """
 
 from __future__ import annotations

@@ -1,0 +1,487 @@
+"""The persistent path: :class:`InternalForceQP`, the internal-force QP solved at every control tick.
+
+One OSQP workspace (:class:`~mic_pin.internal_forces.osqp_workspace.OSQPWorkspace`), warm-started, on the
+wrenches expressed in the object frame; before it, the previous tick's active set
+(:class:`~mic_pin.internal_forces.active_set.ActiveSetSolver`); after it, the certification of OSQP's point and
+the general path (projection, tightened re-solve, fallback) of
+:class:`~mic_pin.internal_forces.assembled.AssembledQP`. The maths is in :mod:`mic_pin.internal_forces.problem`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mic_pin.exceptions import InvalidInputError, NonFiniteError
+from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
+from mic_pin.internal_forces.assembled import AssembledQP
+from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
+from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
+from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
+from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
+from mic_pin.internal_forces.settings import BIG, EQ_SKIP, FEAS_TOL, PERSISTENT_SETTINGS, wrench_scale
+from mic_pin.internal_forces.torque_limits import TorqueLimit
+from mic_pin.validation import as_vector
+
+__all__ = ["InternalForceQP"]
+
+
+class _Tick(NamedTuple):
+    """One tick's data, in the object frame where it rotates (the rows themselves are in the workspace's A)."""
+
+    wv: np.ndarray  # w (world)
+    Gm: np.ndarray  # G (world)
+    R: np.ndarray | None  # the object rotation
+    wl: np.ndarray  # the right-hand side of the object-frame G rows
+    ref: np.ndarray  # F_int (world; zeros when not given)
+    ref_l: np.ndarray | None  # F_int in the object frame, or None
+    Qinv: np.ndarray  # Q^-1 in the object frame
+    Px: np.ndarray | None  # P's values for OSQP when they change with R (Q not rotation invariant), else None
+    P: np.ndarray  # the cost Hessian in the object frame
+
+
+def _wrong_signs(ydual: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:
+    """Whether a multiplier is > 0 off its upper bound or < 0 off its lower bound (1e-7, 1e-6 relative)."""
+    ty, tx = 1e-7 * scale, -1e-6 * scale
+    return bool((((ydual > ty) & (ax_hi < tx)) | ((ydual < -ty) & (lo_ax < tx))).any())
+
+
+class InternalForceQP:
+    """The internal-force QP with a persistent, warm-started OSQP workspace, for use at every control tick.
+
+    The sparsity pattern is fixed at construction (contacts, task rows, joints per arm). OSQP works on the wrenches
+    expressed in the OBJECT frame (each contact's block rotated by R^T, R the ``rotation`` passed to :meth:`solve`):
+    there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
+    tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
+    (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
+    previous solution (warm start) with a loose ADMM tolerance and polishes it. A polished point is accepted when it
+    is a KKT point of the QP: stationarity ``|P y + q + A^T y_dual| <= 1e-8 max(1, |Q|) max(|w|, |y|)``, the G rows
+    to 1e-11 and the other rows to 1e-6 (relative), and multipliers of the right signs (> 0 only at an upper bound,
+    < 0 only at a lower one). Otherwise (polishing failed, landed on a degenerate active set, or OSQP reports
+    "solved inaccurate") the exact KKT point on OSQP's active set is tried (as for the active-set reuse below:
+    dependent rows dropped, full KKT test); then one re-solve with tolerances tightened to 1e-9 (its point again
+    certified, or, as a last resort, accepted when OSQP reports it solved and it is feasible after the equality
+    projection); then the fallback. Same problem, result and fallback as :func:`solve_internal_forces`.
+
+    **Active-set reuse** (``reuse_active_set=True``, the default): after an accepted OSQP solution its active set is
+    kept (equality rows, and the inequality rows with a nonzero multiplier, at their lower or upper bound), and the
+    next tick first evaluates the equality-constrained QP on it (:class:`~mic_pin.internal_forces.active_set.
+    ActiveSetSolver`). While the constraint matrix is unchanged (the usual case in the object frame) the
+    factorisation is kept and a tick costs two small matrix-vector products; when it changes (torque-limit
+    Jacobians, moving grasp points) the system is solved afresh (Cholesky, LAPACK ``dposv``). The point is accepted
+    only when it satisfies the KKT conditions of the full QP, so it IS the QP's unique optimum (the one OSQP +
+    polishing converges to). When the active set has changed (a violated row, or a multiplier of the wrong sign),
+    up to 4 primal-dual active-set corrections follow; only when these fail does the tick go to OSQP as above,
+    warm-started from the last solution. Not used when Q is not invariant under the rotation (P then changes every
+    tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved these two ways (statuses
+    ``"solved (previous active set)"`` and ``"solved (active set corrected)"``, ``iterations`` 0: no OSQP call).
+
+    Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
+    checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
+    The contacts, weight and torque-row structure are validated once, here. Friction margins are computed on first
+    access of :attr:`InternalForceResult.friction_margins` (not in the control tick).
+
+    Args:
+        contacts: The contact models, in the grasp matrix's column order.
+        rows: Task rows of G and w (default 6 spatial, 3 planar).
+        weight: Cost weight Q (see :func:`build_internal_force_problem`); fixed.
+        torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
+            (0 or None: never limited); fixes the torque rows.
+        settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
+        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
+
+    Attributes:
+        last_osqp_time: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active
+            set), the rest being Python / numpy.
+
+    Raises:
+        InvalidInputError: bad contacts, rows, torque_dofs or weight.
+    """
+
+    def __init__(
+        self,
+        contacts: Sequence[Contact],
+        rows: int | None = None,
+        *,
+        weight: Any = None,
+        torque_dofs: Sequence[int | None] | None = None,
+        settings: Mapping[str, Any] | None = None,
+        reuse_active_set: bool = True,
+    ) -> None:
+        cs = check_contacts(contacts)
+        if rows is None:
+            rows = 3 if cs[0].planar else 6
+        if isinstance(rows, bool) or not isinstance(rows, int | np.integer) or rows < 1:
+            raise InvalidInputError(f"rows must be a positive integer, got {rows!r}", name="rows", value=rows)
+        dofs = [0] * len(cs) if torque_dofs is None else [0 if d is None else int(d) for d in torque_dofs]
+        if any(d < 0 for d in dofs):
+            raise InvalidInputError(f"torque_dofs must be >= 0, got {dofs}", name="torque_dofs", value=dofs)
+        self._layout = L = QPLayout(cs, int(rows), weight, dofs)
+        opts = dict(PERSISTENT_SETTINGS)
+        opts.update(settings or {})
+        opts.pop("raise_error", None)
+        b = L.block
+        self._nb = L.n // b
+        # rows of w that rotate with the object: (f, n) spatial, (f_x, f_y) planar (n_z does not)
+        self._row_rot = (L.rows == 6 and not L.planar) or (L.rows == 3 and L.planar)
+        self._Rrow = np.eye(L.rows)
+        # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
+        Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
+        self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
+        self._A = np.zeros((L.m, L.n))
+        self._A[L.rows : L.rows + L.m_c] = L.C_local
+        # the bounds as views of one buffer [lo, hi], so the active bounds are one gather
+        self._lohi = np.zeros(2 * L.m)
+        self._lo = self._lohi[: L.m]
+        self._hi = self._lohi[L.m :]
+        self._lo[L.rows : L.rows + L.m_c] = L.c_lo
+        self._hi[L.rows : L.rows + L.m_c] = L.c_hi
+        for rs in L.torque_row_slices:
+            self._lo[rs], self._hi[rs] = -BIG, BIG
+        is_eq = np.zeros(L.m, dtype=bool)
+        is_eq[L.eq_rows] = True
+        self._zeros = np.zeros(L.n)
+        self._no_limits: list[TorqueLimit | None] = [None] * len(cs)
+        self._retries = 0
+        self.last_osqp_time = 0.0
+        self._reuse = bool(reuse_active_set)
+        self._P_norm = max(1.0, float(abs(L.Q).max()))
+        self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
+        self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
+        self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """The contacts."""
+        return self._layout.contacts
+
+    @property
+    def n_variables(self) -> int:
+        """Number of unknowns (stacked wrench coordinates)."""
+        return self._layout.n
+
+    @property
+    def n_constraints(self) -> int:
+        """Rows of OSQP's constraint matrix (equalities, contact rows, torque rows)."""
+        return self._layout.m
+
+    @property
+    def retries(self) -> int:
+        """How many ticks so far needed the tightened re-solve."""
+        return self._retries
+
+    @property
+    def reused_ticks(self) -> int:
+        """How many ticks so far were solved by the previous active set (no OSQP call)."""
+        return self._sets.reused
+
+    @property
+    def corrected_ticks(self) -> int:
+        """How many ticks so far were solved by active-set corrections of the previous active set (no OSQP call)."""
+        return self._sets.corrections
+
+    def reset(self) -> None:
+        """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
+        self._osqp.reset()
+        self._sets.reset()
+
+    def solve(
+        self,
+        w: Any,
+        G: Any,
+        *,
+        rotation: Any = None,
+        F_int: Any = None,
+        torque_limits: Sequence[TorqueLimit | None] | None = None,
+    ) -> InternalForceResult:
+        """Solve for this tick (arguments as :func:`build_internal_force_problem`); never returns NaN.
+
+        Raises:
+            ShapeError, NonFiniteError, InvalidInputError: bad inputs (torque limits must match ``torque_dofs``).
+            SolverError: OSQP rejected the settings at the first setup.
+        """
+        t0 = time.perf_counter()
+        tick = self._load(w, G, rotation, F_int, torque_limits)
+        # finiteness of w, G, R and F_int: checked on the rows they produce, before anything reaches OSQP or the
+        # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
+        if self._reuse and tick.Px is None:
+            fast = self._from_active_set(tick, w, G, rotation, F_int, t0)
+            if fast is not None:
+                return fast
+        self._check_finite(w, G, rotation, tick.wl, F_int, tick.ref_l)
+        return self._osqp_tick(tick, t0)
+
+    # -- the tick's rows --
+
+    def _load(
+        self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None
+    ) -> _Tick:
+        """Write this tick's rows into ``A``, ``lo``, ``hi`` (object frame) and gather its data."""
+        L = self._layout
+        k, n, b = L.rows, L.n, L.block
+        # shapes here; finiteness of w, G and R at once later, on the rows they produce
+        wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
+        if wv.shape != (k,) or Gm.shape != (k, n):
+            wv, Gm = check_w_G(w, G, k, n)
+        R = rotation
+        if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
+            R = rotation_matrix(rotation, L.planar)
+        tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
+        wl = self._equality_rows(wv, Gm, R)
+        if L.has_torque:
+            self._torque_rows(tls, R)
+        ref, ref_l = self._reference(F_int, R)
+        Qinv, Px, P = L.Qinv, None, L.Q
+        if not self._Q_invariant and R is not None:
+            BR = np.kron(np.eye(self._nb), R)
+            P = BR.T @ L.Q @ BR
+            Qinv = BR.T @ L.Qinv @ BR
+            Px = self._osqp.P_values(P)
+        return _Tick(wv, Gm, R, wl, ref, ref_l, Qinv, Px, P)
+
+    def _equality_rows(self, wv: np.ndarray, Gm: np.ndarray, R: np.ndarray | None) -> np.ndarray:
+        """The rows of G x = w, in the object frame: ``R_row^T G B_R y = R_row^T w``; returns their right-hand side."""
+        L = self._layout
+        A, k, b = self._A, L.rows, L.block
+        if R is None:
+            A[:k] = Gm
+            wl = wv
+        else:
+            Gc = (Gm.reshape(k, self._nb, b) @ R).reshape(k, L.n)
+            if self._row_rot:
+                Rr = self._Rrow
+                Rr[:b, :b] = R
+                if not L.planar:
+                    Rr[3:, 3:] = R
+                A[:k] = Rr.T @ Gc
+                wl = Rr.T @ wv
+            else:
+                A[:k] = Gc
+                wl = wv
+        self._lo[:k] = wl
+        self._hi[:k] = wl
+        return wl
+
+    def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
+        L = self._layout
+        A, lo, hi = self._A, self._lo, self._hi
+        for i, (rs, cs) in enumerate(zip(L.torque_row_slices, L.cols)):
+            if rs.stop == rs.start:
+                continue
+            tl = tls[i]
+            if tl is None:
+                A[rs, cs] = 0.0
+                lo[rs], hi[rs] = -BIG, BIG
+                continue
+            jt = tl.for_contact(L.contacts[i], i)
+            if R is not None:
+                jt = (jt.reshape(jt.shape[0], -1, L.block) @ R).reshape(jt.shape)
+            A[rs, cs] = jt
+            lo[rs], hi[rs] = tl.bounds()
+
+    def _reference(self, F_int: Any, R: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """``F_int`` (zeros when None) and its object-frame value (None when not given); finiteness checked later."""
+        if F_int is None:
+            return self._zeros, None
+        n = self._layout.n
+        ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
+        ref = F_int if ok else as_vector(F_int, n, "F_int")
+        return ref, to_frame(ref, R)
+
+    def _check_finite(
+        self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any, ref_l: np.ndarray | None
+    ) -> None:
+        """Raise (with the culprit named) when the G rows of A, ``wl`` or ``ref_l`` are not finite.
+
+        The culprit is one of w, G, the rotation or F_int; the G rows are zeroed first (the workspace stays usable).
+        """
+        L = self._layout
+        k = L.rows
+        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
+            return
+        self._lo[:k] = self._hi[:k] = 0.0
+        self._A[:k] = 0.0
+        check_w_G(w, G, k, L.n)
+        rotation_matrix(rotation, L.planar)
+        if F_int is not None:
+            as_vector(F_int, L.n, "F_int")
+        raise NonFiniteError("w, G and rotation (their product overflows)", None)
+
+    # -- the previous active set --
+
+    def _from_active_set(
+        self, t: _Tick, w: Any, G: Any, rotation: Any, F_int: Any, t0: float
+    ) -> InternalForceResult | None:
+        """This tick on the previous active set or its corrections (no OSQP call); None: OSQP must run."""
+        sets = self._sets
+        changed = sets.matrix_changed()
+        Qa = None if self._Q_identity else t.Qinv
+        if changed:  # the matrix changed: every factorisation is stale
+            self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+            sets.rebase()
+        fast = sets.previous(changed, Qa, t.ref_l, t.wv, t.Gm, t.R, t0)
+        if fast is not None:
+            self.last_osqp_time = 0.0
+        return fast
+
+    def _exact_on(
+        self,
+        y: np.ndarray,
+        ydual: np.ndarray,
+        polished: bool,
+        w: np.ndarray,
+        G: np.ndarray,
+        R: np.ndarray | None,
+        ref_l: np.ndarray | None,
+        Qinv: np.ndarray,
+        iterations: int,
+        t0: float,
+        learn: bool,
+    ) -> InternalForceResult | None:
+        """The exact KKT point on the active set of OSQP's solution, when it passes the full KKT test.
+
+        Dependent rows dropped, after at most 4 active-set corrections: a robust replacement for a polished point
+        that fails the test (degenerate active sets) or for a failed polish.
+        """
+        key = self._sets.key(ydual, None if polished else y)
+        return self._sets.corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, EXACT, iterations)
+
+    # -- OSQP --
+
+    def _osqp_tick(self, t: _Tick, t0: float) -> InternalForceResult:
+        """This tick solved by OSQP (warm-started), its point certified, or the general path."""
+        q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
+        Ax = self._osqp.A_values(self._A)
+        t1 = time.perf_counter()
+        was_ready = self._osqp.ready
+        self._osqp.send(q, q is self._zeros, Ax, t.Px)
+        warm = self._sets.take_warm_start()
+        if was_ready and warm is not None:  # from the last (reused active set) solution
+            self._osqp.warm_start(*warm)
+        sol = self._osqp.run()
+        self.last_osqp_time = time.perf_counter() - t1
+        learn = self._reuse and t.Px is None
+        if sol.x is not None and sol.y is not None:
+            res = self._certified(t, sol, q, learn, t0)
+            if res is not None:
+                return res
+        return self._general_path(t, sol, q, learn, t0)
+
+    def _certified(
+        self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float
+    ) -> InternalForceResult | None:
+        """OSQP's polished point when it is a KKT point, else the exact point on its active set, else None."""
+        assert sol.x is not None and sol.y is not None
+        scale = wrench_scale(t.wv)
+        if sol.polished and self._stationary(t.P, q, sol.x, sol.y, scale):
+            fast = self._fast_finish(t, sol, t0, scale)
+            if fast is not None:
+                if learn:
+                    self._sets.learn(sol.y)
+                return fast
+        return self._exact_on(sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn)
+
+    def _general_path(self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float) -> InternalForceResult:
+        """Projection onto the equalities, the tightened re-solve, the fallback."""
+        L = self._layout
+        a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
+        verdict = self._verdict(a, sol)
+        if sol.x is not None and self._uncertified(sol, verdict[0], a, t.P, q):
+            sol = self._tightened(sol)
+            verdict = self._verdict(a, sol)
+            if sol.x is not None and sol.y is not None and self._uncertified(sol, verdict[0], a, t.P, q):
+                exact = self._exact_on(
+                    sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn
+                )
+                if exact is not None:
+                    return exact
+            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (as checked above)
+        ya, ax, eq_res, viol, why = verdict
+        result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", PERSISTENT_SOLVER, sol.status, t0, sol.iterations)
+        self._sets.forget()
+        if ya is None:  # do not warm-start the next tick from an infeasibility certificate
+            self._osqp.warm_start(a.to_frame(result.F_e), np.zeros(L.m))
+        elif (
+            learn and sol.polished and sol.x is not None and sol.y is not None and self._kkt_ok(sol.x, sol.y, a, t.P, q)
+        ):
+            self._sets.learn(sol.y)
+        return result
+
+    def _tightened(self, sol: OSQPSolution) -> OSQPSolution:
+        """The re-solve with ADMM tolerances tightened to 1e-9 (restored after), its iterations added to ``sol``'s."""
+        self._retries += 1
+        self._tighten(True)
+        try:
+            again = self._osqp.run()
+        finally:
+            self._tighten(False)
+        return again._replace(iterations=sol.iterations + again.iterations)
+
+    def _tighten(self, tight: bool) -> None:
+        self._osqp.tighten(tight)
+
+    def _verdict(self, a: AssembledQP, sol: OSQPSolution) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
+        """:meth:`AssembledQP.accept` of a solved point; else the rejection for OSQP's status."""
+        if sol.x is not None and sol.solved:
+            return a.accept(sol.x)
+        return None, self._lo, 0.0, 0.0, f"status {sol.status!r}"
+
+    def _uncertified(
+        self, sol: OSQPSolution, accepted: np.ndarray | None, a: AssembledQP, P: np.ndarray, q: np.ndarray
+    ) -> bool:
+        """Whether OSQP's point was rejected, not polished, or not a KKT point (:meth:`_kkt_ok`)."""
+        assert sol.x is not None
+        return accepted is None or not sol.polished or not self._kkt_ok(sol.x, sol.y, a, P, q)
+
+    def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
+        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual|_inf <= 1e-8 max(1, |P|) max(|w|, |y|_2)``."""
+        r = ydual @ self._A
+        r += y if self._Q_identity and P is self._layout.Q else P @ y
+        if q is not self._zeros:
+            r += q
+        return bool(float(abs(r).max()) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
+
+    def _kkt_ok(
+        self, y: np.ndarray, ydual: np.ndarray | None, a: AssembledQP | None, P: np.ndarray, q: np.ndarray
+    ) -> bool:
+        """OSQP's point ``y`` is optimal, not only feasible.
+
+        Stationarity (:meth:`_stationary`, on the point before any equality projection, which keeps it with changed
+        equality multipliers) and the multipliers' signs match the active bounds (y > 0 only at an upper bound,
+        y < 0 at a lower one; from ``a``'s last check, when given).
+        """
+        if ydual is None:
+            return False
+        scale = wrench_scale(self._lo[: self._layout.rows])
+        if not self._stationary(P, q, y, ydual, scale):
+            return False
+        if a is None:
+            return True
+        return not _wrong_signs(ydual, a.lo_ax, a.ax_hi, a.scale)
+
+    def _fast_finish(self, t: _Tick, sol: OSQPSolution, t0: float, scale: float) -> InternalForceResult | None:
+        """The result of a polished OSQP point that needs no projection and passes every check.
+
+        Written with a minimum of numpy calls; None sends the tick to the general path (projection, re-solve,
+        fallback).
+        """
+        assert sol.x is not None and sol.y is not None
+        L = self._layout
+        k = L.rows
+        y = sol.x
+        ax = self._A @ y
+        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        d = np.maximum(lo_ax, ax_hi)
+        if not d[L.eq_rows].max() <= EQ_SKIP * scale:  # (also catches NaN)
+            return None
+        viol = max(0.0, float(d[k:].max()))
+        if viol > FEAS_TOL * scale:
+            return None
+        if _wrong_signs(sol.y, lo_ax, ax_hi, scale):
+            return None
+        # the object-frame rows of G x = w: same Euclidean norm as in the world
+        return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, sol.status, t0, sol.iterations)
