@@ -15,7 +15,8 @@ from controllers.base import (
     PostureTask,
 )
 from controllers.impedance import PerArmImpedance
-from controllers.mic import MIC, ObjectLevelController
+from controllers.mic import MIC
+from controllers.object_level import ObjectLevelController, ObjectTick
 from controllers.oic import OIC
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "InternalForceSolver",
     "MinimumNormSolver",
     "ObjectLevelController",
+    "ObjectTick",
     "PerArmImpedance",
     "PostureTask",
 ]

@@ -2,8 +2,8 @@
 
 Every controller holds its own models (one :class:`mic_pin.core.arm.Arm` per arm, and where used an
 :class:`mic_pin.core.payload.ObjectModel` and a :class:`mic_pin.core.grasp_matrix.GraspMap`), reads only a
-:class:`mic_pin.core.control.Measurement` and returns a :class:`mic_pin.core.control.ControlOutput`. Nothing here imports
-the simulator.
+:class:`mic_pin.core.control.Measurement` and returns a :class:`mic_pin.core.control.ControlOutput`. Nothing here
+imports the simulator.
 
 Row conventions. The object task is ``"full"`` (rows x, y, z, rx, ry, rz of a 6-vector, linear first) or
 ``"planar"`` (x, y, rz). Each arm's task (``Arm.task``) selects a subset of those rows at its EE: ``full`` and
@@ -346,17 +346,6 @@ def as_internal_force(
         return call
     vec = as_vector(value, k, "internal_force")
     return lambda t: vec
-
-
-def shift_to_ee(w_grasp: np.ndarray, p_grasp: np.ndarray, p_ee: np.ndarray) -> np.ndarray:
-    """A wrench at the grasp point moved to the EE origin: n_ee = n + (p_grasp - p_ee) x f."""
-    r = p_grasp - p_ee
-    f = w_grasp[:3]
-    out = w_grasp.copy()
-    out[3] += r[1] * f[2] - r[2] * f[1]
-    out[4] += r[2] * f[0] - r[0] * f[2]
-    out[5] += r[0] * f[1] - r[1] * f[0]
-    return out
 
 
 def trajectory_check(trajectory: object) -> Trajectory:

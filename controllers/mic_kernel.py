@@ -1,74 +1,67 @@
-"""The compiled MIC tick: the whole law of :class:`controllers.mic.MIC` after the Pinocchio calls, in one numba kernel.
+"""The compiled MIC tick: the whole law of :class:`controllers.mic.MIC` after the Pinocchio calls, in numba.
 
-:meth:`MIC.compute <controllers.mic.MIC.compute>` takes this path when the layout allows it (see
-:func:`kernel_support`): every arm on a ``full`` task, angular object coordinates, unit task weights, rigid or
-pivot grasps, and an estimator whose estimate is (A.5) of its
-:meth:`~mic_pin.core.estimation.ContactForceEstimator.acceleration` without a filter. With the paper's minimum-norm
-distribution (20) it is one kernel, :func:`mic_tick`; with another internal-force solver (the friction-cone QP,
-say) or an F_int input the tick runs in two compiled halves (:func:`mic_object_tick`, :func:`mic_ee_tick`) with
-the solver called in Python between them. Python still does what is not arithmetic: the measurement check, each
-:meth:`mic_pin.core.arm.Arm.update` (the Pinocchio calls), the reference sample, the estimator's acceleration (its
-history) and the output dictionary. The kernel then evaluates, with the same formulas as the Python path but
-scalar loops in place of its array products (``tests/test_mic_kernel.py`` checks the two agree to round-off,
-tick by tick and in closed loop):
+:meth:`MIC.compute <controllers.mic.MIC.compute>` takes this path when the layout allows it
+(:func:`controllers.mic_layout.kernel_support`). With the paper's minimum-norm distribution (20) it is one kernel,
+:func:`mic_tick`; with another internal-force solver (the friction-cone QP, say) or an F_int input the tick runs in
+two compiled halves (:func:`mic_object_tick`, :func:`mic_ee_tick`) with the solver called in Python between them.
+Python still does what is not arithmetic: the measurement check, each :meth:`mic_pin.core.arm.Arm.update` (the
+Pinocchio calls), the reference sample, the estimator's acceleration (its history) and the output dictionary. The
+kernel then evaluates the reference law of :class:`~controllers.mic.MIC` with scalar loops in place of its array
+products (``tests/test_mic_kernel.py`` checks the two agree to round-off, tick by tick and in closed loop):
 
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
-   \\times I_W \\omega)` (written into the :class:`~mic_pin.core.payload.ObjectModel`'s own M and F_omega buffers);
-2. the object error, the total measured EE wrench at the CoM and :math:`\\hat F_c` (A.5);
+   \\times I_W \\omega)` (into the buffers the controller hands to its
+   :meth:`~mic_pin.core.payload.ObjectModel.set_state`);
+2. the object error, the total measured EE wrench at the CoM (:func:`_wrench_sum_at`) and :math:`\\hat F_c` (A.5);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
    the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
-4. each EE's reference (25), errors and commanded acceleration (24b);
+4. each EE's reference (25), errors and commanded acceleration (24b), the rigid-body image terms by
+   :func:`_rigid_image`;
 5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law (Cholesky of
    :math:`J H^{-1} J^T + \\lambda^2 I`), and a finiteness check;
 6. with diagnostics, F_e,req in grasp components and the internal part of the measured wrenches.
 
-Building blocks, compiled with the same options (:data:`kernel`), mirror to round-off the Pinocchio and LAPACK
-routines the Python path uses (``tests/test_mic_kernel_blocks.py`` checks them against ``pin.log3`` and
-``numpy.linalg``): :func:`log3` / :func:`log3_flat`, Pinocchio 4's ``log3`` (renormalised rotation, Taylor
-expansion near 0, the explicit formula near pi), ported because a kernel cannot call into Pinocchio;
-:func:`cholesky_inplace` / :func:`cholesky_solve` for the (at most 6x6) task-space matrix, failing like LAPACK's
-``dpotrf`` and also on a pivot at round-off level (:data:`mic_pin.core.arm.PIVOT_RTOL`, the Python path's test too).
-Importing this module imports numba (about 0.3 s): :class:`~controllers.mic.MIC` imports it only when it builds
-its compiled path. Every function is compiled on first call and cached on disk next to this file; numba's cache
-tracks only the source file of the function compiled, so everything the tick calls lives in this file.
+Every input is a typed public snapshot: the arms' :class:`~mic_pin.core.arm.ArmKinematics`, and, packed once by
+:class:`controllers.mic_layout.KernelLayout` into the constants ``cf`` and the integer table ``ci`` (entries named by
+:class:`Ix` and :class:`ArmIx`), MIC's :class:`~controllers.mic_layout.MICConstants`, the object's
+:class:`~mic_pin.core.payload.ObjectSnapshot` and the grasp map's :class:`~mic_pin.core.grasp_matrix.ObjectFrameMaps`.
 
-A Cholesky failure (a singular task with no damping) returns a status and :class:`~controllers.mic.MIC` redoes
-that tick on its Python path (which falls back to a pseudo-inverse); a non-finite torque raises
-:class:`~mic_pin.exceptions.ControllerError` as there.
+Building blocks (``tests/test_mic_kernel_blocks.py`` checks them against ``pin.log3`` and ``numpy.linalg``):
+:func:`log3` / :func:`log3_flat`, Pinocchio 4's ``log3`` ported (a kernel cannot call into Pinocchio);
+:func:`cholesky_inplace` / :func:`cholesky_solve`, failing like LAPACK's ``dpotrf`` and also on a pivot at
+round-off level (:data:`mic_pin.core.arm.PIVOT_RTOL`, the Python path's test too). A Cholesky failure returns a
+status and MIC redoes that tick on its Python path (which falls back to a pseudo-inverse); a non-finite torque
+raises :class:`~mic_pin.exceptions.ControllerError` as there.
+
+Importing this module imports numba. Every function is compiled on first call and cached on disk next to this file;
+numba's cache tracks only the source file of the function compiled, so everything the tick calls (and every index
+name it compiles in) lives in this file.
 """
 
 from __future__ import annotations
 
+import enum
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-from controllers.base import MinimumNormSolver
 from mic_pin.core.arm import PIVOT_RTOL
-from mic_pin.core.estimation import ContactForceEstimator
-
-if TYPE_CHECKING:  # pragma: no cover
-    from controllers.mic import MIC
 
 __all__ = [
-    "MICKernel",
+    "ARM_BASE",
+    "POSTURE",
+    "REDUNDANT",
+    "ArmIx",
+    "Ix",
     "cholesky_inplace",
     "cholesky_solve",
-    "kernel_support",
     "log3",
     "log3_flat",
     "mic_ee_tick",
     "mic_object_tick",
     "mic_tick",
-    "two_phase",
 ]
-
-# ---------------------------------------------------------------------------------------------------------------
-# compiled building blocks (in this file: numba's disk cache tracks a kernel's own source file only, so a change
-# to a function it calls in another module would leave a stale compiled tick)
 
 #: the options of every compiled function here: cached on disk, no GIL, NumPy's error model (a division by zero
 #: gives inf or NaN, which the finiteness check on the torques catches, instead of raising)
@@ -223,225 +216,158 @@ def _mul33t(Af: np.ndarray, ao: int, B: np.ndarray, out: np.ndarray, oo: int) ->
 
 Arrays = tuple[np.ndarray, ...]
 
-#: per-arm flags
+#: per-arm flags (column ArmIx.FLAGS of the integer table)
 REDUNDANT = 1
 POSTURE = 2
 
 
-def kernel_support(ctl: MIC) -> str | None:
-    """None when ``ctl`` can take the compiled tick, else the reason it cannot (shown as ``ctl.backend_reason``).
+class Ix(enum.IntEnum):
+    """Entries of the integer table ``ci`` (:class:`controllers.mic_layout.KernelLayout`).
 
-    An internal-force solver other than :class:`~controllers.base.MinimumNormSolver` (e.g. the friction-cone QP,
-    :class:`mic_pin.internal_forces.FrictionQPSolver`) or an F_int input makes it a two-phase tick
-    (:func:`two_phase`): compiled object level, the solver in Python, compiled EE level.
-    """
-    if not ctl._fast_full:
-        return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
-    if ctl._compliant.size:
-        return "compliant grasps"
-    if ctl.grasp_map._pinv_body is None:
-        return "task weights W other than the identity (or a rank-deficient grasp)"
-    est = ctl.estimator
-    if type(est).estimate is not ContactForceEstimator.estimate or est.filter_time_constant > 0.0:
-        return f"estimator {type(est).__name__} (only unfiltered (A.5) estimators are compiled)"
-    for i, s in enumerate(ctl.slots):
-        if s.redundant and s.posture is not None and not s.vector_space:
-            return f"arm {i}'s posture task on a configuration space that is not a vector space"
-    return None
-
-
-def two_phase(ctl: MIC) -> bool:
-    """Whether ``ctl``'s compiled tick runs in two halves around its internal-force solver (the solver is not the
-    plain :class:`~controllers.base.MinimumNormSolver`, or there is an F_int input).
-    """
-    return type(ctl.internal_force_solver) is not MinimumNormSolver or ctl._f_int_given
-
-
-@dataclass
-class MICKernel:
-    """The constant inputs of :func:`mic_tick` for one controller, packed, and the layout of its flat output.
-
-    Attributes:
-        n: Number of arms.
-        nv: Per arm, its number of joint velocities.
-        cf: Constant floats: mass, I_body, F_o, M_des^-1 k_d | M_des^-1 k_p | M_des^-1, [M_des^-1 k_d;
-            M_des^-1 k_p]^T, M_des^-1, the arms' damping^2, the EE offsets in the object frame (translations,
-            rotations), the grasp map's object-frame G# (6n, 6), component map (k, 6n) and masked internal
-            projector (6n, 6n), then per arm the posture q0, kp, kd (see :func:`mic_tick`).
-        ci: Constant integers: n, k, the output size, whether the EE contact term is the rigid image, then per arm
-            its flags (:data:`REDUNDANT`, :data:`POSTURE`), nq and nv.
-        tau_slices: Per arm, the slice of its torques in the output.
-        diag_slices: (name, slice) of the always-recorded diagnostics.
-        extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
-        xdd_cmd_slice: The slice of the commanded object acceleration.
-        q_slice: The slice of Q_f (n, 6), the wrenches at the grasp points (written by the caller in a two-phase
-            tick).
-        fe_slice: The slice of F_e,req (stacked grasp components).
-        wrench_slice: The slice of the required object wrench in the scratch of :func:`mic_object_tick`.
-        size: Output length.
-        two_phase: Whether the tick runs in two halves around the controller's internal-force solver.
+    Sizes, flags and where every slot of the three float buffers starts (``C_*`` constants ``cf``, ``O_*`` output,
+    ``W_*`` scratch).
     """
 
-    n: int
-    nv: tuple[int, ...]
-    cf: np.ndarray
-    ci: np.ndarray
-    tau_slices: list[slice]
-    diag_slices: list[tuple[str, slice]]
-    extra_slices: list[tuple[str, slice]]
-    xdd_cmd_slice: slice
-    q_slice: slice
-    fe_slice: slice
-    wrench_slice: slice
-    size: int
-    two_phase: bool
-
-    @classmethod
-    def build(cls, ctl: MIC) -> MICKernel:
-        """Collect ``ctl``'s constant arrays (gains, grasp maps, offsets, posture tasks) and the output layout."""
-        obj = ctl.object_model
-        gm = ctl.grasp_map
-        n = ctl.n
-        nv = tuple(s.arm.nv for s in ctl.slots)
-        flags, per_arm = [], []
-        for s in ctl.slots:
-            post = s.posture if s.redundant else None
-            flags.append((REDUNDANT if s.redundant else 0) | (POSTURE if post is not None else 0))
-            if post is not None:
-                per_arm += [
-                    np.asarray(post.q0, dtype=float).reshape(s.arm.nq),
-                    np.broadcast_to(np.asarray(post.kp, dtype=float), (s.arm.nv,)),
-                    np.broadcast_to(np.asarray(post.kd, dtype=float), (s.arm.nv,)),
-                ]
-            else:
-                per_arm += [np.zeros(s.arm.nq), np.zeros(s.arm.nv), np.zeros(s.arm.nv)]
-        assert gm._pinv_body is not None
-        parts = [
-            np.array([float(obj.payload.mass)]),
-            obj._inertia_body,
-            obj._F_o6,
-            ctl._K3,
-            ctl._K2,
-            ctl._Minv,
-            np.array([s.arm._damp2 for s in ctl.slots]),
-            ctl._off_t,
-            ctl._off_R,
-            gm._pinv_body,
-            gm._components_body,
-            gm._internal_body_masked,
-            *per_arm,
-        ]
-        cf = np.concatenate([np.asarray(a, dtype=float).reshape(-1) for a in parts])
-        tau_slices = []
-        o = 0
-        for k in nv:
-            tau_slices.append(slice(o, o + k))
-            o += k
-        diag = [
-            ("e", slice(o, o + 6)),
-            ("e_dot", slice(o + 6, o + 12)),
-            ("xdd_cmd", slice(o + 12, o + 18)),
-            ("F_c_hat", slice(o + 18, o + 24)),
-        ]
-        xdd_cmd_slice = slice(o + 12, o + 18)
-        o += 24
-        for i in range(n):  # X rows: [twist error (6), pose error (6)]
-            diag.append((f"ee_error{i}", slice(o + 12 * i + 6, o + 12 * i + 12)))
-            diag.append((f"ee_error_dot{i}", slice(o + 12 * i, o + 12 * i + 6)))
-        o += 12 * n
-        extra = [(f"Q_f{i}", slice(o + 6 * i, o + 6 * i + 6)) for i in range(n)]
-        q_slice = slice(o, o + 6 * n)
-        o += 6 * n
-        fe_slice = slice(o, o + gm.k)
-        extra.append(("F_e_req", fe_slice))
-        o += gm.k
-        extra.append(("internal_force", slice(o, o + 1)))
-        o += 1
-        ci = np.array([n, gm.k, o, int(ctl._rigid), *flags, *(s.arm.nq for s in ctl.slots), *nv], dtype=np.int64)
-        return cls(
-            n=n,
-            nv=nv,
-            cf=cf,
-            ci=ci,
-            tau_slices=tau_slices,
-            diag_slices=diag,
-            extra_slices=extra,
-            xdd_cmd_slice=xdd_cmd_slice,
-            q_slice=q_slice,
-            fe_slice=fe_slice,
-            wrench_slice=slice(_W_WRENCH, _W_WRENCH + 6),
-            size=o,
-            two_phase=two_phase(ctl),
-        )
+    N = 0  # number of arms
+    K = 1  # number of stacked grasp components
+    RIGID = 2  # 1 when the EE contact term is the rigid image
+    OUT_SIZE = 3
+    W_SIZE = 4
+    C_I_BODY = 5  # I_body (3, 3)
+    C_F_O = 6  # F_o (6,)
+    C_K3 = 7  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
+    C_K2 = 8  # [M^-1 k_d; M^-1 k_p]^T (12, 6)
+    C_MINV = 9  # M^-1 (6, 6)
+    C_DAMP2 = 10  # per arm damping^2 (n,)
+    C_OFF_T = 11  # EE offsets in the object frame (n, 3)
+    C_OFF_R = 12  # their rotations (n, 3, 3)
+    C_PINV = 13  # the grasp map's object-frame G# (6n, 6)
+    C_COMP = 14  # its component map (k, 6n)
+    C_INTERNAL = 15  # its masked internal projector (6n, 6n)
+    O_E = 16  # e, then e_dot, xdd_cmd, F_c_hat (6 each)
+    O_ED = 17
+    O_X = 18
+    O_F = 19
+    O_Q = 20  # Q_f (n, 6)
+    O_FE = 21  # F_e,req (k), then the internal force (1)
+    W_R_IB = 22
+    W_ROT = 23
+    W_LOG3 = 24
+    W_MEAS = 25
+    W_WRENCH = 26
+    W_WRENCH_BODY = 27
+    W_KW = 28
+    W_KA = 29
+    W_DV = 30
+    W_KDV = 31
+    W_RD = 32
+    W_RDES = 33
+    W_XDD = 34
+    W_R_EE = 35  # (n, 3) EE origins relative to the CoM
+    W_WQ = 36  # (6n,) work
+    W_WMB = 37  # (6n,) work
+    W_HJ = 38  # H^-1 J^T (nv, 6) of one arm
+    W_T0 = 39  # tau_0 (nv) of one arm
 
 
-#: offsets of the fixed packed constants in ``cf`` (MICKernel.build): mass 0, I_body, F_o, [M^-1 k_d | M^-1 k_p |
-#: M^-1] (6x18), [M^-1 k_d; M^-1 k_p]^T (12x6), M^-1 (6x6), then the per-arm damping^2 (n) and the rest
-_C_I, _C_FO, _C_K3, _C_K2, _C_MI, _C_D = 1, 10, 16, 124, 196, 232
-#: fixed scratch slots: R I_b (9), a rotation (9), log3 work (12), the measured wrench (6), the required wrench (6),
-#: the latter in object axes (6), [w]x (9), Ka (9), M_des^-1 F_c (6), r_d (3), R_des (9), an EE acceleration (6)
-_W_SLOTS = (0, 9, 18, 30, 36, 42, 48, 57, 66, 72, 75, 84)
-_W_FIXED = 96
-_W_WRENCH = 36  # (the required object wrench, read by the two-phase tick)
+class ArmIx(enum.IntEnum):
+    """Columns of arm i's row of ``ci``, which starts at ``ARM_BASE + len(ArmIx) * i``."""
+
+    FLAGS = 0  # REDUNDANT | POSTURE
+    NQ = 1
+    NV = 2
+    TAU = 3  # start of its torques in the output
+    POST = 4  # start of its posture q0 (nq), kp (nv), kd (nv) in the constants
+    X = 5  # start of its X_i = [twist error (6), pose error (6)] in the output
+
+
+ARM_BASE = len(Ix)
+_ARM_COLS = len(ArmIx)
 
 
 @kernel
-def _layout(ci: np.ndarray) -> tuple[int, ...]:  # pragma: no cover - compiled
-    """Offsets of the packed constants, the flat output and the scratch, from the integer constants ``ci``.
+def _arm(ci: np.ndarray, i: int, col: int) -> int:  # pragma: no cover - compiled
+    """Entry ``col`` (:class:`ArmIx`) of arm i's row of the integer table."""
+    return ci[ARM_BASE + _ARM_COLS * i + col]
 
-    Returns ``(n, kc, nb, oT, oR, oP, oC, oN, o_post, nvmax, oe, oed, ox, oF, oX, oQ, oFe, oRee, oWq, oWmb, oHJ,
-    oT0, wsize)``; the fixed offsets are the module's ``_C_*`` (constants) and ``_W_*`` (scratch).
+
+@kernel
+def _rigid_image(  # pragma: no cover - compiled
+    K: np.ndarray, ko: int, r0: float, r1: float, r2: float, out: np.ndarray, oo: int
+) -> None:
+    """``out[oo:oo + 3] += K r``: the rigid-body image of a lever arm r, K = ``K[ko:ko + 9]`` row-major.
+
+    K = [w]x maps a twist to a point's velocity (w x r), K = [al]x + [w]x^2 an acceleration (al x r + w x (w x r)),
+    K = [dv_n]x the contact term's image (dv_n x r).
     """
-    n = ci[0]
-    kc = ci[1]
-    nb = 6 * n
-    oT = _C_D + n
-    oR = oT + 3 * n
-    oP = oR + 9 * n
-    oC = oP + 6 * nb
-    oN = oC + kc * nb
-    o_post = oN + nb * nb
-    nvmax = 0
-    ntau = 0
-    for i in range(n):
-        nvmax = max(nvmax, ci[4 + 2 * n + i])
-        ntau += ci[4 + 2 * n + i]
-    # output: torques, e, e_dot, xdd_cmd, F_c_hat, X (n, 12), Q_f (n, 6), F_e,req (k), internal force
-    oe = ntau
-    oX = oe + 24
-    oQ = oX + 12 * n
-    oFe = oQ + nb
-    # scratch: the fixed slots, then r_ee (n, 3), two (6n,) work vectors, H^-1 J^T (nv, 6), tau_0 (nv)
-    oRee = _W_FIXED
-    oWq = oRee + 3 * n
-    oWmb = oWq + nb
-    oHJ = oWmb + nb
-    oT0 = oHJ + 6 * nvmax
-    return (
-        n,
-        kc,
-        nb,
-        oT,
-        oR,
-        oP,
-        oC,
-        oN,
-        o_post,
-        nvmax,
-        oe,
-        oe + 6,
-        oe + 12,
-        oe + 18,
-        oX,
-        oQ,
-        oFe,
-        oRee,
-        oWq,
-        oWmb,
-        oHJ,
-        oT0,
-        oT0 + nvmax,
-    )
+    for a in range(3):
+        out[oo + a] += K[ko + 3 * a] * r0 + K[ko + 3 * a + 1] * r1 + K[ko + 3 * a + 2] * r2
+
+
+@kernel
+def _skew_into(v0: float, v1: float, v2: float, out: np.ndarray, oo: int) -> None:  # pragma: no cover - compiled
+    """``out[oo:oo + 9]`` = [v]x, row-major."""
+    out[oo], out[oo + 1], out[oo + 2] = 0.0, -v2, v1
+    out[oo + 3], out[oo + 4], out[oo + 5] = v2, 0.0, -v0
+    out[oo + 6], out[oo + 7], out[oo + 8] = -v1, v0, 0.0
+
+
+@kernel
+def _wrench_sum_at(  # pragma: no cover - compiled
+    W: Arrays, kin: tuple[Arrays, ...], H_obj: np.ndarray, w: np.ndarray, o_r: int, o_sum: int
+) -> None:
+    """The EE wrenches' total at the CoM, the compiled :func:`mic_pin.core.wrenches.wrench_sum_at`.
+
+    f = sum f_i, n = sum n_i + r_i x f_i into ``w[o_sum:o_sum + 6]``, and each EE origin relative to the CoM r_i
+    into ``w[o_r + 3 i:o_r + 3 i + 3]``.
+    """
+    for a in range(6):
+        w[o_sum + a] = 0.0
+    for i in range(len(W)):
+        He = kin[i][0]
+        Wi = W[i]
+        rx = He[0, 3] - H_obj[0, 3]
+        ry = He[1, 3] - H_obj[1, 3]
+        rz = He[2, 3] - H_obj[2, 3]
+        w[o_r + 3 * i] = rx
+        w[o_r + 3 * i + 1] = ry
+        w[o_r + 3 * i + 2] = rz
+        f0, f1, f2 = Wi[0], Wi[1], Wi[2]
+        w[o_sum] += f0
+        w[o_sum + 1] += f1
+        w[o_sum + 2] += f2
+        w[o_sum + 3] += Wi[3] + ry * f2 - rz * f1
+        w[o_sum + 4] += Wi[4] + rz * f0 - rx * f2
+        w[o_sum + 5] += Wi[5] + rx * f1 - ry * f0
+
+
+@kernel
+def _object_dynamics(  # pragma: no cover - compiled
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    M6: np.ndarray,
+    F6: np.ndarray,
+    Iw: np.ndarray,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w)."""
+    oIt, oRe = ci[Ix.W_R_IB], ci[Ix.W_ROT]
+    _mul33(H_obj, cf, ci[Ix.C_I_BODY], w, oIt)  # R I_b
+    _mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
+    for a in range(3):
+        for b in range(3):
+            s = w[oRe + 3 * a + b]
+            Iw[a, b] = s
+            M6[3 + a, 3 + b] = s
+    w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
+    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
+    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
+    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
+    F6[3] = w1 * h2 - w2 * h1
+    F6[4] = w2 * h0 - w0 * h2
+    F6[5] = w0 * h1 - w1 * h0
 
 
 @kernel
@@ -463,25 +389,17 @@ def _object_phase(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> None:
-    """Steps 1-3 of the tick up to the required object wrench (scratch slot ``_W_WRENCH``); see :func:`mic_tick`."""
-    n, _, _, _, _, _, _, _, _, _, oe, oed, ox, oF, _, _, _, oRee, _, _, _, _, _ = _layout(ci)
-    oI, oFo, oK3 = _C_I, _C_FO, _C_K3
-    oIt, oRe, oWk, oWm, oWr, _, _, _, _, _, _, _ = _W_SLOTS
-    # ---- 1. object model at the measured state: I_W = R I_b R^T, F_omega = (0, w x I_W w)
-    _mul33(H_obj, cf, oI, w, oIt)  # R I_b
-    _mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the Rerr slot, free until step 2)
-    for a in range(3):
-        for b in range(3):
-            s = w[oRe + 3 * a + b]
-            Iw[a, b] = s
-            M6[3 + a, 3 + b] = s
-    w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
-    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
-    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
-    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
-    F6[3] = w1 * h2 - w2 * h1
-    F6[4] = w2 * h0 - w0 * h2
-    F6[5] = w0 * h1 - w1 * h0
+    """Steps 1-3 of the tick up to the required object wrench (scratch slot ``W_WRENCH``); see :func:`mic_tick`."""
+    _object_dynamics(H_obj, tw_obj, M6, F6, Iw, cf, ci, w)
+    oe, oed, ox, oF = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]
+    oFo, oK3, oRe, oWk, oWm, oWr = (
+        ci[Ix.C_F_O],
+        ci[Ix.C_K3],
+        ci[Ix.W_ROT],
+        ci[Ix.W_LOG3],
+        ci[Ix.W_MEAS],
+        ci[Ix.W_WRENCH],
+    )
     # ---- 2. object error, measured EE wrench at the CoM, F_c_hat (A.5)
     for a in range(3):
         out[oe + a] = p_ref[a] - H_obj[a, 3]
@@ -491,23 +409,7 @@ def _object_phase(  # pragma: no cover - compiled
     log3_flat(w, oRe, out, oe + 3, w[oWk : oWk + 12])
     for a in range(6):
         out[oed + a] = tw_ref[a] - tw_obj[a]
-        w[oWm + a] = 0.0
-    for i in range(n):
-        He = kin[i][0]
-        Wi = W[i]
-        rx = He[0, 3] - H_obj[0, 3]
-        ry = He[1, 3] - H_obj[1, 3]
-        rz = He[2, 3] - H_obj[2, 3]
-        w[oRee + 3 * i] = rx
-        w[oRee + 3 * i + 1] = ry
-        w[oRee + 3 * i + 2] = rz
-        f0, f1, f2 = Wi[0], Wi[1], Wi[2]
-        w[oWm] += f0
-        w[oWm + 1] += f1
-        w[oWm + 2] += f2
-        w[oWm + 3] += Wi[3] + ry * f2 - rz * f1
-        w[oWm + 4] += Wi[4] + rz * f0 - rx * f2
-        w[oWm + 5] += Wi[5] + rx * f1 - ry * f0
+    _wrench_sum_at(W, kin, H_obj, w, ci[Ix.W_R_EE], oWm)
     for a in range(6):
         s = 0.0
         for b in range(6):
@@ -532,23 +434,19 @@ def _object_phase(  # pragma: no cover - compiled
 
 @kernel
 def _grasp_phase(
-    H_obj: np.ndarray,
-    cf: np.ndarray,
-    ci: np.ndarray,
-    out: np.ndarray,  # pragma: no cover - compiled
-    w: np.ndarray,
-) -> None:
-    """The required object wrench distributed by G# (20) in the object frame: Q_f, world-aligned wrenches at the
-    grasp points (the output's Q_f slot).
+    H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
+) -> None:  # pragma: no cover
+    """The required object wrench distributed by G# (20) in the object frame.
+
+    Q_f, world-aligned wrenches at the grasp points, into the output's Q_f slot.
     """
-    n, _, _, _, _, oP, _, _, _, _, _, _, _, _, _, oQ, _, _, _, _, _, _, _ = _layout(ci)
-    _, _, _, _, oWr, oWb, _, _, _, _, _, _ = _W_SLOTS
+    oP, oQ, oWr, oWb = ci[Ix.C_PINV], ci[Ix.O_Q], ci[Ix.W_WRENCH], ci[Ix.W_WRENCH_BODY]
     for blk in range(0, 6, 3):  # (R^T f, R^T n)
         for a in range(3):
             w[oWb + blk + a] = (
                 H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1] + H_obj[2, a] * w[oWr + blk + 2]
             )
-    for r in range(2 * n):  # per grasp, (f, n) at the grasp point: R (G#_b w_b)
+    for r in range(2 * ci[Ix.N]):  # per grasp, (f, n) at the grasp point: R (G#_b w_b)
         ob0 = 0.0
         ob1 = 0.0
         ob2 = 0.0
@@ -559,6 +457,197 @@ def _grasp_phase(
             ob2 += cf[oP + 6 * (3 * r + 2) + b] * wbb
         for a in range(3):
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
+
+
+@kernel
+def _reference_terms(  # pragma: no cover - compiled
+    tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
+) -> None:
+    """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, dv = M_des^-1 F_c_hat and [dv_n]x."""
+    oKw, oKa, oDv, oMi, oF = ci[Ix.W_KW], ci[Ix.W_KA], ci[Ix.W_DV], ci[Ix.C_MINV], ci[Ix.O_F]
+    _skew_into(tw_ref[3], tw_ref[4], tw_ref[5], w, oKw)
+    _skew_into(acc_ref[3], acc_ref[4], acc_ref[5], w, oKa)
+    for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
+        for b in range(3):
+            w[oKa + 3 * a + b] += (
+                w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
+            )
+    for a in range(6):
+        s = 0.0
+        for b in range(6):
+            s += cf[oMi + 6 * a + b] * out[oF + b]
+        w[oDv + a] = s
+    _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, ci[Ix.W_KDV])
+
+
+@kernel
+def _ee_command(  # pragma: no cover - compiled
+    i: int,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    kin_i: Arrays,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``)."""
+    He, Ji, vi = kin_i[0], kin_i[1], kin_i[6]
+    oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, ci[Ix.C_K2]
+    oRd, oRdd, oRe, oWk, oXa = ci[Ix.W_RD], ci[Ix.W_RDES], ci[Ix.W_ROT], ci[Ix.W_LOG3], ci[Ix.W_XDD]
+    oXi = _arm(ci, i, ArmIx.X)
+    for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
+        w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]
+    rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
+    for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
+        out[oXi + a] = tw_ref[a]
+        out[oXi + 3 + a] = tw_ref[3 + a]
+        out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - He[a, 3]
+    _rigid_image(w, ci[Ix.W_KW], rd0, rd1, rd2, out, oXi)
+    for k in range(_arm(ci, i, ArmIx.NV)):  # - J v (loops ordered for independent accumulations)
+        vk = vi[k]
+        for a in range(6):
+            out[oXi + a] -= Ji[a, k] * vk
+    # orientation error log3(R_ref R_off R_ee^T)
+    _mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
+    _mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
+    log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
+    oDv = ci[Ix.W_DV]
+    for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
+        w[oXa + a] = acc_ref[a] + w[oDv + a]
+    for k in range(12):
+        xk = out[oXi + k]
+        for a in range(6):
+            w[oXa + a] += xk * cf[oK2 + 6 * k + a]
+    _rigid_image(w, ci[Ix.W_KA], rd0, rd1, rd2, w, oXa)
+    if ci[Ix.RIGID] != 0:  # Gamma_i(dv): + dv_n x r_e
+        oRee = ci[Ix.W_R_EE] + 3 * i
+        _rigid_image(w, ci[Ix.W_KDV], w[oRee], w[oRee + 1], w[oRee + 2], w, oXa)
+
+
+@kernel
+def _task_matrix(  # pragma: no cover - compiled
+    i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
+) -> None:
+    """Arm i's H^-1 J^T (scratch ``W_HJ``, (nv, 6) row-major) and the lower triangle of J H^-1 J^T + damping^2 I."""
+    Ji, Hi = kin_i[1], kin_i[3]
+    nvi = _arm(ci, i, ArmIx.NV)
+    oHJ = ci[Ix.W_HJ]
+    for a in range(nvi):
+        for b in range(6):
+            w[oHJ + 6 * a + b] = 0.0
+        for k in range(nvi):
+            h = Hi[a, k]
+            for b in range(6):
+                w[oHJ + 6 * a + b] += h * Ji[b, k]
+    d2 = cf[ci[Ix.C_DAMP2] + i]
+    for a in range(6):  # (the factorisation reads only the lower triangle)
+        for b in range(a + 1):
+            A[a, b] = 0.0
+        for k in range(nvi):
+            jk = Ji[a, k]
+            for b in range(a + 1):
+                A[a, b] += jk * w[oHJ + 6 * k + b]
+        A[a, a] += d2
+
+
+@kernel
+def _task_rhs(
+    i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, y: np.ndarray
+) -> None:  # pragma: no cover
+    """The right-hand side y = xdd - dJ/dt q_dot (+ J H^-1 C, or - J H^-1 tau_0) and tau_0 (scratch ``W_T0``)."""
+    Ci, dJi, qi, vi = kin_i[2], kin_i[4], kin_i[5], kin_i[6]
+    nqi, nvi, fl, op = _arm(ci, i, ArmIx.NQ), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.POST)
+    oHJ, oT0, oXa = ci[Ix.W_HJ], ci[Ix.W_T0], ci[Ix.W_XDD]
+    for a in range(6):
+        y[a] = w[oXa + a] - dJi[a]
+    for k in range(nvi):
+        w[oT0 + k] = 0.0
+    if fl & REDUNDANT:
+        if fl & POSTURE:  # tau_0 = kp (q0 - q) - kd v through the null space
+            for k in range(nvi):
+                t0k = cf[op + nqi + k] * (cf[op + k] - qi[k]) - cf[op + nqi + nvi + k] * vi[k]
+                w[oT0 + k] = t0k
+                for a in range(6):
+                    y[a] -= t0k * w[oHJ + 6 * k + a]
+    else:
+        for k in range(nvi):
+            ck = Ci[k]
+            for a in range(6):
+                y[a] += ck * w[oHJ + 6 * k + a]
+
+
+@kernel
+def _arm_torque(  # pragma: no cover - compiled
+    i: int,
+    kin_i: Arrays,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+    A: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+) -> int:
+    """Step 5 for arm i, :func:`controllers.base.task_torque`'s operational-space law, into the output.
+
+    Returns 0, 1 when the task Cholesky failed, -1 when the torque is not finite.
+    """
+    Ji, Ci = kin_i[1], kin_i[2]
+    nvi, fl, ot = _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.TAU)
+    _task_matrix(i, kin_i, cf, ci, w, A)
+    _task_rhs(i, kin_i, cf, ci, w, y)
+    if not cholesky_inplace(A):
+        return 1
+    cholesky_solve(A, y, z)
+    oQ, oT0 = ci[Ix.O_Q] + 6 * i, ci[Ix.W_T0]
+    for a in range(6):
+        z[a] += out[oQ + a]
+    for k in range(nvi):
+        out[ot + k] = (Ci[k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
+    for a in range(6):
+        za = z[a]
+        for k in range(nvi):
+            out[ot + k] += Ji[a, k] * za
+    tot = 0.0
+    for k in range(nvi):
+        tot += out[ot + k]
+    return 0 if math.isfinite(tot) else -1
+
+
+@kernel
+def _diagnostics(
+    H_obj: np.ndarray, W: Arrays, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
+) -> None:  # pragma: no cover
+    """Step 6: F_e,req in grasp components and the norm of the internal part of the measured wrenches."""
+    n, kc = ci[Ix.N], ci[Ix.K]
+    nb = 6 * n
+    oC, oN, oQ, oFe, oWq, oWmb = ci[Ix.C_COMP], ci[Ix.C_INTERNAL], ci[Ix.O_Q], ci[Ix.O_FE], ci[Ix.W_WQ], ci[Ix.W_WMB]
+    for r in range(2 * n):  # the required and the measured wrenches in object axes
+        i, blk = r // 2, 3 * (r % 2)
+        Wi = W[i]
+        for a in range(3):
+            w[oWq + 3 * r + a] = (
+                H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1] + H_obj[2, a] * out[oQ + 3 * r + 2]
+            )
+            w[oWmb + 3 * r + a] = H_obj[0, a] * Wi[blk] + H_obj[1, a] * Wi[blk + 1] + H_obj[2, a] * Wi[blk + 2]
+    for a in range(kc):  # F_e,req components
+        s = 0.0
+        for b in range(nb):
+            s += cf[oC + nb * a + b] * w[oWq + b]
+        out[oFe + a] = s
+    for a in range(nb):
+        w[oWq + a] = 0.0  # reused: the internal part of the measured wrenches, object axes
+    for b in range(nb):
+        wmb = w[oWmb + b]
+        for a in range(nb):
+            w[oWq + a] += cf[oN + nb * a + b] * wmb
+    ss = 0.0
+    for a in range(nb):
+        ss += w[oWq + a] * w[oWq + a]
+    out[oFe + kc] = math.sqrt(ss)
 
 
 @kernel
@@ -576,152 +665,21 @@ def _ee_phase(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> int:
-    """Steps 4-6 from Q_f (the output's slot) to the torques and diagnostics; returns the status of
-    :func:`mic_tick`.
-    """
-    n, kc, nb, oT, oR, _, oC, oN, o_post, _, _, _, _, oF, oX, oQ, oFe, oRee, oWq, oWmb, oHJ, oT0, _ = _layout(ci)
-    oK2, oMi, oD = _C_K2, _C_MI, _C_D
-    _, oRe, oWk, _, _, _, oKw, oKa, oDv, oRd, oRdd, oXa = _W_SLOTS
-    rigid = ci[3] != 0
+    """Steps 4-6 from Q_f (the output's slot) to the torques and diagnostics; returns the status of :func:`mic_tick`."""
     A = np.empty((6, 6))
     y = np.empty(6)
     z = np.empty(6)
-    # ---- 4. EE references (25), errors and commanded accelerations (24b)
-    wd0, wd1, wd2 = tw_ref[3], tw_ref[4], tw_ref[5]
-    w[oKw], w[oKw + 1], w[oKw + 2] = 0.0, -wd2, wd1
-    w[oKw + 3], w[oKw + 4], w[oKw + 5] = wd2, 0.0, -wd0
-    w[oKw + 6], w[oKw + 7], w[oKw + 8] = -wd1, wd0, 0.0
-    al0, al1, al2 = acc_ref[3], acc_ref[4], acc_ref[5]
-    w[oKa], w[oKa + 1], w[oKa + 2] = 0.0, -al2, al1
-    w[oKa + 3], w[oKa + 4], w[oKa + 5] = al2, 0.0, -al0
-    w[oKa + 6], w[oKa + 7], w[oKa + 8] = -al1, al0, 0.0
-    for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
-        for b in range(3):
-            w[oKa + 3 * a + b] += (
-                w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
-            )
-    for a in range(6):
-        s = 0.0
-        for b in range(6):
-            s += cf[oMi + 6 * a + b] * out[oF + b]
-        w[oDv + a] = s
+    _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
     status = 0
-    ot = 0
-    op = o_post
-    for i in range(n):
-        He, Ji, Ci, Hi, dJi, qi, vi = kin[i]
-        nqi = ci[4 + n + i]
-        nvi = ci[4 + 2 * n + i]
-        oXi = oX + 12 * i
-        for a in range(3):
-            w[oRd + a] = (
-                R_ref[a, 0] * cf[oT + 3 * i] + R_ref[a, 1] * cf[oT + 3 * i + 1] + R_ref[a, 2] * cf[oT + 3 * i + 2]
-            )
-        rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
-        for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
-            out[oXi + a] = tw_ref[a] + (w[oKw + 3 * a] * rd0 + w[oKw + 3 * a + 1] * rd1 + w[oKw + 3 * a + 2] * rd2)
-            out[oXi + 3 + a] = tw_ref[3 + a]
-            out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - He[a, 3]
-        for k in range(nvi):  # - J v (loops ordered for independent accumulations)
-            vk = vi[k]
-            for a in range(6):
-                out[oXi + a] -= Ji[a, k] * vk
-        # orientation error log3(R_ref R_off R_ee^T)
-        _mul33(R_ref, cf, oR + 9 * i, w, oRdd)  # R_des = R_ref R_off
-        _mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
-        log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
-        for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
-            w[oXa + a] = acc_ref[a] + w[oDv + a]
-        for k in range(12):
-            xk = out[oXi + k]
-            for a in range(6):
-                w[oXa + a] += xk * cf[oK2 + 6 * k + a]
-        for a in range(3):
-            w[oXa + a] += w[oKa + 3 * a] * rd0 + w[oKa + 3 * a + 1] * rd1 + w[oKa + 3 * a + 2] * rd2
-        if rigid:  # Gamma_i(dv): + dv_n x r_e
-            re0, re1, re2 = w[oRee + 3 * i], w[oRee + 3 * i + 1], w[oRee + 3 * i + 2]
-            w[oXa] += w[oDv + 4] * re2 - w[oDv + 5] * re1
-            w[oXa + 1] += w[oDv + 5] * re0 - w[oDv + 3] * re2
-            w[oXa + 2] += w[oDv + 3] * re1 - w[oDv + 4] * re0
-        # ---- 5. the operational-space torque (controllers.base.task_torque)
-        for a in range(nvi):  # H^-1 J^T, (nv, 6) row-major
-            for b in range(6):
-                w[oHJ + 6 * a + b] = 0.0
-            for k in range(nvi):
-                h = Hi[a, k]
-                for b in range(6):
-                    w[oHJ + 6 * a + b] += h * Ji[b, k]
-        d2 = cf[oD + i]
-        for a in range(6):  # J H^-1 J^T + damping^2 I (lower triangle: the factorisation reads only it)
-            for b in range(a + 1):
-                A[a, b] = 0.0
-            for k in range(nvi):
-                jk = Ji[a, k]
-                for b in range(a + 1):
-                    A[a, b] += jk * w[oHJ + 6 * k + b]
-            A[a, a] += d2
-        for a in range(6):
-            y[a] = w[oXa + a] - dJi[a]
-        fl = ci[4 + i]
-        for k in range(nvi):
-            w[oT0 + k] = 0.0
-        if fl & REDUNDANT:
-            if fl & POSTURE:  # tau_0 = kp (q0 - q) - kd v through the null space
-                for k in range(nvi):
-                    t0k = cf[op + nqi + k] * (cf[op + k] - qi[k]) - cf[op + nqi + nvi + k] * vi[k]
-                    w[oT0 + k] = t0k
-                    for a in range(6):
-                        y[a] -= t0k * w[oHJ + 6 * k + a]
-        else:
-            for k in range(nvi):
-                ck = Ci[k]
-                for a in range(6):
-                    y[a] += ck * w[oHJ + 6 * k + a]
-        op += nqi + 2 * nvi
-        if not cholesky_inplace(A):
+    for i in range(ci[Ix.N]):
+        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, kin[i], cf, ci, out, w)
+        s = _arm_torque(i, kin[i], cf, ci, out, w, A, y, z)
+        if s > 0:
             return 1 + i
-        cholesky_solve(A, y, z)
-        for a in range(6):
-            z[a] += out[oQ + 6 * i + a]
-        for k in range(nvi):
-            out[ot + k] = (Ci[k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
-        for a in range(6):
-            za = z[a]
-            for k in range(nvi):
-                out[ot + k] += Ji[a, k] * za
-        tot = 0.0
-        for k in range(nvi):
-            tot += out[ot + k]
-        if not math.isfinite(tot) and status == 0:
+        if s < 0 and status == 0:
             status = -(1 + i)
-        ot += nvi
-    # ---- 6. diagnostics: F_e,req in grasp components, internal part of the measured wrenches
     if diagnostics:
-        for r in range(2 * n):
-            i, blk = r // 2, 3 * (r % 2)
-            Wi = W[i]
-            for a in range(3):
-                w[oWq + 3 * r + a] = (
-                    H_obj[0, a] * out[oQ + 3 * r]
-                    + H_obj[1, a] * out[oQ + 3 * r + 1]
-                    + H_obj[2, a] * out[oQ + 3 * r + 2]
-                )
-                w[oWmb + 3 * r + a] = H_obj[0, a] * Wi[blk] + H_obj[1, a] * Wi[blk + 1] + H_obj[2, a] * Wi[blk + 2]
-        for a in range(kc):  # F_e,req components
-            s = 0.0
-            for b in range(nb):
-                s += cf[oC + nb * a + b] * w[oWq + b]
-            out[oFe + a] = s
-        for a in range(nb):
-            w[oWq + a] = 0.0  # reused: the internal part of the measured wrenches, object axes
-        for b in range(nb):
-            wmb = w[oWmb + b]
-            for a in range(nb):
-                w[oWq + a] += cf[oN + nb * a + b] * wmb
-        ss = 0.0
-        for a in range(nb):
-            ss += w[oWq + a] * w[oWq + a]
-        out[oFe + kc] = math.sqrt(ss)
+        _diagnostics(H_obj, W, cf, ci, out, w)
     return status
 
 
@@ -747,20 +705,21 @@ def mic_tick(  # pragma: no cover - compiled
 
     Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
     placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
-    tuple of n (6,) arrays) [N, N m] at the EE origins; the object model's M (6x6), F_omega (6) and I_W (3x3)
-    buffers (written); per arm a tuple (``Arm._kin``) of the EE placement (4x4), J (6, nv), C (nv), H^-1
-    (nv, nv), dJ/dt q_dot (6), q, v; whether to compute the extra diagnostics; the packed constants of
-    :class:`MICKernel`.
+    tuple of n (6,) arrays) [N, N m] at the EE origins; the object state's M (6x6, its mass block set), F_omega (6)
+    and I_W (3x3) buffers (written); per arm the fields of its :class:`mic_pin.core.arm.ArmKinematics` as a plain
+    tuple (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q, v); whether to compute the extra
+    diagnostics; the packed constants and the integer table of :class:`controllers.mic_layout.KernelLayout`.
 
     The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
-    count: about 20 ns, as much as the arithmetic it would save writing).
+    count: about as much as the arithmetic it would save writing).
 
     Returns:
-        ``(out, status)``: the flat output (layout of :class:`MICKernel`) and 0, or ``1 + i`` when arm i's task
-        Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
+        ``(out, status)``: the flat output (layout :attr:`KernelLayout.output
+        <controllers.mic_layout.KernelLayout.output>`) and 0, or ``1 + i`` when arm i's task Cholesky failed (redo
+        on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
     """
-    out = np.zeros(ci[2])
-    w = np.empty(_layout(ci)[-1])
+    out = np.zeros(ci[Ix.OUT_SIZE])
+    w = np.empty(ci[Ix.W_SIZE])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
     return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
@@ -783,13 +742,14 @@ def mic_object_tick(  # pragma: no cover - compiled
     cf: np.ndarray,
     ci: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The first half of a two-phase tick (an internal-force solver between the halves): the object level up to
-    the required object wrench. Returns ``(out, w)``: the output being filled and the scratch, whose slot
-    ``_W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller writes Q_f into the
-    output and calls :func:`mic_ee_tick`.
+    """The first half of a two-phase tick (an internal-force solver between the halves).
+
+    The object level up to the required object wrench. Returns ``(out, w)``: the output being filled and the
+    scratch, whose slot ``W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller
+    writes Q_f into the output and calls :func:`mic_ee_tick`.
     """
-    out = np.zeros(ci[2])
-    w = np.empty(_layout(ci)[-1])
+    out = np.zeros(ci[Ix.OUT_SIZE])
+    w = np.empty(ci[Ix.W_SIZE])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
     return out, w
 
@@ -809,7 +769,9 @@ def mic_ee_tick(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> int:
-    """The second half of a two-phase tick: from the Q_f the caller wrote into ``out`` to the torques and
-    diagnostics (in ``out``); returns the status of :func:`mic_tick`.
+    """The second half of a two-phase tick.
+
+    From the Q_f the caller wrote into ``out`` to the torques and diagnostics (in ``out``); returns the status of
+    :func:`mic_tick`.
     """
     return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)

@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.base import ImpedanceGains, PostureTask, finite_torques, task_torque
-from controllers.mic import ObjectLevelController
+from controllers.object_level import ObjectLevelController
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
@@ -40,7 +40,7 @@ __all__ = ["OIC"]
 class OIC(ObjectLevelController):
     """Object Impedance Control: object-level impedance by feedforward, no EE feedback.
 
-    Arguments as :class:`controllers.mic.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
+    Arguments as :class:`controllers.object_level.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
 
     Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``ee_acc_cmd{i}``, and (``diagnostics=True``)
     ``F_e_req``, ``internal_force``.
@@ -77,7 +77,7 @@ class OIC(ObjectLevelController):
         Raises:
             ControllerError: a non-finite torque.
         """
-        tk = self._object_level(measurement)
+        tk = self.object_level(measurement)
         obj = self.object_model
         acc_obj = obj.acceleration_to_twist_dot(tk.xdd_cmd)  # (a_G, alpha), world
         w = obj.twist[3:]
@@ -95,7 +95,5 @@ class OIC(ObjectLevelController):
             tau = task_torque(s, acc, qf)  # J^T (Lambda acc + C_tilde + Q_f) + N (C + tau_0)
             taus.append(tau)
             diag[f"ee_acc_cmd{i}"] = acc
-        if self.diagnostics:
-            diag["F_e_req"] = tk.gm.to_components(tk.W_req) if tk.f_e is None else tk.f_e
-            diag["internal_force"] = np.array([self._internal_force(tk)])
+        self.diagnose_grasps(tk, diag)
         return ControlOutput(tau=finite_torques(taus, "OIC"), diagnostics=diag)

@@ -50,7 +50,7 @@ def test_G_is_the_physical_wrench_sum(rng: np.random.Generator) -> None:
     pose = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
     gm = grasp_matrix(grasps, pose)
     f_e = rng.normal(size=gm.cols)
-    points = [pose.translation + r for r in gm.lever_arms]
+    points = [pose.translation + r for r in gm.levers]
     total = ee_wrench_on_object(gm.grasp_wrenches(f_e), points, pose.translation)
     np.testing.assert_allclose(gm.G @ f_e, total, atol=1e-12)
     # pivots pass no torque

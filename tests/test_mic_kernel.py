@@ -531,7 +531,7 @@ def test_two_phase_tick_matches_python(kw: dict[str, Any]) -> None:
     """An internal-force solver or an F_int input: compiled object level, the solver in Python, compiled EE level."""
     sc = Scenario(["panda", "panda"], seed=99, ticks=3)
     fast, _, outs = _run_pair(sc, 3, **kw)
-    assert fast._kernel.two_phase
+    assert fast.kernel_layout.two_phase
     if "internal_force" in kw:  # F_int moves the grasp wrenches, not the object wrench
         plain = sc.controller(True).compute(sc.meas(2))
         assert np.abs(outs[-1].diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-3

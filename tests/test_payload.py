@@ -123,25 +123,35 @@ def test_error_euler_matches_angular_for_small_errors() -> None:
     np.testing.assert_allclose(eu.S @ e_e, e_a, rtol=1e-3)  # omega = S delta_dot to first order
 
 
-def test_set_measured_state_needs_angular_full_task() -> None:
-    pose, twist = pin.SE3.Identity(), np.zeros(6)
+def test_set_state_needs_angular_full_task() -> None:
+    z3, z6 = np.zeros(3), np.zeros(6)
     for kwargs in ({"coordinates": "euler"}, {"task": "planar"}):
         model = ObjectModel(_payload(), **kwargs)  # type: ignore[arg-type]
         with pytest.raises(InvalidInputError, match="angular coordinates"):
-            model.set_measured_state(pose.homogeneous, twist, np.zeros((3, 3)))
+            model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, np.zeros((3, 3)))
 
 
-def test_set_measured_state_points_at_the_model_buffers(rng: np.random.Generator) -> None:
-    """The compiled tick's state hand-over: views of the placement, the twist as given, M/F_omega the buffers."""
+def test_set_state_adopts_the_given_arrays(rng: np.random.Generator) -> None:
+    """The compiled tick's state hand-over: the arrays as given, no copies."""
     model = ObjectModel(_payload())
     pose, twist = _random_state(rng)
     H = pose.homogeneous
-    Iw = np.zeros((3, 3))
-    model.set_measured_state(H, twist, Iw)
+    M, F, Iw = np.zeros((6, 6)), np.zeros(6), np.zeros((3, 3))
+    model.set_state(H[:3, 3], H[:3, :3], twist, M, F, Iw)
     np.testing.assert_array_equal(model.position, pose.translation)
     np.testing.assert_array_equal(model.rotation, pose.rotation)
     assert model.twist is twist and model.xdot is twist and model.inertia_world is Iw
-    assert model.M is model._M6 and model.F_omega is model._F6
+    assert model.M is M and model.F_omega is F
+
+
+def test_snapshot_holds_the_constants() -> None:
+    pl = _payload()
+    model = ObjectModel(pl, gravity=(0.0, 0.0, -9.81), external_wrench=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    snap = model.snapshot()
+    assert snap.mass == pl.mass
+    np.testing.assert_array_equal(snap.inertia, pl.inertia)
+    np.testing.assert_allclose(snap.known_wrench, [1.0, 2.0, 3.0 - 9.81 * pl.mass, 4.0, 5.0, 6.0])
+    np.testing.assert_array_equal(snap.known_wrench, model.F_o)
 
 
 def test_update_with_wrong_twist_size_raises() -> None:

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Literal, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -56,7 +56,7 @@ from scipy.linalg.lapack import dsyevd as _dsyevd
 from mic_pin.core.robots import Robot, scaled_copy
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 
-__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "TaskSelection"]
+__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "ArmKinematics", "TaskSelection"]
 
 TaskSelection = Literal["full", "position", "planar", "planar_position"]
 
@@ -74,6 +74,30 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: matrix count as a failed factorisation: the task is singular up to round-off (about m eps relative), and the
 #: pseudo-inverse is used instead. The compiled tick (controllers.mic_kernel.cholesky_inplace) applies it too.
 PIVOT_RTOL = 1e-13
+
+
+class ArmKinematics(NamedTuple):
+    """What one :meth:`Arm.update` computed with Pinocchio, as one record (the input of a compiled controller tick).
+
+    Every array is this update's own (never overwritten by a later update).
+
+    Attributes:
+        placement: EE frame placement in the world, homogeneous (4, 4).
+        J: Selected rows of the EE frame Jacobian, LWA, (m, nv).
+        C: Nonlinear effects ``rnea(q, v, 0)`` [N m], (nv,).
+        Hinv: :math:`H^{-1}`, (nv, nv).
+        dJdq: :math:`\\dot J \\dot q`, selected rows, (m,).
+        q: Joint configuration [rad], (nq,).
+        v: Joint velocity [rad/s], (nv,).
+    """
+
+    placement: np.ndarray
+    J: np.ndarray
+    C: np.ndarray
+    Hinv: np.ndarray
+    dJdq: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
 
 
 class Arm:
@@ -106,6 +130,7 @@ class Arm:
         cond: Condition number of the undamped :math:`J H^{-1} J^T` (2-norm); large near singularities (a lazily
             evaluated property).
         N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
+        kinematics: The update's Pinocchio results as one :class:`ArmKinematics` record.
 
     ``H``, ``Lambda``, ``Jbar``, ``C_tilde`` and ``N`` are evaluated on first access after each update (properties;
     a controller that only needs products with them uses :meth:`apply_lambda` and :attr:`HinvJt`, see
@@ -160,7 +185,7 @@ class Arm:
         self.C = np.zeros(nv)
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
-        self._kin: tuple[np.ndarray, ...] = ()  # (EE placement 4x4, J, C, H^-1, dJdq, q, v) of the last update
+        self.kinematics = ArmKinematics(np.eye(4), self.J, self.C, self.Hinv, self.dJdq, self.q, self.v)
         # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
@@ -246,9 +271,7 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        # the EE placement as a 4x4 matrix and what the compiled MIC tick reads (controllers.mic_kernel), in one
-        # tuple: (placement, J, C, H^-1, dJ/dt q_dot, q, v)
-        self._kin = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
+        self.kinematics = ArmKinematics(self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}

@@ -25,7 +25,7 @@ low-pass filter (time constant ``filter_time_constant`` [s]) smooths the estimat
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -67,11 +67,22 @@ def ee_wrench_on_object(
 class ContactForceEstimator:
     """Base: F_c_hat by (A.5) from an acceleration estimate supplied by :meth:`acceleration`.
 
+    A compiled controller tick (:mod:`controllers.mic_kernel`) may evaluate (A.5) itself from
+    :meth:`estimate_acceleration` when the estimator declares it (:attr:`a5_estimate`, see :meth:`kernel_support`).
+
     Args:
         filter_time_constant: First-order low-pass time constant on the estimate [s]; 0 (default) disables it.
     """
 
     name = "base"
+    #: Declared capability: :meth:`estimate` is (A.5) of :meth:`estimate_acceleration` (then filtered), as the
+    #: base class's. A subclass that overrides :meth:`estimate` without declaring this gets False.
+    a5_estimate: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "estimate" in cls.__dict__ and "a5_estimate" not in cls.__dict__:
+            cls.a5_estimate = False  # a new estimate that says nothing of (A.5): not for a compiled tick
 
     def __init__(self, filter_time_constant: float = 0.0) -> None:
         tc = float(filter_time_constant)
@@ -95,6 +106,24 @@ class ContactForceEstimator:
     def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
         """The object acceleration estimate in ``obj``'s coordinates (task rows)."""
         raise NotImplementedError
+
+    def estimate_acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
+        """This tick's acceleration estimate (:meth:`acceleration`), kept as :attr:`last_acceleration`.
+
+        The first half of :meth:`estimate`; a compiled controller tick calls it and evaluates (A.5) itself.
+        """
+        xdd = self.acceleration(t, obj, xdd_des)
+        self.last_acceleration = xdd
+        return xdd
+
+    def kernel_support(self) -> str | None:
+        """None when a compiled controller may take over :meth:`estimate`, else the reason it may not.
+
+        It may when the estimate is (A.5) of :meth:`estimate_acceleration` (:attr:`a5_estimate`) with no filter.
+        """
+        if not self.a5_estimate or self.filter_time_constant > 0.0:
+            return f"estimator {type(self).__name__} (only unfiltered (A.5) estimators are compiled)"
+        return None
 
     def observe_command(self, xdd_cmd: np.ndarray) -> None:
         """Told by the controller, after each tick, the commanded object acceleration (A.2) it used."""
@@ -120,8 +149,7 @@ class ContactForceEstimator:
         Returns:
             The contact wrench estimate in ``obj``'s coordinates, task rows.
         """
-        xdd = self.acceleration(t, obj, xdd_des)
-        self.last_acceleration = xdd
+        xdd = self.estimate_acceleration(t, obj, xdd_des)
         raw = obj.contact_force(xdd, ee_wrench)
         return self._filter(t, raw)
 
@@ -267,6 +295,7 @@ class ContactForceOracle(ContactForceEstimator):
     """
 
     name = "oracle"
+    a5_estimate = False  # the true contact force, not (A.5)
 
     def __init__(self, contact_force: Callable[[Measurement], Any]) -> None:
         super().__init__(0.0)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -41,14 +41,39 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import OBJECT_TASKS, TASK_ROWS, ObjectTask
+from mic_pin.core.wrenches import wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, RankDeficientGraspError
 from mic_pin.validation import as_spd
 
-__all__ = ["GraspMap", "GraspMatrix", "RankPolicy", "cross_rows", "grasp_matrix"]
+__all__ = ["GraspMap", "GraspMatrix", "ObjectFrameMaps", "RankPolicy", "cross_rows", "grasp_matrix"]
 
 RankPolicy = Literal["raise", "flag"]
 
 _AXIS_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+class ObjectFrameMaps(NamedTuple):
+    """A :class:`GraspMap`'s constant maps in the object frame (per grasp (f_i, n_i) at its grasp point, object axes).
+
+    The world-aligned wrenches follow by the object rotation R: w_i = diag(R, R) (w_b)_i.
+
+    Attributes:
+        points: (n, 3) grasp points in the object frame [m].
+        rotations: (n, 3, 3) grasp-frame orientations in the object frame.
+        components: (k, 6n) the per-grasp wrenches in object axes -> stacked grasp-frame components F_e.
+        pinv: (6n, m) the minimum-norm G# of an object wrench in object axes (unit weights, angular coordinates),
+            or None (other weights, or a rank-deficient grasp).
+        internal: (6n, 6n) the projector 1 - G#_b G_b onto the internal wrenches (None with ``pinv``).
+        internal_masked: ``internal`` applied after zeroing the torque entries of grasps that pass none (None with
+            ``pinv``).
+    """
+
+    points: np.ndarray
+    rotations: np.ndarray
+    components: np.ndarray
+    pinv: np.ndarray | None
+    internal: np.ndarray | None
+    internal_masked: np.ndarray | None
 
 
 def _grasp_components(grasp: Grasp, task: str) -> np.ndarray:
@@ -112,14 +137,14 @@ class GraspMatrix:
     def levers(self) -> np.ndarray:
         """(n, 3) lever arms r_i = R p_i from the CoM to the grasp points, world frame [m]."""
         if self._levers is None:
-            self._levers = self._map._P_body.dot(self.R.T)
+            self._levers = self._map.object_frame.points.dot(self.R.T)
         return self._levers
 
     @property
     def rotations(self) -> np.ndarray:
         """(n, 3, 3) world orientations of the grasp frames."""
         if self._rotations is None:
-            self._rotations = np.matmul(self.R, self._map._R_body)
+            self._rotations = np.matmul(self.R, self._map.object_frame.rotations)
         return self._rotations
 
     @property
@@ -140,11 +165,6 @@ class GraspMatrix:
         return self._map.k
 
     @property
-    def lever_arms(self) -> list[np.ndarray]:
-        """Per grasp, r_i (3,) [m], world frame."""
-        return list(self.levers)
-
-    @property
     def bases(self) -> list[np.ndarray]:
         """Per grasp, the world-aligned wrench basis R_i B_i (6, k_i) at the grasp point."""
         out = []
@@ -161,7 +181,7 @@ class GraspMatrix:
         # R_i^T w_i = R_body_i^T (R^T w_i): the object rotation once, then a constant (k, 6n) block-diagonal map
         m = self._map
         w = world if isinstance(world, np.ndarray) else np.asarray(world, dtype=float)  # (the method reshape is cheap)
-        return np.asarray(m._components_body.dot(w.reshape(2 * m.n, 3).dot(self.R).reshape(-1)))
+        return np.asarray(m.object_frame.components.dot(w.reshape(2 * m.n, 3).dot(self.R).reshape(-1)))
 
     def from_components(self, f_e: np.ndarray) -> np.ndarray:
         """Stacked components F_e (k,) -> world-aligned wrenches (f, n) at the grasp points, (n, 6)."""
@@ -173,14 +193,7 @@ class GraspMatrix:
 
     def wrench_sum(self, world: np.ndarray) -> np.ndarray:
         """G F_e from world wrenches (n, 6) at the grasp points: the total (f, n_G) on G's rows and coordinates."""
-        f = world[:, :3]
-        tot = np.empty(6)
-        tot[:3] = f.sum(axis=0)
-        A = self.levers.T @ f  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
-        tot[3:] = world[:, 3:].sum(axis=0)
-        tot[3] += A[1, 2] - A[2, 1]
-        tot[4] += A[2, 0] - A[0, 2]
-        tot[5] += A[0, 1] - A[1, 0]
+        tot = wrench_sum_at(world, self.levers, _ORIGIN)  # (the levers are the grasp points relative to the CoM)
         if self.S is not None:
             tot[3:] = self.S.T @ tot[3:]
         return tot[self._map.rows]
@@ -203,7 +216,7 @@ class GraspMatrix:
             w6 = np.zeros(6)
             w6[m.rows] = wrench
             wb = (w6.reshape(2, 3) @ R).reshape(6)[m.rows]
-        pinv_b = m._pinv_body
+        pinv_b = m.object_frame.pinv
         assert pinv_b is not None  # set whenever the object-frame factor exists
         out_b = pinv_b.dot(wb)
         return out_b.reshape(2 * m.n, 3).dot(R.T).reshape(m.n, 6)
@@ -216,7 +229,8 @@ class GraspMatrix:
         m = self._map
         if self._fast and self._chol is not None and m.m == 6:
             wb = world.reshape(2 * m.n, 3).dot(self.R).reshape(-1)  # object axes: the norm is rotation invariant
-            internal = m._internal_body.dot(wb)
+            assert m.object_frame.internal is not None
+            internal = m.object_frame.internal.dot(wb)
         else:
             internal = (world - self.solve_world(self.wrench_sum(world))).reshape(-1)
         return math.sqrt(float(internal.dot(internal)))
@@ -231,7 +245,8 @@ class GraspMatrix:
         if self._fast and self._chol is not None and m.m == 6:
             w = world if isinstance(world, np.ndarray) else np.asarray(world, dtype=float)
             wb = w.reshape(2 * m.n, 3).dot(self.R).reshape(-1)
-            internal = m._internal_body_masked.dot(wb)
+            assert m.object_frame.internal_masked is not None
+            internal = m.object_frame.internal_masked.dot(wb)
             return math.sqrt(float(internal.dot(internal)))
         W = np.array(world, dtype=float).reshape(m.n, 6)
         W[:, 3:] *= m.torque_mask
@@ -281,6 +296,9 @@ class GraspMatrix:
     def grasp_wrenches(self, f_e: np.ndarray) -> list[np.ndarray]:
         """Per grasp, the wrench (f, n) [N, N m] it applies on the object at its grasp point, world-aligned."""
         return list(self.from_components(f_e))
+
+
+_ORIGIN = np.zeros(3)
 
 
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -350,18 +368,12 @@ class GraspMap:
         self.on_rank_deficient: RankPolicy = on_rank_deficient
         self.rank_tol = float(rank_tol)
         self.row_names = tuple(_AXIS_NAMES[i] for i in self.rows)
-        self._P_body = np.array([np.asarray(g.placement.translation, dtype=float) for g in grasps])  # (n, 3)
-        self._R_body = np.array([np.asarray(g.placement.rotation, dtype=float) for g in grasps])  # (n, 3, 3)
+        P = np.array([np.asarray(g.placement.translation, dtype=float) for g in grasps])  # (n, 3)
+        R_body = np.array([np.asarray(g.placement.rotation, dtype=float) for g in grasps])  # (n, 3, 3)
         #: entries of the flattened (n, 6) grasp-frame components that the stacked F_e keeps
         self.flat_index = np.concatenate([6 * i + c for i, c in enumerate(self.components)]).astype(np.intp)
         #: (n, 1): 1 where the grasp passes torque
         self.torque_mask = np.array([[1.0] if g.transmits_torque else [0.0] for g in grasps])
-        # world wrenches (n, 6) in object axes -> stacked grasp-frame components: blockdiag(R_body_i^T) rows kept
-        BD = np.zeros((6 * len(grasps), 6 * len(grasps)))
-        for i, Rb in enumerate(self._R_body):
-            BD[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = Rb.T
-            BD[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = Rb.T
-        self._components_body = BD[self.flat_index]
         self._n_torque = float(self.torque_mask.sum())
         self._nI = float(len(grasps)) * np.eye(3)
         self._I3 = np.eye(3)
@@ -370,7 +382,6 @@ class GraspMap:
         self.n = len(grasps)
         # G G^T in the object frame (unit weights): sum_i [[1, -[p_i]x], [[p_i]x, t_i 1 - [p_i]x^2]]; it transforms
         # as X A_b X^T with X = diag(R, R), so one Cholesky factor serves every pose.
-        P = self._P_body
         A6 = np.zeros((6, 6))
         A6[:3, :3] = self._nI
         K = pin.skew(P.sum(axis=0))
@@ -379,29 +390,8 @@ class GraspMap:
         A6[3:, 3:] = (self._n_torque + float(np.vdot(P, P))) * np.eye(3) - P.T @ P
         self._A_body = A6 if self.m == 6 else A6[self._ix]
         self._chol_body = self._factor(self._A_body) if self._unit_weights else None
-        # the whole min-norm map in the object frame, w_b -> per-grasp wrenches (f, n) at the grasp points:
-        # out_i = [[1, -[p_i]x], [0, t_i 1]] A_b^-1 w_b, stacked (6n, m); evaluated once by Cholesky solves
-        self._pinv_body: np.ndarray | None = None
-        if self._chol_body is not None:
-            Q = np.zeros((6 * self.n, 6))
-            for i, p in enumerate(P):
-                Q[6 * i : 6 * i + 3, :3] = np.eye(3)
-                Q[6 * i : 6 * i + 3, 3:] = -pin.skew(p)
-                Q[6 * i + 3 : 6 * i + 6, 3:] = self.torque_mask[i, 0] * np.eye(3)
-            Q = Q[:, self.rows]
-            Ainv, _ = _dpotrs(self._chol_body, np.eye(self.m), lower=1)
-            self._pinv_body = Q @ Ainv
-            # G in the same object-frame layout (per grasp (f_i, n_i) at its grasp point, object axes), and the
-            # projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm)
-            Gb = np.zeros((6, 6 * self.n))
-            for i, p in enumerate(P):
-                Gb[:3, 6 * i : 6 * i + 3] = np.eye(3)
-                Gb[3:, 6 * i : 6 * i + 3] = pin.skew(p)
-                Gb[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
-            self._internal_body = np.eye(6 * self.n) - self._pinv_body @ Gb[self.rows]
-            # the same after zeroing the torque entries of grasps that pass none (columns scaled by the mask)
-            colmask = np.repeat(np.column_stack([np.ones(self.n), self.torque_mask[:, 0]]).reshape(-1), 3)
-            self._internal_body_masked = self._internal_body * colmask
+        #: the constant object-frame maps (:class:`ObjectFrameMaps`)
+        self.object_frame = _object_frame_maps(P, R_body, self.flat_index, self.torque_mask, self.rows, self._chol_body)
 
         self._fast_template: dict[str, object] = {}
         if self._chol_body is not None:
@@ -428,8 +418,8 @@ class GraspMap:
             d.update(self._fast_template)
             d["R"] = R
             return gm
-        levers = self._P_body @ R.T
-        rotations = np.matmul(R, self._R_body)
+        levers = self.object_frame.points @ R.T
+        rotations = np.matmul(R, self.object_frame.rotations)
         G = self.build(levers, rotations, S)
         if not (self._unit_weights and S is None):  # (unit weights, angular: the object-frame factor said singular)
             A = G @ G.T if self._unit_weights else G @ self.W_inv @ G.T
@@ -477,6 +467,51 @@ class GraspMap:
                 G[:3, sl] = f
                 G[3:, sl] = n
         return G
+
+
+def _object_frame_maps(
+    P: np.ndarray,
+    R_body: np.ndarray,
+    flat_index: np.ndarray,
+    torque_mask: np.ndarray,
+    rows: np.ndarray,
+    chol: np.ndarray | None,
+) -> ObjectFrameMaps:
+    """The object-frame maps of grasps at points P (n, 3) with rotations R_body (n, 3, 3) (see :class:`GraspMap`).
+
+    ``chol`` is the lower Cholesky factor of the object-frame G G^T (unit weights), or None (then no pinv).
+    """
+    n = P.shape[0]
+    m = rows.shape[0]
+    # world wrenches (n, 6) in object axes -> stacked grasp-frame components: blockdiag(R_body_i^T) rows kept
+    BD = np.zeros((6 * n, 6 * n))
+    for i, Rb in enumerate(R_body):
+        BD[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = Rb.T
+        BD[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = Rb.T
+    components = BD[flat_index]
+    if chol is None:
+        return ObjectFrameMaps(P, R_body, components, None, None, None)
+    # the whole min-norm map in the object frame, w_b -> per-grasp wrenches (f, n) at the grasp points:
+    # out_i = [[1, -[p_i]x], [0, t_i 1]] A_b^-1 w_b, stacked (6n, m); evaluated once by Cholesky solves
+    Q = np.zeros((6 * n, 6))
+    for i, p in enumerate(P):
+        Q[6 * i : 6 * i + 3, :3] = np.eye(3)
+        Q[6 * i : 6 * i + 3, 3:] = -pin.skew(p)
+        Q[6 * i + 3 : 6 * i + 6, 3:] = torque_mask[i, 0] * np.eye(3)
+    Q = Q[:, rows]
+    Ainv, _ = _dpotrs(chol, np.eye(m), lower=1)
+    pinv = Q @ Ainv
+    # G in the same object-frame layout (per grasp (f_i, n_i) at its grasp point, object axes), and the
+    # projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm)
+    Gb = np.zeros((6, 6 * n))
+    for i, p in enumerate(P):
+        Gb[:3, 6 * i : 6 * i + 3] = np.eye(3)
+        Gb[3:, 6 * i : 6 * i + 3] = pin.skew(p)
+        Gb[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
+    internal = np.eye(6 * n) - pinv @ Gb[rows]
+    # the same after zeroing the torque entries of grasps that pass none (columns scaled by the mask)
+    colmask = np.repeat(np.column_stack([np.ones(n), torque_mask[:, 0]]).reshape(-1), 3)
+    return ObjectFrameMaps(P, R_body, components, pinv, internal, internal * colmask)
 
 
 def _describe(unc: np.ndarray, names: tuple[str, ...]) -> list[str]:

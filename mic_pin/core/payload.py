@@ -24,6 +24,7 @@ __all__ = [
     "ObjectDynamics",
     "ObjectError",
     "ObjectModel",
+    "ObjectSnapshot",
     "ObjectTask",
     "Payload",
     "Shape",
@@ -218,6 +219,21 @@ class ObjectError(NamedTuple):
     xdd_des: np.ndarray
 
 
+class ObjectSnapshot(NamedTuple):
+    """The constants of an :class:`ObjectModel`'s dynamics (what a compiled controller tick packs once).
+
+    Attributes:
+        mass: [kg].
+        inertia: I_G in the body frame [kg m^2], (3, 3).
+        known_wrench: F_o on all six rows: the weight plus the known external wrench (f, n) at the CoM,
+            world-aligned [N, N m], (6,).
+    """
+
+    mass: float
+    inertia: np.ndarray
+    known_wrench: np.ndarray
+
+
 class ObjectModel:
     """A controller's (or estimator's) model of the object: refreshed once per tick by :meth:`update`.
 
@@ -342,29 +358,48 @@ class ObjectModel:
             self.F_omega = F6[r]
             self.xdot = xdot6[r]
 
-    def set_measured_state(self, H: np.ndarray, twist: np.ndarray, inertia_world: np.ndarray) -> None:
-        """Take the state from a compiled tick that evaluates M and F_omega itself (angular, full task only).
+    def snapshot(self) -> ObjectSnapshot:
+        """The model's constants (mass, body inertia, F_o on all six rows) as one record."""
+        return ObjectSnapshot(float(self.payload.mass), self._inertia_body, self._F_o6)
 
-        Sets :attr:`position`, :attr:`rotation` (views of the homogeneous ``H``), :attr:`twist`, :attr:`xdot`
-        and :attr:`inertia_world` (the buffer the kernel fills), and points :attr:`M` and :attr:`F_omega` at this
-        model's buffers, which the kernel refreshes in place (:mod:`controllers.mic_kernel`).
+    def set_state(
+        self,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        twist: np.ndarray,
+        M: np.ndarray,
+        F_omega: np.ndarray,
+        inertia_world: np.ndarray,
+    ) -> None:
+        """Adopt a state whose dynamics were evaluated elsewhere (angular coordinates, full task only).
+
+        :meth:`update` evaluates M and F_omega itself; a compiled controller tick (:mod:`controllers.mic_kernel`)
+        evaluates them in its own buffers instead and hands them here: :attr:`M`, :attr:`F_omega` and
+        :attr:`inertia_world` then *are* those arrays (refreshed in place by their owner), :attr:`position`,
+        :attr:`rotation`, :attr:`twist` and :attr:`xdot` the given ones (no copies).
+
+        Args:
+            position: CoM in the world [m], (3,).
+            rotation: CoM frame orientation in the world, (3, 3).
+            twist: (v_G, omega) [m/s, rad/s], world-aligned at the CoM, float (6,).
+            M: Mass matrix (13a), (6, 6).
+            F_omega: Velocity terms (13b), (6,).
+            inertia_world: I_W = R I_G R^T [kg m^2], (3, 3).
 
         Raises:
-            InvalidInputError: Euler coordinates or a planar task (the compiled tick does not cover them).
+            InvalidInputError: Euler coordinates or a planar task (M and F_omega are then not these 6-D ones).
         """
         if not self._fast:
             raise InvalidInputError(
-                "set_measured_state needs angular coordinates and a 'full' task",
-                name="coordinates",
-                value=self.coordinates,
+                "set_state needs angular coordinates and a 'full' task", name="coordinates", value=self.coordinates
             )
-        self.position = H[:3, 3]
-        self.rotation = H[:3, :3]
+        self.position = position
+        self.rotation = rotation
         self.twist = twist
         self.xdot = twist
         self.inertia_world = inertia_world
-        self.M = self._M6
-        self.F_omega = self._F6
+        self.M = M
+        self.F_omega = F_omega
 
     def dynamics(self) -> ObjectDynamics:
         """The current (M, F_omega, S, S_dot) as an immutable record."""

@@ -40,13 +40,16 @@ def wrench_sum_at(
 
 
 def shift_wrench(wrench: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    r"""One wrench (f, n) about ``source`` re-expressed about ``target`` (world-aligned) [N, N m].
+    r"""Wrenches (f, n) about ``source`` re-expressed about ``target`` (world-aligned) [N, N m]; a new array.
+
+    One wrench (6,) with points (3,), or k of them row by row: (k, 6) with (k, 3) points. Only the difference of the
+    points matters (both may be relative to any common origin, e.g. the object's CoM).
 
     .. math:: n_{target} = n_{source} + (p_{source} - p_{target}) \times f
     """
     w = np.asarray(wrench, dtype=float)
     out = w.copy()
-    out[3:] += np.cross(np.asarray(source, dtype=float) - np.asarray(target, dtype=float), w[:3])
+    out[..., 3:] += np.cross(np.asarray(source, dtype=float) - np.asarray(target, dtype=float), w[..., :3])
     return out
 
 

@@ -664,7 +664,7 @@ def internal_force_series(
         comps = []
         for i in range(len(grasps)):
             w = wr[i][k]
-            r = ee_pos[i][k] - (pos[k] + gm.lever_arms[i])  # EE origin relative to the grasp point
+            r = ee_pos[i][k] - (pos[k] + gm.levers[i])  # EE origin relative to the grasp point
             w_g = np.concatenate([w[:3], w[3:] + np.cross(r, w[:3])])
             comps.append(gm.bases[i].T @ w_g)
         f_int = gm.project(np.concatenate(comps))

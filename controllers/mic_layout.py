@@ -1,0 +1,295 @@
+"""What MIC's compiled tick may cover, and the layout of its buffers, from typed public snapshots only.
+
+:class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
+
+1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: every
+   arm on a ``full`` task, angular object coordinates on a ``full`` object task, rigid or pivot grasps, a grasp
+   map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
+   :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
+   and posture tasks on vector-space arms;
+2. :meth:`KernelLayout.build` packs the constants (:class:`MICConstants`, the
+   :class:`~mic_pin.core.payload.ObjectSnapshot` and the grasp map's
+   :class:`~mic_pin.core.grasp_matrix.ObjectFrameMaps`) and lays out the three float buffers of the tick: the
+   constants ``cf``, the output ``out`` and the scratch ``w``, each a sequence of named, disjoint slots
+   (:class:`Buffer`), and the integer table ``ci`` that tells the kernel where every slot starts (indexed by
+   :class:`controllers.mic_kernel.Ix` and, per arm, :class:`controllers.mic_kernel.ArmIx`).
+
+Importing this module imports numba (through :mod:`controllers.mic_kernel`, which owns the index names: numba's
+disk cache tracks only the kernel's own source file, so the names it compiles in live there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from controllers.base import ArmSlot
+from controllers.mic_kernel import ARM_BASE, POSTURE, REDUNDANT, ArmIx, Ix
+from mic_pin.core.estimation import ContactForceEstimator
+from mic_pin.core.grasp_matrix import ObjectFrameMaps
+from mic_pin.core.payload import ObjectModel, ObjectSnapshot
+
+__all__ = ["ArmConstants", "Buffer", "KernelLayout", "MICConstants", "kernel_support"]
+
+
+class ArmConstants(NamedTuple):
+    """One arm's constants in the compiled tick.
+
+    Attributes:
+        nq: Configuration size.
+        nv: Velocity size.
+        damping2: Task damping squared, lambda^2 in J H^-1 J^T + lambda^2 I.
+        redundant: Whether the arm has a null space (nv > 6 on a ``full`` task).
+        posture: The null-space posture task as (q0 (nq,) [rad], kp (nv,) [N m/rad], kd (nv,) [N m s/rad]), or
+            None (no posture task, or no null space).
+    """
+
+    nq: int
+    nv: int
+    damping2: float
+    redundant: bool
+    posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
+class MICConstants(NamedTuple):
+    """MIC's law constants on a layout the compiled tick covers (all arms on full tasks, angular coordinates).
+
+    Attributes:
+        Minv: M_des^-1, (6, 6).
+        Kd: M_des^-1 k_d, (6, 6).
+        Kp: M_des^-1 k_p, (6, 6).
+        offset_translations: (n, 3) the EE offsets in the object frame (grasp constraint (25)) [m].
+        offset_rotations: (n, 3, 3) their rotations.
+        rigid_image: Whether the EE contact term is the rigid-body image (``ee_contact_term="rigid_image"``).
+        arms: Per arm, its :class:`ArmConstants`.
+    """
+
+    Minv: np.ndarray
+    Kd: np.ndarray
+    Kp: np.ndarray
+    offset_translations: np.ndarray
+    offset_rotations: np.ndarray
+    rigid_image: bool
+    arms: tuple[ArmConstants, ...]
+
+
+def kernel_support(
+    slots: Sequence[ArmSlot], object_model: ObjectModel, object_frame: ObjectFrameMaps, estimator: ContactForceEstimator
+) -> str | None:
+    """None when a controller with these models can take the compiled tick, else the reason it cannot.
+
+    Args:
+        slots: The controller's arm slots.
+        object_model: Its object model.
+        object_frame: Its grasp map's object-frame maps (:attr:`mic_pin.core.grasp_matrix.GraspMap.object_frame`).
+        estimator: Its contact-force estimator.
+    """
+    if not (all(s.full for s in slots) and object_model.coordinates == "angular" and object_model.task == "full"):
+        return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
+    if any(s.grasp.kind == "compliant" for s in slots):
+        return "compliant grasps"
+    if object_frame.pinv is None:
+        return "task weights W other than the identity (or a rank-deficient grasp)"
+    reason = estimator.kernel_support()
+    if reason is not None:
+        return reason
+    for i, s in enumerate(slots):
+        if s.redundant and s.posture is not None and not s.vector_space:
+            return f"arm {i}'s posture task on a configuration space that is not a vector space"
+    return None
+
+
+@dataclass(frozen=True)
+class Buffer:
+    """One flat float buffer of the compiled tick as named, consecutive, disjoint slots.
+
+    Attributes:
+        name: ``"cf"`` (constants), ``"out"`` (output) or ``"w"`` (scratch).
+        slots: Slot name -> its slice of the buffer, in buffer order.
+        size: The buffer's length (the end of its last slot).
+    """
+
+    name: str
+    slots: dict[str, slice]
+    size: int
+
+    def __getitem__(self, slot: str) -> slice:
+        """The slice of one slot."""
+        return self.slots[slot]
+
+
+class _Packer:
+    """Hands out consecutive slots of one buffer, by name."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.slots: dict[str, slice] = {}
+        self.size = 0
+
+    def take(self, slot: str, length: int) -> int:
+        """Reserve ``length`` entries for ``slot``; returns its start."""
+        if slot in self.slots:
+            raise ValueError(f"slot {slot!r} of {self.name} taken twice")
+        start = self.size
+        self.slots[slot] = slice(start, start + int(length))
+        self.size = start + int(length)
+        return start
+
+    def buffer(self) -> Buffer:
+        return Buffer(self.name, dict(self.slots), self.size)
+
+
+#: (slot, length) of the fixed scratch slots; every entry is named like its index in Ix ("W_" + slot)
+_SCRATCH_FIXED = (
+    ("R_IB", 9),  # R I_body
+    ("ROT", 9),  # a rotation (I_W, then R_ref R^T, then R_des R_ee^T)
+    ("LOG3", 12),  # log3's work
+    ("MEAS", 6),  # the measured EE wrenches' total at the CoM
+    ("WRENCH", 6),  # the required object wrench at the CoM, world-aligned
+    ("WRENCH_BODY", 6),  # the same in object axes
+    ("KW", 9),  # [w_ref]x
+    ("KA", 9),  # [al_ref]x + [w_ref]x^2
+    ("DV", 6),  # M_des^-1 F_c_hat
+    ("KDV", 9),  # [dv_n]x
+    ("RD", 3),  # an EE reference's lever arm
+    ("RDES", 9),  # an EE reference's rotation R_ref R_off
+    ("XDD", 6),  # an EE's commanded acceleration
+)
+
+
+@dataclass(frozen=True)
+class KernelLayout:
+    """The packed constants and buffer layout of one controller's compiled tick.
+
+    Attributes:
+        cf: The constants, laid out as :attr:`constants`.
+        ci: The integer table: sizes, flags and every slot's start (indexed by
+            :class:`~controllers.mic_kernel.Ix`), then per arm its :class:`~controllers.mic_kernel.ArmIx` row.
+        constants: The layout of ``cf``.
+        output: The layout of the tick's output ``out``.
+        scratch: The layout of its scratch ``w``.
+        n: Number of arms.
+        two_phase: Whether the tick runs in two halves around the controller's internal-force solver.
+        tau_slices: Per arm, the slice of its torques in the output.
+        diag_slices: (name, slice) of the always-recorded diagnostics in the output.
+        extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
+        xdd_cmd_slice: The commanded object acceleration in the output.
+        q_slice: Q_f (n, 6), the wrenches at the grasp points, in the output (written by the caller in a
+            two-phase tick).
+        fe_slice: F_e,req (stacked grasp components) in the output.
+        wrench_slice: The required object wrench (6,) at the CoM in the scratch returned by
+            :func:`controllers.mic_kernel.mic_object_tick`.
+    """
+
+    cf: np.ndarray
+    ci: np.ndarray
+    constants: Buffer
+    output: Buffer
+    scratch: Buffer
+    n: int
+    two_phase: bool
+    tau_slices: list[slice]
+    diag_slices: list[tuple[str, slice]]
+    extra_slices: list[tuple[str, slice]]
+    xdd_cmd_slice: slice
+    q_slice: slice
+    fe_slice: slice
+    wrench_slice: slice
+
+    @classmethod
+    def build(
+        cls, law: MICConstants, obj: ObjectSnapshot, grasp: ObjectFrameMaps, k: int, two_phase: bool
+    ) -> KernelLayout:
+        """Pack the constants and lay out the buffers.
+
+        Args:
+            law: MIC's constants.
+            obj: The object model's constants.
+            grasp: The grasp map's object-frame maps (``pinv`` not None).
+            k: Number of stacked grasp components.
+            two_phase: Whether an internal-force solver runs between two compiled halves.
+
+        Raises:
+            ValueError: no object-frame pseudo-inverse (see :func:`kernel_support`).
+        """
+        if grasp.pinv is None or grasp.internal_masked is None:
+            raise ValueError("the compiled tick needs the grasp map's object-frame pseudo-inverse")
+        n = len(law.arms)
+        nb = 6 * n
+        values: dict[str, np.ndarray] = {
+            "I_BODY": obj.inertia,
+            "F_O": obj.known_wrench,
+            "K3": np.hstack([law.Kd, law.Kp, law.Minv]),  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
+            "K2": np.vstack([law.Kd.T, law.Kp.T]),  # [M^-1 k_d; M^-1 k_p]^T (12, 6)
+            "MINV": law.Minv,
+            "DAMP2": np.array([a.damping2 for a in law.arms]),
+            "OFF_T": law.offset_translations,
+            "OFF_R": law.offset_rotations,
+            "PINV": grasp.pinv,
+            "COMP": grasp.components,
+            "INTERNAL": grasp.internal_masked,
+        }
+        cf_p = _Packer("cf")
+        for slot, value in values.items():
+            cf_p.take(slot, np.size(value))
+        arm_rows = np.zeros((n, len(ArmIx)), dtype=np.int64)
+        for i, a in enumerate(law.arms):
+            flags = (REDUNDANT if a.redundant else 0) | (POSTURE if a.posture is not None else 0)
+            q0, kp, kd = a.posture if a.posture is not None else (np.zeros(a.nq), np.zeros(a.nv), np.zeros(a.nv))
+            values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
+            arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
+            arm_rows[i, ArmIx.FLAGS], arm_rows[i, ArmIx.NQ], arm_rows[i, ArmIx.NV] = flags, a.nq, a.nv
+        out_p = _Packer("out")
+        for i, a in enumerate(law.arms):
+            arm_rows[i, ArmIx.TAU] = out_p.take(f"tau{i}", a.nv)
+        for slot in ("e", "e_dot", "xdd_cmd", "F_c_hat"):
+            out_p.take(slot, 6)
+        for i in range(n):  # X_i = [twist error (6), pose error (6)]
+            arm_rows[i, ArmIx.X] = out_p.take(f"ee_error_dot{i}", 6)
+            out_p.take(f"ee_error{i}", 6)
+        for i in range(n):
+            out_p.take(f"Q_f{i}", 6)
+        out_p.take("F_e_req", k)
+        out_p.take("internal_force", 1)
+        nvmax = max(a.nv for a in law.arms)
+        w_p = _Packer("w")
+        for slot, length in _SCRATCH_FIXED:
+            w_p.take(slot, length)
+        for slot, length in (("R_EE", 3 * n), ("WQ", nb), ("WMB", nb), ("HJ", 6 * nvmax), ("T0", nvmax)):
+            w_p.take(slot, length)
+        constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
+        ci = np.zeros(ARM_BASE + len(ArmIx) * n, dtype=np.int64)
+        ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
+        ci[Ix.OUT_SIZE], ci[Ix.W_SIZE] = output.size, scratch.size
+        for prefix, buf in (("C_", constants), ("W_", scratch)):
+            for slot, sl in buf.slots.items():
+                if prefix + slot in Ix.__members__:
+                    ci[Ix[prefix + slot]] = sl.start
+        for ix, slot in ((Ix.O_E, "e"), (Ix.O_ED, "e_dot"), (Ix.O_X, "xdd_cmd"), (Ix.O_F, "F_c_hat")):
+            ci[ix] = output[slot].start
+        ci[Ix.O_Q], ci[Ix.O_FE] = output["Q_f0"].start, output["F_e_req"].start
+        ci[ARM_BASE:] = arm_rows.reshape(-1)
+        cf = np.concatenate([np.asarray(values[s], dtype=float).reshape(-1) for s in constants.slots])
+        diag = ["e", "e_dot", "xdd_cmd", "F_c_hat"]
+        for i in range(n):
+            diag += [f"ee_error{i}", f"ee_error_dot{i}"]
+        extra = [f"Q_f{i}" for i in range(n)] + ["F_e_req", "internal_force"]
+        return cls(
+            cf=cf,
+            ci=ci,
+            constants=constants,
+            output=output,
+            scratch=scratch,
+            n=n,
+            two_phase=bool(two_phase),
+            tau_slices=[output[f"tau{i}"] for i in range(n)],
+            diag_slices=[(name, output[name]) for name in diag],
+            extra_slices=[(name, output[name]) for name in extra],
+            xdd_cmd_slice=output["xdd_cmd"],
+            q_slice=slice(output["Q_f0"].start, output[f"Q_f{n - 1}"].stop),
+            fe_slice=output["F_e_req"],
+            wrench_slice=scratch["WRENCH"],
+        )

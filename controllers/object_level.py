@@ -1,0 +1,262 @@
+"""The object level shared by MIC and OIC: models, estimator and the required EE wrenches F_e,req (20).
+
+.. math::
+    \\ddot x_{cmd} = \\ddot x_{des} + M_{des}^{-1}(k_d \\dot e + k_p e + \\hat F_c), \\qquad
+    F_{e,req} = G^\\# \\{M \\ddot x_{cmd} + F_\\omega - (\\hat F_c + F_o)\\} + (1 - G^\\# G) F_{int}
+
+:class:`ObjectLevelController` holds the controller's models (arms, object, grasp map, estimator, internal-force
+solver); :meth:`ObjectLevelController.object_level` refreshes them at a measurement and returns everything the
+object level computed at that tick as one :class:`ObjectTick`, from which :class:`controllers.mic.MIC` and
+:class:`controllers.oic.OIC` each derive their EE laws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from controllers.base import (
+    ImpedanceGains,
+    InternalForceRequest,
+    InternalForceSolver,
+    MinimumNormSolver,
+    PostureTask,
+    as_internal_force,
+    check_measurement,
+    make_slots,
+    trajectory_check,
+)
+from mic_pin.core.arm import Arm
+from mic_pin.core.control import Measurement
+from mic_pin.core.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
+from mic_pin.core.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
+from mic_pin.core.trajectory import Reference, Trajectory
+from mic_pin.core.wrenches import shift_wrench, wrench_sum_at
+from mic_pin.exceptions import InvalidInputError, ShapeError
+
+__all__ = ["ObjectLevelController", "ObjectTick", "checked_reference"]
+
+
+def checked_reference(ref: Reference) -> Reference:
+    """A trajectory sample with float arrays of the exact shapes ((3,), (3, 3), (6,), (6,)).
+
+    ``ref`` itself when it has them (a few attribute reads), else converted.
+
+    Raises:
+        ShapeError: a field of the wrong size.
+    """
+    try:
+        if (
+            ref.position.shape == (3,)
+            and ref.rotation.shape == (3, 3)
+            and ref.twist.shape == (6,)
+            and ref.acceleration.shape == (6,)
+        ):
+            return ref
+    except AttributeError:  # not arrays (lists, tuples)
+        pass
+    out = []
+    for name, value, shape in zip(Reference._fields, ref, ((3,), (3, 3), (6,), (6,))):
+        arr = np.ascontiguousarray(value, dtype=float)
+        if arr.shape != shape:
+            raise ShapeError(f"trajectory.sample(t).{name}", shape, tuple(arr.shape))
+        out.append(arr)
+    return Reference(*out)
+
+
+class ObjectTick(NamedTuple):
+    """Everything the object level computed at one tick (:meth:`ObjectLevelController.object_level`).
+
+    Wrenches are (f, n) [N, N m], world-aligned; every array is this tick's own.
+
+    Attributes:
+        ref: The object reference sample.
+        err: The object error, model coordinates.
+        gm: The grasp matrix at the measured pose.
+        Fc: F_c_hat (A.5), model coordinates.
+        xdd_cmd: The commanded object acceleration (A.2), model coordinates.
+        f_e: F_e,req as stacked grasp components, or None when the minimum-norm fast path skipped them.
+        W_req: (n, 6) the required wrenches at the grasp points.
+        Q_f: (n, 6) the same at the EE origins.
+        P_ee: (n, 3) the EE origins in the world [m].
+        W_meas: (n, 6) the measured wrist wrenches (on the object, at the EE origins).
+        w_meas: Their total at the CoM (6,).
+        r_ee: (n, 3) the EE origins relative to the CoM [m].
+        H_ee: (n, 4, 4) the EE placements (homogeneous).
+    """
+
+    ref: Reference
+    err: ObjectError
+    gm: GraspMatrix
+    Fc: np.ndarray
+    xdd_cmd: np.ndarray
+    f_e: np.ndarray | None
+    W_req: np.ndarray
+    Q_f: np.ndarray
+    P_ee: np.ndarray
+    W_meas: np.ndarray
+    w_meas: np.ndarray
+    r_ee: np.ndarray
+    H_ee: np.ndarray
+
+
+class ObjectLevelController:
+    """Shared object-level machinery of MIC and OIC (object model, grasp map, estimator, F_e,req).
+
+    Args:
+        arms: The controller's arm models, one per arm (index = ``Grasp.arm``).
+        payload: The object as the controller believes it (may be wrong on purpose).
+        grasps: One grasp per arm.
+        trajectory: Object reference, ``sample(t) -> Reference``.
+        gains: Object impedance (M_des, k_d, k_p) on the object task rows (6 full, 3 planar).
+        task: Object task, ``"full"`` or ``"planar"``.
+        coordinates: ``"angular"`` (default) or ``"euler"`` object orientation coordinates.
+        estimator: Contact-force estimator (instance or name, see :func:`mic_pin.core.estimation.make_estimator`).
+        gravity: Gravity [m/s^2] for the object's weight in F_o.
+        external_wrench: Further known constant object wrench at the CoM (world) in F_o.
+        weights: Task weighting W of G# (18).
+        internal_force: F_int: None, a constant stacked vector, or ``f(t)``.
+        internal_force_solver: Maps the required object wrench to F_e (default: :class:`MinimumNormSolver`).
+        posture: Null-space posture task(s) for redundant arms.
+        diagnostics: Also record ``F_e_req`` (stacked grasp components), ``Q_f{i}`` and ``internal_force`` (norm of
+            the internal part of the measured wrist wrenches at the grasp points [N, N m]); a few us a tick.
+            The errors, the command and F_c_hat are always recorded.
+
+    Raises:
+        NotPositiveDefiniteError: gains violate (32) (from :class:`ImpedanceGains`).
+        InvalidInputError: inconsistent arms, grasps, tasks or inputs.
+    """
+
+    name = "object_level"
+
+    def __init__(
+        self,
+        arms: Sequence[Arm],
+        payload: Payload,
+        grasps: Sequence[Grasp],
+        trajectory: Trajectory,
+        gains: ImpedanceGains,
+        *,
+        task: ObjectTask = "full",
+        coordinates: Coordinates = "angular",
+        estimator: str | ContactForceEstimator | None = None,
+        gravity: Any = (0.0, 0.0, -9.81),
+        external_wrench: Any = None,
+        weights: Any = None,
+        internal_force: np.ndarray | Callable[[float], Any] | None = None,
+        internal_force_solver: InternalForceSolver | None = None,
+        posture: PostureTask | Sequence[PostureTask | None] | None = None,
+        diagnostics: bool = True,
+    ) -> None:
+        if not isinstance(gains, ImpedanceGains):
+            raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
+        self.arms = list(arms)
+        self.slots, self.grasps = make_slots(self.arms, grasps, gains, task, posture)
+        self.gains = gains
+        self.object_model = ObjectModel(
+            payload, coordinates=coordinates, task=task, gravity=gravity, external_wrench=external_wrench
+        )
+        self.grasp_map = GraspMap(self.grasps, task=task, weights=weights)
+        self.trajectory = trajectory_check(trajectory)
+        self.estimator = make_estimator(estimator)
+        self.internal_force_solver: InternalForceSolver = internal_force_solver or MinimumNormSolver()
+        self._f_int = as_internal_force(internal_force, self.grasp_map.k)
+        #: whether an F_int input was given
+        self.internal_force_given = internal_force is not None
+        self._Minv, self._Kd, self._Kp = gains.matrices()
+        self._K3 = np.hstack([self._Kd, self._Kp, self._Minv])  # [M^-1 k_d, M^-1 k_p, M^-1]
+        self._euler = coordinates == "euler"
+        self.n = len(self.arms)
+        self.diagnostics = bool(diagnostics)
+        self._compliant = np.array([i for i, g in enumerate(self.grasps) if g.kind == "compliant"], dtype=np.intp)
+
+    def reset(self) -> None:
+        """Forget the estimator's histories."""
+        self.estimator.reset()
+
+    def internal_force_input(self, t: float) -> np.ndarray | None:
+        """F_int at time t (stacked grasp components), or None without an F_int input."""
+        return self._f_int(t)
+
+    # ------------------------------------------------------------------------------------------------------------
+    def object_level(self, meas: Measurement) -> ObjectTick:
+        """Update every model at the measurement and compute the object-level law (20).
+
+        Hot path (one call per control tick): small products use ``ndarray.dot`` (a fraction of the call overhead
+        of ``@`` on arrays this small) and every array that leaves the tick is a fresh one.
+        """
+        n = self.n
+        if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
+            check_measurement(meas, n)  # raises
+        obj = self.object_model
+        pose = meas.object_pose
+        obj.update(pose, meas.object_twist)
+        arms = self.arms
+        for arm, q, v in zip(arms, meas.q, meas.v):
+            arm.update(q, v)
+        ref = checked_reference(self.trajectory.sample(meas.t))
+        err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
+        gm = self.grasp_map.update(pose, obj.S if self._euler else None)
+        Hee = np.array([a.kinematics.placement for a in arms])  # (n, 4, 4) EE placements
+        P_ee = Hee[:, :3, 3]
+        r_ee = P_ee - obj.position
+        try:
+            W_meas = np.array(meas.wrist_wrenches, dtype=float)
+            if W_meas.shape != (n, 6):
+                W_meas = W_meas.reshape(n, 6)
+        except ValueError as e:  # ragged or wrongly sized wrenches
+            raise ShapeError("measurement.wrist_wrenches", (n, 6), tuple(np.shape(meas.wrist_wrenches[0]))) from e
+        w_meas = wrench_sum_at(W_meas, r_ee, _ORIGIN)  # at the CoM (r_ee: the EE origins relative to it)
+        Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
+        xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
+        xdd_cmd += err.xdd_des
+        wrench = obj.M.dot(xdd_cmd)
+        wrench += obj.F_omega
+        wrench -= obj.F_o
+        wrench -= Fc
+        f_int = self._f_int(meas.t)
+        solver = self.internal_force_solver
+        f_e: np.ndarray | None = None
+        if f_int is None and type(solver) is MinimumNormSolver:
+            W_req = gm.solve_world(wrench)  # fast path: world wrenches at the grasp points
+        else:
+            f_e = np.asarray(
+                solver.solve(
+                    InternalForceRequest(
+                        wrench=wrench, grasp=gm, f_int=f_int, arms=self.arms, object_model=obj, measurement=meas
+                    )
+                ),
+                dtype=float,
+            )
+            W_req = gm.from_components(f_e)
+        self.estimator.observe_command(xdd_cmd)
+        # grasp points -> EE origins. Rigid and pivot grasps hold the EE origin on the grasp point (up to the
+        # plant's constraint drift), so only compliant grasps are shifted.
+        Q_f = W_req
+        if self._compliant.size:
+            c = self._compliant
+            Q_f = W_req.copy()
+            Q_f[c] = shift_wrench(W_req[c], gm.levers[c], r_ee[c])
+        return ObjectTick(ref, err, gm, Fc, xdd_cmd, f_e, W_req, Q_f, P_ee, W_meas, w_meas, r_ee, Hee)
+
+    def internal_force(self, tick: ObjectTick) -> float:
+        """Norm of the internal (null-space) part of the measured EE wrenches (moved to the grasp points) [N, N m]."""
+        c = self._compliant
+        if not c.size:
+            return tick.gm.internal_norm_masked(tick.W_meas)
+        W = tick.W_meas.copy()
+        W[c] = shift_wrench(W[c], tick.r_ee[c], tick.gm.levers[c])
+        return tick.gm.internal_norm_masked(W)  # a pivot passes no torque: none is internal
+
+    def diagnose_grasps(self, tick: ObjectTick, diag: dict[str, np.ndarray]) -> None:
+        """Add ``F_e_req`` and ``internal_force`` to ``diag`` (with ``diagnostics=True``)."""
+        if self.diagnostics:
+            diag["F_e_req"] = tick.gm.to_components(tick.W_req) if tick.f_e is None else tick.f_e
+            diag["internal_force"] = np.array([self.internal_force(tick)])
+
+
+_ORIGIN = np.zeros(3)
