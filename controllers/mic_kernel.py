@@ -231,8 +231,8 @@ class Ix(enum.IntEnum):
     N = 0  # number of arms
     K = 1  # number of stacked grasp components
     RIGID = 2  # 1 when the EE contact term is the rigid image
-    OUT_SIZE = 3
-    W_SIZE = 4
+    SIZE_OUT = 3  # output length
+    SIZE_W = 4  # scratch length
     C_I_BODY = 5  # I_body (3, 3)
     C_F_O = 6  # F_o (6,)
     C_K3 = 7  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
@@ -718,8 +718,8 @@ def mic_tick(  # pragma: no cover - compiled
         <controllers.mic_layout.KernelLayout.output>`) and 0, or ``1 + i`` when arm i's task Cholesky failed (redo
         on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
     """
-    out = np.zeros(ci[Ix.OUT_SIZE])
-    w = np.empty(ci[Ix.W_SIZE])
+    out = np.zeros(ci[Ix.SIZE_OUT])
+    w = np.empty(ci[Ix.SIZE_W])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
     return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
@@ -748,8 +748,8 @@ def mic_object_tick(  # pragma: no cover - compiled
     scratch, whose slot ``W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller
     writes Q_f into the output and calls :func:`mic_ee_tick`.
     """
-    out = np.zeros(ci[Ix.OUT_SIZE])
-    w = np.empty(ci[Ix.W_SIZE])
+    out = np.zeros(ci[Ix.SIZE_OUT])
+    w = np.empty(ci[Ix.SIZE_W])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
     return out, w
 

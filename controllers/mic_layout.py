@@ -263,11 +263,12 @@ class KernelLayout:
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
         ci = np.zeros(ARM_BASE + len(ArmIx) * n, dtype=np.int64)
         ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
-        ci[Ix.OUT_SIZE], ci[Ix.W_SIZE] = output.size, scratch.size
-        for prefix, buf in (("C_", constants), ("W_", scratch)):
-            for slot, sl in buf.slots.items():
-                if prefix + slot in Ix.__members__:
-                    ci[Ix[prefix + slot]] = sl.start
+        ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
+        named = {"C_": constants, "W_": scratch}
+        for ix in Ix:  # every constant and scratch index by its slot's name (a KeyError if a slot is missing)
+            buf = named.get(ix.name[:2])
+            if buf is not None:
+                ci[ix] = buf[ix.name[2:]].start
         for ix, slot in ((Ix.O_E, "e"), (Ix.O_ED, "e_dot"), (Ix.O_X, "xdd_cmd"), (Ix.O_F, "F_c_hat")):
             ci[ix] = output[slot].start
         ci[Ix.O_Q], ci[Ix.O_FE] = output["Q_f0"].start, output["F_e_req"].start

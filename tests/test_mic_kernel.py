@@ -569,3 +569,83 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
         x, y = np.asarray(fast[key]), np.asarray(ref[key])
         scale = max(float(np.abs(y).max()), ABS_FLOOR)
         assert float(np.abs(x - y).max()) <= 1e-8 * scale, key
+
+
+# ---------------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("kinds", "grasp_kinds", "posture"),
+    [
+        (["panda"], None, True),
+        (["panda", "panda"], None, True),
+        (["ur5", "panda"], None, False),
+        (["panda", "panda", "panda"], ["pivot", "rigid", "pivot"], True),
+    ],
+    ids=["one_panda", "two_pandas", "ur5_panda", "three_with_pivots"],
+)
+def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
+    kinds: list[str], grasp_kinds: list[GraspKind] | None, posture: bool
+) -> None:
+    """Every buffer of the compiled tick is its named slots end to end (no gap, no overlap), and the integer table
+    points at exactly those slots."""
+    from controllers.mic_kernel import ARM_BASE, ArmIx, Ix
+    from controllers.mic_layout import KernelLayout
+
+    sc = Scenario(kinds, seed=3, grasp_kinds=grasp_kinds)
+    ctl = sc.controller(True, **({} if posture else {"posture": None}))
+    lay = ctl.kernel_layout
+    assert isinstance(lay, KernelLayout) and ctl.backend == "numba"
+    for buf in (lay.constants, lay.output, lay.scratch):
+        end = 0
+        for name, sl in buf.slots.items():  # in buffer order: each slot starts where the previous one ends
+            assert sl.step is None and sl.start == end and sl.stop >= sl.start, (buf.name, name, sl)
+            end = sl.stop
+        assert end == buf.size, buf.name
+    assert lay.cf.shape == (lay.constants.size,)
+    ci = lay.ci
+    n, k = ctl.n, ctl.grasp_map.k
+    assert ci.shape == (ARM_BASE + len(ArmIx) * n,)
+    assert (ci[Ix.N], ci[Ix.K], ci[Ix.SIZE_OUT], ci[Ix.SIZE_W]) == (n, k, lay.output.size, lay.scratch.size)
+    named = {"C_": lay.constants, "W_": lay.scratch}
+    for ix in Ix:
+        buf = named.get(ix.name[:2])
+        if buf is not None:  # every constant and scratch index names one slot and holds its start
+            assert ci[ix] == buf[ix.name[2:]].start, ix.name
+    out = lay.output
+    assert [ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]] == [
+        out[s].start for s in ("e", "e_dot", "xdd_cmd", "F_c_hat")
+    ]
+    assert ci[Ix.O_Q] == out["Q_f0"].start and ci[Ix.O_FE] == out["F_e_req"].start
+    assert out["internal_force"] == slice(ci[Ix.O_FE] + k, ci[Ix.O_FE] + k + 1)
+    for i, s in enumerate(ctl.slots):
+        row = ci[ARM_BASE + len(ArmIx) * i : ARM_BASE + len(ArmIx) * (i + 1)]
+        assert (row[ArmIx.NQ], row[ArmIx.NV]) == (s.arm.nq, s.arm.nv)
+        assert row[ArmIx.TAU] == out[f"tau{i}"].start and out[f"tau{i}"].stop - out[f"tau{i}"].start == s.arm.nv
+        assert row[ArmIx.X] == out[f"ee_error_dot{i}"].start and out[f"ee_error{i}"].start == row[ArmIx.X] + 6
+        post = lay.constants[f"POSTURE{i}"]
+        assert row[ArmIx.POST] == post.start and post.stop - post.start == s.arm.nq + 2 * s.arm.nv
+        assert bool(row[ArmIx.FLAGS] & 1) is s.redundant
+        assert bool(row[ArmIx.FLAGS] & 2) is (s.redundant and posture)
+        assert out[f"Q_f{i}"] == slice(ci[Ix.O_Q] + 6 * i, ci[Ix.O_Q] + 6 * i + 6)
+    # the named slices MIC reads its results from are the layout's slots
+    assert lay.tau_slices == [out[f"tau{i}"] for i in range(n)]
+    assert {name for name, _ in lay.diag_slices + lay.extra_slices} | {f"tau{i}" for i in range(n)} == set(out.slots)
+
+
+def test_kernel_layout_packs_the_snapshots() -> None:
+    """cf holds each snapshot's array in its named slot (the kernel reads nothing else of the models)."""
+    sc = Scenario(["ur5", "panda"], seed=4)
+    ctl = sc.controller(True)
+    lay = ctl.kernel_layout
+    law, obj, frame = ctl.kernel_constants(), ctl.object_model.snapshot(), ctl.grasp_map.object_frame
+    c = lay.constants
+    np.testing.assert_array_equal(lay.cf[c["I_BODY"]], obj.inertia.reshape(-1))
+    np.testing.assert_array_equal(lay.cf[c["F_O"]], obj.known_wrench)
+    np.testing.assert_array_equal(lay.cf[c["MINV"]], law.Minv.reshape(-1))
+    np.testing.assert_array_equal(lay.cf[c["OFF_R"]], law.offset_rotations.reshape(-1))
+    assert frame.pinv is not None and frame.internal_masked is not None
+    np.testing.assert_array_equal(lay.cf[c["PINV"]], frame.pinv.reshape(-1))
+    np.testing.assert_array_equal(lay.cf[c["INTERNAL"]], frame.internal_masked.reshape(-1))
+    np.testing.assert_array_equal(lay.cf[c["DAMP2"]], [a.damping2 for a in law.arms])
+    q0, kp, kd = law.arms[1].posture or (None, None, None)
+    np.testing.assert_array_equal(lay.cf[c["POSTURE1"]], np.concatenate([q0, kp, kd]))
+    assert law.arms[0].posture is None  # the UR5 has no null space

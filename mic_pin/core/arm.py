@@ -75,6 +75,8 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: pseudo-inverse is used instead. The compiled tick (controllers.mic_kernel.cholesky_inplace) applies it too.
 PIVOT_RTOL = 1e-13
 
+_new_record = tuple.__new__
+
 
 class ArmKinematics(NamedTuple):
     """What one :meth:`Arm.update` computed with Pinocchio, as one record (the input of a compiled controller tick).
@@ -271,14 +273,17 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        self.kinematics = ArmKinematics(self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
+        # the record built by tuple.__new__ (what ArmKinematics(...) does, without its Python-level __new__: this
+        # runs every control tick)
+        self.kinematics = _new_record(ArmKinematics, (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v))
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}
 
     def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update; when the
-        factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda.
+        """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update.
+
+        When the factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda.
         """
         f = self._lazy.get("factor")
         if f is None:
@@ -370,8 +375,9 @@ class Arm:
         return np.asarray(_dpotrs(c, y)[0])
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
-        """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled:
-        a controller's deliberately wrong model (see :func:`mic_pin.core.robots.scaled_copy`).
+        """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled.
+
+        A controller's deliberately wrong model (see :func:`mic_pin.core.robots.scaled_copy`).
 
         Args:
             mass_scale: One factor > 0 for every body, or one per body (``model.njoints - 1`` values).
@@ -379,8 +385,9 @@ class Arm:
         return Arm(scaled_copy(self.robot, mass_scale), task=self.task, damping=self.damping)
 
     def _damped_inverse(self, A: np.ndarray) -> np.ndarray:
-        """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition; modes
-        below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse).
+        """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition.
+
+        Modes below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse).
         """
         w, V = np.linalg.eigh(A)
         np.maximum(w, 0.0, out=w)
@@ -391,8 +398,10 @@ class Arm:
 
     @property
     def cond(self) -> float:
-        """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update: ``inf`` when the
-        task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem).
+        """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update.
+
+        ``inf`` when the task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue
+        problem).
         """
         x = self._lazy.get("cond")
         if x is None:
