@@ -210,7 +210,7 @@ class ObjectLevelController:
                 W_meas = W_meas.reshape(n, 6)
         except ValueError as e:  # ragged or wrongly sized wrenches
             raise ShapeError("measurement.wrist_wrenches", (n, 6), tuple(np.shape(meas.wrist_wrenches[0]))) from e
-        w_meas = wrench_sum_at(W_meas, r_ee, _ORIGIN)  # at the CoM (r_ee: the EE origins relative to it)
+        w_meas = wrench_sum_at(W_meas, P_ee, obj.position)  # the measured wrenches' total at the CoM
         Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
         xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
         xdd_cmd += err.xdd_des
@@ -257,6 +257,3 @@ class ObjectLevelController:
         if self.diagnostics:
             diag["F_e_req"] = tick.gm.to_components(tick.W_req) if tick.f_e is None else tick.f_e
             diag["internal_force"] = np.array([self.internal_force(tick)])
-
-
-_ORIGIN = np.zeros(3)

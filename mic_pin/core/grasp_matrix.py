@@ -41,7 +41,6 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import OBJECT_TASKS, TASK_ROWS, ObjectTask
-from mic_pin.core.wrenches import wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, RankDeficientGraspError
 from mic_pin.validation import as_spd
 
@@ -193,7 +192,14 @@ class GraspMatrix:
 
     def wrench_sum(self, world: np.ndarray) -> np.ndarray:
         """G F_e from world wrenches (n, 6) at the grasp points: the total (f, n_G) on G's rows and coordinates."""
-        tot = wrench_sum_at(world, self.levers, _ORIGIN)  # (the levers are the grasp points relative to the CoM)
+        f = world[:, :3]
+        tot = np.empty(6)
+        tot[:3] = f.sum(axis=0)
+        A = self.levers.T @ f  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+        tot[3:] = world[:, 3:].sum(axis=0)
+        tot[3] += A[1, 2] - A[2, 1]
+        tot[4] += A[2, 0] - A[0, 2]
+        tot[5] += A[0, 1] - A[1, 0]
         if self.S is not None:
             tot[3:] = self.S.T @ tot[3:]
         return tot[self._map.rows]
@@ -296,9 +302,6 @@ class GraspMatrix:
     def grasp_wrenches(self, f_e: np.ndarray) -> list[np.ndarray]:
         """Per grasp, the wrench (f, n) [N, N m] it applies on the object at its grasp point, world-aligned."""
         return list(self.from_components(f_e))
-
-
-_ORIGIN = np.zeros(3)
 
 
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -11,14 +11,15 @@ import numpy as np
 
 __all__ = ["shift_wrench", "wrench_sum_at"]
 
-_ANTI_P = np.array([5, 6, 1])  # (1,2), (2,0), (0,1) of a flattened 3x3
-_ANTI_M = np.array([7, 2, 3])  # (2,1), (0,2), (1,0)
-
 
 def wrench_sum_at(
     wrenches: Sequence[np.ndarray] | np.ndarray, points: Sequence[np.ndarray] | np.ndarray, point: np.ndarray
 ) -> np.ndarray:
     r"""Sum of wrenches applied at ``points``, moved to ``point`` (all world-aligned).
+
+    Evaluated point after point in Python floats (for the few points of a control tick, cheaper than the numpy
+    calls it would take), in the order of the compiled MIC tick's own loop (:mod:`controllers.mic_kernel`), so the
+    two agree bit for bit.
 
     Args:
         wrenches: Per application point, the wrench (f, n) [N, N m] about that point ((k, 6) array or a list).
@@ -33,10 +34,15 @@ def wrench_sum_at(
     W = wrenches if isinstance(wrenches, np.ndarray) and wrenches.ndim == 2 else _rows(wrenches, 6)
     P = points if isinstance(points, np.ndarray) and points.ndim == 2 else _rows(points, 3)
     r = P - np.asarray(point, dtype=float)
-    total = np.add.reduce(W, axis=0)
-    A = (r.T @ W[:, :3]).ravel()  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
-    total[3:] += A[_ANTI_P] - A[_ANTI_M]
-    return total
+    fx = fy = fz = mx = my = mz = 0.0
+    for (rx, ry, rz), (f0, f1, f2, n0, n1, n2) in zip(r.tolist(), W.tolist()):
+        fx += f0
+        fy += f1
+        fz += f2
+        mx += n0 + ry * f2 - rz * f1
+        my += n1 + rz * f0 - rx * f2
+        mz += n2 + rx * f1 - ry * f0
+    return np.array((fx, fy, fz, mx, my, mz))
 
 
 def shift_wrench(wrench: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
