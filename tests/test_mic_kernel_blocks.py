@@ -15,7 +15,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from controllers import kernel_blocks
 from controllers import mic_kernel as jit
+from mic_pin.core.arm import PIVOT_RTOL
 
 EPS = float(np.finfo(float).eps)
 
@@ -154,3 +156,14 @@ def test_cholesky_fails_on_a_nan_entry(where: tuple[int, int]) -> None:
     A = B @ B.T + np.eye(4)
     A[where] = A[where[::-1]] = np.nan
     assert jit.cholesky_inplace(A) is False
+
+
+def test_the_tick_records_the_blocks_it_compiles_in() -> None:
+    """numba's cache tracks only the file of the function compiled: an edit of controllers/kernel_blocks.py must come
+    with an edit of controllers/mic_kernel.py (its recorded hash), which invalidates the cached tick."""
+    import hashlib
+    from pathlib import Path
+
+    digest = hashlib.sha256(Path(kernel_blocks.__file__).read_bytes()).hexdigest()
+    assert jit.BLOCKS_SHA256 == digest, "update controllers/mic_kernel.py's BLOCKS_SHA256 to " + digest
+    assert kernel_blocks.PIVOT_RTOL == PIVOT_RTOL  # the literal the compiled Cholesky uses is the arm's tolerance

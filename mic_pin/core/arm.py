@@ -72,7 +72,7 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 #: Cholesky pivots (squared diagonal of the factor) at or below this times the largest diagonal entry of the
 #: matrix count as a failed factorisation: the task is singular up to round-off (about m eps relative), and the
-#: pseudo-inverse is used instead. The compiled tick (controllers.mic_kernel.cholesky_inplace) applies it too.
+#: pseudo-inverse is used instead. The compiled tick applies it too (controllers.kernel_blocks.PIVOT_RTOL).
 PIVOT_RTOL = 1e-13
 
 _new_record = tuple.__new__
