@@ -68,11 +68,10 @@ def _wrench6(w: Any) -> np.ndarray:
 
 def _twist6(tw: Any) -> np.ndarray:
     """The measured object twist as a float (6,) array (ShapeError otherwise)."""
-    if type(tw) is not np.ndarray or tw.dtype != np.float64 or tw.shape != (6,):
-        tw = np.asarray(tw, dtype=float)
-        if tw.shape != (6,):
-            raise ShapeError("measurement.object_twist", (6,), tuple(tw.shape))
-    return tw
+    arr = np.asarray(tw, dtype=float)
+    if arr.shape != (6,):
+        raise ShapeError("measurement.object_twist", (6,), tuple(arr.shape))
+    return arr
 
 
 class MIC(ObjectLevelController):
@@ -321,7 +320,9 @@ class MIC(ObjectLevelController):
         if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
             check_measurement(meas, n)  # raises
         H_obj = meas.object_pose.homogeneous
-        tw = _twist6(meas.object_twist)
+        tw = meas.object_twist
+        if type(tw) is not np.ndarray or tw.dtype != np.float64 or tw.shape != (6,):
+            tw = _twist6(tw)
         W = tuple(meas.wrist_wrenches)
         for w in W:
             if type(w) is not np.ndarray or w.shape != (6,) or w.dtype != np.float64:
@@ -342,7 +343,21 @@ class MIC(ObjectLevelController):
         f_e: np.ndarray | None = None
         if not lay.two_phase:
             out, status = self._kernel_fns[0](
-                *ref, H_obj, tw, xdd_hat, W, self._M6, self._F6, self._Iw, kin, self.diagnostics, lay.cf, lay.ci
+                ref.position,
+                ref.rotation,
+                ref.twist,
+                ref.acceleration,
+                H_obj,
+                tw,
+                xdd_hat,
+                W,
+                self._M6,
+                self._F6,
+                self._Iw,
+                kin,
+                self.diagnostics,
+                lay.cf,
+                lay.ci,
             )
         else:
             out, status, f_e = self._two_phase(meas, ref, H_obj, tw, xdd_hat, W, kin)

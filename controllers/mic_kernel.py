@@ -41,6 +41,7 @@ from __future__ import annotations
 import enum
 import math
 
+import numba
 import numpy as np
 
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
@@ -48,8 +49,10 @@ from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, 
 __all__ = [
     "ARM_BASE",
     "BLOCKS_SHA256",
+    "CF",
     "POSTURE",
     "REDUNDANT",
+    "WF",
     "ArmIx",
     "Ix",
     "cholesky_inplace",
@@ -64,6 +67,10 @@ __all__ = [
 #: sha256 of controllers/kernel_blocks.py, whose functions the kernels here compile in. numba's disk cache tracks only
 #: this file: an edit of the blocks must come with an edit of this line, which invalidates the cached tick
 #: (tests/test_mic_kernel_blocks.py checks the hash).
+#: :data:`controllers.kernel_blocks.kernel` for the per-arm helpers, inlined into their callers by numba (each is called
+#: once or twice a tick per arm; a call would pass its tuples of arrays with their reference counts)
+inline_kernel = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
 BLOCKS_SHA256 = "8c1c29e864f5b0d4f3744751af3ebc4f40b41180a9483c608bd1b99a8c26bc2f"
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -76,11 +83,41 @@ REDUNDANT = 1
 POSTURE = 2
 
 
+class CF(enum.IntEnum):
+    """Where the fixed-size slots that open the constants ``cf`` start (compile-time constants of the kernel)."""
+
+    I_BODY = 0  # I_body (3, 3)
+    F_O = 9  # F_o (6,)
+    K3 = 15  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
+    K2 = 123  # [M^-1 k_d; M^-1 k_p]^T (12, 6)
+    MINV = 195  # M^-1 (6, 6)
+    END = 231  # where the slots that depend on the arms begin
+
+
+class WF(enum.IntEnum):
+    """Where the fixed-size slots that open the scratch ``w`` start (compile-time constants of the kernel)."""
+
+    R_IB = 0  # R I_body (9)
+    ROT = 9  # a rotation (9): I_W, then R_ref R^T, then R_des R_ee^T
+    LOG3 = 18  # log3's work (12)
+    MEAS = 30  # the measured EE wrenches' total at the CoM (6)
+    WRENCH = 36  # the required object wrench at the CoM, world-aligned (6)
+    WRENCH_BODY = 42  # the same in object axes (6)
+    KW = 48  # [w_ref]x (9)
+    KA = 57  # [al_ref]x + [w_ref]x^2 (9)
+    DV = 66  # M_des^-1 F_c_hat (6)
+    KDV = 72  # [dv_n]x (9)
+    RD = 81  # an EE reference's lever arm (3)
+    RDES = 84  # an EE reference's rotation R_ref R_off (9)
+    XDD = 93  # an EE's commanded acceleration (6)
+    END = 99  # where the slots that depend on the arms begin
+
+
 class Ix(enum.IntEnum):
     """Entries of the integer table ``ci`` (:class:`controllers.mic_layout.KernelLayout`).
 
-    Sizes, flags and where every slot of the three float buffers starts (``C_*`` constants ``cf``, ``O_*`` output,
-    ``W_*`` scratch).
+    Sizes, flags and where every slot whose place depends on the arms starts (``C_*`` constants ``cf``, ``O_*``
+    output, ``W_*`` scratch; the fixed slots are :class:`CF` and :class:`WF`).
     """
 
     N = 0  # number of arms
@@ -88,41 +125,23 @@ class Ix(enum.IntEnum):
     RIGID = 2  # 1 when the EE contact term is the rigid image
     SIZE_OUT = 3  # output length
     SIZE_W = 4  # scratch length
-    C_I_BODY = 5  # I_body (3, 3)
-    C_F_O = 6  # F_o (6,)
-    C_K3 = 7  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
-    C_K2 = 8  # [M^-1 k_d; M^-1 k_p]^T (12, 6)
-    C_MINV = 9  # M^-1 (6, 6)
-    C_DAMP2 = 10  # per arm damping^2 (n,)
-    C_OFF_T = 11  # EE offsets in the object frame (n, 3)
-    C_OFF_R = 12  # their rotations (n, 3, 3)
-    C_PINV = 13  # the grasp map's object-frame G# (6n, 6)
-    C_COMP = 14  # its component map (k, 6n)
-    C_INTERNAL = 15  # its masked internal projector (6n, 6n)
-    O_E = 16  # e, then e_dot, xdd_cmd, F_c_hat (6 each)
-    O_ED = 17
-    O_X = 18
-    O_F = 19
-    O_Q = 20  # Q_f (n, 6)
-    O_FE = 21  # F_e,req (k), then the internal force (1)
-    W_R_IB = 22
-    W_ROT = 23
-    W_LOG3 = 24
-    W_MEAS = 25
-    W_WRENCH = 26
-    W_WRENCH_BODY = 27
-    W_KW = 28
-    W_KA = 29
-    W_DV = 30
-    W_KDV = 31
-    W_RD = 32
-    W_RDES = 33
-    W_XDD = 34
-    W_R_EE = 35  # (n, 3) EE origins relative to the CoM
-    W_WQ = 36  # (6n,) work
-    W_WMB = 37  # (6n,) work
-    W_HJ = 38  # H^-1 J^T (nv, 6) of one arm
-    W_T0 = 39  # tau_0 (nv) of one arm
+    C_DAMP2 = 5  # per arm damping^2 (n,)
+    C_OFF_T = 6  # EE offsets in the object frame (n, 3)
+    C_OFF_R = 7  # their rotations (n, 3, 3)
+    C_PINV = 8  # the grasp map's object-frame G# (6n, 6)
+    C_COMP = 9  # its component map (k, 6n)
+    C_INTERNAL = 10  # its masked internal projector (6n, 6n)
+    O_E = 11  # e, then e_dot, xdd_cmd, F_c_hat (6 each)
+    O_ED = 12
+    O_X = 13
+    O_F = 14
+    O_Q = 15  # Q_f (n, 6)
+    O_FE = 16  # F_e,req (k), then the internal force (1)
+    W_R_EE = 17  # (n, 3) EE origins relative to the CoM
+    W_WQ = 18  # (6n,) work
+    W_WMB = 19  # (6n,) work
+    W_HJ = 20  # H^-1 J^T (nv, 6) of one arm
+    W_T0 = 21  # tau_0 (nv) of one arm
 
 
 class ArmIx(enum.IntEnum):
@@ -140,13 +159,13 @@ ARM_BASE = len(Ix)
 _ARM_COLS = len(ArmIx)
 
 
-@kernel
+@inline_kernel
 def _arm(ci: np.ndarray, i: int, col: int) -> int:  # pragma: no cover - compiled
     """Entry ``col`` (:class:`ArmIx`) of arm i's row of the integer table."""
     return ci[ARM_BASE + _ARM_COLS * i + col]
 
 
-@kernel
+@inline_kernel
 def _rigid_image(  # pragma: no cover - compiled
     K: np.ndarray, ko: int, r0: float, r1: float, r2: float, out: np.ndarray, oo: int
 ) -> None:
@@ -159,7 +178,7 @@ def _rigid_image(  # pragma: no cover - compiled
         out[oo + a] += K[ko + 3 * a] * r0 + K[ko + 3 * a + 1] * r1 + K[ko + 3 * a + 2] * r2
 
 
-@kernel
+@inline_kernel
 def _skew_into(v0: float, v1: float, v2: float, out: np.ndarray, oo: int) -> None:  # pragma: no cover - compiled
     """``out[oo:oo + 9]`` = [v]x, row-major."""
     out[oo], out[oo + 1], out[oo + 2] = 0.0, -v2, v1
@@ -167,7 +186,7 @@ def _skew_into(v0: float, v1: float, v2: float, out: np.ndarray, oo: int) -> Non
     out[oo + 6], out[oo + 7], out[oo + 8] = -v1, v0, 0.0
 
 
-@kernel
+@inline_kernel
 def _wrench_sum_at(  # pragma: no cover - compiled
     W: Arrays, kin: tuple[Arrays, ...], H_obj: np.ndarray, w: np.ndarray, o_r: int, o_sum: int
 ) -> None:
@@ -196,7 +215,7 @@ def _wrench_sum_at(  # pragma: no cover - compiled
         w[o_sum + 5] += Wi[5] + rx * f1 - ry * f0
 
 
-@kernel
+@inline_kernel
 def _object_dynamics(  # pragma: no cover - compiled
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
@@ -208,8 +227,8 @@ def _object_dynamics(  # pragma: no cover - compiled
     w: np.ndarray,
 ) -> None:
     """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w)."""
-    oIt, oRe = ci[Ix.W_R_IB], ci[Ix.W_ROT]
-    mul33(H_obj, cf, ci[Ix.C_I_BODY], w, oIt)  # R I_b
+    oIt, oRe = WF.R_IB, WF.ROT
+    mul33(H_obj, cf, CF.I_BODY, w, oIt)  # R I_b
     mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
     for a in range(3):
         for b in range(3):
@@ -225,7 +244,7 @@ def _object_dynamics(  # pragma: no cover - compiled
     F6[5] = w0 * h1 - w1 * h0
 
 
-@kernel
+@inline_kernel
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -248,12 +267,12 @@ def _object_phase(  # pragma: no cover - compiled
     _object_dynamics(H_obj, tw_obj, M6, F6, Iw, cf, ci, w)
     oe, oed, ox, oF = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]
     oFo, oK3, oRe, oWk, oWm, oWr = (
-        ci[Ix.C_F_O],
-        ci[Ix.C_K3],
-        ci[Ix.W_ROT],
-        ci[Ix.W_LOG3],
-        ci[Ix.W_MEAS],
-        ci[Ix.W_WRENCH],
+        CF.F_O,
+        CF.K3,
+        WF.ROT,
+        WF.LOG3,
+        WF.MEAS,
+        WF.WRENCH,
     )
     # ---- 2. object error, measured EE wrench at the CoM, F_c_hat (A.5)
     for a in range(3):
@@ -287,7 +306,7 @@ def _object_phase(  # pragma: no cover - compiled
         w[oWr + a] = s + F6[a] - cf[oFo + a] - out[oF + a]
 
 
-@kernel
+@inline_kernel
 def _grasp_phase(
     H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:  # pragma: no cover
@@ -295,7 +314,7 @@ def _grasp_phase(
 
     Q_f, world-aligned wrenches at the grasp points, into the output's Q_f slot.
     """
-    oP, oQ, oWr, oWb = ci[Ix.C_PINV], ci[Ix.O_Q], ci[Ix.W_WRENCH], ci[Ix.W_WRENCH_BODY]
+    oP, oQ, oWr, oWb = ci[Ix.C_PINV], ci[Ix.O_Q], WF.WRENCH, WF.WRENCH_BODY
     for blk in range(0, 6, 3):  # (R^T f, R^T n)
         for a in range(3):
             w[oWb + blk + a] = (
@@ -314,12 +333,12 @@ def _grasp_phase(
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
 
 
-@kernel
+@inline_kernel
 def _reference_terms(  # pragma: no cover - compiled
     tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:
     """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, dv = M_des^-1 F_c_hat and [dv_n]x."""
-    oKw, oKa, oDv, oMi, oF = ci[Ix.W_KW], ci[Ix.W_KA], ci[Ix.W_DV], ci[Ix.C_MINV], ci[Ix.O_F]
+    oKw, oKa, oDv, oMi, oF = WF.KW, WF.KA, WF.DV, CF.MINV, ci[Ix.O_F]
     _skew_into(tw_ref[3], tw_ref[4], tw_ref[5], w, oKw)
     _skew_into(acc_ref[3], acc_ref[4], acc_ref[5], w, oKa)
     for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
@@ -332,10 +351,10 @@ def _reference_terms(  # pragma: no cover - compiled
         for b in range(6):
             s += cf[oMi + 6 * a + b] * out[oF + b]
         w[oDv + a] = s
-    _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, ci[Ix.W_KDV])
+    _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, WF.KDV)
 
 
-@kernel
+@inline_kernel
 def _ee_command(  # pragma: no cover - compiled
     i: int,
     p_ref: np.ndarray,
@@ -350,8 +369,8 @@ def _ee_command(  # pragma: no cover - compiled
 ) -> None:
     """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``)."""
     He, Ji, vi = kin_i[0], kin_i[1], kin_i[6]
-    oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, ci[Ix.C_K2]
-    oRd, oRdd, oRe, oWk, oXa = ci[Ix.W_RD], ci[Ix.W_RDES], ci[Ix.W_ROT], ci[Ix.W_LOG3], ci[Ix.W_XDD]
+    oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, CF.K2
+    oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD
     oXi = _arm(ci, i, ArmIx.X)
     for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
         w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]
@@ -360,7 +379,7 @@ def _ee_command(  # pragma: no cover - compiled
         out[oXi + a] = tw_ref[a]
         out[oXi + 3 + a] = tw_ref[3 + a]
         out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - He[a, 3]
-    _rigid_image(w, ci[Ix.W_KW], rd0, rd1, rd2, out, oXi)
+    _rigid_image(w, WF.KW, rd0, rd1, rd2, out, oXi)
     for k in range(_arm(ci, i, ArmIx.NV)):  # - J v (loops ordered for independent accumulations)
         vk = vi[k]
         for a in range(6):
@@ -369,20 +388,20 @@ def _ee_command(  # pragma: no cover - compiled
     mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
     mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
     log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
-    oDv = ci[Ix.W_DV]
+    oDv = WF.DV
     for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
         w[oXa + a] = acc_ref[a] + w[oDv + a]
     for k in range(12):
         xk = out[oXi + k]
         for a in range(6):
             w[oXa + a] += xk * cf[oK2 + 6 * k + a]
-    _rigid_image(w, ci[Ix.W_KA], rd0, rd1, rd2, w, oXa)
+    _rigid_image(w, WF.KA, rd0, rd1, rd2, w, oXa)
     if ci[Ix.RIGID] != 0:  # Gamma_i(dv): + dv_n x r_e
         oRee = ci[Ix.W_R_EE] + 3 * i
-        _rigid_image(w, ci[Ix.W_KDV], w[oRee], w[oRee + 1], w[oRee + 2], w, oXa)
+        _rigid_image(w, WF.KDV, w[oRee], w[oRee + 1], w[oRee + 2], w, oXa)
 
 
-@kernel
+@inline_kernel
 def _task_matrix(  # pragma: no cover - compiled
     i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
 ) -> None:
@@ -408,14 +427,14 @@ def _task_matrix(  # pragma: no cover - compiled
         A[a, a] += d2
 
 
-@kernel
+@inline_kernel
 def _task_rhs(
     i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, y: np.ndarray
 ) -> None:  # pragma: no cover
     """The right-hand side y = xdd - dJ/dt q_dot (+ J H^-1 C, or - J H^-1 tau_0) and tau_0 (scratch ``W_T0``)."""
     Ci, dJi, qi, vi = kin_i[2], kin_i[4], kin_i[5], kin_i[6]
     nqi, nvi, fl, op = _arm(ci, i, ArmIx.NQ), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.POST)
-    oHJ, oT0, oXa = ci[Ix.W_HJ], ci[Ix.W_T0], ci[Ix.W_XDD]
+    oHJ, oT0, oXa = ci[Ix.W_HJ], ci[Ix.W_T0], WF.XDD
     for a in range(6):
         y[a] = w[oXa + a] - dJi[a]
     for k in range(nvi):
@@ -434,7 +453,7 @@ def _task_rhs(
                 y[a] += ck * w[oHJ + 6 * k + a]
 
 
-@kernel
+@inline_kernel
 def _arm_torque(  # pragma: no cover - compiled
     i: int,
     kin_i: Arrays,
@@ -472,7 +491,7 @@ def _arm_torque(  # pragma: no cover - compiled
     return 0 if math.isfinite(tot) else -1
 
 
-@kernel
+@inline_kernel
 def _diagnostics(
     H_obj: np.ndarray, W: Arrays, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:  # pragma: no cover
@@ -505,7 +524,7 @@ def _diagnostics(
     out[oFe + kc] = math.sqrt(ss)
 
 
-@kernel
+@inline_kernel
 def _ee_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -527,8 +546,9 @@ def _ee_phase(  # pragma: no cover - compiled
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
     status = 0
     for i in range(ci[Ix.N]):
-        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, kin[i], cf, ci, out, w)
-        s = _arm_torque(i, kin[i], cf, ci, out, w, A, y, z)
+        kin_i = kin[i]
+        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, kin_i, cf, ci, out, w)
+        s = _arm_torque(i, kin_i, cf, ci, out, w, A, y, z)
         if s > 0:
             return 1 + i
         if s < 0 and status == 0:

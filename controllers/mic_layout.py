@@ -20,6 +20,7 @@ disk cache tracks only the kernel's own source file, so the names it compiles in
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -27,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.base import ArmSlot
-from controllers.mic_kernel import ARM_BASE, POSTURE, REDUNDANT, ArmIx, Ix
+from controllers.mic_kernel import ARM_BASE, CF, POSTURE, REDUNDANT, WF, ArmIx, Ix
 from mic_pin.core.estimation import ContactForceEstimator
 from mic_pin.core.grasp_matrix import ObjectFrameMaps
 from mic_pin.core.payload import ObjectModel, ObjectSnapshot
@@ -142,7 +143,7 @@ class _Packer:
         return Buffer(self.name, dict(self.slots), self.size)
 
 
-#: (slot, length) of the fixed scratch slots; every entry is named like its index in Ix ("W_" + slot)
+#: (slot, length) of the fixed scratch slots, named and placed as in :class:`controllers.mic_kernel.WF`
 _SCRATCH_FIXED = (
     ("R_IB", 9),  # R I_body
     ("ROT", 9),  # a rotation (I_W, then R_ref R^T, then R_des R_ee^T)
@@ -158,6 +159,14 @@ _SCRATCH_FIXED = (
     ("RDES", 9),  # an EE reference's rotation R_ref R_off
     ("XDD", 6),  # an EE's commanded acceleration
 )
+
+
+def _check_fixed(buf: Buffer, fixed: type[enum.IntEnum], first_free: str) -> None:
+    """Raise unless the fixed slots of ``buf`` start where the kernel's compile-time constants say."""
+    for member in fixed:
+        start = buf[first_free].start if member.name == "END" else buf[member.name].start
+        if start != member.value:
+            raise ValueError(f"{buf.name} slot {member.name} starts at {start}, the kernel reads {member.value}")
 
 
 @dataclass(frozen=True)
@@ -261,6 +270,8 @@ class KernelLayout:
         for slot, length in (("R_EE", 3 * n), ("WQ", nb), ("WMB", nb), ("HJ", 6 * nvmax), ("T0", nvmax)):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
+        _check_fixed(constants, CF, "DAMP2")
+        _check_fixed(scratch, WF, "R_EE")
         ci = np.zeros(ARM_BASE + len(ArmIx) * n, dtype=np.int64)
         ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size

@@ -587,7 +587,7 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
 ) -> None:
     """Every buffer of the compiled tick is its named slots end to end (no gap, no overlap), and the integer table
     points at exactly those slots."""
-    from controllers.mic_kernel import ARM_BASE, ArmIx, Ix
+    from controllers.mic_kernel import ARM_BASE, CF, WF, ArmIx, Ix
     from controllers.mic_layout import KernelLayout
 
     sc = Scenario(kinds, seed=3, grasp_kinds=grasp_kinds)
@@ -610,6 +610,9 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
         buf = named.get(ix.name[:2])
         if buf is not None:  # every constant and scratch index names one slot and holds its start
             assert ci[ix] == buf[ix.name[2:]].start, ix.name
+    for fixed, buf, first_free in ((CF, lay.constants, "DAMP2"), (WF, lay.scratch, "R_EE")):
+        for member in fixed:  # the kernel's compile-time offsets are the slots' starts
+            assert member.value == buf[first_free if member.name == "END" else member.name].start, member.name
     out = lay.output
     assert [ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]] == [
         out[s].start for s in ("e", "e_dot", "xdd_cmd", "F_c_hat")
