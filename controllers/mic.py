@@ -333,7 +333,7 @@ class MIC(ObjectLevelController):
         arms = self.arms
         for arm, q, v in zip(arms, meas.q, meas.v):
             arm.update(q, v, check_finite=False)  # a NaN reaches the torques: checked below
-        kin = tuple([a.kinematics[:] for a in arms])  # the records' fields as plain tuples (numba types them fastest)
+        kin = tuple([a.kinematics_fields for a in arms])  # (ArmKinematics fields, plain tuples: typed fastest)
         ref = checked_reference(self.trajectory.sample(meas.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         xdd_hat = est.estimate_acceleration(meas.t, obj, ref.acceleration)

@@ -409,3 +409,20 @@ def test_wrong_wrench_and_posture_sizes_raise(robots: dict[str, Robot]) -> None:
         arm.torque(np.array([np.nan, 0.0, 0.0]))
     with pytest.raises(ShapeError, match=r"tau must have shape \(7,\)"):
         arm.task_acceleration(np.zeros(3))
+
+
+def test_kinematics_record_holds_the_update(robots: dict[str, Robot], rng: np.random.Generator) -> None:
+    """ArmKinematics: the update's own arrays by name; kinematics_fields the same arrays as a plain tuple."""
+    from mic_pin.core.arm import ArmKinematics
+
+    robot = robots["panda"]
+    arm = Arm(robot)
+    arm.update(robot.q0 + 0.1 * rng.normal(size=robot.nq), rng.normal(size=robot.nv))
+    k = arm.kinematics
+    assert isinstance(k, ArmKinematics) and arm.kinematics is k  # one record per update
+    assert type(arm.kinematics_fields) is tuple and tuple(k) == arm.kinematics_fields
+    np.testing.assert_array_equal(k.placement, arm.pose.homogeneous)
+    assert k.J is arm.J and k.C is arm.C and k.Hinv is arm.Hinv and k.dJdq is arm.dJdq
+    assert k.q is arm.q and k.v is arm.v
+    arm.update(robot.q0, np.zeros(robot.nv))
+    assert arm.kinematics is not k and not np.array_equal(arm.kinematics.q, k.q)  # the old record is kept as it was

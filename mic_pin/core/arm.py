@@ -132,7 +132,8 @@ class Arm:
         cond: Condition number of the undamped :math:`J H^{-1} J^T` (2-norm); large near singularities (a lazily
             evaluated property).
         N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
-        kinematics: The update's Pinocchio results as one :class:`ArmKinematics` record.
+        kinematics: The update's Pinocchio results as one :class:`ArmKinematics` record (its fields as a plain
+            tuple: ``kinematics_fields``).
 
     ``H``, ``Lambda``, ``Jbar``, ``C_tilde`` and ``N`` are evaluated on first access after each update (properties;
     a controller that only needs products with them uses :meth:`apply_lambda` and :attr:`HinvJt`, see
@@ -187,7 +188,17 @@ class Arm:
         self.C = np.zeros(nv)
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
-        self.kinematics = ArmKinematics(np.eye(4), self.J, self.C, self.Hinv, self.dJdq, self.q, self.v)
+        #: the last update's :class:`ArmKinematics` fields as a plain tuple, in the record's field order (what a
+        #: compiled tick hands to numba, which types a plain tuple far faster than a named one)
+        self.kinematics_fields: tuple[np.ndarray, ...] = (
+            np.eye(4),
+            self.J,
+            self.C,
+            self.Hinv,
+            self.dJdq,
+            self.q,
+            self.v,
+        )
         # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
@@ -273,9 +284,7 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        # the record built by tuple.__new__ (what ArmKinematics(...) does, without its Python-level __new__: this
-        # runs every control tick)
-        self.kinematics = _new_record(ArmKinematics, (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v))
+        self.kinematics_fields = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}
@@ -300,6 +309,14 @@ class Arm:
         return f
 
     # ------------------------------------------------------------------ lazily evaluated task-space terms
+    @property
+    def kinematics(self) -> ArmKinematics:
+        """The last update's Pinocchio results as one :class:`ArmKinematics` record (of :attr:`kinematics_fields`)."""
+        k = self._lazy.get("kinematics")
+        if k is None:
+            k = self._lazy["kinematics"] = _new_record(ArmKinematics, self.kinematics_fields)
+        return k
+
     @property
     def twist(self) -> np.ndarray:
         """Selected rows of the EE twist (LWA), J v [m/s, rad/s], shape (m,); evaluated on first access."""
