@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Literal, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -56,7 +56,7 @@ from scipy.linalg.lapack import dsyevd as _dsyevd
 from mic_pin.core.robots import Robot, scaled_copy
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
 
-__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "TaskSelection"]
+__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "ArmKinematics", "TaskSelection"]
 
 TaskSelection = Literal["full", "position", "planar", "planar_position"]
 
@@ -72,8 +72,34 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 #: Cholesky pivots (squared diagonal of the factor) at or below this times the largest diagonal entry of the
 #: matrix count as a failed factorisation: the task is singular up to round-off (about m eps relative), and the
-#: pseudo-inverse is used instead. The compiled tick (controllers.mic_kernel.cholesky_inplace) applies it too.
+#: pseudo-inverse is used instead. The compiled tick applies it too (controllers.kernel_blocks.PIVOT_RTOL).
 PIVOT_RTOL = 1e-13
+
+_new_record = tuple.__new__
+
+
+class ArmKinematics(NamedTuple):
+    """What one :meth:`Arm.update` computed with Pinocchio, as one record (the input of a compiled controller tick).
+
+    Every array is this update's own (never overwritten by a later update).
+
+    Attributes:
+        placement: EE frame placement in the world, homogeneous (4, 4).
+        J: Selected rows of the EE frame Jacobian, LWA, (m, nv).
+        C: Nonlinear effects ``rnea(q, v, 0)`` [N m], (nv,).
+        Hinv: :math:`H^{-1}`, (nv, nv).
+        dJdq: :math:`\\dot J \\dot q`, selected rows, (m,).
+        q: Joint configuration [rad], (nq,).
+        v: Joint velocity [rad/s], (nv,).
+    """
+
+    placement: np.ndarray
+    J: np.ndarray
+    C: np.ndarray
+    Hinv: np.ndarray
+    dJdq: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
 
 
 class Arm:
@@ -106,6 +132,8 @@ class Arm:
         cond: Condition number of the undamped :math:`J H^{-1} J^T` (2-norm); large near singularities (a lazily
             evaluated property).
         N: Torque null-space projector :math:`I - J^T \\bar J^T`, shape (nv, nv).
+        kinematics: The update's Pinocchio results as one :class:`ArmKinematics` record (its fields as a plain
+            tuple: ``kinematics_fields``).
 
     ``H``, ``Lambda``, ``Jbar``, ``C_tilde`` and ``N`` are evaluated on first access after each update (properties;
     a controller that only needs products with them uses :meth:`apply_lambda` and :attr:`HinvJt`, see
@@ -160,7 +188,17 @@ class Arm:
         self.C = np.zeros(nv)
         self._eye_m = np.eye(m)
         self._damp_eye = self._damp2 * np.eye(m)
-        self._kin: tuple[np.ndarray, ...] = ()  # (EE placement 4x4, J, C, H^-1, dJdq, q, v) of the last update
+        #: the last update's :class:`ArmKinematics` fields as a plain tuple, in the record's field order (what a
+        #: compiled tick hands to numba, which types a plain tuple far faster than a named one)
+        self.kinematics_fields: tuple[np.ndarray, ...] = (
+            np.eye(4),
+            self.J,
+            self.C,
+            self.Hinv,
+            self.dJdq,
+            self.q,
+            self.v,
+        )
         # Lazily evaluated products of the last update, by name (absent: not evaluated yet); update() starts a new
         # dict. "factor" is (J H^-1 J^T, its damped form, the upper Cholesky factor of that or None when it failed,
         # in which case "Lambda" already holds the eigendecomposition pseudo-inverse).
@@ -246,16 +284,15 @@ class Arm:
         self.C = data.nle.copy()  # data.nle is a view on Pinocchio's buffer
         pin.cholesky.decompose(model, data)
         self.Hinv = pin.cholesky.computeMinv(model, data)  # a fresh full symmetric array
-        # the EE placement as a 4x4 matrix and what the compiled MIC tick reads (controllers.mic_kernel), in one
-        # tuple: (placement, J, C, H^-1, dJ/dt q_dot, q, v)
-        self._kin = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
+        self.kinematics_fields = (self.pose.homogeneous, J, self.C, self.Hinv, ac, q, v)
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}
 
     def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update; when the
-        factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda.
+        """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update.
+
+        When the factorisation fails, the eigendecomposition pseudo-inverse is stored as Lambda.
         """
         f = self._lazy.get("factor")
         if f is None:
@@ -272,6 +309,14 @@ class Arm:
         return f
 
     # ------------------------------------------------------------------ lazily evaluated task-space terms
+    @property
+    def kinematics(self) -> ArmKinematics:
+        """The last update's Pinocchio results as one :class:`ArmKinematics` record (of :attr:`kinematics_fields`)."""
+        k = self._lazy.get("kinematics")
+        if k is None:
+            k = self._lazy["kinematics"] = _new_record(ArmKinematics, self.kinematics_fields)
+        return k
+
     @property
     def twist(self) -> np.ndarray:
         """Selected rows of the EE twist (LWA), J v [m/s, rad/s], shape (m,); evaluated on first access."""
@@ -347,8 +392,9 @@ class Arm:
         return np.asarray(_dpotrs(c, y)[0])
 
     def with_mass_scale(self, mass_scale: float | Sequence[float] | np.ndarray) -> Arm:
-        """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled:
-        a controller's deliberately wrong model (see :func:`mic_pin.core.robots.scaled_copy`).
+        """A new Arm (same task and damping) on a copy of this robot whose body masses and inertias are scaled.
+
+        A controller's deliberately wrong model (see :func:`mic_pin.core.robots.scaled_copy`).
 
         Args:
             mass_scale: One factor > 0 for every body, or one per body (``model.njoints - 1`` values).
@@ -356,8 +402,9 @@ class Arm:
         return Arm(scaled_copy(self.robot, mass_scale), task=self.task, damping=self.damping)
 
     def _damped_inverse(self, A: np.ndarray) -> np.ndarray:
-        """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition; modes
-        below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse).
+        """:math:`(A + \\lambda^2 I)^{-1}` of a symmetric positive semi-definite A by eigendecomposition.
+
+        Modes below round-off are dropped when :math:`\\lambda = 0` (a pseudo-inverse).
         """
         w, V = np.linalg.eigh(A)
         np.maximum(w, 0.0, out=w)
@@ -368,8 +415,10 @@ class Arm:
 
     @property
     def cond(self) -> float:
-        """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update: ``inf`` when the
-        task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue problem).
+        """Condition number (2-norm) of the undamped :math:`J H^{-1} J^T` at the last update.
+
+        ``inf`` when the task is singular. Evaluated on first access after :meth:`update` (a small eigenvalue
+        problem).
         """
         x = self._lazy.get("cond")
         if x is None:
