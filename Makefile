@@ -27,7 +27,7 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports
 
 test: lint
-	if [ -f .ci/kernel_modes.sh ]; then bash .ci/kernel_modes.sh $(PY); fi
+	bash .ci/kernel_modes.sh $(PY)
 	$(PY) -m pytest -n 2 --dist loadfile
 
 wheel: $(STAMP)

@@ -27,7 +27,7 @@ import pytest
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.viz import MeshcatScene, replay_html
-from mic_pin.viz.browser import CHROMIUM_ARGS, find_chromium  # the flags of ../shared/NOTES.md
+from mic_pin.viz.browser import CHROMIUM_ARGS, find_chromium  # the measured headless flags
 
 pytestmark = pytest.mark.browser
 

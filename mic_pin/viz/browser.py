@@ -1,7 +1,7 @@
 """Screenshots of exported replay pages in headless Chromium (for READMEs and reports; optional).
 
 Uses the system's ``chromium`` (Debian's package) through playwright's Python API with
-``executable_path`` - never ``playwright install``. The flags are the ones measured in ``../shared/NOTES.md``
+``executable_path`` - never ``playwright install``. The flags are the ones measured on this project's machines
 (software WebGL through SwiftShader, nothing phoning home).
 
 Quirk (SwiftShader): grid lines whose segments pass behind the camera are dropped, so the floor grid shows only
