@@ -311,7 +311,7 @@ def test_state_and_output_type_errors(ex2) -> None:  # type: ignore[no-untyped-d
 
 
 def test_quaternion_series_matches_pinocchio() -> None:
-    from mic_pin.sim.simulator import _quaternions
+    from mic_pin.sim.rotations import quaternions_xyzw as _quaternions
 
     rng = np.random.default_rng(3)
     Rs = [pin.exp3(rng.normal(size=3) * s) for s in (0.1, 1.0, 2.0, 3.0, 3.14) for _ in range(20)]

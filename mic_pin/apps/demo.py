@@ -45,7 +45,7 @@ from mic_pin.scenarios import (
 )
 
 if TYPE_CHECKING:
-    from mic_pin.sim.simulator import Integrator
+    from mic_pin.sim import Integrator
 
 __all__ = ["DemoResult", "DemoSettings", "report_markdown", "run_cli", "run_demo", "summary"]
 

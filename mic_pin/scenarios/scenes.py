@@ -19,7 +19,7 @@ from mic_pin.core.payload import Box, Payload
 from mic_pin.core.robots import load_robot
 from mic_pin.sim.initial import solve_grasp_configuration
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
-from mic_pin.sim.simulator import State
+from mic_pin.sim.state import State
 
 __all__ = ["PAPER_EXAMPLE2_INITIAL", "SceneSetup", "example2_scene", "panda_box_scene", "two_panda_box_scene"]
 

@@ -2,10 +2,13 @@
 
 Controllers never import this package; they receive :class:`mic_pin.core.control.Measurement` objects from it.
 
-- :class:`Scene` (arms, :class:`~mic_pin.core.payload.Payload`, :class:`~mic_pin.core.grasp.Grasp` per arm, :class:`Wall`,
-  gravity, :class:`Actuator`), built into one Pinocchio model by :func:`build_plant_model`;
+- :class:`Scene` (arms, :class:`~mic_pin.core.payload.Payload`, :class:`~mic_pin.core.grasp.Grasp` per arm,
+  :class:`Wall`, gravity, :class:`Actuator`), built into one Pinocchio model by :func:`build_plant_model`;
 - :class:`Simulator` (``run(controller, duration, state)`` -> :class:`SimResult`; ``evaluate()`` for the
-  accelerations and interaction forces at the current state);
+  accelerations and interaction forces at the current state), the run loop of :mod:`mic_pin.sim.simulator` on
+  the force model (:mod:`mic_pin.sim.forces`), the integrators (:mod:`mic_pin.sim.integrators`: :data:`Integrator`),
+  the measurement (:mod:`mic_pin.sim.measurement`), the recorder (:mod:`mic_pin.sim.recorder`) and the plant
+  :class:`State` (:mod:`mic_pin.sim.state`);
 - :func:`solve_grasp_configuration` (closed-chain initial states by IK). Ready-made scenes (Example 2, Pandas and
   a box) live one layer up, in :mod:`mic_pin.scenarios`.
 
@@ -21,11 +24,13 @@ Example:
 
 from mic_pin.sim.actuators import ActuatorBank, butterworth2_step
 from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities, solve_grasp_configuration
+from mic_pin.sim.integrators import Integrator
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
 from mic_pin.sim.sensors import SensorNoise, Sensors
-from mic_pin.sim.simulator import Evaluation, Simulator, State, ZeroTorque
+from mic_pin.sim.simulator import Evaluation, Simulator, ZeroTorque
+from mic_pin.sim.state import State
 
 __all__ = [
     "Actuator",
@@ -34,6 +39,7 @@ __all__ = [
     "ArmSpec",
     "Evaluation",
     "InitialConfigurationError",
+    "Integrator",
     "PlantModel",
     "Scene",
     "SensorNoise",

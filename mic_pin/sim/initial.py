@@ -24,7 +24,7 @@ from mic_pin.core.grasp import Grasp
 from mic_pin.core.robots import Robot
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.sim.scene import Scene
-from mic_pin.sim.simulator import State
+from mic_pin.sim.state import State
 from mic_pin.validation import as_vector
 
 __all__ = ["InitialConfigurationError", "consistent_velocities", "grasp_target", "solve_grasp_configuration"]
@@ -117,7 +117,7 @@ def solve_grasp_configuration(
         damping: λ of the damped least squares.
 
     Returns:
-        A :class:`~mic_pin.sim.simulator.State` at t = 0.
+        A :class:`~mic_pin.sim.state.State` at t = 0.
 
     Raises:
         InitialConfigurationError: an arm does not reach its grasp frame within ``tol`` (names the arm).

@@ -46,6 +46,16 @@ class ArmSlice:
     ee_frame_id: int
     ee_joint_id: int
 
+    @property
+    def q_index(self) -> slice:
+        """The arm's entries of the combined configuration: ``q[arm.q_index]``."""
+        return slice(self.iq, self.iq + self.nq)
+
+    @property
+    def v_index(self) -> slice:
+        """The arm's entries of the combined velocity (and of the stacked joint torques): ``v[arm.v_index]``."""
+        return slice(self.iv, self.iv + self.nv)
+
 
 @dataclass
 class PlantModel:
@@ -92,6 +102,16 @@ class PlantModel:
     def nv(self) -> int:
         """Total velocity size."""
         return int(self.model.nv)
+
+    @property
+    def object_q_index(self) -> slice:
+        """The object joint's entries of the combined configuration."""
+        return slice(self.object_iq, self.object_iq + self.object_nq)
+
+    @property
+    def object_v_index(self) -> slice:
+        """The object joint's entries of the combined velocity."""
+        return slice(self.object_iv, self.object_iv + self.object_nv)
 
     @property
     def n_constraint_rows(self) -> int:

@@ -73,6 +73,10 @@ class Wall:
             object.__setattr__(self, attr, val)
         object.__setattr__(self, "friction_velocity", as_positive(self.friction_velocity, "Wall.friction_velocity"))
 
+    def penetration(self, points: np.ndarray) -> np.ndarray:
+        """Penetration depth d = (point - p)·normal [m] of world points p ((K, 3) -> (K,)); > 0 behind the plane."""
+        return (self.point - points) @ self.normal
+
     @classmethod
     def at_x(
         cls, x: float, stiffness: float = 1e5, damping: float = 0.0, friction: float = 0.0, name: str = "wall"
@@ -156,7 +160,8 @@ class Scene:
         grasps: One :class:`~mic_pin.core.grasp.Grasp` per arm (``grasp.arm`` indexes ``arms``).
         walls: Environment planes.
         contact_points: (K, 3) object-frame points [m] that can touch walls; None: the box corners (a
-            :class:`~mic_pin.core.payload.Box`), 8 rim points per end (a :class:`~mic_pin.core.payload.Cylinder`), else none.
+            :class:`~mic_pin.core.payload.Box`), 8 rim points per end (a
+            :class:`~mic_pin.core.payload.Cylinder`), else none.
         gravity: World gravity [m/s^2]; the paper's planar examples use zero.
         planar: Object on a planar joint (x, y, θ_z) in the plane z = ``plane_height``; arms must move in it.
         plane_height: z [m] of the plane of motion for planar scenes.
@@ -187,6 +192,20 @@ class Scene:
                 "Scene.payload must be a mic_pin.core.payload.Payload", name="payload", value=self.payload
             )
         self.robots = [self._load(i, a) for i, a in enumerate(self.arms)]
+        self._check_joint_names()
+        self.grasps = self._checked_grasps()
+        self.walls = list(self.walls)
+        for w in self.walls:
+            if not isinstance(w, Wall):
+                raise InvalidInputError("Scene.walls must hold Wall objects", name="walls", value=w)
+        self.gravity = as_vector(self.gravity, 3, "Scene.gravity")
+        self.plane_height = float(self.plane_height)
+        self.contact_points = self._checked_contact_points()
+        if self.planar:
+            self._check_planar()
+        self.actuators = self._checked_actuators()
+
+    def _check_joint_names(self) -> None:
         names = [r.model.name for r in self.robots]
         all_names: set[str] = set()
         for r in self.robots:
@@ -200,16 +219,19 @@ class Scene:
                     value=names,
                 )
             all_names |= joint_names
+
+    def _checked_grasps(self) -> list[Grasp]:
+        """The grasps, one per arm, sorted by arm, each on the object."""
         n = len(self.robots)
-        self.grasps = list(self.grasps)
-        if len(self.grasps) != n:
+        grasps = list(self.grasps)
+        if len(grasps) != n:
             raise InvalidInputError(
-                f"need exactly one grasp per arm: {n} arms, {len(self.grasps)} grasps",
+                f"need exactly one grasp per arm: {n} arms, {len(grasps)} grasps",
                 name="grasps",
-                value=len(self.grasps),
+                value=len(grasps),
             )
         seen: set[int] = set()
-        for g in self.grasps:
+        for g in grasps:
             if not isinstance(g, Grasp):
                 raise InvalidInputError(
                     "Scene.grasps must hold mic_pin.core.grasp.Grasp objects", name="grasps", value=g
@@ -221,36 +243,34 @@ class Scene:
             if g.arm in seen:
                 raise InvalidInputError(f"arm {g.arm} has two grasps; one grasp per arm", name="grasp.arm", value=g.arm)
             seen.add(int(g.arm))
-        self.grasps = sorted(self.grasps, key=lambda g: int(g.arm))
-        for g in self.grasps:
+        grasps = sorted(grasps, key=lambda g: int(g.arm))
+        for g in grasps:
             _check_on_object(g, self.payload)
-        self.walls = list(self.walls)
-        for w in self.walls:
-            if not isinstance(w, Wall):
-                raise InvalidInputError("Scene.walls must hold Wall objects", name="walls", value=w)
-        self.gravity = as_vector(self.gravity, 3, "Scene.gravity")
-        self.plane_height = float(self.plane_height)
+        return grasps
+
+    def _checked_contact_points(self) -> np.ndarray:
+        """The (K, 3) contact points (the shape's default when None)."""
         if self.contact_points is None:
-            self.contact_points = _default_contact_points(self.payload)
-        else:
-            cp = np.asarray(self.contact_points, dtype=float)
-            if cp.ndim == 1 and cp.size == 3:
-                cp = cp.reshape(1, 3)
-            if cp.ndim != 2 or cp.shape[1] != 3 or not np.all(np.isfinite(cp)):
-                raise InvalidInputError(
-                    f"Scene.contact_points must be a finite (K, 3) array, got shape {cp.shape}",
-                    name="contact_points",
-                    value=cp,
-                )
-            self.contact_points = cp
-        if self.planar:
-            self._check_planar()
+            return _default_contact_points(self.payload)
+        cp = np.asarray(self.contact_points, dtype=float)
+        if cp.ndim == 1 and cp.size == 3:
+            cp = cp.reshape(1, 3)
+        if cp.ndim != 2 or cp.shape[1] != 3 or not np.all(np.isfinite(cp)):
+            raise InvalidInputError(
+                f"Scene.contact_points must be a finite (K, 3) array, got shape {cp.shape}",
+                name="contact_points",
+                value=cp,
+            )
+        return cp
+
+    def _checked_actuators(self) -> list[Actuator]:
+        """One actuator per arm, its torque limits sized for the arm."""
+        n = len(self.robots)
         acts = [self.actuators] * n if isinstance(self.actuators, Actuator) else list(self.actuators)
         if len(acts) != n or not all(isinstance(a, Actuator) for a in acts):
             raise InvalidInputError(
                 f"Scene.actuators must be one Actuator or one per arm ({n})", name="actuators", value=self.actuators
             )
-        self.actuators = acts
         for i, (a, r) in enumerate(zip(acts, self.robots)):
             if a.torque_limit is not None and np.size(a.torque_limit) not in (1, r.nv):
                 raise InvalidInputError(
@@ -258,6 +278,7 @@ class Scene:
                     name="torque_limit",
                     value=a.torque_limit,
                 )
+        return acts
 
     @staticmethod
     def _load(i: int, a: ArmSpec | Robot | str) -> Robot:

@@ -1,0 +1,442 @@
+r"""Interaction forces on the plant: compliant-grasp springs and wall penalty contacts, as generalised forces.
+
+:class:`InteractionModel` gives, at a state (q, v) of the combined model, ``τ_ext = Σ Jᵀ W`` of every
+compliant grasp and every wall contact: :meth:`InteractionModel.generalized_force` alone (the hot path of every
+dynamics evaluation) or :meth:`InteractionModel.evaluate`, an :class:`Interaction` with the wrenches, the object
+pose and twist that produced it (at the control ticks).
+
+Compliant grasp (RCC) model, grasp frame g on the object (R_g, p_g), EE frame e (R_e, p_e), object CoM twist
+(v_G, ω):
+
+.. math::
+    s = R_g^T (p_e - p_g) - l_{free}, \qquad \dot s = R_g^T (v_e - v_G - \omega \times (p_e - p_G)), \qquad
+    f = R_g (K s + D \dot s)
+
+f acts on the object at the EE origin p_e and −f on the EE (the conservative, momentum-consistent choice:
+the spring energy ½ sᵀ K s is conserved by the undamped system). A rotational part n = R_g (K_r log3(R_gᵀ R_e) +
+D_r R_gᵀ(ω_e − ω)) acts on the object and −n on the EE when K_r or D_r is non-zero.
+
+Wall contacts: the penalty law of :class:`mic_pin.sim.Wall` at every contact point behind a wall.
+
+The arithmetic is on Python floats (3-vectors, a handful of points): the object pose and twist come from q and v
+directly (no kinematics pass unless a compliant grasp needs the EE); a wall is looked at only when a contact point
+can reach it. The wrenches are summed at the CoM by hand, in the order of operations the recorded series depend
+on (:func:`mic_pin.core.wrenches.wrench_sum_at` gives the same sum to round-off, with numpy calls this path cannot
+afford).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.core.grasp import Grasp
+from mic_pin.sim.model import PlantModel
+from mic_pin.sim.rotations import Rot9, Vec3, rotate, rotate_points, rotate_transposed
+from mic_pin.sim.scene import Scene, Wall
+
+__all__ = ["Interaction", "InteractionModel", "Spring"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# hot-path Pinocchio functions (module-level names: one lookup less per call)
+_computeJointJacobians = pin.computeJointJacobians
+_updateFramePlacement = pin.updateFramePlacement
+_getFrameJacobian = pin.getFrameJacobian
+
+_EMPTY_POINTS = np.zeros((0, 3))
+_ZERO6 = np.zeros(6)
+Wrench6 = tuple[float, float, float, float, float, float]
+_NO_WRENCH: Wrench6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A compliant grasp, precomputed for the force loop.
+
+    Attributes:
+        arm: The arm index.
+        fid: Its EE frame in the combined model.
+        t: Grasp origin in the object frame [m].
+        tf: The same as floats.
+        R: Grasp orientation in the object frame.
+        K: Translational stiffness (grasp frame) [N/m].
+        D: Translational damping [N s/m].
+        l0: Free length [m].
+        Kr: Rotational stiffness [N m/rad].
+        Dr: Rotational damping [N m s/rad].
+        iso: K = k I, D = d I, l0 = 0: the force needs no grasp-frame rotation.
+        k: K[0] (with ``iso``).
+        d: D[0] (with ``iso``).
+        rot: A rotational part (K_r or D_r non-zero).
+    """
+
+    arm: int
+    fid: int
+    t: np.ndarray
+    tf: tuple[float, float, float]
+    R: np.ndarray
+    K: np.ndarray
+    D: np.ndarray
+    l0: np.ndarray
+    Kr: np.ndarray
+    Dr: np.ndarray
+    iso: bool
+    k: float
+    d: float
+    rot: bool
+
+    @classmethod
+    def of(cls, g: Grasp, fid: int) -> Spring:
+        """The spring of compliant grasp ``g`` whose EE is frame ``fid`` of the combined model."""
+        K, D = g.stiffness[:3].copy(), g.damping[:3].copy()
+        iso = bool(np.all(K == K[0]) and np.all(D == D[0]) and not np.any(g.free_length))
+        rot = bool(np.any(g.stiffness[3:] > 0) or np.any(g.damping[3:] > 0))
+        t = g.placement.translation.copy()
+        tf = (float(t[0]), float(t[1]), float(t[2]))
+        return cls(
+            arm=int(g.arm),
+            fid=int(fid),
+            t=t,
+            tf=tf,
+            R=g.placement.rotation.copy(),
+            K=K,
+            D=D,
+            l0=g.free_length.copy(),
+            Kr=g.stiffness[3:].copy(),
+            Dr=g.damping[3:].copy(),
+            iso=iso,
+            k=float(K[0]),
+            d=float(D[0]),
+            rot=rot,
+        )
+
+    def wrench(self, R: Rot9, d: Vec3, u: Vec3, oMe: pin.SE3, ve: list[float], tw: tuple[float, ...]) -> np.ndarray:
+        """The wrench (f, n) the spring applies on the object at the EE origin, world-aligned [N, N m].
+
+        Args:
+            R: The object rotation, row-major.
+            d: EE origin minus grasp origin, world frame [m].
+            u: EE origin velocity relative to the object's material point there [m/s].
+            oMe: The EE pose.
+            ve: The EE twist (v_e, ω_e), world-aligned [m/s, rad/s].
+            tw: The object twist (v_G, ω) [m/s, rad/s].
+        """
+        dx, dy, dz = d
+        ux, uy, uz = u
+        R_g: np.ndarray | None = None
+        if self.iso:
+            k, c = self.k, self.d
+            W = np.array([k * dx + c * ux, k * dy + c * uy, k * dz + c * uz, 0.0, 0.0, 0.0])
+        else:
+            R_g = np.array(R).reshape(3, 3) @ self.R
+            f = R_g @ (self.K * (R_g.T @ np.array([dx, dy, dz]) - self.l0) + self.D * (R_g.T @ np.array([ux, uy, uz])))
+            W = np.zeros(6)
+            W[:3] = f
+        if self.rot:
+            if R_g is None:
+                R_g = np.array(R).reshape(3, 3) @ self.R
+            e = pin.log3(R_g.T @ oMe.rotation)
+            W[3:] = R_g @ (self.Kr * e + self.Dr * (R_g.T @ (np.array(ve[3:]) - np.array(tw[3:]))))
+        return W
+
+
+@dataclass
+class Interaction:
+    """External generalised forces at one state and what produced them.
+
+    Attributes:
+        tau: The generalised force Σ Jᵀ W of springs and contacts (combined model's nv).
+        compliant: Per compliant arm, the spring's wrench on the object at the EE origin, world-aligned (6,).
+        points: (K, 3) contact forces on the object [N] ((0, 3) when no wall acts).
+        contact: (6,) total contact wrench on the object at the CoM, world-aligned.
+        oMo: The object pose (a fresh one, not Pinocchio's data).
+        R: Its rotation, row-major.
+        p: Its CoM position [m].
+        twist: The object (v_G, ω), world-aligned at the CoM [m/s, rad/s].
+    """
+
+    tau: np.ndarray
+    compliant: dict[int, np.ndarray]
+    points: np.ndarray
+    contact: np.ndarray
+    oMo: pin.SE3
+    R: Rot9
+    p: Vec3
+    twist: np.ndarray
+
+
+class InteractionModel:
+    """The compliant grasps and wall contacts of a scene on its combined model.
+
+    Args:
+        plant: The combined model (its ``data`` is used for the EE kinematics of compliant grasps).
+        scene: The scene (grasps, walls, contact points, plane height).
+
+    Attributes:
+        springs: The compliant grasps.
+        walls: The walls.
+        contact_points: (K, 3) object-frame contact points [m].
+        has_contacts: Walls and contact points are both present.
+    """
+
+    def __init__(self, plant: PlantModel, scene: Scene) -> None:
+        self.plant = plant
+        self.springs = [Spring.of(g, plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"]
+        self.contact_points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
+        self.walls: list[Wall] = list(scene.walls)
+        cp = self.contact_points
+        self.has_contacts = len(self.walls) > 0 and cp.shape[0] > 0
+        reach = float(np.sqrt((cp**2).sum(axis=1)).max()) * (1 + 1e-9) if cp.shape[0] else 0.0
+        # per wall: point, normal, reach of the contact points from the CoM, k_w, b_w, μ, ε²
+        self._wallf: list[tuple[float, ...]] = [
+            (
+                *(float(x) for x in (*w.point, *w.normal)),
+                reach,
+                float(w.stiffness),
+                float(w.damping),
+                float(w.friction),
+                float(w.friction_velocity) ** 2,
+            )
+            for w in self.walls
+        ]
+        self._cpf: list[Vec3] = [(float(a), float(b), float(c)) for a, b, c in cp]
+        self._planar = bool(plant.planar)
+        self._h = float(scene.plane_height) if self._planar else 0.0
+        self._oiq, self._oiv = int(plant.object_iq), int(plant.object_iv)
+        self._zero = np.zeros(plant.model.nv)
+
+    # ------------------------------------------------------------------ object state
+    def object_pose(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
+        """Object rotation (row-major 9 floats) and CoM position [m] read off q (as Pinocchio's joint ``calc``).
+
+        Planar joint: q = (x, y, cos θ, sin θ) on the plane z = h (exact); free-flyer: q = (p, x, y, z, w) with
+        Eigen's quaternion-to-matrix formula (the one Pinocchio uses; no normalisation either).
+        """
+        i = self._oiq
+        if self._planar:
+            x, y, c, s = q[i : i + 4].tolist()
+            return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (x, y, self._h)
+        px, py, pz, qx, qy, qz, qw = q[i : i + 7].tolist()
+        tx, ty, tz = 2.0 * qx, 2.0 * qy, 2.0 * qz
+        twx, twy, twz = tx * qw, ty * qw, tz * qw
+        txx, txy, txz = tx * qx, ty * qx, tz * qx
+        tyy, tyz, tzz = ty * qy, tz * qy, tz * qz
+        return (
+            (
+                1.0 - (tyy + tzz),
+                txy - twz,
+                txz + twy,
+                txy + twz,
+                1.0 - (txx + tzz),
+                tyz - twx,
+                txz - twy,
+                tyz + twx,
+                1.0 - (txx + tyy),
+            ),
+            (px, py, pz),
+        )
+
+    def object_twist(self, R: Rot9, v: np.ndarray) -> tuple[float, ...]:
+        """Object (v_G, ω) world-aligned at the CoM, from the joint velocity (Pinocchio's LWA joint Jacobian)."""
+        i = self._oiv
+        if self._planar:
+            ux, uy, w = v[i : i + 3].tolist()
+            return (R[0] * ux + R[1] * uy, R[3] * ux + R[4] * uy, 0.0, 0.0, 0.0, w)
+        ux, uy, uz, wx, wy, wz = v[i : i + 6].tolist()
+        return (*rotate(R, ux, uy, uz), *rotate(R, wx, wy, wz))
+
+    # ------------------------------------------------------------------ forces
+    def generalized_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """``base`` + the springs' and contacts' generalised force at (q, v) (``base`` itself when there is none).
+
+        The hot path of every dynamics evaluation; ``base`` is not modified.
+        """
+        R, p = self.object_pose(q)
+        tw = self.object_twist(R, v) if self.springs else None
+        tau, wrench = self._springs(q, v, R, p, tw, base, None) if self.springs else (None, _NO_WRENCH)
+        if self.has_contacts:
+            wrench = self._add_contacts(v, R, p, tw, wrench, None)
+        return self._with_object_share(tau, base, R, wrench)
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
+        """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
+        R, p = self.object_pose(q)
+        tw = self.object_twist(R, v)
+        base = self._zero
+        compliant: dict[int, np.ndarray] = {}
+        tau, wrench = self._springs(q, v, R, p, tw, base, compliant) if self.springs else (None, _NO_WRENCH)
+        contact: list[np.ndarray] = []
+        if self.has_contacts:
+            wrench = self._add_contacts(v, R, p, tw, wrench, contact)
+        tau = self._with_object_share(tau, base, R, wrench)
+        points, total = (contact[0], contact[1]) if contact else (_EMPTY_POINTS, _ZERO6)
+        if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
+            oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
+        elif self._planar:
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array(p))
+        else:  # the same conversion as the free-flyer's
+            oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
+        return Interaction(
+            tau=tau.copy() if tau is base else tau,
+            compliant=compliant,
+            points=points,
+            contact=total,
+            oMo=oMo,
+            R=R,
+            p=p,
+            twist=np.array(tw),
+        )
+
+    def _springs(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        R: Rot9,
+        p: Vec3,
+        tw: tuple[float, ...] | None,
+        base: np.ndarray,
+        keep: dict[int, np.ndarray] | None,
+    ) -> tuple[np.ndarray, Wrench6]:
+        """The springs: ``base`` - Σ J_eᵀ W, and Σ W moved to the CoM (world-aligned); each W into ``keep``."""
+        model, data = self.plant.model, self.plant.data
+        _computeJointJacobians(model, data, q)
+        assert tw is not None
+        ox, oy, oz = p
+        vx, vy, vz, wx, wy, wz = tw
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
+        tau = base
+        for c in self.springs:
+            fid = c.fid
+            oMe = _updateFramePlacement(model, data, fid)
+            J_e = _getFrameJacobian(model, data, fid, _LWA)
+            ve = J_e.dot(v).tolist()
+            ex, ey, ez = oMe.translation.tolist()
+            rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
+            # velocity of the EE origin relative to the object's material point there (ω × r and R t inline:
+            # this loop runs at every dynamics evaluation)
+            u = (ve[0] - vx - (wy * rz - wz * ry), ve[1] - vy - (wz * rx - wx * rz), ve[2] - vz - (wx * ry - wy * rx))
+            t0, t1, t2 = c.tf
+            gx, gy, gz = (
+                R00 * t0 + R01 * t1 + R02 * t2,
+                R10 * t0 + R11 * t1 + R12 * t2,
+                R20 * t0 + R21 * t1 + R22 * t2,
+            )  # grasp origin from the CoM
+            W = c.wrench(R, (rx - gx, ry - gy, rz - gz), u, oMe, ve, tw)
+            if keep is not None:
+                keep[c.arm] = W
+            tau = tau - J_e.T.dot(W)
+            f0, f1, f2, m0, m1, m2 = W.tolist()
+            fx += f0
+            fy += f1
+            fz += f2
+            nx += m0 + ry * f2 - rz * f1
+            ny += m1 + rz * f0 - rx * f2
+            nz += m2 + rx * f1 - ry * f0
+        return tau, (fx, fy, fz, nx, ny, nz)
+
+    def _add_contacts(
+        self,
+        v: np.ndarray,
+        R: Rot9,
+        p: Vec3,
+        tw: tuple[float, ...] | None,
+        wrench: Wrench6,
+        keep: list[np.ndarray] | None,
+    ) -> Wrench6:
+        """``wrench`` + the contact wrench at the CoM; (points (K, 3), total (6,)) appended to ``keep`` if any acts."""
+        ox, oy, oz = p
+        rps: list[Vec3] | None = None
+        vps: list[Vec3] | None = None
+        Fp: list[list[float]] | None = None
+        for wpx, wpy, wpz, wnx, wny, wnz, reach, kw, bw, mu, eps2 in self._wallf:
+            if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
+                continue  # no contact point can be behind the wall
+            if rps is None:  # lever arms R_o c_i from the CoM, world frame
+                rps = rotate_points(R, self._cpf)
+            depths = [(wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz for r0, r1, r2 in rps]
+            if max(depths) <= 0.0:
+                continue
+            if vps is None:  # point velocities v_G + ω × r_i
+                if tw is None:
+                    tw = self.object_twist(R, v)
+                vx, vy, vz, wx, wy, wz = tw
+                vps = [
+                    (vx + (r1 * -wz + r2 * wy), vy + (r0 * wz + r2 * -wx), vz + (r0 * -wy + r1 * wx))
+                    for r0, r1, r2 in rps
+                ]
+            if Fp is None:
+                Fp = [[0.0, 0.0, 0.0] for _ in rps]
+            _wall_point_forces(depths, vps, Fp, (wnx, wny, wnz), kw, bw, mu, eps2)
+        if Fp is None:
+            return wrench
+        assert rps is not None
+        s0, s1, s2, c0, c1, c2 = _sum_at_com(rps, Fp)
+        if keep is not None:
+            keep += [np.array(Fp), np.array([s0, s1, s2, c0, c1, c2])]
+        fx, fy, fz, nx, ny, nz = wrench
+        return (fx + s0, fy + s1, fz + s2, nx + c0, ny + c1, nz + c2)
+
+    def _with_object_share(self, tau: np.ndarray | None, base: np.ndarray, R: Rot9, wrench: Wrench6) -> np.ndarray:
+        """``tau`` (None: ``base``) + the object joint's share Jᵀ (f, n), J = its LWA Jacobian at the CoM."""
+        fx, fy, fz, nx, ny, nz = wrench
+        if tau is None or tau is base:
+            if fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0:
+                return base  # nothing acts: Jᵀ 0 adds exact zeros
+            tau = base.copy()
+        i = self._oiv
+        if self._planar:
+            tau[i] += R[0] * fx + R[3] * fy
+            tau[i + 1] += R[1] * fx + R[4] * fy
+            tau[i + 2] += nz
+        else:
+            tau[i : i + 6] += (*rotate_transposed(R, fx, fy, fz), *rotate_transposed(R, nx, ny, nz))
+        return tau
+
+
+def _wall_point_forces(
+    depths: list[float],
+    vps: list[Vec3],
+    Fp: list[list[float]],
+    normal: Vec3,
+    kw: float,
+    bw: float,
+    mu: float,
+    eps2: float,
+) -> None:
+    """Add one wall's penalty force on each contact point behind it (depth > 0) into ``Fp`` [N]."""
+    wnx, wny, wnz = normal
+    for d, (p0, p1, p2), Fi in zip(depths, vps, Fp):
+        if d <= 0.0:
+            continue
+        vn = p0 * wnx + p1 * wny + p2 * wnz
+        fn = kw * d - bw * vn
+        if fn <= 0.0:
+            continue  # unilateral: the penalty does not pull
+        a0, a1, a2 = fn * wnx, fn * wny, fn * wnz
+        if mu > 0.0:  # regularised Coulomb friction against the tangential velocity
+            t0, t1, t2 = p0 - vn * wnx, p1 - vn * wny, p2 - vn * wnz
+            g = mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps2)
+            a0, a1, a2 = a0 - g * t0, a1 - g * t1, a2 - g * t2
+        Fi[0] += a0
+        Fi[1] += a1
+        Fi[2] += a2
+
+
+def _sum_at_com(rps: list[Vec3], Fp: list[list[float]]) -> Wrench6:
+    """Σ F_i and Σ r_i × F_i of point forces F_i at lever arms r_i (via the antisymmetric part of Σ r_i F_iᵀ)."""
+    s0 = s1 = s2 = m01 = m02 = m10 = m12 = m20 = m21 = 0.0
+    for (r0, r1, r2), (F0, F1, F2) in zip(rps, Fp):
+        s0 += F0
+        s1 += F1
+        s2 += F2
+        m01 += r0 * F1
+        m02 += r0 * F2
+        m10 += r1 * F0
+        m12 += r1 * F2
+        m20 += r2 * F0
+        m21 += r2 * F1
+    return (s0, s1, s2, m12 - m21, m20 - m02, m01 - m10)

@@ -1,0 +1,170 @@
+"""Fixed-step integrators of the constrained dynamics on the combined model's configuration manifold.
+
+``"euler"`` (semi-implicit Euler, one dynamics call per step, order 1), ``"rk2"`` (explicit midpoint, 2 calls,
+order 2) and ``"rk4"`` (classic Runge–Kutta, 4 calls, order 4). The Runge–Kutta schemes are in Munthe-Kaas form
+(q = q0 ⊕ Θ, Θ' = dexp⁻¹_Θ v, integrated in a vector space) so that the object's Lie-group joint keeps their
+order; :func:`dexp_inv` is the only place the object joint differs from a vector space.
+
+The accuracy of each scheme and step on Example 2 driven into the wall (impact included), against rk4 at a tenth
+of the step, is printed by ``python benchmarks/bench_plant.py --convergence``.
+
+Euler (the default) at 1 ms is good for plots and closed-loop behaviour; use ``integrator="rk4"`` where numbers
+are compared against closed forms or conservation laws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["INTEGRATORS", "Integrator", "dexp_inv", "euler_step", "rk2_step", "rk4_step"]
+
+Integrator = Literal["euler", "rk2", "rk4"]
+#: The valid integrator names.
+INTEGRATORS: tuple[str, ...] = ("euler", "rk2", "rk4")
+
+#: The dynamics at a stage: (q, v) -> dv/dt under the held applied torque.
+Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray]
+_integrate = pin.integrate
+
+
+def euler_step(model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+    """Semi-implicit Euler: v += dt a0, then q = q ⊕ dt v.
+
+    Args:
+        model: The combined model.
+        q: Configuration.
+        v: Velocity.
+        a0: dv/dt at (q, v).
+        dt: Step [s].
+
+    Returns:
+        (q, v) after the step.
+    """
+    v = v + dt * a0
+    return _integrate(model, q, dt * v), v
+
+
+def rk2_step(
+    model: pin.Model,
+    q: np.ndarray,
+    v: np.ndarray,
+    a0: np.ndarray,
+    dt: float,
+    accel: Dynamics,
+    object_v: slice,
+    planar: bool,
+) -> tuple[np.ndarray, ...]:
+    """Explicit midpoint (Runge–Kutta–Munthe-Kaas, order 2); arguments as :func:`rk4_step`."""
+    h = 0.5 * dt
+    th2 = h * v
+    v2 = v + h * a0
+    q2 = _integrate(model, q, th2)
+    a2 = accel(q2, v2)
+    return _integrate(model, q, dt * dexp_inv(th2, v2, object_v, planar)), v + dt * a2
+
+
+def rk4_step(
+    model: pin.Model,
+    q: np.ndarray,
+    v: np.ndarray,
+    a0: np.ndarray,
+    dt: float,
+    accel: Dynamics,
+    object_v: slice,
+    planar: bool,
+) -> tuple[np.ndarray, ...]:
+    """Classic Runge–Kutta in Munthe-Kaas form: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v.
+
+    Args:
+        model: The combined model.
+        q: Configuration.
+        v: Velocity.
+        a0: dv/dt at (q, v) (the first stage).
+        dt: Step [s].
+        accel: The dynamics at the later stages.
+        object_v: The object joint's slice of v.
+        planar: Whether the object joint is planar (SE(2)) rather than a free-flyer (SE(3)).
+
+    Returns:
+        (q, v) after the step.
+    """
+    h = 0.5 * dt
+    th2 = h * v
+    v2 = v + h * a0
+    q2 = _integrate(model, q, th2)
+    a2 = accel(q2, v2)
+    d2 = dexp_inv(th2, v2, object_v, planar)
+    th3 = h * d2
+    v3 = v + h * a2
+    q3 = _integrate(model, q, th3)
+    a3 = accel(q3, v3)
+    d3 = dexp_inv(th3, v3, object_v, planar)
+    th4 = dt * d3
+    v4 = v + dt * a3
+    q4 = _integrate(model, q, th4)
+    a4 = accel(q4, v4)
+    d4 = dexp_inv(th4, v4, object_v, planar)
+    c = dt / 6.0
+    # dt/6 (((v + 2 d2) + 2 d3) + d4) and dt/6 (((a0 + 2 a2) + 2 a3) + a4) in place, in this order
+    # (the two-Panda run amplifies a reordered sum's round-off to ~1e-6 in a second)
+    d2 *= 2.0
+    d2 += v
+    d3 *= 2.0
+    d2 += d3
+    d2 += d4
+    d2 *= c
+    q = _integrate(model, q, d2)
+    a2 *= 2.0
+    a2 += a0
+    a3 *= 2.0
+    a2 += a3
+    a2 += a4
+    a2 *= c
+    return q, v + a2
+
+
+def dexp_inv(theta: np.ndarray, v: np.ndarray, object_v: slice, planar: bool) -> np.ndarray:
+    """Θ' = J(Θ)⁻¹ v with J = ∂(q ⊕ Θ)/∂Θ (Pinocchio's ``dIntegrate``, ARG1).
+
+    Only the object joint (SE(3) or SE(2), entries ``object_v``) differs from the identity; there J⁻¹ v = v + ½
+    [Θ, v] + 1/12 [Θ, [Θ, v]] + O(|Θ|⁴ |v|) (the dexp⁻¹ series, B₄ terms dropped; Θ = O(dt), so RK4 keeps order 4).
+    """
+    sl = object_v
+    out = v.copy()
+    if planar:
+        tx, ty, tw = theta[sl].tolist()
+        ux, uy, uw = v[sl].tolist()
+        # [Θ, v] for planar motions (ρ=(tx,ty,0), φ=(0,0,tw)): linear φ×u + ρ×ω, angular 0
+        a0, a1 = -tw * uy + ty * uw, tw * ux - tx * uw
+        b0, b1 = -tw * a1, tw * a0  # [Θ, [Θ, v]]: the angular part of [Θ, v] is zero
+        out[sl] = [ux + 0.5 * a0 + b0 / 12.0, uy + 0.5 * a1 + b1 / 12.0, uw]
+        return out
+    r0, r1, r2, p0, p1, p2 = theta[sl].tolist()
+    v0, v1, v2, w0, w1, w2 = v[sl].tolist()
+    # c = [Θ, v] and e = [Θ, c], the spatial motion cross product [t, u] = (φ×v + ρ×ω, φ×ω) for
+    # t = (ρ, φ), u = (v, ω)
+    c0, c1, c2 = (
+        p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1,
+        p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2,
+        p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0,
+    )
+    c3, c4, c5 = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
+    e0, e1, e2 = (
+        p1 * c2 - p2 * c1 + r1 * c5 - r2 * c4,
+        p2 * c0 - p0 * c2 + r2 * c3 - r0 * c5,
+        p0 * c1 - p1 * c0 + r0 * c4 - r1 * c3,
+    )
+    e3, e4, e5 = p1 * c5 - p2 * c4, p2 * c3 - p0 * c5, p0 * c4 - p1 * c3
+    out[sl] = (
+        v0 + 0.5 * c0 + e0 / 12.0,
+        v1 + 0.5 * c1 + e1 / 12.0,
+        v2 + 0.5 * c2 + e2 / 12.0,
+        w0 + 0.5 * c3 + e3 / 12.0,
+        w1 + 0.5 * c4 + e4 / 12.0,
+        w2 + 0.5 * c5 + e5 / 12.0,
+    )
+    return out

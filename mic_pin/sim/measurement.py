@@ -1,0 +1,107 @@
+"""What the controller is given: the wrist wrenches of the grasps and the (optionally noisy) sensor readings.
+
+At each control tick the sensors read the state *before* the new command acts: the wrist wrenches of rigid /
+pivot grasps come from the constraint forces ``data.lambda_c`` at the current state under the torque applied just
+before the tick (:meth:`MeasurementModel.constraint_wrenches`); those of compliant grasps from the spring-damper
+(:class:`mic_pin.sim.forces.Interaction`). The controller receives a :class:`mic_pin.core.control.Measurement`
+(:meth:`MeasurementModel.measure`) and never the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.core.control import Measurement
+from mic_pin.sim.forces import Interaction
+from mic_pin.sim.model import PlantModel
+from mic_pin.sim.rotations import Rot9, compose, cross, rotate
+from mic_pin.sim.scene import Scene
+from mic_pin.sim.sensors import Sensors
+
+__all__ = ["MeasurementModel"]
+
+
+class MeasurementModel:
+    """Wrist wrenches from the constraint forces, and the measurement the sensors make of a state.
+
+    Args:
+        plant: The combined model (``data.lambda_c`` and the constraint datas are read after each dynamics call).
+        scene: The scene (the grasp placements).
+        sensors: The sensor models (noise).
+    """
+
+    def __init__(self, plant: PlantModel, scene: Scene, sensors: Sensors) -> None:
+        self.plant = plant
+        self.sensors = sensors
+        self._noisy = sensors.noise.active
+        # per constraint: arm, first row in lambda_c, the grasp rotation (None: identity), 6-D, its data
+        self._cinfo: list[tuple[int, int, Rot9 | None, bool, Any]] = []
+        for arm, row, cm, cd in zip(
+            plant.constraint_grasps, plant.constraint_rows, plant.constraint_models, plant.constraint_datas
+        ):
+            R = scene.grasps[arm].placement.rotation
+            G = None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1))
+            self._cinfo.append((arm, row, G, cm.type == pin.ContactType.CONTACT_6D, cd))
+
+    def constraint_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
+        """Constraint wrenches on the object, world-aligned at the EE origin, into ``out`` (per arm).
+
+        Returns the largest grasp residual (position [m], rotation [rad]). ``R_o``: the object rotation, row-major.
+
+        ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; its moment is carried to
+        the EE origin, which differs from the grasp origin by the constraint residual only (Pinocchio's
+        ``contact_placement_error``, whose linear part is R_gᵀ (p_grasp - p_EE) to first order).
+        """
+        lam = self.plant.data.lambda_c.tolist()
+        pos = rot = 0.0
+        for arm, row, G, is6, cd in self._cinfo:
+            R = R_o if G is None else compose(R_o, G)
+            f0, f1, f2 = rotate(R, *lam[row : row + 3])
+            e0, e1, e2, e3, e4, e5 = cd.contact_placement_error.vector.tolist()
+            dx, dy, dz = rotate(R, e0, e1, e2)
+            pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
+            n0, n1, n2 = cross(dx, dy, dz, f0, f1, f2)
+            if is6:
+                m0, m1, m2 = rotate(R, *lam[row + 3 : row + 6])
+                n0 += m0
+                n1 += m1
+                n2 += m2
+                rot = max(rot, math.sqrt(e3 * e3 + e4 * e4 + e5 * e5))
+            out[arm] = np.array([f0, f1, f2, n0, n1, n2])
+        return pos, rot
+
+    def measure(
+        self, t: float, q: np.ndarray, v: np.ndarray, frc: Interaction, wrist_true: dict[int, np.ndarray]
+    ) -> Measurement:
+        """The controller's :class:`~mic_pin.core.control.Measurement` of the state (q, v) at time ``t`` [s].
+
+        Args:
+            t: Time [s].
+            q: Combined configuration.
+            v: Combined velocity.
+            frc: The interaction at (q, v) (object pose and twist).
+            wrist_true: Per arm, the true wrist wrench (f, n) on the object, world-aligned at the EE origin.
+        """
+        arms = self.plant.arms
+        if not self._noisy:
+            qc, vc = q.copy(), v.copy()
+            return Measurement(
+                t=t,
+                q=[qc[a.q_index] for a in arms],
+                v=[vc[a.v_index] for a in arms],
+                object_pose=frc.oMo,
+                object_twist=frc.twist.copy(),
+                wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))],
+            )
+        qs, vs = [], []
+        for a in arms:
+            qm, vm = self.sensors.joints(q[a.q_index], v[a.v_index])
+            qs.append(qm)
+            vs.append(vm)
+        pose, twist = self.sensors.object(frc.oMo, frc.twist, self.plant.planar)
+        wr = [self.sensors.wrench(wrist_true[i]) for i in range(len(arms))]
+        return Measurement(t=t, q=qs, v=vs, object_pose=pose, object_twist=twist, wrist_wrenches=wr)
