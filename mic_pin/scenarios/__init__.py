@@ -1,9 +1,22 @@
 """Scenarios: a cooperative task (scene + reference + controller factories), ready-made scenes and tasks, metrics.
 
+- :mod:`~mic_pin.scenarios.task`: :class:`CooperativeTask`, :func:`run_task` -> :class:`TaskRun`;
+- :mod:`~mic_pin.scenarios.metrics`: :class:`TaskSeries`, :class:`TaskMetrics` and the functions that score a run;
+- :mod:`~mic_pin.scenarios.scenes`: ready-made scenes (Example 2, Pandas and a box) with a consistent initial state;
+- :mod:`~mic_pin.scenarios.wall_tasks`: ready-made tasks on them (Pandas push a box into a wall).
+
 This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.viz` and below the applications
 (:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
 """
 
+from mic_pin.scenarios.metrics import (
+    TaskMetrics,
+    TaskSeries,
+    ee_positions,
+    evaluate_run,
+    internal_force_series,
+    task_series,
+)
 from mic_pin.scenarios.scenes import (
     PAPER_EXAMPLE2_INITIAL,
     SceneSetup,
@@ -15,19 +28,11 @@ from mic_pin.scenarios.task import (
     CONTROLLER_KINDS,
     ControllerKind,
     CooperativeTask,
-    TaskMetrics,
     TaskRun,
-    TaskSeries,
     default_gains,
-    ee_positions,
-    evaluate_run,
-    internal_force_series,
     run_task,
-    task_series,
-    three_panda_wall_task,
-    two_panda_wall_task,
-    wall_push_goal,
 )
+from mic_pin.scenarios.wall_tasks import three_panda_wall_task, two_panda_wall_task, wall_push_goal
 
 __all__ = [
     "CONTROLLER_KINDS",

@@ -128,9 +128,9 @@ def panda_box_scene(
     gravity: float = 9.81,
     with_geometry: bool = False,
 ) -> SceneSetup:
-    """Two Pandas facing each other across a box (rigid grasps on its ±y faces), optionally a third one behind it
-    holding its top face; a wall ahead (+x), gravity on.
+    """Two Pandas facing each other across a box, a wall ahead (+x), gravity on; optionally a third Panda behind it.
 
+    The two hold the box by rigid grasps on its ±y faces, the third one (with ``third_base_x``) its top face.
     Arm 0's base is at (0, -base_separation/2, 0) facing +y, arm 1's at (0, +base_separation/2, 0) facing -y
     (rotated ±90° about z). The box (homogeneous, ``box_size`` [m], ``box_mass`` [kg]) sits at ``box_position``;
     each side hand's TCP frame is welded to the centre of a ±y face, its approach axis (z) pointing into the box and

@@ -1,0 +1,302 @@
+"""Scores of a recorded task run: derived series (:class:`TaskSeries`) and metrics (:class:`TaskMetrics`).
+
+The metrics (units in brackets):
+
+- object position error ``||p_ref - p||`` [m] (RMS over the run, RMS before the first contact, final) and
+  orientation error ``||log3(R_ref R^T)||`` [rad];
+- EE position error of each arm against its reference from the grasp constraints (25) [m] (worst arm);
+- contact force: peak norm [N], steady normal force (mean over the last ``steady_window`` seconds) [N] and the
+  impedance's prediction for it (:meth:`mic_pin.scenarios.CooperativeTask.predicted_steady_force`);
+- internal force: the null-space part (1 - G#G) F_e of the measured wrist wrenches, moved to the grasp points and
+  written in grasp components; its force rows' norm [N] (two arms squeezing with ±s along their grasp axis give
+  sqrt(2) s) and moment rows' norm [N m];
+- stability: the run completed, the object came to rest (speed below ``rest_speed``) and the contact force settled
+  over the steady window: a contact present at its start is never lost in it, and the mean normal force of its two
+  halves differ by less than 5 % (or 1 N). (A drift or a chatter fails it; zero-mean sensor noise does not.)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp_matrix import GraspMap
+from mic_pin.core.trajectory import ee_reference
+from mic_pin.core.wrenches import shift_wrench
+
+if TYPE_CHECKING:
+    from mic_pin.core.robots import Robot
+    from mic_pin.scenarios.task import CooperativeTask
+    from mic_pin.sim import SimResult
+
+__all__ = [
+    "TaskMetrics",
+    "TaskSeries",
+    "ee_positions",
+    "evaluate_run",
+    "internal_force_series",
+    "task_series",
+]
+
+
+@dataclass(frozen=True)
+class TaskMetrics:
+    """Scores of one run (see the module docstring for the definitions).
+
+    Attributes:
+        completed: The simulation reached its end (no divergence / constraint violation).
+        stable: Completed, at rest at the end, contact force settled.
+        error: The simulation error's message when not completed.
+        object_error_rms: RMS object position error over the run [m].
+        object_error_rms_free: RMS object position error before the first contact [m] (whole run without one).
+        object_error_final: Object position error at the end [m].
+        object_rotation_error_rms: RMS object orientation error [rad].
+        object_rotation_error_final: [rad].
+        ee_error_rms: Largest over the arms of the RMS EE position error [m].
+        ee_error_rms_free: The same before the first contact [m].
+        ee_error_final: Largest EE position error at the end [m].
+        t_contact: First time the contact force exceeds 1 N [s], or None.
+        contact_force_peak: Largest contact force norm [N].
+        contact_force_steady: Mean normal contact force over the steady window [N].
+        contact_force_predicted: The impedance's prediction of it [N] (None when undefined).
+        contact_force_spread: Peak-to-peak normal force over the steady window [N].
+        internal_force_rms: RMS of the internal force (force rows) over the run [N].
+        internal_force_peak: [N].
+        internal_force_steady: Mean over the steady window [N].
+        internal_moment_peak: Largest internal moment (moment rows) [N m].
+        final_speed: Object CoM speed at the end [m/s].
+        contact_losses: Times the contact was lost (after the first contact).
+        torque_saturated: Any commanded joint torque beyond the actuator limit.
+        wall_time: Simulation wall time [s].
+    """
+
+    completed: bool
+    stable: bool
+    error: str | None
+    object_error_rms: float
+    object_error_rms_free: float
+    object_error_final: float
+    object_rotation_error_rms: float
+    object_rotation_error_final: float
+    ee_error_rms: float
+    ee_error_rms_free: float
+    ee_error_final: float
+    t_contact: float | None
+    contact_force_peak: float
+    contact_force_steady: float
+    contact_force_predicted: float | None
+    contact_force_spread: float
+    internal_force_rms: float
+    internal_force_peak: float
+    internal_force_steady: float
+    internal_moment_peak: float
+    final_speed: float
+    contact_losses: int
+    torque_saturated: bool
+    wall_time: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-serialisable (floats, bools, None)."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TaskSeries:
+    """Derived time series of one run (time along axis 0).
+
+    Attributes:
+        t: Time [s], (T,).
+        object_error: Object position error p_ref - p [m], (T, 3).
+        object_rotation_error: log3(R_ref R^T) [rad], (T, 3).
+        ee_error: Per arm, EE position error norm [m], (T, n).
+        contact_normal: Normal contact force on the object (along the wall's outward normal) [N], (T,).
+        internal_force: Norm of the internal force rows [N], (T,).
+        internal_moment: Norm of the internal moment rows [N m], (T,).
+    """
+
+    t: np.ndarray
+    object_error: np.ndarray
+    object_rotation_error: np.ndarray
+    ee_error: np.ndarray
+    contact_normal: np.ndarray
+    internal_force: np.ndarray
+    internal_moment: np.ndarray
+
+
+def task_series(task: CooperativeTask, result: SimResult) -> TaskSeries:
+    """The derived series of a recorded run (see :class:`TaskSeries`)."""
+    t = np.asarray(result["t"], dtype=float)
+    T = t.shape[0]
+    pos = np.asarray(result["object_position"], dtype=float)
+    quat = np.asarray(result["object_quaternion"], dtype=float)
+    rots = _rotations(quat)
+    refs = [task.trajectory.sample(float(tk)) for tk in t]
+    e_obj = np.array([r.position for r in refs]) - pos if T else np.zeros((0, 3))
+    e_rot = np.array([pin.log3(r.rotation @ R.T) for r, R in zip(refs, rots)]) if T else np.zeros((0, 3))
+    n = task.n_arms
+    ee_pos = ee_positions(result, task.scene.robots)
+    ee = np.zeros((T, n))
+    for i, g in enumerate(task.scene.grasps):
+        p_ref = np.array([ee_reference(r, g).position for r in refs]).reshape(T, 3)
+        ee[:, i] = np.linalg.norm(p_ref - ee_pos[i], axis=1)
+    wall = task.wall
+    cf = np.asarray(result["contact_force"], dtype=float)
+    fn = cf[:, :3] @ wall.normal if wall is not None else np.linalg.norm(cf[:, :3], axis=1)
+    f_int, n_int = internal_force_series(task.scene.grasps, result, ee_pos)
+    return TaskSeries(
+        t=t,
+        object_error=e_obj,
+        object_rotation_error=e_rot,
+        ee_error=ee,
+        contact_normal=fn,
+        internal_force=f_int,
+        internal_moment=n_int,
+    )
+
+
+def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]:
+    """Per arm, the EE frame origin [m] in the world at every recorded tick (forward kinematics of ``q{i}``)."""
+    out = []
+    for i, robot in enumerate(robots):
+        data = robot.model.createData()
+        q = np.asarray(result[f"q{i}"], dtype=float)
+        pts = np.zeros((q.shape[0], 3))
+        for k in range(q.shape[0]):
+            pin.forwardKinematics(robot.model, data, q[k])
+            pts[k] = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id).translation
+        out.append(pts)
+    return out
+
+
+def internal_force_series(
+    grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Norms of the force and moment rows of (1 - G#G) F_e for the measured wrist wrenches, per tick.
+
+    Each measured wrench (on the object, at EE i's origin, world-aligned) is moved to its grasp point at the
+    measured object pose and written in that grasp's components; G is built from the true grasps (unit weights).
+
+    Args:
+        grasps: The grasps (true placements).
+        result: The recorded run (``t``, ``object_position``, ``object_quaternion``, ``wrist_wrench{i}``).
+        ee_pos: Per arm, its EE origin [m] at every tick (:func:`ee_positions`).
+
+    Returns:
+        (internal force [N], internal moment [N m]), each (T,).
+    """
+    t = np.asarray(result["t"])
+    T = t.shape[0]
+    gmap = GraspMap(list(grasps), task="full")
+    pos = np.asarray(result["object_position"], dtype=float)
+    quat = np.asarray(result["object_quaternion"], dtype=float)
+    wr = [np.asarray(result[f"wrist_wrench{i}"], dtype=float) for i in range(len(grasps))]
+    f_out, n_out = np.zeros(T), np.zeros(T)
+    lin_mask = np.concatenate([np.arange(sl.stop - sl.start) < 3 for sl in gmap.slices])
+    for k, R in enumerate(_rotations(quat)):
+        gm = gmap.update(pin.SE3(R, pos[k]))
+        comps = []
+        for i in range(len(grasps)):
+            w_g = shift_wrench(wr[i][k], ee_pos[i][k], pos[k] + gm.lever_arms[i])  # from the EE to the grasp point
+            comps.append(gm.bases[i].T @ w_g)
+        f_int = gm.project(np.concatenate(comps))
+        f_out[k] = float(np.linalg.norm(f_int[lin_mask]))
+        n_out[k] = float(np.linalg.norm(f_int[~lin_mask]))
+    return f_out, n_out
+
+
+def _rotations(quat: np.ndarray) -> list[np.ndarray]:
+    """Rotation matrices of recorded quaternions (x, y, z, w) ((T, 4)), normalised first."""
+    return [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix() for q in quat]
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
+
+
+def _mean(x: np.ndarray) -> float:
+    return float(np.mean(x)) if x.size else math.nan
+
+
+def _final(x: np.ndarray) -> float:
+    return float(x[-1]) if x.size else math.nan
+
+
+def _peak(x: np.ndarray) -> float:
+    return float(np.max(x)) if x.size else math.nan
+
+
+def evaluate_run(
+    task: CooperativeTask,
+    result: SimResult,
+    series: TaskSeries | None = None,
+    *,
+    error: str | None = None,
+    predicted: float | None = None,
+    steady_window: float = 0.3,
+    rest_speed: float = 5e-3,
+    wall_time: float = math.nan,
+) -> TaskMetrics:
+    """Score a recorded run (see :class:`TaskMetrics`)."""
+    s = series if series is not None else task_series(task, result)
+    t = s.t
+    completed = error is None and bool(result.metadata.get("completed", True))
+    e = np.linalg.norm(s.object_error, axis=1)
+    er = np.linalg.norm(s.object_rotation_error, axis=1)
+    cf = np.asarray(result["contact_force"], dtype=float)
+    fnorm = np.linalg.norm(cf[:, :3], axis=1)
+    touching = fnorm > 1.0
+    k_c = int(np.argmax(touching)) if touching.any() else None
+    free = slice(0, k_c if k_c is not None else len(t))
+    steady = t >= t[-1] - steady_window if len(t) else np.zeros(0, dtype=bool)
+    fn_steady = s.contact_normal[steady]
+    losses = 0
+    if k_c is not None:
+        tc = touching[k_c:]
+        losses = int(np.sum(tc[:-1] & ~tc[1:]))
+    speed = float(np.linalg.norm(np.asarray(result["object_twist"])[-1, :3])) if len(t) else math.nan
+    mean_fn = _mean(fn_steady)
+    spread = float(np.ptp(fn_steady)) if fn_steady.size else math.nan
+    settled = False
+    if fn_steady.size >= 2:
+        half = fn_steady.size // 2
+        drift = abs(float(np.mean(fn_steady[half:])) - float(np.mean(fn_steady[:half])))
+        steady_touch = touching[steady]
+        kept = bool(steady_touch.all() or not steady_touch[0])
+        settled = kept and drift <= max(1.0, 0.05 * abs(mean_fn))
+    sat = False
+    for i in range(task.n_arms):
+        lim = task.scene.torque_limits(i)
+        sat = sat or bool(np.any(np.abs(np.asarray(result[f"tau_cmd{i}"])) > lim))
+    ee_free = s.ee_error[free]
+    return TaskMetrics(
+        completed=completed,
+        stable=bool(completed and speed < rest_speed and settled),
+        error=error,
+        object_error_rms=_rms(e),
+        object_error_rms_free=_rms(e[free]),
+        object_error_final=_final(e),
+        object_rotation_error_rms=_rms(er),
+        object_rotation_error_final=_final(er),
+        ee_error_rms=float(max(_rms(s.ee_error[:, i]) for i in range(task.n_arms))),
+        ee_error_rms_free=float(max(_rms(ee_free[:, i]) for i in range(task.n_arms))),
+        ee_error_final=float(np.max(s.ee_error[-1])) if len(t) else math.nan,
+        t_contact=None if k_c is None else float(t[k_c]),
+        contact_force_peak=float(np.max(fnorm)) if fnorm.size else 0.0,
+        contact_force_steady=mean_fn,
+        contact_force_predicted=predicted,
+        contact_force_spread=spread,
+        internal_force_rms=_rms(s.internal_force),
+        internal_force_peak=_peak(s.internal_force),
+        internal_force_steady=_mean(s.internal_force[steady]),
+        internal_moment_peak=_peak(s.internal_moment),
+        final_speed=speed,
+        contact_losses=losses,
+        torque_saturated=sat,
+        wall_time=float(wall_time),
+    )
