@@ -28,6 +28,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 from mic_pin.exceptions import InvalidInputError, SimulationError
 from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
+from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
 
 if TYPE_CHECKING:
@@ -215,8 +216,7 @@ class CooperativeTask:
         pts = np.asarray(self.scene.contact_points, dtype=float).reshape(-1, 3)
         if pts.shape[0] == 0:
             return 0
-        R = self.initial_state.object_pose.rotation
-        depth = wall.penetration(self.initial_state.object_pose.translation + pts @ R.T)
+        depth = wall.penetration(points_in_world(self.initial_state.object_pose, pts))
         return int(np.sum(depth > depth.max() - 1e-9))
 
 

@@ -17,6 +17,7 @@ from mic_pin.core.trajectory import PointToPoint
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios.scenes import SceneSetup, panda_box_scene
 from mic_pin.scenarios.task import CooperativeTask, default_gains
+from mic_pin.sim.scene import points_in_world
 
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
@@ -33,7 +34,7 @@ def wall_push_goal(start: pin.SE3, wall: Wall, contact_points: np.ndarray, depth
     pts = np.asarray(contact_points, dtype=float).reshape(-1, 3)
     if pts.shape[0] == 0:
         raise InvalidInputError("wall_push_goal needs contact points", name="contact_points")
-    penetration = float(np.max(wall.penetration(start.translation + pts @ start.rotation.T)))  # < 0: a gap
+    penetration = float(np.max(wall.penetration(points_in_world(start, pts))))  # < 0: a gap
     shift = (-penetration + float(depth)) * (-wall.normal)
     return pin.SE3(start.rotation.copy(), start.translation + shift)
 

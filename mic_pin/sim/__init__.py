@@ -27,7 +27,7 @@ from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities
 from mic_pin.sim.integrators import Integrator
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
-from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
+from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall, points_in_world
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.simulator import Evaluation, Simulator, ZeroTorque
 from mic_pin.sim.state import State
@@ -53,5 +53,6 @@ __all__ = [
     "butterworth2_step",
     "consistent_velocities",
     "library_versions",
+    "points_in_world",
     "solve_grasp_configuration",
 ]

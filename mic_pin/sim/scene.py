@@ -23,9 +23,14 @@ from mic_pin.core.robots import Robot, load_robot
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
 from mic_pin.validation import as_positive, as_unit_vector, as_vector
 
-__all__ = ["Actuator", "ArmSpec", "FilterOrder", "Scene", "Wall"]
+__all__ = ["Actuator", "ArmSpec", "FilterOrder", "Scene", "Wall", "points_in_world"]
 
 FilterOrder = Literal["filter_then_saturate", "saturate_then_filter"]
+
+
+def points_in_world(pose: pin.SE3, points: np.ndarray) -> np.ndarray:
+    """World positions [m] of object-frame points ((K, 3), e.g. the contact points) at the object pose ``pose``."""
+    return pose.translation + points @ pose.rotation.T
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
-from mic_pin.sim.scene import Scene
+from mic_pin.sim.scene import Scene, points_in_world
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
@@ -252,6 +252,10 @@ class Simulator:
         out[: self._n_tau] = tau_arms
         return out
 
+    def _applied_full(self, cmd: np.ndarray) -> np.ndarray:
+        """The actuators' output for the held command ``cmd``, as a generalised force of the combined model."""
+        return self._full(self.actuators.output(cmd))
+
     def _constrained_tick(
         self,
         q: np.ndarray,
@@ -326,7 +330,7 @@ class Simulator:
                 th = pin.log3(oMg.rotation.T @ oMe.rotation)
                 e += 0.5 * float(th @ (c.Kr * th))
         if self.forces.has_contacts:
-            P = self.forces.contact_points @ oMo.rotation.T + oMo.translation
+            P = points_in_world(oMo, self.forces.contact_points)
             for wall in self.forces.walls:
                 depth = np.maximum(wall.penetration(P), 0.0)
                 e += 0.5 * wall.stiffness * float(depth @ depth)
@@ -340,12 +344,12 @@ class Simulator:
         accel, tau_of = self._accel, self.forces.generalized_force
         applied: np.ndarray | None = None
         if a0 is None:
-            applied = self._full(self.actuators.output(cmd))
+            applied = self._applied_full(cmd)
             a0 = accel(q, v, tau_of(q, v, applied) if tau_ext is None else applied + tau_ext)
         if self.integrator == "euler":
             q, v = euler_step(self.model, q, v, a0, self.dt)
         else:
-            held = self._full(self.actuators.output(cmd)) if applied is None else applied
+            held = self._applied_full(cmd) if applied is None else applied
 
             def stage(qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
                 return accel(qs, vs, tau_of(qs, vs, held))
