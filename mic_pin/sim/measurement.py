@@ -18,7 +18,7 @@ import pinocchio as pin
 from mic_pin.core.control import Measurement
 from mic_pin.sim.forces import Interaction
 from mic_pin.sim.model import PlantModel
-from mic_pin.sim.rotations import Rot9, compose, cross, rotate
+from mic_pin.sim.rotations import Rot9, compose
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import Sensors
 
@@ -38,6 +38,8 @@ class MeasurementModel:
         self.plant = plant
         self.sensors = sensors
         self._noisy = sensors.noise.active
+        self._q_index = [a.q_index for a in plant.arms]
+        self._v_index = [a.v_index for a in plant.arms]
         # per constraint: arm, first row in lambda_c, the grasp rotation (None: identity), 6-D, its data
         self._cinfo: list[tuple[int, int, Rot9 | None, bool, Any]] = []
         for arm, row, cm, cd in zip(
@@ -58,18 +60,27 @@ class MeasurementModel:
         """
         lam = self.plant.data.lambda_c.tolist()
         pos = rot = 0.0
-        for arm, row, G, is6, cd in self._cinfo:
-            R = R_o if G is None else compose(R_o, G)
-            f0, f1, f2 = rotate(R, *lam[row : row + 3])
+        for arm, row, G, is6, cd in self._cinfo:  # 3-vector algebra inline: this runs at every control tick
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = R_o if G is None else compose(R_o, G)
+            l0, l1, l2 = lam[row : row + 3]
+            f0, f1, f2 = (
+                R00 * l0 + R01 * l1 + R02 * l2,
+                R10 * l0 + R11 * l1 + R12 * l2,
+                R20 * l0 + R21 * l1 + R22 * l2,
+            )
             e0, e1, e2, e3, e4, e5 = cd.contact_placement_error.vector.tolist()
-            dx, dy, dz = rotate(R, e0, e1, e2)
+            dx, dy, dz = (
+                R00 * e0 + R01 * e1 + R02 * e2,
+                R10 * e0 + R11 * e1 + R12 * e2,
+                R20 * e0 + R21 * e1 + R22 * e2,
+            )
             pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
-            n0, n1, n2 = cross(dx, dy, dz, f0, f1, f2)
+            n0, n1, n2 = dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0
             if is6:
-                m0, m1, m2 = rotate(R, *lam[row + 3 : row + 6])
-                n0 += m0
-                n1 += m1
-                n2 += m2
+                l3, l4, l5 = lam[row + 3 : row + 6]
+                n0 += R00 * l3 + R01 * l4 + R02 * l5
+                n1 += R10 * l3 + R11 * l4 + R12 * l5
+                n2 += R20 * l3 + R21 * l4 + R22 * l5
                 rot = max(rot, math.sqrt(e3 * e3 + e4 * e4 + e5 * e5))
             out[arm] = np.array([f0, f1, f2, n0, n1, n2])
         return pos, rot
@@ -86,22 +97,22 @@ class MeasurementModel:
             frc: The interaction at (q, v) (object pose and twist).
             wrist_true: Per arm, the true wrist wrench (f, n) on the object, world-aligned at the EE origin.
         """
-        arms = self.plant.arms
+        n = len(self._q_index)
         if not self._noisy:
             qc, vc = q.copy(), v.copy()
             return Measurement(
                 t=t,
-                q=[qc[a.q_index] for a in arms],
-                v=[vc[a.v_index] for a in arms],
+                q=[qc[i] for i in self._q_index],
+                v=[vc[i] for i in self._v_index],
                 object_pose=frc.oMo,
                 object_twist=frc.twist.copy(),
-                wrist_wrenches=[wrist_true[i].copy() for i in range(len(arms))],
+                wrist_wrenches=[wrist_true[i].copy() for i in range(n)],
             )
         qs, vs = [], []
-        for a in arms:
-            qm, vm = self.sensors.joints(q[a.q_index], v[a.v_index])
+        for iq, iv in zip(self._q_index, self._v_index):
+            qm, vm = self.sensors.joints(q[iq], v[iv])
             qs.append(qm)
             vs.append(vm)
         pose, twist = self.sensors.object(frc.oMo, frc.twist, self.plant.planar)
-        wr = [self.sensors.wrench(wrist_true[i]) for i in range(len(arms))]
+        wr = [self.sensors.wrench(wrist_true[i]) for i in range(n)]
         return Measurement(t=t, q=qs, v=vs, object_pose=pose, object_twist=twist, wrist_wrenches=wr)

@@ -1,16 +1,17 @@
 """Rotation arithmetic of the plant's hot path: row-major 3x3 rotations as 9-float tuples, 3-vectors as floats.
 
-The force model and the wrist-wrench readout run at every dynamics evaluation on a handful of 3-vectors, where a
-numpy call costs more than the arithmetic; these helpers keep that arithmetic in one place (each written once, in
-the order of operations the recorded series depend on). :func:`quaternions_xyzw` is the recorder's vectorised
-rotation-to-quaternion conversion.
+The force model runs at every dynamics evaluation and the wrist-wrench readout at every control tick, on a handful
+of 3-vectors, where a numpy call costs more than the arithmetic: these helpers keep that arithmetic on floats, in
+the order of operations the recorded series depend on (where even a function call per 3-vector counts, the loops
+write the same products inline). :func:`quaternions_xyzw` is the recorder's vectorised rotation-to-quaternion
+conversion.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Rot9", "compose", "cross", "quaternions_xyzw", "rotate", "rotate_points", "rotate_transposed"]
+__all__ = ["Rot9", "compose", "quaternions_xyzw", "rotate", "rotate_points", "rotate_transposed"]
 
 #: A rotation matrix, row-major: (R00, R01, R02, R10, R11, R12, R20, R21, R22).
 Rot9 = tuple[float, ...]
@@ -52,11 +53,6 @@ def compose(A: Rot9, B: Rot9) -> Rot9:
         a20 * b01 + a21 * b11 + a22 * b21,
         a20 * b02 + a21 * b12 + a22 * b22,
     )
-
-
-def cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> Vec3:
-    """The cross product a × b of two 3-vectors given by their components."""
-    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 def quaternions_xyzw(R: np.ndarray) -> np.ndarray:
