@@ -113,34 +113,36 @@ class Spring:
             rot=rot,
         )
 
-    def wrench(self, R: Rot9, d: Vec3, u: Vec3, oMe: pin.SE3, ve: list[float], tw: tuple[float, ...]) -> np.ndarray:
-        """The wrench (f, n) the spring applies on the object at the EE origin, world-aligned [N, N m].
+    def grasp_rotation(self, R: Rot9) -> np.ndarray:
+        """R_g = R_o R_grasp: the grasp frame's orientation in the world for the object rotation ``R`` (row-major)."""
+        return np.array(R).reshape(3, 3) @ self.R
+
+    def anisotropic_wrench(self, R: Rot9, d: Vec3, u: Vec3) -> np.ndarray:
+        """The linear part (f, 0) of the wrench on the object, for a spring that is not isotropic [N].
+
+        f = R_g (K (R_gᵀ d - l_free) + D R_gᵀ u), with d the EE origin from the grasp origin [m] and u the EE
+        origin's velocity relative to the object's material point there [m/s], both world frame. (The isotropic
+        spring, f = k d + b u, is written in :class:`InteractionModel`'s force loop.)
+        """
+        R_g = self.grasp_rotation(R)
+        f = R_g @ (self.K * (R_g.T @ np.array(d) - self.l0) + self.D * (R_g.T @ np.array(u)))
+        W = np.zeros(6)
+        W[:3] = f
+        return W
+
+    def add_moment(self, W: np.ndarray, R: Rot9, oMe: pin.SE3, ve: list[float], tw: tuple[float, ...]) -> None:
+        """Set the rotational part n = R_g (K_r log3(R_gᵀ R_e) + D_r R_gᵀ (ω_e − ω)) of the wrench ``W`` [N m].
 
         Args:
+            W: The wrench (f, n) on the object, world-aligned; its n is written.
             R: The object rotation, row-major.
-            d: EE origin minus grasp origin, world frame [m].
-            u: EE origin velocity relative to the object's material point there [m/s].
             oMe: The EE pose.
             ve: The EE twist (v_e, ω_e), world-aligned [m/s, rad/s].
             tw: The object twist (v_G, ω) [m/s, rad/s].
         """
-        dx, dy, dz = d
-        ux, uy, uz = u
-        R_g: np.ndarray | None = None
-        if self.iso:
-            k, c = self.k, self.d
-            W = np.array([k * dx + c * ux, k * dy + c * uy, k * dz + c * uz, 0.0, 0.0, 0.0])
-        else:
-            R_g = np.array(R).reshape(3, 3) @ self.R
-            f = R_g @ (self.K * (R_g.T @ np.array([dx, dy, dz]) - self.l0) + self.D * (R_g.T @ np.array([ux, uy, uz])))
-            W = np.zeros(6)
-            W[:3] = f
-        if self.rot:
-            if R_g is None:
-                R_g = np.array(R).reshape(3, 3) @ self.R
-            e = pin.log3(R_g.T @ oMe.rotation)
-            W[3:] = R_g @ (self.Kr * e + self.Dr * (R_g.T @ (np.array(ve[3:]) - np.array(tw[3:]))))
-        return W
+        R_g = self.grasp_rotation(R)
+        e = pin.log3(R_g.T @ oMe.rotation)
+        W[3:] = R_g @ (self.Kr * e + self.Dr * (R_g.T @ (np.array(ve[3:]) - np.array(tw[3:]))))
 
 
 @dataclass
@@ -318,14 +320,24 @@ class InteractionModel:
             rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
             # velocity of the EE origin relative to the object's material point there (ω × r and R t inline:
             # this loop runs at every dynamics evaluation)
-            u = (ve[0] - vx - (wy * rz - wz * ry), ve[1] - vy - (wz * rx - wx * rz), ve[2] - vz - (wx * ry - wy * rx))
+            ux, uy, uz = (
+                ve[0] - vx - (wy * rz - wz * ry),
+                ve[1] - vy - (wz * rx - wx * rz),
+                ve[2] - vz - (wx * ry - wy * rx),
+            )
             t0, t1, t2 = c.tf
-            gx, gy, gz = (
-                R00 * t0 + R01 * t1 + R02 * t2,
-                R10 * t0 + R11 * t1 + R12 * t2,
-                R20 * t0 + R21 * t1 + R22 * t2,
-            )  # grasp origin from the CoM
-            W = c.wrench(R, (rx - gx, ry - gy, rz - gz), u, oMe, ve, tw)
+            dx, dy, dz = (
+                rx - (R00 * t0 + R01 * t1 + R02 * t2),
+                ry - (R10 * t0 + R11 * t1 + R12 * t2),
+                rz - (R20 * t0 + R21 * t1 + R22 * t2),
+            )  # EE origin from the grasp origin
+            if c.iso:  # f = k d + b u: no grasp-frame rotation
+                k, b = c.k, c.d
+                W = np.array([k * dx + b * ux, k * dy + b * uy, k * dz + b * uz, 0.0, 0.0, 0.0])
+            else:
+                W = c.anisotropic_wrench(R, (dx, dy, dz), (ux, uy, uz))
+            if c.rot:
+                c.add_moment(W, R, oMe, ve, tw)
             if keep is not None:
                 keep[c.arm] = W
             tau = tau - J_e.T.dot(W)

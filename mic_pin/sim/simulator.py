@@ -202,6 +202,7 @@ class Simulator:
                 raise InvalidInputError("internal: arm velocity slices are not contiguous", name="plant")
             iv += a.nv
         self._tau_full = np.zeros(self.model.nv)
+        self._object_v, self._planar = self.plant.object_v_index, bool(self.plant.planar)
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
         self._t = 0.0
@@ -252,9 +253,12 @@ class Simulator:
         out[: self._n_tau] = tau_arms
         return out
 
-    def _applied_full(self, cmd: np.ndarray) -> np.ndarray:
-        """The actuators' output for the held command ``cmd``, as a generalised force of the combined model."""
-        return self._full(self.actuators.output(cmd))
+    def _applied_full(self, cmd: np.ndarray, applied: np.ndarray | None = None) -> np.ndarray:
+        """The actuators' output for the held command ``cmd`` as a generalised force of the combined model.
+
+        ``applied``: that output (arm torques [N m]) when already known.
+        """
+        return self._full(self.actuators.output(cmd) if applied is None else applied)
 
     def _constrained_tick(
         self,
@@ -274,7 +278,9 @@ class Simulator:
         Raises:
             DivergenceError: non-finite accelerations (the message starts with ``stage``).
         """
-        a = self._accel(q, v, self._full(applied) + frc.tau)
+        tau = self._full(applied)
+        tau += frc.tau
+        a = self._accel(q, v, tau)
         if not math.isfinite(float(a.dot(a))):
             raise DivergenceError(f"{stage}the constrained dynamics returned non-finite accelerations", time=t)
         res_pos, res_rot = self.measurements.constraint_wrenches(frc.R, wrist)
@@ -338,24 +344,34 @@ class Simulator:
 
     # ------------------------------------------------------------------ stepping
     def _step(
-        self, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, tau_ext: np.ndarray | None, a0: np.ndarray | None
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        cmd: np.ndarray,
+        tau_ext: np.ndarray | None = None,
+        a0: np.ndarray | None = None,
+        applied: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """One physics step from (q, v) under the held command. ``tau_ext`` / ``a0`` may be given when known."""
+        """One physics step from (q, v) under the held command ``cmd``.
+
+        ``tau_ext`` (the interaction's generalised force at (q, v)), ``a0`` (dv/dt at (q, v)) and ``applied`` (the
+        actuators' output for ``cmd`` now, arm torques [N m]) may be given when known.
+        """
         accel, tau_of = self._accel, self.forces.generalized_force
-        applied: np.ndarray | None = None
+        held: np.ndarray | None = None
         if a0 is None:
-            applied = self._applied_full(cmd)
-            a0 = accel(q, v, tau_of(q, v, applied) if tau_ext is None else applied + tau_ext)
+            held = self._applied_full(cmd, applied)
+            a0 = accel(q, v, tau_of(q, v, held) if tau_ext is None else held + tau_ext)
         if self.integrator == "euler":
             q, v = euler_step(self.model, q, v, a0, self.dt)
         else:
-            held = self._applied_full(cmd) if applied is None else applied
+            tau_held = self._applied_full(cmd, applied) if held is None else held
 
             def stage(qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
-                return accel(qs, vs, tau_of(qs, vs, held))
+                return accel(qs, vs, tau_of(qs, vs, tau_held))
 
             rk = rk2_step if self.integrator == "rk2" else rk4_step
-            q, v = rk(self.model, q, v, a0, self.dt, stage, self.plant.object_v_index, self.plant.planar)
+            q, v = rk(self.model, q, v, a0, self.dt, stage, self._object_v, self._planar)
         self.actuators.advance(cmd)
         return q, v
 
@@ -365,7 +381,7 @@ class Simulator:
         self._cmd = np.array(cmd, dtype=float)
         q, v = self._q, self._v
         for _ in range(int(n)):
-            q, v = self._step(q, v, self._cmd, None, None)
+            q, v = self._step(q, v, self._cmd)
         self._q, self._v = q, v
         self._t += int(n) * self.dt
 
@@ -501,9 +517,9 @@ class Simulator:
             # the tick's dynamics serve as the first stage when the applied torque did not change (equal bytes
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
-            q, v = step(q, v, cmd, frc.tau, a_prev if same else None)
+            q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied)
             for _ in range(extra_steps):
-                q, v = step(q, v, cmd, None, None)
+                q, v = step(q, v, cmd)
         return q, v, cmd
 
     def _divergence(self, q: np.ndarray, vv: float, t: float) -> DivergenceError:
