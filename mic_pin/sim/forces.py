@@ -36,7 +36,7 @@ import pinocchio as pin
 from mic_pin.core.grasp import Grasp
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, Vec3, rotate, rotate_points, rotate_transposed
-from mic_pin.sim.scene import Scene, Wall
+from mic_pin.sim.scene import Scene, Wall, points_in_world
 
 __all__ = ["Interaction", "InteractionModel", "Spring"]
 
@@ -249,6 +249,30 @@ class InteractionModel:
             return (R[0] * ux + R[1] * uy, R[3] * ux + R[4] * uy, 0.0, 0.0, 0.0, w)
         ux, uy, uz, wx, wy, wz = v[i : i + 6].tolist()
         return (*rotate(R, ux, uy, uz), *rotate(R, wx, wy, wz))
+
+    def stored_energy(self, e0: float = 0.0) -> float:
+        """``e0`` + the energy [J] stored in the compliant grasps' springs and the wall penalties.
+
+        Reads the object and EE placements of the plant's data: call after a kinematics pass with frames
+        (``pinocchio.framesForwardKinematics``) at the state of interest.
+        """
+        data = self.plant.data
+        e = e0
+        oMo = data.oMi[self.plant.object_joint_id]
+        for c in self.springs:
+            oMg = oMo * pin.SE3(c.R, c.t)
+            oMe = data.oMf[c.fid]
+            s = oMg.rotation.T @ (oMe.translation - oMg.translation) - c.l0
+            e += 0.5 * float(s @ (c.K * s))
+            if c.rot:
+                th = pin.log3(oMg.rotation.T @ oMe.rotation)
+                e += 0.5 * float(th @ (c.Kr * th))
+        if self.has_contacts:
+            P = points_in_world(oMo, self.contact_points)
+            for wall in self.walls:
+                depth = np.maximum(wall.penetration(P), 0.0)
+                e += 0.5 * wall.stiffness * float(depth @ depth)
+        return e
 
     # ------------------------------------------------------------------ forces
     def generalized_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:

@@ -85,6 +85,16 @@ class MeasurementModel:
             out[arm] = np.array([f0, f1, f2, n0, n1, n2])
         return pos, rot
 
+    def constraint_residual(self) -> tuple[float, float]:
+        """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
+        pos, rot = 0.0, 0.0
+        for k, c in enumerate(self.plant.constraint_models):
+            cd = self.plant.constraint_datas[k]
+            pos = max(pos, float(np.linalg.norm(cd.oMc1.translation - cd.oMc2.translation)))
+            if c.type == pin.ContactType.CONTACT_6D:
+                rot = max(rot, float(np.linalg.norm(pin.log3(cd.oMc1.rotation.T @ cd.oMc2.rotation))))
+        return pos, rot
+
     def measure(
         self, t: float, q: np.ndarray, v: np.ndarray, frc: Interaction, wrist_true: dict[int, np.ndarray]
     ) -> Measurement:

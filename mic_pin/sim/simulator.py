@@ -42,7 +42,7 @@ from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
-from mic_pin.sim.scene import Scene, points_in_world
+from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
@@ -311,13 +311,7 @@ class Simulator:
 
     def constraint_residual(self) -> tuple[float, float]:
         """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
-        pos, rot = 0.0, 0.0
-        for k, c in enumerate(self.plant.constraint_models):
-            cd = self.plant.constraint_datas[k]
-            pos = max(pos, float(np.linalg.norm(cd.oMc1.translation - cd.oMc2.translation)))
-            if c.type == pin.ContactType.CONTACT_6D:
-                rot = max(rot, float(np.linalg.norm(pin.log3(cd.oMc1.rotation.T @ cd.oMc2.rotation))))
-        return pos, rot
+        return self.measurements.constraint_residual()
 
     def energy(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> float:
         """Total mechanical energy [J]: kinetic + gravity + compliant-grasp springs + wall penalties."""
@@ -326,21 +320,7 @@ class Simulator:
         model, data = self.model, self.data
         e = float(pin.computeKineticEnergy(model, data, q, v)) + float(pin.computePotentialEnergy(model, data, q))
         pin.framesForwardKinematics(model, data, q)
-        oMo = data.oMi[self.plant.object_joint_id]
-        for c in self.forces.springs:
-            oMg = oMo * pin.SE3(c.R, c.t)
-            oMe = data.oMf[c.fid]
-            s = oMg.rotation.T @ (oMe.translation - oMg.translation) - c.l0
-            e += 0.5 * float(s @ (c.K * s))
-            if c.rot:
-                th = pin.log3(oMg.rotation.T @ oMe.rotation)
-                e += 0.5 * float(th @ (c.Kr * th))
-        if self.forces.has_contacts:
-            P = points_in_world(oMo, self.forces.contact_points)
-            for wall in self.forces.walls:
-                depth = np.maximum(wall.penetration(P), 0.0)
-                e += 0.5 * wall.stiffness * float(depth @ depth)
-        return e
+        return self.forces.stored_energy(e)
 
     # ------------------------------------------------------------------ stepping
     def _step(
