@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
 from mic_pin.sim.model import PlantModel
-from mic_pin.sim.rotations import Rot9, Vec3, rotate, rotate_points, rotate_transposed
+from mic_pin.sim.rotations import Rot9, Vec3
 from mic_pin.sim.scene import Scene, Wall, points_in_world
 
 __all__ = ["Interaction", "InteractionModel", "Spring"]
@@ -170,6 +170,20 @@ class Interaction:
     twist: np.ndarray
 
 
+class _Collected:
+    """What :meth:`InteractionModel.evaluate` keeps of one force evaluation besides the generalised force."""
+
+    __slots__ = ("R", "compliant", "contact", "p", "points", "twist")
+
+    def __init__(self) -> None:
+        self.compliant: dict[int, np.ndarray] = {}
+        self.points = _EMPTY_POINTS  # shared, never written: (0, 3) when no wall acts
+        self.contact = _ZERO6
+        self.R: Rot9 = ()
+        self.p: Vec3 = (0.0, 0.0, 0.0)
+        self.twist: tuple[float, ...] | None = None
+
+
 class InteractionModel:
     """The compliant grasps and wall contacts of a scene on its combined model.
 
@@ -211,16 +225,12 @@ class InteractionModel:
         self._zero = np.zeros(plant.model.nv)
 
     # ------------------------------------------------------------------ object state
-    def object_pose(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
-        """Object rotation (row-major 9 floats) and CoM position [m] read off q (as Pinocchio's joint ``calc``).
+    def _pose3(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
+        """Free-flyer: the object rotation (row-major) and CoM position [m] read off q = (p, x, y, z, w).
 
-        Planar joint: q = (x, y, cos θ, sin θ) on the plane z = h (exact); free-flyer: q = (p, x, y, z, w) with
-        Eigen's quaternion-to-matrix formula (the one Pinocchio uses; no normalisation either).
+        Eigen's quaternion-to-matrix formula, as Pinocchio's joint ``calc`` (no normalisation either).
         """
         i = self._oiq
-        if self._planar:
-            x, y, c, s = q[i : i + 4].tolist()
-            return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (x, y, self._h)
         px, py, pz, qx, qy, qz, qw = q[i : i + 7].tolist()
         tx, ty, tz = 2.0 * qx, 2.0 * qy, 2.0 * qz
         twx, twy, twz = tx * qw, ty * qw, tz * qw
@@ -241,14 +251,19 @@ class InteractionModel:
             (px, py, pz),
         )
 
-    def object_twist(self, R: Rot9, v: np.ndarray) -> tuple[float, ...]:
-        """Object (v_G, ω) world-aligned at the CoM, from the joint velocity (Pinocchio's LWA joint Jacobian)."""
+    def _twist3(self, R: Rot9, v: np.ndarray) -> tuple[float, ...]:
+        """Free-flyer: the object (v_G, ω) world-aligned at the CoM, R times the body velocity (LWA Jacobian)."""
         i = self._oiv
-        if self._planar:
-            ux, uy, w = v[i : i + 3].tolist()
-            return (R[0] * ux + R[1] * uy, R[3] * ux + R[4] * uy, 0.0, 0.0, 0.0, w)
         ux, uy, uz, wx, wy, wz = v[i : i + 6].tolist()
-        return (*rotate(R, ux, uy, uz), *rotate(R, wx, wy, wz))
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        return (
+            R00 * ux + R01 * uy + R02 * uz,
+            R10 * ux + R11 * uy + R12 * uz,
+            R20 * ux + R21 * uy + R22 * uz,
+            R00 * wx + R01 * wy + R02 * wz,
+            R10 * wx + R11 * wy + R12 * wz,
+            R20 * wx + R21 * wy + R22 * wz,
+        )
 
     def stored_energy(self, e0: float = 0.0) -> float:
         """``e0`` + the energy [J] stored in the compliant grasps' springs and the wall penalties.
@@ -280,25 +295,14 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
-        R, p = self.object_pose(q)
-        tw = self.object_twist(R, v) if self.springs else None
-        tau, wrench = self._springs(q, v, R, p, tw, base, None) if self.springs else (None, _NO_WRENCH)
-        if self.has_contacts:
-            wrench = self._add_contacts(v, R, p, tw, wrench, None)
-        return self._with_object_share(tau, base, R, wrench)
+        return self._interaction(q, v, base, None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
-        R, p = self.object_pose(q)
-        tw = self.object_twist(R, v)
+        keep = _Collected()
         base = self._zero
-        compliant: dict[int, np.ndarray] = {}
-        tau, wrench = self._springs(q, v, R, p, tw, base, compliant) if self.springs else (None, _NO_WRENCH)
-        contact: list[np.ndarray] = []
-        if self.has_contacts:
-            wrench = self._add_contacts(v, R, p, tw, wrench, contact)
-        tau = self._with_object_share(tau, base, R, wrench)
-        points, total = (contact[0], contact[1]) if contact else (_EMPTY_POINTS, _ZERO6)
+        tau = self._interaction(q, v, base, keep)
+        R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
         elif self._planar:
@@ -307,14 +311,56 @@ class InteractionModel:
             oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
         return Interaction(
             tau=tau.copy() if tau is base else tau,
-            compliant=compliant,
-            points=points,
-            contact=total,
+            compliant=keep.compliant,
+            points=keep.points,
+            contact=keep.contact,
             oMo=oMo,
             R=R,
             p=p,
-            twist=np.array(tw),
+            twist=np.array(keep.twist),
         )
+
+    def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
+        """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.
+
+        The object joint's share is Jᵀ (f, n) of the total wrench at the CoM, J = its LWA Jacobian there.
+        """
+        if self._planar:  # q = (x, y, cos θ, sin θ) on the plane z = h (exact), v = (v_x, v_y, ω_z) body frame
+            i, j = self._oiq, self._oiv
+            ox, oy, c, s = q[i : i + 4].tolist()
+            R: Rot9 = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+            p: Vec3 = (ox, oy, self._h)
+            ux, uy, w = v[j : j + 3].tolist()
+            tw: tuple[float, ...] | None = (c * ux + -s * uy, s * ux + c * uy, 0.0, 0.0, 0.0, w)
+        else:
+            R, p = self._pose3(q)
+            tw = self._twist3(R, v) if (keep is not None or self.springs) else None
+        tau, wrench = self._springs(q, v, R, p, tw, base, keep) if self.springs else (None, _NO_WRENCH)
+        if self.has_contacts:
+            wrench = self._add_contacts(v, R, p, tw, wrench, keep)
+        if keep is not None:
+            keep.R, keep.p, keep.twist = R, p, tw
+        fx, fy, fz, nx, ny, nz = wrench
+        if tau is None:
+            if fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0:
+                return base  # nothing acts: Jᵀ 0 adds exact zeros
+            tau = base.copy()
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        i = self._oiv
+        if self._planar:
+            tau[i] += R00 * fx + R10 * fy
+            tau[i + 1] += R01 * fx + R11 * fy
+            tau[i + 2] += nz
+        else:
+            tau[i : i + 6] += (
+                R00 * fx + R10 * fy + R20 * fz,
+                R01 * fx + R11 * fy + R21 * fz,
+                R02 * fx + R12 * fy + R22 * fz,
+                R00 * nx + R10 * ny + R20 * nz,
+                R01 * nx + R11 * ny + R21 * nz,
+                R02 * nx + R12 * ny + R22 * nz,
+            )
+        return tau
 
     def _springs(
         self,
@@ -324,7 +370,7 @@ class InteractionModel:
         p: Vec3,
         tw: tuple[float, ...] | None,
         base: np.ndarray,
-        keep: dict[int, np.ndarray] | None,
+        keep: _Collected | None,
     ) -> tuple[np.ndarray, Wrench6]:
         """The springs: ``base`` - Σ J_eᵀ W, and Σ W moved to the CoM (world-aligned); each W into ``keep``."""
         model, data = self.plant.model, self.plant.data
@@ -363,7 +409,7 @@ class InteractionModel:
             if c.rot:
                 c.add_moment(W, R, oMe, ve, tw)
             if keep is not None:
-                keep[c.arm] = W
+                keep.compliant[c.arm] = W
             tau = tau - J_e.T.dot(W)
             f0, f1, f2, m0, m1, m2 = W.tolist()
             fx += f0
@@ -381,9 +427,9 @@ class InteractionModel:
         p: Vec3,
         tw: tuple[float, ...] | None,
         wrench: Wrench6,
-        keep: list[np.ndarray] | None,
+        keep: _Collected | None,
     ) -> Wrench6:
-        """``wrench`` + the contact wrench at the CoM; (points (K, 3), total (6,)) appended to ``keep`` if any acts."""
+        """``wrench`` + the contact wrench at the CoM; the point forces and their total into ``keep`` if any acts."""
         ox, oy, oz = p
         rps: list[Vec3] | None = None
         vps: list[Vec3] | None = None
@@ -392,13 +438,17 @@ class InteractionModel:
             if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
                 continue  # no contact point can be behind the wall
             if rps is None:  # lever arms R_o c_i from the CoM, world frame
-                rps = rotate_points(R, self._cpf)
+                R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+                rps = [
+                    (R00 * a + R01 * b + R02 * c, R10 * a + R11 * b + R12 * c, R20 * a + R21 * b + R22 * c)
+                    for a, b, c in self._cpf
+                ]
             depths = [(wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz for r0, r1, r2 in rps]
             if max(depths) <= 0.0:
                 continue
             if vps is None:  # point velocities v_G + ω × r_i
                 if tw is None:
-                    tw = self.object_twist(R, v)
+                    tw = self._twist3(R, v)
                 vx, vy, vz, wx, wy, wz = tw
                 vps = [
                     (vx + (r1 * -wz + r2 * wy), vy + (r0 * wz + r2 * -wx), vz + (r0 * -wy + r1 * wx))
@@ -406,73 +456,38 @@ class InteractionModel:
                 ]
             if Fp is None:
                 Fp = [[0.0, 0.0, 0.0] for _ in rps]
-            _wall_point_forces(depths, vps, Fp, (wnx, wny, wnz), kw, bw, mu, eps2)
+            for d, (p0, p1, p2), Fi in zip(depths, vps, Fp):  # the penalty law of Wall on each point behind it
+                if d <= 0.0:
+                    continue
+                vn = p0 * wnx + p1 * wny + p2 * wnz
+                fn = kw * d - bw * vn
+                if fn <= 0.0:
+                    continue  # unilateral: the penalty does not pull
+                a0, a1, a2 = fn * wnx, fn * wny, fn * wnz
+                if mu > 0.0:  # regularised Coulomb friction against the tangential velocity
+                    t0, t1, t2 = p0 - vn * wnx, p1 - vn * wny, p2 - vn * wnz
+                    g = mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps2)
+                    a0, a1, a2 = a0 - g * t0, a1 - g * t1, a2 - g * t2
+                Fi[0] += a0
+                Fi[1] += a1
+                Fi[2] += a2
         if Fp is None:
             return wrench
         assert rps is not None
-        s0, s1, s2, c0, c1, c2 = _sum_at_com(rps, Fp)
+        # Σ F_i and Σ r_i × F_i, the latter via the antisymmetric part of Σ r_i F_iᵀ
+        s0 = s1 = s2 = m01 = m02 = m10 = m12 = m20 = m21 = 0.0
+        for (r0, r1, r2), (F0, F1, F2) in zip(rps, Fp):
+            s0 += F0
+            s1 += F1
+            s2 += F2
+            m01 += r0 * F1
+            m02 += r0 * F2
+            m10 += r1 * F0
+            m12 += r1 * F2
+            m20 += r2 * F0
+            m21 += r2 * F1
+        c0, c1, c2 = m12 - m21, m20 - m02, m01 - m10
         if keep is not None:
-            keep += [np.array(Fp), np.array([s0, s1, s2, c0, c1, c2])]
+            keep.points, keep.contact = np.array(Fp), np.array([s0, s1, s2, c0, c1, c2])
         fx, fy, fz, nx, ny, nz = wrench
         return (fx + s0, fy + s1, fz + s2, nx + c0, ny + c1, nz + c2)
-
-    def _with_object_share(self, tau: np.ndarray | None, base: np.ndarray, R: Rot9, wrench: Wrench6) -> np.ndarray:
-        """``tau`` (None: ``base``) + the object joint's share Jᵀ (f, n), J = its LWA Jacobian at the CoM."""
-        fx, fy, fz, nx, ny, nz = wrench
-        if tau is None or tau is base:
-            if fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0:
-                return base  # nothing acts: Jᵀ 0 adds exact zeros
-            tau = base.copy()
-        i = self._oiv
-        if self._planar:
-            tau[i] += R[0] * fx + R[3] * fy
-            tau[i + 1] += R[1] * fx + R[4] * fy
-            tau[i + 2] += nz
-        else:
-            tau[i : i + 6] += (*rotate_transposed(R, fx, fy, fz), *rotate_transposed(R, nx, ny, nz))
-        return tau
-
-
-def _wall_point_forces(
-    depths: list[float],
-    vps: list[Vec3],
-    Fp: list[list[float]],
-    normal: Vec3,
-    kw: float,
-    bw: float,
-    mu: float,
-    eps2: float,
-) -> None:
-    """Add one wall's penalty force on each contact point behind it (depth > 0) into ``Fp`` [N]."""
-    wnx, wny, wnz = normal
-    for d, (p0, p1, p2), Fi in zip(depths, vps, Fp):
-        if d <= 0.0:
-            continue
-        vn = p0 * wnx + p1 * wny + p2 * wnz
-        fn = kw * d - bw * vn
-        if fn <= 0.0:
-            continue  # unilateral: the penalty does not pull
-        a0, a1, a2 = fn * wnx, fn * wny, fn * wnz
-        if mu > 0.0:  # regularised Coulomb friction against the tangential velocity
-            t0, t1, t2 = p0 - vn * wnx, p1 - vn * wny, p2 - vn * wnz
-            g = mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps2)
-            a0, a1, a2 = a0 - g * t0, a1 - g * t1, a2 - g * t2
-        Fi[0] += a0
-        Fi[1] += a1
-        Fi[2] += a2
-
-
-def _sum_at_com(rps: list[Vec3], Fp: list[list[float]]) -> Wrench6:
-    """Σ F_i and Σ r_i × F_i of point forces F_i at lever arms r_i (via the antisymmetric part of Σ r_i F_iᵀ)."""
-    s0 = s1 = s2 = m01 = m02 = m10 = m12 = m20 = m21 = 0.0
-    for (r0, r1, r2), (F0, F1, F2) in zip(rps, Fp):
-        s0 += F0
-        s1 += F1
-        s2 += F2
-        m01 += r0 * F1
-        m02 += r0 * F2
-        m10 += r1 * F0
-        m12 += r1 * F2
-        m20 += r2 * F0
-        m21 += r2 * F1
-    return (s0, s1, s2, m12 - m21, m20 - m02, m01 - m10)

@@ -26,8 +26,10 @@ Integrator = Literal["euler", "rk2", "rk4"]
 #: The valid integrator names.
 INTEGRATORS: tuple[str, ...] = ("euler", "rk2", "rk4")
 
-#: The dynamics at a stage: (q, v) -> dv/dt under the held applied torque.
-Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: (q, v, τ) -> dv/dt: the (constrained) dynamics under the generalised force τ.
+Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+#: (q, v, τ_held) -> τ_held + the state-dependent generalised forces (springs, contacts) at (q, v).
+Forces = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 _integrate = pin.integrate
 
 
@@ -55,6 +57,8 @@ def rk2_step(
     a0: np.ndarray,
     dt: float,
     accel: Dynamics,
+    forces: Forces,
+    tau_held: np.ndarray,
     object_v: slice,
     planar: bool,
 ) -> tuple[np.ndarray, ...]:
@@ -63,7 +67,7 @@ def rk2_step(
     th2 = h * v
     v2 = v + h * a0
     q2 = _integrate(model, q, th2)
-    a2 = accel(q2, v2)
+    a2 = accel(q2, v2, forces(q2, v2, tau_held))
     return _integrate(model, q, dt * dexp_inv(th2, v2, object_v, planar)), v + dt * a2
 
 
@@ -74,6 +78,8 @@ def rk4_step(
     a0: np.ndarray,
     dt: float,
     accel: Dynamics,
+    forces: Forces,
+    tau_held: np.ndarray,
     object_v: slice,
     planar: bool,
 ) -> tuple[np.ndarray, ...]:
@@ -85,7 +91,9 @@ def rk4_step(
         v: Velocity.
         a0: dv/dt at (q, v) (the first stage).
         dt: Step [s].
-        accel: The dynamics at the later stages.
+        accel: The dynamics, at the later stages under ``forces(q, v, tau_held)``.
+        forces: The generalised force at a stage's (q, v).
+        tau_held: The held applied torque as a generalised force (combined model's nv).
         object_v: The object joint's slice of v.
         planar: Whether the object joint is planar (SE(2)) rather than a free-flyer (SE(3)).
 
@@ -96,17 +104,17 @@ def rk4_step(
     th2 = h * v
     v2 = v + h * a0
     q2 = _integrate(model, q, th2)
-    a2 = accel(q2, v2)
+    a2 = accel(q2, v2, forces(q2, v2, tau_held))
     d2 = dexp_inv(th2, v2, object_v, planar)
     th3 = h * d2
     v3 = v + h * a2
     q3 = _integrate(model, q, th3)
-    a3 = accel(q3, v3)
+    a3 = accel(q3, v3, forces(q3, v3, tau_held))
     d3 = dexp_inv(th3, v3, object_v, planar)
     th4 = dt * d3
     v4 = v + dt * a3
     q4 = _integrate(model, q, th4)
-    a4 = accel(q4, v4)
+    a4 = accel(q4, v4, forces(q4, v4, tau_held))
     d4 = dexp_inv(th4, v4, object_v, planar)
     c = dt / 6.0
     # dt/6 (((v + 2 d2) + 2 d3) + d4) and dt/6 (((a0 + 2 a2) + 2 a3) + a4) in place, in this order

@@ -1,41 +1,21 @@
-"""Rotation arithmetic of the plant's hot path: row-major 3x3 rotations as 9-float tuples, 3-vectors as floats.
+"""Rotations as the plant's hot path holds them: row-major 3x3 rotations as 9-float tuples, 3-vectors as floats.
 
 The force model runs at every dynamics evaluation and the wrist-wrench readout at every control tick, on a handful
-of 3-vectors, where a numpy call costs more than the arithmetic: these helpers keep that arithmetic on floats, in
-the order of operations the recorded series depend on (where even a function call per 3-vector counts, the loops
-write the same products inline). :func:`quaternions_xyzw` is the recorder's vectorised rotation-to-quaternion
-conversion.
+of 3-vectors, where a numpy call (and even a Python call per 3-vector) costs more than the arithmetic: they write
+the products R v inline, on these types, in the order of operations the recorded series depend on.
+:func:`compose` multiplies two such rotations; :func:`quaternions_xyzw` is the recorder's vectorised
+rotation-to-quaternion conversion.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Rot9", "compose", "quaternions_xyzw", "rotate", "rotate_points", "rotate_transposed"]
+__all__ = ["Rot9", "Vec3", "compose", "quaternions_xyzw"]
 
 #: A rotation matrix, row-major: (R00, R01, R02, R10, R11, R12, R20, R21, R22).
 Rot9 = tuple[float, ...]
 Vec3 = tuple[float, float, float]
-
-
-def rotate(R: Rot9, x: float, y: float, z: float) -> Vec3:
-    """R (x, y, z) for a row-major rotation ``R``."""
-    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-    return (R00 * x + R01 * y + R02 * z, R10 * x + R11 * y + R12 * z, R20 * x + R21 * y + R22 * z)
-
-
-def rotate_transposed(R: Rot9, x: float, y: float, z: float) -> Vec3:
-    """Rᵀ (x, y, z) for a row-major rotation ``R``."""
-    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-    return (R00 * x + R10 * y + R20 * z, R01 * x + R11 * y + R21 * z, R02 * x + R12 * y + R22 * z)
-
-
-def rotate_points(R: Rot9, points: list[Vec3]) -> list[Vec3]:
-    """R p for every point p (:func:`rotate` over a list, in one call)."""
-    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-    return [
-        (R00 * a + R01 * b + R02 * c, R10 * a + R11 * b + R12 * c, R20 * a + R21 * b + R22 * c) for a, b, c in points
-    ]
 
 
 def compose(A: Rot9, B: Rot9) -> Rot9:

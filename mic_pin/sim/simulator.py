@@ -346,12 +346,8 @@ class Simulator:
             q, v = euler_step(self.model, q, v, a0, self.dt)
         else:
             tau_held = self._applied_full(cmd, applied) if held is None else held
-
-            def stage(qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
-                return accel(qs, vs, tau_of(qs, vs, tau_held))
-
             rk = rk2_step if self.integrator == "rk2" else rk4_step
-            q, v = rk(self.model, q, v, a0, self.dt, stage, self._object_v, self._planar)
+            q, v = rk(self.model, q, v, a0, self.dt, accel, tau_of, tau_held, self._object_v, self._planar)
         self.actuators.advance(cmd)
         return q, v
 
