@@ -49,7 +49,6 @@ _getFrameJacobian = pin.getFrameJacobian
 _EMPTY_POINTS = np.zeros((0, 3))
 _ZERO6 = np.zeros(6)
 Wrench6 = tuple[float, float, float, float, float, float]
-_NO_WRENCH: Wrench6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -323,29 +322,75 @@ class InteractionModel:
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.
 
-        The object joint's share is Jᵀ (f, n) of the total wrench at the CoM, J = its LWA Jacobian there.
+        Each spring adds -J_eᵀ W on its arm; the object joint's share is Jᵀ (f, n) of the total wrench at the CoM,
+        J = its LWA Jacobian there. (One function: it runs at every dynamics evaluation, where each Python call
+        counts.)
         """
         if self._planar:  # q = (x, y, cos θ, sin θ) on the plane z = h (exact), v = (v_x, v_y, ω_z) body frame
             i, j = self._oiq, self._oiv
-            ox, oy, c, s = q[i : i + 4].tolist()
-            R: Rot9 = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-            p: Vec3 = (ox, oy, self._h)
+            x, y, cth, sth = q[i : i + 4].tolist()
+            R: Rot9 = (cth, -sth, 0.0, sth, cth, 0.0, 0.0, 0.0, 1.0)
+            p: Vec3 = (x, y, self._h)
             ux, uy, w = v[j : j + 3].tolist()
-            tw: tuple[float, ...] | None = (c * ux + -s * uy, s * ux + c * uy, 0.0, 0.0, 0.0, w)
+            tw: tuple[float, ...] | None = (cth * ux + -sth * uy, sth * ux + cth * uy, 0.0, 0.0, 0.0, w)
         else:
             R, p = self._pose3(q)
             tw = self._twist3(R, v) if (keep is not None or self.springs) else None
-        tau, wrench = self._springs(q, v, R, p, tw, base, keep) if self.springs else (None, _NO_WRENCH)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+        fx = fy = fz = nx = ny = nz = 0.0  # the wrench on the object at the CoM, world-aligned
+        tau: np.ndarray | None = None
+        if self.springs:  # base - Σ J_eᵀ W, and Σ W moved to the CoM
+            model, data = self.plant.model, self.plant.data
+            _computeJointJacobians(model, data, q)
+            assert tw is not None
+            ox, oy, oz = p
+            vx, vy, vz, wx, wy, wz = tw
+            tau = base
+            for c in self.springs:
+                fid = c.fid
+                oMe = _updateFramePlacement(model, data, fid)
+                J_e = _getFrameJacobian(model, data, fid, _LWA)
+                ve = J_e.dot(v).tolist()
+                ex, ey, ez = oMe.translation.tolist()
+                rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
+                # velocity of the EE origin relative to the object's material point there (ω × r and R t inline:
+                # this loop runs at every dynamics evaluation)
+                ux, uy, uz = (
+                    ve[0] - vx - (wy * rz - wz * ry),
+                    ve[1] - vy - (wz * rx - wx * rz),
+                    ve[2] - vz - (wx * ry - wy * rx),
+                )
+                t0, t1, t2 = c.tf
+                dx, dy, dz = (
+                    rx - (R00 * t0 + R01 * t1 + R02 * t2),
+                    ry - (R10 * t0 + R11 * t1 + R12 * t2),
+                    rz - (R20 * t0 + R21 * t1 + R22 * t2),
+                )  # EE origin from the grasp origin
+                if c.iso:  # f = k d + b u: no grasp-frame rotation
+                    k, b = c.k, c.d
+                    W = np.array([k * dx + b * ux, k * dy + b * uy, k * dz + b * uz, 0.0, 0.0, 0.0])
+                else:
+                    W = c.anisotropic_wrench(R, (dx, dy, dz), (ux, uy, uz))
+                if c.rot:
+                    c.add_moment(W, R, oMe, ve, tw)
+                if keep is not None:
+                    keep.compliant[c.arm] = W
+                tau = tau - J_e.T.dot(W)
+                f0, f1, f2, m0, m1, m2 = W.tolist()
+                fx += f0
+                fy += f1
+                fz += f2
+                nx += m0 + ry * f2 - rz * f1
+                ny += m1 + rz * f0 - rx * f2
+                nz += m2 + rx * f1 - ry * f0
         if self.has_contacts:
-            wrench = self._add_contacts(v, R, p, tw, wrench, keep)
+            fx, fy, fz, nx, ny, nz = self._add_contacts(v, R, p, tw, (fx, fy, fz, nx, ny, nz), keep)
         if keep is not None:
             keep.R, keep.p, keep.twist = R, p, tw
-        fx, fy, fz, nx, ny, nz = wrench
         if tau is None:
             if fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0:
                 return base  # nothing acts: Jᵀ 0 adds exact zeros
             tau = base.copy()
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
         i = self._oiv
         if self._planar:
             tau[i] += R00 * fx + R10 * fy
@@ -361,64 +406,6 @@ class InteractionModel:
                 R02 * nx + R12 * ny + R22 * nz,
             )
         return tau
-
-    def _springs(
-        self,
-        q: np.ndarray,
-        v: np.ndarray,
-        R: Rot9,
-        p: Vec3,
-        tw: tuple[float, ...] | None,
-        base: np.ndarray,
-        keep: _Collected | None,
-    ) -> tuple[np.ndarray, Wrench6]:
-        """The springs: ``base`` - Σ J_eᵀ W, and Σ W moved to the CoM (world-aligned); each W into ``keep``."""
-        model, data = self.plant.model, self.plant.data
-        _computeJointJacobians(model, data, q)
-        assert tw is not None
-        ox, oy, oz = p
-        vx, vy, vz, wx, wy, wz = tw
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
-        fx = fy = fz = nx = ny = nz = 0.0  # wrench on the object at the CoM, world-aligned
-        tau = base
-        for c in self.springs:
-            fid = c.fid
-            oMe = _updateFramePlacement(model, data, fid)
-            J_e = _getFrameJacobian(model, data, fid, _LWA)
-            ve = J_e.dot(v).tolist()
-            ex, ey, ez = oMe.translation.tolist()
-            rx, ry, rz = ex - ox, ey - oy, ez - oz  # EE origin from the CoM
-            # velocity of the EE origin relative to the object's material point there (ω × r and R t inline:
-            # this loop runs at every dynamics evaluation)
-            ux, uy, uz = (
-                ve[0] - vx - (wy * rz - wz * ry),
-                ve[1] - vy - (wz * rx - wx * rz),
-                ve[2] - vz - (wx * ry - wy * rx),
-            )
-            t0, t1, t2 = c.tf
-            dx, dy, dz = (
-                rx - (R00 * t0 + R01 * t1 + R02 * t2),
-                ry - (R10 * t0 + R11 * t1 + R12 * t2),
-                rz - (R20 * t0 + R21 * t1 + R22 * t2),
-            )  # EE origin from the grasp origin
-            if c.iso:  # f = k d + b u: no grasp-frame rotation
-                k, b = c.k, c.d
-                W = np.array([k * dx + b * ux, k * dy + b * uy, k * dz + b * uz, 0.0, 0.0, 0.0])
-            else:
-                W = c.anisotropic_wrench(R, (dx, dy, dz), (ux, uy, uz))
-            if c.rot:
-                c.add_moment(W, R, oMe, ve, tw)
-            if keep is not None:
-                keep.compliant[c.arm] = W
-            tau = tau - J_e.T.dot(W)
-            f0, f1, f2, m0, m1, m2 = W.tolist()
-            fx += f0
-            fy += f1
-            fz += f2
-            nx += m0 + ry * f2 - rz * f1
-            ny += m1 + rz * f0 - rx * f2
-            nz += m2 + rx * f1 - ry * f0
-        return tau, (fx, fy, fz, nx, ny, nz)
 
     def _add_contacts(
         self,
