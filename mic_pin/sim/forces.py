@@ -21,8 +21,9 @@ Wall contacts: the penalty law of :class:`mic_pin.sim.Wall` at every contact poi
 The arithmetic is on Python floats (3-vectors, a handful of points): the object pose and twist come from q and v
 directly (no kinematics pass unless a compliant grasp needs the EE); a wall is looked at only when a contact point
 can reach it. The wrenches are summed at the CoM by hand, in the order of operations the recorded series depend
-on (:func:`mic_pin.core.wrenches.wrench_sum_at` gives the same sum to round-off, with numpy calls this path cannot
-afford).
+on: :func:`mic_pin.core.wrenches.wrench_sum_at` computes the same sum in another order (its results differ in the
+last bits, which the closed loop carries into every recorded series) and with numpy calls that cost more than the
+sum on this path.
 """
 
 from __future__ import annotations
