@@ -591,7 +591,8 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     from controllers.mic_layout import KernelLayout
 
     sc = Scenario(kinds, seed=3, grasp_kinds=grasp_kinds)
-    ctl = sc.controller(True, **({} if posture else {"posture": None}))
+    extra: dict[str, Any] = {} if posture else {"posture": None}
+    ctl = sc.controller(True, **extra)
     lay = ctl.kernel_layout
     assert isinstance(lay, KernelLayout) and ctl.backend == "numba"
     for buf in (lay.constants, lay.output, lay.scratch):
@@ -607,9 +608,9 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     assert (ci[Ix.N], ci[Ix.K], ci[Ix.SIZE_OUT], ci[Ix.SIZE_W]) == (n, k, lay.output.size, lay.scratch.size)
     named = {"C_": lay.constants, "W_": lay.scratch}
     for ix in Ix:
-        buf = named.get(ix.name[:2])
-        if buf is not None:  # every constant and scratch index names one slot and holds its start
-            assert ci[ix] == buf[ix.name[2:]].start, ix.name
+        owner = named.get(ix.name[:2])
+        if owner is not None:  # every constant and scratch index names one slot and holds its start
+            assert ci[ix] == owner[ix.name[2:]].start, ix.name
     for fixed, buf, first_free in ((CF, lay.constants, "DAMP2"), (WF, lay.scratch, "R_EE")):
         for member in fixed:  # the kernel's compile-time offsets are the slots' starts
             assert member.value == buf[first_free if member.name == "END" else member.name].start, member.name

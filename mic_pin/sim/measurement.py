@@ -1,0 +1,128 @@
+"""What the controller is given: the wrist wrenches of the grasps and the (optionally noisy) sensor readings.
+
+At each control tick the sensors read the state *before* the new command acts: the wrist wrenches of rigid /
+pivot grasps come from the constraint forces ``data.lambda_c`` at the current state under the torque applied just
+before the tick (:meth:`MeasurementModel.constraint_wrenches`); those of compliant grasps from the spring-damper
+(:class:`mic_pin.sim.forces.Interaction`). The controller receives a :class:`mic_pin.core.control.Measurement`
+(:meth:`MeasurementModel.measure`) and never the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.core.control import Measurement
+from mic_pin.sim.forces import Interaction
+from mic_pin.sim.model import PlantModel
+from mic_pin.sim.rotations import Rot9, compose
+from mic_pin.sim.scene import Scene
+from mic_pin.sim.sensors import Sensors
+
+__all__ = ["MeasurementModel"]
+
+
+class MeasurementModel:
+    """Wrist wrenches from the constraint forces, and the measurement the sensors make of a state.
+
+    Args:
+        plant: The combined model (``data.lambda_c`` and the constraint datas are read after each dynamics call).
+        scene: The scene (the grasp placements).
+        sensors: The sensor models (noise).
+    """
+
+    def __init__(self, plant: PlantModel, scene: Scene, sensors: Sensors) -> None:
+        self.plant = plant
+        self.sensors = sensors
+        self._noisy = sensors.noise.active
+        self._q_index = [a.q_index for a in plant.arms]
+        self._v_index = [a.v_index for a in plant.arms]
+        # per constraint: arm, first row in lambda_c, the grasp rotation (None: identity), 6-D, its data
+        self._cinfo: list[tuple[int, int, Rot9 | None, bool, Any]] = []
+        for arm, row, cm, cd in zip(
+            plant.constraint_grasps, plant.constraint_rows, plant.constraint_models, plant.constraint_datas
+        ):
+            R = scene.grasps[arm].placement.rotation
+            G = None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1))
+            self._cinfo.append((arm, row, G, cm.type == pin.ContactType.CONTACT_6D, cd))
+
+    def constraint_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
+        """Constraint wrenches on the object, world-aligned at the EE origin, into ``out`` (per arm).
+
+        Returns the largest grasp residual (position [m], rotation [rad]). ``R_o``: the object rotation, row-major.
+
+        ``lambda_c`` is the wrench on the object in the grasp frame at the grasp origin; its moment is carried to
+        the EE origin, which differs from the grasp origin by the constraint residual only (Pinocchio's
+        ``contact_placement_error``, whose linear part is R_gᵀ (p_grasp - p_EE) to first order).
+        """
+        lam = self.plant.data.lambda_c.tolist()
+        pos = rot = 0.0
+        for arm, row, G, is6, cd in self._cinfo:  # 3-vector algebra inline: this runs at every control tick
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = R_o if G is None else compose(R_o, G)
+            l0, l1, l2 = lam[row : row + 3]
+            f0, f1, f2 = (
+                R00 * l0 + R01 * l1 + R02 * l2,
+                R10 * l0 + R11 * l1 + R12 * l2,
+                R20 * l0 + R21 * l1 + R22 * l2,
+            )
+            e0, e1, e2, e3, e4, e5 = cd.contact_placement_error.vector.tolist()
+            dx, dy, dz = (
+                R00 * e0 + R01 * e1 + R02 * e2,
+                R10 * e0 + R11 * e1 + R12 * e2,
+                R20 * e0 + R21 * e1 + R22 * e2,
+            )
+            pos = max(pos, math.sqrt(dx * dx + dy * dy + dz * dz))
+            n0, n1, n2 = dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0
+            if is6:
+                l3, l4, l5 = lam[row + 3 : row + 6]
+                n0 += R00 * l3 + R01 * l4 + R02 * l5
+                n1 += R10 * l3 + R11 * l4 + R12 * l5
+                n2 += R20 * l3 + R21 * l4 + R22 * l5
+                rot = max(rot, math.sqrt(e3 * e3 + e4 * e4 + e5 * e5))
+            out[arm] = np.array([f0, f1, f2, n0, n1, n2])
+        return pos, rot
+
+    def constraint_residual(self) -> tuple[float, float]:
+        """Largest grasp residual (position [m], rotation [rad]) at the last dynamics evaluation."""
+        pos, rot = 0.0, 0.0
+        for k, c in enumerate(self.plant.constraint_models):
+            cd = self.plant.constraint_datas[k]
+            pos = max(pos, float(np.linalg.norm(cd.oMc1.translation - cd.oMc2.translation)))
+            if c.type == pin.ContactType.CONTACT_6D:
+                rot = max(rot, float(np.linalg.norm(pin.log3(cd.oMc1.rotation.T @ cd.oMc2.rotation))))
+        return pos, rot
+
+    def measure(
+        self, t: float, q: np.ndarray, v: np.ndarray, frc: Interaction, wrist_true: dict[int, np.ndarray]
+    ) -> Measurement:
+        """The controller's :class:`~mic_pin.core.control.Measurement` of the state (q, v) at time ``t`` [s].
+
+        Args:
+            t: Time [s].
+            q: Combined configuration.
+            v: Combined velocity.
+            frc: The interaction at (q, v) (object pose and twist).
+            wrist_true: Per arm, the true wrist wrench (f, n) on the object, world-aligned at the EE origin.
+        """
+        n = len(self._q_index)
+        if not self._noisy:
+            qc, vc = q.copy(), v.copy()
+            return Measurement(
+                t=t,
+                q=[qc[i] for i in self._q_index],
+                v=[vc[i] for i in self._v_index],
+                object_pose=frc.oMo,
+                object_twist=frc.twist.copy(),
+                wrist_wrenches=[wrist_true[i].copy() for i in range(n)],
+            )
+        qs, vs = [], []
+        for iq, iv in zip(self._q_index, self._v_index):
+            qm, vm = self.sensors.joints(q[iq], v[iv])
+            qs.append(qm)
+            vs.append(vm)
+        pose, twist = self.sensors.object(frc.oMo, frc.twist, self.plant.planar)
+        wr = [self.sensors.wrench(wrist_true[i]) for i in range(n)]
+        return Measurement(t=t, q=qs, v=vs, object_pose=pose, object_twist=twist, wrist_wrenches=wr)
