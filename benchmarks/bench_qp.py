@@ -39,6 +39,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -147,116 +148,132 @@ def median_us(
     return float(np.median(meds)), min(meds), max(meds)
 
 
-def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str, list[str]]:
-    """The table rows, the name of the fair plain baseline, and notes."""
-    contacts, points = scene(n_arms, kind)
-    dims = [c.dim for c in contacts]
-    traj = traj_s = trajectory(ticks)
-    Gs = Gs_s = [grasp_matrix([R @ p for p in points], dims) for _, R in traj]
-    probs = [build_internal_force_problem(w, G, contacts, rotation=R) for (w, R), G in zip(traj, Gs)]
-    dense = [p.unpack()[:6] for p in probs]
-    csc = [(sp.csc_matrix(P), q, sp.csc_matrix(Gi), h, sp.csc_matrix(A), b) for P, q, Gi, h, A, b in dense]
-    ref_s = [qpsolvers.solve_qp(*d, solver="quadprog") for d in dense]
-    traj_rw = random_walk(ticks)
-    Gs_rw = [grasp_matrix([R @ p for p in points], dims) for _, R in traj_rw]
-    ref_rw = [
-        solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, solver="quadprog")
-        for (w, R), G in zip(traj_rw, Gs_rw)
-    ]
-    data_rw = (traj_rw, Gs_rw, [r.F_e if r.found else None for r in ref_rw])
-    # moving grasp: the contact points jitter by 0.1 mm (as measured from a compliant grasp: G changes in the object
-    # frame too, so the constraint matrix changes every tick) and a 20 N squeeze reference F_int
-    jit = np.random.default_rng(3)
-    Gs_mg = [grasp_matrix([R @ (p + 1e-4 * jit.standard_normal(3)) for p in points], dims) for _, R in traj]
-    Fs_mg = [squeeze_reference(contacts, 20.0, R) for _, R in traj]
-    ref_mg = [
+@dataclass
+class Scenario:
+    """One trajectory: (w, R), G and F_int per tick, and quadprog's solutions (None where it found none)."""
+
+    traj: list[tuple[np.ndarray, np.ndarray]]
+    Gs: list[np.ndarray]
+    Fs: list[np.ndarray | None]
+    ref: list[np.ndarray | None]
+    exact: list[Any] | None = None  # quadprog's results (found flags), for the harder trajectories
+
+
+def grasps(points: list[np.ndarray], dims: list[int], traj: list, jitter: np.random.Generator | None = None) -> list:
+    """G per tick for the object rotated by each tick's R (contact points jittered by 0.1 mm with ``jitter``)."""
+    if jitter is None:
+        return [grasp_matrix([R @ p for p in points], dims) for _, R in traj]
+    return [grasp_matrix([R @ (p + 1e-4 * jitter.standard_normal(3)) for p in points], dims) for _, R in traj]
+
+
+def quadprog_scenario(contacts: list[Contact], traj: list, Gs: list, Fs: list) -> Scenario:
+    """A scenario with its references from the library's plain path with quadprog."""
+    exact = [
         solve_internal_forces(w=w, G=G, contacts=contacts, rotation=R, F_int=F, solver="quadprog")
-        for (w, R), G, F in zip(traj, Gs_mg, Fs_mg)
+        for (w, R), G, F in zip(traj, Gs, Fs)
     ]
-    data_mg = (traj, Gs_mg, [r.F_e if r.found else None for r in ref_mg])
-    no_F: list[np.ndarray | None] = [None] * ticks
-    rows: list[Row] = []
-    notes: list[str] = []
+    return Scenario(traj, Gs, Fs, [r.F_e if r.found else None for r in exact], exact)
+
+
+class Bench:
+    """The problems of one scene and the table being written."""
+
+    def __init__(self, n_arms: int, kind: str, ticks: int, repeat: int) -> None:
+        self.ticks, self.repeat = ticks, repeat
+        self.contacts, points = scene(n_arms, kind)
+        dims = [c.dim for c in self.contacts]
+        traj = trajectory(ticks)
+        Gs = grasps(points, dims, traj)
+        probs = [build_internal_force_problem(w, G, self.contacts, rotation=R) for (w, R), G in zip(traj, Gs)]
+        self.dense = [p.unpack()[:6] for p in probs]
+        self.csc = [
+            (sp.csc_matrix(P), q, sp.csc_matrix(Gi), h, sp.csc_matrix(A), b) for P, q, Gi, h, A, b in self.dense
+        ]
+        no_F: list[np.ndarray | None] = [None] * ticks
+        self.smooth = Scenario(traj, Gs, no_F, [qpsolvers.solve_qp(*d, solver="quadprog") for d in self.dense])
+        traj_rw = random_walk(ticks)
+        self.random_walk = quadprog_scenario(self.contacts, traj_rw, grasps(points, dims, traj_rw), no_F)
+        # moving grasp: the contact points jitter by 0.1 mm (as measured from a compliant grasp: G changes in the
+        # object frame too, so the constraint matrix changes every tick) and a 20 N squeeze reference F_int
+        Gs_mg = grasps(points, dims, traj, np.random.default_rng(3))
+        Fs_mg: list[np.ndarray | None] = [squeeze_reference(self.contacts, 20.0, R) for _, R in traj]
+        self.moving_grasp = quadprog_scenario(self.contacts, traj, Gs_mg, Fs_mg)
+        self.rows: list[Row] = []
+        self.notes: list[str] = []
 
     def record(
+        self,
         name: str,
         fn: Callable[[int], object],
         xs: list[np.ndarray | None],
         times: np.ndarray | None = None,
-        data: tuple | None = None,
+        data: Scenario | None = None,
     ) -> Row:
-        traj, Gs, ref = data if data is not None else (traj_s, Gs_s, ref_s)
+        """Time ``fn`` over the ticks and add its row (accuracy of ``xs`` against quadprog on ``data``)."""
+        sc = data if data is not None else self.smooth
         fn(0)  # warm-up (imports, first setup)
-        us, lo, hi = median_us(fn, ticks, repeat, times)
+        us, lo, hi = median_us(fn, self.ticks, self.repeat, times)
         # over the ticks quadprog solved (a method's miss there counts as inf; infeasible ticks are skipped)
         eq = max(
             (
                 float(np.max(np.abs(G @ x - w))) if x is not None else np.inf
-                for (w, _), G, x, r in zip(traj, Gs, xs, ref)
+                for (w, _), G, x, r in zip(sc.traj, sc.Gs, xs, sc.ref)
                 if r is not None
             ),
             default=0.0,
         )
         diff = max(
-            (float(np.max(np.abs(x - r))) if x is not None else np.inf for x, r in zip(xs, ref) if r is not None),
+            (float(np.max(np.abs(x - r))) if x is not None else np.inf for x, r in zip(xs, sc.ref) if r is not None),
             default=0.0,
         )
         row = (name, us, lo, hi, eq, diff)
-        rows.append(row)
+        self.rows.append(row)
         return row
 
-    # plain OSQP from scratch: OSQP's defaults (what solve_qp(..., solver="osqp") does with no settings), then
-    # polishing with a sweep of ADMM tolerances; the fair baseline is the fastest that is as accurate as the
-    # persistent path (every tick within 1e-6 of quadprog and |G F_e - w| <= 1e-8)
-    baseline = ""
-    best = math.inf
-    sweeps: list[tuple[str, dict]] = [("solve_qp osqp (OSQP defaults)", {})]
-    for eps in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
-        sweeps.append(
-            (
-                f"solve_qp osqp (eps {eps:.0e}, polish)",
-                {"eps_abs": eps, "eps_rel": eps, "polishing": True, "max_iter": 4000},
+    def plain_osqp(self) -> str:
+        """Plain OSQP from scratch; returns the fair baseline's name.
+
+        OSQP's defaults (what solve_qp(..., solver="osqp") does with no settings), then polishing with a sweep of
+        ADMM tolerances; the fair baseline is the fastest that is as accurate as the persistent path (every tick
+        within 1e-6 of quadprog and |G F_e - w| <= 1e-8).
+        """
+        baseline = ""
+        best = math.inf
+        sweeps: list[tuple[str, dict]] = [("solve_qp osqp (OSQP defaults)", {})]
+        for eps in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
+            sweeps.append(
+                (
+                    f"solve_qp osqp (eps {eps:.0e}, polish)",
+                    {"eps_abs": eps, "eps_rel": eps, "polishing": True, "max_iter": 4000},
+                )
             )
-        )
-    for name, opts in sweeps:
-        xs: list[np.ndarray | None] = [None] * ticks
+        for name, opts in sweeps:
+            xs: list[np.ndarray | None] = [None] * self.ticks
 
-        def plain(k: int, opts: dict = opts, xs: list = xs) -> None:
-            xs[k] = qpsolvers.solve_qp(*csc[k], solver="osqp", **opts)
+            def plain(k: int, opts: dict = opts, xs: list = xs) -> None:
+                xs[k] = qpsolvers.solve_qp(*self.csc[k], solver="osqp", **opts)
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            row = record(name, plain, xs)
-        if row[4] <= 1e-8 and row[5] <= 1e-6 and row[1] < best:
-            best, baseline = row[1], name
-    if not baseline:
-        baseline = rows[-1][0]
-        notes.append("no plain OSQP setting reached the accuracy: baseline is the tightest")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                row = self.record(name, plain, xs)
+            if row[4] <= 1e-8 and row[5] <= 1e-6 and row[1] < best:
+                best, baseline = row[1], name
+        if not baseline:
+            baseline = self.rows[-1][0]
+            self.notes.append("no plain OSQP setting reached the accuracy: baseline is the tightest")
+        return baseline
 
-    scenarios: dict[str, tuple[Any, ...]] = {
-        "": (traj, Gs, no_F, None, None),
-        " [random walk]": (traj_rw, Gs_rw, no_F, data_rw, ref_rw),
-        " [moving grasp + F_int]": (traj, Gs_mg, Fs_mg, data_mg, ref_mg),
-    }
-    for tag, reuse in ((t, r) for t in scenarios for r in (True, False)):
-        tr, gs, fs, tdata, exact = scenarios[tag]
-        qp = InternalForceQP(contacts, reuse_active_set=reuse)
+    def persistent(self, tag: str, sc: Scenario, tdata: Scenario | None, reuse: bool) -> None:
+        """The persistent path on one scenario (``tdata``: its accuracy reference, None for the smooth one)."""
+        ticks = self.ticks
+        qp = InternalForceQP(self.contacts, reuse_active_set=reuse)
         xp: list[np.ndarray | None] = [None] * ticks
         found = [0, 0]
         osqp_time = np.zeros(ticks)
         used = np.zeros(ticks, dtype=bool)
+        tr, gs, fs = sc.traj, sc.Gs, sc.Fs
 
-        def persistent(
-            k: int,
-            qp: InternalForceQP = qp,
-            xp: list = xp,
-            found: list = found,
-            osqp_time: np.ndarray = osqp_time,
-            used: np.ndarray = used,
-            tr: list = tr,
-            gs: list = gs,
-            fs: list = fs,
-        ) -> None:
+        def persistent(k: int) -> None:
             res = qp.solve(tr[k][0], gs[k], rotation=tr[k][1], F_int=fs[k])
             xp[k] = res.F_e if res.found else None
             found[0] += res.found
@@ -267,63 +284,91 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
         qp.solve(tr[0][0], gs[0], rotation=tr[0][1], F_int=fs[0])
         label = ("persistent" if reuse else "persistent, OSQP every tick") + tag
         last = np.empty(ticks)
-        row = record(label, persistent, xp, last, tdata)
-        if exact is not None:
-            n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(exact, xp))
-            notes.append(
+        row = self.record(label, persistent, xp, last, tdata)
+        if tdata is not None and sc.exact is not None:
+            n_bad = sum(bool(r.found) != (x is not None) for r, x in zip(sc.exact, xp))
+            self.notes.append(
                 f"{label}: found differs from quadprog's on {n_bad} of {ticks} ticks; quadprog found "
-                f"{sum(r.found for r in exact)}"
+                f"{sum(r.found for r in sc.exact)}"
             )
         if reuse:
-            # the whole call on the ticks of the last pass that ran OSQP (its first tick jumps back to the start of
-            # the trajectory: a large change of w and R)
-            n_osqp = int(used.sum())
-            notes.append(
-                f"{label}: of {found[1]} calls, {qp.reused_ticks} solved by the previous active set, "
-                f"{qp.corrected_ticks} by active-set corrections; {n_osqp} of the {ticks} ticks of the last "
-                "pass ran OSQP"
-            )
-            if used.any():
-                t_osqp = last[used] * 1e6
-                rows.append(
-                    (
-                        f"  the {n_osqp} ticks that ran OSQP",
-                        float(np.median(t_osqp)),
-                        float(t_osqp.min()),
-                        float(t_osqp.max()),
-                        row[4],
-                        row[5],
-                    )
-                )
+            self._osqp_ticks(label, qp, found, used, last, row)
         else:
             us = float(np.median(osqp_time) * 1e6)
-            rows.append(("  of which OSQP update + solve", us, us, us, row[4], row[5]))
+            self.rows.append(("  of which OSQP update + solve", us, us, us, row[4], row[5]))
         if found[0] < found[1]:
-            notes.append(f"{label}: found {found[0]}/{found[1]} ticks")
+            self.notes.append(f"{label}: found {found[0]}/{found[1]} ticks")
         if qp.retries:
-            notes.append(f"{label}: {qp.retries} tick(s) needed the tightened re-solve")
+            self.notes.append(f"{label}: {qp.retries} tick(s) needed the tightened re-solve")
 
-    for backend in ("daqp", "quadprog", "proxqp", "clarabel"):
-        if backend not in qpsolvers.available_solvers:
-            continue
-        data = csc if backend in ("clarabel",) else dense
-        xb: list[np.ndarray | None] = [None] * ticks
+    def _osqp_ticks(
+        self, label: str, qp: InternalForceQP, found: list, used: np.ndarray, last: np.ndarray, row: Row
+    ) -> None:
+        """The whole call on the ticks of the last pass that ran OSQP.
 
-        def call(k: int, backend: str = backend, data: list = data, xb: list = xb) -> None:
-            P, q, Gi, h, A, b = data[k]
-            xb[k] = qpsolvers.solve_qp(P, q, Gi, h, A, b, solver=backend)
+        Its first tick jumps back to the start of the trajectory: a large change of w and R.
+        """
+        n_osqp = int(used.sum())
+        self.notes.append(
+            f"{label}: of {found[1]} calls, {qp.reused_ticks} solved by the previous active set, "
+            f"{qp.corrected_ticks} by active-set corrections; {n_osqp} of the {self.ticks} ticks of the last "
+            "pass ran OSQP"
+        )
+        if used.any():
+            t_osqp = last[used] * 1e6
+            self.rows.append(
+                (
+                    f"  the {n_osqp} ticks that ran OSQP",
+                    float(np.median(t_osqp)),
+                    float(t_osqp.min()),
+                    float(t_osqp.max()),
+                    row[4],
+                    row[5],
+                )
+            )
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            record(f"solve_qp {backend}", call, xb)
+    def backends(self) -> None:
+        """The other installed backends on the prebuilt problems, their default settings."""
+        for backend in ("daqp", "quadprog", "proxqp", "clarabel"):
+            if backend not in qpsolvers.available_solvers:
+                continue
+            data = self.csc if backend in ("clarabel",) else self.dense
+            xb: list[np.ndarray | None] = [None] * self.ticks
 
-    xl: list[np.ndarray | None] = [None] * ticks
+            def call(k: int, data: list = data, xb: list = xb, backend: str = backend) -> None:
+                P, q, Gi, h, A, b = data[k]
+                xb[k] = qpsolvers.solve_qp(P, q, Gi, h, A, b, solver=backend)
 
-    def library_plain(k: int) -> None:
-        xl[k] = solve_internal_forces(w=traj[k][0], G=Gs[k], contacts=contacts, rotation=traj[k][1]).F_e
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.record(f"solve_qp {backend}", call, xb)
 
-    record("solve_internal_forces osqp", library_plain, xl)
-    return rows, baseline, notes
+    def library_plain(self) -> None:
+        """The library's plain path (builds the problem, solves, checks)."""
+        xl: list[np.ndarray | None] = [None] * self.ticks
+        traj, Gs = self.smooth.traj, self.smooth.Gs
+
+        def library_plain(k: int) -> None:
+            xl[k] = solve_internal_forces(w=traj[k][0], G=Gs[k], contacts=self.contacts, rotation=traj[k][1]).F_e
+
+        self.record("solve_internal_forces osqp", library_plain, xl)
+
+
+def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str, list[str]]:
+    """The table rows, the name of the fair plain baseline, and notes."""
+    bench = Bench(n_arms, kind, ticks, repeat)
+    baseline = bench.plain_osqp()
+    scenarios = {
+        "": (bench.smooth, None),
+        " [random walk]": (bench.random_walk, bench.random_walk),
+        " [moving grasp + F_int]": (bench.moving_grasp, bench.moving_grasp),
+    }
+    for tag, (sc, tdata) in scenarios.items():
+        for reuse in (True, False):
+            bench.persistent(tag, sc, tdata, reuse)
+    bench.backends()
+    bench.library_plain()
+    return bench.rows, baseline, bench.notes
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from scipy.linalg import lapack
 
 from mic_pin.internal_forces.layout import QPLayout, g_residual
 from mic_pin.internal_forces.result import InternalForceResult, object_frame_result
-from mic_pin.internal_forces.settings import EQ_SKIP, change_tolerance, wrench_scale
+from mic_pin.internal_forces.settings import EQ_SKIP, array_max, array_min, change_tolerance, wrench_scale
 
 __all__ = ["CORRECTED", "EXACT", "REUSED", "ActiveSet", "ActiveSetSolver"]
 
@@ -222,7 +222,7 @@ class ActiveSetSolver:
     def matrix_changed(self) -> bool:
         """Whether ``A`` differs from the matrix the cached factorisations were built for."""
         ref_a = self._A_ref
-        return ref_a is None or not float(abs(self.A - ref_a).max()) <= self._A_ref_tol
+        return ref_a is None or not float(array_max(abs(self.A - ref_a), axis=None)) <= self._A_ref_tol
 
     def rebase(self) -> None:
         """Every factorisation is stale: keep the new matrix, clear the cache but keep the current set (refactored)."""
@@ -405,10 +405,10 @@ class ActiveSetSolver:
         d = np.maximum(self.lo - ax, ax - self.hi)
         scale = wrench_scale(w)
         eq_res = g_residual(d, k)  # (>= the largest G-row residual)
-        viol = float(d[k:].max())
+        viol = float(array_max(d[k:]))
         if not (eq_res <= EQ_SKIP * scale and viol <= 1e-9 * scale):  # (also catches NaN)
             return None
-        if s.signed and not float((sol[n:] * s.sign).min()) >= -1e-9 * scale:
+        if s.signed and not float(array_min(sol[n:] * s.sign)) >= -1e-9 * scale:
             return None
         self.warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self.last = (y, sol[n:], s.rows)

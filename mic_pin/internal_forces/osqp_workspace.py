@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from mic_pin.exceptions import SolverError
 from mic_pin.internal_forces.layout import QPLayout
-from mic_pin.internal_forces.settings import change_tolerance
+from mic_pin.internal_forces.settings import array_max, change_tolerance
 
 __all__ = ["OSQPSolution", "OSQPWorkspace"]
 
@@ -84,11 +84,6 @@ class OSQPWorkspace:
         self._Ax_tol = 0.0
         self._q_zero = False
 
-    @property
-    def ready(self) -> bool:
-        """Whether OSQP has been set up."""
-        return self.solver is not None
-
     def reset(self) -> None:
         """Drop the workspace (the next :meth:`send` sets OSQP up afresh)."""
         self.solver = None
@@ -104,12 +99,13 @@ class OSQPWorkspace:
         assert self.P_flat is not None
         return P.ravel()[self.P_flat]
 
-    def send(self, q: np.ndarray, q_zero: bool, Ax: np.ndarray, Px: np.ndarray | None) -> None:
-        """Set OSQP up with this data, or update it (``q_zero``: ``q`` is zero)."""
+    def send(self, q: np.ndarray, q_zero: bool, Ax: np.ndarray, Px: np.ndarray | None) -> bool:
+        """Set OSQP up with this data, or update it (``q_zero``: ``q`` is zero); True when it was an update."""
         if self.solver is None:
             self._setup(q, q_zero, Ax, Px)
-        else:
-            self._update(q, q_zero, Ax, Px)
+            return False
+        self._update(q, q_zero, Ax, Px)
+        return True
 
     def _setup(self, q: np.ndarray, q_zero: bool, Ax: np.ndarray, Px: np.ndarray | None) -> None:
         import osqp
@@ -134,9 +130,9 @@ class OSQPWorkspace:
         self._Ax_sent = Ax.copy()
         self._Ax_tol = change_tolerance(Ax)
 
-    def _update(self, q: np.ndarray, q_zero: bool, Ax: np.ndarray, Px: np.ndarray | None) -> bool:
+    def _update(self, q: np.ndarray, q_zero: bool, Ax: np.ndarray, Px: np.ndarray | None) -> None:
         sent = self._Ax_sent
-        push_A = sent is None or float(abs(Ax - sent).max()) > self._Ax_tol
+        push_A = sent is None or float(array_max(abs(Ax - sent))) > self._Ax_tol
         q_new = None if (q_zero and self._q_zero) else q
         self._q_zero = q_zero
         if self._ext is not None:
@@ -153,7 +149,6 @@ class OSQPWorkspace:
         if push_A:
             self._Ax_sent = Ax.copy()
             self._Ax_tol = change_tolerance(Ax)
-        return push_A
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         """Start the next solve from ``(x, y)``."""

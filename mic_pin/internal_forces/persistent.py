@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -23,16 +23,20 @@ from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_m
 from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
-from mic_pin.internal_forces.settings import BIG, EQ_SKIP, FEAS_TOL, PERSISTENT_SETTINGS, wrench_scale
+from mic_pin.internal_forces.settings import BIG, EQ_SKIP, FEAS_TOL, PERSISTENT_SETTINGS, array_max, wrench_scale
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
 __all__ = ["InternalForceQP"]
 
 
-class _Tick(NamedTuple):
-    """One tick's data, in the object frame where it rotates (the rows themselves are in the workspace's A)."""
+class _Tick:
+    """One tick's data, in the object frame where it rotates (the rows themselves are in the workspace's ``A``).
 
+    One instance per :class:`InternalForceQP`, overwritten at every tick (no allocation in the control loop).
+    """
+
+    __slots__ = ("Gm", "P", "Px", "Qinv", "R", "ref", "ref_l", "wl", "wv")
     wv: np.ndarray  # w (world)
     Gm: np.ndarray  # G (world)
     R: np.ndarray | None  # the object rotation
@@ -153,6 +157,7 @@ class InternalForceQP:
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
+        self._tick = _Tick()
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -205,22 +210,28 @@ class InternalForceQP:
             SolverError: OSQP rejected the settings at the first setup.
         """
         t0 = time.perf_counter()
-        tick = self._load(w, G, rotation, F_int, torque_limits)
+        t = self._load(w, G, rotation, F_int, torque_limits)
         # finiteness of w, G, R and F_int: checked on the rows they produce, before anything reaches OSQP or the
         # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
-        if self._reuse and tick.Px is None:
-            fast = self._from_active_set(tick, w, G, rotation, F_int, t0)
+        if self._reuse and t.Px is None:  # the previous active set or its corrections (no OSQP call)
+            sets = self._sets
+            changed = sets.matrix_changed()
+            if changed:  # the matrix changed: every factorisation is stale
+                self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+                sets.rebase()
+            fast = sets.previous(changed, None if self._Q_identity else t.Qinv, t.ref_l, t.wv, t.Gm, t.R, t0)
             if fast is not None:
+                self.last_osqp_time = 0.0
                 return fast
-        self._check_finite(w, G, rotation, tick.wl, F_int, tick.ref_l)
-        return self._osqp_tick(tick, t0)
+        self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+        return self._osqp_tick(t, t0)
 
     # -- the tick's rows --
 
     def _load(
         self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None
     ) -> _Tick:
-        """Write this tick's rows into ``A``, ``lo``, ``hi`` (object frame) and gather its data."""
+        """Write this tick's rows into ``A``, ``lo``, ``hi`` (object frame); return its data (the reused record)."""
         L = self._layout
         k, n, b = L.rows, L.n, L.block
         # shapes here; finiteness of w, G and R at once later, on the rows they produce
@@ -234,14 +245,16 @@ class InternalForceQP:
         wl = self._equality_rows(wv, Gm, R)
         if L.has_torque:
             self._torque_rows(tls, R)
-        ref, ref_l = self._reference(F_int, R)
+        ref, ref_l = (self._zeros, None) if F_int is None else self._reference(F_int, R)
         Qinv, Px, P = L.Qinv, None, L.Q
         if not self._Q_invariant and R is not None:
             BR = np.kron(np.eye(self._nb), R)
             P = BR.T @ L.Q @ BR
             Qinv = BR.T @ L.Qinv @ BR
             Px = self._osqp.P_values(P)
-        return _Tick(wv, Gm, R, wl, ref, ref_l, Qinv, Px, P)
+        t = self._tick
+        t.wv, t.Gm, t.R, t.wl, t.ref, t.ref_l, t.Qinv, t.Px, t.P = wv, Gm, R, wl, ref, ref_l, Qinv, Px, P
+        return t
 
     def _equality_rows(self, wv: np.ndarray, Gm: np.ndarray, R: np.ndarray | None) -> np.ndarray:
         """The rows of G x = w, in the object frame: ``R_row^T G B_R y = R_row^T w``; returns their right-hand side."""
@@ -283,10 +296,8 @@ class InternalForceQP:
             A[rs, cs] = jt
             lo[rs], hi[rs] = tl.bounds()
 
-    def _reference(self, F_int: Any, R: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-        """``F_int`` (zeros when None) and its object-frame value (None when not given); finiteness checked later."""
-        if F_int is None:
-            return self._zeros, None
+    def _reference(self, F_int: Any, R: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``F_int`` as a float vector and its object-frame value; finiteness checked later."""
         n = self._layout.n
         ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
         ref = F_int if ok else as_vector(F_int, n, "F_int")
@@ -312,21 +323,6 @@ class InternalForceQP:
         raise NonFiniteError("w, G and rotation (their product overflows)", None)
 
     # -- the previous active set --
-
-    def _from_active_set(
-        self, t: _Tick, w: Any, G: Any, rotation: Any, F_int: Any, t0: float
-    ) -> InternalForceResult | None:
-        """This tick on the previous active set or its corrections (no OSQP call); None: OSQP must run."""
-        sets = self._sets
-        changed = sets.matrix_changed()
-        Qa = None if self._Q_identity else t.Qinv
-        if changed:  # the matrix changed: every factorisation is stale
-            self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-            sets.rebase()
-        fast = sets.previous(changed, Qa, t.ref_l, t.wv, t.Gm, t.R, t0)
-        if fast is not None:
-            self.last_osqp_time = 0.0
-        return fast
 
     def _exact_on(
         self,
@@ -357,10 +353,9 @@ class InternalForceQP:
         q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
         Ax = self._osqp.A_values(self._A)
         t1 = time.perf_counter()
-        was_ready = self._osqp.ready
-        self._osqp.send(q, q is self._zeros, Ax, t.Px)
+        updated = self._osqp.send(q, q is self._zeros, Ax, t.Px)
         warm = self._sets.take_warm_start()
-        if was_ready and warm is not None:  # from the last (reused active set) solution
+        if updated and warm is not None:  # from the last (reused active set) solution
             self._osqp.warm_start(*warm)
         sol = self._osqp.run()
         self.last_osqp_time = time.perf_counter() - t1
@@ -443,7 +438,7 @@ class InternalForceQP:
         r += y if self._Q_identity and P is self._layout.Q else P @ y
         if q is not self._zeros:
             r += q
-        return bool(float(abs(r).max()) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
+        return bool(float(array_max(abs(r))) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
 
     def _kkt_ok(
         self, y: np.ndarray, ydual: np.ndarray | None, a: AssembledQP | None, P: np.ndarray, q: np.ndarray
@@ -476,9 +471,9 @@ class InternalForceQP:
         ax = self._A @ y
         lo_ax, ax_hi = self._lo - ax, ax - self._hi
         d = np.maximum(lo_ax, ax_hi)
-        if not d[L.eq_rows].max() <= EQ_SKIP * scale:  # (also catches NaN)
+        if not array_max(d[L.eq_rows]) <= EQ_SKIP * scale:  # (also catches NaN)
             return None
-        viol = max(0.0, float(d[k:].max()))
+        viol = max(0.0, float(array_max(d[k:])))
         if viol > FEAS_TOL * scale:
             return None
         if _wrong_signs(sol.y, lo_ax, ax_hi, scale):

@@ -16,6 +16,8 @@ __all__ = [
     "EQ_TOL",
     "FEAS_TOL",
     "PERSISTENT_SETTINGS",
+    "array_max",
+    "array_min",
     "change_tolerance",
     "wrench_scale",
 ]
@@ -44,11 +46,17 @@ FEAS_TOL = 1e-6  # relative inequality violation accepted
 BIG = 1e30  # OSQP_INFTY: bounds beyond are infinite
 
 
+#: ``np.maximum.reduce``: what ``ndarray.max()`` calls, without its Python-level wrapper (called every tick).
+array_max = np.maximum.reduce
+#: ``np.minimum.reduce``, the same way for ``ndarray.min()``.
+array_min = np.minimum.reduce
+
+
 def wrench_scale(w: np.ndarray) -> float:
     """``max(1, |w|_inf)``: the scale the relative tolerances refer to [N, N m]."""
-    return max(1.0, float(abs(w).max()))
+    return max(1.0, float(array_max(abs(w))))
 
 
 def change_tolerance(a: np.ndarray) -> float:
     """``1e-12 (1 + |a|_inf)``: below this, a matrix differing from ``a`` counts as unchanged."""
-    return 1e-12 * (1.0 + float(abs(a).max()))
+    return 1e-12 * (1.0 + float(array_max(abs(a), axis=None)))
