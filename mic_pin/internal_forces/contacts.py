@@ -329,6 +329,16 @@ def check_contacts(contacts: Sequence[Contact]) -> tuple[Contact, ...]:
     return cs
 
 
+def wrench_size(contacts: Sequence[Contact]) -> int:
+    """Number of stacked wrench coordinates (grasp-matrix columns) of the contacts."""
+    return sum(c.dim for c in contacts)
+
+
+def contact_normals(contacts: Sequence[Contact]) -> np.ndarray:
+    """The contacts' normals, one row per contact (in the frame they were given in)."""
+    return np.array([c.normal for c in contacts])
+
+
 def contact_columns(contacts: Sequence[Contact]) -> list[slice]:
     """The slice of the stacked wrench vector (grasp-matrix columns) owned by each contact, in order."""
     out, start = [], 0
@@ -370,13 +380,13 @@ def rotation_matrix(rotation: Any, planar: bool) -> np.ndarray | None:
 def world_normals(contacts: Sequence[Contact], rotation: Any = None) -> np.ndarray:
     """The contact normals in the world, one row per contact: ``R n_i`` (``n_i`` when ``rotation`` is None)."""
     cs = check_contacts(contacts)
-    normals = np.array([c.normal for c in cs])
+    normals = contact_normals(cs)
     R = rotation_matrix(rotation, cs[0].planar)
     return normals if R is None else normals @ R.T
 
 
 def _stack(wrenches: Any, contacts: Sequence[Contact]) -> np.ndarray:
-    total = sum(c.dim for c in contacts)
+    total = wrench_size(contacts)
     if isinstance(wrenches, np.ndarray) and wrenches.ndim == 1:
         return as_vector(wrenches, total, "wrenches")
     if isinstance(wrenches, np.ndarray) and wrenches.ndim == 2 and wrenches.shape[0] == len(contacts):
@@ -478,7 +488,7 @@ def squeeze_reference(contacts: Sequence[Contact], normal_force: Any, rotation: 
     fn = np.broadcast_to(np.asarray(normal_force, dtype=float), (len(cs),))
     fn = as_vector(fn, len(cs), "normal_force")
     normals = world_normals(cs, rotation)
-    out = np.zeros(sum(c.dim for c in cs))
+    out = np.zeros(wrench_size(cs))
     for s, n, f in zip(contact_columns(cs), normals, fn):
         out[s.start : s.start + n.shape[0]] = f * n
     return out

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
-from mic_pin.internal_forces.contacts import Contact, FrictionMargins, check_contacts, contact_columns
+from mic_pin.internal_forces.contacts import Contact, FrictionMargins, check_contacts, contact_columns, wrench_size
 from mic_pin.internal_forces.settings import BIG
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_matrix, as_spd, as_vector
@@ -82,7 +82,7 @@ class QPLayout:
         self.planar = self.contacts[0].planar
         self.block = 2 if self.planar else 3
         self.cols = contact_columns(self.contacts)
-        self.n = sum(c.dim for c in self.contacts)
+        self.n = wrench_size(self.contacts)
         self.rows = int(rows)
         Q = as_spd(np.eye(self.n) if weight is None else weight, self.n, "weight")
         self.Q = Q

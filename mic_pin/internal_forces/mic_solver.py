@@ -46,7 +46,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
-from mic_pin.internal_forces.contacts import Contact, check_contacts, contact_columns
+from mic_pin.internal_forces.contacts import (
+    Contact,
+    check_contacts,
+    contact_columns,
+    contact_normals,
+    wrench_size,
+)
 from mic_pin.internal_forces.persistent import InternalForceQP
 from mic_pin.internal_forces.result import InternalForceResult
 from mic_pin.internal_forces.solver import InternalForceRequest
@@ -170,7 +176,7 @@ class FrictionQPSolver:
         self.settings = settings
         self.keep_history = bool(keep_history)
         self._cols = contact_columns(self.contacts)
-        self._n = sum(c.dim for c in self.contacts)
+        self._n = wrench_size(self.contacts)
         self._soft = np.array([c.dim == 6 for c in self.contacts])
         self._qp: InternalForceQP | None = None
         self._qp_dofs: tuple[int, ...] | None = None
@@ -199,7 +205,7 @@ class FrictionQPSolver:
         # array of grasp wrenches
         self._world_index = np.concatenate([6 * i + np.arange(s.stop - s.start) for i, s in enumerate(self._cols)])
         self._force_index = np.concatenate([np.arange(s.start, s.start + 3) for s in self._cols])
-        self._normals = np.array([c.normal for c in self.contacts])
+        self._normals = contact_normals(self.contacts)
         self._squeezing = bool(np.any(self.squeeze > 0.0))
         self._checked: int | None = None
         self.last: InternalForceResult | None = None
