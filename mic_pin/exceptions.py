@@ -10,7 +10,8 @@ Tree::
     │   ├── ShapeError                 wrong array size or shape
     │   ├── NonFiniteError             NaN / inf in an input
     │   ├── NotPositiveError           a scalar that must be > 0 is not
-    │   └── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
+    │   ├── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
+    │   └── TaskFileError              a task or sweep file (TOML) is invalid: names the file and the key
     ├── UnknownNameError (also KeyError)
     │   ├── UnknownRobotError          robot name not in the registry
     │   └── UnknownFrameError          frame / joint name not in a model
@@ -22,6 +23,9 @@ Tree::
     └── SimulationError                a run stopped; carries the time, the last good state and the partial record
         ├── DivergenceError            the state became non-finite or blew up
         └── ConstraintViolationError   a grasp constraint could not be held
+
+Warnings: :class:`MicPinWarning` (also UserWarning) and its :class:`GainWarning` (gains that break (32) or MIC's
+rigid-image ratios).
 """
 
 from __future__ import annotations
@@ -33,8 +37,10 @@ __all__ = [
     "ConstraintViolationError",
     "ControllerError",
     "DivergenceError",
+    "GainWarning",
     "InvalidInputError",
     "MicPinError",
+    "MicPinWarning",
     "NonFiniteError",
     "NotPositiveDefiniteError",
     "NotPositiveError",
@@ -44,6 +50,7 @@ __all__ = [
     "SimulationError",
     "SingularityError",
     "SolverError",
+    "TaskFileError",
     "UnknownFrameError",
     "UnknownNameError",
     "UnknownRobotError",
@@ -229,3 +236,29 @@ class DivergenceError(SimulationError):
 
 class ConstraintViolationError(SimulationError):
     """A grasp constraint could not be held within tolerance."""
+
+
+class TaskFileError(InvalidInputError):
+    """A task or sweep description file is invalid.
+
+    Attributes:
+        path: The file.
+        key: The dotted key of the offending entry (``""`` for the whole file).
+        valid: What would be valid (a sentence or the valid names).
+    """
+
+    def __init__(self, path: Any, key: str, message: str, *, valid: str = "", value: Any = None) -> None:
+        where = f"{path}: {key}" if key else f"{path}"
+        hint = f" (valid: {valid})" if valid else ""
+        super().__init__(f"{where}: {message}{hint}", name=key, value=value)
+        self.path = path
+        self.key = key
+        self.valid = valid
+
+
+class MicPinWarning(UserWarning):
+    """Root of the warnings mic-pin issues."""
+
+
+class GainWarning(MicPinWarning):
+    """Impedance gains that break the paper's condition (32) or MIC's rigid-image ratios."""
