@@ -1,0 +1,586 @@
+"""Tasks from a TOML file: robots, payload, grasps, walls, reference, gains, controller and simulation settings.
+
+A task file describes a :class:`~mic_pin.scenarios.CooperativeTask` and how to run it; :func:`load_task` reads
+it into a :class:`TaskSpec` and :func:`run_spec` runs it. Every entry is checked: a wrong one raises
+:class:`mic_pin.exceptions.TaskFileError` naming the file, the dotted key (``grasps.1.kind``) and what is valid.
+The shipped tasks (:func:`shipped_task`, folder ``mic_pin/scenarios/tasks/``) reproduce
+:func:`~mic_pin.scenarios.two_panda_wall_task` and :func:`~mic_pin.scenarios.three_panda_wall_task` exactly.
+
+The tables (units in brackets; ``?`` optional)::
+
+    name = "..."            description? = "..."
+    [payload]               mass [kg], box = [sx, sy, sz] [m] (homogeneous box), name?, position = CoM [m],
+                            rotation? (see below)
+    [[robots]]              name = registry name | urdf = path (relative to the file), prefix?, ee_frame?,
+                            with_geometry? = false, base? = {position, rotation}
+    [[grasps]]              arm, kind = rigid | pivot | compliant, position [m] and rotation in the object frame,
+                            stiffness? [N/m], damping? [N s/m], free_length? [m]
+    [[walls]]               point [m], normal, stiffness [N/m], damping? [N s/m], friction?, name?
+    [scene]                 name?, gravity? [m/s^2], planar?, contact_points? [m], torque_limit? [N m], cutoff?
+    [reference]             kind = wall_push (depth [m] beyond walls[0], move_time [s]) | point_to_point
+                            (goal = [x, y, z] [m], move_time) | hold
+    [gains]                 M_des, k_p and k_d (or damping_ratio), each 6 values (x y z rx ry rz) or
+                            {linear, angular}; absent: :func:`~mic_pin.scenarios.default_gains`
+    [controller]            kind = mic | oic | impedance, estimator?, object_mass_scale?, arm_mass_scale?,
+                            posture_kp?, posture_kd?
+    [simulation]            duration [s], dt [s], control_period? [s], integrator = euler | rk2 | rk4, warm_start?,
+                            steady_window? [s], rest_speed? [m/s]
+    [initial]               q_guess? = per arm a joint vector [rad]
+
+A rotation is ``{axis = "x" | "y" | "z", angle = [rad]}``, ``{axes = {x = [...], y = [...], z = [...]}}`` (the
+frame's axes as columns) or ``{rpy = [r, p, y]}`` [rad]; absent: identity.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.exceptions import MicPinError, TaskFileError
+
+if TYPE_CHECKING:
+    from controllers import ImpedanceGains
+    from mic_pin.scenarios.task import CooperativeTask, TaskRun
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "SHIPPED_TASKS",
+    "ControllerSettings",
+    "SimulationSettings",
+    "TaskSpec",
+    "apply_overrides",
+    "build_task",
+    "load_task",
+    "read_toml",
+    "run_spec",
+    "shipped_task",
+    "shipped_task_path",
+]
+
+#: The task files shipped in ``mic_pin/scenarios/tasks/`` (stem -> what they are).
+SHIPPED_TASKS: dict[str, str] = {
+    "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
+    "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
+}
+
+_TOP: tuple[str, ...] = ("name", "description", "payload", "robots", "grasps", "walls", "scene", "reference")
+_TOP += ("gains", "controller", "simulation", "initial")
+_INTEGRATORS = ("euler", "rk2", "rk4")
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Which controller a task file runs.
+
+    Attributes:
+        kind: ``"mic"``, ``"oic"`` or ``"impedance"``.
+        estimator: Contact-force estimator name (None: the controller's default).
+        object_mass_scale: The controller's object mass and inertia over the truth.
+        arm_mass_scale: The controller's link masses over the truth.
+    """
+
+    kind: str = "mic"
+    estimator: str | None = None
+    object_mass_scale: float = 1.0
+    arm_mass_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """How a task file is simulated.
+
+    Attributes:
+        duration: Run length [s].
+        dt: Physics step [s].
+        control_period: Controller period [s] (None: ``dt``).
+        integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
+        warm_start: Start as if the controller had been running (see :func:`~mic_pin.scenarios.run_task`).
+        steady_window: Final window of the steady metrics [s].
+        rest_speed: Object speed below which it is at rest [m/s].
+    """
+
+    duration: float = 2.0
+    dt: float = 1e-3
+    control_period: float | None = None
+    integrator: str = "rk4"
+    warm_start: bool = True
+    steady_window: float = 0.3
+    rest_speed: float = 5e-3
+
+
+@dataclass
+class TaskSpec:
+    """A loaded task file: the task and how to run it.
+
+    Attributes:
+        task: The :class:`~mic_pin.scenarios.CooperativeTask`.
+        controller: The controller settings.
+        simulation: The simulation settings.
+        source: The file it came from (None when built from a mapping).
+        document: The (overridden) TOML document it was built from.
+    """
+
+    task: CooperativeTask
+    controller: ControllerSettings
+    simulation: SimulationSettings
+    source: Path | None = None
+    document: dict[str, Any] = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Reading and overriding
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The TOML document at ``path``.
+
+    Raises:
+        TaskFileError: the file is missing or not valid TOML.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise TaskFileError(p, "", "no such file", valid="a path to a .toml file")
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise TaskFileError(p, "", f"not valid TOML: {e}") from e
+
+
+def apply_overrides(doc: Mapping[str, Any], overrides: Mapping[str, Any], source: Any = "<task>") -> dict[str, Any]:
+    """A deep copy of ``doc`` with each dotted key of ``overrides`` set (``"payload.mass"``, ``"gains.k_p.0"``).
+
+    A numeric part indexes an array (``robots.1.base.position.2``); the last part may be a new key of a table.
+
+    Raises:
+        TaskFileError: a key whose parent does not exist or an index out of range.
+    """
+    out = copy.deepcopy(dict(doc))
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node: Any = out
+        for depth, part in enumerate(parts):
+            last = depth == len(parts) - 1
+            where = ".".join(parts[: depth + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise TaskFileError(source, where, "index out of range", valid=f"0..{len(node) - 1}")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                if last:
+                    node[part] = value
+                elif part not in node:
+                    raise TaskFileError(source, where, "no such table", valid=", ".join(sorted(node)) or "none")
+                else:
+                    node = node[part]
+            else:
+                raise TaskFileError(source, where, f"cannot index a {type(node).__name__}")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Typed access with errors that name the key
+# ----------------------------------------------------------------------------------------------------------------
+
+
+class _Reader:
+    """Reads the entries of one table, raising :class:`TaskFileError` with the dotted key."""
+
+    def __init__(self, source: Any, table: Mapping[str, Any], prefix: str, allowed: tuple[str, ...]) -> None:
+        self.source, self.table, self.prefix = source, table, prefix
+        if not isinstance(table, Mapping):
+            raise TaskFileError(source, prefix, f"must be a table, got {type(table).__name__}")
+        unknown = sorted(set(table) - set(allowed))
+        if unknown:
+            raise TaskFileError(source, self.key(unknown[0]), "unknown key", valid=", ".join(allowed))
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def error(self, name: str, message: str, valid: str = "") -> TaskFileError:
+        return TaskFileError(self.source, self.key(name), message, valid=valid, value=self.table.get(name))
+
+    def has(self, name: str) -> bool:
+        return name in self.table
+
+    def number(
+        self, name: str, default: float | None = None, *, positive: bool = False, minimum: float = -np.inf
+    ) -> float:
+        if name not in self.table:
+            if default is None:
+                raise self.error(name, "missing", valid="a number")
+            return default
+        v = self.table[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise self.error(name, f"must be a finite number, got {v!r}")
+        if positive and not v > 0:
+            raise self.error(name, f"must be > 0, got {v!r}")
+        if v < minimum:
+            raise self.error(name, f"must be >= {minimum:g}, got {v!r}")
+        return float(v)
+
+    def integer(self, name: str, default: int | None = None) -> int:
+        v = self.table.get(name, default)
+        if v is None or isinstance(v, bool) or not isinstance(v, int):
+            raise self.error(name, f"must be an integer, got {v!r}")
+        return int(v)
+
+    def text(self, name: str, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
+        v = self.table.get(name, default)
+        if not isinstance(v, str):
+            raise self.error(name, "missing" if v is None else f"must be a string, got {v!r}", ", ".join(choices))
+        if choices and v not in choices:
+            raise self.error(name, f"{v!r} is not valid", valid=", ".join(choices))
+        return v
+
+    def flag(self, name: str, default: bool) -> bool:
+        v = self.table.get(name, default)
+        if not isinstance(v, bool):
+            raise self.error(name, f"must be true or false, got {v!r}")
+        return v
+
+    def vector(self, name: str, size: int | None = None, default: Any = None) -> np.ndarray:
+        v = self.table.get(name, default)
+        if v is None:
+            raise self.error(name, "missing", valid=f"a list of {size} numbers" if size else "a list of numbers")
+        try:
+            a = np.array(v, dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(name, f"must be a list of numbers, got {v!r}") from None
+        if a.ndim != 1 or (size is not None and a.shape[0] != size) or not np.all(np.isfinite(a)):
+            raise self.error(name, f"must be {size or 'some'} finite numbers, got {v!r}")
+        return a
+
+    def sub(self, name: str, allowed: tuple[str, ...], required: bool = False) -> _Reader:
+        v = self.table.get(name)
+        if v is None:
+            if required:
+                raise self.error(name, "missing table", valid=", ".join(allowed))
+            v = {}
+        return _Reader(self.source, v, self.key(name), allowed)
+
+    def items(self, name: str, allowed: tuple[str, ...], required: bool = True) -> list[_Reader]:
+        v = self.table.get(name, [] if not required else None)
+        if not isinstance(v, list) or (required and not v):
+            raise self.error(name, "must be a non-empty array of tables", valid=", ".join(allowed))
+        return [_Reader(self.source, t, f"{self.key(name)}.{i}", allowed) for i, t in enumerate(v)]
+
+
+def _rotation(r: _Reader, name: str) -> np.ndarray:
+    """The rotation entry ``name`` of ``r`` (identity when absent)."""
+    if not r.has(name):
+        return np.eye(3)
+    s = r.sub(name, ("axis", "angle", "axes", "rpy"))
+    if s.has("axes"):
+        ax = s.sub("axes", ("x", "y", "z"), required=True)
+        R = np.column_stack([ax.vector("x", 3), ax.vector("y", 3), ax.vector("z", 3)])
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+            raise s.error("axes", "the axes must be orthonormal and right-handed")
+        return R
+    if s.has("rpy"):
+        rpy = s.vector("rpy", 3)
+        return np.asarray(pin.rpy.rpyToMatrix(rpy[0], rpy[1], rpy[2]))
+    axis = s.text("axis", choices=("x", "y", "z"))
+    return np.asarray(pin.utils.rotate(axis, s.number("angle")))
+
+
+def _pose(r: _Reader, name: str) -> pin.SE3:
+    s = r.sub(name, ("position", "rotation"))
+    return pin.SE3(_rotation(s, "rotation"), s.vector("position", 3, default=[0.0, 0.0, 0.0]))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Building
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def _robots(top: _Reader, base_dir: Path | None) -> list[Any]:
+    from mic_pin.core.robots import load_robot
+
+    out = []
+    for i, r in enumerate(top.items("robots", ("name", "urdf", "prefix", "ee_frame", "with_geometry", "base"))):
+        if r.has("name") == r.has("urdf"):
+            raise r.error("name", "give exactly one of name (registry) or urdf (path)")
+        target: str | Path = r.text("name") if r.has("name") else Path(r.text("urdf"))
+        if isinstance(target, Path) and not target.is_absolute() and base_dir is not None:
+            target = base_dir / target
+        ee = r.text("ee_frame") if r.has("ee_frame") else None
+        try:
+            out.append(
+                load_robot(
+                    target,
+                    base=_pose(r, "base"),
+                    ee_frame=ee,
+                    prefix=r.text("prefix", f"arm{i}_"),
+                    with_geometry=r.flag("with_geometry", False),
+                )
+            )
+        except MicPinError as e:
+            raise r.error("name" if r.has("name") else "urdf", f"cannot load the robot: {e}") from e
+    return out
+
+
+def _grasps(top: _Reader) -> list[Any]:
+    from mic_pin.core.grasp import GRASP_KINDS, Grasp
+
+    out = []
+    allowed = ("arm", "kind", "position", "rotation", "stiffness", "damping", "free_length")
+    for g in top.items("grasps", allowed):
+        kind = g.text("kind", "rigid", choices=tuple(GRASP_KINDS))
+        extra: dict[str, Any] = {}
+        for k in ("stiffness", "damping", "free_length"):
+            if g.has(k):
+                extra[k] = g.vector(k)
+        placement = pin.SE3(_rotation(g, "rotation"), g.vector("position", 3, default=[0.0, 0.0, 0.0]))
+        try:
+            out.append(Grasp(arm=g.integer("arm"), placement=placement, kind=kind, **extra))  # type: ignore[arg-type]
+        except MicPinError as e:
+            raise g.error("kind", str(e)) from e
+    return out
+
+
+def _walls(top: _Reader) -> list[Any]:
+    from mic_pin.sim import Wall
+
+    return [
+        Wall(
+            point=w.vector("point", 3),
+            normal=w.vector("normal", 3),
+            stiffness=w.number("stiffness", positive=True),
+            damping=w.number("damping", 0.0, minimum=0.0),
+            friction=w.number("friction", 0.0, minimum=0.0),
+            name=w.text("name", "wall"),
+        )
+        for w in top.items("walls", ("point", "normal", "stiffness", "damping", "friction", "name"), required=False)
+    ]
+
+
+def _gain_block(g: _Reader, name: str) -> np.ndarray | None:
+    if not g.has(name):
+        return None
+    if isinstance(g.table[name], Mapping):
+        s = g.sub(name, ("linear", "angular"))
+        lin, ang = s.number("linear", positive=True), s.number("angular", positive=True)
+        return np.array([lin, lin, lin, ang, ang, ang])
+    return g.vector(name, 6)
+
+
+def _gains(top: _Reader) -> ImpedanceGains:
+    from controllers import ImpedanceGains
+    from mic_pin.scenarios.gains import damping_from_ratio
+    from mic_pin.scenarios.task import default_gains
+
+    if not top.has("gains"):
+        return default_gains()
+    g = top.sub("gains", ("M_des", "k_d", "k_p", "damping_ratio"))
+    m, kp, kd = _gain_block(g, "M_des"), _gain_block(g, "k_p"), _gain_block(g, "k_d")
+    if m is None or kp is None:
+        raise g.error("M_des" if m is None else "k_p", "missing", valid="6 numbers or {linear, angular}")
+    if kd is None:
+        if not g.has("damping_ratio"):
+            raise g.error("k_d", "missing", valid="k_d (6 numbers or {linear, angular}) or damping_ratio")
+        kd = damping_from_ratio(kp, m, g.number("damping_ratio", positive=True))
+    elif g.has("damping_ratio"):
+        raise g.error("damping_ratio", "give k_d or damping_ratio, not both")
+    try:
+        return ImpedanceGains(M_des=np.diag(m), k_d=np.diag(kd), k_p=np.diag(kp))
+    except MicPinError as e:
+        raise g.error("k_p", str(e), valid="positive gains (32)") from e
+
+
+def _scene(top: _Reader, robots: list[Any], payload: Any, grasps: list[Any], walls: list[Any]) -> Any:
+    from mic_pin.sim import Actuator, Scene
+
+    s = top.sub("scene", ("name", "gravity", "planar", "contact_points", "torque_limit", "cutoff"))
+    cp = None
+    if s.has("contact_points"):
+        cp = np.array(s.table["contact_points"], dtype=float).reshape(-1, 3)
+    act = Actuator(
+        torque_limit=s.number("torque_limit", positive=True) if s.has("torque_limit") else None,
+        cutoff=s.number("cutoff", positive=True) if s.has("cutoff") else None,
+    )
+    try:
+        return Scene(
+            arms=robots,
+            payload=payload,
+            grasps=grasps,
+            walls=walls,
+            contact_points=cp,
+            gravity=s.vector("gravity", 3, default=[0.0, 0.0, -9.81]),
+            planar=s.flag("planar", False),
+            actuators=act,
+            name=s.text("name", "scene"),
+        )
+    except MicPinError as e:
+        raise TaskFileError(top.source, "scene", str(e)) from e
+
+
+def _reference(top: _Reader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None]:
+    from mic_pin.core.trajectory import Hold, PointToPoint
+    from mic_pin.scenarios.task import wall_push_goal
+
+    r = top.sub("reference", ("kind", "depth", "move_time", "goal"), required=True)
+    kind = r.text("kind", choices=("wall_push", "point_to_point", "hold"))
+    if kind == "hold":
+        return Hold(x0), None
+    move_time = r.number("move_time", positive=True)
+    if kind == "point_to_point":
+        return PointToPoint(x0, pin.SE3(x0.rotation.copy(), r.vector("goal", 3)), move_time), None
+    if not scene.walls:
+        raise r.error("kind", "wall_push needs a [[walls]] entry", valid="point_to_point, hold")
+    depth = r.number("depth")
+    goal = wall_push_goal(x0, scene.walls[0], np.asarray(scene.contact_points), depth)
+    return PointToPoint(x0, goal, move_time), depth
+
+
+def _settings(top: _Reader) -> tuple[ControllerSettings, SimulationSettings, float, float]:
+    from mic_pin.scenarios.task import CONTROLLER_KINDS
+
+    c = top.sub("controller", ("kind", "estimator", "object_mass_scale", "arm_mass_scale", "posture_kp", "posture_kd"))
+    ctl = ControllerSettings(
+        kind=c.text("kind", "mic", choices=CONTROLLER_KINDS),
+        estimator=c.text("estimator") if c.has("estimator") else None,
+        object_mass_scale=c.number("object_mass_scale", 1.0, positive=True),
+        arm_mass_scale=c.number("arm_mass_scale", 1.0, positive=True),
+    )
+    s = top.sub(
+        "simulation", ("duration", "dt", "control_period", "integrator", "warm_start", "steady_window", "rest_speed")
+    )
+    sim = SimulationSettings(
+        duration=s.number("duration", 2.0, positive=True),
+        dt=s.number("dt", 1e-3, positive=True),
+        control_period=s.number("control_period", positive=True) if s.has("control_period") else None,
+        integrator=s.text("integrator", "rk4", choices=_INTEGRATORS),
+        warm_start=s.flag("warm_start", True),
+        steady_window=s.number("steady_window", 0.3, positive=True),
+        rest_speed=s.number("rest_speed", 5e-3, positive=True),
+    )
+    return ctl, sim, c.number("posture_kp", 5.0, minimum=0.0), c.number("posture_kd", 1.0, minimum=0.0)
+
+
+def build_task(doc: Mapping[str, Any], source: str | Path | None = None) -> TaskSpec:
+    """Build a :class:`TaskSpec` from a task document (the parsed TOML; see the module docstring).
+
+    Args:
+        doc: The document.
+        source: The file it came from (named in errors; relative URDF paths are relative to its folder).
+
+    Raises:
+        TaskFileError: an invalid entry (the message names the file, the dotted key and what is valid).
+    """
+    from mic_pin.core.payload import Payload
+    from mic_pin.scenarios.task import CooperativeTask
+    from mic_pin.sim import solve_grasp_configuration
+
+    label = source if source is not None else "<task>"
+    top = _Reader(label, doc, "", _TOP)
+    base_dir = Path(source).parent if source is not None else None
+    p = top.sub("payload", ("mass", "box", "name", "position", "rotation"), required=True)
+    payload = Payload.box(p.number("mass", positive=True), p.vector("box", 3), name=p.text("name", "box"))
+    robots, grasps, walls = _robots(top, base_dir), _grasps(top), _walls(top)
+    scene = _scene(top, robots, payload, grasps, walls)
+    pose = pin.SE3(_rotation(p, "rotation"), p.vector("position", 3))
+    ini = top.sub("initial", ("q_guess",))
+    guess = None
+    if ini.has("q_guess"):
+        guess = [np.array(q, dtype=float) for q in ini.table["q_guess"]]
+    try:
+        state = solve_grasp_configuration(scene, pose, q_guess=guess)
+    except MicPinError as e:
+        raise TaskFileError(label, "payload.position", f"no arm configuration closes the grasps: {e}") from e
+    trajectory, depth = _reference(top, state.object_pose, scene)
+    ctl, sim, posture_kp, posture_kd = _settings(top)
+    task = CooperativeTask(
+        name=top.text("name", "task"),
+        scene=scene,
+        initial_state=state,
+        trajectory=trajectory,
+        gains=_gains(top),
+        duration=sim.duration,
+        posture_kp=posture_kp,
+        posture_kd=posture_kd,
+        wall_depth=depth,
+        description=top.text("description", ""),
+    )
+    return TaskSpec(
+        task=task,
+        controller=ctl,
+        simulation=sim,
+        source=Path(source) if source is not None else None,
+        document=dict(doc),
+    )
+
+
+def load_task(path: str | Path, overrides: Mapping[str, Any] | None = None) -> TaskSpec:
+    """Read the task file at ``path`` (a path or a shipped task's stem), apply ``overrides`` and build it.
+
+    Raises:
+        TaskFileError: a missing or invalid file (the message names the file, the key and what is valid).
+    """
+    p = Path(path)
+    if not p.exists() and str(path) in SHIPPED_TASKS:
+        p = shipped_task_path(str(path))
+    doc = read_toml(p)
+    if overrides:
+        doc = apply_overrides(doc, overrides, source=p)
+    return build_task(doc, source=p)
+
+
+def shipped_task_path(name: str) -> Path:
+    """Path of a shipped task file (``"two_panda_wall"``, ...; see :data:`SHIPPED_TASKS`).
+
+    Raises:
+        TaskFileError: an unknown name.
+    """
+    if name not in SHIPPED_TASKS:
+        raise TaskFileError(name, "", "no such shipped task", valid=", ".join(SHIPPED_TASKS))
+    return Path(str(resources.files("mic_pin.scenarios") / "tasks" / f"{name}.toml"))
+
+
+def shipped_task(name: str, overrides: Mapping[str, Any] | None = None) -> TaskSpec:
+    """A shipped task file, loaded (see :data:`SHIPPED_TASKS`)."""
+    return load_task(shipped_task_path(name), overrides)
+
+
+def run_spec(
+    spec: TaskSpec, *, duration: float | None = None, integrator: str | None = None, progress: bool = False
+) -> TaskRun:
+    """Run a loaded task file with its controller and simulation settings (``duration`` / ``integrator`` override)."""
+    from mic_pin.scenarios.task import run_task
+
+    c, s = spec.controller, spec.simulation
+    kwargs: dict[str, Any] = {}
+    if c.estimator is not None:
+        kwargs["estimator"] = c.estimator
+    if c.arm_mass_scale != 1.0:
+        kwargs["arm_mass_scale"] = c.arm_mass_scale
+    return run_task(
+        spec.task,
+        c.kind,
+        duration=duration if duration is not None else s.duration,
+        dt=s.dt,
+        control_period=s.control_period,
+        integrator=(integrator or s.integrator),  # type: ignore[arg-type]
+        object_mass_scale=c.object_mass_scale,
+        progress=progress,
+        warm_start=s.warm_start,
+        steady_window=s.steady_window,
+        rest_speed=s.rest_speed,
+        **kwargs,
+    )
