@@ -8,6 +8,7 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
 - ``mic-pin paper example2 --out DIR``: two planar arms with an RCC hitting an obstacle (Fig. 8).
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
 - ``mic-pin friction --out DIR``: two Pandas hold a box by friction; MIC with the internal-force QP vs min-norm.
+- ``mic-pin run TASK.toml --out DIR``: run a task file (or a shipped task: two_panda_wall, three_panda_wall).
 - ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz; the source tree's
   ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
@@ -40,6 +41,7 @@ _RUNNERS: dict[str, tuple[str, str]] = {
     "example2": ("mic_pin.apps.paper.example2", "run_cli"),
     "demo": ("mic_pin.apps.demo", "run_cli"),
     "friction": ("mic_pin.apps.friction_demo", "run_cli"),
+    "run": ("mic_pin.apps.run_file", "run_cli"),
 }
 
 #: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
@@ -78,6 +80,13 @@ FILES: dict[str, dict[str, str]] = {
         "fig_friction_margins.png": "friction margins and normal forces of both hands, MIC with the QP vs min-norm",
         "metrics.json": "per variant: min friction margin per contact [N], QP found/fallback counts, solve times",
         "replay.html": "offline Meshcat replay of the QP run with the wall and force arrows",
+    },
+    "run": {
+        "fig_tracking.png": "object and EE position errors",
+        "fig_forces.png": "normal contact force (and its impedance prediction), internal force and moment",
+        "metrics.json": "the task, controller and simulation settings, gains and the run's metrics",
+        "report.md": "the metrics as a Markdown table",
+        "replay.html": "offline Meshcat replay (with the wall and force arrows when the task has a wall)",
     },
 }
 
@@ -217,6 +226,18 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
     )
     _add_common(fr, "out/friction", "friction")
 
+    run = _sub(
+        sub,
+        "run",
+        "run a task file (TOML): robots, payload, grasps, walls, reference, controller, simulation",
+        "Load a task description (TOML; see mic_pin.scenarios.taskfile) or a shipped task (two_panda_wall, "
+        "three_panda_wall), run it with its controller and simulation settings and write its report "
+        "(--fast: at most 0.8 s, Euler).",
+        "run",
+    )
+    run.add_argument("task", metavar="TASK", help="a .toml task file, or the name of a shipped task")
+    _add_common(run, "out/run", "run")
+
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(
         "bench",
@@ -244,6 +265,7 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
         ("paper", "example2"): e2,
         ("demo",): demo,
         ("friction",): fr,
+        ("run",): run,
         ("bench",): bench,
     }
 
