@@ -9,6 +9,8 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
 - ``mic-pin friction --out DIR``: two Pandas hold a box by friction; MIC with the internal-force QP vs min-norm.
 - ``mic-pin run TASK.toml --out DIR``: run a task file (or a shipped task: two_panda_wall, three_panda_wall).
+- ``mic-pin sweep SWEEP.toml --out DIR``: a parameter sweep / Monte-Carlo study of a task file on Dask (a local
+  cluster on this machine's cores by default, ``--scheduler ADDRESS`` for a running one); resumable.
 - ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz; the source tree's
   ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
@@ -42,6 +44,7 @@ _RUNNERS: dict[str, tuple[str, str]] = {
     "demo": ("mic_pin.apps.demo", "run_cli"),
     "friction": ("mic_pin.apps.friction_demo", "run_cli"),
     "run": ("mic_pin.apps.run_file", "run_cli"),
+    "sweep": ("mic_pin.apps.sweep_cli", "run_cli"),
 }
 
 #: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
@@ -88,6 +91,13 @@ FILES: dict[str, dict[str, str]] = {
         "report.md": "the metrics as a Markdown table",
         "replay.html": "offline Meshcat replay (with the wall and force arrows when the task has a wall)",
     },
+    "sweep": {
+        "runs.jsonl": "the journal: one JSON row per finished run, appended as runs finish (a rerun resumes from it)",
+        "results.parquet": "one row per run: parameters, metrics, seed, version, status (ok/diverged/error), reason",
+        "results.csv": "the same table as CSV",
+        "fig_<parameter>.png": "each plotted metric against each swept parameter",
+        "fig_stability_map.png": "stable / not stable / failed over two parameters (with two or more parameters)",
+    },
 }
 
 BENCHMARKS: dict[str, str] = {
@@ -117,6 +127,17 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
     return value
 
 
@@ -238,6 +259,23 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
     run.add_argument("task", metavar="TASK", help="a .toml task file, or the name of a shipped task")
     _add_common(run, "out/run", "run")
 
+    sw = _sub(
+        sub,
+        "sweep",
+        "a parameter sweep or Monte-Carlo study of a task file, on Dask (resumable)",
+        "Run every point of a sweep file (a task file, fixed overrides, a grid and/or seeded random draws over "
+        "dotted keys; see mic_pin.studies.sweep) on a dask.distributed cluster: by default a local one with one "
+        "worker process per core, or the scheduler at --scheduler. Each run is one row; a failed run is a row "
+        "with its reason; rerunning with the same --out skips the rows already done.",
+        "sweep",
+    )
+    sw.add_argument("sweep", metavar="SWEEP", help="the sweep file (.toml)")
+    sw.add_argument("--out", type=_out_folder, default=Path("out/sweep"), help="output folder (default: out/sweep)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="address of a running dask scheduler (tcp://host:8786)")
+    sw.add_argument("--workers", type=_positive_int, help="local worker processes (default: the machine's cores)")
+    sw.add_argument("--serial", action="store_true", help="run in this process, one run after the other (no Dask)")
+    sw.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
     width = max(map(len, BENCHMARKS))
     bench = sub.add_parser(
         "bench",
@@ -266,6 +304,7 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
         ("demo",): demo,
         ("friction",): fr,
         ("run",): run,
+        ("sweep",): sw,
         ("bench",): bench,
     }
 
