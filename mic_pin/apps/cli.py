@@ -11,7 +11,7 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
 - ``mic-pin run TASK.toml --out DIR``: run a task file (or a shipped task: two_panda_wall, three_panda_wall).
 - ``mic-pin sweep SWEEP.toml --out DIR``: a parameter sweep / Monte-Carlo study of a task file on Dask (a local
   cluster on this machine's cores by default, ``--scheduler ADDRESS`` for a running one); resumable.
-- ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz; the source tree's
+- ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz, sweep; the source tree's
   ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
 Each subcommand's implementation is imported only when it runs, so ``mic-pin --help`` is fast. A library error
@@ -106,6 +106,7 @@ BENCHMARKS: dict[str, str] = {
     "mic": "one MIC control tick for n = 1..8 arms vs its raw Pinocchio calls",
     "qp": "internal-force QP: plain qpsolvers vs the persistent warm-started OSQP path",
     "viz": "replay.html export time and page size",
+    "sweep": "sweep throughput: serial vs a local Dask cluster; per-run and per-task overheads",
 }
 
 
