@@ -109,3 +109,17 @@ def test_damping_ratio_and_point_to_point() -> None:
     np.testing.assert_allclose(np.diag(spec.task.gains.k_d)[0], 2.0 * np.sqrt(2000.0), rtol=1e-15)
     assert spec.task.wall_depth is None
     np.testing.assert_allclose(spec.task.trajectory.sample(1.0).position, [0.5, 0.0, 0.4])
+
+
+def test_task_and_sweep_files_are_package_data() -> None:
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    root = Path(__file__).resolve().parents[1]
+    data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    for package, folder in (("mic_pin.scenarios", "mic_pin/scenarios"), ("mic_pin.studies", "mic_pin/studies")):
+        shipped = {p for pattern in data[package] for p in (root / folder).glob(pattern)}
+        assert shipped and shipped == set((root / folder).glob("*/*.toml"))
