@@ -51,6 +51,13 @@ def test_points_are_seeded_and_stable() -> None:
     assert sweep_points(_spec(seed=8))[0].params["payload.mass"] != a[0].params["payload.mass"]
 
 
+def test_shipped_sweep_loads() -> None:
+    spec = load_sweep("two_panda_stiffness")
+    pts = sweep_points(spec)
+    assert len(pts) == 15 and spec.map_axes == ("gains.k_p.linear", "payload.mass")
+    assert spec.task.name == "two_panda_wall.toml" and spec.fixed["gains"]["damping_ratio"] == 1.0
+
+
 def test_sweep_file_errors(tmp_path: Path) -> None:
     p = tmp_path / "s.toml"
     p.write_text('task = "two_panda_wall"\n[random]\nn = 2\n[random.params]\n"payload.mass" = { gamma = [1, 2] }\n')

@@ -11,18 +11,28 @@ Example (a sweep file, see :mod:`mic_pin.studies.sweep`; a local cluster on this
 """
 
 from mic_pin.studies.engine import DONE_STATUSES, META_COLUMNS, SweepResult, run_point, run_sweep, warm_up
-from mic_pin.studies.sweep import DISTRIBUTIONS, RunPoint, SweepSpec, load_sweep, sweep_points
+from mic_pin.studies.sweep import (
+    DISTRIBUTIONS,
+    SHIPPED_SWEEPS,
+    RunPoint,
+    SweepSpec,
+    load_sweep,
+    shipped_sweep_path,
+    sweep_points,
+)
 
 __all__ = [
     "DISTRIBUTIONS",
     "DONE_STATUSES",
     "META_COLUMNS",
+    "SHIPPED_SWEEPS",
     "RunPoint",
     "SweepResult",
     "SweepSpec",
     "load_sweep",
     "run_point",
     "run_sweep",
+    "shipped_sweep_path",
     "sweep_points",
     "warm_up",
 ]

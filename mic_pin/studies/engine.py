@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import time
 import traceback
 from collections.abc import Callable, Mapping
@@ -64,7 +65,7 @@ def run_point(task: str, fixed: Mapping[str, Any], point: RunPoint) -> dict[str,
     start = time.perf_counter()
     row: dict[str, Any] = {"index": point.index, "run_id": point.run_id, "seed": point.seed}
     row.update({k: _scalar(v) for k, v in point.params.items()})
-    row.update(version=mic_pin.__version__, worker=f"{os.uname().nodename}:{os.getpid()}")
+    row.update(version=mic_pin.__version__, worker=f"{socket.gethostname()}:{os.getpid()}")
     try:
         doc = apply_overrides(json.loads(_document(task)), {**fixed, **point.params}, source=task)
         spec = build_task(doc, source=task)

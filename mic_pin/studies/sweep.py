@@ -29,6 +29,7 @@ import itertools
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,20 @@ import numpy as np
 from mic_pin.exceptions import TaskFileError
 from mic_pin.scenarios.taskfile import SHIPPED_TASKS, read_toml, shipped_task_path
 
-__all__ = ["DISTRIBUTIONS", "RunPoint", "SweepSpec", "load_sweep", "sweep_points"]
+__all__ = [
+    "DISTRIBUTIONS",
+    "SHIPPED_SWEEPS",
+    "RunPoint",
+    "SweepSpec",
+    "load_sweep",
+    "shipped_sweep_path",
+    "sweep_points",
+]
+
+#: The sweep files shipped in ``mic_pin/studies/sweeps/`` (stem -> what they vary).
+SHIPPED_SWEEPS: dict[str, str] = {
+    "two_panda_stiffness": "two_panda_wall under MIC: object stiffness k_p (damping ratio 1) x box mass, 15 runs",
+}
 
 #: Random draws a sweep may ask for (name -> what its list holds).
 DISTRIBUTIONS: dict[str, str] = {
@@ -136,13 +150,26 @@ def _random(doc: Mapping[str, Any], source: Path) -> tuple[dict[str, tuple[str, 
     return out, n, seed
 
 
+def shipped_sweep_path(name: str) -> Path:
+    """Path of a shipped sweep file (see :data:`SHIPPED_SWEEPS`).
+
+    Raises:
+        TaskFileError: an unknown name.
+    """
+    if name not in SHIPPED_SWEEPS:
+        raise TaskFileError(name, "", "no such shipped sweep", valid=", ".join(SHIPPED_SWEEPS))
+    return Path(str(resources.files("mic_pin.studies") / "sweeps" / f"{name}.toml"))
+
+
 def load_sweep(path: str | Path) -> SweepSpec:
-    """Read a sweep file (see the module docstring).
+    """Read a sweep file (a path, or a shipped sweep's stem; see the module docstring).
 
     Raises:
         TaskFileError: a missing file, an unknown key, an empty grid entry, a bad distribution.
     """
     source = Path(path)
+    if not source.exists() and str(path) in SHIPPED_SWEEPS:
+        source = shipped_sweep_path(str(path))
     doc = read_toml(source)
     allowed = ("task", "fixed", "grid", "random", "figures", "seed")
     unknown = sorted(set(doc) - set(allowed))
