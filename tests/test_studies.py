@@ -54,7 +54,7 @@ def test_points_are_seeded_and_stable() -> None:
 def test_shipped_sweep_loads() -> None:
     spec = load_sweep("two_panda_stiffness")
     pts = sweep_points(spec)
-    assert len(pts) == 15 and spec.map_axes == ("gains.k_p.linear", "payload.mass")
+    assert len(pts) == 20 and spec.map_axes == ("gains.stiffness_scale", "gains.damping_ratio")
     assert spec.task.name == "two_panda_wall.toml" and spec.fixed["gains"]["damping_ratio"] == 1.0
 
 

@@ -123,3 +123,21 @@ def test_task_and_sweep_files_are_package_data() -> None:
     for package, folder in (("mic_pin.scenarios", "mic_pin/scenarios"), ("mic_pin.studies", "mic_pin/studies")):
         shipped = {p for pattern in data[package] for p in (root / folder).glob(pattern)}
         assert shipped and shipped == set((root / folder).glob("*/*.toml"))
+
+
+def test_stiffness_scale_keeps_ratios_and_broken_gains_warn() -> None:
+    import warnings
+
+    from mic_pin.exceptions import GainWarning
+
+    doc = read_toml(shipped_task_path("two_panda_wall"))
+    doc["gains"] = {"M_des": {"linear": 5.0, "angular": 0.5}, "k_p": {"linear": 400.0, "angular": 40.0}}
+    doc["gains"].update(damping_ratio=0.5, stiffness_scale=4.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GainWarning)
+        g = build_task(doc).task.gains
+    np.testing.assert_allclose(np.diag(g.k_p), [1600.0] * 3 + [160.0] * 3)
+    np.testing.assert_allclose(np.diag(g.k_d)[[0, 3]], [2 * 0.5 * np.sqrt(1600 * 5.0), 2 * 0.5 * np.sqrt(160 * 0.5)])
+    doc["gains"]["k_p"] = {"linear": 800.0, "angular": 40.0}
+    with pytest.warns(GainWarning, match="rigid image"):
+        build_task(doc)

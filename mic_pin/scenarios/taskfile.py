@@ -20,7 +20,9 @@ The tables (units in brackets; ``?`` optional)::
     [reference]             kind = wall_push (depth [m] beyond walls[0], move_time [s]) | point_to_point
                             (goal = [x, y, z] [m], move_time) | hold
     [gains]                 M_des, k_p and k_d (or damping_ratio), each 6 values (x y z rx ry rz) or
-                            {linear, angular}; absent: :func:`~mic_pin.scenarios.default_gains`
+                            {linear, angular}; stiffness_scale? multiplies k_p (with damping_ratio; keeps
+                            MIC's rigid-image ratios); absent: :func:`~mic_pin.scenarios.default_gains`.
+                            Gains that break (32) or those ratios warn (:class:`~mic_pin.exceptions.GainWarning`)
     [controller]            kind = mic | oic | impedance, estimator?, object_mass_scale?, arm_mass_scale?,
                             posture_kp?, posture_kd?
     [simulation]            duration [s], dt [s], control_period? [s], integrator = euler | rk2 | rk4, warm_start?,
@@ -383,21 +385,26 @@ def _gain_block(g: _Reader, name: str) -> np.ndarray | None:
 
 def _gains(top: _Reader) -> ImpedanceGains:
     from controllers import ImpedanceGains
-    from mic_pin.scenarios.gains import damping_from_ratio
+    from mic_pin.scenarios.gains import check_gains, damping_from_ratio
     from mic_pin.scenarios.task import default_gains
 
     if not top.has("gains"):
         return default_gains()
-    g = top.sub("gains", ("M_des", "k_d", "k_p", "damping_ratio"))
+    g = top.sub("gains", ("M_des", "k_d", "k_p", "damping_ratio", "stiffness_scale"))
     m, kp, kd = _gain_block(g, "M_des"), _gain_block(g, "k_p"), _gain_block(g, "k_d")
     if m is None or kp is None:
         raise g.error("M_des" if m is None else "k_p", "missing", valid="6 numbers or {linear, angular}")
+    if g.has("stiffness_scale"):
+        if kd is not None:
+            raise g.error("stiffness_scale", "scales k_p with k_d from damping_ratio: give damping_ratio, not k_d")
+        kp = kp * g.number("stiffness_scale", positive=True)
     if kd is None:
         if not g.has("damping_ratio"):
             raise g.error("k_d", "missing", valid="k_d (6 numbers or {linear, angular}) or damping_ratio")
         kd = damping_from_ratio(kp, m, g.number("damping_ratio", positive=True))
     elif g.has("damping_ratio"):
         raise g.error("damping_ratio", "give k_d or damping_ratio, not both")
+    check_gains(m, kd, kp, warn=True)  # a GainWarning when (32) or the rigid-image ratios break
     try:
         return ImpedanceGains(M_des=np.diag(m), k_d=np.diag(kd), k_p=np.diag(kp))
     except MicPinError as e:

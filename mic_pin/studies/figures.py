@@ -70,7 +70,7 @@ def stability_map(table: pd.DataFrame, axes: tuple[str, str], path: Path) -> Pat
     from mic_pin.viz.figures import pyplot
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.0, 4.8))
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
     xs, xl = _x(table[axes[0]])
     ys, yl = _x(table[axes[1]])
     status = table["status"].astype(str).to_numpy()
@@ -90,7 +90,7 @@ def stability_map(table: pd.DataFrame, axes: tuple[str, str], path: Path) -> Pat
     ax.set_xlabel(axes[0])
     ax.set_ylabel(axes[1])
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     ax.set_title("stability map (stable: completed, at rest, contact force settled)", fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -50,7 +50,7 @@ __all__ = [
 
 #: The sweep files shipped in ``mic_pin/studies/sweeps/`` (stem -> what they vary).
 SHIPPED_SWEEPS: dict[str, str] = {
-    "two_panda_stiffness": "two_panda_wall under MIC: object stiffness k_p (damping ratio 1) x box mass, 15 runs",
+    "two_panda_stiffness": "two_panda_wall under MIC: stiffness scale x damping ratio of the object impedance, 20 runs",
 }
 
 #: Random draws a sweep may ask for (name -> what its list holds).
