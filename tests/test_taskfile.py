@@ -141,3 +141,12 @@ def test_stiffness_scale_keeps_ratios_and_broken_gains_warn() -> None:
     doc["gains"]["k_p"] = {"linear": 800.0, "angular": 40.0}
     with pytest.warns(GainWarning, match="rigid image"):
         build_task(doc)
+
+
+def test_compliant_wrist_task_runs() -> None:
+    spec = shipped_task("two_panda_compliant_wall")
+    g = spec.task.scene.grasps
+    assert [x.kind for x in g] == ["rigid", "compliant"]
+    np.testing.assert_array_equal(g[1].stiffness[:3], [2e4, 2e4, 2e4])
+    run = run_spec(spec, **SHORT)  # type: ignore[arg-type]
+    assert run.metrics.completed

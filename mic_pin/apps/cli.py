@@ -8,7 +8,8 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
 - ``mic-pin paper example2 --out DIR``: two planar arms with an RCC hitting an obstacle (Fig. 8).
 - ``mic-pin demo --out DIR``: two Pandas carry a box into a wall under MIC, OIC and per-arm impedance.
 - ``mic-pin friction --out DIR``: two Pandas hold a box by friction; MIC with the internal-force QP vs min-norm.
-- ``mic-pin run TASK.toml --out DIR``: run a task file (or a shipped task: two_panda_wall, three_panda_wall).
+- ``mic-pin run TASK.toml --out DIR``: run a task file (or a shipped task: two_panda_wall, three_panda_wall,
+  two_panda_compliant_wall).
 - ``mic-pin sweep SWEEP.toml --out DIR``: a parameter sweep / Monte-Carlo study of a task file on Dask (a local
   cluster on this machine's cores by default, ``--scheduler ADDRESS`` for a running one); resumable.
 - ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz, sweep; the source tree's
@@ -253,7 +254,7 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
         "run",
         "run a task file (TOML): robots, payload, grasps, walls, reference, controller, simulation",
         "Load a task description (TOML; see mic_pin.scenarios.taskfile) or a shipped task (two_panda_wall, "
-        "three_panda_wall), run it with its controller and simulation settings and write its report "
+        "three_panda_wall, two_panda_compliant_wall), run it with its controller and simulation settings and write its report "
         "(--fast: at most 0.8 s, Euler).",
         "run",
     )

@@ -4,7 +4,8 @@ A task file describes a :class:`~mic_pin.scenarios.CooperativeTask` and how to r
 it into a :class:`TaskSpec` and :func:`run_spec` runs it. Every entry is checked: a wrong one raises
 :class:`mic_pin.exceptions.TaskFileError` naming the file, the dotted key (``grasps.1.kind``) and what is valid.
 The shipped tasks (:func:`shipped_task`, folder ``mic_pin/scenarios/tasks/``) reproduce
-:func:`~mic_pin.scenarios.two_panda_wall_task` and :func:`~mic_pin.scenarios.three_panda_wall_task` exactly.
+:func:`~mic_pin.scenarios.two_panda_wall_task` and :func:`~mic_pin.scenarios.three_panda_wall_task` exactly; a
+third one holds the box through a compliant wrist.
 
 The tables (units in brackets; ``?`` optional)::
 
@@ -75,6 +76,7 @@ __all__ = [
 SHIPPED_TASKS: dict[str, str] = {
     "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
     "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
+    "two_panda_compliant_wall": "two_panda_wall, arm 1 holding the box through a compliant wrist (translational)",
 }
 
 _TOP: tuple[str, ...] = ("name", "description", "payload", "robots", "grasps", "walls", "scene", "reference")
