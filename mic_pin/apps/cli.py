@@ -254,8 +254,8 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
         "run",
         "run a task file (TOML): robots, payload, grasps, walls, reference, controller, simulation",
         "Load a task description (TOML; see mic_pin.scenarios.taskfile) or a shipped task (two_panda_wall, "
-        "three_panda_wall, two_panda_compliant_wall), run it with its controller and simulation settings and write its report "
-        "(--fast: at most 0.8 s, Euler).",
+        "three_panda_wall, two_panda_compliant_wall), run it with its controller and simulation settings and "
+        "write its report (--fast: at most 0.8 s, Euler).",
         "run",
     )
     run.add_argument("task", metavar="TASK", help="a .toml task file, or the name of a shipped task")
