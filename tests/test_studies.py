@@ -14,7 +14,8 @@ from mic_pin.exceptions import TaskFileError
 from mic_pin.scenarios.taskfile import shipped_task_path
 from mic_pin.studies import SweepSpec, load_sweep, run_sweep, sweep_points
 
-TINY = {"simulation.duration": 0.2, "simulation.integrator": "euler"}
+GAINS = {"M_des": {"linear": 5.0, "angular": 0.5}, "k_p": {"linear": 400.0, "angular": 40.0}, "damping_ratio": 2.0}
+TINY = {"simulation.duration": 0.2, "simulation.integrator": "euler", "gains": GAINS}
 VOLATILE = ["elapsed", "worker", "wall_time"]
 
 
@@ -22,7 +23,7 @@ def _spec(**kw: Any) -> SweepSpec:
     base: dict[str, Any] = {
         "task": shipped_task_path("two_panda_wall"),
         "fixed": dict(TINY),
-        "grid": {"gains.k_p.linear": [300.0, 500.0]},
+        "grid": {"gains.stiffness_scale": [0.75, 1.25]},
         "random": {"payload.mass": ("uniform", [1.5, 3.5])},
         "n_random": 2,
         "seed": 7,
@@ -79,7 +80,9 @@ def test_cluster_equals_serial_and_resumes(tmp_path: Path, client: Any) -> None:
     assert par.ran == 4 and par.failed == 0 and set(par.table["status"]) == {"ok"}
     plugins = client.run(lambda dask_worker: sorted(dask_worker.plugins))
     assert all("mic-pin-warm-up" in names for names in plugins.values())  # numba and robots warmed once per worker
-    pd.testing.assert_frame_equal(serial.table.drop(columns=VOLATILE), par.table.drop(columns=VOLATILE))
+    pd.testing.assert_frame_equal(
+        serial.table.drop(columns=VOLATILE), par.table.drop(columns=VOLATILE), check_exact=True
+    )  # bit for bit
     back = pd.read_parquet(tmp_path / "dask" / "results.parquet")
     pd.testing.assert_frame_equal(back, par.table)
     assert len(pd.read_csv(tmp_path / "dask" / "results.csv")) == 4
@@ -91,7 +94,9 @@ def test_cluster_equals_serial_and_resumes(tmp_path: Path, client: Any) -> None:
     journal.write_text("".join(journal.read_text().splitlines(keepends=True)[:2]) + '{"broken li')
     resumed = run_sweep(_spec(), tmp_path / "dask", client=client, progress=False, figures=False)
     assert resumed.ran == 2 and resumed.skipped == 2
-    pd.testing.assert_frame_equal(serial.table.drop(columns=VOLATILE), resumed.table.drop(columns=VOLATILE))
+    pd.testing.assert_frame_equal(
+        serial.table.drop(columns=VOLATILE), resumed.table.drop(columns=VOLATILE), check_exact=True
+    )
 
 
 def test_failed_run_is_a_row_and_is_retried(tmp_path: Path, client: Any) -> None:
@@ -101,11 +106,14 @@ def test_failed_run_is_a_row_and_is_retried(tmp_path: Path, client: Any) -> None
     assert res.failed == 1 and row["status"] == "error" and "TaskFileError" in row["reason"]
     assert "controller.kind" in row["reason"]
     assert res.table.set_index("controller.kind").loc["mic", "status"] == "ok"
-    assert run_sweep(spec, tmp_path, client=client, progress=False, figures=False).ran == 1  # errors are retried
+    # errors are retried; this time through the scheduler's address (the engine's own client, the cluster kept)
+    again = run_sweep(spec, tmp_path, scheduler=client.scheduler.address, progress=False, figures=False)
+    assert again.ran == 1 and again.skipped == 1
+    assert client.status == "running"
 
 
 def test_killed_worker_loses_no_row(tmp_path: Path, client: Any) -> None:
-    spec = _spec(fixed={**TINY, "simulation.duration": 0.4}, grid={"gains.k_p.linear": [200.0, 300.0, 400.0]})
+    spec = _spec(fixed={**TINY, "simulation.duration": 0.3})
     pids = client.run(os.getpid)
     killed: list[int] = []
 
@@ -116,7 +124,7 @@ def test_killed_worker_loses_no_row(tmp_path: Path, client: Any) -> None:
             killed.append(pid)
 
     res = run_sweep(spec, tmp_path, client=client, progress=False, figures=False, on_row=kill_one)
-    assert killed and len(res.table) == 6
+    assert killed and len(res.table) == 4
     assert res.table["run_id"].is_unique
     assert set(res.table["status"]) == {"ok"}  # the killed worker's run was rerun elsewhere (retries)
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it
