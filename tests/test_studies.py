@@ -148,3 +148,16 @@ def test_cli_sweep_serial_and_bad_args(tmp_path: Path, capsys: pytest.CaptureFix
     with pytest.raises(SystemExit) as e:
         main(["sweep", str(p), "--workers", "0"])
     assert e.value.code == 2 and "mic-pin sweep" in capsys.readouterr().err
+
+
+def test_cli_sweep_without_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib.util
+
+    from mic_pin.apps.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda n, *a: None if n == "distributed" else real(n, *a))
+    assert main(["sweep", "two_panda_stiffness", "--out", str(tmp_path), "--no-progress"]) == 1
+    assert "mic-pin[studies]" in capsys.readouterr().err

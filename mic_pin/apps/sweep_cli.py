@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 from pathlib import Path
 from typing import Any
 
+from mic_pin.exceptions import MicPinError
 from mic_pin.studies import run_sweep
 
 __all__ = ["run_cli"]
@@ -16,7 +18,17 @@ def run_cli(args: argparse.Namespace) -> dict[str, Any]:
 
     Returns:
         Counts (runs done now, skipped as already done, failed) and the wall time [s].
+
+    Raises:
+        MicPinError: the ``studies`` extra (dask.distributed, pandas, pyarrow) is not installed.
     """
+    needed = ("pandas", "pyarrow") if args.serial else ("distributed", "pandas", "pyarrow")
+    missing = [m for m in needed if importlib.util.find_spec(m) is None]
+    if missing:
+        raise MicPinError(
+            f"mic-pin sweep needs {', '.join(missing)}: pip install 'mic-pin[studies]' (dask[distributed], pandas, "
+            "pyarrow)"
+        )
     res = run_sweep(
         args.sweep,
         Path(args.out),
