@@ -36,8 +36,6 @@ frame's axes as columns) or ``{rpy = [r, p, y]}`` [rad]; absent: identity.
 
 from __future__ import annotations
 
-import copy
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -48,15 +46,11 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.exceptions import MicPinError, TaskFileError
+from mic_pin.scenarios.tomldoc import TableReader, apply_overrides, pose, read_toml, rotation
 
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
     from mic_pin.scenarios.task import CooperativeTask, TaskRun
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = [
     "SHIPPED_TASKS",
@@ -144,177 +138,11 @@ class TaskSpec:
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Reading and overriding
-# ----------------------------------------------------------------------------------------------------------------
-
-
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """The TOML document at ``path``.
-
-    Raises:
-        TaskFileError: the file is missing or not valid TOML.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise TaskFileError(p, "", "no such file", valid="a path to a .toml file")
-    try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise TaskFileError(p, "", f"not valid TOML: {e}") from e
-
-
-def apply_overrides(doc: Mapping[str, Any], overrides: Mapping[str, Any], source: Any = "<task>") -> dict[str, Any]:
-    """A deep copy of ``doc`` with each dotted key of ``overrides`` set (``"payload.mass"``, ``"gains.k_p.0"``).
-
-    A numeric part indexes an array (``robots.1.base.position.2``); the last part may be a new key of a table.
-
-    Raises:
-        TaskFileError: a key whose parent does not exist or an index out of range.
-    """
-    out = copy.deepcopy(dict(doc))
-    for key, value in overrides.items():
-        parts = key.split(".")
-        node: Any = out
-        for depth, part in enumerate(parts):
-            last = depth == len(parts) - 1
-            where = ".".join(parts[: depth + 1])
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise TaskFileError(source, where, "index out of range", valid=f"0..{len(node) - 1}")
-                if last:
-                    node[int(part)] = value
-                else:
-                    node = node[int(part)]
-            elif isinstance(node, dict):
-                if last:
-                    node[part] = value
-                elif part not in node:
-                    raise TaskFileError(source, where, "no such table", valid=", ".join(sorted(node)) or "none")
-                else:
-                    node = node[part]
-            else:
-                raise TaskFileError(source, where, f"cannot index a {type(node).__name__}")
-    return out
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# Typed access with errors that name the key
-# ----------------------------------------------------------------------------------------------------------------
-
-
-class _Reader:
-    """Reads the entries of one table, raising :class:`TaskFileError` with the dotted key."""
-
-    def __init__(self, source: Any, table: Mapping[str, Any], prefix: str, allowed: tuple[str, ...]) -> None:
-        self.source, self.table, self.prefix = source, table, prefix
-        if not isinstance(table, Mapping):
-            raise TaskFileError(source, prefix, f"must be a table, got {type(table).__name__}")
-        unknown = sorted(set(table) - set(allowed))
-        if unknown:
-            raise TaskFileError(source, self.key(unknown[0]), "unknown key", valid=", ".join(allowed))
-
-    def key(self, name: str) -> str:
-        return f"{self.prefix}.{name}" if self.prefix else name
-
-    def error(self, name: str, message: str, valid: str = "") -> TaskFileError:
-        return TaskFileError(self.source, self.key(name), message, valid=valid, value=self.table.get(name))
-
-    def has(self, name: str) -> bool:
-        return name in self.table
-
-    def number(
-        self, name: str, default: float | None = None, *, positive: bool = False, minimum: float = -np.inf
-    ) -> float:
-        if name not in self.table:
-            if default is None:
-                raise self.error(name, "missing", valid="a number")
-            return default
-        v = self.table[name]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-            raise self.error(name, f"must be a finite number, got {v!r}")
-        if positive and not v > 0:
-            raise self.error(name, f"must be > 0, got {v!r}")
-        if v < minimum:
-            raise self.error(name, f"must be >= {minimum:g}, got {v!r}")
-        return float(v)
-
-    def integer(self, name: str, default: int | None = None) -> int:
-        v = self.table.get(name, default)
-        if v is None or isinstance(v, bool) or not isinstance(v, int):
-            raise self.error(name, f"must be an integer, got {v!r}")
-        return int(v)
-
-    def text(self, name: str, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
-        v = self.table.get(name, default)
-        if not isinstance(v, str):
-            raise self.error(name, "missing" if v is None else f"must be a string, got {v!r}", ", ".join(choices))
-        if choices and v not in choices:
-            raise self.error(name, f"{v!r} is not valid", valid=", ".join(choices))
-        return v
-
-    def flag(self, name: str, default: bool) -> bool:
-        v = self.table.get(name, default)
-        if not isinstance(v, bool):
-            raise self.error(name, f"must be true or false, got {v!r}")
-        return v
-
-    def vector(self, name: str, size: int | None = None, default: Any = None) -> np.ndarray:
-        v = self.table.get(name, default)
-        if v is None:
-            raise self.error(name, "missing", valid=f"a list of {size} numbers" if size else "a list of numbers")
-        try:
-            a = np.array(v, dtype=float)
-        except (TypeError, ValueError):
-            raise self.error(name, f"must be a list of numbers, got {v!r}") from None
-        if a.ndim != 1 or (size is not None and a.shape[0] != size) or not np.all(np.isfinite(a)):
-            raise self.error(name, f"must be {size or 'some'} finite numbers, got {v!r}")
-        return a
-
-    def sub(self, name: str, allowed: tuple[str, ...], required: bool = False) -> _Reader:
-        v = self.table.get(name)
-        if v is None:
-            if required:
-                raise self.error(name, "missing table", valid=", ".join(allowed))
-            v = {}
-        return _Reader(self.source, v, self.key(name), allowed)
-
-    def items(self, name: str, allowed: tuple[str, ...], required: bool = True) -> list[_Reader]:
-        v = self.table.get(name, [] if not required else None)
-        if not isinstance(v, list) or (required and not v):
-            raise self.error(name, "must be a non-empty array of tables", valid=", ".join(allowed))
-        return [_Reader(self.source, t, f"{self.key(name)}.{i}", allowed) for i, t in enumerate(v)]
-
-
-def _rotation(r: _Reader, name: str) -> np.ndarray:
-    """The rotation entry ``name`` of ``r`` (identity when absent)."""
-    if not r.has(name):
-        return np.eye(3)
-    s = r.sub(name, ("axis", "angle", "axes", "rpy"))
-    if s.has("axes"):
-        ax = s.sub("axes", ("x", "y", "z"), required=True)
-        R = np.column_stack([ax.vector("x", 3), ax.vector("y", 3), ax.vector("z", 3)])
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-            raise s.error("axes", "the axes must be orthonormal and right-handed")
-        return R
-    if s.has("rpy"):
-        rpy = s.vector("rpy", 3)
-        return np.asarray(pin.rpy.rpyToMatrix(rpy[0], rpy[1], rpy[2]))
-    axis = s.text("axis", choices=("x", "y", "z"))
-    return np.asarray(pin.utils.rotate(axis, s.number("angle")))
-
-
-def _pose(r: _Reader, name: str) -> pin.SE3:
-    s = r.sub(name, ("position", "rotation"))
-    return pin.SE3(_rotation(s, "rotation"), s.vector("position", 3, default=[0.0, 0.0, 0.0]))
-
-
-# ----------------------------------------------------------------------------------------------------------------
 # Building
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def _robots(top: _Reader, base_dir: Path | None) -> list[Any]:
+def _robots(top: TableReader, base_dir: Path | None) -> list[Any]:
     from mic_pin.core.robots import load_robot
 
     out = []
@@ -329,7 +157,7 @@ def _robots(top: _Reader, base_dir: Path | None) -> list[Any]:
             out.append(
                 load_robot(
                     target,
-                    base=_pose(r, "base"),
+                    base=pose(r, "base"),
                     ee_frame=ee,
                     prefix=r.text("prefix", f"arm{i}_"),
                     with_geometry=r.flag("with_geometry", False),
@@ -340,7 +168,7 @@ def _robots(top: _Reader, base_dir: Path | None) -> list[Any]:
     return out
 
 
-def _grasps(top: _Reader) -> list[Any]:
+def _grasps(top: TableReader) -> list[Any]:
     from mic_pin.core.grasp import GRASP_KINDS, Grasp
 
     out = []
@@ -351,7 +179,7 @@ def _grasps(top: _Reader) -> list[Any]:
         for k in ("stiffness", "damping", "free_length"):
             if g.has(k):
                 extra[k] = g.vector(k)
-        placement = pin.SE3(_rotation(g, "rotation"), g.vector("position", 3, default=[0.0, 0.0, 0.0]))
+        placement = pin.SE3(rotation(g, "rotation"), g.vector("position", 3, default=[0.0, 0.0, 0.0]))
         try:
             out.append(Grasp(arm=g.integer("arm"), placement=placement, kind=kind, **extra))  # type: ignore[arg-type]
         except MicPinError as e:
@@ -359,7 +187,7 @@ def _grasps(top: _Reader) -> list[Any]:
     return out
 
 
-def _walls(top: _Reader) -> list[Any]:
+def _walls(top: TableReader) -> list[Any]:
     from mic_pin.sim import Wall
 
     return [
@@ -375,7 +203,7 @@ def _walls(top: _Reader) -> list[Any]:
     ]
 
 
-def _gain_block(g: _Reader, name: str) -> np.ndarray | None:
+def _gain_block(g: TableReader, name: str) -> np.ndarray | None:
     if not g.has(name):
         return None
     if isinstance(g.table[name], Mapping):
@@ -385,7 +213,7 @@ def _gain_block(g: _Reader, name: str) -> np.ndarray | None:
     return g.vector(name, 6)
 
 
-def _gains(top: _Reader) -> ImpedanceGains:
+def _gains(top: TableReader) -> ImpedanceGains:
     from controllers import ImpedanceGains
     from mic_pin.scenarios.gains import check_gains, damping_from_ratio
     from mic_pin.scenarios.task import default_gains
@@ -413,7 +241,7 @@ def _gains(top: _Reader) -> ImpedanceGains:
         raise g.error("k_p", str(e), valid="positive gains (32)") from e
 
 
-def _scene(top: _Reader, robots: list[Any], payload: Any, grasps: list[Any], walls: list[Any]) -> Any:
+def _scene(top: TableReader, robots: list[Any], payload: Any, grasps: list[Any], walls: list[Any]) -> Any:
     from mic_pin.sim import Actuator, Scene
 
     s = top.sub("scene", ("name", "gravity", "planar", "contact_points", "torque_limit", "cutoff"))
@@ -440,7 +268,7 @@ def _scene(top: _Reader, robots: list[Any], payload: Any, grasps: list[Any], wal
         raise TaskFileError(top.source, "scene", str(e)) from e
 
 
-def _reference(top: _Reader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None]:
+def _reference(top: TableReader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None]:
     from mic_pin.core.trajectory import Hold, PointToPoint
     from mic_pin.scenarios.task import wall_push_goal
 
@@ -458,7 +286,7 @@ def _reference(top: _Reader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None
     return PointToPoint(x0, goal, move_time), depth
 
 
-def _settings(top: _Reader) -> tuple[ControllerSettings, SimulationSettings, float, float]:
+def _settings(top: TableReader) -> tuple[ControllerSettings, SimulationSettings, float, float]:
     from mic_pin.scenarios.task import CONTROLLER_KINDS
 
     c = top.sub("controller", ("kind", "estimator", "object_mass_scale", "arm_mass_scale", "posture_kp", "posture_kd"))
@@ -498,13 +326,13 @@ def build_task(doc: Mapping[str, Any], source: str | Path | None = None) -> Task
     from mic_pin.sim import solve_grasp_configuration
 
     label = source if source is not None else "<task>"
-    top = _Reader(label, doc, "", _TOP)
+    top = TableReader(label, doc, "", _TOP)
     base_dir = Path(source).parent if source is not None else None
     p = top.sub("payload", ("mass", "box", "name", "position", "rotation"), required=True)
     payload = Payload.box(p.number("mass", positive=True), p.vector("box", 3), name=p.text("name", "box"))
     robots, grasps, walls = _robots(top, base_dir), _grasps(top), _walls(top)
     scene = _scene(top, robots, payload, grasps, walls)
-    pose = pin.SE3(_rotation(p, "rotation"), p.vector("position", 3))
+    pose = pin.SE3(rotation(p, "rotation"), p.vector("position", 3))
     ini = top.sub("initial", ("q_guess",))
     guess = None
     if ini.has("q_guess"):

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.scenarios.taskfile import apply_overrides, build_task, read_toml, run_spec
+from mic_pin.scenarios.taskfile import build_task, run_spec
+from mic_pin.scenarios.tomldoc import apply_overrides, read_toml
 from mic_pin.studies.sweep import RunPoint, SweepSpec, load_sweep, sweep_points
 
 if TYPE_CHECKING:

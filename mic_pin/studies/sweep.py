@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from mic_pin.exceptions import TaskFileError
-from mic_pin.scenarios.taskfile import SHIPPED_TASKS, read_toml, shipped_task_path
+from mic_pin.scenarios.taskfile import SHIPPED_TASKS, shipped_task_path
+from mic_pin.scenarios.tomldoc import read_toml
 
 __all__ = [
     "DISTRIBUTIONS",
