@@ -50,6 +50,7 @@ def test_points_are_seeded_and_stable() -> None:
     assert a[0].params["payload.mass"] != a[1].params["payload.mass"]
     assert all(1.5 <= p.params["payload.mass"] <= 3.5 for p in a)
     assert sweep_points(_spec(seed=8))[0].params["payload.mass"] != a[0].params["payload.mass"]
+    assert len(sweep_points(_spec(grid={"gains.stiffness_scale": [1.0, 1.0]}))) == 2  # repeated value: run once
 
 
 def test_shipped_sweep_loads() -> None:

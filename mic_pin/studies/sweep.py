@@ -219,12 +219,14 @@ def sweep_points(spec: SweepSpec) -> list[RunPoint]:
     """Every run of ``spec``: the grid's cartesian product, each with ``n_random`` seeded draws (or one run).
 
     Draw j uses the seed of child j of ``SeedSequence(spec.seed)`` at every grid point (common random numbers).
+    Identical points (a value repeated in the grid) are run once.
     """
     keys = list(spec.grid)
     combos = list(itertools.product(*(spec.grid[k] for k in keys))) if keys else [()]
     n_draws = max(1, spec.n_random)
     seeds = [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(spec.seed).spawn(n_draws)]
     points: list[RunPoint] = []
+    seen: set[str] = set()
     for combo in combos:
         for j in range(n_draws):
             params: dict[str, Any] = dict(zip(keys, combo))
@@ -232,5 +234,8 @@ def sweep_points(spec: SweepSpec) -> list[RunPoint]:
             for key in sorted(spec.random):
                 name, args = spec.random[key]
                 params[key] = _draw(rng, name, args)
-            points.append(RunPoint(len(points), _run_id(params, seeds[j]), params, seeds[j]))
+            run_id = _run_id(params, seeds[j])
+            if run_id not in seen:  # a repeated grid value is one run, not two rows with one id
+                seen.add(run_id)
+                points.append(RunPoint(len(points), run_id, params, seeds[j]))
     return points
