@@ -162,3 +162,13 @@ def test_cli_sweep_without_the_extra(
     monkeypatch.setattr(importlib.util, "find_spec", lambda n, *a: None if n == "distributed" else real(n, *a))
     assert main(["sweep", "two_panda_stiffness", "--out", str(tmp_path), "--no-progress"]) == 1
     assert "mic-pin[studies]" in capsys.readouterr().err
+
+
+def test_monte_carlo_noise_follows_the_run_seed(tmp_path: Path) -> None:
+    fixed = {**TINY, "simulation.duration": 0.05, "plant": {"noise": {"force": 0.5, "q": 1e-4}}}
+    spec = _spec(fixed=fixed, grid={}, random={"controller.object_mass_scale": ("uniform", [1.0, 1.0])})
+    a = run_sweep(spec, tmp_path / "a", serial=True, progress=False, figures=False).table
+    b = run_sweep(spec, tmp_path / "b", serial=True, progress=False, figures=False).table
+    assert list(a["status"]) == ["ok", "ok"] and a["seed"].nunique() == 2
+    pd.testing.assert_frame_equal(a.drop(columns=VOLATILE), b.drop(columns=VOLATILE), check_exact=True)
+    assert a["object_error_rms"].iloc[0] != a["object_error_rms"].iloc[1]  # same parameters, different noise

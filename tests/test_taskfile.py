@@ -63,6 +63,9 @@ def test_overrides_by_dotted_key() -> None:
     assert out["payload"]["mass"] == 3.0 and doc["payload"]["mass"] == 2.5
     assert out["robots"][1]["base"]["position"] == [0.0, 0.6, 0.0]
     assert out["gains"]["k_p"]["linear"] == 500.0
+    value = {"noise": {"force": 1.0}}
+    apply_overrides(doc, {"plant": value})["plant"]["noise"]["seed"] = 1
+    assert value == {"noise": {"force": 1.0}}  # overrides are copied, never aliased
     with pytest.raises(TaskFileError, match=r"robots\.5.*0\.\.1"):
         apply_overrides(doc, {"robots.5.name": "x"})
     with pytest.raises(TaskFileError, match="nosuch"):
@@ -150,3 +153,17 @@ def test_compliant_wrist_task_runs() -> None:
     np.testing.assert_array_equal(g[1].stiffness[:3], [2e4, 2e4, 2e4])
     run = run_spec(spec, **SHORT)  # type: ignore[arg-type]
     assert run.metrics.completed
+
+
+def test_plant_noise_is_seeded() -> None:
+    doc = read_toml(shipped_task_path("two_panda_wall"))
+    doc["plant"] = {"noise": {"force": 0.5, "q": 1e-4, "seed": 3}}
+    short = {"duration": 0.05, "integrator": "euler"}
+    a, b = run_spec(build_task(doc), **short), run_spec(build_task(doc), **short)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(a.result["tau_cmd0"], b.result["tau_cmd0"])
+    doc["plant"]["noise"]["seed"] = 4
+    c = run_spec(build_task(doc), **short)  # type: ignore[arg-type]
+    assert not np.array_equal(a.result["tau_cmd0"], c.result["tau_cmd0"])
+    doc["plant"]["noise"]["bogus"] = 1.0
+    with pytest.raises(TaskFileError, match=r"plant\.noise\.bogus: unknown key"):
+        build_task(doc)

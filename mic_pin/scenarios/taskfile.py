@@ -28,6 +28,9 @@ The tables (units in brackets; ``?`` optional)::
                             posture_kp?, posture_kd?
     [simulation]            duration [s], dt [s], control_period? [s], integrator = euler | rk2 | rk4, warm_start?,
                             steady_window? [s], rest_speed? [m/s]
+    [plant.noise]           sensor-noise standard deviations (q [rad], v [rad/s], position [m], orientation
+                            [rad], linear_velocity [m/s], angular_velocity [rad/s], force [N], torque [N m]) and
+                            seed (in a sweep: the run's seed when absent)
     [initial]               q_guess? = per arm a joint vector [rad]
 
 A rotation is ``{axis = "x" | "y" | "z", angle = [rad]}``, ``{axes = {x = [...], y = [...], z = [...]}}`` (the
@@ -74,7 +77,8 @@ SHIPPED_TASKS: dict[str, str] = {
 }
 
 _TOP: tuple[str, ...] = ("name", "description", "payload", "robots", "grasps", "walls", "scene", "reference")
-_TOP += ("gains", "controller", "simulation", "initial")
+_TOP += ("gains", "controller", "simulation", "plant", "initial")
+_NOISE = ("q", "v", "position", "orientation", "linear_velocity", "angular_velocity", "force", "torque", "seed")
 _INTEGRATORS = ("euler", "rk2", "rk4")
 
 
@@ -107,6 +111,7 @@ class SimulationSettings:
         warm_start: Start as if the controller had been running (see :func:`~mic_pin.scenarios.run_task`).
         steady_window: Final window of the steady metrics [s].
         rest_speed: Object speed below which it is at rest [m/s].
+        noise: Sensor-noise standard deviations and seed (:class:`mic_pin.sim.SensorNoise` fields), or None.
     """
 
     duration: float = 2.0
@@ -116,6 +121,7 @@ class SimulationSettings:
     warm_start: bool = True
     steady_window: float = 0.3
     rest_speed: float = 5e-3
+    noise: dict[str, float] | None = None
 
 
 @dataclass
@@ -286,6 +292,17 @@ def _reference(top: TableReader, x0: pin.SE3, scene: Any) -> tuple[Any, float | 
     return PointToPoint(x0, goal, move_time), depth
 
 
+def _noise(top: TableReader) -> dict[str, float] | None:
+    plant = top.sub("plant", ("noise",))
+    if not plant.has("noise"):
+        return None
+    n = plant.sub("noise", _NOISE)
+    out: dict[str, float] = {k: n.number(k, minimum=0.0) for k in _NOISE[:-1] if n.has(k)}
+    if n.has("seed"):
+        out["seed"] = n.integer("seed")
+    return out
+
+
 def _settings(top: TableReader) -> tuple[ControllerSettings, SimulationSettings, float, float]:
     from mic_pin.scenarios.task import CONTROLLER_KINDS
 
@@ -307,6 +324,7 @@ def _settings(top: TableReader) -> tuple[ControllerSettings, SimulationSettings,
         warm_start=s.flag("warm_start", True),
         steady_window=s.number("steady_window", 0.3, positive=True),
         rest_speed=s.number("rest_speed", 5e-3, positive=True),
+        noise=_noise(top),
     )
     return ctl, sim, c.number("posture_kp", 5.0, minimum=0.0), c.number("posture_kd", 1.0, minimum=0.0)
 
@@ -407,6 +425,10 @@ def run_spec(
         kwargs["estimator"] = c.estimator
     if c.arm_mass_scale != 1.0:
         kwargs["arm_mass_scale"] = c.arm_mass_scale
+    if s.noise:
+        from mic_pin.sim import SensorNoise
+
+        kwargs["simulator_options"] = {"noise": SensorNoise(**s.noise)}  # type: ignore[arg-type]
     return run_task(
         spec.task,
         c.kind,

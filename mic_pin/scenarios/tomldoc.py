@@ -63,12 +63,12 @@ def apply_overrides(doc: Mapping[str, Any], overrides: Mapping[str, Any], source
                 if not part.isdigit() or int(part) >= len(node):
                     raise TaskFileError(source, where, "index out of range", valid=f"0..{len(node) - 1}")
                 if last:
-                    node[int(part)] = value
+                    node[int(part)] = copy.deepcopy(value)
                 else:
                     node = node[int(part)]
             elif isinstance(node, dict):
                 if last:
-                    node[part] = value
+                    node[part] = copy.deepcopy(value)
                 elif part not in node:
                     raise TaskFileError(source, where, "no such table", valid=", ".join(sorted(node)) or "none")
                 else:

@@ -69,6 +69,9 @@ def run_point(task: str, fixed: Mapping[str, Any], point: RunPoint) -> dict[str,
     row.update(version=mic_pin.__version__, worker=f"{socket.gethostname()}:{os.getpid()}")
     try:
         doc = apply_overrides(json.loads(_document(task)), {**fixed, **point.params}, source=task)
+        noise = doc.get("plant", {}).get("noise")
+        if isinstance(noise, dict) and "seed" not in noise:
+            noise["seed"] = point.seed  # Monte-Carlo: each run's own noise sequence, from its seed
         spec = build_task(doc, source=task)
         metrics = run_spec(spec).metrics.as_dict()
     except Exception as e:  # a run's failure is a row, never a lost sweep
