@@ -96,6 +96,7 @@ def test_core_dependencies_are_imported(pyproject: dict[str, Any]) -> None:
         "matplotlib": "matplotlib",
         "tqdm": "tqdm",
         "numba": "numba",
+        "tomli": "tomli",  # Python 3.10 only (tomllib from 3.11): task and sweep files
     }
     data_only = {"example-robot-data"}  # robot descriptions found by mic_pin.core.robots, no Python import
     text = "\n".join(
