@@ -3,12 +3,22 @@
 - :mod:`~mic_pin.scenarios.task`: :class:`CooperativeTask`, :func:`run_task` -> :class:`TaskRun`;
 - :mod:`~mic_pin.scenarios.metrics`: :class:`TaskSeries`, :class:`TaskMetrics` and the functions that score a run;
 - :mod:`~mic_pin.scenarios.scenes`: ready-made scenes (Example 2, Pandas and a box) with a consistent initial state;
-- :mod:`~mic_pin.scenarios.wall_tasks`: ready-made tasks on them (Pandas push a box into a wall).
+- :mod:`~mic_pin.scenarios.wall_tasks`: ready-made tasks on them (Pandas push a box into a wall);
+- :mod:`~mic_pin.scenarios.taskfile`: tasks from TOML files (:func:`load_task`; the shipped ones by name);
+- :mod:`~mic_pin.scenarios.gains`: impedance gains from damping ratios and the checks MIC's gains must pass.
 
 This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.viz` and below the applications
 (:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
 """
 
+from mic_pin.scenarios.gains import (
+    GainCheck,
+    check_gains,
+    damping_from_ratio,
+    damping_ratio,
+    impedance_gains,
+    natural_frequency,
+)
 from mic_pin.scenarios.metrics import (
     TaskMetrics,
     TaskSeries,
@@ -32,6 +42,7 @@ from mic_pin.scenarios.task import (
     default_gains,
     run_task,
 )
+from mic_pin.scenarios.taskfile import TaskSpec, load_task, run_spec, shipped_task
 from mic_pin.scenarios.wall_tasks import three_panda_wall_task, two_panda_wall_task, wall_push_goal
 
 __all__ = [
@@ -39,17 +50,27 @@ __all__ = [
     "PAPER_EXAMPLE2_INITIAL",
     "ControllerKind",
     "CooperativeTask",
+    "GainCheck",
     "SceneSetup",
     "TaskMetrics",
     "TaskRun",
     "TaskSeries",
+    "TaskSpec",
+    "check_gains",
+    "damping_from_ratio",
+    "damping_ratio",
     "default_gains",
     "ee_positions",
     "evaluate_run",
     "example2_scene",
+    "impedance_gains",
     "internal_force_series",
+    "load_task",
+    "natural_frequency",
     "panda_box_scene",
+    "run_spec",
     "run_task",
+    "shipped_task",
     "task_series",
     "three_panda_wall_task",
     "two_panda_box_scene",

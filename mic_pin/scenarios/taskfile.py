@@ -276,7 +276,7 @@ def _scene(top: TableReader, robots: list[Any], payload: Any, grasps: list[Any],
 
 def _reference(top: TableReader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None]:
     from mic_pin.core.trajectory import Hold, PointToPoint
-    from mic_pin.scenarios.task import wall_push_goal
+    from mic_pin.scenarios.wall_tasks import wall_push_goal
 
     r = top.sub("reference", ("kind", "depth", "move_time", "goal"), required=True)
     kind = r.text("kind", choices=("wall_push", "point_to_point", "hold"))
