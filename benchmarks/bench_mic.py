@@ -83,7 +83,8 @@ def build(n: int, seed: int = 0, jit: bool = True) -> tuple[MIC, Measurement, li
 
 
 def time_tick(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
-    """Per-call wall times [us] of ctl.compute (the time stamp advances 1 ms per call)."""
+    """Per-call wall times [us] of ctl.compute (a fresh run: the time stamp advances 1 ms per call from 0)."""
+    ctl.reset()  # the clock rule: each block starts a new run at t = 0
     out = np.empty(repeats)
     pc = time.perf_counter_ns
     for k in range(repeats):

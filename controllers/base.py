@@ -13,6 +13,7 @@ of arm i uses the object gains restricted to its rows (``M_des[rows][:, rows]`` 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,11 +23,12 @@ import pinocchio as pin
 
 from mic_pin.core.arm import TASK_ROWS as ARM_TASK_ROWS
 from mic_pin.core.arm import Arm
-from mic_pin.core.control import Measurement
+from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
+from mic_pin.core.measurement_check import CheckedMeasurement, largest_input
 from mic_pin.core.payload import TASK_ROWS as OBJECT_TASK_ROWS
 from mic_pin.core.payload import ObjectTask
-from mic_pin.core.trajectory import Trajectory, ee_offset
+from mic_pin.core.trajectory import Reference, Trajectory, ee_offset
 from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
 from mic_pin.internal_forces.solver import InternalForceRequest, InternalForceSolver, MinimumNormSolver
 from mic_pin.validation import as_spd, as_vector
@@ -39,8 +41,10 @@ __all__ = [
     "MinimumNormSolver",
     "PostureTask",
     "check_measurement",
+    "checked_output",
     "finite_torques",
     "make_slots",
+    "non_finite_cause",
     "null_space_torque",
     "task_torque",
 ]
@@ -304,6 +308,47 @@ def check_measurement(meas: Measurement, n: int) -> None:
             f"{len(meas.wrist_wrenches)}",
             name="measurement",
         )
+
+
+def non_finite_cause(cm: CheckedMeasurement, ref: Reference | None) -> str:
+    """What made a tick's output non-finite: the reference sample if it is, else the largest measured input.
+
+    Every measured input is finite (checked), so it is a non-finite reference or an overflow.
+    """
+    if ref is not None and not all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in ref):
+        return f"trajectory.sample({cm.t!r}) is not finite"
+    return f"overflow from finite inputs, largest {largest_input(cm)}"
+
+
+def checked_output(
+    name: str, cm: CheckedMeasurement, ref: Reference | None, tau: list[np.ndarray], diag: dict[str, np.ndarray]
+) -> ControlOutput:
+    """The output, or :class:`ControllerError` naming the cause when a torque or a diagnostic is not finite.
+
+    Args:
+        name: The controller's name (for the message).
+        cm: The tick's checked measurement.
+        ref: The tick's reference sample (or None).
+        tau: Per arm, the joint torques [N m].
+        diag: The diagnostics.
+    """
+    tot = 0.0
+    for x in tau:
+        tot += sum(x.tolist())
+    for x in diag.values():
+        tot += sum(x.tolist())
+    if not math.isfinite(tot):  # NaN / inf, or an overflowing sum: look closer
+        for i, x in enumerate(tau):
+            if not np.all(np.isfinite(x)):
+                raise ControllerError(
+                    f"{name}: non-finite joint torques for arm {i} ({non_finite_cause(cm, ref)}): {x!r}", value=x
+                )
+        for key, x in diag.items():
+            if not np.all(np.isfinite(x)):
+                raise ControllerError(
+                    f"{name}: non-finite diagnostic {key} ({non_finite_cause(cm, ref)}): {x!r}", value=x
+                )
+    return ControlOutput(tau=tau, diagnostics=diag)
 
 
 def finite_torques(tau: list[np.ndarray], name: str) -> list[np.ndarray]:

@@ -25,9 +25,8 @@ import numpy as np
 from controllers.base import (
     ImpedanceGains,
     PostureTask,
-    check_measurement,
+    checked_output,
     ee_errors,
-    finite_torques,
     make_slots,
     task_torque,
     trajectory_check,
@@ -35,6 +34,7 @@ from controllers.base import (
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
+from mic_pin.core.measurement_check import MeasurementChecker
 from mic_pin.core.payload import ObjectTask
 from mic_pin.core.trajectory import Trajectory, rigid_transport
 from mic_pin.exceptions import InvalidInputError
@@ -54,6 +54,8 @@ class PerArmImpedance:
         use_wrist_force: Use the measured wrist wrench (default True); False gives plain Cartesian PD +
             computed torque.
         posture: Null-space posture task(s).
+        max_time_step: Largest accepted step between successive measurement times [s] (the clock rule of
+            :mod:`mic_pin.core.measurement_check`).
 
     Raises:
         NotPositiveDefiniteError: gains violate (32).
@@ -74,6 +76,7 @@ class PerArmImpedance:
         task: ObjectTask = "full",
         use_wrist_force: bool = True,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
+        max_time_step: float = 1.0,
     ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
@@ -82,31 +85,41 @@ class PerArmImpedance:
         self.trajectory = trajectory_check(trajectory)
         self.use_wrist_force = bool(use_wrist_force)
         self.n = len(self.arms)
+        self.checker = MeasurementChecker(
+            [a.nq for a in self.arms], [a.nv for a in self.arms], max_time_step=max_time_step
+        )
 
     def reset(self) -> None:
-        """Stateless: nothing to forget."""
+        """Forget the last accepted time (the law itself is stateless)."""
+        self.checker.reset()
 
     def compute(self, measurement: Measurement) -> ControlOutput:
         """Joint torques for this tick.
 
+        The measurement is checked first (:class:`~mic_pin.core.measurement_check.MeasurementChecker`); the time
+        stamp is committed only when the tick succeeds.
+
         Raises:
-            ControllerError: a non-finite torque.
+            InvalidInputError: the measurement breaks its contract (shapes, types, finiteness, the clock).
+            ControllerError: a non-finite torque or diagnostic.
         """
-        check_measurement(measurement, self.n)
-        ref = self.trajectory.sample(measurement.t)
+        cm = self.checker.check(measurement)
+        ref = self.trajectory.sample(cm.t)
         taus = []
         diag: dict[str, np.ndarray] = {}
-        for i, (s, q, v) in enumerate(zip(self.slots, measurement.q, measurement.v)):
+        for i, (s, q, v) in enumerate(zip(self.slots, cm.q, cm.v)):
             arm = s.arm
-            arm.update(q, v)
+            arm.update(q, v, check_finite=False)  # checked
             ee = rigid_transport(ref, s.offset)
             e, ed = ee_errors(s, ee.position, ee.rotation, ee.twist)
             acc = ee.acceleration if s.full else ee.acceleration[s.rows6]
-            w6 = np.asarray(measurement.wrist_wrenches[i], dtype=float)
+            w6 = cm.wrist_wrenches[i]
             w = (w6 if s.full else w6[s.rows6]) if self.use_wrist_force else np.zeros(arm.m)
             xdd = acc + s.Kd.dot(ed) + s.Kp.dot(e) - s.Minv.dot(w)
             tau = task_torque(s, xdd, w)  # J^T (Lambda xdd + C_tilde + w) + N (C + tau_0)
             taus.append(tau)
             diag[f"ee_error{i}"] = e
             diag[f"ee_error_dot{i}"] = ed
-        return ControlOutput(tau=finite_torques(taus, "PerArmImpedance"), diagnostics=diag)
+        out = checked_output("PerArmImpedance", cm, ref, taus, diag)
+        self.checker.accept(cm.t)
+        return out

@@ -45,33 +45,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import InternalForceRequest, MinimumNormSolver, check_measurement, task_torque
+from controllers.base import InternalForceRequest, MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import ObjectLevelController, ObjectTick, checked_reference
 from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.trajectory import Reference
-from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
+from mic_pin.exceptions import ControllerError, InvalidInputError
 
 __all__ = ["MIC"]
 
 _ALL = slice(None)
-
-
-def _wrench6(w: Any) -> np.ndarray:
-    """One measured wrist wrench as a contiguous float (6,) array (ShapeError otherwise)."""
-    arr = np.ascontiguousarray(w, dtype=float)
-    if arr.shape != (6,):
-        arr = arr.reshape(-1)
-        if arr.shape != (6,):
-            raise ShapeError("measurement.wrist_wrenches[i]", (6,), tuple(np.shape(w)))
-    return arr
-
-
-def _twist6(tw: Any) -> np.ndarray:
-    """The measured object twist as a float (6,) array (ShapeError otherwise)."""
-    arr = np.asarray(tw, dtype=float)
-    if arr.shape != (6,):
-        raise ShapeError("measurement.object_twist", (6,), tuple(arr.shape))
-    return arr
 
 
 class MIC(ObjectLevelController):
@@ -98,10 +81,10 @@ class MIC(ObjectLevelController):
     the EE references and errors of all arms at once, then each arm's law on its task rows and its torque by
     :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed). :attr:`backend`
     (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why; :attr:`kernel_layout` is the
-    compiled tick's :class:`~controllers.mic_layout.KernelLayout` (None on the Python path). The never-NaN
-    guarantee is one finiteness check per arm on its final torque; non-finite q or v raise
-    :class:`~mic_pin.exceptions.NonFiniteError` (from :meth:`mic_pin.core.arm.Arm.update`, or after the compiled
-    tick found a non-finite torque).
+    compiled tick's :class:`~controllers.mic_layout.KernelLayout` (None on the Python path). Both paths check
+    the measurement by the same :class:`~mic_pin.core.measurement_check.MeasurementChecker` before anything else
+    (so they accept and reject alike), and the never-NaN guarantee is one finiteness check of the torques and
+    diagnostics at the end of the tick (:class:`~mic_pin.exceptions.ControllerError` naming the cause).
 
     Example:
         >>> ctl = MIC(
@@ -218,25 +201,31 @@ class MIC(ObjectLevelController):
         return time.perf_counter() - t0
 
     # ------------------------------------------------------------------------------------------ the tick
-    def compute(self, measurement: Measurement) -> ControlOutput:
-        """Joint torques for this tick.
+    def defers_finite_check(self) -> bool:
+        """True on the compiled path, which checks the finiteness of the measured values from its output.
 
-        Raises:
-            ControllerError: a non-finite torque.
-            SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
+        Every measured value reaches the kernel's torques or its always-recorded diagnostics (F_c_hat sums every
+        wrench; e, e_dot hold the pose and twist; arm i's torque its q and v), whose finiteness the tick checks
+        anyway; a non-finite output then names the non-finite input (one check fewer a tick).
         """
+        return self.kernel_layout is not None
+
+    def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
         if self.jit and (
             self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
         ):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
         if self.kernel_layout is not None:
-            compiled = self._compute_compiled(measurement)
+            compiled = self._compute_compiled(measurement, cm)
             if compiled is not None:
                 return compiled
-        tk = self.object_level(measurement)
+        if not cm.finite:
+            self.checker.finite(cm)
+        tk = self.object_level(cm, measurement)
         taus, diag = self._ee_level(tk)
         self.diagnose_grasps(tk, diag)
-        return ControlOutput(tau=taus, diagnostics=diag)
+        return self.finite_output(cm, tk.ref, taus, diag)
 
     # ------------------------------------------------------------------------------------------ the reference law
     def _contact_acceleration(self, Fc: np.ndarray) -> np.ndarray:
@@ -300,9 +289,7 @@ class MIC(ObjectLevelController):
                 xdd = xdd + s.Minv.dot(Fc6[rows])
             qf = tk.Q_f[i][rows]
             tau = task_torque(s, xdd, qf)
-            if not math.isfinite(sum(tau.tolist())):
-                raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
-            taus.append(tau)
+            taus.append(tau)  # finiteness: checked with the diagnostics (finite_output)
             k_e, k_ed, k_qf = self._keys[i]
             diag[k_e] = e
             diag[k_ed] = ed
@@ -311,32 +298,26 @@ class MIC(ObjectLevelController):
         return taus, diag
 
     # ------------------------------------------------------------------------------------------ the compiled tick
-    def _compute_compiled(self, meas: Measurement) -> ControlOutput | None:
+    def _compute_compiled(self, meas: Measurement, cm: CheckedMeasurement | None = None) -> ControlOutput | None:
         """This tick by the compiled kernel; None when it must be redone on the Python path.
 
-        (A task Cholesky failed: the Python path falls back to a pseudo-inverse.)
+        (A task Cholesky failed: the Python path falls back to a pseudo-inverse.) ``meas`` is the raw measurement
+        (handed to the internal-force solver), ``cm`` its check (made here when None).
         """
-        n = self.n
-        if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
-            check_measurement(meas, n)  # raises
-        H_obj = meas.object_pose.homogeneous
-        tw = meas.object_twist
-        if type(tw) is not np.ndarray or tw.dtype != np.float64 or tw.shape != (6,):
-            tw = _twist6(tw)
-        W = tuple(meas.wrist_wrenches)
-        for w in W:
-            if type(w) is not np.ndarray or w.shape != (6,) or w.dtype != np.float64:
-                W = tuple(_wrench6(w) for w in W)
-                break
+        if cm is None:
+            cm = self.checker.check(meas)
+        H_obj = cm.H
+        tw = cm.object_twist
+        W = tuple(cm.wrist_wrenches)  # float64, C-contiguous (6,) each: what the kernel is compiled for
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         arms = self.arms
-        for arm, q, v in zip(arms, meas.q, meas.v):
-            arm.update(q, v, check_finite=False)  # a NaN reaches the torques: checked below
+        for arm, q, v in zip(arms, cm.q, cm.v):
+            arm.update(q, v, check_finite=False)  # checked
         kin = tuple([a.kinematics_fields for a in arms])  # (ArmKinematics fields, plain tuples: typed fastest)
-        ref = checked_reference(self.trajectory.sample(meas.t))  # (the kernel reads it without bounds checks)
+        ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
-        xdd_hat = est.estimate_acceleration(meas.t, obj, ref.acceleration)
+        xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
         lay = self.kernel_layout
@@ -360,22 +341,31 @@ class MIC(ObjectLevelController):
                 lay.ci,
             )
         else:
-            out, status, f_e = self._two_phase(meas, ref, H_obj, tw, xdd_hat, W, kin)
+            out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, W, kin)
         if status > 0:
             return None
         if status < 0:
-            self._raise_non_finite(-status - 1, out)
+            if not cm.finite:
+                self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
+            i = -status - 1
+            tau = out[lay.tau_slices[i]]
+            raise ControllerError(
+                f"{self.name}: non-finite joint torques for arm {i} ({non_finite_cause(cm, ref)}): {tau!r}", value=tau
+            )
+        if self.diagnostics and f_e is not None:
+            out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
+        if not math.isfinite(sum(out.tolist())):  # (the slots not written are zeros)
+            self._raise_non_finite_output(cm, ref, out)
         est.observe_command(out[lay.xdd_cmd_slice])
         diag = {name: out[sl] for name, sl in lay.diag_slices}
         if self.diagnostics:
-            if f_e is not None:
-                out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
             for name, sl in lay.extra_slices:
                 diag[name] = out[sl]
         return ControlOutput(tau=[out[sl] for sl in lay.tau_slices], diagnostics=diag)
 
     def _two_phase(
         self,
+        cm: CheckedMeasurement,
         meas: Measurement,
         ref: Reference,
         H_obj: np.ndarray,
@@ -389,11 +379,11 @@ class MIC(ObjectLevelController):
         _, first, second = self._kernel_fns
         out, work = first(*ref, H_obj, tw, xdd_hat, W, self._M6, self._F6, self._Iw, kin, lay.cf, lay.ci)
         wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
-        gm = self.grasp_map.update(meas.object_pose)
+        gm = self.grasp_map.update(cm.object_pose)
         request = InternalForceRequest(
             wrench=wrench,
             grasp=gm,
-            f_int=self.internal_force_input(meas.t),
+            f_int=self.internal_force_input(cm.t),
             arms=self.arms,
             object_model=self.object_model,
             measurement=meas,
@@ -403,13 +393,17 @@ class MIC(ObjectLevelController):
         status = second(*ref, H_obj, W, kin, self.diagnostics, lay.cf, lay.ci, out, work)
         return out, status, f_e
 
-    def _raise_non_finite(self, i: int, out: np.ndarray) -> None:
-        """Raise for arm i's non-finite compiled torque.
+    def _raise_non_finite_output(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray) -> None:
+        """Raise NonFiniteError naming a non-finite input, else ControllerError naming a non-finite diagnostic.
 
-        NonFiniteError for a non-finite joint state (as :meth:`mic_pin.core.arm.Arm.update` raises it), else
-        ControllerError.
+        (Neither when every entry is finite: a sum overflowed.)
         """
-        arm = self.arms[i]
-        arm.update(arm.q, arm.v)  # raises NonFiniteError on a non-finite q or v
-        tau = out[self.kernel_layout.tau_slices[i]]
-        raise ControllerError(f"MIC: non-finite joint torques for arm {i}: {tau!r}", value=tau)
+        if not cm.finite:
+            self.checker.finite(cm)
+        lay = self.kernel_layout
+        for name, sl in lay.diag_slices + lay.extra_slices:
+            x = out[sl]
+            if not np.all(np.isfinite(x)):
+                raise ControllerError(
+                    f"{self.name}: non-finite diagnostic {name} ({non_finite_cause(cm, ref)}): {x!r}", value=x
+                )

@@ -24,15 +24,16 @@ from controllers.base import (
     MinimumNormSolver,
     PostureTask,
     as_internal_force,
-    check_measurement,
+    checked_output,
     make_slots,
     trajectory_check,
 )
 from mic_pin.core.arm import Arm
-from mic_pin.core.control import Measurement
+from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
+from mic_pin.core.measurement_check import CheckedMeasurement, MeasurementChecker
 from mic_pin.core.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
 from mic_pin.core.trajectory import Reference, Trajectory
 from mic_pin.core.wrenches import shift_wrench, wrench_sum_at
@@ -125,6 +126,12 @@ class ObjectLevelController:
         diagnostics: Also record ``F_e_req`` (stacked grasp components), ``Q_f{i}`` and ``internal_force`` (norm of
             the internal part of the measured wrist wrenches at the grasp points [N, N m]); a few us a tick.
             The errors, the command and F_c_hat are always recorded.
+        max_time_step: Largest accepted step between successive measurement times [s] (the clock rule of
+            :mod:`mic_pin.core.measurement_check`; ``math.inf`` disables the bound).
+
+    Every tick is a transaction (:meth:`compute`): the measurement is checked first
+    (:class:`~mic_pin.core.measurement_check.MeasurementChecker`), and a tick that raises leaves the estimator and
+    the last accepted time as they were, so later ticks equal those of a twin that never saw it.
 
     Raises:
         NotPositiveDefiniteError: gains violate (32) (from :class:`ImpedanceGains`).
@@ -151,6 +158,7 @@ class ObjectLevelController:
         internal_force_solver: InternalForceSolver | None = None,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
         diagnostics: bool = True,
+        max_time_step: float = 1.0,
     ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
@@ -173,52 +181,78 @@ class ObjectLevelController:
         self.n = len(self.arms)
         self.diagnostics = bool(diagnostics)
         self._compliant = np.array([i for i, g in enumerate(self.grasps) if g.kind == "compliant"], dtype=np.intp)
+        self.checker = MeasurementChecker(
+            [a.nq for a in self.arms], [a.nv for a in self.arms], max_time_step=max_time_step
+        )
 
     def reset(self) -> None:
-        """Forget the estimator's histories."""
+        """Forget the estimator's histories and the last accepted time."""
         self.estimator.reset()
+        self.checker.reset()
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Joint torques for this tick, as a transaction: check, compute, then commit.
+
+        Raises:
+            InvalidInputError: the measurement breaks its contract (:mod:`mic_pin.core.measurement_check`: shapes,
+                types, finiteness, the object rotation, the clock); nothing changed.
+            ControllerError: the output would not be finite; nothing changed.
+            SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
+        """
+        cm = self.checker.check(measurement, finite=not self.defers_finite_check())
+        est = self.estimator
+        state = est.snapshot()
+        try:
+            out = self.tick(cm, measurement)
+        except BaseException:
+            est.restore(state)
+            raise
+        self.checker.accept(cm.t)
+        return out
+
+    def defers_finite_check(self) -> bool:
+        """Whether :meth:`tick` checks the finiteness of the measured values itself (from its output)."""
+        return False
+
+    def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """This tick's law on a checked measurement (``measurement`` is the raw one, for estimators and solvers)."""
+        raise NotImplementedError
 
     def internal_force_input(self, t: float) -> np.ndarray | None:
         """F_int at time t (stacked grasp components), or None without an F_int input."""
         return self._f_int(t)
 
     # ------------------------------------------------------------------------------------------------------------
-    def object_level(self, meas: Measurement) -> ObjectTick:
-        """Update every model at the measurement and compute the object-level law (20).
+    def object_level(self, cm: CheckedMeasurement, meas: Measurement) -> ObjectTick:
+        """Update every model at the checked measurement and compute the object-level law (20).
 
+        ``meas`` (the raw measurement) is what the estimator and the internal-force solver are handed.
         Hot path (one call per control tick): small products use ``ndarray.dot`` (a fraction of the call overhead
         of ``@`` on arrays this small) and every array that leaves the tick is a fresh one.
         """
-        n = self.n
-        if len(meas.q) != n or len(meas.v) != n or len(meas.wrist_wrenches) != n:
-            check_measurement(meas, n)  # raises
+        t = cm.t
         obj = self.object_model
-        pose = meas.object_pose
-        obj.update(pose, meas.object_twist)
+        pose = cm.object_pose
+        obj.update(pose, cm.object_twist)
         arms = self.arms
-        for arm, q, v in zip(arms, meas.q, meas.v):
-            arm.update(q, v)
-        ref = checked_reference(self.trajectory.sample(meas.t))
+        for arm, q, v in zip(arms, cm.q, cm.v):
+            arm.update(q, v, check_finite=False)  # checked
+        ref = checked_reference(self.trajectory.sample(t))
         err = obj.error(ref.position, ref.rotation, ref.twist, ref.acceleration)
         gm = self.grasp_map.update(pose, obj.S if self._euler else None)
         Hee = np.array([a.kinematics.placement for a in arms])  # (n, 4, 4) EE placements
         P_ee = Hee[:, :3, 3]
         r_ee = P_ee - obj.position
-        try:
-            W_meas = np.array(meas.wrist_wrenches, dtype=float)
-            if W_meas.shape != (n, 6):
-                W_meas = W_meas.reshape(n, 6)
-        except ValueError as e:  # ragged or wrongly sized wrenches
-            raise ShapeError("measurement.wrist_wrenches", (n, 6), tuple(np.shape(meas.wrist_wrenches[0]))) from e
+        W_meas = np.array(cm.wrist_wrenches)  # (n, 6): checked
         w_meas = wrench_sum_at(W_meas, P_ee, obj.position)  # the measured wrenches' total at the CoM
-        Fc = self.estimator.estimate(meas.t, obj, w_meas, err.xdd_des, meas)
+        Fc = self.estimator.estimate(t, obj, w_meas, err.xdd_des, meas)
         xdd_cmd = self._K3.dot(np.concatenate((err.e_dot, err.e, Fc)))  # (A.2)
         xdd_cmd += err.xdd_des
         wrench = obj.M.dot(xdd_cmd)
         wrench += obj.F_omega
         wrench -= obj.F_o
         wrench -= Fc
-        f_int = self._f_int(meas.t)
+        f_int = self._f_int(t)
         solver = self.internal_force_solver
         f_e: np.ndarray | None = None
         if f_int is None and type(solver) is MinimumNormSolver:
@@ -257,3 +291,9 @@ class ObjectLevelController:
         if self.diagnostics:
             diag["F_e_req"] = tick.gm.to_components(tick.W_req) if tick.f_e is None else tick.f_e
             diag["internal_force"] = np.array([self.internal_force(tick)])
+
+    def finite_output(
+        self, cm: CheckedMeasurement, ref: Reference | None, tau: list[np.ndarray], diag: dict[str, np.ndarray]
+    ) -> ControlOutput:
+        """The output, or ControllerError naming the cause when a torque or a diagnostic is not finite."""
+        return checked_output(self.name, cm, ref, tau, diag)

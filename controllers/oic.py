@@ -25,12 +25,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import ImpedanceGains, PostureTask, finite_torques, task_torque
+from controllers.base import ImpedanceGains, PostureTask, task_torque
 from controllers.object_level import ObjectLevelController
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
 from mic_pin.core.grasp import Grasp
+from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 
@@ -71,13 +72,9 @@ class OIC(ObjectLevelController):
             **kwargs,
         )
 
-    def compute(self, measurement: Measurement) -> ControlOutput:
-        """Joint torques for this tick.
-
-        Raises:
-            ControllerError: a non-finite torque.
-        """
-        tk = self.object_level(measurement)
+    def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
+        tk = self.object_level(cm, measurement)
         obj = self.object_model
         acc_obj = obj.acceleration_to_twist_dot(tk.xdd_cmd)  # (a_G, alpha), world
         w = obj.twist[3:]
@@ -96,4 +93,4 @@ class OIC(ObjectLevelController):
             taus.append(tau)
             diag[f"ee_acc_cmd{i}"] = acc
         self.diagnose_grasps(tk, diag)
-        return ControlOutput(tau=finite_torques(taus, "OIC"), diagnostics=diag)
+        return self.finite_output(cm, tk.ref, taus, diag)

@@ -9,6 +9,7 @@ Tree::
     ├── InvalidInputError (also ValueError)
     │   ├── ShapeError                 wrong array size or shape
     │   ├── NonFiniteError             NaN / inf in an input
+    │   ├── TimeStampError             a measurement time repeated, backward or implausibly far ahead
     │   ├── NotPositiveError           a scalar that must be > 0 is not
     │   └── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
     ├── UnknownNameError (also KeyError)
@@ -44,6 +45,7 @@ __all__ = [
     "SimulationError",
     "SingularityError",
     "SolverError",
+    "TimeStampError",
     "UnknownFrameError",
     "UnknownNameError",
     "UnknownRobotError",
@@ -87,6 +89,20 @@ class NonFiniteError(InvalidInputError):
 
     def __init__(self, name: str, value: Any = None) -> None:
         super().__init__(f"{name} contains non-finite entries (NaN or inf): {value!r}", name=name, value=value)
+
+
+class TimeStampError(InvalidInputError):
+    """A measurement's time stamp breaks the clock rule (finite, strictly increasing, bounded step).
+
+    Attributes:
+        t: The rejected time stamp (as given).
+        last_time: The last accepted time stamp [s], or None before the first accepted tick.
+    """
+
+    def __init__(self, message: str, t: Any, last_time: float | None) -> None:
+        super().__init__(f"{message} (last accepted time: {last_time!r})", name="t", value=t)
+        self.t = t
+        self.last_time = last_time
 
 
 class NotPositiveError(InvalidInputError):

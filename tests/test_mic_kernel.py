@@ -26,7 +26,7 @@ from mic_pin.core.grasp import Grasp, GraspKind
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
-from mic_pin.exceptions import ControllerError, NonFiniteError, ShapeError
+from mic_pin.exceptions import NonFiniteError, ShapeError
 
 RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
 ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
@@ -414,12 +414,12 @@ def test_nan_joint_position_raises_non_finite_error(jit: bool) -> None:
 
 
 @pytest.mark.parametrize("jit", [True, False], ids=["numba", "python"])
-def test_nan_wrist_wrench_raises_controller_error(jit: bool) -> None:
+def test_nan_wrist_wrench_raises_non_finite_error_naming_it(jit: bool) -> None:
     def edit(m: Measurement) -> None:
         m.wrist_wrenches[0][4] = np.nan
 
     call = _call(Scenario(["panda", "panda"], seed=92), edit, jit)
-    with pytest.raises(ControllerError, match="non-finite joint torques"):
+    with pytest.raises(NonFiniteError, match=r"wrist_wrenches\[0\]"):
         call()
 
 

@@ -103,6 +103,19 @@ class ContactForceEstimator:
         self._t_filter = None
         self.last_acceleration = None
 
+    def snapshot(self) -> dict[str, Any]:
+        """The estimator's state, for :meth:`restore` (a controller takes one before a tick, restores it on failure).
+
+        A shallow copy of the instance attributes: an estimator replaces its state attributes (new arrays, tuples,
+        lists) rather than mutating them in place, as every estimator here does; one that mutates overrides both.
+        """
+        return self.__dict__.copy()
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Return to a :meth:`snapshot` (a rejected tick then leaves no trace)."""
+        self.__dict__.clear()
+        self.__dict__.update(state)
+
     def acceleration(self, t: float, obj: ObjectModel, xdd_des: np.ndarray) -> np.ndarray:
         """The object acceleration estimate in ``obj``'s coordinates (task rows)."""
         raise NotImplementedError
@@ -272,9 +285,7 @@ class PoseDifferenceEstimator(ContactForceEstimator):
         """Second difference of the last three poses."""
         if self._hist and t <= self._hist[-1][0]:
             return self._acc if self._acc is not None else np.zeros(obj.dim)
-        self._hist.append((t, obj.position.copy(), obj.rotation.copy()))
-        if len(self._hist) > 3:
-            self._hist.pop(0)
+        self._hist = [*self._hist[-2:], (t, obj.position.copy(), obj.rotation.copy())]  # replaced, not mutated
         if len(self._hist) < 3:
             self._acc = np.zeros(obj.dim)
             return self._acc
