@@ -31,7 +31,7 @@ from mic_pin.core.payload import ObjectTask
 from mic_pin.core.trajectory import Reference, Trajectory, ee_offset
 from mic_pin.exceptions import ControllerError, InvalidInputError, ShapeError
 from mic_pin.internal_forces.solver import InternalForceRequest, InternalForceSolver, MinimumNormSolver
-from mic_pin.validation import as_spd, as_vector
+from mic_pin.validation import as_real, as_spd, as_vector
 
 __all__ = [
     "ArmSlot",
@@ -78,6 +78,7 @@ class ImpedanceGains:
     Raises:
         NotPositiveDefiniteError: a matrix is not symmetric positive definite (violates (32)).
         ShapeError: inconsistent sizes.
+        InvalidInputError: entries that are not real numbers, or products M_des^-1 k beyond the float range.
     """
 
     M_des: Any
@@ -88,8 +89,8 @@ class ImpedanceGains:
     def __post_init__(self) -> None:
         dim = self.dim
         if dim is None:
-            for val in (self.M_des, self.k_d, self.k_p):
-                arr = np.asarray(val)
+            for name in ("M_des", "k_d", "k_p"):
+                arr = as_real(getattr(self, name), f"ImpedanceGains.{name}")
                 if arr.ndim >= 1:
                     dim = int(arr.shape[0])
                     break
@@ -98,6 +99,14 @@ class ImpedanceGains:
         object.__setattr__(self, "dim", dim)
         for name in ("M_des", "k_d", "k_p"):
             object.__setattr__(self, name, as_spd(getattr(self, name), dim, f"ImpedanceGains.{name}"))
+        with np.errstate(over="ignore", invalid="ignore"):
+            products = self.matrices()
+        if not all(np.all(np.isfinite(m)) for m in products):
+            raise InvalidInputError(
+                "ImpedanceGains: M_des^-1, M_des^-1 k_d or M_des^-1 k_p overflows the float range",
+                name="ImpedanceGains",
+                value=self,
+            )
 
     def restrict(self, idx: np.ndarray) -> ImpedanceGains:
         """The gains on a subset of rows (indices into this gain's rows)."""

@@ -13,14 +13,16 @@ A grasp ties arm ``arm``'s end-effector frame to a grasp frame fixed on the obje
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.measurement_check import check_pose
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.validation import as_vector
+from mic_pin.validation import as_real, as_vector
 
 __all__ = ["GRASP_KINDS", "Grasp", "GraspKind"]
 
@@ -42,7 +44,10 @@ class Grasp:
         free_length: Compliant only: rest offset of the EE origin from the grasp origin, grasp frame [m].
 
     Raises:
-        InvalidInputError: unknown kind, negative stiffness or damping, or a compliant grasp without stiffness.
+        InvalidInputError: unknown kind, an arm that is not an integer >= 0, a placement that is not an SE3 with an
+            orthonormal rotation (:func:`mic_pin.core.measurement_check.check_pose`), entries that are not real
+            numbers, negative stiffness or damping, or a compliant grasp without stiffness.
+        NonFiniteError: NaN or inf in the placement or the spring parameters.
     """
 
     arm: int
@@ -59,7 +64,14 @@ class Grasp:
             )
         if not isinstance(self.placement, pin.SE3):
             raise InvalidInputError("Grasp.placement must be a pinocchio.SE3", name="placement", value=self.placement)
-        if int(self.arm) < 0:
+        check_pose(self.placement, "Grasp.placement")
+        try:
+            arm = operator.index(self.arm)
+        except TypeError as e:
+            raise InvalidInputError(
+                f"Grasp.arm must be an integer, got {self.arm!r}", name="arm", value=self.arm
+            ) from e
+        if arm < 0 or isinstance(self.arm, bool):
             raise InvalidInputError(f"Grasp.arm must be >= 0, got {self.arm}", name="arm", value=self.arm)
         k = _six(self.stiffness, "Grasp.stiffness")
         d = _six(self.damping, "Grasp.damping")
@@ -83,7 +95,7 @@ class Grasp:
 
 
 def _six(value: object, name: str) -> np.ndarray:
-    v = np.atleast_1d(np.asarray(value, dtype=float))
+    v = np.atleast_1d(as_real(value, name))
     if v.shape == (3,):
         v = np.concatenate([v, np.zeros(3)])
     v = as_vector(v, 6, name)

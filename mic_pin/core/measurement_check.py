@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError, TimeStampError
+from mic_pin.validation import as_real
 
 __all__ = [
     "MAX_ABS_TIME",
@@ -38,6 +39,7 @@ __all__ = [
     "CheckedMeasurement",
     "MeasurementChecker",
     "as_real_array",
+    "check_pose",
     "largest_input",
 ]
 
@@ -48,7 +50,6 @@ MAX_ABS_TIME = 1e9
 
 _F8 = np.dtype(np.float64)
 _S6 = (6,)
-_REAL_KINDS = ("f", "i", "u")
 
 
 class CheckedMeasurement(NamedTuple):
@@ -83,21 +84,26 @@ def as_real_array(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
         InvalidInputError: not real numbers (complex, strings, None, ragged nesting, booleans).
         ShapeError: another shape.
     """
-    if value is None or isinstance(value, (str, bytes)):
-        raise InvalidInputError(
-            f"{name}: expected real numbers of shape {shape}, got {value!r}", name=name, value=value
-        )
-    try:
-        arr = np.asarray(value)
-    except (ValueError, TypeError) as e:  # ragged nesting
-        raise InvalidInputError(f"{name}: not an array of shape {shape} ({e})", name=name, value=value) from e
-    if arr.dtype.kind not in _REAL_KINDS:
-        raise InvalidInputError(
-            f"{name}: expected real numbers of shape {shape}, got dtype {arr.dtype}", name=name, value=value
-        )
+    arr = as_real(value, name)
     if arr.shape != shape:
         raise ShapeError(name, shape, tuple(arr.shape))
     return np.ascontiguousarray(arr, dtype=_F8)
+
+
+def check_pose(pose: Any, name: str) -> pin.SE3:
+    """``pose`` if it is a ``pinocchio.SE3`` with finite entries and a proper rotation (:data:`ROTATION_TOLERANCE`).
+
+    Raises:
+        InvalidInputError: not an SE3, or its rotation not orthonormal with det +1.
+        NonFiniteError: NaN or inf entries.
+    """
+    if not isinstance(pose, pin.SE3):
+        raise InvalidInputError(f"{name}: expected a pinocchio.SE3, got {type(pose).__name__}", name=name, value=pose)
+    H = pose.homogeneous
+    if not np.all(np.isfinite(H)):
+        raise NonFiniteError(name, H)
+    _check_rotation(H.ravel().tolist(), pose, name)
+    return pose
 
 
 def _vector(x: Any, size: int, name: str) -> np.ndarray:
@@ -304,7 +310,7 @@ def _raise_non_finite(
             raise NonFiniteError(name, arr)
 
 
-def _check_rotation(h: list[float], pose: pin.SE3) -> None:
+def _check_rotation(h: list[float], pose: pin.SE3, name: str = "object_pose") -> None:
     """Raise unless the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation."""
     a0, a1, a2, _, b0, b1, b2, _, c0, c1, c2 = h[:11]
     tol = ROTATION_TOLERANCE
@@ -319,7 +325,7 @@ def _check_rotation(h: list[float], pose: pin.SE3) -> None:
         or det < 0.0
     ):
         raise InvalidInputError(
-            f"object_pose: rotation is not orthonormal with det +1 within {tol:g} (det {det:.6g}): {pose.rotation!r}",
-            name="object_pose",
+            f"{name}: rotation is not orthonormal with det +1 within {tol:g} (det {det:.6g}): {pose.rotation!r}",
+            name=name,
             value=pose,
         )
