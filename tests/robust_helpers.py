@@ -274,19 +274,16 @@ def malformed_tick(world: World, k: int, edit: Edit) -> Measurement:
 
 def strided(m: Measurement) -> Measurement:
     """The same measurement with every array a non-contiguous view (and the twist a list, the wrenches tuples)."""
+    wrenches: list[Any] = [_strided(x) if i == 0 else tuple(x.tolist()) for i, x in enumerate(m.wrist_wrenches)]
+    twist: Any = m.object_twist.tolist()
     return Measurement(
-        m.t,
-        [_strided(x) for x in m.q],
-        [_strided(x)[::-1][::-1] for x in m.v],
-        m.object_pose,
-        m.object_twist.tolist(),
-        [_strided(x) if i == 0 else tuple(x.tolist()) for i, x in enumerate(m.wrist_wrenches)],
+        m.t, [_strided(x) for x in m.q], [_strided(x)[::-1][::-1] for x in m.v], m.object_pose, twist, wrenches
     )
 
 
 def run(ctl: Any, m: Measurement) -> ControlOutput | Exception:
     """ctl.compute(m), or the exception it raised."""
     try:
-        return ctl.compute(m)  # type: ignore[no-any-return]
+        return ctl.compute(m)
     except Exception as e:
         return e

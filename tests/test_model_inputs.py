@@ -46,7 +46,7 @@ def test_grasp_rejects_bad_inputs(kwargs: dict[str, Any], exc: type[Exception], 
 
 
 def test_grasp_accepts_integer_like_arms_and_proper_rotations() -> None:
-    g = Grasp(np.int64(1), pin.SE3(pin.exp3(np.array([0.3, -0.2, 0.1])), np.ones(3)))
+    g = Grasp(np.int64(1), pin.SE3(pin.exp3(np.array([0.3, -0.2, 0.1])), np.ones(3)))  # type: ignore[arg-type]
     assert g.arm == 1
     assert check_pose(g.placement, "p") is g.placement
 
@@ -54,11 +54,11 @@ def test_grasp_accepts_integer_like_arms_and_proper_rotations() -> None:
 @pytest.mark.parametrize(
     ("build", "exc"),
     [
-        (lambda: Payload(1.0, "abc"), InvalidInputError),
-        (lambda: Payload("abc", 1.0), MicPinError),
-        (lambda: Payload(1.0, [1.0, 2.0 + 1j, 3.0]), InvalidInputError),
+        (lambda: Payload(1.0, "abc"), InvalidInputError),  # type: ignore[arg-type]
+        (lambda: Payload("abc", 1.0), MicPinError),  # type: ignore[arg-type]
+        (lambda: Payload(1.0, [1.0, 2.0 + 1j, 3.0]), InvalidInputError),  # type: ignore[arg-type]
         (lambda: Payload(1.0, np.full((3, 3), 1e308)), NotPositiveDefiniteError),  # no inf: typed
-        (lambda: Box("abc"), InvalidInputError),
+        (lambda: Box("abc"), InvalidInputError),  # type: ignore[arg-type]
         (lambda: ImpedanceGains(np.eye(6), np.eye(6), "abc"), InvalidInputError),
         (lambda: ImpedanceGains(np.eye(6), np.eye(6), [[1.0], [1.0, 2.0]]), InvalidInputError),
         (lambda: ImpedanceGains(1e-300 * np.eye(6), np.eye(6), 1.7e308 * np.eye(6)), InvalidInputError),
