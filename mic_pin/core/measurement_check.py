@@ -259,7 +259,9 @@ class MeasurementChecker:
             )
         except AttributeError as e:
             raise InvalidInputError(f"measurement: not a Measurement ({e})", name="measurement", value=meas) from e
-        t = self.time(t)
+        last = self.last_time
+        if not (type(t) is float and last is not None and last < t <= MAX_ABS_TIME and t - last <= self.max_time_step):
+            t = self.time(t)  # (the first tick, another type, or a broken rule: the full check)
         if not self._fast(q, v, ws):
             q = self._per_arm(q, "q", self.nq)
             v = self._per_arm(v, "v", self.nv)
