@@ -178,6 +178,14 @@ def _nan_rotation(p: pin.SE3) -> Any:
     return out
 
 
+def _inf_rotation(p: pin.SE3) -> Any:
+    out = p.copy()
+    R = p.rotation.copy()
+    R[0, 0] = np.inf
+    out.rotation = R
+    return out
+
+
 def _strided(x: np.ndarray) -> np.ndarray:
     buf = np.zeros((x.size, 3))
     buf[:, 1] = x
@@ -238,6 +246,7 @@ MALFORMED += [
     ("object_pose XYZQUAT", _pose(lambda p: pin.SE3ToXYZQUAT(p)), InvalidInputError, "object_pose"),
     ("object_pose nan translation", _pose(_nan_translation), NonFiniteError, "object_pose"),
     ("object_pose nan rotation", _pose(_nan_rotation), NonFiniteError, "object_pose"),
+    ("object_pose inf rotation", _pose(_inf_rotation), NonFiniteError, "object_pose"),
     ("object_pose rotation x 1.1", _pose(_scaled_rotation), InvalidInputError, "orthonormal"),
     ("object_pose reflection", _pose(_reflected), InvalidInputError, "orthonormal"),
     ("t nan", _set("t", np.nan), TimeStampError, "last accepted time"),

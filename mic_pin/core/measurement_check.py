@@ -277,7 +277,12 @@ class MeasurementChecker:
         cm = CheckedMeasurement(t, q, v, pose, H, twist, ws, finite)
         if finite:
             self.finite(cm, h)
-        _check_rotation(h, pose)
+        try:
+            _check_rotation(h, pose)
+        except InvalidInputError:
+            if not finite:  # a non-finite entry is reported as such, whether the check was deferred or not
+                _raise_non_finite(q, v, ws, twist, H)
+            raise
         return cm
 
     @staticmethod
