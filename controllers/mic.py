@@ -210,6 +210,33 @@ class MIC(ObjectLevelController):
         """
         return self.kernel_layout is not None
 
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Joint torques for this tick, a transaction (:meth:`ObjectLevelController.compute`).
+
+        Raises:
+            InvalidInputError: the measurement breaks its contract (:mod:`mic_pin.core.measurement_check`); nothing
+                changed.
+            ControllerError: the output would not be finite; nothing changed.
+            SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
+        """
+        if self.kernel_layout is None or (
+            self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
+        ):
+            return super().compute(measurement)
+        # the compiled lane of ObjectLevelController.compute with its indirections inlined (the hot path)
+        cm = self.checker.check(measurement, finite=False)
+        est = self.estimator
+        state = est.snapshot()
+        try:
+            out = self._compute_compiled(measurement, cm)
+            if out is None:
+                out = self._python_tick(cm, measurement)
+        except BaseException:
+            est.restore(state)
+            raise
+        self.checker.last_time = cm.t
+        return out
+
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
         if self.jit and (
@@ -220,6 +247,10 @@ class MIC(ObjectLevelController):
             compiled = self._compute_compiled(measurement, cm)
             if compiled is not None:
                 return compiled
+        return self._python_tick(cm, measurement)
+
+    def _python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """The tick on the Python path (the reference)."""
         if not cm.finite:
             self.checker.finite(cm)
         tk = self.object_level(cm, measurement)
@@ -354,7 +385,7 @@ class MIC(ObjectLevelController):
             )
         if self.diagnostics and f_e is not None:
             out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
-        if not math.isfinite(sum(out.tolist())):  # (the slots not written are zeros)
+        if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
             self._raise_non_finite_output(cm, ref, out)
         est.observe_command(out[lay.xdd_cmd_slice])
         diag = {name: out[sl] for name, sl in lay.diag_slices}

@@ -191,6 +191,8 @@ class KernelLayout:
         fe_slice: F_e,req (stacked grasp components) in the output.
         wrench_slice: The required object wrench (6,) at the CoM in the scratch returned by
             :func:`controllers.mic_kernel.mic_object_tick`.
+        zeros: Zeros of the output's size: ``out.dot(zeros)`` is NaN exactly when an entry of ``out`` is not finite
+            (the cheapest finiteness test of the whole output).
     """
 
     cf: np.ndarray
@@ -207,6 +209,7 @@ class KernelLayout:
     q_slice: slice
     fe_slice: slice
     wrench_slice: slice
+    zeros: np.ndarray
 
     @classmethod
     def build(
@@ -304,4 +307,5 @@ class KernelLayout:
             q_slice=slice(output["Q_f0"].start, output[f"Q_f{n - 1}"].stop),
             fe_slice=output["F_e_req"],
             wrench_slice=scratch["WRENCH"],
+            zeros=np.zeros(output.size),
         )
