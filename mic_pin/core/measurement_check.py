@@ -15,7 +15,8 @@ The rules:
   no reshaping, a (6, 1) wrench is not a (6,) one).
 - Every entry finite (:class:`~mic_pin.exceptions.NonFiniteError`).
 - ``object_pose`` a ``pinocchio.SE3`` whose rotation is orthonormal with determinant +1 within
-  :data:`ROTATION_TOLERANCE` (every entry of R R^T - I at most that in magnitude).
+  :data:`ROTATION_TOLERANCE` (rows a, b, c: |a|^2 - 1, |b|^2 - 1, a.b and every component of c - a x b at most that
+  in magnitude).
 - The clock: ``t`` a real scalar, finite, ``|t| <= MAX_ABS_TIME``; after the first accepted tick, strictly after the
   last accepted time and at most ``max_time_step`` after it. A repeated, backward or too-far-ahead stamp raises
   :class:`~mic_pin.exceptions.TimeStampError`, which carries the last accepted time. ``reset()`` forgets it.
@@ -43,7 +44,7 @@ __all__ = [
     "largest_input",
 ]
 
-#: Largest accepted entry of |R R^T - I| for the object rotation.
+#: Largest accepted deviation of the object rotation from a proper rotation (see the module doc).
 ROTATION_TOLERANCE = 1e-6
 #: Largest accepted |t| [s].
 MAX_ABS_TIME = 1e9
@@ -214,27 +215,32 @@ class MeasurementChecker:
         return tuple([_vector(x, s, f"{name}[{i}]") for i, (x, s) in enumerate(zip(values, sizes))])
 
     def _fast(self, q: Any, v: Any, ws: Any) -> bool:
-        """Whether q, v and the wrenches are already what the checked measurement holds (the simulator's case)."""
+        """Whether q, v and the wrenches are already what the checked measurement holds (the simulator's case).
+
+        (q and v need only be float64 of the right shape, since :meth:`mic_pin.core.arm.Arm.update` copies them;
+        the wrenches go to the compiled kernel as they are: C-contiguous float64 arrays.)
+        """
         tq, tv, tw = type(q), type(v), type(ws)
         if not ((tq is list or tq is tuple) and (tv is list or tv is tuple) and (tw is list or tw is tuple)):
             return False
         n = self.n
         if len(q) != n or len(v) != n or len(ws) != n:
             return False
-        for x, y, w, sq, sv in zip(q, v, ws, self._sq, self._sv):
-            if not (
-                type(x) is np.ndarray
-                and type(y) is np.ndarray
-                and type(w) is np.ndarray
-                and x.dtype is _F8
-                and y.dtype is _F8
-                and w.dtype is _F8
-                and x.shape == sq
-                and y.shape == sv
-                and w.shape == _S6
-                and w.flags.c_contiguous
-            ):
-                return False
+        try:
+            for x, y, w, sq, sv in zip(q, v, ws, self._sq, self._sv):
+                if (
+                    x.dtype is not _F8
+                    or y.dtype is not _F8
+                    or type(w) is not np.ndarray
+                    or w.dtype is not _F8
+                    or x.shape != sq
+                    or y.shape != sv
+                    or w.shape != _S6
+                    or not w.flags.c_contiguous
+                ):
+                    return False
+        except AttributeError:  # not arrays
+            return False
         return True
 
     def check(self, meas: Any, *, finite: bool = True) -> CheckedMeasurement:
@@ -318,21 +324,21 @@ def _raise_non_finite(
 
 
 def _check_rotation(h: list[float], pose: pin.SE3, name: str = "object_pose") -> None:
-    """Raise unless the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation."""
+    """Raise unless the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation.
+
+    The rows a, b, c: |a|^2 - 1, |b|^2 - 1, a.b and every component of c - a x b within :data:`ROTATION_TOLERANCE`
+    (orthonormal rows a, b and c = a x b: exactly the rotations, det +1 included).
+    """
     a0, a1, a2, _, b0, b1, b2, _, c0, c1, c2 = h[:11]
     tol = ROTATION_TOLERANCE
-    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
     if (
         abs(a0 * a0 + a1 * a1 + a2 * a2 - 1.0) > tol
         or abs(b0 * b0 + b1 * b1 + b2 * b2 - 1.0) > tol
-        or abs(c0 * c0 + c1 * c1 + c2 * c2 - 1.0) > tol
         or abs(a0 * b0 + a1 * b1 + a2 * b2) > tol
-        or abs(a0 * c0 + a1 * c1 + a2 * c2) > tol
-        or abs(b0 * c0 + b1 * c1 + b2 * c2) > tol
-        or det < 0.0
+        or abs(c0 - (a1 * b2 - a2 * b1)) > tol
+        or abs(c1 - (a2 * b0 - a0 * b2)) > tol
+        or abs(c2 - (a0 * b1 - a1 * b0)) > tol
     ):
         raise InvalidInputError(
-            f"{name}: rotation is not orthonormal with det +1 within {tol:g} (det {det:.6g}): {pose.rotation!r}",
-            name=name,
-            value=pose,
+            f"{name}: rotation is not orthonormal with det +1 within {tol:g}: {pose.rotation!r}", name=name, value=pose
         )
