@@ -23,7 +23,8 @@ Tree::
     ├── ControllerError                a controller would output non-finite torques
     └── SimulationError                a run stopped; carries the time, the last good state and the partial record
         ├── DivergenceError            the state became non-finite or blew up
-        └── ConstraintViolationError   a grasp constraint could not be held
+        ├── ConstraintViolationError   a grasp constraint could not be held
+        └── ControllerFailureError     the controller raised or returned an invalid output (cause: __cause__)
 
 Warnings: :class:`MicPinWarning` (also UserWarning) and its :class:`GainWarning` (gains that break (32) or MIC's
 rigid-image ratios).
@@ -37,6 +38,7 @@ from typing import Any
 __all__ = [
     "ConstraintViolationError",
     "ControllerError",
+    "ControllerFailureError",
     "DivergenceError",
     "GainWarning",
     "InvalidInputError",
@@ -252,6 +254,14 @@ class DivergenceError(SimulationError):
 
 class ConstraintViolationError(SimulationError):
     """A grasp constraint could not be held within tolerance."""
+
+
+class ControllerFailureError(SimulationError):
+    """The controller raised, or returned an output the plant cannot apply, during a run.
+
+    The controller's own exception (or the plant's check of its output: ShapeError, InvalidInputError,
+    ControllerError for non-finite torques) is the ``__cause__``; ``result`` holds every tick before the failed one.
+    """
 
 
 class TaskFileError(InvalidInputError):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from mic_pin.exceptions import (
 from mic_pin.linear import (
     PAPER_CHAIN,
     ChainParams,
+    ExpReference,
     ImpedanceGains,
     closed_loop,
     compare_polynomials,
@@ -390,3 +392,44 @@ def test_divergence_raises() -> None:
     law = make_law("oic", PAPER_CHAIN, ImpedanceGains(kd=-5000.0))
     with pytest.raises(DivergenceError, match="diverged"):
         simulate(law, PAPER_CHAIN, actuator=IDEAL_ACTUATOR, t_end=20.0, dt=1e-3)
+
+
+_make_law: Any = make_law  # the tests below pass wrong types on purpose
+_Gains: Any = ImpedanceGains
+_Reference: Any = ExpReference
+
+
+@pytest.mark.parametrize(
+    ("build", "exc", "match"),
+    [
+        (lambda: _make_law("mic", model="chain"), InvalidInputError, "model must be a ChainParams, got str"),
+        (lambda: _make_law("mic", PAPER_CHAIN, {"kp": 1.0}), InvalidInputError, "gains must be ImpedanceGains"),
+        (lambda: _make_law("oic", PAPER_CHAIN, None, "r"), InvalidInputError, "reference must be callable"),
+        (lambda: _Gains(kd="abc"), InvalidInputError, "kd must be a real number"),
+        (lambda: _Gains(kp=None), InvalidInputError, "kp must be a real number"),
+        (lambda: _Gains(kp=1j), InvalidInputError, "kp must be a real number"),
+        (lambda: _Reference(amplitude="abc"), InvalidInputError, "amplitude must be a real number"),
+        (lambda: _Reference(amplitude=None), InvalidInputError, "amplitude must be a real number"),
+        (lambda: _Reference(amplitude=math.inf), NonFiniteError, "amplitude"),
+        (lambda: _make_law(["mic"]), UnknownNameError, r"unknown law \['mic'\]"),
+        (lambda: _make_law("mic").force("a", [0.0] * 6, 0.0), InvalidInputError, "reference time t"),
+        (lambda: _Reference()(-1e300), InvalidInputError, "reference time t"),
+        (lambda: _make_law("mic").force(0.0, [0.0] * 3, 0.0), InvalidInputError, "x must be 6 real numbers"),
+        (lambda: _make_law("oic").force(0.0, None, 0.0), InvalidInputError, "x must be 6 real numbers"),
+        (lambda: _make_law("mic").force(0.0, [0.0] * 6, None), InvalidInputError, "f_c, f_o real"),
+    ],
+)
+def test_law_inputs_raise_library_errors(build, exc: type[Exception], match: str) -> None:  # type: ignore[no-untyped-def]
+    """Bad law inputs raise mic_pin errors (InvalidInputError is also a ValueError), never a bare TypeError."""
+    with pytest.raises(exc, match=match) as info:
+        build()
+    assert not isinstance(info.value, TypeError)
+
+
+def test_law_inputs_keep_their_values() -> None:
+    """Validation converts but does not change valid inputs: the same force as the literal law."""
+    law = make_law("mic", PAPER_CHAIN, ImpedanceGains(kd=np.float64(700.0), kp=100), ExpReference(amplitude=1))
+    ref = make_law("mic")
+    x = [0.1, 0.2, 0.3, 0.0, -0.1, 0.2]
+    assert law.force(0.3, x, -1.0) == ref.force(0.3, x, -1.0)
+    assert isinstance(law.gains.kp, float) and isinstance(law.reference.amplitude, float)

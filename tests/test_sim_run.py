@@ -11,7 +11,15 @@ import pytest
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import Payload
-from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, ShapeError
+from mic_pin.exceptions import (
+    ConstraintViolationError,
+    ControllerError,
+    ControllerFailureError,
+    DivergenceError,
+    InvalidInputError,
+    ShapeError,
+    UnknownNameError,
+)
 from mic_pin.scenarios.scenes import example2_scene
 from mic_pin.sim import ArmSpec, Scene, SensorNoise, SimResult, Simulator, State, solve_grasp_configuration
 from tests.sim_helpers import JointPD, planar_closed_chain
@@ -70,8 +78,9 @@ def test_series_names_shapes_and_ctrl_diagnostics(ex2, tmp_path: Path) -> None: 
     for k in res.keys():
         np.testing.assert_array_equal(back[k], res[k])
     assert back.metadata == meta
-    with pytest.raises(KeyError, match=r"no series 'nope'"):
+    with pytest.raises(KeyError, match=r"unknown series 'nope'; valid: constraint_residual") as missing:
         back["nope"]
+    assert isinstance(missing.value, UnknownNameError) and "q0" in missing.value.valid
 
 
 def test_zero_order_hold_and_tick_count(ex2) -> None:  # type: ignore[no-untyped-def]
@@ -207,12 +216,15 @@ class _BadController:
 def test_controller_output_checked(ex2) -> None:  # type: ignore[no-untyped-def]
     setup, _ = ex2
     sim = Simulator(setup.scene, dt=1e-3)
-    with pytest.raises(ShapeError, match=r"ControlOutput.tau\[1\]"):
+    with pytest.raises(ControllerFailureError, match=r"ControlOutput.tau\[1\]") as info:
         sim.run(_BadController([np.zeros(2), np.zeros(3)]), 0.01, setup.state)
-    with pytest.raises(ShapeError, match=r"arms"):
+    assert isinstance(info.value.__cause__, ShapeError)
+    with pytest.raises(ControllerFailureError, match=r"arms") as info:
         sim.run(_BadController([np.zeros(2)]), 0.01, setup.state)
-    with pytest.raises(DivergenceError, match=r"non-finite torques"):
+    assert isinstance(info.value.__cause__, ShapeError)
+    with pytest.raises(ControllerFailureError, match=r"non-finite torques") as info:
         sim.run(_BadController([np.zeros(2), np.array([np.nan, 0.0])]), 0.01, setup.state)
+    assert isinstance(info.value.__cause__, ControllerError)
 
 
 def test_progress_bar_on_stderr(ex2, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
@@ -292,8 +304,9 @@ def test_state_and_output_type_errors(ex2) -> None:  # type: ignore[no-untyped-d
         def compute(self, m: Measurement) -> ControlOutput:
             return self.tau  # type: ignore[return-value]
 
-    with pytest.raises(InvalidInputError, match=r"must return a ControlOutput"):
+    with pytest.raises(ControllerFailureError, match=r"must return a ControlOutput") as info:
         sim.run(_NotAnOutput([np.zeros(2), np.zeros(2)]), 0.01, setup.state)
+    assert isinstance(info.value.__cause__, InvalidInputError)
 
     class _Shifty(_BadController):
         n = 0
@@ -302,8 +315,9 @@ def test_state_and_output_type_errors(ex2) -> None:  # type: ignore[no-untyped-d
             self.n += 1
             return ControlOutput(tau=self.tau, diagnostics={"x": np.zeros(1 + self.n % 2)})
 
-    with pytest.raises(ShapeError, match=r"diagnostics\['x'\]"):
+    with pytest.raises(ControllerFailureError, match=r"diagnostics\['x'\]") as info:
         sim.run(_Shifty([np.zeros(2), np.zeros(2)]), 0.01, setup.state)
+    assert isinstance(info.value.__cause__, ShapeError) and len(info.value.result.t) == 1
     with pytest.raises(InvalidInputError, match=r"Wall.friction_velocity must be > 0"):
         from mic_pin.sim import Wall
 

@@ -218,7 +218,8 @@ class _NaNController:
 def test_a_diverging_run_is_reported_not_raised(task: CooperativeTask) -> None:
     r = run_task(task, _NaNController(), duration=0.05, integrator="euler")
     assert not r.metrics.completed and not r.metrics.stable
-    assert r.metrics.error is not None and "DivergenceError" in r.metrics.error
+    assert r.metrics.error is not None and "ControllerFailureError" in r.metrics.error
+    assert "non-finite torques" in r.metrics.error and len(r.result.t) == 0  # failed in the warm start
     assert r.label == "_NaNController"
 
 

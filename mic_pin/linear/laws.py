@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mic_pin.exceptions import NonFiniteError, UnknownNameError
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, UnknownNameError
 from mic_pin.linear.model import PAPER_CHAIN, ChainParams
 from mic_pin.validation import as_positive
 
@@ -61,12 +61,20 @@ class ExpReference:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tau", as_positive(self.tau, "tau"))
-        if not math.isfinite(self.amplitude):
-            raise NonFiniteError("amplitude", self.amplitude)
+        object.__setattr__(self, "amplitude", _finite_real(self.amplitude, "amplitude"))
 
     def __call__(self, t: float) -> tuple[float, float, float]:
-        """(x3des [m], x3des' [m/s], x3des'' [m/s^2]) at time ``t`` [s]."""
-        e = math.exp(-t / self.tau)
+        """(x3des [m], x3des' [m/s], x3des'' [m/s^2]) at time ``t`` [s].
+
+        Raises:
+            InvalidInputError: ``t`` is not a real number, or so far before 0 that the exponential overflows.
+        """
+        try:
+            e = math.exp(-t / self.tau)
+        except (TypeError, OverflowError) as err:
+            raise InvalidInputError(
+                f"reference time t must be a real number >= about 0, got {t!r}", name="t", value=t
+            ) from err
         a = self.amplitude
         return a * (1.0 - e), a * e / self.tau, -a * e / self.tau**2
 
@@ -88,10 +96,7 @@ class ImpedanceGains:
     def __post_init__(self) -> None:
         object.__setattr__(self, "m_des", as_positive(self.m_des, "m_des"))
         for name in ("kd", "kp"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v):
-                raise NonFiniteError(name, v)
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, _finite_real(getattr(self, name), name))
 
 
 class AffineGains(NamedTuple):
@@ -128,7 +133,19 @@ class ChainLaw:
         reference: ExpReference | None = None,
     ) -> None:
         if not isinstance(model, ChainParams):
-            raise TypeError(f"model must be a ChainParams, got {type(model).__name__}")
+            raise InvalidInputError(
+                f"model must be a ChainParams, got {type(model).__name__}", name="model", value=model
+            )
+        if gains is not None and not isinstance(gains, ImpedanceGains):
+            raise InvalidInputError(
+                f"gains must be ImpedanceGains, got {type(gains).__name__}", name="gains", value=gains
+            )
+        if reference is not None and not callable(reference):
+            raise InvalidInputError(
+                f"reference must be callable t -> (x, x', x''), got {type(reference).__name__}",
+                name="reference",
+                value=reference,
+            )
         self.model = model
         self.gains = gains if gains is not None else ImpedanceGains()
         self.reference = reference if reference is not None else ExpReference()
@@ -147,9 +164,21 @@ class ChainLaw:
         raise NotImplementedError
 
     def force(self, t: float, x: Sequence[float], f_c: float, f_o: float = 0.0) -> float:
-        """Commanded force F1 [N] at time ``t`` [s], state ``x`` (28), measured contact force ``f_c`` [N]."""
+        """Commanded force F1 [N] at time ``t`` [s], state ``x`` (28), measured contact force ``f_c`` [N].
+
+        Raises:
+            InvalidInputError: ``t``, ``x`` (6 reals), ``f_c`` or ``f_o`` of the wrong type or size.
+        """
         r, rd, rdd = self.reference(t)
-        return self.force_from(x, r, rd, rdd, f_c, f_o)
+        try:
+            return self.force_from(x, r, rd, rdd, f_c, f_o)
+        except (TypeError, IndexError) as e:  # free unless raised
+            raise InvalidInputError(
+                f"{self.name}: the state x must be 6 real numbers and f_c, f_o real, got x={x!r}, f_c={f_c!r}, "
+                f"f_o={f_o!r}",
+                name="x",
+                value=x,
+            ) from e
 
     def affine_gains(self) -> AffineGains:
         """The law as an affine map ``F1 = g_x . x + g_r . (r, r', r'') + g_c f_c + g_0``.
@@ -209,6 +238,17 @@ class OICLaw(ChainLaw):
         return (m.m1 + m.m2 + m.m3) * xcmd + self._internal(x) - (f_o + f_c)
 
 
+def _finite_real(value: object, name: str) -> float:
+    """``value`` as a finite float, else a typed error (None and complex numbers are not real)."""
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{name} must be a real number, got {value!r}", name=name, value=value) from e
+    if not math.isfinite(x):
+        raise NonFiniteError(name, value)
+    return x
+
+
 def make_law(
     name: str,
     model: ChainParams = PAPER_CHAIN,
@@ -217,6 +257,6 @@ def make_law(
 ) -> ChainLaw:
     """A law by name: ``"mic"`` or ``"oic"``."""
     laws: dict[str, type[ChainLaw]] = {"mic": MICLaw, "oic": OICLaw}
-    if name not in laws:
+    if not isinstance(name, str) or name not in laws:
         raise UnknownNameError("law", name, laws)
     return laws[name](model, gains, reference)

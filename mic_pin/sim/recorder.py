@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mic_pin.core.control import ControlOutput
 from mic_pin.exceptions import ShapeError
 from mic_pin.sim.forces import Interaction
 from mic_pin.sim.model import PlantModel
@@ -57,15 +56,10 @@ class Recorder:
         frc: Interaction,
         wrist_true: dict[int, np.ndarray],
         wrist_meas: list[np.ndarray],
-        out: ControlOutput,
         energy: float,
         residual: float,
     ) -> None:
-        """Store tick ``k``: time [s], state, commanded and applied torques [N m], forces, diagnostics.
-
-        Raises:
-            ShapeError: a controller diagnostic changed shape during the run.
-        """
+        """Store tick ``k``: time [s], state, commanded and applied torques [N m], forces (see :meth:`diagnostics`)."""
         self.t[k] = t
         self.q[k] = q
         self.v[k] = v
@@ -82,7 +76,14 @@ class Recorder:
             self.points[k] = frc.points
         self.energy[k] = energy
         self.residual[k] = residual
-        for name, val in out.diagnostics.items():
+
+    def diagnostics(self, k: int, diagnostics: dict[str, np.ndarray]) -> None:
+        """Store the controller's diagnostics of tick ``k`` (the series ``ctrl/<name>``).
+
+        Raises:
+            ShapeError: a controller diagnostic changed shape during the run.
+        """
+        for name, val in diagnostics.items():
             arr = np.asarray(val, dtype=float)
             buf = self.ctrl.get(name)
             if buf is None:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from mic_pin.exceptions import InvalidInputError
+from mic_pin.exceptions import InvalidInputError, UnknownNameError
 
 __all__ = ["SimResult", "library_versions"]
 
@@ -59,10 +59,15 @@ class SimResult:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __getitem__(self, key: str) -> np.ndarray:
+        """The series ``key``.
+
+        Raises:
+            UnknownNameError: no such series (also a KeyError; names the available ones).
+        """
         try:
             return self.series[key]
-        except KeyError:
-            raise KeyError(f"no series {key!r}; available: {', '.join(sorted(self.series))}") from None
+        except (KeyError, TypeError):  # TypeError: an unhashable key
+            raise UnknownNameError("series", key, self.series) from None
 
     def __contains__(self, key: object) -> bool:
         return key in self.series
@@ -74,7 +79,7 @@ class SimResult:
     @property
     def t(self) -> np.ndarray:
         """Time [s]."""
-        return self.series["t"]
+        return self["t"]
 
     @property
     def n_arms(self) -> int:

@@ -32,10 +32,11 @@ from mic_pin.exceptions import (
     ConstraintViolationError,
     DivergenceError,
     InvalidInputError,
-    NotPositiveError,
     ShapeError,
+    SimulationError,
 )
 from mic_pin.sim.actuators import ActuatorBank
+from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
 from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, rk2_step, rk4_step
 from mic_pin.sim.measurement import MeasurementModel
@@ -44,6 +45,7 @@ from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
+from mic_pin.sim.settings import iteration_cap, squarable, substeps_of
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
 
@@ -155,28 +157,20 @@ class Simulator:
         self.scene = scene
         self.dt = as_positive(dt, "dt")
         self.control_period = self.dt if control_period is None else as_positive(control_period, "control_period")
-        ratio = self.control_period / self.dt
-        self.substeps = round(ratio)
-        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6 * max(1.0, ratio):
-            raise InvalidInputError(
-                f"control_period ({self.control_period:g} s) must be an integer multiple of dt ({self.dt:g} s)",
-                name="control_period",
-                value=self.control_period,
-            )
+        self.substeps = substeps_of(self.dt, self.control_period)
         if integrator not in INTEGRATORS:
             raise InvalidInputError(
                 f"unknown integrator {integrator!r}; valid: 'euler', 'rk2', 'rk4'", name="integrator", value=integrator
             )
         self.integrator: Integrator = integrator
-        self.baumgarte = min(0.2 / self.dt, 500.0) if baumgarte is None else as_positive(baumgarte, "baumgarte")
+        self.baumgarte = min(0.2 / self.dt, 500.0) if baumgarte is None else squarable(baumgarte, "baumgarte")
         self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
-        self.max_speed = as_positive(max_speed, "max_speed")
-        if int(prox_max_iter) < 1:
-            raise NotPositiveError("prox_max_iter", prox_max_iter)
+        self.max_speed = squarable(max_speed, "max_speed")
+        max_iter = iteration_cap(prox_max_iter)
         self.prox = pin.ProximalSettings(
-            as_positive(prox_accuracy, "prox_accuracy"), as_positive(prox_mu, "prox_mu"), int(prox_max_iter)
+            as_positive(prox_accuracy, "prox_accuracy"), as_positive(prox_mu, "prox_mu"), max_iter
         )
-        self._prox_params = {"accuracy": float(prox_accuracy), "mu": float(prox_mu), "max_iter": int(prox_max_iter)}
+        self._prox_params = {"accuracy": float(prox_accuracy), "mu": float(prox_mu), "max_iter": max_iter}
         self.noise = noise or SensorNoise()
         self.sensors = Sensors(self.noise)
         self.record_energy = bool(record_energy)
@@ -194,6 +188,7 @@ class Simulator:
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
+        self._command = CommandCheck(self._nv_arms)
         self._has_constraints = len(self.plant.constraint_models) > 0
         self._cm, self._cd = self.plant.constraint_models, self.plant.constraint_datas
         iv = 0
@@ -397,12 +392,29 @@ class Simulator:
             The :class:`~mic_pin.sim.result.SimResult` (series named as in docs/ARCHITECTURE.md).
 
         Raises:
-            DivergenceError: non-finite state, a speed above ``max_speed`` or non-finite controller torques;
-                carries ``time``, ``last_state`` (the last good tick) and the partial ``result``.
+            DivergenceError: non-finite state or a speed above ``max_speed``; carries ``time``, ``last_state`` (the
+                last good tick) and the partial ``result`` (every tick before the failed one).
             ConstraintViolationError: a grasp residual above ``constraint_tolerance`` (same attributes).
-            ShapeError: the controller returned torques of the wrong shape.
+            ControllerFailureError: the controller's ``reset`` or ``compute`` raised, or it returned an output the
+                plant cannot apply (not a ControlOutput, wrong number of arms or joints, torques that are not real
+                or not finite, malformed diagnostics); the cause is ``__cause__`` (same attributes).
+            InvalidInputError: no initial state, a controller without ``reset``/``compute``, or a duration whose
+                tick count is not finite.
         """
         duration = as_positive(duration, "duration")
+        if controller is not None and not (
+            callable(getattr(controller, "compute", None)) and callable(getattr(controller, "reset", None))
+        ):
+            raise InvalidInputError(
+                f"controller must have reset() and compute(measurement), got {type(controller).__name__}",
+                name="controller",
+                value=controller,
+            )
+        ticks = duration / self.control_period
+        if not math.isfinite(ticks):
+            raise InvalidInputError(
+                f"duration / control_period = {ticks:g} ticks is not finite", name="duration", value=duration
+            )
         if state is not None:
             self.reset(state)
         elif not self._state_set:
@@ -411,22 +423,25 @@ class Simulator:
             )
         if controller is None:
             controller = ZeroTorque(self._nv_arms)
-        n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
+        n_ticks = math.floor(ticks + 1e-9) + 1
         rec = Recorder(n_ticks, self.plant, self.forces.contact_points.shape[0], self.record_energy)
         meta = self._metadata(controller, duration)
         meta["simulation"]["warm_start"] = None
-        controller.reset()
         bar = _progress_bar(n_ticks) if progress else None
         t0 = self._t
         wall_start = _time.perf_counter()
         prog = _Progress(k=0, good=(self._q.copy(), self._v.copy(), t0, self.actuators.state()), cmd=self._cmd)
         try:
+            try:
+                controller.reset()
+            except Exception as e:
+                raise controller_failure(e, t0, "reset") from e
             if warm_start:
                 meta["simulation"]["warm_start"] = self._warm_start(controller)
                 meta["initial_state"] = self._make_state(self._q, self._v, t0).as_dict()
                 prog.cmd = self._cmd
             q, v, cmd = self._ticks(controller, rec, n_ticks, t0, prog, bar)
-        except (DivergenceError, ConstraintViolationError) as e:
+        except SimulationError as e:
             meta.update(
                 completed=False,
                 error=f"{type(e).__name__}: {e}",
@@ -457,7 +472,7 @@ class Simulator:
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
         forces, constrained, act_out = self.forces.evaluate, self._constrained_tick, self.actuators.output
         measure, compute, command = self.measurements.measure, controller.compute, self._command
-        record, step, energy = rec.record, self._step, self.energy
+        record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
         tol = self.constraint_tolerance
@@ -481,11 +496,16 @@ class Simulator:
                     )
             prog.good = (q, v, t, self.actuators.state() if filtered else None)
             meas = measure(t, q, v, frc, wrist_true)
-            out = compute(meas)
-            cmd = prog.cmd = command(out, t)
+            try:  # free unless it raises: anything the controller does wrong ends the run with its partial record
+                out = compute(meas)
+                cmd = command(out)
+                diagnostics(k, out.diagnostics)
+            except Exception as exc:
+                raise controller_failure(exc, t, "compute") from exc
+            prog.cmd = cmd
             applied = act_out(cmd)
             e = energy(q, v) if record_energy else 0.0
-            record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, out, e, res_pos)
+            record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, e, res_pos)
             if bar is not None:
                 _show_progress(bar, k, chunk, k_last)
             if k == k_last:
@@ -536,40 +556,16 @@ class Simulator:
                 self._constrained_tick(q, v, self.actuators.output(self._cmd), frc, wrist, t, "warm start: ")
             self.sensors.rng.bit_generator.state = noise_state
             meas = self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)  # a pose of its own
-            cmd = self._command(controller.compute(meas), t)
-            controller.reset()
+            try:
+                cmd = self._command(controller.compute(meas))
+                controller.reset()
+            except Exception as e:
+                raise controller_failure(e, t, "warm start: compute") from e
             change = float(np.linalg.norm(cmd - self._cmd))
             self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
             self._cmd = np.array(cmd, dtype=float)
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
         return {"iterations": it, "last_change": change}
-
-    def _command(self, out: ControlOutput, t: float) -> np.ndarray:
-        try:
-            cmd = np.concatenate(out.tau).astype(float, copy=False) if len(out.tau) else np.zeros(0)
-        except (AttributeError, TypeError, ValueError):
-            cmd = None
-        if cmd is None or cmd.shape != (self._n_tau,) or len(out.tau) != len(self._nv_arms):
-            self._check_command(out)
-        assert cmd is not None
-        if not math.isfinite(float(cmd.sum())):  # NaN or inf anywhere makes the sum non-finite
-            raise DivergenceError(f"the controller returned non-finite torques {cmd}", time=t)
-        return cmd
-
-    def _check_command(self, out: ControlOutput) -> None:
-        if not isinstance(out, ControlOutput):
-            raise InvalidInputError(
-                f"controller.compute must return a ControlOutput, got {type(out).__name__}",
-                name="controller",
-                value=out,
-            )
-        if len(out.tau) != self.scene.n_arms:
-            raise ShapeError("ControlOutput.tau (arms)", (self.scene.n_arms,), (len(out.tau),))
-        for i, (tau, nv) in enumerate(zip(out.tau, self._nv_arms)):
-            arr = np.asarray(tau, dtype=float).reshape(-1)
-            if arr.shape != (nv,):
-                raise ShapeError(f"ControlOutput.tau[{i}]", (nv,), arr.shape)
-        raise ShapeError("ControlOutput.tau", (self._n_tau,), (-1,))  # pragma: no cover - caught above
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
