@@ -133,7 +133,8 @@ class Simulator:
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period``, tolerances.
-        InvalidInputError: ``control_period`` not a multiple of ``dt``, unknown integrator.
+        InvalidInputError: ``control_period`` not a multiple of ``dt``, unknown integrator, ``max_speed`` or
+            ``baumgarte`` above 1e150 (the plant squares them), ``prox_max_iter`` above 2**31 - 1.
     """
 
     def __init__(
