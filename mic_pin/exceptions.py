@@ -27,7 +27,8 @@ Tree::
         └── ControllerFailureError     the controller raised or returned an invalid output (cause: __cause__)
 
 Warnings: :class:`MicPinWarning` (also UserWarning) and its :class:`GainWarning` (gains that break (32) or MIC's
-rigid-image ratios).
+rigid-image ratios), :class:`RunWarning` (a run's events, :mod:`mic_pin.core.events`) and :class:`SceneWarning` (a
+scene that will run but is probably not what was meant).
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ __all__ = [
     "NotPositiveError",
     "RankDeficientGraspError",
     "RobotLoadError",
+    "RunWarning",
+    "SceneWarning",
     "ShapeError",
     "SimulationError",
     "SingularityError",
@@ -288,3 +291,14 @@ class MicPinWarning(UserWarning):
 
 class GainWarning(MicPinWarning):
     """Impedance gains that break the paper's condition (32) or MIC's rigid-image ratios."""
+
+
+class RunWarning(MicPinWarning):
+    """Something happened during a run that a user would want to know (saturation, QP fallback, joint limit...).
+
+    The run still completes; the events are in :attr:`mic_pin.sim.SimResult.events` (see :mod:`mic_pin.core.events`).
+    """
+
+
+class SceneWarning(MicPinWarning):
+    """A scene or task that will run but is probably not what was meant (checked at construction)."""

@@ -11,7 +11,8 @@ One concept per module, in the order data flows:
   matrix G, its weighted pseudo-inverse G# and null-space projector;
 - :mod:`~mic_pin.core.trajectory`: object references and the EE references the grasps imply;
 - :mod:`~mic_pin.core.estimation`: contact-force estimators (the paper's Appendix A);
-- :mod:`~mic_pin.core.control`: :class:`Measurement` / :class:`ControlOutput`, the plant <-> controller contract.
+- :mod:`~mic_pin.core.control`: :class:`Measurement` / :class:`ControlOutput`, the plant <-> controller contract;
+- :mod:`~mic_pin.core.events`: :class:`RunEvent`, what happened during a run (saturation, QP fallback, ...).
 
 Nothing here imports :mod:`controllers`, :mod:`mic_pin.sim`, :mod:`mic_pin.viz`, :mod:`mic_pin.scenarios` or
 :mod:`mic_pin.apps` (``make lint`` checks it).
@@ -20,6 +21,7 @@ Nothing here imports :mod:`controllers`, :mod:`mic_pin.sim`, :mod:`mic_pin.viz`,
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import Controller, ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
+from mic_pin.core.events import EventSummary, RunEvent, summarise_events
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
 from mic_pin.core.payload import Box, Cylinder, ObjectModel, Payload
@@ -33,6 +35,7 @@ __all__ = [
     "ControlOutput",
     "Controller",
     "Cylinder",
+    "EventSummary",
     "ExponentialApproach",
     "Grasp",
     "GraspMap",
@@ -44,7 +47,9 @@ __all__ = [
     "PointToPoint",
     "Reference",
     "Robot",
+    "RunEvent",
     "Trajectory",
     "load_robot",
     "make_estimator",
+    "summarise_events",
 ]

@@ -12,6 +12,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.events import RunEvent
+
 __all__ = ["ControlOutput", "Controller", "Measurement"]
 
 
@@ -44,10 +46,13 @@ class ControlOutput:
     Attributes:
         tau: Per arm, commanded joint torques [N m] (shape (nv_i,)).
         diagnostics: Named arrays recorded by the simulator as ``ctrl/<name>`` (errors, estimates, ...).
+        events: What happened at this tick that a user should know (e.g. a QP fallback); the simulator keeps
+            them in :attr:`mic_pin.sim.SimResult.events`.
     """
 
     tau: list[np.ndarray]
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    events: tuple[RunEvent, ...] = ()
 
 
 @runtime_checkable

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from mic_pin.core.events import EventSummary, RunEvent, event_from_dict, summarise_events
 from mic_pin.exceptions import InvalidInputError, UnknownNameError
 
 __all__ = ["SimResult", "library_versions"]
@@ -53,10 +54,13 @@ class SimResult:
     Attributes:
         series: Name -> array with time along axis 0 (see the module docstring).
         metadata: JSON-serialisable scene / simulation parameters, library versions, status.
+        events: What happened during the run (saturation, joint limits, QP fallbacks...), in time order; see
+            :mod:`mic_pin.core.events`. Saved in the file's metadata under ``"events"``.
     """
 
     series: dict[str, np.ndarray] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
+    events: list[RunEvent] = field(default_factory=list)
 
     def __getitem__(self, key: str) -> np.ndarray:
         """The series ``key``.
@@ -91,6 +95,10 @@ class SimResult:
         """Whether the run reached its end (False for the partial record of a failed run)."""
         return bool(self.metadata.get("completed", False))
 
+    def event_summary(self) -> dict[str, EventSummary]:
+        """Per event kind: count, first time and first message (see :func:`mic_pin.core.events.summarise_events`)."""
+        return summarise_events(self.events)
+
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write one ``.npz`` (series as arrays, metadata as JSON). Returns the path written."""
         p = Path(path)
@@ -99,7 +107,8 @@ class SimResult:
         arrays = {k: np.asarray(v) for k, v in self.series.items()}
         if _META_KEY in arrays:
             raise InvalidInputError(f"series name {_META_KEY!r} is reserved", name="series")
-        arrays[_META_KEY] = np.array(json.dumps(self.metadata, default=_json_default))
+        meta = {**self.metadata, "events": [e.to_dict() for e in self.events]}
+        arrays[_META_KEY] = np.array(json.dumps(meta, default=_json_default))
         np.savez(p, **arrays)  # type: ignore[arg-type]
         return p
 
@@ -109,7 +118,8 @@ class SimResult:
         with np.load(Path(path), allow_pickle=False) as f:
             series = {k: np.array(f[k]) for k in f.files if k != _META_KEY}
             meta = json.loads(str(f[_META_KEY])) if _META_KEY in f.files else {}
-        return cls(series=series, metadata=meta)
+        events = [event_from_dict(d) for d in meta.pop("events", [])]
+        return cls(series=series, metadata=meta, events=events)
 
 
 def _json_default(o: object) -> object:

@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.control import Controller, ControlOutput, Measurement
+from mic_pin.core.events import RunEvent
 from mic_pin.exceptions import (
     ConstraintViolationError,
     DivergenceError,
@@ -67,6 +68,7 @@ class _Progress:
     k: int
     good: _Good
     cmd: np.ndarray
+    events: list[RunEvent] = field(default_factory=list)
 
 
 class ZeroTorque:
@@ -449,7 +451,7 @@ class Simulator:
                 stopped_at=e.time,
                 wall_time=_time.perf_counter() - wall_start,
             )
-            e.result = SimResult(series=rec.series(prog.k), metadata=meta)
+            e.result = SimResult(series=rec.series(prog.k), metadata=meta, events=prog.events)
             e.last_state = self._restore(prog.good, prog.cmd)
             raise
         finally:
@@ -458,7 +460,7 @@ class Simulator:
         self._q, self._v, self._cmd = q, v, cmd
         self._t = t0 + (n_ticks - 1) * self.control_period
         meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
-        return SimResult(series=rec.series(n_ticks), metadata=meta)
+        return SimResult(series=rec.series(n_ticks), metadata=meta, events=prog.events)
 
     def _ticks(
         self, controller: Controller, rec: Recorder, n_ticks: int, t0: float, prog: _Progress, bar: tqdm | None
@@ -501,6 +503,8 @@ class Simulator:
                 out = compute(meas)
                 cmd = command(out)
                 diagnostics(k, out.diagnostics)
+                if out.events:
+                    prog.events.extend(out.events)
             except Exception as exc:
                 raise controller_failure(exc, t, "compute") from exc
             prog.cmd = cmd
