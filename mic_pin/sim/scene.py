@@ -20,8 +20,8 @@ import pinocchio as pin
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import Box, Cylinder, Payload
 from mic_pin.core.robots import Robot, load_robot
-from mic_pin.exceptions import InvalidInputError, NotPositiveError
-from mic_pin.validation import as_positive, as_unit_vector, as_vector
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, NotPositiveError, ShapeError
+from mic_pin.validation import as_positive, as_real, as_unit_vector, as_vector
 
 __all__ = ["Actuator", "ArmSpec", "FilterOrder", "Scene", "Wall", "points_in_world"]
 
@@ -81,6 +81,40 @@ class Wall:
     def penetration(self, points: np.ndarray) -> np.ndarray:
         """Penetration depth d = (point - p)·normal [m] of world points p ((K, 3) -> (K,)); > 0 behind the plane."""
         return (self.point - points) @ self.normal
+
+    def contact_forces(self, points: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """The penalty law above: the force on each contact point [N] ((K, 3)), zero where it does not touch.
+
+        The plant (:class:`mic_pin.sim.forces.InteractionModel`) evaluates this same law on its hot path; this is
+        the public, vectorised statement of it (for another simulator, a MuJoCo plant or a test).
+
+        Args:
+            points: (K, 3) world positions of the contact points [m].
+            velocities: (K, 3) their world velocities [m/s] (v_G + ω × r_i for a rigid object).
+
+        Raises:
+            ShapeError: points or velocities not (K, 3) of the same K.
+            NonFiniteError: NaN or inf entries.
+        """
+        P = np.array(as_real(points, "points"), dtype=float)
+        V = np.array(as_real(velocities, "velocities"), dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise ShapeError("points", (-1, 3), tuple(P.shape))
+        if V.shape != P.shape:
+            raise ShapeError("velocities", P.shape, tuple(V.shape))
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(V))):
+            raise NonFiniteError("points / velocities", (P, V))
+        n = self.normal
+        d = self.penetration(P)
+        vn = V @ n
+        fn = np.where(d > 0, self.stiffness * d - self.damping * vn, 0.0)
+        fn = np.maximum(fn, 0.0)  # unilateral: the penalty does not pull
+        F = fn[:, None] * n
+        if self.friction > 0:
+            vt = V - vn[:, None] * n
+            g = self.friction * fn / np.sqrt(np.sum(vt * vt, axis=1) + self.friction_velocity**2)
+            F = F - g[:, None] * vt
+        return F
 
     @classmethod
     def at_x(

@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from mic_pin.core.control import Controller, ControlOutput, Measurement
 from mic_pin.core.events import RunEvent
+from mic_pin.core.warm_start import warm_start
 from mic_pin.exceptions import (
     ConstraintViolationError,
     DivergenceError,
@@ -545,32 +546,34 @@ class Simulator:
     def _warm_start(self, controller: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
         """Hold τ₀ = controller(measurement under τ₀) as the torque applied before the start (see :meth:`run`).
 
-        Fixed-point iteration from the held command; the controller is reset before each evaluation and the sensor
-        noise sequence rewound, so every evaluation is a first tick. Returns the iterations and the last change.
+        :func:`mic_pin.core.warm_start.warm_start` from the held command on this plant's initial measurement; the
+        sensor noise sequence is rewound before each measurement and after, so every evaluation is a first tick.
+        Returns the iterations and the last change.
         """
         q, v, t = self._q, self._v, self._t
         noise_state = self.sensors.rng.bit_generator.state
         frc = self.forces.evaluate(q, v)
         lim = self.actuators.limit
-        change = math.inf
-        it = 0
-        while it < max_iter and change > rtol * max(1.0, float(np.linalg.norm(self._cmd))):
-            it += 1
+
+        def measure() -> Measurement:
             wrist = dict(frc.compliant)
             if self._has_constraints:
                 self._constrained_tick(q, v, self.actuators.output(self._cmd), frc, wrist, t, "warm start: ")
             self.sensors.rng.bit_generator.state = noise_state
-            meas = self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)  # a pose of its own
-            try:
-                cmd = self._command(controller.compute(meas))
-                controller.reset()
-            except Exception as e:
-                raise controller_failure(e, t, "warm start: compute") from e
-            change = float(np.linalg.norm(cmd - self._cmd))
+            return self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)  # a pose of its own
+
+        def apply(cmd: np.ndarray) -> None:
             self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
             self._cmd = np.array(cmd, dtype=float)
+
+        try:
+            ws = warm_start(controller, measure, apply, self._cmd, max_iter=max_iter, rtol=rtol, command=self._command)
+        except SimulationError:
+            raise
+        except Exception as e:
+            raise controller_failure(e, t, "warm start: compute") from e
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
-        return {"iterations": it, "last_change": change}
+        return {"iterations": ws.iterations, "last_change": ws.last_change}
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
