@@ -37,6 +37,9 @@ EVENT_KINDS: Final[Mapping[str, str]] = {
     "unreachable_reference": "the reference left the arms' conservative reach",
     "contact_lost": "a contact (wall) that was touched lost contact",
     "measurement_rejected": "a measurement was rejected by the controller's contract",
+    "controller_error": "the controller raised ControllerError on a tick (the deployment loop's watchdog acted)",
+    "deadline_miss": "a control tick of the deployment loop finished after its deadline",
+    "watchdog_stop": "the deployment loop's watchdog stopped the loop after too many consecutive faults",
 }
 
 
