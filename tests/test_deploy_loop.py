@@ -87,6 +87,14 @@ def test_late_tick_is_counted_and_the_last_safe_torque_held() -> None:
     assert res.stats.jitter_median < 1e-5 and res.stats.latency_median < 1e-5
     assert [e.kind for e in res.events] == ["deadline_miss"]
     assert len(robot.written) == 12
+    assert res.stats.skipped == 0
+    # an overrun by more than a period: the missed release is skipped, the next tick realigned on the grid
+    clock3 = VirtualClock()
+    res3 = _loop(StubRobot(clock3, {5: 2.5 * T}), StubController(), clock3).run(8)
+    assert res3.stats.skipped == 1 and res3.jitter[6] == pytest.approx(0.5 * T, abs=2e-5)
+    clock4 = VirtualClock()
+    res4 = _loop(StubRobot(clock4, {5: 2.5 * T}), StubController(), clock4, skip_missed=False).run(8)
+    assert res4.stats.skipped == 0 and res4.jitter[6] == pytest.approx(1.5 * T, abs=2e-5)
     # late policy "use": the late command is written, the miss still counted
     clock2 = VirtualClock()
     res2 = _loop(StubRobot(clock2, {5: 1.5 * T}), StubController(), clock2, watchdog=Watchdog(late="use")).run(8)

@@ -12,7 +12,7 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
   two_panda_compliant_wall).
 - ``mic-pin sweep SWEEP.toml --out DIR``: a parameter sweep / Monte-Carlo study of a task file on Dask (a local
   cluster on this machine's cores by default, ``--scheduler ADDRESS`` for a running one); resumable.
-- ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz, sweep; the source tree's
+- ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz, sweep, loop; the source tree's
   ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
 Each subcommand's implementation is imported only when it runs, so ``mic-pin --help`` is fast. A library error
@@ -108,6 +108,7 @@ BENCHMARKS: dict[str, str] = {
     "qp": "internal-force QP: plain qpsolvers vs the persistent warm-started OSQP path",
     "viz": "replay.html export time and page size",
     "sweep": "sweep throughput: serial vs a local Dask cluster; per-run and per-task overheads",
+    "loop": "deployment loop at 1 kHz: latency, wake-up jitter and deadline misses (mic_pin.deploy)",
 }
 
 

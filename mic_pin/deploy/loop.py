@@ -1,11 +1,12 @@
 r"""A fixed-rate control loop for deployment: any controller, any robot driver, deadline and latency statistics.
 
-:class:`FixedRateLoop` runs ``controller.compute(robot.read())`` then ``robot.write(tau)`` once per ``period``
-(e.g. 1 kHz) on a :func:`time.perf_counter` schedule: tick k is released at :math:`t_0 + k T`; the loop sleeps
-until ``spin`` seconds before the release and busy-waits the rest (``time.sleep`` alone overshoots by tens of
-microseconds to milliseconds on a loaded desktop kernel). Per tick it records the **wake-up jitter** (actual start
-minus release), the **latency** (the command written, minus the release) and whether the tick missed its
-**deadline** (its command written later than ``deadline`` seconds after the release, default one period).
+:class:`FixedRateLoop` runs ``controller.compute(robot.read())`` then ``robot.write(tau)`` once per ``period`` (e.g.
+1 kHz) on a :func:`time.perf_counter` schedule: tick k is released at :math:`t_0 + k T`; the loop sleeps until
+``spin`` seconds before the release and busy-waits the rest (``time.sleep`` alone overshoots by tens of microseconds
+to milliseconds on a loaded desktop kernel). A tick that overruns by more than a period makes the loop skip the
+releases it missed (``skip_missed``) rather than run late ticks back to back. Per tick it records the **wake-up
+jitter** (actual start minus release), the **latency** (the command written, minus the release) and whether the tick
+missed its **deadline** (its command written later than ``deadline`` seconds after the release, default one period).
 
 The **watchdog** acts on a faulty tick:
 
@@ -106,6 +107,7 @@ class LoopStats(NamedTuple):
         deadline_misses: Ticks whose command was written after the deadline.
         rejected: Ticks with a rejected measurement.
         controller_errors: Ticks whose controller raised ControllerError.
+        skipped: Releases skipped after overruns (``skip_missed``).
         latency_median: Median of (command written - release) [s].
         latency_p99: Its 99th percentile [s].
         latency_max: Its maximum [s].
@@ -118,6 +120,7 @@ class LoopStats(NamedTuple):
     deadline_misses: int
     rejected: int
     controller_errors: int
+    skipped: int
     latency_median: float
     latency_p99: float
     latency_max: float
@@ -133,7 +136,7 @@ class LoopStats(NamedTuple):
             f"p99 {self.latency_p99 * us:.0f} us, max {self.latency_max * us:.0f} us; "
             f"wake-up jitter median {self.jitter_median * us:.0f} us, "
             f"p99 {self.jitter_p99 * us:.0f} us; {self.deadline_misses} deadline misses, {self.rejected} rejected, "
-            f"{self.controller_errors} controller errors"
+            f"{self.controller_errors} controller errors, {self.skipped} releases skipped"
         )
 
 
@@ -174,6 +177,9 @@ class FixedRateLoop:
         watchdog: The fault policy.
         deadline: Seconds after the release by which the command must be written (default: ``period``).
         spin: Busy-wait this long before each release instead of sleeping [s] (>= 0).
+        skip_missed: After an overrun past the next release by more than a period, skip the missed releases
+            (realign on the period grid; counted in :attr:`LoopStats.skipped`) instead of running late ticks back
+            to back.
         clock: Monotonic clock [s] (default :func:`time.perf_counter`; tests pass a virtual one).
         sleep: Sleep function [s] (default :func:`time.sleep`).
 
@@ -191,6 +197,7 @@ class FixedRateLoop:
         watchdog: Watchdog | None = None,
         deadline: float | None = None,
         spin: float = 2e-4,
+        skip_missed: bool = True,
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
@@ -205,6 +212,7 @@ class FixedRateLoop:
         if not (spin >= 0 and math.isfinite(spin)):
             raise InvalidInputError(f"spin must be finite and >= 0, got {spin}", name="spin", value=spin)
         self.spin = float(spin)
+        self.skip_missed = bool(skip_missed)
         self.watchdog = watchdog or Watchdog()
         self._clock, self._sleep = clock, sleep
 
@@ -242,8 +250,13 @@ class FixedRateLoop:
         faults, stopped, k = 0, False, 0
         wd, T = self.watchdog, self.period
         t0 = self._clock() + T  # the first release, one period ahead
+        release, skipped = t0 - T, 0
         for k in range(n):
-            release = t0 + k * T
+            release += T
+            if self.skip_missed and self._clock() > release + T:  # overrun: realign on the period grid
+                missed = math.floor((self._clock() - release) / T)
+                release += missed * T
+                skipped += missed
             start = self._wait_until(release)
             jit[k] = start - release
             m: Measurement | None = None
@@ -283,7 +296,7 @@ class FixedRateLoop:
                 stopped = True
                 break
         used = k + 1
-        return self._result(lat[:used], jit[:used], status[:used], rows[:used], events, stopped)
+        return self._result(lat[:used], jit[:used], status[:used], rows[:used], events, stopped, skipped)
 
     def _fallback(self, safe: list[np.ndarray] | None, faults: int, m: Measurement | None) -> list[np.ndarray] | None:
         """The watchdog's torque: the last safe one (scaled); zeros before any; None if nothing is known."""
@@ -302,6 +315,7 @@ class FixedRateLoop:
         rows: list[np.ndarray | None],
         events: list[RunEvent],
         stopped: bool,
+        skipped: int,
     ) -> LoopResult:
         width = max((r.size for r in rows if r is not None), default=0)
         cmds = np.full((len(rows), width), math.nan)
@@ -313,6 +327,7 @@ class FixedRateLoop:
             deadline_misses=int(np.sum(status == 3)),
             rejected=int(np.sum(status == 1)),
             controller_errors=int(np.sum(status == 2)),
+            skipped=skipped,
             latency_median=_percentile(lat, 50),
             latency_p99=_percentile(lat, 99),
             latency_max=float(np.max(lat)) if lat.size else math.nan,
