@@ -102,6 +102,25 @@ def test_late_tick_is_counted_and_the_last_safe_torque_held() -> None:
     np.testing.assert_allclose(res2.commands[5], [1.0 + 5 * T, 2.0])
 
 
+class PacedRobot(StubRobot):
+    """A driver whose blocking read returns when the next packet arrives (every T; packet 4 arrives 0.4 T late)."""
+
+    def read(self) -> Measurement:
+        arrival = (self.k + 1) * T + (0.4 * T if self.k == 4 else 0.0)
+        self.clock.sleep(arrival - self.clock.now)
+        return super().read()
+
+
+def test_robot_pacing_counts_from_the_packet_arrival() -> None:
+    clock = VirtualClock()
+    res = _loop(PacedRobot(clock), StubController(), clock, pacing="robot").run(8)
+    assert res.stats.deadline_misses == 0 and res.stats.skipped == 0
+    assert res.jitter[4] == pytest.approx(0.4 * T, abs=1e-5) and res.jitter[5] == pytest.approx(-0.4 * T, abs=1e-5)
+    assert np.all(res.latency < 1e-5)  # compute and write only: the wait for the packet is not latency
+    with pytest.raises(InvalidInputError, match="pacing"):
+        _loop(PacedRobot(clock), StubController(), clock, pacing="driver")
+
+
 def test_ramp_watchdog_on_controller_errors_then_recovery() -> None:
     clock = VirtualClock()
     wd = Watchdog(mode="ramp", ramp_time=4 * T)

@@ -180,6 +180,10 @@ class FixedRateLoop:
         skip_missed: After an overrun past the next release by more than a period, skip the missed releases
             (realign on the period grid; counted in :attr:`LoopStats.skipped`) instead of running late ticks back
             to back.
+        pacing: ``"clock"``: the loop keeps its own schedule (a driver whose read returns the latest state at once,
+            e.g. ur_rtde's receive interface); ``"robot"``: the driver's blocking read paces it (libfranka's
+            ``readOnce``): a tick starts when its packet arrives, the latency and the deadline count from there,
+            and the jitter is the packets' inter-arrival time minus the period.
         clock: Monotonic clock [s] (default :func:`time.perf_counter`; tests pass a virtual one).
         sleep: Sleep function [s] (default :func:`time.sleep`).
 
@@ -198,6 +202,7 @@ class FixedRateLoop:
         deadline: float | None = None,
         spin: float = 2e-4,
         skip_missed: bool = True,
+        pacing: Literal["clock", "robot"] = "clock",
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
@@ -213,6 +218,9 @@ class FixedRateLoop:
             raise InvalidInputError(f"spin must be finite and >= 0, got {spin}", name="spin", value=spin)
         self.spin = float(spin)
         self.skip_missed = bool(skip_missed)
+        if pacing not in ("clock", "robot"):
+            raise InvalidInputError(f"pacing must be 'clock' or 'robot', got {pacing!r}", name="pacing", value=pacing)
+        self.pacing = pacing
         self.watchdog = watchdog or Watchdog()
         self._clock, self._sleep = clock, sleep
 
@@ -247,56 +255,76 @@ class FixedRateLoop:
         rows: list[np.ndarray | None] = [None] * n
         events: list[RunEvent] = []
         safe: list[np.ndarray] | None = None
-        faults, stopped, k = 0, False, 0
+        faults, stopped, k, skipped = 0, False, 0, 0
         wd, T = self.watchdog, self.period
         t0 = self._clock() + T  # the first release, one period ahead
-        release, skipped = t0 - T, 0
+        release = t0 - T
         for k in range(n):
-            release += T
-            if self.skip_missed and self._clock() > release + T:  # overrun: realign on the period grid
-                missed = math.floor((self._clock() - release) / T)
-                release += missed * T
+            if self.pacing == "clock":
+                release, missed = self._next_release(release + T)
                 skipped += missed
-            start = self._wait_until(release)
-            jit[k] = start - release
-            m: Measurement | None = None
+                jit[k] = self._wait_until(release) - release
+                m, code, msg = self._read()
+            else:  # the driver's blocking read paces the loop: a tick starts when its packet arrives
+                m, code, msg = self._read()
+                arrival = self._clock()
+                jit[k] = 0.0 if k == 0 else arrival - release - T
+                release = arrival
+                t0 = release if k == 0 else t0
             tau: list[np.ndarray] | None = None
-            try:
-                m = self.robot.read()
-                tau = list(self.controller.compute(m).tau)
-                if not all(np.all(np.isfinite(x)) for x in tau):
-                    raise ControllerError(f"tick {k}: non-finite torque from {type(self.controller).__name__}")
-            except InvalidInputError as e:
-                status[k] = 1
-                events.append(RunEvent(release - t0, "measurement_rejected", f"tick {k}: {type(e).__name__}: {e}"))
-            except ControllerError as e:
-                status[k] = 2
-                events.append(RunEvent(release - t0, "controller_error", f"tick {k}: {e}"))
+            if m is not None:
+                tau, code, msg = self._compute(m)
             if tau is not None and self._clock() - release > self.deadline:
-                status[k] = 3
-                events.append(RunEvent(release - t0, "deadline_miss", f"tick {k} computed late", value=None))
-                if wd.late == "hold":
-                    tau = None
+                code, msg = 3, "computed late"
+                tau = tau if wd.late == "use" else None
+            if code:
+                status[k] = code
+                events.append(RunEvent(release - t0, TICK_STATUS[code], f"tick {k}: {msg}"))
             if tau is None:
                 faults += 1
                 tau = self._fallback(safe, faults, m)
             else:
-                faults = 0
-                safe = tau
+                faults, safe = 0, tau
             if tau is not None:
                 self.robot.write(tau)
                 rows[k] = np.concatenate([np.asarray(x, dtype=float).reshape(-1) for x in tau])
-            done = self._clock()
-            lat[k] = done - release
-            if status[k] == 0 and done - release > self.deadline:  # the write itself made it late
+            lat[k] = self._clock() - release
+            if status[k] == 0 and lat[k] > self.deadline:  # the write itself made it late
                 status[k] = 3
-                events.append(RunEvent(release - t0, "deadline_miss", f"tick {k} written late"))
+                events.append(RunEvent(release - t0, "deadline_miss", f"tick {k}: written late"))
             if wd.max_faults and faults >= wd.max_faults:
                 events.append(RunEvent(release - t0, "watchdog_stop", f"{faults} consecutive faults at tick {k}"))
                 stopped = True
                 break
         used = k + 1
         return self._result(lat[:used], jit[:used], status[:used], rows[:used], events, stopped, skipped)
+
+    def _next_release(self, release: float) -> tuple[float, int]:
+        """The release of the next tick and the releases skipped (an overrun past it by more than a period)."""
+        now = self._clock()
+        if self.skip_missed and now > release + self.period:
+            missed = math.floor((now - release) / self.period)
+            return release + missed * self.period, missed
+        return release, 0
+
+    def _read(self) -> tuple[Measurement | None, int, str]:
+        """The robot's measurement, or None with status 1 when the read raised an InvalidInputError."""
+        try:
+            return self.robot.read(), 0, ""
+        except InvalidInputError as e:
+            return None, 1, f"read: {type(e).__name__}: {e}"
+
+    def _compute(self, m: Measurement) -> tuple[list[np.ndarray] | None, int, str]:
+        """The controller's torques, or None with the status code (1 rejected, 2 controller error) and why."""
+        try:
+            tau = list(self.controller.compute(m).tau)
+        except InvalidInputError as e:
+            return None, 1, f"{type(e).__name__}: {e}"
+        except ControllerError as e:
+            return None, 2, str(e)
+        if not all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in tau):
+            return None, 2, f"non-finite torque from {type(self.controller).__name__}"
+        return tau, 0, ""
 
     def _fallback(self, safe: list[np.ndarray] | None, faults: int, m: Measurement | None) -> list[np.ndarray] | None:
         """The watchdog's torque: the last safe one (scaled); zeros before any; None if nothing is known."""
