@@ -242,7 +242,22 @@ def evaluate_run(
     rest_speed: float = 5e-3,
     wall_time: float = math.nan,
 ) -> TaskMetrics:
-    """Score a recorded run (see :class:`TaskMetrics`)."""
+    """Score a recorded run (see :class:`TaskMetrics`).
+
+    ``result`` may come from any plant (mic-pin's, MuJoCo, a robot's log) if it holds these series (T ticks, the
+    names of :class:`mic_pin.sim.SimResult`; ``result[name]`` must return an array):
+
+    - ``t`` (T,) [s]; ``object_position`` (T, 3) [m], the CoM in the world; ``object_quaternion`` (T, 4), the
+      object orientation as (x, y, z, w) (Pinocchio's order, not MuJoCo's);
+    - ``object_twist`` (T, 6) (v_G, ω) [m/s, rad/s], world-aligned at the CoM (only its last row's speed is read);
+    - ``contact_force`` (T, 6) the environment's wrench on the object (f, n) [N, N m], world-aligned at the CoM;
+    - per arm i: ``q{i}`` (T, nq_i) [rad] (the EE positions by forward kinematics of ``task.scene.robots``),
+      ``wrist_wrench{i}`` (T, 6) the wrench the EE applies on the object, world-aligned at the EE origin [N, N m],
+      ``tau_cmd{i}`` (T, nv_i) the commanded torques [N m];
+    - ``result.metadata["completed"]`` (optional, default True).
+
+    A missing series raises :class:`~mic_pin.exceptions.UnknownNameError` (from ``SimResult``).
+    """
     s = series if series is not None else task_series(task, result)
     t = s.t
     completed = error is None and bool(result.metadata.get("completed", True))
