@@ -27,7 +27,7 @@ def _omega(t: float) -> tuple[np.ndarray, np.ndarray]:
     return w, dw
 
 
-def _rigid_body_measurements(T: int = 400, period: float = 1e-3, sub: int = 50) -> list[Measurement]:
+def _rigid_body_measurements(T: int = 400, period: float = 1e-3, sub: int = 10) -> list[Measurement]:
     """A rotating, accelerating box; the two wrist wrenches are exactly what its Newton-Euler motion needs."""
     R = pin.exp3(np.array([0.7, -0.4, 1.1]))
     out = []
@@ -90,6 +90,13 @@ def test_moments_left_in_ee_axes_are_caught_and_named() -> None:
     assert not rep.ok
     assert rep.moment[0] > rep.moment[1] and rep.force[0] < rep.force[1]
     assert "likely cause: wrist moments left in the EE's axes: rotate them to world axes" in rep.findings
+
+
+def test_moments_left_in_object_body_axes_are_caught_and_named() -> None:
+    body = _modify(_rigid_body_measurements(), wrenches=lambda m, R, g, w: np.concatenate([w[:3], R.T @ w[3:]]))
+    rep = check_frame_consistency(body, PAYLOAD, GRASPS)
+    causes = [f for f in rep.findings if f.startswith("likely cause")]
+    assert causes == ["likely cause: wrist moments left in the object's body axes: rotate them by the object rotation"]
 
 
 def test_rotation_first_twist_and_flipped_wrenches_are_named() -> None:

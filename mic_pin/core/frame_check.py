@@ -23,8 +23,8 @@ n_c)` at the CoM):
 with a, α the central differences of the measured v, ω. Each residual's 90th-percentile norm (:data:`PERCENTILE`)
 is compared with ``atol + rtol * scale`` (the same percentile of the signal it checks). When a check fails, the
 usual mistakes are tried as hypotheses (the angular or linear velocity in body axes, the twist rotation first, the
-moments or the whole wrenches in the EE's axes, wrenches rotation first, the wrench on the EE instead of on the
-object); a hypothesis that passes is named in :attr:`FrameConsistencyReport.findings`.
+moments in the object's or the EE's axes, the whole wrenches in the EE's axes, wrenches rotation first, the wrench
+on the EE instead of on the object); a hypothesis that passes is named in :attr:`FrameConsistencyReport.findings`.
 
 The wrist-wrench timing matters: mic-pin's plant reads the wrenches under the torque applied *before* the tick;
 a central difference straddles a command change, so a few samples around an impact or a step in the command
@@ -175,6 +175,9 @@ def _hypotheses() -> dict[str, Callable[[_Series], _Series]]:
         ),
         "twist given rotation first (omega, v), as mj_objectVelocity: swap the halves": twist(
             lambda s: np.concatenate([s.tw[:, 3:], s.tw[:, :3]], axis=1)
+        ),
+        "wrist moments left in the object's body axes: rotate them by the object rotation": wrench(
+            lambda s: np.concatenate([s.W[..., :3], np.einsum("tab,tnb->tna", s.R, s.W[..., 3:])], axis=-1)
         ),
         "wrist moments left in the EE's axes: rotate them to world axes": wrench(
             lambda s: np.concatenate([s.W[..., :3], _rot(s.Re, s.W[..., 3:])], axis=-1)

@@ -111,7 +111,7 @@ class LoopStats(NamedTuple):
         latency_median: Median of (command written - release) [s].
         latency_p99: Its 99th percentile [s].
         latency_max: Its maximum [s].
-        jitter_median: Median of (tick start - release) [s].
+        jitter_median: Median of (tick start - release) [s] (see :attr:`LoopResult.jitter`).
         jitter_p99: Its 99th percentile [s].
         jitter_max: Its maximum [s].
     """
@@ -147,7 +147,7 @@ class LoopResult:
     Attributes:
         stats: The :class:`LoopStats`.
         latency: Per tick, command written - release [s].
-        jitter: Per tick, start - release [s].
+        jitter: Per tick, start - release [s] (``pacing="robot"``: packet inter-arrival time - period).
         status: Per tick, a :data:`TICK_STATUS` code.
         commands: Per tick, the stacked torque written [N m] (rows of NaN where nothing was written).
         events: The run's events (loop time since the first release [s]).
