@@ -12,11 +12,14 @@ Tree::
     │   ├── TimeStampError             a measurement time repeated, backward or implausibly far ahead
     │   ├── NotPositiveError           a scalar that must be > 0 is not
     │   ├── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
+    │   ├── InitialConfigurationError  IK closes not every grasp (every failing arm with its residual)
+    │   ├── ArmTaskError               an arm has fewer joints than the task rows its grasp needs
     │   └── TaskFileError              a task or sweep file (TOML) is invalid: names the file and the key
     ├── UnknownNameError (also KeyError)
     │   ├── UnknownRobotError          robot name not in the registry
     │   └── UnknownFrameError          frame / joint name not in a model
     ├── RobotLoadError                 a URDF / mesh / package could not be loaded (wraps the backend error)
+    │   └── EndEffectorFrameError      a URDF loaded by path without ee_frame (names the candidates)
     ├── SingularityError               a representation singularity (Euler-angle S(delta), rank-deficient grasp)
     │   └── RankDeficientGraspError
     ├── SolverError                    a QP backend is missing or failed
@@ -37,11 +40,14 @@ from collections.abc import Iterable
 from typing import Any
 
 __all__ = [
+    "ArmTaskError",
     "ConstraintViolationError",
     "ControllerError",
     "ControllerFailureError",
     "DivergenceError",
+    "EndEffectorFrameError",
     "GainWarning",
+    "InitialConfigurationError",
     "InvalidInputError",
     "MicPinError",
     "MicPinWarning",
@@ -175,6 +181,61 @@ class UnknownFrameError(UnknownNameError):
 
 class RobotLoadError(MicPinError):
     """A robot description could not be loaded (wraps the backend's error as ``__cause__``)."""
+
+
+class EndEffectorFrameError(RobotLoadError):
+    """A URDF was loaded by path without naming its end-effector frame (its last frame is often a finger tip).
+
+    Attributes:
+        urdf: The URDF file.
+        candidates: The frames on the model's leaf joints (the likely end effectors).
+    """
+
+    def __init__(self, urdf: Any, candidates: Iterable[str]) -> None:
+        self.urdf = urdf
+        self.candidates = list(candidates)
+        super().__init__(
+            f"{urdf}: say which frame is the end effector, load_robot(path, ee_frame=...); candidates: "
+            f"{', '.join(self.candidates) or '(none)'}"
+        )
+
+
+class InitialConfigurationError(InvalidInputError):
+    """Inverse kinematics found no configuration that closes some grasps (out of reach, or blocked by limits).
+
+    Every failing arm is reported, not just the first.
+
+    Attributes:
+        failures: Per failing arm index, its residual task error norm [m, rad] (the best over all attempts).
+        arm: The first failing arm's index.
+        residual: Its residual.
+        details: Per failing arm a one-line explanation (reach, attempts, joints at limits).
+    """
+
+    def __init__(self, message: str, arm: int, residual: float, failures: Any = None, details: Any = None) -> None:
+        super().__init__(message, name=f"arm{arm}", value=residual)
+        self.arm = arm
+        self.residual = residual
+        self.failures: dict[int, float] = dict(failures) if failures is not None else {arm: residual}
+        self.details: dict[int, str] = dict(details) if details is not None else {}
+
+
+class ArmTaskError(InvalidInputError):
+    """An arm cannot control the task rows its grasp needs (fewer joints than rows).
+
+    Attributes:
+        arm: The arm's index.
+        robot: The robot's name.
+        joints: Its number of joints (nv).
+        rows: The task rows its grasp needs.
+    """
+
+    def __init__(self, message: str, *, arm: int, robot: str, joints: int, rows: int) -> None:
+        super().__init__(message, name=f"arm{arm}", value=joints)
+        self.arm = arm
+        self.robot = robot
+        self.joints = joints
+        self.rows = rows
 
 
 class SingularityError(MicPinError):

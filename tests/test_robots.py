@@ -10,8 +10,25 @@ import pinocchio as pin
 import pytest
 
 from mic_pin.core import robots as robots_mod
-from mic_pin.core.robots import ROBOTS, Robot, example_robot_data_share, load_robot, project_urdf_dir, scaled_copy
-from mic_pin.exceptions import NotPositiveError, RobotLoadError, ShapeError, UnknownFrameError, UnknownRobotError
+from mic_pin.core.robots import (
+    ROBOTS,
+    Robot,
+    ee_frame_candidates,
+    example_robot_data_share,
+    load_robot,
+    project_urdf_dir,
+    scaled_copy,
+    wrap_into_limits,
+)
+from mic_pin.exceptions import (
+    EndEffectorFrameError,
+    InvalidInputError,
+    NotPositiveError,
+    RobotLoadError,
+    ShapeError,
+    UnknownFrameError,
+    UnknownRobotError,
+)
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +189,9 @@ def test_scaled_copy_non_positive_raises(ur5: Robot) -> None:
 
 
 def test_unknown_robot_raises_and_lists_valid() -> None:
-    with pytest.raises(UnknownRobotError, match="unknown robot 'pandaa'; valid: panda, planar_arm_1") as e:
+    with pytest.raises(
+        UnknownRobotError, match="unknown robot 'pandaa'; valid: arm3, arm6, kinova, panda, planar_arm_1"
+    ) as e:
         load_robot("pandaa")
     assert "ur5" in e.value.valid
 
@@ -216,3 +235,130 @@ def test_unparsable_urdf_raises(tmp_path: Path) -> None:
 def test_bad_base_type_raises() -> None:
     with pytest.raises(RobotLoadError, match=r"base must be a pinocchio\.SE3"):
         load_robot("planar_arm_1", base=np.eye(4))
+
+
+# ---------------------------------------------------------------------------------------------- the catalogue
+_CATALOGUE_NV = {
+    "panda": 7,
+    "ur3": 6,
+    "ur5": 6,
+    "ur10": 6,
+    "kinova": 6,
+    "xarm7": 7,
+    "z1": 6,
+    "so101": 5,
+    "arm3": 3,
+    "arm6": 6,
+    "planar_arm_1": 2,
+    "planar_arm_2": 2,
+}
+
+
+def test_catalogue_is_listed_here() -> None:
+    assert set(ROBOTS) == set(_CATALOGUE_NV)
+
+
+def _sample(model: pin.Model, rng: np.random.Generator) -> np.ndarray:
+    lo = np.maximum(model.lowerPositionLimit, -np.pi)
+    hi = np.minimum(model.upperPositionLimit, np.pi)
+    v = np.zeros(model.nv)
+    q = pin.neutral(model)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 1:
+            q[jm.idx_q] = lo[jm.idx_q] + (hi[jm.idx_q] - lo[jm.idx_q]) * rng.random()
+        else:
+            v[jm.idx_v] = rng.uniform(-np.pi, np.pi)
+    return pin.integrate(model, q, v)
+
+
+@pytest.mark.parametrize("name", sorted(_CATALOGUE_NV))
+def test_catalogue_robot_frames_reference_and_approach_axis(name: str, rng: np.random.Generator) -> None:
+    """Each entry: its DOF, q0 inside the limits and away from singularities, and its approach axis by FK.
+
+    The approach axis (EE frame) points from the wrist to the tool: either it is the last joint's axis (a roll
+    wrist) and the EE lies ahead of the previous joint along it, or (arm3, the planar arms) the EE lies along it from
+    the last joint's origin.
+    """
+    robot = load_robot(name, with_geometry=False)
+    m = robot.model
+    assert robot.nv == _CATALOGUE_NV[name] and robot.q0.shape == (robot.nq,)
+    assert np.all(robot.q0 >= m.lowerPositionLimit - 1e-12) and np.all(robot.q0 <= m.upperPositionLimit + 1e-12)
+    assert robot.tcp_frame == robot.ee_frame == ROBOTS[name].ee_frame
+    assert np.linalg.norm(robot.approach_axis) == pytest.approx(1.0)
+    d = m.createData()
+    J = pin.computeFrameJacobian(m, d, robot.q0, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    assert np.linalg.svd(J, compute_uv=False)[min(5, robot.nv - 1)] > 0.05  # q0 is not singular
+    j = m.frames[robot.ee_frame_id].parentJoint
+    assert robot.tcp_joint == m.names[j]
+    axis_local = {"X": [1.0, 0, 0], "Y": [0, 1.0, 0], "Z": [0, 0, 1.0]}[m.joints[j].shortname()[-1]]
+    for q in [robot.q0, *(_sample(m, rng) for _ in range(3))]:
+        pin.framesForwardKinematics(m, d, q)
+        oMe = d.oMf[robot.ee_frame_id]
+        a = oMe.rotation @ robot.approach_axis
+        roll = abs(float(a @ (d.oMi[j].rotation @ np.array(axis_local)))) > 1 - 1e-9
+        if roll:
+            assert float(a @ (oMe.translation - d.oMi[m.parents[j]].translation)) > 0.05
+        else:
+            w = oMe.translation - d.oMi[j].translation
+            assert float(a @ w) == pytest.approx(np.linalg.norm(w), rel=1e-9) and np.linalg.norm(w) > 0.05
+
+
+def test_locked_joints_and_tcp_are_public() -> None:
+    panda = load_robot("panda", with_geometry=False, prefix="p_")
+    assert set(panda.locked_joints) == {"panda_finger_joint1", "panda_finger_joint2"}
+    np.testing.assert_allclose(panda.locked_joints["panda_finger_joint1"], [0.001])  # the SRDF's default
+    # the TCP sits 0.1034 m beyond the hand (0.107 m from joint 7), rotated -45 deg about z
+    tcp = panda.tcp_placement
+    np.testing.assert_allclose(tcp.translation, [0.0, 0.0, 0.107 + 0.1034], atol=1e-12)
+    np.testing.assert_allclose(tcp.rotation, pin.utils.rotate("z", -np.pi / 4), atol=1e-12)
+    assert panda.tcp_frame == "p_panda_hand_tcp" and panda.tcp_joint == "p_panda_joint7"
+    assert load_robot("ur5", with_geometry=False).locked_joints == {}
+
+
+def test_kinova_continuous_joints_and_srdf_pose() -> None:
+    """The Jaco's continuous joints take (cos, sin) pairs; its SRDF "arm_up" joint 3 (-pi/2) is wrapped by 2 pi."""
+    kinova = load_robot("kinova", with_geometry=False)
+    assert kinova.nq == 9 and kinova.nv == 6
+    j3 = kinova.model.joints[kinova.model.getJointId("j2s6s200_joint_3")]
+    assert kinova.q0[j3.idx_q] == pytest.approx(-1.5707 + 2 * np.pi)
+    j1 = kinova.model.joints[kinova.model.getJointId("j2s6s200_joint_1")]
+    np.testing.assert_allclose(kinova.q0[j1.idx_q : j1.idx_q + 2], [np.cos(1.5707), np.sin(1.5707)], atol=1e-12)
+
+
+def test_wrap_into_limits_moves_by_whole_turns_only(ur5: Robot) -> None:
+    kinova = load_robot("kinova", with_geometry=False)
+    m = kinova.model
+    i = m.joints[m.getJointId("j2s6s200_joint_2")].idx_q  # limits (0.82, 5.46)
+    q = kinova.q0.copy()
+    q[i] = -3.0
+    assert wrap_into_limits(m, q)[i] == pytest.approx(-3.0 + 2 * np.pi)
+    q[i] = 0.5  # no whole turn brings 0.5 into (0.82, 5.46): left as it is
+    assert wrap_into_limits(m, q)[i] == 0.5
+
+
+def test_urdf_by_path_without_ee_frame_names_the_candidates() -> None:
+    """A Kinova by path: its last frame is a finger tip; the error lists the leaf frames instead of guessing."""
+    path = (
+        example_robot_data_share() / "example-robot-data" / "robots" / "kinova_description" / "robots" / "kinova.urdf"
+    )
+    with pytest.raises(EndEffectorFrameError, match=r"ee_frame=\.\.\.\); candidates: .*j2s6s200_end_effector") as e:
+        load_robot(path, with_geometry=False)
+    assert "j2s6s200_end_effector" in e.value.candidates and e.value.urdf == path
+    assert "j2s6s200_link_finger_tip_2" in e.value.candidates  # the frame a silent default would have used
+    robot = load_robot(path, ee_frame="j2s6s200_end_effector", with_geometry=False)
+    assert robot.ee_frame == "j2s6s200_end_effector"
+    assert ee_frame_candidates(robot.model) == e.value.candidates
+
+
+def test_frame_shared_by_a_link_and_its_joint_resolves_to_the_link() -> None:
+    z1 = load_robot("z1", with_geometry=False)
+    f = z1.model.frames[z1.ee_frame_id]
+    assert f.name == "gripperStator" and f.type == pin.FrameType.BODY
+
+
+def test_bad_approach_axis_raises() -> None:
+    with pytest.raises(InvalidInputError, match="approach_axis must be a non-zero 3-vector"):
+        load_robot("ur5", with_geometry=False, approach_axis=(0.0, 0.0, 0.0))
+    r = load_robot("ur5", with_geometry=False, approach_axis=(0.0, 2.0, 0.0))
+    np.testing.assert_allclose(r.approach_axis, [0.0, 1.0, 0.0])

@@ -24,12 +24,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.exceptions import RobotLoadError, UnknownFrameError, UnknownRobotError
+from mic_pin.exceptions import EndEffectorFrameError, RobotLoadError, UnknownFrameError, UnknownRobotError
 
 __all__ = [
     "ROBOTS",
     "Robot",
     "RobotSpec",
+    "ee_frame_candidates",
     "example_robot_data_share",
     "load_robot",
     "project_urdf_dir",
@@ -48,7 +49,13 @@ class RobotSpec:
         ee_frame: Default end-effector frame name.
         locked_joints: Joints locked at the reference configuration (e.g. the Panda's fingers).
         source: ``"example-robot-data"`` or ``"project"`` (this repository's ``urdf/`` folder).
-        q0: Optional default configuration [rad] overriding the SRDF's.
+        q0: Optional default configuration [rad] overriding the SRDF's (one angle per joint: a continuous joint's
+            angle is converted to Pinocchio's (cos, sin) pair).
+        approach_axis: Unit vector, in the EE frame, along which the tool approaches what it grasps (from the
+            wrist towards the tool tip); :func:`mic_pin.core.grasp.face_grasp` aligns it with a face's inward
+            normal.
+        reference: Name of the SRDF group state used as the default configuration (when ``q0`` is None).
+        description: One line for listings.
     """
 
     urdf: str
@@ -57,27 +64,102 @@ class RobotSpec:
     locked_joints: tuple[str, ...] = ()
     source: str = "example-robot-data"
     q0: tuple[float, ...] | None = None
+    approach_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    reference: str = "default"
+    description: str = ""
 
 
 _UR_HOME = (0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)
 
-#: The robots known by name. Extend it (or pass a URDF path to :func:`load_robot`).
+#: The robots known by name: every arm example-robot-data (6.x) ships that suits cooperative manipulation, and
+#: mic-pin's own URDFs. Extend it (or pass a URDF path to :func:`load_robot`). Each entry's EE frame is a TCP (or the
+#: flange when the URDF has no tool), its approach axis is documented and checked by forward kinematics in the tests
+#: (it is parallel to the last joint's axis and points from the wrist to the tool), and gripper fingers are locked.
+#: example-robot-data 6.0 ships no KUKA iiwa; its humanoid and mobile arms (Talos, Tiago, Baxter, PR2) are left out.
 ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec(
         urdf="panda_description/urdf/panda.urdf",
         srdf="panda_description/srdf/panda.srdf",
         ee_frame="panda_hand_tcp",
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        description="Franka Emika Panda, 7 DOF, TCP between the fingers (locked)",
     ),
     # The UR SRDFs hold no reference pose and the neutral (all-zero) pose is singular (stretched elbow, wrist
     # q5 = 0): default to the usual "home" pose instead.
-    "ur3": RobotSpec(urdf="ur_description/urdf/ur3_robot.urdf", q0=_UR_HOME),
-    "ur5": RobotSpec(urdf="ur_description/urdf/ur5_robot.urdf", srdf="ur_description/srdf/ur5.srdf", q0=_UR_HOME),
-    "ur10": RobotSpec(urdf="ur_description/urdf/ur10_robot.urdf", q0=_UR_HOME),
+    "ur3": RobotSpec(urdf="ur_description/urdf/ur3_robot.urdf", q0=_UR_HOME, description="Universal Robots UR3, 6 DOF"),
+    "ur5": RobotSpec(
+        urdf="ur_description/urdf/ur5_robot.urdf",
+        srdf="ur_description/srdf/ur5.srdf",
+        q0=_UR_HOME,
+        description="Universal Robots UR5, 6 DOF",
+    ),
+    "ur10": RobotSpec(
+        urdf="ur_description/urdf/ur10_robot.urdf", q0=_UR_HOME, description="Universal Robots UR10, 6 DOF"
+    ),
+    # Kinova Jaco 2 (j2s6s200): its fingers are fixed joints in this URDF; joints 1, 4, 6 are continuous. Default:
+    # the SRDF's "arm_up" pose (its joint 3 of -pi/2 is wrapped into the joint's limits, 0.33..5.95 rad).
+    "kinova": RobotSpec(
+        urdf="kinova_description/robots/kinova.urdf",
+        srdf="kinova_description/srdf/kinova.srdf",
+        ee_frame="j2s6s200_end_effector",
+        approach_axis=(1.0, 0.0, 0.0),
+        reference="arm_up",
+        description="Kinova Jaco 2 (j2s6s200), 6 DOF, fingers fixed",
+    ),
+    # xArm7: its zero pose (stretched up) is singular; default to a bent elbow and wrist. link_eef is the flange.
+    "xarm7": RobotSpec(
+        urdf="xarm_description/urdf/xarm7.urdf",
+        srdf="xarm_description/srdf/xarm7.srdf",
+        ee_frame="link_eef",
+        q0=(0.0, 0.3, 0.0, 1.2, 0.0, 0.9, 0.0),
+        description="UFactory xArm7, 7 DOF, flange",
+    ),
+    # Unitree Z1: the gripper's moving jaw is locked; gripperStator is the gripper's base, the approach axis is +x.
+    "z1": RobotSpec(
+        urdf="z1_description/urdf/z1.urdf",
+        srdf="z1_description/srdf/z1.srdf",
+        ee_frame="gripperStator",
+        locked_joints=("jointGripper",),
+        approach_axis=(1.0, 0.0, 0.0),
+        q0=(0.0, 1.0, -1.0, 0.0, 0.0, 0.0),
+        description="Unitree Z1, 6 DOF, gripper locked",
+    ),
+    # SO-101: a 5-DOF arm (pivot grasps only: position rows), gripper locked, gripper_frame_link its TCP.
+    "so101": RobotSpec(
+        urdf="so_arm_description/urdf/so101.urdf",
+        ee_frame="gripper_frame_link",
+        locked_joints=("gripper",),
+        q0=(0.0, -0.5, 0.5, 0.5, 0.0),
+        description="TheRobotStudio SO-101, 5 DOF, gripper locked",
+    ),
+    # mic-pin's hand-written arms: a 3-DOF positioning arm (pivot grasps) and a 6-DOF arm with a spherical wrist.
+    "arm3": RobotSpec(
+        urdf="arm3.urdf", source="project", q0=(0.0, -0.6, 1.2), description="mic-pin's 3-DOF arm (yaw, pitch, pitch)"
+    ),
+    "arm6": RobotSpec(
+        urdf="arm6.urdf",
+        source="project",
+        q0=(0.0, -0.6, 1.2, 0.0, -0.6, 0.0),
+        description="mic-pin's 6-DOF arm (spherical wrist)",
+    ),
     # The paper's Table 1 planar 2R arms (written by urdf/generate_planar_arms.py); q0 is the paper's initial
     # configuration of Example 2 (the neutral pose, fully stretched, is singular).
-    "planar_arm_1": RobotSpec(urdf="planar_arm_1.urdf", ee_frame="ee", source="project", q0=(2.7, -2.7)),
-    "planar_arm_2": RobotSpec(urdf="planar_arm_2.urdf", ee_frame="ee", source="project", q0=(1.0, 2.5)),
+    "planar_arm_1": RobotSpec(
+        urdf="planar_arm_1.urdf",
+        ee_frame="ee",
+        source="project",
+        q0=(2.7, -2.7),
+        approach_axis=(1.0, 0.0, 0.0),
+        description="the paper's planar 2R arm 1",
+    ),
+    "planar_arm_2": RobotSpec(
+        urdf="planar_arm_2.urdf",
+        ee_frame="ee",
+        source="project",
+        q0=(1.0, 2.5),
+        approach_axis=(1.0, 0.0, 0.0),
+        description="the paper's planar 2R arm 2",
+    ),
 }
 
 
@@ -100,6 +182,9 @@ class Robot:
         prefix: Prefix added to every joint, frame and geometry name ("" for none).
         urdf_path: The URDF file loaded.
         package_dirs: Folders used to resolve ``package://`` mesh URIs.
+        approach_axis: Unit vector in the EE frame along which the tool approaches (from the wrist to the tool).
+        locked_joints: The joints locked out of the model (URDF names, without ``prefix``) and the value [rad or m]
+            (Pinocchio's configuration entries: a continuous joint has two) each is locked at.
     """
 
     name: str
@@ -113,6 +198,23 @@ class Robot:
     prefix: str = ""
     urdf_path: Path | None = None
     package_dirs: list[str] = field(default_factory=list)
+    approach_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    locked_joints: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def tcp_frame(self) -> str:
+        """The tool centre point frame: the EE frame the controllers and grasps use (an alias of ``ee_frame``)."""
+        return self.ee_frame
+
+    @property
+    def tcp_placement(self) -> pin.SE3:
+        """The TCP (EE) frame's placement in its parent joint's frame (the flange offset), a copy."""
+        return self.model.frames[self.ee_frame_id].placement.copy()
+
+    @property
+    def tcp_joint(self) -> str:
+        """Name of the joint that carries the TCP frame (the last joint before the tool)."""
+        return str(self.model.names[self.model.frames[self.ee_frame_id].parentJoint])
 
     @property
     def nq(self) -> int:
@@ -261,17 +363,80 @@ def _read_urdf(
     return model, collision, visual
 
 
-def _reference_configuration(model: pin.Model, srdf: Path | None) -> np.ndarray:
-    """The SRDF's "default" configuration [rad] when there is one, else the neutral one."""
+def _reference_configuration(model: pin.Model, srdf: Path | None, reference: str = "default") -> np.ndarray:
+    """The SRDF's group state ``reference`` when there is one, else the neutral configuration.
+
+    Revolute joints outside their limits are wrapped by whole turns into them where that helps (SRDFs often give
+    angles in (-pi, pi] for joints limited to (0, 2 pi)).
+    """
     q_ref = pin.neutral(model)
     if srdf is not None and srdf.is_file():
         try:
             pin.loadReferenceConfigurations(model, str(srdf), False)
-            if "default" in model.referenceConfigurations:
-                q_ref = np.array(model.referenceConfigurations["default"], dtype=float)
+            if reference in model.referenceConfigurations:
+                q_ref = np.array(model.referenceConfigurations[reference], dtype=float)
         except (ValueError, RuntimeError) as e:  # pragma: no cover - backend quirk
             raise RobotLoadError(f"could not read SRDF {srdf}: {e}") from e
-    return q_ref
+    return wrap_into_limits(model, q_ref)
+
+
+def wrap_into_limits(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """``q`` with each 1-DOF revolute joint outside its limits moved by whole turns (2 pi) into them, if possible.
+
+    Other joints, and revolute joints no whole turn brings inside, are left as they are.
+    """
+    q = np.array(q, dtype=float)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq != 1 or not jm.shortname().startswith("JointModelR"):
+            continue
+        i = jm.idx_q
+        if lo[i] <= q[i] <= hi[i] or not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+            continue
+        k = np.ceil((lo[i] - q[i]) / (2.0 * np.pi))
+        if q[i] + 2.0 * np.pi * k <= hi[i]:
+            q[i] += 2.0 * np.pi * k
+    return q
+
+
+def _angles_to_configuration(model: pin.Model, angles: Sequence[float]) -> np.ndarray:
+    """One value per joint DOF (angles [rad] for continuous joints) as a Pinocchio configuration (cos, sin pairs)."""
+    a = np.asarray(angles, dtype=float)
+    if a.shape == (model.nq,):
+        return a
+    if a.shape != (model.nv,):
+        from mic_pin.exceptions import ShapeError
+
+        raise ShapeError("q0", (model.nv,), tuple(a.shape))
+    return np.asarray(pin.integrate(model, pin.neutral(model), a))
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    """The index of frame ``name``; where several frames share it (a link and its fixed joint), the body's.
+
+    Raises:
+        UnknownFrameError: no frame has that name (lists the valid names).
+    """
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        raise UnknownFrameError(name, sorted({f.name for f in model.frames}))
+    order = (pin.FrameType.OP_FRAME, pin.FrameType.BODY, pin.FrameType.FIXED_JOINT, pin.FrameType.JOINT)
+    return min(ids, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else 9)
+
+
+def ee_frame_candidates(model: pin.Model) -> list[str]:
+    """Frames that could be an arm's end effector: those carried by a joint that has no child joint (a leaf).
+
+    With a gripper, that lists the hand, the TCP (when the URDF has one) and the finger frames: choose one.
+    """
+    parents = set(model.parents[1:])
+    leaves = [j for j in range(1, model.njoints) if j not in parents]
+    names: list[str] = []
+    for f in model.frames:
+        if f.parentJoint in leaves and f.type != pin.FrameType.JOINT and f.name not in names:
+            names.append(f.name)
+    return names
 
 
 def _lock_joints(
@@ -280,8 +445,10 @@ def _lock_joints(
     collision: pin.GeometryModel | None,
     lock: Sequence[str],
     q_ref: np.ndarray,
-) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel | None, np.ndarray]:
-    """The model (and geometry) reduced with the joints ``lock`` fixed at ``q_ref``; returns the kept q_ref too.
+) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel | None, np.ndarray, dict[str, np.ndarray]]:
+    """The model (and geometry) reduced with the joints ``lock`` fixed at ``q_ref``.
+
+    Returns the reduced models, the kept entries of ``q_ref`` and the locked joints' values (by name).
 
     Raises:
         UnknownFrameError: a joint of ``lock`` is not in the model.
@@ -292,6 +459,9 @@ def _lock_joints(
         if not model.existJointName(jn):
             raise UnknownFrameError(jn, joint_names, kind="joint")
         ids.append(model.getJointId(jn))
+    values = {
+        jn: np.array(q_ref[model.idx_qs[j] : model.idx_qs[j] + model.nqs[j]], dtype=float) for jn, j in zip(lock, ids)
+    }
     q_kept = np.concatenate(
         [q_ref[model.idx_qs[j] : model.idx_qs[j] + model.nqs[j]] for j in range(1, model.njoints) if j not in ids]
         or [np.zeros(0)]
@@ -307,7 +477,7 @@ def _lock_joints(
             collision = reduced[0]
     else:
         model = pin.buildReducedModel(model, ids, q_ref)
-    return model, visual, collision, q_kept
+    return model, visual, collision, q_kept, values
 
 
 def load_robot(
@@ -319,6 +489,7 @@ def load_robot(
     with_geometry: bool = True,
     locked_joints: Sequence[str] | None = None,
     package_dirs: Sequence[str] = (),
+    approach_axis: Sequence[float] | np.ndarray | None = None,
 ) -> Robot:
     """Load an arm by registry name (see :data:`ROBOTS`) or by URDF path.
 
@@ -326,13 +497,16 @@ def load_robot(
         name_or_path: A name in :data:`ROBOTS` (``"panda"``, ``"ur5"``, ``"planar_arm_1"``, ...) or a ``.urdf``
             path.
         base: Placement of the robot base in the world frame (identity by default).
-        ee_frame: End-effector frame name as in the URDF (without ``prefix``); the registry default when omitted
-            (for a bare URDF: the last frame).
+        ee_frame: End-effector (TCP) frame name as in the URDF (without ``prefix``); the registry default when
+            omitted. Required for a URDF loaded by path (:func:`ee_frame_candidates` lists the likely ones). Where a
+            link and its fixed joint share the name, the link's frame.
         prefix: Prefix for every joint, frame and geometry name, so that several copies of one robot coexist in
             one scene or one combined model.
         with_geometry: Load visual and collision models (meshes) too.
         locked_joints: Joints to lock at the reference configuration; the registry default when omitted.
         package_dirs: Extra folders to resolve ``package://`` URIs.
+        approach_axis: The EE frame's approach axis (a unit vector, EE frame); the registry default when omitted,
+            else +z.
 
     Returns:
         The loaded :class:`Robot`.
@@ -340,24 +514,29 @@ def load_robot(
     Raises:
         UnknownRobotError: ``name_or_path`` is neither a known name nor an existing URDF file.
         UnknownFrameError: ``ee_frame`` or a locked joint is not in the model (lists the valid names).
+        EndEffectorFrameError: a URDF loaded by path without ``ee_frame`` (names the candidate frames: the last
+            frame of a URDF is often a finger tip).
         RobotLoadError: The URDF file does not exist (the message names the path), or Pinocchio could not parse it
             or resolve its meshes.
     """
     name, urdf, srdf, spec, pkg = _resolve(name_or_path)
     pkg = [*pkg, *package_dirs]
     model, collision, visual = _read_urdf(urdf, pkg, with_geometry)
-    q_ref = _reference_configuration(model, srdf)
+    if ee_frame is None and spec is None:
+        raise EndEffectorFrameError(urdf, ee_frame_candidates(model))
+    q_ref = _reference_configuration(model, srdf, spec.reference if spec is not None else "default")
     lock = list(spec.locked_joints if (spec and locked_joints is None) else (locked_joints or ()))
+    locked: dict[str, np.ndarray] = {}
     if lock:
-        model, visual, collision, q_ref = _lock_joints(model, visual, collision, lock, q_ref)
-
-    if spec is not None and spec.q0 is not None:
-        q_ref = np.array(spec.q0, dtype=float)
+        model, visual, collision, q_ref, locked = _lock_joints(model, visual, collision, lock, q_ref)
+    # a registry q0 is given for the model with the registry's joints locked (used when its size fits)
+    if spec is not None and spec.q0 is not None and len(spec.q0) in (model.nq, model.nv):
+        q_ref = wrap_into_limits(model, _angles_to_configuration(model, spec.q0))
 
     if ee_frame is None:
-        ee_frame = spec.ee_frame if spec is not None else model.frames[len(model.frames) - 1].name
-    if not model.existFrame(ee_frame):
-        raise UnknownFrameError(ee_frame, [f.name for f in model.frames])
+        ee_frame = spec.ee_frame if spec is not None else ""
+    fid = _frame_id(model, ee_frame)
+    axis = _unit_axis(approach_axis if approach_axis is not None else (spec.approach_axis if spec else (0, 0, 1)))
 
     if base is None:
         base = pin.SE3.Identity()
@@ -374,13 +553,32 @@ def load_robot(
         visual_model=visual,
         collision_model=collision,
         ee_frame=ee_frame,
-        ee_frame_id=int(model.getFrameId(ee_frame)),
+        ee_frame_id=fid,
         base=base.copy(),
         q0=np.asarray(q_ref, dtype=float).copy(),
         prefix=prefix,
         urdf_path=Path(urdf),
         package_dirs=pkg,
+        approach_axis=axis,
+        locked_joints=locked,
     )
+
+
+def _unit_axis(axis: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``axis`` as a unit 3-vector.
+
+    Raises:
+        InvalidInputError: not 3 finite numbers, or zero.
+    """
+    from mic_pin.exceptions import InvalidInputError
+
+    a = np.asarray(axis, dtype=float).reshape(-1)
+    n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
+    if a.shape != (3,) or not np.isfinite(n) or n < 1e-9:
+        raise InvalidInputError(
+            f"approach_axis must be a non-zero 3-vector, got {axis!r}", name="approach_axis", value=axis
+        )
+    return a / n
 
 
 def scaled_copy(robot: Robot, mass_scale: float | Sequence[float] | np.ndarray) -> Robot:
@@ -426,4 +624,6 @@ def scaled_copy(robot: Robot, mass_scale: float | Sequence[float] | np.ndarray) 
         prefix=robot.prefix,
         urdf_path=robot.urdf_path,
         package_dirs=list(robot.package_dirs),
+        approach_axis=robot.approach_axis.copy(),
+        locked_joints={k: v.copy() for k, v in robot.locked_joints.items()},
     )

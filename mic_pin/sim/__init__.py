@@ -23,7 +23,13 @@ Example:
 """
 
 from mic_pin.sim.actuators import ActuatorBank, butterworth2_step
-from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities, solve_grasp_configuration
+from mic_pin.sim.initial import (
+    GraspIKSolution,
+    InitialConfigurationError,
+    consistent_velocities,
+    solve_grasp_configuration,
+    solve_grasp_ik,
+)
 from mic_pin.sim.integrators import Integrator
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
@@ -38,6 +44,7 @@ __all__ = [
     "ArmSlice",
     "ArmSpec",
     "Evaluation",
+    "GraspIKSolution",
     "InitialConfigurationError",
     "Integrator",
     "PlantModel",
@@ -55,4 +62,5 @@ __all__ = [
     "library_versions",
     "points_in_world",
     "solve_grasp_configuration",
+    "solve_grasp_ik",
 ]

@@ -1,13 +1,13 @@
 """Closed-chain initial configurations: place every arm's EE on its grasp frame for a given object pose.
 
-Damped least-squares inverse kinematics on each arm's own Pinocchio model, from a guess:
-
-.. math:: \\Delta q = J^T (J J^T + \\lambda^2 I)^{-1} e
-
-with e the task error of the grasp kind: rigid grasps match the full frame (6 rows: ``log6`` in the EE frame;
-planar scenes keep x, y, θ_z), pivot grasps the position (3 rows; planar: x, y), compliant grasps the position of
-the grasp frame shifted by ``free_length`` (the spring at rest), plus the orientation when the grasp has a
-rotational stiffness. Joint limits are respected by clamping.
+At a given object pose the closed chain splits into one inverse-kinematics problem per arm, solved by
+:func:`mic_pin.core.ik.solve_arm_ik` (pink's differential IK with the joint limits as constraints, a reachability
+check, seeded random restarts). The task rows follow the grasp kind: rigid grasps match the full frame (6 rows:
+``log6`` in the EE frame; planar scenes keep x, y, θ_z), pivot grasps the position (3 rows; planar: x, y), compliant
+grasps the position of the grasp frame shifted by ``free_length`` (the spring at rest), plus the orientation when
+the grasp has a rotational stiffness. Every arm that fails is reported with its residual
+(:class:`~mic_pin.exceptions.InitialConfigurationError`); a solution with a joint at its limit is reported too (a
+:class:`~mic_pin.exceptions.SceneWarning`, and in :attr:`GraspIKSolution.arms`).
 
 :func:`consistent_velocities` then gives joint velocities whose EE motion matches the object's twist at each grasp
 (least squares), so a run starts on the constraint manifold in velocity too.
@@ -15,33 +15,41 @@ rotational stiffness. Joint limits are respected by clamping.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
-from mic_pin.core.robots import Robot
-from mic_pin.exceptions import InvalidInputError
+from mic_pin.core.ik import ArmIKResult, IKSettings, solve_arm_ik
+from mic_pin.exceptions import InitialConfigurationError, InvalidInputError, SceneWarning
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.state import State
 from mic_pin.validation import as_vector
 
-__all__ = ["InitialConfigurationError", "consistent_velocities", "grasp_target", "solve_grasp_configuration"]
+__all__ = [
+    "GraspIKSolution",
+    "InitialConfigurationError",
+    "consistent_velocities",
+    "grasp_ik_task",
+    "grasp_target",
+    "solve_grasp_configuration",
+    "solve_grasp_ik",
+]
 
 
-class InitialConfigurationError(InvalidInputError):
-    """No arm configuration reaches the grasp frame (out of reach, or the guess is too far).
+class GraspIKSolution(NamedTuple):
+    """The closed-chain IK of a scene at one object pose.
 
     Attributes:
-        arm: The arm index.
-        residual: The remaining task error norm.
+        state: The state at t = 0 (velocities consistent with the object twist).
+        arms: Per arm (by index) its :class:`~mic_pin.core.ik.ArmIKResult` (residual, joints at limits, attempts).
     """
 
-    def __init__(self, message: str, arm: int, residual: float) -> None:
-        super().__init__(message, name=f"arm{arm}", value=residual)
-        self.arm = arm
-        self.residual = residual
+    state: State
+    arms: tuple[ArmIKResult, ...]
 
 
 def grasp_target(grasp: Grasp, object_pose: pin.SE3) -> pin.SE3:
@@ -52,75 +60,32 @@ def grasp_target(grasp: Grasp, object_pose: pin.SE3) -> pin.SE3:
     return oMt
 
 
+def grasp_ik_task(grasp: Grasp, planar: bool) -> str:
+    """The IK task of ``grasp``: ``"pose"`` where a torque passes, else ``"position"`` (``planar_`` when planar)."""
+    task = "pose" if grasp.transmits_torque else "position"
+    return f"planar_{task}" if planar else task
+
+
 def _rows(grasp: Grasp, planar: bool) -> tuple[bool, list[int]]:
-    full = grasp.kind == "rigid" or (grasp.kind == "compliant" and bool(np.any(grasp.stiffness[3:] > 0)))
+    full = grasp.transmits_torque
     if full:
         return True, [0, 1, 5] if planar else list(range(6))
     return False, [0, 1] if planar else [0, 1, 2]
 
 
-def _ik_arm(
-    robot: Robot, grasp: Grasp, oMt: pin.SE3, q0: np.ndarray, planar: bool, tol: float, max_iter: int, damping: float
-) -> tuple[np.ndarray, float]:
-    model = robot.model
-    data = model.createData()
-    fid = robot.ee_frame_id
-    full, rows = _rows(grasp, planar)
-    lo = np.asarray(model.lowerPositionLimit, dtype=float)
-    hi = np.asarray(model.upperPositionLimit, dtype=float)
-    bounded = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
-    q = q0.copy()
-    err_norm = np.inf
-    for _ in range(max_iter):
-        pin.framesForwardKinematics(model, data, q)
-        oMe = data.oMf[fid]
-        if full:
-            err = pin.log6(oMe.actInv(oMt)).vector
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL)
-        else:
-            err = np.concatenate([oMt.translation - oMe.translation, np.zeros(3)])
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        e = err[rows]
-        Js = J[rows]
-        err_norm = float(np.linalg.norm(e))
-        if err_norm < tol:
-            break
-        dq = Js.T @ np.linalg.solve(Js @ Js.T + damping**2 * np.eye(len(rows)), e)
-        step = float(np.linalg.norm(dq))
-        if step > 0.5:
-            dq *= 0.5 / step
-        q = pin.integrate(model, q, dq)
-        q = np.where(bounded, np.clip(q, lo, hi), q)
-    return q, err_norm
-
-
-def solve_grasp_configuration(
+def solve_grasp_ik(
     scene: Scene,
     object_pose: pin.SE3,
     q_guess: Sequence[np.ndarray] | None = None,
     object_twist: np.ndarray | None = None,
     *,
-    tol: float = 1e-10,
-    max_iter: int = 500,
-    damping: float = 1e-4,
-) -> State:
-    """Joint configurations that close every grasp at ``object_pose``; velocities from :func:`consistent_velocities`.
-
-    Args:
-        scene: The scene (its robots and grasps).
-        object_pose: Object CoM frame in the world.
-        q_guess: Per arm a starting configuration [rad] (default: each robot's ``q0``). The solution found is
-            the one the DLS iteration reaches from it (choose the elbow with the guess).
-        object_twist: (v_G, ω) [m/s, rad/s] world-aligned at the CoM (default zero).
-        tol: Task error norm to reach [m, rad].
-        max_iter: Iteration cap per arm.
-        damping: λ of the damped least squares.
-
-    Returns:
-        A :class:`~mic_pin.sim.state.State` at t = 0.
+    settings: IKSettings | None = None,
+) -> GraspIKSolution:
+    """Closed-chain IK at ``object_pose`` with a per-arm report (see :func:`solve_grasp_configuration`).
 
     Raises:
-        InitialConfigurationError: an arm does not reach its grasp frame within ``tol`` (names the arm).
+        InitialConfigurationError: some arms do not reach their grasp frames (every one is named with its residual).
+        InvalidInputError: ``object_pose`` not an SE3, a wrong number of guesses.
         ShapeError: a guess of the wrong size.
     """
     if not isinstance(object_pose, pin.SE3):
@@ -130,24 +95,91 @@ def solve_grasp_configuration(
         raise InvalidInputError(
             f"q_guess needs one configuration per arm ({n}), got {len(q_guess)}", name="q_guess", value=len(q_guess)
         )
-    qs: list[np.ndarray] = []
+    st = settings or IKSettings()
+    results: dict[int, ArmIKResult] = {}
+    failures: dict[int, float] = {}
+    details: dict[int, str] = {}
     for g in scene.grasps:
         r = scene.robots[g.arm]
         q0 = r.q0 if q_guess is None else as_vector(q_guess[g.arm], r.nq, f"q_guess[{g.arm}]")
-        q, res = _ik_arm(
-            r, g, grasp_target(g, object_pose), np.asarray(q0, dtype=float), scene.planar, tol, max_iter, damping
-        )
-        if not res < max(tol * 10.0, 1e-9):
-            raise InitialConfigurationError(
-                f"arm {g.arm} ({r.name}) cannot reach its {g.kind} grasp frame: residual {res:.3g} after {max_iter} "
-                f"iterations (out of reach, or try another q_guess)",
-                arm=g.arm,
-                residual=res,
+        res = solve_arm_ik(r, grasp_target(g, object_pose), grasp_ik_task(g, scene.planar), q0, st)
+        results[g.arm] = res
+        if not res.converged:
+            failures[g.arm] = res.residual
+            why = (
+                f"out of reach: target {res.distance:.3f} m from its first joint, reach {res.reach:.3f} m"
+                if not res.reachable
+                else f"residual {res.residual:.3g} after {res.attempts} attempts"
+                + (f", at limits: {', '.join(res.at_limits)}" if res.at_limits else "")
             )
-        qs.append(q)
+            details[g.arm] = f"arm {g.arm} ({r.name}) cannot reach its {g.kind} grasp frame: {why}"
+        elif res.at_limits:
+            warnings.warn(
+                f"arm {g.arm} ({r.name}): its grasp configuration has joints at their limits "
+                f"({', '.join(res.at_limits)}); found in {res.attempts} attempts, none away from the limits",
+                SceneWarning,
+                stacklevel=3,
+            )
+    if failures:
+        first = min(failures)
+        raise InitialConfigurationError(
+            "; ".join(details[a] for a in sorted(details)) + " (move the object or the bases, or give q_guess)",
+            arm=first,
+            residual=failures[first],
+            failures=failures,
+            details=details,
+        )
+    qs = [results[i].q for i in range(n)]
     twist = np.zeros(6) if object_twist is None else as_vector(object_twist, 6, "object_twist")
     state = State(q=qs, v=[np.zeros(r.nv) for r in scene.robots], object_pose=object_pose.copy(), object_twist=twist)
-    return consistent_velocities(scene, state)
+    return GraspIKSolution(consistent_velocities(scene, state), tuple(results[i] for i in range(n)))
+
+
+def solve_grasp_configuration(
+    scene: Scene,
+    object_pose: pin.SE3,
+    q_guess: Sequence[np.ndarray] | None = None,
+    object_twist: np.ndarray | None = None,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 300,
+    damping: float = 1e-10,
+    restarts: int = 30,
+    seed: int = 0,
+    settings: IKSettings | None = None,
+) -> State:
+    """Joint configurations that close every grasp at ``object_pose``; velocities from :func:`consistent_velocities`.
+
+    Per arm: a reachability check, an attempt from the guess, then up to ``restarts`` seeded random starts within
+    the joint limits (:func:`mic_pin.core.ik.solve_arm_ik`); the joint limits are constraints of every step, never a
+    clamp. :func:`solve_grasp_ik` returns the per-arm report too.
+
+    Args:
+        scene: The scene (its robots and grasps).
+        object_pose: Object CoM frame in the world.
+        q_guess: Per arm a starting configuration [rad] (default: each robot's ``q0``). The solution is the one
+            reached from it when that converges away from the joint limits (choose the elbow with the guess).
+        object_twist: (v_G, ω) [m/s, rad/s] world-aligned at the CoM (default zero).
+        tol: Task error norm to reach [m, rad].
+        max_iter: Iteration cap per attempt.
+        damping: Tikhonov weight of each IK step.
+        restarts: Random restarts per arm after the guess.
+        seed: Seed of the restarts.
+        settings: All the IK settings at once (overrides ``tol``, ``max_iter``, ``damping``, ``restarts``, ``seed``).
+
+    Returns:
+        A :class:`~mic_pin.sim.state.State` at t = 0.
+
+    Warns:
+        SceneWarning: an arm's solution has a joint at its limit (no attempt found one away from the limits).
+
+    Raises:
+        InitialConfigurationError: some arms do not reach their grasp frames within ``tol``; names every failing
+            arm with its residual (``failures``: arm -> residual).
+        ShapeError: a guess of the wrong size.
+    """
+    st = settings or IKSettings(tol=tol, max_iter=max_iter, damping=damping, restarts=restarts, seed=seed)
+    return solve_grasp_ik(scene, object_pose, q_guess, object_twist, settings=st).state
 
 
 def consistent_velocities(scene: Scene, state: State) -> State:

@@ -207,7 +207,15 @@ def with_geometry(robot: Robot) -> Robot:
     problem = "no registry name or URDF path"
     if source is not None:
         try:
-            loaded = load_robot(source, base=robot.base, prefix=robot.prefix)
+            ee = robot.ee_frame[len(robot.prefix) :] if robot.ee_frame.startswith(robot.prefix) else robot.ee_frame
+            loaded = load_robot(
+                source,
+                base=robot.base,
+                prefix=robot.prefix,
+                ee_frame=ee,
+                locked_joints=list(robot.locked_joints),
+                approach_axis=robot.approach_axis,
+            )
         except Exception as e:  # any loading problem means: cannot draw this robot
             problem = f"reloading failed: {e}"
         else:
