@@ -157,3 +157,61 @@ def test_snapshot_holds_the_constants() -> None:
 def test_update_with_wrong_twist_size_raises() -> None:
     with pytest.raises(ShapeError, match="twist"):
         ObjectModel(_payload()).update(pin.SE3.Identity(), np.zeros(5))
+
+
+# ------------------------------------------------------------------------------------ cylinder and bar payloads
+def test_cylinder_inertia_matches_the_closed_form_and_pinocchio() -> None:
+    m, r, L = 3.0, 0.05, 0.6
+    p = Payload.cylinder(m, r, L, name="tube")
+    ixx = m * (3 * r**2 + L**2) / 12
+    np.testing.assert_allclose(p.inertia, np.diag([ixx, ixx, m * r**2 / 2]), rtol=1e-15)
+    np.testing.assert_allclose(p.inertia, pin.Inertia.FromCylinder(m, r, L).inertia, rtol=1e-12)
+    assert p.shape is not None and p.name == "tube" and p.mass == m
+
+
+def test_cylinder_inertia_matches_a_volume_integral() -> None:
+    """Midpoint quadrature of the solid cylinder's second moments in cylindrical coordinates."""
+    m, r, L = 2.0, 0.1, 0.3
+    n = 400
+    rr = (np.arange(n) + 0.5) * r / n
+    zz = (np.arange(n) + 0.5) * L / n - L / 2
+    w_r = rr * (r / n)  # r dr
+    vol = np.pi * r**2 * L
+    rho = m / vol
+    # integrals over theta: int cos^2 = pi, int 1 = 2 pi
+    izz = rho * 2 * np.pi * np.sum(w_r * rr**2) * L
+    ixx = rho * (np.pi * np.sum(w_r * rr**2) * L + 2 * np.pi * np.sum(w_r) * np.sum(zz**2) * (L / n))
+    p = Payload.cylinder(m, r, L)
+    assert p.inertia[2, 2] == pytest.approx(izz, rel=1e-5)
+    assert p.inertia[0, 0] == pytest.approx(ixx, rel=1e-5)
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+def test_bar_is_a_box_along_its_axis(axis: str) -> None:
+    m, L, w, h = 1.5, 1.2, 0.04, 0.02
+    p = Payload.bar(m, L, w, h, axis=axis)  # type: ignore[arg-type]
+    k = "xyz".index(axis)
+    size = [w, h]
+    size.insert(k, L)
+    assert p.shape is not None
+    np.testing.assert_allclose(p.shape.size, size)  # type: ignore[union-attr]
+    np.testing.assert_allclose(p.inertia, pin.Inertia.FromBox(m, *size).inertia, rtol=1e-12)
+    # slender: the transverse moments tend to m L^2 / 12, the axial one is tiny
+    others = [i for i in range(3) if i != k]
+    for i in others:
+        assert p.inertia[i, i] == pytest.approx(m * L**2 / 12, rel=2e-3)
+    assert p.inertia[k, k] == pytest.approx(m * (w**2 + h**2) / 12, rel=1e-12)
+    square = Payload.bar(m, L, w, axis=axis)  # type: ignore[arg-type]
+    assert square.shape is not None and sorted(square.shape.size) == sorted([L, w, w])  # type: ignore[union-attr]
+
+
+def test_bar_bad_axis_raises() -> None:
+    with pytest.raises(InvalidInputError, match="bar axis must be 'x', 'y' or 'z'"):
+        Payload.bar(1.0, 1.0, 0.1, axis="w")  # type: ignore[arg-type]
+
+
+def test_cylinder_non_positive_radius_raises() -> None:
+    from mic_pin.exceptions import NotPositiveError
+
+    with pytest.raises(NotPositiveError, match=r"Cylinder\.radius"):
+        Payload.cylinder(1.0, 0.0, 1.0)

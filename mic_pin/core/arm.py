@@ -53,10 +53,11 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
+from mic_pin.core.grasp import Grasp
 from mic_pin.core.robots import Robot, scaled_copy
-from mic_pin.exceptions import InvalidInputError, NonFiniteError, ShapeError
+from mic_pin.exceptions import ArmTaskError, InvalidInputError, NonFiniteError, ShapeError
 
-__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "ArmKinematics", "TaskSelection"]
+__all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "ArmKinematics", "TaskSelection", "grasp_task", "grasp_tasks"]
 
 TaskSelection = Literal["full", "position", "planar", "planar_position"]
 
@@ -69,6 +70,53 @@ TASK_ROWS: dict[str, tuple[int, ...]] = {
 }
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def grasp_task(robot: Robot, grasp: Grasp, *, planar: bool = False, arm: int | None = None) -> TaskSelection:
+    """The task rows an arm controls at its grasp: what the grasp passes, checked against the arm's joints.
+
+    A grasp that passes a torque (rigid, or compliant with a rotational stiffness) needs the full EE task
+    (``"full"``: 6 rows; planar: ``"planar"``, 3 rows); a pivot (or a purely translational compliance) passes forces
+    only, so the arm controls its EE position (``"position"``: 3 rows; planar: ``"planar_position"``, 2 rows) and a
+    redundant arm keeps the rest for its posture. There is no reduced task: an arm with fewer joints than the rows
+    its grasp needs cannot realise them.
+
+    Args:
+        robot: The arm.
+        grasp: Its grasp.
+        planar: The object moves in a plane (the planar selections).
+        arm: The arm's index, for the error message (default ``grasp.arm``).
+
+    Raises:
+        ArmTaskError: the arm has fewer joints than the rows (names the arm, its joints and the fix).
+    """
+    torque = grasp.transmits_torque
+    task: TaskSelection = ("planar" if planar else "full") if torque else ("planar_position" if planar else "position")
+    rows = len(TASK_ROWS[task])
+    i = grasp.arm if arm is None else arm
+    if robot.nv < rows:
+        fix = (
+            f"a pivot grasp (Grasp(kind='pivot'): force only, {2 if planar else 3} position rows) or an arm with at "
+            f"least {rows} joints"
+            if torque
+            else f"an arm with at least {rows} joints" + ("" if planar else " (or a planar scene: 2 rows)")
+        )
+        raise ArmTaskError(
+            f"arm {i} ({robot.name}) has {robot.nv} joints but its {grasp.kind} grasp needs {rows} task rows "
+            f"({task!r}): use {fix}",
+            arm=i,
+            robot=robot.name,
+            joints=robot.nv,
+            rows=rows,
+        )
+    return task
+
+
+def grasp_tasks(robots: Sequence[Robot], grasps: Sequence[Grasp], *, planar: bool = False) -> list[TaskSelection]:
+    """:func:`grasp_task` of every arm, by arm index (``grasps[k].arm`` indexes ``robots``)."""
+    by_arm = {int(g.arm): g for g in grasps}
+    return [grasp_task(r, by_arm[i], planar=planar, arm=i) for i, r in enumerate(robots)]
+
 
 #: Cholesky pivots (squared diagonal of the factor) at or below this times the largest diagonal entry of the
 #: matrix count as a failed factorisation: the task is singular up to round-off (about m eps relative), and the

@@ -10,8 +10,10 @@ is pink's differential IK,
     \\quad \\text{s.t.} \\quad \\gamma (q_{min} \\ominus q) \\le \\Delta q \\le \\gamma (q_{max} \\ominus q)
 
 (pink's :class:`~pink.limits.ConfigurationLimit`, gain :math:`\\gamma`: the joint limits are constraints, never a
-clamp afterwards), solved by a dense QP solver through qpsolvers. The error :math:`e` is ``log6`` of the target-to-EE
-placement in the EE frame (pose rows) or the world position difference (position rows), with its exact Jacobian.
+clamp afterwards), solved by a dense QP solver through qpsolvers. The error :math:`e` is ``-log6`` of the EE-to-target
+placement in the EE frame with the EE frame's ``LOCAL`` Jacobian (pose rows; :math:`J_{log6} \\approx I` near the
+target) or the world position difference with the ``LOCAL_WORLD_ALIGNED`` one (position rows). With no limit active
+the step is the classical damped least squares :math:`\\Delta q = -J^T (J J^T + \\mu I)^{-1} e`, capped in norm.
 
 Around it: a conservative reachability check first (the target farther from the first joint than the sum of the
 chain's link lengths cannot be reached: no iteration is spent), then an attempt from the guess and seeded random
@@ -69,8 +71,8 @@ class IKSettings:
     restarts: int = 30
     seed: int = 0
     limit_tol: float = 1e-4
-    limit_gain: float = 0.5
-    damping: float = 1e-10
+    limit_gain: float = 1.0
+    damping: float = 1e-8
     max_step: float = 0.5
     solver: str | None = None
 
@@ -211,31 +213,27 @@ def _inside(model: pin.Model, q: np.ndarray) -> np.ndarray:
 
 
 def _make_task(model: pin.Model, fid: int, target: pin.SE3, rows: tuple[int, ...]):  # type: ignore[no-untyped-def]
-    """A pink task whose error is the selected rows of the EE's error to ``target``, with the exact Jacobian."""
+    """A pink task: the selected rows of the EE's error to ``target`` and of the EE frame's Jacobian."""
     from pink.tasks import Task
 
     sel = list(rows)
     pose = len(rows) == 6 or 5 in rows
-    target_inv = target.inverse()
 
     class _RowsTask(Task):
         def compute_error(self, configuration):  # type: ignore[no-untyped-def]
             oMe = configuration.data.oMf[fid]
             if pose:
-                return pin.log6(target_inv * oMe).vector[sel]
+                return -pin.log6(oMe.actInv(target)).vector[sel]
             return (oMe.translation - target.translation)[sel]
 
         def compute_jacobian(self, configuration):  # type: ignore[no-untyped-def]
-            data = configuration.data
-            if pose:
-                J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-                return (pin.Jlog6(target_inv * data.oMf[fid]) @ J)[sel]
-            return pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[sel]
+            frame = pin.ReferenceFrame.LOCAL if pose else pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            return pin.getFrameJacobian(model, configuration.data, fid, frame)[sel]
 
         def __repr__(self) -> str:
             return f"_RowsTask(rows={sel})"
 
-    return _RowsTask(cost=1.0, gain=1.0, lm_damping=1e-3)
+    return _RowsTask(cost=1.0, gain=1.0, lm_damping=0.0)
 
 
 def _attempt(

@@ -108,6 +108,57 @@ class Payload:
         inertia = m / 12.0 * np.diag([s[1] ** 2 + s[2] ** 2, s[0] ** 2 + s[2] ** 2, s[0] ** 2 + s[1] ** 2])
         return cls(mass=m, inertia=inertia, shape=Box(s), name=name)
 
+    @classmethod
+    def cylinder(cls, mass: float, radius: float, length: float, name: str = "object") -> Payload:
+        """A homogeneous solid cylinder along the object's z axis, centred on its CoM.
+
+        .. math:: I_{xx} = I_{yy} = \\frac{m}{12}(3 r^2 + L^2), \\qquad I_{zz} = \\frac{m r^2}{2}
+
+        Args:
+            mass: [kg], > 0.
+            radius: [m], > 0.
+            length: [m], > 0.
+            name: Name in scenes and viewers.
+
+        Raises:
+            NotPositiveError: a non-positive mass, radius or length.
+        """
+        m = as_positive(mass, "mass")
+        shape = Cylinder(radius, length)
+        r, L = shape.radius, shape.length
+        ixx = m * (3.0 * r**2 + L**2) / 12.0
+        return cls(mass=m, inertia=np.diag([ixx, ixx, 0.5 * m * r**2]), shape=shape, name=name)
+
+    @classmethod
+    def bar(
+        cls,
+        mass: float,
+        length: float,
+        width: float,
+        height: float | None = None,
+        axis: Literal["x", "y", "z"] = "x",
+        name: str = "object",
+    ) -> Payload:
+        """A homogeneous rectangular bar: a box ``length`` long along ``axis``, with a ``width`` x ``height`` section.
+
+        The section's sides follow the remaining axes in x, y, z order (for ``axis="x"``: width along y, height
+        along z); ``height`` defaults to ``width`` (a square section). Its inertia is the box's closed form, which
+        tends to the slender rod's :math:`m L^2 / 12` about the transverse axes.
+
+        Raises:
+            NotPositiveError: a non-positive mass or size.
+            InvalidInputError: ``axis`` not one of x, y, z.
+        """
+        if axis not in ("x", "y", "z"):
+            raise InvalidInputError(f"bar axis must be 'x', 'y' or 'z', got {axis!r}", name="axis", value=axis)
+        L = as_positive(length, "length")
+        w = as_positive(width, "width")
+        h = w if height is None else as_positive(height, "height")
+        k = "xyz".index(axis)
+        size = [w, h]
+        size.insert(k, L)
+        return cls.box(mass, size, name=name)
+
 
 # ----------------------------------------------------------------------------------------------------------------
 # Object dynamics (13a), (13b) in two orientation coordinates

@@ -148,12 +148,16 @@ class CooperativeTask:
                 for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
+        Each arm controls the task rows its grasp passes (:func:`mic_pin.core.arm.grasp_task`): the full EE frame
+        for a rigid grasp, the EE position for a pivot.
+
         Raises:
             InvalidInputError: unknown ``kind``.
+            ArmTaskError: an arm has fewer joints than its grasp's task rows (names the arm and the fix).
             NotPositiveError: a non-positive mass scale.
         """
         from controllers import MIC, OIC, PerArmImpedance, PostureTask
-        from mic_pin.core.arm import Arm
+        from mic_pin.core.arm import Arm, grasp_tasks
 
         if kind not in CONTROLLER_KINDS:
             raise InvalidInputError(
@@ -161,7 +165,10 @@ class CooperativeTask:
             )
         s_obj = as_positive(object_mass_scale, "object_mass_scale")
         s_arm = as_positive(arm_mass_scale, "arm_mass_scale")
-        arms = [Arm(r, task="full") for r in self.scene.robots]
+        # each arm's task rows from its grasp: a pivot passes forces only (position rows); ArmTaskError when an
+        # arm has fewer joints than its rows
+        tasks = grasp_tasks(self.scene.robots, self.scene.grasps)
+        arms = [Arm(r, task=t) for r, t in zip(self.scene.robots, tasks)]
         if s_arm != 1.0:
             arms = [a.with_mass_scale(s_arm) for a in arms]
         posture = [
@@ -230,6 +237,7 @@ class TaskRun:
         result: The plant's :class:`mic_pin.sim.SimResult` (partial when the run stopped early).
         series: The :class:`TaskSeries`.
         metrics: The :class:`TaskMetrics`.
+        controller: The controller that ran (its backend, e.g. ``run.controller.backend`` for MIC, its settings).
     """
 
     task: CooperativeTask
@@ -237,6 +245,7 @@ class TaskRun:
     result: SimResult
     series: TaskSeries
     metrics: TaskMetrics
+    controller: Controller | None = None
 
 
 def run_task(
@@ -314,4 +323,4 @@ def run_task(
         rest_speed=rest_speed,
         wall_time=wall,
     )
-    return TaskRun(task=task, label=name, result=result, series=series, metrics=metrics)
+    return TaskRun(task=task, label=name, result=result, series=series, metrics=metrics, controller=ctl)

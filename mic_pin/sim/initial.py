@@ -143,7 +143,7 @@ def solve_grasp_configuration(
     *,
     tol: float = 1e-10,
     max_iter: int = 300,
-    damping: float = 1e-10,
+    damping: float = 1e-8,
     restarts: int = 30,
     seed: int = 0,
     settings: IKSettings | None = None,
