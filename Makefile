@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.mic-pin-installed
 OUT ?= out/demo
-SOURCES := mic_pin controllers tests benchmarks urdf
+SOURCES := mic_pin controllers tests benchmarks urdf examples
 
 .PHONY: demo test lint wheel install clean
 

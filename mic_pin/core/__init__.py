@@ -3,12 +3,14 @@
 One concept per module, in the order data flows:
 
 - :mod:`~mic_pin.core.robots`: find and load arms from URDF (example-robot-data or files), base placement, EE frame;
+  the catalogue :data:`ROBOTS` (EE frames, approach axes, locked joints);
+- :mod:`~mic_pin.core.ik`: one arm's inverse kinematics on pink (joint limits as constraints, restarts);
 - :mod:`~mic_pin.core.arm`: :class:`Arm`, one arm's Pinocchio model/data and its task-space terms, refreshed by
-  one ``update(q, v)``;
+  one ``update(q, v)``; :func:`grasp_task`, the task rows a grasp needs;
 - :mod:`~mic_pin.core.payload`: the manipulated object (:class:`Payload`, :class:`Box`, :class:`Cylinder`) and the
   controller's :class:`ObjectModel` of it;
-- :mod:`~mic_pin.core.grasp` and :mod:`~mic_pin.core.grasp_matrix`: grasps (rigid, pivot, compliant) and the grasp
-  matrix G, its weighted pseudo-inverse G# and null-space projector;
+- :mod:`~mic_pin.core.grasp` and :mod:`~mic_pin.core.grasp_matrix`: grasps (rigid, pivot, compliant; on a face:
+  :func:`face_grasp`) and the grasp matrix G, its weighted pseudo-inverse G# and null-space projector;
 - :mod:`~mic_pin.core.trajectory`: object references and the EE references the grasps imply;
 - :mod:`~mic_pin.core.estimation`: contact-force estimators (the paper's Appendix A);
 - :mod:`~mic_pin.core.control`: :class:`Measurement` / :class:`ControlOutput`, the plant <-> controller contract;
@@ -18,17 +20,19 @@ Nothing here imports :mod:`controllers`, :mod:`mic_pin.sim`, :mod:`mic_pin.viz`,
 :mod:`mic_pin.apps` (``make lint`` checks it).
 """
 
-from mic_pin.core.arm import Arm
+from mic_pin.core.arm import Arm, grasp_task
 from mic_pin.core.control import Controller, ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
 from mic_pin.core.events import EventSummary, RunEvent, summarise_events
-from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp import Grasp, face_grasp
 from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
+from mic_pin.core.ik import IKSettings, solve_arm_ik
 from mic_pin.core.payload import Box, Cylinder, ObjectModel, Payload
-from mic_pin.core.robots import Robot, load_robot
+from mic_pin.core.robots import ROBOTS, Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Hold, PointToPoint, Reference, Trajectory
 
 __all__ = [
+    "ROBOTS",
     "Arm",
     "Box",
     "ContactForceEstimator",
@@ -41,6 +45,7 @@ __all__ = [
     "GraspMap",
     "GraspMatrix",
     "Hold",
+    "IKSettings",
     "Measurement",
     "ObjectModel",
     "Payload",
@@ -49,7 +54,10 @@ __all__ = [
     "Robot",
     "RunEvent",
     "Trajectory",
+    "face_grasp",
+    "grasp_task",
     "load_robot",
     "make_estimator",
+    "solve_arm_ik",
     "summarise_events",
 ]
