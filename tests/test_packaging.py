@@ -96,9 +96,11 @@ def test_core_dependencies_are_imported(pyproject: dict[str, Any]) -> None:
         "matplotlib": "matplotlib",
         "tqdm": "tqdm",
         "numba": "numba",
+        "pin-pink": "pink",  # mic_pin.core.ik
         "tomli": "tomli",  # Python 3.10 only (tomllib from 3.11): task and sweep files
     }
     data_only = {"example-robot-data"}  # robot descriptions found by mic_pin.core.robots, no Python import
+    data_only |= {"daqp"}  # the IK's QP backend, called by name through qpsolvers (mic_pin.core.ik._SOLVERS)
     text = "\n".join(
         p.read_text(encoding="utf-8") for top in ("mic_pin", "controllers") for p in (ROOT / top).rglob("*.py")
     )
