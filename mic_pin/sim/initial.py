@@ -162,7 +162,7 @@ def solve_grasp_configuration(
         object_twist: (v_G, ω) [m/s, rad/s] world-aligned at the CoM (default zero).
         tol: Task error norm to reach [m, rad].
         max_iter: Iteration cap per attempt.
-        damping: Tikhonov weight of each IK step.
+        damping: Tikhonov weight of each IK step (the square of the former damped-least-squares λ: 1e-8 = (1e-4)²).
         restarts: Random restarts per arm after the guess.
         seed: Seed of the restarts.
         settings: All the IK settings at once (overrides ``tol``, ``max_iter``, ``damping``, ``restarts``, ``seed``).
