@@ -3,7 +3,7 @@
 One concept per module, in the order data flows:
 
 - :mod:`~mic_pin.core.robots`: find and load arms from URDF (example-robot-data or files), base placement, EE frame;
-  the catalogue :data:`ROBOTS` (EE frames, approach axes, locked joints);
+  the catalogue :data:`ROBOTS` (:mod:`~mic_pin.core.catalogue`: EE frames, approach axes, locked joints);
 - :mod:`~mic_pin.core.ik`: one arm's inverse kinematics on pink (joint limits as constraints, restarts);
 - :mod:`~mic_pin.core.arm`: :class:`Arm`, one arm's Pinocchio model/data and its task-space terms, refreshed by
   one ``update(q, v)``; :func:`grasp_task`, the task rows a grasp needs;
