@@ -15,6 +15,11 @@ sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp
 placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`.
 The last lines give the two-Panda figures with their range over rounds and a linear fit of each variant in n.
 
+``--compile`` times the first compiled tick (compile, or load from numba's disk cache) for n = 1, 2, 4, 8 in fresh
+subprocesses: cold (an empty ``MIC_PIN_CACHE_DIR``) then warm (the same directory again), wall and CPU time beside
+the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two cold processes at once sharing one directory
+(sweep workers) and a warm one after them. ``--compile-only`` skips the tick table.
+
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
 """
@@ -23,6 +28,11 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -144,12 +154,17 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=300)
     ap.add_argument("--max-arms", type=int, default=8)
     ap.add_argument("--plot", type=str, default=None, help="also write a figure of the table to this PNG path")
+    ap.add_argument("--compile", action="store_true", help="also time the first tick, cold and warm cache")
+    ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
     ap.add_argument(
         "--friction",
         action="store_true",
         help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)",
     )
     args = ap.parse_args()
+    if args.compile_only:
+        time_compile()
+        return
     ns = list(range(1, args.max_arms + 1))
     setups = {n: build(n) for n in ns}
     pys = {n: build(n, jit=False)[0] for n in ns}
@@ -218,6 +233,60 @@ def main() -> None:
         print(f"wrote {args.plot}")
     if args.friction:
         time_friction(max(args.rounds // 5, 2))
+    if args.compile:
+        time_compile()
+
+
+#: the first tick in a fresh process: prints [wall, cpu] [s] of the first MIC.compute (numba already imported)
+_FIRST_TICK = """
+import json, sys, time
+sys.path.insert(0, sys.argv[2])
+from bench_mic import build
+ctl, meas, _ = build(int(sys.argv[1]))
+w0, c0 = time.perf_counter(), time.process_time()
+ctl.compute(meas)
+print(json.dumps([time.perf_counter() - w0, time.process_time() - c0]))
+"""
+
+
+def _first_tick(n: int, cache: str) -> subprocess.Popen[str]:
+    """Start a process that times its first compiled tick for n arms with numba's cache in ``cache``."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT", "MIC_PIN_JIT")}
+    env["MIC_PIN_CACHE_DIR"] = cache
+    here = os.path.dirname(os.path.abspath(__file__))
+    cmd = [sys.executable, "-c", _FIRST_TICK, str(n), here]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen[str]) -> tuple[float, float]:
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise SystemExit(f"first-tick process failed ({proc.returncode})")
+    wall, cpu = json.loads(out.strip().splitlines()[-1])
+    return float(wall), float(cpu)
+
+
+def time_compile(ns: tuple[int, ...] = (1, 2, 4, 8)) -> None:
+    """First compiled tick [s], cold and warm cache, per n, in fresh processes; then concurrent cold workers."""
+    print("first compiled tick [s] in a fresh process (wall / CPU), numba cache in a fresh MIC_PIN_CACHE_DIR")
+    print(
+        f"{'n':>3} {'cold wall':>10} {'cold CPU':>9} {'warm wall':>10} {'warm CPU':>9}   (targets: cold <= 5, "
+        "warm <= 0.5)"
+    )
+    for n in ns:
+        with tempfile.TemporaryDirectory(prefix="mic-pin-cache-") as d:
+            cw, cc = _result(_first_tick(n, d))
+            ww, wc = _result(_first_tick(n, d))
+        print(f"{n:>3} {cw:>10.2f} {cc:>9.2f} {ww:>10.2f} {wc:>9.2f}")
+    with tempfile.TemporaryDirectory(prefix="mic-pin-cache-") as d:
+        procs = [_first_tick(2, d), _first_tick(4, d)]
+        both = [_result(p) for p in procs]
+        after = _result(_first_tick(8, d))
+    print(
+        "two cold processes at once on one cache directory (n = 2, 4): "
+        + ", ".join(f"{w:.2f} s wall / {c:.2f} s CPU" for w, c in both)
+        + f"; then a warm one (n = 8): {after[0]:.2f} s wall / {after[1]:.2f} s CPU"
+    )
 
 
 class _Timed:

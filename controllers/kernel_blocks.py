@@ -10,7 +10,8 @@ against ``pin.log3`` and ``numpy.linalg``.
 numba's disk cache tracks only the source file of the function it compiles: the tick's kernels in
 :mod:`controllers.mic_kernel` compile these blocks in, so that module records this file's hash
 (:data:`controllers.mic_kernel.BLOCKS_SHA256`, checked by the tests) and an edit here must come with an edit there,
-which invalidates the cached tick. Importing this module imports numba.
+which invalidates the cached tick. Importing this module imports numba and applies ``MIC_PIN_CACHE_DIR``
+(:mod:`controllers.jit_cache`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,11 @@ import math
 import numba
 import numpy as np
 
+from controllers.jit_cache import configure_cache_dir
+
 __all__ = ["PIVOT_RTOL", "cholesky_inplace", "cholesky_solve", "kernel", "log3", "log3_flat", "mul33", "mul33t"]
+
+configure_cache_dir()  # MIC_PIN_CACHE_DIR, before any kernel is defined (numba fixes a cache's place then)
 
 #: the options of every compiled function of the tick: cached on disk, no GIL, NumPy's error model (a division by
 #: zero gives inf or NaN, which the finiteness check on the torques catches, instead of raising)

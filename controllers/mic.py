@@ -124,6 +124,7 @@ class MIC(ObjectLevelController):
         self._F6 = np.zeros(6)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
+        self._x = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
         if self.jit:
@@ -152,6 +153,7 @@ class MIC(ObjectLevelController):
                 self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
             )
             self._kernel_fns = (mic_kernel.mic_tick, mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
+            self._x = np.empty(self.kernel_layout.inputs.size)  # the per-tick input, rewritten whole every tick
             self.backend = "numba"
 
     def kernel_constants(self) -> Any:
@@ -339,13 +341,16 @@ class MIC(ObjectLevelController):
             cm = self.checker.check(meas)
         H_obj = cm.H
         tw = cm.object_twist
-        W = tuple(cm.wrist_wrenches)  # float64, C-contiguous (6,) each: what the kernel is compiled for
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
-        arms = self.arms
-        for arm, q, v in zip(arms, cm.q, cm.v):
+        # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's ArmKinematics fields, row-major
+        parts = list(cm.wrist_wrenches)
+        for arm, q, v in zip(self.arms, cm.q, cm.v):
             arm.update(q, v, check_finite=False)  # checked
-        kin = tuple([a.kinematics_fields for a in arms])  # (ArmKinematics fields, plain tuples: typed fastest)
+            He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
+            parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
+        x = self._x
+        np.concatenate(parts, out=x)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
@@ -362,17 +367,16 @@ class MIC(ObjectLevelController):
                 H_obj,
                 tw,
                 xdd_hat,
-                W,
+                x,
                 self._M6,
                 self._F6,
                 self._Iw,
-                kin,
                 self.diagnostics,
                 lay.cf,
                 lay.ci,
             )
         else:
-            out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, W, kin)
+            out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x)
         if status > 0:
             return None
         if status < 0:
@@ -402,13 +406,12 @@ class MIC(ObjectLevelController):
         H_obj: np.ndarray,
         tw: np.ndarray,
         xdd_hat: np.ndarray,
-        W: tuple[np.ndarray, ...],
-        kin: tuple[tuple[np.ndarray, ...], ...],
+        x: np.ndarray,
     ) -> tuple[np.ndarray, int, np.ndarray]:
         """Compiled object level, the internal-force solver, compiled EE level; returns (out, status, F_e)."""
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
-        out, work = first(*ref, H_obj, tw, xdd_hat, W, self._M6, self._F6, self._Iw, kin, lay.cf, lay.ci)
+        out, work = first(*ref, H_obj, tw, xdd_hat, x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
         wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
         gm = self.grasp_map.update(cm.object_pose)
         request = InternalForceRequest(
@@ -421,7 +424,7 @@ class MIC(ObjectLevelController):
         )
         f_e = np.asarray(self.internal_force_solver.solve(request), dtype=float)
         out[lay.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
-        status = second(*ref, H_obj, W, kin, self.diagnostics, lay.cf, lay.ci, out, work)
+        status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, work)
         return out, status, f_e
 
     def _raise_non_finite_output(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray) -> None:

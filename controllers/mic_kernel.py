@@ -21,7 +21,9 @@ products (``tests/test_mic_kernel.py`` checks the two agree to round-off, tick b
    :math:`J H^{-1} J^T + \\lambda^2 I`), and a finiteness check;
 6. with diagnostics, F_e,req in grasp components and the internal part of the measured wrenches.
 
-Every input is a typed public snapshot: the arms' :class:`~mic_pin.core.arm.ArmKinematics`, and, packed once by
+Every input is a typed public snapshot: the measured wrist wrenches and the arms'
+:class:`~mic_pin.core.arm.ArmKinematics`, packed every tick into one flat input ``x`` (layout
+:attr:`KernelLayout.inputs <controllers.mic_layout.KernelLayout.inputs>`), and, packed once by
 :class:`controllers.mic_layout.KernelLayout` into the constants ``cf`` and the integer table ``ci`` (entries named by
 :class:`Ix` and :class:`ArmIx`), MIC's :class:`~controllers.mic_layout.MICConstants`, the object's
 :class:`~mic_pin.core.payload.ObjectSnapshot` and the grasp map's :class:`~mic_pin.core.grasp_matrix.ObjectFrameMaps`.
@@ -30,7 +32,11 @@ The building blocks (log3, a small Cholesky, 3x3 products) are :mod:`controllers
 failure returns a status and MIC redoes that tick on its Python path (which falls back to a pseudo-inverse); a
 non-finite torque raises :class:`~mic_pin.exceptions.ControllerError` as there.
 
-Importing this module imports numba. Every function is compiled on first call and cached on disk next to its file.
+Every argument is a float64 or int64 array of fixed dimension (or a flag), whatever the number of arms, each arm's
+place in them read from the integer table: numba compiles each kernel once (one specialization for any n), and
+``cache=True`` keeps it on disk for the next process (where: :mod:`controllers.jit_cache`, ``MIC_PIN_CACHE_DIR``).
+
+Importing this module imports numba. Every function is compiled on first call and cached on disk.
 numba's cache tracks only the source file of the function compiled: every index name the tick compiles in lives
 here, and the hash of the blocks' file is recorded here (:data:`BLOCKS_SHA256`), so that editing them edits this
 file too (globals are frozen into the compiled code: the blocks write the arm's pivot tolerance out).
@@ -41,7 +47,6 @@ from __future__ import annotations
 import enum
 import math
 
-import numba
 import numpy as np
 
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
@@ -67,16 +72,10 @@ __all__ = [
 #: sha256 of controllers/kernel_blocks.py, whose functions the kernels here compile in. numba's disk cache tracks only
 #: this file: an edit of the blocks must come with an edit of this line, which invalidates the cached tick
 #: (tests/test_mic_kernel_blocks.py checks the hash).
-#: :data:`controllers.kernel_blocks.kernel` for the per-arm helpers, inlined into their callers by numba (each is called
-#: once or twice a tick per arm; a call would pass its tuples of arrays with their reference counts)
-inline_kernel = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-
-BLOCKS_SHA256 = "8c1c29e864f5b0d4f3744751af3ebc4f40b41180a9483c608bd1b99a8c26bc2f"
+BLOCKS_SHA256 = "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d"
 
 # ---------------------------------------------------------------------------------------------------------------
 # the MIC tick
-
-Arrays = tuple[np.ndarray, ...]
 
 #: per-arm flags (column ArmIx.FLAGS of the integer table)
 REDUNDANT = 1
@@ -145,7 +144,12 @@ class Ix(enum.IntEnum):
 
 
 class ArmIx(enum.IntEnum):
-    """Columns of arm i's row of ``ci``, which starts at ``ARM_BASE + len(ArmIx) * i``."""
+    """Columns of arm i's row of ``ci``, which starts at ``ARM_BASE + len(ArmIx) * i``.
+
+    ``X_*`` are where the arm's measured wrench and :class:`~mic_pin.core.arm.ArmKinematics` fields start in the
+    per-tick input ``x`` (each row-major: the EE placement (4, 4), J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6),
+    q (nq), v (nv)).
+    """
 
     FLAGS = 0  # REDUNDANT | POSTURE
     NQ = 1
@@ -153,19 +157,27 @@ class ArmIx(enum.IntEnum):
     TAU = 3  # start of its torques in the output
     POST = 4  # start of its posture q0 (nq), kp (nv), kd (nv) in the constants
     X = 5  # start of its X_i = [twist error (6), pose error (6)] in the output
+    X_W = 6  # its measured wrist wrench (6)
+    X_HE = 7  # EE placement (16)
+    X_J = 8  # J (6 nv)
+    X_C = 9  # C (nv)
+    X_HI = 10  # H^-1 (nv nv)
+    X_DJ = 11  # dJ/dt q_dot (6)
+    X_Q = 12  # q (nq)
+    X_V = 13  # v (nv)
 
 
 ARM_BASE = len(Ix)
 _ARM_COLS = len(ArmIx)
 
 
-@inline_kernel
+@kernel
 def _arm(ci: np.ndarray, i: int, col: int) -> int:  # pragma: no cover - compiled
     """Entry ``col`` (:class:`ArmIx`) of arm i's row of the integer table."""
     return ci[ARM_BASE + _ARM_COLS * i + col]
 
 
-@inline_kernel
+@kernel
 def _rigid_image(  # pragma: no cover - compiled
     K: np.ndarray, ko: int, r0: float, r1: float, r2: float, out: np.ndarray, oo: int
 ) -> None:
@@ -178,7 +190,7 @@ def _rigid_image(  # pragma: no cover - compiled
         out[oo + a] += K[ko + 3 * a] * r0 + K[ko + 3 * a + 1] * r1 + K[ko + 3 * a + 2] * r2
 
 
-@inline_kernel
+@kernel
 def _skew_into(v0: float, v1: float, v2: float, out: np.ndarray, oo: int) -> None:  # pragma: no cover - compiled
     """``out[oo:oo + 9]`` = [v]x, row-major."""
     out[oo], out[oo + 1], out[oo + 2] = 0.0, -v2, v1
@@ -186,9 +198,23 @@ def _skew_into(v0: float, v1: float, v2: float, out: np.ndarray, oo: int) -> Non
     out[oo + 6], out[oo + 7], out[oo + 8] = -v1, v0, 0.0
 
 
-@inline_kernel
+@kernel
+def _mul33t_h(  # pragma: no cover - compiled
+    Af: np.ndarray, ao: int, Hf: np.ndarray, ho: int, out: np.ndarray, oo: int
+) -> None:
+    """out[oo:oo + 9] = A R^T (row-major), A = Af[ao:ao + 9] row-major, R the rotation of the row-major 4x4 Hf[ho:]."""
+    for a in range(3):
+        for b in range(3):
+            out[oo + 3 * a + b] = (
+                Af[ao + 3 * a] * Hf[ho + 4 * b]
+                + Af[ao + 3 * a + 1] * Hf[ho + 4 * b + 1]
+                + Af[ao + 3 * a + 2] * Hf[ho + 4 * b + 2]
+            )
+
+
+@kernel
 def _wrench_sum_at(  # pragma: no cover - compiled
-    W: Arrays, kin: tuple[Arrays, ...], H_obj: np.ndarray, w: np.ndarray, o_r: int, o_sum: int
+    x: np.ndarray, ci: np.ndarray, H_obj: np.ndarray, w: np.ndarray, o_r: int, o_sum: int
 ) -> None:
     """The EE wrenches' total at the CoM, the compiled :func:`mic_pin.core.wrenches.wrench_sum_at`.
 
@@ -197,25 +223,24 @@ def _wrench_sum_at(  # pragma: no cover - compiled
     """
     for a in range(6):
         w[o_sum + a] = 0.0
-    for i in range(len(W)):
-        He = kin[i][0]
-        Wi = W[i]
-        rx = He[0, 3] - H_obj[0, 3]
-        ry = He[1, 3] - H_obj[1, 3]
-        rz = He[2, 3] - H_obj[2, 3]
+    for i in range(ci[Ix.N]):
+        oHe, oW = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_W)
+        rx = x[oHe + 3] - H_obj[0, 3]
+        ry = x[oHe + 7] - H_obj[1, 3]
+        rz = x[oHe + 11] - H_obj[2, 3]
         w[o_r + 3 * i] = rx
         w[o_r + 3 * i + 1] = ry
         w[o_r + 3 * i + 2] = rz
-        f0, f1, f2 = Wi[0], Wi[1], Wi[2]
+        f0, f1, f2 = x[oW], x[oW + 1], x[oW + 2]
         w[o_sum] += f0
         w[o_sum + 1] += f1
         w[o_sum + 2] += f2
-        w[o_sum + 3] += Wi[3] + ry * f2 - rz * f1
-        w[o_sum + 4] += Wi[4] + rz * f0 - rx * f2
-        w[o_sum + 5] += Wi[5] + rx * f1 - ry * f0
+        w[o_sum + 3] += x[oW + 3] + ry * f2 - rz * f1
+        w[o_sum + 4] += x[oW + 4] + rz * f0 - rx * f2
+        w[o_sum + 5] += x[oW + 5] + rx * f1 - ry * f0
 
 
-@inline_kernel
+@kernel
 def _object_dynamics(  # pragma: no cover - compiled
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
@@ -244,7 +269,7 @@ def _object_dynamics(  # pragma: no cover - compiled
     F6[5] = w0 * h1 - w1 * h0
 
 
-@inline_kernel
+@kernel
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -253,11 +278,10 @@ def _object_phase(  # pragma: no cover - compiled
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
-    W: Arrays,
+    x: np.ndarray,
     M6: np.ndarray,
     F6: np.ndarray,
     Iw: np.ndarray,
-    kin: tuple[Arrays, ...],
     cf: np.ndarray,
     ci: np.ndarray,
     out: np.ndarray,
@@ -283,7 +307,7 @@ def _object_phase(  # pragma: no cover - compiled
     log3_flat(w, oRe, out, oe + 3, w[oWk : oWk + 12])
     for a in range(6):
         out[oed + a] = tw_ref[a] - tw_obj[a]
-    _wrench_sum_at(W, kin, H_obj, w, ci[Ix.W_R_EE], oWm)
+    _wrench_sum_at(x, ci, H_obj, w, ci[Ix.W_R_EE], oWm)
     for a in range(6):
         s = 0.0
         for b in range(6):
@@ -306,7 +330,7 @@ def _object_phase(  # pragma: no cover - compiled
         w[oWr + a] = s + F6[a] - cf[oFo + a] - out[oF + a]
 
 
-@inline_kernel
+@kernel
 def _grasp_phase(
     H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:  # pragma: no cover
@@ -333,7 +357,7 @@ def _grasp_phase(
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
 
 
-@inline_kernel
+@kernel
 def _reference_terms(  # pragma: no cover - compiled
     tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:
@@ -354,21 +378,21 @@ def _reference_terms(  # pragma: no cover - compiled
     _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, WF.KDV)
 
 
-@inline_kernel
+@kernel
 def _ee_command(  # pragma: no cover - compiled
     i: int,
     p_ref: np.ndarray,
     R_ref: np.ndarray,
     tw_ref: np.ndarray,
     acc_ref: np.ndarray,
-    kin_i: Arrays,
+    x: np.ndarray,
     cf: np.ndarray,
     ci: np.ndarray,
     out: np.ndarray,
     w: np.ndarray,
 ) -> None:
     """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``)."""
-    He, Ji, vi = kin_i[0], kin_i[1], kin_i[6]
+    oHe, oJ, oV, nvi = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_V), _arm(ci, i, ArmIx.NV)
     oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, CF.K2
     oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD
     oXi = _arm(ci, i, ArmIx.X)
@@ -378,15 +402,15 @@ def _ee_command(  # pragma: no cover - compiled
     for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
         out[oXi + a] = tw_ref[a]
         out[oXi + 3 + a] = tw_ref[3 + a]
-        out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - He[a, 3]
+        out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - x[oHe + 4 * a + 3]
     _rigid_image(w, WF.KW, rd0, rd1, rd2, out, oXi)
-    for k in range(_arm(ci, i, ArmIx.NV)):  # - J v (loops ordered for independent accumulations)
-        vk = vi[k]
+    for k in range(nvi):  # - J v (loops ordered for independent accumulations)
+        vk = x[oV + k]
         for a in range(6):
-            out[oXi + a] -= Ji[a, k] * vk
+            out[oXi + a] -= x[oJ + nvi * a + k] * vk
     # orientation error log3(R_ref R_off R_ee^T)
     mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
-    mul33t(w, oRdd, He, w, oRe)  # R_des R_ee^T
+    _mul33t_h(w, oRdd, x, oHe, w, oRe)  # R_des R_ee^T
     log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
     oDv = WF.DV
     for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
@@ -401,62 +425,61 @@ def _ee_command(  # pragma: no cover - compiled
         _rigid_image(w, WF.KDV, w[oRee], w[oRee + 1], w[oRee + 2], w, oXa)
 
 
-@inline_kernel
+@kernel
 def _task_matrix(  # pragma: no cover - compiled
-    i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
+    i: int, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
 ) -> None:
     """Arm i's H^-1 J^T (scratch ``W_HJ``, (nv, 6) row-major) and the lower triangle of J H^-1 J^T + damping^2 I."""
-    Ji, Hi = kin_i[1], kin_i[3]
-    nvi = _arm(ci, i, ArmIx.NV)
+    oJ, oHi, nvi = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_HI), _arm(ci, i, ArmIx.NV)
     oHJ = ci[Ix.W_HJ]
     for a in range(nvi):
         for b in range(6):
             w[oHJ + 6 * a + b] = 0.0
         for k in range(nvi):
-            h = Hi[a, k]
+            h = x[oHi + nvi * a + k]
             for b in range(6):
-                w[oHJ + 6 * a + b] += h * Ji[b, k]
+                w[oHJ + 6 * a + b] += h * x[oJ + nvi * b + k]
     d2 = cf[ci[Ix.C_DAMP2] + i]
     for a in range(6):  # (the factorisation reads only the lower triangle)
         for b in range(a + 1):
             A[a, b] = 0.0
         for k in range(nvi):
-            jk = Ji[a, k]
+            jk = x[oJ + nvi * a + k]
             for b in range(a + 1):
                 A[a, b] += jk * w[oHJ + 6 * k + b]
         A[a, a] += d2
 
 
-@inline_kernel
+@kernel
 def _task_rhs(
-    i: int, kin_i: Arrays, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, y: np.ndarray
+    i: int, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, y: np.ndarray
 ) -> None:  # pragma: no cover
     """The right-hand side y = xdd - dJ/dt q_dot (+ J H^-1 C, or - J H^-1 tau_0) and tau_0 (scratch ``W_T0``)."""
-    Ci, dJi, qi, vi = kin_i[2], kin_i[4], kin_i[5], kin_i[6]
+    oC, oDJ, oQ, oV = _arm(ci, i, ArmIx.X_C), _arm(ci, i, ArmIx.X_DJ), _arm(ci, i, ArmIx.X_Q), _arm(ci, i, ArmIx.X_V)
     nqi, nvi, fl, op = _arm(ci, i, ArmIx.NQ), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.POST)
     oHJ, oT0, oXa = ci[Ix.W_HJ], ci[Ix.W_T0], WF.XDD
     for a in range(6):
-        y[a] = w[oXa + a] - dJi[a]
+        y[a] = w[oXa + a] - x[oDJ + a]
     for k in range(nvi):
         w[oT0 + k] = 0.0
     if fl & REDUNDANT:
         if fl & POSTURE:  # tau_0 = kp (q0 - q) - kd v through the null space
             for k in range(nvi):
-                t0k = cf[op + nqi + k] * (cf[op + k] - qi[k]) - cf[op + nqi + nvi + k] * vi[k]
+                t0k = cf[op + nqi + k] * (cf[op + k] - x[oQ + k]) - cf[op + nqi + nvi + k] * x[oV + k]
                 w[oT0 + k] = t0k
                 for a in range(6):
                     y[a] -= t0k * w[oHJ + 6 * k + a]
     else:
         for k in range(nvi):
-            ck = Ci[k]
+            ck = x[oC + k]
             for a in range(6):
                 y[a] += ck * w[oHJ + 6 * k + a]
 
 
-@inline_kernel
+@kernel
 def _arm_torque(  # pragma: no cover - compiled
     i: int,
-    kin_i: Arrays,
+    x: np.ndarray,
     cf: np.ndarray,
     ci: np.ndarray,
     out: np.ndarray,
@@ -469,10 +492,10 @@ def _arm_torque(  # pragma: no cover - compiled
 
     Returns 0, 1 when the task Cholesky failed, -1 when the torque is not finite.
     """
-    Ji, Ci = kin_i[1], kin_i[2]
+    oJ, oC = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_C)
     nvi, fl, ot = _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.TAU)
-    _task_matrix(i, kin_i, cf, ci, w, A)
-    _task_rhs(i, kin_i, cf, ci, w, y)
+    _task_matrix(i, x, cf, ci, w, A)
+    _task_rhs(i, x, cf, ci, w, y)
     if not cholesky_inplace(A):
         return 1
     cholesky_solve(A, y, z)
@@ -480,20 +503,20 @@ def _arm_torque(  # pragma: no cover - compiled
     for a in range(6):
         z[a] += out[oQ + a]
     for k in range(nvi):
-        out[ot + k] = (Ci[k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
+        out[ot + k] = (x[oC + k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
     for a in range(6):
         za = z[a]
         for k in range(nvi):
-            out[ot + k] += Ji[a, k] * za
+            out[ot + k] += x[oJ + nvi * a + k] * za
     tot = 0.0
     for k in range(nvi):
         tot += out[ot + k]
     return 0 if math.isfinite(tot) else -1
 
 
-@inline_kernel
+@kernel
 def _diagnostics(
-    H_obj: np.ndarray, W: Arrays, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
+    H_obj: np.ndarray, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:  # pragma: no cover
     """Step 6: F_e,req in grasp components and the norm of the internal part of the measured wrenches."""
     n, kc = ci[Ix.N], ci[Ix.K]
@@ -501,12 +524,12 @@ def _diagnostics(
     oC, oN, oQ, oFe, oWq, oWmb = ci[Ix.C_COMP], ci[Ix.C_INTERNAL], ci[Ix.O_Q], ci[Ix.O_FE], ci[Ix.W_WQ], ci[Ix.W_WMB]
     for r in range(2 * n):  # the required and the measured wrenches in object axes
         i, blk = r // 2, 3 * (r % 2)
-        Wi = W[i]
+        oW = _arm(ci, i, ArmIx.X_W) + blk
         for a in range(3):
             w[oWq + 3 * r + a] = (
                 H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1] + H_obj[2, a] * out[oQ + 3 * r + 2]
             )
-            w[oWmb + 3 * r + a] = H_obj[0, a] * Wi[blk] + H_obj[1, a] * Wi[blk + 1] + H_obj[2, a] * Wi[blk + 2]
+            w[oWmb + 3 * r + a] = H_obj[0, a] * x[oW] + H_obj[1, a] * x[oW + 1] + H_obj[2, a] * x[oW + 2]
     for a in range(kc):  # F_e,req components
         s = 0.0
         for b in range(nb):
@@ -524,15 +547,14 @@ def _diagnostics(
     out[oFe + kc] = math.sqrt(ss)
 
 
-@inline_kernel
+@kernel
 def _ee_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
     tw_ref: np.ndarray,
     acc_ref: np.ndarray,
     H_obj: np.ndarray,
-    W: Arrays,
-    kin: tuple[Arrays, ...],
+    x: np.ndarray,
     diagnostics: bool,
     cf: np.ndarray,
     ci: np.ndarray,
@@ -546,15 +568,14 @@ def _ee_phase(  # pragma: no cover - compiled
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
     status = 0
     for i in range(ci[Ix.N]):
-        kin_i = kin[i]
-        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, kin_i, cf, ci, out, w)
-        s = _arm_torque(i, kin_i, cf, ci, out, w, A, y, z)
+        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
+        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
         if s > 0:
             return 1 + i
         if s < 0 and status == 0:
             status = -(1 + i)
     if diagnostics:
-        _diagnostics(H_obj, W, cf, ci, out, w)
+        _diagnostics(H_obj, x, cf, ci, out, w)
     return status
 
 
@@ -567,11 +588,10 @@ def mic_tick(  # pragma: no cover - compiled
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
-    W: Arrays,
+    x: np.ndarray,
     M6: np.ndarray,
     F6: np.ndarray,
     Iw: np.ndarray,
-    kin: tuple[Arrays, ...],
     diagnostics: bool,
     cf: np.ndarray,
     ci: np.ndarray,
@@ -579,11 +599,12 @@ def mic_tick(  # pragma: no cover - compiled
     """One MIC tick (see the module doc).
 
     Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
-    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5), the measured wrist wrenches (a
-    tuple of n (6,) arrays) [N, N m] at the EE origins; the object state's M (6x6, its mass block set), F_omega (6)
-    and I_W (3x3) buffers (written); per arm the fields of its :class:`mic_pin.core.arm.ArmKinematics` as a plain
-    tuple (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q, v); whether to compute the extra
-    diagnostics; the packed constants and the integer table of :class:`controllers.mic_layout.KernelLayout`.
+    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5); the per-tick input ``x``: the
+    measured wrist wrenches [N, N m] at the EE origins and per arm the fields of its
+    :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q,
+    v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``); the object state's M (6x6, its mass block
+    set), F_omega (6) and I_W (3x3) buffers (written); whether to compute the extra diagnostics; the packed
+    constants and the integer table of :class:`controllers.mic_layout.KernelLayout`.
 
     The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
     count: about as much as the arithmetic it would save writing).
@@ -595,9 +616,9 @@ def mic_tick(  # pragma: no cover - compiled
     """
     out = np.zeros(ci[Ix.SIZE_OUT])
     w = np.empty(ci[Ix.SIZE_W])
-    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
-    return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
+    return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)
 
 
 @kernel
@@ -609,11 +630,10 @@ def mic_object_tick(  # pragma: no cover - compiled
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
-    W: Arrays,
+    x: np.ndarray,
     M6: np.ndarray,
     F6: np.ndarray,
     Iw: np.ndarray,
-    kin: tuple[Arrays, ...],
     cf: np.ndarray,
     ci: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -625,7 +645,7 @@ def mic_object_tick(  # pragma: no cover - compiled
     """
     out = np.zeros(ci[Ix.SIZE_OUT])
     w = np.empty(ci[Ix.SIZE_W])
-    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, W, M6, F6, Iw, kin, cf, ci, out, w)
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     return out, w
 
 
@@ -636,8 +656,7 @@ def mic_ee_tick(  # pragma: no cover - compiled
     tw_ref: np.ndarray,
     acc_ref: np.ndarray,
     H_obj: np.ndarray,
-    W: Arrays,
-    kin: tuple[Arrays, ...],
+    x: np.ndarray,
     diagnostics: bool,
     cf: np.ndarray,
     ci: np.ndarray,
@@ -649,4 +668,4 @@ def mic_ee_tick(  # pragma: no cover - compiled
     From the Q_f the caller wrote into ``out`` to the torques and diagnostics (in ``out``); returns the status of
     :func:`mic_tick`.
     """
-    return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, W, kin, diagnostics, cf, ci, out, w)
+    return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)

@@ -108,7 +108,7 @@ class Buffer:
     """One flat float buffer of the compiled tick as named, consecutive, disjoint slots.
 
     Attributes:
-        name: ``"cf"`` (constants), ``"out"`` (output) or ``"w"`` (scratch).
+        name: ``"cf"`` (constants), ``"x"`` (the per-tick input), ``"out"`` (output) or ``"w"`` (scratch).
         slots: Slot name -> its slice of the buffer, in buffer order.
         size: The buffer's length (the end of its last slot).
     """
@@ -169,6 +169,25 @@ def _check_fixed(buf: Buffer, fixed: type[enum.IntEnum], first_free: str) -> Non
             raise ValueError(f"{buf.name} slot {member.name} starts at {start}, the kernel reads {member.value}")
 
 
+def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray) -> Buffer:
+    """The per-tick input ``x``: the wrenches, then each arm's kinematics (its ``ArmIx.X_*`` columns written)."""
+    x_p = _Packer("x")
+    for i in range(len(arms)):
+        arm_rows[i, ArmIx.X_W] = x_p.take(f"W{i}", 6)
+    for i, a in enumerate(arms):
+        for col, slot, length in (
+            (ArmIx.X_HE, "HE", 16),
+            (ArmIx.X_J, "J", 6 * a.nv),
+            (ArmIx.X_C, "C", a.nv),
+            (ArmIx.X_HI, "HI", a.nv * a.nv),
+            (ArmIx.X_DJ, "DJ", 6),
+            (ArmIx.X_Q, "Q", a.nq),
+            (ArmIx.X_V, "V", a.nv),
+        ):
+            arm_rows[i, col] = x_p.take(f"{slot}{i}", length)
+    return x_p.buffer()
+
+
 @dataclass(frozen=True)
 class KernelLayout:
     """The packed constants and buffer layout of one controller's compiled tick.
@@ -178,6 +197,10 @@ class KernelLayout:
         ci: The integer table: sizes, flags and every slot's start (indexed by
             :class:`~controllers.mic_kernel.Ix`), then per arm its :class:`~controllers.mic_kernel.ArmIx` row.
         constants: The layout of ``cf``.
+        inputs: The layout of the per-tick input ``x``: the measured wrist wrenches ``W{i}`` (6,), then per arm its
+            :class:`~mic_pin.core.arm.ArmKinematics` fields ``HE{i}`` (the EE placement, 16), ``J{i}`` (6 nv),
+            ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (6), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major (one
+            array whatever the number of arms: the kernel is compiled once for every n).
         output: The layout of the tick's output ``out``.
         scratch: The layout of its scratch ``w``.
         n: Number of arms.
@@ -198,6 +221,7 @@ class KernelLayout:
     cf: np.ndarray
     ci: np.ndarray
     constants: Buffer
+    inputs: Buffer
     output: Buffer
     scratch: Buffer
     n: int
@@ -254,6 +278,7 @@ class KernelLayout:
             values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
             arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
             arm_rows[i, ArmIx.FLAGS], arm_rows[i, ArmIx.NQ], arm_rows[i, ArmIx.NV] = flags, a.nq, a.nv
+        inputs = _input_layout(law.arms, arm_rows)
         out_p = _Packer("out")
         for i, a in enumerate(law.arms):
             arm_rows[i, ArmIx.TAU] = out_p.take(f"tau{i}", a.nv)
@@ -296,6 +321,7 @@ class KernelLayout:
             cf=cf,
             ci=ci,
             constants=constants,
+            inputs=inputs,
             output=output,
             scratch=scratch,
             n=n,

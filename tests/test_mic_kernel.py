@@ -595,7 +595,7 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     ctl = sc.controller(True, **extra)
     lay = ctl.kernel_layout
     assert isinstance(lay, KernelLayout) and ctl.backend == "numba"
-    for buf in (lay.constants, lay.output, lay.scratch):
+    for buf in (lay.constants, lay.inputs, lay.output, lay.scratch):
         end = 0
         for name, sl in buf.slots.items():  # in buffer order: each slot starts where the previous one ends
             assert sl.step is None and sl.start == end and sl.stop >= sl.start, (buf.name, name, sl)
@@ -630,6 +630,12 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
         assert bool(row[ArmIx.FLAGS] & 1) is s.redundant
         assert bool(row[ArmIx.FLAGS] & 2) is (s.redundant and posture)
         assert out[f"Q_f{i}"] == slice(ci[Ix.O_Q] + 6 * i, ci[Ix.O_Q] + 6 * i + 6)
+        x = lay.inputs  # the per-tick input: each field where the arm's row says, of the field's size
+        sizes = {"W": 6, "HE": 16, "J": 6 * s.arm.nv, "C": s.arm.nv, "HI": s.arm.nv**2, "DJ": 6, "Q": s.arm.nq}
+        sizes["V"] = s.arm.nv
+        cols = (ArmIx.X_W, ArmIx.X_HE, ArmIx.X_J, ArmIx.X_C, ArmIx.X_HI, ArmIx.X_DJ, ArmIx.X_Q, ArmIx.X_V)
+        for col, (slot, size) in zip(cols, sizes.items()):
+            assert row[col] == x[f"{slot}{i}"].start and x[f"{slot}{i}"].stop - row[col] == size, (slot, i)
     # the named slices MIC reads its results from are the layout's slots
     assert lay.tau_slices == [out[f"tau{i}"] for i in range(n)]
     assert {name for name, _ in lay.diag_slices + lay.extra_slices} | {f"tau{i}" for i in range(n)} == set(out.slots)
@@ -653,3 +659,48 @@ def test_kernel_layout_packs_the_snapshots() -> None:
     q0, kp, kd = law.arms[1].posture or (None, None, None)
     np.testing.assert_array_equal(lay.cf[c["POSTURE1"]], np.concatenate([q0, kp, kd]))
     assert law.arms[0].posture is None  # the UR5 has no null space
+
+
+def test_one_compiled_specialization_serves_every_number_of_arms() -> None:
+    """The tick's arguments have the same types for 1, 2 and 3 arms (flat inputs, offsets in the integer table):
+    numba compiles it once, whatever n."""
+    from controllers import mic_kernel
+
+    if not hasattr(mic_kernel.mic_tick, "signatures"):
+        pytest.skip("NUMBA_DISABLE_JIT=1: nothing is compiled")
+    for kinds in (["panda"], ["panda", "panda"], ["ur5", "panda", "panda"]):
+        sc = Scenario(kinds, seed=5)
+        fast = sc.controller(True)
+        fast.compute(sc.meas(0))
+    assert len(mic_kernel.mic_tick.signatures) == 1
+
+
+_CACHE_PROBE = """
+import json, os
+from controllers import jit_cache, mic_kernel
+print(json.dumps([jit_cache.cache_dir(), mic_kernel.mic_tick._cache._cache_path]))
+"""
+
+
+@pytest.mark.parametrize("numba_dir", [None, "numba-own"])
+def test_mic_pin_cache_dir_places_the_kernel_cache(tmp_path: Any, numba_dir: str | None) -> None:
+    """MIC_PIN_CACHE_DIR puts the compiled tick's disk cache there (set before the kernels are defined, as in a fresh
+    process); an explicit NUMBA_CACHE_DIR wins."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "MIC_PIN_CACHE_DIR", "NUMBA_DISABLE_JIT")
+    }
+    env["MIC_PIN_CACHE_DIR"] = str(tmp_path / "mic")
+    if numba_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / numba_dir)
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]), env.get("PYTHONPATH", "")])
+    res = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, capture_output=True, text=True, check=True)
+    where, cache_path = json.loads(res.stdout.strip().splitlines()[-1])
+    expected = str(tmp_path / (numba_dir or "mic"))
+    assert where == expected
+    assert cache_path.startswith(expected + os.sep)
