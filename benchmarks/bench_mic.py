@@ -1,19 +1,22 @@
 """Cost of one MIC control tick: two Pandas (median [us]), beside the raw Pinocchio calls it makes, and n = 1..8 arms.
 
 Run: ``.venv/bin/python benchmarks/bench_mic.py`` (``--rounds R`` interleaved rounds of ``--block B`` calls per
-variant, ``--max-arms N``). The variants are timed in interleaved blocks (tick, lean, raw, ...; one block each per
-round), so a neighbour's load on this shared machine hits them alike; each figure is the median over rounds of the
-block medians, and each ratio the median over rounds of that round's ratio (its range is printed too).
+variant, ``--arms 1,2,4,8`` or ``--max-arms N``, ``--layouts default,filtered``). The variants are timed in
+interleaved blocks (tick, lean, raw, ...; one block each per round), so a neighbour's load on this shared machine
+hits them alike; each figure is the median over rounds of the block medians, and each ratio the median over rounds
+of that round's ratio (its range is printed too).
 
 Setup: n Pandas on a circle of radius 0.9 m facing a 1.5 kg box at its centre, rigid grasps placed where the EEs
 are (so the references are consistent), full 6-D tasks, a null-space posture task, the velocity-difference contact
-estimator (A.3), W = I. Variants: ``tick`` is :meth:`MIC.compute` on its compiled path with diagnostics (the
-default), ``lean`` the same with ``diagnostics=False``, ``python`` the pure-Python path (``MIC(jit=False)``,
-diagnostics on), ``raw pin`` only the Pinocchio calls one compiled tick makes, in the same order and at the same
-states (per arm computeAllTerms, the EE frame placement, Jacobian and classical acceleration, ``data.nle``, the
-sparse Cholesky and H^-1, the EE placement as a homogeneous matrix; per tick exp3 for the reference and the object
-placement as a homogeneous matrix), and ``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`.
-The last lines give the two-Panda figures with their range over rounds and a linear fit of each variant in n.
+estimator (A.3) (layout ``filtered``: low-pass filtered, 5 ms), W = I. Each ratio is printed beside issue 17's
+target (compiled tick <= 2.5x the raw calls; linear fit in n within 5 %). Variants: ``tick`` is
+:meth:`MIC.compute` on its compiled path with diagnostics (the default), ``lean`` the same with
+``diagnostics=False``, ``python`` the pure-Python path (``MIC(jit=False)``, diagnostics on), ``raw pin`` only the
+Pinocchio calls one compiled tick makes, in the same order and at the same states (per arm computeAllTerms, the EE
+frame placement, Jacobian and classical acceleration, ``data.nle``, the sparse Cholesky and H^-1, the EE placement
+as a homogeneous matrix; per tick exp3 for the reference and the object placement as a homogeneous matrix), and
+``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`. The last lines give the two-Panda
+figures with their range over rounds and a linear fit of each variant in n.
 
 ``--compile`` times the first compiled tick (compile, or load from numba's disk cache) for n = 1, 2, 4, 8 in fresh
 subprocesses: cold (an empty ``MIC_PIN_CACHE_DIR``) then warm (the same directory again), wall and CPU time beside
@@ -41,6 +44,7 @@ import pinocchio as pin
 from controllers import MIC, ImpedanceGains, PostureTask
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import Measurement
+from mic_pin.core.estimation import VelocityDifferenceEstimator
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
@@ -49,8 +53,10 @@ from mic_pin.core.trajectory import ExponentialApproach
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def build(n: int, seed: int = 0, jit: bool = True) -> tuple[MIC, Measurement, list[Robot]]:
-    """An n-Panda MIC controller and one measurement at consistent grasps."""
+def build(
+    n: int, seed: int = 0, jit: bool = True, filter_time_constant: float = 0.0
+) -> tuple[MIC, Measurement, list[Robot]]:
+    """An n-Panda MIC controller and one measurement at consistent grasps (the estimate filtered if asked) [s]."""
     rng = np.random.default_rng(seed)
     robots = []
     for i in range(n):
@@ -77,7 +83,7 @@ def build(n: int, seed: int = 0, jit: bool = True) -> tuple[MIC, Measurement, li
         grasps,
         ExponentialApproach(obj, goal, 0.5),
         gains,
-        estimator="velocity_difference",
+        estimator=VelocityDifferenceEstimator(filter_time_constant=filter_time_constant),
         posture=[PostureTask(q0=r.q0) for r in robots],
         jit=jit,
     )
@@ -148,38 +154,31 @@ def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
     return out * 1e-3
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=15)
-    ap.add_argument("--block", type=int, default=300)
-    ap.add_argument("--max-arms", type=int, default=8)
-    ap.add_argument("--plot", type=str, default=None, help="also write a figure of the table to this PNG path")
-    ap.add_argument("--compile", action="store_true", help="also time the first tick, cold and warm cache")
-    ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
-    ap.add_argument(
-        "--friction",
-        action="store_true",
-        help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)",
-    )
-    args = ap.parse_args()
-    if args.compile_only:
-        time_compile()
-        return
-    ns = list(range(1, args.max_arms + 1))
-    setups = {n: build(n) for n in ns}
-    pys = {n: build(n, jit=False)[0] for n in ns}
+#: the layouts timed: name -> the estimate's filter time constant [s] (each layout on the compiled path)
+LAYOUTS: dict[str, float] = {
+    "default": 0.0,  # the velocity-difference estimate, unfiltered
+    "filtered": 0.005,  # the same, low-pass filtered
+}
+#: targets of issue 17: compiled tick / raw Pinocchio calls for two Pandas, worst deviation of the linear fit in n
+RATIO_TARGET = 2.5
+FIT_TARGET = 0.05
+
+
+def time_layout(layout: str, ns: list[int], rounds: int, B: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interleaved rounds for one layout: (block medians (round, n, variant), per-round tick/raw ratios)."""
+    tc = LAYOUTS[layout]
+    setups = {n: build(n, filter_time_constant=tc) for n in ns}
+    pys = {n: build(n, jit=False, filter_time_constant=tc)[0] for n in ns}
     for n in ns:
         if setups[n][0].backend != "numba":
             raise SystemExit(f"MIC is not on its compiled path for n={n}: {setups[n][0].backend_reason}")
-    cols = ("tick", "lean", "python", "raw", "arms")
-    res = np.empty((args.rounds, len(ns), len(cols)))  # round, n, variant (block medians)
-    B = args.block
-    for n in ns:  # warm-up (compiles or loads the kernel for this n)
+    res = np.empty((rounds, len(ns), 5))  # round, n, variant (tick, lean, python, raw, arms)
+    for n in ns:  # warm-up (compiles or loads the kernel)
         ctl, meas, robots = setups[n]
         time_tick(ctl, meas, 200)
         time_tick(pys[n], meas, 50)
     gc.disable()
-    for r in range(args.rounds):
+    for r in range(rounds):
         for j, n in enumerate(ns):
             ctl, meas, robots = setups[n]
             ctl.diagnostics = True
@@ -192,23 +191,24 @@ def main() -> None:
             arms = float(np.median(time_arms(ctl, meas, B)))
             res[r, j] = (tick, lean, py, raw, arms)
     gc.enable()
+    return res, res[:, :, 0] / res[:, :, 3]
+
+
+def report_layout(layout: str, ns: list[int], res: np.ndarray, ratio: np.ndarray) -> None:
+    """Print one layout's table (medians, ratios beside the target) and the linear fits in n."""
     med = np.median(res, axis=0)
-    ratio = res[:, :, 0] / res[:, :, 3]  # per round
     ratio_lean = res[:, :, 1] / res[:, :, 3]
-    print(f"MIC control tick, n Pandas [us]: median over {args.rounds} interleaved rounds of {B}-call block medians")
+    tc = LAYOUTS[layout]
+    print(f"layout {layout!r} ({f'estimate filtered, {tc:g} s' if tc else 'unfiltered estimate'}): n Pandas [us]")
     print(
-        "'tick' compiled path with diagnostics, 'lean' without, 'python' MIC(jit=False), 'raw pin' the Pinocchio "
-        "calls alone"
-    )
-    print(
-        f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'lean/raw':>9} "
-        f"{'py/tick':>8} {'Arm.update':>11}"
+        f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'target':>7} "
+        f"{'lean/raw':>9} {'py/tick':>8} {'Arm.update':>11}"
     )
     for j, n in enumerate(ns):
         tick, lean, py, raw, arms = med[j]
         print(
             f"{n:>3} {tick:>8.1f} {lean:>8.1f} {py:>8.1f} {raw:>8.1f} {np.median(ratio[:, j]):>9.2f} "
-            f"{np.median(ratio_lean[:, j]):>9.2f} {py / tick:>8.1f} {arms:>11.1f}"
+            f"{'<=' + str(RATIO_TARGET):>7} {np.median(ratio_lean[:, j]):>9.2f} {py / tick:>8.1f} {arms:>11.1f}"
         )
     j2 = ns.index(2) if 2 in ns else 0
     lo, hi = res[:, j2].min(axis=0), res[:, j2].max(axis=0)
@@ -217,8 +217,8 @@ def main() -> None:
         f"{ns[j2]} Pandas: tick {tick:.1f} us (rounds {lo[0]:.1f}-{hi[0]:.1f}), lean {lean:.1f} us "
         f"({lo[1]:.1f}-{hi[1]:.1f}), python path {py:.1f} us; raw Pinocchio calls {raw:.1f} us "
         f"({lo[3]:.1f}-{hi[3]:.1f}); ratio tick/raw {np.median(ratio[:, j2]):.2f} (rounds "
-        f"{ratio[:, j2].min():.2f}-{ratio[:, j2].max():.2f}), lean/raw {np.median(ratio_lean[:, j2]):.2f} "
-        f"({ratio_lean[:, j2].min():.2f}-{ratio_lean[:, j2].max():.2f})"
+        f"{ratio[:, j2].min():.2f}-{ratio[:, j2].max():.2f}; target <= {RATIO_TARGET}), lean/raw "
+        f"{np.median(ratio_lean[:, j2]):.2f} ({ratio_lean[:, j2].min():.2f}-{ratio_lean[:, j2].max():.2f})"
     )
     if len(ns) >= 2:
         x = np.array(ns, dtype=float)
@@ -227,10 +227,44 @@ def main() -> None:
             slope, icpt = np.polyfit(x, y, 1)
             dev = float(np.max(np.abs(y - (slope * x + icpt)) / y))
             r2 = 1.0 - float(np.sum((y - (slope * x + icpt)) ** 2) / np.sum((y - y.mean()) ** 2))
-            print(f"linear fit {name}: {icpt:.1f} + {slope:.1f} n us (R^2 {r2:.4f}, worst deviation {100 * dev:.1f} %)")
-    if args.plot:
-        plot(ns, med, np.median(ratio, axis=0), args.plot)
-        print(f"wrote {args.plot}")
+            print(
+                f"linear fit {name}: {icpt:.1f} + {slope:.1f} n us (R^2 {r2:.4f}, worst deviation {100 * dev:.1f} %; "
+                f"target <= {100 * FIT_TARGET:.0f} %)"
+            )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--block", type=int, default=300)
+    ap.add_argument("--arms", type=str, default="1,2,4,8", help="comma-separated numbers of arms")
+    ap.add_argument("--max-arms", type=int, default=None, help="time n = 1..N instead of --arms")
+    ap.add_argument("--layouts", type=str, default=",".join(LAYOUTS), help=f"comma-separated, of {list(LAYOUTS)}")
+    ap.add_argument("--plot", type=str, default=None, help="also write a figure of the first layout to this PNG path")
+    ap.add_argument("--compile", action="store_true", help="also time the first tick, cold and warm cache")
+    ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
+    ap.add_argument(
+        "--friction",
+        action="store_true",
+        help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)",
+    )
+    args = ap.parse_args()
+    if args.compile_only:
+        time_compile()
+        return
+    ns = list(range(1, args.max_arms + 1)) if args.max_arms else [int(k) for k in args.arms.split(",")]
+    B = args.block
+    print(f"MIC control tick [us]: median over {args.rounds} interleaved rounds of {B}-call block medians")
+    print(
+        "'tick' compiled path with diagnostics, 'lean' without, 'python' MIC(jit=False), 'raw pin' the Pinocchio "
+        "calls alone"
+    )
+    for i, layout in enumerate(args.layouts.split(",")):
+        res, ratio = time_layout(layout, ns, args.rounds, B)
+        report_layout(layout, ns, res, ratio)
+        if args.plot and i == 0:
+            plot(ns, np.median(res, axis=0), np.median(ratio, axis=0), args.plot)
+            print(f"wrote {args.plot}")
     if args.friction:
         time_friction(max(args.rounds // 5, 2))
     if args.compile:
@@ -326,7 +360,7 @@ def time_friction(runs: int) -> None:
             timed = _Timed(ctl)
             run_task(
                 task,
-                timed,
+                timed,  # type: ignore[arg-type]
                 dt=settings.dt,
                 integrator=settings.integrator,  # type: ignore[arg-type]
                 progress=False,

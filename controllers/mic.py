@@ -124,7 +124,7 @@ class MIC(ObjectLevelController):
         self._F6 = np.zeros(6)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
-        self._x = np.empty(0)
+        self._x = self._x_main = self._x_filter = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
         if self.jit:
@@ -153,7 +153,10 @@ class MIC(ObjectLevelController):
                 self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
             )
             self._kernel_fns = (mic_kernel.mic_tick, mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
-            self._x = np.empty(self.kernel_layout.inputs.size)  # the per-tick input, rewritten whole every tick
+            inputs = self.kernel_layout.inputs
+            self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
+            self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
+            self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
             self.backend = "numba"
 
     def kernel_constants(self) -> Any:
@@ -350,9 +353,17 @@ class MIC(ObjectLevelController):
             He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
             parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
         x = self._x
-        np.concatenate(parts, out=x)
+        np.concatenate(parts, out=self._x_main)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
+        flt = self._x_filter  # the estimate's low-pass step (ContactForceEstimator.filter_gain), applied in the kernel
+        gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
+        prev = est.filtered
+        if gain is None or prev is None:
+            flt[0] = 0.0
+        else:
+            flt[0], flt[1] = 1.0, gain
+            flt[2:] = prev
         xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
@@ -392,6 +403,8 @@ class MIC(ObjectLevelController):
         if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
             self._raise_non_finite_output(cm, ref, out)
         est.observe_command(out[lay.xdd_cmd_slice])
+        if est.filter_time_constant > 0.0:
+            est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
         diag = {name: out[sl] for name, sl in lay.diag_slices}
         if self.diagnostics:
             for name, sl in lay.extra_slices:

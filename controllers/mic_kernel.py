@@ -12,7 +12,9 @@ products (``tests/test_mic_kernel.py`` checks the two agree to round-off, tick b
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
    \\times I_W \\omega)` (into the buffers the controller hands to its
    :meth:`~mic_pin.core.payload.ObjectModel.set_state`);
-2. the object error, the total measured EE wrench at the CoM (:func:`_wrench_sum_at`) and :math:`\\hat F_c` (A.5);
+2. the object error, the total measured EE wrench at the CoM (:func:`_wrench_sum_at`) and :math:`\\hat F_c` (A.5),
+   low-pass filtered when the estimator filters (its step, :meth:`~mic_pin.core.estimation.ContactForceEstimator.
+   filter_gain`, and previous value come in the input ``x``);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
    the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
 4. each EE's reference (25), errors and commanded acceleration (24b), the rigid-body image terms by
@@ -141,6 +143,7 @@ class Ix(enum.IntEnum):
     W_WMB = 19  # (6n,) work
     W_HJ = 20  # H^-1 J^T (nv, 6) of one arm
     W_T0 = 21  # tau_0 (nv) of one arm
+    X_FILTER = 22  # in the input x: the estimate's low-pass step [on (1 or 0), gain a, F_prev (6)]
 
 
 class ArmIx(enum.IntEnum):
@@ -313,6 +316,12 @@ def _object_phase(  # pragma: no cover - compiled
         for b in range(6):
             s += M6[a, b] * xdd_hat[b]
         out[oF + a] = s + (F6[a] - cf[oFo + a] - w[oWm + a])
+    oFl = ci[Ix.X_FILTER]
+    if x[oFl] != 0.0:  # the estimator's low-pass step F = F_prev + a (F_raw - F_prev)
+        g = x[oFl + 1]
+        for a in range(6):
+            p = x[oFl + 2 + a]
+            out[oF + a] = p + g * (out[oF + a] - p)
     # ---- 3. (A.2) and the required object wrench
     for a in range(6):
         s = acc_ref[a]

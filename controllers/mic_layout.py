@@ -185,6 +185,7 @@ def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray) -> Buffer:
             (ArmIx.X_V, "V", a.nv),
         ):
             arm_rows[i, col] = x_p.take(f"{slot}{i}", length)
+    x_p.take("FILTER", 8)  # the estimator's low-pass step: on (1.0 or 0.0), its gain, the previous estimate (6)
     return x_p.buffer()
 
 
@@ -200,7 +201,8 @@ class KernelLayout:
         inputs: The layout of the per-tick input ``x``: the measured wrist wrenches ``W{i}`` (6,), then per arm its
             :class:`~mic_pin.core.arm.ArmKinematics` fields ``HE{i}`` (the EE placement, 16), ``J{i}`` (6 nv),
             ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (6), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major (one
-            array whatever the number of arms: the kernel is compiled once for every n).
+            array whatever the number of arms: the kernel is compiled once for every n), and last ``FILTER`` (8):
+            the contact-force estimate's low-pass step (1.0 when on, else 0.0; the gain; the previous estimate (6)).
         output: The layout of the tick's output ``out``.
         scratch: The layout of its scratch ``w``.
         n: Number of arms.
@@ -304,6 +306,7 @@ class KernelLayout:
         ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
         named = {"C_": constants, "W_": scratch}
+        ci[Ix.X_FILTER] = inputs["FILTER"].start
         for ix in Ix:  # every constant and scratch index by its slot's name (a KeyError if a slot is missing)
             buf = named.get(ix.name[:2])
             if buf is not None:

@@ -212,8 +212,52 @@ def test_compiled_tick_matches_python_estimator_histories(estimator: str) -> Non
             np.testing.assert_allclose(x, y, rtol=RTOL, atol=RTOL * max(1.0, float(np.abs(y).max())))
 
 
+@pytest.mark.parametrize("estimator", ["velocity_difference", "commanded", "pose_difference"])
+def test_compiled_tick_matches_python_with_a_filtered_estimate(estimator: str) -> None:
+    """A low-pass filtered F_c_hat stays on the compiled path: six ticks agree with the Python path, the filter's state
+    (last filtered estimate, its time) evolves alike, and the filter does act (the filtered estimate is not the raw
+    (A.5) one after the first tick)."""
+    from mic_pin.core.estimation import make_estimator
+
+    sc = Scenario(["panda", "panda"], seed=62, ticks=6)
+    fast = sc.controller(True, estimator=make_estimator(estimator, filter_time_constant=0.004))
+    ref = sc.controller(False, estimator=make_estimator(estimator, filter_time_constant=0.004))
+    raw = sc.controller(False, estimator=estimator)
+    assert fast.backend == "numba", fast.backend_reason
+    for k in range(6):
+        a, b, c = fast.compute(sc.meas(k)), ref.compute(sc.meas(k)), raw.compute(sc.meas(k))
+        _assert_same(a, b)
+        fa, fb = fast.estimator.filtered, ref.estimator.filtered
+        assert fa is not None and fb is not None
+        np.testing.assert_allclose(fa, fb, rtol=0.0, atol=RTOL * max(1.0, float(np.abs(fb).max())))
+        assert fa is not a.diagnostics["F_c_hat"]  # the filter keeps its own copy
+        gap = float(np.abs(a.diagnostics["F_c_hat"] - c.diagnostics["F_c_hat"]).max())
+        assert (gap == 0.0) if k == 0 else (gap > 1e-6), (k, gap)  # the first tick passes the raw estimate
+
+
+def test_filtered_estimate_rejected_tick_leaves_the_filter_as_it_was() -> None:
+    """A tick rejected after the estimate (a NaN joint velocity, found from the kernel's output) leaves the filter's
+    state untouched: the next valid tick equals that of a twin that never saw the rejected one, bit for bit."""
+    from mic_pin.core.estimation import make_estimator
+
+    sc = Scenario(["panda", "panda"], seed=63, ticks=3)
+    ctls = [sc.controller(True, estimator=make_estimator("velocity_difference", filter_time_constant=0.004))]
+    ctls.append(sc.controller(True, estimator=make_estimator("velocity_difference", filter_time_constant=0.004)))
+    for c in ctls:
+        c.compute(sc.meas(0))
+    bad = sc.meas(1)
+    bad.v[1][2] = np.nan
+    with pytest.raises(NonFiniteError, match=r"v\[1\]"):
+        ctls[0].compute(bad)
+    a, b = ctls[0].compute(sc.meas(1)), ctls[1].compute(sc.meas(1))
+    for x, y in zip(a.tau, b.tau):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.diagnostics["F_c_hat"], b.diagnostics["F_c_hat"])
+
+
 # ---------------------------------------------------------------------------------------------------------------
-def test_closed_loop_runs_agree() -> None:
+@pytest.mark.parametrize("filter_time_constant", [0.0, 0.005], ids=["raw_estimate", "filtered_estimate"])
+def test_closed_loop_runs_agree(filter_time_constant: float) -> None:
     """Two Pandas push the box into a wall for 0.4 s (first contact at 0.098 s, up to ~600 N), compiled vs Python.
 
     Every recorded series agrees to CLOSED_LOOP_RTOL relative to its magnitude: the tick-level round-off (1e-14)
@@ -232,7 +276,14 @@ def test_closed_loop_runs_agree() -> None:
         arms = [Arm(r, task="full") for r in scene.robots]
         post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
         ctl = MIC(
-            arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post, jit=jit
+            arms,
+            scene.payload,
+            scene.grasps,
+            traj,
+            GAINS,
+            estimator=VelocityDifferenceEstimator(filter_time_constant=filter_time_constant),
+            posture=post,
+            jit=jit,
         )
         assert ctl.backend == ("numba" if jit else "python")
         results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
@@ -276,11 +327,10 @@ def _python_reason(**kw: Any) -> str:
     ("kw", "match"),
     [
         ({"coordinates": "euler"}, "angular"),
-        ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
         ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
         ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
     ],
-    ids=["euler", "filtered", "oracle", "weights"],
+    ids=["euler", "oracle", "weights"],
 )
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)

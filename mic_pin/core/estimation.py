@@ -132,11 +132,32 @@ class ContactForceEstimator:
     def kernel_support(self) -> str | None:
         """None when a compiled controller may take over :meth:`estimate`, else the reason it may not.
 
-        It may when the estimate is (A.5) of :meth:`estimate_acceleration` (:attr:`a5_estimate`) with no filter.
+        It may when the estimate is (A.5) of :meth:`estimate_acceleration` (:attr:`a5_estimate`), filtered or not
+        (the compiled tick applies the low-pass step of :meth:`filter_gain` and records it by :meth:`record_filtered`).
         """
-        if not self.a5_estimate or self.filter_time_constant > 0.0:
-            return f"estimator {type(self).__name__} (only unfiltered (A.5) estimators are compiled)"
+        if not self.a5_estimate:
+            return f"estimator {type(self).__name__} (only (A.5) estimators are compiled)"
         return None
+
+    @property
+    def filtered(self) -> np.ndarray | None:
+        """The last filtered estimate (None: no filter, or no tick since :meth:`reset`)."""
+        return self._filtered
+
+    def filter_gain(self, t: float) -> float | None:
+        """The low-pass step at time t: F = F_prev + a (F_raw - F_prev) with a = dt / (tau + dt), returned as a.
+
+        None when the raw estimate passes unchanged: no filter, or the first tick since :meth:`reset` (which starts
+        the filter at the raw value).
+        """
+        if self.filter_time_constant <= 0.0 or self._filtered is None or self._t_filter is None:
+            return None
+        dt = max(t - self._t_filter, 0.0)
+        return dt / (self.filter_time_constant + dt)
+
+    def record_filtered(self, t: float, value: np.ndarray) -> None:
+        """Keep ``value`` (this tick's filtered estimate, the estimator's own array) as the filter's state at t."""
+        self._filtered, self._t_filter = value, t
 
     def observe_command(self, xdd_cmd: np.ndarray) -> None:
         """Told by the controller, after each tick, the commanded object acceleration (A.2) it used."""
@@ -169,13 +190,11 @@ class ContactForceEstimator:
     def _filter(self, t: float, raw: np.ndarray) -> np.ndarray:
         if self.filter_time_constant <= 0.0:
             return raw
-        if self._filtered is None or self._t_filter is None:
-            self._filtered, self._t_filter = raw.copy(), t
+        a = self.filter_gain(t)
+        if a is None or self._filtered is None:
+            self.record_filtered(t, raw.copy())
             return raw
-        dt = max(t - self._t_filter, 0.0)
-        a = dt / (self.filter_time_constant + dt)
-        self._filtered = self._filtered + a * (raw - self._filtered)
-        self._t_filter = t
+        self.record_filtered(t, self._filtered + a * (raw - self._filtered))
         return self._filtered.copy()
 
 
