@@ -358,8 +358,8 @@ class MIC(ObjectLevelController):
         est = self.estimator
         flt = self._x_filter  # the estimate's low-pass step (ContactForceEstimator.filter_gain), applied in the kernel
         gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
-        prev = est.filtered
-        if gain is None or prev is None:
+        prev = est.filtered if gain is not None else None
+        if prev is None:
             flt[0] = 0.0
         else:
             flt[0], flt[1] = 1.0, gain
