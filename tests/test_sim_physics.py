@@ -12,7 +12,7 @@ from mic_pin.core.grasp import Grasp
 from mic_pin.core.payload import Box, Payload
 from mic_pin.core.robots import load_robot
 from mic_pin.scenarios.scenes import example2_scene, two_panda_box_scene
-from mic_pin.sim import ArmSpec, Scene, Simulator, State, Wall, solve_grasp_configuration
+from mic_pin.sim import ArmSpec, JointLaw, Scene, Simulator, State, Wall, solve_grasp_configuration
 from tests.sim_helpers import JointPD, planar_closed_chain
 
 G = 9.81
@@ -48,7 +48,8 @@ def test_passive_closed_chain_3d_rigid_conserves_energy() -> None:
         q_guess=setup.state.q,
         object_twist=np.array([0.05, 0.02, -0.03, 0.1, -0.2, 0.15]),
     )
-    sim = Simulator(scene, dt=1e-3, integrator="rk4", record_energy=True)
+    # the Pandas' URDF joint damping dissipates energy: off here (its balance is tested in test_sim_limits.py)
+    sim = Simulator(scene, dt=1e-3, integrator="rk4", record_energy=True, joint_law=JointLaw(friction=False))
     res = sim.run(None, 0.5, state)
     E = res["energy"]
     assert E[0] > 1e-3

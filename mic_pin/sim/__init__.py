@@ -8,7 +8,8 @@ Controllers never import this package; they receive :class:`mic_pin.core.control
   accelerations and interaction forces at the current state), the run loop of :mod:`mic_pin.sim.simulator` on
   the force model (:mod:`mic_pin.sim.forces`), the integrators (:mod:`mic_pin.sim.integrators`: :data:`Integrator`),
   the measurement (:mod:`mic_pin.sim.measurement`), the recorder (:mod:`mic_pin.sim.recorder`) and the plant
-  :class:`State` (:mod:`mic_pin.sim.state`);
+  :class:`State` (:mod:`mic_pin.sim.state`); the arms' URDF joint limits, damping and friction
+  (:class:`JointLaw`, :mod:`mic_pin.sim.limits`) and the plant's events (:mod:`mic_pin.sim.plant_events`);
 - :func:`solve_grasp_configuration` (closed-chain initial states by IK). Ready-made scenes (Example 2, Pandas and
   a box) live one layer up, in :mod:`mic_pin.scenarios`.
 
@@ -25,6 +26,7 @@ Example:
 from mic_pin.sim.actuators import ActuatorBank, butterworth2_step
 from mic_pin.sim.initial import InitialConfigurationError, consistent_velocities, solve_grasp_configuration
 from mic_pin.sim.integrators import Integrator
+from mic_pin.sim.limits import JointLaw
 from mic_pin.sim.model import ArmSlice, PlantModel, build_plant_model
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall, points_in_world
@@ -40,6 +42,7 @@ __all__ = [
     "Evaluation",
     "InitialConfigurationError",
     "Integrator",
+    "JointLaw",
     "PlantModel",
     "Scene",
     "SensorNoise",

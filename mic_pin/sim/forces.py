@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.sim.limits import JointTorques
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, Vec3
 from mic_pin.sim.scene import Scene, Wall, points_in_world
@@ -150,7 +151,8 @@ class Interaction:
     """External generalised forces at one state and what produced them.
 
     Attributes:
-        tau: The generalised force Σ Jᵀ W of springs and contacts (combined model's nv).
+        tau: The generalised force Σ Jᵀ W of springs and contacts, plus the joint-limit and friction torques
+            (:mod:`mic_pin.sim.limits`) (combined model's nv).
         compliant: Per compliant arm, the spring's wrench on the object at the EE origin, world-aligned (6,).
         points: (K, 3) contact forces on the object [N] ((0, 3) when no wall acts).
         contact: (6,) total contact wrench on the object at the CoM, world-aligned.
@@ -190,6 +192,8 @@ class InteractionModel:
     Args:
         plant: The combined model (its ``data`` is used for the EE kinematics of compliant grasps).
         scene: The scene (grasps, walls, contact points, plane height).
+        joints: The arms' joint-limit and friction torques (:mod:`mic_pin.sim.limits`), added to every
+            generalised force; None: none.
 
     Attributes:
         springs: The compliant grasps.
@@ -198,8 +202,9 @@ class InteractionModel:
         has_contacts: Walls and contact points are both present.
     """
 
-    def __init__(self, plant: PlantModel, scene: Scene) -> None:
+    def __init__(self, plant: PlantModel, scene: Scene, joints: JointTorques | None = None) -> None:
         self.plant = plant
+        self._joints = joints if joints is not None and joints.active else None
         self.springs = [Spring.of(g, plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"]
         self.contact_points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
         self.walls: list[Wall] = list(scene.walls)
@@ -295,12 +300,13 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
-        return self._interaction(q, v, base, None)
+        j = self._joints
+        return self._interaction(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
         keep = _Collected()
-        base = self._zero
+        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
         tau = self._interaction(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)

@@ -40,8 +40,10 @@ from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
 from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, rk2_step, rk4_step
+from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
+from mic_pin.sim.plant_events import PlantWatch
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
@@ -132,6 +134,9 @@ class Simulator:
         prox_mu: Its proximal regularisation (> 0 lets it cope with redundant rows, e.g. z in planar scenes).
         prox_max_iter: Its iteration cap.
         record_energy: Also record the series ``energy`` (total mechanical energy [J], see :meth:`energy`).
+        joint_law: The arms' URDF joint limits, damping and friction (:class:`mic_pin.sim.JointLaw`; None: its
+            defaults, limits and friction on; ``JointLaw(limits=False, friction=False)``: neither). The plant's
+            events (torque saturation, joint and velocity limits, contact lost) are recorded either way.
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period``, tolerances.
@@ -154,6 +159,7 @@ class Simulator:
         prox_mu: float = 1e-9,
         prox_max_iter: int = 20,
         record_energy: bool = False,
+        joint_law: JointLaw | None = None,
     ) -> None:
         if not isinstance(scene, Scene):
             raise InvalidInputError("Simulator needs a mic_pin.sim.Scene", name="scene", value=scene)
@@ -187,7 +193,20 @@ class Simulator:
             [scene.torque_limits(i) for i in range(scene.n_arms)],
             self.dt,
         )
-        self.forces = InteractionModel(self.plant, scene)
+        self.joint_law = JointLaw() if joint_law is None else joint_law
+        joints = JointTorques(self.plant, self.joint_law, self.dt)
+        self.forces = InteractionModel(self.plant, scene, joints)
+        self.watch = PlantWatch(
+            joints.table,
+            self.actuators.limit,
+            np.concatenate([np.full(r.nv, i) for i, r in enumerate(scene.robots)] or [np.zeros(0)]),
+            [
+                str(r.model.names[j])
+                for r in scene.robots
+                for j in range(1, r.model.njoints)
+                for _ in range(r.model.nvs[j])
+            ],
+        )
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
@@ -440,7 +459,9 @@ class Simulator:
             except Exception as e:
                 raise controller_failure(e, t0, "reset") from e
             if warm_start:
-                meta["simulation"]["warm_start"] = self._warm_start(controller)
+                meta["simulation"]["warm_start"] = ws = self._warm_start(controller)
+                if not ws["converged"]:
+                    prog.events.append(_not_converged(t0, ws))
                 meta["initial_state"] = self._make_state(self._q, self._v, t0).as_dict()
                 prog.cmd = self._cmd
             q, v, cmd = self._ticks(controller, rec, n_ticks, t0, prog, bar)
@@ -478,7 +499,8 @@ class Simulator:
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
-        tol = self.constraint_tolerance
+        tol, watch, events = self.constraint_tolerance, self.watch.check, prog.events
+        self.watch.reset()
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -509,6 +531,7 @@ class Simulator:
                 raise controller_failure(exc, t, "compute") from exc
             prog.cmd = cmd
             applied = act_out(cmd)
+            watch(t, q, v, cmd, frc, events)
             e = energy(q, v) if record_energy else 0.0
             record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, e, res_pos)
             if bar is not None:
@@ -570,7 +593,8 @@ class Simulator:
             self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
             self._cmd = np.array(cmd, dtype=float)
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
-        return {"iterations": it, "last_change": change}
+        converged = change <= rtol * max(1.0, float(np.linalg.norm(self._cmd)))
+        return {"iterations": it, "last_change": change, "converged": converged}
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
@@ -588,12 +612,24 @@ class Simulator:
                 "proximal": self._prox_params,
                 "noise": self.noise.as_dict(),
                 "duration": duration,
+                "joint_law": self.joint_law.as_dict(),
             },
             "initial_state": self._make_state(self._q, self._v, self._t).as_dict(),
             "controller": type(controller).__name__,
             "versions": library_versions(),
             "wrench_convention": "wrench (f, n) the EE applies on the object, world-aligned at the EE origin",
         }
+
+
+def _not_converged(t: float, ws: dict[str, Any]) -> RunEvent:
+    """The event of a warm start that stopped at its iteration cap."""
+    return RunEvent(
+        t,
+        "warm_start_not_converged",
+        f"the warm start stopped after {ws['iterations']} iterations with a last change of "
+        f"{ws['last_change']:.3g} N m: the first ticks start from an unconverged torque",
+        value=float(ws["last_change"]),
+    )
 
 
 def _progress_bar(n_ticks: int) -> tqdm:

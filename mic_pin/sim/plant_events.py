@@ -1,0 +1,161 @@
+"""The plant's own run-time events, detected at every control tick: one event per *entry* into a condition.
+
+:class:`PlantWatch` looks at each tick's state and command and appends a :class:`~mic_pin.core.events.RunEvent`
+when a condition starts (not while it lasts; it must end before it is reported again):
+
+- ``torque_saturation``: a joint's command exceeds its actuator's torque limit (the actuators clip it);
+- ``joint_limit``: a joint is at or beyond a URDF position limit (the plant's limit law then pushes back,
+  :mod:`mic_pin.sim.limits`);
+- ``velocity_limit``: a joint's speed exceeds its URDF velocity limit (reported, not enforced);
+- ``contact_lost``: a wall that was touching the object at the previous tick no longer is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from mic_pin.core.events import RunEvent
+from mic_pin.sim.forces import Interaction
+from mic_pin.sim.limits import JointTable
+
+__all__ = ["PlantWatch"]
+
+
+class PlantWatch:
+    """Entry detection of the plant's conditions over a run (see the module docstring).
+
+    Args:
+        table: The arms' one-DOF joints (limits) of the combined model.
+        torque_limits: The stacked per-joint torque limits of the actuators [N m] (inf: none).
+        arm_of_torque: The arm of each stacked torque entry.
+        joint_of_torque: A name for each stacked torque entry.
+    """
+
+    def __init__(
+        self,
+        table: JointTable,
+        torque_limits: np.ndarray,
+        arm_of_torque: np.ndarray,
+        joint_of_torque: list[str],
+    ) -> None:
+        self.table = table
+        self._tlim = np.asarray(torque_limits, dtype=float)
+        self._tarm, self._tname = np.asarray(arm_of_torque, dtype=int), list(joint_of_torque)
+        self._check_torque = bool(np.any(np.isfinite(self._tlim)))
+        self._pi = np.flatnonzero(np.isfinite(table.lower) | np.isfinite(table.upper))
+        self._vi = np.flatnonzero(np.isfinite(table.velocity))
+        self._pq, self._lo, self._up = _index(table.iq[self._pi]), table.lower[self._pi], table.upper[self._pi]
+        self._vv, self._vmax = _index(table.iv[self._vi]), table.velocity[self._vi]
+        self._tl, self._vl = self._tlim.tolist(), self._vmax.tolist()
+        self._bounds = list(zip(self._lo.tolist(), self._up.tolist()))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the conditions (start of a run)."""
+        self._sat: np.ndarray | None = None  # None: the condition holds nowhere
+        self._at: np.ndarray | None = None
+        self._fast: np.ndarray | None = None
+        self._touching = False
+
+    def check(
+        self, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, frc: Interaction, out: list[RunEvent]
+    ) -> None:
+        """Append to ``out`` the events of the conditions that start at this tick (time ``t`` [s])."""
+        if self._check_torque and (self._sat is not None or _over(cmd.tolist(), self._tl)):
+            self._sat = _entered(np.abs(cmd) - self._tlim, self._sat, t, out, self._torque_event, cmd)
+        if self._pi.size:
+            x = q[self._pq]
+            if self._at is not None or _outside(x.tolist(), self._bounds):
+                excess = np.maximum(x - self._up, self._lo - x)
+                self._at = _entered(excess, self._at, t, out, self._limit_event, x, True)
+        if self._vi.size:
+            xd = v[self._vv]
+            if self._fast is not None or _over(xd.tolist(), self._vl):
+                self._fast = _entered(np.abs(xd) - self._vmax, self._fast, t, out, self._speed_event, xd)
+        touching = frc.points.shape[0] > 0  # a wall acts on a contact point behind it
+        if self._touching and not touching:
+            out.append(RunEvent(t, "contact_lost", "the object lost contact with the walls it was touching"))
+        self._touching = touching
+
+    def _torque_event(self, t: float, i: int, tau: float) -> RunEvent:
+        arm = int(self._tarm[i])
+        return RunEvent(
+            t,
+            "torque_saturation",
+            f"arm {arm} joint {self._tname[i]}: command {tau:.4g} N m beyond its limit ±{self._tlim[i]:.4g} N m",
+            arm=arm,
+            value=tau,
+        )
+
+    def _limit_event(self, t: float, k: int, x: float) -> RunEvent:
+        tb = self.table
+        i = int(self._pi[k])
+        side, lim = ("upper", tb.upper[i]) if x >= tb.upper[i] else ("lower", tb.lower[i])
+        arm = int(tb.arm[i])
+        return RunEvent(
+            t,
+            "joint_limit",
+            f"arm {arm} joint {tb.name[i]} at {x:.4g} reached its {side} limit {lim:.4g}",
+            arm=arm,
+            value=x,
+        )
+
+    def _speed_event(self, t: float, k: int, xd: float) -> RunEvent:
+        tb = self.table
+        i = int(self._vi[k])
+        arm = int(tb.arm[i])
+        return RunEvent(
+            t,
+            "velocity_limit",
+            f"arm {arm} joint {tb.name[i]} speed {abs(xd):.4g} beyond its limit {tb.velocity[i]:.4g}",
+            arm=arm,
+            value=xd,
+        )
+
+
+def _index(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice when it is a contiguous ascending range (cheaper to index with), else itself."""
+    if idx.size and bool(np.all(np.diff(idx) == 1)):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _entered(
+    excess: np.ndarray,
+    before: np.ndarray | None,
+    t: float,
+    out: list[RunEvent],
+    make: Callable[[float, int, float], RunEvent],
+    x: np.ndarray,
+    inclusive: bool = False,
+) -> np.ndarray | None:
+    """Where the condition ``excess > 0`` (``>= 0`` if ``inclusive``) holds now (None: nowhere).
+
+    An event ``make(t, i, x[i])`` for every i where it holds now and did not ``before``.
+    """
+    top = max(excess.tolist())  # a Python max: numpy's reductions cost more on a few entries
+    if top < 0.0 or (top == 0.0 and not inclusive):
+        return None
+    now = excess >= 0.0 if inclusive else excess > 0.0
+    new = now if before is None else now & ~before
+    if new.any():
+        out.extend(make(t, int(i), float(x[i])) for i in np.flatnonzero(new))
+    return now
+
+
+def _over(x: list[float], limit: list[float]) -> bool:
+    """Whether any |x_j| > limit_j (Python loops: cheaper than numpy on a few joints)."""
+    for xj, lj in zip(x, limit):
+        if xj > lj or -xj > lj:
+            return True
+    return False
+
+
+def _outside(x: list[float], bounds: list[tuple[float, float]]) -> bool:
+    """Whether any x_j is at or outside its (lower, upper)."""
+    for xj, (lo, up) in zip(x, bounds):
+        if xj >= up or xj <= lo:
+            return True
+    return False
