@@ -12,6 +12,7 @@ Tree::
     │   ├── TimeStampError             a measurement time repeated, backward or implausibly far ahead
     │   ├── NotPositiveError           a scalar that must be > 0 is not
     │   ├── NotPositiveDefiniteError   a matrix that must be symmetric positive definite is not
+    │   ├── SceneCheckError            a task's scene cannot be right (object in a wall, ...): lists the issues
     │   └── TaskFileError              a task or sweep file (TOML) is invalid: names the file and the key
     ├── UnknownNameError (also KeyError)
     │   ├── UnknownRobotError          robot name not in the registry
@@ -51,6 +52,7 @@ __all__ = [
     "RankDeficientGraspError",
     "RobotLoadError",
     "RunWarning",
+    "SceneCheckError",
     "SceneWarning",
     "ShapeError",
     "SimulationError",
@@ -265,6 +267,19 @@ class ControllerFailureError(SimulationError):
     The controller's own exception (or the plant's check of its output: ShapeError, InvalidInputError,
     ControllerError for non-finite torques) is the ``__cause__``; ``result`` holds every tick before the failed one.
     """
+
+
+class SceneCheckError(InvalidInputError):
+    """A task's scene fails a check of severity "error" (see :mod:`mic_pin.scenarios.checks`).
+
+    Attributes:
+        issues: Every failed check of severity "error" (:class:`mic_pin.scenarios.checks.SceneIssue`).
+    """
+
+    def __init__(self, message: str, *, issues: Iterable[Any] = ()) -> None:
+        self.issues = list(issues)
+        first = self.issues[0] if self.issues else None
+        super().__init__(message, name=getattr(first, "check", ""), value=getattr(first, "value", None))
 
 
 class TaskFileError(InvalidInputError):

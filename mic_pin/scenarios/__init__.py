@@ -1,6 +1,7 @@
 """Scenarios: a cooperative task (scene + reference + controller factories), ready-made scenes and tasks, metrics.
 
 - :mod:`~mic_pin.scenarios.task`: :class:`CooperativeTask`, :func:`run_task` -> :class:`TaskRun`;
+- :mod:`~mic_pin.scenarios.checks`: the scene checks a task runs at construction (:func:`check_scene`);
 - :mod:`~mic_pin.scenarios.metrics`: :class:`TaskSeries`, :class:`TaskMetrics` and the functions that score a run;
 - :mod:`~mic_pin.scenarios.scenes`: ready-made scenes (Example 2, Pandas and a box) with a consistent initial state;
 - :mod:`~mic_pin.scenarios.wall_tasks`: ready-made tasks on them (Pandas push a box into a wall);
@@ -11,6 +12,7 @@ This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.v
 (:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
 """
 
+from mic_pin.scenarios.checks import SCENE_CHECKS, CheckTolerances, SceneIssue, check_scene
 from mic_pin.scenarios.gains import (
     GainCheck,
     check_gains,
@@ -36,8 +38,11 @@ from mic_pin.scenarios.scenes import (
 )
 from mic_pin.scenarios.task import (
     CONTROLLER_KINDS,
+    DEFAULT_CONTROL_PERIOD,
+    RUN_WARNING_KINDS,
     ControllerKind,
     CooperativeTask,
+    SteadyForcePrediction,
     TaskRun,
     default_gains,
     run_task,
@@ -47,16 +52,23 @@ from mic_pin.scenarios.wall_tasks import three_panda_wall_task, two_panda_wall_t
 
 __all__ = [
     "CONTROLLER_KINDS",
+    "DEFAULT_CONTROL_PERIOD",
     "PAPER_EXAMPLE2_INITIAL",
+    "RUN_WARNING_KINDS",
+    "SCENE_CHECKS",
+    "CheckTolerances",
     "ControllerKind",
     "CooperativeTask",
     "GainCheck",
+    "SceneIssue",
     "SceneSetup",
+    "SteadyForcePrediction",
     "TaskMetrics",
     "TaskRun",
     "TaskSeries",
     "TaskSpec",
     "check_gains",
+    "check_scene",
     "damping_from_ratio",
     "damping_ratio",
     "default_gains",

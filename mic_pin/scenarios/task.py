@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal, NamedTuple
 
 import numpy as np
 
 from mic_pin.core.control import Controller
+from mic_pin.core.events import EventSummary, summarise_events, warn_events
 from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 from mic_pin.exceptions import InvalidInputError, SimulationError
+from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce
 from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
@@ -38,8 +40,11 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CONTROLLER_KINDS",
+    "DEFAULT_CONTROL_PERIOD",
+    "RUN_WARNING_KINDS",
     "ControllerKind",
     "CooperativeTask",
+    "SteadyForcePrediction",
     "TaskRun",
     "default_gains",
     "run_task",
@@ -47,6 +52,17 @@ __all__ = [
 
 ControllerKind = Literal["mic", "oic", "impedance"]
 CONTROLLER_KINDS: tuple[str, ...] = ("mic", "oic", "impedance")
+#: run_task's control period when none is given [s], whatever the physics step.
+DEFAULT_CONTROL_PERIOD: Final[float] = 1e-3
+#: The event kinds run_task emits as RunWarning (contact losses and unconverged warm starts are only summarised).
+RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
+    "torque_saturation",
+    "joint_limit",
+    "velocity_limit",
+    "qp_fallback",
+    "unreachable_reference",
+    "measurement_rejected",
+)
 
 
 def default_gains() -> ImpedanceGains:
@@ -78,11 +94,17 @@ class CooperativeTask:
         duration: Default run length [s].
         posture_kp: Null-space posture stiffness [N m/rad] towards the initial configuration (redundant arms).
         posture_kd: Its damping [N m s/rad].
-        wall_depth: How far [m] the reference ends beyond the wall (for :meth:`predicted_steady_force`), or None.
+        wall_depth: How far [m] the reference ends beyond the wall, or None (for descriptions: the force prediction
+            measures the depth on the reference itself, :meth:`steady_force_prediction`).
         description: One line for reports.
+        checks: The scene checks at construction (:mod:`mic_pin.scenarios.checks`): ``"strict"`` (default: errors
+            raise, warnings warn), ``"warn"`` (everything warns) or ``"off"``.
 
     Raises:
-        InvalidInputError: a trajectory without ``sample``, gains of the wrong size, a wrong-size initial state.
+        InvalidInputError: a trajectory without ``sample``, gains of the wrong size, a wrong-size initial state, an
+            unknown ``checks``.
+        SceneCheckError: with ``checks="strict"``, a scene check of severity "error" fails (object inside a wall,
+            reference out of reach, torque limits below the arms' own gravity torques).
     """
 
     name: str
@@ -95,6 +117,7 @@ class CooperativeTask:
     posture_kd: float = 1.0
     wall_depth: float | None = None
     description: str = ""
+    checks: CheckMode | str = "strict"
 
     def __post_init__(self) -> None:
         if not callable(getattr(self.trajectory, "sample", None)):
@@ -115,6 +138,14 @@ class CooperativeTask:
                 value=len(self.initial_state.q),
             )
         self.duration = as_positive(self.duration, "CooperativeTask.duration")
+        if self.checks != "off":
+            enforce(self.check(), self.checks, stacklevel=4)
+        else:
+            enforce((), self.checks)
+
+    def check(self, tolerances: CheckTolerances | None = None) -> list[SceneIssue]:
+        """The scene checks of :mod:`mic_pin.scenarios.checks` on this task (its initial state and reference)."""
+        return check_scene(self.scene, self.initial_state, self.trajectory, self.duration, tolerances)
 
     @property
     def n_arms(self) -> int:
@@ -189,35 +220,59 @@ class CooperativeTask:
         return Simulator(self.scene, dt=dt, control_period=control_period, integrator=integrator, **kwargs)
 
     def predicted_steady_force(self, kind: ControllerKind | str) -> float | None:
-        """The steady normal contact force [N] the impedance predicts at the end of the reference.
+        """The steady normal contact force [N] the impedance predicts, or None (see :meth:`steady_force_prediction`)."""
+        return self.steady_force_prediction(kind).force
 
-        With the reference ``wall_depth`` beyond the wall, the object's stiffness k_p along the wall normal in
-        series with the wall (stiffness k_w per touching contact point, K of them):
+    def steady_force_prediction(self, kind: ControllerKind | str) -> SteadyForcePrediction:
+        """The steady normal contact force the impedance predicts at the end of the run, with its depth or a reason.
+
+        The depth d is how far the reference's pose at the end of the run (``sample(initial time + duration)``)
+        puts the object's leading contact point beyond the wall it reaches deepest. The object's stiffness k_p along
+        the wall normal in series with the wall (stiffness k_w per touching contact point, K of them):
 
         .. math:: F = \\frac{k\\, K k_w}{k + K k_w}\\, d, \\qquad k = k_p \\ \\text{(MIC, OIC)}, \\quad
                   k = n\\, k_p \\ \\text{(per-arm impedance: n EE springs in parallel)}
 
-        None without a wall or ``wall_depth``. The touching points are those on the object's leading face.
+        The touching points are those on the object's leading face (at the reference's final pose). ``force`` is
+        None, with the ``reason``, without walls or contact points and when the reference never goes beyond a wall
+        (d <= 0: the object stops short of it, no steady contact); d = 0 predicts 0 N.
         """
-        wall = self.wall
-        if wall is None or self.wall_depth is None:
-            return None
+        pts = np.asarray(self.scene.contact_points, dtype=float).reshape(-1, 3)
+        if not self.scene.walls or pts.shape[0] == 0:
+            return SteadyForcePrediction(None, None, "no walls" if not self.scene.walls else "no contact points")
+        end = self.trajectory.sample(float(self.initial_state.t) + self.duration).pose
+        P = points_in_world(end, pts)
+        depths = [float(w.penetration(P).max()) for w in self.scene.walls]
+        k = int(np.argmax(depths))
+        wall, d = self.scene.walls[k], depths[k]
+        if d < 0.0:
+            return SteadyForcePrediction(
+                None,
+                d,
+                f"the reference ends {1e3 * -d:.1f} mm before wall {k} ({wall.name}): it never reaches a wall",
+            )
         n_hat = wall.normal
         kp = float(n_hat @ self.gains.k_p[:3, :3] @ n_hat)
         if kind == "impedance":
             kp *= self.n_arms
-        K = self._leading_points()
-        kw = K * wall.stiffness
-        return kp * kw / (kp + kw) * float(self.wall_depth)
+        pen = wall.penetration(P)
+        kw = int(np.sum(pen > pen.max() - 1e-9)) * wall.stiffness
+        return SteadyForcePrediction(kp * kw / (kp + kw) * d, d, "")
 
-    def _leading_points(self) -> int:
-        wall = self.wall
-        assert wall is not None
-        pts = np.asarray(self.scene.contact_points, dtype=float).reshape(-1, 3)
-        if pts.shape[0] == 0:
-            return 0
-        depth = wall.penetration(points_in_world(self.initial_state.object_pose, pts))
-        return int(np.sum(depth > depth.max() - 1e-9))
+
+class SteadyForcePrediction(NamedTuple):
+    """The impedance's prediction of the steady contact force (:meth:`CooperativeTask.steady_force_prediction`).
+
+    Attributes:
+        force: The steady normal contact force [N], or None when there is none to predict.
+        depth: How far the reference's final pose puts the leading contact point beyond the wall [m] (< 0: short
+            of it), or None without walls or contact points.
+        reason: Why ``force`` is None ("" when it is not).
+    """
+
+    force: float | None
+    depth: float | None
+    reason: str
 
 
 @dataclass
@@ -230,6 +285,8 @@ class TaskRun:
         result: The plant's :class:`mic_pin.sim.SimResult` (partial when the run stopped early).
         series: The :class:`TaskSeries`.
         metrics: The :class:`TaskMetrics`.
+        events: The run's events per kind (count, first time, first message), from ``result.events``.
+        prediction: The steady contact force prediction with its reason (None for a controller instance).
     """
 
     task: CooperativeTask
@@ -237,6 +294,8 @@ class TaskRun:
     result: SimResult
     series: TaskSeries
     metrics: TaskMetrics
+    events: dict[str, EventSummary] = field(default_factory=dict)
+    prediction: SteadyForcePrediction | None = None
 
 
 def run_task(
@@ -254,6 +313,7 @@ def run_task(
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
     simulator_options: dict[str, Any] | None = None,
+    warn: bool = True,
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -267,7 +327,9 @@ def run_task(
             or any controller instance.
         duration: Run length [s] (default ``task.duration``).
         dt: Physics step [s].
-        control_period: Controller period [s] (default ``dt``).
+        control_period: Controller period [s], a multiple of ``dt``. Default :data:`DEFAULT_CONTROL_PERIOD` (1 ms)
+            whatever ``dt``: a finer physics step keeps the controller at 1 kHz (the run's metadata records it);
+            a ``dt`` that does not divide 1 ms needs an explicit ``control_period``.
         integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
         object_mass_scale: For a kind: the controller's object-mass factor (mismatch study).
         progress: Show a progress bar while simulating.
@@ -278,10 +340,13 @@ def run_task(
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
         simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
+        warn: Emit one :class:`~mic_pin.exceptions.RunWarning` per event kind of :data:`RUN_WARNING_KINDS` that
+            occurred (every kind is in ``TaskRun.events`` either way).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
 
     Raises:
-        InvalidInputError: unknown kind or bad arguments.
+        InvalidInputError: unknown kind or bad arguments; a ``dt`` that does not divide the default control period
+            when ``control_period`` is not given.
     """
     if isinstance(controller, str):
         ctl = task.make_controller(controller, object_mass_scale=object_mass_scale, **controller_kwargs)
@@ -290,6 +355,7 @@ def run_task(
     else:
         ctl, kind = controller, getattr(controller, "name", None)
         name = label or type(controller).__name__
+    control_period = _control_period(dt, control_period)
     sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
     run_for = task.duration if duration is None else as_positive(duration, "duration")
     start = time.perf_counter()
@@ -303,7 +369,8 @@ def run_task(
         result, err = partial, f"{type(e).__name__}: {e}"
     wall = time.perf_counter() - start
     series = task_series(task, result)
-    predicted = task.predicted_steady_force(kind) if kind in CONTROLLER_KINDS else None
+    prediction = task.steady_force_prediction(kind) if kind in CONTROLLER_KINDS else None
+    predicted = None if prediction is None else prediction.force
     metrics = evaluate_run(
         task,
         result,
@@ -314,4 +381,29 @@ def run_task(
         rest_speed=rest_speed,
         wall_time=wall,
     )
-    return TaskRun(task=task, label=name, result=result, series=series, metrics=metrics)
+    events = summarise_events(result.events)
+    if warn:
+        warn_events([e for e in result.events if e.kind in RUN_WARNING_KINDS], stacklevel=2)
+    return TaskRun(
+        task=task, label=name, result=result, series=series, metrics=metrics, events=events, prediction=prediction
+    )
+
+
+def _control_period(dt: float, control_period: float | None) -> float:
+    """The control period of run_task: the given one, else :data:`DEFAULT_CONTROL_PERIOD` if ``dt`` divides it.
+
+    Raises:
+        InvalidInputError: no ``control_period`` and ``dt`` does not divide the default.
+    """
+    if control_period is not None:
+        return control_period
+    dt = as_positive(dt, "dt")
+    n = DEFAULT_CONTROL_PERIOD / dt
+    if round(n) < 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise InvalidInputError(
+            f"dt = {dt:g} s does not divide the default control period {DEFAULT_CONTROL_PERIOD:g} s: pass "
+            "control_period= (a multiple of dt) so that the control rate is chosen, not implied",
+            name="dt",
+            value=dt,
+        )
+    return DEFAULT_CONTROL_PERIOD
