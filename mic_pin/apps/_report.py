@@ -2,7 +2,8 @@
 
 One place for the report helpers of :mod:`mic_pin.apps.demo`, :mod:`mic_pin.apps.friction_demo` and the paper's
 reproductions, so that every ``metrics.json`` follows the same rules: strict JSON (RFC 8259), non-finite numbers
-written as ``null``, numpy scalars and arrays as Python numbers and lists.
+written as ``null``, numpy scalars and arrays as Python numbers and lists. :func:`run_events` and
+:func:`events_markdown` put a run's events (:mod:`mic_pin.core.events`) into ``metrics.json`` and ``report.md``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 if TYPE_CHECKING:
     from mic_pin.scenarios import TaskRun
 
-__all__ = ["json_clean", "task_replay", "write_json"]
+__all__ = ["events_markdown", "json_clean", "run_events", "task_replay", "write_json"]
 
 
 def json_clean(x: Any) -> Any:
@@ -54,6 +55,27 @@ def write_json(path: str | Path, data: Any) -> Path:
     p = Path(path)
     p.write_text(json.dumps(json_clean(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return p
+
+
+def run_events(run: TaskRun) -> dict[str, dict[str, Any]]:
+    """The run's events per kind for ``metrics.json``: ``{kind: {"count", "first_time" [s], "first_message"}}``."""
+    return {k: s.to_dict() for k, s in run.events.items()}
+
+
+def events_markdown(events: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[str]:
+    """A Markdown section of the runs' events (``{run label: run_events(...)}``, as in ``metrics.json``)."""
+    lines = ["", "**Run-time events** (plant and controller; one per entry into a condition):", ""]
+    rows = [(label, kind, e) for label, ev in events.items() for kind, e in ev.items()]
+    if not rows:
+        return [*lines, "None in any run.", ""]
+    lines += ["| run | event | count | first at [s] | first message |", "|---|---|---|---|---|"]
+    for label, kind, e in rows:
+        msg = str(e.get("first_message", "")).replace("|", "/")
+        lines.append(f"| {label} | {kind} | {e.get('count')} | {float(e.get('first_time', 0.0)):.4g} | {msg} |")
+    quiet = [label for label, ev in events.items() if not ev]
+    if quiet:
+        lines += ["", f"No events: {', '.join(quiet)}."]
+    return [*lines, ""]
 
 
 def task_replay(run: TaskRun, path: Path, title: str | None = None) -> Path:

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mic_pin.apps._report import json_clean, task_replay, write_json
+from mic_pin.apps._report import events_markdown, json_clean, run_events, task_replay, write_json
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios import (
     CONTROLLER_KINDS,
@@ -298,6 +298,7 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
     if three and "skipped" not in three:
         lines += ["", f"**Three Pandas**: {metrics.get('three_panda_task')}.", ""]
         lines += _controller_table(three)
+    lines += events_markdown(metrics.get("events", {}))
     wt = metrics.get("wall_time", {})
     lines += [
         "",
@@ -380,6 +381,10 @@ def _metrics(
         out["three_panda"] = {k: r.metrics.as_dict() for k, r in res.three_arm_runs.items()}
     else:
         out["three_panda"] = {"skipped": "fast mode"}
+    events = {f"two Pandas, {k}": run_events(r) for k, r in res.runs.items()}
+    events.update({f"mismatch, {k} x{f:g}": run_events(r) for k, runs in res.mismatch.items() for f, r in runs.items()})
+    events.update({f"three Pandas, {k}": run_events(r) for k, r in res.three_arm_runs.items()})
+    out["events"] = events
     out["files"] = [*sorted(p.name for p in res.files), "metrics.json"]
     out["wall_time"] = {"simulation": sim, "total": wall}
     return out

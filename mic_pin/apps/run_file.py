@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mic_pin.apps._report import json_clean, task_replay, write_json
+from mic_pin.apps._report import events_markdown, json_clean, run_events, task_replay, write_json
 from mic_pin.scenarios.taskfile import TaskSpec, load_task, run_spec
 
 __all__ = ["FAST_DURATION", "report_markdown", "run_cli", "run_file"]
@@ -52,6 +52,9 @@ def run_file(task: str | Path, out: Path, *, fast: bool = False, progress: bool 
     else:
         files.append(_plain_replay(run, out / "replay.html"))
     metrics = _metrics(spec, run.metrics.as_dict(), duration, integrator, fast)
+    metrics["events"] = run_events(run)
+    if run.prediction is not None:
+        metrics["prediction"] = run.prediction._asdict()
     metrics["wall_time"] = {"simulation": run.metrics.wall_time, "total": time.perf_counter() - start}
     metrics["files"] = sorted([*(p.name for p in files), "metrics.json", "report.md"])
     (out / "report.md").write_text(report_markdown(json_clean(metrics)), encoding="utf-8")
@@ -98,6 +101,10 @@ def report_markdown(metrics: dict[str, Any]) -> str:
         "|---|---|",
     ]
     lines += [f"| {k} | {'-' if v is None else v} |" for k, v in m.items()]
+    reason = metrics.get("prediction", {}).get("reason")
+    if reason:
+        lines += ["", f"No contact force prediction: {reason}."]
+    lines += events_markdown({metrics["controller"]["kind"]: metrics.get("events", {})})
     wt = metrics.get("wall_time", {})
     lines += ["", f"Wall time: {wt.get('total', float('nan')):.1f} s in all.", ""]
     return "\n".join(lines)

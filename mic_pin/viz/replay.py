@@ -203,7 +203,7 @@ def replay_html(
     arrows: ArrowSeries | None = None,
     arrow_scale: float = 0.01,
     fps: float = 30.0,
-    visual: bool = True,
+    visual: bool = False,
     obstacles: Sequence[ObstacleSpec] = (),
     wall_size: tuple[float, float] = (1.0, 1.0),
     camera: tuple[np.ndarray, np.ndarray] | None = None,
@@ -218,10 +218,10 @@ def replay_html(
     ``window.micPinReplay`` (``duration``, ``fps``, ``robots``, ...). The clip lasts exactly the recorded
     duration ``times[-1] - times[0]``; keyframes are the recorded samples nearest to a ``fps`` grid.
 
-    Size: with ``visual=True`` Panda arms are drawn from their detailed DAE meshes (large pages, slow to open);
-    ``visual=False`` draws the collision STL meshes (an order of magnitude smaller; measured sizes in
-    benchmarks/README.md) and is the recommended choice for the demo, CI artefacts and notebooks. The planar arms
-    are primitives either way.
+    Size: by default (``visual=False``) the arms are drawn from their collision meshes (STL for the Pandas and
+    URs; a URDF without ``<collision>`` elements falls back to its visual geometry), an order of magnitude smaller
+    than ``visual=True``'s detailed DAE meshes (measured sizes in benchmarks/README.md). The planar arms are
+    primitives either way.
 
     Args:
         robots: The arms (loaded with geometry).
@@ -236,7 +236,8 @@ def replay_html(
             "contact" are red, "wrist" blue, others orange.
         arrow_scale: Arrow length per newton [m/N].
         fps: Keyframes per second of the animation [1/s].
-        visual: Visual meshes (True) or collision meshes (False) for the arms.
+        visual: Visual meshes (True) or collision meshes (False, default; the visual ones for an arm without
+            collision geometry) for the arms.
         obstacles: Fixed solids, ``(placement, Box | Cylinder)`` in the world frame.
         wall_size: (width, height) [m] of walls given without a size.
         camera: (position, target) in the world frame [m]; by default the run's bounding box is framed.

@@ -251,8 +251,9 @@ class MeshcatScene:
             a :class:`~mic_pin.core.payload.Box` or :class:`~mic_pin.core.payload.Cylinder` (axis along local z).
         wall_size: (width, height) [m] of walls given without a size.
         arrows: Names of the force arrows to create (or name -> :class:`Arrow` for custom looks).
-        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, a large page)
-            or, when False, from their collision models (Panda: STL meshes, an order of magnitude smaller).
+        visual: Draw the arms from their visual models (Panda: detailed DAE meshes, a large page) or, when
+            False, from their collision models (Panda: STL meshes, an order of magnitude smaller); an arm whose
+            chosen model has no geometry (a URDF without ``<collision>`` elements) is drawn from the other one.
         colors: One RGBA per arm overriding the model colours (None: the URDF's visual colours; collision meshes
             and visual models without any material get :data:`PALETTE` colours, one per arm).
         viewer: A ``meshcat.Visualizer`` to draw into (e.g. a live one, ``meshcat.Visualizer()``); by default an
@@ -304,10 +305,13 @@ class MeshcatScene:
         self._viz: list[Any] = []
         self._node_paths: list[list[Any]] = []
         for i, robot in enumerate(self.robots):
-            geom = robot.visual_model if self.visual else robot.collision_model
+            src, geom = robot, robot.visual_model if self.visual else robot.collision_model
             if geom is None:
-                loaded = with_geometry(robot)
-                geom = loaded.visual_model if self.visual else loaded.collision_model
+                src = with_geometry(robot)
+                geom = src.visual_model if self.visual else src.collision_model
+            if geom is not None and geom.ngeoms == 0:  # e.g. a URDF without <collision>: draw the other model
+                other = src.collision_model if self.visual else src.visual_model
+                geom = other if other is not None and other.ngeoms else geom
             if geom is None:
                 kind = "visual" if self.visual else "collision"
                 raise InvalidInputError(
