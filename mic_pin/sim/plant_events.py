@@ -97,7 +97,7 @@ class PlantWatch:
         return RunEvent(
             t,
             "joint_limit",
-            f"arm {arm} joint {tb.name[i]} at {x:.4g} reached its {side} limit {lim:.4g}",
+            f"arm {arm} joint {tb.name[i]} at {x:.6g} reached its {side} limit {lim:.6g}",
             arm=arm,
             value=x,
         )
@@ -109,7 +109,7 @@ class PlantWatch:
         return RunEvent(
             t,
             "velocity_limit",
-            f"arm {arm} joint {tb.name[i]} speed {abs(xd):.4g} beyond its limit {tb.velocity[i]:.4g}",
+            f"arm {arm} joint {tb.name[i]} speed {abs(xd):.6g} beyond its limit {tb.velocity[i]:.6g}",
             arm=arm,
             value=xd,
         )
