@@ -18,7 +18,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import load_robot
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
 from mic_pin.scenarios.scenes import two_panda_box_scene
-from mic_pin.sim import JointLaw, Scene, Simulator, State, solve_grasp_configuration
+from mic_pin.sim import JointLaw, Scene, Simulator, State, Wall, solve_grasp_configuration
 from mic_pin.sim.limits import JointTorques
 
 L = 0.5  # rod length [m]
@@ -189,3 +189,37 @@ def test_joint_law_rejects_non_positive_settings() -> None:
 def test_simulator_rejects_a_joint_law_of_the_wrong_type(tmp_path: Path) -> None:
     with pytest.raises(InvalidInputError, match="JointLaw"):
         Simulator(_rod_scene(_urdf(tmp_path)), joint_law="on")  # type: ignore[arg-type]
+
+
+class Flipping:
+    """±0.1 N m, the sign flipping at every call and not on reset: its warm start cannot converge."""
+
+    calls = 0
+
+    def reset(self) -> None:
+        """Does not forget the call count (on purpose)."""
+
+    def compute(self, m: Measurement) -> ControlOutput:
+        """The flipping torque."""
+        Flipping.calls += 1
+        return ControlOutput(tau=[np.array([0.1 if Flipping.calls % 2 else -0.1])])
+
+
+def test_unconverged_warm_start_is_an_event(tmp_path: Path) -> None:
+    sim = Simulator(_rod_scene(_urdf(tmp_path)), dt=1e-3, integrator="rk4")
+    res = sim.run(Flipping(), 0.002, _state(0.0, 0.0), warm_start=True)
+    ws = res.metadata["simulation"]["warm_start"]
+    assert ws["iterations"] == 100 and ws["converged"] is False
+    ev = [e for e in res.events if e.kind == "warm_start_not_converged"]
+    assert len(ev) == 1 and ev[0].time == 0.0 and ev[0].value == pytest.approx(0.2)
+
+
+def test_a_box_bouncing_off_a_wall_loses_contact_once() -> None:
+    """A free box thrown at a stiff wall (no arms, no gravity) touches it and leaves: one contact_lost event."""
+    box = Payload.box(1.0, np.array([0.2, 0.2, 0.2]))
+    scene = Scene(arms=[], payload=box, grasps=[], walls=[Wall.at_x(0.2, stiffness=1e5)], gravity=np.zeros(3))
+    state = State(q=[], v=[], object_pose=pin.SE3.Identity(), object_twist=np.array([1.0, 0, 0, 0, 0, 0]))
+    res = Simulator(scene, dt=1e-4, control_period=1e-3, integrator="rk4").run(None, 0.3, state)
+    assert res["object_twist"][-1, 0] < -0.9  # it came back
+    ev = [e for e in res.events if e.kind == "contact_lost"]
+    assert len(ev) == 1 and 0.1 < ev[0].time < 0.2

@@ -333,7 +333,11 @@ def _arm_load(
     pin.framesForwardKinematics(model, data, q)
     J = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     names = [str(model.names[j]) for j in range(1, model.njoints) for _ in range(model.nvs[j])]
-    for tau, severity, what in ((g, "error", "its own links"), (g + J.T @ w, "warning", "its links and its share")):
+    cases: list[tuple[np.ndarray, Severity, str]] = [
+        (g, "error", "its own links"),
+        (g + J.T @ w, "warning", "its links and its share"),
+    ]
+    for tau, severity, what in cases:
         ratio = np.abs(tau) / limit
         j = int(np.argmax(ratio))
         if ratio[j] > 1.0:
@@ -343,7 +347,7 @@ def _arm_load(
             return [
                 SceneIssue(
                     "torque_cannot_hold",
-                    severity,  # type: ignore[arg-type]
+                    severity,
                     f"arm {i} joint {names[j]} needs {abs(tau[j]):.3g} N m to hold {what} at t = 0{share}, its limit "
                     f"is {limit[j]:.3g} N m: raise the limit or change the configuration",
                     arm=i,

@@ -8,11 +8,14 @@ when a condition starts (not while it lasts; it must end before it is reported a
   :mod:`mic_pin.sim.limits`);
 - ``velocity_limit``: a joint's speed exceeds its URDF velocity limit (reported, not enforced);
 - ``contact_lost``: a wall that was touching the object at the previous tick no longer is.
+
+:func:`warm_start_event` makes the ``warm_start_not_converged`` event of :meth:`mic_pin.sim.Simulator.run`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,7 +23,10 @@ from mic_pin.core.events import RunEvent
 from mic_pin.sim.forces import Interaction
 from mic_pin.sim.limits import JointTable
 
-__all__ = ["PlantWatch"]
+if TYPE_CHECKING:
+    from mic_pin.core.robots import Robot
+
+__all__ = ["PlantWatch", "warm_start_event"]
 
 
 class PlantWatch:
@@ -51,6 +57,14 @@ class PlantWatch:
         self._tl, self._vl = self._tlim.tolist(), self._vmax.tolist()
         self._bounds = list(zip(self._lo.tolist(), self._up.tolist()))
         self.reset()
+
+    @classmethod
+    def of(cls, table: JointTable, torque_limits: np.ndarray, robots: Sequence[Robot]) -> PlantWatch:
+        """The watch of a scene's arms (``robots`` in order; their joints' torques stacked as the actuators')."""
+        arm = [i for i, r in enumerate(robots) for _ in range(r.nv)]
+        models = [r.model for r in robots]
+        names = [str(m.names[j]) for m in models for j in range(1, m.njoints) for _ in range(m.nvs[j])]
+        return cls(table, torque_limits, np.array(arm, dtype=int), names)
 
     def reset(self) -> None:
         """Forget the conditions (start of a run)."""
@@ -113,6 +127,17 @@ class PlantWatch:
             arm=arm,
             value=xd,
         )
+
+
+def warm_start_event(t: float, iterations: int, last_change: float) -> RunEvent:
+    """The event of a warm start that stopped at its iteration cap (``last_change`` [N m])."""
+    return RunEvent(
+        t,
+        "warm_start_not_converged",
+        f"the warm start stopped after {iterations} iterations with a last change of {last_change:.3g} N m: "
+        "the first ticks start from an unconverged torque",
+        value=float(last_change),
+    )
 
 
 def _index(idx: np.ndarray) -> slice | np.ndarray:

@@ -43,7 +43,7 @@ from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, rk2_ste
 from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
-from mic_pin.sim.plant_events import PlantWatch
+from mic_pin.sim.plant_events import PlantWatch, warm_start_event
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
@@ -196,17 +196,7 @@ class Simulator:
         self.joint_law = JointLaw() if joint_law is None else joint_law
         joints = JointTorques(self.plant, self.joint_law, self.dt)
         self.forces = InteractionModel(self.plant, scene, joints)
-        self.watch = PlantWatch(
-            joints.table,
-            self.actuators.limit,
-            np.concatenate([np.full(r.nv, i) for i, r in enumerate(scene.robots)] or [np.zeros(0)]),
-            [
-                str(r.model.names[j])
-                for r in scene.robots
-                for j in range(1, r.model.njoints)
-                for _ in range(r.model.nvs[j])
-            ],
-        )
+        self.watch = PlantWatch.of(joints.table, self.actuators.limit, scene.robots)
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
@@ -461,7 +451,7 @@ class Simulator:
             if warm_start:
                 meta["simulation"]["warm_start"] = ws = self._warm_start(controller)
                 if not ws["converged"]:
-                    prog.events.append(_not_converged(t0, ws))
+                    prog.events.append(warm_start_event(t0, int(ws["iterations"]), ws["last_change"]))
                 meta["initial_state"] = self._make_state(self._q, self._v, t0).as_dict()
                 prog.cmd = self._cmd
             q, v, cmd = self._ticks(controller, rec, n_ticks, t0, prog, bar)
@@ -619,17 +609,6 @@ class Simulator:
             "versions": library_versions(),
             "wrench_convention": "wrench (f, n) the EE applies on the object, world-aligned at the EE origin",
         }
-
-
-def _not_converged(t: float, ws: dict[str, Any]) -> RunEvent:
-    """The event of a warm start that stopped at its iteration cap."""
-    return RunEvent(
-        t,
-        "warm_start_not_converged",
-        f"the warm start stopped after {ws['iterations']} iterations with a last change of "
-        f"{ws['last_change']:.3g} N m: the first ticks start from an unconverged torque",
-        value=float(ws["last_change"]),
-    )
 
 
 def _progress_bar(n_ticks: int) -> tqdm:
