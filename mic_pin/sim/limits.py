@@ -189,6 +189,9 @@ class JointTorques:
         self.active = self._has_limits or self._has_friction
         self._lqs, self._lvs, self._fvs = _as_slice(self._lq), _as_slice(self._lv), _as_slice(self._fv)
         self._bounds = list(zip(self._lo.tolist(), self._up.tolist()))
+        self._kl, self._bl, self._lvl = self._k.tolist(), self._b.tolist(), self._lv.tolist()
+        self._d_full = np.zeros(plant.model.nv)  # viscous damping over the whole velocity vector: one product
+        self._d_full[self._fv] = self._d
 
     def stiffness(self) -> np.ndarray:
         """k_j of the limited joints [N m/rad] (in the order of the table's joints with a finite limit)."""
@@ -198,22 +201,19 @@ class JointTorques:
         """``base`` + the limit and friction torques at (q, v) (``base`` itself, unmodified, when none acts)."""
         out = base
         if self._has_limits:
-            x = q[self._lqs]
-            if _beyond(x.tolist(), self._bounds):
-                xd = v[self._lvs]
-                over, under = x > self._up, x < self._lo
-                tau = np.where(over, -np.maximum(0.0, self._k * (x - self._up) + self._b * xd), 0.0)
-                tau += np.where(under, np.maximum(0.0, self._k * (self._lo - x) - self._b * xd), 0.0)
+            x = q[self._lqs].tolist()
+            if _beyond(x, self._bounds):  # the law on the few joints beyond a limit, in Python floats
                 out = out.copy()
-                out[self._lvs] += tau
+                for xj, (lo, up), k, b, iv in zip(x, self._bounds, self._kl, self._bl, self._lvl):
+                    if xj > up:
+                        out[iv] -= max(0.0, k * (xj - up) + b * float(v[iv]))
+                    elif xj < lo:
+                        out[iv] += max(0.0, k * (lo - xj) - b * float(v[iv]))
         if self._has_friction:
-            xd = v[self._fvs]
-            tau = self._d * xd
+            out = out - self._d_full * v  # a new array: ``base`` is not modified
             if self._coulomb:
-                tau += self._f * xd / np.sqrt(xd * xd + self._eps2)
-            if out is base:
-                out = out.copy()
-            out[self._fvs] -= tau
+                xd = v[self._fvs]
+                out[self._fvs] -= self._f * xd / np.sqrt(xd * xd + self._eps2)
         return out
 
 
