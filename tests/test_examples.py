@@ -41,5 +41,7 @@ def test_five_arm_example_is_short_solved_by_ik_and_tracks_with_mic() -> None:
         target = task.initial_state.object_pose * g.placement
         assert np.linalg.norm(pin.log6(target.inverse() * d.oMf[robot.ee_frame_id]).vector) < 1e-8
     run = run_task(task, "mic", duration=0.3, integrator="euler")
-    assert run.metrics.completed and run.metrics.object_error_rms < 1e-4
+    # The plant applies the URDFs' joint damping and friction (the xArm7 declares 10 N m s/rad and 1 N m) that no
+    # controller models: millimetre tracking, not the micrometres of a frictionless plant.
+    assert run.metrics.completed and run.metrics.object_error_rms < 3e-3
     assert [a.task for a in run.controller.arms] == ["full"] * 5  # type: ignore[union-attr]
