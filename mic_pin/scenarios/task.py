@@ -34,10 +34,12 @@ from mic_pin.validation import as_positive
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
     from mic_pin.core.estimation import ContactForceEstimator
+    from mic_pin.mujoco import MujocoSimulator
     from mic_pin.sim import Integrator, Scene, SimResult, Simulator, State, Wall
 
 __all__ = [
     "CONTROLLER_KINDS",
+    "PLANTS",
     "ControllerKind",
     "CooperativeTask",
     "TaskRun",
@@ -47,6 +49,8 @@ __all__ = [
 
 ControllerKind = Literal["mic", "oic", "impedance"]
 CONTROLLER_KINDS: tuple[str, ...] = ("mic", "oic", "impedance")
+#: The plants :func:`run_task` can simulate on: mic-pin's own (Pinocchio) and MuJoCo's (``mic-pin[mujoco]``).
+PLANTS: tuple[str, ...] = ("pinocchio", "mujoco")
 
 
 def default_gains() -> ImpedanceGains:
@@ -254,6 +258,7 @@ def run_task(
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
     simulator_options: dict[str, Any] | None = None,
+    plant: str = "pinocchio",
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -277,7 +282,11 @@ def run_task(
         label: Name of the run (default: the kind, with the mass factor when not 1).
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
-        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
+        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``), or
+            :class:`mic_pin.mujoco.MujocoSimulator` ones with ``plant="mujoco"``.
+        plant: ``"pinocchio"`` (mic-pin's plant, :class:`mic_pin.sim.Simulator`) or ``"mujoco"``
+            (:class:`mic_pin.mujoco.MujocoSimulator`: the same scene, timing and series on MuJoCo; needs the
+            ``mujoco`` extra).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
 
     Raises:
@@ -290,7 +299,16 @@ def run_task(
     else:
         ctl, kind = controller, getattr(controller, "name", None)
         name = label or type(controller).__name__
-    sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
+    if plant not in PLANTS:
+        raise InvalidInputError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}", name="plant", value=plant)
+    if plant == "mujoco":
+        from mic_pin.mujoco import MujocoSimulator
+
+        sim: Simulator | MujocoSimulator = MujocoSimulator(
+            task.scene, dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {})
+        )
+    else:
+        sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
     run_for = task.duration if duration is None else as_positive(duration, "duration")
     start = time.perf_counter()
     err: str | None = None

@@ -1,0 +1,421 @@
+r"""The MuJoCo plant: a mic-pin scene simulated by MuJoCo, driven by any mic-pin controller, recorded as a SimResult.
+
+:class:`MujocoSimulator` has the interface of :class:`mic_pin.sim.Simulator` (``reset``, ``run(controller,
+duration, state, warm_start=...)``, ``state``, ``step``) and the same timing:
+
+- the controller runs every ``control_period`` (an integer multiple of the physics step ``dt``) and its command is
+  held (zero-order hold) over the physics steps in between, passed at every step through mic-pin's actuator model
+  (:class:`mic_pin.sim.ActuatorBank`: optional filter, saturation);
+- at each tick the sensors read the state *before* the new command acts: the wrist wrenches are the grasp
+  constraints' forces at the current state under the torque applied just before the tick (``mj_forward`` at the
+  tick under that torque);
+- the warm start (``warm_start=True``, the default of :func:`mic_pin.scenarios.run_task`) is mic-pin's: the
+  command τ₀ the controller returns on the initial measurement taken under τ₀ (a fixed point, iterated) is held
+  before t = 0.
+
+Forces: the arm torques, and mic-pin's compliant-grasp springs and penalty walls
+(:class:`mic_pin.sim.forces.InteractionModel`, evaluated on Pinocchio's coordinates of MuJoCo's state) enter as
+``qfrc_applied``, recomputed at every physics step and held over it (MuJoCo's RK4 stages see the value of the step's
+start, where mic-pin's RK4 re-evaluates the penalty at every stage: the two differ by O(dt) while a contact
+changes, not at rest against a wall). MuJoCo's own contacts are disabled.
+
+Wrist wrenches (the wrench arm i's EE applies **on the object, world-aligned at the EE origin**): MuJoCo's
+generalised constraint force of grasp i alone, :math:`\tau_i = J_i^T \lambda_i` (the rows of its equality in
+``efc_force``, ``mj_mulJacTVec``), read on the object's free joint: its translational entries are the world force
+f at the body origin (the CoM G), its rotational ones the moment about G in object axes n_o, so
+
+.. math:: n_G = R\, n_o, \qquad n_E = n_G + (p_G - p_E) \times f .
+
+This is independent of how MuJoCo scales a weld's rotational rows (``torquescale``): only J_iᵀ λ_i is used.
+The object twist is the free joint's (ṗ_G, R ω_o), the pose its (p_G, quaternion (w, x, y, z) -> R); the recorded
+series are those of :class:`mic_pin.sim.Simulator` (``object_quaternion`` in Pinocchio's (x, y, z, w)).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from mic_pin.core.control import Controller, ControlOutput, Measurement
+from mic_pin.core.events import RunEvent
+from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, SimulationError
+from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model
+from mic_pin.sim.actuators import ActuatorBank
+from mic_pin.sim.command import CommandCheck, controller_failure
+from mic_pin.sim.forces import Interaction, InteractionModel
+from mic_pin.sim.measurement import MeasurementModel
+from mic_pin.sim.recorder import Recorder
+from mic_pin.sim.result import SimResult, library_versions
+from mic_pin.sim.scene import Scene
+from mic_pin.sim.sensors import SensorNoise, Sensors
+from mic_pin.sim.settings import substeps_of
+from mic_pin.sim.state import State, state_of, state_vectors
+from mic_pin.validation import as_positive, as_vector
+
+__all__ = ["MujocoSimulator", "WristReading"]
+
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+
+
+@dataclass
+class WristReading:
+    """The grasp constraints at one state: wrenches on the object and residuals.
+
+    Attributes:
+        wrenches: Per constrained arm, the wrench (f, n) its EE applies on the object, world-aligned at the EE
+            origin [N, N m].
+        residual_position: Largest grasp position residual |p_grasp - p_EE| [m].
+        residual_rotation: Largest rigid-grasp rotation residual |log3(R_graspᵀ R_EE)| [rad].
+    """
+
+    wrenches: dict[int, np.ndarray] = field(default_factory=dict)
+    residual_position: float = 0.0
+    residual_rotation: float = 0.0
+
+
+class _Zero:
+    """Zero torque (a passive run)."""
+
+    def __init__(self, nv: list[int]) -> None:
+        self._tau = [np.zeros(n) for n in nv]
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Zero torques."""
+        return ControlOutput(tau=[t.copy() for t in self._tau])
+
+
+class MujocoSimulator:
+    """A :class:`~mic_pin.sim.Scene` simulated by MuJoCo, with the interface and timing of mic-pin's Simulator.
+
+    Args:
+        scene: The scene (3-D; rigid, pivot and compliant grasps; walls).
+        dt: Physics step [s] (MuJoCo's timestep).
+        control_period: Controller period [s], an integer multiple of ``dt`` (default: ``dt``).
+        integrator: ``"euler"`` (semi-implicit), ``"rk4"``, ``"implicit"`` or ``"implicitfast"`` (MuJoCo's);
+            mic-pin's ``"rk2"`` has no MuJoCo counterpart.
+        weld: The grasp constraints' solref / solimp (:class:`~mic_pin.mujoco.model.WeldSettings`).
+        noise: Sensor noise (None: perfect sensors), as mic-pin's plant.
+        constraint_tolerance: Largest grasp residual (position [m], rotation [rad]) before the run stops with
+            :class:`~mic_pin.exceptions.ConstraintViolationError`.
+        max_speed: Largest norm of Pinocchio's combined velocity [m/s, rad/s] before the run stops with
+            :class:`~mic_pin.exceptions.DivergenceError`.
+        record_energy: Also record ``energy`` (kinetic + gravity + springs + walls [J], on the Pinocchio model).
+
+    Raises:
+        NotPositiveError: non-positive ``dt``, ``control_period`` or tolerances.
+        InvalidInputError: ``control_period`` not a multiple of ``dt``; a scene or integrator MuJoCo's plant does
+            not support (:func:`~mic_pin.mujoco.model.build_mujoco_model`).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        dt: float = 1e-3,
+        control_period: float | None = None,
+        *,
+        integrator: str = "rk4",
+        weld: WeldSettings | None = None,
+        noise: SensorNoise | None = None,
+        constraint_tolerance: float = 1e-3,
+        max_speed: float = 1e3,
+        record_energy: bool = False,
+    ) -> None:
+        if not isinstance(scene, Scene):
+            raise InvalidInputError("MujocoSimulator needs a mic_pin.sim.Scene", name="scene", value=scene)
+        self.scene = scene
+        self.dt = as_positive(dt, "dt")
+        self.control_period = self.dt if control_period is None else as_positive(control_period, "control_period")
+        self.substeps = substeps_of(self.dt, self.control_period)
+        self.integrator = integrator
+        self.weld = weld or WeldSettings()
+        self.mj: MujocoModel = build_mujoco_model(scene, self.dt, integrator, self.weld)
+        self.plant = self.mj.plant
+        self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
+        self.max_speed = as_positive(max_speed, "max_speed")
+        self.noise = noise or SensorNoise()
+        self.sensors = Sensors(self.noise)
+        self.record_energy = bool(record_energy)
+        self.actuators = ActuatorBank(
+            [scene.actuator(i) for i in range(scene.n_arms)],
+            [scene.torque_limits(i) for i in range(scene.n_arms)],
+            self.dt,
+        )
+        self.forces = InteractionModel(self.plant, scene)
+        self.measurements = MeasurementModel(self.plant, scene, self.sensors)
+        self._nv_arms = [a.nv for a in self.plant.arms]
+        self._n_tau = sum(self._nv_arms)
+        self._command = CommandCheck(self._nv_arms)
+        self._constrained = [i for i, e in enumerate(self.mj.equalities) if e is not None]
+        self._cmd = np.zeros(self._n_tau)
+        self._t = 0.0
+        self._residual = 0.0
+        self._state_set = False
+
+    # ------------------------------------------------------------------ state
+    def reset(self, state: State) -> None:
+        """Set the plant state (actuator filters at rest unless ``state.actuator`` is given)."""
+        q, v = state_vectors(self.plant, self.scene.plane_height, state)
+        mujoco.mj_resetData(self.mj.model, self.mj.data)
+        self.mj.set_state(q, v)
+        self._t = float(state.t)
+        self.mj.data.time = self._t
+        self._cmd = np.zeros(self._n_tau)
+        if state.actuator is not None:
+            a = np.asarray(state.actuator, dtype=float)
+            self.actuators.reset(a[0])
+            self.actuators.yd = a[1].copy()
+        else:
+            self.actuators.reset()
+        self.sensors.reset()
+        self._state_set = True
+
+    def state(self) -> State:
+        """The current plant state (a copy)."""
+        q, v = self.mj.get_state()
+        return state_of(self.plant, q, v, self._t, self.actuators.state())
+
+    # ------------------------------------------------------------------ dynamics
+    def _apply(self, q: np.ndarray, tau_pin: np.ndarray) -> None:
+        """Set ``qfrc_applied`` to Pinocchio's generalised force ``tau_pin`` at configuration ``q``."""
+        xyzw = q[self.plant.object_iq + 3 : self.plant.object_iq + 7]
+        R = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized().toRotationMatrix()
+        self.mj.data.qfrc_applied[:] = self.mj.force_to_mujoco(tau_pin, R)
+
+    def _full(self, applied: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.plant.model.nv)
+        out[: self._n_tau] = applied
+        return out
+
+    def wrist_reading(self) -> WristReading:
+        """The grasp constraints' wrenches on the object and residuals at the data's last ``mj_forward``."""
+        m, d, mj = self.mj.model, self.mj.data, self.mj
+        out = WristReading()
+        ob, ov = mj.object_body, mj.object_dof
+        R = d.xmat[ob].reshape(3, 3)
+        pG = d.xpos[ob]
+        rows_all = d.efc_type[: d.nefc] == _EQUALITY
+        vec = np.zeros(d.nefc)
+        res = np.zeros(m.nv)
+        for i in self._constrained:
+            e = mj.equalities[i]
+            rows = rows_all & (d.efc_id[: d.nefc] == e)
+            vec[:] = 0.0
+            vec[rows] = d.efc_force[: d.nefc][rows]
+            mujoco.mj_mulJacTVec(m, d, res, vec)
+            f = res[ov : ov + 3].copy()
+            pE = d.site_xpos[mj.ee_sites[i]]
+            n = R @ res[ov + 3 : ov + 6] + np.cross(pG - pE, f)
+            out.wrenches[i] = np.concatenate([f, n])
+            pg = d.site_xpos[mj.grasp_sites[i]]
+            out.residual_position = max(out.residual_position, float(np.linalg.norm(pg - pE)))
+            if self.scene.grasps[i].kind == "rigid":
+                Rg = d.site_xmat[mj.grasp_sites[i]].reshape(3, 3)
+                Re = d.site_xmat[mj.ee_sites[i]].reshape(3, 3)
+                out.residual_rotation = max(out.residual_rotation, float(np.linalg.norm(pin.log3(Rg.T @ Re))))
+        return out
+
+    def _forward(self, q: np.ndarray, tau_pin: np.ndarray) -> WristReading:
+        """``mj_forward`` at the data's state under Pinocchio's generalised force ``tau_pin``; the grasps' reading."""
+        self._apply(q, tau_pin)
+        mujoco.mj_forward(self.mj.model, self.mj.data)
+        return self.wrist_reading()
+
+    def _physics_step(self, cmd: np.ndarray) -> None:
+        """One MuJoCo step under the held command ``cmd`` (actuators, springs and walls at the step's start)."""
+        q, v = self.mj.get_state()
+        held = self._full(self.actuators.output(cmd))
+        self._apply(q, self.forces.generalized_force(q, v, held))
+        mujoco.mj_step(self.mj.model, self.mj.data)
+        self.actuators.advance(cmd)
+
+    def step(self, tau_cmd: np.ndarray | None = None, n: int = 1) -> None:
+        """Advance ``n`` physics steps under a held command (stacked over the arms) [N m]; no recording."""
+        cmd = self._cmd if tau_cmd is None else as_vector(tau_cmd, self._n_tau, "tau_cmd")
+        self._cmd = np.array(cmd, dtype=float)
+        for _ in range(int(n)):
+            self._physics_step(self._cmd)
+        self._t += int(n) * self.dt
+
+    def energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Total mechanical energy [J] at Pinocchio's (q, v): kinetic + gravity + springs + wall penalties."""
+        model, data = self.plant.model, self.plant.data
+        e = float(pin.computeKineticEnergy(model, data, q, v)) + float(pin.computePotentialEnergy(model, data, q))
+        pin.framesForwardKinematics(model, data, q)
+        return self.forces.stored_energy(e)
+
+    # ------------------------------------------------------------------ run
+    def run(
+        self,
+        controller: Controller | None,
+        duration: float,
+        state: State | None = None,
+        *,
+        progress: bool = False,
+        warm_start: bool = False,
+    ) -> SimResult:
+        """Simulate ``duration`` seconds under ``controller`` (None: zero torque), recording every control tick.
+
+        As :meth:`mic_pin.sim.Simulator.run` (the same arguments, series, warm start and errors; ``progress`` is
+        accepted and ignored).
+
+        Raises:
+            DivergenceError: non-finite state or a speed above ``max_speed`` (carries ``time``, ``last_state``,
+                the partial ``result``).
+            ConstraintViolationError: a grasp residual above ``constraint_tolerance`` (same attributes).
+            ControllerFailureError: the controller raised or returned an output the plant cannot apply.
+            InvalidInputError: no initial state or a controller without ``reset`` / ``compute``.
+        """
+        del progress
+        duration = as_positive(duration, "duration")
+        if controller is not None and not (
+            callable(getattr(controller, "compute", None)) and callable(getattr(controller, "reset", None))
+        ):
+            raise InvalidInputError(
+                f"controller must have reset() and compute(measurement), got {type(controller).__name__}",
+                name="controller",
+                value=controller,
+            )
+        if state is not None:
+            self.reset(state)
+        elif not self._state_set:
+            raise InvalidInputError("no initial state: pass state=... or call reset(state) first", name="state")
+        ctl: Controller = _Zero(self._nv_arms) if controller is None else controller
+        n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
+        rec = Recorder(n_ticks, self.plant, self.forces.contact_points.shape[0], self.record_energy)
+        meta = self._metadata(ctl, duration)
+        t0 = self._t
+        wall_start = _time.perf_counter()
+        events: list[RunEvent] = []
+        k_done = [0]
+        good = [self.state()]
+        try:
+            try:
+                ctl.reset()
+            except Exception as e:
+                raise controller_failure(e, t0, "reset") from e
+            if warm_start:
+                meta["simulation"]["warm_start"] = self._warm_start(ctl)
+                meta["initial_state"] = self.state().as_dict()
+            self._ticks(ctl, rec, n_ticks, t0, events, k_done, good)
+        except SimulationError as e:
+            meta.update(completed=False, error=f"{type(e).__name__}: {e}", stopped_at=e.time)
+            meta["wall_time"] = _time.perf_counter() - wall_start
+            e.result = SimResult(series=rec.series(k_done[0]), metadata=meta, events=events)
+            e.last_state = good[0]
+            raise
+        self._t = t0 + (n_ticks - 1) * self.control_period
+        meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
+        return SimResult(series=rec.series(n_ticks), metadata=meta, events=events)
+
+    def _tick_reading(self, q: np.ndarray, v: np.ndarray, frc: Interaction, t: float) -> dict[int, np.ndarray]:
+        """The true wrist wrenches at a tick under the torque applied before it; checks residual and speed."""
+        vv = float(v.dot(v))
+        if not (vv <= self.max_speed**2 and math.isfinite(float(q.dot(q)))):
+            raise DivergenceError(f"the state became non-finite or faster than max_speed = {self.max_speed:g}", time=t)
+        wrist = dict(frc.compliant)
+        reading = self._forward(q, self._full(self.actuators.output(self._cmd)) + frc.tau)
+        wrist.update(reading.wrenches)
+        tol = self.constraint_tolerance
+        if reading.residual_position > tol or reading.residual_rotation > tol:
+            raise ConstraintViolationError(
+                f"grasp residual {reading.residual_position:.3g} m / {reading.residual_rotation:.3g} rad exceeds "
+                f"constraint_tolerance = {tol:g}",
+                time=t,
+            )
+        self._residual = reading.residual_position
+        return wrist
+
+    def _ticks(
+        self,
+        ctl: Controller,
+        rec: Recorder,
+        n_ticks: int,
+        t0: float,
+        events: list[RunEvent],
+        k_done: list[int],
+        good: list[State],
+    ) -> None:
+        """The control ticks of :meth:`run` from the current state."""
+        for k in range(n_ticks):
+            k_done[0] = k
+            t = t0 + k * self.control_period
+            q, v = self.mj.get_state()
+            frc = self.forces.evaluate(q, v)
+            wrist = self._tick_reading(q, v, frc, t)
+            good[0] = state_of(self.plant, q, v, t, self.actuators.state())
+            meas = self.measurements.measure(t, q, v, frc, wrist)
+            try:
+                out = ctl.compute(meas)
+                cmd = self._command(out)
+                rec.diagnostics(k, out.diagnostics)
+                events.extend(out.events or [])
+            except Exception as exc:
+                raise controller_failure(exc, t, "compute") from exc
+            self._cmd = cmd
+            applied = self.actuators.output(cmd)
+            e = self.energy(q, v) if self.record_energy else 0.0
+            rec.record(k, t, q, v, cmd, applied, frc, wrist, meas.wrist_wrenches, e, self._residual)
+            if k == n_ticks - 1:
+                break
+            for _ in range(self.substeps):
+                self._physics_step(cmd)
+            self.mj.data.time = t + self.control_period
+
+    def _warm_start(self, ctl: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
+        """Hold τ₀ = controller(measurement under τ₀) before the start (:meth:`mic_pin.sim.Simulator.run`)."""
+        q, v = self.mj.get_state()
+        t = self._t
+        noise_state = self.sensors.rng.bit_generator.state
+        frc = self.forces.evaluate(q, v)
+        lim = self.actuators.limit
+        change = math.inf
+        it = 0
+        while it < max_iter and change > rtol * max(1.0, float(np.linalg.norm(self._cmd))):
+            it += 1
+            wrist = dict(frc.compliant)
+            wrist.update(self._forward(q, self._full(self.actuators.output(self._cmd)) + frc.tau).wrenches)
+            self.sensors.rng.bit_generator.state = noise_state
+            meas = self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)
+            try:
+                cmd = self._command(ctl.compute(meas))
+                ctl.reset()
+            except Exception as e:
+                raise controller_failure(e, t, "warm start: compute") from e
+            change = float(np.linalg.norm(cmd - self._cmd))
+            self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
+            self._cmd = np.array(cmd, dtype=float)
+        self.sensors.rng.bit_generator.state = noise_state
+        return {"iterations": it, "last_change": change}
+
+    def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
+        versions = library_versions()
+        versions["mujoco"] = str(mujoco.__version__)
+        return {
+            "scene": self.scene.describe(),
+            "simulation": {
+                "plant": "mujoco",
+                "dt": self.dt,
+                "control_period": self.control_period,
+                "substeps": self.substeps,
+                "integrator": self.integrator,
+                "weld": self.weld.as_dict(self.dt),
+                "constraint_tolerance": self.constraint_tolerance,
+                "max_speed": self.max_speed,
+                "noise": self.noise.as_dict(),
+                "duration": duration,
+                "warm_start": None,
+            },
+            "initial_state": self.state().as_dict(),
+            "controller": type(controller).__name__,
+            "versions": versions,
+            "wrench_convention": "wrench (f, n) the EE applies on the object, world-aligned at the EE origin",
+        }

@@ -1,0 +1,243 @@
+"""The MuJoCo plant (mic_pin.mujoco) against mic-pin's own on the two-Panda box task.
+
+Raw dynamics (mass matrix, bias forces, unconstrained accelerations, EE Jacobians and frames) agree to round-off;
+the wrist wrenches obey the object's Newton-Euler equation; closed-loop MIC runs agree within 1e-6 m on the object
+position over 2 s of free motion (both plants at 0.1 ms, RK4) and within 1 % on the steady wall force.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin.core.trajectory import PointToPoint
+from mic_pin.exceptions import InvalidInputError, NotPositiveError
+from mic_pin.mujoco import MujocoSimulator, WeldSettings, build_mujoco_model
+from mic_pin.scenarios import (
+    CooperativeTask,
+    TaskRun,
+    example2_scene,
+    run_task,
+    two_panda_box_scene,
+    two_panda_wall_task,
+)
+from mic_pin.scenarios.scenes import SceneSetup
+from mic_pin.sim import SimResult, State
+from mic_pin.sim.state import state_vectors
+
+
+@pytest.fixture(scope="module")
+def setup() -> SceneSetup:
+    return two_panda_box_scene()
+
+
+def _random_state(setup: SceneSetup, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random (q, v) of the combined model: arms moved off the grasp, the object turned and moving."""
+    mm = build_mujoco_model(setup.scene)
+    q, v = state_vectors(mm.plant, 0.0, setup.state)
+    q[:14] += rng.normal(scale=0.3, size=14)
+    quat = pin.Quaternion(rng.normal(size=4)).normalized()
+    q[17:21] = quat.coeffs()
+    v[:] = rng.normal(size=v.size)
+    return q, v
+
+
+def test_raw_dynamics_agree_to_round_off(setup: SceneSetup, rng: np.random.Generator) -> None:
+    mm = build_mujoco_model(setup.scene)
+    m, d = mm.model, mm.data
+    pm, pd = mm.plant.model, mm.plant.data
+    for _ in range(3):
+        q, v = _random_state(setup, rng)
+        mm.set_state(q, v)
+        d.eq_active[:] = 0  # unconstrained: the tree's own dynamics
+        mujoco.mj_forward(m, d)
+        M = pin.crba(pm, pd, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        M_mj = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M_mj)
+        # arms: the same coordinates; object: m I and the body inertia in both parametrisations
+        np.testing.assert_allclose(M_mj, M, rtol=0, atol=1e-13 * np.abs(M).max())
+        nle = pin.nonLinearEffects(pm, pd, q, v)
+        np.testing.assert_allclose(d.qfrc_bias[:14], nle[:14], rtol=0, atol=1e-13 * np.abs(nle).max())
+        a = pin.aba(pm, pd, q, v, np.zeros(pm.nv))
+        R = d.xmat[mm.object_body].reshape(3, 3)
+        # MuJoCo's free joint accelerates the CoM in world axes: p'' = R (v'_local + ω × v_local)
+        np.testing.assert_allclose(d.qacc[:14], a[:14], rtol=0, atol=1e-12 * np.abs(a).max())
+        np.testing.assert_allclose(d.qacc[14:17], R @ (a[14:17] + np.cross(v[17:20], v[14:17])), atol=1e-12)
+        np.testing.assert_allclose(d.qacc[17:20], a[17:20], atol=1e-12)
+        pin.computeJointJacobians(pm, pd, q)
+        pin.updateFramePlacements(pm, pd)
+        for i, arm in enumerate(mm.plant.arms):
+            J = pin.getFrameJacobian(pm, pd, arm.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, mm.ee_sites[i])
+            np.testing.assert_allclose(jp[:, :14], J[:3, :14], atol=1e-14)
+            np.testing.assert_allclose(jr[:, :14], J[3:, :14], atol=1e-14)
+            oMe = pd.oMf[arm.ee_frame_id]
+            np.testing.assert_allclose(d.site_xpos[mm.ee_sites[i]], oMe.translation, atol=1e-14)
+            np.testing.assert_allclose(d.site_xmat[mm.ee_sites[i]].reshape(3, 3), oMe.rotation, atol=1e-14)
+
+
+def test_state_conversion_quaternion_order_and_free_joint_velocity(setup: SceneSetup, rng: np.random.Generator) -> None:
+    mm = build_mujoco_model(setup.scene)
+    q, v = _random_state(setup, rng)
+    qpos, qvel = mm.to_mujoco(q, v)
+    x, y, z, w = q[17:21]
+    np.testing.assert_array_equal(qpos[17:21], [w, x, y, z])  # MuJoCo (w, x, y, z), Pinocchio (x, y, z, w)
+    mm.set_state(q, v)
+    mujoco.mj_kinematics(mm.model, mm.data)
+    oMo = pin.XYZQUATToSE3(q[14:21])
+    np.testing.assert_allclose(mm.data.xmat[mm.object_body].reshape(3, 3), oMo.rotation, atol=1e-15)
+    np.testing.assert_allclose(qvel[14:17], oMo.rotation @ v[14:17], atol=1e-15)  # CoM velocity, world axes
+    np.testing.assert_array_equal(qvel[17:20], v[17:20])  # angular velocity in object axes in both
+    q2, v2 = mm.from_mujoco(qpos, qvel)
+    np.testing.assert_allclose(q2, q, atol=1e-15)
+    np.testing.assert_allclose(v2, v, atol=1e-15)
+
+
+def test_wrist_wrenches_obey_the_objects_newton_euler(setup: SceneSetup, rng: np.random.Generator) -> None:
+    sim = MujocoSimulator(setup.scene, dt=1e-4)
+    sim.reset(setup.state)
+    sim.step(rng.normal(scale=2.0, size=14), n=20)  # moving, off the static solution
+    mm = sim.mj
+    mujoco.mj_forward(mm.model, mm.data)
+    reading = sim.wrist_reading()
+    d = mm.data
+    R = d.xmat[mm.object_body].reshape(3, 3)
+    p_G = d.xpos[mm.object_body]
+    f_sum, n_sum = np.zeros(3), np.zeros(3)
+    for i, W in reading.wrenches.items():
+        p_E = d.site_xpos[mm.ee_sites[i]]
+        f_sum += W[:3]
+        n_sum += W[3:] + np.cross(p_E - p_G, W[:3])  # moved from the EE origin to the CoM
+    payload = setup.scene.payload
+    I_w = R @ payload.inertia @ R.T
+    w = R @ d.qvel[17:20]
+    dw = R @ d.qacc[17:20]
+    np.testing.assert_allclose(f_sum + payload.mass * setup.scene.gravity, payload.mass * d.qacc[14:17], atol=1e-9)
+    np.testing.assert_allclose(n_sum, I_w @ dw + np.cross(w, I_w @ w), atol=1e-9)
+
+
+def _free_task(setup: SceneSetup, duration: float) -> CooperativeTask:
+    """MIC moves the box 5 cm forward, 3 cm sideways, 4 cm up and turns it 0.1 rad in 1 s: the wall stays 5 cm away."""
+    x0 = setup.state.object_pose
+    goal = pin.SE3(pin.utils.rotate("z", 0.1) @ x0.rotation, x0.translation + np.array([0.05, 0.03, 0.04]))
+    traj = PointToPoint(x0, goal, 1.0)
+    return CooperativeTask(
+        name="free", scene=setup.scene, initial_state=setup.state, trajectory=traj, duration=duration
+    )
+
+
+@pytest.fixture(scope="module")
+def free_runs(setup: SceneSetup) -> dict[str, TaskRun]:
+    task = _free_task(setup, 2.0)
+    return {p: run_task(task, "mic", dt=1e-4, control_period=1e-3, plant=p) for p in ("pinocchio", "mujoco")}
+
+
+@pytest.mark.slow
+def test_free_motion_agrees_within_a_micrometre(free_runs: dict[str, TaskRun]) -> None:
+    a, b = free_runs["pinocchio"].result, free_runs["mujoco"].result
+    assert np.abs(a["contact_force"]).max() == 0.0  # free motion: no wall contact
+    np.testing.assert_array_equal(a["t"], b["t"])
+    err = np.abs(a["object_position"] - b["object_position"]).max()
+    assert err < 1e-6
+    travel = np.abs(a["object_position"][-1] - a["object_position"][0]).max()
+    assert travel > 0.04  # the box did move
+    np.testing.assert_allclose(b["object_quaternion"], a["object_quaternion"], atol=1e-6)
+    for i in range(2):  # the weld's soft constraint: forces within 1e-4 of the weight-scale wrenches
+        np.testing.assert_allclose(b[f"wrist_wrench{i}"], a[f"wrist_wrench{i}"], atol=5e-3)
+
+
+@pytest.mark.slow
+def test_mujoco_run_has_the_series_and_metrics_of_mic_pins(free_runs: dict[str, TaskRun], tmp_path: Path) -> None:
+    a, b = free_runs["pinocchio"], free_runs["mujoco"]
+    assert set(b.result.keys()) == set(a.result.keys())
+    for k in a.result.keys():
+        assert b.result[k].shape == a.result[k].shape, k
+    assert b.metrics.completed and b.metrics.stable == a.metrics.stable
+    assert b.result.metadata["simulation"]["plant"] == "mujoco"
+    assert (
+        b.result.metadata["simulation"]["warm_start"]["iterations"]
+        == (a.result.metadata["simulation"]["warm_start"]["iterations"])
+    )
+    path = b.result.save(f"{tmp_path}/run.npz")
+    back = SimResult.load(path)
+    np.testing.assert_array_equal(back["object_position"], b.result["object_position"])
+
+
+@pytest.mark.slow
+def test_steady_wall_force_agrees_within_one_percent() -> None:
+    task = two_panda_wall_task()
+    runs = {p: run_task(task, "mic", dt=1e-3, plant=p) for p in ("pinocchio", "mujoco")}
+    fa = runs["pinocchio"].metrics.contact_force_steady
+    fb = runs["mujoco"].metrics.contact_force_steady
+    assert fa > 20.0  # pushing: k_p d = 32 N in series with the wall
+    assert abs(fb - fa) < 0.01 * fa
+
+
+def test_warm_start_removes_the_phantom_contact(setup: SceneSetup) -> None:
+    """Without a warm start the first tick sees the limp arms' wrenches, with it MIC's own (as mic-pin's plant)."""
+    task = _free_task(setup, 0.002)
+    first = {}
+    for warm in (False, True):
+        for plant in ("pinocchio", "mujoco"):
+            run = run_task(task, "mic", dt=1e-3, plant=plant, warm_start=warm)
+            first[plant, warm] = run.result["wrist_wrench0"][0]
+    np.testing.assert_allclose(first["mujoco", True], first["pinocchio", True], atol=2e-3)
+    # limp arms pull hard on the welds at t = 0, before MuJoCo's soft constraint has built its residual: 1 %
+    limp = np.linalg.norm(first["pinocchio", False])
+    assert np.linalg.norm(first["mujoco", False] - first["pinocchio", False]) < 0.01 * limp
+    # with MIC holding the box, each hand carries half its weight (mass 1 kg): f_z = 4.905 N
+    assert first["pinocchio", True][2] == pytest.approx(0.5 * 9.81, abs=1e-3)
+    assert first["mujoco", True][2] == pytest.approx(0.5 * 9.81, abs=1e-3)
+    assert abs(first["mujoco", False][2] - 0.5 * 9.81) > 0.5
+
+
+def test_zero_torque_run_and_state(setup: SceneSetup) -> None:
+    sim = MujocoSimulator(setup.scene, dt=1e-3)
+    res = sim.run(None, 0.01, setup.state)
+    assert res["object_position"].shape == (11, 3)
+    assert res["object_position"][-1, 2] < res["object_position"][0, 2]  # limp arms: the box sinks
+    st = sim.state()
+    assert isinstance(st, State)
+    np.testing.assert_allclose(st.object_pose.translation, res["object_position"][-1], atol=1e-12)
+
+
+def test_unknown_plant_is_refused(setup: SceneSetup) -> None:
+    with pytest.raises(InvalidInputError, match="unknown plant 'bullet'"):
+        run_task(_free_task(setup, 0.01), "mic", plant="bullet")
+
+
+def test_planar_scene_is_refused() -> None:
+    with pytest.raises(InvalidInputError, match="3-D scenes only"):
+        MujocoSimulator(example2_scene().scene)
+
+
+def test_rk2_has_no_mujoco_counterpart(setup: SceneSetup) -> None:
+    with pytest.raises(InvalidInputError, match="unknown MuJoCo integrator 'rk2'"):
+        MujocoSimulator(setup.scene, integrator="rk2")
+
+
+def test_weld_impedance_outside_mujocos_range_is_refused() -> None:
+    with pytest.raises(InvalidInputError, match="impedance"):
+        WeldSettings(impedance=1.0)
+
+
+def test_weld_time_constant_must_be_positive() -> None:
+    with pytest.raises(NotPositiveError):
+        WeldSettings(timeconst=0.0)
+
+
+def test_run_needs_an_initial_state(setup: SceneSetup) -> None:
+    with pytest.raises(InvalidInputError, match="no initial state"):
+        MujocoSimulator(setup.scene).run(None, 0.01)
+
+
+def test_weld_settings_reach_the_model(setup: SceneSetup) -> None:
+    mm = build_mujoco_model(setup.scene, dt=2e-4, weld=WeldSettings(dampratio=0.7))
+    np.testing.assert_allclose(mm.model.eq_solref, [[4e-4, 0.7]] * 2)
+    np.testing.assert_allclose(mm.model.eq_solimp[:, :2], 0.9999)
