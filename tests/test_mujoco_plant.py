@@ -2,11 +2,13 @@
 
 Raw dynamics (mass matrix, bias forces, unconstrained accelerations, EE Jacobians and frames) agree to round-off;
 the wrist wrenches obey the object's Newton-Euler equation; closed-loop MIC runs agree within 1e-6 m on the object
-position over 2 s of free motion (both plants at 0.1 ms, RK4) and within 1 % on the steady wall force.
+position in free motion (both plants at 0.1 ms, RK4; 1 s by default, 2 s with ``MIC_PIN_MUJOCO_LONG=1``) and within
+1 % on the steady wall force.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import mujoco
@@ -28,6 +30,7 @@ from mic_pin.scenarios import (
 from mic_pin.scenarios.scenes import SceneSetup
 from mic_pin.sim import SimResult, State
 from mic_pin.sim.state import state_vectors
+from mic_pin.viz import replay_from_result
 
 
 @pytest.fixture(scope="module")
@@ -132,9 +135,13 @@ def _free_task(setup: SceneSetup, duration: float) -> CooperativeTask:
     )
 
 
+#: Free-motion run length [s]: the 1 s move by default, ``MIC_PIN_MUJOCO_LONG=1`` for the full 2 s (move + hold).
+FREE_DURATION = 2.0 if os.environ.get("MIC_PIN_MUJOCO_LONG", "") not in ("", "0") else 1.0
+
+
 @pytest.fixture(scope="module")
 def free_runs(setup: SceneSetup) -> dict[str, TaskRun]:
-    task = _free_task(setup, 2.0)
+    task = _free_task(setup, FREE_DURATION)
     return {p: run_task(task, "mic", dt=1e-4, control_period=1e-3, plant=p) for p in ("pinocchio", "mujoco")}
 
 
@@ -164,19 +171,80 @@ def test_mujoco_run_has_the_series_and_metrics_of_mic_pins(free_runs: dict[str, 
         b.result.metadata["simulation"]["warm_start"]["iterations"]
         == (a.result.metadata["simulation"]["warm_start"]["iterations"])
     )
-    path = b.result.save(f"{tmp_path}/run.npz")
+    path = b.result.save(tmp_path / "run.npz")
     back = SimResult.load(path)
     np.testing.assert_array_equal(back["object_position"], b.result["object_position"])
+    scene = b.task.scene
+    page = replay_from_result(b.result, scene.robots, scene.payload, tmp_path / "replay.html", visual=False, fps=10)
+    assert page.stat().st_size > 0
 
 
 @pytest.mark.slow
-def test_steady_wall_force_agrees_within_one_percent() -> None:
+def test_wall_push_agrees_steady_force_and_impact() -> None:
+    """The shipped wall task at 1 ms: steady force within 1 % with either interaction mode; with the walls evaluated
+    at every RK4 stage (the default, as mic-pin's plant) the whole run, impact included, within 2e-6 m."""
     task = two_panda_wall_task()
-    runs = {p: run_task(task, "mic", dt=1e-3, plant=p) for p in ("pinocchio", "mujoco")}
-    fa = runs["pinocchio"].metrics.contact_force_steady
-    fb = runs["mujoco"].metrics.contact_force_steady
+    ref = run_task(task, "mic", dt=1e-3)
+    runs = {
+        mode: run_task(task, "mic", dt=1e-3, plant="mujoco", simulator_options={"interaction": mode})
+        for mode in ("stage", "step")
+    }
+    fa = ref.metrics.contact_force_steady
     assert fa > 20.0  # pushing: k_p d = 32 N in series with the wall
-    assert abs(fb - fa) < 0.01 * fa
+    for run in runs.values():
+        assert abs(run.metrics.contact_force_steady - fa) < 0.01 * fa
+    a, b = ref.result, runs["stage"].result
+    assert np.abs(a["object_position"] - b["object_position"]).max() < 2e-6
+    peak = np.abs(a["contact_force"][:, 0]).max()
+    assert peak > 100.0  # the impact
+    assert abs(np.abs(b["contact_force"][:, 0]).max() - peak) < 1e-3 * peak
+
+
+def test_staged_walls_follow_each_simulators_own_data() -> None:
+    """The one process-wide passive callback serves every simulator: interleaved steps equal a lone run's."""
+    setup = two_panda_box_scene(wall_gap=-0.002)  # the box starts 2 mm inside the wall: the penalty pushes it back
+    lone = MujocoSimulator(setup.scene, dt=1e-3)
+    lone.reset(setup.state)
+    lone.step(n=10)
+    a, b = MujocoSimulator(setup.scene, dt=1e-3), MujocoSimulator(setup.scene, dt=1e-3, interaction="step")
+    a.reset(setup.state)
+    b.reset(setup.state)
+    for _ in range(10):
+        a.step()
+        b.step()
+    np.testing.assert_array_equal(a.mj.data.qpos, lone.mj.data.qpos)
+    moved = lone.state().object_pose.translation[0] - setup.state.object_pose.translation[0]
+    assert moved < -1e-5  # pushed out along the wall normal (-x)
+
+
+def test_staged_callback_is_removed_after_stepping(setup: SceneSetup) -> None:
+    """MuJoCo calls an installed passive callback on a compiling model's data too: it must not outlive a step."""
+    calls = []
+
+    def mine(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        calls.append(1)
+
+    sim = MujocoSimulator(setup.scene, dt=1e-3)
+    sim.reset(setup.state)
+    other = MujocoSimulator(setup.scene, dt=1e-3, interaction="step")
+    other.reset(setup.state)
+    mujoco.set_mjcb_passive(mine)
+    try:
+        with pytest.raises(ValueError):  # a foreign Python callback breaks MuJoCo's compiler (this is why)
+            build_mujoco_model(setup.scene)
+        sim.step(n=2)
+        assert mujoco.get_mjcb_passive() is mine  # the previous callback restored
+        n_before = len(calls)
+        other.step(n=1)  # not a staged simulator's data: passed on to the previous callback
+        assert len(calls) > n_before
+    finally:
+        mujoco.set_mjcb_passive(None)
+    build_mujoco_model(setup.scene)  # compiles with no callback installed
+
+
+def test_unknown_interaction_mode_is_refused(setup: SceneSetup) -> None:
+    with pytest.raises(InvalidInputError, match="unknown interaction 'implicit'"):
+        MujocoSimulator(setup.scene, interaction="implicit")
 
 
 def test_warm_start_removes_the_phantom_contact(setup: SceneSetup) -> None:

@@ -108,6 +108,7 @@ BENCHMARKS: dict[str, str] = {
     "qp": "internal-force QP: plain qpsolvers vs the persistent warm-started OSQP path",
     "viz": "replay.html export time and page size",
     "sweep": "sweep throughput: serial vs a local Dask cluster; per-run and per-task overheads",
+    "mujoco": "the MuJoCo plant vs mic-pin's: agreement and run time on the two-Panda task",
 }
 
 

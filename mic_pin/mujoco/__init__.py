@@ -24,6 +24,14 @@ except ImportError as e:  # pragma: no cover - the extra is installed in dev
     raise ImportError("mic_pin.mujoco needs MuJoCo: pip install 'mic-pin[mujoco]'") from e
 
 from mic_pin.mujoco.model import INTEGRATOR_NAMES, MujocoModel, WeldSettings, build_mujoco_model
-from mic_pin.mujoco.plant import MujocoSimulator, WristReading
+from mic_pin.mujoco.plant import INTERACTION_MODES, MujocoSimulator, WristReading
 
-__all__ = ["INTEGRATOR_NAMES", "MujocoModel", "MujocoSimulator", "WeldSettings", "WristReading", "build_mujoco_model"]
+__all__ = [
+    "INTEGRATOR_NAMES",
+    "INTERACTION_MODES",
+    "MujocoModel",
+    "MujocoSimulator",
+    "WeldSettings",
+    "WristReading",
+    "build_mujoco_model",
+]

@@ -13,11 +13,22 @@ duration, state, warm_start=...)``, ``state``, ``step``) and the same timing:
   command τ₀ the controller returns on the initial measurement taken under τ₀ (a fixed point, iterated) is held
   before t = 0.
 
-Forces: the arm torques, and mic-pin's compliant-grasp springs and penalty walls
-(:class:`mic_pin.sim.forces.InteractionModel`, evaluated on Pinocchio's coordinates of MuJoCo's state) enter as
-``qfrc_applied``, recomputed at every physics step and held over it (MuJoCo's RK4 stages see the value of the step's
-start, where mic-pin's RK4 re-evaluates the penalty at every stage: the two differ by O(dt) while a contact
-changes, not at rest against a wall). MuJoCo's own contacts are disabled.
+Forces: the arm torques enter as ``qfrc_applied`` (held over each physics step, as in mic-pin's plant).
+mic-pin's compliant-grasp springs and penalty walls (:class:`mic_pin.sim.forces.InteractionModel`, evaluated on
+Pinocchio's coordinates of MuJoCo's state) enter in one of two ways (``interaction=``):
+
+- ``"step"``: added to ``qfrc_applied``, recomputed at every physics step and held over it, so MuJoCo's
+  RK4 stages see the value at the step's start where mic-pin's RK4 re-evaluates the law at every stage (the two
+  differ by O(dt) while a contact force changes, e.g. at an impact; not at rest against a wall);
+- ``"stage"`` (default): added to ``qfrc_passive`` by MuJoCo's passive-force callback at every dynamics evaluation,
+  RK4 stages included, as mic-pin's plant does. MuJoCo has one such callback per process
+  (``mujoco.set_mjcb_passive``): this module installs one dispatcher, only while a simulator steps (reference-counted
+  across threads, the previous callback restored after), that finds the simulator owning the ``MjData`` being
+  evaluated and passes every other one to the previously installed callback. Caveat: while it is installed, compiling
+  a MuJoCo model in *another thread* fails (MuJoCo calls the callback on the compiler's own data, which the Python
+  bindings refuse); compile before stepping, or use ``"step"``.
+
+MuJoCo's own contacts are disabled.
 
 Wrist wrenches (the wrench arm i's EE applies **on the object, world-aligned at the EE origin**): MuJoCo's
 generalised constraint force of grasp i alone, :math:`\tau_i = J_i^T \lambda_i` (the rows of its equality in
@@ -33,8 +44,11 @@ series are those of :class:`mic_pin.sim.Simulator` (``object_quaternion`` in Pin
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 import time as _time
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -58,9 +72,55 @@ from mic_pin.sim.settings import substeps_of
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
 
-__all__ = ["MujocoSimulator", "WristReading"]
+__all__ = ["INTERACTION_MODES", "MujocoSimulator", "WristReading"]
+
+#: How springs and walls enter MuJoCo's dynamics (see the module docstring).
+INTERACTION_MODES: tuple[str, ...] = ("step", "stage")
 
 _EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+
+
+#: ``interaction="stage"``: MjData address -> the simulator's passive-force method (weakly held).
+_STAGED: dict[int, weakref.WeakMethod[Any]] = {}
+#: The passive callback that was installed before ours (called for every other MjData).
+_FOREIGN: list[Any] = [None]
+
+
+def _dispatch(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    """The one process-wide passive-force callback: the staged simulator that owns ``d``, else the previous one."""
+    ref = _STAGED.get(d._address)
+    fn = ref() if ref is not None else None
+    if fn is not None:
+        fn(m, d)
+    elif _FOREIGN[0] is not None:
+        _FOREIGN[0](m, d)
+
+
+_LOCK = threading.Lock()
+_ACTIVE = [0]  # how many staged blocks are running (any thread)
+
+
+class _StagedBlock:
+    """A block of MuJoCo evaluations with :func:`_dispatch` installed (reference-counted across threads).
+
+    The callback is installed only inside such blocks: while one is installed MuJoCo calls it for every ``MjData``,
+    including the temporary ones of a model being compiled, which the Python bindings cannot pass to Python (the
+    compile then fails), so it must not stay installed.
+    """
+
+    def __enter__(self) -> None:
+        with _LOCK:
+            if _ACTIVE[0] == 0:
+                _FOREIGN[0] = mujoco.get_mjcb_passive()
+                mujoco.set_mjcb_passive(_dispatch)
+            _ACTIVE[0] += 1
+
+    def __exit__(self, *exc: object) -> None:
+        with _LOCK:
+            _ACTIVE[0] -= 1
+            if _ACTIVE[0] == 0:
+                mujoco.set_mjcb_passive(_FOREIGN[0])
+                _FOREIGN[0] = None
 
 
 @dataclass
@@ -108,12 +168,13 @@ class MujocoSimulator:
             :class:`~mic_pin.exceptions.ConstraintViolationError`.
         max_speed: Largest norm of Pinocchio's combined velocity [m/s, rad/s] before the run stops with
             :class:`~mic_pin.exceptions.DivergenceError`.
+        interaction: ``"step"`` or ``"stage"``: how springs and walls enter (see the module docstring).
         record_energy: Also record ``energy`` (kinetic + gravity + springs + walls [J], on the Pinocchio model).
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period`` or tolerances.
-        InvalidInputError: ``control_period`` not a multiple of ``dt``; a scene or integrator MuJoCo's plant does
-            not support (:func:`~mic_pin.mujoco.model.build_mujoco_model`).
+        InvalidInputError: ``control_period`` not a multiple of ``dt``; an unknown ``interaction``; a scene or
+            integrator MuJoCo's plant does not support (:func:`~mic_pin.mujoco.model.build_mujoco_model`).
     """
 
     def __init__(
@@ -127,10 +188,19 @@ class MujocoSimulator:
         noise: SensorNoise | None = None,
         constraint_tolerance: float = 1e-3,
         max_speed: float = 1e3,
+        interaction: str = "stage",
         record_energy: bool = False,
     ) -> None:
         if not isinstance(scene, Scene):
             raise InvalidInputError("MujocoSimulator needs a mic_pin.sim.Scene", name="scene", value=scene)
+        if interaction not in INTERACTION_MODES:
+            raise InvalidInputError(
+                f"unknown interaction {interaction!r}; valid: {', '.join(INTERACTION_MODES)}",
+                name="interaction",
+                value=interaction,
+            )
+        self.interaction = interaction
+        self._staged = interaction == "stage"
         self.scene = scene
         self.dt = as_positive(dt, "dt")
         self.control_period = self.dt if control_period is None else as_positive(control_period, "control_period")
@@ -159,6 +229,8 @@ class MujocoSimulator:
         self._t = 0.0
         self._residual = 0.0
         self._state_set = False
+        if self._staged:  # the dispatcher finds this simulator by its data (weakly: no reference cycle kept alive)
+            _STAGED[self.mj.data._address] = weakref.WeakMethod(self._passive)
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
@@ -184,11 +256,29 @@ class MujocoSimulator:
         return state_of(self.plant, q, v, self._t, self.actuators.state())
 
     # ------------------------------------------------------------------ dynamics
+    def _rotation(self, q: np.ndarray) -> np.ndarray:
+        xyzw = q[self.plant.object_iq + 3 : self.plant.object_iq + 7]
+        return pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized().toRotationMatrix()
+
     def _apply(self, q: np.ndarray, tau_pin: np.ndarray) -> None:
         """Set ``qfrc_applied`` to Pinocchio's generalised force ``tau_pin`` at configuration ``q``."""
-        xyzw = q[self.plant.object_iq + 3 : self.plant.object_iq + 7]
-        R = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized().toRotationMatrix()
-        self.mj.data.qfrc_applied[:] = self.mj.force_to_mujoco(tau_pin, R)
+        self.mj.data.qfrc_applied[:] = self.mj.force_to_mujoco(tau_pin, self._rotation(q))
+
+    def _passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """MuJoCo's passive-force callback (``interaction="stage"``): springs and walls at the evaluated state."""
+        q, v = self.mj.from_mujoco(d.qpos, d.qvel)
+        zero = np.zeros(self.plant.model.nv)
+        tau = self.forces.generalized_force(q, v, zero)
+        if tau is not zero:
+            d.qfrc_passive[:] += self.mj.force_to_mujoco(tau, self._rotation(q))
+
+    def _staged_block(self) -> contextlib.AbstractContextManager[None]:
+        """The block in which MuJoCo evaluations see this simulator's springs and walls (``"stage"``)."""
+        return _StagedBlock() if self._staged else contextlib.nullcontext()
+
+    def _interaction_force(self, frc_tau: np.ndarray) -> np.ndarray:
+        """The part of the interaction's generalised force the plant applies itself (all of it with ``"step"``)."""
+        return np.zeros_like(frc_tau) if self._staged else frc_tau
 
     def _full(self, applied: np.ndarray) -> np.ndarray:
         out = np.zeros(self.plant.model.nv)
@@ -223,17 +313,25 @@ class MujocoSimulator:
                 out.residual_rotation = max(out.residual_rotation, float(np.linalg.norm(pin.log3(Rg.T @ Re))))
         return out
 
-    def _forward(self, q: np.ndarray, tau_pin: np.ndarray) -> WristReading:
-        """``mj_forward`` at the data's state under Pinocchio's generalised force ``tau_pin``; the grasps' reading."""
-        self._apply(q, tau_pin)
-        mujoco.mj_forward(self.mj.model, self.mj.data)
+    def _forward(self, q: np.ndarray, applied: np.ndarray, frc_tau: np.ndarray) -> WristReading:
+        """``mj_forward`` under the arm torques ``applied`` [N m] and the interaction's generalised force ``frc_tau``.
+
+        ``frc_tau`` in Pinocchio's coordinates (applied here with ``"step"``, by the callback with ``"stage"``).
+        Returns the grasps' reading.
+        """
+        self._apply(q, self._full(applied) + self._interaction_force(frc_tau))
+        with self._staged_block():
+            mujoco.mj_forward(self.mj.model, self.mj.data)
         return self.wrist_reading()
 
     def _physics_step(self, cmd: np.ndarray) -> None:
-        """One MuJoCo step under the held command ``cmd`` (actuators, springs and walls at the step's start)."""
+        """One MuJoCo step under the held command ``cmd`` (springs and walls at the step's start with ``"step"``).
+
+        With ``"stage"`` the caller has installed the passive-force callback.
+        """
         q, v = self.mj.get_state()
         held = self._full(self.actuators.output(cmd))
-        self._apply(q, self.forces.generalized_force(q, v, held))
+        self._apply(q, held if self._staged else self.forces.generalized_force(q, v, held))
         mujoco.mj_step(self.mj.model, self.mj.data)
         self.actuators.advance(cmd)
 
@@ -241,8 +339,9 @@ class MujocoSimulator:
         """Advance ``n`` physics steps under a held command (stacked over the arms) [N m]; no recording."""
         cmd = self._cmd if tau_cmd is None else as_vector(tau_cmd, self._n_tau, "tau_cmd")
         self._cmd = np.array(cmd, dtype=float)
-        for _ in range(int(n)):
-            self._physics_step(self._cmd)
+        with self._staged_block():
+            for _ in range(int(n)):
+                self._physics_step(self._cmd)
         self._t += int(n) * self.dt
 
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:
@@ -322,7 +421,7 @@ class MujocoSimulator:
         if not (vv <= self.max_speed**2 and math.isfinite(float(q.dot(q)))):
             raise DivergenceError(f"the state became non-finite or faster than max_speed = {self.max_speed:g}", time=t)
         wrist = dict(frc.compliant)
-        reading = self._forward(q, self._full(self.actuators.output(self._cmd)) + frc.tau)
+        reading = self._forward(q, self.actuators.output(self._cmd), frc.tau)
         wrist.update(reading.wrenches)
         tol = self.constraint_tolerance
         if reading.residual_position > tol or reading.residual_rotation > tol:
@@ -366,8 +465,9 @@ class MujocoSimulator:
             rec.record(k, t, q, v, cmd, applied, frc, wrist, meas.wrist_wrenches, e, self._residual)
             if k == n_ticks - 1:
                 break
-            for _ in range(self.substeps):
-                self._physics_step(cmd)
+            with self._staged_block():
+                for _ in range(self.substeps):
+                    self._physics_step(cmd)
             self.mj.data.time = t + self.control_period
 
     def _warm_start(self, ctl: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
@@ -382,7 +482,7 @@ class MujocoSimulator:
         while it < max_iter and change > rtol * max(1.0, float(np.linalg.norm(self._cmd))):
             it += 1
             wrist = dict(frc.compliant)
-            wrist.update(self._forward(q, self._full(self.actuators.output(self._cmd)) + frc.tau).wrenches)
+            wrist.update(self._forward(q, self.actuators.output(self._cmd), frc.tau).wrenches)
             self.sensors.rng.bit_generator.state = noise_state
             meas = self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)
             try:
@@ -407,6 +507,7 @@ class MujocoSimulator:
                 "control_period": self.control_period,
                 "substeps": self.substeps,
                 "integrator": self.integrator,
+                "interaction": self.interaction,
                 "weld": self.weld.as_dict(self.dt),
                 "constraint_tolerance": self.constraint_tolerance,
                 "max_speed": self.max_speed,
