@@ -16,8 +16,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from mic_pin.core.control import ControlOutput, Measurement
+from mic_pin.core.grasp import Grasp
 from mic_pin.core.trajectory import PointToPoint
-from mic_pin.exceptions import InvalidInputError, NotPositiveError
+from mic_pin.exceptions import (
+    ConstraintViolationError,
+    ControllerFailureError,
+    DivergenceError,
+    InvalidInputError,
+    NotPositiveError,
+)
 from mic_pin.mujoco import MujocoSimulator, WeldSettings, build_mujoco_model
 from mic_pin.scenarios import (
     CooperativeTask,
@@ -28,9 +36,10 @@ from mic_pin.scenarios import (
     two_panda_wall_task,
 )
 from mic_pin.scenarios.scenes import SceneSetup
-from mic_pin.sim import SimResult, State
+from mic_pin.sim import Scene, SimResult, Simulator, State
 from mic_pin.sim.state import state_vectors
 from mic_pin.viz import replay_from_result
+from tests.sim_helpers import JointPD
 
 
 @pytest.fixture(scope="module")
@@ -273,6 +282,58 @@ def test_zero_torque_run_and_state(setup: SceneSetup) -> None:
     st = sim.state()
     assert isinstance(st, State)
     np.testing.assert_allclose(st.object_pose.translation, res["object_position"][-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["pivot", "compliant"])
+def test_pivot_and_compliant_grasps_agree(setup: SceneSetup, kind: str) -> None:
+    """Arm 1's grasp a pivot (MuJoCo connect) or a spring (mic-pin's law as a generalised force): 0.2 s under a
+    joint PD, both plants at 0.1 ms, RK4."""
+    base = setup.scene
+    g1 = base.grasps[1]
+    spring = {"stiffness": np.full(6, 2e3), "damping": np.full(6, 50.0)} if kind == "compliant" else {}
+    grasps = [base.grasps[0], Grasp(arm=1, placement=g1.placement, kind=kind, **spring)]
+    scene = Scene(arms=base.robots, payload=base.payload, grasps=grasps, walls=base.walls, gravity=base.gravity)
+    pd = JointPD(setup.state.q, kp=300.0, kd=30.0)
+    runs = [
+        plant(scene, dt=1e-4, control_period=1e-3, integrator="rk4").run(pd, 0.2, setup.state)
+        for plant in (Simulator, MujocoSimulator)
+    ]
+    a, b = (r["object_position"] for r in runs)
+    assert np.abs(a[-1] - a[0]).max() > 1e-3  # the box moved
+    assert np.abs(a - b).max() < 1e-6
+    for i in range(2):
+        scale = np.abs(runs[0][f"wrist_wrench{i}"]).max()
+        # the soft constraint rings at its own frequency (time constant 2 dt): within 1 % of the largest wrench
+        np.testing.assert_allclose(runs[1][f"wrist_wrench{i}"], runs[0][f"wrist_wrench{i}"], atol=1e-2 * scale)
+
+
+class _Raises:
+    def reset(self) -> None:
+        pass
+
+    def compute(self, m: Measurement) -> ControlOutput:
+        raise RuntimeError("boom")
+
+
+def test_a_failing_controller_ends_the_run_with_its_partial_record(setup: SceneSetup) -> None:
+    with pytest.raises(ControllerFailureError) as info:
+        MujocoSimulator(setup.scene).run(_Raises(), 0.01, setup.state)
+    assert isinstance(info.value.__cause__, RuntimeError)
+    assert info.value.result is not None and info.value.last_state is not None
+
+
+def test_a_broken_grasp_stops_the_run(setup: SceneSetup) -> None:
+    sim = MujocoSimulator(setup.scene, dt=1e-3, constraint_tolerance=1e-9)
+    with pytest.raises(ConstraintViolationError) as info:
+        sim.run(None, 0.05, setup.state)  # limp arms: the soft welds stretch beyond 1 nm
+    assert info.value.time > 0.0
+    assert info.value.result["t"].shape[0] >= 1
+
+
+def test_a_runaway_state_stops_the_run(setup: SceneSetup) -> None:
+    sim = MujocoSimulator(setup.scene, dt=1e-3, max_speed=1e-3)
+    with pytest.raises(DivergenceError, match="max_speed"):
+        sim.run(None, 0.05, setup.state)  # the limp arms exceed 1 mm/s within a few ticks
 
 
 def test_unknown_plant_is_refused(setup: SceneSetup) -> None:

@@ -56,7 +56,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.core.control import Controller, ControlOutput, Measurement
+from mic_pin.core.control import Controller
 from mic_pin.core.events import RunEvent
 from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, SimulationError
 from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model
@@ -69,6 +69,7 @@ from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.settings import substeps_of
+from mic_pin.sim.simulator import ZeroTorque
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
 
@@ -137,20 +138,6 @@ class WristReading:
     wrenches: dict[int, np.ndarray] = field(default_factory=dict)
     residual_position: float = 0.0
     residual_rotation: float = 0.0
-
-
-class _Zero:
-    """Zero torque (a passive run)."""
-
-    def __init__(self, nv: list[int]) -> None:
-        self._tau = [np.zeros(n) for n in nv]
-
-    def reset(self) -> None:
-        """Nothing to forget."""
-
-    def compute(self, measurement: Measurement) -> ControlOutput:
-        """Zero torques."""
-        return ControlOutput(tau=[t.copy() for t in self._tau])
 
 
 class MujocoSimulator:
@@ -387,7 +374,7 @@ class MujocoSimulator:
             self.reset(state)
         elif not self._state_set:
             raise InvalidInputError("no initial state: pass state=... or call reset(state) first", name="state")
-        ctl: Controller = _Zero(self._nv_arms) if controller is None else controller
+        ctl: Controller = ZeroTorque(self._nv_arms) if controller is None else controller
         n_ticks = math.floor(duration / self.control_period + 1e-9) + 1
         rec = Recorder(n_ticks, self.plant, self.forces.contact_points.shape[0], self.record_energy)
         meta = self._metadata(ctl, duration)
