@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 
 from mic_pin.core.control import ControlOutput, Measurement
-from mic_pin.core.grasp import Grasp
+from mic_pin.core.grasp import Grasp, GraspKind
 from mic_pin.core.trajectory import PointToPoint
 from mic_pin.exceptions import (
     ConstraintViolationError,
@@ -285,7 +285,7 @@ def test_zero_torque_run_and_state(setup: SceneSetup) -> None:
 
 
 @pytest.mark.parametrize("kind", ["pivot", "compliant"])
-def test_pivot_and_compliant_grasps_agree(setup: SceneSetup, kind: str) -> None:
+def test_pivot_and_compliant_grasps_agree(setup: SceneSetup, kind: GraspKind) -> None:
     """Arm 1's grasp a pivot (MuJoCo connect) or a spring (mic-pin's law as a generalised force): 0.2 s under a
     joint PD, both plants at 0.1 ms, RK4."""
     base = setup.scene
