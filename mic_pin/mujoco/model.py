@@ -36,6 +36,7 @@ both.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -47,7 +48,7 @@ from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.scene import Scene
 from mic_pin.validation import as_positive
 
-__all__ = ["INTEGRATOR_NAMES", "MujocoModel", "WeldSettings", "build_mujoco_model"]
+__all__ = ["INTEGRATOR_NAMES", "MujocoModel", "WeldSettings", "build_mujoco_model", "rotation_wxyz"]
 
 #: mic-pin integrator names -> MuJoCo's (``"rk2"`` has no MuJoCo counterpart).
 INTEGRATOR_NAMES: dict[str, int] = {
@@ -142,8 +143,10 @@ class MujocoModel:
     grasp_sites: list[int]
     equalities: list[int | None]
 
-    def _arm_q(self) -> np.ndarray:
-        return np.arange(self.plant.object_iq) if self.plant.object_iq else np.zeros(0, dtype=int)
+    def __post_init__(self) -> None:
+        # the arms' MuJoCo coordinates as slices when they are contiguous and in Pinocchio's order (the usual case)
+        self._qs: slice | np.ndarray = _as_slice(self.qpos_of_pin)
+        self._vs: slice | np.ndarray = _as_slice(self.dof_of_pin)
 
     def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's (qpos, qvel) of Pinocchio's combined (q, v) (see the module docstring)."""
@@ -151,13 +154,13 @@ class MujocoModel:
         qpos = np.zeros(self.model.nq)
         qvel = np.zeros(self.model.nv)
         na_q, na_v = p.object_iq, p.object_iv  # the arms' coordinates come first in Pinocchio's vectors
-        qpos[self.qpos_of_pin] = q[:na_q]
-        qvel[self.dof_of_pin] = v[:na_v]
+        qpos[self._qs] = q[:na_q]
+        qvel[self._vs] = v[:na_v]
         oq, ov = self.object_qpos, self.object_dof
-        xyzw = q[p.object_iq + 3 : p.object_iq + 7]
+        x, y, z, w = q[p.object_iq + 3 : p.object_iq + 7].tolist()
         qpos[oq : oq + 3] = q[p.object_iq : p.object_iq + 3]
-        qpos[oq + 3 : oq + 7] = (xyzw[3], xyzw[0], xyzw[1], xyzw[2])
-        R = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized().toRotationMatrix()
+        qpos[oq + 3 : oq + 7] = (w, x, y, z)
+        R = rotation_wxyz(w, x, y, z)
         qvel[ov : ov + 3] = R @ v[p.object_iv : p.object_iv + 3]
         qvel[ov + 3 : ov + 6] = v[p.object_iv + 3 : p.object_iv + 6]
         return qpos, qvel
@@ -167,13 +170,13 @@ class MujocoModel:
         p = self.plant
         q = np.zeros(p.model.nq)
         v = np.zeros(p.model.nv)
-        q[: p.object_iq] = qpos[self.qpos_of_pin]
-        v[: p.object_iv] = qvel[self.dof_of_pin]
+        q[: p.object_iq] = qpos[self._qs]
+        v[: p.object_iv] = qvel[self._vs]
         oq, ov = self.object_qpos, self.object_dof
-        w, x, y, z = qpos[oq + 3 : oq + 7]
+        w, x, y, z = qpos[oq + 3 : oq + 7].tolist()
         q[p.object_iq : p.object_iq + 3] = qpos[oq : oq + 3]
         q[p.object_iq + 3 : p.object_iq + 7] = (x, y, z, w)
-        R = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+        R = rotation_wxyz(w, x, y, z)
         v[p.object_iv : p.object_iv + 3] = R.T @ qvel[ov : ov + 3]
         v[p.object_iv + 3 : p.object_iv + 6] = qvel[ov + 3 : ov + 6]
         return q, v
@@ -182,7 +185,7 @@ class MujocoModel:
         """MuJoCo's generalised force (``qfrc_applied``) of Pinocchio's ``tau`` at object rotation ``R``."""
         p = self.plant
         out = np.zeros(self.model.nv)
-        out[self.dof_of_pin] = tau[: p.object_iv]
+        out[self._vs] = tau[: p.object_iv]
         ov = self.object_dof
         out[ov : ov + 3] = R @ tau[p.object_iv : p.object_iv + 3]
         out[ov + 3 : ov + 6] = tau[p.object_iv + 3 : p.object_iv + 6]
@@ -197,6 +200,26 @@ class MujocoModel:
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio's (q, v) of ``data``."""
         return self.from_mujoco(self.data.qpos, self.data.qvel)
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous increasing run (faster to index with), else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+def rotation_wxyz(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """The rotation matrix of the quaternion (w, x, y, z) (MuJoCo's order), normalised first."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
 
 
 def _quat_wxyz(R: np.ndarray) -> list[float]:

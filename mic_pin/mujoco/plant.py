@@ -59,7 +59,7 @@ import pinocchio as pin
 from mic_pin.core.control import Controller
 from mic_pin.core.events import RunEvent
 from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, SimulationError
-from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model
+from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model, rotation_wxyz
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
@@ -207,6 +207,11 @@ class MujocoSimulator:
             self.dt,
         )
         self.forces = InteractionModel(self.plant, scene)
+        self._has_springs = bool(self.forces.springs)
+        self._has_interaction = self._has_springs or self.forces.has_contacts
+        cp = self.forces.contact_points
+        self._reach = float(np.sqrt((cp**2).sum(axis=1)).max()) if cp.shape[0] else 0.0
+        self._walls = [(w.point.copy(), w.normal.copy()) for w in self.forces.walls]
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
@@ -244,8 +249,8 @@ class MujocoSimulator:
 
     # ------------------------------------------------------------------ dynamics
     def _rotation(self, q: np.ndarray) -> np.ndarray:
-        xyzw = q[self.plant.object_iq + 3 : self.plant.object_iq + 7]
-        return pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized().toRotationMatrix()
+        x, y, z, w = q[self.plant.object_iq + 3 : self.plant.object_iq + 7].tolist()
+        return rotation_wxyz(w, x, y, z)
 
     def _apply(self, q: np.ndarray, tau_pin: np.ndarray) -> None:
         """Set ``qfrc_applied`` to Pinocchio's generalised force ``tau_pin`` at configuration ``q``."""
@@ -253,11 +258,26 @@ class MujocoSimulator:
 
     def _passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """MuJoCo's passive-force callback (``interaction="stage"``): springs and walls at the evaluated state."""
+        if not self._interacting(d.qpos):
+            return
         q, v = self.mj.from_mujoco(d.qpos, d.qvel)
         zero = np.zeros(self.plant.model.nv)
         tau = self.forces.generalized_force(q, v, zero)
         if tau is not zero:
             d.qfrc_passive[:] += self.mj.force_to_mujoco(tau, self._rotation(q))
+
+    def _interacting(self, qpos: np.ndarray) -> bool:
+        """Whether a spring or a wall can act at MuJoCo's configuration ``qpos`` (else the interaction is zero).
+
+        A wall can act only if the CoM is less than the contact points' largest distance from it away from (or
+        behind) the wall plane.
+        """
+        if self._has_springs:
+            return True
+        if not self._has_interaction:
+            return False
+        pG = qpos[self.mj.object_qpos : self.mj.object_qpos + 3]
+        return any(float((point - pG) @ normal) + self._reach >= 0.0 for point, normal in self._walls)
 
     def _staged_block(self) -> contextlib.AbstractContextManager[None]:
         """The block in which MuJoCo evaluations see this simulator's springs and walls (``"stage"``)."""
@@ -316,10 +336,14 @@ class MujocoSimulator:
 
         With ``"stage"`` the caller has installed the passive-force callback.
         """
-        q, v = self.mj.get_state()
-        held = self._full(self.actuators.output(cmd))
-        self._apply(q, held if self._staged else self.forces.generalized_force(q, v, held))
-        mujoco.mj_step(self.mj.model, self.mj.data)
+        d = self.mj.data
+        if self._staged or not self._interacting(d.qpos):  # the arm torques alone (no object entries)
+            d.qfrc_applied[:] = 0.0
+            d.qfrc_applied[self.mj.dof_of_pin] = self.actuators.output(cmd)
+        else:
+            q, v = self.mj.get_state()
+            self._apply(q, self.forces.generalized_force(q, v, self._full(self.actuators.output(cmd))))
+        mujoco.mj_step(self.mj.model, d)
         self.actuators.advance(cmd)
 
     def step(self, tau_cmd: np.ndarray | None = None, n: int = 1) -> None:
