@@ -25,6 +25,7 @@ from mic_pin.exceptions import (
     DivergenceError,
     InvalidInputError,
     NotPositiveError,
+    ShapeError,
 )
 from mic_pin.mujoco import MujocoSimulator, WeldSettings, build_mujoco_model
 from mic_pin.scenarios import (
@@ -334,6 +335,13 @@ def test_a_runaway_state_stops_the_run(setup: SceneSetup) -> None:
     sim = MujocoSimulator(setup.scene, dt=1e-3, max_speed=1e-3)
     with pytest.raises(DivergenceError, match="max_speed"):
         sim.run(None, 0.05, setup.state)  # the limp arms exceed 1 mm/s within a few ticks
+
+
+def test_a_wrong_size_actuator_state_is_refused(setup: SceneSetup) -> None:
+    state = setup.state.copy()
+    state.actuator = np.zeros((2, 13))
+    with pytest.raises(ShapeError, match=r"State\.actuator"):
+        MujocoSimulator(setup.scene).reset(state)
 
 
 def test_unknown_plant_is_refused(setup: SceneSetup) -> None:

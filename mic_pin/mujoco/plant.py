@@ -58,7 +58,13 @@ import pinocchio as pin
 
 from mic_pin.core.control import Controller
 from mic_pin.core.events import RunEvent
-from mic_pin.exceptions import ConstraintViolationError, DivergenceError, InvalidInputError, SimulationError
+from mic_pin.exceptions import (
+    ConstraintViolationError,
+    DivergenceError,
+    InvalidInputError,
+    ShapeError,
+    SimulationError,
+)
 from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model, rotation_wxyz
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
@@ -226,7 +232,11 @@ class MujocoSimulator:
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
-        """Set the plant state (actuator filters at rest unless ``state.actuator`` is given)."""
+        """Set the plant state (actuator filters at rest unless ``state.actuator`` is given).
+
+        Raises:
+            ShapeError: wrong number of arms or joint-vector sizes, or an actuator state not (2, n_joints).
+        """
         q, v = state_vectors(self.plant, self.scene.plane_height, state)
         mujoco.mj_resetData(self.mj.model, self.mj.data)
         self.mj.set_state(q, v)
@@ -235,6 +245,8 @@ class MujocoSimulator:
         self._cmd = np.zeros(self._n_tau)
         if state.actuator is not None:
             a = np.asarray(state.actuator, dtype=float)
+            if a.shape != (2, self._n_tau):
+                raise ShapeError("State.actuator", (2, self._n_tau), a.shape)
             self.actuators.reset(a[0])
             self.actuators.yd = a[1].copy()
         else:
