@@ -337,6 +337,16 @@ def test_a_runaway_state_stops_the_run(setup: SceneSetup) -> None:
         sim.run(None, 0.05, setup.state)  # the limp arms exceed 1 mm/s within a few ticks
 
 
+def test_energy_series_matches_mic_pins_and_is_conserved(setup: SceneSetup) -> None:
+    a = Simulator(setup.scene, dt=1e-3, integrator="rk4", record_energy=True).run(None, 0.002, setup.state)
+    b = MujocoSimulator(setup.scene, dt=1e-3, record_energy=True).run(None, 0.002, setup.state)
+    assert a["energy"][0] == pytest.approx(b["energy"][0], abs=1e-12)  # kinetic zero, gravity of the same bodies
+    # limp arms fall (potential energy into kinetic); no damping: both plants conserve the total (RK4, 1 ms)
+    assert np.abs(np.diff(b["object_position"][:, 2])).max() > 0
+    assert abs(a["energy"][-1] - a["energy"][0]) < 1e-5
+    assert abs(b["energy"][-1] - b["energy"][0]) < 1e-5
+
+
 def test_a_wrong_size_actuator_state_is_refused(setup: SceneSetup) -> None:
     state = setup.state.copy()
     state.actuator = np.zeros((2, 13))
