@@ -109,6 +109,7 @@ BENCHMARKS: dict[str, str] = {
     "viz": "replay.html export time and page size",
     "sweep": "sweep throughput: serial vs a local Dask cluster; per-run and per-task overheads",
     "loop": "deployment loop at 1 kHz: latency, wake-up jitter and deadline misses (mic_pin.deploy)",
+    "mujoco": "the MuJoCo plant vs mic-pin's: agreement and run time on the two-Panda task",
 }
 
 

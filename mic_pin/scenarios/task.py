@@ -36,11 +36,13 @@ from mic_pin.validation import as_positive
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
     from mic_pin.core.estimation import ContactForceEstimator
+    from mic_pin.mujoco import MujocoSimulator
     from mic_pin.sim import Integrator, Scene, SimResult, Simulator, State, Wall
 
 __all__ = [
     "CONTROLLER_KINDS",
     "DEFAULT_CONTROL_PERIOD",
+    "PLANTS",
     "RUN_WARNING_KINDS",
     "ControllerKind",
     "CooperativeTask",
@@ -63,6 +65,8 @@ RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
     "unreachable_reference",
     "measurement_rejected",
 )
+#: The plants :func:`run_task` can simulate on: mic-pin's own (Pinocchio) and MuJoCo's (``mic-pin[mujoco]``).
+PLANTS: tuple[str, ...] = ("pinocchio", "mujoco")
 
 
 def default_gains() -> ImpedanceGains:
@@ -323,6 +327,7 @@ def run_task(
     rest_speed: float = 5e-3,
     simulator_options: dict[str, Any] | None = None,
     warn: bool = True,
+    plant: str = "pinocchio",
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -348,7 +353,11 @@ def run_task(
         label: Name of the run (default: the kind, with the mass factor when not 1).
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
-        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
+        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``), or
+            :class:`mic_pin.mujoco.MujocoSimulator` ones with ``plant="mujoco"``.
+        plant: ``"pinocchio"`` (mic-pin's plant, :class:`mic_pin.sim.Simulator`) or ``"mujoco"``
+            (:class:`mic_pin.mujoco.MujocoSimulator`: the same scene, timing and series on MuJoCo; needs the
+            ``mujoco`` extra).
         warn: Emit one :class:`~mic_pin.exceptions.RunWarning` per event kind of :data:`RUN_WARNING_KINDS` that
             occurred (every kind is in ``TaskRun.events`` either way).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
@@ -365,7 +374,16 @@ def run_task(
         ctl, kind = controller, getattr(controller, "name", None)
         name = label or type(controller).__name__
     control_period = _control_period(dt, control_period)
-    sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
+    if plant not in PLANTS:
+        raise InvalidInputError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}", name="plant", value=plant)
+    if plant == "mujoco":
+        from mic_pin.mujoco import MujocoSimulator
+
+        sim: Simulator | MujocoSimulator = MujocoSimulator(
+            task.scene, dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {})
+        )
+    else:
+        sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
     run_for = task.duration if duration is None else as_positive(duration, "duration")
     start = time.perf_counter()
     err: str | None = None
