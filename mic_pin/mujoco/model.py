@@ -7,7 +7,8 @@ bases), so both plants see the same kinematic tree and the same inertias:
 - one MuJoCo body per Pinocchio joint of each arm, at that joint's placement in its parent, holding the joint's
   inertia (mass, CoM, the full rotational inertia about the CoM; Pinocchio has already merged the URDF's fixed links
   into their parents) and one hinge or slide joint with Pinocchio's axis and armature (rotor inertia); no joint
-  limits, no damping or friction (mic-pin's plant has none), no collision geometry;
+  limits, damping or friction in the MJCF (the plant applies mic-pin's own :class:`mic_pin.sim.JointLaw` as a
+  generalised force at every stage instead, so both plants share one law), no collision geometry;
 - the object as a body on a free joint whose frame is the object's CoM frame (so MuJoCo's free-joint position is
   the CoM), with the :class:`~mic_pin.core.payload.Payload`'s mass and inertia;
 - a site per grasp on the object (at ``grasp.placement``) and one per arm at its EE frame (on the body of the EE's
