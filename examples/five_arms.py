@@ -9,6 +9,7 @@ from mic_pin.core.robots import load_robot, project_urdf_dir
 from mic_pin.core.trajectory import PointToPoint
 from mic_pin.scenarios import CooperativeTask, run_task
 from mic_pin.sim import Scene, solve_grasp_configuration
+from mic_pin.viz import replay_from_result
 
 bar = Payload.bar(2.0, length=1.0, width=0.08, name="bar")  # 1 m along x, 8 cm square section
 my_arm = project_urdf_dir() / "arm6.urdf"  # any URDF path works: name its TCP frame
@@ -32,6 +33,7 @@ state = solve_grasp_configuration(scene, start)  # from each robot's default pos
 goal = pin.SE3(pin.utils.rotate("z", 0.1), np.array([0.05, 0.0, 0.5]))  # up 5 cm, forward 5 cm, yaw 0.1 rad
 task = CooperativeTask("five arms", scene, state, PointToPoint(start, goal, 0.8), duration=1.0)
 
-if __name__ == "__main__":
-    m = run_task(task, "mic").metrics
+if __name__ == "__main__":  # run it with MIC and write a Meshcat replay (open five_arms.html in a browser)
+    run, m = (r := run_task(task, "mic")), r.metrics
     print(f"completed {m.completed}; object error rms {m.object_error_rms:.3g} m, final {m.object_error_final:.3g} m")
+    print("replay:", replay_from_result(run.result, robots, bar, "five_arms.html"))

@@ -26,7 +26,7 @@ def test_deploy_fake_robot_example(capsys: pytest.CaptureFixture[str]) -> None:
     assert "after 0.300 s of plant time" in out
 
 
-def test_five_arm_example_is_short_solved_by_ik_and_tracks_with_mic() -> None:
+def test_five_arm_example_is_short_solved_by_ik_and_tracks_with_mic(tmp_path: Path) -> None:
     path = EXAMPLES / "five_arms.py"
     assert len(path.read_text().splitlines()) < 40
     ns = runpy.run_path(str(path), run_name="five_arms_example")  # builds the scene and solves the IK
@@ -45,3 +45,5 @@ def test_five_arm_example_is_short_solved_by_ik_and_tracks_with_mic() -> None:
     # controller models: millimetre tracking, not the micrometres of a frictionless plant.
     assert run.metrics.completed and run.metrics.object_error_rms < 3e-3
     assert [a.task for a in run.controller.arms] == ["full"] * 5  # type: ignore[union-attr]
+    html = ns["replay_from_result"](run.result, ns["robots"], ns["bar"], tmp_path / "five_arms.html")
+    assert 0 < html.stat().st_size <= 8e6  # the replay a user gets from the example: small by default
