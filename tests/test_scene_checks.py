@@ -14,9 +14,9 @@ import pytest
 
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.trajectory import PointToPoint
-from mic_pin.exceptions import InvalidInputError, NotPositiveError, SceneCheckError, SceneWarning
+from mic_pin.exceptions import InvalidInputError, NotPositiveError, RunWarning, SceneCheckError, SceneWarning
 from mic_pin.scenarios import CooperativeTask, two_panda_wall_task
-from mic_pin.scenarios.checks import SCENE_CHECKS, CheckTolerances, check_scene, enforce
+from mic_pin.scenarios.checks import SCENE_CHECKS, CheckTolerances, check_scene, enforce, reach_events
 from mic_pin.sim import Actuator, Scene, Wall, solve_grasp_configuration
 
 
@@ -159,3 +159,28 @@ def test_every_check_is_described() -> None:
         "reference_out_of_reach",
         "torque_cannot_hold",
     }
+
+
+def test_reach_events_mark_the_first_time_each_grasp_leaves_its_reach(task: CooperativeTask) -> None:
+    x0 = task.initial_state.object_pose
+    traj = PointToPoint(x0, _shifted(x0, (0.0, 0.0, 1.5)), 1.0)
+    t = np.linspace(0.0, 1.0, 1001)
+    events = reach_events(task.scene, traj, t)
+    assert sorted(e.arm or 0 for e in events) == [0, 1]  # both grasps, one event each
+    for e in events:
+        assert e.kind == "unreachable_reference" and e.value is not None and 0.0 < e.value < 1e-2
+        # the event is the first tick beyond the bound: the tick before is still within it
+        before = reach_events(task.scene, traj, t[t < e.time])
+        assert all(b.arm != e.arm for b in before)
+    assert reach_events(task.scene, task.trajectory, t) == []  # the shipped reference stays within reach
+
+
+def test_run_task_records_unreachable_reference_events(task: CooperativeTask) -> None:
+    from mic_pin.scenarios import run_task
+
+    x0 = task.initial_state.object_pose
+    bad = replace(task, trajectory=PointToPoint(x0, _shifted(x0, (0.0, 0.0, 1.5)), 0.1), checks="off")
+    with pytest.warns(RunWarning, match="unreachable_reference"):
+        run = run_task(bad, "mic", duration=0.12, integrator="euler")
+    assert run.events["unreachable_reference"].count == 2
+    assert run.events["unreachable_reference"].first_time <= 0.1

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Final, Literal
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.events import RunEvent
 from mic_pin.core.payload import Box, Cylinder
 from mic_pin.exceptions import InvalidInputError, SceneCheckError, SceneWarning
 from mic_pin.sim.scene import points_in_world
@@ -43,7 +44,16 @@ if TYPE_CHECKING:
     from mic_pin.core.trajectory import Trajectory
     from mic_pin.sim import Scene, State
 
-__all__ = ["CHECK_MODES", "SCENE_CHECKS", "CheckMode", "CheckTolerances", "SceneIssue", "check_scene", "enforce"]
+__all__ = [
+    "CHECK_MODES",
+    "SCENE_CHECKS",
+    "CheckMode",
+    "CheckTolerances",
+    "SceneIssue",
+    "check_scene",
+    "enforce",
+    "reach_events",
+]
 
 Severity = Literal["error", "warning"]
 CheckMode = Literal["strict", "warn", "off"]
@@ -284,6 +294,43 @@ def _reach(scene: Scene, state: State, trajectory: Trajectory, duration: float, 
                     "error",
                     f"at t = {times[k]:.3g} s the reference puts grasp {g.arm} {dist[k]:.3f} m from its arm's first "
                     f"joint; the arm reaches at most {reach:.3f} m: bring the reference (or the base) closer",
+                    arm=int(g.arm),
+                    value=float(dist[k] - reach),
+                )
+            )
+    return out
+
+
+def reach_events(scene: Scene, trajectory: Trajectory, times: np.ndarray) -> list[RunEvent]:
+    """``unreachable_reference`` events of a run: per grasp, the first time the reference leaves its arm's reach.
+
+    The same conservative bound as the construction check (``reference_out_of_reach``), at the run's times: a grasp
+    whose reference point is farther from its arm's first joint than the sum of the arm's link offsets gets one event
+    (at the first such time, with the excess distance [m] as its value); a run built with ``checks="off"`` or
+    ``"warn"`` still says so.
+
+    Args:
+        scene: The scene.
+        trajectory: The object reference.
+        times: The run's tick times [s].
+    """
+    out: list[RunEvent] = []
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if t.size == 0 or not scene.grasps:
+        return out
+    refs = [trajectory.sample(float(ti)).pose for ti in t]
+    for g in scene.grasps:
+        base, reach = _reach_of(scene.robots[g.arm])
+        dist = np.array([np.linalg.norm((p * g.placement).translation - base) for p in refs])
+        beyond = np.flatnonzero(dist > reach * (1 + 1e-9))
+        if beyond.size:
+            k = int(beyond[0])
+            out.append(
+                RunEvent(
+                    float(t[k]),
+                    "unreachable_reference",
+                    f"the reference puts grasp {g.arm} {dist[k]:.3f} m from its arm's first joint, beyond its "
+                    f"reach of {reach:.3f} m",
                     arm=int(g.arm),
                     value=float(dist[k] - reach),
                 )

@@ -28,7 +28,7 @@ from mic_pin.core.events import EventSummary, summarise_events, warn_events
 from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 from mic_pin.exceptions import InvalidInputError, SimulationError
-from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce
+from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce, reach_events
 from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
@@ -408,6 +408,8 @@ def run_task(
         rest_speed=rest_speed,
         wall_time=wall,
     )
+    result.events.extend(reach_events(task.scene, task.trajectory, result.t))
+    result.events.sort(key=lambda e: e.time)
     events = summarise_events(result.events)
     if warn:
         warn_events([e for e in result.events if e.kind in RUN_WARNING_KINDS], stacklevel=2)
