@@ -14,6 +14,21 @@ wrench w_i (what EE i applies on the object, so the object pushes the EE with -w
 
 The object's inertia and weight are not compensated (the paper's Sect. 2 point): they appear as w_i and the EEs
 sag by k_p^-1 w_i.
+
+The wrist force enters the torque through (1 - Lambda_i M_d^-1) w_i: shaping the EE's apparent inertia down from the
+arm's own Lambda_i to M_d is a force feedback of gain Lambda_i M_d^-1 - 1, and several arms on one rigid object
+close that loop through it. Where an arm is heavier than the target (a UR10's Lambda against M_d = 5 kg,
+0.5 kg m^2) the gain exceeds 1 and the loop diverges from the first tick. By default (``apparent_inertia=
+"bounded"``) each arm's apparent inertia is therefore M_d raised to the arm's own where the arm's is larger, in the
+M_d metric:
+
+.. math::
+    S = M_d^{-1/2} \\Lambda_i M_d^{-1/2} = V \\operatorname{diag}(s) V^T, \\qquad
+    M_a^{-1} = M_d^{-1/2} V \\operatorname{diag}(1 / \\max(s, 1)) V^T M_d^{-1/2},
+
+so the force-feedback gain (1 - Lambda_i M_a^-1, eigenvalues 1 - s / max(s, 1) in [0, 1)) never amplifies, and the
+law is the exact M_d one wherever the arm is lighter than the target (k_d, k_p unchanged, so the statics, the
+steady forces and the sag, are the same). ``apparent_inertia="desired"`` keeps M_d everywhere.
 """
 
 from __future__ import annotations
@@ -53,6 +68,8 @@ class PerArmImpedance:
         task: ``"full"`` or ``"planar"`` (which rows the gains describe).
         use_wrist_force: Use the measured wrist wrench (default True); False gives plain Cartesian PD +
             computed torque.
+        apparent_inertia: ``"bounded"`` (default): the target inertia M_d raised to the arm's own Lambda where the
+            arm's is larger (see the module docstring); ``"desired"``: M_d everywhere.
         posture: Null-space posture task(s).
         max_time_step: Largest accepted step between successive measurement times [s] (the clock rule of
             :mod:`mic_pin.core.measurement_check`).
@@ -75,6 +92,7 @@ class PerArmImpedance:
         *,
         task: ObjectTask = "full",
         use_wrist_force: bool = True,
+        apparent_inertia: str = "bounded",
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
         max_time_step: float = 1.0,
     ) -> None:
@@ -84,6 +102,20 @@ class PerArmImpedance:
         self.slots, self.grasps = make_slots(self.arms, grasps, gains, task, posture)
         self.trajectory = trajectory_check(trajectory)
         self.use_wrist_force = bool(use_wrist_force)
+        if apparent_inertia not in ("bounded", "desired"):
+            raise InvalidInputError(
+                f"unknown apparent_inertia {apparent_inertia!r}; valid: 'bounded', 'desired'",
+                name="apparent_inertia",
+                value=apparent_inertia,
+            )
+        self.apparent_inertia = apparent_inertia
+        # per arm: M_d^{-1/2} and the impedance's k_d, k_p on its rows (M_d^-1 k from the slot, times M_d)
+        self._shaping = []
+        for sl in self.slots:
+            Md = np.linalg.inv(sl.Minv)
+            Md = 0.5 * (Md + Md.T)
+            ev, U = np.linalg.eigh(Md)
+            self._shaping.append((U @ np.diag(ev**-0.5) @ U.T, Md @ sl.Kd, Md @ sl.Kp))
         self.n = len(self.arms)
         self.checker = MeasurementChecker(
             [a.nq for a in self.arms], [a.nv for a in self.arms], max_time_step=max_time_step
@@ -115,7 +147,12 @@ class PerArmImpedance:
             acc = ee.acceleration if s.full else ee.acceleration[s.rows6]
             w6 = cm.wrist_wrenches[i]
             w = (w6 if s.full else w6[s.rows6]) if self.use_wrist_force else np.zeros(arm.m)
-            xdd = acc + s.Kd.dot(ed) + s.Kp.dot(e) - s.Minv.dot(w)
+            Ma_inv = self._apparent_inverse(i) if self.use_wrist_force else None
+            if Ma_inv is None:
+                xdd = acc + s.Kd.dot(ed) + s.Kp.dot(e) - s.Minv.dot(w)
+            else:
+                _, kd, kp = self._shaping[i]
+                xdd = acc + Ma_inv.dot(kd.dot(ed) + kp.dot(e) - w)
             tau = task_torque(s, xdd, w)  # J^T (Lambda xdd + C_tilde + w) + N (C + tau_0)
             taus.append(tau)
             diag[f"ee_error{i}"] = e
@@ -123,3 +160,14 @@ class PerArmImpedance:
         out = checked_output("PerArmImpedance", cm, ref, taus, diag)
         self.checker.accept(cm.t)
         return out
+
+    def _apparent_inverse(self, i: int) -> np.ndarray | None:
+        """M_a^-1 of arm i at its current state (module docstring), or None where M_d itself is kept."""
+        if self.apparent_inertia != "bounded":
+            return None
+        Mh, _, _ = self._shaping[i]
+        S = Mh @ self.slots[i].arm.Lambda @ Mh
+        s, V = np.linalg.eigh(0.5 * (S + S.T))
+        if s[-1] <= 1.0:
+            return None
+        return Mh @ (V / np.maximum(s, 1.0)) @ V.T @ Mh

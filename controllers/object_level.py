@@ -116,7 +116,8 @@ class ObjectLevelController:
         gains: Object impedance (M_des, k_d, k_p) on the object task rows (6 full, 3 planar).
         task: Object task, ``"full"`` or ``"planar"``.
         coordinates: ``"angular"`` (default) or ``"euler"`` object orientation coordinates.
-        estimator: Contact-force estimator (instance or name, see :func:`mic_pin.core.estimation.make_estimator`).
+        estimator: Contact-force estimator (instance or name, see :func:`mic_pin.core.estimation.make_estimator`);
+            None: (A.3) low-passed with :data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT` (MIC).
         gravity: Gravity [m/s^2] for the object's weight in F_o.
         external_wrench: Further known constant object wrench at the CoM (world) in F_o.
         weights: Task weighting W of G# (18).

@@ -14,7 +14,7 @@ realises, by its own computed torque, the EE acceleration that keeps the grasp u
 
 There is no EE position or velocity feedback (the (B.7a) structure: every member is accelerated at x_dd_cmd).
 The paper pairs OIC with the desired- or commanded-acceleration estimators (A.2); the default here is the
-commanded one.
+commanded one, low-passed (:data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT`).
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ __all__ = ["OIC"]
 class OIC(ObjectLevelController):
     """Object Impedance Control: object-level impedance by feedforward, no EE feedback.
 
-    Arguments as :class:`controllers.object_level.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
+    Arguments as :class:`controllers.object_level.ObjectLevelController`; ``estimator`` defaults to
+    ``"commanded"``, low-passed (:func:`mic_pin.core.estimation.make_estimator`).
 
     Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``ee_acc_cmd{i}``, and (``diagnostics=True``)
     ``F_e_req``, ``internal_force``.

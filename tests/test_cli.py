@@ -19,6 +19,7 @@ HELP_ARGV = {
     "example2": ["paper", "example2", "--help"],
     "demo": ["demo", "--help"],
     "friction": ["friction", "--help"],
+    "stiffness": ["stiffness", "--help"],
 }
 
 

@@ -116,8 +116,11 @@ def test_stability_verdict_tolerates_noise_but_not_chatter_or_drift(
     fc = np.array(run.result["contact_force"])
     rng = np.random.default_rng(7)
     noisy = fc.copy()
-    noisy[:, 0] += rng.normal(0.0, 2.0, fc.shape[0])  # zero-mean noise of 2 N on a 32 N contact
+    noisy[:, 0] += rng.normal(0.0, 0.25, fc.shape[0])  # zero-mean ripple of 0.25 N on a 32 N contact
     assert with_contact(noisy)
+    loud = fc.copy()
+    loud[:, 0] += rng.normal(0.0, 2.0, fc.shape[0])  # 2 N: peak-to-peak beyond 10 % of the predicted force
+    assert not with_contact(loud)
     chatter = fc.copy()
     chatter[-100::20] = 0.0  # the contact opens every 20 ms in the last 0.3 s
     assert not with_contact(chatter)
@@ -255,9 +258,11 @@ def test_initial_state_must_match_the_arms(task: CooperativeTask) -> None:
 def test_run_task_warm_starts_the_plant(task: CooperativeTask, kind: str) -> None:
     """By default the first tick measures the wrist wrenches of a running controller: nothing squeezes, and under
     MIC (which models the box) each hand carries m g / 2 up; ``warm_start=False`` shows the limp-arm start (an
-    11 N internal force)."""
-    warm = run_task(task, kind, duration=0.005, integrator="euler")
-    cold = run_task(task, kind, duration=0.005, integrator="euler", warm_start=False)
+    11 N internal force). Per-arm impedance with M_d itself (its default bound on the apparent inertia by the arm's
+    own couples the sag into a 2 N squeeze at t = 0, a property of the law, not of the warm start)."""
+    kw = {"apparent_inertia": "desired"} if kind == "impedance" else {}
+    warm = run_task(task, kind, duration=0.005, integrator="euler", **kw)
+    cold = run_task(task, kind, duration=0.005, integrator="euler", warm_start=False, **kw)
     assert warm.result.metadata["simulation"]["warm_start"]["iterations"] >= 2
     assert cold.result.metadata["simulation"]["warm_start"] is None
     assert warm.series.internal_force[0] < 0.05 < 5.0 < cold.series.internal_force[0]

@@ -12,6 +12,8 @@ Subcommands (each writes PNG figures and ``metrics.json`` into ``--out``, all bu
   two_panda_compliant_wall).
 - ``mic-pin sweep SWEEP.toml --out DIR``: a parameter sweep / Monte-Carlo study of a task file on Dask (a local
   cluster on this machine's cores by default, ``--scheduler ADDRESS`` for a running one); resumable.
+- ``mic-pin stiffness --out DIR``: the stability map of MIC and OIC against stiff walls (stiffness x damping x
+  estimator).
 - ``mic-pin bench NAME [ARGS...]``: run a benchmark script (arm, plant, mic, qp, viz, sweep; the source tree's
   ``benchmarks/``, shipped in the wheel as ``mic_pin/benchmarks/``); the remaining arguments go to the script.
 
@@ -46,6 +48,7 @@ _RUNNERS: dict[str, tuple[str, str]] = {
     "friction": ("mic_pin.apps.friction_demo", "run_cli"),
     "run": ("mic_pin.apps.run_file", "run_cli"),
     "sweep": ("mic_pin.apps.sweep_cli", "run_cli"),
+    "stiffness": ("mic_pin.apps.stiffness", "run_cli"),
 }
 
 #: What each subcommand writes into ``--out`` (file name -> what it holds); shown by ``--help``.
@@ -69,6 +72,12 @@ FILES: dict[str, dict[str, str]] = {
         "metrics.json": "contact time, steady force vs -k_p e_x, estimation errors (A.3, A.4), saturation",
         "replay.html": "offline Meshcat replay (open in a browser; no server needed)",
     },
+    "stiffness": {
+        "fig_stability_map.png": "per controller and estimator: wall stiffness x damping, settled or chattering",
+        "stability_map.md": "the boundary sentences and the table of every run",
+        "stability_map.csv": "the same table",
+        "metrics.json": "the boundary sentences and every run's verdict",
+    },
     "demo": {
         "fig_object_error.png": "object position error of MIC, OIC and per-arm impedance",
         "fig_contact_force.png": "normal contact force against the impedance's prediction",
@@ -76,6 +85,7 @@ FILES: dict[str, dict[str, str]] = {
         "fig_ee_error.png": "end-effector position errors",
         "fig_mismatch.png": "MIC and OIC with a wrong object mass (not with --fast)",
         "fig_three_panda.png": "the same comparison on three Pandas (not with --fast)",
+        "fig_compliant_wrist.png": "MIC vs OIC vs per-arm impedance through compliant wrists (not with --fast)",
         "metrics.json": "per controller: errors, contact and internal forces, stability, wall time",
         "report.md": "the metrics as Markdown tables",
         "replay.html": "offline Meshcat replay of the MIC run with the wall and force arrows",
@@ -261,6 +271,24 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
     run.add_argument("task", metavar="TASK", help="a .toml task file, or the name of a shipped task")
     _add_common(run, "out/run", "run")
 
+    st = _sub(
+        sub,
+        "stiffness",
+        "stability map: MIC vs OIC against stiff walls (stiffness x damping x estimator)",
+        "Push the two-Panda box into penalty walls of 1e5-1e7 N/m (damping 50-2000 N s/m per contact point) "
+        "under MIC and OIC with the raw, a 10 ms and the default low-passed contact-force estimate; each run "
+        "is scored by TaskMetrics (settled, no chatter). --fast: 1e5 and 1e7 N/m, 200 N s/m, raw and default.",
+        "stiffness",
+    )
+    _add_common(st, "out/stiffness", "stiffness")
+    st.add_argument(
+        "--control-period",
+        type=_positive_float,
+        action="append",
+        metavar="SECONDS",
+        help="controller period [s] (repeat for a control-rate axis; default 0.001)",
+    )
+
     sw = _sub(
         sub,
         "sweep",
@@ -307,6 +335,7 @@ def _build_parsers() -> dict[tuple[str, ...], argparse.ArgumentParser]:
         ("friction",): fr,
         ("run",): run,
         ("sweep",): sw,
+        ("stiffness",): st,
         ("bench",): bench,
     }
 

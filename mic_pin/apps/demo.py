@@ -11,12 +11,15 @@ What runs (``metrics.json`` records the wall time of a run; docs/demo_results.md
    the truth. Per-arm impedance has no object model, so it is not rerun.
 3. **Three Pandas** (:func:`mic_pin.scenarios.three_panda_wall_task`): a 3 kg box, two arms at its sides and one on
    its top face, the same wall task; the three controllers.
+4. **Compliant wrists** (:func:`mic_pin.scenarios.compliant_wrist_wall_task`, :mod:`mic_pin.apps.compliant_demo`):
+   the two-Panda task with each hand holding the box through a lightly damped RCC; the three controllers.
 
 Plant: Pinocchio constrained dynamics, RK4, physics step = control period = 1 ms (the peak contact force changes
 by < 1 % from 1 ms to 0.25 ms), Panda torque limits from the URDF, perfect sensors.
 
 Written to ``--out``: ``fig_object_error.png``, ``fig_contact_force.png``, ``fig_internal_force.png``,
-``fig_ee_error.png``, ``fig_mismatch.png``, ``fig_three_panda.png``, ``metrics.json`` and ``replay.html`` (the
+``fig_ee_error.png``, ``fig_mismatch.png``, ``fig_three_panda.png``, ``fig_compliant_wrist.png``, ``metrics.json``
+and ``replay.html`` (the
 MIC two-Panda run, offline Meshcat page drawn with the collision meshes, with the wall and force arrows).
 ``--fast`` runs only the two-Panda comparison for 0.8 s (Euler) and skips the rest (for tests).
 """
@@ -33,12 +36,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mic_pin.apps._report import json_clean, task_replay, write_json
+from mic_pin.apps.compliant_demo import compliant_figure, compliant_metrics, compliant_table
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios import (
     CONTROLLER_KINDS,
     CooperativeTask,
     TaskRun,
     TaskSeries,
+    compliant_wrist_wall_task,
     run_task,
     three_panda_wall_task,
     two_panda_wall_task,
@@ -70,6 +75,7 @@ class DemoSettings:
         mismatch_scales: Object-mass factors of the controllers' models in the mismatch study.
         mismatch: Run the mismatch study.
         three_arms: Run the three-Panda comparison.
+        compliant: Run the compliant-wrist comparison.
     """
 
     box_mass: float = 2.5
@@ -84,11 +90,12 @@ class DemoSettings:
     mismatch_scales: tuple[float, ...] = (0.7, 1.3)
     mismatch: bool = True
     three_arms: bool = True
+    compliant: bool = True
 
     @classmethod
     def fast(cls) -> DemoSettings:
         """The ``--fast`` settings: two Pandas only, 0.8 s (just past the impact), Euler steps."""
-        return cls(duration=0.8, integrator="euler", mismatch=False, three_arms=False)
+        return cls(duration=0.8, integrator="euler", mismatch=False, three_arms=False, compliant=False)
 
 
 @dataclass
@@ -100,6 +107,7 @@ class DemoResult:
         runs: Two-Panda runs by controller kind.
         mismatch: Mismatch runs: kind -> mass factor -> run.
         three_arm_runs: Three-Panda runs by controller kind.
+        compliant_runs: Compliant-wrist runs by controller kind.
         metrics: The content of ``metrics.json``.
         files: Paths written.
     """
@@ -108,6 +116,7 @@ class DemoResult:
     runs: dict[str, TaskRun]
     mismatch: dict[str, dict[float, TaskRun]] = field(default_factory=dict)
     three_arm_runs: dict[str, TaskRun] = field(default_factory=dict)
+    compliant_runs: dict[str, TaskRun] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
 
@@ -128,6 +137,7 @@ def summary(metrics: Mapping[str, Any]) -> dict[str, Any]:
     """The headline numbers of ``metrics.json`` (what the command line prints)."""
     keys = (
         "stable",
+        "chatter",
         "object_error_rms_free",
         "object_error_final",
         "contact_force_peak",
@@ -185,6 +195,15 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
         plan += [("mismatch", task, k, f) for k in ("mic", "oic") for f in s.mismatch_scales]
     if task3 is not None:
         plan += [("three_panda", task3, k, 1.0) for k in CONTROLLER_KINDS]
+    task_c = (
+        compliant_wrist_wall_task(
+            box_mass=s.box_mass, depth=s.depth, wall_gap=s.wall_gap, move_time=s.move_time, duration=s.duration
+        )
+        if s.compliant
+        else None
+    )
+    if task_c is not None:
+        plan += [("compliant", task_c, k, 1.0) for k in CONTROLLER_KINDS]
 
     res = DemoResult(settings=s, runs={})
     bar = None
@@ -212,6 +231,8 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
                 res.runs[kind] = run
             elif group == "mismatch":
                 res.mismatch.setdefault(kind, {})[factor] = run
+            elif group == "compliant":
+                res.compliant_runs[kind] = run
             else:
                 res.three_arm_runs[kind] = run
             if bar is not None:
@@ -221,6 +242,8 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None, *, progress:
             bar.close()
 
     res.files += _figures(res, out_dir)
+    if res.compliant_runs:
+        res.files.append(compliant_figure(res.compliant_runs, out_dir / "fig_compliant_wrist.png"))
     res.files.append(task_replay(res.runs["mic"], out_dir / "replay.html"))
     res.metrics = _metrics(res, task, task3, wall=time.perf_counter() - start, sim=sim_time)
     path = write_json(out_dir / "metrics.json", res.metrics)
@@ -246,8 +269,8 @@ def _controller_table(entries: Mapping[str, Mapping[str, Any]]) -> list[str]:
     lines = [
         "| controller | stable | object err. RMS free / RMS / final [mm] | EE err. RMS free / final [mm] | "
         "rotation err. RMS [mrad] | peak contact [N] | steady contact [N] (predicted) | internal force RMS / peak "
-        "[N] | internal moment peak [N m] | contact losses | torque saturated |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "[N] | internal moment peak [N m] | contact losses (steady) | chatter | torque saturated |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for kind, m in entries.items():
         lines.append(
@@ -257,9 +280,17 @@ def _controller_table(entries: Mapping[str, Mapping[str, Any]]) -> list[str]:
             f"{_f(m['object_rotation_error_rms'], 1e3)} | {_f(m['contact_force_peak'], fmt='.0f')} | "
             f"{_f(m['contact_force_steady'], fmt='.2f')} ({_f(m['contact_force_predicted'], fmt='.2f')}) | "
             f"{_f(m['internal_force_rms'])} / {_f(m['internal_force_peak'])} | {_f(m['internal_moment_peak'])} | "
-            f"{m['contact_losses']} | {_f(m['torque_saturated'])} |"
+            f"{m['contact_losses']} ({m.get('contact_losses_steady', 0)}) | {_chatter(m)} | "
+            f"{_f(m['torque_saturated'])} |"
         )
     return lines
+
+
+def _chatter(m: Mapping[str, Any]) -> str:
+    """``no`` or ``yes (the failed tests)`` (:class:`mic_pin.scenarios.ChatterThresholds`)."""
+    if not m.get("chatter"):
+        return "no"
+    return f"yes ({str(m.get('chatter_reasons') or '').replace(',', ', ')})"
 
 
 def report_markdown(metrics: Mapping[str, Any]) -> str:
@@ -298,6 +329,10 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
     if three and "skipped" not in three:
         lines += ["", f"**Three Pandas**: {metrics.get('three_panda_task')}.", ""]
         lines += _controller_table(three)
+    comp = metrics.get("compliant_wrist", {})
+    if comp and "skipped" not in comp:
+        lines += ["", f"**Compliant wrists**: {metrics.get('compliant_wrist_task')}.", ""]
+        lines += compliant_table(comp)
     wt = metrics.get("wall_time", {})
     lines += [
         "",
@@ -308,6 +343,12 @@ def report_markdown(metrics: Mapping[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------------------------------------------
+def _tau_ms() -> str:
+    from mic_pin.core.estimation import DEFAULT_FILTER_TIME_CONSTANT
+
+    return f"{1e3 * DEFAULT_FILTER_TIME_CONSTANT:g}"
+
+
 def _metrics(
     res: DemoResult, task: CooperativeTask, task3: CooperativeTask | None, wall: float, sim: float
 ) -> dict[str, Any]:
@@ -332,7 +373,10 @@ def _metrics(
             },
             "wall_stiffness": task.scene.walls[0].stiffness,
             "wall_damping": task.scene.walls[0].damping,
-            "estimators": {"mic": "velocity_difference (A.3)", "oic": "commanded (A.2)"},
+            "estimators": {
+                "mic": f"velocity_difference (A.3), {_tau_ms()} ms low-pass",
+                "oic": f"commanded (A.2), {_tau_ms()} ms low-pass",
+            },
         },
         "units": {
             "object_error*": "m",
@@ -380,6 +424,11 @@ def _metrics(
         out["three_panda"] = {k: r.metrics.as_dict() for k, r in res.three_arm_runs.items()}
     else:
         out["three_panda"] = {"skipped": "fast mode"}
+    if res.compliant_runs:
+        out["compliant_wrist_task"] = next(iter(res.compliant_runs.values())).task.description
+        out["compliant_wrist"] = compliant_metrics(res.compliant_runs)
+    else:
+        out["compliant_wrist"] = {"skipped": "fast mode"}
     out["files"] = [*sorted(p.name for p in res.files), "metrics.json"]
     out["wall_time"] = {"simulation": sim, "total": wall}
     return out

@@ -27,7 +27,14 @@ FAST_DURATION = 0.8
 def run_cli(args: argparse.Namespace) -> dict[str, Any]:
     """Entry point of ``mic-pin run``: ``args.task`` (file or shipped name), ``args.out``, ``args.fast``."""
     metrics = run_file(args.task, Path(args.out), fast=args.fast, progress=not args.no_progress)
-    keys = ("stable", "object_error_rms", "object_error_final", "contact_force_peak", "contact_force_steady")
+    keys = (
+        "stable",
+        "chatter",
+        "object_error_rms",
+        "object_error_final",
+        "contact_force_peak",
+        "contact_force_steady",
+    )
     return {"task": metrics["task"]["name"], **{k: metrics["metrics"][k] for k in keys}}
 
 

@@ -20,6 +20,15 @@ Every estimator works in the coordinates and task rows of the :class:`~mic_pin.c
 and returns F_c_hat there (angular coordinates: the wrench (f, n) at the CoM, world-aligned [N, N m]). Each is
 stateful (histories, last command): call :meth:`ContactForceEstimator.reset` between runs. An optional first-order
 low-pass filter (time constant ``filter_time_constant`` [s]) smooths the estimate.
+
+Default filtering (:data:`DEFAULT_FILTER_TIME_CONSTANT`): the estimator a controller builds when none is named
+(``make_estimator(None)``: MIC's (A.3), OIC's (A.2)) low-passes its estimate with a time constant of 50 ms. Against
+a stiff environment the raw estimate carries the contact's fast modes (hundreds of Hz for walls of 1e6-1e8 N/m)
+back into the command one control period late, and the loop chatters; a low-pass whose corner (1/tau = 20 rad/s)
+lies above the impedance's natural frequency (sqrt(k_p / M_des), 8.9 rad/s for the default gains) and far below the
+contact's modes keeps the impedance's response and removes the chatter (``mic-pin stiffness`` maps the boundary;
+docs/stiff_contact.md has the figures). An estimator named explicitly (``"velocity_difference"``, ...) is
+unfiltered unless ``filter_time_constant`` is given, as the paper's examples use them.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from mic_pin.core.wrenches import wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, NonFiniteError
 
 __all__ = [
+    "DEFAULT_FILTER_TIME_CONSTANT",
     "CommandedAccelerationEstimator",
     "ContactForceEstimator",
     "ContactForceOracle",
@@ -45,6 +55,10 @@ __all__ = [
     "ee_wrench_on_object",
     "make_estimator",
 ]
+
+
+#: Low-pass time constant [s] of the estimator a controller builds by default (``make_estimator(None)``).
+DEFAULT_FILTER_TIME_CONSTANT = 0.05
 
 
 def ee_wrench_on_object(
@@ -344,9 +358,17 @@ _ESTIMATORS: dict[str, type[ContactForceEstimator]] = {
 
 
 def make_estimator(
-    spec: str | ContactForceEstimator | None, default: str = "velocity_difference", filter_time_constant: float = 0.0
+    spec: str | ContactForceEstimator | None,
+    default: str = "velocity_difference",
+    filter_time_constant: float | None = None,
 ) -> ContactForceEstimator:
     """An estimator from a name (``desired``, ``commanded``, ``velocity_difference``, ``pose_difference``) or as is.
+
+    Args:
+        spec: A name, an instance (returned as is) or None (the ``default`` name).
+        default: The name used for ``spec=None``.
+        filter_time_constant: Its low-pass time constant [s]; None: :data:`DEFAULT_FILTER_TIME_CONSTANT` for
+            ``spec=None`` (the library's default estimator is filtered) and 0 (unfiltered) for a name.
 
     Raises:
         InvalidInputError: unknown name.
@@ -360,4 +382,6 @@ def make_estimator(
             name="estimator",
             value=name,
         )
+    if filter_time_constant is None:
+        filter_time_constant = DEFAULT_FILTER_TIME_CONSTANT if spec is None else 0.0
     return _ESTIMATORS[name](filter_time_constant)

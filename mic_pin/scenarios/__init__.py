@@ -11,6 +11,7 @@ This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.v
 (:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
 """
 
+from mic_pin.scenarios.bar_tasks import mixed_arm_bar_task
 from mic_pin.scenarios.gains import (
     GainCheck,
     check_gains,
@@ -20,12 +21,16 @@ from mic_pin.scenarios.gains import (
     natural_frequency,
 )
 from mic_pin.scenarios.metrics import (
+    ChatterThresholds,
+    ChatterVerdict,
     TaskMetrics,
     TaskSeries,
+    chatter_verdict,
     ee_positions,
     evaluate_run,
     internal_force_series,
     task_series,
+    warm_start_event,
 )
 from mic_pin.scenarios.scenes import (
     PAPER_EXAMPLE2_INITIAL,
@@ -43,11 +48,18 @@ from mic_pin.scenarios.task import (
     run_task,
 )
 from mic_pin.scenarios.taskfile import TaskSpec, load_task, run_spec, shipped_task
-from mic_pin.scenarios.wall_tasks import three_panda_wall_task, two_panda_wall_task, wall_push_goal
+from mic_pin.scenarios.wall_tasks import (
+    compliant_wrist_wall_task,
+    three_panda_wall_task,
+    two_panda_wall_task,
+    wall_push_goal,
+)
 
 __all__ = [
     "CONTROLLER_KINDS",
     "PAPER_EXAMPLE2_INITIAL",
+    "ChatterThresholds",
+    "ChatterVerdict",
     "ControllerKind",
     "CooperativeTask",
     "GainCheck",
@@ -56,7 +68,9 @@ __all__ = [
     "TaskRun",
     "TaskSeries",
     "TaskSpec",
+    "chatter_verdict",
     "check_gains",
+    "compliant_wrist_wall_task",
     "damping_from_ratio",
     "damping_ratio",
     "default_gains",
@@ -66,6 +80,7 @@ __all__ = [
     "impedance_gains",
     "internal_force_series",
     "load_task",
+    "mixed_arm_bar_task",
     "natural_frequency",
     "panda_box_scene",
     "run_spec",
@@ -76,4 +91,5 @@ __all__ = [
     "two_panda_box_scene",
     "two_panda_wall_task",
     "wall_push_goal",
+    "warm_start_event",
 ]

@@ -10,9 +10,15 @@ The metrics (units in brackets):
 - internal force: the null-space part (1 - G#G) F_e of the measured wrist wrenches, moved to the grasp points and
   written in grasp components; its force rows' norm [N] (two arms squeezing with ±s along their grasp axis give
   sqrt(2) s) and moment rows' norm [N m];
-- stability: the run completed, the object came to rest (speed below ``rest_speed``) and the contact force settled
-  over the steady window: a contact present at its start is never lost in it, and the mean normal force of its two
-  halves differ by less than 5 % (or 1 N). (A drift or a chatter fails it; zero-mean sensor noise does not.)
+- stability: the run completed, the object came to rest (speed below ``rest_speed``), the contact force settled
+  over the steady window (the mean normal force of its two halves differ by less than 5 % or 1 N: a drift fails)
+  and the run does not chatter (:class:`ChatterThresholds`): once a contact was made, it is lost at most
+  ``max_contact_losses`` times in the whole run (the impact's bounces) and never in the steady window, the contact
+  is present during at least ``min_contact_fraction`` of the steady window, and the normal force's peak-to-peak over
+  that window is at most ``max_spread_ratio`` times the predicted steady force (at least ``min_spread`` [N]). A
+  steady window without any contact counts as a chatter when a contact was made before (a bounce-off); a run that
+  never touches passes these tests. The contact force scored is the plant's (sensor noise does not enter it); a ripple
+  within ``min_spread`` or the spread ratio passes.
 """
 
 from __future__ import annotations
@@ -20,11 +26,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.events import RunEvent
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap
 from mic_pin.core.trajectory import ee_reference
@@ -36,13 +43,38 @@ if TYPE_CHECKING:
     from mic_pin.sim import SimResult
 
 __all__ = [
+    "WARM_START_RTOL",
+    "ChatterThresholds",
+    "ChatterVerdict",
     "TaskMetrics",
     "TaskSeries",
+    "chatter_verdict",
     "ee_positions",
     "evaluate_run",
     "internal_force_series",
     "task_series",
+    "warm_start_event",
 ]
+
+
+@dataclass(frozen=True)
+class ChatterThresholds:
+    """What counts as a chatter in :func:`evaluate_run` (a run passes when every test passes).
+
+    Attributes:
+        max_contact_losses: Largest number of contact losses after the first contact over the whole run. An
+            impact on a stiff, lightly damped wall bounces tens of times before it settles (``mic-pin stiffness``
+            records the counts); a chatter loses the contact every few control periods, hundreds of times.
+        min_contact_fraction: Smallest fraction of the steady window with the contact present (force norm > 1 N).
+        max_spread_ratio: Largest peak-to-peak normal force over the steady window, relative to the predicted
+            steady force (or, without a prediction, to the steady window's mean normal force).
+        min_spread: A spread below this [N] always passes (sensor-level ripple against a small force).
+    """
+
+    max_contact_losses: int = 100
+    min_contact_fraction: float = 0.99
+    max_spread_ratio: float = 0.1
+    min_spread: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -51,7 +83,7 @@ class TaskMetrics:
 
     Attributes:
         completed: The simulation reached its end (no divergence / constraint violation).
-        stable: Completed, at rest at the end, contact force settled.
+        stable: Completed, at rest at the end, contact force settled and no chatter.
         error: The simulation error's message when not completed.
         object_error_rms: RMS object position error over the run [m].
         object_error_rms_free: RMS object position error before the first contact [m] (whole run without one).
@@ -72,6 +104,15 @@ class TaskMetrics:
         internal_moment_peak: Largest internal moment (moment rows) [N m].
         final_speed: Object CoM speed at the end [m/s].
         contact_losses: Times the contact was lost (after the first contact).
+        contact_losses_steady: Times it was lost within the steady window.
+        contact_fraction_steady: Fraction of the steady window with the contact present (nan without a window).
+        contact_spread_ratio: ``contact_force_spread`` over the predicted steady force (or over the steady mean
+            without a prediction; nan when neither is positive).
+        warm_start_converged: The warm start's fixed-point iteration converged (None: no warm start); see
+            :func:`warm_start_event`.
+        chatter: The run failed a test of :class:`ChatterThresholds`.
+        chatter_reasons: Which tests failed (``"contact_losses"``, ``"steady_contact_losses"``,
+            ``"contact_fraction"``, ``"force_spread"``), empty when none.
         torque_saturated: Any commanded joint torque beyond the actuator limit.
         wall_time: Simulation wall time [s].
     """
@@ -100,10 +141,18 @@ class TaskMetrics:
     contact_losses: int
     torque_saturated: bool
     wall_time: float
+    contact_losses_steady: int = 0
+    contact_fraction_steady: float = math.nan
+    contact_spread_ratio: float = math.nan
+    chatter: bool = False
+    chatter_reasons: tuple[str, ...] = ()
+    warm_start_converged: bool | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-serialisable (floats, bools, None)."""
-        return asdict(self)
+        """JSON-serialisable and flat (floats, bools, None, strings: ``chatter_reasons`` comma-separated)."""
+        d = asdict(self)
+        d["chatter_reasons"] = ",".join(self.chatter_reasons)
+        return d
 
 
 @dataclass(frozen=True)
@@ -231,6 +280,110 @@ def _peak(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else math.nan
 
 
+class ChatterVerdict(NamedTuple):
+    """The chatter tests of one run (:func:`chatter_verdict`).
+
+    Attributes:
+        losses: Contact losses after the first contact (whole run).
+        losses_steady: Contact losses within the steady window.
+        fraction: Fraction of the steady window with the contact present (nan without a window).
+        spread_ratio: Peak-to-peak normal force over the steady window relative to the reference force.
+        reasons: The failed tests (empty: no chatter).
+    """
+
+    losses: int
+    losses_steady: int
+    fraction: float
+    spread_ratio: float
+    reasons: tuple[str, ...]
+
+
+def _losses(touching: np.ndarray) -> int:
+    return int(np.sum(touching[:-1] & ~touching[1:])) if touching.size > 1 else 0
+
+
+def chatter_verdict(
+    touching: np.ndarray,
+    steady: np.ndarray,
+    normal_force: np.ndarray,
+    predicted: float | None,
+    thresholds: ChatterThresholds | None = None,
+) -> ChatterVerdict:
+    """The chatter tests of :class:`ChatterThresholds` on a run's contact series.
+
+    Args:
+        touching: Per tick, the contact is present (force norm > 1 N), (T,) bool.
+        steady: Per tick, inside the steady window, (T,) bool.
+        normal_force: Normal contact force on the object [N], (T,).
+        predicted: The predicted steady force [N] (None or <= 0: the steady window's mean is the reference).
+        thresholds: The limits (default :class:`ChatterThresholds`).
+
+    Returns:
+        The counts, fraction, spread ratio and failed tests. A run that never touches passes every test.
+    """
+    th = thresholds or ChatterThresholds()
+    hit = np.flatnonzero(touching)
+    fn = normal_force[steady]
+    if hit.size == 0:
+        return ChatterVerdict(0, 0, math.nan if fn.size == 0 else 0.0, 0.0, ())
+    losses = _losses(touching[hit[0] :])
+    in_steady = touching[steady]
+    losses_steady = _losses(in_steady)
+    fraction = float(np.mean(in_steady)) if in_steady.size else math.nan
+    spread = float(np.ptp(fn)) if fn.size else 0.0
+    ref = float(predicted) if predicted is not None and predicted > 0.0 else abs(_mean(fn))
+    ratio = spread / ref if ref > 0.0 else (math.inf if spread > th.min_spread else 0.0)
+    reasons = []
+    if losses > th.max_contact_losses:
+        reasons.append("contact_losses")
+    if losses_steady > 0:
+        reasons.append("steady_contact_losses")
+    if not fraction >= th.min_contact_fraction:  # nan (no window) fails too
+        reasons.append("contact_fraction")
+    if spread > th.min_spread and ratio > th.max_spread_ratio:
+        reasons.append("force_spread")
+    return ChatterVerdict(losses, losses_steady, fraction, ratio, tuple(reasons))
+
+
+#: The simulator's warm start stops after this many iterations (:meth:`mic_pin.sim.Simulator.run`).
+_WARM_START_MAX_ITER = 100
+
+
+#: A warm start counts as converged when its last change is below this fraction of the start torque's norm.
+WARM_START_RTOL = 1e-3
+
+
+def warm_start_event(result: SimResult) -> RunEvent | None:
+    """The run's ``warm_start_not_converged`` event, or None when the warm start converged (or there was none).
+
+    Read from the run only: an event of that kind in ``result.events`` (the plant may record one) or, without it,
+    ``result.metadata["simulation"]["warm_start"]`` (``{"iterations", "last_change"}``, or ``"converged"`` when
+    the plant states it): the iteration stopped at its cap with a last change [N m] above :data:`WARM_START_RTOL`
+    times the norm of the start torque (all arms' first ``tau_cmd``, at least 1 N m).
+    """
+    for e in result.events:
+        if e.kind == "warm_start_not_converged":
+            return e
+    ws = (result.metadata.get("simulation") or {}).get("warm_start")
+    if not ws:
+        return None
+    it, change = int(ws.get("iterations", 0)), float(ws.get("last_change", 0.0))
+    converged = ws.get("converged")
+    if converged is None:
+        tau0 = [np.asarray(v, dtype=float)[0] for k, v in result.series.items() if k.startswith("tau_cmd") and len(v)]
+        scale = max(1.0, float(np.linalg.norm(np.concatenate(tau0)))) if tau0 else 1.0
+        converged = it < _WARM_START_MAX_ITER or change <= WARM_START_RTOL * scale
+    if converged:
+        return None
+    return RunEvent(
+        0.0,
+        "warm_start_not_converged",
+        f"the warm start stopped after {it} iterations with the torque still changing by {change:.3g} N m: the "
+        "run starts from a torque that is not the controller's own (a phantom transient at t = 0)",
+        value=change,
+    )
+
+
 def evaluate_run(
     task: CooperativeTask,
     result: SimResult,
@@ -241,8 +394,9 @@ def evaluate_run(
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
     wall_time: float = math.nan,
+    chatter: ChatterThresholds | None = None,
 ) -> TaskMetrics:
-    """Score a recorded run (see :class:`TaskMetrics`)."""
+    """Score a recorded run (see :class:`TaskMetrics`; ``chatter``: the limits of the chatter tests)."""
     s = series if series is not None else task_series(task, result)
     t = s.t
     completed = error is None and bool(result.metadata.get("completed", True))
@@ -255,10 +409,7 @@ def evaluate_run(
     free = slice(0, k_c if k_c is not None else len(t))
     steady = t >= t[-1] - steady_window if len(t) else np.zeros(0, dtype=bool)
     fn_steady = s.contact_normal[steady]
-    losses = 0
-    if k_c is not None:
-        tc = touching[k_c:]
-        losses = int(np.sum(tc[:-1] & ~tc[1:]))
+    verdict = chatter_verdict(touching, steady, s.contact_normal, predicted, chatter)
     speed = float(np.linalg.norm(np.asarray(result["object_twist"])[-1, :3])) if len(t) else math.nan
     mean_fn = _mean(fn_steady)
     spread = float(np.ptp(fn_steady)) if fn_steady.size else math.nan
@@ -266,9 +417,7 @@ def evaluate_run(
     if fn_steady.size >= 2:
         half = fn_steady.size // 2
         drift = abs(float(np.mean(fn_steady[half:])) - float(np.mean(fn_steady[:half])))
-        steady_touch = touching[steady]
-        kept = bool(steady_touch.all() or not steady_touch[0])
-        settled = kept and drift <= max(1.0, 0.05 * abs(mean_fn))
+        settled = drift <= max(1.0, 0.05 * abs(mean_fn))
     sat = False
     for i in range(task.n_arms):
         lim = task.scene.torque_limits(i)
@@ -276,7 +425,7 @@ def evaluate_run(
     ee_free = s.ee_error[free]
     return TaskMetrics(
         completed=completed,
-        stable=bool(completed and speed < rest_speed and settled),
+        stable=bool(completed and speed < rest_speed and settled and not verdict.reasons),
         error=error,
         object_error_rms=_rms(e),
         object_error_rms_free=_rms(e[free]),
@@ -296,7 +445,15 @@ def evaluate_run(
         internal_force_steady=_mean(s.internal_force[steady]),
         internal_moment_peak=_peak(s.internal_moment),
         final_speed=speed,
-        contact_losses=losses,
+        contact_losses=verdict.losses,
         torque_saturated=sat,
         wall_time=float(wall_time),
+        contact_losses_steady=verdict.losses_steady,
+        contact_fraction_steady=verdict.fraction,
+        contact_spread_ratio=verdict.spread_ratio,
+        chatter=bool(verdict.reasons),
+        chatter_reasons=verdict.reasons,
+        warm_start_converged=None
+        if not (result.metadata.get("simulation") or {}).get("warm_start")
+        else warm_start_event(result) is None,
     )

@@ -5,6 +5,7 @@
 - :func:`panda_box_scene`: two Pandas facing each other across a box held by rigid grasps on its ±y faces,
   optionally a third one behind it on its top face, a wall ahead (+x), gravity on; :func:`two_panda_box_scene` is
   the two-arm case.
+- :func:`mixed_arm_bar_scene`: a Panda, a UR5 and a UR10 hold a 0.9 m bar from above (rigid grasps), no wall.
 """
 
 from __future__ import annotations
@@ -21,7 +22,14 @@ from mic_pin.sim.initial import solve_grasp_configuration
 from mic_pin.sim.scene import Actuator, ArmSpec, Scene, Wall
 from mic_pin.sim.state import State
 
-__all__ = ["PAPER_EXAMPLE2_INITIAL", "SceneSetup", "example2_scene", "panda_box_scene", "two_panda_box_scene"]
+__all__ = [
+    "PAPER_EXAMPLE2_INITIAL",
+    "SceneSetup",
+    "example2_scene",
+    "mixed_arm_bar_scene",
+    "panda_box_scene",
+    "two_panda_box_scene",
+]
 
 #: The paper's printed initial (q11, q12, q21, q22) [rad] (Appendix C). Arm 1's pair is kept; arm 2's does not
 #: put its EE on the grasp (see :func:`example2_scene`).
@@ -127,6 +135,10 @@ def panda_box_scene(
     wall_friction: float = 0.0,
     gravity: float = 9.81,
     with_geometry: bool = False,
+    wrist_stiffness: float | None = None,
+    wrist_damping: float = 0.0,
+    wrist_rotational_stiffness: float = 0.0,
+    wrist_rotational_damping: float = 0.0,
 ) -> SceneSetup:
     """Two Pandas facing each other across a box, a wall ahead (+x), gravity on; optionally a third Panda behind it.
 
@@ -140,17 +152,24 @@ def panda_box_scene(
     [N s/m] and Coulomb ``wall_friction`` per contact point), touched by the box corners; gravity ``gravity``
     [m/s^2] along -z. Initial state: IK (from each Panda's default pose), at rest.
 
+    With ``wrist_stiffness`` [N/m], the two side hands hold the box through compliant wrists instead (a spring of
+    that stiffness and a damper of ``wrist_damping`` [N s/m] per axis of the grasp frame, initially relaxed: an RCC
+    as in the paper's Example 2), with ``wrist_rotational_stiffness`` [N m/rad] and ``wrist_rotational_damping``
+    [N m s/rad] about each axis (two side grasps that pass forces only cannot turn the box about the line between
+    them, so a 3-D task needs a positive rotational stiffness).
+
     Scene name: ``"two_panda_box"``, or ``"three_panda_box"`` with the third arm.
     """
     s = np.asarray(box_size, dtype=float)
     payload = Payload.box(box_mass, s, name="box")
     hx, hy, hz = 0.5 * s
+    wrist_rotation = (float(wrist_rotational_stiffness), float(wrist_rotational_damping))
     # grasp frames in the box frame: columns are the TCP's x, y, z axes; z (approach) points into the box
     R0 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # on the -y face, z = +y
     R1 = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # on the +y face, z = -y
     grasps = [
-        Grasp(arm=0, placement=pin.SE3(R0, np.array([0.0, -hy, 0.0])), kind="rigid"),
-        Grasp(arm=1, placement=pin.SE3(R1, np.array([0.0, hy, 0.0])), kind="rigid"),
+        _side_grasp(i, pin.SE3(R, np.array([0.0, sy * hy, 0.0])), wrist_stiffness, wrist_damping, wrist_rotation)
+        for i, (R, sy) in enumerate(((R0, -1.0), (R1, 1.0)))
     ]
     d = 0.5 * base_separation
     bases = [
@@ -183,6 +202,22 @@ def panda_box_scene(
     state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), p))
     notes = f"box at {p.tolist()} m, Pandas by IK from their default pose, at rest"
     return SceneSetup(scene=scene, state=state, notes=notes)
+
+
+def _side_grasp(
+    arm: int, placement: pin.SE3, stiffness: float | None, damping: float, rotation: tuple[float, float]
+) -> Grasp:
+    """A rigid grasp, or with ``stiffness`` [N/m] a compliant one (per axis; ``rotation``: (k_r, b_r) per axis)."""
+    if stiffness is None:
+        return Grasp(arm=arm, placement=placement, kind="rigid")
+    k, b = float(stiffness), float(damping)
+    return Grasp(
+        arm=arm,
+        placement=placement,
+        kind="compliant",
+        stiffness=np.array([k, k, k, rotation[0], rotation[0], rotation[0]]),
+        damping=np.array([b, b, b, rotation[1], rotation[1], rotation[1]]),
+    )
 
 
 def two_panda_box_scene(
@@ -219,3 +254,49 @@ def two_panda_box_scene(
         gravity=gravity,
         with_geometry=with_geometry,
     )
+
+
+def mixed_arm_bar_scene(
+    *,
+    bar_length: float = 0.9,
+    bar_mass: float = 2.0,
+    bar_position: tuple[float, float, float] = (0.5, 0.0, 0.35),
+    grasp_spacing: float = 0.4,
+    gravity: float = 9.81,
+    with_geometry: bool = False,
+) -> SceneSetup:
+    """A Panda, a UR5 and a UR10 hold one bar from above by rigid grasps (three different arms on one object).
+
+    The bar (a box of ``bar_length`` x 5 cm x 5 cm along y, ``bar_mass`` [kg]) lies at ``bar_position``; the hands
+    hold its top face at y = -``grasp_spacing``, 0, +``grasp_spacing`` [m], pointing down. Bases: the Panda (arm 0)
+    at (0, -0.45, 0) and the UR10 (arm 2) at (0, 0.45, 0), both facing +x; the UR5 (arm 1) across the bar at
+    (1, 0, 0), facing -x. No wall; gravity ``gravity`` [m/s^2] along -z. Initial state: IK, at rest.
+    """
+    R_down = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # TCP z pointing down
+    size = np.array([0.05, float(bar_length), 0.05])
+    payload = Payload.box(bar_mass, size, name="bar")
+    ys = (-grasp_spacing, 0.0, grasp_spacing)
+    grasps = [
+        Grasp(arm=i, placement=pin.SE3(R_down, np.array([0.0, y, 0.5 * size[2]])), kind="rigid")
+        for i, y in enumerate(ys)
+    ]
+    bases = [
+        pin.SE3(np.eye(3), np.array([0.0, -0.45, 0.0])),
+        pin.SE3(pin.utils.rotate("z", np.pi), np.array([1.0, 0.0, 0.0])),
+        pin.SE3(np.eye(3), np.array([0.0, 0.45, 0.0])),
+    ]
+    robots = [
+        load_robot(name, base=b, prefix=f"arm{i}_", with_geometry=with_geometry)
+        for i, (name, b) in enumerate(zip(("panda", "ur5", "ur10"), bases))
+    ]
+    scene = Scene(
+        arms=robots,
+        payload=payload,
+        grasps=grasps,
+        walls=[],
+        gravity=np.array([0.0, 0.0, -gravity]),
+        name="mixed_arm_bar",
+    )
+    p = np.asarray(bar_position, dtype=float)
+    state = solve_grasp_configuration(scene, pin.SE3(np.eye(3), p))
+    return SceneSetup(scene=scene, state=state, notes=f"bar at {p.tolist()} m, arms by IK from their home poses")

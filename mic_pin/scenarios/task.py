@@ -18,6 +18,7 @@ Example (two Pandas carry a 2.5 kg box 8 cm beyond a wall):
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -26,8 +27,15 @@ import numpy as np
 from mic_pin.core.control import Controller
 from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
-from mic_pin.exceptions import InvalidInputError, SimulationError
-from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
+from mic_pin.exceptions import InvalidInputError, RunWarning, SimulationError
+from mic_pin.scenarios.metrics import (
+    ChatterThresholds,
+    TaskMetrics,
+    TaskSeries,
+    evaluate_run,
+    task_series,
+    warm_start_event,
+)
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
 
@@ -145,7 +153,8 @@ class CooperativeTask:
                 truth (> 0); per-arm impedance has no object model and ignores it.
             arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.core.arm.Arm.with_mass_scale`).
             estimator: Contact-force estimator (name or instance, see :func:`mic_pin.core.estimation.make_estimator`)
-                for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
+                for MIC / OIC; default (None): MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2), each
+                low-passed with :data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT`.
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
         Raises:
@@ -175,10 +184,8 @@ class CooperativeTask:
         model = Payload(mass=true.mass * s_obj, inertia=true.inertia * s_obj, shape=true.shape, name=true.name)
         common: dict[str, Any] = {"posture": posture, "gravity": self.scene.gravity, **kwargs}
         if kind == "mic":
-            return MIC(
-                arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "velocity_difference", **common
-            )
-        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "commanded", **common)
+            return MIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
+        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
 
     def simulator(
         self, dt: float = 1e-3, control_period: float | None = None, integrator: Integrator = "rk4", **kwargs: Any
@@ -254,6 +261,7 @@ def run_task(
     steady_window: float = 0.3,
     rest_speed: float = 5e-3,
     simulator_options: dict[str, Any] | None = None,
+    chatter: ChatterThresholds | None = None,
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -278,7 +286,12 @@ def run_task(
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
         simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
+        chatter: The chatter tests' limits (default :class:`~mic_pin.scenarios.metrics.ChatterThresholds`).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
+
+    Warns:
+        RunWarning: the warm start did not converge (``metrics.warm_start_converged`` False), unless the plant
+            recorded that as an event of the run (whose warnings are the plant's).
 
     Raises:
         InvalidInputError: unknown kind or bad arguments.
@@ -313,5 +326,9 @@ def run_task(
         steady_window=steady_window,
         rest_speed=rest_speed,
         wall_time=wall,
+        chatter=chatter,
     )
+    ws = warm_start_event(result)
+    if ws is not None and not any(e.kind == ws.kind for e in result.events):
+        warnings.warn(f"{name}: {ws.kind}: {ws.message}", RunWarning, stacklevel=2)
     return TaskRun(task=task, label=name, result=result, series=series, metrics=metrics)

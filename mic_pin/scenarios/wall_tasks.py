@@ -2,6 +2,7 @@
 
 - :func:`two_panda_wall_task`: two Pandas, rigid grasps on the box's ±y faces;
 - :func:`three_panda_wall_task`: the same with a third Panda behind the box, on its top face;
+- :func:`compliant_wrist_wall_task`: two Pandas holding the box through compliant wrists (an RCC each);
 - :func:`wall_push_goal`: the object pose that puts its leading contact point a given depth beyond a wall.
 """
 
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from controllers import ImpedanceGains
     from mic_pin.sim import Wall
 
-__all__ = ["three_panda_wall_task", "two_panda_wall_task", "wall_push_goal"]
+__all__ = ["compliant_wrist_wall_task", "three_panda_wall_task", "two_panda_wall_task", "wall_push_goal"]
 
 
 def wall_push_goal(start: pin.SE3, wall: Wall, contact_points: np.ndarray, depth: float) -> pin.SE3:
@@ -170,5 +171,75 @@ def three_panda_wall_task(
         lambda x0, goal: (
             f"three Pandas (two at the sides, one behind on the top face), rigid grasps, {box_mass:g} kg "
             f"box pushed into a wall {wall_gap:g} m ahead (reference {depth:g} m beyond it)"
+        ),
+    )
+
+
+def compliant_wrist_wall_task(
+    *,
+    wrist_stiffness: float = 2e4,
+    wrist_damping: float = 50.0,
+    wrist_rotational_stiffness: float = 200.0,
+    wrist_rotational_damping: float = 5.0,
+    box_mass: float = 2.5,
+    box_position: tuple[float, float, float] = (0.45, 0.0, 0.4),
+    wall_gap: float = 0.1,
+    depth: float = 0.08,
+    move_time: float = 1.0,
+    duration: float = 2.0,
+    wall_stiffness: float = 1e5,
+    wall_damping: float = 200.0,
+    gains: ImpedanceGains | None = None,
+    with_geometry: bool = False,
+) -> CooperativeTask:
+    """Two Pandas push the box into a wall, each holding it through a compliant wrist (the paper's claim in 3-D).
+
+    :func:`two_panda_wall_task` with both side grasps compliant (:func:`mic_pin.scenarios.scenes.panda_box_scene`'s
+    ``wrist_stiffness``): a spring-damper between each hand and the box, initially relaxed. The default wrist is
+    Example 2's RCC stiffness (2e4 N/m, 50 times the impedance's k_p = 400 N/m) with light damping (50 N s/m, a
+    damping ratio of 0.16 against half the box): the flexibility between arm and object of the paper's Example 1,
+    where object impedance control, which has no feedback of the end-effectors' motion, cannot damp it and MIC can.
+    Example 2's own damping is 500 N s/m. The rotational stiffness keeps the box's rotation about the line between
+    the hands controllable (two force-only grasps cannot turn it).
+
+    Args:
+        wrist_stiffness: Per axis [N/m].
+        wrist_damping: Per axis [N s/m].
+        wrist_rotational_stiffness: About each axis [N m/rad].
+        wrist_rotational_damping: [N m s/rad].
+        box_mass: Box mass [kg].
+        box_position: Initial box CoM [m].
+        wall_gap: Initial gap between the box front and the wall [m].
+        depth: Where the reference ends beyond the wall [m].
+        move_time: Duration of the point-to-point segment [s].
+        duration: Default run length [s].
+        wall_stiffness: Penalty stiffness per contact point [N/m].
+        wall_damping: Penalty damping per contact point [N s/m].
+        gains: Impedance (default :func:`default_gains`).
+        with_geometry: Load meshes (for replays).
+    """
+    setup = panda_box_scene(
+        box_mass=box_mass,
+        box_position=box_position,
+        wall_gap=wall_gap,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+        with_geometry=with_geometry,
+        wrist_stiffness=wrist_stiffness,
+        wrist_damping=wrist_damping,
+        wrist_rotational_stiffness=wrist_rotational_stiffness,
+        wrist_rotational_damping=wrist_rotational_damping,
+    )
+    return _wall_push_task(
+        setup,
+        "compliant_wrist_wall",
+        depth,
+        move_time,
+        duration,
+        gains,
+        lambda x0, goal: (
+            f"two Pandas, compliant wrists ({wrist_stiffness:g} N/m, {wrist_damping:g} N s/m), {box_mass:g} kg box "
+            f"moved {goal.translation[0] - x0.translation[0]:.3g} m in {move_time:g} s into a wall {wall_gap:g} m "
+            f"ahead (reference {depth:g} m beyond it)"
         ),
     )
