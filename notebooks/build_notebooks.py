@@ -510,10 +510,65 @@ for kind, r in runs3.items():
     print(f"{NAMES[kind]:18} stable {mm.stable!s:5}  object error (free) {1e3 * mm.object_error_rms_free:6.2f} mm  "
           f"steady force {mm.contact_force_steady:6.2f} N (predicted {mm.contact_force_predicted:.2f} N)")'''),
     md(r"""
+## Compliant wrists: where MIC and OIC part
+
+With rigid grasps MIC's end-effector impedances are the rigid image of the object's, so MIC and OIC give the same
+numbers above. The paper's argument is about **flexibility between the arms and the object** (Example 1's springs,
+Example 2's remote-centre compliance): OIC commands the object's acceleration and has no feedback of the
+end-effectors' motion, so a spring between hand and box rings on; MIC's end-effector impedance damps it.
+`compliant_wrist_wall_task` holds the box through a compliant wrist in each hand (Example 2's RCC stiffness,
+2e4 N/m, lightly damped: 50 N s/m) and pushes it into the same wall. `TaskMetrics.stable` now also requires that
+the run does not chatter (`chatter_reasons` names the failed tests: contact lost in the steady window, contact
+present less than 99 % of it, force peak-to-peak beyond 10 % of the prediction). FAST mode runs 1.2 s with Euler.
+"""),
+    code('''
+from mic_pin.apps.compliant_demo import steady_oscillation
+from mic_pin.scenarios import compliant_wrist_wall_task
+
+task_c = compliant_wrist_wall_task(duration=1.2 if FAST else 2.0)
+runs_c = {kind: run_task(task_c, kind, integrator=INTEGRATOR) for kind in CONTROLLER_KINDS}
+for kind, r in runs_c.items():
+    mm, osc = r.metrics, steady_oscillation(r)
+    print(f"{NAMES[kind]:18} stable {mm.stable!s:5} chatter {','.join(mm.chatter_reasons) or '-':45} "
+          f"steady force {mm.contact_force_steady:6.2f} N, p-p {osc['contact_force_ptp']:6.2f} N, "
+          f"object error p-p {1e3 * osc['object_error_ptp']:.3f} mm")
+fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+for kind, r in runs_c.items():
+    axes[0].plot(r.series.t, r.series.contact_normal, color=COLORS[kind], label=NAMES[kind], lw=1.0)
+    axes[1].plot(r.series.t, 1e3 * np.linalg.norm(r.series.object_error, axis=1), color=COLORS[kind], lw=1.0)
+axes[0].set_ylim(0, 150)
+axes[0].set_ylabel("normal contact force [N]")
+axes[1].set_ylabel("object position error [mm]")
+axes[1].set_xlabel("t [s]")
+for ax in axes:
+    ax.grid(alpha=0.3)
+axes[0].legend()
+fig.suptitle("Compliant wrists (2e4 N/m, 50 N s/m): OIC keeps bouncing, MIC settles")
+fig.tight_layout()
+show(fig)'''),
+    md(r"""
+## Stiff walls
+
+Real walls are 1e6-1e8 N/m. The raw contact-force estimate (A.3) carries the contact's fast modes back into the
+command a control period late, and the loop chatters; the library's default estimator low-passes it (50 ms,
+`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT`). `mic-pin stiffness` maps stiffness x damping x estimator
+for MIC and OIC; here one wall (FAST: 1e6 N/m; full: 1e7 N/m), raw against default.
+"""),
+    code('''
+from mic_pin.studies.stability_map import DEFAULT_ESTIMATORS, run_map_point
+
+k_wall = 1e6 if FAST else 1e7
+for est in (DEFAULT_ESTIMATORS[0], DEFAULT_ESTIMATORS[-1]):
+    pt = run_map_point("mic", k_wall, 200.0, est)
+    print(f"MIC, {est.label:26} wall {k_wall:.0e} N/m: stable {pt.stable!s:5} steady {pt.contact_force_steady:6.2f} N "
+          f"(predicted {pt.contact_force_predicted:.2f}), p-p {pt.contact_force_spread:7.2f} N, "
+          f"losses {pt.contact_losses} ({pt.contact_losses_steady} in the steady window)")'''),
+    md(r"""
 **Summary.** On two (or three) Pandas the MIC tracks the object and every end-effector with one impedance, hits the
 wall and settles at the force that impedance predicts; the OIC does the same on the object alone, and per-arm
-impedance, with no object model, doubles the stiffness it presents to the wall. `mic-pin demo --out DIR` (`make
-demo`) writes these comparisons as figures, `metrics.json` and `replay.html`.
+impedance, with no object model, doubles the stiffness it presents to the wall. Through compliant wrists the OIC
+keeps bouncing where the MIC settles, as in the paper's Example 1. `mic-pin demo --out DIR` (`make demo`) writes
+these comparisons as figures, `metrics.json` and `replay.html`; `mic-pin stiffness` the stability map.
 """),
 ]
 

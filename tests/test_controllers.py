@@ -221,14 +221,25 @@ def test_oic_feeds_forward_the_rigid_body_image(pandas: list[Robot], rng: np.ran
         np.testing.assert_allclose(got, img, atol=1e-7)
 
 
-def test_per_arm_impedance_law(pandas: list[Robot], rng: np.random.Generator) -> None:
+def _apparent_inverse(Lam: np.ndarray) -> np.ndarray:
+    """M_a^-1 of the bounded law: M_d^-1/2 V diag(1 / max(s, 1)) V^T M_d^-1/2, S = M_d^-1/2 Lambda M_d^-1/2."""
+    ev, U = np.linalg.eigh(GAINS.M_des)
+    Mh = U @ np.diag(ev**-0.5) @ U.T
+    s, V = np.linalg.eigh(Mh @ Lam @ Mh)
+    return Mh @ V @ np.diag(1.0 / np.maximum(s, 1.0)) @ V.T @ Mh
+
+
+@pytest.mark.parametrize("inertia", ["desired", "bounded"])
+def test_per_arm_impedance_law(pandas: list[Robot], rng: np.random.Generator, inertia: str) -> None:
     arms, grasps, obj, meas = _setup(pandas, rng)
-    ctl = PerArmImpedance(arms, grasps, Hold(obj), GAINS)
+    ctl = PerArmImpedance(arms, grasps, Hold(obj), GAINS, apparent_inertia=inertia)
     out = ctl.compute(meas)
-    Minv, Kd, Kp = GAINS.matrices()
+    Minv = GAINS.matrices()[0]
     for i, s in enumerate(ctl.slots):
         w = meas.wrist_wrenches[i]
-        expected = Kd @ out.diagnostics[f"ee_error_dot{i}"] + Kp @ out.diagnostics[f"ee_error{i}"] - Minv @ w
+        Ma_inv = Minv if inertia == "desired" else _apparent_inverse(s.arm.Lambda)
+        e, ed = out.diagnostics[f"ee_error{i}"], out.diagnostics[f"ee_error_dot{i}"]
+        expected = Ma_inv @ (GAINS.k_d @ ed + GAINS.k_p @ e - w)
         got = np.linalg.solve(s.arm.Lambda, s.arm.Jbar.T @ out.tau[i] - s.arm.C_tilde - w)
         np.testing.assert_allclose(got, expected, atol=1e-7)
         np.testing.assert_allclose(out.diagnostics[f"ee_error{i}"], 0.0, atol=1e-12)  # EEs sit on their grasps

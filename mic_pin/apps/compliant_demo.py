@@ -9,6 +9,7 @@ report's table. Used by :mod:`mic_pin.apps.demo` (``fig_compliant_wrist.png``) a
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -92,7 +93,9 @@ def compliant_figure(runs: Mapping[str, TaskRun], path: Path) -> Path:
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize="small")
     task = next(iter(runs.values())).task
-    fig.suptitle(f"Compliant wrists: {task.description}", fontsize=9)
+    fig.suptitle(
+        f"Compliant wrists: MIC vs OIC vs per-arm impedance\n{textwrap.fill(task.description, 110)}", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

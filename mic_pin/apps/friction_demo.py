@@ -273,7 +273,9 @@ def run_variant(
             else None
         )
         solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver, torque_limits=limits)
-        ctl: Any = QPDiagnostics(task.make_controller("mic", internal_force_solver=solver), solver)
+        ctl: Any = QPDiagnostics(
+            task.make_controller("mic", internal_force_solver=solver, estimator=_ESTIMATOR), solver
+        )
         run = run_task(
             task,
             ctl,
@@ -287,12 +289,18 @@ def run_variant(
         run = run_task(
             task,
             "mic",
+            estimator=_ESTIMATOR,
             dt=settings.dt,
             integrator=settings.integrator,  # type: ignore[arg-type]
             label=_LABELS[variant],
             progress=progress,
         )
     return FrictionRun(variant=variant, run=run, margins=margin_series(run.result, contacts), stats=stats)
+
+
+#: The demo pins the unfiltered (A.3): its friction plan needs the impact's contact force as it happens (the
+#: library default's 50 ms low-pass lags it, and the plan's margins go negative at the impact).
+_ESTIMATOR = "velocity_difference"
 
 
 def _variant_metrics(fr: FrictionRun) -> dict[str, Any]:
