@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -242,3 +243,16 @@ def test_a_recorded_warm_start_event_is_not_warned_twice(bar_task: CooperativeTa
     res = SimResult(series=run.result.series, metadata=run.result.metadata, events=[e])
     assert warm_start_event(res) is e
     assert evaluate_run(bar_task, res).warm_start_converged is False
+
+
+def test_the_stiffness_command_writes_its_map(tmp_path: Path) -> None:
+    """A one-wall map through the command's writer: figure, table, CSV and metrics (4 runs at 1e5 N/m)."""
+    from mic_pin.apps.cli import FILES
+    from mic_pin.apps.stiffness import run_stiffness
+
+    m = run_stiffness(tmp_path, fast=True, progress=False, stiffnesses=(1e5,), dampings=(2000.0,))
+    assert {p.name for p in tmp_path.iterdir()} == set(FILES["stiffness"])
+    assert m["runs"] == 4 and m["stable"] == 4  # MIC, OIC x raw, default: a soft, damped wall settles
+    assert all("settles at every stiffness" in line for line in m["boundary"])
+    rows = (tmp_path / "stability_map.csv").read_text().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("controller,wall_stiffness")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -260,7 +261,7 @@ def test_run_task_warm_starts_the_plant(task: CooperativeTask, kind: str) -> Non
     MIC (which models the box) each hand carries m g / 2 up; ``warm_start=False`` shows the limp-arm start (an
     11 N internal force). Per-arm impedance with M_d itself (its default bound on the apparent inertia by the arm's
     own couples the sag into a 2 N squeeze at t = 0, a property of the law, not of the warm start)."""
-    kw = {"apparent_inertia": "desired"} if kind == "impedance" else {}
+    kw: dict[str, Any] = {"apparent_inertia": "desired"} if kind == "impedance" else {}
     warm = run_task(task, kind, duration=0.005, integrator="euler", **kw)
     cold = run_task(task, kind, duration=0.005, integrator="euler", warm_start=False, **kw)
     assert warm.result.metadata["simulation"]["warm_start"]["iterations"] >= 2
