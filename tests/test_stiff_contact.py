@@ -256,3 +256,15 @@ def test_the_stiffness_command_writes_its_map(tmp_path: Path) -> None:
     assert all("settles at every stiffness" in line for line in m["boundary"])
     rows = (tmp_path / "stability_map.csv").read_text().splitlines()
     assert len(rows) == 5 and rows[0].startswith("controller,wall_stiffness")
+
+
+def test_through_compliant_wrists_oic_keeps_bouncing_where_mic_stays_on_the_wall() -> None:
+    """The paper's Example-1 claim on 3-D arms: lightly damped wrists, 1.2 s (the steady window 0.9-1.2 s)."""
+    from mic_pin.scenarios import compliant_wrist_wall_task
+
+    task = compliant_wrist_wall_task(duration=1.2)
+    mic, oic = (run_task(task, kind).metrics for kind in ("mic", "oic"))
+    assert mic.contact_fraction_steady == 1.0 and mic.contact_losses_steady == 0
+    assert oic.chatter and "contact_fraction" in oic.chatter_reasons  # it leaves the wall every cycle
+    assert oic.contact_fraction_steady < 0.9
+    assert mic.contact_force_spread < 0.1 * oic.contact_force_spread
