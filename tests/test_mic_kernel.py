@@ -98,6 +98,7 @@ class Scenario:
     def controller(self, jit: bool, damping: float = 1e-6, **kw: Any) -> MIC:
         arms = [Arm(r, task="full", damping=damping) for r in self.robots]
         kw.setdefault("posture", [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots])
+        kw.setdefault("estimator", "velocity_difference")  # unfiltered (A.3): the library default is low-passed
         return MIC(arms, PAYLOAD, self.grasps, self.trajectory, GAINS, jit=jit, **kw)
 
     def meas(self, k: int = 0) -> Measurement:
@@ -552,7 +553,9 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
     results = []
     for jit in (True, False):
         solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
-        ctl = task.make_controller("mic", internal_force_solver=solver, jit=jit)
+        ctl = task.make_controller(
+            "mic", internal_force_solver=solver, jit=jit, estimator="velocity_difference"
+        )  # unfiltered (A.3): compiled today
         assert isinstance(ctl, MIC) and ctl.backend == ("numba" if jit else "python")
         results.append(
             run_task(
