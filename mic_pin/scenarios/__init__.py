@@ -12,6 +12,7 @@ This layer sits above :mod:`controllers`, :mod:`mic_pin.sim` and :mod:`mic_pin.v
 (:mod:`mic_pin.apps`): it is where a run is defined and scored, not where it is reported.
 """
 
+from mic_pin.scenarios.bar_tasks import mixed_arm_bar_task
 from mic_pin.scenarios.checks import SCENE_CHECKS, CheckTolerances, SceneIssue, check_scene
 from mic_pin.scenarios.gains import (
     GainCheck,
@@ -22,12 +23,16 @@ from mic_pin.scenarios.gains import (
     natural_frequency,
 )
 from mic_pin.scenarios.metrics import (
+    ChatterThresholds,
+    ChatterVerdict,
     TaskMetrics,
     TaskSeries,
+    chatter_verdict,
     ee_positions,
     evaluate_run,
     internal_force_series,
     task_series,
+    warm_start_event,
 )
 from mic_pin.scenarios.scenes import (
     PAPER_EXAMPLE2_INITIAL,
@@ -48,7 +53,12 @@ from mic_pin.scenarios.task import (
     run_task,
 )
 from mic_pin.scenarios.taskfile import TaskSpec, load_task, run_spec, shipped_task
-from mic_pin.scenarios.wall_tasks import three_panda_wall_task, two_panda_wall_task, wall_push_goal
+from mic_pin.scenarios.wall_tasks import (
+    compliant_wrist_wall_task,
+    three_panda_wall_task,
+    two_panda_wall_task,
+    wall_push_goal,
+)
 
 __all__ = [
     "CONTROLLER_KINDS",
@@ -56,6 +66,8 @@ __all__ = [
     "PAPER_EXAMPLE2_INITIAL",
     "RUN_WARNING_KINDS",
     "SCENE_CHECKS",
+    "ChatterThresholds",
+    "ChatterVerdict",
     "CheckTolerances",
     "ControllerKind",
     "CooperativeTask",
@@ -67,8 +79,10 @@ __all__ = [
     "TaskRun",
     "TaskSeries",
     "TaskSpec",
+    "chatter_verdict",
     "check_gains",
     "check_scene",
+    "compliant_wrist_wall_task",
     "damping_from_ratio",
     "damping_ratio",
     "default_gains",
@@ -78,6 +92,7 @@ __all__ = [
     "impedance_gains",
     "internal_force_series",
     "load_task",
+    "mixed_arm_bar_task",
     "natural_frequency",
     "panda_box_scene",
     "run_spec",
@@ -88,4 +103,5 @@ __all__ = [
     "two_panda_box_scene",
     "two_panda_wall_task",
     "wall_push_goal",
+    "warm_start_event",
 ]

@@ -29,7 +29,14 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 from mic_pin.exceptions import InvalidInputError, SimulationError
 from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce, reach_events
-from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
+from mic_pin.scenarios.metrics import (
+    ChatterThresholds,
+    TaskMetrics,
+    TaskSeries,
+    evaluate_run,
+    task_series,
+    warm_start_event,
+)
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
 
@@ -56,7 +63,7 @@ ControllerKind = Literal["mic", "oic", "impedance"]
 CONTROLLER_KINDS: tuple[str, ...] = ("mic", "oic", "impedance")
 #: run_task's control period when none is given [s], whatever the physics step.
 DEFAULT_CONTROL_PERIOD: Final[float] = 1e-3
-#: The event kinds run_task emits as RunWarning (contact losses and unconverged warm starts are only summarised).
+#: The event kinds run_task emits as RunWarning (contact losses, part of every wall push, are only summarised).
 RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
     "torque_saturation",
     "joint_limit",
@@ -64,6 +71,7 @@ RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
     "qp_fallback",
     "unreachable_reference",
     "measurement_rejected",
+    "warm_start_not_converged",
 )
 #: The plants :func:`run_task` can simulate on: mic-pin's own (Pinocchio) and MuJoCo's (``mic-pin[mujoco]``).
 PLANTS: tuple[str, ...] = ("pinocchio", "mujoco")
@@ -180,7 +188,8 @@ class CooperativeTask:
                 truth (> 0); per-arm impedance has no object model and ignores it.
             arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.core.arm.Arm.with_mass_scale`).
             estimator: Contact-force estimator (name or instance, see :func:`mic_pin.core.estimation.make_estimator`)
-                for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
+                for MIC / OIC; default (None): MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2), each
+                low-passed with :data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT`.
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
         Each arm controls the task rows its grasp passes (:func:`mic_pin.core.arm.grasp_task`): the full EE frame
@@ -217,10 +226,8 @@ class CooperativeTask:
         model = Payload(mass=true.mass * s_obj, inertia=true.inertia * s_obj, shape=true.shape, name=true.name)
         common: dict[str, Any] = {"posture": posture, "gravity": self.scene.gravity, **kwargs}
         if kind == "mic":
-            return MIC(
-                arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "velocity_difference", **common
-            )
-        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "commanded", **common)
+            return MIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
+        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
 
     def simulator(
         self, dt: float = 1e-3, control_period: float | None = None, integrator: Integrator = "rk4", **kwargs: Any
@@ -328,6 +335,7 @@ def run_task(
     simulator_options: dict[str, Any] | None = None,
     warn: bool = True,
     plant: str = "pinocchio",
+    chatter: ChatterThresholds | None = None,
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -360,7 +368,12 @@ def run_task(
             ``mujoco`` extra).
         warn: Emit one :class:`~mic_pin.exceptions.RunWarning` per event kind of :data:`RUN_WARNING_KINDS` that
             occurred (every kind is in ``TaskRun.events`` either way).
+        chatter: The chatter tests' limits (default :class:`~mic_pin.scenarios.metrics.ChatterThresholds`).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
+
+    Warns:
+        RunWarning: the warm start did not converge (``metrics.warm_start_converged`` False), unless the plant
+            recorded that as an event of the run (whose warnings are the plant's).
 
     Raises:
         InvalidInputError: unknown kind or bad arguments; a ``dt`` that does not divide the default control period
@@ -407,7 +420,11 @@ def run_task(
         steady_window=steady_window,
         rest_speed=rest_speed,
         wall_time=wall,
+        chatter=chatter,
     )
+    ws = warm_start_event(result)  # the plant's event, or one read from the warm start's record
+    if ws is not None and ws not in result.events:
+        result.events.append(ws)
     result.events.extend(reach_events(task.scene, task.trajectory, result.t))
     result.events.sort(key=lambda e: e.time)
     events = summarise_events(result.events)
