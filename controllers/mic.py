@@ -46,7 +46,13 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.base import InternalForceRequest, MinimumNormSolver, non_finite_cause, task_torque
-from controllers.object_level import ObjectLevelController, ObjectTick, checked_reference
+from controllers.object_level import (
+    ObjectLevelController,
+    ObjectTick,
+    checked_reference,
+    solver_snapshot,
+    with_solver_events,
+)
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.trajectory import Reference
@@ -227,15 +233,19 @@ class MIC(ObjectLevelController):
         cm = self.checker.check(measurement, finite=False)
         est = self.estimator
         state = est.snapshot()
+        solver = self.internal_force_solver
+        solver_state = solver_snapshot(solver)
         try:
             out = self._compute_compiled(measurement, cm)
             if out is None:
                 out = self._python_tick(cm, measurement)
         except BaseException:
             est.restore(state)
+            if solver_state is not None:
+                solver.restore(solver_state)
             raise
         self.checker.last_time = cm.t
-        return out
+        return with_solver_events(out, solver)
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""

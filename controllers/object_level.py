@@ -39,7 +39,7 @@ from mic_pin.core.trajectory import Reference, Trajectory
 from mic_pin.core.wrenches import shift_wrench, wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, ShapeError
 
-__all__ = ["ObjectLevelController", "ObjectTick", "checked_reference"]
+__all__ = ["ObjectLevelController", "ObjectTick", "checked_reference", "solver_snapshot", "with_solver_events"]
 
 
 def checked_reference(ref: Reference) -> Reference:
@@ -202,13 +202,16 @@ class ObjectLevelController:
         cm = self.checker.check(measurement, finite=not self.defers_finite_check())
         est = self.estimator
         state = est.snapshot()
+        solver_state = solver_snapshot(self.internal_force_solver)
         try:
             out = self.tick(cm, measurement)
         except BaseException:
             est.restore(state)
+            if solver_state is not None:
+                self.internal_force_solver.restore(solver_state)  # type: ignore[attr-defined]
             raise
         self.checker.accept(cm.t)
-        return out
+        return with_solver_events(out, self.internal_force_solver)
 
     def defers_finite_check(self) -> bool:
         """Whether :meth:`tick` checks the finiteness of the measured values itself (from its output)."""
@@ -297,3 +300,20 @@ class ObjectLevelController:
     ) -> ControlOutput:
         """The output, or ControllerError naming the cause when a torque or a diagnostic is not finite."""
         return checked_output(self.name, cm, ref, tau, diag)
+
+
+def solver_snapshot(solver: Any) -> Any:
+    """The internal-force solver's state before a tick (None when it keeps none: no ``snapshot`` method)."""
+    snap = getattr(solver, "snapshot", None)
+    return None if snap is None else snap()
+
+
+def with_solver_events(out: ControlOutput, solver: Any) -> ControlOutput:
+    """``out`` with the solver's run-time events of this tick (e.g. ``qp_fallback``) appended to its events."""
+    pop = getattr(solver, "pop_events", None)
+    if pop is None:
+        return out
+    events = pop()
+    if events:
+        out.events = (*out.events, *events)
+    return out

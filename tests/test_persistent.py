@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mic_pin.exceptions import InvalidInputError
+from mic_pin.internal_forces.certify import QPVerdict
 from mic_pin.internal_forces import (
     InternalForceQP,
     PointContact,
@@ -219,29 +220,21 @@ def test_persistent_is_the_exact_optimum_on_a_random_walk(arms: int, kind: str, 
         assert qp.reused_ticks == qp.corrected_ticks == 0
 
 
-def test_uncertified_point_goes_to_the_tightened_resolve(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_uncertified_point_goes_to_the_exact_chain(monkeypatch: pytest.MonkeyPatch) -> None:
     # without polishing OSQP's point is never certified; with the exact active-set solve switched off the tick must
-    # go to the re-solve at 1e-9 and accept its (feasible) point, close to the optimum, and restore the settings
+    # go to the exact chain (daqp, KKT-verified) and return the optimum, its certificate naming the solver
     cs, ps = three_fingers(mu=0.4)
     G = grasp_matrix(ps, cs)
     w = np.array([0.5, 0.3, 30.0, 0.0, 0.05, 0.0])
     exact = solve_internal_forces(w=w, G=G, contacts=cs, solver="quadprog")
     qp = InternalForceQP(cs, settings={"polishing": False}, reuse_active_set=False)
     monkeypatch.setattr(qp, "_exact_on", lambda *args, **kwargs: None)
-    tightened: list[bool] = []
-    original = qp._tighten
-
-    def recording_tighten(tight: bool) -> None:
-        tightened.append(tight)
-        original(tight)
-
-    monkeypatch.setattr(qp, "_tighten", recording_tighten)
     res = qp.solve(w, G)
-    assert res.found and qp.retries == 1 and tightened == [True, False]
+    assert res.found and qp.retries == 1 and res.verdict is QPVerdict.SOLVED
+    assert "KKT-verified" in res.certificate
     assert_physical(res, G, w, cs)
-    np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-5)
-    assert qp._osqp.solver._solver.get_settings().eps_abs == pytest.approx(1e-3)  # loose again for the next tick
-    # with the exact solve back, the same uncertified point is replaced by the exact optimum (no re-solve)
+    np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7)
+    # with the exact solve back, the same uncertified point is replaced by the exact optimum (no chain)
     monkeypatch.undo()
     res = qp.solve(w * 1.01, G)
     assert res.found and qp.retries == 1 and res.status == "solved (exact on OSQP's active set)"

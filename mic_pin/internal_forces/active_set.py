@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy.linalg import lapack
@@ -31,6 +32,9 @@ __all__ = ["CORRECTED", "EXACT", "REUSED", "ActiveSet", "ActiveSetSolver"]
 REUSED = "solved (previous active set)"  # status of a tick solved by the previous active set
 CORRECTED = "solved (active set corrected)"  # ... by active-set corrections of the previous one
 EXACT = "solved (exact on OSQP's active set)"  # ... by the exact KKT point on the active set of OSQP's point
+
+
+_SET_FIELDS = ("X", "_Aa", "_Y", "degenerate", "gather", "rows", "sign", "signed")
 
 
 class ActiveSet:
@@ -74,6 +78,15 @@ class ActiveSet:
         self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
         self._set_rows(self._gather0)
         self.invalidate()
+
+    def state(self) -> tuple[Any, ...]:
+        """Every mutable field, for :meth:`set_state` (the arrays are replaced, never written in place)."""
+        return tuple(getattr(self, a) for a in _SET_FIELDS)
+
+    def set_state(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`state`."""
+        for a, v in zip(_SET_FIELDS, state):
+            setattr(self, a, v)
 
     def invalidate(self) -> None:
         """Forget the factorisation (the constraint matrix changed).
@@ -214,6 +227,31 @@ class ActiveSetSolver:
         self.last = None
         self.warm_pending = False
 
+    def snapshot(self) -> tuple[Any, ...]:
+        """This solver's state (the current set's fields, the cache, the last point, the counters)."""
+        cur = self.current
+        A_ref = None if self._A_ref is None else self._A_ref.copy()
+        return (
+            cur,
+            None if cur is None else cur.state(),
+            dict(self.cache),
+            self.last,
+            self.warm_pending,
+            self.reused,
+            self.corrections,
+            A_ref,
+            self._A_ref_tol,
+        )
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
+        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol = state
+        self.current = cur
+        if cur is not None:
+            cur.set_state(cur_state)
+        self.cache = cache
+        self._A_ref, self._A_ref_tol = A_ref, tol
+
     def forget(self) -> None:
         """No active set to try at the next tick (the tick went to the general path)."""
         self.current = None
@@ -293,10 +331,11 @@ class ActiveSetSolver:
     def key(self, ydual: np.ndarray, y: np.ndarray | None = None) -> bytes:
         """The active set of multipliers ``ydual``.
 
-        Equality rows, then the active inequality rows by decreasing multiplier magnitude (the priority for dropping
-        dependent rows), each as its index into ``[lo, hi]`` (upper bound when the multiplier is positive). Active: a
-        multiplier above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point),
-        OSQP's own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
+        Equality rows, then the active inequality rows in index order (so that the key, and the exact point solved
+        on it, depend on the set only, not on the multipliers' values: the same answer whatever OSQP's iterate),
+        each as its index into ``[lo, hi]`` (upper bound when the multiplier is positive). Active: a multiplier
+        above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's
+        own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
         """
         L = self.layout
         scale = wrench_scale(self.lo[: L.rows])
@@ -307,8 +346,7 @@ class ActiveSetSolver:
         else:
             ax = self.A @ y
             on = (ax - self.lo < -ydual) | (self.hi - ax < ydual)
-        ineq = np.flatnonzero(~self.is_eq & on)
-        ineq = ineq[np.argsort(-mag[ineq], kind="stable")]
+        ineq = np.flatnonzero(~self.is_eq & on)  # (index order: the key depends on the set only, not on y_dual)
         rows = np.concatenate([L.eq_rows, ineq])
         upper = (ydual[rows] > 0) & ~self.is_eq[rows]
         return (rows + m * upper).astype(np.intp).tobytes()

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mic_pin.internal_forces.certify import QPVerdict, resolve
 from mic_pin.internal_forces.layout import QPLayout, g_residual, to_frame, to_world
 from mic_pin.internal_forces.min_norm import min_norm
 from mic_pin.internal_forces.result import InternalForceResult, new_result
@@ -146,11 +147,24 @@ class AssembledQP:
         status: str,
         t0: float,
         iterations: int = -1,
+        verdict: QPVerdict | None = None,
+        certificate: str = "",
+        best: np.ndarray | None = None,
     ) -> InternalForceResult:
-        """The result for an accepted ``y`` (with ``ax = A y``), or the fallback (``y`` None) with the reason."""
+        """The result for an accepted ``y`` (with ``ax = A y``), or the fallback (``y`` None) with the reason.
+
+        The fallback is ``best`` (the best feasible point known, unknowns' frame) when given, else
+        ``G# w + (1 - G# G) F_int``.
+        """
         L = self.layout
         found = y is not None
-        if y is None:
+        if y is None and best is not None:
+            y = best
+            x = self.to_world(y)
+            ax = self.A @ y
+            eq_res, viol = self._residuals(ax)
+            reason = f"{reason}; fallback: the best feasible point known" + self._violations(ax)
+        elif y is None:
             x = min_norm(self.G, L.Qinv, self.w - self.G @ self.ref, self.scale) + self.ref
             y = self.to_frame(x)
             ax = self.A @ y
@@ -171,7 +185,42 @@ class AssembledQP:
             t0=t0,
             iterations=iterations,
             grasp=(self.G, L.Qinv, self.w, self.scale),
+            verdict=verdict,
+            certificate=certificate,
         )
+
+    def finish(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        candidates: list[np.ndarray],
+        why: str,
+        solver: str,
+        status: str,
+        t0: float,
+        iterations: int = -1,
+    ) -> tuple[InternalForceResult, np.ndarray | None]:
+        """The verdict of :func:`~mic_pin.internal_forces.certify.resolve` as a result, with the multipliers.
+
+        For a problem whose first solver gave no certified point (``why`` says why): an exact solver, else the
+        LP phase 1 (certified infeasible, or the best feasible point known).
+        """
+
+        def project(y: np.ndarray) -> np.ndarray | None:
+            return self.accept(y)[0]
+
+        res = resolve(P, q, self.A, self.lo, self.hi, self.scale, project, candidates, why)
+        if res.verdict is QPVerdict.SOLVED:
+            assert res.y is not None
+            ya, ax, eq_res, viol, _ = self.accept(res.y)
+            assert ya is not None
+            return self.result(
+                ya, ax, eq_res, viol, "", solver, status, t0, iterations, QPVerdict.SOLVED, res.certificate
+            ), res.multipliers
+        reason = f"{solver}: {res.verdict.value}: {res.certificate}"
+        return self.result(
+            None, self.lo, 0.0, 0.0, reason, solver, status, t0, iterations, res.verdict, res.certificate, res.y
+        ), None
 
     def _residuals(self, ax: np.ndarray) -> tuple[float, float]:
         """Equality residual on G and largest violation of the other rows, from ``ax = A x``."""

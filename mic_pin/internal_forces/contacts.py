@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mic_pin.exceptions import InvalidInputError, NotPositiveError, ShapeError
-from mic_pin.validation import as_vector
+from mic_pin.validation import as_real, as_vector
 
 __all__ = [
     "Contact",
@@ -66,7 +66,7 @@ _INF = math.inf
 
 
 def _unit(value: Any, name: str) -> np.ndarray:
-    v = np.atleast_1d(np.asarray(value, dtype=float))
+    v = np.atleast_1d(as_real(value, name))
     if v.ndim != 1 or v.shape[0] not in (2, 3):
         raise ShapeError(name, (3,), tuple(v.shape))
     v = as_vector(v, v.shape[0], name)
@@ -163,7 +163,7 @@ class Contact:
                 f"{cls}.facets must be an integer >= 3, got {facets!r}", name="facets", value=facets
             )
         object.__setattr__(self, "facets", int(facets))
-        hint = None if tangent is None else np.asarray(tangent, dtype=float)
+        hint = None if tangent is None else as_real(tangent, f"{cls}.tangent")
         object.__setattr__(self, "tangent", hint)
         object.__setattr__(self, "tangents", _tangents(n, hint, f"{cls}.tangent"))
 

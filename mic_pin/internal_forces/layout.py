@@ -18,7 +18,7 @@ import numpy as np
 
 from mic_pin.exceptions import InvalidInputError, ShapeError
 from mic_pin.internal_forces.contacts import Contact, FrictionMargins, check_contacts, contact_columns, wrench_size
-from mic_pin.internal_forces.settings import BIG
+from mic_pin.internal_forces.settings import BIG, check_magnitude
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_matrix, as_spd, as_vector
 
@@ -49,7 +49,8 @@ def check_w_G(w: Any, G: Any, rows: int | None, n: int) -> tuple[np.ndarray, np.
     """W and G as float arrays of matching shapes, finite (fast when they already are).
 
     Raises:
-        ShapeError: wrong shapes. NonFiniteError: NaN / inf entries.
+        ShapeError: wrong shapes. NonFiniteError: NaN / inf entries. InvalidInputError: an entry of magnitude
+            >= :data:`~mic_pin.internal_forces.settings.MAX_INPUT`.
     """
     wv = np.asarray(w, dtype=float)
     Gm = np.asarray(G, dtype=float)
@@ -59,9 +60,14 @@ def check_w_G(w: Any, G: Any, rows: int | None, n: int) -> tuple[np.ndarray, np.
         and Gm.shape == (wv.shape[0], n)
         and np.isfinite(wv.sum() + Gm.sum())
     ):
+        check_magnitude("w", wv)
+        check_magnitude("G", Gm)
         return wv, Gm
     wv = as_vector(w, rows, "w")
-    return wv, as_matrix(G, (wv.shape[0], n), "G")
+    Gm = as_matrix(G, (wv.shape[0], n), "G")
+    check_magnitude("w", wv)
+    check_magnitude("G", Gm)
+    return wv, Gm
 
 
 class QPLayout:

@@ -29,9 +29,11 @@ matrix in these coordinates is built from the lever arms at each tick,
 (angular rows premultiplied by :math:`S^T` in Euler coordinates) and the solution is handed back to MIC as
 stacked grasp components (:meth:`mic_pin.core.grasp_matrix.GraspMatrix.to_components`).
 
-Never NaN: when the QP is infeasible or the backend fails, the result is the QP's documented fallback (the
-Q-weighted min-norm plus the projected reference), flagged in :attr:`FrictionQPSolver.last` and counted in
-:attr:`FrictionQPSolver.stats`. A non-finite fallback (impossible unless the inputs are) is replaced by MIC's own
+Never NaN: when the QP has no certified solution, the result is the QP's documented fallback (the best feasible
+point known when the budget ran out, else the Q-weighted min-norm plus the projected reference), flagged in
+:attr:`FrictionQPSolver.last`, counted in :attr:`FrictionQPSolver.stats` and reported as a ``qp_fallback``
+:class:`~mic_pin.core.events.RunEvent` (:meth:`FrictionQPSolver.pop_events`, which MIC and OIC put in
+``ControlOutput.events``). A non-finite fallback (impossible unless the inputs are) is replaced by MIC's own
 minimum-norm solution, flagged the same way.
 """
 
@@ -45,7 +47,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mic_pin.core.events import RunEvent
 from mic_pin.exceptions import InvalidInputError, ShapeError
+from mic_pin.internal_forces.certify import QPVerdict
 from mic_pin.internal_forces.contacts import (
     Contact,
     check_contacts,
@@ -211,6 +215,7 @@ class FrictionQPSolver:
         self.last: InternalForceResult | None = None
         self.stats = FrictionQPStats()
         self.history: list[InternalForceResult] = []
+        self._events: list[RunEvent] = []
 
     @staticmethod
     def _check_torque_limits(value: Any, nc: int) -> list[np.ndarray | float | None] | None:
@@ -236,11 +241,48 @@ class FrictionQPSolver:
         return out
 
     # ------------------------------------------------------------------------------------------------------------
+    def snapshot(self) -> tuple[Any, ...]:
+        """The solver's state before a tick (warm start, active sets, counters, pending events), for :meth:`restore`.
+
+        MIC takes one before every tick and restores it when the tick raises, so that the next valid tick equals
+        that of a twin that never saw the rejected one.
+        """
+        st = self.stats
+        return (
+            self._qp,
+            None if self._qp is None else self._qp.snapshot(),
+            self.last,
+            len(self.history),
+            (st.calls, st.found, st.fallback, dict(st.reasons), len(st.solve_times)),
+            len(self._events),
+        )
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`snapshot`."""
+        qp, qp_state, self.last, n_hist, (calls, found, fallback, reasons, n_times), n_events = state
+        self._qp = qp
+        if qp is not None:
+            qp.restore(qp_state)
+        del self.history[n_hist:]
+        st = self.stats
+        st.calls, st.found, st.fallback, st.reasons = calls, found, fallback, reasons
+        del st.solve_times[n_times:]
+        del self._events[n_events:]
+
+    def pop_events(self) -> tuple[RunEvent, ...]:
+        """The run-time events of the ticks since the last call (a ``qp_fallback`` per tick without a solution)."""
+        if not self._events:
+            return ()
+        out = tuple(self._events)
+        self._events.clear()
+        return out
+
     def reset_stats(self) -> None:
         """Zero the counters and drop the history (the warm-started workspace is kept)."""
         self.stats = FrictionQPStats()
         self.history = []
         self.last = None
+        self._events.clear()
 
     def reset(self) -> None:
         """Drop the persistent workspace (the next tick sets OSQP up afresh) and the counters."""
@@ -360,6 +402,14 @@ class FrictionQPSolver:
         if res.fallback:
             st.fallback += 1
             st.reasons[res.reason] = st.reasons.get(res.reason, 0) + 1
+            self._events.append(
+                RunEvent(
+                    time=float(request.measurement.t),
+                    kind="qp_fallback",
+                    message=f"internal-force QP {res.verdict.value}: {res.reason}",
+                    value=float(res.constraint_violation),
+                )
+            )
         self.last = res
         if self.keep_history:
             self.history.append(res)
@@ -388,7 +438,7 @@ class FrictionQPSolver:
 def _flag_fallback(res: InternalForceResult, reason: str) -> InternalForceResult:
     from dataclasses import replace
 
-    return replace(res, found=False, fallback=True, reason=reason)
+    return replace(res, found=False, fallback=True, reason=reason, verdict=QPVerdict.BUDGET_EXHAUSTED)
 
 
 class QPDiagnostics:

@@ -16,14 +16,20 @@ from typing import Any
 
 import numpy as np
 
-from mic_pin.exceptions import InvalidInputError, NonFiniteError
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, SolverError
 from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
-from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
+from mic_pin.internal_forces.layout import QPLayout, check_w_G, to_frame
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
-from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
-from mic_pin.internal_forces.settings import BIG, EQ_SKIP, FEAS_TOL, PERSISTENT_SETTINGS, array_max, wrench_scale
+from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult
+from mic_pin.internal_forces.settings import (
+    BIG,
+    MAX_INPUT,
+    PERSISTENT_SETTINGS,
+    array_max,
+    check_magnitude,
+)
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
@@ -46,12 +52,6 @@ class _Tick:
     Qinv: np.ndarray  # Q^-1 in the object frame
     Px: np.ndarray | None  # P's values for OSQP when they change with R (Q not rotation invariant), else None
     P: np.ndarray  # the cost Hessian in the object frame
-
-
-def _wrong_signs(ydual: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:
-    """Whether a multiplier is > 0 off its upper bound or < 0 off its lower bound (1e-7, 1e-6 relative)."""
-    ty, tx = 1e-7 * scale, -1e-6 * scale
-    return bool((((ydual > ty) & (ax_hi < tx)) | ((ydual < -ty) & (lo_ax < tx))).any())
 
 
 class InternalForceQP:
@@ -151,6 +151,8 @@ class InternalForceQP:
         self._zeros = np.zeros(L.n)
         self._no_limits: list[TorqueLimit | None] = [None] * len(cs)
         self._retries = 0
+        #: ticks that called OSQP
+        self.osqp_calls = 0
         self.last_osqp_time = 0.0
         self._reuse = bool(reuse_active_set)
         self._P_norm = max(1.0, float(abs(L.Q).max()))
@@ -176,7 +178,7 @@ class InternalForceQP:
 
     @property
     def retries(self) -> int:
-        """How many ticks so far needed the tightened re-solve."""
+        """How many ticks so far went to the exact chain (OSQP gave no certified point)."""
         return self._retries
 
     @property
@@ -188,6 +190,19 @@ class InternalForceQP:
     def corrected_ticks(self) -> int:
         """How many ticks so far were solved by active-set corrections of the previous active set (no OSQP call)."""
         return self._sets.corrections
+
+    def snapshot(self) -> tuple[Any, ...]:
+        """The state the next tick's answer depends on, for :meth:`restore` (a transactional control tick).
+
+        The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
+        iterate is not part of it.
+        """
+        return (self._sets.snapshot(), self._retries)
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
+        sets, self._retries = state
+        self._sets.restore(sets)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
@@ -238,6 +253,9 @@ class InternalForceQP:
         wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
+        if not float(array_max(abs(wv))) < MAX_INPUT:  # (also NaN: the precise error first)
+            check_w_G(w, G, k, n)
+            check_magnitude("w", wv)
         R = rotation
         if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
             R = rotation_matrix(rotation, L.planar)
@@ -301,6 +319,9 @@ class InternalForceQP:
         n = self._layout.n
         ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
         ref = F_int if ok else as_vector(F_int, n, "F_int")
+        if not float(array_max(abs(ref))) < MAX_INPUT:
+            as_vector(F_int, n, "F_int")
+            check_magnitude("F_int", ref)
         return ref, to_frame(ref, R)
 
     def _check_finite(
@@ -313,7 +334,15 @@ class InternalForceQP:
         L = self._layout
         k = L.rows
         if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
-            return
+            if float(array_max(abs(self._A), axis=None)) < MAX_INPUT:
+                return
+            self._lo[:k] = self._hi[:k] = 0.0
+            self._A[:k] = 0.0
+            check_w_G(w, G, k, L.n)  # (G's magnitude)
+            raise InvalidInputError(
+                f"the QP's rows (G, rotation, torque-limit Jacobians) have entries of magnitude >= {MAX_INPUT:g}",
+                name="G",
+            )
         self._lo[:k] = self._hi[:k] = 0.0
         self._A[:k] = 0.0
         check_w_G(w, G, k, L.n)
@@ -349,15 +378,29 @@ class InternalForceQP:
     # -- OSQP --
 
     def _osqp_tick(self, t: _Tick, t0: float) -> InternalForceResult:
-        """This tick solved by OSQP (warm-started), its point certified, or the general path."""
+        """This tick solved by OSQP (warm-started), its point certified, or the exact chain.
+
+        An OSQP error (``osqp.OSQPException`` and the like) drops the workspace (the next tick sets it up afresh,
+        as a fresh instance would) and the tick goes to the exact chain.
+        """
         q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
         Ax = self._osqp.A_values(self._A)
         t1 = time.perf_counter()
-        updated = self._osqp.send(q, q is self._zeros, Ax, t.Px)
-        warm = self._sets.take_warm_start()
-        if updated and warm is not None:  # from the last (reused active set) solution
-            self._osqp.warm_start(*warm)
-        sol = self._osqp.run()
+        self.osqp_calls += 1
+        try:
+            updated = self._osqp.send(q, q is self._zeros, Ax, t.Px)
+            warm = self._sets.take_warm_start()
+            if updated and warm is not None:  # from the last (reused active set) solution
+                self._osqp.warm_start(*warm)
+            sol = self._osqp.run()
+        except SolverError:
+            raise
+        except Exception as e:  # (the backend's own exceptions: a typed result, never an escape)
+            self.last_osqp_time = time.perf_counter() - t1
+            self._osqp.reset()
+            self._sets.reset()
+            sol = OSQPSolution(None, None, f"error: {type(e).__name__}: {e}", 0, False, False)
+            return self._general_path(t, sol, q, False, t0)
         self.last_osqp_time = time.perf_counter() - t1
         learn = self._reuse and t.Px is None
         if sol.x is not None and sol.y is not None:
@@ -369,114 +412,29 @@ class InternalForceQP:
     def _certified(
         self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float
     ) -> InternalForceResult | None:
-        """OSQP's polished point when it is a KKT point, else the exact point on its active set, else None."""
+        """The exact KKT point on the active set of OSQP's point, when it passes the full KKT test, else None.
+
+        The returned point depends on OSQP only through the active set it identifies (not on its iterate), so the
+        same problem gets the same answer whatever the workspace solved before.
+        """
         assert sol.x is not None and sol.y is not None
-        scale = wrench_scale(t.wv)
-        if sol.polished and self._stationary(t.P, q, sol.x, sol.y, scale):
-            fast = self._fast_finish(t, sol, t0, scale)
-            if fast is not None:
-                if learn:
-                    self._sets.learn(sol.y)
-                return fast
         return self._exact_on(sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn)
 
     def _general_path(self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float) -> InternalForceResult:
-        """Projection onto the equalities, the tightened re-solve, the fallback."""
+        """OSQP gave no certified point: the exact chain (:meth:`AssembledQP.finish`) decides."""
         L = self._layout
-        a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
-        verdict = self._verdict(a, sol)
-        if sol.x is not None and self._uncertified(sol, verdict[0], a, t.P, q):
-            sol = self._tightened(sol)
-            verdict = self._verdict(a, sol)
-            if sol.x is not None and sol.y is not None and self._uncertified(sol, verdict[0], a, t.P, q):
-                exact = self._exact_on(
-                    sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn
-                )
-                if exact is not None:
-                    return exact
-            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (as checked above)
-        ya, ax, eq_res, viol, why = verdict
-        result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", PERSISTENT_SOLVER, sol.status, t0, sol.iterations)
-        self._sets.forget()
-        if ya is None:  # do not warm-start the next tick from an infeasibility certificate
-            self._osqp.warm_start(a.to_frame(result.F_e), np.zeros(L.m))
-        elif (
-            learn and sol.polished and sol.x is not None and sol.y is not None and self._kkt_ok(sol.x, sol.y, a, t.P, q)
-        ):
-            self._sets.learn(sol.y)
-        return result
-
-    def _tightened(self, sol: OSQPSolution) -> OSQPSolution:
-        """The re-solve with ADMM tolerances tightened to 1e-9 (restored after), its iterations added to ``sol``'s."""
         self._retries += 1
-        self._tighten(True)
-        try:
-            again = self._osqp.run()
-        finally:
-            self._tighten(False)
-        return again._replace(iterations=sol.iterations + again.iterations)
-
-    def _tighten(self, tight: bool) -> None:
-        self._osqp.tighten(tight)
-
-    def _verdict(self, a: AssembledQP, sol: OSQPSolution) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
-        """:meth:`AssembledQP.accept` of a solved point; else the rejection for OSQP's status."""
-        if sol.x is not None and sol.solved:
-            return a.accept(sol.x)
-        return None, self._lo, 0.0, 0.0, f"status {sol.status!r}"
-
-    def _uncertified(
-        self, sol: OSQPSolution, accepted: np.ndarray | None, a: AssembledQP, P: np.ndarray, q: np.ndarray
-    ) -> bool:
-        """Whether OSQP's point was rejected, not polished, or not a KKT point (:meth:`_kkt_ok`)."""
-        assert sol.x is not None
-        return accepted is None or not sol.polished or not self._kkt_ok(sol.x, sol.y, a, P, q)
-
-    def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
-        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual|_inf <= 1e-8 max(1, |P|) max(|w|, |y|_2)``."""
-        r = ydual @ self._A
-        r += y if self._Q_identity and P is self._layout.Q else P @ y
-        if q is not self._zeros:
-            r += q
-        return bool(float(array_max(abs(r))) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
-
-    def _kkt_ok(
-        self, y: np.ndarray, ydual: np.ndarray | None, a: AssembledQP | None, P: np.ndarray, q: np.ndarray
-    ) -> bool:
-        """OSQP's point ``y`` is optimal, not only feasible.
-
-        Stationarity (:meth:`_stationary`, on the point before any equality projection, which keeps it with changed
-        equality multipliers) and the multipliers' signs match the active bounds (y > 0 only at an upper bound,
-        y < 0 at a lower one; from ``a``'s last check, when given).
-        """
-        if ydual is None:
-            return False
-        scale = wrench_scale(self._lo[: self._layout.rows])
-        if not self._stationary(P, q, y, ydual, scale):
-            return False
-        if a is None:
-            return True
-        return not _wrong_signs(ydual, a.lo_ax, a.ax_hi, a.scale)
-
-    def _fast_finish(self, t: _Tick, sol: OSQPSolution, t0: float, scale: float) -> InternalForceResult | None:
-        """The result of a polished OSQP point that needs no projection and passes every check.
-
-        Written with a minimum of numpy calls; None sends the tick to the general path (projection, re-solve,
-        fallback).
-        """
-        assert sol.x is not None and sol.y is not None
-        L = self._layout
-        k = L.rows
-        y = sol.x
-        ax = self._A @ y
-        lo_ax, ax_hi = self._lo - ax, ax - self._hi
-        d = np.maximum(lo_ax, ax_hi)
-        if not array_max(d[L.eq_rows]) <= EQ_SKIP * scale:  # (also catches NaN)
-            return None
-        viol = max(0.0, float(array_max(d[k:])))
-        if viol > FEAS_TOL * scale:
-            return None
-        if _wrong_signs(sol.y, lo_ax, ax_hi, scale):
-            return None
-        # the object-frame rows of G x = w: same Euclidean norm as in the world
-        return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, sol.status, t0, sol.iterations)
+        a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
+        why = f"osqp: status {sol.status!r} without a KKT-certified point; "
+        cands = [sol.x] if sol.x is not None and bool(np.all(np.isfinite(sol.x))) else []
+        result, lam = a.finish(t.P, q, cands, why, PERSISTENT_SOLVER, sol.status, t0, sol.iterations)
+        self._sets.forget()
+        y = a.to_frame(result.F_e)
+        if self._osqp.solver is not None:  # the next OSQP solve starts from this tick's answer
+            try:
+                self._osqp.warm_start(y, np.zeros(L.m) if lam is None else lam)
+            except Exception:
+                self._osqp.reset()
+        if learn and lam is not None:
+            self._sets.learn(lam)
+        return result

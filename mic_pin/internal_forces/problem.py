@@ -51,7 +51,7 @@ import scipy.sparse as sp
 from mic_pin.internal_forces.assembled import AssembledQP
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
 from mic_pin.internal_forces.layout import QPLayout, check_w_G
-from mic_pin.internal_forces.settings import BIG
+from mic_pin.internal_forces.settings import BIG, check_magnitude
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
@@ -185,4 +185,5 @@ def build_internal_force_problem(
     tls = layout.check_torque_limits(torque_limits, fixed=False)
     R = rotation_matrix(rotation, layout.planar)
     ref = np.zeros(layout.n) if F_int is None else as_vector(F_int, layout.n, "F_int")
+    check_magnitude("F_int", ref)
     return InternalForceProblem(AssembledQP(layout, wv, Gm, R, ref, tls), sparse)

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from mic_pin.internal_forces.certify import QPVerdict
 from mic_pin.internal_forces.contacts import FrictionMargins
 from mic_pin.internal_forces.layout import QPLayout, to_world
 from mic_pin.internal_forces.min_norm import min_norm
@@ -28,9 +29,11 @@ class InternalForceResult:
         wrenches: Per contact, the wrench the EE applies on the object, world-aligned at the contact point
             [N, N m] (shape (dim_i,)); for a 3-D point contact the force only.
         F_e: The same, stacked ((sum dim_i,)).
-        found: The QP was solved and its solution satisfies every constraint (within tolerance).
-        fallback: ``F_e`` is the fallback ``G# w + (1 - G# G) F_int_ref`` (the min-norm ``G# w`` for
-            ``F_int_ref = 0``), used because the QP was infeasible or the backend failed.
+        found: ``verdict`` is SOLVED: ``F_e`` is feasible and optimal, its KKT residuals within the documented
+            tolerances (:mod:`mic_pin.internal_forces.certify`).
+        fallback: Not found: ``F_e`` is the fallback, the best feasible point known when ``verdict`` is
+            BUDGET_EXHAUSTED (or, with none known, as for INFEASIBLE) and ``G# w + (1 - G# G) F_int_ref`` (the
+            min-norm ``G# w`` for ``F_int_ref = 0``) when the QP is certified INFEASIBLE.
         reason: ``"optimal"`` when found; otherwise why (backend status, violated constraint families).
         equality_residual: ``||G F_e - w||_2`` (Euclidean norm, so frame independent; >= every component)
             [N, N m].
@@ -45,6 +48,10 @@ class InternalForceResult:
             set)"`` (OSQP's point replaced by the exact KKT point of its active set).
         solve_time: Wall time of the whole call (checks, assembly, solve, post-processing) [s].
         iterations: Backend iterations (OSQP; 0 when no OSQP call was made), or -1 when not reported.
+        verdict: :class:`~mic_pin.internal_forces.certify.QPVerdict`: SOLVED, INFEASIBLE (certified) or
+            BUDGET_EXHAUSTED.
+        certificate: How the verdict was reached: the solver whose point passed the KKT test, or the phase-1
+            slack (empty for the first solver's own certified point).
     """
 
     wrenches: tuple[np.ndarray, ...]
@@ -59,6 +66,8 @@ class InternalForceResult:
     status: str
     solve_time: float
     iterations: int = -1
+    verdict: QPVerdict = QPVerdict.SOLVED
+    certificate: str = ""
     _grasp: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = field(default=None, repr=False, compare=False)
 
     def __getattr__(self, name: str) -> FrictionMargins:
@@ -98,6 +107,8 @@ def new_result(
     grasp: tuple[np.ndarray, np.ndarray, np.ndarray, float],
     friction_margins: FrictionMargins | None = None,
     margin_src: tuple[Any, np.ndarray] | None = None,
+    verdict: QPVerdict | None = None,
+    certificate: str = "",
 ) -> InternalForceResult:
     """An :class:`InternalForceResult` for the stacked wrenches ``x``, built without the frozen dataclass's setters.
 
@@ -118,6 +129,8 @@ def new_result(
         grasp: ``(G, Q^-1, w, scale)``, for :attr:`InternalForceResult.F_int`.
         friction_margins: The margins, or None to compute them on first access from ``margin_src``.
         margin_src: ``(layout, y)``: the layout whose ``margins_local(y)`` gives the margins.
+        verdict: The verdict (None: SOLVED when ``found``, else INFEASIBLE).
+        certificate: How it was reached.
     """
     fields: dict[str, Any] = {
         "wrenches": tuple(map(x.__getitem__, cols)),
@@ -134,6 +147,8 @@ def new_result(
     fields["status"] = status
     fields["solve_time"] = time.perf_counter() - t0
     fields["iterations"] = iterations
+    fields["verdict"] = verdict if verdict is not None else (QPVerdict.SOLVED if found else QPVerdict.INFEASIBLE)
+    fields["certificate"] = certificate
     fields["_grasp"] = grasp
     if margin_src is not None:
         fields["_margin_src"] = margin_src
@@ -154,6 +169,7 @@ def object_frame_result(
     status: str,
     t0: float,
     iterations: int,
+    certificate: str = "",
 ) -> InternalForceResult:
     """The persistent path's result for an accepted object-frame solution ``y`` (margins computed on first access).
 
@@ -169,6 +185,7 @@ def object_frame_result(
         status: The status field.
         t0: ``time.perf_counter()`` at the start of the call [s].
         iterations: OSQP iterations (0 without an OSQP call).
+        certificate: How the point was certified.
     """
     return new_result(
         to_world(y, R),
@@ -183,4 +200,5 @@ def object_frame_result(
         iterations=iterations,
         grasp=(G, layout.Qinv, w, scale),
         margin_src=(layout, y),
+        certificate=certificate,
     )

@@ -9,16 +9,20 @@ from typing import Any
 
 import numpy as np
 
+from mic_pin.exceptions import InvalidInputError
+
 __all__ = [
     "BIG",
     "DEFAULT_SETTINGS",
     "EQ_SKIP",
     "EQ_TOL",
     "FEAS_TOL",
+    "MAX_INPUT",
     "PERSISTENT_SETTINGS",
     "array_max",
     "array_min",
     "change_tolerance",
+    "check_magnitude",
     "wrench_scale",
 ]
 
@@ -44,6 +48,9 @@ EQ_SKIP = 1e-11  # relative equality residual below which no projection is made
 EQ_TOL = 1e-10  # relative equality residual accepted (after the projection it is at rounding level)
 FEAS_TOL = 1e-6  # relative inequality violation accepted
 BIG = 1e30  # OSQP_INFTY: bounds beyond are infinite
+#: Inputs (w, G, F_int, torque-limit data) with an entry of this magnitude or more are rejected: the relative
+#: tolerances lose their meaning and OSQP reads 1e30 as infinity.
+MAX_INPUT = 1e15
 
 
 #: ``np.maximum.reduce``: what ``ndarray.max()`` calls, without its Python-level wrapper (called every tick).
@@ -60,3 +67,19 @@ def wrench_scale(w: np.ndarray) -> float:
 def change_tolerance(a: np.ndarray) -> float:
     """``1e-12 (1 + |a|_inf)``: below this, a matrix differing from ``a`` counts as unchanged."""
     return 1e-12 * (1.0 + float(array_max(abs(a), axis=None)))
+
+
+def check_magnitude(name: str, a: np.ndarray) -> None:
+    """Raise InvalidInputError when a (finite) entry of ``a`` has magnitude >= :data:`MAX_INPUT`.
+
+    Raises:
+        InvalidInputError: names ``name``, the magnitude and the valid range.
+    """
+    mag = float(array_max(abs(a), axis=None)) if a.size else 0.0
+    if mag >= MAX_INPUT:
+        raise InvalidInputError(
+            f"{name} has an entry of magnitude {mag:.3g}; valid: |entries| < {MAX_INPUT:g} [N, N m] (beyond, the "
+            "QP's relative tolerances are meaningless and OSQP reads 1e30 as infinity)",
+            name=name,
+            value=mag,
+        )

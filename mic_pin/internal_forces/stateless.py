@@ -11,6 +11,7 @@ import numpy as np
 import qpsolvers
 
 from mic_pin.exceptions import InvalidInputError, SolverError
+from mic_pin.internal_forces.certify import QPVerdict, kkt_check
 from mic_pin.internal_forces.contacts import Contact
 from mic_pin.internal_forces.problem import InternalForceProblem, build_internal_force_problem
 from mic_pin.internal_forces.result import InternalForceResult
@@ -101,8 +102,10 @@ def solve_internal_forces(
         settings: Backend settings, overriding :data:`DEFAULT_SETTINGS` for that backend.
 
     Returns:
-        The result: the QP solution when ``found``; otherwise the fallback with the reason (backend errors such as
-        quadprog's "constraints are inconsistent" become a fallback, not an exception).
+        The result: the QP solution when ``found`` (the backend's point, KKT-verified); otherwise the backend's
+        failure goes to :func:`~mic_pin.internal_forces.certify.resolve` (exact solvers, LP phase 1), whose verdict
+        (SOLVED, certified INFEASIBLE, BUDGET_EXHAUSTED) the result carries. Backend errors (quadprog's
+        "constraints are inconsistent", ``osqp.OSQPException``) never escape.
 
     Raises:
         SolverError: ``solver`` is not an installed backend (lists the installed ones).
@@ -125,8 +128,15 @@ def solve_internal_forces(
         info = sol.extras.get("info") if isinstance(sol.extras, dict) else None
         status = str(getattr(info, "status", "found" if ok else "not found"))
         iterations = int(getattr(info, "iter", -1))
-    except (ValueError, ArithmeticError, RuntimeError, qpsolvers.QPError) as e:
-        status = f"error: {e}"
+    except Exception as e:  # (any backend failure, e.g. osqp.OSQPException: the exact chain decides)
+        status = f"error: {type(e).__name__}: {e}"
     a = problem.assembled
+    P, q = a.layout.Q, -(a.layout.Q @ a.ref)
     xa, ax, eq_res, viol, why = a.accept(x) if ok else (None, a.lo, 0.0, 0.0, f"status {status!r}")
-    return a.result(xa, ax, eq_res, viol, f"{solver}: {why}", solver, status, t0, iterations)
+    if xa is not None:
+        kkt = kkt_check(P, q, a.A, a.lo, a.hi, xa, a.scale)[0]
+        if kkt.ok:
+            return a.result(xa, ax, eq_res, viol, "", solver, status, t0, iterations, QPVerdict.SOLVED, solver)
+        why = f"KKT test failed (stationarity {kkt.stationarity:.3g})"
+    cands = [x] if x is not None and np.all(np.isfinite(x)) else []
+    return a.finish(P, q, cands, f"{solver}: {why}; ", solver, status, t0, iterations)[0]
