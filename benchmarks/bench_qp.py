@@ -371,12 +371,93 @@ def run(n_arms: int, kind: str, ticks: int, repeat: int) -> tuple[list[Row], str
     return bench.rows, baseline, bench.notes
 
 
+# -- the three workloads of issue 13 on the friction demo's layout -------------------------------------------------
+
+TARGETS = "targets: median <= 1.0x daqp on warm ticks, <= 2x on independent problems; p99 <= 5x own median"
+
+
+def demo_workloads(ticks: int, seed: int = 13) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+    """(w, R) sequences on the friction demo's layout: warm trajectory ticks, a random walk, independent wrenches."""
+    rng = np.random.default_rng(seed)
+    warm = trajectory(ticks)
+    walk, w, ang = [], np.array([0.0, 0.0, 3.0 * 9.81, 0.0, 0.0, 0.0]), 0.0
+    for _ in range(ticks):
+        w = 0.98 * w + 0.02 * np.array([0.0, 0.0, 3.0 * 9.81, 0, 0, 0]) + rng.normal(size=6) * [1, 1, 1, 0.1, 0.1, 0.1]
+        ang += 0.02 * rng.normal()
+        walk.append((w.copy(), rot_z(ang)))
+    indep = [
+        (np.concatenate([rng.normal(scale=15.0, size=3), rng.normal(scale=2.0, size=3)]), rot_z(rng.uniform(-3, 3)))
+        for _ in range(ticks)
+    ]
+    return {"warm trajectory": warm, "random walk": walk, "independent": indep}
+
+
+def run_demo_workloads(ticks: int) -> None:
+    """Median and p99 per solve of the persistent path against daqp and quadprog from scratch (same problems).
+
+    The layout: two soft fingers on the box's +-y faces (0.1 m), mu 0.6, f_min 20 N, f_max 200 N, margin 5 N, a
+    50 N squeeze reference. Per problem, interleaved: the persistent solve (whole call), then daqp and quadprog on
+    the prebuilt dense problem (building excluded from their timers).
+    """
+    cs = [
+        SoftFingerContact([0.0, s, 0.0], mu=0.6, gamma=0.02, f_min=20.0, f_max=200.0, margin=5.0) for s in (1.0, -1.0)
+    ]
+    points = [np.array([0.0, -0.1, 0.0]), np.array([0.0, 0.1, 0.0])]  # object frame; G rotates with the object
+    backends = [b for b in ("daqp", "quadprog") if b in qpsolvers.available_solvers]
+    print(
+        f"\nfriction demo layout (2 soft fingers, mu 0.6, f_min 20 N, f_max 200 N, margin 5 N), {ticks} problems each"
+    )
+    print(f"  {TARGETS}")
+    print(
+        f"  {'workload':18s} {'median us':>9s} {'p99 us':>8s} {'p99/med':>8s} "
+        + " ".join(f"{b + ' med':>11s} {'this/' + b:>13s}" for b in backends)
+        + f" {'found':>6s} {'verdict != daqp':>15s} {'fallbacks':>9s}"
+    )
+    for name, seq in demo_workloads(ticks).items():
+        qp = InternalForceQP(cs)
+        t_own, t_b = [], {b: [] for b in backends}
+        found = disagree = fallbacks = 0
+        for w, R in seq:
+            ref = squeeze_reference(cs, 50.0, R)
+            G = grasp_matrix([R @ p for p in points], [6, 6])
+            t0 = time.perf_counter()
+            res = qp.solve(w, G, rotation=R, F_int=ref)
+            t_own.append(time.perf_counter() - t0)
+            found += res.found
+            fallbacks += res.fallback
+            pb = build_internal_force_problem(w, G, cs, rotation=R, F_int=ref)
+            for b in backends:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    t0 = time.perf_counter()
+                    sol = qpsolvers.solve_problem(pb, solver=b)
+                    t_b[b].append(time.perf_counter() - t0)
+                if b == "daqp":
+                    ok = sol.x is not None and pb.assembled.accept(np.asarray(sol.x))[0] is not None
+                    disagree += ok != res.found
+        own = np.asarray(t_own) * 1e6
+        med, p99 = float(np.median(own)), float(np.percentile(own, 99))
+        cols = []
+        for b in backends:
+            bm = float(np.median(np.asarray(t_b[b]) * 1e6))
+            cols.append(f"{bm:11.1f} {med / bm:12.2f}x")
+        print(
+            f"  {name:18s} {med:9.1f} {p99:8.1f} {p99 / med:7.1f}x "
+            + " ".join(cols)
+            + f" {found:6d} {disagree:15d} {fallbacks:9d}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--ticks", type=int, default=1000, help="control ticks per pass (default 1000)")
     parser.add_argument("--repeat", type=int, default=3, help="passes per method (default 3)")
     parser.add_argument("--arms", type=int, nargs="*", default=[2, 3, 4], help="arm counts (default 2 3 4)")
+    parser.add_argument("--workloads-only", action="store_true", help="only the three demo-layout workloads")
     args = parser.parse_args()
+    run_demo_workloads(args.ticks)
+    if args.workloads_only:
+        return
     print(
         f"internal-force QP: us per solve, median over {args.ticks} ticks, median [min-max] of {args.repeat} "
         f"passes; qpsolvers {qpsolvers.__version__}"

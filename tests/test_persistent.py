@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mic_pin.exceptions import InvalidInputError
-from mic_pin.internal_forces.certify import QPVerdict
 from mic_pin.internal_forces import (
     InternalForceQP,
     PointContact,
@@ -17,6 +16,7 @@ from mic_pin.internal_forces import (
     solve_internal_forces,
     squeeze_reference,
 )
+from mic_pin.internal_forces.certify import QPVerdict
 from tests.qp_helpers import (
     assert_physical,
     grasp_matrix,

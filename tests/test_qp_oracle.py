@@ -1,4 +1,4 @@
-"""The internal-force QP's verdicts against independent oracles: an LP (HiGHS) for feasibility, clarabel for the optimum.
+"""The internal-force QP's verdicts against independent oracles: an LP (HiGHS) for feasibility, clarabel for optima.
 
 Random problems per contact model (point contacts, soft fingers; 2, 3 or 4 contacts; mu 0.2-1.5; with and without
 normal-force bounds and friction margins). For each: the LP oracle (the largest common slack of the inequality rows
@@ -37,7 +37,8 @@ def random_problem(rng: np.random.Generator, soft: bool) -> tuple[list, np.ndarr
     margin = float(rng.uniform(0.0, 3.0)) if rng.integers(0, 2) else 0.0
     f_min = float(rng.uniform(0.0, 20.0)) if bounded else 0.0
     f_max = float(rng.uniform(f_min + 30.0, 300.0)) if bounded else np.inf
-    cs, ps = [], []
+    cs: list[PointContact | SoftFingerContact] = []
+    ps = []
     for _ in range(nc):
         p = rng.normal(size=3)
         p *= 0.2 / np.linalg.norm(p)
@@ -58,7 +59,8 @@ def lp_slack(cs: list, G: np.ndarray, w: np.ndarray) -> float:
     """The oracle: max t s.t. G_in x + t <= h_in, A_eq x = b_eq (HiGHS); -inf when the equalities are inconsistent."""
     pb = build_internal_force_problem(w, G, cs)
     r = pb.grasp_matrix_rank  # pb.A: G reduced to its range, then the contact equalities: use the full G x = w
-    Gi, h, A, b = pb.G, pb.h, np.vstack([G, pb.A[r:]]), np.concatenate([w, pb.b[r:]])
+    Gi, h, A_, b_ = np.asarray(pb.G), np.asarray(pb.h), np.asarray(pb.A), np.asarray(pb.b)
+    A, b = np.vstack([G, A_[r:]]), np.concatenate([w, b_[r:]])
     n = pb.P.shape[0]
     c = np.zeros(n + 1)
     c[-1] = -1.0

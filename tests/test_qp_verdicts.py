@@ -26,10 +26,10 @@ from mic_pin.internal_forces import (
     PointContact,
     SoftFingerContact,
     build_internal_force_problem,
+    certify,
     solve_internal_forces,
     squeeze_reference,
 )
-from mic_pin.internal_forces import certify
 from mic_pin.internal_forces.certify import QPVerdict, kkt_check, phase1
 from tests.qp_helpers import grasp_matrix
 from tests.robust_helpers import GAINS, PAYLOAD, Spiky, World, run, same
@@ -59,7 +59,7 @@ def test_kkt_check_passes_the_optimum_and_fails_a_perturbed_point() -> None:
     P, q = a.layout.Q, -(a.layout.Q @ a.ref)
     opt = solve_internal_forces(pb, solver="quadprog")
     assert opt.found
-    kkt, lam = kkt_check(P, q, a.A, a.lo, a.hi, opt.F_e, a.scale)
+    kkt, _ = kkt_check(P, q, a.A, a.lo, a.hi, opt.F_e, a.scale)
     assert kkt.ok and kkt.stationarity < 1e-8 and kkt.primal < 1e-9
     # a feasible but non-optimal point: the internal force changed along the null space of the equality rows
     null = np.linalg.svd(a.A[a.lo == a.hi])[2][-1]
@@ -79,6 +79,20 @@ def test_phase1_certifies_an_infeasible_problem() -> None:
     assert "HiGHS phase 1" in res.certificate
     qp = InternalForceQP(cs).solve(w, G)
     assert qp.verdict is QPVerdict.INFEASIBLE
+
+
+def test_farkas_certificate_is_verified_not_trusted() -> None:
+    cs, G, _ = demo_layout()
+    w = np.array([0.0, 0.0, 400.0, 0.0, 0.0, 0.0])
+    a = build_internal_force_problem(w, G, cs).assembled
+    # 400 N of weight against at most 2 x 0.6 x 200 N of friction: OSQP's certificate, verified by farkas_check
+    qp = InternalForceQP(cs, reuse_active_set=False)
+    res = qp.solve(w, G)
+    assert res.verdict is QPVerdict.INFEASIBLE and "certificate verified" in res.certificate
+    # a bogus certificate (random signs, or one that leans on an infinite bound) certifies nothing
+    rng = np.random.default_rng(0)
+    assert certify.farkas_check(a.A, a.lo, a.hi, np.asarray(rng.normal(size=a.lo.shape)), a.scale) == 0.0
+    assert certify.farkas_check(a.A, a.lo, a.hi, np.zeros(a.lo.shape), a.scale) == 0.0  # (no direction)
 
 
 def test_budget_exhausted_returns_the_best_feasible_point(monkeypatch: pytest.MonkeyPatch) -> None:

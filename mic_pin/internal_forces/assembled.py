@@ -199,17 +199,19 @@ class AssembledQP:
         status: str,
         t0: float,
         iterations: int = -1,
+        farkas: np.ndarray | None = None,
     ) -> tuple[InternalForceResult, np.ndarray | None]:
         """The verdict of :func:`~mic_pin.internal_forces.certify.resolve` as a result, with the multipliers.
 
         For a problem whose first solver gave no certified point (``why`` says why): an exact solver, else the
-        LP phase 1 (certified infeasible, or the best feasible point known).
+        LP phase 1 (certified infeasible, or the best feasible point known); ``farkas``: the first solver's
+        primal-infeasibility certificate (rows of ``A``), verified first.
         """
 
         def project(y: np.ndarray) -> np.ndarray | None:
             return self.accept(y)[0]
 
-        res = resolve(P, q, self.A, self.lo, self.hi, self.scale, project, candidates, why)
+        res = resolve(P, q, self.A, self.lo, self.hi, self.scale, project, candidates, why, farkas)
         if res.verdict is QPVerdict.SOLVED:
             assert res.y is not None
             ya, ax, eq_res, viol, _ = self.accept(res.y)

@@ -5,7 +5,8 @@ return a point that passes the KKT test. :func:`resolve` then
 
 1. solves the problem exactly with the installed active-set / interior-point backends (``daqp``, ``quadprog``,
    ``clarabel``, ``proxqp``, in this order) and accepts the first point that passes :func:`kkt_check`;
-2. otherwise runs an LP phase 1 (scipy's HiGHS, :func:`phase1`): the largest common slack ``t`` of the inequality
+2. otherwise (and unless the first solver's primal-infeasibility certificate was verified, :func:`farkas_check`)
+   runs an LP phase 1 (scipy's HiGHS, :func:`phase1`): the largest common slack ``t`` of the inequality
    rows subject to the equality rows. ``t < -FEAS_TOL max(1, |w|)`` (or an infeasible LP) certifies the QP
    infeasible; otherwise the problem is feasible and the verdict is ``budget_exhausted`` with the best feasible
    point known (the lowest-cost feasible candidate, else the phase-1 point).
@@ -42,11 +43,13 @@ from mic_pin.internal_forces.settings import BIG, EQ_TOL, FEAS_TOL
 __all__ = [
     "ACTIVE_TOL",
     "EXACT_SOLVERS",
+    "FARKAS_RADIUS",
     "STAT_TOL",
     "KKTResiduals",
     "Phase1",
     "QPVerdict",
     "Resolution",
+    "farkas_check",
     "kkt_check",
     "phase1",
     "resolve",
@@ -56,7 +59,10 @@ STAT_TOL = 1e-8  # relative stationarity residual accepted
 ACTIVE_TOL = 1e-7  # relative distance to a bound below which a row counts as active
 #: Backends tried, in order, by :func:`resolve` (those installed).
 EXACT_SOLVERS = ("daqp", "quadprog", "clarabel", "proxqp")
-_EXACT_SETTINGS: dict[str, dict[str, Any]] = {"clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}, "proxqp": {}}
+_EXACT_SETTINGS: dict[str, dict[str, Any]] = {
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "proxqp": {},
+}
 
 
 class QPVerdict(str, enum.Enum):
@@ -188,6 +194,50 @@ def kkt_check(
     return KKTResiduals(stat, eq_res, primal, 0.0, comp, bool(ok)), lam
 
 
+#: A verified Farkas certificate proves that no feasible point has ``|y|_1`` below this multiple of ``max(1, |w|)``.
+FARKAS_RADIUS = 1e6
+
+
+def farkas_check(A: np.ndarray, lo: np.ndarray, hi: np.ndarray, delta: np.ndarray | None, scale: float) -> float:
+    """Verify a primal-infeasibility certificate (OSQP's ``prim_inf_cert``); returns its radius (0: not verified).
+
+    For ``delta`` (normalised to ``|delta|_inf = 1``, entries below 1e-12 dropped) with ``r = |A^T delta|_inf`` and
+    ``sigma = hi^T max(delta, 0) + lo^T min(delta, 0) < 0``, every ``y`` with ``lo <= A y <= hi`` has
+    ``-r |y|_1 <= delta^T A y <= sigma``, so no feasible point has ``|y|_1 < -sigma / r``: that radius is returned
+    when it is at least :data:`FARKAS_RADIUS` ``scale`` (else 0.0). ``delta`` is also tried projected onto the
+    null space of ``A^T`` within its support (signs kept), which removes ADMM's residual.
+    """
+    if delta is None or delta.shape != lo.shape or not np.all(np.isfinite(delta)):
+        return 0.0
+    mag = float(np.max(np.abs(delta), initial=0.0))
+    if mag == 0.0:
+        return 0.0
+    d = delta / mag
+    d[np.abs(d) < 1e-12] = 0.0
+    best = _farkas_radius(A, lo, hi, d)
+    # refined: d projected onto the null space of A^T within its support (OSQP's certificate is ADMM-accurate)
+    S = np.flatnonzero(d)
+    dS = d[S] - A[S] @ np.linalg.lstsq(A[S], d[S], rcond=None)[0]
+    dS[np.sign(dS) != np.sign(d[S])] = 0.0
+    if np.any(dS):
+        ref = np.zeros_like(d)
+        ref[S] = dS / float(np.max(np.abs(dS)))
+        best = max(best, _farkas_radius(A, lo, hi, ref))
+    return best if best >= FARKAS_RADIUS * scale else 0.0
+
+
+def _farkas_radius(A: np.ndarray, lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> float:
+    """``-sigma / r`` of a candidate certificate ``d`` (0.0 when it certifies nothing)."""
+    pos, neg = d > 0.0, d < 0.0
+    if np.any(pos & (hi >= BIG)) or np.any(neg & (lo <= -BIG)):
+        return 0.0
+    sigma = float(hi[pos] @ d[pos] + lo[neg] @ d[neg])
+    if not sigma < 0.0:
+        return 0.0
+    r = float(np.max(np.abs(d @ A), initial=0.0))
+    return float("inf") if r == 0.0 else -sigma / r
+
+
 def phase1(A: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: float) -> Phase1:
     """The LP phase 1 by scipy's HiGHS: ``max t`` s.t. the equality rows and ``lo + t <= A y <= hi - t``.
 
@@ -258,6 +308,7 @@ def resolve(
     project: object,
     candidates: list[np.ndarray] | None = None,
     why: str = "",
+    farkas: np.ndarray | None = None,
 ) -> Resolution:
     """The exact solvers, then the LP phase 1 (see the module docstring).
 
@@ -272,7 +323,18 @@ def resolve(
             ``accept``: a callable returning the projected point or None).
         candidates: Points already found (e.g. OSQP's), kept as the best feasible point when they are feasible.
         why: Why the first solver failed (prefixed to the certificate).
+        farkas: The first solver's primal-infeasibility certificate, if it gave one (verified first: when it holds,
+            the verdict is INFEASIBLE at once).
     """
+    radius = farkas_check(A, lo, hi, farkas, scale) if farkas is not None else 0.0
+    if radius > 0.0:
+        return Resolution(
+            QPVerdict.INFEASIBLE,
+            None,
+            None,
+            f"{why}infeasible: primal-infeasibility certificate verified (no feasible point with |F|_1 < {radius:.3g})",
+            None,
+        )
     accept = project if callable(project) else (lambda y: y)
     feasible: list[np.ndarray] = []
     for y0 in candidates or []:

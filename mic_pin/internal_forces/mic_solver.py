@@ -404,7 +404,7 @@ class FrictionQPSolver:
             st.reasons[res.reason] = st.reasons.get(res.reason, 0) + 1
             self._events.append(
                 RunEvent(
-                    time=float(request.measurement.t),
+                    time=float(getattr(request.measurement, "t", math.nan)),
                     kind="qp_fallback",
                     message=f"internal-force QP {res.verdict.value}: {res.reason}",
                     value=float(res.constraint_violation),

@@ -30,6 +30,7 @@ class OSQPSolution(NamedTuple):
         iterations: ADMM iterations.
         polished: Solved and polished.
         solved: Reported solved (False: only a KKT-certified exact point may come of it).
+        certificate: OSQP's primal-infeasibility certificate when it reports the problem primal infeasible.
     """
 
     x: np.ndarray | None
@@ -38,6 +39,7 @@ class OSQPSolution(NamedTuple):
     iterations: int
     polished: bool
     solved: bool
+    certificate: np.ndarray | None = None
 
 
 class OSQPWorkspace:
@@ -80,6 +82,7 @@ class OSQPWorkspace:
         self._ext: Any = None
         self._solved = 1
         self._inaccurate = 2
+        self._prim_inf = 3
         self._Ax_sent: np.ndarray | None = None
         self._Ax_tol = 0.0
         self._q_zero = False
@@ -126,6 +129,7 @@ class OSQPWorkspace:
         self._ext = ext if fast else None
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._inaccurate = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        self._prim_inf = int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE)
         self._q_zero = q_zero
         self._Ax_sent = Ax.copy()
         self._Ax_tol = change_tolerance(Ax)
@@ -169,7 +173,10 @@ class OSQPWorkspace:
         # the extension hands out fresh arrays (copies of its buffers); the wrapper's results may be views
         x = (sol.x if self._ext is not None else np.array(sol.x, dtype=float)) if ok else None
         y = (sol.y if self._ext is not None else np.array(sol.y, dtype=float)) if ok else None
-        return OSQPSolution(x, y, str(info.status), int(info.iter), polished, solved)
+        cert = None
+        if val == self._prim_inf:
+            cert = np.array(sol.prim_inf_cert, dtype=float)
+        return OSQPSolution(x, y, str(info.status), int(info.iter), polished, solved, cert)
 
     def tighten(self, tight: bool) -> None:
         """ADMM tolerances 1e-9 (``tight``), or back to the settings'."""

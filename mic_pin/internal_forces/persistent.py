@@ -333,15 +333,15 @@ class InternalForceQP:
         """
         L = self._layout
         k = L.rows
-        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
-            if float(array_max(abs(self._A), axis=None)) < MAX_INPUT:
+        g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
+        if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
+            if g_max < MAX_INPUT:
                 return
             self._lo[:k] = self._hi[:k] = 0.0
             self._A[:k] = 0.0
             check_w_G(w, G, k, L.n)  # (G's magnitude)
             raise InvalidInputError(
-                f"the QP's rows (G, rotation, torque-limit Jacobians) have entries of magnitude >= {MAX_INPUT:g}",
-                name="G",
+                f"the QP's G rows (G and the rotation) have entries of magnitude >= {MAX_INPUT:g}", name="G"
             )
         self._lo[:k] = self._hi[:k] = 0.0
         self._A[:k] = 0.0
@@ -427,7 +427,7 @@ class InternalForceQP:
         a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
         why = f"osqp: status {sol.status!r} without a KKT-certified point; "
         cands = [sol.x] if sol.x is not None and bool(np.all(np.isfinite(sol.x))) else []
-        result, lam = a.finish(t.P, q, cands, why, PERSISTENT_SOLVER, sol.status, t0, sol.iterations)
+        result, lam = a.finish(t.P, q, cands, why, PERSISTENT_SOLVER, sol.status, t0, sol.iterations, sol.certificate)
         self._sets.forget()
         y = a.to_frame(result.F_e)
         if self._osqp.solver is not None:  # the next OSQP solve starts from this tick's answer
