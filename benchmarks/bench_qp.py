@@ -299,7 +299,7 @@ class Bench:
         if found[0] < found[1]:
             self.notes.append(f"{label}: found {found[0]}/{found[1]} ticks")
         if qp.retries:
-            self.notes.append(f"{label}: {qp.retries} tick(s) needed the tightened re-solve")
+            self.notes.append(f"{label}: {qp.retries} tick(s) went to the exact chain (OSQP gave no certified point)")
 
     def _osqp_ticks(
         self, label: str, qp: InternalForceQP, found: list, used: np.ndarray, last: np.ndarray, row: Row
@@ -397,7 +397,8 @@ def run_demo_workloads(ticks: int) -> None:
 
     The layout: two soft fingers on the box's +-y faces (0.1 m), mu 0.6, f_min 20 N, f_max 200 N, margin 5 N, a
     50 N squeeze reference. Per problem, interleaved: the persistent solve (whole call), then daqp and quadprog on
-    the prebuilt dense problem (building excluded from their timers).
+    the prebuilt dense problem (building excluded from their timers). Each workload runs with OSQP as the
+    persistent path's solver (the default) and with ``exact_first`` (DAQP before OSQP).
     """
     cs = [
         SoftFingerContact([0.0, s, 0.0], mu=0.6, gamma=0.02, f_min=20.0, f_max=200.0, margin=5.0) for s in (1.0, -1.0)
@@ -409,12 +410,13 @@ def run_demo_workloads(ticks: int) -> None:
     )
     print(f"  {TARGETS}")
     print(
-        f"  {'workload':18s} {'median us':>9s} {'p99 us':>8s} {'p99/med':>8s} "
+        f"  {'workload':30s} {'median us':>9s} {'p99 us':>8s} {'p99/med':>8s} "
         + " ".join(f"{b + ' med':>11s} {'this/' + b:>13s}" for b in backends)
         + f" {'found':>6s} {'verdict != daqp':>15s} {'fallbacks':>9s}"
     )
-    for name, seq in demo_workloads(ticks).items():
-        qp = InternalForceQP(cs)
+    for (name, seq), exact_first in [(kv, e) for kv in demo_workloads(ticks).items() for e in (False, True)]:
+        qp = InternalForceQP(cs, exact_first=exact_first)
+        name = name + (" [exact_first]" if exact_first else "")
         t_own, t_b = [], {b: [] for b in backends}
         found = disagree = fallbacks = 0
         for w, R in seq:
@@ -442,7 +444,7 @@ def run_demo_workloads(ticks: int) -> None:
             bm = float(np.median(np.asarray(t_b[b]) * 1e6))
             cols.append(f"{bm:11.1f} {med / bm:12.2f}x")
         print(
-            f"  {name:18s} {med:9.1f} {p99:8.1f} {p99 / med:7.1f}x "
+            f"  {name:30s} {med:9.1f} {p99:8.1f} {p99 / med:7.1f}x "
             + " ".join(cols)
             + f" {found:6d} {disagree:15d} {fallbacks:9d}"
         )

@@ -3,7 +3,8 @@
 Random problems per contact model (point contacts, soft fingers; 2, 3 or 4 contacts; mu 0.2-1.5; with and without
 normal-force bounds and friction margins). For each: the LP oracle (the largest common slack of the inequality rows
 subject to G F = w, solved by scipy's HiGHS on the qpsolvers matrices) says feasible or infeasible; every solve path
-(stateless OSQP, a fresh persistent workspace, one persistent workspace reused over the whole sequence) must agree:
+(stateless OSQP, a fresh persistent workspace, persistent workspaces reused over the whole sequence, OSQP-first and
+``exact_first``) must agree:
 0 false negatives (feasible but not found), 0 false positives (found but outside the constraints, or infeasible but
 found), and a found point must be the optimum (clarabel's, cost and wrenches). Boundary problems (|slack| below
 1e-5 max(1, |w|)) are skipped. ``MIC_PIN_QP_ORACLE=long`` runs 5,000 problems per model instead of the CI's few
@@ -86,7 +87,7 @@ def _cost(x: np.ndarray) -> float:
 def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
     rng = np.random.default_rng(seed)
     counts = {"feasible": 0, "infeasible": 0, "boundary": 0, "false_negative": 0, "false_positive": 0, "suboptimal": 0}
-    reused: dict[int, InternalForceQP] = {}
+    reused: dict[tuple[int, bool], InternalForceQP] = {}
     for _ in range(n):
         cs, G, w, _R = random_problem(rng, soft)
         t = lp_slack(cs, G, w)
@@ -96,13 +97,15 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
             continue
         feasible = t > 0.0
         counts["feasible" if feasible else "infeasible"] += 1
-        key = len(cs)
-        if key not in reused or reused[key].contacts != tuple(cs):
-            reused[key] = InternalForceQP(cs)
+        for ef in (False, True):
+            key = (len(cs), ef)
+            if key not in reused or reused[key].contacts != tuple(cs):
+                reused[key] = InternalForceQP(cs, exact_first=ef)
         results = [
             solve_internal_forces(w=w, G=G, contacts=cs),
             InternalForceQP(cs).solve(w, G),
-            reused[key].solve(w, G),
+            reused[len(cs), False].solve(w, G),
+            reused[len(cs), True].solve(w, G),
         ]
         ref = solve_internal_forces(w=w, G=G, contacts=cs, solver="clarabel") if feasible else None
         for res in results:

@@ -100,6 +100,7 @@ def test_budget_exhausted_returns_the_best_feasible_point(monkeypatch: pytest.Mo
     cs, G, ref = demo_layout()
     w = np.array([3.0, 1.0, 30.0, 0.5, 0.2, 0.1])
     monkeypatch.setattr(certify, "EXACT_SOLVERS", ())
+    monkeypatch.setattr(certify, "daqp_solve", lambda *args: None)
     res = solve_internal_forces(w=w, G=G, contacts=cs, F_int=ref, settings={"max_iter": 1, "polishing": False})
     assert not res.found and res.verdict is QPVerdict.BUDGET_EXHAUSTED and "feasible (HiGHS phase 1" in res.certificate
     assert res.constraint_violation <= 1e-6 * 30.0 and res.equality_residual <= 1e-8
@@ -116,6 +117,7 @@ def test_verdict_and_solution_do_not_depend_on_history() -> None:
     cs, G, ref = demo_layout()
     rng = np.random.default_rng(5)
     warm = InternalForceQP(cs)
+    warm_exact = InternalForceQP(cs, exact_first=True)
     rot = [pin.exp3(0.3 * rng.normal(size=3)) for _ in range(4)]
     n_found = 0
     for k in range(150):
@@ -123,14 +125,17 @@ def test_verdict_and_solution_do_not_depend_on_history() -> None:
         R = rot[k % 4]
         prev = demo_wrench(rng)
         warm.solve(prev, G, rotation=R, F_int=ref)  # a random previous problem
+        warm_exact.solve(prev, G, rotation=R, F_int=ref)
         a = warm.solve(w, G, rotation=R, F_int=ref)
+        e = warm_exact.solve(w, G, rotation=R, F_int=ref)
         b = InternalForceQP(cs).solve(w, G, rotation=R, F_int=ref)
         c = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=ref)
-        assert a.verdict is b.verdict is c.verdict, (k, a.reason, b.reason, c.reason)
+        assert a.verdict is b.verdict is c.verdict is e.verdict, (k, a.reason, b.reason, c.reason)
         if a.found:
             n_found += 1
             np.testing.assert_allclose(a.F_e, b.F_e, atol=1e-7 * max(1.0, np.abs(w).max()))
             np.testing.assert_allclose(a.F_e, c.F_e, atol=1e-6 * max(1.0, np.abs(w).max()))
+            np.testing.assert_allclose(a.F_e, e.F_e, atol=1e-7 * max(1.0, np.abs(w).max()))
     assert 30 < n_found < 150  # both verdicts occur
 
 

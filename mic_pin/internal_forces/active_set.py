@@ -215,6 +215,8 @@ class ActiveSetSolver:
         self.warm_pending = False
         self.reused = 0
         self.corrections = 0
+        #: active-set corrections tried after the previous set failed, before the next solver
+        self.correction_steps = 4
         # the matrix the cache was built for
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
@@ -323,7 +325,7 @@ class ActiveSetSolver:
             self.reused += 1
             return fast
         # the active set changed: correct it (exact, KKT-tested) before OSQP
-        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED)
+        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED, steps=self.correction_steps)
         if fast is not None:
             self.corrections += 1
         return fast

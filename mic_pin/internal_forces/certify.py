@@ -49,6 +49,7 @@ __all__ = [
     "Phase1",
     "QPVerdict",
     "Resolution",
+    "daqp_solve",
     "farkas_check",
     "kkt_check",
     "phase1",
@@ -278,6 +279,29 @@ def phase1(A: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: float) -> Phase
     return Phase1(feasible, t, np.asarray(res.x[:n], dtype=float) if feasible else None, str(res.message))
 
 
+def daqp_solve(
+    P: np.ndarray, q: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """DAQP (dual active set, exact) on the two-sided rows directly: ``(y, multipliers)`` or None.
+
+    The multipliers follow OSQP's sign convention (> 0 at an upper bound, < 0 at a lower one). None when daqp is not
+    installed, fails or reports no solution (dependent equality rows among them: :func:`resolve` then retries
+    through qpsolvers with the equalities reduced).
+    """
+    try:
+        import daqp
+    except ImportError:
+        return None
+    sense = np.where(lo == hi, 5, 0).astype(np.intc)
+    try:
+        x, _, flag, info = daqp.solve(P, q, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense)
+    except Exception:  # (any failure of the extension: no answer)
+        return None
+    if flag <= 0 or x is None or not np.all(np.isfinite(x)):
+        return None
+    return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)
+
+
 def _dense_problem(P: np.ndarray, q: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> qpsolvers.Problem:
     """The problem for a qpsolvers backend: equality rows reduced to their range (dependent rows dropped)."""
     eq = lo == hi
@@ -296,6 +320,54 @@ def _dense_problem(P: np.ndarray, q: np.ndarray, A: np.ndarray, lo: np.ndarray, 
 
 def _cost(P: np.ndarray, q: np.ndarray, y: np.ndarray) -> float:
     return float(0.5 * y @ P @ y + q @ y)
+
+
+def _exact(
+    P: np.ndarray,
+    q: np.ndarray,
+    A: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    scale: float,
+    accept: Any,
+    feasible: list[np.ndarray],
+    tried: list[str],
+    why: str,
+) -> Resolution | None:
+    """DAQP on the rows, then the qpsolvers backends of :data:`EXACT_SOLVERS`: the first KKT-verified point.
+
+    Feasible points that fail the KKT test are appended to ``feasible``, each failure to ``tried``.
+    """
+    candidates: list[tuple[str, Any]] = [("daqp", lambda: daqp_solve(P, q, A, lo, hi))]
+    candidates += [(n, n) for n in EXACT_SOLVERS if n in qpsolvers.available_solvers]
+    for name, how in candidates:
+        if callable(how):
+            got = how()
+            x = None if got is None else got[0]
+        else:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    sol = qpsolvers.solve_problem(
+                        _dense_problem(P, q, A, lo, hi), solver=how, **_EXACT_SETTINGS.get(how, {})
+                    )
+            except Exception as e:  # (any backend failure is a failed attempt, recorded)
+                tried.append(f"{name}: error {type(e).__name__}")
+                continue
+            x = np.asarray(sol.x, dtype=float) if sol.x is not None and sol.found else None
+        if x is None:
+            tried.append(f"{name}: not found")
+            continue
+        ya = accept(x)
+        if ya is None:
+            tried.append(f"{name}: outside the constraints")
+            continue
+        kkt, lam = kkt_check(P, q, A, lo, hi, ya, scale)
+        if kkt.ok:
+            return Resolution(QPVerdict.SOLVED, ya, lam, f"{why}{name} (KKT-verified)", kkt)
+        feasible.append(ya)
+        tried.append(f"{name}: KKT test failed (stationarity {kkt.stationarity:.3g})")
+    return None
 
 
 def resolve(
@@ -341,31 +413,10 @@ def resolve(
         ya = accept(y0)
         if ya is not None:
             feasible.append(ya)
-    tried = []
-    for name in EXACT_SOLVERS:
-        if name not in qpsolvers.available_solvers:
-            continue
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(
-                    _dense_problem(P, q, A, lo, hi), solver=name, **_EXACT_SETTINGS.get(name, {})
-                )
-        except Exception as e:  # (any backend failure is a failed attempt, recorded)
-            tried.append(f"{name}: error {type(e).__name__}")
-            continue
-        if sol.x is None or not sol.found:
-            tried.append(f"{name}: not found")
-            continue
-        ya = accept(np.asarray(sol.x, dtype=float))
-        if ya is None:
-            tried.append(f"{name}: outside the constraints")
-            continue
-        kkt, lam = kkt_check(P, q, A, lo, hi, ya, scale)
-        if kkt.ok:
-            return Resolution(QPVerdict.SOLVED, ya, lam, f"{why}{name} (KKT-verified)", kkt)
-        feasible.append(ya)
-        tried.append(f"{name}: KKT test failed (stationarity {kkt.stationarity:.3g})")
+    tried: list[str] = []
+    solved = _exact(P, q, A, lo, hi, scale, accept, feasible, tried, why)
+    if solved is not None:
+        return solved
     p1 = phase1(A, lo, hi, scale)
     attempts = "; ".join(tried) if tried else "no exact solver installed"
     if p1.feasible is False:

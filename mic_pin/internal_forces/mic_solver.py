@@ -119,6 +119,8 @@ class FrictionQPSolver:
         settings: Backend settings (see :data:`mic_pin.internal_forces.settings.DEFAULT_SETTINGS` and
             :data:`mic_pin.internal_forces.settings.PERSISTENT_SETTINGS`).
         keep_history: Keep every tick's result in :attr:`history` (memory grows with the run).
+        exact_first: The persistent path tries DAQP before OSQP when the previous active set fails (see
+            :class:`InternalForceQP`).
 
     Attributes:
         last: The :class:`InternalForceResult` of the last tick (None before the first).
@@ -148,6 +150,7 @@ class FrictionQPSolver:
         torque_limits: Any = None,
         settings: dict[str, Any] | None = None,
         keep_history: bool = False,
+        exact_first: bool = False,
     ) -> None:
         self.contacts = check_contacts(contacts)
         if self.contacts[0].planar:
@@ -179,6 +182,7 @@ class FrictionQPSolver:
         self.weight = weight
         self.settings = settings
         self.keep_history = bool(keep_history)
+        self.exact_first = bool(exact_first)
         self._cols = contact_columns(self.contacts)
         self._n = wrench_size(self.contacts)
         self._soft = np.array([c.dim == 6 for c in self.contacts])
@@ -372,7 +376,12 @@ class FrictionQPSolver:
             if self._qp is None:
                 dofs = tuple(0 if t is None else t.nv for t in tls) if tls is not None else None
                 self._qp = InternalForceQP(
-                    self.contacts, rows=6, weight=self.weight, torque_dofs=dofs, settings=self.settings
+                    self.contacts,
+                    rows=6,
+                    weight=self.weight,
+                    torque_dofs=dofs,
+                    settings=self.settings,
+                    exact_first=self.exact_first,
                 )
             res = self._qp.solve(w, G, rotation=R, F_int=ref, torque_limits=tls)
         else:

@@ -177,12 +177,3 @@ class OSQPWorkspace:
         if val == self._prim_inf:
             cert = np.array(sol.prim_inf_cert, dtype=float)
         return OSQPSolution(x, y, str(info.status), int(info.iter), polished, solved, cert)
-
-    def tighten(self, tight: bool) -> None:
-        """ADMM tolerances 1e-9 (``tight``), or back to the settings'."""
-        if tight:
-            self.solver.update_settings(eps_abs=1e-9, eps_rel=1e-9)
-        else:
-            self.solver.update_settings(
-                eps_abs=self.settings.get("eps_abs", 1e-3), eps_rel=self.settings.get("eps_rel", 1e-3)
-            )

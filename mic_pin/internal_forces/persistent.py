@@ -2,9 +2,9 @@
 
 One OSQP workspace (:class:`~mic_pin.internal_forces.osqp_workspace.OSQPWorkspace`), warm-started, on the
 wrenches expressed in the object frame; before it, the previous tick's active set
-(:class:`~mic_pin.internal_forces.active_set.ActiveSetSolver`); after it, the certification of OSQP's point and
-the general path (projection, tightened re-solve, fallback) of
-:class:`~mic_pin.internal_forces.assembled.AssembledQP`. The maths is in :mod:`mic_pin.internal_forces.problem`.
+(:class:`~mic_pin.internal_forces.active_set.ActiveSetSolver`); after it, the exact KKT point on OSQP's active
+set, else the exact chain of :mod:`~mic_pin.internal_forces.certify` (exact solvers, Farkas certificate, LP phase
+1). The maths is in :mod:`mic_pin.internal_forces.problem`.
 """
 
 from __future__ import annotations
@@ -19,21 +19,27 @@ import numpy as np
 from mic_pin.exceptions import InvalidInputError, NonFiniteError, SolverError
 from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
+from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
-from mic_pin.internal_forces.layout import QPLayout, check_w_G, to_frame
+from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
-from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult
+from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
     BIG,
+    EQ_SKIP,
+    FEAS_TOL,
     MAX_INPUT,
     PERSISTENT_SETTINGS,
     array_max,
     check_magnitude,
+    wrench_scale,
 )
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["InternalForceQP"]
+__all__ = ["DAQP_EXACT", "InternalForceQP"]
+
+DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of an ``exact_first`` tick solved by DAQP
 
 
 class _Tick:
@@ -62,14 +68,16 @@ class InternalForceQP:
     there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
     tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
     (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
-    previous solution (warm start) with a loose ADMM tolerance and polishes it. A polished point is accepted when it
-    is a KKT point of the QP: stationarity ``|P y + q + A^T y_dual| <= 1e-8 max(1, |Q|) max(|w|, |y|)``, the G rows
-    to 1e-11 and the other rows to 1e-6 (relative), and multipliers of the right signs (> 0 only at an upper bound,
-    < 0 only at a lower one). Otherwise (polishing failed, landed on a degenerate active set, or OSQP reports
-    "solved inaccurate") the exact KKT point on OSQP's active set is tried (as for the active-set reuse below:
-    dependent rows dropped, full KKT test); then one re-solve with tolerances tightened to 1e-9 (its point again
-    certified, or, as a last resort, accepted when OSQP reports it solved and it is feasible after the equality
-    projection); then the fallback. Same problem, result and fallback as :func:`solve_internal_forces`.
+    previous solution (warm start) with a loose ADMM tolerance and polishes it. The answer is then the exact KKT
+    point on the active set of OSQP's point (dependent rows dropped, at most 4 primal-dual corrections), accepted
+    only when it passes the full KKT test (the G rows to 1e-11, the other rows to 1e-9, multipliers of the right
+    signs): it depends on OSQP only through the active set, not on OSQP's iterate, so the same problem gets the
+    same answer whatever the workspace solved before. Otherwise (OSQP stopped, polishing failed, a degenerate set,
+    an OSQP error) the exact chain decides (:meth:`AssembledQP.finish
+    <mic_pin.internal_forces.assembled.AssembledQP.finish>`): OSQP's primal-infeasibility certificate when it
+    holds (INFEASIBLE), else the exact solvers (SOLVED, KKT-verified), else the LP phase 1 (INFEASIBLE, or
+    BUDGET_EXHAUSTED with the best feasible point). Same problem, result and fallback as
+    :func:`solve_internal_forces`.
 
     **Active-set reuse** (``reuse_active_set=True``, the default): after an accepted OSQP solution its active set is
     kept (equality rows, and the inequality rows with a nonzero multiplier, at their lower or upper bound), and the
@@ -97,6 +105,11 @@ class InternalForceQP:
             (0 or None: never limited); fixes the torque rows.
         settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
         reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
+        exact_first: When the previous active set fails, solve with the exact dual active-set solver DAQP from
+            scratch (its point accepted when it passes the KKT test with DAQP's multipliers: stationarity 1e-8,
+            rows as above, multipliers' signs; else the exact KKT point of its active set) before OSQP, with no
+            active-set corrections: faster on problems unrelated to the last tick's. OSQP then runs only when
+            DAQP gives no certified point. Default False: OSQP is the backend.
 
     Attributes:
         last_osqp_time: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active
@@ -115,6 +128,7 @@ class InternalForceQP:
         torque_dofs: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
         reuse_active_set: bool = True,
+        exact_first: bool = False,
     ) -> None:
         cs = check_contacts(contacts)
         if rows is None:
@@ -153,12 +167,17 @@ class InternalForceQP:
         self._retries = 0
         #: ticks that called OSQP
         self.osqp_calls = 0
+        #: ticks that called DAQP first (``exact_first``)
+        self.daqp_calls = 0
         self.last_osqp_time = 0.0
         self._reuse = bool(reuse_active_set)
         self._P_norm = max(1.0, float(abs(L.Q).max()))
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
+        self._exact_first = bool(exact_first)
+        if self._exact_first:
+            self._sets.correction_steps = 0
         self._tick = _Tick()
 
     @property
@@ -239,9 +258,45 @@ class InternalForceQP:
                 self.last_osqp_time = 0.0
                 return fast
         self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+        if self._exact_first and t.Px is None:
+            exact = self._daqp_tick(t, t0)
+            if exact is not None:
+                self.last_osqp_time = 0.0
+                return exact
         return self._osqp_tick(t, t0)
 
-    # -- the tick's rows --
+    def _daqp_tick(self, t: _Tick, t0: float) -> InternalForceResult | None:
+        """DAQP's answer when it passes the KKT test with its own multipliers, else the exact point of its active set.
+
+        DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
+        """
+        q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
+        got = daqp_solve(t.P, q, self._A, self._lo, self._hi)
+        if got is None:
+            return None
+        self.daqp_calls += 1
+        y, lam = got
+        scale = wrench_scale(t.wv)
+        ax = self._A @ y
+        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        d = np.maximum(lo_ax, ax_hi)
+        L = self._layout
+        k = L.rows
+        r = lam @ self._A
+        r += t.P @ y
+        r += q
+        ty, tx = 1e-7 * scale, -1e-6 * scale
+        viol = max(0.0, float(array_max(d[k:])))
+        if (
+            float(array_max(d[L.eq_rows])) <= EQ_SKIP * scale
+            and viol <= FEAS_TOL * scale
+            and float(array_max(abs(r))) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(float(y @ y)))
+            and not bool((((lam > ty) & (ax_hi < tx)) | ((lam < -ty) & (lo_ax < tx))).any())
+        ):
+            if self._reuse:
+                self._sets.learn(lam)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0)
+        return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
     def _load(
         self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None
@@ -366,6 +421,7 @@ class InternalForceQP:
         iterations: int,
         t0: float,
         learn: bool,
+        status: str = EXACT,
     ) -> InternalForceResult | None:
         """The exact KKT point on the active set of OSQP's solution, when it passes the full KKT test.
 
@@ -373,7 +429,7 @@ class InternalForceQP:
         that fails the test (degenerate active sets) or for a failed polish.
         """
         key = self._sets.key(ydual, None if polished else y)
-        return self._sets.corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, EXACT, iterations)
+        return self._sets.corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, status, iterations)
 
     # -- OSQP --
 

@@ -17,10 +17,11 @@ On the affine set :math:`G F_e = w` this cost equals the internal-force cost
 formula :math:`F_e = G^\\# w + (1 - G^\\# G) F_{int}` (the min-norm :math:`G^\\# w` for :math:`F_{int} = 0`);
 otherwise the closest feasible wrenches to it in the Q metric.
 
-Result, never NaN: when the problem is infeasible (friction too low for w, bounds or torque limits in conflict),
-or the backend fails, :class:`~mic_pin.internal_forces.result.InternalForceResult` carries the **fallback**
+Result, never NaN: when the problem is certified infeasible (friction too low for w, bounds or torque limits in
+conflict), :class:`~mic_pin.internal_forces.result.InternalForceResult` carries the **fallback**
 :math:`G^\\# w + (1 - G^\\# G) F_{int}` (least squares when G is rank deficient), flagged ``found=False,
-fallback=True``, with the reason.
+fallback=True``, with the reason; when it is feasible but no solver returned a certified optimum
+(``BUDGET_EXHAUSTED``), the best feasible point known.
 
 Two paths:
 
@@ -34,9 +35,10 @@ Two paths:
   :mod:`~mic_pin.internal_forces.active_set`; OSQP only when the active set changed).
 
 Both accept a solution the same way (:class:`~mic_pin.internal_forces.assembled.AssembledQP`): it is projected
-(Q metric) onto the equality constraints when its residual exceeds 1e-11 (relative to max(1, |w|)), then checked
-against every constraint (1e-6 relative) before being accepted; otherwise the fallback is returned. The persistent
-path also certifies optimality (stationarity and the multipliers' signs), since it runs OSQP at a loose tolerance.
+(Q metric) onto the equality constraints when its residual exceeds 1e-11 (relative to max(1, |w|)), checked against
+every constraint (1e-6 relative) and certified optimal (KKT residuals, :mod:`~mic_pin.internal_forces.certify`);
+a point that fails goes to the exact chain there (exact solvers, then an infeasibility certificate or an LP phase
+1), whose verdict (:class:`~mic_pin.internal_forces.certify.QPVerdict`) the result carries.
 """
 
 from __future__ import annotations
