@@ -232,7 +232,6 @@ class ActiveSetSolver:
     def snapshot(self) -> tuple[Any, ...]:
         """This solver's state (the current set's fields, the cache, the last point, the counters)."""
         cur = self.current
-        A_ref = None if self._A_ref is None else self._A_ref.copy()
         return (
             cur,
             None if cur is None else cur.state(),
@@ -241,7 +240,7 @@ class ActiveSetSolver:
             self.warm_pending,
             self.reused,
             self.corrections,
-            A_ref,
+            self._A_ref,
             self._A_ref_tol,
         )
 
@@ -267,10 +266,8 @@ class ActiveSetSolver:
     def rebase(self) -> None:
         """Every factorisation is stale: keep the new matrix, clear the cache but keep the current set (refactored)."""
         if self._A_ref is None:
-            self._A_ref = self.A.copy()
             self._A_ref_tol = change_tolerance(self.A)
-        else:
-            np.copyto(self._A_ref, self.A)
+        self._A_ref = self.A.copy()  # (a new array, never written in place: snapshot() keeps a reference)
         self.cache.clear()
         if self.current is not None:
             self.current.invalidate()
