@@ -92,6 +92,7 @@ def test_core_dependencies_are_imported(pyproject: dict[str, Any]) -> None:
         "scipy": "scipy",
         "qpsolvers[osqp]": "qpsolvers",
         "osqp": "osqp",
+        "daqp": "daqp",
         "meshcat": "meshcat",
         "matplotlib": "matplotlib",
         "tqdm": "tqdm",

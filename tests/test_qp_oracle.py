@@ -28,6 +28,7 @@ from tests.qp_helpers import grasp_matrix
 LONG = os.environ.get("MIC_PIN_QP_ORACLE", "").strip().lower() == "long"
 N_PROBLEMS = 5000 if LONG else 120
 BOUNDARY = 1e-5
+PATHS = ("stateless", "fresh", "reused", "reused_exact_first")
 
 
 def random_problem(rng: np.random.Generator, soft: bool) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
@@ -87,6 +88,7 @@ def _cost(x: np.ndarray) -> float:
 def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
     rng = np.random.default_rng(seed)
     counts = {"feasible": 0, "infeasible": 0, "boundary": 0, "false_negative": 0, "false_positive": 0, "suboptimal": 0}
+    counts.update({f"suboptimal[{p}]": 0 for p in PATHS})
     reused: dict[tuple[int, bool], InternalForceQP] = {}
     for _ in range(n):
         cs, G, w, _R = random_problem(rng, soft)
@@ -108,7 +110,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
             reused[len(cs), True].solve(w, G),
         ]
         ref = solve_internal_forces(w=w, G=G, contacts=cs, solver="clarabel") if feasible else None
-        for res in results:
+        for path, res in zip(PATHS, results):
             if feasible and not res.found:
                 counts["false_negative"] += 1
             if res.found and (not feasible or res.constraint_violation > 1e-6 * scale):
@@ -119,6 +121,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
                 c0 = _cost(ref.F_e)
                 if _cost(res.F_e) > c0 + 1e-7 * (1.0 + c0) or np.abs(res.F_e - ref.F_e).max() > 1e-4 * scale:
                     counts["suboptimal"] += 1
+                    counts[f"suboptimal[{path}]"] += 1
     return counts
 
 

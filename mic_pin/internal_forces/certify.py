@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 STAT_TOL = 1e-8  # relative stationarity residual accepted
-ACTIVE_TOL = 1e-7  # relative distance to a bound below which a row counts as active
+ACTIVE_TOL = 1e-9  # relative distance to a bound below which a row counts as active
 #: Backends tried, in order, by :func:`resolve` (those installed).
 EXACT_SOLVERS = ("daqp", "quadprog", "clarabel", "proxqp")
 _EXACT_SETTINGS: dict[str, dict[str, Any]] = {
