@@ -29,7 +29,12 @@ Problem building is excluded from the ``solve_qp`` rows (it is done before the t
 persistent path are conservative. Each method runs ``--repeat`` passes over the trajectory: the table gives the
 median over the passes of the per-pass median over the ticks, and the range of the per-pass medians.
 
-Run: ``.venv/bin/python benchmarks/bench_qp.py [--ticks 1000] [--repeat 3] [--arms 2 3 4]``.
+First, three workloads on the friction demo's layout (warm trajectory ticks, a random walk, independent random
+wrenches), each with the persistent path OSQP-first (the default) and ``exact_first``: median and p99 per solve and
+the ratio to daqp and quadprog from scratch on the same problems, interleaved, beside the targets of issue 13
+(``--workloads-only`` stops there).
+
+Run: ``.venv/bin/python benchmarks/bench_qp.py [--ticks 1000] [--repeat 3] [--arms 2 3 4] [--workloads-only]``.
 """
 
 from __future__ import annotations
