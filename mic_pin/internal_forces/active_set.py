@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from scipy.linalg import lapack
@@ -31,6 +32,9 @@ __all__ = ["CORRECTED", "EXACT", "REUSED", "ActiveSet", "ActiveSetSolver"]
 REUSED = "solved (previous active set)"  # status of a tick solved by the previous active set
 CORRECTED = "solved (active set corrected)"  # ... by active-set corrections of the previous one
 EXACT = "solved (exact on OSQP's active set)"  # ... by the exact KKT point on the active set of OSQP's point
+
+
+_SET_FIELDS = ("X", "_Aa", "_Y", "degenerate", "gather", "rows", "sign", "signed")
 
 
 class ActiveSet:
@@ -74,6 +78,15 @@ class ActiveSet:
         self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
         self._set_rows(self._gather0)
         self.invalidate()
+
+    def state(self) -> tuple[Any, ...]:
+        """Every mutable field, for :meth:`set_state` (the arrays are replaced, never written in place)."""
+        return tuple(getattr(self, a) for a in _SET_FIELDS)
+
+    def set_state(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`state`."""
+        for a, v in zip(_SET_FIELDS, state):
+            setattr(self, a, v)
 
     def invalidate(self) -> None:
         """Forget the factorisation (the constraint matrix changed).
@@ -202,6 +215,8 @@ class ActiveSetSolver:
         self.warm_pending = False
         self.reused = 0
         self.corrections = 0
+        #: active-set corrections tried after the previous set failed, before the next solver
+        self.correction_steps = 4
         # the matrix the cache was built for
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
@@ -213,6 +228,30 @@ class ActiveSetSolver:
         self.current = None
         self.last = None
         self.warm_pending = False
+
+    def snapshot(self) -> tuple[Any, ...]:
+        """This solver's state (the current set's fields, the cache, the last point, the counters)."""
+        cur = self.current
+        return (
+            cur,
+            None if cur is None else cur.state(),
+            dict(self.cache),
+            self.last,
+            self.warm_pending,
+            self.reused,
+            self.corrections,
+            self._A_ref,
+            self._A_ref_tol,
+        )
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
+        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol = state
+        self.current = cur
+        if cur is not None:
+            cur.set_state(cur_state)
+        self.cache = cache
+        self._A_ref, self._A_ref_tol = A_ref, tol
 
     def forget(self) -> None:
         """No active set to try at the next tick (the tick went to the general path)."""
@@ -227,10 +266,8 @@ class ActiveSetSolver:
     def rebase(self) -> None:
         """Every factorisation is stale: keep the new matrix, clear the cache but keep the current set (refactored)."""
         if self._A_ref is None:
-            self._A_ref = self.A.copy()
             self._A_ref_tol = change_tolerance(self.A)
-        else:
-            np.copyto(self._A_ref, self.A)
+        self._A_ref = self.A.copy()  # (a new array, never written in place: snapshot() keeps a reference)
         self.cache.clear()
         if self.current is not None:
             self.current.invalidate()
@@ -285,7 +322,7 @@ class ActiveSetSolver:
             self.reused += 1
             return fast
         # the active set changed: correct it (exact, KKT-tested) before OSQP
-        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED)
+        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED, steps=self.correction_steps)
         if fast is not None:
             self.corrections += 1
         return fast
@@ -293,10 +330,11 @@ class ActiveSetSolver:
     def key(self, ydual: np.ndarray, y: np.ndarray | None = None) -> bytes:
         """The active set of multipliers ``ydual``.
 
-        Equality rows, then the active inequality rows by decreasing multiplier magnitude (the priority for dropping
-        dependent rows), each as its index into ``[lo, hi]`` (upper bound when the multiplier is positive). Active: a
-        multiplier above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point),
-        OSQP's own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
+        Equality rows, then the active inequality rows in index order (so that the key, and the exact point solved
+        on it, depend on the set only, not on the multipliers' values: the same answer whatever OSQP's iterate),
+        each as its index into ``[lo, hi]`` (upper bound when the multiplier is positive). Active: a multiplier
+        above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's
+        own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
         """
         L = self.layout
         scale = wrench_scale(self.lo[: L.rows])
@@ -307,8 +345,7 @@ class ActiveSetSolver:
         else:
             ax = self.A @ y
             on = (ax - self.lo < -ydual) | (self.hi - ax < ydual)
-        ineq = np.flatnonzero(~self.is_eq & on)
-        ineq = ineq[np.argsort(-mag[ineq], kind="stable")]
+        ineq = np.flatnonzero(~self.is_eq & on)  # (index order: the key depends on the set only, not on y_dual)
         rows = np.concatenate([L.eq_rows, ineq])
         upper = (ydual[rows] > 0) & ~self.is_eq[rows]
         return (rows + m * upper).astype(np.intp).tobytes()

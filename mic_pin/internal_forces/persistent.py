@@ -2,9 +2,9 @@
 
 One OSQP workspace (:class:`~mic_pin.internal_forces.osqp_workspace.OSQPWorkspace`), warm-started, on the
 wrenches expressed in the object frame; before it, the previous tick's active set
-(:class:`~mic_pin.internal_forces.active_set.ActiveSetSolver`); after it, the certification of OSQP's point and
-the general path (projection, tightened re-solve, fallback) of
-:class:`~mic_pin.internal_forces.assembled.AssembledQP`. The maths is in :mod:`mic_pin.internal_forces.problem`.
+(:class:`~mic_pin.internal_forces.active_set.ActiveSetSolver`); after it, the exact KKT point on OSQP's active
+set, else the exact chain of :mod:`~mic_pin.internal_forces.certify` (exact solvers, Farkas certificate, LP phase
+1). The maths is in :mod:`mic_pin.internal_forces.problem`.
 """
 
 from __future__ import annotations
@@ -16,18 +16,30 @@ from typing import Any
 
 import numpy as np
 
-from mic_pin.exceptions import InvalidInputError, NonFiniteError
+from mic_pin.exceptions import InvalidInputError, NonFiniteError, SolverError
 from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
+from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
 from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
-from mic_pin.internal_forces.settings import BIG, EQ_SKIP, FEAS_TOL, PERSISTENT_SETTINGS, array_max, wrench_scale
+from mic_pin.internal_forces.settings import (
+    BIG,
+    EQ_SKIP,
+    FEAS_TOL,
+    MAX_INPUT,
+    PERSISTENT_SETTINGS,
+    array_max,
+    check_magnitude,
+    wrench_scale,
+)
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["InternalForceQP"]
+__all__ = ["DAQP_EXACT", "InternalForceQP"]
+
+DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of an ``exact_first`` tick solved by DAQP
 
 
 class _Tick:
@@ -48,12 +60,6 @@ class _Tick:
     P: np.ndarray  # the cost Hessian in the object frame
 
 
-def _wrong_signs(ydual: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:
-    """Whether a multiplier is > 0 off its upper bound or < 0 off its lower bound (1e-7, 1e-6 relative)."""
-    ty, tx = 1e-7 * scale, -1e-6 * scale
-    return bool((((ydual > ty) & (ax_hi < tx)) | ((ydual < -ty) & (lo_ax < tx))).any())
-
-
 class InternalForceQP:
     """The internal-force QP with a persistent, warm-started OSQP workspace, for use at every control tick.
 
@@ -62,14 +68,16 @@ class InternalForceQP:
     there the friction rows are constant and, for grasps fixed on the object, so is the rotated grasp matrix, so a
     tick usually only updates OSQP's vectors (``update(q=, l=, u=)``: no refactorisation); the matrix values
     (``Ax``) are pushed only when they changed (moving grasp points, torque-limit Jacobians). OSQP starts from the
-    previous solution (warm start) with a loose ADMM tolerance and polishes it. A polished point is accepted when it
-    is a KKT point of the QP: stationarity ``|P y + q + A^T y_dual| <= 1e-8 max(1, |Q|) max(|w|, |y|)``, the G rows
-    to 1e-11 and the other rows to 1e-6 (relative), and multipliers of the right signs (> 0 only at an upper bound,
-    < 0 only at a lower one). Otherwise (polishing failed, landed on a degenerate active set, or OSQP reports
-    "solved inaccurate") the exact KKT point on OSQP's active set is tried (as for the active-set reuse below:
-    dependent rows dropped, full KKT test); then one re-solve with tolerances tightened to 1e-9 (its point again
-    certified, or, as a last resort, accepted when OSQP reports it solved and it is feasible after the equality
-    projection); then the fallback. Same problem, result and fallback as :func:`solve_internal_forces`.
+    previous solution (warm start) with a loose ADMM tolerance and polishes it. The answer is then the exact KKT
+    point on the active set of OSQP's point (dependent rows dropped, at most 4 primal-dual corrections), accepted
+    only when it passes the full KKT test (the G rows to 1e-11, the other rows to 1e-9, multipliers of the right
+    signs): it depends on OSQP only through the active set, not on OSQP's iterate, so the same problem gets the
+    same answer whatever the workspace solved before. Otherwise (OSQP stopped, polishing failed, a degenerate set,
+    an OSQP error) the exact chain decides (:meth:`AssembledQP.finish
+    <mic_pin.internal_forces.assembled.AssembledQP.finish>`): OSQP's primal-infeasibility certificate when it
+    holds (INFEASIBLE), else the exact solvers (SOLVED, KKT-verified), else the LP phase 1 (INFEASIBLE, or
+    BUDGET_EXHAUSTED with the best feasible point). Same problem, result and fallback as
+    :func:`solve_internal_forces`.
 
     **Active-set reuse** (``reuse_active_set=True``, the default): after an accepted OSQP solution its active set is
     kept (equality rows, and the inequality rows with a nonzero multiplier, at their lower or upper bound), and the
@@ -97,6 +105,11 @@ class InternalForceQP:
             (0 or None: never limited); fixes the torque rows.
         settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
         reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
+        exact_first: When the previous active set fails, solve with the exact dual active-set solver DAQP from
+            scratch (its point accepted when it passes the KKT test with DAQP's multipliers: stationarity 1e-8,
+            rows as above, multipliers' signs; else the exact KKT point of its active set) before OSQP, with no
+            active-set corrections: faster on problems unrelated to the last tick's. OSQP then runs only when
+            DAQP gives no certified point. Default False: OSQP is the backend.
 
     Attributes:
         last_osqp_time: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active
@@ -115,6 +128,7 @@ class InternalForceQP:
         torque_dofs: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
         reuse_active_set: bool = True,
+        exact_first: bool = False,
     ) -> None:
         cs = check_contacts(contacts)
         if rows is None:
@@ -151,12 +165,19 @@ class InternalForceQP:
         self._zeros = np.zeros(L.n)
         self._no_limits: list[TorqueLimit | None] = [None] * len(cs)
         self._retries = 0
+        #: ticks that called OSQP
+        self.osqp_calls = 0
+        #: ticks that called DAQP first (``exact_first``)
+        self.daqp_calls = 0
         self.last_osqp_time = 0.0
         self._reuse = bool(reuse_active_set)
         self._P_norm = max(1.0, float(abs(L.Q).max()))
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
+        self._exact_first = bool(exact_first)
+        if self._exact_first:
+            self._sets.correction_steps = 0
         self._tick = _Tick()
 
     @property
@@ -176,7 +197,7 @@ class InternalForceQP:
 
     @property
     def retries(self) -> int:
-        """How many ticks so far needed the tightened re-solve."""
+        """How many ticks so far went to the exact chain (OSQP gave no certified point)."""
         return self._retries
 
     @property
@@ -188,6 +209,19 @@ class InternalForceQP:
     def corrected_ticks(self) -> int:
         """How many ticks so far were solved by active-set corrections of the previous active set (no OSQP call)."""
         return self._sets.corrections
+
+    def snapshot(self) -> tuple[Any, ...]:
+        """The state the next tick's answer depends on, for :meth:`restore` (a transactional control tick).
+
+        The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
+        iterate is not part of it.
+        """
+        return (self._sets.snapshot(), self._retries)
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
+        sets, self._retries = state
+        self._sets.restore(sets)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
@@ -224,9 +258,45 @@ class InternalForceQP:
                 self.last_osqp_time = 0.0
                 return fast
         self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+        if self._exact_first and t.Px is None:
+            exact = self._daqp_tick(t, t0)
+            if exact is not None:
+                self.last_osqp_time = 0.0
+                return exact
         return self._osqp_tick(t, t0)
 
-    # -- the tick's rows --
+    def _daqp_tick(self, t: _Tick, t0: float) -> InternalForceResult | None:
+        """DAQP's answer when it passes the KKT test with its own multipliers, else the exact point of its active set.
+
+        DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
+        """
+        q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
+        got = daqp_solve(t.P, q, self._A, self._lo, self._hi)
+        if got is None:
+            return None
+        self.daqp_calls += 1
+        y, lam = got
+        scale = wrench_scale(t.wv)
+        ax = self._A @ y
+        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        d = np.maximum(lo_ax, ax_hi)
+        L = self._layout
+        k = L.rows
+        r = lam @ self._A
+        r += t.P @ y
+        r += q
+        ty, tx = 1e-7 * scale, -1e-6 * scale
+        viol = max(0.0, float(array_max(d[k:])))
+        if (
+            float(array_max(d[L.eq_rows])) <= EQ_SKIP * scale
+            and viol <= FEAS_TOL * scale
+            and float(array_max(abs(r))) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(float(y @ y)))
+            and not bool((((lam > ty) & (ax_hi < tx)) | ((lam < -ty) & (lo_ax < tx))).any())
+        ):
+            if self._reuse:
+                self._sets.learn(lam)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0)
+        return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
     def _load(
         self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None
@@ -238,6 +308,9 @@ class InternalForceQP:
         wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
+        if not float(array_max(abs(wv))) < MAX_INPUT:  # (also NaN: the precise error first)
+            check_w_G(w, G, k, n)
+            check_magnitude("w", wv)
         R = rotation
         if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
             R = rotation_matrix(rotation, L.planar)
@@ -301,6 +374,9 @@ class InternalForceQP:
         n = self._layout.n
         ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
         ref = F_int if ok else as_vector(F_int, n, "F_int")
+        if not float(array_max(abs(ref))) < MAX_INPUT:
+            as_vector(F_int, n, "F_int")
+            check_magnitude("F_int", ref)
         return ref, to_frame(ref, R)
 
     def _check_finite(
@@ -312,8 +388,16 @@ class InternalForceQP:
         """
         L = self._layout
         k = L.rows
-        if math.isfinite(float(self._A[:k].sum()) + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
-            return
+        g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
+        if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
+            if g_max < MAX_INPUT:
+                return
+            self._lo[:k] = self._hi[:k] = 0.0
+            self._A[:k] = 0.0
+            check_w_G(w, G, k, L.n)  # (G's magnitude)
+            raise InvalidInputError(
+                f"the QP's G rows (G and the rotation) have entries of magnitude >= {MAX_INPUT:g}", name="G"
+            )
         self._lo[:k] = self._hi[:k] = 0.0
         self._A[:k] = 0.0
         check_w_G(w, G, k, L.n)
@@ -337,6 +421,7 @@ class InternalForceQP:
         iterations: int,
         t0: float,
         learn: bool,
+        status: str = EXACT,
     ) -> InternalForceResult | None:
         """The exact KKT point on the active set of OSQP's solution, when it passes the full KKT test.
 
@@ -344,20 +429,34 @@ class InternalForceQP:
         that fails the test (degenerate active sets) or for a failed polish.
         """
         key = self._sets.key(ydual, None if polished else y)
-        return self._sets.corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, EXACT, iterations)
+        return self._sets.corrected(key, None, None, w, G, R, ref_l, Qinv, t0, learn, status, iterations)
 
     # -- OSQP --
 
     def _osqp_tick(self, t: _Tick, t0: float) -> InternalForceResult:
-        """This tick solved by OSQP (warm-started), its point certified, or the general path."""
+        """This tick solved by OSQP (warm-started), its point certified, or the exact chain.
+
+        An OSQP error (``osqp.OSQPException`` and the like) drops the workspace (the next tick sets it up afresh,
+        as a fresh instance would) and the tick goes to the exact chain.
+        """
         q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
         Ax = self._osqp.A_values(self._A)
         t1 = time.perf_counter()
-        updated = self._osqp.send(q, q is self._zeros, Ax, t.Px)
-        warm = self._sets.take_warm_start()
-        if updated and warm is not None:  # from the last (reused active set) solution
-            self._osqp.warm_start(*warm)
-        sol = self._osqp.run()
+        self.osqp_calls += 1
+        try:
+            updated = self._osqp.send(q, q is self._zeros, Ax, t.Px)
+            warm = self._sets.take_warm_start()
+            if updated and warm is not None:  # from the last (reused active set) solution
+                self._osqp.warm_start(*warm)
+            sol = self._osqp.run()
+        except SolverError:
+            raise
+        except Exception as e:  # (the backend's own exceptions: a typed result, never an escape)
+            self.last_osqp_time = time.perf_counter() - t1
+            self._osqp.reset()
+            self._sets.reset()
+            sol = OSQPSolution(None, None, f"error: {type(e).__name__}: {e}", 0, False, False)
+            return self._general_path(t, sol, q, False, t0)
         self.last_osqp_time = time.perf_counter() - t1
         learn = self._reuse and t.Px is None
         if sol.x is not None and sol.y is not None:
@@ -369,114 +468,29 @@ class InternalForceQP:
     def _certified(
         self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float
     ) -> InternalForceResult | None:
-        """OSQP's polished point when it is a KKT point, else the exact point on its active set, else None."""
+        """The exact KKT point on the active set of OSQP's point, when it passes the full KKT test, else None.
+
+        The returned point depends on OSQP only through the active set it identifies (not on its iterate), so the
+        same problem gets the same answer whatever the workspace solved before.
+        """
         assert sol.x is not None and sol.y is not None
-        scale = wrench_scale(t.wv)
-        if sol.polished and self._stationary(t.P, q, sol.x, sol.y, scale):
-            fast = self._fast_finish(t, sol, t0, scale)
-            if fast is not None:
-                if learn:
-                    self._sets.learn(sol.y)
-                return fast
         return self._exact_on(sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn)
 
     def _general_path(self, t: _Tick, sol: OSQPSolution, q: np.ndarray, learn: bool, t0: float) -> InternalForceResult:
-        """Projection onto the equalities, the tightened re-solve, the fallback."""
+        """OSQP gave no certified point: the exact chain (:meth:`AssembledQP.finish`) decides."""
         L = self._layout
-        a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
-        verdict = self._verdict(a, sol)
-        if sol.x is not None and self._uncertified(sol, verdict[0], a, t.P, q):
-            sol = self._tightened(sol)
-            verdict = self._verdict(a, sol)
-            if sol.x is not None and sol.y is not None and self._uncertified(sol, verdict[0], a, t.P, q):
-                exact = self._exact_on(
-                    sol.x, sol.y, sol.polished, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, sol.iterations, t0, learn
-                )
-                if exact is not None:
-                    return exact
-            # last resort: the tightened (1e-9) ADMM point, accepted when solved and feasible (as checked above)
-        ya, ax, eq_res, viol, why = verdict
-        result = a.result(ya, ax, eq_res, viol, f"osqp: {why}", PERSISTENT_SOLVER, sol.status, t0, sol.iterations)
-        self._sets.forget()
-        if ya is None:  # do not warm-start the next tick from an infeasibility certificate
-            self._osqp.warm_start(a.to_frame(result.F_e), np.zeros(L.m))
-        elif (
-            learn and sol.polished and sol.x is not None and sol.y is not None and self._kkt_ok(sol.x, sol.y, a, t.P, q)
-        ):
-            self._sets.learn(sol.y)
-        return result
-
-    def _tightened(self, sol: OSQPSolution) -> OSQPSolution:
-        """The re-solve with ADMM tolerances tightened to 1e-9 (restored after), its iterations added to ``sol``'s."""
         self._retries += 1
-        self._tighten(True)
-        try:
-            again = self._osqp.run()
-        finally:
-            self._tighten(False)
-        return again._replace(iterations=sol.iterations + again.iterations)
-
-    def _tighten(self, tight: bool) -> None:
-        self._osqp.tighten(tight)
-
-    def _verdict(self, a: AssembledQP, sol: OSQPSolution) -> tuple[np.ndarray | None, np.ndarray, float, float, str]:
-        """:meth:`AssembledQP.accept` of a solved point; else the rejection for OSQP's status."""
-        if sol.x is not None and sol.solved:
-            return a.accept(sol.x)
-        return None, self._lo, 0.0, 0.0, f"status {sol.status!r}"
-
-    def _uncertified(
-        self, sol: OSQPSolution, accepted: np.ndarray | None, a: AssembledQP, P: np.ndarray, q: np.ndarray
-    ) -> bool:
-        """Whether OSQP's point was rejected, not polished, or not a KKT point (:meth:`_kkt_ok`)."""
-        assert sol.x is not None
-        return accepted is None or not sol.polished or not self._kkt_ok(sol.x, sol.y, a, P, q)
-
-    def _stationary(self, P: np.ndarray, q: np.ndarray, y: np.ndarray, ydual: np.ndarray, scale: float) -> bool:
-        """Stationarity of OSQP's point: ``|P y + q + A^T y_dual|_inf <= 1e-8 max(1, |P|) max(|w|, |y|_2)``."""
-        r = ydual @ self._A
-        r += y if self._Q_identity and P is self._layout.Q else P @ y
-        if q is not self._zeros:
-            r += q
-        return bool(float(array_max(abs(r))) <= 1e-8 * self._P_norm * max(scale, math.sqrt(float(y @ y))))
-
-    def _kkt_ok(
-        self, y: np.ndarray, ydual: np.ndarray | None, a: AssembledQP | None, P: np.ndarray, q: np.ndarray
-    ) -> bool:
-        """OSQP's point ``y`` is optimal, not only feasible.
-
-        Stationarity (:meth:`_stationary`, on the point before any equality projection, which keeps it with changed
-        equality multipliers) and the multipliers' signs match the active bounds (y > 0 only at an upper bound,
-        y < 0 at a lower one; from ``a``'s last check, when given).
-        """
-        if ydual is None:
-            return False
-        scale = wrench_scale(self._lo[: self._layout.rows])
-        if not self._stationary(P, q, y, ydual, scale):
-            return False
-        if a is None:
-            return True
-        return not _wrong_signs(ydual, a.lo_ax, a.ax_hi, a.scale)
-
-    def _fast_finish(self, t: _Tick, sol: OSQPSolution, t0: float, scale: float) -> InternalForceResult | None:
-        """The result of a polished OSQP point that needs no projection and passes every check.
-
-        Written with a minimum of numpy calls; None sends the tick to the general path (projection, re-solve,
-        fallback).
-        """
-        assert sol.x is not None and sol.y is not None
-        L = self._layout
-        k = L.rows
-        y = sol.x
-        ax = self._A @ y
-        lo_ax, ax_hi = self._lo - ax, ax - self._hi
-        d = np.maximum(lo_ax, ax_hi)
-        if not array_max(d[L.eq_rows]) <= EQ_SKIP * scale:  # (also catches NaN)
-            return None
-        viol = max(0.0, float(array_max(d[k:])))
-        if viol > FEAS_TOL * scale:
-            return None
-        if _wrong_signs(sol.y, lo_ax, ax_hi, scale):
-            return None
-        # the object-frame rows of G x = w: same Euclidean norm as in the world
-        return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, sol.status, t0, sol.iterations)
+        a = AssembledQP.in_frame(L, t.wv, t.Gm, t.ref, self._A, self._lo, self._hi, t.R, t.Qinv)
+        why = f"osqp: status {sol.status!r} without a KKT-certified point; "
+        cands = [sol.x] if sol.x is not None and bool(np.all(np.isfinite(sol.x))) else []
+        result, lam = a.finish(t.P, q, cands, why, PERSISTENT_SOLVER, sol.status, t0, sol.iterations, sol.certificate)
+        self._sets.forget()
+        y = a.to_frame(result.F_e)
+        if self._osqp.solver is not None:  # the next OSQP solve starts from this tick's answer
+            try:
+                self._osqp.warm_start(y, np.zeros(L.m) if lam is None else lam)
+            except Exception:
+                self._osqp.reset()
+        if learn and lam is not None:
+            self._sets.learn(lam)
+        return result
