@@ -388,20 +388,15 @@ class MIC(ObjectLevelController):
             )
         else:
             out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x)
-        if status > 0:
-            return None
-        if status < 0:
-            if not cm.finite:
-                self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
-            i = -status - 1
-            tau = out[lay.tau_slices[i]]
-            raise ControllerError(
-                f"{self.name}: non-finite joint torques for arm {i} ({non_finite_cause(cm, ref)}): {tau!r}", value=tau
-            )
-        if self.diagnostics and f_e is not None:
-            out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
-        if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
-            self._raise_non_finite_output(cm, ref, out)
+        if status:
+            if status > 0:
+                return None
+            self._raise_non_finite_status(cm, ref, out, -status - 1)
+        if f_e is not None:
+            if self.diagnostics:
+                out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
+            if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
+                self._raise_non_finite_output(cm, ref, out)
         est.observe_command(out[lay.xdd_cmd_slice])
         if est.filter_time_constant > 0.0:
             est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
@@ -439,6 +434,21 @@ class MIC(ObjectLevelController):
         out[lay.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
         status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, work)
         return out, status, f_e
+
+    def _raise_non_finite_status(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray, i: int) -> None:
+        """Raise for a kernel status -(1 + i): arm i's torque (i < n) or another output entry (i = n) not finite.
+
+        NonFiniteError naming a non-finite input first, then ControllerError naming the torque or diagnostic
+        (neither when every entry is finite).
+        """
+        if not cm.finite:
+            self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
+        if i < self.n:
+            tau = out[self.kernel_layout.tau_slices[i]]
+            raise ControllerError(
+                f"{self.name}: non-finite joint torques for arm {i} ({non_finite_cause(cm, ref)}): {tau!r}", value=tau
+            )
+        self._raise_non_finite_output(cm, ref, out)  # (the one-phase kernel checked its whole output)
 
     def _raise_non_finite_output(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray) -> None:
         """Raise NonFiniteError naming a non-finite input, else ControllerError naming a non-finite diagnostic.

@@ -621,13 +621,21 @@ def mic_tick(  # pragma: no cover - compiled
     Returns:
         ``(out, status)``: the flat output (layout :attr:`KernelLayout.output
         <controllers.mic_layout.KernelLayout.output>`) and 0, or ``1 + i`` when arm i's task Cholesky failed (redo
-        on the Python path), or ``-(1 + i)`` when arm i's torque is not finite.
+        on the Python path), or ``-(1 + i)`` when arm i's torque is not finite, or ``-(1 + n)`` when the torques are
+        finite but another entry of the output is not.
     """
     out = np.zeros(ci[Ix.SIZE_OUT])
     w = np.empty(ci[Ix.SIZE_W])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
-    return out, _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)
+    status = _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)
+    if status == 0:  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x: no overflow)
+        s = 0.0
+        for k in range(out.size):
+            s += out[k] * 0.0
+        if not math.isfinite(s):
+            status = -(1 + ci[Ix.N])
+    return out, status
 
 
 @kernel
