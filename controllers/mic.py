@@ -124,7 +124,7 @@ class MIC(ObjectLevelController):
         self._F6 = np.zeros(6)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
-        self._x = self._x_kin = self._x_main = self._x_filter = np.empty(0)
+        self._x = self._x_main = self._x_filter = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
         if self.jit:
@@ -155,8 +155,7 @@ class MIC(ObjectLevelController):
             self._kernel_fns = (mic_kernel.mic_tick, mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
             inputs = self.kernel_layout.inputs
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
-            self._x_kin = self._x[: inputs["OBJ"].start]  # the wrenches and the arms' kinematics
-            self._x_main = self._x[: inputs["FILTER"].start]  # the same, then the reference and the object state
+            self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
             self.backend = "numba"
 
@@ -354,6 +353,7 @@ class MIC(ObjectLevelController):
             He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
             parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
         x = self._x
+        np.concatenate(parts, out=self._x_main)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         flt = self._x_filter  # the estimate's low-pass step (ContactForceEstimator.filter_gain), applied in the kernel
@@ -369,12 +369,24 @@ class MIC(ObjectLevelController):
             xdd_hat = np.asarray(xdd_hat, dtype=float)
         lay = self.kernel_layout
         f_e: np.ndarray | None = None
-        if not lay.two_phase:  # the reference and the object state go in x too (inputs["OBJ"]): one copy
-            parts += (ref.position, ref.rotation.ravel(), ref.twist, ref.acceleration, H_obj.ravel(), tw, xdd_hat)
-            np.concatenate(parts, out=self._x_main)
-            out, status = self._kernel_fns[0](x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci)
+        if not lay.two_phase:
+            out, status = self._kernel_fns[0](
+                ref.position,
+                ref.rotation,
+                ref.twist,
+                ref.acceleration,
+                H_obj,
+                tw,
+                xdd_hat,
+                x,
+                self._M6,
+                self._F6,
+                self._Iw,
+                self.diagnostics,
+                lay.cf,
+                lay.ci,
+            )
         else:
-            np.concatenate(parts, out=self._x_kin)
             out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x)
         if status:
             if status > 0:

@@ -144,7 +144,6 @@ class Ix(enum.IntEnum):
     W_HJ = 20  # H^-1 J^T (nv, 6) of one arm
     W_T0 = 21  # tau_0 (nv) of one arm
     X_FILTER = 22  # in the input x: the estimate's low-pass step [on (1 or 0), gain a, F_prev (6)]
-    X_OBJ = 23  # in the input x: p_ref (3), R_ref (9), tw_ref (6), acc_ref (6), H_obj (16), tw_obj (6), xdd_hat (6)
 
 
 class ArmIx(enum.IntEnum):
@@ -591,6 +590,13 @@ def _ee_phase(  # pragma: no cover - compiled
 
 @kernel
 def mic_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    xdd_hat: np.ndarray,
     x: np.ndarray,
     M6: np.ndarray,
     F6: np.ndarray,
@@ -601,15 +607,13 @@ def mic_tick(  # pragma: no cover - compiled
 ) -> tuple[np.ndarray, int]:
     """One MIC tick (see the module doc).
 
-    Args (world-aligned, linear then angular): the per-tick input ``x``: the measured wrist wrenches [N, N m] at the
-    EE origins and per arm the fields of its :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv),
-    C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q, v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``),
-    then at ``ci[Ix.X_OBJ]`` the reference (p [m], R, twist, acceleration), the measured object placement
-    (homogeneous 4x4) and twist and the acceleration estimate for (A.5), and at ``ci[Ix.X_FILTER]`` the estimate's
-    low-pass step; the object state's M (6x6, its mass block set), F_omega (6) and I_W (3x3) buffers (written);
-    whether to compute the extra diagnostics; the packed constants and the integer table of
-    :class:`controllers.mic_layout.KernelLayout`. (One flat input rather than an argument per array: each argument
-    costs the call a type check.)
+    Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
+    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5); the per-tick input ``x``: the
+    measured wrist wrenches [N, N m] at the EE origins and per arm the fields of its
+    :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q,
+    v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``); the object state's M (6x6, its mass block
+    set), F_omega (6) and I_W (3x3) buffers (written); whether to compute the extra diagnostics; the packed
+    constants and the integer table of :class:`controllers.mic_layout.KernelLayout`.
 
     The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
     count: about as much as the arithmetic it would save writing).
@@ -620,14 +624,6 @@ def mic_tick(  # pragma: no cover - compiled
         on the Python path), or ``-(1 + i)`` when arm i's torque is not finite, or ``-(1 + n)`` when the torques are
         finite but another entry of the output is not.
     """
-    o = ci[Ix.X_OBJ]
-    p_ref = x[o : o + 3]
-    R_ref = x[o + 3 : o + 12].reshape((3, 3))
-    tw_ref = x[o + 12 : o + 18]
-    acc_ref = x[o + 18 : o + 24]
-    H_obj = x[o + 24 : o + 40].reshape((4, 4))
-    tw_obj = x[o + 40 : o + 46]
-    xdd_hat = x[o + 46 : o + 52]
     out = np.zeros(ci[Ix.SIZE_OUT])
     w = np.empty(ci[Ix.SIZE_W])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)

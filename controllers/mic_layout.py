@@ -185,9 +185,6 @@ def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray) -> Buffer:
             (ArmIx.X_V, "V", a.nv),
         ):
             arm_rows[i, col] = x_p.take(f"{slot}{i}", length)
-    # this tick's reference (p (3), R (9), twist (6), acceleration (6)), the measured object placement (16) and twist
-    # (6), the acceleration estimate (6): what the one-phase kernel reads from x rather than as separate arguments
-    x_p.take("OBJ", 52)
     x_p.take("FILTER", 8)  # the estimator's low-pass step: on (1.0 or 0.0), its gain, the previous estimate (6)
     return x_p.buffer()
 
@@ -204,9 +201,7 @@ class KernelLayout:
         inputs: The layout of the per-tick input ``x``: the measured wrist wrenches ``W{i}`` (6,), then per arm its
             :class:`~mic_pin.core.arm.ArmKinematics` fields ``HE{i}`` (the EE placement, 16), ``J{i}`` (6 nv),
             ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (6), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major (one
-            array whatever the number of arms: the kernel is compiled once for every n), ``OBJ`` (52: the reference's
-            position, rotation, twist and acceleration, the measured object placement (4x4) and twist, the acceleration
-            estimate, each row-major; read by :func:`~controllers.mic_kernel.mic_tick`), and last ``FILTER`` (8):
+            array whatever the number of arms: the kernel is compiled once for every n), and last ``FILTER`` (8):
             the contact-force estimate's low-pass step (1.0 when on, else 0.0; the gain; the previous estimate (6)).
         output: The layout of the tick's output ``out``.
         scratch: The layout of its scratch ``w``.
@@ -312,7 +307,6 @@ class KernelLayout:
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
         named = {"C_": constants, "W_": scratch}
         ci[Ix.X_FILTER] = inputs["FILTER"].start
-        ci[Ix.X_OBJ] = inputs["OBJ"].start
         for ix in Ix:  # every constant and scratch index by its slot's name (a KeyError if a slot is missing)
             buf = named.get(ix.name[:2])
             if buf is not None:
