@@ -78,6 +78,22 @@ CASES: dict[str, tuple[Callable[[], Any], type[Exception], str]] = {
     "diagnostics None": (lambda: ControlOutput([_Z, _Z], None), AttributeError, "no attribute 'items'"),  # type: ignore[arg-type]
     "diagnostic a string": (_out([_Z, _Z], {"error": "abc"}), ValueError, "could not convert"),
     "diagnostic reshaped": (_out([_Z, _Z], {"error": np.zeros(7)}), ShapeError, r"diagnostics\['error'\]"),
+    "NaN diagnostic": (
+        _out([_Z, _Z], {"error": np.array([0.0, np.nan, 0.0, 0.0]), "t": np.array(0.0)}),
+        ControllerError,
+        "diagnostic 'error' is not finite",
+    ),
+    "inf diagnostic": (_out([_Z, _Z], {"error": np.zeros(4), "t": np.array(np.inf)}), ControllerError, "'t' is not"),
+    "NaN in a new diagnostic": (
+        _out([_Z, _Z], {"error": np.zeros(4), "t": np.array(0.0), "extra": np.array([np.nan])}),
+        ControllerError,
+        "diagnostic 'extra' is not finite",
+    ),
+    "NaN diagnostic, another missing": (
+        _out([_Z, _Z], {"error": np.full(4, -np.inf)}),
+        ControllerError,
+        "diagnostic 'error' is not finite",
+    ),
 }
 
 
@@ -198,3 +214,26 @@ def test_largest_settings_still_run_and_an_infinite_tick_count_is_refused(ex2) -
     assert res.completed and len(res.t) == 6
     with pytest.raises(InvalidInputError, match="ticks is not finite"):
         Simulator(setup.scene, dt=1e-300).run(None, 1e10, setup.state)
+
+
+class _ChangingDiagnostics(JointPD):
+    """Drops the diagnostic ``t`` after two ticks and adds ``extra`` from the fourth on."""
+
+    def compute(self, m: Measurement) -> ControlOutput:
+        out = super().compute(m)
+        if self.calls > 2:
+            del out.diagnostics["t"]
+        if self.calls > 3:
+            out.diagnostics["extra"] = np.array([1.0, float(self.calls)])
+        return out
+
+
+def test_diagnostics_that_come_and_go_are_nan_where_absent(ex2) -> None:  # type: ignore[no-untyped-def]
+    """A diagnostic missing at a tick, or first given later, is recorded as NaN at the ticks without it."""
+    setup, target = ex2
+    res = Simulator(setup.scene, dt=DT).run(_ChangingDiagnostics(target.q, 50.0, 5.0), 0.005, setup.state)
+    np.testing.assert_array_equal(res["ctrl/t"][:2], res.t[:2])
+    assert np.all(np.isnan(res["ctrl/t"][2:]))
+    assert res["ctrl/extra"].shape == (6, 2) and np.all(np.isnan(res["ctrl/extra"][:3]))
+    np.testing.assert_array_equal(res["ctrl/extra"][3:], [[1.0, 4.0], [1.0, 5.0], [1.0, 6.0]])
+    assert np.all(np.isfinite(res["ctrl/error"])) and res["ctrl/error"].shape == (6, 4)

@@ -18,12 +18,15 @@ D_r R_gᵀ(ω_e − ω)) acts on the object and −n on the EE when K_r or D_r i
 
 Wall contacts: the penalty law of :class:`mic_pin.sim.Wall` at every contact point behind a wall.
 
-The arithmetic is on Python floats (3-vectors, a handful of points): the object pose and twist come from q and v
-directly (no kinematics pass unless a compliant grasp needs the EE); a wall is looked at only when a contact point
-can reach it. The wrenches are summed at the CoM by hand, in the order of operations the recorded series depend
-on: :func:`mic_pin.core.wrenches.wrench_sum_at` computes the same sum in another order (its results differ in the
-last bits, which the closed loop carries into every recorded series) and with numpy calls that cost more than the
-sum on this path.
+The object-side arithmetic (pose, twist, isotropic springs, wall contacts, the object joint's share) runs in one
+compiled kernel, :func:`mic_pin.sim.kernels.object_forces`, operation for operation the Python reference of this
+module (``InteractionModel(..., compiled=False)``, also the path of anisotropic and rotational springs); the
+products with Pinocchio's Jacobians stay in numpy. The reference is on Python floats (3-vectors, a handful of
+points): the object pose and twist come from q and v directly (no kinematics pass unless a compliant grasp needs
+the EE); a wall is looked at only when a contact point can reach it. The wrenches are summed at the CoM by hand,
+in the order of operations the recorded series depend on: :func:`mic_pin.core.wrenches.wrench_sum_at` computes
+the same sum in another order (its results differ in the last bits, which the closed loop carries into every
+recorded series) and with numpy calls that cost more than the sum on this path.
 """
 
 from __future__ import annotations
@@ -35,6 +38,17 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.sim.kernels import (
+    ACTS,
+    CONTACT,
+    OUT_CONTACT,
+    OUT_P,
+    OUT_POSE,
+    OUT_SPRINGS,
+    OUT_TWIST,
+    finish_force,
+    object_forces,
+)
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, Vec3
 from mic_pin.sim.scene import Scene, Wall, points_in_world
@@ -190,15 +204,18 @@ class InteractionModel:
     Args:
         plant: The combined model (its ``data`` is used for the EE kinematics of compliant grasps).
         scene: The scene (grasps, walls, contact points, plane height).
+        compiled: Use the compiled kernel where it applies (every scene whose springs are isotropic without a
+            rotational part); False: the Python reference everywhere (the same numbers, slower).
 
     Attributes:
         springs: The compliant grasps.
         walls: The walls.
         contact_points: (K, 3) object-frame contact points [m].
         has_contacts: Walls and contact points are both present.
+        compiled: Whether the compiled kernel is in use.
     """
 
-    def __init__(self, plant: PlantModel, scene: Scene) -> None:
+    def __init__(self, plant: PlantModel, scene: Scene, compiled: bool = True) -> None:
         self.plant = plant
         self.springs = [Spring.of(g, plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"]
         self.contact_points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
@@ -223,6 +240,19 @@ class InteractionModel:
         self._h = float(scene.plane_height) if self._planar else 0.0
         self._oiq, self._oiv = int(plant.object_iq), int(plant.object_iv)
         self._zero = np.zeros(plant.model.nv)
+        self.compiled = bool(compiled) and all(c.iso and not c.rot for c in self.springs)
+        # the kernel's inputs (see mic_pin.sim.kernels.object_forces) and its output buffer
+        self._k_springs = np.array([(c.k, c.d, *c.tf) for c in self.springs], dtype=float).reshape(-1, 5)
+        self._k_ee = np.zeros((len(self.springs), 9))
+        self._k_walls = np.array(self._wallf, dtype=float).reshape(-1, 11)
+        self._k_points = np.ascontiguousarray(cp)
+        self._k_out = np.zeros(OUT_SPRINGS + 6 * len(self.springs) + 3 * cp.shape[0])
+        self._k_fids = [c.fid for c in self.springs]
+        # per spring: a persistent view of data.oMf[fid].translation, its wrench and Jᵀ W (numpy's products)
+        self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
+        self._k_w = np.zeros((len(self.springs), 6))
+        self._k_jtw = np.zeros((len(self.springs), plant.model.nv))
+        self._k_n_obj = 3 if self._planar else 6
 
     # ------------------------------------------------------------------ object state
     def _pose3(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
@@ -295,13 +325,13 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
-        return self._interaction(q, v, base, None)
+        return self._force(q, v, base, None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
         keep = _Collected()
         base = self._zero
-        tau = self._interaction(q, v, base, keep)
+        tau = self._force(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
@@ -319,6 +349,53 @@ class InteractionModel:
             p=p,
             twist=np.array(keep.twist),
         )
+
+    def _force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
+        """``base`` + Σ Jᵀ W at (q, v) (``base`` itself when nothing acts; never modified in place).
+
+        The one place every generalised force of the plant is formed (the ticks' :meth:`evaluate` and every
+        integrator stage's :meth:`generalized_force`): a further state-dependent generalised force (e.g. per-joint
+        terms) is added here.
+        """
+        if self.compiled:
+            return self._compiled_force(q, v, base, keep)
+        return self._interaction(q, v, base, keep)
+
+    def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
+        """:meth:`_interaction` through the compiled kernels (isotropic springs without a rotational part)."""
+        out, fids = self._k_out, self._k_fids
+        if fids:
+            model, data, ee = self.plant.model, self.plant.data, self._k_ee
+            _computeJointJacobians(model, data, q)
+            jacs = []
+            for s, fid in enumerate(fids):
+                _updateFramePlacement(model, data, fid)
+                ee[s, :3] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
+                J_e = _getFrameJacobian(model, data, fid, _LWA)
+                np.dot(J_e, v, out=ee[s, 3:])
+                jacs.append(J_e)
+        flags = object_forces(
+            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_walls,
+            self._k_points, out,
+        )  # fmt: skip
+        if keep is not None:
+            keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
+            px, py, pz = out[OUT_P:OUT_TWIST].tolist()
+            keep.p = (px, py, pz)
+            keep.twist = tuple(out[OUT_TWIST : OUT_TWIST + 6].tolist())
+            if flags & CONTACT:
+                keep.points = out[OUT_SPRINGS + 6 * len(fids) :].reshape(-1, 3).copy()
+                keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
+        if not flags & ACTS:
+            return base  # nothing acts: Jᵀ 0 adds exact zeros
+        jtw = self._k_jtw
+        for s, J_e in enumerate(jacs if fids else ()):
+            W = self._k_w[s]
+            W[:] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6]
+            if keep is not None:
+                keep.compliant[self.springs[s].arm] = W.copy()
+            np.dot(J_e.T, W, out=jtw[s])
+        return finish_force(base, jtw, out, self._oiv, self._k_n_obj)
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

@@ -10,6 +10,10 @@ of the step, is printed by ``python benchmarks/bench_plant.py --convergence``.
 
 Euler (the default) at 1 ms is good for plots and closed-loop behaviour; use ``integrator="rk4"`` where numbers
 are compared against closed forms or conservation laws.
+
+The steps' vector arithmetic runs in the compiled kernels of :mod:`mic_pin.sim.kernels` (one call per stage); the
+``*_reference`` functions are the same steps in numpy, operation for operation (the tests check that both give
+the same doubles).
 """
 
 from __future__ import annotations
@@ -20,37 +24,43 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["INTEGRATORS", "Integrator", "dexp_inv", "euler_step", "rk2_step", "rk4_step"]
+from mic_pin.sim.kernels import euler_kernel, rk4_final, rk_first, rk_next
+from mic_pin.sim.model import PlantModel
+
+__all__ = [
+    "INTEGRATORS",
+    "Integrator",
+    "dexp_inv",
+    "euler_step",
+    "euler_step_reference",
+    "plant_dynamics",
+    "rk2_step",
+    "rk2_step_reference",
+    "rk4_step",
+    "rk4_step_reference",
+]
 
 Integrator = Literal["euler", "rk2", "rk4"]
 #: The valid integrator names.
 INTEGRATORS: tuple[str, ...] = ("euler", "rk2", "rk4")
 
-#: (q, v, τ) -> dv/dt: the (constrained) dynamics under the generalised force τ.
+#: (q, v, τ) -> dv/dt: the (constrained) dynamics under the generalised force τ (the ``*_reference`` steps);
+#: for the compiled steps (q, v, τ_held) -> dv/dt under τ_held and the state's own forces (:func:`plant_dynamics`).
 Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 #: (q, v, τ_held) -> τ_held + the state-dependent generalised forces (springs, contacts) at (q, v).
 Forces = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 _integrate = pin.integrate
 
 
-def euler_step(model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
-    """Semi-implicit Euler: v += dt a0, then q = q ⊕ dt v.
-
-    Args:
-        model: The combined model.
-        q: Configuration.
-        v: Velocity.
-        a0: dv/dt at (q, v).
-        dt: Step [s].
-
-    Returns:
-        (q, v) after the step.
-    """
+def euler_step_reference(
+    model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, dt: float
+) -> tuple[np.ndarray, ...]:
+    """:func:`euler_step` in numpy."""
     v = v + dt * a0
     return _integrate(model, q, dt * v), v
 
 
-def rk2_step(
+def rk2_step_reference(
     model: pin.Model,
     q: np.ndarray,
     v: np.ndarray,
@@ -62,7 +72,7 @@ def rk2_step(
     object_v: slice,
     planar: bool,
 ) -> tuple[np.ndarray, ...]:
-    """Explicit midpoint (Runge–Kutta–Munthe-Kaas, order 2); arguments as :func:`rk4_step`."""
+    """:func:`rk2_step` in numpy."""
     h = 0.5 * dt
     th2 = h * v
     v2 = v + h * a0
@@ -71,7 +81,7 @@ def rk2_step(
     return _integrate(model, q, dt * dexp_inv(th2, v2, object_v, planar)), v + dt * a2
 
 
-def rk4_step(
+def rk4_step_reference(
     model: pin.Model,
     q: np.ndarray,
     v: np.ndarray,
@@ -83,23 +93,7 @@ def rk4_step(
     object_v: slice,
     planar: bool,
 ) -> tuple[np.ndarray, ...]:
-    """Classic Runge–Kutta in Munthe-Kaas form: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v.
-
-    Args:
-        model: The combined model.
-        q: Configuration.
-        v: Velocity.
-        a0: dv/dt at (q, v) (the first stage).
-        dt: Step [s].
-        accel: The dynamics, at the later stages under ``forces(q, v, tau_held)``.
-        forces: The generalised force at a stage's (q, v).
-        tau_held: The held applied torque as a generalised force (combined model's nv).
-        object_v: The object joint's slice of v.
-        planar: Whether the object joint is planar (SE(2)) rather than a free-flyer (SE(3)).
-
-    Returns:
-        (q, v) after the step.
-    """
+    """:func:`rk4_step` in numpy."""
     h = 0.5 * dt
     th2 = h * v
     v2 = v + h * a0
@@ -133,6 +127,104 @@ def rk4_step(
     a2 += a4
     a2 *= c
     return q, v + a2
+
+
+def plant_dynamics(plant: PlantModel, forces: Forces, prox: pin.ProximalSettings) -> Dynamics:
+    """(q, v, τ_held) -> dv/dt of ``plant`` under τ_held + ``forces(q, v, τ_held)``: one call per stage.
+
+    Pinocchio's ``constraintDynamics`` (the rigid / pivot grasps, proximal settings ``prox``), or ``aba`` when
+    the plant has no constraints.
+    """
+    model, data = plant.model, plant.data
+    if not len(plant.constraint_models):
+        aba = pin.aba
+
+        def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            return aba(model, data, q, v, forces(q, v, held))
+
+        return free
+    cm, cd, cdyn = plant.constraint_models, plant.constraint_datas, pin.constraintDynamics
+
+    def constrained(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+        return cdyn(model, data, q, v, forces(q, v, held), cm, cd, prox)
+
+    return constrained
+
+
+def euler_step(model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+    """Semi-implicit Euler: v += dt a0, then q = q ⊕ dt v.
+
+    Args:
+        model: The combined model.
+        q: Configuration.
+        v: Velocity.
+        a0: dv/dt at (q, v).
+        dt: Step [s].
+
+    Returns:
+        (q, v) after the step.
+    """
+    v, dq = euler_kernel(v, a0, dt)
+    return _integrate(model, q, dq), v
+
+
+def rk2_step(
+    model: pin.Model,
+    q: np.ndarray,
+    v: np.ndarray,
+    a0: np.ndarray,
+    dt: float,
+    dynamics: Dynamics,
+    tau_held: np.ndarray,
+    object_v: slice,
+    planar: bool,
+) -> tuple[np.ndarray, ...]:
+    """Explicit midpoint (Runge–Kutta–Munthe-Kaas, order 2); arguments as :func:`rk4_step`."""
+    iv = int(object_v.start)
+    th2, v2 = rk_first(v, a0, 0.5 * dt)
+    a2 = dynamics(_integrate(model, q, th2), v2, tau_held)
+    _, dq, v = rk_next(th2, v2, v, a2, dt, iv, planar)
+    return _integrate(model, q, dq), v
+
+
+def rk4_step(
+    model: pin.Model,
+    q: np.ndarray,
+    v: np.ndarray,
+    a0: np.ndarray,
+    dt: float,
+    dynamics: Dynamics,
+    tau_held: np.ndarray,
+    object_v: slice,
+    planar: bool,
+) -> tuple[np.ndarray, ...]:
+    """Classic Runge–Kutta in Munthe-Kaas form: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v.
+
+    Args:
+        model: The combined model.
+        q: Configuration.
+        v: Velocity.
+        a0: dv/dt at (q, v) (the first stage).
+        dt: Step [s].
+        dynamics: dv/dt at a stage's (q, v) under ``tau_held`` and the state's own generalised forces.
+        tau_held: The held applied torque as a generalised force (combined model's nv).
+        object_v: The object joint's slice of v.
+        planar: Whether the object joint is planar (SE(2)) rather than a free-flyer (SE(3)).
+
+    Returns:
+        (q, v) after the step.
+    """
+    iv, h = int(object_v.start), 0.5 * dt
+    th2, v2 = rk_first(v, a0, h)
+    a2 = dynamics(_integrate(model, q, th2), v2, tau_held)
+    d2, th3, v3 = rk_next(th2, v2, v, a2, h, iv, planar)
+    a3 = dynamics(_integrate(model, q, th3), v3, tau_held)
+    d3, th4, v4 = rk_next(th3, v3, v, a3, dt, iv, planar)
+    a4 = dynamics(_integrate(model, q, th4), v4, tau_held)
+    # dt/6 (((v + 2 d2) + 2 d3) + d4) and dt/6 (((a0 + 2 a2) + 2 a3) + a4), in this order
+    # (the two-Panda run amplifies a reordered sum's round-off to ~1e-6 in a second)
+    dq, v = rk4_final(th4, v4, v, d2, d3, a0, a2, a3, a4, dt / 6.0, iv, planar)
+    return _integrate(model, q, dq), v
 
 
 def dexp_inv(theta: np.ndarray, v: np.ndarray, object_v: slice, planar: bool) -> np.ndarray:

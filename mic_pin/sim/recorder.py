@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from mic_pin.exceptions import ShapeError
+from mic_pin.exceptions import ControllerError, ShapeError
 from mic_pin.sim.forces import Interaction
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import quaternions_xyzw
@@ -43,7 +45,10 @@ class Recorder:
         self.energy = np.zeros(n)
         self.residual = np.zeros(n)
         self.record_energy = bool(record_energy)
-        self.ctrl: dict[str, np.ndarray] = {}
+        self.ctrl: dict[str, np.ndarray] = {}  # diagnostics first seen after the first tick's
+        # the first tick's diagnostics side by side in one block, one row per tick: name -> (start, stop, shape)
+        self._layout: dict[str, tuple[int, int, tuple[int, ...]]] | None = None
+        self._block = np.zeros((n, 0))
 
     def record(
         self,
@@ -78,18 +83,58 @@ class Recorder:
         self.residual[k] = residual
 
     def diagnostics(self, k: int, diagnostics: dict[str, np.ndarray]) -> None:
-        """Store the controller's diagnostics of tick ``k`` (the series ``ctrl/<name>``).
+        """Store the controller's diagnostics of tick ``k`` (the series ``ctrl/<name>``; NaN at ticks without one).
 
         Raises:
             ShapeError: a controller diagnostic changed shape during the run.
+            ControllerError: a diagnostic is not finite (names it).
         """
+        items = diagnostics.items()
+        layout = self._layout
+        if layout is None:
+            layout = self._layout = self._make_layout(diagnostics)
+        if diagnostics.keys() != layout.keys():
+            self._diagnostics_by_name(k, diagnostics)
+            return
+        row = self._block[k]
+        for (name, val), (i0, i1, shape) in zip(items, layout.values()):
+            arr = np.asarray(val, dtype=float)
+            if arr.shape != shape:
+                raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
+            row[i0:i1] = arr.reshape(-1)
+        if not math.isfinite(float(row.sum())):  # NaN or inf somewhere (or finite values whose sum overflows)
+            for name, val in diagnostics.items():
+                _check_finite(name, np.asarray(val, dtype=float))
+
+    def _make_layout(self, diagnostics: dict[str, np.ndarray]) -> dict[str, tuple[int, int, tuple[int, ...]]]:
+        """The block layout of the first tick's diagnostics (the block allocated, NaN)."""
+        layout: dict[str, tuple[int, int, tuple[int, ...]]] = {}
+        i = 0
         for name, val in diagnostics.items():
             arr = np.asarray(val, dtype=float)
+            layout[name] = (i, i + arr.size, tuple(arr.shape))
+            i += arr.size
+        self._block = np.full((self.n, i), np.nan)
+        return layout
+
+    def _diagnostics_by_name(self, k: int, diagnostics: dict[str, np.ndarray]) -> None:
+        """:meth:`diagnostics` for a tick whose names differ from the first tick's."""
+        assert self._layout is not None
+        for name, val in diagnostics.items():
+            arr = np.asarray(val, dtype=float)
+            place = self._layout.get(name)
+            if place is not None:
+                if arr.shape != place[2]:
+                    raise ShapeError(f"diagnostics[{name!r}]", place[2], tuple(arr.shape))
+                _check_finite(name, arr)
+                self._block[k, place[0] : place[1]] = arr.reshape(-1)
+                continue
             buf = self.ctrl.get(name)
+            if buf is not None and buf.shape[1:] != arr.shape:
+                raise ShapeError(f"diagnostics[{name!r}]", tuple(buf.shape[1:]), tuple(arr.shape))
+            _check_finite(name, arr)
             if buf is None:
                 buf = self.ctrl[name] = np.full((self.n, *arr.shape), np.nan)
-            if buf.shape[1:] != arr.shape:
-                raise ShapeError(f"diagnostics[{name!r}]", tuple(buf.shape[1:]), tuple(arr.shape))
             buf[k] = arr
 
     def series(self, n: int) -> dict[str, np.ndarray]:
@@ -111,6 +156,14 @@ class Recorder:
         if self.record_energy:
             out["energy"] = self.energy[:n].copy()
         out["constraint_residual"] = self.residual[:n].copy()
+        for name, (i0, i1, shape) in (self._layout or {}).items():
+            out[f"ctrl/{name}"] = self._block[:n, i0:i1].reshape(n, *shape).copy()
         for name, buf in self.ctrl.items():
             out[f"ctrl/{name}"] = buf[:n].copy()
         return out
+
+
+def _check_finite(name: str, arr: np.ndarray) -> None:
+    """Raise ControllerError if the diagnostic ``name`` holds a NaN or an infinity."""
+    if not np.all(np.isfinite(arr)):
+        raise ControllerError(f"the controller's diagnostic {name!r} is not finite: {arr}", value=arr)

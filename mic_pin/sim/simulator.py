@@ -39,7 +39,8 @@ from mic_pin.exceptions import (
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
-from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, rk2_step, rk4_step
+from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, plant_dynamics, rk2_step, rk4_step
+from mic_pin.sim.kernels import euler_kernel
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.recorder import Recorder
@@ -206,6 +207,8 @@ class Simulator:
         self._t = 0.0
         self._cmd = np.zeros(self._n_tau)
         self._state_set = False
+        self._dynamics = plant_dynamics(self.plant, self.forces.generalized_force, self.prox)
+        self._rk = None if integrator == "euler" else (rk2_step if integrator == "rk2" else rk4_step)
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
@@ -329,23 +332,24 @@ class Simulator:
         tau_ext: np.ndarray | None = None,
         a0: np.ndarray | None = None,
         applied: np.ndarray | None = None,
+        held: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One physics step from (q, v) under the held command ``cmd``.
 
-        ``tau_ext`` (the interaction's generalised force at (q, v)), ``a0`` (dv/dt at (q, v)) and ``applied`` (the
-        actuators' output for ``cmd`` now, arm torques [N m]) may be given when known.
+        ``tau_ext`` (the interaction's generalised force at (q, v)), ``a0`` (dv/dt at (q, v)), ``applied`` (the
+        actuators' output for ``cmd`` now, arm torques [N m]) and ``held`` (that output as a generalised force of
+        the combined model) may be given when known.
         """
-        accel, tau_of = self._accel, self.forces.generalized_force
-        held: np.ndarray | None = None
-        if a0 is None:
+        if held is None and (a0 is None or self._rk is not None):
             held = self._applied_full(cmd, applied)
-            a0 = accel(q, v, tau_of(q, v, held) if tau_ext is None else held + tau_ext)
-        if self.integrator == "euler":
+        if a0 is None:
+            assert held is not None
+            a0 = self._dynamics(q, v, held) if tau_ext is None else self._accel(q, v, held + tau_ext)
+        if self._rk is None:
             q, v = euler_step(self.model, q, v, a0, self.dt)
         else:
-            tau_held = self._applied_full(cmd, applied) if held is None else held
-            rk = rk2_step if self.integrator == "rk2" else rk4_step
-            q, v = rk(self.model, q, v, a0, self.dt, accel, tau_of, tau_held, self._object_v, self._planar)
+            assert held is not None
+            q, v = self._rk(self.model, q, v, a0, self.dt, self._dynamics, held, self._object_v, self._planar)
         self.actuators.advance(cmd)
         return q, v
 
@@ -478,7 +482,8 @@ class Simulator:
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
-        tol = self.constraint_tolerance
+        tol, full = self.constraint_tolerance, self._full
+        euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -518,9 +523,15 @@ class Simulator:
             # the tick's dynamics serve as the first stage when the applied torque did not change (equal bytes
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
-            q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied)
-            for _ in range(extra_steps):
-                q, v = step(q, v, cmd)
+            held = None if filtered else full(applied)  # unfiltered: the same output over the whole period
+            q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
+            if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
+                for _ in range(extra_steps):
+                    v, dq = euler_kernel(v, dynamics(q, v, held), dt)
+                    q = integrate(model, q, dq)
+            else:
+                for _ in range(extra_steps):
+                    q, v = step(q, v, cmd, held=held)
         return q, v, cmd
 
     def _divergence(self, q: np.ndarray, vv: float, t: float) -> DivergenceError:

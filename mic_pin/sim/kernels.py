@@ -1,0 +1,328 @@
+r"""Compiled (numba) kernels of the plant's hot path: the object-side force model and the integrators' arithmetic.
+
+Each kernel repeats, operation for operation, the Python arithmetic it replaces (the reference implementations
+:meth:`mic_pin.sim.forces.InteractionModel.reference_force` and the docstrings of
+:mod:`mic_pin.sim.integrators`): numba compiles without ``fastmath``, so LLVM neither reassociates nor contracts
+the floating-point operations, and the results are the same doubles (tests/test_sim_kernels.py checks them bit for
+bit). Products with Pinocchio's Jacobians stay in numpy (their BLAS summation order is not a loop's).
+
+Layout of the force kernel's output buffer ``out`` (see :func:`object_forces`):
+
+====================  ==========================================================================================
+``out[0:6]``          the object joint's generalised force (free-flyer: 6 entries; planar: 3)
+``out[6:15]``         the object rotation R, row-major
+``out[15:18]``        the CoM position p [m]
+``out[18:24]``        the object twist (v_G, ω), world-aligned at the CoM [m/s, rad/s]
+``out[24:30]``        the total contact wrench at the CoM, world-aligned [N, N m]
+``out[30:30+6 S]``    per isotropic spring s, its wrench (f, 0) on the object at the EE origin [N]
+then ``3 K`` entries  per contact point its force [N]
+====================  ==========================================================================================
+
+Importing this module imports numba; the kernels compile on first call and are cached on disk next to this file.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "OUT_CONTACT",
+    "OUT_POSE",
+    "OUT_SPRINGS",
+    "OUT_TWIST",
+    "dexp_inv_kernel",
+    "euler_kernel",
+    "finish_force",
+    "object_forces",
+    "rk4_final",
+    "rk_first",
+    "rk_next",
+]
+
+_jit = numba.njit(cache=True, error_model="numpy")
+
+#: Offsets into the force kernel's output buffer.
+OUT_POSE = 6
+OUT_P = 15
+OUT_TWIST = 18
+OUT_CONTACT = 24
+OUT_SPRINGS = 30
+#: Flags returned by :func:`object_forces`.
+ACTS = 1  # some wrench is not exactly zero (the generalised force differs from its base)
+CONTACT = 2  # a wall could act (the point forces were computed, possibly all zero)
+
+
+@_jit
+def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics evaluation
+    q: np.ndarray,
+    v: np.ndarray,
+    iq: int,
+    iv: int,
+    planar: bool,
+    h: float,
+    springs: np.ndarray,
+    ee: np.ndarray,
+    walls: np.ndarray,
+    points: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """The object's pose, twist, isotropic springs and wall contacts at (q, v), into ``out`` (module docstring).
+
+    Args:
+        q: Combined configuration.
+        v: Combined velocity.
+        iq: First configuration index of the object joint.
+        iv: First velocity index of the object joint.
+        planar: Planar object joint (q = (x, y, cos θ, sin θ), v = (v_x, v_y, ω_z) body frame) or free-flyer.
+        h: Plane height [m] (planar).
+        springs: (S, 5) per isotropic spring (k [N/m], d [N s/m], t) with t the grasp origin in the object frame [m].
+        ee: (S, 9) per spring the EE origin (3) [m] and its twist (v_e, ω_e) world-aligned (6) [m/s, rad/s].
+        walls: (W, 11) per wall: point (3), normal (3), reach [m], k_w, b_w, μ, ε².
+        points: (K, 3) object-frame contact points [m].
+        out: The output buffer.
+
+    Returns:
+        ``ACTS | CONTACT`` flags.
+    """
+    if planar:
+        x, y, cth, sth = q[iq], q[iq + 1], q[iq + 2], q[iq + 3]
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = cth, -sth, 0.0, sth, cth, 0.0, 0.0, 0.0, 1.0
+        ox, oy, oz = x, y, h
+        ux, uy, w = v[iv], v[iv + 1], v[iv + 2]
+        vx, vy, vz, wx, wy, wz = cth * ux + -sth * uy, sth * ux + cth * uy, 0.0, 0.0, 0.0, w
+    else:
+        ox, oy, oz = q[iq], q[iq + 1], q[iq + 2]
+        qx, qy, qz, qw = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
+        tx, ty, tz = 2.0 * qx, 2.0 * qy, 2.0 * qz
+        twx, twy, twz = tx * qw, ty * qw, tz * qw
+        txx, txy, txz = tx * qx, ty * qx, tz * qx
+        tyy, tyz, tzz = ty * qy, tz * qy, tz * qz
+        R00, R01, R02 = 1.0 - (tyy + tzz), txy - twz, txz + twy
+        R10, R11, R12 = txy + twz, 1.0 - (txx + tzz), tyz - twx
+        R20, R21, R22 = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+        bx, by, bz, cx, cy, cz = v[iv], v[iv + 1], v[iv + 2], v[iv + 3], v[iv + 4], v[iv + 5]
+        vx = R00 * bx + R01 * by + R02 * bz
+        vy = R10 * bx + R11 * by + R12 * bz
+        vz = R20 * bx + R21 * by + R22 * bz
+        wx = R00 * cx + R01 * cy + R02 * cz
+        wy = R10 * cx + R11 * cy + R12 * cz
+        wz = R20 * cx + R21 * cy + R22 * cz
+    out[6], out[7], out[8], out[9], out[10] = R00, R01, R02, R10, R11
+    out[11], out[12], out[13], out[14] = R12, R20, R21, R22
+    out[15], out[16], out[17] = ox, oy, oz
+    out[18], out[19], out[20], out[21], out[22], out[23] = vx, vy, vz, wx, wy, wz
+    fx = fy = fz = nx = ny = nz = 0.0
+    n_springs = springs.shape[0]
+    for s in range(n_springs):
+        k, b, t0, t1, t2 = springs[s, 0], springs[s, 1], springs[s, 2], springs[s, 3], springs[s, 4]
+        rx, ry, rz = ee[s, 0] - ox, ee[s, 1] - oy, ee[s, 2] - oz
+        ux = ee[s, 3] - vx - (wy * rz - wz * ry)
+        uy = ee[s, 4] - vy - (wz * rx - wx * rz)
+        uz = ee[s, 5] - vz - (wx * ry - wy * rx)
+        dx = rx - (R00 * t0 + R01 * t1 + R02 * t2)
+        dy = ry - (R10 * t0 + R11 * t1 + R12 * t2)
+        dz = rz - (R20 * t0 + R21 * t1 + R22 * t2)
+        f0, f1, f2 = k * dx + b * ux, k * dy + b * uy, k * dz + b * uz
+        o = OUT_SPRINGS + 6 * s
+        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5] = f0, f1, f2, 0.0, 0.0, 0.0
+        fx += f0
+        fy += f1
+        fz += f2
+        nx += 0.0 + ry * f2 - rz * f1
+        ny += 0.0 + rz * f0 - rx * f2
+        nz += 0.0 + rx * f1 - ry * f0
+    flags = 0
+    n_points = points.shape[0]
+    po = OUT_SPRINGS + 6 * n_springs
+    s0 = s1 = s2 = c0 = c1 = c2 = 0.0
+    have_r = False
+    for j in range(walls.shape[0]):
+        wpx, wpy, wpz, wnx, wny, wnz = walls[j, 0], walls[j, 1], walls[j, 2], walls[j, 3], walls[j, 4], walls[j, 5]
+        reach, kw, bw, mu, eps2 = walls[j, 6], walls[j, 7], walls[j, 8], walls[j, 9], walls[j, 10]
+        if (wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0:
+            continue  # no contact point can be behind the wall
+        deepest = -math.inf
+        for i in range(n_points):
+            a, bb, c = points[i, 0], points[i, 1], points[i, 2]
+            r0 = R00 * a + R01 * bb + R02 * c
+            r1 = R10 * a + R11 * bb + R12 * c
+            r2 = R20 * a + R21 * bb + R22 * c
+            d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz
+            deepest = max(deepest, d)
+        if not deepest > 0.0:
+            continue
+        if not flags & CONTACT:
+            flags |= CONTACT
+            for i in range(3 * n_points):
+                out[po + i] = 0.0
+        for i in range(n_points):
+            a, bb, c = points[i, 0], points[i, 1], points[i, 2]
+            r0 = R00 * a + R01 * bb + R02 * c
+            r1 = R10 * a + R11 * bb + R12 * c
+            r2 = R20 * a + R21 * bb + R22 * c
+            d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz
+            if d <= 0.0:
+                continue
+            p0 = vx + (r1 * -wz + r2 * wy)
+            p1 = vy + (r0 * wz + r2 * -wx)
+            p2 = vz + (r0 * -wy + r1 * wx)
+            vn = p0 * wnx + p1 * wny + p2 * wnz
+            fn = kw * d - bw * vn
+            if fn <= 0.0:
+                continue  # unilateral: the penalty does not pull
+            a0, a1, a2 = fn * wnx, fn * wny, fn * wnz
+            if mu > 0.0:  # regularised Coulomb friction against the tangential velocity
+                e0, e1, e2 = p0 - vn * wnx, p1 - vn * wny, p2 - vn * wnz
+                g = mu * fn / math.sqrt(e0 * e0 + e1 * e1 + e2 * e2 + eps2)
+                a0, a1, a2 = a0 - g * e0, a1 - g * e1, a2 - g * e2
+            o = po + 3 * i
+            out[o] += a0
+            out[o + 1] += a1
+            out[o + 2] += a2
+        have_r = True
+    if have_r:
+        m01 = m02 = m10 = m12 = m20 = m21 = 0.0
+        for i in range(n_points):
+            a, bb, c = points[i, 0], points[i, 1], points[i, 2]
+            r0 = R00 * a + R01 * bb + R02 * c
+            r1 = R10 * a + R11 * bb + R12 * c
+            r2 = R20 * a + R21 * bb + R22 * c
+            o = po + 3 * i
+            F0, F1, F2 = out[o], out[o + 1], out[o + 2]
+            s0 += F0
+            s1 += F1
+            s2 += F2
+            m01 += r0 * F1
+            m02 += r0 * F2
+            m10 += r1 * F0
+            m12 += r1 * F2
+            m20 += r2 * F0
+            m21 += r2 * F1
+        c0, c1, c2 = m12 - m21, m20 - m02, m01 - m10
+        out[24], out[25], out[26], out[27], out[28], out[29] = s0, s1, s2, c0, c1, c2
+        fx, fy, fz, nx, ny, nz = fx + s0, fy + s1, fz + s2, nx + c0, ny + c1, nz + c2
+    if n_springs > 0 or not (fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0):
+        flags |= ACTS
+    if planar:
+        out[0] = R00 * fx + R10 * fy
+        out[1] = R01 * fx + R11 * fy
+        out[2] = nz
+    else:
+        out[0] = R00 * fx + R10 * fy + R20 * fz
+        out[1] = R01 * fx + R11 * fy + R21 * fz
+        out[2] = R02 * fx + R12 * fy + R22 * fz
+        out[3] = R00 * nx + R10 * ny + R20 * nz
+        out[4] = R01 * nx + R11 * ny + R21 * nz
+        out[5] = R02 * nx + R12 * ny + R22 * nz
+    return flags
+
+
+@_jit
+def finish_force(base: np.ndarray, jtw: np.ndarray, out: np.ndarray, iv: int, n_obj: int) -> np.ndarray:
+    """The generalised force (base - J_0ᵀ W_0) - J_1ᵀ W_1 ... of the springs plus the object's share ``out[:n_obj]``.
+
+    Args:
+        base: The generalised force the interaction adds to.
+        jtw: (S, nv) per spring J_eᵀ W (numpy's product; the arm's share of the spring's reaction is its negative).
+        out: :func:`object_forces`'s output buffer.
+        iv: First velocity index of the object joint.
+        n_obj: Its velocity size.
+    """
+    tau = base.copy()
+    for s in range(jtw.shape[0]):
+        for j in range(tau.shape[0]):
+            tau[j] = tau[j] - jtw[s, j]
+    for k in range(n_obj):
+        tau[iv + k] += out[k]
+    return tau
+
+
+@_jit
+def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool) -> np.ndarray:
+    """Θ' = J(Θ)⁻¹ v (:func:`mic_pin.sim.integrators.dexp_inv`, the object joint's entries from ``iv``)."""
+    out = v.copy()
+    if planar:
+        tx, ty, tw = theta[iv], theta[iv + 1], theta[iv + 2]
+        ux, uy, uw = v[iv], v[iv + 1], v[iv + 2]
+        a0, a1 = -tw * uy + ty * uw, tw * ux - tx * uw
+        b0, b1 = -tw * a1, tw * a0
+        out[iv] = ux + 0.5 * a0 + b0 / 12.0
+        out[iv + 1] = uy + 0.5 * a1 + b1 / 12.0
+        out[iv + 2] = uw
+        return out
+    r0, r1, r2, p0, p1, p2 = theta[iv], theta[iv + 1], theta[iv + 2], theta[iv + 3], theta[iv + 4], theta[iv + 5]
+    v0, v1, v2, w0, w1, w2 = v[iv], v[iv + 1], v[iv + 2], v[iv + 3], v[iv + 4], v[iv + 5]
+    c0 = p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1
+    c1 = p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2
+    c2 = p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0
+    c3, c4, c5 = p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0
+    e0 = p1 * c2 - p2 * c1 + r1 * c5 - r2 * c4
+    e1 = p2 * c0 - p0 * c2 + r2 * c3 - r0 * c5
+    e2 = p0 * c1 - p1 * c0 + r0 * c4 - r1 * c3
+    e3, e4, e5 = p1 * c5 - p2 * c4, p2 * c3 - p0 * c5, p0 * c4 - p1 * c3
+    out[iv] = v0 + 0.5 * c0 + e0 / 12.0
+    out[iv + 1] = v1 + 0.5 * c1 + e1 / 12.0
+    out[iv + 2] = v2 + 0.5 * c2 + e2 / 12.0
+    out[iv + 3] = w0 + 0.5 * c3 + e3 / 12.0
+    out[iv + 4] = w1 + 0.5 * c4 + e4 / 12.0
+    out[iv + 5] = w2 + 0.5 * c5 + e5 / 12.0
+    return out
+
+
+@_jit
+def euler_kernel(v: np.ndarray, a: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Semi-implicit Euler's vectors: v⁺ = v + dt a and the configuration increment dt v⁺."""
+    vn = v + dt * a
+    return vn, dt * vn
+
+
+@_jit
+def rk_first(v: np.ndarray, a: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The second stage's Θ = h v and velocity v + h a."""
+    return h * v, v + h * a
+
+
+@_jit
+def rk_next(
+    theta: np.ndarray, vs: np.ndarray, v: np.ndarray, a: np.ndarray, hs: float, iv: int, planar: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """From a stage (Θ, v_s) with dv/dt = a: d = dexp⁻¹_Θ v_s, the next stage's Θ = hs d and velocity v + hs a."""
+    d = dexp_inv_kernel(theta, vs, iv, planar)
+    return d, hs * d, v + hs * a
+
+
+@_jit
+def rk4_final(
+    theta4: np.ndarray,
+    v4: np.ndarray,
+    v: np.ndarray,
+    d2: np.ndarray,
+    d3: np.ndarray,
+    a0: np.ndarray,
+    a2: np.ndarray,
+    a3: np.ndarray,
+    a4: np.ndarray,
+    c: float,
+    iv: int,
+    planar: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """RK4's increment c (((2 d2 + v) + 2 d3) + d4) (d4 = dexp⁻¹_Θ4 v4) and v + c (((2 a2 + a0) + 2 a3) + a4)."""
+    d4 = dexp_inv_kernel(theta4, v4, iv, planar)
+    n = v.shape[0]
+    dq = np.empty(n)
+    vn = np.empty(n)
+    for i in range(n):
+        x = d2[i] * 2.0
+        x = x + v[i]
+        x = x + d3[i] * 2.0
+        x = x + d4[i]
+        dq[i] = x * c
+        y = a2[i] * 2.0
+        y = y + a0[i]
+        y = y + a3[i] * 2.0
+        y = y + a4[i]
+        vn[i] = v[i] + y * c
+    return dq, vn

@@ -1,0 +1,141 @@
+"""The plant's compiled kernels give the same doubles as the Python reference they replace (bit for bit)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mic_pin.core.grasp import Grasp
+from mic_pin.scenarios.scenes import example2_scene, panda_box_scene
+from mic_pin.sim import Scene, Simulator, State, Wall, points_in_world
+from mic_pin.sim.forces import Interaction, InteractionModel
+from mic_pin.sim.integrators import (
+    euler_step,
+    euler_step_reference,
+    rk2_step,
+    rk2_step_reference,
+    rk4_step,
+    rk4_step_reference,
+)
+from tests.sim_helpers import planar_closed_chain
+
+
+def _compliant_pandas(stiffness: np.ndarray) -> tuple[Scene, State]:
+    """Two Pandas on a box by compliant grasps of ``stiffness``; a wall with friction ahead and a floor below."""
+    setup = panda_box_scene(wall_friction=0.4, wall_gap=0.02)
+    s = setup.scene
+    grasps = [Grasp(g.arm, g.placement, "compliant", stiffness=stiffness, damping=0.02 * stiffness) for g in s.grasps]
+    floor = Wall(point=np.array([0.0, 0.0, 0.3]), normal=np.array([0.0, 0.0, 1.0]), friction=0.7, damping=50.0)
+    walls = [*s.walls, floor]
+    return Scene(arms=s.robots, payload=s.payload, grasps=grasps, walls=walls, gravity=s.gravity), setup.state
+
+
+def _scenes() -> dict[str, tuple[Scene, State]]:
+    ex2 = example2_scene()
+    pandas = panda_box_scene(wall_gap=0.02, wall_friction=0.3)
+    return {
+        "example2 (planar, pivot + isotropic RCC, wall)": (ex2.scene, ex2.state),
+        "two pandas (rigid, wall with friction)": (pandas.scene, pandas.state),
+        "two pandas (isotropic compliant, two walls)": _compliant_pandas(np.array([2e4, 2e4, 2e4])),
+        "planar compliant (no walls)": planar_closed_chain("compliant"),
+    }
+
+
+SCENES = _scenes()
+
+
+def _random_states(sim: Simulator, state: State, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """States around ``state`` (random velocities), the object moved to within ±2 cm of touching the first wall."""
+    rng = np.random.default_rng(seed)
+    q0, _ = sim.full_state(state)
+    shift = np.zeros(3)
+    if sim.forces.has_contacts:
+        wall = sim.forces.walls[0]
+        gap = -float(np.max(wall.penetration(points_in_world(state.object_pose, sim.forces.contact_points))))
+        shift = -gap * wall.normal
+    iq, planar = sim.plant.object_iq, sim.plant.planar
+    out = []
+    for _ in range(n):
+        dq = 0.05 * rng.standard_normal(sim.model.nv)
+        dq[sim.plant.object_v_index] *= 0.1
+        q = pin.integrate(sim.model, q0, dq)
+        move = shift + (0.02 * rng.uniform(-1.0, 1.0) * sim.forces.walls[0].normal if sim.forces.has_contacts else 0.0)
+        q[iq : iq + (2 if planar else 3)] += move[: 2 if planar else 3]
+        out.append((q, rng.standard_normal(sim.model.nv)))
+    return out
+
+
+def _same_interaction(a: Interaction, b: Interaction) -> None:
+    assert a.tau.tobytes() == b.tau.tobytes()
+    assert a.R == b.R and a.p == b.p and a.twist.tobytes() == b.twist.tobytes()
+    assert a.points.shape == b.points.shape and a.points.tobytes() == b.points.tobytes()
+    assert a.contact.tobytes() == b.contact.tobytes()
+    assert a.compliant.keys() == b.compliant.keys()
+    for i in a.compliant:
+        assert a.compliant[i].tobytes() == b.compliant[i].tobytes()
+    assert a.oMo.homogeneous.tobytes() == b.oMo.homogeneous.tobytes()
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_compiled_forces_equal_the_reference_bit_for_bit(name: str) -> None:
+    """generalized_force and evaluate: the compiled kernel's doubles are the reference's, contacts and springs on."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    fast, ref = InteractionModel(sim.plant, scene), InteractionModel(sim.plant, scene, compiled=False)
+    assert fast.compiled and not ref.compiled
+    rng = np.random.default_rng(3)
+    touching = 0
+    for q, v in _random_states(sim, state, 300, seed=1):
+        base = rng.standard_normal(sim.model.nv) if rng.random() < 0.5 else np.zeros(sim.model.nv)
+        ta, tb = fast.generalized_force(q, v, base), ref.generalized_force(q, v, base)
+        assert ta.tobytes() == tb.tobytes()
+        ea, eb = fast.evaluate(q, v), ref.evaluate(q, v)
+        _same_interaction(ea, eb)
+        touching += eb.points.shape[0] > 0 and bool(np.any(eb.points != 0.0))
+    if fast.has_contacts:
+        assert 30 <= touching <= 270, touching  # both sides of the contact law are exercised
+
+
+def test_rotational_or_anisotropic_springs_use_the_reference() -> None:
+    """Springs outside the kernel (anisotropic, rotational) run on the Python reference."""
+    scene, _ = _compliant_pandas(np.array([1e4, 2e4, 3e4]))
+    assert not InteractionModel(Simulator(scene, dt=1e-3).plant, scene).compiled
+    scene, _ = _compliant_pandas(np.array([2e4, 2e4, 2e4, 50.0, 50.0, 50.0]))
+    assert not InteractionModel(Simulator(scene, dt=1e-3).plant, scene).compiled
+
+
+Step = Callable[..., tuple[np.ndarray, ...]]
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_compiled_integrator_steps_equal_the_reference_bit_for_bit(name: str) -> None:
+    """euler, rk2, rk4: the kernels' stage arithmetic gives the reference steps' doubles."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    model, data, forces = sim.model, sim.data, sim.forces
+    cm, cd = sim.plant.constraint_models, sim.plant.constraint_datas
+
+    def accel(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        if len(cm):
+            return pin.constraintDynamics(model, data, q, v, tau, cm, cd, sim.prox)
+        return pin.aba(model, data, q, v, tau)
+
+    def dynamics(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+        return accel(q, v, forces.generalized_force(q, v, held))
+
+    ov, planar = sim.plant.object_v_index, sim.plant.planar
+    rng = np.random.default_rng(5)
+    for q, v in _random_states(sim, state, 40, seed=2):
+        held = 5.0 * rng.standard_normal(model.nv)
+        held[ov] = 0.0
+        a0 = dynamics(q, v, held)
+        qa, va = euler_step(model, q, v, a0, sim.dt)
+        qb, vb = euler_step_reference(model, q, v, a0, sim.dt)
+        assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes()
+        for fast, ref in ((rk2_step, rk2_step_reference), (rk4_step, rk4_step_reference)):
+            qa, va = fast(model, q, v, a0, sim.dt, dynamics, held, ov, planar)
+            qb, vb = ref(model, q, v, a0, sim.dt, accel, forces.generalized_force, held, ov, planar)
+            assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), fast.__name__
