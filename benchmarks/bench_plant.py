@@ -1,19 +1,31 @@
-"""Plant speed: physics steps per second and real-time factor (RTF) of mic_pin.sim.
+"""Plant speed: real-time factors against issue 17's targets, per-step cost against its Pinocchio floor, and a table.
 
-Scenes: the paper's Example 2 (two planar 2R arms, pivot + RCC, wall at x = 1.2 m; 15 s) and two Pandas holding
-a box with rigid grasps (gravity on; 5 s). Controllers: zero torque (the plant alone) and a trivial joint PD (Example 2:
-towards a configuration behind the wall, so the run includes the impact and the contact; Pandas: holding the
-initial pose against gravity). Physics step 1 ms, control 1 kHz (the accuracy of each integrator at this step is
-printed by ``--convergence``).
+Targets (the default section):
+
+- a two-Panda MIC run through ``mic_pin.scenarios.run_task`` with its defaults (the shipped two-Panda wall task,
+  2 s, rk4, 1 ms physics, 1 kHz control): real-time factor >= 5 (stretch 10); printed with its split into
+  controller (``compute`` timed), plant (``Simulator.run`` minus the controller) and the scoring after the run;
+- Example 2's 15 s run (``mic-pin paper example2``: euler, 0.1 ms physics, 1 kHz control): <= 10 s;
+- each physics step's cost <= 1.5x the Pinocchio calls it makes (those functions called alone, at the same state,
+  timed in the same interleaved rounds: the floor); and each run's floor (the Pinocchio calls of all its steps and
+  ticks) beside its plant time.
+
+Scenes of the table (``--table``): the paper's Example 2 (two planar 2R arms, pivot + RCC, wall at x = 1.2 m; 15 s)
+and two Pandas holding a box with rigid grasps (gravity on; 5 s). Controllers: zero torque (the plant alone) and a
+trivial joint PD (Example 2: towards a configuration behind the wall, so the run includes the impact and the
+contact; Pandas: holding the initial pose against gravity). Physics step 1 ms, control 1 kHz (the accuracy of each
+integrator at this step is printed by ``--convergence``).
 
 Usage::
 
-    python benchmarks/bench_plant.py                 # timings (median of --repeat runs)
+    python benchmarks/bench_plant.py                 # the targets (real-time factors, step / floor)
+    python benchmarks/bench_plant.py --table         # the table (median of --repeat runs)
     python benchmarks/bench_plant.py --convergence   # step-size study of Example 2 with impact
 
-Timings are process CPU time (one core; median and best of the repeats), so other load on the machine inflates them
-less than wall time (it still does: shared caches and cores). A progress bar over the cases shows on stderr when
-it is a terminal; the table goes to stdout.
+The targets are wall times (perf_counter; the run-time figures are medians of ``--repeat`` runs, the step ratios of 7
+interleaved rounds). The table's timings are process CPU time (one core; median and best of the repeats), so other
+load on the machine inflates them less than wall time (it still does: shared caches and cores). A progress bar over
+the table's cases shows on stderr when it is a terminal; the rows go to stdout.
 """
 
 from __future__ import annotations
@@ -105,6 +117,135 @@ def bench(repeat: int, integrators: list[str]) -> None:
     bar.close()
 
 
+class _Timed:
+    """A controller wrapper that adds up the time its ``compute`` takes."""
+
+    def __init__(self, inner: object) -> None:
+        self.inner, self.seconds = inner, 0.0
+
+    def reset(self) -> None:
+        self.inner.reset()  # type: ignore[attr-defined]
+
+    def compute(self, m: Measurement) -> ControlOutput:
+        t0 = time.perf_counter()
+        out = self.inner.compute(m)  # type: ignore[attr-defined]
+        self.seconds += time.perf_counter() - t0
+        return out  # type: ignore[no-any-return]
+
+
+def _floor_unit(sim: Simulator, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
+    """Median cost [s] of each Pinocchio call of the plant's hot path, called alone at (q, v)."""
+    m, d, cm, cd, prox = sim.model, sim.data, sim.plant.constraint_models, sim.plant.constraint_datas, sim.prox
+    tau, dq = np.zeros(m.nv), 1e-3 * v
+    fids = [c.fid for c in sim.forces.springs]
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def dynamics() -> None:
+        if len(cm):
+            pin.constraintDynamics(m, d, q, v, tau, cm, cd, prox)
+        else:
+            pin.aba(m, d, q, v, tau)
+
+    def kinematics() -> None:  # a compliant grasp's kinematics pass (one per force evaluation)
+        pin.computeJointJacobians(m, d, q)
+        for fid in fids:
+            pin.updateFramePlacement(m, d, fid)
+            pin.getFrameJacobian(m, d, fid, lwa)
+
+    calls = {"dynamics": dynamics, "kinematics": kinematics, "integrate": lambda: pin.integrate(m, q, dq)}
+    out = {}
+    for name, fn in calls.items():
+        rounds = []
+        for _ in range(5):
+            t0 = time.process_time()
+            for _ in range(200):
+                fn()
+            rounds.append((time.process_time() - t0) / 200)
+        out[name] = statistics.median(rounds) if (name != "kinematics" or fids) else 0.0
+    return out
+
+
+_STAGES = {"euler": (1, 1), "rk2": (2, 2), "rk4": (4, 4)}  # per step: dynamics evaluations, integrate calls
+
+
+def _step_floor(unit: dict[str, float], integrator: str) -> float:
+    """The Pinocchio calls of one physics step (first stage included) [s]."""
+    n_dyn, n_int = _STAGES[integrator]
+    return n_dyn * (unit["dynamics"] + unit["kinematics"]) + n_int * unit["integrate"]
+
+
+def _run_floor(unit: dict[str, float], integrator: str, ticks: int, substeps: int) -> float:
+    """A run's Pinocchio calls [s]: every step's, plus at each tick the dynamics under the previous torque."""
+    return ticks * (substeps * _step_floor(unit, integrator) + unit["dynamics"] + unit["kinematics"])
+
+
+def _step_ratio(sim: Simulator, state: object, rounds: int, n: int) -> tuple[float, float]:
+    """Median cost [s] of one ``Simulator.step`` (held zero command, no recording) and of its floor, interleaved."""
+    steps, floors = [], []
+    for _ in range(rounds):
+        sim.reset(state)  # type: ignore[arg-type]
+        q, v = sim.full_state(state)  # type: ignore[arg-type]
+        t0 = time.process_time()
+        sim.step(n=n)
+        steps.append((time.process_time() - t0) / n)
+        floors.append(_step_floor(_floor_unit(sim, q, v), sim.integrator))
+    return statistics.median(steps), statistics.median(floors)
+
+
+def targets(repeat: int) -> None:
+    """Issue 17's plant targets: real-time factors of the two runs, step cost against its floor."""
+    from mic_pin.apps.paper import example2 as ex2_app
+    from mic_pin.scenarios import run_task, two_panda_wall_task
+
+    task = two_panda_wall_task()
+    run_task(task, "mic", duration=0.01)  # compile / load the kernels outside the clock
+    print("two-Panda MIC run, run_task defaults (2 s simulated, rk4, dt 1 ms, control 1 kHz):", flush=True)
+    rows = []
+    for _ in range(repeat):
+        ctl = _Timed(task.make_controller("mic"))
+        t0, c0 = time.perf_counter(), time.process_time()
+        tr = run_task(task, ctl)  # type: ignore[arg-type]
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
+        sim_wall = float(tr.result.metadata["wall_time"])
+        rows.append((total, sim_wall, ctl.seconds, cpu))
+    total, sim_wall, ctrl, cpu = (statistics.median(x) for x in zip(*rows))
+    T = task.duration
+    sim = task.simulator(integrator="rk4")
+    q, v = sim.full_state(task.initial_state)
+    floor = _run_floor(_floor_unit(sim, q, v), "rk4", len(tr.result.t), sim.substeps)
+    print(
+        f"  run_task {total:.3f} s -> real-time factor {T / total:.2f} (target >= 5, stretch 10); median of {repeat}\n"
+        f"  split: controller {ctrl:.3f} s, plant {sim_wall - ctrl:.3f} s (its Pinocchio floor {floor:.3f} s, "
+        f"ratio {(sim_wall - ctrl) / floor:.2f}), scoring after the run {total - sim_wall:.3f} s\n"
+        f"  Simulator.run alone: real-time factor {T / sim_wall:.2f}; run_task's process CPU time {cpu:.3f} s "
+        f"(real-time factor {T / cpu:.2f} in CPU time: what a core of its own would give)",
+        flush=True,
+    )
+    print("Example 2, mic-pin paper example2 (15 s simulated, euler, dt 0.1 ms, control 1 kHz):", flush=True)
+    ex = ex2_app.run_example2(0.05, progress=False)  # warm up
+    t0, c0 = time.perf_counter(), time.process_time()
+    ex = ex2_app.run_example2(15.0, progress=False)
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    e2 = ex.setup
+    sim2 = Simulator(e2.scene, dt=ex.settings.dt, control_period=ex.settings.control_period)
+    q, v = sim2.full_state(e2.state)
+    floor2 = _run_floor(_floor_unit(sim2, q, v), "euler", len(ex.result.t), sim2.substeps)
+    print(
+        f"  run_example2 {total:.2f} s (target <= 10 s), of which Simulator.run {ex.wall_time:.2f} s "
+        f"(real-time factor {15.0 / ex.wall_time:.2f}); process CPU time {cpu:.2f} s; the plant's Pinocchio floor "
+        f"{floor2:.2f} s",
+        flush=True,
+    )
+    print("per physics step (held zero command, no recording; CPU time) vs its Pinocchio calls alone (target <= 1.5x):")
+    for name, s, st, integ, dt in (
+        ("two pandas", task.scene, task.initial_state, "rk4", 1e-3),
+        ("example 2", e2.scene, e2.state, "euler", ex.settings.dt),
+    ):
+        sim = Simulator(s, dt=dt, integrator=integ)  # type: ignore[arg-type]
+        step, fl = _step_ratio(sim, st, rounds=7, n=200)
+        print(f"  {name:<10} {integ}: step {1e6 * step:7.1f} us, floor {1e6 * fl:7.1f} us, ratio {step / fl:.2f}")
+
+
 def _bar(total: int, desc: str) -> tqdm:
     """A progress bar on stderr (off when stderr is not a terminal); rows go to stdout through ``bar.write``."""
     return tqdm(total=total, desc=desc, unit="case", file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
@@ -149,11 +290,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--integrators", default="euler,rk4")
     ap.add_argument("--convergence", action="store_true")
+    ap.add_argument("--table", action="store_true", help="the table of scenes and integrators")
     args = ap.parse_args()
     if args.convergence:
         convergence()
-    else:
+    elif args.table:
         bench(args.repeat, args.integrators.split(","))
+    else:
+        targets(args.repeat)
 
 
 if __name__ == "__main__":

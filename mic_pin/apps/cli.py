@@ -103,7 +103,7 @@ FILES: dict[str, dict[str, str]] = {
 
 BENCHMARKS: dict[str, str] = {
     "arm": "one Arm.update (all task-space terms) vs the raw Pinocchio calls",
-    "plant": "physics steps per second and real-time factor of the simulator",
+    "plant": "real-time factors (two-Panda MIC task, Example 2) and step cost vs its Pinocchio floor",
     "mic": "one MIC control tick for n = 1..8 arms vs its raw Pinocchio calls",
     "qp": "internal-force QP: plain qpsolvers vs the persistent warm-started OSQP path",
     "viz": "replay.html export time and page size",

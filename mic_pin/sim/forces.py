@@ -395,7 +395,9 @@ class InteractionModel:
             if keep is not None:
                 keep.compliant[self.springs[s].arm] = W.copy()
             np.dot(J_e.T, W, out=jtw[s])
-        return finish_force(base, jtw, out, self._oiv, self._k_n_obj)
+        tau = np.empty(base.shape[0])
+        finish_force(base, jtw, out, self._oiv, self._k_n_obj, tau)
+        return tau
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

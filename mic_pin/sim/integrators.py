@@ -38,6 +38,7 @@ __all__ = [
     "rk2_step_reference",
     "rk4_step",
     "rk4_step_reference",
+    "workspace",
 ]
 
 Integrator = Literal["euler", "rk2", "rk4"]
@@ -151,7 +152,19 @@ def plant_dynamics(plant: PlantModel, forces: Forces, prox: pin.ProximalSettings
     return constrained
 
 
-def euler_step(model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+def workspace(nv: int) -> tuple[np.ndarray, ...]:
+    """Buffers for the compiled steps' stage vectors (nv entries each; reused from step to step)."""
+    return tuple(np.zeros(nv) for _ in range(10))
+
+
+def euler_step(
+    model: pin.Model,
+    q: np.ndarray,
+    v: np.ndarray,
+    a0: np.ndarray,
+    dt: float,
+    work: tuple[np.ndarray, ...] | None = None,
+) -> tuple[np.ndarray, ...]:
     """Semi-implicit Euler: v += dt a0, then q = q ⊕ dt v.
 
     Args:
@@ -160,12 +173,15 @@ def euler_step(model: pin.Model, q: np.ndarray, v: np.ndarray, a0: np.ndarray, d
         v: Velocity.
         a0: dv/dt at (q, v).
         dt: Step [s].
+        work: Stage buffers (:func:`workspace`; allocated when None).
 
     Returns:
-        (q, v) after the step.
+        (q, v) after the step (new arrays).
     """
-    v, dq = euler_kernel(v, a0, dt)
-    return _integrate(model, q, dq), v
+    dq = (work or workspace(v.shape[0]))[0]
+    vn = np.empty(v.shape[0])
+    euler_kernel(v, a0, dt, vn, dq)
+    return _integrate(model, q, dq), vn
 
 
 def rk2_step(
@@ -178,13 +194,15 @@ def rk2_step(
     tau_held: np.ndarray,
     object_v: slice,
     planar: bool,
+    work: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Explicit midpoint (Runge–Kutta–Munthe-Kaas, order 2); arguments as :func:`rk4_step`."""
-    iv = int(object_v.start)
-    th2, v2 = rk_first(v, a0, 0.5 * dt)
+    th2, v2, d2, dq = (work or workspace(v.shape[0]))[:4]
+    iv, vn = int(object_v.start), np.empty(v.shape[0])
+    rk_first(v, a0, 0.5 * dt, th2, v2)
     a2 = dynamics(_integrate(model, q, th2), v2, tau_held)
-    _, dq, v = rk_next(th2, v2, v, a2, dt, iv, planar)
-    return _integrate(model, q, dq), v
+    rk_next(th2, v2, v, a2, dt, iv, planar, d2, dq, vn)
+    return _integrate(model, q, dq), vn
 
 
 def rk4_step(
@@ -197,6 +215,7 @@ def rk4_step(
     tau_held: np.ndarray,
     object_v: slice,
     planar: bool,
+    work: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Classic Runge–Kutta in Munthe-Kaas form: integrate Θ with q(t) = q ⊕ Θ(t), Θ' = dexp⁻¹_Θ v.
 
@@ -210,21 +229,23 @@ def rk4_step(
         tau_held: The held applied torque as a generalised force (combined model's nv).
         object_v: The object joint's slice of v.
         planar: Whether the object joint is planar (SE(2)) rather than a free-flyer (SE(3)).
+        work: Stage buffers (:func:`workspace`; allocated when None).
 
     Returns:
-        (q, v) after the step.
+        (q, v) after the step (new arrays).
     """
-    iv, h = int(object_v.start), 0.5 * dt
-    th2, v2 = rk_first(v, a0, h)
+    th2, v2, d2, th3, v3, d3, th4, v4, d4, dq = work or workspace(v.shape[0])
+    iv, h, vn = int(object_v.start), 0.5 * dt, np.empty(v.shape[0])
+    rk_first(v, a0, h, th2, v2)
     a2 = dynamics(_integrate(model, q, th2), v2, tau_held)
-    d2, th3, v3 = rk_next(th2, v2, v, a2, h, iv, planar)
+    rk_next(th2, v2, v, a2, h, iv, planar, d2, th3, v3)
     a3 = dynamics(_integrate(model, q, th3), v3, tau_held)
-    d3, th4, v4 = rk_next(th3, v3, v, a3, dt, iv, planar)
+    rk_next(th3, v3, v, a3, dt, iv, planar, d3, th4, v4)
     a4 = dynamics(_integrate(model, q, th4), v4, tau_held)
     # dt/6 (((v + 2 d2) + 2 d3) + d4) and dt/6 (((a0 + 2 a2) + 2 a3) + a4), in this order
     # (the two-Panda run amplifies a reordered sum's round-off to ~1e-6 in a second)
-    dq, v = rk4_final(th4, v4, v, d2, d3, a0, a2, a3, a4, dt / 6.0, iv, planar)
-    return _integrate(model, q, dq), v
+    rk4_final(th4, v4, v, d2, d3, a0, a2, a3, a4, dt / 6.0, iv, planar, d4, dq, vn)
+    return _integrate(model, q, dq), vn
 
 
 def dexp_inv(theta: np.ndarray, v: np.ndarray, object_v: slice, planar: bool) -> np.ndarray:

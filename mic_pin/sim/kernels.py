@@ -221,8 +221,8 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
 
 
 @_jit
-def finish_force(base: np.ndarray, jtw: np.ndarray, out: np.ndarray, iv: int, n_obj: int) -> np.ndarray:
-    """The generalised force (base - J_0ᵀ W_0) - J_1ᵀ W_1 ... of the springs plus the object's share ``out[:n_obj]``.
+def finish_force(base: np.ndarray, jtw: np.ndarray, out: np.ndarray, iv: int, n_obj: int, tau: np.ndarray) -> None:
+    """``tau`` = (base - J_0ᵀ W_0) - J_1ᵀ W_1 ... of the springs plus the object's share ``out[:n_obj]``.
 
     Args:
         base: The generalised force the interaction adds to.
@@ -230,20 +230,22 @@ def finish_force(base: np.ndarray, jtw: np.ndarray, out: np.ndarray, iv: int, n_
         out: :func:`object_forces`'s output buffer.
         iv: First velocity index of the object joint.
         n_obj: Its velocity size.
+        tau: The result (written).
     """
-    tau = base.copy()
+    for j in range(tau.shape[0]):
+        tau[j] = base[j]
     for s in range(jtw.shape[0]):
         for j in range(tau.shape[0]):
             tau[j] = tau[j] - jtw[s, j]
     for k in range(n_obj):
         tau[iv + k] += out[k]
-    return tau
 
 
 @_jit
-def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool) -> np.ndarray:
-    """Θ' = J(Θ)⁻¹ v (:func:`mic_pin.sim.integrators.dexp_inv`, the object joint's entries from ``iv``)."""
-    out = v.copy()
+def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool, out: np.ndarray) -> None:
+    """``out`` = Θ' = J(Θ)⁻¹ v (:func:`mic_pin.sim.integrators.dexp_inv`, the object joint's entries from ``iv``)."""
+    for j in range(v.shape[0]):
+        out[j] = v[j]
     if planar:
         tx, ty, tw = theta[iv], theta[iv + 1], theta[iv + 2]
         ux, uy, uw = v[iv], v[iv + 1], v[iv + 2]
@@ -252,7 +254,7 @@ def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool) -> 
         out[iv] = ux + 0.5 * a0 + b0 / 12.0
         out[iv + 1] = uy + 0.5 * a1 + b1 / 12.0
         out[iv + 2] = uw
-        return out
+        return
     r0, r1, r2, p0, p1, p2 = theta[iv], theta[iv + 1], theta[iv + 2], theta[iv + 3], theta[iv + 4], theta[iv + 5]
     v0, v1, v2, w0, w1, w2 = v[iv], v[iv + 1], v[iv + 2], v[iv + 3], v[iv + 4], v[iv + 5]
     c0 = p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1
@@ -269,29 +271,43 @@ def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool) -> 
     out[iv + 3] = w0 + 0.5 * c3 + e3 / 12.0
     out[iv + 4] = w1 + 0.5 * c4 + e4 / 12.0
     out[iv + 5] = w2 + 0.5 * c5 + e5 / 12.0
-    return out
 
 
 @_jit
-def euler_kernel(v: np.ndarray, a: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Semi-implicit Euler's vectors: v⁺ = v + dt a and the configuration increment dt v⁺."""
-    vn = v + dt * a
-    return vn, dt * vn
+def euler_kernel(v: np.ndarray, a: np.ndarray, dt: float, v_out: np.ndarray, dq: np.ndarray) -> None:
+    """Semi-implicit Euler's vectors: ``v_out`` = v + dt a and the configuration increment ``dq`` = dt v_out."""
+    for j in range(v.shape[0]):
+        x = v[j] + dt * a[j]
+        v_out[j] = x
+        dq[j] = dt * x
 
 
 @_jit
-def rk_first(v: np.ndarray, a: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """The second stage's Θ = h v and velocity v + h a."""
-    return h * v, v + h * a
+def rk_first(v: np.ndarray, a: np.ndarray, h: float, theta: np.ndarray, vs: np.ndarray) -> None:
+    """The second stage's ``theta`` = h v and velocity ``vs`` = v + h a."""
+    for j in range(v.shape[0]):
+        theta[j] = h * v[j]
+        vs[j] = v[j] + h * a[j]
 
 
 @_jit
 def rk_next(
-    theta: np.ndarray, vs: np.ndarray, v: np.ndarray, a: np.ndarray, hs: float, iv: int, planar: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """From a stage (Θ, v_s) with dv/dt = a: d = dexp⁻¹_Θ v_s, the next stage's Θ = hs d and velocity v + hs a."""
-    d = dexp_inv_kernel(theta, vs, iv, planar)
-    return d, hs * d, v + hs * a
+    theta: np.ndarray,
+    vs: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    hs: float,
+    iv: int,
+    planar: bool,
+    d: np.ndarray,
+    theta_next: np.ndarray,
+    v_next: np.ndarray,
+) -> None:
+    """From a stage (Θ, v_s) with dv/dt = a: ``d`` = dexp⁻¹_Θ v_s, the next stage's Θ = hs d and velocity v + hs a."""
+    dexp_inv_kernel(theta, vs, iv, planar, d)
+    for j in range(v.shape[0]):
+        theta_next[j] = hs * d[j]
+        v_next[j] = v[j] + hs * a[j]
 
 
 @_jit
@@ -308,13 +324,16 @@ def rk4_final(
     c: float,
     iv: int,
     planar: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """RK4's increment c (((2 d2 + v) + 2 d3) + d4) (d4 = dexp⁻¹_Θ4 v4) and v + c (((2 a2 + a0) + 2 a3) + a4)."""
-    d4 = dexp_inv_kernel(theta4, v4, iv, planar)
-    n = v.shape[0]
-    dq = np.empty(n)
-    vn = np.empty(n)
-    for i in range(n):
+    d4: np.ndarray,
+    dq: np.ndarray,
+    v_out: np.ndarray,
+) -> None:
+    """RK4's increment ``dq`` = c (((2 d2 + v) + 2 d3) + d4) and velocity ``v_out`` = v + c (((2 a2 + a0) + 2 a3) + a4).
+
+    ``d4`` receives dexp⁻¹_Θ4 v4.
+    """
+    dexp_inv_kernel(theta4, v4, iv, planar, d4)
+    for i in range(v.shape[0]):
         x = d2[i] * 2.0
         x = x + v[i]
         x = x + d3[i] * 2.0
@@ -324,5 +343,4 @@ def rk4_final(
         y = y + a0[i]
         y = y + a3[i] * 2.0
         y = y + a4[i]
-        vn[i] = v[i] + y * c
-    return dq, vn
+        v_out[i] = v[i] + y * c

@@ -13,6 +13,8 @@ from mic_pin.sim.rotations import quaternions_xyzw
 
 __all__ = ["Recorder"]
 
+_F64 = np.dtype(float)
+
 
 class Recorder:
     """Preallocated per-tick storage (stacked over the arms; split into per-arm series at the end).
@@ -49,6 +51,7 @@ class Recorder:
         # the first tick's diagnostics side by side in one block, one row per tick: name -> (start, stop, shape)
         self._layout: dict[str, tuple[int, int, tuple[int, ...]]] | None = None
         self._block = np.zeros((n, 0))
+        self._names: tuple[str, ...] = ()
 
     def record(
         self,
@@ -93,15 +96,16 @@ class Recorder:
         layout = self._layout
         if layout is None:
             layout = self._layout = self._make_layout(diagnostics)
-        if diagnostics.keys() != layout.keys():
+            self._names = tuple(layout)
+        if tuple(diagnostics) != self._names:
             self._diagnostics_by_name(k, diagnostics)
             return
         row = self._block[k]
         for (name, val), (i0, i1, shape) in zip(items, layout.values()):
-            arr = np.asarray(val, dtype=float)
+            arr = val if (type(val) is np.ndarray and val.dtype == _F64) else np.asarray(val, dtype=float)
             if arr.shape != shape:
                 raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
-            row[i0:i1] = arr.reshape(-1)
+            row[i0:i1] = arr.ravel()
         if not math.isfinite(float(row.sum())):  # NaN or inf somewhere (or finite values whose sum overflows)
             for name, val in diagnostics.items():
                 _check_finite(name, np.asarray(val, dtype=float))

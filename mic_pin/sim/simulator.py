@@ -39,7 +39,7 @@ from mic_pin.exceptions import (
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
-from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, plant_dynamics, rk2_step, rk4_step
+from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, plant_dynamics, rk2_step, rk4_step, workspace
 from mic_pin.sim.kernels import euler_kernel
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
@@ -209,6 +209,7 @@ class Simulator:
         self._state_set = False
         self._dynamics = plant_dynamics(self.plant, self.forces.generalized_force, self.prox)
         self._rk = None if integrator == "euler" else (rk2_step if integrator == "rk2" else rk4_step)
+        self._work = workspace(self.model.nv)
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
@@ -346,10 +347,12 @@ class Simulator:
             assert held is not None
             a0 = self._dynamics(q, v, held) if tau_ext is None else self._accel(q, v, held + tau_ext)
         if self._rk is None:
-            q, v = euler_step(self.model, q, v, a0, self.dt)
+            q, v = euler_step(self.model, q, v, a0, self.dt, self._work)
         else:
             assert held is not None
-            q, v = self._rk(self.model, q, v, a0, self.dt, self._dynamics, held, self._object_v, self._planar)
+            q, v = self._rk(
+                self.model, q, v, a0, self.dt, self._dynamics, held, self._object_v, self._planar, self._work
+            )
         self.actuators.advance(cmd)
         return q, v
 
@@ -358,8 +361,9 @@ class Simulator:
         cmd = self._cmd if tau_cmd is None else as_vector(tau_cmd, self._n_tau, "tau_cmd")
         self._cmd = np.array(cmd, dtype=float)
         q, v = self._q, self._v
+        held = None if self.actuators.any_filter else self._applied_full(self._cmd)  # unfiltered: constant
         for _ in range(int(n)):
-            q, v = self._step(q, v, self._cmd)
+            q, v = self._step(q, v, self._cmd, held=held)
         self._q, self._v = q, v
         self._t += int(n) * self.dt
 
@@ -484,6 +488,7 @@ class Simulator:
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
         tol, full = self.constraint_tolerance, self._full
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
+        dq, empty, nv = self._work[0], np.empty, self.model.nv
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -527,8 +532,9 @@ class Simulator:
             q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
             if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
                 for _ in range(extra_steps):
-                    v, dq = euler_kernel(v, dynamics(q, v, held), dt)
-                    q = integrate(model, q, dq)
+                    vn = empty(nv)
+                    euler_kernel(v, dynamics(q, v, held), dt, vn, dq)
+                    q, v = integrate(model, q, dq), vn
             else:
                 for _ in range(extra_steps):
                     q, v = step(q, v, cmd, held=held)
