@@ -118,18 +118,19 @@ def bench(repeat: int, integrators: list[str]) -> None:
 
 
 class _Timed:
-    """A controller wrapper that adds up the time its ``compute`` takes."""
+    """A controller wrapper that adds up the wall and CPU time its ``compute`` takes [s]."""
 
     def __init__(self, inner: object) -> None:
-        self.inner, self.seconds = inner, 0.0
+        self.inner, self.seconds, self.cpu = inner, 0.0, 0.0
 
     def reset(self) -> None:
         self.inner.reset()  # type: ignore[attr-defined]
 
     def compute(self, m: Measurement) -> ControlOutput:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = self.inner.compute(m)  # type: ignore[attr-defined]
         self.seconds += time.perf_counter() - t0
+        self.cpu += time.process_time() - c0
         return out  # type: ignore[no-any-return]
 
 
@@ -206,19 +207,24 @@ def targets(repeat: int) -> None:
         t0, c0 = time.perf_counter(), time.process_time()
         tr = run_task(task, ctl)  # type: ignore[arg-type]
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
-        sim_wall = float(tr.result.metadata["wall_time"])
-        rows.append((total, sim_wall, ctl.seconds, cpu))
-    total, sim_wall, ctrl, cpu = (statistics.median(x) for x in zip(*rows))
+        # the plant in CPU time: the same run's Simulator.run alone (run_task's simulator and warm start)
+        sim = task.simulator(integrator="rk4")
+        ctl2 = _Timed(task.make_controller("mic"))
+        c1 = time.process_time()
+        sim.run(ctl2, task.duration, task.initial_state, warm_start=True)  # type: ignore[arg-type]
+        plant_cpu = time.process_time() - c1 - ctl2.cpu
+        rows.append((total, cpu, float(tr.result.metadata["wall_time"]), ctl.seconds, ctl2.cpu, plant_cpu))
+    total, cpu, sim_wall, ctrl, ctrl_cpu, plant_cpu = (statistics.median(x) for x in zip(*rows))
     T = task.duration
-    sim = task.simulator(integrator="rk4")
     q, v = sim.full_state(task.initial_state)
     floor = _run_floor(_floor_unit(sim, q, v), "rk4", len(tr.result.t), sim.substeps)
     print(
-        f"  run_task {total:.3f} s -> real-time factor {T / total:.2f} (target >= 5, stretch 10); median of {repeat}\n"
-        f"  split: controller {ctrl:.3f} s, plant {sim_wall - ctrl:.3f} s (its Pinocchio floor {floor:.3f} s, "
-        f"ratio {(sim_wall - ctrl) / floor:.2f}), scoring after the run {total - sim_wall:.3f} s\n"
-        f"  Simulator.run alone: real-time factor {T / sim_wall:.2f}; run_task's process CPU time {cpu:.3f} s "
-        f"(real-time factor {T / cpu:.2f} in CPU time: what a core of its own would give)",
+        f"  run_task {total:.3f} s -> real-time factor {T / total:.2f} (target >= 5, stretch 10); process CPU time "
+        f"{cpu:.3f} s -> {T / cpu:.2f} in CPU time (medians of {repeat})\n"
+        f"  wall: Simulator.run {sim_wall:.3f} s (controller {ctrl:.3f} s), scoring after the run "
+        f"{total - sim_wall:.3f} s\n"
+        f"  CPU: controller {ctrl_cpu:.3f} s, plant {plant_cpu:.3f} s; the plant's Pinocchio floor {floor:.3f} s "
+        f"(plant / floor {plant_cpu / floor:.2f})",
         flush=True,
     )
     print("Example 2, mic-pin paper example2 (15 s simulated, euler, dt 0.1 ms, control 1 kHz):", flush=True)

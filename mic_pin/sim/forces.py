@@ -46,7 +46,6 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
-    finish_force,
     object_forces,
 )
 from mic_pin.sim.model import PlantModel
@@ -243,15 +242,14 @@ class InteractionModel:
         self.compiled = bool(compiled) and all(c.iso and not c.rot for c in self.springs)
         # the kernel's inputs (see mic_pin.sim.kernels.object_forces) and its output buffer
         self._k_springs = np.array([(c.k, c.d, *c.tf) for c in self.springs], dtype=float).reshape(-1, 5)
-        self._k_ee = np.zeros((len(self.springs), 9))
+        self._k_ee = np.zeros((len(self.springs), 3))
+        self._k_jacs = np.zeros((len(self.springs), 6, plant.model.nv))
         self._k_walls = np.array(self._wallf, dtype=float).reshape(-1, 11)
         self._k_points = np.ascontiguousarray(cp)
         self._k_out = np.zeros(OUT_SPRINGS + 6 * len(self.springs) + 3 * cp.shape[0])
         self._k_fids = [c.fid for c in self.springs]
-        # per spring: a persistent view of data.oMf[fid].translation, its wrench and Jᵀ W (numpy's products)
+        # per spring: a persistent view of data.oMf[fid].translation
         self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
-        self._k_w = np.zeros((len(self.springs), 6))
-        self._k_jtw = np.zeros((len(self.springs), plant.model.nv))
         self._k_n_obj = 3 if self._planar else 6
 
     # ------------------------------------------------------------------ object state
@@ -362,21 +360,19 @@ class InteractionModel:
         return self._interaction(q, v, base, keep)
 
     def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """:meth:`_interaction` through the compiled kernels (isotropic springs without a rotational part)."""
+        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part)."""
         out, fids = self._k_out, self._k_fids
         if fids:
-            model, data, ee = self.plant.model, self.plant.data, self._k_ee
+            model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
             _computeJointJacobians(model, data, q)
-            jacs = []
             for s, fid in enumerate(fids):
                 _updateFramePlacement(model, data, fid)
-                ee[s, :3] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
-                J_e = _getFrameJacobian(model, data, fid, _LWA)
-                np.dot(J_e, v, out=ee[s, 3:])
-                jacs.append(J_e)
+                ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
+                jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
+        tau = np.empty(base.shape[0])
         flags = object_forces(
-            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_walls,
-            self._k_points, out,
+            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
+            self._k_walls, self._k_points, out, base, tau,
         )  # fmt: skip
         if keep is not None:
             keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
@@ -386,18 +382,9 @@ class InteractionModel:
             if flags & CONTACT:
                 keep.points = out[OUT_SPRINGS + 6 * len(fids) :].reshape(-1, 3).copy()
                 keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
-        if not flags & ACTS:
-            return base  # nothing acts: Jᵀ 0 adds exact zeros
-        jtw = self._k_jtw
-        for s, J_e in enumerate(jacs if fids else ()):
-            W = self._k_w[s]
-            W[:] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6]
-            if keep is not None:
-                keep.compliant[self.springs[s].arm] = W.copy()
-            np.dot(J_e.T, W, out=jtw[s])
-        tau = np.empty(base.shape[0])
-        finish_force(base, jtw, out, self._oiv, self._k_n_obj, tau)
-        return tau
+            for s, c in enumerate(self.springs):
+                keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
+        return tau if flags & ACTS else base  # nothing acts: Jᵀ 0 adds exact zeros
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

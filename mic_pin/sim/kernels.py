@@ -35,7 +35,6 @@ __all__ = [
     "OUT_TWIST",
     "dexp_inv_kernel",
     "euler_kernel",
-    "finish_force",
     "object_forces",
     "rk4_final",
     "rk_first",
@@ -65,9 +64,12 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
     h: float,
     springs: np.ndarray,
     ee: np.ndarray,
+    jacs: np.ndarray,
     walls: np.ndarray,
     points: np.ndarray,
     out: np.ndarray,
+    base: np.ndarray,
+    tau: np.ndarray,
 ) -> int:
     """The object's pose, twist, isotropic springs and wall contacts at (q, v), into ``out`` (module docstring).
 
@@ -79,13 +81,19 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
         planar: Planar object joint (q = (x, y, cos θ, sin θ), v = (v_x, v_y, ω_z) body frame) or free-flyer.
         h: Plane height [m] (planar).
         springs: (S, 5) per isotropic spring (k [N/m], d [N s/m], t) with t the grasp origin in the object frame [m].
-        ee: (S, 9) per spring the EE origin (3) [m] and its twist (v_e, ω_e) world-aligned (6) [m/s, rad/s].
+        ee: (S, 3) per spring the EE origin [m].
+        jacs: (S, 6, nv) per spring the EE frame's Jacobian, world-aligned (Pinocchio's LOCAL_WORLD_ALIGNED).
         walls: (W, 11) per wall: point (3), normal (3), reach [m], k_w, b_w, μ, ε².
         points: (K, 3) object-frame contact points [m].
         out: The output buffer.
+        base: The generalised force the interaction adds to.
+        tau: Written with ``base`` + Σ Jᵀ W when the flags have ``ACTS`` (else untouched: the sum is ``base``).
 
     Returns:
         ``ACTS | CONTACT`` flags.
+
+    The products with the Jacobians are ``np.dot``, which numba hands to BLAS as numpy does (the same kernels:
+    the same doubles as numpy's products, checked by the tests).
     """
     if planar:
         x, y, cth, sth = q[iq], q[iq + 1], q[iq + 2], q[iq + 3]
@@ -118,10 +126,11 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
     n_springs = springs.shape[0]
     for s in range(n_springs):
         k, b, t0, t1, t2 = springs[s, 0], springs[s, 1], springs[s, 2], springs[s, 3], springs[s, 4]
+        ve = np.dot(jacs[s], v)
         rx, ry, rz = ee[s, 0] - ox, ee[s, 1] - oy, ee[s, 2] - oz
-        ux = ee[s, 3] - vx - (wy * rz - wz * ry)
-        uy = ee[s, 4] - vy - (wz * rx - wx * rz)
-        uz = ee[s, 5] - vz - (wx * ry - wy * rx)
+        ux = ve[0] - vx - (wy * rz - wz * ry)
+        uy = ve[1] - vy - (wz * rx - wx * rz)
+        uz = ve[2] - vz - (wx * ry - wy * rx)
         dx = rx - (R00 * t0 + R01 * t1 + R02 * t2)
         dy = ry - (R10 * t0 + R11 * t1 + R12 * t2)
         dz = rz - (R20 * t0 + R21 * t1 + R22 * t2)
@@ -206,6 +215,7 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
         fx, fy, fz, nx, ny, nz = fx + s0, fy + s1, fz + s2, nx + c0, ny + c1, nz + c2
     if n_springs > 0 or not (fx == 0.0 and fy == 0.0 and fz == 0.0 and nx == 0.0 and ny == 0.0 and nz == 0.0):
         flags |= ACTS
+    n_obj = 3 if planar else 6
     if planar:
         out[0] = R00 * fx + R10 * fy
         out[1] = R01 * fx + R11 * fy
@@ -217,28 +227,17 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
         out[3] = R00 * nx + R10 * ny + R20 * nz
         out[4] = R01 * nx + R11 * ny + R21 * nz
         out[5] = R02 * nx + R12 * ny + R22 * nz
-    return flags
-
-
-@_jit
-def finish_force(base: np.ndarray, jtw: np.ndarray, out: np.ndarray, iv: int, n_obj: int, tau: np.ndarray) -> None:
-    """``tau`` = (base - J_0ᵀ W_0) - J_1ᵀ W_1 ... of the springs plus the object's share ``out[:n_obj]``.
-
-    Args:
-        base: The generalised force the interaction adds to.
-        jtw: (S, nv) per spring J_eᵀ W (numpy's product; the arm's share of the spring's reaction is its negative).
-        out: :func:`object_forces`'s output buffer.
-        iv: First velocity index of the object joint.
-        n_obj: Its velocity size.
-        tau: The result (written).
-    """
-    for j in range(tau.shape[0]):
-        tau[j] = base[j]
-    for s in range(jtw.shape[0]):
+    if flags & ACTS:  # (base - J_0ᵀ W_0) - J_1ᵀ W_1 ..., then the object joint's share
         for j in range(tau.shape[0]):
-            tau[j] = tau[j] - jtw[s, j]
-    for k in range(n_obj):
-        tau[iv + k] += out[k]
+            tau[j] = base[j]
+        for s in range(n_springs):
+            o = OUT_SPRINGS + 6 * s
+            jtw = np.dot(jacs[s].T, out[o : o + 6].copy())
+            for j in range(tau.shape[0]):
+                tau[j] = tau[j] - jtw[j]
+        for k in range(n_obj):
+            tau[iv + k] += out[k]
+    return flags
 
 
 @_jit
