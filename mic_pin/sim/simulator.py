@@ -14,6 +14,7 @@ are the constraint forces under the torque applied just before the tick); the co
 
 The pieces: :mod:`mic_pin.sim.forces` (springs and contacts), :mod:`mic_pin.sim.integrators` (euler, rk2, rk4),
 :mod:`mic_pin.sim.measurement` (wrist wrenches, sensors), :mod:`mic_pin.sim.recorder` (the recorded series),
+:mod:`mic_pin.sim.kernels` (the compiled arithmetic of the forces and the integrators),
 :mod:`mic_pin.sim.state` (the plant state); this module is the run loop.
 """
 
