@@ -20,6 +20,8 @@ from mic_pin.sim.integrators import (
     rk4_step,
     rk4_step_reference,
 )
+from mic_pin.sim.measurement import MeasurementModel
+from mic_pin.sim.sensors import Sensors
 from tests.sim_helpers import planar_closed_chain
 
 
@@ -139,3 +141,22 @@ def test_compiled_integrator_steps_equal_the_reference_bit_for_bit(name: str) ->
             qa, va = fast(model, q, v, a0, sim.dt, dynamics, held, ov, planar)
             qb, vb = ref(model, q, v, a0, sim.dt, accel, forces.generalized_force, held, ov, planar)
             assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), fast.__name__
+
+
+@pytest.mark.parametrize("name", [n for n in SCENES if "rigid" in n or "pivot" in n])
+def test_compiled_wrist_wrenches_equal_the_reference_bit_for_bit(name: str) -> None:
+    """The constraints' wrist wrenches and residuals: the kernel's doubles are the reference's."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    fast = MeasurementModel(sim.plant, scene, Sensors())
+    ref = MeasurementModel(sim.plant, scene, Sensors(), compiled=False)
+    cm, cd = sim.plant.constraint_models, sim.plant.constraint_datas
+    for q, v in _random_states(sim, state, 50, seed=4):
+        frc = sim.forces.evaluate(q, v)
+        pin.constraintDynamics(sim.model, sim.data, q, v, frc.tau, cm, cd, sim.prox)
+        wa: dict[int, np.ndarray] = {}
+        wb: dict[int, np.ndarray] = {}
+        assert fast.constraint_wrenches(frc.R, wa) == ref.constraint_wrenches(frc.R, wb)
+        assert wa.keys() == wb.keys() and len(wa) == len(cm)
+        for arm in wa:
+            assert wa[arm].tobytes() == wb[arm].tobytes()

@@ -33,6 +33,7 @@ __all__ = [
     "OUT_POSE",
     "OUT_SPRINGS",
     "OUT_TWIST",
+    "constraint_wrenches",
     "dexp_inv_kernel",
     "euler_kernel",
     "object_forces",
@@ -343,3 +344,74 @@ def rk4_final(
         y = y + a3[i] * 2.0
         y = y + a4[i]
         v_out[i] = v[i] + y * c
+
+
+@_jit
+def constraint_wrenches(
+    lam: np.ndarray,
+    R_o: tuple[float, ...],
+    grasp_rot: np.ndarray,
+    rotated: np.ndarray,
+    six_d: np.ndarray,
+    rows: np.ndarray,
+    err: np.ndarray,
+    out: np.ndarray,
+) -> tuple[float, float]:
+    """The constraints' wrenches on the object, world-aligned at the EE origin, and the largest grasp residual.
+
+    :meth:`mic_pin.sim.measurement.MeasurementModel.constraint_wrenches` (its reference, ``compiled=False``).
+
+    Args:
+        lam: Pinocchio's ``data.lambda_c``.
+        R_o: The object rotation, row-major.
+        grasp_rot: (C, 9) per constraint its grasp rotation in the object frame, row-major.
+        rotated: (C,) whether that rotation is not the identity (else R_o is the grasp frame's rotation).
+        six_d: (C,) 6-D (rigid) constraint, else 3-D (pivot).
+        rows: (C,) its first row in ``lam``.
+        err: (C, 6) per constraint Pinocchio's ``contact_placement_error``.
+        out: (C, 6) the wrenches (f, n) [N, N m] (written).
+
+    Returns:
+        The largest position [m] and rotation [rad] residual.
+    """
+    pos = rot = 0.0
+    for c in range(rows.shape[0]):
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = R_o
+        if rotated[c]:  # R_o G (mic_pin.sim.rotations.compose)
+            b00, b01, b02 = grasp_rot[c, 0], grasp_rot[c, 1], grasp_rot[c, 2]
+            b10, b11, b12 = grasp_rot[c, 3], grasp_rot[c, 4], grasp_rot[c, 5]
+            b20, b21, b22 = grasp_rot[c, 6], grasp_rot[c, 7], grasp_rot[c, 8]
+            R00 = a00 * b00 + a01 * b10 + a02 * b20
+            R01 = a00 * b01 + a01 * b11 + a02 * b21
+            R02 = a00 * b02 + a01 * b12 + a02 * b22
+            R10 = a10 * b00 + a11 * b10 + a12 * b20
+            R11 = a10 * b01 + a11 * b11 + a12 * b21
+            R12 = a10 * b02 + a11 * b12 + a12 * b22
+            R20 = a20 * b00 + a21 * b10 + a22 * b20
+            R21 = a20 * b01 + a21 * b11 + a22 * b21
+            R22 = a20 * b02 + a21 * b12 + a22 * b22
+        else:
+            R00, R01, R02, R10, R11, R12, R20, R21, R22 = a00, a01, a02, a10, a11, a12, a20, a21, a22
+        row = rows[c]
+        l0, l1, l2 = lam[row], lam[row + 1], lam[row + 2]
+        f0 = R00 * l0 + R01 * l1 + R02 * l2
+        f1 = R10 * l0 + R11 * l1 + R12 * l2
+        f2 = R20 * l0 + R21 * l1 + R22 * l2
+        e0, e1, e2, e3, e4, e5 = err[c, 0], err[c, 1], err[c, 2], err[c, 3], err[c, 4], err[c, 5]
+        dx = R00 * e0 + R01 * e1 + R02 * e2
+        dy = R10 * e0 + R11 * e1 + R12 * e2
+        dz = R20 * e0 + R21 * e1 + R22 * e2
+        x = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if x > pos:  # Python's max(pos, x)
+            pos = x
+        n0, n1, n2 = dy * f2 - dz * f1, dz * f0 - dx * f2, dx * f1 - dy * f0
+        if six_d[c]:
+            l3, l4, l5 = lam[row + 3], lam[row + 4], lam[row + 5]
+            n0 += R00 * l3 + R01 * l4 + R02 * l5
+            n1 += R10 * l3 + R11 * l4 + R12 * l5
+            n2 += R20 * l3 + R21 * l4 + R22 * l5
+            y = math.sqrt(e3 * e3 + e4 * e4 + e5 * e5)
+            if y > rot:
+                rot = y
+        out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4], out[c, 5] = f0, f1, f2, n0, n1, n2
+    return pos, rot

@@ -17,6 +17,7 @@ import pinocchio as pin
 
 from mic_pin.core.control import Measurement
 from mic_pin.sim.forces import Interaction
+from mic_pin.sim.kernels import constraint_wrenches
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, compose
 from mic_pin.sim.scene import Scene
@@ -32,9 +33,11 @@ class MeasurementModel:
         plant: The combined model (``data.lambda_c`` and the constraint datas are read after each dynamics call).
         scene: The scene (the grasp placements).
         sensors: The sensor models (noise).
+        compiled: The wrist wrenches through the compiled kernel
+            (:func:`mic_pin.sim.kernels.constraint_wrenches`); False: the Python reference (the same numbers).
     """
 
-    def __init__(self, plant: PlantModel, scene: Scene, sensors: Sensors) -> None:
+    def __init__(self, plant: PlantModel, scene: Scene, sensors: Sensors, compiled: bool = True) -> None:
         self.plant = plant
         self.sensors = sensors
         self._noisy = sensors.noise.active
@@ -48,6 +51,16 @@ class MeasurementModel:
             R = scene.grasps[arm].placement.rotation
             G = None if np.array_equal(R, np.eye(3)) else tuple(float(x) for x in R.reshape(-1))
             self._cinfo.append((arm, row, G, cm.type == pin.ContactType.CONTACT_6D, cd))
+        self.compiled = bool(compiled)
+        info = self._cinfo
+        self._k_grot = np.array([g if g is not None else (0.0,) * 9 for _, _, g, _, _ in info]).reshape(-1, 9)
+        self._k_rotated = np.array([g is not None for _, _, g, _, _ in info], dtype=bool)
+        self._k_six = np.array([six for _, _, _, six, _ in info], dtype=bool)
+        self._k_rows = np.array([row for _, row, _, _, _ in info], dtype=np.int64)
+        self._k_err = np.zeros((len(info), 6))
+        self._k_out = np.zeros((len(info), 6))
+        self._k_arms = [arm for arm, _, _, _, _ in info]
+        self._k_datas = [cd for _, _, _, _, cd in info]
 
     def constraint_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out`` (per arm).
@@ -58,6 +71,20 @@ class MeasurementModel:
         the EE origin, which differs from the grasp origin by the constraint residual only (Pinocchio's
         ``contact_placement_error``, whose linear part is R_gᵀ (p_grasp - p_EE) to first order).
         """
+        if not self.compiled:
+            return self._reference_wrenches(R_o, out)
+        err, wr = self._k_err, self._k_out
+        for c, cd in enumerate(self._k_datas):
+            err[c] = cd.contact_placement_error.vector
+        pos, rot = constraint_wrenches(
+            self.plant.data.lambda_c, R_o, self._k_grot, self._k_rotated, self._k_six, self._k_rows, err, wr
+        )
+        for c, arm in enumerate(self._k_arms):
+            out[arm] = wr[c].copy()
+        return pos, rot
+
+    def _reference_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
+        """:meth:`constraint_wrenches` in Python (the kernel's reference)."""
         lam = self.plant.data.lambda_c.tolist()
         pos = rot = 0.0
         for arm, row, G, is6, cd in self._cinfo:  # 3-vector algebra inline: this runs at every control tick
