@@ -48,6 +48,7 @@ from mic_pin.sim.kernels import (
     OUT_TWIST,
     object_forces,
 )
+from mic_pin.sim.limits import JointTorques
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, Vec3
 from mic_pin.sim.scene import Scene, Wall, points_in_world
@@ -163,7 +164,8 @@ class Interaction:
     """External generalised forces at one state and what produced them.
 
     Attributes:
-        tau: The generalised force Σ Jᵀ W of springs and contacts (combined model's nv).
+        tau: The generalised force Σ Jᵀ W of springs and contacts, plus the joint-limit and friction torques
+            (:mod:`mic_pin.sim.limits`) (combined model's nv).
         compliant: Per compliant arm, the spring's wrench on the object at the EE origin, world-aligned (6,).
         points: (K, 3) contact forces on the object [N] ((0, 3) when no wall acts).
         contact: (6,) total contact wrench on the object at the CoM, world-aligned.
@@ -203,6 +205,8 @@ class InteractionModel:
     Args:
         plant: The combined model (its ``data`` is used for the EE kinematics of compliant grasps).
         scene: The scene (grasps, walls, contact points, plane height).
+        joints: The arms' joint-limit and friction torques (:mod:`mic_pin.sim.limits`), added to every
+            generalised force; None: none.
         compiled: Use the compiled kernel where it applies (every scene whose springs are isotropic without a
             rotational part); False: the Python reference everywhere (the same numbers, slower).
 
@@ -214,8 +218,11 @@ class InteractionModel:
         compiled: Whether the compiled kernel is in use.
     """
 
-    def __init__(self, plant: PlantModel, scene: Scene, compiled: bool = True) -> None:
+    def __init__(
+        self, plant: PlantModel, scene: Scene, joints: JointTorques | None = None, compiled: bool = True
+    ) -> None:
         self.plant = plant
+        self._joints = joints if joints is not None and joints.active else None
         self.springs = [Spring.of(g, plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"]
         self.contact_points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
         self.walls: list[Wall] = list(scene.walls)
@@ -323,12 +330,13 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
-        return self._force(q, v, base, None)
+        j = self._joints
+        return self._force(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
         keep = _Collected()
-        base = self._zero
+        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
         tau = self._force(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
@@ -351,9 +359,9 @@ class InteractionModel:
     def _force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W at (q, v) (``base`` itself when nothing acts; never modified in place).
 
-        The one place every generalised force of the plant is formed (the ticks' :meth:`evaluate` and every
-        integrator stage's :meth:`generalized_force`): a further state-dependent generalised force (e.g. per-joint
-        terms) is added here.
+        The springs and contacts of the ticks' :meth:`evaluate` and of every integrator stage's
+        :meth:`generalized_force` (both add the joints' torques of :mod:`mic_pin.sim.limits` to ``base`` first):
+        the compiled kernel, or the Python reference.
         """
         if self.compiled:
             return self._compiled_force(q, v, base, keep)
