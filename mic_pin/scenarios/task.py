@@ -28,19 +28,28 @@ from mic_pin.core.events import EventSummary, summarise_events, warn_events
 from mic_pin.core.payload import Payload
 from mic_pin.core.trajectory import Trajectory
 from mic_pin.exceptions import InvalidInputError, SimulationError
-from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce
-from mic_pin.scenarios.metrics import TaskMetrics, TaskSeries, evaluate_run, task_series
+from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce, reach_events
+from mic_pin.scenarios.metrics import (
+    ChatterThresholds,
+    TaskMetrics,
+    TaskSeries,
+    evaluate_run,
+    task_series,
+    warm_start_event,
+)
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
 
 if TYPE_CHECKING:
     from controllers import ImpedanceGains
     from mic_pin.core.estimation import ContactForceEstimator
+    from mic_pin.mujoco import MujocoSimulator
     from mic_pin.sim import Integrator, Scene, SimResult, Simulator, State, Wall
 
 __all__ = [
     "CONTROLLER_KINDS",
     "DEFAULT_CONTROL_PERIOD",
+    "PLANTS",
     "RUN_WARNING_KINDS",
     "ControllerKind",
     "CooperativeTask",
@@ -54,7 +63,7 @@ ControllerKind = Literal["mic", "oic", "impedance"]
 CONTROLLER_KINDS: tuple[str, ...] = ("mic", "oic", "impedance")
 #: run_task's control period when none is given [s], whatever the physics step.
 DEFAULT_CONTROL_PERIOD: Final[float] = 1e-3
-#: The event kinds run_task emits as RunWarning (contact losses and unconverged warm starts are only summarised).
+#: The event kinds run_task emits as RunWarning (contact losses, part of every wall push, are only summarised).
 RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
     "torque_saturation",
     "joint_limit",
@@ -62,7 +71,10 @@ RUN_WARNING_KINDS: Final[tuple[str, ...]] = (
     "qp_fallback",
     "unreachable_reference",
     "measurement_rejected",
+    "warm_start_not_converged",
 )
+#: The plants :func:`run_task` can simulate on: mic-pin's own (Pinocchio) and MuJoCo's (``mic-pin[mujoco]``).
+PLANTS: tuple[str, ...] = ("pinocchio", "mujoco")
 
 
 def default_gains() -> ImpedanceGains:
@@ -176,7 +188,8 @@ class CooperativeTask:
                 truth (> 0); per-arm impedance has no object model and ignores it.
             arm_mass_scale: Same for every link of every arm (:meth:`mic_pin.core.arm.Arm.with_mass_scale`).
             estimator: Contact-force estimator (name or instance, see :func:`mic_pin.core.estimation.make_estimator`)
-                for MIC / OIC; default: MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2).
+                for MIC / OIC; default (None): MIC ``"velocity_difference"`` (A.3), OIC ``"commanded"`` (A.2), each
+                low-passed with :data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CONSTANT`.
             **kwargs: Passed to the controller's constructor (e.g. ``internal_force``, ``weights``).
 
         Each arm controls the task rows its grasp passes (:func:`mic_pin.core.arm.grasp_task`): the full EE frame
@@ -213,10 +226,8 @@ class CooperativeTask:
         model = Payload(mass=true.mass * s_obj, inertia=true.inertia * s_obj, shape=true.shape, name=true.name)
         common: dict[str, Any] = {"posture": posture, "gravity": self.scene.gravity, **kwargs}
         if kind == "mic":
-            return MIC(
-                arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "velocity_difference", **common
-            )
-        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator or "commanded", **common)
+            return MIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
+        return OIC(arms, model, grasps, self.trajectory, self.gains, estimator=estimator, **common)
 
     def simulator(
         self, dt: float = 1e-3, control_period: float | None = None, integrator: Integrator = "rk4", **kwargs: Any
@@ -323,6 +334,8 @@ def run_task(
     rest_speed: float = 5e-3,
     simulator_options: dict[str, Any] | None = None,
     warn: bool = True,
+    plant: str = "pinocchio",
+    chatter: ChatterThresholds | None = None,
     **controller_kwargs: Any,
 ) -> TaskRun:
     """Simulate ``task`` under ``controller`` and score the run.
@@ -348,10 +361,19 @@ def run_task(
         label: Name of the run (default: the kind, with the mass factor when not 1).
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
-        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``).
+        simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``), or
+            :class:`mic_pin.mujoco.MujocoSimulator` ones with ``plant="mujoco"``.
+        plant: ``"pinocchio"`` (mic-pin's plant, :class:`mic_pin.sim.Simulator`) or ``"mujoco"``
+            (:class:`mic_pin.mujoco.MujocoSimulator`: the same scene, timing and series on MuJoCo; needs the
+            ``mujoco`` extra).
         warn: Emit one :class:`~mic_pin.exceptions.RunWarning` per event kind of :data:`RUN_WARNING_KINDS` that
             occurred (every kind is in ``TaskRun.events`` either way).
+        chatter: The chatter tests' limits (default :class:`~mic_pin.scenarios.metrics.ChatterThresholds`).
         **controller_kwargs: Passed to :meth:`CooperativeTask.make_controller`.
+
+    Warns:
+        RunWarning: the warm start did not converge (``metrics.warm_start_converged`` False), unless the plant
+            recorded that as an event of the run (whose warnings are the plant's).
 
     Raises:
         InvalidInputError: unknown kind or bad arguments; a ``dt`` that does not divide the default control period
@@ -365,7 +387,16 @@ def run_task(
         ctl, kind = controller, getattr(controller, "name", None)
         name = label or type(controller).__name__
     control_period = _control_period(dt, control_period)
-    sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
+    if plant not in PLANTS:
+        raise InvalidInputError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}", name="plant", value=plant)
+    if plant == "mujoco":
+        from mic_pin.mujoco import MujocoSimulator
+
+        sim: Simulator | MujocoSimulator = MujocoSimulator(
+            task.scene, dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {})
+        )
+    else:
+        sim = task.simulator(dt=dt, control_period=control_period, integrator=integrator, **(simulator_options or {}))
     run_for = task.duration if duration is None else as_positive(duration, "duration")
     start = time.perf_counter()
     err: str | None = None
@@ -389,7 +420,13 @@ def run_task(
         steady_window=steady_window,
         rest_speed=rest_speed,
         wall_time=wall,
+        chatter=chatter,
     )
+    ws = warm_start_event(result)  # the plant's event, or one read from the warm start's record
+    if ws is not None and ws not in result.events:
+        result.events.append(ws)
+    result.events.extend(reach_events(task.scene, task.trajectory, result.t))
+    result.events.sort(key=lambda e: e.time)
     events = summarise_events(result.events)
     if warn:
         warn_events([e for e in result.events if e.kind in RUN_WARNING_KINDS], stacklevel=2)
