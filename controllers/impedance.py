@@ -18,10 +18,13 @@ sag by k_p^-1 w_i.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from controllers import fast_path
 from controllers.base import (
     ImpedanceGains,
     PostureTask,
@@ -31,11 +34,13 @@ from controllers.base import (
     task_torque,
     trajectory_check,
 )
+from controllers.object_level import checked_reference
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
-from mic_pin.core.measurement_check import MeasurementChecker
-from mic_pin.core.payload import ObjectTask
+from mic_pin.core.grasp_matrix import ObjectFrameMaps
+from mic_pin.core.measurement_check import CheckedMeasurement, MeasurementChecker
+from mic_pin.core.payload import ObjectSnapshot, ObjectTask
 from mic_pin.core.trajectory import Trajectory, rigid_transport
 from mic_pin.exceptions import InvalidInputError
 
@@ -56,12 +61,19 @@ class PerArmImpedance:
         posture: Null-space posture task(s).
         max_time_step: Largest accepted step between successive measurement times [s] (the clock rule of
             :mod:`mic_pin.core.measurement_check`).
+        jit: Use the compiled tick where it applies (see Backends).
 
     Raises:
         NotPositiveDefiniteError: gains violate (32).
         InvalidInputError: inconsistent arms and grasps.
 
     Diagnostics: ``ee_error{i}``, ``ee_error_dot{i}``.
+
+    Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0``, every arm
+    on a ``full`` task and posture tasks on vector-space arms, the law after the Pinocchio calls runs in one numba
+    kernel (:mod:`controllers.impedance_kernel`); otherwise the Python path, the reference. :attr:`backend`
+    (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why. Both paths check the measurement by
+    the same checker before anything else, and commit its time only when the tick succeeds.
     """
 
     name = "impedance"
@@ -77,6 +89,7 @@ class PerArmImpedance:
         use_wrist_force: bool = True,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
         max_time_step: float = 1.0,
+        jit: bool = True,
     ) -> None:
         if not isinstance(gains, ImpedanceGains):
             raise InvalidInputError("gains must be an ImpedanceGains", name="gains", value=gains)
@@ -88,6 +101,48 @@ class PerArmImpedance:
         self.checker = MeasurementChecker(
             [a.nq for a in self.arms], [a.nv for a in self.arms], max_time_step=max_time_step
         )
+        self.jit = bool(jit)
+        #: the compiled tick's buffer layout (None on the Python path)
+        self.kernel_layout: Any = None
+        self._kernel_fn: Any = None
+        self._x = self._x_main = np.empty(0)
+        self._diag_slices: list[tuple[str, slice]] = []
+        self.backend = "python"
+        self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
+        if self.backend_reason is None:
+            self._build_kernel(gains)
+
+    def _build_kernel(self, gains: ImpedanceGains) -> None:
+        """Set up the compiled tick (:mod:`controllers.impedance_kernel`) when importable and supported."""
+        reason = fast_path.posture_support(self.slots)
+        if reason is None:
+            try:
+                from controllers import impedance_kernel, mic_layout
+            except ImportError as e:  # numba missing or broken: the Python path is complete on its own
+                reason = f"numba unavailable ({e})"
+        self.backend_reason = reason
+        if reason is not None:
+            return
+        n = self.n
+        law = fast_path.law_constants(self.slots, gains.matrices())
+        nothing = ObjectSnapshot(0.0, np.zeros((3, 3)), np.zeros(6))  # no object model (unused by the kernel)
+        no_grasp_map = ObjectFrameMaps(
+            np.zeros((n, 3)),
+            np.tile(np.eye(3), (n, 1, 1)),
+            np.zeros((0, 6 * n)),
+            np.zeros((6 * n, 6)),
+            None,
+            np.zeros((6 * n, 6 * n)),
+        )
+        lay = mic_layout.KernelLayout.build(law, nothing, no_grasp_map, 0, False)
+        self.kernel_layout = lay
+        self._kernel_fn = impedance_kernel.impedance_tick
+        self._x = np.zeros(lay.inputs.size)
+        self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
+        out = lay.output
+        for i in range(n):
+            self._diag_slices += [(f"ee_error{i}", out[f"ee_error{i}"]), (f"ee_error_dot{i}", out[f"ee_error_dot{i}"])]
+        self.backend = "numba"
 
     def reset(self) -> None:
         """Forget the last accepted time (the law itself is stateless)."""
@@ -104,6 +159,11 @@ class PerArmImpedance:
             ControllerError: a non-finite torque or diagnostic.
         """
         cm = self.checker.check(measurement)
+        if self.kernel_layout is not None:
+            compiled = self._compiled_tick(cm)
+            if compiled is not None:
+                self.checker.accept(cm.t)
+                return compiled
         ref = self.trajectory.sample(cm.t)
         taus = []
         diag: dict[str, np.ndarray] = {}
@@ -123,3 +183,17 @@ class PerArmImpedance:
         out = checked_output("PerArmImpedance", cm, ref, taus, diag)
         self.checker.accept(cm.t)
         return out
+
+    def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
+        """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path."""
+        fast_path.pack_inputs(self.slots, cm, self._x_main)
+        ref = checked_reference(self.trajectory.sample(cm.t))
+        lay = self.kernel_layout
+        out, status = self._kernel_fn(*ref, self._x, self.use_wrist_force, lay.cf, lay.ci)
+        if status > 0:
+            return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
+        taus = [out[sl] for sl in lay.tau_slices]
+        diag = {name: out[sl] for name, sl in self._diag_slices}
+        if status < 0 or not math.isfinite(out.dot(lay.zeros)):
+            checked_output("PerArmImpedance", cm, ref, taus, diag)  # raises ControllerError naming the cause
+        return ControlOutput(tau=taus, diagnostics=diag)

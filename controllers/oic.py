@@ -19,14 +19,16 @@ commanded one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import ImpedanceGains, PostureTask, task_torque
-from controllers.object_level import ObjectLevelController
+from controllers import fast_path
+from controllers.base import ImpedanceGains, MinimumNormSolver, PostureTask, task_torque
+from controllers.object_level import ObjectLevelController, checked_reference
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
@@ -42,9 +44,17 @@ class OIC(ObjectLevelController):
     """Object Impedance Control: object-level impedance by feedforward, no EE feedback.
 
     Arguments as :class:`controllers.object_level.ObjectLevelController`; ``estimator`` defaults to ``"commanded"``.
+    ``jit``: use the compiled tick where it applies (see Backends).
 
     Diagnostics: ``e``, ``e_dot``, ``xdd_cmd``, ``F_c_hat``, ``ee_acc_cmd{i}``, and (``diagnostics=True``)
     ``F_e_req``, ``internal_force``.
+
+    Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0`` and a layout
+    MIC's compiled tick covers (:func:`controllers.mic_layout.kernel_support`), with the minimum-norm distribution and
+    no F_int input, the law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.oic_kernel`);
+    otherwise the Python path, the reference. :attr:`backend` (``"numba"`` or ``"python"``) and
+    :attr:`backend_reason` say which and why. Both paths check the measurement by the same checker and make the tick
+    a transaction (a rejected tick changes no state).
     """
 
     name = "oic"
@@ -59,6 +69,7 @@ class OIC(ObjectLevelController):
         *,
         estimator: str | ContactForceEstimator | None = None,
         posture: PostureTask | Sequence[PostureTask | None] | None = None,
+        jit: bool = True,
         **kwargs: Any,
     ) -> None:
         super().__init__(
@@ -71,9 +82,128 @@ class OIC(ObjectLevelController):
             posture=posture,
             **kwargs,
         )
+        self.jit = bool(jit)
+        #: the compiled tick's buffer layout (None on the Python path)
+        self.kernel_layout: Any = None
+        self._kernel_fn: Any = None
+        self._kernel_for: tuple[Any, Any] = (None, None)
+        self._M6 = np.zeros((6, 6))  # the object state the compiled tick evaluates in place (as MIC's)
+        self._M6[:3, :3] = self.object_model.snapshot().mass * np.eye(3)
+        self._F6 = np.zeros(6)
+        self._Iw = np.zeros((3, 3))
+        self._x = self._x_main = np.empty(0)
+        self._diag_slices: list[tuple[str, slice]] = []
+        self.backend = "python"
+        self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
+        if self.jit:
+            self._build_kernel()
+
+    # ------------------------------------------------------------------------------------------ backend selection
+    def _build_kernel(self) -> None:
+        """Set up the compiled tick (:mod:`controllers.oic_kernel`) when enabled, importable and supported."""
+        self.kernel_layout = None
+        self.backend = "python"
+        self._kernel_for = (self.estimator, self.internal_force_solver)
+        self.backend_reason = fast_path.disabled_reason(self.jit)
+        if self.backend_reason is not None:
+            return
+        try:
+            from controllers import mic_layout, oic_kernel
+        except ImportError as e:  # numba missing or broken: the Python path is complete on its own
+            self.backend_reason = f"numba unavailable ({e})"
+            return
+        frame = self.grasp_map.object_frame
+        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
+        if reason is None and (type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given):
+            reason = "an internal-force solver other than the minimum-norm one, or an F_int input"
+        self.backend_reason = reason
+        if reason is not None:
+            return
+        law = fast_path.law_constants(self.slots, (self._Minv, self._Kd, self._Kp))
+        lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, False)
+        self.kernel_layout = lay
+        self._kernel_fn = oic_kernel.oic_tick
+        self._x = np.zeros(lay.inputs.size)
+        self._x_main = self._x[: lay.inputs["FILTER"].start]
+        out = lay.output
+        diag = [(k, out[k]) for k in ("e", "e_dot", "xdd_cmd", "F_c_hat")]
+        diag += [(f"ee_acc_cmd{i}", out[f"ee_error_dot{i}"]) for i in range(self.n)]
+        if self.diagnostics:
+            diag += [(k, out[k]) for k in ("F_e_req", "internal_force")]
+        self._diag_slices = diag
+        self.backend = "numba"
+
+    def defers_finite_check(self) -> bool:
+        """True on the compiled path, which checks the finiteness of the measured values from its output.
+
+        (Every measured value reaches a torque or an always-recorded diagnostic, as in MIC's compiled tick.)
+        """
+        return self.kernel_layout is not None
+
+    def compute(self, measurement: Measurement) -> ControlOutput:
+        """Joint torques for this tick, a transaction (:meth:`ObjectLevelController.compute`).
+
+        Raises:
+            InvalidInputError: the measurement breaks its contract (:mod:`mic_pin.core.measurement_check`); nothing
+                changed.
+            ControllerError: the output would not be finite; nothing changed.
+            SingularityError: Euler coordinates at a singular attitude, or a rank-deficient grasp.
+        """
+        if self.jit and (
+            self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
+        ):
+            self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
+        return super().compute(measurement)
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
+        if self.kernel_layout is not None:
+            out = self._compiled_tick(cm)
+            if out is not None:
+                return out
+        if not cm.finite:
+            self.checker.finite(cm)
+        return self._python_tick(cm, measurement)
+
+    def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
+        """This tick by :func:`controllers.oic_kernel.oic_tick`; None when it must be redone on the Python path."""
+        H_obj = cm.H
+        tw = cm.object_twist
+        obj = self.object_model
+        obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
+        fast_path.pack_inputs(self.slots, cm, self._x_main)
+        lay = self.kernel_layout
+        flt = self._x[lay.inputs["FILTER"]]
+        ref = checked_reference(self.trajectory.sample(cm.t))
+        est = self.estimator
+        gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
+        prev = est.filtered if gain is not None else None
+        if prev is None:
+            flt[0] = 0.0
+        else:
+            flt[0], flt[1] = 1.0, gain
+            flt[2:] = prev
+        xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
+        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
+            xdd_hat = np.asarray(xdd_hat, dtype=float)
+        out, status = self._kernel_fn(
+            *ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci
+        )
+        if status > 0:
+            return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
+        taus = [out[sl] for sl in lay.tau_slices]
+        diag = {name: out[sl] for name, sl in self._diag_slices}
+        if status < 0 or not math.isfinite(out.dot(lay.zeros)):
+            if not cm.finite:
+                self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
+            self.finite_output(cm, ref, taus, diag)  # raises ControllerError naming the cause
+        est.observe_command(out[lay.xdd_cmd_slice])
+        if est.filter_time_constant > 0.0:
+            est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
+        return ControlOutput(tau=taus, diagnostics=diag)
+
+    def _python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """The tick on the Python path (the reference)."""
         tk = self.object_level(cm, measurement)
         obj = self.object_model
         acc_obj = obj.acceleration_to_twist_dot(tk.xdd_cmd)  # (a_G, alpha), world

@@ -1,0 +1,86 @@
+"""What the compiled OIC and per-arm impedance ticks share on the Python side: the switch, the constants, the input.
+
+:class:`controllers.oic.OIC` and :class:`controllers.impedance.PerArmImpedance` select their compiled tick
+(:mod:`controllers.oic_kernel`, :mod:`controllers.impedance_kernel`) as :class:`controllers.mic.MIC` does: with
+``jit=True`` (default), ``MIC_PIN_JIT`` not ``0`` and numba importable, on the layouts the kernel covers; otherwise
+the Python path (the reference), with the reason in ``backend_reason``. Both kernels run on MIC's buffer layout
+(:class:`controllers.mic_layout.KernelLayout`), whose law constants :func:`law_constants` packs from the arm slots.
+
+Importing this module does not import numba (:func:`law_constants` does, on first call).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from controllers.base import ArmSlot
+from mic_pin.core.measurement_check import CheckedMeasurement
+
+__all__ = ["disabled_reason", "law_constants", "pack_inputs", "posture_support"]
+
+
+def disabled_reason(jit: bool) -> str | None:
+    """Why the compiled tick is off before any layout check (``"jit=False"``, ``"MIC_PIN_JIT=0"``), else None."""
+    if not jit:
+        return "jit=False"
+    if os.environ.get("MIC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        return "MIC_PIN_JIT=0"
+    return None
+
+
+def posture_support(slots: Sequence[ArmSlot]) -> str | None:
+    """None when every arm's task and posture fit the compiled tick (``full`` tasks, vector-space postures)."""
+    if not all(s.full for s in slots):
+        return "not every arm on a 'full' task"
+    for i, s in enumerate(slots):
+        if s.redundant and s.posture is not None and not s.vector_space:
+            return f"arm {i}'s posture task on a configuration space that is not a vector space"
+    return None
+
+
+def law_constants(
+    slots: Sequence[ArmSlot], gains: tuple[np.ndarray, np.ndarray, np.ndarray], rigid_image: bool = False
+) -> Any:
+    """A :class:`controllers.mic_layout.MICConstants` for these arms (EE offsets, postures, damping) and gains.
+
+    Args:
+        slots: The controller's arm slots (every arm on a ``full`` task).
+        gains: (M_des^-1, M_des^-1 k_d, M_des^-1 k_p), each (6, 6).
+        rigid_image: MIC's contact-term flag (off for OIC and per-arm impedance).
+    """
+    from controllers.mic_layout import ArmConstants, MICConstants
+
+    arms = []
+    for s in slots:
+        a = s.arm
+        post = s.posture if s.redundant else None
+        posture = None
+        if post is not None:
+            posture = (
+                np.asarray(post.q0, dtype=float).reshape(a.nq),
+                np.broadcast_to(np.asarray(post.kp, dtype=float), (a.nv,)),
+                np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
+            )
+        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture))
+    Minv, Kd, Kp = gains
+    off_t = np.array([s.offset.translation for s in slots])
+    off_R = np.array([s.offset.rotation for s in slots])
+    return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms))
+
+
+def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarray) -> None:
+    """Update every arm at the checked measurement and pack the kernel's input (the wrenches, the kinematics).
+
+    ``out`` is the input's part before its ``FILTER`` slot (:attr:`controllers.mic_layout.KernelLayout.inputs`).
+    """
+    parts = list(cm.wrist_wrenches)
+    for s, q, v in zip(slots, cm.q, cm.v):
+        arm = s.arm
+        arm.update(q, v, check_finite=False)  # checked
+        He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
+        parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
+    np.concatenate(parts, out=out)

@@ -1,0 +1,88 @@
+"""The compiled per-arm impedance tick: the law of :class:`controllers.impedance.PerArmImpedance`, in numba.
+
+:meth:`PerArmImpedance.compute <controllers.impedance.PerArmImpedance.compute>` takes this path when every arm is
+on a ``full`` task (and a posture task, if any, on a vector-space arm). It runs on MIC's buffer layout
+(:class:`controllers.mic_layout.KernelLayout`: per-arm offsets, gains, the arms' kinematics in one flat input ``x``)
+and compiles in MIC's compiled EE phase (:mod:`controllers.mic_kernel`), with each arm's own contact term in place
+of the object's:
+
+1. the reference terms common to every arm ([w]x, [al]x + [w]x^2 of the object reference);
+2. per arm, its EE reference (25), its errors (p_des - p, log3(R_des R^T)), (twist_des - J v) and its command
+
+   .. math:: \\ddot x_i = \\ddot x_{des,i} + M_d^{-1}(k_d \\dot e_i + k_p e_i - w_i)
+
+   (MIC's EE command with :math:`M_{des}^{-1} \\hat F_c` replaced by :math:`-M_d^{-1} w_i`, no rigid image);
+3. its torque :math:`J^T(\\Lambda \\ddot x_i + \\tilde C + w_i) + N(C + \\tau_0)` (MIC's arm torque, with the wrist
+   wrench w_i, or zero without ``use_wrist_force``, as Q_f).
+
+``tests/test_fast_controllers.py`` checks it against the Python path (the reference) tick by tick and in closed
+loop. The kernel is cached on disk while :data:`SOURCES_SHA256` matches the MIC files it compiles in
+(:mod:`controllers.derived_kernels`). Importing this module imports numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.derived_kernels import derived_kernel
+from controllers.mic_kernel import CF, WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms
+
+__all__ = ["SOURCES_SHA256", "impedance_tick"]
+
+#: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
+SOURCES_SHA256 = {
+    "mic_kernel.py": "b764184053f66159e60461efed45aa2cca94c3ac636e77bde8870481401b1eb5",
+    "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
+}
+
+_kernel = derived_kernel(SOURCES_SHA256)
+
+
+@_kernel
+def impedance_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    x: np.ndarray,
+    use_wrist_force: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """One per-arm impedance tick (see the module doc).
+
+    Args (world-aligned, linear then angular): the object reference (p [m], R, twist, acceleration); the per-tick
+    input ``x`` (MIC's layout: the wrist wrenches [N, N m] at the EE origins, each arm's
+    :class:`~mic_pin.core.arm.ArmKinematics` fields); whether to use the wrist wrenches; the packed constants and
+    integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off).
+
+    Returns:
+        ``(out, status)``: the flat output (MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and 0, or
+        ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque
+        is not finite.
+    """
+    out = np.zeros(ci[Ix.SIZE_OUT])  # (its F_c_hat slot stays 0: no common contact term)
+    w = np.empty(ci[Ix.SIZE_W])
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
+    _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
+    oDv, oMi, oQ = WF.DV, CF.MINV, ci[Ix.O_Q]
+    status = 0
+    for i in range(ci[Ix.N]):
+        oW = _arm(ci, i, ArmIx.X_W)
+        for a in range(6):
+            wa = x[oW + a] if use_wrist_force else 0.0
+            out[oQ + 6 * i + a] = wa
+        for a in range(6):  # - M_d^-1 w_i in the EE command's contact slot
+            s = 0.0
+            for b in range(6):
+                s += cf[oMi + 6 * a + b] * out[oQ + 6 * i + b]
+            w[oDv + a] = -s
+        _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
+        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        if s > 0:
+            return out, 1 + i
+        if s < 0 and status == 0:
+            status = -(1 + i)
+    return out, status

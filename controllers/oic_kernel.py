@@ -1,0 +1,115 @@
+"""The compiled OIC tick: the law of :class:`controllers.oic.OIC` after the Pinocchio calls, in numba.
+
+:meth:`OIC.compute <controllers.oic.OIC.compute>` takes this path when the layout allows it (the layouts of MIC's
+compiled tick, :func:`controllers.mic_layout.kernel_support`, with the minimum-norm distribution (20) and no F_int
+input). It runs on MIC's buffer layout (:class:`controllers.mic_layout.KernelLayout`, built from OIC's gains and
+offsets) and compiles in MIC's own compiled phases (:mod:`controllers.mic_kernel`):
+
+1. the object level up to the required object wrench (the object model, the error, the measured wrenches' total
+   at the CoM, :math:`\\hat F_c` (A.5) with its low-pass step, the command (A.2)) and its distribution by G# (20)
+   into Q_f, the world-aligned wrenches at the grasp points;
+2. each EE's commanded acceleration, the rigid-body image of the object's at the EE origin, from the *measured*
+   object angular velocity :math:`\\omega`:
+
+   .. math:: a_i = a_{cmd} + (\\alpha_{cmd} \\times + [\\omega]_\\times^2)\\, r_i, \\qquad \\alpha_i = \\alpha_{cmd},
+
+   written into the output slot MIC's layout names ``ee_error_dot{i}`` (OIC's ``ee_acc_cmd{i}``);
+3. each arm's torque :math:`J^T(\\Lambda a_i + \\tilde C + Q_f^{(i)}) + N(C + \\tau_0)` (MIC's arm torque, the
+   law of :func:`controllers.base.task_torque`) and, with diagnostics, F_e,req and the internal force.
+
+``tests/test_fast_controllers.py`` checks it against OIC's Python path (the reference) tick by tick and in closed
+loop. The kernel is cached on disk while :data:`SOURCES_SHA256` matches the MIC files it compiles in
+(:mod:`controllers.derived_kernels`). Importing this module imports numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.derived_kernels import derived_kernel
+from controllers.mic_kernel import (
+    WF,
+    ArmIx,
+    Ix,
+    _arm,
+    _arm_torque,
+    _diagnostics,
+    _grasp_phase,
+    _object_phase,
+    _rigid_image,
+    _skew_into,
+)
+
+__all__ = ["SOURCES_SHA256", "oic_tick"]
+
+#: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
+SOURCES_SHA256 = {
+    "mic_kernel.py": "b764184053f66159e60461efed45aa2cca94c3ac636e77bde8870481401b1eb5",
+    "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
+}
+
+_kernel = derived_kernel(SOURCES_SHA256)
+
+
+@_kernel
+def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover
+    """Step 2's common term Ka = [alpha_cmd]x + [omega]x^2 (scratch ``KA``, with [omega]x in ``KW``)."""
+    ox, oKw, oKa = ci[Ix.O_X], WF.KW, WF.KA
+    _skew_into(tw_obj[3], tw_obj[4], tw_obj[5], w, oKw)
+    _skew_into(out[ox + 3], out[ox + 4], out[ox + 5], w, oKa)
+    for a in range(3):
+        for b in range(3):
+            w[oKa + 3 * a + b] += (
+                w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
+            )
+
+
+@_kernel
+def oic_tick(  # pragma: no cover - compiled
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    xdd_hat: np.ndarray,
+    x: np.ndarray,
+    M6: np.ndarray,
+    F6: np.ndarray,
+    Iw: np.ndarray,
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """One OIC tick (see the module doc); the arguments are those of :func:`controllers.mic_kernel.mic_tick`.
+
+    Returns:
+        ``(out, status)``: the flat output (MIC's layout, each arm's EE command in its ``ee_error_dot{i}`` slot) and
+        0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
+        torque is not finite.
+    """
+    out = np.zeros(ci[Ix.SIZE_OUT])
+    w = np.empty(ci[Ix.SIZE_W])
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
+    _grasp_phase(H_obj, cf, ci, out, w)
+    _ee_accelerations(tw_obj, ci, out, w)
+    ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
+    status = 0
+    for i in range(ci[Ix.N]):
+        for a in range(6):
+            w[oXa + a] = out[ox + a]
+        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
+        oXi = _arm(ci, i, ArmIx.X)
+        for a in range(6):
+            out[oXi + a] = w[oXa + a]
+        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        if s > 0:
+            return out, 1 + i
+        if s < 0 and status == 0:
+            status = -(1 + i)
+    if diagnostics:
+        _diagnostics(H_obj, x, cf, ci, out, w)
+    return out, status
