@@ -18,9 +18,13 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ArmSlot
+from controllers.object_level import checked_reference
 from mic_pin.core.measurement_check import CheckedMeasurement
+from mic_pin.core.trajectory import Reference
 
-__all__ = ["disabled_reason", "law_constants", "pack_inputs", "posture_support"]
+__all__ = ["disabled_reason", "kernel_reference", "law_constants", "pack_inputs", "posture_support"]
+
+_F64 = np.dtype(np.float64)
 
 
 def disabled_reason(jit: bool) -> str | None:
@@ -84,3 +88,18 @@ def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarra
         He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
         parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
     np.concatenate(parts, out=out)
+
+
+def kernel_reference(ref: Reference) -> Reference:
+    """A trajectory sample as C-contiguous float64 arrays of the exact shapes (what the compiled ticks are typed for).
+
+    ``ref`` itself when it is one already (a transposed rotation, say, is copied: a Fortran-ordered or integer array
+    would make numba compile another specialization of the tick).
+
+    Raises:
+        ShapeError: a field of the wrong size (:func:`controllers.object_level.checked_reference`).
+    """
+    ref = checked_reference(ref)
+    if all(x.dtype == _F64 and x.flags.c_contiguous for x in ref):
+        return ref
+    return Reference(*(np.ascontiguousarray(x, dtype=float) for x in ref))

@@ -34,7 +34,6 @@ from controllers.base import (
     task_torque,
     trajectory_check,
 )
-from controllers.object_level import checked_reference
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
@@ -187,7 +186,7 @@ class PerArmImpedance:
     def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
         """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path."""
         fast_path.pack_inputs(self.slots, cm, self._x_main)
-        ref = checked_reference(self.trajectory.sample(cm.t))
+        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         lay = self.kernel_layout
         out, status = self._kernel_fn(*ref, self._x, self.use_wrist_force, lay.cf, lay.ci)
         if status > 0:

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from controllers import fast_path
 from controllers.base import ImpedanceGains, MinimumNormSolver, PostureTask, task_torque
-from controllers.object_level import ObjectLevelController, checked_reference
+from controllers.object_level import ObjectLevelController
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
@@ -174,7 +174,7 @@ class OIC(ObjectLevelController):
         fast_path.pack_inputs(self.slots, cm, self._x_main)
         lay = self.kernel_layout
         flt = self._x[lay.inputs["FILTER"]]
-        ref = checked_reference(self.trajectory.sample(cm.t))
+        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
         gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
         prev = est.filtered if gain is not None else None

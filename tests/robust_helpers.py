@@ -1,5 +1,6 @@
 """Shared set-up of the robustness tests (test_measurement, test_fuzz_controllers): two Pandas holding a box, every
-controller (MIC on both paths, with two estimators and the two-phase compiled tick, OIC, per-arm impedance), a
+controller (MIC on both paths, with two estimators and the two-phase compiled tick, OIC and per-arm impedance
+on both paths), a
 drifting sequence of valid measurements and a catalogue of malformed ones."""
 
 from __future__ import annotations
@@ -89,10 +90,14 @@ class World:
         traj = Spiky(self.base_trajectory)
         arms = [Arm(r, task="full", damping=1e-6) for r in self.robots]
         post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots]
-        if kind == "impedance":
-            return PerArmImpedance(arms, self.grasps, traj, GAINS, posture=post)
-        if kind == "oic":
-            return OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post)
+        if kind in ("impedance", "impedance_python", "oic", "oic_python"):
+            jit = not kind.endswith("_python")
+            if kind.startswith("impedance"):
+                fixed: Any = PerArmImpedance(arms, self.grasps, traj, GAINS, posture=post, jit=jit)
+            else:
+                fixed = OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post, jit=jit)
+            assert (fixed.backend == "numba") == jit, fixed.backend_reason
+            return fixed
         path, _, est = kind.partition(":")
         kw: dict[str, Any] = {"estimator": est or "velocity_difference", "posture": post}
         if path == "mic_two_phase":
@@ -112,7 +117,9 @@ KINDS = (
     "mic_python:pose_difference",
     "mic_two_phase",
     "oic",
+    "oic_python",
     "impedance",
+    "impedance_python",
 )
 
 

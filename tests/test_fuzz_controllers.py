@@ -6,7 +6,7 @@ layout; the object pose; the time stamp; every wrench scaled up to 1e300) and fe
 controller and to a twin that never sees it. Properties:
 
 - the tick returns finite torques and diagnostics, or raises a ``mic_pin.exceptions`` error (never another one);
-- the compiled and the Python MIC accept or reject alike (the same exception class);
+- the compiled and the Python paths (MIC, OIC, per-arm impedance) accept or reject alike (the same exception class);
 - a rejected tick changes nothing: the next valid tick equals the twin's bit for bit;
 - the clock rule: a time stamp that is not finite, not after the last accepted one or more than ``max_time_step``
   after it raises TimeStampError; a layout change (strided views, lists, tuples) changes nothing at all.
@@ -33,8 +33,23 @@ from tests.robust_helpers import DT, T0, World, run, same, strided
 
 LONG = os.environ.get("MIC_PIN_FUZZ", "").strip().lower() == "long"
 EXAMPLES = 20_000 if LONG else int(os.environ.get("MIC_PIN_FUZZ_EXAMPLES", "120"))
-KINDS = ("mic_numba", "mic_python", "mic_numba:commanded", "mic_python:commanded", "mic_two_phase", "oic", "impedance")
-PAIRS = (("mic_numba", "mic_python"), ("mic_numba:commanded", "mic_python:commanded"))
+KINDS = (
+    "mic_numba",
+    "mic_python",
+    "mic_numba:commanded",
+    "mic_python:commanded",
+    "mic_two_phase",
+    "oic",
+    "oic_python",
+    "impedance",
+    "impedance_python",
+)
+PAIRS = (
+    ("mic_numba", "mic_python"),
+    ("mic_numba:commanded", "mic_python:commanded"),
+    ("oic", "oic_python"),
+    ("impedance", "impedance_python"),
+)
 MAX_STEP = 1.0  # the controllers' default max_time_step [s]
 
 settings.register_profile(
