@@ -23,6 +23,11 @@ subprocesses: cold (an empty ``MIC_PIN_CACHE_DIR``) then warm (the same director
 the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two cold processes at once sharing one directory
 (sweep workers) and a warm one after them. ``--compile-only`` skips the tick table.
 
+``--controllers`` adds every controller kind through the public API (``two_panda_wall_task``, each built by
+``CooperativeTask.make_controller`` with its defaults): MIC, OIC and per-arm impedance, each on its compiled path
+and its Python path (``jit=False``), beside the same raw Pinocchio calls, in one interleaved run (tick medians,
+ratios tick/raw with their range over rounds, beside the target). ``--controllers-only`` skips the rest.
+
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
 """
@@ -37,6 +42,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -243,6 +249,8 @@ def main() -> None:
     ap.add_argument("--plot", type=str, default=None, help="also write a figure of the first layout to this PNG path")
     ap.add_argument("--compile", action="store_true", help="also time the first tick, cold and warm cache")
     ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
+    ap.add_argument("--controllers", action="store_true", help="also time MIC, OIC and per-arm impedance (public API)")
+    ap.add_argument("--controllers-only", action="store_true", help="only time MIC, OIC and per-arm impedance")
     ap.add_argument(
         "--friction",
         action="store_true",
@@ -251,6 +259,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.compile_only:
         time_compile()
+        return
+    if args.controllers_only:
+        time_controllers(args.rounds, args.block)
         return
     ns = list(range(1, args.max_arms + 1)) if args.max_arms else [int(k) for k in args.arms.split(",")]
     B = args.block
@@ -265,6 +276,8 @@ def main() -> None:
         if args.plot and i == 0:
             plot(ns, np.median(res, axis=0), np.median(ratio, axis=0), args.plot)
             print(f"wrote {args.plot}")
+    if args.controllers:
+        time_controllers(args.rounds, args.block)
     if args.friction:
         time_friction(max(args.rounds // 5, 2))
     if args.compile:
@@ -321,6 +334,60 @@ def time_compile(ns: tuple[int, ...] = (1, 2, 4, 8)) -> None:
         + ", ".join(f"{w:.2f} s wall / {c:.2f} s CPU" for w, c in both)
         + f"; then a warm one (n = 8): {after[0]:.2f} s wall / {after[1]:.2f} s CPU"
     )
+
+
+#: the controller kinds timed by ``--controllers`` (CooperativeTask.make_controller's kinds)
+CONTROLLER_KINDS = ("mic", "oic", "impedance")
+
+
+def time_controllers(rounds: int, B: int) -> None:
+    """Every controller kind through the public API on the two-Panda wall task, compiled and Python paths, beside
+    the raw Pinocchio calls, in interleaved rounds; prints medians [us] and ratios beside the target."""
+    from mic_pin.scenarios import two_panda_wall_task
+
+    task = two_panda_wall_task()
+    st = task.initial_state
+    rng = np.random.default_rng(0)
+    meas = Measurement(
+        t=0.0,
+        q=[np.array(q, dtype=float) for q in st.q],
+        v=[0.1 * rng.normal(size=len(v)) for v in st.v],
+        object_pose=st.object_pose,
+        object_twist=0.05 * rng.normal(size=6),
+        wrist_wrenches=[rng.normal(size=6) for _ in st.q],
+    )
+    ctls: dict[tuple[str, bool], Any] = {}
+    for kind in CONTROLLER_KINDS:
+        for jit in (True, False):
+            ctl: Any = task.make_controller(kind, jit=jit)
+            if jit and ctl.backend != "numba":
+                raise SystemExit(f"{kind} is not on its compiled path: {ctl.backend_reason}")
+            ctls[(kind, jit)] = ctl
+            time_tick(ctl, meas, 200 if jit else 50)  # warm-up (compiles or loads the kernels)
+    robots = list(task.scene.robots)
+    names = [f"{k} {'compiled' if j else 'python'}" for k, j in ctls]
+    res = np.empty((rounds, len(ctls) + 1))
+    gc.disable()
+    for r in range(rounds):
+        for c, ((_, jit), ctl) in enumerate(ctls.items()):
+            res[r, c] = float(np.median(time_tick(ctl, meas, B if jit else max(B // 4, 20))))
+        res[r, -1] = float(np.median(time_raw(robots, meas, B)))
+    gc.enable()
+    med = np.median(res, axis=0)
+    raw = med[-1]
+    print(
+        f"every controller, two Pandas (two_panda_wall_task, make_controller defaults) [us]: median over {rounds} "
+        f"interleaved rounds of {B}-call block medians; raw Pinocchio calls {raw:.1f} us "
+        f"(rounds {res[:, -1].min():.1f}-{res[:, -1].max():.1f})"
+    )
+    print(f"{'controller':<22} {'tick':>8} {'tick/raw':>9} {'rounds':>12} {'target':>7}")
+    for c, name in enumerate(names):
+        ratio = res[:, c] / res[:, -1]
+        target = f"<={RATIO_TARGET}" if name.endswith("compiled") else ""
+        print(
+            f"{name:<22} {med[c]:>8.1f} {np.median(ratio):>9.2f} {f'{ratio.min():.2f}-{ratio.max():.2f}':>12} "
+            f"{target:>7}"
+        )
 
 
 class _Timed:

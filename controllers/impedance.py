@@ -157,12 +157,17 @@ class PerArmImpedance:
             InvalidInputError: the measurement breaks its contract (shapes, types, finiteness, the clock).
             ControllerError: a non-finite torque or diagnostic.
         """
-        cm = self.checker.check(measurement)
-        if self.kernel_layout is not None:
+        fast = self.kernel_layout is not None
+        # the compiled tick defers the finiteness check to its output when every measured value reaches it (the
+        # wrist wrenches do only when used; the object state, unused, is checked beside the output)
+        cm = self.checker.check(measurement, finite=not (fast and self.use_wrist_force))
+        if fast:
             compiled = self._compiled_tick(cm)
             if compiled is not None:
                 self.checker.accept(cm.t)
                 return compiled
+        if not cm.finite:
+            self.checker.finite(cm)
         ref = self.trajectory.sample(cm.t)
         taus = []
         diag: dict[str, np.ndarray] = {}
@@ -193,6 +198,10 @@ class PerArmImpedance:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
         taus = [out[sl] for sl in lay.tau_slices]
         diag = {name: out[sl] for name, sl in self._diag_slices}
-        if status < 0 or not math.isfinite(out.dot(lay.zeros)):
+        H, tw = cm.H, cm.object_twist
+        unused = sum(H.ravel().tolist()) + sum(tw.tolist())  # the object state: not in the output
+        if status < 0 or not math.isfinite(out.dot(lay.zeros) + 0.0 * unused):
+            if not cm.finite:
+                self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
             checked_output("PerArmImpedance", cm, ref, taus, diag)  # raises ControllerError naming the cause
         return ControlOutput(tau=taus, diagnostics=diag)
