@@ -16,13 +16,22 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from controllers.base import ArmSlot
 from controllers.object_level import checked_reference
+from mic_pin.core.control import Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.trajectory import Reference
 
-__all__ = ["disabled_reason", "kernel_reference", "law_constants", "pack_inputs", "posture_support"]
+__all__ = [
+    "disabled_reason",
+    "kernel_reference",
+    "law_constants",
+    "pack_inputs",
+    "posture_support",
+    "synthetic_measurement",
+]
 
 _F64 = np.dtype(np.float64)
 
@@ -103,3 +112,15 @@ def kernel_reference(ref: Reference) -> Reference:
     if all(x.dtype == _F64 and x.flags.c_contiguous for x in ref):
         return ref
     return Reference(*(np.ascontiguousarray(x, dtype=float) for x in ref))
+
+
+def synthetic_measurement(slots: Sequence[ArmSlot], reference: Reference) -> Measurement:
+    """A warm-up measurement at t = 0: every arm at its ``q0`` at rest, the object at ``reference``, no wrench."""
+    return Measurement(
+        t=0.0,
+        q=[np.array(s.arm.robot.q0, dtype=float) for s in slots],
+        v=[np.zeros(s.arm.nv) for s in slots],
+        object_pose=pin.SE3(np.asarray(reference.rotation, dtype=float), np.asarray(reference.position, dtype=float)),
+        object_twist=np.zeros(6),
+        wrist_wrenches=[np.zeros(6) for _ in slots],
+    )

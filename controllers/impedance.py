@@ -19,6 +19,7 @@ sag by k_p^-1 w_i.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -142,6 +143,21 @@ class PerArmImpedance:
         for i in range(n):
             self._diag_slices += [(f"ee_error{i}", out[f"ee_error{i}"]), (f"ee_error_dot{i}", out[f"ee_error_dot{i}"])]
         self.backend = "numba"
+
+    def warm_up(self) -> float:
+        """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not.
+
+        One tick on :func:`controllers.fast_path.synthetic_measurement`, then :meth:`reset`.
+
+        Returns:
+            The time it took [s] (0.0 on the Python path, which has nothing to compile).
+        """
+        if self.kernel_layout is None:
+            return 0.0
+        t0 = time.perf_counter()
+        self.compute(fast_path.synthetic_measurement(self.slots, self.trajectory.sample(0.0)))
+        self.reset()
+        return time.perf_counter() - t0
 
     def reset(self) -> None:
         """Forget the last accepted time (the law itself is stateless)."""

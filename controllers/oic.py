@@ -20,6 +20,7 @@ commanded one.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -132,6 +133,21 @@ class OIC(ObjectLevelController):
             diag += [(k, out[k]) for k in ("F_e_req", "internal_force")]
         self._diag_slices = diag
         self.backend = "numba"
+
+    def warm_up(self) -> float:
+        """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not.
+
+        One tick on :func:`controllers.fast_path.synthetic_measurement`, then :meth:`reset`.
+
+        Returns:
+            The time it took [s] (0.0 on the Python path, which has nothing to compile).
+        """
+        if self.kernel_layout is None:
+            return 0.0
+        t0 = time.perf_counter()
+        self.compute(fast_path.synthetic_measurement(self.slots, self.trajectory.sample(0.0)))
+        self.reset()
+        return time.perf_counter() - t0
 
     def defers_finite_check(self) -> bool:
         """True on the compiled path, which checks the finiteness of the measured values from its output.

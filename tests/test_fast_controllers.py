@@ -349,3 +349,14 @@ def test_one_compiled_specialization_whatever_the_reference_layout_and_n(kind: s
         worst = _worst(fast.compute(sc.meas(0)), ref.compute(sc.meas(0)))
         assert max(worst.values()) <= RTOL
     assert len(fn.signatures) == 1
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_warm_up_compiles_and_leaves_no_state(kind: str) -> None:
+    """warm_up runs one compiled tick and resets: the next tick equals a fresh twin's; 0.0 on the Python path."""
+    sc = Scenario(["panda", "panda"], seed=51)
+    a, b = sc.controller(kind, True), sc.controller(kind, True)
+    assert a.warm_up() > 0.0
+    assert sc.controller(kind, False).warm_up() == 0.0
+    x, y = a.compute(sc.meas(0)), b.compute(sc.meas(0))
+    assert all(np.array_equal(p, q) for p, q in zip(x.tau, y.tau))
