@@ -320,7 +320,8 @@ def test_recorded_source_hashes_match_the_mic_kernel_files() -> None:
     now = current_hashes()
     assert oic_kernel.SOURCES_SHA256 == now, f"update controllers/oic_kernel.py's SOURCES_SHA256 to {now}"
     assert impedance_kernel.SOURCES_SHA256 == now, f"update controllers/impedance_kernel.py's SOURCES_SHA256 to {now}"
-    assert oic_kernel.oic_tick._cache.__class__.__name__ != "NullCache"  # cached on disk
+    if hasattr(oic_kernel.oic_tick, "_cache"):  # (not under NUMBA_DISABLE_JIT=1)
+        assert type(oic_kernel.oic_tick._cache).__name__ != "NullCache"  # cached on disk
 
 
 class _Transposed:
