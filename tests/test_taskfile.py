@@ -84,7 +84,7 @@ def test_overrides_by_dotted_key() -> None:
         ({"simulation.integrator": "rk45"}, r"simulation\.integrator.*euler, rk2, rk4"),
         ({"walls.0.colour": "red"}, r"walls\.0\.colour: unknown key \(valid: point, normal"),
         ({"robots.0.name": "no_such_robot"}, r"robots\.0\.name: cannot load the robot"),
-        ({"reference.kind": "spline"}, r"reference\.kind.*wall_push, point_to_point, hold"),
+        ({"reference.kind": "spline"}, r"reference\.kind.*wall_push, point_to_point, exponential, hold"),
         ({"gains.k_p": [1.0, 2.0]}, r"gains\.k_p: must be 6 finite numbers"),
     ],
 )

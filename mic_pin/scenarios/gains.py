@@ -84,8 +84,9 @@ class GainCheck:
     Attributes:
         condition_32: Every row has m_des > 0, k_d > 0 and k_p > 0 (the paper's (32), sufficient for stability
             of the free object impedance).
-        rigid_image: The linear and angular blocks (rows 0-2 and 3-5 of a 6-row impedance) have the same ratios
-            M_des^-1 k_d and M_des^-1 k_p, to ``rtol`` (always True for other sizes).
+        rigid_image: The linear and angular blocks (rows 0-2 and 3-5 of a 6-row impedance; x, y and theta_z of a
+            3-row planar one) have the same ratios M_des^-1 k_d and M_des^-1 k_p, to ``rtol`` (always True for
+            other sizes).
         damping_ratio: zeta per row.
         natural_frequency: omega per row [rad/s].
         problems: One sentence per broken condition (empty when all hold).
@@ -104,10 +105,11 @@ class GainCheck:
 
 
 def _ratio_problem(name: str, r: np.ndarray, rtol: float) -> str | None:
-    """A sentence when the 6-row ratio ``r`` is not one value per block (linear rows 0-2, angular 3-5)."""
-    if r.shape[0] != 6:
+    """A sentence when the ratio ``r`` is not one value on every row (6 rows, or 3 planar rows x, y, theta_z)."""
+    if r.shape[0] not in (3, 6):
         return None
-    lin, ang = r[:3], r[3:]
+    split = 3 if r.shape[0] == 6 else 2
+    lin, ang = r[:split], r[split:]
     ref = float(lin[0])
     if np.allclose(r, ref, rtol=rtol, atol=0.0):
         return None

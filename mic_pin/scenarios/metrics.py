@@ -31,6 +31,7 @@ from mic_pin.core.trajectory import ee_reference
 from mic_pin.core.wrenches import shift_wrench
 
 if TYPE_CHECKING:
+    from mic_pin.core.payload import ObjectTask
     from mic_pin.core.robots import Robot
     from mic_pin.scenarios.task import CooperativeTask
     from mic_pin.sim import SimResult
@@ -148,7 +149,8 @@ def task_series(task: CooperativeTask, result: SimResult) -> TaskSeries:
     wall = task.wall
     cf = np.asarray(result["contact_force"], dtype=float)
     fn = cf[:, :3] @ wall.normal if wall is not None else np.linalg.norm(cf[:, :3], axis=1)
-    f_int, n_int = internal_force_series(task.scene.grasps, result, ee_pos)
+    planar = task.gains.dim == 3  # a planar task (CooperativeTask): the grasp map's planar rows
+    f_int, n_int = internal_force_series(task.scene.grasps, result, ee_pos, task="planar" if planar else "full")
     return TaskSeries(
         t=t,
         object_error=e_obj,
@@ -175,7 +177,7 @@ def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]
 
 
 def internal_force_series(
-    grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray]
+    grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray], task: ObjectTask = "full"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Norms of the force and moment rows of (1 - G#G) F_e for the measured wrist wrenches, per tick.
 
@@ -186,13 +188,14 @@ def internal_force_series(
         grasps: The grasps (true placements).
         result: The recorded run (``t``, ``object_position``, ``object_quaternion``, ``wrist_wrench{i}``).
         ee_pos: Per arm, its EE origin [m] at every tick (:func:`ee_positions`).
+        task: The object task of the grasp map (``"planar"``: x, y, theta_z rows).
 
     Returns:
         (internal force [N], internal moment [N m]), each (T,).
     """
     t = np.asarray(result["t"])
     T = t.shape[0]
-    gmap = GraspMap(list(grasps), task="full")
+    gmap = GraspMap(list(grasps), task=task)
     pos = np.asarray(result["object_position"], dtype=float)
     quat = np.asarray(result["object_quaternion"], dtype=float)
     wr = [np.asarray(result[f"wrist_wrench{i}"], dtype=float) for i in range(len(grasps))]

@@ -74,7 +74,9 @@ class CooperativeTask:
         scene: The plant (arms, object, grasps, walls, gravity, actuators).
         initial_state: A state on the grasp constraints (e.g. from :func:`mic_pin.sim.solve_grasp_configuration`).
         trajectory: The object reference (CoM frame), ``sample(t) -> Reference``.
-        gains: The impedance (M_des, k_d, k_p) on the 6 object rows; each EE uses the same (MIC, per-arm).
+        gains: The impedance (M_des, k_d, k_p) on the 6 object rows; each EE uses the same (MIC, per-arm). In a
+            planar scene (``scene.planar``) 3 rows (x, y, theta_z) instead: the controllers run the planar object
+            task and each arm its planar grasp rows (:func:`mic_pin.core.arm.grasp_task` with ``planar=True``).
         duration: Default run length [s].
         posture_kp: Null-space posture stiffness [N m/rad] towards the initial configuration (redundant arms).
         posture_kd: Its damping [N m s/rad].
@@ -101,9 +103,10 @@ class CooperativeTask:
             raise InvalidInputError(
                 "CooperativeTask.trajectory must have sample(t) -> Reference", name="trajectory", value=self.trajectory
             )
-        if self.gains.dim != 6:
+        if self.gains.dim != 6 and not (self.gains.dim == 3 and self.scene.planar):
             raise InvalidInputError(
-                f"CooperativeTask.gains must have 6 rows (full object task), got {self.gains.dim}",
+                "CooperativeTask.gains must have 6 rows (full object task), or 3 (x, y, theta_z) in a planar scene, "
+                f"got {self.gains.dim} (planar scene: {self.scene.planar})",
                 name="gains",
                 value=self.gains.dim,
             )
@@ -167,7 +170,8 @@ class CooperativeTask:
         s_arm = as_positive(arm_mass_scale, "arm_mass_scale")
         # each arm's task rows from its grasp: a pivot passes forces only (position rows); ArmTaskError when an
         # arm has fewer joints than its rows
-        tasks = grasp_tasks(self.scene.robots, self.scene.grasps)
+        planar = self.gains.dim == 3
+        tasks = grasp_tasks(self.scene.robots, self.scene.grasps, planar=planar)
         arms = [Arm(r, task=t) for r, t in zip(self.scene.robots, tasks)]
         if s_arm != 1.0:
             arms = [a.with_mass_scale(s_arm) for a in arms]
@@ -176,6 +180,8 @@ class CooperativeTask:
             for q in self.initial_state.q
         ]
         grasps = list(self.scene.grasps)
+        if planar:
+            kwargs.setdefault("task", "planar")
         if kind == "impedance":
             return PerArmImpedance(arms, grasps, self.trajectory, self.gains, posture=posture, **kwargs)
         true = self.scene.payload
@@ -210,7 +216,8 @@ class CooperativeTask:
         if wall is None or self.wall_depth is None:
             return None
         n_hat = wall.normal
-        kp = float(n_hat @ self.gains.k_p[:3, :3] @ n_hat)
+        rows = 2 if self.gains.dim == 3 else 3  # the linear rows: x, y in a planar task
+        kp = float(n_hat[:rows] @ self.gains.k_p[:rows, :rows] @ n_hat[:rows])
         if kind == "impedance":
             kp *= self.n_arms
         K = self._leading_points()

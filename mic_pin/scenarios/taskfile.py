@@ -74,6 +74,7 @@ SHIPPED_TASKS: dict[str, str] = {
     "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
     "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
     "two_panda_compliant_wall": "two_panda_wall, arm 1 holding the box through a compliant wrist (translational)",
+    "example2": "the paper's Example 2: two planar 2R arms, a pivot and an RCC, into a wall (= mic-pin paper example2)",
 }
 
 _TOP: tuple[str, ...] = ("name", "description", "payload", "robots", "grasps", "walls", "scene", "reference")
@@ -149,10 +150,12 @@ class TaskSpec:
 
 
 def _robots(top: TableReader, base_dir: Path | None) -> list[Any]:
-    from mic_pin.core.robots import load_robot
+    from mic_pin.core.robots import ROBOTS, load_robot
+    from mic_pin.exceptions import EndEffectorFrameError
 
     out = []
-    for i, r in enumerate(top.items("robots", ("name", "urdf", "prefix", "ee_frame", "with_geometry", "base"))):
+    allowed = ("name", "urdf", "prefix", "ee_frame", "with_geometry", "base", "grasp")
+    for i, r in enumerate(top.items("robots", allowed)):
         if r.has("name") == r.has("urdf"):
             raise r.error("name", "give exactly one of name (registry) or urdf (path)")
         target: str | Path = r.text("name") if r.has("name") else Path(r.text("urdf"))
@@ -169,28 +172,74 @@ def _robots(top: TableReader, base_dir: Path | None) -> list[Any]:
                     with_geometry=r.flag("with_geometry", False),
                 )
             )
+        except EndEffectorFrameError as e:
+            raise r.error("ee_frame", f"required for a robot loaded by URDF path: {e}") from e
         except MicPinError as e:
-            raise r.error("name" if r.has("name") else "urdf", f"cannot load the robot: {e}") from e
+            valid = ", ".join(ROBOTS) if r.has("name") else "an existing .urdf file"
+            raise r.error("name" if r.has("name") else "urdf", f"cannot load the robot: {e}", valid=valid) from e
     return out
 
 
-def _grasps(top: TableReader) -> list[Any]:
-    from mic_pin.core.grasp import GRASP_KINDS, Grasp
+_GRASP_KEYS = ("kind", "position", "rotation", "stiffness", "damping", "free_length")
+_FACE_KEYS = ("face", "offset", "standoff", "side_axis", "toward")
+
+
+def _grasp_readers(top: TableReader) -> list[tuple[int, TableReader]]:
+    """(arm, reader) of every grasp: the ``[[grasps]]`` entries and each robot's ``grasp`` table."""
+    items: list[tuple[int, TableReader]] = []
+    robots = top.table.get("robots") or []
+    for i, r in enumerate(robots):
+        if isinstance(r, Mapping) and "grasp" in r:
+            items.append((i, TableReader(top.source, r["grasp"], f"robots.{i}.grasp", _GRASP_KEYS + _FACE_KEYS)))
+    listed = top.items("grasps", ("arm", *_GRASP_KEYS, *_FACE_KEYS), required=not items)
+    for g in listed:
+        arm = g.integer("arm")
+        if not 0 <= arm < len(robots):
+            raise g.error("arm", f"no robot {arm}", valid=f"0..{len(robots) - 1}")
+        if any(a == arm for a, _ in items):
+            raise g.error("arm", f"robot {arm} already has a grasp (robots.{arm}.grasp): give one of the two")
+        items.append((arm, g))
+    return items
+
+
+def _grasps(top: TableReader, robots: list[Any], payload: Any) -> list[Any]:
+    from mic_pin.core.grasp import FACES, GRASP_KINDS, Grasp, face_grasp
 
     out = []
-    allowed = ("arm", "kind", "position", "rotation", "stiffness", "damping", "free_length")
-    for g in top.items("grasps", allowed):
+    for arm, g in _grasp_readers(top):
         kind = g.text("kind", "rigid", choices=tuple(GRASP_KINDS))
-        extra: dict[str, Any] = {}
-        for k in ("stiffness", "damping", "free_length"):
-            if g.has(k):
-                extra[k] = g.vector(k)
-        placement = pin.SE3(rotation(g, "rotation"), g.vector("position", 3, default=[0.0, 0.0, 0.0]))
+        extra: dict[str, Any] = {k: g.vector(k) for k in ("stiffness", "damping", "free_length") if g.has(k)}
         try:
-            out.append(Grasp(arm=g.integer("arm"), placement=placement, kind=kind, **extra))  # type: ignore[arg-type]
+            if g.has("face"):
+                for k in ("position", "rotation"):
+                    if g.has(k):
+                        raise g.error(k, "the face gives the placement", valid="face or position/rotation, not both")
+                face = g.text("face", choices=tuple(FACES))
+                opts: dict[str, Any] = {k: g.vector(k, 3) for k in ("side_axis", "toward") if g.has(k)}
+                out.append(
+                    face_grasp(
+                        arm,
+                        payload,
+                        face,
+                        approach_axis=robots[arm].approach_axis,
+                        offset=g.vector("offset", 2, default=[0.0, 0.0]),
+                        standoff=g.number("standoff", 0.0),
+                        kind=kind,  # type: ignore[arg-type]
+                        **opts,
+                        **extra,
+                    )
+                )
+                continue
+            for k in ("offset", "standoff", "side_axis", "toward"):
+                if g.has(k):
+                    raise g.error(k, "only with a face", valid="face = " + " | ".join(FACES))
+            placement = pin.SE3(rotation(g, "rotation"), g.vector("position", 3, default=[0.0, 0.0, 0.0]))
+            out.append(Grasp(arm=arm, placement=placement, kind=kind, **extra))  # type: ignore[arg-type]
+        except TaskFileError:
+            raise
         except MicPinError as e:
-            raise g.error("kind", str(e)) from e
-    return out
+            raise g.error("face" if g.has("face") else "kind", str(e)) from e
+    return sorted(out, key=lambda grasp: grasp.arm)
 
 
 def _walls(top: TableReader) -> list[Any]:
@@ -209,34 +258,37 @@ def _walls(top: TableReader) -> list[Any]:
     ]
 
 
-def _gain_block(g: TableReader, name: str) -> np.ndarray | None:
+def _gain_block(g: TableReader, name: str, planar: bool) -> np.ndarray | None:
     if not g.has(name):
         return None
     if isinstance(g.table[name], Mapping):
         s = g.sub(name, ("linear", "angular"))
         lin, ang = s.number("linear", positive=True), s.number("angular", positive=True)
-        return np.array([lin, lin, lin, ang, ang, ang])
-    return g.vector(name, 6)
+        return np.array([lin, lin, ang] if planar else [lin, lin, lin, ang, ang, ang])
+    return g.vector(name, 3 if planar else 6)
 
 
-def _gains(top: TableReader) -> ImpedanceGains:
+def _gains(top: TableReader, planar: bool) -> ImpedanceGains:
     from controllers import ImpedanceGains
     from mic_pin.scenarios.gains import check_gains, damping_from_ratio
     from mic_pin.scenarios.task import default_gains
 
     if not top.has("gains"):
+        if planar:
+            raise top.error("gains", "missing: a planar scene has no default gains", valid="M_des, k_p, k_d")
         return default_gains()
     g = top.sub("gains", ("M_des", "k_d", "k_p", "damping_ratio", "stiffness_scale"))
-    m, kp, kd = _gain_block(g, "M_des"), _gain_block(g, "k_p"), _gain_block(g, "k_d")
+    m, kp, kd = (_gain_block(g, k, planar) for k in ("M_des", "k_p", "k_d"))
+    rows = "3 numbers (x, y, theta_z)" if planar else "6 numbers"
     if m is None or kp is None:
-        raise g.error("M_des" if m is None else "k_p", "missing", valid="6 numbers or {linear, angular}")
+        raise g.error("M_des" if m is None else "k_p", "missing", valid=f"{rows} or {{linear, angular}}")
     if g.has("stiffness_scale"):
         if kd is not None:
             raise g.error("stiffness_scale", "scales k_p with k_d from damping_ratio: give damping_ratio, not k_d")
         kp = kp * g.number("stiffness_scale", positive=True)
     if kd is None:
         if not g.has("damping_ratio"):
-            raise g.error("k_d", "missing", valid="k_d (6 numbers or {linear, angular}) or damping_ratio")
+            raise g.error("k_d", "missing", valid=f"k_d ({rows} or {{linear, angular}}) or damping_ratio")
         kd = damping_from_ratio(kp, m, g.number("damping_ratio", positive=True))
     elif g.has("damping_ratio"):
         raise g.error("damping_ratio", "give k_d or damping_ratio, not both")
@@ -245,6 +297,39 @@ def _gains(top: TableReader) -> ImpedanceGains:
         return ImpedanceGains(M_des=np.diag(m), k_d=np.diag(kd), k_p=np.diag(kp))
     except MicPinError as e:
         raise g.error("k_p", str(e), valid="positive gains (32)") from e
+
+
+def _payload(top: TableReader) -> Any:
+    from mic_pin.core.payload import Payload
+
+    p = top.sub("payload", ("mass", "box", "cylinder", "bar", "inertia", "name", "position", "rotation"), True)
+    shapes = [k for k in ("box", "cylinder", "bar") if p.has(k)]
+    if len(shapes) != 1:
+        raise p.error(shapes[1] if shapes else "box", "give exactly one shape", valid="box, cylinder, bar")
+    mass, name = p.number("mass", positive=True), p.text("name", shapes[0])
+    try:
+        if shapes[0] == "box":
+            payload = Payload.box(mass, p.vector("box", 3), name=name)
+        elif shapes[0] == "cylinder":
+            c = p.sub("cylinder", ("radius", "length"))
+            payload = Payload.cylinder(mass, c.number("radius", positive=True), c.number("length", positive=True), name)
+        else:
+            b = p.sub("bar", ("length", "width", "height", "axis"))
+            height = b.number("height", positive=True) if b.has("height") else None
+            axis = b.text("axis", "x", choices=("x", "y", "z"))
+            width = b.number("width", positive=True)
+            payload = Payload.bar(mass, b.number("length", positive=True), width, height, axis, name)  # type: ignore[arg-type]
+        if p.has("inertia"):  # a non-homogeneous body: its own inertia about the CoM, the shape for contacts
+            v = np.array(p.table["inertia"], dtype=float)
+            inertia = np.diag(p.vector("inertia", 3)) if v.ndim == 1 else v
+            payload = Payload(mass=mass, inertia=inertia, shape=payload.shape, name=name)
+    except TaskFileError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise p.error("inertia", f"not a matrix: {e}", valid="[Ixx, Iyy, Izz] or a 3x3 list [kg m^2]") from e
+    except MicPinError as e:
+        raise p.error("inertia" if p.has("inertia") else shapes[0], str(e)) from e
+    return payload
 
 
 def _scene(top: TableReader, robots: list[Any], payload: Any, grasps: list[Any], walls: list[Any]) -> Any:
@@ -275,13 +360,17 @@ def _scene(top: TableReader, robots: list[Any], payload: Any, grasps: list[Any],
 
 
 def _reference(top: TableReader, x0: pin.SE3, scene: Any) -> tuple[Any, float | None]:
-    from mic_pin.core.trajectory import Hold, PointToPoint
+    from mic_pin.core.trajectory import ExponentialApproach, Hold, PointToPoint
     from mic_pin.scenarios.wall_tasks import wall_push_goal
 
-    r = top.sub("reference", ("kind", "depth", "move_time", "goal"), required=True)
-    kind = r.text("kind", choices=("wall_push", "point_to_point", "hold"))
+    r = top.sub("reference", ("kind", "depth", "move_time", "goal", "start", "tau"), required=True)
+    kind = r.text("kind", choices=("wall_push", "point_to_point", "exponential", "hold"))
     if kind == "hold":
         return Hold(x0), None
+    if kind == "exponential":
+        start = pin.SE3(x0.rotation.copy(), r.vector("start", 3, default=x0.translation.tolist()))
+        goal = pin.SE3(x0.rotation.copy(), r.vector("goal", 3))
+        return ExponentialApproach(start, goal, tau=r.number("tau", 1.0, positive=True)), None
     move_time = r.number("move_time", positive=True)
     if kind == "point_to_point":
         return PointToPoint(x0, pin.SE3(x0.rotation.copy(), r.vector("goal", 3)), move_time), None
@@ -339,16 +428,16 @@ def build_task(doc: Mapping[str, Any], source: str | Path | None = None) -> Task
     Raises:
         TaskFileError: an invalid entry (the message names the file, the dotted key and what is valid).
     """
-    from mic_pin.core.payload import Payload
     from mic_pin.scenarios.task import CooperativeTask
     from mic_pin.sim import solve_grasp_configuration
 
     label = source if source is not None else "<task>"
     top = TableReader(label, doc, "", _TOP)
     base_dir = Path(source).parent if source is not None else None
-    p = top.sub("payload", ("mass", "box", "name", "position", "rotation"), required=True)
-    payload = Payload.box(p.number("mass", positive=True), p.vector("box", 3), name=p.text("name", "box"))
-    robots, grasps, walls = _robots(top, base_dir), _grasps(top), _walls(top)
+    payload = _payload(top)
+    p = top.sub("payload", ("mass", "box", "cylinder", "bar", "inertia", "name", "position", "rotation"))
+    robots = _robots(top, base_dir)
+    grasps, walls = _grasps(top, robots, payload), _walls(top)
     scene = _scene(top, robots, payload, grasps, walls)
     pose = pin.SE3(rotation(p, "rotation"), p.vector("position", 3))
     ini = top.sub("initial", ("q_guess",))
@@ -366,7 +455,7 @@ def build_task(doc: Mapping[str, Any], source: str | Path | None = None) -> Task
         scene=scene,
         initial_state=state,
         trajectory=trajectory,
-        gains=_gains(top),
+        gains=_gains(top, scene.planar),
         duration=sim.duration,
         posture_kp=posture_kp,
         posture_kd=posture_kd,
