@@ -3,26 +3,35 @@
 A task file describes a :class:`~mic_pin.scenarios.CooperativeTask` and how to run it; :func:`load_task` reads
 it into a :class:`TaskSpec` and :func:`run_spec` runs it. Every entry is checked: a wrong one raises
 :class:`mic_pin.exceptions.TaskFileError` naming the file, the dotted key (``grasps.1.kind``) and what is valid.
-The shipped tasks (:func:`shipped_task`, folder ``mic_pin/scenarios/tasks/``) reproduce
-:func:`~mic_pin.scenarios.two_panda_wall_task` and :func:`~mic_pin.scenarios.three_panda_wall_task` exactly; a
-third one holds the box through a compliant wrist.
+The shipped tasks (:func:`shipped_task`, folder ``mic_pin/scenarios/tasks/``, :data:`SHIPPED_TASKS`) reproduce
+:func:`~mic_pin.scenarios.two_panda_wall_task`, :func:`~mic_pin.scenarios.three_panda_wall_task` and the paper's
+Example 2 (``mic-pin paper example2``) exactly; two more hold the box through compliant wrists.
 
 The tables (units in brackets; ``?`` optional)::
 
     name = "..."            description? = "..."
-    [payload]               mass [kg], box = [sx, sy, sz] [m] (homogeneous box), name?, position = CoM [m],
+    [payload]               mass [kg], one shape: box = [sx, sy, sz] [m] | cylinder = {radius, length} [m]
+                            (axis z) | bar = {length, width, height?, axis? = x} [m] (homogeneous), inertia?
+                            = [Ixx, Iyy, Izz] or 3x3 [kg m^2] (replaces the shape's), name?, position = CoM [m],
                             rotation? (see below)
-    [[robots]]              name = registry name | urdf = path (relative to the file), prefix?, ee_frame?,
-                            with_geometry? = false, base? = {position, rotation}
-    [[grasps]]              arm, kind = rigid | pivot | compliant, position [m] and rotation in the object frame,
-                            stiffness? [N/m], damping? [N s/m], free_length? [m]
+    [[robots]]              name = catalogue name (:data:`mic_pin.core.robots.ROBOTS`) | urdf = path (relative
+                            to the file) with ee_frame (required for a path), prefix?, ee_frame?,
+                            with_geometry? = false, base? = {position, rotation}, grasp? = a grasp table (below,
+                            without arm) for this robot
+    [[grasps]]              arm, kind = rigid | pivot | compliant; the placement either by face (face = +x | -x
+                            | +y | -y | +z | -z, offset? = [u, v] [m], standoff? [m], side_axis?, toward?:
+                            :func:`mic_pin.core.grasp.face_grasp` with the robot's approach axis) or position [m]
+                            and rotation in the object frame; stiffness? (3 or 6 values) [N/m, N m/rad],
+                            damping? [N s/m, N m s/rad], free_length? [m]
     [[walls]]               point [m], normal, stiffness [N/m], damping? [N s/m], friction?, name?
     [scene]                 name?, gravity? [m/s^2], planar?, contact_points? [m], torque_limit? [N m], cutoff?
     [reference]             kind = wall_push (depth [m] beyond walls[0], move_time [s]) | point_to_point
-                            (goal = [x, y, z] [m], move_time) | hold
+                            (goal = [x, y, z] [m], move_time) | exponential (start? = [x, y, z] [m], default the
+                            object's, goal, tau [s]: the paper's x_f - (x_f - x_0) e^(-t/tau)) | hold
     [gains]                 M_des, k_p and k_d (or damping_ratio), each 6 values (x y z rx ry rz) or
-                            {linear, angular}; stiffness_scale? multiplies k_p (with damping_ratio; keeps
-                            MIC's rigid-image ratios); absent: :func:`~mic_pin.scenarios.default_gains`.
+                            {linear, angular}; stiffness_scale? multiplies k_p (with damping_ratio; keeps MIC's
+                            rigid-image ratios); absent: :func:`~mic_pin.scenarios.default_gains`. A planar scene
+                            (scene.planar): 3 values (x y theta_z), and required.
                             Gains that break (32) or those ratios warn (:class:`~mic_pin.exceptions.GainWarning`)
     [controller]            kind = mic | oic | impedance, estimator?, object_mass_scale?, arm_mass_scale?,
                             posture_kp?, posture_kd?
@@ -74,6 +83,7 @@ SHIPPED_TASKS: dict[str, str] = {
     "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
     "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
     "two_panda_compliant_wall": "two_panda_wall, arm 1 holding the box through a compliant wrist (translational)",
+    "compliant_wrist_wall": "two Pandas holding the box through compliant wrists (RCCs) into a wall",
     "example2": "the paper's Example 2: two planar 2R arms, a pivot and an RCC, into a wall (= mic-pin paper example2)",
 }
 

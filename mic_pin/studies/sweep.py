@@ -52,6 +52,7 @@ __all__ = [
 #: The sweep files shipped in ``mic_pin/studies/sweeps/`` (stem -> what they vary).
 SHIPPED_SWEEPS: dict[str, str] = {
     "two_panda_stiffness": "two_panda_wall under MIC: stiffness scale x damping ratio of the object impedance, 20 runs",
+    "arm_models": "two_panda_wall with arm 1 swapped for each catalogue robot x each controller, 21 runs",
 }
 
 #: Random draws a sweep may ask for (name -> what its list holds).
