@@ -3,6 +3,7 @@
 - ``fig_<parameter>.png``: one panel per metric (:attr:`~mic_pin.studies.sweep.SweepSpec.metrics`) against the
   parameter, every run a dot (``error`` rows left out), the mean per parameter value a line when the parameter
   repeats (a grid with draws) and, for a categorical parameter (e.g. ``controller.kind``), one column per value.
+  When another swept parameter takes 2 to 6 values, the points are coloured by it (one line per value) instead.
 - ``fig_stability_map.png``: over two parameters, each run a marker: stable (filled), completed but not stable
   (open), diverged or error (cross).
 """
@@ -41,16 +42,27 @@ def _x(col: pd.Series) -> tuple[np.ndarray, list[str] | None]:
     return np.array([labels.index(str(v)) for v in col], dtype=float), labels
 
 
-def _metric_panels(plt: Any, table: pd.DataFrame, key: str, metrics: list[str], out: Path) -> Path:
+def _metric_panels(
+    plt: Any, table: pd.DataFrame, key: str, metrics: list[str], out: Path, group: str | None = None
+) -> Path:
     fig, axes = plt.subplots(len(metrics), 1, sharex=True, figsize=(6.5, 2.2 * len(metrics) + 0.6), squeeze=False)
     x, labels = _x(table[key])
+    groups = sorted({str(v) for v in table[group]}) if group is not None else []
     for ax, m in zip(axes[:, 0], metrics):
         y = table[m].to_numpy(dtype=float)
-        ax.plot(x, y, "o", ms=4, alpha=0.6)
-        ux = np.unique(x)
-        if ux.size < x.size:
-            ax.plot(ux, [np.nanmean(y[x == u]) for u in ux], "-", color="k", lw=1, label="mean")
-            ax.legend(fontsize="small")
+        if groups:  # one colour per value of the other parameter
+            col = table[group].astype(str).to_numpy()
+            for gv in groups:
+                sel = np.flatnonzero(col == gv)
+                sel = sel[np.argsort(x[sel], kind="stable")]
+                ax.plot(x[sel], y[sel], "o-", ms=4, lw=0.8, alpha=0.8, label=f"{group} = {gv}")
+            ax.legend(fontsize="x-small")
+        else:
+            ax.plot(x, y, "o", ms=4, alpha=0.6)
+            ux = np.unique(x)
+            if ux.size < x.size:
+                ax.plot(ux, [np.nanmean(y[x == u]) for u in ux], "-", color="k", lw=1, label="mean")
+                ax.legend(fontsize="small")
         ax.set_ylabel(m, fontsize="small")
         ax.grid(True, alpha=0.3)
     ax = axes[-1, 0]
@@ -110,7 +122,9 @@ def sweep_figures(spec: SweepSpec, table: pd.DataFrame, out: Path) -> list[Path]
     metrics = [m for m in spec.metrics if m in done and not done[m].isna().all()]
     for key in spec.parameters:
         if key in done and metrics and len(done):
-            files.append(_metric_panels(plt, done, key, metrics, out))
+            # a second swept parameter with few values colours the points (e.g. the controller kind)
+            others = [k for k in spec.parameters if k != key and k in done and 1 < done[k].astype(str).nunique() <= 6]
+            files.append(_metric_panels(plt, done, key, metrics, out, group=others[0] if others else None))
     axes = spec.map_axes or (tuple(spec.parameters[:2]) if len(spec.parameters) >= 2 else None)
     if axes is not None:
         files.append(stability_map(table, (axes[0], axes[1]), out / "fig_stability_map.png"))
