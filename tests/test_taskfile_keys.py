@@ -157,3 +157,20 @@ def test_planar_gain_ratios_warn() -> None:
     with pytest.warns(GainWarning, match=r"linear \[10\.0, 10\.0\], angular \[20\.0\]"):
         check = check_gains([10.0, 10.0, 1.0], [300.0, 300.0, 30.0], [100.0, 100.0, 20.0])
     assert not check.rigid_image
+
+
+@pytest.mark.parametrize("kind", ["oic", "impedance"])
+def test_planar_task_under_every_controller(kind: str) -> None:
+    run = run_spec(shipped_task("example2", {"controller.kind": kind}), duration=0.1)
+    assert run.metrics.completed
+    for i in range(2):
+        assert np.all(np.isfinite(np.asarray(run.result[f"tau_cmd{i}"])))
+    # the planar object task: the object stays in its plane (z, roll, pitch untouched by the law)
+    np.testing.assert_allclose(np.asarray(run.result["object_position"])[:, 2], 0.0, atol=1e-12)
+
+
+def test_face_grasp_toward_turns_the_side_axis() -> None:
+    spec = _build(_doc(**{"grasps.0.toward": [0.0, 0.0, 1.0]}))
+    R = spec.task.scene.grasps[0].placement.rotation
+    np.testing.assert_allclose(R[:, 0], [0.0, 0.0, 1.0], atol=1e-15)  # the Panda's x axis along the object's +z
+    np.testing.assert_allclose(R[:, 2], [0.0, 1.0, 0.0], atol=1e-15)  # its approach axis z still into the -y face
