@@ -212,8 +212,52 @@ def test_compiled_tick_matches_python_estimator_histories(estimator: str) -> Non
             np.testing.assert_allclose(x, y, rtol=RTOL, atol=RTOL * max(1.0, float(np.abs(y).max())))
 
 
+@pytest.mark.parametrize("estimator", ["velocity_difference", "commanded", "pose_difference"])
+def test_compiled_tick_matches_python_with_a_filtered_estimate(estimator: str) -> None:
+    """A low-pass filtered F_c_hat stays on the compiled path: six ticks agree with the Python path, the filter's state
+    (last filtered estimate, its time) evolves alike, and the filter does act (the filtered estimate is not the raw
+    (A.5) one after the first tick)."""
+    from mic_pin.core.estimation import make_estimator
+
+    sc = Scenario(["panda", "panda"], seed=62, ticks=6)
+    fast = sc.controller(True, estimator=make_estimator(estimator, filter_time_constant=0.004))
+    ref = sc.controller(False, estimator=make_estimator(estimator, filter_time_constant=0.004))
+    raw = sc.controller(False, estimator=estimator)
+    assert fast.backend == "numba", fast.backend_reason
+    for k in range(6):
+        a, b, c = fast.compute(sc.meas(k)), ref.compute(sc.meas(k)), raw.compute(sc.meas(k))
+        _assert_same(a, b)
+        fa, fb = fast.estimator.filtered, ref.estimator.filtered
+        assert fa is not None and fb is not None
+        np.testing.assert_allclose(fa, fb, rtol=0.0, atol=RTOL * max(1.0, float(np.abs(fb).max())))
+        assert fa is not a.diagnostics["F_c_hat"]  # the filter keeps its own copy
+        gap = float(np.abs(a.diagnostics["F_c_hat"] - c.diagnostics["F_c_hat"]).max())
+        assert (gap == 0.0) if k == 0 else (gap > 1e-6), (k, gap)  # the first tick passes the raw estimate
+
+
+def test_filtered_estimate_rejected_tick_leaves_the_filter_as_it_was() -> None:
+    """A tick rejected after the estimate (a NaN joint velocity, found from the kernel's output) leaves the filter's
+    state untouched: the next valid tick equals that of a twin that never saw the rejected one, bit for bit."""
+    from mic_pin.core.estimation import make_estimator
+
+    sc = Scenario(["panda", "panda"], seed=63, ticks=3)
+    ctls = [sc.controller(True, estimator=make_estimator("velocity_difference", filter_time_constant=0.004))]
+    ctls.append(sc.controller(True, estimator=make_estimator("velocity_difference", filter_time_constant=0.004)))
+    for c in ctls:
+        c.compute(sc.meas(0))
+    bad = sc.meas(1)
+    bad.v[1][2] = np.nan
+    with pytest.raises(NonFiniteError, match=r"v\[1\]"):
+        ctls[0].compute(bad)
+    a, b = ctls[0].compute(sc.meas(1)), ctls[1].compute(sc.meas(1))
+    for x, y in zip(a.tau, b.tau):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.diagnostics["F_c_hat"], b.diagnostics["F_c_hat"])
+
+
 # ---------------------------------------------------------------------------------------------------------------
-def test_closed_loop_runs_agree() -> None:
+@pytest.mark.parametrize("filter_time_constant", [0.0, 0.005], ids=["raw_estimate", "filtered_estimate"])
+def test_closed_loop_runs_agree(filter_time_constant: float) -> None:
     """Two Pandas push the box into a wall for 0.4 s (first contact at 0.098 s, up to ~600 N), compiled vs Python.
 
     Every recorded series agrees to CLOSED_LOOP_RTOL relative to its magnitude: the tick-level round-off (1e-14)
@@ -232,7 +276,14 @@ def test_closed_loop_runs_agree() -> None:
         arms = [Arm(r, task="full") for r in scene.robots]
         post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
         ctl = MIC(
-            arms, scene.payload, scene.grasps, traj, GAINS, estimator="velocity_difference", posture=post, jit=jit
+            arms,
+            scene.payload,
+            scene.grasps,
+            traj,
+            GAINS,
+            estimator=VelocityDifferenceEstimator(filter_time_constant=filter_time_constant),
+            posture=post,
+            jit=jit,
         )
         assert ctl.backend == ("numba" if jit else "python")
         results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
@@ -276,11 +327,10 @@ def _python_reason(**kw: Any) -> str:
     ("kw", "match"),
     [
         ({"coordinates": "euler"}, "angular"),
-        ({"estimator": VelocityDifferenceEstimator(filter_time_constant=0.01)}, "estimator"),
         ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
         ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
     ],
-    ids=["euler", "filtered", "oracle", "weights"],
+    ids=["euler", "oracle", "weights"],
 )
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
@@ -595,7 +645,7 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     ctl = sc.controller(True, **extra)
     lay = ctl.kernel_layout
     assert isinstance(lay, KernelLayout) and ctl.backend == "numba"
-    for buf in (lay.constants, lay.output, lay.scratch):
+    for buf in (lay.constants, lay.inputs, lay.output, lay.scratch):
         end = 0
         for name, sl in buf.slots.items():  # in buffer order: each slot starts where the previous one ends
             assert sl.step is None and sl.start == end and sl.stop >= sl.start, (buf.name, name, sl)
@@ -630,6 +680,12 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
         assert bool(row[ArmIx.FLAGS] & 1) is s.redundant
         assert bool(row[ArmIx.FLAGS] & 2) is (s.redundant and posture)
         assert out[f"Q_f{i}"] == slice(ci[Ix.O_Q] + 6 * i, ci[Ix.O_Q] + 6 * i + 6)
+        x = lay.inputs  # the per-tick input: each field where the arm's row says, of the field's size
+        sizes = {"W": 6, "HE": 16, "J": 6 * s.arm.nv, "C": s.arm.nv, "HI": s.arm.nv**2, "DJ": 6, "Q": s.arm.nq}
+        sizes["V"] = s.arm.nv
+        cols = (ArmIx.X_W, ArmIx.X_HE, ArmIx.X_J, ArmIx.X_C, ArmIx.X_HI, ArmIx.X_DJ, ArmIx.X_Q, ArmIx.X_V)
+        for col, (slot, size) in zip(cols, sizes.items()):
+            assert row[col] == x[f"{slot}{i}"].start and x[f"{slot}{i}"].stop - row[col] == size, (slot, i)
     # the named slices MIC reads its results from are the layout's slots
     assert lay.tau_slices == [out[f"tau{i}"] for i in range(n)]
     assert {name for name, _ in lay.diag_slices + lay.extra_slices} | {f"tau{i}" for i in range(n)} == set(out.slots)
@@ -653,3 +709,48 @@ def test_kernel_layout_packs_the_snapshots() -> None:
     q0, kp, kd = law.arms[1].posture or (None, None, None)
     np.testing.assert_array_equal(lay.cf[c["POSTURE1"]], np.concatenate([q0, kp, kd]))
     assert law.arms[0].posture is None  # the UR5 has no null space
+
+
+def test_one_compiled_specialization_serves_every_number_of_arms() -> None:
+    """The tick's arguments have the same types for 1, 2 and 3 arms (flat inputs, offsets in the integer table):
+    numba compiles it once, whatever n."""
+    from controllers import mic_kernel
+
+    if not hasattr(mic_kernel.mic_tick, "signatures"):
+        pytest.skip("NUMBA_DISABLE_JIT=1: nothing is compiled")
+    for kinds in (["panda"], ["panda", "panda"], ["ur5", "panda", "panda"]):
+        sc = Scenario(kinds, seed=5)
+        fast = sc.controller(True)
+        fast.compute(sc.meas(0))
+    assert len(mic_kernel.mic_tick.signatures) == 1
+
+
+_CACHE_PROBE = """
+import json, os
+from controllers import jit_cache, mic_kernel
+print(json.dumps([jit_cache.cache_dir(), mic_kernel.mic_tick._cache._cache_path]))
+"""
+
+
+@pytest.mark.parametrize("numba_dir", [None, "numba-own"])
+def test_mic_pin_cache_dir_places_the_kernel_cache(tmp_path: Any, numba_dir: str | None) -> None:
+    """MIC_PIN_CACHE_DIR puts the compiled tick's disk cache there (set before the kernels are defined, as in a fresh
+    process); an explicit NUMBA_CACHE_DIR wins."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "MIC_PIN_CACHE_DIR", "NUMBA_DISABLE_JIT")
+    }
+    env["MIC_PIN_CACHE_DIR"] = str(tmp_path / "mic")
+    if numba_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / numba_dir)
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]), env.get("PYTHONPATH", "")])
+    res = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, capture_output=True, text=True, check=True)
+    where, cache_path = json.loads(res.stdout.strip().splitlines()[-1])
+    expected = str(tmp_path / (numba_dir or "mic"))
+    assert where == expected
+    assert cache_path.startswith(expected + os.sep)

@@ -41,8 +41,10 @@ from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
 from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, rk2_step, rk4_step
+from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
+from mic_pin.sim.plant_events import PlantWatch, warm_start_event
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
@@ -133,6 +135,9 @@ class Simulator:
         prox_mu: Its proximal regularisation (> 0 lets it cope with redundant rows, e.g. z in planar scenes).
         prox_max_iter: Its iteration cap.
         record_energy: Also record the series ``energy`` (total mechanical energy [J], see :meth:`energy`).
+        joint_law: The arms' URDF joint limits, damping and friction (:class:`mic_pin.sim.JointLaw`; None: its
+            defaults, limits and friction on; ``JointLaw(limits=False, friction=False)``: neither). The plant's
+            events (torque saturation, joint and velocity limits, contact lost) are recorded either way.
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period``, tolerances.
@@ -155,6 +160,7 @@ class Simulator:
         prox_mu: float = 1e-9,
         prox_max_iter: int = 20,
         record_energy: bool = False,
+        joint_law: JointLaw | None = None,
     ) -> None:
         if not isinstance(scene, Scene):
             raise InvalidInputError("Simulator needs a mic_pin.sim.Scene", name="scene", value=scene)
@@ -188,7 +194,10 @@ class Simulator:
             [scene.torque_limits(i) for i in range(scene.n_arms)],
             self.dt,
         )
-        self.forces = InteractionModel(self.plant, scene)
+        self.joint_law = JointLaw() if joint_law is None else joint_law
+        joints = JointTorques(self.plant, self.joint_law, self.dt)
+        self.forces = InteractionModel(self.plant, scene, joints)
+        self.watch = PlantWatch.of(joints.table, self.actuators.limit, scene.robots)
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
@@ -441,7 +450,9 @@ class Simulator:
             except Exception as e:
                 raise controller_failure(e, t0, "reset") from e
             if warm_start:
-                meta["simulation"]["warm_start"] = self._warm_start(controller)
+                meta["simulation"]["warm_start"] = ws = self._warm_start(controller)
+                if not ws["converged"]:
+                    prog.events.append(warm_start_event(t0, int(ws["iterations"]), ws["last_change"]))
                 meta["initial_state"] = self._make_state(self._q, self._v, t0).as_dict()
                 prog.cmd = self._cmd
             q, v, cmd = self._ticks(controller, rec, n_ticks, t0, prog, bar)
@@ -479,7 +490,8 @@ class Simulator:
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
-        tol = self.constraint_tolerance
+        tol, watch, events = self.constraint_tolerance, self.watch.check, prog.events
+        self.watch.reset()
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -510,6 +522,7 @@ class Simulator:
                 raise controller_failure(exc, t, "compute") from exc
             prog.cmd = cmd
             applied = act_out(cmd)
+            watch(t, q, v, cmd, frc, events)
             e = energy(q, v) if record_energy else 0.0
             record(k, t, q, v, cmd, applied, frc, wrist_true, meas.wrist_wrenches, e, res_pos)
             if bar is not None:
@@ -543,12 +556,12 @@ class Simulator:
         last.actuator = gact
         return last
 
-    def _warm_start(self, controller: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
+    def _warm_start(self, controller: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, Any]:
         """Hold τ₀ = controller(measurement under τ₀) as the torque applied before the start (see :meth:`run`).
 
         :func:`mic_pin.core.warm_start.warm_start` from the held command on this plant's initial measurement; the
         sensor noise sequence is rewound before each measurement and after, so every evaluation is a first tick.
-        Returns the iterations and the last change.
+        Returns the iterations, the last change and whether it converged.
         """
         q, v, t = self._q, self._v, self._t
         noise_state = self.sensors.rng.bit_generator.state
@@ -573,7 +586,7 @@ class Simulator:
         except Exception as e:
             raise controller_failure(e, t, "warm start: compute") from e
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
-        return {"iterations": ws.iterations, "last_change": ws.last_change}
+        return {"iterations": ws.iterations, "last_change": ws.last_change, "converged": ws.converged}
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
@@ -591,6 +604,7 @@ class Simulator:
                 "proximal": self._prox_params,
                 "noise": self.noise.as_dict(),
                 "duration": duration,
+                "joint_law": self.joint_law.as_dict(),
             },
             "initial_state": self._make_state(self._q, self._v, self._t).as_dict(),
             "controller": type(controller).__name__,
