@@ -1,5 +1,6 @@
 """Task-file keys: catalogue robots and URDF paths, payload shapes, face grasps, planar gains, Example 2 as a file."""
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -174,3 +175,20 @@ def test_face_grasp_toward_turns_the_side_axis() -> None:
     R = spec.task.scene.grasps[0].placement.rotation
     np.testing.assert_allclose(R[:, 0], [0.0, 0.0, 1.0], atol=1e-15)  # the Panda's x axis along the object's +z
     np.testing.assert_allclose(R[:, 2], [0.0, 1.0, 0.0], atol=1e-15)  # its approach axis z still into the -y face
+
+
+def test_scene_checks_key() -> None:
+    from mic_pin.exceptions import SceneWarning
+
+    doc = read_toml(shipped_task_path("example2"))
+    with pytest.warns(SceneWarning, match="reference_offset"):
+        build_task(doc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SceneWarning)
+        build_task(apply_overrides(doc, {"scene.checks": "off"}))
+    with pytest.raises(TaskFileError, match=r"scene\.checks: 'loose' is not valid \(valid: strict, warn, off\)"):
+        build_task(apply_overrides(doc, {"scene.checks": "loose"}), source=Path("f.toml"))
+    # the object starting inside the wall is an error under strict checks, named at scene.checks
+    inside = apply_overrides(_doc(), {"walls.0.point": [0.5, 0.0, 0.0]})
+    with pytest.raises(TaskFileError, match=r"f\.toml: scene\.checks: .*wall"):
+        _build(inside)

@@ -24,7 +24,8 @@ The tables (units in brackets; ``?`` optional)::
                             and rotation in the object frame; stiffness? (3 or 6 values) [N/m, N m/rad],
                             damping? [N s/m, N m s/rad], free_length? [m]
     [[walls]]               point [m], normal, stiffness [N/m], damping? [N s/m], friction?, name?
-    [scene]                 name?, gravity? [m/s^2], planar?, contact_points? [m], torque_limit? [N m], cutoff?
+    [scene]                 name?, gravity? [m/s^2], planar?, contact_points? [m], torque_limit? [N m], cutoff?,
+                            checks? = strict | warn | off (:mod:`mic_pin.scenarios.checks`, at construction)
     [reference]             kind = wall_push (depth [m] beyond walls[0], move_time [s]) | point_to_point
                             (goal = [x, y, z] [m], move_time) | exponential (start? = [x, y, z] [m], default the
                             object's, goal, tau [s]: the paper's x_f - (x_f - x_0) e^(-t/tau)) | hold
@@ -58,6 +59,7 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.exceptions import MicPinError, TaskFileError
+from mic_pin.scenarios.checks import CHECK_MODES
 from mic_pin.scenarios.tomldoc import TableReader, apply_overrides, pose, read_toml, rotation
 
 if TYPE_CHECKING:
@@ -91,6 +93,7 @@ _TOP: tuple[str, ...] = ("name", "description", "payload", "robots", "grasps", "
 _TOP += ("gains", "controller", "simulation", "plant", "initial")
 _NOISE = ("q", "v", "position", "orientation", "linear_velocity", "angular_velocity", "force", "torque", "seed")
 _INTEGRATORS = ("euler", "rk2", "rk4")
+_SCENE_KEYS = ("name", "gravity", "planar", "contact_points", "torque_limit", "cutoff", "checks")
 
 
 @dataclass(frozen=True)
@@ -117,7 +120,7 @@ class SimulationSettings:
     Attributes:
         duration: Run length [s].
         dt: Physics step [s].
-        control_period: Controller period [s] (None: ``dt``).
+        control_period: Controller period [s] (None: :func:`~mic_pin.scenarios.run_task`'s default, 1 ms).
         integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
         warm_start: Start as if the controller had been running (see :func:`~mic_pin.scenarios.run_task`).
         steady_window: Final window of the steady metrics [s].
@@ -345,7 +348,7 @@ def _payload(top: TableReader) -> Any:
 def _scene(top: TableReader, robots: list[Any], payload: Any, grasps: list[Any], walls: list[Any]) -> Any:
     from mic_pin.sim import Actuator, Scene
 
-    s = top.sub("scene", ("name", "gravity", "planar", "contact_points", "torque_limit", "cutoff"))
+    s = top.sub("scene", _SCENE_KEYS)
     cp = None
     if s.has("contact_points"):
         cp = np.array(s.table["contact_points"], dtype=float).reshape(-1, 3)
@@ -460,18 +463,24 @@ def build_task(doc: Mapping[str, Any], source: str | Path | None = None) -> Task
         raise TaskFileError(label, "payload.position", f"no arm configuration closes the grasps: {e}") from e
     trajectory, depth = _reference(top, state.object_pose, scene)
     ctl, sim, posture_kp, posture_kd = _settings(top)
-    task = CooperativeTask(
-        name=top.text("name", "task"),
-        scene=scene,
-        initial_state=state,
-        trajectory=trajectory,
-        gains=_gains(top, scene.planar),
-        duration=sim.duration,
-        posture_kp=posture_kp,
-        posture_kd=posture_kd,
-        wall_depth=depth,
-        description=top.text("description", ""),
-    )
+    gains = _gains(top, scene.planar)
+    checks = top.sub("scene", _SCENE_KEYS).text("checks", "strict", choices=CHECK_MODES)
+    try:
+        task = CooperativeTask(
+            name=top.text("name", "task"),
+            scene=scene,
+            initial_state=state,
+            trajectory=trajectory,
+            gains=gains,
+            duration=sim.duration,
+            posture_kp=posture_kp,
+            posture_kd=posture_kd,
+            wall_depth=depth,
+            description=top.text("description", ""),
+            checks=checks,
+        )
+    except MicPinError as e:  # a scene check of severity "error" (checks = "strict")
+        raise TaskFileError(label, "scene.checks", str(e), valid="a scene that passes, or checks = warn | off") from e
     return TaskSpec(
         task=task,
         controller=ctl,
