@@ -56,12 +56,17 @@ from mic_pin.validation import as_positive, as_vector
 if TYPE_CHECKING:
     from tqdm import tqdm
 
-__all__ = ["Evaluation", "Simulator", "ZeroTorque"]
+__all__ = ["WARM_START_SETTLED_RTOL", "Evaluation", "Simulator", "ZeroTorque"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _constraintDynamics = pin.constraintDynamics  # hot path: one lookup less per call
 #: The last good tick of a run: (q, v, t, actuator state or None).
 _Good = tuple[np.ndarray, np.ndarray, float, "np.ndarray | None"]
+
+
+#: A warm start whose last change is within this fraction of the start torque's norm (at least 1 N m) has settled:
+#: what remains is far below any torque that matters; one that has not is a ``warm_start_not_converged`` event.
+WARM_START_SETTLED_RTOL = 1e-3
 
 
 @dataclass
@@ -451,7 +456,7 @@ class Simulator:
                 raise controller_failure(e, t0, "reset") from e
             if warm_start:
                 meta["simulation"]["warm_start"] = ws = self._warm_start(controller)
-                if not ws["converged"]:
+                if not ws["settled"]:
                     prog.events.append(warm_start_event(t0, int(ws["iterations"]), ws["last_change"]))
                 meta["initial_state"] = self._make_state(self._q, self._v, t0).as_dict()
                 prog.cmd = self._cmd
@@ -561,7 +566,9 @@ class Simulator:
 
         :func:`mic_pin.core.warm_start.warm_start` from the held command on this plant's initial measurement; the
         sensor noise sequence is rewound before each measurement and after, so every evaluation is a first tick.
-        Returns the iterations, the last change and whether it converged.
+        Returns the iterations, the last change, whether it converged (to ``rtol``) and whether it settled: its last
+        change within :data:`WARM_START_SETTLED_RTOL` of the start torque's norm (at least 1 N m). A warm start that
+        did not settle is a ``warm_start_not_converged`` event.
         """
         q, v, t = self._q, self._v, self._t
         noise_state = self.sensors.rng.bit_generator.state
@@ -586,7 +593,15 @@ class Simulator:
         except Exception as e:
             raise controller_failure(e, t, "warm start: compute") from e
         self.sensors.rng.bit_generator.state = noise_state  # the run's noise sequence as without a warm start
-        return {"iterations": ws.iterations, "last_change": ws.last_change, "converged": ws.converged}
+        settled = ws.converged or ws.last_change <= WARM_START_SETTLED_RTOL * max(
+            1.0, float(np.linalg.norm(ws.command))
+        )
+        return {
+            "iterations": ws.iterations,
+            "last_change": ws.last_change,
+            "converged": ws.converged,
+            "settled": settled,
+        }
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         return {
