@@ -45,3 +45,23 @@ def test_compliant_wrist_task_file() -> None:
         np.testing.assert_array_equal(g.placement.translation, [0.0, sign * 0.1, 0.0])
     run = run_spec(spec, duration=0.2, integrator="euler")
     assert run.metrics.completed
+
+
+def test_compliant_wrist_file_equals_python_task() -> None:
+    """compliant_wrist_wall.toml is compliant_wrist_wall_task() (issue 15's), run for run."""
+    from mic_pin.scenarios import compliant_wrist_wall_task, run_task
+    from mic_pin.scenarios.taskfile import run_spec
+
+    spec = shipped_task("compliant_wrist_wall")
+    py = compliant_wrist_wall_task()
+    assert spec.task.description == py.description and spec.task.wall_depth == py.wall_depth
+    for ga, gb in zip(spec.task.scene.grasps, py.scene.grasps):
+        np.testing.assert_array_equal(ga.placement.homogeneous, gb.placement.homogeneous)
+        np.testing.assert_array_equal(ga.stiffness, gb.stiffness)
+        np.testing.assert_array_equal(ga.damping, gb.damping)
+    for qa, qb in zip(spec.task.initial_state.q, py.initial_state.q):
+        np.testing.assert_array_equal(qa, qb)
+    a = run_spec(spec, duration=0.1, integrator="euler")
+    b = run_task(py, "mic", duration=0.1, integrator="euler")
+    for key in ("object_position", "tau_cmd0", "tau_cmd1"):
+        np.testing.assert_allclose(np.asarray(a.result[key]), np.asarray(b.result[key]), rtol=1e-12, atol=1e-12)

@@ -5,7 +5,8 @@ it into a :class:`TaskSpec` and :func:`run_spec` runs it. Every entry is checked
 :class:`mic_pin.exceptions.TaskFileError` naming the file, the dotted key (``grasps.1.kind``) and what is valid.
 The shipped tasks (:func:`shipped_task`, folder ``mic_pin/scenarios/tasks/``, :data:`SHIPPED_TASKS`) reproduce
 :func:`~mic_pin.scenarios.two_panda_wall_task`, :func:`~mic_pin.scenarios.three_panda_wall_task` and the paper's
-Example 2 (``mic-pin paper example2``) exactly; two more hold the box through compliant wrists.
+Example 2 (``mic-pin paper example2``) and :func:`~mic_pin.scenarios.compliant_wrist_wall_task` exactly;
+``two_panda_compliant_wall`` has one compliant wrist.
 
 The tables (units in brackets; ``?`` optional)::
 
@@ -85,7 +86,7 @@ SHIPPED_TASKS: dict[str, str] = {
     "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
     "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
     "two_panda_compliant_wall": "two_panda_wall, arm 1 holding the box through a compliant wrist (translational)",
-    "compliant_wrist_wall": "two Pandas holding the box through compliant wrists (RCCs) into a wall",
+    "compliant_wrist_wall": "two Pandas, both hands through compliant wrists, into a wall (= compliant_wrist_wall_task())",
     "example2": "the paper's Example 2: two planar 2R arms, a pivot and an RCC, into a wall (= mic-pin paper example2)",
 }
 
