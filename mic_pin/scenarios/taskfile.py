@@ -86,7 +86,7 @@ SHIPPED_TASKS: dict[str, str] = {
     "two_panda_wall": "two Pandas, rigid grasps, a 2.5 kg box pushed into a wall (= two_panda_wall_task())",
     "three_panda_wall": "three Pandas (sides + top), a 3 kg box pushed into a wall (= three_panda_wall_task())",
     "two_panda_compliant_wall": "two_panda_wall, arm 1 holding the box through a compliant wrist (translational)",
-    "compliant_wrist_wall": "two Pandas, both hands through compliant wrists, into a wall (= compliant_wrist_wall_task())",
+    "compliant_wrist_wall": "two Pandas, both hands through compliant wrists (RCCs), into a wall",
     "example2": "the paper's Example 2: two planar 2R arms, a pivot and an RCC, into a wall (= mic-pin paper example2)",
 }
 
