@@ -42,8 +42,12 @@ print('mic_pin', mic_pin.__version__, 'from', f.parent)
 sys.exit(0 if not str(f).startswith('$checkout/') else 'mic_pin imported from the checkout, not the wheel')
 "
 step "load_robot for every shipped robot" "$py" -c "
+import importlib.util
 from mic_pin.core.robots import ROBOTS, load_robot
-for name in ROBOTS:
+for name, spec in ROBOTS.items():
+    if spec.source == 'pybullet_data' and importlib.util.find_spec('pybullet_data') is None:
+        print(f'  {name:<14} (its URDF needs the iiwa extra, not installed here)')
+        continue
     r = load_robot(name)
     print(f'  {name:<14} nv {r.nv}  ee {r.ee_frame:<16} {r.urdf_path}')
 "

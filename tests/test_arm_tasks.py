@@ -8,6 +8,7 @@ import pytest
 
 from controllers import MIC, PostureTask
 from mic_pin.core.arm import Arm, grasp_task, grasp_tasks
+from mic_pin.core.estimation import make_estimator
 from mic_pin.core.grasp import Grasp, GraspKind, face_grasp
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import load_robot
@@ -102,7 +103,7 @@ def test_three_3dof_arms_on_pivots_track_with_mic(three_pivots: CooperativeTask)
         list(t.scene.grasps),
         t.trajectory,
         t.gains,
-        estimator="velocity_difference",
+        estimator=make_estimator(None),  # make_controller's default (low-passed)
         posture=[PostureTask(q0=np.array(q), kp=t.posture_kp, kd=t.posture_kd) for q in t.initial_state.q],
         gravity=t.scene.gravity,
     )

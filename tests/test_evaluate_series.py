@@ -18,8 +18,11 @@ def test_evaluate_run_needs_only_the_documented_series() -> None:
     full = run_task(task, "oic").result
     names = ["t", "object_position", "object_quaternion", "object_twist", "contact_force"]
     names += [f"{s}{i}" for i in range(task.n_arms) for s in ("q", "wrist_wrench", "tau_cmd")]
-    lean = SimResult(series={n: full[n] for n in names}, metadata={"completed": True})
+    ws = {"warm_start": full.metadata["simulation"]["warm_start"]}
+    lean = SimResult(series={n: full[n] for n in names}, metadata={"completed": True, "simulation": ws})
     a, b = evaluate_run(task, full).as_dict(), evaluate_run(task, lean).as_dict()
+    bare = SimResult(series={n: full[n] for n in names}, metadata={"completed": True})
+    assert a["warm_start_converged"] is True and evaluate_run(task, bare).warm_start_converged is None
     for key, value in a.items():
         if key == "wall_time":
             continue

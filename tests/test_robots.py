@@ -245,6 +245,7 @@ _CATALOGUE_NV = {
     "ur10": 6,
     "kinova": 6,
     "xarm7": 7,
+    "iiwa": 7,
     "z1": 6,
     "so101": 5,
     "arm3": 3,
@@ -302,6 +303,28 @@ def test_catalogue_robot_frames_reference_and_approach_axis(name: str, rng: np.r
         else:
             w = oMe.translation - d.oMi[j].translation
             assert float(a @ w) == pytest.approx(np.linalg.norm(w), rel=1e-9) and np.linalg.norm(w) > 0.05
+
+
+def test_iiwa_without_pybullet_data_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The iiwa's URDF comes with pybullet's data: without it, RobotLoadError says which extra to install."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda n, *a: None if n == "pybullet_data" else real(n, *a))
+    with pytest.raises(RobotLoadError, match=r"mic-pin\[iiwa\]"):
+        load_robot("iiwa", with_geometry=False)
+
+
+def test_iiwa_loads_bullets_lbr_with_its_limits_and_damping() -> None:
+    """The URDF's limits reach the model: 300 N m, 10 rad/s, +-2.967 rad (joint 1), damping 0.5 N m s/rad."""
+    iiwa = load_robot("iiwa")
+    m = iiwa.model
+    np.testing.assert_array_equal(m.effortLimit, np.full(7, 300.0))
+    np.testing.assert_array_equal(m.velocityLimit, np.full(7, 10.0))
+    np.testing.assert_allclose(m.upperPositionLimit[0], 2.96705972839)
+    np.testing.assert_array_equal(m.damping, np.full(7, 0.5))
+    assert iiwa.visual_model is not None and len(iiwa.visual_model.geometryObjects) == 8  # meshes resolved
+    assert sum(i.mass for i in m.inertias) == pytest.approx(4 + 4 + 3 + 2.7 + 1.7 + 1.8 + 0.3)
 
 
 def test_locked_joints_and_tcp_are_public() -> None:

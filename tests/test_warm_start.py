@@ -75,10 +75,12 @@ def test_simulator_warm_start_removes_the_phantom_first_tick() -> None:
     from mic_pin.scenarios.wall_tasks import two_panda_wall_task
 
     task = two_panda_wall_task(duration=0.01)
-    cold = run_task(task, "oic", warm_start=False).result
-    warm = run_task(task, "oic", warm_start=True).result
+    # the unfiltered estimator shows the phantom whole (the library's default low-pass only spreads it over 50 ms)
+    cold = run_task(task, "oic", warm_start=False, estimator="commanded").result
+    warm = run_task(task, "oic", warm_start=True, estimator="commanded").result
     info = warm.metadata["simulation"]["warm_start"]
     assert info["iterations"] >= 2 and info["last_change"] < 1e-6
-    # warm: the first two commands agree (the controller was 'already running'); cold: they jump
+    # warm: the first change of command is the motion's own (as the next one); cold: a spike
     jump = [float(np.max(np.abs(r["tau_cmd0"][1] - r["tau_cmd0"][0]))) for r in (cold, warm)]
-    assert jump[1] < 0.05 * jump[0]
+    after = float(np.max(np.abs(warm["tau_cmd0"][2] - warm["tau_cmd0"][1])))
+    assert jump[1] < 0.05 * jump[0] and jump[1] < 1.5 * after

@@ -22,7 +22,8 @@ class RobotSpec:
         srdf: Optional SRDF path (same base folder) holding a "default" reference configuration.
         ee_frame: Default end-effector frame name.
         locked_joints: Joints locked at the reference configuration (e.g. the Panda's fingers).
-        source: ``"example-robot-data"`` or ``"project"`` (this repository's ``urdf/`` folder).
+        source: ``"example-robot-data"``, ``"project"`` (this repository's ``urdf/`` folder) or ``"pybullet_data"``
+            (the data folder the ``pybullet`` wheel installs: ``pip install "mic-pin[iiwa]"``).
         q0: Optional default configuration [rad] overriding the SRDF's (one angle per joint: a continuous joint's
             angle is converted to Pinocchio's (cos, sin) pair).
         approach_axis: Unit vector, in the EE frame, along which the tool approaches what it grasps (from the
@@ -49,7 +50,9 @@ _UR_HOME = (0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)
 #: mic-pin's own URDFs. Extend it (or pass a URDF path to :func:`load_robot`). Each entry's EE frame is a TCP (or the
 #: flange when the URDF has no tool), its approach axis is documented and checked by forward kinematics in the tests
 #: (it is parallel to the last joint's axis and points from the wrist to the tool), and gripper fingers are locked.
-#: example-robot-data 6.0 ships no KUKA iiwa; its humanoid and mobile arms (Talos, Tiago, Baxter, PR2) are left out.
+#: example-robot-data 6.0 ships no KUKA iiwa: the ``iiwa`` entry loads the LBR iiwa 7 URDF that the ``pybullet``
+#: wheel's data folder ships (optional extra ``iiwa``). Its humanoid and mobile arms (Talos, Tiago, Baxter, PR2) are
+#: left out.
 ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec(
         urdf="panda_description/urdf/panda.urdf",
@@ -105,6 +108,15 @@ ROBOTS: dict[str, RobotSpec] = {
         locked_joints=("gripper",),
         q0=(0.0, -0.5, 0.5, 0.5, 0.0),
         description="TheRobotStudio SO-101, 5 DOF, gripper locked",
+    ),
+    # KUKA LBR iiwa 7 R800 (Bullet's URDF: 7 revolute joints, 300 N m, 10 rad/s, damping 0.5 N m s/rad each; no
+    # tool): the EE is the flange, link 7, whose z axis is the last joint's. q0: elbow bent, wrist pitched.
+    "iiwa": RobotSpec(
+        urdf="kuka_iiwa/model.urdf",
+        ee_frame="lbr_iiwa_link_7",
+        source="pybullet_data",
+        q0=(0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0),
+        description="KUKA LBR iiwa 7, 7 DOF, flange (needs the iiwa extra: pybullet's data)",
     ),
     # mic-pin's hand-written arms: a 3-DOF positioning arm (pivot grasps) and a 6-DOF arm with a spherical wrist.
     "arm3": RobotSpec(

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import importlib.util
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ __all__ = [
     "RobotSpec",
     "ee_frame_candidates",
     "example_robot_data_share",
+    "pybullet_data_dir",
     "load_robot",
     "project_urdf_dir",
     "scaled_copy",
@@ -141,6 +143,21 @@ def example_robot_data_share() -> Path:
     )
 
 
+def pybullet_data_dir() -> Path:
+    """The data folder the ``pybullet`` wheel installs (``pybullet_data``), found without importing pybullet.
+
+    Raises:
+        RobotLoadError: pybullet is not installed (``pip install "mic-pin[iiwa]"``).
+    """
+    spec = importlib.util.find_spec("pybullet_data")
+    if spec is None or spec.origin is None:
+        raise RobotLoadError(
+            "this robot's URDF comes with pybullet's data folder, which is not installed: "
+            'pip install "mic-pin[iiwa]" (or pip install pybullet)'
+        )
+    return Path(spec.origin).resolve().parent
+
+
 def project_urdf_dir() -> Path:
     """The folder of the URDFs mic-pin ships (the paper's planar arms); ``$MIC_PIN_URDF_DIR`` overrides it.
 
@@ -195,6 +212,9 @@ def _resolve(name_or_path: str | os.PathLike[str]) -> tuple[str, Path, Path | No
         if spec.source == "project":
             root = project_urdf_dir()
             pkg = [str(root)]
+        elif spec.source == "pybullet_data":
+            root = pybullet_data_dir()
+            pkg = [str((root / spec.urdf).parent), str(root)]
         else:
             share = example_robot_data_share()
             root = share / "example-robot-data" / "robots"

@@ -413,7 +413,9 @@ def evaluate_run(
     - per arm i: ``q{i}`` (T, nq_i) [rad] (the EE positions by forward kinematics of ``task.scene.robots``),
       ``wrist_wrench{i}`` (T, 6) the wrench the EE applies on the object, world-aligned at the EE origin [N, N m],
       ``tau_cmd{i}`` (T, nv_i) the commanded torques [N m];
-    - ``result.metadata["completed"]`` (optional, default True).
+    - ``result.metadata["completed"]`` (optional, default True); ``result.metadata["simulation"]["warm_start"]``
+      (optional: the plant's warm-start record, ``{"iterations", "last_change", "converged", "settled"}``; without
+      it ``warm_start_converged`` is None).
 
     A missing series raises :class:`~mic_pin.exceptions.UnknownNameError` (from ``SimResult``).
     """
