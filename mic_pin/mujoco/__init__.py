@@ -5,7 +5,8 @@ imports a controller; it reuses mic-pin's plant pieces (the scene, the Pinocchio
 interaction laws, actuators, sensors, recorder), so it sits one layer above :mod:`mic_pin.sim`.
 
 - :func:`build_mujoco_model` (:mod:`mic_pin.mujoco.model`): a ``mujoco.MjModel`` of a :class:`mic_pin.sim.Scene`
-  and the state conversions (quaternion order, the free joint's velocity);
+  and the state conversions (quaternion order, the free joint's velocity); walls as mic-pin's penalty law
+  (default) or as MuJoCo rigid contacts (``walls="contact"``, :class:`ContactSettings`);
 - :class:`MujocoSimulator` (:mod:`mic_pin.mujoco.plant`): ``run(controller, duration, state, warm_start=...)`` ->
   :class:`mic_pin.sim.SimResult`, also reached by ``mic_pin.scenarios.run_task(task, kind, plant="mujoco")``.
 
@@ -23,12 +24,23 @@ try:
 except ImportError as e:  # pragma: no cover - the extra is installed in dev
     raise ImportError("mic_pin.mujoco needs MuJoCo: pip install 'mic-pin[mujoco]'") from e
 
-from mic_pin.mujoco.model import INTEGRATOR_NAMES, MujocoModel, WeldSettings, build_mujoco_model
+from mic_pin.mujoco.model import (
+    CONDIMS,
+    INTEGRATOR_NAMES,
+    WALL_MODES,
+    ContactSettings,
+    MujocoModel,
+    WeldSettings,
+    build_mujoco_model,
+)
 from mic_pin.mujoco.plant import INTERACTION_MODES, MujocoSimulator, WristReading
 
 __all__ = [
+    "CONDIMS",
     "INTEGRATOR_NAMES",
     "INTERACTION_MODES",
+    "WALL_MODES",
+    "ContactSettings",
     "MujocoModel",
     "MujocoSimulator",
     "WeldSettings",

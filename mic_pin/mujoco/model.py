@@ -14,14 +14,28 @@ bases), so both plants see the same kinematic tree and the same inertias:
 - a site per grasp on the object (at ``grasp.placement``) and one per arm at its EE frame (on the body of the EE's
   parent joint, at the frame's placement);
 - per rigid grasp a site-to-site **weld** equality constraint (per pivot grasp a site-to-site **connect**); compliant
-  grasps and walls are no MuJoCo element: the plant applies mic-pin's own laws
-  (:class:`mic_pin.sim.forces.InteractionModel`) as generalised forces (``qfrc_applied``, see
-  :mod:`mic_pin.mujoco.plant`).
+  grasps are no MuJoCo element: the plant applies mic-pin's own spring law
+  (:class:`mic_pin.sim.forces.InteractionModel`) as a generalised force (see :mod:`mic_pin.mujoco.plant`);
+- the walls, in one of two ways (``walls=``, :data:`WALL_MODES`): ``"penalty"`` (default) makes them no MuJoCo
+  element either (the plant applies mic-pin's penalty law of :class:`mic_pin.sim.Wall` per contact point, as for the
+  springs, and MuJoCo's contacts stay disabled); ``"contact"`` makes each wall a **MuJoCo rigid contact**: a plane
+  geom in the world body at ``wall.point`` whose +z axis is ``wall.normal`` (MuJoCo's planes are half-spaces, solid
+  behind the plane: unilateral like the penalty wall), and the payload's shape as the object's collision geom (a box
+  geom of the :class:`~mic_pin.core.payload.Box`'s half sizes, a cylinder geom of the
+  :class:`~mic_pin.core.payload.Cylinder`, both centred on the CoM frame and massless: the body keeps the payload's
+  explicit inertia). The wall's own ``stiffness``, ``damping`` and ``friction`` are then unused: the contact's
+  softness and friction are :class:`ContactSettings` (frictionless, ``condim=1``, by default).
 
 The grasps are MuJoCo's soft constraints made as stiff as MuJoCo allows (:class:`WeldSettings`): impedance
 d = 0.9999 (``mjMAXIMP``) over the whole residual range, a critically damped reference with time constant 2 dt (MuJoCo's
 safe minimum): the constraint's reference acceleration is a_ref = -b J v - k r with b = 2 / (d_max τ) and
 k = d / (d_max² τ²), and the solved constraint acceleration is d a_ref + (1 - d) a_0 (a_0 the unconstrained one).
+The rigid-contact walls use the same soft-constraint model with their own :class:`ContactSettings` (the same
+defaults: τ = 2 dt, damping ratio 1, d = 0.9999), on the normal rows only (unilateral: the solver's force is
+>= 0). At rest the contact force balances whatever pushes the object (the soft constraint only sets how deep it
+sinks, r = (1 - d) a_0 / (d k) along the normal, micrometres here), so a static force balance is exact; during
+an impact the contact behaves like a critically damped spring-damper of time constant τ in acceleration space,
+i.e. a stiffness of about m_eff / τ² (with m_eff the inertia the contact sees: 2.5e5 N/m per kg at dt = 1 ms).
 
 State conventions (the conversions :meth:`MujocoModel.to_mujoco` / :meth:`MujocoModel.from_mujoco`):
 
@@ -38,18 +52,34 @@ both.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
+from mic_pin.core.payload import Box, Cylinder
 from mic_pin.exceptions import InvalidInputError
 from mic_pin.sim.model import PlantModel, build_plant_model
 from mic_pin.sim.scene import Scene
 from mic_pin.validation import as_positive
 
-__all__ = ["INTEGRATOR_NAMES", "MujocoModel", "WeldSettings", "build_mujoco_model", "rotation_wxyz"]
+__all__ = [
+    "CONDIMS",
+    "INTEGRATOR_NAMES",
+    "WALL_MODES",
+    "ContactSettings",
+    "MujocoModel",
+    "WeldSettings",
+    "build_mujoco_model",
+    "rotation_wxyz",
+]
+
+#: How the scene's walls enter the MuJoCo model (see the module docstring).
+WALL_MODES: tuple[str, ...] = ("penalty", "contact")
+#: MuJoCo's contact dimensions: 1 frictionless, 3 sliding friction, 4 and torsional, 6 and rolling.
+CONDIMS: tuple[int, ...] = (1, 3, 4, 6)
 
 #: mic-pin integrator names -> MuJoCo's (``"rk2"`` has no MuJoCo counterpart).
 INTEGRATOR_NAMES: dict[str, int] = {
@@ -113,6 +143,56 @@ class WeldSettings:
         return {"solref": self.solref(dt).tolist(), "solimp": self.solimp().tolist()}
 
 
+@dataclass(frozen=True)
+class ContactSettings(WeldSettings):
+    """The MuJoCo contact parameters of rigid-contact walls (``walls="contact"``): softness, dimension, friction.
+
+    Set on the wall planes and on the object's collision geom alike (so MuJoCo's mixing of the two geoms'
+    parameters returns them unchanged). The softness fields are those of :class:`WeldSettings`, with the same
+    defaults (as stiff as MuJoCo is stable at the physics step: τ = 2 dt, critically damped, d = 0.9999).
+
+    Attributes:
+        timeconst: Time constant τ [s] of the contact's reference dynamics (``solref[0]``); None: 2 dt.
+        dampratio: Its damping ratio (``solref[1]``); 1 = critically damped.
+        impedance: d (``solimp[0]`` = ``solimp[1]``), in (0.0001, 0.9999].
+        width: ``solimp[2]`` [m] (irrelevant with a constant impedance).
+        condim: MuJoCo's contact dimension: 1 frictionless (default), 3 sliding friction, 4 and torsional,
+            6 and rolling friction.
+        friction: (sliding [-], torsional [m], rolling [m]) coefficients (MuJoCo's geom ``friction``), used when
+            ``condim`` > 1.
+
+    Raises:
+        NotPositiveError: a non-positive time constant, damping ratio or width.
+        InvalidInputError: an impedance outside MuJoCo's range, a ``condim`` not in :data:`CONDIMS`, friction
+            coefficients that are not three finite values >= 0.
+    """
+
+    condim: int = 1
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.condim not in CONDIMS:
+            raise InvalidInputError(
+                f"ContactSettings.condim must be one of {CONDIMS}, got {self.condim!r}",
+                name="condim",
+                value=self.condim,
+            )
+        fr = np.asarray(self.friction, dtype=float).reshape(-1)
+        if fr.shape != (3,) or not np.all(np.isfinite(fr)) or np.any(fr < 0):
+            raise InvalidInputError(
+                f"ContactSettings.friction must be 3 finite values >= 0, got {self.friction!r}",
+                name="friction",
+                value=self.friction,
+            )
+        object.__setattr__(self, "condim", int(self.condim))
+        object.__setattr__(self, "friction", (float(fr[0]), float(fr[1]), float(fr[2])))
+
+    def as_dict(self, dt: float) -> dict[str, Any]:
+        """solref, solimp at ``dt``, condim and friction (stored in result metadata)."""
+        return {**super().as_dict(dt), "condim": self.condim, "friction": list(self.friction)}
+
+
 @dataclass
 class MujocoModel:
     """The compiled MuJoCo model of a scene, its data, and the index maps to the Pinocchio plant model.
@@ -130,6 +210,9 @@ class MujocoModel:
         ee_sites: Per arm, the site id of its EE frame.
         grasp_sites: Per arm, the site id of its grasp frame on the object.
         equalities: Per arm, the equality id of its grasp (None for a compliant grasp).
+        walls: How the walls are modelled (:data:`WALL_MODES`).
+        wall_geoms: Per scene wall, the id of its plane geom (``walls="contact"``; empty with ``"penalty"``).
+        object_geoms: The object's collision geom ids (``walls="contact"``; empty with ``"penalty"``).
     """
 
     model: mujoco.MjModel
@@ -143,6 +226,9 @@ class MujocoModel:
     ee_sites: list[int]
     grasp_sites: list[int]
     equalities: list[int | None]
+    walls: str = "penalty"
+    wall_geoms: list[int] = field(default_factory=list)
+    object_geoms: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         # the arms' MuJoCo coordinates as slices when they are contiguous and in Pinocchio's order (the usual case)
@@ -317,12 +403,68 @@ def _add_grasps(spec: mujoco.MjSpec, scene: Scene, weld: WeldSettings, dt: float
             eq.data = data.tolist()
 
 
+def _normal_quat(normal: np.ndarray) -> list[float]:
+    """The quaternion (w, x, y, z) of a rotation taking +z to the unit vector ``normal``."""
+    n = np.asarray(normal, dtype=float)
+    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), n).toRotationMatrix()
+    return _quat_wxyz(R)
+
+
+def _set_contact(geom: mujoco.MjsGeom, contact: ContactSettings, dt: float) -> None:
+    geom.condim = contact.condim
+    geom.friction = list(contact.friction)
+    geom.solref = contact.solref(dt).tolist()
+    geom.solimp = contact.solimp().tolist()
+    geom.margin = 0.0
+    geom.gap = 0.0
+
+
+def _add_contacts(spec: mujoco.MjSpec, scene: Scene, contact: ContactSettings, dt: float) -> None:
+    """A plane geom per wall and the payload's shape as the object's collision geom (``walls="contact"``).
+
+    Raises:
+        InvalidInputError: a payload without a :class:`~mic_pin.core.payload.Box` or
+            :class:`~mic_pin.core.payload.Cylinder` shape.
+    """
+    shape = scene.payload.shape
+    body = spec.body("object")
+    if isinstance(shape, Box):
+        geom = body.add_geom(name="object_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=(0.5 * shape.size).tolist())
+    elif isinstance(shape, Cylinder):
+        geom = body.add_geom(
+            name="object_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[shape.radius, 0.5 * shape.length, 0.0]
+        )
+    else:
+        raise InvalidInputError(
+            "walls='contact' needs the payload's shape (a Box or a Cylinder) as the object's collision geometry, "
+            f"got {shape!r}",
+            name="payload.shape",
+            value=shape,
+        )
+    geom.density = 0.0  # massless: the body keeps the payload's explicit inertia
+    geom.mass = 0.0
+    geom.rgba = [0.8, 0.5, 0.2, 1.0]
+    _set_contact(geom, contact, dt)
+    for k, w in enumerate(scene.walls):
+        plane = spec.worldbody.add_geom(
+            name=f"wall{k}",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            pos=np.asarray(w.point, dtype=float).tolist(),
+            quat=_normal_quat(w.normal),
+            size=[1.0, 1.0, 0.05],  # rendering only: MuJoCo's planes collide as infinite half-spaces
+            rgba=[0.6, 0.6, 0.7, 0.5],
+        )
+        _set_contact(plane, contact, dt)
+
+
 def build_mujoco_model(
     scene: Scene,
     dt: float = 1e-3,
     integrator: str = "rk4",
     weld: WeldSettings | None = None,
     *,
+    walls: str = "penalty",
+    contact: ContactSettings | None = None,
     solver_tolerance: float = 1e-14,
     solver_iterations: int = 100,
 ) -> MujocoModel:
@@ -333,11 +475,15 @@ def build_mujoco_model(
         dt: MuJoCo's timestep [s].
         integrator: ``"euler"`` (semi-implicit), ``"rk4"``, ``"implicit"`` or ``"implicitfast"``.
         weld: The grasp constraints' solver parameters (default :class:`WeldSettings`).
+        walls: ``"penalty"`` (default: no MuJoCo element, contacts disabled) or ``"contact"`` (MuJoCo rigid
+            contacts between wall planes and the payload's shape; see the module docstring).
+        contact: The rigid contacts' parameters (default :class:`ContactSettings`); only with ``walls="contact"``.
         solver_tolerance: MuJoCo's constraint solver tolerance (Newton's method).
         solver_iterations: Its iteration cap.
 
     Raises:
-        InvalidInputError: a planar scene, an unknown integrator, an unsupported arm joint, or a model MuJoCo
+        InvalidInputError: a planar scene, an unknown integrator or wall mode, ``contact`` settings with penalty
+            walls, ``walls="contact"`` on a payload without a shape, an unsupported arm joint, or a model MuJoCo
             refuses to compile (its message, wrapped).
     """
     if scene.planar:
@@ -348,6 +494,15 @@ def build_mujoco_model(
             name="integrator",
             value=integrator,
         )
+    if walls not in WALL_MODES:
+        raise InvalidInputError(f"unknown walls {walls!r}; valid: {', '.join(WALL_MODES)}", name="walls", value=walls)
+    if contact is not None and walls != "contact":
+        raise InvalidInputError(
+            "contact= (ContactSettings) applies to walls='contact' only", name="contact", value=contact
+        )
+    if contact is not None and not isinstance(contact, ContactSettings):
+        raise InvalidInputError("contact must be a ContactSettings", name="contact", value=contact)
+    rigid_walls = walls == "contact"
     dt = as_positive(dt, "dt")
     weld = weld or WeldSettings()
     plant = build_plant_model(scene)
@@ -362,10 +517,15 @@ def build_mujoco_model(
     opt.solver = int(mujoco.mjtSolver.mjSOL_NEWTON)
     opt.tolerance = float(solver_tolerance)
     opt.iterations = int(solver_iterations)
-    opt.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    flags = int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    if not rigid_walls:
+        flags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    opt.disableflags = flags
     _add_arms(spec, plant)
     _add_object(spec, scene)
     _add_grasps(spec, scene, weld, dt)
+    if rigid_walls:
+        _add_contacts(spec, scene, contact or ContactSettings(), dt)
     try:
         model = spec.compile()
     except ValueError as e:
@@ -397,4 +557,7 @@ def build_mujoco_model(
         ee_sites=[int(model.site(f"ee{i}").id) for i in range(n)],
         grasp_sites=[int(model.site(f"grasp{i}").id) for i in range(n)],
         equalities=eqs,
+        walls=walls,
+        wall_geoms=[int(model.geom(f"wall{k}").id) for k in range(len(scene.walls))] if rigid_walls else [],
+        object_geoms=[int(model.geom("object_geom").id)] if rigid_walls else [],
     )

@@ -28,7 +28,23 @@ Pinocchio's coordinates of MuJoCo's state) enter in one of two ways (``interacti
   a MuJoCo model in *another thread* fails (MuJoCo calls the callback on the compiler's own data, which the Python
   bindings refuse); compile before stepping, or use ``"step"``.
 
-MuJoCo's own contacts are disabled.
+Walls (``walls=``): ``"penalty"`` (default) applies mic-pin's penalty law as above, MuJoCo's own contacts
+disabled; ``"contact"`` makes each wall a MuJoCo **rigid contact** (a plane geom against the payload's shape,
+frictionless by default, softness :class:`~mic_pin.mujoco.model.ContactSettings`; see
+:mod:`mic_pin.mujoco.model`), solved by MuJoCo's constraint solver with the grasps at every dynamics evaluation.
+The recorded ``contact_force`` is then MuJoCo's: at every tick, after the tick's ``mj_forward``, each contact
+between the object's geom and a wall plane gives its force in the contact frame (``mj_contactForce``: normal force
+first, then the two tangential ones and, for ``condim`` > 3, the torques; the frame's first row is the normal,
+pointing from geom 1 to geom 2, and the force is the one geom 1 exerts on geom 2), rotated to the world
+(f = Cᵀ f_c with C the row-major ``contact.frame``), signed for the object (+ when the object is geom 2), and
+moved from the contact position p_c (the midpoint between the surfaces, where MuJoCo applies it) to the CoM:
+
+.. math:: f = \sum_c f_c, \qquad n_G = \sum_c n_c + (p_c - p_G) \times f_c
+
+(linear then angular, world-aligned at the CoM [N, N m], the environment's wrench on the object, as mic-pin's
+plant records it). ``contact_force_point{k}`` attributes each MuJoCo contact's force to the nearest of the
+scene's contact points (object frame). The energy series (``record_energy``) then leaves out the contacts'
+(MuJoCo's soft constraints store none that the plant can read).
 
 Wrist wrenches (the wrench arm i's EE applies **on the object, world-aligned at the EE origin**): MuJoCo's
 generalised constraint force of grasp i alone, :math:`\tau_i = J_i^T \lambda_i` (the rows of its equality in
@@ -65,7 +81,14 @@ from mic_pin.exceptions import (
     ShapeError,
     SimulationError,
 )
-from mic_pin.mujoco.model import MujocoModel, WeldSettings, build_mujoco_model, rotation_wxyz
+from mic_pin.mujoco.model import (
+    WALL_MODES,
+    ContactSettings,
+    MujocoModel,
+    WeldSettings,
+    build_mujoco_model,
+    rotation_wxyz,
+)
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
@@ -167,10 +190,17 @@ class MujocoSimulator:
         joint_law: The arms' URDF joint limits, damping and friction, applied exactly as mic-pin's plant applies
             them (:class:`mic_pin.sim.JointLaw`, as generalised forces with the springs and walls; None: its
             defaults, limits and friction on), so that both plants simulate the same arms.
+        walls: ``"penalty"`` (default: mic-pin's penalty law per contact point, as mic-pin's plant) or
+            ``"contact"`` (MuJoCo rigid contacts between wall planes and the payload's shape; see the module
+            docstring).
+        contact: The rigid contacts' softness, dimension and friction
+            (:class:`~mic_pin.mujoco.model.ContactSettings`; default: τ = 2 dt, damping ratio 1, frictionless);
+            only with ``walls="contact"``.
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period`` or tolerances.
-        InvalidInputError: ``control_period`` not a multiple of ``dt``; an unknown ``interaction``; a scene or
+        InvalidInputError: ``control_period`` not a multiple of ``dt``; an unknown ``interaction`` or ``walls``;
+            ``contact`` settings with penalty walls; rigid-contact walls on a payload without a shape; a scene or
             integrator MuJoCo's plant does not support (:func:`~mic_pin.mujoco.model.build_mujoco_model`).
     """
 
@@ -188,6 +218,8 @@ class MujocoSimulator:
         interaction: str = "stage",
         record_energy: bool = False,
         joint_law: JointLaw | None = None,
+        walls: str = "penalty",
+        contact: ContactSettings | None = None,
     ) -> None:
         if not isinstance(scene, Scene):
             raise InvalidInputError("MujocoSimulator needs a mic_pin.sim.Scene", name="scene", value=scene)
@@ -197,7 +229,13 @@ class MujocoSimulator:
                 name="interaction",
                 value=interaction,
             )
+        if walls not in WALL_MODES:
+            raise InvalidInputError(
+                f"unknown walls {walls!r}; valid: {', '.join(WALL_MODES)}", name="walls", value=walls
+            )
         self.interaction = interaction
+        self.walls = walls
+        self._rigid_walls = walls == "contact" and len(scene.walls) > 0
         self._staged = interaction == "stage"
         self.scene = scene
         self.dt = as_positive(dt, "dt")
@@ -205,7 +243,8 @@ class MujocoSimulator:
         self.substeps = substeps_of(self.dt, self.control_period)
         self.integrator = integrator
         self.weld = weld or WeldSettings()
-        self.mj: MujocoModel = build_mujoco_model(scene, self.dt, integrator, self.weld)
+        self.contact = (contact or ContactSettings()) if walls == "contact" else None
+        self.mj: MujocoModel = build_mujoco_model(scene, self.dt, integrator, self.weld, walls=walls, contact=contact)
         self.plant = self.mj.plant
         self.constraint_tolerance = as_positive(constraint_tolerance, "constraint_tolerance")
         self.max_speed = as_positive(max_speed, "max_speed")
@@ -219,7 +258,7 @@ class MujocoSimulator:
         )
         self.joint_law = JointLaw() if joint_law is None else joint_law
         joints = JointTorques(self.plant, self.joint_law, self.dt)
-        self.forces = InteractionModel(self.plant, scene, joints)
+        self.forces = InteractionModel(self.plant, scene, joints, walls=walls == "penalty")
         self._has_springs = bool(self.forces.springs)
         self._has_joints = joints.active
         self._has_interaction = self._has_springs or self.forces.has_contacts or self._has_joints
@@ -231,6 +270,10 @@ class MujocoSimulator:
         self._n_tau = sum(self._nv_arms)
         self._command = CommandCheck(self._nv_arms)
         self._constrained = [i for i, e in enumerate(self.mj.equalities) if e is not None]
+        self._object_geoms = frozenset(self.mj.object_geoms)
+        self._wall_geoms = frozenset(self.mj.wall_geoms)
+        self._points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
+        self._cbuf = np.zeros(6)
         self._cmd = np.zeros(self._n_tau)
         self._t = 0.0
         self._residual = 0.0
@@ -339,6 +382,45 @@ class MujocoSimulator:
                 Re = d.site_xmat[mj.ee_sites[i]].reshape(3, 3)
                 out.residual_rotation = max(out.residual_rotation, float(np.linalg.norm(pin.log3(Rg.T @ Re))))
         return out
+
+    def contact_reading(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rigid-contact walls' wrench on the object at the data's last ``mj_forward`` (``walls="contact"``).
+
+        Returns:
+            The wrench (f, n) the walls apply on the object, world-aligned at the CoM [N, N m] (6,), and the
+            forces per scene contact point [N] ((K, 3), world frame: each MuJoCo contact's force on the nearest
+            contact point). Zeros when nothing touches (and always with penalty walls).
+        """
+        m, d = self.mj.model, self.mj.data
+        points = np.zeros_like(self._points)
+        W = np.zeros(6)
+        if not self._rigid_walls:
+            return W, points
+        ob = self.mj.object_body
+        pG = d.xpos[ob]
+        R = d.xmat[ob].reshape(3, 3)
+        buf = self._cbuf
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom[0]), int(c.geom[1])
+            if g2 in self._object_geoms and g1 in self._wall_geoms:
+                sign = 1.0  # the force geom 1 (the wall) exerts on geom 2 (the object)
+            elif g1 in self._object_geoms and g2 in self._wall_geoms:
+                sign = -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, buf)  # contact frame: (normal, tangent 1, tangent 2, torques)
+            C = c.frame.reshape(3, 3)  # rows: the contact frame's axes in the world, the first the normal
+            f = sign * (C.T @ buf[:3])
+            n = sign * (C.T @ buf[3:])
+            r = c.pos - pG
+            W[:3] += f
+            W[3:] += n + np.cross(r, f)
+            if points.shape[0]:
+                local = R.T @ r  # the contact position in the object frame
+                k = int(np.argmin(((self._points - local) ** 2).sum(axis=1)))
+                points[k] += f
+        return W, points
 
     def _forward(self, q: np.ndarray, applied: np.ndarray, frc_tau: np.ndarray) -> WristReading:
         """``mj_forward`` under the arm torques ``applied`` [N m] and the interaction's generalised force ``frc_tau``.
@@ -481,6 +563,8 @@ class MujocoSimulator:
             q, v = self.mj.get_state()
             frc = self.forces.evaluate(q, v)
             wrist = self._tick_reading(q, v, frc, t)
+            if self._rigid_walls:  # MuJoCo's contacts at this tick's mj_forward (the module docstring)
+                frc.contact, frc.points = self.contact_reading()
             good[0] = state_of(self.plant, q, v, t, self.actuators.state())
             meas = self.measurements.measure(t, q, v, frc, wrist)
             try:
@@ -539,6 +623,8 @@ class MujocoSimulator:
                 "substeps": self.substeps,
                 "integrator": self.integrator,
                 "interaction": self.interaction,
+                "walls": self.walls,
+                "contact": None if self.contact is None else self.contact.as_dict(self.dt),
                 "weld": self.weld.as_dict(self.dt),
                 "constraint_tolerance": self.constraint_tolerance,
                 "max_speed": self.max_speed,

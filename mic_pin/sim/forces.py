@@ -209,6 +209,8 @@ class InteractionModel:
             generalised force; None: none.
         compiled: Use the compiled kernel where it applies (every scene whose springs are isotropic without a
             rotational part); False: the Python reference everywhere (the same numbers, slower).
+        walls: Apply the scene's walls' penalty law; False: leave the walls out (a plant that models them itself,
+            e.g. :class:`mic_pin.mujoco.MujocoSimulator` with ``walls="contact"``).
 
     Attributes:
         springs: The compliant grasps.
@@ -219,13 +221,19 @@ class InteractionModel:
     """
 
     def __init__(
-        self, plant: PlantModel, scene: Scene, joints: JointTorques | None = None, compiled: bool = True
+        self,
+        plant: PlantModel,
+        scene: Scene,
+        joints: JointTorques | None = None,
+        compiled: bool = True,
+        *,
+        walls: bool = True,
     ) -> None:
         self.plant = plant
         self._joints = joints if joints is not None and joints.active else None
         self.springs = [Spring.of(g, plant.arms[g.arm].ee_frame_id) for g in scene.grasps if g.kind == "compliant"]
         self.contact_points = np.asarray(scene.contact_points, dtype=float).reshape(-1, 3)
-        self.walls: list[Wall] = list(scene.walls)
+        self.walls: list[Wall] = list(scene.walls) if walls else []
         cp = self.contact_points
         self.has_contacts = len(self.walls) > 0 and cp.shape[0] > 0
         reach = float(np.sqrt((cp**2).sum(axis=1)).max()) * (1 + 1e-9) if cp.shape[0] else 0.0

@@ -79,8 +79,8 @@ class Recorder:
         self.pos[k] = frc.p
         self.rot[k] = frc.R
         self.twist[k] = frc.twist
+        self.contact[k] = frc.contact  # zero when nothing touches
         if frc.points.shape[0]:
-            self.contact[k] = frc.contact
             self.points[k] = frc.points
         self.energy[k] = energy
         self.residual[k] = residual
