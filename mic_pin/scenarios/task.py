@@ -243,11 +243,13 @@ class CooperativeTask:
 
         return Simulator(self.scene, dt=dt, control_period=control_period, integrator=integrator, **kwargs)
 
-    def predicted_steady_force(self, kind: ControllerKind | str) -> float | None:
+    def predicted_steady_force(self, kind: ControllerKind | str, *, rigid_walls: bool = False) -> float | None:
         """The steady normal contact force [N] the impedance predicts, or None (see :meth:`steady_force_prediction`)."""
-        return self.steady_force_prediction(kind).force
+        return self.steady_force_prediction(kind, rigid_walls=rigid_walls).force
 
-    def steady_force_prediction(self, kind: ControllerKind | str) -> SteadyForcePrediction:
+    def steady_force_prediction(
+        self, kind: ControllerKind | str, *, rigid_walls: bool = False
+    ) -> SteadyForcePrediction:
         """The steady normal contact force the impedance predicts at the end of the run, with its depth or a reason.
 
         The depth d is how far the reference's pose at the end of the run (``sample(initial time + duration)``)
@@ -257,7 +259,9 @@ class CooperativeTask:
         .. math:: F = \\frac{k\\, K k_w}{k + K k_w}\\, d, \\qquad k = k_p \\ \\text{(MIC, OIC)}, \\quad
                   k = n\\, k_p \\ \\text{(per-arm impedance: n EE springs in parallel)}
 
-        The touching points are those on the object's leading face (at the reference's final pose). ``force`` is
+        The touching points are those on the object's leading face (at the reference's final pose). With
+        ``rigid_walls`` (a plant whose walls are rigid contacts, e.g. MuJoCo's ``walls="contact"``) the wall's
+        stiffness is infinite and F = k d. ``force`` is
         None, with the ``reason``, without walls or contact points and when the reference never goes beyond a wall
         (d <= 0: the object stops short of it, no steady contact); d = 0 predicts 0 N.
         """
@@ -281,6 +285,8 @@ class CooperativeTask:
         if kind == "impedance":
             kp *= self.n_arms
         pen = wall.penetration(P)
+        if rigid_walls:
+            return SteadyForcePrediction(kp * d, d, "")
         kw = int(np.sum(pen > pen.max() - 1e-9)) * wall.stiffness
         return SteadyForcePrediction(kp * kw / (kp + kw) * d, d, "")
 
@@ -369,7 +375,8 @@ def run_task(
         steady_window: Length of the final window for the steady metrics [s].
         rest_speed: Object speed [m/s] below which the object counts as at rest.
         simulator_options: Further :class:`mic_pin.sim.Simulator` arguments (e.g. ``noise=SensorNoise(...)``), or
-            :class:`mic_pin.mujoco.MujocoSimulator` ones with ``plant="mujoco"``.
+            :class:`mic_pin.mujoco.MujocoSimulator` ones with ``plant="mujoco"`` (e.g. ``walls="contact"``: the
+            walls as MuJoCo rigid contacts, then the force prediction takes them as rigid, F = k_p d).
         plant: ``"pinocchio"`` (mic-pin's plant, :class:`mic_pin.sim.Simulator`) or ``"mujoco"``
             (:class:`mic_pin.mujoco.MujocoSimulator`: the same scene, timing and series on MuJoCo; needs the
             ``mujoco`` extra).
@@ -416,7 +423,8 @@ def run_task(
         result, err = partial, f"{type(e).__name__}: {e}"
     wall = time.perf_counter() - start
     series = task_series(task, result)
-    prediction = task.steady_force_prediction(kind) if kind in CONTROLLER_KINDS else None
+    rigid = plant == "mujoco" and (simulator_options or {}).get("walls", "penalty") == "contact"
+    prediction = task.steady_force_prediction(kind, rigid_walls=rigid) if kind in CONTROLLER_KINDS else None
     predicted = None if prediction is None else prediction.force
     metrics = evaluate_run(
         task,
