@@ -152,7 +152,8 @@ def test_mic_defaults_settle_on_a_rigid_wall_at_kp_times_depth(mic_run: TaskRun)
     m = mic_run.metrics
     assert m.completed and m.stable and not m.chatter, m.chatter_reasons
     assert m.contact_losses_steady == 0 and m.contact_fraction_steady == 1.0
-    depth = mic_run.prediction.depth  # type: ignore[union-attr]
+    assert mic_run.prediction is not None and mic_run.prediction.depth is not None
+    depth = mic_run.prediction.depth
     kp = float(mic_run.task.gains.k_p[0, 0])
     assert m.contact_force_predicted == pytest.approx(kp * depth, rel=1e-12)  # a rigid wall: no series spring
     assert m.contact_force_steady == pytest.approx(kp * depth, rel=0.01)
