@@ -34,9 +34,9 @@ __all__ = [
     "RobotSpec",
     "ee_frame_candidates",
     "example_robot_data_share",
-    "pybullet_data_dir",
     "load_robot",
     "project_urdf_dir",
+    "pybullet_data_dir",
     "scaled_copy",
 ]
 
