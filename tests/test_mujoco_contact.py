@@ -137,7 +137,7 @@ def test_bad_wall_options_raise() -> None:
         ContactSettings(friction=(1.0, -1.0, 0.0))
     with pytest.raises(InvalidInputError, match="impedance"):
         ContactSettings(impedance=1.5)
-    with pytest.raises(NotPositiveError):
+    with pytest.raises(NotPositiveError, match=r"ContactSettings\.timeconst"):
         ContactSettings(timeconst=0.0)
 
 

@@ -116,14 +116,15 @@ class WeldSettings:
     width: float = 0.001
 
     def __post_init__(self) -> None:
+        cls = type(self).__name__  # also ContactSettings'
         if self.timeconst is not None:
-            object.__setattr__(self, "timeconst", as_positive(self.timeconst, "WeldSettings.timeconst"))
-        object.__setattr__(self, "dampratio", as_positive(self.dampratio, "WeldSettings.dampratio"))
-        object.__setattr__(self, "width", as_positive(self.width, "WeldSettings.width"))
+            object.__setattr__(self, "timeconst", as_positive(self.timeconst, f"{cls}.timeconst"))
+        object.__setattr__(self, "dampratio", as_positive(self.dampratio, f"{cls}.dampratio"))
+        object.__setattr__(self, "width", as_positive(self.width, f"{cls}.width"))
         d = float(self.impedance)
         if not (mujoco.mjMINIMP < d <= mujoco.mjMAXIMP):
             raise InvalidInputError(
-                f"WeldSettings.impedance must be in ({mujoco.mjMINIMP}, {mujoco.mjMAXIMP}], got {d}",
+                f"{cls}.impedance must be in ({mujoco.mjMINIMP}, {mujoco.mjMAXIMP}], got {d}",
                 name="impedance",
                 value=d,
             )
