@@ -61,6 +61,15 @@ def test_resting_box_contact_balances_gravity_and_points_away_from_the_wall(
     assert res.metadata["simulation"]["walls"] == "contact"
 
 
+def test_a_cylinder_payload_rests_on_its_end_face() -> None:
+    cyl = Payload.cylinder(1.5, 0.05, 0.2)
+    floor = Wall(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]))
+    sim = MujocoSimulator(_free_box(floor, np.array([0.0, 0.0, -G]), cyl), walls="contact")
+    res = sim.run(None, 0.5, _state(pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.105]))))
+    np.testing.assert_allclose(res["contact_force"][-1], [0.0, 0.0, 1.5 * G, 0.0, 0.0, 0.0], atol=1e-9)
+    assert res["object_position"][-1][2] == pytest.approx(0.1, abs=1e-6)
+
+
 def test_contact_wrench_is_the_contacts_generalised_force_during_an_impact() -> None:
     """mj_contactForce rotated from the contact frame and moved to the CoM = Jᵀ λ of the contact rows."""
     floor = Wall(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]))
