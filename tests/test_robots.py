@@ -190,7 +190,7 @@ def test_scaled_copy_non_positive_raises(ur5: Robot) -> None:
 
 def test_unknown_robot_raises_and_lists_valid() -> None:
     with pytest.raises(
-        UnknownRobotError, match="unknown robot 'pandaa'; valid: arm3, arm6, kinova, panda, planar_arm_1"
+        UnknownRobotError, match="unknown robot 'pandaa'; valid: arm3, arm6, iiwa, kinova, panda, planar_arm_1"
     ) as e:
         load_robot("pandaa")
     assert "ur5" in e.value.valid
