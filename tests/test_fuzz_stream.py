@@ -11,7 +11,7 @@ measurements the controller accepted. Properties, per measurement:
 - the compiled and the Python MIC accept and reject the same measurements, with the same exception class.
 
 The bound: ``MIC_PIN_FUZZ_STREAM`` measurements per controller (default 300); ``MIC_PIN_FUZZ=long`` runs 100,000
-and prints the counts (the issue's long run).
+and prints the counts (the issue's long run); ``MIC_PIN_FUZZ_KINDS=oic,oic_python`` streams only those kinds.
 """
 
 from __future__ import annotations
@@ -36,7 +36,12 @@ PAIRS = (
     ("mic_numba", "mic_python"),
     ("mic_numba:commanded", "mic_python:commanded"),
     ("mic_numba:pose_difference", "mic_python:pose_difference"),
+    ("oic", "oic_python"),
+    ("impedance", "impedance_python"),
 )
+#: ``MIC_PIN_FUZZ_KINDS`` (comma-separated, default all): stream only these kinds (a long run of a few controllers)
+ONLY = tuple(k for k in os.environ.get("MIC_PIN_FUZZ_KINDS", "").split(",") if k)
+RUN_KINDS = tuple(k for k in KINDS if not ONLY or k in ONLY)
 P_VALID = 0.7  # share of valid random measurements in the stream
 _SPECIAL = (math.nan, math.inf, -math.inf, 1e300, -1e308, 1e154, 1e-320, 0.0)
 _BAD_TYPES = ("none", "str", "complex", "bool", "objects", "ragged", "ints", "list", "tuple")
@@ -124,10 +129,10 @@ def stream(kind: str, n: int, seed: int) -> dict[str, Any]:
 
 @functools.cache
 def _results() -> dict[str, dict[str, Any]]:
-    return {kind: stream(kind, N, seed=2026) for kind in KINDS}
+    return {kind: stream(kind, N, seed=2026) for kind in RUN_KINDS}
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", RUN_KINDS)
 def test_stream_finite_typed_and_transactional(kind: str) -> None:
     c = _results()[kind]["counts"]
     assert c["seen"] == N
@@ -135,7 +140,7 @@ def test_stream_finite_typed_and_transactional(kind: str) -> None:
     assert 0 < c["rejected"] < N  # the stream mixes both
 
 
-@pytest.mark.parametrize(("a", "b"), PAIRS)
+@pytest.mark.parametrize(("a", "b"), [p for p in PAIRS if p[0] in RUN_KINDS and p[1] in RUN_KINDS])
 def test_stream_paths_agree(a: str, b: str) -> None:
     oa, ob = _results()[a]["outcomes"], _results()[b]["outcomes"]
     diff = [i for i, (x, y) in enumerate(zip(oa, ob)) if x != y]
