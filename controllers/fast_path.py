@@ -12,6 +12,7 @@ Importing this module does not import numba (:func:`law_constants` does, on firs
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -28,9 +29,11 @@ __all__ = [
     "disabled_reason",
     "kernel_reference",
     "law_constants",
+    "pack_filter",
     "pack_inputs",
     "posture_support",
     "synthetic_measurement",
+    "warm_up",
 ]
 
 _F64 = np.dtype(np.float64)
@@ -124,3 +127,35 @@ def synthetic_measurement(slots: Sequence[ArmSlot], reference: Reference) -> Mea
         object_twist=np.zeros(6),
         wrist_wrenches=[np.zeros(6) for _ in slots],
     )
+
+
+def pack_filter(estimator: Any, t: float, out: np.ndarray) -> None:
+    """Write the estimate's low-pass step for the tick at ``t`` into the kernel's ``FILTER`` slot ``out``.
+
+    ``out[0]`` is 1.0 when the kernel filters (then ``out[1]`` is the gain of
+    :meth:`~mic_pin.core.estimation.ContactForceEstimator.filter_gain` and ``out[2:]`` the previous filtered
+    estimate [N, N m]), 0.0 when it passes the raw estimate (no filter, or no previous estimate yet).
+    """
+    gain = estimator.filter_gain(t) if estimator.filter_time_constant > 0.0 else None
+    prev = estimator.filtered if gain is not None else None
+    if prev is None:
+        out[0] = 0.0
+    else:
+        out[0], out[1] = 1.0, gain
+        out[2:] = prev
+
+
+def warm_up(controller: Any) -> float:
+    """Compile ``controller``'s compiled tick now (or load it from numba's disk cache).
+
+    One tick on :func:`synthetic_measurement`, then ``controller.reset()``.
+
+    Returns:
+        The time it took [s] (0.0 on the Python path, which has nothing to compile).
+    """
+    if controller.kernel_layout is None:
+        return 0.0
+    t0 = time.perf_counter()
+    controller.compute(synthetic_measurement(controller.slots, controller.trajectory.sample(0.0)))
+    controller.reset()
+    return time.perf_counter() - t0

@@ -34,7 +34,6 @@ steady forces and the sag, are the same). ``apparent_inertia="desired"`` keeps M
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -189,12 +188,7 @@ class PerArmImpedance:
         Returns:
             The time it took [s] (0.0 on the Python path, which has nothing to compile).
         """
-        if self.kernel_layout is None:
-            return 0.0
-        t0 = time.perf_counter()
-        self.compute(fast_path.synthetic_measurement(self.slots, self.trajectory.sample(0.0)))
-        self.reset()
-        return time.perf_counter() - t0
+        return fast_path.warm_up(self)
 
     def reset(self) -> None:
         """Forget the last accepted time (the law itself is stateless)."""

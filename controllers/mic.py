@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from controllers import fast_path
 from controllers.base import InternalForceRequest, MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
@@ -170,21 +171,7 @@ class MIC(ObjectLevelController):
 
         Meaningful on a layout the compiled tick covers (every arm on a ``full`` task, angular coordinates).
         """
-        from controllers.mic_layout import ArmConstants, MICConstants
-
-        arms = []
-        for s in self.slots:
-            a = s.arm
-            post = s.posture if s.redundant else None
-            posture = None
-            if post is not None:
-                posture = (
-                    np.asarray(post.q0, dtype=float).reshape(a.nq),
-                    np.broadcast_to(np.asarray(post.kp, dtype=float), (a.nv,)),
-                    np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
-                )
-            arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture))
-        return MICConstants(self._Minv, self._Kd, self._Kp, self._off_t, self._off_R, self._rigid, tuple(arms))
+        return fast_path.law_constants(self.slots, (self._Minv, self._Kd, self._Kp), self._rigid)
 
     def warm_up(self) -> float:
         """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not.
@@ -198,16 +185,7 @@ class MIC(ObjectLevelController):
         if self.kernel_layout is None:
             return 0.0
         t0 = time.perf_counter()
-        ref = self.trajectory.sample(0.0)
-        meas = Measurement(
-            t=0.0,
-            q=[np.array(a.robot.q0, dtype=float) for a in self.arms],
-            v=[np.zeros(a.nv) for a in self.arms],
-            object_pose=pin.SE3(np.asarray(ref.rotation, dtype=float), np.asarray(ref.position, dtype=float)),
-            object_twist=np.zeros(6),
-            wrist_wrenches=[np.zeros(6) for _ in self.arms],
-        )
-        self._compute_compiled(meas)
+        self._compute_compiled(fast_path.synthetic_measurement(self.slots, self.trajectory.sample(0.0)))
         self.reset()
         return time.perf_counter() - t0
 
@@ -366,14 +344,7 @@ class MIC(ObjectLevelController):
         np.concatenate(parts, out=self._x_main)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
-        flt = self._x_filter  # the estimate's low-pass step (ContactForceEstimator.filter_gain), applied in the kernel
-        gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
-        prev = est.filtered if gain is not None else None
-        if prev is None:
-            flt[0] = 0.0
-        else:
-            flt[0], flt[1] = 1.0, gain
-            flt[2:] = prev
+        fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)

@@ -20,7 +20,6 @@ commanded one, low-passed (:data:`mic_pin.core.estimation.DEFAULT_FILTER_TIME_CO
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -143,12 +142,7 @@ class OIC(ObjectLevelController):
         Returns:
             The time it took [s] (0.0 on the Python path, which has nothing to compile).
         """
-        if self.kernel_layout is None:
-            return 0.0
-        t0 = time.perf_counter()
-        self.compute(fast_path.synthetic_measurement(self.slots, self.trajectory.sample(0.0)))
-        self.reset()
-        return time.perf_counter() - t0
+        return fast_path.warm_up(self)
 
     def defers_finite_check(self) -> bool:
         """True on the compiled path, which checks the finiteness of the measured values from its output.
@@ -190,16 +184,9 @@ class OIC(ObjectLevelController):
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         fast_path.pack_inputs(self.slots, cm, self._x_main)
         lay = self.kernel_layout
-        flt = self._x[lay.inputs["FILTER"]]
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
-        gain = est.filter_gain(cm.t) if est.filter_time_constant > 0.0 else None
-        prev = est.filtered if gain is not None else None
-        if prev is None:
-            flt[0] = 0.0
-        else:
-            flt[0], flt[1] = 1.0, gain
-            flt[2:] = prev
+        fast_path.pack_filter(est, cm.t, self._x[lay.inputs["FILTER"]])
         xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
