@@ -86,8 +86,7 @@ class PerArmImpedance:
     Diagnostics: ``ee_error{i}``, ``ee_error_dot{i}``.
 
     Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0``, every arm
-    on a ``full`` task, posture tasks on vector-space arms and ``apparent_inertia="desired"`` (or no wrist force),
-    the law after the Pinocchio calls runs in one numba
+    on a ``full`` task and posture tasks on vector-space arms, the law after the Pinocchio calls runs in one numba
     kernel (:mod:`controllers.impedance_kernel`); otherwise the Python path, the reference. :attr:`backend`
     (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why. Both paths check the measurement by
     the same checker before anything else, and commit its time only when the tick succeeds.
@@ -147,10 +146,6 @@ class PerArmImpedance:
     def _build_kernel(self, gains: ImpedanceGains) -> None:
         """Set up the compiled tick (:mod:`controllers.impedance_kernel`) when importable and supported."""
         reason = fast_path.posture_support(self.slots)
-        if reason is None and self.use_wrist_force and self.apparent_inertia == "bounded":
-            # the kernel computes the law with M_d (apparent_inertia="desired"); the bound needs an eigen-
-            # decomposition of each arm's shaped Lambda per tick, kept on the readable path
-            reason = "apparent_inertia='bounded' runs on the Python path (the kernel implements 'desired')"
         if reason is None:
             try:
                 from controllers import impedance_kernel, mic_layout
@@ -173,6 +168,10 @@ class PerArmImpedance:
         lay = mic_layout.KernelLayout.build(law, nothing, no_grasp_map, 0, False)
         self.kernel_layout = lay
         self._kernel_fn = impedance_kernel.impedance_tick
+        # per arm (M_d^{-1/2}, M_d^{1/2}) for the bounded apparent inertia (the kernel's step 3)
+        self._kernel_shaping = np.ascontiguousarray(
+            np.array([[Mh, np.linalg.inv(Mh)] for Mh, _, _ in self._shaping], dtype=float)
+        )
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
         out = lay.output
@@ -256,7 +255,10 @@ class PerArmImpedance:
         fast_path.pack_inputs(self.slots, cm, self._x_main)
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         lay = self.kernel_layout
-        out, status = self._kernel_fn(*ref, self._x, self.use_wrist_force, lay.cf, lay.ci)
+        bounded = self.apparent_inertia == "bounded"
+        out, status = self._kernel_fn(
+            *ref, self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded
+        )
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
         taus = [out[sl] for sl in lay.tau_slices]

@@ -12,7 +12,13 @@ of the object's:
    .. math:: \\ddot x_i = \\ddot x_{des,i} + M_d^{-1}(k_d \\dot e_i + k_p e_i - w_i)
 
    (MIC's EE command with :math:`M_{des}^{-1} \\hat F_c` replaced by :math:`-M_d^{-1} w_i`, no rigid image);
-3. its torque :math:`J^T(\\Lambda \\ddot x_i + \\tilde C + w_i) + N(C + \\tau_0)` (MIC's arm torque, with the wrist
+3. with ``bounded`` (``apparent_inertia="bounded"``) and the wrist force used, the impedance part
+   :math:`u_i = M_d^{-1}(k_d \\dot e_i + k_p e_i - w_i)` of that command is replaced by
+   :math:`M_a^{-1}(k_d \\dot e_i + k_p e_i - w_i) = T_i u_i`,
+   :math:`T_i = M_d^{-1/2} V \\operatorname{diag}(1/\\max(s, 1)) V^T M_d^{1/2}`, where
+   :math:`M_d^{-1/2} \\Lambda_i M_d^{-1/2} = V \\operatorname{diag}(s) V^T` (nothing changes when every
+   :math:`s \\le 1`), as :meth:`controllers.impedance.PerArmImpedance._apparent_inverse`;
+4. its torque :math:`J^T(\\Lambda \\ddot x_i + \\tilde C + w_i) + N(C + \\tau_0)` (MIC's arm torque, with the wrist
    wrench w_i, or zero without ``use_wrist_force``, as Q_f).
 
 ``tests/test_fast_controllers.py`` checks it against the Python path (the reference) tick by tick and in closed
@@ -25,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.derived_kernels import derived_kernel
-from controllers.mic_kernel import CF, WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms
+from controllers.kernel_blocks import cholesky_inplace, cholesky_solve
+from controllers.mic_kernel import CF, WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms, _task_matrix
 
 __all__ = ["SOURCES_SHA256", "impedance_tick"]
 
@@ -39,6 +46,66 @@ _kernel = derived_kernel(SOURCES_SHA256)
 
 
 @_kernel
+def _bound_command(  # pragma: no cover - compiled
+    i: int,
+    x: np.ndarray,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+    A: np.ndarray,
+    shaping: np.ndarray,
+) -> int:
+    """Step 3 for arm i: its commanded acceleration (``W_XDD``) with the apparent inertia bounded by the arm's own.
+
+    ``shaping[i, 0]`` is M_d^{-1/2}, ``shaping[i, 1]`` M_d^{1/2}. Returns 0, or 1 when the task Cholesky failed
+    (the Python path redoes the tick with its pseudo-inverse).
+    """
+    oXi, oXa, oDv, oK2 = _arm(ci, i, ArmIx.X), WF.XDD, WF.DV, CF.K2
+    u = np.empty(6)  # the impedance part of the command: M_d^-1 (k_d e_dot + k_p e - w)
+    for a in range(6):
+        u[a] = w[oDv + a]
+    for k in range(12):
+        xk = out[oXi + k]
+        for a in range(6):
+            u[a] += xk * cf[oK2 + 6 * k + a]
+    _task_matrix(i, x, cf, ci, w, A)  # the lower triangle of J H^-1 J^T + damping^2 I
+    if not cholesky_inplace(A):
+        return 1
+    lam = np.empty((6, 6))  # Lambda, column by column
+    e = np.zeros(6)
+    col = np.empty(6)
+    for k in range(6):
+        e[k] = 1.0
+        cholesky_solve(A, e, col)
+        e[k] = 0.0
+        for a in range(6):
+            lam[a, k] = col[a]
+    Mh = shaping[i, 0]
+    S = Mh @ lam @ Mh
+    S = 0.5 * (S + S.T)
+    tot = 0.0
+    for a in range(6):
+        for b in range(6):
+            tot += S[a, b]
+    if not np.isfinite(tot):
+        return 0  # (a non-finite Lambda: the torque is non-finite too, and the tick raises naming the cause)
+    s, V = np.linalg.eigh(S)
+    if s[5] <= 1.0:
+        return 0  # the arm is lighter than M_d in every direction: M_d itself is kept
+    VD = V.copy()
+    for b in range(6):
+        d = 1.0 / max(s[b], 1.0)
+        for a in range(6):
+            VD[a, b] *= d
+    T = Mh @ VD @ V.T @ shaping[i, 1]
+    Tu = T @ u
+    for a in range(6):
+        w[oXa + a] += Tu[a] - u[a]
+    return 0
+
+
+@_kernel
 def impedance_tick(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -48,13 +115,16 @@ def impedance_tick(  # pragma: no cover - compiled
     use_wrist_force: bool,
     cf: np.ndarray,
     ci: np.ndarray,
+    shaping: np.ndarray,
+    bounded: bool,
 ) -> tuple[np.ndarray, int]:
     """One per-arm impedance tick (see the module doc).
 
     Args (world-aligned, linear then angular): the object reference (p [m], R, twist, acceleration); the per-tick
     input ``x`` (MIC's layout: the wrist wrenches [N, N m] at the EE origins, each arm's
     :class:`~mic_pin.core.arm.ArmKinematics` fields); whether to use the wrist wrenches; the packed constants and
-    integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off).
+    integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off); per arm
+    (M_d^{-1/2}, M_d^{1/2}), shape (n, 2, 6, 6), and whether to bound the apparent inertia (step 3).
 
     Returns:
         ``(out, status)``: the flat output (MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and 0, or
@@ -80,6 +150,8 @@ def impedance_tick(  # pragma: no cover - compiled
                 s += cf[oMi + 6 * a + b] * out[oQ + 6 * i + b]
             w[oDv + a] = -s
         _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
+        if bounded and use_wrist_force and _bound_command(i, x, cf, ci, out, w, A, shaping) > 0:
+            return out, 1 + i
         s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
         if s > 0:
             return out, 1 + i

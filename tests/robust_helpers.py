@@ -93,11 +93,7 @@ class World:
         if kind in ("impedance", "impedance_python", "oic", "oic_python"):
             jit = not kind.endswith("_python")
             if kind.startswith("impedance"):
-                # apparent_inertia="desired": the law the kernel compiles, so the pair compares one law (the default
-                # bound runs on the Python path, whose measurement checks these kinds share)
-                fixed: Any = PerArmImpedance(
-                    arms, self.grasps, traj, GAINS, posture=post, jit=jit, apparent_inertia="desired"
-                )
+                fixed: Any = PerArmImpedance(arms, self.grasps, traj, GAINS, posture=post, jit=jit)
             else:
                 fixed = OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post, jit=jit)
             assert (fixed.backend == "numba") == jit, fixed.backend_reason

@@ -84,7 +84,6 @@ class Scenario:
         arms = [Arm(r, task=kw.pop("task", "full"), damping=1e-6) for r in self.robots]
         post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots] if posture else None
         if kind == "impedance":
-            kw.setdefault("apparent_inertia", "desired")  # the law the kernel compiles (the bound stays in Python)
             return PerArmImpedance(arms, self.grasps, self.trajectory, GAINS, posture=post, jit=jit, **kw)
         return OIC(arms, PAYLOAD, self.grasps, self.trajectory, GAINS, posture=post, jit=jit, **kw)
 
@@ -159,6 +158,20 @@ def test_compiled_oic_matches_python_with_a_filtered_estimate() -> None:
 
 def test_compiled_impedance_matches_python_without_wrist_force() -> None:
     _run_pair("impedance", Scenario(["panda", "panda"], seed=25), use_wrist_force=False)
+
+
+@pytest.mark.parametrize("apparent_inertia", ["bounded", "desired"])
+def test_compiled_impedance_matches_python_bounded_and_desired(apparent_inertia: str) -> None:
+    """Both apparent-inertia laws compile; on these arms the bound is active (each arm heavier than M_d in some
+    direction), so the compiled bound (its eigen-decomposition of M_d^-1/2 Lambda M_d^-1/2) is what is compared."""
+    sc = Scenario(["panda", "ur5", "panda"], seed=26)
+    fast, ref = _run_pair("impedance", sc, ticks=5, apparent_inertia=apparent_inertia)
+    active = [ref._apparent_inverse(i) is not None for i in range(3)]
+    assert all(active) if apparent_inertia == "bounded" else not any(active)
+    if apparent_inertia == "bounded":  # and the bound changes the torque: the laws differ on the same tick
+        other = sc.controller("impedance", True, apparent_inertia="desired")
+        a, b = fast.compute(sc.meas(9)), other.compute(sc.meas(9))
+        assert max(float(np.abs(x - y).max()) for x, y in zip(a.tau, b.tau)) > 1e-3
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -236,8 +249,7 @@ def test_closed_loop_runs_agree(kind: str, contact: bool) -> None:
         task = two_panda_wall_task(duration=0.3)
     runs = []
     for jit in (True, False):
-        kw: dict[str, Any] = {"apparent_inertia": "desired"} if kind == "impedance" else {}  # the kernel's law
-        ctl: Any = task.make_controller(kind, jit=jit, **kw)
+        ctl: Any = task.make_controller(kind, jit=jit)
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         runs.append(run_task(task, ctl).result)
     a, b = runs
