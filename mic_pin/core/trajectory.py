@@ -42,6 +42,7 @@ __all__ = [
     "ee_references",
     "planar_pose",
     "rigid_transport",
+    "sample_poses",
 ]
 
 
@@ -214,6 +215,17 @@ class TrajectorySequence:
 # ---------------------------------------------------------------------------------------------------------------
 # Grasp constraints (25)
 # ---------------------------------------------------------------------------------------------------------------
+
+
+def sample_poses(trajectory: Trajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's poses at ``times`` [s]: positions (T, 3) [m] and rotations (T, 3, 3), one ``sample`` each."""
+    t = np.asarray(times, dtype=float).reshape(-1)
+    pos, rot = np.zeros((t.shape[0], 3)), np.zeros((t.shape[0], 3, 3))
+    for k, tk in enumerate(t.tolist()):
+        r = trajectory.sample(tk)
+        pos[k] = r.position
+        rot[k] = r.rotation
+    return pos, rot
 
 
 def ee_offset(grasp: Grasp) -> pin.SE3:

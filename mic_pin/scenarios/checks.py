@@ -35,6 +35,7 @@ import pinocchio as pin
 
 from mic_pin.core.events import RunEvent
 from mic_pin.core.payload import Box, Cylinder
+from mic_pin.core.trajectory import sample_poses
 from mic_pin.exceptions import InvalidInputError, SceneCheckError, SceneWarning
 from mic_pin.sim.scene import points_in_world
 from mic_pin.validation import as_positive
@@ -301,7 +302,13 @@ def _reach(scene: Scene, state: State, trajectory: Trajectory, duration: float, 
     return out
 
 
-def reach_events(scene: Scene, trajectory: Trajectory, times: np.ndarray) -> list[RunEvent]:
+def reach_events(
+    scene: Scene,
+    trajectory: Trajectory,
+    times: np.ndarray,
+    *,
+    references: tuple[np.ndarray, np.ndarray] | None = None,
+) -> list[RunEvent]:
     """``unreachable_reference`` events of a run: per grasp, the first time the reference leaves its arm's reach.
 
     The same conservative bound as the construction check (``reference_out_of_reach``), at the run's times: a grasp
@@ -313,15 +320,18 @@ def reach_events(scene: Scene, trajectory: Trajectory, times: np.ndarray) -> lis
         scene: The scene.
         trajectory: The object reference.
         times: The run's tick times [s].
+        references: The reference's positions (T, 3) and rotations (T, 3, 3) at ``times``
+            (:func:`mic_pin.core.trajectory.sample_poses`), if already sampled.
     """
     out: list[RunEvent] = []
     t = np.asarray(times, dtype=float).reshape(-1)
     if t.size == 0 or not scene.grasps:
         return out
-    refs = [trajectory.sample(float(ti)).pose for ti in t]
+    p_ref, R_ref = sample_poses(trajectory, t) if references is None else references
     for g in scene.grasps:
         base, reach = _reach_of(scene.robots[g.arm])
-        dist = np.array([np.linalg.norm((p * g.placement).translation - base) for p in refs])
+        points = p_ref + np.matmul(R_ref, np.asarray(g.placement.translation, dtype=float))  # (pose * placement)
+        dist = np.linalg.norm(points - base, axis=1)
         beyond = np.flatnonzero(dist > reach * (1 + 1e-9))
         if beyond.size:
             k = int(beyond[0])

@@ -34,7 +34,7 @@ import pinocchio as pin
 from mic_pin.core.events import RunEvent
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap
-from mic_pin.core.trajectory import ee_reference
+from mic_pin.core.trajectory import ee_offset, sample_poses
 from mic_pin.core.wrenches import shift_wrench
 from mic_pin.sim.simulator import WARM_START_SETTLED_RTOL
 
@@ -180,27 +180,36 @@ class TaskSeries:
     internal_moment: np.ndarray
 
 
-def task_series(task: CooperativeTask, result: SimResult) -> TaskSeries:
-    """The derived series of a recorded run (see :class:`TaskSeries`)."""
+def task_series(
+    task: CooperativeTask, result: SimResult, *, references: tuple[np.ndarray, np.ndarray] | None = None
+) -> TaskSeries:
+    """The derived series of a recorded run (see :class:`TaskSeries`).
+
+    ``references``: the object reference's positions (T, 3) and rotations (T, 3, 3) at the run's ticks
+    (:func:`mic_pin.core.trajectory.sample_poses`), if already sampled.
+    """
     t = np.asarray(result["t"], dtype=float)
     T = t.shape[0]
     pos = np.asarray(result["object_position"], dtype=float)
     quat = np.asarray(result["object_quaternion"], dtype=float)
-    rots = _rotations(quat)
-    refs = [task.trajectory.sample(float(tk)) for tk in t]
-    e_obj = np.array([r.position for r in refs]) - pos if T else np.zeros((0, 3))
-    e_rot = np.array([pin.log3(r.rotation @ R.T) for r, R in zip(refs, rots)]) if T else np.zeros((0, 3))
+    rots = _rotation_array(quat)
+    p_ref, R_ref = sample_poses(task.trajectory, t) if references is None else references
+    e_obj = p_ref - pos if T else np.zeros((0, 3))
+    e_rot = np.array([pin.log3(Rr @ R.T) for Rr, R in zip(R_ref, rots)]) if T else np.zeros((0, 3))
     n = task.n_arms
     ee_pos = ee_positions(result, task.scene.robots)
     ee = np.zeros((T, n))
     for i, g in enumerate(task.scene.grasps):
-        p_ref = np.array([ee_reference(r, g).position for r in refs]).reshape(T, 3)
-        ee[:, i] = np.linalg.norm(p_ref - ee_pos[i], axis=1)
+        # the EE reference's position (grasp constraint (25), :func:`mic_pin.core.trajectory.ee_reference`)
+        p_ee = p_ref + np.matmul(R_ref, ee_offset(g).translation) if T else np.zeros((0, 3))
+        ee[:, i] = np.linalg.norm(p_ee - ee_pos[i], axis=1)
     wall = task.wall
     cf = np.asarray(result["contact_force"], dtype=float)
     fn = cf[:, :3] @ wall.normal if wall is not None else np.linalg.norm(cf[:, :3], axis=1)
     planar = task.gains.dim == 3  # a planar task (CooperativeTask): the grasp map's planar rows
-    f_int, n_int = internal_force_series(task.scene.grasps, result, ee_pos, task="planar" if planar else "full")
+    f_int, n_int = internal_force_series(
+        task.scene.grasps, result, ee_pos, task="planar" if planar else "full", rotations=rots
+    )
     return TaskSeries(
         t=t,
         object_error=e_obj,
@@ -227,18 +236,28 @@ def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]
 
 
 def internal_force_series(
-    grasps: Sequence[Grasp], result: SimResult, ee_pos: Sequence[np.ndarray], task: ObjectTask = "full"
+    grasps: Sequence[Grasp],
+    result: SimResult,
+    ee_pos: Sequence[np.ndarray],
+    task: ObjectTask = "full",
+    *,
+    rotations: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Norms of the force and moment rows of (1 - G#G) F_e for the measured wrist wrenches, per tick.
 
     Each measured wrench (on the object, at EE i's origin, world-aligned) is moved to its grasp point at the
     measured object pose and written in that grasp's components; G is built from the true grasps (unit weights).
+    Evaluated for all ticks at once (the steps of :meth:`mic_pin.core.grasp_matrix.GraspMatrix.project` on stacked
+    arrays) when the grasp map has its object-frame factor (unit weights: always, unless rank deficient), else
+    tick by tick.
 
     Args:
         grasps: The grasps (true placements).
         result: The recorded run (``t``, ``object_position``, ``object_quaternion``, ``wrist_wrench{i}``).
         ee_pos: Per arm, its EE origin [m] at every tick (:func:`ee_positions`).
         task: The object task of the grasp map (``"planar"``: x, y, theta_z rows).
+        rotations: The object's rotation matrices (T, 3, 3) from ``object_quaternion`` (normalised), if already
+            computed.
 
     Returns:
         (internal force [N], internal moment [N m]), each (T,).
@@ -246,26 +265,79 @@ def internal_force_series(
     t = np.asarray(result["t"])
     T = t.shape[0]
     gmap = GraspMap(list(grasps), task=task)
-    pos = np.asarray(result["object_position"], dtype=float)
-    quat = np.asarray(result["object_quaternion"], dtype=float)
-    wr = [np.asarray(result[f"wrist_wrench{i}"], dtype=float) for i in range(len(grasps))]
-    f_out, n_out = np.zeros(T), np.zeros(T)
+    pos = np.asarray(result["object_position"], dtype=float).reshape(T, 3)
+    rots = _rotation_array(np.asarray(result["object_quaternion"], dtype=float)) if rotations is None else rotations
+    n = len(grasps)
+    wr = np.stack([np.asarray(result[f"wrist_wrench{i}"], dtype=float).reshape(T, 6) for i in range(n)], axis=1)
+    ee = np.stack([np.asarray(p, dtype=float).reshape(T, 3) for p in ee_pos[:n]], axis=1)
     lin_mask = np.concatenate([np.arange(sl.stop - sl.start) < 3 for sl in gmap.slices])
-    for k, R in enumerate(_rotations(quat)):
-        gm = gmap.update(pin.SE3(R, pos[k]))
-        comps = []
-        for i in range(len(grasps)):
-            w_g = shift_wrench(wr[i][k], ee_pos[i][k], pos[k] + gm.levers[i])  # from the EE to the grasp point
-            comps.append(gm.bases[i].T @ w_g)
-        f_int = gm.project(np.concatenate(comps))
-        f_out[k] = float(np.linalg.norm(f_int[lin_mask]))
-        n_out[k] = float(np.linalg.norm(f_int[~lin_mask]))
-    return f_out, n_out
+    if T == 0:
+        return np.zeros(0), np.zeros(0)
+    if gmap.object_frame.pinv is not None:
+        f_int = _project_batch(gmap, rots, pos, wr, ee)
+    else:  # no object-frame factor (rank-deficient grasps): the grasp map tick by tick
+        f_int = np.zeros((T, gmap.k))
+        for k in range(T):
+            gm = gmap.update(pin.SE3(rots[k], pos[k]))
+            comps = []
+            for i in range(n):
+                w_g = shift_wrench(wr[k, i], ee[k, i], pos[k] + gm.levers[i])  # from the EE to the grasp point
+                comps.append(gm.bases[i].T @ w_g)
+            f_int[k] = gm.project(np.concatenate(comps))
+    return np.linalg.norm(f_int[:, lin_mask], axis=1), np.linalg.norm(f_int[:, ~lin_mask], axis=1)
+
+
+def _project_batch(gmap: GraspMap, R: np.ndarray, pos: np.ndarray, wr: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """(1 - G#G) F_e at every tick (T, k): the fast path of ``GraspMatrix.project`` on stacked arrays.
+
+    ``R`` (T, 3, 3) object rotations, ``pos`` (T, 3) CoM positions, ``wr`` (T, n, 6) wrenches at the EE origins
+    ``ee`` (T, n, 3), world-aligned; the grasp map has its object-frame factor (``object_frame.pinv``).
+    """
+    T, n = wr.shape[0], wr.shape[1]
+    of = gmap.object_frame
+    assert of.pinv is not None
+    Rt = R.transpose(0, 2, 1)
+    levers = np.matmul(of.points, Rt)  # (T, n, 3): r_i = R p_i
+    grot = np.matmul(R[:, None], of.rotations[None])  # (T, n, 3, 3): R R_body_i
+    # the measured wrenches moved from the EE origins to the grasp points
+    w_g = wr.copy()
+    w_g[..., 3:] += np.cross(ee - (pos[:, None, :] + levers), wr[..., :3])
+    # in each grasp's components: R_i^T (f, n), the transmitted ones
+    F = np.matmul(w_g.reshape(T, n, 2, 3), grot).reshape(T, 6 * n)[:, gmap.flat_index]
+    # G F: from the components back to world wrenches at the grasp points, summed at the CoM
+    loc = np.zeros((T, 6 * n))
+    loc[:, gmap.flat_index] = F
+    W = np.matmul(grot, loc.reshape(T, n, 2, 3).transpose(0, 1, 3, 2)).transpose(0, 1, 3, 2).reshape(T, n, 6)
+    f = W[..., :3]
+    tot = np.empty((T, 6))
+    tot[:, :3] = f.sum(axis=1)
+    A = np.matmul(levers.transpose(0, 2, 1), f)  # sum_i r_i f_i^T: its antisymmetric part is sum_i r_i x f_i
+    tot[:, 3:] = W[..., 3:].sum(axis=1)
+    tot[:, 3] += A[:, 1, 2] - A[:, 2, 1]
+    tot[:, 4] += A[:, 2, 0] - A[:, 0, 2]
+    tot[:, 5] += A[:, 0, 1] - A[:, 1, 0]
+    # G# (G F) in the object frame, back to world wrenches, then to components
+    if gmap.m == 6:
+        wb = np.matmul(tot.reshape(T, 2, 3), R).reshape(T, 6)
+    else:  # the task rows only (G F's other rows are not part of it)
+        w6 = np.zeros((T, 6))
+        w6[:, gmap.rows] = tot[:, gmap.rows]
+        wb = np.matmul(w6.reshape(T, 2, 3), R).reshape(T, 6)[:, gmap.rows]
+    out_b = wb @ of.pinv.T  # (T, 6n)
+    out = np.matmul(out_b.reshape(T, 2 * n, 3), Rt)  # world wrenches at the grasp points, (T, 2n, 3)
+    back = np.matmul(out, R).reshape(T, 6 * n) @ of.components.T  # to_components
+    return np.asarray(F - back)
 
 
 def _rotations(quat: np.ndarray) -> list[np.ndarray]:
     """Rotation matrices of recorded quaternions (x, y, z, w) ((T, 4)), normalised first."""
     return [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix() for q in quat]
+
+
+def _rotation_array(quat: np.ndarray) -> np.ndarray:
+    """:func:`_rotations` as one (T, 3, 3) array."""
+    rots = _rotations(quat.reshape(-1, 4))
+    return np.array(rots).reshape(len(rots), 3, 3)
 
 
 def _rms(x: np.ndarray) -> float:

@@ -26,7 +26,7 @@ import numpy as np
 from mic_pin.core.control import Controller
 from mic_pin.core.events import EventSummary, summarise_events, warn_events
 from mic_pin.core.payload import Payload
-from mic_pin.core.trajectory import Trajectory
+from mic_pin.core.trajectory import Trajectory, sample_poses
 from mic_pin.exceptions import InvalidInputError, SimulationError
 from mic_pin.scenarios.checks import CheckMode, CheckTolerances, SceneIssue, check_scene, enforce, reach_events
 from mic_pin.scenarios.metrics import (
@@ -422,7 +422,8 @@ def run_task(
             raise
         result, err = partial, f"{type(e).__name__}: {e}"
     wall = time.perf_counter() - start
-    series = task_series(task, result)
+    refs = sample_poses(task.trajectory, np.asarray(result.t, dtype=float))  # once, for the series and the reach
+    series = task_series(task, result, references=refs)
     rigid = plant == "mujoco" and (simulator_options or {}).get("walls", "penalty") == "contact"
     prediction = task.steady_force_prediction(kind, rigid_walls=rigid) if kind in CONTROLLER_KINDS else None
     predicted = None if prediction is None else prediction.force
@@ -440,7 +441,7 @@ def run_task(
     ws = warm_start_event(result)  # the plant's event, or one read from the warm start's record
     if ws is not None and ws not in result.events:
         result.events.append(ws)
-    result.events.extend(reach_events(task.scene, task.trajectory, result.t))
+    result.events.extend(reach_events(task.scene, task.trajectory, result.t, references=refs))
     result.events.sort(key=lambda e: e.time)
     events = summarise_events(result.events)
     if warn:
