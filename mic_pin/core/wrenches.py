@@ -54,8 +54,16 @@ def shift_wrench(wrench: np.ndarray, source: np.ndarray, target: np.ndarray) -> 
     .. math:: n_{target} = n_{source} + (p_{source} - p_{target}) \times f
     """
     w = np.asarray(wrench, dtype=float)
+    src, tgt = np.asarray(source, dtype=float), np.asarray(target, dtype=float)
+    if w.shape == (6,) and src.shape == (3,) and tgt.shape == (3,):
+        # one wrench (the controllers' ticks): np.cross's products and differences in Python floats, the same doubles
+        f0, f1, f2, n0, n1, n2 = w.tolist()
+        s0, s1, s2 = src.tolist()
+        t0, t1, t2 = tgt.tolist()
+        d0, d1, d2 = s0 - t0, s1 - t1, s2 - t2
+        return np.array((f0, f1, f2, n0 + (d1 * f2 - d2 * f1), n1 + (d2 * f0 - d0 * f2), n2 + (d0 * f1 - d1 * f0)))
     out = w.copy()
-    out[..., 3:] += np.cross(np.asarray(source, dtype=float) - np.asarray(target, dtype=float), w[..., :3])
+    out[..., 3:] += np.cross(src - tgt, w[..., :3])
     return out
 
 
