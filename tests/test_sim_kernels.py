@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -12,6 +13,8 @@ from mic_pin.core.grasp import Grasp
 from mic_pin.scenarios.scenes import example2_scene, panda_box_scene
 from mic_pin.sim import Scene, Simulator, State, Wall, points_in_world
 from mic_pin.sim.forces import Interaction, InteractionModel
+from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
+from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.integrators import (
     euler_step,
     euler_step_reference,
@@ -99,6 +102,42 @@ def test_compiled_forces_equal_the_reference_bit_for_bit(name: str) -> None:
         touching += eb.points.shape[0] > 0 and bool(np.any(eb.points != 0.0))
     if fast.has_contacts:
         assert 30 <= touching <= 270, touching  # both sides of the contact law are exercised
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_compiled_joint_torques_equal_the_reference_bit_for_bit(name: str) -> None:
+    """The kernel's joint limit, damping and friction torques (JointTorques.add's) with the springs and contacts.
+
+    Friction raised on every arm joint and the configurations spread (some joints beyond their limits), so that
+    every joint term acts.
+    """
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    model = sim.model.copy()
+    arm_v = np.arange(sum(a.nv for a in sim.plant.arms))
+    model.damping[arm_v] += 0.3
+    model.friction[arm_v] += 0.7
+    plant = replace(sim.plant, model=model, data=model.createData())
+    joints = JointTorques(plant, JointLaw(), 1e-3)
+    assert joints.kernel_flags == JOINT_LIMITS | JOINT_DAMPING | JOINT_COULOMB
+    fast, ref = InteractionModel(plant, scene, joints), InteractionModel(plant, scene, joints, compiled=False)
+    assert fast.compiled and not ref.compiled
+    rng = np.random.default_rng(7)
+    beyond = 0
+    lo, up = joints.table.lower, joints.table.upper
+    for q, v in _random_states(sim, state, 200, seed=3):
+        q = q.copy()
+        for j, (a, b) in enumerate(zip(lo, up)):  # a finite limit: anywhere within 30 % of the range beyond it
+            if np.isfinite(a) and np.isfinite(b):
+                q[joints.table.iq[j]] = rng.uniform(a - 0.3 * (b - a), b + 0.3 * (b - a))
+        beyond += bool(np.any((q[joints.table.iq] > up) | (q[joints.table.iq] < lo)))
+        base = rng.standard_normal(model.nv) if rng.random() < 0.5 else np.zeros(model.nv)
+        ta, tb = fast.generalized_force(q, v, base), ref.generalized_force(q, v, base)
+        assert ta.tobytes() == tb.tobytes()
+        assert fast.stage_force(q, v, base).tobytes() == tb.tobytes()
+        _same_interaction(fast.evaluate(q, v), ref.evaluate(q, v))
+    if joints.kernel_limits.shape[0]:
+        assert beyond >= 20, beyond
 
 
 def test_rotational_or_anisotropic_springs_use_the_reference() -> None:

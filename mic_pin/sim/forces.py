@@ -266,6 +266,15 @@ class InteractionModel:
         # per spring: a persistent view of data.oMf[fid].translation
         self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
         self._k_n_obj = 3 if self._planar else 6
+        # the joints' limit and friction torques, added by the kernel (JointTorques.add's arithmetic)
+        jt = self._joints
+        self._k_jl = jt.kernel_limits if jt is not None else np.zeros((0, 6))
+        self._k_jd = jt.kernel_damping if jt is not None else np.zeros(plant.model.nv)
+        self._k_jc = jt.kernel_coulomb if jt is not None else np.zeros((0, 3))
+        self._k_jflags = jt.kernel_flags if jt is not None else 0
+        #: (q, v, base) -> base + the joints', springs' and contacts' generalised force: the dynamics' hot path
+        #: (:meth:`generalized_force`'s value, with one call less on the compiled path)
+        self.stage_force = self._compiled_stage if self.compiled else self.generalized_force
 
     # ------------------------------------------------------------------ object state
     def _pose3(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
@@ -338,14 +347,20 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
+        if self.compiled:
+            return self._compiled_force(q, v, base, None)
         j = self._joints
-        return self._force(q, v, base if j is None else j.add(q, v, base), None)
+        return self._interaction(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
         keep = _Collected()
-        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
-        tau = self._force(q, v, base, keep)
+        if self.compiled:  # the kernel adds the joints' torques
+            base = self._zero
+            tau = self._compiled_force(q, v, base, keep)
+        else:
+            base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
+            tau = self._interaction(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
@@ -364,19 +379,29 @@ class InteractionModel:
             twist=np.array(keep.twist),
         )
 
-    def _force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """``base`` + Σ Jᵀ W at (q, v) (``base`` itself when nothing acts; never modified in place).
-
-        The springs and contacts of the ticks' :meth:`evaluate` and of every integrator stage's
-        :meth:`generalized_force` (both add the joints' torques of :mod:`mic_pin.sim.limits` to ``base`` first):
-        the compiled kernel, or the Python reference.
-        """
-        if self.compiled:
-            return self._compiled_force(q, v, base, keep)
-        return self._interaction(q, v, base, keep)
+    def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+        fids = self._k_fids
+        if fids:
+            model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
+            _computeJointJacobians(model, data, q)
+            for s, fid in enumerate(fids):
+                _updateFramePlacement(model, data, fid)
+                ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
+                jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
+        tau = np.empty(base.shape[0])
+        flags = object_forces(
+            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
+            self._k_walls, self._k_points, self._k_out, base, tau, self._k_jl, self._k_jd, self._k_jc, self._k_jflags,
+        )  # fmt: skip
+        return tau if (flags & ACTS or self._k_jflags) else base
 
     def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part)."""
+        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
+
+        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
+        nothing acts.
+        """
         out, fids = self._k_out, self._k_fids
         if fids:
             model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
@@ -388,7 +413,7 @@ class InteractionModel:
         tau = np.empty(base.shape[0])
         flags = object_forces(
             q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
-            self._k_walls, self._k_points, out, base, tau,
+            self._k_walls, self._k_points, out, base, tau, self._k_jl, self._k_jd, self._k_jc, self._k_jflags,
         )  # fmt: skip
         if keep is not None:
             keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
@@ -400,7 +425,7 @@ class InteractionModel:
                 keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
             for s, c in enumerate(self.springs):
                 keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
-        return tau if flags & ACTS else base  # nothing acts: Jᵀ 0 adds exact zeros
+        return tau if (flags & ACTS or self._k_jflags) else base  # nothing acts: Jᵀ 0 adds exact zeros
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

@@ -29,6 +29,9 @@ import numba
 import numpy as np
 
 __all__ = [
+    "JOINT_COULOMB",
+    "JOINT_DAMPING",
+    "JOINT_LIMITS",
     "OUT_CONTACT",
     "OUT_POSE",
     "OUT_SPRINGS",
@@ -53,6 +56,10 @@ OUT_SPRINGS = 30
 #: Flags returned by :func:`object_forces`.
 ACTS = 1  # some wrench is not exactly zero (the generalised force differs from its base)
 CONTACT = 2  # a wall could act (the point forces were computed, possibly all zero)
+#: Joint terms of :func:`object_forces` (``joint_flags``).
+JOINT_LIMITS = 1
+JOINT_DAMPING = 2  # the viscous term, and with JOINT_COULOMB the Coulomb term
+JOINT_COULOMB = 4
 
 
 @_jit
@@ -71,6 +78,10 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
     out: np.ndarray,
     base: np.ndarray,
     tau: np.ndarray,
+    joint_limits: np.ndarray,
+    joint_damping: np.ndarray,
+    joint_coulomb: np.ndarray,
+    joint_flags: int,
 ) -> int:
     """The object's pose, twist, isotropic springs and wall contacts at (q, v), into ``out`` (module docstring).
 
@@ -88,7 +99,14 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
         points: (K, 3) object-frame contact points [m].
         out: The output buffer.
         base: The generalised force the interaction adds to.
-        tau: Written with ``base`` + Σ Jᵀ W when the flags have ``ACTS`` (else untouched: the sum is ``base``).
+        tau: Written with ``base`` + Σ Jᵀ W when the flags have ``ACTS`` (else untouched: the sum is ``base``); with
+            ``joint_flags`` (non-zero), always written: ``base`` + the joints' torques (+ Σ Jᵀ W with ``ACTS``).
+        joint_limits: (L, 6) per limited joint (iq, iv, lower, upper, k_j, b_j)
+            (:meth:`mic_pin.sim.limits.JointTorques.add`, whose arithmetic this repeats).
+        joint_damping: (nv,) the viscous damping d_j over the whole velocity vector.
+        joint_coulomb: (F, 3) per joint with friction (iv, f_j, ε_j²).
+        joint_flags: ``JOINT_LIMITS | JOINT_DAMPING | JOINT_COULOMB``: which joint terms act (0: none, ``tau``
+            is as without joints).
 
     Returns:
         ``ACTS | CONTACT`` flags.
@@ -96,6 +114,28 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
     The products with the Jacobians are ``np.dot``, which numba hands to BLAS as numpy does (the same kernels:
     the same doubles as numpy's products, checked by the tests).
     """
+    if joint_flags:  # base + the joints' limit and friction torques, in JointTorques.add's order of operations
+        for j in range(tau.shape[0]):
+            tau[j] = base[j]
+        if joint_flags & JOINT_LIMITS:
+            for r in range(joint_limits.shape[0]):
+                xj, lo, up = q[int(joint_limits[r, 0])], joint_limits[r, 2], joint_limits[r, 3]
+                jv = int(joint_limits[r, 1])
+                if xj > up:
+                    e = joint_limits[r, 4] * (xj - up) + joint_limits[r, 5] * v[jv]
+                    tau[jv] -= e if e > 0.0 else 0.0  # Python's max(0.0, e)
+                elif xj < lo:
+                    e = joint_limits[r, 4] * (lo - xj) - joint_limits[r, 5] * v[jv]
+                    tau[jv] += e if e > 0.0 else 0.0
+        if joint_flags & JOINT_DAMPING:
+            for j in range(tau.shape[0]):
+                tau[j] = tau[j] - joint_damping[j] * v[j]
+            if joint_flags & JOINT_COULOMB:
+                for r in range(joint_coulomb.shape[0]):
+                    jv = int(joint_coulomb[r, 0])
+                    xd = v[jv]
+                    tau[jv] -= joint_coulomb[r, 1] * xd / np.sqrt(xd * xd + joint_coulomb[r, 2])
+        base = tau.copy()
     if planar:
         x, y, cth, sth = q[iq], q[iq + 1], q[iq + 2], q[iq + 3]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = cth, -sth, 0.0, sth, cth, 0.0, 0.0, 0.0, 1.0

@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from mic_pin.exceptions import InvalidInputError
+from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
 from mic_pin.sim.model import PlantModel
 from mic_pin.validation import as_positive
 
@@ -164,6 +165,10 @@ class JointTorques:
     Attributes:
         table: The arms' one-DOF joints.
         active: Whether any term acts at all (else :meth:`add` returns its input).
+        kernel_limits: (L, 6) per limited joint (iq, iv, lower, upper, k_j, b_j): the compiled force kernel's copy.
+        kernel_damping: (nv,) d_j over the whole velocity vector (the kernel's).
+        kernel_coulomb: (F, 3) per joint with damping or friction (iv, f_j, ε_j²) (the kernel's).
+        kernel_flags: The kernel's ``joint_flags`` (:data:`mic_pin.sim.kernels.JOINT_LIMITS` ...; 0: none acts).
     """
 
     def __init__(self, plant: PlantModel, law: JointLaw, dt: float) -> None:
@@ -192,6 +197,17 @@ class JointTorques:
         self._kl, self._bl, self._lvl = self._k.tolist(), self._b.tolist(), self._lv.tolist()
         self._d_full = np.zeros(plant.model.nv)  # viscous damping over the whole velocity vector: one product
         self._d_full[self._fv] = self._d
+        # the same terms as the compiled force kernel's inputs (mic_pin.sim.kernels.object_forces)
+        self.kernel_limits = np.column_stack(
+            [self._lq.astype(float), self._lv.astype(float), self._lo, self._up, self._k, self._b]
+        ).reshape(-1, 6)
+        self.kernel_damping = self._d_full
+        self.kernel_coulomb = np.column_stack([self._fv.astype(float), self._f, self._eps2]).reshape(-1, 3)
+        self.kernel_flags = (
+            (JOINT_LIMITS if self._has_limits else 0)
+            | (JOINT_DAMPING if self._has_friction else 0)
+            | (JOINT_COULOMB if self._has_friction and self._coulomb else 0)
+        )
 
     def stiffness(self) -> np.ndarray:
         """k_j of the limited joints [N m/rad] (in the order of the table's joints with a finite limit)."""

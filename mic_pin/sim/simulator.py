@@ -223,7 +223,7 @@ class Simulator:
         self._t = 0.0
         self._cmd = np.zeros(self._n_tau)
         self._state_set = False
-        self._dynamics = plant_dynamics(self.plant, self.forces.generalized_force, self.prox)
+        self._dynamics = plant_dynamics(self.plant, self.forces.stage_force, self.prox)
         self._rk = None if integrator == "euler" else (rk2_step if integrator == "rk2" else rk4_step)
         self._work = workspace(self.model.nv)
 
