@@ -46,7 +46,8 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
-    object_forces,
+    object_forces_packed,
+    pack_force_settings,
 )
 from mic_pin.sim.limits import JointTorques
 from mic_pin.sim.model import PlantModel
@@ -272,6 +273,10 @@ class InteractionModel:
         self._k_jd = jt.kernel_damping if jt is not None else np.zeros(plant.model.nv)
         self._k_jc = jt.kernel_coulomb if jt is not None else np.zeros((0, 3))
         self._k_jflags = jt.kernel_flags if jt is not None else 0
+        self._k_cfg = pack_force_settings(
+            self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_walls, self._k_points, self._k_jl,
+            self._k_jd, self._k_jc, self._k_jflags,
+        )  # fmt: skip
         #: (q, v, base) -> base + the joints', springs' and contacts' generalised force: the dynamics' hot path
         #: (:meth:`generalized_force`'s value, with one call less on the compiled path)
         self.stage_force = self._compiled_stage if self.compiled else self.generalized_force
@@ -390,10 +395,7 @@ class InteractionModel:
                 ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
         tau = np.empty(base.shape[0])
-        flags = object_forces(
-            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
-            self._k_walls, self._k_points, self._k_out, base, tau, self._k_jl, self._k_jd, self._k_jc, self._k_jflags,
-        )  # fmt: skip
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
         return tau if (flags & ACTS or self._k_jflags) else base
 
     def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
@@ -411,10 +413,7 @@ class InteractionModel:
                 ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
         tau = np.empty(base.shape[0])
-        flags = object_forces(
-            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
-            self._k_walls, self._k_points, out, base, tau, self._k_jl, self._k_jd, self._k_jc, self._k_jflags,
-        )  # fmt: skip
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if keep is not None:
             keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
             px, py, pz = out[OUT_P:OUT_TWIST].tolist()

@@ -40,6 +40,8 @@ __all__ = [
     "dexp_inv_kernel",
     "euler_kernel",
     "object_forces",
+    "object_forces_packed",
+    "pack_force_settings",
     "rk4_final",
     "rk_first",
     "rk_next",
@@ -279,6 +281,70 @@ def object_forces(  # noqa: C901 - one kernel: the force loop of every dynamics 
         for k in range(n_obj):
             tau[iv + k] += out[k]
     return flags
+
+
+#: Header length of :func:`pack_force_settings`'s array.
+_PACK_HEAD = 10
+
+
+def pack_force_settings(
+    iq: int,
+    iv: int,
+    planar: bool,
+    h: float,
+    springs: np.ndarray,
+    walls: np.ndarray,
+    points: np.ndarray,
+    joint_limits: np.ndarray,
+    joint_damping: np.ndarray,
+    joint_coulomb: np.ndarray,
+    joint_flags: int,
+) -> np.ndarray:
+    """:func:`object_forces`'s constant inputs as one float array, for :func:`object_forces_packed`.
+
+    Header (iq, iv, planar, h, joint_flags, S, W, K, L, nv) then springs (S, 5), walls (W, 11), points (K, 3),
+    joint_limits (L, 6), joint_damping (nv,) and joint_coulomb (F, 3), each flattened row-major (F from the length).
+    Indices and counts are small integers: exact as doubles.
+    """
+    sp, wa, pt = (np.ascontiguousarray(x, dtype=float) for x in (springs, walls, points))
+    jl, jd, jc = (np.ascontiguousarray(x, dtype=float) for x in (joint_limits, joint_damping, joint_coulomb))
+    head = [iq, iv, 1.0 if planar else 0.0, h, joint_flags, sp.shape[0], wa.shape[0], pt.shape[0], jl.shape[0]]
+    head.append(jd.shape[0])
+    return np.concatenate([np.array(head, dtype=float), *(x.reshape(-1) for x in (sp, wa, pt, jl, jd, jc))])
+
+
+@_jit
+def object_forces_packed(
+    q: np.ndarray,
+    v: np.ndarray,
+    cfg: np.ndarray,
+    ee: np.ndarray,
+    jacs: np.ndarray,
+    out: np.ndarray,
+    base: np.ndarray,
+    tau: np.ndarray,
+) -> int:
+    """:func:`object_forces` with its constant inputs packed in ``cfg`` (:func:`pack_force_settings`).
+
+    Eight arguments instead of eighteen: the call's unboxing is most of its cost on the plant's hot path.
+    """
+    iq, iv, planar, h, flags = int(cfg[0]), int(cfg[1]), cfg[2] != 0.0, cfg[3], int(cfg[4])
+    n_s, n_w, n_p, n_l, nv = int(cfg[5]), int(cfg[6]), int(cfg[7]), int(cfg[8]), int(cfg[9])
+    o = _PACK_HEAD
+    springs = cfg[o : o + 5 * n_s].reshape((n_s, 5))
+    o += 5 * n_s
+    walls = cfg[o : o + 11 * n_w].reshape((n_w, 11))
+    o += 11 * n_w
+    points = cfg[o : o + 3 * n_p].reshape((n_p, 3))
+    o += 3 * n_p
+    limits = cfg[o : o + 6 * n_l].reshape((n_l, 6))
+    o += 6 * n_l
+    damping = cfg[o : o + nv]
+    o += nv
+    coulomb = cfg[o:].reshape(((cfg.shape[0] - o) // 3, 3))
+    return object_forces(
+        q, v, iq, iv, planar, h, springs, ee, jacs, walls, points, out, base, tau, limits, damping, coulomb, flags
+    )
 
 
 @_jit
