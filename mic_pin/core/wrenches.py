@@ -56,15 +56,21 @@ def shift_wrench(wrench: np.ndarray, source: np.ndarray, target: np.ndarray) -> 
     w = np.asarray(wrench, dtype=float)
     src, tgt = np.asarray(source, dtype=float), np.asarray(target, dtype=float)
     if w.shape == (6,) and src.shape == (3,) and tgt.shape == (3,):
-        # one wrench (the controllers' ticks): np.cross's products and differences in Python floats, the same doubles
-        f0, f1, f2, n0, n1, n2 = w.tolist()
-        s0, s1, s2 = src.tolist()
-        t0, t1, t2 = tgt.tolist()
-        d0, d1, d2 = s0 - t0, s1 - t1, s2 - t2
-        return np.array((f0, f1, f2, n0 + (d1 * f2 - d2 * f1), n1 + (d2 * f0 - d0 * f2), n2 + (d0 * f1 - d1 * f0)))
+        return np.array(_shift_one(w.tolist(), src.tolist(), tgt.tolist()))
+    if w.ndim == 2 and w.shape[0] <= 8 and w.shape[1] == 6 and src.shape == tgt.shape == (w.shape[0], 3):
+        # a few wrenches (the controllers' ticks, per compliant grasp)
+        rows = [_shift_one(a, b, c) for a, b, c in zip(w.tolist(), src.tolist(), tgt.tolist())]
+        return np.array(rows, dtype=float).reshape(w.shape)
     out = w.copy()
     out[..., 3:] += np.cross(src - tgt, w[..., :3])
     return out
+
+
+def _shift_one(w: list[float], s: list[float], t: list[float]) -> tuple[float, ...]:
+    """One wrench moved from s to t, in Python floats: np.cross's own products and differences (the same doubles)."""
+    f0, f1, f2, n0, n1, n2 = w
+    d0, d1, d2 = s[0] - t[0], s[1] - t[1], s[2] - t[2]
+    return (f0, f1, f2, n0 + (d1 * f2 - d2 * f1), n1 + (d2 * f0 - d0 * f2), n2 + (d0 * f1 - d1 * f0))
 
 
 def _rows(value: Sequence[np.ndarray] | np.ndarray, k: int) -> np.ndarray:
