@@ -62,8 +62,9 @@ __all__ = ["WARM_START_SETTLED_RTOL", "Evaluation", "Simulator", "ZeroTorque"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _constraintDynamics = pin.constraintDynamics  # hot path: one lookup less per call
-#: The last good tick of a run: (q, v, t, actuator state or None).
-_Good = tuple[np.ndarray, np.ndarray, float, "np.ndarray | None"]
+#: The last good tick of a run: (q, v, t, actuator state or None). The actuator state is the pair (y, ẏ) of the
+#: filters' arrays then (``ActuatorBank.advance`` replaces them, never writes them: no copy per tick), or (2, n).
+_Good = tuple[np.ndarray, np.ndarray, float, "tuple[np.ndarray, np.ndarray] | np.ndarray | None"]
 
 
 #: A warm start whose last change is within this fraction of the start torque's norm (at least 1 N m) has settled:
@@ -526,7 +527,7 @@ class Simulator:
                         f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = {tol:g}",
                         time=t,
                     )
-            prog.good = (q, v, t, self.actuators.state() if filtered else None)
+            prog.good = (q, v, t, (self.actuators.y, self.actuators.yd) if filtered else None)
             meas = measure(t, q, v, frc, wrist_true)
             try:  # free unless it raises: anything the controller does wrong ends the run with its partial record
                 out = compute(meas)
@@ -571,7 +572,8 @@ class Simulator:
 
     def _restore(self, good: _Good, cmd: np.ndarray) -> State:
         """Back to the last good tick of a stopped run (its state, the command held then); returns that state."""
-        gq, gv, gt, gact = good
+        gq, gv, gt, pair = good
+        gact = None if pair is None else np.stack(pair)  # (2, n), a copy
         self._q, self._v, self._t, self._cmd = gq.copy(), gv.copy(), gt, cmd
         if gact is not None:
             self.actuators.y, self.actuators.yd = gact[0].copy(), gact[1].copy()
