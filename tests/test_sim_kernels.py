@@ -18,6 +18,7 @@ from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.integrators import (
     euler_step,
     euler_step_reference,
+    plant_dynamics,
     rk2_step,
     rk2_step_reference,
     rk4_step,
@@ -138,6 +139,23 @@ def test_compiled_joint_torques_equal_the_reference_bit_for_bit(name: str) -> No
         _same_interaction(fast.evaluate(q, v), ref.evaluate(q, v))
     if joints.kernel_limits.shape[0]:
         assert beyond >= 20, beyond
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_fused_dynamics_equal_the_staged_calls_bit_for_bit(name: str) -> None:
+    """The simulator's fused dynamics closure gives plant_dynamics(stage_force)'s (and the reference's) doubles."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    staged = plant_dynamics(sim.plant, sim.forces.generalized_force, sim.prox)
+    ref = InteractionModel(sim.plant, scene, JointTorques(sim.plant, sim.joint_law, sim.dt), compiled=False)
+    reference = plant_dynamics(sim.plant, ref.generalized_force, sim.prox)
+    fused = sim.forces.fused_dynamics(sim.prox)
+    rng = np.random.default_rng(11)
+    for q, v in _random_states(sim, state, 40, seed=6):
+        held = 5.0 * rng.standard_normal(sim.model.nv)
+        held[sim.plant.object_v_index] = 0.0
+        a = fused(q, v, held).copy()
+        assert a.tobytes() == staged(q, v, held).tobytes() == reference(q, v, held).tobytes()
 
 
 def test_rotational_or_anisotropic_springs_use_the_reference() -> None:

@@ -32,12 +32,14 @@ recorded series) and with numpy calls that cost more than the sum on this path.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.exceptions import InvalidInputError
 from mic_pin.sim.kernels import (
     ACTS,
     CONTACT,
@@ -383,6 +385,62 @@ class InteractionModel:
             p=p,
             twist=np.array(keep.twist),
         )
+
+    def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+        """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).
+
+        The same calls as ``plant_dynamics(plant, stage_force, prox)`` of :mod:`mic_pin.sim.integrators` (the same
+        doubles), with the force kernel's path written into the closure: one call level less per stage.
+
+        Raises:
+            InvalidInputError: the model is not compiled (``compiled`` False).
+        """
+        if not self.compiled:
+            raise InvalidInputError("fused_dynamics needs the compiled force kernel", name="compiled", value=False)
+        plant = self.plant
+        model, data, cm, cd = plant.model, plant.data, plant.constraint_models, plant.constraint_datas
+        fids, views, ee, jacs = list(enumerate(self._k_fids)), self._k_ee_views, self._k_ee, self._k_jacs
+        cfg, out, jflags, nv, kernel, empty = (
+            self._k_cfg,
+            self._k_out,
+            self._k_jflags,
+            model.nv,
+            object_forces_packed,
+            np.empty,
+        )
+        cdyn, aba = pin.constraintDynamics, pin.aba
+        jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
+
+        def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            if fids:
+                jj(model, data, q)
+                for s, fid in fids:
+                    ufp(model, data, fid)
+                    ee[s] = views[s]
+                    jacs[s] = gfj(model, data, fid, _LWA)
+            tau = empty(nv)
+            return tau if (kernel(q, v, cfg, ee, jacs, out, held, tau) & ACTS or jflags) else held
+
+        if len(cm):
+
+            def constrained(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                if fids:
+                    jj(model, data, q)
+                    for s, fid in fids:
+                        ufp(model, data, fid)
+                        ee[s] = views[s]
+                        jacs[s] = gfj(model, data, fid, _LWA)
+                tau = empty(nv)
+                if not (kernel(q, v, cfg, ee, jacs, out, held, tau) & ACTS or jflags):
+                    tau = held
+                return cdyn(model, data, q, v, tau, cm, cd, prox)  # type: ignore[no-any-return]
+
+            return constrained
+
+        def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            return aba(model, data, q, v, force(q, v, held))  # type: ignore[no-any-return]
+
+        return free
 
     def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
         """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""

@@ -224,7 +224,11 @@ class Simulator:
         self._t = 0.0
         self._cmd = np.zeros(self._n_tau)
         self._state_set = False
-        self._dynamics = plant_dynamics(self.plant, self.forces.stage_force, self.prox)
+        self._dynamics = (
+            self.forces.fused_dynamics(self.prox)
+            if self.forces.compiled
+            else plant_dynamics(self.plant, self.forces.stage_force, self.prox)
+        )
         self._rk = None if integrator == "euler" else (rk2_step if integrator == "rk2" else rk4_step)
         self._work = workspace(self.model.nv)
 
@@ -379,8 +383,15 @@ class Simulator:
         self._cmd = np.array(cmd, dtype=float)
         q, v = self._q, self._v
         held = None if self.actuators.any_filter else self._applied_full(self._cmd)  # unfiltered: constant
-        for _ in range(int(n)):
-            q, v = self._step(q, v, self._cmd, held=held)
+        if held is not None and self._rk is None:  # _step's Euler steps written out (as in the run loop)
+            dynamics, dt, model, dq, nv = self._dynamics, self.dt, self.model, self._work[0], self.model.nv
+            for _ in range(int(n)):
+                vn = np.empty(nv)
+                euler_kernel(v, dynamics(q, v, held), dt, vn, dq)
+                q, v = pin.integrate(model, q, dq), vn
+        else:
+            for _ in range(int(n)):
+                q, v = self._step(q, v, self._cmd, held=held)
         self._q, self._v = q, v
         self._t += int(n) * self.dt
 
