@@ -13,8 +13,6 @@ from mic_pin.core.grasp import Grasp
 from mic_pin.scenarios.scenes import example2_scene, panda_box_scene
 from mic_pin.sim import Scene, Simulator, State, Wall, points_in_world
 from mic_pin.sim.forces import Interaction, InteractionModel
-from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
-from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.integrators import (
     euler_step,
     euler_step_reference,
@@ -24,6 +22,8 @@ from mic_pin.sim.integrators import (
     rk4_step,
     rk4_step_reference,
 )
+from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
+from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.sensors import Sensors
 from tests.sim_helpers import planar_closed_chain

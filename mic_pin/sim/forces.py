@@ -433,12 +433,12 @@ class InteractionModel:
                 tau = empty(nv)
                 if not (kernel(q, v, cfg, ee, jacs, out, held, tau) & ACTS or jflags):
                     tau = held
-                return cdyn(model, data, q, v, tau, cm, cd, prox)  # type: ignore[no-any-return]
+                return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return constrained
 
         def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
-            return aba(model, data, q, v, force(q, v, held))  # type: ignore[no-any-return]
+            return aba(model, data, q, v, force(q, v, held))
 
         return free
 

@@ -584,7 +584,7 @@ class Simulator:
     def _restore(self, good: _Good, cmd: np.ndarray) -> State:
         """Back to the last good tick of a stopped run (its state, the command held then); returns that state."""
         gq, gv, gt, pair = good
-        gact = None if pair is None else np.stack(pair)  # (2, n), a copy
+        gact = None if pair is None else np.stack(list(pair))  # (2, n), a copy
         self._q, self._v, self._t, self._cmd = gq.copy(), gv.copy(), gt, cmd
         if gact is not None:
             self.actuators.y, self.actuators.yd = gact[0].copy(), gact[1].copy()
