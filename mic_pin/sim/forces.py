@@ -410,6 +410,11 @@ class InteractionModel:
         )
         cdyn, aba = pin.constraintDynamics, pin.aba
         jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
+        buf = np.empty(nv)  # the generalised force of a stage: read by the dynamics call only, never kept
+        # one spring: the kernel reads its EE origin straight from Pinocchio's data (a persistent (1, 3) view)
+        ee1 = views[0].reshape(1, 3) if len(fids) == 1 else None
+        if ee1 is not None and not np.shares_memory(ee1, views[0]):  # pragma: no cover - a contiguous 3-vector
+            ee1 = None
 
         def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
             if fids:
@@ -418,29 +423,37 @@ class InteractionModel:
                     ufp(model, data, fid)
                     ee[s] = views[s]
                     jacs[s] = gfj(model, data, fid, _LWA)
-            tau = empty(nv)
-            return tau if (kernel(q, v, cfg, ee, jacs, out, held, tau) & ACTS or jflags) else held
+            return buf if (kernel(q, v, cfg, ee, jacs, out, held, buf) & ACTS or jflags) else held
 
-        if len(cm):
+        if not len(cm):
 
-            def constrained(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
-                if fids:
-                    jj(model, data, q)
-                    for s, fid in fids:
-                        ufp(model, data, fid)
-                        ee[s] = views[s]
-                        jacs[s] = gfj(model, data, fid, _LWA)
-                tau = empty(nv)
-                if not (kernel(q, v, cfg, ee, jacs, out, held, tau) & ACTS or jflags):
-                    tau = held
+            def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                return aba(model, data, q, v, force(q, v, held))
+
+            return free
+        if not fids:
+
+            def rigid(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                tau = buf if (kernel(q, v, cfg, ee, jacs, out, held, buf) & ACTS or jflags) else held
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
-            return constrained
+            return rigid
+        if ee1 is not None:
+            fid0 = fids[0][1]
 
-        def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
-            return aba(model, data, q, v, force(q, v, held))
+            def one_spring(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                jj(model, data, q)
+                ufp(model, data, fid0)
+                jacs[0] = gfj(model, data, fid0, _LWA)
+                tau = buf if (kernel(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
+                return cdyn(model, data, q, v, tau, cm, cd, prox)
 
-        return free
+            return one_spring
+
+        def constrained(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            return cdyn(model, data, q, v, force(q, v, held), cm, cd, prox)
+
+        return constrained
 
     def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
         """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
