@@ -400,14 +400,7 @@ class InteractionModel:
         plant = self.plant
         model, data, cm, cd = plant.model, plant.data, plant.constraint_models, plant.constraint_datas
         fids, views, ee, jacs = list(enumerate(self._k_fids)), self._k_ee_views, self._k_ee, self._k_jacs
-        cfg, out, jflags, nv, kernel, empty = (
-            self._k_cfg,
-            self._k_out,
-            self._k_jflags,
-            model.nv,
-            object_forces_packed,
-            np.empty,
-        )
+        cfg, out, jflags, nv, kernel = self._k_cfg, self._k_out, self._k_jflags, model.nv, object_forces_packed
         cdyn, aba = pin.constraintDynamics, pin.aba
         jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
         buf = np.empty(nv)  # the generalised force of a stage: read by the dynamics call only, never kept
