@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -15,11 +16,14 @@ from mic_pin.sim.forces import Interaction, InteractionModel
 from mic_pin.sim.integrators import (
     euler_step,
     euler_step_reference,
+    plant_dynamics,
     rk2_step,
     rk2_step_reference,
     rk4_step,
     rk4_step_reference,
 )
+from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
+from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.sensors import Sensors
 from tests.sim_helpers import planar_closed_chain
@@ -99,6 +103,59 @@ def test_compiled_forces_equal_the_reference_bit_for_bit(name: str) -> None:
         touching += eb.points.shape[0] > 0 and bool(np.any(eb.points != 0.0))
     if fast.has_contacts:
         assert 30 <= touching <= 270, touching  # both sides of the contact law are exercised
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_compiled_joint_torques_equal_the_reference_bit_for_bit(name: str) -> None:
+    """The kernel's joint limit, damping and friction torques (JointTorques.add's) with the springs and contacts.
+
+    Friction raised on every arm joint and the configurations spread (some joints beyond their limits), so that
+    every joint term acts.
+    """
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    model = sim.model.copy()
+    arm_v = np.arange(sum(a.nv for a in sim.plant.arms))
+    model.damping[arm_v] += 0.3
+    model.friction[arm_v] += 0.7
+    plant = replace(sim.plant, model=model, data=model.createData())
+    joints = JointTorques(plant, JointLaw(), 1e-3)
+    assert joints.kernel_flags == JOINT_LIMITS | JOINT_DAMPING | JOINT_COULOMB
+    fast, ref = InteractionModel(plant, scene, joints), InteractionModel(plant, scene, joints, compiled=False)
+    assert fast.compiled and not ref.compiled
+    rng = np.random.default_rng(7)
+    beyond = 0
+    lo, up = joints.table.lower, joints.table.upper
+    for q, v in _random_states(sim, state, 200, seed=3):
+        q = q.copy()
+        for j, (a, b) in enumerate(zip(lo, up)):  # a finite limit: anywhere within 30 % of the range beyond it
+            if np.isfinite(a) and np.isfinite(b):
+                q[joints.table.iq[j]] = rng.uniform(a - 0.3 * (b - a), b + 0.3 * (b - a))
+        beyond += bool(np.any((q[joints.table.iq] > up) | (q[joints.table.iq] < lo)))
+        base = rng.standard_normal(model.nv) if rng.random() < 0.5 else np.zeros(model.nv)
+        ta, tb = fast.generalized_force(q, v, base), ref.generalized_force(q, v, base)
+        assert ta.tobytes() == tb.tobytes()
+        assert fast.stage_force(q, v, base).tobytes() == tb.tobytes()
+        _same_interaction(fast.evaluate(q, v), ref.evaluate(q, v))
+    if joints.kernel_limits.shape[0]:
+        assert beyond >= 20, beyond
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_fused_dynamics_equal_the_staged_calls_bit_for_bit(name: str) -> None:
+    """The simulator's fused dynamics closure gives plant_dynamics(stage_force)'s (and the reference's) doubles."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    staged = plant_dynamics(sim.plant, sim.forces.generalized_force, sim.prox)
+    ref = InteractionModel(sim.plant, scene, JointTorques(sim.plant, sim.joint_law, sim.dt), compiled=False)
+    reference = plant_dynamics(sim.plant, ref.generalized_force, sim.prox)
+    fused = sim.forces.fused_dynamics(sim.prox)
+    rng = np.random.default_rng(11)
+    for q, v in _random_states(sim, state, 40, seed=6):
+        held = 5.0 * rng.standard_normal(sim.model.nv)
+        held[sim.plant.object_v_index] = 0.0
+        a = fused(q, v, held).copy()
+        assert a.tobytes() == staged(q, v, held).tobytes() == reference(q, v, held).tobytes()
 
 
 def test_rotational_or_anisotropic_springs_use_the_reference() -> None:

@@ -32,12 +32,14 @@ recorded series) and with numpy calls that cost more than the sum on this path.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.exceptions import InvalidInputError
 from mic_pin.sim.kernels import (
     ACTS,
     CONTACT,
@@ -46,7 +48,8 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
-    object_forces,
+    object_forces_packed,
+    pack_force_settings,
 )
 from mic_pin.sim.limits import JointTorques
 from mic_pin.sim.model import PlantModel
@@ -266,6 +269,19 @@ class InteractionModel:
         # per spring: a persistent view of data.oMf[fid].translation
         self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
         self._k_n_obj = 3 if self._planar else 6
+        # the joints' limit and friction torques, added by the kernel (JointTorques.add's arithmetic)
+        jt = self._joints
+        self._k_jl = jt.kernel_limits if jt is not None else np.zeros((0, 6))
+        self._k_jd = jt.kernel_damping if jt is not None else np.zeros(plant.model.nv)
+        self._k_jc = jt.kernel_coulomb if jt is not None else np.zeros((0, 3))
+        self._k_jflags = jt.kernel_flags if jt is not None else 0
+        self._k_cfg = pack_force_settings(
+            self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_walls, self._k_points, self._k_jl,
+            self._k_jd, self._k_jc, self._k_jflags,
+        )  # fmt: skip
+        #: (q, v, base) -> base + the joints', springs' and contacts' generalised force: the dynamics' hot path
+        #: (:meth:`generalized_force`'s value, with one call less on the compiled path)
+        self.stage_force = self._compiled_stage if self.compiled else self.generalized_force
 
     # ------------------------------------------------------------------ object state
     def _pose3(self, q: np.ndarray) -> tuple[Rot9, Vec3]:
@@ -338,14 +354,20 @@ class InteractionModel:
 
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
+        if self.compiled:
+            return self._compiled_force(q, v, base, None)
         j = self._joints
-        return self._force(q, v, base if j is None else j.add(q, v, base), None)
+        return self._interaction(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
         keep = _Collected()
-        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
-        tau = self._force(q, v, base, keep)
+        if self.compiled:  # the kernel adds the joints' torques
+            base = self._zero
+            tau = self._compiled_force(q, v, base, keep)
+        else:
+            base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
+            tau = self._interaction(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
@@ -364,19 +386,88 @@ class InteractionModel:
             twist=np.array(keep.twist),
         )
 
-    def _force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """``base`` + Σ Jᵀ W at (q, v) (``base`` itself when nothing acts; never modified in place).
+    def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+        """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).
 
-        The springs and contacts of the ticks' :meth:`evaluate` and of every integrator stage's
-        :meth:`generalized_force` (both add the joints' torques of :mod:`mic_pin.sim.limits` to ``base`` first):
-        the compiled kernel, or the Python reference.
+        The same calls as ``plant_dynamics(plant, stage_force, prox)`` of :mod:`mic_pin.sim.integrators` (the same
+        doubles), with the force kernel's path written into the closure: one call level less per stage.
+
+        Raises:
+            InvalidInputError: the model is not compiled (``compiled`` False).
         """
-        if self.compiled:
-            return self._compiled_force(q, v, base, keep)
-        return self._interaction(q, v, base, keep)
+        if not self.compiled:
+            raise InvalidInputError("fused_dynamics needs the compiled force kernel", name="compiled", value=False)
+        plant = self.plant
+        model, data, cm, cd = plant.model, plant.data, plant.constraint_models, plant.constraint_datas
+        fids, views, ee, jacs = list(enumerate(self._k_fids)), self._k_ee_views, self._k_ee, self._k_jacs
+        cfg, out, jflags, nv, kernel = self._k_cfg, self._k_out, self._k_jflags, model.nv, object_forces_packed
+        cdyn, aba = pin.constraintDynamics, pin.aba
+        jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
+        buf = np.empty(nv)  # the generalised force of a stage: read by the dynamics call only, never kept
+        # one spring: the kernel reads its EE origin straight from Pinocchio's data (a persistent (1, 3) view)
+        ee1 = views[0].reshape(1, 3) if len(fids) == 1 else None
+        if ee1 is not None and not np.shares_memory(ee1, views[0]):  # pragma: no cover - a contiguous 3-vector
+            ee1 = None
+
+        def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            if fids:
+                jj(model, data, q)
+                for s, fid in fids:
+                    ufp(model, data, fid)
+                    ee[s] = views[s]
+                    jacs[s] = gfj(model, data, fid, _LWA)
+            return buf if (kernel(q, v, cfg, ee, jacs, out, held, buf) & ACTS or jflags) else held
+
+        if not len(cm):
+
+            def free(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                return aba(model, data, q, v, force(q, v, held))
+
+            return free
+        if not fids:
+
+            def rigid(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                tau = buf if (kernel(q, v, cfg, ee, jacs, out, held, buf) & ACTS or jflags) else held
+                return cdyn(model, data, q, v, tau, cm, cd, prox)
+
+            return rigid
+        if ee1 is not None:
+            fid0 = fids[0][1]
+
+            def one_spring(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+                jj(model, data, q)
+                ufp(model, data, fid0)
+                jacs[0] = gfj(model, data, fid0, _LWA)
+                tau = buf if (kernel(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
+                return cdyn(model, data, q, v, tau, cm, cd, prox)
+
+            return one_spring
+
+        def constrained(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+            return cdyn(model, data, q, v, force(q, v, held), cm, cd, prox)
+
+        return constrained
+
+    def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+        fids = self._k_fids
+        if fids:
+            model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
+            _computeJointJacobians(model, data, q)
+            for s, fid in enumerate(fids):
+                _updateFramePlacement(model, data, fid)
+                ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
+                jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
+        tau = np.empty(base.shape[0])
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
+        return tau if (flags & ACTS or self._k_jflags) else base
 
     def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part)."""
+        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
+
+        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
+        nothing acts.
+        """
         out, fids = self._k_out, self._k_fids
         if fids:
             model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
@@ -386,10 +477,7 @@ class InteractionModel:
                 ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
         tau = np.empty(base.shape[0])
-        flags = object_forces(
-            q, v, self._oiq, self._oiv, self._planar, self._h, self._k_springs, self._k_ee, self._k_jacs,
-            self._k_walls, self._k_points, out, base, tau,
-        )  # fmt: skip
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if keep is not None:
             keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
             px, py, pz = out[OUT_P:OUT_TWIST].tolist()
@@ -400,7 +488,7 @@ class InteractionModel:
                 keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
             for s, c in enumerate(self.springs):
                 keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
-        return tau if flags & ACTS else base  # nothing acts: Jᵀ 0 adds exact zeros
+        return tau if (flags & ACTS or self._k_jflags) else base  # nothing acts: Jᵀ 0 adds exact zeros
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.
