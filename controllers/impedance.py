@@ -268,5 +268,8 @@ class PerArmImpedance:
         if status < 0 or not math.isfinite(out.dot(lay.zeros) + 0.0 * unused):
             if not cm.finite:
                 self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
-            checked_output("PerArmImpedance", cm, ref, taus, diag)  # raises ControllerError naming the cause
+            # finite inputs, a non-finite output: an overflow (wrenches near the float range), whose exact point
+            # depends on the order of the operations; the readable path decides (it raises ControllerError or
+            # returns its finite torques), so both paths accept and reject alike
+            return None
         return ControlOutput(tau=taus, diagnostics=diag)

@@ -160,6 +160,32 @@ def test_compiled_impedance_matches_python_without_wrist_force() -> None:
     _run_pair("impedance", Scenario(["panda", "panda"], seed=25), use_wrist_force=False)
 
 
+@pytest.mark.parametrize("huge", [1e300, -1e308, 1.7e308])
+def test_compiled_impedance_defers_an_overflow_to_the_python_path(huge: float) -> None:
+    """A wrist wrench near the float range overflows somewhere in the law, where depends on the operations' order:
+    the compiled tick hands a non-finite output from finite inputs to the Python path, so both accept (finite
+    torques) or both raise ControllerError (the long fuzz run found four such wrenches before)."""
+    sc = Scenario(["panda", "panda"], seed=27)
+    outcomes = []
+    for jit in (True, False):
+        ctl = sc.controller("impedance", jit)
+        m = sc.meas(0)
+        m.wrist_wrenches[0][4] = huge
+        try:
+            out = ctl.compute(m)
+        except ControllerError:
+            outcomes.append("ControllerError")
+            continue
+        assert all(np.all(np.isfinite(t)) for t in out.tau)
+        outcomes.append([t.copy() for t in out.tau])
+    if isinstance(outcomes[1], str):
+        assert outcomes[0] == outcomes[1]
+    else:
+        assert not isinstance(outcomes[0], str)
+        for a, b in zip(outcomes[0], outcomes[1]):
+            np.testing.assert_allclose(a, b, rtol=1e-9)  # (the Python path's own where the kernel overflowed)
+
+
 @pytest.mark.parametrize("apparent_inertia", ["bounded", "desired"])
 def test_compiled_impedance_matches_python_bounded_and_desired(apparent_inertia: str) -> None:
     """Both apparent-inertia laws compile; on these arms the bound is active (each arm heavier than M_d in some
