@@ -166,7 +166,7 @@ def test_compiled_impedance_defers_an_overflow_to_the_python_path(huge: float) -
     the compiled tick hands a non-finite output from finite inputs to the Python path, so both accept (finite
     torques) or both raise ControllerError (the long fuzz run found four such wrenches before)."""
     sc = Scenario(["panda", "panda"], seed=27)
-    outcomes = []
+    outcomes: list[Any] = []
     for jit in (True, False):
         ctl = sc.controller("impedance", jit)
         m = sc.meas(0)
