@@ -118,13 +118,18 @@ class ActiveSet:
         return j if self.rows.shape[0] > 1 else -2
 
     def _solve(
-        self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray, np.ndarray], np.ndarray]
+        self,
+        A: np.ndarray,
+        Qinv: np.ndarray | None,
+        rhs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        max_drops: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(A_a, A_a Q^-1, M^-1 rhs(A_a, A_a Q^-1))``, dropping dependent rows.
 
-        None (and ``degenerate``) when no rows are left.
+        None (and ``degenerate``) when no rows are left; None (not ``degenerate``) when more than ``max_drops``
+        rows would have to be dropped.
         """
-        for _ in range(self._gather0.shape[0]):
+        for drops in range(self._gather0.shape[0]):
             Aa = A[self.rows]
             AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
             c, out, info = lapack.dposv(AQ @ Aa.T, rhs(Aa, AQ))
@@ -133,6 +138,8 @@ class ActiveSet:
                 return Aa, AQ, out
             if j == -2:
                 break
+            if max_drops is not None and drops >= max_drops:
+                return None
             self._set_rows(np.delete(self.gather, j))
         self.degenerate = True
         return None
@@ -160,18 +167,24 @@ class ActiveSet:
         return self._Y
 
     def direct(
-        self, A: np.ndarray, Qinv: np.ndarray | None, lohi: np.ndarray, ref: np.ndarray | None
+        self,
+        A: np.ndarray,
+        Qinv: np.ndarray | None,
+        lohi: np.ndarray,
+        ref: np.ndarray | None,
+        max_drops: int | None = None,
     ) -> np.ndarray | None:
         """``[y; lambda]`` solved afresh for this matrix; None (and ``degenerate``) when that is not possible.
 
-        No factorisation is kept: for a matrix that changes every tick.
+        No factorisation is kept: for a matrix that changes every tick. None (not ``degenerate``) when more than
+        ``max_drops`` dependent rows would have to be dropped.
         """
 
         def rhs(Aa: np.ndarray, AQ: np.ndarray) -> np.ndarray:
             b = lohi[self.gather]
             return -b if ref is None else Aa @ ref - b
 
-        got = self._solve(A, Qinv, rhs)
+        got = self._solve(A, Qinv, rhs, max_drops)
         if got is None:
             return None
         _, AQ, lam = got
@@ -217,6 +230,9 @@ class ActiveSetSolver:
         self.corrections = 0
         #: active-set corrections tried after the previous set failed, before the next solver
         self.correction_steps = 4
+        #: when set, the previous set is corrected only when its first correction changes at most this many rows
+        #: and its solve drops no dependent row (else the next solver runs at once: the correction would cost more)
+        self.mild_changes: int | None = None
         # the matrix the cache was built for
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
@@ -321,8 +337,26 @@ class ActiveSetSolver:
         if fast is not None:
             self.reused += 1
             return fast
-        # the active set changed: correct it (exact, KKT-tested) before OSQP
-        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED, steps=self.correction_steps)
+        # the active set changed: correct it (exact, KKT-tested) before the next solver
+        if not self.correction_steps:
+            return None
+        mild = self.mild_changes
+        fast = self.corrected(
+            None,
+            s,
+            sol,
+            w,
+            G,
+            R,
+            ref_l,
+            Qinv,
+            t0,
+            True,
+            CORRECTED,
+            steps=self.correction_steps,
+            max_changes=mild,
+            max_drops=None if mild is None else 0,
+        )
         if fast is not None:
             self.corrections += 1
         return fast
@@ -377,6 +411,8 @@ class ActiveSetSolver:
         status: str,
         iterations: int = 0,
         steps: int = 4,
+        max_changes: int | None = None,
+        max_drops: int | None = None,
     ) -> InternalForceResult | None:
         """Primal-dual active-set steps from the set ``key`` (or the rejected KKT point ``sol`` of the set ``s``).
 
@@ -384,14 +420,15 @@ class ActiveSetSolver:
         the kept ones, so that a kept row is dropped when the set becomes dependent), solve exactly
         (:meth:`ActiveSet.direct`) and test (:meth:`accept`), at most ``steps`` corrections. Only a point that
         passes the full KKT test is returned (``learn``: its set becomes :attr:`current`); None otherwise (cycling,
-        infeasible, degenerate).
+        infeasible, degenerate, or beyond the budget: a correction changing more than ``max_changes`` rows, a solve
+        dropping more than ``max_drops`` dependent rows).
         """
         tol = 1e-9 * wrench_scale(w)
         for step in range(steps + 1):
             if s is None or sol is None:
                 assert key is not None
                 s = ActiveSet(key, self.is_eq, self.layout.m)
-                sol = s.direct(self.A, Qinv, self.lohi, ref_l)
+                sol = s.direct(self.A, Qinv, self.lohi, ref_l, max_drops)
                 if sol is None:
                     return None
                 res = self.accept(s, sol, w, G, R, t0, status, iterations)
@@ -401,14 +438,15 @@ class ActiveSetSolver:
                     return res
             if step == steps:
                 break
-            new = self._step(s, sol, tol)
+            new = self._step(s, sol, tol, max_changes)
             if new is None:
                 return None
             key, s, sol = new.tobytes(), None, None
         return None
 
-    def _step(self, s: ActiveSet, sol: np.ndarray, tol: float) -> np.ndarray | None:
-        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again."""
+    def _step(self, s: ActiveSet, sol: np.ndarray, tol: float, max_changes: int | None = None) -> np.ndarray | None:
+        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again (or when it
+        drops and adds more than ``max_changes`` rows)."""
         m, n = self.layout.m, self.layout.n
         ax = self.A @ sol[:n]
         keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
@@ -418,6 +456,8 @@ class ActiveSetSolver:
         add_hi = np.flatnonzero(~member & (over > tol))
         add_lo = np.flatnonzero(~member & (under > tol) & (over <= tol))
         add = np.concatenate([add_hi + m, add_lo])
+        if max_changes is not None and s.gather.shape[0] - keep.shape[0] + add.shape[0] > max_changes:
+            return None
         add = add[np.argsort(-np.concatenate([over[add_hi], under[add_lo]]), kind="stable")]
         eq = self.is_eq[keep % m]
         new = np.concatenate([keep[eq], add, keep[~eq]]).astype(np.intp)

@@ -30,6 +30,7 @@ with :math:`s_i = +1` at an upper bound, :math:`-1` at a lower one. Tolerances (
 from __future__ import annotations
 
 import enum
+import math
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -280,24 +281,37 @@ def phase1(A: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: float) -> Phase
 
 
 def daqp_solve(
-    P: np.ndarray, q: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    P: np.ndarray,
+    q: np.ndarray,
+    A: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    sense: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """DAQP (dual active set, exact) on the two-sided rows directly: ``(y, multipliers)`` or None.
 
     The multipliers follow OSQP's sign convention (> 0 at an upper bound, < 0 at a lower one). None when daqp is not
     installed, fails or reports no solution (dependent equality rows among them: :func:`resolve` then retries
     through qpsolvers with the equalities reduced).
+
+    Args:
+        sense: DAQP's row types (``np.intc``: 5 for the rows with ``lo == hi``, else 0) when the caller has them,
+            its bounds then already within ``[-BIG, BIG]`` (the persistent path: no per-call preparation); None:
+            both derived here.
     """
     try:
         import daqp
     except ImportError:
         return None
-    sense = np.where(lo == hi, 5, 0).astype(np.intc)
+    if sense is None:
+        sense = np.where(lo == hi, 5, 0).astype(np.intc)
+        lo, hi = np.maximum(lo, -BIG), np.minimum(hi, BIG)
     try:
-        x, _, flag, info = daqp.solve(P, q, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense)
+        x, _, flag, info = daqp.solve(P, q, A, hi, lo, sense)
     except Exception:  # (any failure of the extension: no answer)
         return None
-    if flag <= 0 or x is None or not np.all(np.isfinite(x)):
+    # (finite: the sum of finite entries of this size cannot overflow; NaN and inf make it non-finite)
+    if flag <= 0 or x is None or not math.isfinite(float(x.sum())):
         return None
     return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)
 

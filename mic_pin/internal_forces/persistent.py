@@ -39,7 +39,10 @@ from mic_pin.validation import as_vector
 
 __all__ = ["DAQP_EXACT", "InternalForceQP"]
 
-DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of an ``exact_first`` tick solved by DAQP
+DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
+#: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
+#: rows; a larger change goes to DAQP at once
+MILD_CHANGES = 2
 
 
 class _Tick:
@@ -128,7 +131,7 @@ class InternalForceQP:
         torque_dofs: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
         reuse_active_set: bool = True,
-        exact_first: bool = False,
+        exact_first: bool | str = "auto",
     ) -> None:
         cs = check_contacts(contacts)
         if rows is None:
@@ -175,9 +178,20 @@ class InternalForceQP:
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
-        self._exact_first = bool(exact_first)
-        if self._exact_first:
+        if not (isinstance(exact_first, bool) or exact_first == "auto"):
+            raise InvalidInputError(
+                f"exact_first must be True, False or 'auto', got {exact_first!r}", name="exact_first", value=exact_first
+            )
+        self._exact_first: bool | str = exact_first
+        if exact_first is True:
             self._sets.correction_steps = 0
+        elif exact_first == "auto":  # one cheap correction for a small change of the set, else DAQP
+            self._sets.correction_steps = 1
+            self._sets.mild_changes = MILD_CHANGES
+        # DAQP before OSQP when the previous active set does not give the answer ("auto": with active-set reuse only)
+        self._daqp_first = exact_first is True or (exact_first == "auto" and self._reuse)
+        # DAQP's row types (equalities 5), valid while no torque rows (their bounds change per tick)
+        self._sense = np.where(is_eq, 5, 0).astype(np.intc)
         self._tick = _Tick()
 
     @property
@@ -258,7 +272,7 @@ class InternalForceQP:
                 self.last_osqp_time = 0.0
                 return fast
         self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-        if self._exact_first and t.Px is None:
+        if self._daqp_first and t.Px is None:
             exact = self._daqp_tick(t, t0)
             if exact is not None:
                 self.last_osqp_time = 0.0
@@ -271,7 +285,8 @@ class InternalForceQP:
         DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
         """
         q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
-        got = daqp_solve(t.P, q, self._A, self._lo, self._hi)
+        L = self._layout
+        got = daqp_solve(t.P, q, self._A, self._lo, self._hi, None if L.has_torque else self._sense)
         if got is None:
             return None
         self.daqp_calls += 1
@@ -280,7 +295,6 @@ class InternalForceQP:
         ax = self._A @ y
         lo_ax, ax_hi = self._lo - ax, ax - self._hi
         d = np.maximum(lo_ax, ax_hi)
-        L = self._layout
         k = L.rows
         r = lam @ self._A
         r += t.P @ y
