@@ -37,6 +37,11 @@ EXACT = "solved (exact on OSQP's active set)"  # ... by the exact KKT point on t
 _SET_FIELDS = ("X", "_Aa", "_Y", "degenerate", "gather", "rows", "sign", "signed")
 
 
+def sign_table(is_eq: np.ndarray) -> np.ndarray:
+    """The multiplier sign of each index into ``[lo, hi]``: -1 at a lower bound, +1 at an upper one, 0 (equality)."""
+    return np.concatenate([np.where(is_eq, 0.0, -1.0), np.where(is_eq, 0.0, 1.0)])
+
+
 class ActiveSet:
     """The equality-constrained QP on one active set: its rows, and (computed on first use) its solution map.
 
@@ -57,15 +62,31 @@ class ActiveSet:
         key: The set: row indices into ``[lo, hi]`` (an upper bound ``m`` above its row), as ``np.intp`` bytes.
         is_eq: Which of the ``m`` rows are equalities.
         m: Number of rows.
+        signs: The multiplier sign of each index into ``[lo, hi]`` (``sign_table(is_eq)``; derived when None).
     """
 
-    __slots__ = ("X", "_Aa", "_Y", "_gather0", "_is_eq", "_m", "degenerate", "gather", "key", "rows", "sign", "signed")
+    __slots__ = (
+        "X",
+        "_Aa",
+        "_Y",
+        "_gather0",
+        "_is_eq",
+        "_m",
+        "_signs",
+        "degenerate",
+        "gather",
+        "key",
+        "rows",
+        "sign",
+        "signed",
+    )
     X: np.ndarray | None
     _Aa: np.ndarray | None
     _Y: np.ndarray | None
     _gather0: np.ndarray
     _is_eq: np.ndarray
     _m: int
+    _signs: np.ndarray
     degenerate: bool
     gather: np.ndarray
     key: bytes
@@ -73,8 +94,9 @@ class ActiveSet:
     sign: np.ndarray
     signed: bool
 
-    def __init__(self, key: bytes, is_eq: np.ndarray, m: int) -> None:
+    def __init__(self, key: bytes, is_eq: np.ndarray, m: int, signs: np.ndarray | None = None) -> None:
         self.key, self._is_eq, self._m = key, is_eq, m
+        self._signs = sign_table(is_eq) if signs is None else signs
         self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
         self._set_rows(self._gather0)
         self.invalidate()
@@ -101,8 +123,8 @@ class ActiveSet:
         m = self._m
         self.gather = gather
         self.rows = gather % m
-        self.sign = np.where(self._is_eq[self.rows], 0.0, np.where(gather >= m, 1.0, -1.0))
-        self.signed = bool(np.any(self.sign != 0.0))
+        self.sign = self._signs[gather]
+        self.signed = bool(self.sign.any())
 
     def _bad_row(self, c: np.ndarray, info: int, out: np.ndarray) -> int:
         """-1: the factorisation is good; otherwise the row to drop (-2: none can be)."""
@@ -146,13 +168,16 @@ class ActiveSet:
 
     def factor(self, A: np.ndarray, Qinv: np.ndarray | None) -> bool:
         """Factorise for the rows of ``A``; False (and ``degenerate``) when that is not possible."""
-        got = self._solve(A, Qinv, lambda _, AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
+        got = self._solve(A, Qinv, lambda _, AQ: np.concatenate((AQ, np.eye(AQ.shape[0])), axis=1))
         if got is None:
             return False
         Aa, _, S = got
         n = Aa.shape[1]
         self._Aa = Aa
-        self.X = np.vstack([S[:, :n].T, -S[:, n:]])
+        X = np.empty((n + S.shape[0], S.shape[0]))
+        X[:n] = S[:, :n].T
+        np.negative(S[:, n:], out=X[n:])
+        self.X = X
         return True
 
     @property
@@ -222,6 +247,11 @@ class ActiveSetSolver:
         self.layout = layout
         self.A, self.lohi, self.is_eq = A, lohi, is_eq
         self.lo, self.hi = lohi[: layout.m], lohi[layout.m :]
+        self._signs = sign_table(is_eq)
+        self._ineq = ~is_eq
+        self._eq_rows = np.asarray(layout.eq_rows, dtype=np.intp)
+        # ``A y`` of the point the last :meth:`accept` call tested (reused by :meth:`_step` on the same point)
+        self._ax = np.zeros(layout.m)
         self.cache: dict[bytes, ActiveSet] = {}
         self.current: ActiveSet | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -308,8 +338,9 @@ class ActiveSetSolver:
         G: np.ndarray,
         R: np.ndarray | None,
         t0: float,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
-        """This tick solved on the previous active set, or by corrections of it; None: OSQP must run.
+        """This tick solved on the previous active set, or by corrections of it; None: the next solver must run.
 
         Args:
             changed: ``A`` changed since the last tick (solve afresh instead of using the factorisation).
@@ -319,7 +350,10 @@ class ActiveSetSolver:
             G: Grasp matrix (world-aligned).
             R: The object rotation, or None.
             t0: ``time.perf_counter()`` at the start of the call [s].
+            scale: :func:`~mic_pin.internal_forces.settings.wrench_scale` of ``w`` (computed when None).
         """
+        if scale is None:
+            scale = wrench_scale(w)
         s = self.current
         if s is None or s.degenerate:
             return None
@@ -333,7 +367,7 @@ class ActiveSetSolver:
                 sol += s.Y @ ref_l
         if sol is None:
             return None
-        fast = self.accept(s, sol, w, G, R, t0, REUSED)
+        fast = self.accept(s, sol, w, G, R, t0, REUSED, 0, scale)
         if fast is not None:
             self.reused += 1
             return fast
@@ -356,6 +390,7 @@ class ActiveSetSolver:
             steps=self.correction_steps,
             max_changes=mild,
             max_drops=None if mild is None else 0,
+            scale=scale,
         )
         if fast is not None:
             self.corrections += 1
@@ -371,18 +406,16 @@ class ActiveSetSolver:
         own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
         """
         L = self.layout
-        scale = wrench_scale(self.lo[: L.rows])
         m = L.m
-        mag = np.abs(ydual)
         if y is None:
-            on = mag > 1e-9 * scale
+            on = abs(ydual) > 1e-9 * wrench_scale(self.lo[: L.rows])
         else:
             ax = self.A @ y
             on = (ax - self.lo < -ydual) | (self.hi - ax < ydual)
-        ineq = np.flatnonzero(~self.is_eq & on)  # (index order: the key depends on the set only, not on y_dual)
-        rows = np.concatenate([L.eq_rows, ineq])
-        upper = (ydual[rows] > 0) & ~self.is_eq[rows]
-        return (rows + m * upper).astype(np.intp).tobytes()
+        on &= self._ineq
+        ineq = on.nonzero()[0]  # (index order: the key depends on the set only, not on y_dual)
+        ineq += m * (ydual[ineq] > 0)  # (an upper bound: its index into [lo, hi] is m above the row)
+        return np.concatenate((self._eq_rows, ineq)).astype(np.intp, copy=False).tobytes()
 
     def learn(self, ydual: np.ndarray) -> None:
         """Keep the active set of an accepted solution from its multipliers ``ydual``."""
@@ -393,7 +426,7 @@ class ActiveSetSolver:
         if entry is None:
             if len(self.cache) >= 32:
                 self.cache.clear()
-            entry = self.cache[key] = ActiveSet(key, self.is_eq, self.layout.m)
+            entry = self.cache[key] = ActiveSet(key, self.is_eq, self.layout.m, self._signs)
         return entry
 
     def corrected(
@@ -413,6 +446,7 @@ class ActiveSetSolver:
         steps: int = 4,
         max_changes: int | None = None,
         max_drops: int | None = None,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
         """Primal-dual active-set steps from the set ``key`` (or the rejected KKT point ``sol`` of the set ``s``).
 
@@ -422,16 +456,28 @@ class ActiveSetSolver:
         passes the full KKT test is returned (``learn``: its set becomes :attr:`current`); None otherwise (cycling,
         infeasible, degenerate, or beyond the budget: a correction changing more than ``max_changes`` rows, a solve
         dropping more than ``max_drops`` dependent rows).
+
+        With ``learn`` (the matrix was checked this tick: :meth:`matrix_changed`, :meth:`rebase`), a set already
+        cached with its factorisation is evaluated on it (no new solve).
         """
-        tol = 1e-9 * wrench_scale(w)
+        if scale is None:
+            scale = wrench_scale(w)
+        tol = 1e-9 * scale
         for step in range(steps + 1):
             if s is None or sol is None:
                 assert key is not None
-                s = ActiveSet(key, self.is_eq, self.layout.m)
-                sol = s.direct(self.A, Qinv, self.lohi, ref_l, max_drops)
-                if sol is None:
-                    return None
-                res = self.accept(s, sol, w, G, R, t0, status, iterations)
+                cached = self.cache.get(key) if learn else None
+                if cached is not None and cached.X is not None and not cached.degenerate:
+                    s = cached
+                    sol = cached.X @ self.lohi[cached.gather]
+                    if ref_l is not None:
+                        sol += cached.Y @ ref_l
+                else:
+                    s = ActiveSet(key, self.is_eq, self.layout.m, self._signs)
+                    sol = s.direct(self.A, Qinv, self.lohi, ref_l, max_drops)
+                    if sol is None:
+                        return None
+                res = self.accept(s, sol, w, G, R, t0, status, iterations, scale)
                 if res is not None:
                     if learn:
                         self.current = self.cache[s.key] = s
@@ -448,7 +494,7 @@ class ActiveSetSolver:
         """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again (or when it
         drops and adds more than ``max_changes`` rows)."""
         m, n = self.layout.m, self.layout.n
-        ax = self.A @ sol[:n]
+        ax = self._ax  # (A y of this point: accept() tested it last)
         keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
         member = np.zeros(m, dtype=bool)
         member[keep % m] = True
@@ -473,14 +519,20 @@ class ActiveSetSolver:
         t0: float,
         status: str,
         iterations: int = 0,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
-        """The result for ``sol = [y; lambda]``, the KKT point of ``s``, when it passes the KKT test; None otherwise."""
+        """The result for ``sol = [y; lambda]``, the KKT point of ``s``, when it passes the KKT test; None otherwise.
+
+        ``scale``: :func:`~mic_pin.internal_forces.settings.wrench_scale` of ``w`` (computed when None).
+        """
         L = self.layout
         k, n = L.rows, L.n
         y = sol[:n]
-        ax = self.A @ y
+        ax = self._ax
+        np.dot(self.A, y, out=ax)
         d = np.maximum(self.lo - ax, ax - self.hi)
-        scale = wrench_scale(w)
+        if scale is None:
+            scale = wrench_scale(w)
         eq_res = g_residual(d, k)  # (>= the largest G-row residual)
         viol = float(array_max(d[k:]))
         if not (eq_res <= EQ_SKIP * scale and viol <= 1e-9 * scale):  # (also catches NaN)
