@@ -252,6 +252,9 @@ class ActiveSetSolver:
         self._eq_rows = np.asarray(layout.eq_rows, dtype=np.intp)
         # ``A y`` of the point the last :meth:`accept` call tested (reused by :meth:`_step` on the same point)
         self._ax = np.zeros(layout.m)
+        #: ``blockdiag(R, ..., R)`` for the rotation ``R`` of the tick being solved (the owner writes it before
+        #: calling with that ``R``), or None: the accepted point is rotated to the world block by block
+        self.rotation_blocks: np.ndarray | None = None
         self.cache: dict[bytes, ActiveSet] = {}
         self.current: ActiveSet | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -541,4 +544,6 @@ class ActiveSetSolver:
             return None
         self.warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self.last = (y, sol[n:], s.rows)
-        return object_frame_result(L, y, R, G, w, scale, eq_res, max(0.0, viol), status, t0, iterations)
+        BR = self.rotation_blocks
+        x = None if R is None or BR is None else BR @ y
+        return object_frame_result(L, y, R, G, w, scale, eq_res, max(0.0, viol), status, t0, iterations, x=x)

@@ -21,7 +21,7 @@ from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
 from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
-from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
+from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
@@ -37,12 +37,18 @@ from mic_pin.internal_forces.settings import (
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["DAQP_EXACT", "InternalForceQP"]
+__all__ = ["DAQP_EXACT", "MILD_CHANGES", "InternalForceQP"]
 
 DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
 #: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
 #: rows; a larger change goes to DAQP at once
 MILD_CHANGES = 2
+
+
+def _diagonal_blocks(M: np.ndarray, b: int, count: int) -> np.ndarray:
+    """A writable ``(count, b, b)`` view of the first ``count`` diagonal ``b x b`` blocks of the C-ordered ``M``."""
+    step = M.strides[0] + M.strides[1]
+    return np.lib.stride_tricks.as_strided(M, (count, b, b), (b * step, M.strides[0], M.strides[1]), writeable=True)
 
 
 class _Tick:
@@ -51,8 +57,9 @@ class _Tick:
     One instance per :class:`InternalForceQP`, overwritten at every tick (no allocation in the control loop).
     """
 
-    __slots__ = ("Gm", "P", "Px", "Qinv", "R", "ref", "ref_l", "wl", "wv")
+    __slots__ = ("Gm", "P", "Px", "Qinv", "R", "ref", "ref_l", "scale", "wl", "wv")
     wv: np.ndarray  # w (world)
+    scale: float  # wrench_scale(w)
     Gm: np.ndarray  # G (world)
     R: np.ndarray | None  # the object rotation
     wl: np.ndarray  # the right-hand side of the object-frame G rows
@@ -150,6 +157,12 @@ class InternalForceQP:
         # rows of w that rotate with the object: (f, n) spatial, (f_x, f_y) planar (n_z does not)
         self._row_rot = (L.rows == 6 and not L.planar) or (L.rows == 3 and L.planar)
         self._Rrow = np.eye(L.rows)
+        # blockdiag(R, ..., R) (n x n): the per-block rotations as one product; its diagonal blocks as one view
+        self._BR = np.zeros((L.n, L.n))
+        self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
+        self._Rrow_blocks = _diagonal_blocks(self._Rrow, b, 1 if L.planar else 2) if self._row_rot else None
+        self._Gc = np.zeros((L.rows, L.n))
+        self._wl = np.zeros(L.rows)
         # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
         Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
         self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
@@ -178,6 +191,7 @@ class InternalForceQP:
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
+        self._sets.rotation_blocks = self._BR
         if not (isinstance(exact_first, bool) or exact_first == "auto"):
             raise InvalidInputError(
                 f"exact_first must be True, False or 'auto', got {exact_first!r}", name="exact_first", value=exact_first
@@ -267,7 +281,8 @@ class InternalForceQP:
             if changed:  # the matrix changed: every factorisation is stale
                 self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
                 sets.rebase()
-            fast = sets.previous(changed, None if self._Q_identity else t.Qinv, t.ref_l, t.wv, t.Gm, t.R, t0)
+            Qinv = None if self._Q_identity else t.Qinv
+            fast = sets.previous(changed, Qinv, t.ref_l, t.wv, t.Gm, t.R, t0, t.scale)
             if fast is not None:
                 self.last_osqp_time = 0.0
                 return fast
@@ -284,20 +299,21 @@ class InternalForceQP:
 
         DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
         """
-        q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
+        ident = self._Q_identity
+        q = self._zeros if t.ref_l is None else -t.ref_l if ident else -(t.P @ t.ref_l)
         L = self._layout
         got = daqp_solve(t.P, q, self._A, self._lo, self._hi, None if L.has_torque else self._sense)
         if got is None:
             return None
         self.daqp_calls += 1
         y, lam = got
-        scale = wrench_scale(t.wv)
+        scale = t.scale
         ax = self._A @ y
         lo_ax, ax_hi = self._lo - ax, ax - self._hi
         d = np.maximum(lo_ax, ax_hi)
         k = L.rows
         r = lam @ self._A
-        r += t.P @ y
+        r += y if ident else t.P @ y
         r += q
         ty, tx = 1e-7 * scale, -1e-6 * scale
         viol = max(0.0, float(array_max(d[k:])))
@@ -309,7 +325,8 @@ class InternalForceQP:
         ):
             if self._reuse:
                 self._sets.learn(lam)
-            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0)
+            x = None if t.R is None else self._BR @ y
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
     def _load(
@@ -322,12 +339,15 @@ class InternalForceQP:
         wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
-        if not float(array_max(abs(wv))) < MAX_INPUT:  # (also NaN: the precise error first)
+        w_max = float(array_max(abs(wv)))
+        if not w_max < MAX_INPUT:  # (also NaN: the precise error first)
             check_w_G(w, G, k, n)
             check_magnitude("w", wv)
         R = rotation
-        if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
-            R = rotation_matrix(rotation, L.planar)
+        if R is not None:
+            if not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
+                R = rotation_matrix(rotation, L.planar)
+            self._BR_blocks[...] = R
         tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
         wl = self._equality_rows(wv, Gm, R)
         if L.has_torque:
@@ -335,12 +355,13 @@ class InternalForceQP:
         ref, ref_l = (self._zeros, None) if F_int is None else self._reference(F_int, R)
         Qinv, Px, P = L.Qinv, None, L.Q
         if not self._Q_invariant and R is not None:
-            BR = np.kron(np.eye(self._nb), R)
+            BR = self._BR  # (blockdiag(R, ..., R): _load wrote it)
             P = BR.T @ L.Q @ BR
             Qinv = BR.T @ L.Qinv @ BR
             Px = self._osqp.P_values(P)
         t = self._tick
         t.wv, t.Gm, t.R, t.wl, t.ref, t.ref_l, t.Qinv, t.Px, t.P = wv, Gm, R, wl, ref, ref_l, Qinv, Px, P
+        t.scale = max(1.0, w_max)  # (wrench_scale(w))
         return t
 
     def _equality_rows(self, wv: np.ndarray, Gm: np.ndarray, R: np.ndarray | None) -> np.ndarray:
@@ -350,17 +371,14 @@ class InternalForceQP:
         if R is None:
             A[:k] = Gm
             wl = wv
-        else:
-            Gc = (Gm.reshape(k, self._nb, b) @ R).reshape(k, L.n)
-            if self._row_rot:
+        else:  # (the block rotations are in self._BR: _load wrote them)
+            if self._Rrow_blocks is not None:
+                self._Rrow_blocks[...] = R
                 Rr = self._Rrow
-                Rr[:b, :b] = R
-                if not L.planar:
-                    Rr[3:, 3:] = R
-                A[:k] = Rr.T @ Gc
-                wl = Rr.T @ wv
+                np.dot(Rr.T, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
+                wl = np.dot(wv, Rr, out=self._wl)
             else:
-                A[:k] = Gc
+                np.dot(Gm, self._BR, out=A[:k])
                 wl = wv
         self._lo[:k] = wl
         self._hi[:k] = wl
@@ -388,10 +406,11 @@ class InternalForceQP:
         n = self._layout.n
         ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
         ref = F_int if ok else as_vector(F_int, n, "F_int")
-        if not float(array_max(abs(ref))) < MAX_INPUT:
+        # |ref|_2 < MAX_INPUT bounds every entry (also false for NaN / inf, and on overflow): the precise check then
+        if not float(ref @ ref) < MAX_INPUT * MAX_INPUT:
             as_vector(F_int, n, "F_int")
             check_magnitude("F_int", ref)
-        return ref, to_frame(ref, R)
+        return ref, (ref if R is None else ref @ self._BR)  # (to_frame: each block times R)
 
     def _check_finite(
         self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any, ref_l: np.ndarray | None

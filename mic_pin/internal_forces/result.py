@@ -140,16 +140,16 @@ def new_result(
         "reason": reason,
         "equality_residual": equality_residual,
         "constraint_violation": constraint_violation,
+        "solver": solver,
+        "status": status,
+        "solve_time": time.perf_counter() - t0,
+        "iterations": iterations,
+        "verdict": verdict if verdict is not None else (QPVerdict.SOLVED if found else QPVerdict.INFEASIBLE),
+        "certificate": certificate,
+        "_grasp": grasp,
     }
     if friction_margins is not None:
         fields["friction_margins"] = friction_margins
-    fields["solver"] = solver
-    fields["status"] = status
-    fields["solve_time"] = time.perf_counter() - t0
-    fields["iterations"] = iterations
-    fields["verdict"] = verdict if verdict is not None else (QPVerdict.SOLVED if found else QPVerdict.INFEASIBLE)
-    fields["certificate"] = certificate
-    fields["_grasp"] = grasp
     if margin_src is not None:
         fields["_margin_src"] = margin_src
     result = object.__new__(InternalForceResult)
@@ -170,6 +170,7 @@ def object_frame_result(
     t0: float,
     iterations: int,
     certificate: str = "",
+    x: np.ndarray | None = None,
 ) -> InternalForceResult:
     """The persistent path's result for an accepted object-frame solution ``y`` (margins computed on first access).
 
@@ -186,9 +187,10 @@ def object_frame_result(
         t0: ``time.perf_counter()`` at the start of the call [s].
         iterations: OSQP iterations (0 without an OSQP call).
         certificate: How the point was certified.
+        x: ``y`` in the world (``to_world(y, R)``) when the caller has it.
     """
     return new_result(
-        to_world(y, R),
+        to_world(y, R) if x is None else x,
         layout.cols,
         found=True,
         reason="optimal",
