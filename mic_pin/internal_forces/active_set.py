@@ -252,6 +252,7 @@ class ActiveSetSolver:
         self._eq_rows = np.asarray(layout.eq_rows, dtype=np.intp)
         # ``A y`` of the point the last :meth:`accept` call tested (reused by :meth:`_step` on the same point)
         self._ax = np.zeros(layout.m)
+        self._d = self._ax  # (its row violations)
         #: ``blockdiag(R, ..., R)`` for the rotation ``R`` of the tick being solved (the owner writes it before
         #: calling with that ``R``), or None: the accepted point is rotated to the world block by block
         self.rotation_blocks: np.ndarray | None = None
@@ -378,6 +379,13 @@ class ActiveSetSolver:
         if not self.correction_steps:
             return None
         mild = self.mild_changes
+        if mild is not None:  # a quick count first: rows violated, multipliers of the wrong sign (the set's changes)
+            L, tol = self.layout, 1e-9 * scale
+            changes = int(np.count_nonzero(self._d[L.rows :] > tol))
+            if s.signed:
+                changes += int(np.count_nonzero(sol[L.n :] * s.sign < -tol))
+            if changes > mild:
+                return None
         fast = self.corrected(
             None,
             s,
@@ -533,7 +541,7 @@ class ActiveSetSolver:
         y = sol[:n]
         ax = self._ax
         np.dot(self.A, y, out=ax)
-        d = np.maximum(self.lo - ax, ax - self.hi)
+        d = self._d = np.maximum(self.lo - ax, ax - self.hi)
         if scale is None:
             scale = wrench_scale(w)
         eq_res = g_residual(d, k)  # (>= the largest G-row residual)
