@@ -419,9 +419,9 @@ def run_demo_workloads(ticks: int) -> None:
         + " ".join(f"{b + ' med':>11s} {'this/' + b:>13s}" for b in backends)
         + f" {'found':>6s} {'verdict != daqp':>15s} {'fallbacks':>9s}"
     )
-    for (name, seq), exact_first in [(kv, e) for kv in demo_workloads(ticks).items() for e in (False, True)]:
+    for (name, seq), exact_first in [(kv, e) for kv in demo_workloads(ticks).items() for e in ("auto", False, True)]:
         qp = InternalForceQP(cs, exact_first=exact_first)
-        name = name + (" [exact_first]" if exact_first else "")
+        name = name + {"auto": "", False: " [OSQP first]", True: " [exact_first]"}[exact_first]
         t_own, t_b = [], {b: [] for b in backends}
         found = disagree = fallbacks = 0
         for w, R in seq:
