@@ -248,6 +248,9 @@ class ActiveSetSolver:
         self.A, self.lohi, self.is_eq = A, lohi, is_eq
         self.lo, self.hi = lohi[: layout.m], lohi[layout.m :]
         self._signs = sign_table(is_eq)
+        # the rows of A that change from tick to tick: G's, and the torque rows (the contact rows are constant)
+        c_end = layout.rows + layout.m_c
+        self._varying = (slice(0, layout.rows),) + ((slice(c_end, layout.m),) if c_end < layout.m else ())
         self._ineq = ~is_eq
         self._eq_rows = np.asarray(layout.eq_rows, dtype=np.intp)
         # ``A y`` of the point the last :meth:`accept` call tested (reused by :meth:`_step` on the same point)
@@ -270,10 +273,14 @@ class ActiveSetSolver:
         # the matrix the cache was built for
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
+        #: a bound on the G rows of ``A`` while :meth:`matrix_changed` is False: those of the matrix kept by
+        #: :meth:`rebase` (checked by the owner) plus the change tolerance (inf before the first rebase)
+        self.checked_rows_max = math.inf
 
     def reset(self) -> None:
         """Drop the cache, the current set and the last point."""
         self._A_ref = None
+        self.checked_rows_max = math.inf
         self.cache.clear()
         self.current = None
         self.last = None
@@ -292,16 +299,17 @@ class ActiveSetSolver:
             self.corrections,
             self._A_ref,
             self._A_ref_tol,
+            self.checked_rows_max,
         )
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
-        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol = state
+        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol, rmax = state
         self.current = cur
         if cur is not None:
             cur.set_state(cur_state)
         self.cache = cache
-        self._A_ref, self._A_ref_tol = A_ref, tol
+        self._A_ref, self._A_ref_tol, self.checked_rows_max = A_ref, tol, rmax
 
     def forget(self) -> None:
         """No active set to try at the next tick (the tick went to the general path)."""
@@ -309,15 +317,30 @@ class ActiveSetSolver:
         self.last = None
 
     def matrix_changed(self) -> bool:
-        """Whether ``A`` differs from the matrix the cached factorisations were built for."""
+        """Whether ``A`` differs from the matrix the cached factorisations were built for (by more than the change
+        tolerance, in any entry).
+
+        Only the rows that can change are compared (the G rows and the torque rows: the contact rows are constant
+        in the object frame); a 2-norm within the tolerance settles it at once (it bounds every entry), otherwise
+        the entries are compared.
+        """
         ref_a = self._A_ref
-        return ref_a is None or not float(array_max(abs(self.A - ref_a), axis=None)) <= self._A_ref_tol
+        if ref_a is None:
+            return True
+        tol = self._A_ref_tol
+        for rows in self._varying:
+            d = self.A[rows].reshape(-1) - ref_a[rows].reshape(-1)
+            if not float(d @ d) <= tol * tol and not float(array_max(abs(d))) <= tol:  # (NaN: changed)
+                return True
+        return False
 
     def rebase(self) -> None:
         """Every factorisation is stale: keep the new matrix, clear the cache but keep the current set (refactored)."""
         if self._A_ref is None:
             self._A_ref_tol = change_tolerance(self.A)
         self._A_ref = self.A.copy()  # (a new array, never written in place: snapshot() keeps a reference)
+        k = self.layout.rows
+        self.checked_rows_max = float(array_max(abs(self._A_ref[:k]), axis=None)) + self._A_ref_tol
         self.cache.clear()
         if self.current is not None:
             self.current.invalidate()

@@ -43,6 +43,10 @@ DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP be
 #: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
 #: rows; a larger change goes to DAQP at once
 MILD_CHANGES = 2
+#: ``exact_first="auto"``: after this many consecutive ticks on which the previous active set failed, it is tried
+#: only on every ``SKIP_RUN + 1``-th tick (the others go to DAQP at once): problems unrelated to the last one
+SKIP_AFTER = 3
+SKIP_RUN = 3
 
 
 def _diagonal_blocks(M: np.ndarray, b: int, count: int) -> np.ndarray:
@@ -156,11 +160,11 @@ class InternalForceQP:
         self._nb = L.n // b
         # rows of w that rotate with the object: (f, n) spatial, (f_x, f_y) planar (n_z does not)
         self._row_rot = (L.rows == 6 and not L.planar) or (L.rows == 3 and L.planar)
-        self._Rrow = np.eye(L.rows)
+        self._RrowT = np.eye(L.rows)  # R_row^T: the rotation of w's rotating rows to the object frame
         # blockdiag(R, ..., R) (n x n): the per-block rotations as one product; its diagonal blocks as one view
         self._BR = np.zeros((L.n, L.n))
         self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
-        self._Rrow_blocks = _diagonal_blocks(self._Rrow, b, 1 if L.planar else 2) if self._row_rot else None
+        self._RrowT_blocks = _diagonal_blocks(self._RrowT, b, 1 if L.planar else 2) if self._row_rot else None
         self._Gc = np.zeros((L.rows, L.n))
         self._wl = np.zeros(L.rows)
         # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
@@ -206,6 +210,9 @@ class InternalForceQP:
         self._daqp_first = exact_first is True or (exact_first == "auto" and self._reuse)
         # DAQP's row types (equalities 5), valid while no torque rows (their bounds change per tick)
         self._sense = np.where(is_eq, 5, 0).astype(np.intc)
+        self._skips = self._exact_first == "auto"
+        self._misses = 0  # consecutive ticks the previous active set failed on
+        self._skipped = 0  # consecutive ticks it was not tried on
         self._tick = _Tick()
 
     @property
@@ -244,17 +251,18 @@ class InternalForceQP:
         The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
         iterate is not part of it.
         """
-        return (self._sets.snapshot(), self._retries)
+        return (self._sets.snapshot(), self._retries, self._misses, self._skipped)
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
-        sets, self._retries = state
+        sets, self._retries, self._misses, self._skipped = state
         self._sets.restore(sets)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
         self._osqp.reset()
         self._sets.reset()
+        self._misses = self._skipped = 0
 
     def solve(
         self,
@@ -281,12 +289,21 @@ class InternalForceQP:
             if changed:  # the matrix changed: every factorisation is stale
                 self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
                 sets.rebase()
-            Qinv = None if self._Q_identity else t.Qinv
-            fast = sets.previous(changed, Qinv, t.ref_l, t.wv, t.Gm, t.R, t0, t.scale)
-            if fast is not None:
-                self.last_osqp_time = 0.0
-                return fast
-        self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+            if self._skips and self._misses >= SKIP_AFTER and self._skipped < SKIP_RUN:
+                self._skipped += 1  # (unrelated problems of late: straight to DAQP)
+            else:
+                self._skipped = 0
+                Qinv = None if self._Q_identity else t.Qinv
+                fast = sets.previous(changed, Qinv, t.ref_l, t.wv, t.Gm, t.R, t0, t.scale)
+                if fast is not None:
+                    self._misses = 0
+                    self.last_osqp_time = 0.0
+                    return fast
+                self._misses += 1
+            if not changed:  # (the G rows equal the checked ones: only w, R and F_int's rows are left to check)
+                self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l, sets.checked_rows_max)
+        else:
+            self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
         if self._daqp_first and t.Px is None:
             exact = self._daqp_tick(t, t0)
             if exact is not None:
@@ -372,11 +389,10 @@ class InternalForceQP:
             A[:k] = Gm
             wl = wv
         else:  # (the block rotations are in self._BR: _load wrote them)
-            if self._Rrow_blocks is not None:
-                self._Rrow_blocks[...] = R
-                Rr = self._Rrow
-                np.dot(Rr.T, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
-                wl = np.dot(wv, Rr, out=self._wl)
+            if self._RrowT_blocks is not None:  # (R_row^T: its blocks R^T)
+                self._RrowT_blocks[...] = R.T
+                np.dot(self._RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
+                wl = np.dot(self._RrowT, wv, out=self._wl)
             else:
                 np.dot(Gm, self._BR, out=A[:k])
                 wl = wv
@@ -413,15 +429,26 @@ class InternalForceQP:
         return ref, (ref if R is None else ref @ self._BR)  # (to_frame: each block times R)
 
     def _check_finite(
-        self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any, ref_l: np.ndarray | None
+        self,
+        w: Any,
+        G: Any,
+        rotation: Any,
+        wl: np.ndarray,
+        F_int: Any,
+        ref_l: np.ndarray | None,
+        rows_max: float | None = None,
     ) -> None:
         """Raise (with the culprit named) when the G rows of A, ``wl`` or ``ref_l`` are not finite.
 
         The culprit is one of w, G, the rotation or F_int; the G rows are zeroed first (the workspace stays usable).
+        ``rows_max``: a bound on ``|A[:rows]|`` already known (the G rows unchanged since they were checked), or None.
         """
         L = self._layout
         k = L.rows
-        g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
+        if rows_max is not None and rows_max < MAX_INPUT:
+            g_max = rows_max
+        else:
+            g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
         if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
             if g_max < MAX_INPUT:
                 return
