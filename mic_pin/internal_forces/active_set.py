@@ -260,7 +260,9 @@ class ActiveSetSolver:
         #: calling with that ``R``), or None: the accepted point is rotated to the world block by block
         self.rotation_blocks: np.ndarray | None = None
         self.cache: dict[bytes, ActiveSet] = {}
-        self.current: ActiveSet | None = None
+        self._current: ActiveSet | None = None
+        # multipliers (and their activity threshold) whose set becomes current when next needed (learn(lazy=True))
+        self._pending: tuple[np.ndarray, float] | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm_pending = False
         self.reused = 0
@@ -277,6 +279,20 @@ class ActiveSetSolver:
         #: :meth:`rebase` (checked by the owner) plus the change tolerance (inf before the first rebase)
         self.checked_rows_max = math.inf
 
+    @property
+    def current(self) -> ActiveSet | None:
+        """The active set of the last accepted solution (None: none kept)."""
+        if self._pending is not None:
+            ydual, thr = self._pending
+            self._pending = None
+            self._current = self._get(self._key(ydual, thr))
+        return self._current
+
+    @current.setter
+    def current(self, s: ActiveSet | None) -> None:
+        self._pending = None
+        self._current = s
+
     def reset(self) -> None:
         """Drop the cache, the current set and the last point."""
         self._A_ref = None
@@ -288,10 +304,11 @@ class ActiveSetSolver:
 
     def snapshot(self) -> tuple[Any, ...]:
         """This solver's state (the current set's fields, the cache, the last point, the counters)."""
-        cur = self.current
+        cur = self._current
         return (
             cur,
             None if cur is None else cur.state(),
+            self._pending,
             dict(self.cache),
             self.last,
             self.warm_pending,
@@ -304,8 +321,11 @@ class ActiveSetSolver:
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
-        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol, rmax = state
+        cur, cur_state, pending, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol, rmax = (
+            state
+        )
         self.current = cur
+        self._pending = pending
         if cur is not None:
             cur.set_state(cur_state)
         self.cache = cache
@@ -439,21 +459,35 @@ class ActiveSetSolver:
         above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's
         own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
         """
-        L = self.layout
-        m = L.m
         if y is None:
-            on = abs(ydual) > 1e-9 * wrench_scale(self.lo[: L.rows])
-        else:
-            ax = self.A @ y
-            on = (ax - self.lo < -ydual) | (self.hi - ax < ydual)
+            return self._key(ydual, self._threshold())
+        ax = self.A @ y
+        return self._key(ydual, None, (ax - self.lo < -ydual) | (self.hi - ax < ydual))
+
+    def _threshold(self) -> float:
+        """The activity threshold of polished multipliers: 1e-9 relative to the object-frame G rows' bounds."""
+        return 1e-9 * wrench_scale(self.lo[: self.layout.rows])
+
+    def _key(self, ydual: np.ndarray, thr: float | None, on: np.ndarray | None = None) -> bytes:
+        """:meth:`key` from the multipliers above ``thr`` in magnitude (or the rows ``on``)."""
+        m = self.layout.m
+        if on is None:
+            on = abs(ydual) > thr
         on &= self._ineq
         ineq = on.nonzero()[0]  # (index order: the key depends on the set only, not on y_dual)
         ineq += m * (ydual[ineq] > 0)  # (an upper bound: its index into [lo, hi] is m above the row)
         return np.concatenate((self._eq_rows, ineq)).astype(np.intp, copy=False).tobytes()
 
-    def learn(self, ydual: np.ndarray) -> None:
-        """Keep the active set of an accepted solution from its multipliers ``ydual``."""
-        self.current = self._get(self.key(ydual))
+    def learn(self, ydual: np.ndarray, lazy: bool = False) -> None:
+        """Keep the active set of an accepted solution from its multipliers ``ydual`` (polished or exact).
+
+        ``lazy``: the set is found when :attr:`current` is next read (the same set: its threshold is taken now),
+        not at once; ``ydual`` must not be modified.
+        """
+        if lazy:
+            self._current, self._pending = None, (ydual, self._threshold())
+        else:
+            self.current = self._get(self.key(ydual))
 
     def _get(self, key: bytes) -> ActiveSet:
         entry = self.cache.get(key)

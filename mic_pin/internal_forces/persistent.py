@@ -341,7 +341,7 @@ class InternalForceQP:
             and not bool((((lam > ty) & (ax_hi < tx)) | ((lam < -ty) & (lo_ax < tx))).any())
         ):
             if self._reuse:
-                self._sets.learn(lam)
+                self._sets.learn(lam, lazy=True)  # (found when the next tick tries it: not while DAQP goes first)
             x = None if t.R is None else self._BR @ y
             return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
