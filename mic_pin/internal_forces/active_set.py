@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import lapack
 
-from mic_pin.internal_forces.layout import QPLayout, g_residual
+from mic_pin.internal_forces.layout import QPLayout
 from mic_pin.internal_forces.result import InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import EQ_SKIP, array_max, array_min, change_tolerance, wrench_scale
 
@@ -321,9 +321,8 @@ class ActiveSetSolver:
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
-        cur, cur_state, pending, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol, rmax = (
-            state
-        )
+        cur, cur_state, pending, cache, self.last, self.warm_pending, self.reused, self.corrections = state[:8]
+        A_ref, tol, rmax = state[8:]
         self.current = cur
         self._pending = pending
         if cur is not None:
@@ -337,12 +336,11 @@ class ActiveSetSolver:
         self.last = None
 
     def matrix_changed(self) -> bool:
-        """Whether ``A`` differs from the matrix the cached factorisations were built for (by more than the change
-        tolerance, in any entry).
+        """Whether ``A`` differs from the matrix the cached factorisations were built for.
 
-        Only the rows that can change are compared (the G rows and the torque rows: the contact rows are constant
-        in the object frame); a 2-norm within the tolerance settles it at once (it bounds every entry), otherwise
-        the entries are compared.
+        Changed: by more than the change tolerance in some entry. Only the rows that can change are compared (the
+        G rows and the torque rows: the contact rows are constant in the object frame); a 2-norm within the
+        tolerance settles it at once (it bounds every entry), otherwise the entries are compared.
         """
         ref_a = self._A_ref
         if ref_a is None:
@@ -559,8 +557,10 @@ class ActiveSetSolver:
         return None
 
     def _step(self, s: ActiveSet, sol: np.ndarray, tol: float, max_changes: int | None = None) -> np.ndarray | None:
-        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again (or when it
-        drops and adds more than ``max_changes`` rows)."""
+        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again.
+
+        Also None when it would drop and add more than ``max_changes`` rows.
+        """
         m, n = self.layout.m, self.layout.n
         ax = self._ax  # (A y of this point: accept() tested it last)
         keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
@@ -601,7 +601,8 @@ class ActiveSetSolver:
         d = self._d = np.maximum(self.lo - ax, ax - self.hi)
         if scale is None:
             scale = wrench_scale(w)
-        eq_res = g_residual(d, k)  # (>= the largest G-row residual)
+        dk = d[:k]
+        eq_res = math.sqrt(float(dk @ dk))  # (g_residual: >= the largest G-row residual)
         viol = float(array_max(d[k:]))
         if not (eq_res <= EQ_SKIP * scale and viol <= 1e-9 * scale):  # (also catches NaN)
             return None

@@ -295,6 +295,11 @@ def daqp_solve(
     through qpsolvers with the equalities reduced).
 
     Args:
+        P: Cost Hessian (n, n).
+        q: Cost gradient at 0 (n,).
+        A: Rows (m, n).
+        lo: Lower bounds (m,).
+        hi: Upper bounds (m,).
         sense: DAQP's row types (``np.intc``: 5 for the rows with ``lo == hi``, else 0) when the caller has them,
             its bounds then already within ``[-BIG, BIG]`` (the persistent path: no per-call preparation); None:
             both derived here.

@@ -32,7 +32,6 @@ from mic_pin.internal_forces.settings import (
     PERSISTENT_SETTINGS,
     array_max,
     check_magnitude,
-    wrench_scale,
 )
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
@@ -384,7 +383,7 @@ class InternalForceQP:
     def _equality_rows(self, wv: np.ndarray, Gm: np.ndarray, R: np.ndarray | None) -> np.ndarray:
         """The rows of G x = w, in the object frame: ``R_row^T G B_R y = R_row^T w``; returns their right-hand side."""
         L = self._layout
-        A, k, b = self._A, L.rows, L.block
+        A, k = self._A, L.rows
         if R is None:
             A[:k] = Gm
             wl = wv

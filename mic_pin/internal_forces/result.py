@@ -189,18 +189,27 @@ def object_frame_result(
         certificate: How the point was certified.
         x: ``y`` in the world (``to_world(y, R)``) when the caller has it.
     """
-    return new_result(
-        to_world(y, R) if x is None else x,
-        layout.cols,
-        found=True,
-        reason="optimal",
-        equality_residual=equality_residual,
-        constraint_violation=constraint_violation,
-        solver=PERSISTENT_SOLVER,
-        status=status,
-        t0=t0,
-        iterations=iterations,
-        grasp=(G, layout.Qinv, w, scale),
-        margin_src=(layout, y),
-        certificate=certificate,
+    # (new_result's fields, written at once: this runs at every control tick)
+    if x is None:
+        x = to_world(y, R)
+    result = object.__new__(InternalForceResult)
+    result.__dict__.update(
+        {
+            "wrenches": tuple(map(x.__getitem__, layout.cols)),
+            "F_e": x,
+            "found": True,
+            "fallback": False,
+            "reason": "optimal",
+            "equality_residual": equality_residual,
+            "constraint_violation": constraint_violation,
+            "solver": PERSISTENT_SOLVER,
+            "status": status,
+            "solve_time": time.perf_counter() - t0,
+            "iterations": iterations,
+            "verdict": QPVerdict.SOLVED,
+            "certificate": certificate,
+            "_grasp": (G, layout.Qinv, w, scale),
+            "_margin_src": (layout, y),
+        }
     )
+    return result
