@@ -337,7 +337,8 @@ class InternalForceQP:
             float(array_max(d[L.eq_rows])) <= EQ_SKIP * scale
             and viol <= FEAS_TOL * scale
             and float(array_max(abs(r))) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(float(y @ y)))
-            and not bool((((lam > ty) & (ax_hi < tx)) | ((lam < -ty) & (lo_ax < tx))).any())
+            # (no multiplier above ty at a row 1e-6 below its bound: lam > ty at an upper bound, lam < -ty at a lower)
+            and not np.count_nonzero((abs(lam) > ty) & (np.where(lam > 0.0, ax_hi, lo_ax) < tx))
         ):
             if self._reuse:
                 self._sets.learn(lam, lazy=True)  # (found when the next tick tries it: not while DAQP goes first)
