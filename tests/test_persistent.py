@@ -264,3 +264,27 @@ def test_nan_tick_leaves_the_workspace_usable() -> None:
     np.testing.assert_allclose(
         res.F_e, solve_internal_forces(w=w, G=G, contacts=cs, F_int=F_int, solver="quadprog").F_e, atol=1e-8
     )
+
+
+def test_exact_first_modes_on_unrelated_problems() -> None:
+    # independent random wrenches and rotations: the default ("auto") goes to DAQP when the previous active set
+    # fails (and, after a run of failures, mostly skips it), False never calls DAQP (corrections, then OSQP), True
+    # never corrects; every mode gives the QP's optimum (quadprog) with the same verdict
+    cs, ps = three_fingers(mu=0.5)
+    rng = np.random.default_rng(17)
+    modes: dict[bool | str, InternalForceQP] = {m: InternalForceQP(cs, exact_first=m) for m in ("auto", False, True)}
+    for _ in range(40):
+        R = rot_z(float(rng.uniform(-3.0, 3.0)))
+        G = grasp_matrix([R @ p for p in ps], cs)
+        w = np.concatenate([rng.normal(scale=8.0, size=2), [30.0 + 10.0 * rng.normal()], rng.normal(scale=0.3, size=3)])
+        exact = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, solver="quadprog")
+        for qp in modes.values():
+            res = qp.solve(w, G, rotation=R)
+            assert res.found == exact.found, res.reason
+            if exact.found:
+                np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7 * max(1.0, float(np.abs(w).max())))
+    auto, osqp_first, daqp_first = modes["auto"], modes[False], modes[True]
+    assert auto.daqp_calls > 0 and osqp_first.daqp_calls == 0 and daqp_first.corrected_ticks == 0
+    assert auto.osqp_calls < osqp_first.osqp_calls
+    with pytest.raises(InvalidInputError, match="exact_first"):
+        InternalForceQP(cs, exact_first="yes")

@@ -3,8 +3,8 @@
 Random problems per contact model (point contacts, soft fingers; 2, 3 or 4 contacts; mu 0.2-1.5; with and without
 normal-force bounds and friction margins). For each: the LP oracle (the largest common slack of the inequality rows
 subject to G F = w, solved by scipy's HiGHS on the qpsolvers matrices) says feasible or infeasible; every solve path
-(stateless OSQP, a fresh persistent workspace, persistent workspaces reused over the whole sequence, OSQP-first and
-``exact_first``) must agree:
+(stateless OSQP, a fresh persistent workspace, persistent workspaces reused over the whole sequence: the default
+``exact_first="auto"``, OSQP first and ``exact_first``) must agree:
 0 false negatives (feasible but not found), 0 false positives (found but outside the constraints, or infeasible but
 found), and a found point must be the optimum (clarabel's, cost and wrenches). Boundary problems (|slack| below
 1e-5 max(1, |w|)) are skipped. ``MIC_PIN_QP_ORACLE=long`` runs 5,000 problems per model instead of the CI's few
@@ -28,7 +28,7 @@ from tests.qp_helpers import grasp_matrix
 LONG = os.environ.get("MIC_PIN_QP_ORACLE", "").strip().lower() == "long"
 N_PROBLEMS = 5000 if LONG else 120
 BOUNDARY = 1e-5
-PATHS = ("stateless", "fresh", "reused", "reused_exact_first")
+PATHS = ("stateless", "fresh", "reused", "reused_exact_first", "reused_auto")
 
 
 def random_problem(rng: np.random.Generator, soft: bool) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
@@ -89,7 +89,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
     rng = np.random.default_rng(seed)
     counts = {"feasible": 0, "infeasible": 0, "boundary": 0, "false_negative": 0, "false_positive": 0, "suboptimal": 0}
     counts.update({f"suboptimal[{p}]": 0 for p in PATHS})
-    reused: dict[tuple[int, bool], InternalForceQP] = {}
+    reused: dict[tuple[int, bool | str], InternalForceQP] = {}
     for _ in range(n):
         cs, G, w, _R = random_problem(rng, soft)
         t = lp_slack(cs, G, w)
@@ -99,7 +99,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
             continue
         feasible = t > 0.0
         counts["feasible" if feasible else "infeasible"] += 1
-        for ef in (False, True):
+        for ef in (False, True, "auto"):
             key = (len(cs), ef)
             if key not in reused or reused[key].contacts != tuple(cs):
                 reused[key] = InternalForceQP(cs, exact_first=ef)
@@ -108,6 +108,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
             InternalForceQP(cs).solve(w, G),
             reused[len(cs), False].solve(w, G),
             reused[len(cs), True].solve(w, G),
+            reused[len(cs), "auto"].solve(w, G),
         ]
         ref = solve_internal_forces(w=w, G=G, contacts=cs, solver="clarabel") if feasible else None
         for path, res in zip(PATHS, results):

@@ -116,8 +116,9 @@ def test_budget_exhausted_returns_the_best_feasible_point(monkeypatch: pytest.Mo
 def test_verdict_and_solution_do_not_depend_on_history() -> None:
     cs, G, ref = demo_layout()
     rng = np.random.default_rng(5)
-    warm = InternalForceQP(cs)
+    warm = InternalForceQP(cs)  # (the default: exact_first="auto")
     warm_exact = InternalForceQP(cs, exact_first=True)
+    warm_osqp = InternalForceQP(cs, exact_first=False)
     rot = [pin.exp3(0.3 * rng.normal(size=3)) for _ in range(4)]
     n_found = 0
     for k in range(150):
@@ -126,16 +127,19 @@ def test_verdict_and_solution_do_not_depend_on_history() -> None:
         prev = demo_wrench(rng)
         warm.solve(prev, G, rotation=R, F_int=ref)  # a random previous problem
         warm_exact.solve(prev, G, rotation=R, F_int=ref)
+        warm_osqp.solve(prev, G, rotation=R, F_int=ref)
         a = warm.solve(w, G, rotation=R, F_int=ref)
         e = warm_exact.solve(w, G, rotation=R, F_int=ref)
+        o = warm_osqp.solve(w, G, rotation=R, F_int=ref)
         b = InternalForceQP(cs).solve(w, G, rotation=R, F_int=ref)
         c = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=ref)
-        assert a.verdict is b.verdict is c.verdict is e.verdict, (k, a.reason, b.reason, c.reason)
+        assert a.verdict is b.verdict is c.verdict is e.verdict is o.verdict, (k, a.reason, b.reason, c.reason)
         if a.found:
             n_found += 1
             np.testing.assert_allclose(a.F_e, b.F_e, atol=1e-7 * max(1.0, np.abs(w).max()))
             np.testing.assert_allclose(a.F_e, c.F_e, atol=1e-6 * max(1.0, np.abs(w).max()))
             np.testing.assert_allclose(a.F_e, e.F_e, atol=1e-7 * max(1.0, np.abs(w).max()))
+            np.testing.assert_allclose(a.F_e, o.F_e, atol=1e-7 * max(1.0, np.abs(w).max()))
     assert 30 < n_found < 150  # both verdicts occur
 
 

@@ -288,6 +288,11 @@ class ActiveSetSolver:
             self._current = self._get(self._key(ydual, thr))
         return self._current
 
+    @property
+    def has_set(self) -> bool:
+        """Whether a set is kept (:attr:`current` not None), without finding a pending one."""
+        return self._current is not None or self._pending is not None
+
     @current.setter
     def current(self, s: ActiveSet | None) -> None:
         self._pending = None

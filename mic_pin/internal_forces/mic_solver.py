@@ -119,8 +119,9 @@ class FrictionQPSolver:
         settings: Backend settings (see :data:`mic_pin.internal_forces.settings.DEFAULT_SETTINGS` and
             :data:`mic_pin.internal_forces.settings.PERSISTENT_SETTINGS`).
         keep_history: Keep every tick's result in :attr:`history` (memory grows with the run).
-        exact_first: The persistent path tries DAQP before OSQP when the previous active set fails (see
-            :class:`InternalForceQP`).
+        exact_first: When the persistent path's previous active set does not hold: ``"auto"`` (the default) one
+            cheap correction for a small change, else DAQP, before OSQP; True: DAQP at once; False: up to 4
+            corrections, then OSQP (see :class:`InternalForceQP`).
 
     Attributes:
         last: The :class:`InternalForceResult` of the last tick (None before the first).
@@ -150,7 +151,7 @@ class FrictionQPSolver:
         torque_limits: Any = None,
         settings: dict[str, Any] | None = None,
         keep_history: bool = False,
-        exact_first: bool = False,
+        exact_first: bool | str = "auto",
     ) -> None:
         self.contacts = check_contacts(contacts)
         if self.contacts[0].planar:
@@ -182,7 +183,11 @@ class FrictionQPSolver:
         self.weight = weight
         self.settings = settings
         self.keep_history = bool(keep_history)
-        self.exact_first = bool(exact_first)
+        if not (isinstance(exact_first, bool) or exact_first == "auto"):
+            raise InvalidInputError(
+                f"exact_first must be True, False or 'auto', got {exact_first!r}", name="exact_first", value=exact_first
+            )
+        self.exact_first: bool | str = exact_first
         self._cols = contact_columns(self.contacts)
         self._n = wrench_size(self.contacts)
         self._soft = np.array([c.dim == 6 for c in self.contacts])

@@ -100,10 +100,26 @@ class InternalForceQP:
     Jacobians, moving grasp points) the system is solved afresh (Cholesky, LAPACK ``dposv``). The point is accepted
     only when it satisfies the KKT conditions of the full QP, so it IS the QP's unique optimum (the one OSQP +
     polishing converges to). When the active set has changed (a violated row, or a multiplier of the wrong sign),
-    up to 4 primal-dual active-set corrections follow; only when these fail does the tick go to OSQP as above,
-    warm-started from the last solution. Not used when Q is not invariant under the rotation (P then changes every
-    tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved these two ways (statuses
-    ``"solved (previous active set)"`` and ``"solved (active set corrected)"``, ``iterations`` 0: no OSQP call).
+    what follows depends on ``exact_first`` (below); the tick goes to OSQP as above, warm-started from the last
+    solution, only when that gives no certified point. Not used when Q is not invariant under the rotation (P then
+    changes every tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved by the previous
+    set and by its corrections (statuses ``"solved (previous active set)"`` and ``"solved (active set
+    corrected)"``, ``iterations`` 0: no OSQP call).
+
+    **When the previous active set fails** (``exact_first``): ``"auto"`` (the default) makes one primal-dual
+    correction when the set changed by at most :data:`MILD_CHANGES` rows (violated rows plus multipliers of the
+    wrong sign) and the corrected set needs no dependent row dropped (a cached set is evaluated on its
+    factorisation), and otherwise solves the tick with the exact dual active-set solver DAQP from scratch (status
+    ``"solved (DAQP, KKT-verified)"``: its point accepted when it passes the KKT test with DAQP's multipliers,
+    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set); after
+    :data:`SKIP_AFTER` consecutive ticks on which the previous set failed (problems unrelated to the last one) it
+    is tried only on every ``SKIP_RUN + 1``-th tick, the others going to DAQP at once. With no previous set (the
+    first tick, after a reset or a tick the exact chain decided) OSQP runs, as before. ``True``: DAQP whenever
+    the previous set fails, no corrections (also with ``reuse_active_set=False``: DAQP at every tick). ``False``:
+    up to 4 corrections, then OSQP (the behaviour before 0.2.0). Every path is KKT-certified: the verdict and the
+    solution (to rounding) do not depend on the option nor on what the workspace solved before. OSQP stays the
+    backend: with ``reuse_active_set=False`` and ``"auto"`` it runs at every tick, and it runs whenever DAQP is not
+    installed or gives no certified point.
 
     Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
     checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
@@ -117,19 +133,16 @@ class InternalForceQP:
         torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
             (0 or None: never limited); fixes the torque rows.
         settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
-        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
-        exact_first: When the previous active set fails, solve with the exact dual active-set solver DAQP from
-            scratch (its point accepted when it passes the KKT test with DAQP's multipliers: stationarity 1e-8,
-            rows as above, multipliers' signs; else the exact KKT point of its active set) before OSQP, with no
-            active-set corrections: faster on problems unrelated to the last tick's. OSQP then runs only when
-            DAQP gives no certified point. Default False: OSQP is the backend.
+        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick (DAQP with
+            ``exact_first=True``).
+        exact_first: ``"auto"`` (default), True or False: what follows a failed previous active set (see above).
 
     Attributes:
         last_osqp_time: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active
             set), the rest being Python / numpy.
 
     Raises:
-        InvalidInputError: bad contacts, rows, torque_dofs or weight.
+        InvalidInputError: bad contacts, rows, torque_dofs, weight or exact_first.
     """
 
     def __init__(
@@ -186,7 +199,7 @@ class InternalForceQP:
         self._retries = 0
         #: ticks that called OSQP
         self.osqp_calls = 0
-        #: ticks that called DAQP first (``exact_first``)
+        #: ticks that called DAQP before OSQP (``exact_first`` "auto" or True)
         self.daqp_calls = 0
         self.last_osqp_time = 0.0
         self._reuse = bool(reuse_active_set)
@@ -303,7 +316,9 @@ class InternalForceQP:
                 self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l, sets.checked_rows_max)
         else:
             self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-        if self._daqp_first and t.Px is None:
+        # DAQP before OSQP ("auto": only when a previous set failed; the first tick, or one after the exact chain,
+        # sets OSQP up as before)
+        if self._daqp_first and t.Px is None and (self._exact_first is True or self._sets.has_set):
             exact = self._daqp_tick(t, t0)
             if exact is not None:
                 self.last_osqp_time = 0.0
