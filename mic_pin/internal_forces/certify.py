@@ -41,6 +41,11 @@ from scipy.optimize import linprog, nnls
 
 from mic_pin.internal_forces.settings import BIG, EQ_TOL, FEAS_TOL
 
+try:  # (a core dependency; without it the exact chain starts at quadprog)
+    import daqp as _daqp
+except ImportError:  # pragma: no cover
+    _daqp = None
+
 __all__ = [
     "ACTIVE_TOL",
     "EXACT_SOLVERS",
@@ -304,15 +309,13 @@ def daqp_solve(
             its bounds then already within ``[-BIG, BIG]`` (the persistent path: no per-call preparation); None:
             both derived here.
     """
-    try:
-        import daqp
-    except ImportError:
+    if _daqp is None:
         return None
     if sense is None:
         sense = np.where(lo == hi, 5, 0).astype(np.intc)
         lo, hi = np.maximum(lo, -BIG), np.minimum(hi, BIG)
     try:
-        x, _, flag, info = daqp.solve(P, q, A, hi, lo, sense)
+        x, _, flag, info = _daqp.solve(P, q, A, hi, lo, sense)
     except Exception:  # (any failure of the extension: no answer)
         return None
     # (finite: the sum of finite entries of this size cannot overflow; NaN and inf make it non-finite)

@@ -297,11 +297,11 @@ class InternalForceQP:
         # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
         if self._reuse and t.Px is None:  # the previous active set or its corrections (no OSQP call)
             sets = self._sets
-            changed = sets.matrix_changed()
+            changed = sets.matrix_changed()  # (every tick: the cache is only ever used on the matrix it was built for)
             if changed:  # the matrix changed: every factorisation is stale
                 self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
                 sets.rebase()
-            if self._skips and self._misses >= SKIP_AFTER and self._skipped < SKIP_RUN:
+            if self._skips and self._misses >= SKIP_AFTER and self._skipped < SKIP_RUN and sets.has_set:
                 self._skipped += 1  # (unrelated problems of late: straight to DAQP)
             else:
                 self._skipped = 0
