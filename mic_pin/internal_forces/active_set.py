@@ -261,8 +261,9 @@ class ActiveSetSolver:
         self.rotation_blocks: np.ndarray | None = None
         self.cache: dict[bytes, ActiveSet] = {}
         self._current: ActiveSet | None = None
-        # multipliers (and their activity threshold) whose set becomes current when next needed (learn(lazy=True))
-        self._pending: tuple[np.ndarray, float] | None = None
+        # multipliers (and the G rows' bounds, for the threshold) whose set becomes current when next needed
+        # (learn(lazy=True))
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm_pending = False
         self.reused = 0
@@ -278,14 +279,17 @@ class ActiveSetSolver:
         #: a bound on the G rows of ``A`` while :meth:`matrix_changed` is False: those of the matrix kept by
         #: :meth:`rebase` (checked by the owner) plus the change tolerance (inf before the first rebase)
         self.checked_rows_max = math.inf
+        #: the owner compared ``A`` with the cache's matrix this tick (:meth:`matrix_changed`, then :meth:`rebase`
+        #: when it changed): only then are cached factorisations used by :meth:`corrected`
+        self.matrix_checked = False
 
     @property
     def current(self) -> ActiveSet | None:
         """The active set of the last accepted solution (None: none kept)."""
         if self._pending is not None:
-            ydual, thr = self._pending
+            ydual, g_bounds = self._pending
             self._pending = None
-            self._current = self._get(self._key(ydual, thr))
+            self._current = self._get(self._key(ydual, 1e-9 * wrench_scale(g_bounds)))
         return self._current
 
     @property
@@ -487,8 +491,8 @@ class ActiveSetSolver:
         ``lazy``: the set is found when :attr:`current` is next read (the same set: its threshold is taken now),
         not at once; ``ydual`` must not be modified.
         """
-        if lazy:
-            self._current, self._pending = None, (ydual, self._threshold())
+        if lazy:  # (the G rows' bounds of now: the threshold they give is the one key() would use)
+            self._current, self._pending = None, (ydual, self.lo[: self.layout.rows].copy())
         else:
             self.current = self._get(self.key(ydual))
 
@@ -537,7 +541,7 @@ class ActiveSetSolver:
         for step in range(steps + 1):
             if s is None or sol is None:
                 assert key is not None
-                cached = self.cache.get(key) if learn else None
+                cached = self.cache.get(key) if learn and self.matrix_checked else None
                 if cached is not None and cached.X is not None and not cached.degenerate:
                     s = cached
                     sol = cached.X @ self.lohi[cached.gather]

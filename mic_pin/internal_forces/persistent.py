@@ -222,6 +222,8 @@ class InternalForceQP:
         self._daqp_first = exact_first is True or (exact_first == "auto" and self._reuse)
         # DAQP's row types (equalities 5), valid while no torque rows (their bounds change per tick)
         self._sense = np.where(is_eq, 5, 0).astype(np.intc)
+        self._rows_buf = np.zeros((3, L.m))  # (the DAQP check's A y, lo - A y, A y - hi)
+        self._r_buf = np.zeros(L.n)
         self._skips = self._exact_first == "auto"
         self._misses = 0  # consecutive ticks the previous active set failed on
         self._skipped = 0  # consecutive ticks it was not tried on
@@ -297,13 +299,18 @@ class InternalForceQP:
         # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
         if self._reuse and t.Px is None:  # the previous active set or its corrections (no OSQP call)
             sets = self._sets
-            changed = sets.matrix_changed()  # (every tick: the cache is only ever used on the matrix it was built for)
-            if changed:  # the matrix changed: every factorisation is stale
-                self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-                sets.rebase()
             if self._skips and self._misses >= SKIP_AFTER and self._skipped < SKIP_RUN and sets.has_set:
-                self._skipped += 1  # (unrelated problems of late: straight to DAQP)
+                # unrelated problems of late: straight to DAQP. The matrix is compared with the cache's when the
+                # previous set is next tried; until then no cached factorisation is used (matrix_checked False)
+                self._skipped += 1
+                sets.matrix_checked = False
+                self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
             else:
+                changed = sets.matrix_changed()
+                if changed:  # the matrix changed: every factorisation is stale
+                    self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+                    sets.rebase()
+                sets.matrix_checked = True
                 self._skipped = 0
                 Qinv = None if self._Q_identity else t.Qinv
                 fast = sets.previous(changed, Qinv, t.ref_l, t.wv, t.Gm, t.R, t0, t.scale)
@@ -312,8 +319,8 @@ class InternalForceQP:
                     self.last_osqp_time = 0.0
                     return fast
                 self._misses += 1
-            if not changed:  # (the G rows equal the checked ones: only w, R and F_int's rows are left to check)
-                self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l, sets.checked_rows_max)
+                if not changed:  # (the G rows equal the checked ones: only w, R and F_int's rows are left to check)
+                    self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l, sets.checked_rows_max)
         else:
             self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
         # DAQP before OSQP ("auto": only when a previous set failed; the first tick, or one after the exact chain,
@@ -339,11 +346,13 @@ class InternalForceQP:
         self.daqp_calls += 1
         y, lam = got
         scale = t.scale
-        ax = self._A @ y
-        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        A, (ax, lo_ax, ax_hi), r = self._A, self._rows_buf, self._r_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
         d = np.maximum(lo_ax, ax_hi)
         k = L.rows
-        r = lam @ self._A
+        np.dot(lam, A, out=r)
         r += y if ident else t.P @ y
         r += q
         ty, tx = 1e-7 * scale, -1e-6 * scale
@@ -368,7 +377,8 @@ class InternalForceQP:
         L = self._layout
         k, n, b = L.rows, L.n, L.block
         # shapes here; finiteness of w, G and R at once later, on the rows they produce
-        wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
+        wv = w if type(w) is np.ndarray and w.dtype == np.float64 else np.asarray(w, dtype=float)
+        Gm = G if type(G) is np.ndarray and G.dtype == np.float64 else np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
         w_max = float(array_max(abs(wv)))
