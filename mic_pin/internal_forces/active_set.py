@@ -292,15 +292,15 @@ class ActiveSetSolver:
             self._current = self._get(self._key(ydual, 1e-9 * wrench_scale(g_bounds)))
         return self._current
 
-    @property
-    def has_set(self) -> bool:
-        """Whether a set is kept (:attr:`current` not None), without finding a pending one."""
-        return self._current is not None or self._pending is not None
-
     @current.setter
     def current(self, s: ActiveSet | None) -> None:
         self._pending = None
         self._current = s
+
+    @property
+    def has_set(self) -> bool:
+        """Whether a set is kept (:attr:`current` not None), without finding a pending one."""
+        return self._current is not None or self._pending is not None
 
     def reset(self) -> None:
         """Drop the cache, the current set and the last point."""
@@ -479,6 +479,7 @@ class ActiveSetSolver:
         """:meth:`key` from the multipliers above ``thr`` in magnitude (or the rows ``on``)."""
         m = self.layout.m
         if on is None:
+            assert thr is not None
             on = abs(ydual) > thr
         on &= self._ineq
         ineq = on.nonzero()[0]  # (index order: the key depends on the set only, not on y_dual)
