@@ -21,7 +21,7 @@ from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
 from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
-from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual
+from mic_pin.internal_forces.layout import QPLayout, check_w_G
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
@@ -367,7 +367,9 @@ class InternalForceQP:
             if self._reuse:
                 self._sets.learn(lam, lazy=True)  # (found when the next tick tries it: not while DAQP goes first)
             x = None if t.R is None else self._BR @ y
-            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0, x=x)
+            dk = d[:k]
+            g_res = math.sqrt(float(dk @ dk))  # (g_residual)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
     def _load(
@@ -473,7 +475,9 @@ class InternalForceQP:
         if rows_max is not None and rows_max < MAX_INPUT:
             g_max = rows_max
         else:
-            g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
+            gk = self._A[:k].reshape(-1)
+            g2 = float(gk @ gk)  # (|A[:k]|_F < MAX_INPUT bounds every entry; NaN, inf, overflow: the entries then)
+            g_max = math.sqrt(g2) if g2 < MAX_INPUT * MAX_INPUT else float(array_max(abs(gk)))
         if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
             if g_max < MAX_INPUT:
                 return
