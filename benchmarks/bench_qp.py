@@ -10,11 +10,11 @@ rotating object (so G and the contact normals change every tick) is solved by:
   accurate (see the last columns). The **fair baseline** (marked ``*``, the ``base/this`` column) is the fastest
   of these that is as accurate as the persistent path: every tick within 1e-6 of quadprog and |G F_e - w| <= 1e-8;
 - ``persistent``: :class:`mic_pin.internal_forces.InternalForceQP` (one OSQP workspace, ``update`` + warm start;
-  the previous active set is tried first, then corrected, then OSQP runs), timed for the WHOLE call: input checks,
-  constraint assembly, solve, the optimality and constraint checks, the result (friction margins are computed on
-  first access, so not here). The note says how many ticks were solved without OSQP; the ``ticks that ran OSQP``
-  row times those that were not (median and range over them, from the last pass; its first tick jumps back to the
-  start of the trajectory);
+  the previous active set is tried first, then corrected or DAQP (the default ``exact_first="auto"``), then OSQP
+  runs), timed for the WHOLE call: input checks, constraint assembly, solve, the optimality and constraint checks,
+  the result (friction margins are computed on first access, so not here). The note says how many ticks were
+  solved without OSQP; the ``ticks that ran OSQP`` row times those that were not (median and range over them,
+  from the last pass; its first tick jumps back to the start of the trajectory);
 - ``persistent, OSQP every tick``: the same with ``reuse_active_set=False`` (OSQP at every tick), and the part of
   it spent in OSQP's update and solve calls;
 - both again on two harder trajectories (their last columns against quadprog on the same trajectory):
@@ -30,7 +30,8 @@ persistent path are conservative. Each method runs ``--repeat`` passes over the 
 median over the passes of the per-pass median over the ticks, and the range of the per-pass medians.
 
 First, three workloads on the friction demo's layout (warm trajectory ticks, a random walk, independent random
-wrenches), each with the persistent path OSQP-first (the default) and ``exact_first``: median and p99 per solve and
+wrenches), each with the persistent path's default (``exact_first="auto"``), OSQP first (``exact_first=False``) and
+``exact_first=True``: median and p99 per solve and
 the ratio to daqp and quadprog from scratch on the same problems, interleaved, beside the targets of issue 13
 (``--workloads-only`` stops there).
 
@@ -402,8 +403,10 @@ def run_demo_workloads(ticks: int) -> None:
 
     The layout: two soft fingers on the box's +-y faces (0.1 m), mu 0.6, f_min 20 N, f_max 200 N, margin 5 N, a
     50 N squeeze reference. Per problem, interleaved: the persistent solve (whole call), then daqp and quadprog on
-    the prebuilt dense problem (building excluded from their timers). Each workload runs with OSQP as the
-    persistent path's solver (the default) and with ``exact_first`` (DAQP before OSQP).
+    the prebuilt dense problem (building excluded from their timers). Each workload runs with the persistent path's
+    default (``exact_first="auto"``: a failed previous active set is corrected once when the change is small, else
+    DAQP), OSQP first (``exact_first=False``: up to 4 corrections, then OSQP) and ``exact_first=True`` (DAQP at
+    once).
     """
     cs = [
         SoftFingerContact([0.0, s, 0.0], mu=0.6, gamma=0.02, f_min=20.0, f_max=200.0, margin=5.0) for s in (1.0, -1.0)
