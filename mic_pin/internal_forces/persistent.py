@@ -36,7 +36,7 @@ from mic_pin.internal_forces.settings import (
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["DAQP_EXACT", "MILD_CHANGES", "InternalForceQP"]
+__all__ = ["DAQP_EXACT", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
 
 DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
 #: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
