@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import lapack
 
-from mic_pin.internal_forces.layout import QPLayout, g_residual
+from mic_pin.internal_forces.layout import QPLayout
 from mic_pin.internal_forces.result import InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import EQ_SKIP, array_max, array_min, change_tolerance, wrench_scale
 
@@ -35,6 +35,11 @@ EXACT = "solved (exact on OSQP's active set)"  # ... by the exact KKT point on t
 
 
 _SET_FIELDS = ("X", "_Aa", "_Y", "degenerate", "gather", "rows", "sign", "signed")
+
+
+def sign_table(is_eq: np.ndarray) -> np.ndarray:
+    """The multiplier sign of each index into ``[lo, hi]``: -1 at a lower bound, +1 at an upper one, 0 (equality)."""
+    return np.concatenate([np.where(is_eq, 0.0, -1.0), np.where(is_eq, 0.0, 1.0)])
 
 
 class ActiveSet:
@@ -57,15 +62,31 @@ class ActiveSet:
         key: The set: row indices into ``[lo, hi]`` (an upper bound ``m`` above its row), as ``np.intp`` bytes.
         is_eq: Which of the ``m`` rows are equalities.
         m: Number of rows.
+        signs: The multiplier sign of each index into ``[lo, hi]`` (``sign_table(is_eq)``; derived when None).
     """
 
-    __slots__ = ("X", "_Aa", "_Y", "_gather0", "_is_eq", "_m", "degenerate", "gather", "key", "rows", "sign", "signed")
+    __slots__ = (
+        "X",
+        "_Aa",
+        "_Y",
+        "_gather0",
+        "_is_eq",
+        "_m",
+        "_signs",
+        "degenerate",
+        "gather",
+        "key",
+        "rows",
+        "sign",
+        "signed",
+    )
     X: np.ndarray | None
     _Aa: np.ndarray | None
     _Y: np.ndarray | None
     _gather0: np.ndarray
     _is_eq: np.ndarray
     _m: int
+    _signs: np.ndarray
     degenerate: bool
     gather: np.ndarray
     key: bytes
@@ -73,8 +94,9 @@ class ActiveSet:
     sign: np.ndarray
     signed: bool
 
-    def __init__(self, key: bytes, is_eq: np.ndarray, m: int) -> None:
+    def __init__(self, key: bytes, is_eq: np.ndarray, m: int, signs: np.ndarray | None = None) -> None:
         self.key, self._is_eq, self._m = key, is_eq, m
+        self._signs = sign_table(is_eq) if signs is None else signs
         self._gather0 = np.frombuffer(key, dtype=np.intp).copy()
         self._set_rows(self._gather0)
         self.invalidate()
@@ -101,8 +123,8 @@ class ActiveSet:
         m = self._m
         self.gather = gather
         self.rows = gather % m
-        self.sign = np.where(self._is_eq[self.rows], 0.0, np.where(gather >= m, 1.0, -1.0))
-        self.signed = bool(np.any(self.sign != 0.0))
+        self.sign = self._signs[gather]
+        self.signed = bool(self.sign.any())
 
     def _bad_row(self, c: np.ndarray, info: int, out: np.ndarray) -> int:
         """-1: the factorisation is good; otherwise the row to drop (-2: none can be)."""
@@ -118,13 +140,18 @@ class ActiveSet:
         return j if self.rows.shape[0] > 1 else -2
 
     def _solve(
-        self, A: np.ndarray, Qinv: np.ndarray | None, rhs: Callable[[np.ndarray, np.ndarray], np.ndarray]
+        self,
+        A: np.ndarray,
+        Qinv: np.ndarray | None,
+        rhs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        max_drops: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(A_a, A_a Q^-1, M^-1 rhs(A_a, A_a Q^-1))``, dropping dependent rows.
 
-        None (and ``degenerate``) when no rows are left.
+        None (and ``degenerate``) when no rows are left; None (not ``degenerate``) when more than ``max_drops``
+        rows would have to be dropped.
         """
-        for _ in range(self._gather0.shape[0]):
+        for drops in range(self._gather0.shape[0]):
             Aa = A[self.rows]
             AQ = Aa if Qinv is None else Aa @ Qinv  # (None: Q = identity)
             c, out, info = lapack.dposv(AQ @ Aa.T, rhs(Aa, AQ))
@@ -133,19 +160,24 @@ class ActiveSet:
                 return Aa, AQ, out
             if j == -2:
                 break
+            if max_drops is not None and drops >= max_drops:
+                return None
             self._set_rows(np.delete(self.gather, j))
         self.degenerate = True
         return None
 
     def factor(self, A: np.ndarray, Qinv: np.ndarray | None) -> bool:
         """Factorise for the rows of ``A``; False (and ``degenerate``) when that is not possible."""
-        got = self._solve(A, Qinv, lambda _, AQ: np.hstack([AQ, np.eye(AQ.shape[0])]))
+        got = self._solve(A, Qinv, lambda _, AQ: np.concatenate((AQ, np.eye(AQ.shape[0])), axis=1))
         if got is None:
             return False
         Aa, _, S = got
         n = Aa.shape[1]
         self._Aa = Aa
-        self.X = np.vstack([S[:, :n].T, -S[:, n:]])
+        X = np.empty((n + S.shape[0], S.shape[0]))
+        X[:n] = S[:, :n].T
+        np.negative(S[:, n:], out=X[n:])
+        self.X = X
         return True
 
     @property
@@ -160,18 +192,24 @@ class ActiveSet:
         return self._Y
 
     def direct(
-        self, A: np.ndarray, Qinv: np.ndarray | None, lohi: np.ndarray, ref: np.ndarray | None
+        self,
+        A: np.ndarray,
+        Qinv: np.ndarray | None,
+        lohi: np.ndarray,
+        ref: np.ndarray | None,
+        max_drops: int | None = None,
     ) -> np.ndarray | None:
         """``[y; lambda]`` solved afresh for this matrix; None (and ``degenerate``) when that is not possible.
 
-        No factorisation is kept: for a matrix that changes every tick.
+        No factorisation is kept: for a matrix that changes every tick. None (not ``degenerate``) when more than
+        ``max_drops`` dependent rows would have to be dropped.
         """
 
         def rhs(Aa: np.ndarray, AQ: np.ndarray) -> np.ndarray:
             b = lohi[self.gather]
             return -b if ref is None else Aa @ ref - b
 
-        got = self._solve(A, Qinv, rhs)
+        got = self._solve(A, Qinv, rhs, max_drops)
         if got is None:
             return None
         _, AQ, lam = got
@@ -209,21 +247,65 @@ class ActiveSetSolver:
         self.layout = layout
         self.A, self.lohi, self.is_eq = A, lohi, is_eq
         self.lo, self.hi = lohi[: layout.m], lohi[layout.m :]
+        self._signs = sign_table(is_eq)
+        # the rows of A that change from tick to tick: G's, and the torque rows (the contact rows are constant)
+        c_end = layout.rows + layout.m_c
+        self._varying = (slice(0, layout.rows),) + ((slice(c_end, layout.m),) if c_end < layout.m else ())
+        self._ineq = ~is_eq
+        self._eq_rows = np.asarray(layout.eq_rows, dtype=np.intp)
+        # ``A y`` of the point the last :meth:`accept` call tested (reused by :meth:`_step` on the same point)
+        self._ax = np.zeros(layout.m)
+        self._d = self._ax  # (its row violations)
+        #: ``blockdiag(R, ..., R)`` for the rotation ``R`` of the tick being solved (the owner writes it before
+        #: calling with that ``R``), or None: the accepted point is rotated to the world block by block
+        self.rotation_blocks: np.ndarray | None = None
         self.cache: dict[bytes, ActiveSet] = {}
-        self.current: ActiveSet | None = None
+        self._current: ActiveSet | None = None
+        # multipliers (and the G rows' bounds, for the threshold) whose set becomes current when next needed
+        # (learn(lazy=True))
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm_pending = False
         self.reused = 0
         self.corrections = 0
         #: active-set corrections tried after the previous set failed, before the next solver
         self.correction_steps = 4
+        #: when set, the previous set is corrected only when its first correction changes at most this many rows
+        #: and its solve drops no dependent row (else the next solver runs at once: the correction would cost more)
+        self.mild_changes: int | None = None
         # the matrix the cache was built for
         self._A_ref: np.ndarray | None = None
         self._A_ref_tol = 0.0
+        #: a bound on the G rows of ``A`` while :meth:`matrix_changed` is False: those of the matrix kept by
+        #: :meth:`rebase` (checked by the owner) plus the change tolerance (inf before the first rebase)
+        self.checked_rows_max = math.inf
+        #: the owner compared ``A`` with the cache's matrix this tick (:meth:`matrix_changed`, then :meth:`rebase`
+        #: when it changed): only then are cached factorisations used by :meth:`corrected`
+        self.matrix_checked = False
+
+    @property
+    def current(self) -> ActiveSet | None:
+        """The active set of the last accepted solution (None: none kept)."""
+        if self._pending is not None:
+            ydual, g_bounds = self._pending
+            self._pending = None
+            self._current = self._get(self._key(ydual, 1e-9 * wrench_scale(g_bounds)))
+        return self._current
+
+    @current.setter
+    def current(self, s: ActiveSet | None) -> None:
+        self._pending = None
+        self._current = s
+
+    @property
+    def has_set(self) -> bool:
+        """Whether a set is kept (:attr:`current` not None), without finding a pending one."""
+        return self._current is not None or self._pending is not None
 
     def reset(self) -> None:
         """Drop the cache, the current set and the last point."""
         self._A_ref = None
+        self.checked_rows_max = math.inf
         self.cache.clear()
         self.current = None
         self.last = None
@@ -231,10 +313,11 @@ class ActiveSetSolver:
 
     def snapshot(self) -> tuple[Any, ...]:
         """This solver's state (the current set's fields, the cache, the last point, the counters)."""
-        cur = self.current
+        cur = self._current
         return (
             cur,
             None if cur is None else cur.state(),
+            self._pending,
             dict(self.cache),
             self.last,
             self.warm_pending,
@@ -242,16 +325,19 @@ class ActiveSetSolver:
             self.corrections,
             self._A_ref,
             self._A_ref_tol,
+            self.checked_rows_max,
         )
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot` (the cached sets other than the current one are never modified in place)."""
-        cur, cur_state, cache, self.last, self.warm_pending, self.reused, self.corrections, A_ref, tol = state
+        cur, cur_state, pending, cache, self.last, self.warm_pending, self.reused, self.corrections = state[:8]
+        A_ref, tol, rmax = state[8:]
         self.current = cur
+        self._pending = pending
         if cur is not None:
             cur.set_state(cur_state)
         self.cache = cache
-        self._A_ref, self._A_ref_tol = A_ref, tol
+        self._A_ref, self._A_ref_tol, self.checked_rows_max = A_ref, tol, rmax
 
     def forget(self) -> None:
         """No active set to try at the next tick (the tick went to the general path)."""
@@ -259,15 +345,29 @@ class ActiveSetSolver:
         self.last = None
 
     def matrix_changed(self) -> bool:
-        """Whether ``A`` differs from the matrix the cached factorisations were built for."""
+        """Whether ``A`` differs from the matrix the cached factorisations were built for.
+
+        Changed: by more than the change tolerance in some entry. Only the rows that can change are compared (the
+        G rows and the torque rows: the contact rows are constant in the object frame); a 2-norm within the
+        tolerance settles it at once (it bounds every entry), otherwise the entries are compared.
+        """
         ref_a = self._A_ref
-        return ref_a is None or not float(array_max(abs(self.A - ref_a), axis=None)) <= self._A_ref_tol
+        if ref_a is None:
+            return True
+        tol = self._A_ref_tol
+        for rows in self._varying:
+            d = self.A[rows].reshape(-1) - ref_a[rows].reshape(-1)
+            if not float(d @ d) <= tol * tol and not float(array_max(abs(d))) <= tol:  # (NaN: changed)
+                return True
+        return False
 
     def rebase(self) -> None:
         """Every factorisation is stale: keep the new matrix, clear the cache but keep the current set (refactored)."""
         if self._A_ref is None:
             self._A_ref_tol = change_tolerance(self.A)
         self._A_ref = self.A.copy()  # (a new array, never written in place: snapshot() keeps a reference)
+        k = self.layout.rows
+        self.checked_rows_max = float(array_max(abs(self._A_ref[:k]), axis=None)) + self._A_ref_tol
         self.cache.clear()
         if self.current is not None:
             self.current.invalidate()
@@ -292,8 +392,9 @@ class ActiveSetSolver:
         G: np.ndarray,
         R: np.ndarray | None,
         t0: float,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
-        """This tick solved on the previous active set, or by corrections of it; None: OSQP must run.
+        """This tick solved on the previous active set, or by corrections of it; None: the next solver must run.
 
         Args:
             changed: ``A`` changed since the last tick (solve afresh instead of using the factorisation).
@@ -303,7 +404,10 @@ class ActiveSetSolver:
             G: Grasp matrix (world-aligned).
             R: The object rotation, or None.
             t0: ``time.perf_counter()`` at the start of the call [s].
+            scale: :func:`~mic_pin.internal_forces.settings.wrench_scale` of ``w`` (computed when None).
         """
+        if scale is None:
+            scale = wrench_scale(w)
         s = self.current
         if s is None or s.degenerate:
             return None
@@ -317,12 +421,38 @@ class ActiveSetSolver:
                 sol += s.Y @ ref_l
         if sol is None:
             return None
-        fast = self.accept(s, sol, w, G, R, t0, REUSED)
+        fast = self.accept(s, sol, w, G, R, t0, REUSED, 0, scale)
         if fast is not None:
             self.reused += 1
             return fast
-        # the active set changed: correct it (exact, KKT-tested) before OSQP
-        fast = self.corrected(None, s, sol, w, G, R, ref_l, Qinv, t0, True, CORRECTED, steps=self.correction_steps)
+        # the active set changed: correct it (exact, KKT-tested) before the next solver
+        if not self.correction_steps:
+            return None
+        mild = self.mild_changes
+        if mild is not None:  # a quick count first: rows violated, multipliers of the wrong sign (the set's changes)
+            L, tol = self.layout, 1e-9 * scale
+            changes = int(np.count_nonzero(self._d[L.rows :] > tol))
+            if s.signed:
+                changes += int(np.count_nonzero(sol[L.n :] * s.sign < -tol))
+            if changes > mild:
+                return None
+        fast = self.corrected(
+            None,
+            s,
+            sol,
+            w,
+            G,
+            R,
+            ref_l,
+            Qinv,
+            t0,
+            True,
+            CORRECTED,
+            steps=self.correction_steps,
+            max_changes=mild,
+            max_drops=None if mild is None else 0,
+            scale=scale,
+        )
         if fast is not None:
             self.corrections += 1
         return fast
@@ -336,30 +466,43 @@ class ActiveSetSolver:
         above 1e-9 (relative) for polished multipliers (``y`` None); for ADMM's (``y`` its primal point), OSQP's
         own polishing guess ``A y - lo < -y_dual`` (lower) or ``hi - A y < y_dual`` (upper).
         """
-        L = self.layout
-        scale = wrench_scale(self.lo[: L.rows])
-        m = L.m
-        mag = np.abs(ydual)
         if y is None:
-            on = mag > 1e-9 * scale
-        else:
-            ax = self.A @ y
-            on = (ax - self.lo < -ydual) | (self.hi - ax < ydual)
-        ineq = np.flatnonzero(~self.is_eq & on)  # (index order: the key depends on the set only, not on y_dual)
-        rows = np.concatenate([L.eq_rows, ineq])
-        upper = (ydual[rows] > 0) & ~self.is_eq[rows]
-        return (rows + m * upper).astype(np.intp).tobytes()
+            return self._key(ydual, self._threshold())
+        ax = self.A @ y
+        return self._key(ydual, None, (ax - self.lo < -ydual) | (self.hi - ax < ydual))
 
-    def learn(self, ydual: np.ndarray) -> None:
-        """Keep the active set of an accepted solution from its multipliers ``ydual``."""
-        self.current = self._get(self.key(ydual))
+    def _threshold(self) -> float:
+        """The activity threshold of polished multipliers: 1e-9 relative to the object-frame G rows' bounds."""
+        return 1e-9 * wrench_scale(self.lo[: self.layout.rows])
+
+    def _key(self, ydual: np.ndarray, thr: float | None, on: np.ndarray | None = None) -> bytes:
+        """:meth:`key` from the multipliers above ``thr`` in magnitude (or the rows ``on``)."""
+        m = self.layout.m
+        if on is None:
+            assert thr is not None
+            on = abs(ydual) > thr
+        on &= self._ineq
+        ineq = on.nonzero()[0]  # (index order: the key depends on the set only, not on y_dual)
+        ineq += m * (ydual[ineq] > 0)  # (an upper bound: its index into [lo, hi] is m above the row)
+        return np.concatenate((self._eq_rows, ineq)).astype(np.intp, copy=False).tobytes()
+
+    def learn(self, ydual: np.ndarray, lazy: bool = False) -> None:
+        """Keep the active set of an accepted solution from its multipliers ``ydual`` (polished or exact).
+
+        ``lazy``: the set is found when :attr:`current` is next read (the same set: its threshold is taken now),
+        not at once; ``ydual`` must not be modified.
+        """
+        if lazy:  # (the G rows' bounds of now: the threshold they give is the one key() would use)
+            self._current, self._pending = None, (ydual, self.lo[: self.layout.rows].copy())
+        else:
+            self.current = self._get(self.key(ydual))
 
     def _get(self, key: bytes) -> ActiveSet:
         entry = self.cache.get(key)
         if entry is None:
             if len(self.cache) >= 32:
                 self.cache.clear()
-            entry = self.cache[key] = ActiveSet(key, self.is_eq, self.layout.m)
+            entry = self.cache[key] = ActiveSet(key, self.is_eq, self.layout.m, self._signs)
         return entry
 
     def corrected(
@@ -377,6 +520,9 @@ class ActiveSetSolver:
         status: str,
         iterations: int = 0,
         steps: int = 4,
+        max_changes: int | None = None,
+        max_drops: int | None = None,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
         """Primal-dual active-set steps from the set ``key`` (or the rejected KKT point ``sol`` of the set ``s``).
 
@@ -384,33 +530,49 @@ class ActiveSetSolver:
         the kept ones, so that a kept row is dropped when the set becomes dependent), solve exactly
         (:meth:`ActiveSet.direct`) and test (:meth:`accept`), at most ``steps`` corrections. Only a point that
         passes the full KKT test is returned (``learn``: its set becomes :attr:`current`); None otherwise (cycling,
-        infeasible, degenerate).
+        infeasible, degenerate, or beyond the budget: a correction changing more than ``max_changes`` rows, a solve
+        dropping more than ``max_drops`` dependent rows).
+
+        With ``learn`` (the matrix was checked this tick: :meth:`matrix_changed`, :meth:`rebase`), a set already
+        cached with its factorisation is evaluated on it (no new solve).
         """
-        tol = 1e-9 * wrench_scale(w)
+        if scale is None:
+            scale = wrench_scale(w)
+        tol = 1e-9 * scale
         for step in range(steps + 1):
             if s is None or sol is None:
                 assert key is not None
-                s = ActiveSet(key, self.is_eq, self.layout.m)
-                sol = s.direct(self.A, Qinv, self.lohi, ref_l)
-                if sol is None:
-                    return None
-                res = self.accept(s, sol, w, G, R, t0, status, iterations)
+                cached = self.cache.get(key) if learn and self.matrix_checked else None
+                if cached is not None and cached.X is not None and not cached.degenerate:
+                    s = cached
+                    sol = cached.X @ self.lohi[cached.gather]
+                    if ref_l is not None:
+                        sol += cached.Y @ ref_l
+                else:
+                    s = ActiveSet(key, self.is_eq, self.layout.m, self._signs)
+                    sol = s.direct(self.A, Qinv, self.lohi, ref_l, max_drops)
+                    if sol is None:
+                        return None
+                res = self.accept(s, sol, w, G, R, t0, status, iterations, scale)
                 if res is not None:
                     if learn:
                         self.current = self.cache[s.key] = s
                     return res
             if step == steps:
                 break
-            new = self._step(s, sol, tol)
+            new = self._step(s, sol, tol, max_changes)
             if new is None:
                 return None
             key, s, sol = new.tobytes(), None, None
         return None
 
-    def _step(self, s: ActiveSet, sol: np.ndarray, tol: float) -> np.ndarray | None:
-        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again."""
+    def _step(self, s: ActiveSet, sol: np.ndarray, tol: float, max_changes: int | None = None) -> np.ndarray | None:
+        """The next active set after the rejected point ``sol`` of ``s``; None when it is ``s`` again.
+
+        Also None when it would drop and add more than ``max_changes`` rows.
+        """
         m, n = self.layout.m, self.layout.n
-        ax = self.A @ sol[:n]
+        ax = self._ax  # (A y of this point: accept() tested it last)
         keep = s.gather[~(sol[n:] * s.sign < -tol)]  # (equality rows have sign 0: always kept)
         member = np.zeros(m, dtype=bool)
         member[keep % m] = True
@@ -418,6 +580,8 @@ class ActiveSetSolver:
         add_hi = np.flatnonzero(~member & (over > tol))
         add_lo = np.flatnonzero(~member & (under > tol) & (over <= tol))
         add = np.concatenate([add_hi + m, add_lo])
+        if max_changes is not None and s.gather.shape[0] - keep.shape[0] + add.shape[0] > max_changes:
+            return None
         add = add[np.argsort(-np.concatenate([over[add_hi], under[add_lo]]), kind="stable")]
         eq = self.is_eq[keep % m]
         new = np.concatenate([keep[eq], add, keep[~eq]]).astype(np.intp)
@@ -433,15 +597,22 @@ class ActiveSetSolver:
         t0: float,
         status: str,
         iterations: int = 0,
+        scale: float | None = None,
     ) -> InternalForceResult | None:
-        """The result for ``sol = [y; lambda]``, the KKT point of ``s``, when it passes the KKT test; None otherwise."""
+        """The result for ``sol = [y; lambda]``, the KKT point of ``s``, when it passes the KKT test; None otherwise.
+
+        ``scale``: :func:`~mic_pin.internal_forces.settings.wrench_scale` of ``w`` (computed when None).
+        """
         L = self.layout
         k, n = L.rows, L.n
         y = sol[:n]
-        ax = self.A @ y
-        d = np.maximum(self.lo - ax, ax - self.hi)
-        scale = wrench_scale(w)
-        eq_res = g_residual(d, k)  # (>= the largest G-row residual)
+        ax = self._ax
+        np.dot(self.A, y, out=ax)
+        d = self._d = np.maximum(self.lo - ax, ax - self.hi)
+        if scale is None:
+            scale = wrench_scale(w)
+        dk = d[:k]
+        eq_res = math.sqrt(float(dk @ dk))  # (g_residual: >= the largest G-row residual)
         viol = float(array_max(d[k:]))
         if not (eq_res <= EQ_SKIP * scale and viol <= 1e-9 * scale):  # (also catches NaN)
             return None
@@ -449,4 +620,6 @@ class ActiveSetSolver:
             return None
         self.warm_pending = True  # OSQP's own iterate is older (or wrong): start its next solve from this point
         self.last = (y, sol[n:], s.rows)
-        return object_frame_result(L, y, R, G, w, scale, eq_res, max(0.0, viol), status, t0, iterations)
+        BR = self.rotation_blocks
+        x = None if R is None or BR is None else BR @ y
+        return object_frame_result(L, y, R, G, w, scale, eq_res, max(0.0, viol), status, t0, iterations, x=x)

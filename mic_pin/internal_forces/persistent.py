@@ -21,7 +21,7 @@ from mic_pin.internal_forces.active_set import EXACT, ActiveSetSolver
 from mic_pin.internal_forces.assembled import AssembledQP
 from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
-from mic_pin.internal_forces.layout import QPLayout, check_w_G, g_residual, to_frame
+from mic_pin.internal_forces.layout import QPLayout, check_w_G
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
@@ -32,14 +32,26 @@ from mic_pin.internal_forces.settings import (
     PERSISTENT_SETTINGS,
     array_max,
     check_magnitude,
-    wrench_scale,
 )
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["DAQP_EXACT", "InternalForceQP"]
+__all__ = ["DAQP_EXACT", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
 
-DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of an ``exact_first`` tick solved by DAQP
+DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
+#: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
+#: rows; a larger change goes to DAQP at once
+MILD_CHANGES = 2
+#: ``exact_first="auto"``: after this many consecutive ticks on which the previous active set failed, it is tried
+#: only on every ``SKIP_RUN + 1``-th tick (the others go to DAQP at once): problems unrelated to the last one
+SKIP_AFTER = 3
+SKIP_RUN = 3
+
+
+def _diagonal_blocks(M: np.ndarray, b: int, count: int) -> np.ndarray:
+    """A writable ``(count, b, b)`` view of the first ``count`` diagonal ``b x b`` blocks of the C-ordered ``M``."""
+    step = M.strides[0] + M.strides[1]
+    return np.lib.stride_tricks.as_strided(M, (count, b, b), (b * step, M.strides[0], M.strides[1]), writeable=True)
 
 
 class _Tick:
@@ -48,8 +60,9 @@ class _Tick:
     One instance per :class:`InternalForceQP`, overwritten at every tick (no allocation in the control loop).
     """
 
-    __slots__ = ("Gm", "P", "Px", "Qinv", "R", "ref", "ref_l", "wl", "wv")
+    __slots__ = ("Gm", "P", "Px", "Qinv", "R", "ref", "ref_l", "scale", "wl", "wv")
     wv: np.ndarray  # w (world)
+    scale: float  # wrench_scale(w)
     Gm: np.ndarray  # G (world)
     R: np.ndarray | None  # the object rotation
     wl: np.ndarray  # the right-hand side of the object-frame G rows
@@ -87,10 +100,26 @@ class InternalForceQP:
     Jacobians, moving grasp points) the system is solved afresh (Cholesky, LAPACK ``dposv``). The point is accepted
     only when it satisfies the KKT conditions of the full QP, so it IS the QP's unique optimum (the one OSQP +
     polishing converges to). When the active set has changed (a violated row, or a multiplier of the wrong sign),
-    up to 4 primal-dual active-set corrections follow; only when these fail does the tick go to OSQP as above,
-    warm-started from the last solution. Not used when Q is not invariant under the rotation (P then changes every
-    tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved these two ways (statuses
-    ``"solved (previous active set)"`` and ``"solved (active set corrected)"``, ``iterations`` 0: no OSQP call).
+    what follows depends on ``exact_first`` (below); the tick goes to OSQP as above, warm-started from the last
+    solution, only when that gives no certified point. Not used when Q is not invariant under the rotation (P then
+    changes every tick). :attr:`reused_ticks` and :attr:`corrected_ticks` count the ticks solved by the previous
+    set and by its corrections (statuses ``"solved (previous active set)"`` and ``"solved (active set
+    corrected)"``, ``iterations`` 0: no OSQP call).
+
+    **When the previous active set fails** (``exact_first``): ``"auto"`` (the default) makes one primal-dual
+    correction when the set changed by at most :data:`MILD_CHANGES` rows (violated rows plus multipliers of the
+    wrong sign) and the corrected set needs no dependent row dropped (a cached set is evaluated on its
+    factorisation), and otherwise solves the tick with the exact dual active-set solver DAQP from scratch (status
+    ``"solved (DAQP, KKT-verified)"``: its point accepted when it passes the KKT test with DAQP's multipliers,
+    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set); after
+    :data:`SKIP_AFTER` consecutive ticks on which the previous set failed (problems unrelated to the last one) it
+    is tried only on every ``SKIP_RUN + 1``-th tick, the others going to DAQP at once. With no previous set (the
+    first tick, after a reset or a tick the exact chain decided) OSQP runs, as before. ``True``: DAQP whenever
+    the previous set fails, no corrections (also with ``reuse_active_set=False``: DAQP at every tick). ``False``:
+    up to 4 corrections, then OSQP (the behaviour before 0.2.0). Every path is KKT-certified: the verdict and the
+    solution (to rounding) do not depend on the option nor on what the workspace solved before. OSQP stays the
+    backend: with ``reuse_active_set=False`` and ``"auto"`` it runs at every tick, and it runs whenever DAQP is not
+    installed or gives no certified point.
 
     Per tick, only the shapes of ``w`` and ``G`` (and the rotation's type) are inspected and their finiteness is
     checked once, on the rows they produce; the full validation (with a precise error) runs only when that fails.
@@ -104,19 +133,16 @@ class InternalForceQP:
         torque_dofs: Joints of the arm holding each contact whose torque limits may be passed to :meth:`solve`
             (0 or None: never limited); fixes the torque rows.
         settings: OSQP settings overriding :data:`PERSISTENT_SETTINGS`.
-        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick.
-        exact_first: When the previous active set fails, solve with the exact dual active-set solver DAQP from
-            scratch (its point accepted when it passes the KKT test with DAQP's multipliers: stationarity 1e-8,
-            rows as above, multipliers' signs; else the exact KKT point of its active set) before OSQP, with no
-            active-set corrections: faster on problems unrelated to the last tick's. OSQP then runs only when
-            DAQP gives no certified point. Default False: OSQP is the backend.
+        reuse_active_set: Try the previous active set before OSQP (see above); False: OSQP at every tick (DAQP with
+            ``exact_first=True``).
+        exact_first: ``"auto"`` (default), True or False: what follows a failed previous active set (see above).
 
     Attributes:
         last_osqp_time: Wall time [s] of the last tick's OSQP calls (data update and solve; 0 for a reused active
             set), the rest being Python / numpy.
 
     Raises:
-        InvalidInputError: bad contacts, rows, torque_dofs or weight.
+        InvalidInputError: bad contacts, rows, torque_dofs, weight or exact_first.
     """
 
     def __init__(
@@ -128,7 +154,7 @@ class InternalForceQP:
         torque_dofs: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
         reuse_active_set: bool = True,
-        exact_first: bool = False,
+        exact_first: bool | str = "auto",
     ) -> None:
         cs = check_contacts(contacts)
         if rows is None:
@@ -146,7 +172,13 @@ class InternalForceQP:
         self._nb = L.n // b
         # rows of w that rotate with the object: (f, n) spatial, (f_x, f_y) planar (n_z does not)
         self._row_rot = (L.rows == 6 and not L.planar) or (L.rows == 3 and L.planar)
-        self._Rrow = np.eye(L.rows)
+        self._RrowT = np.eye(L.rows)  # R_row^T: the rotation of w's rotating rows to the object frame
+        # blockdiag(R, ..., R) (n x n): the per-block rotations as one product; its diagonal blocks as one view
+        self._BR = np.zeros((L.n, L.n))
+        self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
+        self._RrowT_blocks = _diagonal_blocks(self._RrowT, b, 1 if L.planar else 2) if self._row_rot else None
+        self._Gc = np.zeros((L.rows, L.n))
+        self._wl = np.zeros(L.rows)
         # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
         Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
         self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
@@ -167,7 +199,7 @@ class InternalForceQP:
         self._retries = 0
         #: ticks that called OSQP
         self.osqp_calls = 0
-        #: ticks that called DAQP first (``exact_first``)
+        #: ticks that called DAQP before OSQP (``exact_first`` "auto" or True)
         self.daqp_calls = 0
         self.last_osqp_time = 0.0
         self._reuse = bool(reuse_active_set)
@@ -175,9 +207,26 @@ class InternalForceQP:
         self._Q_identity = bool(np.array_equal(L.Q, np.eye(L.n)))
         self._osqp = OSQPWorkspace(L, self._Q_invariant, self._lo, self._hi, opts)
         self._sets = ActiveSetSolver(L, self._A, self._lohi, is_eq)
-        self._exact_first = bool(exact_first)
-        if self._exact_first:
+        self._sets.rotation_blocks = self._BR
+        if not (isinstance(exact_first, bool) or exact_first == "auto"):
+            raise InvalidInputError(
+                f"exact_first must be True, False or 'auto', got {exact_first!r}", name="exact_first", value=exact_first
+            )
+        self._exact_first: bool | str = exact_first
+        if exact_first is True:
             self._sets.correction_steps = 0
+        elif exact_first == "auto":  # one cheap correction for a small change of the set, else DAQP
+            self._sets.correction_steps = 1
+            self._sets.mild_changes = MILD_CHANGES
+        # DAQP before OSQP when the previous active set does not give the answer ("auto": with active-set reuse only)
+        self._daqp_first = exact_first is True or (exact_first == "auto" and self._reuse)
+        # DAQP's row types (equalities 5), valid while no torque rows (their bounds change per tick)
+        self._sense = np.where(is_eq, 5, 0).astype(np.intc)
+        self._rows_buf = np.zeros((3, L.m))  # (the DAQP check's A y, lo - A y, A y - hi)
+        self._r_buf = np.zeros(L.n)
+        self._skips = self._exact_first == "auto"
+        self._misses = 0  # consecutive ticks the previous active set failed on
+        self._skipped = 0  # consecutive ticks it was not tried on
         self._tick = _Tick()
 
     @property
@@ -216,17 +265,18 @@ class InternalForceQP:
         The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
         iterate is not part of it.
         """
-        return (self._sets.snapshot(), self._retries)
+        return (self._sets.snapshot(), self._retries, self._misses, self._skipped)
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
-        sets, self._retries = state
+        sets, self._retries, self._misses, self._skipped = state
         self._sets.restore(sets)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
         self._osqp.reset()
         self._sets.reset()
+        self._misses = self._skipped = 0
 
     def solve(
         self,
@@ -249,16 +299,33 @@ class InternalForceQP:
         # active-set cache; a reused active set needs no check (NaN / inf in its rows or bounds fail its KKT test)
         if self._reuse and t.Px is None:  # the previous active set or its corrections (no OSQP call)
             sets = self._sets
-            changed = sets.matrix_changed()
-            if changed:  # the matrix changed: every factorisation is stale
+            if self._skips and self._misses >= SKIP_AFTER and self._skipped < SKIP_RUN and sets.has_set:
+                # unrelated problems of late: straight to DAQP. The matrix is compared with the cache's when the
+                # previous set is next tried; until then no cached factorisation is used (matrix_checked False)
+                self._skipped += 1
+                sets.matrix_checked = False
                 self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-                sets.rebase()
-            fast = sets.previous(changed, None if self._Q_identity else t.Qinv, t.ref_l, t.wv, t.Gm, t.R, t0)
-            if fast is not None:
-                self.last_osqp_time = 0.0
-                return fast
-        self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
-        if self._exact_first and t.Px is None:
+            else:
+                changed = sets.matrix_changed()
+                if changed:  # the matrix changed: every factorisation is stale
+                    self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+                    sets.rebase()
+                sets.matrix_checked = True
+                self._skipped = 0
+                Qinv = None if self._Q_identity else t.Qinv
+                fast = sets.previous(changed, Qinv, t.ref_l, t.wv, t.Gm, t.R, t0, t.scale)
+                if fast is not None:
+                    self._misses = 0
+                    self.last_osqp_time = 0.0
+                    return fast
+                self._misses += 1
+                if not changed:  # (the G rows equal the checked ones: only w, R and F_int's rows are left to check)
+                    self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l, sets.checked_rows_max)
+        else:
+            self._check_finite(w, G, rotation, t.wl, F_int, t.ref_l)
+        # DAQP before OSQP ("auto": only when a previous set failed; the first tick, or one after the exact chain,
+        # sets OSQP up as before)
+        if self._daqp_first and t.Px is None and (self._exact_first is True or self._sets.has_set):
             exact = self._daqp_tick(t, t0)
             if exact is not None:
                 self.last_osqp_time = 0.0
@@ -270,20 +337,23 @@ class InternalForceQP:
 
         DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
         """
-        q = self._zeros if t.ref_l is None else -(t.P @ t.ref_l)
-        got = daqp_solve(t.P, q, self._A, self._lo, self._hi)
+        ident = self._Q_identity
+        q = self._zeros if t.ref_l is None else -t.ref_l if ident else -(t.P @ t.ref_l)
+        L = self._layout
+        got = daqp_solve(t.P, q, self._A, self._lo, self._hi, None if L.has_torque else self._sense)
         if got is None:
             return None
         self.daqp_calls += 1
         y, lam = got
-        scale = wrench_scale(t.wv)
-        ax = self._A @ y
-        lo_ax, ax_hi = self._lo - ax, ax - self._hi
+        scale = t.scale
+        A, (ax, lo_ax, ax_hi), r = self._A, self._rows_buf, self._r_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
         d = np.maximum(lo_ax, ax_hi)
-        L = self._layout
         k = L.rows
-        r = lam @ self._A
-        r += t.P @ y
+        np.dot(lam, A, out=r)
+        r += y if ident else t.P @ y
         r += q
         ty, tx = 1e-7 * scale, -1e-6 * scale
         viol = max(0.0, float(array_max(d[k:])))
@@ -291,11 +361,15 @@ class InternalForceQP:
             float(array_max(d[L.eq_rows])) <= EQ_SKIP * scale
             and viol <= FEAS_TOL * scale
             and float(array_max(abs(r))) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(float(y @ y)))
-            and not bool((((lam > ty) & (ax_hi < tx)) | ((lam < -ty) & (lo_ax < tx))).any())
+            # (no multiplier above ty at a row 1e-6 below its bound: lam > ty at an upper bound, lam < -ty at a lower)
+            and not np.count_nonzero((abs(lam) > ty) & (np.where(lam > 0.0, ax_hi, lo_ax) < tx))
         ):
             if self._reuse:
-                self._sets.learn(lam)
-            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_residual(d, k), viol, DAQP_EXACT, t0, 0)
+                self._sets.learn(lam, lazy=True)  # (found when the next tick tries it: not while DAQP goes first)
+            x = None if t.R is None else self._BR @ y
+            dk = d[:k]
+            g_res = math.sqrt(float(dk @ dk))  # (g_residual)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
     def _load(
@@ -305,15 +379,19 @@ class InternalForceQP:
         L = self._layout
         k, n, b = L.rows, L.n, L.block
         # shapes here; finiteness of w, G and R at once later, on the rows they produce
-        wv, Gm = np.asarray(w, dtype=float), np.asarray(G, dtype=float)
+        wv = w if type(w) is np.ndarray and w.dtype == np.float64 else np.asarray(w, dtype=float)
+        Gm = G if type(G) is np.ndarray and G.dtype == np.float64 else np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
-        if not float(array_max(abs(wv))) < MAX_INPUT:  # (also NaN: the precise error first)
+        w_max = float(array_max(abs(wv)))
+        if not w_max < MAX_INPUT:  # (also NaN: the precise error first)
             check_w_G(w, G, k, n)
             check_magnitude("w", wv)
         R = rotation
-        if R is not None and not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
-            R = rotation_matrix(rotation, L.planar)
+        if R is not None:
+            if not (type(R) is np.ndarray and R.shape == (b, b) and R.dtype == np.float64):
+                R = rotation_matrix(rotation, L.planar)
+            self._BR_blocks[...] = R
         tls = L.check_torque_limits(torque_limits, fixed=True) if torque_limits is not None else self._no_limits
         wl = self._equality_rows(wv, Gm, R)
         if L.has_torque:
@@ -321,32 +399,29 @@ class InternalForceQP:
         ref, ref_l = (self._zeros, None) if F_int is None else self._reference(F_int, R)
         Qinv, Px, P = L.Qinv, None, L.Q
         if not self._Q_invariant and R is not None:
-            BR = np.kron(np.eye(self._nb), R)
+            BR = self._BR  # (blockdiag(R, ..., R): _load wrote it)
             P = BR.T @ L.Q @ BR
             Qinv = BR.T @ L.Qinv @ BR
             Px = self._osqp.P_values(P)
         t = self._tick
         t.wv, t.Gm, t.R, t.wl, t.ref, t.ref_l, t.Qinv, t.Px, t.P = wv, Gm, R, wl, ref, ref_l, Qinv, Px, P
+        t.scale = max(1.0, w_max)  # (wrench_scale(w))
         return t
 
     def _equality_rows(self, wv: np.ndarray, Gm: np.ndarray, R: np.ndarray | None) -> np.ndarray:
         """The rows of G x = w, in the object frame: ``R_row^T G B_R y = R_row^T w``; returns their right-hand side."""
         L = self._layout
-        A, k, b = self._A, L.rows, L.block
+        A, k = self._A, L.rows
         if R is None:
             A[:k] = Gm
             wl = wv
-        else:
-            Gc = (Gm.reshape(k, self._nb, b) @ R).reshape(k, L.n)
-            if self._row_rot:
-                Rr = self._Rrow
-                Rr[:b, :b] = R
-                if not L.planar:
-                    Rr[3:, 3:] = R
-                A[:k] = Rr.T @ Gc
-                wl = Rr.T @ wv
+        else:  # (the block rotations are in self._BR: _load wrote them)
+            if self._RrowT_blocks is not None:  # (R_row^T: its blocks R^T)
+                self._RrowT_blocks[...] = R.T
+                np.dot(self._RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
+                wl = np.dot(self._RrowT, wv, out=self._wl)
             else:
-                A[:k] = Gc
+                np.dot(Gm, self._BR, out=A[:k])
                 wl = wv
         self._lo[:k] = wl
         self._hi[:k] = wl
@@ -374,21 +449,35 @@ class InternalForceQP:
         n = self._layout.n
         ok = type(F_int) is np.ndarray and F_int.shape == (n,) and F_int.dtype == np.float64
         ref = F_int if ok else as_vector(F_int, n, "F_int")
-        if not float(array_max(abs(ref))) < MAX_INPUT:
+        # |ref|_2 < MAX_INPUT bounds every entry (also false for NaN / inf, and on overflow): the precise check then
+        if not float(ref @ ref) < MAX_INPUT * MAX_INPUT:
             as_vector(F_int, n, "F_int")
             check_magnitude("F_int", ref)
-        return ref, to_frame(ref, R)
+        return ref, (ref if R is None else ref @ self._BR)  # (to_frame: each block times R)
 
     def _check_finite(
-        self, w: Any, G: Any, rotation: Any, wl: np.ndarray, F_int: Any, ref_l: np.ndarray | None
+        self,
+        w: Any,
+        G: Any,
+        rotation: Any,
+        wl: np.ndarray,
+        F_int: Any,
+        ref_l: np.ndarray | None,
+        rows_max: float | None = None,
     ) -> None:
         """Raise (with the culprit named) when the G rows of A, ``wl`` or ``ref_l`` are not finite.
 
         The culprit is one of w, G, the rotation or F_int; the G rows are zeroed first (the workspace stays usable).
+        ``rows_max``: a bound on ``|A[:rows]|`` already known (the G rows unchanged since they were checked), or None.
         """
         L = self._layout
         k = L.rows
-        g_max = float(array_max(abs(self._A[:k]), axis=None))  # (NaN propagates)
+        if rows_max is not None and rows_max < MAX_INPUT:
+            g_max = rows_max
+        else:
+            gk = self._A[:k].reshape(-1)
+            g2 = float(gk @ gk)  # (|A[:k]|_F < MAX_INPUT bounds every entry; NaN, inf, overflow: the entries then)
+            g_max = math.sqrt(g2) if g2 < MAX_INPUT * MAX_INPUT else float(array_max(abs(gk)))
         if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
             if g_max < MAX_INPUT:
                 return

@@ -140,16 +140,16 @@ def new_result(
         "reason": reason,
         "equality_residual": equality_residual,
         "constraint_violation": constraint_violation,
+        "solver": solver,
+        "status": status,
+        "solve_time": time.perf_counter() - t0,
+        "iterations": iterations,
+        "verdict": verdict if verdict is not None else (QPVerdict.SOLVED if found else QPVerdict.INFEASIBLE),
+        "certificate": certificate,
+        "_grasp": grasp,
     }
     if friction_margins is not None:
         fields["friction_margins"] = friction_margins
-    fields["solver"] = solver
-    fields["status"] = status
-    fields["solve_time"] = time.perf_counter() - t0
-    fields["iterations"] = iterations
-    fields["verdict"] = verdict if verdict is not None else (QPVerdict.SOLVED if found else QPVerdict.INFEASIBLE)
-    fields["certificate"] = certificate
-    fields["_grasp"] = grasp
     if margin_src is not None:
         fields["_margin_src"] = margin_src
     result = object.__new__(InternalForceResult)
@@ -170,6 +170,7 @@ def object_frame_result(
     t0: float,
     iterations: int,
     certificate: str = "",
+    x: np.ndarray | None = None,
 ) -> InternalForceResult:
     """The persistent path's result for an accepted object-frame solution ``y`` (margins computed on first access).
 
@@ -186,19 +187,29 @@ def object_frame_result(
         t0: ``time.perf_counter()`` at the start of the call [s].
         iterations: OSQP iterations (0 without an OSQP call).
         certificate: How the point was certified.
+        x: ``y`` in the world (``to_world(y, R)``) when the caller has it.
     """
-    return new_result(
-        to_world(y, R),
-        layout.cols,
-        found=True,
-        reason="optimal",
-        equality_residual=equality_residual,
-        constraint_violation=constraint_violation,
-        solver=PERSISTENT_SOLVER,
-        status=status,
-        t0=t0,
-        iterations=iterations,
-        grasp=(G, layout.Qinv, w, scale),
-        margin_src=(layout, y),
-        certificate=certificate,
+    # (new_result's fields, written at once: this runs at every control tick)
+    if x is None:
+        x = to_world(y, R)
+    result = object.__new__(InternalForceResult)
+    result.__dict__.update(
+        {
+            "wrenches": tuple(map(x.__getitem__, layout.cols)),
+            "F_e": x,
+            "found": True,
+            "fallback": False,
+            "reason": "optimal",
+            "equality_residual": equality_residual,
+            "constraint_violation": constraint_violation,
+            "solver": PERSISTENT_SOLVER,
+            "status": status,
+            "solve_time": time.perf_counter() - t0,
+            "iterations": iterations,
+            "verdict": QPVerdict.SOLVED,
+            "certificate": certificate,
+            "_grasp": (G, layout.Qinv, w, scale),
+            "_margin_src": (layout, y),
+        }
     )
+    return result
