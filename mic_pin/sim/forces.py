@@ -448,8 +448,8 @@ class InteractionModel:
 
         return constrained
 
-    def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+    def _kernel_frames(self, q: np.ndarray) -> None:
+        """The compiled kernel's EE positions and Jacobians (LOCAL_WORLD_ALIGNED) at ``q``, into its buffers."""
         fids = self._k_fids
         if fids:
             model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
@@ -458,6 +458,10 @@ class InteractionModel:
                 _updateFramePlacement(model, data, fid)
                 ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
+
+    def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+        self._kernel_frames(q)
         tau = np.empty(base.shape[0])
         flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
         return tau if (flags & ACTS or self._k_jflags) else base
@@ -468,14 +472,8 @@ class InteractionModel:
         ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
         nothing acts.
         """
-        out, fids = self._k_out, self._k_fids
-        if fids:
-            model, data, ee, jacs = self.plant.model, self.plant.data, self._k_ee, self._k_jacs
-            _computeJointJacobians(model, data, q)
-            for s, fid in enumerate(fids):
-                _updateFramePlacement(model, data, fid)
-                ee[s] = self._k_ee_views[s]  # a view of data.oMf[fid].translation
-                jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
+        out = self._k_out
+        self._kernel_frames(q)
         tau = np.empty(base.shape[0])
         flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if keep is not None:
@@ -484,7 +482,7 @@ class InteractionModel:
             keep.p = (px, py, pz)
             keep.twist = tuple(out[OUT_TWIST : OUT_TWIST + 6].tolist())
             if flags & CONTACT:
-                keep.points = out[OUT_SPRINGS + 6 * len(fids) :].reshape(-1, 3).copy()
+                keep.points = out[OUT_SPRINGS + 6 * len(self._k_fids) :].reshape(-1, 3).copy()
                 keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
             for s, c in enumerate(self.springs):
                 keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
