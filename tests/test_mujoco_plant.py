@@ -177,10 +177,10 @@ def test_mujoco_run_has_the_series_and_metrics_of_mic_pins(free_runs: dict[str, 
         assert b.result[k].shape == a.result[k].shape, k
     assert b.metrics.completed and b.metrics.stable == a.metrics.stable
     assert b.result.metadata["simulation"]["plant"] == "mujoco"
-    assert (
-        b.result.metadata["simulation"]["warm_start"]["iterations"]
-        == (a.result.metadata["simulation"]["warm_start"]["iterations"])
-    )
+    wa, wb = a.result.metadata["simulation"]["warm_start"], b.result.metadata["simulation"]["warm_start"]
+    assert set(wb) == set(wa) == {"iterations", "last_change", "converged", "settled"}  # one warm start, one record
+    assert wb["iterations"] == wa["iterations"] and wb["settled"] and wb["converged"] == wa["converged"]
+    assert b.metrics.warm_start_converged is True
     path = b.result.save(tmp_path / "run.npz")
     back = SimResult.load(path)
     np.testing.assert_array_equal(back["object_position"], b.result["object_position"])

@@ -72,8 +72,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.core.control import Controller
+from mic_pin.core.control import Controller, Measurement
 from mic_pin.core.events import RunEvent
+from mic_pin.core.warm_start import warm_start
 from mic_pin.exceptions import (
     ConstraintViolationError,
     DivergenceError,
@@ -94,12 +95,13 @@ from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
 from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
+from mic_pin.sim.plant_events import warm_start_event
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import SensorNoise, Sensors
 from mic_pin.sim.settings import substeps_of
-from mic_pin.sim.simulator import ZeroTorque
+from mic_pin.sim.simulator import WARM_START_SETTLED_RTOL, ZeroTorque
 from mic_pin.sim.state import State, state_of, state_vectors
 from mic_pin.validation import as_positive, as_vector
 
@@ -515,7 +517,9 @@ class MujocoSimulator:
             except Exception as e:
                 raise controller_failure(e, t0, "reset") from e
             if warm_start:
-                meta["simulation"]["warm_start"] = self._warm_start(ctl)
+                meta["simulation"]["warm_start"] = ws = self._warm_start(ctl)
+                if not ws["settled"]:
+                    events.append(warm_start_event(t0, int(ws["iterations"]), ws["last_change"]))
                 meta["initial_state"] = self.state().as_dict()
             self._ticks(ctl, rec, n_ticks, t0, events, k_done, good)
         except SimulationError as e:
@@ -585,31 +589,45 @@ class MujocoSimulator:
                     self._physics_step(cmd)
             self.mj.data.time = t + self.control_period
 
-    def _warm_start(self, ctl: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, float]:
-        """Hold τ₀ = controller(measurement under τ₀) before the start (:meth:`mic_pin.sim.Simulator.run`)."""
+    def _warm_start(self, ctl: Controller, max_iter: int = 100, rtol: float = 1e-9) -> dict[str, Any]:
+        """Hold τ₀ = controller(measurement under τ₀) before the start, as :meth:`mic_pin.sim.Simulator.run` does.
+
+        :func:`mic_pin.core.warm_start.warm_start` on this plant's initial measurement (the grasp wrenches of an
+        ``mj_forward`` under the applied command), the sensor noise rewound before each measurement and after; the
+        same record and settling rule as mic-pin's plant (:data:`mic_pin.sim.simulator.WARM_START_SETTLED_RTOL`).
+        """
         q, v = self.mj.get_state()
         t = self._t
         noise_state = self.sensors.rng.bit_generator.state
         frc = self.forces.evaluate(q, v)
         lim = self.actuators.limit
-        change = math.inf
-        it = 0
-        while it < max_iter and change > rtol * max(1.0, float(np.linalg.norm(self._cmd))):
-            it += 1
+
+        def measure() -> Measurement:
             wrist = dict(frc.compliant)
             wrist.update(self._forward(q, self.actuators.output(self._cmd), frc.tau).wrenches)
             self.sensors.rng.bit_generator.state = noise_state
-            meas = self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)
-            try:
-                cmd = self._command(ctl.compute(meas))
-                ctl.reset()
-            except Exception as e:
-                raise controller_failure(e, t, "warm start: compute") from e
-            change = float(np.linalg.norm(cmd - self._cmd))
+            return self.measurements.measure(t, q, v, replace(frc, oMo=frc.oMo.copy()), wrist)
+
+        def apply(cmd: np.ndarray) -> None:
             self.actuators.reset(np.where(self.actuators.pre_sat, np.clip(cmd, -lim, lim), cmd))
             self._cmd = np.array(cmd, dtype=float)
+
+        try:
+            ws = warm_start(ctl, measure, apply, self._cmd, max_iter=max_iter, rtol=rtol, command=self._command)
+        except SimulationError:
+            raise
+        except Exception as e:
+            raise controller_failure(e, t, "warm start: compute") from e
         self.sensors.rng.bit_generator.state = noise_state
-        return {"iterations": it, "last_change": change}
+        settled = ws.converged or ws.last_change <= WARM_START_SETTLED_RTOL * max(
+            1.0, float(np.linalg.norm(ws.command))
+        )
+        return {
+            "iterations": ws.iterations,
+            "last_change": ws.last_change,
+            "converged": ws.converged,
+            "settled": settled,
+        }
 
     def _metadata(self, controller: Controller, duration: float) -> dict[str, Any]:
         versions = library_versions()
