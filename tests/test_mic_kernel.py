@@ -721,11 +721,14 @@ def test_one_compiled_specialization_serves_every_number_of_arms() -> None:
 
     if not hasattr(mic_kernel.mic_tick, "signatures"):
         pytest.skip("NUMBA_DISABLE_JIT=1: nothing is compiled")
+    counts = []
     for kinds in (["panda"], ["panda", "panda"], ["ur5", "panda", "panda"]):
         sc = Scenario(kinds, seed=5)
         fast = sc.controller(True)
         fast.compute(sc.meas(0))
-    assert len(mic_kernel.mic_tick.signatures) == 1
+        counts.append(len(mic_kernel.mic_tick.signatures))
+    # (counted from the first call on: other tests in this process may have compiled other argument layouts)
+    assert counts[0] >= 1 and counts[1] == counts[0] and counts[2] == counts[0], counts
 
 
 _CACHE_PROBE = """
