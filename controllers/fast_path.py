@@ -59,14 +59,19 @@ def posture_support(slots: Sequence[ArmSlot]) -> str | None:
 
 
 def law_constants(
-    slots: Sequence[ArmSlot], gains: tuple[np.ndarray, np.ndarray, np.ndarray], rigid_image: bool = False
+    slots: Sequence[ArmSlot],
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rigid_image: bool = False,
+    object_rows: Sequence[int] = (0, 1, 2, 3, 4, 5),
 ) -> Any:
-    """A :class:`controllers.mic_layout.MICConstants` for these arms (EE offsets, postures, damping) and gains.
+    """A :class:`controllers.mic_layout.MICConstants` for these arms (EE offsets, postures, damping, task rows and
+    restricted gains) and gains.
 
     Args:
-        slots: The controller's arm slots (every arm on a ``full`` task).
-        gains: (M_des^-1, M_des^-1 k_d, M_des^-1 k_p), each (6, 6).
+        slots: The controller's arm slots.
+        gains: (M_des^-1, M_des^-1 k_d, M_des^-1 k_p) on the object task rows, each (mo, mo).
         rigid_image: MIC's contact-term flag (off for OIC and per-arm impedance).
+        object_rows: The object task rows (indices into the 6-D rows; all six by default).
     """
     from controllers.mic_layout import ArmConstants, MICConstants
 
@@ -81,11 +86,13 @@ def law_constants(
                 np.broadcast_to(np.asarray(post.kp, dtype=float), (a.nv,)),
                 np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
             )
-        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture))
+        rows = tuple(int(r) for r in s.rows6)
+        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture, rows, (s.Minv, s.Kd, s.Kp)))
     Minv, Kd, Kp = gains
     off_t = np.array([s.offset.translation for s in slots])
     off_R = np.array([s.offset.rotation for s in slots])
-    return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms))
+    orows = tuple(int(r) for r in object_rows)
+    return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms), orows)
 
 
 def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarray) -> None:

@@ -137,14 +137,15 @@ def impedance_tick(  # pragma: no cover - compiled
     y = np.empty(6)
     z = np.empty(6)
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
-    oDv, oMi, oQ = WF.DV, CF.MINV, ci[Ix.O_Q]
+    oDv, oMi, oQ, oFc = WF.DV, CF.MINV, ci[Ix.O_Q], ci[Ix.W_FC6]
     status = 0
     for i in range(ci[Ix.N]):
         oW = _arm(ci, i, ArmIx.X_W)
         for a in range(6):
             wa = x[oW + a] if use_wrist_force else 0.0
             out[oQ + 6 * i + a] = wa
-        for a in range(6):  # - M_d^-1 w_i in the EE command's contact slot
+        for a in range(6):  # - w_i as the EE command's contact wrench (and - M_d^-1 w_i, for the bound of step 3)
+            w[oFc + a] = -out[oQ + 6 * i + a]
             s = 0.0
             for b in range(6):
                 s += cf[oMi + 6 * a + b] * out[oQ + 6 * i + b]

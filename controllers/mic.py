@@ -80,8 +80,9 @@ class MIC(ObjectLevelController):
     is this tick's own (never overwritten by a later tick).
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
-    compiled kernel covers (every arm on a ``full`` task, angular coordinates, unit task weights, rigid or pivot
-    grasps, an estimator that lets the kernel evaluate its (A.5); see :func:`controllers.mic_layout.kernel_support`)
+    compiled kernel covers (angular coordinates on a ``full`` or ``planar`` object task, each arm on any of its task
+    selections, unit task weights, rigid, pivot or compliant grasps, an estimator that lets the kernel evaluate its (A.5); see
+    :func:`controllers.mic_layout.kernel_support`)
     the whole law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`), or, with an
     internal-force solver other than the minimum-norm or an F_int input, in two compiled halves with the solver
     called between them. Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path, the reference:
@@ -125,10 +126,9 @@ class MIC(ObjectLevelController):
         #: the compiled tick's constants and buffer layout (None on the Python path)
         self.kernel_layout: Any = None
         self._kernel_fns: tuple[Any, Any, Any] = (None, None, None)
-        # the object state the compiled tick evaluates in place (M with its mass block, F_omega, I_W)
-        self._M6 = np.zeros((6, 6))
-        self._M6[:3, :3] = self.object_model.snapshot().mass * np.eye(3)
-        self._F6 = np.zeros(6)
+        # the object state the compiled tick evaluates in place (M with its mass block, F_omega, I_W; task rows)
+        self._M6 = self.object_model.M.copy()  # (its mass block set, its inertia block written by the tick)
+        self._F6 = np.zeros(self.object_model.dim)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._x = self._x_main = self._x_filter = np.empty(0)
@@ -169,9 +169,12 @@ class MIC(ObjectLevelController):
     def kernel_constants(self) -> Any:
         """This controller's law constants for the compiled tick (a :class:`controllers.mic_layout.MICConstants`).
 
-        Meaningful on a layout the compiled tick covers (every arm on a ``full`` task, angular coordinates).
+        Meaningful on a layout the compiled tick covers (angular coordinates).
         """
-        return fast_path.law_constants(self.slots, (self._Minv, self._Kd, self._Kp), self._rigid)
+        gains = (self._Minv, self._Kd, self._Kp)
+        law = fast_path.law_constants(self.slots, gains, self._rigid, self.object_model.rows)
+        arms = tuple(a._replace(compliant=s.grasp.kind == "compliant") for a, s in zip(law.arms, self.slots))
+        return law._replace(arms=arms)
 
     def warm_up(self) -> float:
         """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not.
@@ -401,7 +404,7 @@ class MIC(ObjectLevelController):
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
         out, work = first(*ref, H_obj, tw, xdd_hat, x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
-        wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
+        wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned, task rows
         gm = self.grasp_map.update(cm.object_pose)
         request = InternalForceRequest(
             wrench=wrench,

@@ -54,9 +54,11 @@ import numpy as np
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
 
 __all__ = [
+    "ANGULAR",
     "ARM_BASE",
     "BLOCKS_SHA256",
     "CF",
+    "COMPLIANT",
     "POSTURE",
     "REDUNDANT",
     "WF",
@@ -82,6 +84,8 @@ BLOCKS_SHA256 = "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172
 #: per-arm flags (column ArmIx.FLAGS of the integer table)
 REDUNDANT = 1
 POSTURE = 2
+ANGULAR = 4  # the arm's task has an angular row (its orientation error is needed)
+COMPLIANT = 8  # the arm's grasp is compliant: its wrenches move between the grasp point and the EE origin
 
 
 class CF(enum.IntEnum):
@@ -143,7 +147,13 @@ class Ix(enum.IntEnum):
     W_WMB = 19  # (6n,) work
     W_HJ = 20  # H^-1 J^T (nv, 6) of one arm
     W_T0 = 21  # tau_0 (nv) of one arm
-    X_FILTER = 22  # in the input x: the estimate's low-pass step [on (1 or 0), gain a, F_prev (6)]
+    X_FILTER = 22  # in the input x: the estimate's low-pass step [on (1 or 0), gain a, F_prev (mo)]
+    MO = 23  # number of object task rows mo (6 full, 3 planar)
+    ROWS_O = 24  # where in ci the object's task rows (mo indices into the 6-D (linear, angular)) start
+    W_FC6 = 25  # (6,) F_c_hat on the 6-D rows (zero off the object task rows)
+    W_E6 = 26  # (12,) an EE's 6-D reference twist (then its feedforward acceleration) and pose error
+    W_D_EE = 27  # (n, 3) per compliant grasp, its grasp point relative to its EE origin, R p_i - r_i
+    C_POINTS = 28  # the grasp points in the object frame (n, 3)
 
 
 class ArmIx(enum.IntEnum):
@@ -168,6 +178,10 @@ class ArmIx(enum.IntEnum):
     X_DJ = 11  # dJ/dt q_dot (6)
     X_Q = 12  # q (nq)
     X_V = 13  # v (nv)
+    M = 14  # its number of task rows m
+    ROWS = 15  # where in ci its task rows (m indices into the 6-D (linear, angular)) start
+    GAIN = 16  # start of its gains on its rows in the constants: [M^-1 k_d; M^-1 k_p]^T (2m, m), then M^-1 (m, m)
+    QF = 17  # start of its Q_f on its task rows (m) in the output
 
 
 ARM_BASE = len(Ix)
@@ -254,22 +268,33 @@ def _object_dynamics(  # pragma: no cover - compiled
     ci: np.ndarray,
     w: np.ndarray,
 ) -> None:
-    """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w)."""
+    """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w).
+
+    M (mo, mo) and F_omega (mo,) on the object task rows: the angular entries are written (the caller set the mass
+    block once), the linear entries of F_omega stay 0.
+    """
     oIt, oRe = WF.R_IB, WF.ROT
     mul33(H_obj, cf, CF.I_BODY, w, oIt)  # R I_b
     mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
     for a in range(3):
         for b in range(3):
-            s = w[oRe + 3 * a + b]
-            Iw[a, b] = s
-            M6[3 + a, 3 + b] = s
+            Iw[a, b] = w[oRe + 3 * a + b]
     w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
     h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
     h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
     h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
-    F6[3] = w1 * h2 - w2 * h1
-    F6[4] = w2 * h0 - w0 * h2
-    F6[5] = w0 * h1 - w1 * h0
+    g0 = w1 * h2 - w2 * h1
+    g1 = w2 * h0 - w0 * h2
+    g2 = w0 * h1 - w1 * h0
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
+    for a in range(mo):
+        ra = ci[oro + a]
+        if ra >= 3:
+            F6[a] = g0 if ra == 3 else (g1 if ra == 4 else g2)
+            for b in range(mo):
+                rb = ci[oro + b]
+                if rb >= 3:
+                    M6[a, b] = Iw[ra - 3, rb - 3]
 
 
 @kernel
@@ -290,9 +315,14 @@ def _object_phase(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> None:
-    """Steps 1-3 of the tick up to the required object wrench (scratch slot ``W_WRENCH``); see :func:`mic_tick`."""
+    """Steps 1-3 of the tick up to the required object wrench (scratch slot ``W_WRENCH``); see :func:`mic_tick`.
+
+    On the object task rows (mo of them, ``ci[ROWS_O:]``): e, e_dot, F_c_hat and xdd_cmd in the output, the
+    wrench on its 6-D rows (zero off the task rows) in the scratch.
+    """
     _object_dynamics(H_obj, tw_obj, M6, F6, Iw, cf, ci, w)
     oe, oed, ox, oF = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]
+    mo, oro, oE6 = ci[Ix.MO], ci[Ix.ROWS_O], ci[Ix.W_E6]
     oFo, oK3, oRe, oWk, oWm, oWr = (
         CF.F_O,
         CF.K3,
@@ -301,42 +331,48 @@ def _object_phase(  # pragma: no cover - compiled
         WF.MEAS,
         WF.WRENCH,
     )
-    # ---- 2. object error, measured EE wrench at the CoM, F_c_hat (A.5)
+    # ---- 2. object error (6-D, then its task rows), measured EE wrench at the CoM, F_c_hat (A.5)
     for a in range(3):
-        out[oe + a] = p_ref[a] - H_obj[a, 3]
+        w[oE6 + a] = p_ref[a] - H_obj[a, 3]
     for a in range(3):
         for b in range(3):
             w[oRe + 3 * a + b] = R_ref[a, 0] * H_obj[b, 0] + R_ref[a, 1] * H_obj[b, 1] + R_ref[a, 2] * H_obj[b, 2]
-    log3_flat(w, oRe, out, oe + 3, w[oWk : oWk + 12])
-    for a in range(6):
-        out[oed + a] = tw_ref[a] - tw_obj[a]
+    log3_flat(w, oRe, w, oE6 + 3, w[oWk : oWk + 12])
+    for a in range(mo):
+        ra = ci[oro + a]
+        out[oe + a] = w[oE6 + ra]
+        out[oed + a] = tw_ref[ra] - tw_obj[ra]
     _wrench_sum_at(x, ci, H_obj, w, ci[Ix.W_R_EE], oWm)
-    for a in range(6):
+    for a in range(mo):
+        ra = ci[oro + a]
         s = 0.0
-        for b in range(6):
+        for b in range(mo):
             s += M6[a, b] * xdd_hat[b]
-        out[oF + a] = s + (F6[a] - cf[oFo + a] - w[oWm + a])
+        out[oF + a] = s + (F6[a] - cf[oFo + ra] - w[oWm + ra])
     oFl = ci[Ix.X_FILTER]
     if x[oFl] != 0.0:  # the estimator's low-pass step F = F_prev + a (F_raw - F_prev)
         g = x[oFl + 1]
-        for a in range(6):
+        for a in range(mo):
             p = x[oFl + 2 + a]
             out[oF + a] = p + g * (out[oF + a] - p)
-    # ---- 3. (A.2) and the required object wrench
-    for a in range(6):
-        s = acc_ref[a]
-        for b in range(6):
+    # ---- 3. (A.2) and the required object wrench; K3 = [M^-1 k_d | M^-1 k_p | M^-1] (mo, 3 mo)
+    m3 = 3 * mo
+    for a in range(mo):
+        s = acc_ref[ci[oro + a]]
+        for b in range(mo):
             s += (
-                cf[oK3 + 18 * a + b] * out[oed + b]
-                + cf[oK3 + 18 * a + 6 + b] * out[oe + b]
-                + cf[oK3 + 18 * a + 12 + b] * out[oF + b]
+                cf[oK3 + m3 * a + b] * out[oed + b]
+                + cf[oK3 + m3 * a + mo + b] * out[oe + b]
+                + cf[oK3 + m3 * a + 2 * mo + b] * out[oF + b]
             )
         out[ox + a] = s
     for a in range(6):
+        w[oWr + a] = 0.0
+    for a in range(mo):
         s = 0.0
-        for b in range(6):
+        for b in range(mo):
             s += M6[a, b] * out[ox + b]
-        w[oWr + a] = s + F6[a] - cf[oFo + a] - out[oF + a]
+        w[oWr + ci[oro + a]] = s + F6[a] - cf[oFo + ci[oro + a]] - out[oF + a]
 
 
 @kernel
@@ -345,9 +381,12 @@ def _grasp_phase(
 ) -> None:  # pragma: no cover
     """The required object wrench distributed by G# (20) in the object frame.
 
-    Q_f, world-aligned wrenches at the grasp points, into the output's Q_f slot.
+    Q_f, world-aligned wrenches at the grasp points, into the output's Q_f slot. G# is (6n, mo): the wrench is
+    turned into object axes on its 6-D rows, then its task rows are kept (as
+    :meth:`mic_pin.core.grasp_matrix.GraspMatrix.solve_world`).
     """
     oP, oQ, oWr, oWb = ci[Ix.C_PINV], ci[Ix.O_Q], WF.WRENCH, WF.WRENCH_BODY
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
     for blk in range(0, 6, 3):  # (R^T f, R^T n)
         for a in range(3):
             w[oWb + blk + a] = (
@@ -357,11 +396,11 @@ def _grasp_phase(
         ob0 = 0.0
         ob1 = 0.0
         ob2 = 0.0
-        for b in range(6):
-            wbb = w[oWb + b]
-            ob0 += cf[oP + 6 * (3 * r) + b] * wbb
-            ob1 += cf[oP + 6 * (3 * r + 1) + b] * wbb
-            ob2 += cf[oP + 6 * (3 * r + 2) + b] * wbb
+        for b in range(mo):
+            wbb = w[oWb + ci[oro + b]]
+            ob0 += cf[oP + mo * (3 * r) + b] * wbb
+            ob1 += cf[oP + mo * (3 * r + 1) + b] * wbb
+            ob2 += cf[oP + mo * (3 * r + 2) + b] * wbb
         for a in range(3):
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
 
@@ -370,8 +409,10 @@ def _grasp_phase(
 def _reference_terms(  # pragma: no cover - compiled
     tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:
-    """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, dv = M_des^-1 F_c_hat and [dv_n]x."""
-    oKw, oKa, oDv, oMi, oF = WF.KW, WF.KA, WF.DV, CF.MINV, ci[Ix.O_F]
+    """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, F_c_hat and dv = M_des^-1 F_c_hat on the
+    6-D rows (zero off the object task rows) and [dv_n]x."""
+    oKw, oKa, oDv, oMi, oF, oFc = WF.KW, WF.KA, WF.DV, CF.MINV, ci[Ix.O_F], ci[Ix.W_FC6]
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
     _skew_into(tw_ref[3], tw_ref[4], tw_ref[5], w, oKw)
     _skew_into(acc_ref[3], acc_ref[4], acc_ref[5], w, oKa)
     for a in range(3):  # a + al x r + w x (w x r) = a + Ka r
@@ -380,9 +421,13 @@ def _reference_terms(  # pragma: no cover - compiled
                 w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
             )
     for a in range(6):
+        w[oFc + a] = 0.0
+    for b in range(mo):
+        w[oFc + ci[oro + b]] = out[oF + b]
+    for a in range(6):  # (M^-1 is held on the 6-D rows, zero off the task rows)
         s = 0.0
         for b in range(6):
-            s += cf[oMi + 6 * a + b] * out[oF + b]
+            s += cf[oMi + 6 * a + b] * w[oFc + b]
         w[oDv + a] = s
     _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, WF.KDV)
 
@@ -400,56 +445,80 @@ def _ee_command(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> None:
-    """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``)."""
+    """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``).
+
+    The reference twist, pose error and feedforward are formed on the 6-D rows (scratch ``W_E6``, the orientation
+    error only when the arm has an angular row), then the arm's m task rows are kept, as
+    :meth:`controllers.mic.MIC._ee_level`.
+    """
     oHe, oJ, oV, nvi = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_V), _arm(ci, i, ArmIx.NV)
-    oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, CF.K2
+    m, orow, oG, fl = _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS), _arm(ci, i, ArmIx.GAIN), _arm(ci, i, ArmIx.FLAGS)
+    oT, oR, oE6 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, ci[Ix.W_E6]
     oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD
     oXi = _arm(ci, i, ArmIx.X)
     for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
         w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]
     rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
-    for a in range(3):  # X_i = [twist error (v + w x r - v_ee, w - w_ee), pose error]
-        out[oXi + a] = tw_ref[a]
-        out[oXi + 3 + a] = tw_ref[3 + a]
-        out[oXi + 6 + a] = p_ref[a] + w[oRd + a] - x[oHe + 4 * a + 3]
-    _rigid_image(w, WF.KW, rd0, rd1, rd2, out, oXi)
+    for a in range(3):  # the reference twist (v + w x r, w) and the position error
+        w[oE6 + a] = tw_ref[a]
+        w[oE6 + 3 + a] = tw_ref[3 + a]
+        w[oE6 + 6 + a] = p_ref[a] + w[oRd + a] - x[oHe + 4 * a + 3]
+    _rigid_image(w, WF.KW, rd0, rd1, rd2, w, oE6)
+    if fl & ANGULAR:  # orientation error log3(R_ref R_off R_ee^T)
+        mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
+        _mul33t_h(w, oRdd, x, oHe, w, oRe)  # R_des R_ee^T
+        log3_flat(w, oRe, w, oE6 + 9, w[oWk : oWk + 12])
+    else:
+        for a in range(3):
+            w[oE6 + 9 + a] = 0.0
+    for a in range(m):  # X_i = [twist error (twist_ref - J v), pose error] on the task rows
+        ra = ci[orow + a]
+        out[oXi + a] = w[oE6 + ra]
+        out[oXi + m + a] = w[oE6 + 6 + ra]
     for k in range(nvi):  # - J v (loops ordered for independent accumulations)
         vk = x[oV + k]
-        for a in range(6):
+        for a in range(m):
             out[oXi + a] -= x[oJ + nvi * a + k] * vk
-    # orientation error log3(R_ref R_off R_ee^T)
-    mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
-    _mul33t_h(w, oRdd, x, oHe, w, oRe)  # R_des R_ee^T
-    log3_flat(w, oRe, out, oXi + 9, w[oWk : oWk + 12])
+    rigid = ci[Ix.RIGID] != 0
     oDv = WF.DV
-    for a in range(6):  # xdd_i = [k_d, k_p] X_i + a_ref + M_des^-1 F_c (+ Ka r, + dv_n x r_e)
-        w[oXa + a] = acc_ref[a] + w[oDv + a]
-    for k in range(12):
-        xk = out[oXi + k]
-        for a in range(6):
-            w[oXa + a] += xk * cf[oK2 + 6 * k + a]
-    _rigid_image(w, WF.KA, rd0, rd1, rd2, w, oXa)
-    if ci[Ix.RIGID] != 0:  # Gamma_i(dv): + dv_n x r_e
+    for a in range(6):  # the feedforward a_ref + Ka r (+ Gamma_i(dv) = dv + dv_n x r_e), 6-D, over the twist
+        w[oE6 + a] = acc_ref[a] + w[oDv + a] if rigid else acc_ref[a]
+    _rigid_image(w, WF.KA, rd0, rd1, rd2, w, oE6)
+    if rigid:
         oRee = ci[Ix.W_R_EE] + 3 * i
-        _rigid_image(w, WF.KDV, w[oRee], w[oRee + 1], w[oRee + 2], w, oXa)
+        _rigid_image(w, WF.KDV, w[oRee], w[oRee + 1], w[oRee + 2], w, oE6)
+    for a in range(m):  # xdd_i = feedforward + [k_d, k_p] X_i (+ M_des,i^-1 F_c_hat on the rows: the paper's (24b))
+        w[oXa + a] = w[oE6 + ci[orow + a]]
+    for k in range(2 * m):
+        xk = out[oXi + k]
+        for a in range(m):
+            w[oXa + a] += xk * cf[oG + m * k + a]
+    if not rigid:
+        oMi, oFc = oG + 2 * m * m, ci[Ix.W_FC6]
+        for a in range(m):
+            s = 0.0
+            for b in range(m):
+                s += cf[oMi + m * a + b] * w[oFc + ci[orow + b]]
+            w[oXa + a] += s
 
 
 @kernel
 def _task_matrix(  # pragma: no cover - compiled
     i: int, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
 ) -> None:
-    """Arm i's H^-1 J^T (scratch ``W_HJ``, (nv, 6) row-major) and the lower triangle of J H^-1 J^T + damping^2 I."""
-    oJ, oHi, nvi = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_HI), _arm(ci, i, ArmIx.NV)
+    """Arm i's H^-1 J^T (scratch ``W_HJ``, (nv, m) with row stride 6) and the lower triangle of J H^-1 J^T +
+    damping^2 I (m, m) into A."""
+    oJ, oHi, nvi, m = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_HI), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.M)
     oHJ = ci[Ix.W_HJ]
     for a in range(nvi):
-        for b in range(6):
+        for b in range(m):
             w[oHJ + 6 * a + b] = 0.0
         for k in range(nvi):
             h = x[oHi + nvi * a + k]
-            for b in range(6):
+            for b in range(m):
                 w[oHJ + 6 * a + b] += h * x[oJ + nvi * b + k]
     d2 = cf[ci[Ix.C_DAMP2] + i]
-    for a in range(6):  # (the factorisation reads only the lower triangle)
+    for a in range(m):  # (the factorisation reads only the lower triangle)
         for b in range(a + 1):
             A[a, b] = 0.0
         for k in range(nvi):
@@ -466,8 +535,9 @@ def _task_rhs(
     """The right-hand side y = xdd - dJ/dt q_dot (+ J H^-1 C, or - J H^-1 tau_0) and tau_0 (scratch ``W_T0``)."""
     oC, oDJ, oQ, oV = _arm(ci, i, ArmIx.X_C), _arm(ci, i, ArmIx.X_DJ), _arm(ci, i, ArmIx.X_Q), _arm(ci, i, ArmIx.X_V)
     nqi, nvi, fl, op = _arm(ci, i, ArmIx.NQ), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.POST)
+    m = _arm(ci, i, ArmIx.M)
     oHJ, oT0, oXa = ci[Ix.W_HJ], ci[Ix.W_T0], WF.XDD
-    for a in range(6):
+    for a in range(m):
         y[a] = w[oXa + a] - x[oDJ + a]
     for k in range(nvi):
         w[oT0 + k] = 0.0
@@ -476,12 +546,12 @@ def _task_rhs(
             for k in range(nvi):
                 t0k = cf[op + nqi + k] * (cf[op + k] - x[oQ + k]) - cf[op + nqi + nvi + k] * x[oV + k]
                 w[oT0 + k] = t0k
-                for a in range(6):
+                for a in range(m):
                     y[a] -= t0k * w[oHJ + 6 * k + a]
     else:
         for k in range(nvi):
             ck = x[oC + k]
-            for a in range(6):
+            for a in range(m):
                 y[a] += ck * w[oHJ + 6 * k + a]
 
 
@@ -497,23 +567,38 @@ def _arm_torque(  # pragma: no cover - compiled
     y: np.ndarray,
     z: np.ndarray,
 ) -> int:
-    """Step 5 for arm i, :func:`controllers.base.task_torque`'s operational-space law, into the output.
+    """Step 5 for arm i, :func:`controllers.base.task_torque`'s operational-space law on its m task rows.
 
-    Returns 0, 1 when the task Cholesky failed, -1 when the torque is not finite.
+    ``A`` is a (6, 6) work matrix (an (m, m) one is allocated for an arm with m < 6), ``y`` and ``z`` (6,). Writes
+    the torques and Q_f on the task rows (from the grasp wrench's 6-D rows) into the output. Returns 0, 1 when the
+    task Cholesky failed, -1 when the torque is not finite.
     """
-    oJ, oC = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_C)
+    oJ, oC, m = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_C), _arm(ci, i, ArmIx.M)
     nvi, fl, ot = _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.TAU)
+    if A.shape[0] != m:
+        A = np.empty((m, m))
     _task_matrix(i, x, cf, ci, w, A)
     _task_rhs(i, x, cf, ci, w, y)
     if not cholesky_inplace(A):
         return 1
     cholesky_solve(A, y, z)
-    oQ, oT0 = ci[Ix.O_Q] + 6 * i, ci[Ix.W_T0]
-    for a in range(6):
-        z[a] += out[oQ + a]
+    oQ, oQf, orow, oT0 = ci[Ix.O_Q] + 6 * i, _arm(ci, i, ArmIx.QF), _arm(ci, i, ArmIx.ROWS), ci[Ix.W_T0]
+    c0 = c1 = c2 = 0.0
+    if fl & COMPLIANT:  # the grasp point's wrench at the EE origin: n + d x f (d = R p_i - r_i)
+        oD = ci[Ix.W_D_EE] + 3 * i
+        d0, d1, d2 = w[oD], w[oD + 1], w[oD + 2]
+        f0, f1, f2 = out[oQ], out[oQ + 1], out[oQ + 2]
+        c0, c1, c2 = d1 * f2 - d2 * f1, d2 * f0 - d0 * f2, d0 * f1 - d1 * f0
+    for a in range(m):
+        ra = ci[orow + a]
+        q = out[oQ + ra]
+        if ra >= 3:
+            q += c0 if ra == 3 else (c1 if ra == 4 else c2)
+        out[oQf + a] = q
+        z[a] += q
     for k in range(nvi):
         out[ot + k] = (x[oC + k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
-    for a in range(6):
+    for a in range(m):
         za = z[a]
         for k in range(nvi):
             out[ot + k] += x[oJ + nvi * a + k] * za
@@ -533,12 +618,20 @@ def _diagnostics(
     oC, oN, oQ, oFe, oWq, oWmb = ci[Ix.C_COMP], ci[Ix.C_INTERNAL], ci[Ix.O_Q], ci[Ix.O_FE], ci[Ix.W_WQ], ci[Ix.W_WMB]
     for r in range(2 * n):  # the required and the measured wrenches in object axes
         i, blk = r // 2, 3 * (r % 2)
-        oW = _arm(ci, i, ArmIx.X_W) + blk
+        oW = _arm(ci, i, ArmIx.X_W)
+        v0, v1, v2 = x[oW + blk], x[oW + blk + 1], x[oW + blk + 2]
+        if blk == 3 and _arm(ci, i, ArmIx.FLAGS) & COMPLIANT:  # at the grasp point: n - d x f
+            oD = ci[Ix.W_D_EE] + 3 * i
+            d0, d1, d2 = w[oD], w[oD + 1], w[oD + 2]
+            f0, f1, f2 = x[oW], x[oW + 1], x[oW + 2]
+            v0 -= d1 * f2 - d2 * f1
+            v1 -= d2 * f0 - d0 * f2
+            v2 -= d0 * f1 - d1 * f0
         for a in range(3):
             w[oWq + 3 * r + a] = (
                 H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1] + H_obj[2, a] * out[oQ + 3 * r + 2]
             )
-            w[oWmb + 3 * r + a] = H_obj[0, a] * x[oW] + H_obj[1, a] * x[oW + 1] + H_obj[2, a] * x[oW + 2]
+            w[oWmb + 3 * r + a] = H_obj[0, a] * v0 + H_obj[1, a] * v1 + H_obj[2, a] * v2
     for a in range(kc):  # F_e,req components
         s = 0.0
         for b in range(nb):
@@ -554,6 +647,20 @@ def _diagnostics(
     for a in range(nb):
         ss += w[oWq + a] * w[oWq + a]
     out[oFe + kc] = math.sqrt(ss)
+
+
+@kernel
+def _compliant_levers(
+    H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Per compliant grasp, its grasp point relative to its EE origin d_i = R p_i - r_i (scratch ``W_D_EE``)."""
+    oP, oR, oD = ci[Ix.C_POINTS], ci[Ix.W_R_EE], ci[Ix.W_D_EE]
+    for i in range(ci[Ix.N]):
+        if _arm(ci, i, ArmIx.FLAGS) & COMPLIANT:
+            for a in range(3):
+                w[oD + 3 * i + a] = (
+                    H_obj[a, 0] * cf[oP + 3 * i] + H_obj[a, 1] * cf[oP + 3 * i + 1] + H_obj[a, 2] * cf[oP + 3 * i + 2]
+                ) - w[oR + 3 * i + a]
 
 
 @kernel
@@ -575,6 +682,7 @@ def _ee_phase(  # pragma: no cover - compiled
     y = np.empty(6)
     z = np.empty(6)
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
+    _compliant_levers(H_obj, cf, ci, w)
     status = 0
     for i in range(ci[Ix.N]):
         _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)

@@ -2,8 +2,10 @@
 
 :class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
 
-1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: every
-   arm on a ``full`` task, angular object coordinates on a ``full`` object task, rigid or pivot grasps, a grasp
+1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: angular
+   object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task selections
+   (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the rows go into
+   the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
    map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
    and posture tasks on vector-space arms;
@@ -28,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.base import ArmSlot
-from controllers.mic_kernel import ARM_BASE, CF, POSTURE, REDUNDANT, WF, ArmIx, Ix
+from controllers.mic_kernel import ANGULAR, ARM_BASE, CF, COMPLIANT, POSTURE, REDUNDANT, WF, ArmIx, Ix
 from mic_pin.core.estimation import ContactForceEstimator
 from mic_pin.core.grasp_matrix import ObjectFrameMaps
 from mic_pin.core.payload import ObjectModel, ObjectSnapshot
@@ -43,9 +45,14 @@ class ArmConstants(NamedTuple):
         nq: Configuration size.
         nv: Velocity size.
         damping2: Task damping squared, lambda^2 in J H^-1 J^T + lambda^2 I.
-        redundant: Whether the arm has a null space (nv > 6 on a ``full`` task).
+        redundant: Whether the arm has a null space (nv > m, m its number of task rows).
         posture: The null-space posture task as (q0 (nq,) [rad], kp (nv,) [N m/rad], kd (nv,) [N m s/rad]), or
             None (no posture task, or no null space).
+        rows: Its task rows, indices into the 6-D (linear, angular) twist (:data:`mic_pin.core.arm.TASK_ROWS`).
+        gains: (M_des^-1, M_des^-1 k_d, M_des^-1 k_p) restricted to its rows, each (m, m) (``ArmSlot.Minv``, ``Kd``,
+            ``Kp``); None: the law's own (a ``full`` arm under a ``full`` object task).
+        compliant: Whether its grasp is compliant (MIC then moves the grasp-point wrench G# gives to the EE origin,
+            and the measured wrench to the grasp point for the internal force, as the Python path).
     """
 
     nq: int
@@ -53,19 +60,24 @@ class ArmConstants(NamedTuple):
     damping2: float
     redundant: bool
     posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    rows: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    compliant: bool = False
 
 
 class MICConstants(NamedTuple):
-    """MIC's law constants on a layout the compiled tick covers (all arms on full tasks, angular coordinates).
+    """MIC's law constants on a layout the compiled tick covers (angular coordinates, any task rows).
 
     Attributes:
-        Minv: M_des^-1, (6, 6).
-        Kd: M_des^-1 k_d, (6, 6).
-        Kp: M_des^-1 k_p, (6, 6).
+        Minv: M_des^-1 on the object task rows, (mo, mo).
+        Kd: M_des^-1 k_d, (mo, mo).
+        Kp: M_des^-1 k_p, (mo, mo).
         offset_translations: (n, 3) the EE offsets in the object frame (grasp constraint (25)) [m].
         offset_rotations: (n, 3, 3) their rotations.
         rigid_image: Whether the EE contact term is the rigid-body image (``ee_contact_term="rigid_image"``).
         arms: Per arm, its :class:`ArmConstants`.
+        object_rows: The object task rows, indices into the 6-D (linear, angular) rows
+            (:data:`mic_pin.core.payload.TASK_ROWS`: all six, or (0, 1, 5) planar).
     """
 
     Minv: np.ndarray
@@ -75,6 +87,7 @@ class MICConstants(NamedTuple):
     offset_rotations: np.ndarray
     rigid_image: bool
     arms: tuple[ArmConstants, ...]
+    object_rows: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
 
 
 def kernel_support(
@@ -88,10 +101,8 @@ def kernel_support(
         object_frame: Its grasp map's object-frame maps (:attr:`mic_pin.core.grasp_matrix.GraspMap.object_frame`).
         estimator: Its contact-force estimator.
     """
-    if not (all(s.full for s in slots) and object_model.coordinates == "angular" and object_model.task == "full"):
-        return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
-    if any(s.grasp.kind == "compliant" for s in slots):
-        return "compliant grasps"
+    if object_model.coordinates != "angular":
+        return "Euler object coordinates (the compiled tick works in angular coordinates)"
     if object_frame.pinv is None:
         return "task weights W other than the identity (or a rank-deficient grasp)"
     reason = estimator.kernel_support()
@@ -169,24 +180,32 @@ def _check_fixed(buf: Buffer, fixed: type[enum.IntEnum], first_free: str) -> Non
             raise ValueError(f"{buf.name} slot {member.name} starts at {start}, the kernel reads {member.value}")
 
 
-def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray) -> Buffer:
+def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray, mo: int) -> Buffer:
     """The per-tick input ``x``: the wrenches, then each arm's kinematics (its ``ArmIx.X_*`` columns written)."""
     x_p = _Packer("x")
     for i in range(len(arms)):
         arm_rows[i, ArmIx.X_W] = x_p.take(f"W{i}", 6)
     for i, a in enumerate(arms):
+        m = len(a.rows)
         for col, slot, length in (
             (ArmIx.X_HE, "HE", 16),
-            (ArmIx.X_J, "J", 6 * a.nv),
+            (ArmIx.X_J, "J", m * a.nv),
             (ArmIx.X_C, "C", a.nv),
             (ArmIx.X_HI, "HI", a.nv * a.nv),
-            (ArmIx.X_DJ, "DJ", 6),
+            (ArmIx.X_DJ, "DJ", m),
             (ArmIx.X_Q, "Q", a.nq),
             (ArmIx.X_V, "V", a.nv),
         ):
             arm_rows[i, col] = x_p.take(f"{slot}{i}", length)
-    x_p.take("FILTER", 8)  # the estimator's low-pass step: on (1.0 or 0.0), its gain, the previous estimate (6)
+    x_p.take("FILTER", 2 + mo)  # the estimator's low-pass step: on (1.0 or 0.0), its gain, the previous estimate
     return x_p.buffer()
+
+
+def _on_rows(A: np.ndarray, rows: Sequence[int]) -> np.ndarray:
+    """The (6, 6) matrix that is ``A`` on ``rows`` (and columns) and zero elsewhere."""
+    out = np.zeros((6, 6))
+    out[np.ix_(rows, rows)] = A
+    return out
 
 
 @dataclass(frozen=True)
@@ -200,9 +219,10 @@ class KernelLayout:
         constants: The layout of ``cf``.
         inputs: The layout of the per-tick input ``x``: the measured wrist wrenches ``W{i}`` (6,), then per arm its
             :class:`~mic_pin.core.arm.ArmKinematics` fields ``HE{i}`` (the EE placement, 16), ``J{i}`` (6 nv),
-            ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (6), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major (one
-            array whatever the number of arms: the kernel is compiled once for every n), and last ``FILTER`` (8):
-            the contact-force estimate's low-pass step (1.0 when on, else 0.0; the gain; the previous estimate (6)).
+            ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (m), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major, J
+            and dJ/dt q_dot on the arm's m task rows (one array whatever the number of arms and their rows: the
+            kernel is compiled once for every layout), and last ``FILTER`` (2 + mo): the contact-force estimate's
+            low-pass step (1.0 when on, else 0.0; the gain; the previous estimate on the mo object task rows).
         output: The layout of the tick's output ``out``.
         scratch: The layout of its scratch ``w``.
         n: Number of arms.
@@ -211,11 +231,11 @@ class KernelLayout:
         diag_slices: (name, slice) of the always-recorded diagnostics in the output.
         extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
         xdd_cmd_slice: The commanded object acceleration in the output.
-        q_slice: Q_f (n, 6), the wrenches at the grasp points, in the output (written by the caller in a
-            two-phase tick).
+        q_slice: ``W_req{i}`` (n, 6), the world-aligned wrenches at the grasp points, in the output (written by the
+            caller in a two-phase tick); the diagnostics ``Q_f{i}`` are their arm task rows.
         fe_slice: F_e,req (stacked grasp components) in the output.
-        wrench_slice: The required object wrench (6,) at the CoM in the scratch returned by
-            :func:`controllers.mic_kernel.mic_object_tick`.
+        wrench_slice: The required object wrench at the CoM on the object task rows (mo,), in the scratch
+            returned by :func:`controllers.mic_kernel.mic_object_tick`: a slice (``full``) or an index array.
         zeros: Zeros of the output's size: ``out.dot(zeros)`` is NaN exactly when an entry of ``out`` is not finite
             (the cheapest finiteness test of the whole output).
     """
@@ -234,7 +254,7 @@ class KernelLayout:
     xdd_cmd_slice: slice
     q_slice: slice
     fe_slice: slice
-    wrench_slice: slice
+    wrench_slice: slice | np.ndarray
     zeros: np.ndarray
 
     @classmethod
@@ -257,15 +277,21 @@ class KernelLayout:
             raise ValueError("the compiled tick needs the grasp map's object-frame pseudo-inverse")
         n = len(law.arms)
         nb = 6 * n
+        orows = [int(r) for r in law.object_rows]
+        mo = len(orows)
+        m3 = np.zeros((6, 18))  # [M^-1 k_d | M^-1 k_p | M^-1] (mo, 3 mo) packed at the start of its (6, 18) slot
+        m3.reshape(-1)[: 3 * mo * mo] = np.hstack([law.Kd, law.Kp, law.Minv]).reshape(-1)
+        Kd6, Kp6 = _on_rows(law.Kd, orows), _on_rows(law.Kp, orows)
         values: dict[str, np.ndarray] = {
             "I_BODY": obj.inertia,
             "F_O": obj.known_wrench,
-            "K3": np.hstack([law.Kd, law.Kp, law.Minv]),  # [M^-1 k_d | M^-1 k_p | M^-1] (6, 18)
-            "K2": np.vstack([law.Kd.T, law.Kp.T]),  # [M^-1 k_d; M^-1 k_p]^T (12, 6)
-            "MINV": law.Minv,
+            "K3": m3,
+            "K2": np.vstack([Kd6.T, Kp6.T]),  # [M^-1 k_d; M^-1 k_p]^T on the 6-D rows (12, 6)
+            "MINV": _on_rows(law.Minv, orows),  # M^-1 on the 6-D rows, zero off the object task rows
             "DAMP2": np.array([a.damping2 for a in law.arms]),
             "OFF_T": law.offset_translations,
             "OFF_R": law.offset_rotations,
+            "POINTS": grasp.points,
             "PINV": grasp.pinv,
             "COMP": grasp.components,
             "INTERNAL": grasp.internal_masked,
@@ -275,34 +301,53 @@ class KernelLayout:
             cf_p.take(slot, np.size(value))
         arm_rows = np.zeros((n, len(ArmIx)), dtype=np.int64)
         for i, a in enumerate(law.arms):
+            m = len(a.rows)
+            angular = any(r >= 3 for r in a.rows)
             flags = (REDUNDANT if a.redundant else 0) | (POSTURE if a.posture is not None else 0)
+            flags |= (ANGULAR if angular else 0) | (COMPLIANT if a.compliant else 0)
             q0, kp, kd = a.posture if a.posture is not None else (np.zeros(a.nq), np.zeros(a.nv), np.zeros(a.nv))
             values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
             arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
+            Mi, Kdi, Kpi = a.gains if a.gains is not None else (law.Minv, law.Kd, law.Kp)
+            values[f"GAIN{i}"] = np.concatenate([np.vstack([Kdi.T, Kpi.T]).reshape(-1), np.reshape(Mi, -1)])
+            arm_rows[i, ArmIx.GAIN] = cf_p.take(f"GAIN{i}", 3 * m * m)
             arm_rows[i, ArmIx.FLAGS], arm_rows[i, ArmIx.NQ], arm_rows[i, ArmIx.NV] = flags, a.nq, a.nv
-        inputs = _input_layout(law.arms, arm_rows)
+            arm_rows[i, ArmIx.M] = m
+        inputs = _input_layout(law.arms, arm_rows, mo)
         out_p = _Packer("out")
         for i, a in enumerate(law.arms):
             arm_rows[i, ArmIx.TAU] = out_p.take(f"tau{i}", a.nv)
         for slot in ("e", "e_dot", "xdd_cmd", "F_c_hat"):
-            out_p.take(slot, 6)
-        for i in range(n):  # X_i = [twist error (6), pose error (6)]
-            arm_rows[i, ArmIx.X] = out_p.take(f"ee_error_dot{i}", 6)
-            out_p.take(f"ee_error{i}", 6)
+            out_p.take(slot, mo)
+        for i, a in enumerate(law.arms):  # X_i = [twist error (m), pose error (m)] on the arm's task rows
+            arm_rows[i, ArmIx.X] = out_p.take(f"ee_error_dot{i}", len(a.rows))
+            out_p.take(f"ee_error{i}", len(a.rows))
         for i in range(n):
-            out_p.take(f"Q_f{i}", 6)
+            out_p.take(f"W_req{i}", 6)
+        for i, a in enumerate(law.arms):
+            arm_rows[i, ArmIx.QF] = out_p.take(f"Q_f{i}", len(a.rows))
         out_p.take("F_e_req", k)
         out_p.take("internal_force", 1)
         nvmax = max(a.nv for a in law.arms)
         w_p = _Packer("w")
         for slot, length in _SCRATCH_FIXED:
             w_p.take(slot, length)
-        for slot, length in (("R_EE", 3 * n), ("WQ", nb), ("WMB", nb), ("HJ", 6 * nvmax), ("T0", nvmax)):
+        for slot, length in (
+            ("R_EE", 3 * n),
+            ("WQ", nb),
+            ("WMB", nb),
+            ("HJ", 6 * nvmax),
+            ("T0", nvmax),
+            ("FC6", 6),
+            ("E6", 12),
+            ("D_EE", 3 * n),
+        ):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
         _check_fixed(constants, CF, "DAMP2")
         _check_fixed(scratch, WF, "R_EE")
-        ci = np.zeros(ARM_BASE + len(ArmIx) * n, dtype=np.int64)
+        # the integer table: the named entries, the arms' rows, then the task rows (object, then each arm's)
+        ci = np.zeros(ARM_BASE + len(ArmIx) * n + mo + sum(len(a.rows) for a in law.arms), dtype=np.int64)
         ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
         named = {"C_": constants, "W_": scratch}
@@ -313,13 +358,23 @@ class KernelLayout:
                 ci[ix] = buf[ix.name[2:]].start
         for ix, slot in ((Ix.O_E, "e"), (Ix.O_ED, "e_dot"), (Ix.O_X, "xdd_cmd"), (Ix.O_F, "F_c_hat")):
             ci[ix] = output[slot].start
-        ci[Ix.O_Q], ci[Ix.O_FE] = output["Q_f0"].start, output["F_e_req"].start
-        ci[ARM_BASE:] = arm_rows.reshape(-1)
+        ci[Ix.O_Q], ci[Ix.O_FE] = output["W_req0"].start, output["F_e_req"].start
+        top = ARM_BASE + len(ArmIx) * n
+        ci[Ix.MO], ci[Ix.ROWS_O] = mo, top
+        ci[top : top + mo] = orows
+        top += mo
+        for i, a in enumerate(law.arms):
+            arm_rows[i, ArmIx.ROWS] = top
+            ci[top : top + len(a.rows)] = a.rows
+            top += len(a.rows)
+        ci[ARM_BASE : ARM_BASE + len(ArmIx) * n] = arm_rows.reshape(-1)
         cf = np.concatenate([np.asarray(values[s], dtype=float).reshape(-1) for s in constants.slots])
         diag = ["e", "e_dot", "xdd_cmd", "F_c_hat"]
         for i in range(n):
             diag += [f"ee_error{i}", f"ee_error_dot{i}"]
         extra = [f"Q_f{i}" for i in range(n)] + ["F_e_req", "internal_force"]
+        wr = scratch["WRENCH"]
+        wrench: slice | np.ndarray = wr if mo == 6 else wr.start + np.array(orows, dtype=np.intp)
         return cls(
             cf=cf,
             ci=ci,
@@ -333,8 +388,8 @@ class KernelLayout:
             diag_slices=[(name, output[name]) for name in diag],
             extra_slices=[(name, output[name]) for name in extra],
             xdd_cmd_slice=output["xdd_cmd"],
-            q_slice=slice(output["Q_f0"].start, output[f"Q_f{n - 1}"].stop),
+            q_slice=slice(output["W_req0"].start, output[f"W_req{n - 1}"].stop),
             fe_slice=output["F_e_req"],
-            wrench_slice=scratch["WRENCH"],
+            wrench_slice=wrench,
             zeros=np.zeros(output.size),
         )

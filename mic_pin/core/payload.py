@@ -422,32 +422,33 @@ class ObjectModel:
         F_omega: np.ndarray,
         inertia_world: np.ndarray,
     ) -> None:
-        """Adopt a state whose dynamics were evaluated elsewhere (angular coordinates, full task only).
+        """Adopt a state whose dynamics were evaluated elsewhere (angular coordinates only).
 
         :meth:`update` evaluates M and F_omega itself; a compiled controller tick (:mod:`controllers.mic_kernel`)
         evaluates them in its own buffers instead and hands them here: :attr:`M`, :attr:`F_omega` and
         :attr:`inertia_world` then *are* those arrays (refreshed in place by their owner), :attr:`position`,
-        :attr:`rotation`, :attr:`twist` and :attr:`xdot` the given ones (no copies).
+        :attr:`rotation` and :attr:`twist` the given ones (no copies), :attr:`xdot` the twist on the task rows (the
+        twist itself on a ``full`` task).
 
         Args:
             position: CoM in the world [m], (3,).
             rotation: CoM frame orientation in the world, (3, 3).
             twist: (v_G, omega) [m/s, rad/s], world-aligned at the CoM, float (6,).
-            M: Mass matrix (13a), (6, 6).
-            F_omega: Velocity terms (13b), (6,).
+            M: Mass matrix (13a) on the task rows, (dim, dim).
+            F_omega: Velocity terms (13b) on the task rows, (dim,).
             inertia_world: I_W = R I_G R^T [kg m^2], (3, 3).
 
         Raises:
-            InvalidInputError: Euler coordinates or a planar task (M and F_omega are then not these 6-D ones).
+            InvalidInputError: Euler coordinates (M and F_omega are then not these).
         """
-        if not self._fast:
+        if self._euler:
             raise InvalidInputError(
-                "set_state needs angular coordinates and a 'full' task", name="coordinates", value=self.coordinates
+                "set_state needs angular coordinates", name="coordinates", value=self.coordinates
             )
         self.position = position
         self.rotation = rotation
         self.twist = twist
-        self.xdot = twist
+        self.xdot = twist if self._fast else twist[self.rows]
         self.inertia_world = inertia_world
         self.M = M
         self.F_omega = F_omega
