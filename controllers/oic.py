@@ -114,11 +114,13 @@ class OIC(ObjectLevelController):
             self.backend_reason = f"numba unavailable ({e})"
             return
         frame = self.grasp_map.object_frame
-        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
-        if reason is None and not (self.object_model.task == "full" and all(s.full for s in self.slots)):
+        reason: str | None = None
+        if not (self.object_model.task == "full" and all(s.full for s in self.slots)):
             reason = "not every arm on a 'full' task with a 'full' object task (OIC's compiled tick is 6-D only)"
-        if reason is None and any(s.grasp.kind == "compliant" for s in self.slots):
+        elif any(s.grasp.kind == "compliant" for s in self.slots):
             reason = "compliant grasps"
+        else:
+            reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
         if reason is None and (type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given):
             reason = "an internal-force solver other than the minimum-norm one, or an F_int input"
         self.backend_reason = reason

@@ -19,7 +19,7 @@ import pytest
 
 from controllers import MIC, ImpedanceGains, PostureTask
 from controllers.base import MinimumNormSolver
-from mic_pin.core.arm import Arm
+from mic_pin.core.arm import TASK_ROWS, Arm, TaskSelection
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceOracle, VelocityDifferenceEstimator
 from mic_pin.core.grasp import Grasp, GraspKind
@@ -36,6 +36,7 @@ GAINS = ImpedanceGains(
     k_d=np.diag([200.0, 200, 200, 20, 20, 20]),
     k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
 )
+GAINS_PLANAR = GAINS.restrict(np.array([0, 1, 5]))
 PAYLOAD = Payload.box(1.5, [0.3, 0.2, 0.1])  # unequal sides: a non-zero gyroscopic F_omega
 
 
@@ -58,7 +59,12 @@ def _robots(kinds: tuple[str, ...]) -> tuple[Robot, ...]:
 
 
 class Scenario:
-    """n arms holding a box at random states; a measurement sequence (fresh copies on every call of ``meas``)."""
+    """n arms holding a box at random states; a measurement sequence (fresh copies on every call of ``meas``).
+
+    ``tasks``: each arm's task selection (default ``full``); ``planar``: a ``planar`` object task (the object then
+    turns about z only and moves in its xy plane). A ``compliant`` grasp kind gets a stiffness of 1e4 on all six
+    rows (on the three translations only when the arm's task has no angular row).
+    """
 
     def __init__(
         self,
@@ -67,8 +73,12 @@ class Scenario:
         ticks: int = 1,
         grasp_kinds: Sequence[GraspKind] | None = None,
         q_at: Sequence[np.ndarray | None] | None = None,
+        tasks: Sequence[TaskSelection] | None = None,
+        planar: bool = False,
     ) -> None:
         rng = np.random.default_rng(seed)
+        self.tasks: list[TaskSelection] = list(tasks) if tasks is not None else ["full"] * len(kinds)
+        self.planar = planar
         self.robots = _robots(tuple(kinds))
         n = len(self.robots)
         q_init = [r.q0 + 0.2 * rng.normal(size=r.nq) for r in self.robots]
@@ -78,28 +88,41 @@ class Scenario:
         for a, q in zip(arms, q_init):
             a.update(q, np.zeros(a.nv))
         centre = np.mean([a.position for a in arms], axis=0)
-        self.obj0 = pin.SE3(pin.exp3(0.3 * rng.normal(size=3)), centre)
+        out_of_plane = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0]) if planar else np.ones(6)
+        rot0 = pin.utils.rotate("z", 0.3 * rng.normal()) if planar else pin.exp3(0.3 * rng.normal(size=3))
+        self.obj0 = pin.SE3(rot0, centre)
         kinds_g: list[GraspKind] = list(grasp_kinds) if grasp_kinds is not None else ["rigid"] * n
-        self.grasps = [Grasp(i, self.obj0.actInv(a.pose), kinds_g[i]) for i, a in enumerate(arms)]
-        goal = pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), centre + np.array([0.1, -0.05, 0.05]))
+        self.grasps = []
+        for i, a in enumerate(arms):
+            stiff = None
+            if kinds_g[i] == "compliant":
+                turns = any(r >= 3 for r in TASK_ROWS[self.tasks[i]])
+                stiff = np.full(6, 1e4) if turns else np.r_[np.full(3, 1e4), np.zeros(3)]
+            extra = {} if stiff is None else {"stiffness": stiff}
+            self.grasps.append(Grasp(i, self.obj0.actInv(a.pose), kinds_g[i], **extra))
+        goal_rot = pin.utils.rotate("z", 0.3) if planar else pin.exp3(np.array([0.1, -0.2, 0.3]))
+        goal = pin.SE3(goal_rot, centre + np.array([0.1, -0.05, 0.05]) * out_of_plane[:3])
         self.trajectory = ExponentialApproach(self.obj0, goal, 0.5)
         # states drift over the ticks (velocities integrated, plus noise) so every estimator's history changes
         vs = [0.3 * rng.normal(size=r.nv) for r in self.robots]
-        tw = 0.1 * rng.normal(size=6)
+        tw = 0.1 * rng.normal(size=6) * out_of_plane
         self.steps: list[tuple[float, list[np.ndarray], list[np.ndarray], pin.SE3, np.ndarray, list[np.ndarray]]] = []
         for k in range(ticks):
             qk = [q + k * DT * v + (1e-4 * rng.normal(size=q.size) if k else 0.0) for q, v in zip(q_init, vs)]
             vk = [v + 0.05 * rng.normal(size=v.size) for v in vs]
-            pose = self.obj0 * pin.exp6(pin.Motion(k * DT * tw + 1e-5 * k * rng.normal(size=6)))
-            twk = tw + 0.02 * rng.normal(size=6)
+            pose = self.obj0 * pin.exp6(pin.Motion((k * DT * tw + 1e-5 * k * rng.normal(size=6)) * out_of_plane))
+            twk = tw + 0.02 * rng.normal(size=6) * out_of_plane
             wr = [5.0 * rng.normal(size=6) for _ in range(n)]
             self.steps.append((0.2 + k * DT, qk, vk, pose, twk, wr))
 
-    def controller(self, jit: bool, damping: float = 1e-6, **kw: Any) -> MIC:
-        arms = [Arm(r, task="full", damping=damping) for r in self.robots]
+    def controller(self, jit: bool, damping: float = 1e-6, gains: ImpedanceGains | None = None, **kw: Any) -> MIC:
+        arms = [Arm(r, task=t, damping=damping) for r, t in zip(self.robots, self.tasks)]
         kw.setdefault("posture", [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots])
         kw.setdefault("estimator", "velocity_difference")  # unfiltered (A.3): the library default is low-passed
-        return MIC(arms, PAYLOAD, self.grasps, self.trajectory, GAINS, jit=jit, **kw)
+        if self.planar:
+            kw.setdefault("task", "planar")
+        g = gains if gains is not None else (GAINS_PLANAR if self.planar else GAINS)
+        return MIC(arms, PAYLOAD, self.grasps, self.trajectory, g, jit=jit, **kw)
 
     def meas(self, k: int = 0) -> Measurement:
         t, q, v, pose, tw, wr = self.steps[k]
@@ -337,15 +360,16 @@ def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
 
 
-def test_backend_python_for_compliant_grasps() -> None:
+def test_backend_numba_for_compliant_grasps() -> None:
     sc = Scenario(["panda", "panda"], seed=73)
     sc.grasps[1] = Grasp(1, sc.grasps[1].placement, "compliant", stiffness=np.full(6, 1e4))
     ctl = sc.controller(True)
-    assert ctl.backend == "python" and ctl.backend_reason == "compliant grasps"
+    assert ctl.backend == "numba" and ctl.backend_reason is None
+    _assert_same(ctl.compute(sc.meas()), sc.controller(False).compute(sc.meas()))
 
 
-def test_backend_python_for_a_planar_task() -> None:
-    """The paper's Example 2: planar arms on 'planar_position' tasks, pivots, planar object task."""
+def test_backend_numba_for_a_planar_task() -> None:
+    """The paper's Example 2's layout: planar arms on 'planar_position' tasks, pivots, planar object task."""
     robots = [
         load_robot("planar_arm_1", with_geometry=False),
         load_robot("planar_arm_2", base=pin.SE3(np.eye(3), np.array([1.2, 0.0, 0.0])), with_geometry=False),
@@ -368,7 +392,10 @@ def test_backend_python_for_a_planar_task() -> None:
         gravity=np.zeros(3),
         estimator="desired",
     )
-    assert ctl.backend == "python" and ctl.backend_reason is not None and "full" in ctl.backend_reason
+    assert ctl.backend == "numba" and ctl.backend_reason is None
+    lay = ctl.kernel_layout
+    assert lay.output["e"].stop - lay.output["e"].start == 3  # the object's task rows (x, y, theta_z)
+    assert lay.output["ee_error0"].stop - lay.output["ee_error0"].start == 2  # the arms' (vx, vy)
 
 
 def test_backend_python_when_jit_false() -> None:
@@ -626,24 +653,30 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
 
 # ---------------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("kinds", "grasp_kinds", "posture"),
+    ("kinds", "grasp_kinds", "posture", "tasks", "planar"),
     [
-        (["panda"], None, True),
-        (["panda", "panda"], None, True),
-        (["ur5", "panda"], None, False),
-        (["panda", "panda", "panda"], ["pivot", "rigid", "pivot"], True),
+        (["panda"], None, True, None, False),
+        (["panda", "panda"], None, True, None, False),
+        (["ur5", "panda"], None, False, None, False),
+        (["panda", "panda", "panda"], ["pivot", "rigid", "pivot"], True, None, False),
+        (["panda", "panda", "panda"], ["pivot", "rigid", "compliant"], True, ["position", "full", "position"], False),
+        (["panda", "panda"], ["rigid", "pivot"], True, ["planar", "planar_position"], True),
     ],
-    ids=["one_panda", "two_pandas", "ur5_panda", "three_with_pivots"],
+    ids=["one_panda", "two_pandas", "ur5_panda", "three_with_pivots", "position_arms", "planar"],
 )
 def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
-    kinds: list[str], grasp_kinds: list[GraspKind] | None, posture: bool
+    kinds: list[str],
+    grasp_kinds: list[GraspKind] | None,
+    posture: bool,
+    tasks: list[TaskSelection] | None,
+    planar: bool,
 ) -> None:
     """Every buffer of the compiled tick is its named slots end to end (no gap, no overlap), and the integer table
     points at exactly those slots."""
     from controllers.mic_kernel import ARM_BASE, CF, WF, ArmIx, Ix
     from controllers.mic_layout import KernelLayout
 
-    sc = Scenario(kinds, seed=3, grasp_kinds=grasp_kinds)
+    sc = Scenario(kinds, seed=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
     extra: dict[str, Any] = {} if posture else {"posture": None}
     ctl = sc.controller(True, **extra)
     lay = ctl.kernel_layout
@@ -657,7 +690,12 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     assert lay.cf.shape == (lay.constants.size,)
     ci = lay.ci
     n, k = ctl.n, ctl.grasp_map.k
-    assert ci.shape == (ARM_BASE + len(ArmIx) * n,)
+    rows = [len(s.rows6) for s in ctl.slots]
+    orows = list(ctl.object_model.rows)
+    mo = len(orows)
+    assert ci.shape == (ARM_BASE + len(ArmIx) * n + mo + sum(rows),)  # (the object's and the arms' task rows last)
+    assert ci[Ix.MO] == mo and list(ci[ci[Ix.ROWS_O] : ci[Ix.ROWS_O] + mo]) == orows
+    assert lay.inputs["FILTER"].stop - lay.inputs["FILTER"].start == 2 + mo
     assert (ci[Ix.N], ci[Ix.K], ci[Ix.SIZE_OUT], ci[Ix.SIZE_W]) == (n, k, lay.output.size, lay.scratch.size)
     named = {"C_": lay.constants, "W_": lay.scratch}
     for ix in Ix:
@@ -671,27 +709,33 @@ def test_kernel_layout_slots_are_disjoint_and_cover_the_buffers(
     assert [ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]] == [
         out[s].start for s in ("e", "e_dot", "xdd_cmd", "F_c_hat")
     ]
-    assert ci[Ix.O_Q] == out["Q_f0"].start and ci[Ix.O_FE] == out["F_e_req"].start
+    assert ci[Ix.O_Q] == out["W_req0"].start and ci[Ix.O_FE] == out["F_e_req"].start
     assert out["internal_force"] == slice(ci[Ix.O_FE] + k, ci[Ix.O_FE] + k + 1)
     for i, s in enumerate(ctl.slots):
         row = ci[ARM_BASE + len(ArmIx) * i : ARM_BASE + len(ArmIx) * (i + 1)]
         assert (row[ArmIx.NQ], row[ArmIx.NV]) == (s.arm.nq, s.arm.nv)
         assert row[ArmIx.TAU] == out[f"tau{i}"].start and out[f"tau{i}"].stop - out[f"tau{i}"].start == s.arm.nv
-        assert row[ArmIx.X] == out[f"ee_error_dot{i}"].start and out[f"ee_error{i}"].start == row[ArmIx.X] + 6
+        m = len(s.rows6)
+        assert row[ArmIx.M] == m and list(ci[row[ArmIx.ROWS] : row[ArmIx.ROWS] + m]) == list(s.rows6)
+        assert row[ArmIx.X] == out[f"ee_error_dot{i}"].start and out[f"ee_error{i}"].start == row[ArmIx.X] + m
+        assert row[ArmIx.QF] == out[f"Q_f{i}"].start and out[f"Q_f{i}"].stop - row[ArmIx.QF] == m
+        gain = lay.constants[f"GAIN{i}"]
+        assert row[ArmIx.GAIN] == gain.start and gain.stop - gain.start == 3 * m * m
         post = lay.constants[f"POSTURE{i}"]
         assert row[ArmIx.POST] == post.start and post.stop - post.start == s.arm.nq + 2 * s.arm.nv
         assert bool(row[ArmIx.FLAGS] & 1) is s.redundant
         assert bool(row[ArmIx.FLAGS] & 2) is (s.redundant and posture)
-        assert out[f"Q_f{i}"] == slice(ci[Ix.O_Q] + 6 * i, ci[Ix.O_Q] + 6 * i + 6)
+        assert out[f"W_req{i}"] == slice(ci[Ix.O_Q] + 6 * i, ci[Ix.O_Q] + 6 * i + 6)
         x = lay.inputs  # the per-tick input: each field where the arm's row says, of the field's size
-        sizes = {"W": 6, "HE": 16, "J": 6 * s.arm.nv, "C": s.arm.nv, "HI": s.arm.nv**2, "DJ": 6, "Q": s.arm.nq}
+        sizes = {"W": 6, "HE": 16, "J": m * s.arm.nv, "C": s.arm.nv, "HI": s.arm.nv**2, "DJ": m, "Q": s.arm.nq}
         sizes["V"] = s.arm.nv
         cols = (ArmIx.X_W, ArmIx.X_HE, ArmIx.X_J, ArmIx.X_C, ArmIx.X_HI, ArmIx.X_DJ, ArmIx.X_Q, ArmIx.X_V)
         for col, (slot, size) in zip(cols, sizes.items()):
             assert row[col] == x[f"{slot}{i}"].start and x[f"{slot}{i}"].stop - row[col] == size, (slot, i)
     # the named slices MIC reads its results from are the layout's slots
     assert lay.tau_slices == [out[f"tau{i}"] for i in range(n)]
-    assert {name for name, _ in lay.diag_slices + lay.extra_slices} | {f"tau{i}" for i in range(n)} == set(out.slots)
+    named_out = {name for name, _ in lay.diag_slices + lay.extra_slices} | {f"tau{i}" for i in range(n)}
+    assert named_out | {f"W_req{i}" for i in range(n)} == set(out.slots)
 
 
 def test_kernel_layout_packs_the_snapshots() -> None:
