@@ -28,6 +28,11 @@ the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two cold proces
 and its Python path (``jit=False``), beside the same raw Pinocchio calls, in one interleaved run (tick medians,
 ratios tick/raw with their range over rounds, beside the target). ``--controllers-only`` skips the rest.
 
+``--example2`` times the paper's Example 2 controller (``mic_pin.apps.paper.example2``: two planar 2-link arms on
+``planar_position`` tasks, a pivot and an RCC compliant grasp, a ``planar`` object task, the velocity-difference
+estimate) at its initial state: the compiled tick, the Python path and the same raw Pinocchio calls, with the ratio
+tick/raw beside issue 17's target for it (<= 3x). ``--example2-only`` skips the rest.
+
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
 """
@@ -251,6 +256,8 @@ def main() -> None:
     ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
     ap.add_argument("--controllers", action="store_true", help="also time MIC, OIC and per-arm impedance (public API)")
     ap.add_argument("--controllers-only", action="store_true", help="only time MIC, OIC and per-arm impedance")
+    ap.add_argument("--example2", action="store_true", help="also time the paper's Example 2 controller (planar)")
+    ap.add_argument("--example2-only", action="store_true", help="only time the paper's Example 2 controller")
     ap.add_argument(
         "--friction",
         action="store_true",
@@ -262,6 +269,9 @@ def main() -> None:
         return
     if args.controllers_only:
         time_controllers(args.rounds, args.block)
+        return
+    if args.example2_only:
+        time_example2(args.rounds, args.block)
         return
     ns = list(range(1, args.max_arms + 1)) if args.max_arms else [int(k) for k in args.arms.split(",")]
     B = args.block
@@ -278,10 +288,66 @@ def main() -> None:
             print(f"wrote {args.plot}")
     if args.controllers:
         time_controllers(args.rounds, args.block)
+    if args.example2:
+        time_example2(args.rounds, args.block)
     if args.friction:
         time_friction(max(args.rounds // 5, 2))
     if args.compile:
         time_compile()
+
+
+#: issue 17's target for Example 2's planar arms: compiled tick / raw Pinocchio calls
+EXAMPLE2_TARGET = 3.0
+
+
+def time_example2(rounds: int, B: int) -> None:
+    """The paper's Example 2 controller at its initial state: compiled tick, Python path and raw Pinocchio calls
+    [us] in interleaved rounds, and the ratio tick/raw beside :data:`EXAMPLE2_TARGET`."""
+    from mic_pin.apps.paper import example2
+    from mic_pin.scenarios.scenes import example2_scene
+
+    st = example2.Example2Settings()
+    setup = example2_scene(rcc_stiffness=st.rcc_stiffness, rcc_damping=st.rcc_damping, cutoff=None)
+    rng = np.random.default_rng(0)
+    s0 = setup.state
+    meas = Measurement(
+        t=0.0,
+        q=[np.array(q, dtype=float) for q in s0.q],
+        v=[0.1 * rng.normal(size=len(v)) for v in s0.v],
+        object_pose=s0.object_pose,
+        object_twist=0.05 * rng.normal(size=6) * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        wrist_wrenches=[rng.normal(size=6) * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0]) for _ in s0.q],
+    )
+    old = os.environ.get("MIC_PIN_JIT")
+    fast = example2._controller(setup, st)
+    os.environ["MIC_PIN_JIT"] = "0"
+    try:
+        py = example2._controller(setup, st)
+    finally:
+        if old is None:
+            del os.environ["MIC_PIN_JIT"]
+        else:
+            os.environ["MIC_PIN_JIT"] = old
+    if fast.backend != "numba":
+        raise SystemExit(f"Example 2's MIC is not on its compiled path: {fast.backend_reason}")
+    robots = list(setup.scene.robots)
+    time_tick(fast, meas, 200)  # warm-up (compiles or loads the kernel)
+    time_tick(py, meas, 50)
+    res = np.empty((rounds, 3))
+    gc.disable()
+    for r in range(rounds):
+        res[r, 0] = float(np.median(time_tick(fast, meas, B)))
+        res[r, 1] = float(np.median(time_tick(py, meas, max(B // 4, 20))))
+        res[r, 2] = float(np.median(time_raw(robots, meas, B)))
+    gc.enable()
+    med = np.median(res, axis=0)
+    ratio = res[:, 0] / res[:, 2]
+    print(f"Example 2 (two planar arms, planar_position tasks, planar object): median over {rounds} rounds [us]")
+    print(f"{'tick':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'(rounds)':>13} {'target':>7} {'py/tick':>8}")
+    print(
+        f"{med[0]:>8.1f} {med[1]:>8.1f} {med[2]:>8.1f} {np.median(ratio):>9.2f} "
+        f"{f'{ratio.min():.2f}-{ratio.max():.2f}':>13} {'<=' + str(EXAMPLE2_TARGET):>7} {med[1] / med[0]:>8.1f}"
+    )
 
 
 #: the first tick in a fresh process: prints [wall, cpu] [s] of the first MIC.compute (numba already imported)

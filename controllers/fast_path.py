@@ -64,8 +64,9 @@ def law_constants(
     rigid_image: bool = False,
     object_rows: Sequence[int] = (0, 1, 2, 3, 4, 5),
 ) -> Any:
-    """A :class:`controllers.mic_layout.MICConstants` for these arms (EE offsets, postures, damping, task rows and
-    restricted gains) and gains.
+    """A :class:`controllers.mic_layout.MICConstants` for these arms and gains.
+
+    Per arm its EE offset, posture, damping, task rows and the gains restricted to them.
 
     Args:
         slots: The controller's arm slots.
@@ -87,7 +88,9 @@ def law_constants(
                 np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
             )
         rows = tuple(int(r) for r in s.rows6)
-        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture, rows, (s.Minv, s.Kd, s.Kp)))
+        on_rows = (s.Minv, s.Kd, s.Kp)
+        torque = bool(s.grasp.transmits_torque)
+        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture, rows, on_rows, False, torque))
     Minv, Kd, Kp = gains
     off_t = np.array([s.offset.translation for s in slots])
     off_R = np.array([s.offset.rotation for s in slots])

@@ -81,8 +81,8 @@ class MIC(ObjectLevelController):
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
     compiled kernel covers (angular coordinates on a ``full`` or ``planar`` object task, each arm on any of its task
-    selections, unit task weights, rigid, pivot or compliant grasps, an estimator that lets the kernel evaluate its (A.5); see
-    :func:`controllers.mic_layout.kernel_support`)
+    selections, unit task weights, rigid, pivot or compliant grasps, an estimator that lets the kernel evaluate its
+    (A.5); see :func:`controllers.mic_layout.kernel_support`)
     the whole law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`), or, with an
     internal-force solver other than the minimum-norm or an F_int input, in two compiled halves with the solver
     called between them. Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path, the reference:

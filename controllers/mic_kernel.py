@@ -9,19 +9,30 @@ Pinocchio calls), the reference sample, the estimator's acceleration (its histor
 kernel then evaluates the reference law of :class:`~controllers.mic.MIC` with scalar loops in place of its array
 products (``tests/test_mic_kernel.py`` checks the two agree to round-off, tick by tick and in closed loop):
 
+Every step runs on the layout's task rows, read from the integer table (never from the kernel's types, so one
+specialization serves every layout): the object's mo rows (``ci[ROWS_O:]``: all six, or (x, y, theta_z) on a
+``planar`` task) and each arm's m rows (``ArmIx.ROWS``: :data:`mic_pin.core.arm.TASK_ROWS`, ``full``, ``position``,
+``planar`` or ``planar_position``), as the Python path selects them (``obj.rows``, ``ArmSlot.rows6``): vectors are
+formed on the 6-D (linear, angular) rows, then their task rows kept.
+
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
-   \\times I_W \\omega)` (into the buffers the controller hands to its
+   \\times I_W \\omega)`, M and F_omega on the object task rows (into the buffers the controller hands to its
    :meth:`~mic_pin.core.payload.ObjectModel.set_state`);
 2. the object error, the total measured EE wrench at the CoM (:func:`_wrench_sum_at`) and :math:`\\hat F_c` (A.5),
    low-pass filtered when the estimator filters (its step, :meth:`~mic_pin.core.estimation.ContactForceEstimator.
    filter_gain`, and previous value come in the input ``x``);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
-   the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
-4. each EE's reference (25), errors and commanded acceleration (24b), the rigid-body image terms by
-   :func:`_rigid_image`;
-5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law (Cholesky of
-   :math:`J H^{-1} J^T + \\lambda^2 I`), and a finiteness check;
-6. with diagnostics, F_e,req in grasp components and the internal part of the measured wrenches.
+   the grasp map's constant object-frame matrix (6n, mo) (or, in a two-phase tick, by the controller's solver);
+4. each EE's reference (25), errors and commanded acceleration (24b) on its rows with the object gains restricted
+   to them (``ArmSlot.Minv``, ``Kd``, ``Kp``), the rigid-body image terms by :func:`_rigid_image`; a compliant
+   grasp's wrench moved from its grasp point to the EE origin (:func:`mic_pin.core.wrenches.shift_wrench`);
+5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law on its m rows (Cholesky of the
+   (m, m) :math:`J H^{-1} J^T + \\lambda^2 I`, J and :math:`\\dot J \\dot q` on its rows), and a finiteness check;
+6. with diagnostics, F_e,req in grasp components and the internal part of the measured wrenches (a compliant
+   grasp's moved to its grasp point; on a ``planar`` object task by :func:`_internal_on_rows`, as the Python path
+   evaluates it there).
+
+Euler object coordinates stay on the Python path (:func:`controllers.mic_layout.kernel_support` says so).
 
 Every input is a typed public snapshot: the measured wrist wrenches and the arms'
 :class:`~mic_pin.core.arm.ArmKinematics`, packed every tick into one flat input ``x`` (layout
@@ -61,6 +72,7 @@ __all__ = [
     "COMPLIANT",
     "POSTURE",
     "REDUNDANT",
+    "TORQUE",
     "WF",
     "ArmIx",
     "Ix",
@@ -86,6 +98,7 @@ REDUNDANT = 1
 POSTURE = 2
 ANGULAR = 4  # the arm's task has an angular row (its orientation error is needed)
 COMPLIANT = 8  # the arm's grasp is compliant: its wrenches move between the grasp point and the EE origin
+TORQUE = 16  # the arm's grasp transmits torque (a pivot's measured torque is masked out of the internal force)
 
 
 class CF(enum.IntEnum):
@@ -160,8 +173,8 @@ class ArmIx(enum.IntEnum):
     """Columns of arm i's row of ``ci``, which starts at ``ARM_BASE + len(ArmIx) * i``.
 
     ``X_*`` are where the arm's measured wrench and :class:`~mic_pin.core.arm.ArmKinematics` fields start in the
-    per-tick input ``x`` (each row-major: the EE placement (4, 4), J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6),
-    q (nq), v (nv)).
+    per-tick input ``x`` (each row-major: the EE placement (4, 4), J (m, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (m),
+    q (nq), v (nv); m the arm's task rows).
     """
 
     FLAGS = 0  # REDUNDANT | POSTURE
@@ -409,8 +422,10 @@ def _grasp_phase(
 def _reference_terms(  # pragma: no cover - compiled
     tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:
-    """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, F_c_hat and dv = M_des^-1 F_c_hat on the
-    6-D rows (zero off the object task rows) and [dv_n]x."""
+    """Step 4's terms common to every arm: [w]x, Ka = [al]x + [w]x^2, F_c_hat, dv = M_des^-1 F_c_hat, [dv_n]x.
+
+    F_c_hat and dv on the 6-D rows (zero off the object task rows).
+    """
     oKw, oKa, oDv, oMi, oF, oFc = WF.KW, WF.KA, WF.DV, CF.MINV, ci[Ix.O_F], ci[Ix.W_FC6]
     mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
     _skew_into(tw_ref[3], tw_ref[4], tw_ref[5], w, oKw)
@@ -451,34 +466,10 @@ def _ee_command(  # pragma: no cover - compiled
     error only when the arm has an angular row), then the arm's m task rows are kept, as
     :meth:`controllers.mic.MIC._ee_level`.
     """
-    oHe, oJ, oV, nvi = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_V), _arm(ci, i, ArmIx.NV)
-    m, orow, oG, fl = _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS), _arm(ci, i, ArmIx.GAIN), _arm(ci, i, ArmIx.FLAGS)
-    oT, oR, oE6 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, ci[Ix.W_E6]
-    oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD
-    oXi = _arm(ci, i, ArmIx.X)
-    for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
-        w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]
+    m, orow, oG = _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS), _arm(ci, i, ArmIx.GAIN)
+    oE6, oRd, oXa, oXi = ci[Ix.W_E6], WF.RD, WF.XDD, _arm(ci, i, ArmIx.X)
+    _ee_errors(i, p_ref, R_ref, tw_ref, x, cf, ci, out, w)
     rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
-    for a in range(3):  # the reference twist (v + w x r, w) and the position error
-        w[oE6 + a] = tw_ref[a]
-        w[oE6 + 3 + a] = tw_ref[3 + a]
-        w[oE6 + 6 + a] = p_ref[a] + w[oRd + a] - x[oHe + 4 * a + 3]
-    _rigid_image(w, WF.KW, rd0, rd1, rd2, w, oE6)
-    if fl & ANGULAR:  # orientation error log3(R_ref R_off R_ee^T)
-        mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
-        _mul33t_h(w, oRdd, x, oHe, w, oRe)  # R_des R_ee^T
-        log3_flat(w, oRe, w, oE6 + 9, w[oWk : oWk + 12])
-    else:
-        for a in range(3):
-            w[oE6 + 9 + a] = 0.0
-    for a in range(m):  # X_i = [twist error (twist_ref - J v), pose error] on the task rows
-        ra = ci[orow + a]
-        out[oXi + a] = w[oE6 + ra]
-        out[oXi + m + a] = w[oE6 + 6 + ra]
-    for k in range(nvi):  # - J v (loops ordered for independent accumulations)
-        vk = x[oV + k]
-        for a in range(m):
-            out[oXi + a] -= x[oJ + nvi * a + k] * vk
     rigid = ci[Ix.RIGID] != 0
     oDv = WF.DV
     for a in range(6):  # the feedforward a_ref + Ka r (+ Gamma_i(dv) = dv + dv_n x r_e), 6-D, over the twist
@@ -503,11 +494,56 @@ def _ee_command(  # pragma: no cover - compiled
 
 
 @kernel
+def _ee_errors(  # pragma: no cover - compiled
+    i: int,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    tw_ref: np.ndarray,
+    x: np.ndarray,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    """Arm i's EE reference lever arm r_d (``WF.RD``) and errors X_i on its task rows (output ``ArmIx.X``)."""
+    oHe, oJ, oV, nvi = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_V), _arm(ci, i, ArmIx.NV)
+    m, orow, fl = _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS), _arm(ci, i, ArmIx.FLAGS)
+    oT, oR, oE6 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, ci[Ix.W_E6]
+    oRd, oRdd, oRe, oWk = WF.RD, WF.RDES, WF.ROT, WF.LOG3
+    oXi = _arm(ci, i, ArmIx.X)
+    for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
+        w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]
+    rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
+    for a in range(3):  # the reference twist (v + w x r, w) and the position error
+        w[oE6 + a] = tw_ref[a]
+        w[oE6 + 3 + a] = tw_ref[3 + a]
+        w[oE6 + 6 + a] = p_ref[a] + w[oRd + a] - x[oHe + 4 * a + 3]
+    _rigid_image(w, WF.KW, rd0, rd1, rd2, w, oE6)
+    if fl & ANGULAR:  # orientation error log3(R_ref R_off R_ee^T)
+        mul33(R_ref, cf, oR, w, oRdd)  # R_des = R_ref R_off
+        _mul33t_h(w, oRdd, x, oHe, w, oRe)  # R_des R_ee^T
+        log3_flat(w, oRe, w, oE6 + 9, w[oWk : oWk + 12])
+    else:
+        for a in range(3):
+            w[oE6 + 9 + a] = 0.0
+    for a in range(m):  # X_i = [twist error (twist_ref - J v), pose error] on the task rows
+        ra = ci[orow + a]
+        out[oXi + a] = w[oE6 + ra]
+        out[oXi + m + a] = w[oE6 + 6 + ra]
+    for k in range(nvi):  # - J v (loops ordered for independent accumulations)
+        vk = x[oV + k]
+        for a in range(m):
+            out[oXi + a] -= x[oJ + nvi * a + k] * vk
+
+
+@kernel
 def _task_matrix(  # pragma: no cover - compiled
     i: int, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray, A: np.ndarray
 ) -> None:
-    """Arm i's H^-1 J^T (scratch ``W_HJ``, (nv, m) with row stride 6) and the lower triangle of J H^-1 J^T +
-    damping^2 I (m, m) into A."""
+    """Arm i's H^-1 J^T and the lower triangle of J H^-1 J^T + damping^2 I (m, m) into A.
+
+    H^-1 J^T (nv, m) goes into the scratch ``W_HJ`` with a row stride of 6.
+    """
     oJ, oHi, nvi, m = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_HI), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.M)
     oHJ = ci[Ix.W_HJ]
     for a in range(nvi):
@@ -637,6 +673,9 @@ def _diagnostics(
         for b in range(nb):
             s += cf[oC + nb * a + b] * w[oWq + b]
         out[oFe + a] = s
+    if ci[Ix.MO] < 6:
+        out[oFe + kc] = _internal_on_rows(H_obj, cf, ci, w)
+        return
     for a in range(nb):
         w[oWq + a] = 0.0  # reused: the internal part of the measured wrenches, object axes
     for b in range(nb):
@@ -647,6 +686,55 @@ def _diagnostics(
     for a in range(nb):
         ss += w[oWq + a] * w[oWq + a]
     out[oFe + kc] = math.sqrt(ss)
+
+
+@kernel
+def _internal_on_rows(
+    H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """The internal force on an object task of mo < 6 rows: the norm of W - G#(G W), G W on the task rows.
+
+    As :meth:`mic_pin.core.grasp_matrix.GraspMatrix.internal_norm` evaluates it there: the total G W is taken on the
+    task rows in the world. W: the measured wrenches at the grasp points in object axes (scratch ``W_WMB``), a
+    pivot's torque masked; the norm is taken in object axes (rotation invariant).
+    """
+    n, mo, oro = ci[Ix.N], ci[Ix.MO], ci[Ix.ROWS_O]
+    oWmb, oP, oPi, oT, oU = ci[Ix.W_WMB], ci[Ix.C_POINTS], ci[Ix.C_PINV], WF.WRENCH_BODY, WF.MEAS
+    for a in range(6):
+        w[oT + a] = 0.0
+    for i in range(n):  # the total at the CoM, object axes: (sum f, sum t n + p x f)
+        t = 1.0 if _arm(ci, i, ArmIx.FLAGS) & TORQUE else 0.0
+        o = oWmb + 6 * i
+        f0, f1, f2 = w[o], w[o + 1], w[o + 2]
+        p0, p1, p2 = cf[oP + 3 * i], cf[oP + 3 * i + 1], cf[oP + 3 * i + 2]
+        w[oT] += f0
+        w[oT + 1] += f1
+        w[oT + 2] += f2
+        w[oT + 3] += t * w[o + 3] + p1 * f2 - p2 * f1
+        w[oT + 4] += t * w[o + 4] + p2 * f0 - p0 * f2
+        w[oT + 5] += t * w[o + 5] + p0 * f1 - p1 * f0
+    for blk in range(0, 6, 3):  # to the world, where the task rows are kept
+        for a in range(3):
+            w[oU + blk + a] = H_obj[a, 0] * w[oT + blk] + H_obj[a, 1] * w[oT + blk + 1] + H_obj[a, 2] * w[oT + blk + 2]
+    for k in range(6):
+        keep = False
+        for b in range(mo):
+            keep = keep or ci[oro + b] == k
+        if not keep:
+            w[oU + k] = 0.0
+    for blk in range(0, 6, 3):  # back to object axes
+        for a in range(3):
+            w[oT + blk + a] = H_obj[0, a] * w[oU + blk] + H_obj[1, a] * w[oU + blk + 1] + H_obj[2, a] * w[oU + blk + 2]
+    ss = 0.0
+    for r in range(2 * n):  # W - G# (the total's task rows), per grasp (f, n)
+        t = 1.0 if (r % 2 == 0 or _arm(ci, r // 2, ArmIx.FLAGS) & TORQUE) else 0.0
+        for a in range(3):
+            s = 0.0
+            for b in range(mo):
+                s += cf[oPi + mo * (3 * r + a) + b] * w[oT + ci[oro + b]]
+            v = t * w[oWmb + 3 * r + a] - s
+            ss += v * v
+    return math.sqrt(ss)
 
 
 @kernel

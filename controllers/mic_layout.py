@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.base import ArmSlot
-from controllers.mic_kernel import ANGULAR, ARM_BASE, CF, COMPLIANT, POSTURE, REDUNDANT, WF, ArmIx, Ix
+from controllers.mic_kernel import ANGULAR, ARM_BASE, CF, COMPLIANT, POSTURE, REDUNDANT, TORQUE, WF, ArmIx, Ix
 from mic_pin.core.estimation import ContactForceEstimator
 from mic_pin.core.grasp_matrix import ObjectFrameMaps
 from mic_pin.core.payload import ObjectModel, ObjectSnapshot
@@ -53,6 +53,8 @@ class ArmConstants(NamedTuple):
             ``Kp``); None: the law's own (a ``full`` arm under a ``full`` object task).
         compliant: Whether its grasp is compliant (MIC then moves the grasp-point wrench G# gives to the EE origin,
             and the measured wrench to the grasp point for the internal force, as the Python path).
+        transmits_torque: Whether its grasp passes a torque (a pivot's measured torque is left out of the internal
+            force).
     """
 
     nq: int
@@ -63,6 +65,7 @@ class ArmConstants(NamedTuple):
     rows: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     compliant: bool = False
+    transmits_torque: bool = True
 
 
 class MICConstants(NamedTuple):
@@ -208,6 +211,25 @@ def _on_rows(A: np.ndarray, rows: Sequence[int]) -> np.ndarray:
     return out
 
 
+def _arm_constants(law: MICConstants, cf_p: _Packer, values: dict[str, np.ndarray]) -> np.ndarray:
+    """Pack each arm's posture and gains into the constants; returns the arms' rows of the integer table so far."""
+    arm_rows = np.zeros((len(law.arms), len(ArmIx)), dtype=np.int64)
+    for i, a in enumerate(law.arms):
+        m = len(a.rows)
+        flags = (REDUNDANT if a.redundant else 0) | (POSTURE if a.posture is not None else 0)
+        flags |= (ANGULAR if any(r >= 3 for r in a.rows) else 0) | (COMPLIANT if a.compliant else 0)
+        flags |= TORQUE if a.transmits_torque else 0
+        q0, kp, kd = a.posture if a.posture is not None else (np.zeros(a.nq), np.zeros(a.nv), np.zeros(a.nv))
+        values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
+        arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
+        Mi, Kdi, Kpi = a.gains if a.gains is not None else (law.Minv, law.Kd, law.Kp)
+        values[f"GAIN{i}"] = np.concatenate([np.vstack([Kdi.T, Kpi.T]).reshape(-1), np.reshape(Mi, -1)])
+        arm_rows[i, ArmIx.GAIN] = cf_p.take(f"GAIN{i}", 3 * m * m)
+        arm_rows[i, ArmIx.FLAGS], arm_rows[i, ArmIx.NQ], arm_rows[i, ArmIx.NV] = flags, a.nq, a.nv
+        arm_rows[i, ArmIx.M] = m
+    return arm_rows
+
+
 @dataclass(frozen=True)
 class KernelLayout:
     """The packed constants and buffer layout of one controller's compiled tick.
@@ -299,20 +321,7 @@ class KernelLayout:
         cf_p = _Packer("cf")
         for slot, value in values.items():
             cf_p.take(slot, np.size(value))
-        arm_rows = np.zeros((n, len(ArmIx)), dtype=np.int64)
-        for i, a in enumerate(law.arms):
-            m = len(a.rows)
-            angular = any(r >= 3 for r in a.rows)
-            flags = (REDUNDANT if a.redundant else 0) | (POSTURE if a.posture is not None else 0)
-            flags |= (ANGULAR if angular else 0) | (COMPLIANT if a.compliant else 0)
-            q0, kp, kd = a.posture if a.posture is not None else (np.zeros(a.nq), np.zeros(a.nv), np.zeros(a.nv))
-            values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
-            arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
-            Mi, Kdi, Kpi = a.gains if a.gains is not None else (law.Minv, law.Kd, law.Kp)
-            values[f"GAIN{i}"] = np.concatenate([np.vstack([Kdi.T, Kpi.T]).reshape(-1), np.reshape(Mi, -1)])
-            arm_rows[i, ArmIx.GAIN] = cf_p.take(f"GAIN{i}", 3 * m * m)
-            arm_rows[i, ArmIx.FLAGS], arm_rows[i, ArmIx.NQ], arm_rows[i, ArmIx.NV] = flags, a.nq, a.nv
-            arm_rows[i, ArmIx.M] = m
+        arm_rows = _arm_constants(law, cf_p, values)
         inputs = _input_layout(law.arms, arm_rows, mo)
         out_p = _Packer("out")
         for i, a in enumerate(law.arms):

@@ -44,7 +44,7 @@ __all__ = ["SOURCES_SHA256", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "142bdfb331ba5082442018d12fd068c0034ff89c075f93ec2a317db43b59f9ff",
+    "mic_kernel.py": "a681f4433e8744a9ae608106589e26261467844561db0386a71fa9848b82748d",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 

@@ -34,7 +34,12 @@ def _jit_enabled(monkeypatch: pytest.MonkeyPatch) -> None:
 _LAYOUTS: dict[str, tuple[list[str], list[TaskSelection], list[GraspKind], bool]] = {
     "position_pivots": (["panda"] * 3, ["position"] * 3, ["pivot"] * 3, False),
     "full_and_position": (["panda", "panda"], ["full", "position"], ["rigid", "pivot"], False),
-    "ur5_position_three": (["ur5", "panda", "panda"], ["position", "full", "position"], ["pivot", "rigid", "pivot"], False),
+    "ur5_position_three": (
+        ["ur5", "panda", "panda"],
+        ["position", "full", "position"],
+        ["pivot", "rigid", "pivot"],
+        False,
+    ),
     "compliant": (["panda", "panda"], ["full", "position"], ["compliant", "compliant"], False),
     "planar_pandas": (["panda", "panda"], ["planar", "planar_position"], ["rigid", "pivot"], True),
     "planar_compliant": (["panda", "panda"], ["planar_position", "planar_position"], ["compliant", "compliant"], True),
@@ -57,6 +62,17 @@ def test_compiled_tick_matches_python_on_task_rows(layout: str, term: str) -> No
     assert np.abs(d["F_c_hat"]).max() > 1e-3  # a contact estimate, so the contact terms act
 
 
+def test_planar_layout_with_a_tilted_object_matches_python() -> None:
+    """A planar object task while the measured object is tilted out of its plane (the planar scenes never do this):
+    the kernel still follows the Python path's arithmetic, the internal force's world-frame task rows included."""
+    kinds, tasks, grasp_kinds, _ = _LAYOUTS["planar_pandas"]
+    sc = Scenario(kinds, seed=214, ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=True)
+    tilt = pin.SE3(pin.exp3(np.array([0.3, -0.2, 0.0])), np.zeros(3))
+    sc.steps = [(t, q, v, pose * tilt, tw, wr) for t, q, v, pose, tw, wr in sc.steps]
+    _, _, outs = _run_pair(sc, 3, gains=COUPLED.restrict(np.array([0, 1, 5])))
+    assert outs[-1].diagnostics["internal_force"][0] > 1e-3
+
+
 def test_the_contact_terms_differ_on_restricted_rows() -> None:
     """With coupled gains the two EE contact terms give different torques to a 'position' arm (so the test above
     exercises the per-arm M_des^-1 of the paper's (24b), not only the rigid image)."""
@@ -67,15 +83,20 @@ def test_the_contact_terms_differ_on_restricted_rows() -> None:
 
 
 def test_compliant_grasps_move_the_grasp_wrench_to_the_ee_origin() -> None:
-    """A compliant grasp's EE origin is not its grasp point: Q_f (at the EE) differs from the grasp-point wrench by
-    the lever, and the compiled tick matches the Python path (checked by _run_pair) with that shift."""
-    sc = Scenario(["panda", "panda"], seed=212, ticks=2, grasp_kinds=["compliant", "rigid"])
-    fast, ref, outs = _run_pair(sc, 2)
+    """A compliant grasp's EE origin is not its grasp point (the arm has moved): Q_f0 (at the EE origin) is the
+    grasp-point wrench W_req0 moved by the lever d = R p_0 - r_0, n + d x f, and matches the Python path (_run_pair)."""
+    sc = Scenario(["panda", "panda"], seed=212, ticks=3, grasp_kinds=["compliant", "rigid"])
+    fast, _, outs = _run_pair(sc, 3)
     assert fast.backend == "numba" and fast.backend_reason is None
-    w_req = outs[-1].diagnostics["Q_f0"]
-    lay = fast.kernel_layout
-    assert lay.output["W_req0"].stop - lay.output["W_req0"].start == 6
-    assert np.abs(w_req[:3]).max() > 1e-3
+    d = outs[-1].diagnostics
+    out = d["Q_f0"].base  # the diagnostics are views of the kernel's output
+    assert isinstance(out, np.ndarray) and out.shape == (fast.kernel_layout.output.size,)
+    w_req = out[fast.kernel_layout.output["W_req0"]]
+    pose = sc.meas(2).object_pose
+    lever = pose.rotation @ fast.grasp_map.object_frame.points[0] - (fast.arms[0].position - pose.translation)
+    np.testing.assert_allclose(d["Q_f0"][:3], w_req[:3], rtol=0, atol=0)
+    np.testing.assert_allclose(d["Q_f0"][3:], w_req[3:] + np.cross(lever, w_req[:3]), rtol=1e-12, atol=1e-12)
+    assert float(np.abs(d["Q_f0"][3:] - w_req[3:]).max()) > 1e-6  # the shift is not nothing
 
 
 @pytest.mark.parametrize(
@@ -94,7 +115,11 @@ def test_two_phase_tick_on_a_planar_task_matches_python(kw: dict[str, Any]) -> N
     if kw.get("internal_force_solver") == "subclass":
         kw = {"internal_force_solver": _Sub()}
     sc = Scenario(
-        ["panda", "panda"], seed=213, ticks=3, grasp_kinds=["rigid", "pivot"], tasks=["planar", "planar_position"],
+        ["panda", "panda"],
+        seed=213,
+        ticks=3,
+        grasp_kinds=["rigid", "pivot"],
+        tasks=["planar", "planar_position"],
         planar=True,
     )
     fast, _, _ = _run_pair(sc, 3, **kw)

@@ -442,9 +442,7 @@ class ObjectModel:
             InvalidInputError: Euler coordinates (M and F_omega are then not these).
         """
         if self._euler:
-            raise InvalidInputError(
-                "set_state needs angular coordinates", name="coordinates", value=self.coordinates
-            )
+            raise InvalidInputError("set_state needs angular coordinates", name="coordinates", value=self.coordinates)
         self.position = position
         self.rotation = rotation
         self.twist = twist
