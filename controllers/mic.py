@@ -172,7 +172,7 @@ class MIC(ObjectLevelController):
         Meaningful on a layout the compiled tick covers (angular coordinates).
         """
         gains = (self._Minv, self._Kd, self._Kp)
-        law = fast_path.law_constants(self.slots, gains, self._rigid, self.object_model.rows)
+        law = fast_path.law_constants(self.slots, gains, self._rigid, self.object_model.rows.tolist())
         arms = tuple(a._replace(compliant=s.grasp.kind == "compliant") for a, s in zip(law.arms, self.slots))
         return law._replace(arms=arms)
 

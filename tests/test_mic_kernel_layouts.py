@@ -203,7 +203,8 @@ def test_position_arms_closed_loop_compiled_matches_python() -> None:
     grasps = [scene.grasps[0], Grasp(scene.grasps[1].arm, scene.grasps[1].placement, "pivot")]
     results = []
     for jit in (True, False):
-        arms = [Arm(r, task=t) for r, t in zip(scene.robots, ("full", "position"))]
+        tasks: tuple[TaskSelection, TaskSelection] = ("full", "position")
+        arms = [Arm(r, task=t) for r, t in zip(scene.robots, tasks)]
         post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
         ctl = MIC(arms, scene.payload, grasps, traj, GAINS, estimator="velocity_difference", posture=post, jit=jit)
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
