@@ -311,6 +311,33 @@ def _object_dynamics(  # pragma: no cover - compiled
 
 
 @kernel
+def _object_command(
+    acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """(A.2) on the object task rows: xdd_cmd = a_ref + K3 [e_dot, e, F_c_hat], K3 = [M^-1 k_d | M^-1 k_p | M^-1]."""
+    oe, oed, ox, oF, oK3 = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F], CF.K3
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
+    m3 = 3 * mo
+    for a in range(mo):
+        s = acc_ref[ci[oro + a]]
+        if mo == 6:  # (a constant trip count: unrolled)
+            for b in range(6):
+                s += (
+                    cf[oK3 + 18 * a + b] * out[oed + b]
+                    + cf[oK3 + 18 * a + 6 + b] * out[oe + b]
+                    + cf[oK3 + 18 * a + 12 + b] * out[oF + b]
+                )
+        else:
+            for b in range(mo):
+                s += (
+                    cf[oK3 + m3 * a + b] * out[oed + b]
+                    + cf[oK3 + m3 * a + mo + b] * out[oe + b]
+                    + cf[oK3 + m3 * a + 2 * mo + b] * out[oF + b]
+                )
+        out[ox + a] = s
+
+
+@kernel
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -336,9 +363,8 @@ def _object_phase(  # pragma: no cover - compiled
     _object_dynamics(H_obj, tw_obj, M6, F6, Iw, cf, ci, w)
     oe, oed, ox, oF = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]
     mo, oro, oE6 = ci[Ix.MO], ci[Ix.ROWS_O], ci[Ix.W_E6]
-    oFo, oK3, oRe, oWk, oWm, oWr = (
+    oFo, oRe, oWk, oWm, oWr = (
         CF.F_O,
-        CF.K3,
         WF.ROT,
         WF.LOG3,
         WF.MEAS,
@@ -369,16 +395,7 @@ def _object_phase(  # pragma: no cover - compiled
             p = x[oFl + 2 + a]
             out[oF + a] = p + g * (out[oF + a] - p)
     # ---- 3. (A.2) and the required object wrench; K3 = [M^-1 k_d | M^-1 k_p | M^-1] (mo, 3 mo)
-    m3 = 3 * mo
-    for a in range(mo):
-        s = acc_ref[ci[oro + a]]
-        for b in range(mo):
-            s += (
-                cf[oK3 + m3 * a + b] * out[oed + b]
-                + cf[oK3 + m3 * a + mo + b] * out[oe + b]
-                + cf[oK3 + m3 * a + 2 * mo + b] * out[oF + b]
-            )
-        out[ox + a] = s
+    _object_command(acc_ref, cf, ci, out)
     for a in range(6):
         w[oWr + a] = 0.0
     for a in range(mo):
@@ -409,11 +426,18 @@ def _grasp_phase(
         ob0 = 0.0
         ob1 = 0.0
         ob2 = 0.0
-        for b in range(mo):
-            wbb = w[oWb + ci[oro + b]]
-            ob0 += cf[oP + mo * (3 * r) + b] * wbb
-            ob1 += cf[oP + mo * (3 * r + 1) + b] * wbb
-            ob2 += cf[oP + mo * (3 * r + 2) + b] * wbb
+        if mo == 6:  # (a constant trip count: unrolled)
+            for b in range(6):
+                wbb = w[oWb + b]
+                ob0 += cf[oP + 18 * r + b] * wbb
+                ob1 += cf[oP + 18 * r + 6 + b] * wbb
+                ob2 += cf[oP + 18 * r + 12 + b] * wbb
+        else:
+            for b in range(mo):
+                wbb = w[oWb + ci[oro + b]]
+                ob0 += cf[oP + mo * (3 * r) + b] * wbb
+                ob1 += cf[oP + mo * (3 * r + 1) + b] * wbb
+                ob2 += cf[oP + mo * (3 * r + 2) + b] * wbb
         for a in range(3):
             out[oQ + 3 * r + a] = H_obj[a, 0] * ob0 + H_obj[a, 1] * ob1 + H_obj[a, 2] * ob2
 
@@ -480,10 +504,16 @@ def _ee_command(  # pragma: no cover - compiled
         _rigid_image(w, WF.KDV, w[oRee], w[oRee + 1], w[oRee + 2], w, oE6)
     for a in range(m):  # xdd_i = feedforward + [k_d, k_p] X_i (+ M_des,i^-1 F_c_hat on the rows: the paper's (24b))
         w[oXa + a] = w[oE6 + ci[orow + a]]
-    for k in range(2 * m):
-        xk = out[oXi + k]
-        for a in range(m):
-            w[oXa + a] += xk * cf[oG + m * k + a]
+    if m == 6:  # (a constant trip count: unrolled)
+        for k in range(12):
+            xk = out[oXi + k]
+            for a in range(6):
+                w[oXa + a] += xk * cf[oG + 6 * k + a]
+    else:
+        for k in range(2 * m):
+            xk = out[oXi + k]
+            for a in range(m):
+                w[oXa + a] += xk * cf[oG + m * k + a]
     if not rigid:
         oMi, oFc = oG + 2 * m * m, ci[Ix.W_FC6]
         for a in range(m):
@@ -530,10 +560,14 @@ def _ee_errors(  # pragma: no cover - compiled
         ra = ci[orow + a]
         out[oXi + a] = w[oE6 + ra]
         out[oXi + m + a] = w[oE6 + 6 + ra]
-    for k in range(nvi):  # - J v (loops ordered for independent accumulations)
+    for k in range(nvi):  # - J v (loops ordered for independent accumulations; a constant trip count when m = 6)
         vk = x[oV + k]
-        for a in range(m):
-            out[oXi + a] -= x[oJ + nvi * a + k] * vk
+        if m == 6:
+            for a in range(6):
+                out[oXi + a] -= x[oJ + nvi * a + k] * vk
+        else:
+            for a in range(m):
+                out[oXi + a] -= x[oJ + nvi * a + k] * vk
 
 
 @kernel
@@ -546,15 +580,24 @@ def _task_matrix(  # pragma: no cover - compiled
     """
     oJ, oHi, nvi, m = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_HI), _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.M)
     oHJ = ci[Ix.W_HJ]
-    for a in range(nvi):
-        for b in range(m):
-            w[oHJ + 6 * a + b] = 0.0
-        for k in range(nvi):
-            h = x[oHi + nvi * a + k]
+    if m == 6:  # (the same loops with a constant trip count, which the compiler unrolls: the full task's hot path)
+        for a in range(nvi):
+            for b in range(6):
+                w[oHJ + 6 * a + b] = 0.0
+            for k in range(nvi):
+                h = x[oHi + nvi * a + k]
+                for b in range(6):
+                    w[oHJ + 6 * a + b] += h * x[oJ + nvi * b + k]
+    else:
+        for a in range(nvi):
             for b in range(m):
-                w[oHJ + 6 * a + b] += h * x[oJ + nvi * b + k]
+                w[oHJ + 6 * a + b] = 0.0
+            for k in range(nvi):
+                h = x[oHi + nvi * a + k]
+                for b in range(m):
+                    w[oHJ + 6 * a + b] += h * x[oJ + nvi * b + k]
     d2 = cf[ci[Ix.C_DAMP2] + i]
-    for a in range(m):  # (the factorisation reads only the lower triangle)
+    for a in range(6 if m == 6 else m):  # (the factorisation reads only the lower triangle)
         for b in range(a + 1):
             A[a, b] = 0.0
         for k in range(nvi):
@@ -582,8 +625,12 @@ def _task_rhs(
             for k in range(nvi):
                 t0k = cf[op + nqi + k] * (cf[op + k] - x[oQ + k]) - cf[op + nqi + nvi + k] * x[oV + k]
                 w[oT0 + k] = t0k
-                for a in range(m):
-                    y[a] -= t0k * w[oHJ + 6 * k + a]
+                if m == 6:  # (a constant trip count: unrolled)
+                    for a in range(6):
+                        y[a] -= t0k * w[oHJ + 6 * k + a]
+                else:
+                    for a in range(m):
+                        y[a] -= t0k * w[oHJ + 6 * k + a]
     else:
         for k in range(nvi):
             ck = x[oC + k]
@@ -605,14 +652,12 @@ def _arm_torque(  # pragma: no cover - compiled
 ) -> int:
     """Step 5 for arm i, :func:`controllers.base.task_torque`'s operational-space law on its m task rows.
 
-    ``A`` is a (6, 6) work matrix (an (m, m) one is allocated for an arm with m < 6), ``y`` and ``z`` (6,). Writes
+    ``A`` is an (m, m) work matrix, ``y`` and ``z`` (6,) work vectors. Writes
     the torques and Q_f on the task rows (from the grasp wrench's 6-D rows) into the output. Returns 0, 1 when the
     task Cholesky failed, -1 when the torque is not finite.
     """
     oJ, oC, m = _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_C), _arm(ci, i, ArmIx.M)
     nvi, fl, ot = _arm(ci, i, ArmIx.NV), _arm(ci, i, ArmIx.FLAGS), _arm(ci, i, ArmIx.TAU)
-    if A.shape[0] != m:
-        A = np.empty((m, m))
     _task_matrix(i, x, cf, ci, w, A)
     _task_rhs(i, x, cf, ci, w, y)
     if not cholesky_inplace(A):
@@ -634,7 +679,7 @@ def _arm_torque(  # pragma: no cover - compiled
         z[a] += q
     for k in range(nvi):
         out[ot + k] = (x[oC + k] + w[oT0 + k]) if fl & REDUNDANT else 0.0
-    for a in range(m):
+    for a in range(6 if m == 6 else m):
         za = z[a]
         for k in range(nvi):
             out[ot + k] += x[oJ + nvi * a + k] * za
@@ -774,7 +819,8 @@ def _ee_phase(  # pragma: no cover - compiled
     status = 0
     for i in range(ci[Ix.N]):
         _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
-        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        m = _arm(ci, i, ArmIx.M)
+        s = _arm_torque(i, x, cf, ci, out, w, A if m == 6 else np.empty((m, m)), y, z)
         if s > 0:
             return 1 + i
         if s < 0 and status == 0:

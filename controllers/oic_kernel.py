@@ -44,7 +44,7 @@ __all__ = ["SOURCES_SHA256", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "a681f4433e8744a9ae608106589e26261467844561db0386a71fa9848b82748d",
+    "mic_kernel.py": "e0c3a848c3707eb8ecbbd90c6f9593c58ef063f900bbefdfb5316c6d2df937fa",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
