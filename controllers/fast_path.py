@@ -81,7 +81,7 @@ def law_constants(
                 np.broadcast_to(np.asarray(post.kp, dtype=float), (a.nv,)),
                 np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
             )
-        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture))
+        arms.append(ArmConstants(a.nq, a.nv, a.damping * a.damping, s.redundant, posture, s.grasp.kind == "compliant"))
     Minv, Kd, Kp = gains
     off_t = np.array([s.offset.translation for s in slots])
     off_R = np.array([s.offset.rotation for s in slots])

@@ -17,6 +17,9 @@ products (``tests/test_mic_kernel.py`` checks the two agree to round-off, tick b
    filter_gain`, and previous value come in the input ``x``);
 3. the commanded acceleration (A.2) and the required object wrench, distributed by :math:`G^\\#` (20) through
    the grasp map's constant object-frame matrix (or, in a two-phase tick, by the controller's solver);
+   a compliant grasp's share moved from its grasp point to its EE origin (:func:`_compliant_shift`, as
+   :meth:`~controllers.object_level.ObjectLevelController.object_level` does with
+   :func:`~mic_pin.core.wrenches.shift_wrench`);
 4. each EE's reference (25), errors and commanded acceleration (24b), the rigid-body image terms by
    :func:`_rigid_image`;
 5. each arm's torque, :func:`controllers.base.task_torque`'s operational-space law (Cholesky of
@@ -57,6 +60,7 @@ __all__ = [
     "ARM_BASE",
     "BLOCKS_SHA256",
     "CF",
+    "COMPLIANT",
     "POSTURE",
     "REDUNDANT",
     "WF",
@@ -82,6 +86,7 @@ BLOCKS_SHA256 = "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172
 #: per-arm flags (column ArmIx.FLAGS of the integer table)
 REDUNDANT = 1
 POSTURE = 2
+COMPLIANT = 4  # a compliant grasp: Q_f moved from the grasp point to the EE origin (and back for the diagnostics)
 
 
 class CF(enum.IntEnum):
@@ -144,6 +149,8 @@ class Ix(enum.IntEnum):
     W_HJ = 20  # H^-1 J^T (nv, 6) of one arm
     W_T0 = 21  # tau_0 (nv) of one arm
     X_FILTER = 22  # in the input x: the estimate's low-pass step [on (1 or 0), gain a, F_prev (6)]
+    C_POINTS = 23  # the grasp points in the object frame (n, 3)
+    W_WREQ = 24  # (6n,) Q_f at the grasp points (before a compliant grasp's shift to its EE origin)
 
 
 class ArmIx(enum.IntEnum):
@@ -367,6 +374,29 @@ def _grasp_phase(
 
 
 @kernel
+def _compliant_shift(H_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:
+    """Keep Q_f at the grasp points (scratch ``W_WREQ``) and move a compliant grasp's Q_f to its EE origin.
+
+    :func:`mic_pin.core.wrenches.shift_wrench` from the grasp point (lever arm R p_i) to the EE origin r_i (scratch
+    ``W_R_EE``): n += (R p_i - r_i) x f. Rigid and pivot grasps hold the EE origin on the grasp point: unchanged.
+    """
+    oQ, oWr, oP, oRee = ci[Ix.O_Q], ci[Ix.W_WREQ], ci[Ix.C_POINTS], ci[Ix.W_R_EE]
+    for i in range(ci[Ix.N]):
+        q = oQ + 6 * i
+        for a in range(6):
+            w[oWr + 6 * i + a] = out[q + a]
+        if _arm(ci, i, ArmIx.FLAGS) & COMPLIANT:
+            p0, p1, p2 = cf[oP + 3 * i], cf[oP + 3 * i + 1], cf[oP + 3 * i + 2]
+            d0 = H_obj[0, 0] * p0 + H_obj[0, 1] * p1 + H_obj[0, 2] * p2 - w[oRee + 3 * i]
+            d1 = H_obj[1, 0] * p0 + H_obj[1, 1] * p1 + H_obj[1, 2] * p2 - w[oRee + 3 * i + 1]
+            d2 = H_obj[2, 0] * p0 + H_obj[2, 1] * p1 + H_obj[2, 2] * p2 - w[oRee + 3 * i + 2]
+            f0, f1, f2 = out[q], out[q + 1], out[q + 2]
+            out[q + 3] += d1 * f2 - d2 * f1
+            out[q + 4] += d2 * f0 - d0 * f2
+            out[q + 5] += d0 * f1 - d1 * f0
+
+
+@kernel
 def _reference_terms(  # pragma: no cover - compiled
     tw_ref: np.ndarray, acc_ref: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:
@@ -527,18 +557,37 @@ def _arm_torque(  # pragma: no cover - compiled
 def _diagnostics(
     H_obj: np.ndarray, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray
 ) -> None:  # pragma: no cover
-    """Step 6: F_e,req in grasp components and the norm of the internal part of the measured wrenches."""
+    """Step 6: F_e,req in grasp components and the norm of the internal part of the measured wrenches.
+
+    Both at the grasp points: Q_f before :func:`_compliant_shift` (scratch ``W_WREQ``), and the measured wrenches
+    moved there from a compliant grasp's EE origin (n += (r_i - R p_i) x f).
+    """
     n, kc = ci[Ix.N], ci[Ix.K]
     nb = 6 * n
-    oC, oN, oQ, oFe, oWq, oWmb = ci[Ix.C_COMP], ci[Ix.C_INTERNAL], ci[Ix.O_Q], ci[Ix.O_FE], ci[Ix.W_WQ], ci[Ix.W_WMB]
-    for r in range(2 * n):  # the required and the measured wrenches in object axes
-        i, blk = r // 2, 3 * (r % 2)
-        oW = _arm(ci, i, ArmIx.X_W) + blk
-        for a in range(3):
-            w[oWq + 3 * r + a] = (
-                H_obj[0, a] * out[oQ + 3 * r] + H_obj[1, a] * out[oQ + 3 * r + 1] + H_obj[2, a] * out[oQ + 3 * r + 2]
-            )
-            w[oWmb + 3 * r + a] = H_obj[0, a] * x[oW] + H_obj[1, a] * x[oW + 1] + H_obj[2, a] * x[oW + 2]
+    oC, oN, oQ, oFe, oWq, oWmb = ci[Ix.C_COMP], ci[Ix.C_INTERNAL], ci[Ix.W_WREQ], ci[Ix.O_FE], ci[Ix.W_WQ], ci[Ix.W_WMB]
+    oP, oRee, oM = ci[Ix.C_POINTS], ci[Ix.W_R_EE], WF.XDD
+    for i in range(n):  # the measured wrench at the grasp point (scratch XDD, free after the arms' torques)
+        oW = _arm(ci, i, ArmIx.X_W)
+        for a in range(6):
+            w[oM + a] = x[oW + a]
+        if _arm(ci, i, ArmIx.FLAGS) & COMPLIANT:
+            p0, p1, p2 = cf[oP + 3 * i], cf[oP + 3 * i + 1], cf[oP + 3 * i + 2]
+            d0 = w[oRee + 3 * i] - (H_obj[0, 0] * p0 + H_obj[0, 1] * p1 + H_obj[0, 2] * p2)
+            d1 = w[oRee + 3 * i + 1] - (H_obj[1, 0] * p0 + H_obj[1, 1] * p1 + H_obj[1, 2] * p2)
+            d2 = w[oRee + 3 * i + 2] - (H_obj[2, 0] * p0 + H_obj[2, 1] * p1 + H_obj[2, 2] * p2)
+            f0, f1, f2 = w[oM], w[oM + 1], w[oM + 2]
+            w[oM + 3] += d1 * f2 - d2 * f1
+            w[oM + 4] += d2 * f0 - d0 * f2
+            w[oM + 5] += d0 * f1 - d1 * f0
+        for blk in range(0, 6, 3):  # the required and the measured wrenches in object axes
+            r = 2 * i + blk // 3
+            for a in range(3):
+                w[oWq + 3 * r + a] = (
+                    H_obj[0, a] * w[oQ + 3 * r] + H_obj[1, a] * w[oQ + 3 * r + 1] + H_obj[2, a] * w[oQ + 3 * r + 2]
+                )
+                w[oWmb + 3 * r + a] = (
+                    H_obj[0, a] * w[oM + blk] + H_obj[1, a] * w[oM + blk + 1] + H_obj[2, a] * w[oM + blk + 2]
+                )
     for a in range(kc):  # F_e,req components
         s = 0.0
         for b in range(nb):
@@ -574,6 +623,7 @@ def _ee_phase(  # pragma: no cover - compiled
     A = np.empty((6, 6))
     y = np.empty(6)
     z = np.empty(6)
+    _compliant_shift(H_obj, cf, ci, out, w)
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
     status = 0
     for i in range(ci[Ix.N]):

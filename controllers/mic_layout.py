@@ -3,8 +3,8 @@
 :class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
 
 1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: every
-   arm on a ``full`` task, angular object coordinates on a ``full`` object task, rigid or pivot grasps, a grasp
-   map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
+   arm on a ``full`` task, angular object coordinates on a ``full`` object task, rigid, pivot or compliant grasps,
+   a grasp map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
    and posture tasks on vector-space arms;
 2. :meth:`KernelLayout.build` packs the constants (:class:`MICConstants`, the
@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.base import ArmSlot
-from controllers.mic_kernel import ARM_BASE, CF, POSTURE, REDUNDANT, WF, ArmIx, Ix
+from controllers.mic_kernel import ARM_BASE, CF, COMPLIANT, POSTURE, REDUNDANT, WF, ArmIx, Ix
 from mic_pin.core.estimation import ContactForceEstimator
 from mic_pin.core.grasp_matrix import ObjectFrameMaps
 from mic_pin.core.payload import ObjectModel, ObjectSnapshot
@@ -46,6 +46,8 @@ class ArmConstants(NamedTuple):
         redundant: Whether the arm has a null space (nv > 6 on a ``full`` task).
         posture: The null-space posture task as (q0 (nq,) [rad], kp (nv,) [N m/rad], kd (nv,) [N m s/rad]), or
             None (no posture task, or no null space).
+        compliant: Whether the arm holds the object by a compliant grasp (its Q_f is moved from the grasp point to
+            the EE origin).
     """
 
     nq: int
@@ -53,6 +55,7 @@ class ArmConstants(NamedTuple):
     damping2: float
     redundant: bool
     posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    compliant: bool = False
 
 
 class MICConstants(NamedTuple):
@@ -90,8 +93,6 @@ def kernel_support(
     """
     if not (all(s.full for s in slots) and object_model.coordinates == "angular" and object_model.task == "full"):
         return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
-    if any(s.grasp.kind == "compliant" for s in slots):
-        return "compliant grasps"
     if object_frame.pinv is None:
         return "task weights W other than the identity (or a rank-deficient grasp)"
     reason = estimator.kernel_support()
@@ -269,13 +270,18 @@ class KernelLayout:
             "PINV": grasp.pinv,
             "COMP": grasp.components,
             "INTERNAL": grasp.internal_masked,
+            "POINTS": grasp.points,
         }
         cf_p = _Packer("cf")
         for slot, value in values.items():
             cf_p.take(slot, np.size(value))
         arm_rows = np.zeros((n, len(ArmIx)), dtype=np.int64)
         for i, a in enumerate(law.arms):
-            flags = (REDUNDANT if a.redundant else 0) | (POSTURE if a.posture is not None else 0)
+            flags = (
+                (REDUNDANT if a.redundant else 0)
+                | (POSTURE if a.posture is not None else 0)
+                | (COMPLIANT if a.compliant else 0)
+            )
             q0, kp, kd = a.posture if a.posture is not None else (np.zeros(a.nq), np.zeros(a.nv), np.zeros(a.nv))
             values[f"POSTURE{i}"] = np.concatenate([np.reshape(q0, a.nq), kp, kd])
             arm_rows[i, ArmIx.POST] = cf_p.take(f"POSTURE{i}", a.nq + 2 * a.nv)
@@ -297,7 +303,7 @@ class KernelLayout:
         w_p = _Packer("w")
         for slot, length in _SCRATCH_FIXED:
             w_p.take(slot, length)
-        for slot, length in (("R_EE", 3 * n), ("WQ", nb), ("WMB", nb), ("HJ", 6 * nvmax), ("T0", nvmax)):
+        for slot, length in (("R_EE", 3 * n), ("WQ", nb), ("WMB", nb), ("HJ", 6 * nvmax), ("T0", nvmax), ("WREQ", nb)):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
         _check_fixed(constants, CF, "DAMP2")

@@ -7,7 +7,7 @@ offsets) and compiles in MIC's own compiled phases (:mod:`controllers.mic_kernel
 
 1. the object level up to the required object wrench (the object model, the error, the measured wrenches' total
    at the CoM, :math:`\\hat F_c` (A.5) with its low-pass step, the command (A.2)) and its distribution by G# (20)
-   into Q_f, the world-aligned wrenches at the grasp points;
+   into Q_f, the world-aligned wrenches at the grasp points (a compliant grasp's moved to its EE origin);
 2. each EE's commanded acceleration, the rigid-body image of the object's at the EE origin, from the *measured*
    object angular velocity :math:`\\omega`:
 
@@ -33,6 +33,7 @@ from controllers.mic_kernel import (
     Ix,
     _arm,
     _arm_torque,
+    _compliant_shift,
     _diagnostics,
     _grasp_phase,
     _object_phase,
@@ -44,7 +45,7 @@ __all__ = ["SOURCES_SHA256", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "d3ad6dbd7989f687fe06721c5da99400b84d002a08296b7e5802c7602ac360e6",
+    "mic_kernel.py": "402772904fc8ad12f1b4f8b5739609145b21dde661515398f4e025efda2d3ac7",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -95,6 +96,7 @@ def oic_tick(  # pragma: no cover - compiled
     z = np.empty(6)
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
+    _compliant_shift(H_obj, cf, ci, out, w)
     _ee_accelerations(tw_obj, ci, out, w)
     ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
     status = 0

@@ -326,11 +326,29 @@ def test_backend_python_for_oic_layouts_the_kernel_does_not_cover(kw: dict[str, 
     assert ctl.backend == "python" and match in ctl.backend_reason
 
 
-def test_backend_python_for_oic_with_compliant_grasps() -> None:
+@pytest.mark.parametrize("kind", KINDS)
+def test_compiled_tick_matches_python_with_compliant_grasps(kind: str) -> None:
+    """A compliant grasp (its EE at a rest offset from the grasp point) beside a rigid one: OIC moves its Q_f to
+    the EE origin as the Python path does; per-arm impedance follows the grasp's EE offset."""
     sc = Scenario(["panda", "panda"], seed=44)
-    sc.grasps[0] = Grasp(0, sc.grasps[0].placement, "compliant", stiffness=np.full(6, 1e4), damping=np.full(6, 10.0))
-    ctl = sc.controller("oic", True)
-    assert ctl.backend == "python" and ctl.backend_reason == "compliant grasps"
+    g = sc.grasps[0]
+    sc.grasps[0] = Grasp(
+        0,
+        g.placement,
+        "compliant",
+        stiffness=np.full(6, 1e4),
+        damping=np.full(6, 10.0),
+        free_length=np.array([0.02, 0.0, -0.01]),
+    )
+    kw: dict[str, Any] = {"diagnostics": True} if kind == "oic" else {}
+    fast, _ = _run_pair(kind, sc, **kw)
+    if kind == "oic":  # the shift is exercised: moving arm 0's wrench to its EE origin changes its moment
+        m = sc.meas(4)
+        out = fast.compute(m)
+        gm = fast.grasp_map.update(m.object_pose)
+        f = gm.from_components(out.diagnostics["F_e_req"])[0, :3]
+        r_ee = fast.arms[0].position - m.object_pose.translation
+        assert np.linalg.norm(np.cross(gm.levers[0] - r_ee, f)) > 1e-3
 
 
 def test_replacing_the_oic_solver_switches_the_path() -> None:
@@ -401,3 +419,28 @@ def test_warm_up_compiles_and_leaves_no_state(kind: str) -> None:
     assert sc.controller(kind, False).warm_up() == 0.0
     x, y = a.compute(sc.meas(0)), b.compute(sc.meas(0))
     assert all(np.array_equal(p, q) for p, q in zip(x.tau, y.tau))
+
+
+@pytest.mark.parametrize("kind", ["mic", "oic"])
+def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
+    """The shipped compliant-wrist task (two Pandas on a box by RCC wrists, pushed into a wall; its first 0.6 s,
+    the impact included) under make_controller's defaults: compiled against the Python path, every recorded series
+    within CLOSED_LOOP_RTOL of its magnitude (measured worst 3e-13 for MIC, 1.3e-12 for OIC)."""
+    from mic_pin.scenarios import compliant_wrist_wall_task, run_task
+
+    task = compliant_wrist_wall_task()
+    runs = []
+    for jit in (True, False):
+        ctl: Any = task.make_controller(kind, jit=jit)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        runs.append(run_task(task, ctl, duration=0.6).result)
+    a, b = runs
+    assert a.keys() == b.keys()
+    assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
+    worst = {}
+    for k in b.keys():
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        assert x.shape == y.shape, k
+        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
+    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
+    assert not bad, (bad, max(worst.values()))

@@ -337,11 +337,36 @@ def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
 
 
-def test_backend_python_for_compliant_grasps() -> None:
-    sc = Scenario(["panda", "panda"], seed=73)
-    sc.grasps[1] = Grasp(1, sc.grasps[1].placement, "compliant", stiffness=np.full(6, 1e4))
-    ctl = sc.controller(True)
-    assert ctl.backend == "python" and ctl.backend_reason == "compliant grasps"
+def _compliant(sc: Scenario, i: int, free_length: Sequence[float] = (0.01, -0.02, 0.03)) -> None:
+    """Arm i of ``sc`` on a compliant grasp at the same grasp frame, its EE's rest offset ``free_length`` [m]."""
+    g = sc.grasps[i]
+    sc.grasps[i] = Grasp(
+        i,
+        g.placement,
+        "compliant",
+        stiffness=np.full(6, 1e4),
+        damping=np.full(6, 10.0),
+        free_length=np.array(free_length),
+    )
+
+
+@pytest.mark.parametrize("both", [False, True], ids=["compliant_and_rigid", "both_compliant"])
+@pytest.mark.parametrize("two_phase", [False, True], ids=["one_phase", "two_phase"])
+def test_compiled_tick_matches_python_with_compliant_grasps(both: bool, two_phase: bool) -> None:
+    """A compliant grasp's Q_f is moved from its grasp point to its EE origin (and the diagnostics' F_e,req and
+    internal force stay at the grasp points): compiled as on the Python path, one-phase and two-phase."""
+    sc = Scenario(["panda", "panda"], seed=73, ticks=3)
+    _compliant(sc, 1)
+    if both:
+        _compliant(sc, 0, (0.0, 0.0, -0.02))
+    kw: dict[str, Any] = {"internal_force": np.linspace(-3.0, 3.0, 12)} if two_phase else {}
+    fast, _, outs = _run_pair(sc, 3, **kw)
+    assert fast.kernel_layout.two_phase is two_phase
+    # the shift is exercised: Q_f1's moment differs from the one at the grasp point (G# of F_e,req) by (R p - r) x f
+    gm = fast.grasp_map.update(sc.meas(2).object_pose)
+    at_grasp = gm.from_components(outs[-1].diagnostics["F_e_req"])
+    assert np.abs(outs[-1].diagnostics["Q_f1"][3:] - at_grasp[1, 3:]).max() > 1e-3
+    np.testing.assert_allclose(outs[-1].diagnostics["Q_f1"][:3], at_grasp[1, :3], rtol=1e-12, atol=1e-12)
 
 
 def test_backend_python_for_a_planar_task() -> None:
