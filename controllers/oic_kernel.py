@@ -45,7 +45,7 @@ __all__ = ["SOURCES_SHA256", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "402772904fc8ad12f1b4f8b5739609145b21dde661515398f4e025efda2d3ac7",
+    "mic_kernel.py": "ecfe428f932457fd1c5348409c5840fd45fd0caead01a7865f10f479d6ea6fc0",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
