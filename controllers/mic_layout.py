@@ -4,7 +4,7 @@
 
 1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: every
    arm on a ``full`` task, angular object coordinates on a ``full`` object task, rigid, pivot or compliant grasps,
-   a grasp map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
+   a grasp map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
    and posture tasks on vector-space arms;
 2. :meth:`KernelLayout.build` packs the constants (:class:`MICConstants`, the
@@ -94,7 +94,7 @@ def kernel_support(
     if not (all(s.full for s in slots) and object_model.coordinates == "angular" and object_model.task == "full"):
         return "not every arm on a 'full' task with a 'full' object task in angular coordinates"
     if object_frame.pinv is None:
-        return "task weights W other than the identity (or a rank-deficient grasp)"
+        return "a rank-deficient grasp (no object-frame G#)"
     reason = estimator.kernel_support()
     if reason is not None:
         return reason

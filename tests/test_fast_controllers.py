@@ -316,14 +316,21 @@ def test_backend_python_for_a_position_task(kind: str) -> None:
     ("kw", "match"),
     [
         ({"internal_force": np.zeros(12)}, "F_int"),
-        ({"weights": np.linspace(1.0, 2.0, 12)}, "task weights"),
         ({"coordinates": "euler"}, "angular"),
     ],
-    ids=["internal_force", "weights", "euler"],
+    ids=["internal_force", "euler"],
 )
 def test_backend_python_for_oic_layouts_the_kernel_does_not_cover(kw: dict[str, Any], match: str) -> None:
     ctl = Scenario(["panda", "panda"], seed=43).controller("oic", True, **kw)
     assert ctl.backend == "python" and match in ctl.backend_reason
+
+
+def test_compiled_oic_matches_python_with_task_weights() -> None:
+    """OIC's distribution by the weighted G# (18): the compiled tick's constant object-frame map."""
+    fast, _ = _run_pair(
+        "oic", Scenario(["panda", "panda"], seed=46), diagnostics=True, weights=np.linspace(1.0, 4.0, 12)
+    )
+    assert fast.backend == "numba"
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -147,3 +147,32 @@ def test_to_components_are_the_grasp_frame_wrenches(rng: np.random.Generator) ->
         loc = np.concatenate([Ri.T @ w[:3], Ri.T @ w[3:]])
         expected.append(loc if g.transmits_torque else loc[:3])
     np.testing.assert_allclose(gm.to_components(W), np.concatenate(expected), atol=1e-12)
+
+
+@pytest.mark.parametrize("task", ["full", "planar"])
+def test_weighted_object_frame_maps_match_the_grasp_matrix(rng: np.random.Generator, task: str) -> None:
+    """With task weights W the object-frame G#_W (a constant: G = diag(R, R) G_c) and its internal projector give,
+    at random poses, what GraspMatrix's Cholesky solve of G W^-1 G^T gives there; they differ from unit weights."""
+    grasps = _grasps(rng)
+    gmap0 = GraspMap(grasps, task=task)
+    k = gmap0.k
+    A = rng.normal(size=(k, k))
+    gmap = GraspMap(grasps, task=task, weights=A @ A.T + k * np.eye(k))
+    of, of0 = gmap.object_frame, gmap0.object_frame
+    assert of.pinv is not None and of.internal_masked is not None and of0.pinv is not None
+    assert np.abs(of.pinv - of0.pinv).max() > 1e-3
+    rows = gmap.rows
+    for _ in range(3):
+        R = pin.exp3(rng.normal(size=3)) if task == "full" else pin.exp3(np.array([0.0, 0.0, rng.normal()]))
+        pose = pin.SE3(R, rng.normal(size=3))
+        gm = gmap.update(pose)
+        w = rng.normal(size=gmap.m)
+        w6 = np.zeros(6)
+        w6[rows] = w
+        wb = (w6.reshape(2, 3) @ R).reshape(6)[rows]  # X^T w
+        world = (of.pinv @ wb).reshape(2 * gmap.n, 3) @ R.T
+        np.testing.assert_allclose(world.reshape(gmap.n, 6), gm.from_components(gm.solve(w)), atol=1e-11)
+        W = gm.from_components(rng.normal(size=k))
+        W[1, 3:] = rng.normal(size=3)  # a torque on the pivot: masked out
+        internal = of.internal_masked @ (W.reshape(2 * gmap.n, 3) @ R).reshape(-1)
+        assert float(np.linalg.norm(internal)) == pytest.approx(gm.internal_norm_masked(W), rel=1e-10)

@@ -329,12 +329,37 @@ def _python_reason(**kw: Any) -> str:
     [
         ({"coordinates": "euler"}, "angular"),
         ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
-        ({"weights": np.diag(np.r_[np.ones(6), 2.0 * np.ones(6)])}, "weights"),
     ],
-    ids=["euler", "oracle", "weights"],
+    ids=["euler", "oracle"],
 )
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)
+
+
+def _weights(seed: int, k: int = 12) -> np.ndarray:
+    """A random SPD task weighting (k, k) with coupled entries (condition number about 10)."""
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(k, k)))
+    return Q @ np.diag(np.geomspace(0.5, 5.0, k)) @ Q.T
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"weights": np.r_[np.ones(6), 4.0 * np.ones(6)]},
+        {"weights": _weights(5)},
+        {"weights": _weights(6), "internal_force": np.linspace(-3.0, 3.0, 12)},
+    ],
+    ids=["diagonal", "coupled", "coupled_two_phase"],
+)
+def test_compiled_tick_matches_python_with_task_weights(kw: dict[str, Any]) -> None:
+    """Task weights W (18): the compiled tick's constant object-frame G#_W against the Python path's Cholesky
+    solve at every pose; the weights move the distribution (so the test would see them ignored)."""
+    sc = Scenario(["panda", "panda"], seed=77, ticks=3)
+    fast, _, outs = _run_pair(sc, 3, **kw)
+    assert fast.kernel_layout.two_phase is ("internal_force" in kw)
+    plain = sc.controller(True, **{k: v for k, v in kw.items() if k != "weights"}).compute(sc.meas(0))
+    assert np.abs(outs[0].diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-2
 
 
 def _compliant(sc: Scenario, i: int, free_length: Sequence[float] = (0.01, -0.02, 0.03)) -> None:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -60,8 +60,10 @@ class ObjectFrameMaps(NamedTuple):
         points: (n, 3) grasp points in the object frame [m].
         rotations: (n, 3, 3) grasp-frame orientations in the object frame.
         components: (k, 6n) the per-grasp wrenches in object axes -> stacked grasp-frame components F_e.
-        pinv: (6n, m) the minimum-norm G# of an object wrench in object axes (unit weights, angular coordinates),
-            or None (other weights, or a rank-deficient grasp).
+        pinv: (6n, m) G# (18) of an object wrench in object axes (angular coordinates): the minimum-norm one, or
+            with task weights W the weighted one, :math:`C^T W^{-1} G_c^T (G_c W^{-1} G_c^T)^{-1}` with
+            :math:`G_c` the object-frame G on the stacked components and :math:`C` = ``components`` (both
+            constant: G = diag(R, R) G_c); None for a rank-deficient grasp.
         internal: (6n, 6n) the projector 1 - G#_b G_b onto the internal wrenches (None with ``pinv``).
         internal_masked: ``internal`` applied after zeroing the torque entries of grasps that pass none (None with
             ``pinv``).
@@ -393,8 +395,16 @@ class GraspMap:
         A6[3:, 3:] = (self._n_torque + float(np.vdot(P, P))) * np.eye(3) - P.T @ P
         self._A_body = A6 if self.m == 6 else A6[self._ix]
         self._chol_body = self._factor(self._A_body) if self._unit_weights else None
-        #: the constant object-frame maps (:class:`ObjectFrameMaps`)
-        self.object_frame = _object_frame_maps(P, R_body, self.flat_index, self.torque_mask, self.rows, self._chol_body)
+        #: the constant object-frame maps (:class:`ObjectFrameMaps`; with task weights, their weighted G#)
+        self.object_frame = _object_frame_maps(
+            P,
+            R_body,
+            self.flat_index,
+            self.torque_mask,
+            self.rows,
+            self._chol_body,
+            None if self._unit_weights else (self.W_inv, self._factor),
+        )
 
         self._fast_template: dict[str, object] = {}
         if self._chol_body is not None:
@@ -479,10 +489,13 @@ def _object_frame_maps(
     torque_mask: np.ndarray,
     rows: np.ndarray,
     chol: np.ndarray | None,
+    weighted: tuple[np.ndarray, Callable[[np.ndarray], np.ndarray | None]] | None = None,
 ) -> ObjectFrameMaps:
     """The object-frame maps of grasps at points P (n, 3) with rotations R_body (n, 3, 3) (see :class:`GraspMap`).
 
-    ``chol`` is the lower Cholesky factor of the object-frame G G^T (unit weights), or None (then no pinv).
+    ``chol`` is the lower Cholesky factor of the object-frame G G^T (unit weights), or None; ``weighted`` is
+    (W^-1, the map's Cholesky factorisation with its rank test) for task weights, else None. No pinv when neither
+    gives a factor (a rank-deficient grasp).
     """
     n = P.shape[0]
     m = rows.shape[0]
@@ -492,6 +505,22 @@ def _object_frame_maps(
         BD[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = Rb.T
         BD[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = Rb.T
     components = BD[flat_index]
+    Gb = np.zeros((6, 6 * n))  # G in the object-frame layout: per grasp (f_i, n_i) at its grasp point, object axes
+    for i, p in enumerate(P):
+        Gb[:3, 6 * i : 6 * i + 3] = np.eye(3)
+        Gb[3:, 6 * i : 6 * i + 3] = pin.skew(p)
+        Gb[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
+    colmask = np.repeat(np.column_stack([np.ones(n), torque_mask[:, 0]]).reshape(-1), 3)
+    if chol is None and weighted is not None:  # G# = C^T W^-1 Gc^T (Gc W^-1 Gc^T)^-1 with Gc = Gb C^T
+        W_inv, factor = weighted
+        Gc = Gb[rows] @ components.T
+        WGt = W_inv @ Gc.T
+        L = factor(Gc @ WGt)
+        if L is not None:
+            Ainv, _ = _dpotrs(L, np.eye(m), lower=1)
+            pinv_w = components.T @ (WGt @ Ainv)
+            internal_w = np.eye(6 * n) - pinv_w @ Gb[rows]
+            return ObjectFrameMaps(P, R_body, components, pinv_w, internal_w, internal_w * colmask)
     if chol is None:
         return ObjectFrameMaps(P, R_body, components, None, None, None)
     # the whole min-norm map in the object frame, w_b -> per-grasp wrenches (f, n) at the grasp points:
@@ -504,16 +533,9 @@ def _object_frame_maps(
     Q = Q[:, rows]
     Ainv, _ = _dpotrs(chol, np.eye(m), lower=1)
     pinv = Q @ Ainv
-    # G in the same object-frame layout (per grasp (f_i, n_i) at its grasp point, object axes), and the
-    # projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm)
-    Gb = np.zeros((6, 6 * n))
-    for i, p in enumerate(P):
-        Gb[:3, 6 * i : 6 * i + 3] = np.eye(3)
-        Gb[3:, 6 * i : 6 * i + 3] = pin.skew(p)
-        Gb[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
+    # the projector onto the internal wrenches 1 - G#_b G_b (rotation invariant in norm), and the same after
+    # zeroing the torque entries of grasps that pass none (columns scaled by the mask)
     internal = np.eye(6 * n) - pinv @ Gb[rows]
-    # the same after zeroing the torque entries of grasps that pass none (columns scaled by the mask)
-    colmask = np.repeat(np.column_stack([np.ones(n), torque_mask[:, 0]]).reshape(-1), 3)
     return ObjectFrameMaps(P, R_body, components, pinv, internal, internal * colmask)
 
 
