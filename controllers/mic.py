@@ -83,15 +83,15 @@ class MIC(ObjectLevelController):
     compiled kernel covers (every arm on a ``full`` task, angular coordinates, any task weights, rigid, pivot or
     compliant grasps, a full-rank grasp map, an estimator that lets the kernel evaluate its (A.5); see
     :func:`controllers.mic_layout.kernel_support`) the whole law after the Pinocchio calls runs in one numba kernel
-    (:mod:`controllers.mic_kernel`), or, with an internal-force solver other than the minimum-norm or an F_int
-    input, in two compiled halves with the solver called between them. Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path, the reference:
-    the EE references and errors of all arms at once, then each arm's law on its task rows and its torque by
-    :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed). :attr:`backend`
-    (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why; :attr:`kernel_layout` is the
-    compiled tick's :class:`~controllers.mic_layout.KernelLayout` (None on the Python path). Both paths check
-    the measurement by the same :class:`~mic_pin.core.measurement_check.MeasurementChecker` before anything else
-    (so they accept and reject alike), and the never-NaN guarantee is one finiteness check of the torques and
-    diagnostics at the end of the tick (:class:`~mic_pin.exceptions.ControllerError` naming the cause).
+    (:mod:`controllers.mic_kernel`), or, with an internal-force solver other than the minimum-norm or an F_int input, in
+    two compiled halves with the solver called between them. Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the
+    Python path, the reference: the EE references and errors of all arms at once, then each arm's law on its task rows
+    and its torque by :func:`controllers.base.task_torque` (no :math:`\\Lambda`, :math:`\\tilde C` or N formed).
+    :attr:`backend` (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why; :attr:`kernel_layout` is
+    the compiled tick's :class:`~controllers.mic_layout.KernelLayout` (None on the Python path). Both paths check the
+    measurement by the same :class:`~mic_pin.core.measurement_check.MeasurementChecker` before anything else (so they
+    accept and reject alike), and the never-NaN guarantee is one finiteness check of the torques and diagnostics at the
+    end of the tick (:class:`~mic_pin.exceptions.ControllerError` naming the cause).
 
     Example:
         >>> ctl = MIC(

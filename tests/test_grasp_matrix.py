@@ -9,6 +9,7 @@ import pytest
 from mic_pin.core.estimation import ee_wrench_on_object
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap, grasp_matrix
+from mic_pin.core.payload import ObjectTask
 from mic_pin.exceptions import InvalidInputError, NotPositiveDefiniteError, RankDeficientGraspError
 
 
@@ -150,7 +151,7 @@ def test_to_components_are_the_grasp_frame_wrenches(rng: np.random.Generator) ->
 
 
 @pytest.mark.parametrize("task", ["full", "planar"])
-def test_weighted_object_frame_maps_match_the_grasp_matrix(rng: np.random.Generator, task: str) -> None:
+def test_weighted_object_frame_maps_match_the_grasp_matrix(rng: np.random.Generator, task: ObjectTask) -> None:
     """With task weights W the object-frame G#_W (a constant: G = diag(R, R) G_c) and its internal projector give,
     at random poses, what GraspMatrix's Cholesky solve of G W^-1 G^T gives there; they differ from unit weights."""
     grasps = _grasps(rng)
