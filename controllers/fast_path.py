@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controllers.base import ArmSlot
+from controllers.base import ArmSlot, InternalForceRequest
 from controllers.object_level import checked_reference
 from mic_pin.core.control import Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
@@ -27,6 +27,7 @@ from mic_pin.core.trajectory import Reference
 
 __all__ = [
     "disabled_reason",
+    "distribute",
     "kernel_reference",
     "law_constants",
     "pack_filter",
@@ -127,6 +128,34 @@ def synthetic_measurement(slots: Sequence[ArmSlot], reference: Reference) -> Mea
         object_twist=np.zeros(6),
         wrist_wrenches=[np.zeros(6) for _ in slots],
     )
+
+
+def distribute(
+    controller: Any, cm: CheckedMeasurement, measurement: Measurement, work: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    """A two-phase tick's middle: the controller's internal-force solver on the compiled object level's wrench.
+
+    Reads the required object wrench [N, N m] (at the CoM, world-aligned) from the first half's scratch ``work``,
+    hands it with the grasp map at the measured pose, the F_int input and the raw ``measurement`` to
+    ``controller.internal_force_solver``, and writes its F_e as Q_f (world-aligned wrenches at the grasp points)
+    into the output ``out`` for the second half (MIC's and OIC's).
+
+    Returns:
+        F_e, the solver's stacked grasp components.
+    """
+    lay = controller.kernel_layout
+    gm = controller.grasp_map.update(cm.object_pose)
+    request = InternalForceRequest(
+        wrench=work[lay.wrench_slice].copy(),
+        grasp=gm,
+        f_int=controller.internal_force_input(cm.t),
+        arms=controller.arms,
+        object_model=controller.object_model,
+        measurement=measurement,
+    )
+    f_e = np.asarray(controller.internal_force_solver.solve(request), dtype=float)
+    out[lay.q_slice] = gm.from_components(f_e).reshape(-1)
+    return f_e
 
 
 def pack_filter(estimator: Any, t: float, out: np.ndarray) -> None:

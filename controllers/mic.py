@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers import fast_path
-from controllers.base import InternalForceRequest, MinimumNormSolver, non_finite_cause, task_torque
+from controllers.base import MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
     ObjectTick,
@@ -401,18 +401,7 @@ class MIC(ObjectLevelController):
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
         out, work = first(*ref, H_obj, tw, xdd_hat, x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
-        wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned
-        gm = self.grasp_map.update(cm.object_pose)
-        request = InternalForceRequest(
-            wrench=wrench,
-            grasp=gm,
-            f_int=self.internal_force_input(cm.t),
-            arms=self.arms,
-            object_model=self.object_model,
-            measurement=meas,
-        )
-        f_e = np.asarray(self.internal_force_solver.solve(request), dtype=float)
-        out[lay.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
+        f_e = fast_path.distribute(self, cm, meas, work, out)  # the solver; Q_f into the output
         status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, work)
         return out, status, f_e
 

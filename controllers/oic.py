@@ -51,9 +51,10 @@ class OIC(ObjectLevelController):
     ``F_e_req``, ``internal_force``.
 
     Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0`` and a layout
-    MIC's compiled tick covers (:func:`controllers.mic_layout.kernel_support`), with the minimum-norm distribution and
-    no F_int input, the law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.oic_kernel`);
-    otherwise the Python path, the reference. :attr:`backend` (``"numba"`` or ``"python"``) and
+    MIC's compiled tick covers (:func:`controllers.mic_layout.kernel_support`) the law after the Pinocchio calls runs
+    in one numba kernel (:mod:`controllers.oic_kernel`), or, with an internal-force solver other than the
+    minimum-norm one (the friction-cone QP, say) or an F_int input, in two compiled halves with the solver called
+    between them (as MIC's); otherwise the Python path, the reference. :attr:`backend` (``"numba"`` or ``"python"``) and
     :attr:`backend_reason` say which and why. Both paths check the measurement by the same checker and make the tick
     a transaction (a rejected tick changes no state).
     """
@@ -87,6 +88,7 @@ class OIC(ObjectLevelController):
         #: the compiled tick's buffer layout (None on the Python path)
         self.kernel_layout: Any = None
         self._kernel_fn: Any = None
+        self._kernel_halves: tuple[Any, Any] = (None, None)
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._M6 = np.zeros((6, 6))  # the object state the compiled tick evaluates in place (as MIC's)
         self._M6[:3, :3] = self.object_model.snapshot().mass * np.eye(3)
@@ -115,15 +117,17 @@ class OIC(ObjectLevelController):
             return
         frame = self.grasp_map.object_frame
         reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
-        if reason is None and (type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given):
-            reason = "an internal-force solver other than the minimum-norm one, or an F_int input"
         self.backend_reason = reason
         if reason is not None:
             return
+        from controllers import mic_kernel
+
+        two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
         law = fast_path.law_constants(self.slots, (self._Minv, self._Kd, self._Kp))
-        lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, False)
+        lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase)
         self.kernel_layout = lay
         self._kernel_fn = oic_kernel.oic_tick
+        self._kernel_halves = (mic_kernel.mic_object_tick, oic_kernel.oic_ee_tick)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         out = lay.output
@@ -169,15 +173,20 @@ class OIC(ObjectLevelController):
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
         if self.kernel_layout is not None:
-            out = self._compiled_tick(cm)
+            out = self._compiled_tick(cm, measurement)
             if out is not None:
                 return out
         if not cm.finite:
             self.checker.finite(cm)
         return self._python_tick(cm, measurement)
 
-    def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
-        """This tick by :func:`controllers.oic_kernel.oic_tick`; None when it must be redone on the Python path."""
+    def _compiled_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput | None:
+        """This tick by the compiled kernel; None when it must be redone on the Python path.
+
+        One call of :func:`controllers.oic_kernel.oic_tick`, or, in a two-phase tick, MIC's compiled object level
+        (:func:`controllers.mic_kernel.mic_object_tick`), the internal-force solver on ``measurement``
+        (:func:`controllers.fast_path.distribute`) and :func:`controllers.oic_kernel.oic_ee_tick`.
+        """
         H_obj = cm.H
         tw = cm.object_twist
         obj = self.object_model
@@ -190,9 +199,17 @@ class OIC(ObjectLevelController):
         xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
-        out, status = self._kernel_fn(
-            *ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci
-        )
+        if not lay.two_phase:
+            out, status = self._kernel_fn(
+                *ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci
+            )
+        else:
+            first, second = self._kernel_halves
+            out, work = first(*ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
+            f_e = fast_path.distribute(self, cm, measurement, work, out)
+            status = second(H_obj, tw, self._x, self.diagnostics, lay.cf, lay.ci, out, work)
+            if self.diagnostics:
+                out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
         taus = [out[sl] for sl in lay.tau_slices]

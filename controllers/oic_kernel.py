@@ -1,9 +1,11 @@
 """The compiled OIC tick: the law of :class:`controllers.oic.OIC` after the Pinocchio calls, in numba.
 
 :meth:`OIC.compute <controllers.oic.OIC.compute>` takes this path when the layout allows it (the layouts of MIC's
-compiled tick, :func:`controllers.mic_layout.kernel_support`, with the minimum-norm distribution (20) and no F_int
-input). It runs on MIC's buffer layout (:class:`controllers.mic_layout.KernelLayout`, built from OIC's gains and
-offsets) and compiles in MIC's own compiled phases (:mod:`controllers.mic_kernel`):
+compiled tick, :func:`controllers.mic_layout.kernel_support`): one kernel, :func:`oic_tick`, with the minimum-norm
+distribution (20); with another internal-force solver or an F_int input two halves, MIC's compiled object level
+(:func:`controllers.mic_kernel.mic_object_tick`), the solver in Python, then :func:`oic_ee_tick`. It runs on MIC's
+buffer layout (:class:`controllers.mic_layout.KernelLayout`, built from OIC's gains and offsets) and compiles in
+MIC's own compiled phases (:mod:`controllers.mic_kernel`):
 
 1. the object level up to the required object wrench (the object model, the error, the measured wrenches' total
    at the CoM, :math:`\\hat F_c` (A.5) with its low-pass step, the command (A.2)) and its distribution by G# (20)
@@ -41,7 +43,7 @@ from controllers.mic_kernel import (
     _skew_into,
 )
 
-__all__ = ["SOURCES_SHA256", "oic_tick"]
+__all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
@@ -63,6 +65,42 @@ def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np
             w[oKa + 3 * a + b] += (
                 w[oKw + 3 * a] * w[oKw + b] + w[oKw + 3 * a + 1] * w[oKw + 3 + b] + w[oKw + 3 * a + 2] * w[oKw + 6 + b]
             )
+
+
+@_kernel
+def _oic_ee_phase(  # pragma: no cover - compiled
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    x: np.ndarray,
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+) -> int:
+    """Steps 2-3 from Q_f (the output's slot, at the grasp points) to the torques; the status of :func:`oic_tick`."""
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
+    _compliant_shift(H_obj, cf, ci, out, w)
+    _ee_accelerations(tw_obj, ci, out, w)
+    ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
+    status = 0
+    for i in range(ci[Ix.N]):
+        for a in range(6):
+            w[oXa + a] = out[ox + a]
+        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
+        oXi = _arm(ci, i, ArmIx.X)
+        for a in range(6):
+            out[oXi + a] = w[oXa + a]
+        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        if s > 0:
+            return 1 + i
+        if s < 0 and status == 0:
+            status = -(1 + i)
+    if diagnostics:
+        _diagnostics(H_obj, x, cf, ci, out, w)
+    return status
 
 
 @_kernel
@@ -91,27 +129,25 @@ def oic_tick(  # pragma: no cover - compiled
     """
     out = np.zeros(ci[Ix.SIZE_OUT])
     w = np.empty(ci[Ix.SIZE_W])
-    A = np.empty((6, 6))
-    y = np.empty(6)
-    z = np.empty(6)
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
-    _compliant_shift(H_obj, cf, ci, out, w)
-    _ee_accelerations(tw_obj, ci, out, w)
-    ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
-    status = 0
-    for i in range(ci[Ix.N]):
-        for a in range(6):
-            w[oXa + a] = out[ox + a]
-        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
-        oXi = _arm(ci, i, ArmIx.X)
-        for a in range(6):
-            out[oXi + a] = w[oXa + a]
-        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
-        if s > 0:
-            return out, 1 + i
-        if s < 0 and status == 0:
-            status = -(1 + i)
-    if diagnostics:
-        _diagnostics(H_obj, x, cf, ci, out, w)
-    return out, status
+    return out, _oic_ee_phase(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
+
+
+@_kernel
+def oic_ee_tick(  # pragma: no cover - compiled
+    H_obj: np.ndarray,
+    tw_obj: np.ndarray,
+    x: np.ndarray,
+    diagnostics: bool,
+    cf: np.ndarray,
+    ci: np.ndarray,
+    out: np.ndarray,
+    w: np.ndarray,
+) -> int:
+    """The second half of a two-phase OIC tick; returns the status of :func:`oic_tick`.
+
+    After :func:`controllers.mic_kernel.mic_object_tick` (the same object level) and the internal-force solver,
+    whose Q_f the caller wrote into ``out``.
+    """
+    return _oic_ee_phase(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)

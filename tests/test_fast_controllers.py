@@ -315,10 +315,9 @@ def test_backend_python_for_a_position_task(kind: str) -> None:
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"internal_force": np.zeros(12)}, "F_int"),
         ({"coordinates": "euler"}, "angular"),
     ],
-    ids=["internal_force", "euler"],
+    ids=["euler"],
 )
 def test_backend_python_for_oic_layouts_the_kernel_does_not_cover(kw: dict[str, Any], match: str) -> None:
     ctl = Scenario(["panda", "panda"], seed=43).controller("oic", True, **kw)
@@ -358,22 +357,39 @@ def test_compiled_tick_matches_python_with_compliant_grasps(kind: str) -> None:
         assert np.linalg.norm(np.cross(gm.levers[0] - r_ee, f)) > 1e-3
 
 
-def test_replacing_the_oic_solver_switches_the_path() -> None:
-    """A solver other than the minimum-norm one set after construction moves OIC to the Python path, and back."""
+def test_replacing_the_oic_solver_switches_the_tick() -> None:
+    """A solver other than the minimum-norm one set after construction moves OIC to the two-phase compiled tick,
+    and back to the one-kernel tick; both agree with the Python path."""
     sc = Scenario(["panda", "panda"], seed=45)
-    ctl = sc.controller("oic", True)
-    ref = sc.controller("oic", False)
+    ctl = sc.controller("oic", True, diagnostics=True)
+    ref = sc.controller("oic", False, diagnostics=True)
 
     class Other(MinimumNormSolver):
         pass
 
     ctl.internal_force_solver = Other()
-    ctl.compute(sc.meas(0))
-    ref.compute(sc.meas(0))
-    assert ctl.backend == "python" and "internal-force solver" in ctl.backend_reason
+    ref.internal_force_solver = Other()
+    worst = _worst(ctl.compute(sc.meas(0)), ref.compute(sc.meas(0)))
+    assert ctl.backend == "numba" and ctl.kernel_layout.two_phase and max(worst.values()) <= RTOL
     ctl.internal_force_solver = MinimumNormSolver()
+    ref.internal_force_solver = MinimumNormSolver()
     worst = _worst(ctl.compute(sc.meas(1)), ref.compute(sc.meas(1)))
-    assert ctl.backend == "numba" and max(worst.values()) <= RTOL
+    assert ctl.backend == "numba" and not ctl.kernel_layout.two_phase and max(worst.values()) <= RTOL
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"internal_force": np.linspace(-3.0, 3.0, 12)}, {"internal_force": lambda t: np.full(12, 10.0 * t)}],
+    ids=["constant_internal_force", "internal_force_of_t"],
+)
+def test_two_phase_oic_matches_python(kw: dict[str, Any]) -> None:
+    """An F_int input: MIC's compiled object level, the solver in Python, OIC's compiled EE level; F_int moves
+    the grasp wrenches (so the test would see it ignored)."""
+    sc = Scenario(["panda", "panda"], seed=47)
+    fast, _ = _run_pair("oic", sc, diagnostics=True, **kw)
+    assert fast.kernel_layout.two_phase
+    plain = sc.controller("oic", True, diagnostics=True).compute(sc.meas(4))
+    assert np.abs(fast.compute(sc.meas(4)).diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-3
 
 
 def test_recorded_source_hashes_match_the_mic_kernel_files() -> None:
@@ -451,3 +467,27 @@ def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
         worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
     bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
     assert not bad, (bad, max(worst.values()))
+
+
+def test_two_phase_oic_with_the_friction_qp_matches_python_in_closed_loop() -> None:
+    """OIC with the friction-cone QP (the friction demo's soft fingers and squeeze, through its impact), compiled
+    (two-phase) against the Python path: every recorded series within 1e-8 of its magnitude."""
+    from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.internal_forces import FrictionQPSolver
+    from mic_pin.scenarios import run_task
+
+    settings = FrictionDemoSettings.fast()
+    task = friction_task(settings)
+    contacts = friction_contacts(settings)
+    results = []
+    for jit in (True, False):
+        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
+        ctl: Any = task.make_controller("oic", internal_force_solver=solver, jit=jit)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator, progress=False)  # type: ignore[arg-type]
+        results.append(run.result)
+    fast, ref = results
+    assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
+    for key in ref.series:
+        x, y = np.asarray(fast[key]), np.asarray(ref[key])
+        assert float(np.abs(x - y).max()) <= 1e-8 * max(float(np.abs(y).max()), ABS_FLOOR), key
