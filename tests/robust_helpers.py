@@ -1,6 +1,6 @@
-"""Shared set-up of the robustness tests (test_measurement, test_fuzz_controllers): two Pandas holding a box, every
-controller (MIC on both paths, with two estimators and the two-phase compiled tick, OIC and per-arm impedance
-on both paths), a
+"""Shared set-up of the robustness tests (test_measurement, test_fuzz_controllers, test_fuzz_stream): two Pandas
+holding a box, every controller (MIC on both paths with three estimators, with a compliant grasp and task weights,
+and its two-phase compiled tick; OIC on both paths, one-kernel and two-phase; per-arm impedance on both paths), a
 drifting sequence of valid measurements and a catalogue of malformed ones."""
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ GAINS = ImpedanceGains(
     k_p=np.diag([400.0, 400, 400, 40, 40, 40]),
 )
 PAYLOAD = Payload.box(1.5, [0.3, 0.2, 0.1])
+OFFSET = np.array([0.01, -0.02, 0.03])  # a compliant grasp's EE rest offset from its grasp point [m]
 
 
 @functools.cache
@@ -90,20 +91,27 @@ class World:
         traj = Spiky(self.base_trajectory)
         arms = [Arm(r, task="full", damping=1e-6) for r in self.robots]
         post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in self.robots]
-        if kind in ("impedance", "impedance_python", "oic", "oic_python"):
+        if kind.startswith(("impedance", "oic")):
             jit = not kind.endswith("_python")
             if kind.startswith("impedance"):
                 fixed: Any = PerArmImpedance(arms, self.grasps, traj, GAINS, posture=post, jit=jit)
             else:
-                fixed = OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post, jit=jit)
+                two = {"internal_force": np.linspace(-3.0, 3.0, 12)} if kind.startswith("oic_two_phase") else {}
+                fixed = OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post, jit=jit, **two)
             assert (fixed.backend == "numba") == jit, fixed.backend_reason
             return fixed
         path, _, est = kind.partition(":")
         kw: dict[str, Any] = {"estimator": est or "velocity_difference", "posture": post}
+        grasps = self.grasps
         if path == "mic_two_phase":
             kw["internal_force"] = np.linspace(-3.0, 3.0, 12)
-        ctl = MIC(arms, PAYLOAD, self.grasps, traj, GAINS, jit=path != "mic_python", **kw)
-        assert (ctl.backend == "numba") == (path != "mic_python"), ctl.backend_reason
+        if path.startswith("mic_compliant"):  # arm 1 on a compliant grasp (its EE off the grasp point), weights W
+            g = grasps[1]
+            grasps = [grasps[0], Grasp(1, g.placement, "compliant", stiffness=np.full(6, 1e4), free_length=OFFSET)]
+            kw["weights"] = np.linspace(1.0, 3.0, 12)
+        jit = not path.endswith("_python")
+        ctl = MIC(arms, PAYLOAD, grasps, traj, GAINS, jit=jit, **kw)
+        assert (ctl.backend == "numba") == jit, ctl.backend_reason
         return ctl
 
 
@@ -116,8 +124,12 @@ KINDS = (
     "mic_numba:pose_difference",
     "mic_python:pose_difference",
     "mic_two_phase",
+    "mic_compliant",
+    "mic_compliant_python",
     "oic",
     "oic_python",
+    "oic_two_phase",
+    "oic_two_phase_python",
     "impedance",
     "impedance_python",
 )

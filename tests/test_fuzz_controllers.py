@@ -39,15 +39,21 @@ KINDS = (
     "mic_numba:commanded",
     "mic_python:commanded",
     "mic_two_phase",
+    "mic_compliant",
+    "mic_compliant_python",
     "oic",
     "oic_python",
+    "oic_two_phase",
+    "oic_two_phase_python",
     "impedance",
     "impedance_python",
 )
 PAIRS = (
     ("mic_numba", "mic_python"),
     ("mic_numba:commanded", "mic_python:commanded"),
+    ("mic_compliant", "mic_compliant_python"),
     ("oic", "oic_python"),
+    ("oic_two_phase", "oic_two_phase_python"),
     ("impedance", "impedance_python"),
 )
 MAX_STEP = 1.0  # the controllers' default max_time_step [s]

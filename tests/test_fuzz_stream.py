@@ -36,7 +36,9 @@ PAIRS = (
     ("mic_numba", "mic_python"),
     ("mic_numba:commanded", "mic_python:commanded"),
     ("mic_numba:pose_difference", "mic_python:pose_difference"),
+    ("mic_compliant", "mic_compliant_python"),
     ("oic", "oic_python"),
+    ("oic_two_phase", "oic_two_phase_python"),
     ("impedance", "impedance_python"),
 )
 #: ``MIC_PIN_FUZZ_KINDS`` (comma-separated, default all): stream only these kinds (a long run of a few controllers)
