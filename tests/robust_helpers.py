@@ -96,7 +96,9 @@ class World:
             if kind.startswith("impedance"):
                 fixed: Any = PerArmImpedance(arms, self.grasps, traj, GAINS, posture=post, jit=jit)
             else:
-                two = {"internal_force": np.linspace(-3.0, 3.0, 12)} if kind.startswith("oic_two_phase") else {}
+                two: dict[str, Any] = (
+                    {"internal_force": np.linspace(-3.0, 3.0, 12)} if kind.startswith("oic_two") else {}
+                )
                 fixed = OIC(arms, PAYLOAD, self.grasps, traj, GAINS, posture=post, jit=jit, **two)
             assert (fixed.backend == "numba") == jit, fixed.backend_reason
             return fixed
