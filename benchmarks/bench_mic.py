@@ -28,6 +28,13 @@ the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two cold proces
 and its Python path (``jit=False``), beside the same raw Pinocchio calls, in one interleaved run (tick medians,
 ratios tick/raw with their range over rounds, beside the target). ``--controllers-only`` skips the rest.
 
+``--floor`` (``--floor-only``) splits the two-Panda compiled tick into cumulative stages, each timed alone in the
+same interleaved rounds and printed with its ratio to the raw Pinocchio calls: the calls, then
+:meth:`~mic_pin.core.arm.Arm.update` (the same calls with the arm's state), then packing the kernel's input, then
+the kernel itself on a fixed reference, then sampling the reference, then the whole :meth:`MIC.compute` (which adds
+the measurement contract, the estimator, the transaction and the output): what is left of issue 17's budget
+(2.5x the raw calls) once the stages that any compiled tick needs have run.
+
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
 """
@@ -239,6 +246,72 @@ def report_layout(layout: str, ns: list[int], res: np.ndarray, ratio: np.ndarray
             )
 
 
+def time_floor(rounds: int, B: int) -> None:
+    """Print where a two-Panda compiled tick goes: cumulative stages against the raw Pinocchio calls (see --floor)."""
+    from controllers import fast_path, mic_kernel
+
+    ctl, meas, robots = build(2)
+    ctl.warm_up()
+    lay = ctl.kernel_layout
+    x = np.zeros(lay.inputs.size)  # the kernel's buffers, this benchmark's own
+    x_main = x[: lay.inputs["FILTER"].start]
+    M6, F6, Iw = np.zeros((6, 6)), np.zeros(6), np.zeros((3, 3))
+    M6[:3, :3] = ctl.object_model.snapshot().mass * np.eye(3)
+    H, tw, xdd = meas.object_pose.homogeneous, np.asarray(meas.object_twist, dtype=float), np.zeros(6)
+    ref0 = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
+    arms, q, v, ws = ctl.arms, meas.q, meas.v, list(meas.wrist_wrenches)
+    cf, ci, tick_fn = lay.cf, lay.ci, mic_kernel.mic_tick
+
+    def arm_updates() -> None:
+        for a, qa, va in zip(arms, q, v):
+            a.update(qa, va, check_finite=False)
+
+    def packed() -> None:
+        parts = list(ws)
+        for a, qa, va in zip(arms, q, v):
+            a.update(qa, va, check_finite=False)
+            He, J, C, Hi, dJ, qq, vv = a.kinematics_fields
+            parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qq, vv)
+        np.concatenate(parts, out=x_main)
+
+    def kernel() -> None:
+        packed()
+        tick_fn(*ref0, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
+
+    def sampled() -> None:
+        ref = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
+        packed()
+        tick_fn(*ref, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
+
+    stages: dict[str, Any] = {"+ Arm.update": arm_updates, "+ pack": packed, "+ kernel": kernel, "+ sample": sampled}
+
+    def block(fn: Any) -> float:
+        pc, out = time.perf_counter_ns, np.empty(B)
+        for k in range(B):
+            t0 = pc()
+            fn()
+            out[k] = pc() - t0
+        return float(np.median(out)) * 1e-3
+
+    res = np.empty((rounds, len(stages) + 2))
+    gc.disable()
+    for r in range(rounds):
+        raw = float(np.median(time_raw(robots, meas, B)))
+        res[r] = [raw, *(block(fn) for fn in stages.values()), float(np.median(time_tick(ctl, meas, B)))]
+    gc.enable()
+    med = np.median(res, axis=0)
+    ratio = np.median(res / res[:, :1], axis=0)
+    print(f"two-Panda compiled MIC tick, cumulative stages [us] (median of {rounds} interleaved rounds of {B} calls):")
+    for name, m, rt in zip(["raw Pinocchio calls", *stages, "MIC.compute (the tick)"], med, ratio):
+        print(f"  {name:<24} {m:8.1f} us  {rt:5.2f}x raw")
+    budget = RATIO_TARGET * med[0]
+    print(
+        f"  target: the tick <= {RATIO_TARGET}x raw = {budget:.1f} us; the stages up to the kernel on a fixed "
+        f"reference take {med[3]:.1f} us, leaving {budget - med[3]:.1f} us for the reference, the measurement "
+        f"contract, the estimator, the transaction and the output ({med[-1] - med[3]:.1f} us today)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=15)
@@ -251,6 +324,8 @@ def main() -> None:
     ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
     ap.add_argument("--controllers", action="store_true", help="also time MIC, OIC and per-arm impedance (public API)")
     ap.add_argument("--controllers-only", action="store_true", help="only time MIC, OIC and per-arm impedance")
+    ap.add_argument("--floor", action="store_true", help="also split the two-Panda tick into cumulative stages")
+    ap.add_argument("--floor-only", action="store_true", help="only split the two-Panda tick into cumulative stages")
     ap.add_argument(
         "--friction",
         action="store_true",
@@ -262,6 +337,9 @@ def main() -> None:
         return
     if args.controllers_only:
         time_controllers(args.rounds, args.block)
+        return
+    if args.floor_only:
+        time_floor(args.rounds, args.block)
         return
     ns = list(range(1, args.max_arms + 1)) if args.max_arms else [int(k) for k in args.arms.split(",")]
     B = args.block
@@ -278,6 +356,8 @@ def main() -> None:
             print(f"wrote {args.plot}")
     if args.controllers:
         time_controllers(args.rounds, args.block)
+    if args.floor:
+        time_floor(args.rounds, args.block)
     if args.friction:
         time_friction(max(args.rounds // 5, 2))
     if args.compile:
