@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers import fast_path
-from controllers.base import InternalForceRequest, MinimumNormSolver, non_finite_cause, task_torque
+from controllers.base import MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
     ObjectTick,
@@ -81,8 +81,8 @@ class MIC(ObjectLevelController):
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
     compiled kernel covers (angular coordinates on a ``full`` or ``planar`` object task, each arm on any of its task
-    selections, unit task weights, rigid, pivot or compliant grasps, an estimator that lets the kernel evaluate its
-    (A.5); see :func:`controllers.mic_layout.kernel_support`)
+    selections, any task weights, rigid, pivot or compliant grasps, a full-rank grasp map, an estimator that lets the
+    kernel evaluate its (A.5); see :func:`controllers.mic_layout.kernel_support`)
     the whole law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`), or, with an
     internal-force solver other than the minimum-norm or an F_int input, in two compiled halves with the solver
     called between them. Otherwise, and with ``jit=False`` or ``MIC_PIN_JIT=0``, the Python path, the reference:
@@ -172,9 +172,7 @@ class MIC(ObjectLevelController):
         Meaningful on a layout the compiled tick covers (angular coordinates).
         """
         gains = (self._Minv, self._Kd, self._Kp)
-        law = fast_path.law_constants(self.slots, gains, self._rigid, self.object_model.rows.tolist())
-        arms = tuple(a._replace(compliant=s.grasp.kind == "compliant") for a, s in zip(law.arms, self.slots))
-        return law._replace(arms=arms)
+        return fast_path.law_constants(self.slots, gains, self._rigid, self.object_model.rows.tolist())
 
     def warm_up(self) -> float:
         """Compile the compiled tick now (or load it from numba's disk cache), so that the first real tick does not.
@@ -404,18 +402,7 @@ class MIC(ObjectLevelController):
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
         out, work = first(*ref, H_obj, tw, xdd_hat, x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
-        wrench = work[lay.wrench_slice].copy()  # the required object wrench at the CoM, world-aligned, task rows
-        gm = self.grasp_map.update(cm.object_pose)
-        request = InternalForceRequest(
-            wrench=wrench,
-            grasp=gm,
-            f_int=self.internal_force_input(cm.t),
-            arms=self.arms,
-            object_model=self.object_model,
-            measurement=meas,
-        )
-        f_e = np.asarray(self.internal_force_solver.solve(request), dtype=float)
-        out[lay.q_slice] = gm.from_components(f_e).reshape(-1)  # Q_f: the wrenches at the grasp points
+        f_e = fast_path.distribute(self, cm, meas, work, out)  # the solver; Q_f into the output
         status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, work)
         return out, status, f_e
 

@@ -6,7 +6,7 @@
    object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task selections
    (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the rows go into
    the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
-   map whose object-frame pseudo-inverse exists (unit weights, full rank), an estimator whose
+   map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
    and posture tasks on vector-space arms;
 2. :meth:`KernelLayout.build` packs the constants (:class:`MICConstants`, the
@@ -48,11 +48,11 @@ class ArmConstants(NamedTuple):
         redundant: Whether the arm has a null space (nv > m, m its number of task rows).
         posture: The null-space posture task as (q0 (nq,) [rad], kp (nv,) [N m/rad], kd (nv,) [N m s/rad]), or
             None (no posture task, or no null space).
+        compliant: Whether the arm holds the object by a compliant grasp (its Q_f is moved from the grasp point to
+            the EE origin, and the measured wrench back to the grasp point for the diagnostics).
         rows: Its task rows, indices into the 6-D (linear, angular) twist (:data:`mic_pin.core.arm.TASK_ROWS`).
         gains: (M_des^-1, M_des^-1 k_d, M_des^-1 k_p) restricted to its rows, each (m, m) (``ArmSlot.Minv``, ``Kd``,
             ``Kp``); None: the law's own (a ``full`` arm under a ``full`` object task).
-        compliant: Whether its grasp is compliant (MIC then moves the grasp-point wrench G# gives to the EE origin,
-            and the measured wrench to the grasp point for the internal force, as the Python path).
         transmits_torque: Whether its grasp passes a torque (a pivot's measured torque is left out of the internal
             force).
     """
@@ -62,9 +62,9 @@ class ArmConstants(NamedTuple):
     damping2: float
     redundant: bool
     posture: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    compliant: bool = False
     rows: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-    compliant: bool = False
     transmits_torque: bool = True
 
 
@@ -107,7 +107,7 @@ def kernel_support(
     if object_model.coordinates != "angular":
         return "Euler object coordinates (the compiled tick works in angular coordinates)"
     if object_frame.pinv is None:
-        return "task weights W other than the identity (or a rank-deficient grasp)"
+        return "a rank-deficient grasp (no object-frame G#)"
     reason = estimator.kernel_support()
     if reason is not None:
         return reason
@@ -347,9 +347,9 @@ class KernelLayout:
             ("WMB", nb),
             ("HJ", 6 * nvmax),
             ("T0", nvmax),
+            ("WREQ", nb),
             ("FC6", 6),
             ("E6", 12),
-            ("D_EE", 3 * n),
         ):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()

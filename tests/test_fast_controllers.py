@@ -315,40 +315,81 @@ def test_backend_python_for_a_position_task(kind: str) -> None:
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"internal_force": np.zeros(12)}, "F_int"),
-        ({"weights": np.linspace(1.0, 2.0, 12)}, "task weights"),
         ({"coordinates": "euler"}, "angular"),
     ],
-    ids=["internal_force", "weights", "euler"],
+    ids=["euler"],
 )
 def test_backend_python_for_oic_layouts_the_kernel_does_not_cover(kw: dict[str, Any], match: str) -> None:
     ctl = Scenario(["panda", "panda"], seed=43).controller("oic", True, **kw)
     assert ctl.backend == "python" and match in ctl.backend_reason
 
 
-def test_backend_python_for_oic_with_compliant_grasps() -> None:
+def test_compiled_oic_matches_python_with_task_weights() -> None:
+    """OIC's distribution by the weighted G# (18): the compiled tick's constant object-frame map."""
+    fast, _ = _run_pair(
+        "oic", Scenario(["panda", "panda"], seed=46), diagnostics=True, weights=np.linspace(1.0, 4.0, 12)
+    )
+    assert fast.backend == "numba"
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_compiled_tick_matches_python_with_compliant_grasps(kind: str) -> None:
+    """A compliant grasp (its EE at a rest offset from the grasp point) beside a rigid one: OIC moves its Q_f to
+    the EE origin as the Python path does; per-arm impedance follows the grasp's EE offset."""
     sc = Scenario(["panda", "panda"], seed=44)
-    sc.grasps[0] = Grasp(0, sc.grasps[0].placement, "compliant", stiffness=np.full(6, 1e4), damping=np.full(6, 10.0))
-    ctl = sc.controller("oic", True)
-    assert ctl.backend == "python" and ctl.backend_reason == "compliant grasps"
+    g = sc.grasps[0]
+    sc.grasps[0] = Grasp(
+        0,
+        g.placement,
+        "compliant",
+        stiffness=np.full(6, 1e4),
+        damping=np.full(6, 10.0),
+        free_length=np.array([0.02, 0.0, -0.01]),
+    )
+    kw: dict[str, Any] = {"diagnostics": True} if kind == "oic" else {}
+    fast, _ = _run_pair(kind, sc, **kw)
+    if kind == "oic":  # the shift is exercised: moving arm 0's wrench to its EE origin changes its moment
+        m = sc.meas(4)
+        out = fast.compute(m)
+        gm = fast.grasp_map.update(m.object_pose)
+        f = gm.from_components(out.diagnostics["F_e_req"])[0, :3]
+        r_ee = fast.arms[0].position - m.object_pose.translation
+        assert np.linalg.norm(np.cross(gm.levers[0] - r_ee, f)) > 1e-3
 
 
-def test_replacing_the_oic_solver_switches_the_path() -> None:
-    """A solver other than the minimum-norm one set after construction moves OIC to the Python path, and back."""
+def test_replacing_the_oic_solver_switches_the_tick() -> None:
+    """A solver other than the minimum-norm one set after construction moves OIC to the two-phase compiled tick,
+    and back to the one-kernel tick; both agree with the Python path."""
     sc = Scenario(["panda", "panda"], seed=45)
-    ctl = sc.controller("oic", True)
-    ref = sc.controller("oic", False)
+    ctl = sc.controller("oic", True, diagnostics=True)
+    ref = sc.controller("oic", False, diagnostics=True)
 
     class Other(MinimumNormSolver):
         pass
 
     ctl.internal_force_solver = Other()
-    ctl.compute(sc.meas(0))
-    ref.compute(sc.meas(0))
-    assert ctl.backend == "python" and "internal-force solver" in ctl.backend_reason
+    ref.internal_force_solver = Other()
+    worst = _worst(ctl.compute(sc.meas(0)), ref.compute(sc.meas(0)))
+    assert ctl.backend == "numba" and ctl.kernel_layout.two_phase and max(worst.values()) <= RTOL
     ctl.internal_force_solver = MinimumNormSolver()
+    ref.internal_force_solver = MinimumNormSolver()
     worst = _worst(ctl.compute(sc.meas(1)), ref.compute(sc.meas(1)))
-    assert ctl.backend == "numba" and max(worst.values()) <= RTOL
+    assert ctl.backend == "numba" and not ctl.kernel_layout.two_phase and max(worst.values()) <= RTOL
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"internal_force": np.linspace(-3.0, 3.0, 12)}, {"internal_force": lambda t: np.full(12, 10.0 * t)}],
+    ids=["constant_internal_force", "internal_force_of_t"],
+)
+def test_two_phase_oic_matches_python(kw: dict[str, Any]) -> None:
+    """An F_int input: MIC's compiled object level, the solver in Python, OIC's compiled EE level; F_int moves
+    the grasp wrenches (so the test would see it ignored)."""
+    sc = Scenario(["panda", "panda"], seed=47)
+    fast, _ = _run_pair("oic", sc, diagnostics=True, **kw)
+    assert fast.kernel_layout.two_phase
+    plain = sc.controller("oic", True, diagnostics=True).compute(sc.meas(4))
+    assert np.abs(fast.compute(sc.meas(4)).diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-3
 
 
 def test_recorded_source_hashes_match_the_mic_kernel_files() -> None:
@@ -401,3 +442,52 @@ def test_warm_up_compiles_and_leaves_no_state(kind: str) -> None:
     assert sc.controller(kind, False).warm_up() == 0.0
     x, y = a.compute(sc.meas(0)), b.compute(sc.meas(0))
     assert all(np.array_equal(p, q) for p, q in zip(x.tau, y.tau))
+
+
+@pytest.mark.parametrize("kind", ["mic", "oic"])
+def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
+    """The shipped compliant-wrist task (two Pandas on a box by RCC wrists, pushed into a wall; its first 0.6 s,
+    the impact included) under make_controller's defaults: compiled against the Python path, every recorded series
+    within CLOSED_LOOP_RTOL of its magnitude (measured worst 3e-13 for MIC, 1.3e-12 for OIC)."""
+    from mic_pin.scenarios import compliant_wrist_wall_task, run_task
+
+    task = compliant_wrist_wall_task()
+    runs = []
+    for jit in (True, False):
+        ctl: Any = task.make_controller(kind, jit=jit)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        runs.append(run_task(task, ctl, duration=0.6).result)
+    a, b = runs
+    assert a.keys() == b.keys()
+    assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
+    worst = {}
+    for k in b.keys():
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        assert x.shape == y.shape, k
+        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
+    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
+    assert not bad, (bad, max(worst.values()))
+
+
+def test_two_phase_oic_with_the_friction_qp_matches_python_in_closed_loop() -> None:
+    """OIC with the friction-cone QP (the friction demo's soft fingers and squeeze, through its impact), compiled
+    (two-phase) against the Python path: every recorded series within 1e-8 of its magnitude."""
+    from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
+    from mic_pin.internal_forces import FrictionQPSolver
+    from mic_pin.scenarios import run_task
+
+    settings = FrictionDemoSettings.fast()
+    task = friction_task(settings)
+    contacts = friction_contacts(settings)
+    results = []
+    for jit in (True, False):
+        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
+        ctl: Any = task.make_controller("oic", internal_force_solver=solver, jit=jit)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator, progress=False)  # type: ignore[arg-type]
+        results.append(run.result)
+    fast, ref = results
+    assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
+    for key in ref.series:
+        x, y = np.asarray(fast[key]), np.asarray(ref[key])
+        assert float(np.abs(x - y).max()) <= 1e-8 * max(float(np.abs(y).max()), ABS_FLOOR), key

@@ -83,20 +83,17 @@ def test_the_contact_terms_differ_on_restricted_rows() -> None:
 
 
 def test_compliant_grasps_move_the_grasp_wrench_to_the_ee_origin() -> None:
-    """A compliant grasp's EE origin is not its grasp point (the arm has moved): Q_f0 (at the EE origin) is the
-    grasp-point wrench W_req0 moved by the lever d = R p_0 - r_0, n + d x f, and matches the Python path (_run_pair)."""
-    sc = Scenario(["panda", "panda"], seed=212, ticks=3, grasp_kinds=["compliant", "rigid"])
+    """A compliant grasp on a 'position' arm (its EE origin is not its grasp point: the arm has moved): Q_f0 on the
+    arm's rows is the grasp-point wrench G# gives (from F_e,req) with its force unchanged, and matches the Python
+    path (_run_pair)."""
+    sc = Scenario(["panda", "panda"], seed=212, ticks=3, grasp_kinds=["compliant", "rigid"], tasks=["position", "full"])
     fast, _, outs = _run_pair(sc, 3)
     assert fast.backend == "numba" and fast.backend_reason is None
     d = outs[-1].diagnostics
-    out = d["Q_f0"].base  # the diagnostics are views of the kernel's output
-    assert isinstance(out, np.ndarray) and out.shape == (fast.kernel_layout.output.size,)
-    w_req = out[fast.kernel_layout.output["W_req0"]]
-    pose = sc.meas(2).object_pose
-    lever = pose.rotation @ fast.grasp_map.object_frame.points[0] - (fast.arms[0].position - pose.translation)
-    np.testing.assert_allclose(d["Q_f0"][:3], w_req[:3], rtol=0, atol=0)
-    np.testing.assert_allclose(d["Q_f0"][3:], w_req[3:] + np.cross(lever, w_req[:3]), rtol=1e-12, atol=1e-12)
-    assert float(np.abs(d["Q_f0"][3:] - w_req[3:]).max()) > 1e-6  # the shift is not nothing
+    gm = fast.grasp_map.update(sc.meas(2).object_pose)
+    at_grasp = gm.from_components(d["F_e_req"])
+    assert d["Q_f0"].shape == (3,)
+    np.testing.assert_allclose(d["Q_f0"], at_grasp[0, :3], rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize(
