@@ -263,7 +263,7 @@ class ActiveSetSolver:
         self._current: ActiveSet | None = None
         # multipliers (and the G rows' bounds, for the threshold) whose set becomes current when next needed
         # (learn(lazy=True))
-        self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm_pending = False
         self.reused = 0
@@ -287,8 +287,12 @@ class ActiveSetSolver:
     def current(self) -> ActiveSet | None:
         """The active set of the last accepted solution (None: none kept)."""
         if self._pending is not None:
-            ydual, g_bounds = self._pending
+            ydual, g_bounds, rows = self._pending
             self._pending = None
+            if rows is not None:  # (multipliers of these rows only: the others' are zero)
+                full = np.zeros(self.layout.m)
+                full[rows] = ydual
+                ydual = full
             self._current = self._get(self._key(ydual, 1e-9 * wrench_scale(g_bounds)))
         return self._current
 
@@ -486,14 +490,15 @@ class ActiveSetSolver:
         ineq += m * (ydual[ineq] > 0)  # (an upper bound: its index into [lo, hi] is m above the row)
         return np.concatenate((self._eq_rows, ineq)).astype(np.intp, copy=False).tobytes()
 
-    def learn(self, ydual: np.ndarray, lazy: bool = False) -> None:
+    def learn(self, ydual: np.ndarray, lazy: bool = False, rows: np.ndarray | None = None) -> None:
         """Keep the active set of an accepted solution from its multipliers ``ydual`` (polished or exact).
 
         ``lazy``: the set is found when :attr:`current` is next read (the same set: its threshold is taken now),
-        not at once; ``ydual`` must not be modified.
+        not at once; ``ydual`` must not be modified. ``rows`` (with ``lazy`` only): ``ydual`` holds the multipliers
+        of these rows of ``A``, the others' being zero.
         """
         if lazy:  # (the G rows' bounds of now: the threshold they give is the one key() would use)
-            self._current, self._pending = None, (ydual, self.lo[: self.layout.rows].copy())
+            self._current, self._pending = None, (ydual, self.lo[: self.layout.rows].copy(), rows)
         else:
             self.current = self._get(self.key(ydual))
 

@@ -10,6 +10,7 @@ set, else the exact chain of :mod:`~mic_pin.internal_forces.certify` (exact solv
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -23,6 +24,7 @@ from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
 from mic_pin.internal_forces.layout import QPLayout, check_w_G
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
+from mic_pin.internal_forces.reduced import EqualityReduction
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
     BIG,
@@ -228,6 +230,12 @@ class InternalForceQP:
         self._misses = 0  # consecutive ticks the previous active set failed on
         self._skipped = 0  # consecutive ticks it was not tried on
         self._tick = _Tick()
+        # DAQP on the QP with its equality rows eliminated (a null-space basis kept while the G rows do not change);
+        # not with torque rows (their bounds change every tick)
+        self._reduction = None if L.has_torque else EqualityReduction(L, self._A, self._lo, self._hi, L.Q)
+        eq_list = L.eq_rows.tolist()
+        #: the equality rows' entries of a list, as a tuple
+        self._eq_rows_of = operator.itemgetter(*eq_list) if len(eq_list) > 1 else lambda v: (v[eq_list[0]],)
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -335,8 +343,13 @@ class InternalForceQP:
     def _daqp_tick(self, t: _Tick, t0: float) -> InternalForceResult | None:
         """DAQP's answer when it passes the KKT test with its own multipliers, else the exact point of its active set.
 
-        DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
+        DAQP solves from scratch (no warm start), so its answer depends on the problem only. It solves the reduced
+        problem (:class:`~mic_pin.internal_forces.reduced.EqualityReduction`: the equality rows eliminated) when the
+        reduction applies (no torque rows, equality rows of full rank), else the full one. None: OSQP must run.
         """
+        red = self._reduction
+        if red is not None and red.prepare():
+            return self._reduced_daqp_tick(red, t, t0)
         ident = self._Q_identity
         q = self._zeros if t.ref_l is None else -t.ref_l if ident else -(t.P @ t.ref_l)
         L = self._layout
@@ -371,6 +384,67 @@ class InternalForceQP:
             g_res = math.sqrt(float(dk @ dk))  # (g_residual)
             return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
+
+    def _reduced_daqp_tick(self, red: EqualityReduction, t: _Tick, t0: float) -> InternalForceResult | None:
+        """:meth:`_daqp_tick` on the reduced problem, its point tested against the full QP's rows.
+
+        The KKT test is the full one: every row of ``A`` evaluated at ``y = y_p + N z`` (the equality rows to
+        1e-11, the other rows to 1e-6, relative), the multipliers' signs as in :meth:`_daqp_tick`, and the
+        stationarity residual in the reduced unknowns, whose 2-norm is that of the full residual with the
+        least-squares equality multipliers (the test bounds the 2-norm, so it is at least as strict as a bound on
+        the largest entry).
+        """
+        L = self._layout
+        y_p = red.data(t.wl, t.ref_l)
+        got = daqp_solve(red.H, red.f, red.AN, red.lower, red.upper, red.sense)
+        if got is None:
+            return None
+        self.daqp_calls += 1
+        z, lam_i = got
+        assert red.N is not None
+        y = red.N @ z
+        y += y_p
+        scale = t.scale
+        A, (ax, lo_ax, ax_hi) = self._A, self._rows_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
+        dl = np.maximum(lo_ax, ax_hi).tolist()  # (the rows' violations; small reductions in Python)
+        k = L.rows
+        viol = max(0.0, max(dl[k:]))
+        r = lam_i @ red.AN
+        r += red.H @ z
+        r += red.f
+        yy = float(y @ y)  # (finite: then so is A y, the entries of A being below MAX_INPUT; no NaN in dl)
+        if (
+            math.isfinite(yy)
+            and max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
+            and viol <= FEAS_TOL * scale
+            and math.sqrt(float(r @ r)) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(yy))
+            and self._signs_ok(lam_i, red.ineq, lo_ax, ax_hi, scale)
+        ):
+            if self._reuse:
+                self._sets.learn(lam_i, lazy=True, rows=red.ineq)
+            x = None if t.R is None else self._BR @ y
+            g_res = math.hypot(*dl[:k])  # (g_residual)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
+        lam = np.zeros(L.m)
+        lam[red.ineq] = lam_i
+        return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
+
+    @staticmethod
+    def _signs_ok(lam_i: np.ndarray, rows: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:
+        """No multiplier above ``1e-7 scale`` at a row more than ``1e-6 scale`` inside the bound it points to.
+
+        ``lam_i``: the multipliers of the rows ``rows`` (> 0: upper bound, < 0: lower); ``lo_ax``, ``ax_hi``: every
+        row's ``lo - A y`` and ``A y - hi``. Only the nonzero multipliers are looked at (DAQP's active rows).
+        """
+        ty, tx = 1e-7 * scale, -1e-6 * scale
+        for i in lam_i.nonzero()[0].tolist():
+            v = float(lam_i[i])
+            if abs(v) > ty and float(ax_hi[rows[i]] if v > 0.0 else lo_ax[rows[i]]) < tx:
+                return False
+        return True
 
     def _load(
         self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None

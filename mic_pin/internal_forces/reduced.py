@@ -1,0 +1,163 @@
+"""The internal-force QP with its equality rows eliminated: a null-space basis cached per grasp layout.
+
+The equality rows ``A_E y = b_E`` (the grasp rows ``G`` in the object frame and the contacts' own equalities, such
+as a soft finger's zero tangential torques) are eliminated with an orthonormal basis ``N`` of their null space and
+the minimum-norm particular solution ``y_p = A_E^+ b_E``: every ``y = y_p + N z`` satisfies them, and the QP
+becomes one in ``z`` with the inequality rows only::
+
+    min_z  1/2 z^T (N^T P N) z + (N^T P (y_p - r))^T z
+    s.t.   l_I - A_I y_p <= (A_I N) z <= u_I - A_I y_p
+
+(``P`` the cost Hessian, ``r`` the reference, for a cost ``1/2 (y - r)^T P (y - r)``). The inequality rows'
+multipliers are those of the full QP; the equality rows' multipliers, the least-squares ones, are not needed: the
+full stationarity residual with them is ``N`` times the reduced one, so both have the same 2-norm.
+
+``A_E`` changes only with the grasp map: in the object frame it is constant for grasps fixed on the object, so the
+basis (an SVD), the pseudo-inverse and every product with the constant rows are computed once and reused while the
+grasp rows stay within the change tolerance of those they were computed for
+(:func:`~mic_pin.internal_forces.settings.change_tolerance`). Each tick then costs a few small matrix-vector
+products around a solve in ``n - rank(A_E)`` unknowns. The reduction applies only when ``A_E`` has full row rank
+and the inequality rows' bounds are constant (no torque rows); otherwise :meth:`EqualityReduction.prepare` says so
+and the caller solves the full problem.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mic_pin.internal_forces.layout import QPLayout
+from mic_pin.internal_forces.settings import array_max, change_tolerance
+
+__all__ = ["RANK_TOL", "EqualityReduction"]
+
+#: Singular values of ``A_E`` below ``RANK_TOL`` times the largest count as zero (rank deficient: no reduction)
+RANK_TOL = 1e-10
+
+
+class EqualityReduction:
+    """The reduced QP's data for the current grasp rows, rebuilt when they change.
+
+    Per tick, :meth:`data` gives ``y_p``, the reduced rows' bounds and the reduced gradient at once: all three are
+    affine in the G rows' right-hand side ``b_G`` and the reference, so they are one product with a stacked matrix
+    kept with the basis.
+
+    Args:
+        layout: The problem's structure (no torque rows: the inequality rows' bounds must be constant).
+        A: The full constraint matrix ``[G; C]`` in the object frame, written by the owner every tick (the G rows
+            change, the contact rows are constant); read, never written.
+        lo: Lower bounds of the rows of ``A`` (the G rows' entries change every tick, the others are constant).
+        hi: Upper bounds of the rows of ``A``.
+        P: The cost Hessian (n, n) in the object frame, constant.
+
+    Attributes:
+        N: Orthonormal null-space basis of the equality rows (n, n_z), or None before the first
+            :meth:`prepare` or when they are rank deficient.
+        H: The reduced Hessian ``N^T P N`` (n_z, n_z).
+        AN: The inequality rows in the reduced unknowns, ``A_I N`` (m_I, n_z).
+        ineq: Indices of the inequality rows in ``A``.
+        sense: DAQP's row types of the reduced rows (all inequalities).
+        upper: The reduced rows' upper bounds ``u_I - A_I y_p`` of the last :meth:`data` call.
+        lower: The reduced rows' lower bounds ``l_I - A_I y_p`` of the last :meth:`data` call.
+        builds: How many times the reduction was computed (a grasp-row change, or the first call).
+    """
+
+    def __init__(self, layout: QPLayout, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, P: np.ndarray) -> None:
+        self.layout = layout
+        self.A, self.lo, self.hi, self.P = A, lo, hi, P
+        k, n = layout.rows, layout.n
+        eq = np.zeros(layout.m, dtype=bool)
+        eq[layout.eq_rows] = True
+        self.eq = np.asarray(layout.eq_rows, dtype=np.intp)
+        self.ineq = np.flatnonzero(~eq)
+        # the contact equalities: their rows and right-hand sides are constant (they follow the G rows in eq)
+        self._c_eq = self.eq[self.eq >= k]
+        self.N: np.ndarray | None = None
+        self.H = np.zeros((0, 0))
+        self.AN = np.zeros((0, 0))
+        self._ref: np.ndarray | None = None  # the G rows the data were computed for
+        self._tol = 0.0
+        self._rank_deficient = False
+        self.builds = 0
+        m_i = self.ineq.shape[0]
+        self.sense = np.zeros(m_i, dtype=np.intc)
+        n_z = max(n - self.eq.shape[0], 0)
+        # [y_p (n); upper (m_I); lower (m_I); gradient (n_z)] = K [b_G; ref] + c (K_w: the b_G columns)
+        self._out = np.zeros(n + 2 * m_i + n_z)
+        self.y_p = self._out[:n]
+        self.upper = self._out[n : n + m_i]
+        self.lower = self._out[n + m_i : n + 2 * m_i]
+        self.f = self._out[n + 2 * m_i :]
+        self._K = np.zeros((self._out.shape[0], k + n))
+        self._K_w = np.zeros((self._out.shape[0], k))
+        self._c = np.zeros(self._out.shape[0])
+
+    def prepare(self) -> bool:
+        """Whether the reduction holds for the current ``A`` (rebuilt first when its G rows changed).
+
+        False: the equality rows are rank deficient (or not finite); the caller solves the full problem.
+        """
+        k = self.layout.rows
+        ref = self._ref
+        if ref is not None:
+            d = self.A[:k].reshape(-1) - ref
+            tol = self._tol
+            if float(d @ d) <= tol * tol or float(array_max(abs(d))) <= tol:  # (NaN: changed)
+                return not self._rank_deficient
+        self._build()
+        return not self._rank_deficient
+
+    def _build(self) -> None:
+        """The basis, the pseudo-inverse and the stacked matrix of :meth:`data` for the current G rows."""
+        L = self.layout
+        k, n = L.rows, L.n
+        A = self.A
+        gk = A[:k].reshape(-1)
+        self._ref = gk.copy()
+        self.builds += 1
+        self.N = None
+        self._rank_deficient = True
+        if not math.isfinite(float(gk @ gk)):
+            self._ref = None  # (never matched: rebuilt at the next call)
+            return
+        self._tol = change_tolerance(gk)
+        A_E = A[self.eq]
+        n_e = A_E.shape[0]
+        if n_e >= n:
+            return
+        _, s, Vt = np.linalg.svd(A_E)
+        if not s[-1] > RANK_TOL * max(1.0, float(s[0])):
+            return
+        self._rank_deficient = False
+        N = np.ascontiguousarray(Vt[n_e:].T)
+        pinv = np.linalg.pinv(A_E)  # (n, n_E): y_p = pinv b_E
+        A_I = A[self.ineq]
+        NtP = N.T @ self.P
+        self.N = N
+        self.H = np.ascontiguousarray(NtP @ N)
+        self.AN = np.ascontiguousarray(A_I @ N)
+        # y_p = P_G b_G + y_c (b_G: the G rows' right-hand side; y_c from the constant contact equalities)
+        P_G = pinv[:, :k]
+        y_c = pinv[:, k:] @ self.lo[self._c_eq]
+        m_i = self.ineq.shape[0]
+        K_w = np.vstack([P_G, -A_I @ P_G, -A_I @ P_G, NtP @ P_G])
+        self._K_w[...] = K_w
+        self._K[:, :k] = K_w
+        self._K[n + 2 * m_i :, k:] = -NtP
+        a_c = A_I @ y_c
+        self._c[...] = np.concatenate([y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c, NtP @ y_c])
+
+    def data(self, b_G: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
+        """``y_p`` for the G rows' right-hand side ``b_G``; writes :attr:`upper`, :attr:`lower` and :attr:`f`.
+
+        ``y_p`` is the minimum-norm solution of the equality rows, :attr:`f` the reduced cost's gradient at
+        ``z = 0``, ``N^T P (y_p - ref)`` (``ref`` None: a zero reference). Valid after :meth:`prepare` returned
+        True; the arrays are overwritten by the next call.
+        """
+        if ref is None:
+            np.dot(self._K_w, b_G, out=self._out)
+        else:
+            np.dot(self._K, np.concatenate((b_G, ref)), out=self._out)
+        self._out += self._c
+        return self.y_p
