@@ -292,6 +292,7 @@ def daqp_solve(
     lo: np.ndarray,
     hi: np.ndarray,
     sense: np.ndarray | None = None,
+    finite: bool = True,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """DAQP (dual active set, exact) on the two-sided rows directly: ``(y, multipliers)`` or None.
 
@@ -308,6 +309,7 @@ def daqp_solve(
         sense: DAQP's row types (``np.intc``: 5 for the rows with ``lo == hi``, else 0) when the caller has them,
             its bounds then already within ``[-BIG, BIG]`` (the persistent path: no per-call preparation); None:
             both derived here.
+        finite: None also when ``y`` is not finite; False: the caller checks ``y``'s finiteness itself.
     """
     if _daqp is None:
         return None
@@ -319,7 +321,7 @@ def daqp_solve(
     except Exception:  # (any failure of the extension: no answer)
         return None
     # (finite: the sum of finite entries of this size cannot overflow; NaN and inf make it non-finite)
-    if flag <= 0 or x is None or not math.isfinite(float(x.sum())):
+    if flag <= 0 or x is None or (finite and not math.isfinite(float(x.sum()))):
         return None
     return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)
 

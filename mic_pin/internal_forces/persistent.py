@@ -180,12 +180,17 @@ class InternalForceQP:
         self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
         self._RrowT_blocks = _diagonal_blocks(self._RrowT, b, 1 if L.planar else 2) if self._row_rot else None
         self._Gc = np.zeros((L.rows, L.n))
-        self._wl = np.zeros(L.rows)
+        # [w_l; ref_l]: the object-frame G rows' right-hand side and reference, stacked (the reduced DAQP tick's
+        # input in one product)
+        self._wr = np.zeros(L.rows + L.n)
+        self._wl = self._wr[: L.rows]
+        self._ref_l = self._wr[L.rows :]
         # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
         Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
         self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
         self._A = np.zeros((L.m, L.n))
         self._A[L.rows : L.rows + L.m_c] = L.C_local
+        self._A_G = self._A.reshape(-1)[: L.rows * L.n]  # (the G rows, flat: a view)
         # the bounds as views of one buffer [lo, hi], so the active bounds are one gather
         self._lohi = np.zeros(2 * L.m)
         self._lo = self._lohi[: L.m]
@@ -395,32 +400,35 @@ class InternalForceQP:
         the largest entry).
         """
         L = self._layout
-        y_p = red.data(t.wl, t.ref_l)
-        got = daqp_solve(red.H, red.f, red.AN, red.lower, red.upper, red.sense)
+        n, k = L.n, L.rows
+        if t.ref_l is None:
+            red.data(t.wl, None)
+        elif t.wl is self._wl and t.ref_l is self._ref_l:  # ([w_l; ref_l] already stacked in one buffer)
+            red.data_stacked(self._wr)
+        else:
+            red.data(t.wl, t.ref_l)
+        got = daqp_solve(red.H, red.f, red.AN, red.lower, red.upper, red.sense, finite=False)
         if got is None:
             return None
-        self.daqp_calls += 1
         z, lam_i = got
-        assert red.N is not None
-        y = red.N @ z
-        y += y_p
+        yr = red.point(z, lam_i)
+        yrl = yr.tolist()  # (small reductions in Python)
+        y_norm = math.hypot(*yrl[:n])
+        if not math.isfinite(y_norm):  # (then so are z and A y, the entries of A being below MAX_INPUT: no NaN)
+            return None  # (as daqp_solve does for a non-finite point)
+        self.daqp_calls += 1
+        y = yr[:n]
         scale = t.scale
         A, (ax, lo_ax, ax_hi) = self._A, self._rows_buf
         np.dot(A, y, out=ax)
         np.subtract(self._lo, ax, out=lo_ax)
         np.subtract(ax, self._hi, out=ax_hi)
-        dl = np.maximum(lo_ax, ax_hi).tolist()  # (the rows' violations; small reductions in Python)
-        k = L.rows
+        dl = np.maximum(lo_ax, ax_hi).tolist()  # (the rows' violations)
         viol = max(0.0, max(dl[k:]))
-        r = lam_i @ red.AN
-        r += red.H @ z
-        r += red.f
-        yy = float(y @ y)  # (finite: then so is A y, the entries of A being below MAX_INPUT; no NaN in dl)
         if (
-            math.isfinite(yy)
-            and max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
+            max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
             and viol <= FEAS_TOL * scale
-            and math.sqrt(float(r @ r)) <= STAT_TOL * self._P_norm * max(scale, math.sqrt(yy))
+            and math.hypot(*yrl[n:]) <= STAT_TOL * self._P_norm * max(scale, y_norm)
             and self._signs_ok(lam_i, red.ineq, lo_ax, ax_hi, scale)
         ):
             if self._reuse:
@@ -457,8 +465,9 @@ class InternalForceQP:
         Gm = G if type(G) is np.ndarray and G.dtype == np.float64 else np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
-        w_max = float(array_max(abs(wv)))
-        if not w_max < MAX_INPUT:  # (also NaN: the precise error first)
+        wlst = wv.tolist()  # (small reductions in Python: no numpy reduction in the tick)
+        w_max = max(map(abs, wlst))
+        if not (w_max < MAX_INPUT and math.isfinite(sum(wlst))):  # (NaN, inf: the sum; the precise error first)
             check_w_G(w, G, k, n)
             check_magnitude("w", wv)
         R = rotation
@@ -527,7 +536,7 @@ class InternalForceQP:
         if not float(ref @ ref) < MAX_INPUT * MAX_INPUT:
             as_vector(F_int, n, "F_int")
             check_magnitude("F_int", ref)
-        return ref, (ref if R is None else ref @ self._BR)  # (to_frame: each block times R)
+        return ref, (ref if R is None else np.dot(ref, self._BR, out=self._ref_l))  # (to_frame: blocks times R)
 
     def _check_finite(
         self,
@@ -549,10 +558,14 @@ class InternalForceQP:
         if rows_max is not None and rows_max < MAX_INPUT:
             g_max = rows_max
         else:
-            gk = self._A[:k].reshape(-1)
+            gk = self._A_G
             g2 = float(gk @ gk)  # (|A[:k]|_F < MAX_INPUT bounds every entry; NaN, inf, overflow: the entries then)
             g_max = math.sqrt(g2) if g2 < MAX_INPUT * MAX_INPUT else float(array_max(abs(gk)))
-        if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
+        if wl is self._wl and ref_l is self._ref_l:  # (both in one buffer)
+            vs = sum(self._wr.tolist())
+        else:
+            vs = sum(wl.tolist()) + (0.0 if ref_l is None else sum(ref_l.tolist()))
+        if math.isfinite(g_max + vs):
             if g_max < MAX_INPUT:
                 return
             self._lo[:k] = self._hi[:k] = 0.0

@@ -82,26 +82,29 @@ class EqualityReduction:
         self.builds = 0
         m_i = self.ineq.shape[0]
         self.sense = np.zeros(m_i, dtype=np.intc)
-        n_z = max(n - self.eq.shape[0], 0)
-        # [y_p (n); upper (m_I); lower (m_I); gradient (n_z)] = K [b_G; ref] + c (K_w: the b_G columns)
-        self._out = np.zeros(n + 2 * m_i + n_z)
+        self.n_z = n_z = max(n - self.eq.shape[0], 0)
+        # [y_p (n); f (n_z); upper (m_I); lower (m_I)] = K [b_G; ref] + c (K_w: the b_G columns)
+        self._out = np.zeros(n + n_z + 2 * m_i)
+        self._y_f = self._out[: n + n_z]
         self.y_p = self._out[:n]
-        self.upper = self._out[n : n + m_i]
-        self.lower = self._out[n + m_i : n + 2 * m_i]
-        self.f = self._out[n + 2 * m_i :]
+        self.f = self._out[n : n + n_z]
+        self.upper = self._out[n + n_z : n + n_z + m_i]
+        self.lower = self._out[n + n_z + m_i :]
         self._K = np.zeros((self._out.shape[0], k + n))
         self._K_w = np.zeros((self._out.shape[0], k))
         self._c = np.zeros(self._out.shape[0])
+        # [y; r] = M [z; lambda_I] + [y_p; f]: the point and the reduced stationarity residual in one product
+        self._M = np.zeros((n + n_z, n_z + m_i))
+        self._G_flat = A[:k].reshape(-1)  # (a view: A is C-ordered)
 
     def prepare(self) -> bool:
         """Whether the reduction holds for the current ``A`` (rebuilt first when its G rows changed).
 
         False: the equality rows are rank deficient (or not finite); the caller solves the full problem.
         """
-        k = self.layout.rows
         ref = self._ref
         if ref is not None:
-            d = self.A[:k].reshape(-1) - ref
+            d = self._G_flat - ref
             tol = self._tol
             if float(d @ d) <= tol * tol or float(array_max(abs(d))) <= tol:  # (NaN: changed)
                 return not self._rank_deficient
@@ -141,15 +144,18 @@ class EqualityReduction:
         P_G = pinv[:, :k]
         y_c = pinv[:, k:] @ self.lo[self._c_eq]
         m_i = self.ineq.shape[0]
-        K_w = np.vstack([P_G, -A_I @ P_G, -A_I @ P_G, NtP @ P_G])
+        K_w = np.vstack([P_G, NtP @ P_G, -A_I @ P_G, -A_I @ P_G])
         self._K_w[...] = K_w
         self._K[:, :k] = K_w
-        self._K[n + 2 * m_i :, k:] = -NtP
+        self._K[n : n + self.n_z, k:] = -NtP
         a_c = A_I @ y_c
-        self._c[...] = np.concatenate([y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c, NtP @ y_c])
+        self._c[...] = np.concatenate([y_c, NtP @ y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c])
+        self._M[:n, : self.n_z] = N
+        self._M[n:, : self.n_z] = self.H
+        self._M[n:, self.n_z :] = self.AN.T
 
-    def data(self, b_G: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
-        """``y_p`` for the G rows' right-hand side ``b_G``; writes :attr:`upper`, :attr:`lower` and :attr:`f`.
+    def data(self, b_G: np.ndarray, ref: np.ndarray | None) -> None:
+        """Write ``y_p`` for the G rows' right-hand side ``b_G``, :attr:`f`, :attr:`upper` and :attr:`lower`.
 
         ``y_p`` is the minimum-norm solution of the equality rows, :attr:`f` the reduced cost's gradient at
         ``z = 0``, ``N^T P (y_p - ref)`` (``ref`` None: a zero reference). Valid after :meth:`prepare` returned
@@ -160,4 +166,18 @@ class EqualityReduction:
         else:
             np.dot(self._K, np.concatenate((b_G, ref)), out=self._out)
         self._out += self._c
-        return self.y_p
+
+    def data_stacked(self, v: np.ndarray) -> None:
+        """:meth:`data` from ``v = [b_G; ref]`` (n + rows entries), already stacked by the caller."""
+        np.dot(self._K, v, out=self._out)
+        self._out += self._c
+
+    def point(self, z: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """``[y; r]`` for the reduced solution ``z`` and the inequality rows' multipliers ``lam`` (a new array).
+
+        ``y = y_p + N z`` (n entries) is the full point, ``r = H z + f + (A_I N)^T lam`` (n_z entries) the reduced
+        stationarity residual (of the last :meth:`data` call's problem).
+        """
+        yr = self._M @ np.concatenate((z, lam))
+        yr += self._y_f
+        return yr
