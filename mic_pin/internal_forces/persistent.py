@@ -179,6 +179,9 @@ class InternalForceQP:
         self._BR = np.zeros((L.n, L.n))
         self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
         self._RrowT_blocks = _diagonal_blocks(self._RrowT, b, 1 if L.planar else 2) if self._row_rot else None
+        # spatial rows and at least two blocks: R_row^T = blockdiag(R^T, R^T) is the transpose of B_R's leading
+        # 6 x 6 block (a view: nothing to write per tick)
+        self._RrowT_of_BR = self._BR[:6, :6].T if self._row_rot and not L.planar and self._nb >= 2 else None
         self._Gc = np.zeros((L.rows, L.n))
         # [w_l; ref_l]: the object-frame G rows' right-hand side and reference, stacked (the reduced DAQP tick's
         # input in one product)
@@ -195,6 +198,7 @@ class InternalForceQP:
         self._lohi = np.zeros(2 * L.m)
         self._lo = self._lohi[: L.m]
         self._hi = self._lohi[L.m :]
+        self._lohi_G = self._lohi.reshape(2, L.m)[:, : L.rows]  # (the G rows' lo and hi: a (2, rows) view)
         self._lo[L.rows : L.rows + L.m_c] = L.c_lo
         self._hi[L.rows : L.rows + L.m_c] = L.c_hi
         for rs in L.torque_row_slices:
@@ -500,14 +504,16 @@ class InternalForceQP:
             wl = wv
         else:  # (the block rotations are in self._BR: _load wrote them)
             if self._RrowT_blocks is not None:  # (R_row^T: its blocks R^T)
-                self._RrowT_blocks[...] = R.T
-                np.dot(self._RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
-                wl = np.dot(self._RrowT, wv, out=self._wl)
+                RrowT = self._RrowT_of_BR
+                if RrowT is None:
+                    self._RrowT_blocks[...] = R.T
+                    RrowT = self._RrowT
+                np.dot(RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
+                wl = np.dot(RrowT, wv, out=self._wl)
             else:
                 np.dot(Gm, self._BR, out=A[:k])
                 wl = wv
-        self._lo[:k] = wl
-        self._hi[:k] = wl
+        self._lohi_G[...] = wl  # (lo[:k] and hi[:k] at once)
         return wl
 
     def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
