@@ -263,7 +263,7 @@ class ActiveSetSolver:
         self._current: ActiveSet | None = None
         # multipliers (and the G rows' bounds, for the threshold) whose set becomes current when next needed
         # (learn(lazy=True))
-        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+        self._pending: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm_pending = False
         self.reused = 0
@@ -287,13 +287,13 @@ class ActiveSetSolver:
     def current(self) -> ActiveSet | None:
         """The active set of the last accepted solution (None: none kept)."""
         if self._pending is not None:
-            ydual, g_bounds, rows = self._pending
+            ydual, thr, rows = self._pending
             self._pending = None
             if rows is not None:  # (multipliers of these rows only: the others' are zero)
                 full = np.zeros(self.layout.m)
                 full[rows] = ydual
                 ydual = full
-            self._current = self._get(self._key(ydual, 1e-9 * wrench_scale(g_bounds)))
+            self._current = self._get(self._key(ydual, thr))
         return self._current
 
     @current.setter
@@ -497,8 +497,9 @@ class ActiveSetSolver:
         not at once; ``ydual`` must not be modified. ``rows`` (with ``lazy`` only): ``ydual`` holds the multipliers
         of these rows of ``A``, the others' being zero.
         """
-        if lazy:  # (the G rows' bounds of now: the threshold they give is the one key() would use)
-            self._current, self._pending = None, (ydual, self.lo[: self.layout.rows].copy(), rows)
+        if lazy:  # (the threshold of now, from the G rows' bounds: the one key() would use)
+            thr = 1e-9 * max(1.0, max(map(abs, self.lo[: self.layout.rows].tolist())))  # (_threshold, in Python)
+            self._current, self._pending = None, (ydual, thr, rows)
         else:
             self.current = self._get(self.key(ydual))
 

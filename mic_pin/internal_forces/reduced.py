@@ -78,7 +78,7 @@ class EqualityReduction:
         self.AN = np.zeros((0, 0))
         self._ref: np.ndarray | None = None  # the G rows the data were computed for
         self._tol = 0.0
-        self._rank_deficient = False
+        self._built = False
         self.builds = 0
         m_i = self.ineq.shape[0]
         self.sense = np.zeros(m_i, dtype=np.intc)
@@ -98,41 +98,47 @@ class EqualityReduction:
         self._G_flat = A[:k].reshape(-1)  # (a view: A is C-ordered)
 
     def prepare(self) -> bool:
-        """Whether the reduction holds for the current ``A`` (rebuilt first when its G rows changed).
+        """Whether the reduction holds for the current ``A``; False: the caller solves the full problem.
 
-        False: the equality rows are rank deficient (or not finite); the caller solves the full problem.
+        The data are computed for G rows seen on two consecutive calls (within the change tolerance): rows that
+        change at every call (moving grasp points) never pay for a basis they would use once. False also when the
+        equality rows are rank deficient or not finite.
         """
         ref = self._ref
         if ref is not None:
             d = self._G_flat - ref
             tol = self._tol
             if float(d @ d) <= tol * tol or float(array_max(abs(d))) <= tol:  # (NaN: changed)
-                return not self._rank_deficient
-        self._build()
-        return not self._rank_deficient
+                if not self._built:
+                    self._build()
+                return self.N is not None
+        # new G rows (or the first call): remembered; the data when they are seen again
+        gk = self._G_flat
+        self._built = False
+        self.N = None
+        g2 = float(gk @ gk)
+        if math.isfinite(g2):
+            self._ref = gk.copy()
+            self._tol = change_tolerance(gk)
+        else:
+            self._ref = None
+        return False
 
     def _build(self) -> None:
         """The basis, the pseudo-inverse and the stacked matrix of :meth:`data` for the current G rows."""
         L = self.layout
         k, n = L.rows, L.n
         A = self.A
-        gk = A[:k].reshape(-1)
-        self._ref = gk.copy()
+        self._built = True
         self.builds += 1
-        self.N = None
-        self._rank_deficient = True
-        if not math.isfinite(float(gk @ gk)):
-            self._ref = None  # (never matched: rebuilt at the next call)
-            return
-        self._tol = change_tolerance(gk)
+        self._ref = self._G_flat.copy()  # (the rows the data are computed for)
         A_E = A[self.eq]
         n_e = A_E.shape[0]
         if n_e >= n:
             return
         _, s, Vt = np.linalg.svd(A_E)
         if not s[-1] > RANK_TOL * max(1.0, float(s[0])):
-            return
-        self._rank_deficient = False
+            return  # (rank deficient: N stays None)
         N = np.ascontiguousarray(Vt[n_e:].T)
         pinv = np.linalg.pinv(A_E)  # (n, n_E): y_p = pinv b_E
         A_I = A[self.ineq]
