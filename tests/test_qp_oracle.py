@@ -4,7 +4,8 @@ Random problems per contact model (point contacts, soft fingers; 2, 3 or 4 conta
 normal-force bounds and friction margins). For each: the LP oracle (the largest common slack of the inequality rows
 subject to G F = w, solved by scipy's HiGHS on the qpsolvers matrices) says feasible or infeasible; every solve path
 (stateless OSQP, a fresh persistent workspace, persistent workspaces reused over the whole sequence: the default
-``exact_first="auto"``, OSQP first and ``exact_first``) must agree:
+``exact_first="auto"``, OSQP first and ``exact_first``; and DAQP's second solve of the problem, on the problem with
+its equality rows eliminated when that applies) must agree:
 0 false negatives (feasible but not found), 0 false positives (found but outside the constraints, or infeasible but
 found), and a found point must be the optimum (clarabel's, cost and wrenches). Boundary problems (|slack| below
 1e-5 max(1, |w|)) are skipped. ``MIC_PIN_QP_ORACLE=long`` runs 5,000 problems per model instead of the CI's few
@@ -28,7 +29,7 @@ from tests.qp_helpers import grasp_matrix
 LONG = os.environ.get("MIC_PIN_QP_ORACLE", "").strip().lower() == "long"
 N_PROBLEMS = 5000 if LONG else 120
 BOUNDARY = 1e-5
-PATHS = ("stateless", "fresh", "reused", "reused_exact_first", "reused_auto")
+PATHS = ("stateless", "fresh", "reused", "reused_exact_first", "reused_auto", "reduced")
 
 
 def random_problem(rng: np.random.Generator, soft: bool) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
@@ -89,6 +90,7 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
     rng = np.random.default_rng(seed)
     counts = {"feasible": 0, "infeasible": 0, "boundary": 0, "false_negative": 0, "false_positive": 0, "suboptimal": 0}
     counts.update({f"suboptimal[{p}]": 0 for p in PATHS})
+    counts["reduced_used"] = 0
     reused: dict[tuple[int, bool | str], InternalForceQP] = {}
     for _ in range(n):
         cs, G, w, _R = random_problem(rng, soft)
@@ -103,13 +105,18 @@ def run_oracle(soft: bool, n: int, seed: int) -> dict[str, int]:
             key = (len(cs), ef)
             if key not in reused or reused[key].contacts != tuple(cs):
                 reused[key] = InternalForceQP(cs, exact_first=ef)
+        twice = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+        twice.solve(w, G)  # (the grasp rows seen once: the second solve uses the reduction when it applies)
         results = [
             solve_internal_forces(w=w, G=G, contacts=cs),
             InternalForceQP(cs).solve(w, G),
             reused[len(cs), False].solve(w, G),
             reused[len(cs), True].solve(w, G),
             reused[len(cs), "auto"].solve(w, G),
+            twice.solve(w, G),
         ]
+        red = twice._reduction
+        counts["reduced_used"] += red is not None and red.N is not None
         ref = solve_internal_forces(w=w, G=G, contacts=cs, solver="clarabel") if feasible else None
         for path, res in zip(PATHS, results):
             if feasible and not res.found:
@@ -136,3 +143,4 @@ def test_verdicts_match_the_lp_oracle(soft: bool) -> None:
     assert counts["false_negative"] == 0
     assert counts["false_positive"] == 0
     assert counts["suboptimal"] == 0
+    assert counts["reduced_used"] > (counts["feasible"] + counts["infeasible"]) // 2  # (the reduced path ran)
