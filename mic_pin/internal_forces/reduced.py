@@ -15,10 +15,15 @@ full stationarity residual with them is ``N`` times the reduced one, so both hav
 ``A_E`` changes only with the grasp map: in the object frame it is constant for grasps fixed on the object, so the
 basis (an SVD), the pseudo-inverse and every product with the constant rows are computed once and reused while the
 grasp rows stay within the change tolerance of those they were computed for
-(:func:`~mic_pin.internal_forces.settings.change_tolerance`). Each tick then costs a few small matrix-vector
-products around a solve in ``n - rank(A_E)`` unknowns. The reduction applies only when ``A_E`` has full row rank
-and the inequality rows' bounds are constant (no torque rows); otherwise :meth:`EqualityReduction.prepare` says so
-and the caller solves the full problem.
+(:func:`~mic_pin.internal_forces.settings.change_tolerance`); they are computed when the same grasp rows are seen on
+two consecutive calls, so grasp points that move at every tick never pay for a basis used once (the full problem is
+solved then). Each tick then costs a few small matrix-vector products around a solve in ``n - rank(A_E)``
+unknowns. The reduction applies only when ``A_E`` has full row rank and the inequality rows' bounds are constant
+(no torque rows); otherwise :meth:`EqualityReduction.prepare` says so and the caller solves the full problem.
+
+The data depend on the grasp rows only, never on the problems solved before (beyond rounding: the basis may be
+that of rows within the change tolerance of this tick's); every reduced point is KKT-tested against the full rows,
+so the answer is the problem's optimum to the test's tolerances whatever came before.
 """
 
 from __future__ import annotations
@@ -149,7 +154,6 @@ class EqualityReduction:
         # y_p = P_G b_G + y_c (b_G: the G rows' right-hand side; y_c from the constant contact equalities)
         P_G = pinv[:, :k]
         y_c = pinv[:, k:] @ self.lo[self._c_eq]
-        m_i = self.ineq.shape[0]
         K_w = np.vstack([P_G, NtP @ P_G, -A_I @ P_G, -A_I @ P_G])
         self._K_w[...] = K_w
         self._K[:, :k] = K_w
