@@ -233,3 +233,34 @@ def test_active_set_learned_from_the_reduced_multipliers() -> None:
             np.testing.assert_allclose(again.F_e, first.F_e, atol=1e-9 * 30.0)
     red = qp._reduction
     assert red is not None and red.builds == 1
+
+
+def test_planar_reduced_problem_gives_the_full_problems_solution() -> None:
+    # three planar hard fingers (6 unknowns, 3 task rows: a 3-dimensional null space), random yaw and wrenches
+    cs, ps = [], []
+    for k in range(3):
+        a = 2.0 * math.pi * k / 3.0 + 0.1
+        p = 0.2 * np.array([math.cos(a), math.sin(a)])
+        cs.append(PointContact(-p / np.linalg.norm(p), mu=0.5, f_min=1.0, f_max=100.0))
+        ps.append(p)
+    rng = np.random.default_rng(8)
+    reduced = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    full = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    full._reduction = None
+    n_found = 0
+    for _ in range(40):
+        th = float(rng.uniform(-3.0, 3.0))
+        R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        G = grasp_matrix([R @ p for p in ps], cs)
+        w = np.concatenate([rng.normal(scale=10.0, size=2), rng.normal(scale=0.5, size=1)])
+        a = reduced.solve(w, G, rotation=R)
+        b = full.solve(w, G, rotation=R)
+        c = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, solver="quadprog")
+        assert a.verdict is b.verdict is c.verdict
+        if a.found:
+            n_found += 1
+            np.testing.assert_allclose(a.F_e, b.F_e, atol=1e-9 * max(1.0, float(np.abs(w).max())))
+            np.testing.assert_allclose(a.F_e, c.F_e, atol=1e-7 * max(1.0, float(np.abs(w).max())))
+    red = reduced._reduction
+    assert red is not None and red.N is not None and red.N.shape == (6, 3) and red.builds == 1
+    assert n_found >= 10
