@@ -113,7 +113,10 @@ class InternalForceQP:
     wrong sign) and the corrected set needs no dependent row dropped (a cached set is evaluated on its
     factorisation), and otherwise solves the tick with the exact dual active-set solver DAQP from scratch (status
     ``"solved (DAQP, KKT-verified)"``: its point accepted when it passes the KKT test with DAQP's multipliers,
-    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set); after
+    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set). DAQP solves
+    the problem with its equality rows eliminated when that applies (:class:`~mic_pin.internal_forces.reduced.
+    EqualityReduction`: a null-space basis kept while the object-frame grasp rows do not change; no torque rows,
+    equality rows of full rank), its point tested against every row of the full problem; after
     :data:`SKIP_AFTER` consecutive ticks on which the previous set failed (problems unrelated to the last one) it
     is tried only on every ``SKIP_RUN + 1``-th tick, the others going to DAQP at once. With no previous set (the
     first tick, after a reset or a tick the exact chain decided) OSQP runs, as before. ``True``: DAQP whenever
