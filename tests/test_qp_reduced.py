@@ -264,3 +264,35 @@ def test_planar_reduced_problem_gives_the_full_problems_solution() -> None:
     red = reduced._reduction
     assert red is not None and red.N is not None and red.N.shape == (6, 3) and red.builds == 1
     assert n_found >= 10
+
+
+def test_restore_brings_the_reduction_back() -> None:
+    # snapshot, ticks on other grasp rows (the reduction moves to them), restore: the next tick is answered exactly
+    # as by a twin that never saw those ticks (the same path, bit for bit); reset: as by a fresh instance
+    cs, ps = demo_hands()
+    rng = np.random.default_rng(4)
+    R = rot_z(0.9)
+    G = grasp_matrix([R @ p for p in ps], cs)
+    G_other = grasp_matrix([R @ (p + np.array([0.0, 0.0, 0.02])) for p in ps], cs)
+    ref = squeeze_reference(cs, 50.0, R)
+    a = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    b = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    for _ in range(3):
+        w = np.concatenate([rng.normal(scale=15.0, size=3), rng.normal(scale=2.0, size=3)])
+        a.solve(w, G, rotation=R, F_int=ref)
+        b.solve(w, G, rotation=R, F_int=ref)
+    state = a.snapshot()
+    for _ in range(3):
+        a.solve(np.concatenate([rng.normal(scale=15.0, size=3), [0.1, 0.0, 0.0]]), G_other, rotation=R, F_int=ref)
+    assert a._reduction is not None and a._reduction.builds == 2
+    a.restore(state)
+    for _ in range(5):
+        w = np.concatenate([rng.normal(scale=15.0, size=3), rng.normal(scale=2.0, size=3)])
+        ra, rb = a.solve(w, G, rotation=R, F_int=ref), b.solve(w, G, rotation=R, F_int=ref)
+        assert ra.status == rb.status and np.array_equal(ra.F_e, rb.F_e)
+    a.reset()
+    fresh = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    for _ in range(3):
+        w = np.concatenate([rng.normal(scale=15.0, size=3), rng.normal(scale=2.0, size=3)])
+        ra, rf = a.solve(w, G, rotation=R, F_int=ref), fresh.solve(w, G, rotation=R, F_int=ref)
+        assert ra.status == rf.status and np.array_equal(ra.F_e, rf.F_e)

@@ -285,17 +285,22 @@ class InternalForceQP:
         The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
         iterate is not part of it.
         """
-        return (self._sets.snapshot(), self._retries, self._misses, self._skipped)
+        red = None if self._reduction is None else self._reduction.state()
+        return (self._sets.snapshot(), self._retries, self._misses, self._skipped, red)
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
-        sets, self._retries, self._misses, self._skipped = state
+        sets, self._retries, self._misses, self._skipped, red = state
         self._sets.restore(sets)
+        if self._reduction is not None and red is not None:
+            self._reduction.set_state(red)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
         self._osqp.reset()
         self._sets.reset()
+        if self._reduction is not None:
+            self._reduction.reset()
         self._misses = self._skipped = 0
 
     def solve(

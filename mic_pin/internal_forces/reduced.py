@@ -102,6 +102,21 @@ class EqualityReduction:
         self._M = np.zeros((n + n_z, n_z + m_i))
         self._G_flat = A[:k].reshape(-1)  # (a view: A is C-ordered)
 
+    def state(self) -> tuple[object, ...]:
+        """The data and the grasp rows they hold for, for :meth:`set_state`.
+
+        Every array in it is new at each build, never written in place.
+        """
+        return (self._ref, self._tol, self._built, self.N, self.H, self.AN, self._K, self._K_w, self._c, self._M)
+
+    def set_state(self, state: tuple[object, ...]) -> None:
+        """Back to a :meth:`state` (``builds`` keeps counting)."""
+        (self._ref, self._tol, self._built, self.N, self.H, self.AN, self._K, self._K_w, self._c, self._M) = state  # type: ignore[assignment]
+
+    def reset(self) -> None:
+        """As constructed: no grasp rows seen, no data."""
+        self._ref, self._built, self.N = None, False, None
+
     def prepare(self) -> bool:
         """Whether the reduction holds for the current ``A``; False: the caller solves the full problem.
 
@@ -154,12 +169,14 @@ class EqualityReduction:
         # y_p = P_G b_G + y_c (b_G: the G rows' right-hand side; y_c from the constant contact equalities)
         P_G = pinv[:, :k]
         y_c = pinv[:, k:] @ self.lo[self._c_eq]
-        K_w = np.vstack([P_G, NtP @ P_G, -A_I @ P_G, -A_I @ P_G])
-        self._K_w[...] = K_w
+        # (new arrays, never written in place: state() keeps references)
+        self._K_w = K_w = np.vstack([P_G, NtP @ P_G, -A_I @ P_G, -A_I @ P_G])
+        self._K = np.zeros_like(self._K)
         self._K[:, :k] = K_w
         self._K[n : n + self.n_z, k:] = -NtP
         a_c = A_I @ y_c
-        self._c[...] = np.concatenate([y_c, NtP @ y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c])
+        self._c = np.concatenate([y_c, NtP @ y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c])
+        self._M = np.zeros_like(self._M)
         self._M[:n, : self.n_z] = N
         self._M[n:, : self.n_z] = self.H
         self._M[n:, self.n_z :] = self.AN.T
