@@ -20,7 +20,8 @@ from mic_pin.internal_forces import (
     solve_internal_forces,
     squeeze_reference,
 )
-from mic_pin.internal_forces.persistent import DAQP_EXACT
+from mic_pin.internal_forces.persistent import DAQP_EXACT, EQUALITY_OPTIMUM
+from mic_pin.internal_forces.reduced import EqualityReduction
 from tests.qp_helpers import grasp_matrix, rot_z, three_fingers, two_palms
 
 pytest.importorskip("daqp")
@@ -72,6 +73,7 @@ def test_reduced_problem_gives_the_full_problems_solution(name: str) -> None:
     full = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
     full._reduction = None
     n_found = n_reduced = 0
+    n_kinds: dict[str, int] = {}
     for _ in range(60):
         R = random_rotation(rng)
         G = grasp_matrix([R @ p for p in ps], cs)
@@ -88,10 +90,13 @@ def test_reduced_problem_gives_the_full_problems_solution(name: str) -> None:
             np.testing.assert_allclose(a.F_e, b.F_e, atol=1e-9 * scale)
             np.testing.assert_allclose(a.F_e, c.F_e, atol=1e-7 * scale)
             assert a.equality_residual <= 1e-11 * scale and a.constraint_violation <= 1e-6 * scale
-            n_reduced += a.status == DAQP_EXACT and reduced.daqp_calls == calls + 1
+            n_reduced += a.status == EQUALITY_OPTIMUM or (a.status == DAQP_EXACT and reduced.daqp_calls == calls + 1)
+            n_kinds[a.status] = n_kinds.get(a.status, 0) + 1
     red = reduced._reduction
     assert red is not None and red.N is not None and red.builds == 1  # (the object-frame grasp rows are constant)
     assert n_found >= 20 and n_reduced >= n_found - 1  # (the first tick solves the full problem)
+    if name == "demo":  # (both: interior optima without a DAQP call, and DAQP's solves)
+        assert n_kinds.get(EQUALITY_OPTIMUM, 0) >= 5 and n_kinds.get(DAQP_EXACT, 0) >= 5, n_kinds
 
 
 @pytest.mark.parametrize("name", sorted(LAYOUTS))
@@ -183,11 +188,12 @@ def test_reduced_point_is_kkt_tested_not_trusted(monkeypatch: pytest.MonkeyPatch
     cs, ps = demo_hands()
     R = rot_z(0.4)
     G = grasp_matrix([R @ p for p in ps], cs)
-    w = np.array([2.0, -3.0, 30.0, 0.3, -0.2, 0.1])
+    w = np.array([40.0, -3.0, 30.0, 0.3, -0.2, 0.1])  # (friction rows active: DAQP solves it)
     ref = squeeze_reference(cs, 50.0, R)
     exact = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=ref, solver="quadprog")
     qp = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
     qp.solve(w, G, rotation=R, F_int=ref)  # (the grasp rows seen once: the next tick is reduced)
+    assert qp.solve(w, G, rotation=R, F_int=ref).status == DAQP_EXACT
     real = persistent.daqp_solve
     tested: list[int] = []
 
@@ -228,7 +234,7 @@ def test_active_set_learned_from_the_reduced_multipliers() -> None:
         first = qp.solve(w, G, rotation=R, F_int=ref)
         calls = qp.daqp_calls
         again = qp.solve(w, G, rotation=R, F_int=ref)
-        if first.found and first.status == DAQP_EXACT:
+        if first.found and first.status in (DAQP_EXACT, EQUALITY_OPTIMUM):
             assert again.status == "solved (previous active set)" and qp.daqp_calls == calls
             np.testing.assert_allclose(again.F_e, first.F_e, atol=1e-9 * 30.0)
     red = qp._reduction
@@ -296,3 +302,35 @@ def test_restore_brings_the_reduction_back() -> None:
         w = np.concatenate([rng.normal(scale=15.0, size=3), rng.normal(scale=2.0, size=3)])
         ra, rf = a.solve(w, G, rotation=R, F_int=ref), fresh.solve(w, G, rotation=R, F_int=ref)
         assert ra.status == rf.status and np.array_equal(ra.F_e, rf.F_e)
+
+
+def test_equality_optimum_is_kkt_tested_not_trusted(monkeypatch: pytest.MonkeyPatch) -> None:
+    # an interior problem (no inequality row active): the equality rows' own optimum is the answer, with no DAQP
+    # call; with that point perturbed (its slacks left as they were) it fails the KKT test and DAQP solves the tick
+    cs, ps = demo_hands()
+    R = rot_z(-0.3)
+    G = grasp_matrix([R @ p for p in ps], cs)
+    w = np.array([1.0, -2.0, 20.0, 0.1, 0.0, 0.05])
+    ref = squeeze_reference(cs, 50.0, R)
+    exact = solve_internal_forces(w=w, G=G, contacts=cs, rotation=R, F_int=ref, solver="quadprog")
+    qp = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
+    qp.solve(w, G, rotation=R, F_int=ref)
+    calls = qp.daqp_calls
+    res = qp.solve(w, G, rotation=R, F_int=ref)
+    assert res.status == EQUALITY_OPTIMUM and qp.daqp_calls == calls
+    np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-9 * 20.0)
+    real, real_stacked = EqualityReduction.data, EqualityReduction.data_stacked
+
+    def shifted(self: EqualityReduction, b_G: np.ndarray, ref: np.ndarray | None) -> None:
+        real(self, b_G, ref)
+        self.y_u += 1e-4
+
+    def shifted_stacked(self: EqualityReduction, v: np.ndarray) -> None:
+        real_stacked(self, v)
+        self.y_u += 1e-4
+
+    monkeypatch.setattr(EqualityReduction, "data", shifted)
+    monkeypatch.setattr(EqualityReduction, "data_stacked", shifted_stacked)
+    res = qp.solve(w, G, rotation=R, F_int=ref)
+    assert res.status == DAQP_EXACT and qp.daqp_calls == calls + 1
+    np.testing.assert_allclose(res.F_e, exact.F_e, atol=1e-7 * 20.0)

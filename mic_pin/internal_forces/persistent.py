@@ -38,9 +38,12 @@ from mic_pin.internal_forces.settings import (
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["DAQP_EXACT", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
+__all__ = ["DAQP_EXACT", "EQUALITY_OPTIMUM", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
 
 DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
+#: status of a tick on which DAQP's problem needed no solve: the optimum subject to the equality rows alone satisfies
+#: every other row (KKT-verified)
+EQUALITY_OPTIMUM = "solved (equality-constrained optimum, KKT-verified)"
 #: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
 #: rows; a larger change goes to DAQP at once
 MILD_CHANGES = 2
@@ -248,6 +251,9 @@ class InternalForceQP:
         eq_list = L.eq_rows.tolist()
         #: the equality rows' entries of a list, as a tuple
         self._eq_rows_of = operator.itemgetter(*eq_list) if len(eq_list) > 1 else lambda v: (v[eq_list[0]],)
+        in_list = [] if self._reduction is None else self._reduction.ineq.tolist()
+        #: the inequality rows' entries of a list, as a tuple (with the reduction only)
+        self._ineq_rows_of = operator.itemgetter(*in_list) if len(in_list) > 1 else lambda v: tuple(v[i] for i in in_list)
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -419,6 +425,10 @@ class InternalForceQP:
             red.data_stacked(self._wr)
         else:
             red.data(t.wl, t.ref_l)
+        if min(red.slack_u.tolist()) >= 0.0:  # (the equality rows' own optimum satisfies the others: no DAQP call)
+            res = self._equality_optimum(red, t, t0)
+            if res is not None:
+                return res
         got = daqp_solve(red.H, red.f, red.AN, red.lower, red.upper, red.sense, finite=False)
         if got is None:
             return None
@@ -451,6 +461,38 @@ class InternalForceQP:
         lam = np.zeros(L.m)
         lam[red.ineq] = lam_i
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
+
+    def _equality_optimum(self, red: EqualityReduction, t: _Tick, t0: float) -> InternalForceResult | None:
+        """The optimum subject to the equality rows alone, ``y_u``, when it passes the full KKT test, else None.
+
+        With no inequality row violated (tested on every row of ``A``: the inequality rows to 0, the equality rows
+        to 1e-11 relative) and the stationarity residual ``N^T P (y_u - ref)`` (the full one's 2-norm, as in
+        :meth:`_reduced_daqp_tick`) below its tolerance, ``y_u`` is a KKT point with zero inequality multipliers:
+        the QP's unique optimum. Its active set (the equality rows) is kept.
+        """
+        L = self._layout
+        k = L.rows
+        y = red.y_u.copy()
+        scale = t.scale
+        A, (ax, lo_ax, ax_hi) = self._A, self._rows_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
+        dl = np.maximum(lo_ax, ax_hi).tolist()
+        r = red.NtP @ (y if t.ref_l is None else y - t.ref_l)
+        y_norm = math.hypot(*y.tolist())
+        if not (
+            max(self._ineq_rows_of(dl)) <= 0.0
+            and max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
+            and math.hypot(*r.tolist()) <= STAT_TOL * self._P_norm * max(scale, y_norm)  # (False for NaN)
+        ):
+            return None
+        if self._reuse:
+            self._sets.learn(red.zero_multipliers, lazy=True, rows=red.ineq)
+        x = None if t.R is None else self._BR @ y
+        viol = max(0.0, max(dl[k:]))
+        g_res = math.hypot(*dl[:k])  # (g_residual)
+        return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, EQUALITY_OPTIMUM, t0, 0, x=x)
 
     @staticmethod
     def _signs_ok(lam_i: np.ndarray, rows: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:

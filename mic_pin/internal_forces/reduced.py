@@ -87,17 +87,24 @@ class EqualityReduction:
         self.builds = 0
         m_i = self.ineq.shape[0]
         self.sense = np.zeros(m_i, dtype=np.intc)
+        #: the inequality rows' multipliers of ``y_u`` (zeros; never written)
+        self.zero_multipliers = np.zeros(m_i)
         self.n_z = n_z = max(n - self.eq.shape[0], 0)
-        # [y_p (n); f (n_z); upper (m_I); lower (m_I)] = K [b_G; ref] + c (K_w: the b_G columns)
-        self._out = np.zeros(n + n_z + 2 * m_i)
+        # [y_p (n); f (n_z); upper (m_I); lower (m_I); y_u (n); u_I - A_I y_u (m_I); A_I y_u - l_I (m_I)]
+        # = K [b_G; ref] + c (K_w: the b_G columns); y_u: the optimum of the equality rows alone
+        rows = 2 * n + n_z + 4 * m_i
+        self._out = np.zeros(rows)
         self._y_f = self._out[: n + n_z]
         self.y_p = self._out[:n]
         self.f = self._out[n : n + n_z]
         self.upper = self._out[n + n_z : n + n_z + m_i]
-        self.lower = self._out[n + n_z + m_i :]
-        self._K = np.zeros((self._out.shape[0], k + n))
-        self._K_w = np.zeros((self._out.shape[0], k))
-        self._c = np.zeros(self._out.shape[0])
+        self.lower = self._out[n + n_z + m_i : n + n_z + 2 * m_i]
+        self.y_u = self._out[n + n_z + 2 * m_i : 2 * n + n_z + 2 * m_i]
+        self.slack_u = self._out[2 * n + n_z + 2 * m_i :]
+        self._K = np.zeros((rows, k + n))
+        self._K_w = np.zeros((rows, k))
+        self._c = np.zeros(rows)
+        self.NtP = np.zeros((n_z, n))
         # [y; r] = M [z; lambda_I] + [y_p; f]: the point and the reduced stationarity residual in one product
         self._M = np.zeros((n + n_z, n_z + m_i))
         self._G_flat = A[:k].reshape(-1)  # (a view: A is C-ordered)
@@ -107,11 +114,13 @@ class EqualityReduction:
 
         Every array in it is new at each build, never written in place.
         """
-        return (self._ref, self._tol, self._built, self.N, self.H, self.AN, self._K, self._K_w, self._c, self._M)
+        return (self._ref, self._tol, self._built, self.N, self.NtP, self.H, self.AN, self._K, self._K_w, self._c, self._M)
 
     def set_state(self, state: tuple[object, ...]) -> None:
         """Back to a :meth:`state` (``builds`` keeps counting)."""
-        (self._ref, self._tol, self._built, self.N, self.H, self.AN, self._K, self._K_w, self._c, self._M) = state  # type: ignore[assignment]
+        (self._ref, self._tol, self._built, self.N, self.NtP, self.H, self.AN, self._K, self._K_w, self._c, self._M) = (
+            state  # type: ignore[assignment]
+        )
 
     def reset(self) -> None:
         """As constructed: no grasp rows seen, no data."""
@@ -170,23 +179,31 @@ class EqualityReduction:
         P_G = pinv[:, :k]
         y_c = pinv[:, k:] @ self.lo[self._c_eq]
         # (new arrays, never written in place: state() keeps references)
-        self._K_w = K_w = np.vstack([P_G, NtP @ P_G, -A_I @ P_G, -A_I @ P_G])
-        self._K = np.zeros_like(self._K)
-        self._K[:, :k] = K_w
-        self._K[n : n + self.n_z, k:] = -NtP
-        a_c = A_I @ y_c
-        self._c = np.concatenate([y_c, NtP @ y_c, self.hi[self.ineq] - a_c, self.lo[self.ineq] - a_c])
+        hi_I, lo_I = self.hi[self.ineq], self.lo[self.ineq]
+        K_yp = np.hstack([P_G, np.zeros((n, n))])  # (the columns: b_G, then ref)
+        K_f = np.hstack([NtP @ P_G, -NtP])
+        c_f = NtP @ y_c
+        Hinv = np.linalg.inv(self.H)
+        K_yu = K_yp - N @ (Hinv @ K_f)  # (y_u = y_p + N z_u, z_u = -H^-1 f)
+        c_yu = y_c - N @ (Hinv @ c_f)
+        a_c, a_u = A_I @ y_c, A_I @ c_yu
+        self._K = np.vstack([K_yp, K_f, -A_I @ K_yp, -A_I @ K_yp, K_yu, -A_I @ K_yu, A_I @ K_yu])
+        self._K_w = np.ascontiguousarray(self._K[:, :k])
+        self._c = np.concatenate([y_c, c_f, hi_I - a_c, lo_I - a_c, c_yu, hi_I - a_u, a_u - lo_I])
+        self.NtP = NtP
         self._M = np.zeros_like(self._M)
         self._M[:n, : self.n_z] = N
         self._M[n:, : self.n_z] = self.H
         self._M[n:, self.n_z :] = self.AN.T
 
     def data(self, b_G: np.ndarray, ref: np.ndarray | None) -> None:
-        """Write ``y_p`` for the G rows' right-hand side ``b_G``, :attr:`f`, :attr:`upper` and :attr:`lower`.
+        """Write ``y_p`` for the G rows' right-hand side ``b_G``, :attr:`f`, :attr:`upper`, :attr:`lower`, ``y_u``.
 
         ``y_p`` is the minimum-norm solution of the equality rows, :attr:`f` the reduced cost's gradient at
-        ``z = 0``, ``N^T P (y_p - ref)`` (``ref`` None: a zero reference). Valid after :meth:`prepare` returned
-        True; the arrays are overwritten by the next call.
+        ``z = 0``, ``N^T P (y_p - ref)`` (``ref`` None: a zero reference); ``y_u = y_p - N H^-1 f`` the optimum
+        subject to the equality rows alone, and :attr:`slack_u` its inequality rows' slacks ``[u_I - A_I y_u;
+        A_I y_u - l_I]`` (all >= 0: ``y_u`` satisfies them, so it is the QP's optimum). Valid after :meth:`prepare`
+        returned True; the arrays are overwritten by the next call.
         """
         if ref is None:
             np.dot(self._K_w, b_G, out=self._out)
