@@ -253,7 +253,9 @@ class InternalForceQP:
         self._eq_rows_of = operator.itemgetter(*eq_list) if len(eq_list) > 1 else lambda v: (v[eq_list[0]],)
         in_list = [] if self._reduction is None else self._reduction.ineq.tolist()
         #: the inequality rows' entries of a list, as a tuple (with the reduction only)
-        self._ineq_rows_of = operator.itemgetter(*in_list) if len(in_list) > 1 else lambda v: tuple(v[i] for i in in_list)
+        self._ineq_rows_of = (
+            operator.itemgetter(*in_list) if len(in_list) > 1 else lambda v: tuple(v[i] for i in in_list)
+        )
 
     @property
     def contacts(self) -> tuple[Contact, ...]:

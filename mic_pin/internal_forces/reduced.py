@@ -114,7 +114,8 @@ class EqualityReduction:
 
         Every array in it is new at each build, never written in place.
         """
-        return (self._ref, self._tol, self._built, self.N, self.NtP, self.H, self.AN, self._K, self._K_w, self._c, self._M)
+        data = (self.N, self.NtP, self.H, self.AN, self._K, self._K_w, self._c, self._M)
+        return (self._ref, self._tol, self._built, *data)
 
     def set_state(self, state: tuple[object, ...]) -> None:
         """Back to a :meth:`state` (``builds`` keeps counting)."""
