@@ -245,8 +245,8 @@ def test_planar_reduced_problem_gives_the_full_problems_solution() -> None:
     # three planar hard fingers (6 unknowns, 3 task rows: a 3-dimensional null space), random yaw and wrenches
     cs, ps = [], []
     for k in range(3):
-        a = 2.0 * math.pi * k / 3.0 + 0.1
-        p = 0.2 * np.array([math.cos(a), math.sin(a)])
+        ang = 2.0 * math.pi * k / 3.0 + 0.1
+        p = 0.2 * np.array([math.cos(ang), math.sin(ang)])
         cs.append(PointContact(-p / np.linalg.norm(p), mu=0.5, f_min=1.0, f_max=100.0))
         ps.append(p)
     rng = np.random.default_rng(8)
