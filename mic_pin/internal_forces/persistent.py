@@ -119,7 +119,9 @@ class InternalForceQP:
     stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set). DAQP solves
     the problem with its equality rows eliminated when that applies (:class:`~mic_pin.internal_forces.reduced.
     EqualityReduction`: a null-space basis kept while the object-frame grasp rows do not change; no torque rows,
-    equality rows of full rank), its point tested against every row of the full problem; after
+    equality rows of full rank), its point tested against every row of the full problem; there, when the optimum
+    subject to the equality rows alone satisfies every other row and passes the same KKT test, it is the answer
+    without a DAQP call (status :data:`EQUALITY_OPTIMUM`); after
     :data:`SKIP_AFTER` consecutive ticks on which the previous set failed (problems unrelated to the last one) it
     is tried only on every ``SKIP_RUN + 1``-th tick, the others going to DAQP at once. With no previous set (the
     first tick, after a reset or a tick the exact chain decided) OSQP runs, as before. ``True``: DAQP whenever
