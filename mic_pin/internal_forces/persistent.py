@@ -10,6 +10,7 @@ set, else the exact chain of :mod:`~mic_pin.internal_forces.certify` (exact solv
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -23,6 +24,7 @@ from mic_pin.internal_forces.certify import STAT_TOL, daqp_solve
 from mic_pin.internal_forces.contacts import Contact, check_contacts, rotation_matrix
 from mic_pin.internal_forces.layout import QPLayout, check_w_G
 from mic_pin.internal_forces.osqp_workspace import OSQPSolution, OSQPWorkspace
+from mic_pin.internal_forces.reduced import EqualityReduction
 from mic_pin.internal_forces.result import PERSISTENT_SOLVER, InternalForceResult, object_frame_result
 from mic_pin.internal_forces.settings import (
     BIG,
@@ -36,9 +38,12 @@ from mic_pin.internal_forces.settings import (
 from mic_pin.internal_forces.torque_limits import TorqueLimit
 from mic_pin.validation import as_vector
 
-__all__ = ["DAQP_EXACT", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
+__all__ = ["DAQP_EXACT", "EQUALITY_OPTIMUM", "MILD_CHANGES", "SKIP_AFTER", "SKIP_RUN", "InternalForceQP"]
 
 DAQP_EXACT = "solved (DAQP, KKT-verified)"  # status of a tick solved by DAQP before OSQP (``exact_first``)
+#: status of a tick on which DAQP's problem needed no solve: the optimum subject to the equality rows alone satisfies
+#: every other row (KKT-verified)
+EQUALITY_OPTIMUM = "solved (equality-constrained optimum, KKT-verified)"
 #: ``exact_first="auto"``: the previous active set is corrected (one step) only when that changes at most this many
 #: rows; a larger change goes to DAQP at once
 MILD_CHANGES = 2
@@ -111,7 +116,12 @@ class InternalForceQP:
     wrong sign) and the corrected set needs no dependent row dropped (a cached set is evaluated on its
     factorisation), and otherwise solves the tick with the exact dual active-set solver DAQP from scratch (status
     ``"solved (DAQP, KKT-verified)"``: its point accepted when it passes the KKT test with DAQP's multipliers,
-    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set); after
+    stationarity 1e-8, rows as above, multipliers' signs; else the exact KKT point of its active set). DAQP solves
+    the problem with its equality rows eliminated when that applies (:class:`~mic_pin.internal_forces.reduced.
+    EqualityReduction`: a null-space basis kept while the object-frame grasp rows do not change; no torque rows,
+    equality rows of full rank), its point tested against every row of the full problem; there, when the optimum
+    subject to the equality rows alone satisfies every other row and passes the same KKT test, it is the answer
+    without a DAQP call (status :data:`EQUALITY_OPTIMUM`); after
     :data:`SKIP_AFTER` consecutive ticks on which the previous set failed (problems unrelated to the last one) it
     is tried only on every ``SKIP_RUN + 1``-th tick, the others going to DAQP at once. With no previous set (the
     first tick, after a reset or a tick the exact chain decided) OSQP runs, as before. ``True``: DAQP whenever
@@ -177,17 +187,26 @@ class InternalForceQP:
         self._BR = np.zeros((L.n, L.n))
         self._BR_blocks = _diagonal_blocks(self._BR, b, self._nb)
         self._RrowT_blocks = _diagonal_blocks(self._RrowT, b, 1 if L.planar else 2) if self._row_rot else None
+        # spatial rows and at least two blocks: R_row^T = blockdiag(R^T, R^T) is the transpose of B_R's leading
+        # 6 x 6 block (a view: nothing to write per tick)
+        self._RrowT_of_BR = self._BR[:6, :6].T if self._row_rot and not L.planar and self._nb >= 2 else None
         self._Gc = np.zeros((L.rows, L.n))
-        self._wl = np.zeros(L.rows)
+        # [w_l; ref_l]: the object-frame G rows' right-hand side and reference, stacked (the reduced DAQP tick's
+        # input in one product)
+        self._wr = np.zeros(L.rows + L.n)
+        self._wl = self._wr[: L.rows]
+        self._ref_l = self._wr[L.rows :]
         # is Q invariant under the per-block rotations? (every b x b block a multiple of I_b)
         Qb = L.Q.reshape(self._nb, b, self._nb, b).transpose(0, 2, 1, 3)
         self._Q_invariant = bool(np.array_equal(Qb, Qb[:, :, :1, :1] * np.eye(b)))
         self._A = np.zeros((L.m, L.n))
         self._A[L.rows : L.rows + L.m_c] = L.C_local
+        self._A_G = self._A.reshape(-1)[: L.rows * L.n]  # (the G rows, flat: a view)
         # the bounds as views of one buffer [lo, hi], so the active bounds are one gather
         self._lohi = np.zeros(2 * L.m)
         self._lo = self._lohi[: L.m]
         self._hi = self._lohi[L.m :]
+        self._lohi_G = self._lohi.reshape(2, L.m)[:, : L.rows]  # (the G rows' lo and hi: a (2, rows) view)
         self._lo[L.rows : L.rows + L.m_c] = L.c_lo
         self._hi[L.rows : L.rows + L.m_c] = L.c_hi
         for rs in L.torque_row_slices:
@@ -228,6 +247,17 @@ class InternalForceQP:
         self._misses = 0  # consecutive ticks the previous active set failed on
         self._skipped = 0  # consecutive ticks it was not tried on
         self._tick = _Tick()
+        # DAQP on the QP with its equality rows eliminated (a null-space basis kept while the G rows do not change);
+        # not with torque rows (their bounds change every tick)
+        self._reduction = None if L.has_torque else EqualityReduction(L, self._A, self._lo, self._hi, L.Q)
+        eq_list = L.eq_rows.tolist()
+        #: the equality rows' entries of a list, as a tuple
+        self._eq_rows_of = operator.itemgetter(*eq_list) if len(eq_list) > 1 else lambda v: (v[eq_list[0]],)
+        in_list = [] if self._reduction is None else self._reduction.ineq.tolist()
+        #: the inequality rows' entries of a list, as a tuple (with the reduction only)
+        self._ineq_rows_of = (
+            operator.itemgetter(*in_list) if len(in_list) > 1 else lambda v: tuple(v[i] for i in in_list)
+        )
 
     @property
     def contacts(self) -> tuple[Contact, ...]:
@@ -265,17 +295,22 @@ class InternalForceQP:
         The answer depends on OSQP only through the active set it identifies (:meth:`solve`), so OSQP's own
         iterate is not part of it.
         """
-        return (self._sets.snapshot(), self._retries, self._misses, self._skipped)
+        red = None if self._reduction is None else self._reduction.state()
+        return (self._sets.snapshot(), self._retries, self._misses, self._skipped, red)
 
     def restore(self, state: tuple[Any, ...]) -> None:
         """Back to a :meth:`snapshot`: the next tick is answered as if the ticks since had not happened."""
-        sets, self._retries, self._misses, self._skipped = state
+        sets, self._retries, self._misses, self._skipped, red = state
         self._sets.restore(sets)
+        if self._reduction is not None and red is not None:
+            self._reduction.set_state(red)
 
     def reset(self) -> None:
         """Drop the workspace and the active-set cache (the next :meth:`solve` sets OSQP up afresh, cold)."""
         self._osqp.reset()
         self._sets.reset()
+        if self._reduction is not None:
+            self._reduction.reset()
         self._misses = self._skipped = 0
 
     def solve(
@@ -335,8 +370,13 @@ class InternalForceQP:
     def _daqp_tick(self, t: _Tick, t0: float) -> InternalForceResult | None:
         """DAQP's answer when it passes the KKT test with its own multipliers, else the exact point of its active set.
 
-        DAQP solves from scratch (no warm start), so its answer depends on the problem only. None: OSQP must run.
+        DAQP solves from scratch (no warm start), so its answer depends on the problem only. It solves the reduced
+        problem (:class:`~mic_pin.internal_forces.reduced.EqualityReduction`: the equality rows eliminated) when the
+        reduction applies (no torque rows, equality rows of full rank), else the full one. None: OSQP must run.
         """
+        red = self._reduction
+        if red is not None and red.prepare():
+            return self._reduced_daqp_tick(red, t, t0)
         ident = self._Q_identity
         q = self._zeros if t.ref_l is None else -t.ref_l if ident else -(t.P @ t.ref_l)
         L = self._layout
@@ -372,6 +412,106 @@ class InternalForceQP:
             return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
         return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
 
+    def _reduced_daqp_tick(self, red: EqualityReduction, t: _Tick, t0: float) -> InternalForceResult | None:
+        """:meth:`_daqp_tick` on the reduced problem, its point tested against the full QP's rows.
+
+        The KKT test is the full one: every row of ``A`` evaluated at ``y = y_p + N z`` (the equality rows to
+        1e-11, the other rows to 1e-6, relative), the multipliers' signs as in :meth:`_daqp_tick`, and the
+        stationarity residual in the reduced unknowns, whose 2-norm is that of the full residual with the
+        least-squares equality multipliers (the test bounds the 2-norm, so it is at least as strict as a bound on
+        the largest entry).
+        """
+        L = self._layout
+        n, k = L.n, L.rows
+        if t.ref_l is None:
+            red.data(t.wl, None)
+        elif t.wl is self._wl and t.ref_l is self._ref_l:  # ([w_l; ref_l] already stacked in one buffer)
+            red.data_stacked(self._wr)
+        else:
+            red.data(t.wl, t.ref_l)
+        if min(red.slack_u.tolist()) >= 0.0:  # (the equality rows' own optimum satisfies the others: no DAQP call)
+            res = self._equality_optimum(red, t, t0)
+            if res is not None:
+                return res
+        got = daqp_solve(red.H, red.f, red.AN, red.lower, red.upper, red.sense, finite=False)
+        if got is None:
+            return None
+        z, lam_i = got
+        yr = red.point(z, lam_i)
+        yrl = yr.tolist()  # (small reductions in Python)
+        y_norm = math.hypot(*yrl[:n])
+        if not math.isfinite(y_norm):  # (then so are z and A y, the entries of A being below MAX_INPUT: no NaN)
+            return None  # (as daqp_solve does for a non-finite point)
+        self.daqp_calls += 1
+        y = yr[:n]
+        scale = t.scale
+        A, (ax, lo_ax, ax_hi) = self._A, self._rows_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
+        dl = np.maximum(lo_ax, ax_hi).tolist()  # (the rows' violations)
+        viol = max(0.0, max(dl[k:]))
+        if (
+            max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
+            and viol <= FEAS_TOL * scale
+            and math.hypot(*yrl[n:]) <= STAT_TOL * self._P_norm * max(scale, y_norm)
+            and self._signs_ok(lam_i, red.ineq, lo_ax, ax_hi, scale)
+        ):
+            if self._reuse:
+                self._sets.learn(lam_i, lazy=True, rows=red.ineq)
+            x = None if t.R is None else self._BR @ y
+            g_res = math.hypot(*dl[:k])  # (g_residual)
+            return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, DAQP_EXACT, t0, 0, x=x)
+        lam = np.zeros(L.m)
+        lam[red.ineq] = lam_i
+        return self._exact_on(y, lam, True, t.wv, t.Gm, t.R, t.ref_l, t.Qinv, 0, t0, self._reuse, DAQP_EXACT)
+
+    def _equality_optimum(self, red: EqualityReduction, t: _Tick, t0: float) -> InternalForceResult | None:
+        """The optimum subject to the equality rows alone, ``y_u``, when it passes the full KKT test, else None.
+
+        With no inequality row violated (tested on every row of ``A``: the inequality rows to 0, the equality rows
+        to 1e-11 relative) and the stationarity residual ``N^T P (y_u - ref)`` (the full one's 2-norm, as in
+        :meth:`_reduced_daqp_tick`) below its tolerance, ``y_u`` is a KKT point with zero inequality multipliers:
+        the QP's unique optimum. Its active set (the equality rows) is kept.
+        """
+        L = self._layout
+        k = L.rows
+        y = red.y_u.copy()
+        scale = t.scale
+        A, (ax, lo_ax, ax_hi) = self._A, self._rows_buf
+        np.dot(A, y, out=ax)
+        np.subtract(self._lo, ax, out=lo_ax)
+        np.subtract(ax, self._hi, out=ax_hi)
+        dl = np.maximum(lo_ax, ax_hi).tolist()
+        r = red.NtP @ (y if t.ref_l is None else y - t.ref_l)
+        y_norm = math.hypot(*y.tolist())
+        if not (
+            max(self._ineq_rows_of(dl)) <= 0.0
+            and max(self._eq_rows_of(dl)) <= EQ_SKIP * scale
+            and math.hypot(*r.tolist()) <= STAT_TOL * self._P_norm * max(scale, y_norm)  # (False for NaN)
+        ):
+            return None
+        if self._reuse:
+            self._sets.learn(red.zero_multipliers, lazy=True, rows=red.ineq)
+        x = None if t.R is None else self._BR @ y
+        viol = max(0.0, max(dl[k:]))
+        g_res = math.hypot(*dl[:k])  # (g_residual)
+        return object_frame_result(L, y, t.R, t.Gm, t.wv, scale, g_res, viol, EQUALITY_OPTIMUM, t0, 0, x=x)
+
+    @staticmethod
+    def _signs_ok(lam_i: np.ndarray, rows: np.ndarray, lo_ax: np.ndarray, ax_hi: np.ndarray, scale: float) -> bool:
+        """No multiplier above ``1e-7 scale`` at a row more than ``1e-6 scale`` inside the bound it points to.
+
+        ``lam_i``: the multipliers of the rows ``rows`` (> 0: upper bound, < 0: lower); ``lo_ax``, ``ax_hi``: every
+        row's ``lo - A y`` and ``A y - hi``. Only the nonzero multipliers are looked at (DAQP's active rows).
+        """
+        ty, tx = 1e-7 * scale, -1e-6 * scale
+        for i in lam_i.nonzero()[0].tolist():
+            v = float(lam_i[i])
+            if abs(v) > ty and float(ax_hi[rows[i]] if v > 0.0 else lo_ax[rows[i]]) < tx:
+                return False
+        return True
+
     def _load(
         self, w: Any, G: Any, rotation: Any, F_int: Any, torque_limits: Sequence[TorqueLimit | None] | None
     ) -> _Tick:
@@ -383,8 +523,9 @@ class InternalForceQP:
         Gm = G if type(G) is np.ndarray and G.dtype == np.float64 else np.asarray(G, dtype=float)
         if wv.shape != (k,) or Gm.shape != (k, n):
             wv, Gm = check_w_G(w, G, k, n)
-        w_max = float(array_max(abs(wv)))
-        if not w_max < MAX_INPUT:  # (also NaN: the precise error first)
+        wlst = wv.tolist()  # (small reductions in Python: no numpy reduction in the tick)
+        w_max = max(map(abs, wlst))
+        if not (w_max < MAX_INPUT and math.isfinite(sum(wlst))):  # (NaN, inf: the sum; the precise error first)
             check_w_G(w, G, k, n)
             check_magnitude("w", wv)
         R = rotation
@@ -417,14 +558,16 @@ class InternalForceQP:
             wl = wv
         else:  # (the block rotations are in self._BR: _load wrote them)
             if self._RrowT_blocks is not None:  # (R_row^T: its blocks R^T)
-                self._RrowT_blocks[...] = R.T
-                np.dot(self._RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
-                wl = np.dot(self._RrowT, wv, out=self._wl)
+                RrowT = self._RrowT_of_BR
+                if RrowT is None:
+                    self._RrowT_blocks[...] = R.T
+                    RrowT = self._RrowT
+                np.dot(RrowT, np.dot(Gm, self._BR, out=self._Gc), out=A[:k])
+                wl = np.dot(RrowT, wv, out=self._wl)
             else:
                 np.dot(Gm, self._BR, out=A[:k])
                 wl = wv
-        self._lo[:k] = wl
-        self._hi[:k] = wl
+        self._lohi_G[...] = wl  # (lo[:k] and hi[:k] at once)
         return wl
 
     def _torque_rows(self, tls: Sequence[TorqueLimit | None], R: np.ndarray | None) -> None:
@@ -453,7 +596,7 @@ class InternalForceQP:
         if not float(ref @ ref) < MAX_INPUT * MAX_INPUT:
             as_vector(F_int, n, "F_int")
             check_magnitude("F_int", ref)
-        return ref, (ref if R is None else ref @ self._BR)  # (to_frame: each block times R)
+        return ref, (ref if R is None else np.dot(ref, self._BR, out=self._ref_l))  # (to_frame: blocks times R)
 
     def _check_finite(
         self,
@@ -475,10 +618,14 @@ class InternalForceQP:
         if rows_max is not None and rows_max < MAX_INPUT:
             g_max = rows_max
         else:
-            gk = self._A[:k].reshape(-1)
+            gk = self._A_G
             g2 = float(gk @ gk)  # (|A[:k]|_F < MAX_INPUT bounds every entry; NaN, inf, overflow: the entries then)
             g_max = math.sqrt(g2) if g2 < MAX_INPUT * MAX_INPUT else float(array_max(abs(gk)))
-        if math.isfinite(g_max + float(wl.sum()) + (0.0 if ref_l is None else float(ref_l.sum()))):
+        if wl is self._wl and ref_l is self._ref_l:  # (both in one buffer)
+            vs = sum(self._wr.tolist())
+        else:
+            vs = sum(wl.tolist()) + (0.0 if ref_l is None else sum(ref_l.tolist()))
+        if math.isfinite(g_max + vs):
             if g_max < MAX_INPUT:
                 return
             self._lo[:k] = self._hi[:k] = 0.0
