@@ -49,6 +49,7 @@ from __future__ import annotations
 import enum
 import math
 
+import numba
 import numpy as np
 
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
@@ -173,6 +174,11 @@ class ArmIx(enum.IntEnum):
 ARM_BASE = len(Ix)
 _ARM_COLS = len(ArmIx)
 
+#: the phases that only sequence other kernels (_object_phase, _arm_torque, _ee_phase): inlined into their callers
+#: in numba's IR (``inline="always"``) instead of compiled on their own, which would have LLVM optimise and
+#: generate code for each callee once more per phase (benchmarks/README.md, the compile row)
+_phase = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
 
 @kernel
 def _arm(ci: np.ndarray, i: int, col: int) -> int:  # pragma: no cover - compiled
@@ -272,7 +278,7 @@ def _object_dynamics(  # pragma: no cover - compiled
     F6[5] = w0 * h1 - w1 * h0
 
 
-@kernel
+@_phase
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -485,7 +491,7 @@ def _task_rhs(
                 y[a] += ck * w[oHJ + 6 * k + a]
 
 
-@kernel
+@_phase
 def _arm_torque(  # pragma: no cover - compiled
     i: int,
     x: np.ndarray,
@@ -556,7 +562,7 @@ def _diagnostics(
     out[oFe + kc] = math.sqrt(ss)
 
 
-@kernel
+@_phase
 def _ee_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
