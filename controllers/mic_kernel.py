@@ -262,7 +262,7 @@ def _object_dynamics(  # pragma: no cover - compiled
 ) -> None:
     """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w)."""
     oIt, oRe = WF.R_IB, WF.ROT
-    mul33(H_obj, cf, CF.I_BODY, w, oIt)  # R I_b
+    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)  # R I_b (an int offset, as _ee_command passes: one specialization)
     mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
     for a in range(3):
         for b in range(3):
@@ -409,7 +409,7 @@ def _ee_command(  # pragma: no cover - compiled
     """Step 4 for arm i: its EE reference (25), errors X_i (output) and commanded acceleration (24b) (``W_XDD``)."""
     oHe, oJ, oV, nvi = _arm(ci, i, ArmIx.X_HE), _arm(ci, i, ArmIx.X_J), _arm(ci, i, ArmIx.X_V), _arm(ci, i, ArmIx.NV)
     oT, oR, oK2 = ci[Ix.C_OFF_T] + 3 * i, ci[Ix.C_OFF_R] + 9 * i, CF.K2
-    oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD
+    oRd, oRdd, oRe, oWk, oXa = WF.RD, WF.RDES, WF.ROT, WF.LOG3, WF.XDD.value  # (oXa an int: one _rigid_image)
     oXi = _arm(ci, i, ArmIx.X)
     for a in range(3):  # r_d = R_ref p_off, the lever arm of the EE reference
         w[oRd + a] = R_ref[a, 0] * cf[oT] + R_ref[a, 1] * cf[oT + 1] + R_ref[a, 2] * cf[oT + 2]

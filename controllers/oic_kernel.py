@@ -44,7 +44,7 @@ __all__ = ["SOURCES_SHA256", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "9b176d5ac436bbc362335114da642df04db835dce6457929c0ec0010ac129785",
+    "mic_kernel.py": "83af040cbb37d4edbc5cf33388333bcc26da9614ee297454cd24f36e9daf3638",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -96,7 +96,7 @@ def oic_tick(  # pragma: no cover - compiled
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
     _ee_accelerations(tw_obj, ci, out, w)
-    ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
+    ox, oXa, oR = ci[Ix.O_X], WF.XDD.value, ci[Ix.W_R_EE]  # (oXa an int, as in MIC: one _rigid_image)
     status = 0
     for i in range(ci[Ix.N]):
         for a in range(6):
