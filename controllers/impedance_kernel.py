@@ -38,7 +38,7 @@ __all__ = ["SOURCES_SHA256", "impedance_tick"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "83af040cbb37d4edbc5cf33388333bcc26da9614ee297454cd24f36e9daf3638",
+    "mic_kernel.py": "a75fdf78aab3876f5655966e9d13eb44ba96ce5f1a0ca4981973b4123ae2e2d2",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 

@@ -38,7 +38,8 @@ Every argument is a float64 or int64 array of fixed dimension (or a flag), whate
 place in them read from the integer table: numba compiles each kernel once (one specialization for any n), and
 ``cache=True`` keeps it on disk for the next process (where: :mod:`controllers.jit_cache`, ``MIC_PIN_CACHE_DIR``).
 
-Importing this module imports numba. Every function is compiled on first call and cached on disk.
+Importing this module imports numba. Every function is compiled on first call and cached on disk, except the
+phases that only sequence other kernels (``_phase``): those are inlined into their callers.
 numba's cache tracks only the source file of the function compiled: every index name the tick compiles in lives
 here, and the hash of the blocks' file is recorded here (:data:`BLOCKS_SHA256`), so that editing them edits this
 file too (globals are frozen into the compiled code: the blocks write the arm's pivot tolerance out).
@@ -176,7 +177,7 @@ _ARM_COLS = len(ArmIx)
 
 #: the phases that only sequence other kernels (_object_phase, _arm_torque, _ee_phase): inlined into their callers
 #: in numba's IR (``inline="always"``) instead of compiled on their own, which would have LLVM optimise and
-#: generate code for each callee once more per phase (benchmarks/README.md, the compile row)
+#: generate code for each callee once more per phase (benchmarks/README.md, "Compile time")
 _phase = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 
