@@ -38,7 +38,7 @@ __all__ = ["SOURCES_SHA256", "impedance_tick"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "8d26586368b580077f883b81d42fb231d70535aa1e06a98527b4b0844c67b4f4",
+    "mic_kernel.py": "58abd7354aa3ae461c7199046ea8d590e8099b05747d8f4cd7dd8ddd163ae029",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 

@@ -51,7 +51,8 @@ Every argument is a float64 or int64 array of fixed dimension (or a flag), whate
 place in them read from the integer table: numba compiles each kernel once (one specialization for any n), and
 ``cache=True`` keeps it on disk for the next process (where: :mod:`controllers.jit_cache`, ``MIC_PIN_CACHE_DIR``).
 
-Importing this module imports numba. Every function is compiled on first call and cached on disk.
+Importing this module imports numba. Every function is compiled on first call and cached on disk, except the
+phases that only sequence other kernels (``_phase``): those are inlined into their callers.
 numba's cache tracks only the source file of the function compiled: every index name the tick compiles in lives
 here, and the hash of the blocks' file is recorded here (:data:`BLOCKS_SHA256`), so that editing them edits this
 file too (globals are frozen into the compiled code: the blocks write the arm's pivot tolerance out).
@@ -62,6 +63,7 @@ from __future__ import annotations
 import enum
 import math
 
+import numba
 import numpy as np
 
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
@@ -202,6 +204,11 @@ class ArmIx(enum.IntEnum):
 ARM_BASE = len(Ix)
 _ARM_COLS = len(ArmIx)
 
+#: the phases that only sequence other kernels (_object_phase, _arm_torque, _ee_phase): inlined into their callers
+#: in numba's IR (``inline="always"``) instead of compiled on their own, which would have LLVM optimise and
+#: generate code for each callee once more per phase (benchmarks/README.md, "Compile time")
+_phase = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
 
 @kernel
 def _arm(ci: np.ndarray, i: int, col: int) -> int:  # pragma: no cover - compiled
@@ -289,7 +296,7 @@ def _object_dynamics(  # pragma: no cover - compiled
     block once), the linear entries of F_omega stay 0.
     """
     oIt, oRe = WF.R_IB, WF.ROT
-    mul33(H_obj, cf, CF.I_BODY, w, oIt)  # R I_b
+    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)  # R I_b (an int offset, as _ee_errors passes: one specialization)
     mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
     for a in range(3):
         for b in range(3):
@@ -339,7 +346,7 @@ def _object_command(
         out[ox + a] = s
 
 
-@kernel
+@_phase
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -516,7 +523,7 @@ def _ee_command(  # pragma: no cover - compiled
     :meth:`controllers.mic.MIC._ee_level`.
     """
     m, orow, oG = _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS), _arm(ci, i, ArmIx.GAIN)
-    oE6, oRd, oXa, oXi = ci[Ix.W_E6], WF.RD, WF.XDD, _arm(ci, i, ArmIx.X)
+    oE6, oRd, oXa, oXi = ci[Ix.W_E6], WF.RD, WF.XDD.value, _arm(ci, i, ArmIx.X)  # (oXa an int: one _rigid_image)
     _ee_errors(i, p_ref, R_ref, tw_ref, x, cf, ci, out, w)
     rd0, rd1, rd2 = w[oRd], w[oRd + 1], w[oRd + 2]
     rigid = ci[Ix.RIGID] != 0
@@ -663,7 +670,7 @@ def _task_rhs(
                 y[a] += ck * w[oHJ + 6 * k + a]
 
 
-@kernel
+@_phase
 def _arm_torque(  # pragma: no cover - compiled
     i: int,
     x: np.ndarray,
@@ -809,7 +816,7 @@ def _internal_on_rows(
     return math.sqrt(ss)
 
 
-@kernel
+@_phase
 def _ee_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,

@@ -47,7 +47,7 @@ __all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "8d26586368b580077f883b81d42fb231d70535aa1e06a98527b4b0844c67b4f4",
+    "mic_kernel.py": "58abd7354aa3ae461c7199046ea8d590e8099b05747d8f4cd7dd8ddd163ae029",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -84,7 +84,7 @@ def _oic_ee_phase(  # pragma: no cover - compiled
     z = np.empty(6)
     _compliant_shift(H_obj, cf, ci, out, w)
     _ee_accelerations(tw_obj, ci, out, w)
-    ox, oXa, oR = ci[Ix.O_X], WF.XDD, ci[Ix.W_R_EE]
+    ox, oXa, oR = ci[Ix.O_X], WF.XDD.value, ci[Ix.W_R_EE]  # (oXa an int, as in MIC: one _rigid_image)
     status = 0
     for i in range(ci[Ix.N]):
         for a in range(6):

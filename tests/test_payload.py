@@ -123,12 +123,21 @@ def test_error_euler_matches_angular_for_small_errors() -> None:
     np.testing.assert_allclose(eu.S @ e_e, e_a, rtol=1e-3)  # omega = S delta_dot to first order
 
 
-def test_set_state_needs_angular_full_task() -> None:
+def test_set_state_needs_angular_coordinates() -> None:
     z3, z6 = np.zeros(3), np.zeros(6)
-    for kwargs in ({"coordinates": "euler"}, {"task": "planar"}):
-        model = ObjectModel(_payload(), **kwargs)  # type: ignore[arg-type]
-        with pytest.raises(InvalidInputError, match="angular coordinates"):
-            model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, np.zeros((3, 3)))
+    model = ObjectModel(_payload(), coordinates="euler")
+    with pytest.raises(InvalidInputError, match="angular coordinates"):
+        model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, np.zeros((3, 3)))
+
+
+def test_set_state_on_a_planar_task_keeps_its_rows() -> None:
+    """A planar task's state hand-over: M and F_omega on its rows as given, xdot the twist's rows (x, y, theta_z)."""
+    model = ObjectModel(_payload(), task="planar")
+    twist = np.arange(1.0, 7.0)
+    M, F = np.eye(3), np.zeros(3)
+    model.set_state(np.zeros(3), np.eye(3), twist, M, F, np.zeros((3, 3)))
+    assert model.M is M and model.F_omega is F
+    np.testing.assert_array_equal(model.xdot, [1.0, 2.0, 6.0])
 
 
 def test_set_state_adopts_the_given_arrays(rng: np.random.Generator) -> None:
