@@ -68,42 +68,6 @@ def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np
 
 
 @_kernel
-def _oic_ee_phase(  # pragma: no cover - compiled
-    H_obj: np.ndarray,
-    tw_obj: np.ndarray,
-    x: np.ndarray,
-    diagnostics: bool,
-    cf: np.ndarray,
-    ci: np.ndarray,
-    out: np.ndarray,
-    w: np.ndarray,
-) -> int:
-    """Steps 2-3 from Q_f (the output's slot, at the grasp points) to the torques; the status of :func:`oic_tick`."""
-    A = np.empty((6, 6))
-    y = np.empty(6)
-    z = np.empty(6)
-    _compliant_shift(H_obj, cf, ci, out, w)
-    _ee_accelerations(tw_obj, ci, out, w)
-    ox, oXa, oR = ci[Ix.O_X], WF.XDD.value, ci[Ix.W_R_EE]  # (oXa an int, as in MIC: one _rigid_image)
-    status = 0
-    for i in range(ci[Ix.N]):
-        for a in range(6):
-            w[oXa + a] = out[ox + a]
-        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
-        oXi = _arm(ci, i, ArmIx.X)
-        for a in range(6):
-            out[oXi + a] = w[oXa + a]
-        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
-        if s > 0:
-            return 1 + i
-        if s < 0 and status == 0:
-            status = -(1 + i)
-    if diagnostics:
-        _diagnostics(H_obj, x, cf, ci, out, w)
-    return status
-
-
-@_kernel
 def oic_tick(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -131,7 +95,7 @@ def oic_tick(  # pragma: no cover - compiled
     w = np.empty(ci[Ix.SIZE_W])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
-    return out, _oic_ee_phase(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
+    return out, oic_ee_tick(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
 
 
 @_kernel
@@ -145,9 +109,31 @@ def oic_ee_tick(  # pragma: no cover - compiled
     out: np.ndarray,
     w: np.ndarray,
 ) -> int:
-    """The second half of a two-phase OIC tick; returns the status of :func:`oic_tick`.
+    """Steps 2-3 from Q_f (the output's slot, at the grasp points) to the torques; the status of :func:`oic_tick`.
 
-    After :func:`controllers.mic_kernel.mic_object_tick` (the same object level) and the internal-force solver,
-    whose Q_f the caller wrote into ``out``.
+    Called by :func:`oic_tick`, and from Python as the second half of a two-phase OIC tick: after
+    :func:`controllers.mic_kernel.mic_object_tick` (the same object level) and the internal-force solver, whose Q_f
+    the caller wrote into ``out``.
     """
-    return _oic_ee_phase(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
+    A = np.empty((6, 6))
+    y = np.empty(6)
+    z = np.empty(6)
+    _compliant_shift(H_obj, cf, ci, out, w)
+    _ee_accelerations(tw_obj, ci, out, w)
+    ox, oXa, oR = ci[Ix.O_X], WF.XDD.value, ci[Ix.W_R_EE]  # (oXa an int, as in MIC: one _rigid_image)
+    status = 0
+    for i in range(ci[Ix.N]):
+        for a in range(6):
+            w[oXa + a] = out[ox + a]
+        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
+        oXi = _arm(ci, i, ArmIx.X)
+        for a in range(6):
+            out[oXi + a] = w[oXa + a]
+        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        if s > 0:
+            return 1 + i
+        if s < 0 and status == 0:
+            status = -(1 + i)
+    if diagnostics:
+        _diagnostics(H_obj, x, cf, ci, out, w)
+    return status

@@ -27,6 +27,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import ControllerError, NonFiniteError
+from tests.run_compare import assert_runs_agree
 
 RTOL = 1e-10
 ABS_FLOOR = 1e-9
@@ -283,14 +284,7 @@ def test_closed_loop_runs_agree(kind: str, contact: bool) -> None:
     if contact:
         assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
     wrench = max(float(np.abs(b[f"wrist_wrench{i}"]).max()) for i in range(2))
-    worst = {}
-    for k in b.keys():
-        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        assert x.shape == y.shape, k
-        floor = wrench if k in ("ctrl/F_c_hat", "ctrl/internal_force") else 1e-3
-        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), floor)
-    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
-    assert not bad, (bad, max(worst.values()))
+    assert_runs_agree(a, b, CLOSED_LOOP_RTOL, floors={"ctrl/F_c_hat": wrench, "ctrl/internal_force": wrench})
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -458,15 +452,8 @@ def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         runs.append(run_task(task, ctl, duration=0.6).result)
     a, b = runs
-    assert a.keys() == b.keys()
     assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
-    worst = {}
-    for k in b.keys():
-        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        assert x.shape == y.shape, k
-        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
-    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
-    assert not bad, (bad, max(worst.values()))
+    assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
 
 
 def test_two_phase_oic_with_the_friction_qp_matches_python_in_closed_loop() -> None:

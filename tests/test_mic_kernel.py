@@ -27,6 +27,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import NonFiniteError, ShapeError
+from tests.run_compare import assert_runs_agree
 
 RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
 ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
@@ -313,15 +314,8 @@ def test_closed_loop_runs_agree(filter_time_constant: float) -> None:
         results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
         assert ctl.backend == ("numba" if jit else "python")
     a, b = results
-    assert a.keys() == b.keys()
     assert np.abs(b["contact_force"][:, 0]).max() > 100.0  # it does hit the wall
-    worst = {}
-    for k in b.keys():
-        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        assert x.shape == y.shape, k
-        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
-    bad = {k: v for k, v in worst.items() if v > CLOSED_LOOP_RTOL}
-    assert not bad, (bad, max(worst.values()))
+    assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
 
 
 CLOSED_LOOP_RTOL = 1e-10

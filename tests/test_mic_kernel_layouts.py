@@ -17,6 +17,7 @@ import pytest
 from controllers import MIC, ImpedanceGains
 from mic_pin.core.arm import TaskSelection
 from mic_pin.core.grasp import GraspKind
+from tests.run_compare import assert_runs_agree
 from tests.test_mic_kernel import GAINS, Scenario, _assert_same, _run_pair
 
 #: object gains with couplings between the rows (M_des, k_d, k_p not diagonal): an arm's restricted M_des^-1 applied
@@ -173,13 +174,7 @@ def test_example2_closed_loop_compiled_matches_python(monkeypatch: pytest.Monkey
     assert pa.shape == pb.shape and float(np.abs(pa - pb).max()) <= 1e-9
     qa, qb = np.asarray(a["object_quaternion"]), np.asarray(b["object_quaternion"])
     assert float(np.abs(qa - qb).max()) <= 1e-9
-    assert a.keys() == b.keys()
-    worst = {}
-    for k in b.keys():
-        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
-    bad = {k: v for k, v in worst.items() if v > 1e-6}
-    assert not bad, bad
+    assert_runs_agree(a, b, 1e-6)
 
 
 def test_position_arms_closed_loop_compiled_matches_python() -> None:
@@ -207,13 +202,7 @@ def test_position_arms_closed_loop_compiled_matches_python() -> None:
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.3, setup.state))
     a, b = results
-    worst = {}
-    for k in b.keys():
-        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        assert x.shape == y.shape, k
-        worst[k] = float(np.abs(x - y).max()) / max(float(np.abs(y).max()), 1e-3)
-    bad = {k: v for k, v in worst.items() if v > 1e-10}
-    assert not bad, (bad, max(worst.values()))
+    assert_runs_agree(a, b, 1e-10)
     assert float(np.abs(np.asarray(b["object_position"])[-1] - x0.translation).max()) > 1e-3  # it does move
 
 
