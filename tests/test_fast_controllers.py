@@ -454,27 +454,3 @@ def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
     a, b = runs
     assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
     assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
-
-
-def test_two_phase_oic_with_the_friction_qp_matches_python_in_closed_loop() -> None:
-    """OIC with the friction-cone QP (the friction demo's soft fingers and squeeze, through its impact), compiled
-    (two-phase) against the Python path: every recorded series within 1e-8 of its magnitude."""
-    from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
-    from mic_pin.internal_forces import FrictionQPSolver
-    from mic_pin.scenarios import run_task
-
-    settings = FrictionDemoSettings.fast()
-    task = friction_task(settings)
-    contacts = friction_contacts(settings)
-    results = []
-    for jit in (True, False):
-        solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
-        ctl: Any = task.make_controller("oic", internal_force_solver=solver, jit=jit)
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator, progress=False)  # type: ignore[arg-type]
-        results.append(run.result)
-    fast, ref = results
-    assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
-    for key in ref.series:
-        x, y = np.asarray(fast[key]), np.asarray(ref[key])
-        assert float(np.abs(x - y).max()) <= 1e-8 * max(float(np.abs(y).max()), ABS_FLOOR), key

@@ -658,11 +658,12 @@ def test_two_phase_tick_matches_python(kw: dict[str, Any]) -> None:
         assert np.abs(outs[-1].diagnostics["F_e_req"] - plain.diagnostics["F_e_req"]).max() > 1e-3
 
 
-def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> None:
-    """MIC with the friction-cone QP (FrictionQPSolver, soft fingers, squeeze) through the friction demo's impact,
-    compiled (two-phase) against the Python path: every recorded series agrees to 1e-8 relative (measured worst
-    1.2e-12 on the wrenches and 3.9e-10 on the grasp-constraint residual, a quantity near zero; the QP's
-    active-set solve is exact, so round-off stays round-off)."""
+@pytest.mark.parametrize("kind", ["mic", "oic"])
+def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop(kind: str) -> None:
+    """MIC and OIC with the friction-cone QP (FrictionQPSolver, soft fingers, squeeze) through the friction demo's
+    impact, compiled (two-phase) against the Python path: every recorded series agrees to 1e-8 relative (MIC's
+    measured worst 1.2e-12 on the wrenches and 3.9e-10 on the grasp-constraint residual, a quantity near zero; the
+    QP's active-set solve is exact, so round-off stays round-off)."""
     from mic_pin.apps.friction_demo import FrictionDemoSettings, friction_contacts, friction_task
     from mic_pin.internal_forces import FrictionQPSolver
     from mic_pin.scenarios import run_task
@@ -673,25 +674,14 @@ def test_two_phase_tick_with_the_friction_qp_matches_python_in_closed_loop() -> 
     results = []
     for jit in (True, False):
         solver = FrictionQPSolver(contacts, squeeze=settings.squeeze, solver=settings.solver)
-        ctl = task.make_controller(
-            "mic", internal_force_solver=solver, jit=jit, estimator="velocity_difference"
-        )  # unfiltered (A.3): compiled today
-        assert isinstance(ctl, MIC) and ctl.backend == ("numba" if jit else "python")
-        results.append(
-            run_task(
-                task,
-                ctl,
-                dt=settings.dt,
-                integrator=settings.integrator,  # type: ignore[arg-type]
-                progress=False,
-            ).result
-        )
+        est: dict[str, Any] = {"estimator": "velocity_difference"} if kind == "mic" else {}  # MIC: unfiltered (A.3)
+        ctl: Any = task.make_controller(kind, internal_force_solver=solver, jit=jit, **est)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        run = run_task(task, ctl, dt=settings.dt, integrator=settings.integrator, progress=False)  # type: ignore[arg-type]
+        results.append(run.result)
     fast, ref = results
     assert float(np.abs(ref["contact_force"]).max()) > 10.0  # the run goes through the impact
-    for key in ref.series:
-        x, y = np.asarray(fast[key]), np.asarray(ref[key])
-        scale = max(float(np.abs(y).max()), ABS_FLOOR)
-        assert float(np.abs(x - y).max()) <= 1e-8 * scale, key
+    assert_runs_agree(fast, ref, 1e-8, floor=ABS_FLOOR)
 
 
 # ---------------------------------------------------------------------------------------------------------------
