@@ -90,9 +90,8 @@ class OIC(ObjectLevelController):
         self._kernel_fn: Any = None
         self._kernel_halves: tuple[Any, Any] = (None, None)
         self._kernel_for: tuple[Any, Any] = (None, None)
-        self._M6 = np.zeros((6, 6))  # the object state the compiled tick evaluates in place (as MIC's)
-        self._M6[:3, :3] = self.object_model.snapshot().mass * np.eye(3)
-        self._F6 = np.zeros(6)
+        self._M6 = self.object_model.M.copy()  # the object state the compiled tick evaluates in place (as MIC's)
+        self._F6 = np.zeros(self.object_model.dim)
         self._Iw = np.zeros((3, 3))
         self._x = self._x_main = np.empty(0)
         self._diag_slices: list[tuple[str, slice]] = []
@@ -116,18 +115,16 @@ class OIC(ObjectLevelController):
             self.backend_reason = f"numba unavailable ({e})"
             return
         frame = self.grasp_map.object_frame
-        reason: str | None = None
-        if not (self.object_model.task == "full" and all(s.full for s in self.slots)):
-            reason = "not every arm on a 'full' task with a 'full' object task (OIC's compiled tick is 6-D only)"
-        else:
-            reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
+        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
         self.backend_reason = reason
         if reason is not None:
             return
         from controllers import mic_kernel
 
         two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
-        law = fast_path.law_constants(self.slots, (self._Minv, self._Kd, self._Kp))
+        law = fast_path.law_constants(
+            self.slots, (self._Minv, self._Kd, self._Kp), object_rows=self.object_model.rows.tolist()
+        )
         lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase)
         self.kernel_layout = lay
         self._kernel_fn = oic_kernel.oic_tick

@@ -15,7 +15,10 @@ MIC's own compiled phases (:mod:`controllers.mic_kernel`):
 
    .. math:: a_i = a_{cmd} + (\\alpha_{cmd} \\times + [\\omega]_\\times^2)\\, r_i, \\qquad \\alpha_i = \\alpha_{cmd},
 
-   written into the output slot MIC's layout names ``ee_error_dot{i}`` (OIC's ``ee_acc_cmd{i}``);
+   formed on the 6-D rows from the command on the object's task rows, then kept on the arm's task rows (every
+   task selection of MIC's kernel: ``full``, ``position``, ``planar``, ``planar_position``, a ``full`` or
+   ``planar`` object task), written into the output slot MIC's layout names ``ee_error_dot{i}`` (OIC's
+   ``ee_acc_cmd{i}``);
 3. each arm's torque :math:`J^T(\\Lambda a_i + \\tilde C + Q_f^{(i)}) + N(C + \\tau_0)` (MIC's arm torque, the
    law of :func:`controllers.base.task_torque`) and, with diagnostics, F_e,req and the internal force.
 
@@ -56,10 +59,20 @@ _kernel = derived_kernel(SOURCES_SHA256)
 
 @_kernel
 def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover
-    """Step 2's common term Ka = [alpha_cmd]x + [omega]x^2 (scratch ``KA``, with [omega]x in ``KW``)."""
-    ox, oKw, oKa = ci[Ix.O_X], WF.KW, WF.KA
+    """Step 2's common terms: the commanded (a_G, alpha) on the 6-D rows and Ka = [alpha]x + [omega]x^2.
+
+    The command x_dd_cmd (the output, on the object task rows) as the physical 6-vector into the first half of the
+    scratch ``W_E6`` (zero off the task rows: :meth:`mic_pin.core.payload.ObjectModel.acceleration_to_twist_dot`),
+    Ka into ``KA`` (with [omega]x in ``KW``).
+    """
+    ox, oKw, oKa, oE6 = ci[Ix.O_X], WF.KW, WF.KA, ci[Ix.W_E6]
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
+    for a in range(6):
+        w[oE6 + a] = 0.0
+    for b in range(mo):
+        w[oE6 + ci[oro + b]] = out[ox + b]
     _skew_into(tw_obj[3], tw_obj[4], tw_obj[5], w, oKw)
-    _skew_into(out[ox + 3], out[ox + 4], out[ox + 5], w, oKa)
+    _skew_into(w[oE6 + 3], w[oE6 + 4], w[oE6 + 5], w, oKa)
     for a in range(3):
         for b in range(3):
             w[oKa + 3 * a + b] += (
@@ -120,15 +133,18 @@ def oic_ee_tick(  # pragma: no cover - compiled
     z = np.empty(6)
     _compliant_shift(H_obj, cf, ci, out, w)
     _ee_accelerations(tw_obj, ci, out, w)
-    ox, oXa, oR = ci[Ix.O_X], WF.XDD.value, ci[Ix.W_R_EE]  # (oXa an int, as in MIC: one _rigid_image)
+    oXa, oR, oE6 = WF.XDD.value, ci[Ix.W_R_EE], ci[Ix.W_E6]  # (oXa an int, as in MIC: one _rigid_image)
+    oA = oE6 + 6  # the arm's acceleration on the 6-D rows (the second half of W_E6)
     status = 0
     for i in range(ci[Ix.N]):
         for a in range(6):
-            w[oXa + a] = out[ox + a]
-        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oXa)
-        oXi = _arm(ci, i, ArmIx.X)
-        for a in range(6):
-            out[oXi + a] = w[oXa + a]
+            w[oA + a] = w[oE6 + a]
+        _rigid_image(w, WF.KA, w[oR + 3 * i], w[oR + 3 * i + 1], w[oR + 3 * i + 2], w, oA)
+        oXi, m, orow = _arm(ci, i, ArmIx.X), _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS)
+        for a in range(m):  # on the arm's task rows: the commanded acceleration and its output slot
+            acc = w[oA + ci[orow + a]]
+            w[oXa + a] = acc
+            out[oXi + a] = acc
         s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
         if s > 0:
             return 1 + i

@@ -124,8 +124,8 @@ def test_two_phase_tick_on_a_planar_task_matches_python(kw: dict[str, Any]) -> N
     assert fast.kernel_layout.two_phase
 
 
-def _example2_run(jit: bool, duration: float, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, MIC]:
-    """The paper's Example 2 (its scene, controller and settings) simulated for ``duration`` seconds."""
+def _example2_run(jit: bool, duration: float, monkeypatch: pytest.MonkeyPatch, kind: str = "mic") -> tuple[Any, Any]:
+    """The paper's Example 2 (its scene, controller (MIC, or OIC) and settings) simulated for ``duration`` seconds."""
     from mic_pin.apps.paper import example2
     from mic_pin.scenarios.scenes import example2_scene
     from mic_pin.sim import Simulator
@@ -143,7 +143,7 @@ def _example2_run(jit: bool, duration: float, monkeypatch: pytest.MonkeyPatch) -
         torque_limit=math.inf if st.torque_limit is None else st.torque_limit,
         cutoff=None,
     )
-    ctl = example2._controller(setup, st)
+    ctl = example2._controller(setup, st, kind)
     sim = Simulator(setup.scene, dt=st.dt, control_period=st.control_period)
     return sim.run(ctl, st.duration, setup.state, progress=False), ctl
 
@@ -221,3 +221,61 @@ def test_one_compiled_specialization_serves_every_layout() -> None:
         _assert_same(fast.compute(sc.meas(0)), sc.controller(False).compute(sc.meas(0)))
         counts.append(len(mic_kernel.mic_tick.signatures))
     assert counts[0] >= 1 and all(c == counts[0] for c in counts), counts
+
+
+def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
+    """OIC compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same to RTOL."""
+    from controllers import OIC, PostureTask
+    from mic_pin.core.arm import Arm
+    from tests.test_mic_kernel import PAYLOAD
+
+    ctls = []
+    for jit in (True, False):
+        arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
+        post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
+        task = {"task": "planar"} if sc.planar else {}
+        ctl = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **kw)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        ctls.append(ctl)
+    outs = []
+    for k in range(ticks):
+        a, b = (c.compute(sc.meas(k)) for c in ctls)
+        _assert_same(a, b)
+        outs.append(a)
+    return outs
+
+
+@pytest.mark.parametrize("layout", list(_LAYOUTS))
+def test_compiled_oic_matches_python_on_task_rows(layout: str) -> None:
+    """OIC's compiled tick on every task-row layout (each arm's commanded acceleration on its rows, the object's
+    command on the object's rows), coupled gains, against its Python path; ``ee_acc_cmd{i}`` has the arm's rows."""
+    kinds, tasks, grasp_kinds, planar = _LAYOUTS[layout]
+    sc = Scenario(kinds, seed=300 + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
+    outs = _oic_pair(sc, 3, COUPLED.restrict(np.array([0, 1, 5])) if planar else COUPLED)
+    for i, t in enumerate(tasks):
+        assert outs[-1].diagnostics[f"ee_acc_cmd{i}"].shape == ({"full": 6, "position": 3, "planar": 3}.get(t, 2),)
+
+
+def test_two_phase_oic_on_a_planar_task_matches_python() -> None:
+    """OIC's two compiled halves with an F_int input between them on a planar layout."""
+    sc = Scenario(
+        ["panda", "panda"],
+        seed=313,
+        ticks=3,
+        grasp_kinds=["rigid", "pivot"],
+        tasks=["planar", "planar_position"],
+        planar=True,
+    )
+    _oic_pair(sc, 3, COUPLED.restrict(np.array([0, 1, 5])), internal_force=np.linspace(-3.0, 3.0, 5))
+
+
+def test_example2_closed_loop_compiled_oic_matches_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """0.6 s of Example 2's scene under OIC (the same models, gains and reference), compiled vs ``jit=False``: every
+    recorded series within 1e-6 of its magnitude, the object's trajectory to 1e-9 m."""
+    a, ca = _example2_run(True, 0.6, monkeypatch, "oic")
+    b, cb = _example2_run(False, 0.6, monkeypatch, "oic")
+    assert ca.backend == "numba" and cb.backend == "python"
+    pa, pb = np.asarray(a["object_position"]), np.asarray(b["object_position"])
+    assert float(np.abs(pa - pb).max()) <= 1e-9
+    assert float(np.abs(pb[-1] - pb[0]).max()) > 1e-2  # it moves
+    assert_runs_agree(a, b, 1e-6)

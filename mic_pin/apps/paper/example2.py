@@ -268,8 +268,9 @@ def _reference() -> ExponentialApproach:
     return ExponentialApproach(planar_pose(0.0, y, 0.0), planar_pose(PAPER.x_des_final, y, 0.0), tau=1.0)
 
 
-def _controller(setup: SceneSetup, settings: Example2Settings) -> Any:
-    from controllers import MIC, ImpedanceGains
+def _controller(setup: SceneSetup, settings: Example2Settings, kind: str = "mic") -> Any:
+    """Example 2's controller: MIC (the paper's), or OIC (``kind="oic"``) with the same models, gains and reference."""
+    from controllers import MIC, OIC, ImpedanceGains
     from mic_pin.core.arm import Arm
     from mic_pin.core.payload import Payload
 
@@ -280,7 +281,7 @@ def _controller(setup: SceneSetup, settings: Example2Settings) -> Any:
     Mr, kdr, kpr = settings.orientation_gains
     Md, kd, kp = PAPER.M_des, PAPER.k_d, PAPER.k_p
     gains = ImpedanceGains(M_des=np.diag([Md, Md, Mr]), k_d=np.diag([kd, kd, kdr]), k_p=np.diag([kp, kp, kpr]))
-    return MIC(
+    return (OIC if kind == "oic" else MIC)(
         arms,
         payload,
         scene.grasps,
