@@ -346,7 +346,8 @@ class MIC(ObjectLevelController):
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
-        xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
+        acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
         lay = self.kernel_layout

@@ -197,7 +197,8 @@ class OIC(ObjectLevelController):
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x[lay.inputs["FILTER"]])
-        xdd_hat = est.estimate_acceleration(cm.t, obj, ref.acceleration)
+        acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
             xdd_hat = np.asarray(xdd_hat, dtype=float)
         if not lay.two_phase:

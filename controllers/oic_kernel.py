@@ -145,7 +145,7 @@ def oic_ee_tick(  # pragma: no cover - compiled
             acc = w[oA + ci[orow + a]]
             w[oXa + a] = acc
             out[oXi + a] = acc
-        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        s = _arm_torque(i, x, cf, ci, out, w, A if m == 6 else np.empty((m, m)), y, z)  # (the task matrix is m x m)
         if s > 0:
             return 1 + i
         if s < 0 and status == 0:

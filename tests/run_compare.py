@@ -1,4 +1,4 @@
-"""Comparing two recorded runs series by series (the compiled-vs-Python closed-loop tests)."""
+"""The compiled-vs-Python differential tests' helpers: two recorded runs series by series, no silent fallback."""
 
 from __future__ import annotations
 
@@ -30,3 +30,17 @@ def assert_runs_agree(
     bad = {k: v for k, v in worst.items() if v > rtol}
     assert not bad, (bad, max(worst.values()))
     return worst
+
+
+def no_fallback(ctl: Any) -> None:
+    """Fail the test when a tick of ``ctl`` (MIC, OIC or per-arm impedance on its compiled path) is handed back to
+    the Python path (a task Cholesky failure, say): a differential test would then compare that path with itself."""
+    name = "_compute_compiled" if hasattr(ctl, "_compute_compiled") else "_compiled_tick"
+    inner = getattr(ctl, name)
+
+    def checked(*args: Any) -> Any:
+        out = inner(*args)
+        assert out is not None, f"{type(ctl).__name__}'s compiled tick fell back to the Python path"
+        return out
+
+    setattr(ctl, name, checked)

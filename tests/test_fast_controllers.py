@@ -27,7 +27,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import ControllerError, NonFiniteError
-from tests.run_compare import assert_runs_agree
+from tests.run_compare import assert_runs_agree, no_fallback
 
 RTOL = 1e-10
 ABS_FLOOR = 1e-9
@@ -118,6 +118,7 @@ def _run_pair(kind: str, sc: Scenario, ticks: int = 4, **kw: Any) -> tuple[Any, 
     ref = sc.controller(kind, False, **dict(kw))
     assert fast.backend == "numba" and fast.backend_reason is None, fast.backend_reason
     assert ref.backend == "python" and ref.backend_reason == "jit=False"
+    no_fallback(fast)
     for k in range(ticks):
         worst = _worst(fast.compute(sc.meas(k)), ref.compute(sc.meas(k)))
         bad = {key: v for key, v in worst.items() if v > RTOL}

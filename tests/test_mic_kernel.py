@@ -27,7 +27,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import NonFiniteError, ShapeError
-from tests.run_compare import assert_runs_agree
+from tests.run_compare import assert_runs_agree, no_fallback
 
 RTOL = 1e-12  # measured worst over these tests: 1.0e-14 (torques), <= 1e-15 for every diagnostic
 ABS_FLOOR = 1e-9  # arrays of magnitude below this [SI units] compare absolutely (to RTOL * 1e-9)
@@ -164,6 +164,7 @@ def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[Contr
     ref = sc.controller(False, **kw)
     assert fast.backend == "numba", fast.backend_reason
     assert ref.backend == "python" and ref.backend_reason == "jit=False"
+    no_fallback(fast)
     outs = []
     for k in range(ticks):
         a = fast.compute(sc.meas(k))

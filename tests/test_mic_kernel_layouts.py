@@ -17,7 +17,7 @@ import pytest
 from controllers import MIC, ImpedanceGains
 from mic_pin.core.arm import TaskSelection
 from mic_pin.core.grasp import GraspKind
-from tests.run_compare import assert_runs_agree
+from tests.run_compare import assert_runs_agree, no_fallback
 from tests.test_mic_kernel import GAINS, Scenario, _assert_same, _run_pair
 
 #: object gains with couplings between the rows (M_des, k_d, k_p not diagonal): an arm's restricted M_des^-1 applied
@@ -237,6 +237,7 @@ def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> lis
         ctl = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **kw)
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         ctls.append(ctl)
+    no_fallback(ctls[0])
     outs = []
     for k in range(ticks):
         a, b = (c.compute(sc.meas(k)) for c in ctls)
@@ -271,11 +272,28 @@ def test_two_phase_oic_on_a_planar_task_matches_python() -> None:
 
 def test_example2_closed_loop_compiled_oic_matches_python(monkeypatch: pytest.MonkeyPatch) -> None:
     """0.6 s of Example 2's scene under OIC (the same models, gains and reference), compiled vs ``jit=False``: every
-    recorded series within 1e-6 of its magnitude, the object's trajectory to 1e-9 m."""
+    recorded series within 1e-6 of its magnitude (F_c_hat of the largest measured wrench's), the object's trajectory
+    to 1e-9 m."""
     a, ca = _example2_run(True, 0.6, monkeypatch, "oic")
     b, cb = _example2_run(False, 0.6, monkeypatch, "oic")
     assert ca.backend == "numba" and cb.backend == "python"
     pa, pb = np.asarray(a["object_position"]), np.asarray(b["object_position"])
     assert float(np.abs(pa - pb).max()) <= 1e-9
     assert float(np.abs(pb[-1] - pb[0]).max()) > 1e-2  # it moves
-    assert_runs_agree(a, b, 1e-6)
+    # OIC's F_c_hat = M xdd - F_o - w nearly cancels: it compares relative to the largest measured wrench
+    wrench = max(float(np.abs(np.asarray(b[f"wrist_wrench{i}"])).max()) for i in range(2))
+    assert_runs_agree(a, b, 1e-6, floors={"ctrl/F_c_hat": wrench})
+
+
+@pytest.mark.parametrize("kind", ["mic", "oic"])
+@pytest.mark.parametrize("estimator", ["desired", "commanded", "velocity_difference", "pose_difference"])
+def test_planar_layout_matches_python_with_every_estimator(kind: str, estimator: str) -> None:
+    """Every (A.5) estimator on a planar object task (the library's default low-pass filters on): the desired
+    acceleration handed to the estimator is on the object's task rows (x, y, theta_z), as on the Python path."""
+    kinds, tasks, grasp_kinds, planar = _LAYOUTS["planar_pandas"]
+    sc = Scenario(kinds, seed=320, ticks=4, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
+    gains = COUPLED.restrict(np.array([0, 1, 5]))
+    if kind == "mic":
+        _run_pair(sc, 4, gains=gains, estimator=estimator)
+    else:
+        _oic_pair(sc, 4, gains, estimator=estimator)
