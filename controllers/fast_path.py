@@ -50,9 +50,7 @@ def disabled_reason(jit: bool) -> str | None:
 
 
 def posture_support(slots: Sequence[ArmSlot]) -> str | None:
-    """None when every arm's task and posture fit the compiled tick (``full`` tasks, vector-space postures)."""
-    if not all(s.full for s in slots):
-        return "not every arm on a 'full' task"
+    """None when every arm's posture task fits the compiled tick (on a vector-space arm), else the reason."""
     for i, s in enumerate(slots):
         if s.redundant and s.posture is not None and not s.vector_space:
             return f"arm {i}'s posture task on a configuration space that is not a vector space"

@@ -54,7 +54,7 @@ from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import ObjectFrameMaps
 from mic_pin.core.measurement_check import CheckedMeasurement, MeasurementChecker
-from mic_pin.core.payload import ObjectSnapshot, ObjectTask
+from mic_pin.core.payload import TASK_ROWS, ObjectSnapshot, ObjectTask
 from mic_pin.core.trajectory import Trajectory, rigid_transport
 from mic_pin.exceptions import InvalidInputError
 
@@ -85,9 +85,9 @@ class PerArmImpedance:
 
     Diagnostics: ``ee_error{i}``, ``ee_error_dot{i}``.
 
-    Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0``, every arm
-    on a ``full`` task and posture tasks on vector-space arms, the law after the Pinocchio calls runs in one numba
-    kernel (:mod:`controllers.impedance_kernel`); otherwise the Python path, the reference. :attr:`backend`
+    Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0`` and posture
+    tasks on vector-space arms, the law after the Pinocchio calls runs in one numba kernel on every arm task
+    selection (:mod:`controllers.impedance_kernel`); otherwise the Python path, the reference. :attr:`backend`
     (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why. Both paths check the measurement by
     the same checker before anything else, and commit its time only when the tick succeeds.
     """
@@ -141,9 +141,9 @@ class PerArmImpedance:
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
         if self.backend_reason is None:
-            self._build_kernel(gains)
+            self._build_kernel(gains, task)
 
-    def _build_kernel(self, gains: ImpedanceGains) -> None:
+    def _build_kernel(self, gains: ImpedanceGains, task: ObjectTask) -> None:
         """Set up the compiled tick (:mod:`controllers.impedance_kernel`) when importable and supported."""
         reason = fast_path.posture_support(self.slots)
         if reason is None:
@@ -155,7 +155,7 @@ class PerArmImpedance:
         if reason is not None:
             return
         n = self.n
-        law = fast_path.law_constants(self.slots, gains.matrices())
+        law = fast_path.law_constants(self.slots, gains.matrices(), object_rows=TASK_ROWS[task].tolist())
         nothing = ObjectSnapshot(0.0, np.zeros((3, 3)), np.zeros(6))  # no object model (unused by the kernel)
         no_grasp_map = ObjectFrameMaps(
             np.zeros((n, 3)),
@@ -169,9 +169,11 @@ class PerArmImpedance:
         self.kernel_layout = lay
         self._kernel_fn = impedance_kernel.impedance_tick
         # per arm (M_d^{-1/2}, M_d^{1/2}) for the bounded apparent inertia (the kernel's step 3)
-        self._kernel_shaping = np.ascontiguousarray(
-            np.array([[Mh, np.linalg.inv(Mh)] for Mh, _, _ in self._shaping], dtype=float)
-        )
+        self._kernel_shaping = np.zeros((n, 2, 6, 6))  # each arm's (m, m) blocks in the top-left corner
+        for i, (Mh, _, _) in enumerate(self._shaping):
+            m = Mh.shape[0]
+            self._kernel_shaping[i, 0, :m, :m] = Mh
+            self._kernel_shaping[i, 1, :m, :m] = np.linalg.inv(Mh)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
         out = lay.output

@@ -1,7 +1,8 @@
 """The compiled per-arm impedance tick: the law of :class:`controllers.impedance.PerArmImpedance`, in numba.
 
-:meth:`PerArmImpedance.compute <controllers.impedance.PerArmImpedance.compute>` takes this path when every arm is
-on a ``full`` task (and a posture task, if any, on a vector-space arm). It runs on MIC's buffer layout
+:meth:`PerArmImpedance.compute <controllers.impedance.PerArmImpedance.compute>` takes this path on every arm task
+selection of MIC's kernel (``full``, ``position``, ``planar``, ``planar_position``: each arm's law on its task rows,
+as the Python path) when a posture task, if any, is on a vector-space arm. It runs on MIC's buffer layout
 (:class:`controllers.mic_layout.KernelLayout`: per-arm offsets, gains, the arms' kinematics in one flat input ``x``)
 and compiles in MIC's compiled EE phase (:mod:`controllers.mic_kernel`), with each arm's own contact term in place
 of the object's:
@@ -32,7 +33,7 @@ import numpy as np
 
 from controllers.derived_kernels import derived_kernel
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve
-from controllers.mic_kernel import CF, WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms, _task_matrix
+from controllers.mic_kernel import WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms, _task_matrix
 
 __all__ = ["SOURCES_SHA256", "impedance_tick"]
 
@@ -53,54 +54,60 @@ def _bound_command(  # pragma: no cover - compiled
     ci: np.ndarray,
     out: np.ndarray,
     w: np.ndarray,
-    A: np.ndarray,
     shaping: np.ndarray,
 ) -> int:
-    """Step 3 for arm i: its commanded acceleration (``W_XDD``) with the apparent inertia bounded by the arm's own.
+    """Step 3 for arm i: its commanded acceleration (``W_XDD``, m task rows) with the apparent inertia bounded.
 
-    ``shaping[i, 0]`` is M_d^{-1/2}, ``shaping[i, 1]`` M_d^{1/2}. Returns 0, or 1 when the task Cholesky failed
-    (the Python path redoes the tick with its pseudo-inverse).
+    ``shaping[i, 0]`` is M_d^{-1/2}, ``shaping[i, 1]`` M_d^{1/2}, each in its top-left (m, m) block (M_d the arm's
+    impedance on its task rows). Returns 0, or 1 when the task Cholesky failed (the Python path redoes the tick with
+    its pseudo-inverse).
     """
-    oXi, oXa, oDv, oK2 = _arm(ci, i, ArmIx.X), WF.XDD, WF.DV, CF.K2
-    u = np.empty(6)  # the impedance part of the command: M_d^-1 (k_d e_dot + k_p e - w)
-    for a in range(6):
-        u[a] = w[oDv + a]
-    for k in range(12):
+    oXi, oXa, m, orow = _arm(ci, i, ArmIx.X), WF.XDD, _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS)
+    oG, oQ = _arm(ci, i, ArmIx.GAIN), ci[Ix.O_Q] + 6 * i
+    oMi = oG + 2 * m * m
+    u = np.empty(m)  # the impedance part of the command: M_d^-1 (k_d e_dot + k_p e - w), on the task rows
+    for a in range(m):
+        mw = 0.0
+        for b in range(m):
+            mw += cf[oMi + m * a + b] * out[oQ + ci[orow + b]]
+        u[a] = -mw
+    for k in range(2 * m):
         xk = out[oXi + k]
-        for a in range(6):
-            u[a] += xk * cf[oK2 + 6 * k + a]
+        for a in range(m):
+            u[a] += xk * cf[oG + m * k + a]
+    A = np.empty((m, m))
     _task_matrix(i, x, cf, ci, w, A)  # the lower triangle of J H^-1 J^T + damping^2 I
     if not cholesky_inplace(A):
         return 1
-    lam = np.empty((6, 6))  # Lambda, column by column
-    e = np.zeros(6)
-    col = np.empty(6)
-    for k in range(6):
+    lam = np.empty((m, m))  # Lambda, column by column
+    e = np.zeros(m)
+    col = np.empty(m)
+    for k in range(m):
         e[k] = 1.0
         cholesky_solve(A, e, col)
         e[k] = 0.0
-        for a in range(6):
+        for a in range(m):
             lam[a, k] = col[a]
-    Mh = shaping[i, 0]
+    Mh = np.ascontiguousarray(shaping[i, 0, :m, :m])
     S = Mh @ lam @ Mh
     S = 0.5 * (S + S.T)
     tot = 0.0
-    for a in range(6):
-        for b in range(6):
+    for a in range(m):
+        for b in range(m):
             tot += S[a, b]
     if not np.isfinite(tot):
         return 0  # (a non-finite Lambda: the torque is non-finite too, and the tick raises naming the cause)
     s, V = np.linalg.eigh(S)
-    if s[5] <= 1.0:
+    if s[m - 1] <= 1.0:
         return 0  # the arm is lighter than M_d in every direction: M_d itself is kept
     VD = V.copy()
-    for b in range(6):
+    for b in range(m):
         d = 1.0 / max(s[b], 1.0)
-        for a in range(6):
+        for a in range(m):
             VD[a, b] *= d
-    T = Mh @ VD @ V.T @ shaping[i, 1]
+    T = Mh @ VD @ V.T @ np.ascontiguousarray(shaping[i, 1, :m, :m])
     Tu = T @ u
-    for a in range(6):
+    for a in range(m):
         w[oXa + a] += Tu[a] - u[a]
     return 0
 
@@ -124,7 +131,8 @@ def impedance_tick(  # pragma: no cover - compiled
     input ``x`` (MIC's layout: the wrist wrenches [N, N m] at the EE origins, each arm's
     :class:`~mic_pin.core.arm.ArmKinematics` fields); whether to use the wrist wrenches; the packed constants and
     integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off); per arm
-    (M_d^{-1/2}, M_d^{1/2}), shape (n, 2, 6, 6), and whether to bound the apparent inertia (step 3).
+    (M_d^{-1/2}, M_d^{1/2}) on its task rows (each in the top-left (m, m) block of a (6, 6)), shape (n, 2, 6, 6), and
+    whether to bound the apparent inertia (step 3).
 
     Returns:
         ``(out, status)``: the flat output (MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and 0, or
@@ -137,23 +145,19 @@ def impedance_tick(  # pragma: no cover - compiled
     y = np.empty(6)
     z = np.empty(6)
     _reference_terms(tw_ref, acc_ref, cf, ci, out, w)
-    oDv, oMi, oQ, oFc = WF.DV, CF.MINV, ci[Ix.O_Q], ci[Ix.W_FC6]
+    oQ, oFc = ci[Ix.O_Q], ci[Ix.W_FC6]
     status = 0
     for i in range(ci[Ix.N]):
         oW = _arm(ci, i, ArmIx.X_W)
-        for a in range(6):
+        for a in range(6):  # w_i as Q_f, and - w_i as the EE command's contact wrench (its rows: M_d^-1 on them)
             wa = x[oW + a] if use_wrist_force else 0.0
             out[oQ + 6 * i + a] = wa
-        for a in range(6):  # - w_i as the EE command's contact wrench (and - M_d^-1 w_i, for the bound of step 3)
-            w[oFc + a] = -out[oQ + 6 * i + a]
-            s = 0.0
-            for b in range(6):
-                s += cf[oMi + 6 * a + b] * out[oQ + 6 * i + b]
-            w[oDv + a] = -s
+            w[oFc + a] = -wa
         _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
-        if bounded and use_wrist_force and _bound_command(i, x, cf, ci, out, w, A, shaping) > 0:
+        if bounded and use_wrist_force and _bound_command(i, x, cf, ci, out, w, shaping) > 0:
             return out, 1 + i
-        s = _arm_torque(i, x, cf, ci, out, w, A, y, z)
+        m = _arm(ci, i, ArmIx.M)
+        s = _arm_torque(i, x, cf, ci, out, w, A if m == 6 else np.empty((m, m)), y, z)  # (an m x m task matrix)
         if s > 0:
             return out, 1 + i
         if s < 0 and status == 0:

@@ -299,13 +299,6 @@ def test_backend_python_when_jit_false_or_env(kind: str, monkeypatch: pytest.Mon
     assert (ctl.backend, ctl.backend_reason) == ("python", "MIC_PIN_JIT=0")
 
 
-def test_backend_python_for_per_arm_impedance_on_a_position_task() -> None:
-    """Arms on 'position' tasks (pivot grasps): per-arm impedance's compiled tick is 6-D only."""
-    sc = Scenario(["panda", "panda"], seed=42, grasp_kinds=["pivot", "pivot"])
-    ctl = sc.controller("impedance", True, task="position")
-    assert ctl.backend == "python" and "'full' task" in ctl.backend_reason
-
-
 @pytest.mark.parametrize(
     ("kw", "match"),
     [

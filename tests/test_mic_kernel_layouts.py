@@ -144,6 +144,8 @@ def _example2_run(jit: bool, duration: float, monkeypatch: pytest.MonkeyPatch, k
         cutoff=None,
     )
     ctl = example2._controller(setup, st, kind)
+    if jit:
+        no_fallback(ctl)  # every tick compiled
     sim = Simulator(setup.scene, dt=st.dt, control_period=st.control_period)
     return sim.run(ctl, st.duration, setup.state, progress=False), ctl
 
@@ -233,7 +235,7 @@ def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> lis
     for jit in (True, False):
         arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
         post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
-        task = {"task": "planar"} if sc.planar else {}
+        task: dict[str, Any] = {"task": "planar"} if sc.planar else {}
         ctl = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **kw)
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         ctls.append(ctl)
@@ -244,6 +246,41 @@ def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> lis
         _assert_same(a, b)
         outs.append(a)
     return outs
+
+
+def _impedance_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
+    """Per-arm impedance compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same."""
+    from controllers import PerArmImpedance, PostureTask
+    from mic_pin.core.arm import Arm
+
+    ctls = []
+    for jit in (True, False):
+        arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
+        post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
+        task: dict[str, Any] = {"task": "planar"} if sc.planar else {}
+        ctl = PerArmImpedance(arms, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, **task, **kw)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        ctls.append(ctl)
+    no_fallback(ctls[0])
+    outs = []
+    for k in range(ticks):
+        a, b = (c.compute(sc.meas(k)) for c in ctls)
+        _assert_same(a, b)
+        outs.append(a)
+    return outs
+
+
+@pytest.mark.parametrize("apparent_inertia", ["bounded", "desired"])
+@pytest.mark.parametrize("layout", list(_LAYOUTS))
+def test_compiled_impedance_matches_python_on_task_rows(layout: str, apparent_inertia: str) -> None:
+    """Per-arm impedance's compiled tick on every task-row layout (each arm's impedance, wrist wrench and bounded
+    apparent inertia on its rows), coupled gains, against its Python path; ``ee_error{i}`` has the arm's rows."""
+    kinds, tasks, grasp_kinds, planar = _LAYOUTS[layout]
+    sc = Scenario(kinds, seed=400 + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
+    gains = COUPLED.restrict(np.array([0, 1, 5])) if planar else COUPLED
+    outs = _impedance_pair(sc, 3, gains, apparent_inertia=apparent_inertia)
+    for i, t in enumerate(tasks):
+        assert outs[-1].diagnostics[f"ee_error{i}"].shape == ({"full": 6, "position": 3, "planar": 3}.get(t, 2),)
 
 
 @pytest.mark.parametrize("layout", list(_LAYOUTS))
@@ -270,12 +307,15 @@ def test_two_phase_oic_on_a_planar_task_matches_python() -> None:
     _oic_pair(sc, 3, COUPLED.restrict(np.array([0, 1, 5])), internal_force=np.linspace(-3.0, 3.0, 5))
 
 
-def test_example2_closed_loop_compiled_oic_matches_python(monkeypatch: pytest.MonkeyPatch) -> None:
-    """0.6 s of Example 2's scene under OIC (the same models, gains and reference), compiled vs ``jit=False``: every
-    recorded series within 1e-6 of its magnitude (F_c_hat of the largest measured wrench's), the object's trajectory
-    to 1e-9 m."""
-    a, ca = _example2_run(True, 0.6, monkeypatch, "oic")
-    b, cb = _example2_run(False, 0.6, monkeypatch, "oic")
+@pytest.mark.parametrize("kind", ["oic", "impedance"])
+def test_example2_closed_loop_compiled_oic_and_impedance_match_python(
+    kind: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """0.6 s of Example 2's scene under OIC or per-arm impedance (the same gains and reference), compiled vs
+    ``jit=False``: every recorded series within 1e-6 of its magnitude (OIC's F_c_hat of the largest measured
+    wrench's), the object's trajectory to 1e-9 m."""
+    a, ca = _example2_run(True, 0.6, monkeypatch, kind)
+    b, cb = _example2_run(False, 0.6, monkeypatch, kind)
     assert ca.backend == "numba" and cb.backend == "python"
     pa, pb = np.asarray(a["object_position"]), np.asarray(b["object_position"])
     assert float(np.abs(pa - pb).max()) <= 1e-9
@@ -283,6 +323,7 @@ def test_example2_closed_loop_compiled_oic_matches_python(monkeypatch: pytest.Mo
     # OIC's F_c_hat = M xdd - F_o - w nearly cancels: it compares relative to the largest measured wrench
     wrench = max(float(np.abs(np.asarray(b[f"wrist_wrench{i}"])).max()) for i in range(2))
     assert_runs_agree(a, b, 1e-6, floors={"ctrl/F_c_hat": wrench})
+    assert ca.backend == "numba"
 
 
 @pytest.mark.parametrize("kind", ["mic", "oic"])

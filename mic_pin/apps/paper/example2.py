@@ -269,8 +269,11 @@ def _reference() -> ExponentialApproach:
 
 
 def _controller(setup: SceneSetup, settings: Example2Settings, kind: str = "mic") -> Any:
-    """Example 2's controller: MIC (the paper's), or OIC (``kind="oic"``) with the same models, gains and reference."""
-    from controllers import MIC, OIC, ImpedanceGains
+    """Example 2's controller: MIC (the paper's), or OIC / per-arm impedance with the same gains and reference.
+
+    ``kind``: ``"mic"`` (default), ``"oic"`` or ``"impedance"``.
+    """
+    from controllers import MIC, OIC, ImpedanceGains, PerArmImpedance
     from mic_pin.core.arm import Arm
     from mic_pin.core.payload import Payload
 
@@ -281,6 +284,8 @@ def _controller(setup: SceneSetup, settings: Example2Settings, kind: str = "mic"
     Mr, kdr, kpr = settings.orientation_gains
     Md, kd, kp = PAPER.M_des, PAPER.k_d, PAPER.k_p
     gains = ImpedanceGains(M_des=np.diag([Md, Md, Mr]), k_d=np.diag([kd, kd, kdr]), k_p=np.diag([kp, kp, kpr]))
+    if kind == "impedance":
+        return PerArmImpedance(arms, scene.grasps, _reference(), gains, task="planar")
     return (OIC if kind == "oic" else MIC)(
         arms,
         payload,
