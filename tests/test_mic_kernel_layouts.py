@@ -226,7 +226,10 @@ def test_one_compiled_specialization_serves_every_layout() -> None:
 
 
 def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
-    """OIC compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same to RTOL."""
+    """OIC compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same to RTOL.
+
+    A callable ``estimator`` is called once per controller (each gets an estimator of its own).
+    """
     from controllers import OIC, PostureTask
     from mic_pin.core.arm import Arm
     from tests.test_mic_kernel import PAYLOAD
@@ -236,7 +239,10 @@ def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> lis
         arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
         post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
         task: dict[str, Any] = {"task": "planar"} if sc.planar else {}
-        ctl = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **kw)
+        opts = {k: (v() if k == "estimator" and callable(v) else v) for k, v in kw.items()}
+        ctl = OIC(
+            arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **opts
+        )
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         ctls.append(ctl)
     no_fallback(ctls[0])
@@ -326,15 +332,27 @@ def test_example2_closed_loop_compiled_oic_and_impedance_match_python(
     assert ca.backend == "numba"
 
 
+@pytest.mark.parametrize("filtered", [False, True], ids=["raw", "filtered"])
 @pytest.mark.parametrize("kind", ["mic", "oic"])
 @pytest.mark.parametrize("estimator", ["desired", "commanded", "velocity_difference", "pose_difference"])
-def test_planar_layout_matches_python_with_every_estimator(kind: str, estimator: str) -> None:
-    """Every (A.5) estimator on a planar object task (the library's default low-pass filters on): the desired
-    acceleration handed to the estimator is on the object's task rows (x, y, theta_z), as on the Python path."""
+def test_planar_layout_matches_python_with_every_estimator(kind: str, estimator: str, filtered: bool) -> None:
+    """Every (A.5) estimator on a planar object task, raw and low-pass filtered (5 ms): the desired acceleration
+    handed to the estimator, and the filter's state, are on the object's task rows (x, y, theta_z), as on the
+    Python path."""
+    from mic_pin.core.estimation import make_estimator
+
     kinds, tasks, grasp_kinds, planar = _LAYOUTS["planar_pandas"]
     sc = Scenario(kinds, seed=320, ticks=4, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
     gains = COUPLED.restrict(np.array([0, 1, 5]))
-    if kind == "mic":
-        _run_pair(sc, 4, gains=gains, estimator=estimator)
-    else:
-        _oic_pair(sc, 4, gains, estimator=estimator)
+    tc = 0.005 if filtered else 0.0
+    if kind == "oic":
+        _oic_pair(sc, 4, gains, estimator=lambda: make_estimator(estimator, filter_time_constant=tc))
+        return
+    fast, ref = (
+        sc.controller(jit, gains=gains, estimator=make_estimator(estimator, filter_time_constant=tc))
+        for jit in (True, False)
+    )
+    assert fast.backend == "numba" and ref.backend == "python"
+    no_fallback(fast)
+    for k in range(4):
+        _assert_same(fast.compute(sc.meas(k)), ref.compute(sc.meas(k)))
