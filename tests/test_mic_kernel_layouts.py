@@ -97,6 +97,18 @@ def test_compliant_grasps_move_the_grasp_wrench_to_the_ee_origin() -> None:
     np.testing.assert_allclose(d["Q_f0"], at_grasp[0, :3], rtol=1e-12, atol=1e-12)
 
 
+def _planar_pair_scene(seed: int) -> Scenario:
+    """Two Pandas on a planar object task, one rigid grasp on a 'planar' task and one pivot on 'planar_position'."""
+    return Scenario(
+        ["panda", "panda"],
+        seed=seed,
+        ticks=3,
+        grasp_kinds=["rigid", "pivot"],
+        tasks=["planar", "planar_position"],
+        planar=True,
+    )
+
+
 @pytest.mark.parametrize(
     "kw",
     [{"internal_force": np.linspace(-3.0, 3.0, 5)}, {"internal_force_solver": "subclass"}],
@@ -112,15 +124,7 @@ def test_two_phase_tick_on_a_planar_task_matches_python(kw: dict[str, Any]) -> N
 
     if kw.get("internal_force_solver") == "subclass":
         kw = {"internal_force_solver": _Sub()}
-    sc = Scenario(
-        ["panda", "panda"],
-        seed=213,
-        ticks=3,
-        grasp_kinds=["rigid", "pivot"],
-        tasks=["planar", "planar_position"],
-        planar=True,
-    )
-    fast, _, _ = _run_pair(sc, 3, **kw)
+    fast, _, _ = _run_pair(_planar_pair_scene(213), 3, **kw)
     assert fast.kernel_layout.two_phase
 
 
@@ -225,24 +229,27 @@ def test_one_compiled_specialization_serves_every_layout() -> None:
     assert counts[0] >= 1 and all(c == counts[0] for c in counts), counts
 
 
-def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
-    """OIC compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same to RTOL.
+def _kind_pair(kind: str, sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
+    """OIC (``kind="oic"``) or per-arm impedance (``"impedance"``) compiled and on its Python path over ``ticks``
+    measurements of ``sc``: each tick the same to RTOL, the compiled one never falling back.
 
     A callable ``estimator`` is called once per controller (each gets an estimator of its own).
     """
-    from controllers import OIC, PostureTask
+    from controllers import OIC, PerArmImpedance, PostureTask
     from mic_pin.core.arm import Arm
     from tests.test_mic_kernel import PAYLOAD
 
     ctls = []
     for jit in (True, False):
         arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
-        post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
-        task: dict[str, Any] = {"task": "planar"} if sc.planar else {}
-        opts = {k: (v() if k == "estimator" and callable(v) else v) for k, v in kw.items()}
-        ctl = OIC(
-            arms, PAYLOAD, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, diagnostics=True, **task, **opts
-        )
+        opts: dict[str, Any] = {k: (v() if k == "estimator" and callable(v) else v) for k, v in kw.items()}
+        opts["posture"] = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
+        if sc.planar:
+            opts["task"] = "planar"
+        if kind == "oic":
+            ctl: Any = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, gains, jit=jit, diagnostics=True, **opts)
+        else:
+            ctl = PerArmImpedance(arms, sc.grasps, sc.trajectory, gains, jit=jit, **opts)
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         ctls.append(ctl)
     no_fallback(ctls[0])
@@ -254,26 +261,9 @@ def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> lis
     return outs
 
 
-def _impedance_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
-    """Per-arm impedance compiled and on its Python path over ``ticks`` measurements of ``sc``: each tick the same."""
-    from controllers import PerArmImpedance, PostureTask
-    from mic_pin.core.arm import Arm
-
-    ctls = []
-    for jit in (True, False):
-        arms = [Arm(r, task=t, damping=1e-6) for r, t in zip(sc.robots, sc.tasks)]
-        post = [PostureTask(q0=r.q0, kp=7.0, kd=1.5) for r in sc.robots]
-        task: dict[str, Any] = {"task": "planar"} if sc.planar else {}
-        ctl = PerArmImpedance(arms, sc.grasps, sc.trajectory, gains, posture=post, jit=jit, **task, **kw)
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        ctls.append(ctl)
-    no_fallback(ctls[0])
-    outs = []
-    for k in range(ticks):
-        a, b = (c.compute(sc.meas(k)) for c in ctls)
-        _assert_same(a, b)
-        outs.append(a)
-    return outs
+def _oic_pair(sc: Scenario, ticks: int, gains: ImpedanceGains, **kw: Any) -> list[Any]:
+    """:func:`_kind_pair` for OIC."""
+    return _kind_pair("oic", sc, ticks, gains, **kw)
 
 
 @pytest.mark.parametrize("apparent_inertia", ["bounded", "desired"])
@@ -284,7 +274,7 @@ def test_compiled_impedance_matches_python_on_task_rows(layout: str, apparent_in
     kinds, tasks, grasp_kinds, planar = _LAYOUTS[layout]
     sc = Scenario(kinds, seed=400 + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
     gains = COUPLED.restrict(np.array([0, 1, 5])) if planar else COUPLED
-    outs = _impedance_pair(sc, 3, gains, apparent_inertia=apparent_inertia)
+    outs = _kind_pair("impedance", sc, 3, gains, apparent_inertia=apparent_inertia)
     for i, t in enumerate(tasks):
         assert outs[-1].diagnostics[f"ee_error{i}"].shape == ({"full": 6, "position": 3, "planar": 3}.get(t, 2),)
 
@@ -302,15 +292,9 @@ def test_compiled_oic_matches_python_on_task_rows(layout: str) -> None:
 
 def test_two_phase_oic_on_a_planar_task_matches_python() -> None:
     """OIC's two compiled halves with an F_int input between them on a planar layout."""
-    sc = Scenario(
-        ["panda", "panda"],
-        seed=313,
-        ticks=3,
-        grasp_kinds=["rigid", "pivot"],
-        tasks=["planar", "planar_position"],
-        planar=True,
+    _oic_pair(
+        _planar_pair_scene(313), 3, COUPLED.restrict(np.array([0, 1, 5])), internal_force=np.linspace(-3.0, 3.0, 5)
     )
-    _oic_pair(sc, 3, COUPLED.restrict(np.array([0, 1, 5])), internal_force=np.linspace(-3.0, 3.0, 5))
 
 
 @pytest.mark.parametrize("kind", ["oic", "impedance"])
