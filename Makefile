@@ -1,21 +1,27 @@
 # Two commands: `make demo` and `make test`. Each creates .venv and installs mic-pin into it when needed.
-# `make lint` is the static half of `make test`; `make wheel` is the wheel smoke test CI runs (.ci/wheel_smoke.sh).
+# `make lint` is the static half of `make test` (which checks every argument of the ahead-of-time ticks:
+# MIC_PIN_AOT=strict, controllers/aot.py); `make wheel` is the wheel smoke test CI runs (.ci/wheel_smoke.sh).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.mic-pin-installed
 OUT ?= out/demo
-SOURCES := mic_pin controllers tests benchmarks urdf examples
+SOURCES := mic_pin controllers tests benchmarks urdf examples setup.py
 
-.PHONY: demo test lint wheel install clean
+.PHONY: demo test lint wheel install kernels clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# the controllers' compiled ticks, ahead of time (controllers/aot_build.py; `make install` builds them too): after
+# editing a kernel, until this runs, the controllers compile the ticks just in time
+kernels: $(STAMP)
+	$(PY) -m controllers.aot_build
 
 demo: $(STAMP)
 	$(VENV)/bin/mic-pin demo --out $(OUT)
@@ -28,7 +34,7 @@ lint: $(STAMP)
 
 test: lint
 	bash .ci/kernel_modes.sh $(PY)
-	$(PY) -m pytest -n 2 --dist loadfile
+	MIC_PIN_AOT=strict $(PY) -m pytest -n 2 --dist loadfile
 
 wheel: $(STAMP)
 	bash .ci/wheel_smoke.sh $(PY)

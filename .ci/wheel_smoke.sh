@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The wheel smoke test (issue 11, item 4): build the wheel, install it into a fresh venv outside the checkout and run
-# what a user would run first. Usage: bash .ci/wheel_smoke.sh [PYTHON]   (default python3; PYTHON needs `build`
+# what a user would run first (the wheel's ahead-of-time ticks must load, compiling nothing).
+# Usage: bash .ci/wheel_smoke.sh [PYTHON]   (default python3; PYTHON needs `build`
 # or falls back to `pip wheel`). Prints each step with its wall time; exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,6 +41,18 @@ import mic_pin, pathlib, sys
 f = pathlib.Path(mic_pin.__file__).resolve()
 print('mic_pin', mic_pin.__version__, 'from', f.parent)
 sys.exit(0 if not str(f).startswith('$checkout/') else 'mic_pin imported from the checkout, not the wheel')
+"
+step "the wheel's ahead-of-time ticks" "$py" -c "
+from controllers import aot
+from mic_pin.scenarios import two_panda_wall_task
+fns = aot.tick_functions()
+print('  ticks:', fns.build, fns.reason or '', 'from', fns.mic_tick)
+assert fns.build == 'aot', fns.reason
+task = two_panda_wall_task()
+for kind in ('mic', 'oic', 'impedance'):
+    ctl = task.make_controller(kind)
+    print(f'  {kind:<10} {ctl.backend} {ctl.kernel_build}  first tick {ctl.warm_up():.3f} s')
+    assert ctl.kernel_build == 'aot', ctl.kernel_build_reason
 "
 step "load_robot for every shipped robot" "$py" -c "
 import importlib.util

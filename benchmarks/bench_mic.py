@@ -18,10 +18,11 @@ as a homogeneous matrix; per tick exp3 for the reference and the object placemen
 ``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`. The last lines give the two-Panda
 figures with their range over rounds and a linear fit of each variant in n.
 
-``--compile`` times the first compiled tick (compile, or load from numba's disk cache) for n = 1, 2, 4, 8 in fresh
-subprocesses: cold (an empty ``MIC_PIN_CACHE_DIR``) then warm (the same directory again), wall and CPU time beside
-the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two cold processes at once sharing one directory
-(sweep workers) and a warm one after them. ``--compile-only`` skips the tick table.
+``--compile`` times the first compiled tick for n = 1, 2, 4, 8 in fresh subprocesses: on the ahead-of-time ticks
+the install built (:mod:`controllers.aot`: loading them and the tick), then on numba's just-in-time ticks
+(``MIC_PIN_AOT=0``: compile, or load from numba's disk cache) cold (an empty ``MIC_PIN_CACHE_DIR``) and warm (the
+same directory again), wall and CPU time beside the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two
+cold just-in-time processes at once sharing one directory (sweep workers) and a warm one after them. ``--compile-only`` skips the tick table.
 
 ``--controllers`` adds every controller kind through the public API (``two_panda_wall_task``, each built by
 ``CooperativeTask.make_controller`` with its defaults): MIC, OIC and per-arm impedance, each on its compiled path
@@ -429,53 +430,68 @@ def time_example2(rounds: int, B: int) -> None:
     )
 
 
-#: the first tick in a fresh process: prints [wall, cpu] [s] of the first MIC.compute (numba already imported)
+#: the first tick in a fresh process: prints [wall, cpu] [s] of loading the compiled ticks (controllers.aot) and the
+#: first MIC.compute (numba already imported), and the build the controller got ("aot" or "jit")
 _FIRST_TICK = """
 import json, sys, time
 sys.path.insert(0, sys.argv[2])
 from bench_mic import build
+from controllers import aot
+w0, c0 = time.perf_counter(), time.process_time()
+aot.tick_functions()
+w1, c1 = time.perf_counter() - w0, time.process_time() - c0
 ctl, meas, _ = build(int(sys.argv[1]))
 w0, c0 = time.perf_counter(), time.process_time()
 ctl.compute(meas)
-print(json.dumps([time.perf_counter() - w0, time.process_time() - c0]))
+print(json.dumps([w1 + time.perf_counter() - w0, c1 + time.process_time() - c0, ctl.kernel_build]))
 """
 
 
-def _first_tick(n: int, cache: str) -> subprocess.Popen[str]:
-    """Start a process that times its first compiled tick for n arms with numba's cache in ``cache``."""
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT", "MIC_PIN_JIT")}
+def _first_tick(n: int, cache: str, build: str = "jit") -> subprocess.Popen[str]:
+    """Start a process that times its first compiled tick for n arms with numba's cache in ``cache``, on the
+    ahead-of-time ticks (``build="aot"``) or numba's just-in-time ones (``"jit"``)."""
+    drop = ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT", "NUMBA_BOUNDSCHECK", "MIC_PIN_JIT", "MIC_PIN_AOT")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
     env["MIC_PIN_CACHE_DIR"] = cache
+    if build == "jit":
+        env["MIC_PIN_AOT"] = "0"
     here = os.path.dirname(os.path.abspath(__file__))
     cmd = [sys.executable, "-c", _FIRST_TICK, str(n), here]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
 
 
-def _result(proc: subprocess.Popen[str]) -> tuple[float, float]:
+def _result(proc: subprocess.Popen[str], build: str = "jit") -> tuple[float, float]:
     out, _ = proc.communicate()
     if proc.returncode != 0:
         raise SystemExit(f"first-tick process failed ({proc.returncode})")
-    wall, cpu = json.loads(out.strip().splitlines()[-1])
+    wall, cpu, got = json.loads(out.strip().splitlines()[-1])
+    if got != build:
+        raise SystemExit(f"the first-tick process ran the {got!r} ticks, not {build!r} (see controllers.aot)")
     return float(wall), float(cpu)
 
 
 def time_compile(ns: tuple[int, ...] = (1, 2, 4, 8)) -> None:
-    """First compiled tick [s], cold and warm cache, per n, in fresh processes; then concurrent cold workers."""
-    print("first compiled tick [s] in a fresh process (wall / CPU), numba cache in a fresh MIC_PIN_CACHE_DIR")
+    """First compiled tick [s] per n in fresh processes: the ahead-of-time ticks, then numba's just-in-time ones with
+    a cold and a warm cache; then concurrent cold just-in-time workers."""
+    print("first compiled tick [s] in a fresh process (wall / CPU), numba cache in a fresh MIC_PIN_CACHE_DIR:")
+    print("ahead of time (the installed controllers/_aot_kernels_*, the default), just in time (MIC_PIN_AOT=0)")
     print(
-        f"{'n':>3} {'cold wall':>10} {'cold CPU':>9} {'warm wall':>10} {'warm CPU':>9}   (targets: cold <= 5, "
-        "warm <= 0.5)"
+        f"{'n':>3} {'AOT wall':>9} {'AOT CPU':>8} {'JIT cold wall':>14} {'cold CPU':>9} {'JIT warm wall':>14} "
+        f"{'warm CPU':>9}   (targets: first tick <= 5 s, warm <= 0.5 s)"
     )
     for n in ns:
         with tempfile.TemporaryDirectory(prefix="mic-pin-cache-") as d:
+            aw, ac = _result(_first_tick(n, d, "aot"), "aot")
+        with tempfile.TemporaryDirectory(prefix="mic-pin-cache-") as d:
             cw, cc = _result(_first_tick(n, d))
             ww, wc = _result(_first_tick(n, d))
-        print(f"{n:>3} {cw:>10.2f} {cc:>9.2f} {ww:>10.2f} {wc:>9.2f}")
+        print(f"{n:>3} {aw:>9.3f} {ac:>8.3f} {cw:>14.2f} {cc:>9.2f} {ww:>14.2f} {wc:>9.2f}")
     with tempfile.TemporaryDirectory(prefix="mic-pin-cache-") as d:
         procs = [_first_tick(2, d), _first_tick(4, d)]
         both = [_result(p) for p in procs]
         after = _result(_first_tick(8, d))
     print(
-        "two cold processes at once on one cache directory (n = 2, 4): "
+        "just in time, two cold processes at once on one cache directory (n = 2, 4): "
         + ", ".join(f"{w:.2f} s wall / {c:.2f} s CPU" for w, c in both)
         + f"; then a warm one (n = 8): {after[0]:.2f} s wall / {after[1]:.2f} s CPU"
     )

@@ -140,6 +140,10 @@ class PerArmImpedance:
         self._diag_slices: list[tuple[str, slice]] = []
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
+        #: where the compiled tick comes from: ``"aot"``, ``"jit"`` (:mod:`controllers.aot`), None on the Python path
+        self.kernel_build: str | None = None
+        #: why ``kernel_build`` is ``"jit"`` (None otherwise)
+        self.kernel_build_reason: str | None = None
         if self.backend_reason is None:
             self._build_kernel(gains, task)
 
@@ -148,7 +152,7 @@ class PerArmImpedance:
         reason = fast_path.posture_support(self.slots)
         if reason is None:
             try:
-                from controllers import impedance_kernel, mic_layout
+                from controllers import aot, mic_layout
             except ImportError as e:  # numba missing or broken: the Python path is complete on its own
                 reason = f"numba unavailable ({e})"
         self.backend_reason = reason
@@ -167,7 +171,9 @@ class PerArmImpedance:
         )
         lay = mic_layout.KernelLayout.build(law, nothing, no_grasp_map, 0, False)
         self.kernel_layout = lay
-        self._kernel_fn = impedance_kernel.impedance_tick
+        fns = aot.tick_functions()
+        self._kernel_fn = fns.impedance_tick
+        self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
         # per arm (M_d^{-1/2}, M_d^{1/2}) for the bounded apparent inertia (the kernel's step 3)
         self._kernel_shaping = np.zeros((n, 2, 6, 6))  # each arm's (m, m) blocks in the top-left corner
         for i, (Mh, _, _) in enumerate(self._shaping):

@@ -134,6 +134,10 @@ class MIC(ObjectLevelController):
         self._x = self._x_main = self._x_filter = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
+        #: where the compiled tick comes from: ``"aot"``, ``"jit"`` (:mod:`controllers.aot`), None on the Python path
+        self.kernel_build: str | None = None
+        #: why ``kernel_build`` is ``"jit"`` (None otherwise)
+        self.kernel_build_reason: str | None = None
         if self.jit:
             self._build_kernel()
 
@@ -142,12 +146,13 @@ class MIC(ObjectLevelController):
         """Set up the compiled tick (:mod:`controllers.mic_kernel`) when enabled, importable and supported."""
         self.kernel_layout = None
         self.backend = "python"
+        self.kernel_build = self.kernel_build_reason = None
         self._kernel_for = (self.estimator, self.internal_force_solver)
         if os.environ.get("MIC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
             self.backend_reason = "MIC_PIN_JIT=0"
             return
         try:
-            from controllers import mic_kernel, mic_layout
+            from controllers import aot, mic_layout
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             self.backend_reason = f"numba unavailable ({e})"
             return
@@ -159,7 +164,9 @@ class MIC(ObjectLevelController):
             self.kernel_layout = mic_layout.KernelLayout.build(
                 self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
             )
-            self._kernel_fns = (mic_kernel.mic_tick, mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
+            fns = aot.tick_functions()
+            self._kernel_fns = (fns.mic_tick, fns.mic_object_tick, fns.mic_ee_tick)
+            self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
             inputs = self.kernel_layout.inputs
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
@@ -348,8 +355,8 @@ class MIC(ObjectLevelController):
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
-        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
-            xdd_hat = np.asarray(xdd_hat, dtype=float)
+        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
+            xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
         lay = self.kernel_layout
         f_e: np.ndarray | None = None
         if not lay.two_phase:

@@ -97,6 +97,10 @@ class OIC(ObjectLevelController):
         self._diag_slices: list[tuple[str, slice]] = []
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
+        #: where the compiled tick comes from: ``"aot"``, ``"jit"`` (:mod:`controllers.aot`), None on the Python path
+        self.kernel_build: str | None = None
+        #: why ``kernel_build`` is ``"jit"`` (None otherwise)
+        self.kernel_build_reason: str | None = None
         if self.jit:
             self._build_kernel()
 
@@ -105,12 +109,13 @@ class OIC(ObjectLevelController):
         """Set up the compiled tick (:mod:`controllers.oic_kernel`) when enabled, importable and supported."""
         self.kernel_layout = None
         self.backend = "python"
+        self.kernel_build = self.kernel_build_reason = None
         self._kernel_for = (self.estimator, self.internal_force_solver)
         self.backend_reason = fast_path.disabled_reason(self.jit)
         if self.backend_reason is not None:
             return
         try:
-            from controllers import mic_layout, oic_kernel
+            from controllers import aot, mic_layout
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             self.backend_reason = f"numba unavailable ({e})"
             return
@@ -119,16 +124,16 @@ class OIC(ObjectLevelController):
         self.backend_reason = reason
         if reason is not None:
             return
-        from controllers import mic_kernel
-
         two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
         law = fast_path.law_constants(
             self.slots, (self._Minv, self._Kd, self._Kp), object_rows=self.object_model.rows.tolist()
         )
         lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase)
         self.kernel_layout = lay
-        self._kernel_fn = oic_kernel.oic_tick
-        self._kernel_halves = (mic_kernel.mic_object_tick, oic_kernel.oic_ee_tick)
+        fns = aot.tick_functions()
+        self._kernel_fn = fns.oic_tick
+        self._kernel_halves = (fns.mic_object_tick, fns.oic_ee_tick)
+        self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         out = lay.output
@@ -199,8 +204,8 @@ class OIC(ObjectLevelController):
         fast_path.pack_filter(est, cm.t, self._x[lay.inputs["FILTER"]])
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
-        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
-            xdd_hat = np.asarray(xdd_hat, dtype=float)
+        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
+            xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
         if not lay.two_phase:
             out, status = self._kernel_fn(
                 *ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci

@@ -404,8 +404,11 @@ class _Transposed:
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_one_compiled_specialization_whatever_the_reference_layout_and_n(kind: str) -> None:
+def test_one_compiled_specialization_whatever_the_reference_layout_and_n(
+    kind: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """1, 2 and 3 arms, and a Fortran-ordered reference rotation, reach the same compiled specialization."""
+    monkeypatch.setenv("MIC_PIN_AOT", "0")  # (numba's just-in-time dispatcher counts its specializations)
     from controllers import impedance_kernel, oic_kernel
 
     fn = oic_kernel.oic_tick if kind == "oic" else impedance_kernel.impedance_tick

@@ -792,9 +792,10 @@ def test_kernel_layout_packs_the_snapshots() -> None:
     assert law.arms[0].posture is None  # the UR5 has no null space
 
 
-def test_one_compiled_specialization_serves_every_number_of_arms() -> None:
+def test_one_compiled_specialization_serves_every_number_of_arms(monkeypatch: pytest.MonkeyPatch) -> None:
     """The tick's arguments have the same types for 1, 2 and 3 arms (flat inputs, offsets in the integer table):
     numba compiles it once, whatever n."""
+    monkeypatch.setenv("MIC_PIN_AOT", "0")  # (numba's just-in-time dispatcher counts its specializations)
     from controllers import mic_kernel
 
     if not hasattr(mic_kernel.mic_tick, "signatures"):

@@ -212,8 +212,9 @@ def test_position_arms_closed_loop_compiled_matches_python() -> None:
     assert float(np.abs(np.asarray(b["object_position"])[-1] - x0.translation).max()) > 1e-3  # it does move
 
 
-def test_one_compiled_specialization_serves_every_layout() -> None:
+def test_one_compiled_specialization_serves_every_layout(monkeypatch: pytest.MonkeyPatch) -> None:
     """Full, position and planar layouts (and 1 to 3 arms) run on one compiled specialization of the tick."""
+    monkeypatch.setenv("MIC_PIN_AOT", "0")  # (numba's just-in-time dispatcher counts its specializations)
     from controllers import mic_kernel
 
     if not hasattr(mic_kernel.mic_tick, "signatures"):
