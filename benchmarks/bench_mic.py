@@ -22,7 +22,8 @@ figures with their range over rounds and a linear fit of each variant in n.
 the install built (:mod:`controllers.aot`: loading them and the tick), then on numba's just-in-time ticks
 (``MIC_PIN_AOT=0``: compile, or load from numba's disk cache) cold (an empty ``MIC_PIN_CACHE_DIR``) and warm (the
 same directory again), wall and CPU time beside the targets (cold <= 5 s, warm <= 0.5 s, independent of n), then two
-cold just-in-time processes at once sharing one directory (sweep workers) and a warm one after them. ``--compile-only`` skips the tick table.
+cold just-in-time processes at once sharing one directory (sweep workers) and a warm one after them.
+``--compile-only`` skips the tick table.
 
 ``--controllers`` adds every controller kind through the public API (``two_panda_wall_task``, each built by
 ``CooperativeTask.make_controller`` with its defaults): MIC, OIC and per-arm impedance, each on its compiled path
