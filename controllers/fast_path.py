@@ -30,11 +30,12 @@ __all__ = [
     "distribute",
     "kernel_reference",
     "law_constants",
+    "manifold_postures",
     "pack_filter",
     "pack_inputs",
-    "posture_support",
     "synthetic_measurement",
     "warm_up",
+    "write_posture_errors",
 ]
 
 _F64 = np.dtype(np.float64)
@@ -49,12 +50,41 @@ def disabled_reason(jit: bool) -> str | None:
     return None
 
 
-def posture_support(slots: Sequence[ArmSlot]) -> str | None:
-    """None when every arm's posture task fits the compiled tick (on a vector-space arm), else the reason."""
-    for i, s in enumerate(slots):
-        if s.redundant and s.posture is not None and not s.vector_space:
-            return f"arm {i}'s posture task on a configuration space that is not a vector space"
-    return None
+def manifold_postures(slots: Sequence[ArmSlot]) -> tuple[int, ...]:
+    """The arms whose posture error the compiled tick is handed each tick (:func:`write_posture_errors`).
+
+    Those with a posture task acting (a redundant arm) on a configuration space that is not a vector space (a
+    continuous joint, ``nq > nv``): their error is ``pin.difference(model, q, q0)``, which the kernel (it forms
+    ``q0 - q``) does not evaluate.
+    """
+    return tuple(i for i, s in enumerate(slots) if s.redundant and s.posture is not None and not s.vector_space)
+
+
+def write_posture_errors(
+    slots: Sequence[ArmSlot], arms: Sequence[int], qs: Sequence[np.ndarray], x: np.ndarray, inputs: Any
+) -> None:
+    """Write the posture error of each arm of ``arms`` (:func:`manifold_postures`) into its ``Q`` slot of ``x``.
+
+    The kernel evaluates arm i's posture error as ``q0 - q`` on the first nv entries of its q0 constant and its
+    ``Q`` input; for these arms the constant is packed as zeros (:func:`law_constants`) and the input as
+    ``-pin.difference(model, q, q0)`` (then zeros), so it gets ``0 - (-dq) = dq`` exactly: the Python path's
+    error (:func:`controllers.base.null_space_torque`).
+
+    Args:
+        slots: The controller's arm slots.
+        arms: The arms to write.
+        qs: Each arm's checked configuration [rad].
+        x: The kernel's per-tick input.
+        inputs: Its layout (:attr:`controllers.mic_layout.KernelLayout.inputs`).
+    """
+    for i in arms:
+        s = slots[i]
+        post = s.posture
+        assert post is not None  # (manifold_postures)
+        dq = pin.difference(s.arm.model, qs[i], post.q0)
+        sl = inputs[f"Q{i}"]
+        x[sl] = 0.0
+        x[sl.start : sl.start + s.arm.nv] = -dq
 
 
 def law_constants(
@@ -81,8 +111,9 @@ def law_constants(
         post = s.posture if s.redundant else None
         posture = None
         if post is not None:
+            q0 = np.asarray(post.q0, dtype=float).reshape(a.nq)
             posture = (
-                np.asarray(post.q0, dtype=float).reshape(a.nq),
+                q0 if s.vector_space else np.zeros(a.nq),  # (else the error comes in x: write_posture_errors)
                 np.broadcast_to(np.asarray(post.kp, dtype=float), (a.nv,)),
                 np.broadcast_to(np.asarray(post.kd, dtype=float), (a.nv,)),
             )
@@ -99,10 +130,13 @@ def law_constants(
     return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms), orows)
 
 
-def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarray) -> None:
+def pack_inputs(
+    slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarray, layout: Any = None, postures: Sequence[int] = ()
+) -> None:
     """Update every arm at the checked measurement and pack the kernel's input (the wrenches, the kinematics).
 
-    ``out`` is the input's part before its ``FILTER`` slot (:attr:`controllers.mic_layout.KernelLayout.inputs`).
+    ``out`` is the input's part before its ``FILTER`` slot (:attr:`controllers.mic_layout.KernelLayout.inputs`,
+    ``layout``); ``postures`` the arms whose posture error is written in place of q (:func:`write_posture_errors`).
     """
     parts = list(cm.wrist_wrenches)
     for s, q, v in zip(slots, cm.q, cm.v):
@@ -111,6 +145,8 @@ def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarra
         He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
         parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
     np.concatenate(parts, out=out)
+    if postures:
+        write_posture_errors(slots, postures, cm.q, out, layout.inputs)
 
 
 def kernel_reference(ref: Reference) -> Reference:

@@ -136,6 +136,7 @@ class PerArmImpedance:
         #: the compiled tick's buffer layout (None on the Python path)
         self.kernel_layout: Any = None
         self._kernel_fn: Any = None
+        self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = np.empty(0)
         self._diag_slices: list[tuple[str, slice]] = []
         self.backend = "python"
@@ -149,12 +150,11 @@ class PerArmImpedance:
 
     def _build_kernel(self, gains: ImpedanceGains, task: ObjectTask) -> None:
         """Set up the compiled tick (:mod:`controllers.impedance_kernel`) when importable and supported."""
-        reason = fast_path.posture_support(self.slots)
-        if reason is None:
-            try:
-                from controllers import aot, mic_layout
-            except ImportError as e:  # numba missing or broken: the Python path is complete on its own
-                reason = f"numba unavailable ({e})"
+        reason = None
+        try:
+            from controllers import aot, mic_layout
+        except ImportError as e:  # numba missing or broken: the Python path is complete on its own
+            reason = f"numba unavailable ({e})"
         self.backend_reason = reason
         if reason is not None:
             return
@@ -172,6 +172,7 @@ class PerArmImpedance:
         lay = mic_layout.KernelLayout.build(law, nothing, no_grasp_map, 0, False)
         self.kernel_layout = lay
         fns = aot.tick_functions()
+        self._manifold_postures = fast_path.manifold_postures(self.slots)
         self._kernel_fn = fns.impedance_tick
         self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
         # per arm (M_d^{-1/2}, M_d^{1/2}) for the bounded apparent inertia (the kernel's step 3)
@@ -260,9 +261,9 @@ class PerArmImpedance:
 
     def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
         """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path."""
-        fast_path.pack_inputs(self.slots, cm, self._x_main)
-        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         lay = self.kernel_layout
+        fast_path.pack_inputs(self.slots, cm, self._x_main, lay, self._manifold_postures)
+        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         bounded = self.apparent_inertia == "bounded"
         out, status = self._kernel_fn(
             *ref, self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded

@@ -50,7 +50,6 @@ from controllers.base import MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
     ObjectTick,
-    checked_reference,
     solver_snapshot,
     with_solver_events,
 )
@@ -131,6 +130,7 @@ class MIC(ObjectLevelController):
         self._F6 = np.zeros(self.object_model.dim)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
+        self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
@@ -165,6 +165,7 @@ class MIC(ObjectLevelController):
                 self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
             )
             fns = aot.tick_functions()
+            self._manifold_postures = fast_path.manifold_postures(self.slots)
             self._kernel_fns = (fns.mic_tick, fns.mic_object_tick, fns.mic_ee_tick)
             self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
             inputs = self.kernel_layout.inputs
@@ -350,7 +351,9 @@ class MIC(ObjectLevelController):
             parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
         x = self._x
         np.concatenate(parts, out=self._x_main)
-        ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
+        if self._manifold_postures:  # (arms with a continuous joint, say: their posture error computed here)
+            fast_path.write_posture_errors(self.slots, self._manifold_postures, cm.q, x, self.kernel_layout.inputs)
+        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows

@@ -8,7 +8,8 @@
    the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
    map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
-   and posture tasks on vector-space arms;
+   and posture tasks on any arm (on one whose configuration space is not a vector space, a continuous joint say,
+   Python hands the kernel the posture error: :func:`controllers.fast_path.write_posture_errors`);
 2. :meth:`KernelLayout.build` packs the constants (:class:`MICConstants`, the
    :class:`~mic_pin.core.payload.ObjectSnapshot` and the grasp map's
    :class:`~mic_pin.core.grasp_matrix.ObjectFrameMaps`) and lays out the three float buffers of the tick: the
@@ -111,9 +112,6 @@ def kernel_support(
     reason = estimator.kernel_support()
     if reason is not None:
         return reason
-    for i, s in enumerate(slots):
-        if s.redundant and s.posture is not None and not s.vector_space:
-            return f"arm {i}'s posture task on a configuration space that is not a vector space"
     return None
 
 

@@ -88,6 +88,7 @@ class OIC(ObjectLevelController):
         #: the compiled tick's buffer layout (None on the Python path)
         self.kernel_layout: Any = None
         self._kernel_fn: Any = None
+        self._manifold_postures: tuple[int, ...] = ()
         self._kernel_halves: tuple[Any, Any] = (None, None)
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._M6 = self.object_model.M.copy()  # the object state the compiled tick evaluates in place (as MIC's)
@@ -131,6 +132,7 @@ class OIC(ObjectLevelController):
         lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase)
         self.kernel_layout = lay
         fns = aot.tick_functions()
+        self._manifold_postures = fast_path.manifold_postures(self.slots)
         self._kernel_fn = fns.oic_tick
         self._kernel_halves = (fns.mic_object_tick, fns.oic_ee_tick)
         self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
@@ -197,8 +199,8 @@ class OIC(ObjectLevelController):
         tw = cm.object_twist
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
-        fast_path.pack_inputs(self.slots, cm, self._x_main)
         lay = self.kernel_layout
+        fast_path.pack_inputs(self.slots, cm, self._x_main, lay, self._manifold_postures)
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x[lay.inputs["FILTER"]])

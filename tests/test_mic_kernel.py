@@ -82,7 +82,11 @@ class Scenario:
         self.planar = planar
         self.robots = _robots(tuple(kinds))
         n = len(self.robots)
-        q_init = [r.q0 + 0.2 * rng.normal(size=r.nq) for r in self.robots]
+        # (on the configuration manifold: a continuous joint's (cos, sin) pair stays on its circle)
+        q_init = [
+            r.q0 + 0.2 * rng.normal(size=r.nq) if r.nq == r.nv else pin.integrate(r.model, r.q0, rng.normal(size=r.nv))
+            for r in self.robots
+        ]
         if q_at is not None:
             q_init = [q if q_fix is None else np.asarray(q_fix, dtype=float) for q, q_fix in zip(q_init, q_at)]
         arms = [Arm(r) for r in self.robots]
@@ -109,7 +113,12 @@ class Scenario:
         tw = 0.1 * rng.normal(size=6) * out_of_plane
         self.steps: list[tuple[float, list[np.ndarray], list[np.ndarray], pin.SE3, np.ndarray, list[np.ndarray]]] = []
         for k in range(ticks):
-            qk = [q + k * DT * v + (1e-4 * rng.normal(size=q.size) if k else 0.0) for q, v in zip(q_init, vs)]
+            qk = [
+                q + k * DT * v + (1e-4 * rng.normal(size=q.size) if k else 0.0)
+                if q.size == v.size
+                else pin.integrate(r.model, q, k * DT * v)
+                for q, v, r in zip(q_init, vs, self.robots)
+            ]
             vk = [v + 0.05 * rng.normal(size=v.size) for v in vs]
             pose = self.obj0 * pin.exp6(pin.Motion((k * DT * tw + 1e-5 * k * rng.normal(size=6)) * out_of_plane))
             twk = tw + 0.02 * rng.normal(size=6) * out_of_plane

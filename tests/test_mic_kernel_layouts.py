@@ -42,6 +42,9 @@ _LAYOUTS: dict[str, tuple[list[str], list[TaskSelection], list[GraspKind], bool]
         False,
     ),
     "compliant": (["panda", "panda"], ["full", "position"], ["compliant", "compliant"], False),
+    # a Kinova Gen3 (three continuous joints: its posture error is pin.difference, handed to the kernel) on a
+    # position task (redundant: the posture acts) beside a Panda
+    "kinova_position": (["kinova", "panda"], ["position", "full"], ["pivot", "rigid"], False),
     "planar_pandas": (["panda", "panda"], ["planar", "planar_position"], ["rigid", "pivot"], True),
     "planar_compliant": (["panda", "panda"], ["planar_position", "planar_position"], ["compliant", "compliant"], True),
 }
