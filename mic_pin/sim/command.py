@@ -18,6 +18,8 @@ from mic_pin.exceptions import ControllerError, ControllerFailureError, InvalidI
 __all__ = ["CommandCheck", "controller_failure"]
 
 _REAL_KINDS = "fiu"  # float, signed and unsigned integers (no complex, bool, string or object arrays)
+_add_reduce = np.add.reduce  # ndarray.sum without its Python wrapper (the same pairwise sum)
+_concatenate = np.concatenate
 
 
 class CommandCheck:
@@ -43,14 +45,14 @@ class CommandCheck:
         """
         try:
             tau = out.tau
-            raw = np.concatenate(tau) if len(tau) else np.zeros(0)
+            raw = _concatenate(tau) if len(tau) else np.zeros(0)
         except (AttributeError, TypeError, ValueError):
             raw = None
         if raw is None or raw.dtype.kind not in _REAL_KINDS or raw.shape != self._shape or len(tau) != self._n_arms:
             self._explain(out)
         assert raw is not None
         cmd = raw.astype(float, copy=False)
-        if not math.isfinite(float(cmd.sum())):  # NaN or inf anywhere makes the sum non-finite (so does overflow)
+        if not math.isfinite(_add_reduce(cmd)):  # NaN or inf anywhere makes the sum non-finite (so does overflow)
             raise ControllerError(f"the controller returned non-finite torques {cmd}", value=cmd)
         return cmd
 

@@ -355,19 +355,17 @@ class InteractionModel:
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
         if self.compiled:
-            return self._compiled_force(q, v, base, None)
+            return self._compiled_stage(q, v, base)
         j = self._joints
         return self._interaction(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
+        if self.compiled:
+            return self._compiled_evaluate(q, v)
         keep = _Collected()
-        if self.compiled:  # the kernel adds the joints' torques
-            base = self._zero
-            tau = self._compiled_force(q, v, base, keep)
-        else:
-            base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
-            tau = self._interaction(q, v, base, keep)
+        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
+        tau = self._interaction(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
@@ -384,6 +382,43 @@ class InteractionModel:
             R=R,
             p=p,
             twist=np.array(keep.twist),
+        )
+
+    def _compiled_evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
+        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output."""
+        out, base = self._k_out, self._zero
+        self._kernel_frames(q)
+        tau = np.empty(base.shape[0])
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
+        if not (flags & ACTS or self._k_jflags):  # nothing acts: Jᵀ 0 adds exact zeros
+            tau = base.copy()
+        R: Rot9 = tuple(out[OUT_POSE:OUT_P].tolist())
+        px, py, pz = out[OUT_P:OUT_TWIST].tolist()
+        n_s = len(self._k_fids)
+        points, contact = _EMPTY_POINTS, _ZERO6
+        if flags & CONTACT:
+            points = out[OUT_SPRINGS + 6 * n_s :].reshape(-1, 3).copy()
+            contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
+        compliant: dict[int, np.ndarray] = {}
+        if n_s:
+            wrenches = out[OUT_SPRINGS : OUT_SPRINGS + 6 * n_s].reshape(n_s, 6).copy()  # one copy, a row per spring
+            for s, c in enumerate(self.springs):
+                compliant[c.arm] = wrenches[s]
+            # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
+            oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
+        elif self._planar:
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array((px, py, pz)))
+        else:  # the same conversion as the free-flyer's
+            oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
+        return Interaction(
+            tau=tau,
+            compliant=compliant,
+            points=points,
+            contact=contact,
+            oMo=oMo,
+            R=R,
+            p=(px, py, pz),
+            twist=out[OUT_TWIST : OUT_TWIST + 6].copy(),
         )
 
     def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
@@ -460,33 +495,15 @@ class InteractionModel:
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
 
     def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
+
+        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
+        nothing acts (:attr:`stage_force`); ``base`` is not modified.
+        """
         self._kernel_frames(q)
         tau = np.empty(base.shape[0])
         flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
         return tau if (flags & ACTS or self._k_jflags) else base
-
-    def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
-
-        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
-        nothing acts.
-        """
-        out = self._k_out
-        self._kernel_frames(q)
-        tau = np.empty(base.shape[0])
-        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
-        if keep is not None:
-            keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
-            px, py, pz = out[OUT_P:OUT_TWIST].tolist()
-            keep.p = (px, py, pz)
-            keep.twist = tuple(out[OUT_TWIST : OUT_TWIST + 6].tolist())
-            if flags & CONTACT:
-                keep.points = out[OUT_SPRINGS + 6 * len(self._k_fids) :].reshape(-1, 3).copy()
-                keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
-            for s, c in enumerate(self.springs):
-                keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
-        return tau if (flags & ACTS or self._k_jflags) else base  # nothing acts: Jᵀ 0 adds exact zeros
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

@@ -61,6 +61,16 @@ class MeasurementModel:
         self._k_out = np.zeros((len(info), 6))
         self._k_arms = [arm for arm, _, _, _, _ in info]
         self._k_datas = [cd for _, _, _, _, cd in info]
+        # persistent views of data.lambda_c and of each constraint's contact_placement_error (Pinocchio returns
+        # references into its datas, which the dynamics calls overwrite in place): no binding call per tick
+        self._k_lambda: np.ndarray | None = plant.data.lambda_c
+        self._k_err_views: list[np.ndarray] | None = [cd.contact_placement_error.vector for cd in self._k_datas]
+        if not np.shares_memory(self._k_lambda, plant.data.lambda_c):  # no constraint rows (or a copy)
+            self._k_lambda = None
+        if not all(
+            np.shares_memory(e, cd.contact_placement_error.vector) for e, cd in zip(self._k_err_views, self._k_datas)
+        ):  # pragma: no cover - copies, not views
+            self._k_err_views = None
 
     def constraint_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out`` (per arm).
@@ -73,14 +83,26 @@ class MeasurementModel:
         """
         if not self.compiled:
             return self._reference_wrenches(R_o, out)
-        err, wr = self._k_err, self._k_out
-        for c, cd in enumerate(self._k_datas):
-            err[c] = cd.contact_placement_error.vector
+        err, wr, views, lam = self._k_err, self._k_out, self._k_err_views, self._k_lambda
+        if views is not None:
+            for c, e in enumerate(views):
+                err[c] = e
+        else:  # pragma: no cover - Pinocchio returned copies
+            for c, cd in enumerate(self._k_datas):
+                err[c] = cd.contact_placement_error.vector
         pos, rot = constraint_wrenches(
-            self.plant.data.lambda_c, R_o, self._k_grot, self._k_rotated, self._k_six, self._k_rows, err, wr
+            self.plant.data.lambda_c if lam is None else lam,
+            R_o,
+            self._k_grot,
+            self._k_rotated,
+            self._k_six,
+            self._k_rows,
+            err,
+            wr,
         )
+        fresh = wr.copy()  # one copy for all arms: each arm's wrench is a row of it
         for c, arm in enumerate(self._k_arms):
-            out[arm] = wr[c].copy()
+            out[arm] = fresh[c]
         return pos, rot
 
     def _reference_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:

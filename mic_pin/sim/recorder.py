@@ -14,6 +14,8 @@ from mic_pin.sim.rotations import quaternions_xyzw
 __all__ = ["Recorder"]
 
 _F64 = np.dtype(float)
+_add_reduce = np.add.reduce  # ndarray.sum without its Python wrapper (the same pairwise sum)
+_concatenate = np.concatenate
 
 
 class Recorder:
@@ -52,6 +54,8 @@ class Recorder:
         self._layout: dict[str, tuple[int, int, tuple[int, ...]]] | None = None
         self._block = np.zeros((n, 0))
         self._names: tuple[str, ...] = ()
+        # the layout's shapes when every diagnostic is a vector (the one-call path of diagnostics), else None
+        self._shapes: list[tuple[int, ...]] | None = None
 
     def record(
         self,
@@ -97,18 +101,38 @@ class Recorder:
         if layout is None:
             layout = self._layout = self._make_layout(diagnostics)
             self._names = tuple(layout)
+            shapes = [shape for _, _, shape in layout.values()]
+            self._shapes = shapes if all(len(s) == 1 for s in shapes) else None
         if tuple(diagnostics) != self._names:
             self._diagnostics_by_name(k, diagnostics)
             return
         row = self._block[k]
-        for (name, val), (i0, i1, shape) in zip(items, layout.values()):
-            arr = val if (type(val) is np.ndarray and val.dtype == _F64) else np.asarray(val, dtype=float)
-            if arr.shape != shape:
-                raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
-            row[i0:i1] = arr.ravel()
-        if not math.isfinite(float(row.sum())):  # NaN or inf somewhere (or finite values whose sum overflows)
+        if not self._one_call(row, diagnostics):
+            for (name, val), (i0, i1, shape) in zip(items, layout.values()):
+                arr = val if (type(val) is np.ndarray and val.dtype == _F64) else np.asarray(val, dtype=float)
+                if arr.shape != shape:
+                    raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
+                row[i0:i1] = arr.ravel()
+        if not math.isfinite(float(_add_reduce(row))):  # NaN or inf somewhere (or finite values whose sum overflows)
             for name, val in diagnostics.items():
                 _check_finite(name, np.asarray(val, dtype=float))
+
+    def _one_call(self, row: np.ndarray, diagnostics: dict[str, np.ndarray]) -> bool:
+        """Write the diagnostics into ``row`` in one concatenation when they are float64 vectors of the layout's shapes.
+
+        Returns False (``row`` possibly half written) for anything else: the per-name loop then converts or refuses.
+        """
+        shapes = self._shapes
+        if shapes is None:
+            return False
+        vals = [*diagnostics.values()]
+        try:
+            if [val.shape for val in vals] != shapes:
+                return False
+            _concatenate(vals, out=row, casting="no")  # "no": float64 only (no conversion)
+        except (AttributeError, TypeError, ValueError):  # not arrays, another dtype, 0-d arrays
+            return False
+        return True
 
     def _make_layout(self, diagnostics: dict[str, np.ndarray]) -> dict[str, tuple[int, int, tuple[int, ...]]]:
         """The block layout of the first tick's diagnostics (the block allocated, NaN)."""
