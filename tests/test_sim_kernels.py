@@ -217,3 +217,30 @@ def test_compiled_wrist_wrenches_equal_the_reference_bit_for_bit(name: str) -> N
         assert wa.keys() == wb.keys() and len(wa) == len(cm)
         for arm in wa:
             assert wa[arm].tobytes() == wb[arm].tobytes()
+
+
+def test_watch_flags_are_the_conditions_in_numpy() -> None:
+    """The plant watch's first look: each bit is its condition's any(), NaN entries never counting, inf limits off."""
+    from mic_pin.sim.kernels import watch_flags
+
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(400):
+        cmd, q, v = (rng.uniform(-2.0, 2.0, 6) for _ in range(3))
+        for x in (cmd, q, v):
+            x[rng.random(6) < 0.1] = np.nan
+        tlim = np.where(rng.random(6) < 0.2, np.inf, rng.uniform(0.5, 3.0, 6))
+        qi, vi = rng.permutation(6)[:4], rng.permutation(6)[:3]
+        lo, up = rng.uniform(-3.0, -0.8, 4), rng.uniform(0.8, 3.0, 4)
+        vmax = rng.uniform(0.5, 3.0, 3)
+        flags = watch_flags(cmd, tlim, q, qi.astype(np.int64), np.stack([lo, up], axis=1), v, vi.astype(np.int64), vmax)
+        expect = (
+            int(bool(np.any(np.abs(cmd) > tlim)))
+            | 2 * int(bool(np.any((q[qi] >= up) | (q[qi] <= lo))))
+            | 4 * int(bool(np.any(np.abs(v[vi]) > vmax)))
+        )
+        assert flags == expect
+        seen.add(flags)
+    assert len(seen) == 8  # every combination of the three bits occurred
+    assert watch_flags(np.full(6, 1e9), np.zeros(0), np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+                       np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros(0)) == 0  # fmt: skip

@@ -45,6 +45,7 @@ __all__ = [
     "rk4_final",
     "rk_first",
     "rk_next",
+    "watch_flags",
 ]
 
 _jit = numba.njit(cache=True, error_model="numpy")
@@ -521,3 +522,38 @@ def constraint_wrenches(
                 rot = y
         out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4], out[c, 5] = f0, f1, f2, n0, n1, n2
     return pos, rot
+
+
+@_jit
+def watch_flags(
+    cmd: np.ndarray,
+    torque_limit: np.ndarray,
+    q: np.ndarray,
+    q_index: np.ndarray,
+    bounds: np.ndarray,
+    v: np.ndarray,
+    v_index: np.ndarray,
+    speed_limit: np.ndarray,
+) -> int:
+    """Which of the plant's watched conditions hold somewhere (:class:`mic_pin.sim.plant_events.PlantWatch`).
+
+    Bit 1: some |cmd_j| > torque_limit_j (``torque_limit`` empty: none looked at); bit 2: some q[q_index_k] at or
+    outside (bounds[k, 0], bounds[k, 1]); bit 4: some |v[v_index_k]| > speed_limit_k. A NaN compares false.
+    """
+    flags = 0
+    for j in range(torque_limit.shape[0]):  # empty when no joint has a finite limit
+        x, lim = cmd[j], torque_limit[j]
+        if x > lim or -x > lim:
+            flags |= 1
+            break
+    for k in range(q_index.shape[0]):
+        x = q[q_index[k]]
+        if x >= bounds[k, 1] or x <= bounds[k, 0]:
+            flags |= 2
+            break
+    for k in range(v_index.shape[0]):
+        x, lim = v[v_index[k]], speed_limit[k]
+        if x > lim or -x > lim:
+            flags |= 4
+            break
+    return flags

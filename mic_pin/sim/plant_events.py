@@ -21,6 +21,7 @@ import numpy as np
 
 from mic_pin.core.events import RunEvent
 from mic_pin.sim.forces import Interaction
+from mic_pin.sim.kernels import watch_flags
 from mic_pin.sim.limits import JointTable
 
 if TYPE_CHECKING:
@@ -54,8 +55,12 @@ class PlantWatch:
         self._vi = np.flatnonzero(np.isfinite(table.velocity))
         self._pq, self._lo, self._up = _index(table.iq[self._pi]), table.lower[self._pi], table.upper[self._pi]
         self._vv, self._vmax = _index(table.iv[self._vi]), table.velocity[self._vi]
-        self._tl, self._vl = self._tlim.tolist(), self._vmax.tolist()
-        self._bounds = list(zip(self._lo.tolist(), self._up.tolist()))
+        # the compiled first look (watch_flags): which conditions hold anywhere
+        self._k_q = np.asarray(table.iq[self._pi], dtype=np.int64)
+        self._k_v = np.asarray(table.iv[self._vi], dtype=np.int64)
+        self._k_bounds = np.ascontiguousarray(np.stack([self._lo, self._up], axis=1).reshape(-1, 2), dtype=float)
+        self._k_tlim = self._tlim if self._check_torque else np.zeros(0)
+        self._k_vmax = np.ascontiguousarray(self._vmax, dtype=float)
         self.reset()
 
     @classmethod
@@ -77,17 +82,16 @@ class PlantWatch:
         self, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, frc: Interaction, out: list[RunEvent]
     ) -> None:
         """Append to ``out`` the events of the conditions that start at this tick (time ``t`` [s])."""
-        if self._check_torque and (self._sat is not None or _over(cmd.tolist(), self._tl)):
+        flags = watch_flags(cmd, self._k_tlim, q, self._k_q, self._k_bounds, v, self._k_v, self._k_vmax)
+        if self._check_torque and (self._sat is not None or flags & 1):
             self._sat = _entered(np.abs(cmd) - self._tlim, self._sat, t, out, self._torque_event, cmd)
-        if self._pi.size:
+        if self._pi.size and (self._at is not None or flags & 2):
             x = q[self._pq]
-            if self._at is not None or _outside(x.tolist(), self._bounds):
-                excess = np.maximum(x - self._up, self._lo - x)
-                self._at = _entered(excess, self._at, t, out, self._limit_event, x, True)
-        if self._vi.size:
+            excess = np.maximum(x - self._up, self._lo - x)
+            self._at = _entered(excess, self._at, t, out, self._limit_event, x, True)
+        if self._vi.size and (self._fast is not None or flags & 4):
             xd = v[self._vv]
-            if self._fast is not None or _over(xd.tolist(), self._vl):
-                self._fast = _entered(np.abs(xd) - self._vmax, self._fast, t, out, self._speed_event, xd)
+            self._fast = _entered(np.abs(xd) - self._vmax, self._fast, t, out, self._speed_event, xd)
         touching = frc.points.shape[0] > 0  # a wall acts on a contact point behind it
         if self._touching and not touching:
             out.append(RunEvent(t, "contact_lost", "the object lost contact with the walls it was touching"))
@@ -168,19 +172,3 @@ def _entered(
     if new.any():
         out.extend(make(t, int(i), float(x[i])) for i in np.flatnonzero(new))
     return now
-
-
-def _over(x: list[float], limit: list[float]) -> bool:
-    """Whether any |x_j| > limit_j (Python loops: cheaper than numpy on a few joints)."""
-    for xj, lj in zip(x, limit):
-        if xj > lj or -xj > lj:
-            return True
-    return False
-
-
-def _outside(x: list[float], bounds: list[tuple[float, float]]) -> bool:
-    """Whether any x_j is at or outside its (lower, upper)."""
-    for xj, (lo, up) in zip(x, bounds):
-        if xj >= up or xj <= lo:
-            return True
-    return False
