@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios.scenes import example2_scene, panda_box_scene
 from mic_pin.sim import Scene, Simulator, State, Wall, points_in_world
 from mic_pin.sim.forces import Interaction, InteractionModel
@@ -21,6 +22,8 @@ from mic_pin.sim.integrators import (
     rk2_step_reference,
     rk4_step,
     rk4_step_reference,
+    stepper,
+    workspace,
 )
 from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
 from mic_pin.sim.limits import JointLaw, JointTorques
@@ -198,6 +201,42 @@ def test_compiled_integrator_steps_equal_the_reference_bit_for_bit(name: str) ->
             qa, va = fast(model, q, v, a0, sim.dt, dynamics, held, ov, planar)
             qb, vb = ref(model, q, v, a0, sim.dt, accel, forces.generalized_force, held, ov, planar)
             assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), fast.__name__
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_simulator_steppers_equal_the_integrator_steps_bit_for_bit(name: str) -> None:
+    """stepper (the kernels at their entry points, the simulator's fused dynamics): euler_step's, rk2_step's and
+    rk4_step's doubles, from states where the walls and springs act."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    model, ov, planar = sim.model, sim.plant.object_v_index, sim.plant.planar
+    dynamics = sim.forces.fused_dynamics(sim.prox)
+    steps = {i: stepper(model, i, sim.dt, dynamics, ov, planar, workspace(model.nv)) for i in ("euler", "rk2", "rk4")}  # type: ignore[arg-type]
+    rng = np.random.default_rng(8)
+    for q, v in _random_states(sim, state, 30, seed=4):
+        held = 5.0 * rng.standard_normal(model.nv)
+        held[ov] = 0.0
+        a0 = dynamics(q, v, held).copy()
+        qa, va = steps["euler"](q, v, a0, held)
+        qb, vb = euler_step(model, q, v, a0, sim.dt)
+        assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes()
+        for name_, ref in (("rk2", rk2_step), ("rk4", rk4_step)):
+            qa, va = steps[name_](q, v, a0, held)
+            qb, vb = ref(model, q, v, a0, sim.dt, dynamics, held, ov, planar)
+            assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), name_
+            assert not np.array_equal(qa, q)  # the step moved
+
+
+def test_stepper_refuses_an_unknown_integrator_or_a_foreign_workspace() -> None:
+    scene, _ = SCENES["planar compliant (no walls)"]
+    sim = Simulator(scene, dt=1e-3)
+    m, dyn, ov = sim.model, sim.forces.fused_dynamics(sim.prox), sim.plant.object_v_index
+    with pytest.raises(InvalidInputError, match="unknown integrator"):
+        stepper(m, "rk3", 1e-3, dyn, ov, True, workspace(m.nv))  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="workspace"):
+        stepper(m, "rk4", 1e-3, dyn, ov, True, workspace(m.nv + 1))
+    with pytest.raises(InvalidInputError, match="workspace"):
+        stepper(m, "rk4", 1e-3, dyn, ov, True, tuple(w.astype(np.float32) for w in workspace(m.nv)))
 
 
 @pytest.mark.parametrize("name", [n for n in SCENES if "rigid" in n or "pivot" in n])

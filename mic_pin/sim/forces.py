@@ -48,6 +48,7 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
+    entry_point,
     object_forces_packed,
     pack_force_settings,
 )
@@ -425,7 +426,10 @@ class InteractionModel:
         """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).
 
         The same calls as ``plant_dynamics(plant, stage_force, prox)`` of :mod:`mic_pin.sim.integrators` (the same
-        doubles), with the force kernel's path written into the closure: one call level less per stage.
+        doubles), with the force kernel's path written into the closure: one call level less per stage. The force
+        kernel is called at its compiled entry point (:func:`mic_pin.sim.kernels.entry_point`, no type dispatch): q, v
+        and τ_held must be C-contiguous float64 vectors (the simulator's state, Pinocchio's outputs and its buffers
+        are), which the closure does not check.
 
         Raises:
             InvalidInputError: the model is not compiled (``compiled`` False).
@@ -435,7 +439,7 @@ class InteractionModel:
         plant = self.plant
         model, data, cm, cd = plant.model, plant.data, plant.constraint_models, plant.constraint_datas
         fids, views, ee, jacs = list(enumerate(self._k_fids)), self._k_ee_views, self._k_ee, self._k_jacs
-        cfg, out, jflags, nv, kernel = self._k_cfg, self._k_out, self._k_jflags, model.nv, object_forces_packed
+        cfg, out, jflags, nv = self._k_cfg, self._k_out, self._k_jflags, model.nv
         cdyn, aba = pin.constraintDynamics, pin.aba
         jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
         buf = np.empty(nv)  # the generalised force of a stage: read by the dynamics call only, never kept
@@ -443,6 +447,11 @@ class InteractionModel:
         ee1 = views[0].reshape(1, 3) if len(fids) == 1 else None
         if ee1 is not None and not np.shares_memory(ee1, views[0]):  # pragma: no cover - a contiguous 3-vector
             ee1 = None
+        # the force kernel at its entry point for these buffers and C-contiguous float64 (q, v, τ_held): the closures
+        # are the simulator's, which passes only such vectors (its state, Pinocchio's outputs, its own buffers)
+        qz, vz = np.zeros(model.nq), np.zeros(nv)
+        kernel = entry_point(object_forces_packed, qz, vz, cfg, ee, jacs, out, vz, buf)
+        kernel1 = kernel if ee1 is None else entry_point(object_forces_packed, qz, vz, cfg, ee1, jacs, out, vz, buf)
 
         def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
             if fids:
@@ -473,7 +482,7 @@ class InteractionModel:
                 jj(model, data, q)
                 ufp(model, data, fid0)
                 jacs[0] = gfj(model, data, fid0, _LWA)
-                tau = buf if (kernel(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
+                tau = buf if (kernel1(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return one_spring

@@ -24,7 +24,8 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.sim.kernels import euler_kernel, rk4_final, rk_first, rk_next
+from mic_pin.sim.kernels import entry_point, euler_kernel, rk4_final, rk_first, rk_next
+from mic_pin.exceptions import InvalidInputError
 from mic_pin.sim.model import PlantModel
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "rk2_step_reference",
     "rk4_step",
     "rk4_step_reference",
+    "stepper",
     "workspace",
 ]
 
@@ -50,6 +52,8 @@ INTEGRATORS: tuple[str, ...] = ("euler", "rk2", "rk4")
 Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 #: (q, v, τ_held) -> τ_held + the state-dependent generalised forces (springs, contacts) at (q, v).
 Forces = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+#: (q, v, a0, τ_held) -> (q, v) one step later (:func:`stepper`).
+Step = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 _integrate = pin.integrate
 
 
@@ -289,3 +293,74 @@ def dexp_inv(theta: np.ndarray, v: np.ndarray, object_v: slice, planar: bool) ->
         w2 + 0.5 * c5 + e5 / 12.0,
     )
     return out
+
+
+def stepper(
+    model: pin.Model,
+    integrator: Integrator,
+    dt: float,
+    dynamics: Dynamics,
+    object_v: slice,
+    planar: bool,
+    work: tuple[np.ndarray, ...],
+) -> Step:
+    """(q, v, a0, τ_held) -> (q, v): :func:`euler_step`, :func:`rk2_step` or :func:`rk4_step` with ``dt``,
+    ``dynamics`` and the rest fixed, the kernels called at their compiled entry points (no type dispatch per call).
+
+    The same calls in the same order as those functions (the same doubles). For the simulator's own vectors: q, v,
+    a0 and τ_held must be C-contiguous float64 vectors of the model's sizes (its state, Pinocchio's outputs and
+    its buffers are), which the step does not check; ``work`` is :func:`workspace`'s.
+
+    Raises:
+        InvalidInputError: an unknown integrator or a workspace of the wrong size.
+    """
+    nv = model.nv
+    if integrator not in INTEGRATORS:
+        raise InvalidInputError(f"unknown integrator {integrator!r}", name="integrator", value=integrator)
+    if len(work) != 10 or any(w.shape != (nv,) or w.dtype != np.float64 or not w.flags.c_contiguous for w in work):
+        raise InvalidInputError("stepper needs workspace(model.nv)'s buffers", name="work")
+    z, dt, iv, planar, integrate, empty = (
+        np.zeros(nv),
+        float(dt),
+        int(object_v.start),
+        bool(planar),
+        _integrate,
+        np.empty,
+    )
+    th2, v2, d2, th3, v3, d3, th4, v4, d4, dq = work
+    h, c = 0.5 * dt, dt / 6.0
+    if integrator == "euler":
+        euler = entry_point(euler_kernel, z, z, dt, z, z)
+
+        def euler_(q: np.ndarray, v: np.ndarray, a0: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            vn = empty(nv)
+            euler(v, a0, dt, vn, dq)
+            return integrate(model, q, dq), vn
+
+        return euler_
+    first = entry_point(rk_first, z, z, h, z, z)
+    nxt = entry_point(rk_next, z, z, z, z, h, iv, planar, z, z, z)
+    if integrator == "rk2":
+
+        def rk2(q: np.ndarray, v: np.ndarray, a0: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            vn = empty(nv)
+            first(v, a0, h, th2, v2)
+            a2 = dynamics(integrate(model, q, th2), v2, held)
+            nxt(th2, v2, v, a2, dt, iv, planar, d2, dq, vn)
+            return integrate(model, q, dq), vn
+
+        return rk2
+    final = entry_point(rk4_final, z, z, z, z, z, z, z, z, z, c, iv, planar, z, z, z)
+
+    def rk4(q: np.ndarray, v: np.ndarray, a0: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vn = empty(nv)
+        first(v, a0, h, th2, v2)
+        a2 = dynamics(integrate(model, q, th2), v2, held)
+        nxt(th2, v2, v, a2, h, iv, planar, d2, th3, v3)
+        a3 = dynamics(integrate(model, q, th3), v3, held)
+        nxt(th3, v3, v, a3, dt, iv, planar, d3, th4, v4)
+        a4 = dynamics(integrate(model, q, th4), v4, held)
+        final(th4, v4, v, d2, d3, a0, a2, a3, a4, c, iv, planar, d4, dq, vn)
+        return integrate(model, q, dq), vn
+
+    return rk4

@@ -24,6 +24,8 @@ Importing this module imports numba; the kernels compile on first call and are c
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numba
 import numpy as np
@@ -38,6 +40,7 @@ __all__ = [
     "OUT_TWIST",
     "constraint_wrenches",
     "dexp_inv_kernel",
+    "entry_point",
     "euler_kernel",
     "object_forces",
     "object_forces_packed",
@@ -49,6 +52,21 @@ __all__ = [
 ]
 
 _jit = numba.njit(cache=True, error_model="numpy")
+
+
+def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., Any]:
+    """``kernel``'s compiled specialisation for the types of the arguments ``example``, called without numba's
+    dispatch (which matches the types of every argument at every call: most of a small kernel's call cost).
+
+    For the plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the
+    same dtype, dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not
+    check. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
+    """
+    compile_ = getattr(kernel, "compile", None)
+    if compile_ is None:  # pragma: no cover - NUMBA_DISABLE_JIT: the Python function
+        return kernel
+    return compile_(tuple(numba.typeof(a) for a in example))  # type: ignore[no-any-return]
+
 
 #: Offsets into the force kernel's output buffer.
 OUT_POSE = 6

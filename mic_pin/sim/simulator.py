@@ -41,8 +41,8 @@ from mic_pin.exceptions import (
 from mic_pin.sim.actuators import ActuatorBank
 from mic_pin.sim.command import CommandCheck, controller_failure
 from mic_pin.sim.forces import Interaction, InteractionModel
-from mic_pin.sim.integrators import INTEGRATORS, Integrator, euler_step, plant_dynamics, rk2_step, rk4_step, workspace
-from mic_pin.sim.kernels import euler_kernel
+from mic_pin.sim.integrators import INTEGRATORS, Integrator, plant_dynamics, rk2_step, rk4_step, stepper, workspace
+from mic_pin.sim.kernels import entry_point, euler_kernel
 from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
@@ -231,6 +231,12 @@ class Simulator:
         )
         self._rk = None if integrator == "euler" else (rk2_step if integrator == "rk2" else rk4_step)
         self._work = workspace(self.model.nv)
+        # the step of the integrator with the kernels at their entry points (the same calls as self._rk / euler_step)
+        self._stepper = stepper(
+            self.model, integrator, self.dt, self._dynamics, self._object_v, self._planar, self._work
+        )
+        z = np.zeros(self.model.nv)
+        self._euler = entry_point(euler_kernel, z, z, self.dt, z, z)  # the written-out Euler substeps' kernel
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
@@ -367,13 +373,7 @@ class Simulator:
         if a0 is None:
             assert held is not None
             a0 = self._dynamics(q, v, held) if tau_ext is None else self._accel(q, v, held + tau_ext)
-        if self._rk is None:
-            q, v = euler_step(self.model, q, v, a0, self.dt, self._work)
-        else:
-            assert held is not None
-            q, v = self._rk(
-                self.model, q, v, a0, self.dt, self._dynamics, held, self._object_v, self._planar, self._work
-            )
+        q, v = self._stepper(q, v, a0, self._tau_full if held is None else held)  # Euler does not read τ_held
         self.actuators.advance(cmd)
         return q, v
 
@@ -385,9 +385,10 @@ class Simulator:
         held = None if self.actuators.any_filter else self._applied_full(self._cmd)  # unfiltered: constant
         if held is not None and self._rk is None:  # _step's Euler steps written out (as in the run loop)
             dynamics, dt, model, dq, nv = self._dynamics, self.dt, self.model, self._work[0], self.model.nv
+            euler = self._euler
             for _ in range(int(n)):
                 vn = np.empty(nv)
-                euler_kernel(v, dynamics(q, v, held), dt, vn, dq)
+                euler(v, dynamics(q, v, held), dt, vn, dq)
                 q, v = pin.integrate(model, q, dq), vn
         else:
             for _ in range(int(n)):
@@ -519,7 +520,7 @@ class Simulator:
         tol, full, watch, events = self.constraint_tolerance, self._full, self.watch.check, prog.events
         self.watch.reset()
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
-        dq, empty, nv = self._work[0], np.empty, self.model.nv
+        dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -565,7 +566,7 @@ class Simulator:
             if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
                 for _ in range(extra_steps):
                     vn = empty(nv)
-                    euler_kernel(v, dynamics(q, v, held), dt, vn, dq)
+                    euler_k(v, dynamics(q, v, held), dt, vn, dq)
                     q, v = integrate(model, q, dq), vn
             else:
                 for _ in range(extra_steps):
