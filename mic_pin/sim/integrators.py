@@ -24,8 +24,8 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from mic_pin.sim.kernels import entry_point, euler_kernel, rk4_final, rk_first, rk_next
 from mic_pin.exceptions import InvalidInputError
+from mic_pin.sim.kernels import entry_point, euler_kernel, rk4_final, rk_first, rk_next
 from mic_pin.sim.model import PlantModel
 
 __all__ = [
@@ -304,12 +304,13 @@ def stepper(
     planar: bool,
     work: tuple[np.ndarray, ...],
 ) -> Step:
-    """(q, v, a0, τ_held) -> (q, v): :func:`euler_step`, :func:`rk2_step` or :func:`rk4_step` with ``dt``,
-    ``dynamics`` and the rest fixed, the kernels called at their compiled entry points (no type dispatch per call).
+    """(q, v, a0, τ_held) -> (q, v): :func:`euler_step`, :func:`rk2_step` or :func:`rk4_step`, kernels at entry points.
 
-    The same calls in the same order as those functions (the same doubles). For the simulator's own vectors: q, v,
-    a0 and τ_held must be C-contiguous float64 vectors of the model's sizes (its state, Pinocchio's outputs and
-    its buffers are), which the step does not check; ``work`` is :func:`workspace`'s.
+    ``dt``, ``dynamics`` and the rest are fixed; the kernels are called at their compiled entry points (no type
+    dispatch per call, :func:`mic_pin.sim.kernels.entry_point`). The same calls in the same order as those
+    functions (the same doubles). For the simulator's own vectors: q, v, a0 and τ_held must be C-contiguous
+    float64 vectors of the model's sizes (its state, Pinocchio's outputs and its buffers are), which the step does
+    not check; ``work`` is :func:`workspace`'s.
 
     Raises:
         InvalidInputError: an unknown integrator or a workspace of the wrong size.

@@ -55,17 +55,17 @@ _jit = numba.njit(cache=True, error_model="numpy")
 
 
 def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., Any]:
-    """``kernel``'s compiled specialisation for the types of the arguments ``example``, called without numba's
-    dispatch (which matches the types of every argument at every call: most of a small kernel's call cost).
+    """``kernel``'s compiled specialisation for the types of ``example``, to be called without numba's dispatch.
 
-    For the plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the
+    The dispatcher matches the types of every argument at every call: most of a small kernel's call cost. For the
+    plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the
     same dtype, dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not
     check. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
     """
     compile_ = getattr(kernel, "compile", None)
     if compile_ is None:  # pragma: no cover - NUMBA_DISABLE_JIT: the Python function
         return kernel
-    return compile_(tuple(numba.typeof(a) for a in example))  # type: ignore[no-any-return]
+    return compile_(tuple(numba.typeof(a) for a in example))
 
 
 #: Offsets into the force kernel's output buffer.
