@@ -49,6 +49,7 @@ from mic_pin.sim.kernels import (
     OUT_SPRINGS,
     OUT_TWIST,
     entry_point,
+    object_forces_one,
     object_forces_packed,
     pack_force_settings,
 )
@@ -451,7 +452,11 @@ class InteractionModel:
         # are the simulator's, which passes only such vectors (its state, Pinocchio's outputs, its own buffers)
         qz, vz = np.zeros(model.nq), np.zeros(nv)
         kernel = entry_point(object_forces_packed, qz, vz, cfg, ee, jacs, out, vz, buf)
-        kernel1 = kernel if ee1 is None else entry_point(object_forces_packed, qz, vz, cfg, ee1, jacs, out, vz, buf)
+        kernel1 = None
+        if ee1 is not None:  # one spring: its Jacobian straight from getFrameJacobian when that is a C (6, nv) array
+            jac0 = gfj(model, data, fids[0][1], _LWA)
+            if jac0.dtype == np.float64 and jac0.shape == (6, nv) and jac0.flags.c_contiguous:
+                kernel1 = entry_point(object_forces_one, qz, vz, cfg, ee1, jac0, out, vz, buf)
 
         def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
             if fids:
@@ -475,14 +480,17 @@ class InteractionModel:
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return rigid
-        if ee1 is not None:
-            fid0 = fids[0][1]
+        if ee1 is not None and kernel1 is not None:
+            fid0, one = fids[0][1], kernel1
 
             def one_spring(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
                 jj(model, data, q)
                 ufp(model, data, fid0)
-                jacs[0] = gfj(model, data, fid0, _LWA)
-                tau = buf if (kernel1(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
+                tau = (
+                    buf
+                    if (one(q, v, cfg, ee1, gfj(model, data, fid0, _LWA), out, held, buf) & ACTS or jflags)
+                    else held
+                )
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return one_spring

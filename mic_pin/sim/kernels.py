@@ -43,6 +43,7 @@ __all__ = [
     "entry_point",
     "euler_kernel",
     "object_forces",
+    "object_forces_one",
     "object_forces_packed",
     "pack_force_settings",
     "rk4_final",
@@ -364,6 +365,25 @@ def object_forces_packed(
     return object_forces(
         q, v, iq, iv, planar, h, springs, ee, jacs, walls, points, out, base, tau, limits, damping, coulomb, flags
     )
+
+
+@_jit
+def object_forces_one(
+    q: np.ndarray,
+    v: np.ndarray,
+    cfg: np.ndarray,
+    ee: np.ndarray,
+    jac: np.ndarray,
+    out: np.ndarray,
+    base: np.ndarray,
+    tau: np.ndarray,
+) -> int:
+    """:func:`object_forces_packed` for one spring whose EE Jacobian is ``jac`` (6, nv), C-contiguous.
+
+    Pinocchio's ``getFrameJacobian`` result is passed as it is (a (1, 6, nv) view of it, the same memory layout as
+    a row of the (S, 6, nv) buffer it would be copied into: the same products).
+    """
+    return object_forces_packed(q, v, cfg, ee, jac.reshape((1, jac.shape[0], jac.shape[1])), out, base, tau)
 
 
 @_jit
