@@ -399,3 +399,25 @@ def test_warm_start_keeps_the_noise_sequence(ex2) -> None:  # type: ignore[no-un
         )
     np.testing.assert_array_equal(cold["wrist_wrench_true0"][1:], warm["wrist_wrench_true0"][1:])
     assert np.linalg.norm(cold["wrist_wrench_true0"][0] - warm["wrist_wrench_true0"][0]) > 1e-3
+
+
+def test_euler_substeps_leave_the_state_in_arrays_of_its_own(ex2) -> None:  # type: ignore[no-untyped-def]
+    """The written-out Euler substeps take turns in two velocity buffers; the state after step() and at each tick
+    never is one of them (the next substeps would overwrite it), and the buffers change nothing in the numbers."""
+    setup, target = ex2
+    sim = Simulator(setup.scene, dt=1e-4, control_period=1e-3)
+    sim.reset(setup.state)
+    sim.step(n=7)
+    v7 = sim._v
+    assert not any(np.shares_memory(v7, b) for b in sim._v_pair)
+    snap = v7.copy()
+    sim.step(n=7)
+    assert np.array_equal(v7, snap) and not np.array_equal(sim._v, snap)  # the state moved, the old one did not
+    one = Simulator(setup.scene, dt=1e-4, control_period=1e-3)
+    one.reset(setup.state)
+    for _ in range(14):
+        one.step(n=1)  # no buffers: every step allocates
+    assert one._v.tobytes() == sim._v.tobytes() and one._q.tobytes() == sim._q.tobytes()
+    res = sim.run(JointPD(target.q, 100.0, 20.0), 0.01, setup.state)
+    assert not any(np.shares_memory(sim._v, b) for b in sim._v_pair)
+    assert res["v0"].shape == (11, 2)

@@ -237,6 +237,9 @@ class Simulator:
         )
         z = np.zeros(self.model.nv)
         self._euler = entry_point(euler_kernel, z, z, self.dt, z, z)  # the written-out Euler substeps' kernel
+        # the written-out Euler substeps' velocities between two ticks (or within one step() call), in turn: no
+        # allocation per substep; a tick's (and step()'s final) velocity is always an array of its own
+        self._v_pair = (np.zeros(self.model.nv), np.zeros(self.model.nv))
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State) -> None:
@@ -385,9 +388,9 @@ class Simulator:
         held = None if self.actuators.any_filter else self._applied_full(self._cmd)  # unfiltered: constant
         if held is not None and self._rk is None:  # _step's Euler steps written out (as in the run loop)
             dynamics, dt, model, dq, nv = self._dynamics, self.dt, self.model, self._work[0], self.model.nv
-            euler = self._euler
-            for _ in range(int(n)):
-                vn = np.empty(nv)
+            euler, pair, last = self._euler, self._v_pair, int(n) - 1
+            for i in range(int(n)):
+                vn = pair[i & 1] if i < last else np.empty(nv)  # the last step's v is the state: an array of its own
                 euler(v, dynamics(q, v, held), dt, vn, dq)
                 q, v = pin.integrate(model, q, dq), vn
         else:
@@ -521,6 +524,7 @@ class Simulator:
         self.watch.reset()
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
+        pair, last_sub = self._v_pair, extra_steps - 1
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -564,8 +568,8 @@ class Simulator:
             held = None if filtered else full(applied)  # unfiltered: the same output over the whole period
             q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
             if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
-                for _ in range(extra_steps):
-                    vn = empty(nv)
+                for i in range(extra_steps):  # v in two buffers in turn, the tick's own array at the last substep
+                    vn = pair[i & 1] if i < last_sub else empty(nv)
                     euler_k(v, dynamics(q, v, held), dt, vn, dq)
                     q, v = integrate(model, q, dq), vn
             else:
