@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -25,7 +27,7 @@ def test_vector_diagnostics_in_any_form_record_the_same_values(plant) -> None:  
     """float64 vectors (the one-call path), float32, integers, lists and tuples (the per-name path): same rows."""
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal(6), rng.standard_normal(1)
-    forms = [
+    forms: list[dict[str, Any]] = [
         {"a": a, "b": b},
         {"a": a.astype(np.float32), "b": b},
         {"a": a.tolist(), "b": tuple(b.tolist())},
@@ -55,8 +57,10 @@ def test_matrix_and_scalar_diagnostics_take_the_per_name_path(plant) -> None:  #
     """A (2, 3) diagnostic or a 0-d one turns the one-call path off; the values are recorded all the same."""
     rec = _recorder(plant)
     m = np.arange(6.0).reshape(2, 3)
-    rec.diagnostics(0, {"m": m, "s": np.float64(2.5)})
-    rec.diagnostics(1, {"m": 2 * m, "s": 1.0})
+    first: dict[str, Any] = {"m": m, "s": np.float64(2.5)}
+    second: dict[str, Any] = {"m": 2 * m, "s": 1.0}
+    rec.diagnostics(0, first)
+    rec.diagnostics(1, second)
     assert rec._shapes is None
     s = rec.series(2)
     np.testing.assert_array_equal(s["ctrl/m"][1], 2 * m)

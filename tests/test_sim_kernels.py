@@ -211,7 +211,7 @@ def test_simulator_steppers_equal_the_integrator_steps_bit_for_bit(name: str) ->
     sim = Simulator(scene, dt=1e-3)
     model, ov, planar = sim.model, sim.plant.object_v_index, sim.plant.planar
     dynamics = sim.forces.fused_dynamics(sim.prox)
-    steps = {i: stepper(model, i, sim.dt, dynamics, ov, planar, workspace(model.nv)) for i in ("euler", "rk2", "rk4")}  # type: ignore[arg-type]
+    steps = {i: stepper(model, i, sim.dt, dynamics, ov, planar, workspace(model.nv)) for i in ("euler", "rk2", "rk4")}
     rng = np.random.default_rng(8)
     for q, v in _random_states(sim, state, 30, seed=4):
         held = 5.0 * rng.standard_normal(model.nv)
