@@ -50,7 +50,6 @@ from controllers.base import MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
     ObjectTick,
-    checked_reference,
     solver_snapshot,
     with_solver_events,
 )
@@ -131,9 +130,14 @@ class MIC(ObjectLevelController):
         self._F6 = np.zeros(self.object_model.dim)
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
+        self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
+        #: where the compiled tick comes from: ``"aot"``, ``"jit"`` (:mod:`controllers.aot`), None on the Python path
+        self.kernel_build: str | None = None
+        #: why ``kernel_build`` is ``"jit"`` (None otherwise)
+        self.kernel_build_reason: str | None = None
         if self.jit:
             self._build_kernel()
 
@@ -142,12 +146,13 @@ class MIC(ObjectLevelController):
         """Set up the compiled tick (:mod:`controllers.mic_kernel`) when enabled, importable and supported."""
         self.kernel_layout = None
         self.backend = "python"
+        self.kernel_build = self.kernel_build_reason = None
         self._kernel_for = (self.estimator, self.internal_force_solver)
         if os.environ.get("MIC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
             self.backend_reason = "MIC_PIN_JIT=0"
             return
         try:
-            from controllers import mic_kernel, mic_layout
+            from controllers import aot, mic_layout
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             self.backend_reason = f"numba unavailable ({e})"
             return
@@ -159,7 +164,10 @@ class MIC(ObjectLevelController):
             self.kernel_layout = mic_layout.KernelLayout.build(
                 self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
             )
-            self._kernel_fns = (mic_kernel.mic_tick, mic_kernel.mic_object_tick, mic_kernel.mic_ee_tick)
+            fns = aot.tick_functions()
+            self._manifold_postures = fast_path.manifold_postures(self.slots)
+            self._kernel_fns = (fns.mic_tick, fns.mic_object_tick, fns.mic_ee_tick)
+            self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
             inputs = self.kernel_layout.inputs
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
@@ -343,13 +351,15 @@ class MIC(ObjectLevelController):
             parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
         x = self._x
         np.concatenate(parts, out=self._x_main)
-        ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
+        if self._manifold_postures:  # (arms with a continuous joint, say: their posture error computed here)
+            fast_path.write_posture_errors(self.slots, self._manifold_postures, cm.q, x, self.kernel_layout.inputs)
+        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
-        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
-            xdd_hat = np.asarray(xdd_hat, dtype=float)
+        if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
+            xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
         lay = self.kernel_layout
         f_e: np.ndarray | None = None
         if not lay.two_phase:
