@@ -283,3 +283,23 @@ def test_watch_flags_are_the_conditions_in_numpy() -> None:
     assert len(seen) == 8  # every combination of the three bits occurred
     assert watch_flags(np.full(6, 1e9), np.zeros(0), np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
                        np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros(0)) == 0  # fmt: skip
+
+
+def test_entry_points_check_their_arguments_types_in_strict_mode(monkeypatch: pytest.MonkeyPatch) -> None:
+    """MIC_PIN_AOT=strict (the test suite's mode): an argument of another type than the entry point's is refused."""
+    from mic_pin.sim.kernels import entry_point, rk_first
+
+    z = np.zeros(3)
+    monkeypatch.setenv("MIC_PIN_AOT", "strict")
+    first = entry_point(rk_first, z, z, 0.5, z, z)
+    th, vs = np.zeros(3), np.zeros(3)
+    first(np.ones(3), np.ones(3), 0.5, th, vs)
+    assert th.tolist() == [0.5] * 3 and vs.tolist() == [1.5] * 3
+    with pytest.raises(TypeError, match="argument 0"):
+        first(np.ones(3, dtype=np.float32), np.ones(3), 0.5, th, vs)
+    with pytest.raises(TypeError, match="argument 1"):
+        first(np.ones(3), np.ones(6)[::2], 0.5, th, vs)  # not C-contiguous
+    with pytest.raises(TypeError, match="4 arguments, the entry point takes 5"):
+        first(np.ones(3), np.ones(3), 0.5, th)
+    monkeypatch.setenv("MIC_PIN_AOT", "1")
+    assert entry_point(rk_first, z, z, 0.5, z, z) is not first  # outside strict mode: the bare entry point

@@ -24,6 +24,7 @@ Importing this module imports numba; the kernels compile on first call and are c
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -59,14 +60,31 @@ def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., A
     """``kernel``'s compiled specialisation for the types of ``example``, to be called without numba's dispatch.
 
     The dispatcher matches the types of every argument at every call: most of a small kernel's call cost. For the
-    plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the
-    same dtype, dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not
-    check. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
+    plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the same dtype,
+    dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not check (it
+    reads the memory as declared). With ``MIC_PIN_AOT=strict`` (the test suite's mode, as for the controllers'
+    ahead-of-time ticks) the entry point is wrapped in a check of every argument's type, ``TypeError`` naming the
+    argument otherwise. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
     """
     compile_ = getattr(kernel, "compile", None)
     if compile_ is None:  # pragma: no cover - NUMBA_DISABLE_JIT: the Python function
         return kernel
-    return compile_(tuple(numba.typeof(a) for a in example))
+    sig = tuple(numba.typeof(a) for a in example)
+    fast: Callable[..., Any] = compile_(sig)
+    if os.environ.get("MIC_PIN_AOT", "").strip().lower() != "strict":
+        return fast
+    name = getattr(kernel, "__name__", "kernel")
+
+    def checked(*args: Any) -> Any:
+        if len(args) != len(sig):
+            raise TypeError(f"{name}: {len(args)} arguments, the entry point takes {len(sig)}")
+        for k, (a, declared) in enumerate(zip(args, sig)):
+            got = numba.typeof(a)
+            if got != declared:
+                raise TypeError(f"{name}: argument {k} is {got}, the entry point's type is {declared}")
+        return fast(*args)
+
+    return checked
 
 
 #: Offsets into the force kernel's output buffer.
