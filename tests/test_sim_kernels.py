@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from mic_pin.core.grasp import Grasp
+from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios.scenes import example2_scene, panda_box_scene
 from mic_pin.sim import Scene, Simulator, State, Wall, points_in_world
 from mic_pin.sim.forces import Interaction, InteractionModel
@@ -21,6 +22,8 @@ from mic_pin.sim.integrators import (
     rk2_step_reference,
     rk4_step,
     rk4_step_reference,
+    stepper,
+    workspace,
 )
 from mic_pin.sim.kernels import JOINT_COULOMB, JOINT_DAMPING, JOINT_LIMITS
 from mic_pin.sim.limits import JointLaw, JointTorques
@@ -200,6 +203,42 @@ def test_compiled_integrator_steps_equal_the_reference_bit_for_bit(name: str) ->
             assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), fast.__name__
 
 
+@pytest.mark.parametrize("name", list(SCENES))
+def test_simulator_steppers_equal_the_integrator_steps_bit_for_bit(name: str) -> None:
+    """stepper (the kernels at their entry points, the simulator's fused dynamics): euler_step's, rk2_step's and
+    rk4_step's doubles, from states where the walls and springs act."""
+    scene, state = SCENES[name]
+    sim = Simulator(scene, dt=1e-3)
+    model, ov, planar = sim.model, sim.plant.object_v_index, sim.plant.planar
+    dynamics = sim.forces.fused_dynamics(sim.prox)
+    steps = {i: stepper(model, i, sim.dt, dynamics, ov, planar, workspace(model.nv)) for i in ("euler", "rk2", "rk4")}
+    rng = np.random.default_rng(8)
+    for q, v in _random_states(sim, state, 30, seed=4):
+        held = 5.0 * rng.standard_normal(model.nv)
+        held[ov] = 0.0
+        a0 = dynamics(q, v, held).copy()
+        qa, va = steps["euler"](q, v, a0, held)
+        qb, vb = euler_step(model, q, v, a0, sim.dt)
+        assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes()
+        for name_, ref in (("rk2", rk2_step), ("rk4", rk4_step)):
+            qa, va = steps[name_](q, v, a0, held)
+            qb, vb = ref(model, q, v, a0, sim.dt, dynamics, held, ov, planar)
+            assert qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes(), name_
+            assert not np.array_equal(qa, q)  # the step moved
+
+
+def test_stepper_refuses_an_unknown_integrator_or_a_foreign_workspace() -> None:
+    scene, _ = SCENES["planar compliant (no walls)"]
+    sim = Simulator(scene, dt=1e-3)
+    m, dyn, ov = sim.model, sim.forces.fused_dynamics(sim.prox), sim.plant.object_v_index
+    with pytest.raises(InvalidInputError, match="unknown integrator"):
+        stepper(m, "rk3", 1e-3, dyn, ov, True, workspace(m.nv))  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="workspace"):
+        stepper(m, "rk4", 1e-3, dyn, ov, True, workspace(m.nv + 1))
+    with pytest.raises(InvalidInputError, match="workspace"):
+        stepper(m, "rk4", 1e-3, dyn, ov, True, tuple(w.astype(np.float32) for w in workspace(m.nv)))
+
+
 @pytest.mark.parametrize("name", [n for n in SCENES if "rigid" in n or "pivot" in n])
 def test_compiled_wrist_wrenches_equal_the_reference_bit_for_bit(name: str) -> None:
     """The constraints' wrist wrenches and residuals: the kernel's doubles are the reference's."""
@@ -217,3 +256,50 @@ def test_compiled_wrist_wrenches_equal_the_reference_bit_for_bit(name: str) -> N
         assert wa.keys() == wb.keys() and len(wa) == len(cm)
         for arm in wa:
             assert wa[arm].tobytes() == wb[arm].tobytes()
+
+
+def test_watch_flags_are_the_conditions_in_numpy() -> None:
+    """The plant watch's first look: each bit is its condition's any(), NaN entries never counting, inf limits off."""
+    from mic_pin.sim.kernels import watch_flags
+
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(400):
+        cmd, q, v = (rng.uniform(-2.0, 2.0, 6) for _ in range(3))
+        for x in (cmd, q, v):
+            x[rng.random(6) < 0.1] = np.nan
+        tlim = np.where(rng.random(6) < 0.2, np.inf, rng.uniform(0.5, 3.0, 6))
+        qi, vi = rng.permutation(6)[:4], rng.permutation(6)[:3]
+        lo, up = rng.uniform(-3.0, -0.8, 4), rng.uniform(0.8, 3.0, 4)
+        vmax = rng.uniform(0.5, 3.0, 3)
+        flags = watch_flags(cmd, tlim, q, qi.astype(np.int64), np.stack([lo, up], axis=1), v, vi.astype(np.int64), vmax)
+        expect = (
+            int(bool(np.any(np.abs(cmd) > tlim)))
+            | 2 * int(bool(np.any((q[qi] >= up) | (q[qi] <= lo))))
+            | 4 * int(bool(np.any(np.abs(v[vi]) > vmax)))
+        )
+        assert flags == expect
+        seen.add(flags)
+    assert len(seen) == 8  # every combination of the three bits occurred
+    assert watch_flags(np.full(6, 1e9), np.zeros(0), np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+                       np.zeros(6), np.zeros(0, dtype=np.int64), np.zeros(0)) == 0  # fmt: skip
+
+
+def test_entry_points_check_their_arguments_types_in_strict_mode(monkeypatch: pytest.MonkeyPatch) -> None:
+    """MIC_PIN_AOT=strict (the test suite's mode): an argument of another type than the entry point's is refused."""
+    from mic_pin.sim.kernels import entry_point, rk_first
+
+    z = np.zeros(3)
+    monkeypatch.setenv("MIC_PIN_AOT", "strict")
+    first = entry_point(rk_first, z, z, 0.5, z, z)
+    th, vs = np.zeros(3), np.zeros(3)
+    first(np.ones(3), np.ones(3), 0.5, th, vs)
+    assert th.tolist() == [0.5] * 3 and vs.tolist() == [1.5] * 3
+    with pytest.raises(TypeError, match="argument 0"):
+        first(np.ones(3, dtype=np.float32), np.ones(3), 0.5, th, vs)
+    with pytest.raises(TypeError, match="argument 1"):
+        first(np.ones(3), np.ones(6)[::2], 0.5, th, vs)  # not C-contiguous
+    with pytest.raises(TypeError, match="4 arguments, the entry point takes 5"):
+        first(np.ones(3), np.ones(3), 0.5, th)
+    monkeypatch.setenv("MIC_PIN_AOT", "1")
+    assert entry_point(rk_first, z, z, 0.5, z, z) is not first  # outside strict mode: the bare entry point

@@ -48,6 +48,8 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
+    entry_point,
+    object_forces_one,
     object_forces_packed,
     pack_force_settings,
 )
@@ -355,19 +357,17 @@ class InteractionModel:
         The hot path of every dynamics evaluation; ``base`` is not modified.
         """
         if self.compiled:
-            return self._compiled_force(q, v, base, None)
+            return self._compiled_stage(q, v, base)
         j = self._joints
         return self._interaction(q, v, base if j is None else j.add(q, v, base), None)
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
         """The generalised force at (q, v) and what produced it (wrenches, object pose and twist)."""
+        if self.compiled:
+            return self._compiled_evaluate(q, v)
         keep = _Collected()
-        if self.compiled:  # the kernel adds the joints' torques
-            base = self._zero
-            tau = self._compiled_force(q, v, base, keep)
-        else:
-            base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
-            tau = self._interaction(q, v, base, keep)
+        base = self._zero if self._joints is None else self._joints.add(q, v, self._zero)
+        tau = self._interaction(q, v, base, keep)
         R, p = keep.R, keep.p
         if self.springs:  # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
@@ -386,11 +386,51 @@ class InteractionModel:
             twist=np.array(keep.twist),
         )
 
+    def _compiled_evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
+        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output."""
+        out, base = self._k_out, self._zero
+        self._kernel_frames(q)
+        tau = np.empty(base.shape[0])
+        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
+        if not (flags & ACTS or self._k_jflags):  # nothing acts: Jᵀ 0 adds exact zeros
+            tau = base.copy()
+        R: Rot9 = tuple(out[OUT_POSE:OUT_P].tolist())
+        px, py, pz = out[OUT_P:OUT_TWIST].tolist()
+        n_s = len(self._k_fids)
+        points, contact = _EMPTY_POINTS, _ZERO6
+        if flags & CONTACT:
+            points = out[OUT_SPRINGS + 6 * n_s :].reshape(-1, 3).copy()
+            contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
+        compliant: dict[int, np.ndarray] = {}
+        if n_s:
+            wrenches = out[OUT_SPRINGS : OUT_SPRINGS + 6 * n_s].reshape(n_s, 6).copy()  # one copy, a row per spring
+            for s, c in enumerate(self.springs):
+                compliant[c.arm] = wrenches[s]
+            # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
+            oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
+        elif self._planar:
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array((px, py, pz)))
+        else:  # the same conversion as the free-flyer's
+            oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
+        return Interaction(
+            tau=tau,
+            compliant=compliant,
+            points=points,
+            contact=contact,
+            oMo=oMo,
+            R=R,
+            p=(px, py, pz),
+            twist=out[OUT_TWIST : OUT_TWIST + 6].copy(),
+        )
+
     def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
         """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).
 
         The same calls as ``plant_dynamics(plant, stage_force, prox)`` of :mod:`mic_pin.sim.integrators` (the same
-        doubles), with the force kernel's path written into the closure: one call level less per stage.
+        doubles), with the force kernel's path written into the closure: one call level less per stage. The force
+        kernel is called at its compiled entry point (:func:`mic_pin.sim.kernels.entry_point`, no type dispatch): q, v
+        and τ_held must be C-contiguous float64 vectors (the simulator's state, Pinocchio's outputs and its buffers
+        are), which the closure does not check.
 
         Raises:
             InvalidInputError: the model is not compiled (``compiled`` False).
@@ -400,7 +440,7 @@ class InteractionModel:
         plant = self.plant
         model, data, cm, cd = plant.model, plant.data, plant.constraint_models, plant.constraint_datas
         fids, views, ee, jacs = list(enumerate(self._k_fids)), self._k_ee_views, self._k_ee, self._k_jacs
-        cfg, out, jflags, nv, kernel = self._k_cfg, self._k_out, self._k_jflags, model.nv, object_forces_packed
+        cfg, out, jflags, nv = self._k_cfg, self._k_out, self._k_jflags, model.nv
         cdyn, aba = pin.constraintDynamics, pin.aba
         jj, ufp, gfj = _computeJointJacobians, _updateFramePlacement, _getFrameJacobian
         buf = np.empty(nv)  # the generalised force of a stage: read by the dynamics call only, never kept
@@ -408,6 +448,15 @@ class InteractionModel:
         ee1 = views[0].reshape(1, 3) if len(fids) == 1 else None
         if ee1 is not None and not np.shares_memory(ee1, views[0]):  # pragma: no cover - a contiguous 3-vector
             ee1 = None
+        # the force kernel at its entry point for these buffers and C-contiguous float64 (q, v, τ_held): the closures
+        # are the simulator's, which passes only such vectors (its state, Pinocchio's outputs, its own buffers)
+        qz, vz = np.zeros(model.nq), np.zeros(nv)
+        kernel = entry_point(object_forces_packed, qz, vz, cfg, ee, jacs, out, vz, buf)
+        kernel1 = None
+        if ee1 is not None:  # one spring: its Jacobian straight from getFrameJacobian when that is a C (6, nv) array
+            jac0 = gfj(model, data, fids[0][1], _LWA)
+            if jac0.dtype == np.float64 and jac0.shape == (6, nv) and jac0.flags.c_contiguous:
+                kernel1 = entry_point(object_forces_one, qz, vz, cfg, ee1, jac0, out, vz, buf)
 
         def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
             if fids:
@@ -431,14 +480,17 @@ class InteractionModel:
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return rigid
-        if ee1 is not None:
-            fid0 = fids[0][1]
+        if ee1 is not None and kernel1 is not None:
+            fid0, one = fids[0][1], kernel1
 
             def one_spring(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
                 jj(model, data, q)
                 ufp(model, data, fid0)
-                jacs[0] = gfj(model, data, fid0, _LWA)
-                tau = buf if (kernel(q, v, cfg, ee1, jacs, out, held, buf) & ACTS or jflags) else held
+                tau = (
+                    buf
+                    if (one(q, v, cfg, ee1, gfj(model, data, fid0, _LWA), out, held, buf) & ACTS or jflags)
+                    else held
+                )
                 return cdyn(model, data, q, v, tau, cm, cd, prox)
 
             return one_spring
@@ -460,33 +512,15 @@ class InteractionModel:
                 jacs[s] = _getFrameJacobian(model, data, fid, _LWA)
 
     def _compiled_stage(self, q: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """:meth:`_compiled_force` without ``keep`` (:attr:`stage_force`); ``base`` is not modified."""
+        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
+
+        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
+        nothing acts (:attr:`stage_force`); ``base`` is not modified.
+        """
         self._kernel_frames(q)
         tau = np.empty(base.shape[0])
         flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
         return tau if (flags & ACTS or self._k_jflags) else base
-
-    def _compiled_force(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
-        """:meth:`_interaction` through the compiled kernel (isotropic springs without a rotational part).
-
-        ``base`` + the joints' torques (:mod:`mic_pin.sim.limits`, added by the kernel) + Σ Jᵀ W; ``base`` itself when
-        nothing acts.
-        """
-        out = self._k_out
-        self._kernel_frames(q)
-        tau = np.empty(base.shape[0])
-        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
-        if keep is not None:
-            keep.R = tuple(out[OUT_POSE:OUT_P].tolist())
-            px, py, pz = out[OUT_P:OUT_TWIST].tolist()
-            keep.p = (px, py, pz)
-            keep.twist = tuple(out[OUT_TWIST : OUT_TWIST + 6].tolist())
-            if flags & CONTACT:
-                keep.points = out[OUT_SPRINGS + 6 * len(self._k_fids) :].reshape(-1, 3).copy()
-                keep.contact = out[OUT_CONTACT:OUT_SPRINGS].copy()
-            for s, c in enumerate(self.springs):
-                keep.compliant[c.arm] = out[OUT_SPRINGS + 6 * s : OUT_SPRINGS + 6 * s + 6].copy()
-        return tau if (flags & ACTS or self._k_jflags) else base  # nothing acts: Jᵀ 0 adds exact zeros
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:
         """``base`` + Σ Jᵀ W of the springs and contacts at (q, v); their wrenches, the pose and twist into ``keep``.

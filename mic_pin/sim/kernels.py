@@ -24,6 +24,9 @@ Importing this module imports numba; the kernels compile on first call and are c
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
+from typing import Any
 
 import numba
 import numpy as np
@@ -38,16 +41,51 @@ __all__ = [
     "OUT_TWIST",
     "constraint_wrenches",
     "dexp_inv_kernel",
+    "entry_point",
     "euler_kernel",
     "object_forces",
+    "object_forces_one",
     "object_forces_packed",
     "pack_force_settings",
     "rk4_final",
     "rk_first",
     "rk_next",
+    "watch_flags",
 ]
 
 _jit = numba.njit(cache=True, error_model="numpy")
+
+
+def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., Any]:
+    """``kernel``'s compiled specialisation for the types of ``example``, to be called without numba's dispatch.
+
+    The dispatcher matches the types of every argument at every call: most of a small kernel's call cost. For the
+    plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the same dtype,
+    dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not check (it
+    reads the memory as declared). With ``MIC_PIN_AOT=strict`` (the test suite's mode, as for the controllers'
+    ahead-of-time ticks) the entry point is wrapped in a check of every argument's type, ``TypeError`` naming the
+    argument otherwise. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
+    """
+    compile_ = getattr(kernel, "compile", None)
+    if compile_ is None:  # pragma: no cover - NUMBA_DISABLE_JIT: the Python function
+        return kernel
+    sig = tuple(numba.typeof(a) for a in example)
+    fast: Callable[..., Any] = compile_(sig)
+    if os.environ.get("MIC_PIN_AOT", "").strip().lower() != "strict":
+        return fast
+    name = getattr(kernel, "__name__", "kernel")
+
+    def checked(*args: Any) -> Any:
+        if len(args) != len(sig):
+            raise TypeError(f"{name}: {len(args)} arguments, the entry point takes {len(sig)}")
+        for k, (a, declared) in enumerate(zip(args, sig)):
+            got = numba.typeof(a)
+            if got != declared:
+                raise TypeError(f"{name}: argument {k} is {got}, the entry point's type is {declared}")
+        return fast(*args)
+
+    return checked
+
 
 #: Offsets into the force kernel's output buffer.
 OUT_POSE = 6
@@ -348,6 +386,25 @@ def object_forces_packed(
 
 
 @_jit
+def object_forces_one(
+    q: np.ndarray,
+    v: np.ndarray,
+    cfg: np.ndarray,
+    ee: np.ndarray,
+    jac: np.ndarray,
+    out: np.ndarray,
+    base: np.ndarray,
+    tau: np.ndarray,
+) -> int:
+    """:func:`object_forces_packed` for one spring whose EE Jacobian is ``jac`` (6, nv), C-contiguous.
+
+    Pinocchio's ``getFrameJacobian`` result is passed as it is (a (1, 6, nv) view of it, the same memory layout as
+    a row of the (S, 6, nv) buffer it would be copied into: the same products).
+    """
+    return object_forces_packed(q, v, cfg, ee, jac.reshape((1, jac.shape[0], jac.shape[1])), out, base, tau)
+
+
+@_jit
 def dexp_inv_kernel(theta: np.ndarray, v: np.ndarray, iv: int, planar: bool, out: np.ndarray) -> None:
     """``out`` = Θ' = J(Θ)⁻¹ v (:func:`mic_pin.sim.integrators.dexp_inv`, the object joint's entries from ``iv``)."""
     for j in range(v.shape[0]):
@@ -521,3 +578,38 @@ def constraint_wrenches(
                 rot = y
         out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4], out[c, 5] = f0, f1, f2, n0, n1, n2
     return pos, rot
+
+
+@_jit
+def watch_flags(
+    cmd: np.ndarray,
+    torque_limit: np.ndarray,
+    q: np.ndarray,
+    q_index: np.ndarray,
+    bounds: np.ndarray,
+    v: np.ndarray,
+    v_index: np.ndarray,
+    speed_limit: np.ndarray,
+) -> int:
+    """Which of the plant's watched conditions hold somewhere (:class:`mic_pin.sim.plant_events.PlantWatch`).
+
+    Bit 1: some |cmd_j| > torque_limit_j (``torque_limit`` empty: none looked at); bit 2: some q[q_index_k] at or
+    outside (bounds[k, 0], bounds[k, 1]); bit 4: some |v[v_index_k]| > speed_limit_k. A NaN compares false.
+    """
+    flags = 0
+    for j in range(torque_limit.shape[0]):  # empty when no joint has a finite limit
+        x, lim = cmd[j], torque_limit[j]
+        if x > lim or -x > lim:
+            flags |= 1
+            break
+    for k in range(q_index.shape[0]):
+        x = q[q_index[k]]
+        if x >= bounds[k, 1] or x <= bounds[k, 0]:
+            flags |= 2
+            break
+    for k in range(v_index.shape[0]):
+        x, lim = v[v_index[k]], speed_limit[k]
+        if x > lim or -x > lim:
+            flags |= 4
+            break
+    return flags
