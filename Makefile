@@ -22,6 +22,7 @@ install: $(STAMP)
 # editing a kernel, until this runs, the controllers compile the ticks just in time
 kernels: $(STAMP)
 	$(PY) -m controllers.aot_build
+	$(PY) -m mic_pin.sim.aot_build
 
 demo: $(STAMP)
 	$(VENV)/bin/mic-pin demo --out $(OUT)

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 from controllers import OIC, PerArmImpedance, PostureTask, aot, aot_build
+from mic_pin import aot as aot_core
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput
+from mic_pin.sim import aot_build as sim_aot_build
 from tests.run_compare import assert_runs_agree, no_fallback
 from tests.test_mic_kernel import GAINS, PAYLOAD, Scenario
 from tests.test_mic_kernel_layouts import _LAYOUTS, COUPLED
@@ -51,7 +53,9 @@ def test_the_ahead_of_time_build_matches_these_sources() -> None:
     """The install built the module for the kernel sources beside it (else: `make kernels`)."""
     fns = aot.tick_functions()
     assert fns.build == "aot", fns.reason
-    assert {f for _, f, _, _ in aot_build.EXPORTS} == set(aot.TickFunctions._fields[:6])
+    assert {e.function for e in aot_build.EXPORTS} == set(aot.TickFunctions._fields[:6])
+    module, why = sim_aot_build.KERNELS.load()
+    assert module is not None, why
 
 
 _MIC_CASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -135,8 +139,8 @@ def test_numba_checking_modes_select_the_jit_kernels(var: str, monkeypatch: pyte
 
 def test_a_build_for_other_sources_is_not_loaded(monkeypatch: pytest.MonkeyPatch) -> None:
     """An edited kernel (here: a tag no module has) leaves the JIT kernels, with the reason and the fix."""
-    monkeypatch.setattr(aot_build, "module_name", lambda package_dir=None: aot_build.MODULE_PREFIX + "0" * 16)
-    aot._aot_module.cache_clear()
+    monkeypatch.setattr(aot_core.KernelSet, "module_name", lambda self: aot_core.MODULE_PREFIX + "0" * 16)
+    aot_core._load.cache_clear()
     aot._functions.cache_clear()
     try:
         fns = aot.tick_functions()
@@ -147,7 +151,7 @@ def test_a_build_for_other_sources_is_not_loaded(monkeypatch: pytest.MonkeyPatch
         assert ctl.kernel_build_reason == fns.reason
     finally:
         monkeypatch.undo()
-        aot._aot_module.cache_clear()
+        aot_core._load.cache_clear()
         aot._functions.cache_clear()
 
 
@@ -156,37 +160,35 @@ def test_the_python_path_has_no_kernel_build() -> None:
     assert (ctl.backend, ctl.kernel_build, ctl.kernel_build_reason) == ("python", None, None)
 
 
-def test_source_tag_changes_with_any_kernel_source(tmp_path: Any) -> None:
-    """The tag hashes every file of KERNEL_FILES: one byte more in any of them gives another module name."""
-    from pathlib import Path
-
-    src = Path(aot_build.__file__).parent
-    for name in aot_build.KERNEL_FILES:
-        (tmp_path / name).write_bytes((src / name).read_bytes())
-    base = aot_build.source_tag(tmp_path)
-    assert base == aot_build.source_tag(src)
-    for name in aot_build.KERNEL_FILES:
+@pytest.mark.parametrize("kset", [aot_build.KERNELS, sim_aot_build.KERNELS], ids=["controllers", "sim"])
+def test_source_tag_changes_with_any_kernel_source(kset: aot_core.KernelSet, tmp_path: Any) -> None:
+    """The tag hashes every file of the set: one byte more in any of them gives another module name."""
+    for name in kset.files:
+        (tmp_path / name).write_bytes((kset.directory / name).read_bytes())
+    base = kset.tag(tmp_path)
+    assert base == kset.tag()
+    for name in kset.files:
         f = tmp_path / name
         text = f.read_bytes()
         f.write_bytes(text + b"\n")
-        assert aot_build.source_tag(tmp_path) != base, name
+        assert kset.tag(tmp_path) != base, name
         f.write_bytes(text)
 
 
 @pytest.mark.parametrize(
     ("index", "bad", "match"),
     [
-        (0, np.zeros(3, dtype=np.float32), "argument 0 is float32"),
+        (0, np.zeros(3, dtype=np.float32), r"argument 0 is float32 1-D C=True, declared f8\[::1\]"),
         (1, np.zeros((3, 6))[:, ::2], r"argument 1 is float64 2-D C=False"),
-        (13, np.zeros(3), "argument 13 is float64"),
-        (11, 1, "argument 11 is int, declared a bool"),
+        (13, np.zeros(3), r"argument 13 is float64 1-D C=True, declared i8\[::1\]"),
+        (11, 1, "argument 11 is int, declared b1"),
     ],
     ids=["dtype", "order", "int_table", "flag"],
 )
 def test_strict_mode_rejects_a_mistyped_argument(index: int, bad: Any, match: str) -> None:
     """MIC_PIN_AOT=strict's wrapper names the argument the module would have misread (it checks none itself)."""
     calls = []
-    fn = aot.strict(lambda *a: calls.append(a), "mic_tick")
+    fn = aot_core.strict(lambda *a: calls.append(a), aot_build.KERNELS.export("mic_tick"))
     v, m = np.zeros(3), np.zeros((3, 3))
     good: list[Any] = [v, m, v, v, m, v, v, v, m, v, m, True, v, np.zeros(3, dtype=np.int64)]
     fn(*good)

@@ -62,13 +62,18 @@ def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., A
     The dispatcher matches the types of every argument at every call: most of a small kernel's call cost. For the
     plant's own arrays only: every later call must pass arguments of exactly those types (arrays of the same dtype,
     dimension and layout; C-contiguous float64 vectors in the plant), which the entry point does not check (it
-    reads the memory as declared). With ``MIC_PIN_AOT=strict`` (the test suite's mode, as for the controllers'
-    ahead-of-time ticks) the entry point is wrapped in a check of every argument's type, ``TypeError`` naming the
-    argument otherwise. With numba's JIT disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
+    reads the memory as declared). When :mod:`mic_pin.sim.aot_build` exports ``kernel`` for these types and its
+    module matches the sources, that module's function (compiled at install: the first call compiles nothing).
+    With ``MIC_PIN_AOT=strict`` (the test suite's mode, as for the controllers' ahead-of-time ticks) either is
+    wrapped in a check of every argument's type, ``TypeError`` naming the argument otherwise. With numba's JIT
+    disabled (``NUMBA_DISABLE_JIT=1``), ``kernel`` itself.
     """
     compile_ = getattr(kernel, "compile", None)
     if compile_ is None:  # pragma: no cover - NUMBA_DISABLE_JIT: the Python function
         return kernel
+    ahead = _ahead_of_time(kernel, example)
+    if ahead is not None:
+        return ahead
     sig = tuple(numba.typeof(a) for a in example)
     fast: Callable[..., Any] = compile_(sig)
     if os.environ.get("MIC_PIN_AOT", "").strip().lower() != "strict":
@@ -85,6 +90,26 @@ def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., A
         return fast(*args)
 
     return checked
+
+
+def _ahead_of_time(kernel: Any, example: tuple[object, ...]) -> Callable[..., Any] | None:
+    """The ahead-of-time module's ``kernel`` (:mod:`mic_pin.sim.aot_build`), or None.
+
+    None unless it is exported for the types of ``example`` and the module matches the sources (behind
+    :func:`mic_pin.aot.strict` with ``MIC_PIN_AOT=strict``).
+    """
+    from mic_pin import aot
+    from mic_pin.sim.aot_build import KERNELS
+
+    name = getattr(kernel, "__name__", "")
+    try:
+        export = KERNELS.export(name)
+    except KeyError:
+        return None
+    if export.args != tuple(aot.arg_code(a) for a in example):
+        return None
+    fns, _ = KERNELS.functions([name])
+    return None if fns is None else fns[0]
 
 
 #: Offsets into the force kernel's output buffer.
