@@ -11,9 +11,10 @@ Importing this module does not import numba (:func:`law_constants` does, on firs
 
 from __future__ import annotations
 
+import operator
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,7 @@ from controllers.base import ArmSlot, InternalForceRequest
 from controllers.object_level import checked_reference
 from mic_pin.core.control import Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
-from mic_pin.core.trajectory import Reference
+from mic_pin.core.trajectory import Reference, is_kernel_ready
 
 __all__ = [
     "disabled_reason",
@@ -33,6 +34,7 @@ __all__ = [
     "pack_filter",
     "pack_inputs",
     "posture_support",
+    "slicer",
     "synthetic_measurement",
     "warm_up",
 ]
@@ -108,20 +110,36 @@ def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarra
     for s, q, v in zip(slots, cm.q, cm.v):
         arm = s.arm
         arm.update(q, v, check_finite=False)  # checked
-        He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
-        parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
-    np.concatenate(parts, out=out)
+        parts += arm.kinematics_fields  # (He, J, C, Hinv, dJdq, q, v), each C-contiguous float64
+    np.concatenate(parts, axis=None, out=out)  # (axis=None: each flattened row-major, as ravel, inside numpy)
+
+
+def slicer(slices: Sequence[slice]) -> Callable[[np.ndarray], tuple[np.ndarray, ...]]:
+    """``f(out) -> tuple(out[s] for s in slices)`` in one C-level call (an ``operator.itemgetter``) for any count.
+
+    A compiled tick's output is a fresh array each tick; its torques and diagnostics are views of it, made by this.
+    """
+    sl = tuple(slices)
+    if len(sl) >= 2:
+        return operator.itemgetter(*sl)
+    if len(sl) == 1:
+        only = sl[0]
+        return lambda out: (out[only],)
+    return lambda out: ()
 
 
 def kernel_reference(ref: Reference) -> Reference:
     """A trajectory sample as C-contiguous float64 arrays of the exact shapes (what the compiled ticks are typed for).
 
     ``ref`` itself when it is one already (a transposed rotation, say, is copied: a Fortran-ordered or integer array
-    would make numba compile another specialization of the tick).
+    would make numba compile another specialization of the tick); a sample of :mod:`mic_pin.core.trajectory`'s own
+    trajectories is one by construction (:func:`~mic_pin.core.trajectory.is_kernel_ready`: one type comparison).
 
     Raises:
         ShapeError: a field of the wrong size (:func:`controllers.object_level.checked_reference`).
     """
+    if is_kernel_ready(ref):
+        return ref
     ref = checked_reference(ref)
     if all(x.dtype == _F64 and x.flags.c_contiguous for x in ref):
         return ref
@@ -175,7 +193,10 @@ def pack_filter(estimator: Any, t: float, out: np.ndarray) -> None:
     :meth:`~mic_pin.core.estimation.ContactForceEstimator.filter_gain` and ``out[2:]`` the previous filtered
     estimate [N, N m]), 0.0 when it passes the raw estimate (no filter, or no previous estimate yet).
     """
-    gain = estimator.filter_gain(t) if estimator.filter_time_constant > 0.0 else None
+    if not estimator.filter_time_constant > 0.0:
+        out[0] = 0.0
+        return
+    gain = estimator.filter_gain(t)
     prev = estimator.filtered if gain is not None else None
     if prev is None:
         out[0] = 0.0

@@ -132,6 +132,9 @@ class MIC(ObjectLevelController):
         self._Iw = np.zeros((3, 3))
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._x = self._x_main = self._x_filter = np.empty(0)
+        self._tau_views: Any = None
+        self._fc_slice = slice(0)
+        self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
         if self.jit:
@@ -164,6 +167,13 @@ class MIC(ObjectLevelController):
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
+            lay = self.kernel_layout
+            self._fc_slice = lay.output["F_c_hat"]
+            self._tau_views = fast_path.slicer(lay.tau_slices)  # out -> the torques, views of this tick's output
+            self._diag_views = tuple(  # [diagnostics] -> (names, out -> their views), the dict's order
+                (tuple(name for name, _ in d), fast_path.slicer([sl for _, sl in d]))
+                for d in (lay.diag_slices, lay.diag_slices + lay.extra_slices)
+            )
             self.backend = "numba"
 
     def kernel_constants(self) -> Any:
@@ -339,10 +349,9 @@ class MIC(ObjectLevelController):
         parts = list(cm.wrist_wrenches)
         for arm, q, v in zip(self.arms, cm.q, cm.v):
             arm.update(q, v, check_finite=False)  # checked
-            He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
-            parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
+            parts += arm.kinematics_fields  # (He, J, C, Hinv, dJdq, q, v)
         x = self._x
-        np.concatenate(parts, out=self._x_main)
+        np.concatenate(parts, axis=None, out=self._x_main)  # (axis=None: each flattened row-major, as ravel)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
@@ -382,12 +391,9 @@ class MIC(ObjectLevelController):
                 self._raise_non_finite_output(cm, ref, out)
         est.observe_command(out[lay.xdd_cmd_slice])
         if est.filter_time_constant > 0.0:
-            est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
-        diag = {name: out[sl] for name, sl in lay.diag_slices}
-        if self.diagnostics:
-            for name, sl in lay.extra_slices:
-                diag[name] = out[sl]
-        return ControlOutput(tau=[out[sl] for sl in lay.tau_slices], diagnostics=diag)
+            est.record_filtered(cm.t, out[self._fc_slice].copy())
+        names, views = self._diag_views[1 if self.diagnostics else 0]
+        return ControlOutput(list(self._tau_views(out)), dict(zip(names, views(out))))
 
     def _two_phase(
         self,

@@ -35,7 +35,7 @@ from mic_pin.core.grasp import Grasp
 from mic_pin.core.grasp_matrix import GraspMap, GraspMatrix
 from mic_pin.core.measurement_check import CheckedMeasurement, MeasurementChecker
 from mic_pin.core.payload import Coordinates, ObjectError, ObjectModel, ObjectTask, Payload
-from mic_pin.core.trajectory import Reference, Trajectory
+from mic_pin.core.trajectory import Reference, Trajectory, is_kernel_ready
 from mic_pin.core.wrenches import shift_wrench, wrench_sum_at
 from mic_pin.exceptions import InvalidInputError, ShapeError
 
@@ -45,11 +45,14 @@ __all__ = ["ObjectLevelController", "ObjectTick", "checked_reference", "solver_s
 def checked_reference(ref: Reference) -> Reference:
     """A trajectory sample with float arrays of the exact shapes ((3,), (3, 3), (6,), (6,)).
 
-    ``ref`` itself when it has them (a few attribute reads), else converted.
+    ``ref`` itself when it has them (one type comparison for a sample of :mod:`mic_pin.core.trajectory`'s own
+    trajectories, :func:`~mic_pin.core.trajectory.is_kernel_ready`; else a few attribute reads), else converted.
 
     Raises:
         ShapeError: a field of the wrong size.
     """
+    if is_kernel_ready(ref):
+        return ref
     try:
         if (
             ref.position.shape == (3,)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
@@ -40,6 +40,7 @@ __all__ = [
     "ee_offset",
     "ee_reference",
     "ee_references",
+    "is_kernel_ready",
     "planar_pose",
     "rigid_transport",
     "sample_poses",
@@ -67,6 +68,32 @@ class Reference(NamedTuple):
         return pin.SE3(self.rotation, self.position)
 
 
+class _Sample(Reference):
+    """A :class:`Reference` made by this module's trajectories: fresh C-contiguous float64 arrays of the exact shapes.
+
+    Its type vouches for that (``type(ref) is _Sample``), so a controller's per-tick check of a sample
+    (:func:`is_kernel_ready`) is one comparison. It prints, compares and unpacks as a Reference; :meth:`_replace`
+    returns a plain Reference (whose fields are then checked again).
+    """
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return repr(Reference(*self))
+
+    def _replace(self, **kwargs: Any) -> Reference:  # type: ignore[override]
+        return Reference(*self)._replace(**kwargs)
+
+
+_new_sample = tuple.__new__  # _new_sample(_Sample, (p, R, tw, acc)): the NamedTuple without its Python __new__
+
+
+def is_kernel_ready(ref: object) -> bool:
+    """Whether ``ref`` is a sample of this module's trajectories (fresh C-contiguous float64 arrays of the exact
+    shapes (3,), (3, 3), (6,), (6,)): what a compiled controller tick may use without checking its fields."""
+    return type(ref) is _Sample
+
+
 @runtime_checkable
 class Trajectory(Protocol):
     """Anything with ``sample(t) -> Reference``."""
@@ -74,6 +101,9 @@ class Trajectory(Protocol):
     def sample(self, t: float) -> Reference:
         """The reference at time t [s]."""
         ...
+
+
+_exp3 = pin.exp3
 
 
 def planar_pose(x: float, y: float, theta: float, z: float = 0.0) -> pin.SE3:
@@ -112,11 +142,11 @@ class _Interpolated:
         raise NotImplementedError
 
     def sample(self, t: float) -> Reference:
-        """The reference at time t [s]."""
+        """The reference at time t [s] (fresh arrays: a later sample does not change it)."""
         c = self._coef
-        c[1], c[2], c[3] = self._profile(float(t))
+        c[1:] = self._profile(float(t))
         x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
-        return Reference(x[:3], pin.exp3(x[3:6]).dot(self._R0), x[6:12], x[12:])
+        return _new_sample(_Sample, (x[:3], _exp3(x[3:6]).dot(self._R0), x[6:12], x[12:]))
 
 
 class ExponentialApproach(_Interpolated):
@@ -174,7 +204,10 @@ class Hold:
 
     def sample(self, t: float) -> Reference:
         """The held reference (any t)."""
-        return Reference(self.pose.translation.copy(), self.pose.rotation.copy(), np.zeros(6), np.zeros(6))
+        pose = self.pose
+        fields = (pose.translation.copy(), pose.rotation.copy(), np.zeros(6), np.zeros(6))
+        # (an SE3's fields have the exact shapes; a pose replaced by something else after construction is checked)
+        return _new_sample(_Sample if type(pose) is pin.SE3 else Reference, fields)
 
 
 class TrajectorySequence:
