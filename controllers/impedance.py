@@ -138,6 +138,9 @@ class PerArmImpedance:
         self._kernel_fn: Any = None
         self._x = self._x_main = np.empty(0)
         self._diag_slices: list[tuple[str, slice]] = []
+        self._diag_names: tuple[str, ...] = ()
+        self._diag_views: Any = None
+        self._tau_views: Any = None
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
         if self.backend_reason is None:
@@ -179,6 +182,9 @@ class PerArmImpedance:
         out = lay.output
         for i in range(n):
             self._diag_slices += [(f"ee_error{i}", out[f"ee_error{i}"]), (f"ee_error_dot{i}", out[f"ee_error_dot{i}"])]
+        self._diag_names = tuple(name for name, _ in self._diag_slices)
+        self._diag_views = fast_path.slicer([sl for _, sl in self._diag_slices])  # out -> views of this tick's output
+        self._tau_views = fast_path.slicer(lay.tau_slices)
         self.backend = "numba"
 
     def warm_up(self) -> float:
@@ -263,8 +269,8 @@ class PerArmImpedance:
         )
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
-        taus = [out[sl] for sl in lay.tau_slices]
-        diag = {name: out[sl] for name, sl in self._diag_slices}
+        taus = list(self._tau_views(out))
+        diag = dict(zip(self._diag_names, self._diag_views(out)))
         H, tw = cm.H, cm.object_twist
         unused = sum(H.ravel().tolist()) + sum(tw.tolist())  # the object state: not in the output
         if status < 0 or not math.isfinite(out.dot(lay.zeros) + 0.0 * unused):
@@ -274,4 +280,4 @@ class PerArmImpedance:
             # depends on the order of the operations; the readable path decides (it raises ControllerError or
             # returns its finite torques), so both paths accept and reject alike
             return None
-        return ControlOutput(tau=taus, diagnostics=diag)
+        return ControlOutput(taus, diag)

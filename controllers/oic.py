@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from controllers import fast_path
 from controllers.base import ImpedanceGains, MinimumNormSolver, PostureTask, task_torque
-from controllers.object_level import ObjectLevelController
+from controllers.object_level import ObjectLevelController, solver_snapshot, with_solver_events
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
@@ -93,8 +93,12 @@ class OIC(ObjectLevelController):
         self._M6 = self.object_model.M.copy()  # the object state the compiled tick evaluates in place (as MIC's)
         self._F6 = np.zeros(self.object_model.dim)
         self._Iw = np.zeros((3, 3))
-        self._x = self._x_main = np.empty(0)
+        self._x = self._x_main = self._x_filter = np.empty(0)
         self._diag_slices: list[tuple[str, slice]] = []
+        self._diag_names: tuple[str, ...] = ()
+        self._diag_views: Any = None
+        self._tau_views: Any = None
+        self._fc_slice = slice(0)
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
         if self.jit:
@@ -131,12 +135,17 @@ class OIC(ObjectLevelController):
         self._kernel_halves = (mic_kernel.mic_object_tick, oic_kernel.oic_ee_tick)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]
+        self._x_filter = self._x[lay.inputs["FILTER"]]
         out = lay.output
         diag = [(k, out[k]) for k in ("e", "e_dot", "xdd_cmd", "F_c_hat")]
         diag += [(f"ee_acc_cmd{i}", out[f"ee_error_dot{i}"]) for i in range(self.n)]
         if self.diagnostics:
             diag += [(k, out[k]) for k in ("F_e_req", "internal_force")]
         self._diag_slices = diag
+        self._diag_names = tuple(name for name, _ in diag)
+        self._diag_views = fast_path.slicer([sl for _, sl in diag])  # out -> views of this tick's output
+        self._tau_views = fast_path.slicer(lay.tau_slices)
+        self._fc_slice = out["F_c_hat"]
         self.backend = "numba"
 
     def warm_up(self) -> float:
@@ -169,7 +178,23 @@ class OIC(ObjectLevelController):
             self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
         ):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
-        return super().compute(measurement)
+        if self.kernel_layout is None:
+            return super().compute(measurement)
+        # the compiled lane of ObjectLevelController.compute with its indirections inlined (the hot path)
+        cm = self.checker.check(measurement, finite=False)
+        est = self.estimator
+        state = est.snapshot()
+        solver = self.internal_force_solver
+        solver_state = solver_snapshot(solver)
+        try:
+            out = self.tick(cm, measurement)
+        except BaseException:
+            est.restore(state)
+            if solver_state is not None:
+                solver.restore(solver_state)
+            raise
+        self.checker.last_time = cm.t
+        return with_solver_events(out, solver)
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
@@ -196,7 +221,7 @@ class OIC(ObjectLevelController):
         lay = self.kernel_layout
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
-        fast_path.pack_filter(est, cm.t, self._x[lay.inputs["FILTER"]])
+        fast_path.pack_filter(est, cm.t, self._x_filter)
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:
@@ -214,16 +239,16 @@ class OIC(ObjectLevelController):
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
-        taus = [out[sl] for sl in lay.tau_slices]
-        diag = {name: out[sl] for name, sl in self._diag_slices}
+        taus = list(self._tau_views(out))
+        diag = dict(zip(self._diag_names, self._diag_views(out)))
         if status < 0 or not math.isfinite(out.dot(lay.zeros)):
             if not cm.finite:
                 self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
             self.finite_output(cm, ref, taus, diag)  # raises ControllerError naming the cause
         est.observe_command(out[lay.xdd_cmd_slice])
         if est.filter_time_constant > 0.0:
-            est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
-        return ControlOutput(tau=taus, diagnostics=diag)
+            est.record_filtered(cm.t, out[self._fc_slice].copy())
+        return ControlOutput(taus, diag)
 
     def _python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """The tick on the Python path (the reference)."""
