@@ -110,8 +110,9 @@ def pack_inputs(slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarra
     for s, q, v in zip(slots, cm.q, cm.v):
         arm = s.arm
         arm.update(q, v, check_finite=False)  # checked
-        parts += arm.kinematics_fields  # (He, J, C, Hinv, dJdq, q, v), each C-contiguous float64
-    np.concatenate(parts, axis=None, out=out)  # (axis=None: each flattened row-major, as ravel, inside numpy)
+        He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
+        parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
+    np.concatenate(parts, out=out)
 
 
 def slicer(slices: Sequence[slice]) -> Callable[[np.ndarray], tuple[np.ndarray, ...]]:

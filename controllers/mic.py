@@ -349,9 +349,10 @@ class MIC(ObjectLevelController):
         parts = list(cm.wrist_wrenches)
         for arm, q, v in zip(self.arms, cm.q, cm.v):
             arm.update(q, v, check_finite=False)  # checked
-            parts += arm.kinematics_fields  # (He, J, C, Hinv, dJdq, q, v)
+            He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
+            parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
         x = self._x
-        np.concatenate(parts, axis=None, out=self._x_main)  # (axis=None: each flattened row-major, as ravel)
+        np.concatenate(parts, out=self._x_main)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
         fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel

@@ -16,6 +16,7 @@ from mic_pin.core.trajectory import (
     TrajectorySequence,
     ee_offset,
     ee_reference,
+    is_kernel_ready,
     planar_pose,
 )
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
@@ -108,3 +109,50 @@ def test_bad_sequence_raises() -> None:
 def test_non_se3_pose_raises() -> None:
     with pytest.raises(InvalidInputError, match=r"pinocchio\.SE3"):
         Hold(np.eye(4))
+
+
+def _random_segments(rng: np.random.Generator) -> list[ExponentialApproach | PointToPoint]:
+    """Segments between random poses, among them no rotation at all and a rotation of nearly pi."""
+    segments: list[ExponentialApproach | PointToPoint] = []
+    for k in range(40):
+        R0 = pin.exp3(rng.normal(size=3))
+        R1 = [pin.exp3(rng.normal(size=3)), R0.copy(), pin.exp3(np.array([0.0, 0.0, np.pi - 1e-9])) @ R0][k % 3]
+        a, b = pin.SE3(R0, rng.normal(size=3)), pin.SE3(R1, rng.normal(size=3))
+        t0 = float(rng.uniform(-1.0, 1.0))
+        if k % 2:
+            segments.append(ExponentialApproach(a, b, tau=float(rng.uniform(0.05, 2.0)), t0=t0))
+        else:
+            segments.append(PointToPoint(a, b, duration=float(rng.uniform(0.1, 3.0)), t0=t0))
+    return segments
+
+
+def test_sample_equals_the_readable_formulas_at_random_times(rng: np.random.Generator) -> None:
+    """The one-product sample (Rodrigues in the basis) against p0 + s dp, exp3(s u theta) R0, s_dot d6, s_ddot d6."""
+    worst = 0.0
+    for tr in _random_segments(rng):
+        for t in rng.uniform(-2.0, 5.0, size=15):
+            fast, readable = tr.sample(float(t)), tr.sample_readable(float(t))
+            for f, r in zip(fast, readable):
+                assert f.shape == r.shape and f.dtype == np.float64 and f.flags.c_contiguous
+                worst = max(worst, float(np.max(np.abs(f - r))))
+            # the position and the derivatives are the same products as before (bit for bit), the rotation is not
+            np.testing.assert_array_equal(fast.position, tr._p0 + tr._profile(float(t))[0] * tr._dp)
+    assert worst <= 2e-15, worst
+
+
+def test_samples_are_kernel_ready_fresh_and_print_as_references() -> None:
+    tr = PointToPoint(START, GOAL, duration=2.0)
+    first = tr.sample(0.4)
+    kept = [x.copy() for x in first]
+    tr.sample(1.3)  # a later sample writes none of the earlier one's arrays
+    for x, y in zip(first, kept):
+        np.testing.assert_array_equal(x, y)
+    assert not any(np.shares_memory(x, y) for x in first for y in tr.sample(0.4))
+    for traj in (tr, Hold(START), TrajectorySequence([Hold(START), tr], [1.0])):
+        assert is_kernel_ready(traj.sample(0.5))
+    assert isinstance(first, Reference) and repr(first).startswith("Reference(position=")
+    assert first == Reference(*first)
+    # a hand-made Reference, or one changed by _replace, is not vouched for (its fields are checked again)
+    assert not is_kernel_ready(Reference(*first))
+    replaced = first._replace(position=np.zeros(5))
+    assert type(replaced) is Reference and not is_kernel_ready(replaced)

@@ -51,7 +51,6 @@ MAX_ABS_TIME = 1e9
 
 _F8 = np.dtype(np.float64)
 _S6 = (6,)
-_C8 = (8,)  # the strides of a C-contiguous float64 vector
 _new = tuple.__new__  # _new(CheckedMeasurement, fields): the NamedTuple without its Python-level __new__
 
 
@@ -220,8 +219,7 @@ class MeasurementChecker:
         """Whether q, v and the wrenches are already what the checked measurement holds (the simulator's case).
 
         (q and v need only be float64 of the right shape, since :meth:`mic_pin.core.arm.Arm.update` copies them;
-        the wrenches go to the compiled kernel as they are: C-contiguous float64 arrays. A float64 (6,) array is
-        C-contiguous exactly when its stride is 8 bytes, a cheaper read than its flags.)
+        the wrenches go to the compiled kernel as they are: C-contiguous float64 arrays.)
         """
         tq, tv, tw = type(q), type(v), type(ws)
         if not ((tq is list or tq is tuple) and (tv is list or tv is tuple) and (tw is list or tw is tuple)):
@@ -239,7 +237,7 @@ class MeasurementChecker:
                     or x.shape != sq
                     or y.shape != sv
                     or w.shape != _S6
-                    or w.strides != _C8
+                    or not w.flags.c_contiguous
                 ):
                     return False
         except AttributeError:  # not arrays
@@ -275,7 +273,7 @@ class MeasurementChecker:
             q = self._per_arm(q, "q", self.nq)
             v = self._per_arm(v, "v", self.nv)
             ws = self._per_arm(ws, "wrist_wrenches", (6,) * self.n)
-        if not (type(twist) is np.ndarray and twist.dtype is _F8 and twist.shape == _S6 and twist.strides == _C8):
+        if not (type(twist) is np.ndarray and twist.dtype is _F8 and twist.shape == _S6 and twist.flags.c_contiguous):
             twist = as_real_array(twist, _S6, "object_twist")
         if not isinstance(pose, pin.SE3):
             raise InvalidInputError(
@@ -286,10 +284,12 @@ class MeasurementChecker:
         cm = _new(CheckedMeasurement, (t, q, v, pose, H, twist, ws, finite))
         if finite:
             self.finite(cm, h)
-        if not _is_rotation(h):
+        try:
+            _check_rotation(h, pose)
+        except InvalidInputError:
             if not finite:  # a non-finite entry is reported as such, whether the check was deferred or not
                 _raise_non_finite(q, v, ws, twist, H)
-            _check_rotation(h, pose)  # raises InvalidInputError
+            raise
         return cm
 
     @staticmethod
@@ -324,30 +324,22 @@ def _raise_non_finite(
             raise NonFiniteError(name, arr)
 
 
-def _is_rotation(h: list[float]) -> bool:
-    """Whether the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation.
+def _check_rotation(h: list[float], pose: pin.SE3, name: str = "object_pose") -> None:
+    """Raise unless the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation.
 
     The rows a, b, c: |a|^2 - 1, |b|^2 - 1, a.b and every component of c - a x b within :data:`ROTATION_TOLERANCE`
-    (orthonormal rows a, b and c = a x b: exactly the rotations, det +1 included). A NaN entry fails no test
-    (finiteness is checked apart, or deferred).
+    (orthonormal rows a, b and c = a x b: exactly the rotations, det +1 included).
     """
     a0, a1, a2, _, b0, b1, b2, _, c0, c1, c2 = h[:11]
     tol = ROTATION_TOLERANCE
-    return not (
+    if (
         abs(a0 * a0 + a1 * a1 + a2 * a2 - 1.0) > tol
         or abs(b0 * b0 + b1 * b1 + b2 * b2 - 1.0) > tol
         or abs(a0 * b0 + a1 * b1 + a2 * b2) > tol
         or abs(c0 - (a1 * b2 - a2 * b1)) > tol
         or abs(c1 - (a2 * b0 - a0 * b2)) > tol
         or abs(c2 - (a0 * b1 - a1 * b0)) > tol
-    )
-
-
-def _check_rotation(h: list[float], pose: pin.SE3, name: str = "object_pose") -> None:
-    """Raise unless the rotation (rows h[0:3], h[4:7], h[8:11] of the homogeneous matrix) is a proper rotation
-    (:func:`_is_rotation`)."""
-    if not _is_rotation(h):
-        tol = ROTATION_TOLERANCE
+    ):
         raise InvalidInputError(
             f"{name}: rotation is not orthonormal with det +1 within {tol:g}: {pose.rotation!r}", name=name, value=pose
         )

@@ -103,9 +103,6 @@ class Trajectory(Protocol):
         ...
 
 
-_exp3 = pin.exp3
-
-
 def planar_pose(x: float, y: float, theta: float, z: float = 0.0) -> pin.SE3:
     """The SE3 of a planar pose (x, y) [m] and rotation theta [rad] about the world z axis."""
     return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(theta)), np.array([float(x), float(y), float(z)]))
@@ -128,25 +125,45 @@ class _Interpolated:
         self._R0 = self.start.rotation.copy()
         self._rotvec = pin.log3(self.goal.rotation @ self._R0.T)
         self._d6 = np.concatenate([self._dp, self._rotvec])  # (dp, u theta)
-        # one sample as one product: [p0, 0, 0, 0] + s [dp, u theta, 0, 0] + sd [0, 0, d6, 0] + sdd [0, 0, 0, d6]
-        # = (position (3), rotation vector from R0 (3), twist (6), acceleration (6))
-        basis = np.zeros((18, 4))
+        # R(s) = exp3(s theta u) R0 = R0 + sin(s theta) [u]x R0 + (1 - cos(s theta)) [u]x^2 R0 (Rodrigues), so one
+        # sample is one product of a (24, 6) basis with (1, s, s_dot, s_ddot, sin(s theta), 1 - cos(s theta)):
+        # (position (3), rotation (9, row-major), twist (6), acceleration (6))
+        theta = float(np.linalg.norm(self._rotvec))
+        self._theta = theta
+        K = pin.skew(self._rotvec / theta) if theta > 0.0 else np.zeros((3, 3))
+        KR0 = K @ self._R0
+        basis = np.zeros((24, 6))
         basis[:3, 0] = self._p0
-        basis[:6, 1] = self._d6
-        basis[6:12, 2] = self._d6
-        basis[12:, 3] = self._d6
+        basis[:3, 1] = self._dp
+        basis[3:12, 0] = self._R0.ravel()
+        basis[3:12, 4] = KR0.ravel()
+        basis[3:12, 5] = (K @ KR0).ravel()
+        basis[12:18, 2] = self._d6
+        basis[18:, 3] = self._d6
         self._basis = basis
-        self._coef = np.ones(4)  # (1, s, s_dot, s_ddot) of the current sample (filled in place: cheaper than a tuple)
+        self._coef = np.ones(6)  # the current sample's coefficients (filled in place: cheaper than a new array)
 
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
 
     def sample(self, t: float) -> Reference:
-        """The reference at time t [s] (fresh arrays: a later sample does not change it)."""
+        """The reference at time t [s] (fresh arrays: a later sample does not change it).
+
+        Equal to :meth:`sample_readable` to round-off (a few units in the last place).
+        """
+        s, sd, sdd = self._profile(float(t))
+        a = s * self._theta
         c = self._coef
-        c[1:] = self._profile(float(t))
+        c[1:] = (s, sd, sdd, math.sin(a), 1.0 - math.cos(a))
         x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
-        return _new_sample(_Sample, (x[:3], _exp3(x[3:6]).dot(self._R0), x[6:12], x[12:]))
+        return _new_sample(_Sample, (x[:3], x[3:12].reshape(3, 3), x[12:18], x[18:]))
+
+    def sample_readable(self, t: float) -> Reference:
+        """The reference at time t [s] by the readable formulas: p0 + s dp, exp3(s u theta) R0, s_dot (dp, u theta),
+        s_ddot (dp, u theta) (what :meth:`sample` evaluates as one product)."""
+        s, sd, sdd = self._profile(float(t))
+        R = pin.exp3(s * self._rotvec) @ self._R0
+        return Reference(self._p0 + s * self._dp, R, sd * self._d6, sdd * self._d6)
 
 
 class ExponentialApproach(_Interpolated):
