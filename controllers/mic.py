@@ -355,7 +355,10 @@ class MIC(ObjectLevelController):
         np.concatenate(parts, out=self._x_main)
         ref = checked_reference(self.trajectory.sample(cm.t))  # (the kernel reads it without bounds checks)
         est = self.estimator
-        fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
+        if est.filter_time_constant > 0.0:
+            fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
+        else:
+            self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:

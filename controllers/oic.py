@@ -191,7 +191,7 @@ class OIC(ObjectLevelController):
         except BaseException:
             est.restore(state)
             if solver_state is not None:
-                solver.restore(solver_state)
+                solver.restore(solver_state)  # type: ignore[attr-defined]
             raise
         self.checker.last_time = cm.t
         return with_solver_events(out, solver)
@@ -221,7 +221,10 @@ class OIC(ObjectLevelController):
         lay = self.kernel_layout
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
-        fast_path.pack_filter(est, cm.t, self._x_filter)
+        if est.filter_time_constant > 0.0:
+            fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
+        else:
+            self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64:

@@ -89,8 +89,11 @@ _new_sample = tuple.__new__  # _new_sample(_Sample, (p, R, tw, acc)): the NamedT
 
 
 def is_kernel_ready(ref: object) -> bool:
-    """Whether ``ref`` is a sample of this module's trajectories (fresh C-contiguous float64 arrays of the exact
-    shapes (3,), (3, 3), (6,), (6,)): what a compiled controller tick may use without checking its fields."""
+    """Whether ``ref`` is a sample of this module's trajectories, vouched for by its type.
+
+    Such a sample holds fresh C-contiguous float64 arrays of the exact shapes (3,), (3, 3), (6,), (6,): what a
+    compiled controller tick may use without checking its fields.
+    """
     return type(ref) is _Sample
 
 
@@ -159,8 +162,10 @@ class _Interpolated:
         return _new_sample(_Sample, (x[:3], x[3:12].reshape(3, 3), x[12:18], x[18:]))
 
     def sample_readable(self, t: float) -> Reference:
-        """The reference at time t [s] by the readable formulas: p0 + s dp, exp3(s u theta) R0, s_dot (dp, u theta),
-        s_ddot (dp, u theta) (what :meth:`sample` evaluates as one product)."""
+        """The reference at time t [s] by the readable formulas (what :meth:`sample` evaluates as one product).
+
+        Position p0 + s dp, rotation exp3(s u theta) R0, twist s_dot (dp, u theta), acceleration s_ddot (dp, u theta).
+        """
         s, sd, sdd = self._profile(float(t))
         R = pin.exp3(s * self._rotvec) @ self._R0
         return Reference(self._p0 + s * self._dp, R, sd * self._d6, sdd * self._d6)
