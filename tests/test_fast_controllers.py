@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controllers import OIC, ImpedanceGains, PerArmImpedance, PostureTask
+from controllers import OIC, ImpedanceGains, PerArmImpedance, PostureTask, fast_path
 from controllers.base import MinimumNormSolver
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
@@ -447,3 +447,35 @@ def test_closed_loop_runs_agree_with_compliant_grasps(kind: str) -> None:
     a, b = runs
     assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
     assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
+
+
+@pytest.mark.parametrize("n", [0, 1, 3])
+def test_slicer_returns_one_view_per_slice_for_any_count(n: int) -> None:
+    """fast_path.slicer: a tuple of views (an itemgetter alone would return a bare array for one slice)."""
+    out = np.arange(12.0)
+    slices = [slice(4 * i, 4 * i + 3) for i in range(n)]
+    views = fast_path.slicer(slices)(out)
+    assert type(views) is tuple and len(views) == n
+    for v, s in zip(views, slices):
+        np.testing.assert_array_equal(v, out[s])
+        assert np.shares_memory(v, out)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_compiled_outputs_are_each_ticks_own(kind: str) -> None:
+    """The torques and diagnostics of one tick keep their values through the next tick (and are a dict in the
+    layout's order, the same keys as the Python path's)."""
+    sc = Scenario(["panda", "panda"], seed=97)
+    ctl = sc.controller(kind, True)
+    assert ctl.backend == "numba"
+    first = ctl.compute(sc.meas(0))
+    held = {k: v.copy() for k, v in first.diagnostics.items()}
+    taus = [t.copy() for t in first.tau]
+    second = ctl.compute(sc.meas(1))
+    for k, v in first.diagnostics.items():
+        np.testing.assert_array_equal(v, held[k], err_msg=k)
+    for t, t0 in zip(first.tau, taus):
+        np.testing.assert_array_equal(t, t0)
+    assert not any(np.array_equal(a, b) for a, b in zip(second.tau, taus))  # the second tick wrote new torques
+    assert list(first.diagnostics) == [name for name, _ in ctl._diag_slices]
+    assert set(first.diagnostics) == set(sc.controller(kind, False).compute(sc.meas(0)).diagnostics)
