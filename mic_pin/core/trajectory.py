@@ -157,7 +157,11 @@ class _Interpolated:
         s, sd, sdd = self._profile(float(t))
         a = s * self._theta
         c = self._coef
-        c[1:] = (s, sd, sdd, math.sin(a), 1.0 - math.cos(a))
+        c[1] = s  # (one scalar at a time: lighter than converting a tuple)
+        c[2] = sd
+        c[3] = sdd
+        c[4] = math.sin(a)
+        c[5] = 1.0 - math.cos(a)
         x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
         return _new_sample(_Sample, (x[:3], x[3:12].reshape(3, 3), x[12:18], x[18:]))
 
