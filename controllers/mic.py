@@ -133,7 +133,7 @@ class MIC(ObjectLevelController):
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._tau_views: Any = None
-        self._fc_slice = slice(0)
+        self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
         self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
@@ -168,12 +168,13 @@ class MIC(ObjectLevelController):
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
             lay = self.kernel_layout
-            self._fc_slice = lay.output["F_c_hat"]
             self._tau_views = fast_path.slicer(lay.tau_slices)  # out -> the torques, views of this tick's output
             self._diag_views = tuple(  # [diagnostics] -> (names, out -> their views), the dict's order
                 (tuple(name for name, _ in d), fast_path.slicer([sl for _, sl in d]))
                 for d in (lay.diag_slices, lay.diag_slices + lay.extra_slices)
             )
+            slices = [sl for _, sl in lay.diag_slices]
+            self._at_cmd_fc = (slices.index(lay.xdd_cmd_slice), slices.index(lay.output["F_c_hat"]))
             self.backend = "numba"
 
     def kernel_constants(self) -> Any:
@@ -393,11 +394,13 @@ class MIC(ObjectLevelController):
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
             if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
                 self._raise_non_finite_output(cm, ref, out)
-        est.observe_command(out[lay.xdd_cmd_slice])
-        if est.filter_time_constant > 0.0:
-            est.record_filtered(cm.t, out[self._fc_slice].copy())
         names, views = self._diag_views[1 if self.diagnostics else 0]
-        return ControlOutput(list(self._tau_views(out)), dict(zip(names, views(out))))
+        diag = views(out)  # (xdd_cmd and F_c_hat among them: the views the estimator is handed)
+        i_cmd, i_fc = self._at_cmd_fc
+        est.observe_command(diag[i_cmd])
+        if est.filter_time_constant > 0.0:
+            est.record_filtered(cm.t, diag[i_fc].copy())
+        return ControlOutput(list(self._tau_views(out)), dict(zip(names, diag)))
 
     def _two_phase(
         self,

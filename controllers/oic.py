@@ -98,7 +98,7 @@ class OIC(ObjectLevelController):
         self._diag_names: tuple[str, ...] = ()
         self._diag_views: Any = None
         self._tau_views: Any = None
-        self._fc_slice = slice(0)
+        self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
         self.backend = "python"
         self.backend_reason: str | None = fast_path.disabled_reason(self.jit)
         if self.jit:
@@ -145,7 +145,8 @@ class OIC(ObjectLevelController):
         self._diag_names = tuple(name for name, _ in diag)
         self._diag_views = fast_path.slicer([sl for _, sl in diag])  # out -> views of this tick's output
         self._tau_views = fast_path.slicer(lay.tau_slices)
-        self._fc_slice = out["F_c_hat"]
+        slices = [sl for _, sl in diag]
+        self._at_cmd_fc = (slices.index(lay.xdd_cmd_slice), slices.index(out["F_c_hat"]))
         self.backend = "numba"
 
     def warm_up(self) -> float:
@@ -243,14 +244,16 @@ class OIC(ObjectLevelController):
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
         taus = list(self._tau_views(out))
-        diag = dict(zip(self._diag_names, self._diag_views(out)))
+        views = self._diag_views(out)  # (xdd_cmd and F_c_hat among them: the views the estimator is handed)
+        diag = dict(zip(self._diag_names, views))
         if status < 0 or not math.isfinite(out.dot(lay.zeros)):
             if not cm.finite:
                 self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
             self.finite_output(cm, ref, taus, diag)  # raises ControllerError naming the cause
-        est.observe_command(out[lay.xdd_cmd_slice])
+        i_cmd, i_fc = self._at_cmd_fc
+        est.observe_command(views[i_cmd])
         if est.filter_time_constant > 0.0:
-            est.record_filtered(cm.t, out[self._fc_slice].copy())
+            est.record_filtered(cm.t, views[i_fc].copy())
         return ControlOutput(taus, diag)
 
     def _python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
