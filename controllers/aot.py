@@ -19,8 +19,8 @@ Both are compiled from the same source with the same options and give the same n
 
 ``MIC_PIN_AOT=strict`` loads the ahead-of-time module with every function wrapped in a check of each argument's
 type (dtype, dimension, C order; :func:`mic_pin.aot.strict`), ``TypeError`` naming the argument otherwise: the
-module itself does not check them (it reads the memory as declared) and the test suite runs this way, so that every call the
-controllers make is proven to pass the declared types.
+module itself does not check them (it reads the memory as declared) and the test suite runs this way, so that
+every call the controllers make is proven to pass the declared types.
 
 Each controller records the choice in ``kernel_build`` (``"aot"``, ``"jit"``, or None on the Python path) and the
 reason for ``"jit"`` in ``kernel_build_reason``. Importing this module imports neither numba nor a kernel.

@@ -132,6 +132,9 @@ class MIC(ObjectLevelController):
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
+        self._tau_views: Any = None
+        self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
+        self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
         self.backend = "python"
         self.backend_reason: str | None = "jit=False" if not self.jit else None
         #: where the compiled tick comes from: ``"aot"``, ``"jit"`` (:mod:`controllers.aot`), None on the Python path
@@ -172,6 +175,14 @@ class MIC(ObjectLevelController):
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
+            lay = self.kernel_layout
+            self._tau_views = fast_path.slicer(lay.tau_slices)  # out -> the torques, views of this tick's output
+            self._diag_views = tuple(  # [diagnostics] -> (names, out -> their views), the dict's order
+                (tuple(name for name, _ in d), fast_path.slicer([sl for _, sl in d]))
+                for d in (lay.diag_slices, lay.diag_slices + lay.extra_slices)
+            )
+            slices = [sl for _, sl in lay.diag_slices]
+            self._at_cmd_fc = (slices.index(lay.xdd_cmd_slice), slices.index(lay.output["F_c_hat"]))
             self.backend = "numba"
 
     def kernel_constants(self) -> Any:
@@ -355,7 +366,10 @@ class MIC(ObjectLevelController):
             fast_path.write_posture_errors(self.slots, self._manifold_postures, cm.q, x, self.kernel_layout.inputs)
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
         est = self.estimator
-        fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
+        if est.filter_time_constant > 0.0:
+            fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
+        else:
+            self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
         acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
@@ -390,14 +404,13 @@ class MIC(ObjectLevelController):
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
             if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
                 self._raise_non_finite_output(cm, ref, out)
-        est.observe_command(out[lay.xdd_cmd_slice])
+        names, views = self._diag_views[1 if self.diagnostics else 0]
+        diag = views(out)  # (xdd_cmd and F_c_hat among them: the views the estimator is handed)
+        i_cmd, i_fc = self._at_cmd_fc
+        est.observe_command(diag[i_cmd])
         if est.filter_time_constant > 0.0:
-            est.record_filtered(cm.t, out[lay.output["F_c_hat"]].copy())
-        diag = {name: out[sl] for name, sl in lay.diag_slices}
-        if self.diagnostics:
-            for name, sl in lay.extra_slices:
-                diag[name] = out[sl]
-        return ControlOutput(tau=[out[sl] for sl in lay.tau_slices], diagnostics=diag)
+            est.record_filtered(cm.t, diag[i_fc].copy())
+        return ControlOutput(list(self._tau_views(out)), dict(zip(names, diag)))
 
     def _two_phase(
         self,

@@ -51,6 +51,7 @@ MAX_ABS_TIME = 1e9
 
 _F8 = np.dtype(np.float64)
 _S6 = (6,)
+_new = tuple.__new__  # _new(CheckedMeasurement, fields): the NamedTuple without its Python-level __new__
 
 
 class CheckedMeasurement(NamedTuple):
@@ -280,7 +281,7 @@ class MeasurementChecker:
             )
         H = pose.homogeneous
         h = H.ravel().tolist()
-        cm = CheckedMeasurement(t, q, v, pose, H, twist, ws, finite)
+        cm = _new(CheckedMeasurement, (t, q, v, pose, H, twist, ws, finite))
         if finite:
             self.finite(cm, h)
         try:

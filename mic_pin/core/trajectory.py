@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
@@ -40,6 +40,7 @@ __all__ = [
     "ee_offset",
     "ee_reference",
     "ee_references",
+    "is_kernel_ready",
     "planar_pose",
     "rigid_transport",
     "sample_poses",
@@ -65,6 +66,35 @@ class Reference(NamedTuple):
     def pose(self) -> pin.SE3:
         """The pose as an SE3."""
         return pin.SE3(self.rotation, self.position)
+
+
+class _Sample(Reference):
+    """A :class:`Reference` made by this module's trajectories: fresh C-contiguous float64 arrays of the exact shapes.
+
+    Its type vouches for that (``type(ref) is _Sample``), so a controller's per-tick check of a sample
+    (:func:`is_kernel_ready`) is one comparison. It prints, compares and unpacks as a Reference; :meth:`_replace`
+    returns a plain Reference (whose fields are then checked again).
+    """
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return repr(Reference(*self))
+
+    def _replace(self, **kwargs: Any) -> Reference:  # type: ignore[override]
+        return Reference(*self)._replace(**kwargs)
+
+
+_new_sample = tuple.__new__  # _new_sample(_Sample, (p, R, tw, acc)): the NamedTuple without its Python __new__
+
+
+def is_kernel_ready(ref: object) -> bool:
+    """Whether ``ref`` is a sample of this module's trajectories, vouched for by its type.
+
+    Such a sample holds fresh C-contiguous float64 arrays of the exact shapes (3,), (3, 3), (6,), (6,): what a
+    compiled controller tick may use without checking its fields.
+    """
+    return type(ref) is _Sample
 
 
 @runtime_checkable
@@ -98,25 +128,51 @@ class _Interpolated:
         self._R0 = self.start.rotation.copy()
         self._rotvec = pin.log3(self.goal.rotation @ self._R0.T)
         self._d6 = np.concatenate([self._dp, self._rotvec])  # (dp, u theta)
-        # one sample as one product: [p0, 0, 0, 0] + s [dp, u theta, 0, 0] + sd [0, 0, d6, 0] + sdd [0, 0, 0, d6]
-        # = (position (3), rotation vector from R0 (3), twist (6), acceleration (6))
-        basis = np.zeros((18, 4))
+        # R(s) = exp3(s theta u) R0 = R0 + sin(s theta) [u]x R0 + (1 - cos(s theta)) [u]x^2 R0 (Rodrigues), so one
+        # sample is one product of a (24, 6) basis with (1, s, s_dot, s_ddot, sin(s theta), 1 - cos(s theta)):
+        # (position (3), rotation (9, row-major), twist (6), acceleration (6))
+        theta = float(np.linalg.norm(self._rotvec))
+        self._theta = theta
+        K = pin.skew(self._rotvec / theta) if theta > 0.0 else np.zeros((3, 3))
+        KR0 = K @ self._R0
+        basis = np.zeros((24, 6))
         basis[:3, 0] = self._p0
-        basis[:6, 1] = self._d6
-        basis[6:12, 2] = self._d6
-        basis[12:, 3] = self._d6
+        basis[:3, 1] = self._dp
+        basis[3:12, 0] = self._R0.ravel()
+        basis[3:12, 4] = KR0.ravel()
+        basis[3:12, 5] = (K @ KR0).ravel()
+        basis[12:18, 2] = self._d6
+        basis[18:, 3] = self._d6
         self._basis = basis
-        self._coef = np.ones(4)  # (1, s, s_dot, s_ddot) of the current sample (filled in place: cheaper than a tuple)
+        self._coef = np.ones(6)  # the current sample's coefficients (filled in place: cheaper than a new array)
 
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
 
     def sample(self, t: float) -> Reference:
-        """The reference at time t [s]."""
+        """The reference at time t [s] (fresh arrays: a later sample does not change it).
+
+        Equal to :meth:`sample_readable` to round-off (a few units in the last place).
+        """
+        s, sd, sdd = self._profile(float(t))
+        a = s * self._theta
         c = self._coef
-        c[1], c[2], c[3] = self._profile(float(t))
+        c[1] = s  # (one scalar at a time: lighter than converting a tuple)
+        c[2] = sd
+        c[3] = sdd
+        c[4] = math.sin(a)
+        c[5] = 1.0 - math.cos(a)
         x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
-        return Reference(x[:3], pin.exp3(x[3:6]).dot(self._R0), x[6:12], x[12:])
+        return _new_sample(_Sample, (x[:3], x[3:12].reshape(3, 3), x[12:18], x[18:]))
+
+    def sample_readable(self, t: float) -> Reference:
+        """The reference at time t [s] by the readable formulas (what :meth:`sample` evaluates as one product).
+
+        Position p0 + s dp, rotation exp3(s u theta) R0, twist s_dot (dp, u theta), acceleration s_ddot (dp, u theta).
+        """
+        s, sd, sdd = self._profile(float(t))
+        R = pin.exp3(s * self._rotvec) @ self._R0
+        return Reference(self._p0 + s * self._dp, R, sd * self._d6, sdd * self._d6)
 
 
 class ExponentialApproach(_Interpolated):
@@ -174,7 +230,10 @@ class Hold:
 
     def sample(self, t: float) -> Reference:
         """The held reference (any t)."""
-        return Reference(self.pose.translation.copy(), self.pose.rotation.copy(), np.zeros(6), np.zeros(6))
+        pose = self.pose
+        fields = (pose.translation.copy(), pose.rotation.copy(), np.zeros(6), np.zeros(6))
+        # (an SE3's fields have the exact shapes; a pose replaced by something else after construction is checked)
+        return _new_sample(_Sample if type(pose) is pin.SE3 else Reference, fields)
 
 
 class TrajectorySequence:
