@@ -109,15 +109,39 @@ def test_oic_and_impedance_ticks_equal_bit_for_bit(
 
 @pytest.mark.parametrize("kind", ["mic", "oic", "impedance"])
 def test_closed_loop_runs_equal_bit_for_bit(kind: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The two-Panda wall task for 0.3 s (the box reaches the wall) under each build: every series equal."""
+    """The two-Panda wall task for 0.7 s (the box hits the wall at 0.53 s): the controller's ticks and the plant's
+    stage kernels ahead of time against both just in time (``MIC_PIN_AOT=0``): every recorded series equal."""
     from mic_pin.scenarios import run_task, two_panda_wall_task
 
     task = two_panda_wall_task()
     runs = []
     for build in ("aot", "jit"):
-        ctl = _build(monkeypatch, build, lambda: task.make_controller(kind))
-        runs.append(run_task(task, ctl, duration=0.3, warn=False).result)
+        if build == "jit":
+            monkeypatch.setenv("MIC_PIN_AOT", "0")
+        ctl = task.make_controller(kind)
+        assert (ctl.backend, ctl.kernel_build) == ("numba", build), ctl.kernel_build_reason
+        no_fallback(ctl)
+        runs.append(run_task(task, ctl, duration=0.7, warn=False).result)
+        monkeypatch.delenv("MIC_PIN_AOT", raising=False)
+    assert np.abs(runs[1]["contact_force"]).max() > 1.0  # it touches the wall
     assert_runs_agree(runs[0], runs[1], 0.0)
+
+
+def test_the_plant_takes_the_ahead_of_time_kernels() -> None:
+    """kernels.entry_point hands out the module's functions for the exported types, numba's otherwise."""
+    from mic_pin.sim import kernels
+
+    module, why = sim_aot_build.KERNELS.load()
+    assert module is not None, why
+    z = np.zeros(3)
+    assert kernels.entry_point(kernels.rk_first, z, z, 0.5, z, z) is module.rk_first
+    other = kernels.entry_point(kernels.rk_first, z, z, 0.5, z, np.zeros(3, dtype=np.float32))  # not exported
+    assert other is not module.rk_first
+    th, vs = np.zeros(3), np.zeros(3)
+    module.rk_first(np.ones(3), np.ones(3), 0.5, th, vs)
+    th2, vs2 = np.zeros(3), np.zeros(3)
+    kernels.rk_first(np.ones(3), np.ones(3), 0.5, th2, vs2)
+    assert th.tolist() == th2.tolist() == [0.5] * 3 and vs.tolist() == vs2.tolist() == [1.5] * 3
 
 
 # ----------------------------------------------------------------------------------------------- selection rules

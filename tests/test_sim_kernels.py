@@ -299,7 +299,7 @@ def test_entry_points_check_their_arguments_types_in_strict_mode(monkeypatch: py
         first(np.ones(3, dtype=np.float32), np.ones(3), 0.5, th, vs)
     with pytest.raises(TypeError, match="argument 1"):
         first(np.ones(3), np.ones(6)[::2], 0.5, th, vs)  # not C-contiguous
-    with pytest.raises(TypeError, match="4 arguments, the entry point takes 5"):
+    with pytest.raises(TypeError, match="4 arguments, declared 5"):
         first(np.ones(3), np.ones(3), 0.5, th)
     monkeypatch.setenv("MIC_PIN_AOT", "1")
     assert entry_point(rk_first, z, z, 0.5, z, z) is not first  # outside strict mode: the bare entry point

@@ -82,7 +82,7 @@ def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., A
 
     def checked(*args: Any) -> Any:
         if len(args) != len(sig):
-            raise TypeError(f"{name}: {len(args)} arguments, the entry point takes {len(sig)}")
+            raise TypeError(f"{name}: {len(args)} arguments, declared {len(sig)}")
         for k, (a, declared) in enumerate(zip(args, sig)):
             got = numba.typeof(a)
             if got != declared:
