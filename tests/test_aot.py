@@ -118,7 +118,7 @@ def test_closed_loop_runs_equal_bit_for_bit(kind: str, monkeypatch: pytest.Monke
     for build in ("aot", "jit"):
         if build == "jit":
             monkeypatch.setenv("MIC_PIN_AOT", "0")
-        ctl = task.make_controller(kind)
+        ctl: Any = task.make_controller(kind)
         assert (ctl.backend, ctl.kernel_build) == ("numba", build), ctl.kernel_build_reason
         no_fallback(ctl)
         runs.append(run_task(task, ctl, duration=0.7, warn=False).result)
