@@ -237,3 +237,27 @@ def test_strict_mode_wraps_the_loaded_module(monkeypatch: pytest.MonkeyPatch) ->
     with pytest.raises(TypeError, match="argument 0"):
         fns.mic_tick(np.zeros(3, dtype=np.float32), *([None] * 13))
     _same(ctl.compute(sc.meas(0)), twin.compute(sc.meas(0)))
+
+
+def test_checked_call_routes_each_call_by_its_types(monkeypatch: pytest.MonkeyPatch) -> None:
+    """kernels.checked_call: a call with the export's types runs the module's function, another numba's (same
+    numbers); the choice of module is made at the first call."""
+    from mic_pin.sim import kernels
+
+    module, why = sim_aot_build.KERNELS.load()
+    assert module is not None, why
+    seen: list[str] = []
+    monkeypatch.setattr(module, "watch_flags", lambda *a: seen.append("aot") or 0, raising=False)
+    aot_core._load.cache_clear()
+    try:
+        monkeypatch.setattr(sim_aot_build.KERNELS.__class__, "load", lambda self: (module, None))
+        call = kernels.checked_call(kernels.watch_flags)
+        z, i = np.zeros(2), np.zeros(2, dtype=np.int64)
+        args = (z, np.ones(2), z, i, np.zeros((2, 2)), z, i, np.ones(2))
+        assert call(*args) == 0 and seen == ["aot"]
+        odd = (z, np.ones(2), z, i, np.zeros((2, 2)), z, i, np.ones(2, dtype=np.float32))  # not the export's types
+        assert call(*odd) == kernels.watch_flags(*args)
+        assert seen == ["aot"]
+    finally:
+        monkeypatch.undo()
+        aot_core._load.cache_clear()

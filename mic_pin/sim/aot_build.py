@@ -5,7 +5,8 @@ evaluation and the integrators' stage arithmetic, called with the plant's own C-
 install time (``setup.py``'s ``build_ext`` builds :data:`KERNELS`) into ``mic_pin/sim/_aot_kernels_<tag>``, so
 that a process's first simulated step compiles none of them. ``entry_point`` returns the module's function when
 the module matches the sources and the call's argument types are the export's, numba's compiled specialisation
-otherwise (``MIC_PIN_AOT=0``, an edited kernel until ``make kernels``).
+otherwise (``MIC_PIN_AOT=0``, an edited kernel until ``make kernels``). The kernels called with arrays the plant
+does not own go through :func:`~mic_pin.sim.kernels.checked_call`, which checks each call's types.
 
 This module imports only :mod:`mic_pin.aot` (numba and the kernels only when building, never Pinocchio).
 """
@@ -31,6 +32,9 @@ EXPORTS = (
     Export("kernels", "rk_first", "void", ("f1", "f1", "f", "f1", "f1")),
     Export("kernels", "rk_next", "void", ("f1", "f1", "f1", "f1", "f", "i", "b", "f1", "f1", "f1")),
     Export("kernels", "rk4_final", "void", (*_F8, "f1", "f", "i", "b", "f1", "f1", "f1")),
+    # called through kernels.checked_call (each call's types checked)
+    Export("kernels", "constraint_wrenches", "UniTuple(f8, 2)", ("f1", "t9", "f2", "b1", "b1", "i1", "f2", "f2")),
+    Export("kernels", "watch_flags", "i8", ("f1", "f1", "f1", "i1", "f2", "f1", "i1", "f1")),
 )
 
 #: The plant's kernel set.

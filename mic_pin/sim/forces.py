@@ -48,6 +48,7 @@ from mic_pin.sim.kernels import (
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
+    checked_call,
     entry_point,
     object_forces_one,
     object_forces_packed,
@@ -65,6 +66,7 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _computeJointJacobians = pin.computeJointJacobians
 _updateFramePlacement = pin.updateFramePlacement
 _getFrameJacobian = pin.getFrameJacobian
+_object_forces_packed = checked_call(object_forces_packed)  # (ahead of time where the types allow)
 
 _EMPTY_POINTS = np.zeros((0, 3))
 _ZERO6 = np.zeros(6)
@@ -391,7 +393,7 @@ class InteractionModel:
         out, base = self._k_out, self._zero
         self._kernel_frames(q)
         tau = np.empty(base.shape[0])
-        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
+        flags = _object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if not (flags & ACTS or self._k_jflags):  # nothing acts: Jᵀ 0 adds exact zeros
             tau = base.copy()
         R: Rot9 = tuple(out[OUT_POSE:OUT_P].tolist())
@@ -519,7 +521,7 @@ class InteractionModel:
         """
         self._kernel_frames(q)
         tau = np.empty(base.shape[0])
-        flags = object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
+        flags = _object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, self._k_out, base, tau)
         return tau if (flags & ACTS or self._k_jflags) else base
 
     def _interaction(self, q: np.ndarray, v: np.ndarray, base: np.ndarray, keep: _Collected | None) -> np.ndarray:

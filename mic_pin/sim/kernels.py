@@ -39,6 +39,7 @@ __all__ = [
     "OUT_POSE",
     "OUT_SPRINGS",
     "OUT_TWIST",
+    "checked_call",
     "constraint_wrenches",
     "dexp_inv_kernel",
     "entry_point",
@@ -90,6 +91,37 @@ def entry_point(kernel: Callable[..., Any], *example: object) -> Callable[..., A
         return fast(*args)
 
     return checked
+
+
+def checked_call(kernel: Callable[..., Any]) -> Callable[..., Any]:
+    """``kernel`` for callers that hand it arguments the plant does not own: each call checks its types.
+
+    A call whose argument types are those :mod:`mic_pin.sim.aot_build` exports ``kernel`` for goes to the
+    ahead-of-time module's function (when it matches the sources; behind :func:`mic_pin.aot.strict` with
+    ``MIC_PIN_AOT=strict``), any other to numba's dispatcher (which compiles it on first use). Which module (if any)
+    is decided at the first call, from the environment then.
+    """
+    from mic_pin import aot
+    from mic_pin.sim.aot_build import KERNELS
+
+    name = getattr(kernel, "__name__", "")
+    code = aot.arg_code
+    chosen: list[tuple[Callable[..., Any] | None, tuple[str, ...]]] = []
+
+    def call(*args: Any) -> Any:
+        if not chosen:
+            try:
+                codes = KERNELS.export(name).args
+            except KeyError:
+                codes = ()
+            fns, _ = KERNELS.functions([name]) if codes else (None, None)
+            chosen.append((None if fns is None else fns[0], codes))
+        ahead, codes = chosen[0]
+        if ahead is not None and len(args) == len(codes) and all(code(a) == c for a, c in zip(args, codes)):
+            return ahead(*args)
+        return kernel(*args)
+
+    return call
 
 
 def _ahead_of_time(kernel: Any, example: tuple[object, ...]) -> Callable[..., Any] | None:

@@ -17,11 +17,13 @@ import pinocchio as pin
 
 from mic_pin.core.control import Measurement
 from mic_pin.sim.forces import Interaction
-from mic_pin.sim.kernels import constraint_wrenches
+from mic_pin.sim.kernels import checked_call, constraint_wrenches
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, compose
 from mic_pin.sim.scene import Scene
 from mic_pin.sim.sensors import Sensors
+
+_constraint_wrenches = checked_call(constraint_wrenches)  # (ahead of time where the types allow)
 
 __all__ = ["MeasurementModel"]
 
@@ -90,7 +92,7 @@ class MeasurementModel:
         else:  # pragma: no cover - Pinocchio returned copies
             for c, cd in enumerate(self._k_datas):
                 err[c] = cd.contact_placement_error.vector
-        pos, rot = constraint_wrenches(
+        pos, rot = _constraint_wrenches(
             self.plant.data.lambda_c if lam is None else lam,
             R_o,
             self._k_grot,

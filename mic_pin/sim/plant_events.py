@@ -21,13 +21,15 @@ import numpy as np
 
 from mic_pin.core.events import RunEvent
 from mic_pin.sim.forces import Interaction
-from mic_pin.sim.kernels import watch_flags
+from mic_pin.sim.kernels import checked_call, watch_flags
 from mic_pin.sim.limits import JointTable
 
 if TYPE_CHECKING:
     from mic_pin.core.robots import Robot
 
 __all__ = ["PlantWatch", "warm_start_event"]
+
+_watch_flags = checked_call(watch_flags)  # (ahead of time where the types allow)
 
 
 class PlantWatch:
@@ -82,7 +84,7 @@ class PlantWatch:
         self, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, frc: Interaction, out: list[RunEvent]
     ) -> None:
         """Append to ``out`` the events of the conditions that start at this tick (time ``t`` [s])."""
-        flags = watch_flags(cmd, self._k_tlim, q, self._k_q, self._k_bounds, v, self._k_v, self._k_vmax)
+        flags = _watch_flags(cmd, self._k_tlim, q, self._k_q, self._k_bounds, v, self._k_v, self._k_vmax)
         if self._check_torque and (self._sat is not None or flags & 1):
             self._sat = _entered(np.abs(cmd) - self._tlim, self._sat, t, out, self._torque_event, cmd)
         if self._pi.size and (self._at is not None or flags & 2):
