@@ -247,7 +247,12 @@ def test_checked_call_routes_each_call_by_its_types(monkeypatch: pytest.MonkeyPa
     module, why = sim_aot_build.KERNELS.load()
     assert module is not None, why
     seen: list[str] = []
-    monkeypatch.setattr(module, "watch_flags", lambda *a: seen.append("aot") or 0, raising=False)
+
+    def fake(*args: Any) -> int:
+        seen.append("aot")
+        return 0
+
+    monkeypatch.setattr(module, "watch_flags", fake, raising=False)
     aot_core._load.cache_clear()
     try:
         monkeypatch.setattr(sim_aot_build.KERNELS.__class__, "load", lambda self: (module, None))
