@@ -50,8 +50,6 @@ from controllers.base import MinimumNormSolver, non_finite_cause, task_torque
 from controllers.object_level import (
     ObjectLevelController,
     ObjectTick,
-    solver_snapshot,
-    with_solver_events,
 )
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
@@ -232,23 +230,12 @@ class MIC(ObjectLevelController):
             self.estimator is not self._kernel_for[0] or self.internal_force_solver is not self._kernel_for[1]
         ):
             return super().compute(measurement)
-        # the compiled lane of ObjectLevelController.compute with its indirections inlined (the hot path)
-        cm = self.checker.check(measurement, finite=False)
-        est = self.estimator
-        state = est.snapshot()
-        solver = self.internal_force_solver
-        solver_state = solver_snapshot(solver)
-        try:
-            out = self._compute_compiled(measurement, cm)
-            if out is None:
-                out = self._python_tick(cm, measurement)
-        except BaseException:
-            est.restore(state)
-            if solver_state is not None:
-                solver.restore(solver_state)
-            raise
-        self.checker.last_time = cm.t
-        return with_solver_events(out, solver)
+        return self.compiled_lane(measurement, self._compiled_or_python)
+
+    def _compiled_or_python(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """The compiled tick, or the Python path where the kernel hands it back (a task Cholesky failure)."""
+        out = self._compute_compiled(measurement, cm)
+        return self._python_tick(cm, measurement) if out is None else out
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""

@@ -217,6 +217,30 @@ class ObjectLevelController:
         self.checker.accept(cm.t)
         return with_solver_events(out, self.internal_force_solver)
 
+    def compiled_lane(
+        self, measurement: Measurement, tick: Callable[[CheckedMeasurement, Measurement], ControlOutput]
+    ) -> ControlOutput:
+        """:meth:`compute`'s transaction around a compiled ``tick(cm, measurement)``, its indirections inlined.
+
+        The hot path of MIC's and OIC's compiled ticks: the measurement checked without its finiteness scan (the
+        compiled tick checks the measured values from its output), the estimator's and the solver's state restored
+        when ``tick`` raises, the clock committed when it returns.
+        """
+        cm = self.checker.check(measurement, finite=False)
+        est = self.estimator
+        state = est.snapshot()
+        solver = self.internal_force_solver
+        solver_state = solver_snapshot(solver)
+        try:
+            out = tick(cm, measurement)
+        except BaseException:
+            est.restore(state)
+            if solver_state is not None:
+                solver.restore(solver_state)  # type: ignore[attr-defined]
+            raise
+        self.checker.last_time = cm.t
+        return with_solver_events(out, solver)
+
     def defers_finite_check(self) -> bool:
         """Whether :meth:`tick` checks the finiteness of the measured values itself (from its output)."""
         return False

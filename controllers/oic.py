@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from controllers import fast_path
 from controllers.base import ImpedanceGains, MinimumNormSolver, PostureTask, task_torque
-from controllers.object_level import ObjectLevelController, solver_snapshot, with_solver_events
+from controllers.object_level import ObjectLevelController
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.estimation import ContactForceEstimator, make_estimator
@@ -188,21 +188,7 @@ class OIC(ObjectLevelController):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
         if self.kernel_layout is None:
             return super().compute(measurement)
-        # the compiled lane of ObjectLevelController.compute with its indirections inlined (the hot path)
-        cm = self.checker.check(measurement, finite=False)
-        est = self.estimator
-        state = est.snapshot()
-        solver = self.internal_force_solver
-        solver_state = solver_snapshot(solver)
-        try:
-            out = self.tick(cm, measurement)
-        except BaseException:
-            est.restore(state)
-            if solver_state is not None:
-                solver.restore(solver_state)  # type: ignore[attr-defined]
-            raise
-        self.checker.last_time = cm.t
-        return with_solver_events(out, solver)
+        return self.compiled_lane(measurement, self.tick)
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
