@@ -9,10 +9,13 @@ one (:meth:`KernelSet.tag`), so :meth:`KernelSet.load` finds a module only for t
 
 Each exported function has one signature (:class:`Export`, argument codes of :data:`ARG_TYPES`) and is compiled
 with the just-in-time kernels' options: NumPy's error model (a division by zero gives inf or NaN, which the callers'
-finiteness checks catch), no bounds checks, and code for the architecture's generic CPU (a wheel runs on any
-machine of its architecture; ``MIC_PIN_AOT_CPU=host`` or an LLVM CPU name for another). An exported function does
-not check its arguments (it reads the memory as declared): callers pass only their own buffers, and
-``MIC_PIN_AOT=strict`` (the test suite's mode) wraps each in a check of every argument (:func:`strict`).
+finiteness checks catch), no bounds checks, and code for the building machine's CPU, as numba's JIT would make
+(``MIC_PIN_AOT_CPU=generic`` for a wheel that other machines of the architecture will run). The module's name
+carries its CPU (:func:`cpu_suffix`: a host build is loaded only on a machine with the same CPU name and
+features; a generic one anywhere), so a shared install on machines of other CPUs falls back to the JIT instead of
+running instructions the CPU lacks. An exported function does not check its arguments (it reads the memory as
+declared): callers pass only their own buffers, and ``MIC_PIN_AOT=strict`` (the test suite's mode) wraps each
+in a check of every argument (:func:`strict`).
 
 Environment (:func:`disabled_reason`): ``MIC_PIN_AOT=0`` turns the modules off; numba's ``NUMBA_DISABLE_JIT=1`` and
 ``NUMBA_BOUNDSCHECK=1`` (modes for testing the kernels, which a module built ahead of time does not have) too.
@@ -40,6 +43,7 @@ __all__ = [
     "Export",
     "KernelSet",
     "arg_code",
+    "cpu_suffix",
     "disabled_reason",
     "strict",
     "strict_mode",
@@ -47,8 +51,8 @@ __all__ = [
 
 #: The environment variable that turns the ahead-of-time modules off (``0``) or checks their calls (``strict``).
 ENV = "MIC_PIN_AOT"
-#: The environment variable naming the CPU a build targets (LLVM's name: ``host``, ``skylake``, ...); unset: the
-#: architecture's generic CPU.
+#: The environment variable naming the CPU a build targets: unset or ``host`` (this machine's CPU, the default),
+#: ``generic`` (the architecture's generic CPU: a wheel for other machines), or an LLVM CPU name (``skylake``, ...).
 CPU_ENV = "MIC_PIN_AOT_CPU"
 #: An extension module's name, before its source tag.
 MODULE_PREFIX = "_aot_kernels_"
@@ -112,6 +116,27 @@ def arg_code(x: Any) -> str | None:
     if isinstance(x, tuple) and len(x) == 9 and all(isinstance(e, (float, np.floating)) for e in x):
         return "t9"
     return None
+
+
+def cpu_suffix(cpu: str | None = None) -> str:
+    """The module-name suffix of a build for ``cpu`` (default: :data:`CPU_ENV`, unset meaning ``host``).
+
+    ``generic``, an LLVM CPU name as given, or for ``host`` ``host`` and 8 hex digits of a hash of this machine's
+    CPU name and features (LLVM's, as numba sees them): a module built for one machine's CPU is never loaded on
+    another's (its code could use instructions that one lacks).
+    """
+    name = (cpu if cpu is not None else os.environ.get(CPU_ENV, "")).strip() or "host"
+    if name != "host":
+        return "".join(c if c.isalnum() else "_" for c in name)
+    return "host" + _host_cpu_hash()
+
+
+@functools.lru_cache(maxsize=1)
+def _host_cpu_hash() -> str:
+    from llvmlite import binding as llvm
+
+    what = f"{llvm.get_host_cpu_name()}:{llvm.get_host_cpu_features().flatten()}"
+    return hashlib.sha256(what.encode()).hexdigest()[:8]
 
 
 def strict_mode() -> bool:
@@ -183,9 +208,13 @@ class KernelSet:
             h.update(path.read_bytes())
         return h.hexdigest()[:16]
 
-    def module_name(self) -> str:
-        """The module's name for the sources in :attr:`directory` (``_aot_kernels_<tag>``)."""
-        return MODULE_PREFIX + self.tag()
+    def module_name(self, cpu: str | None = None) -> str:
+        """The module's name for the sources in :attr:`directory` and a CPU (``_aot_kernels_<tag>_<cpu>``).
+
+        Args:
+            cpu: :func:`cpu_suffix`'s value (default: the one :data:`CPU_ENV` asks for).
+        """
+        return f"{MODULE_PREFIX}{self.tag()}_{cpu or cpu_suffix()}"
 
     def export(self, function: str) -> Export:
         """The export of ``function``."""
@@ -223,8 +252,8 @@ class KernelSet:
         cc = CC(name)
         cc.output_dir = str(out)
         cc.verbose = verbose
-        cpu = os.environ.get(CPU_ENV, "").strip()
-        if cpu:
+        cpu = os.environ.get(CPU_ENV, "").strip() or "host"
+        if cpu != "generic":
             cc.target_cpu = cpu
         for e in self.exports:
             kernel = getattr(importlib.import_module(f"{self.package}.{e.module}"), e.function)
@@ -265,14 +294,18 @@ class KernelSet:
 
 @functools.lru_cache(maxsize=8)
 def _load(kset: KernelSet) -> tuple[Any, str | None]:
+    """This CPU's build of the set (:func:`cpu_suffix`), else its generic build, else (None, why not)."""
     try:
-        name = kset.module_name()
+        names = [kset.module_name(), kset.module_name("generic")]
     except OSError as e:  # a kernel source missing (an install without sources)
         return None, f"kernel sources unreadable ({e})"
-    full = f"{kset.package}.{name}"
-    try:
-        return importlib.import_module(full), None
-    except ImportError as e:
-        missing = getattr(e, "name", None) == full
-        why = "no ahead-of-time build of these kernel sources" if missing else f"ahead-of-time module unloadable ({e})"
-        return None, f"{why} ({full}; `make kernels` builds it)"
+    why = ""
+    for name in dict.fromkeys(names):
+        full = f"{kset.package}.{name}"
+        try:
+            return importlib.import_module(full), None
+        except ImportError as e:
+            if getattr(e, "name", None) != full:
+                return None, f"ahead-of-time module {full} unloadable ({e})"
+            why = why or full
+    return None, f"no ahead-of-time build of these kernel sources for this CPU ({why}; `make kernels` builds it)"

@@ -163,7 +163,7 @@ def test_numba_checking_modes_select_the_jit_kernels(var: str, monkeypatch: pyte
 
 def test_a_build_for_other_sources_is_not_loaded(monkeypatch: pytest.MonkeyPatch) -> None:
     """An edited kernel (here: a tag no module has) leaves the JIT kernels, with the reason and the fix."""
-    monkeypatch.setattr(aot_core.KernelSet, "module_name", lambda self: aot_core.MODULE_PREFIX + "0" * 16)
+    monkeypatch.setattr(aot_core.KernelSet, "module_name", lambda self, cpu=None: aot_core.MODULE_PREFIX + "0" * 16)
     aot_core._load.cache_clear()
     aot._functions.cache_clear()
     try:
@@ -266,3 +266,23 @@ def test_checked_call_routes_each_call_by_its_types(monkeypatch: pytest.MonkeyPa
     finally:
         monkeypatch.undo()
         aot_core._load.cache_clear()
+
+
+def test_a_build_for_another_cpu_is_not_loaded(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The module's name carries its CPU: on a machine whose CPU name or features differ (here: another hash), the
+    host build is not imported (its code could use instructions this CPU lacks); the JIT kernels run instead."""
+    assert aot_core.cpu_suffix("generic") == "generic"
+    assert aot_core.cpu_suffix("skylake-avx512") == "skylake_avx512"
+    host = aot_core.cpu_suffix("host")
+    assert host.startswith("host") and len(host) == 12 and aot_build.KERNELS.module_name().endswith("_" + host)
+    monkeypatch.setattr(aot_core, "_host_cpu_hash", lambda: "0badc0de")
+    aot_core._load.cache_clear()
+    aot._functions.cache_clear()
+    try:
+        fns = aot.tick_functions()
+        assert fns.build == "jit" and fns.reason is not None and "for this CPU" in fns.reason
+        assert "host0badc0de" in fns.reason
+    finally:
+        monkeypatch.undo()
+        aot_core._load.cache_clear()
+        aot._functions.cache_clear()

@@ -102,7 +102,6 @@ def checked_call(kernel: Callable[..., Any]) -> Callable[..., Any]:
     is decided at the first call, from the environment then.
     """
     from mic_pin import aot
-    from mic_pin.sim.aot_build import KERNELS
 
     name = getattr(kernel, "__name__", "")
     code = aot.arg_code
@@ -110,6 +109,8 @@ def checked_call(kernel: Callable[..., Any]) -> Callable[..., Any]:
 
     def call(*args: Any) -> Any:
         if not chosen:
+            from mic_pin.sim.aot_build import KERNELS
+
             try:
                 codes = KERNELS.export(name).args
             except KeyError:
