@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -41,7 +43,7 @@ def _pin_twist(x_local: np.ndarray, M: pin.SE3, conv: str) -> np.ndarray:
 @pytest.mark.parametrize("src", CONV)
 @pytest.mark.parametrize("tgt", CONV)
 def test_convert_wrench_and_twist_match_pinocchio(src: str, tgt: str) -> None:
-    rng = np.random.default_rng(hash((src, tgt)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{src}>{tgt}".encode()))  # (stable across processes: str hash is salted)
     for _ in range(5):
         M = _rand_pose(rng)
         w, x = rng.normal(size=6), rng.normal(size=6)

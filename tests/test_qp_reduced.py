@@ -8,6 +8,7 @@ the particular solution, when the data are (re)built, and that the reduced point
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -68,7 +69,7 @@ def test_reduced_problem_gives_the_full_problems_solution(name: str) -> None:
     # the reduced problem (after its first tick) and the full one (a twin without the reduction) give the same
     # verdict and the same wrenches, which are quadprog's optimum
     cs, ps = LAYOUTS[name]()
-    rng = np.random.default_rng(hash(name) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))  # (a seed stable across processes: str hash is salted)
     reduced = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
     full = InternalForceQP(cs, reuse_active_set=False, exact_first=True)
     full._reduction = None
