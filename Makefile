@@ -6,14 +6,16 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.mic-pin-installed
 OUT ?= out/demo
+# build the native arm update at install (controllers/native_build.py; NATIVE=0 skips its few minutes)
+NATIVE ?= 1
 SOURCES := mic_pin controllers tests benchmarks urdf examples setup.py
 
-.PHONY: demo test lint wheel install kernels clean
+.PHONY: demo test lint wheel install kernels native clean
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[dev]"
+	MIC_PIN_NATIVE=$(NATIVE) $(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,6 +25,10 @@ install: $(STAMP)
 kernels: $(STAMP)
 	$(PY) -m controllers.aot_build
 	$(PY) -m mic_pin.sim.aot_build
+
+# the native arm update, in place (after editing controllers/native/arm_batch.cpp or upgrading pin)
+native: $(STAMP)
+	$(PY) -m controllers.native_build
 
 demo: $(STAMP)
 	$(VENV)/bin/mic-pin demo --out $(OUT)

@@ -6,6 +6,12 @@ into ``controllers._aot_kernels_<tag>``) and the plant's stage kernels (:mod:`mi
 ``pip install -e .`` next to the sources. When a build fails (no C compiler, say) the install goes on without it
 and the same kernels compile just in time on first use; ``MIC_PIN_AOT_REQUIRED=1`` makes that failure an error,
 ``MIC_PIN_AOT=0`` skips the builds.
+
+``MIC_PIN_NATIVE=1`` (``make install`` sets it) also builds the native arm update, ``controllers._arm_batch``
+(C++ against the ``pin`` wheel's headers, :mod:`controllers.native_build`; a few minutes and a few GB of compiler
+memory), adding its build requirements (pybind11, cmeel-eigen, pin) to the build environment. A failed build only
+warns (the controllers keep the Python arm update, :mod:`controllers.native`); ``MIC_PIN_NATIVE_REQUIRED=1`` makes
+it an error.
 """
 
 from __future__ import annotations
@@ -39,7 +45,31 @@ def _kernel_sets() -> list[Any]:
     return [import_module(f"{name}.aot_build").KERNELS for name in ("controllers", "mic_pin.sim")]
 
 
+def _on(name: str) -> bool:
+    return os.environ.get(name, "0").strip().lower() not in ("", *_OFF)
+
+
 KERNEL_SETS = {f"{k.package}.{k.module_name()}": k for k in _kernel_sets()}
+NATIVE = _on("MIC_PIN_NATIVE")
+# the native module's build requirements (setuptools' build backend adds setup_requires to the build environment);
+# pin: the run time's own (the models cross as Pinocchio text archives: controllers.native refuses another version)
+NATIVE_REQUIRES = ["pybind11>=2.12", "cmeel-eigen>=3.4", "pin>=3.0"]
+
+
+def _native_extension() -> Extension:
+    """``controllers._arm_batch`` (:func:`controllers.native_build.extension_kwargs`), or a placeholder to report.
+
+    A placeholder (no sources) when a build requirement is missing: :meth:`BuildTicks.build_extension` warns.
+    """
+    from importlib import import_module
+
+    nb = import_module("controllers.native_build")
+    try:
+        return Extension(nb.MODULE, **nb.extension_kwargs())
+    except (ImportError, FileNotFoundError) as e:
+        ext = Extension(nb.MODULE, sources=[])
+        ext.missing = str(e)  # type: ignore[attr-defined]
+        return ext
 
 
 class BuildTicks(build_ext):
@@ -55,9 +85,25 @@ class BuildTicks(build_ext):
         super().run()
 
     def build_extension(self, ext: Extension) -> None:
-        """Build ``ext`` as setuptools does, except the kernel sets' modules (built in :meth:`run`)."""
-        if ext.name not in KERNEL_SETS:
+        """Build ``ext`` as setuptools does, except the kernel sets' modules (built in :meth:`run`).
+
+        The native arm update's failure only warns, unless ``MIC_PIN_NATIVE_REQUIRED=1``.
+        """
+        if ext.name in KERNEL_SETS:
+            return
+        if ext.name != "controllers._arm_batch":
             super().build_extension(ext)
+            return
+        print("mic-pin: compiling the native arm update (C++ against pin's headers: a few minutes)")
+        try:
+            missing = getattr(ext, "missing", None)
+            if missing is not None:
+                raise RuntimeError(f"a build requirement is missing: {missing}")
+            super().build_extension(ext)
+        except Exception as e:  # (no C++ compiler, say): the Python arm update stays
+            if _on("MIC_PIN_NATIVE_REQUIRED"):
+                raise
+            print(f"mic-pin: WARNING: the native arm update is not built, the arms update in Python: {e}")
 
     def _build_kernels(self, ext: Extension) -> bool:
         kset = KERNEL_SETS[ext.name]
@@ -71,7 +117,7 @@ class BuildTicks(build_ext):
         try:
             written = kset.build(target)
         except Exception as e:  # a failed build leaves the just-in-time kernels
-            if os.environ.get("MIC_PIN_AOT_REQUIRED", "0").strip().lower() not in ("", *_OFF):
+            if _on("MIC_PIN_AOT_REQUIRED"):
                 raise
             print(f"mic-pin: WARNING: the ahead-of-time build failed, the kernels will compile on first use: {e}")
             return False
@@ -80,6 +126,7 @@ class BuildTicks(build_ext):
 
 
 setup(
-    ext_modules=[Extension(name, sources=[]) for name in KERNEL_SETS],
+    ext_modules=[Extension(name, sources=[]) for name in KERNEL_SETS] + ([_native_extension()] if NATIVE else []),
     cmdclass={"build_ext": BuildTicks},
+    setup_requires=NATIVE_REQUIRES if NATIVE else [],
 )

@@ -33,7 +33,6 @@ __all__ = [
     "law_constants",
     "manifold_postures",
     "pack_filter",
-    "pack_inputs",
     "slicer",
     "synthetic_measurement",
     "warm_up",
@@ -130,25 +129,6 @@ def law_constants(
     off_R = np.array([s.offset.rotation for s in slots])
     orows = tuple(int(r) for r in object_rows)
     return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms), orows)
-
-
-def pack_inputs(
-    slots: Sequence[ArmSlot], cm: CheckedMeasurement, out: np.ndarray, layout: Any = None, postures: Sequence[int] = ()
-) -> None:
-    """Update every arm at the checked measurement and pack the kernel's input (the wrenches, the kinematics).
-
-    ``out`` is the input's part before its ``FILTER`` slot (:attr:`controllers.mic_layout.KernelLayout.inputs`,
-    ``layout``); ``postures`` the arms whose posture error is written in place of q (:func:`write_posture_errors`).
-    """
-    parts = list(cm.wrist_wrenches)
-    for s, q, v in zip(slots, cm.q, cm.v):
-        arm = s.arm
-        arm.update(q, v, check_finite=False)  # checked
-        He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
-        parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
-    np.concatenate(parts, out=out)
-    if postures:
-        write_posture_errors(slots, postures, cm.q, out, layout.inputs)
 
 
 def slicer(slices: Sequence[slice]) -> Callable[[np.ndarray], tuple[np.ndarray, ...]]:

@@ -148,6 +148,12 @@ class PerArmImpedance:
         self.kernel_build: str | None = None
         #: why ``kernel_build`` is ``"jit"`` (None otherwise)
         self.kernel_build_reason: str | None = None
+        #: how the compiled tick updates the arms: ``"native"``, ``"python"`` (:mod:`controllers.native`), None on
+        #: the Python path
+        self.arm_update: str | None = None
+        #: why ``arm_update`` is ``"python"`` (None otherwise)
+        self.arm_update_reason: str | None = None
+        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
         if self.backend_reason is None:
             self._build_kernel(gains, task)
 
@@ -155,7 +161,7 @@ class PerArmImpedance:
         """Set up the compiled tick (:mod:`controllers.impedance_kernel`) when importable and supported."""
         reason = None
         try:
-            from controllers import aot, mic_layout
+            from controllers import aot, mic_layout, native
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             reason = f"numba unavailable ({e})"
         self.backend_reason = reason
@@ -186,6 +192,9 @@ class PerArmImpedance:
             self._kernel_shaping[i, 1, :m, :m] = np.linalg.inv(Mh)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
+        packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
+        self._pack = packer.pack
+        self.arm_update, self.arm_update_reason = packer.backend, packer.reason
         out = lay.output
         for i in range(n):
             self._diag_slices += [(f"ee_error{i}", out[f"ee_error{i}"]), (f"ee_error_dot{i}", out[f"ee_error_dot{i}"])]
@@ -268,7 +277,7 @@ class PerArmImpedance:
     def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
         """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path."""
         lay = self.kernel_layout
-        fast_path.pack_inputs(self.slots, cm, self._x_main, lay, self._manifold_postures)
+        self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         bounded = self.apparent_inertia == "bounded"
         out, status = self._kernel_fn(

@@ -131,6 +131,7 @@ class MIC(ObjectLevelController):
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._tau_views: Any = None
+        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
         self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
         self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
         self.backend = "python"
@@ -139,6 +140,11 @@ class MIC(ObjectLevelController):
         self.kernel_build: str | None = None
         #: why ``kernel_build`` is ``"jit"`` (None otherwise)
         self.kernel_build_reason: str | None = None
+        #: how the compiled tick updates the arms: ``"native"``, ``"python"`` (:mod:`controllers.native`), None on
+        #: the Python path
+        self.arm_update: str | None = None
+        #: why ``arm_update`` is ``"python"`` (None otherwise)
+        self.arm_update_reason: str | None = None
         if self.jit:
             self._build_kernel()
 
@@ -147,13 +153,13 @@ class MIC(ObjectLevelController):
         """Set up the compiled tick (:mod:`controllers.mic_kernel`) when enabled, importable and supported."""
         self.kernel_layout = None
         self.backend = "python"
-        self.kernel_build = self.kernel_build_reason = None
+        self.kernel_build = self.kernel_build_reason = self.arm_update = self.arm_update_reason = None
         self._kernel_for = (self.estimator, self.internal_force_solver)
         if os.environ.get("MIC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
             self.backend_reason = "MIC_PIN_JIT=0"
             return
         try:
-            from controllers import aot, mic_layout
+            from controllers import aot, mic_layout, native
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             self.backend_reason = f"numba unavailable ({e})"
             return
@@ -173,6 +179,9 @@ class MIC(ObjectLevelController):
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
+            packer = native.ArmPacker(self.slots, inputs, self._x, self._manifold_postures)
+            self._pack = packer.pack
+            self.arm_update, self.arm_update_reason = packer.backend, packer.reason
             lay = self.kernel_layout
             self._tau_views = fast_path.slicer(lay.tau_slices)  # out -> the torques, views of this tick's output
             self._diag_views = tuple(  # [diagnostics] -> (names, out -> their views), the dict's order
@@ -342,15 +351,8 @@ class MIC(ObjectLevelController):
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's ArmKinematics fields, row-major
-        parts = list(cm.wrist_wrenches)
-        for arm, q, v in zip(self.arms, cm.q, cm.v):
-            arm.update(q, v, check_finite=False)  # checked
-            He, J, C, Hi, dJ, qa, va = arm.kinematics_fields
-            parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qa, va)
+        self._pack(cm)
         x = self._x
-        np.concatenate(parts, out=self._x_main)
-        if self._manifold_postures:  # (arms with a continuous joint, say: their posture error computed here)
-            fast_path.write_posture_errors(self.slots, self._manifold_postures, cm.q, x, self.kernel_layout.inputs)
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
         est = self.estimator
         if est.filter_time_constant > 0.0:

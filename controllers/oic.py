@@ -106,6 +106,12 @@ class OIC(ObjectLevelController):
         self.kernel_build: str | None = None
         #: why ``kernel_build`` is ``"jit"`` (None otherwise)
         self.kernel_build_reason: str | None = None
+        #: how the compiled tick updates the arms: ``"native"``, ``"python"`` (:mod:`controllers.native`), None on
+        #: the Python path
+        self.arm_update: str | None = None
+        #: why ``arm_update`` is ``"python"`` (None otherwise)
+        self.arm_update_reason: str | None = None
+        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
         if self.jit:
             self._build_kernel()
 
@@ -114,13 +120,13 @@ class OIC(ObjectLevelController):
         """Set up the compiled tick (:mod:`controllers.oic_kernel`) when enabled, importable and supported."""
         self.kernel_layout = None
         self.backend = "python"
-        self.kernel_build = self.kernel_build_reason = None
+        self.kernel_build = self.kernel_build_reason = self.arm_update = self.arm_update_reason = None
         self._kernel_for = (self.estimator, self.internal_force_solver)
         self.backend_reason = fast_path.disabled_reason(self.jit)
         if self.backend_reason is not None:
             return
         try:
-            from controllers import aot, mic_layout
+            from controllers import aot, mic_layout, native
         except ImportError as e:  # numba missing or broken: the Python path is complete on its own
             self.backend_reason = f"numba unavailable ({e})"
             return
@@ -143,6 +149,9 @@ class OIC(ObjectLevelController):
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         self._x_filter = self._x[lay.inputs["FILTER"]]
+        packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
+        self._pack = packer.pack
+        self.arm_update, self.arm_update_reason = packer.backend, packer.reason
         out = lay.output
         diag = [(k, out[k]) for k in ("e", "e_dot", "xdd_cmd", "F_c_hat")]
         diag += [(f"ee_acc_cmd{i}", out[f"ee_error_dot{i}"]) for i in range(self.n)]
@@ -212,7 +221,7 @@ class OIC(ObjectLevelController):
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         lay = self.kernel_layout
-        fast_path.pack_inputs(self.slots, cm, self._x_main, lay, self._manifold_postures)
+        self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
         if est.filter_time_constant > 0.0:

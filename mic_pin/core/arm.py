@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Literal, NamedTuple, get_args
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -58,6 +58,9 @@ from mic_pin.core.robots import Robot, scaled_copy
 from mic_pin.exceptions import ArmTaskError, InvalidInputError, NonFiniteError, ShapeError
 
 __all__ = ["PIVOT_RTOL", "TASK_ROWS", "Arm", "ArmKinematics", "TaskSelection", "grasp_task", "grasp_tasks"]
+
+# what Arm.defer_update drops until the deferred update runs: every attribute that update() sets
+_DEFERRED = frozenset({"q", "v", "pose", "J", "dJdq", "C", "Hinv", "kinematics_fields", "data", "_lazy"})
 
 TaskSelection = Literal["full", "position", "planar", "planar_position"]
 
@@ -303,6 +306,10 @@ class Arm:
             ShapeError: ``q`` or ``v`` has the wrong size.
             NonFiniteError: ``q`` or ``v`` holds NaN or inf (with ``check_finite``).
         """
+        d = self.__dict__
+        if d.get("_deferred") is not None:  # (a deferred state is replaced: nothing of it is computed)
+            d["data"] = d.pop("_kept_data")
+            d["_deferred"] = None
         nq, nv = self.nq, self.nv
         q = np.array(q, dtype=float)  # fresh copies, kept as self.q / self.v
         v = np.array(v, dtype=float)
@@ -336,6 +343,41 @@ class Arm:
         # the task-space products (H^-1 J^T, the Cholesky factor of J H^-1 J^T + λ² I, ...) are evaluated on first
         # use: the compiled MIC tick forms its own from J, Hinv, C and dJdq (controllers.mic_kernel)
         self._lazy = {}
+
+    def defer_update(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Move the arm to ``(q, v)`` without computing anything: :meth:`update` runs on the first read of a field.
+
+        For a caller that has computed what it needs of this state elsewhere (the controllers' native arm update,
+        :mod:`controllers.native`, which writes the packed fields straight into a compiled tick's input). The
+        state-dependent attributes (``q``, ``v``, :attr:`pose`, ``J``, ``dJdq``, ``C``, ``Hinv``,
+        :attr:`kinematics_fields`, ``data`` and every lazily evaluated term) are dropped, and the first read of any
+        of them runs ``update(q, v)`` (the same calls: the same values bit for bit). ``q`` and ``v`` are read then,
+        not now: the caller keeps them holding this state until its next ``defer_update`` or ``update`` (the
+        controllers hand views of their input buffer, rewritten only by the next tick, which defers again).
+
+        Args:
+            q: Joint configuration [rad], shape (nq,), already checked.
+            v: Joint velocity [rad/s], shape (nv,), already checked.
+        """
+        d = self.__dict__
+        if d.get("_deferred") is None:
+            self._kept_data = d["data"]
+            for name in _DEFERRED:
+                del d[name]
+        self._deferred = (q, v)
+
+    if not TYPE_CHECKING:  # (a type checker sees the declared attributes only)
+
+        def __getattr__(self, name: str) -> Any:
+            """A state-dependent attribute dropped by :meth:`defer_update`: run the deferred update, then read it."""
+            d = self.__dict__
+            deferred = d.get("_deferred")
+            if deferred is None or name not in _DEFERRED:
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+            d["data"] = d.pop("_kept_data")
+            d["_deferred"] = None
+            self.update(*deferred, check_finite=False)
+            return d[name]
 
     def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(J H^-1 J^T, its damped form, the Cholesky factor of the latter or None) at the last update.
