@@ -26,7 +26,7 @@ kernels: $(STAMP)
 	$(PY) -m controllers.aot_build
 	$(PY) -m mic_pin.sim.aot_build
 
-# the native arm update, in place (after editing controllers/native/arm_batch.cpp or upgrading pin)
+# the native arm update, in place (after editing controllers/cpp/arm_batch.cpp or upgrading pin)
 native: $(STAMP)
 	$(PY) -m controllers.native_build
 

@@ -3,7 +3,7 @@
 ``setup.py`` builds it when ``MIC_PIN_NATIVE=1`` (``make install`` sets it) from :func:`extension_kwargs`; a failed
 build only warns (``MIC_PIN_NATIVE_REQUIRED=1``: fails), and the controllers keep the Python arm update
 (:mod:`controllers.native`). ``python -m controllers.native_build`` (``make native``) builds it in place, after
-editing ``controllers/native/arm_batch.cpp`` or upgrading ``pin``.
+editing ``controllers/cpp/arm_batch.cpp`` or upgrading ``pin``.
 
 What the build needs (the ``native`` build requirements in ``setup.py``): a C++17 compiler, ``pybind11``, Eigen's
 headers (``cmeel-eigen``, which installs them into the same ``cmeel.prefix`` as ``pin``: the ``pin`` wheel ships
@@ -33,7 +33,7 @@ __all__ = ["MODULE", "PIN_DEFINES", "SOURCE", "cmeel_prefix", "command", "eigen_
 MODULE = "controllers._arm_batch"
 
 #: The C++ source, relative to the checkout (setuptools refuses absolute source paths).
-SOURCE = "controllers/native/arm_batch.cpp"
+SOURCE = "controllers/cpp/arm_batch.cpp"
 
 # pinocchio::pinocchio_headers' INTERFACE_COMPILE_DEFINITIONS (cmeel.prefix/lib/cmake/pinocchio/pinocchioTargets.cmake):
 # the joint variant has more than 20 alternatives, so Boost's MPL/Fusion limits must be raised as the wheel's are
