@@ -48,6 +48,7 @@ Pandas, soft fingers, an impact): the median compute time of the two-phase compi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import os
@@ -55,6 +56,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -254,7 +256,7 @@ def report_layout(layout: str, ns: list[int], res: np.ndarray, ratio: np.ndarray
 
 def time_floor(rounds: int, B: int) -> None:
     """Print where a two-Panda compiled tick goes: cumulative stages against the raw Pinocchio calls (see --floor)."""
-    from controllers import fast_path, mic_kernel
+    from controllers import fast_path, mic_kernel, native
 
     ctl, meas, robots = build(2)
     ctl.warm_up()
@@ -280,16 +282,25 @@ def time_floor(rounds: int, B: int) -> None:
             parts += (He.ravel(), J.ravel(), C, Hi.ravel(), dJ, qq, vv)
         np.concatenate(parts, out=x_main)
 
+    packer = native.ArmPacker(ctl.slots, lay.inputs, x, ctl.arm_packer.postures)  # the tick's own arm update
+    cm = ctl.checker.check(meas)
+
+    def native_packed() -> None:
+        packer.pack(cm)
+
     def kernel() -> None:
-        packed()
+        packer.pack(cm)
         tick_fn(*ref0, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
 
     def sampled() -> None:
         ref = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
-        packed()
+        packer.pack(cm)
         tick_fn(*ref, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
 
-    stages: dict[str, Any] = {"+ Arm.update": arm_updates, "+ pack": packed, "+ kernel": kernel, "+ sample": sampled}
+    stages: dict[str, Any] = {"+ Arm.update": arm_updates, "+ pack": packed}
+    if packer.backend == "native":
+        stages["native update + pack"] = native_packed
+    stages |= {"+ kernel": kernel, "+ sample": sampled}
 
     def block(fn: Any) -> float:
         pc, out = time.perf_counter_ns, np.empty(B)
@@ -307,14 +318,19 @@ def time_floor(rounds: int, B: int) -> None:
     gc.enable()
     med = np.median(res, axis=0)
     ratio = np.median(res / res[:, :1], axis=0)
-    print(f"two-Panda compiled MIC tick, cumulative stages [us] (median of {rounds} interleaved rounds of {B} calls):")
+    print(f"two-Panda compiled MIC tick, cumulative stages [us] (median of {rounds} interleaved rounds of {B} calls);")
+    print(
+        f"  the tick's arm update: {packer.backend}"
+        + (" (the stages from the kernel on use it)" if packer.backend == "native" else f" ({packer.reason})")
+    )
     for name, m, rt in zip(["raw Pinocchio calls", *stages, "MIC.compute (the tick)"], med, ratio):
         print(f"  {name:<24} {m:8.1f} us  {rt:5.2f}x raw")
     budget = RATIO_TARGET * med[0]
+    at_kernel = med[list(stages).index("+ kernel") + 1]
     print(
         f"  target: the tick <= {RATIO_TARGET}x raw = {budget:.1f} us; the stages up to the kernel on a fixed "
-        f"reference take {med[3]:.1f} us, leaving {budget - med[3]:.1f} us for the reference, the measurement "
-        f"contract, the estimator, the transaction and the output ({med[-1] - med[3]:.1f} us today)"
+        f"reference take {at_kernel:.1f} us, leaving {budget - at_kernel:.1f} us for the reference, the measurement "
+        f"contract, the estimator, the transaction and the output ({med[-1] - at_kernel:.1f} us today)"
     )
 
 
@@ -518,21 +534,27 @@ def time_controllers(rounds: int, B: int) -> None:
         object_twist=0.05 * rng.normal(size=6),
         wrist_wrenches=[rng.normal(size=6) for _ in st.q],
     )
-    ctls: dict[tuple[str, bool], Any] = {}
+    ctls: dict[tuple[str, str], Any] = {}
+    variants = ["compiled", "compiled, Python arms", "python"]
     for kind in CONTROLLER_KINDS:
-        for jit in (True, False):
-            ctl: Any = task.make_controller(kind, jit=jit)
-            if jit and ctl.backend != "numba":
+        for variant in variants:
+            with _native_off(variant == "compiled, Python arms"):
+                ctl: Any = task.make_controller(kind, jit=variant != "python")
+            if variant != "python" and ctl.backend != "numba":
                 raise SystemExit(f"{kind} is not on its compiled path: {ctl.backend_reason}")
-            ctls[(kind, jit)] = ctl
-            time_tick(ctl, meas, 200 if jit else 50)  # warm-up (compiles or loads the kernels)
+            if variant == "compiled" and ctl.arm_update != "native":
+                print(f"{kind}: the compiled tick updates the arms in Python ({ctl.arm_update_reason})")
+            elif variant == "compiled, Python arms" and ctls[(kind, "compiled")].arm_update != "native":
+                continue  # (the same as "compiled")
+            ctls[(kind, variant)] = ctl
+            time_tick(ctl, meas, 200 if variant != "python" else 50)  # warm-up (compiles or loads the kernels)
     robots = list(task.scene.robots)
-    names = [f"{k} {'compiled' if j else 'python'}" for k, j in ctls]
+    names = [f"{k} {v}" for k, v in ctls]
     res = np.empty((rounds, len(ctls) + 1))
     gc.disable()
     for r in range(rounds):
-        for c, ((_, jit), ctl) in enumerate(ctls.items()):
-            res[r, c] = float(np.median(time_tick(ctl, meas, B if jit else max(B // 4, 20))))
+        for c, ((_, variant), ctl) in enumerate(ctls.items()):
+            res[r, c] = float(np.median(time_tick(ctl, meas, B if variant != "python" else max(B // 4, 20))))
         res[r, -1] = float(np.median(time_raw(robots, meas, B)))
     gc.enable()
     med = np.median(res, axis=0)
@@ -542,14 +564,29 @@ def time_controllers(rounds: int, B: int) -> None:
         f"interleaved rounds of {B}-call block medians; raw Pinocchio calls {raw:.1f} us "
         f"(rounds {res[:, -1].min():.1f}-{res[:, -1].max():.1f})"
     )
-    print(f"{'controller':<22} {'tick':>8} {'tick/raw':>9} {'rounds':>12} {'target':>7}")
+    print(f"{'controller':<32} {'tick':>8} {'tick/raw':>9} {'rounds':>12} {'target':>7}")
     for c, name in enumerate(names):
         ratio = res[:, c] / res[:, -1]
         target = f"<={RATIO_TARGET}" if name.endswith("compiled") else ""
         print(
-            f"{name:<22} {med[c]:>8.1f} {np.median(ratio):>9.2f} {f'{ratio.min():.2f}-{ratio.max():.2f}':>12} "
+            f"{name:<32} {med[c]:>8.1f} {np.median(ratio):>9.2f} {f'{ratio.min():.2f}-{ratio.max():.2f}':>12} "
             f"{target:>7}"
         )
+
+
+@contextlib.contextmanager
+def _native_off(off: bool) -> Iterator[None]:
+    """Build controllers with the Python arm update (``MIC_PIN_NATIVE=0``, :mod:`controllers.native`) when ``off``."""
+    old = os.environ.get("MIC_PIN_NATIVE")
+    if off:
+        os.environ["MIC_PIN_NATIVE"] = "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("MIC_PIN_NATIVE", None)
+        else:
+            os.environ["MIC_PIN_NATIVE"] = old
 
 
 class _Timed:

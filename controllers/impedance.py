@@ -153,7 +153,9 @@ class PerArmImpedance:
         self.arm_update: str | None = None
         #: why ``arm_update`` is ``"python"`` (None otherwise)
         self.arm_update_reason: str | None = None
-        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
+        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
+        self.arm_packer: Any = None
+        self._pack: Any = None  # (its bound pack method)
         if self.backend_reason is None:
             self._build_kernel(gains, task)
 
@@ -193,7 +195,7 @@ class PerArmImpedance:
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
-        self._pack = packer.pack
+        self.arm_packer, self._pack = packer, packer.pack
         self.arm_update, self.arm_update_reason = packer.backend, packer.reason
         out = lay.output
         for i in range(n):

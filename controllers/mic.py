@@ -131,7 +131,9 @@ class MIC(ObjectLevelController):
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._tau_views: Any = None
-        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
+        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
+        self.arm_packer: Any = None
+        self._pack: Any = None  # (its bound pack method)
         self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
         self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
         self.backend = "python"
@@ -180,7 +182,7 @@ class MIC(ObjectLevelController):
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
             packer = native.ArmPacker(self.slots, inputs, self._x, self._manifold_postures)
-            self._pack = packer.pack
+            self.arm_packer, self._pack = packer, packer.pack
             self.arm_update, self.arm_update_reason = packer.backend, packer.reason
             lay = self.kernel_layout
             self._tau_views = fast_path.slicer(lay.tau_slices)  # out -> the torques, views of this tick's output

@@ -111,7 +111,9 @@ class OIC(ObjectLevelController):
         self.arm_update: str | None = None
         #: why ``arm_update`` is ``"python"`` (None otherwise)
         self.arm_update_reason: str | None = None
-        self._pack: Any = None  # the kernel's input from a checked measurement (controllers.native.ArmPacker.pack)
+        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
+        self.arm_packer: Any = None
+        self._pack: Any = None  # (its bound pack method)
         if self.jit:
             self._build_kernel()
 
@@ -150,7 +152,7 @@ class OIC(ObjectLevelController):
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         self._x_filter = self._x[lay.inputs["FILTER"]]
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
-        self._pack = packer.pack
+        self.arm_packer, self._pack = packer, packer.pack
         self.arm_update, self.arm_update_reason = packer.backend, packer.reason
         out = lay.output
         diag = [(k, out[k]) for k in ("e", "e_dot", "xdd_cmd", "F_c_hat")]
