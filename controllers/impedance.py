@@ -232,9 +232,13 @@ class PerArmImpedance:
         fast = self.kernel_layout is not None
         # the compiled tick defers the finiteness check to its output when every measured value reaches it (the
         # wrist wrenches do only when used; the object state, unused, is checked beside the output)
-        cm = self.checker.check(measurement, finite=not (fast and self.use_wrist_force))
+        packed = fast and self.use_wrist_force
+        if packed:  # (the arms packed into the kernel's input with the check: controllers.native)
+            cm = self.arm_packer.check_and_pack(self.checker, measurement)
+        else:
+            cm = self.checker.check(measurement)
         if fast:
-            compiled = self._compiled_tick(cm)
+            compiled = self._compiled_tick(cm, packed)
             if compiled is not None:
                 self.checker.accept(cm.t)
                 return compiled
@@ -276,10 +280,14 @@ class PerArmImpedance:
             return None
         return Mh @ (V / np.maximum(s, 1.0)) @ V.T @ Mh
 
-    def _compiled_tick(self, cm: CheckedMeasurement) -> ControlOutput | None:
-        """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path."""
+    def _compiled_tick(self, cm: CheckedMeasurement, packed: bool = False) -> ControlOutput | None:
+        """This tick by :func:`controllers.impedance_kernel.impedance_tick`; None to redo it on the Python path.
+
+        ``packed``: the arms are already in the kernel's input (:meth:`controllers.native.ArmPacker.check_and_pack`).
+        """
         lay = self.kernel_layout
-        self._pack(cm)  # the arms at the measured state, the kernel's input packed
+        if not packed:
+            self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         bounded = self.apparent_inertia == "bounded"
         out, status = self._kernel_fn(

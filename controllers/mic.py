@@ -131,8 +131,6 @@ class MIC(ObjectLevelController):
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._tau_views: Any = None
-        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
-        self.arm_packer: Any = None
         self._pack: Any = None  # (its bound pack method)
         self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
         self._diag_views: tuple[tuple[tuple[str, ...], Any], ...] = ()
@@ -245,7 +243,7 @@ class MIC(ObjectLevelController):
 
     def _compiled_or_python(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """The compiled tick, or the Python path where the kernel hands it back (a task Cholesky failure)."""
-        out = self._compute_compiled(measurement, cm)
+        out = self._compute_compiled(measurement, cm, packed=True)
         return self._python_tick(cm, measurement) if out is None else out
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
@@ -340,11 +338,14 @@ class MIC(ObjectLevelController):
         return taus, diag
 
     # ------------------------------------------------------------------------------------------ the compiled tick
-    def _compute_compiled(self, meas: Measurement, cm: CheckedMeasurement | None = None) -> ControlOutput | None:
+    def _compute_compiled(
+        self, meas: Measurement, cm: CheckedMeasurement | None = None, packed: bool = False
+    ) -> ControlOutput | None:
         """This tick by the compiled kernel; None when it must be redone on the Python path.
 
         (A task Cholesky failed: the Python path falls back to a pseudo-inverse.) ``meas`` is the raw measurement
-        (handed to the internal-force solver), ``cm`` its check (made here when None).
+        (handed to the internal-force solver), ``cm`` its check (made here when None), ``packed`` whether the
+        arms are already in the kernel's input (:meth:`ObjectLevelController.compiled_lane`).
         """
         if cm is None:
             cm = self.checker.check(meas)
@@ -352,8 +353,8 @@ class MIC(ObjectLevelController):
         tw = cm.object_twist
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
-        # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's ArmKinematics fields, row-major
-        self._pack(cm)
+        if not packed:  # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's fields
+            self._pack(cm)
         x = self._x
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
         est = self.estimator

@@ -36,7 +36,9 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.fast_path import write_posture_errors
-from mic_pin.core.measurement_check import CheckedMeasurement
+from mic_pin.core.control import Measurement
+from mic_pin.core.measurement_check import ROTATION_TOLERANCE as _TOL
+from mic_pin.core.measurement_check import CheckedMeasurement, MeasurementChecker
 
 __all__ = ["FIELDS", "ArmPacker", "load"]
 
@@ -112,6 +114,29 @@ class ArmPacker:
             (a, None if i in postures else x[inputs[f"Q{i}"]], x[inputs[f"V{i}"]]) for i, a in enumerate(self.arms)
         ]
         self.backend, self.reason = "native", None
+
+    def check_and_pack(self, checker: MeasurementChecker, meas: Measurement) -> CheckedMeasurement:
+        """``checker.check(meas, finite=False)``, then :meth:`pack`: the checked measurement.
+
+        On the native update the plain case is checked in the native call: the per-arm arrays and the object
+        rotation (:meth:`~mic_pin.core.measurement_check.MeasurementChecker.check_plain`); anything else runs the
+        full check, which raises (changing nothing) or converts.
+
+        Raises:
+            InvalidInputError: the measurement breaks its contract (see
+                :mod:`mic_pin.core.measurement_check`).
+        """
+        if self._batch is not None:
+            cm = checker.check_plain(meas)
+            if cm is not None and not self._batch.update_plain(cm.q, cm.v, self.x, cm.wrist_wrenches, cm.H, _TOL):
+                for (arm, qx, vx), q in zip(self._views, cm.q):
+                    arm.defer_update(q.copy() if qx is None else qx, vx)
+                if self.postures:
+                    write_posture_errors(self.slots, self.postures, cm.q, self.x, self.inputs)
+                return cm
+        cm = checker.check(meas, finite=False)
+        self.pack(cm)
+        return cm
 
     def pack(self, cm: CheckedMeasurement) -> None:
         """Move every arm to ``cm``'s state and write the wrenches and the arms' fields into the input."""

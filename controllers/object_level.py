@@ -188,6 +188,8 @@ class ObjectLevelController:
         self.checker = MeasurementChecker(
             [a.nq for a in self.arms], [a.nv for a in self.arms], max_time_step=max_time_step
         )
+        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
+        self.arm_packer: Any = None
 
     def reset(self) -> None:
         """Forget the estimator's histories and the last accepted time."""
@@ -223,10 +225,12 @@ class ObjectLevelController:
         """:meth:`compute`'s transaction around a compiled ``tick(cm, measurement)``, its indirections inlined.
 
         The hot path of MIC's and OIC's compiled ticks: the measurement checked without its finiteness scan (the
-        compiled tick checks the measured values from its output), the estimator's and the solver's state restored
-        when ``tick`` raises, the clock committed when it returns.
+        compiled tick checks the measured values from its output) and the arms updated into the kernel's input by
+        the controller's ``arm_packer`` (:meth:`controllers.native.ArmPacker.check_and_pack`: ``tick`` does not
+        pack again), the estimator's and the solver's state restored when ``tick`` raises, the clock committed when
+        it returns.
         """
-        cm = self.checker.check(measurement, finite=False)
+        cm = self.arm_packer.check_and_pack(self.checker, measurement)
         est = self.estimator
         state = est.snapshot()
         solver = self.internal_force_solver

@@ -111,8 +111,6 @@ class OIC(ObjectLevelController):
         self.arm_update: str | None = None
         #: why ``arm_update`` is ``"python"`` (None otherwise)
         self.arm_update_reason: str | None = None
-        #: the compiled tick's arm update and packing (a :class:`controllers.native.ArmPacker`; None on the Python path)
-        self.arm_packer: Any = None
         self._pack: Any = None  # (its bound pack method)
         if self.jit:
             self._build_kernel()
@@ -199,7 +197,7 @@ class OIC(ObjectLevelController):
             self._build_kernel()  # estimator or solver replaced since the kernel was set up: check again
         if self.kernel_layout is None:
             return super().compute(measurement)
-        return self.compiled_lane(measurement, self.tick)
+        return self.compiled_lane(measurement, self._packed_tick)
 
     def tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """This tick's torques (called by :meth:`compute`, which checks the measurement and makes it a transaction)."""
@@ -207,23 +205,35 @@ class OIC(ObjectLevelController):
             out = self._compiled_tick(cm, measurement)
             if out is not None:
                 return out
+        return self._checked_python_tick(cm, measurement)
+
+    def _packed_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
+        """:meth:`tick` with the arms already in the kernel's input (:meth:`compiled_lane`)."""
+        out = self._compiled_tick(cm, measurement, packed=True)
+        return self._checked_python_tick(cm, measurement) if out is None else out
+
+    def _checked_python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         if not cm.finite:
             self.checker.finite(cm)
         return self._python_tick(cm, measurement)
 
-    def _compiled_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput | None:
+    def _compiled_tick(
+        self, cm: CheckedMeasurement, measurement: Measurement, packed: bool = False
+    ) -> ControlOutput | None:
         """This tick by the compiled kernel; None when it must be redone on the Python path.
 
         One call of :func:`controllers.oic_kernel.oic_tick`, or, in a two-phase tick, MIC's compiled object level
         (:func:`controllers.mic_kernel.mic_object_tick`), the internal-force solver on ``measurement``
-        (:func:`controllers.fast_path.distribute`) and :func:`controllers.oic_kernel.oic_ee_tick`.
+        (:func:`controllers.fast_path.distribute`) and :func:`controllers.oic_kernel.oic_ee_tick`. ``packed``:
+        the arms are already in the kernel's input (:meth:`compiled_lane`).
         """
         H_obj = cm.H
         tw = cm.object_twist
         obj = self.object_model
         obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         lay = self.kernel_layout
-        self._pack(cm)  # the arms at the measured state, the kernel's input packed
+        if not packed:
+            self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         est = self.estimator
         if est.filter_time_constant > 0.0:

@@ -38,8 +38,8 @@ def no_fallback(ctl: Any) -> None:
     name = "_compute_compiled" if hasattr(ctl, "_compute_compiled") else "_compiled_tick"
     inner = getattr(ctl, name)
 
-    def checked(*args: Any) -> Any:
-        out = inner(*args)
+    def checked(*args: Any, **kwargs: Any) -> Any:
+        out = inner(*args, **kwargs)
         assert out is not None, f"{type(ctl).__name__}'s compiled tick fell back to the Python path"
         return out
 

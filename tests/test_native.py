@@ -226,3 +226,88 @@ def test_packer_without_the_module_falls_back_to_the_python_update(monkeypatch: 
     p.pack(cast(Any, _CM([arm.robot.q0], [np.zeros(arm.nv)], [w])))
     np.testing.assert_array_equal(x[inputs["W0"]], w)
     np.testing.assert_array_equal(x[inputs["J0"]], arm.J.ravel())
+
+
+def _measurement(task: Any, t: float) -> Any:
+    from mic_pin.core.control import Measurement
+
+    st = task.initial_state
+    rng = np.random.default_rng(zlib.crc32(b"measurement"))
+    return Measurement(
+        t=t,
+        q=[np.array(q, dtype=float) for q in st.q],
+        v=[0.1 * rng.normal(size=len(v)) for v in st.v],
+        object_pose=st.object_pose,
+        object_twist=0.05 * rng.normal(size=6),
+        wrist_wrenches=[rng.normal(size=6) for _ in st.q],
+    )
+
+
+def _bad_rotation(m: Any) -> None:
+    R = m.object_pose.rotation.copy()
+    R[0] *= 1.001  # a row 0.1 % too long
+    m.object_pose = pin.SE3(R, m.object_pose.translation)
+
+
+def _nan_rotation(m: Any) -> None:
+    R = m.object_pose.rotation.copy()
+    R[1, 1] = np.nan
+    m.object_pose = pin.SE3(R, m.object_pose.translation)
+
+
+#: measurements off the plain case: each is checked by the full contract (which converts or raises) on both updates
+_OFF_PLAIN = {
+    "q as lists": lambda m: setattr(m, "q", [list(q) for q in m.q]),
+    "v as a tuple of float32": lambda m: setattr(m, "v", tuple(v.astype(np.float32) for v in m.v)),
+    "strided wrench": lambda m: setattr(m, "wrist_wrenches", [np.repeat(w, 2)[::2] for w in m.wrist_wrenches]),
+    "wrench of 5": lambda m: setattr(m, "wrist_wrenches", [m.wrist_wrenches[0][:5], m.wrist_wrenches[1]]),
+    "one arm too few": lambda m: setattr(m, "q", m.q[:1]),
+    "q too long": lambda m: setattr(m, "q", [np.append(m.q[0], 0.0), m.q[1]]),
+    "rotation off": _bad_rotation,
+    "rotation NaN": _nan_rotation,
+    "NaN velocity": lambda m: m.v[1].__setitem__(2, np.nan),
+    "integer time": lambda m: setattr(m, "t", 1),
+    "twist as a list": lambda m: setattr(m, "object_twist", list(m.object_twist)),
+}
+
+
+@needs_native
+@pytest.mark.parametrize("kind", ["mic", "oic", "impedance"])
+@pytest.mark.parametrize("case", sorted(_OFF_PLAIN))
+def test_off_plain_measurements_give_what_the_python_update_gives(
+    kind: str, case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    task, (ctl, ref) = _pair(kind, monkeypatch)
+    results = []
+    for c in (ctl, ref):
+        c.compute(_measurement(task, 0.0))  # an accepted tick first: the plain case needs one
+        m = _measurement(task, 1e-3)
+        _OFF_PLAIN[case](m)
+        try:
+            out = c.compute(m)
+        except Exception as e:  # (compared below)
+            results.append((type(e), str(e)))
+            assert c.checker.last_time == 0.0  # a rejected tick changes no state
+        else:
+            results.append(out)
+    a, b = results
+    if isinstance(a, tuple):
+        assert a == b
+        return
+    for ta, tb in zip(a.tau, b.tau):
+        np.testing.assert_array_equal(ta, tb)
+    for name, value in a.diagnostics.items():
+        np.testing.assert_array_equal(value, b.diagnostics[name], err_msg=name)
+
+
+@needs_native
+def test_the_plain_case_is_checked_natively() -> None:
+    task = two_panda_wall_task()
+    ctl: Any = task.make_controller("mic")
+    ctl.compute(_measurement(task, 0.0))
+    m = _measurement(task, 1e-3)
+    cm = ctl.checker.check_plain(m)
+    assert cm is not None and cm.q is m.q  # passed through: the native call checks them
+    assert ctl.arm_packer.check_and_pack(ctl.checker, m).q is m.q
+    m.q = [list(q) for q in m.q]
+    assert ctl.arm_packer.check_and_pack(ctl.checker, m).q is not m.q  # converted by the full check

@@ -25,6 +25,7 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <cmath>
 #include <chrono>
 #include <stdexcept>
 #include <string>
@@ -107,6 +108,24 @@ namespace
     }
   };
 
+  /// Whether `seq` is a list or tuple of `n` C-contiguous float64 vectors, the i-th of size(i).
+  template<typename Size>
+  bool plain_vectors(py::handle seq, std::size_t n, Size size)
+  {
+    if (!(PyList_Check(seq.ptr()) || PyTuple_Check(seq.ptr())) || (std::size_t)PySequence_Size(seq.ptr()) != n)
+      return false;
+    for (std::size_t i = 0; i < n; ++i)
+    {
+      py::handle item = PySequence_Fast_GET_ITEM(seq.ptr(), (Py_ssize_t)i);
+      if (!py::isinstance<py::array_t<double>>(item))  // (an ndarray of a dtype equivalent to float64)
+        return false;
+      auto a = py::reinterpret_borrow<py::array>(item);
+      if (a.ndim() != 1 || a.shape(0) != size(i) || !(a.flags() & py::array::c_style))
+        return false;
+    }
+    return true;
+  }
+
   const double * vec_ptr(py::handle h, py::ssize_t n, const char * what, std::vector<DArray> & keep)
   {
     // no copy for a C-contiguous float64 vector (the usual case); otherwise one converted copy, kept alive
@@ -179,6 +198,35 @@ public:
     }
   }
 
+  /// update() for a caller that left the per-arm arrays and the object rotation unchecked (the measurement
+  /// contract's plain case, mic_pin.core.measurement_check.MeasurementChecker.check_plain): returns 1, writing
+  /// nothing, unless qs, vs and ws are sequences of one C-contiguous float64 vector of the arm's nq, nv (6) per arm
+  /// and H a float64 4x4 array; 2 unless H's rotation passes the contract's test (rows a, b, c: |a|^2 - 1,
+  /// |b|^2 - 1, a.b and c - a x b within tol, the same arithmetic as the Python check's); else runs update(), 0.
+  int update_plain(py::handle qs, py::handle vs, py::array_t<double> out, py::handle ws, py::handle H, double tol)
+  {
+    const std::size_t n = arms_.size();
+    if (!plain_vectors(qs, n, [&](std::size_t i) { return arms_[i].model.nq; })
+        || !plain_vectors(vs, n, [&](std::size_t i) { return arms_[i].model.nv; })
+        || !plain_vectors(ws, wrench_off_.size(), [](std::size_t) { return 6; })
+        || !py::isinstance<py::array_t<double>>(H))
+      return 1;
+    auto h = py::reinterpret_borrow<py::array>(H);
+    if (h.ndim() != 2 || h.shape(0) != 4 || h.shape(1) != 4)
+      return 1;
+    const auto r = h.unchecked<double, 2>();
+    const double a0 = r(0, 0), a1 = r(0, 1), a2 = r(0, 2), b0 = r(1, 0), b1 = r(1, 1), b2 = r(1, 2);
+    const double c0 = r(2, 0), c1 = r(2, 1), c2 = r(2, 2);
+    if (
+      std::abs(a0 * a0 + a1 * a1 + a2 * a2 - 1.0) > tol || std::abs(b0 * b0 + b1 * b1 + b2 * b2 - 1.0) > tol
+      || std::abs(a0 * b0 + a1 * b1 + a2 * b2) > tol || std::abs(c0 - (a1 * b2 - a2 * b1)) > tol
+      || std::abs(c1 - (a2 * b0 - a0 * b2)) > tol || std::abs(c2 - (a0 * b1 - a1 * b0)) > tol)
+      return 2;
+    update(py::reinterpret_borrow<py::sequence>(qs), py::reinterpret_borrow<py::sequence>(vs), out,
+           py::reinterpret_borrow<py::object>(ws));
+    return 0;
+  }
+
   /// The C++ side alone: `repeats` runs of every arm at the given state (no Python in the loop) [ns per run].
   double time_native(py::sequence qs, py::sequence vs, py::array_t<double> out, int repeats)
   {
@@ -225,6 +273,9 @@ PYBIND11_MODULE(_arm_batch, m)
       py::arg("models"), py::arg("frame_ids"), py::arg("task_rows"), py::arg("offsets"),
       py::arg("wrench_offsets") = std::vector<py::ssize_t>{})
     .def("update", &ArmBatch::update, py::arg("qs"), py::arg("vs"), py::arg("out"), py::arg("ws") = py::none())
+    .def(
+      "update_plain", &ArmBatch::update_plain, py::arg("qs"), py::arg("vs"), py::arg("out"), py::arg("ws"),
+      py::arg("H"), py::arg("tol"))
     .def("time_native", &ArmBatch::time_native, py::arg("qs"), py::arg("vs"), py::arg("out"), py::arg("repeats"))
     .def_property_readonly("size", &ArmBatch::size)
     .def_property_readonly("n_arms", &ArmBatch::n_arms)

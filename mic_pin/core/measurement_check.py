@@ -292,6 +292,43 @@ class MeasurementChecker:
             raise
         return cm
 
+    def check_plain(self, meas: Any) -> CheckedMeasurement | None:
+        """The contract's cheap half, for a caller that checks the per-arm arrays and the rotation itself.
+
+        In the plain case (a float time that keeps the clock rule after an accepted one, a C-contiguous float64
+        (6,) object twist, a ``pin.SE3`` pose), the measurement with its per-arm arrays (q, v, wrist wrenches)
+        passed through unchecked, the object rotation unchecked, the finiteness check deferred; else None. The
+        caller (:meth:`controllers.native.ArmPacker.check_and_pack`) then checks those itself, at least as
+        strictly as :meth:`check` (one C-contiguous float64 vector of the right size per arm in a list or tuple,
+        the rotation test of :data:`ROTATION_TOLERANCE` in the same arithmetic), and runs :meth:`check` on
+        anything else, which raises or converts: the checked measurement is the same either way.
+        """
+        try:
+            t, q, v, pose, twist, ws = (
+                meas.t,
+                meas.q,
+                meas.v,
+                meas.object_pose,
+                meas.object_twist,
+                meas.wrist_wrenches,
+            )
+        except AttributeError:
+            return None
+        last = self.last_time
+        if not (
+            type(t) is float
+            and last is not None
+            and last < t <= MAX_ABS_TIME
+            and t - last <= self.max_time_step
+            and type(twist) is np.ndarray
+            and twist.dtype is _F8
+            and twist.shape == _S6
+            and twist.flags.c_contiguous
+            and type(pose) is pin.SE3
+        ):
+            return None
+        return _new(CheckedMeasurement, (t, q, v, pose, pose.homogeneous, twist, ws, False))
+
     @staticmethod
     def finite(cm: CheckedMeasurement, h: list[float] | None = None) -> None:
         """Raise NonFiniteError naming the first non-finite field of ``cm`` (``h``: its pose entries, if at hand).
