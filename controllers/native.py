@@ -129,14 +129,25 @@ class ArmPacker:
         if self._batch is not None:
             cm = checker.check_plain(meas)
             if cm is not None and not self._batch.update_plain(cm.q, cm.v, self.x, cm.wrist_wrenches, cm.H, _TOL):
-                for (arm, qx, vx), q in zip(self._views, cm.q):
-                    arm.defer_update(q.copy() if qx is None else qx, vx)
+                self._defer(cm.q)
                 if self.postures:
                     write_posture_errors(self.slots, self.postures, cm.q, self.x, self.inputs)
                 return cm
         cm = checker.check(meas, finite=False)
         self.pack(cm)
         return cm
+
+    def _defer(self, qs: Sequence[np.ndarray]) -> None:
+        """Defer each arm's update to this tick's state (:meth:`~mic_pin.core.arm.Arm.defer_update`).
+
+        An arm still deferred to this packer's views of x needs nothing: x now holds the new state.
+        """
+        for (arm, qx, vx), q in zip(self._views, qs):
+            d = arm.deferred
+            if qx is None:
+                arm.defer_update(q.copy(), vx)  # (x holds the posture error: q itself is kept)
+            elif d is None or d[0] is not qx:
+                arm.defer_update(qx, vx)
 
     def pack(self, cm: CheckedMeasurement) -> None:
         """Move every arm to ``cm``'s state and write the wrenches and the arms' fields into the input."""
@@ -149,7 +160,6 @@ class ArmPacker:
             np.concatenate(parts, out=self._x_main)
         else:
             self._batch.update(cm.q, cm.v, self.x, cm.wrist_wrenches)
-            for (arm, qx, vx), q in zip(self._views, cm.q):
-                arm.defer_update(q.copy() if qx is None else qx, vx)
+            self._defer(cm.q)
         if self.postures:  # (arms with a continuous joint, say: their posture error computed here)
             write_posture_errors(self.slots, self.postures, cm.q, self.x, self.inputs)

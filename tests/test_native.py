@@ -169,7 +169,7 @@ def test_defer_update_computes_on_first_read_and_equals_update() -> None:
     assert "J" not in a.__dict__ and "data" not in a.__dict__  # nothing computed yet
     b.update(q, v)
     np.testing.assert_array_equal(a.Hinv, b.Hinv)  # the first read runs the update
-    assert "J" in a.__dict__ and a.__dict__["_deferred"] is None
+    assert "J" in a.__dict__ and a.deferred is None
     np.testing.assert_array_equal(a.J, b.J)
     np.testing.assert_array_equal(a.data.M, b.data.M)
     np.testing.assert_array_equal(a.q, q)
@@ -195,7 +195,7 @@ def test_a_missing_attribute_of_a_deferred_arm_is_still_an_attribute_error() -> 
     a.defer_update(a.robot.q0, np.zeros(a.nv))
     with pytest.raises(AttributeError, match="no attribute 'Jacobian'"):
         getattr(a, "Jacobian")  # noqa: B009
-    assert a.__dict__["_deferred"] is not None  # (that read computed nothing)
+    assert a.deferred is not None  # (that read computed nothing)
 
 
 def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -311,3 +311,21 @@ def test_the_plain_case_is_checked_natively() -> None:
     assert ctl.arm_packer.check_and_pack(ctl.checker, m).q is m.q
     m.q = [list(q) for q in m.q]
     assert ctl.arm_packer.check_and_pack(ctl.checker, m).q is not m.q  # converted by the full check
+
+
+@needs_native
+def test_an_arm_deferred_over_several_ticks_reads_the_last_ticks_state() -> None:
+    arms = [Arm(load_robot("panda", with_geometry=False)), Arm(load_robot("kinova", with_geometry=False))]
+    inputs = _Inputs(arms)
+    x = np.zeros(inputs.size)
+    packer = ArmPacker([_Slot(a) for a in arms], inputs, x)
+    rng = np.random.default_rng(zlib.crc32(b"several"))
+    for _ in range(3):  # nobody reads in between: the arms stay deferred to the packer's views of x
+        qs, vs = zip(*(_random_state(a, rng) for a in arms))
+        packer.pack(cast(Any, _CM(list(qs), list(vs), [np.zeros(6), np.zeros(6)])))
+        assert all(a.deferred is not None for a in arms)
+    for a, q, v in zip(arms, qs, vs):
+        twin = Arm(a.robot, a.task)
+        twin.update(q, v)
+        np.testing.assert_array_equal(a.J, twin.J)
+        np.testing.assert_array_equal(a.v, v)

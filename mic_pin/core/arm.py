@@ -209,6 +209,8 @@ class Arm:
         if not np.isfinite(lam) or lam < 0.0:
             raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}", name="damping", value=damping)
         self.robot = robot
+        #: the state ``(q, v)`` of a :meth:`defer_update` not run yet (None: the attributes are up to date)
+        self.deferred: tuple[np.ndarray, np.ndarray] | None = None
         self.model: pin.Model = robot.model
         self.data: pin.Data = robot.model.createData()
         self.ee_frame_id: int = int(robot.ee_frame_id)
@@ -307,9 +309,9 @@ class Arm:
             NonFiniteError: ``q`` or ``v`` holds NaN or inf (with ``check_finite``).
         """
         d = self.__dict__
-        if d.get("_deferred") is not None:  # (a deferred state is replaced: nothing of it is computed)
+        if d["deferred"] is not None:  # (a deferred state is replaced: nothing of it is computed)
             d["data"] = d.pop("_kept_data")
-            d["_deferred"] = None
+            d["deferred"] = None
         nq, nv = self.nq, self.nv
         q = np.array(q, dtype=float)  # fresh copies, kept as self.q / self.v
         v = np.array(v, dtype=float)
@@ -353,29 +355,30 @@ class Arm:
         :attr:`kinematics_fields`, ``data`` and every lazily evaluated term) are dropped, and the first read of any
         of them runs ``update(q, v)`` (the same calls: the same values bit for bit). ``q`` and ``v`` are read then,
         not now: the caller keeps them holding this state until its next ``defer_update`` or ``update`` (the
-        controllers hand views of their input buffer, rewritten only by the next tick, which defers again).
+        controllers hand views of their input buffer, which the next tick rewrites with the next state: while
+        :attr:`deferred` still holds those views the arm needs no new deferral).
 
         Args:
             q: Joint configuration [rad], shape (nq,), already checked.
             v: Joint velocity [rad/s], shape (nv,), already checked.
         """
         d = self.__dict__
-        if d.get("_deferred") is None:
+        if d["deferred"] is None:
             self._kept_data = d["data"]
             for name in _DEFERRED:
                 del d[name]
-        self._deferred = (q, v)
+        self.deferred = (q, v)
 
     if not TYPE_CHECKING:  # (a type checker sees the declared attributes only)
 
         def __getattr__(self, name: str) -> Any:
             """A state-dependent attribute dropped by :meth:`defer_update`: run the deferred update, then read it."""
             d = self.__dict__
-            deferred = d.get("_deferred")
+            deferred = d.get("deferred")
             if deferred is None or name not in _DEFERRED:
                 raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
             d["data"] = d.pop("_kept_data")
-            d["_deferred"] = None
+            d["deferred"] = None
             self.update(*deferred, check_finite=False)
             return d[name]
 
