@@ -18,6 +18,7 @@ from mic_pin.core.trajectory import (
     ee_reference,
     is_kernel_ready,
     planar_pose,
+    sampler_into,
 )
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
 
@@ -156,3 +157,45 @@ def test_samples_are_kernel_ready_fresh_and_print_as_references() -> None:
     assert not is_kernel_ready(Reference(*first))
     replaced = first._replace(position=np.zeros(5))
     assert type(replaced) is Reference and not is_kernel_ready(replaced)
+
+
+def _flat(ref: Reference) -> np.ndarray:
+    return np.concatenate([ref.position, ref.rotation.ravel(), ref.twist, ref.acceleration])
+
+
+def test_sample_into_writes_the_sample_bit_for_bit(rng: np.random.Generator) -> None:
+    trajectories: list[Trajectory] = [*_random_segments(rng), Hold(START)]
+    trajectories.append(TrajectorySequence([Hold(START), PointToPoint(START, GOAL, 1.0), Hold(GOAL)], [0.5, 1.0]))
+    for tr in trajectories:
+        into = sampler_into(tr)
+        assert into is not None
+        for t in rng.uniform(-1.0, 4.0, size=10):
+            out = np.full(24, np.nan)
+            assert into(float(t), out)
+            np.testing.assert_array_equal(out, _flat(tr.sample(float(t))))
+
+
+def test_sampler_into_refuses_what_would_not_write_the_sample() -> None:
+    class Shifted(ExponentialApproach):
+        """A subclass that changes ``sample``: its ``sample_into`` would not write it."""
+
+        def sample(self, t: float) -> Reference:
+            return super().sample(t + 1.0)
+
+    class Own:
+        def sample(self, t: float) -> Reference:
+            return Hold(START).sample(t)
+
+    assert sampler_into(Shifted(START, GOAL)) is None
+    assert sampler_into(Own()) is None
+    # a sequence whose active segment has none, or a Hold whose pose was replaced: False, nothing written
+    seq = TrajectorySequence([Own(), Hold(GOAL)], [1.0])
+    into = sampler_into(seq)
+    assert into is not None
+    out = np.full(24, 7.0)
+    assert not into(0.5, out) and np.all(out == 7.0)
+    assert into(1.5, out)
+    np.testing.assert_array_equal(out, _flat(Hold(GOAL).sample(0.0)))
+    hold = Hold(START)
+    hold.pose = START.homogeneous  # type: ignore[assignment]
+    assert not hold.sample_into(0.0, out)

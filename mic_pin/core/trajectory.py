@@ -20,7 +20,7 @@ spring's free length (compliant): with r = R (p_grasp + R_grasp l_free) from the
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -44,6 +44,7 @@ __all__ = [
     "planar_pose",
     "rigid_transport",
     "sample_poses",
+    "sampler_into",
 ]
 
 
@@ -165,6 +166,23 @@ class _Interpolated:
         x = self._basis.dot(c)  # a fresh array: its slices are this sample's own
         return _new_sample(_Sample, (x[:3], x[3:12].reshape(3, 3), x[12:18], x[18:]))
 
+    def sample_into(self, t: float, out: np.ndarray) -> bool:
+        """:meth:`sample` written flat into ``out`` (24,): position, rotation (row-major), twist, acceleration.
+
+        The same product into the caller's buffer (the same numbers bit for bit; what a compiled controller tick
+        reads its reference from, :func:`sampler_into`). Always True: written.
+        """
+        s, sd, sdd = self._profile(float(t))
+        a = s * self._theta
+        c = self._coef
+        c[1] = s
+        c[2] = sd
+        c[3] = sdd
+        c[4] = math.sin(a)
+        c[5] = 1.0 - math.cos(a)
+        np.dot(self._basis, c, out=out)
+        return True
+
     def sample_readable(self, t: float) -> Reference:
         """The reference at time t [s] by the readable formulas (what :meth:`sample` evaluates as one product).
 
@@ -235,6 +253,20 @@ class Hold:
         # (an SE3's fields have the exact shapes; a pose replaced by something else after construction is checked)
         return _new_sample(_Sample if type(pose) is pin.SE3 else Reference, fields)
 
+    def sample_into(self, t: float, out: np.ndarray) -> bool:
+        """:meth:`sample` written flat into ``out`` (24,) (as :meth:`ExponentialApproach.sample_into`).
+
+        False, writing nothing, when the pose is no longer a ``pin.SE3`` (then :meth:`sample`, whose fields the
+        caller checks).
+        """
+        pose = self.pose
+        if type(pose) is not pin.SE3:
+            return False
+        out[:3] = pose.translation
+        out[3:12] = pose.rotation.ravel()
+        out[12:] = 0.0
+        return True
+
 
 class TrajectorySequence:
     """Segments played one after the other: segment k is sampled at its own time t - start_k.
@@ -269,6 +301,35 @@ class TrajectorySequence:
         k = int(np.searchsorted(self.starts, t, side="right")) - 1
         k = min(max(k, 0), len(self.segments) - 1)
         return self.segments[k].sample(t - float(self.starts[k]))
+
+    def sample_into(self, t: float, out: np.ndarray) -> bool:
+        """:meth:`sample` written flat into ``out`` (24,) by the active segment's own :func:`sampler_into`.
+
+        False, writing nothing, when that segment has none (then :meth:`sample`).
+        """
+        k = int(np.searchsorted(self.starts, t, side="right")) - 1
+        k = min(max(k, 0), len(self.segments) - 1)
+        into = sampler_into(self.segments[k])
+        return into is not None and into(t - float(self.starts[k]), out)
+
+
+def sampler_into(trajectory: object) -> Callable[[float, np.ndarray], bool] | None:
+    """``trajectory.sample_into`` when it writes what ``trajectory.sample`` returns, else None.
+
+    The library's trajectories (:class:`ExponentialApproach`, :class:`PointToPoint`, :class:`Hold`,
+    :class:`TrajectorySequence`) have it; a subclass that overrides ``sample`` (but not ``sample_into``) does not,
+    nor does any other trajectory. The returned function writes the sample at ``t`` [s] flat into a float64
+    (24,) buffer (position [m], rotation row-major, twist [m/s, rad/s], acceleration [m/s^2, rad/s^2];
+    world-aligned, linear then angular) and returns True, or returns False having written nothing (call
+    ``sample`` then).
+    """
+    cls = type(trajectory)
+    for owner in (_Interpolated, Hold, TrajectorySequence):
+        if issubclass(cls, owner):
+            if cls.sample is owner.sample and cls.sample_into is owner.sample_into:  # type: ignore[attr-defined]
+                return trajectory.sample_into  # type: ignore[attr-defined, no-any-return]
+            return None
+    return None
 
 
 # ---------------------------------------------------------------------------------------------------------------
