@@ -197,5 +197,5 @@ def test_sampler_into_refuses_what_would_not_write_the_sample() -> None:
     assert into(1.5, out)
     np.testing.assert_array_equal(out, _flat(Hold(GOAL).sample(0.0)))
     hold = Hold(START)
-    hold.pose = START.homogeneous  # type: ignore[assignment]
+    hold.pose = START.homogeneous
     assert not hold.sample_into(0.0, out)

@@ -326,8 +326,8 @@ def sampler_into(trajectory: object) -> Callable[[float, np.ndarray], bool] | No
     cls = type(trajectory)
     for owner in (_Interpolated, Hold, TrajectorySequence):
         if issubclass(cls, owner):
-            if cls.sample is owner.sample and cls.sample_into is owner.sample_into:  # type: ignore[attr-defined]
-                return trajectory.sample_into  # type: ignore[attr-defined, no-any-return]
+            if cls.sample is owner.sample and cls.sample_into is owner.sample_into:
+                return trajectory.sample_into  # type: ignore[attr-defined]
             return None
     return None
 
