@@ -35,7 +35,7 @@ from controllers.derived_kernels import derived_kernel
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve
 from controllers.mic_kernel import WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms, _task_matrix
 
-__all__ = ["SOURCES_SHA256", "impedance_tick"]
+__all__ = ["SOURCES_SHA256", "impedance_tick", "sym_eig"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
@@ -44,6 +44,117 @@ SOURCES_SHA256 = {
 }
 
 _kernel = derived_kernel(SOURCES_SHA256)
+
+
+@_kernel
+def sym_eig(A: np.ndarray, V: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Eigendecomposition of the symmetric (m, m) ``A`` in place by cyclic Jacobi rotations: A V ~= V diag(A).
+
+    On return ``A``'s diagonal holds the eigenvalues (in no particular order) and ``V``'s columns the orthonormal
+    eigenvectors. The rotations are Numerical Recipes' ``jacobi`` (Rutishauser's form); the sweeps stop once the
+    off-diagonal part is at round-off level, ``sum_{a != b} A_ab^2 <= 1e-32 ||A||_F^2`` (its entries are then
+    below the matrix's norm times the float epsilon, and the eigenvalues' error, second order in them, below
+    that), without allocating. ``tests/test_fast_controllers.py`` checks it against LAPACK's ``dsyevd``.
+    """
+    m = A.shape[0]
+    fro = 0.0
+    for a in range(m):
+        for b in range(m):
+            V[a, b] = 1.0 if a == b else 0.0
+            fro += A[a, b] * A[a, b]
+    for _ in range(64):
+        off = 0.0
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                off += A[p, q] * A[p, q]
+        if 2.0 * off <= 1e-32 * fro:
+            return
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                app, aqq = A[p, p], A[q, q]
+                h = aqq - app
+                if abs(h) + 100.0 * abs(apq) == abs(h):
+                    t = apq / h  # (apq negligible against the diagonal gap: t = 1 / (2 theta))
+                else:
+                    theta = 0.5 * h / apq
+                    t = 1.0 / (abs(theta) + np.sqrt(1.0 + theta * theta))
+                    if theta < 0.0:
+                        t = -t
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = t * c
+                tau = sn / (1.0 + c)
+                A[p, p] = app - t * apq
+                A[q, q] = aqq + t * apq
+                A[p, q] = A[q, p] = 0.0
+                for k in range(m):
+                    if k != p and k != q:
+                        akp, akq = A[k, p], A[k, q]
+                        A[k, p] = A[p, k] = akp - sn * (akq + tau * akp)
+                        A[k, q] = A[q, k] = akq + sn * (akp - tau * akq)
+                for k in range(m):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = vkp - sn * (vkq + tau * vkp)
+                    V[k, q] = vkq + sn * (vkp - tau * vkq)
+
+
+@_kernel
+def _shaped(lam: np.ndarray, Mh: np.ndarray, work: np.ndarray, S: np.ndarray) -> bool:  # pragma: no cover
+    """S = M_d^-1/2 Lambda M_d^-1/2 (m, m), symmetrised (``Mh``'s top-left block; ``work`` (m, m) scratch).
+
+    Returns whether its entries are finite.
+    """
+    m = S.shape[0]
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for c in range(m):
+                acc += lam[a, c] * Mh[c, b]
+            work[a, b] = acc
+    tot = 0.0
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for c in range(m):
+                acc += Mh[a, c] * work[c, b]
+            S[a, b] = acc
+            tot += acc
+    for a in range(m):
+        for b in range(a):
+            S[a, b] = S[b, a] = 0.5 * (S[a, b] + S[b, a])
+    return bool(np.isfinite(tot))
+
+
+@_kernel
+def _apply_bound(  # pragma: no cover - compiled
+    S: np.ndarray, V: np.ndarray, Mh: np.ndarray, M2: np.ndarray, u: np.ndarray, out: np.ndarray, y: np.ndarray
+) -> None:
+    """``out`` = M_d^-1/2 V diag(1 / max(s, 1)) V^T M_d^1/2 u, with s on ``S``'s diagonal (``y``: (m,) scratch)."""
+    m = S.shape[0]
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += M2[a, b] * u[b]
+        out[a] = acc
+    for b in range(m):
+        acc = 0.0
+        for a in range(m):
+            acc += V[a, b] * out[a]
+        y[b] = acc / max(S[b, b], 1.0)
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += V[a, b] * y[b]
+        out[a] = acc
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += Mh[a, b] * out[b]
+        y[a] = acc
+    for a in range(m):
+        out[a] = y[a]
 
 
 @_kernel
@@ -60,7 +171,9 @@ def _bound_command(  # pragma: no cover - compiled
 
     ``shaping[i, 0]`` is M_d^{-1/2}, ``shaping[i, 1]`` M_d^{1/2}, each in its top-left (m, m) block (M_d the arm's
     impedance on its task rows). Returns 0, or 1 when the task Cholesky failed (the Python path redoes the tick with
-    its pseudo-inverse).
+    its pseudo-inverse). The eigendecomposition is :func:`sym_eig`'s, and :math:`T_i u_i` is applied as
+    :math:`M_d^{-1/2} (V (d \\circ (V^T (M_d^{1/2} u_i))))` with :math:`d = 1/\\max(s, 1)` (vector products
+    only).
     """
     oXi, oXa, m, orow = _arm(ci, i, ArmIx.X), WF.XDD, _arm(ci, i, ArmIx.M), _arm(ci, i, ArmIx.ROWS)
     oG, oQ = _arm(ci, i, ArmIx.GAIN), ci[Ix.O_Q] + 6 * i
@@ -88,27 +201,20 @@ def _bound_command(  # pragma: no cover - compiled
         e[k] = 0.0
         for a in range(m):
             lam[a, k] = col[a]
-    Mh = np.ascontiguousarray(shaping[i, 0, :m, :m])
-    S = Mh @ lam @ Mh
-    S = 0.5 * (S + S.T)
-    tot = 0.0
-    for a in range(m):
-        for b in range(m):
-            tot += S[a, b]
-    if not np.isfinite(tot):
+    Mh = shaping[i, 0]
+    S = np.empty((m, m))
+    if not _shaped(lam, Mh, A, S):
         return 0  # (a non-finite Lambda: the torque is non-finite too, and the tick raises naming the cause)
-    s, V = np.linalg.eigh(S)
-    if s[m - 1] <= 1.0:
+    V = lam  # (Lambda is no longer needed)
+    sym_eig(S, V)
+    top = S[0, 0]
+    for a in range(1, m):
+        top = max(top, S[a, a])
+    if top <= 1.0:
         return 0  # the arm is lighter than M_d in every direction: M_d itself is kept
-    VD = V.copy()
-    for b in range(m):
-        d = 1.0 / max(s[b], 1.0)
-        for a in range(m):
-            VD[a, b] *= d
-    T = Mh @ VD @ V.T @ np.ascontiguousarray(shaping[i, 1, :m, :m])
-    Tu = T @ u
+    _apply_bound(S, V, Mh, shaping[i, 1], u, e, col)
     for a in range(m):
-        w[oXa + a] += Tu[a] - u[a]
+        w[oXa + a] += e[a] - u[a]
     return 0
 
 

@@ -10,6 +10,7 @@ BLAS products), so the two agree to round-off: each comparison is relative to th
 from __future__ import annotations
 
 import functools
+import zlib
 from collections.abc import Sequence
 from typing import Any
 
@@ -482,3 +483,30 @@ def test_compiled_outputs_are_each_ticks_own(kind: str) -> None:
     assert not any(np.array_equal(a, b) for a, b in zip(second.tau, taus))  # the second tick wrote new torques
     assert list(first.diagnostics) == [name for name, _ in ctl._diag_slices]
     assert set(first.diagnostics) == set(sc.controller(kind, False).compute(sc.meas(0)).diagnostics)
+
+
+@pytest.mark.parametrize("kind", ["random", "repeated", "diagonal", "graded"])
+def test_the_kernels_jacobi_eigendecomposition_matches_lapack(kind: str) -> None:
+    from controllers.impedance_kernel import sym_eig
+
+    rng = np.random.default_rng(zlib.crc32(kind.encode()))
+    for _ in range(200):
+        m = int(rng.integers(1, 7))
+        if kind == "random":
+            B = rng.normal(size=(m, m))
+            A = B + B.T
+        elif kind == "repeated":  # two distinct eigenvalues, each repeated: any basis of an eigenspace will do
+            Q, _ = np.linalg.qr(rng.normal(size=(m, m)))
+            A = (Q * rng.choice([0.5, 2.0], size=m)) @ Q.T
+            A = 0.5 * (A + A.T)
+        elif kind == "diagonal":
+            A = np.diag(rng.normal(size=m))
+        else:  # positive definite over six decades, as M_d^-1/2 Lambda M_d^-1/2
+            B = rng.normal(size=(m, m)) * 10.0 ** rng.uniform(-3.0, 3.0, size=m)
+            A = B @ B.T
+        S, V = A.copy(), np.empty((m, m))
+        sym_eig(S, V)
+        s, norm = np.diag(S), float(np.linalg.norm(A))
+        np.testing.assert_allclose(np.sort(s), np.linalg.eigvalsh(A), rtol=0, atol=1e-14 * norm)
+        np.testing.assert_allclose((V * s) @ V.T, A, rtol=0, atol=1e-14 * norm)
+        np.testing.assert_allclose(V.T @ V, np.eye(m), rtol=0, atol=1e-14)
