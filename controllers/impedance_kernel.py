@@ -128,33 +128,28 @@ def _shaped(lam: np.ndarray, Mh: np.ndarray, work: np.ndarray, S: np.ndarray) ->
 
 
 @_kernel
+def _matvec(M: np.ndarray, v: np.ndarray, out: np.ndarray, transpose: bool) -> None:  # pragma: no cover
+    """``out`` = M v (or M^T v) on ``out``'s length m (M's top-left (m, m) block)."""
+    m = out.shape[0]
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += (M[b, a] if transpose else M[a, b]) * v[b]
+        out[a] = acc
+
+
+@_kernel
 def _apply_bound(  # pragma: no cover - compiled
     S: np.ndarray, V: np.ndarray, Mh: np.ndarray, M2: np.ndarray, u: np.ndarray, out: np.ndarray, y: np.ndarray
 ) -> None:
     """``out`` = M_d^-1/2 V diag(1 / max(s, 1)) V^T M_d^1/2 u, with s on ``S``'s diagonal (``y``: (m,) scratch)."""
-    m = S.shape[0]
-    for a in range(m):
-        acc = 0.0
-        for b in range(m):
-            acc += M2[a, b] * u[b]
-        out[a] = acc
-    for b in range(m):
-        acc = 0.0
-        for a in range(m):
-            acc += V[a, b] * out[a]
-        y[b] = acc / max(S[b, b], 1.0)
-    for a in range(m):
-        acc = 0.0
-        for b in range(m):
-            acc += V[a, b] * y[b]
-        out[a] = acc
-    for a in range(m):
-        acc = 0.0
-        for b in range(m):
-            acc += Mh[a, b] * out[b]
-        y[a] = acc
-    for a in range(m):
-        out[a] = y[a]
+    _matvec(M2, u, out, False)
+    _matvec(V, out, y, True)
+    for b in range(y.shape[0]):
+        y[b] /= max(S[b, b], 1.0)
+    _matvec(V, y, out, False)
+    _matvec(Mh, out, y, False)
+    out[:] = y
 
 
 @_kernel

@@ -25,6 +25,7 @@ The rules:
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -256,14 +257,7 @@ class MeasurementChecker:
             InvalidInputError, ShapeError, NonFiniteError, TimeStampError: see the module doc.
         """
         try:
-            t, q, v, pose, twist, ws = (
-                meas.t,
-                meas.q,
-                meas.v,
-                meas.object_pose,
-                meas.object_twist,
-                meas.wrist_wrenches,
-            )
+            t, q, v, pose, twist, ws = _fields(meas)
         except AttributeError as e:
             raise InvalidInputError(f"measurement: not a Measurement ({e})", name="measurement", value=meas) from e
         last = self.last_time
@@ -304,14 +298,7 @@ class MeasurementChecker:
         anything else, which raises or converts: the checked measurement is the same either way.
         """
         try:
-            t, q, v, pose, twist, ws = (
-                meas.t,
-                meas.q,
-                meas.v,
-                meas.object_pose,
-                meas.object_twist,
-                meas.wrist_wrenches,
-            )
+            t, q, v, pose, twist, ws = _fields(meas)
         except AttributeError:
             return None
         last = self.last_time
@@ -345,6 +332,10 @@ class MeasurementChecker:
             tot += sum(a.tolist())
         if not math.isfinite(tot):
             _raise_non_finite(cm.q, cm.v, cm.wrist_wrenches, cm.object_twist, cm.H)
+
+
+#: a measurement's fields in CheckedMeasurement order, less the homogeneous pose (AttributeError: one missing)
+_fields = operator.attrgetter("t", "q", "v", "object_pose", "object_twist", "wrist_wrenches")
 
 
 def _raise_non_finite(
