@@ -263,8 +263,9 @@ def time_floor(rounds: int, B: int) -> None:
     lay = ctl.kernel_layout
     x = np.zeros(lay.inputs.size)  # the kernel's buffers, this benchmark's own
     x_main = x[: lay.inputs["FILTER"].start]
-    M6, F6, Iw = np.zeros((6, 6)), np.zeros(6), np.zeros((3, 3))
-    M6[:3, :3] = ctl.object_model.snapshot().mass * np.eye(3)
+    w = np.empty(lay.scratch.size)  # its scratch, with the object state (M's mass block set)
+    fast_path.object_state(w, lay, ctl.object_model.M)
+    n_out = lay.output.size
     H, tw, xdd = meas.object_pose.homogeneous, np.asarray(meas.object_twist, dtype=float), np.zeros(6)
     ref0 = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
     arms, q, v, ws = ctl.arms, meas.q, meas.v, list(meas.wrist_wrenches)
@@ -290,12 +291,12 @@ def time_floor(rounds: int, B: int) -> None:
 
     def kernel() -> None:
         packer.pack(cm)
-        tick_fn(*ref0, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
+        tick_fn(*ref0, H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
 
     def sampled() -> None:
         ref = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
         packer.pack(cm)
-        tick_fn(*ref, H, tw, xdd, x, M6, F6, Iw, True, cf, ci)
+        tick_fn(*ref, H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
 
     stages: dict[str, Any] = {"+ Arm.update": arm_updates, "+ pack": packed}
     if packer.backend == "native":

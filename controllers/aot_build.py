@@ -7,7 +7,9 @@ are compiled at install time (``pip install``, ``make install``: ``setup.py``'s 
 
 Each tick has one signature whatever the number of arms (:data:`EXPORTS`: the types the controllers call the
 just-in-time kernels with: C-contiguous float64 arrays, an int64 table, flags). The controllers hand them only
-their own buffers and checked inputs; ``MIC_PIN_AOT=strict`` (the test suite's mode) checks every argument.
+their own buffers and checked inputs; ``MIC_PIN_AOT=strict`` (the test suite's mode) checks every argument. The
+caller allocates each tick's output and owns the scratch (which holds the object state): a tick allocates nothing
+and returns a bare status, which spares the allocation and the boxing of a tuple on every call.
 
 Run ``python -m controllers.aot_build [OUTPUT_DIR]`` (``make kernels``) to rebuild in place after editing a kernel.
 This module imports only :mod:`mic_pin.aot` (numba, NumPy and the kernel modules when building, never Pinocchio):
@@ -27,17 +29,17 @@ __all__ = ["EXPORTS", "KERNELS", "KERNEL_FILES"]
 KERNEL_FILES = ("mic_kernel.py", "kernel_blocks.py", "oic_kernel.py", "impedance_kernel.py", "aot_build.py")
 
 _REF = ("f1", "f2", "f1", "f1")  # the reference: position, rotation, twist, acceleration
-_OBJ = ("f2", "f1", "f1", "f1", "f2", "f1", "f2")  # H_obj, object twist, xdd_hat, x, M6, F6, I_W
-_TICK = "Tuple((f8[::1], i8))"
+_OBJ = ("f2", "f1", "f1", "f1")  # H_obj, object twist, xdd_hat, x
+_BUF = ("f1", "f1")  # the caller's output and scratch (out, w)
 
 #: Every exported tick.
 EXPORTS = (
-    Export("mic_kernel", "mic_tick", _TICK, (*_REF, *_OBJ, "b", "f1", "i1")),
-    Export("mic_kernel", "mic_object_tick", "Tuple((f8[::1], f8[::1]))", (*_REF, *_OBJ, "f1", "i1")),
-    Export("mic_kernel", "mic_ee_tick", "i8", (*_REF, "f2", "f1", "b", "f1", "i1", "f1", "f1")),
-    Export("oic_kernel", "oic_tick", _TICK, (*_REF, *_OBJ, "b", "f1", "i1")),
-    Export("oic_kernel", "oic_ee_tick", "i8", ("f2", "f1", "f1", "b", "f1", "i1", "f1", "f1")),
-    Export("impedance_kernel", "impedance_tick", _TICK, (*_REF, "f1", "b", "f1", "i1", "f4", "b")),
+    Export("mic_kernel", "mic_tick", "i8", (*_REF, *_OBJ, "b", "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_object_tick", "void", (*_REF, *_OBJ, "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_ee_tick", "i8", (*_REF, "f2", "f1", "b", "f1", "i1", *_BUF)),
+    Export("oic_kernel", "oic_tick", "i8", (*_REF, *_OBJ, "b", "f1", "i1", *_BUF)),
+    Export("oic_kernel", "oic_ee_tick", "i8", ("f2", "f1", "f1", "b", "f1", "i1", *_BUF)),
+    Export("impedance_kernel", "impedance_tick", "i8", (*_REF, "f1", "b", "f1", "i1", "f4", "b", *_BUF)),
 )
 
 #: The controllers' kernel set.

@@ -32,6 +32,7 @@ __all__ = [
     "kernel_reference",
     "law_constants",
     "manifold_postures",
+    "object_state",
     "pack_filter",
     "slicer",
     "synthetic_measurement",
@@ -129,6 +130,30 @@ def law_constants(
     off_R = np.array([s.offset.rotation for s in slots])
     orows = tuple(int(r) for r in object_rows)
     return MICConstants(Minv, Kd, Kp, off_t, off_R, bool(rigid_image), tuple(arms), orows)
+
+
+def object_state(scratch: np.ndarray, layout: Any, M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views of a compiled tick's scratch slots that hold the object state the tick evaluates in place.
+
+    ``(M (mo, mo), F_omega (mo,), I_W (3, 3))`` of the slots ``M``, ``F``, ``IW`` of
+    :attr:`controllers.mic_layout.KernelLayout.scratch` (C-contiguous float64: what
+    :meth:`mic_pin.core.payload.ObjectModel.set_state` adopts each tick). M is set to ``M`` (its mass block stays, the
+    tick rewrites the inertia block), F_omega and I_W to zero.
+
+    Args:
+        scratch: The controller's scratch (``layout.scratch.size``), kept across ticks.
+        layout: Its :class:`controllers.mic_layout.KernelLayout`.
+        M: The object model's mass matrix on its mo task rows [kg, kg m^2], (mo, mo).
+    """
+    mo = M.shape[0]
+    slots = layout.scratch
+    M_view = scratch[slots["M"]][: mo * mo].reshape(mo, mo)
+    M_view[...] = M
+    F_view = scratch[slots["F"]][:mo]
+    F_view[...] = 0.0
+    Iw_view = scratch[slots["IW"]].reshape(3, 3)
+    Iw_view[...] = 0.0
+    return M_view, F_view, Iw_view
 
 
 def slicer(slices: Sequence[slice]) -> Callable[[np.ndarray], tuple[np.ndarray, ...]]:

@@ -138,6 +138,8 @@ class PerArmImpedance:
         self._kernel_fn: Any = None
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = np.empty(0)
+        self._w = np.empty(0)  # the compiled tick's scratch, kept across ticks
+        self._out_size = 0  # the length of each tick's fresh output
         self._diag_slices: list[tuple[str, slice]] = []
         self._diag_names: tuple[str, ...] = ()
         self._diag_views: Any = None
@@ -194,6 +196,8 @@ class PerArmImpedance:
             self._kernel_shaping[i, 1, :m, :m] = np.linalg.inv(Mh)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
+        self._w = np.empty(lay.scratch.size)
+        self._out_size = lay.output.size
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
         self.arm_packer, self._pack = packer, packer.pack
         self.arm_update, self.arm_update_reason = packer.backend, packer.reason
@@ -282,8 +286,9 @@ class PerArmImpedance:
         self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
         bounded = self.apparent_inertia == "bounded"
-        out, status = self._kernel_fn(
-            *ref, self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded
+        out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
+        status = self._kernel_fn(
+            *ref, self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded, out, self._w
         )
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse

@@ -33,13 +33,23 @@ import numpy as np
 
 from controllers.derived_kernels import derived_kernel
 from controllers.kernel_blocks import cholesky_inplace, cholesky_solve
-from controllers.mic_kernel import WF, ArmIx, Ix, _arm, _arm_torque, _ee_command, _reference_terms, _task_matrix
+from controllers.mic_kernel import (
+    WF,
+    ArmIx,
+    Ix,
+    _arm,
+    _arm_torque,
+    _clear,
+    _ee_command,
+    _reference_terms,
+    _task_matrix,
+)
 
 __all__ = ["SOURCES_SHA256", "impedance_tick"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "58abd7354aa3ae461c7199046ea8d590e8099b05747d8f4cd7dd8ddd163ae029",
+    "mic_kernel.py": "c327dc3723f39d84b1b985ce26d3ec07e827e761874203e668cdd3d51007b84f",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -124,7 +134,9 @@ def impedance_tick(  # pragma: no cover - compiled
     ci: np.ndarray,
     shaping: np.ndarray,
     bounded: bool,
-) -> tuple[np.ndarray, int]:
+    out: np.ndarray,
+    w: np.ndarray,
+) -> int:
     """One per-arm impedance tick (see the module doc).
 
     Args (world-aligned, linear then angular): the object reference (p [m], R, twist, acceleration); the per-tick
@@ -132,15 +144,15 @@ def impedance_tick(  # pragma: no cover - compiled
     :class:`~mic_pin.core.arm.ArmKinematics` fields); whether to use the wrist wrenches; the packed constants and
     integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off); per arm
     (M_d^{-1/2}, M_d^{1/2}) on its task rows (each in the top-left (m, m) block of a (6, 6)), shape (n, 2, 6, 6), and
-    whether to bound the apparent inertia (step 3).
+    whether to bound the apparent inertia (step 3); the output ``out`` (length ``ci[SIZE_OUT]``, any content: cleared,
+    then filled with MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and the scratch ``w`` (length
+    ``ci[SIZE_W]``, the controller's own).
 
     Returns:
-        ``(out, status)``: the flat output (MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and 0, or
-        ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's torque
-        is not finite.
+        0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
+        torque is not finite.
     """
-    out = np.zeros(ci[Ix.SIZE_OUT])  # (its F_c_hat slot stays 0: no common contact term)
-    w = np.empty(ci[Ix.SIZE_W])
+    _clear(out, ci[Ix.SIZE_OUT])  # (its F_c_hat slot stays 0: no common contact term)
     A = np.empty((6, 6))
     y = np.empty(6)
     z = np.empty(6)
@@ -155,11 +167,11 @@ def impedance_tick(  # pragma: no cover - compiled
             w[oFc + a] = -wa
         _ee_command(i, p_ref, R_ref, tw_ref, acc_ref, x, cf, ci, out, w)
         if bounded and use_wrist_force and _bound_command(i, x, cf, ci, out, w, shaping) > 0:
-            return out, 1 + i
+            return 1 + i
         m = _arm(ci, i, ArmIx.M)
         s = _arm_torque(i, x, cf, ci, out, w, A if m == 6 else np.empty((m, m)), y, z)  # (an m x m task matrix)
         if s > 0:
-            return out, 1 + i
+            return 1 + i
         if s < 0 and status == 0:
             status = -(1 + i)
-    return out, status
+    return status

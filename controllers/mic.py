@@ -123,10 +123,10 @@ class MIC(ObjectLevelController):
         #: the compiled tick's constants and buffer layout (None on the Python path)
         self.kernel_layout: Any = None
         self._kernel_fns: tuple[Any, Any, Any] = (None, None, None)
-        # the object state the compiled tick evaluates in place (M with its mass block, F_omega, I_W; task rows)
-        self._M6 = self.object_model.M.copy()  # (its mass block set, its inertia block written by the tick)
-        self._F6 = np.zeros(self.object_model.dim)
-        self._Iw = np.zeros((3, 3))
+        # the compiled tick's scratch, kept across ticks, and the object state it evaluates in place there (M with
+        # its mass block, F_omega, I_W on the task rows: views of its slots, fast_path.object_state)
+        self._w = self._M6 = self._F6 = self._Iw = np.empty(0)
+        self._out_size = 0  # the length of each tick's fresh output
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
@@ -179,6 +179,9 @@ class MIC(ObjectLevelController):
             self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
             inputs = self.kernel_layout.inputs
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
+            self._w = np.empty(self.kernel_layout.scratch.size)
+            self._M6, self._F6, self._Iw = fast_path.object_state(self._w, self.kernel_layout, self.object_model.M)
+            self._out_size = self.kernel_layout.output.size
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
             packer = native.ArmPacker(self.slots, inputs, self._x, self._manifold_postures)
@@ -367,25 +370,11 @@ class MIC(ObjectLevelController):
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
         lay = self.kernel_layout
         f_e: np.ndarray | None = None
+        out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
         if not lay.two_phase:
-            out, status = self._kernel_fns[0](
-                ref.position,
-                ref.rotation,
-                ref.twist,
-                ref.acceleration,
-                H_obj,
-                tw,
-                xdd_hat,
-                x,
-                self._M6,
-                self._F6,
-                self._Iw,
-                self.diagnostics,
-                lay.cf,
-                lay.ci,
-            )
+            status = self._kernel_fns[0](*ref, H_obj, tw, xdd_hat, x, self.diagnostics, lay.cf, lay.ci, out, self._w)
         else:
-            out, status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x)
+            status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x, out)
         if status:
             if status > 0:
                 return None
@@ -412,14 +401,16 @@ class MIC(ObjectLevelController):
         tw: np.ndarray,
         xdd_hat: np.ndarray,
         x: np.ndarray,
-    ) -> tuple[np.ndarray, int, np.ndarray]:
-        """Compiled object level, the internal-force solver, compiled EE level; returns (out, status, F_e)."""
+        out: np.ndarray,
+    ) -> tuple[int, np.ndarray]:
+        """Compiled object level, the internal-force solver, compiled EE level into ``out``; returns (status, F_e)."""
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
-        out, work = first(*ref, H_obj, tw, xdd_hat, x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
-        f_e = fast_path.distribute(self, cm, meas, work, out)  # the solver; Q_f into the output
-        status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, work)
-        return out, status, f_e
+        w = self._w
+        first(*ref, H_obj, tw, xdd_hat, x, lay.cf, lay.ci, out, w)
+        f_e = fast_path.distribute(self, cm, meas, w, out)  # the solver; Q_f into the output
+        status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, w)
+        return status, f_e
 
     def _raise_non_finite_status(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray, i: int) -> None:
         """Raise for a kernel status -(1 + i): arm i's torque (i < n) or another output entry (i = n) not finite.

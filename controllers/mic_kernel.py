@@ -16,8 +16,8 @@ specialization serves every layout): the object's mo rows (``ci[ROWS_O:]``: all 
 formed on the 6-D (linear, angular) rows, then their task rows kept.
 
 1. the object model (13a, 13b) at the measured state: :math:`I_W = R I_b R^T`, :math:`F_\\omega = (0, \\omega
-   \\times I_W \\omega)`, M and F_omega on the object task rows (into the buffers the controller hands to its
-   :meth:`~mic_pin.core.payload.ObjectModel.set_state`);
+   \\times I_W \\omega)`, M and F_omega on the object task rows (into the scratch slots of which the controller
+   hands views to its :meth:`~mic_pin.core.payload.ObjectModel.set_state`);
 2. the object error, the total measured EE wrench at the CoM (:func:`_wrench_sum_at`) and :math:`\\hat F_c` (A.5),
    low-pass filtered when the estimator filters (its step, :meth:`~mic_pin.core.estimation.ContactForceEstimator.
    filter_gain`, and previous value come in the input ``x``);
@@ -120,7 +120,7 @@ class WF(enum.IntEnum):
     """Where the fixed-size slots that open the scratch ``w`` start (compile-time constants of the kernel)."""
 
     R_IB = 0  # R I_body (9)
-    ROT = 9  # a rotation (9): I_W, then R_ref R^T, then R_des R_ee^T
+    ROT = 9  # a rotation (9): R_ref R^T, then R_des R_ee^T
     LOG3 = 18  # log3's work (12)
     MEAS = 30  # the measured EE wrenches' total at the CoM (6)
     WRENCH = 36  # the required object wrench at the CoM, world-aligned (6)
@@ -132,7 +132,10 @@ class WF(enum.IntEnum):
     RD = 81  # an EE reference's lever arm (3)
     RDES = 84  # an EE reference's rotation R_ref R_off (9)
     XDD = 93  # an EE's commanded acceleration (6)
-    END = 99  # where the slots that depend on the arms begin
+    M = 99  # the object's M (13a) on its task rows (mo, mo), row-major, in a (36) slot: its mass block set once
+    F = 135  # its F_omega (13b) on its task rows (mo), in a (6) slot
+    IW = 141  # its I_W = R I_b R^T (9), row-major
+    END = 150  # where the slots that depend on the arms begin
 
 
 class Ix(enum.IntEnum):
@@ -281,30 +284,22 @@ def _wrench_sum_at(  # pragma: no cover - compiled
 
 @kernel
 def _object_dynamics(  # pragma: no cover - compiled
-    H_obj: np.ndarray,
-    tw_obj: np.ndarray,
-    M6: np.ndarray,
-    F6: np.ndarray,
-    Iw: np.ndarray,
-    cf: np.ndarray,
-    ci: np.ndarray,
-    w: np.ndarray,
+    H_obj: np.ndarray, tw_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray
 ) -> None:
     """Step 1: the object model at the measured state, I_W = R I_b R^T and F_omega = (0, w x I_W w).
 
-    M (mo, mo) and F_omega (mo,) on the object task rows: the angular entries are written (the caller set the mass
-    block once), the linear entries of F_omega stay 0.
+    Into the scratch's object state slots (views of which the controller hands to its
+    :meth:`~mic_pin.core.payload.ObjectModel.set_state`): I_W (3, 3) into ``IW``, M (mo, mo) into ``M`` and F_omega
+    (mo,) into ``F`` (each row-major, on the object task rows): the angular entries are written (the caller set the
+    mass block once), the linear entries of F_omega stay 0.
     """
-    oIt, oRe = WF.R_IB, WF.ROT
+    oIt, oIw, oM, oF6 = WF.R_IB, WF.IW, WF.M, WF.F
     mul33(H_obj, cf, CF.I_BODY.value, w, oIt)  # R I_b (an int offset, as _ee_errors passes: one specialization)
-    mul33t(w, oIt, H_obj, w, oRe)  # (R I_b) R^T (into the rotation slot, free until step 2)
-    for a in range(3):
-        for b in range(3):
-            Iw[a, b] = w[oRe + 3 * a + b]
+    mul33t(w, oIt, H_obj, w, oIw)  # (R I_b) R^T
     w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
-    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
-    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
-    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
+    h0 = w[oIw] * w0 + w[oIw + 1] * w1 + w[oIw + 2] * w2
+    h1 = w[oIw + 3] * w0 + w[oIw + 4] * w1 + w[oIw + 5] * w2
+    h2 = w[oIw + 6] * w0 + w[oIw + 7] * w1 + w[oIw + 8] * w2
     g0 = w1 * h2 - w2 * h1
     g1 = w2 * h0 - w0 * h2
     g2 = w0 * h1 - w1 * h0
@@ -312,11 +307,11 @@ def _object_dynamics(  # pragma: no cover - compiled
     for a in range(mo):
         ra = ci[oro + a]
         if ra >= 3:
-            F6[a] = g0 if ra == 3 else (g1 if ra == 4 else g2)
+            w[oF6 + a] = g0 if ra == 3 else (g1 if ra == 4 else g2)
             for b in range(mo):
                 rb = ci[oro + b]
                 if rb >= 3:
-                    M6[a, b] = Iw[ra - 3, rb - 3]
+                    w[oM + mo * a + b] = w[oIw + 3 * (ra - 3) + rb - 3]
 
 
 @kernel
@@ -356,9 +351,6 @@ def _object_phase(  # pragma: no cover - compiled
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
     x: np.ndarray,
-    M6: np.ndarray,
-    F6: np.ndarray,
-    Iw: np.ndarray,
     cf: np.ndarray,
     ci: np.ndarray,
     out: np.ndarray,
@@ -369,8 +361,8 @@ def _object_phase(  # pragma: no cover - compiled
     On the object task rows (mo of them, ``ci[ROWS_O:]``): e, e_dot, F_c_hat and xdd_cmd in the output, the
     wrench on its 6-D rows (zero off the task rows) in the scratch.
     """
-    _object_dynamics(H_obj, tw_obj, M6, F6, Iw, cf, ci, w)
-    oe, oed, ox, oF = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F]
+    _object_dynamics(H_obj, tw_obj, cf, ci, w)
+    oe, oed, ox, oF, oM, oF6 = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F], WF.M, WF.F
     mo, oro, oE6 = ci[Ix.MO], ci[Ix.ROWS_O], ci[Ix.W_E6]
     oFo, oRe, oWk, oWm, oWr = (
         CF.F_O,
@@ -395,8 +387,8 @@ def _object_phase(  # pragma: no cover - compiled
         ra = ci[oro + a]
         s = 0.0
         for b in range(mo):
-            s += M6[a, b] * xdd_hat[b]
-        out[oF + a] = s + (F6[a] - cf[oFo + ra] - w[oWm + ra])
+            s += w[oM + mo * a + b] * xdd_hat[b]
+        out[oF + a] = s + (w[oF6 + a] - cf[oFo + ra] - w[oWm + ra])
     oFl = ci[Ix.X_FILTER]
     if x[oFl] != 0.0:  # the estimator's low-pass step F = F_prev + a (F_raw - F_prev)
         g = x[oFl + 1]
@@ -410,8 +402,8 @@ def _object_phase(  # pragma: no cover - compiled
     for a in range(mo):
         s = 0.0
         for b in range(mo):
-            s += M6[a, b] * out[ox + b]
-        w[oWr + ci[oro + a]] = s + F6[a] - cf[oFo + ci[oro + a]] - out[oF + a]
+            s += w[oM + mo * a + b] * out[ox + b]
+        w[oWr + ci[oro + a]] = s + w[oF6 + a] - cf[oFo + ci[oro + a]] - out[oF + a]
 
 
 @kernel
@@ -851,6 +843,13 @@ def _ee_phase(  # pragma: no cover - compiled
 
 
 @kernel
+def _clear(out: np.ndarray, size: int) -> None:  # pragma: no cover - compiled
+    """``out[:size] = 0`` (the caller's fresh output: the slots a tick does not write read 0)."""
+    for k in range(size):
+        out[k] = 0.0
+
+
+@kernel
 def mic_tick(  # pragma: no cover - compiled
     p_ref: np.ndarray,
     R_ref: np.ndarray,
@@ -860,35 +859,36 @@ def mic_tick(  # pragma: no cover - compiled
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
     x: np.ndarray,
-    M6: np.ndarray,
-    F6: np.ndarray,
-    Iw: np.ndarray,
     diagnostics: bool,
     cf: np.ndarray,
     ci: np.ndarray,
-) -> tuple[np.ndarray, int]:
+    out: np.ndarray,
+    w: np.ndarray,
+) -> int:
     """One MIC tick (see the module doc).
 
     Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
     placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5); the per-tick input ``x``: the
     measured wrist wrenches [N, N m] at the EE origins and per arm the fields of its
     :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q,
-    v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``); the object state's M (6x6, its mass block
-    set), F_omega (6) and I_W (3x3) buffers (written); whether to compute the extra diagnostics; the packed
-    constants and the integer table of :class:`controllers.mic_layout.KernelLayout`.
+    v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``); whether to compute the extra diagnostics; the
+    packed constants and the integer table of :class:`controllers.mic_layout.KernelLayout`; the output ``out``
+    (length ``ci[SIZE_OUT]``, any content: cleared, then filled; layout :attr:`KernelLayout.output
+    <controllers.mic_layout.KernelLayout.output>`) and the scratch ``w`` (length ``ci[SIZE_W]``, the controller's
+    own, kept across ticks: its slots ``M``, ``F``, ``IW`` hold the object state M (the mass block set by the
+    caller), F_omega and I_W, rewritten here; every other slot is written before it is read).
 
     The constants and the scratch are read through flat offsets rather than array views (a view costs a reference
-    count: about as much as the arithmetic it would save writing).
+    count: about as much as the arithmetic it would save writing). The caller allocates the output (a fresh array
+    per tick, of which its torques and diagnostics are views) and owns the scratch: a call allocates nothing and
+    returns a bare int (no tuple to box).
 
     Returns:
-        ``(out, status)``: the flat output (layout :attr:`KernelLayout.output
-        <controllers.mic_layout.KernelLayout.output>`) and 0, or ``1 + i`` when arm i's task Cholesky failed (redo
-        on the Python path), or ``-(1 + i)`` when arm i's torque is not finite, or ``-(1 + n)`` when the torques are
-        finite but another entry of the output is not.
+        0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
+        torque is not finite, or ``-(1 + n)`` when the torques are finite but another entry of the output is not.
     """
-    out = np.zeros(ci[Ix.SIZE_OUT])
-    w = np.empty(ci[Ix.SIZE_W])
-    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
+    _clear(out, ci[Ix.SIZE_OUT])
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
     status = _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)
     if status == 0:  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x: no overflow)
@@ -897,7 +897,7 @@ def mic_tick(  # pragma: no cover - compiled
             s += out[k] * 0.0
         if not math.isfinite(s):
             status = -(1 + ci[Ix.N])
-    return out, status
+    return status
 
 
 @kernel
@@ -910,22 +910,19 @@ def mic_object_tick(  # pragma: no cover - compiled
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
     x: np.ndarray,
-    M6: np.ndarray,
-    F6: np.ndarray,
-    Iw: np.ndarray,
     cf: np.ndarray,
     ci: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The first half of a two-phase tick (an internal-force solver between the halves).
+    out: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    """The first half of a two-phase tick (an internal-force solver between the halves); arguments as :func:`mic_tick`.
 
-    The object level up to the required object wrench. Returns ``(out, w)``: the output being filled and the
-    scratch, whose slot ``W_WRENCH`` holds the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller
-    writes Q_f into the output and calls :func:`mic_ee_tick`.
+    The object level up to the required object wrench: the output ``out`` cleared and filled so far, the scratch
+    ``w``'s slot ``W_WRENCH`` holding the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller writes Q_f
+    into the output and calls :func:`mic_ee_tick` (or :func:`controllers.oic_kernel.oic_ee_tick`) on both.
     """
-    out = np.zeros(ci[Ix.SIZE_OUT])
-    w = np.empty(ci[Ix.SIZE_W])
-    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
-    return out, w
+    _clear(out, ci[Ix.SIZE_OUT])
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
 
 
 @kernel

@@ -158,7 +158,7 @@ class _Packer:
 #: (slot, length) of the fixed scratch slots, named and placed as in :class:`controllers.mic_kernel.WF`
 _SCRATCH_FIXED = (
     ("R_IB", 9),  # R I_body
-    ("ROT", 9),  # a rotation (I_W, then R_ref R^T, then R_des R_ee^T)
+    ("ROT", 9),  # a rotation (R_ref R^T, then R_des R_ee^T)
     ("LOG3", 12),  # log3's work
     ("MEAS", 6),  # the measured EE wrenches' total at the CoM
     ("WRENCH", 6),  # the required object wrench at the CoM, world-aligned
@@ -170,6 +170,9 @@ _SCRATCH_FIXED = (
     ("RD", 3),  # an EE reference's lever arm
     ("RDES", 9),  # an EE reference's rotation R_ref R_off
     ("XDD", 6),  # an EE's commanded acceleration
+    ("M", 36),  # the object's M on its task rows (mo, mo), row-major (kept across ticks: its mass block set once)
+    ("F", 6),  # its F_omega on its task rows (mo)
+    ("IW", 9),  # its I_W (3, 3), row-major
 )
 
 
@@ -244,7 +247,8 @@ class KernelLayout:
             kernel is compiled once for every layout), and last ``FILTER`` (2 + mo): the contact-force estimate's
             low-pass step (1.0 when on, else 0.0; the gain; the previous estimate on the mo object task rows).
         output: The layout of the tick's output ``out``.
-        scratch: The layout of its scratch ``w``.
+        scratch: The layout of its scratch ``w`` (the controller's own, kept across ticks: its slots ``M``, ``F``,
+            ``IW`` hold the object state the tick evaluates in place, :func:`controllers.fast_path.object_state`).
         n: Number of arms.
         two_phase: Whether the tick runs in two halves around the controller's internal-force solver.
         tau_slices: Per arm, the slice of its torques in the output.
@@ -254,8 +258,8 @@ class KernelLayout:
         q_slice: ``W_req{i}`` (n, 6), the world-aligned wrenches at the grasp points, in the output (written by the
             caller in a two-phase tick); the diagnostics ``Q_f{i}`` are their arm task rows.
         fe_slice: F_e,req (stacked grasp components) in the output.
-        wrench_slice: The required object wrench at the CoM on the object task rows (mo,), in the scratch
-            returned by :func:`controllers.mic_kernel.mic_object_tick`: a slice (``full``) or an index array.
+        wrench_slice: The required object wrench at the CoM on the object task rows (mo,), in the scratch after
+            :func:`controllers.mic_kernel.mic_object_tick`: a slice (``full``) or an index array.
         zeros: Zeros of the output's size: ``out.dot(zeros)`` is NaN exactly when an entry of ``out`` is not finite
             (the cheapest finiteness test of the whole output).
     """

@@ -91,9 +91,9 @@ class OIC(ObjectLevelController):
         self._manifold_postures: tuple[int, ...] = ()
         self._kernel_halves: tuple[Any, Any] = (None, None)
         self._kernel_for: tuple[Any, Any] = (None, None)
-        self._M6 = self.object_model.M.copy()  # the object state the compiled tick evaluates in place (as MIC's)
-        self._F6 = np.zeros(self.object_model.dim)
-        self._Iw = np.zeros((3, 3))
+        # the compiled tick's scratch, kept across ticks, and the object state it evaluates in place there (as MIC's)
+        self._w = self._M6 = self._F6 = self._Iw = np.empty(0)
+        self._out_size = 0  # the length of each tick's fresh output
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._diag_slices: list[tuple[str, slice]] = []
         self._diag_names: tuple[str, ...] = ()
@@ -149,6 +149,9 @@ class OIC(ObjectLevelController):
         self._kernel_halves = (fns.mic_object_tick, fns.oic_ee_tick)
         self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
         self._x = np.zeros(lay.inputs.size)
+        self._w = np.empty(lay.scratch.size)
+        self._M6, self._F6, self._Iw = fast_path.object_state(self._w, lay, self.object_model.M)
+        self._out_size = lay.output.size
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         self._x_filter = self._x[lay.inputs["FILTER"]]
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
@@ -234,15 +237,15 @@ class OIC(ObjectLevelController):
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
+        out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
+        w = self._w
         if not lay.two_phase:
-            out, status = self._kernel_fn(
-                *ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, self.diagnostics, lay.cf, lay.ci
-            )
+            status = self._kernel_fn(*ref, H_obj, tw, xdd_hat, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
         else:
             first, second = self._kernel_halves
-            out, work = first(*ref, H_obj, tw, xdd_hat, self._x, self._M6, self._F6, self._Iw, lay.cf, lay.ci)
-            f_e = fast_path.distribute(self, cm, measurement, work, out)
-            status = second(H_obj, tw, self._x, self.diagnostics, lay.cf, lay.ci, out, work)
+            first(*ref, H_obj, tw, xdd_hat, self._x, lay.cf, lay.ci, out, w)
+            f_e = fast_path.distribute(self, cm, measurement, w, out)
+            status = second(H_obj, tw, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
             if self.diagnostics:
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
         if status > 0:

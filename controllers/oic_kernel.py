@@ -38,6 +38,7 @@ from controllers.mic_kernel import (
     Ix,
     _arm,
     _arm_torque,
+    _clear,
     _compliant_shift,
     _diagnostics,
     _grasp_phase,
@@ -50,7 +51,7 @@ __all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "58abd7354aa3ae461c7199046ea8d590e8099b05747d8f4cd7dd8ddd163ae029",
+    "mic_kernel.py": "c327dc3723f39d84b1b985ce26d3ec07e827e761874203e668cdd3d51007b84f",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -90,25 +91,25 @@ def oic_tick(  # pragma: no cover - compiled
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
     x: np.ndarray,
-    M6: np.ndarray,
-    F6: np.ndarray,
-    Iw: np.ndarray,
     diagnostics: bool,
     cf: np.ndarray,
     ci: np.ndarray,
-) -> tuple[np.ndarray, int]:
+    out: np.ndarray,
+    w: np.ndarray,
+) -> int:
     """One OIC tick (see the module doc); the arguments are those of :func:`controllers.mic_kernel.mic_tick`.
 
+    The output ``out`` (MIC's layout, each arm's EE command in its ``ee_error_dot{i}`` slot) is cleared and filled,
+    the scratch ``w`` (the controller's own, its object state slots included) written.
+
     Returns:
-        ``(out, status)``: the flat output (MIC's layout, each arm's EE command in its ``ee_error_dot{i}`` slot) and
         0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
         torque is not finite.
     """
-    out = np.zeros(ci[Ix.SIZE_OUT])
-    w = np.empty(ci[Ix.SIZE_W])
-    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, M6, F6, Iw, cf, ci, out, w)
+    _clear(out, ci[Ix.SIZE_OUT])
+    _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
-    return out, oic_ee_tick(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
+    return oic_ee_tick(H_obj, tw_obj, x, diagnostics, cf, ci, out, w)
 
 
 @_kernel
