@@ -256,7 +256,7 @@ def report_layout(layout: str, ns: list[int], res: np.ndarray, ratio: np.ndarray
 
 def time_floor(rounds: int, B: int) -> None:
     """Print where a two-Panda compiled tick goes: cumulative stages against the raw Pinocchio calls (see --floor)."""
-    from controllers import fast_path, mic_kernel, native
+    from controllers import aot, fast_path, native
 
     ctl, meas, robots = build(2)
     ctl.warm_up()
@@ -267,9 +267,10 @@ def time_floor(rounds: int, B: int) -> None:
     fast_path.object_state(w, lay, ctl.object_model.M)
     n_out = lay.output.size
     H, tw, xdd = meas.object_pose.homogeneous, np.asarray(meas.object_twist, dtype=float), np.zeros(6)
-    ref0 = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
+    ref = fast_path.ReferenceSlot(x[lay.inputs["REF"]])
+    ref.write(ctl.trajectory, 0.1)  # (the kernel stage's fixed reference)
     arms, q, v, ws = ctl.arms, meas.q, meas.v, list(meas.wrist_wrenches)
-    cf, ci, tick_fn = lay.cf, lay.ci, mic_kernel.mic_tick
+    cf, ci, tick_fn = lay.cf, lay.ci, aot.tick_functions().mic_tick  # (what the controller calls)
 
     def arm_updates() -> None:
         for a, qa, va in zip(arms, q, v):
@@ -291,12 +292,12 @@ def time_floor(rounds: int, B: int) -> None:
 
     def kernel() -> None:
         packer.pack(cm)
-        tick_fn(*ref0, H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
+        tick_fn(H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
 
     def sampled() -> None:
-        ref = fast_path.kernel_reference(ctl.trajectory.sample(0.1))
+        ref.write(ctl.trajectory, 0.1)
         packer.pack(cm)
-        tick_fn(*ref, H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
+        tick_fn(H, tw, xdd, x, True, cf, ci, np.empty(n_out), w)
 
     stages: dict[str, Any] = {"+ Arm.update": arm_updates, "+ pack": packed}
     if packer.backend == "native":

@@ -28,18 +28,17 @@ __all__ = ["EXPORTS", "KERNELS", "KERNEL_FILES"]
 #: The files whose code the module compiles in (this one: its signatures).
 KERNEL_FILES = ("mic_kernel.py", "kernel_blocks.py", "oic_kernel.py", "impedance_kernel.py", "aot_build.py")
 
-_REF = ("f1", "f2", "f1", "f1")  # the reference: position, rotation, twist, acceleration
 _OBJ = ("f2", "f1", "f1", "f1")  # H_obj, object twist, xdd_hat, x
 _BUF = ("f1", "f1")  # the caller's output and scratch (out, w)
 
 #: Every exported tick.
 EXPORTS = (
-    Export("mic_kernel", "mic_tick", "i8", (*_REF, *_OBJ, "b", "f1", "i1", *_BUF)),
-    Export("mic_kernel", "mic_object_tick", "void", (*_REF, *_OBJ, "f1", "i1", *_BUF)),
-    Export("mic_kernel", "mic_ee_tick", "i8", (*_REF, "f2", "f1", "b", "f1", "i1", *_BUF)),
-    Export("oic_kernel", "oic_tick", "i8", (*_REF, *_OBJ, "b", "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_tick", "i8", (*_OBJ, "b", "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_object_tick", "void", (*_OBJ, "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_ee_tick", "i8", ("f2", "f1", "b", "f1", "i1", *_BUF)),
+    Export("oic_kernel", "oic_tick", "i8", (*_OBJ, "b", "f1", "i1", *_BUF)),
     Export("oic_kernel", "oic_ee_tick", "i8", ("f2", "f1", "f1", "b", "f1", "i1", *_BUF)),
-    Export("impedance_kernel", "impedance_tick", "i8", (*_REF, "f1", "b", "f1", "i1", "f4", "b", *_BUF)),
+    Export("impedance_kernel", "impedance_tick", "i8", ("f1", "b", "f1", "i1", "f4", "b", *_BUF)),
 )
 
 #: The controllers' kernel set.

@@ -24,9 +24,10 @@ from controllers.base import ArmSlot, InternalForceRequest
 from controllers.object_level import checked_reference
 from mic_pin.core.control import Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
-from mic_pin.core.trajectory import Reference, is_kernel_ready
+from mic_pin.core.trajectory import Reference, is_kernel_ready, sampler_into
 
 __all__ = [
+    "ReferenceSlot",
     "disabled_reason",
     "distribute",
     "kernel_reference",
@@ -186,6 +187,47 @@ def kernel_reference(ref: Reference) -> Reference:
     if all(x.dtype == _F64 and x.flags.c_contiguous for x in ref):
         return ref
     return Reference(*(np.ascontiguousarray(x, dtype=float) for x in ref))
+
+
+class ReferenceSlot:
+    """The object reference of a compiled tick, written into the ``REF`` slot of its input (24 floats).
+
+    :meth:`write` samples the trajectory straight into the slot where it can
+    (:func:`mic_pin.core.trajectory.sampler_into`: the library's trajectories, bit for bit their ``sample``), and
+    otherwise copies its checked ``sample`` (:func:`kernel_reference`) there.
+
+    Args:
+        buf: The slot, a view of the input (C-contiguous float64, (24,)).
+    """
+
+    def __init__(self, buf: np.ndarray) -> None:
+        self.buf = buf
+        #: the slot's acceleration [m/s^2, rad/s^2] (a view)
+        self.acceleration = buf[18:]
+        self._for: Any = None
+        self._into: Callable[[float, np.ndarray], bool] | None = None
+
+    def write(self, trajectory: Any, t: float) -> None:
+        """Write ``trajectory``'s reference at ``t`` [s] into the slot.
+
+        Raises:
+            InvalidInputError: a sample of the wrong shapes or types (:func:`checked_reference`).
+        """
+        if trajectory is not self._for:
+            self._for, self._into = trajectory, sampler_into(trajectory)
+        into = self._into
+        if into is None or not into(t, self.buf):
+            ref = kernel_reference(trajectory.sample(t))
+            b = self.buf
+            b[:3] = ref.position
+            b[3:12] = ref.rotation.ravel()
+            b[12:18] = ref.twist
+            b[18:] = ref.acceleration
+
+    def reference(self) -> Reference:
+        """The slot's reference as a :class:`~mic_pin.core.trajectory.Reference` of fresh arrays."""
+        b = self.buf.copy()
+        return Reference(b[:3], b[3:12].reshape(3, 3), b[12:18], b[18:])
 
 
 def synthetic_measurement(slots: Sequence[ArmSlot], reference: Reference) -> Measurement:

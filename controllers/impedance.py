@@ -138,6 +138,7 @@ class PerArmImpedance:
         self._kernel_fn: Any = None
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = np.empty(0)
+        self._ref = fast_path.ReferenceSlot(np.zeros(24))  # (the compiled tick's: its slot of x)
         self._w = np.empty(0)  # the compiled tick's scratch, kept across ticks
         self._out_size = 0  # the length of each tick's fresh output
         self._diag_slices: list[tuple[str, slice]] = []
@@ -196,6 +197,7 @@ class PerArmImpedance:
             self._kernel_shaping[i, 1, :m, :m] = np.linalg.inv(Mh)
         self._x = np.zeros(lay.inputs.size)
         self._x_main = self._x[: lay.inputs["FILTER"].start]  # (the filter slot stays 0: off)
+        self._ref = fast_path.ReferenceSlot(self._x[lay.inputs["REF"]])  # the object reference
         self._w = np.empty(lay.scratch.size)
         self._out_size = lay.output.size
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
@@ -292,11 +294,11 @@ class PerArmImpedance:
         lay = self.kernel_layout
         if not packed:
             self._pack(cm)  # the arms at the measured state, the kernel's input packed
-        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
+        self._ref.write(self.trajectory, cm.t)  # the reference, into x
         bounded = self.apparent_inertia == "bounded"
         out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
         status = self._kernel_fn(
-            *ref, self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded, out, self._w
+            self._x, self.use_wrist_force, lay.cf, lay.ci, self._kernel_shaping, bounded, out, self._w
         )
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse

@@ -43,13 +43,14 @@ from controllers.mic_kernel import (
     _ee_command,
     _reference_terms,
     _task_matrix,
+    reference_views,
 )
 
 __all__ = ["SOURCES_SHA256", "impedance_tick", "sym_eig"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "c327dc3723f39d84b1b985ce26d3ec07e827e761874203e668cdd3d51007b84f",
+    "mic_kernel.py": "8cb36c36f3e8de7e980a93490d6d7517353379a32c35b228dea1192fee54e0d9",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -225,10 +226,6 @@ def _bound_command(  # pragma: no cover - compiled
 
 @_kernel
 def impedance_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    tw_ref: np.ndarray,
-    acc_ref: np.ndarray,
     x: np.ndarray,
     use_wrist_force: bool,
     cf: np.ndarray,
@@ -240,10 +237,10 @@ def impedance_tick(  # pragma: no cover - compiled
 ) -> int:
     """One per-arm impedance tick (see the module doc).
 
-    Args (world-aligned, linear then angular): the object reference (p [m], R, twist, acceleration); the per-tick
-    input ``x`` (MIC's layout: the wrist wrenches [N, N m] at the EE origins, each arm's
-    :class:`~mic_pin.core.arm.ArmKinematics` fields); whether to use the wrist wrenches; the packed constants and
-    integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off); per arm
+    Args (world-aligned, linear then angular): the per-tick input ``x`` (MIC's layout: the wrist wrenches [N, N m]
+    at the EE origins, each arm's :class:`~mic_pin.core.arm.ArmKinematics` fields, the object reference in its
+    ``REF`` slot, :func:`controllers.mic_kernel.reference_views`); whether to use the wrist wrenches; the packed
+    constants and integer table of :class:`controllers.mic_layout.KernelLayout` (its ``rigid_image`` flag off); per arm
     (M_d^{-1/2}, M_d^{1/2}) on its task rows (each in the top-left (m, m) block of a (6, 6)), shape (n, 2, 6, 6), and
     whether to bound the apparent inertia (step 3); the output ``out`` (length ``ci[SIZE_OUT]``, any content: cleared,
     then filled with MIC's layout: torques, ``ee_error{i}``, ``ee_error_dot{i}``) and the scratch ``w`` (length
@@ -253,6 +250,7 @@ def impedance_tick(  # pragma: no cover - compiled
         0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
         torque is not finite.
     """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     _clear(out, ci[Ix.SIZE_OUT])  # (its F_c_hat slot stays 0: no common contact term)
     A = np.empty((6, 6))
     y = np.empty(6)

@@ -130,6 +130,7 @@ class MIC(ObjectLevelController):
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._manifold_postures: tuple[int, ...] = ()
         self._x = self._x_main = self._x_filter = np.empty(0)
+        self._ref = fast_path.ReferenceSlot(np.zeros(24))  # (the compiled tick's: its slot of x)
         self._tau_views: Any = None
         self._pack: Any = None  # (its bound pack method)
         self._at_cmd_fc = (0, 0)  # where xdd_cmd and F_c_hat are among the diagnostics' views (always recorded)
@@ -182,6 +183,7 @@ class MIC(ObjectLevelController):
             self._out_size = self.kernel_layout.output.size
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
+            self._ref = fast_path.ReferenceSlot(self._x[inputs["REF"]])  # the object reference
             packer = native.ArmPacker(self.slots, inputs, self._x, self._manifold_postures)
             self.arm_packer, self._pack = packer, packer.pack
             self.arm_update, self.arm_update_reason = packer.backend, packer.reason
@@ -359,13 +361,14 @@ class MIC(ObjectLevelController):
         if not packed:  # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's fields
             self._pack(cm)
         x = self._x
-        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))  # (the declared C-contiguous float64)
+        ref = self._ref
+        ref.write(self.trajectory, cm.t)  # the reference, into x
         est = self.estimator
         if est.filter_time_constant > 0.0:
             fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         else:
             self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
-        acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
@@ -373,18 +376,18 @@ class MIC(ObjectLevelController):
         f_e: np.ndarray | None = None
         out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
         if not lay.two_phase:
-            status = self._kernel_fns[0](*ref, H_obj, tw, xdd_hat, x, self.diagnostics, lay.cf, lay.ci, out, self._w)
+            status = self._kernel_fns[0](H_obj, tw, xdd_hat, x, self.diagnostics, lay.cf, lay.ci, out, self._w)
         else:
-            status, f_e = self._two_phase(cm, meas, ref, H_obj, tw, xdd_hat, x, out)
+            status, f_e = self._two_phase(cm, meas, H_obj, tw, xdd_hat, x, out)
         if status:
             if status > 0:
                 return None
-            self._raise_non_finite_status(cm, ref, out, -status - 1)
+            self._raise_non_finite_status(cm, ref.reference(), out, -status - 1)
         if f_e is not None:
             if self.diagnostics:
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
             if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
-                self._raise_non_finite_output(cm, ref, out)
+                self._raise_non_finite_output(cm, ref.reference(), out)
         names, views = self._diag_views[1 if self.diagnostics else 0]
         diag = views(out)  # (xdd_cmd and F_c_hat among them: the views the estimator is handed)
         i_cmd, i_fc = self._at_cmd_fc
@@ -397,7 +400,6 @@ class MIC(ObjectLevelController):
         self,
         cm: CheckedMeasurement,
         meas: Measurement,
-        ref: Reference,
         H_obj: np.ndarray,
         tw: np.ndarray,
         xdd_hat: np.ndarray,
@@ -408,9 +410,9 @@ class MIC(ObjectLevelController):
         lay = self.kernel_layout
         _, first, second = self._kernel_fns
         w = self._w
-        first(*ref, H_obj, tw, xdd_hat, x, lay.cf, lay.ci, out, w)
+        first(H_obj, tw, xdd_hat, x, lay.cf, lay.ci, out, w)
         f_e = fast_path.distribute(self, cm, meas, w, out)  # the solver; Q_f into the output
-        status = second(*ref, H_obj, x, self.diagnostics, lay.cf, lay.ci, out, w)
+        status = second(H_obj, x, self.diagnostics, lay.cf, lay.ci, out, w)
         return status, f_e
 
     def _raise_non_finite_status(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray, i: int) -> None:

@@ -174,6 +174,7 @@ class Ix(enum.IntEnum):
     ROWS_O = 26  # where in ci the object's task rows (mo indices into the 6-D (linear, angular)) start
     W_FC6 = 27  # (6,) F_c_hat on the 6-D rows (zero off the object task rows)
     W_E6 = 28  # (12,) an EE's 6-D reference twist (then its feedforward acceleration) and pose error
+    X_REF = 29  # in the input x: the object reference (24): position, rotation (row-major), twist, acceleration
 
 
 class ArmIx(enum.IntEnum):
@@ -850,11 +851,16 @@ def _clear(out: np.ndarray, size: int) -> None:  # pragma: no cover - compiled
 
 
 @kernel
+def reference_views(
+    x: np.ndarray, ci: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """The object reference in the input ``x`` (its ``REF`` slot): views of p (3,), R (3, 3), twist (6,), acc (6,)."""
+    o = ci[Ix.X_REF]
+    return x[o : o + 3], x[o + 3 : o + 12].reshape((3, 3)), x[o + 12 : o + 18], x[o + 18 : o + 24]
+
+
+@kernel
 def mic_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    tw_ref: np.ndarray,
-    acc_ref: np.ndarray,
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
@@ -867,13 +873,14 @@ def mic_tick(  # pragma: no cover - compiled
 ) -> int:
     """One MIC tick (see the module doc).
 
-    Args (world-aligned, linear then angular): the reference (p [m], R, twist, acceleration), the measured object
-    placement (homogeneous 4x4) and twist, the acceleration estimate for (A.5); the per-tick input ``x``: the
-    measured wrist wrenches [N, N m] at the EE origins and per arm the fields of its
-    :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv), C (nv), H^-1 (nv, nv), dJ/dt q_dot (6), q,
-    v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``); whether to compute the extra diagnostics; the
-    packed constants and the integer table of :class:`controllers.mic_layout.KernelLayout`; the output ``out``
-    (length ``ci[SIZE_OUT]``, any content: cleared, then filled; layout :attr:`KernelLayout.output
+    Args (world-aligned, linear then angular): the measured object placement (homogeneous 4x4) and twist, the
+    acceleration estimate for (A.5); the per-tick input ``x``: the measured wrist wrenches [N, N m] at the EE origins
+    and per arm the fields of its :class:`mic_pin.core.arm.ArmKinematics` (EE placement 4x4, J (6, nv), C (nv), H^-1
+    (nv, nv), dJ/dt q_dot (6), q, v), row-major, where the arm's row of ``ci`` says (``ArmIx.X_*``), and the object
+    reference (p [m], R row-major, twist, acceleration) in its ``REF`` slot (:func:`reference_views`); whether to
+    compute the extra diagnostics; the packed constants and the integer table of
+    :class:`controllers.mic_layout.KernelLayout`; the output ``out`` (length ``ci[SIZE_OUT]``, any content: cleared,
+    then filled; layout :attr:`KernelLayout.output
     <controllers.mic_layout.KernelLayout.output>`) and the scratch ``w`` (length ``ci[SIZE_W]``, the controller's
     own, kept across ticks: its slots ``M``, ``F``, ``IW`` hold the object state M (the mass block set by the
     caller), F_omega and I_W, rewritten here; every other slot is written before it is read).
@@ -887,6 +894,7 @@ def mic_tick(  # pragma: no cover - compiled
         0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
         torque is not finite, or ``-(1 + n)`` when the torques are finite but another entry of the output is not.
     """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     _clear(out, ci[Ix.SIZE_OUT])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)
@@ -902,10 +910,6 @@ def mic_tick(  # pragma: no cover - compiled
 
 @kernel
 def mic_object_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    tw_ref: np.ndarray,
-    acc_ref: np.ndarray,
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
@@ -921,16 +925,13 @@ def mic_object_tick(  # pragma: no cover - compiled
     ``w``'s slot ``W_WRENCH`` holding the wrench (6,) [N, N m] at the CoM, world-aligned. Then the caller writes Q_f
     into the output and calls :func:`mic_ee_tick` (or :func:`controllers.oic_kernel.oic_ee_tick`) on both.
     """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     _clear(out, ci[Ix.SIZE_OUT])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
 
 
 @kernel
 def mic_ee_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    tw_ref: np.ndarray,
-    acc_ref: np.ndarray,
     H_obj: np.ndarray,
     x: np.ndarray,
     diagnostics: bool,
@@ -944,4 +945,5 @@ def mic_ee_tick(  # pragma: no cover - compiled
     From the Q_f the caller wrote into ``out`` to the torques and diagnostics (in ``out``); returns the status of
     :func:`mic_tick`.
     """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)

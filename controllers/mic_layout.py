@@ -202,6 +202,7 @@ def _input_layout(arms: Sequence[ArmConstants], arm_rows: np.ndarray, mo: int) -
         ):
             arm_rows[i, col] = x_p.take(f"{slot}{i}", length)
     x_p.take("FILTER", 2 + mo)  # the estimator's low-pass step: on (1.0 or 0.0), its gain, the previous estimate
+    x_p.take("REF", 24)  # the object reference: position, rotation (row-major), twist, acceleration
     return x_p.buffer()
 
 
@@ -244,8 +245,10 @@ class KernelLayout:
             :class:`~mic_pin.core.arm.ArmKinematics` fields ``HE{i}`` (the EE placement, 16), ``J{i}`` (6 nv),
             ``C{i}`` (nv), ``HI{i}`` (H^-1, nv nv), ``DJ{i}`` (m), ``Q{i}`` (nq), ``V{i}`` (nv), each row-major, J
             and dJ/dt q_dot on the arm's m task rows (one array whatever the number of arms and their rows: the
-            kernel is compiled once for every layout), and last ``FILTER`` (2 + mo): the contact-force estimate's
-            low-pass step (1.0 when on, else 0.0; the gain; the previous estimate on the mo object task rows).
+            kernel is compiled once for every layout), then ``FILTER`` (2 + mo): the contact-force estimate's
+            low-pass step (1.0 when on, else 0.0; the gain; the previous estimate on the mo object task rows), and
+            last ``REF`` (24): the object reference (position [m], rotation row-major, twist, acceleration;
+            :class:`controllers.fast_path.ReferenceSlot` writes it).
         output: The layout of the tick's output ``out``.
         scratch: The layout of its scratch ``w`` (the controller's own, kept across ticks: its slots ``M``, ``F``,
             ``IW`` hold the object state the tick evaluates in place, :func:`controllers.fast_path.object_state`).
@@ -363,6 +366,7 @@ class KernelLayout:
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
         named = {"C_": constants, "W_": scratch}
         ci[Ix.X_FILTER] = inputs["FILTER"].start
+        ci[Ix.X_REF] = inputs["REF"].start
         for ix in Ix:  # every constant and scratch index by its slot's name (a KeyError if a slot is missing)
             buf = named.get(ix.name[:2])
             if buf is not None:

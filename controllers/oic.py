@@ -95,6 +95,7 @@ class OIC(ObjectLevelController):
         self._w = self._M6 = self._F6 = self._Iw = np.empty(0)
         self._out_size = 0  # the length of each tick's fresh output
         self._x = self._x_main = self._x_filter = np.empty(0)
+        self._ref = fast_path.ReferenceSlot(np.zeros(24))  # (the compiled tick's: its slot of x)
         self._diag_slices: list[tuple[str, slice]] = []
         self._diag_names: tuple[str, ...] = ()
         self._diag_views: Any = None
@@ -152,6 +153,7 @@ class OIC(ObjectLevelController):
         self._out_size = lay.output.size
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         self._x_filter = self._x[lay.inputs["FILTER"]]
+        self._ref = fast_path.ReferenceSlot(self._x[lay.inputs["REF"]])  # the object reference
         packer = native.ArmPacker(self.slots, lay.inputs, self._x, self._manifold_postures)
         self.arm_packer, self._pack = packer, packer.pack
         self.arm_update, self.arm_update_reason = packer.backend, packer.reason
@@ -237,23 +239,24 @@ class OIC(ObjectLevelController):
         lay = self.kernel_layout
         if not packed:
             self._pack(cm)  # the arms at the measured state, the kernel's input packed
-        ref = fast_path.kernel_reference(self.trajectory.sample(cm.t))
+        ref = self._ref
+        ref.write(self.trajectory, cm.t)  # the reference, into x
         est = self.estimator
         if est.filter_time_constant > 0.0:
             fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         else:
             self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
-        acc_des = ref.acceleration if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
         out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
         w = self._w
         if not lay.two_phase:
-            status = self._kernel_fn(*ref, H_obj, tw, xdd_hat, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
+            status = self._kernel_fn(H_obj, tw, xdd_hat, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
         else:
             first, second = self._kernel_halves
-            first(*ref, H_obj, tw, xdd_hat, self._x, lay.cf, lay.ci, out, w)
+            first(H_obj, tw, xdd_hat, self._x, lay.cf, lay.ci, out, w)
             f_e = fast_path.distribute(self, cm, measurement, w, out)
             status = second(H_obj, tw, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
             if self.diagnostics:
@@ -266,7 +269,7 @@ class OIC(ObjectLevelController):
         if status < 0 or not math.isfinite(out.dot(lay.zeros)):
             if not cm.finite:
                 self.checker.finite(cm)  # raises NonFiniteError naming a non-finite input
-            self.finite_output(cm, ref, taus, diag)  # raises ControllerError naming the cause
+            self.finite_output(cm, ref.reference(), taus, diag)  # raises ControllerError naming the cause
         i_cmd, i_fc = self._at_cmd_fc
         est.observe_command(views[i_cmd])
         if est.filter_time_constant > 0.0:

@@ -45,13 +45,14 @@ from controllers.mic_kernel import (
     _object_phase,
     _rigid_image,
     _skew_into,
+    reference_views,
 )
 
 __all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "c327dc3723f39d84b1b985ce26d3ec07e827e761874203e668cdd3d51007b84f",
+    "mic_kernel.py": "8cb36c36f3e8de7e980a93490d6d7517353379a32c35b228dea1192fee54e0d9",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 
@@ -83,10 +84,6 @@ def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np
 
 @_kernel
 def oic_tick(  # pragma: no cover - compiled
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    tw_ref: np.ndarray,
-    acc_ref: np.ndarray,
     H_obj: np.ndarray,
     tw_obj: np.ndarray,
     xdd_hat: np.ndarray,
@@ -106,6 +103,7 @@ def oic_tick(  # pragma: no cover - compiled
         0, or ``1 + i`` when arm i's task Cholesky failed (redo on the Python path), or ``-(1 + i)`` when arm i's
         torque is not finite.
     """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     _clear(out, ci[Ix.SIZE_OUT])
     _object_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, tw_obj, xdd_hat, x, cf, ci, out, w)
     _grasp_phase(H_obj, cf, ci, out, w)

@@ -202,10 +202,10 @@ def test_source_tag_changes_with_any_kernel_source(kset: aot_core.KernelSet, tmp
 @pytest.mark.parametrize(
     ("index", "bad", "match"),
     [
-        (0, np.zeros(3, dtype=np.float32), r"argument 0 is float32 1-D C=True, declared f8\[::1\]"),
-        (1, np.zeros((3, 6))[:, ::2], r"argument 1 is float64 2-D C=False"),
-        (10, np.zeros(3), r"argument 10 is float64 1-D C=True, declared i8\[::1\]"),
-        (8, 1, "argument 8 is int, declared b1"),
+        (1, np.zeros(3, dtype=np.float32), r"argument 1 is float32 1-D C=True, declared f8\[::1\]"),
+        (0, np.zeros((3, 6))[:, ::2], r"argument 0 is float64 2-D C=False"),
+        (6, np.zeros(3), r"argument 6 is float64 1-D C=True, declared i8\[::1\]"),
+        (4, 1, "argument 4 is int, declared b1"),
     ],
     ids=["dtype", "order", "int_table", "flag"],
 )
@@ -214,14 +214,14 @@ def test_strict_mode_rejects_a_mistyped_argument(index: int, bad: Any, match: st
     calls = []
     fn = aot_core.strict(lambda *a: calls.append(a), aot_build.KERNELS.export("mic_tick"))
     v, m = np.zeros(3), np.zeros((3, 3))
-    good: list[Any] = [v, m, v, v, m, v, v, v, True, v, np.zeros(3, dtype=np.int64), v, v]
+    good: list[Any] = [m, v, v, v, True, v, np.zeros(3, dtype=np.int64), v, v]
     fn(*good)
     assert len(calls) == 1
     args = list(good)
     args[index] = bad
     with pytest.raises(TypeError, match=match):
         fn(*args)
-    with pytest.raises(TypeError, match="12 arguments, declared 13"):
+    with pytest.raises(TypeError, match="8 arguments, declared 9"):
         fn(*good[:-1])
     assert len(calls) == 1
 
@@ -235,7 +235,7 @@ def test_strict_mode_wraps_the_loaded_module(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.delenv("MIC_PIN_AOT")
     twin = sc.controller(True)
     with pytest.raises(TypeError, match="argument 0"):
-        fns.mic_tick(np.zeros(3, dtype=np.float32), *([None] * 12))
+        fns.mic_tick(np.zeros(3, dtype=np.float32), *([None] * 8))
     _same(ctl.compute(sc.meas(0)), twin.compute(sc.meas(0)))
 
 
