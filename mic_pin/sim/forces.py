@@ -388,16 +388,46 @@ class InteractionModel:
             twist=np.array(keep.twist),
         )
 
-    def _compiled_evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
-        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output."""
+    def owned_evaluate(self) -> Callable[[np.ndarray, np.ndarray], Interaction]:
+        """:meth:`evaluate` for the simulator's own state vectors: the compiled kernel at its entry point.
+
+        The same calls and numbers as :meth:`evaluate`, without the type check of every kernel call
+        (:func:`mic_pin.sim.kernels.entry_point`): q and v must be C-contiguous float64 vectors of the model's sizes
+        (the simulator's state is), which the closure does not check. :meth:`evaluate` itself when not compiled.
+        """
+        if not self.compiled:
+            return self.evaluate
+        nv = self.plant.model.nv
+        vz = np.zeros(nv)
+        kernel = entry_point(
+            object_forces_packed, np.zeros(self.plant.model.nq), vz, self._k_cfg, self._k_ee, self._k_jacs,
+            self._k_out, vz, vz,
+        )  # fmt: skip
+        compiled = self._compiled_evaluate
+
+        def evaluate(q: np.ndarray, v: np.ndarray) -> Interaction:
+            return compiled(q, v, kernel)
+
+        return evaluate
+
+    def _compiled_evaluate(
+        self, q: np.ndarray, v: np.ndarray, kernel: Callable[..., int] = _object_forces_packed
+    ) -> Interaction:
+        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output.
+
+        ``kernel``: :func:`mic_pin.sim.kernels.object_forces_packed` behind a type check (default) or at its entry
+        point (:meth:`owned_evaluate`).
+        """
         out, base = self._k_out, self._zero
-        self._kernel_frames(q)
+        if self._k_fids:
+            self._kernel_frames(q)
         tau = np.empty(base.shape[0])
-        flags = _object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
+        flags = kernel(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if not (flags & ACTS or self._k_jflags):  # nothing acts: Jᵀ 0 adds exact zeros
             tau = base.copy()
-        R: Rot9 = tuple(out[OUT_POSE:OUT_P].tolist())
-        px, py, pz = out[OUT_P:OUT_TWIST].tolist()
+        pose = out[OUT_POSE:OUT_TWIST].tolist()  # R (row-major), then p
+        R: Rot9 = tuple(pose[:9])
+        px, py, pz = pose[9:]
         n_s = len(self._k_fids)
         points, contact = _EMPTY_POINTS, _ZERO6
         if flags & CONTACT:

@@ -10,6 +10,7 @@ before the tick (:meth:`MeasurementModel.constraint_wrenches`); those of complia
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ import pinocchio as pin
 
 from mic_pin.core.control import Measurement
 from mic_pin.sim.forces import Interaction
-from mic_pin.sim.kernels import checked_call, constraint_wrenches
+from mic_pin.sim.kernels import checked_call, constraint_wrenches, entry_point
 from mic_pin.sim.model import PlantModel
 from mic_pin.sim.rotations import Rot9, compose
 from mic_pin.sim.scene import Scene
@@ -85,6 +86,33 @@ class MeasurementModel:
         """
         if not self.compiled:
             return self._reference_wrenches(R_o, out)
+        return self._compiled_wrenches(R_o, out, _constraint_wrenches)
+
+    def owned_wrenches(self) -> Callable[[Rot9, dict[int, np.ndarray]], tuple[float, float]]:
+        """:meth:`constraint_wrenches` for the plant's own object rotation: the compiled kernel at its entry point.
+
+        The same numbers, without the type check of every kernel call (:func:`mic_pin.sim.kernels.entry_point`):
+        ``R_o`` must be a tuple of 9 Python floats (:attr:`mic_pin.sim.forces.Interaction.R` is), which the closure
+        does not check. :meth:`constraint_wrenches` itself when not compiled.
+        """
+        if not self.compiled:
+            return self.constraint_wrenches
+        lam = self.plant.data.lambda_c if self._k_lambda is None else self._k_lambda
+        kernel = entry_point(
+            constraint_wrenches, np.ascontiguousarray(lam, dtype=float), (0.0,) * 9, self._k_grot, self._k_rotated,
+            self._k_six, self._k_rows, self._k_err, self._k_out,
+        )  # fmt: skip
+        compiled = self._compiled_wrenches
+
+        def wrenches(R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
+            return compiled(R_o, out, kernel)  # type: ignore[no-any-return]
+
+        return wrenches
+
+    def _compiled_wrenches(
+        self, R_o: Rot9, out: dict[int, np.ndarray], kernel: Callable[..., tuple[float, float]]
+    ) -> tuple[float, float]:
+        """:meth:`constraint_wrenches` through the compiled ``kernel`` (type-checked or at its entry point)."""
         err, wr, views, lam = self._k_err, self._k_out, self._k_err_views, self._k_lambda
         if views is not None:
             for c, e in enumerate(views):
@@ -92,7 +120,7 @@ class MeasurementModel:
         else:  # pragma: no cover - Pinocchio returned copies
             for c, cd in enumerate(self._k_datas):
                 err[c] = cd.contact_placement_error.vector
-        pos, rot = _constraint_wrenches(
+        pos, rot = kernel(
             self.plant.data.lambda_c if lam is None else lam,
             R_o,
             self._k_grot,

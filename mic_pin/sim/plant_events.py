@@ -21,7 +21,7 @@ import numpy as np
 
 from mic_pin.core.events import RunEvent
 from mic_pin.sim.forces import Interaction
-from mic_pin.sim.kernels import checked_call, watch_flags
+from mic_pin.sim.kernels import checked_call, entry_point, watch_flags
 from mic_pin.sim.limits import JointTable
 
 if TYPE_CHECKING:
@@ -84,7 +84,38 @@ class PlantWatch:
         self, t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, frc: Interaction, out: list[RunEvent]
     ) -> None:
         """Append to ``out`` the events of the conditions that start at this tick (time ``t`` [s])."""
-        flags = _watch_flags(cmd, self._k_tlim, q, self._k_q, self._k_bounds, v, self._k_v, self._k_vmax)
+        self._check(t, q, v, cmd, frc, out, _watch_flags)
+
+    def owned_check(self) -> Callable[[float, np.ndarray, np.ndarray, np.ndarray, Interaction, list[RunEvent]], None]:
+        """:meth:`check` for the simulator's own vectors: the compiled first look at its entry point.
+
+        The same events, without the type check of every kernel call (:func:`mic_pin.sim.kernels.entry_point`):
+        q, v and the command must be C-contiguous float64 vectors (the simulator's state and its checked command
+        are), which the closure does not check.
+        """
+        z = np.zeros(1)
+        kernel = entry_point(watch_flags, z, self._k_tlim, z, self._k_q, self._k_bounds, z, self._k_v, self._k_vmax)
+        check = self._check
+
+        def owned(
+            t: float, q: np.ndarray, v: np.ndarray, cmd: np.ndarray, frc: Interaction, out: list[RunEvent]
+        ) -> None:
+            check(t, q, v, cmd, frc, out, kernel)
+
+        return owned
+
+    def _check(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        cmd: np.ndarray,
+        frc: Interaction,
+        out: list[RunEvent],
+        kernel: Callable[..., int],
+    ) -> None:
+        """:meth:`check` with the compiled first look ``kernel`` (type-checked or at its entry point)."""
+        flags = kernel(cmd, self._k_tlim, q, self._k_q, self._k_bounds, v, self._k_v, self._k_vmax)
         if self._check_torque and (self._sat is not None or flags & 1):
             self._sat = _entered(np.abs(cmd) - self._tlim, self._sat, t, out, self._torque_event, cmd)
         if self._pi.size and (self._at is not None or flags & 2):

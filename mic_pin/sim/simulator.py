@@ -207,6 +207,10 @@ class Simulator:
         self.forces = InteractionModel(self.plant, scene, joints)
         self.watch = PlantWatch.of(joints.table, self.actuators.limit, scene.robots)
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
+        # the run loop's calls with the simulator's own vectors: the kernels at their entry points (no type checks)
+        self._evaluate = self.forces.owned_evaluate()
+        self._wrenches = self.measurements.owned_wrenches()
+        self._watch = self.watch.owned_check()
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
         self._command = CommandCheck(self._nv_arms)
@@ -315,7 +319,7 @@ class Simulator:
         a = self._accel(q, v, tau)
         if not math.isfinite(float(a.dot(a))):
             raise DivergenceError(f"{stage}the constrained dynamics returned non-finite accelerations", time=t)
-        res_pos, res_rot = self.measurements.constraint_wrenches(frc.R, wrist)
+        res_pos, res_rot = self._wrenches(frc.R, wrist)
         return a, res_pos, res_rot
 
     def evaluate(self) -> Evaluation:
@@ -515,12 +519,12 @@ class Simulator:
         speed2, filtered = self.max_speed**2, self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
-        forces, constrained, act_out = self.forces.evaluate, self._constrained_tick, self.actuators.output
+        forces, constrained, act_out = self._evaluate, self._constrained_tick, self.actuators.output
         measure, compute, command = self.measurements.measure, controller.compute, self._command
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
-        tol, full, watch, events = self.constraint_tolerance, self._full, self.watch.check, prog.events
+        tol, full, watch, events = self.constraint_tolerance, self._full, self._watch, prog.events
         self.watch.reset()
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
