@@ -52,7 +52,9 @@ class CommandCheck:
             self._explain(out)
         assert raw is not None
         cmd = raw.astype(float, copy=False)
-        if not math.isfinite(_add_reduce(cmd)):  # NaN or inf anywhere makes the sum non-finite (so does overflow)
+        # NaN or inf anywhere makes the sum non-finite (so does overflow); a finite sum of squares (cheaper than the
+        # sum) rules both out, so the sum is taken only when it is not
+        if not math.isfinite(cmd.dot(cmd)) and not math.isfinite(_add_reduce(cmd)):
             raise ControllerError(f"the controller returned non-finite torques {cmd}", value=cmd)
         return cmd
 

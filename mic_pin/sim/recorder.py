@@ -14,7 +14,6 @@ from mic_pin.sim.rotations import quaternions_xyzw
 __all__ = ["Recorder"]
 
 _F64 = np.dtype(float)
-_add_reduce = np.add.reduce  # ndarray.sum without its Python wrapper (the same pairwise sum)
 _concatenate = np.concatenate
 
 
@@ -40,8 +39,7 @@ class Recorder:
         self.tau = np.zeros((n, self.ntau))
         self.wrist = np.zeros((n, na, 6))
         self.wrist_true = np.zeros((n, na, 6))
-        self.pos = np.zeros((n, 3))
-        self.rot = np.zeros((n, 9))  # row-major
+        self.pose = np.zeros((n, 12))  # the object rotation (row-major), then its CoM position: one write per tick
         self.twist = np.zeros((n, 6))
         self.contact = np.zeros((n, 6))
         self.n_points = int(n_points)
@@ -80,13 +78,13 @@ class Recorder:
         for i, w in wrist_true.items():
             self.wrist_true[k, i] = w
             self.wrist[k, i] = wrist_meas[i]
-        self.pos[k] = frc.p
-        self.rot[k] = frc.R
+        self.pose[k] = frc.R + frc.p
         self.twist[k] = frc.twist
         self.contact[k] = frc.contact  # zero when nothing touches
         if frc.points.shape[0]:
             self.points[k] = frc.points
-        self.energy[k] = energy
+        if self.record_energy:
+            self.energy[k] = energy
         self.residual[k] = residual
 
     def diagnostics(self, k: int, diagnostics: dict[str, np.ndarray]) -> None:
@@ -113,7 +111,7 @@ class Recorder:
                 if arr.shape != shape:
                     raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
                 row[i0:i1] = arr.ravel()
-        if not math.isfinite(float(_add_reduce(row))):  # NaN or inf somewhere (or finite values whose sum overflows)
+        if not math.isfinite(row.dot(row)):  # NaN or inf somewhere (or finite values whose squares overflow)
             for name, val in diagnostics.items():
                 _check_finite(name, np.asarray(val, dtype=float))
 
@@ -175,8 +173,8 @@ class Recorder:
             out[f"tau{i}"] = self.tau[:n, a.v_index].copy()
             out[f"wrist_wrench{i}"] = self.wrist[:n, i].copy()
             out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
-        out["object_position"] = self.pos[:n].copy()
-        out["object_quaternion"] = quaternions_xyzw(self.rot[:n].reshape(-1, 3, 3))
+        out["object_position"] = self.pose[:n, 9:].copy()
+        out["object_quaternion"] = quaternions_xyzw(self.pose[:n, :9].reshape(-1, 3, 3))
         out["object_twist"] = self.twist[:n].copy()
         out["contact_force"] = self.contact[:n].copy()
         for p in range(self.n_points):

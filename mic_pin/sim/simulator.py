@@ -519,7 +519,8 @@ class Simulator:
         speed2, filtered = self.max_speed**2, self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
-        forces, constrained, act_out = self._evaluate, self._constrained_tick, self.actuators.output
+        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._wrenches, math.isfinite
+        cdyn, data, cm, cd, prox = _constraintDynamics, self.data, self._cm, self._cd, self.prox
         measure, compute, command = self.measurements.measure, controller.compute, self._command
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
@@ -540,8 +541,13 @@ class Simulator:
             a_prev: np.ndarray | None = None
             wrist_true = frc.compliant
             res_pos = 0.0
-            if has_constraints:
-                a_prev, res_pos, res_rot = constrained(q, v, applied_prev, frc, wrist_true, t)
+            if has_constraints:  # _constrained_tick written out (two calls less per tick)
+                tau_tick = full(applied_prev)
+                tau_tick += frc.tau
+                a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
+                if not isfinite(float(a_prev.dot(a_prev))):
+                    raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
+                res_pos, res_rot = wrenches(frc.R, wrist_true)
                 if res_pos > tol or res_rot > tol:
                     raise ConstraintViolationError(
                         f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = {tol:g}",
