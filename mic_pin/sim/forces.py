@@ -44,7 +44,6 @@ from mic_pin.sim.kernels import (
     ACTS,
     CONTACT,
     OUT_CONTACT,
-    OUT_P,
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,

@@ -105,7 +105,7 @@ class MeasurementModel:
         compiled = self._compiled_wrenches
 
         def wrenches(R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
-            return compiled(R_o, out, kernel)  # type: ignore[no-any-return]
+            return compiled(R_o, out, kernel)
 
         return wrenches
 

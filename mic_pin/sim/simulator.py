@@ -529,7 +529,7 @@ class Simulator:
         self.watch.reset()
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
-        pair, last_sub = self._v_pair, extra_steps - 1
+        pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -576,7 +576,12 @@ class Simulator:
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
             held = None if filtered else full(applied)  # unfiltered: the same output over the whole period
-            q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
+            if held is not None and has_constraints:  # _step written out (two calls less per tick)
+                a0 = a_prev if (same and a_prev is not None) else cdyn(model, data, q, v, held + frc.tau, cm, cd, prox)
+                q, v = stepper(q, v, a0, held)
+                advance(cmd)
+            else:
+                q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
             if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
                 for i in range(extra_steps):  # v in two buffers in turn, the tick's own array at the last substep
                     vn = pair[i & 1] if i < last_sub else empty(nv)
