@@ -426,7 +426,7 @@ class InteractionModel:
             tau = base.copy()
         pose = out[OUT_POSE:OUT_TWIST].tolist()  # R (row-major), then p
         R: Rot9 = tuple(pose[:9])
-        px, py, pz = pose[9:]
+        p: Vec3 = tuple(pose[9:])
         n_s = len(self._k_fids)
         points, contact = _EMPTY_POINTS, _ZERO6
         if flags & CONTACT:
@@ -440,19 +440,11 @@ class InteractionModel:
             # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
             oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
         elif self._planar:
-            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array((px, py, pz)))
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array(p))
         else:  # the same conversion as the free-flyer's
             oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
-        return Interaction(
-            tau=tau,
-            compliant=compliant,
-            points=points,
-            contact=contact,
-            oMo=oMo,
-            R=R,
-            p=(px, py, pz),
-            twist=out[OUT_TWIST : OUT_TWIST + 6].copy(),
-        )
+        # (tau, compliant, points, contact, oMo, R, p, twist): positional, one tick's hot path
+        return Interaction(tau, compliant, points, contact, oMo, R, p, out[OUT_TWIST : OUT_TWIST + 6].copy())
 
     def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
         """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).

@@ -28,6 +28,8 @@ _constraint_wrenches = checked_call(constraint_wrenches)  # (ahead of time where
 
 __all__ = ["MeasurementModel"]
 
+_copy = np.ndarray.copy
+
 
 class MeasurementModel:
     """Wrist wrenches from the constraint forces, and the measurement the sensors make of a state.
@@ -46,6 +48,7 @@ class MeasurementModel:
         self._noisy = sensors.noise.active
         self._q_index = [a.q_index for a in plant.arms]
         self._v_index = [a.v_index for a in plant.arms]
+        self._arms = range(len(plant.arms))
         # per constraint: arm, first row in lambda_c, the grasp rotation (None: identity), 6-D, its data
         self._cinfo: list[tuple[int, int, Rot9 | None, bool, Any]] = []
         for arm, row, cm, cd in zip(
@@ -130,9 +133,7 @@ class MeasurementModel:
             err,
             wr,
         )
-        fresh = wr.copy()  # one copy for all arms: each arm's wrench is a row of it
-        for c, arm in enumerate(self._k_arms):
-            out[arm] = fresh[c]
+        out.update(zip(self._k_arms, wr.copy()))  # one copy for all arms: each arm's wrench is a row of it
         return pos, rot
 
     def _reference_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
@@ -187,15 +188,14 @@ class MeasurementModel:
             wrist_true: Per arm, the true wrist wrench (f, n) on the object, world-aligned at the EE origin.
         """
         n = len(self._q_index)
-        if not self._noisy:
-            qc, vc = q.copy(), v.copy()
+        if not self._noisy:  # (map rather than comprehensions: no function frame each)
             return Measurement(
-                t=t,
-                q=[qc[i] for i in self._q_index],
-                v=[vc[i] for i in self._v_index],
-                object_pose=frc.oMo,
-                object_twist=frc.twist.copy(),
-                wrist_wrenches=[wrist_true[i].copy() for i in range(n)],
+                t,
+                list(map(q.copy().__getitem__, self._q_index)),
+                list(map(v.copy().__getitem__, self._v_index)),
+                frc.oMo,
+                frc.twist.copy(),
+                list(map(_copy, map(wrist_true.__getitem__, self._arms))),
             )
         qs, vs = [], []
         for iq, iv in zip(self._q_index, self._v_index):

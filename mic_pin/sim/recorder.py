@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -15,6 +16,7 @@ __all__ = ["Recorder"]
 
 _F64 = np.dtype(float)
 _concatenate = np.concatenate
+_shape = operator.attrgetter("shape")
 
 
 class Recorder:
@@ -125,7 +127,7 @@ class Recorder:
             return False
         vals = [*diagnostics.values()]
         try:
-            if [val.shape for val in vals] != shapes:
+            if list(map(_shape, vals)) != shapes:  # (map: no comprehension frame)
                 return False
             _concatenate(vals, out=row, casting="no")  # "no": float64 only (no conversion)
         except (AttributeError, TypeError, ValueError):  # not arrays, another dtype, 0-d arrays
