@@ -271,6 +271,10 @@ class InteractionModel:
         self._k_fids = [c.fid for c in self.springs]
         # per spring: a persistent view of data.oMf[fid].translation
         self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
+        # a persistent reference to data.oMi of the object joint (None if Pinocchio returns a copy)
+        oMo = plant.data.oMi[plant.object_joint_id]
+        live = np.shares_memory(oMo.translation, plant.data.oMi[plant.object_joint_id].translation)
+        self._k_oMo: pin.SE3 | None = oMo if live else None
         self._k_n_obj = 3 if self._planar else 6
         # the joints' limit and friction torques, added by the kernel (JointTorques.add's arithmetic)
         jt = self._joints
@@ -438,7 +442,8 @@ class InteractionModel:
             for s, c in enumerate(self.springs):
                 compliant[c.arm] = wrenches[s]
             # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
-            oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
+            live = self._k_oMo
+            oMo = (self.plant.data.oMi[self.plant.object_joint_id] if live is None else live).copy()
         elif self._planar:
             oMo = pin.SE3(np.array(R).reshape(3, 3), np.array(p))
         else:  # the same conversion as the free-flyer's
