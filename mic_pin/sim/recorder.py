@@ -35,15 +35,16 @@ class Recorder:
         nq, nv, na = plant.model.nq, plant.model.nv, len(plant.arms)
         self.ntau = sum(a.nv for a in plant.arms)
         self.t = np.zeros(n)
-        self.q = np.zeros((n, nq))
-        self.v = np.zeros((n, nv))
-        self.cmd = np.zeros((n, self.ntau))
-        self.tau = np.zeros((n, self.ntau))
+        # q, v, the commanded and applied torques, the object twist and the contact wrench side by side, one row
+        # per tick (one concatenation per tick); the attributes are views of their columns
+        self._cols = np.cumsum([0, nq, nv, self.ntau, self.ntau, 6, 6]).tolist()
+        self._state = np.zeros((n, self._cols[-1]))
+        self.q, self.v, self.cmd, self.tau, self.twist, self.contact = (
+            self._state[:, a:b] for a, b in zip(self._cols[:-1], self._cols[1:])
+        )
         self.wrist = np.zeros((n, na, 6))
         self.wrist_true = np.zeros((n, na, 6))
         self.pose = np.zeros((n, 12))  # the object rotation (row-major), then its CoM position: one write per tick
-        self.twist = np.zeros((n, 6))
-        self.contact = np.zeros((n, 6))
         self.n_points = int(n_points)
         self.points = np.zeros((n, self.n_points, 3))
         self.energy = np.zeros(n)
@@ -73,16 +74,12 @@ class Recorder:
     ) -> None:
         """Store tick ``k``: time [s], state, commanded and applied torques [N m], forces (see :meth:`diagnostics`)."""
         self.t[k] = t
-        self.q[k] = q
-        self.v[k] = v
-        self.cmd[k] = cmd
-        self.tau[k] = applied
+        # q, v, cmd, applied, the twist and the contact wrench (zero when nothing touches) in one call
+        _concatenate((q, v, cmd, applied, frc.twist, frc.contact), out=self._state[k])
         for i, w in wrist_true.items():
             self.wrist_true[k, i] = w
             self.wrist[k, i] = wrist_meas[i]
         self.pose[k] = frc.R + frc.p
-        self.twist[k] = frc.twist
-        self.contact[k] = frc.contact  # zero when nothing touches
         if frc.points.shape[0]:
             self.points[k] = frc.points
         if self.record_energy:
