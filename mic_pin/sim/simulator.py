@@ -530,6 +530,7 @@ class Simulator:
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
         pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
+        held_prev: np.ndarray | None = None  # the held torque of the last step (unfiltered actuators)
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -542,8 +543,11 @@ class Simulator:
             wrist_true = frc.compliant
             res_pos = 0.0
             if has_constraints:  # _constrained_tick written out (two calls less per tick)
-                tau_tick = full(applied_prev)
-                tau_tick += frc.tau
+                if held_prev is None:
+                    tau_tick = full(applied_prev)
+                    tau_tick += frc.tau
+                else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
+                    tau_tick = held_prev + frc.tau
                 a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
                 if not isfinite(float(a_prev.dot(a_prev))):
                     raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
@@ -575,7 +579,7 @@ class Simulator:
             # the tick's dynamics serve as the first stage when the applied torque did not change (equal bytes
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
-            held = None if filtered else full(applied)  # unfiltered: the same output over the whole period
+            held = held_prev = None if filtered else full(applied)  # unfiltered: the same output over the period
             if held is not None and has_constraints:  # _step written out (two calls less per tick)
                 a0 = a_prev if (same and a_prev is not None) else cdyn(model, data, q, v, held + frc.tau, cm, cd, prox)
                 q, v = stepper(q, v, a0, held)
