@@ -195,10 +195,7 @@ def task_series(
     rots = _rotation_array(quat)
     p_ref, R_ref = sample_poses(task.trajectory, t) if references is None else references
     e_obj = p_ref - pos if T else np.zeros((0, 3))
-    e_rot = np.zeros((T, 3))
-    log3 = pin.log3
-    for k, (Rr, R) in enumerate(zip(R_ref, rots)):
-        e_rot[k] = log3(Rr @ R.T)
+    e_rot = np.array([pin.log3(Rr @ R.T) for Rr, R in zip(R_ref, rots)]) if T else np.zeros((0, 3))
     n = task.n_arms
     ee_pos = ee_positions(result, task.scene.robots)
     ee = np.zeros((T, n))
@@ -227,19 +224,13 @@ def task_series(
 def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]:
     """Per arm, the EE frame origin [m] in the world at every recorded tick (forward kinematics of ``q{i}``)."""
     out = []
-    fk, ufp = pin.forwardKinematics, pin.updateFramePlacement
     for i, robot in enumerate(robots):
-        model, fid = robot.model, robot.ee_frame_id
-        data = model.createData()
+        data = robot.model.createData()
         q = np.asarray(result[f"q{i}"], dtype=float)
         pts = np.zeros((q.shape[0], 3))
-        ee = data.oMf[fid].translation  # a view of Pinocchio's data, which updateFramePlacement writes in place
-        if not np.shares_memory(ee, data.oMf[fid].translation):  # pragma: no cover - a copy, not a view
-            ee = None
-        for k, qk in enumerate(q):
-            fk(model, data, qk)
-            placement = ufp(model, data, fid)
-            pts[k] = placement.translation if ee is None else ee
+        for k in range(q.shape[0]):
+            pin.forwardKinematics(robot.model, data, q[k])
+            pts[k] = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id).translation
         out.append(pts)
     return out
 
@@ -340,8 +331,7 @@ def _project_batch(gmap: GraspMap, R: np.ndarray, pos: np.ndarray, wr: np.ndarra
 
 def _rotations(quat: np.ndarray) -> list[np.ndarray]:
     """Rotation matrices of recorded quaternions (x, y, z, w) ((T, 4)), normalised first."""
-    quaternion = pin.Quaternion
-    return [quaternion(w, x, y, z).normalized().toRotationMatrix() for x, y, z, w in quat.tolist()]
+    return [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix() for q in quat]
 
 
 def _rotation_array(quat: np.ndarray) -> np.ndarray:
