@@ -44,7 +44,6 @@ from mic_pin.sim.kernels import (
     ACTS,
     CONTACT,
     OUT_CONTACT,
-    OUT_P,
     OUT_POSE,
     OUT_SPRINGS,
     OUT_TWIST,
@@ -272,6 +271,10 @@ class InteractionModel:
         self._k_fids = [c.fid for c in self.springs]
         # per spring: a persistent view of data.oMf[fid].translation
         self._k_ee_views = [plant.data.oMf[fid].translation for fid in self._k_fids]
+        # a persistent reference to data.oMi of the object joint (None if Pinocchio returns a copy)
+        oMo = plant.data.oMi[plant.object_joint_id]
+        live = np.shares_memory(oMo.translation, plant.data.oMi[plant.object_joint_id].translation)
+        self._k_oMo: pin.SE3 | None = oMo if live else None
         self._k_n_obj = 3 if self._planar else 6
         # the joints' limit and friction torques, added by the kernel (JointTorques.add's arithmetic)
         jt = self._joints
@@ -388,16 +391,46 @@ class InteractionModel:
             twist=np.array(keep.twist),
         )
 
-    def _compiled_evaluate(self, q: np.ndarray, v: np.ndarray) -> Interaction:
-        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output."""
+    def owned_evaluate(self) -> Callable[[np.ndarray, np.ndarray], Interaction]:
+        """:meth:`evaluate` for the simulator's own state vectors: the compiled kernel at its entry point.
+
+        The same calls and numbers as :meth:`evaluate`, without the type check of every kernel call
+        (:func:`mic_pin.sim.kernels.entry_point`): q and v must be C-contiguous float64 vectors of the model's sizes
+        (the simulator's state is), which the closure does not check. :meth:`evaluate` itself when not compiled.
+        """
+        if not self.compiled:
+            return self.evaluate
+        nv = self.plant.model.nv
+        vz = np.zeros(nv)
+        kernel = entry_point(
+            object_forces_packed, np.zeros(self.plant.model.nq), vz, self._k_cfg, self._k_ee, self._k_jacs,
+            self._k_out, vz, vz,
+        )  # fmt: skip
+        compiled = self._compiled_evaluate
+
+        def evaluate(q: np.ndarray, v: np.ndarray) -> Interaction:
+            return compiled(q, v, kernel)
+
+        return evaluate
+
+    def _compiled_evaluate(
+        self, q: np.ndarray, v: np.ndarray, kernel: Callable[..., int] = _object_forces_packed
+    ) -> Interaction:
+        """:meth:`evaluate` through the compiled kernel (which adds the joints' torques), read off its output.
+
+        ``kernel``: :func:`mic_pin.sim.kernels.object_forces_packed` behind a type check (default) or at its entry
+        point (:meth:`owned_evaluate`).
+        """
         out, base = self._k_out, self._zero
-        self._kernel_frames(q)
+        if self._k_fids:
+            self._kernel_frames(q)
         tau = np.empty(base.shape[0])
-        flags = _object_forces_packed(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
+        flags = kernel(q, v, self._k_cfg, self._k_ee, self._k_jacs, out, base, tau)
         if not (flags & ACTS or self._k_jflags):  # nothing acts: Jᵀ 0 adds exact zeros
             tau = base.copy()
-        R: Rot9 = tuple(out[OUT_POSE:OUT_P].tolist())
-        px, py, pz = out[OUT_P:OUT_TWIST].tolist()
+        pose = out[OUT_POSE:OUT_TWIST].tolist()  # R (row-major), then p
+        R: Rot9 = tuple(pose[:9])
+        p: Vec3 = tuple(pose[9:])
         n_s = len(self._k_fids)
         points, contact = _EMPTY_POINTS, _ZERO6
         if flags & CONTACT:
@@ -409,21 +442,14 @@ class InteractionModel:
             for s, c in enumerate(self.springs):
                 compliant[c.arm] = wrenches[s]
             # the kinematics pass of the springs is at this q: Pinocchio's own pose (the same numbers)
-            oMo = self.plant.data.oMi[self.plant.object_joint_id].copy()
+            live = self._k_oMo
+            oMo = (self.plant.data.oMi[self.plant.object_joint_id] if live is None else live).copy()
         elif self._planar:
-            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array((px, py, pz)))
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array(p))
         else:  # the same conversion as the free-flyer's
             oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
-        return Interaction(
-            tau=tau,
-            compliant=compliant,
-            points=points,
-            contact=contact,
-            oMo=oMo,
-            R=R,
-            p=(px, py, pz),
-            twist=out[OUT_TWIST : OUT_TWIST + 6].copy(),
-        )
+        # (tau, compliant, points, contact, oMo, R, p, twist): positional, one tick's hot path
+        return Interaction(tau, compliant, points, contact, oMo, R, p, out[OUT_TWIST : OUT_TWIST + 6].copy())
 
     def fused_dynamics(self, prox: pin.ProximalSettings) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
         """(q, v, τ_held) -> dv/dt under τ_held + :attr:`stage_force`, in one Python call (compiled kernel only).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -14,8 +15,8 @@ from mic_pin.sim.rotations import quaternions_xyzw
 __all__ = ["Recorder"]
 
 _F64 = np.dtype(float)
-_add_reduce = np.add.reduce  # ndarray.sum without its Python wrapper (the same pairwise sum)
 _concatenate = np.concatenate
+_shape = operator.attrgetter("shape")
 
 
 class Recorder:
@@ -34,16 +35,16 @@ class Recorder:
         nq, nv, na = plant.model.nq, plant.model.nv, len(plant.arms)
         self.ntau = sum(a.nv for a in plant.arms)
         self.t = np.zeros(n)
-        self.q = np.zeros((n, nq))
-        self.v = np.zeros((n, nv))
-        self.cmd = np.zeros((n, self.ntau))
-        self.tau = np.zeros((n, self.ntau))
+        # q, v, the commanded and applied torques, the object twist and the contact wrench side by side, one row
+        # per tick (one concatenation per tick); the attributes are views of their columns
+        self._cols = np.cumsum([0, nq, nv, self.ntau, self.ntau, 6, 6]).tolist()
+        self._state = np.zeros((n, self._cols[-1]))
+        self.q, self.v, self.cmd, self.tau, self.twist, self.contact = (
+            self._state[:, a:b] for a, b in zip(self._cols[:-1], self._cols[1:])
+        )
         self.wrist = np.zeros((n, na, 6))
         self.wrist_true = np.zeros((n, na, 6))
-        self.pos = np.zeros((n, 3))
-        self.rot = np.zeros((n, 9))  # row-major
-        self.twist = np.zeros((n, 6))
-        self.contact = np.zeros((n, 6))
+        self.pose = np.zeros((n, 12))  # the object rotation (row-major), then its CoM position: one write per tick
         self.n_points = int(n_points)
         self.points = np.zeros((n, self.n_points, 3))
         self.energy = np.zeros(n)
@@ -73,20 +74,16 @@ class Recorder:
     ) -> None:
         """Store tick ``k``: time [s], state, commanded and applied torques [N m], forces (see :meth:`diagnostics`)."""
         self.t[k] = t
-        self.q[k] = q
-        self.v[k] = v
-        self.cmd[k] = cmd
-        self.tau[k] = applied
+        # q, v, cmd, applied, the twist and the contact wrench (zero when nothing touches) in one call
+        _concatenate((q, v, cmd, applied, frc.twist, frc.contact), out=self._state[k])
         for i, w in wrist_true.items():
             self.wrist_true[k, i] = w
             self.wrist[k, i] = wrist_meas[i]
-        self.pos[k] = frc.p
-        self.rot[k] = frc.R
-        self.twist[k] = frc.twist
-        self.contact[k] = frc.contact  # zero when nothing touches
+        self.pose[k] = frc.R + frc.p
         if frc.points.shape[0]:
             self.points[k] = frc.points
-        self.energy[k] = energy
+        if self.record_energy:
+            self.energy[k] = energy
         self.residual[k] = residual
 
     def diagnostics(self, k: int, diagnostics: dict[str, np.ndarray]) -> None:
@@ -113,7 +110,7 @@ class Recorder:
                 if arr.shape != shape:
                     raise ShapeError(f"diagnostics[{name!r}]", shape, tuple(arr.shape))
                 row[i0:i1] = arr.ravel()
-        if not math.isfinite(float(_add_reduce(row))):  # NaN or inf somewhere (or finite values whose sum overflows)
+        if not math.isfinite(row.dot(row)):  # NaN or inf somewhere (or finite values whose squares overflow)
             for name, val in diagnostics.items():
                 _check_finite(name, np.asarray(val, dtype=float))
 
@@ -127,7 +124,7 @@ class Recorder:
             return False
         vals = [*diagnostics.values()]
         try:
-            if [val.shape for val in vals] != shapes:
+            if list(map(_shape, vals)) != shapes:  # (map: no comprehension frame)
                 return False
             _concatenate(vals, out=row, casting="no")  # "no": float64 only (no conversion)
         except (AttributeError, TypeError, ValueError):  # not arrays, another dtype, 0-d arrays
@@ -175,8 +172,8 @@ class Recorder:
             out[f"tau{i}"] = self.tau[:n, a.v_index].copy()
             out[f"wrist_wrench{i}"] = self.wrist[:n, i].copy()
             out[f"wrist_wrench_true{i}"] = self.wrist_true[:n, i].copy()
-        out["object_position"] = self.pos[:n].copy()
-        out["object_quaternion"] = quaternions_xyzw(self.rot[:n].reshape(-1, 3, 3))
+        out["object_position"] = self.pose[:n, 9:].copy()
+        out["object_quaternion"] = quaternions_xyzw(self.pose[:n, :9].reshape(-1, 3, 3))
         out["object_twist"] = self.twist[:n].copy()
         out["contact_force"] = self.contact[:n].copy()
         for p in range(self.n_points):

@@ -207,6 +207,10 @@ class Simulator:
         self.forces = InteractionModel(self.plant, scene, joints)
         self.watch = PlantWatch.of(joints.table, self.actuators.limit, scene.robots)
         self.measurements = MeasurementModel(self.plant, scene, self.sensors)
+        # the run loop's calls with the simulator's own vectors: the kernels at their entry points (no type checks)
+        self._evaluate = self.forces.owned_evaluate()
+        self._wrenches = self.measurements.owned_wrenches()
+        self._watch = self.watch.owned_check()
         self._nv_arms = [a.nv for a in self.plant.arms]
         self._n_tau = sum(self._nv_arms)
         self._command = CommandCheck(self._nv_arms)
@@ -315,7 +319,7 @@ class Simulator:
         a = self._accel(q, v, tau)
         if not math.isfinite(float(a.dot(a))):
             raise DivergenceError(f"{stage}the constrained dynamics returned non-finite accelerations", time=t)
-        res_pos, res_rot = self.measurements.constraint_wrenches(frc.R, wrist)
+        res_pos, res_rot = self._wrenches(frc.R, wrist)
         return a, res_pos, res_rot
 
     def evaluate(self) -> Evaluation:
@@ -515,16 +519,18 @@ class Simulator:
         speed2, filtered = self.max_speed**2, self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
-        forces, constrained, act_out = self.forces.evaluate, self._constrained_tick, self.actuators.output
+        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._wrenches, math.isfinite
+        cdyn, data, cm, cd, prox = _constraintDynamics, self.data, self._cm, self._cd, self.prox
         measure, compute, command = self.measurements.measure, controller.compute, self._command
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
         has_constraints, period, extra_steps = self._has_constraints, self.control_period, self.substeps - 1
         record_energy, k_last, chunk = self.record_energy, n_ticks - 1, max(1, n_ticks // 100)
-        tol, full, watch, events = self.constraint_tolerance, self._full, self.watch.check, prog.events
+        tol, full, watch, events = self.constraint_tolerance, self._full, self._watch, prog.events
         self.watch.reset()
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
-        pair, last_sub = self._v_pair, extra_steps - 1
+        pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
+        held_prev: np.ndarray | None = None  # the held torque of the last step (unfiltered actuators)
         for k in range(n_ticks):
             prog.k = k
             t = t0 + k * period
@@ -536,8 +542,16 @@ class Simulator:
             a_prev: np.ndarray | None = None
             wrist_true = frc.compliant
             res_pos = 0.0
-            if has_constraints:
-                a_prev, res_pos, res_rot = constrained(q, v, applied_prev, frc, wrist_true, t)
+            if has_constraints:  # _constrained_tick written out (two calls less per tick)
+                if held_prev is None:
+                    tau_tick = full(applied_prev)
+                    tau_tick += frc.tau
+                else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
+                    tau_tick = held_prev + frc.tau
+                a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
+                if not isfinite(float(a_prev.dot(a_prev))):
+                    raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
+                res_pos, res_rot = wrenches(frc.R, wrist_true)
                 if res_pos > tol or res_rot > tol:
                     raise ConstraintViolationError(
                         f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = {tol:g}",
@@ -565,8 +579,13 @@ class Simulator:
             # the tick's dynamics serve as the first stage when the applied torque did not change (equal bytes
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
-            held = None if filtered else full(applied)  # unfiltered: the same output over the whole period
-            q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
+            held = held_prev = None if filtered else full(applied)  # unfiltered: the same output over the period
+            if held is not None and has_constraints:  # _step written out (two calls less per tick)
+                a0 = a_prev if (same and a_prev is not None) else cdyn(model, data, q, v, held + frc.tau, cm, cd, prox)
+                q, v = stepper(q, v, a0, held)
+                advance(cmd)
+            else:
+                q, v = step(q, v, cmd, frc.tau, a_prev if same else None, applied, held)
             if held is not None and euler:  # _step's Euler substeps written out (one call less per step)
                 for i in range(extra_steps):  # v in two buffers in turn, the tick's own array at the last substep
                     vn = pair[i & 1] if i < last_sub else empty(nv)
