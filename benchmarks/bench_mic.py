@@ -15,8 +15,8 @@ target (compiled tick <= 2.5x the raw calls; linear fit in n within 5 %). Varian
 Pinocchio calls one compiled tick makes, in the same order and at the same states (per arm computeAllTerms, the EE
 frame placement, Jacobian and classical acceleration, ``data.nle``, the sparse Cholesky and H^-1, the EE placement
 as a homogeneous matrix; per tick exp3 for the reference and the object placement as a homogeneous matrix), and
-``Arm.update`` the tick's share spent in :meth:`mic_pin.core.arm.Arm.update`. The last lines give the two-Panda
-figures with their range over rounds and a linear fit of each variant in n.
+``Arm.update`` the same arms' :meth:`mic_pin.core.arm.Arm.update` alone (the Python arm update's share). The last
+lines give the two-Panda figures with their range over rounds and a linear fit of each variant in n.
 
 ``--compile`` times the first compiled tick for n = 1, 2, 4, 8 in fresh subprocesses: on the ahead-of-time ticks
 the install built (:mod:`controllers.aot`: loading them and the tick), then on numba's just-in-time ticks
@@ -26,9 +26,11 @@ cold just-in-time processes at once sharing one directory (sweep workers) and a 
 ``--compile-only`` skips the tick table.
 
 ``--controllers`` adds every controller kind through the public API (``two_panda_wall_task``, each built by
-``CooperativeTask.make_controller`` with its defaults): MIC, OIC and per-arm impedance, each on its compiled path
-and its Python path (``jit=False``), beside the same raw Pinocchio calls, in one interleaved run (tick medians,
-ratios tick/raw with their range over rounds, beside the target). ``--controllers-only`` skips the rest.
+``CooperativeTask.make_controller`` with its defaults): MIC, OIC and per-arm impedance, each on its compiled path,
+on its compiled path with the Python arm update (``MIC_PIN_NATIVE=0``; only where the native one,
+:mod:`controllers.native`, is built) and on its Python path (``jit=False``), beside the same raw Pinocchio calls,
+in one interleaved run (tick medians, ratios tick/raw with their range over rounds, beside the target).
+``--controllers-only`` skips the rest.
 
 ``--example2`` times the paper's Example 2 controller (``mic_pin.apps.paper.example2``: two planar 2-link arms on
 ``planar_position`` tasks, a pivot and an RCC compliant grasp, a ``planar`` object task, the velocity-difference
@@ -36,10 +38,12 @@ estimate) at its initial state: the compiled tick, the Python path and the same 
 tick/raw beside issue 17's target for it (<= 3x). ``--example2-only`` skips the rest.
 ``--floor`` (``--floor-only``) splits the two-Panda compiled tick into cumulative stages, each timed alone in the
 same interleaved rounds and printed with its ratio to the raw Pinocchio calls: the calls, then
-:meth:`~mic_pin.core.arm.Arm.update` (the same calls with the arm's state), then packing the kernel's input, then
-the kernel itself on a fixed reference, then sampling the reference, then the whole :meth:`MIC.compute` (which adds
-the measurement contract, the estimator, the transaction and the output): what is left of issue 17's budget
-(2.5x the raw calls) once the stages that any compiled tick needs have run.
+:meth:`~mic_pin.core.arm.Arm.update` (the same calls with the arm's state), then packing the kernel's input in
+Python, then (where it is built) the native arm update and packing alone (:mod:`controllers.native`); then, on the
+tick's own arm update, the kernel itself (the controller's ahead-of-time tick) on a fixed reference, then writing
+the reference into the input, then the whole :meth:`MIC.compute` (which adds the measurement contract, the
+estimator, the transaction and the output): what is left of issue 17's budget (2.5x the raw calls) once the stages
+that any compiled tick needs have run.
 
 ``--friction`` adds MIC with the friction-cone QP as its internal-force solver (the friction demo's short run: two
 Pandas, soft fingers, an impact): the median compute time of the two-phase compiled tick against the Python path.
