@@ -112,26 +112,30 @@ def sym_eig(A: np.ndarray, V: np.ndarray) -> None:  # pragma: no cover - compile
 
 
 @_kernel
+def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out`` = A B on ``out``'s (m, m) (the top-left blocks of A and B)."""
+    m = out.shape[0]
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for c in range(m):
+                acc += A[a, c] * B[c, b]
+            out[a, b] = acc
+
+
+@_kernel
 def _shaped(lam: np.ndarray, Mh: np.ndarray, work: np.ndarray, S: np.ndarray) -> bool:  # pragma: no cover
     """S = M_d^-1/2 Lambda M_d^-1/2 (m, m), symmetrised (``Mh``'s top-left block; ``work`` (m, m) scratch).
 
     Returns whether its entries are finite.
     """
     m = S.shape[0]
-    for a in range(m):
-        for b in range(m):
-            acc = 0.0
-            for c in range(m):
-                acc += lam[a, c] * Mh[c, b]
-            work[a, b] = acc
+    _matmul(lam, Mh, work)
+    _matmul(Mh, work, S)
     tot = 0.0
     for a in range(m):
         for b in range(m):
-            acc = 0.0
-            for c in range(m):
-                acc += Mh[a, c] * work[c, b]
-            S[a, b] = acc
-            tot += acc
+            tot += S[a, b]
     for a in range(m):
         for b in range(a):
             S[a, b] = S[b, a] = 0.5 * (S[a, b] + S[b, a])
