@@ -256,7 +256,8 @@ def distribute(
         F_e, the solver's stacked grasp components.
     """
     lay = controller.kernel_layout
-    gm = controller.grasp_map.update(cm.object_pose)
+    S = controller.object_model.S if lay.euler else None  # (Euler coordinates: G with S^T on its torque rows)
+    gm = controller.grasp_map.update(cm.object_pose, S)
     request = InternalForceRequest(
         wrench=work[lay.wrench_slice].copy(),
         grasp=gm,

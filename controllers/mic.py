@@ -54,6 +54,7 @@ from controllers.object_level import (
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.trajectory import Reference
+from mic_pin.core.wrenches import shift_wrench
 from mic_pin.exceptions import ControllerError, InvalidInputError
 
 __all__ = ["MIC"]
@@ -77,7 +78,8 @@ class MIC(ObjectLevelController):
     is this tick's own (never overwritten by a later tick).
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
-    compiled kernel covers (angular coordinates on a ``full`` or ``planar`` object task, each arm on any of its task
+    compiled kernel covers (angular or Euler coordinates on a ``full`` or ``planar`` object task (Euler: the
+    coordinate maps evaluated in Python by the object model, :meth:`_euler_state`), each arm on any of its task
     selections, any task weights, rigid, pivot or compliant grasps, a full-rank grasp map, an estimator that lets the
     kernel evaluate its (A.5); see :func:`controllers.mic_layout.kernel_support`)
     the whole law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`), or, with an
@@ -125,7 +127,8 @@ class MIC(ObjectLevelController):
         self._kernel_fns: tuple[Any, Any, Any] = (None, None, None)
         # the compiled tick's scratch, kept across ticks, and the object state it evaluates in place there (M with
         # its mass block, F_omega, I_W on the task rows: views of its slots, fast_path.object_state)
-        self._w = self._M6 = self._F6 = self._Iw = np.empty(0)
+        self._w = self._M6 = self._F6 = self._Iw = self._w_euler = np.empty(0)
+        self._euler_planar = False
         self._out_size = 0  # the length of each tick's fresh output
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._manifold_postures: tuple[int, ...] = ()
@@ -165,12 +168,17 @@ class MIC(ObjectLevelController):
             self.backend_reason = f"numba unavailable ({e})"
             return
         frame = self.grasp_map.object_frame
-        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
+        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator, euler=True)
         self.backend_reason = reason
         if reason is None:
             two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
+            # Euler coordinates on a planar task: the Python path distributes by the explicit G (grasp components at
+            # the measured attitude), not by the constant object-frame map of the angular planar task: its solver
+            # runs between the compiled halves, and the internal force is its grasp matrix's (_euler_internal_force)
+            self._euler_planar = self._euler and self.object_model.task == "planar"
+            two_phase = two_phase or self._euler_planar
             self.kernel_layout = mic_layout.KernelLayout.build(
-                self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase
+                self.kernel_constants(), self.object_model.snapshot(), frame, self.grasp_map.k, two_phase, self._euler
             )
             fns = aot.tick_functions()
             self._manifold_postures = fast_path.manifold_postures(self.slots)
@@ -180,6 +188,7 @@ class MIC(ObjectLevelController):
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._w = np.empty(self.kernel_layout.scratch.size)
             self._M6, self._F6, self._Iw = fast_path.object_state(self._w, self.kernel_layout, self.object_model.M)
+            self._w_euler = self._w[self.kernel_layout.scratch["EULER"]]  # (written each tick in Euler coordinates)
             self._out_size = self.kernel_layout.output.size
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
@@ -357,7 +366,11 @@ class MIC(ObjectLevelController):
         H_obj = cm.H
         tw = cm.object_twist
         obj = self.object_model
-        obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
+        lay = self.kernel_layout
+        if lay.euler:  # the reference path's own maps (SingularityError at pitch +-pi/2, as there)
+            obj.update(cm.object_pose, tw)
+        else:
+            obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         if not packed:  # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's fields
             self._pack(cm)
         x = self._x
@@ -368,11 +381,13 @@ class MIC(ObjectLevelController):
             fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         else:
             self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
-        acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        if lay.euler:
+            acc_des = self._euler_state()
+        else:
+            acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
-        lay = self.kernel_layout
         f_e: np.ndarray | None = None
         out = np.empty(self._out_size)  # this tick's own (the torques and diagnostics are views of it)
         if not lay.two_phase:
@@ -386,6 +401,8 @@ class MIC(ObjectLevelController):
         if f_e is not None:
             if self.diagnostics:
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
+                if self._euler_planar:
+                    out[lay.output["internal_force"]] = self._euler_internal_force(cm)
             if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
                 self._raise_non_finite_output(cm, ref.reference(), out)
         names, views = self._diag_views[1 if self.diagnostics else 0]
@@ -395,6 +412,50 @@ class MIC(ObjectLevelController):
         if est.filter_time_constant > 0.0:
             est.record_filtered(cm.t, diag[i_fc].copy())
         return ControlOutput(list(self._tau_views(out)), dict(zip(names, diag)))
+
+    def _euler_state(self) -> np.ndarray:
+        """Hand the compiled tick the object state in Euler coordinates; returns xdd_des (task rows) for (A.5).
+
+        After :meth:`~mic_pin.core.payload.ObjectModel.update` at the measured state and with this tick's reference
+        in the input: the reference path's :meth:`~mic_pin.core.payload.ObjectModel.error` (the reference converted
+        with its own S, the angle error wrapped), whose e, e_dot [m, rad; m/s, rad/s] and xdd_des [m/s^2, rad/s^2]
+        go into the scratch slot ``EULER`` with S and S^-T (the generalised <-> physical maps of the torque rows), and
+        the model's M [kg, kg m^2] and F_omega [N, N m] into the slots ``M`` and ``F``.
+
+        Raises:
+            SingularityError: the reference at a singular attitude (pitch +-pi/2).
+        """
+        obj = self.object_model
+        b = self._ref.buf
+        err = obj.error(b[:3], b[3:12].reshape(3, 3), b[12:18], b[18:])
+        mo = obj.dim
+        we = self._w_euler
+        we[:mo] = err.e
+        we[6 : 6 + mo] = err.e_dot
+        xdd6 = we[12:18]
+        xdd6[:] = 0.0
+        xdd6[obj.rows] = err.xdd_des
+        S = obj.S
+        we[18:27] = S.reshape(9)
+        we[27:36] = np.linalg.inv(S).T.reshape(9)
+        self._M6[...] = obj.M
+        self._F6[...] = obj.F_omega
+        return err.xdd_des
+
+    def _euler_internal_force(self, cm: CheckedMeasurement) -> float:
+        """The internal-force diagnostic [N, N m] as the Python path evaluates it on a planar Euler task.
+
+        The measured wrist wrenches (a compliant grasp's moved to its grasp point) through the grasp matrix with S
+        at the measured pose (:meth:`ObjectLevelController.internal_force`); the EE origins relative to the CoM are
+        the compiled tick's (scratch ``R_EE``, the same differences).
+        """
+        gm = self.grasp_map.update(cm.object_pose, self.object_model.S)
+        W = np.array(cm.wrist_wrenches)
+        c = self._compliant
+        if c.size:
+            r_ee = self._w[self.kernel_layout.scratch["R_EE"]].reshape(self.n, 3)
+            W[c] = shift_wrench(W[c], r_ee[c], gm.levers[c])
+        return gm.internal_norm_masked(W)
 
     def _two_phase(
         self,

@@ -34,7 +34,15 @@ formed on the 6-D (linear, angular) rows, then their task rows kept.
    grasp's moved to its grasp point; on a ``planar`` object task by :func:`_internal_on_rows`, as the Python path
    evaluates it there).
 
-Euler object coordinates stay on the Python path (:func:`controllers.mic_layout.kernel_support` says so).
+Euler (roll-pitch-yaw) object coordinates (MIC only, ``ci[EULER]``): the caller evaluates the coordinate maps
+with its reference code (:meth:`mic_pin.core.payload.ObjectModel.update` and
+:meth:`~mic_pin.core.payload.ObjectModel.error`, which raise :class:`~mic_pin.exceptions.SingularityError` at pitch
++-pi/2) and hands the tick M and F_omega (scratch ``M``, ``F``) and e, e_dot, xdd_des, S and S^-T (scratch
+``W_EULER``); steps 1 and 2 then take those in place of their angular evaluation, the measured torque enters (A.5) as
+S^T n, the required wrench's generalised torque is turned into the physical one (S^-T n_g) before G# on a ``full``
+task (on a ``planar`` one the yaw row of S^T is e_z^T: the planar G is the angular one), and step 4's contact terms
+are turned into physical ones (alpha = S dv_n for the rigid image, n_c = S^-T F_c,n for the paper's term), as
+:meth:`controllers.mic.MIC._ee_targets` does.
 
 Every input is a typed public snapshot: the measured wrist wrenches and the arms'
 :class:`~mic_pin.core.arm.ArmKinematics`, packed every tick into one flat input ``x`` (layout
@@ -175,6 +183,8 @@ class Ix(enum.IntEnum):
     W_FC6 = 27  # (6,) F_c_hat on the 6-D rows (zero off the object task rows)
     W_E6 = 28  # (12,) an EE's 6-D reference twist (then its feedforward acceleration) and pose error
     X_REF = 29  # in the input x: the object reference (24): position, rotation (row-major), twist, acceleration
+    W_EULER = 30  # (36,) Euler object coordinates: e (mo), e_dot (mo), xdd_des (6-D rows), S, S^-T (row-major)
+    EULER = 31  # 1 when the object coordinates are Euler (roll-pitch-yaw): the scratch's EULER slot is this tick's
 
 
 class ArmIx(enum.IntEnum):
@@ -362,7 +372,6 @@ def _object_phase(  # pragma: no cover - compiled
     On the object task rows (mo of them, ``ci[ROWS_O:]``): e, e_dot, F_c_hat and xdd_cmd in the output, the
     wrench on its 6-D rows (zero off the task rows) in the scratch.
     """
-    _object_dynamics(H_obj, tw_obj, cf, ci, w)
     oe, oed, ox, oF, oM, oF6 = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.O_X], ci[Ix.O_F], WF.M, WF.F
     mo, oro, oE6 = ci[Ix.MO], ci[Ix.ROWS_O], ci[Ix.W_E6]
     oFo, oRe, oWk, oWm, oWr = (
@@ -372,18 +381,33 @@ def _object_phase(  # pragma: no cover - compiled
         WF.MEAS,
         WF.WRENCH,
     )
-    # ---- 2. object error (6-D, then its task rows), measured EE wrench at the CoM, F_c_hat (A.5)
-    for a in range(3):
-        w[oE6 + a] = p_ref[a] - H_obj[a, 3]
-    for a in range(3):
-        for b in range(3):
-            w[oRe + 3 * a + b] = R_ref[a, 0] * H_obj[b, 0] + R_ref[a, 1] * H_obj[b, 1] + R_ref[a, 2] * H_obj[b, 2]
-    log3_flat(w, oRe, w, oE6 + 3, w[oWk : oWk + 12])
-    for a in range(mo):
-        ra = ci[oro + a]
-        out[oe + a] = w[oE6 + ra]
-        out[oed + a] = tw_ref[ra] - tw_obj[ra]
+    euler = ci[Ix.EULER] != 0
+    a_des = acc_ref
+    if euler:  # M, F_omega, e, e_dot and xdd_des in Euler coordinates: the caller's (scratch M, F and EULER)
+        oEu = ci[Ix.W_EULER]
+        for a in range(mo):
+            out[oe + a] = w[oEu + a]
+            out[oed + a] = w[oEu + 6 + a]
+        a_des = w[oEu + 12 : oEu + 18]
+    else:
+        _object_dynamics(H_obj, tw_obj, cf, ci, w)
+        # ---- 2. object error (6-D, then its task rows), measured EE wrench at the CoM, F_c_hat (A.5)
+        for a in range(3):
+            w[oE6 + a] = p_ref[a] - H_obj[a, 3]
+        for a in range(3):
+            for b in range(3):
+                w[oRe + 3 * a + b] = R_ref[a, 0] * H_obj[b, 0] + R_ref[a, 1] * H_obj[b, 1] + R_ref[a, 2] * H_obj[b, 2]
+        log3_flat(w, oRe, w, oE6 + 3, w[oWk : oWk + 12])
+        for a in range(mo):
+            ra = ci[oro + a]
+            out[oe + a] = w[oE6 + ra]
+            out[oed + a] = tw_ref[ra] - tw_obj[ra]
     _wrench_sum_at(x, ci, H_obj, w, ci[Ix.W_R_EE], oWm)
+    if euler:  # the measured torque as a generalised force: S^T n
+        oS = ci[Ix.W_EULER] + 18
+        n0, n1, n2 = w[oWm + 3], w[oWm + 4], w[oWm + 5]
+        for a in range(3):
+            w[oWm + 3 + a] = w[oS + a] * n0 + w[oS + 3 + a] * n1 + w[oS + 6 + a] * n2
     for a in range(mo):
         ra = ci[oro + a]
         s = 0.0
@@ -397,7 +421,7 @@ def _object_phase(  # pragma: no cover - compiled
             p = x[oFl + 2 + a]
             out[oF + a] = p + g * (out[oF + a] - p)
     # ---- 3. (A.2) and the required object wrench; K3 = [M^-1 k_d | M^-1 k_p | M^-1] (mo, 3 mo)
-    _object_command(acc_ref, cf, ci, out)
+    _object_command(a_des, cf, ci, out)
     for a in range(6):
         w[oWr + a] = 0.0
     for a in range(mo):
@@ -424,6 +448,14 @@ def _grasp_phase(
             w[oWb + blk + a] = (
                 H_obj[0, a] * w[oWr + blk] + H_obj[1, a] * w[oWr + blk + 1] + H_obj[2, a] * w[oWr + blk + 2]
             )
+    if ci[Ix.EULER] != 0 and mo == 6:  # a generalised torque n_g = S^T n: R^T n = R^T S^-T n_g instead
+        oSit = ci[Ix.W_EULER] + 27
+        n0, n1, n2 = w[oWr + 3], w[oWr + 4], w[oWr + 5]
+        m0 = w[oSit] * n0 + w[oSit + 1] * n1 + w[oSit + 2] * n2
+        m1 = w[oSit + 3] * n0 + w[oSit + 4] * n1 + w[oSit + 5] * n2
+        m2 = w[oSit + 6] * n0 + w[oSit + 7] * n1 + w[oSit + 8] * n2
+        for a in range(3):
+            w[oWb + 3 + a] = H_obj[0, a] * m0 + H_obj[1, a] * m1 + H_obj[2, a] * m2
     for r in range(2 * ci[Ix.N]):  # per grasp, (f, n) at the grasp point: R (G#_b w_b)
         ob0 = 0.0
         ob1 = 0.0
@@ -493,6 +525,14 @@ def _reference_terms(  # pragma: no cover - compiled
         for b in range(6):
             s += cf[oMi + 6 * a + b] * w[oFc + b]
         w[oDv + a] = s
+    if ci[Ix.EULER] != 0:  # to physical coordinates: alpha = S dv_n, n_c = S^-T F_c,n (the generalised torque's)
+        oS = ci[Ix.W_EULER] + 18
+        oSit = oS + 9
+        d0, d1, d2 = w[oDv + 3], w[oDv + 4], w[oDv + 5]
+        c0, c1, c2 = w[oFc + 3], w[oFc + 4], w[oFc + 5]
+        for a in range(3):
+            w[oDv + 3 + a] = w[oS + 3 * a] * d0 + w[oS + 3 * a + 1] * d1 + w[oS + 3 * a + 2] * d2
+            w[oFc + 3 + a] = w[oSit + 3 * a] * c0 + w[oSit + 3 * a + 1] * c1 + w[oSit + 3 * a + 2] * c2
     _skew_into(w[oDv + 3], w[oDv + 4], w[oDv + 5], w, WF.KDV)
 
 

@@ -3,7 +3,7 @@
 :class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
 
 1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: angular
-   object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task selections
+   or (MIC) Euler object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task selections
    (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the rows go into
    the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
    map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
@@ -95,18 +95,27 @@ class MICConstants(NamedTuple):
 
 
 def kernel_support(
-    slots: Sequence[ArmSlot], object_model: ObjectModel, object_frame: ObjectFrameMaps, estimator: ContactForceEstimator
+    slots: Sequence[ArmSlot],
+    object_model: ObjectModel,
+    object_frame: ObjectFrameMaps,
+    estimator: ContactForceEstimator,
+    euler: bool = False,
 ) -> str | None:
     """None when a controller with these models can take the compiled tick, else the reason it cannot.
+
+    Euler (roll-pitch-yaw) object coordinates on either object task are covered when the caller's compiled tick
+    hands the kernel their coordinate maps (``euler=True``: MIC does, :meth:`controllers.mic.MIC._euler_state`; the
+    grasp map's G in Euler coordinates is diag(1, S^T) G, whose rank and pseudo-inverse follow from the angular one).
 
     Args:
         slots: The controller's arm slots.
         object_model: Its object model.
         object_frame: Its grasp map's object-frame maps (:attr:`mic_pin.core.grasp_matrix.GraspMap.object_frame`).
         estimator: Its contact-force estimator.
+        euler: Whether the caller's compiled tick covers Euler object coordinates (MIC's; OIC's does not).
     """
-    if object_model.coordinates != "angular":
-        return "Euler object coordinates (the compiled tick works in angular coordinates)"
+    if object_model.coordinates != "angular" and not euler:
+        return "Euler object coordinates (this controller's compiled tick works in angular coordinates)"
     if object_frame.pinv is None:
         return "a rank-deficient grasp (no object-frame G#)"
     reason = estimator.kernel_support()
@@ -254,6 +263,7 @@ class KernelLayout:
             ``IW`` hold the object state the tick evaluates in place, :func:`controllers.fast_path.object_state`).
         n: Number of arms.
         two_phase: Whether the tick runs in two halves around the controller's internal-force solver.
+        euler: Whether the object coordinates are Euler (roll-pitch-yaw): the caller evaluates their maps.
         tau_slices: Per arm, the slice of its torques in the output.
         diag_slices: (name, slice) of the always-recorded diagnostics in the output.
         extra_slices: (name, slice) of the diagnostics recorded with ``diagnostics=True``.
@@ -275,6 +285,7 @@ class KernelLayout:
     scratch: Buffer
     n: int
     two_phase: bool
+    euler: bool
     tau_slices: list[slice]
     diag_slices: list[tuple[str, slice]]
     extra_slices: list[tuple[str, slice]]
@@ -286,7 +297,13 @@ class KernelLayout:
 
     @classmethod
     def build(
-        cls, law: MICConstants, obj: ObjectSnapshot, grasp: ObjectFrameMaps, k: int, two_phase: bool
+        cls,
+        law: MICConstants,
+        obj: ObjectSnapshot,
+        grasp: ObjectFrameMaps,
+        k: int,
+        two_phase: bool,
+        euler: bool = False,
     ) -> KernelLayout:
         """Pack the constants and lay out the buffers.
 
@@ -296,6 +313,8 @@ class KernelLayout:
             grasp: The grasp map's object-frame maps (``pinv`` not None).
             k: Number of stacked grasp components.
             two_phase: Whether an internal-force solver runs between two compiled halves.
+            euler: Euler object coordinates (the caller writes the scratch slots ``M``, ``F`` and ``EULER`` before
+                each tick: :class:`controllers.mic_kernel.Ix` ``W_EULER``).
 
         Raises:
             ValueError: no object-frame pseudo-inverse (see :func:`kernel_support`).
@@ -355,6 +374,7 @@ class KernelLayout:
             ("WREQ", nb),
             ("FC6", 6),
             ("E6", 12),
+            ("EULER", 36),  # Euler coordinates: e (6), e_dot (6), xdd_des (6-D rows), S (9), S^-T (9)
         ):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()
@@ -364,6 +384,7 @@ class KernelLayout:
         ci = np.zeros(ARM_BASE + len(ArmIx) * n + mo + sum(len(a.rows) for a in law.arms), dtype=np.int64)
         ci[Ix.N], ci[Ix.K], ci[Ix.RIGID] = n, k, int(law.rigid_image)
         ci[Ix.SIZE_OUT], ci[Ix.SIZE_W] = output.size, scratch.size
+        ci[Ix.EULER] = int(bool(euler))
         named = {"C_": constants, "W_": scratch}
         ci[Ix.X_FILTER] = inputs["FILTER"].start
         ci[Ix.X_REF] = inputs["REF"].start
@@ -399,6 +420,7 @@ class KernelLayout:
             scratch=scratch,
             n=n,
             two_phase=bool(two_phase),
+            euler=bool(euler),
             tau_slices=[output[f"tau{i}"] for i in range(n)],
             diag_slices=[(name, output[name]) for name in diag],
             extra_slices=[(name, output[name]) for name in extra],

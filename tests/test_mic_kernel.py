@@ -354,10 +354,9 @@ def _python_reason(**kw: Any) -> str:
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"coordinates": "euler"}, "angular"),
         ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
     ],
-    ids=["euler", "oracle"],
+    ids=["oracle"],
 )
 def test_backend_python_with_a_reason(kw: dict[str, Any], match: str) -> None:
     assert match in _python_reason(**kw)

@@ -1,0 +1,163 @@
+"""controllers.mic_kernel with Euler (roll-pitch-yaw) object coordinates against MIC's Python path (the reference).
+
+The compiled tick takes the object model's own coordinate maps (:meth:`mic_pin.core.payload.ObjectModel.update`,
+``error``) and evaluates the law in the kernel; every combination of object task (``full``, ``planar``), grasp kind
+(rigid, pivot, compliant), arm task and contact term the Python path allows with Euler coordinates is compared tick
+by tick (``RTOL`` of ``tests/test_mic_kernel.py``, relative to each array's magnitude) and in closed loop, and the
+singular attitude (pitch +-pi/2) raises SingularityError on both paths.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controllers import MIC, OIC, PostureTask
+from mic_pin.core.arm import Arm, TaskSelection
+from mic_pin.core.estimation import VelocityDifferenceEstimator
+from mic_pin.core.grasp import GraspKind
+from mic_pin.core.trajectory import ExponentialApproach
+from mic_pin.exceptions import SingularityError
+from tests.run_compare import assert_runs_agree, no_fallback
+from tests.test_mic_kernel import GAINS, PAYLOAD, Scenario, _assert_same, _run_pair, _Subclass
+from tests.test_mic_kernel_layouts import COUPLED
+
+EULER = {"coordinates": "euler"}
+
+
+@pytest.fixture(autouse=True)
+def _jit_enabled(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("MIC_PIN_JIT", raising=False)
+
+
+_LAYOUTS: dict[str, tuple[list[str], list[TaskSelection], list[GraspKind], bool]] = {
+    "two_pandas": (["panda", "panda"], ["full", "full"], ["rigid", "rigid"], False),
+    "ur5_panda": (["ur5", "panda"], ["full", "full"], ["rigid", "rigid"], False),
+    "pivots": (["panda"] * 3, ["full", "position", "position"], ["rigid", "pivot", "pivot"], False),
+    "compliant": (["panda", "panda"], ["full", "position"], ["compliant", "compliant"], False),
+    "planar_pandas": (["panda", "panda"], ["planar", "planar_position"], ["rigid", "pivot"], True),
+    "planar_compliant": (["panda", "panda"], ["planar_position", "planar_position"], ["compliant", "compliant"], True),
+}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("term", ["rigid_image", "object"])
+@pytest.mark.parametrize("layout", list(_LAYOUTS))
+def test_euler_tick_matches_python(layout: str, term: str, seed: int) -> None:
+    """Every object task and grasp kind, both contact terms, coupled gains, random states: compiled == Python."""
+    kinds, tasks, grasp_kinds, planar = _LAYOUTS[layout]
+    sc = Scenario(kinds, seed=300 + 17 * seed + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
+    gains = COUPLED.restrict(np.array([0, 1, 5])) if planar else COUPLED
+    fast, _, _ = _run_pair(sc, 3, gains=gains, ee_contact_term=term, **EULER)
+    assert fast.kernel_layout.euler and fast.object_model.coordinates == "euler"
+
+
+def test_euler_planar_task_with_a_tilted_object_matches_python() -> None:
+    """A planar Euler task while the measured object is tilted out of its plane (S not block-diagonal)."""
+    kinds, tasks, grasp_kinds, _ = _LAYOUTS["planar_pandas"]
+    sc = Scenario(kinds, seed=214, ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=True)
+    tilt = pin.exp3(np.array([0.2, -0.15, 0.0]))
+    sc.steps = [(t, q, v, pin.SE3(tilt @ pose.rotation, pose.translation), tw, wr) for t, q, v, pose, tw, wr in sc.steps]
+    _run_pair(sc, 3, **EULER)
+
+
+@pytest.mark.parametrize("estimator", ["desired", "commanded", "velocity_difference", "pose_difference"])
+def test_euler_tick_matches_python_estimators(estimator: str) -> None:
+    """(A.5) on each estimator's history in Euler coordinates (their xdd_des, x_dot and pose increments)."""
+    sc = Scenario(["panda", "panda"], seed=41, ticks=4)
+    _run_pair(sc, 4, estimator=estimator, **EULER)
+
+
+def test_euler_tick_matches_python_filtered() -> None:
+    """The low-passed estimate (the library's default estimator) in Euler coordinates."""
+    sc = Scenario(["panda", "panda"], seed=42, ticks=4)
+    _run_pair(sc, 4, estimator=VelocityDifferenceEstimator(filter_time_constant=0.005), **EULER)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"internal_force_solver": _Subclass()}, {"internal_force": np.linspace(-3.0, 3.0, 12)}],
+    ids=["solver_subclass", "constant_internal_force"],
+)
+@pytest.mark.parametrize("planar", [False, True], ids=["full", "planar"])
+def test_euler_two_phase_tick_matches_python(kw: dict[str, Any], planar: bool) -> None:
+    """The two compiled halves with the solver between them: the solver gets the generalised wrench and G with S."""
+    if planar:
+        sc = Scenario(["panda", "panda"], seed=43, ticks=3, tasks=["planar", "planar"], planar=True)
+        if "internal_force" in kw:
+            kw = {"internal_force": np.linspace(-1.0, 1.0, 6)}  # (planar grasps: 3 components each)
+    else:
+        sc = Scenario(["panda", "panda"], seed=43, ticks=3)
+    fast, _, _ = _run_pair(sc, 3, **kw, **EULER)
+    assert fast.kernel_layout.two_phase
+
+
+@pytest.mark.parametrize("where", ["measured", "reference"])
+@pytest.mark.parametrize("jit", [True, False], ids=["compiled", "python"])
+def test_singular_attitude_raises_on_both_paths(where: str, jit: bool) -> None:
+    """Pitch = pi/2 (measured or in the reference) raises SingularityError, and the next tick is unaffected."""
+    sc = Scenario(["panda", "panda"], seed=44, ticks=2)
+    singular = pin.rpy.rpyToMatrix(0.3, np.pi / 2, -0.2)
+    if where == "reference":
+        pose = pin.SE3(singular, sc.obj0.translation)
+        sc.trajectory = ExponentialApproach(pose, pose, 0.5)
+    ctl = sc.controller(jit, **EULER)
+    assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+    m = sc.meas(0)
+    if where == "measured":
+        m.object_pose = pin.SE3(singular, m.object_pose.translation)
+    with pytest.raises(SingularityError):
+        ctl.compute(m)
+    if where == "measured":  # a rejected tick leaves no trace: the next one equals a fresh controller's
+        twin = sc.controller(jit, **EULER)
+        _assert_same(ctl.compute(sc.meas(1)), twin.compute(sc.meas(1)))
+
+
+def test_kernel_support_covers_euler_for_mic_only() -> None:
+    """MIC takes the compiled tick with Euler coordinates; OIC's compiled tick works in angular ones only."""
+    sc = Scenario(["panda", "panda"], seed=45)
+    assert sc.controller(True, **EULER).backend == "numba"
+    arms = [Arm(r) for r in sc.robots]
+    oic = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, GAINS, coordinates="euler", jit=True)
+    assert oic.backend == "python" and "Euler" in str(oic.backend_reason)
+
+
+@pytest.mark.parametrize("term", ["rigid_image", "object"])
+def test_euler_closed_loop_runs_agree(term: str) -> None:
+    """Two Pandas push the box into a wall for 0.3 s in Euler coordinates, compiled vs Python: every recorded series
+    agrees to 1e-10 relative to its magnitude (tests/test_mic_kernel.py's closed-loop tolerance)."""
+    import mic_pin.sim as sim_mod
+    from mic_pin.core.trajectory import PointToPoint
+    from mic_pin.scenarios import scenes
+
+    setup = scenes.two_panda_box_scene(wall_gap=0.02)
+    scene = setup.scene
+    x0 = setup.state.object_pose
+    goal = pin.SE3(x0.rotation @ pin.exp3(np.array([0.0, 0.1, 0.2])), x0.translation + np.array([0.1, 0.0, 0.0]))
+    traj = PointToPoint(x0, goal, 0.25)
+    results = []
+    for jit in (True, False):
+        arms = [Arm(r, task="full") for r in scene.robots]
+        post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
+        ctl = MIC(
+            arms,
+            scene.payload,
+            scene.grasps,
+            traj,
+            GAINS,
+            estimator=VelocityDifferenceEstimator(filter_time_constant=0.005),
+            posture=post,
+            ee_contact_term=term,
+            jit=jit,
+            **EULER,  # type: ignore[arg-type]
+        )
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        if jit:
+            no_fallback(ctl)
+        results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.3, setup.state))
+    a, b = results
+    assert np.abs(b["contact_force"][:, 0]).max() > 10.0  # it does hit the wall
+    assert_runs_agree(a, b, 1e-10)
