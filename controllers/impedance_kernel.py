@@ -50,7 +50,7 @@ __all__ = ["SOURCES_SHA256", "impedance_tick", "sym_eig"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "8eb20d1cee6f2c88f6577a715cef291a47a2c0c6a91d8793aff9ce0b37d4b0d9",
+    "mic_kernel.py": "981875b692df899e2e3199107bda1c727ebbbc52fa32e9926377103d753f7537",
     "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
 }
 

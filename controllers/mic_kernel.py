@@ -352,6 +352,24 @@ def _object_command(
         out[ox + a] = s
 
 
+@kernel
+def _euler_errors(ci: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Euler coordinates: e and e_dot on the object task rows from the scratch ``W_EULER`` into the output."""
+    oe, oed, oEu = ci[Ix.O_E], ci[Ix.O_ED], ci[Ix.W_EULER]
+    for a in range(ci[Ix.MO]):
+        out[oe + a] = w[oEu + a]
+        out[oed + a] = w[oEu + 6 + a]
+
+
+@kernel
+def _generalised_torque(ci: np.ndarray, w: np.ndarray, o: int) -> None:  # pragma: no cover - compiled
+    """Euler coordinates: the torque rows of the wrench ``w[o:o + 6]`` as a generalised force, n <- S^T n."""
+    oS = ci[Ix.W_EULER] + 18
+    n0, n1, n2 = w[o + 3], w[o + 4], w[o + 5]
+    for a in range(3):
+        w[o + 3 + a] = w[oS + a] * n0 + w[oS + 3 + a] * n1 + w[oS + 6 + a] * n2
+
+
 @_phase
 def _object_phase(  # pragma: no cover - compiled
     p_ref: np.ndarray,
@@ -384,11 +402,8 @@ def _object_phase(  # pragma: no cover - compiled
     euler = ci[Ix.EULER] != 0
     a_des = acc_ref
     if euler:  # M, F_omega, e, e_dot and xdd_des in Euler coordinates: the caller's (scratch M, F and EULER)
-        oEu = ci[Ix.W_EULER]
-        for a in range(mo):
-            out[oe + a] = w[oEu + a]
-            out[oed + a] = w[oEu + 6 + a]
-        a_des = w[oEu + 12 : oEu + 18]
+        _euler_errors(ci, out, w)
+        a_des = w[ci[Ix.W_EULER] + 12 : ci[Ix.W_EULER] + 18]
     else:
         _object_dynamics(H_obj, tw_obj, cf, ci, w)
         # ---- 2. object error (6-D, then its task rows), measured EE wrench at the CoM, F_c_hat (A.5)
@@ -403,11 +418,8 @@ def _object_phase(  # pragma: no cover - compiled
             out[oe + a] = w[oE6 + ra]
             out[oed + a] = tw_ref[ra] - tw_obj[ra]
     _wrench_sum_at(x, ci, H_obj, w, ci[Ix.W_R_EE], oWm)
-    if euler:  # the measured torque as a generalised force: S^T n
-        oS = ci[Ix.W_EULER] + 18
-        n0, n1, n2 = w[oWm + 3], w[oWm + 4], w[oWm + 5]
-        for a in range(3):
-            w[oWm + 3 + a] = w[oS + a] * n0 + w[oS + 3 + a] * n1 + w[oS + 6 + a] * n2
+    if euler:
+        _generalised_torque(ci, w, oWm)
     for a in range(mo):
         ra = ci[oro + a]
         s = 0.0

@@ -3,9 +3,9 @@
 :class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
 
 1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: angular
-   or (MIC) Euler object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task selections
-   (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the rows go into
-   the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
+   or (MIC) Euler object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task
+   selections (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the
+   rows go into the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
    map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
    and posture tasks on any arm (on one whose configuration space is not a vector space, a continuous joint say,

@@ -25,7 +25,7 @@ from tests.run_compare import assert_runs_agree, no_fallback
 from tests.test_mic_kernel import GAINS, PAYLOAD, Scenario, _assert_same, _run_pair, _Subclass
 from tests.test_mic_kernel_layouts import COUPLED
 
-EULER = {"coordinates": "euler"}
+EULER: dict[str, Any] = {"coordinates": "euler"}
 
 
 @pytest.fixture(autouse=True)
@@ -49,7 +49,9 @@ _LAYOUTS: dict[str, tuple[list[str], list[TaskSelection], list[GraspKind], bool]
 def test_euler_tick_matches_python(layout: str, term: str, seed: int) -> None:
     """Every object task and grasp kind, both contact terms, coupled gains, random states: compiled == Python."""
     kinds, tasks, grasp_kinds, planar = _LAYOUTS[layout]
-    sc = Scenario(kinds, seed=300 + 17 * seed + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar)
+    sc = Scenario(
+        kinds, seed=300 + 17 * seed + len(layout), ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=planar
+    )
     gains = COUPLED.restrict(np.array([0, 1, 5])) if planar else COUPLED
     fast, _, _ = _run_pair(sc, 3, gains=gains, ee_contact_term=term, **EULER)
     assert fast.kernel_layout.euler and fast.object_model.coordinates == "euler"
@@ -60,7 +62,9 @@ def test_euler_planar_task_with_a_tilted_object_matches_python() -> None:
     kinds, tasks, grasp_kinds, _ = _LAYOUTS["planar_pandas"]
     sc = Scenario(kinds, seed=214, ticks=3, grasp_kinds=grasp_kinds, tasks=tasks, planar=True)
     tilt = pin.exp3(np.array([0.2, -0.15, 0.0]))
-    sc.steps = [(t, q, v, pin.SE3(tilt @ pose.rotation, pose.translation), tw, wr) for t, q, v, pose, tw, wr in sc.steps]
+    sc.steps = [
+        (t, q, v, pin.SE3(tilt @ pose.rotation, pose.translation), tw, wr) for t, q, v, pose, tw, wr in sc.steps
+    ]
     _run_pair(sc, 3, **EULER)
 
 
@@ -152,7 +156,7 @@ def test_euler_closed_loop_runs_agree(term: str) -> None:
             posture=post,
             ee_contact_term=term,
             jit=jit,
-            **EULER,  # type: ignore[arg-type]
+            **EULER,
         )
         assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
         if jit:
