@@ -71,7 +71,7 @@ from mic_pin.core.arm import Arm
 from mic_pin.core.control import Measurement
 from mic_pin.core.estimation import VelocityDifferenceEstimator
 from mic_pin.core.grasp import Grasp
-from mic_pin.core.payload import Payload
+from mic_pin.core.payload import Coordinates, Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach
 
@@ -79,9 +79,12 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def build(
-    n: int, seed: int = 0, jit: bool = True, filter_time_constant: float = 0.0
+    n: int, seed: int = 0, jit: bool = True, filter_time_constant: float = 0.0, coordinates: Coordinates = "angular"
 ) -> tuple[MIC, Measurement, list[Robot]]:
-    """An n-Panda MIC controller and one measurement at consistent grasps (the estimate filtered if asked) [s]."""
+    """An n-Panda MIC controller and one measurement at consistent grasps (the estimate filtered if asked) [s].
+
+    ``coordinates``: the object orientation coordinates, ``"angular"`` or ``"euler"`` (roll-pitch-yaw).
+    """
     rng = np.random.default_rng(seed)
     robots = []
     for i in range(n):
@@ -110,6 +113,7 @@ def build(
         gains,
         estimator=VelocityDifferenceEstimator(filter_time_constant=filter_time_constant),
         posture=[PostureTask(q0=r.q0) for r in robots],
+        coordinates=coordinates,
         jit=jit,
     )
     meas = Measurement(
@@ -183,7 +187,10 @@ def time_arms(ctl: MIC, meas: Measurement, repeats: int) -> np.ndarray:
 LAYOUTS: dict[str, float] = {
     "default": 0.0,  # the velocity-difference estimate, unfiltered
     "filtered": 0.005,  # the same, low-pass filtered
+    "euler": 0.0,  # unfiltered, Euler (roll-pitch-yaw) object coordinates
 }
+#: the object coordinates of a layout (``"angular"`` unless named here)
+LAYOUT_COORDINATES: dict[str, Coordinates] = {"euler": "euler"}
 #: targets of issue 17: compiled tick / raw Pinocchio calls for two Pandas, worst deviation of the linear fit in n
 RATIO_TARGET = 2.5
 FIT_TARGET = 0.05
@@ -192,8 +199,9 @@ FIT_TARGET = 0.05
 def time_layout(layout: str, ns: list[int], rounds: int, B: int) -> tuple[np.ndarray, np.ndarray]:
     """Interleaved rounds for one layout: (block medians (round, n, variant), per-round tick/raw ratios)."""
     tc = LAYOUTS[layout]
-    setups = {n: build(n, filter_time_constant=tc) for n in ns}
-    pys = {n: build(n, jit=False, filter_time_constant=tc)[0] for n in ns}
+    coords: Coordinates = LAYOUT_COORDINATES.get(layout, "angular")
+    setups = {n: build(n, filter_time_constant=tc, coordinates=coords) for n in ns}
+    pys = {n: build(n, jit=False, filter_time_constant=tc, coordinates=coords)[0] for n in ns}
     for n in ns:
         if setups[n][0].backend != "numba":
             raise SystemExit(f"MIC is not on its compiled path for n={n}: {setups[n][0].backend_reason}")
@@ -224,7 +232,11 @@ def report_layout(layout: str, ns: list[int], res: np.ndarray, ratio: np.ndarray
     med = np.median(res, axis=0)
     ratio_lean = res[:, :, 1] / res[:, :, 3]
     tc = LAYOUTS[layout]
-    print(f"layout {layout!r} ({f'estimate filtered, {tc:g} s' if tc else 'unfiltered estimate'}): n Pandas [us]")
+    coords: Coordinates = LAYOUT_COORDINATES.get(layout, "angular")
+    print(
+        f"layout {layout!r} ({f'estimate filtered, {tc:g} s' if tc else 'unfiltered estimate'}, {coords} "
+        "coordinates): n Pandas [us]"
+    )
     print(
         f"{'n':>3} {'tick':>8} {'lean':>8} {'python':>8} {'raw pin':>8} {'tick/raw':>9} {'target':>7} "
         f"{'lean/raw':>9} {'py/tick':>8} {'Arm.update':>11}"

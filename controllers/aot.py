@@ -48,6 +48,7 @@ class TickFunctions(NamedTuple):
         oic_tick: :func:`controllers.oic_kernel.oic_tick`.
         oic_ee_tick: :func:`controllers.oic_kernel.oic_ee_tick`.
         impedance_tick: :func:`controllers.impedance_kernel.impedance_tick`.
+        mic_euler_state: :func:`controllers.mic_kernel.mic_euler_state`.
         build: ``"aot"`` (the extension module) or ``"jit"`` (numba's dispatchers).
         reason: Why ``"jit"`` (None for ``"aot"``).
     """
@@ -58,6 +59,7 @@ class TickFunctions(NamedTuple):
     oic_tick: Callable[..., Any]
     oic_ee_tick: Callable[..., Any]
     impedance_tick: Callable[..., Any]
+    mic_euler_state: Callable[..., Any]
     build: str
     reason: str | None
 
@@ -73,7 +75,7 @@ def tick_functions() -> TickFunctions:
 
 @functools.lru_cache(maxsize=8)
 def _functions(disabled: str | None, checked: bool) -> TickFunctions:
-    names = TickFunctions._fields[:6]
+    names = TickFunctions._fields[:7]
     fns, why = KERNELS.functions(names)
     if fns is not None:
         return TickFunctions._make([*fns, "aot", None])
@@ -86,6 +88,7 @@ def _functions(disabled: str | None, checked: bool) -> TickFunctions:
         oic_kernel.oic_tick,
         oic_kernel.oic_ee_tick,
         impedance_kernel.impedance_tick,
+        mic_kernel.mic_euler_state,
         build="jit",
         reason=why,
     )

@@ -36,6 +36,7 @@ EXPORTS = (
     Export("mic_kernel", "mic_tick", "i8", (*_OBJ, "b", "f1", "i1", *_BUF)),
     Export("mic_kernel", "mic_object_tick", "void", (*_OBJ, "f1", "i1", *_BUF)),
     Export("mic_kernel", "mic_ee_tick", "i8", ("f2", "f1", "b", "f1", "i1", *_BUF)),
+    Export("mic_kernel", "mic_euler_state", "i8", ("f2", "f1", "f1", "f1", "i1", "f1")),
     Export("oic_kernel", "oic_tick", "i8", (*_OBJ, "b", "f1", "i1", *_BUF)),
     Export("oic_kernel", "oic_ee_tick", "i8", ("f2", "f1", "f1", "b", "f1", "i1", *_BUF)),
     Export("impedance_kernel", "impedance_tick", "i8", ("f1", "b", "f1", "i1", "f4", "b", *_BUF)),

@@ -50,8 +50,8 @@ __all__ = ["SOURCES_SHA256", "impedance_tick", "sym_eig"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "981875b692df899e2e3199107bda1c727ebbbc52fa32e9926377103d753f7537",
-    "kernel_blocks.py": "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d",
+    "mic_kernel.py": "4d5b4f702c9076448b661da2af313e333585387c2458902f7c730c9788b80cce",
+    "kernel_blocks.py": "50aaf1ee33e20e56f78aa818a00f11313546b78983b1e8cf1f9ea2214e0bb34b",
 }
 
 _kernel = derived_kernel(SOURCES_SHA256)

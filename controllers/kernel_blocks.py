@@ -4,8 +4,10 @@
 explicit formula near pi), ported because a kernel cannot call into Pinocchio; :func:`cholesky_inplace` /
 :func:`cholesky_solve` factor and solve the (at most 6x6) task-space matrix, failing like LAPACK's ``dpotrf`` and
 also on a pivot at round-off level (:data:`PIVOT_RTOL`, the Python path's :data:`mic_pin.core.arm.PIVOT_RTOL`);
-:func:`mul33` / :func:`mul33t` are 3x3 products on flat buffers. ``tests/test_mic_kernel_blocks.py`` checks them
-against ``pin.log3`` and ``numpy.linalg``.
+:func:`mul33` / :func:`mul33t` are 3x3 products on flat buffers; :func:`matrix_to_rpy` (Pinocchio 4's ``matrixToRpy``
+on Eigen's ``eulerAngles(2, 1, 0)``), :func:`rpy_jacobian`, :func:`rpy_jacobian_inverse` and
+:func:`rpy_jacobian_time_derivative` (``pin.rpy``'s, world frame) the roll-pitch-yaw maps of Euler object coordinates.
+``tests/test_mic_kernel_blocks.py`` checks them against ``pin.log3``, ``pin.rpy`` and ``numpy.linalg``.
 
 numba's disk cache tracks only the source file of the function it compiles: the tick's kernels in
 :mod:`controllers.mic_kernel` compile these blocks in, so that module records this file's hash
@@ -23,7 +25,20 @@ import numpy as np
 
 from controllers.jit_cache import configure_cache_dir
 
-__all__ = ["PIVOT_RTOL", "cholesky_inplace", "cholesky_solve", "kernel", "log3", "log3_flat", "mul33", "mul33t"]
+__all__ = [
+    "PIVOT_RTOL",
+    "cholesky_inplace",
+    "cholesky_solve",
+    "kernel",
+    "log3",
+    "log3_flat",
+    "matrix_to_rpy",
+    "mul33",
+    "mul33t",
+    "rpy_jacobian",
+    "rpy_jacobian_inverse",
+    "rpy_jacobian_time_derivative",
+]
 
 configure_cache_dir()  # MIC_PIN_CACHE_DIR, before any kernel is defined (numba fixes a cache's place then)
 
@@ -177,3 +192,67 @@ def mul33t(Af: np.ndarray, ao: int, B: np.ndarray, out: np.ndarray, oo: int) -> 
     for a in range(3):
         for b in range(3):
             out[oo + 3 * a + b] = Af[ao + 3 * a] * B[b, 0] + Af[ao + 3 * a + 1] * B[b, 1] + Af[ao + 3 * a + 2] * B[b, 2]
+
+
+@kernel
+def matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """``pin.rpy.matrixToRpy(R)``: (roll, pitch, yaw) [rad] with R = Rz(y) Ry(p) Rx(r), pitch in [-pi/2, pi/2].
+
+    Eigen's ``R.eulerAngles(2, 1, 0)`` (its odd, a0 != a2 branch: i, j, k = 2, 1, 0), reversed, then Pinocchio's
+    fold of the pitch into [-pi/2, pi/2]. ``R`` is the top-left 3x3 of a 2-D array.
+    """
+    pi = math.pi
+    a0 = math.atan2(R[1, 0], R[0, 0])
+    c2 = math.sqrt(R[2, 2] * R[2, 2] + R[2, 1] * R[2, 1])
+    if a0 < 0.0:
+        a0 += pi
+        a1 = math.atan2(-R[2, 0], -c2)
+    else:
+        a1 = math.atan2(-R[2, 0], c2)
+    s1 = math.sin(a0)
+    c1 = math.cos(a0)
+    a2 = math.atan2(s1 * R[0, 2] - c1 * R[1, 2], c1 * R[1, 1] - s1 * R[0, 1])
+    r, p, y = a2, a1, a0
+    if p < -pi / 2:
+        p += 2 * pi
+    if p > pi / 2:
+        p = pi - p
+        if r < 0.0:
+            r += pi
+        else:
+            r -= pi
+        y -= pi
+    return r, p, y
+
+
+@kernel
+def rpy_jacobian(p: float, y: float, out: np.ndarray, oo: int) -> None:  # pragma: no cover - compiled
+    """``out[oo:oo + 9]`` = ``pin.rpy.computeRpyJacobian(rpy, pin.WORLD)`` (row-major): omega = S rpy_dot."""
+    sp, cp = math.sin(p), math.cos(p)
+    sy, cy = math.sin(y), math.cos(y)
+    out[oo], out[oo + 1], out[oo + 2] = cp * cy, -sy, 0.0
+    out[oo + 3], out[oo + 4], out[oo + 5] = cp * sy, cy, 0.0
+    out[oo + 6], out[oo + 7], out[oo + 8] = -sp, 0.0, 1.0
+
+
+@kernel
+def rpy_jacobian_inverse(p: float, y: float, out: np.ndarray, oo: int) -> None:  # pragma: no cover - compiled
+    """``out[oo:oo + 9]`` = ``pin.rpy.computeRpyJacobianInverse(rpy, pin.WORLD)`` (row-major), S^-1."""
+    sp, cp = math.sin(p), math.cos(p)
+    sy, cy = math.sin(y), math.cos(y)
+    tp = sp / cp
+    out[oo], out[oo + 1], out[oo + 2] = cy / cp, sy / cp, 0.0
+    out[oo + 3], out[oo + 4], out[oo + 5] = -sy, cy, 0.0
+    out[oo + 6], out[oo + 7], out[oo + 8] = cy * tp, sy * tp, 1.0
+
+
+@kernel
+def rpy_jacobian_time_derivative(  # pragma: no cover - compiled
+    p: float, y: float, dp: float, dy: float, out: np.ndarray, oo: int
+) -> None:
+    """``out[oo:oo + 9]`` = ``pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_dot, pin.WORLD)`` (row-major)."""
+    sp, cp = math.sin(p), math.cos(p)
+    sy, cy = math.sin(y), math.cos(y)
+    out[oo], out[oo + 1], out[oo + 2] = -sp * cy * dp - cp * sy * dy, -cy * dy, 0.0
+    out[oo + 3], out[oo + 4], out[oo + 5] = cp * cy * dy - sp * sy * dp, -sy * dy, 0.0
+    out[oo + 6], out[oo + 7], out[oo + 8] = -cp * dp, 0.0, 0.0

@@ -79,7 +79,8 @@ class MIC(ObjectLevelController):
 
     Backends (``benchmarks/bench_mic.py``, ``docs/ARCHITECTURE.md``): with ``jit=True`` (default) and a layout the
     compiled kernel covers (angular or Euler coordinates on a ``full`` or ``planar`` object task (Euler: the
-    coordinate maps evaluated in Python by the object model, :meth:`_euler_state`), each arm on any of its task
+    coordinate maps in a compiled step of their own, :func:`controllers.mic_kernel.mic_euler_state`), each arm on
+    any of its task
     selections, any task weights, rigid, pivot or compliant grasps, a full-rank grasp map, an estimator that lets the
     kernel evaluate its (A.5); see :func:`controllers.mic_layout.kernel_support`)
     the whole law after the Pinocchio calls runs in one numba kernel (:mod:`controllers.mic_kernel`), or, with an
@@ -124,11 +125,14 @@ class MIC(ObjectLevelController):
         self.jit = bool(jit)
         #: the compiled tick's constants and buffer layout (None on the Python path)
         self.kernel_layout: Any = None
-        self._kernel_fns: tuple[Any, Any, Any] = (None, None, None)
+        self._kernel_fns: tuple[Any, Any, Any, Any] = (None, None, None, None)
         # the compiled tick's scratch, kept across ticks, and the object state it evaluates in place there (M with
         # its mass block, F_omega, I_W on the task rows: views of its slots, fast_path.object_state)
         self._w = self._M6 = self._F6 = self._Iw = self._w_euler = np.empty(0)
         self._euler_planar = False
+        e = np.empty(0)
+        #: (rpy, rpy_dot, S, S_dot, x_dot): views of the scratch's EULER slot
+        self._euler_views: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] = (e, e, e, e, e)
         self._out_size = 0  # the length of each tick's fresh output
         self._kernel_for: tuple[Any, Any] = (None, None)
         self._manifold_postures: tuple[int, ...] = ()
@@ -182,13 +186,21 @@ class MIC(ObjectLevelController):
             )
             fns = aot.tick_functions()
             self._manifold_postures = fast_path.manifold_postures(self.slots)
-            self._kernel_fns = (fns.mic_tick, fns.mic_object_tick, fns.mic_ee_tick)
+            self._kernel_fns = (fns.mic_tick, fns.mic_object_tick, fns.mic_ee_tick, fns.mic_euler_state)
             self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
             inputs = self.kernel_layout.inputs
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._w = np.empty(self.kernel_layout.scratch.size)
             self._M6, self._F6, self._Iw = fast_path.object_state(self._w, self.kernel_layout, self.object_model.M)
-            self._w_euler = self._w[self.kernel_layout.scratch["EULER"]]  # (written each tick in Euler coordinates)
+            we = self._w_euler = self._w[self.kernel_layout.scratch["EULER"]]  # (Euler coordinates: mic_euler_state)
+            mo = self.object_model.dim
+            self._euler_views = (
+                we[36:39],
+                we[39:42],
+                we[18:27].reshape(3, 3),
+                we[42:51].reshape(3, 3),
+                we[51 : 51 + mo],
+            )
             self._out_size = self.kernel_layout.output.size
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
@@ -367,22 +379,22 @@ class MIC(ObjectLevelController):
         tw = cm.object_twist
         obj = self.object_model
         lay = self.kernel_layout
-        if lay.euler:  # the reference path's own maps (SingularityError at pitch +-pi/2, as there)
-            obj.update(cm.object_pose, tw)
-        else:
+        if not lay.euler:
             obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         if not packed:  # the per-tick input x (KernelLayout.inputs): the wrenches, then each arm's fields
             self._pack(cm)
         x = self._x
         ref = self._ref
         ref.write(self.trajectory, cm.t)  # the reference, into x
+        if lay.euler and not self._euler_step(H_obj, tw):
+            return None  # a singular attitude: the Python path raises SingularityError
         est = self.estimator
         if est.filter_time_constant > 0.0:
             fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         else:
             self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
         if lay.euler:
-            acc_des = self._euler_state()
+            acc_des = self._w_euler[57 : 57 + obj.dim].copy()  # xdd_des (A.5)'s rows (mic_euler_state)
         else:
             acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
@@ -401,8 +413,6 @@ class MIC(ObjectLevelController):
         if f_e is not None:
             if self.diagnostics:
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
-                if self._euler_planar:
-                    out[lay.output["internal_force"]] = self._euler_internal_force(cm)
             if not math.isfinite(out.dot(lay.zeros)):  # NaN iff an entry is NaN or inf (x * 0 = 0 for any finite x)
                 self._raise_non_finite_output(cm, ref.reference(), out)
         names, views = self._diag_views[1 if self.diagnostics else 0]
@@ -413,34 +423,18 @@ class MIC(ObjectLevelController):
             est.record_filtered(cm.t, diag[i_fc].copy())
         return ControlOutput(list(self._tau_views(out)), dict(zip(names, diag)))
 
-    def _euler_state(self) -> np.ndarray:
-        """Hand the compiled tick the object state in Euler coordinates; returns xdd_des (task rows) for (A.5).
+    def _euler_step(self, H_obj: np.ndarray, tw: np.ndarray) -> bool:
+        """Euler coordinates: the compiled coordinate maps into the scratch, adopted by the object model.
 
-        After :meth:`~mic_pin.core.payload.ObjectModel.update` at the measured state and with this tick's reference
-        in the input: the reference path's :meth:`~mic_pin.core.payload.ObjectModel.error` (the reference converted
-        with its own S, the angle error wrapped), whose e, e_dot [m, rad; m/s, rad/s] and xdd_des [m/s^2, rad/s^2]
-        go into the scratch slot ``EULER`` with S and S^-T (the generalised <-> physical maps of the torque rows), and
-        the model's M [kg, kg m^2] and F_omega [N, N m] into the slots ``M`` and ``F``.
-
-        Raises:
-            SingularityError: the reference at a singular attitude (pitch +-pi/2).
+        After the reference is in the input. Returns False at a singular attitude (measured or reference).
         """
-        obj = self.object_model
-        b = self._ref.buf
-        err = obj.error(b[:3], b[3:12].reshape(3, 3), b[12:18], b[18:])
-        mo = obj.dim
-        we = self._w_euler
-        we[:mo] = err.e
-        we[6 : 6 + mo] = err.e_dot
-        xdd6 = we[12:18]
-        xdd6[:] = 0.0
-        xdd6[obj.rows] = err.xdd_des
-        S = obj.S
-        we[18:27] = S.reshape(9)
-        we[27:36] = np.linalg.inv(S).T.reshape(9)
-        self._M6[...] = obj.M
-        self._F6[...] = obj.F_omega
-        return err.xdd_des
+        lay = self.kernel_layout
+        if self._kernel_fns[3](H_obj, tw, self._x, lay.cf, lay.ci, self._w):
+            return False
+        self.object_model.set_euler_state(
+            H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw, self._euler_views
+        )
+        return True
 
     def _euler_internal_force(self, cm: CheckedMeasurement) -> float:
         """The internal-force diagnostic [N, N m] as the Python path evaluates it on a planar Euler task.
@@ -469,11 +463,13 @@ class MIC(ObjectLevelController):
     ) -> tuple[int, np.ndarray]:
         """Compiled object level, the internal-force solver, compiled EE level into ``out``; returns (status, F_e)."""
         lay = self.kernel_layout
-        _, first, second = self._kernel_fns
+        _, first, second, _ = self._kernel_fns
         w = self._w
         first(H_obj, tw, xdd_hat, x, lay.cf, lay.ci, out, w)
         f_e = fast_path.distribute(self, cm, meas, w, out)  # the solver; Q_f into the output
         status = second(H_obj, x, self.diagnostics, lay.cf, lay.ci, out, w)
+        if self._euler_planar and self.diagnostics:
+            out[lay.output["internal_force"]] = self._euler_internal_force(cm)
         return status, f_e
 
     def _raise_non_finite_status(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray, i: int) -> None:

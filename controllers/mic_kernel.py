@@ -34,14 +34,16 @@ formed on the 6-D (linear, angular) rows, then their task rows kept.
    grasp's moved to its grasp point; on a ``planar`` object task by :func:`_internal_on_rows`, as the Python path
    evaluates it there).
 
-Euler (roll-pitch-yaw) object coordinates (MIC only, ``ci[EULER]``): the caller evaluates the coordinate maps
-with its reference code (:meth:`mic_pin.core.payload.ObjectModel.update` and
-:meth:`~mic_pin.core.payload.ObjectModel.error`, which raise :class:`~mic_pin.exceptions.SingularityError` at pitch
-+-pi/2) and hands the tick M and F_omega (scratch ``M``, ``F``) and e, e_dot, xdd_des, S and S^-T (scratch
-``W_EULER``); steps 1 and 2 then take those in place of their angular evaluation, the measured torque enters (A.5) as
-S^T n, the required wrench's generalised torque is turned into the physical one (S^-T n_g) before G# on a ``full``
-task (on a ``planar`` one the yaw row of S^T is e_z^T: the planar G is the angular one), and step 4's contact terms
-are turned into physical ones (alpha = S dv_n for the rigid image, n_c = S^-T F_c,n for the paper's term), as
+Euler (roll-pitch-yaw) object coordinates (MIC only, ``ci[EULER]``): before the estimator (which reads the model's
+x_dot and xdd_des), :func:`mic_euler_state` evaluates the coordinate maps of
+:meth:`mic_pin.core.payload.ObjectModel.update` and :meth:`~mic_pin.core.payload.ObjectModel.error` (rpy, S, S_dot and
+their inverses by :mod:`controllers.kernel_blocks`' ports of ``pin.rpy``; a singular attitude, pitch +-pi/2, returns
+a status on which MIC redoes the tick on its Python path, which raises SingularityError) into the scratch: M and
+F_omega (slots ``M``, ``F``), e, e_dot, xdd_des, S and S^-T (``W_EULER``); steps 1 and 2 then take those in place of
+their angular evaluation, the measured torque enters (A.5) as S^T n, the required wrench's generalised torque is
+turned into the physical one (S^-T n_g) before G# on a ``full`` task (on a ``planar`` task MIC runs two phases: its
+Python path distributes by the explicit G in grasp components), and step 4's contact terms are turned into physical
+ones (alpha = S dv_n for the rigid image, n_c = S^-T F_c,n for the paper's term), as
 :meth:`controllers.mic.MIC._ee_targets` does.
 
 Every input is a typed public snapshot: the measured wrist wrenches and the arms'
@@ -74,7 +76,19 @@ import math
 import numba
 import numpy as np
 
-from controllers.kernel_blocks import cholesky_inplace, cholesky_solve, kernel, log3, log3_flat, mul33, mul33t
+from controllers.kernel_blocks import (
+    cholesky_inplace,
+    cholesky_solve,
+    kernel,
+    log3,
+    log3_flat,
+    matrix_to_rpy,
+    mul33,
+    mul33t,
+    rpy_jacobian,
+    rpy_jacobian_inverse,
+    rpy_jacobian_time_derivative,
+)
 
 __all__ = [
     "ANGULAR",
@@ -82,6 +96,7 @@ __all__ = [
     "BLOCKS_SHA256",
     "CF",
     "COMPLIANT",
+    "EULER_PITCH_TOL",
     "POSTURE",
     "REDUNDANT",
     "TORQUE",
@@ -93,6 +108,7 @@ __all__ = [
     "log3",
     "log3_flat",
     "mic_ee_tick",
+    "mic_euler_state",
     "mic_object_tick",
     "mic_tick",
 ]
@@ -100,10 +116,14 @@ __all__ = [
 #: sha256 of controllers/kernel_blocks.py, whose functions the kernels here compile in. numba's disk cache tracks only
 #: this file: an edit of the blocks must come with an edit of this line, which invalidates the cached tick
 #: (tests/test_mic_kernel_blocks.py checks the hash).
-BLOCKS_SHA256 = "69e9c5009ec4a097de8d0887ac578504b2751b2a332f66a9083396133583172d"
+BLOCKS_SHA256 = "50aaf1ee33e20e56f78aa818a00f11313546b78983b1e8cf1f9ea2214e0bb34b"
 
 # ---------------------------------------------------------------------------------------------------------------
 # the MIC tick
+
+#: :data:`mic_pin.core.payload._EULER_PITCH_TOL` written out (a global is frozen into the cached code; the tests check
+#: the two agree): Euler coordinates are singular where |cos(pitch)| is below it
+EULER_PITCH_TOL = 1e-6
 
 #: per-arm flags (column ArmIx.FLAGS of the integer table)
 REDUNDANT = 1
@@ -183,7 +203,8 @@ class Ix(enum.IntEnum):
     W_FC6 = 27  # (6,) F_c_hat on the 6-D rows (zero off the object task rows)
     W_E6 = 28  # (12,) an EE's 6-D reference twist (then its feedforward acceleration) and pose error
     X_REF = 29  # in the input x: the object reference (24): position, rotation (row-major), twist, acceleration
-    W_EULER = 30  # (36,) Euler object coordinates: e (mo), e_dot (mo), xdd_des (6-D rows), S, S^-T (row-major)
+    W_EULER = 30  # (63,) Euler object coordinates (mic_euler_state): e (mo), e_dot (mo), xdd_des (6-D rows), S,
+    # S^-T, rpy, rpy_dot, S_dot, x_dot (mo), xdd_des (mo); fields of 6, 9 or 3 at 0, 6, 12, 18, 27, 36, 39, 42, 51, 57
     EULER = 31  # 1 when the object coordinates are Euler (roll-pitch-yaw): the scratch's EULER slot is this tick's
 
 
@@ -999,3 +1020,115 @@ def mic_ee_tick(  # pragma: no cover - compiled
     """
     p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
     return _ee_phase(p_ref, R_ref, tw_ref, acc_ref, H_obj, x, diagnostics, cf, ci, out, w)
+
+
+@kernel
+def _wrap_angle(d: float) -> float:  # pragma: no cover - compiled
+    """``np.mod(d + pi, 2 pi) - pi`` as NumPy evaluates it (fmod, then the divisor's sign): d wrapped to [-pi, pi)."""
+    b = 2.0 * math.pi
+    m = np.fmod(d + math.pi, b)
+    if m != 0.0:
+        if m < 0.0:
+            m += b
+    else:
+        m = 0.0
+    return m - math.pi
+
+
+@kernel
+def mic_euler_state(  # pragma: no cover - compiled
+    H_obj: np.ndarray, tw_obj: np.ndarray, x: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray
+) -> int:
+    """Euler (roll-pitch-yaw) object coordinates at the measured state and the reference (``REF`` slot of ``x``).
+
+    What :meth:`mic_pin.core.payload.ObjectModel.update` and :meth:`~mic_pin.core.payload.ObjectModel.error`
+    evaluate, into the scratch: rpy, S (world), rpy_dot = S^-1 omega, S_dot, S^-T, the x_dot and the errors on the
+    task rows (slot ``W_EULER``, :class:`Ix`), M's angular block S^T I_W S and F_omega's S^T (omega x I_W omega + I_W
+    S_dot rpy_dot) on the task rows (slots ``M``, ``F``), I_W (``IW``); the reference converted with its own S_d
+    (rpy_dot_d = S_d^-1 omega_d, xdd_des = S_d^-1 (alpha_d - S_dot_d rpy_dot_d)), the angle error wrapped.
+
+    Returns:
+        0, 1 when the measured attitude is singular (|cos(pitch)| < :data:`EULER_PITCH_TOL`), 2 when the reference's
+        is (the caller redoes the tick on the Python path, which raises SingularityError).
+    """
+    p_ref, R_ref, tw_ref, acc_ref = reference_views(x, ci)
+    oEu = ci[Ix.W_EULER]
+    oS, oSit, oSd, oT = oEu + 18, oEu + 27, oEu + 42, WF.ROT
+    r, p, y = matrix_to_rpy(H_obj)
+    if abs(math.cos(p)) < EULER_PITCH_TOL:
+        return 1
+    rd, pd, yd = matrix_to_rpy(R_ref)
+    if abs(math.cos(pd)) < EULER_PITCH_TOL:
+        return 2
+    # ---- the measured state
+    rpy_jacobian(p, y, w, oS)
+    rpy_jacobian_inverse(p, y, w, oT)
+    for a in range(3):
+        for b in range(3):
+            w[oSit + 3 * a + b] = w[oT + 3 * b + a]
+    w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
+    for a in range(3):
+        w[oEu + 39 + a] = w[oT + 3 * a] * w0 + w[oT + 3 * a + 1] * w1 + w[oT + 3 * a + 2] * w2
+    w[oEu + 36], w[oEu + 37], w[oEu + 38] = r, p, y
+    q0, q1, q2 = w[oEu + 39], w[oEu + 40], w[oEu + 41]
+    rpy_jacobian_time_derivative(p, y, q1, q2, w, oSd)
+    oIt, oIw, oM, oF = WF.R_IB, WF.IW, WF.M, WF.F
+    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)
+    mul33t(w, oIt, H_obj, w, oIw)
+    h0 = w[oIw] * w0 + w[oIw + 1] * w1 + w[oIw + 2] * w2
+    h1 = w[oIw + 3] * w0 + w[oIw + 4] * w1 + w[oIw + 5] * w2
+    h2 = w[oIw + 6] * w0 + w[oIw + 7] * w1 + w[oIw + 8] * w2
+    g0 = w1 * h2 - w2 * h1
+    g1 = w2 * h0 - w0 * h2
+    g2 = w0 * h1 - w1 * h0
+    d0 = w[oSd] * q0 + w[oSd + 1] * q1 + w[oSd + 2] * q2  # S_dot rpy_dot
+    d1 = w[oSd + 3] * q0 + w[oSd + 4] * q1 + w[oSd + 5] * q2
+    d2 = w[oSd + 6] * q0 + w[oSd + 7] * q1 + w[oSd + 8] * q2
+    u0 = g0 + (w[oIw] * d0 + w[oIw + 1] * d1 + w[oIw + 2] * d2)
+    u1 = g1 + (w[oIw + 3] * d0 + w[oIw + 4] * d1 + w[oIw + 5] * d2)
+    u2 = g2 + (w[oIw + 6] * d0 + w[oIw + 7] * d1 + w[oIw + 8] * d2)
+    oK, oE6 = WF.KA, ci[Ix.W_E6]  # (KA: S^T I_W; E6: F's angular rows, then the errors; both rewritten later)
+    for a in range(3):
+        for b in range(3):
+            w[oK + 3 * a + b] = w[oS + a] * w[oIw + b] + w[oS + 3 + a] * w[oIw + 3 + b] + w[oS + 6 + a] * w[oIw + 6 + b]
+        w[oE6 + a] = w[oS + a] * u0 + w[oS + 3 + a] * u1 + w[oS + 6 + a] * u2
+    mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
+    for a in range(mo):
+        ra = ci[oro + a]
+        w[oEu + 51 + a] = tw_obj[ra] if ra < 3 else w[oEu + 36 + ra]
+        if ra >= 3:
+            w[oF + a] = w[oE6 + ra - 3]
+            for b in range(mo):
+                rb = ci[oro + b]
+                if rb >= 3:
+                    k = rb - 3
+                    w[oM + mo * a + b] = (
+                        w[oK + 3 * (ra - 3)] * w[oS + k]
+                        + w[oK + 3 * (ra - 3) + 1] * w[oS + 3 + k]
+                        + w[oK + 3 * (ra - 3) + 2] * w[oS + 6 + k]
+                    )
+    # ---- the reference, with its own S_d
+    oTi, oTd = WF.RDES, WF.KDV
+    rpy_jacobian_inverse(pd, yd, w, oTi)
+    v0, v1, v2 = tw_ref[3], tw_ref[4], tw_ref[5]
+    e0 = w[oTi] * v0 + w[oTi + 1] * v1 + w[oTi + 2] * v2  # rpy_dot_d
+    e1 = w[oTi + 3] * v0 + w[oTi + 4] * v1 + w[oTi + 5] * v2
+    e2 = w[oTi + 6] * v0 + w[oTi + 7] * v1 + w[oTi + 8] * v2
+    rpy_jacobian_time_derivative(pd, yd, e1, e2, w, oTd)
+    c0 = acc_ref[3] - (w[oTd] * e0 + w[oTd + 1] * e1 + w[oTd + 2] * e2)
+    c1 = acc_ref[4] - (w[oTd + 3] * e0 + w[oTd + 4] * e1 + w[oTd + 5] * e2)
+    c2 = acc_ref[5] - (w[oTd + 6] * e0 + w[oTd + 7] * e1 + w[oTd + 8] * e2)
+    oX = oEu + 12
+    for a in range(3):
+        w[oE6 + a] = p_ref[a] - H_obj[a, 3]
+        w[oE6 + 6 + a] = tw_ref[a] - tw_obj[a]
+        w[oX + a] = acc_ref[a]
+        w[oX + 3 + a] = w[oTi + 3 * a] * c0 + w[oTi + 3 * a + 1] * c1 + w[oTi + 3 * a + 2] * c2
+    w[oE6 + 3], w[oE6 + 4], w[oE6 + 5] = _wrap_angle(rd - r), _wrap_angle(pd - p), _wrap_angle(yd - y)
+    w[oE6 + 9], w[oE6 + 10], w[oE6 + 11] = e0 - q0, e1 - q1, e2 - q2
+    for a in range(mo):
+        ra = ci[oro + a]
+        w[oEu + a] = w[oE6 + ra]
+        w[oEu + 6 + a] = w[oE6 + 6 + ra]
+        w[oEu + 57 + a] = w[oX + ra]
+    return 0

@@ -104,7 +104,7 @@ def kernel_support(
     """None when a controller with these models can take the compiled tick, else the reason it cannot.
 
     Euler (roll-pitch-yaw) object coordinates on either object task are covered when the caller's compiled tick
-    hands the kernel their coordinate maps (``euler=True``: MIC does, :meth:`controllers.mic.MIC._euler_state`; the
+    evaluates their coordinate maps (``euler=True``: MIC does, :func:`controllers.mic_kernel.mic_euler_state`; the
     grasp map's G in Euler coordinates is diag(1, S^T) G, whose rank and pseudo-inverse follow from the angular one).
 
     Args:
@@ -374,7 +374,7 @@ class KernelLayout:
             ("WREQ", nb),
             ("FC6", 6),
             ("E6", 12),
-            ("EULER", 36),  # Euler coordinates: e (6), e_dot (6), xdd_des (6-D rows), S (9), S^-T (9)
+            ("EULER", 63),  # Euler coordinates (controllers.mic_kernel.mic_euler_state; Ix.W_EULER)
         ):
             w_p.take(slot, length)
         constants, output, scratch = cf_p.buffer(), out_p.buffer(), w_p.buffer()

@@ -53,7 +53,7 @@ def test_the_ahead_of_time_build_matches_these_sources() -> None:
     """The install built the module for the kernel sources beside it (else: `make kernels`)."""
     fns = aot.tick_functions()
     assert fns.build == "aot", fns.reason
-    assert {e.function for e in aot_build.EXPORTS} == set(aot.TickFunctions._fields[:6])
+    assert {e.function for e in aot_build.EXPORTS} == set(aot.TickFunctions._fields[:7])
     module, why = sim_aot_build.KERNELS.load()
     assert module is not None, why
 

@@ -165,3 +165,75 @@ def test_euler_closed_loop_runs_agree(term: str) -> None:
     a, b = results
     assert np.abs(b["contact_force"][:, 0]).max() > 10.0  # it does hit the wall
     assert_runs_agree(a, b, 1e-10)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def _rotations(seed: int, count: int) -> list[np.ndarray]:
+    """Random rotations, plus the axis-aligned and near-singular ones (pitch at and around +-pi/2, yaw at +-pi)."""
+    rng = np.random.default_rng(seed)
+    out = [pin.exp3(rng.normal(size=3) * s) for s in (0.1, 1.0, 3.0) for _ in range(count)]
+    for r, p, y in [(0, 0, 0), (0.3, np.pi / 2, 0.2), (-1.0, -np.pi / 2, 2.0), (0.1, 1.5707, -3.0), (2.0, -0.4, np.pi)]:
+        out.append(pin.rpy.rpyToMatrix(r, p, y))
+    out += [pin.utils.rotate("x", np.pi), pin.utils.rotate("y", np.pi), pin.utils.rotate("z", -np.pi)]
+    return out
+
+
+def test_matrix_to_rpy_matches_pinocchio() -> None:
+    """The port of ``pin.rpy.matrixToRpy`` (Eigen's eulerAngles(2, 1, 0) and Pinocchio's fold) to round-off."""
+    from controllers.kernel_blocks import matrix_to_rpy
+
+    for R in _rotations(0, 200):
+        ref = pin.rpy.matrixToRpy(R)
+        got = np.array(matrix_to_rpy(np.ascontiguousarray(R)))
+        np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-14)
+
+
+def test_rpy_jacobians_match_pinocchio() -> None:
+    """S, S^-1 and S_dot (world frame) against ``pin.rpy``, to round-off."""
+    from controllers.kernel_blocks import rpy_jacobian, rpy_jacobian_inverse, rpy_jacobian_time_derivative
+
+    rng = np.random.default_rng(1)
+    out = np.empty(11)
+    for _ in range(200):
+        rpy = rng.uniform(-np.pi, np.pi, size=3)
+        rpy[1] = rng.uniform(-1.5, 1.5)
+        rpy_dot = rng.normal(size=3)
+        rpy_jacobian(rpy[1], rpy[2], out, 2)
+        np.testing.assert_allclose(out[2:].reshape(3, 3), pin.rpy.computeRpyJacobian(rpy, pin.WORLD), atol=1e-15)
+        rpy_jacobian_inverse(rpy[1], rpy[2], out, 1)
+        inv = pin.rpy.computeRpyJacobianInverse(rpy, pin.WORLD)
+        np.testing.assert_allclose(out[1:10].reshape(3, 3), inv, rtol=1e-15, atol=1e-15)
+        rpy_jacobian_time_derivative(rpy[1], rpy[2], rpy_dot[1], rpy_dot[2], out, 0)
+        dS = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_dot, pin.WORLD)
+        np.testing.assert_allclose(out[:9].reshape(3, 3), dS, rtol=0.0, atol=1e-15)
+
+
+def test_wrap_angle_is_numpys_mod() -> None:
+    """The angle error's wrap, ``np.mod(d + pi, 2 pi) - pi``, bit for bit."""
+    from controllers.mic_kernel import _wrap_angle
+
+    rng = np.random.default_rng(2)
+    ds = np.concatenate([rng.uniform(-7.0, 7.0, 500), [0.0, -0.0, np.pi, -np.pi, 2 * np.pi, -3 * np.pi, 1e-17]])
+    for d in ds:
+        assert _wrap_angle(float(d)) == float(np.mod(d + np.pi, 2.0 * np.pi) - np.pi), d
+
+
+def test_pitch_tolerance_written_out_agrees() -> None:
+    """The kernel's singular-pitch tolerance is the object model's."""
+    from controllers.mic_kernel import EULER_PITCH_TOL
+    from mic_pin.core import payload
+
+    assert EULER_PITCH_TOL == payload._EULER_PITCH_TOL
+
+
+def test_compiled_object_state_is_the_models() -> None:
+    """After a compiled Euler tick the object model holds what ``update`` computes (rpy, S, S_dot, x_dot, M, F)."""
+    sc = Scenario(["panda", "panda"], seed=46, ticks=2)
+    fast = sc.controller(True, **EULER)
+    ref = sc.controller(False, **EULER)
+    for k in range(2):
+        fast.compute(sc.meas(k))
+        ref.compute(sc.meas(k))
+        for attr in ("rpy", "rpy_dot", "S", "S_dot", "xdot", "M", "F_omega", "inertia_world"):
+            x, y = np.asarray(getattr(fast.object_model, attr)), np.asarray(getattr(ref.object_model, attr))
+            np.testing.assert_allclose(x, y, rtol=0.0, atol=1e-12 * max(float(np.abs(y).max()), 1e-9), err_msg=attr)

@@ -451,6 +451,46 @@ class ObjectModel:
         self.M = M
         self.F_omega = F_omega
 
+    def set_euler_state(
+        self,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        twist: np.ndarray,
+        M: np.ndarray,
+        F_omega: np.ndarray,
+        inertia_world: np.ndarray,
+        euler: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ) -> None:
+        """:meth:`set_state` in Euler coordinates: also adopt (rpy, rpy_dot, S, S_dot, x_dot) evaluated elsewhere.
+
+        A compiled controller tick (:func:`controllers.mic_kernel.mic_euler_state`) evaluates what :meth:`update`
+        does in its own buffers; these arrays then *are* the model's attributes (refreshed in place by their owner).
+
+        Args:
+            position: CoM in the world [m], (3,).
+            rotation: CoM frame orientation in the world, (3, 3).
+            twist: (v_G, omega) [m/s, rad/s], world-aligned at the CoM, float (6,).
+            M: Mass matrix (13a) on the task rows, Euler coordinates, (dim, dim).
+            F_omega: Velocity terms (13b) on the task rows, Euler coordinates, (dim,).
+            inertia_world: I_W = R I_G R^T [kg m^2], (3, 3).
+            euler: (rpy [rad] (3,), rpy_dot [rad/s] (3,), S (3, 3), S_dot [1/s] (3, 3), x_dot on the task rows
+                (dim,)).
+
+        Raises:
+            InvalidInputError: angular coordinates.
+        """
+        if not self._euler:
+            raise InvalidInputError(
+                "set_euler_state needs Euler coordinates", name="coordinates", value=self.coordinates
+            )
+        self.position = position
+        self.rotation = rotation
+        self.twist = twist
+        self.inertia_world = inertia_world
+        self.M = M
+        self.F_omega = F_omega
+        self.rpy, self.rpy_dot, self.S, self.S_dot, self.xdot = euler
+
     def dynamics(self) -> ObjectDynamics:
         """The current (M, F_omega, S, S_dot) as an immutable record."""
         return ObjectDynamics(M=self.M.copy(), F_omega=self.F_omega.copy(), S=self.S.copy(), S_dot=self.S_dot.copy())
