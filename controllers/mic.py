@@ -431,9 +431,7 @@ class MIC(ObjectLevelController):
         lay = self.kernel_layout
         if self._kernel_fns[3](H_obj, tw, self._x, lay.cf, lay.ci, self._w):
             return False
-        self.object_model.set_euler_state(
-            H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw, self._euler_views
-        )
+        self.object_model.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw, self._euler_views)
         return True
 
     def _euler_internal_force(self, cm: CheckedMeasurement) -> float:

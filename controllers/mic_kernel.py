@@ -315,6 +315,23 @@ def _wrench_sum_at(  # pragma: no cover - compiled
 
 
 @kernel
+def _world_inertia(  # pragma: no cover - compiled
+    H_obj: np.ndarray, w0: float, w1: float, w2: float, cf: np.ndarray, w: np.ndarray
+) -> tuple[float, float, float]:
+    """I_W = R I_b R^T into the scratch's ``IW`` (row-major) and the gyroscopic torque w x I_W w, returned.
+
+    ``(w0, w1, w2)``: the object's angular velocity [rad/s] (world-aligned).
+    """
+    oIt, oIw = WF.R_IB, WF.IW
+    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)  # R I_b (an int offset, as _ee_errors passes: one specialization)
+    mul33t(w, oIt, H_obj, w, oIw)  # (R I_b) R^T
+    h0 = w[oIw] * w0 + w[oIw + 1] * w1 + w[oIw + 2] * w2
+    h1 = w[oIw + 3] * w0 + w[oIw + 4] * w1 + w[oIw + 5] * w2
+    h2 = w[oIw + 6] * w0 + w[oIw + 7] * w1 + w[oIw + 8] * w2
+    return w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0
+
+
+@kernel
 def _object_dynamics(  # pragma: no cover - compiled
     H_obj: np.ndarray, tw_obj: np.ndarray, cf: np.ndarray, ci: np.ndarray, w: np.ndarray
 ) -> None:
@@ -325,16 +342,8 @@ def _object_dynamics(  # pragma: no cover - compiled
     (mo,) into ``F`` (each row-major, on the object task rows): the angular entries are written (the caller set the
     mass block once), the linear entries of F_omega stay 0.
     """
-    oIt, oIw, oM, oF6 = WF.R_IB, WF.IW, WF.M, WF.F
-    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)  # R I_b (an int offset, as _ee_errors passes: one specialization)
-    mul33t(w, oIt, H_obj, w, oIw)  # (R I_b) R^T
-    w0, w1, w2 = tw_obj[3], tw_obj[4], tw_obj[5]
-    h0 = w[oIw] * w0 + w[oIw + 1] * w1 + w[oIw + 2] * w2
-    h1 = w[oIw + 3] * w0 + w[oIw + 4] * w1 + w[oIw + 5] * w2
-    h2 = w[oIw + 6] * w0 + w[oIw + 7] * w1 + w[oIw + 8] * w2
-    g0 = w1 * h2 - w2 * h1
-    g1 = w2 * h0 - w0 * h2
-    g2 = w0 * h1 - w1 * h0
+    oIw, oM, oF6 = WF.IW, WF.M, WF.F
+    g0, g1, g2 = _world_inertia(H_obj, tw_obj[3], tw_obj[4], tw_obj[5], cf, w)
     mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
     for a in range(mo):
         ra = ci[oro + a]
@@ -1072,15 +1081,8 @@ def mic_euler_state(  # pragma: no cover - compiled
     w[oEu + 36], w[oEu + 37], w[oEu + 38] = r, p, y
     q0, q1, q2 = w[oEu + 39], w[oEu + 40], w[oEu + 41]
     rpy_jacobian_time_derivative(p, y, q1, q2, w, oSd)
-    oIt, oIw, oM, oF = WF.R_IB, WF.IW, WF.M, WF.F
-    mul33(H_obj, cf, CF.I_BODY.value, w, oIt)
-    mul33t(w, oIt, H_obj, w, oIw)
-    h0 = w[oIw] * w0 + w[oIw + 1] * w1 + w[oIw + 2] * w2
-    h1 = w[oIw + 3] * w0 + w[oIw + 4] * w1 + w[oIw + 5] * w2
-    h2 = w[oIw + 6] * w0 + w[oIw + 7] * w1 + w[oIw + 8] * w2
-    g0 = w1 * h2 - w2 * h1
-    g1 = w2 * h0 - w0 * h2
-    g2 = w0 * h1 - w1 * h0
+    oIw, oM, oF = WF.IW, WF.M, WF.F
+    g0, g1, g2 = _world_inertia(H_obj, w0, w1, w2, cf, w)
     d0 = w[oSd] * q0 + w[oSd + 1] * q1 + w[oSd + 2] * q2  # S_dot rpy_dot
     d1 = w[oSd + 3] * q0 + w[oSd + 4] * q1 + w[oSd + 5] * q2
     d2 = w[oSd + 6] * q0 + w[oSd + 7] * q1 + w[oSd + 8] * q2

@@ -52,7 +52,7 @@ __all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "4d5b4f702c9076448b661da2af313e333585387c2458902f7c730c9788b80cce",
+    "mic_kernel.py": "5710da411803663240c63aa3a784bd93a5cd941b7b7c851761a7de7853c06fa0",
     "kernel_blocks.py": "50aaf1ee33e20e56f78aa818a00f11313546b78983b1e8cf1f9ea2214e0bb34b",
 }
 

@@ -298,6 +298,27 @@ def test_closed_loop_runs_agree(filter_time_constant: float) -> None:
     Every recorded series agrees to CLOSED_LOOP_RTOL relative to its magnitude: the tick-level round-off (1e-14)
     grows through the closed loop and the impact to a measured worst of 7.8e-13 (``ctrl/internal_force``; torques
     differ by 5e-12 N m at the end), so 1e-10 leaves a margin of about 100 for the chaotic amplification."""
+
+    def goal(x0: pin.SE3) -> pin.SE3:
+        return pin.SE3(x0.rotation, x0.translation + np.array([0.1, 0.0, 0.0]))
+
+    a, b = wall_push_runs(goal, 0.3, 0.4, filter_time_constant)
+    assert np.abs(b["contact_force"][:, 0]).max() > 100.0  # it does hit the wall
+    assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
+
+
+def wall_push_runs(
+    goal: Callable[[pin.SE3], pin.SE3],
+    segment: float,
+    duration: float,
+    filter_time_constant: float,
+    *,
+    strict: bool = False,
+    **kw: Any,
+) -> tuple[Any, Any]:
+    """Two Pandas push the box towards ``goal(start)`` (a PointToPoint of ``segment`` [s]) into the wall 2 cm away, for
+    ``duration`` [s] of simulation: the compiled MIC's run, then the Python path's (``kw``: more MIC arguments;
+    ``strict``: fail on a compiled tick handed back to the Python path)."""
     import mic_pin.sim as sim_mod
     from mic_pin.core.trajectory import PointToPoint
     from mic_pin.scenarios import scenes
@@ -305,27 +326,19 @@ def test_closed_loop_runs_agree(filter_time_constant: float) -> None:
     setup = scenes.two_panda_box_scene(wall_gap=0.02)
     scene = setup.scene
     x0 = setup.state.object_pose
-    traj = PointToPoint(x0, pin.SE3(x0.rotation, x0.translation + np.array([0.1, 0.0, 0.0])), 0.3)
+    traj = PointToPoint(x0, goal(x0), segment)
     results = []
     for jit in (True, False):
         arms = [Arm(r, task="full") for r in scene.robots]
         post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
-        ctl = MIC(
-            arms,
-            scene.payload,
-            scene.grasps,
-            traj,
-            GAINS,
-            estimator=VelocityDifferenceEstimator(filter_time_constant=filter_time_constant),
-            posture=post,
-            jit=jit,
-        )
+        estimator = VelocityDifferenceEstimator(filter_time_constant=filter_time_constant)
+        ctl = MIC(arms, scene.payload, scene.grasps, traj, GAINS, estimator=estimator, posture=post, jit=jit, **kw)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        if jit and strict:
+            no_fallback(ctl)
+        results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, duration, setup.state))
         assert ctl.backend == ("numba" if jit else "python")
-        results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.4, setup.state))
-        assert ctl.backend == ("numba" if jit else "python")
-    a, b = results
-    assert np.abs(b["contact_force"][:, 0]).max() > 100.0  # it does hit the wall
-    assert_runs_agree(a, b, CLOSED_LOOP_RTOL)
+    return results[0], results[1]
 
 
 CLOSED_LOOP_RTOL = 1e-10

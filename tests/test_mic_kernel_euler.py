@@ -15,14 +15,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controllers import MIC, OIC, PostureTask
+from controllers import OIC
 from mic_pin.core.arm import Arm, TaskSelection
 from mic_pin.core.estimation import VelocityDifferenceEstimator
 from mic_pin.core.grasp import GraspKind
 from mic_pin.core.trajectory import ExponentialApproach
 from mic_pin.exceptions import SingularityError
-from tests.run_compare import assert_runs_agree, no_fallback
-from tests.test_mic_kernel import GAINS, PAYLOAD, Scenario, _assert_same, _run_pair, _Subclass
+from tests.run_compare import assert_runs_agree
+from tests.test_mic_kernel import (
+    GAINS,
+    PAYLOAD,
+    Scenario,
+    _assert_same,
+    _run_pair,
+    _Subclass,
+    wall_push_runs,
+)
 from tests.test_mic_kernel_layouts import COUPLED
 
 EULER: dict[str, Any] = {"coordinates": "euler"}
@@ -133,36 +141,11 @@ def test_kernel_support_covers_euler_for_mic_only() -> None:
 def test_euler_closed_loop_runs_agree(term: str) -> None:
     """Two Pandas push the box into a wall for 0.3 s in Euler coordinates, compiled vs Python: every recorded series
     agrees to 1e-10 relative to its magnitude (tests/test_mic_kernel.py's closed-loop tolerance)."""
-    import mic_pin.sim as sim_mod
-    from mic_pin.core.trajectory import PointToPoint
-    from mic_pin.scenarios import scenes
 
-    setup = scenes.two_panda_box_scene(wall_gap=0.02)
-    scene = setup.scene
-    x0 = setup.state.object_pose
-    goal = pin.SE3(x0.rotation @ pin.exp3(np.array([0.0, 0.1, 0.2])), x0.translation + np.array([0.1, 0.0, 0.0]))
-    traj = PointToPoint(x0, goal, 0.25)
-    results = []
-    for jit in (True, False):
-        arms = [Arm(r, task="full") for r in scene.robots]
-        post = [PostureTask(q0=q.copy(), kp=5.0, kd=1.0) for q in setup.state.q]
-        ctl = MIC(
-            arms,
-            scene.payload,
-            scene.grasps,
-            traj,
-            GAINS,
-            estimator=VelocityDifferenceEstimator(filter_time_constant=0.005),
-            posture=post,
-            ee_contact_term=term,
-            jit=jit,
-            **EULER,
-        )
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        if jit:
-            no_fallback(ctl)
-        results.append(sim_mod.Simulator(scene, dt=1e-3).run(ctl, 0.3, setup.state))
-    a, b = results
+    def goal(x0: pin.SE3) -> pin.SE3:
+        return pin.SE3(x0.rotation @ pin.exp3(np.array([0.0, 0.1, 0.2])), x0.translation + np.array([0.1, 0.0, 0.0]))
+
+    a, b = wall_push_runs(goal, 0.25, 0.3, 0.005, strict=True, ee_contact_term=term, **EULER)
     assert np.abs(b["contact_force"][:, 0]).max() > 10.0  # it does hit the wall
     assert_runs_agree(a, b, 1e-10)
 

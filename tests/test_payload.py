@@ -123,11 +123,16 @@ def test_error_euler_matches_angular_for_small_errors() -> None:
     np.testing.assert_allclose(eu.S @ e_e, e_a, rtol=1e-3)  # omega = S delta_dot to first order
 
 
-def test_set_state_needs_angular_coordinates() -> None:
-    z3, z6 = np.zeros(3), np.zeros(6)
+def test_set_state_needs_the_euler_state_exactly_in_euler_coordinates() -> None:
+    z3, z6, z33 = np.zeros(3), np.zeros(6), np.zeros((3, 3))
     model = ObjectModel(_payload(), coordinates="euler")
-    with pytest.raises(InvalidInputError, match="angular coordinates"):
-        model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, np.zeros((3, 3)))
+    with pytest.raises(InvalidInputError, match="euler coordinates needs the Euler state"):
+        model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, z33)
+    angular = ObjectModel(_payload())
+    with pytest.raises(InvalidInputError, match="angular coordinates needs no Euler state"):
+        angular.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, z33, euler=(z3, z3, z33, z33, z6))
+    model.set_state(z3, np.eye(3), z6, np.zeros((6, 6)), z6, z33, euler=(z3, z3, np.eye(3), z33, z6))
+    assert model.S is not None and np.array_equal(model.S, np.eye(3))
 
 
 def test_set_state_on_a_planar_task_keeps_its_rows() -> None:

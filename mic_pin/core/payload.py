@@ -421,67 +421,34 @@ class ObjectModel:
         M: np.ndarray,
         F_omega: np.ndarray,
         inertia_world: np.ndarray,
+        euler: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
-        """Adopt a state whose dynamics were evaluated elsewhere (angular coordinates only).
+        """Adopt a state whose dynamics were evaluated elsewhere.
 
         :meth:`update` evaluates M and F_omega itself; a compiled controller tick (:mod:`controllers.mic_kernel`)
         evaluates them in its own buffers instead and hands them here: :attr:`M`, :attr:`F_omega` and
         :attr:`inertia_world` then *are* those arrays (refreshed in place by their owner), :attr:`position`,
-        :attr:`rotation` and :attr:`twist` the given ones (no copies), :attr:`xdot` the twist on the task rows (the
-        twist itself on a ``full`` task).
+        :attr:`rotation` and :attr:`twist` the given ones (no copies). In angular coordinates :attr:`xdot` is the
+        twist on the task rows (the twist itself on a ``full`` task); in Euler coordinates ``euler`` carries what
+        :meth:`update` evaluates besides (:func:`controllers.mic_kernel.mic_euler_state`), adopted as they are.
 
         Args:
             position: CoM in the world [m], (3,).
             rotation: CoM frame orientation in the world, (3, 3).
             twist: (v_G, omega) [m/s, rad/s], world-aligned at the CoM, float (6,).
-            M: Mass matrix (13a) on the task rows, (dim, dim).
-            F_omega: Velocity terms (13b) on the task rows, (dim,).
+            M: Mass matrix (13a) on the task rows, in the model's coordinates, (dim, dim).
+            F_omega: Velocity terms (13b) on the task rows, in the model's coordinates, (dim,).
             inertia_world: I_W = R I_G R^T [kg m^2], (3, 3).
+            euler: Euler coordinates only: (rpy [rad] (3,), rpy_dot [rad/s] (3,), S (3, 3), S_dot [1/s] (3, 3),
+                x_dot on the task rows (dim,)).
 
         Raises:
-            InvalidInputError: Euler coordinates (M and F_omega are then not these).
+            InvalidInputError: ``euler`` missing in Euler coordinates, or given in angular ones.
         """
-        if self._euler:
-            raise InvalidInputError("set_state needs angular coordinates", name="coordinates", value=self.coordinates)
-        self.position = position
-        self.rotation = rotation
-        self.twist = twist
-        self.xdot = twist if self._fast else twist[self.rows]
-        self.inertia_world = inertia_world
-        self.M = M
-        self.F_omega = F_omega
-
-    def set_euler_state(
-        self,
-        position: np.ndarray,
-        rotation: np.ndarray,
-        twist: np.ndarray,
-        M: np.ndarray,
-        F_omega: np.ndarray,
-        inertia_world: np.ndarray,
-        euler: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    ) -> None:
-        """:meth:`set_state` in Euler coordinates: also adopt (rpy, rpy_dot, S, S_dot, x_dot) evaluated elsewhere.
-
-        A compiled controller tick (:func:`controllers.mic_kernel.mic_euler_state`) evaluates what :meth:`update`
-        does in its own buffers; these arrays then *are* the model's attributes (refreshed in place by their owner).
-
-        Args:
-            position: CoM in the world [m], (3,).
-            rotation: CoM frame orientation in the world, (3, 3).
-            twist: (v_G, omega) [m/s, rad/s], world-aligned at the CoM, float (6,).
-            M: Mass matrix (13a) on the task rows, Euler coordinates, (dim, dim).
-            F_omega: Velocity terms (13b) on the task rows, Euler coordinates, (dim,).
-            inertia_world: I_W = R I_G R^T [kg m^2], (3, 3).
-            euler: (rpy [rad] (3,), rpy_dot [rad/s] (3,), S (3, 3), S_dot [1/s] (3, 3), x_dot on the task rows
-                (dim,)).
-
-        Raises:
-            InvalidInputError: angular coordinates.
-        """
-        if not self._euler:
+        if (euler is None) == self._euler:
+            need = "the Euler state (euler=...)" if self._euler else "no Euler state (angular coordinates)"
             raise InvalidInputError(
-                "set_euler_state needs Euler coordinates", name="coordinates", value=self.coordinates
+                f"set_state in {self.coordinates} coordinates needs {need}", name="coordinates", value=self.coordinates
             )
         self.position = position
         self.rotation = rotation
@@ -489,7 +456,10 @@ class ObjectModel:
         self.inertia_world = inertia_world
         self.M = M
         self.F_omega = F_omega
-        self.rpy, self.rpy_dot, self.S, self.S_dot, self.xdot = euler
+        if euler is None:
+            self.xdot = twist if self._fast else twist[self.rows]
+        else:
+            self.rpy, self.rpy_dot, self.S, self.S_dot, self.xdot = euler
 
     def dynamics(self) -> ObjectDynamics:
         """The current (M, F_omega, S, S_dot) as an immutable record."""
