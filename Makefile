@@ -6,7 +6,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.mic-pin-installed
 OUT ?= out/demo
-# build the native arm update at install (controllers/native_build.py; NATIVE=0 skips its few minutes)
+# build the native modules at install (mic_pin/native_build.py: the arm update, the plant step; NATIVE=0 skips
+# their few minutes)
 NATIVE ?= 1
 SOURCES := mic_pin controllers tests benchmarks urdf examples setup.py
 
@@ -26,9 +27,10 @@ kernels: $(STAMP)
 	$(PY) -m controllers.aot_build
 	$(PY) -m mic_pin.sim.aot_build
 
-# the native arm update, in place (after editing controllers/cpp/arm_batch.cpp or upgrading pin)
+# the native modules, in place (after editing controllers/cpp/arm_batch.cpp, mic_pin/sim/cpp/plant_step.cpp or
+# upgrading pin)
 native: $(STAMP)
-	$(PY) -m controllers.native_build
+	$(PY) -m mic_pin.native_build
 
 demo: $(STAMP)
 	$(VENV)/bin/mic-pin demo --out $(OUT)

@@ -7,11 +7,12 @@ into ``controllers._aot_kernels_<tag>``) and the plant's stage kernels (:mod:`mi
 and the same kernels compile just in time on first use; ``MIC_PIN_AOT_REQUIRED=1`` makes that failure an error,
 ``MIC_PIN_AOT=0`` skips the builds.
 
-``MIC_PIN_NATIVE=1`` (``make install`` sets it) also builds the native arm update, ``controllers._arm_batch``
-(C++ against the ``pin`` wheel's headers, :mod:`controllers.native_build`; a few minutes and a few GB of compiler
-memory), adding its build requirements (pybind11, cmeel-eigen, pin) to the build environment. A failed build only
-warns (the controllers keep the Python arm update, :mod:`controllers.native`); ``MIC_PIN_NATIVE_REQUIRED=1`` makes
-it an error.
+``MIC_PIN_NATIVE=1`` (``make install`` sets it) also builds the native modules (C++ against the ``pin`` wheel's
+headers, :mod:`mic_pin.native_build`; a few minutes and a few GB of compiler memory each): the arm update
+``controllers._arm_batch`` and the plant step ``mic_pin.sim._plant_step``, adding their build requirements
+(pybind11, cmeel-eigen, pin) to the build environment. A failed build only warns (the controllers keep the Python arm
+update, :mod:`controllers.native`; the plant its Python step, :mod:`mic_pin.sim.native`);
+``MIC_PIN_NATIVE_REQUIRED=1`` makes it an error.
 """
 
 from __future__ import annotations
@@ -56,18 +57,25 @@ NATIVE = _on("MIC_PIN_NATIVE")
 NATIVE_REQUIRES = ["pybind11>=2.12", "cmeel-eigen>=3.4", "pin>=3.0"]
 
 
-def _native_extension() -> Extension:
-    """``controllers._arm_batch`` (:func:`controllers.native_build.extension_kwargs`), or a placeholder to report.
+def _native_build() -> Any:
+    """:mod:`mic_pin.native_build` (imports neither Pinocchio nor NumPy)."""
+    from importlib import import_module
+
+    return import_module("mic_pin.native_build")
+
+
+NATIVE_MODULES = list(_native_build().MODULES)
+
+
+def _native_extension(module: str) -> Extension:
+    """The native ``module`` (:func:`mic_pin.native_build.extension_kwargs`), or a placeholder to report.
 
     A placeholder (no sources) when a build requirement is missing: :meth:`BuildTicks.build_extension` warns.
     """
-    from importlib import import_module
-
-    nb = import_module("controllers.native_build")
     try:
-        return Extension(nb.MODULE, **nb.extension_kwargs())
+        return Extension(module, **_native_build().extension_kwargs(module))
     except (ImportError, FileNotFoundError) as e:
-        ext = Extension(nb.MODULE, sources=[])
+        ext = Extension(module, sources=[])
         ext.missing = str(e)  # type: ignore[attr-defined]
         return ext
 
@@ -82,19 +90,21 @@ class BuildTicks(build_ext):
             if ext.name not in KERNEL_SETS or self._build_kernels(ext):
                 kept.append(ext)
         self.extensions = kept
+        if self.parallel is None and NATIVE:  # the native modules' compilers side by side (one per core)
+            self.parallel = min(len(NATIVE_MODULES), os.cpu_count() or 1)
         super().run()
 
     def build_extension(self, ext: Extension) -> None:
         """Build ``ext`` as setuptools does, except the kernel sets' modules (built in :meth:`run`).
 
-        The native arm update's failure only warns, unless ``MIC_PIN_NATIVE_REQUIRED=1``.
+        A native module's failure only warns, unless ``MIC_PIN_NATIVE_REQUIRED=1``.
         """
         if ext.name in KERNEL_SETS:
             return
-        if ext.name != "controllers._arm_batch":
+        if ext.name not in NATIVE_MODULES:
             super().build_extension(ext)
             return
-        print("mic-pin: compiling the native arm update (C++ against pin's headers: a few minutes)")
+        print(f"mic-pin: compiling the native module {ext.name} (C++ against pin's headers: a few minutes)")
         try:
             missing = getattr(ext, "missing", None)
             if missing is not None:
@@ -103,7 +113,7 @@ class BuildTicks(build_ext):
         except Exception as e:  # (no C++ compiler, say): the Python arm update stays
             if _on("MIC_PIN_NATIVE_REQUIRED"):
                 raise
-            print(f"mic-pin: WARNING: the native arm update is not built, the arms update in Python: {e}")
+            print(f"mic-pin: WARNING: the native module {ext.name} is not built, its Python path stays: {e}")
 
     def _build_kernels(self, ext: Extension) -> bool:
         kset = KERNEL_SETS[ext.name]
@@ -126,7 +136,8 @@ class BuildTicks(build_ext):
 
 
 setup(
-    ext_modules=[Extension(name, sources=[]) for name in KERNEL_SETS] + ([_native_extension()] if NATIVE else []),
+    ext_modules=[Extension(name, sources=[]) for name in KERNEL_SETS]
+    + ([_native_extension(m) for m in NATIVE_MODULES] if NATIVE else []),
     cmdclass={"build_ext": BuildTicks},
     setup_requires=NATIVE_REQUIRES if NATIVE else [],
 )

@@ -6,7 +6,7 @@ wrenches, then per arm the EE placement, the task rows of J, C, H^-1, the task r
 :class:`ArmPacker` does it one of two ways:
 
 - ``"native"``: one call of ``controllers._arm_batch.ArmBatch.update`` (C++, built at install when asked:
-  ``MIC_PIN_NATIVE=1 pip install ...``, see :mod:`controllers.native_build`), which runs, per arm, the Pinocchio
+  ``MIC_PIN_NATIVE=1 pip install ...``, see :mod:`mic_pin.native_build`), which runs, per arm, the Pinocchio
   calls of :meth:`mic_pin.core.arm.Arm.update` (``computeAllTerms``, the EE placement, its Jacobian and classical
   acceleration in ``LOCAL_WORLD_ALIGNED``, the sparse Cholesky and H^-1) on its own copy of the arm's model and
   writes the fields at their offsets in ``x``. The same Eigen and Pinocchio code with the same flags as the ``pin``
@@ -18,23 +18,21 @@ wrenches, then per arm the EE placement, the task rows of J, C, H^-1, the task r
 
 The native module is used unless ``MIC_PIN_NATIVE=0`` (or ``false``, ``no``, ``off``) is set at run time, it was
 not built (no compiler, headers or build requirements at install: the build only warns), or it was built against
-another Pinocchio than the one imported (the models cross into C++ as Pinocchio text archives). Each controller
+another Pinocchio than the one imported (:func:`mic_pin.native.load`: the models cross into C++ as Pinocchio text
+archives). Each controller
 records the choice in ``arm_update`` (``"native"``, ``"python"``) and the reason for ``"python"`` in
 ``arm_update_reason``.
 """
 
 from __future__ import annotations
 
-import functools
-import importlib
-import os
 from collections.abc import Sequence
 from types import ModuleType
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
+import mic_pin.native
 from controllers.fast_path import write_posture_errors
 from mic_pin.core.control import Measurement
 from mic_pin.core.measurement_check import ROTATION_TOLERANCE as _TOL
@@ -45,26 +43,10 @@ __all__ = ["FIELDS", "ArmPacker", "load"]
 #: The packed fields of one arm, in :attr:`mic_pin.core.arm.Arm.kinematics_fields` order (the layout's slot names).
 FIELDS = ("HE", "J", "C", "HI", "DJ", "Q", "V")
 
-_OFF = ("0", "false", "no", "off")
-
 
 def load() -> tuple[ModuleType | None, str | None]:
     """The native module and None, or None and the reason it is not used (see the module doc)."""
-    return _load(os.environ.get("MIC_PIN_NATIVE", "").strip().lower() in _OFF)
-
-
-@functools.lru_cache(maxsize=2)
-def _load(disabled: bool) -> tuple[ModuleType | None, str | None]:
-    if disabled:
-        return None, "MIC_PIN_NATIVE=0"
-    try:
-        _arm_batch = importlib.import_module("controllers._arm_batch")
-    except ImportError as e:
-        return None, f"the native arm update is not built ({e}; MIC_PIN_NATIVE=1 pip install ... builds it)"
-    built = str(_arm_batch.pinocchio_version)
-    if built != pin.__version__:
-        return None, f"the native arm update was built against Pinocchio {built}, not {pin.__version__} (rebuild it)"
-    return _arm_batch, None
+    return mic_pin.native.load("controllers._arm_batch", "the native arm update")
 
 
 class ArmPacker:

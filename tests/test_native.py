@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import mic_pin.native
 from controllers import native
 from controllers.native import ArmPacker
 from mic_pin.core.arm import TASK_ROWS, Arm, TaskSelection
@@ -204,15 +205,15 @@ def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("MIC_PIN_NATIVE")
     fake = types.ModuleType("controllers._arm_batch")
     fake.pinocchio_version = "0.0.1"  # type: ignore[attr-defined]
-    native._load.cache_clear()
+    mic_pin.native._load.cache_clear()
     monkeypatch.setitem(sys.modules, "controllers._arm_batch", fake)
     try:
         mod, why = native.load()
         assert mod is None and why is not None and "built against Pinocchio 0.0.1" in why
     finally:
-        native._load.cache_clear()
+        mic_pin.native._load.cache_clear()
     monkeypatch.undo()
-    native._load.cache_clear()
+    mic_pin.native._load.cache_clear()
 
 
 def test_packer_without_the_module_falls_back_to_the_python_update(monkeypatch: pytest.MonkeyPatch) -> None:

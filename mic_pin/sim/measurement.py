@@ -91,15 +91,35 @@ class MeasurementModel:
             return self._reference_wrenches(R_o, out)
         return self._compiled_wrenches(R_o, out, _constraint_wrenches)
 
-    def owned_wrenches(self) -> Callable[[Rot9, dict[int, np.ndarray]], tuple[float, float]]:
+    def owned_wrenches(
+        self, native: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> Callable[[Rot9, dict[int, np.ndarray]], tuple[float, float]]:
         """:meth:`constraint_wrenches` for the plant's own object rotation: the compiled kernel at its entry point.
 
         The same numbers, without the type check of every kernel call (:func:`mic_pin.sim.kernels.entry_point`):
         ``R_o`` must be a tuple of 9 Python floats (:attr:`mic_pin.sim.forces.Interaction.R` is), which the closure
         does not check. :meth:`constraint_wrenches` itself when not compiled.
+
+        Args:
+            native: The multipliers and the (C, 6) placement errors of the native plant step's tick
+                (``PlantStep.lambda_c``, ``placement_errors``: persistent arrays it rewrites), read instead of
+                the plant's data (the compiled kernel only).
         """
         if not self.compiled:
             return self.constraint_wrenches
+        if native is not None:
+            lam_n, err_n = native
+            grot, rotated, six, rows, wr, arms = (
+                self._k_grot, self._k_rotated, self._k_six, self._k_rows, self._k_out, self._k_arms,
+            )  # fmt: skip
+            nk = entry_point(constraint_wrenches, lam_n, (0.0,) * 9, grot, rotated, six, rows, err_n, wr)
+
+            def native_wrenches(R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
+                pos, rot = nk(lam_n, R_o, grot, rotated, six, rows, err_n, wr)
+                out.update(zip(arms, wr.copy()))  # (as _compiled_wrenches)
+                return pos, rot
+
+            return native_wrenches
         lam = self.plant.data.lambda_c if self._k_lambda is None else self._k_lambda
         kernel = entry_point(
             constraint_wrenches, np.ascontiguousarray(lam, dtype=float), (0.0,) * 9, self._k_grot, self._k_rotated,

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -46,6 +47,7 @@ from mic_pin.sim.kernels import entry_point, euler_kernel
 from mic_pin.sim.limits import JointLaw, JointTorques
 from mic_pin.sim.measurement import MeasurementModel
 from mic_pin.sim.model import PlantModel, build_plant_model
+from mic_pin.sim.native import NativeStep, native_step
 from mic_pin.sim.plant_events import PlantWatch, warm_start_event
 from mic_pin.sim.recorder import Recorder
 from mic_pin.sim.result import SimResult, library_versions
@@ -146,6 +148,13 @@ class Simulator:
         joint_law: The arms' URDF joint limits, damping and friction (:class:`mic_pin.sim.JointLaw`; None: its
             defaults, limits and friction on; ``JointLaw(limits=False, friction=False)``: neither). The plant's
             events (torque saturation, joint and velocity limits, contact lost) are recorded either way.
+        native: Take the native plant step where it applies and is built (:mod:`mic_pin.sim.native`: RK2 / RK4
+            with rigid or pivot grasps; the same doubles as the Python step); False: the Python step. It copies
+            the grasp constraints and the proximal settings at construction.
+
+    Attributes:
+        plant_step: ``"native"`` or ``"python"``: which step the runs take (also in a run's metadata).
+        plant_step_reason: Why ``"python"`` (None on ``"native"``).
 
     Raises:
         NotPositiveError: non-positive ``dt``, ``control_period``, tolerances.
@@ -169,6 +178,7 @@ class Simulator:
         prox_max_iter: int = 20,
         record_energy: bool = False,
         joint_law: JointLaw | None = None,
+        native: bool = True,
     ) -> None:
         if not isinstance(scene, Scene):
             raise InvalidInputError("Simulator needs a mic_pin.sim.Scene", name="scene", value=scene)
@@ -239,6 +249,32 @@ class Simulator:
         self._stepper = stepper(
             self.model, integrator, self.dt, self._dynamics, self._object_v, self._planar, self._work
         )
+        ps, self.plant_step_reason = native_step(
+            self.plant,
+            self.prox,
+            self.dt,
+            integrator,
+            springs=len(self.forces.springs),
+            compiled=self.forces.compiled,
+            native=bool(native),
+        )
+        self.plant_step = "python" if ps is None else "native"
+        # the native step (one C++ call: τ₀ or a₀, τ_held and the stage force in, (q, v) out) and tick (the
+        # sensed constraint forces: its multipliers and placement errors are what the wrenches read), or None
+        self._native: NativeStep | None = None if ps is None else ps.step
+        self._native_tick: Callable[..., np.ndarray] | None = None if ps is None else ps.tick
+        self._tick_wrenches = self._wrenches  # the run loop's (the others read the plant's data)
+        self._stage_force = None if ps is None else self.forces.fused_force()
+        if ps is not None:
+            self._tick_wrenches = self.measurements.owned_wrenches((ps.lambda_c, ps.placement_errors))
+            native_call, force = ps.step, self._stage_force
+
+            def native_stepper(
+                q: np.ndarray, v: np.ndarray, a0: np.ndarray, held: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+                return native_call(q, v, None, a0, held, force)
+
+            self._stepper = native_stepper
         z = np.zeros(self.model.nv)
         self._euler = entry_point(euler_kernel, z, z, self.dt, z, z)  # the written-out Euler substeps' kernel
         # the written-out Euler substeps' velocities between two ticks (or within one step() call), in turn: no
@@ -508,7 +544,7 @@ class Simulator:
         meta.update(completed=True, wall_time=_time.perf_counter() - wall_start)
         return SimResult(series=rec.series(n_ticks), metadata=meta, events=prog.events)
 
-    def _ticks(
+    def _ticks(  # noqa: C901 - the run loop written out: each call of a tick counts
         self, controller: Controller, rec: Recorder, n_ticks: int, t0: float, prog: _Progress, bar: tqdm | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The control ticks of :meth:`run` from the current state; returns the final (q, v, held command).
@@ -519,7 +555,7 @@ class Simulator:
         speed2, filtered = self.max_speed**2, self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
-        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._wrenches, math.isfinite
+        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._tick_wrenches, math.isfinite
         cdyn, data, cm, cd, prox = _constraintDynamics, self.data, self._cm, self._cd, self.prox
         measure, compute, command = self.measurements.measure, controller.compute, self._command
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
@@ -530,6 +566,9 @@ class Simulator:
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
         pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
+        native, stage_force = self._native, self._stage_force
+        tick = self._native_tick  # the tick's dynamics on the native step's own data (None: the plant's)
+        tau_tick = self._tau_full
         held_prev: np.ndarray | None = None  # the held torque of the last step (unfiltered actuators)
         for k in range(n_ticks):
             prog.k = k
@@ -548,7 +587,7 @@ class Simulator:
                     tau_tick += frc.tau
                 else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
                     tau_tick = held_prev + frc.tau
-                a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
+                a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox) if tick is None else tick(q, v, tau_tick)
                 if not isfinite(float(a_prev.dot(a_prev))):
                     raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
                 res_pos, res_rot = wrenches(frc.R, wrist_true)
@@ -580,7 +619,10 @@ class Simulator:
             # imply equal values; a ±0 mismatch only recomputes the same accelerations)
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
             held = held_prev = None if filtered else full(applied)  # unfiltered: the same output over the period
-            if held is not None and has_constraints:  # _step written out (two calls less per tick)
+            if held is not None and native is not None:  # the first stage's dynamics in the native step too
+                q, v = native(q, v, held + frc.tau, a_prev if same else None, held, stage_force)
+                advance(cmd)
+            elif held is not None and has_constraints:  # _step written out (two calls less per tick)
                 a0 = a_prev if (same and a_prev is not None) else cdyn(model, data, q, v, held + frc.tau, cm, cd, prox)
                 q, v = stepper(q, v, a0, held)
                 advance(cmd)
@@ -594,6 +636,8 @@ class Simulator:
             else:
                 for _ in range(extra_steps):
                     q, v = step(q, v, cmd, held=held)
+        if tick is not None:  # the plant's data as the Python step leaves it: the last tick's dynamics
+            cdyn(model, data, q, v, tau_tick, cm, cd, prox)
         return q, v, cmd
 
     def _divergence(self, q: np.ndarray, vv: float, t: float) -> DivergenceError:
@@ -666,6 +710,8 @@ class Simulator:
                 "control_period": self.control_period,
                 "substeps": self.substeps,
                 "integrator": self.integrator,
+                "plant_step": self.plant_step,
+                "plant_step_reason": self.plant_step_reason,
                 "baumgarte_omega": self.baumgarte,
                 "baumgarte_kp": self.baumgarte**2,
                 "baumgarte_kd": 2 * self.baumgarte,

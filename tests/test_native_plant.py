@@ -1,0 +1,192 @@
+"""The native plant step (mic_pin.sim._plant_step) against the Python step: the same doubles, by step and by run.
+
+The native step holds its own copy of the combined model and the grasp constraints and calls the plant's force
+kernel back for each stage; every comparison here is exact (``assert_array_equal``): it runs the same Pinocchio and
+Eigen code with the same flags as the ``pin`` wheel, and the numba kernels' operations in their order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import types
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import mic_pin.native
+from mic_pin.exceptions import InvalidInputError
+from mic_pin.scenarios import run_task
+from mic_pin.scenarios.scenes import example2_scene, mixed_arm_bar_scene
+from mic_pin.scenarios.wall_tasks import two_panda_wall_task
+from mic_pin.sim import Simulator
+from mic_pin.sim.integrators import stepper, workspace
+
+MODULE, WHY = mic_pin.native.load("mic_pin.sim._plant_step", "the native plant step")
+REQUIRED = os.environ.get("MIC_PIN_NATIVE_REQUIRED", "").strip().lower() in ("1", "true", "yes", "on")
+needs_native = pytest.mark.skipif(MODULE is None and not REQUIRED, reason=f"native plant step not built: {WHY}")
+
+
+def test_the_native_plant_step_loads_where_ci_requires_it() -> None:
+    if not REQUIRED:
+        pytest.skip("MIC_PIN_NATIVE_REQUIRED is not set")
+    assert MODULE is not None, WHY
+    assert MODULE.pinocchio_version == pin.__version__
+
+
+def _pivot_planar_setup() -> tuple[Simulator, np.ndarray, np.ndarray]:
+    """Example 2's planar scene with both grasps pivots (its RCC replaced: no spring), rk4."""
+    setup = example2_scene()
+    g0, g1 = setup.scene.grasps
+    scene = dataclasses.replace(setup.scene, grasps=[g0, dataclasses.replace(g1, kind="pivot")])
+    sim = Simulator(scene, dt=1e-4, integrator="rk4")
+    q, v = sim.full_state(setup.state)
+    return sim, q, v
+
+
+def _scenes() -> dict[str, tuple[Simulator, np.ndarray, np.ndarray]]:
+    out = {}
+    task = two_panda_wall_task()
+    for integ in ("rk4", "rk2"):
+        sim = task.simulator(integrator=integ)
+        out[f"two pandas {integ}"] = (sim, *sim.full_state(task.initial_state))
+    bar = mixed_arm_bar_scene()
+    sim = Simulator(bar.scene, dt=1e-3, integrator="rk4")
+    out["panda ur5 ur10 bar rk4"] = (sim, *sim.full_state(bar.state))
+    out["planar pivots rk4"] = _pivot_planar_setup()
+    return out
+
+
+SCENES = _scenes()
+
+
+@needs_native
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_native_step_equals_the_python_step_bit_for_bit(name: str) -> None:
+    sim, q, v = SCENES[name]
+    assert sim.plant_step == "native", sim.plant_step_reason
+    py = stepper(sim.model, sim.integrator, sim.dt, sim._dynamics, sim._object_v, sim._planar, workspace(sim.model.nv))
+    rng = np.random.default_rng(7)
+    nv, nt = sim.model.nv, sum(a.nv for a in sim.plant.arms)
+    force, native = sim.forces.fused_force(), sim._native
+    assert native is not None
+    for _ in range(25):
+        held = np.zeros(nv)
+        held[:nt] = 5.0 * rng.normal(size=nt)
+        frc = sim.forces.evaluate(q, v)
+        tau0 = held + frc.tau
+        a0 = sim._accel(q, v, tau0)
+        q1, v1 = py(q, v, a0, held)
+        q2, v2 = native(q, v, tau0, None, held, force)  # a0 computed in the native step
+        q3, v3 = native(q, v, None, a0, held, force)  # a0 given
+        for a, b in ((q1, q2), (v1, v2), (q1, q3), (v1, v3)):
+            np.testing.assert_array_equal(a, b)
+        q, v = q1, v1 + 0.05 * rng.normal(size=nv)
+
+
+@needs_native
+def test_tick_then_resolve_equals_fresh_constrained_dynamics() -> None:
+    """The tick's multipliers and placement errors, and a step's re-solve of its factorisation for another torque."""
+    sim, q, v = SCENES["two pandas rk4"]
+    ps = sim._native.__self__  # type: ignore[union-attr]
+    rng = np.random.default_rng(3)
+    model, data, cm, cd = sim.model, sim.data, sim.plant.constraint_models, sim.plant.constraint_datas
+    force = sim.forces.fused_force()
+    for _ in range(10):
+        tau1, held = rng.normal(size=model.nv), np.zeros(model.nv)
+        held[:14] = rng.normal(size=14)
+        a_tick = ps.tick(q, v, tau1)
+        np.testing.assert_array_equal(a_tick, pin.constraintDynamics(model, data, q, v, tau1, cm, cd, sim.prox))
+        np.testing.assert_array_equal(ps.lambda_c, data.lambda_c)
+        for c in range(len(cd)):
+            np.testing.assert_array_equal(ps.placement_errors[c], cd[c].contact_placement_error.vector)
+        tau0 = held + sim.forces.evaluate(q, v).tau
+        q_re, v_re = ps.step(q, v, tau0, None, held, force)  # re-solves the tick's factorisation
+        ps.dynamics(q + 0.0, v * 1.0, tau1)  # another call in between: the step must not re-solve
+        q_fr, v_fr = ps.step(q, v, tau0, None, held, force)
+        np.testing.assert_array_equal(q_re, q_fr)
+        np.testing.assert_array_equal(v_re, v_fr)
+        a0 = pin.constraintDynamics(model, data, q, v, tau0, cm, cd, sim.prox)
+        q_py, v_py = ps.step(q, v, None, a0, held, force)
+        np.testing.assert_array_equal(q_re, q_py)
+        np.testing.assert_array_equal(v_re, v_py)
+        q, v = q_re, v_re + 0.05 * rng.normal(size=model.nv)
+
+
+@needs_native
+@pytest.mark.parametrize("kind", ["mic", "oic", "impedance"])
+def test_runs_record_the_same_series_on_either_step(kind: str) -> None:
+    task = two_panda_wall_task()
+    runs = {}
+    for native in (True, False):
+        tr = run_task(task, kind, duration=0.15, simulator_options={"native": native})
+        assert tr.result.metadata["simulation"]["plant_step"] == ("native" if native else "python")
+        runs[native] = tr.result
+    a, b = runs[True], runs[False]
+    assert sorted(a.series) == sorted(b.series)
+    for name in a.series:
+        np.testing.assert_array_equal(a.series[name], b.series[name], err_msg=name)
+
+
+@needs_native
+def test_after_a_run_the_plant_data_holds_the_last_tick_as_on_the_python_step() -> None:
+    task = two_panda_wall_task()
+    res = {}
+    for native in (True, False):
+        sim = task.simulator(native=native)
+        sim.run(task.make_controller("mic"), 0.05, task.initial_state, warm_start=True)
+        res[native] = (sim.constraint_residual(), sim.data.lambda_c.copy(), sim.state().q)
+    assert res[True][0] == res[False][0]
+    np.testing.assert_array_equal(res[True][1], res[False][1])
+    for qa, qb in zip(res[True][2], res[False][2]):
+        np.testing.assert_array_equal(qa, qb)
+
+
+@needs_native
+def test_native_step_refuses_vectors_of_the_wrong_size() -> None:
+    sim, q, v = SCENES["two pandas rk4"]
+    held = np.zeros(sim.model.nv)
+    with pytest.raises(ValueError, match="q must be a C-contiguous float64 vector of size"):
+        sim._native(q[:-1], v, held, None, held, sim.forces.fused_force())  # type: ignore[misc]
+    with pytest.raises(ValueError, match="the stage force must be"):
+        sim._native(q, v, held, None, held, lambda q, v, h: np.zeros(3))  # type: ignore[misc]
+
+
+def test_where_the_python_step_stays_and_why() -> None:
+    task = two_panda_wall_task()
+    assert task.simulator(native=False).plant_step_reason == "native=False"
+    euler = task.simulator(integrator="euler")
+    assert euler.plant_step == "python" and "euler integrator" in str(euler.plant_step_reason)
+    setup = example2_scene()  # an RCC: a compliant grasp
+    sim = Simulator(setup.scene, dt=1e-4, integrator="rk4")
+    assert sim.plant_step == "python" and "compliant grasps" in str(sim.plant_step_reason)
+    meta = run_task(task, "mic", duration=0.01, simulator_options={"native": False}).result.metadata
+    assert meta["simulation"]["plant_step_reason"] == "native=False"
+
+
+def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MIC_PIN_NATIVE", "0")
+    sim = two_panda_wall_task().simulator()
+    assert (sim.plant_step, sim.plant_step_reason) == ("python", "MIC_PIN_NATIVE=0")
+    monkeypatch.delenv("MIC_PIN_NATIVE")
+    fake = types.ModuleType("mic_pin.sim._plant_step")
+    fake.pinocchio_version = "0.0.1"  # type: ignore[attr-defined]
+    mic_pin.native._load.cache_clear()
+    monkeypatch.setitem(sys.modules, "mic_pin.sim._plant_step", fake)
+    try:
+        sim = two_panda_wall_task().simulator()
+        assert sim.plant_step == "python"
+        assert "built against Pinocchio 0.0.1" in str(sim.plant_step_reason)
+    finally:
+        mic_pin.native._load.cache_clear()
+    monkeypatch.undo()
+    mic_pin.native._load.cache_clear()
+
+
+def test_fused_force_refuses_springs() -> None:
+    setup = example2_scene()
+    sim = Simulator(setup.scene, dt=1e-4, integrator="rk4")
+    with pytest.raises(InvalidInputError, match="no springs"):
+        sim.forces.fused_force()
