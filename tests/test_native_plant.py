@@ -17,7 +17,6 @@ import pinocchio as pin
 import pytest
 
 import mic_pin.native
-from mic_pin.exceptions import InvalidInputError
 from mic_pin.scenarios import run_task
 from mic_pin.scenarios.scenes import example2_scene, mixed_arm_bar_scene
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
@@ -70,7 +69,7 @@ def test_native_step_equals_the_python_step_bit_for_bit(name: str) -> None:
     py = stepper(sim.model, sim.integrator, sim.dt, sim._dynamics, sim._object_v, sim._planar, workspace(sim.model.nv))
     rng = np.random.default_rng(7)
     nv, nt = sim.model.nv, sum(a.nv for a in sim.plant.arms)
-    force, native = sim.forces.fused_force(), sim._native
+    native = sim._native
     assert native is not None
     for _ in range(25):
         held = np.zeros(nv)
@@ -79,8 +78,8 @@ def test_native_step_equals_the_python_step_bit_for_bit(name: str) -> None:
         tau0 = held + frc.tau
         a0 = sim._accel(q, v, tau0)
         q1, v1 = py(q, v, a0, held)
-        q2, v2 = native(q, v, tau0, None, held, force)  # a0 computed in the native step
-        q3, v3 = native(q, v, None, a0, held, force)  # a0 given
+        q2, v2 = native(q, v, tau0, None, held)  # a0 computed in the native step
+        q3, v3 = native(q, v, None, a0, held)  # a0 given
         for a, b in ((q1, q2), (v1, v2), (q1, q3), (v1, v3)):
             np.testing.assert_array_equal(a, b)
         q, v = q1, v1 + 0.05 * rng.normal(size=nv)
@@ -88,31 +87,66 @@ def test_native_step_equals_the_python_step_bit_for_bit(name: str) -> None:
 
 @needs_native
 def test_tick_then_resolve_equals_fresh_constrained_dynamics() -> None:
-    """The tick's multipliers and placement errors, and a step's re-solve of its factorisation for another torque."""
+    """The tick's dynamics and sensed wrenches, and a step's re-solve of its factorisation for another torque."""
     sim, q, v = SCENES["two pandas rk4"]
     ps = sim._native.__self__  # type: ignore[union-attr]
     rng = np.random.default_rng(3)
     model, data, cm, cd = sim.model, sim.data, sim.plant.constraint_models, sim.plant.constraint_datas
-    force = sim.forces.fused_force()
+    arms = sim.measurements.wrench_constants.arms
     for _ in range(10):
         tau1, held = rng.normal(size=model.nv), np.zeros(model.nv)
         held[:14] = rng.normal(size=14)
-        a_tick = ps.tick(q, v, tau1)
+        frc = sim.forces.evaluate(q, v)
+        a_tick, pos, rot = ps.tick(q, v, tau1, frc.R)
         np.testing.assert_array_equal(a_tick, pin.constraintDynamics(model, data, q, v, tau1, cm, cd, sim.prox))
         np.testing.assert_array_equal(ps.lambda_c, data.lambda_c)
         for c in range(len(cd)):
             np.testing.assert_array_equal(ps.placement_errors[c], cd[c].contact_placement_error.vector)
-        tau0 = held + sim.forces.evaluate(q, v).tau
-        q_re, v_re = ps.step(q, v, tau0, None, held, force)  # re-solves the tick's factorisation
+        wrist: dict[int, np.ndarray] = {}
+        assert (pos, rot) == sim.measurements.constraint_wrenches(frc.R, wrist)
+        for c, arm in enumerate(arms):
+            np.testing.assert_array_equal(ps.wrenches[c], wrist[arm])
+        tau0 = held + frc.tau
+        q_re, v_re = ps.step(q, v, tau0, None, held)  # re-solves the tick's factorisation
         ps.dynamics(q + 0.0, v * 1.0, tau1)  # another call in between: the step must not re-solve
-        q_fr, v_fr = ps.step(q, v, tau0, None, held, force)
+        q_fr, v_fr = ps.step(q, v, tau0, None, held)
         np.testing.assert_array_equal(q_re, q_fr)
         np.testing.assert_array_equal(v_re, v_fr)
         a0 = pin.constraintDynamics(model, data, q, v, tau0, cm, cd, sim.prox)
-        q_py, v_py = ps.step(q, v, None, a0, held, force)
+        q_py, v_py = ps.step(q, v, None, a0, held)
         np.testing.assert_array_equal(q_re, q_py)
         np.testing.assert_array_equal(v_re, v_py)
         q, v = q_re, v_re + 0.05 * rng.normal(size=model.nv)
+
+
+@needs_native
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_the_force_port_equals_the_compiled_force_kernel(name: str) -> None:
+    """Over states with the object pushed through its walls and the joints past their limits, moving."""
+    sim, q0, _ = SCENES[name]
+    ps = sim._native.__self__  # type: ignore[union-attr]
+    rng = np.random.default_rng(11)
+    pl = sim.plant
+    hi = sim.model.upperPositionLimit
+    acted = 0
+    for k in range(40):
+        q, v = q0.copy(), rng.normal(size=sim.model.nv)
+        for a in pl.arms:  # some joints beyond their limits
+            qa = q[a.q_index]
+            qa += 0.3 * rng.normal(size=qa.shape)
+            q[a.q_index] = np.where(rng.random(qa.shape) < 0.2, hi[a.q_index] + 0.05, qa)
+        oq = pl.object_q_index
+        if not pl.planar:
+            q[oq.start : oq.start + 3] += 0.1 * rng.normal(size=3)  # towards / through the walls
+            quat = pin.Quaternion(*rng.normal(size=4)).normalized()
+            q[oq.start + 3 : oq.stop] = quat.coeffs()
+        else:
+            q[oq.start : oq.start + 2] += 0.1 * rng.normal(size=2)
+        base = rng.normal(size=sim.model.nv) if k % 2 else np.zeros(sim.model.nv)
+        ref = sim.forces.stage_force(q, v, base)
+        np.testing.assert_array_equal(ps.force(q, v, base), ref)
+        acted += not np.array_equal(ref, base)
+    assert acted > 10  # the joint and contact terms did act
 
 
 @needs_native
@@ -149,9 +183,12 @@ def test_native_step_refuses_vectors_of_the_wrong_size() -> None:
     sim, q, v = SCENES["two pandas rk4"]
     held = np.zeros(sim.model.nv)
     with pytest.raises(ValueError, match="q must be a C-contiguous float64 vector of size"):
-        sim._native(q[:-1], v, held, None, held, sim.forces.fused_force())  # type: ignore[misc]
-    with pytest.raises(ValueError, match="the stage force must be"):
-        sim._native(q, v, held, None, held, lambda q, v, h: np.zeros(3))  # type: ignore[misc]
+        sim._native(q[:-1], v, held, None, held)  # type: ignore[misc]
+    with pytest.raises(ValueError, match="held must be"):
+        sim._native(q, v, held, None, held[:3])  # type: ignore[misc]
+    ps = sim._native.__self__  # type: ignore[union-attr]
+    with pytest.raises(ValueError, match="R_o must be a tuple of 9 floats"):
+        ps.tick(q, v, held, (1.0, 0.0))
 
 
 def test_where_the_python_step_stays_and_why() -> None:
@@ -183,10 +220,3 @@ def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
         mic_pin.native._load.cache_clear()
     monkeypatch.undo()
     mic_pin.native._load.cache_clear()
-
-
-def test_fused_force_refuses_springs() -> None:
-    setup = example2_scene()
-    sim = Simulator(setup.scene, dt=1e-4, integrator="rk4")
-    with pytest.raises(InvalidInputError, match="no springs"):
-        sim.forces.fused_force()

@@ -528,30 +528,14 @@ class InteractionModel:
 
         return constrained
 
-    def fused_force(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-        """(q, v, τ_held) -> the generalised force of a dynamics evaluation: :meth:`fused_dynamics`' without springs.
+    @property
+    def force_settings(self) -> np.ndarray:
+        """The compiled force kernel's constant inputs packed in one array (a copy).
 
-        τ_held + the joints' torques + Σ Jᵀ W of the contacts at (q, v), by the force kernel at its entry point (the
-        same doubles as the stage of :meth:`fused_dynamics`); τ_held itself when nothing acts. For the native plant
-        step (:mod:`mic_pin.sim.native`), which hands it C-contiguous float64 vectors.
-
-        Raises:
-            InvalidInputError: the model is not compiled, or it has springs (their kinematics pass is not here).
+        Header and layout: :func:`mic_pin.sim.kernels.pack_force_settings`; what the native plant step's port of the
+        kernel reads (:mod:`mic_pin.sim.native`).
         """
-        if not self.compiled or self._k_fids:
-            raise InvalidInputError(
-                "fused_force needs the compiled force kernel and no springs", name="compiled", value=self.compiled
-            )
-        nv = self.plant.model.nv
-        cfg, ee, jacs, out, jflags = self._k_cfg, self._k_ee, self._k_jacs, self._k_out, self._k_jflags
-        buf = np.empty(nv)
-        vz = np.zeros(nv)
-        kernel = entry_point(object_forces_packed, np.zeros(self.plant.model.nq), vz, cfg, ee, jacs, out, vz, buf)
-
-        def force(q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
-            return buf if (kernel(q, v, cfg, ee, jacs, out, held, buf) & ACTS or jflags) else held
-
-        return force
+        return np.array(self._k_cfg)
 
     def _kernel_frames(self, q: np.ndarray) -> None:
         """The compiled kernel's EE positions and Jacobians (LOCAL_WORLD_ALIGNED) at ``q``, into its buffers."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -26,9 +26,27 @@ from mic_pin.sim.sensors import Sensors
 
 _constraint_wrenches = checked_call(constraint_wrenches)  # (ahead of time where the types allow)
 
-__all__ = ["MeasurementModel"]
+__all__ = ["MeasurementModel", "WrenchConstants"]
 
 _copy = np.ndarray.copy
+
+
+class WrenchConstants(NamedTuple):
+    """Per grasp constraint (in the plant's order), what turns its multipliers into a sensed wrist wrench.
+
+    Attributes:
+        grasp_rotations: (C, 9) the grasp frame's rotation in the object frame, row-major (zeros where identity).
+        rotated: (C,) whether that rotation is not the identity.
+        six_d: (C,) a 6-D (rigid) constraint, else 3-D (pivot).
+        rows: (C,) its first row in ``data.lambda_c``.
+        arms: The arm of each constraint.
+    """
+
+    grasp_rotations: np.ndarray
+    rotated: np.ndarray
+    six_d: np.ndarray
+    rows: np.ndarray
+    arms: list[int]
 
 
 class MeasurementModel:
@@ -78,6 +96,13 @@ class MeasurementModel:
         ):  # pragma: no cover - copies, not views
             self._k_err_views = None
 
+    @property
+    def wrench_constants(self) -> WrenchConstants:
+        """The constant inputs of :func:`mic_pin.sim.kernels.constraint_wrenches` for this plant (copies)."""
+        return WrenchConstants(
+            self._k_grot.copy(), self._k_rotated.copy(), self._k_six.copy(), self._k_rows.copy(), list(self._k_arms)
+        )
+
     def constraint_wrenches(self, R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
         """Constraint wrenches on the object, world-aligned at the EE origin, into ``out`` (per arm).
 
@@ -91,35 +116,15 @@ class MeasurementModel:
             return self._reference_wrenches(R_o, out)
         return self._compiled_wrenches(R_o, out, _constraint_wrenches)
 
-    def owned_wrenches(
-        self, native: tuple[np.ndarray, np.ndarray] | None = None
-    ) -> Callable[[Rot9, dict[int, np.ndarray]], tuple[float, float]]:
+    def owned_wrenches(self) -> Callable[[Rot9, dict[int, np.ndarray]], tuple[float, float]]:
         """:meth:`constraint_wrenches` for the plant's own object rotation: the compiled kernel at its entry point.
 
         The same numbers, without the type check of every kernel call (:func:`mic_pin.sim.kernels.entry_point`):
         ``R_o`` must be a tuple of 9 Python floats (:attr:`mic_pin.sim.forces.Interaction.R` is), which the closure
         does not check. :meth:`constraint_wrenches` itself when not compiled.
-
-        Args:
-            native: The multipliers and the (C, 6) placement errors of the native plant step's tick
-                (``PlantStep.lambda_c``, ``placement_errors``: persistent arrays it rewrites), read instead of
-                the plant's data (the compiled kernel only).
         """
         if not self.compiled:
             return self.constraint_wrenches
-        if native is not None:
-            lam_n, err_n = native
-            grot, rotated, six, rows, wr, arms = (
-                self._k_grot, self._k_rotated, self._k_six, self._k_rows, self._k_out, self._k_arms,
-            )  # fmt: skip
-            nk = entry_point(constraint_wrenches, lam_n, (0.0,) * 9, grot, rotated, six, rows, err_n, wr)
-
-            def native_wrenches(R_o: Rot9, out: dict[int, np.ndarray]) -> tuple[float, float]:
-                pos, rot = nk(lam_n, R_o, grot, rotated, six, rows, err_n, wr)
-                out.update(zip(arms, wr.copy()))  # (as _compiled_wrenches)
-                return pos, rot
-
-            return native_wrenches
         lam = self.plant.data.lambda_c if self._k_lambda is None else self._k_lambda
         kernel = entry_point(
             constraint_wrenches, np.ascontiguousarray(lam, dtype=float), (0.0,) * 9, self._k_grot, self._k_rotated,

@@ -4,12 +4,16 @@ The simulator's Runge–Kutta steps (:func:`mic_pin.sim.integrators.rk4_step`, `
 about as long in Python (the calls into Pinocchio's binding, the stage kernels, the glue) as in Pinocchio itself.
 ``mic_pin.sim._plant_step.PlantStep`` (C++, built at install when asked: ``MIC_PIN_NATIVE=1 pip install ...``, see
 :mod:`mic_pin.native_build`) runs one step in one call: the first stage's constrained dynamics (unless given), then
-per later stage ``pinocchio::integrate``, the stage's generalised force from a Python callable (the plant's compiled
-force kernel: springs are not supported here, contacts and joint torques are) and
-``pinocchio::constraintDynamics``, with the stage and final combinations of :mod:`mic_pin.sim.kernels` written out
-operation by operation. Its own copy of the combined model (a Pinocchio text archive), of the grasps' constraint
-models (rebuilt as :func:`mic_pin.sim.model.build_plant_model` builds them, with the simulator's Baumgarte gains)
-and of the proximal settings: the same doubles as the Python step (``tests/test_native_plant.py``).
+per later stage ``pinocchio::integrate``, the stage's generalised force (a port of the plant's force kernel,
+:func:`mic_pin.sim.kernels.object_forces_packed`, without springs: the joints' limit and friction torques and the
+walls' contacts) and ``pinocchio::constraintDynamics``, with the stage and final combinations of
+:mod:`mic_pin.sim.kernels` written out operation by operation. ``PlantStep.tick`` is the control tick's constrained
+dynamics with the sensed constraint wrenches (a port of :func:`mic_pin.sim.kernels.constraint_wrenches`); the step
+that follows from the same state re-solves its factorisation for the new torque (Pinocchio's proximal loop on the
+tick's factorisation: the doubles a fresh call computes). Its own copy of the combined model (a Pinocchio text
+archive), of the grasps' constraint models (rebuilt as :func:`mic_pin.sim.model.build_plant_model` builds them,
+with the simulator's Baumgarte gains), of the proximal settings and of the force settings: the same doubles as the
+Python step (``tests/test_native_plant.py``).
 
 It applies when the integrator is RK2 or RK4, the scene has rigid or pivot grasps and no compliant one, and the force
 kernel is compiled (:attr:`mic_pin.sim.forces.InteractionModel.compiled`); and it is used unless the native modules
@@ -26,11 +30,13 @@ import numpy as np
 import pinocchio as pin
 
 import mic_pin.native
+from mic_pin.sim.forces import InteractionModel
+from mic_pin.sim.measurement import WrenchConstants
 from mic_pin.sim.model import PlantModel
 
 __all__ = ["NativeStep", "native_step"]
 
-#: (q, v, τ₀ or None, a₀ or None, τ_held, force) -> (q, v): one step (``PlantStep.step``); τ₀ is the first stage's
+#: (q, v, τ₀ or None, a₀ or None, τ_held) -> (q, v): one step (``PlantStep.step``); τ₀ is the first stage's
 #: generalised force, used when a₀ (dv/dt at (q, v)) is None.
 NativeStep = Callable[..., tuple[np.ndarray, np.ndarray]]
 
@@ -61,9 +67,9 @@ def native_step(
     prox: pin.ProximalSettings,
     dt: float,
     integrator: str,
+    forces: InteractionModel,
+    wrenches: WrenchConstants,
     *,
-    springs: int,
-    compiled: bool,
     native: bool = True,
 ) -> tuple[Any, str | None]:
     """The native ``PlantStep`` for this plant and None, or None and why the Python step stays.
@@ -73,10 +79,12 @@ def native_step(
         prox: The proximal settings of the constrained dynamics.
         dt: The physics step [s].
         integrator: ``"euler"``, ``"rk2"`` or ``"rk4"``.
-        springs: How many compliant grasps the scene has.
-        compiled: Whether the force kernel is compiled.
+        forces: The plant's interaction model (its compiled force kernel's settings).
+        wrenches: The constants of the sensed constraint wrenches
+            (:attr:`mic_pin.sim.measurement.MeasurementModel.wrench_constants`).
         native: False: the Python step (reason ``"native=False"``).
     """
+    springs, compiled = len(forces.springs), forces.compiled
     if not native:
         return None, "native=False"
     if integrator not in _ORDER:
@@ -100,5 +108,10 @@ def native_step(
         _ORDER[integrator],
         int(plant.object_iv),
         bool(plant.planar),
+        forces.force_settings.tolist(),
+        [tuple(r) for r in wrenches.grasp_rotations.tolist()],
+        [bool(x) for x in wrenches.rotated],
+        [bool(x) for x in wrenches.six_d],
+        [int(x) for x in wrenches.rows],
     )
     return step, None

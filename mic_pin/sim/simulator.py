@@ -254,25 +254,24 @@ class Simulator:
             self.prox,
             self.dt,
             integrator,
-            springs=len(self.forces.springs),
-            compiled=self.forces.compiled,
+            self.forces,
+            self.measurements.wrench_constants,
             native=bool(native),
         )
         self.plant_step = "python" if ps is None else "native"
-        # the native step (one C++ call: τ₀ or a₀, τ_held and the stage force in, (q, v) out) and tick (the
-        # sensed constraint forces: its multipliers and placement errors are what the wrenches read), or None
+        # the native step (one C++ call: τ₀ or a₀ and τ_held in, (q, v) out) and tick (the dynamics and the sensed
+        # constraint wrenches, its (C, 6) wrenches array rewritten in place), or None
         self._native: NativeStep | None = None if ps is None else ps.step
-        self._native_tick: Callable[..., np.ndarray] | None = None if ps is None else ps.tick
-        self._tick_wrenches = self._wrenches  # the run loop's (the others read the plant's data)
-        self._stage_force = None if ps is None else self.forces.fused_force()
+        self._native_tick: Callable[..., tuple[np.ndarray, float, float]] | None = None if ps is None else ps.tick
+        self._native_wrenches: np.ndarray | None = None if ps is None else ps.wrenches
+        self._constraint_arms = self.measurements.wrench_constants.arms
         if ps is not None:
-            self._tick_wrenches = self.measurements.owned_wrenches((ps.lambda_c, ps.placement_errors))
-            native_call, force = ps.step, self._stage_force
+            native_call = ps.step
 
             def native_stepper(
                 q: np.ndarray, v: np.ndarray, a0: np.ndarray, held: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
-                return native_call(q, v, None, a0, held, force)
+                return native_call(q, v, None, a0, held)
 
             self._stepper = native_stepper
         z = np.zeros(self.model.nv)
@@ -555,7 +554,7 @@ class Simulator:
         speed2, filtered = self.max_speed**2, self.actuators.any_filter
         applied = np.zeros(self._n_tau)
         # the loop's callables and settings as locals (one attribute lookup per run, not per tick)
-        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._tick_wrenches, math.isfinite
+        forces, act_out, wrenches, isfinite = self._evaluate, self.actuators.output, self._wrenches, math.isfinite
         cdyn, data, cm, cd, prox = _constraintDynamics, self.data, self._cm, self._cd, self.prox
         measure, compute, command = self.measurements.measure, controller.compute, self._command
         record, diagnostics, step, energy = rec.record, rec.diagnostics, self._step, self.energy
@@ -566,9 +565,8 @@ class Simulator:
         euler, dynamics, dt, model, integrate = self._rk is None, self._dynamics, self.dt, self.model, pin.integrate
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
         pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
-        native, stage_force = self._native, self._stage_force
-        tick = self._native_tick  # the tick's dynamics on the native step's own data (None: the plant's)
-        tau_tick = self._tau_full
+        native, tick, wr, c_arms = self._native, self._native_tick, self._native_wrenches, self._constraint_arms
+        tau_tick = self._tau_full  # (tick: the tick's dynamics on the native step's own data; None: the plant's)
         held_prev: np.ndarray | None = None  # the held torque of the last step (unfiltered actuators)
         for k in range(n_ticks):
             prog.k = k
@@ -587,10 +585,16 @@ class Simulator:
                     tau_tick += frc.tau
                 else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
                     tau_tick = held_prev + frc.tau
-                a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox) if tick is None else tick(q, v, tau_tick)
+                if tick is None:
+                    a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
+                else:  # the native tick's dynamics and wrenches (the same doubles)
+                    a_prev, res_pos, res_rot = tick(q, v, tau_tick, frc.R)
                 if not isfinite(float(a_prev.dot(a_prev))):
                     raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
-                res_pos, res_rot = wrenches(frc.R, wrist_true)
+                if tick is None:
+                    res_pos, res_rot = wrenches(frc.R, wrist_true)
+                else:
+                    wrist_true.update(zip(c_arms, wr.copy()))  # type: ignore[union-attr]
                 if res_pos > tol or res_rot > tol:
                     raise ConstraintViolationError(
                         f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = {tol:g}",
@@ -620,7 +624,7 @@ class Simulator:
             same = a_prev is not None and applied.tobytes() == applied_prev.tobytes()
             held = held_prev = None if filtered else full(applied)  # unfiltered: the same output over the period
             if held is not None and native is not None:  # the first stage's dynamics in the native step too
-                q, v = native(q, v, held + frc.tau, a_prev if same else None, held, stage_force)
+                q, v = native(q, v, held + frc.tau, a_prev if same else None, held)
                 advance(cmd)
             elif held is not None and has_constraints:  # _step written out (two calls less per tick)
                 a0 = a_prev if (same and a_prev is not None) else cdyn(model, data, q, v, held + frc.tau, cm, cd, prox)

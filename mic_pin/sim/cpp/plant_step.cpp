@@ -1,21 +1,22 @@
 // mic-pin's native plant step (mic_pin.sim._plant_step; glue: mic_pin/sim/native.py): one physics step of the
-// closed-chain plant (semi-implicit Euler's increments are not here: RK2 and RK4, the run loop's steps) in one call.
+// closed-chain plant (RK2 or RK4; semi-implicit Euler is not here) and its control tick's dynamics, in one call each.
 //
-// PlantStep(model, constraints, prox, dt, integrator, iv, planar) holds one pinocchio::Model (deserialised from the
-// text archive that pin.Model.saveToString() writes), its Data and the grasps' RigidConstraintModel / Data, built
-// as mic_pin.sim.model.build_plant_model builds them. step(q, v, tau0, a0, held, force) runs the integrator of
+// PlantStep(model, constraints, prox, dt, integrator, iv, planar, force settings, grasp constants) holds one
+// pinocchio::Model (deserialised from the text archive that pin.Model.saveToString() writes), its Data, the grasps'
+// RigidConstraintModel / Data (built as mic_pin.sim.model.build_plant_model builds them) and the plant's force
+// kernel (mic_pin.sim.kernels.object_forces_packed without springs: the joints' limit and friction torques and the
+// walls' penalty contacts, from its packed settings). step(q, v, tau0, a0, held) runs the integrator of
 // mic_pin.sim.integrators.rk4_step / rk2_step with the same operations in the same order:
 //   a0 = constraintDynamics(q, v, tau0) unless given; per later stage, q_s = integrate(q, theta_s),
-//   tau_s = force(q_s, v_s, held) (a Python callable: the plant's stage force, its compiled force kernel) and
-//   a_s = constraintDynamics(q_s, v_s, tau_s); the stage and final combinations of mic_pin.sim.kernels (rk_first,
-//   rk_next, rk4_final, dexp_inv_kernel) written out operation by operation;
-// and returns the new (q, v). tick(q, v, tau) is the control tick's constrained dynamics (the sensed wrist wrenches
-// come from its multipliers and placement errors, copied into lambda_c / placement_errors); a step from that same
-// (q, v) that is not given a0 re-solves the tick's factorisation for tau0 (the proximal loop of
-// pinocchio::constraintDynamics on its own factorisation, right-hand side and nle, which depend on (q, v) only:
-// the doubles a fresh call computes). The same Eigen and Pinocchio code with the same flags as the pin wheel, and the same
-// scalar operations as the numba kernels (no FMA contraction on x86-64 without -march): the same doubles as the
-// Python step (tests/test_native_plant.py).
+//   tau_s = the force kernel at (q_s, v_s) from held, a_s = constraintDynamics(q_s, v_s, tau_s); the stage and
+//   final combinations of mic_pin.sim.kernels (rk_first, rk_next, rk4_final, dexp_inv_kernel);
+// and returns the new (q, v). tick(q, v, tau, R_o) is the control tick's constrained dynamics and the sensed
+// constraint wrenches (mic_pin.sim.kernels.constraint_wrenches); a step from that same (q, v) that is not given a0
+// re-solves the tick's factorisation for tau0 (the proximal loop of pinocchio::constraintDynamics on its own
+// factorisation, right-hand side and nle, which depend on (q, v) only: the doubles a fresh call computes).
+// The same Eigen and Pinocchio code with the same flags as the pin wheel, and the numba kernels' scalar operations
+// in their order (no FMA contraction on x86-64 without -march): the same doubles as the Python step
+// (tests/test_native_plant.py).
 //
 // Header-only Pinocchio, as controllers/cpp/arm_batch.cpp (see mic_pin/native_build.py).
 
@@ -29,7 +30,10 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <cmath>
 #include <cstring>
+#include <limits>
+#include <utility>
 #include <stdexcept>
 #include <string>
 #include <tuple>
@@ -101,6 +105,304 @@ namespace
     out[iv + 4] = w1 + 0.5 * c4 + e4 / 12.0;
     out[iv + 5] = w2 + 0.5 * c5 + e5 / 12.0;
   }
+  enum : int { ACTS = 1, CONTACT = 2, JOINT_LIMITS = 1, JOINT_DAMPING = 2, JOINT_COULOMB = 4 };
+
+  /// mic_pin.sim.kernels.object_forces_packed without springs, operation by operation: the generalised force of a
+  /// dynamics evaluation at (q, v) from `base` (the held torque): the joints' limit and friction torques, the walls'
+  /// penalty contacts on the object's points. Returns the pointer to the force (tau, or base when nothing acts).
+  struct ForceKernel
+  {
+    int iq = 0, iv = 0, flags = 0, nv = 0;
+    bool planar = false;
+    double h = 0.0;
+    std::vector<double> walls, points, limits, damping, coulomb;  // row-major (W, 11), (K, 3), (L, 6), (nv), (F, 3)
+    std::vector<double> out;                                      // the kernel's output (pose, twist, contacts)
+    Vec tau, base2;
+
+    ForceKernel() = default;
+
+    explicit ForceKernel(const std::vector<double> & cfg, int nv_model)
+    {
+      if (cfg.size() < 10)
+        throw std::invalid_argument("the force settings are too short");
+      iq = (int)cfg[0];
+      iv = (int)cfg[1];
+      planar = cfg[2] != 0.0;
+      h = cfg[3];
+      flags = (int)cfg[4];
+      const std::size_t n_s = (std::size_t)cfg[5], n_w = (std::size_t)cfg[6], n_p = (std::size_t)cfg[7];
+      const std::size_t n_l = (std::size_t)cfg[8];
+      nv = (int)cfg[9];
+      if (n_s != 0)
+        throw std::invalid_argument("the native plant step has no springs (compliant grasps)");
+      if (nv != nv_model)
+        throw std::invalid_argument("the force settings are for another model (nv)");
+      std::size_t o = 10;
+      auto take = [&](std::size_t n, std::vector<double> & dst) {
+        if (o + n > cfg.size())
+          throw std::invalid_argument("the force settings are too short");
+        dst.assign(cfg.begin() + (long)o, cfg.begin() + (long)(o + n));
+        o += n;
+      };
+      take(11 * n_w, walls);
+      take(3 * n_p, points);
+      take(6 * n_l, limits);
+      take((std::size_t)nv, damping);
+      if ((cfg.size() - o) % 3)
+        throw std::invalid_argument("the force settings' friction rows are not triples");
+      take(cfg.size() - o, coulomb);
+      out.assign(30 + 3 * n_p, 0.0);
+      tau.setZero(nv);
+      base2.setZero(nv);
+    }
+
+    const double * operator()(const double * q, const double * v, const double * base_in)
+    {
+      const double * base = base_in;
+      double * t = tau.data();
+      if (flags)
+      {
+        for (int j = 0; j < nv; ++j)
+          t[j] = base[j];
+        if (flags & JOINT_LIMITS)
+          for (std::size_t r = 0; r < limits.size() / 6; ++r)
+          {
+            const double * L = &limits[6 * r];
+            const double xj = q[(int)L[0]], lo = L[2], up = L[3];
+            const int jv = (int)L[1];
+            if (xj > up)
+            {
+              const double e = L[4] * (xj - up) + L[5] * v[jv];
+              t[jv] -= e > 0.0 ? e : 0.0;
+            }
+            else if (xj < lo)
+            {
+              const double e = L[4] * (lo - xj) - L[5] * v[jv];
+              t[jv] += e > 0.0 ? e : 0.0;
+            }
+          }
+        if (flags & JOINT_DAMPING)
+        {
+          for (int j = 0; j < nv; ++j)
+            t[j] = t[j] - damping[(std::size_t)j] * v[j];
+          if (flags & JOINT_COULOMB)
+            for (std::size_t r = 0; r < coulomb.size() / 3; ++r)
+            {
+              const double * C = &coulomb[3 * r];
+              const int jv = (int)C[0];
+              const double xd = v[jv];
+              t[jv] -= C[1] * xd / std::sqrt(xd * xd + C[2]);
+            }
+        }
+        std::copy(t, t + nv, base2.data());
+        base = base2.data();
+      }
+      double R00, R01, R02, R10, R11, R12, R20, R21, R22, ox, oy, oz, vx, vy, vz, wx, wy, wz;
+      if (planar)
+      {
+        const double x = q[iq], y = q[iq + 1], cth = q[iq + 2], sth = q[iq + 3];
+        R00 = cth; R01 = -sth; R02 = 0.0; R10 = sth; R11 = cth; R12 = 0.0; R20 = 0.0; R21 = 0.0; R22 = 1.0;
+        ox = x; oy = y; oz = h;
+        const double ux = v[iv], uy = v[iv + 1], w = v[iv + 2];
+        vx = cth * ux + -sth * uy; vy = sth * ux + cth * uy; vz = 0.0; wx = 0.0; wy = 0.0; wz = w;
+      }
+      else
+      {
+        ox = q[iq]; oy = q[iq + 1]; oz = q[iq + 2];
+        const double qx = q[iq + 3], qy = q[iq + 4], qz = q[iq + 5], qw = q[iq + 6];
+        const double tx = 2.0 * qx, ty = 2.0 * qy, tz = 2.0 * qz;
+        const double twx = tx * qw, twy = ty * qw, twz = tz * qw;
+        const double txx = tx * qx, txy = ty * qx, txz = tz * qx;
+        const double tyy = ty * qy, tyz = tz * qy, tzz = tz * qz;
+        R00 = 1.0 - (tyy + tzz); R01 = txy - twz; R02 = txz + twy;
+        R10 = txy + twz; R11 = 1.0 - (txx + tzz); R12 = tyz - twx;
+        R20 = txz - twy; R21 = tyz + twx; R22 = 1.0 - (txx + tyy);
+        const double bx = v[iv], by = v[iv + 1], bz = v[iv + 2], cx = v[iv + 3], cy = v[iv + 4], cz = v[iv + 5];
+        vx = R00 * bx + R01 * by + R02 * bz;
+        vy = R10 * bx + R11 * by + R12 * bz;
+        vz = R20 * bx + R21 * by + R22 * bz;
+        wx = R00 * cx + R01 * cy + R02 * cz;
+        wy = R10 * cx + R11 * cy + R12 * cz;
+        wz = R20 * cx + R21 * cy + R22 * cz;
+      }
+      double fx = 0.0, fy = 0.0, fz = 0.0, nx = 0.0, ny = 0.0, nz = 0.0;
+      int fl = 0;
+      const std::size_t n_points = points.size() / 3, po = 30;
+      double s0 = 0.0, s1 = 0.0, s2 = 0.0, c0 = 0.0, c1 = 0.0, c2 = 0.0;
+      bool have_r = false;
+      double * o = out.data();
+      for (std::size_t j = 0; j < walls.size() / 11; ++j)
+      {
+        const double * W = &walls[11 * j];
+        const double wpx = W[0], wpy = W[1], wpz = W[2], wnx = W[3], wny = W[4], wnz = W[5];
+        const double reach = W[6], kw = W[7], bw = W[8], mu = W[9], eps2 = W[10];
+        if ((wpx - ox) * wnx + (wpy - oy) * wny + (wpz - oz) * wnz + reach <= 0.0)
+          continue;
+        double deepest = -std::numeric_limits<double>::infinity();
+        for (std::size_t i = 0; i < n_points; ++i)
+        {
+          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
+          const double r0 = R00 * a + R01 * bb + R02 * c;
+          const double r1 = R10 * a + R11 * bb + R12 * c;
+          const double r2 = R20 * a + R21 * bb + R22 * c;
+          const double d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz;
+          deepest = d > deepest ? d : deepest;  // (Python's max(deepest, d))
+        }
+        if (!(deepest > 0.0))
+          continue;
+        if (!(fl & CONTACT))
+        {
+          fl |= CONTACT;
+          for (std::size_t i = 0; i < 3 * n_points; ++i)
+            o[po + i] = 0.0;
+        }
+        for (std::size_t i = 0; i < n_points; ++i)
+        {
+          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
+          const double r0 = R00 * a + R01 * bb + R02 * c;
+          const double r1 = R10 * a + R11 * bb + R12 * c;
+          const double r2 = R20 * a + R21 * bb + R22 * c;
+          const double d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz;
+          if (d <= 0.0)
+            continue;
+          const double p0 = vx + (r1 * -wz + r2 * wy);
+          const double p1 = vy + (r0 * wz + r2 * -wx);
+          const double p2 = vz + (r0 * -wy + r1 * wx);
+          const double vn = p0 * wnx + p1 * wny + p2 * wnz;
+          const double fn = kw * d - bw * vn;
+          if (fn <= 0.0)
+            continue;
+          double a0 = fn * wnx, a1 = fn * wny, a2 = fn * wnz;
+          if (mu > 0.0)
+          {
+            const double e0 = p0 - vn * wnx, e1 = p1 - vn * wny, e2 = p2 - vn * wnz;
+            const double g = mu * fn / std::sqrt(e0 * e0 + e1 * e1 + e2 * e2 + eps2);
+            a0 = a0 - g * e0;
+            a1 = a1 - g * e1;
+            a2 = a2 - g * e2;
+          }
+          const std::size_t k = po + 3 * i;
+          o[k] += a0;
+          o[k + 1] += a1;
+          o[k + 2] += a2;
+        }
+        have_r = true;
+      }
+      if (have_r)
+      {
+        double m01 = 0.0, m02 = 0.0, m10 = 0.0, m12 = 0.0, m20 = 0.0, m21 = 0.0;
+        for (std::size_t i = 0; i < n_points; ++i)
+        {
+          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
+          const double r0 = R00 * a + R01 * bb + R02 * c;
+          const double r1 = R10 * a + R11 * bb + R12 * c;
+          const double r2 = R20 * a + R21 * bb + R22 * c;
+          const std::size_t k = po + 3 * i;
+          const double F0 = o[k], F1 = o[k + 1], F2 = o[k + 2];
+          s0 += F0;
+          s1 += F1;
+          s2 += F2;
+          m01 += r0 * F1;
+          m02 += r0 * F2;
+          m10 += r1 * F0;
+          m12 += r1 * F2;
+          m20 += r2 * F0;
+          m21 += r2 * F1;
+        }
+        c0 = m12 - m21;
+        c1 = m20 - m02;
+        c2 = m01 - m10;
+        fx = fx + s0; fy = fy + s1; fz = fz + s2; nx = nx + c0; ny = ny + c1; nz = nz + c2;
+      }
+      if (!(fx == 0.0 && fy == 0.0 && fz == 0.0 && nx == 0.0 && ny == 0.0 && nz == 0.0))
+        fl |= ACTS;
+      double w6[6];
+      const int n_obj = planar ? 3 : 6;
+      if (planar)
+      {
+        w6[0] = R00 * fx + R10 * fy;
+        w6[1] = R01 * fx + R11 * fy;
+        w6[2] = nz;
+      }
+      else
+      {
+        w6[0] = R00 * fx + R10 * fy + R20 * fz;
+        w6[1] = R01 * fx + R11 * fy + R21 * fz;
+        w6[2] = R02 * fx + R12 * fy + R22 * fz;
+        w6[3] = R00 * nx + R10 * ny + R20 * nz;
+        w6[4] = R01 * nx + R11 * ny + R21 * nz;
+        w6[5] = R02 * nx + R12 * ny + R22 * nz;
+      }
+      if (fl & ACTS)
+      {
+        for (int j = 0; j < nv; ++j)
+          t[j] = base[j];
+        for (int k = 0; k < n_obj; ++k)
+          t[iv + k] += w6[k];
+      }
+      return (fl & ACTS || flags) ? t : base_in;
+    }
+  };
+
+  /// mic_pin.sim.kernels.constraint_wrenches, operation by operation: the constraints' wrenches on the object,
+  /// world-aligned at the EE origin, from the multipliers and placement errors; returns the largest residuals.
+  std::pair<double, double> constraint_wrenches(
+    const double * lam, const double * R_o, const std::vector<std::array<double, 9>> & grot,
+    const std::vector<bool> & rotated, const std::vector<bool> & six, const std::vector<int> & rows,
+    const double * err, double * out)
+  {
+    double pos = 0.0, rot = 0.0;
+    for (std::size_t c = 0; c < rows.size(); ++c)
+    {
+      const double a00 = R_o[0], a01 = R_o[1], a02 = R_o[2], a10 = R_o[3], a11 = R_o[4], a12 = R_o[5];
+      const double a20 = R_o[6], a21 = R_o[7], a22 = R_o[8];
+      double R00, R01, R02, R10, R11, R12, R20, R21, R22;
+      if (rotated[c])
+      {
+        const auto & b = grot[c];
+        R00 = a00 * b[0] + a01 * b[3] + a02 * b[6];
+        R01 = a00 * b[1] + a01 * b[4] + a02 * b[7];
+        R02 = a00 * b[2] + a01 * b[5] + a02 * b[8];
+        R10 = a10 * b[0] + a11 * b[3] + a12 * b[6];
+        R11 = a10 * b[1] + a11 * b[4] + a12 * b[7];
+        R12 = a10 * b[2] + a11 * b[5] + a12 * b[8];
+        R20 = a20 * b[0] + a21 * b[3] + a22 * b[6];
+        R21 = a20 * b[1] + a21 * b[4] + a22 * b[7];
+        R22 = a20 * b[2] + a21 * b[5] + a22 * b[8];
+      }
+      else
+      {
+        R00 = a00; R01 = a01; R02 = a02; R10 = a10; R11 = a11; R12 = a12; R20 = a20; R21 = a21; R22 = a22;
+      }
+      const int row = rows[c];
+      const double l0 = lam[row], l1 = lam[row + 1], l2 = lam[row + 2];
+      const double f0 = R00 * l0 + R01 * l1 + R02 * l2;
+      const double f1 = R10 * l0 + R11 * l1 + R12 * l2;
+      const double f2 = R20 * l0 + R21 * l1 + R22 * l2;
+      const double * e = err + 6 * c;
+      const double e0 = e[0], e1 = e[1], e2 = e[2], e3 = e[3], e4 = e[4], e5 = e[5];
+      const double dx = R00 * e0 + R01 * e1 + R02 * e2;
+      const double dy = R10 * e0 + R11 * e1 + R12 * e2;
+      const double dz = R20 * e0 + R21 * e1 + R22 * e2;
+      const double x = std::sqrt(dx * dx + dy * dy + dz * dz);
+      if (x > pos)
+        pos = x;
+      double n0 = dy * f2 - dz * f1, n1 = dz * f0 - dx * f2, n2 = dx * f1 - dy * f0;
+      if (six[c])
+      {
+        const double l3 = lam[row + 3], l4 = lam[row + 4], l5 = lam[row + 5];
+        n0 += R00 * l3 + R01 * l4 + R02 * l5;
+        n1 += R10 * l3 + R11 * l4 + R12 * l5;
+        n2 += R20 * l3 + R21 * l4 + R22 * l5;
+        const double y = std::sqrt(e3 * e3 + e4 * e4 + e5 * e5);
+        if (y > rot)
+          rot = y;
+      }
+      double * o = out + 6 * c;
+      o[0] = f0; o[1] = f1; o[2] = f2; o[3] = n0; o[4] = n1; o[5] = n2;
+    }
+    return {pos, rot};
+  }
 } // namespace
 
 class PlantStep
@@ -115,8 +417,17 @@ public:
     double dt,
     int integrator,
     int iv,
-    bool planar)
+    bool planar,
+    const std::vector<double> & force_settings,
+    const std::vector<std::array<double, 9>> & grasp_rotations,
+    const std::vector<bool> & rotated,
+    const std::vector<bool> & six_d,
+    const std::vector<int> & rows)
   : prox_(accuracy, mu, max_iter)
+  , grot_(grasp_rotations)
+  , rotated_(rotated)
+  , six_(six_d)
+  , rows_(rows)
   , dt_(dt)
   , integrator_(integrator)
   , iv_(iv)
@@ -146,22 +457,41 @@ public:
     }
     pinocchio::initConstraintDynamics(model_, data_, cmodels_, cdatas_);
     const int nv = model_.nv;
+    force_ = ForceKernel(force_settings, nv);
+    const std::size_t nc = cmodels_.size();
+    if (grot_.size() != nc || rotated_.size() != nc || six_.size() != nc || rows_.size() != nc)
+      throw std::invalid_argument("one grasp rotation, rotated flag, 6-D flag and row per constraint");
+    for (std::size_t c = 0; c < nc; ++c)
+      if (rows_[c] < 0 || rows_[c] + (six_[c] ? 6 : 3) > (int)data_.lambda_c.size())
+        throw std::invalid_argument("a constraint's rows are out of range");
     for (Vec * w : {&a0_, &a2_, &a3_, &a4_, &th_, &d2_, &d3_, &d4_, &dq_})
       w->setZero(nv);
-    qs_ = DArray(model_.nq);
-    vs_ = DArray(nv);
+    qs_.setZero(model_.nq);
     lam_ = DArray((py::ssize_t)data_.lambda_c.size());
     err_ = DArray({(py::ssize_t)cmodels_.size(), (py::ssize_t)6});
+    wr_ = DArray({(py::ssize_t)cmodels_.size(), (py::ssize_t)6});
     std::fill(lam_.mutable_data(), lam_.mutable_data() + lam_.size(), 0.0);
     std::fill(err_.mutable_data(), err_.mutable_data() + err_.size(), 0.0);
+    std::fill(wr_.mutable_data(), wr_.mutable_data() + wr_.size(), 0.0);
     tick_q_.setZero(model_.nq);
     tick_v_.setZero(nv);
   }
 
-  /// The tick's constrained dynamics at (q, v) under tau (a copy of dv/dt); lambda_c() and placement_errors()
-  /// then hold its multipliers and each constraint's contact_placement_error, and a step from (q, v) re-solves.
-  DArray tick(py::handle q_in, py::handle v_in, py::handle tau_in)
+  /// The tick's constrained dynamics at (q, v) under tau and the sensed constraint wrenches for the object rotation
+  /// R_o: returns (dv/dt (a copy), largest position residual [m], largest rotation residual [rad]); wrenches()
+  /// then holds the wrenches (C, 6), lambda_c() and placement_errors() the multipliers and each constraint's
+  /// contact_placement_error, and a step from (q, v) re-solves.
+  py::tuple tick(py::handle q_in, py::handle v_in, py::handle tau_in, py::handle R_in)
   {
+    double R_o[9];
+    if (!PyTuple_Check(R_in.ptr()) || PyTuple_GET_SIZE(R_in.ptr()) != 9)
+      throw std::invalid_argument("R_o must be a tuple of 9 floats (the object rotation, row-major)");
+    for (int k = 0; k < 9; ++k)
+    {
+      R_o[k] = PyFloat_AsDouble(PyTuple_GET_ITEM(R_in.ptr(), k));
+      if (R_o[k] == -1.0 && PyErr_Occurred())
+        throw py::error_already_set();
+    }
     const int nq = model_.nq, nv = model_.nv;
     const double * q = vec_in(q_in, nq, "q");
     const double * v = vec_in(v_in, nv, "v");
@@ -180,7 +510,9 @@ public:
     std::copy(q, q + nq, tick_q_.data());
     std::copy(v, v + nv, tick_v_.data());
     factorised_ = true;  // (cdyn cleared it: set after)
-    return out;
+    const auto res = constraint_wrenches(
+      lam_.data(), R_o, grot_, rotated_, six_, rows_, err_.data(), wr_.mutable_data());
+    return py::make_tuple(out, res.first, res.second);
   }
 
   /// dv/dt under tau at (q, v), into a_ (the plant's constrained dynamics); the multipliers in data_.lambda_c.
@@ -191,29 +523,25 @@ public:
       model_, data_, CMap(q, model_.nq), CMap(v, model_.nv), CMap(tau, model_.nv), cmodels_, cdatas_, prox_);
   }
 
-  /// The stage at (theta, v_s) from q: q_s = integrate(q, theta) and dv/dt under force(q_s, v_s, held), into a.
-  void stage(const double * q, const Vec & theta, const double * vsrc, py::handle held, py::handle force, Vec & a)
+  /// The stage at (theta, v_s) from q: q_s = integrate(q, theta) and dv/dt under the force at (q_s, v_s), into a.
+  void stage(const double * q, const Vec & theta, const double * vs, const double * held, Vec & a)
   {
-    const int nq = model_.nq, nv = model_.nv;
-    double * qs = qs_.mutable_data();
-    double * vs = vs_.mutable_data();
-    Map qsm(qs, nq);
+    const int nq = model_.nq;
+    Map qsm(qs_.data(), nq);
     pinocchio::integrate(model_, CMap(q, nq), theta, qsm);
-    std::copy(vsrc, vsrc + nv, vs);
-    py::object tau = force(qs_, vs_, held);
-    cdyn(qs, vs, vec_in(tau, nv, "the stage force"), a);
+    cdyn(qs_.data(), vs, force_(qs_.data(), vs, held), a);
   }
 
   /// One step from (q, v) (rk2_step / rk4_step of mic_pin.sim.integrators); returns the new (q, v).
   ///
-  /// a0: dv/dt at (q, v) when known, else None (computed under tau0). held: the held generalised force (the
-  /// force callable's third argument). force(q_s, v_s, held) -> the stage's generalised force (float64, nv).
-  py::tuple step(py::handle q_in, py::handle v_in, py::handle tau0, py::handle a0_in, py::handle held, py::handle force)
+  /// a0: dv/dt at (q, v) when known, else None (computed under tau0). held: the held generalised force, to which
+  /// each later stage adds the force kernel's joint and contact terms.
+  py::tuple step(py::handle q_in, py::handle v_in, py::handle tau0, py::handle a0_in, py::handle held_in)
   {
     const int nq = model_.nq, nv = model_.nv;
     const double * q = vec_in(q_in, nq, "q");
     const double * v = vec_in(v_in, nv, "v");
-    vec_in(held, nv, "held");
+    const double * held = vec_in(held_in, nv, "held");
     if (a0_in.is_none())
     {
       const double * t0 = vec_in(tau0, nv, "tau0");
@@ -241,7 +569,7 @@ public:
       th_[j] = h * v[j];
       vstage[j] = v[j] + h * a0[j];
     }
-    stage(q, th_, vstage.data(), held, force, a2_);
+    stage(q, th_, vstage.data(), held, a2_);
     if (integrator_ == 2)
     {
       // rk_next with hs = dt into (dq, v_out)
@@ -261,7 +589,7 @@ public:
         th_[j] = h * d2_[j];
         vstage[j] = v[j] + h * a2_[j];
       }
-      stage(q, th_, vstage.data(), held, force, a3_);
+      stage(q, th_, vstage.data(), held, a3_);
       // rk_next(theta3, v3, v, a3, dt) -> d3, theta4, v4
       dexp_inv(th_.data(), vstage.data(), nv, iv_, planar_, d3_.data());
       for (int j = 0; j < nv; ++j)
@@ -269,7 +597,7 @@ public:
         th_[j] = dt_ * d3_[j];
         vstage[j] = v[j] + dt_ * a3_[j];
       }
-      stage(q, th_, vstage.data(), held, force, a4_);
+      stage(q, th_, vstage.data(), held, a4_);
       // rk4_final
       dexp_inv(th_.data(), vstage.data(), nv, iv_, planar_, d4_.data());
       for (int i = 0; i < nv; ++i)
@@ -339,6 +667,19 @@ public:
   /// The tick's contact_placement_error per constraint, (C, 6): a persistent array, rewritten by each tick.
   DArray placement_errors() const { return err_; }
 
+  /// The tick's wrenches per constraint, (C, 6) (f, n) [N, N m]: a persistent array, rewritten by each tick.
+  DArray wrenches() const { return wr_; }
+
+  /// The force kernel alone at (q, v) from base (a copy; for tests).
+  DArray force(py::handle q, py::handle v, py::handle base)
+  {
+    const int nv = model_.nv;
+    const double * f = force_(vec_in(q, model_.nq, "q"), vec_in(v, nv, "v"), vec_in(base, nv, "base"));
+    DArray out(nv);
+    std::copy(f, f + nv, out.mutable_data());
+    return out;
+  }
+
   int iterations() const { return prox_.iter; }
   int nq() const { return model_.nq; }
   int nv() const { return model_.nv; }
@@ -354,8 +695,12 @@ private:
   int integrator_, iv_;
   bool planar_;
   Vec a0_, a2_, a3_, a4_, th_, d2_, d3_, d4_, dq_;
-  DArray qs_, vs_;  // a stage's configuration and velocity, handed to the force callable
-  DArray lam_, err_;  // the tick's multipliers and placement errors (read by the sensed wrenches)
+  Vec qs_;  // a stage's configuration
+  ForceKernel force_;
+  std::vector<std::array<double, 9>> grot_;
+  std::vector<bool> rotated_, six_;
+  std::vector<int> rows_;
+  DArray lam_, err_, wr_;  // the tick's multipliers, placement errors and wrenches
   Vec tick_q_, tick_v_;  // the tick's state
   bool factorised_ = false;  // data_ holds the tick's factorisation at (tick_q_, tick_v_)
 };
@@ -366,14 +711,18 @@ PYBIND11_MODULE(_plant_step, m)
   m.attr("pinocchio_version") = PINOCCHIO_VERSION;
   py::class_<PlantStep>(m, "PlantStep")
     .def(
-      py::init<const std::string &, const std::vector<ConstraintSpec> &, double, double, int, double, int, int, bool>(),
+      py::init<
+        const std::string &, const std::vector<ConstraintSpec> &, double, double, int, double, int, int, bool,
+        const std::vector<double> &, const std::vector<std::array<double, 9>> &, const std::vector<bool> &,
+        const std::vector<bool> &, const std::vector<int> &>(),
       py::arg("model"), py::arg("constraints"), py::arg("accuracy"), py::arg("mu"), py::arg("max_iter"),
-      py::arg("dt"), py::arg("integrator"), py::arg("iv"), py::arg("planar"))
-    .def(
-      "step", &PlantStep::step, py::arg("q"), py::arg("v"), py::arg("tau0"), py::arg("a0"), py::arg("held"),
-      py::arg("force"))
+      py::arg("dt"), py::arg("integrator"), py::arg("iv"), py::arg("planar"), py::arg("force_settings"),
+      py::arg("grasp_rotations"), py::arg("rotated"), py::arg("six_d"), py::arg("rows"))
+    .def("step", &PlantStep::step, py::arg("q"), py::arg("v"), py::arg("tau0"), py::arg("a0"), py::arg("held"))
+    .def("force", &PlantStep::force, py::arg("q"), py::arg("v"), py::arg("base"))
+    .def_property_readonly("wrenches", &PlantStep::wrenches)
     .def("dynamics", &PlantStep::dynamics, py::arg("q"), py::arg("v"), py::arg("tau"))
-    .def("tick", &PlantStep::tick, py::arg("q"), py::arg("v"), py::arg("tau"))
+    .def("tick", &PlantStep::tick, py::arg("q"), py::arg("v"), py::arg("tau"), py::arg("R_o"))
     .def_property_readonly("lambda_c", &PlantStep::lambda_c)
     .def_property_readonly("placement_errors", &PlantStep::placement_errors)
     .def_property_readonly("iterations", &PlantStep::iterations)
