@@ -9,7 +9,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${1:-.venv/bin/python}"
-TESTS=(tests/test_mic_kernel.py tests/test_mic_kernel_blocks.py tests/test_fast_controllers.py tests/test_mic_kernel_euler.py)
+TESTS=(tests/test_mic_kernel.py tests/test_mic_kernel_blocks.py tests/test_fast_controllers.py tests/test_mic_kernel_euler.py
+  tests/test_oic_kernel_euler.py)
 cache="$(mktemp -d)"
 trap 'rm -rf "$cache"' EXIT
 

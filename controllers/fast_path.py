@@ -30,6 +30,7 @@ __all__ = [
     "ReferenceSlot",
     "disabled_reason",
     "distribute",
+    "euler_state",
     "kernel_reference",
     "law_constants",
     "manifold_postures",
@@ -155,6 +156,25 @@ def object_state(scratch: np.ndarray, layout: Any, M: np.ndarray) -> tuple[np.nd
     Iw_view = scratch[slots["IW"]].reshape(3, 3)
     Iw_view[...] = 0.0
     return M_view, F_view, Iw_view
+
+
+def euler_state(
+    scratch: np.ndarray, layout: Any, dim: int
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Views of a compiled tick's scratch slot ``EULER`` (:func:`controllers.mic_kernel.mic_euler_state` writes it).
+
+    Returns:
+        ``(slot, (rpy (3,), rpy_dot (3,), S (3, 3), S_dot (3, 3), x_dot (dim,)))``: the whole slot (its xdd_des on
+        the task rows at ``57:57 + dim``), and the Euler state :meth:`mic_pin.core.payload.ObjectModel.set_state`
+        adopts each tick (``euler=``) [rad, rad/s, -, 1/s, m/s and rad/s].
+
+    Args:
+        scratch: The controller's scratch (``layout.scratch.size``), kept across ticks.
+        layout: Its :class:`controllers.mic_layout.KernelLayout`.
+        dim: The object task's number of rows.
+    """
+    we = scratch[layout.scratch["EULER"]]
+    return we, (we[36:39], we[39:42], we[18:27].reshape(3, 3), we[42:51].reshape(3, 3), we[51 : 51 + dim])
 
 
 def slicer(slices: Sequence[slice]) -> Callable[[np.ndarray], tuple[np.ndarray, ...]]:

@@ -50,7 +50,7 @@ __all__ = ["SOURCES_SHA256", "impedance_tick", "sym_eig"]
 
 #: sha256 of the MIC files whose compiled functions this tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "5710da411803663240c63aa3a784bd93a5cd941b7b7c851761a7de7853c06fa0",
+    "mic_kernel.py": "ad33903a3d3674e0693fdeb5fe1147634ddb3231e86f6b28c4b9a7aa8ad2d1ec",
     "kernel_blocks.py": "50aaf1ee33e20e56f78aa818a00f11313546b78983b1e8cf1f9ea2214e0bb34b",
 }
 

@@ -54,7 +54,6 @@ from controllers.object_level import (
 from mic_pin.core.control import ControlOutput, Measurement
 from mic_pin.core.measurement_check import CheckedMeasurement
 from mic_pin.core.trajectory import Reference
-from mic_pin.core.wrenches import shift_wrench
 from mic_pin.exceptions import ControllerError, InvalidInputError
 
 __all__ = ["MIC"]
@@ -178,7 +177,7 @@ class MIC(ObjectLevelController):
             two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
             # Euler coordinates on a planar task: the Python path distributes by the explicit G (grasp components at
             # the measured attitude), not by the constant object-frame map of the angular planar task: its solver
-            # runs between the compiled halves, and the internal force is its grasp matrix's (_euler_internal_force)
+            # runs between the compiled halves, and the internal force is its grasp matrix's (measured_internal_force)
             self._euler_planar = self._euler and self.object_model.task == "planar"
             two_phase = two_phase or self._euler_planar
             self.kernel_layout = mic_layout.KernelLayout.build(
@@ -192,15 +191,8 @@ class MIC(ObjectLevelController):
             self._x = np.zeros(inputs.size)  # the per-tick input, rewritten every tick
             self._w = np.empty(self.kernel_layout.scratch.size)
             self._M6, self._F6, self._Iw = fast_path.object_state(self._w, self.kernel_layout, self.object_model.M)
-            we = self._w_euler = self._w[self.kernel_layout.scratch["EULER"]]  # (Euler coordinates: mic_euler_state)
-            mo = self.object_model.dim
-            self._euler_views = (
-                we[36:39],
-                we[39:42],
-                we[18:27].reshape(3, 3),
-                we[42:51].reshape(3, 3),
-                we[51 : 51 + mo],
-            )
+            # (Euler coordinates: mic_euler_state's slot, and the object model's Euler state in it)
+            self._w_euler, self._euler_views = fast_path.euler_state(self._w, self.kernel_layout, self.object_model.dim)
             self._out_size = self.kernel_layout.output.size
             self._x_main = self._x[: inputs["FILTER"].start]  # the wrenches and the arms' kinematics
             self._x_filter = self._x[inputs["FILTER"]]  # the estimate's low-pass step
@@ -434,21 +426,6 @@ class MIC(ObjectLevelController):
         self.object_model.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw, self._euler_views)
         return True
 
-    def _euler_internal_force(self, cm: CheckedMeasurement) -> float:
-        """The internal-force diagnostic [N, N m] as the Python path evaluates it on a planar Euler task.
-
-        The measured wrist wrenches (a compliant grasp's moved to its grasp point) through the grasp matrix with S
-        at the measured pose (:meth:`ObjectLevelController.internal_force`); the EE origins relative to the CoM are
-        the compiled tick's (scratch ``R_EE``, the same differences).
-        """
-        gm = self.grasp_map.update(cm.object_pose, self.object_model.S)
-        W = np.array(cm.wrist_wrenches)
-        c = self._compliant
-        if c.size:
-            r_ee = self._w[self.kernel_layout.scratch["R_EE"]].reshape(self.n, 3)
-            W[c] = shift_wrench(W[c], r_ee[c], gm.levers[c])
-        return gm.internal_norm_masked(W)
-
     def _two_phase(
         self,
         cm: CheckedMeasurement,
@@ -467,7 +444,8 @@ class MIC(ObjectLevelController):
         f_e = fast_path.distribute(self, cm, meas, w, out)  # the solver; Q_f into the output
         status = second(H_obj, x, self.diagnostics, lay.cf, lay.ci, out, w)
         if self._euler_planar and self.diagnostics:
-            out[lay.output["internal_force"]] = self._euler_internal_force(cm)
+            r_ee = w[lay.scratch["R_EE"]].reshape(self.n, 3)
+            out[lay.output["internal_force"]] = self.measured_internal_force(cm, r_ee)
         return status, f_e
 
     def _raise_non_finite_status(self, cm: CheckedMeasurement, ref: Reference, out: np.ndarray, i: int) -> None:

@@ -34,17 +34,17 @@ formed on the 6-D (linear, angular) rows, then their task rows kept.
    grasp's moved to its grasp point; on a ``planar`` object task by :func:`_internal_on_rows`, as the Python path
    evaluates it there).
 
-Euler (roll-pitch-yaw) object coordinates (MIC only, ``ci[EULER]``): before the estimator (which reads the model's
-x_dot and xdd_des), :func:`mic_euler_state` evaluates the coordinate maps of
+Euler (roll-pitch-yaw) object coordinates (MIC and OIC, ``ci[EULER]``): before the estimator (which reads the
+model's x_dot and xdd_des), :func:`mic_euler_state` evaluates the coordinate maps of
 :meth:`mic_pin.core.payload.ObjectModel.update` and :meth:`~mic_pin.core.payload.ObjectModel.error` (rpy, S, S_dot and
 their inverses by :mod:`controllers.kernel_blocks`' ports of ``pin.rpy``; a singular attitude, pitch +-pi/2, returns
-a status on which MIC redoes the tick on its Python path, which raises SingularityError) into the scratch: M and
-F_omega (slots ``M``, ``F``), e, e_dot, xdd_des, S and S^-T (``W_EULER``); steps 1 and 2 then take those in place of
-their angular evaluation, the measured torque enters (A.5) as S^T n, the required wrench's generalised torque is
-turned into the physical one (S^-T n_g) before G# on a ``full`` task (on a ``planar`` task MIC runs two phases: its
-Python path distributes by the explicit G in grasp components), and step 4's contact terms are turned into physical
-ones (alpha = S dv_n for the rigid image, n_c = S^-T F_c,n for the paper's term), as
-:meth:`controllers.mic.MIC._ee_targets` does.
+a status on which the controller redoes the tick on its Python path, which raises SingularityError) into the
+scratch: M and F_omega (slots ``M``, ``F``), e, e_dot, xdd_des, S and S^-T (``W_EULER``); steps 1 and 2 then take
+those in place of their angular evaluation, the measured torque enters (A.5) as S^T n, the required wrench's
+generalised torque is turned into the physical one (S^-T n_g) before G# on a ``full`` task (on a ``planar`` task the
+controller runs two phases: its Python path distributes by the explicit G in grasp components), and step 4's contact
+terms are turned into physical ones (alpha = S dv_n for the rigid image, n_c = S^-T F_c,n for the paper's term), as
+:meth:`controllers.mic.MIC._ee_targets` does (OIC's EE level: :mod:`controllers.oic_kernel`).
 
 Every input is a typed public snapshot: the measured wrist wrenches and the arms'
 :class:`~mic_pin.core.arm.ArmKinematics`, packed every tick into one flat input ``x`` (layout

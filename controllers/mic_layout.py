@@ -3,8 +3,8 @@
 :class:`~controllers.mic.MIC` builds its compiled path (:mod:`controllers.mic_kernel`) in two steps:
 
 1. :func:`kernel_support` decides from declared capabilities whether the controller's layout can take it: angular
-   or (MIC) Euler object coordinates on any object task (``full`` or ``planar``) with each arm on any of its task
-   selections (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the
+   or Euler object coordinates (MIC, OIC) on any object task (``full`` or ``planar``) with each arm on any of its
+   task selections (:data:`mic_pin.core.arm.TASK_ROWS`: ``full``, ``position``, ``planar``, ``planar_position``; the
    rows go into the integer table, not into the kernel's types), rigid, pivot or compliant grasps, a grasp
    map whose object-frame pseudo-inverse exists (full rank, any task weights), an estimator whose
    :meth:`~mic_pin.core.estimation.ContactForceEstimator.kernel_support` says the kernel may evaluate its (A.5),
@@ -104,15 +104,16 @@ def kernel_support(
     """None when a controller with these models can take the compiled tick, else the reason it cannot.
 
     Euler (roll-pitch-yaw) object coordinates on either object task are covered when the caller's compiled tick
-    evaluates their coordinate maps (``euler=True``: MIC does, :func:`controllers.mic_kernel.mic_euler_state`; the
-    grasp map's G in Euler coordinates is diag(1, S^T) G, whose rank and pseudo-inverse follow from the angular one).
+    evaluates their coordinate maps (``euler=True``: MIC and OIC do, :func:`controllers.mic_kernel.mic_euler_state`;
+    the grasp map's G in Euler coordinates is diag(1, S^T) G, whose rank and pseudo-inverse follow from the angular
+    one).
 
     Args:
         slots: The controller's arm slots.
         object_model: Its object model.
         object_frame: Its grasp map's object-frame maps (:attr:`mic_pin.core.grasp_matrix.GraspMap.object_frame`).
         estimator: Its contact-force estimator.
-        euler: Whether the caller's compiled tick covers Euler object coordinates (MIC's; OIC's does not).
+        euler: Whether the caller's compiled tick covers Euler object coordinates (MIC's and OIC's do).
     """
     if object_model.coordinates != "angular" and not euler:
         return "Euler object coordinates (this controller's compiled tick works in angular coordinates)"

@@ -321,6 +321,25 @@ class ObjectLevelController:
         W[c] = shift_wrench(W[c], tick.r_ee[c], tick.gm.levers[c])
         return tick.gm.internal_norm_masked(W)  # a pivot passes no torque: none is internal
 
+    def measured_internal_force(self, cm: CheckedMeasurement, r_ee: np.ndarray) -> float:
+        """:meth:`internal_force` of a checked measurement, for a compiled tick that leaves it to Python [N, N m].
+
+        A planar task in Euler coordinates: the measured wrist wrenches (a compliant grasp's moved to its grasp
+        point) through the grasp matrix with S at the measured pose, as the Python path evaluates it (the object
+        model holds this tick's S).
+
+        Args:
+            cm: The tick's checked measurement.
+            r_ee: (n, 3) the EE origins relative to the CoM [m] (the compiled tick's scratch ``R_EE``: the same
+                differences as the Python path's).
+        """
+        gm = self.grasp_map.update(cm.object_pose, self.object_model.S if self._euler else None)
+        W = np.array(cm.wrist_wrenches)
+        c = self._compliant
+        if c.size:
+            W[c] = shift_wrench(W[c], r_ee[c], gm.levers[c])
+        return gm.internal_norm_masked(W)
+
     def diagnose_grasps(self, tick: ObjectTick, diag: dict[str, np.ndarray]) -> None:
         """Add ``F_e_req`` and ``internal_force`` to ``diag`` (with ``diagnostics=True``)."""
         if self.diagnostics:

@@ -51,12 +51,14 @@ class OIC(ObjectLevelController):
     ``F_e_req``, ``internal_force``.
 
     Backends (as :class:`controllers.mic.MIC`'s): with ``jit=True`` (default), ``MIC_PIN_JIT`` not ``0`` and a layout
-    MIC's compiled tick covers (:func:`controllers.mic_layout.kernel_support`) the law after the Pinocchio calls runs
+    MIC's compiled tick covers (:func:`controllers.mic_layout.kernel_support`; angular or Euler object coordinates,
+    Euler's coordinate maps by :func:`controllers.mic_kernel.mic_euler_state`) the law after the Pinocchio calls runs
     in one numba kernel (:mod:`controllers.oic_kernel`), or, with an internal-force solver other than the
-    minimum-norm one (the friction-cone QP, say) or an F_int input, in two compiled halves with the solver called
-    between them (as MIC's); otherwise the Python path, the reference. :attr:`backend` (``"numba"`` or ``"python"``) and
-    :attr:`backend_reason` say which and why. Both paths check the measurement by the same checker and make the tick
-    a transaction (a rejected tick changes no state).
+    minimum-norm one (the friction-cone QP, say), an F_int input or a planar task in Euler coordinates, in two
+    compiled halves with the solver called between them (as MIC's); otherwise the Python path, the reference.
+    :attr:`backend` (``"numba"`` or ``"python"``) and :attr:`backend_reason` say which and why. Both paths check the
+    measurement by the same checker and make the tick a transaction (a rejected tick changes no state; a singular
+    Euler attitude is handed to the Python path, which raises SingularityError).
     """
 
     name = "oic"
@@ -92,7 +94,12 @@ class OIC(ObjectLevelController):
         self._kernel_halves: tuple[Any, Any] = (None, None)
         self._kernel_for: tuple[Any, Any] = (None, None)
         # the compiled tick's scratch, kept across ticks, and the object state it evaluates in place there (as MIC's)
-        self._w = self._M6 = self._F6 = self._Iw = np.empty(0)
+        self._w = self._M6 = self._F6 = self._Iw = self._w_euler = np.empty(0)
+        e = np.empty(0)
+        #: (rpy, rpy_dot, S, S_dot, x_dot): views of the scratch's EULER slot (fast_path.euler_state)
+        self._euler_views: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] = (e, e, e, e, e)
+        self._euler_planar = False
+        self._euler_fn: Any = None
         self._out_size = 0  # the length of each tick's fresh output
         self._x = self._x_main = self._x_filter = np.empty(0)
         self._ref = fast_path.ReferenceSlot(np.zeros(24))  # (the compiled tick's: its slot of x)
@@ -132,24 +139,31 @@ class OIC(ObjectLevelController):
             self.backend_reason = f"numba unavailable ({e})"
             return
         frame = self.grasp_map.object_frame
-        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator)
+        reason = mic_layout.kernel_support(self.slots, self.object_model, frame, self.estimator, euler=True)
         self.backend_reason = reason
         if reason is not None:
             return
         two_phase = type(self.internal_force_solver) is not MinimumNormSolver or self.internal_force_given
+        # Euler coordinates on a planar task: distributed by the explicit G between two compiled halves, as MIC's
+        self._euler_planar = self._euler and self.object_model.task == "planar"
+        two_phase = two_phase or self._euler_planar
         law = fast_path.law_constants(
             self.slots, (self._Minv, self._Kd, self._Kp), object_rows=self.object_model.rows.tolist()
         )
-        lay = mic_layout.KernelLayout.build(law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase)
+        lay = mic_layout.KernelLayout.build(
+            law, self.object_model.snapshot(), frame, self.grasp_map.k, two_phase, self._euler
+        )
         self.kernel_layout = lay
         fns = aot.tick_functions()
         self._manifold_postures = fast_path.manifold_postures(self.slots)
         self._kernel_fn = fns.oic_tick
         self._kernel_halves = (fns.mic_object_tick, fns.oic_ee_tick)
+        self._euler_fn = fns.mic_euler_state
         self.kernel_build, self.kernel_build_reason = fns.build, fns.reason
         self._x = np.zeros(lay.inputs.size)
         self._w = np.empty(lay.scratch.size)
         self._M6, self._F6, self._Iw = fast_path.object_state(self._w, lay, self.object_model.M)
+        self._w_euler, self._euler_views = fast_path.euler_state(self._w, lay, self.object_model.dim)
         self._out_size = lay.output.size
         self._x_main = self._x[: lay.inputs["FILTER"].start]
         self._x_filter = self._x[lay.inputs["FILTER"]]
@@ -229,24 +243,31 @@ class OIC(ObjectLevelController):
 
         One call of :func:`controllers.oic_kernel.oic_tick`, or, in a two-phase tick, MIC's compiled object level
         (:func:`controllers.mic_kernel.mic_object_tick`), the internal-force solver on ``measurement``
-        (:func:`controllers.fast_path.distribute`) and :func:`controllers.oic_kernel.oic_ee_tick`. ``packed``:
-        the arms are already in the kernel's input (:meth:`compiled_lane`).
+        (:func:`controllers.fast_path.distribute`) and :func:`controllers.oic_kernel.oic_ee_tick`; in Euler
+        coordinates first :func:`controllers.mic_kernel.mic_euler_state` (None at a singular attitude, which the
+        Python path raises on). ``packed``: the arms are already in the kernel's input (:meth:`compiled_lane`).
         """
         H_obj = cm.H
         tw = cm.object_twist
         obj = self.object_model
-        obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         lay = self.kernel_layout
+        if not lay.euler:
+            obj.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw)
         if not packed:
             self._pack(cm)  # the arms at the measured state, the kernel's input packed
         ref = self._ref
         ref.write(self.trajectory, cm.t)  # the reference, into x
+        if lay.euler and not self._euler_step(H_obj, tw):
+            return None  # a singular attitude: the Python path raises SingularityError
         est = self.estimator
         if est.filter_time_constant > 0.0:
             fast_path.pack_filter(est, cm.t, self._x_filter)  # the estimate's low-pass step, applied in the kernel
         else:
             self._x_filter[0] = 0.0  # (pack_filter's answer without a filter: pass the raw estimate)
-        acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
+        if lay.euler:
+            acc_des = self._w_euler[57 : 57 + obj.dim].copy()  # xdd_des (A.5)'s rows (mic_euler_state)
+        else:
+            acc_des = ref.acceleration.copy() if obj.task == "full" else ref.acceleration[obj.rows]  # (A.5)'s rows
         xdd_hat = est.estimate_acceleration(cm.t, obj, acc_des)
         if type(xdd_hat) is not np.ndarray or xdd_hat.dtype != np.float64 or not xdd_hat.flags.c_contiguous:
             xdd_hat = np.ascontiguousarray(xdd_hat, dtype=float)  # (the compiled tick's declared type)
@@ -261,6 +282,9 @@ class OIC(ObjectLevelController):
             status = second(H_obj, tw, self._x, self.diagnostics, lay.cf, lay.ci, out, w)
             if self.diagnostics:
                 out[lay.fe_slice] = f_e  # the solver's own components (the kernel's equal them to round-off)
+                if self._euler_planar:  # the internal force by the explicit G, as the Python path evaluates it
+                    r_ee = w[lay.scratch["R_EE"]].reshape(self.n, 3)
+                    out[lay.output["internal_force"]] = self.measured_internal_force(cm, r_ee)
         if status > 0:
             return None  # a task Cholesky failed: the Python path falls back to a pseudo-inverse
         taus = list(self._tau_views(out))
@@ -275,6 +299,17 @@ class OIC(ObjectLevelController):
         if est.filter_time_constant > 0.0:
             est.record_filtered(cm.t, views[i_fc].copy())
         return ControlOutput(taus, diag)
+
+    def _euler_step(self, H_obj: np.ndarray, tw: np.ndarray) -> bool:
+        """Euler coordinates: the compiled coordinate maps into the scratch, adopted by the object model (as MIC's).
+
+        After the reference is in the input. Returns False at a singular attitude (measured or reference).
+        """
+        lay = self.kernel_layout
+        if self._euler_fn(H_obj, tw, self._x, lay.cf, lay.ci, self._w):
+            return False
+        self.object_model.set_state(H_obj[:3, 3], H_obj[:3, :3], tw, self._M6, self._F6, self._Iw, self._euler_views)
+        return True
 
     def _python_tick(self, cm: CheckedMeasurement, measurement: Measurement) -> ControlOutput:
         """The tick on the Python path (the reference)."""

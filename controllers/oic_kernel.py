@@ -22,9 +22,17 @@ MIC's own compiled phases (:mod:`controllers.mic_kernel`):
 3. each arm's torque :math:`J^T(\\Lambda a_i + \\tilde C + Q_f^{(i)}) + N(C + \\tau_0)` (MIC's arm torque, the
    law of :func:`controllers.base.task_torque`) and, with diagnostics, F_e,req and the internal force.
 
-``tests/test_fast_controllers.py`` checks it against OIC's Python path (the reference) tick by tick and in closed
-loop. The kernel is cached on disk while :data:`SOURCES_SHA256` matches the MIC files it compiles in
-(:mod:`controllers.derived_kernels`). Importing this module imports numba.
+Euler (roll-pitch-yaw) object coordinates (``ci[EULER]``) as in MIC's tick: before the estimator, MIC's
+:func:`controllers.mic_kernel.mic_euler_state` evaluates the coordinate maps into the scratch (a singular attitude
+returns a status on which OIC redoes the tick on its Python path, which raises SingularityError), step 1 is MIC's
+Euler object level (on a ``planar`` task in two phases, the solver distributing by the explicit G), and step 2 turns
+the commanded coordinate acceleration into the physical one, :math:`\\alpha_{cmd} = S \\ddot\\delta_{cmd} + \\dot S
+\\dot\\delta` (:meth:`mic_pin.core.payload.ObjectModel.acceleration_to_twist_dot`).
+
+``tests/test_fast_controllers.py`` (angular coordinates) and ``tests/test_oic_kernel_euler.py`` (Euler) check it
+against OIC's Python path (the reference) tick by tick and in closed loop. The kernel is cached on disk while
+:data:`SOURCES_SHA256` matches the MIC files it compiles in (:mod:`controllers.derived_kernels`). Importing this
+module imports numba.
 """
 
 from __future__ import annotations
@@ -52,7 +60,7 @@ __all__ = ["SOURCES_SHA256", "oic_ee_tick", "oic_tick"]
 
 #: sha256 of the MIC files whose compiled functions the OIC tick compiles in (see :mod:`controllers.derived_kernels`)
 SOURCES_SHA256 = {
-    "mic_kernel.py": "5710da411803663240c63aa3a784bd93a5cd941b7b7c851761a7de7853c06fa0",
+    "mic_kernel.py": "ad33903a3d3674e0693fdeb5fe1147634ddb3231e86f6b28c4b9a7aa8ad2d1ec",
     "kernel_blocks.py": "50aaf1ee33e20e56f78aa818a00f11313546b78983b1e8cf1f9ea2214e0bb34b",
 }
 
@@ -64,8 +72,9 @@ def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np
     """Step 2's common terms: the commanded (a_G, alpha) on the 6-D rows and Ka = [alpha]x + [omega]x^2.
 
     The command x_dd_cmd (the output, on the object task rows) as the physical 6-vector into the first half of the
-    scratch ``W_E6`` (zero off the task rows: :meth:`mic_pin.core.payload.ObjectModel.acceleration_to_twist_dot`),
-    Ka into ``KA`` (with [omega]x in ``KW``).
+    scratch ``W_E6`` (zero off the task rows: :meth:`mic_pin.core.payload.ObjectModel.acceleration_to_twist_dot`;
+    in Euler coordinates its angular rows alpha = S delta_dd + S_dot delta_dot, from the measured state's S, S_dot
+    and delta_dot of :func:`controllers.mic_kernel.mic_euler_state`), Ka into ``KA`` (with [omega]x in ``KW``).
     """
     ox, oKw, oKa, oE6 = ci[Ix.O_X], WF.KW, WF.KA, ci[Ix.W_E6]
     mo, oro = ci[Ix.MO], ci[Ix.ROWS_O]
@@ -73,6 +82,15 @@ def _ee_accelerations(tw_obj: np.ndarray, ci: np.ndarray, out: np.ndarray, w: np
         w[oE6 + a] = 0.0
     for b in range(mo):
         w[oE6 + ci[oro + b]] = out[ox + b]
+    if ci[Ix.EULER] != 0:  # the generalised angular acceleration as alpha = S delta_dd + S_dot delta_dot
+        oEu = ci[Ix.W_EULER]
+        oS, oRd, oSd = oEu + 18, oEu + 39, oEu + 42  # (mic_euler_state's S, rpy_dot, S_dot)
+        d0, d1, d2 = w[oE6 + 3], w[oE6 + 4], w[oE6 + 5]
+        q0, q1, q2 = w[oRd], w[oRd + 1], w[oRd + 2]
+        for a in range(3):
+            w[oE6 + 3 + a] = (w[oS + 3 * a] * d0 + w[oS + 3 * a + 1] * d1 + w[oS + 3 * a + 2] * d2) + (
+                w[oSd + 3 * a] * q0 + w[oSd + 3 * a + 1] * q1 + w[oSd + 3 * a + 2] * q2
+            )
     _skew_into(tw_obj[3], tw_obj[4], tw_obj[5], w, oKw)
     _skew_into(w[oE6 + 3], w[oE6 + 4], w[oE6 + 5], w, oKa)
     for a in range(3):

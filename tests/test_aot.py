@@ -93,10 +93,11 @@ def _other(kind: str, sc: Scenario, **kw: Any) -> Any:
     [
         ("oic", {}),
         ("oic", {"internal_force": np.linspace(-2.0, 2.0, 12), "diagnostics": True}),
+        ("oic", {"coordinates": "euler", "diagnostics": True}),
         ("impedance", {}),
         ("impedance", {"apparent_inertia": "bounded"}),
     ],
-    ids=["oic", "oic_two_phase", "impedance", "impedance_bounded"],
+    ids=["oic", "oic_two_phase", "oic_euler", "impedance", "impedance_bounded"],
 )
 def test_oic_and_impedance_ticks_equal_bit_for_bit(
     kind: str, kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch

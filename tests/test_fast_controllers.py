@@ -22,7 +22,7 @@ from controllers import OIC, ImpedanceGains, PerArmImpedance, PostureTask, fast_
 from controllers.base import MinimumNormSolver
 from mic_pin.core.arm import Arm
 from mic_pin.core.control import ControlOutput, Measurement
-from mic_pin.core.estimation import VelocityDifferenceEstimator
+from mic_pin.core.estimation import ContactForceOracle, VelocityDifferenceEstimator
 from mic_pin.core.grasp import Grasp, GraspKind
 from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
@@ -303,9 +303,9 @@ def test_backend_python_when_jit_false_or_env(kind: str, monkeypatch: pytest.Mon
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"coordinates": "euler"}, "angular"),
+        ({"estimator": ContactForceOracle(lambda m: np.zeros(6))}, "estimator"),
     ],
-    ids=["euler"],
+    ids=["oracle_estimator"],
 )
 def test_backend_python_for_oic_layouts_the_kernel_does_not_cover(kw: dict[str, Any], match: str) -> None:
     ctl = Scenario(["panda", "panda"], seed=43).controller("oic", True, **kw)

@@ -128,13 +128,14 @@ def test_singular_attitude_raises_on_both_paths(where: str, jit: bool) -> None:
         _assert_same(ctl.compute(sc.meas(1)), twin.compute(sc.meas(1)))
 
 
-def test_kernel_support_covers_euler_for_mic_only() -> None:
-    """MIC takes the compiled tick with Euler coordinates; OIC's compiled tick works in angular ones only."""
+def test_kernel_support_covers_euler_for_mic_and_oic() -> None:
+    """MIC and OIC take the compiled tick with Euler coordinates (OIC's: tests/test_oic_kernel_euler.py)."""
     sc = Scenario(["panda", "panda"], seed=45)
     assert sc.controller(True, **EULER).backend == "numba"
     arms = [Arm(r) for r in sc.robots]
     oic = OIC(arms, PAYLOAD, sc.grasps, sc.trajectory, GAINS, coordinates="euler", jit=True)
-    assert oic.backend == "python" and "Euler" in str(oic.backend_reason)
+    assert (oic.backend, oic.backend_reason) == ("numba", None)
+    assert oic.kernel_layout.euler
 
 
 @pytest.mark.parametrize("term", ["rigid_image", "object"])
