@@ -30,7 +30,9 @@ cold just-in-time processes at once sharing one directory (sweep workers) and a 
 on its compiled path with the Python arm update (``MIC_PIN_NATIVE=0``; only where the native one,
 :mod:`controllers.native`, is built) and on its Python path (``jit=False``), beside the same raw Pinocchio calls,
 in one interleaved run (tick medians, ratios tick/raw with their range over rounds, beside the target).
-``--controllers-only`` skips the rest.
+``--controllers-only`` skips the rest; ``--kinds`` picks the controllers (default ``mic,oic,impedance``; also
+``mic-euler`` and ``oic-euler``, MIC and OIC in Euler (roll-pitch-yaw) object coordinates: ``--controllers-only
+--kinds oic,oic-euler`` times OIC's compiled Euler tick beside its angular one).
 
 ``--example2`` times the paper's Example 2 controller (``mic_pin.apps.paper.example2``: two planar 2-link arms on
 ``planar_position`` tasks, a pivot and an RCC compliant grasp, a ``planar`` object task, the velocity-difference
@@ -364,6 +366,12 @@ def main() -> None:
     ap.add_argument("--compile-only", action="store_true", help="only time the first tick, cold and warm cache")
     ap.add_argument("--controllers", action="store_true", help="also time MIC, OIC and per-arm impedance (public API)")
     ap.add_argument("--controllers-only", action="store_true", help="only time MIC, OIC and per-arm impedance")
+    ap.add_argument(
+        "--kinds",
+        type=str,
+        default=",".join(CONTROLLER_KINDS),
+        help=f"the controllers --controllers times, comma-separated, of {list(CONTROLLER_VARIANTS)}",
+    )
     ap.add_argument("--example2", action="store_true", help="also time the paper's Example 2 controller (planar)")
     ap.add_argument("--example2-only", action="store_true", help="only time the paper's Example 2 controller")
     ap.add_argument("--floor", action="store_true", help="also split the two-Panda tick into cumulative stages")
@@ -374,11 +382,15 @@ def main() -> None:
         help="also time MIC with the friction-cone QP (two-phase compiled tick vs the Python path)",
     )
     args = ap.parse_args()
+    kinds = tuple(args.kinds.split(","))
+    unknown = [k for k in kinds if k not in CONTROLLER_VARIANTS]
+    if unknown:
+        ap.error(f"unknown --kinds {unknown}; valid: {list(CONTROLLER_VARIANTS)}")
     if args.compile_only:
         time_compile()
         return
     if args.controllers_only:
-        time_controllers(args.rounds, args.block)
+        time_controllers(args.rounds, args.block, kinds)
         return
     if args.example2_only:
         time_example2(args.rounds, args.block)
@@ -400,7 +412,7 @@ def main() -> None:
             plot(ns, np.median(res, axis=0), np.median(ratio, axis=0), args.plot)
             print(f"wrote {args.plot}")
     if args.controllers:
-        time_controllers(args.rounds, args.block)
+        time_controllers(args.rounds, args.block, kinds)
     if args.example2:
         time_example2(args.rounds, args.block)
     if args.floor:
@@ -534,11 +546,20 @@ def time_compile(ns: tuple[int, ...] = (1, 2, 4, 8)) -> None:
 
 #: the controller kinds timed by ``--controllers`` (CooperativeTask.make_controller's kinds)
 CONTROLLER_KINDS = ("mic", "oic", "impedance")
+#: the controllers ``--controllers`` times: name -> (kind, more make_controller arguments); ``--kinds`` picks some
+CONTROLLER_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    **{kind: (kind, {}) for kind in CONTROLLER_KINDS},
+    "mic-euler": ("mic", {"coordinates": "euler"}),  # Euler (roll-pitch-yaw) object coordinates
+    "oic-euler": ("oic", {"coordinates": "euler"}),
+}
 
 
-def time_controllers(rounds: int, B: int) -> None:
-    """Every controller kind through the public API on the two-Panda wall task, compiled and Python paths, beside
-    the raw Pinocchio calls, in interleaved rounds; prints medians [us] and ratios beside the target."""
+def time_controllers(rounds: int, B: int, kinds: tuple[str, ...] = CONTROLLER_KINDS) -> None:
+    """Controllers through the public API on the two-Panda wall task, compiled and Python paths, beside the raw
+    Pinocchio calls, in interleaved rounds; prints medians [us] and ratios beside the target.
+
+    ``kinds``: names of :data:`CONTROLLER_VARIANTS` (every controller kind by default; ``oic-euler``, say, for OIC
+    in Euler object coordinates)."""
     from mic_pin.scenarios import two_panda_wall_task
 
     task = two_panda_wall_task()
@@ -554,10 +575,11 @@ def time_controllers(rounds: int, B: int) -> None:
     )
     ctls: dict[tuple[str, str], Any] = {}
     variants = ["compiled", "compiled, Python arms", "python"]
-    for kind in CONTROLLER_KINDS:
+    for kind in kinds:
+        base, extra = CONTROLLER_VARIANTS[kind]
         for variant in variants:
             with _native_off(variant == "compiled, Python arms"):
-                ctl: Any = task.make_controller(kind, jit=variant != "python")
+                ctl: Any = task.make_controller(base, jit=variant != "python", **extra)
             if variant != "python" and ctl.backend != "numba":
                 raise SystemExit(f"{kind} is not on its compiled path: {ctl.backend_reason}")
             if variant == "compiled" and ctl.arm_update != "native":
