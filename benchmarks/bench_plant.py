@@ -200,7 +200,12 @@ def targets(repeat: int) -> None:
 
     task = two_panda_wall_task()
     run_task(task, "mic", duration=0.01)  # compile / load the kernels outside the clock
-    print("two-Panda MIC run, run_task defaults (2 s simulated, rk4, dt 1 ms, control 1 kHz):", flush=True)
+    step = task.simulator(integrator="rk4")
+    print(
+        "two-Panda MIC run, run_task defaults (2 s simulated, rk4, dt 1 ms, control 1 kHz; plant step "
+        f"{step.plant_step}{'' if step.plant_step_reason is None else ': ' + step.plant_step_reason}):",
+        flush=True,
+    )
     rows = []
     for _ in range(repeat):
         ctl = _Timed(task.make_controller("mic"))
@@ -249,7 +254,10 @@ def targets(repeat: int) -> None:
     ):
         sim = Simulator(s, dt=dt, integrator=integ)  # type: ignore[arg-type]
         step, fl = _step_ratio(sim, st, rounds=7, n=200)
-        print(f"  {name:<10} {integ}: step {1e6 * step:7.1f} us, floor {1e6 * fl:7.1f} us, ratio {step / fl:.2f}")
+        print(
+            f"  {name:<10} {integ}: step {1e6 * step:7.1f} us, floor {1e6 * fl:7.1f} us, ratio {step / fl:.2f} "
+            f"({sim.plant_step} step)"
+        )
 
 
 def _bar(total: int, desc: str) -> tqdm:
