@@ -20,7 +20,7 @@ import mic_pin.native
 from mic_pin.scenarios import run_task
 from mic_pin.scenarios.scenes import example2_scene, mixed_arm_bar_scene
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
-from mic_pin.sim import Simulator
+from mic_pin.sim import Actuator, SensorNoise, Simulator
 from mic_pin.sim.integrators import stepper, workspace
 
 MODULE, WHY = mic_pin.native.load("mic_pin.sim._plant_step", "the native plant step")
@@ -162,6 +162,26 @@ def test_runs_record_the_same_series_on_either_step(kind: str) -> None:
     assert sorted(a.series) == sorted(b.series)
     for name in a.series:
         np.testing.assert_array_equal(a.series[name], b.series[name], err_msg=name)
+
+
+@needs_native
+@pytest.mark.parametrize("variant", ["filtered actuators, 2 ms control", "sensor noise, rk2"])
+def test_filtered_substepped_and_noisy_runs_record_the_same_series(variant: str) -> None:
+    """The run loop's other branches: a filtered actuator (each step's a0 in Python), substeps, noisy sensors."""
+    task = two_panda_wall_task()
+    scene, kw = task.scene, {}
+    if variant.startswith("filtered"):
+        scene = dataclasses.replace(scene, actuators=Actuator(cutoff=300.0))
+        kw = {"control_period": 2e-3, "integrator": "rk4"}
+    else:
+        kw = {"noise": SensorNoise(q=1e-4, v=1e-3, position=1e-4, force=0.5, seed=5), "integrator": "rk2"}
+    runs = {}
+    for native in (True, False):
+        sim = Simulator(scene, dt=1e-3, native=native, **kw)  # type: ignore[arg-type]
+        assert sim.plant_step == ("native" if native else "python")
+        runs[native] = sim.run(task.make_controller("mic"), 0.1, task.initial_state, warm_start=True)
+    for name in runs[True].series:
+        np.testing.assert_array_equal(runs[True].series[name], runs[False].series[name], err_msg=name)
 
 
 @needs_native
