@@ -18,7 +18,9 @@ from mic_pin.core.trajectory import (
     ee_reference,
     is_kernel_ready,
     planar_pose,
+    sample_poses,
     sampler_into,
+    sampler_many,
 )
 from mic_pin.exceptions import InvalidInputError, NotPositiveError
 
@@ -199,3 +201,71 @@ def test_sampler_into_refuses_what_would_not_write_the_sample() -> None:
     hold = Hold(START)
     hold.pose = START.homogeneous
     assert not hold.sample_into(0.0, out)
+
+
+EPS = float(np.finfo(float).eps)
+
+
+def _stack(ref: Reference) -> np.ndarray:
+    return np.concatenate([ref.position, ref.rotation.reshape(-1, 9), ref.twist, ref.acceleration], axis=1)
+
+
+def test_sample_many_is_the_per_time_sample(rng: np.random.Generator) -> None:
+    """Stacked samples against one ``sample`` per time, on times before, inside and after every segment."""
+    trajectories: list[Trajectory] = [*_random_segments(rng), Hold(START)]
+    trajectories.append(TrajectorySequence([Hold(START), PointToPoint(START, GOAL, 1.0), Hold(GOAL)], [0.5, 1.0]))
+    trajectories.append(TrajectorySequence([PointToPoint(START, GOAL, 1.0), ExponentialApproach(GOAL, START)], [1.0]))
+    for tr in trajectories:
+        t0 = float(getattr(tr, "t0", 0.0))
+        times = np.concatenate([rng.uniform(-2.0, 5.0, size=200), [t0, 0.0, 1.0, 1.5, -1e300, 1e300]])
+        many = sampler_many(tr)
+        assert many is not None
+        got = many(times)
+        for x in got:
+            assert x.shape[0] == times.size and x.dtype == np.float64 and x.flags.c_contiguous
+        want = np.array([_flat(tr.sample(float(t))) for t in times])
+        # the same operations (equal bit for bit with the BLAS kernels measured; allowed a few units of round-off)
+        np.testing.assert_allclose(_stack(got), want, rtol=4 * EPS, atol=4 * EPS)
+        p, R = sample_poses(tr, times)
+        np.testing.assert_allclose(p, want[:, :3], rtol=4 * EPS, atol=4 * EPS)
+        np.testing.assert_allclose(R.reshape(-1, 9), want[:, 3:12], rtol=4 * EPS, atol=4 * EPS)
+    empty = sampler_many(trajectories[0])
+    assert empty is not None and empty(np.zeros(0)).rotation.shape == (0, 3, 3)
+
+
+def test_sampler_many_refuses_what_would_not_return_the_sample(rng: np.random.Generator) -> None:
+    """A subclass changing ``sample`` or only the per-time profile, or any other trajectory: one sample per time."""
+
+    class Shifted(PointToPoint):
+        def sample(self, t: float) -> Reference:
+            return super().sample(t + 1.0)
+
+    class Slower(ExponentialApproach):
+        def _profile(self, t: float) -> tuple[float, float, float]:
+            return super()._profile(0.5 * t)
+
+    class Own:
+        calls = 0
+
+        def sample(self, t: float) -> Reference:
+            Own.calls += 1
+            return PointToPoint(START, GOAL, 2.0).sample(t)
+
+    assert sampler_many(Shifted(START, GOAL, 1.0)) is None
+    assert sampler_many(Slower(START, GOAL)) is None
+    assert sampler_many(Own()) is None
+    times = rng.uniform(-1.0, 3.0, size=50)
+    for tr in (Shifted(START, GOAL, 1.0), Slower(START, GOAL), Own()):
+        p, R = sample_poses(tr, times)
+        np.testing.assert_array_equal(p, [tr.sample(float(t)).position for t in times])
+        np.testing.assert_array_equal(R, [tr.sample(float(t)).rotation for t in times])
+    # a sequence samples its segment without a stacked sampler one time at a time, the others at once
+    Own.calls = 0
+    seq = TrajectorySequence([Hold(START), Own(), Hold(GOAL)], [0.5, 1.0])
+    many = sampler_many(seq)
+    assert many is not None
+    got = many(times)
+    inside = int(np.sum((times >= 0.5) & (times < 1.5)))
+    assert Own.calls == inside > 0
+    want = np.array([_flat(seq.sample(float(t))) for t in times])
+    np.testing.assert_allclose(_stack(got), want, rtol=4 * EPS, atol=4 * EPS)

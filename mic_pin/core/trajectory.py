@@ -45,6 +45,7 @@ __all__ = [
     "rigid_transport",
     "sample_poses",
     "sampler_into",
+    "sampler_many",
 ]
 
 
@@ -150,6 +151,10 @@ class _Interpolated:
     def _profile(self, t: float) -> tuple[float, float, float]:
         raise NotImplementedError
 
+    def _profiles(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_profile` at every time of ``t`` (T,): (s, s_dot, s_ddot), each (T,)."""
+        raise NotImplementedError
+
     def sample(self, t: float) -> Reference:
         """The reference at time t [s] (fresh arrays: a later sample does not change it).
 
@@ -183,6 +188,31 @@ class _Interpolated:
         np.dot(self._basis, c, out=out)
         return True
 
+    def sample_many(self, times: np.ndarray) -> Reference:
+        """:meth:`sample` at every time of ``times`` [s] (T,), stacked along a first axis of length T.
+
+        The same coefficients (elementwise, the same operations) and, per row of the basis, one matrix-vector
+        product over all the times (the kernel of :meth:`sample`'s): equal to :meth:`sample` to round-off.
+
+        Returns:
+            A :class:`Reference` of fresh C-contiguous arrays: positions (T, 3) [m], rotations (T, 3, 3), twists
+            (T, 6) [m/s, rad/s], accelerations (T, 6) [m/s^2, rad/s^2].
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        s, sd, sdd = self._profiles(t)
+        a = s * self._theta
+        C = np.empty((t.shape[0], 6))
+        C[:, 0] = 1.0
+        C[:, 1] = s
+        C[:, 2] = sd
+        C[:, 3] = sdd
+        C[:, 4] = np.sin(a)
+        C[:, 5] = 1.0 - np.cos(a)
+        X = np.empty((24, t.shape[0]))
+        for i, row in enumerate(self._basis):  # X[i] = C row . basis row i: sample's products, time by time
+            np.dot(C, row, out=X[i])
+        return _stacked(X)
+
     def sample_readable(self, t: float) -> Reference:
         """The reference at time t [s] by the readable formulas (what :meth:`sample` evaluates as one product).
 
@@ -214,6 +244,15 @@ class ExponentialApproach(_Interpolated):
         ex = math.exp(-(t - self.t0) / self.tau)
         return 1.0 - ex, ex / self.tau, -ex / self.tau**2
 
+    def _profiles(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        before = t < self.t0
+        ex = np.exp(-np.maximum(t - self.t0, 0.0) / self.tau)  # (the times before t0 are not evaluated: no overflow)
+        s, sd, sdd = 1.0 - ex, ex / self.tau, -ex / self.tau**2
+        s[before] = 0.0
+        sd[before] = 0.0
+        sdd[before] = 0.0
+        return s, sd, sdd
+
 
 class PointToPoint(_Interpolated):
     """A minimum-jerk (quintic) segment from ``start`` at t0 to ``goal`` at t0 + duration, at rest at both ends.
@@ -237,6 +276,21 @@ class PointToPoint(_Interpolated):
         s = u2 * u * (10.0 - 15.0 * u + 6.0 * u2)
         sd = 30.0 * u2 * (1.0 - 2.0 * u + u2) / T
         sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / T**2
+        return s, sd, sdd
+
+    def _profiles(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        T = self.duration
+        u = (t - self.t0) / T
+        v = np.clip(u, 0.0, 1.0)  # the same u inside the segment (the clamped times are set below)
+        u2 = v * v
+        s = u2 * v * (10.0 - 15.0 * v + 6.0 * u2)
+        sd = 30.0 * u2 * (1.0 - 2.0 * v + u2) / T
+        sdd = 60.0 * v * (1.0 - 3.0 * v + 2.0 * u2) / T**2
+        rest = (u <= 0.0) | (u >= 1.0)  # clamped: at rest at the start or at the goal
+        s[u <= 0.0] = 0.0
+        s[u >= 1.0] = 1.0
+        sd[rest] = 0.0
+        sdd[rest] = 0.0
         return s, sd, sdd
 
 
@@ -266,6 +320,15 @@ class Hold:
         out[3:12] = pose.rotation.ravel()
         out[12:] = 0.0
         return True
+
+    def sample_many(self, times: np.ndarray) -> Reference:
+        """:meth:`sample` at every time of ``times`` [s] (T,), stacked (as :meth:`PointToPoint.sample_many`)."""
+        T = np.asarray(times).reshape(-1).shape[0]
+        pose = self.pose
+        X = np.zeros((24, T))
+        X[:3] = np.asarray(pose.translation, dtype=float).reshape(3, 1)
+        X[3:12] = np.asarray(pose.rotation, dtype=float).reshape(9, 1)
+        return _stacked(X)
 
 
 class TrajectorySequence:
@@ -312,6 +375,30 @@ class TrajectorySequence:
         into = sampler_into(self.segments[k])
         return into is not None and into(t - float(self.starts[k]), out)
 
+    def sample_many(self, times: np.ndarray) -> Reference:
+        """:meth:`sample` at every time of ``times`` [s] (T,), stacked (as :meth:`PointToPoint.sample_many`).
+
+        Each segment samples its own times at once (:func:`sampler_many`), or one ``sample`` at a time when it
+        has no such sampler.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1)
+        X = np.empty((24, t.shape[0]))
+        for j in np.unique(k).tolist():
+            sel = np.flatnonzero(k == j)
+            local = t[sel] - self.starts[j]
+            seg = self.segments[j]
+            many = sampler_many(seg)
+            if many is not None:
+                ref = many(local)
+                X[:, sel] = np.concatenate(
+                    [ref.position, ref.rotation.reshape(-1, 9), ref.twist, ref.acceleration], axis=1
+                ).T
+            else:
+                for col, tk in zip(sel.tolist(), local.tolist()):
+                    X[:, col] = _flat(seg.sample(tk))
+        return _stacked(X)
+
 
 def sampler_into(trajectory: object) -> Callable[[float, np.ndarray], bool] | None:
     """``trajectory.sample_into`` when it writes what ``trajectory.sample`` returns, else None.
@@ -332,14 +419,69 @@ def sampler_into(trajectory: object) -> Callable[[float, np.ndarray], bool] | No
     return None
 
 
+def sampler_many(trajectory: object) -> Callable[[np.ndarray], Reference] | None:
+    """``trajectory.sample_many`` when it returns what ``trajectory.sample`` does at each time, else None.
+
+    As :func:`sampler_into`: the library's trajectories have it, a subclass that overrides ``sample`` (or, for
+    :class:`ExponentialApproach` and :class:`PointToPoint`, the per-time profile ``_profile``) without its
+    stacked counterpart does not, nor does any other trajectory. The returned function takes times [s] (T,) and
+    returns a :class:`Reference` of stacked arrays (positions (T, 3) [m], rotations (T, 3, 3), twists (T, 6),
+    accelerations (T, 6)), equal to the per-time samples to round-off.
+    """
+    cls = type(trajectory)
+    for owner in (_Interpolated, Hold, TrajectorySequence):
+        if issubclass(cls, owner):
+            if cls.sample is not owner.sample or cls.sample_many is not owner.sample_many:
+                return None
+            if owner is _Interpolated and _defined_in(cls, "_profile") is not _defined_in(cls, "_profiles"):
+                return None
+            return trajectory.sample_many  # type: ignore[attr-defined]
+    return None
+
+
+def _defined_in(cls: type, name: str) -> type | None:
+    """The class of ``cls``'s MRO that defines attribute ``name``."""
+    return next((c for c in cls.__mro__ if name in vars(c)), None)
+
+
+def _stacked(X: np.ndarray) -> Reference:
+    """Stacked samples in the flat layout (24, T) as a :class:`Reference` of C-contiguous arrays, time on axis 0.
+
+    The layout: position, rotation (row-major), twist, acceleration.
+    """
+    T = X.shape[1]
+    Y = np.ascontiguousarray(X.T)
+    return Reference(
+        np.ascontiguousarray(Y[:, :3]),
+        np.ascontiguousarray(Y[:, 3:12]).reshape(T, 3, 3),
+        np.ascontiguousarray(Y[:, 12:18]),
+        np.ascontiguousarray(Y[:, 18:]),
+    )
+
+
+def _flat(ref: Reference) -> np.ndarray:
+    """A sample in the flat layout (24,): position, rotation (row-major), twist, acceleration."""
+    return np.concatenate(
+        [np.ravel(ref.position), np.ravel(ref.rotation), np.ravel(ref.twist), np.ravel(ref.acceleration)]
+    )
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # Grasp constraints (25)
 # ---------------------------------------------------------------------------------------------------------------
 
 
 def sample_poses(trajectory: Trajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The reference's poses at ``times`` [s]: positions (T, 3) [m] and rotations (T, 3, 3), one ``sample`` each."""
+    """The reference's poses at ``times`` [s]: positions (T, 3) [m] and rotations (T, 3, 3).
+
+    All at once when the trajectory has a stacked sampler (:func:`sampler_many`: the library's trajectories; equal
+    to the per-time samples to round-off), else one ``sample`` per time.
+    """
     t = np.asarray(times, dtype=float).reshape(-1)
+    many = sampler_many(trajectory)
+    if many is not None:
+        ref = many(t)
+        return ref.position, ref.rotation
     pos, rot = np.zeros((t.shape[0], 3)), np.zeros((t.shape[0], 3, 3))
     for k, tk in enumerate(t.tolist()):
         r = trajectory.sample(tk)

@@ -195,7 +195,7 @@ def task_series(
     rots = _rotation_array(quat)
     p_ref, R_ref = sample_poses(task.trajectory, t) if references is None else references
     e_obj = p_ref - pos if T else np.zeros((0, 3))
-    e_rot = np.array([pin.log3(Rr @ R.T) for Rr, R in zip(R_ref, rots)]) if T else np.zeros((0, 3))
+    e_rot = _log3_array(np.matmul(R_ref, rots.transpose(0, 2, 1))) if T else np.zeros((0, 3))
     n = task.n_arms
     ee_pos = ee_positions(result, task.scene.robots)
     ee = np.zeros((T, n))
@@ -222,17 +222,39 @@ def task_series(
 
 
 def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]:
-    """Per arm, the EE frame origin [m] in the world at every recorded tick (forward kinematics of ``q{i}``)."""
+    """Per arm, the EE frame origin [m] in the world at every recorded tick (forward kinematics of ``q{i}``).
+
+    Pinocchio's ``forwardKinematics`` and ``updateFramePlacement`` at every tick, the EE origin read through a
+    view of ``data.oMf`` (when Pinocchio gives one: else from each returned placement).
+    """
+    fk, place = pin.forwardKinematics, pin.updateFramePlacement  # (looked up once: called at every tick)
     out = []
     for i, robot in enumerate(robots):
-        data = robot.model.createData()
+        model, data, ee = robot.model, robot.model.createData(), robot.ee_frame_id
         q = np.asarray(result[f"q{i}"], dtype=float)
         pts = np.zeros((q.shape[0], 3))
-        for k in range(q.shape[0]):
-            pin.forwardKinematics(robot.model, data, q[k])
-            pts[k] = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id).translation
+        if q.shape[0]:
+            view = _placement_view(data, ee)
+            before = np.array(view)
+            fk(model, data, q[0])
+            first = place(model, data, ee).translation
+            pts[0] = first
+            if np.array_equal(view, first) and not np.array_equal(before, first):  # the view follows the data
+                for k in range(1, q.shape[0]):
+                    fk(model, data, q[k])
+                    place(model, data, ee)
+                    pts[k] = view
+            else:
+                for k in range(1, q.shape[0]):
+                    fk(model, data, q[k])
+                    pts[k] = place(model, data, ee).translation
         out.append(pts)
     return out
+
+
+def _placement_view(data: pin.Data, frame: int) -> np.ndarray:
+    """``data.oMf[frame].translation``: a view of the data's frame origin [m] (no new array per tick)."""
+    return np.asarray(data.oMf[frame].translation)
 
 
 def internal_force_series(
@@ -297,8 +319,13 @@ def _project_batch(gmap: GraspMap, R: np.ndarray, pos: np.ndarray, wr: np.ndarra
     of = gmap.object_frame
     assert of.pinv is not None
     Rt = R.transpose(0, 2, 1)
-    levers = np.matmul(of.points, Rt)  # (T, n, 3): r_i = R p_i
-    grot = np.matmul(R[:, None], of.rotations[None])  # (T, n, 3, 3): R R_body_i
+    # (T, n, 3): r_i = R p_i, and (T, n, 3, 3): R R_body_i, each as one product of the stacked rows of R (the same
+    # products as tick by tick, in fewer calls)
+    R_rows = R.reshape(3 * T, 3)
+    levers = np.ascontiguousarray(np.matmul(R_rows, of.points.T).reshape(T, 3, n).transpose(0, 2, 1))
+    grot = np.empty((T, n, 3, 3))
+    for i in range(n):
+        grot[:, i] = np.matmul(R_rows, of.rotations[i]).reshape(T, 3, 3)
     # the measured wrenches moved from the EE origins to the grasp points
     w_g = wr.copy()
     w_g[..., 3:] += np.cross(ee - (pos[:, None, :] + levers), wr[..., :3])
@@ -329,15 +356,102 @@ def _project_batch(gmap: GraspMap, R: np.ndarray, pos: np.ndarray, wr: np.ndarra
     return np.asarray(F - back)
 
 
-def _rotations(quat: np.ndarray) -> list[np.ndarray]:
-    """Rotation matrices of recorded quaternions (x, y, z, w) ((T, 4)), normalised first."""
-    return [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix() for q in quat]
-
-
 def _rotation_array(quat: np.ndarray) -> np.ndarray:
-    """:func:`_rotations` as one (T, 3, 3) array."""
-    rots = _rotations(quat.reshape(-1, 4))
-    return np.array(rots).reshape(len(rots), 3, 3)
+    """Rotation matrices (T, 3, 3) of recorded quaternions (x, y, z, w) ((T, 4)), normalised first.
+
+    ``pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()`` for all the ticks at once: Eigen's operations in
+    Eigen's order (the squared norm summed as (x^2 + z^2) + (y^2 + w^2), then the matrix from twice the products),
+    equal to it to round-off.
+    """
+    q = np.asarray(quat, dtype=float).reshape(-1, 4)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    n2 = (x * x + z * z) + (y * y + w * w)
+    n = np.sqrt(n2)
+    unit = n2 > 0.0  # (Eigen leaves a zero quaternion as it is)
+    d = np.where(unit, n, 1.0)
+    x, y, z, w = x / d, y / d, z / d, w / d
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1.0 - (tyy + tzz)
+    R[:, 0, 1] = txy - twz
+    R[:, 0, 2] = txz + twy
+    R[:, 1, 0] = txy + twz
+    R[:, 1, 1] = 1.0 - (txx + tzz)
+    R[:, 1, 2] = tyz - twx
+    R[:, 2, 0] = txz - twy
+    R[:, 2, 1] = tyz + twx
+    R[:, 2, 2] = 1.0 - (txx + tyy)
+    return R
+
+
+_EPS = float(np.finfo(float).eps)
+_PREC2 = _EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion precision<2>
+
+
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of ``v`` (T, 3), summed as Eigen sums a 3-vector's squares ((a + b) + c)."""
+    return np.sqrt((v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]) + v[:, 2] * v[:, 2])
+
+
+def _theta_axis(i0: int, val: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio's ``internal::compute_theta_axis<i0>`` for every tick: (angle (T,), unit axis (T, 3))."""
+    i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
+    s = np.sqrt(val + _EPS + _EPS * _EPS) * np.where(R[:, i2, i1] >= R[:, i1, i2], 1.0, -1.0)
+    axis = np.empty((R.shape[0], 3))
+    axis[:, i0] = s / 2.0
+    inv = 1.0 / (2.0 * s)
+    axis[:, i1] = inv * (R[:, i1, i0] + R[:, i0, i1])
+    axis[:, i2] = inv * (R[:, i2, i0] + R[:, i0, i2])
+    w = inv * (R[:, i2, i1] - R[:, i1, i2])
+    norm = _norm3(axis)
+    return 2.0 * np.arctan2(norm, w), axis / norm[:, None]
+
+
+def _log3_array(R: np.ndarray) -> np.ndarray:
+    """``pin.log3`` of every rotation of ``R`` (T, 3, 3): the rotation vectors (T, 3) [rad].
+
+    Pinocchio's ``log3_impl`` on stacked arrays, its operations in its order: the columns renormalised, the
+    nominal angle (acos, or its expansions next to 0 and pi) with theta / sin(theta) times the antisymmetric part,
+    and next to pi the axis of the largest diagonal-based estimate; every branch is evaluated and the one Pinocchio
+    takes is kept. Equal to ``pin.log3`` to round-off (its conditioning near pi included).
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # (the branches not taken)
+        c0 = R[:, :, 0] / _norm3(R[:, :, 0])[:, None]
+        c1 = R[:, :, 1] / _norm3(R[:, :, 1])[:, None]
+        c2 = np.cross(c0, c1)
+        c0 = np.cross(c1, c2)
+        Rn = np.stack([c0, c1, c2], axis=2)
+        d0, d1, d2 = Rn[:, 0, 0], Rn[:, 1, 1], Rn[:, 2, 2]
+        tr = d0 + (d1 + d2)  # (Eigen's unrolled sum of a 3-vector)
+        cos_value = (tr - 1.0) / 2.0
+        v0, v1, v2 = 2.0 * d0 - tr + 1.0, 2.0 * d1 - tr + 1.0, 2.0 * d2 - tr + 1.0
+        th0, ax0 = _theta_axis(0, v0, Rn)
+        th1, ax1 = _theta_axis(1, v1, Rn)
+        th2, ax2 = _theta_axis(2, v2, Rn)
+        ge01, ge02, ge12 = v0 >= v1, v0 >= v2, v1 >= v2
+        theta_singular = np.where(ge01, np.where(ge02, th0, th2), np.where(ge12, th1, th2))
+        ge01, ge02, ge12 = ge01[:, None], ge02[:, None], ge12[:, None]
+        axis_singular = np.where(ge01, np.where(ge02, ax0, ax2), np.where(ge12, ax1, ax2))
+        acos_expansion = np.sqrt(2.0 * (1.0 - cos_value) + _EPS * _EPS)
+        theta_nominal = np.where(
+            tr <= 3.0 - _PREC2,
+            np.where(tr >= -1.0 + _PREC2, np.arccos(cos_value), math.pi - acos_expansion),
+            acos_expansion,
+        )
+        anti = np.empty((R.shape[0], 3))
+        anti[:, 0] = 0.5 * (Rn[:, 2, 1] - Rn[:, 1, 2])
+        anti[:, 1] = 0.5 * (Rn[:, 0, 2] - Rn[:, 2, 0])
+        anti[:, 2] = 0.5 * (Rn[:, 1, 0] - Rn[:, 0, 1])
+        a2 = (anti[:, 0] * anti[:, 0] + anti[:, 1] * anti[:, 1]) + anti[:, 2] * anti[:, 2]
+        t = np.where(
+            theta_nominal >= _PREC2, theta_nominal / np.sin(theta_nominal), 1.0 + a2 / 6.0 + a2 * a2 * 3.0 / 40.0
+        )
+        nominal = (cos_value >= -1.0 + _PREC2)[:, None]
+        return np.where(nominal, t[:, None] * anti, theta_singular[:, None] * axis_singular)
 
 
 def _rms(x: np.ndarray) -> float:
