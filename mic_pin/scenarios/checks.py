@@ -328,9 +328,11 @@ def reach_events(
     if t.size == 0 or not scene.grasps:
         return out
     p_ref, R_ref = sample_poses(trajectory, t) if references is None else references
+    R_ref = np.asarray(R_ref, dtype=float)
     for g in scene.grasps:
         base, reach = _reach_of(scene.robots[g.arm])
-        points = p_ref + np.matmul(R_ref, np.asarray(g.placement.translation, dtype=float))  # (pose * placement)
+        # (pose * placement) at every tick: R_ref r as one product of the stacked rows
+        points = p_ref + (R_ref.reshape(-1, 3) @ np.asarray(g.placement.translation, dtype=float)).reshape(-1, 3)
         dist = np.linalg.norm(points - base, axis=1)
         beyond = np.flatnonzero(dist > reach * (1 + 1e-9))
         if beyond.size:

@@ -194,6 +194,7 @@ def task_series(
     quat = np.asarray(result["object_quaternion"], dtype=float)
     rots = _rotation_array(quat)
     p_ref, R_ref = sample_poses(task.trajectory, t) if references is None else references
+    R_ref = np.asarray(R_ref, dtype=float)
     e_obj = p_ref - pos if T else np.zeros((0, 3))
     e_rot = _log3_array(np.matmul(R_ref, rots.transpose(0, 2, 1))) if T else np.zeros((0, 3))
     n = task.n_arms
@@ -201,7 +202,8 @@ def task_series(
     ee = np.zeros((T, n))
     for i, g in enumerate(task.scene.grasps):
         # the EE reference's position (grasp constraint (25), :func:`mic_pin.core.trajectory.ee_reference`)
-        p_ee = p_ref + np.matmul(R_ref, ee_offset(g).translation) if T else np.zeros((0, 3))
+        # (R_ref r for every tick, as one product of the stacked rows: np.matmul(R_ref, r)'s products, one call)
+        p_ee = p_ref + (R_ref.reshape(-1, 3) @ ee_offset(g).translation).reshape(-1, 3) if T else np.zeros((0, 3))
         ee[:, i] = np.linalg.norm(p_ee - ee_pos[i], axis=1)
     wall = task.wall
     cf = np.asarray(result["contact_force"], dtype=float)
@@ -240,14 +242,14 @@ def ee_positions(result: SimResult, robots: Sequence[Robot]) -> list[np.ndarray]
             first = place(model, data, ee).translation
             pts[0] = first
             if np.array_equal(view, first) and not np.array_equal(before, first):  # the view follows the data
-                for k in range(1, q.shape[0]):
-                    fk(model, data, q[k])
+                for qk, row in zip(q[1:], pts[1:]):
+                    fk(model, data, qk)
                     place(model, data, ee)
-                    pts[k] = view
+                    row[...] = view
             else:
-                for k in range(1, q.shape[0]):
-                    fk(model, data, q[k])
-                    pts[k] = place(model, data, ee).translation
+                for qk, row in zip(q[1:], pts[1:]):
+                    fk(model, data, qk)
+                    row[...] = place(model, data, ee).translation
         out.append(pts)
     return out
 
@@ -415,8 +417,8 @@ def _log3_array(R: np.ndarray) -> np.ndarray:
 
     Pinocchio's ``log3_impl`` on stacked arrays, its operations in its order: the columns renormalised, the
     nominal angle (acos, or its expansions next to 0 and pi) with theta / sin(theta) times the antisymmetric part,
-    and next to pi the axis of the largest diagonal-based estimate; every branch is evaluated and the one Pinocchio
-    takes is kept. Equal to ``pin.log3`` to round-off (its conditioning near pi included).
+    and, for the rotations next to pi only, the axis of the largest diagonal-based estimate. Equal to ``pin.log3``
+    to round-off (its conditioning near pi included).
     """
     R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # (the branches not taken)
@@ -425,33 +427,34 @@ def _log3_array(R: np.ndarray) -> np.ndarray:
         c2 = np.cross(c0, c1)
         c0 = np.cross(c1, c2)
         Rn = np.stack([c0, c1, c2], axis=2)
-        d0, d1, d2 = Rn[:, 0, 0], Rn[:, 1, 1], Rn[:, 2, 2]
-        tr = d0 + (d1 + d2)  # (Eigen's unrolled sum of a 3-vector)
+        tr = Rn[:, 0, 0] + (Rn[:, 1, 1] + Rn[:, 2, 2])  # (Eigen's unrolled sum of a 3-vector)
         cos_value = (tr - 1.0) / 2.0
-        v0, v1, v2 = 2.0 * d0 - tr + 1.0, 2.0 * d1 - tr + 1.0, 2.0 * d2 - tr + 1.0
-        th0, ax0 = _theta_axis(0, v0, Rn)
-        th1, ax1 = _theta_axis(1, v1, Rn)
-        th2, ax2 = _theta_axis(2, v2, Rn)
-        ge01, ge02, ge12 = v0 >= v1, v0 >= v2, v1 >= v2
-        theta_singular = np.where(ge01, np.where(ge02, th0, th2), np.where(ge12, th1, th2))
-        ge01, ge02, ge12 = ge01[:, None], ge02[:, None], ge12[:, None]
-        axis_singular = np.where(ge01, np.where(ge02, ax0, ax2), np.where(ge12, ax1, ax2))
         acos_expansion = np.sqrt(2.0 * (1.0 - cos_value) + _EPS * _EPS)
         theta_nominal = np.where(
             tr <= 3.0 - _PREC2,
             np.where(tr >= -1.0 + _PREC2, np.arccos(cos_value), math.pi - acos_expansion),
             acos_expansion,
         )
-        anti = np.empty((R.shape[0], 3))
-        anti[:, 0] = 0.5 * (Rn[:, 2, 1] - Rn[:, 1, 2])
-        anti[:, 1] = 0.5 * (Rn[:, 0, 2] - Rn[:, 2, 0])
-        anti[:, 2] = 0.5 * (Rn[:, 1, 0] - Rn[:, 0, 1])
-        a2 = (anti[:, 0] * anti[:, 0] + anti[:, 1] * anti[:, 1]) + anti[:, 2] * anti[:, 2]
+        out = np.empty((R.shape[0], 3))
+        out[:, 0] = 0.5 * (Rn[:, 2, 1] - Rn[:, 1, 2])  # the antisymmetric part
+        out[:, 1] = 0.5 * (Rn[:, 0, 2] - Rn[:, 2, 0])
+        out[:, 2] = 0.5 * (Rn[:, 1, 0] - Rn[:, 0, 1])
+        a2 = (out[:, 0] * out[:, 0] + out[:, 1] * out[:, 1]) + out[:, 2] * out[:, 2]
         t = np.where(
             theta_nominal >= _PREC2, theta_nominal / np.sin(theta_nominal), 1.0 + a2 / 6.0 + a2 * a2 * 3.0 / 40.0
         )
-        nominal = (cos_value >= -1.0 + _PREC2)[:, None]
-        return np.where(nominal, t[:, None] * anti, theta_singular[:, None] * axis_singular)
+        out *= t[:, None]
+        near_pi = np.flatnonzero(~(cos_value >= -1.0 + _PREC2))  # the singular branch (Pinocchio's else)
+        if near_pi.size:
+            Rs, trs = Rn[near_pi], tr[near_pi]
+            v = [2.0 * Rs[:, j, j] - trs + 1.0 for j in range(3)]
+            (th0, ax0), (th1, ax1), (th2, ax2) = (_theta_axis(j, v[j], Rs) for j in range(3))
+            ge01, ge02, ge12 = v[0] >= v[1], v[0] >= v[2], v[1] >= v[2]
+            theta = np.where(ge01, np.where(ge02, th0, th2), np.where(ge12, th1, th2))
+            ge01, ge02, ge12 = ge01[:, None], ge02[:, None], ge12[:, None]
+            axis = np.where(ge01, np.where(ge02, ax0, ax2), np.where(ge12, ax1, ax2))
+            out[near_pi] = theta[:, None] * axis
+        return out
 
 
 def _rms(x: np.ndarray) -> float:
