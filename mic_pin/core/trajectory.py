@@ -191,8 +191,8 @@ class _Interpolated:
     def sample_many(self, times: np.ndarray) -> Reference:
         """:meth:`sample` at every time of ``times`` [s] (T,), stacked along a first axis of length T.
 
-        The same coefficients (elementwise, the same operations) and, per row of the basis, one matrix-vector
-        product over all the times (the kernel of :meth:`sample`'s): equal to :meth:`sample` to round-off.
+        The same coefficients (elementwise, by the same operations) and, per row of the basis, one matrix-vector
+        product over all the times (the BLAS kernel :meth:`sample` uses): equal to :meth:`sample` to round-off.
 
         Returns:
             A :class:`Reference` of fresh C-contiguous arrays: positions (T, 3) [m], rotations (T, 3, 3), twists
