@@ -93,12 +93,22 @@ def test_tick_then_resolve_equals_fresh_constrained_dynamics() -> None:
     rng = np.random.default_rng(3)
     model, data, cm, cd = sim.model, sim.data, sim.plant.constraint_models, sim.plant.constraint_datas
     arms = sim.measurements.wrench_constants.arms
+    touched = 0
     for _ in range(10):
         tau1, held = rng.normal(size=model.nv), np.zeros(model.nv)
+        q = q.copy()
+        q[sim.plant.object_q_index.start] += 0.02  # (towards the wall: contact in some ticks)
         held[:14] = rng.normal(size=14)
         frc = sim.forces.evaluate(q, v)
-        a_tick, pos, rot = ps.tick(q, v, tau1, frc.R)
-        np.testing.assert_array_equal(a_tick, pin.constraintDynamics(model, data, q, v, tau1, cm, cd, sim.prox))
+        ext, R, p, twist, contact, points, a_tick, pos, rot = ps.tick(q, v, tau1)
+        native_frc = sim.forces.interaction(q, ext, R, p, twist, contact, points)
+        touched += contact is not None
+        for name in ("tau", "points", "contact", "twist"):
+            np.testing.assert_array_equal(getattr(native_frc, name), getattr(frc, name), err_msg=name)
+        assert (native_frc.R, native_frc.p, native_frc.compliant) == (frc.R, frc.p, frc.compliant)
+        np.testing.assert_array_equal(native_frc.oMo.homogeneous, frc.oMo.homogeneous)
+        a_ref = pin.constraintDynamics(model, data, q, v, tau1 + frc.tau, cm, cd, sim.prox)
+        np.testing.assert_array_equal(a_tick, a_ref)
         np.testing.assert_array_equal(ps.lambda_c, data.lambda_c)
         for c in range(len(cd)):
             np.testing.assert_array_equal(ps.placement_errors[c], cd[c].contact_placement_error.vector)
@@ -117,6 +127,7 @@ def test_tick_then_resolve_equals_fresh_constrained_dynamics() -> None:
         np.testing.assert_array_equal(q_re, q_py)
         np.testing.assert_array_equal(v_re, v_py)
         q, v = q_re, v_re + 0.05 * rng.normal(size=model.nv)
+    assert touched  # the wall acted in some ticks
 
 
 @needs_native
@@ -207,8 +218,8 @@ def test_native_step_refuses_vectors_of_the_wrong_size() -> None:
     with pytest.raises(ValueError, match="held must be"):
         sim._native(q, v, held, None, held[:3])  # type: ignore[misc]
     ps = sim._native.__self__  # type: ignore[union-attr]
-    with pytest.raises(ValueError, match="R_o must be a tuple of 9 floats"):
-        ps.tick(q, v, held, (1.0, 0.0))
+    with pytest.raises(ValueError, match="v must be a C-contiguous float64 vector"):
+        ps.tick(q, v[:5], held)
 
 
 def test_where_the_python_step_stays_and_why() -> None:

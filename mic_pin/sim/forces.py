@@ -528,6 +528,29 @@ class InteractionModel:
 
         return constrained
 
+    def interaction(
+        self,
+        q: np.ndarray,
+        tau: np.ndarray,
+        R: Rot9,
+        p: Vec3,
+        twist: np.ndarray,
+        contact: np.ndarray | None,
+        points: np.ndarray | None,
+    ) -> Interaction:
+        """The :class:`Interaction` at configuration ``q`` from the force kernel's parts (no springs).
+
+        What :meth:`evaluate` reports, from the parts the native plant step's tick computes (``contact`` and
+        ``points`` None when no wall could act; then the shared empty ones).
+        """
+        if contact is None or points is None:
+            points, contact = _EMPTY_POINTS, _ZERO6
+        if self._planar:
+            oMo = pin.SE3(np.array(R).reshape(3, 3), np.array(p))
+        else:  # the same conversion as the free-flyer's
+            oMo = pin.XYZQUATToSE3(q[self._oiq : self._oiq + 7])
+        return Interaction(tau, {}, points, contact, oMo, R, p, twist)
+
     @property
     def force_settings(self) -> np.ndarray:
         """The compiled force kernel's constant inputs packed in one array (a copy).

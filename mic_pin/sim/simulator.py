@@ -262,7 +262,7 @@ class Simulator:
         # the native step (one C++ call: τ₀ or a₀ and τ_held in, (q, v) out) and tick (the dynamics and the sensed
         # constraint wrenches, its (C, 6) wrenches array rewritten in place), or None
         self._native: NativeStep | None = None if ps is None else ps.step
-        self._native_tick: Callable[..., tuple[np.ndarray, float, float]] | None = None if ps is None else ps.tick
+        self._native_tick: Callable[..., tuple[Any, ...]] | None = None if ps is None else ps.tick
         self._native_wrenches: np.ndarray | None = None if ps is None else ps.wrenches
         self._constraint_arms = self.measurements.wrench_constants.arms
         if ps is not None:
@@ -566,6 +566,7 @@ class Simulator:
         dq, empty, nv, euler_k = self._work[0], np.empty, self.model.nv, self._euler
         pair, last_sub, stepper, advance = self._v_pair, extra_steps - 1, self._stepper, self.actuators.advance
         native, tick, wr, c_arms = self._native, self._native_tick, self._native_wrenches, self._constraint_arms
+        interaction = self.forces.interaction
         tau_tick = self._tau_full  # (tick: the tick's dynamics on the native step's own data; None: the plant's)
         held_prev: np.ndarray | None = None  # the held torque of the last step (unfiltered actuators)
         for k in range(n_ticks):
@@ -574,27 +575,32 @@ class Simulator:
             vv = float(v.dot(v))
             if not (vv <= speed2 and math.isfinite(float(q.dot(q)))):
                 raise self._divergence(q, vv, t)
-            frc = forces(q, v)
             applied_prev = act_out(cmd) if (k == 0 or filtered) else applied
             a_prev: np.ndarray | None = None
-            wrist_true = frc.compliant
-            res_pos = 0.0
+            res_pos = res_rot = 0.0
+            if tick is not None:  # the native tick: the interaction, the dynamics and the wrenches in one call
+                ext, R_o, p_o, tw_o, contact, points, a_prev, res_pos, res_rot = tick(
+                    q, v, full(applied_prev) if held_prev is None else held_prev
+                )
+                frc = interaction(q, ext, R_o, p_o, tw_o, contact, points)
+                wrist_true = frc.compliant
+                wrist_true.update(zip(c_arms, wr.copy()))  # type: ignore[union-attr]
+            else:
+                frc = forces(q, v)
+                wrist_true = frc.compliant
             if has_constraints:  # _constrained_tick written out (two calls less per tick)
-                if held_prev is None:
-                    tau_tick = full(applied_prev)
-                    tau_tick += frc.tau
-                else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
-                    tau_tick = held_prev + frc.tau
                 if tick is None:
+                    if held_prev is None:
+                        tau_tick = full(applied_prev)
+                        tau_tick += frc.tau
+                    else:  # unfiltered, after the first tick: full(applied_prev) is the last step's held torque
+                        tau_tick = held_prev + frc.tau
                     a_prev = cdyn(model, data, q, v, tau_tick, cm, cd, prox)
-                else:  # the native tick's dynamics and wrenches (the same doubles)
-                    a_prev, res_pos, res_rot = tick(q, v, tau_tick, frc.R)
+                assert a_prev is not None
                 if not isfinite(float(a_prev.dot(a_prev))):
                     raise DivergenceError("the constrained dynamics returned non-finite accelerations", time=t)
                 if tick is None:
                     res_pos, res_rot = wrenches(frc.R, wrist_true)
-                else:
-                    wrist_true.update(zip(c_arms, wr.copy()))  # type: ignore[union-attr]
                 if res_pos > tol or res_rot > tol:
                     raise ConstraintViolationError(
                         f"grasp residual {res_pos:.3g} m / {res_rot:.3g} rad exceeds constraint_tolerance = {tol:g}",
@@ -641,7 +647,8 @@ class Simulator:
                 for _ in range(extra_steps):
                     q, v = step(q, v, cmd, held=held)
         if tick is not None:  # the plant's data as the Python step leaves it: the last tick's dynamics
-            cdyn(model, data, q, v, tau_tick, cm, cd, prox)
+            tau_tick = full(applied_prev) if held_prev is None else held_prev
+            cdyn(model, data, q, v, tau_tick + frc.tau, cm, cd, prox)
         return q, v, cmd
 
     def _divergence(self, q: np.ndarray, vv: float, t: float) -> DivergenceError:

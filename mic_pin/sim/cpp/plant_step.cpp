@@ -10,8 +10,10 @@
 //   a0 = constraintDynamics(q, v, tau0) unless given; per later stage, q_s = integrate(q, theta_s),
 //   tau_s = the force kernel at (q_s, v_s) from held, a_s = constraintDynamics(q_s, v_s, tau_s); the stage and
 //   final combinations of mic_pin.sim.kernels (rk_first, rk_next, rk4_final, dexp_inv_kernel);
-// and returns the new (q, v). tick(q, v, tau, R_o) is the control tick's constrained dynamics and the sensed
-// constraint wrenches (mic_pin.sim.kernels.constraint_wrenches); a step from that same (q, v) that is not given a0
+// and returns the new (q, v). tick(q, v, tau_base) is the control tick: the interaction at (q, v) (the force kernel
+// from zero: what mic_pin.sim.forces.InteractionModel.evaluate reports), the constrained dynamics under
+// tau_base + its generalised force and the sensed constraint wrenches (mic_pin.sim.kernels.constraint_wrenches);
+// a step from that same (q, v) that is not given a0
 // re-solves the tick's factorisation for tau0 (the proximal loop of pinocchio::constraintDynamics on its own
 // factorisation, right-hand side and nle, which depend on (q, v) only: the doubles a fresh call computes).
 // The same Eigen and Pinocchio code with the same flags as the pin wheel, and the numba kernels' scalar operations
@@ -116,8 +118,9 @@ namespace
     bool planar = false;
     double h = 0.0;
     std::vector<double> walls, points, limits, damping, coulomb;  // row-major (W, 11), (K, 3), (L, 6), (nv), (F, 3)
-    std::vector<double> out;                                      // the kernel's output (pose, twist, contacts)
+    std::vector<double> out;  // the kernel's output (mic_pin.sim.kernels.OUT_*: pose, twist, contact, points)
     Vec tau, base2;
+    int last_flags = 0;  // ACTS | CONTACT of the last call
 
     ForceKernel() = default;
 
@@ -225,12 +228,15 @@ namespace
         wy = R10 * cx + R11 * cy + R12 * cz;
         wz = R20 * cx + R21 * cy + R22 * cz;
       }
+      double * o = out.data();
+      o[6] = R00; o[7] = R01; o[8] = R02; o[9] = R10; o[10] = R11; o[11] = R12; o[12] = R20; o[13] = R21; o[14] = R22;
+      o[15] = ox; o[16] = oy; o[17] = oz;
+      o[18] = vx; o[19] = vy; o[20] = vz; o[21] = wx; o[22] = wy; o[23] = wz;
       double fx = 0.0, fy = 0.0, fz = 0.0, nx = 0.0, ny = 0.0, nz = 0.0;
       int fl = 0;
       const std::size_t n_points = points.size() / 3, po = 30;
       double s0 = 0.0, s1 = 0.0, s2 = 0.0, c0 = 0.0, c1 = 0.0, c2 = 0.0;
       bool have_r = false;
-      double * o = out.data();
       for (std::size_t j = 0; j < walls.size() / 11; ++j)
       {
         const double * W = &walls[11 * j];
@@ -312,6 +318,7 @@ namespace
         c0 = m12 - m21;
         c1 = m20 - m02;
         c2 = m01 - m10;
+        o[24] = s0; o[25] = s1; o[26] = s2; o[27] = c0; o[28] = c1; o[29] = c2;
         fx = fx + s0; fy = fy + s1; fz = fz + s2; nx = nx + c0; ny = ny + c1; nz = nz + c2;
       }
       if (!(fx == 0.0 && fy == 0.0 && fz == 0.0 && nx == 0.0 && ny == 0.0 && nz == 0.0))
@@ -333,6 +340,8 @@ namespace
         w6[4] = R01 * nx + R11 * ny + R21 * nz;
         w6[5] = R02 * nx + R12 * ny + R22 * nz;
       }
+      for (int k = 0; k < n_obj; ++k)
+        o[k] = w6[k];
       if (fl & ACTS)
       {
         for (int j = 0; j < nv; ++j)
@@ -340,6 +349,7 @@ namespace
         for (int k = 0; k < n_obj; ++k)
           t[iv + k] += w6[k];
       }
+      last_flags = fl;
       return (fl & ACTS || flags) ? t : base_in;
     }
   };
@@ -475,44 +485,67 @@ public:
     std::fill(wr_.mutable_data(), wr_.mutable_data() + wr_.size(), 0.0);
     tick_q_.setZero(model_.nq);
     tick_v_.setZero(nv);
+    zeros_.setZero(nv);
   }
 
-  /// The tick's constrained dynamics at (q, v) under tau and the sensed constraint wrenches for the object rotation
-  /// R_o: returns (dv/dt (a copy), largest position residual [m], largest rotation residual [rad]); wrenches()
-  /// then holds the wrenches (C, 6), lambda_c() and placement_errors() the multipliers and each constraint's
-  /// contact_placement_error, and a step from (q, v) re-solves.
-  py::tuple tick(py::handle q_in, py::handle v_in, py::handle tau_in, py::handle R_in)
+  /// The control tick at (q, v): the interaction (the force kernel from zero), the constrained dynamics under
+  /// tau_base + its generalised force, the sensed constraint wrenches (wrenches(): (C, 6)). Returns (tau_ext, R, p,
+  /// twist, contact, points, dv/dt, position residual [m], rotation residual [rad]): the force kernel's generalised
+  /// force, the object rotation (9 floats, row-major) and CoM position (3 floats), its world-aligned twist, and
+  /// the contact wrench and point forces (None when no wall could act), all fresh; lambda_c() and
+  /// placement_errors() then hold the multipliers and placement errors, and a step from (q, v) re-solves.
+  py::tuple tick(py::handle q_in, py::handle v_in, py::handle base_in)
   {
-    double R_o[9];
-    if (!PyTuple_Check(R_in.ptr()) || PyTuple_GET_SIZE(R_in.ptr()) != 9)
-      throw std::invalid_argument("R_o must be a tuple of 9 floats (the object rotation, row-major)");
-    for (int k = 0; k < 9; ++k)
-    {
-      R_o[k] = PyFloat_AsDouble(PyTuple_GET_ITEM(R_in.ptr(), k));
-      if (R_o[k] == -1.0 && PyErr_Occurred())
-        throw py::error_already_set();
-    }
     const int nq = model_.nq, nv = model_.nv;
     const double * q = vec_in(q_in, nq, "q");
     const double * v = vec_in(v_in, nv, "v");
+    const double * tb = vec_in(base_in, nv, "tau_base");
+    const double * f = force_(q, v, zeros_.data());
+    DArray ext(nv), tau(nv);
+    double * e = ext.mutable_data();
+    double * t = tau.mutable_data();
+    for (int j = 0; j < nv; ++j)
+    {
+      e[j] = f[j];
+      t[j] = tb[j] + e[j];  // (numpy's tau_base + tau_ext)
+    }
+    const double * o = force_.out.data();
+    py::tuple R(9), P(3);
+    for (int k = 0; k < 9; ++k)
+      R[(std::size_t)k] = py::float_(o[6 + k]);
+    for (int k = 0; k < 3; ++k)
+      P[(std::size_t)k] = py::float_(o[15 + k]);
+    DArray twist(6);
+    std::copy(o + 18, o + 24, twist.mutable_data());
+    py::object contact = py::none(), points = py::none();
+    if (force_.last_flags & CONTACT)
+    {
+      const py::ssize_t K = (py::ssize_t)(force_.points.size() / 3);
+      DArray c(6), pts({K, (py::ssize_t)3});
+      std::copy(o + 24, o + 30, c.mutable_data());
+      std::copy(o + 30, o + 30 + 3 * K, pts.mutable_data());
+      contact = c;
+      points = pts;
+    }
+    double R_o[9];
+    std::copy(o + 6, o + 15, R_o);
     Vec a(nv);
-    cdyn(q, v, vec_in(tau_in, nv, "tau"), a);
-    DArray out(nv);
-    std::copy(a.data(), a.data() + nv, out.mutable_data());
+    cdyn(q, v, t, a);
+    DArray acc(nv);
+    std::copy(a.data(), a.data() + nv, acc.mutable_data());
     std::copy(data_.lambda_c.data(), data_.lambda_c.data() + data_.lambda_c.size(), lam_.mutable_data());
-    double * e = err_.mutable_data();
+    double * pe = err_.mutable_data();
     for (std::size_t c = 0; c < cdatas_.size(); ++c)
     {
       const auto ev = cdatas_[c].contact_placement_error.toVector();
       for (int k = 0; k < 6; ++k)
-        e[6 * c + (std::size_t)k] = ev[k];
+        pe[6 * c + (std::size_t)k] = ev[k];
     }
     std::copy(q, q + nq, tick_q_.data());
     std::copy(v, v + nv, tick_v_.data());
     factorised_ = true;  // (cdyn cleared it: set after)
-    const auto res = constraint_wrenches(
-      lam_.data(), R_o, grot_, rotated_, six_, rows_, err_.data(), wr_.mutable_data());
-    return py::make_tuple(out, res.first, res.second);
+    const auto res = constraint_wrenches(lam_.data(), R_o, grot_, rotated_, six_, rows_, err_.data(), wr_.mutable_data());
+    return py::make_tuple(ext, R, P, twist, contact, points, acc, res.first, res.second);
   }
 
   /// dv/dt under tau at (q, v), into a_ (the plant's constrained dynamics); the multipliers in data_.lambda_c.
@@ -702,6 +735,7 @@ private:
   std::vector<int> rows_;
   DArray lam_, err_, wr_;  // the tick's multipliers, placement errors and wrenches
   Vec tick_q_, tick_v_;  // the tick's state
+  Vec zeros_;
   bool factorised_ = false;  // data_ holds the tick's factorisation at (tick_q_, tick_v_)
 };
 
@@ -722,7 +756,7 @@ PYBIND11_MODULE(_plant_step, m)
     .def("force", &PlantStep::force, py::arg("q"), py::arg("v"), py::arg("base"))
     .def_property_readonly("wrenches", &PlantStep::wrenches)
     .def("dynamics", &PlantStep::dynamics, py::arg("q"), py::arg("v"), py::arg("tau"))
-    .def("tick", &PlantStep::tick, py::arg("q"), py::arg("v"), py::arg("tau"), py::arg("R_o"))
+    .def("tick", &PlantStep::tick, py::arg("q"), py::arg("v"), py::arg("tau_base"))
     .def_property_readonly("lambda_c", &PlantStep::lambda_c)
     .def_property_readonly("placement_errors", &PlantStep::placement_errors)
     .def_property_readonly("iterations", &PlantStep::iterations)
