@@ -208,10 +208,13 @@ def targets(repeat: int) -> None:
     )
     rows = []
     for _ in range(repeat):
-        ctl = _Timed(task.make_controller("mic"))
+        # the target: run_task itself, as a user calls it (set-up, warm start, run, scoring)
         t0, c0 = time.perf_counter(), time.process_time()
-        tr = run_task(task, ctl)  # type: ignore[arg-type]
+        tr = run_task(task, "mic")
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
+        # the split: the same run with the controller's compute timed (the wrapper's own clock reads land in it)
+        ctl = _Timed(task.make_controller("mic"))
+        tr2 = run_task(task, ctl)  # type: ignore[arg-type]
         # the plant in CPU time: the same run's Simulator.run alone (run_task's simulator and warm start)
         sim = task.simulator(integrator="rk4")
         ctl2 = _Timed(task.make_controller("mic"))
@@ -219,6 +222,7 @@ def targets(repeat: int) -> None:
         sim.run(ctl2, task.duration, task.initial_state, warm_start=True)  # type: ignore[arg-type]
         plant_cpu = time.process_time() - c1 - ctl2.cpu
         rows.append((total, cpu, float(tr.result.metadata["wall_time"]), ctl.seconds, ctl2.cpu, plant_cpu))
+        del tr2
     total, cpu, sim_wall, ctrl, ctrl_cpu, plant_cpu = (statistics.median(x) for x in zip(*rows))
     T = task.duration
     q, v = sim.full_state(task.initial_state)
@@ -226,8 +230,8 @@ def targets(repeat: int) -> None:
     print(
         f"  run_task {total:.3f} s -> real-time factor {T / total:.2f} (target >= 5, stretch 10); process CPU time "
         f"{cpu:.3f} s -> {T / cpu:.2f} in CPU time (medians of {repeat})\n"
-        f"  wall: Simulator.run {sim_wall:.3f} s (controller {ctrl:.3f} s), scoring after the run "
-        f"{total - sim_wall:.3f} s\n"
+        f"  wall: Simulator.run {sim_wall:.3f} s, set-up and scoring {total - sim_wall:.3f} s; the controller's "
+        f"compute {ctrl:.3f} s (a run with it timed)\n"
         f"  CPU: controller {ctrl_cpu:.3f} s, plant {plant_cpu:.3f} s; the plant's Pinocchio floor {floor:.3f} s "
         f"(plant / floor {plant_cpu / floor:.2f})",
         flush=True,
