@@ -85,7 +85,7 @@ class ArmPacker:
         n = len(self.arms)
         offsets = [tuple(inputs[f"{f}{i}"].start for f in FIELDS) for i in range(n)]
         self._batch = mod.ArmBatch(
-            [a.model.saveToString() for a in self.arms],
+            [mic_pin.native.model_archive(a.model) for a in self.arms],
             [int(a.ee_frame_id) for a in self.arms],
             [[int(r) for r in a.rows] for a in self.arms],
             offsets,

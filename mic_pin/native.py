@@ -12,13 +12,20 @@ from __future__ import annotations
 import functools
 import importlib
 import os
+import threading
 from types import ModuleType
 
 import pinocchio as pin
 
-__all__ = ["disabled", "load"]
+__all__ = ["disabled", "load", "model_archive"]
 
 _OFF = ("0", "false", "no", "off")
+
+# recent models and their text archives, most recent first (a copy of each model: a later change to the caller's
+# model makes it unequal, never stale)
+_ARCHIVES: list[tuple[pin.Model, str]] = []
+_ARCHIVES_LOCK = threading.Lock()
+_ARCHIVES_KEPT = 8
 
 
 def disabled() -> bool:
@@ -48,3 +55,23 @@ def _load(module: str, what: str, off: bool) -> tuple[ModuleType | None, str | N
     if built != pin.__version__:
         return None, f"{what} was built against Pinocchio {built}, not {pin.__version__} (rebuild it)"
     return mod, None
+
+
+def model_archive(model: pin.Model) -> str:
+    """``model.saveToString()``: the Pinocchio text archive that carries a model into a native module.
+
+    Taken from a small cache of recent models when one equals ``model`` (Pinocchio's ``==`` compares every field of
+    the two models), so building a controller or a simulator again on the same robots does not format the archive
+    again (nor, on the C++ side, parse it again: each native module keeps the models of recent archives).
+    """
+    with _ARCHIVES_LOCK:
+        for k, (kept, archive) in enumerate(_ARCHIVES):
+            if kept == model:
+                if k:
+                    _ARCHIVES.insert(0, _ARCHIVES.pop(k))
+                return archive
+    archive = str(model.saveToString())
+    with _ARCHIVES_LOCK:
+        _ARCHIVES.insert(0, (pin.Model(model), archive))
+        del _ARCHIVES[_ARCHIVES_KEPT:]
+    return archive

@@ -251,3 +251,17 @@ def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
         mic_pin.native._load.cache_clear()
     monkeypatch.undo()
     mic_pin.native._load.cache_clear()
+
+
+def test_model_archives_are_shared_by_equal_models_and_follow_changes() -> None:
+    """The archive cache answers the model's own saveToString, for an equal model too, never for a changed one."""
+    model = two_panda_wall_task().simulator(native=False).model
+    first = mic_pin.native.model_archive(model)
+    assert first == model.saveToString()
+    assert mic_pin.native.model_archive(pin.Model(model)) is first  # an equal copy: the kept archive
+    changed = pin.Model(model)
+    changed.armature[0] += 0.5
+    other = mic_pin.native.model_archive(changed)
+    assert other != first and other == changed.saveToString()
+    model.armature[1] += 0.25  # the caller's model changed after its archive was kept
+    assert mic_pin.native.model_archive(model) == model.saveToString() != first

@@ -99,7 +99,7 @@ def native_step(
     if mod is None:
         return None, why
     step = mod.PlantStep(
-        plant.model.saveToString(),
+        mic_pin.native.model_archive(plant.model),
         _constraint_specs(plant),
         float(prox.absolute_accuracy),
         float(prox.mu),

@@ -39,6 +39,8 @@
 #include <stdexcept>
 #include <string>
 #include <tuple>
+#include <memory>
+#include <unordered_map>
 #include <vector>
 
 namespace py = pybind11;
@@ -58,6 +60,20 @@ namespace
   {
     Eigen::Map<const Mat4> H(h.data());
     return pinocchio::SE3(H.block<3, 3>(0, 0), H.block<3, 1>(0, 3));
+  }
+
+  /// The model of a Pinocchio text archive, parsed once per archive (a small cache: set-up cost, not per tick).
+  const Model & parsed_model(const std::string & archive)
+  {
+    static std::unordered_map<std::string, std::unique_ptr<Model>> cache;
+    const auto it = cache.find(archive);
+    if (it != cache.end())
+      return *it->second;
+    if (cache.size() >= 16)
+      cache.clear();
+    auto m = std::make_unique<Model>();
+    m->loadFromString(archive);
+    return *(cache[archive] = std::move(m));
   }
 
   /// A C-contiguous float64 vector of size n (no copy), else invalid_argument naming `what`.
@@ -443,7 +459,7 @@ public:
   , iv_(iv)
   , planar_(planar)
   {
-    model_.loadFromString(archive);
+    model_ = parsed_model(archive);
     data_ = Data(model_);
     if (integrator != 2 && integrator != 4)
       throw std::invalid_argument("integrator must be 2 (rk2) or 4 (rk4)");
