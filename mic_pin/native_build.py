@@ -35,7 +35,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MODULES", "PIN_DEFINES", "cmeel_prefix", "command", "eigen_include", "extension_kwargs", "output_path"]
+__all__ = [
+    "MODULES",
+    "PIN_DEFINES",
+    "SHARED_INCLUDE",
+    "cmeel_prefix",
+    "command",
+    "eigen_include",
+    "extension_kwargs",
+    "output_path",
+]
 
 #: Each native module's import name and its C++ source, relative to the checkout (setuptools refuses absolute
 #: source paths).
@@ -55,6 +64,9 @@ PIN_DEFINES = (
 
 _FLAGS = ("-std=c++17", "-O3", "-g0", "-fvisibility=hidden", "-w")  # (-g0 after Python's own -g: no debug info)
 _ROOT = Path(__file__).resolve().parent.parent
+
+#: The modules' shared header folder (``model_cache.hpp``), relative to the checkout.
+SHARED_INCLUDE = "mic_pin/cpp"
 
 
 def cmeel_prefix() -> Path:
@@ -119,7 +131,8 @@ def extension_kwargs(module: str) -> dict[str, Any]:
     lib = str(prefix / "lib")
     return {
         "sources": [source],
-        "include_dirs": [pyb, str(prefix / "include"), str(eigen)],
+        "depends": [f"{SHARED_INCLUDE}/model_cache.hpp"],
+        "include_dirs": [SHARED_INCLUDE, pyb, str(prefix / "include"), str(eigen)],
         "define_macros": [(*d.split("=", 1),) if "=" in d else (d, None) for d in PIN_DEFINES] + [("NDEBUG", None)],
         "libraries": ["boost_serialization"],
         "library_dirs": [lib],
@@ -136,7 +149,8 @@ def command(module: str, out: Path) -> list[str]:
     lib = prefix / "lib"
     cmd = [os.environ.get("CXX", "c++"), *_FLAGS, "-DNDEBUG", "-shared", "-fPIC"]
     cmd += [f"-D{d}" for d in PIN_DEFINES]
-    cmd += [f"-I{pyb}", f"-I{sysconfig.get_paths()['include']}", f"-isystem{prefix / 'include'}", f"-isystem{eigen}"]
+    cmd += [f"-I{_ROOT / SHARED_INCLUDE}", f"-I{pyb}", f"-I{sysconfig.get_paths()['include']}"]
+    cmd += [f"-isystem{prefix / 'include'}", f"-isystem{eigen}"]
     cmd += [str(_ROOT / source), "-o", str(out), f"-L{lib}", "-lboost_serialization", f"-Wl,-rpath,{lib}"]
     return cmd
 

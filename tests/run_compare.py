@@ -44,3 +44,41 @@ def no_fallback(ctl: Any) -> None:
         return out
 
     setattr(ctl, name, checked)
+
+
+def compiled_and_python_runs(task: Any, kind: str, duration: float | None = None, **make: Any) -> tuple[Any, Any]:
+    """``run_task`` of ``task`` with ``task.make_controller(kind, jit=..., **make)``: (compiled run, Python run).
+
+    The compiled controller must be on its compiled tick and never hand a tick back (:func:`no_fallback`).
+    """
+    from mic_pin.scenarios import run_task
+
+    runs = []
+    for jit in (True, False):
+        ctl: Any = task.make_controller(kind, jit=jit, **make)
+        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
+        if jit:
+            no_fallback(ctl)
+        runs.append(run_task(task, ctl, duration=duration).result)
+    return runs[0], runs[1]
+
+
+def assert_wall_task_runs_agree(kind: str, contact: bool, rtol: float, **make: Any) -> None:
+    """The two-Panda wall task compiled against the Python path, every recorded series within ``rtol``.
+
+    ``contact`` False: the demo's task (its first 0.3 s); True: the box starts 2 cm from the wall and is pushed into
+    it (checked: it touches). F_c_hat and the internal force are small differences of the measured wrenches (OIC's
+    F_c_hat = M xdd - F_o - w nearly cancels in free motion: a few mN out of 25 N): they compare relative to the
+    largest measured wrench.
+    """
+    from mic_pin.scenarios import two_panda_wall_task
+
+    if contact:
+        task = two_panda_wall_task(wall_gap=0.02, move_time=0.3, duration=0.4)
+    else:
+        task = two_panda_wall_task(duration=0.3)
+    a, b = compiled_and_python_runs(task, kind, **make)
+    if contact:
+        assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
+    wrench = max(float(np.abs(b[f"wrist_wrench{i}"]).max()) for i in range(2))
+    assert_runs_agree(a, b, rtol, floors={"ctrl/F_c_hat": wrench, "ctrl/internal_force": wrench})

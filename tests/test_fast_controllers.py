@@ -28,7 +28,7 @@ from mic_pin.core.payload import Payload
 from mic_pin.core.robots import Robot, load_robot
 from mic_pin.core.trajectory import ExponentialApproach, Reference
 from mic_pin.exceptions import ControllerError, NonFiniteError
-from tests.run_compare import assert_runs_agree, no_fallback
+from tests.run_compare import assert_runs_agree, assert_wall_task_runs_agree, no_fallback
 
 RTOL = 1e-10
 ABS_FLOOR = 1e-9
@@ -265,28 +265,9 @@ def test_nan_object_twist_raises_non_finite_error(kind: str, jit: bool) -> None:
 @pytest.mark.parametrize("contact", [False, True], ids=["demo_task", "wall_contact"])
 def test_closed_loop_runs_agree(kind: str, contact: bool) -> None:
     """run_task with make_controller's defaults, compiled against the Python path: every recorded series within
-    CLOSED_LOOP_RTOL of its magnitude. ``demo_task``: the demo's two-Panda wall task (its first 0.3 s, the recorded
-    numbers' controllers); ``wall_contact``: the box starts 2 cm from the wall and is pushed into it.
-
-    F_c_hat and the internal force are small differences of the measured wrenches (OIC's F_c_hat = M xdd - F_o - w
-    nearly cancels in free motion: a few mN out of 25 N): they compare relative to the largest measured wrench."""
-    from mic_pin.scenarios import run_task, two_panda_wall_task
-
-    if contact:
-        task = two_panda_wall_task(wall_gap=0.02, move_time=0.3, duration=0.4)
-    else:
-        task = two_panda_wall_task(duration=0.3)
-    runs = []
-    for jit in (True, False):
-        ctl: Any = task.make_controller(kind, jit=jit)
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        runs.append(run_task(task, ctl).result)
-    a, b = runs
-    assert a.keys() == b.keys()
-    if contact:
-        assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
-    wrench = max(float(np.abs(b[f"wrist_wrench{i}"]).max()) for i in range(2))
-    assert_runs_agree(a, b, CLOSED_LOOP_RTOL, floors={"ctrl/F_c_hat": wrench, "ctrl/internal_force": wrench})
+    CLOSED_LOOP_RTOL of its magnitude (:func:`tests.run_compare.assert_wall_task_runs_agree`: the demo's task, or the
+    box pushed into the wall)."""
+    assert_wall_task_runs_agree(kind, contact, CLOSED_LOOP_RTOL)
 
 
 # ---------------------------------------------------------------------------------------------------------------

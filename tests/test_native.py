@@ -7,7 +7,6 @@ reasons are tested whether it is built or not.
 
 from __future__ import annotations
 
-import os
 import sys
 import types
 import zlib
@@ -23,10 +22,9 @@ from controllers.native import ArmPacker
 from mic_pin.core.arm import TASK_ROWS, Arm, TaskSelection
 from mic_pin.core.robots import ROBOTS, load_robot
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
+from tests.native_helpers import REQUIRED, native_module
 
-MODULE, WHY = native.load()
-REQUIRED = os.environ.get("MIC_PIN_NATIVE_REQUIRED", "").strip().lower() in ("1", "true", "yes", "on")
-needs_native = pytest.mark.skipif(MODULE is None and not REQUIRED, reason=f"native arm update not built: {WHY}")
+MODULE, WHY, needs_native = native_module("controllers._arm_batch", "the native arm update")
 
 
 def test_the_native_module_loads_where_ci_requires_it() -> None:

@@ -8,7 +8,6 @@ Eigen code with the same flags as the ``pin`` wheel, and the numba kernels' oper
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 import types
 
@@ -22,10 +21,9 @@ from mic_pin.scenarios.scenes import example2_scene, mixed_arm_bar_scene
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
 from mic_pin.sim import Actuator, SensorNoise, Simulator
 from mic_pin.sim.integrators import stepper, workspace
+from tests.native_helpers import REQUIRED, native_module
 
-MODULE, WHY = mic_pin.native.load("mic_pin.sim._plant_step", "the native plant step")
-REQUIRED = os.environ.get("MIC_PIN_NATIVE_REQUIRED", "").strip().lower() in ("1", "true", "yes", "on")
-needs_native = pytest.mark.skipif(MODULE is None and not REQUIRED, reason=f"native plant step not built: {WHY}")
+MODULE, WHY, needs_native = native_module("mic_pin.sim._plant_step", "the native plant step")
 
 
 def test_the_native_plant_step_loads_where_ci_requires_it() -> None:

@@ -23,7 +23,7 @@ from mic_pin.core.estimation import VelocityDifferenceEstimator
 from mic_pin.core.grasp import GraspKind
 from mic_pin.core.trajectory import ExponentialApproach
 from mic_pin.exceptions import SingularityError
-from tests.run_compare import assert_runs_agree, no_fallback
+from tests.run_compare import assert_runs_agree, assert_wall_task_runs_agree, compiled_and_python_runs, no_fallback
 from tests.test_mic_kernel import (
     ABS_FLOOR,
     GAINS,
@@ -262,40 +262,15 @@ def test_oic_takes_the_compiled_tick_with_euler_coordinates(planar: bool) -> Non
 def test_euler_closed_loop_runs_agree(contact: bool) -> None:
     """run_task with make_controller's OIC (its default estimator, the commanded acceleration low-passed) in Euler
     coordinates, compiled against the Python path: every recorded series within CLOSED_LOOP_RTOL of its magnitude
-    (F_c_hat and the internal force, small differences of the measured wrenches, relative to the largest one)."""
-    from mic_pin.scenarios import run_task, two_panda_wall_task
-
-    if contact:
-        task = two_panda_wall_task(wall_gap=0.02, move_time=0.3, duration=0.4)
-    else:
-        task = two_panda_wall_task(duration=0.3)
-    runs = []
-    for jit in (True, False):
-        ctl: Any = task.make_controller("oic", jit=jit, coordinates="euler")
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        if jit:
-            no_fallback(ctl)
-        runs.append(run_task(task, ctl).result)
-    a, b = runs
-    if contact:
-        assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
-    wrench = max(float(np.abs(b[f"wrist_wrench{i}"]).max()) for i in range(2))
-    assert_runs_agree(a, b, CLOSED_LOOP_RTOL, floors={"ctrl/F_c_hat": wrench, "ctrl/internal_force": wrench})
+    (:func:`tests.run_compare.assert_wall_task_runs_agree`)."""
+    assert_wall_task_runs_agree("oic", contact, CLOSED_LOOP_RTOL, coordinates="euler")
 
 
 def test_euler_closed_loop_runs_agree_with_compliant_grasps() -> None:
     """The shipped compliant-wrist task (RCC wrists, pushed into a wall; its first 0.6 s) with OIC in Euler
     coordinates: compiled against the Python path within CLOSED_LOOP_RTOL of each series' magnitude."""
-    from mic_pin.scenarios import compliant_wrist_wall_task, run_task
+    from mic_pin.scenarios import compliant_wrist_wall_task
 
-    task = compliant_wrist_wall_task()
-    runs = []
-    for jit in (True, False):
-        ctl: Any = task.make_controller("oic", jit=jit, coordinates="euler")
-        assert ctl.backend == ("numba" if jit else "python"), ctl.backend_reason
-        if jit:
-            no_fallback(ctl)
-        runs.append(run_task(task, ctl, duration=0.6).result)
-    a, b = runs
+    a, b = compiled_and_python_runs(compliant_wrist_wall_task(), "oic", duration=0.6, coordinates="euler")
     assert np.abs(b["contact_force"]).max() > 10.0  # it does hit the wall
     assert_runs_agree(a, b, CLOSED_LOOP_RTOL)

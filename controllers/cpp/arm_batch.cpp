@@ -20,6 +20,8 @@
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/serialization.hpp>
 
+#include "model_cache.hpp"
+
 #include <pybind11/pybind11.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -29,8 +31,6 @@
 #include <chrono>
 #include <stdexcept>
 #include <string>
-#include <memory>
-#include <unordered_map>
 #include <vector>
 
 namespace py = pybind11;
@@ -42,20 +42,6 @@ using DArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 namespace
 {
   enum Field { HE = 0, J = 1, C = 2, HI = 3, DJ = 4, Q = 5, V = 6 };
-
-  /// The model of a Pinocchio text archive, parsed once per archive (a small cache: set-up cost, not per tick).
-  const Model & parsed_model(const std::string & archive)
-  {
-    static std::unordered_map<std::string, std::unique_ptr<Model>> cache;
-    const auto it = cache.find(archive);
-    if (it != cache.end())
-      return *it->second;
-    if (cache.size() >= 16)
-      cache.clear();
-    auto m = std::make_unique<Model>();
-    m->loadFromString(archive);
-    return *(cache[archive] = std::move(m));
-  }
 
   struct ArmSlot
   {
@@ -73,7 +59,7 @@ namespace
     , rows(std::move(rows_))
     , off(off_)
     {
-      model = parsed_model(archive);
+      model = mic_pin_native::parsed_model(archive);
       data = Data(model);
       if (frame_id < 0 || (std::size_t)frame_id >= model.frames.size())
         throw std::invalid_argument("frame id out of range");

@@ -27,6 +27,8 @@
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/serialization.hpp>
 
+#include "model_cache.hpp"
+
 #include <pybind11/pybind11.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -39,8 +41,6 @@
 #include <stdexcept>
 #include <string>
 #include <tuple>
-#include <memory>
-#include <unordered_map>
 #include <vector>
 
 namespace py = pybind11;
@@ -60,20 +60,6 @@ namespace
   {
     Eigen::Map<const Mat4> H(h.data());
     return pinocchio::SE3(H.block<3, 3>(0, 0), H.block<3, 1>(0, 3));
-  }
-
-  /// The model of a Pinocchio text archive, parsed once per archive (a small cache: set-up cost, not per tick).
-  const Model & parsed_model(const std::string & archive)
-  {
-    static std::unordered_map<std::string, std::unique_ptr<Model>> cache;
-    const auto it = cache.find(archive);
-    if (it != cache.end())
-      return *it->second;
-    if (cache.size() >= 16)
-      cache.clear();
-    auto m = std::make_unique<Model>();
-    m->loadFromString(archive);
-    return *(cache[archive] = std::move(m));
   }
 
   /// A C-contiguous float64 vector of size n (no copy), else invalid_argument naming `what`.
@@ -244,6 +230,13 @@ namespace
         wy = R10 * cx + R11 * cy + R12 * cz;
         wz = R20 * cx + R21 * cy + R22 * cz;
       }
+      // contact point i in world axes from the CoM: R p_i (the kernel's products, in its order)
+      auto rotate = [&](std::size_t i, double & r0, double & r1, double & r2) {
+        const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
+        r0 = R00 * a + R01 * bb + R02 * c;
+        r1 = R10 * a + R11 * bb + R12 * c;
+        r2 = R20 * a + R21 * bb + R22 * c;
+      };
       double * o = out.data();
       o[6] = R00; o[7] = R01; o[8] = R02; o[9] = R10; o[10] = R11; o[11] = R12; o[12] = R20; o[13] = R21; o[14] = R22;
       o[15] = ox; o[16] = oy; o[17] = oz;
@@ -263,10 +256,8 @@ namespace
         double deepest = -std::numeric_limits<double>::infinity();
         for (std::size_t i = 0; i < n_points; ++i)
         {
-          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
-          const double r0 = R00 * a + R01 * bb + R02 * c;
-          const double r1 = R10 * a + R11 * bb + R12 * c;
-          const double r2 = R20 * a + R21 * bb + R22 * c;
+          double r0, r1, r2;
+          rotate(i, r0, r1, r2);
           const double d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz;
           deepest = d > deepest ? d : deepest;  // (Python's max(deepest, d))
         }
@@ -280,10 +271,8 @@ namespace
         }
         for (std::size_t i = 0; i < n_points; ++i)
         {
-          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
-          const double r0 = R00 * a + R01 * bb + R02 * c;
-          const double r1 = R10 * a + R11 * bb + R12 * c;
-          const double r2 = R20 * a + R21 * bb + R22 * c;
+          double r0, r1, r2;
+          rotate(i, r0, r1, r2);
           const double d = (wpx - (r0 + ox)) * wnx + (wpy - (r1 + oy)) * wny + (wpz - (r2 + oz)) * wnz;
           if (d <= 0.0)
             continue;
@@ -315,10 +304,8 @@ namespace
         double m01 = 0.0, m02 = 0.0, m10 = 0.0, m12 = 0.0, m20 = 0.0, m21 = 0.0;
         for (std::size_t i = 0; i < n_points; ++i)
         {
-          const double a = points[3 * i], bb = points[3 * i + 1], c = points[3 * i + 2];
-          const double r0 = R00 * a + R01 * bb + R02 * c;
-          const double r1 = R10 * a + R11 * bb + R12 * c;
-          const double r2 = R20 * a + R21 * bb + R22 * c;
+          double r0, r1, r2;
+          rotate(i, r0, r1, r2);
           const std::size_t k = po + 3 * i;
           const double F0 = o[k], F1 = o[k + 1], F2 = o[k + 2];
           s0 += F0;
@@ -459,7 +446,7 @@ public:
   , iv_(iv)
   , planar_(planar)
   {
-    model_ = parsed_model(archive);
+    model_ = mic_pin_native::parsed_model(archive);
     data_ = Data(model_);
     if (integrator != 2 && integrator != 4)
       throw std::invalid_argument("integrator must be 2 (rk2) or 4 (rk4)");
