@@ -168,9 +168,17 @@ def _assert_same(a: ControlOutput, b: ControlOutput, rtol: float = RTOL) -> None
     assert not bad, bad
 
 
-def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[ControlOutput]]:
-    fast = sc.controller(True, **kw)
-    ref = sc.controller(False, **kw)
+_MODEL_STATE = ("M", "F_omega", "inertia_world", "xdot", "position", "rotation")
+
+
+def compare_ticks(
+    fast: Any, ref: Any, sc: Scenario, ticks: int, state: tuple[str, ...] = _MODEL_STATE
+) -> list[ControlOutput]:
+    """The compiled controller ``fast`` and the Python one ``ref`` on the scenario's first ``ticks`` measurements.
+
+    Outputs within RTOL; the object model's ``state`` attributes too (the kernel refreshes the model's buffers in
+    place: the model's state is the same). ``fast`` never hands a tick back to the Python path.
+    """
     assert fast.backend == "numba", fast.backend_reason
     assert ref.backend == "python" and ref.backend_reason == "jit=False"
     no_fallback(fast)
@@ -180,12 +188,16 @@ def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[Contr
         b = ref.compute(sc.meas(k))
         assert fast.backend == "numba"
         _assert_same(a, b)
-        # the kernel refreshes the object model's M, F_omega and I_W buffers in place: the model's state is the same
-        for attr in ("M", "F_omega", "inertia_world", "xdot", "position", "rotation"):
-            x, y = getattr(fast.object_model, attr), getattr(ref.object_model, attr)
+        for attr in state:
+            x, y = np.asarray(getattr(fast.object_model, attr)), np.asarray(getattr(ref.object_model, attr))
             np.testing.assert_allclose(x, y, rtol=0.0, atol=RTOL * max(float(np.abs(y).max()), ABS_FLOOR), err_msg=attr)
         outs.append(a)
-    return fast, ref, outs
+    return outs
+
+
+def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[MIC, MIC, list[ControlOutput]]:
+    fast, ref = sc.controller(True, **kw), sc.controller(False, **kw)
+    return fast, ref, compare_ticks(fast, ref, sc, ticks)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -233,13 +245,18 @@ def test_compiled_tick_matches_python_diagnostics_and_posture(diagnostics: bool,
     assert ("Q_f1" in outs[0].diagnostics) is diagnostics
 
 
+def assert_estimate_moves(outs: list[ControlOutput]) -> None:
+    """F_c_hat of the last two ticks differ: the estimate follows the estimator's history."""
+    fc = [o.diagnostics["F_c_hat"] for o in outs]
+    assert np.abs(fc[-1] - fc[-2]).max() > 1e-6
+
+
 @pytest.mark.parametrize("estimator", ["velocity_difference", "commanded", "desired", "pose_difference"])
 def test_compiled_tick_matches_python_estimator_histories(estimator: str) -> None:
     """Five consecutive ticks: the estimators' histories (velocities, poses, last command) evolve alike."""
     sc = Scenario(["panda", "panda"], seed=61, ticks=5)
     fast, ref, outs = _run_pair(sc, 5, estimator=estimator)
-    fc = [o.diagnostics["F_c_hat"] for o in outs]
-    assert np.abs(fc[-1] - fc[-2]).max() > 1e-6  # the estimate moves with the history
+    assert_estimate_moves(outs)
     for attr in ("last_acceleration", "_last_cmd", "_acc"):
         x, y = getattr(fast.estimator, attr, None), getattr(ref.estimator, attr, None)
         assert (x is None) == (y is None), attr

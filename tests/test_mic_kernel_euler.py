@@ -89,20 +89,27 @@ def test_euler_tick_matches_python_filtered() -> None:
     _run_pair(sc, 4, estimator=VelocityDifferenceEstimator(filter_time_constant=0.005), **EULER)
 
 
-@pytest.mark.parametrize(
+def two_phase_case(kw: dict[str, Any], planar: bool, seed: int) -> tuple[Scenario, dict[str, Any]]:
+    """A two-Panda scenario for a two-phase tick (full or planar object task) and its controller arguments ``kw``
+    (a constant F_int resized to the planar grasps' 3 components each)."""
+    if not planar:
+        return Scenario(["panda", "panda"], seed=seed, ticks=3), kw
+    sc = Scenario(["panda", "panda"], seed=seed, ticks=3, tasks=["planar", "planar"], planar=True)
+    return sc, ({"internal_force": np.linspace(-1.0, 1.0, 6)} if "internal_force" in kw else kw)
+
+
+TWO_PHASE = pytest.mark.parametrize(
     "kw",
     [{"internal_force_solver": _Subclass()}, {"internal_force": np.linspace(-3.0, 3.0, 12)}],
     ids=["solver_subclass", "constant_internal_force"],
 )
+
+
+@TWO_PHASE
 @pytest.mark.parametrize("planar", [False, True], ids=["full", "planar"])
 def test_euler_two_phase_tick_matches_python(kw: dict[str, Any], planar: bool) -> None:
     """The two compiled halves with the solver between them: the solver gets the generalised wrench and G with S."""
-    if planar:
-        sc = Scenario(["panda", "panda"], seed=43, ticks=3, tasks=["planar", "planar"], planar=True)
-        if "internal_force" in kw:
-            kw = {"internal_force": np.linspace(-1.0, 1.0, 6)}  # (planar grasps: 3 components each)
-    else:
-        sc = Scenario(["panda", "panda"], seed=43, ticks=3)
+    sc, kw = two_phase_case(kw, planar, seed=43)
     fast, _, _ = _run_pair(sc, 3, **kw, **EULER)
     assert fast.kernel_layout.two_phase
 

@@ -7,8 +7,6 @@ reasons are tested whether it is built or not.
 
 from __future__ import annotations
 
-import sys
-import types
 import zlib
 from typing import Any, cast, get_args
 
@@ -16,22 +14,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import mic_pin.native
 from controllers import native
 from controllers.native import ArmPacker
 from mic_pin.core.arm import TASK_ROWS, Arm, TaskSelection
 from mic_pin.core.robots import ROBOTS, load_robot
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
-from tests.native_helpers import REQUIRED, native_module
+from tests.native_helpers import assert_built_where_required, check_loader_reasons, native_module
 
 MODULE, WHY, needs_native = native_module("controllers._arm_batch", "the native arm update")
 
 
 def test_the_native_module_loads_where_ci_requires_it() -> None:
-    if not REQUIRED:
-        pytest.skip("MIC_PIN_NATIVE_REQUIRED is not set")
-    assert MODULE is not None, WHY
-    assert MODULE.pinocchio_version == pin.__version__
+    assert_built_where_required(MODULE, WHY)
 
 
 class _Slot:
@@ -198,20 +192,7 @@ def test_a_missing_attribute_of_a_deferred_arm_is_still_an_attribute_error() -> 
 
 
 def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("MIC_PIN_NATIVE", "off")
-    assert native.load() == (None, "MIC_PIN_NATIVE=0")
-    monkeypatch.delenv("MIC_PIN_NATIVE")
-    fake = types.ModuleType("controllers._arm_batch")
-    fake.pinocchio_version = "0.0.1"  # type: ignore[attr-defined]
-    mic_pin.native._load.cache_clear()
-    monkeypatch.setitem(sys.modules, "controllers._arm_batch", fake)
-    try:
-        mod, why = native.load()
-        assert mod is None and why is not None and "built against Pinocchio 0.0.1" in why
-    finally:
-        mic_pin.native._load.cache_clear()
-    monkeypatch.undo()
-    mic_pin.native._load.cache_clear()
+    check_loader_reasons(monkeypatch, "controllers._arm_batch", lambda: native.load()[1])
 
 
 def test_packer_without_the_module_falls_back_to_the_python_update(monkeypatch: pytest.MonkeyPatch) -> None:

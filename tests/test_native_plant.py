@@ -8,8 +8,6 @@ Eigen code with the same flags as the ``pin`` wheel, and the numba kernels' oper
 from __future__ import annotations
 
 import dataclasses
-import sys
-import types
 
 import numpy as np
 import pinocchio as pin
@@ -21,16 +19,13 @@ from mic_pin.scenarios.scenes import example2_scene, mixed_arm_bar_scene
 from mic_pin.scenarios.wall_tasks import two_panda_wall_task
 from mic_pin.sim import Actuator, SensorNoise, Simulator
 from mic_pin.sim.integrators import stepper, workspace
-from tests.native_helpers import REQUIRED, native_module
+from tests.native_helpers import assert_built_where_required, check_loader_reasons, native_module
 
 MODULE, WHY, needs_native = native_module("mic_pin.sim._plant_step", "the native plant step")
 
 
 def test_the_native_plant_step_loads_where_ci_requires_it() -> None:
-    if not REQUIRED:
-        pytest.skip("MIC_PIN_NATIVE_REQUIRED is not set")
-    assert MODULE is not None, WHY
-    assert MODULE.pinocchio_version == pin.__version__
+    assert_built_where_required(MODULE, WHY)
 
 
 def _pivot_planar_setup() -> tuple[Simulator, np.ndarray, np.ndarray]:
@@ -233,22 +228,12 @@ def test_where_the_python_step_stays_and_why() -> None:
 
 
 def test_loader_reasons(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("MIC_PIN_NATIVE", "0")
-    sim = two_panda_wall_task().simulator()
-    assert (sim.plant_step, sim.plant_step_reason) == ("python", "MIC_PIN_NATIVE=0")
-    monkeypatch.delenv("MIC_PIN_NATIVE")
-    fake = types.ModuleType("mic_pin.sim._plant_step")
-    fake.pinocchio_version = "0.0.1"  # type: ignore[attr-defined]
-    mic_pin.native._load.cache_clear()
-    monkeypatch.setitem(sys.modules, "mic_pin.sim._plant_step", fake)
-    try:
+    def reason() -> str | None:
         sim = two_panda_wall_task().simulator()
         assert sim.plant_step == "python"
-        assert "built against Pinocchio 0.0.1" in str(sim.plant_step_reason)
-    finally:
-        mic_pin.native._load.cache_clear()
-    monkeypatch.undo()
-    mic_pin.native._load.cache_clear()
+        return sim.plant_step_reason
+
+    check_loader_reasons(monkeypatch, "mic_pin.sim._plant_step", reason)
 
 
 def test_model_archives_are_shared_by_equal_models_and_follow_changes() -> None:

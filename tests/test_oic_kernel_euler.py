@@ -20,21 +20,20 @@ from controllers import OIC, ImpedanceGains, PostureTask
 from mic_pin.core.arm import Arm, TaskSelection
 from mic_pin.core.control import ControlOutput
 from mic_pin.core.estimation import VelocityDifferenceEstimator
-from mic_pin.core.grasp import GraspKind
 from mic_pin.core.trajectory import ExponentialApproach
 from mic_pin.exceptions import SingularityError
-from tests.run_compare import assert_runs_agree, assert_wall_task_runs_agree, compiled_and_python_runs, no_fallback
+from tests.run_compare import assert_runs_agree, assert_wall_task_runs_agree, compiled_and_python_runs
 from tests.test_mic_kernel import (
-    ABS_FLOOR,
     GAINS,
     GAINS_PLANAR,
     PAYLOAD,
     RTOL,
     Scenario,
-    _assert_same,
-    _Subclass,
     _worst,
+    assert_estimate_moves,
+    compare_ticks,
 )
+from tests.test_mic_kernel_euler import _LAYOUTS, TWO_PHASE, two_phase_case
 from tests.test_mic_kernel_layouts import COUPLED
 
 CLOSED_LOOP_RTOL = 1e-10
@@ -62,33 +61,9 @@ _STATE = ("rpy", "rpy_dot", "S", "S_dot", "xdot", "M", "F_omega", "inertia_world
 
 def _run_pair(sc: Scenario, ticks: int, **kw: Any) -> tuple[OIC, OIC, list[ControlOutput]]:
     """The compiled and the Python OIC on the same ticks: outputs within RTOL, and the same object model state."""
-    fast = oic(sc, True, **kw)
-    ref = oic(sc, False, **kw)
-    assert fast.backend == "numba" and fast.backend_reason is None, fast.backend_reason
+    fast, ref = oic(sc, True, **kw), oic(sc, False, **kw)
     assert fast.kernel_layout.euler and fast.object_model.coordinates == "euler"
-    assert ref.backend == "python" and ref.backend_reason == "jit=False"
-    no_fallback(fast)
-    outs = []
-    for k in range(ticks):
-        a = fast.compute(sc.meas(k))
-        b = ref.compute(sc.meas(k))
-        _assert_same(a, b)
-        for attr in _STATE:  # the compiled Euler state is what the model's update evaluates
-            x, y = np.asarray(getattr(fast.object_model, attr)), np.asarray(getattr(ref.object_model, attr))
-            np.testing.assert_allclose(x, y, rtol=0.0, atol=RTOL * max(float(np.abs(y).max()), ABS_FLOOR), err_msg=attr)
-        outs.append(a)
-    assert fast.backend == "numba"
-    return fast, ref, outs
-
-
-_LAYOUTS: dict[str, tuple[list[str], list[TaskSelection], list[GraspKind], bool]] = {
-    "two_pandas": (["panda", "panda"], ["full", "full"], ["rigid", "rigid"], False),
-    "ur5_panda": (["ur5", "panda"], ["full", "full"], ["rigid", "rigid"], False),
-    "pivots": (["panda"] * 3, ["full", "position", "position"], ["rigid", "pivot", "pivot"], False),
-    "compliant": (["panda", "panda"], ["full", "position"], ["compliant", "compliant"], False),
-    "planar_pandas": (["panda", "panda"], ["planar", "planar_position"], ["rigid", "pivot"], True),
-    "planar_compliant": (["panda", "panda"], ["planar_position", "planar_position"], ["compliant", "compliant"], True),
-}
+    return fast, ref, compare_ticks(fast, ref, sc, ticks, _STATE)  # (the compiled Euler state: the model's update's)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -145,8 +120,7 @@ def test_euler_tick_matches_python_estimators(estimator: str) -> None:
     """(A.5) on each estimator's history in Euler coordinates (their xdd_des, x_dot and pose increments)."""
     sc = Scenario(["panda", "panda"], seed=541, ticks=5)
     _, _, outs = _run_pair(sc, 5, estimator=estimator)
-    fc = [o.diagnostics["F_c_hat"] for o in outs]
-    assert np.abs(fc[-1] - fc[-2]).max() > 1e-6  # the estimate moves with the history
+    assert_estimate_moves(outs)
 
 
 @pytest.mark.parametrize("planar", [False, True], ids=["full", "planar"])
@@ -168,20 +142,11 @@ def test_euler_tick_matches_python_filtered_velocity_difference() -> None:
     _run_pair(sc, 4, estimator=VelocityDifferenceEstimator(filter_time_constant=0.005))
 
 
-@pytest.mark.parametrize(
-    "kw",
-    [{"internal_force_solver": _Subclass()}, {"internal_force": np.linspace(-3.0, 3.0, 12)}],
-    ids=["solver_subclass", "constant_internal_force"],
-)
+@TWO_PHASE
 @pytest.mark.parametrize("planar", [False, True], ids=["full", "planar"])
 def test_euler_two_phase_tick_matches_python(kw: dict[str, Any], planar: bool) -> None:
     """The two compiled halves with the solver between them: the solver gets the generalised wrench and G with S."""
-    if planar:
-        sc = Scenario(["panda", "panda"], seed=544, ticks=3, tasks=["planar", "planar"], planar=True)
-        if "internal_force" in kw:
-            kw = {"internal_force": np.linspace(-1.0, 1.0, 6)}  # (planar grasps: 3 components each)
-    else:
-        sc = Scenario(["panda", "panda"], seed=544, ticks=3)
+    sc, kw = two_phase_case(kw, planar, seed=544)
     fast, _, outs = _run_pair(sc, 3, **kw)
     assert fast.kernel_layout.two_phase
     if "internal_force" in kw:  # F_int does move the tick
